@@ -1,0 +1,156 @@
+"""The contracts between cooplift's components, one verb each.
+
+The signal flows trajectory -> controller -> actuator -> plant, with a
+disturbance acting on the plant::
+
+    ref = trajectory(t)                       # Trajectory.__call__
+    u_cmd = controller.update(t, x_meas, ref) # Controller.update
+    u_app, sat = plant.actuate(x, u_cmd)      # Plant.actuate (actuator model)
+    xdot = plant.derivative(t, x, u_app, d)   # Plant.derivative, d = disturbance.force(t, x)
+
+The simulation loop (:mod:`cooplift.sim`) holds ``u_app`` constant over a
+control period (zero-order hold) and integrates ``derivative`` with RK4.
+
+Any object with the right methods satisfies a protocol; no inheritance is
+needed.  :func:`cooplift.sim.check_components` is the conformance check that
+the test suite runs over every built-in plant and controller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "Controller",
+    "Disturbance",
+    "FloatArray",
+    "NoDisturbance",
+    "Plant",
+    "Reference",
+    "ReportsDiagnostics",
+    "Trajectory",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """Desired motion at one instant.
+
+    Attributes
+    ----------
+    position
+        Desired generalised coordinates in the controller's coordinates
+        (joint angles in rad for an arm, ``(x, y, z, psi)`` in m and rad for a
+        flying team).
+    velocity
+        Their first time derivative.
+    acceleration
+        Their second time derivative (the feed-forward a controller may use).
+    task
+        Desired task-space output used for error metrics (end-effector
+        position in m, payload position in m).  Compared with
+        :meth:`Plant.task_output`.
+    """
+
+    position: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+    task: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """A desired motion; evaluating it at ``t`` (s) gives a :class:`Reference`."""
+
+    def __call__(self, t: float) -> Reference: ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A feedback law.
+
+    ``update`` is called once per control period, in time order, with the
+    measured state; it may keep internal state (integrators, warm starts).
+    Build a fresh controller for each run.
+    """
+
+    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray: ...
+
+
+@runtime_checkable
+class ReportsDiagnostics(Protocol):
+    """Optional: a controller whose internal signals the simulation logs.
+
+    After every ``update`` the loop copies ``diagnostics`` (name -> 1-D array of
+    fixed length) into the result's ``extras``.
+    """
+
+    @property
+    def diagnostics(self) -> Mapping[str, FloatArray]: ...
+
+
+@runtime_checkable
+class Disturbance(Protocol):
+    """An external input acting on a plant (force, wind velocity, ...).
+
+    The meaning and length of the returned vector are defined by the plant it
+    is paired with (``Plant.n_disturbance``).
+    """
+
+    def force(self, t: float, state: FloatArray) -> FloatArray: ...
+
+
+class NoDisturbance:
+    """The default disturbance: a zero vector of the requested length."""
+
+    def __init__(self, size: int = 0) -> None:
+        self._zero = np.zeros(size)
+
+    def force(self, t: float, state: FloatArray) -> FloatArray:  # noqa: ARG002
+        return self._zero
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A continuous-time model with an actuator.
+
+    Attributes
+    ----------
+    n_states, n_inputs, n_disturbance
+        Dimensions of ``x``, ``u`` and the disturbance vector.
+    state_names, input_names, task_names
+        Labels (with units in brackets) for logs and plots.
+    input_groups, task_groups
+        Named slices, e.g. ``{"left": slice(0, 3), "right": slice(3, 6)}``:
+        metrics are computed per group.
+    """
+
+    n_states: int
+    n_inputs: int
+    n_disturbance: int
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    task_names: tuple[str, ...]
+    input_groups: Mapping[str, slice]
+    task_groups: Mapping[str, slice]
+
+    def derivative(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> FloatArray:
+        """Time derivative of the state for applied input ``u``."""
+        ...
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Apply the actuator model: ``(applied input, per-input saturated flag)``."""
+        ...
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Task-space output (end-effector or payload position) for error metrics."""
+        ...
