@@ -130,7 +130,6 @@ class Plant(Protocol):
     input_groups, task_groups
         Named slices, e.g. ``{"left": slice(0, 3), "right": slice(3, 6)}``:
         metrics are computed per group.
-    """
 
     n_states: int
     n_inputs: int
@@ -141,6 +140,11 @@ class Plant(Protocol):
     input_groups: Mapping[str, slice]
     task_groups: Mapping[str, slice]
 
+    Optionally a plant may define ``monitor(t, x) -> Mapping[str, ndarray]``
+    (e.g. a closed-chain constraint violation); the loop logs it into the
+    result's ``extras`` at every control sample.
+    """
+
     def derivative(
         self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
     ) -> FloatArray:
@@ -148,9 +152,17 @@ class Plant(Protocol):
         ...
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Apply the actuator model: ``(applied input, per-input saturated flag)``."""
+        """Apply the actuator model: ``(applied input, per-input saturated flag)``.
+
+        Saturation lives here, in the plant's actuator model; the simulation
+        logs both the command and the applied input.
+        """
         ...
 
     def task_output(self, x: FloatArray) -> FloatArray:
         """Task-space output (end-effector or payload position) for error metrics."""
+        ...
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Actuator envelope at state ``x``: ``(lower, upper)`` per input."""
         ...

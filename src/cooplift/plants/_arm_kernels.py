@@ -1,0 +1,304 @@
+"""Compiled kernels of the 3-link planar arm (SPEC §6).
+
+Every function takes the packed parameter vector ``p`` (see :data:`P_LAYOUT`)
+and works on plain float64 arrays, so it can be called from Python and from
+other ``numba.njit`` code (whole compiled closed loops).  None of them calls
+LAPACK: ``cache=True`` then stores the machine code in ``__pycache__`` and a
+new process loads it in milliseconds instead of compiling again.
+
+Conventions: links move in a vertical plane, gravity along -Y, joint angles
+relative, the first measured from +X.  ``q``, ``qd`` are joint angles [rad]
+and rates [rad/s].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Index of each physical parameter in the packed vector ``p``.
+P_LAYOUT = {
+    "l1": 0, "l2": 1, "l3": 2,
+    "m1": 3, "m2": 4, "m3": 5,
+    "r1": 6, "r2": 7, "r3": 8,
+    "I1": 9, "I2": 10, "I3": 11,
+    "g": 12, "xb": 13, "yb": 14,
+    "bv1": 15, "bv2": 16, "bv3": 17,
+    "bd1": 18, "bd2": 19, "bd3": 20,
+    "bs1": 21, "bs2": 22, "bs3": 23,
+    "eps": 24, "eps_s": 25,
+    "us1": 26, "us2": 27, "us3": 28,
+    "wnl1": 29, "wnl2": 30, "wnl3": 31,
+}  # fmt: skip
+N_PARAMS = 32
+
+
+@njit(cache=True)
+def mass_matrix(p, q, out):
+    """Joint-space inertia matrix D(q) into ``out`` (3x3) [kg m^2]."""
+    l1, l2 = p[0], p[1]
+    m1, m2, m3 = p[3], p[4], p[5]
+    r1, r2, r3 = p[6], p[7], p[8]
+    I1, I2, I3 = p[9], p[10], p[11]
+    c2 = math.cos(q[1])
+    c3 = math.cos(q[2])
+    c23 = math.cos(q[1] + q[2])
+    d11 = (
+        I1 + I2 + I3 + m1 * r1 * r1
+        + m2 * (l1 * l1 + r2 * r2 + 2.0 * l1 * r2 * c2)
+        + m3 * (l1 * l1 + l2 * l2 + r3 * r3 + 2.0 * l1 * l2 * c2
+                + 2.0 * l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
+    )  # fmt: skip
+    d12 = (
+        I2 + I3 + m2 * (r2 * r2 + l1 * r2 * c2)
+        + m3 * (l2 * l2 + r3 * r3 + l1 * l2 * c2 + l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
+    )
+    d13 = I3 + m3 * (r3 * r3 + l1 * r3 * c23 + l2 * r3 * c3)
+    d22 = I2 + I3 + m2 * r2 * r2 + m3 * (l2 * l2 + r3 * r3 + 2.0 * l2 * r3 * c3)
+    d23 = I3 + m3 * (r3 * r3 + l2 * r3 * c3)
+    d33 = I3 + m3 * r3 * r3
+    out[0, 0] = d11
+    out[0, 1] = d12
+    out[1, 0] = d12
+    out[0, 2] = d13
+    out[2, 0] = d13
+    out[1, 1] = d22
+    out[1, 2] = d23
+    out[2, 1] = d23
+    out[2, 2] = d33
+
+
+@njit(cache=True)
+def mass_matrix_partials(p, q, dD):
+    """Partial derivatives dD/dq_i into ``dD`` (3x3x3, first index i)."""
+    l1, l2 = p[0], p[1]
+    m2, m3 = p[4], p[5]
+    r2, r3 = p[7], p[8]
+    s2 = math.sin(q[1])
+    s3 = math.sin(q[2])
+    s23 = math.sin(q[1] + q[2])
+    dD[:, :, :] = 0.0
+    ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
+    # derivative with respect to q2
+    dD[1, 0, 0] = 2.0 * ha
+    dD[1, 0, 1] = ha
+    dD[1, 1, 0] = ha
+    dD[1, 0, 2] = -m3 * l1 * r3 * s23
+    dD[1, 2, 0] = dD[1, 0, 2]
+    # derivative with respect to q3
+    dD[2, 0, 0] = -2.0 * m3 * r3 * (l1 * s23 + l2 * s3)
+    dD[2, 0, 1] = -m3 * l1 * r3 * s23 - 2.0 * m3 * l2 * r3 * s3
+    dD[2, 1, 0] = dD[2, 0, 1]
+    dD[2, 0, 2] = -m3 * r3 * (l1 * s23 + l2 * s3)
+    dD[2, 2, 0] = dD[2, 0, 2]
+    dD[2, 1, 1] = -2.0 * m3 * l2 * r3 * s3
+    dD[2, 1, 2] = -m3 * l2 * r3 * s3
+    dD[2, 2, 1] = dD[2, 1, 2]
+
+
+@njit(cache=True)
+def coriolis_matrix(p, q, qd, dD, out):
+    """Christoffel-form Coriolis matrix C(q, qd) into ``out``; ``dD`` is workspace.
+
+    ``C[k, j] = sum_i 0.5 (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) qd_i``, so that
+    ``C @ qd`` is the Coriolis/centrifugal torque and ``Ddot - 2C`` is skew.
+    """
+    mass_matrix_partials(p, q, dD)
+    for k in range(3):
+        for j in range(3):
+            acc = 0.0
+            for i in range(3):
+                acc += 0.5 * (dD[i, k, j] + dD[j, k, i] - dD[k, i, j]) * qd[i]
+            out[k, j] = acc
+
+
+@njit(cache=True)
+def gravity(p, q, out):
+    """Gravity torque G(q) into ``out`` (3,) [N m]."""
+    l1, l2 = p[0], p[1]
+    m1, m2, m3 = p[3], p[4], p[5]
+    r1, r2, r3 = p[6], p[7], p[8]
+    g = p[12]
+    c1 = math.cos(q[0])
+    c12 = math.cos(q[0] + q[1])
+    c123 = math.cos(q[0] + q[1] + q[2])
+    out[2] = g * m3 * r3 * c123
+    out[1] = g * (m2 * r2 + m3 * l2) * c12 + out[2]
+    out[0] = g * (m1 * r1 + m2 * l1 + m3 * l1) * c1 + out[1]
+
+
+@njit(cache=True)
+def friction(p, qd, out):
+    """Joint friction b(qd) into ``out`` [N m]: viscous plus smoothed Stribeck term."""
+    eps = p[24]
+    eps_s = p[25]
+    for i in range(3):
+        w = qd[i]
+        bd = p[18 + i]
+        bs = p[21 + i]
+        out[i] = p[15 + i] * w + (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(
+            w / eps_s
+        )
+
+
+@njit(cache=True)
+def friction_nonviscous(p, qd, out):
+    """The non-viscous part of the friction (the part not in the SDC matrix A) [N m]."""
+    eps = p[24]
+    eps_s = p[25]
+    for i in range(3):
+        w = qd[i]
+        bd = p[18 + i]
+        bs = p[21 + i]
+        out[i] = (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(w / eps_s)
+
+
+@njit(cache=True)
+def forward_kinematics(p, q, out):
+    """End-effector pose ``(x, y, phi)`` into ``out`` [m, m, rad]."""
+    l1, l2, l3 = p[0], p[1], p[2]
+    a1 = q[0]
+    a12 = q[0] + q[1]
+    a123 = a12 + q[2]
+    out[0] = p[13] + l1 * math.cos(a1) + l2 * math.cos(a12) + l3 * math.cos(a123)
+    out[1] = p[14] + l1 * math.sin(a1) + l2 * math.sin(a12) + l3 * math.sin(a123)
+    out[2] = a123
+
+
+@njit(cache=True)
+def jacobian(p, q, out):
+    """Planar Jacobian (rows x, y, phi) into ``out`` (3x3)."""
+    l1, l2, l3 = p[0], p[1], p[2]
+    a1 = q[0]
+    a12 = q[0] + q[1]
+    a123 = a12 + q[2]
+    s1, s12, s123 = math.sin(a1), math.sin(a12), math.sin(a123)
+    c1, c12, c123 = math.cos(a1), math.cos(a12), math.cos(a123)
+    out[0, 2] = -l3 * s123
+    out[0, 1] = -l2 * s12 + out[0, 2]
+    out[0, 0] = -l1 * s1 + out[0, 1]
+    out[1, 2] = l3 * c123
+    out[1, 1] = l2 * c12 + out[1, 2]
+    out[1, 0] = l1 * c1 + out[1, 1]
+    out[2, 0] = 1.0
+    out[2, 1] = 1.0
+    out[2, 2] = 1.0
+
+
+@njit(cache=True)
+def jacobian_dot_qd(p, q, qd, out):
+    """The velocity-product acceleration ``Jdot(q, qd) @ qd`` into ``out`` (3,)."""
+    l1, l2, l3 = p[0], p[1], p[2]
+    w1 = qd[0]
+    w12 = qd[0] + qd[1]
+    w123 = w12 + qd[2]
+    a1 = q[0]
+    a12 = q[0] + q[1]
+    a123 = a12 + q[2]
+    out[0] = -(l1 * math.cos(a1) * w1 * w1 + l2 * math.cos(a12) * w12 * w12
+               + l3 * math.cos(a123) * w123 * w123)  # fmt: skip
+    out[1] = -(l1 * math.sin(a1) * w1 * w1 + l2 * math.sin(a12) * w12 * w12
+               + l3 * math.sin(a123) * w123 * w123)  # fmt: skip
+    out[2] = 0.0
+
+
+@njit(cache=True)
+def inv3(a, out):
+    """Inverse of a 3x3 matrix by cofactors into ``out``; returns the determinant."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    if det == 0.0:
+        return 0.0
+    inv = 1.0 / det
+    out[0, 0] = c00 * inv
+    out[1, 0] = c01 * inv
+    out[2, 0] = c02 * inv
+    out[0, 1] = (a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]) * inv
+    out[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) * inv
+    out[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) * inv
+    out[0, 2] = (a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]) * inv
+    out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) * inv
+    out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * inv
+    return det
+
+
+@njit(cache=True)
+def sdc(p, x, A, B, D, Dinv, C, dD):
+    """State-dependent coefficients of SPEC eq. (30) into ``A`` (6x6), ``B`` (6x3).
+
+    ``A = [[0, I], [0, -D^-1 (C + diag(bv))]]``, ``B = [[0], [D^-1]]``.
+    ``D``, ``Dinv``, ``C`` (3x3) and ``dD`` (3x3x3) are workspace; on return
+    they hold D(q), D(q)^-1 and C(q, qd).
+    """
+    q = x[:3]
+    qd = x[3:]
+    mass_matrix(p, q, D)
+    inv3(D, Dinv)
+    coriolis_matrix(p, q, qd, dD, C)
+    A[:, :] = 0.0
+    B[:, :] = 0.0
+    for i in range(3):
+        A[i, 3 + i] = 1.0
+        C[i, i] += p[15 + i]
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Dinv[i, k] * C[k, j]
+            A[3 + i, 3 + j] = -acc
+            B[3 + i, j] = Dinv[i, j]
+    for i in range(3):
+        C[i, i] -= p[15 + i]
+
+
+@njit(cache=True)
+def forward_dynamics(p, x, u, f_ext, xdot, D, Dinv, C, dD, work):
+    """``xdot`` of ``D qdd + C qd + G + b(qd) = u + f_ext`` (joint-space ``f_ext``).
+
+    ``work`` is a (3, 3) workspace array.
+    """
+    q = x[:3]
+    qd = x[3:]
+    mass_matrix(p, q, D)
+    inv3(D, Dinv)
+    coriolis_matrix(p, q, qd, dD, C)
+    g0 = 0.0
+    # rhs = u + f_ext - C qd - G - b(qd); use work rows as temporaries
+    gravity(p, q, work[0])
+    friction(p, qd, work[1])
+    for i in range(3):
+        acc = u[i] + f_ext[i] - work[0, i] - work[1, i]
+        for j in range(3):
+            acc -= C[i, j] * qd[j]
+        work[2, i] = acc
+    for i in range(3):
+        g0 = 0.0
+        for j in range(3):
+            g0 += Dinv[i, j] * work[2, j]
+        xdot[3 + i] = g0
+        xdot[i] = qd[i]
+
+
+@njit(cache=True)
+def torque_limits(p, qd, lo, hi):
+    """Motor torque-speed envelope (SPEC eqs. 39-40) into ``lo``, ``hi`` [N m]."""
+    for i in range(3):
+        us = p[26 + i]
+        slope = us / p[29 + i]
+        hi[i] = us - slope * qd[i]
+        lo[i] = -us - slope * qd[i]
+
+
+def workspace() -> dict[str, np.ndarray]:
+    """Fresh workspace arrays for the kernels above."""
+    return {
+        "D": np.zeros((3, 3)),
+        "Dinv": np.zeros((3, 3)),
+        "C": np.zeros((3, 3)),
+        "dD": np.zeros((3, 3, 3)),
+        "work": np.zeros((3, 3)),
+    }

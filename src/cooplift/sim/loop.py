@@ -1,0 +1,347 @@
+"""Fixed-step closed-loop simulation.
+
+The controller runs at the control period ``dt_control`` and its output is held
+constant (zero-order hold) while the plant is integrated with the classical
+fourth-order Runge-Kutta method at ``dt_sim`` (which must divide
+``dt_control``).  No adaptive integrator is used: the controllers contain
+switching laws and saturations, across which an adaptive step controller
+would chatter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
+from cooplift.protocols import (
+    Controller,
+    Disturbance,
+    FloatArray,
+    NoDisturbance,
+    Plant,
+    Reference,
+    ReportsDiagnostics,
+    Trajectory,
+)
+from cooplift.sim.result import ExitStatus, SimulationResult
+
+__all__ = ["SimSettings", "check_components", "rk4_step", "simulate"]
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Settings of the fixed-step loop.
+
+    Attributes
+    ----------
+    t_final
+        Duration of the run [s].
+    dt_control
+        Control period: the controller is called every ``dt_control`` seconds [s].
+    dt_sim
+        Integration step; ``None`` means ``dt_control``.  Must divide
+        ``dt_control`` exactly [s].
+    state_bound
+        The run stops with ``ExitStatus.DIVERGED`` once any state component
+        exceeds this magnitude [state units].
+    log_every
+        Keep every ``log_every``-th control sample in the result (1 = all).
+    """
+
+    t_final: float
+    dt_control: float = 1e-3
+    dt_sim: float | None = None
+    state_bound: float = 1e4
+    log_every: int = 1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_final) and self.t_final > 0):
+            raise ConfigError("sim.t_final", "a positive number of seconds", self.t_final)
+        if not (math.isfinite(self.dt_control) and self.dt_control > 0):
+            raise ConfigError("sim.dt_control", "a positive number of seconds", self.dt_control)
+        if self.dt_control > self.t_final:
+            raise ConfigError("sim.dt_control", "a period no longer than sim.t_final", self.dt_control)
+        if self.dt_sim is not None:
+            if not (math.isfinite(self.dt_sim) and self.dt_sim > 0):
+                raise ConfigError("sim.dt_sim", "a positive number of seconds", self.dt_sim)
+            ratio = self.dt_control / self.dt_sim
+            if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+                raise ConfigError(
+                    "sim.dt_sim", "a step that divides sim.dt_control exactly", self.dt_sim
+                )
+        if not self.state_bound > 0:
+            raise ConfigError("sim.state_bound", "a positive number", self.state_bound)
+        if self.log_every < 1:
+            raise ConfigError("sim.log_every", "an integer >= 1", self.log_every)
+
+    @property
+    def n_control_steps(self) -> int:
+        """Number of control periods in the run."""
+        return int(round(self.t_final / self.dt_control))
+
+    @property
+    def substeps(self) -> int:
+        """Integration steps per control period."""
+        return 1 if self.dt_sim is None else int(round(self.dt_control / self.dt_sim))
+
+
+def rk4_step(
+    f: Callable[[float, FloatArray], FloatArray], t: float, x: FloatArray, h: float
+) -> FloatArray:
+    """One classical Runge-Kutta step of ``xdot = f(t, x)`` with step ``h``."""
+    k1 = f(t, x)
+    k2 = f(t + 0.5 * h, x + (0.5 * h) * k1)
+    k3 = f(t + 0.5 * h, x + (0.5 * h) * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _plant_limits(plant: Plant, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    fn = getattr(plant, "input_limits", None)
+    if fn is None:
+        inf = np.full(plant.n_inputs, np.inf)
+        return -inf, inf
+    lo, hi = fn(x)
+    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    trajectory: Trajectory,
+    x0: FloatArray,
+    settings: SimSettings,
+    *,
+    disturbance: Disturbance | None = None,
+    metadata: Mapping[str, object] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> SimulationResult:
+    """Run a closed loop and return a :class:`SimulationResult`.
+
+    Parameters
+    ----------
+    plant
+        The true plant (possibly with perturbed parameters).
+    controller
+        The feedback law (built from nominal parameters).  It receives the
+        plant state as measurement; measurement noise, if any, is the
+        controller's business.
+    trajectory
+        Desired motion.
+    x0
+        Initial plant state.
+    settings
+        Step sizes and duration.
+    disturbance
+        External input passed to ``plant.derivative``; zero by default.
+    metadata
+        Stored in the result (scenario name, seed, ...).
+    progress
+        Optional callback receiving the fraction of the run completed.
+
+    Returns
+    -------
+    SimulationResult
+        Always returned, also when the run stops early; check ``status``.
+        Numerical failures (divergence, NaN, Riccati failure) end the run with
+        the matching :class:`ExitStatus` and the time; the samples up to the
+        last good state are kept.
+    """
+    x = np.array(x0, dtype=float)
+    if x.shape != (plant.n_states,):
+        raise ConfigError("x0", f"a vector of length {plant.n_states}", x.shape)
+    if not np.all(np.isfinite(x)):
+        raise ConfigError("x0", "finite numbers", x.tolist())
+    dist = disturbance if disturbance is not None else NoDisturbance(plant.n_disturbance)
+    N = settings.n_control_steps
+    sub = settings.substeps
+    dt = settings.dt_control
+    h = dt / sub
+    every = settings.log_every
+    n_log = N // every + 1
+
+    ref0 = trajectory(0.0)
+    nq = ref0.position.shape[0]
+    nk = len(plant.task_names)
+    m = plant.n_inputs
+    n = plant.n_states
+    T = np.zeros(n_log)
+    X = np.zeros((n_log, n))
+    RP = np.zeros((n_log, nq))
+    RV = np.zeros((n_log, nq))
+    Y = np.zeros((n_log, nk))
+    YR = np.zeros((n_log, nk))
+    UC = np.zeros((n_log, m))
+    UA = np.zeros((n_log, m))
+    SAT = np.zeros((n_log, m), dtype=bool)
+    LO = np.zeros((n_log, m))
+    HI = np.zeros((n_log, m))
+    extras: dict[str, FloatArray] = {}
+    diag_ctrl = isinstance(controller, ReportsDiagnostics)
+    monitor = getattr(plant, "monitor", None)
+
+    status = ExitStatus.COMPLETED
+    status_time = math.nan
+    message = ""
+    k = 0  # number of logged rows
+    bound = settings.state_bound
+
+    def log_extra(row: int, values: Mapping[str, FloatArray]) -> None:
+        for key, val in values.items():
+            v = np.atleast_1d(np.asarray(val, dtype=float))
+            arr = extras.get(key)
+            if arr is None:
+                arr = np.full((n_log, v.shape[0]), np.nan)
+                extras[key] = arr
+            arr[row, : v.shape[0]] = v
+
+    u_app = np.zeros(m)
+
+    def f(tt: float, xx: FloatArray) -> FloatArray:
+        return plant.derivative(tt, xx, u_app, dist.force(tt, xx))
+
+    try:
+        for i in range(N + 1):
+            t = i * dt
+            ref: Reference = trajectory(t) if i else ref0
+            try:
+                u_cmd = np.asarray(controller.update(t, x.copy(), ref), dtype=float)
+            except RiccatiError as err:
+                status, status_time, message = ExitStatus.RICCATI_FAILURE, t, str(err)
+                break
+            except SimulationDiverged as err:
+                status, status_time, message = ExitStatus.DIVERGED, t, str(err)
+                break
+            except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
+                if isinstance(err, ConfigError):
+                    raise
+                status, status_time = ExitStatus.CONTROLLER_ERROR, t
+                message = f"{type(err).__name__}: {err}"
+                break
+            if not np.all(np.isfinite(u_cmd)):
+                status, status_time = ExitStatus.NON_FINITE, t
+                message = "controller returned a non-finite command"
+                break
+            u_app, sat = plant.actuate(x, u_cmd)
+            if i % every == 0:
+                row = k
+                T[row] = t
+                X[row] = x
+                RP[row] = ref.position
+                RV[row] = ref.velocity
+                Y[row] = plant.task_output(x)
+                if ref.task.shape[0] == nk:
+                    YR[row] = ref.task
+                else:
+                    YR[row] = np.nan
+                UC[row] = u_cmd
+                UA[row] = u_app
+                SAT[row] = sat
+                LO[row], HI[row] = _plant_limits(plant, x)
+                if diag_ctrl:
+                    log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
+                if monitor is not None:
+                    log_extra(row, monitor(t, x))
+                k += 1
+            if progress is not None and i % 100 == 0:
+                progress(i / N)
+            if i == N:
+                break
+            # integrate one control period with the input held
+            tt = t
+            for _ in range(sub):
+                x = rk4_step(f, tt, x, h)
+                tt += h
+            if not np.all(np.isfinite(x)):
+                status, status_time = ExitStatus.NON_FINITE, (i + 1) * dt
+                message = f"state became non-finite at t = {(i + 1) * dt:.4g} s"
+                break
+            big = float(np.max(np.abs(x)))
+            if big > bound:
+                status, status_time = ExitStatus.DIVERGED, (i + 1) * dt
+                message = (
+                    f"state magnitude {big:.3g} exceeded the bound {bound:g} "
+                    f"at t = {(i + 1) * dt:.4g} s"
+                )
+                break
+    except KeyboardInterrupt:
+        status, status_time, message = ExitStatus.INTERRUPTED, t, "interrupted by the user"
+    except SimulationDiverged as err:  # raised by a plant
+        status, status_time, message = ExitStatus.DIVERGED, t, str(err)
+    except FloatingPointError as err:
+        status, status_time, message = ExitStatus.NON_FINITE, t, str(err)
+
+    if progress is not None:
+        progress(1.0)
+    return SimulationResult(
+        time=T[:k].copy(),
+        states=X[:k].copy(),
+        reference_position=RP[:k].copy(),
+        reference_velocity=RV[:k].copy(),
+        task=Y[:k].copy(),
+        task_reference=YR[:k].copy(),
+        input_commanded=UC[:k].copy(),
+        input_applied=UA[:k].copy(),
+        saturated=SAT[:k].copy(),
+        input_lower=LO[:k].copy(),
+        input_upper=HI[:k].copy(),
+        state_names=tuple(plant.state_names),
+        input_names=tuple(plant.input_names),
+        task_names=tuple(plant.task_names),
+        input_groups=dict(plant.input_groups),
+        task_groups=dict(plant.task_groups),
+        extras={key: arr[:k].copy() for key, arr in extras.items()},
+        status=status,
+        status_time=status_time,
+        message=message,
+        metadata=dict(metadata or {}),
+    )
+
+
+def check_components(
+    plant: Plant,
+    controller: Controller | None = None,
+    trajectory: Trajectory | None = None,
+    x0: FloatArray | None = None,
+) -> None:
+    """Conformance check for user-written plants, controllers and trajectories.
+
+    Raises ``AssertionError``-free :class:`~cooplift.errors.ConfigError` with a
+    message naming the method and what was wrong.  Calls each method once at
+    ``x0`` (zeros by default) and checks shapes, dtypes and finiteness.
+    """
+    n, m = int(plant.n_states), int(plant.n_inputs)
+    x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
+    for attr in ("state_names", "input_names", "task_names"):
+        names = getattr(plant, attr)
+        want = {"state_names": n, "input_names": m}.get(attr)
+        if want is not None and len(names) != want:
+            raise ConfigError(f"plant.{attr}", f"{want} names", len(names))
+    d = np.zeros(plant.n_disturbance)
+    u = np.zeros(m)
+    u_app, sat = plant.actuate(x, u)
+    if np.shape(u_app) != (m,) or np.shape(sat) != (m,):
+        raise ConfigError("plant.actuate", f"two arrays of shape ({m},)", np.shape(u_app))
+    xd = plant.derivative(0.0, x, np.asarray(u_app, float), d)
+    if np.shape(xd) != (n,) or not np.all(np.isfinite(xd)):
+        raise ConfigError("plant.derivative", f"a finite array of shape ({n},)", np.shape(xd))
+    y = plant.task_output(x)
+    if np.shape(y) != (len(plant.task_names),):
+        raise ConfigError(
+            "plant.task_output", f"shape ({len(plant.task_names)},)", np.shape(y)
+        )
+    for name, sl in {**plant.input_groups}.items():
+        if not isinstance(sl, slice) or len(range(m)[sl]) == 0:
+            raise ConfigError(f"plant.input_groups.{name}", "a non-empty slice of the inputs", sl)
+    if trajectory is not None:
+        ref = trajectory(0.0)
+        if not isinstance(ref, Reference):
+            raise ConfigError("trajectory(0.0)", "a cooplift.protocols.Reference", type(ref))
+        if controller is not None:
+            cmd = np.asarray(controller.update(0.0, x, ref), dtype=float)
+            if cmd.shape != (m,) or not np.all(np.isfinite(cmd)):
+                raise ConfigError("controller.update", f"a finite array of shape ({m},)", cmd.shape)

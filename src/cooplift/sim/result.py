@@ -1,0 +1,326 @@
+"""The one result object of a simulation run."""
+
+from __future__ import annotations
+
+import csv
+import enum
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cooplift.protocols import FloatArray
+
+__all__ = ["ExitStatus", "SimulationResult", "atomic_directory", "write_json_atomic"]
+
+
+class ExitStatus(enum.Enum):
+    """How a run ended.  Anything but ``COMPLETED`` marks the result partial."""
+
+    COMPLETED = "completed"
+    """The run reached ``t_final``."""
+    DIVERGED = "diverged"
+    """A state left the divergence bound (``SimSettings.state_bound``)."""
+    NON_FINITE = "non_finite"
+    """A state, input or derivative became NaN or infinite."""
+    RICCATI_FAILURE = "riccati_failure"
+    """The controller's Riccati equation had no stabilising solution (and the
+    controller's fallback, if any, was exhausted)."""
+    CONTROLLER_ERROR = "controller_error"
+    """The controller raised another cooplift numerical error."""
+    INTERRUPTED = "interrupted"
+    """The user interrupted the run (Ctrl-C)."""
+
+    @property
+    def ok(self) -> bool:
+        return self is ExitStatus.COMPLETED
+
+
+def _norms(a: FloatArray) -> FloatArray:
+    return np.sqrt(np.sum(a * a, axis=1)) if a.size else np.zeros(a.shape[0])
+
+
+@dataclass
+class SimulationResult:
+    """Time series, metrics and exit status of one closed-loop run.
+
+    All arrays have one row per logged control instant.  Units: time in s,
+    states and references in the plant's units (``state_names`` carry them),
+    inputs in N m (arms) or the plant's input units, task outputs in m.
+
+    Attributes
+    ----------
+    time
+        Sample times, shape ``(N,)`` [s].
+    states
+        Plant state at each sample, ``(N, n)``.
+    reference_position, reference_velocity
+        Desired generalised coordinates and rates, ``(N, q)``.
+    task, task_reference
+        Task-space output and its desired value, ``(N, k)`` [m].
+    input_commanded, input_applied
+        Controller command and actuator output, ``(N, m)``.
+    saturated
+        Per-input flag, True when the actuator changed the command, ``(N, m)``.
+    input_lower, input_upper
+        Actuator limits at each sample (torque-speed envelope), ``(N, m)``.
+    extras
+        Named diagnostic series from the controller and plant, ``(N, j)`` each.
+    status, status_time, message
+        How and when the run ended.
+    metadata
+        Free-form description (scenario, controller, seed, payload ...).
+    """
+
+    time: FloatArray
+    states: FloatArray
+    reference_position: FloatArray
+    reference_velocity: FloatArray
+    task: FloatArray
+    task_reference: FloatArray
+    input_commanded: FloatArray
+    input_applied: FloatArray
+    saturated: np.ndarray
+    input_lower: FloatArray
+    input_upper: FloatArray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    task_names: tuple[str, ...]
+    input_groups: Mapping[str, slice]
+    task_groups: Mapping[str, slice]
+    extras: dict[str, FloatArray] = field(default_factory=dict)
+    status: ExitStatus = ExitStatus.COMPLETED
+    status_time: float = math.nan
+    message: str = ""
+    metadata: dict[str, Any] = field(default_factory=dict)
+    extra_metrics: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ metrics
+    @property
+    def partial(self) -> bool:
+        """True when the run did not reach its final time."""
+        return not self.status.ok
+
+    @property
+    def task_error(self) -> FloatArray:
+        """Task-space error ``task - task_reference``, ``(N, k)`` [m]."""
+        return self.task - self.task_reference
+
+    def error_norm(self, group: str | None = None) -> FloatArray:
+        """Euclidean task error per sample for one task group (all if None) [m]."""
+        e = self.task_error
+        if group is not None:
+            e = e[:, self.task_groups[group]]
+        return _norms(e)
+
+    def input_norm(self, group: str | None = None, *, applied: bool = True) -> FloatArray:
+        """Euclidean norm of the (applied) input per sample for one input group."""
+        u = self.input_applied if applied else self.input_commanded
+        if group is not None:
+            u = u[:, self.input_groups[group]]
+        return _norms(u)
+
+    def group_metrics(self) -> dict[str, dict[str, float]]:
+        """Per-group metrics.
+
+        Task groups give ``max_error_m`` and ``rms_error_m``; input groups give
+        ``max_input_norm`` (applied input) and ``saturated_fraction`` (fraction
+        of samples at which any input of the group was saturated).
+        """
+        out: dict[str, dict[str, float]] = {}
+        for name in self.task_groups:
+            en = self.error_norm(name)
+            d = out.setdefault(name, {})
+            d["max_error_m"] = float(np.max(en)) if en.size else math.nan
+            d["rms_error_m"] = float(np.sqrt(np.mean(en**2))) if en.size else math.nan
+        for name, sl in self.input_groups.items():
+            un = self.input_norm(name)
+            d = out.setdefault(name, {})
+            d["max_input_norm"] = float(np.max(un)) if un.size else math.nan
+            sat = self.saturated[:, sl]
+            d["saturated_fraction"] = float(np.mean(np.any(sat, axis=1))) if sat.size else 0.0
+        return out
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """All metrics as a JSON-serialisable dictionary."""
+        en = self.error_norm()
+        un = self.input_norm()
+        m: dict[str, Any] = {
+            "status": self.status.value,
+            "partial": self.partial,
+            "status_time_s": None if math.isnan(self.status_time) else self.status_time,
+            "message": self.message,
+            "duration_s": float(self.time[-1] - self.time[0]) if self.time.size else 0.0,
+            "samples": int(self.time.size),
+            "max_error_m": float(np.max(en)) if en.size else math.nan,
+            "rms_error_m": float(np.sqrt(np.mean(en**2))) if en.size else math.nan,
+            "max_input_norm": float(np.max(un)) if un.size else math.nan,
+            "saturated_fraction": (
+                float(np.mean(np.any(self.saturated, axis=1))) if self.saturated.size else 0.0
+            ),
+            "groups": self.group_metrics(),
+        }
+        m.update(self.extra_metrics)
+        return m
+
+    # ------------------------------------------------------------------ export
+    def columns(self) -> dict[str, FloatArray]:
+        """Flat named columns (``name [unit]`` -> 1-D array), in a stable order."""
+        cols: dict[str, FloatArray] = {"t [s]": self.time}
+        for i, n in enumerate(self.state_names):
+            cols[n] = self.states[:, i]
+        q = self.reference_position.shape[1]
+        for i in range(q):
+            cols[f"ref_pos_{i}"] = self.reference_position[:, i]
+            cols[f"ref_vel_{i}"] = self.reference_velocity[:, i]
+        for i, n in enumerate(self.task_names):
+            cols[n] = self.task[:, i]
+            cols[f"{n} desired"] = self.task_reference[:, i]
+        for i, n in enumerate(self.input_names):
+            cols[f"{n} commanded"] = self.input_commanded[:, i]
+            cols[f"{n} applied"] = self.input_applied[:, i]
+            cols[f"{n} lower"] = self.input_lower[:, i]
+            cols[f"{n} upper"] = self.input_upper[:, i]
+            cols[f"{n} saturated"] = self.saturated[:, i].astype(float)
+        for key, arr in self.extras.items():
+            a = np.asarray(arr)
+            if a.ndim == 1:
+                cols[key] = a
+            else:
+                for j in range(a.shape[1]):
+                    cols[f"{key}_{j}"] = a[:, j]
+        return cols
+
+    def to_pandas(self):  # -> pandas.DataFrame
+        """The time series as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
+        import pandas as pd
+
+        cols = self.columns()
+        t = cols.pop("t [s]")
+        return pd.DataFrame(cols, index=pd.Index(t, name="t [s]"))
+
+    def write_csv(self, path: str | os.PathLike[str]) -> Path:
+        """Write the time series to a CSV file (atomically)."""
+        path = Path(path)
+        cols = self.columns()
+        names = list(cols)
+        data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(names)
+                for row in data:
+                    w.writerow([repr(float(v)) for v in row])
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    def plot(self, directory: str | os.PathLike[str], *, prefix: str = "") -> list[Path]:
+        """Write the standard figures as PNG files into ``directory``; return their paths."""
+        from cooplift.report.plots import plot_result
+
+        return plot_result(self, Path(directory), prefix=prefix)
+
+    def save(
+        self, directory: str | os.PathLike[str], *, plots: bool = True, overwrite: bool = True
+    ) -> Path:
+        """Write ``metrics.json``, ``timeseries.csv`` and (optionally) PNG figures.
+
+        The files are written into a temporary sibling directory that is renamed
+        into place at the end, so an interrupted save leaves either nothing or a
+        complete result.  A partial run is saved too, with ``"partial": true``
+        in ``metrics.json``.
+        """
+        with atomic_directory(directory, overwrite=overwrite) as tmp:
+            self.write_into(tmp, plots=plots)
+        return Path(directory)
+
+    def write_into(self, directory: Path, *, plots: bool = True) -> None:
+        """Write the result files into an existing directory (no atomicity)."""
+        meta = {"metadata": _jsonable(self.metadata), **self.metrics}
+        (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
+        self.write_csv(directory / "timeseries.csv")
+        if plots:
+            self.plot(directory)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+class atomic_directory:  # noqa: N801 - used as a context manager like a function
+    """Context manager giving a temporary directory renamed to ``target`` on success.
+
+    On an exception inside the block the temporary directory is removed and
+    ``target`` is left untouched.  With ``overwrite=True`` an existing
+    ``target`` is replaced only once the new content is complete.
+    """
+
+    def __init__(self, target: str | os.PathLike[str], *, overwrite: bool = True) -> None:
+        self.target = Path(target)
+        self.overwrite = overwrite
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        parent = self.target.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        if self.target.exists() and not self.overwrite:
+            from cooplift.errors import ConfigError
+
+            raise ConfigError("--out", "a directory that does not exist yet", str(self.target))
+        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self.tmp is not None
+        if exc_type is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return
+        old = None
+        if self.target.exists():
+            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
+            os.replace(self.target, old)
+        os.replace(self.tmp, self.target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
+    """Write ``data`` as JSON to ``path`` via a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(_jsonable(data), fh, indent=2)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

@@ -1,0 +1,144 @@
+"""Planar task-space paths and their joint-space references for arms."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from cooplift.errors import ConfigError, UnreachablePoseError
+from cooplift.plants.arm import PlanarArm
+from cooplift.protocols import FloatArray, Reference
+from cooplift.trajectories.profiles import Quintic
+
+__all__ = ["ArmJointReference", "Hold", "StraightLine", "TaskPose"]
+
+Profile = Callable[[float], tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class TaskPose:
+    """Planar pose with derivatives: position ``(x, y, phi)`` [m, m, rad] and its rates."""
+
+    pose: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+
+
+@dataclass(frozen=True)
+class StraightLine:
+    """Straight task-space line from ``start`` to ``end`` at constant orientation.
+
+    ``pose(t) = start + (end - start) s(t)`` with the time scaling ``profile``
+    (a rest-to-rest :class:`~cooplift.trajectories.profiles.Quintic` by
+    default).  Paper B's path is ``(0, -0.5) -> (0, 0.5)`` m in 5 s (SPEC §9).
+
+    Attributes
+    ----------
+    start, end
+        End points ``(x, y)`` [m].
+    phi
+        Constant orientation [rad].
+    profile
+        Time scaling ``t -> (s, s', s'')``.
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    phi: float = 0.0
+    profile: Profile = Quintic(5.0)
+
+    def __call__(self, t: float) -> TaskPose:
+        s, ds, dds = self.profile(t)
+        a = np.asarray(self.start, float)
+        d = np.asarray(self.end, float) - a
+        pos = a + d * s
+        return TaskPose(
+            np.array([pos[0], pos[1], self.phi]),
+            np.array([d[0] * ds, d[1] * ds, 0.0]),
+            np.array([d[0] * dds, d[1] * dds, 0.0]),
+        )
+
+    def offset(self, dx: float, dy: float, dphi: float = 0.0) -> StraightLine:
+        """The same motion shifted by ``(dx, dy)`` and rotated in orientation by ``dphi``."""
+        return StraightLine(
+            (self.start[0] + dx, self.start[1] + dy),
+            (self.end[0] + dx, self.end[1] + dy),
+            self.phi + dphi,
+            self.profile,
+        )
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Stay at one planar pose ``(x, y, phi)``."""
+
+    pose: tuple[float, float, float]
+
+    def __call__(self, t: float) -> TaskPose:  # noqa: ARG002
+        z = np.zeros(3)
+        return TaskPose(np.asarray(self.pose, float), z, z.copy())
+
+
+class ArmJointReference:
+    """Turn a planar task-space motion into joint references for one arm.
+
+    ``q_d`` from closed-form IK on a fixed elbow branch, ``qd_d = J^-1 xd_d``,
+    ``qdd_d = J^-1 (xdd_d - Jdot qd_d)``.  The ``task`` field of the reference is
+    the desired end-effector position ``(x, y)``.
+
+    Parameters
+    ----------
+    arm
+        The kinematic model (nominal parameters).
+    path
+        Callable ``t -> TaskPose``.
+    elbow
+        IK branch, ``"up"`` or ``"down"``.
+    t_check
+        If given, the path is sampled on ``[0, t_check]`` at construction and
+        an :class:`UnreachablePoseError` naming the time is raised if any
+        pose is out of reach or singular.
+    """
+
+    def __init__(
+        self,
+        arm: PlanarArm,
+        path: Callable[[float], TaskPose],
+        *,
+        elbow: str = "up",
+        t_check: float | None = None,
+        check_samples: int = 201,
+    ) -> None:
+        self.arm = arm
+        self.path = path
+        self.elbow = elbow
+        if t_check is not None:
+            for t in np.linspace(0.0, t_check, check_samples):
+                self(float(t))
+
+    def __call__(self, t: float) -> Reference:
+        tp = self.path(t)
+        x, y, phi = (float(v) for v in tp.pose)
+        try:
+            q = self.arm.inverse_kinematics(x, y, phi, self.elbow)  # type: ignore[arg-type]
+        except UnreachablePoseError as err:
+            raise UnreachablePoseError(f"at t = {t:.3g} s: {err}") from None
+        J = self.arm.jacobian(q)
+        det = np.linalg.det(J)
+        if abs(det) < 1e-9:
+            raise UnreachablePoseError(
+                f"at t = {t:.3g} s the pose ({x:.4g}, {y:.4g}, {phi:.4g}) is singular (det J = 0)"
+            )
+        qd = np.linalg.solve(J, tp.velocity)
+        qdd = np.linalg.solve(J, tp.acceleration - self.arm.jacobian_dot_qd(q, qd))
+        return Reference(q, qd, qdd, np.array([x, y]))
+
+
+def check_finite_path(name: str, points) -> None:
+    """Raise :class:`ConfigError` if any coordinate in ``points`` is not finite."""
+    for i, v in enumerate(points):
+        if not math.isfinite(float(v)):
+            raise ConfigError(f"{name}[{i}]", "a finite number (m)", v)

@@ -1,0 +1,71 @@
+"""Scalar time-scaling profiles ``s(t)`` with their first two derivatives."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cooplift.errors import ConfigError
+
+__all__ = ["LiteralPaperB", "Quintic"]
+
+
+@dataclass(frozen=True)
+class Quintic:
+    """Rest-to-rest quintic ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``, ``tau = t / duration``.
+
+    ``s`` goes from 0 to 1 with zero velocity and acceleration at both ends.
+
+    Attributes
+    ----------
+    duration
+        Time to go from 0 to 1 [s].
+    extrapolate
+        If True the polynomial is evaluated beyond ``duration`` (SPEC §9
+        reading of Paper B: "the distance grows after reaching the endpoint");
+        if False (default) ``s`` stays at 1 after ``duration``.
+    """
+
+    duration: float
+    extrapolate: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError("duration", "a positive number of seconds", self.duration)
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        if t >= T and not self.extrapolate:
+            return 1.0, 0.0, 0.0
+        tau = t / T
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+        dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (T * T)
+        return s, ds, dds
+
+
+@dataclass(frozen=True)
+class LiteralPaperB:
+    """The OCR'd polynomial of Paper B, ``6.625 tau^4 - 12.125 tau^3 + 6.25 tau^2``.
+
+    Kept as a switchable option (SPEC §9, ambiguity 1): it does not reach the
+    end point at rest (``s(1) = 0.75``, ``s'(1) != 0``), so some terms were
+    lost in the OCR.  ``tau = t / duration``; normalised so the path length
+    multiplies ``s``.
+    """
+
+    duration: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError("duration", "a positive number of seconds", self.duration)
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        tau = max(t, 0.0) / T
+        s = 6.625 * tau**4 - 12.125 * tau**3 + 6.25 * tau**2
+        ds = (26.5 * tau**3 - 36.375 * tau**2 + 12.5 * tau) / T
+        dds = (79.5 * tau**2 - 72.75 * tau + 12.5) / (T * T)
+        return s, ds, dds
