@@ -1,0 +1,300 @@
+"""Warm-started CARE solver for SDRE loops (:class:`WarmCARE`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike
+
+from cooplift.errors import RiccatiError
+from cooplift.riccati.blocks import Block, block_layout, normalise_blocks
+from cooplift.riccati.care import (
+    SYMMETRY_RTOL,
+    FloatArray,
+    _as_matrix,
+    _residual,
+    check_care_inputs,
+    is_hurwitz,
+    solve_care,
+)
+
+__all__ = ["SolverStats", "WarmCARE"]
+
+
+@dataclass
+class SolverStats:
+    """Counters of a :class:`WarmCARE` solver.
+
+    Attributes
+    ----------
+    calls
+        Number of ``solve`` / ``gain`` / ``solve_with_gain`` calls.
+    newton_iterations
+        Total Lyapunov solves done by the warm Newton–Kleinman path.
+    fallbacks
+        Block solves where the warm Newton–Kleinman path failed (not converged,
+        warm start not stabilising, ...) and the cold Schur solver was used.
+    cold_solves
+        All cold block solves (first call, after a failure, fallbacks).
+    block_violations
+        Calls whose data had a non-zero entry outside the declared blocks;
+        those are solved densely (cold) and are correct but slow.
+    last_residual
+        Largest relative residual over the blocks in the last call.
+    last_iterations
+        Newton–Kleinman iterations in the last call (summed over blocks).
+    """
+
+    calls: int = 0
+    newton_iterations: int = 0
+    fallbacks: int = 0
+    cold_solves: int = 0
+    block_violations: int = 0
+    last_residual: float = math.nan
+    last_iterations: int = 0
+
+
+def _fast_f64(x: ArrayLike, name: str) -> FloatArray:
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous and x.ndim == 2:
+        return x
+    return _as_matrix(x, name)
+
+
+class WarmCARE:
+    """Reusable CARE solver that warm-starts Newton–Kleinman from the last solution.
+
+    Made for SDRE loops, where ``A(x)`` and ``B(x)`` change slowly from one
+    control step to the next.  The first call (and any call after a failure)
+    solves cold with :func:`~cooplift.riccati.solve_care`; later calls run
+    Newton–Kleinman (Kleinman 1968) from the previous P in a compiled kernel,
+    block by block, and fall back to the cold solve for any block where the
+    iteration does not converge or does not end at the stabilising solution.
+    A warm result is accepted only when its relative residual is at most
+    ``tol`` and a Lyapunov certificate proves the closed loop Hurwitz, so it
+    equals the cold solution to about ``cond * tol``.
+
+    Parameters
+    ----------
+    n, m
+        Number of states and inputs.
+    blocks
+        ``[(state_indices, input_indices), ...]``: a partition of the states
+        (each state in exactly one block) and of the inputs (each in at most
+        one; an input in no block must have a zero B column and gets a zero
+        gain).  ``None``: one dense block.  See
+        :func:`~cooplift.riccati.detect_blocks`.
+    tol
+        Relative residual accepted from the warm path (normalisation of
+        :func:`~cooplift.riccati.care_residual`).
+    max_iter
+        Newton–Kleinman iterations per block before falling back.
+
+    Notes
+    -----
+    *Block check.*  Every call verifies, inside the kernel, that each entry of
+    A, Q (states of different blocks), B (state and input of different blocks)
+    and R (inputs of different blocks, or an input in no block) is exactly
+    ``0.0``.  If not, the call is solved densely and cold (correct but slow)
+    and ``stats.block_violations`` is incremented.
+
+    *Input check.*  The kernel also checks that all data are finite and Q, R
+    symmetric to ``1e-8`` relative; otherwise the cold path runs and raises the
+    :class:`~cooplift.errors.RiccatiError` of :func:`solve_care`.
+
+    The compiled kernels are loaded on construction (numba cache; compiled on
+    first use in a fresh environment).  An instance is not thread-safe.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [0.0, -0.5]]); B = np.array([[0.0], [2.0]])
+    >>> solver = WarmCARE(2, 1)
+    >>> P0 = solver.solve(A, B, np.eye(2), np.eye(1))       # cold
+    >>> P1 = solver.solve(1.001 * A, B, np.eye(2), np.eye(1))  # warm
+    >>> solver.stats.cold_solves, solver.stats.newton_iterations > 0
+    (1, True)
+    """
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        blocks: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
+        tol: float = 1e-12,
+        max_iter: int = 8,
+    ) -> None:
+        from cooplift.riccati import kernels  # numba is imported only here
+
+        n = int(n)
+        m = int(m)
+        if n < 1 or m < 0:
+            raise RiccatiError("dimension", f"need n >= 1 and m >= 0, got n={n}, m={m}")
+        if not (tol > 0.0 and max_iter >= 1):
+            raise ValueError("tol must be positive and max_iter >= 1")
+        self.n = n
+        self.m = m
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.blocks: list[Block] = normalise_blocks(blocks, n, m)
+        self.stats = SolverStats()
+        nb = len(self.blocks)
+        self._meta = block_layout(self.blocks, n, m)
+        nf, ni = kernels.work_sizes([(len(s), len(i)) for s, i in self.blocks])
+        self._fwork = np.zeros(nf)
+        self._iwork = np.zeros(ni, dtype=np.int64)
+        self._active = np.zeros(nb, dtype=np.int64)
+        self._bstat = np.zeros(nb, dtype=np.int64)
+        self._bits = np.zeros(nb, dtype=np.int64)
+        self._bres = np.zeros(nb)
+        self._P = np.zeros((n, n))
+        self._K = np.zeros((m, n))
+        self._kernel = kernels.warm_solve_blocks
+        self._ix = [(np.ix_(s, s), np.ix_(s, i), np.ix_(i, i), np.ix_(i, s)) for s, i in self.blocks]
+
+    # ------------------------------------------------------------------ API
+    def solve(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
+        """Stabilising CARE solution P (n×n), warm-started; see :func:`solve_care`."""
+        return self.solve_with_gain(A, B, Q, R)[0]
+
+    def gain(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
+        """Gain ``K = R^-1 B' P`` (m×n) of the stabilising solution."""
+        return self.solve_with_gain(A, B, Q, R)[1]
+
+    def solve_with_gain(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        Q: ArrayLike,
+        R: ArrayLike,
+        *,
+        copy: bool = True,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Solution P (n×n) and gain ``K = R^-1 B' P`` (m×n).
+
+        Parameters
+        ----------
+        A, B, Q, R
+            CARE data of shapes (n, n), (n, m), (n, n), (m, m).
+        copy
+            ``False`` returns the solver's internal arrays (no allocation); they
+            are overwritten by the next call and must not be modified.
+
+        Raises
+        ------
+        RiccatiError
+            As :func:`~cooplift.riccati.solve_care` (raised by the cold path);
+            after an error the next call starts cold.
+        """
+        A = _fast_f64(A, "A")
+        B = _fast_f64(B, "B")
+        Q = _fast_f64(Q, "Q")
+        R = _fast_f64(R, "R")
+        n, m = self.n, self.m
+        if A.shape != (n, n) or B.shape != (n, m) or Q.shape != (n, n) or R.shape != (m, m):
+            raise RiccatiError(
+                "dimension",
+                f"solver built for n={n}, m={m}; got A{A.shape} B{B.shape} Q{Q.shape} R{R.shape}",
+            )
+        st = self.stats
+        st.calls += 1
+        active = self._active
+        code = self._kernel(
+            A, B, Q, R, self._P, self._K, self._meta, active, self.tol, self.max_iter,
+            SYMMETRY_RTOL, self._fwork, self._iwork, self._bstat, self._bits, self._bres,
+        )  # fmt: skip
+        if code == 0 and active.all() and not self._bstat.any():
+            its = int(self._bits.sum())
+            st.newton_iterations += its
+            st.last_iterations = its
+            st.last_residual = float(self._bres.max())
+            if copy:
+                return self._P.copy(), self._K.copy()
+            return self._P, self._K
+        return self._slow(A, B, Q, R, code, copy)
+
+    def reset(self) -> None:
+        """Forget the warm start: the next call solves cold."""
+        self._active[:] = 0
+
+    # ------------------------------------------------------------ internals
+    def _slow(
+        self, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, code: int, copy: bool
+    ) -> tuple[FloatArray, FloatArray]:
+        st = self.stats
+        nb = len(self.blocks)
+        its = 0
+        res = 0.0
+        try:
+            if code == 12:
+                st.block_violations += 1
+                self._active[:] = 0
+                return self._dense(A, B, Q, R)
+            if code in (10, 11):
+                # raises the precise RiccatiError (non-finite / asymmetric); if
+                # the cold checks accept the data, solve every block cold
+                A, B, Q, R = check_care_inputs(A, B, Q, R)
+                self._active[:] = 0
+            for b in range(nb):
+                if self._active[b] and self._bstat[b] == 0:
+                    its += int(self._bits[b])
+                    res = max(res, float(self._bres[b]))
+                    continue
+                if self._active[b]:  # the warm path failed on this block
+                    its += int(self._bits[b])
+                    st.fallbacks += 1
+                    self._active[b] = 0
+                res = max(res, self._cold_block(b, A, B, Q, R))
+                self._active[b] = 1
+        except RiccatiError:
+            self._active[:] = 0
+            raise
+        st.newton_iterations += its
+        st.last_iterations = its
+        st.last_residual = res
+        if copy:
+            return self._P.copy(), self._K.copy()
+        return self._P, self._K
+
+    def _cold_block(self, b: int, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> float:
+        st = self.stats
+        st.cold_solves += 1
+        ss, si, ii, iss = self._ix[b]
+        Ab, Bb, Qb, Rb = A[ss], B[si], Q[ss], R[ii]
+        Qb = 0.5 * (Qb + Qb.T)
+        if Bb.shape[1] == 0:
+            # no inputs: P solves the Lyapunov equation A'P + PA + Q = 0
+            check_care_inputs(Ab, np.zeros((Ab.shape[0], 1)), Qb, np.eye(1))
+            if not is_hurwitz(Ab):
+                raise RiccatiError(
+                    "not-stabilisable", "a block without inputs has a non-Hurwitz A"
+                )
+            with np.errstate(all="ignore"):
+                Pb = sla.solve_continuous_lyapunov(Ab.T, -Qb)
+            Pb = 0.5 * (Pb + Pb.T)
+            Kb = np.zeros((0, Ab.shape[0]))
+            G = np.zeros_like(Ab)
+        else:
+            Pb = solve_care(Ab, Bb, Qb, Rb)
+            Rs = 0.5 * (Rb + Rb.T)
+            Kb = np.linalg.solve(Rs, Bb.T @ Pb)
+            G = Bb @ np.linalg.solve(Rs, Bb.T)
+        self._P[ss] = Pb
+        self._K[iss] = Kb
+        return _residual(Ab, G, Qb, Pb)
+
+    def _dense(
+        self, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cold dense solve (data violate the block structure); returns new arrays."""
+        st = self.stats
+        st.cold_solves += 1
+        P = solve_care(A, B, Q, R)
+        Rs = 0.5 * (R + R.T)
+        K = np.linalg.solve(Rs, B.T @ P)
+        st.last_iterations = 0
+        st.last_residual = _residual(A, B @ np.linalg.solve(Rs, B.T), 0.5 * (Q + Q.T), P)
+        return P, K
