@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cooplift.errors import ConfigError, UnreachablePoseError
+from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
 from cooplift.protocols import FloatArray, Reference
 from cooplift.trajectories.profiles import Quintic
@@ -115,6 +116,7 @@ class ArmJointReference:
         self.arm = arm
         self.path = path
         self.elbow = elbow
+        self._Jinv = np.zeros((3, 3))
         if t_check is not None:
             for t in np.linspace(0.0, t_check, check_samples):
                 self(float(t))
@@ -127,13 +129,14 @@ class ArmJointReference:
         except UnreachablePoseError as err:
             raise UnreachablePoseError(f"at t = {t:.3g} s: {err}") from None
         J = self.arm.jacobian(q)
-        det = np.linalg.det(J)
+        Jinv = self._Jinv
+        det = K.inv3(J, Jinv)
         if abs(det) < 1e-9:
             raise UnreachablePoseError(
                 f"at t = {t:.3g} s the pose ({x:.4g}, {y:.4g}, {phi:.4g}) is singular (det J = 0)"
             )
-        qd = np.linalg.solve(J, tp.velocity)
-        qdd = np.linalg.solve(J, tp.acceleration - self.arm.jacobian_dot_qd(q, qd))
+        qd = Jinv @ tp.velocity
+        qdd = Jinv @ (tp.acceleration - self.arm.jacobian_dot_qd(q, qd))
         return Reference(q, qd, qdd, np.array([x, y]))
 
 

@@ -1,0 +1,89 @@
+"""The ``cooplift`` command line.
+
+Exit codes (also in the README):
+
+- 0: success;
+- 1: an internal error (a bug: please report it, the traceback is shown);
+- 2: bad input (a scenario field, a file, an option): one line naming it;
+- 3: the run ended early with a recorded status (diverged, non-finite,
+  Riccati failure): the partial result is saved and marked ``"partial": true``;
+- 130: interrupted (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from cooplift.errors import CoopliftError
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_BAD_INPUT = 2
+EXIT_PARTIAL = 3
+EXIT_INTERRUPTED = 130
+
+app = typer.Typer(
+    name="cooplift",
+    help="Design, simulate and stress-test controllers for robot teams carrying one payload.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+def _register() -> None:
+    from cooplift.cli import _commands  # noqa: F401  (registers run, scenarios, ...)
+
+    for optional in ("_dlcc", "_sweep"):
+        try:
+            __import__(f"cooplift.cli.{optional}")
+        except ModuleNotFoundError as err:
+            if err.name != f"cooplift.cli.{optional}":
+                raise
+
+
+def error(message: str) -> None:
+    """Print a one-line error to stderr."""
+    sys.stderr.write(f"cooplift: error: {message}\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    import click
+
+    _register()
+    command = typer.main.get_command(app)
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        rv = command.main(args=args, prog_name="cooplift", standalone_mode=False)
+    except CoopliftError as err:
+        error(str(err))
+        code = EXIT_BAD_INPUT
+    except click.exceptions.NoArgsIsHelpError as err:
+        sys.stdout.write(err.ctx.get_help() + "\n")
+        code = EXIT_OK
+    except click.exceptions.UsageError as err:
+        msg = err.format_message()
+        if err.ctx is not None:
+            msg += f" (see `{err.ctx.command_path} --help`)"
+        error(msg)
+        code = EXIT_BAD_INPUT
+    except click.exceptions.Exit as err:
+        code = err.exit_code
+    except click.exceptions.Abort:
+        error("interrupted")
+        code = EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        error("interrupted")
+        code = EXIT_INTERRUPTED
+    except click.ClickException as err:
+        error(err.format_message())
+        code = EXIT_BAD_INPUT
+    else:
+        code = rv if isinstance(rv, int) else EXIT_OK
+    if argv is None:
+        sys.exit(code)
+    return code

@@ -1,0 +1,208 @@
+"""``cooplift run | scenarios | validate | schema | reproduce``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from cooplift.cli import EXIT_OK, EXIT_PARTIAL, app
+from cooplift.errors import ConfigError
+
+scenarios_app = typer.Typer(
+    help="List the built-in scenarios, or print one as TOML.", invoke_without_command=True
+)
+app.add_typer(scenarios_app, name="scenarios")
+
+
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    """``["payload.mass=3.0", "sim.t_final=2"]`` -> ``{"payload.mass": 3.0, ...}`` (TOML values)."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError("--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass=3.0", item)
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()  # a bare word is a string
+        out[key] = value
+    return out
+
+
+def load_with_sets(scenario: str, sets: list[str]):
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    sc = load_scenario(scenario)
+    if sets:
+        sc = with_overrides(sc, parse_sets(sets))
+    return sc
+
+
+def _progress_run(sc, quiet: bool):
+    """Run a scenario with a rich progress bar on an interactive terminal."""
+    if quiet or not sys.stderr.isatty():
+        return sc.run()
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(sc.name or sc.kind, total=1.0)
+        return sc.run(progress=lambda f: bar.update(task, completed=f))
+
+
+def print_metrics(res, out: Path | None, plots: list[str]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
+    table.add_column("group")
+    table.add_column("max error [mm]", justify="right")
+    table.add_column("RMS error [mm]", justify="right")
+    table.add_column("max input norm", justify="right")
+    table.add_column("saturated", justify="right")
+    for name, g in res.group_metrics().items():
+
+        def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g) -> str:
+            v = g.get(key)
+            return "-" if v is None else f"{v * scale:.{digits}f}"
+
+        table.add_row(
+            name,
+            fmt("max_error_m", 1e3),
+            fmt("rms_error_m", 1e3),
+            fmt("max_input_norm"),
+            fmt("saturated_fraction", 100.0, 1) + " %",
+        )
+    console.print(table)
+    if res.partial:
+        console.print(f"[red]run ended early[/red]: {res.message}")
+    if out is not None:
+        console.print(f"results: {out}/metrics.json, {out}/timeseries.csv")
+        if plots:
+            console.print("plots: " + ", ".join(f"{out}/{p}" for p in plots))
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default out/<name>).")
+    ] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    sets: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+) -> int:
+    """Run a scenario and write metrics.json, timeseries.csv and figures into --out."""
+    sc = load_with_sets(scenario, sets or [])
+    target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
+    res = _progress_run(sc, quiet)
+    res.save(target, plots=not no_plots)
+    if not quiet:
+        plots = sorted(p.name for p in target.glob("*.png"))
+        print_metrics(res, target, plots)
+    return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+@scenarios_app.callback()
+def scenarios_list(ctx: typer.Context) -> None:
+    """List the built-in scenarios."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    from cooplift.scenarios.base import builtin_names, builtin_path, read_toml
+
+    table = Table(title="built-in scenarios (cooplift scenarios show NAME)")
+    table.add_column("name")
+    table.add_column("kind")
+    table.add_column("description")
+    for name in builtin_names():
+        doc = read_toml(builtin_path(name))
+        table.add_row(name, str(doc.get("kind", "?")), str(doc.get("description", "")))
+    Console().print(table)
+
+
+@scenarios_app.command("show")
+def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
+    """Print a built-in scenario as TOML (copy it, edit it, `cooplift run` it)."""
+    from cooplift.scenarios import builtin_text
+
+    sys.stdout.write(builtin_text(name))
+
+
+@app.command()
+def validate(
+    scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
+    sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+) -> None:
+    """Check a scenario file (fields, reachability, payload at rest) without running it."""
+    sc = load_with_sets(scenario, sets or [])
+    sc.prepare()
+    typer.echo(f"ok: {sc.name or scenario} ({sc.kind})")
+
+
+@app.command()
+def schema(
+    kind: Annotated[
+        str | None, typer.Argument(help="Scenario kind (default: all kinds).")
+    ] = None,
+) -> None:
+    """Print the JSON schema of scenario files (for editor completion of TOML)."""
+    from cooplift.scenarios.base import KINDS, scenario_class
+
+    kinds = [kind] if kind else list(KINDS)
+    schemas = {}
+    for k in kinds:
+        try:
+            schemas[k] = scenario_class(k).model_json_schema()
+        except ConfigError:
+            if kind:
+                raise
+    doc: dict[str, Any]
+    if len(schemas) == 1:
+        doc = next(iter(schemas.values()))
+    else:
+        doc = {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "cooplift scenario",
+            "oneOf": list(schemas.values()),
+        }
+    sys.stdout.write(json.dumps(doc, indent=2) + "\n")
+
+
+PAPERS = {"paper-a": "cooplift.report.paper_a", "paper-b": "cooplift.report.paper_b"}
+
+
+@app.command()
+def reproduce(
+    paper: Annotated[str, typer.Argument(help="paper-a or paper-b.")],
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
+    quick: Annotated[
+        bool, typer.Option("--quick", help="Shorter runs and fewer seeds (for smoke tests).")
+    ] = False,
+) -> None:
+    """Regenerate a paper's results: figures, metrics.json and report.md in --out."""
+    import importlib
+
+    if paper not in PAPERS:
+        raise ConfigError("PAPER", " or ".join(PAPERS), paper)
+    module = importlib.import_module(PAPERS[paper])
+    module.reproduce(out, quick=quick)
+    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")

@@ -1,0 +1,117 @@
+"""Scenario sections shared by the arm kinds: arm parameters, paths, controller weights."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from cooplift.plants.arm import ArmParams
+from cooplift.scenarios.base import Strict
+from cooplift.trajectories.planar import StraightLine
+from cooplift.trajectories.profiles import LiteralPaperB, Quintic
+
+__all__ = ["ArmSection", "ArmWeights", "LinePath", "Pos3", "UncertaintySection"]
+
+PosFloat = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Pos3 = Annotated[list[PosFloat], Field(min_length=3, max_length=3)]
+NonNeg3 = Annotated[list[NonNeg], Field(min_length=3, max_length=3)]
+Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class ArmSection(Strict):
+    """``[arm]``: physical parameters of a 3-link arm (defaults: SPEC §6 placeholders)."""
+
+    lengths: Pos3 = Field([0.5, 0.5, 0.2], description="Link lengths [m].")
+    masses: Pos3 = Field([4.0, 3.0, 1.0], description="Link masses [kg].")
+    com: NonNeg3 | None = Field(None, description="Joint-to-COM distances [m]; default mid-link.")
+    inertias: NonNeg3 | None = Field(
+        None, description="Centroidal inertias [kg m^2]; default uniform bars m l^2/12."
+    )
+    base: Vec2 = Field([-0.5, 0.0], description="Position of joint 1 [m].")
+    gravity: NonNeg = Field(9.81, description="Gravity along -Y [m/s^2].")
+    viscous: NonNeg3 = Field([0.5, 0.4, 0.2], description="Viscous friction b_v [N m s/rad].")
+    coulomb: NonNeg3 = Field([0.5, 0.4, 0.2], description="Coulomb friction b_d [N m].")
+    static: NonNeg3 = Field([0.7, 0.6, 0.3], description="Static friction b_s [N m].")
+    stribeck_speed: PosFloat = Field(0.05, description="Stribeck velocity epsilon [rad/s].")
+    smoothing_speed: PosFloat = Field(0.01, description="tanh smoothing velocity [rad/s].")
+    stall_torque: Pos3 = Field([150.0, 100.0, 50.0], description="Motor stall torques [N m].")
+    no_load_speed: Pos3 = Field([3.5, 3.5, 3.5], description="Motor no-load speeds [rad/s].")
+
+    @model_validator(mode="after")
+    def _com_within_links(self):
+        if self.com is not None:
+            for i, (r, ll) in enumerate(zip(self.com, self.lengths)):
+                if r > ll:
+                    raise ValueError(f"com[{i}] = {r} m lies beyond the link (length {ll} m)")
+        return self
+
+    def params(self, payload: float = 0.0) -> ArmParams:
+        return ArmParams(
+            lengths=tuple(self.lengths),
+            masses=tuple(self.masses),
+            com=None if self.com is None else tuple(self.com),
+            inertias=None if self.inertias is None else tuple(self.inertias),
+            base=tuple(self.base),
+            gravity=self.gravity,
+            viscous=tuple(self.viscous),
+            coulomb=tuple(self.coulomb),
+            static=tuple(self.static),
+            stribeck_speed=self.stribeck_speed,
+            smoothing_speed=self.smoothing_speed,
+            stall_torque=tuple(self.stall_torque),
+            no_load_speed=tuple(self.no_load_speed),
+            payload=payload,
+        )
+
+
+class LinePath(Strict):
+    """``[path]``: a straight task-space line at constant orientation (Paper B, SPEC §9)."""
+
+    start: Vec2 = Field([0.0, -0.5], description="Start point (x, y) [m].")
+    end: Vec2 = Field([0.0, 0.5], description="End point (x, y) [m].")
+    phi: float = Field(0.0, description="End-effector orientation [rad].")
+    duration: PosFloat = Field(5.0, description="Time to travel the line [s].")
+    profile: Literal["quintic", "paper-literal"] = Field(
+        "quintic",
+        description="Time scaling: rest-to-rest quintic, or Paper B's OCR'd polynomial.",
+    )
+    extrapolate: bool = Field(
+        False, description="Keep evaluating the quintic after `duration` (SPEC §9 reading)."
+    )
+    elbow: Literal["up", "down"] = Field("up", description="IK branch.")
+
+    def line(self) -> StraightLine:
+        if self.profile == "quintic":
+            prof = Quintic(self.duration, extrapolate=self.extrapolate)
+        else:
+            prof = LiteralPaperB(self.duration)
+        return StraightLine(tuple(self.start), tuple(self.end), self.phi, prof)
+
+
+class ArmWeights(Strict):
+    """Riccati weights of one arm: ``Q = q blkdiag(I3, v I3)``, ``R = diag(r)``.
+
+    Defaults are SPEC §9's reading of Paper B's weights: ``Q = 5e4 blkdiag(I3, 0)``
+    (p = 4) and ``R = 1e-2 diag(0.1, 0.1, 1)`` (q = -2) for the left arm.
+    """
+
+    q: PosFloat = Field(5.0e4, description="Position weight (SPEC: 5 x 10^p, p = 4).")
+    v: NonNeg = Field(0.0, description="Velocity weight relative to q (paper: 0).")
+    r: Pos3 = Field([1e-3, 1e-3, 1e-2], description="Diagonal of R [1/(N m)^2].")
+
+
+class UncertaintySection(Strict):
+    """``[uncertainty]``: Paper B's parametric uncertainty ``gamma = diag(rand(6)) gamma0``.
+
+    The plant uses lengths ``l (1 + gamma[0:3])`` and masses ``m (1 + gamma[3:6])``;
+    the controller keeps the nominal values.  Draws come from ``seed``.
+    """
+
+    gamma0: Annotated[list[NonNeg], Field(min_length=6, max_length=6)] = Field(
+        [0.0] * 6,
+        description="Bounds on the relative errors of (l1, l2, l3, m1, m2, m3); paper: "
+        "[0.3, 0.1, 0.05, 0.5, 0.3, 0.2].",
+    )
+    seed: int | None = Field(None, ge=0, description="Seed of the draw; default: scenario seed.")
