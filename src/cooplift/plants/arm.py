@@ -428,8 +428,10 @@ class ArmPlant:
 
     The actuator model clips each commanded torque to the motor's torque-speed
     envelope at the current joint rate.  The task output is the end-effector
-    position ``(x, y)``.  The disturbance input (length 3) is an extra joint
-    torque (zero by default).
+    position ``(x, y)``, computed with ``kinematics`` (default: ``arm`` itself).
+    SPEC §9 evaluates perturbed lengths in the dynamics only and nominal
+    lengths for IK/FK, so an uncertain scenario passes the nominal arm here.
+    The disturbance input (length 3) is an extra joint torque (zero by default).
     """
 
     n_states = 6
@@ -441,8 +443,16 @@ class ArmPlant:
     input_names = ("u1 [N m]", "u2 [N m]", "u3 [N m]")
     task_names = ("x [m]", "y [m]")
 
-    def __init__(self, arm: PlanarArm, *, saturation: bool = True, name: str = "arm") -> None:
+    def __init__(
+        self,
+        arm: PlanarArm,
+        *,
+        saturation: bool = True,
+        name: str = "arm",
+        kinematics: PlanarArm | None = None,
+    ) -> None:
         self.arm = arm
+        self.kinematics = kinematics if kinematics is not None else arm
         self.saturation = saturation
         self.input_groups = {name: slice(0, 3)}
         self.task_groups = {name: slice(0, 2)}
@@ -476,5 +486,5 @@ class ArmPlant:
 
     def task_output(self, x: FloatArray) -> FloatArray:
         out = np.empty(3)
-        K.forward_kinematics(self._p, x[:3], out)
+        K.forward_kinematics(self.kinematics._p, x[:3], out)
         return out[:2]

@@ -173,7 +173,7 @@ def _explain(err: Mapping[str, Any]) -> str:
     msg = str(err.get("msg", "invalid value"))
     ctx = err.get("ctx") or {}
     if typ == "extra_forbidden":
-        return "no such key (check the spelling; `cooplift schema` lists the keys)"
+        return "a known key (check the spelling; `cooplift schema` lists them)"
     if typ == "missing":
         return "a value (this key is required)"
     if typ in ("finite_number",):

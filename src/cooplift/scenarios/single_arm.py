@@ -107,7 +107,8 @@ class Scenario(ScenarioBase):
             blocks=ARM_BLOCKS,
             riccati_hold_steps=self.controller.riccati_hold_steps,
         )
-        plant = ArmPlant(true_arm, saturation=self.saturation, name="arm")
+        # SPEC §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
+        plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
         meta = {
             "controller": self.controller.type,
             "policy": "single",

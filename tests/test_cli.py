@@ -1,0 +1,111 @@
+"""The command line, end to end (in-process and as a real subprocess)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cooplift.cli import main
+from cooplift.scenarios import builtin_names, builtin_text, load_scenario, parse_scenario
+
+ENV = {**os.environ, "MPLBACKEND": "Agg"}
+
+
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cooplift", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=ENV,
+        timeout=600,
+    )
+
+
+def test_run_builtin_writes_metrics_csv_and_plots(tmp_path):
+    out = tmp_path / "demo"
+    p = cli("run", "single-arm-line", "--out", str(out), "--set", "sim.t_final=1.0")
+    assert p.returncode == 0, p.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "completed"
+    assert metrics["groups"]["arm"]["max_error_m"] < 1e-3
+    assert {"states.png", "inputs.png", "path.png", "errors.png"} <= {
+        f.name for f in out.glob("*.png")
+    }
+    assert "max error" in p.stdout
+    assert not [f for f in tmp_path.iterdir() if f.name.startswith(".")]
+
+
+def test_scenarios_list_and_show_round_trip(tmp_path, capsys):
+    assert main(["scenarios"]) == 0
+    listed = capsys.readouterr().out
+    for name in builtin_names():
+        assert name in listed
+    assert main(["scenarios", "show", "single-arm-line"]) == 0
+    text = capsys.readouterr().out
+    path = tmp_path / "copy.toml"
+    path.write_text(text.replace("mass = 3.1", "mass = 2.0"))
+    sc = load_scenario(path)
+    assert sc.payload_kg == 2.0
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_builtin_scenario_validates_and_survives_toml_round_trip(name):
+    sc = load_scenario(name)
+    assert sc.name == name
+    again = parse_scenario(__import__("tomllib").loads(sc.to_toml()))
+    assert again == sc
+    assert builtin_text(name).startswith("#")  # documented
+
+
+def test_validate_and_schema(capsys):
+    assert main(["validate", "single-arm-line"]) == 0
+    assert "ok" in capsys.readouterr().out
+    assert main(["schema", "single_arm"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert "payload" in schema["properties"]
+
+
+@pytest.mark.parametrize(
+    ("sets", "field"),
+    [
+        (["payload.mass=-1"], "payload.mass"),
+        (["arm.lengths=[0.5, 0.5]"], "arm.lengths"),
+        (["arm.masses=[4.0, 0.0, 1.0]"], "arm.masses[1]"),
+        (["path.end=[0.0, 3.0]"], "path"),
+        (["controller.weights.r=[1e-3, 0.0, 1e-2]"], "controller.weights.r[1]"),
+        (["payload.mass=80"], "payload.mass"),
+        (["colour=1"], "colour"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, sets, field):
+    out = tmp_path / "never"
+    args = ["run", "single-arm-line", "--out", str(out)]
+    for s in sets:
+        args += ["--set", s]
+    p = cli(*args)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert field in lines[0]
+    assert "Traceback" not in p.stderr
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_file_and_unknown_builtin(tmp_path):
+    p = cli("run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o"))
+    assert p.returncode == 2 and "existing file" in p.stderr
+    p = cli("scenarios", "show", "no-such-scenario")
+    assert p.returncode == 2 and "built-in scenario" in p.stderr
+
+
+def test_help_is_quick_to_reach():
+    p = cli("--help")
+    assert p.returncode == 0
+    assert "run" in p.stdout and "scenarios" in p.stdout

@@ -1,0 +1,91 @@
+"""The SDRE tracking controller: theory checks and a closed loop along Paper B's line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cooplift.controllers.sdre import ArmCompensation, SDRETracking, check_weight
+from cooplift.errors import ConfigError
+from cooplift.plants.arm import ArmParams, ArmPlant, PlanarArm
+from cooplift.protocols import Reference
+from cooplift.scenarios import load_scenario, with_overrides
+
+
+def _controller(arm: PlanarArm, Q, R) -> SDRETracking:
+    return SDRETracking(
+        lambda x: arm.sdc(x[:3], x[3:]),
+        Q,
+        R,
+        compensation=ArmCompensation(arm),
+        blocks=[(list(range(6)), list(range(3)))],
+    )
+
+
+def test_sdre_gain_at_equilibrium_equals_lqr_gain_of_the_linearisation():
+    """At rest with u_add cancelling gravity, the SDC A equals the true linearisation."""
+    control = pytest.importorskip("control")
+    arm = PlanarArm(ArmParams(payload=1.0))
+    plant = ArmPlant(arm, saturation=False)
+    Q = np.diag([5e4] * 3 + [0.0] * 3)
+    R = np.diag([1e-3, 1e-3, 1e-2])
+    ctrl = _controller(arm, Q, R)
+    q_eq = np.array([0.3, -1.1, 0.7])
+    x_eq = np.concatenate([q_eq, np.zeros(3)])
+    comp = ArmCompensation(arm)
+    ref = Reference(q_eq, np.zeros(3), np.zeros(3))
+
+    def f(x, v):  # compensated closed-loop vector field, input v on top of u_add
+        return plant.derivative(0.0, x, comp(0.0, x, ref) + v, np.zeros(3))
+
+    h = 1e-6
+    A_lin = np.column_stack(
+        [(f(x_eq + h * e, np.zeros(3)) - f(x_eq - h * e, np.zeros(3))) / (2 * h) for e in np.eye(6)]
+    )
+    B_lin = np.column_stack(
+        [(f(x_eq, h * e) - f(x_eq, -h * e)) / (2 * h) for e in np.eye(3)]
+    )
+    K_lqr, _, _ = control.lqr(A_lin, B_lin, Q, R)
+    K_sdre = ctrl.gain(x_eq)
+    np.testing.assert_allclose(K_sdre, K_lqr, rtol=1e-6, atol=1e-6 * np.abs(K_lqr).max())
+
+
+def test_weights_are_validated():
+    with pytest.raises(ConfigError, match="R: expected a positive definite"):
+        check_weight("R", np.diag([1.0, 0.0, 1.0]), 3, definite=True)
+    with pytest.raises(ConfigError, match="Q: expected a positive semi-definite"):
+        check_weight("Q", np.diag([1.0, -1.0]), 2, definite=False)
+    with pytest.raises(ConfigError, match="Q: expected a 2x2"):
+        check_weight("Q", np.eye(3), 2, definite=False)
+    with pytest.raises(ConfigError, match="symmetric"):
+        check_weight("Q", np.array([[1.0, 1.0], [0.0, 1.0]]), 2, definite=False)
+
+
+def test_closed_loop_tracks_the_line_within_the_documented_bound():
+    """README: the built-in single-arm-line run tracks within 1 mm, no saturation."""
+    res = load_scenario("single-arm-line").run()
+    assert res.status.ok
+    m = res.metrics
+    assert m["max_error_m"] < 1e-3
+    assert m["saturated_fraction"] == 0.0
+    # the end of the path is reached
+    np.testing.assert_allclose(res.task[-1], [0.0, 0.5], atol=1e-3)
+    # every applied torque inside its envelope
+    assert np.all(res.input_applied <= res.input_upper + 1e-12)
+    assert np.all(res.input_applied >= res.input_lower - 1e-12)
+
+
+def test_uncertain_plant_is_still_tracked_and_seed_reproducible():
+    sc = with_overrides(
+        load_scenario("single-arm-line"),
+        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2], "sim.t_final": 2.0, "seed": 7},
+    )
+    a = sc.run()
+    b = sc.run()
+    assert a.status.ok
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.input_applied, b.input_applied)
+    other = with_overrides(sc, {"seed": 8}).run()
+    assert not np.array_equal(a.states, other.states)
+    # parametric error degrades tracking but keeps it bounded
+    assert a.metrics["max_error_m"] < 0.04
