@@ -7,7 +7,7 @@ Algorithms
 ----------
 * Cold solve: the Schur method on the Hamiltonian matrix (Laub 1979), with
   the stable invariant subspace picked by an ordered real Schur form, followed
-  by at most two Newton–Kleinman refinement steps (Kleinman 1968) when the
+  by at most four Newton–Kleinman refinement steps (Kleinman 1968) when the
   residual is not yet at rounding level.  If that fails the residual test,
   :func:`scipy.linalg.solve_continuous_are` (balanced extended-pencil QZ) is
   tried before giving up.
@@ -48,8 +48,10 @@ FloatArray = NDArray[np.float64]
 SYMMETRY_RTOL = 1e-8
 #: Default acceptance threshold on the relative residual of a returned P.
 RESIDUAL_RTOL = 1e-8
-#: Hamiltonian eigenvalues with ``|Re| <= AXIS_RTOL * max(1, ||H||_F)`` count
-#: as lying on the imaginary axis.
+#: Hamiltonian eigenvalues with ``|Re| <= AXIS_RTOL * s`` count as lying on the
+#: imaginary axis, where ``s = ||A||_F + sqrt(||G||_F ||Q||_F)`` (``G = B R^-1 B'``)
+#: is invariant under a scalar change of state units.  The returned closed loop
+#: must have all eigenvalues with ``Re < -AXIS_RTOL * s``.
 AXIS_RTOL = 1e-9
 #: PBH test: ``[A - lambda I, B]`` counts as rank deficient when its smallest
 #: singular value is below ``PBH_RTOL * max(1, ||[A, B]||_F)``.
@@ -147,9 +149,7 @@ def check_care_inputs(
     return A, B, Q, R
 
 
-def care_residual(
-    A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike
-) -> float:
+def care_residual(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike) -> float:
     """Relative residual of a candidate CARE solution.
 
     Parameters
@@ -240,10 +240,21 @@ def _check_stabilisable(A: FloatArray, B: FloatArray) -> None:
                 )
 
 
+def _axis_scale(A: FloatArray, G: FloatArray, Q: FloatArray) -> float:
+    return float(np.linalg.norm(A) + np.sqrt(np.linalg.norm(G) * np.linalg.norm(Q)))
+
+
 def _hamiltonian_schur(A: FloatArray, G: FloatArray, Q: FloatArray) -> FloatArray:
-    """Stabilising solution from the ordered real Schur form of the Hamiltonian (Laub 1979)."""
+    """Stabilising solution from the ordered real Schur form of the Hamiltonian (Laub 1979).
+
+    The state is first rescaled by a scalar ``c`` (``x = c x~``, so ``G~ = G / c^2``,
+    ``Q~ = c^2 Q``, ``P = P~ / c^2``) that equalises ``||G~||`` and ``||Q~||``.
+    """
     n = A.shape[0]
-    H = np.block([[A, -G], [-Q, -A.T]])
+    gn = float(np.linalg.norm(G))
+    qn = float(np.linalg.norm(Q))
+    c2 = np.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
+    H = np.block([[A, -G / c2], [-c2 * Q, -A.T]])
     try:
         T, Z, sdim = sla.schur(H, output="real", sort="lhp")
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -258,7 +269,7 @@ def _hamiltonian_schur(A: FloatArray, G: FloatArray, Q: FloatArray) -> FloatArra
         else:
             re[i] = T[i, i]
             i += 1
-    tol = AXIS_RTOL * max(1.0, float(np.linalg.norm(H)))
+    tol = AXIS_RTOL * _axis_scale(A, G, Q)
     closest = float(np.min(np.abs(re)))
     if sdim != n or closest <= tol:
         raise RiccatiError(
@@ -279,7 +290,7 @@ def _hamiltonian_schur(A: FloatArray, G: FloatArray, Q: FloatArray) -> FloatArra
             f"the stable invariant subspace is not a graph (rcond(U11) = {rc:.2e}): "
             "(A, B) is not stabilisable",
         )
-    P = np.linalg.solve(U11.T, U21.T).T
+    P = np.linalg.solve(U11.T, U21.T).T / c2
     return 0.5 * (P + P.T)
 
 
@@ -393,15 +404,16 @@ def solve_care(
         if not np.all(np.isfinite(G)):
             raise RiccatiError("non-finite", "B R^-1 B' overflows")
         P = _hamiltonian_schur(A, G, Q)
+        margin = AXIS_RTOL * _axis_scale(A, G, Q)
         res = _residual(A, G, Q, P)
-        if not res <= POLISH_RTOL and np.all(np.isfinite(P)) and is_hurwitz(A - G @ P):
+        if not res <= POLISH_RTOL and np.all(np.isfinite(P)) and is_hurwitz(A - G @ P, margin):
             try:
-                P2, _, res2 = newton_kleinman_reference(A, B, Q, R, P, tol=POLISH_RTOL, max_iter=2)
+                P2, _, res2 = newton_kleinman_reference(A, B, Q, R, P, tol=POLISH_RTOL, max_iter=4)
             except (np.linalg.LinAlgError, ValueError):
                 res2 = float("inf")
-            if res2 < res and is_hurwitz(A - G @ P2):
+            if res2 < res and is_hurwitz(A - G @ P2, margin):
                 P, res = P2, res2
-        if not res <= rtol or not is_hurwitz(A - G @ P):
+        if not res <= rtol or not is_hurwitz(A - G @ P, margin):
             # second opinion: scipy's balanced extended-pencil solver
             try:
                 P3 = sla.solve_continuous_are(A, B, Q, R)
@@ -409,7 +421,7 @@ def solve_care(
                 res3 = _residual(A, G, Q, P3)
             except (np.linalg.LinAlgError, ValueError):
                 res3 = float("inf")
-            if res3 <= rtol and is_hurwitz(A - G @ P3):
+            if res3 <= rtol and is_hurwitz(A - G @ P3, margin):
                 return P3
             raise RiccatiError(
                 "residual",

@@ -153,7 +153,9 @@ class WarmCARE:
         self._P = np.zeros((n, n))
         self._K = np.zeros((m, n))
         self._kernel = kernels.warm_solve_blocks
-        self._ix = [(np.ix_(s, s), np.ix_(s, i), np.ix_(i, i), np.ix_(i, s)) for s, i in self.blocks]
+        self._ix = [
+            (np.ix_(s, s), np.ix_(s, i), np.ix_(i, i), np.ix_(i, s)) for s, i in self.blocks
+        ]
 
     # ------------------------------------------------------------------ API
     def solve(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
@@ -259,7 +261,9 @@ class WarmCARE:
             return self._P.copy(), self._K.copy()
         return self._P, self._K
 
-    def _cold_block(self, b: int, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> float:
+    def _cold_block(
+        self, b: int, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray
+    ) -> float:
         st = self.stats
         st.cold_solves += 1
         ss, si, ii, iss = self._ix[b]
@@ -269,9 +273,7 @@ class WarmCARE:
             # no inputs: P solves the Lyapunov equation A'P + PA + Q = 0
             check_care_inputs(Ab, np.zeros((Ab.shape[0], 1)), Qb, np.eye(1))
             if not is_hurwitz(Ab):
-                raise RiccatiError(
-                    "not-stabilisable", "a block without inputs has a non-Hurwitz A"
-                )
+                raise RiccatiError("not-stabilisable", "a block without inputs has a non-Hurwitz A")
             with np.errstate(all="ignore"):
                 Pb = sla.solve_continuous_lyapunov(Ab.T, -Qb)
             Pb = 0.5 * (Pb + Pb.T)
