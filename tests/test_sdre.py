@@ -42,9 +42,7 @@ def test_sdre_gain_at_equilibrium_equals_lqr_gain_of_the_linearisation():
     A_lin = np.column_stack(
         [(f(x_eq + h * e, np.zeros(3)) - f(x_eq - h * e, np.zeros(3))) / (2 * h) for e in np.eye(6)]
     )
-    B_lin = np.column_stack(
-        [(f(x_eq, h * e) - f(x_eq, -h * e)) / (2 * h) for e in np.eye(3)]
-    )
+    B_lin = np.column_stack([(f(x_eq, h * e) - f(x_eq, -h * e)) / (2 * h) for e in np.eye(3)])
     K_lqr, _, _ = control.lqr(A_lin, B_lin, Q, R)
     K_sdre = ctrl.gain(x_eq)
     np.testing.assert_allclose(K_sdre, K_lqr, rtol=1e-6, atol=1e-6 * np.abs(K_lqr).max())

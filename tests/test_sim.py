@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -25,8 +26,8 @@ class LinearPlant:
     state_names = ("p [m]", "v [m/s]")
     input_names = ("f [N]",)
     task_names = ("p [m]",)
-    input_groups = {"toy": slice(0, 1)}
-    task_groups = {"toy": slice(0, 1)}
+    input_groups: ClassVar = {"toy": slice(0, 1)}
+    task_groups: ClassVar = {"toy": slice(0, 1)}
 
     def __init__(self, A, B, limit=math.inf):
         self.A = np.asarray(A, float)
@@ -59,7 +60,7 @@ def test_rk4_is_fourth_order():
     errs = []
     for h in (0.1, 0.05):
         x = x0.copy()
-        for i in range(int(round(1.0 / h))):
+        for i in range(round(1.0 / h)):
             x = rk4_step(lambda t, xx: A @ xx, i * h, x, h)
         errs.append(np.linalg.norm(x - exact))
     assert 14.0 < errs[0] / errs[1] < 18.0  # 2^4 = 16

@@ -113,7 +113,7 @@ class NoDisturbance:
     def __init__(self, size: int = 0) -> None:
         self._zero = np.zeros(size)
 
-    def force(self, t: float, state: FloatArray) -> FloatArray:  # noqa: ARG002
+    def force(self, t: float, state: FloatArray) -> FloatArray:
         return self._zero
 
 
@@ -145,9 +145,7 @@ class Plant(Protocol):
     result's ``extras`` at every control sample.
     """
 
-    def derivative(
-        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
-    ) -> FloatArray:
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         """Time derivative of the state for applied input ``u``."""
         ...
 

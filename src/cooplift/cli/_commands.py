@@ -69,8 +69,8 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     console = Console()
     table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
     table.add_column("group")
-    table.add_column("max error [mm]", justify="right")
-    table.add_column("RMS error [mm]", justify="right")
+    table.add_column("max error (mm)", justify="right")
+    table.add_column("RMS error (mm)", justify="right")
     table.add_column("max input norm", justify="right")
     table.add_column("saturated", justify="right")
     for name, g in res.group_metrics().items():
@@ -160,9 +160,7 @@ def validate(
 
 @app.command()
 def schema(
-    kind: Annotated[
-        str | None, typer.Argument(help="Scenario kind (default: all kinds).")
-    ] = None,
+    kind: Annotated[str | None, typer.Argument(help="Scenario kind (default: all kinds).")] = None,
 ) -> None:
     """Print the JSON schema of scenario files (for editor completion of TOML)."""
     from cooplift.scenarios.base import KINDS, scenario_class

@@ -44,7 +44,9 @@ def check_weight(name: str, W, n: int, *, definite: bool) -> FloatArray:
     eig = np.linalg.eigvalsh(W)
     scale = max(1.0, float(np.abs(eig).max()))
     if definite and eig.min() <= 1e-14 * scale:
-        raise ConfigError(name, "a positive definite matrix", f"smallest eigenvalue {eig.min():.3g}")
+        raise ConfigError(
+            name, "a positive definite matrix", f"smallest eigenvalue {eig.min():.3g}"
+        )
     if not definite and eig.min() < -1e-12 * scale:
         raise ConfigError(
             name, "a positive semi-definite matrix", f"smallest eigenvalue {eig.min():.3g}"

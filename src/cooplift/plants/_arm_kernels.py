@@ -52,7 +52,9 @@ def mass_matrix(p, q, out):
                 + 2.0 * l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
     )  # fmt: skip
     d12 = (
-        I2 + I3 + m2 * (r2 * r2 + l1 * r2 * c2)
+        I2
+        + I3
+        + m2 * (r2 * r2 + l1 * r2 * c2)
         + m3 * (l2 * l2 + r3 * r3 + l1 * l2 * c2 + l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
     )
     d13 = I3 + m3 * (r3 * r3 + l1 * r3 * c23 + l2 * r3 * c3)
@@ -138,9 +140,7 @@ def friction(p, qd, out):
         w = qd[i]
         bd = p[18 + i]
         bs = p[21 + i]
-        out[i] = p[15 + i] * w + (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(
-            w / eps_s
-        )
+        out[i] = p[15 + i] * w + (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(w / eps_s)
 
 
 @njit(cache=True)

@@ -294,7 +294,9 @@ class PlanarArm:
         s1 = math.sin(q[0])
         s12 = math.sin(q[0] + q[1])
         s123 = math.sin(q[0] + q[1] + q[2])
-        V = p[12] * (m1 * r1 * s1 + m2 * (l1 * s1 + r2 * s12) + m3 * (l1 * s1 + l2 * s12 + r3 * s123))
+        V = p[12] * (
+            m1 * r1 * s1 + m2 * (l1 * s1 + r2 * s12) + m3 * (l1 * s1 + l2 * s12 + r3 * s123)
+        )
         return float(0.5 * qd @ self.mass_matrix(q) @ qd + V)
 
     def forward_dynamics(self, q, qd, u, f_joint=None) -> FloatArray:
@@ -464,7 +466,9 @@ class ArmPlant:
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         xdot = np.empty(6)
         ws = self._ws
-        K.forward_dynamics(self._p, x, u, d, xdot, ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"])
+        K.forward_dynamics(
+            self._p, x, u, d, xdot, ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"]
+        )
         return xdot
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -18,6 +18,8 @@ if TYPE_CHECKING:
 
     from cooplift.sim.result import SimulationResult
 
+from cooplift.sim.result import publish
+
 __all__ = ["new_figure", "plot_result", "save_figure"]
 
 
@@ -37,7 +39,7 @@ def save_figure(fig: Figure, path: Path, *, dpi: int = 110) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

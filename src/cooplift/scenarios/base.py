@@ -208,7 +208,7 @@ def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ())
 
 
 def _is_union_tag(p: Any) -> bool:
-    return isinstance(p, str) and (p.startswith("function-") or "[" in p and p.endswith("]"))
+    return isinstance(p, str) and (p.startswith("function-") or ("[" in p and p.endswith("]")))
 
 
 def scenario_class(kind: Any) -> type[ScenarioBase]:

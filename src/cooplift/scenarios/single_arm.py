@@ -88,7 +88,9 @@ class Scenario(ScenarioBase):
         try:
             true_arm.gravity_check(r0.position)
         except InfeasibleLoadError as err:
-            raise ConfigError("payload.mass", f"a payload the motors can hold at rest ({err})")
+            raise ConfigError(
+                "payload.mass", f"a payload the motors can hold at rest ({err})"
+            ) from None
         x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
 
         w = self.controller.weights

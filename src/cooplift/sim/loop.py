@@ -64,7 +64,9 @@ class SimSettings:
         if not (math.isfinite(self.dt_control) and self.dt_control > 0):
             raise ConfigError("sim.dt_control", "a positive number of seconds", self.dt_control)
         if self.dt_control > self.t_final:
-            raise ConfigError("sim.dt_control", "a period no longer than sim.t_final", self.dt_control)
+            raise ConfigError(
+                "sim.dt_control", "a period no longer than sim.t_final", self.dt_control
+            )
         if self.dt_sim is not None:
             if not (math.isfinite(self.dt_sim) and self.dt_sim > 0):
                 raise ConfigError("sim.dt_sim", "a positive number of seconds", self.dt_sim)
@@ -81,12 +83,12 @@ class SimSettings:
     @property
     def n_control_steps(self) -> int:
         """Number of control periods in the run."""
-        return int(round(self.t_final / self.dt_control))
+        return round(self.t_final / self.dt_control)
 
     @property
     def substeps(self) -> int:
         """Integration steps per control period."""
-        return 1 if self.dt_sim is None else int(round(self.dt_control / self.dt_sim))
+        return 1 if self.dt_sim is None else round(self.dt_control / self.dt_sim)
 
 
 def rk4_step(
@@ -331,9 +333,7 @@ def check_components(
         raise ConfigError("plant.derivative", f"a finite array of shape ({n},)", np.shape(xd))
     y = plant.task_output(x)
     if np.shape(y) != (len(plant.task_names),):
-        raise ConfigError(
-            "plant.task_output", f"shape ({len(plant.task_names)},)", np.shape(y)
-        )
+        raise ConfigError("plant.task_output", f"shape ({len(plant.task_names)},)", np.shape(y))
     for name, sl in {**plant.input_groups}.items():
         if not isinstance(sl, slice) or len(range(m)[sl]) == 0:
             raise ConfigError(f"plant.input_groups.{name}", "a non-empty slice of the inputs", sl)

@@ -18,7 +18,13 @@ import numpy as np
 
 from cooplift.protocols import FloatArray
 
-__all__ = ["ExitStatus", "SimulationResult", "atomic_directory", "write_json_atomic"]
+__all__ = [
+    "ExitStatus",
+    "SimulationResult",
+    "atomic_directory",
+    "publish",
+    "write_json_atomic",
+]
 
 
 class ExitStatus(enum.Enum):
@@ -220,7 +226,7 @@ class SimulationResult:
                 w.writerow(names)
                 for row in data:
                     w.writerow([repr(float(v)) for v in row])
-            os.replace(tmp, path)
+            publish(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
@@ -255,6 +261,24 @@ class SimulationResult:
             self.plot(directory)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def publish(
+    tmp: str | os.PathLike[str], path: str | os.PathLike[str], *, directory: bool = False
+) -> None:
+    """Give a temporary file or directory ordinary permissions and rename it to ``path``.
+
+    ``mkstemp``/``mkdtemp`` create private (0600/0700) entries; results are
+    meant to be shared like any file the user writes, so the umask decides.
+    """
+    os.chmod(tmp, (0o777 if directory else 0o666) & ~_umask())
+    os.replace(tmp, path)
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, Mapping):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -273,7 +297,7 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-class atomic_directory:  # noqa: N801 - used as a context manager like a function
+class atomic_directory:
     """Context manager giving a temporary directory renamed to ``target`` on success.
 
     On an exception inside the block the temporary directory is removed and
@@ -305,7 +329,7 @@ class atomic_directory:  # noqa: N801 - used as a context manager like a functio
         if self.target.exists():
             old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
             os.replace(self.target, old)
-        os.replace(self.tmp, self.target)
+        publish(self.tmp, self.target, directory=True)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 
@@ -319,7 +343,7 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
         with os.fdopen(fd, "w") as fh:
             json.dump(_jsonable(data), fh, indent=2)
             fh.write("\n")
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -41,6 +41,6 @@ class JointHold:
 
     q: tuple[float, ...]
 
-    def __call__(self, t: float) -> Reference:  # noqa: ARG002
+    def __call__(self, t: float) -> Reference:
         z = np.zeros(len(self.q))
         return Reference(np.asarray(self.q, float), z, z.copy())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,7 +49,7 @@ class StraightLine:
     start: tuple[float, float]
     end: tuple[float, float]
     phi: float = 0.0
-    profile: Profile = Quintic(5.0)
+    profile: Profile = field(default_factory=lambda: Quintic(5.0))
 
     def __call__(self, t: float) -> TaskPose:
         s, ds, dds = self.profile(t)
@@ -78,7 +78,7 @@ class Hold:
 
     pose: tuple[float, float, float]
 
-    def __call__(self, t: float) -> TaskPose:  # noqa: ARG002
+    def __call__(self, t: float) -> TaskPose:
         z = np.zeros(3)
         return TaskPose(np.asarray(self.pose, float), z, z.copy())
 
