@@ -24,12 +24,12 @@ demo: setup
 	$(BIN)/cooplift run single-arm-line --out $(OUT)
 
 test: setup
-	$(BIN)/python -m ruff check src tests bench
+	$(BIN)/python -m ruff check .
 	$(BIN)/python -m pytest -q
 
 lint: setup
-	$(BIN)/python -m ruff check src tests bench
-	$(BIN)/python -m ruff format --check src tests bench
+	$(BIN)/python -m ruff check .
+	$(BIN)/python -m ruff format --check .
 
 bench: setup
 	$(BIN)/python bench/run_all.py

@@ -1,4 +1,6 @@
-"""Controllers: ``update(t, state, reference) -> command`` (see :class:`cooplift.protocols.Controller`).
+"""Controllers: ``update(t, state, reference) -> command``.
+
+See :class:`cooplift.protocols.Controller`.
 
 - :mod:`~cooplift.controllers.sdre`: nominal SDRE tracking and the arm compensation ``u_add``.
 - :mod:`~cooplift.controllers.robust_sdre`: robust SDRE via the auxiliary system (Paper B).
