@@ -1,0 +1,204 @@
+"""Robust optimal sliding-mode control (ROSMC, Paper A; SPEC §4).
+
+Each subsystem of the SDRE cascade (:mod:`cooplift.controllers.quad_sdre`)
+gets an SDRE-designed integral sliding surface
+
+    s(t) = G [ e(t) - e(0) - int_0^t (A(x) - B K(x)) e dtau ],   K = R^-1 B' P(x),
+
+with ``G = B^+`` (so ``G B = I``, SPEC §4 default).  ``s(0) = 0``: there is no
+reaching phase, and on ``s = 0`` the error obeys the nominal optimal dynamics
+``de/dt = (A - B K) e`` whatever the matched disturbance.  The input is
+
+    u = u_ff - K e - (G B)^-1 [ k_s s + eta sat(s / Phi) ],
+
+``sat`` per component (boundary layer ``Phi`` instead of ``sgn``), with
+``eta = disturbance_bound + eta_0``.  Inside the layer the switching term is
+linear, ``(k_s + eta/Phi) s``; since ``ds/dt = -(k_s + eta/Phi) s + G d`` there,
+``s`` settles at ``G d / (k_s + eta/Phi)`` and the term cancels a slowly
+varying matched disturbance ``d``.
+
+The integral is accumulated with the control period (rectangle rule, the
+same sample the law uses), so the surface is exactly the discrete-time
+counterpart of the one above.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from cooplift.controllers.quad_sdre import CascadedSDRELaw, EulerModel, SDREWeights
+from cooplift.errors import ConfigError
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "IntegralSlidingSurface",
+    "ROSMCLaw",
+    "SlidingParams",
+    "cascade_modes",
+    "chattering_index",
+    "min_damping",
+]
+
+
+@dataclass(frozen=True)
+class SlidingParams:
+    """Switching-term parameters of one subsystem (SPEC §4 defaults, [P])."""
+
+    k_s: float = 2.0
+    """Proportional reaching gain [1/s]."""
+    eta0: float = 0.1
+    """Margin of the switching gain above the disturbance bound [units of G d]."""
+    disturbance_bound: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Assumed bound on ``|G d|`` per channel [units of G d]; ``eta = bound + eta0``."""
+    boundary_layer: float = 0.05
+    """Half-width ``Phi`` of the boundary layer [units of s]."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.k_s) and self.k_s >= 0):
+            raise ConfigError("controller.sliding.k_s", "a non-negative gain", self.k_s)
+        if not (math.isfinite(self.eta0) and self.eta0 >= 0):
+            raise ConfigError("controller.sliding.eta0", "a non-negative gain", self.eta0)
+        if not (math.isfinite(self.boundary_layer) and self.boundary_layer > 0):
+            raise ConfigError(
+                "controller.sliding.boundary_layer", "a positive width", self.boundary_layer
+            )
+        if len(self.disturbance_bound) != 3 or min(self.disturbance_bound) < 0:
+            raise ConfigError(
+                "controller.sliding.disturbance_bound",
+                "three non-negative numbers",
+                self.disturbance_bound,
+            )
+
+    @property
+    def eta(self) -> FloatArray:
+        """Switching gain per channel."""
+        return np.asarray(self.disturbance_bound, dtype=float) + self.eta0
+
+
+class IntegralSlidingSurface:
+    """The SDRE-designed integral surface of one subsystem (discrete accumulation)."""
+
+    def __init__(self, params: SlidingParams) -> None:
+        self.params = params
+        self.e0: FloatArray | None = None
+        self.integral: FloatArray | None = None
+        self.t_prev: float | None = None
+        self.prev_rate: FloatArray | None = None
+        self.s = np.zeros(3)
+        self.switching = np.zeros(3)
+
+    def input(
+        self, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
+    ) -> FloatArray:
+        """Switching input ``-(G B)^-1 [k_s s + eta sat(s/Phi)]`` at time ``t``."""
+        if self.e0 is None:
+            self.e0 = e.copy()
+            self.integral = np.zeros_like(e)
+        else:
+            dt = t - self.t_prev
+            self.integral = self.integral + dt * self.prev_rate
+        self.t_prev = t
+        self.prev_rate = (A - B @ K) @ e
+        G = np.linalg.pinv(B)
+        s = G @ (e - self.e0 - self.integral)
+        p = self.params
+        sw = p.k_s * s + p.eta * np.clip(s / p.boundary_layer, -1.0, 1.0)
+        self.s = s
+        self.switching = -np.linalg.solve(G @ B, sw)
+        return self.switching
+
+
+class ROSMCLaw(CascadedSDRELaw):
+    """SDRE cascade plus integral sliding mode on both subsystems.
+
+    Parameters
+    ----------
+    model, weights
+        As :class:`~cooplift.controllers.quad_sdre.CascadedSDRELaw`.
+    translational, rotational
+        Switching parameters of the position (units of m/s for ``s``, m/s^2 for
+        ``eta``) and attitude (N m s for ``s``, N m for ``eta``) subsystems.
+    """
+
+    name = "rosmc"
+
+    def __init__(
+        self,
+        model: EulerModel,
+        weights: SDREWeights | None = None,
+        *,
+        translational: SlidingParams | None = None,
+        rotational: SlidingParams | None = None,
+        **kwargs,
+    ) -> None:
+        super().__init__(model, weights, **kwargs)
+        self.surfaces = {
+            "trans": IntegralSlidingSurface(translational or SlidingParams()),
+            "rot": IntegralSlidingSurface(rotational or SlidingParams()),
+        }
+        self.diag["s_trans"] = np.zeros(3)
+        self.diag["s_rot"] = np.zeros(3)
+        self.diag["switch_trans"] = np.zeros(3)
+        self.diag["switch_rot"] = np.zeros(3)
+
+    def correction(
+        self, sub: str, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
+    ) -> FloatArray:
+        surf = self.surfaces[sub]
+        u = surf.input(t, e, A, B, K)
+        self.diag[f"s_{sub}"] = surf.s.copy()
+        self.diag[f"switch_{sub}"] = u.copy()
+        return u
+
+    @property
+    def diagnostics(self) -> Mapping[str, FloatArray]:
+        return self.diag
+
+
+def chattering_index(u: FloatArray, dt: float) -> float:
+    """Mean absolute rate of change of a command series ``u`` (N, m) per second,
+    summed over its components: a simple measure of chattering."""
+    u = np.asarray(u, dtype=float)
+    if u.shape[0] < 2:
+        return 0.0
+    return float(np.mean(np.sum(np.abs(np.diff(u, axis=0)), axis=1)) / dt)
+
+
+def cascade_modes(
+    position_bandwidth: float,
+    attitude_bandwidth: float,
+    sliding_gain: float,
+    gravity: float = 9.81,
+) -> FloatArray:
+    """Eigenvalues of one horizontal axis of the ROSMC cascade, linearised at hover.
+
+    States ``(x, dx, theta, dtheta, s)``: ``ddx = g theta``, the attitude loop
+    ``ddtheta = -k1 (theta - v/g) - k2 dtheta`` (natural frequency
+    ``attitude_bandwidth``, damping 0.707), the position law
+    ``v = -kp x - kd dx - lambda s`` (``position_bandwidth``, 0.707) and the
+    integral surface ``ds/dt = g theta + kp x + kd dx`` (``G = B^+``).
+    ``sliding_gain`` is ``lambda = k_s + eta/Phi``, the switching term's slope
+    inside the boundary layer.  ``lambda = 0`` gives the nominal SDRE cascade
+    (two pairs at ``-w_n (0.707 +- 0.707 j)`` and ``s`` decoupled at 0).
+    """
+    kp, kd = position_bandwidth**2, math.sqrt(2.0) * position_bandwidth
+    k1, k2 = attitude_bandwidth**2, math.sqrt(2.0) * attitude_bandwidth
+    g = gravity
+    A = np.zeros((5, 5))
+    A[0, 1] = 1.0
+    A[1, 2] = g
+    A[2, 3] = 1.0
+    A[3, :] = [-k1 * kp / g, -k1 * kd / g, -k1, -k2, -k1 * sliding_gain / g]
+    A[4, :] = [kp, kd, g, 0.0, 0.0]
+    return np.linalg.eigvals(A)
+
+
+def min_damping(eigs: FloatArray) -> float:
+    """Smallest damping ratio ``-Re/|lambda|`` among non-zero eigenvalues."""
+    e = np.asarray(eigs)
+    e = e[np.abs(e) > 1e-12]
+    return float(np.min(-e.real / np.abs(e)))

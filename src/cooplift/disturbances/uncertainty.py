@@ -1,0 +1,86 @@
+"""Parametric uncertainty: perturbed copies of nominal parameters.
+
+The plant is built from a perturbed sample, the controller from the nominal
+values (STYLE §6).  Each relative error is drawn uniformly from
+``[-fraction, +fraction]`` with the caller's seeded generator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from cooplift.errors import ConfigError
+from cooplift.plants.quad_team import TeamParams
+from cooplift.plants.quadrotor import QuadrotorParams
+
+__all__ = ["perturb_quadrotor", "perturb_team"]
+
+
+def _check(fr: float, field: str) -> float:
+    if not (0.0 <= fr < 1.0):
+        raise ConfigError(field, "a relative error in [0, 1)", fr)
+    return float(fr)
+
+
+def _factor(rng: np.random.Generator, fr: float, size: int | None = None) -> np.ndarray | float:
+    return 1.0 + rng.uniform(-fr, fr, size=size) if fr > 0 else (np.ones(size) if size else 1.0)
+
+
+def perturb_quadrotor(
+    params: QuadrotorParams,
+    rng: np.random.Generator,
+    *,
+    mass: float = 0.0,
+    inertia: float = 0.0,
+    drag: float = 0.25,
+) -> QuadrotorParams:
+    """A perturbed copy of one quadrotor's parameters.
+
+    Parameters
+    ----------
+    mass, inertia, drag
+        Relative half-widths for the mass, the three moments of inertia and the
+        six drag coefficients K_fa, K_ft (SPEC §4 default: 25 % on drag).
+    """
+    mass, inertia, drag = (
+        _check(v, f"uncertainty.{n}")
+        for v, n in ((mass, "mass"), (inertia, "inertia"), (drag, "drag"))
+    )
+    fm = float(_factor(rng, mass))
+    fi = _factor(rng, inertia, 3)
+    fa = _factor(rng, drag, 3)
+    ft = _factor(rng, drag, 3)
+    return dataclasses.replace(
+        params,
+        mass=params.mass * fm,
+        inertia=tuple(float(v) for v in np.asarray(params.inertia) * fi),
+        angular_drag=tuple(float(v) for v in np.asarray(params.angular_drag) * fa),
+        translational_drag=tuple(float(v) for v in np.asarray(params.translational_drag) * ft),
+    )
+
+
+def perturb_team(
+    params: TeamParams,
+    rng: np.random.Generator,
+    *,
+    mass: float = 0.0,
+    inertia: float = 0.0,
+    drag: float = 0.25,
+) -> TeamParams:
+    """A perturbed copy of a team: every quadrotor and the payload drawn independently."""
+    quads = tuple(
+        perturb_quadrotor(q, rng, mass=mass, inertia=inertia, drag=drag) for q in params.quadrotors
+    )
+    pl = params.payload
+    fm = float(_factor(rng, _check(mass, "uncertainty.mass")))
+    fi = _factor(rng, inertia, 3)
+    ft = _factor(rng, drag, 3)
+    payload = dataclasses.replace(
+        pl,
+        mass=pl.mass * fm,
+        inertia=tuple(float(v) for v in np.asarray(pl.inertia) * fi),
+        translational_drag=tuple(float(v) for v in np.asarray(pl.translational_drag) * ft),
+    )
+    return dataclasses.replace(params, quadrotors=quads, payload=payload)

@@ -1,0 +1,527 @@
+"""n quadrotors rigidly grasping one payload: the composite rigid body.
+
+The team is simulated as one rigid body with full 3-D rotational dynamics
+(unit quaternion, no small-angle assumption).  Controllers may use the
+Euler-angle SDC form of SPEC §1/§3 with the composite mass and inertia; the
+conversion helpers are here.
+
+State (13), the one place it is laid out::
+
+    x = [p (3), v (3), q (4), w (3)]
+
+``p`` is the composite centre of mass in the world frame [m], ``v`` its
+velocity [m/s], ``q = (q_w, q_x, q_y, q_z)`` the unit quaternion rotating the
+payload frame B into the world frame, ``w`` the body angular velocity in B
+[rad/s].  Frame B is parallel to the payload axes with its origin at the
+composite centre of mass (SPEC §2; for a symmetric layout this is the
+payload centre).
+
+Input: the ``4 n`` rotor speeds, quadrotor by quadrotor, rotors numbered as in
+:mod:`cooplift.plants.quadrotor` [rad/s].  Disturbance: the world-frame wind
+velocity (3,) [m/s]; each body (every quadrotor and the payload) feels drag
+``K_ft * (wind - v_body)`` on its own relative airspeed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cooplift.errors import ConfigError
+from cooplift.plants.quadrotor import QuadrotorParams, rotor_mapping
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "Attachment",
+    "Payload",
+    "QuadTeam",
+    "TeamParams",
+    "cross_layout",
+    "cross_payload",
+    "euler_from_quaternion",
+    "euler_rate_matrix",
+    "measure_quadrotor",
+    "quaternion_from_euler",
+    "rotation_matrix",
+    "structure_from_measurement",
+    "team_derivative",
+    "team_euler_state",
+    "team_state",
+]
+
+P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
+N_STATES = 13
+_QUAT_GAIN = 1.0  # [1/s] drives |q| back to 1 without changing the rotation
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """Where one quadrotor grasps the payload."""
+
+    position: tuple[float, float, float]
+    """Quadrotor centre in the payload frame, relative to the payload centre [m]."""
+    yaw: float = 0.0
+    """Yaw of the quadrotor's body frame relative to the payload frame [rad]."""
+
+
+@dataclass(frozen=True)
+class Payload:
+    """The carried object (payload frame at its centre of mass, principal axes)."""
+
+    mass: float = 0.5
+    """Payload mass m_p [kg] (SPEC §2 nominal 0.5 kg)."""
+    inertia: tuple[float, float, float] = (0.5 * 0.25 / 6, 0.5 * 0.25 / 6, 0.5 * 0.25 / 3)
+    """Principal moments of inertia about its centre [kg m^2]; the default is the
+    SPEC §2 cross of two bars, half-length 0.5 m, 0.5 kg."""
+    translational_drag: tuple[float, float, float] = (5.567e-4, 5.567e-4, 6.354e-4)
+    """Drag on the payload's relative airspeed [N s/m]; [P] default: one set-B
+    quadrotor's K_ft (the cross is slender)."""
+
+
+def cross_payload(mass: float = 0.5, half_length: float = 0.5) -> Payload:
+    """Homogeneous cross of two crossed uniform bars (SPEC §2)."""
+    ip = mass * half_length**2 / 6.0
+    return Payload(mass=mass, inertia=(ip, ip, 2.0 * ip))
+
+
+def cross_layout(n: int = 4, radius: float = 0.5, yaw: float = 0.0) -> tuple[Attachment, ...]:
+    """``n`` quadrotors evenly spaced on a circle (``n = 4``: the SPEC §2 cross).
+
+    Quadrotor ``k`` sits at angle ``2 pi k / n`` from the payload ``x`` axis.
+    """
+    if n < 1:
+        raise ConfigError("quadrotors", "at least one quadrotor", n)
+    out = []
+    for k in range(n):
+        a = 2.0 * math.pi * k / n
+        c, s = round(math.cos(a), 15), round(math.sin(a), 15)
+        out.append(Attachment(position=(radius * c, radius * s, 0.0), yaw=yaw))
+    return tuple(out)
+
+
+def _rz(a: float) -> FloatArray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class TeamParams:
+    """Quadrotors, their attachments and the payload.
+
+    Raises :class:`ConfigError` naming the offending field for coincident or
+    overlapping attachments, mismatched lengths and a payload the rotors cannot
+    lift at full speed.
+    """
+
+    quadrotors: tuple[QuadrotorParams, ...]
+    """One parameter set per quadrotor."""
+    attachments: tuple[Attachment, ...]
+    """One attachment per quadrotor."""
+    payload: Payload = field(default_factory=cross_payload)
+    """The carried object."""
+
+    def __post_init__(self) -> None:
+        n = len(self.quadrotors)
+        if n < 1:
+            raise ConfigError("quadrotors", "at least one quadrotor", n)
+        if len(self.attachments) != n:
+            raise ConfigError(
+                "quadrotors", f"{n} attachments (one per quadrotor)", len(self.attachments)
+            )
+        if not (math.isfinite(self.payload.mass) and self.payload.mass >= 0):
+            raise ConfigError("payload.mass", "a non-negative number (kg)", self.payload.mass)
+        if min(self.payload.inertia) < 0:
+            raise ConfigError(
+                "payload.inertia", "non-negative moments (kg m^2)", self.payload.inertia
+            )
+        pos = np.array([a.position for a in self.attachments], dtype=float)
+        if pos.shape != (n, 3) or not np.all(np.isfinite(pos)):
+            raise ConfigError("quadrotors[*].position", "three finite numbers each (m)")
+        for j in range(n):
+            for i in range(j):
+                dist = float(np.linalg.norm(pos[j] - pos[i]))
+                need = max(self.quadrotors[i].arm_length, self.quadrotors[j].arm_length)
+                if dist < need:
+                    raise ConfigError(
+                        f"quadrotors[{j}].position",
+                        f"a point at least one arm length ({need:g} m) from quadrotors[{i}] "
+                        f"at {pos[i].tolist()} (attachments coincide or overlap)",
+                        pos[j].tolist(),
+                    )
+        lift, weight = self.max_total_thrust, self.mass * self.gravity
+        if lift <= weight:
+            raise ConfigError(
+                "payload.mass",
+                f"a payload the rotors can lift: at full speed they give {lift:.3g} N, "
+                f"the team weighs {weight:.3g} N (payload at most "
+                f"{(lift / self.gravity) - sum(q.mass for q in self.quadrotors):.3g} kg)",
+                self.payload.mass,
+            )
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def n(self) -> int:
+        """Number of quadrotors."""
+        return len(self.quadrotors)
+
+    @property
+    def gravity(self) -> float:
+        """g [m/s^2] (from the first quadrotor's parameters)."""
+        return self.quadrotors[0].gravity
+
+    @property
+    def mass(self) -> float:
+        """Composite mass m_p + sum m_q [kg]."""
+        return self.payload.mass + sum(q.mass for q in self.quadrotors)
+
+    @property
+    def com_offset(self) -> FloatArray:
+        """Composite centre of mass in the payload frame, from the payload centre [m]."""
+        pos = np.array([a.position for a in self.attachments], dtype=float)
+        mq = np.array([q.mass for q in self.quadrotors])
+        return (mq @ pos) / self.mass
+
+    @property
+    def positions(self) -> FloatArray:
+        """Quadrotor centres relative to the composite centre of mass, (n, 3) [m]."""
+        pos = np.array([a.position for a in self.attachments], dtype=float)
+        return pos - self.com_offset
+
+    @property
+    def yaws(self) -> FloatArray:
+        """Yaw offsets (n,) [rad]."""
+        return np.array([a.yaw for a in self.attachments], dtype=float)
+
+    @property
+    def inertia(self) -> FloatArray:
+        """Composite inertia about the centre of mass in frame B (3x3) [kg m^2].
+
+        ``I_p`` shifted by the parallel-axis theorem, plus each quadrotor's
+        ``R_z(psi_q) I_q R_z^T(psi_q) + m_q (|r_q|^2 I - r_q r_q^T)`` (SPEC §2).
+        """
+        c = -self.com_offset  # payload centre relative to the composite COM
+        I = np.diag(self.payload.inertia).astype(float)
+        I += self.payload.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        for qp, r, psi in zip(self.quadrotors, self.positions, self.yaws):
+            Rz = _rz(psi)
+            I += Rz @ np.diag(qp.inertia) @ Rz.T + qp.mass * (
+                float(r @ r) * np.eye(3) - np.outer(r, r)
+            )
+        return I
+
+    @property
+    def max_total_thrust(self) -> float:
+        """Sum of all rotors' thrust at their speed limits [N]."""
+        return float(sum(q.max_thrust for q in self.quadrotors))
+
+    @property
+    def wrench_map(self) -> FloatArray:
+        """``(4, 4n)`` map from squared rotor speeds to the composite wrench
+        ``(F, tau_x, tau_y, tau_z)``: ``sum_q H_q Gamma_q`` (SPEC §2)."""
+        from cooplift.allocation.moore_penrose import allocation_matrix
+
+        H = allocation_matrix(self.positions, self.yaws)
+        blocks = [
+            H[:, 4 * k : 4 * k + 4]
+            @ rotor_mapping(q.thrust_coefficient, q.drag_coefficient, q.arm_length)
+            for k, q in enumerate(self.quadrotors)
+        ]
+        return np.hstack(blocks)
+
+    @property
+    def omega_max(self) -> FloatArray:
+        """Upper rotor-speed limits per input (4n,) [rad/s]."""
+        return np.repeat([q.omega_max for q in self.quadrotors], 4)
+
+    def constants(self) -> TeamConstants:
+        """Pack the numbers :func:`team_derivative` needs into plain arrays."""
+        n = self.n
+        I = self.inertia
+        r_bodies = np.vstack([self.positions, -self.com_offset[None, :]])
+        kft = np.array(
+            [q.translational_drag for q in self.quadrotors] + [self.payload.translational_drag],
+            dtype=float,
+        )
+        ang = np.zeros((n, 3, 3))
+        rz = np.zeros((n, 3, 3))
+        for k, (qp, psi) in enumerate(zip(self.quadrotors, self.yaws)):
+            ang[k] = np.diag(qp.angular_drag)
+            rz[k] = _rz(psi)
+        gyro = np.concatenate(
+            [q.rotor_inertia * np.array([1.0, -1.0, 1.0, -1.0]) for q in self.quadrotors]
+        )
+        return TeamConstants(
+            mass=self.mass,
+            gravity=self.gravity,
+            inertia=I,
+            inertia_inv=np.linalg.inv(I),
+            wrench_map=self.wrench_map,
+            gyro=gyro,
+            r_bodies=r_bodies,
+            kft=kft,
+            angular_drag=ang,
+            yaw_rot=rz,
+            payload_offset=-self.com_offset,
+        )
+
+
+def identical_team(
+    quad: QuadrotorParams, attachments: Sequence[Attachment], payload: Payload | None = None
+) -> TeamParams:
+    """A team of identical quadrotors."""
+    return TeamParams(
+        quadrotors=tuple(quad for _ in attachments),
+        attachments=tuple(attachments),
+        payload=cross_payload() if payload is None else payload,
+    )
+
+
+class TeamConstants(NamedTuple):
+    """Plain-array form of :class:`TeamParams` for the pure dynamics function."""
+
+    mass: float
+    gravity: float
+    inertia: FloatArray
+    inertia_inv: FloatArray
+    wrench_map: FloatArray
+    gyro: FloatArray
+    r_bodies: FloatArray
+    kft: FloatArray
+    angular_drag: FloatArray
+    yaw_rot: FloatArray
+    payload_offset: FloatArray
+
+
+# ------------------------------------------------------------------ rotations
+def rotation_matrix(q: FloatArray) -> FloatArray:
+    """Rotation matrix of a (not necessarily unit) quaternion ``(w, x, y, z)``."""
+    w, x, y, z = q / math.sqrt(float(q @ q))
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quaternion_from_euler(phi: float, theta: float, psi: float) -> FloatArray:
+    """Unit quaternion of ``R = R_z(psi) R_y(theta) R_x(phi)`` (ZYX, SPEC §1)."""
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def euler_from_quaternion(q: FloatArray) -> tuple[float, float, float]:
+    """ZYX Euler angles ``(phi, theta, psi)`` of a quaternion [rad]."""
+    w, x, y, z = q / math.sqrt(float(q @ q))
+    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return phi, theta, psi
+
+
+def euler_rate_matrix(phi: float, theta: float) -> FloatArray:
+    """``E`` with ``(dphi, dtheta, dpsi) = E @ w_body`` for ZYX angles."""
+    sp, cp = math.sin(phi), math.cos(phi)
+    tt, ct = math.tan(theta), math.cos(theta)
+    return np.array([[1.0, sp * tt, cp * tt], [0.0, cp, -sp], [0.0, sp / ct, cp / ct]])
+
+
+def team_state(
+    position: Sequence[float],
+    euler: Sequence[float] = (0.0, 0.0, 0.0),
+    velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    body_rates: Sequence[float] = (0.0, 0.0, 0.0),
+) -> FloatArray:
+    """Pack a team state vector (composite COM position, ZYX angles, ...)."""
+    x = np.zeros(N_STATES)
+    x[P] = position
+    x[V] = velocity
+    x[Q] = quaternion_from_euler(*euler)
+    x[W] = body_rates
+    return x
+
+
+def team_euler_state(x: FloatArray) -> FloatArray:
+    """The team state in the SPEC §1 Euler order
+    ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]``."""
+    phi, theta, psi = euler_from_quaternion(x[Q])
+    rates = euler_rate_matrix(phi, theta) @ x[W]
+    p, v = x[P], x[V]
+    return np.array(
+        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
+    )
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def team_derivative(
+    t: float,
+    x: FloatArray,
+    omega: FloatArray,
+    wind: FloatArray,
+    c: TeamConstants,
+) -> FloatArray:
+    """Rigid-body dynamics of the team.
+
+    ``m dv/dt = -m g e3 + R e3 F + sum_b K_ft,b (wind - v_b)`` and
+    ``I dw/dt = -w x I w + tau + tau_gyro + tau_drag``, with ``(F, tau) =
+    wrench_map @ omega**2`` and the rotor gyroscopic torque
+    ``sum_q J_r Omega_bar_q (w x e3)``.
+    """
+    q = x[Q]
+    w = x[W]
+    qq = float(q @ q)
+    R = rotation_matrix(q)
+    U = c.wrench_map @ (omega * omega)
+    tau = U[1:4].copy()
+    tau += float(c.gyro @ omega) * np.array([w[1], -w[0], 0.0])
+    # translational drag on each body's relative airspeed, and its moment
+    wr = np.cross(w, c.r_bodies)  # (nb, 3) in B
+    vb = x[V][None, :] + wr @ R.T  # world velocities of the bodies
+    fb = c.kft * (wind[None, :] - vb)  # world forces
+    tau += np.sum(np.cross(c.r_bodies, fb @ R), axis=0)
+    # rotational drag of each quadrotor in its own frame
+    for k in range(c.yaw_rot.shape[0]):
+        wq = c.yaw_rot[k].T @ w
+        tau -= c.yaw_rot[k] @ (c.angular_drag[k] @ (wq * np.abs(wq)))
+    Iw = c.inertia @ w
+    dw = c.inertia_inv @ (tau - _cross(w, Iw))
+    acc = (R[:, 2] * U[0] + np.sum(fb, axis=0)) / c.mass
+    acc[2] -= c.gravity
+    qw, qx, qy, qz = q
+    dq = (
+        0.5
+        * np.array(
+            [
+                -qx * w[0] - qy * w[1] - qz * w[2],
+                qw * w[0] + qy * w[2] - qz * w[1],
+                qw * w[1] + qz * w[0] - qx * w[2],
+                qw * w[2] + qx * w[1] - qy * w[0],
+            ]
+        )
+        + _QUAT_GAIN * (1.0 - qq) * q
+    )
+    xd = np.empty(N_STATES)
+    xd[P] = x[V]
+    xd[V] = acc
+    xd[Q] = dq
+    xd[W] = dw
+    return xd
+
+
+# ----------------------------------------------------------- measurement model
+def measure_quadrotor(x: FloatArray, r: FloatArray, yaw: float) -> tuple[FloatArray, ...]:
+    """What quadrotor at ``r`` (from the COM, frame B) with yaw offset ``yaw`` measures.
+
+    Returns its own world position, world velocity, rotation matrix and body
+    rates in its own frame.
+    """
+    R = rotation_matrix(x[Q])
+    w = x[W]
+    Rz = _rz(yaw)
+    return x[P] + R @ r, x[V] + R @ _cross(w, r), R @ Rz, Rz.T @ w
+
+
+def structure_from_measurement(
+    p_q: FloatArray, v_q: FloatArray, R_q: FloatArray, w_q: FloatArray, r: FloatArray, yaw: float
+) -> FloatArray:
+    """Invert :func:`measure_quadrotor`: the structure's Euler state (SPEC §1 order)
+    as quadrotor ``q`` reconstructs it from its own measurement (SPEC §2 A2)."""
+    Rz = _rz(yaw)
+    R = R_q @ Rz.T
+    w = Rz @ w_q
+    p = p_q - R @ r
+    v = v_q - R @ _cross(w, r)
+    phi = math.atan2(R[2, 1], R[2, 2])
+    theta = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    psi = math.atan2(R[1, 0], R[0, 0])
+    rates = euler_rate_matrix(phi, theta) @ w
+    return np.array(
+        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
+    )
+
+
+class QuadTeam:
+    """Plant: the rigidly grasped team (see the module docstring for x, u, d).
+
+    Parameters
+    ----------
+    params
+        The team's (true, possibly perturbed) parameters.
+    """
+
+    n_disturbance = 3
+
+    def __init__(self, params: TeamParams) -> None:
+        self.params = params
+        self.consts = params.constants()
+        n = params.n
+        self.n_states = N_STATES
+        self.n_inputs = 4 * n
+        self._hi = params.omega_max
+        self.state_names = (
+            "x [m]",
+            "y [m]",
+            "z [m]",
+            "vx [m/s]",
+            "vy [m/s]",
+            "vz [m/s]",
+            "qw [-]",
+            "qx [-]",
+            "qy [-]",
+            "qz [-]",
+            "p [rad/s]",
+            "q [rad/s]",
+            "r [rad/s]",
+        )
+        self.input_names = tuple(f"q{k}.w{i + 1} [rad/s]" for k in range(n) for i in range(4))
+        self.task_names = ("x [m]", "y [m]", "z [m]")
+        self.input_groups: Mapping[str, slice] = {
+            f"quad{k}": slice(4 * k, 4 * k + 4) for k in range(n)
+        }
+        self.task_groups: Mapping[str, slice] = {"payload": slice(0, 3)}
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """Composite rigid-body dynamics (:func:`team_derivative`)."""
+        return team_derivative(t, x, u, d, self.consts)
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Clip each rotor speed to ``[0, omega_max]``; flag the clipped ones."""
+        u = np.clip(u_cmd, 0.0, self._hi)
+        return u, u != u_cmd
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotor-speed limits [rad/s]."""
+        return np.zeros(self.n_inputs), self._hi.copy()
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Payload centre in the world frame [m]."""
+        return x[P] + rotation_matrix(x[Q]) @ self.consts.payload_offset
+
+    def quad_positions(self, x: FloatArray) -> FloatArray:
+        """World positions of the quadrotor centres, (n, 3) [m]."""
+        R = rotation_matrix(x[Q])
+        return x[P][None, :] + self.params.positions @ R.T
+
+    def delivered_wrench(self, omega: FloatArray) -> FloatArray:
+        """Composite wrench ``(F, tau_x, tau_y, tau_z)`` the rotor speeds produce."""
+        return self.consts.wrench_map @ (np.asarray(omega) ** 2)

@@ -1,0 +1,400 @@
+"""Single quadrotor: parameters, rotor mapping, motor envelope and the SPEC §1 model.
+
+The Euler-angle model of SPEC §1 (Bouadi/Zeghlache form) with rotor speeds as
+the actuator.  State order (SPEC §1)::
+
+    x = [phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]
+
+Rotor numbering and spin (SPEC §1): rotor 1 on ``+x_b``, 2 on ``+y_b``, 3 on
+``-x_b``, 4 on ``-y_b``.  The rotor mapping is ``[F, tau_phi, tau_theta,
+tau_psi] = Gamma @ omega**2`` with Gamma as printed in SPEC §1.
+
+Gyroscopic sign.  The yaw row of Gamma, ``k_D (w1^2 - w2^2 + w3^2 - w4^2)``,
+means the drag reaction of rotor 1 pushes the body towards ``+z``, so rotor 1
+spins about ``-z_b``.  The rotors' total angular momentum is then
+``-J_r * Omega_bar * e3`` with ``Omega_bar = w1 - w2 + w3 - w4``, and the
+gyroscopic torque on the body is ``J_r * Omega_bar * (q, -p, 0)``.  Hence
+``a3 = +J_r/I_x`` and ``a6 = -J_r/I_y``: the opposite sign to SPEC §1 / Bouadi,
+whose printed signs belong to the opposite spin convention.  We keep Gamma
+and derive the gyroscopic sign from the angular momentum so the two agree.
+
+Rotational aerodynamic drag is applied as ``-K_fa * w * |w|`` (SPEC prints
+``a2 * dphi**2``, which has the wrong sign for negative rates).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cooplift.errors import ConfigError
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "PRESETS",
+    "SET_B",
+    "VARIANT_Z",
+    "QuadSwarm",
+    "Quadrotor",
+    "QuadrotorParams",
+    "euler_derivative",
+    "hover_state",
+    "motor_available_torque",
+    "motor_torque",
+    "rotor_mapping",
+    "signed_sqrt",
+]
+
+# state indices (the one place the SPEC §1 vector is laid out)
+PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
+
+
+@dataclass(frozen=True)
+class QuadrotorParams:
+    """Physical parameters of one quadrotor (SPEC §1, set B by default)."""
+
+    mass: float = 0.486
+    """Vehicle mass m [kg]."""
+    arm_length: float = 0.25
+    """Distance l from the centre to each rotor axis [m]."""
+    inertia: tuple[float, float, float] = (3.8278e-3, 3.8278e-3, 7.6566e-3)
+    """Principal moments of inertia (I_x, I_y, I_z) [kg m^2]."""
+    rotor_inertia: float = 2.8385e-5
+    """Rotor (plus motor) moment of inertia J_r [kg m^2]."""
+    thrust_coefficient: float = 2.9842e-5
+    """Rotor thrust coefficient k_T: F_i = k_T w_i^2 [N s^2]."""
+    drag_coefficient: float = 3.2320e-7
+    """Rotor drag-torque coefficient k_D: Q_i = k_D w_i^2 [N m s^2]."""
+    angular_drag: tuple[float, float, float] = (5.567e-4, 5.567e-4, 6.354e-4)
+    """Aerodynamic rotational drag K_fa (x, y, z) [N m s]."""
+    translational_drag: tuple[float, float, float] = (5.567e-4, 5.567e-4, 6.354e-4)
+    """Aerodynamic translational drag K_ft (x, y, z) on the relative airspeed [N s/m]."""
+    gravity: float = 9.81
+    """Gravitational acceleration g [m/s^2]."""
+    motor_stall_torque: float = 0.1
+    """Motor stall torque tau_s of the torque-speed envelope [N m] (SPEC §8, [P])."""
+    motor_no_load_speed: float = 1000.0
+    """Motor no-load speed w_nl of the envelope [rad/s] (SPEC §8, [P])."""
+    rotor_speed_limit: float | None = None
+    """Upper rotor-speed limit [rad/s]; ``None`` means the steady-state speed at
+    which the rotor drag torque ``k_D w^2`` meets the motor envelope
+    ``tau_s (1 - w / w_nl)`` (about 423 rad/s for set B)."""
+
+    def __post_init__(self) -> None:
+        validate_quadrotor(self, "quadrotor")
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def Ix(self) -> float:
+        """I_x [kg m^2]."""
+        return float(self.inertia[0])
+
+    @property
+    def Iy(self) -> float:
+        """I_y [kg m^2]."""
+        return float(self.inertia[1])
+
+    @property
+    def Iz(self) -> float:
+        """I_z [kg m^2]."""
+        return float(self.inertia[2])
+
+    @property
+    def euler_coefficients(self) -> dict[str, float]:
+        """The SPEC §1 coefficients a1..a8 (with the gyroscopic sign derived above)."""
+        Ix, Iy, Iz = self.inertia
+        Kfa = self.angular_drag
+        Jr = self.rotor_inertia
+        return {
+            "a1": (Iy - Iz) / Ix,
+            "a2": -Kfa[0] / Ix,
+            "a3": Jr / Ix,
+            "a4": (Iz - Ix) / Iy,
+            "a5": -Kfa[1] / Iy,
+            "a6": -Jr / Iy,
+            "a7": (Ix - Iy) / Iz,
+            "a8": -Kfa[2] / Iz,
+        }
+
+    @property
+    def gamma(self) -> FloatArray:
+        """Rotor mapping Gamma (4x4): ``[F, tau_phi, tau_theta, tau_psi] = Gamma w^2``."""
+        return rotor_mapping(self.thrust_coefficient, self.drag_coefficient, self.arm_length)
+
+    @property
+    def omega_envelope(self) -> float:
+        """Steady rotor speed where ``k_D w^2 = tau_s (1 - w/w_nl)`` [rad/s]."""
+        a = self.drag_coefficient
+        b = self.motor_stall_torque / self.motor_no_load_speed
+        c = -self.motor_stall_torque
+        return float((-b + math.sqrt(b * b - 4 * a * c)) / (2 * a))
+
+    @property
+    def omega_max(self) -> float:
+        """Effective upper rotor-speed limit [rad/s]."""
+        if self.rotor_speed_limit is not None:
+            return float(self.rotor_speed_limit)
+        return self.omega_envelope
+
+    @property
+    def max_thrust(self) -> float:
+        """Total thrust with all four rotors at ``omega_max`` [N]."""
+        return 4.0 * self.thrust_coefficient * self.omega_max**2
+
+    @property
+    def hover_speed(self) -> float:
+        """Rotor speed at which four rotors carry the vehicle's own weight [rad/s]."""
+        return math.sqrt(self.mass * self.gravity / (4.0 * self.thrust_coefficient))
+
+    @property
+    def thrust_to_weight(self) -> float:
+        """``max_thrust / (m g)`` [-]."""
+        return self.max_thrust / (self.mass * self.gravity)
+
+
+def validate_quadrotor(p: QuadrotorParams, where: str) -> None:
+    """Raise :class:`ConfigError` naming ``where.<field>`` for an invalid parameter."""
+    for name in (
+        "mass",
+        "arm_length",
+        "rotor_inertia",
+        "thrust_coefficient",
+        "drag_coefficient",
+        "gravity",
+        "motor_stall_torque",
+        "motor_no_load_speed",
+    ):
+        v = getattr(p, name)
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"{where}.{name}", "a positive finite number", v)
+    for name in ("inertia", "angular_drag", "translational_drag"):
+        v = getattr(p, name)
+        if len(v) != 3 or not all(math.isfinite(float(c)) for c in v):
+            raise ConfigError(f"{where}.{name}", "three finite numbers", v)
+        if name == "inertia" and min(v) <= 0:
+            raise ConfigError(f"{where}.{name}", "three positive numbers (kg m^2)", v)
+        if name != "inertia" and min(v) < 0:
+            raise ConfigError(f"{where}.{name}", "three non-negative numbers", v)
+    if p.rotor_speed_limit is not None and not (
+        math.isfinite(p.rotor_speed_limit) and p.rotor_speed_limit > 0
+    ):
+        raise ConfigError(
+            f"{where}.rotor_speed_limit", "a positive number (rad/s)", p.rotor_speed_limit
+        )
+
+
+SET_B = QuadrotorParams()
+"""SPEC §1 default parameter set B (Bouadi)."""
+
+VARIANT_Z = QuadrotorParams(
+    mass=0.4,
+    arm_length=0.205,
+    inertia=(3.8278e-3, 3.8278e-3, 7.1345e-3),
+    translational_drag=(0.032, 0.032, 0.048),
+)
+"""SPEC §1 variant Z (Zeghlache): m, l, I_z and K_ft differ from set B."""
+
+PRESETS: dict[str, QuadrotorParams] = {"B": SET_B, "Z": VARIANT_Z}
+"""Named presets (used by scenario files)."""
+
+
+def rotor_mapping(k_t: float, k_d: float, arm: float) -> FloatArray:
+    """Gamma of SPEC §1 mapping squared rotor speeds to ``(F, tau_phi, tau_theta, tau_psi)``."""
+    lk = arm * k_t
+    return np.array(
+        [
+            [k_t, k_t, k_t, k_t],
+            [0.0, lk, 0.0, -lk],
+            [-lk, 0.0, lk, 0.0],
+            [k_d, -k_d, k_d, -k_d],
+        ]
+    )
+
+
+def signed_sqrt(v: FloatArray) -> FloatArray:
+    """``sign(v) sqrt(|v|)``: a requested squared speed below zero becomes a negative
+    speed command that the actuator then clips (so the clipping is logged)."""
+    return np.sign(v) * np.sqrt(np.abs(v))
+
+
+def motor_torque(omega: FloatArray, omega_dot: FloatArray, params: QuadrotorParams) -> FloatArray:
+    """Motor torque a rotor demands: ``J_r dw/dt + k_D w^2`` [N m] (SPEC §8 C1)."""
+    return params.rotor_inertia * omega_dot + params.drag_coefficient * omega**2
+
+
+def motor_available_torque(omega: FloatArray, params: QuadrotorParams) -> FloatArray:
+    """Torque-speed envelope ``tau_s (1 - w / w_nl)`` [N m] (SPEC §8 C1)."""
+    return params.motor_stall_torque * (1.0 - np.asarray(omega) / params.motor_no_load_speed)
+
+
+def euler_derivative(
+    t: float,
+    x: FloatArray,
+    omega: FloatArray,
+    wind: FloatArray,
+    params: QuadrotorParams,
+) -> FloatArray:
+    """SPEC §1 quadrotor model: time derivative of the 12-vector state.
+
+    Parameters
+    ----------
+    t
+        Time [s] (unused; the model is autonomous).
+    x
+        State in SPEC §1 order.
+    omega
+        Applied rotor speeds (4,) [rad/s].
+    wind
+        Wind velocity in the world frame (3,) [m/s]; drag acts on ``wind - velocity``.
+    params
+        Physical parameters.
+    """
+    w2 = omega * omega
+    U = params.gamma @ w2
+    F, tp, tt, ts = U
+    c = params.euler_coefficients
+    Ix, Iy, Iz = params.inertia
+    Kfa = params.angular_drag
+    Kft = params.translational_drag
+    m = params.mass
+    ob = omega[0] - omega[1] + omega[2] - omega[3]
+    ph, dph, th, dth, ps, dps = x[PHI], x[DPHI], x[THETA], x[DTHETA], x[PSI], x[DPSI]
+    cph, sph, cth, sth, cps, sps = (
+        math.cos(ph),
+        math.sin(ph),
+        math.cos(th),
+        math.sin(th),
+        math.cos(ps),
+        math.sin(ps),
+    )
+    ux = cph * sth * cps + sph * sps
+    uy = cph * sth * sps - sph * cps
+    xd = np.empty(12)
+    xd[PHI] = dph
+    xd[DPHI] = c["a1"] * dth * dps - Kfa[0] / Ix * dph * abs(dph) + c["a3"] * ob * dth + tp / Ix
+    xd[THETA] = dth
+    xd[DTHETA] = c["a4"] * dph * dps - Kfa[1] / Iy * dth * abs(dth) + c["a6"] * ob * dph + tt / Iy
+    xd[PSI] = dps
+    xd[DPSI] = c["a7"] * dph * dth - Kfa[2] / Iz * dps * abs(dps) + ts / Iz
+    xd[Z] = x[DZ]
+    xd[DZ] = Kft[2] / m * (wind[2] - x[DZ]) - params.gravity + cph * cth / m * F
+    xd[X] = x[DX]
+    xd[DX] = Kft[0] / m * (wind[0] - x[DX]) + ux / m * F
+    xd[Y] = x[DY]
+    xd[DY] = Kft[1] / m * (wind[1] - x[DY]) + uy / m * F
+    return xd
+
+
+@dataclass
+class Quadrotor:
+    """One quadrotor (SPEC §1 Euler-angle model) with rotor speeds as input.
+
+    The actuator clips each commanded rotor speed to ``[0, omega_max]``; the
+    disturbance vector is the world-frame wind velocity (3,) [m/s].
+    """
+
+    params: QuadrotorParams = field(default_factory=QuadrotorParams)
+    n_states: int = 12
+    n_inputs: int = 4
+    n_disturbance: int = 3
+    state_names: tuple[str, ...] = (
+        "phi [rad]",
+        "dphi [rad/s]",
+        "theta [rad]",
+        "dtheta [rad/s]",
+        "psi [rad]",
+        "dpsi [rad/s]",
+        "z [m]",
+        "dz [m/s]",
+        "x [m]",
+        "dx [m/s]",
+        "y [m]",
+        "dy [m/s]",
+    )
+    input_names: tuple[str, ...] = ("w1 [rad/s]", "w2 [rad/s]", "w3 [rad/s]", "w4 [rad/s]")
+    task_names: tuple[str, ...] = ("x [m]", "y [m]", "z [m]")
+    input_groups: Mapping[str, slice] = field(default_factory=lambda: {"rotors": slice(0, 4)})
+    task_groups: Mapping[str, slice] = field(default_factory=lambda: {"position": slice(0, 3)})
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """SPEC §1 dynamics for applied rotor speeds ``u`` and wind ``d``."""
+        return euler_derivative(t, x, u, d, self.params)
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Clip rotor speeds to ``[0, omega_max]``."""
+        hi = self.params.omega_max
+        u = np.clip(u_cmd, 0.0, hi)
+        return u, u != u_cmd
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotor-speed limits ``(0, omega_max)`` [rad/s]."""
+        return np.zeros(4), np.full(4, self.params.omega_max)
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Position ``(x, y, z)`` [m]."""
+        return np.array([x[X], x[Y], x[Z]])
+
+
+def hover_state(position: FloatArray, yaw: float = 0.0) -> FloatArray:
+    """SPEC §1 state vector at rest at ``position`` with yaw ``yaw``."""
+    x = np.zeros(12)
+    x[X], x[Y], x[Z] = position
+    x[PSI] = yaw
+    return x
+
+
+class QuadSwarm:
+    """``n`` independent quadrotors (no coupling) simulated side by side.
+
+    Used for the grasp phase, where every vehicle flies separately to its grasp
+    point.  State: the SPEC §1 states stacked (12 n); input: rotor speeds (4 n);
+    disturbance: one shared world-frame wind velocity (3,).  Task output: the
+    stacked positions ``(x, y, z)`` (3 n).
+    """
+
+    n_disturbance = 3
+
+    def __init__(self, params: tuple[QuadrotorParams, ...]) -> None:
+        self.params = tuple(params)
+        n = len(self.params)
+        self.n = n
+        self.n_states = 12 * n
+        self.n_inputs = 4 * n
+        self._hi = np.repeat([p.omega_max for p in self.params], 4)
+        base = Quadrotor().state_names
+        self.state_names = tuple(f"q{k}.{s}" for k in range(n) for s in base)
+        self.input_names = tuple(f"q{k}.w{i + 1} [rad/s]" for k in range(n) for i in range(4))
+        self.task_names = tuple(f"q{k}.{a} [m]" for k in range(n) for a in "xyz")
+        self.input_groups: Mapping[str, slice] = {
+            f"quad{k}": slice(4 * k, 4 * k + 4) for k in range(n)
+        }
+        self.task_groups: Mapping[str, slice] = {
+            f"quad{k}": slice(3 * k, 3 * k + 3) for k in range(n)
+        }
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """Each vehicle's SPEC §1 dynamics."""
+        out = np.empty(self.n_states)
+        for k, p in enumerate(self.params):
+            out[12 * k : 12 * k + 12] = euler_derivative(
+                t, x[12 * k : 12 * k + 12], u[4 * k : 4 * k + 4], d, p
+            )
+        return out
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Clip rotor speeds to ``[0, omega_max]``."""
+        u = np.clip(u_cmd, 0.0, self._hi)
+        return u, u != u_cmd
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotor-speed limits [rad/s]."""
+        return np.zeros(self.n_inputs), self._hi.copy()
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Stacked positions (3 n) [m]."""
+        xs = x.reshape(self.n, 12)
+        return xs[:, [X, Y, Z]].reshape(-1)

@@ -1,0 +1,534 @@
+"""Scenario kind ``quad_team``: quadrotors rigidly grasping one payload (Paper A).
+
+Two modes:
+
+* ``mode = "carry"``: the team (composite rigid body, full 3-D rotation) carries
+  the payload along ``[trajectory]`` under ``[wind]``; the controller is
+  decentralised (SPEC §2 A2) unless ``controller.type = "lqr"`` (centralised).
+* ``mode = "grasp"``: every quadrotor starts from its own position and attitude
+  (``quadrotors[k].start_offset``, ``start_attitude``) and flies, separately
+  simulated, a rest-to-rest quintic of the common duration ``grasp.duration`` to
+  its grasp point on the payload resting at ``grasp.payload_position``.  The
+  result's ``arrival_time_spread_s`` is the spread of the instants at which the
+  vehicles enter (and stay in) a ball of radius ``grasp.arrival_radius``
+  around their grasp points.
+
+The plant uses parameters perturbed by ``[uncertainty]`` (seeded), the
+controller the nominal ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Annotated, Any, Literal, Self
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from cooplift.controllers.quad_lqr import hover_lqr_law
+from cooplift.controllers.quad_sdre import (
+    CascadedSDRELaw,
+    DecentralisedTeamController,
+    EulerModel,
+    QuadrotorController,
+    SDREWeights,
+    SensorNoise,
+    SwarmController,
+)
+from cooplift.controllers.rosmc import ROSMCLaw, SlidingParams, chattering_index
+from cooplift.disturbances import (
+    ConstantWind,
+    DiscreteGust,
+    DrydenTurbulence,
+    NoDisturbance,
+    SumWind,
+    perturb_quadrotor,
+    perturb_team,
+)
+from cooplift.errors import ConfigError
+from cooplift.plants.quad_team import (
+    Attachment,
+    Payload,
+    QuadTeam,
+    TeamParams,
+    euler_from_quaternion,
+    team_state,
+)
+from cooplift.plants.quadrotor import (
+    PRESETS,
+    QuadrotorParams,
+    QuadSwarm,
+    hover_state,
+    motor_available_torque,
+    motor_torque,
+)
+from cooplift.protocols import Disturbance
+from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
+from cooplift.sim import SimulationResult
+from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
+
+__all__ = ["Scenario", "case_metrics"]
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+NonNeg3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
+Pos3 = Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
+Pose = Annotated[list[float], Field(min_length=4, max_length=4)]
+
+
+class QuadrotorSection(Strict):
+    """``[quadrotor]``: parameters shared by every vehicle (a preset plus overrides)."""
+
+    preset: Literal["B", "Z"] = Field("B", description="SPEC §1 parameter set: B (default) or Z.")
+    mass: float | None = Field(None, gt=0, description="m [kg].")
+    arm_length: float | None = Field(None, gt=0, description="l [m].")
+    inertia: Pos3 | None = Field(None, description="(I_x, I_y, I_z) [kg m^2].")
+    thrust_coefficient: float | None = Field(None, gt=0, description="k_T [N s^2].")
+    drag_coefficient: float | None = Field(None, gt=0, description="k_D [N m s^2].")
+    angular_drag: NonNeg3 | None = Field(None, description="K_fa [N m s].")
+    translational_drag: NonNeg3 | None = Field(None, description="K_ft [N s/m].")
+    motor_stall_torque: float | None = Field(None, gt=0, description="tau_s [N m].")
+    motor_no_load_speed: float | None = Field(None, gt=0, description="w_nl [rad/s].")
+    rotor_speed_limit: float | None = Field(
+        None, gt=0, description="Rotor-speed limit [rad/s]; default: the motor envelope (~423)."
+    )
+
+    def params(self) -> QuadrotorParams:
+        base = PRESETS[self.preset]
+        upd: dict[str, Any] = {}
+        for name in (
+            "mass",
+            "arm_length",
+            "thrust_coefficient",
+            "drag_coefficient",
+            "motor_stall_torque",
+            "motor_no_load_speed",
+            "rotor_speed_limit",
+        ):
+            v = getattr(self, name)
+            if v is not None:
+                upd[name] = v
+        for name in ("inertia", "angular_drag", "translational_drag"):
+            v = getattr(self, name)
+            if v is not None:
+                upd[name] = tuple(v)
+        return dataclasses.replace(base, **upd)
+
+
+class QuadrotorPlacement(Strict):
+    """``[[quadrotors]]``: one vehicle's grasp point and (grasp mode) start pose."""
+
+    position: Vec3 = Field(description="Grasp point in the payload frame, from its centre [m].")
+    yaw: float = Field(0.0, description="Yaw of the vehicle relative to the payload [rad].")
+    start_offset: Vec3 = Field(
+        [0.0, 0.0, 0.0], description="Grasp mode: start position minus grasp point [m]."
+    )
+    start_attitude: Vec3 = Field(
+        [0.0, 0.0, 0.0], description="Grasp mode: start (phi, theta, psi) [rad]."
+    )
+
+
+class PayloadSection(Strict):
+    """``[payload]``: the carried object."""
+
+    shape: Literal["cross", "custom"] = Field(
+        "cross", description="cross: two crossed uniform bars; custom: give inertia."
+    )
+    mass: float = Field(0.5, ge=0, le=1e3, description="m_p [kg].")
+    half_length: float = Field(0.5, gt=0, description="Cross: half-length of each bar [m].")
+    inertia: NonNeg3 | None = Field(None, description="custom: principal moments [kg m^2].")
+    translational_drag: NonNeg3 = Field(
+        [5.567e-4, 5.567e-4, 6.354e-4], description="Drag on its relative airspeed [N s/m] ([P])."
+    )
+
+    @model_validator(mode="after")
+    def _inertia_given(self):
+        if self.shape == "custom" and self.inertia is None:
+            raise ValueError("shape = 'custom' needs payload.inertia")
+        return self
+
+    def payload(self) -> Payload:
+        if self.shape == "cross":
+            ip = self.mass * self.half_length**2 / 6.0
+            inertia = (ip, ip, 2 * ip)
+        else:
+            inertia = tuple(self.inertia)  # type: ignore[arg-type]
+        return Payload(self.mass, inertia, tuple(self.translational_drag))
+
+
+class TrajectorySection(Strict):
+    """``[trajectory]`` of the payload centre (carry mode)."""
+
+    type: Literal["spiral", "point_to_point", "hold"] = Field("spiral", description="Path type.")
+    radius: float = Field(1.0, ge=0, description="spiral: radius [m].")
+    angular_rate: float = Field(0.5, description="spiral: rate [rad/s].")
+    z0: float = Field(1.0, description="spiral: start height [m].")
+    climb: float = Field(0.1, description="spiral: climb rate [m/s].")
+    center: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
+        [0.0, 0.0], description="spiral: centre (x, y) [m]."
+    )
+    start: Pose = Field([0.0, 0.0, 0.0, 0.0], description="point_to_point / hold: (x, y, z, psi).")
+    goal: Pose = Field([1.0, 1.0, 2.0, 0.0], description="point_to_point: (x, y, z, psi).")
+    duration: float = Field(10.0, gt=0, description="point_to_point: quintic duration [s].")
+    yaw: float = Field(0.0, description="spiral: heading [rad].")
+
+    def build(self):
+        if self.type == "spiral":
+            return Spiral(
+                self.radius, self.angular_rate, self.z0, self.climb, self.center, self.yaw
+            )
+        if self.type == "point_to_point":
+            return QuinticPose(self.start, self.goal, self.duration)
+        return HoldPose(self.start)
+
+
+class SlidingSection(Strict):
+    """Switching term of one ROSMC subsystem (SPEC §4 defaults)."""
+
+    k_s: float = Field(2.0, ge=0, description="Reaching gain [1/s].")
+    eta0: float = Field(0.1, ge=0, description="Switching margin eta_0.")
+    disturbance_bound: NonNeg3 = Field([0.0, 0.0, 0.0], description="Assumed bound on |G d|.")
+    boundary_layer: float = Field(0.05, gt=0, description="Boundary layer Phi.")
+
+    def params(self) -> SlidingParams:
+        return SlidingParams(
+            self.k_s, self.eta0, tuple(self.disturbance_bound), self.boundary_layer
+        )
+
+
+class NoiseSection(Strict):
+    """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
+
+    position: float = Field(0.0, ge=0, description="[m]")
+    velocity: float = Field(0.0, ge=0, description="[m/s]")
+    attitude: float = Field(0.0, ge=0, description="[rad]")
+    rate: float = Field(0.0, ge=0, description="[rad/s]")
+
+
+class ControllerSection(Strict):
+    """``[controller]``: rosmc (default), sdre (nominal) or lqr (centralised, hover gains)."""
+
+    type: Literal["rosmc", "sdre", "lqr"] = Field("rosmc", description="Controller.")
+    attitude_bandwidth: float = Field(8.0, gt=0, description="Attitude w_n [rad/s] (SPEC §4).")
+    position_bandwidth: float = Field(2.0, gt=0, description="Position w_n [rad/s] (SPEC §4).")
+    max_tilt: float = Field(0.6, gt=0, lt=1.5, description="Largest commanded tilt [rad] ([P]).")
+    allocation_weights: Annotated[
+        list[Annotated[float, Field(gt=0)]], Field(min_length=4, max_length=4)
+    ] = Field([1.0, 1.0, 1.0, 1.0], description="(w_F, w_M, w_M, w_psi) of W_q (SPEC §2).")
+    translational: SlidingSection = SlidingSection()
+    rotational: SlidingSection = SlidingSection()
+    sensor_noise: NoiseSection = NoiseSection()
+    riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that reuse the last P.")
+
+
+class WindSection(Strict):
+    """``[wind]``: none, constant, gust (SPEC §4 1-cos) or dryden; ``turbulence`` adds Dryden."""
+
+    type: Literal["none", "constant", "gust", "dryden"] = Field("gust", description="Model.")
+    velocity: Vec3 = Field([0.0, 0.0, 0.0], description="constant: wind velocity [m/s].")
+    amplitude: Vec3 = Field([3.0, 0.0, 0.0], description="gust: peak V_m [m/s].")
+    start: float = Field(5.0, description="gust: t0 [s].")
+    rise_time: float = Field(2.0, gt=0, description="gust: T_g [s].")
+    end: float = Field(11.0, description="gust: t1, start of the decay [s].")
+    sigma: NonNeg3 = Field([1.0, 1.0, 0.5], description="dryden: sigma_u,v,w [m/s].")
+    length_scale: Pos3 = Field([200.0, 200.0, 50.0], description="dryden: L_u,v,w [m].")
+    airspeed: float = Field(3.0, gt=0, description="dryden: mean airspeed V [m/s].")
+    turbulence: bool = Field(False, description="Add Dryden turbulence to the gust/constant wind.")
+
+    def build(self, rng: np.random.Generator) -> Disturbance:
+        def dryden() -> DrydenTurbulence:
+            return DrydenTurbulence(rng, self.sigma, self.length_scale, self.airspeed)
+
+        if self.type == "none":
+            return NoDisturbance(3)
+        if self.type == "dryden":
+            return dryden()
+        if self.type == "constant":
+            base: Disturbance = ConstantWind(self.velocity)
+        else:
+            base = DiscreteGust(self.amplitude, self.start, self.rise_time, self.end)
+        return SumWind([base, dryden()]) if self.turbulence else base
+
+
+class UncertaintySection(Strict):
+    """``[uncertainty]``: relative half-widths of uniform parametric errors (plant only)."""
+
+    mass: float = Field(0.0, ge=0, lt=1, description="Mass of each body.")
+    inertia: float = Field(0.0, ge=0, lt=1, description="Moments of inertia of each body.")
+    drag: float = Field(0.25, ge=0, lt=1, description="K_fa and K_ft (SPEC §4: 25 %).")
+
+
+class GraspSection(Strict):
+    """``[grasp]``: the grasp phase (mode = grasp)."""
+
+    payload_position: Vec3 = Field([0.0, 0.0, 0.0], description="Payload centre at rest [m].")
+    duration: float = Field(5.0, gt=0, description="Common quintic duration of every approach [s].")
+    arrival_radius: float = Field(
+        0.02, gt=0, description="Arrived: within this of the grasp point [m]."
+    )
+
+
+class Scenario(ScenarioBase):
+    """A team of quadrotors grasping or carrying one payload (Paper A)."""
+
+    kind: Literal["quad_team"] = "quad_team"
+    mode: Literal["carry", "grasp"] = Field("carry", description="carry or grasp (see module doc).")
+    quadrotor: QuadrotorSection = QuadrotorSection()
+    quadrotors: list[QuadrotorPlacement] = Field(
+        default_factory=lambda: [
+            QuadrotorPlacement(position=[0.5, 0.0, 0.0]),
+            QuadrotorPlacement(position=[0.0, 0.5, 0.0]),
+            QuadrotorPlacement(position=[-0.5, 0.0, 0.0]),
+            QuadrotorPlacement(position=[0.0, -0.5, 0.0]),
+        ],
+        min_length=1,
+        description="One entry per vehicle (default: the SPEC §2 cross, L_c = 0.5 m).",
+    )
+    payload: PayloadSection = PayloadSection()
+    trajectory: TrajectorySection = TrajectorySection()
+    controller: ControllerSection = ControllerSection()
+    wind: WindSection = WindSection()
+    uncertainty: UncertaintySection = UncertaintySection()
+    grasp: GraspSection = GraspSection()
+    initial_attitude: Vec3 = Field(
+        [0.0, 0.0, 0.0], description="carry: initial (phi, theta, psi) of the team [rad]."
+    )
+    initial_offset: Vec3 = Field(
+        [0.0, 0.0, 0.0], description="carry: initial position minus the trajectory's start [m]."
+    )
+
+    controller_types = ("rosmc", "sdre", "lqr")
+
+    # --------------------------------------------------------------- protocol
+    @property
+    def payload_kg(self) -> float:
+        return self.payload.mass
+
+    def with_payload(self, mass_kg: float) -> Self:
+        return self.model_copy(
+            update={"payload": self.payload.model_copy(update={"mass": float(mass_kg)})}
+        )
+
+    def with_controller(self, name: str) -> Self:
+        if name not in self.controller_types:
+            raise ConfigError("controller.type", " or ".join(self.controller_types), name)
+        return self.model_copy(
+            update={"controller": self.controller.model_copy(update={"type": name})}
+        )
+
+    # ---------------------------------------------------------------- builders
+    def team_params(self) -> TeamParams:
+        """Nominal team (raises ConfigError naming the field for a bad layout or payload)."""
+        quad = self.quadrotor.params()
+        atts = tuple(Attachment(tuple(q.position), q.yaw) for q in self.quadrotors)
+        return TeamParams(
+            quadrotors=(quad,) * len(atts), attachments=atts, payload=self.payload.payload()
+        )
+
+    def _weights(self) -> SDREWeights:
+        c = self.controller
+        return SDREWeights(c.attitude_bandwidth, c.position_bandwidth)
+
+    def _law_factory(self, model: EulerModel):
+        c = self.controller
+        w = self._weights()
+        kw = {"max_tilt": c.max_tilt, "riccati_hold_steps": c.riccati_hold_steps}
+        if c.type == "rosmc":
+            return lambda: ROSMCLaw(model, w, translational=c.translational.params(),
+                                    rotational=c.rotational.params(), **kw)  # fmt: skip
+        if c.type == "sdre":
+            return lambda: CascadedSDRELaw(model, w, **kw)
+        return lambda: hover_lqr_law(model, w, **kw)
+
+    def prepare(self) -> Prepared:
+        nominal = self.team_params()
+        rng = np.random.default_rng(self.seed)
+        unc = self.uncertainty
+        wind = self.wind.build(np.random.default_rng([self.seed, 1]))
+        meta = {
+            "controller": self.controller.type,
+            "payload_kg": self.payload.mass,
+            "seed": self.seed,
+            "mode": self.mode,
+            "n_quadrotors": nominal.n,
+        }
+        if self.mode == "grasp":
+            return self._prepare_grasp(nominal, rng, wind, meta)
+        true = perturb_team(nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
+        plant = QuadTeam(true)
+        nz = self.controller.sensor_noise
+        noise = SensorNoise(nz.position, nz.velocity, nz.attitude, nz.rate)
+        controller = DecentralisedTeamController(
+            nominal,
+            self._law_factory(EulerModel.from_team(nominal)),
+            weights=tuple(self.controller.allocation_weights),
+            noise=noise,
+            rng=np.random.default_rng([self.seed, 2]),
+            centralised=self.controller.type == "lqr",
+        )
+        traj = self.trajectory.build()
+        r0 = traj(0.0)
+        att = list(self.initial_attitude)
+        att[2] += r0.position[3]
+        # state holds the composite COM; the trajectory is of the payload centre
+        from cooplift.plants.quad_team import quaternion_from_euler, rotation_matrix
+
+        R0 = rotation_matrix(quaternion_from_euler(*att))
+        p0 = r0.position[:3] + np.asarray(self.initial_offset) + R0 @ nominal.com_offset
+        x0 = team_state(p0, att)
+        meta["policy"] = "centralised" if self.controller.type == "lqr" else "decentralised"
+        return Prepared(
+            plant,
+            controller,
+            traj,
+            x0,
+            self.sim.settings(),
+            disturbance=wind,
+            metadata=meta,
+            finalize=lambda res: res.extra_metrics.update(
+                case_metrics(res, plant=plant, mode="carry", params=true)
+            ),
+        )
+
+    def _prepare_grasp(self, nominal: TeamParams, rng, wind, meta) -> Prepared:
+        unc = self.uncertainty
+        quads_true = tuple(
+            perturb_quadrotor(q, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
+            for q in nominal.quadrotors
+        )
+        plant = QuadSwarm(quads_true)
+        base = np.asarray(self.grasp.payload_position, dtype=float)
+        trajs, x0 = [], []
+        for q in self.quadrotors:
+            goal = np.append(base + np.asarray(q.position), q.yaw)
+            start_pos = goal[:3] + np.asarray(q.start_offset)
+            start = np.append(start_pos, q.start_attitude[2])
+            trajs.append(QuinticPose(start, goal, self.grasp.duration))
+            xq = hover_state(start_pos, q.start_attitude[2])
+            xq[0], xq[2] = q.start_attitude[0], q.start_attitude[1]
+            x0.append(xq)
+        model = EulerModel.from_quadrotor(nominal.quadrotors[0])
+        make = self._law_factory(model)
+        controller = SwarmController(
+            [QuadrotorController(nominal.quadrotors[0], make()) for _ in self.quadrotors]
+        )
+        meta["policy"] = "separate"
+        goals = np.array([t.goal[:3] for t in trajs])
+        radius = self.grasp.arrival_radius
+        return Prepared(
+            plant, controller, Stacked(trajs), np.concatenate(x0), self.sim.settings(),
+            disturbance=wind, metadata=meta,
+            finalize=lambda res: res.extra_metrics.update(
+                case_metrics(res, plant=plant, mode="grasp", params=quads_true,
+                             goals=goals, radius=radius, duration=self.grasp.duration)
+            ),
+        )  # fmt: skip
+
+
+# ------------------------------------------------------------------ metrics
+def _attitudes(res: SimulationResult, mode: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Actual and reference Euler angles, (N, k, 3) each."""
+    X = res.states
+    if mode == "carry":
+        act = np.array([euler_from_quaternion(x[6:10]) for x in X])[:, None, :]
+        ref = res.extras.get("attitude_ref")
+        ref = np.full_like(act, np.nan) if ref is None else ref[:, None, :]
+        return act, ref
+    act = np.stack([X[:, 12 * k + np.array([0, 2, 4])] for k in range(n)], axis=1)
+    ref = np.stack(
+        [res.extras.get(f"q{k}.attitude_ref", np.full((X.shape[0], 3), np.nan)) for k in range(n)],
+        axis=1,
+    )
+    return act, ref
+
+
+def case_metrics(
+    res: SimulationResult,
+    *,
+    plant,
+    mode: str,
+    params,
+    goals: np.ndarray | None = None,
+    radius: float = 0.02,
+    duration: float = 0.0,
+) -> dict[str, Any]:
+    """The Paper A metrics of one run (SPEC issue 4 schema; see docs/paper_a.md)."""
+    out: dict[str, Any] = {}
+    if res.time.size == 0:
+        return out
+    dt = float(res.time[1] - res.time[0]) if res.time.size > 1 else 0.0
+    if mode == "carry":
+        en = res.error_norm()
+    else:
+        n = len(params)
+        E = res.task_error.reshape(len(res.time), n, 3)
+        en = np.max(np.linalg.norm(E, axis=2), axis=1)
+    out["max_position_error_m"] = float(np.max(en))
+    out["rms_position_error_m"] = float(np.sqrt(np.mean(en**2)))
+    late = res.time >= 5.0
+    out["max_position_error_after_5s_m"] = float(np.max(en[late])) if np.any(late) else math.nan
+    out["rms_position_error_after_5s_m"] = (
+        float(np.sqrt(np.mean(en[late] ** 2))) if np.any(late) else math.nan
+    )
+    out["final_position_error_m"] = float(en[-1])
+    nq = len(params.quadrotors) if mode == "carry" else len(params)
+    act, ref = _attitudes(res, mode, nq)
+    d = act - ref
+    d[..., 2] = (d[..., 2] + math.pi) % (2 * math.pi) - math.pi
+    out["max_attitude_error_rad"] = (
+        float(np.nanmax(np.abs(d))) if np.any(np.isfinite(d)) else math.nan
+    )
+    out["max_tilt_rad"] = float(np.max(np.abs(act[..., :2])))
+    W = res.input_applied
+    out["max_rotor_speed_rad_s"] = float(np.max(W))
+    out["min_rotor_speed_rad_s"] = float(np.min(W))
+    out["rotor_speed_limit_rad_s"] = float(np.max(res.input_upper))
+    out["rotor_saturated_fraction"] = float(np.mean(np.any(res.saturated, axis=1)))
+    out["rotor_clipped_samples"] = int(np.sum(np.any(res.saturated, axis=1)))
+    # what clipping did to the delivered wrench (carry: composite wrench)
+    if mode == "carry":
+        Wm = plant.consts.wrench_map
+        cmd2 = np.sign(res.input_commanded) * res.input_commanded**2
+        dw = (W**2 - cmd2) @ Wm.T
+        out["max_wrench_clip_error"] = {
+            "force_N": float(np.max(np.abs(dw[:, 0]))),
+            "torque_Nm": float(np.max(np.linalg.norm(dw[:, 1:], axis=1))),
+        }
+    # motor torque against the torque-speed envelope (SPEC §8 C1)
+    quads = params.quadrotors if mode == "carry" else params
+    qp = quads[0]
+    wdot = np.gradient(W, res.time, axis=0) if W.shape[0] > 2 else np.zeros_like(W)
+    tau = motor_torque(W, wdot, qp)
+    avail = motor_available_torque(W, qp)
+    out["max_motor_torque_Nm"] = float(np.max(tau))
+    out["motor_envelope_exceeded_fraction"] = float(np.mean(np.any(tau > avail, axis=1)))
+    # chattering of the commanded rotor speeds
+    if dt > 0:
+        out["chattering_rad_s2"] = chattering_index(res.input_commanded, dt) / W.shape[1]
+    s_keys = [k for k in res.extras if k.endswith("s_trans") or k.endswith("s_rot")]
+    if s_keys:
+        out["max_abs_sliding"] = {k: float(np.nanmax(np.abs(res.extras[k]))) for k in s_keys}
+    if mode == "grasp" and goals is not None:
+        n = len(params)
+        P = res.task.reshape(len(res.time), n, 3)
+        dist = np.linalg.norm(P - goals[None, :, :], axis=2)
+        arrivals = []
+        for k in range(n):
+            outside = np.nonzero(dist[:, k] > radius)[0]
+            if outside.size == 0:
+                arrivals.append(0.0)
+            elif outside[-1] == len(res.time) - 1:
+                arrivals.append(math.nan)
+            else:
+                arrivals.append(float(res.time[outside[-1] + 1]))
+        arr = np.array(arrivals)
+        out["arrival_times_s"] = [None if math.isnan(a) else a for a in arrivals]
+        out["arrival_radius_m"] = radius
+        out["planned_arrival_s"] = duration
+        out["arrival_time_spread_s"] = (
+            float(np.max(arr) - np.min(arr)) if np.all(np.isfinite(arr)) else None
+        )
+    out["controller"] = res.metadata.get("controller")
+    out["payload_kg"] = res.metadata.get("payload_kg")
+    out["seed"] = res.metadata.get("seed")
+    return out

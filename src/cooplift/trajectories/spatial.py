@@ -1,0 +1,153 @@
+"""3-D trajectories for flying vehicles and teams: pose ``(x, y, z, psi)``.
+
+Each trajectory is callable, ``traj(t) -> Reference`` with ``position``,
+``velocity`` and ``acceleration`` of the pose ``(x, y, z, psi)`` [m, rad] and
+``task = (x, y, z)`` [m] for the error metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from cooplift.errors import ConfigError
+from cooplift.protocols import FloatArray, Reference
+
+__all__ = ["HoldPose", "QuinticPose", "Spiral", "Stacked", "quintic_profile"]
+
+
+def _pose(v: Sequence[float], field: str) -> FloatArray:
+    a = np.asarray(v, dtype=float)
+    if a.shape == (3,):
+        a = np.append(a, 0.0)
+    if a.shape != (4,) or not np.all(np.isfinite(a)):
+        raise ConfigError(field, "a pose (x, y, z[, psi]) of finite numbers (m, rad)", list(v))
+    return a
+
+
+def quintic_profile(tau: float) -> tuple[float, float, float]:
+    """Rest-to-rest quintic ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its first two
+    derivatives with respect to ``tau`` (clamped to ``[0, 1]``)."""
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2, t3 = tau * tau, tau**3
+    return (
+        10 * t3 - 15 * t3 * tau + 6 * t3 * t2,
+        30 * t2 - 60 * t3 + 30 * t2 * t2,
+        60 * tau - 180 * t2 + 120 * t3,
+    )
+
+
+class HoldPose:
+    """Stay at ``pose`` ``(x, y, z[, psi])``."""
+
+    def __init__(self, pose: Sequence[float]) -> None:
+        self.pose = _pose(pose, "trajectory.pose")
+
+    def __call__(self, t: float) -> Reference:
+        z = np.zeros(4)
+        return Reference(self.pose.copy(), z, z.copy(), self.pose[:3].copy())
+
+
+class QuinticPose:
+    """Rest-to-rest quintic from ``start`` to ``goal`` over ``duration`` seconds,
+    beginning at ``t0``; holds the end poses outside ``[t0, t0 + duration]``."""
+
+    def __init__(
+        self,
+        start: Sequence[float],
+        goal: Sequence[float],
+        duration: float,
+        t0: float = 0.0,
+    ) -> None:
+        self.start = _pose(start, "trajectory.start")
+        self.goal = _pose(goal, "trajectory.goal")
+        if not (math.isfinite(duration) and duration > 0):
+            raise ConfigError("trajectory.duration", "a positive duration (s)", duration)
+        self.duration, self.t0 = float(duration), float(t0)
+
+    def __call__(self, t: float) -> Reference:
+        s, ds, dds = quintic_profile((t - self.t0) / self.duration)
+        d = self.goal - self.start
+        T = self.duration
+        pos = self.start + s * d
+        return Reference(pos, ds / T * d, dds / T**2 * d, pos[:3].copy())
+
+
+class Spiral:
+    """Climbing helix (SPEC §9): ``x = c_x + r cos(w t)``, ``y = c_y + r sin(w t)``,
+    ``z = z0 + climb t``, constant yaw.
+
+    Parameters
+    ----------
+    radius
+        ``r`` [m] (default 1).
+    angular_rate
+        ``w`` [rad/s] (default 0.5).
+    z0, climb
+        Start height [m] (default 1) and climb rate [m/s] (default 0.1).
+    center
+        ``(c_x, c_y)`` [m].
+    yaw
+        Desired heading [rad].
+    """
+
+    def __init__(
+        self,
+        radius: float = 1.0,
+        angular_rate: float = 0.5,
+        z0: float = 1.0,
+        climb: float = 0.1,
+        center: Sequence[float] = (0.0, 0.0),
+        yaw: float = 0.0,
+    ) -> None:
+        for name, v in (
+            ("radius", radius),
+            ("angular_rate", angular_rate),
+            ("z0", z0),
+            ("climb", climb),
+            ("yaw", yaw),
+        ):
+            if not math.isfinite(v):
+                raise ConfigError(f"trajectory.{name}", "a finite number", v)
+        if radius < 0:
+            raise ConfigError("trajectory.radius", "a non-negative radius (m)", radius)
+        self.r, self.w, self.z0, self.climb = (
+            float(radius),
+            float(angular_rate),
+            float(z0),
+            float(climb),
+        )
+        self.cx, self.cy = (float(c) for c in center)
+        self.yaw = float(yaw)
+
+    def __call__(self, t: float) -> Reference:
+        c, s = math.cos(self.w * t), math.sin(self.w * t)
+        r, w = self.r, self.w
+        pos = np.array([self.cx + r * c, self.cy + r * s, self.z0 + self.climb * t, self.yaw])
+        vel = np.array([-r * w * s, r * w * c, self.climb, 0.0])
+        acc = np.array([-r * w * w * c, -r * w * w * s, 0.0, 0.0])
+        return Reference(pos, vel, acc, pos[:3].copy())
+
+
+class Stacked:
+    """Several pose trajectories side by side (one per vehicle): positions,
+    rates and accelerations concatenated (4 n), task = stacked ``(x, y, z)`` (3 n)."""
+
+    def __init__(self, parts) -> None:
+        self.parts = tuple(parts)
+        if not self.parts:
+            raise ConfigError("trajectory", "at least one trajectory")
+
+    def __call__(self, t: float) -> Reference:
+        refs = [p(t) for p in self.parts]
+        return Reference(
+            np.concatenate([r.position for r in refs]),
+            np.concatenate([r.velocity for r in refs]),
+            np.concatenate([r.acceleration for r in refs]),
+            np.concatenate([r.task for r in refs]),
+        )
