@@ -56,7 +56,7 @@ BUILTIN_DIR = Path(__file__).parent / "builtin"
 class Strict(BaseModel):
     """Base of every scenario section: unknown keys, NaN and inf are rejected."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class SimSection(Strict):
@@ -186,8 +186,14 @@ def _explain(err: Mapping[str, Any]) -> str:
         return f"a number <= {ctx.get('le')}"
     if typ == "less_than":
         return f"a number < {ctx.get('lt')}"
-    if typ in ("too_short", "too_long"):
-        return f"a list of the right length ({msg.lower()})"
+    if typ == "too_short":
+        return f"a list of at least {ctx.get('min_length')} items"
+    if typ == "too_long":
+        return f"a list of at most {ctx.get('max_length')} items"
+    if typ in ("model_type", "dict_type", "model_attributes_type"):
+        return "a table of keys"
+    if typ in ("list_type",):
+        return "a list"
     if typ == "literal_error":
         return msg.replace("Input should be ", "")
     if typ == "value_error":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from cooplift.plants.arm import ArmParams
 from cooplift.scenarios.base import Strict
@@ -39,13 +39,15 @@ class ArmSection(Strict):
     stall_torque: Pos3 = Field([150.0, 100.0, 50.0], description="Motor stall torques [N m].")
     no_load_speed: Pos3 = Field([3.5, 3.5, 3.5], description="Motor no-load speeds [rad/s].")
 
-    @model_validator(mode="after")
-    def _com_within_links(self):
-        if self.com is not None:
-            for i, (r, ll) in enumerate(zip(self.com, self.lengths)):
+    @field_validator("com")
+    @classmethod
+    def _com_within_links(cls, com, info: ValidationInfo):
+        lengths = info.data.get("lengths")
+        if com is not None and lengths is not None:
+            for i, (r, ll) in enumerate(zip(com, lengths)):
                 if r > ll:
-                    raise ValueError(f"com[{i}] = {r} m lies beyond the link (length {ll} m)")
-        return self
+                    raise ValueError(f"distances within the links (com[{i}] = {r} m > {ll} m)")
+        return com
 
     def params(self, payload: float = 0.0) -> ArmParams:
         return ArmParams(

@@ -81,7 +81,9 @@ class Scenario(ScenarioBase):
 
         line = self.path.line()
         try:
-            ref = ArmJointReference(ctrl_arm, line, elbow=self.path.elbow, t_check=self.sim.t_final)
+            # check the whole path, also the part after t_final, and the run's span
+            t_check = max(self.sim.t_final, self.path.duration)
+            ref = ArmJointReference(ctrl_arm, line, elbow=self.path.elbow, t_check=t_check)
         except UnreachablePoseError as err:
             raise ConfigError("path", f"a path inside the arm's workspace ({err})") from None
         r0 = ref(0.0)
