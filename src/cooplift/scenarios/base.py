@@ -19,7 +19,7 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -71,6 +71,12 @@ class SimSection(Strict):
         1e4, gt=0, description="Stop as diverged when any state exceeds this magnitude."
     )
     log_every: int = Field(1, ge=1, description="Keep every k-th control sample in the log.")
+    engine: Literal["auto", "python", "compiled"] = Field(
+        "auto",
+        description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
+        "'compiled' (a numba-compiled loop, where the kind has one) or 'auto' (compiled "
+        "when available, else python).",
+    )
 
     def settings(self) -> SimSettings:
         return SimSettings(
@@ -142,9 +148,28 @@ class ScenarioBase(Strict):
         """A copy using controller ``name`` (one of ``controller_types``)."""
         raise NotImplementedError
 
+    def run_compiled(self) -> SimulationResult | None:
+        """Run with a compiled closed loop; ``None`` if this kind/configuration has none."""
+        return None
+
     # -- shared ------------------------------------------------------------
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
-        """Run the scenario and return its result (check ``result.status``)."""
+        """Run the scenario and return its result (check ``result.status``).
+
+        ``sim.engine`` picks the reference Python loop or a compiled one; both
+        produce the same :class:`SimulationResult` (the test suite checks that
+        they agree).
+        """
+        if self.sim.engine != "python":
+            res = self.run_compiled()
+            if res is not None:
+                return res
+            if self.sim.engine == "compiled":
+                raise ConfigError(
+                    "sim.engine",
+                    "'python' or 'auto' (no compiled loop for this scenario)",
+                    "compiled",
+                )
         prep = self.prepare()
         prep.metadata.setdefault("scenario", self.name)
         prep.metadata.setdefault("kind", self.kind)
