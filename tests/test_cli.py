@@ -109,3 +109,16 @@ def test_help_is_quick_to_reach():
     p = cli("--help")
     assert p.returncode == 0
     assert "run" in p.stdout and "scenarios" in p.stdout
+
+
+def test_a_run_that_ends_early_exits_3_and_saves_a_marked_partial_result(tmp_path):
+    out = tmp_path / "partial"
+    p = cli(
+        "run", "single-arm-line", "--out", str(out), "--no-plots", "--set", "sim.state_bound=1.5"
+    )
+    assert p.returncode == 3, p.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["partial"] is True
+    assert metrics["status"] == "diverged"
+    assert metrics["status_time_s"] > 0
+    assert "ended early" in p.stdout

@@ -171,6 +171,7 @@ def test_saturation_is_logged_with_commanded_and_applied():
     assert np.all(res.input_commanded == 2.0)
     assert np.all(res.input_applied == 0.5)
     assert res.metrics["saturated_fraction"] == 1.0
+    assert res.metrics["saturation_events"] == {"f [N]": 1}
 
 
 def test_save_is_atomic_on_failure(tmp_path, monkeypatch):

@@ -154,6 +154,14 @@ class SimulationResult:
             d["saturated_fraction"] = float(np.mean(np.any(sat, axis=1))) if sat.size else 0.0
         return out
 
+    def saturation_events(self) -> dict[str, int]:
+        """Number of times each input entered saturation (rising edges of ``saturated``)."""
+        if not self.saturated.size:
+            return {}
+        sat = self.saturated.astype(np.int8)
+        onsets = sat[0] + np.sum(np.diff(sat, axis=0) == 1, axis=0)
+        return {name: int(c) for name, c in zip(self.input_names, onsets) if c}
+
     @property
     def metrics(self) -> dict[str, Any]:
         """All metrics as a JSON-serialisable dictionary."""
@@ -172,6 +180,7 @@ class SimulationResult:
             "saturated_fraction": (
                 float(np.mean(np.any(self.saturated, axis=1))) if self.saturated.size else 0.0
             ),
+            "saturation_events": self.saturation_events(),
             "groups": self.group_metrics(),
         }
         m.update(self.extra_metrics)
