@@ -20,9 +20,10 @@ Kernel for jitted callers
     ``iwork`` (int64, 1-D) must hold at least ``nk_work_size(n, m)`` entries
     (a ``(nf, ni)`` pair, also callable from jitted code).
 
-    ``status``: 0 converged to the stabilising solution (the closed loop of
-    the last Lyapunov operator is proved Hurwitz by a Lyapunov certificate and
-    the final gain lies inside its robustness radius); 1 not converged in
+    ``status``: 0 converged to the stabilising solution (residual at most
+    ``tol`` and the final closed loop ``A - B K`` proved Hurwitz by a
+    Lyapunov certificate: X > 0 with ``Acl_f'X + X Acl_f < 0``, X obtained
+    from the last factorised operator); 1 not converged in
     ``max_iter``; 2 Lyapunov operator singular (warm start not stabilising);
     3 converged to a non-stabilising solution; 4 non-finite numbers appeared.
 
@@ -108,12 +109,14 @@ def lu_factor(M, piv, N):  # pragma: no cover - compiled
                 M[k, j] = M[p, j]
                 M[p, j] = t
         inv = 1.0 / M[k, k]
+        Mk = M[k]
         for i in range(k + 1, N):
-            f = M[i, k] * inv
-            M[i, k] = f
+            Mi = M[i]
+            f = Mi[k] * inv
+            Mi[k] = f
             if f != 0.0:
                 for j in range(k + 1, N):
-                    M[i, j] -= f * M[k, j]
+                    Mi[j] -= f * Mk[j]
     return rmin
 
 
@@ -288,11 +291,6 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
                 s += BR[i, c] * B[j, c]
             G[i, j] = s
             G[j, i] = s
-    gnorm = 0.0
-    for i in range(n):
-        for j in range(n):
-            gnorm += G[i, j] * G[i, j]
-    gnorm = np.sqrt(gnorm)
 
     status = NK_NOT_CONVERGED
     its = 0
@@ -327,7 +325,6 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
                 rhs[r] = -C[i, j]
                 r += 1
         lu_solve(M, piv, N, rhs)
-        dp = 0.0
         finite = True
         r = 0
         for i in range(n):
@@ -335,8 +332,6 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
                 v = rhs[r]
                 if not abs(v) < np.inf:
                     finite = False
-                d = v - P[i, j]
-                dp += d * d if i == j else 2.0 * d * d
                 Pold[i, j] = P[i, j]
                 Pold[j, i] = P[i, j]
                 P[i, j] = v
@@ -348,8 +343,11 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
             break
         res = _residual(A, G, Q, P, T1, T2, n)
         if res <= tol:
-            # Lyapunov certificate for Acl (the operator just factorised):
-            # Acl'X + X Acl = -I with X > 0  <=>  Acl Hurwitz.
+            # Lyapunov certificate (Lyapunov's theorem): with the operator of
+            # Acl just factorised, solve Acl'X + X Acl = -I.  The final closed
+            # loop is Acl_f = A - G P = Acl - G dP (dP = P - Pold), and
+            # Acl_f'X + X Acl_f = -(I + F + F'), F = X G dP.  X > 0 and
+            # I + F + F' > 0 prove Acl_f Hurwitz.
             r = 0
             for i in range(n):
                 for j in range(i, n):
@@ -357,19 +355,31 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
                     r += 1
             lu_solve(M, piv, N, rhs)
             r = 0
-            xn = 0.0
             for i in range(n):
                 for j in range(i, n):
                     X[i, j] = rhs[r]
                     X[j, i] = rhs[r]
-                    xn += rhs[r] * rhs[r] if i == j else 2.0 * rhs[r] * rhs[r]
                     r += 1
+            # T2 = G dP, T1 = X T2, C = I + T1 + T1'
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += G[i, k] * (P[k, j] - Pold[k, j])
+                    T2[i, j] = acc
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += X[i, k] * T2[k, j]
+                    T1[i, j] = acc
+            for i in range(n):
+                for j in range(n):
+                    C[i, j] = T1[i, j] + T1[j, i] + (1.0 if i == j else 0.0)
             if not cholesky_inplace(X, n):
                 status = NK_NOT_STABILISING
                 break
-            # final closed loop = Acl - G (P - Pold); stays Hurwitz when
-            # 2 ||X||_2 ||G dP||_2 < 1 (bounded with Frobenius norms)
-            if 2.0 * np.sqrt(xn) * gnorm * np.sqrt(dp) < 1.0:
+            if cholesky_inplace(C, n):
                 status = NK_OK
                 break
             # otherwise take another step from the new iterate
@@ -438,7 +448,7 @@ def _finite(X):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def warm_solve_blocks(
-    A, B, Q, R, P, K, meta, active, tol, max_iter, sym_rtol, fwork, iwork, bstat, bits, bres
+    A, B, Q, R, P, K, Pprev, meta, active, tol, max_iter, sym_rtol, fwork, iwork, bstat, bits, bres
 ):  # pragma: no cover - compiled
     """Warm Newton–Kleinman over all blocks of a block-diagonal CARE.
 
@@ -447,14 +457,20 @@ def warm_solve_blocks(
     A, B, Q, R
         Full CARE data (C-contiguous float64).
     P, K
-        Full solution (n×n) and gain (m×n): the warm start on entry (only the
-        diagonal blocks are read), the result on exit (diagonal blocks written,
-        off-block entries untouched, i.e. zero).
+        Full solution (n×n) and gain (m×n): the last solution on entry (only
+        the diagonal blocks are read), the new one on exit (diagonal blocks
+        of the blocks solved here are written; off-block entries untouched).
+    Pprev
+        The solution before the last one (diagonal blocks; updated here).
     meta
         int64 layout ``[nb, sptr[nb+1], sidx[n], iptr[nb+1], iidx[...],
         sblk[n], iblk[m]]``.
     active
-        int64 per block: 1 to solve it warm, 0 to skip it (no warm start yet).
+        int64 per block: 0 no warm start (skipped, left to the caller), 1 the
+        last solution is in P, 2 the last two are in P and Pprev.  With 2, the
+        iteration starts from the linear extrapolation ``2 P - Pprev`` (error
+        O(step²) instead of O(step) along a smooth trajectory) and retries
+        from ``P`` if that fails.  Incremented (up to 2) on success.
     tol, max_iter
         Passed to :func:`newton_kleinman_block`.
     sym_rtol
@@ -466,21 +482,27 @@ def warm_solve_blocks(
 
     Returns
     -------
-    int
+    code : int
         0 when the input checks passed (then see ``bstat``), 10 non-finite
         input, 11 asymmetric Q or R, 12 non-zero off-block entry.
+    all_ok : bool
+        Every block was active and converged.
+    iterations : int
+        Newton–Kleinman iterations summed over blocks.
+    residual : float
+        Largest block residual.
     """
     n = A.shape[0]
     m = B.shape[1]
+    nb = meta[0]
     if not (_finite(A) and _finite(B)):
-        return 10
+        return 10, False, 0, np.inf
     cq = _finite_sym(Q, sym_rtol)
     cr = _finite_sym(R, sym_rtol)
     if cq == 1 or cr == 1:
-        return 10
+        return 10, False, 0, np.inf
     if cq == 2 or cr == 2:
-        return 11
-    nb = meta[0]
+        return 11, False, 0, np.inf
     o_sptr = 1
     o_sidx = o_sptr + nb + 1
     o_iptr = o_sidx + n
@@ -488,9 +510,13 @@ def warm_solve_blocks(
     o_sblk = o_iidx + meta[o_iptr + nb]
     o_iblk = o_sblk + n
     if not check_offblock(A, B, Q, R, meta[o_sblk : o_sblk + n], meta[o_iblk : o_iblk + m]):
-        return 12
+        return 12, False, 0, np.inf
+    all_ok = True
+    its_total = 0
+    res_max = 0.0
     for b in range(nb):
         if active[b] == 0:
+            all_ok = False
             continue
         s0 = meta[o_sptr + b]
         ns = meta[o_sptr + b + 1] - s0
@@ -515,13 +541,17 @@ def warm_solve_blocks(
         off += ni * ni
         Lb = fwork[off : off + ni * ni].reshape((ni, ni))
         off += ni * ni
+        extrapolate = active[b] >= 2
         for a in range(ns):
             ia = sidx[a]
             for c in range(ns):
                 ic = sidx[c]
                 Ab[a, c] = A[ia, ic]
                 Qb[a, c] = 0.5 * (Q[ia, ic] + Q[ic, ia])
-                Pb[a, c] = P[ia, ic]
+                if extrapolate:
+                    Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
+                else:
+                    Pb[a, c] = P[ia, ic]
             for c in range(ni):
                 Bb[a, c] = B[ia, iidx[c]]
         for a in range(ni):
@@ -531,20 +561,40 @@ def warm_solve_blocks(
             bstat[b] = WB_BAD_R
             bits[b] = 0
             bres[b] = np.inf
+            all_ok = False
             continue
         its, res, st = newton_kleinman_block(
             Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, fwork[off:], iwork
         )
+        if st != NK_OK and extrapolate:
+            # the extrapolated start failed: retry from the last solution
+            for a in range(ns):
+                for c in range(ns):
+                    Pb[a, c] = P[sidx[a], sidx[c]]
+            its2, res, st = newton_kleinman_block(
+                Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, fwork[off:], iwork
+            )
+            its += its2
         bstat[b] = st
         bits[b] = its
         bres[b] = res
+        its_total += its
+        if res > res_max:
+            res_max = res
         if st == NK_OK:
             for a in range(ns):
+                ia = sidx[a]
                 for c in range(ns):
-                    P[sidx[a], sidx[c]] = Pb[a, c]
+                    ic = sidx[c]
+                    Pprev[ia, ic] = P[ia, ic]
+                    P[ia, ic] = Pb[a, c]
                 for c in range(ni):
-                    K[iidx[c], sidx[a]] = Kb[c, a]
-    return 0
+                    K[iidx[c], ia] = Kb[c, a]
+            if active[b] < 2:
+                active[b] += 1
+        else:
+            all_ok = False
+    return 0, all_ok, its_total, res_max
 
 
 def work_sizes(block_dims: list[tuple[int, int]]) -> tuple[int, int]:

@@ -124,7 +124,7 @@ class WarmCARE:
         n: int,
         m: int,
         blocks: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
-        tol: float = 1e-12,
+        tol: float = 1e-10,
         max_iter: int = 8,
     ) -> None:
         from cooplift.riccati import kernels  # numba is imported only here
@@ -151,6 +151,7 @@ class WarmCARE:
         self._bits = np.zeros(nb, dtype=np.int64)
         self._bres = np.zeros(nb)
         self._P = np.zeros((n, n))
+        self._Pprev = np.zeros((n, n))
         self._K = np.zeros((m, n))
         self._kernel = kernels.warm_solve_blocks
         self._ix = [
@@ -203,16 +204,15 @@ class WarmCARE:
             )
         st = self.stats
         st.calls += 1
-        active = self._active
-        code = self._kernel(
-            A, B, Q, R, self._P, self._K, self._meta, active, self.tol, self.max_iter,
-            SYMMETRY_RTOL, self._fwork, self._iwork, self._bstat, self._bits, self._bres,
+        code, ok, its, res = self._kernel(
+            A, B, Q, R, self._P, self._K, self._Pprev, self._meta, self._active, self.tol,
+            self.max_iter, SYMMETRY_RTOL, self._fwork, self._iwork, self._bstat, self._bits,
+            self._bres,
         )  # fmt: skip
-        if code == 0 and active.all() and not self._bstat.any():
-            its = int(self._bits.sum())
+        if ok:
             st.newton_iterations += its
             st.last_iterations = its
-            st.last_residual = float(self._bres.max())
+            st.last_residual = res
             if copy:
                 return self._P.copy(), self._K.copy()
             return self._P, self._K

@@ -1,0 +1,456 @@
+"""Benchmark: one SDRE gain update (P and K = R^-1 B'P) per control step.
+
+Cases (SPEC §3, §5), each a 1 kHz slowly varying state sequence:
+
+* ``arm_n6_m3``      one 3-link arm, A = [[0, I], [0, -D^-1(C + Bv)]], B = [0; D^-1]
+* ``arms_n12_m6``    two arms, block diagonal (2 blocks of 6 states / 3 inputs)
+* ``robust_n12_m18`` robust auxiliary model of the two arms: B̄ = [B, α(I - BB#)],
+  R̄ = diag(R̂, (a²+b²) I), Q̄ = H + a² M + c² Q̂ (2 blocks of 6 states / 9 inputs)
+* ``quad_n12_m4``    one quadrotor, full 12-state SDC with U = (F, τφ, τθ, τψ): the x/y
+  chains are driven through the attitude (thrust as a state-dependent coefficient),
+  so the blocks are {rotation + x + y} (10 states / 3 inputs) and {z} (2 / 1)
+* ``quad_n12_m6``    one quadrotor as SPEC §4 controls it: the rotational 6-state block
+  plus three translational 2-state chains with virtual inputs (4 blocks)
+
+Ours: :class:`cooplift.riccati.WarmCARE` (warm Newton–Kleinman, blocks from
+:func:`cooplift.riccati.detect_blocks`), timed call by call along the sequence.
+Baselines, on the same matrices: ``scipy.linalg.solve_continuous_are``,
+``control.care`` and ``slycot.sb02md`` (its G = B R^-1 B' included), each
+timed on every ``stride``-th step.  The arm cases use the real
+``cooplift.plants.arm.PlanarArm`` model when it is importable, otherwise
+structurally identical matrices built here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import scipy.linalg as sla
+
+from _common import Row, per_call_ns, ratio
+
+Case = tuple[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], str]
+
+DT = 1e-3  # control period [s]
+# SPEC §9 design values
+Q_HAT = 5e4  # 5 * 10^p with p = 4
+R_HAT_L = 1e-2 * np.array([0.1, 0.1, 1.0])
+R_HAT_R = 0.01 * np.array([0.1, 0.1, 0.1])
+A_W, B_W, C_W, ALPHA = 15.0, 30.0, 5.0, 0.5
+GAMMA0 = np.array([0.3, 0.1, 0.05, 0.5, 0.3, 0.2])
+
+
+# ----------------------------------------------------------------- arm models
+def _arm_sdc_factory() -> tuple[Callable, Callable, str]:
+    """``(nominal_sdc, perturbed_sdc, source)``; each sdc maps (q, qd) -> (A, B)."""
+    try:
+        from cooplift.plants.arm import ArmParams, PlanarArm
+
+        p0 = ArmParams()
+        p1 = dataclasses.replace(
+            p0,
+            lengths=tuple(np.asarray(p0.lengths) * (1 + GAMMA0[:3])),
+            masses=tuple(np.asarray(p0.masses) * (1 + GAMMA0[3:])),
+        )
+        a0, a1 = PlanarArm(p0), PlanarArm(p1)
+        return a0.sdc, a1.sdc, "cooplift.plants.arm"
+    except ImportError:
+        return _own_arm_sdc(0.0), _own_arm_sdc(1.0), "bench stand-in"
+
+
+def _own_arm_sdc(pert: float) -> Callable:
+    """SPEC §6 arm (uniform bars), used only if the plant module is missing."""
+    ls = np.array([0.5, 0.5, 0.2]) * (1 + pert * GAMMA0[:3])
+    ms = np.array([4.0, 3.0, 1.0]) * (1 + pert * GAMMA0[3:])
+    rs = ls / 2
+    Is = ms * ls**2 / 12
+    bv = np.array([0.5, 0.4, 0.2])
+    l1, l2, _ = ls
+    m1, m2, m3 = ms
+    r1, r2, r3 = rs
+
+    def sdc(q, qd):
+        c2, c3, c23 = math.cos(q[1]), math.cos(q[2]), math.cos(q[1] + q[2])
+        s2, s3, s23 = math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
+        D = np.empty((3, 3))
+        D[0, 0] = Is.sum() + m1 * r1**2 + m2 * (l1**2 + r2**2 + 2 * l1 * r2 * c2)
+        D[0, 0] += m3 * (
+            l1**2 + l2**2 + r3**2 + 2 * l1 * l2 * c2 + 2 * l1 * r3 * c23 + 2 * l2 * r3 * c3
+        )
+        D[0, 1] = Is[1] + Is[2] + m2 * (r2**2 + l1 * r2 * c2)
+        D[0, 1] += m3 * (l2**2 + r3**2 + l1 * l2 * c2 + l1 * r3 * c23 + 2 * l2 * r3 * c3)
+        D[0, 2] = Is[2] + m3 * (r3**2 + l1 * r3 * c23 + l2 * r3 * c3)
+        D[1, 1] = Is[1] + Is[2] + m2 * r2**2 + m3 * (l2**2 + r3**2 + 2 * l2 * r3 * c3)
+        D[1, 2] = Is[2] + m3 * (r3**2 + l2 * r3 * c3)
+        D[2, 2] = Is[2] + m3 * r3**2
+        D = np.triu(D) + np.triu(D, 1).T
+        # partial derivatives dD/dq_k (k = 1, 2; dD/dq_0 = 0)
+        ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
+        d2 = np.array([[2 * ha, ha, -m3 * l1 * r3 * s23], [ha, 0, 0], [-m3 * l1 * r3 * s23, 0, 0]])
+        t = -m3 * r3 * (l1 * s23 + l2 * s3)
+        d3 = np.array(
+            [
+                [2 * t, -m3 * l1 * r3 * s23 - 2 * m3 * l2 * r3 * s3, t],
+                [
+                    -m3 * l1 * r3 * s23 - 2 * m3 * l2 * r3 * s3,
+                    -2 * m3 * l2 * r3 * s3,
+                    -m3 * l2 * r3 * s3,
+                ],
+                [t, -m3 * l2 * r3 * s3, 0],
+            ]
+        )
+        dD = [np.zeros((3, 3)), d2, d3]
+        C = np.zeros((3, 3))
+        for k in range(3):
+            for j in range(3):
+                C[k, j] = sum(
+                    0.5 * (dD[i][k, j] + dD[j][k, i] - dD[k][i, j]) * qd[i] for i in range(3)
+                )
+        Dinv = np.linalg.inv(D)
+        A = np.zeros((6, 6))
+        A[:3, 3:] = np.eye(3)
+        A[3:, 3:] = -Dinv @ (C + np.diag(bv))
+        B = np.zeros((6, 3))
+        B[3:] = Dinv
+        return A, B
+
+    return sdc
+
+
+def _arm_path(k: int, phase: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth joint motion (rad, rad/s) at step k of the 1 kHz sequence."""
+    t = k * DT
+    w = np.array([0.6, 0.9, 1.3])
+    amp = np.array([0.4, 0.5, 0.6])
+    q0 = np.array([0.8, -1.2, 0.9]) + phase
+    return q0 + amp * np.sin(w * t + phase), amp * w * np.cos(w * t + phase)
+
+
+def arm_cases(steps: int) -> tuple[list[Case], str]:
+    """Sequences for the one-arm, two-arm and robust auxiliary cases."""
+    sdc0, sdc1, source = _arm_sdc_factory()
+    Qh = sla.block_diag(Q_HAT * np.eye(3), np.zeros((3, 3)))
+    one, two, rob = [], [], []
+    ab2 = A_W**2 + B_W**2
+    E = ALPHA * sla.block_diag(np.eye(3), np.zeros((3, 3)))
+    for k in range(steps):
+        per_arm = []
+        for arm, phase in ((0, 0.0), (1, 0.3)):
+            q, qd = _arm_path(k, phase)
+            A, B = sdc0(q, qd)
+            A1, _ = sdc1(q, qd)
+            Rh = np.diag(R_HAT_L if arm == 0 else R_HAT_R)
+            # uncertainty bounds (SPEC §5, only the +γ0 vertex): H, M + ε I
+            dA = A1 - A
+            Bsharp = np.linalg.solve(B.T @ B, B.T)
+            H = (Bsharp @ dA).T @ Rh @ (Bsharp @ dA) + 1e-6 * np.eye(6)
+            M = dA.T @ dA / ALPHA**2 + 1e-6 * np.eye(6)
+            Qbar = H + A_W**2 * M + C_W**2 * Qh
+            Qbar = 0.5 * (Qbar + Qbar.T)
+            Bbar = np.hstack([B, E])
+            Rbar = sla.block_diag(Rh, ab2 * np.eye(6))
+            per_arm.append((A, B, Qh, Rh, Bbar, Qbar, Rbar))
+        one.append(per_arm[0][:4])
+        a, b = per_arm
+        two.append(tuple(sla.block_diag(a[i], b[i]) for i in range(4)))
+        rob.append(
+            (
+                sla.block_diag(a[0], b[0]),
+                sla.block_diag(a[4], b[4]),
+                sla.block_diag(a[5], b[5]),
+                sla.block_diag(a[6], b[6]),
+            )
+        )
+    return (
+        [
+            ("arm_n6_m3", one, f"one arm ({source})"),
+            ("arms_n12_m6", two, f"two arms, 2 blocks 6x3 ({source})"),
+            ("robust_n12_m18", rob, f"robust auxiliary, 2 blocks 6x9 ({source})"),
+        ],
+        source,
+    )
+
+
+# ------------------------------------------------------------ quadrotor models
+QUAD = dict(m=0.486, Ix=3.8278e-3, Iy=3.8278e-3, Iz=7.6566e-3, Jr=2.8385e-5, g=9.81)
+KFA = np.array([5.567e-4, 5.567e-4, 6.354e-4])
+KFT = np.array([5.567e-4, 5.567e-4, 6.354e-4])
+
+
+def _quad_path(k: int) -> np.ndarray:
+    """State [φ,φ̇,θ,θ̇,ψ,ψ̇,z,ż,x,ẋ,y,ẏ] along a gentle spiral-like manoeuvre."""
+    t = k * DT
+    ang = np.array(
+        [0.10 * math.sin(1.1 * t), 0.08 * math.sin(0.9 * t + 0.5), 0.2 * math.sin(0.3 * t)]
+    )
+    rate = np.array(
+        [0.11 * math.cos(1.1 * t), 0.072 * math.cos(0.9 * t + 0.5), 0.06 * math.cos(0.3 * t)]
+    )
+    pos = np.array([1 + 0.1 * t, math.cos(0.5 * t), math.sin(0.5 * t)])
+    vel = np.array([0.1, -0.5 * math.sin(0.5 * t), 0.5 * math.cos(0.5 * t)])
+    x = np.empty(12)
+    x[0:6:2], x[1:6:2] = ang, rate
+    x[6::2], x[7::2] = pos, vel
+    return x
+
+
+def _rot_sdc(x: np.ndarray, omega_bar: float) -> tuple[np.ndarray, np.ndarray]:
+    p = QUAD
+    Ix, Iy, Iz = p["Ix"], p["Iy"], p["Iz"]
+    a1, a2, a3 = (Iy - Iz) / Ix, -KFA[0] / Ix, -p["Jr"] / Ix
+    a4, a5, a6 = (Iz - Ix) / Iy, -KFA[1] / Iy, p["Jr"] / Iy
+    a7, a8 = (Ix - Iy) / Iz, -KFA[2] / Iz
+    dph, dth, dps = x[1], x[3], x[5]
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+    A[1, 1] = a2 * dph
+    A[1, 3] = a1 * dps + a3 * omega_bar
+    A[3, 1] = a4 * dps + a6 * omega_bar
+    A[3, 3] = a5 * dth
+    A[5, 1] = a7 * dth
+    A[5, 5] = a8 * dps
+    B = np.zeros((6, 3))
+    B[1, 0], B[3, 1], B[5, 2] = 1 / Ix, 1 / Iy, 1 / Iz
+    return A, B
+
+
+def _channel(b: float, wn: float) -> tuple[np.ndarray, float]:
+    """SPEC §4 weights per second-order channel: Q = diag(1, 0), R = (b / wn²)²."""
+    return np.diag([1.0, 0.0]), (b / wn**2) ** 2
+
+
+def quad_cases(steps: int) -> list[Case]:
+    """Sequences for the full-SDC (m = 4) and per-subsystem (m = 6) quadrotor cases."""
+    p = QUAD
+    full, split = [], []
+    Qr = np.zeros((6, 6))
+    Rr = np.zeros((3, 3))
+    for i, inertia in enumerate((p["Ix"], p["Iy"], p["Iz"])):
+        q, r = _channel(1 / inertia, 8.0)
+        Qr[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = q
+        Rr[i, i] = r
+    Qt, rt = _channel(1.0, 2.0)
+    for k in range(steps):
+        x = _quad_path(k)
+        Ar, Br = _rot_sdc(x, omega_bar=20.0 * math.sin(0.7 * k * DT))
+        phi, th, psi = x[0], x[2], x[4]
+        cph, cth = math.cos(phi), math.cos(th)
+        F = p["m"] * p["g"] / (cph * cth)  # current thrust, a coefficient here
+        sinc_th = math.sin(th) / th if th != 0 else 1.0
+        sinc_ph = math.sin(phi) / phi if phi != 0 else 1.0
+        # --- full 12-state SDC, U = (F, tau_phi, tau_theta, tau_psi)
+        A = np.zeros((12, 12))
+        B = np.zeros((12, 4))
+        A[:6, :6] = Ar
+        B[:6, 1:] = Br
+        for j, kk in ((6, KFT[2]), (8, KFT[0]), (10, KFT[1])):
+            A[j, j + 1] = 1.0
+            A[j + 1, j + 1] = -kk / p["m"]
+        B[7, 0] = cph * cth / p["m"]
+        f = F / p["m"]
+        A[9, 2] = f * cph * math.cos(psi) * sinc_th
+        A[9, 0] = f * math.sin(psi) * sinc_ph
+        A[11, 2] = f * cph * math.sin(psi) * sinc_th
+        A[11, 0] = -f * math.cos(psi) * sinc_ph
+        Q = sla.block_diag(Qr, Qt, Qt, Qt)
+        _, rz = _channel(cph * cth / p["m"], 2.0)
+        R = sla.block_diag([[rz]], Rr)
+        full.append((A, B, Q, R))
+        # --- SPEC §4: rotation (3 torques) + 3 chains with virtual accelerations
+        A2 = np.zeros((12, 12))
+        A2[:6, :6] = Ar
+        A2[6:, 6:] = A[6:, 6:]
+        B2 = np.zeros((12, 6))
+        B2[:6, :3] = Br
+        B2[7, 3] = B2[9, 4] = B2[11, 5] = 1.0
+        split.append((A2, B2, Q, sla.block_diag(Rr, rt * np.eye(3))))
+    return [
+        ("quad_n12_m4", full, "one quadrotor, full SDC: blocks 10x3 + 2x1"),
+        ("quad_n12_m6", split, "one quadrotor, SPEC §4 split: blocks 6x3 + 3 x (2x1)"),
+    ]
+
+
+# ----------------------------------------------------------------- baselines
+def _baselines() -> dict[str, Callable | str]:
+    """Name -> callable(A, B, Q, R) -> P, or name -> reason it is skipped."""
+    out: dict[str, Callable | str] = {"scipy.solve_continuous_are": sla.solve_continuous_are}
+    try:
+        import control
+
+        def _care(A, B, Q, R):
+            return np.asarray(control.care(A, B, Q, R)[0])
+
+        out["control.care"] = _care
+    except ImportError as exc:
+        out["control.care"] = f"skipped: {exc}"
+    try:
+        from slycot import sb02md
+
+        def _sb02md(A, B, Q, R):
+            G = B @ np.linalg.solve(R, B.T)
+            return sb02md(A.shape[0], A, G, Q, "C")[0]
+
+        out["slycot.sb02md"] = _sb02md
+    except ImportError as exc:
+        out["slycot.sb02md"] = f"skipped: {exc}"
+    return out
+
+
+def _relmax(X: np.ndarray, Y: np.ndarray) -> float:
+    return float(np.max(np.abs(X - Y)) / np.max(np.abs(Y)))
+
+
+def bench_case(name: str, seq, note: str, stride: int, reps: int) -> list[Row]:
+    """Rows for one case: ours, each baseline, and the accuracy check."""
+    from cooplift.riccati import WarmCARE, detect_blocks, solve_care
+
+    _, B0, Q0, R0 = seq[0]
+    pattern_A = np.any(np.stack([s[0] for s in seq]) != 0, axis=0)
+    pattern_B = np.any(np.stack([s[1] for s in seq]) != 0, axis=0)
+    blocks = detect_blocks(pattern_A, pattern_B, Q0, R0)
+    n, m = B0.shape
+    sizes = "+".join(f"{len(s)}x{len(i)}" for s, i in blocks)
+
+    # ours: whole sequence, call by call, repeated `reps` times with a fresh solver
+    ours_ns: list[float] = []
+    Ps: list[np.ndarray] = []
+    stats = None
+    for rep in range(reps):
+        solver = WarmCARE(n, m, blocks=blocks)
+        solver.solve(*seq[0])  # first call: cold (not timed)
+        out: list[np.ndarray] = []
+
+        def call(data, solver=solver, out=out):
+            out.append(solver.solve_with_gain(*data)[0])
+
+        ours_ns += per_call_ns(call, seq[1:])
+        if rep == 0:
+            Ps = out
+            stats = solver.stats
+    ours = statistics.median(ours_ns) / 1e3
+    rows = [
+        Row(
+            f"riccati.gain_update.{name}",
+            ours,
+            "us",
+            note=f"WarmCARE blocks {sizes}; {len(seq) - 1} warm steps; "
+            f"NK its/step {stats.newton_iterations / max(1, stats.calls - 1):.2f}, "
+            f"fallbacks {stats.fallbacks}",
+        )
+    ]
+    # baselines on the same matrices (every `stride`-th step)
+    idx = list(range(1, len(seq), stride))
+    maxdiff = {}
+    for bname, fn in _baselines().items():
+        if isinstance(fn, str):
+            rows.append(Row(f"riccati.gain_update.{name}", ours, "us", bname, None, None, fn))
+            continue
+        times = []
+        diff = 0.0
+        for j in idx:
+            A, B, Q, R = seq[j]
+            fn(A, B, Q, R)  # warm-up (imports, caches)
+            t0 = time.perf_counter_ns()
+            P = fn(A, B, Q, R)
+            times.append(time.perf_counter_ns() - t0)
+            diff = max(diff, _relmax(Ps[j - 1], np.asarray(P)))
+        base = statistics.median(times) / 1e3
+        maxdiff[bname] = diff
+        target = {"scipy.solve_continuous_are": 15.0, "slycot.sb02md": 3.0}.get(bname)
+        tnote = f"target >= {target:g}x" if target else ""
+        rows.append(
+            Row(f"riccati.gain_update.{name}", ours, "us", bname, base, ratio(base, ours), tnote)
+        )
+    # accuracy: warm P vs our cold solve on the same matrices
+    cold = max(_relmax(Ps[j - 1], solve_care(*seq[j])) for j in idx)
+    rows.append(
+        Row(
+            f"riccati.max_rel_P_diff.{name}",
+            cold,
+            "rel",
+            "cooplift.solve_care (cold)",
+            None,
+            None,
+            "; ".join(f"vs {k}: {v:.1e}" for k, v in maxdiff.items()) + "; target <= 1e-8",
+        )
+    )
+    return rows
+
+
+# ------------------------------------------------------- compile / load times
+_STARTUP = textwrap.dedent(
+    """
+    import time
+    t0 = time.perf_counter()
+    import numpy as np
+    from cooplift.riccati import WarmCARE
+    t1 = time.perf_counter()
+    A = np.array([[0.0, 1.0], [0.0, -0.5]]); B = np.array([[0.0], [2.0]])
+    s = WarmCARE(2, 1)
+    s.solve(A, B, np.eye(2), np.eye(1))
+    t2 = time.perf_counter()
+    s.solve(1.001 * A, B, np.eye(2), np.eye(1))
+    t3 = time.perf_counter()
+    print(t1 - t0, t2 - t1, t3 - t2)
+    """
+)
+
+
+def startup_rows(quick: bool) -> list[Row]:
+    """Kernel compile time (empty numba cache) and load time (warm cache), in fresh processes."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        runs = ["cold", "warm"] if not quick else ["warm"]
+        if quick:  # populate the temporary cache without timing it
+            subprocess.run(
+                [sys.executable, "-c", _STARTUP], env=env, check=True, capture_output=True
+            )
+        for label in runs:
+            out = subprocess.run(
+                [sys.executable, "-c", _STARTUP],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            imp, first, second = (float(v) for v in out.stdout.split())
+            rows.append(
+                Row(
+                    f"riccati.startup.{label}_cache",
+                    imp + first + second,
+                    "s",
+                    note=f"import {imp:.2f} s + WarmCARE + cold solve {first:.2f} s "
+                    f"+ first warm solve {second:.3f} s (kernels "
+                    f"{'compiled' if label == 'cold' else 'loaded from cache'})",
+                )
+            )
+    return rows
+
+
+def _all_cases(steps: int) -> Iterator[Case]:
+    cases, _ = arm_cases(steps)
+    yield from cases
+    yield from quad_cases(steps)
+
+
+def run(quick: bool) -> list[Row]:
+    """Benchmark entry point (see the module docstring)."""
+    steps = 200 if quick else 1000
+    stride = 10 if quick else 20
+    reps = 1 if quick else 3
+    rows: list[Row] = []
+    for name, seq, note in _all_cases(steps):
+        rows += bench_case(name, seq, note, stride, reps)
+    rows += startup_rows(quick)
+    return rows
