@@ -85,8 +85,14 @@ class EulerModel:
     @classmethod
     def from_quadrotor(cls, p: QuadrotorParams) -> EulerModel:
         """One vehicle's nominal model."""
-        return cls(p.mass, tuple(p.inertia), p.rotor_inertia, tuple(p.angular_drag),
-                   tuple(p.translational_drag), p.gravity)  # fmt: skip
+        return cls(
+            p.mass,
+            tuple(p.inertia),
+            p.rotor_inertia,
+            tuple(p.angular_drag),
+            tuple(p.translational_drag),
+            p.gravity,
+        )
 
     @classmethod
     def from_team(cls, tp: TeamParams) -> EulerModel:
@@ -116,12 +122,24 @@ class SDREWeights:
     """Natural frequency of the position channels [rad/s]."""
     q_p: float = 1.0
     """Position weight of each channel (sets the scale of P only)."""
+    yaw_bandwidth: float | None = None
+    """Natural frequency of the yaw channel [rad/s]; ``None``: ``attitude_bandwidth``.
+    A team's yaw authority is only the rotors' drag torque, so a lower value avoids
+    saturating the rotors on yaw errors."""
 
     def __post_init__(self) -> None:
-        for name in ("attitude_bandwidth", "position_bandwidth", "q_p"):
+        for name in ("attitude_bandwidth", "position_bandwidth", "q_p", "yaw_bandwidth"):
             v = getattr(self, name)
+            if v is None and name == "yaw_bandwidth":
+                continue
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"controller.{name}", "a positive number", v)
+
+    @property
+    def rotational_bandwidths(self) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) natural frequencies [rad/s]."""
+        wy = self.attitude_bandwidth if self.yaw_bandwidth is None else self.yaw_bandwidth
+        return (self.attitude_bandwidth, self.attitude_bandwidth, wy)
 
     def channel(self, b: float, wn: float) -> tuple[FloatArray, float]:
         """``(Q_i, R_i)`` of one second-order channel with input gain ``b``."""
@@ -224,8 +242,8 @@ class CascadedSDRELaw:
         # rotational
         self.Qr = np.zeros((6, 6))
         self.Rr = np.zeros((3, 3))
-        for i, I in enumerate(model.inertia):
-            q, r = w.channel(1.0 / I, w.attitude_bandwidth)
+        for i, (I, wn) in enumerate(zip(model.inertia, w.rotational_bandwidths)):
+            q, r = w.channel(1.0 / I, wn)
             self.Qr[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = q
             self.Rr[i, i] = r
         self.Rr_inv = np.linalg.inv(self.Rr)

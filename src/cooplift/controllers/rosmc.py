@@ -182,8 +182,10 @@ def cascade_modes(
     ``v = -kp x - kd dx - lambda s`` (``position_bandwidth``, 0.707) and the
     integral surface ``ds/dt = g theta + kp x + kd dx`` (``G = B^+``).
     ``sliding_gain`` is ``lambda = k_s + eta/Phi``, the switching term's slope
-    inside the boundary layer.  ``lambda = 0`` gives the nominal SDRE cascade
-    (two pairs at ``-w_n (0.707 +- 0.707 j)`` and ``s`` decoupled at 0).
+    inside the boundary layer.  ``lambda = 0`` gives the nominal SDRE cascade,
+    characteristic polynomial ``s^4 + k2 s^3 + k1 s^2 + k1 kd s + k1 kp`` (for
+    bandwidths 2 and 8 rad/s: a double pair at ``4 (-0.707 +- 0.707 j)``), with
+    ``s`` a decoupled integrator (eigenvalue 0).
     """
     kp, kd = position_bandwidth**2, math.sqrt(2.0) * position_bandwidth
     k1, k2 = attitude_bandwidth**2, math.sqrt(2.0) * attitude_bandwidth

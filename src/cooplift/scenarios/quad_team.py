@@ -211,6 +211,9 @@ class ControllerSection(Strict):
     type: Literal["rosmc", "sdre", "lqr"] = Field("rosmc", description="Controller.")
     attitude_bandwidth: float = Field(8.0, gt=0, description="Attitude w_n [rad/s] (SPEC §4).")
     position_bandwidth: float = Field(2.0, gt=0, description="Position w_n [rad/s] (SPEC §4).")
+    yaw_bandwidth: float | None = Field(
+        None, gt=0, description="Yaw w_n [rad/s]; default attitude_bandwidth."
+    )
     max_tilt: float = Field(0.6, gt=0, lt=1.5, description="Largest commanded tilt [rad] ([P]).")
     allocation_weights: Annotated[
         list[Annotated[float, Field(gt=0)]], Field(min_length=4, max_length=4)
@@ -327,15 +330,22 @@ class Scenario(ScenarioBase):
 
     def _weights(self) -> SDREWeights:
         c = self.controller
-        return SDREWeights(c.attitude_bandwidth, c.position_bandwidth)
+        return SDREWeights(
+            c.attitude_bandwidth, c.position_bandwidth, yaw_bandwidth=c.yaw_bandwidth
+        )
 
     def _law_factory(self, model: EulerModel):
         c = self.controller
         w = self._weights()
         kw = {"max_tilt": c.max_tilt, "riccati_hold_steps": c.riccati_hold_steps}
         if c.type == "rosmc":
-            return lambda: ROSMCLaw(model, w, translational=c.translational.params(),
-                                    rotational=c.rotational.params(), **kw)  # fmt: skip
+            return lambda: ROSMCLaw(
+                model,
+                w,
+                translational=c.translational.params(),
+                rotational=c.rotational.params(),
+                **kw,
+            )
         if c.type == "sdre":
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
@@ -416,13 +426,25 @@ class Scenario(ScenarioBase):
         goals = np.array([t.goal[:3] for t in trajs])
         radius = self.grasp.arrival_radius
         return Prepared(
-            plant, controller, Stacked(trajs), np.concatenate(x0), self.sim.settings(),
-            disturbance=wind, metadata=meta,
+            plant,
+            controller,
+            Stacked(trajs),
+            np.concatenate(x0),
+            self.sim.settings(),
+            disturbance=wind,
+            metadata=meta,
             finalize=lambda res: res.extra_metrics.update(
-                case_metrics(res, plant=plant, mode="grasp", params=quads_true,
-                             goals=goals, radius=radius, duration=self.grasp.duration)
+                case_metrics(
+                    res,
+                    plant=plant,
+                    mode="grasp",
+                    params=quads_true,
+                    goals=goals,
+                    radius=radius,
+                    duration=self.grasp.duration,
+                )
             ),
-        )  # fmt: skip
+        )
 
 
 # ------------------------------------------------------------------ metrics
