@@ -46,7 +46,12 @@ NOISE = {
     "controller.sensor_noise.velocity": 0.02,
     "controller.sensor_noise.attitude": 0.005,
     "controller.sensor_noise.rate": 0.02,
+    "sim.t_final": 20.0,
+    # with the SPEC attitude bandwidth on yaw (8 rad/s) this noise saturates the team's
+    # small yaw authority (case spiral_noise_spec_yaw); 2 rad/s on yaw
+    "controller.yaw_bandwidth": 2.0,
 }
+NOISE_SPEC_YAW = {**NOISE, "controller.yaw_bandwidth": 8.0, "sim.t_final": 12.0}
 
 #: case key -> (built-in scenario, overrides, in quick mode?)
 CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
@@ -64,6 +69,12 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
     "spiral_high_drag_sdre": ("paper-a-spiral", {**HIGH_DRAG, "controller.type": "sdre"}, False),
     "spiral_noise": ("paper-a-spiral", NOISE, False),
     "spiral_noise_sdre": ("paper-a-spiral", {**NOISE, "controller.type": "sdre"}, False),
+    "spiral_noise_spec_yaw": ("paper-a-spiral", NOISE_SPEC_YAW, False),
+    "spiral_noise_spec_yaw_sdre": (
+        "paper-a-spiral",
+        {**NOISE_SPEC_YAW, "controller.type": "sdre"},
+        False,
+    ),
 }
 QUICK_T_FINAL = {"paper-a-grasp": 6.0, "paper-a-point-to-point": 12.0, "paper-a-spiral": 12.0}
 
@@ -97,6 +108,10 @@ METRIC_KEYS = (
 
 #: the stated tolerance on the grasp arrival-time spread [s] ([P]: 2 % of the 5 s approach)
 ARRIVAL_TOLERANCE_S = 0.1
+#: "bounded" error after the start-up: SPEC §8's accuracy bound for quadrotors [m]
+ERROR_BOUND_M = 0.1
+#: the cases that stand for the paper's own figures
+PAPER_CASES = ("grasp", "point_to_point", "spiral")
 
 
 def run_cases(
@@ -470,25 +485,43 @@ def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
                 "verdict": "yes" if sp is not None and sp <= ARRIVAL_TOLERANCE_S else "no",
             }
         )
-    worst = max((m.get("max_position_error_after_5s_m") or 0.0) for m in c.values())
-    out.append(
-        {
-            "claim": 'errors stay bounded ("oscillate in a bounded neighbourhood")',
-            "measured": f"every run completed; worst error after 5 s {worst * 1e3:.1f} mm",
-            "verdict": "yes" if all(m["status"] == "completed" for m in c.values()) else "no",
-        }
-    )
-    sat = max(m.get("rotor_saturated_fraction") or 0.0 for m in c.values())
-    top = max(m.get("max_rotor_speed_rad_s") or 0.0 for m in c.values())
-    lim = min(m.get("rotor_speed_limit_rad_s") or math.inf for m in c.values())
-    out.append(
-        {
-            "claim": 'rotor speeds within limits ("saturated motor torque" figure)',
-            "measured": f"highest rotor speed {top:.0f} rad/s of {lim:.0f}; clipped in "
-            f"{sat * 100:.2f} % of samples at most",
-            "verdict": "yes" if top <= lim + 1e-9 else "no",
-        }
-    )
+    for key in PAPER_CASES:
+        m = c.get(key)
+        if m is None:
+            continue
+        late = m.get("max_position_error_after_5s_m")
+        ok = m["status"] == "completed" and late is not None and late <= ERROR_BOUND_M
+        out.append(
+            {
+                "claim": f'errors stay bounded ({key}: "oscillate in a bounded neighbourhood")',
+                "measured": f"{m['status']}; max error after 5 s "
+                + ("n/a" if late is None else f"{late * 1e3:.1f} mm")
+                + f" (bound {ERROR_BOUND_M * 1e3:.0f} mm, SPEC §8)",
+                "verdict": "yes" if ok else "no",
+            }
+        )
+        top, lim = m.get("max_rotor_speed_rad_s") or 0.0, m.get("rotor_speed_limit_rad_s")
+        sat = m.get("rotor_saturated_fraction") or 0.0
+        out.append(
+            {
+                "claim": f"rotor speeds within limits ({key})",
+                "measured": f"highest {top:.0f} of {lim:.0f} rad/s; clipped in {sat * 100:.2f} % "
+                f"of samples; motor envelope exceeded in "
+                f"{(m.get('motor_envelope_exceeded_fraction') or 0) * 100:.2f} %",
+                "verdict": "yes" if sat == 0 else "no (clipping reported)",
+            }
+        )
+    clipped = [k for k, m in c.items() if (m.get("rotor_saturated_fraction") or 0) > 0]
+    if clipped:
+        out.append(
+            {
+                "claim": "(other cases) rotor clipping",
+                "measured": ", ".join(
+                    f"`{k}` {c[k]['rotor_saturated_fraction'] * 100:.1f} %" for k in clipped
+                ),
+                "verdict": "reported",
+            }
+        )
     return out
 
 
@@ -543,6 +576,28 @@ def _findings(c: dict[str, Any]) -> list[str]:
             "With variant Z's drag coefficients (57x) the gust matters: ROSMC max after 5 s "
             f"{(hd.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm vs SDRE "
             f"{(hs.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm."
+        )
+    nz, nzs = c.get("spiral_noise"), c.get("spiral_noise_sdre")
+    ny, nys = c.get("spiral_noise_spec_yaw"), c.get("spiral_noise_spec_yaw_sdre")
+    if nz and nzs:
+        f.append(
+            "Per-vehicle sensor noise (5 mm, 0.02 m/s, 5 mrad, 0.02 rad/s; every vehicle "
+            "computes its own wrench from its own measurement): with yaw bandwidth 2 rad/s "
+            f"ROSMC max after 5 s {(nz.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm "
+            f"vs SDRE {(nzs.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm, but the "
+            "switching terms pass the noise on (chattering "
+            f"{nz.get('chattering_rad_s2') or 0:.0f} vs {nzs.get('chattering_rad_s2') or 0:.0f} "
+            f"rad/s^2, rotors clipped {(nz.get('rotor_saturated_fraction') or 0) * 100:.1f} % vs "
+            f"{(nzs.get('rotor_saturated_fraction') or 0) * 100:.1f} % of samples)."
+        )
+    if ny and nys:
+        f.append(
+            "The same noise with the SPEC attitude bandwidth on yaw (8 rad/s): max error "
+            f"ROSMC {ny['max_position_error_m']:.3g} m, SDRE {nys['max_position_error_m']:.3g} m; "
+            "rotors clipped "
+            f"{(ny.get('rotor_saturated_fraction') or 0) * 100:.0f} % / "
+            f"{(nys.get('rotor_saturated_fraction') or 0) * 100:.0f} % of samples: yaw-rate noise "
+            "times the yaw gain exceeds the rotors' drag-torque authority."
         )
     f.append(
         "The set-B inertia violates the rigid-body triangle inequality (I_z = 7.6566e-3 > "
