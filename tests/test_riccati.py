@@ -352,6 +352,31 @@ def test_warm_equals_cold_along_sequence(blocks):
     assert st_.last_residual < 1e-12
 
 
+def test_warm_uses_chord_steps_and_skips_unchanged_blocks():
+    solver = WarmCARE(12, 6, blocks=ARM_BLOCKS)
+    seq = list(slowly_varying(3, 30))
+    for A, B, Q, R in seq:
+        solver.solve(A, B, Q, R)
+    st_ = solver.stats
+    # most steps are back-substitutions with a frozen Lyapunov operator
+    assert st_.factorisations < st_.newton_iterations / 2
+    # a repeated call with identical data reuses P without any Lyapunov solve
+    its = st_.newton_iterations
+    P = solver.solve(*seq[-1])
+    assert st_.newton_iterations == its
+    assert rel(P, solve_care(*seq[-1])) < 1e-8
+
+
+def test_unchanged_data_after_a_cold_solve_is_not_reused():
+    A, B, Q, R = random_system(13, 4, 2)
+    solver = WarmCARE(4, 2)
+    solver.solve(A, B, Q, R)
+    solver.solve(A, B, Q, R)  # warm: remembers the data
+    A2 = A + 20.0 * np.eye(4)
+    solver.solve(A2, B, Q, R)  # jump: cold fallback
+    assert rel(solver.solve(A, B, Q, R), solve_care(A, B, Q, R)) < 1e-8
+
+
 def test_warm_falls_back_on_jump():
     A, B, Q, R = random_system(3, 4, 2)
     solver = WarmCARE(4, 2)
@@ -571,12 +596,12 @@ def test_kernel_equals_numpy_reference(n, m):
     assert rel(P, Pc) < 1e-9
 
 
-def test_kernel_callable_from_njit():
+def _njit_loop():
     from numba import njit
 
     from cooplift.riccati import newton_kleinman_block, nk_work_size
 
-    @njit
+    @njit(cache=True)
     def loop(A, B, Q, Rinv, P, K):
         nf, ni = nk_work_size(A.shape[0], B.shape[1])
         fw = np.zeros(nf)
@@ -590,6 +615,11 @@ def test_kernel_callable_from_njit():
             total += its
         return total
 
+    return loop
+
+
+def test_kernel_callable_from_njit():
+    loop = _njit_loop()
     A, B, Q, R = random_system(21, 4, 2)
     P = solve_care(A, B, Q, R)
     K = np.zeros((2, 4))

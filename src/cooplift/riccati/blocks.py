@@ -154,11 +154,11 @@ def normalise_blocks(
 
 
 def block_layout(blocks: Sequence[Block], n: int, m: int) -> np.ndarray:
-    """Pack blocks into the int64 ``meta`` array read by the numba kernels.
+    """Pack blocks into the int64 layout read by the numba kernels.
 
-    Layout ``[nb, sptr[nb+1], sidx[n], iptr[nb+1], iidx[mi], sblk[n], iblk[m]]``,
-    with ``sblk[i]`` the block of state i and ``iblk[k]`` that of input k
-    (``-1`` for none).
+    Layout ``[sptr[nb+1], sidx[n], iptr[nb+1], iidx[mi], sblk[n], iblk[m]]``
+    (it follows the header in ``meta``), with ``sblk[i]`` the block of state i
+    and ``iblk[k]`` that of input k (``-1`` for none).
     """
     nb = len(blocks)
     sptr = np.zeros(nb + 1, dtype=np.int64)
@@ -177,7 +177,6 @@ def block_layout(blocks: Sequence[Block], n: int, m: int) -> np.ndarray:
             iblk[list(i)] = b
     return np.concatenate(
         [
-            np.array([nb], dtype=np.int64),
             sptr,
             np.array(sidx, dtype=np.int64),
             iptr,

@@ -41,12 +41,15 @@ from numba import njit
 __all__ = [
     "check_offblock",
     "cholesky_inplace",
+    "chord_block",
+    "chord_work_size",
     "lu_factor",
     "lu_solve",
     "lyap_build",
     "newton_kleinman_block",
     "nk_work_size",
     "spd_inverse",
+    "state_layout",
     "warm_solve_blocks",
 ]
 
@@ -220,8 +223,12 @@ def spd_inverse(R, Rinv, L, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _residual(A, G, Q, P, T1, T2, n):  # pragma: no cover - compiled
-    """Relative CARE residual (same normalisation as ``care_residual``); T1, T2 scratch."""
+def _residual(A, G, Q, P, T1, T2, Res, n):  # pragma: no cover - compiled
+    """Relative CARE residual (normalisation of ``care_residual``).
+
+    On exit ``Res`` holds the residual matrix ``A'P + PA - PGP + Q``,
+    ``T2 = G P`` and ``T1 = A'P``.
+    """
     # T1 = A'P, T2 = G P
     for i in range(n):
         for j in range(n):
@@ -242,6 +249,7 @@ def _residual(A, G, Q, P, T1, T2, n):  # pragma: no cover - compiled
             for k in range(n):
                 pgp += P[i, k] * T2[k, j]
             r = T1[i, j] + T1[j, i] - pgp + Q[i, j]
+            Res[i, j] = r
             nres += r * r
             nq += Q[i, j] * Q[i, j]
             na += T1[i, j] * T1[i, j]
@@ -341,7 +349,7 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
         if not finite:
             status = NK_NON_FINITE
             break
-        res = _residual(A, G, Q, P, T1, T2, n)
+        res = _residual(A, G, Q, P, T1, T2, C, n)
         if res <= tol:
             # Lyapunov certificate (Lyapunov's theorem): with the operator of
             # Acl just factorised, solve Acl'X + X Acl = -I.  The final closed
@@ -376,7 +384,10 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
             for i in range(n):
                 for j in range(n):
                     C[i, j] = T1[i, j] + T1[j, i] + (1.0 if i == j else 0.0)
-            if not cholesky_inplace(X, n):
+            for i in range(n):
+                for j in range(n):
+                    T1[i, j] = X[i, j]  # keep X (callers may reuse it)
+            if not cholesky_inplace(T1, n):
                 status = NK_NOT_STABILISING
                 break
             if cholesky_inplace(C, n):
@@ -447,81 +458,262 @@ def _finite(X):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def warm_solve_blocks(
-    A, B, Q, R, P, K, Pprev, meta, active, tol, max_iter, sym_rtol, fwork, iwork, bstat, bits, bres
-):  # pragma: no cover - compiled
-    """Warm Newton–Kleinman over all blocks of a block-diagonal CARE.
+def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
+    """``BR = B Rinv`` and ``G = BR B'`` (symmetric)."""
+    n = B.shape[0]
+    m = B.shape[1]
+    for i in range(n):
+        for c in range(m):
+            s = 0.0
+            for k in range(m):
+                s += B[i, k] * Rinv[k, c]
+            BR[i, c] = s
+    for i in range(n):
+        for j in range(i, n):
+            s = 0.0
+            for c in range(m):
+                s += BR[i, c] * B[j, c]
+            G[i, j] = s
+            G[j, i] = s
+
+
+@njit(cache=True)
+def chord_work_size(n, m):  # pragma: no cover - compiled
+    """Float work size for :func:`chord_block`."""
+    N = n * (n + 1) // 2
+    return 6 * n * n + n * m + N
+
+
+@njit(cache=True)
+def chord_block(
+    A, B, Q, Rinv, P, K, Mref, pref, Aref, Xref, tol, max_iter, fwork
+):  # pragma: no cover
+    """Simplified (chord) Newton–Kleinman with a frozen Lyapunov operator.
+
+    Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the LU factors
+    ``Mref``/``pref`` of the operator of an earlier closed loop ``Aref`` (from
+    :func:`newton_kleinman_block`, possibly at an earlier control step) and
+    sets ``P += D``: one back-substitution per step instead of a
+    factorisation.  Converges linearly, at a rate proportional to
+    ``||A - G P - Aref||``, so it is used only for warm starts.
+
+    Acceptance needs the relative residual at most ``tol`` and a Lyapunov
+    certificate that the final closed loop ``Acl = A - G P`` is Hurwitz:
+    either ``P > 0`` and ``Q + P G P - Res > 0`` (then
+    ``Acl'P + P Acl = Res - Q - PGP < 0``), or, with ``Xref > 0`` solving
+    ``Aref'X + X Aref = -I`` and ``E = Acl - Aref``, ``I - X E - E'X > 0``
+    (then ``Acl'X + X Acl < 0``).
+
+    Returns
+    -------
+    (iterations, residual, status)
+        ``status`` 0 accepted; 1 slow contraction or ``max_iter`` reached;
+        3 certificate failed; 4 non-finite.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    N = n * (n + 1) // 2
+    nn = n * n
+    G = fwork[0:nn].reshape((n, n))
+    Res = fwork[nn : 2 * nn].reshape((n, n))
+    T1 = fwork[2 * nn : 3 * nn].reshape((n, n))
+    T2 = fwork[3 * nn : 4 * nn].reshape((n, n))
+    W = fwork[4 * nn : 5 * nn].reshape((n, n))
+    E = fwork[5 * nn : 6 * nn].reshape((n, n))
+    o = 6 * nn
+    BR = fwork[o : o + n * m].reshape((n, m))
+    o += n * m
+    rhs = fwork[o : o + N]
+    _gram(B, Rinv, BR, G)
+    res = _residual(A, G, Q, P, T1, T2, Res, n)
+    its = 0
+    status = NK_NOT_CONVERGED
+    while True:
+        if not res < np.inf:
+            status = NK_NON_FINITE
+            break
+        if res <= tol:
+            # certificate 1 (X = P): Acl'P + P Acl = Res - Q - P G P, so P > 0
+            # and Q + P G P - Res > 0 prove Acl Hurwitz (T2 = G P, Res from the
+            # last residual evaluation).  Needs Q + PGP > 0 (true when the
+            # inputs reach every state Q does not weight, e.g. velocities).
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += P[i, k] * T2[k, j]
+                    W[i, j] = Q[i, j] + acc - Res[i, j]
+                    E[i, j] = P[i, j]
+            if cholesky_inplace(W, n) and cholesky_inplace(E, n):
+                status = NK_OK
+                break
+            # certificate 2 (X = Xref from the frozen operator)
+            for i in range(n):
+                for j in range(n):
+                    E[i, j] = A[i, j] - T2[i, j] - Aref[i, j]
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += Xref[i, k] * E[k, j]
+                    T1[i, j] = acc
+            for i in range(n):
+                for j in range(n):
+                    W[i, j] = (1.0 if i == j else 0.0) - T1[i, j] - T1[j, i]
+            status = NK_OK if cholesky_inplace(W, n) else NK_NOT_STABILISING
+            break
+        if its >= max_iter:
+            break
+        r = 0
+        for i in range(n):
+            for j in range(i, n):
+                rhs[r] = -Res[i, j]
+                r += 1
+        lu_solve(Mref, pref, N, rhs)
+        r = 0
+        for i in range(n):
+            for j in range(i, n):
+                v = P[i, j] + rhs[r]
+                P[i, j] = v
+                P[j, i] = v
+                r += 1
+        its += 1
+        new = _residual(A, G, Q, P, T1, T2, Res, n)
+        if new > tol and not new <= 0.25 * res:
+            res = new
+            break  # contraction too slow: the frozen operator is stale
+        res = new
+    for c in range(m):
+        for j in range(n):
+            acc = 0.0
+            for i in range(n):
+                acc += BR[i, c] * P[i, j]
+            K[c, j] = acc
+    return its, res, status
+
+
+# header of the ``meta`` array read by warm_solve_blocks (see blocks.block_layout)
+H_NB, H_N, H_M = 0, 1, 2
+H_P, H_K, H_PPREV, H_BRES, H_FWORK, H_BSTORE = 3, 4, 5, 6, 7, 8
+H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_BPIV = 9, 10, 11, 12, 13, 14
+H_CHORD, H_MAXIT = 15, 16
+HEADER = 17
+REF_OPERATOR, REF_DATA = 1, 2  # bits of ref_ok: frozen operator valid, block data stored
+F_TOL, F_SYM = 0, 1  # fs[0] = residual tolerance, fs[1] = symmetry tolerance
+FHEADER = 2
+
+
+@njit(cache=True)
+def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
+    """Warm-started solve of every block of a block-diagonal CARE.
 
     Parameters
     ----------
     A, B, Q, R
         Full CARE data (C-contiguous float64).
-    P, K
-        Full solution (n×n) and gain (m×n): the last solution on entry (only
-        the diagonal blocks are read), the new one on exit (diagonal blocks
-        of the blocks solved here are written; off-block entries untouched).
-    Pprev
-        The solution before the last one (diagonal blocks; updated here).
-    meta
-        int64 layout ``[nb, sptr[nb+1], sidx[n], iptr[nb+1], iidx[...],
-        sblk[n], iblk[m]]``.
-    active
-        int64 per block: 0 no warm start (skipped, left to the caller), 1 the
-        last solution is in P, 2 the last two are in P and Pprev.  With 2, the
-        iteration starts from the linear extrapolation ``2 P - Pprev`` (error
-        O(step²) instead of O(step) along a smooth trajectory) and retries
-        from ``P`` if that fails.  Incremented (up to 2) on success.
-    tol, max_iter
-        Passed to :func:`newton_kleinman_block`.
-    sym_rtol
-        Relative asymmetry of Q and R that is symmetrised (larger: code 11).
-    fwork, iwork
-        Work arrays large enough for the largest block.
-    bstat, bits, bres
-        Outputs per block: status, iterations, residual.
+    fs
+        float64 solver state: ``[tol, sym_rtol]`` (residual tolerance and the
+        relative asymmetry of Q, R that is symmetrised), then P (n×n, last
+        solution; diagonal blocks read and written, off-block entries left
+        alone), K (m×n), Pprev (the solution before), per-block residuals,
+        work space, and per block the frozen Lyapunov operator (LU factors,
+        closed loop, certificate X).
+    ist
+        int64 solver state: a header of ``HEADER`` entries (sizes, limits and
+        the offsets of the arrays in ``fs`` and ``ist``, see ``H_*``), the
+        block layout ``[sptr[nb+1], sidx[n], iptr[nb+1], iidx[...], sblk[n],
+        iblk[m]]``, then per block ``active`` (0 no warm start: skipped and
+        left to the caller; 1 last solution in P; 2 last two in P and Pprev,
+        so the start is the extrapolation ``2 P - Pprev``), status,
+        iterations, ``ref_ok`` (bits ``REF_OPERATOR``: frozen operator valid,
+        ``REF_DATA``: the block data that P solves are stored; the caller clears
+        both after solving a block itself), work space and the LU pivots of the
+        frozen operators.  Built by :func:`state_layout`.
 
     Returns
     -------
     code : int
-        0 when the input checks passed (then see ``bstat``), 10 non-finite
-        input, 11 asymmetric Q or R, 12 non-zero off-block entry.
+        0 input checks passed (see the per-block statuses), 10 non-finite
+        input, 11 asymmetric Q or R, 12 non-zero entry outside the blocks.
     all_ok : bool
-        Every block was active and converged.
+        Every block was active and was solved.
     iterations : int
-        Newton–Kleinman iterations summed over blocks.
+        Lyapunov solves (chord back-substitutions and Newton–Kleinman steps).
+    factorisations : int
+        Newton–Kleinman steps (each factorises a Lyapunov operator).
     residual : float
         Largest block residual.
+
+    Notes
+    -----
+    Per block: (0) if the block's data equal, bit for bit, the data of its
+    last solve, P and K are kept; (1) if a frozen operator is valid, chord steps
+    (:func:`chord_block`) from the extrapolated start; (2) otherwise, or if
+    that is not accepted, Newton–Kleinman (:func:`newton_kleinman_block`)
+    from the extrapolated start and, failing that, from the last solution;
+    its last factorised operator becomes the new frozen one.
     """
-    n = A.shape[0]
-    m = B.shape[1]
-    nb = meta[0]
+    meta = ist
+    tol = fs[F_TOL]
+    sym_rtol = fs[F_SYM]
+    max_iter = meta[H_MAXIT]
+    nb = meta[H_NB]
+    n = meta[H_N]
+    m = meta[H_M]
+    P = fs[meta[H_P] : meta[H_P] + n * n].reshape((n, n))
+    K = fs[meta[H_K] : meta[H_K] + m * n].reshape((m, n))
+    Pprev = fs[meta[H_PPREV] : meta[H_PPREV] + n * n].reshape((n, n))
+    bres = fs[meta[H_BRES] : meta[H_BRES] + nb]
+    fwork = fs[meta[H_FWORK] : meta[H_BSTORE]]
+    bstore = fs[meta[H_BSTORE] :]
+    active = ist[meta[H_ACTIVE] : meta[H_ACTIVE] + nb]
+    bstat = ist[meta[H_BSTAT] : meta[H_BSTAT] + nb]
+    bits = ist[meta[H_BITS] : meta[H_BITS] + nb]
+    refok = ist[meta[H_REFOK] : meta[H_REFOK] + nb]
+    iwork = ist[meta[H_IWORK] : meta[H_BPIV]]
+    bpiv = ist[meta[H_BPIV] :]
+    max_chord = meta[H_CHORD]
+
     if not (_finite(A) and _finite(B)):
-        return 10, False, 0, np.inf
+        return 10, False, 0, 0, np.inf
     cq = _finite_sym(Q, sym_rtol)
     cr = _finite_sym(R, sym_rtol)
     if cq == 1 or cr == 1:
-        return 10, False, 0, np.inf
+        return 10, False, 0, 0, np.inf
     if cq == 2 or cr == 2:
-        return 11, False, 0, np.inf
-    o_sptr = 1
+        return 11, False, 0, 0, np.inf
+    o_sptr = HEADER
     o_sidx = o_sptr + nb + 1
     o_iptr = o_sidx + n
     o_iidx = o_iptr + nb + 1
     o_sblk = o_iidx + meta[o_iptr + nb]
     o_iblk = o_sblk + n
     if not check_offblock(A, B, Q, R, meta[o_sblk : o_sblk + n], meta[o_iblk : o_iblk + m]):
-        return 12, False, 0, np.inf
+        return 12, False, 0, 0, np.inf
     all_ok = True
     its_total = 0
+    nfact = 0
     res_max = 0.0
+    foff = 0
+    ioff = 0
     for b in range(nb):
-        if active[b] == 0:
-            all_ok = False
-            continue
         s0 = meta[o_sptr + b]
         ns = meta[o_sptr + b + 1] - s0
         i0 = meta[o_iptr + b]
         ni = meta[o_iptr + b + 1] - i0
+        N = ns * (ns + 1) // 2
+        Mref = bstore[foff : foff + N * N].reshape((N, N))
+        Aref = bstore[foff + N * N : foff + N * N + ns * ns].reshape((ns, ns))
+        Xref = bstore[foff + N * N + ns * ns : foff + N * N + 2 * ns * ns].reshape((ns, ns))
+        fb = foff  # start of this block's store
+        fd = foff + N * N + 2 * ns * ns  # previous block data: A, B, Q, R
+        nd = 2 * ns * ns + ns * ni + ni * ni
+        foff += N * N + 2 * ns * ns + nd
+        pref = bpiv[ioff : ioff + N]
+        ioff += N
+        if active[b] == 0:
+            all_ok = False
+            continue
         sidx = meta[o_sidx + s0 : o_sidx + s0 + ns]
         iidx = meta[o_iidx + i0 : o_iidx + i0 + ni]
         off = 0
@@ -541,6 +733,7 @@ def warm_solve_blocks(
         off += ni * ni
         Lb = fwork[off : off + ni * ni].reshape((ni, ni))
         off += ni * ni
+        wk = fwork[off:]
         extrapolate = active[b] >= 2
         for a in range(ns):
             ia = sidx[a]
@@ -557,24 +750,90 @@ def warm_solve_blocks(
         for a in range(ni):
             for c in range(ni):
                 Rb[a, c] = 0.5 * (R[iidx[a], iidx[c]] + R[iidx[c], iidx[a]])
+        # the gathered A, Q, P-start, B, ... are contiguous in fwork: A|Q|P0|B|K|R
+        if refok[b] & REF_DATA:
+            # unchanged data (bit for bit) since the last solve: P, K still hold
+            same = True
+            for i in range(ns * ns):
+                if fwork[i] != bstore[fd + i] or fwork[ns * ns + i] != bstore[fd + ns * ns + i]:
+                    same = False
+                    break
+            if same:
+                o1 = 3 * ns * ns
+                o2 = fd + 2 * ns * ns
+                for i in range(ns * ni):
+                    if fwork[o1 + i] != bstore[o2 + i]:
+                        same = False
+                        break
+            if same:
+                o1 = 3 * ns * ns + 2 * ns * ni
+                o2 = fd + 2 * ns * ns + ns * ni
+                for i in range(ni * ni):
+                    if fwork[o1 + i] != bstore[o2 + i]:
+                        same = False
+                        break
+            if same:
+                for a in range(ns):
+                    for c in range(ns):
+                        Pprev[sidx[a], sidx[c]] = P[sidx[a], sidx[c]]
+                bstat[b] = NK_OK
+                bits[b] = 0
+                if bres[b] > res_max:
+                    res_max = bres[b]
+                if active[b] < 2:
+                    active[b] += 1
+                continue
         if not spd_inverse(Rb, Rib, Lb, ni):
             bstat[b] = WB_BAD_R
             bits[b] = 0
             bres[b] = np.inf
             all_ok = False
             continue
-        its, res, st = newton_kleinman_block(
-            Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, fwork[off:], iwork
-        )
-        if st != NK_OK and extrapolate:
-            # the extrapolated start failed: retry from the last solution
-            for a in range(ns):
-                for c in range(ns):
-                    Pb[a, c] = P[sidx[a], sidx[c]]
-            its2, res, st = newton_kleinman_block(
-                Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, fwork[off:], iwork
+        its = 0
+        st = NK_NOT_CONVERGED
+        res = np.inf
+        if (refok[b] & REF_OPERATOR) and max_chord > 0:
+            its, res, st = chord_block(
+                Ab, Bb, Qb, Rib, Pb, Kb, Mref, pref, Aref, Xref, tol, max_chord, wk
             )
-            its += its2
+            if st != NK_OK:  # restart Newton-Kleinman from the original start
+                for a in range(ns):
+                    for c in range(ns):
+                        ia = sidx[a]
+                        ic = sidx[c]
+                        if extrapolate:
+                            Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
+                        else:
+                            Pb[a, c] = P[ia, ic]
+        if st != NK_OK:
+            refok[b] = 0
+            itn, res, st = newton_kleinman_block(Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, wk, iwork)
+            its += itn
+            nfact += itn
+            if st != NK_OK and extrapolate:
+                # the extrapolated start failed: retry from the last solution
+                for a in range(ns):
+                    for c in range(ns):
+                        Pb[a, c] = P[sidx[a], sidx[c]]
+                itn, res, st = newton_kleinman_block(
+                    Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, wk, iwork
+                )
+                its += itn
+                nfact += itn
+            if st == NK_OK:
+                # freeze the last factorised operator (see newton_kleinman_block's layout)
+                nn = ns * ns
+                o_acl = nn
+                o_x = 6 * nn
+                o_m = 7 * nn + ns * ni
+                for i in range(N * N):
+                    bstore[fb + i] = wk[o_m + i]
+                for i in range(nn):
+                    bstore[fb + N * N + i] = wk[o_acl + i]
+                    bstore[fb + N * N + nn + i] = wk[o_x + i]
+                for i in range(N):
+                    pref[i] = iwork[i]
+                refok[b] |= REF_OPERATOR
         bstat[b] = st
         bits[b] = its
         bres[b] = res
@@ -590,19 +849,92 @@ def warm_solve_blocks(
                     P[ia, ic] = Pb[a, c]
                 for c in range(ni):
                     K[iidx[c], ia] = Kb[c, a]
+            # remember the data this P solves (A, Q, then B, R)
+            for i in range(2 * ns * ns):
+                bstore[fd + i] = fwork[i]
+            o1 = 3 * ns * ns
+            for i in range(ns * ni):
+                bstore[fd + 2 * ns * ns + i] = fwork[o1 + i]
+            o1 = 3 * ns * ns + 2 * ns * ni
+            for i in range(ni * ni):
+                bstore[fd + 2 * ns * ns + ns * ni + i] = fwork[o1 + i]
+            refok[b] |= REF_DATA
             if active[b] < 2:
                 active[b] += 1
         else:
             all_ok = False
-    return 0, all_ok, its_total, res_max
+    return 0, all_ok, its_total, nfact, res_max
 
 
-def work_sizes(block_dims: list[tuple[int, int]]) -> tuple[int, int]:
-    """Float and int work sizes for :func:`warm_solve_blocks` over blocks of ``(ns, ni)``."""
-    nf = 1
-    ni_ = 1
-    for ns, mi in block_dims:
+def state_layout(
+    n: int,
+    m: int,
+    blocks: list[tuple[tuple[int, ...], tuple[int, ...]]],
+    layout: np.ndarray,
+    *,
+    tol: float,
+    sym_rtol: float,
+    max_iter: int,
+    max_chord: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Allocate the ``(fs, ist)`` state arrays of :func:`warm_solve_blocks`.
+
+    Parameters
+    ----------
+    n, m
+        States and inputs of the full problem.
+    blocks
+        The blocks ``(state_indices, input_indices)``.
+    layout
+        Their int64 layout from :func:`cooplift.riccati.blocks.block_layout`.
+    tol, sym_rtol, max_iter
+        Residual tolerance, symmetrisation tolerance, Newton–Kleinman limit.
+    max_chord
+        Chord steps per block before refactorising (0 disables the chord).
+
+    Returns
+    -------
+    fs, ist
+        Zero-initialised state (no warm start) with the header filled in.
+    """
+    nb = len(blocks)
+    nfw = 1
+    niw = 1
+    nstore = 0
+    npiv = 0
+    for s_idx, i_idx in blocks:
+        ns, mi = len(s_idx), len(i_idx)
         N = ns * (ns + 1) // 2
-        nf = max(nf, 3 * ns * ns + 2 * ns * mi + 3 * mi * mi + 7 * ns * ns + ns * mi + N * N + N)
-        ni_ = max(ni_, N)
-    return nf, ni_
+        gathered = 3 * ns * ns + 2 * ns * mi + 3 * mi * mi
+        need = max(7 * ns * ns + ns * mi + N * N + N, 6 * ns * ns + ns * mi + N)
+        nfw = max(nfw, gathered + need)
+        niw = max(niw, N)
+        nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi
+        npiv += N
+    h = np.zeros(HEADER, dtype=np.int64)
+    h[H_NB], h[H_N], h[H_M] = nb, n, m
+    h[H_CHORD] = max_chord
+    h[H_MAXIT] = max_iter
+    o = FHEADER
+    for key, size in ((H_P, n * n), (H_K, m * n), (H_PPREV, n * n), (H_BRES, nb), (H_FWORK, nfw)):
+        h[key] = o
+        o += size
+    h[H_BSTORE] = o
+    fs = np.zeros(o + nstore)
+    fs[F_TOL] = tol
+    fs[F_SYM] = sym_rtol
+    o = HEADER + len(layout)
+    for key, size in (
+        (H_ACTIVE, nb),
+        (H_BSTAT, nb),
+        (H_BITS, nb),
+        (H_REFOK, nb),
+        (H_IWORK, niw),
+    ):
+        h[key] = o
+        o += size
+    h[H_BPIV] = o
+    ist = np.zeros(o + npiv, dtype=np.int64)
+    ist[:HEADER] = h
+    ist[HEADER : HEADER + len(layout)] = layout
+    return fs, ist

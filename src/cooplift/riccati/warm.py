@@ -34,7 +34,10 @@ class SolverStats:
     calls
         Number of ``solve`` / ``gain`` / ``solve_with_gain`` calls.
     newton_iterations
-        Total Lyapunov solves done by the warm Newton–Kleinman path.
+        Total Lyapunov solves done by the warm path (chord back-substitutions
+        and Newton–Kleinman steps).
+    factorisations
+        Newton–Kleinman steps, each of which factorises a Lyapunov operator.
     fallbacks
         Block solves where the warm Newton–Kleinman path failed (not converged,
         warm start not stabilising, ...) and the cold Schur solver was used.
@@ -51,6 +54,7 @@ class SolverStats:
 
     calls: int = 0
     newton_iterations: int = 0
+    factorisations: int = 0
     fallbacks: int = 0
     cold_solves: int = 0
     block_violations: int = 0
@@ -92,6 +96,10 @@ class WarmCARE:
         :func:`~cooplift.riccati.care_residual`).
     max_iter
         Newton–Kleinman iterations per block before falling back.
+    chord
+        Chord steps per block (back-substitutions with the Lyapunov operator
+        frozen at the last factorisation, possibly from an earlier call)
+        tried before a full Newton–Kleinman step; 0 disables them.
 
     Notes
     -----
@@ -126,6 +134,7 @@ class WarmCARE:
         blocks: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
         tol: float = 1e-10,
         max_iter: int = 8,
+        chord: int = 2,
     ) -> None:
         from cooplift.riccati import kernels  # numba is imported only here
 
@@ -139,20 +148,29 @@ class WarmCARE:
         self.m = m
         self.tol = float(tol)
         self.max_iter = int(max_iter)
+        self.chord = max(0, int(chord))
         self.blocks: list[Block] = normalise_blocks(blocks, n, m)
         self.stats = SolverStats()
         nb = len(self.blocks)
-        self._meta = block_layout(self.blocks, n, m)
-        nf, ni = kernels.work_sizes([(len(s), len(i)) for s, i in self.blocks])
-        self._fwork = np.zeros(nf)
-        self._iwork = np.zeros(ni, dtype=np.int64)
-        self._active = np.zeros(nb, dtype=np.int64)
-        self._bstat = np.zeros(nb, dtype=np.int64)
-        self._bits = np.zeros(nb, dtype=np.int64)
-        self._bres = np.zeros(nb)
-        self._P = np.zeros((n, n))
-        self._Pprev = np.zeros((n, n))
-        self._K = np.zeros((m, n))
+        fs, ist = kernels.state_layout(
+            n,
+            m,
+            self.blocks,
+            block_layout(self.blocks, n, m),
+            tol=self.tol,
+            sym_rtol=SYMMETRY_RTOL,
+            max_iter=self.max_iter,
+            max_chord=self.chord,
+        )
+        self._fs, self._ist = fs, ist
+        h = ist[: kernels.HEADER]
+        self._P = fs[h[kernels.H_P] :][: n * n].reshape(n, n)
+        self._K = fs[h[kernels.H_K] :][: m * n].reshape(m, n)
+        self._bres = fs[h[kernels.H_BRES] :][:nb]
+        self._active = ist[h[kernels.H_ACTIVE] :][:nb]
+        self._bstat = ist[h[kernels.H_BSTAT] :][:nb]
+        self._bits = ist[h[kernels.H_BITS] :][:nb]
+        self._refok = ist[h[kernels.H_REFOK] :][:nb]
         self._kernel = kernels.warm_solve_blocks
         self._ix = [
             (np.ix_(s, s), np.ix_(s, i), np.ix_(i, i), np.ix_(i, s)) for s, i in self.blocks
@@ -161,11 +179,11 @@ class WarmCARE:
     # ------------------------------------------------------------------ API
     def solve(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
         """Stabilising CARE solution P (n×n), warm-started; see :func:`solve_care`."""
-        return self.solve_with_gain(A, B, Q, R)[0]
+        return self._run(A, B, Q, R)[0].copy()
 
     def gain(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
         """Gain ``K = R^-1 B' P`` (m×n) of the stabilising solution."""
-        return self.solve_with_gain(A, B, Q, R)[1]
+        return self._run(A, B, Q, R)[1].copy()
 
     def solve_with_gain(
         self,
@@ -192,6 +210,15 @@ class WarmCARE:
             As :func:`~cooplift.riccati.solve_care` (raised by the cold path);
             after an error the next call starts cold.
         """
+        P, K = self._run(A, B, Q, R)
+        if copy:
+            return P.copy(), K.copy()
+        return P, K
+
+    def _run(
+        self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """Solve; returns the internal P, K (or new arrays from the dense path)."""
         A = _fast_f64(A, "A")
         B = _fast_f64(B, "B")
         Q = _fast_f64(Q, "Q")
@@ -204,27 +231,23 @@ class WarmCARE:
             )
         st = self.stats
         st.calls += 1
-        code, ok, its, res = self._kernel(
-            A, B, Q, R, self._P, self._K, self._Pprev, self._meta, self._active, self.tol,
-            self.max_iter, SYMMETRY_RTOL, self._fwork, self._iwork, self._bstat, self._bits,
-            self._bres,
-        )  # fmt: skip
+        code, ok, its, nfact, res = self._kernel(A, B, Q, R, self._fs, self._ist)
+        st.factorisations += nfact
         if ok:
             st.newton_iterations += its
             st.last_iterations = its
             st.last_residual = res
-            if copy:
-                return self._P.copy(), self._K.copy()
             return self._P, self._K
-        return self._slow(A, B, Q, R, code, copy)
+        return self._slow(A, B, Q, R, code)
 
     def reset(self) -> None:
         """Forget the warm start: the next call solves cold."""
         self._active[:] = 0
+        self._refok[:] = 0
 
     # ------------------------------------------------------------ internals
     def _slow(
-        self, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, code: int, copy: bool
+        self, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, code: int
     ) -> tuple[FloatArray, FloatArray]:
         st = self.stats
         nb = len(self.blocks)
@@ -251,14 +274,13 @@ class WarmCARE:
                     self._active[b] = 0
                 res = max(res, self._cold_block(b, A, B, Q, R))
                 self._active[b] = 1
+                self._refok[b] = 0
         except RiccatiError:
             self._active[:] = 0
             raise
         st.newton_iterations += its
         st.last_iterations = its
         st.last_residual = res
-        if copy:
-            return self._P.copy(), self._K.copy()
         return self._P, self._K
 
     def _cold_block(
