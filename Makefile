@@ -36,3 +36,4 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info .pytest_cache
+	find src tests bench -name __pycache__ -type d -prune -exec rm -rf {} +  # numba caches too

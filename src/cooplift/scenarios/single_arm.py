@@ -70,6 +70,13 @@ class Scenario(ScenarioBase):
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
         return self
 
+    def run_compiled(self):
+        from cooplift.sim.compiled.single_arm import run_single_arm
+
+        prep = self.prepare()
+        prep.metadata.update(scenario=self.name, kind=self.kind, seed=self.seed)
+        return run_single_arm(self, prep)
+
     def prepare(self) -> Prepared:
         nominal = self.arm.params(payload=self.payload.mass)
         ctrl_arm = PlanarArm(nominal)
