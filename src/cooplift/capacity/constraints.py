@@ -1,0 +1,261 @@
+"""Feasibility constraints of the load-carrying-capacity search (SPEC §8, C1-C3).
+
+A constraint turns one :class:`~cooplift.sim.SimulationResult` into a
+:class:`Margin`: a normalised number that is ``>= 0`` when the constraint holds
+over the whole run and ``< 0`` when it was violated, with the time of the worst
+sample and of the first violation.  Margins are computed from the arrays of the
+result and its exit status, never from messages.
+
+- **C1** :class:`InputEnvelope`: the *commanded* input of one actuator stays
+  inside its envelope ``[input_lower, input_upper]`` (the torque-speed
+  envelope of an arm motor, the rotor-speed range of a quadrotor), in units of
+  the envelope's half-width (1 at the centre, 0 on the edge);
+- **C2** :class:`ErrorBound`: the task error norm of one task group stays
+  below ``E_max``, in units of ``E_max``;
+- **C3** :class:`RunCompleted`: the run reached its final time (``+1``) or
+  stopped with a recorded status (``-1``: diverged, non-finite, Riccati
+  failure, controller error).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from cooplift.errors import ConfigError
+from cooplift.sim.result import ExitStatus, SimulationResult
+
+__all__ = [
+    "DEFAULT_ERROR_BOUND",
+    "Constraint",
+    "ErrorBound",
+    "InputEnvelope",
+    "Margin",
+    "RunCompleted",
+    "actuator_label",
+    "default_error_bound",
+    "standard_constraints",
+]
+
+#: E_max per scenario kind [m] (SPEC §8 values).
+DEFAULT_ERROR_BOUND: dict[str, float] = {"single_arm": 0.04, "dual_arm": 0.04, "quad_team": 0.1}
+
+
+@dataclass(frozen=True, slots=True)
+class Margin:
+    """How far one run stayed from violating one constraint.
+
+    Attributes
+    ----------
+    name
+        Stable constraint name, e.g. ``"torque_envelope[left.u2]"``,
+        ``"error_bound[right]"``, ``"status"``.
+    value
+        Normalised margin: ``>= 0`` satisfied, ``< 0`` violated (``inf`` for
+        an actuator without limits).
+    time
+        Time of the worst sample [s] (``nan`` if the run logged nothing).
+    violation_time
+        Time of the first violating sample [s], ``nan`` if never violated.
+    cause
+        The name to report when this margin is the binding one, if it differs
+        from ``name`` (``"diverged"``, ``"riccati_failure"``, ...).
+    """
+
+    name: str
+    value: float
+    time: float = math.nan
+    violation_time: float = math.nan
+    cause: str = ""
+
+    @property
+    def violated(self) -> bool:
+        """True when the constraint failed (``value < 0``)."""
+        return self.value < 0
+
+    @property
+    def label(self) -> str:
+        """The name reported as the binding constraint."""
+        return self.cause or self.name
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form (non-finite numbers become ``None``)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "name": self.name,
+            "value": num(self.value),
+            "time_s": num(self.time),
+            "violation_time_s": num(self.violation_time),
+            "cause": self.cause,
+        }
+
+
+@runtime_checkable
+class Constraint(Protocol):
+    """A feasibility condition on one simulation run."""
+
+    @property
+    def name(self) -> str: ...
+
+    def margin(self, result: SimulationResult) -> Margin:
+        """The normalised margin of ``result`` against this constraint."""
+        ...
+
+
+def _worst(t: np.ndarray, m: np.ndarray, name: str) -> Margin:
+    """Margin from a per-sample margin series (NaN samples ignored)."""
+    ok = np.isfinite(m) | np.isposinf(m)
+    if not np.any(ok):
+        return Margin(name, math.inf)
+    mm = np.where(ok, m, np.inf)
+    i = int(np.argmin(mm))
+    bad = np.flatnonzero(mm < 0)
+    first = float(t[bad[0]]) if bad.size else math.nan
+    return Margin(name, float(mm[i]), float(t[i]), first)
+
+
+@dataclass(frozen=True)
+class InputEnvelope:
+    """C1: the commanded input ``index`` stays within ``[input_lower, input_upper]``.
+
+    The margin at one sample is ``min(upper - u, u - lower) / ((upper - lower) / 2)``.
+    For an arm motor (SPEC eqs. 39-40) the half-width is the stall torque, so
+    the margin is the fraction of stall torque left before the envelope.
+
+    Parameters
+    ----------
+    index
+        Column of the input in the result.
+    name
+        Reported name, e.g. ``"torque_envelope[arm.u2]"``.
+    """
+
+    index: int
+    name: str
+
+    def margin(self, result: SimulationResult) -> Margin:
+        u = result.input_commanded[:, self.index]
+        lo = result.input_lower[:, self.index]
+        hi = result.input_upper[:, self.index]
+        fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+        with np.errstate(invalid="ignore"):
+            half = 0.5 * (hi - lo)
+            # a one-sided envelope is scaled by the magnitude of its finite bound
+            one = np.maximum(np.abs(np.where(fin_hi, hi, np.where(fin_lo, lo, 1.0))), 1.0)
+            scale = np.where(fin_lo & fin_hi & (half > 0), half, one)
+            m = np.minimum(hi - u, u - lo) / scale
+        m = np.where(fin_lo | fin_hi, m, np.inf)
+        return _worst(result.time, m, self.name)
+
+
+@dataclass(frozen=True)
+class ErrorBound:
+    """C2: the task error norm of ``group`` stays at or below ``e_max`` [m].
+
+    The margin at one sample is ``(e_max - ||e(t)||) / e_max``; samples without a
+    task reference (NaN) are ignored.
+
+    Parameters
+    ----------
+    group
+        Task group name (``"arm"``, ``"left"``, ``"payload"``); ``None`` for all
+        task outputs together.
+    e_max
+        The bound E_max [m], > 0.
+    """
+
+    group: str | None
+    e_max: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.e_max) and self.e_max > 0):
+            raise ConfigError("error_bound", "a positive number of metres", self.e_max)
+
+    @property
+    def name(self) -> str:
+        return f"error_bound[{self.group or 'task'}]"
+
+    def margin(self, result: SimulationResult) -> Margin:
+        en = result.error_norm(self.group)
+        return _worst(result.time, (self.e_max - en) / self.e_max, self.name)
+
+
+@dataclass(frozen=True)
+class RunCompleted:
+    """C3: the run reached its final time; any other exit status fails.
+
+    The binding name of a failed run is the status value (``"diverged"``,
+    ``"non_finite"``, ``"riccati_failure"``, ``"controller_error"``).
+    """
+
+    name: str = "status"
+
+    def margin(self, result: SimulationResult) -> Margin:
+        if result.status is ExitStatus.INTERRUPTED:
+            raise KeyboardInterrupt
+        if result.status.ok:
+            return Margin(self.name, 1.0)
+        t = result.status_time
+        return Margin(self.name, -1.0, t, t, cause=result.status.value)
+
+
+_UNIT = re.compile(r"\s*\[[^\]]*\]\s*$")
+
+
+def actuator_label(result: SimulationResult, index: int) -> str:
+    """``"left.u2"`` for input 1 of group ``left`` named ``"u2 [N m]"``.
+
+    The unit in brackets is dropped; the group name is prefixed unless the
+    input name already carries a dotted prefix (``"q0.w1"``).
+    """
+    base = _UNIT.sub("", result.input_names[index]).strip() or f"u{index + 1}"
+    if "." in base:
+        return base
+    n = len(result.input_names)
+    for group, sl in result.input_groups.items():
+        if index in range(n)[sl]:
+            return f"{group}.{base}"
+    return base
+
+
+def standard_constraints(
+    result: SimulationResult, error_bound: float, *, kind: str = "torque_envelope"
+) -> list[Constraint]:
+    """C1 per actuator, C2 per task group and C3 for the structure of ``result``.
+
+    Parameters
+    ----------
+    result
+        Any run of the scenario (only names and groups are read).
+    error_bound
+        E_max [m].
+    kind
+        Prefix of the C1 names: ``"torque_envelope"`` for motors with a
+        torque-speed envelope, ``"rotor_envelope"`` for rotors.
+    """
+    out: list[Constraint] = [
+        InputEnvelope(i, f"{kind}[{actuator_label(result, i)}]")
+        for i in range(len(result.input_names))
+    ]
+    groups: Sequence[str | None] = list(result.task_groups) or [None]
+    out.extend(ErrorBound(g, error_bound) for g in groups)
+    out.append(RunCompleted())
+    return out
+
+
+def default_error_bound(kind: str) -> float:
+    """E_max of a scenario kind (SPEC §8); raises :class:`ConfigError` for an unknown kind."""
+    try:
+        return DEFAULT_ERROR_BOUND[kind]
+    except KeyError:
+        raise ConfigError(
+            "--error-bound", f"a value (no default E_max for scenario kind {kind!r})"
+        ) from None

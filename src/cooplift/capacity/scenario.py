@@ -1,0 +1,284 @@
+"""DLCC of a scenario: the search of :mod:`cooplift.capacity.search` on closed-loop runs.
+
+Everything goes through the :class:`~cooplift.scenarios.base.ScenarioBase`
+API (``with_payload``, ``with_controller``, ``run``), so it works for every
+scenario kind.  Policies (independent / cooperative load sharing) are found
+generically: a kind that has them declares ``policy_types`` (or a ``policy``
+field whose type is a ``Literal``) and optionally ``with_policy(name)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import typing
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from cooplift.capacity.constraints import (
+    Constraint,
+    Margin,
+    default_error_bound,
+    standard_constraints,
+)
+from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
+from cooplift.errors import ConfigError, InfeasibleLoadError
+from cooplift.sim.result import ExitStatus
+
+if typing.TYPE_CHECKING:
+    from cooplift.scenarios.base import ScenarioBase
+
+__all__ = [
+    "ScenarioFeasibility",
+    "compare_capacity",
+    "current_policy",
+    "envelope_kind",
+    "policy_types",
+    "scenario_capacity",
+    "select",
+]
+
+#: Name prefix of C1 per scenario kind (arm motors have a torque-speed envelope;
+#: quadrotor rotors are limited to the speed where the motor envelope meets the load).
+ENVELOPE_KIND: dict[str, str] = {"quad_team": "rotor_envelope"}
+
+
+def envelope_kind(kind: str) -> str:
+    """``"torque_envelope"`` or ``"rotor_envelope"``: the name prefix of C1 for ``kind``."""
+    return ENVELOPE_KIND.get(kind, "torque_envelope")
+
+
+# ------------------------------------------------------------------ policies
+def policy_types(scenario: ScenarioBase) -> tuple[str, ...]:
+    """Load-sharing policies a scenario can switch between (empty if it has none)."""
+    cls = type(scenario)
+    declared = getattr(cls, "policy_types", None)
+    if declared:
+        return tuple(declared)
+    f = cls.model_fields.get("policy")
+    if f is not None:
+        args = typing.get_args(f.annotation)
+        if args and all(isinstance(a, str) for a in args):
+            return tuple(args)
+    return ()
+
+
+def current_policy(scenario: ScenarioBase) -> str:
+    """The policy a scenario uses: its ``policy`` field, else its run metadata's ``policy``."""
+    p = getattr(scenario, "policy", None)
+    if isinstance(p, str):
+        return p
+    try:
+        return str(scenario.prepare().metadata.get("policy", "single"))
+    except ConfigError:
+        return "single"
+
+
+def _with_policy(scenario: ScenarioBase, policy: str) -> ScenarioBase:
+    fn = getattr(scenario, "with_policy", None)
+    if callable(fn):
+        return fn(policy)
+    from cooplift.scenarios.base import with_overrides
+
+    return with_overrides(scenario, {"policy": policy})
+
+
+def select(
+    scenario: ScenarioBase, controller: str | None = None, policy: str | None = None
+) -> ScenarioBase:
+    """A copy of ``scenario`` using ``controller`` and ``policy`` (None: keep)."""
+    sc = scenario
+    if controller is not None:
+        if controller not in sc.controller_types:
+            raise ConfigError("--controller", " or ".join(sc.controller_types), controller)
+        sc = sc.with_controller(controller)
+    if policy is not None:
+        kinds = policy_types(sc)
+        if kinds:
+            if policy not in kinds:
+                raise ConfigError("--policy", " or ".join(kinds), policy)
+            sc = _with_policy(sc, policy)
+        elif policy != current_policy(sc):
+            raise ConfigError(
+                "--policy", f"{current_policy(sc)!r} (this scenario has no other policy)", policy
+            )
+    return sc
+
+
+# --------------------------------------------------------------- feasibility
+class ScenarioFeasibility:
+    """Feasibility of a scenario at a payload mass: run it and check C1-C3.
+
+    Picklable (it carries the scenario as a JSON document), so a process pool
+    can evaluate several masses at once.  A worker returns an
+    :class:`Evaluation` (margins only), never the time series.
+
+    Parameters
+    ----------
+    scenario
+        The scenario, with its controller and policy already chosen.
+    error_bound
+        E_max [m]; default by scenario kind (SPEC §8).
+    constraints
+        Override the standard C1 (per actuator), C2 (per task group), C3 set.
+    """
+
+    def __init__(
+        self,
+        scenario: ScenarioBase,
+        error_bound: float | None = None,
+        constraints: Sequence[Constraint] | None = None,
+    ) -> None:
+        self.kind = scenario.kind
+        self.error_bound = (
+            default_error_bound(scenario.kind) if error_bound is None else float(error_bound)
+        )
+        if not (math.isfinite(self.error_bound) and self.error_bound > 0):
+            raise ConfigError("--error-bound", "a positive number of metres", error_bound)
+        self.constraints = None if constraints is None else tuple(constraints)
+        self._doc = scenario.model_dump(mode="json", exclude_none=True)
+        self._scenario: ScenarioBase | None = scenario
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_scenario"] = None
+        return state
+
+    @property
+    def scenario(self) -> ScenarioBase:
+        """The scenario (re-validated from its document after unpickling)."""
+        if self._scenario is None:
+            from cooplift.scenarios.base import parse_scenario
+
+            self._scenario = parse_scenario(self._doc)
+        return self._scenario
+
+    def __call__(self, mass_kg: float) -> Evaluation:
+        t0 = time.perf_counter()
+        sc = self.scenario.with_payload(mass_kg)
+        try:
+            res = sc.run()
+        except InfeasibleLoadError as err:
+            return _static_failure(mass_kg, str(err), t0)
+        except ConfigError as err:
+            if err.field.startswith("payload"):  # the motors cannot hold it at rest
+                return _static_failure(mass_kg, str(err), t0)
+            raise
+        if res.status is ExitStatus.INTERRUPTED:
+            raise KeyboardInterrupt
+        cons = self.constraints or tuple(
+            standard_constraints(res, self.error_bound, kind=envelope_kind(self.kind))
+        )
+        margins = tuple(c.margin(res) for c in cons)
+        return Evaluation(
+            mass_kg,
+            not any(m.violated for m in margins),
+            margins,
+            wall_s=time.perf_counter() - t0,
+            message=res.message,
+        )
+
+
+def _static_failure(mass: float, message: str, t0: float) -> Evaluation:
+    m = Margin("static_hold", -1.0, 0.0, 0.0)
+    return Evaluation(mass, False, (m,), wall_s=time.perf_counter() - t0, message=message)
+
+
+# -------------------------------------------------------------------- search
+def scenario_capacity(
+    scenario: ScenarioBase,
+    *,
+    controller: str | None = None,
+    policy: str | None = None,
+    error_bound: float | None = None,
+    start: float = 0.0,
+    step: float | None = None,
+    tol: float = 0.01,
+    max_mass: float | None = None,
+    workers: int = 1,
+    pool: Any = None,
+    on_evaluation: Callable[[Evaluation], None] | None = None,
+) -> CapacityResult:
+    """DLCC of one scenario with one controller and policy.
+
+    Parameters
+    ----------
+    scenario
+        Any scenario; its ``payload`` is replaced at each evaluation.
+    controller, policy
+        Choose them (default: the scenario's own).
+    error_bound
+        E_max [m] (default 0.04 for arms, 0.1 for quadrotor teams).
+    start, step, tol
+        m0, Δm and δ of SPEC §8 [kg].  ``step`` defaults to the scenario's own
+        payload (1 kg if that is zero).
+    max_mass
+        Stop stepping beyond this mass [kg]; default ``start + 64 step``.
+    workers
+        Parallel simulations per round (a spawn-safe process pool is created
+        unless ``pool`` is given).
+    pool
+        An existing :class:`concurrent.futures.Executor` to evaluate on.
+    on_evaluation
+        Progress callback, called with each :class:`Evaluation`.
+    """
+    sc = select(scenario, controller, policy)
+    if step is None:
+        step = sc.payload_kg if sc.payload_kg > 0 else 1.0
+    if max_mass is None:
+        max_mass = start + 64 * step
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ConfigError("--workers", "an integer >= 1", workers)
+    feas = ScenarioFeasibility(sc, error_bound)
+    kwargs = dict(start=start, step=step, tol=tol, max_mass=max_mass, on_evaluation=on_evaluation)
+    if pool is None and workers > 1:
+        from cooplift.sweeps.executors import spawn_pool
+
+        with spawn_pool(workers) as own:
+            return search_capacity(feas, batch=workers, map_fn=own.map, **kwargs)
+    if pool is not None and workers > 1:
+        return search_capacity(feas, batch=workers, map_fn=pool.map, **kwargs)
+    return search_capacity(feas, **kwargs)
+
+
+def compare_capacity(
+    scenario: ScenarioBase,
+    *,
+    controllers: Sequence[str] | None = None,
+    policies: Sequence[str] | None = None,
+    workers: int = 1,
+    on_start: Callable[[str, str], None] | None = None,
+    on_evaluation: Callable[[Evaluation], None] | None = None,
+    **search: Any,
+) -> dict[str, dict[str, CapacityResult]]:
+    """DLCC for every controller and policy of a scenario.
+
+    Returns ``{controller: {policy: CapacityResult}}``.  The policy key is the
+    policy actually used (for a kind without a policy switch, the policy
+    recorded in its run metadata, e.g. ``"single"`` or ``"decentralised"``).
+    Remaining keyword arguments go to :func:`scenario_capacity`.
+    """
+    ctrls = list(controllers) if controllers else list(scenario.controller_types)
+    out: dict[str, dict[str, CapacityResult]] = {}
+
+    def body(pool: Any) -> None:
+        for c in ctrls:
+            base = select(scenario, c, None)
+            pols = list(policies) if policies else list(policy_types(base))
+            for p in pols or [None]:
+                sc = select(base, None, p)
+                name = p if p is not None else current_policy(sc)
+                if on_start is not None:
+                    on_start(c, name)
+                out.setdefault(c, {})[name] = scenario_capacity(
+                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, **search
+                )
+
+    if workers > 1:
+        from cooplift.sweeps.executors import spawn_pool
+
+        with spawn_pool(workers) as pool:
+            body(pool)
+    else:
+        body(None)
+    return out

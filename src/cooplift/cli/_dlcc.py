@@ -1,0 +1,161 @@
+"""``cooplift dlcc``: the dynamic load-carrying capacity of a scenario (SPEC §8)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from cooplift.cli import EXIT_OK, app
+from cooplift.errors import ConfigError
+
+__all__ = ["dlcc"]
+
+
+def _fmt_kg(v: float | None) -> str:
+    return "none feasible" if v is None else f"{v:.3f} kg"
+
+
+def _fmt_t(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f} s"
+
+
+def _slug(s: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s)
+
+
+@app.command()
+def dlcc(
+    scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
+    controller: Annotated[
+        str | None, typer.Option("--controller", help="Controller (default: the scenario's).")
+    ] = None,
+    policy: Annotated[
+        str | None,
+        typer.Option("--policy", help="Load-sharing policy, e.g. independent or cooperative."),
+    ] = None,
+    compare: Annotated[
+        bool, typer.Option("--compare", help="Every controller and policy; writes dlcc.json.")
+    ] = False,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default out/dlcc/<name>).")
+    ] = None,
+    error_bound: Annotated[
+        float | None,
+        typer.Option("--error-bound", help="E_max [m] (default 0.04 arms, 0.1 quadrotors)."),
+    ] = None,
+    start: Annotated[float, typer.Option("--start", help="First payload m0 [kg].")] = 0.0,
+    step: Annotated[
+        float | None, typer.Option("--step", help="Stepping increment [kg] (default: payload).")
+    ] = None,
+    tol: Annotated[float, typer.Option("--tol", help="Bisection tolerance [kg].")] = 0.01,
+    max_mass: Annotated[
+        float | None, typer.Option("--max-mass", help="Give up above this [kg].")
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", help="Parallel runs per search round (default: all cores)."),
+    ] = None,
+    sets: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a field, e.g. --set sim.t_final=2 (repeatable)."),
+    ] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the figures.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the result.")] = False,
+) -> int:
+    """Heaviest payload carried along the trajectory within the actuator envelopes and E_max.
+
+    Steps the payload up from --start by --step until a constraint fails (a
+    commanded torque or rotor speed outside its envelope, a task error above
+    E_max, or a run that stops early), then bisects to --tol.  Prints the
+    capacity and the binding constraint with its time, and writes dlcc.json,
+    dlcc_details.json and a plot of every constraint's margin against the
+    payload into --out.
+    """
+    from rich.console import Console
+    from rich.markup import escape
+
+    from cooplift.capacity import compare_capacity, scenario_capacity
+    from cooplift.capacity.scenario import current_policy, select
+    from cooplift.cli._commands import load_with_sets
+    from cooplift.sim.result import write_json_atomic
+    from cooplift.sweeps.executors import default_workers
+
+    if compare and (controller or policy):
+        raise ConfigError("--compare", "no --controller/--policy with --compare", True)
+    sc = load_with_sets(scenario, sets or [])
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise ConfigError("--workers", "an integer >= 1", workers)
+    target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
+    err = Console(stderr=True)
+    console = Console(width=max(100, Console().width))
+
+    def show(ev) -> None:
+        if quiet:
+            return
+        b = ev.binding
+        verdict = "[green]feasible[/green]" if ev.feasible else "[red]fails[/red]"
+        detail = "" if b is None else f"  {escape(b.label)} margin {b.value:+.3f}"
+        err.print(f"  m = {ev.mass_kg:8.4f} kg  {verdict}{detail}  ({ev.wall_s:.1f} s)")
+
+    search: dict[str, Any] = dict(
+        error_bound=error_bound, start=start, step=step, tol=tol, max_mass=max_mass
+    )
+    if compare:
+
+        def begin(c: str, p: str) -> None:
+            if not quiet:
+                err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+
+        results = compare_capacity(
+            sc, workers=n, on_start=begin, on_evaluation=show, **search
+        )  # fmt: skip
+    else:
+        chosen = select(sc, controller, policy)
+        c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
+        p = current_policy(chosen)
+        results = {c: {p: scenario_capacity(chosen, workers=n, on_evaluation=show, **search)}}
+
+    from rich.table import Table
+
+    table = Table(title=escape(f"DLCC: {sc.name or scenario}"))
+    for col in ("controller", "policy", "capacity", "binding constraint", "at t", "runs", "time"):
+        table.add_column(
+            col, justify="right" if col in ("capacity", "at t", "runs") else "left", no_wrap=True
+        )
+    summary: dict[str, dict[str, Any]] = {}
+    details: dict[str, dict[str, Any]] = {}
+    plots: list[Path] = []
+    for c, per in results.items():
+        for p, r in per.items():
+            summary.setdefault(c, {})[p] = r.summary()
+            details.setdefault(c, {})[p] = r.to_dict()
+            cap = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
+            table.add_row(
+                escape(c), escape(p), cap, escape(r.binding_constraint), _fmt_t(r.binding_time_s),
+                str(len(r.evaluations)), f"{r.wall_s:.1f} s",
+            )  # fmt: skip
+            if not r.monotone:
+                err.print(
+                    f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
+                    "payload on the masses tried; the capacity is the first transition found"
+                )
+            if not no_plots:
+                from cooplift.capacity.plots import plot_margins
+
+                name = f"margins_{_slug(c)}_{_slug(p)}.png"
+                plots.append(
+                    plot_margins(r, target / name, title=f"{sc.name or scenario}: {c} / {p}")
+                )
+    console.print(table)
+    write_json_atomic(target / "dlcc.json", summary)
+    write_json_atomic(target / "dlcc_details.json", details)
+    if not quiet:
+        console.print(f"results: {target}/dlcc.json, {target}/dlcc_details.json")
+        if plots:
+            console.print("plots: " + ", ".join(str(p) for p in plots))
+    sys.stdout.flush()
+    return EXIT_OK

@@ -1,0 +1,294 @@
+"""The DLCC search: synthetic thresholds, constraint margins from theory, real scenarios."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+from cooplift.capacity import (
+    ErrorBound,
+    Evaluation,
+    InputEnvelope,
+    Margin,
+    RunCompleted,
+    ScenarioFeasibility,
+    scenario_capacity,
+    search_capacity,
+    standard_constraints,
+)
+from cooplift.capacity.constraints import actuator_label
+from cooplift.errors import ConfigError
+from cooplift.protocols import Reference
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim import ExitStatus, SimSettings, simulate
+
+
+# ------------------------------------------------------------------ synthetic search
+@pytest.mark.parametrize("batch", [1, 2, 3])
+@pytest.mark.parametrize("threshold", [0.004, 2.5, 7.3219, 11.2434])
+def test_bisection_brackets_a_known_threshold(threshold, batch):
+    calls = []
+
+    def feasible(m):
+        calls.append(m)
+        return m <= threshold
+
+    step, tol = 1.0, 0.01
+    r = search_capacity(feasible, step=step, tol=tol, batch=batch)
+    assert r.capacity_kg <= threshold < r.upper_kg
+    assert r.upper_kg - r.capacity_kg <= tol
+    assert r.bounded and r.monotone
+    assert len(calls) == len(set(calls)), "a mass was evaluated twice"
+    # cost from theory: stepping visits floor(T/step) + 2 masses (rounded up to whole
+    # batches); each refinement round shrinks the bracket by (batch + 1)
+    steps = math.floor(threshold / step) + 2
+    rounds = math.ceil(math.log(step / tol) / math.log(batch + 1))
+    assert len(calls) <= batch * math.ceil(steps / batch) + batch * rounds
+
+
+def _linear(threshold, slope=0.3):
+    """Margin linear in the mass, zero at the threshold (a 'torque' constraint)."""
+
+    def f(m):
+        g = slope * (threshold - m)
+        return Evaluation(m, g >= 0, (Margin("c", g), Margin("other", 0.9)))
+
+    return f
+
+
+def test_guided_refinement_is_exact_for_a_linear_margin():
+    # with a linear margin the secant predicts the threshold exactly, so one round
+    # of two runs (just below and just above it) closes the bracket
+    T = 6.4321
+    r = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2)
+    assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
+    stepping = [e.mass_kg for e in r.evaluations if e.mass_kg in np.arange(0.0, 9.0)]
+    assert len(r.evaluations) - len(stepping) == 2
+    plain = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2, guided=False)
+    assert len(plain.evaluations) > len(r.evaluations)
+    assert plain.capacity_kg <= T < plain.upper_kg
+
+
+def test_guided_refinement_keeps_the_guarantee_for_a_curved_margin():
+    # a strongly concave margin makes the secant overshoot; the safeguard must
+    # still deliver a bracket narrower than tol around the threshold
+    T = 3.77
+
+    def f(m):
+        g = 0.6 * (1 - (m / T) ** 4)
+        return Evaluation(m, g >= 0, (Margin("c", g),))
+
+    for batch in (1, 2, 3):
+        r = search_capacity(f, step=1.0, tol=0.01, batch=batch)
+        assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
+        assert r.binding_constraint == "c"
+
+
+def test_infeasible_start_brackets_from_zero_and_nothing_feasible_is_none():
+    r = search_capacity(lambda m: m <= 0.7, start=2.0, step=1.0, tol=0.01)
+    assert r.capacity_kg <= 0.7 < r.upper_kg
+    r = search_capacity(lambda m: False, start=0.0, step=1.0)
+    assert r.capacity_kg is None and r.upper_kg == 0.0
+    assert r.binding_constraint == "infeasible"
+
+
+def test_unbounded_search_says_so():
+    r = search_capacity(lambda m: True, step=1.0, max_mass=5.0)
+    assert not r.bounded and r.capacity_kg == 5.0 and r.binding_constraint == "none"
+
+
+def test_non_monotone_feasibility_is_reported():
+    # feasible on [0, 2.3] and again on [4.5, 6]; the first round (3, 4, 5) sees 3
+    # fail and 5 pass, which contradicts monotonicity
+    def f(m):
+        return m <= 2.3 or 4.5 <= m <= 6.0
+
+    r = search_capacity(f, step=1.0, batch=3, start=3.0)
+    assert not r.monotone
+    assert r.capacity_kg <= 2.3 < r.upper_kg
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [({"tol": 0.0}, "tol"), ({"step": -1.0}, "step"), ({"start": math.nan}, "start"),
+     ({"batch": 0}, "batch"), ({"max_mass": 1.0, "start": 2.0}, "max_mass")],
+)  # fmt: skip
+def test_bad_search_parameters_name_the_field(kw, field):
+    with pytest.raises(ConfigError, match=f"^{field}:"):
+        search_capacity(lambda m: True, **kw)
+
+
+def test_binding_is_the_earliest_violation():
+    ev = Evaluation(
+        1.0,
+        False,
+        (
+            Margin("error_bound[arm]", -3.0, 4.0, 3.5),
+            Margin("torque_envelope[arm.u2]", -0.1, 3.0, 2.0),
+            Margin("status", 1.0),
+        ),
+    )
+    assert ev.binding.name == "torque_envelope[arm.u2]"
+    ok = Evaluation(1.0, True, (Margin("a", 0.4), Margin("b", 0.1)))
+    assert ok.binding.name == "b"
+
+
+# ------------------------------------------------------------- margins from theory
+class _Point:
+    """x = (p, v): pdot = v, vdot = u; an input envelope |u| <= limit."""
+
+    n_states, n_inputs, n_disturbance = 2, 1, 0
+    state_names = ("p [m]", "v [m/s]")
+    input_names = ("f [N]",)
+    task_names = ("p [m]",)
+    input_groups: ClassVar = {"toy": slice(0, 1)}
+    task_groups: ClassVar = {"toy": slice(0, 1)}
+
+    def __init__(self, limit):
+        self.limit = limit
+
+    def derivative(self, t, x, u, d):
+        return np.array([x[1], u[0]])
+
+    def input_limits(self, x):
+        return np.array([-self.limit]), np.array([self.limit])
+
+    def actuate(self, x, u):
+        a = np.clip(u, -self.limit, self.limit)
+        return a, a != u
+
+    def task_output(self, x):
+        return x[:1].copy()
+
+
+class _Ramp:
+    def update(self, t, state, reference):
+        return np.array([t])
+
+
+class _Zero:
+    def __call__(self, t):
+        z = np.zeros(1)
+        return Reference(z, z, z, task=z)
+
+
+def _run(limit=0.5, x0=(0.0, 1.0), t_final=1.0):
+    return simulate(
+        _Point(limit), _Ramp(), _Zero(), np.array(x0), SimSettings(t_final, dt_control=0.01)
+    )
+
+
+def test_input_envelope_margin_matches_theory():
+    # u(t) = t against |u| <= 0.5: margin (0.5 - t) / 0.5, worst -1 at t = 1,
+    # first violation at the first sample with t > 0.5
+    res = _run(limit=0.5)
+    m = InputEnvelope(0, "torque_envelope[toy.f]").margin(res)
+    assert m.value == pytest.approx(-1.0)
+    assert m.time == pytest.approx(1.0)
+    assert m.violation_time == pytest.approx(0.51)
+    wide = InputEnvelope(0, "x").margin(_run(limit=4.0))
+    assert wide.value == pytest.approx(0.75) and not wide.violated  # (4 - 1) / 4
+    assert math.isnan(wide.violation_time)
+
+
+def _exact_position(t, dt=0.01, v0=1.0):
+    """p(t) for pdot = v, vdot = u_k held on [k dt, (k+1) dt), u_k = k dt (RK4 is exact here)."""
+    n = round(t / dt)
+    p = v0 * t
+    for k in range(n):
+        a, b = k * dt, (k + 1) * dt
+        p += k * dt * ((t - a) ** 2 - (t - b) ** 2) / 2
+    return p
+
+
+def test_error_bound_margin_matches_theory():
+    # reference 0, so the error is p(t), about t + t^3/6 (the ramp is held per period)
+    res = _run(limit=10.0)
+    e_max = 0.3
+    m = ErrorBound("toy", e_max).margin(res)
+    assert m.value == pytest.approx((e_max - _exact_position(1.0)) / e_max, rel=1e-9)
+    first = next(t for t in res.time if _exact_position(t) > e_max)
+    assert m.violation_time == pytest.approx(first)
+    with pytest.raises(ConfigError, match="error_bound"):
+        ErrorBound("toy", 0.0)
+
+
+def test_run_completed_margin_uses_the_exit_status():
+    res = _run(limit=10.0)
+    assert RunCompleted().margin(res).value == 1.0
+    res.status, res.status_time = ExitStatus.DIVERGED, 0.42
+    m = RunCompleted().margin(res)
+    assert m.violated and m.label == "diverged" and m.violation_time == 0.42
+    res.status = ExitStatus.INTERRUPTED
+    with pytest.raises(KeyboardInterrupt):
+        RunCompleted().margin(res)
+
+
+def test_standard_constraints_and_labels():
+    res = _run()
+    names = [c.name for c in standard_constraints(res, 0.04)]
+    assert names == ["torque_envelope[toy.f]", "error_bound[toy]", "status"]
+    res.input_names = ("q0.w1 [rad/s]",)
+    assert actuator_label(res, 0) == "q0.w1"
+
+
+# ------------------------------------------------------------------- real scenarios
+# the straight line in 2.5 s (not 5 s) at a 2 ms control period: the motors bind near 4.5 kg
+FAST = {"sim.t_final": 2.5, "path.duration": 2.5, "sim.dt_control": 0.002}
+
+
+def _arm(**over):
+    return with_overrides(load_scenario("single-arm-line"), {**FAST, **over})
+
+
+def _envelope_margin(res, arm):
+    """Independent C1: SPEC eqs. 39-40 from the logged joint rates."""
+    stall = np.asarray(arm.stall_torque)
+    wnl = np.asarray(arm.no_load_speed)
+    qd = res.states[:, 3:6]
+    hi = stall - stall / wnl * qd
+    lo = -stall - stall / wnl * qd
+    u = res.input_commanded
+    return float(np.min(np.minimum(hi - u, u - lo) / stall))
+
+
+def test_arm_capacity_binds_on_the_torque_envelope_checked_independently():
+    sc = _arm()
+    r = scenario_capacity(sc, tol=0.05, step=1.5)
+    assert r.bounded and r.monotone and r.capacity_kg is not None
+    assert r.binding_constraint.startswith("torque_envelope[arm.u")
+    assert 0.0 <= r.binding_time_s <= 2.5
+    at = sc.with_payload(r.capacity_kg).run()
+    above = sc.with_payload(r.upper_kg).run()
+    assert _envelope_margin(at, sc.arm) >= 0.0 > _envelope_margin(above, sc.arm)
+
+
+def test_capacity_is_monotone_in_a_looser_error_bound():
+    # within the envelope the errors are below a millimetre and grow with the
+    # payload, so sub-millimetre bounds bind before the motors do
+    sc = _arm()
+    caps, binds = [], []
+    for e_max in (0.0003, 0.0005, 0.04):
+        r = scenario_capacity(sc, error_bound=e_max, tol=0.1, step=1.0)
+        assert r.bounded
+        caps.append(r.capacity_kg if r.capacity_kg is not None else -1.0)
+        binds.append(r.binding_constraint)
+    assert caps == sorted(caps)
+    assert caps[0] < caps[-1], "the tight bound should bind before the motors"
+    assert binds[0] == "error_bound[arm]" and binds[-1].startswith("torque_envelope")
+
+
+def test_a_payload_the_motors_cannot_hold_is_a_static_failure():
+    ev = ScenarioFeasibility(_arm())(500.0)
+    assert not ev.feasible and ev.binding.label == "static_hold"
+
+
+def test_parallel_search_agrees_with_serial():
+    sc = _arm()
+    serial = scenario_capacity(sc, tol=0.1, step=2.0)
+    par = scenario_capacity(sc, tol=0.1, step=2.0, workers=2)
+    assert abs(serial.capacity_kg - par.capacity_kg) <= 0.1
+    assert serial.binding_constraint == par.binding_constraint
