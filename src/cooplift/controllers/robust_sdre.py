@@ -1,0 +1,600 @@
+"""Robust SDRE via the auxiliary system (Paper B §2, SPEC §5), for one or more planar arms.
+
+For each arm with nominal SDC ``(A(x, v0), B(x))`` the controller solves, at
+every control step, the algebraic Riccati equation of the *auxiliary system*::
+
+    xdot = A x + Bbar u_total,   Bbar = [B, alpha (I - B B#)],   u_total = [u; u_hat]
+    Qbar = H + a^2 M + c^2 Qhat,  Rbar = diag(Rhat, (a^2 + b^2) I)
+    0 = K A + A' K - K Bbar Rbar^-1 Bbar' K + Qbar
+
+and applies ``u = -Rhat^-1 B' K e + u_add``; the robust (virtual) input
+``u_hat = -(a^2 + b^2)^-1 alpha (I - B B#)' K e = Omega e`` acts on the
+unmatched channel and is only logged.  For an arm ``B = [0; D^-1]``, so
+``B# = [0, D]`` and ``I - B B# = blkdiag(I3, 0)``: the three zero columns of
+``alpha (I - B B#)`` add nothing to the Riccati equation and are dropped (the
+auxiliary input has 3 rather than 6 entries per arm; the solution is the same).
+
+Uncertainty bounds (SPEC eqs. 9-10), evaluated at every step in a compiled
+kernel: ``Delta A = A(x, v) - A(x, v0)`` at each vertex ``v`` of the box of
+relative parameter errors ``gamma_i in [0, gamma0_i]`` (the draw of Paper B is
+one-sided, ``gamma = diag(rand(6)) gamma0``); with ``vertices="upper"`` only
+the vertex ``gamma = gamma0`` is used.  For the matrices
+``N_H(v) = (B# dA)' Rhat (B# dA)`` and ``N_M(v) = alpha^-2 dA' dA`` the
+element-wise worst case ``E_ij = max_v |N_ij(v)|`` is taken; then
+
+- ``bound="dominant"`` (default): ``H = diag(sum_j E_ij) + eps I``, which is
+  positive semi-definite and >= every ``N(v)`` in the Loewner order (a
+  symmetric matrix whose entries are bounded by ``E`` is dominated by the
+  diagonal matrix of ``E``'s row sums);
+- ``bound="elementwise"``: ``H = E + eps I`` (SPEC's literal reading; ``E`` is
+  not guaranteed positive semi-definite).
+
+Vertex evaluation is a heuristic: ``Delta A`` is not affine in the
+parameters (``D^-1`` is not), so the vertices need not bound the interior.
+
+The theorem's condition ``c^2 Qhat - 2 (a^2 + b^2) Omega' Omega > 0`` is
+checked every step and its smallest eigenvalue logged (``theorem_margin``).
+With Paper B's ``Qhat = q blkdiag(I3, 0)`` the velocity block of
+``c^2 Qhat`` is zero, so the strict inequality cannot hold whenever ``Omega``
+has a velocity component; the margin is logged as a diagnostic, not enforced.
+
+Policies: ``"overall"`` solves one Riccati equation for the stacked model
+(SPEC eqs. 34-35, block diagonal: the solver is given the blocks);
+``"independent"`` solves one per arm.  Both give the same gains.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Mapping, Sequence
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+from cooplift.controllers.sdre import RiccatiGainHold, check_weight
+from cooplift.errors import ConfigError, RiccatiError
+from cooplift.plants import _arm_kernels as K
+from cooplift.plants.arm import PlanarArm
+from cooplift.protocols import FloatArray, Reference
+
+__all__ = [
+    "ArmRiccati",
+    "DualArmCompensation",
+    "Policy",
+    "RobustSDRE",
+    "uncertainty_bounds",
+    "vertex_parameters",
+]
+
+Policy = Literal["independent", "overall"]
+TermFunction = Callable[[float, FloatArray, Reference], FloatArray]
+
+
+# ----------------------------------------------------------------- uncertainty bounds
+def vertex_parameters(
+    arm: PlanarArm, gamma0: Sequence[float], *, vertices: str = "all"
+) -> np.ndarray:
+    """Packed parameter vectors of the uncertainty-box vertices, shape ``(n_vertices, N_PARAMS)``.
+
+    Vertices of ``gamma_i in {0, gamma0_i}`` (lengths then masses); the nominal
+    vertex and duplicates (``gamma0_i = 0``) are dropped.
+    """
+    g0 = np.asarray(gamma0, float)
+    if g0.shape != (6,):
+        raise ConfigError("uncertainty.gamma0", "6 numbers (l1, l2, l3, m1, m2, m3)", g0.shape)
+    for i, v in enumerate(g0):
+        if not np.isfinite(v) or v < 0:
+            raise ConfigError(f"uncertainty.gamma0[{i}]", "a non-negative finite number", float(v))
+    if vertices not in ("all", "upper"):
+        raise ConfigError("controller.vertices", "'all' or 'upper'", vertices)
+    active = [i for i in range(6) if g0[i] > 0]
+    combos = [tuple(active)] if vertices == "upper" else [
+        c for r in range(1, len(active) + 1) for c in itertools.combinations(active, r)
+    ]  # fmt: skip
+    if not active:
+        return np.zeros((0, K.N_PARAMS))
+    out = np.empty((len(combos), K.N_PARAMS))
+    for j, c in enumerate(combos):
+        g = np.zeros(6)
+        g[list(c)] = g0[list(c)]
+        out[j] = arm.params.scaled(1.0 + g[:3], 1.0 + g[3:])._packed
+    return out
+
+
+@njit(cache=True)
+def _bounds_kernel(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, Av, Bv, D, Dinv, C, dD, E):
+    """H and M (6x6) at state ``x`` from the vertex parameter vectors ``pv``."""
+    K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
+    D0 = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            D0[i, j] = D[i, j]
+    EH = E[0]
+    EM = E[1]
+    for i in range(3):
+        for j in range(3):
+            EH[i, j] = 0.0
+            EM[i, j] = 0.0
+    dA = np.empty((3, 3))
+    G = np.empty((3, 3))
+    ia2 = 1.0 / (alpha * alpha)
+    for v in range(pv.shape[0]):
+        K.sdc(pv[v], x, Av, Bv, D, Dinv, C, dD)
+        for i in range(3):
+            for j in range(3):
+                dA[i, j] = Av[3 + i, 3 + j] - A0[3 + i, 3 + j]
+        # G = D0 dA  (the velocity block of B# dA)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += D0[i, k] * dA[k, j]
+                G[i, j] = acc
+        for i in range(3):
+            for j in range(3):
+                nh = 0.0
+                nm = 0.0
+                for k in range(3):
+                    rg = 0.0
+                    for m in range(3):
+                        rg += Rhat[k, m] * G[m, j]
+                    nh += G[k, i] * rg
+                    nm += dA[k, i] * dA[k, j]
+                nh = abs(nh)
+                nm = abs(nm) * ia2
+                if nh > EH[i, j]:
+                    EH[i, j] = nh
+                if nm > EM[i, j]:
+                    EM[i, j] = nm
+    for i in range(6):
+        for j in range(6):
+            H[i, j] = 0.0
+            M[i, j] = 0.0
+        H[i, i] = eps
+        M[i, i] = eps
+    for i in range(3):
+        if dominant:
+            sh = 0.0
+            sm = 0.0
+            for j in range(3):
+                sh += EH[i, j]
+                sm += EM[i, j]
+            H[3 + i, 3 + i] += sh
+            M[3 + i, 3 + i] += sm
+        else:
+            for j in range(3):
+                H[3 + i, 3 + j] += EH[i, j]
+                M[3 + i, 3 + j] += EM[i, j]
+
+
+class _BoundsWork:
+    def __init__(self) -> None:
+        self.A0 = np.zeros((6, 6))
+        self.B0 = np.zeros((6, 3))
+        self.Av = np.zeros((6, 6))
+        self.Bv = np.zeros((6, 3))
+        self.D = np.zeros((3, 3))
+        self.Dinv = np.zeros((3, 3))
+        self.C = np.zeros((3, 3))
+        self.dD = np.zeros((3, 3, 3))
+        self.E = np.zeros((2, 3, 3))
+
+
+def uncertainty_bounds(
+    arm: PlanarArm,
+    x,
+    Rhat,
+    alpha: float,
+    gamma0: Sequence[float] | None = None,
+    *,
+    pv: np.ndarray | None = None,
+    bound: str = "dominant",
+    eps: float = 1e-6,
+    vertices: str = "all",
+) -> tuple[FloatArray, FloatArray]:
+    """Uncertainty bounds ``(H, M)`` (6x6 each) of SPEC eqs. (9)-(10) at state ``x``.
+
+    Parameters
+    ----------
+    arm
+        Nominal arm model.
+    x
+        Arm state ``[q, qd]``.
+    Rhat
+        Input weight (3x3).
+    alpha
+        Scaling of the unmatched channel.
+    gamma0
+        Relative bounds of (l1, l2, l3, m1, m2, m3); or give ``pv`` directly.
+    pv
+        Vertex parameter vectors (:func:`vertex_parameters`).
+    bound
+        ``"dominant"`` or ``"elementwise"`` (see the module docstring).
+    eps
+        The ``epsilon I`` added to both.
+    """
+    if pv is None:
+        pv = vertex_parameters(arm, gamma0 if gamma0 is not None else [0.0] * 6, vertices=vertices)
+    if bound not in ("dominant", "elementwise"):
+        raise ConfigError("controller.bound", "'dominant' or 'elementwise'", bound)
+    H = np.empty((6, 6))
+    M = np.empty((6, 6))
+    w = _BoundsWork()
+    _bounds_kernel(arm._p, pv, np.asarray(x, float), np.asarray(Rhat, float), float(alpha),
+                   bound == "dominant", float(eps), H, M, w.A0, w.B0, w.Av, w.Bv, w.D, w.Dinv,
+                   w.C, w.dD, w.E)  # fmt: skip
+    return H, M
+
+
+# ----------------------------------------------------------------- block Riccati
+class ArmRiccati:
+    """One Riccati equation per arm, solved per arm or stacked with its blocks.
+
+    Each arm ``k`` has ``n_x`` states and ``n_u`` inputs.  ``policy="overall"``
+    assembles the block-diagonal stacked equation (inputs ordered by input
+    group: first every arm's first ``n_first`` inputs, then the rest, as
+    ``u_total = [u; u_hat]``) and gives :class:`~cooplift.riccati.WarmCARE`
+    the blocks; ``"independent"`` keeps one solver per arm.
+
+    ``solve(A, B, Q, R)`` takes lists of per-arm matrices and returns the
+    per-arm solutions ``P_k`` (views into internal arrays, overwritten by the
+    next call).
+    """
+
+    def __init__(
+        self,
+        n_arms: int,
+        n_x: int,
+        n_u: int,
+        policy: Policy = "overall",
+        *,
+        n_first: int | None = None,
+    ) -> None:
+        from cooplift.riccati import WarmCARE
+
+        if policy not in ("independent", "overall"):
+            raise ConfigError("controller.policy", "'independent' or 'overall'", policy)
+        self.policy = policy
+        self.n_arms, self.n_x, self.n_u = n_arms, n_x, n_u
+        nf = n_u if n_first is None else n_first
+        if policy == "independent":
+            self.solvers = [
+                WarmCARE(n_x, n_u, blocks=[(range(n_x), range(n_u))]) for _ in range(n_arms)
+            ]
+        else:
+            # input index of arm k's j-th input in the stacked vector
+            cols = []
+            for k in range(n_arms):
+                c = [k * nf + j for j in range(nf)]
+                c += [n_arms * nf + k * (n_u - nf) + j for j in range(n_u - nf)]
+                cols.append(c)
+            self.cols = cols
+            N, Mn = n_arms * n_x, n_arms * n_u
+            blocks = [(list(range(k * n_x, (k + 1) * n_x)), cols[k]) for k in range(n_arms)]
+            self.solver = WarmCARE(N, Mn, blocks=blocks)
+            self._A = np.zeros((N, N))
+            self._B = np.zeros((N, Mn))
+            self._Q = np.zeros((N, N))
+            self._R = np.zeros((Mn, Mn))
+            self._ixB = [np.ix_(range(k * n_x, (k + 1) * n_x), cols[k]) for k in range(n_arms)]
+            self._ixR = [np.ix_(cols[k], cols[k]) for k in range(n_arms)]
+
+    def reset(self) -> None:
+        """Forget the warm starts."""
+        if self.policy == "independent":
+            for s in self.solvers:
+                s.reset()
+        else:
+            self.solver.reset()
+
+    def solve(self, A, B, Q, R) -> list[FloatArray]:
+        if self.policy == "independent":
+            return [s.solve_with_gain(a, b, q, r, copy=False)[0]
+                    for s, a, b, q, r in zip(self.solvers, A, B, Q, R)]  # fmt: skip
+        nx = self.n_x
+        for k in range(self.n_arms):
+            sl = slice(k * nx, (k + 1) * nx)
+            self._A[sl, sl] = A[k]
+            self._Q[sl, sl] = Q[k]
+            self._B[self._ixB[k]] = B[k]
+            self._R[self._ixR[k]] = R[k]
+        P, _ = self.solver.solve_with_gain(self._A, self._B, self._Q, self._R, copy=False)
+        return [P[k * nx : (k + 1) * nx, k * nx : (k + 1) * nx] for k in range(self.n_arms)]
+
+
+# ----------------------------------------------------------------- compensation
+class DualArmCompensation:
+    """``u_add`` of SPEC §5 eq. (32) for several arms, on the nominal model.
+
+    ``u_add,k = G_k(q_k) + b_nv,k(qd_k) - J_k(q_k)^T f_e,k`` at the measured
+    state.  With a shared object, ``f_e,k`` is the minimum-effort share
+    (:func:`~cooplift.plants.dual_arm.min_effort_split`) of the object wrench
+    ``-[m_o (a_o + g); I_o phi_dd]``, both evaluated on the *desired* motion
+    (SPEC §6: "evaluate it on the desired motion for u_add"); point-mass
+    payloads are already part of each arm's gravity.
+
+    Parameters
+    ----------
+    arms
+        Nominal arm models.
+    obj
+        :class:`~cooplift.plants.dual_arm.ObjectParams` or ``None``.
+    friction
+        Include ``b_nv``.
+    feedforward
+        Add ``D qdd_d + (C + diag b_v) qd_d`` (SPEC §5 optional flag, off by default).
+    """
+
+    def __init__(self, arms: Sequence[PlanarArm], obj=None, *, friction: bool = True,
+                 feedforward: bool = False) -> None:  # fmt: skip
+        from cooplift.plants.dual_arm import grasp_transport
+
+        self.arms = list(arms)
+        self.obj = obj
+        self.friction = friction
+        self.feedforward = feedforward
+        self._bv = [np.diag(a.params.viscous) for a in self.arms]
+        self._grasp_transport = grasp_transport
+        self.last_shares = np.zeros((len(self.arms), 3))
+        self._kw = None
+
+    def shares(self, reference: Reference) -> FloatArray:
+        """Object wrench shares ``f_e,k`` (n_arms, 3) on the desired motion (compiled, 2 arms)."""
+        n = len(self.arms)
+        if self.obj is None or (self.obj.mass == 0.0 and self.obj.centroidal_inertia == 0.0):
+            return np.zeros((n, 3))
+        if n != 2:
+            return self.shares_reference(reference)
+        from cooplift.plants import dual_arm as da
+
+        if self._kw is None:
+            self._kw = (da._workspace(), self.obj.packed(self.arms[0].params.gravity),
+                        np.empty(12), np.empty(12), np.empty(3), np.empty((2, 3)))  # fmt: skip
+        (ws3, wv), ob, xd, xdot, ao, f = self._kw
+        pos, vel, acc = reference.position, reference.velocity, reference.acceleration
+        for k in range(2):
+            xd[6 * k : 6 * k + 3] = pos[3 * k : 3 * k + 3]
+            xd[6 * k + 3 : 6 * k + 6] = vel[3 * k : 3 * k + 3]
+            xdot[6 * k : 6 * k + 3] = vel[3 * k : 3 * k + 3]
+            xdot[6 * k + 3 : 6 * k + 6] = acc[3 * k : 3 * k + 3]
+        pL, pR = self.arms[0]._p, self.arms[1]._p
+        da.object_acceleration(pL, pR, ob, xd, xdot, ao, ws3, wv)
+        qdd = np.concatenate([acc[0:3], acc[3:6]])
+        da.sharing_loads(pL, pR, ob, xd, qdd, ao, True, f, ws3, wv)
+        return f.copy()
+
+    def shares_reference(self, reference: Reference) -> FloatArray:
+        """Plain-NumPy version of :meth:`shares` (any number of arms; the test reference)."""
+        from cooplift.plants.dual_arm import min_effort_split
+
+        n = len(self.arms)
+        if self.obj is None or (self.obj.mass == 0.0 and self.obj.centroidal_inertia == 0.0):
+            return np.zeros((n, 3))
+        Js, Ws, taus, acc = [], [], [], np.zeros(3)
+        poses = []
+        for k, arm in enumerate(self.arms):
+            q = reference.position[3 * k : 3 * k + 3]
+            qd = reference.velocity[3 * k : 3 * k + 3]
+            qdd = reference.acceleration[3 * k : 3 * k + 3]
+            J = arm.jacobian(q)
+            Js.append(J)
+            taus.append(arm.inverse_dynamics(q, qd, qdd))
+            poses.append(arm.forward_kinematics(q))
+            acc += (J @ qdd + arm.jacobian_dot_qd(q, qd)) / n
+        centre = np.mean([p[:2] for p in poses], axis=0)
+        w = float(np.mean([np.sum(reference.velocity[3 * k : 3 * k + 3]) for k in range(n)]))
+        a_o = acc.copy()
+        for p in poses:
+            r = p[:2] - centre
+            Ws.append(self._grasp_transport(r))
+        # object acceleration from the mean grasp acceleration (centripetal terms cancel
+        # for symmetric grasps; keep them for general offsets)
+        for p in poses:
+            r = p[:2] - centre
+            a_o[0] += (acc[2] * r[1] + w * w * r[0]) / n
+            a_o[1] += (-acc[2] * r[0] + w * w * r[1]) / n
+        g = self.arms[0].params.gravity
+        m, inertia = self.obj.mass, self.obj.centroidal_inertia
+        f_e = -np.array([m * a_o[0], m * (a_o[1] + g), inertia * a_o[2]])
+        return np.array(min_effort_split(Js, Ws, taus, f_e))
+
+    def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        n = len(self.arms)
+        u = np.empty(3 * n)
+        fe = self.shares(reference)
+        self.last_shares = fe
+        for k, arm in enumerate(self.arms):
+            q = state[6 * k : 6 * k + 3]
+            qd = state[6 * k + 3 : 6 * k + 6]
+            uk = arm.gravity(q)
+            if self.friction:
+                uk += arm.friction_nonviscous(qd)
+            uk -= arm.jacobian(q).T @ fe[k]
+            if self.feedforward:
+                qd_d = reference.velocity[3 * k : 3 * k + 3]
+                qdd_d = reference.acceleration[3 * k : 3 * k + 3]
+                uk += arm.mass_matrix(q) @ qdd_d + (arm.coriolis_matrix(q, qd) + self._bv[k]) @ qd_d
+            u[3 * k : 3 * k + 3] = uk
+        return u
+
+
+# ----------------------------------------------------------------- controller
+class RobustSDRE:
+    """Robust SDRE tracking of one or more planar arms (SPEC §5).
+
+    State packing: arm ``k`` owns states ``6k .. 6k+5`` (``[q, qd]``) and
+    inputs ``3k .. 3k+2``; the reference holds the joint positions, rates and
+    accelerations of all arms, arm by arm.
+
+    Parameters
+    ----------
+    arms
+        Nominal arm models (the controller never sees the perturbed plant).
+    Qhat, Rhat
+        Per-arm subsidiary weights (6x6 positive semi-definite, 3x3 positive definite).
+    a, b, c, alpha
+        Design parameters (Paper B: 15, 30, 5, 0.5).
+    gamma0
+        Relative uncertainty bounds of (l1, l2, l3, m1, m2, m3) used for H and M.
+    compensation
+        ``(t, x, ref) -> u_add`` (all arms); e.g. :class:`DualArmCompensation`.
+    policy
+        ``"overall"`` or ``"independent"`` (same gains; see :class:`ArmRiccati`).
+    vertices, bound, eps
+        How H and M are computed (module docstring).
+    riccati_hold_steps
+        Failed solves that may reuse the last gain (:class:`RiccatiGainHold`).
+    theorem_every
+        Evaluate the theorem's margin every this many steps (held in between).
+
+    Notes
+    -----
+    ``diagnostics`` (logged every step): ``theorem_margin`` (per arm, smallest
+    eigenvalue of ``c^2 Qhat - 2 (a^2 + b^2) Omega' Omega``), ``u_robust``
+    (the auxiliary input ``u_hat = Omega e``, 3 per arm), ``u_feedback`` (the
+    optimal part ``-Rhat^-1 B' K e``), ``H_trace`` and ``M_trace`` per arm and
+    ``riccati_held``.
+    """
+
+    def __init__(
+        self,
+        arms: Sequence[PlanarArm],
+        Qhat: Sequence,
+        Rhat: Sequence,
+        *,
+        a: float = 15.0,
+        b: float = 30.0,
+        c: float = 5.0,
+        alpha: float = 0.5,
+        gamma0: Sequence[float] = (0.3, 0.1, 0.05, 0.5, 0.3, 0.2),
+        compensation: TermFunction | None = None,
+        policy: Policy = "overall",
+        vertices: str = "all",
+        bound: str = "dominant",
+        eps: float = 1e-6,
+        riccati_hold_steps: int = 0,
+        theorem_every: int = 10,
+    ) -> None:
+        self.arms = list(arms)
+        n = len(self.arms)
+        if theorem_every < 1:
+            raise ConfigError("controller.theorem_every", "an integer >= 1", theorem_every)
+        self.theorem_every = int(theorem_every)
+        self._step = 0
+        if len(Qhat) != n or len(Rhat) != n:
+            raise ConfigError("controller.weights", f"one weight set per arm ({n})", len(Qhat))
+        for name, v in (("a", a), ("b", b), ("c", c), ("alpha", alpha)):
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"controller.{name}", "a positive number", v)
+        if bound not in ("dominant", "elementwise"):
+            raise ConfigError("controller.bound", "'dominant' or 'elementwise'", bound)
+        self.Qhat = [
+            check_weight(f"controller.Qhat[{k}]", q, 6, definite=False) for k, q in enumerate(Qhat)
+        ]
+        self.Rhat = [
+            check_weight(f"controller.Rhat[{k}]", r, 3, definite=True) for k, r in enumerate(Rhat)
+        ]
+        self.Rhat_inv = [np.linalg.inv(r) for r in self.Rhat]
+        self.a, self.b, self.c, self.alpha = float(a), float(b), float(c), float(alpha)
+        self.ab2 = self.a**2 + self.b**2
+        self.pv = [vertex_parameters(arm, gamma0, vertices=vertices) for arm in self.arms]
+        self.bound = bound
+        self.eps = float(eps)
+        self.compensation = compensation
+        self.riccati = ArmRiccati(n, 6, 6, policy, n_first=3)
+        self.policy = policy
+        self.hold = RiccatiGainHold(riccati_hold_steps)
+        self._w = [_BoundsWork() for _ in range(n)]
+        self._H = [np.zeros((6, 6)) for _ in range(n)]
+        self._M = [np.zeros((6, 6)) for _ in range(n)]
+        self._A = [np.zeros((6, 6)) for _ in range(n)]
+        self._Bu = [np.zeros((6, 3)) for _ in range(n)]
+        self._Bbar = [np.zeros((6, 6)) for _ in range(n)]
+        self._Qbar = [np.zeros((6, 6)) for _ in range(n)]
+        self._Rbar = []
+        for k in range(n):
+            self._Bbar[k][0:3, 3:6] = self.alpha * np.eye(3)
+            Rb = np.zeros((6, 6))
+            Rb[0:3, 0:3] = self.Rhat[k]
+            Rb[3:6, 3:6] = self.ab2 * np.eye(3)
+            self._Rbar.append(Rb)
+        self._cQ = [self.c**2 * q for q in self.Qhat]
+        self._P: list[FloatArray] | None = None
+        self._diag = {
+            "theorem_margin": np.zeros(n),
+            "u_robust": np.zeros(3 * n),
+            "u_feedback": np.zeros(3 * n),
+            "H_trace": np.zeros(n),
+            "M_trace": np.zeros(n),
+            "riccati_held": np.zeros(1),
+        }
+        self.check_theorem = True
+
+    @property
+    def diagnostics(self) -> Mapping[str, FloatArray]:
+        return self._diag
+
+    def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
+        w = self._w[k]
+        _bounds_kernel(self.arms[k]._p, self.pv[k], xk, self.Rhat[k], self.alpha,
+                       self.bound == "dominant", self.eps, self._H[k], self._M[k], w.A0, w.B0,
+                       w.Av, w.Bv, w.D, w.Dinv, w.C, w.dD, w.E)  # fmt: skip
+        return self._H[k], self._M[k]
+
+    def design(self, state: FloatArray) -> list[FloatArray]:
+        """Solve the step's auxiliary Riccati equations at ``state``; return ``K_k`` per arm."""
+        n = len(self.arms)
+        for k in range(n):
+            xk = state[6 * k : 6 * k + 6]
+            H, M = self.bounds(k, xk)
+            w = self._w[k]
+            # bounds() left the nominal SDC of this state in w.A0, w.B0
+            self._A[k][:] = w.A0
+            self._Bu[k][:] = w.B0
+            self._Bbar[k][:, 0:3] = w.B0
+            np.add(H, self.a**2 * M, out=self._Qbar[k])
+            self._Qbar[k] += self._cQ[k]
+            self._diag["H_trace"][k] = np.trace(H)
+            self._diag["M_trace"][k] = np.trace(M)
+        try:
+            P = self.riccati.solve(self._A, self._Bbar, self._Qbar, self._Rbar)
+        except RiccatiError as err:
+            if self._P is None:
+                raise
+            self.hold.on_failure(err, self._P[0])
+            self._diag["riccati_held"][0] = self.hold.held
+            return self._P
+        self.hold.on_success()
+        self._diag["riccati_held"][0] = 0.0
+        self._P = [p.copy() for p in P]
+        return self._P
+
+    def gains(self, state: FloatArray) -> list[FloatArray]:
+        """Applied feedback gains ``Rhat^-1 B' K`` (3x6) per arm at ``state``."""
+        P = self.design(state)
+        return [self.Rhat_inv[k] @ (self._Bu[k].T @ P[k]) for k in range(len(self.arms))]
+
+    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        P = self.design(state)
+        n = len(self.arms)
+        u = np.empty(3 * n)
+        d = self._diag
+        for k in range(n):
+            e = np.empty(6)
+            e[0:3] = state[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
+            e[3:6] = state[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
+            Ke = P[k] @ e
+            uk = -(self.Rhat_inv[k] @ (self._Bu[k].T @ Ke))
+            u[3 * k : 3 * k + 3] = uk
+            d["u_feedback"][3 * k : 3 * k + 3] = uk
+            d["u_robust"][3 * k : 3 * k + 3] = -(self.alpha / self.ab2) * Ke[0:3]
+            if self.check_theorem and self._step % self.theorem_every == 0:
+                Omega = -(self.alpha / self.ab2) * P[k][0:3, :]
+                T = self._cQ[k] - 2.0 * self.ab2 * (Omega.T @ Omega)
+                d["theorem_margin"][k] = np.linalg.eigvalsh(T)[0]
+        self._step += 1
+        if self.compensation is not None:
+            u += self.compensation(t, state, reference)
+        return u

@@ -1,0 +1,932 @@
+"""Two 3-link planar arms and one rigid object (Paper B §3, SPEC §6).
+
+State packing (the one place it is defined, :data:`ARM_SLICES`)::
+
+    x = [qL1, qL2, qL3, qdL1, qdL2, qdL3,  qR1, qR2, qR3, qdR1, qdR2, qdR3]
+    u = [uL1, uL2, uL3,  uR1, uR2, uR3]
+
+so arm ``k`` owns states ``6k .. 6k+5`` and inputs ``3k .. 3k+2``; the
+overall SDC model (SPEC eqs. 34-35) is block diagonal in exactly these blocks.
+
+Three plant modes (:class:`DualArmPlant`):
+
+``"independent"``
+    Paper B Case 1: no shared object; each arm carries its own point mass,
+    folded into link 3 by :class:`~cooplift.plants.arm.ArmParams` ``payload``.
+``"sharing"``
+    SPEC §6 mode P (the paper's load-sharing model, default for Case 2): the
+    object's wrench ``f_e = -[m_o (a_o + g); I_o phi_dd]`` is split between
+    the arms by the minimum-effort distribution (:func:`min_effort_split`)
+    and each arm is loaded with its share.  By default ``tau_k = C qd + G + b``
+    in the split and the object's inertia is resolved implicitly (one 6x6
+    linear solve, :func:`sharing_derivative`; ``a_o`` is the split-weighted
+    average of the object accelerations the two grasps imply).  With ``share_inertia=True``
+    the split uses SPEC's literal reading, ``tau_k = D qdd + h`` with the
+    accelerations of the previous control step (updated in
+    :meth:`DualArmPlant.actuate`); that one-step lag makes the arms'
+    relative-wrench mode an integrator and the loop unstable (see
+    ``docs/paper_b.md``), so it is kept only as an option.
+``"closed"``
+    SPEC §6 mode C: the exact closed kinematic chain; the object's
+    acceleration solves SPEC's reduced equation and both arms follow it.
+    :meth:`DualArmPlant.monitor` logs the grasp constraint violation.
+
+The per-arm numerical work is in the compiled kernels of
+:mod:`cooplift.plants._arm_kernels`; the two-arm kernels below call them and
+are compiled with ``cache=True`` too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+from cooplift.errors import ConfigError
+from cooplift.plants import _arm_kernels as K
+from cooplift.plants.arm import ArmParams, PlanarArm
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "ARM_SLICES",
+    "INPUT_SLICES",
+    "DualArm",
+    "DualArmPlant",
+    "ObjectParams",
+    "PlantMode",
+    "grasp_transport",
+    "min_effort_split",
+]
+
+PlantMode = Literal["independent", "sharing", "closed"]
+
+#: State slice of each arm in the packed 12-state vector.
+ARM_SLICES = (slice(0, 6), slice(6, 12))
+#: Input slice of each arm in the packed 6-input vector.
+INPUT_SLICES = (slice(0, 3), slice(3, 6))
+
+
+@dataclass(frozen=True)
+class ObjectParams:
+    """A rigid bar held by both end effectors (SPEC §6 placeholders, [P]).
+
+    Attributes
+    ----------
+    mass
+        Object mass ``m_o`` [kg] (Paper B: 5.3 kg).
+    width
+        Distance between the two grasp points [m]; the grasps sit at
+        ``(-width/2, 0)`` (left) and ``(+width/2, 0)`` (right) in the object frame.
+    inertia
+        Centroidal moment of inertia ``I_o`` [kg m^2]; ``None`` means a slender
+        uniform bar, ``m_o width^2 / 12``.
+    grasp_angles
+        End-effector orientation relative to the object frame at each grasp
+        (left, right) [rad]; SPEC: ``(0, pi)``, the arms face each other.
+    """
+
+    mass: float = 5.3
+    width: float = 0.2
+    inertia: float | None = None
+    grasp_angles: tuple[float, float] = (0.0, math.pi)
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "width"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"object.{name}", "a non-negative finite number", v)
+            object.__setattr__(self, name, v)
+        if self.inertia is not None:
+            v = float(self.inertia)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError("object.inertia", "a non-negative number (kg m^2)", v)
+            object.__setattr__(self, "inertia", v)
+        ga = tuple(float(a) for a in self.grasp_angles)
+        if len(ga) != 2 or not all(math.isfinite(a) for a in ga):
+            raise ConfigError("object.grasp_angles", "two finite angles (rad)", self.grasp_angles)
+        object.__setattr__(self, "grasp_angles", ga)
+
+    @property
+    def centroidal_inertia(self) -> float:
+        """``I_o`` actually used [kg m^2]."""
+        return self.inertia if self.inertia is not None else self.mass * self.width**2 / 12.0
+
+    @property
+    def grasp_offsets(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Grasp points in the object frame (left, right) [m]."""
+        h = 0.5 * self.width
+        return (-h, 0.0), (h, 0.0)
+
+    def packed(self, gravity: float) -> np.ndarray:
+        """``[m_o, I_o, rLx, rLy, rRx, rRy, gL, gR, g]`` for the kernels."""
+        (lx, ly), (rx, ry) = self.grasp_offsets
+        return np.array(
+            [self.mass, self.centroidal_inertia, lx, ly, rx, ry, *self.grasp_angles, gravity]
+        )
+
+
+# ----------------------------------------------------------------------------- split
+def grasp_transport(r) -> FloatArray:
+    """``W = [[1, 0, 0], [0, 1, 0], [-r_y, r_x, 1]]``: grasp-point wrench -> object-COM wrench."""
+    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-float(r[1]), float(r[0]), 1.0]])
+
+
+def min_effort_split(jacobians, transports, taus, f_e) -> list[FloatArray]:
+    """Minimum-total-effort distribution of an object wrench between arms (SPEC §6, eqs. 26-27).
+
+    Minimises ``sum_k ||u_k||^2`` with ``u_k = tau_k - J_k^T f_k`` subject to
+    ``sum_k W_k f_k = f_e``.
+
+    Parameters
+    ----------
+    jacobians
+        Planar Jacobians ``J_k`` (3x3, invertible).
+    transports
+        ``W_k`` of :func:`grasp_transport` (identity when every wrench refers
+        to one point).
+    taus
+        Joint torques ``tau_k = D_k qdd_k + C_k qd_k + G_k + b_k`` each arm
+        needs for its own motion [N m].
+    f_e
+        Object wrench referred to the object COM ``(f_x, f_y, m_z)`` [N, N m],
+        e.g. ``-[m_o (a_o + g); I_o phi_dd]``.
+
+    Returns
+    -------
+    list of ndarray
+        ``f_k``, the wrench of the object on end effector ``k`` at its grasp point.
+    """
+    Jt = [np.linalg.solve(W.T, J) for J, W in zip(jacobians, transports)]  # W^-T J
+    Jti = [np.linalg.inv(j.T) for j in Jt]  # (J~^T)^-1
+    F_tau = [ji @ t for ji, t in zip(Jti, taus)]
+    S = [ji @ ji.T for ji in Jti]
+    Omega = np.linalg.inv(sum(S))
+    rest = np.asarray(f_e, float) - sum(F_tau)
+    F = [ft + s @ (Omega @ rest) for ft, s in zip(F_tau, S)]
+    return [np.linalg.solve(W, f) for W, f in zip(transports, F)]
+
+
+# ----------------------------------------------------------------------------- kernels
+@njit(cache=True)
+def _mv(A, x, out):
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _mtv(A, x, out):
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            acc += A[j, i] * x[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
+    """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd)."""
+    K.mass_matrix(p, q, D)
+    K.inv3(D, Dinv)
+    K.coriolis_matrix(p, q, qd, dD, C)
+    K.gravity(p, q, tmp[0])
+    K.friction(p, qd, tmp[1])
+    for i in range(3):
+        acc = tmp[0, i] + tmp[1, i]
+        for j in range(3):
+            acc += C[i, j] * qd[j]
+        h[i] = acc
+    K.jacobian(p, q, J)
+    det = K.inv3(J, Jinv)
+    K.jacobian_dot_qd(p, q, qd, jdqd)
+    return det
+
+
+@njit(cache=True)
+def _object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
+    """Object pose ``(x, y, phi)`` (mean of the two grasp estimates), world grasp offsets.
+
+    Returns the rates ``(phi_dot)`` and fills ``pose``, ``rL``, ``rR``.
+    """
+    K.forward_kinematics(pL, x[0:3], tmp[0])
+    K.forward_kinematics(pR, x[6:9], tmp[1])
+    phiL = tmp[0, 2] - ob[6]
+    phiR = tmp[1, 2] - ob[7]
+    d = math.atan2(math.sin(phiR - phiL), math.cos(phiR - phiL))
+    phi = phiL + 0.5 * d
+    c, s = math.cos(phi), math.sin(phi)
+    oLx = tmp[0, 0] - (c * ob[2] - s * ob[3])
+    oLy = tmp[0, 1] - (s * ob[2] + c * ob[3])
+    oRx = tmp[1, 0] - (c * ob[4] - s * ob[5])
+    oRy = tmp[1, 1] - (s * ob[4] + c * ob[5])
+    pose[0] = 0.5 * (oLx + oRx)
+    pose[1] = 0.5 * (oLy + oRy)
+    pose[2] = phi
+    rL[0] = tmp[0, 0] - pose[0]
+    rL[1] = tmp[0, 1] - pose[1]
+    rR[0] = tmp[1, 0] - pose[0]
+    rR[1] = tmp[1, 1] - pose[1]
+    return 0.5 * (x[3] + x[4] + x[5] + x[9] + x[10] + x[11])
+
+
+@njit(cache=True)
+def _transport(r, W):
+    for i in range(3):
+        for j in range(3):
+            W[i, j] = 1.0 if i == j else 0.0
+    W[2, 0] = -r[1]
+    W[2, 1] = r[0]
+
+
+@njit(cache=True)
+def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
+    """``xdot`` of the exact closed chain (SPEC §6 mode C); returns min |det J|.
+
+    ``ws3`` is a (23, 3, 3) and ``wv`` a (24, 3) float workspace.
+    """
+    pose = wv[0]
+    rL = wv[1]
+    rR = wv[2]
+    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    Mt = ws3[0]
+    rhs = wv[3]
+    for i in range(3):
+        for j in range(3):
+            Mt[i, j] = 0.0
+        rhs[i] = 0.0
+    Mt[0, 0] = ob[0]
+    Mt[1, 1] = ob[0]
+    Mt[2, 2] = ob[1]
+    rhs[1] = -ob[0] * ob[8]
+    detmin = 1e300
+    for k in range(2):
+        p = pL if k == 0 else pR
+        o = 6 * k
+        D = ws3[1 + 8 * k]
+        Dinv = ws3[2 + 8 * k]
+        C = ws3[3 + 8 * k]
+        J = ws3[4 + 8 * k]
+        Jinv = ws3[5 + 8 * k]
+        W = ws3[6 + 8 * k]
+        dD = ws3[19:22]
+        h = wv[4 + 8 * k]
+        jd = wv[5 + 8 * k]
+        ck = wv[6 + 8 * k]
+        a = wv[7 + 8 * k]
+        b = wv[8 + 8 * k]
+        cc = wv[9 + 8 * k]
+        tmp = ws3[17 + k]
+        det = _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, dD, J, Jinv, h, jd, tmp)
+        detmin = min(detmin, abs(det))
+        r = rL if k == 0 else rR
+        _transport(r, W)
+        ck[0] = -w * w * r[0]
+        ck[1] = -w * w * r[1]
+        ck[2] = 0.0
+        # T = W J^-T  (3x3) stored in tmp
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += W[i, m] * Jinv[j, m]
+                tmp[i, j] = acc
+        # E = D J^-1 W^T ; Mt += T E ; rhs -= T (D J^-1 (c - Jd qd) + h - u)
+        for i in range(3):
+            a[i] = ck[i] - jd[i]
+        _mv(Jinv, a, b)
+        _mv(D, b, a)
+        for i in range(3):
+            cc[i] = a[i] + h[i] - u[3 * k + i]
+        _mv(tmp, cc, a)
+        for i in range(3):
+            rhs[i] -= a[i]
+        # Mt += T D J^-1 W^T
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    for n in range(3):
+                        # (D J^-1 W^T)[m, j] = sum_n (D J^-1)[m, n] W[j, n]
+                        dj = 0.0
+                        for s in range(3):
+                            dj += D[m, s] * Jinv[s, n]
+                        acc += tmp[i, m] * dj * W[j, n]
+                Mt[i, j] += acc
+    Mi = ws3[22]
+    K.inv3(Mt, Mi)
+    qdd_o = wv[20]
+    _mv(Mi, rhs, qdd_o)
+    for k in range(2):
+        o = 6 * k
+        Jinv = ws3[5 + 8 * k]
+        W = ws3[6 + 8 * k]
+        jd = wv[5 + 8 * k]
+        ck = wv[6 + 8 * k]
+        a = wv[7 + 8 * k]
+        b = wv[8 + 8 * k]
+        _mtv(W, qdd_o, a)
+        for i in range(3):
+            a[i] += ck[i] - jd[i]
+        _mv(Jinv, a, b)
+        for i in range(3):
+            xdot[o + i] = x[o + 3 + i]
+            xdot[o + 3 + i] = b[i]
+    return detmin
+
+
+@njit(cache=True)
+def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv):
+    """Minimum-effort shares ``f_k`` (grasp-point wrenches, (2, 3)) on the lagged accelerations.
+
+    ``tau_k = D_k qdd_k^lag + h_k`` (without the ``D qdd`` term if
+    ``use_inertia`` is False), ``f_e = -[m_o (a_o^lag + g); I_o phi_dd^lag]``.
+    """
+    pose = wv[0]
+    rL = wv[1]
+    rR = wv[2]
+    _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    Ssum = ws3[0]
+    rest = wv[3]
+    for i in range(3):
+        for j in range(3):
+            Ssum[i, j] = 0.0
+    rest[0] = -ob[0] * qdd_o_lag[0]
+    rest[1] = -ob[0] * (qdd_o_lag[1] + ob[8])
+    rest[2] = -ob[1] * qdd_o_lag[2]
+    for k in range(2):
+        p = pL if k == 0 else pR
+        o = 6 * k
+        D = ws3[1 + 8 * k]
+        Dinv = ws3[2 + 8 * k]
+        C = ws3[3 + 8 * k]
+        J = ws3[4 + 8 * k]
+        Jinv = ws3[5 + 8 * k]
+        W = ws3[6 + 8 * k]
+        T = ws3[7 + 8 * k]  # W J^-T
+        S = ws3[8 + 8 * k]
+        dD = ws3[19:22]
+        h = wv[4 + 8 * k]
+        jd = wv[5 + 8 * k]
+        tau = wv[6 + 8 * k]
+        Ft = wv[7 + 8 * k]
+        tmp = ws3[17 + k]
+        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, dD, J, Jinv, h, jd, tmp)
+        _transport(rL if k == 0 else rR, W)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += W[i, m] * Jinv[j, m]
+                T[i, j] = acc
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += T[i, m] * T[j, m]
+                S[i, j] = acc
+                Ssum[i, j] += acc
+        for i in range(3):
+            acc = h[i]
+            if use_inertia:
+                for j in range(3):
+                    acc += D[i, j] * qdd_lag[3 * k + j]
+            tau[i] = acc
+        _mv(T, tau, Ft)
+        for i in range(3):
+            rest[i] -= Ft[i]
+    Om = ws3[22]
+    K.inv3(Ssum, Om)
+    lam = wv[20]
+    _mv(Om, rest, lam)
+    for k in range(2):
+        S = ws3[8 + 8 * k]
+        W = ws3[6 + 8 * k]
+        Ft = wv[7 + 8 * k]
+        a = wv[21]
+        _mv(S, lam, a)
+        for i in range(3):
+            a[i] += Ft[i]
+        # f_k = W^-1 F_k : W^-1 = [[1,0,0],[0,1,0],[r_y, -r_x, 1]]
+        f_out[k, 0] = a[0]
+        f_out[k, 1] = a[1]
+        f_out[k, 2] = a[2] + W[2, 0] * a[0] * -1.0 + W[2, 1] * a[1] * -1.0
+
+
+@njit(cache=True)
+def _mm(A, B, out):
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += A[i, k] * B[k, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def _solve_inplace(A, b):
+    """Solve ``A y = b`` (small dense, partial pivoting); ``b`` is overwritten by ``y``."""
+    n = b.shape[0]
+    for c in range(n):
+        piv = c
+        big = abs(A[c, c])
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > big:
+                big = abs(A[r, c])
+                piv = r
+        if piv != c:
+            for j in range(n):
+                A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            b[c], b[piv] = b[piv], b[c]
+        d = A[c, c]
+        for r in range(c + 1, n):
+            f = A[r, c] / d
+            if f != 0.0:
+                for j in range(c, n):
+                    A[r, j] -= f * A[c, j]
+                b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= A[c, j] * b[j]
+        b[c] = acc / A[c, c]
+
+
+@njit(cache=True)
+def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
+    """``xdot`` of SPEC mode P with the object's inertia resolved implicitly.
+
+    Each arm carries its minimum-effort share of ``f_e = -[m_o (a_o + g);
+    I_o phi_dd]`` with ``tau_k = C_k qd_k + G_k + b_k`` (no own-inertia term).
+    ``a_o`` is the average of the object accelerations implied by the two
+    grasps, weighted by the split's own matrices ``Omega S_k`` (they sum to
+    I): with these weights the map from the arms' accelerations to ``a_o`` is
+    the transpose of the map from ``f_e`` to the joint torques, so the
+    object adds a symmetric positive semi-definite inertia ``G M_o G^T`` to
+    the arms (a plain mean does not, and the loop goes unstable).  ``a_o`` is
+    linear in the joint accelerations, so the loads and the accelerations
+    solve one 6x6 linear system (no lag).  ``big`` is a
+    (6, 7) workspace; the shares ``f_k`` are written to ``f_out`` (2, 3).
+    """
+    pose = wv[0]
+    rL = wv[1]
+    rR = wv[2]
+    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    Ssum = ws3[0]
+    rest = wv[3]
+    c0 = wv[22]
+    for i in range(3):
+        c0[i] = 0.0
+        for j in range(3):
+            Ssum[i, j] = 0.0
+    rest[0] = 0.0
+    rest[1] = -ob[0] * ob[8]
+    rest[2] = 0.0
+    for k in range(2):
+        p = pL if k == 0 else pR
+        o = 6 * k
+        D = ws3[1 + 8 * k]
+        Dinv = ws3[2 + 8 * k]
+        C = ws3[3 + 8 * k]
+        J = ws3[4 + 8 * k]
+        Jinv = ws3[5 + 8 * k]
+        W = ws3[6 + 8 * k]
+        T = ws3[7 + 8 * k]
+        S = ws3[8 + 8 * k]
+        h = wv[4 + 8 * k]
+        jd = wv[5 + 8 * k]
+        Ft = wv[7 + 8 * k]
+        tmp = ws3[17 + k]
+        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, ws3[19:22], J, Jinv, h, jd, tmp)
+        r = rL if k == 0 else rR
+        _transport(r, W)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += W[i, m] * Jinv[j, m]
+                T[i, j] = acc
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += T[i, m] * T[j, m]
+                S[i, j] = acc
+                Ssum[i, j] += acc
+        _mv(T, h, Ft)
+        for i in range(3):
+            rest[i] -= Ft[i]
+        # g_k = W^-T jd + [w^2 r_x, w^2 r_y, 0]  (W^-T = [[1,0,r_y],[0,1,-r_x],[0,0,1]])
+        gk = wv[6 + 8 * k]
+        gk[0] = jd[0] + r[1] * jd[2] + w * w * r[0]
+        gk[1] = jd[1] - r[0] * jd[2] + w * w * r[1]
+        gk[2] = jd[2]
+    Om = ws3[22]
+    K.inv3(Ssum, Om)
+    # a_o = sum_k (Om S_k) (object acceleration implied by grasp k): c0 is its velocity part
+    for k in range(2):
+        S = ws3[8 + 8 * k]
+        Y = ws3[17 + k]
+        _mm(Om, S, Y)
+        gk = wv[6 + 8 * k]
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += Y[i, j] * gk[j]
+            c0[i] += acc
+    lam = wv[20]
+    _mv(Om, rest, lam)
+    # E_k = D^-1 J^T W^-1 S_k Om M_o ; F0_k = Ft_k + S_k lam
+    for k in range(2):
+        D = ws3[1 + 8 * k]
+        Dinv = ws3[2 + 8 * k]
+        J = ws3[4 + 8 * k]
+        S = ws3[8 + 8 * k]
+        r = rL if k == 0 else rR
+        Ft = wv[7 + 8 * k]
+        h = wv[4 + 8 * k]
+        a = wv[21]
+        _mv(S, lam, a)
+        for i in range(3):
+            Ft[i] += a[i]  # now F0_k (COM-referred)
+        X = ws3[7 + 8 * k]  # reuse T's slot: X = S Om M_o
+        Y = ws3[17 + k]
+        _mm(S, Om, Y)
+        for i in range(3):
+            X[i, 0] = Y[i, 0] * ob[0]
+            X[i, 1] = Y[i, 1] * ob[0]
+            X[i, 2] = Y[i, 2] * ob[1]
+        # Winv X -> rows: [X0, X1, r_y X0 - r_x X1 + X2]
+        for j in range(3):
+            Y[0, j] = X[0, j]
+            Y[1, j] = X[1, j]
+            Y[2, j] = r[1] * X[0, j] - r[0] * X[1, j] + X[2, j]
+        # Z = J^T Y, E = D^-1 Z  (store E in X)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += J[m, i] * Y[m, j]
+                tmp3 = acc
+                X[i, j] = tmp3
+        _mm(Dinv, X, Y)
+        for i in range(3):
+            for j in range(3):
+                X[i, j] = Y[i, j]
+        # b_k = D^-1 (u - h + J^T W^-1 F0) - E c0
+        g0 = wv[23]
+        g0[0] = Ft[0]
+        g0[1] = Ft[1]
+        g0[2] = r[1] * Ft[0] - r[0] * Ft[1] + Ft[2]
+        _mtv(J, g0, a)
+        for i in range(3):
+            a[i] += u[3 * k + i] - h[i]
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += Dinv[i, j] * a[j] - X[i, j] * c0[j]
+            big[3 * k + i, 6] = acc
+    # Lambda = I + [E_k V_j],  V_j = Om S_j W_j^-T J_j = G_j^T  (symmetric effective inertia)
+    for k in range(2):
+        X = ws3[7 + 8 * k]
+        for jj in range(2):
+            J = ws3[4 + 8 * jj]
+            S = ws3[8 + 8 * jj]
+            r = rL if jj == 0 else rR
+            U = ws3[17]
+            for c in range(3):
+                U[0, c] = J[0, c] + r[1] * J[2, c]
+                U[1, c] = J[1, c] - r[0] * J[2, c]
+                U[2, c] = J[2, c]
+            Y = ws3[18]
+            _mm(Om, S, Y)
+            V = ws3[0]
+            _mm(Y, U, V)
+            for i in range(3):
+                for c in range(3):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += X[i, m] * V[m, c]
+                    big[3 * k + i, 3 * jj + c] = acc + (1.0 if (k == jj and i == c) else 0.0)
+    rhs = big[:, 6].copy()
+    _solve_inplace(big[:, 0:6], rhs)
+    # a_o and the shares
+    ao = wv[21]
+    for i in range(3):
+        ao[i] = c0[i]
+    for jj in range(2):
+        J = ws3[4 + 8 * jj]
+        S = ws3[8 + 8 * jj]
+        r = rL if jj == 0 else rR
+        a = wv[3]
+        b = wv[23]
+        _mv(J, rhs[3 * jj : 3 * jj + 3], a)
+        b[0] = a[0] + r[1] * a[2]
+        b[1] = a[1] - r[0] * a[2]
+        b[2] = a[2]
+        Y = ws3[18]
+        _mm(Om, S, Y)
+        _mv(Y, b, a)
+        for i in range(3):
+            ao[i] += a[i]
+    for k in range(2):
+        o = 6 * k
+        S = ws3[8 + 8 * k]
+        Ft = wv[7 + 8 * k]
+        r = rL if k == 0 else rR
+        Y = ws3[17 + k]
+        _mm(S, Om, Y)
+        m0 = ob[0] * ao[0]
+        m1 = ob[0] * ao[1]
+        m2 = ob[1] * ao[2]
+        F0 = Ft[0] - (Y[0, 0] * m0 + Y[0, 1] * m1 + Y[0, 2] * m2)
+        F1 = Ft[1] - (Y[1, 0] * m0 + Y[1, 1] * m1 + Y[1, 2] * m2)
+        F2 = Ft[2] - (Y[2, 0] * m0 + Y[2, 1] * m1 + Y[2, 2] * m2)
+        f_out[k, 0] = F0
+        f_out[k, 1] = F1
+        f_out[k, 2] = r[1] * F0 - r[0] * F1 + F2
+        for i in range(3):
+            xdot[o + i] = x[o + 3 + i]
+            xdot[o + 3 + i] = rhs[3 * k + i]
+
+
+@njit(cache=True)
+def loaded_derivative(pL, pR, x, u, f, xdot, ws3, wv):
+    """``xdot`` of two free arms with grasp-point loads ``f`` ((2, 3))."""
+    for k in range(2):
+        p = pL if k == 0 else pR
+        o = 6 * k
+        J = ws3[4 + 8 * k]
+        tau = wv[6 + 8 * k]
+        K.jacobian(p, x[o : o + 3], J)
+        _mtv(J, f[k], tau)
+        K.forward_dynamics(
+            p, x[o : o + 6], u[3 * k : 3 * k + 3], tau, xdot[o : o + 6],
+            ws3[1 + 8 * k], ws3[2 + 8 * k], ws3[3 + 8 * k], ws3[19:22], ws3[17 + k],
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def object_acceleration(pL, pR, ob, x, xdot, out, ws3, wv):
+    """Object acceleration ``(a_x, a_y, phi_dd)`` implied by the arms' accelerations (mean)."""
+    pose = wv[0]
+    rL = wv[1]
+    rR = wv[2]
+    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    for i in range(3):
+        out[i] = 0.0
+    for k in range(2):
+        p = pL if k == 0 else pR
+        o = 6 * k
+        J = ws3[4 + 8 * k]
+        a = wv[7 + 8 * k]
+        jd = wv[5 + 8 * k]
+        r = rL if k == 0 else rR
+        K.jacobian(p, x[o : o + 3], J)
+        _mv(J, xdot[o + 3 : o + 6], a)
+        K.jacobian_dot_qd(p, x[o : o + 3], x[o + 3 : o + 6], jd)
+        for i in range(3):
+            a[i] += jd[i]
+        # a_grasp = a_o + phidd x r - w^2 r
+        out[0] += 0.5 * (a[0] + a[2] * r[1] + w * w * r[0])
+        out[1] += 0.5 * (a[1] - a[2] * r[0] + w * w * r[1])
+        out[2] += 0.5 * a[2]
+
+
+def _workspace() -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros((23, 3, 3)), np.zeros((24, 3))
+
+
+# ----------------------------------------------------------------------------- model
+class DualArm:
+    """Two planar arms and (optionally) one shared rigid object.
+
+    Parameters
+    ----------
+    left, right
+        Arm parameters; bases in ``ArmParams.base``.  In the independent mode a
+        point-mass payload may be in ``ArmParams.payload``.
+    obj
+        The shared object (``None``: no shared object, Case 1).
+    """
+
+    def __init__(self, left: ArmParams, right: ArmParams, obj: ObjectParams | None = None) -> None:
+        self.arms = (PlanarArm(left), PlanarArm(right))
+        self.obj = obj
+        g = left.gravity
+        self._ob = (obj if obj is not None else ObjectParams(mass=0.0)).packed(g)
+        self._ws3, self._wv = _workspace()
+
+    @property
+    def left(self) -> PlanarArm:
+        return self.arms[0]
+
+    @property
+    def right(self) -> PlanarArm:
+        return self.arms[1]
+
+    # -------------------------------------------------------------- geometry
+    def grasp_poses(self, object_pose) -> list[FloatArray]:
+        """End-effector poses ``(x, y, phi)`` of both arms for an object pose ``(x, y, phi)``."""
+        if self.obj is None:
+            raise ConfigError("object", "an object for grasp poses")
+        xo, yo, ph = (float(v) for v in object_pose)
+        c, s = math.cos(ph), math.sin(ph)
+        out = []
+        for (rx, ry), ga in zip(self.obj.grasp_offsets, self.obj.grasp_angles):
+            out.append(np.array([xo + c * rx - s * ry, yo + s * rx + c * ry, ph + ga]))
+        return out
+
+    def object_pose(self, x) -> tuple[FloatArray, float]:
+        """Object pose ``(x, y, phi)`` estimated from both grasps, and its rate ``phi_dot``."""
+        pose = np.empty(3)
+        rL = np.empty(2)
+        rR = np.empty(2)
+        w = _object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+                         pose, rL, rR, np.zeros((3, 3)))  # fmt: skip
+        return pose, float(w)
+
+    def constraint_violation(self, x) -> tuple[float, float]:
+        """Grasp-constraint violation: ``(position [m], orientation [rad])``.
+
+        Position: distance between the object origins implied by the left and
+        the right grasp; orientation: difference of the implied object angles.
+        """
+        x = np.asarray(x, float)
+        fl = self.arms[0].forward_kinematics(x[0:3])
+        fr = self.arms[1].forward_kinematics(x[6:9])
+        ga = self._ob[6:8]
+        phl, phr = fl[2] - ga[0], fr[2] - ga[1]
+        dphi = math.atan2(math.sin(phr - phl), math.cos(phr - phl))
+        ph = phl + 0.5 * dphi
+        c, s = math.cos(ph), math.sin(ph)
+        (lx, ly), (rx, ry) = self._ob[2:4], self._ob[4:6]
+        oL = fl[:2] - np.array([c * lx - s * ly, s * lx + c * ly])
+        oR = fr[:2] - np.array([c * rx - s * ry, s * rx + c * ry])
+        return float(np.linalg.norm(oL - oR)), abs(dphi)
+
+    # -------------------------------------------------------------- dynamics
+    def closed_chain_accelerations(self, x, u) -> FloatArray:
+        """Joint accelerations (6,) of the closed chain (SPEC §6 mode C)."""
+        xdot = np.empty(12)
+        closed_chain_derivative(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+                                np.asarray(u, float), xdot, self._ws3, self._wv)  # fmt: skip
+        return np.concatenate([xdot[3:6], xdot[9:12]])
+
+    def grasp_wrenches(self, x, u) -> FloatArray:
+        """Closed-chain wrenches of the object on each end effector, (2, 3) [N, N, N m]."""
+        x = np.asarray(x, float)
+        u = np.asarray(u, float)
+        qdd = self.closed_chain_accelerations(x, u)
+        out = np.empty((2, 3))
+        for k, arm in enumerate(self.arms):
+            q, qd = x[6 * k : 6 * k + 3], x[6 * k + 3 : 6 * k + 6]
+            tau = arm.inverse_dynamics(q, qd, qdd[3 * k : 3 * k + 3]) - u[3 * k : 3 * k + 3]
+            out[k] = np.linalg.solve(arm.jacobian(q).T, tau)
+        return out
+
+    def sharing_loads(self, x, qdd_lag, qdd_o_lag, *, use_inertia: bool = True) -> FloatArray:
+        """Mode-P shares ``f_k`` (2, 3) on the given (lagged) accelerations."""
+        f = np.empty((2, 3))
+        sharing_loads(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+                      np.asarray(qdd_lag, float), np.asarray(qdd_o_lag, float), use_inertia, f,
+                      self._ws3, self._wv)  # fmt: skip
+        return f
+
+
+class DualArmPlant:
+    """Two arms (and an object) as a simulation plant; see the module docstring.
+
+    Parameters
+    ----------
+    model
+        The true (possibly perturbed) :class:`DualArm`.
+    mode
+        ``"independent"``, ``"sharing"`` (SPEC mode P) or ``"closed"`` (mode C).
+    saturation
+        Clip each torque to its motor's torque-speed envelope (SPEC eqs. 39-40).
+    output_model
+        Model whose kinematics give the task output (direct kinematics of the
+        measured joint angles, Paper B eqs. 37-38); default ``model``.  With
+        parametric uncertainty pass the nominal model (SPEC §9: nominal
+        lengths for FK).
+    share_inertia
+        Mode P only: SPEC's literal lagged reading (see the module docstring);
+        default False.
+    """
+
+    n_states = 12
+    n_inputs = 6
+    n_disturbance = 6
+    state_names = tuple(
+        f"{a} {n}" for a in ("left", "right")
+        for n in ("q1 [rad]", "q2 [rad]", "q3 [rad]", "qd1 [rad/s]", "qd2 [rad/s]", "qd3 [rad/s]")
+    )  # fmt: skip
+    input_names = tuple(f"{a} u{i} [N m]" for a in ("left", "right") for i in (1, 2, 3))
+    task_names = ("left x [m]", "left y [m]", "right x [m]", "right y [m]")
+    input_groups = {"left": slice(0, 3), "right": slice(3, 6)}  # noqa: RUF012
+    task_groups = {"left": slice(0, 2), "right": slice(2, 4)}  # noqa: RUF012
+
+    def __init__(
+        self,
+        model: DualArm,
+        mode: PlantMode = "sharing",
+        *,
+        saturation: bool = True,
+        share_inertia: bool = False,
+        output_model: DualArm | None = None,
+    ) -> None:
+        if mode not in ("independent", "sharing", "closed"):
+            raise ConfigError("plant.mode", "'independent', 'sharing' or 'closed'", mode)
+        if mode != "independent" and model.obj is None:
+            raise ConfigError("object", f"an object for plant mode {mode!r}")
+        self.model = model
+        self.mode = mode
+        self.saturation = saturation
+        self.share_inertia = bool(share_inertia)
+        self._pL = model.arms[0]._p
+        self._pR = model.arms[1]._p
+        self._ob = model._ob
+        out = output_model if output_model is not None else model
+        self._oL = out.arms[0]._p
+        self._oR = out.arms[1]._p
+        self._ws3, self._wv = _workspace()
+        self._lo = np.empty(6)
+        self._hi = np.empty(6)
+        self._f = np.zeros((2, 3))
+        self._qdd_lag = np.zeros(6)
+        self._qdd_o_lag = np.zeros(3)
+        self._big = np.zeros((6, 7))
+        self._fx = np.zeros((2, 3))
+
+    def reset(self) -> None:
+        """Forget the lagged accelerations of mode P."""
+        self._qdd_lag[:] = 0.0
+        self._qdd_o_lag[:] = 0.0
+
+    # ------------------------------------------------------------- protocol
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        xdot = np.empty(12)
+        if self.mode == "closed":
+            closed_chain_derivative(
+                self._pL, self._pR, self._ob, x, u + d, xdot, self._ws3, self._wv
+            )
+            return xdot
+        f = self._f
+        if self.mode == "sharing" and not self.share_inertia:
+            sharing_derivative(self._pL, self._pR, self._ob, x, u + d, xdot, f, self._ws3,
+                               self._wv, self._big)  # fmt: skip
+            return xdot
+        if self.mode == "sharing":
+            sharing_loads(self._pL, self._pR, self._ob, x, self._qdd_lag, self._qdd_o_lag,
+                          self.share_inertia, f, self._ws3, self._wv)  # fmt: skip
+        loaded_derivative(self._pL, self._pR, x, u + d, f, xdot, self._ws3, self._wv)
+        return xdot
+
+    def _limits(self, x: FloatArray) -> None:
+        K.torque_limits(self._pL, x[3:6], self._lo[0:3], self._hi[0:3])
+        K.torque_limits(self._pR, x[9:12], self._lo[3:6], self._hi[3:6])
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if not self.saturation:
+            return np.full(6, -np.inf), np.full(6, np.inf)
+        self._limits(x)
+        return self._lo.copy(), self._hi.copy()
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        if self.saturation:
+            self._limits(x)
+            applied = np.minimum(np.maximum(u_cmd, self._lo), self._hi)
+        else:
+            applied = np.array(u_cmd, dtype=float)
+        if self.mode == "sharing" and self.share_inertia:
+            self._update_lag(x, applied)
+        return applied, applied != u_cmd
+
+    def _update_lag(self, x: FloatArray, u: FloatArray) -> None:
+        # accelerations at the start of this control period with the current loads
+        xdot = self.derivative(0.0, x, u, np.zeros(6))
+        self._qdd_lag[0:3] = xdot[3:6]
+        self._qdd_lag[3:6] = xdot[9:12]
+        object_acceleration(self._pL, self._pR, self._ob, x, xdot, self._qdd_o_lag,
+                            self._ws3, self._wv)  # fmt: skip
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        out = np.empty(4)
+        tmp = np.empty(3)
+        K.forward_kinematics(self._oL, x[0:3], tmp)
+        out[0:2] = tmp[:2]
+        K.forward_kinematics(self._oR, x[6:9], tmp)
+        out[2:4] = tmp[:2]
+        return out
+
+    def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
+        """Logged diagnostics: the grasp constraint violation (closed and sharing modes)."""
+        if self.mode == "independent":
+            return {}
+        pos, ang = self.model.constraint_violation(x)
+        return {"constraint_position_m": np.array([pos]), "constraint_angle_rad": np.array([ang])}

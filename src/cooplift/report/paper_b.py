@@ -1,0 +1,440 @@
+"""Reproduction of Paper B (robust SDRE for two cooperating 3-DoF arms): ``reproduce(out_dir)``.
+
+Runs the paper's cases as built-in scenarios, writes per-case figures (joint
+positions and rates of both arms, inputs with their torque-speed envelope,
+the tracked path, end-effector error norms, input norms), a robust-vs-MiSS
+comparison figure, ``metrics.json`` and ``report.md`` (our numbers beside
+the paper's, the paper's claims checked as orderings, and a robustness study
+over seeds of the parametric uncertainty).  See ``docs/paper_b.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim.result import SimulationResult
+
+__all__ = ["PAPER", "ROBUSTNESS_BOUND_M", "case_metrics", "case_scenarios", "reproduce"]
+
+#: The paper's reported values (SPEC §9).
+PAPER = {
+    "independent": {"left": {"max_error_m": 0.067}, "right": {"max_error_m": 0.043}},
+    "cooperative": {
+        "left": {"max_error_m": 0.037, "table2_max_error_m": 0.0037, "max_input_norm": 78.79},
+        "right": {"max_error_m": 0.035, "table2_max_error_m": 0.0035, "max_input_norm": 78.77},
+    },
+    "cooperative_miss": {
+        "left": {"max_error_m": 0.0100, "max_input_norm": 80.91},
+        "right": {"max_error_m": 0.0058, "max_input_norm": 80.97},
+    },
+}
+
+#: Error bound of the robustness study [m] (SPEC §8's end-effector accuracy E_max for arms).
+ROBUSTNESS_BOUND_M = 0.04
+#: A tighter second bound [m] (ten times the paper's Table 2 error).
+ROBUSTNESS_TIGHT_M = 0.01
+
+
+def case_scenarios(quick: bool = False) -> dict[str, Any]:
+    """The scenarios of every reproduced case, by metrics key."""
+    coop = load_scenario("paper-b-cooperative")
+    cases = {
+        "independent": load_scenario("paper-b-independent"),
+        "cooperative": coop,
+        "cooperative_miss": load_scenario("paper-b-cooperative-miss"),
+        "cooperative_sdre": coop.with_controller("sdre"),
+        "cooperative_closed_chain": with_overrides(coop, {"plant.mode": "closed"}),
+        "cooperative_independent_policy": with_overrides(
+            coop, {"controller.policy": "independent"}
+        ),
+    }
+    if quick:
+        cases = {k: with_overrides(v, {"sim.t_final": 1.0}) for k, v in cases.items()
+                 if k in ("independent", "cooperative", "cooperative_miss")}  # fmt: skip
+    return cases
+
+
+def case_metrics(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
+    """The ``metrics.json`` entry of one case (schema in ``docs/paper_b.md``)."""
+    gm = res.group_metrics()
+    entry: dict[str, Any] = {}
+    for arm in ("left", "right"):
+        sl = res.input_groups[arm]
+        lo, hi = res.input_lower[:, sl], res.input_upper[:, sl]
+        ua, uc = res.input_applied[:, sl], res.input_commanded[:, sl]
+        tol = 1e-9 * np.maximum(1.0, np.abs(hi))
+        entry[arm] = {
+            "max_error_m": gm[arm]["max_error_m"],
+            "rms_error_m": gm[arm]["rms_error_m"],
+            "max_input_norm": gm[arm]["max_input_norm"],
+            "saturated_fraction": gm[arm]["saturated_fraction"],
+            "applied_within_bounds": bool(np.all(ua >= lo - tol) and np.all(ua <= hi + tol)),
+            "commanded_within_bounds": bool(np.all(uc >= lo - tol) and np.all(uc <= hi + tol)),
+        }
+    md = res.metadata
+    entry.update(
+        controller=md.get("controller"),
+        policy=md.get("policy"),
+        plant_mode=md.get("plant_mode"),
+        payload_kg=md.get("payload_kg"),
+        seed=sc.uncertainty.seed if sc.uncertainty.seed is not None else sc.seed,
+        status=res.status.value,
+        t_final_s=float(res.time[-1]) if res.time.size else 0.0,
+        run_time_s=round(wall, 3),
+        real_time_factor=round(float(res.time[-1]) / wall, 3)
+        if res.time.size and wall > 0
+        else None,
+    )
+    if "constraint_position_m" in res.extras:
+        entry["max_constraint_violation_m"] = float(np.nanmax(res.extras["constraint_position_m"]))
+    if "theorem_margin" in res.extras:
+        entry["theorem_margin_min"] = float(np.nanmin(res.extras["theorem_margin"]))
+    return entry
+
+
+# ----------------------------------------------------------------------------- figures
+def _figures(key: str, res: SimulationResult, directory: Path) -> list[str]:
+    from cooplift.report.plots import new_figure, save_figure
+
+    t = res.time
+    out = []
+    names = ("q1", "q2", "q3")
+    fig, axes = new_figure(2, 2, size=(11, 7))
+    for col, arm in enumerate(("left", "right")):
+        o = 6 * col
+        for i in range(3):
+            axes[0, col].plot(t, res.states[:, o + i], color=f"C{i}", label=names[i])
+            axes[0, col].plot(
+                t, res.reference_position[:, 3 * col + i], color=f"C{i}", ls="--", lw=0.8
+            )
+            axes[1, col].plot(t, res.states[:, o + 3 + i], color=f"C{i}", label=f"d{names[i]}")
+            axes[1, col].plot(
+                t, res.reference_velocity[:, 3 * col + i], color=f"C{i}", ls="--", lw=0.8
+            )
+        axes[0, col].set_title(f"{arm} arm: joint angles [rad] (dashed: desired)", fontsize=9)
+        axes[1, col].set_title(f"{arm} arm: joint rates [rad/s]", fontsize=9)
+        axes[1, col].set_xlabel("t [s]")
+        for r in (0, 1):
+            axes[r, col].grid(True, alpha=0.3)
+            axes[r, col].legend(fontsize=7)
+    out.append(save_figure(fig, directory / f"{key}_joints.png"))
+
+    fig, axes = new_figure(2, 3, size=(12, 6))
+    for k in range(6):
+        ax = axes[k // 3, k % 3]
+        ax.plot(t, res.input_commanded[:, k], color="0.6", lw=0.7, label="commanded")
+        ax.plot(t, res.input_applied[:, k], color="C0", lw=1.0, label="applied")
+        ax.plot(t, res.input_lower[:, k], color="C3", ls=":", lw=0.8, label="u_min, u_max")
+        ax.plot(t, res.input_upper[:, k], color="C3", ls=":", lw=0.8)
+        ax.set_title(res.input_names[k], fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=7)
+    out.append(save_figure(fig, directory / f"{key}_inputs.png"))
+
+    fig, axes = new_figure(1, 3, size=(14, 4.5))
+    ax = axes[0, 0]
+    for gi, arm in enumerate(("left", "right")):
+        sl = res.task_groups[arm]
+        idx = list(range(4))[sl]
+        ax.plot(res.task[:, idx[0]], res.task[:, idx[1]], color=f"C{gi}", label=arm)
+        ax.plot(res.task_reference[:, idx[0]], res.task_reference[:, idx[1]], color="k", ls="--",
+                lw=0.8)  # fmt: skip
+    ax.set_title("end-effector paths (dashed: desired)", fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    for arm in ("left", "right"):
+        axes[0, 1].plot(t, 1e3 * res.error_norm(arm), label=arm)
+        axes[0, 2].plot(t, res.input_norm(arm), label=arm)
+    axes[0, 1].set_title("end-effector error norm [mm]", fontsize=9)
+    axes[0, 2].set_title("input norm ||u|| [N m]", fontsize=9)
+    for ax in axes[0, 1:]:
+        ax.set_xlabel("t [s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    out.append(save_figure(fig, directory / f"{key}_path_errors_norms.png"))
+    return [p.name for p in out]
+
+
+def _comparison_figure(runs: dict[str, SimulationResult], directory: Path) -> str | None:
+    from cooplift.report.plots import new_figure, save_figure
+
+    if "cooperative" not in runs or "cooperative_miss" not in runs:
+        return None
+    fig, axes = new_figure(2, 2, size=(11, 7))
+    for col, arm in enumerate(("left", "right")):
+        for key, lab in (("cooperative", "robust SDRE"), ("cooperative_miss", "MiSS")):
+            r = runs[key]
+            axes[0, col].plot(r.time, 1e3 * r.error_norm(arm), label=lab)
+            axes[1, col].plot(r.time, r.input_norm(arm), label=lab)
+        axes[0, col].set_title(f"{arm}: error norm [mm]", fontsize=9)
+        axes[1, col].set_title(f"{arm}: input norm [N m]", fontsize=9)
+        for r_ in (0, 1):
+            axes[r_, col].grid(True, alpha=0.3)
+            axes[r_, col].legend(fontsize=7)
+    return save_figure(fig, directory / "robust_vs_miss.png").name
+
+
+# ----------------------------------------------------------------------------- robustness
+def robustness_study(seeds: list[int], t_final: float | None = None) -> dict[str, Any]:
+    """Max end-effector errors of Case 2 over seeds of gamma, for each controller."""
+    base = load_scenario("paper-b-cooperative")
+    miss = load_scenario("paper-b-cooperative-miss")
+    ctrls = {"robust_sdre": base, "miss": miss, "sdre": base.with_controller("sdre")}
+    out: dict[str, Any] = {"seeds": seeds, "bound_m": ROBUSTNESS_BOUND_M,
+                           "tight_bound_m": ROBUSTNESS_TIGHT_M, "controllers": {}}  # fmt: skip
+    for name, sc0 in ctrls.items():
+        errs, inputs, statuses = [], [], []
+        for s in seeds:
+            ov: dict[str, Any] = {"uncertainty.seed": s}
+            if t_final is not None:
+                ov["sim.t_final"] = t_final
+            sc = with_overrides(sc0, ov)
+            res = sc.run()
+            gm = res.group_metrics()
+            e = max(gm["left"]["max_error_m"], gm["right"]["max_error_m"])
+            errs.append(e if res.status.ok else math.inf)
+            inputs.append(max(gm["left"]["max_input_norm"], gm["right"]["max_input_norm"]))
+            statuses.append(res.status.value)
+        ea = np.asarray(errs)
+        out["controllers"][name] = {
+            "max_error_m": [float(v) if math.isfinite(v) else None for v in ea],
+            "max_input_norm": inputs,
+            "status": statuses,
+            "fraction_below_bound": float(np.mean(ea < ROBUSTNESS_BOUND_M)),
+            "fraction_below_tight_bound": float(np.mean(ea < ROBUSTNESS_TIGHT_M)),
+            "median_max_error_m": float(np.median(ea)),
+            "worst_max_error_m": float(np.max(ea)) if np.all(np.isfinite(ea)) else None,
+        }
+    return out
+
+
+# ----------------------------------------------------------------------------- report
+def _mm(v: float | None) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{1e3 * v:.2f}"
+
+
+def _checks(m: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
+    out: list[tuple[str, bool | None, str]] = []
+
+    def have(*keys: str) -> bool:
+        return all(k in m for k in keys)
+
+    if have("independent", "cooperative"):
+        for arm in ("left", "right"):
+            a, b = m["cooperative"][arm]["max_error_m"], m["independent"][arm]["max_error_m"]
+            out.append((f"cooperative error < independent error ({arm})", a < b,
+                        f"{_mm(a)} mm vs {_mm(b)} mm"))  # fmt: skip
+    if have("cooperative", "cooperative_miss"):
+        for arm in ("left", "right"):
+            a, b = m["cooperative"][arm]["max_error_m"], m["cooperative_miss"][arm]["max_error_m"]
+            out.append(
+                (f"robust SDRE error < MiSS error ({arm})", a < b, f"{_mm(a)} mm vs {_mm(b)} mm")
+            )
+            ua = m["cooperative"][arm]["max_input_norm"]
+            ub = m["cooperative_miss"][arm]["max_input_norm"]
+            out.append((f"robust SDRE max input norm <= MiSS's ({arm})", ua <= ub,
+                        f"{ua:.2f} vs {ub:.2f} N m"))  # fmt: skip
+    for key, e in m.items():
+        if isinstance(e, dict) and "left" in e:
+            ok = e["left"]["applied_within_bounds"] and e["right"]["applied_within_bounds"]
+            cmd = e["left"]["commanded_within_bounds"] and e["right"]["commanded_within_bounds"]
+            detail = "commands inside too" if cmd else "some commands were clipped"
+            out.append((f"{key}: every applied torque inside its bound", ok, detail))
+    return out
+
+
+def _report(m: dict[str, Any], figures: dict[str, list[str]], rob: dict[str, Any] | None,
+            quick: bool) -> str:  # fmt: skip
+    L: list[str] = []
+    L.append("# Paper B reproduction: robust SDRE for two cooperating 3-DoF arms\n")
+    if quick:
+        L.append("**Quick mode**: 1 s runs and 3 seeds. The numbers below are a smoke test, "
+                 "not comparable to the paper's 5 s runs.\n")  # fmt: skip
+    L.append("Generated by `cooplift reproduce paper-b`. Models, parameters and their sources: "
+             "`docs/paper_b.md` and SPEC §5-§9. Every case is a built-in scenario "
+             "(`cooplift scenarios show paper-b-cooperative`).\n")  # fmt: skip
+    L.append("## Ours beside the paper\n")
+    L.append("| case | arm | max‖e‖ ours [mm] | max‖e‖ paper [mm] | max‖u‖ ours [N m] | "
+             "max‖u‖ paper [N m] | saturated fraction | run time [s] |")  # fmt: skip
+    L.append("|---|---|---|---|---|---|---|---|")
+    for key in m:
+        e = m[key]
+        if not (isinstance(e, dict) and "left" in e):
+            continue
+        for arm in ("left", "right"):
+            p = PAPER.get(key, {}).get(arm, {})
+            pe = p.get("max_error_m")
+            pe_s = _mm(pe) if pe is not None else "-"
+            if "table2_max_error_m" in p:
+                pe_s += f" (Table 2: {_mm(p['table2_max_error_m'])})"
+            pu = p.get("max_input_norm")
+            L.append(
+                f"| {key} | {arm} | {_mm(e[arm]['max_error_m'])} | {pe_s} | "
+                f"{e[arm]['max_input_norm']:.2f} | {'-' if pu is None else f'{pu:.2f}'} | "
+                f"{e[arm]['saturated_fraction']:.3f} | {e['run_time_s']:.1f} |"
+            )
+    L.append("")
+    L.append("## The paper's claims as orderings (same seed, same parameters)\n")
+    for name, ok, detail in _checks(m):
+        mark = "held" if ok else "**did not hold**"
+        L.append(f"- {name}: {mark} ({detail})")
+    L.append("")
+    L.append("## Differences, one by one\n")
+    L.extend(_differences(m))
+    if rob is not None:
+        L.append("\n## Robustness beyond the paper\n")
+        L.append(f"Case 2 over {len(rob['seeds'])} seeds of gamma = diag(rand(6)) gamma0 (one draw "
+                 "per arm), controllers built on the nominal model. Fraction of runs whose max "
+                 "end-effector error (worse arm) stays below the bound:\n")  # fmt: skip
+        b1, b2 = 1e3 * rob["bound_m"], 1e3 * rob["tight_bound_m"]
+        L.append(f"| controller | below {b1:.0f} mm | below {b2:.0f} mm | "
+                 "median max error [mm] | worst [mm] |")  # fmt: skip
+        L.append("|---|---|---|---|---|")
+        for name, c in rob["controllers"].items():
+            L.append(f"| {name} | {c['fraction_below_bound']:.2f} | "
+                     f"{c['fraction_below_tight_bound']:.2f} | {_mm(c['median_max_error_m'])} | "
+                     f"{_mm(c['worst_max_error_m'])} |")  # fmt: skip
+        L.append("")
+    L.append("## Calibrations\n")
+    L.append(CALIBRATION_NOTE)
+    L.append("\n## Figures\n")
+    for key, figs in figures.items():
+        L.append(f"- {key}: " + ", ".join(f"[{f}]({f})" for f in figs))
+    return "\n".join(L) + "\n"
+
+
+CALIBRATION_NOTE = """\
+The paper's arm and motor data (its reference [12]) are not available; SPEC §6 gives
+placeholders. With them (link inertias m l^2/12, so the third joint sees 0.013 kg m^2), the
+auxiliary-system weight a^2 M (a = 15, alpha = 0.5) puts about 1e5 on the joint rates and the
+robust SDRE's closed loop has poles far above 1 kHz: a 1 kHz zero-order-hold controller is
+unstable (discrete spectral radius about 1340 at the start pose; the SPEC-default runs end
+saturated all the time or diverged). We kept every design value of the paper (a = 15, b = 30,
+c = 5, alpha = 0.5, the shapes of Qhat and Rhat, Rhat's exponent q = -2) and calibrated:
+
+1. link centroidal inertias (1.0, 0.5, 0.2) kg m^2 for both arms (a link plus its reflected
+   motor inertia; SPEC: uniform bars) and viscous friction (0.1, 0.1, 0.05) N m s/rad (SPEC:
+   0.5, 0.4, 0.2). With these the discrete spectral radius at the start pose is 0.93 with
+   SPEC's p = 4. Chosen for 1 kHz stability, not to match any reported number.
+2. the weight exponent p of Qhat = 5 x 10^p blkdiag(I3, 0): p = 2 (SPEC proposes p = 4 and
+   says to tune p towards the paper's few-mm errors). In one Case 2 run (seed 0),
+   p = 4, 2, 1 give robust-SDRE max errors of about 0.2, 2.3 and 6.7 mm; p = 2 is the
+   integer exponent closest to Table 2's 3.7 mm.
+
+Masses, lengths, motors, the path and the object are SPEC's values. The input norms
+(about 45 N m against the paper's 79) are set by gravity and the load, so they are not
+calibrated."""
+
+
+def _differences(m: dict[str, Any]) -> list[str]:
+    why = {
+        "independent": "the paper's 67/43 mm come from its own arm data, which we do not have; "
+        "with our calibrated placeholders both arms stay within a few mm",
+        "cooperative": "compared with Table 2 (3.7/3.5 mm; the text's 37/35 mm is ten times "
+        "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude",
+        "cooperative_miss": "MiSS's gains of [19] are unknown (SPEC [P] K_sigma, Phi); it uses "
+        "Qhat, a position weight c^2 = 25 times smaller than the robust design's",
+    }
+    out = []
+    for key in ("independent", "cooperative", "cooperative_miss"):
+        if key not in m:
+            continue
+        for arm in ("left", "right"):
+            ours = m[key][arm]["max_error_m"]
+            p = PAPER[key][arm]
+            ref = p.get("table2_max_error_m", p["max_error_m"])
+            ratio = ours / ref if ref else math.nan
+            out.append(f"- {key}, {arm}: {_mm(ours)} mm against {_mm(ref)} mm "
+                       f"({ratio:.2g} times the paper's): {why[key]}.")  # fmt: skip
+        pu = [PAPER[key][a].get("max_input_norm") for a in ("left", "right")]
+        if pu[0] is not None:
+            ou = [m[key][a]["max_input_norm"] for a in ("left", "right")]
+            out.append(f"- {key}, input norms: {ou[0]:.1f}/{ou[1]:.1f} N m against "
+                       f"{pu[0]:.2f}/{pu[1]:.2f}: the norm is set by gravity and the load on "
+                       "SPEC's placeholder masses, not by the feedback.")  # fmt: skip
+    if "cooperative" in m and "cooperative_miss" in m:
+        for arm in ("left", "right"):
+            r_ours = (
+                m["cooperative_miss"][arm]["max_error_m"] / m["cooperative"][arm]["max_error_m"]
+            )
+            r_pap = (
+                PAPER["cooperative_miss"][arm]["max_error_m"]
+                / PAPER["cooperative"][arm]["table2_max_error_m"]
+            )
+            u_ours = (
+                m["cooperative_miss"][arm]["max_input_norm"]
+                / m["cooperative"][arm]["max_input_norm"]
+            )
+            out.append(f"- MiSS/robust ratios, {arm}: error {r_ours:.2f} (paper {r_pap:.2f}), "
+                       f"input norm {u_ours:.3f} (paper about 1.027).")  # fmt: skip
+    return out
+
+
+def reproduce(
+    out_dir: Path,
+    quick: bool = False,
+    *,
+    t_final: float | None = None,
+    seeds: list[int] | None = None,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Run Paper B's cases and write figures, ``metrics.json`` and ``report.md`` under ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir
+        Output directory (created).
+    quick
+        1 s runs of the three paper cases and a 3-seed robustness study.
+    t_final
+        Override the duration of every run (tests) [s].
+    seeds
+        Override the seeds of the robustness study (``[]`` skips it).
+    figures
+        Write the PNG figures (tests switch them off).
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics: dict[str, Any] = {}
+    figs: dict[str, list[str]] = {}
+    runs: dict[str, SimulationResult] = {}
+    for key, sc in case_scenarios(quick).items():
+        if t_final is not None:
+            sc = with_overrides(sc, {"sim.t_final": t_final})
+        t0 = time.perf_counter()
+        res = sc.run()
+        wall = time.perf_counter() - t0
+        runs[key] = res
+        metrics[key] = case_metrics(res, sc, wall)
+        if figures:
+            figs[key] = _figures(key, res, out_dir)
+    cmp = _comparison_figure(runs, out_dir) if figures else None
+    if cmp:
+        figs["comparison"] = [cmp]
+    if seeds is None:
+        seeds = list(range(3)) if quick else list(range(50))
+    rob = None
+    if seeds:
+        rob = robustness_study(
+            seeds, t_final=t_final if t_final is not None else (1.0 if quick else None)
+        )
+        metrics["robustness"] = rob
+    metrics["checks"] = [{"claim": c, "held": ok, "detail": d} for c, ok, d in _checks(metrics)]
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+    (out_dir / "report.md").write_text(_report(metrics, figs, rob, quick))
+    return metrics

@@ -1,0 +1,403 @@
+"""Scenario kind ``dual_arm``: two 3-link arms carrying a payload along a line (Paper B).
+
+Case 1 (``plant.mode = "independent"``): each arm carries its own point mass
+(``payload.left``, ``payload.right``).  Case 2 (``"sharing"``, SPEC mode P, or
+``"closed"``, mode C): both hold one rigid object (``[object]``).  The path
+is the object's centre; each arm tracks its grasp point on it.
+
+Controllers (``controller.type``): ``robust_sdre`` (SPEC §5), ``sdre`` (the
+nominal SDRE with ``Q = c^2 Qhat``, the certainty-equivalent of the robust
+design) and ``miss`` (SPEC §7, weights ``miss_weight_scale * Qhat``, ``Rhat``).
+Policies (``controller.policy``): ``independent`` (one Riccati equation per
+arm) or ``overall`` (one stacked, block-diagonal equation).
+
+Uncertainty: one ``gamma = diag(rand(6)) gamma0`` per arm (left first) from
+the seeded generator; the plant's dynamics use the perturbed lengths and
+masses, the controller and the task output (direct kinematics, Paper B eqs.
+37-38) the nominal ones (SPEC §9).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Self
+
+import numpy as np
+from pydantic import Field
+
+from cooplift.controllers.robust_sdre import DualArmCompensation, RobustSDRE
+from cooplift.errors import ConfigError, UnreachablePoseError
+from cooplift.plants.arm import ArmParams, PlanarArm
+from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
+from cooplift.protocols import FloatArray, Reference
+from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
+from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
+from cooplift.trajectories.planar import ArmJointReference
+from cooplift.uncertainty import draw_gamma, perturb_arm
+
+__all__ = ["DualArmReference", "Scenario", "StackedSDRE"]
+
+_REFERENCE_CACHE: dict[tuple, DualArmReference] = {}
+
+#: Paper B Case 1 split of the 5.3 kg payload (left : right), SPEC §8.
+CASE1_RATIO = (3.1, 2.2)
+
+
+class PayloadSection(Strict):
+    """``[payload]``: Case 1 point masses at each end effector (plant mode ``independent``)."""
+
+    left: float = Field(3.1, ge=0, le=1e3, description="Point mass of the left arm [kg].")
+    right: float = Field(2.2, ge=0, le=1e3, description="Point mass of the right arm [kg].")
+
+
+class ObjectSection(Strict):
+    """``[object]``: the rigid bar both arms hold (Case 2)."""
+
+    mass: float = Field(5.3, ge=0, le=1e3, description="Object mass [kg].")
+    width: float = Field(0.2, ge=0, le=10, description="Distance between the grasp points [m].")
+    inertia: float | None = Field(
+        None, ge=0, description="Centroidal inertia [kg m^2]; default m width^2 / 12."
+    )
+    grasp_angles: list[float] = Field(
+        [0.0, math.pi], min_length=2, max_length=2,
+        description="End-effector orientation relative to the object, left and right [rad].",
+    )  # fmt: skip
+
+    def params(self) -> ObjectParams:
+        return ObjectParams(self.mass, self.width, self.inertia, tuple(self.grasp_angles))
+
+
+class PlantSection(Strict):
+    """``[plant]``: how the payload loads the arms."""
+
+    mode: Literal["independent", "sharing", "closed"] = Field(
+        "sharing",
+        description="independent: Case 1 point masses; sharing: SPEC mode P (minimum-effort "
+        "split, paper); closed: exact closed chain (SPEC mode C).",
+    )
+    share_inertia: bool = Field(
+        False,
+        description="Mode P: include each arm's own lagged inertial torque in the split "
+        "(SPEC's literal reading; unstable, see docs/paper_b.md).",
+    )
+
+
+class DualArmController(Strict):
+    """``[controller]``: which law, which policy, and its design parameters."""
+
+    type: Literal["robust_sdre", "sdre", "miss"] = Field(
+        "robust_sdre", description="robust_sdre (SPEC §5), sdre (nominal), miss (SPEC §7)."
+    )
+    policy: Literal["independent", "overall"] = Field(
+        "overall", description="One Riccati equation per arm, or one for the stacked model."
+    )
+    left: ArmWeights = ArmWeights()
+    right: ArmWeights = ArmWeights(r=[1e-3, 1e-3, 1e-3])
+    a: float = Field(15.0, gt=0, description="Design parameter a (Paper B: 15).")
+    b: float = Field(30.0, gt=0, description="Design parameter b (Paper B: 30).")
+    c: float = Field(5.0, gt=0, description="Design parameter c (Paper B: 5).")
+    alpha: float = Field(0.5, gt=0, description="Scaling of the unmatched channel (Paper B: 0.5).")
+    vertices: Literal["all", "upper"] = Field(
+        "all", description="Uncertainty vertices for H, M: all 2^6 or only gamma = gamma0."
+    )
+    bound: Literal["dominant", "elementwise"] = Field(
+        "dominant", description="How the vertex worst case becomes H, M (see robust_sdre)."
+    )
+    k_sigma: list[float] = Field(
+        [5.0, 5.0, 2.0], min_length=3, max_length=3, description="MiSS switching gains [N m]."
+    )
+    phi: float = Field(0.02, gt=0, description="MiSS boundary layer.")
+    miss_weight_scale: float = Field(
+        1.0, gt=0, description="MiSS uses Q = miss_weight_scale * Qhat (SPEC §7: 1)."
+    )
+    feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d to u_add.")
+    compensate_friction: bool = Field(True, description="Include b_nv(qd) in u_add.")
+    riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that may reuse a gain.")
+
+
+class DualArmReference:
+    """Joint references of both arms for an object path: ``Reference`` of 6 joints, task 4.
+
+    ``position = [qL, qR]`` etc.; ``task = [xL, yL, xR, yR]``, the desired
+    end-effector positions.
+
+    The closed-form IK returns angles wrapped to ``(-pi, pi]`` (and ``q3 = phi -
+    q1 - q2``), which jumps by ``2 pi`` when a joint crosses ``+-pi``.  Each
+    joint angle is therefore shifted by the multiple of ``2 pi`` that puts it
+    nearest to an unwrapped anchor sampled every ``anchor_dt`` seconds on
+    ``[0, t_final]`` at construction (so the reference stays a pure function
+    of ``t``).  Evaluated references are memoised by ``t`` (the same instance
+    serves every run of a scenario family, see :func:`_shared_reference`).
+    """
+
+    def __init__(
+        self,
+        refs: tuple[ArmJointReference, ArmJointReference],
+        t_final: float = 5.0,
+        anchor_dt: float = 0.005,
+    ) -> None:
+        self.refs = refs
+        self._memo: dict[float, Reference] = {}
+        self._dt = float(anchor_dt)
+        n = max(2, math.ceil(t_final / anchor_dt) + 2)
+        raw = np.array(
+            [np.concatenate([r(i * anchor_dt).position for r in refs]) for i in range(n)]
+        )
+        self._anchor = np.unwrap(raw, axis=0)
+
+    def __call__(self, t: float) -> Reference:
+        ref = self._memo.get(t)
+        if ref is None:
+            ref = self._evaluate(t)
+            if len(self._memo) < 200_000:
+                self._memo[t] = ref
+        return ref
+
+    def _unwrap(self, q: FloatArray, t: float) -> FloatArray:
+        i = min(max(round(t / self._dt), 0), self._anchor.shape[0] - 1)
+        a = self._anchor[i]
+        return q + 2.0 * np.pi * np.round((a - q) / (2.0 * np.pi))
+
+    def _evaluate(self, t: float) -> Reference:
+        a = self.refs[0](t)
+        b = self.refs[1](t)
+        return Reference(
+            self._unwrap(np.concatenate([a.position, b.position]), t),
+            np.concatenate([a.velocity, b.velocity]),
+            np.concatenate([a.acceleration, b.acceleration]),
+            np.concatenate([a.task, b.task]),
+        )
+
+
+class StackedSDRE:
+    """Nominal SDRE of several arms (SPEC §3) under the independent or overall policy.
+
+    A thin driver of :class:`~cooplift.controllers.robust_sdre.ArmRiccati`:
+    ``u = -R^-1 B' P e + u_add`` per arm.
+    """
+
+    def __init__(self, arms, Q, R, *, compensation=None, policy="overall") -> None:
+        from cooplift.controllers.miss import MiSS
+
+        # MiSS with zero switching gain is exactly the nominal SDRE law
+        self._law = MiSS(arms, Q, R, k_sigma=(0.0, 0.0, 0.0), compensation=compensation,
+                         policy=policy)  # fmt: skip
+        self.policy = policy
+
+    @property
+    def diagnostics(self):
+        return {"riccati_held": self._law.diagnostics["riccati_held"]}
+
+    def gains(self, state: FloatArray) -> list[FloatArray]:
+        return self._law.gains(state)
+
+    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        return self._law.update(t, state, reference)
+
+
+class Scenario(ScenarioBase):
+    """Two arms carrying a payload along Paper B's straight line."""
+
+    kind: Literal["dual_arm"] = "dual_arm"
+    left_arm: ArmSection = ArmSection(base=[-0.5, 0.0])
+    right_arm: ArmSection = ArmSection(base=[0.5, 0.0])
+    plant: PlantSection = PlantSection()
+    payload: PayloadSection = PayloadSection()
+    object: ObjectSection = ObjectSection()
+    path: LinePath = LinePath()
+    controller: DualArmController = DualArmController()
+    uncertainty: UncertaintySection = UncertaintySection()
+    saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
+
+    controller_types = ("robust_sdre", "sdre", "miss")
+
+    # ------------------------------------------------------------------ contract
+    @property
+    def payload_kg(self) -> float:
+        if self.plant.mode == "independent":
+            return self.payload.left + self.payload.right
+        return self.object.mass
+
+    def with_payload(self, mass_kg: float) -> Self:
+        m = float(mass_kg)
+        if self.plant.mode == "independent":
+            tot = self.payload.left + self.payload.right
+            fl = self.payload.left / tot if tot > 0 else CASE1_RATIO[0] / sum(CASE1_RATIO)
+            return self.model_copy(
+                update={"payload": PayloadSection(left=m * fl, right=m * (1.0 - fl))}
+            )
+        return self.model_copy(update={"object": self.object.model_copy(update={"mass": m})})
+
+    def with_controller(self, name: str) -> Self:
+        if name not in self.controller_types:
+            raise ConfigError("controller.type", " or ".join(self.controller_types), name)
+        return self.model_copy(
+            update={"controller": self.controller.model_copy(update={"type": name})}
+        )
+
+    # ------------------------------------------------------------------ building
+    def arm_params(self) -> tuple[ArmParams, ArmParams]:
+        """Nominal parameters of both arms (with the Case 1 point masses if independent)."""
+        ind = self.plant.mode == "independent"
+        pl = self.payload.left if ind else 0.0
+        pr = self.payload.right if ind else 0.0
+        return self.left_arm.params(payload=pl), self.right_arm.params(payload=pr)
+
+    def gammas(self) -> tuple[FloatArray, FloatArray]:
+        """The per-arm relative parameter errors of this scenario's seed (left, right)."""
+        seed = self.uncertainty.seed if self.uncertainty.seed is not None else self.seed
+        rng = np.random.default_rng(seed)
+        return draw_gamma(self.uncertainty.gamma0, rng), draw_gamma(self.uncertainty.gamma0, rng)
+
+    def _object(self) -> ObjectParams | None:
+        return None if self.plant.mode == "independent" else self.object.params()
+
+    def reference(self, arms: tuple[PlanarArm, PlanarArm]) -> DualArmReference:
+        """Joint references for both arms on the object path (checked for reachability).
+
+        Memoised per process on everything the reference depends on (path,
+        object grasp geometry, arm kinematics, duration), so the seeds of a
+        robustness study share one reference and its evaluated samples.
+        """
+        key = (
+            self.path.model_dump_json(), self.object.width, tuple(self.object.grasp_angles),
+            tuple(arms[0]._p[[0, 1, 2, 13, 14]]), tuple(arms[1]._p[[0, 1, 2, 13, 14]]),
+            self.sim.t_final,
+        )  # fmt: skip
+        ref = _REFERENCE_CACHE.get(key)
+        if ref is None:
+            ref = self._build_reference(arms)
+            if len(_REFERENCE_CACHE) > 16:
+                _REFERENCE_CACHE.clear()
+            _REFERENCE_CACHE[key] = ref
+        return ref
+
+    def _build_reference(self, arms: tuple[PlanarArm, PlanarArm]) -> DualArmReference:
+        line = self.path.line()
+        obj = self.object.params()
+        refs = []
+        for k, ((rx, ry), ga) in enumerate(zip(obj.grasp_offsets, obj.grasp_angles)):
+            c, s = math.cos(line.phi), math.sin(line.phi)
+            sub = line.offset(c * rx - s * ry, s * rx + c * ry, ga)
+            side = ("left", "right")[k]
+            try:
+                refs.append(ArmJointReference(arms[k], sub, elbow=self.path.elbow,
+                                              t_check=self.sim.t_final))  # fmt: skip
+            except UnreachablePoseError as err:
+                if obj.width > 0:
+                    try:
+                        ArmJointReference(arms[k], line.offset(0.0, 0.0, ga), elbow=self.path.elbow,
+                                          t_check=self.sim.t_final)  # fmt: skip
+                    except UnreachablePoseError:
+                        pass
+                    else:
+                        raise ConfigError(
+                            "object.width",
+                            f"an object the arms can reach (the {side} grasp leaves the "
+                            f"workspace: {err})",
+                            obj.width,
+                        ) from None
+                raise ConfigError(
+                    "path", f"a path inside the {side} arm's workspace ({err})"
+                ) from None
+        return DualArmReference((refs[0], refs[1]), t_final=self.sim.t_final)
+
+    def _check_holdable(self, arms: tuple[PlanarArm, PlanarArm], q0: FloatArray, obj) -> None:
+        """ConfigError if the motors cannot hold the payload at rest at the start pose."""
+        qs = (q0[0:3], q0[3:6])
+        if obj is None or obj.mass == 0.0:
+            shares = [np.zeros(3), np.zeros(3)]
+        else:
+            from cooplift.plants.dual_arm import grasp_transport
+
+            Js = [a.jacobian(q) for a, q in zip(arms, qs)]
+            taus = [a.gravity(q) for a, q in zip(arms, qs)]
+            Ws = [grasp_transport(r) for r in obj.grasp_offsets]
+            g = arms[0].params.gravity
+            shares = min_effort_split(Js, Ws, taus, np.array([0.0, -obj.mass * g, 0.0]))
+        for k, (arm, q) in enumerate(zip(arms, qs)):
+            u = arm.gravity(q) - arm.jacobian(q).T @ shares[k]
+            stall = np.asarray(arm.params.stall_torque)
+            j = int(np.argmax(np.abs(u) / stall))
+            if abs(u[j]) > stall[j]:
+                side = ("left", "right")[k]
+                fld = f"payload.{side}" if obj is None else "object.mass"
+                mass = (self.payload.left, self.payload.right)[k] if obj is None else obj.mass
+                raise ConfigError(
+                    fld,
+                    f"a payload the motors can hold at rest ({side} joint {j + 1} needs "
+                    f"{abs(u[j]):.1f} N m, stall torque {stall[j]:.1f} N m)",
+                    mass,
+                )
+
+    def build_controller(self, nominal: DualArm, *, dt: float | None = None):
+        """The controller named in ``[controller]``, on the nominal model."""
+        c = self.controller
+        arms = list(nominal.arms)
+        comp = DualArmCompensation(arms, nominal.obj, friction=c.compensate_friction,
+                                   feedforward=c.feedforward)  # fmt: skip
+        Qhat = [np.diag([w.q] * 3 + [w.q * w.v] * 3) for w in (c.left, c.right)]
+        Rhat = [np.diag(w.r) for w in (c.left, c.right)]
+        if c.type == "robust_sdre":
+            return RobustSDRE(arms, Qhat, Rhat, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
+                              gamma0=self.uncertainty.gamma0, compensation=comp, policy=c.policy,
+                              vertices=c.vertices, bound=c.bound,
+                              riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+        if c.type == "sdre":
+            return StackedSDRE(arms, [c.c**2 * q for q in Qhat], Rhat, compensation=comp,
+                               policy=c.policy)  # fmt: skip
+        from cooplift.controllers.miss import MiSS
+
+        return MiSS(arms, [c.miss_weight_scale * q for q in Qhat], Rhat, k_sigma=c.k_sigma,
+                    phi=c.phi, compensation=comp, policy=c.policy,
+                    dt=dt if dt is not None else self.sim.dt_control,
+                    riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+
+    def prepare(self) -> Prepared:
+        nl, nr = self.arm_params()
+        obj = self._object()
+        nominal = DualArm(nl, nr, obj)
+        gl, gr = self.gammas()
+        true_params = (perturb_arm(nl, gl) if np.any(gl) else nl,
+                       perturb_arm(nr, gr) if np.any(gr) else nr)  # fmt: skip
+        true_model = DualArm(*true_params, obj)
+        ref = self.reference(nominal.arms)
+        r0 = ref(0.0)
+        if self.plant.mode == "closed" and (np.any(gl) or np.any(gr)):
+            # the object is physically grasped: start from the true arms' IK
+            q0 = self._true_start(true_model)
+        else:
+            q0 = r0.position
+        self._check_holdable(true_model.arms, q0, obj)
+        x0 = np.concatenate([q0[0:3], np.zeros(3), q0[3:6], np.zeros(3)])
+        plant = DualArmPlant(
+            true_model,
+            self.plant.mode,
+            saturation=self.saturation,
+            share_inertia=self.plant.share_inertia,
+            output_model=nominal,
+        )
+        controller = self.build_controller(nominal)
+        meta = {
+            "controller": self.controller.type,
+            "policy": self.controller.policy,
+            "plant_mode": self.plant.mode,
+            "payload_kg": self.payload_kg,
+            "gamma_left": gl.tolist(),
+            "gamma_right": gr.tolist(),
+        }
+        return Prepared(plant, controller, ref, x0, self.sim.settings(), metadata=meta)
+
+    def _true_start(self, true_model: DualArm) -> FloatArray:
+        line = self.path.line()
+        tp = line(0.0)
+        poses = true_model.grasp_poses(tp.pose)
+        out = []
+        for arm, p in zip(true_model.arms, poses):
+            try:
+                out.append(arm.inverse_kinematics(p[0], p[1], p[2], self.path.elbow))
+            except UnreachablePoseError as err:
+                raise ConfigError(
+                    "path.start", f"a start pose the true arms reach ({err})"
+                ) from None
+        return np.concatenate(out)
