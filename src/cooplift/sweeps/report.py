@@ -1,0 +1,173 @@
+"""Summaries and figures of a sweep store (what ``cooplift sweep report`` prints and draws)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SweepSummary", "empirical_capacity", "summarize", "write_plots"]
+
+QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
+
+
+def _quantiles(values: Sequence[float | None]) -> dict[str, float | None]:
+    v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    names = ("min", "p5", "median", "p95", "max")
+    if v.size == 0:
+        return dict.fromkeys(names)
+    return {n: float(np.quantile(v, q)) for n, q in zip(names, QUANTILES)}
+
+
+def empirical_capacity(rows: Sequence[dict[str, Any]], flag: str = "feasible") -> float | None:
+    """The largest payload such that every case at that payload and below has ``flag`` set.
+
+    Over a sweep of uncertainty seeds this is a robust capacity estimate: the
+    heaviest payload carried in *every* sampled case.  ``None`` when the
+    lightest payload already fails in some case (or no row has a payload).
+    """
+    by_mass: dict[float, list[bool]] = defaultdict(list)
+    for r in rows:
+        m = r.get("payload_kg")
+        if m is not None:
+            by_mass[float(m)].append(bool(r.get(flag)))
+    best = None
+    for m in sorted(by_mass):
+        if not all(by_mass[m]):
+            break
+        best = m
+    return best
+
+
+@dataclass
+class SweepSummary:
+    """Counts, pass rate and distributions of a set of case rows."""
+
+    planned: int
+    stored: int
+    error_bound: float
+    statuses: dict[str, int]
+    pass_rate: float | None
+    feasible_rate: float | None
+    max_error_m: dict[str, float | None]
+    max_input_norm: dict[str, float | None]
+    by_controller: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return dict(self.__dict__)
+
+
+def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: float) -> SweepSummary:
+    """Summary of stored case rows.
+
+    ``pass_rate`` is the fraction of cases that completed with every task error
+    within ``error_bound``; ``feasible_rate`` also requires every commanded
+    input inside its envelope (the DLCC constraints C1-C3).
+    """
+    statuses: dict[str, int] = defaultdict(int)
+    for r in rows:
+        statuses[str(r["status"])] += 1
+    n = len(rows)
+
+    def rate(rs: Sequence[dict[str, Any]], key: str) -> float | None:
+        return (sum(int(r[key]) for r in rs) / len(rs)) if rs else None
+
+    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        by[str(r.get("controller"))].append(r)
+    per = {
+        c: {
+            "cases": len(rs),
+            "pass_rate": rate(rs, "passed"),
+            "feasible_rate": rate(rs, "feasible"),
+            "median_max_error_m": _quantiles([r["max_error_m"] for r in rs])["median"],
+            "capacity_kg": empirical_capacity(rs),
+        }
+        for c, rs in sorted(by.items())
+    }
+    return SweepSummary(
+        planned=planned,
+        stored=n,
+        error_bound=error_bound,
+        statuses=dict(sorted(statuses.items())),
+        pass_rate=rate(rows, "passed"),
+        feasible_rate=rate(rows, "feasible"),
+        max_error_m=_quantiles([r["max_error_m"] for r in rows]),
+        max_input_norm=_quantiles([r["max_input_norm"] for r in rows]),
+        by_controller=per,
+    )
+
+
+def write_plots(
+    rows: Sequence[dict[str, Any]], directory: Path, *, error_bound: float, title: str = ""
+) -> list[Path]:
+    """Histograms of max error and max input norm, and capacity against controller.
+
+    Files: ``max_error_hist.png``, ``input_norm_hist.png`` and, when the
+    payload varies, ``capacity_by_controller.png`` (fraction of feasible cases
+    against payload per controller, and the empirical capacity of each).
+    """
+    from cooplift.report.plots import new_figure, save_figure
+
+    directory = Path(directory)
+    out: list[Path] = []
+    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        by[str(r.get("controller"))].append(r)
+
+    for key, fname, xlabel, scale, line in (
+        ("max_error_m", "max_error_hist.png", "max task error [mm]", 1e3, error_bound * 1e3),
+        ("max_input_norm", "input_norm_hist.png", "max input norm", 1.0, None),
+    ):
+        fig, axes = new_figure(size=(7, 4))
+        ax = axes[0, 0]
+        allv = [r[key] * scale for r in rows if r[key] is not None and math.isfinite(r[key])]
+        if allv:
+            lo, hi = min(allv), max(allv)
+            bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 21)
+            for c, rs in sorted(by.items()):
+                v = [r[key] * scale for r in rs if r[key] is not None and math.isfinite(r[key])]
+                ax.hist(v, bins=bins, alpha=0.6, label=f"{c} ({len(v)})")
+            if line is not None:
+                ax.axvline(line, color="k", ls="--", lw=1, label=f"E_max = {line:g} mm")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("cases")
+        ax.set_title(title)
+        out.append(save_figure(fig, directory / fname))
+
+    masses = {r.get("payload_kg") for r in rows if r.get("payload_kg") is not None}
+    if len(masses) > 1:
+        fig, axes = new_figure(1, 2, size=(11, 4))
+        ax, bx = axes[0, 0], axes[0, 1]
+        names, caps = [], []
+        for c, rs in sorted(by.items()):
+            grp: dict[float, list[int]] = defaultdict(list)
+            for r in rs:
+                if r.get("payload_kg") is not None:
+                    grp[float(r["payload_kg"])].append(int(r["feasible"]))
+            ms = sorted(grp)
+            ax.plot(ms, [np.mean(grp[m]) for m in ms], marker="o", label=c)
+            names.append(c)
+            caps.append(empirical_capacity(rs) or 0.0)
+        ax.set_xlabel("payload [kg]")
+        ax.set_ylabel("fraction of cases feasible (C1-C3)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend(fontsize=8)
+        bx.bar(names, caps, color=[f"C{i}" for i in range(len(names))])
+        bx.set_ylabel("empirical capacity [kg]\n(feasible in every case up to it)")
+        bx.set_title(title)
+        out.append(save_figure(fig, directory / "capacity_by_controller.png"))
+    return out
+
+
+def params_of(row: dict[str, Any]) -> dict[str, Any]:
+    """The axis values of a stored row."""
+    return json.loads(row["params"])

@@ -1,0 +1,325 @@
+"""Sweep files (TOML, validated by pydantic) and the seeded case generator.
+
+A sweep file names a base scenario, fixed overrides and one or more axes,
+each a dotted path into the scenario with its values::
+
+    name = "arm-robustness"
+    scenario = "single-arm-line"     # a built-in name or a path relative to this file
+    sampling = "grid"                # or "random" (then `samples = N`)
+    seed = 0                         # seed of the random sampling
+    error_bound = 0.04               # E_max [m] of the pass criterion (default by kind)
+
+    [overrides]                      # applied to every case
+    sim.t_final = 2.0
+    uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]
+
+    [[axes]]
+    path = "payload.mass"
+    values = [1.0, 3.0, 5.0]         # or: low = 1.0, high = 5.0, count = 5 (grid)
+                                     #     low/high alone: uniform draws (random)
+    [[axes]]
+    path = "uncertainty.seed"
+    seeds = 8                        # the integers 0 .. 7
+
+Grid sampling takes the Cartesian product (first axis outermost); random
+sampling draws ``samples`` distinct cases with ``numpy.random.default_rng(seed)``.
+Each case is the fully resolved scenario document; its *case key* is the
+SHA-256 of its canonical JSON (with the error bound), so two cases never
+share a row of the results store and a re-run finds the finished ones.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, ValidationError, model_validator
+
+from cooplift.capacity.constraints import default_error_bound
+from cooplift.errors import ConfigError
+from cooplift.scenarios.base import (
+    ScenarioBase,
+    Strict,
+    builtin_path,
+    parse_scenario,
+    read_toml,
+    validation_to_config_error,
+    with_overrides,
+)
+
+__all__ = ["Axis", "Case", "SweepPlan", "SweepSpec", "canonical_json", "load_spec", "plan_sweep"]
+
+
+class Axis(Strict):
+    """``[[axes]]``: one swept field; exactly one of ``values``, ``low``/``high``, ``seeds``."""
+
+    path: str = Field(
+        pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
+        description="Dotted path into the scenario, e.g. payload.mass, uncertainty.seed.",
+    )
+    values: list[Any] | None = Field(None, min_length=1, description="Explicit values.")
+    low: float | None = Field(None, description="Lower end of a numeric range.")
+    high: float | None = Field(None, description="Upper end of a numeric range.")
+    count: int | None = Field(None, ge=1, le=100_000, description="Grid points in [low, high].")
+    seeds: int | None = Field(None, ge=1, le=1_000_000, description="The integers 0 .. seeds-1.")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        given = [self.values is not None, self.low is not None or self.high is not None]
+        given.append(self.seeds is not None)
+        if sum(given) != 1:
+            raise ValueError("give exactly one of values, low/high, seeds")
+        if (self.low is None) != (self.high is None):
+            raise ValueError("give both low and high")
+        if self.low is not None and self.high is not None and not self.high >= self.low:
+            raise ValueError(f"high ({self.high}) must be >= low ({self.low})")
+        if self.count is not None and self.low is None:
+            raise ValueError("count goes with low/high")
+        if self.values is not None:
+            canon = [canonical_json(v) for v in self.values]
+            if len(set(canon)) != len(canon):
+                raise ValueError("values must be distinct")
+        return self
+
+    def grid_values(self) -> list[Any]:
+        """The values of this axis on a grid."""
+        if self.values is not None:
+            return list(self.values)
+        if self.seeds is not None:
+            return list(range(self.seeds))
+        assert self.low is not None and self.high is not None and self.count is not None
+        if self.count == 1 or self.low == self.high:
+            return [float(self.low)]
+        return [float(v) for v in np.linspace(self.low, self.high, self.count)]
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        """One random value of this axis."""
+        if self.values is not None:
+            return self.values[int(rng.integers(len(self.values)))]
+        if self.seeds is not None:
+            return int(rng.integers(self.seeds))
+        assert self.low is not None and self.high is not None
+        return float(rng.uniform(self.low, self.high))
+
+
+class SweepSpec(Strict):
+    """A Monte Carlo or grid study over one base scenario."""
+
+    name: str = Field("", description="Short name of the study.")
+    description: str = Field("", description="One or two sentences for humans.")
+    scenario: str = Field(description="Built-in scenario name or TOML path (relative to the file).")
+    sampling: Literal["grid", "random"] = Field("grid", description="grid or random.")
+    samples: int | None = Field(None, ge=1, le=10_000_000, description="Random: number of cases.")
+    seed: int = Field(0, ge=0, description="Seed of the random sampling.")
+    error_bound: float | None = Field(
+        None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
+    )
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="Dotted-path overrides applied to every case."
+    )
+    axes: list[Axis] = Field(min_length=1, description="The swept fields.")
+
+    @model_validator(mode="after")
+    def _sampling(self):
+        if self.sampling == "random" and self.samples is None:
+            raise ValueError("sampling = 'random' needs samples = N")
+        if self.sampling == "grid" and self.samples is not None:
+            raise ValueError("samples goes with sampling = 'random'")
+        paths = [a.path for a in self.axes]
+        dup = sorted({p for p in paths if paths.count(p) > 1})
+        if dup:
+            raise ValueError(f"axis path {dup[0]!r} appears twice")
+        for a in self.axes:
+            if self.sampling == "random" and a.count is not None:
+                raise ValueError(f"axis {a.path!r}: count goes with sampling = 'grid'")
+            if self.sampling == "grid" and a.low is not None and a.count is None:
+                raise ValueError(f"axis {a.path!r}: a grid over low/high needs count")
+        return self
+
+
+def canonical_json(obj: Any) -> str:
+    """Sorted-key, compact JSON; non-finite numbers are rejected."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _flatten(doc: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in doc.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+@dataclass(frozen=True)
+class Case:
+    """One simulation of a sweep.
+
+    Attributes
+    ----------
+    index
+        Position in the sweep (0-based, generation order).
+    key
+        SHA-256 (hex, 32 characters) of the canonical JSON of ``doc`` and the
+        error bound.
+    params
+        The axis values of this case (dotted path -> value).
+    doc
+        The fully resolved scenario document.
+    error_bound
+        E_max of the pass criterion [m].
+    """
+
+    index: int
+    key: str
+    params: dict[str, Any]
+    doc: dict[str, Any]
+    error_bound: float
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """A validated sweep: its spec, cases and identity."""
+
+    spec: SweepSpec
+    source: str
+    kind: str
+    error_bound: float
+    cases: list[Case]
+
+    @property
+    def plan_hash(self) -> str:
+        """SHA-256 of the ordered case keys: two plans are the same sweep iff equal."""
+        h = hashlib.sha256()
+        for c in self.cases:
+            h.update(c.key.encode())
+        return h.hexdigest()
+
+    @property
+    def axes(self) -> list[str]:
+        return [a.path for a in self.spec.axes]
+
+
+def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
+    """Read and validate a sweep file; errors name the field (``axes[1].values``)."""
+    path = Path(path)
+    doc = read_toml(path, what="SPEC")
+    if "overrides" in doc and isinstance(doc["overrides"], Mapping):
+        doc = {**doc, "overrides": _flatten(doc["overrides"])}
+    try:
+        spec = SweepSpec.model_validate(doc)
+    except ValidationError as err:
+        raise validation_to_config_error(err) from None
+    return spec, path.parent
+
+
+def _base_scenario(spec: SweepSpec, root: Path | None) -> tuple[ScenarioBase, str]:
+    ref = spec.scenario
+    candidate = (root / ref) if root is not None else Path(ref)
+    if candidate.suffix == ".toml" or candidate.exists():
+        return parse_scenario(read_toml(candidate, what="scenario")), str(candidate)
+    try:
+        return parse_scenario(read_toml(builtin_path(ref))), ref
+    except ConfigError as err:
+        raise ConfigError("scenario", err.expected, ref) from None
+
+
+def _apply(base: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
+    return with_overrides(base, overrides)
+
+
+def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
+    """Validate every case of ``spec`` and compute its key.
+
+    Every error is raised before any simulation, naming the sweep-file field:
+    ``overrides.<path>``, ``axes[i].path``, ``axes[i].values[j]``,
+    ``axes[i].low``/``high`` or ``samples``.
+    """
+    base, source = _base_scenario(spec, root)
+    try:
+        fixed = _apply(base, spec.overrides)
+    except ConfigError as err:
+        raise ConfigError(f"overrides.{err.field}", err.expected, err.got) from None
+    e_max = spec.error_bound if spec.error_bound is not None else _bound(fixed.kind)
+
+    # each axis value on its own, so that an error names the axis and the entry
+    for i, ax in enumerate(spec.axes):
+        if ax.values is not None:
+            probes = [(f"axes[{i}].values[{j}]", v) for j, v in enumerate(ax.values)]
+        elif ax.seeds is not None:
+            probes = [(f"axes[{i}].seeds", 0), (f"axes[{i}].seeds", ax.seeds - 1)]
+        else:
+            probes = [(f"axes[{i}].low", ax.low), (f"axes[{i}].high", ax.high)]
+        for where, value in probes:
+            try:
+                _apply(fixed, {ax.path: value})
+            except ConfigError as err:
+                if "known key" in err.expected or "table to descend" in err.expected:
+                    raise ConfigError(f"axes[{i}].path", err.expected, ax.path) from None
+                raise ConfigError(where, f"{err.field}: {err.expected}", value) from None
+
+    if spec.sampling == "grid":
+        combos = itertools.product(*[ax.grid_values() for ax in spec.axes])
+        param_sets = [dict(zip([a.path for a in spec.axes], c)) for c in combos]
+    else:
+        param_sets = _random_params(spec)
+
+    cases: list[Case] = []
+    seen: set[str] = set()
+    base_doc_overrides = dict(spec.overrides)
+    for params in param_sets:
+        try:
+            sc = _apply(base, {**base_doc_overrides, **params})
+        except ConfigError as err:
+            where = ", ".join(f"{k}={v!r}" for k, v in params.items())
+            raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
+        doc = sc.model_dump(mode="json", exclude_none=True)
+        key = hashlib.sha256(
+            canonical_json({"scenario": doc, "error_bound": e_max}).encode()
+        ).hexdigest()[:32]
+        if key in seen:  # two axis values that give the same scenario
+            raise ConfigError(
+                "axes", "values that give distinct scenarios (duplicate case)", params
+            )
+        seen.add(key)
+        cases.append(Case(len(cases), key, params, doc, e_max))
+    return SweepPlan(spec, source, base.kind, e_max, cases)
+
+
+def _bound(kind: str) -> float:
+    try:
+        return default_error_bound(kind)
+    except ConfigError:
+        raise ConfigError("error_bound", f"a value (no default for kind {kind!r})") from None
+
+
+def _random_params(spec: SweepSpec) -> list[dict[str, Any]]:
+    assert spec.samples is not None
+    rng = np.random.default_rng(spec.seed)
+    out: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    attempts = 0
+    limit = 100 * spec.samples + 1000
+    while len(out) < spec.samples:
+        attempts += 1
+        if attempts > limit:
+            raise ConfigError(
+                "samples",
+                f"at most the number of distinct cases the axes allow (found {len(out)})",
+                spec.samples,
+            )
+        params = {ax.path: ax.draw(rng) for ax in spec.axes}
+        c = canonical_json(params)
+        if c in seen:
+            continue
+        seen.add(c)
+        out.append(params)
+    return out

@@ -1,0 +1,290 @@
+"""The resumable results store of a sweep: one SQLite file (stdlib ``sqlite3``, WAL).
+
+Layout (schema version :data:`SCHEMA_VERSION`, also in ``PRAGMA user_version``;
+``PRAGMA application_id`` is :data:`APPLICATION_ID`)::
+
+    meta(key TEXT PRIMARY KEY, value TEXT)     format, schema_version, name, spec,
+                                               plan_hash, n_cases, axes, error_bound, ...
+    plan(idx INTEGER PRIMARY KEY, case_key TEXT UNIQUE, params TEXT)
+                                               every planned case, written once
+    cases(case_key TEXT PRIMARY KEY, idx, <metric columns>, params, metrics,
+          wall_s, worker, finished_at)         one row per finished case
+    results (VIEW)                             cases + one column per axis
+
+A row of ``cases`` is written in its own transaction as its case finishes, so
+a sweep killed at any point (Ctrl-C, SIGKILL, a lost Dask worker) keeps every
+finished case and a re-run with the same file runs only the others.  The file
+is the one output that is not written via a temporary name: it is append-only
+per case by design.
+
+Read it from pandas with ``pandas.read_sql("SELECT * FROM results", sqlite3.connect(path))``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import sqlite3
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from cooplift.errors import StoreError
+from cooplift.sweeps.worker import METRIC_COLUMNS
+
+__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore"]
+
+FORMAT = "cooplift-sweep"
+SCHEMA_VERSION = 1
+APPLICATION_ID = 0x436F4C53  # "CoLS"
+_HEADER = b"SQLite format 3\x00"
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _quote(name: str) -> str:
+    return '"' + name.replace('"', '""') + '"'
+
+
+class SweepStore:
+    """An open results file.  Use :meth:`create_or_resume` or :meth:`open`.
+
+    Every ``sqlite3`` failure surfaces as a one-line :class:`StoreError`
+    naming the file.
+    """
+
+    def __init__(self, path: Path, con: sqlite3.Connection, *, readonly: bool) -> None:
+        self.path = path
+        self.con = con
+        self.readonly = readonly
+
+    # ------------------------------------------------------------ opening
+    @classmethod
+    def open(cls, path: str | Path, *, readonly: bool = True) -> SweepStore:
+        """Open an existing store; a missing, corrupt or foreign file is a :class:`StoreError`."""
+        p = Path(path)
+        if not p.exists():
+            raise StoreError(f"{p}: no such file")
+        if not p.is_file():
+            raise StoreError(f"{p}: not a file")
+        cls._check_header(p, allow_empty=False)
+        store = cls(p, cls._connect(p, readonly=readonly), readonly=readonly)
+        store._validate()
+        return store
+
+    @classmethod
+    def create_or_resume(
+        cls, path: str | Path, *, meta: Mapping[str, Any], plan: Sequence[tuple[int, str, str]]
+    ) -> SweepStore:
+        """Open ``path`` for a sweep, creating it if needed.
+
+        Parameters
+        ----------
+        path
+            The SQLite file.
+        meta
+            Sweep description; ``meta["plan_hash"]`` identifies the sweep.
+        plan
+            ``(index, case_key, params_json)`` of every case.
+
+        Raises
+        ------
+        StoreError
+            If the file is not a cooplift store, is corrupt, or belongs to a
+            different sweep (another plan hash).
+        """
+        p = Path(path)
+        if p.exists() and not p.is_file():
+            raise StoreError(f"{p}: not a file")
+        fresh = not p.exists() or p.stat().st_size == 0
+        if not fresh:
+            cls._check_header(p, allow_empty=True)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        store = cls(p, cls._connect(p, readonly=False), readonly=False)
+        try:
+            if fresh:
+                store._set_wal()
+                store._create(meta, plan)
+            else:
+                store._validate()  # before anything is written to a file that may be foreign
+                have = store.meta().get("plan_hash")
+                if have != meta["plan_hash"]:
+                    raise StoreError(
+                        f"{p}: holds a different sweep (plan {str(have)[:12]}..., this spec "
+                        f"gives {str(meta['plan_hash'])[:12]}...); use another --db file"
+                    )
+                store._set_wal()
+        except BaseException:
+            store.close()
+            raise
+        return store
+
+    @staticmethod
+    def _check_header(p: Path, *, allow_empty: bool) -> None:
+        try:
+            with p.open("rb") as fh:
+                head = fh.read(len(_HEADER))
+        except OSError as err:
+            raise StoreError(f"{p}: cannot read ({err.strerror})") from None
+        if not head and allow_empty:
+            return
+        if head != _HEADER:
+            raise StoreError(f"{p}: not an SQLite file (not a cooplift sweep store)")
+
+    @staticmethod
+    def _connect(p: Path, *, readonly: bool) -> sqlite3.Connection:
+        try:
+            if readonly:
+                con = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
+            else:
+                con = sqlite3.connect(str(p), timeout=30)
+            con.isolation_level = None  # explicit transactions
+            con.row_factory = sqlite3.Row
+            return con
+        except sqlite3.DatabaseError as err:
+            raise StoreError(f"{p}: cannot open as SQLite ({err})") from None
+
+    def _set_wal(self) -> None:
+        with self._guard("setting WAL mode"):
+            self.con.execute("PRAGMA journal_mode=WAL")
+            self.con.execute("PRAGMA synchronous=FULL")
+
+    @contextlib.contextmanager
+    def _guard(self, what: str) -> Iterator[None]:
+        try:
+            yield
+        except sqlite3.DatabaseError as err:
+            raise StoreError(f"{self.path}: {what} failed ({err})") from None
+
+    def _create(self, meta: Mapping[str, Any], plan: Sequence[tuple[int, str, str]]) -> None:
+        cols = ",\n  ".join(f"{_quote(c)} {t}" for c, t in METRIC_COLUMNS.items())
+        with self._guard("creating the store"):
+            self.con.execute("BEGIN IMMEDIATE")
+            self.con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            self.con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            self.con.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            self.con.execute(
+                "CREATE TABLE plan (idx INTEGER PRIMARY KEY, case_key TEXT NOT NULL UNIQUE, "
+                "params TEXT NOT NULL)"
+            )
+            self.con.execute(
+                f"""CREATE TABLE cases (
+  case_key TEXT PRIMARY KEY REFERENCES plan(case_key),
+  idx INTEGER NOT NULL UNIQUE,
+  params TEXT NOT NULL,
+  {cols},
+  wall_s REAL,
+  worker TEXT,
+  finished_at TEXT NOT NULL
+)"""
+            )
+            axes = list(meta.get("axes", []))
+            extra = "".join(
+                f", json_extract(params, {_sql_str('$.' + _quote(a))}) AS {_quote(a)}" for a in axes
+            )
+            self.con.execute(f"CREATE VIEW results AS SELECT *{extra} FROM cases ORDER BY idx")
+            rows = {
+                "format": FORMAT,
+                "schema_version": str(SCHEMA_VERSION),
+                "created": _now(),
+                **{k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()},
+            }
+            self.con.executemany("INSERT INTO meta VALUES (?, ?)", sorted(rows.items()))
+            self.con.executemany("INSERT INTO plan VALUES (?, ?, ?)", plan)
+            self.con.execute("COMMIT")
+
+    def _validate(self) -> None:
+        p = self.path
+        try:
+            app = self.con.execute("PRAGMA application_id").fetchone()[0]
+            q = "SELECT name FROM sqlite_master WHERE type IN ('table', 'view')"
+            tables = {r[0] for r in self.con.execute(q)}
+        except sqlite3.DatabaseError as err:
+            raise StoreError(f"{p}: corrupt or not an SQLite database ({err})") from None
+        if app != APPLICATION_ID or "meta" not in tables:
+            raise StoreError(f"{p}: an SQLite file, but not a cooplift sweep store")
+        with self._guard("checking the store"):
+            check = self.con.execute("PRAGMA quick_check").fetchone()[0]
+        if check != "ok":
+            raise StoreError(f"{p}: the database is corrupt ({check})")
+        meta = self.meta()
+        if meta.get("format") != FORMAT:
+            raise StoreError(f"{p}: an SQLite file, but not a cooplift sweep store")
+        try:
+            version = int(meta.get("schema_version", "0"))
+        except ValueError:
+            version = -1
+        if version != SCHEMA_VERSION:
+            raise StoreError(
+                f"{p}: store schema version {meta.get('schema_version')!r}, this cooplift "
+                f"reads version {SCHEMA_VERSION}"
+            )
+        missing = {"plan", "cases", "results"} - tables
+        if missing:
+            raise StoreError(f"{p}: incomplete store (missing {', '.join(sorted(missing))})")
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        with contextlib.suppress(sqlite3.Error):
+            self.con.close()
+
+    def __enter__(self) -> SweepStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ reading
+    def meta(self) -> dict[str, str]:
+        """The ``meta`` table as a dict of strings."""
+        with self._guard("reading meta"):
+            return {r[0]: r[1] for r in self.con.execute("SELECT key, value FROM meta")}
+
+    def n_planned(self) -> int:
+        """Number of cases in the sweep."""
+        with self._guard("reading the plan"):
+            return int(self.con.execute("SELECT count(*) FROM plan").fetchone()[0])
+
+    def done_keys(self) -> set[str]:
+        """Case keys already stored."""
+        with self._guard("reading cases"):
+            return {r[0] for r in self.con.execute("SELECT case_key FROM cases")}
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every stored case (the ``results`` view), ordered by case index."""
+        with self._guard("reading cases"):
+            return [dict(r) for r in self.con.execute("SELECT * FROM results")]
+
+    def counts(self) -> dict[str, int]:
+        """Stored cases per status."""
+        with self._guard("reading cases"):
+            q = "SELECT status, count(*) FROM cases GROUP BY status ORDER BY status"
+            return {r[0]: int(r[1]) for r in self.con.execute(q)}
+
+    # ------------------------------------------------------------ writing
+    def insert(self, row: Mapping[str, Any]) -> bool:
+        """Store one finished case in its own transaction; False if it was already there."""
+        if self.readonly:
+            raise StoreError(f"{self.path}: opened read-only")
+        cols = ["case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker", "finished_at"]
+        values = [row.get(c) for c in cols[:-1]] + [_now()]
+        sql = (
+            f"INSERT INTO cases ({', '.join(_quote(c) for c in cols)}) "
+            f"VALUES ({', '.join('?' * len(cols))}) ON CONFLICT(case_key) DO NOTHING"
+        )
+        with self._guard("writing a case"):
+            self.con.execute("BEGIN IMMEDIATE")
+            try:
+                cur = self.con.execute(sql, values)
+                self.con.execute("COMMIT")
+            except BaseException:
+                self.con.execute("ROLLBACK")
+                raise
+        return cur.rowcount == 1
+
+
+def _sql_str(s: str) -> str:
+    return "'" + s.replace("'", "''") + "'"
