@@ -263,3 +263,38 @@ def test_variant_z_differs_where_the_spec_says():
         0.048,
     )
     assert VARIANT_Z.thrust_coefficient == SET_B.thrust_coefficient
+
+
+def test_every_paper_a_plant_and_controller_passes_the_conformance_check():
+    from cooplift.controllers.quad_lqr import CentralisedLQR
+    from cooplift.controllers.quad_sdre import (
+        DecentralisedTeamController,
+        EulerModel,
+        QuadrotorController,
+        SwarmController,
+    )
+    from cooplift.controllers.rosmc import ROSMCLaw
+    from cooplift.plants.quadrotor import QuadSwarm
+    from cooplift.sim import check_components
+    from cooplift.trajectories.spatial import HoldPose, Spiral, Stacked
+
+    tp = _team()
+    model = EulerModel.from_team(tp)
+    x_team = team_state([1.0, 0.0, 1.0])
+    check_components(
+        QuadTeam(tp), DecentralisedTeamController(tp, lambda: ROSMCLaw(model)), Spiral(), x_team
+    )
+    check_components(QuadTeam(tp), CentralisedLQR(tp), Spiral(), x_team)
+    qm = EulerModel.from_quadrotor(SET_B)
+    x1 = hover_state([0, 0, 1])
+    check_components(
+        Quadrotor(SET_B), QuadrotorController(SET_B, ROSMCLaw(qm)), HoldPose([0, 0, 1, 0]), x1
+    )
+    swarm = QuadSwarm((SET_B, SET_B))
+    ctrl = SwarmController([QuadrotorController(SET_B, ROSMCLaw(qm)) for _ in range(2)])
+    check_components(
+        swarm,
+        ctrl,
+        Stacked([HoldPose([0, 0, 1, 0]), HoldPose([1, 0, 1, 0])]),
+        np.concatenate([x1, hover_state([1, 0, 1])]),
+    )

@@ -550,8 +550,10 @@ def _findings(c: dict[str, Any]) -> list[str]:
                 f"{(m.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm against the SDRE's "
                 f"{(base.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm"
                 + (
-                    f"; grasp arrival spread {m.get('arrival_time_spread_s')}"
-                    if "grasp" in key
+                    "; not every vehicle settled within "
+                    f"{(m.get('arrival_radius_m') or 0) * 1e3:.0f} mm of its grasp point "
+                    f"during the {m.get('t_final_s', 0):g} s run"
+                    if "grasp" in key and m.get("arrival_time_spread_s") is None
                     else ""
                 )
                 + "."
