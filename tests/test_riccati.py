@@ -10,6 +10,7 @@ import pytest
 import scipy.linalg as sla
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from cooplift.errors import CoopliftError
 from cooplift.riccati import (
@@ -21,6 +22,7 @@ from cooplift.riccati import (
     newton_kleinman_reference,
     solve_care,
 )
+from cooplift.riccati.kernels import newton_kleinman_block, nk_work_size
 
 FUZZ = settings(derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -559,8 +561,6 @@ def test_block_without_inputs():
 # ----------------------------------------------------- kernel vs NumPy reference
 @pytest.mark.parametrize(("n", "m"), [(2, 1), (6, 3), (6, 9), (5, 0)])
 def test_kernel_equals_numpy_reference(n, m):
-    from cooplift.riccati import newton_kleinman_block, nk_work_size
-
     rng = np.random.default_rng(n * 10 + m)
     if m == 0:
         A = rng.standard_normal((n, n)) - 4.0 * np.eye(n)
@@ -596,41 +596,35 @@ def test_kernel_equals_numpy_reference(n, m):
     assert rel(P, Pc) < 1e-9
 
 
-def _njit_loop():
-    from numba import njit
-
-    from cooplift.riccati import newton_kleinman_block, nk_work_size
-
-    @njit(cache=True)
-    def loop(A, B, Q, Rinv, P, K):
-        nf, ni = nk_work_size(A.shape[0], B.shape[1])
-        fw = np.zeros(nf)
-        iw = np.zeros(ni, dtype=np.int64)
-        total = 0
-        for k in range(5):
-            Ak = A * (1.0 + 1e-3 * k)
-            its, _, status = newton_kleinman_block(Ak, B, Q, Rinv, P, K, 1e-12, 8, fw, iw)
-            if status != 0:
-                return -1
-            total += its
-        return total
-
-    return loop
+@njit(cache=True)
+def _nk_loop(A, B, Q, Rinv, P, K):
+    """A jitted caller of the kernel, as a compiled closed loop would be."""
+    nf, ni = nk_work_size(A.shape[0], B.shape[1])
+    fw = np.zeros(nf)
+    iw = np.zeros(ni, dtype=np.int64)
+    total = 0
+    for k in range(5):
+        Ak = A * (1.0 + 1e-3 * k)
+        its, _, status = newton_kleinman_block(Ak, B, Q, Rinv, P, K, 1e-12, 8, fw, iw)
+        if status != 0:
+            return -1
+        total += its
+    return total
 
 
 def test_kernel_callable_from_njit():
-    loop = _njit_loop()
+    from cooplift import riccati
+
+    assert riccati.newton_kleinman_block is newton_kleinman_block  # lazy re-export
     A, B, Q, R = random_system(21, 4, 2)
     P = solve_care(A, B, Q, R)
     K = np.zeros((2, 4))
-    assert loop(A, B, Q, np.linalg.inv(R), P, K) > 0
+    assert _nk_loop(A, B, Q, np.linalg.inv(R), P, K) > 0
     A4 = A * (1.0 + 4e-3)
     assert rel(P, solve_care(A4, B, Q, R)) < 1e-9
 
 
 def test_kernel_reports_non_stabilising_start():
-    from cooplift.riccati import newton_kleinman_block, nk_work_size
-
     A, B, Q, R = random_system(2, 3, 1)
     Pbad = -solve_care(-A, B, Q, R)  # the anti-stabilising solution
     nf, ni = nk_work_size(3, 1)

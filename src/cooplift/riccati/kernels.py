@@ -807,19 +807,20 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                             Pb[a, c] = P[ia, ic]
         if st != NK_OK:
             refok[b] = 0
-            itn, res, st = newton_kleinman_block(Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, wk, iwork)
-            its += itn
-            nfact += itn
-            if st != NK_OK and extrapolate:
-                # the extrapolated start failed: retry from the last solution
-                for a in range(ns):
-                    for c in range(ns):
-                        Pb[a, c] = P[sidx[a], sidx[c]]
+            # from the (extrapolated) start, then, if that was extrapolated and
+            # failed, from the last solution (one call site keeps compile time down)
+            for attempt in range(2 if extrapolate else 1):
+                if attempt == 1:
+                    for a in range(ns):
+                        for c in range(ns):
+                            Pb[a, c] = P[sidx[a], sidx[c]]
                 itn, res, st = newton_kleinman_block(
                     Ab, Bb, Qb, Rib, Pb, Kb, tol, max_iter, wk, iwork
                 )
                 its += itn
                 nfact += itn
+                if st == NK_OK:
+                    break
             if st == NK_OK:
                 # freeze the last factorised operator (see newton_kleinman_block's layout)
                 nn = ns * ns
