@@ -247,10 +247,10 @@ class TeamParams:
             [q.translational_drag for q in self.quadrotors] + [self.payload.translational_drag],
             dtype=float,
         )
-        ang = np.zeros((n, 3, 3))
+        ang = np.zeros((n, 3))
         rz = np.zeros((n, 3, 3))
         for k, (qp, psi) in enumerate(zip(self.quadrotors, self.yaws)):
-            ang[k] = np.diag(qp.angular_drag)
+            ang[k] = qp.angular_drag
             rz[k] = _rz(psi)
         gyro = np.concatenate(
             [q.rotor_inertia * np.array([1.0, -1.0, 1.0, -1.0]) for q in self.quadrotors]
@@ -266,6 +266,7 @@ class TeamParams:
             kft=kft,
             angular_drag=ang,
             yaw_rot=rz,
+            yaw_rot_t=np.ascontiguousarray(np.transpose(rz, (0, 2, 1))),
             payload_offset=-self.com_offset,
         )
 
@@ -294,6 +295,7 @@ class TeamConstants(NamedTuple):
     kft: FloatArray
     angular_drag: FloatArray
     yaw_rot: FloatArray
+    yaw_rot_t: FloatArray
     payload_offset: FloatArray
 
 
@@ -395,14 +397,21 @@ def team_derivative(
     tau = U[1:4].copy()
     tau += float(c.gyro @ omega) * np.array([w[1], -w[0], 0.0])
     # translational drag on each body's relative airspeed, and its moment
-    wr = np.cross(w, c.r_bodies)  # (nb, 3) in B
-    vb = x[V][None, :] + wr @ R.T  # world velocities of the bodies
+    r = c.r_bodies
+    S = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    vb = x[V][None, :] + r @ (R @ S).T  # world velocities of the bodies: v + R (w x r)
     fb = c.kft * (wind[None, :] - vb)  # world forces
-    tau += np.sum(np.cross(c.r_bodies, fb @ R), axis=0)
+    fB = fb @ R  # in frame B
+    tau += np.array(
+        [
+            np.sum(r[:, 1] * fB[:, 2] - r[:, 2] * fB[:, 1]),
+            np.sum(r[:, 2] * fB[:, 0] - r[:, 0] * fB[:, 2]),
+            np.sum(r[:, 0] * fB[:, 1] - r[:, 1] * fB[:, 0]),
+        ]
+    )
     # rotational drag of each quadrotor in its own frame
-    for k in range(c.yaw_rot.shape[0]):
-        wq = c.yaw_rot[k].T @ w
-        tau -= c.yaw_rot[k] @ (c.angular_drag[k] @ (wq * np.abs(wq)))
+    wq = c.yaw_rot_t @ w  # (n, 3): body rates in each vehicle's frame
+    tau -= np.einsum("kij,kj->i", c.yaw_rot, c.angular_drag * wq * np.abs(wq))
     Iw = c.inertia @ w
     dw = c.inertia_inv @ (tau - _cross(w, Iw))
     acc = (R[:, 2] * U[0] + np.sum(fb, axis=0)) / c.mass
