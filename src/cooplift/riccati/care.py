@@ -393,8 +393,8 @@ def solve_care(
     --------
     >>> import numpy as np
     >>> P = solve_care(np.array([[1.0]]), np.array([[1.0]]), np.eye(1), np.eye(1))
-    >>> float(P[0, 0])  # 1 + sqrt(2)
-    2.414213562373095
+    >>> round(float(P[0, 0]), 12)  # 1 + sqrt(2)
+    2.414213562373
     """
     A, B, Q, R = check_care_inputs(A, B, Q, R)
     _check_stabilisable(A, B)

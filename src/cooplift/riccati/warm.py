@@ -73,13 +73,23 @@ class WarmCARE:
 
     Made for SDRE loops, where ``A(x)`` and ``B(x)`` change slowly from one
     control step to the next.  The first call (and any call after a failure)
-    solves cold with :func:`~cooplift.riccati.solve_care`; later calls run
-    Newton–Kleinman (Kleinman 1968) from the previous P in a compiled kernel,
-    block by block, and fall back to the cold solve for any block where the
-    iteration does not converge or does not end at the stabilising solution.
+    solves cold with :func:`~cooplift.riccati.solve_care`, block by block.
+    Later calls run, per block and in a compiled kernel:
+
+    1. nothing, if the block's data are bit-for-bit those of its last solve;
+    2. otherwise, from the start ``2 P_last - P_before`` (linear extrapolation
+       along the trajectory; ``P_last`` on the second call), up to ``chord``
+       chord steps: Newton–Kleinman corrections whose Lyapunov operator is
+       frozen at the last factorisation, so each step is one back-substitution;
+    3. if that is not accepted, Newton–Kleinman (Kleinman 1968) with a fresh
+       factorisation each iteration, from the same start and then from
+       ``P_last``; its last operator becomes the frozen one;
+    4. if that fails too, the cold solve (counted in ``stats.fallbacks``).
+
     A warm result is accepted only when its relative residual is at most
-    ``tol`` and a Lyapunov certificate proves the closed loop Hurwitz, so it
-    equals the cold solution to about ``cond * tol``.
+    ``tol`` and a Lyapunov certificate proves the closed loop ``A - B K``
+    Hurwitz, so it is the stabilising solution and equals the cold one to
+    about ``cond * tol``.
 
     Parameters
     ----------
@@ -113,8 +123,15 @@ class WarmCARE:
     symmetric to ``1e-8`` relative; otherwise the cold path runs and raises the
     :class:`~cooplift.errors.RiccatiError` of :func:`solve_care`.
 
-    The compiled kernels are loaded on construction (numba cache; compiled on
-    first use in a fresh environment).  An instance is not thread-safe.
+    The compiled kernels are loaded from numba's cache on first use (and
+    compiled, once, in a fresh environment).  An instance is not thread-safe.
+
+    Raises
+    ------
+    RiccatiError
+        ``"dimension"`` for invalid sizes or blocks.
+    ValueError
+        For a non-positive ``tol`` or ``max_iter < 1``.
 
     Examples
     --------
