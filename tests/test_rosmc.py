@@ -123,3 +123,14 @@ def test_rosmc_removes_the_steady_error_of_a_constant_matched_disturbance():
     # SDRE offset: a / w_n^2 up to the drag term in the loop
     assert r_sdre.task_error[-1, 0] == pytest.approx(a / 2.0**2, rel=0.05)
     assert abs(r_smc.task_error[-1, 0]) < 0.05 * abs(r_sdre.task_error[-1, 0])
+
+
+def test_chattering_index_of_a_sinusoid():
+    from cooplift.controllers.rosmc import chattering_index
+
+    dt, w = 1e-3, 3.0
+    t = np.arange(0, 2 * np.pi / w * 10, dt)
+    u = np.column_stack([np.sin(w * t), 2 * np.sin(w * t)])
+    # mean |du/dt| of A sin(w t) over whole periods is 2 A w / pi, summed over columns
+    assert chattering_index(u, dt) == pytest.approx(2 * 3 * w / np.pi, rel=1e-3)
+    assert chattering_index(np.ones((50, 3)), dt) == 0.0

@@ -463,6 +463,14 @@ class DecentralisedTeamController:
         self.com = team.com_offset
         self._diag: dict[str, FloatArray] = {}
 
+    def _team_omega_bar(self, U: FloatArray) -> float:
+        """``sum_q (w1 - w2 + w3 - w4)`` of the rotor speeds the split of ``U`` gives."""
+        total = 0.0
+        for q in range(self.n):
+            w = signed_sqrt(self.allocator.rotor_speed_squares(q, self.allocator.share(q, U)))
+            total += float(w[0] - w[1] + w[2] - w[3])
+        return total
+
     def _measured_structure(self, x: FloatArray, q: int) -> FloatArray:
         p, v, R, w = measure_quadrotor(x, self.r[q], self.yaw[q])
         if self.noise is not None:
@@ -498,14 +506,13 @@ class DecentralisedTeamController:
         else:
             for q in range(self.n):
                 U_all.append(self.laws[q].wrench(t, self._measured_structure(state, q), ref))
-        ob = 0.0
         for q in range(self.n):
             u_q = self.allocator.share(q, U_all[q])
-            w = signed_sqrt(self.allocator.rotor_speed_squares(q, u_q))
-            cmd[4 * q : 4 * q + 4] = w
-            ob += float(w[0] - w[1] + w[2] - w[3])
-        for law in self.laws:
-            law.omega_bar = ob
+            cmd[4 * q : 4 * q + 4] = signed_sqrt(self.allocator.rotor_speed_squares(q, u_q))
+        # gyroscopic coefficient of the next step: every vehicle knows the allocation, so
+        # it computes the whole team's sum of Omega_bar from its own wrench, no messages
+        for k, law in enumerate(self.laws):
+            law.omega_bar = self._team_omega_bar(U_all[k])
         diag = dict(self.laws[0].diagnostics)
         U_arr = np.array(U_all)
         diag["wrench_spread"] = np.max(U_arr, axis=0) - np.min(U_arr, axis=0)

@@ -87,6 +87,7 @@ METRIC_KEYS = (
     "final_position_error_m",
     "max_attitude_error_rad",
     "max_tilt_rad",
+    "max_body_rate_rad_s",
     "max_rotor_speed_rad_s",
     "min_rotor_speed_rad_s",
     "rotor_speed_limit_rad_s",
@@ -571,6 +572,18 @@ def _findings(c: dict[str, Any]) -> list[str]:
             f"({sp['max_position_error_m'] * 1e3:.0f} vs "
             f"{sd['max_position_error_m'] * 1e3:.0f} mm) "
             "are set by the first second (velocity step of the spiral start)."
+        )
+    lq = c.get("spiral_lqr")
+    if lq and sd:
+        diff = abs(lq["max_position_error_m"] - sd["max_position_error_m"])
+        rate = sd.get("max_body_rate_rad_s")
+        f.append(
+            "The centralised hover LQR and the decentralised SDRE differ by "
+            f"{diff * 1e3:.2f} mm in max error on the spiral: the body rates stay below "
+            + ("n/a" if rate is None else f"{rate:.2f}")
+            + " rad/s, where the state-dependent coefficients barely move from their hover "
+            "values, and with perfect sensing every vehicle reconstructs the structure "
+            "state exactly."
         )
     hd, hs = c.get("spiral_high_drag"), c.get("spiral_high_drag_sdre")
     if hd and hs:

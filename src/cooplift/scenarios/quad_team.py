@@ -501,6 +501,8 @@ def case_metrics(
         float(np.nanmax(np.abs(d))) if np.any(np.isfinite(d)) else math.nan
     )
     out["max_tilt_rad"] = float(np.max(np.abs(act[..., :2])))
+    if mode == "carry":
+        out["max_body_rate_rad_s"] = float(np.max(np.linalg.norm(res.states[:, 10:13], axis=1)))
     W = res.input_applied
     out["max_rotor_speed_rad_s"] = float(np.max(W))
     out["min_rotor_speed_rad_s"] = float(np.min(W))
