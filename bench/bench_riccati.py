@@ -343,8 +343,11 @@ def bench_case(name: str, seq, note: str, stride: int, reps: int) -> list[Row]:
             f"riccati.gain_update.{name}",
             ours,
             "us",
-            note=f"WarmCARE blocks {sizes}; {len(seq) - 1} warm steps; "
-            f"NK its/step {stats.newton_iterations / max(1, stats.calls - 1):.2f}, "
+            note=f"median; mean {statistics.fmean(ours_ns) / 1e3:.1f} us, "
+            f"p99 {np.percentile(ours_ns, 99) / 1e3:.1f} us; "
+            f"WarmCARE blocks {sizes}; {len(seq) - 1} warm steps; "
+            f"Lyapunov solves/step {stats.newton_iterations / max(1, stats.calls - 1):.2f} "
+            f"(factorisations {stats.factorisations / max(1, stats.calls - 1):.2f}), "
             f"fallbacks {stats.fallbacks}",
         )
     ]
