@@ -324,16 +324,22 @@ class DualArmCompensation:
         Include ``b_nv``.
     feedforward
         Add ``D qdd_d + (C + diag b_v) qd_d`` (SPEC §5 optional flag, off by default).
+    share_inertia
+        Use ``tau_k = D qdd_d + h`` in the split (SPEC's literal reading) instead of
+        ``tau_k = h``.  Keep it equal to the plant's
+        :class:`~cooplift.plants.dual_arm.DualArmPlant` ``share_inertia`` so that the
+        controller's split model is the plant's (default False for both).
     """
 
     def __init__(self, arms: Sequence[PlanarArm], obj=None, *, friction: bool = True,
-                 feedforward: bool = False) -> None:  # fmt: skip
+                 feedforward: bool = False, share_inertia: bool = False) -> None:  # fmt: skip
         from cooplift.plants.dual_arm import grasp_transport
 
         self.arms = list(arms)
         self.obj = obj
         self.friction = friction
         self.feedforward = feedforward
+        self.share_inertia = bool(share_inertia)
         self._bv = [np.diag(a.params.viscous) for a in self.arms]
         self._grasp_transport = grasp_transport
         self.last_shares = np.zeros((len(self.arms), 3))
@@ -361,7 +367,7 @@ class DualArmCompensation:
         pL, pR = self.arms[0]._p, self.arms[1]._p
         da.object_acceleration(pL, pR, ob, xd, xdot, ao, ws3, wv)
         qdd = np.concatenate([acc[0:3], acc[3:6]])
-        da.sharing_loads(pL, pR, ob, xd, qdd, ao, True, f, ws3, wv)
+        da.sharing_loads(pL, pR, ob, xd, qdd, ao, self.share_inertia, f, ws3, wv)
         return f.copy()
 
     def shares_reference(self, reference: Reference) -> FloatArray:
@@ -379,7 +385,7 @@ class DualArmCompensation:
             qdd = reference.acceleration[3 * k : 3 * k + 3]
             J = arm.jacobian(q)
             Js.append(J)
-            taus.append(arm.inverse_dynamics(q, qd, qdd))
+            taus.append(arm.inverse_dynamics(q, qd, qdd if self.share_inertia else 0.0 * qdd))
             poses.append(arm.forward_kinematics(q))
             acc += (J @ qdd + arm.jacobian_dot_qd(q, qd)) / n
         centre = np.mean([p[:2] for p in poses], axis=0)

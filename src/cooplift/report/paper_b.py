@@ -54,6 +54,10 @@ def case_scenarios(quick: bool = False) -> dict[str, Any]:
         "cooperative_independent_policy": with_overrides(
             coop, {"controller.policy": "independent"}
         ),
+        "cooperative_object_space": with_overrides(
+            coop,
+            {"plant.mode": "closed", "controller.type": "sdre", "controller.policy": "object"},
+        ),
     }
     if quick:
         cases = {k: with_overrides(v, {"sim.t_final": 1.0}) for k, v in cases.items()
@@ -362,6 +366,28 @@ def _differences(m: dict[str, Any]) -> list[str]:
             out.append(f"- {key}, input norms: {ou[0]:.1f}/{ou[1]:.1f} N m against "
                        f"{pu[0]:.2f}/{pu[1]:.2f}: the norm is set by gravity and the load on "
                        "SPEC's placeholder masses, not by the feedback.")  # fmt: skip
+    extra = {
+        "cooperative_sdre": "the nominal SDRE with Q = c^2 Qhat (no H, M): what the auxiliary "
+        "system adds to the certainty-equivalent design",
+        "cooperative_closed_chain": "Case 2 on the exact closed chain (SPEC mode C) instead of "
+        "the load-sharing model; with length uncertainty the true chain cannot match both "
+        "arms' nominal targets, so the arms fight through the object",
+        "cooperative_independent_policy": "Case 2 with one Riccati equation per arm: the same "
+        "gains as the overall policy (block-diagonal model), hence the same run",
+        "cooperative_object_space": "cooplift's own policy (object pose as the state, six "
+        "torques as inputs, redundancy resolved by R) on the closed chain, nominal SDRE",
+    }
+    for key, text in extra.items():
+        if key in m:
+            e = m[key]
+            line = (
+                f"- {key}: {text}. Max errors {_mm(e['left']['max_error_m'])}/"
+                f"{_mm(e['right']['max_error_m'])} mm, max input norms "
+                f"{e['left']['max_input_norm']:.1f}/{e['right']['max_input_norm']:.1f} N m"
+            )
+            if "max_constraint_violation_m" in e and e.get("plant_mode") == "closed":
+                line += f", grasp constraint kept to {e['max_constraint_violation_m']:.1e} m"
+            out.append(line + ".")  # fmt: skip
     if "cooperative" in m and "cooperative_miss" in m:
         for arm in ("left", "right"):
             r_ours = (

@@ -9,7 +9,9 @@ Controllers (``controller.type``): ``robust_sdre`` (SPEC §5), ``sdre`` (the
 nominal SDRE with ``Q = c^2 Qhat``, the certainty-equivalent of the robust
 design) and ``miss`` (SPEC §7, weights ``miss_weight_scale * Qhat``, ``Rhat``).
 Policies (``controller.policy``): ``independent`` (one Riccati equation per
-arm) or ``overall`` (one stacked, block-diagonal equation).
+arm), ``overall`` (one stacked, block-diagonal equation) or ``object``
+(cooplift's own: the object pose as the state, the six torques as inputs,
+:mod:`cooplift.controllers.object_space`; nominal SDRE on the closed chain).
 
 Uncertainty: one ``gamma = diag(rand(6)) gamma0`` per arm (left first) from
 the seeded generator; the plant's dynamics use the perturbed lengths and
@@ -88,9 +90,15 @@ class DualArmController(Strict):
     type: Literal["robust_sdre", "sdre", "miss"] = Field(
         "robust_sdre", description="robust_sdre (SPEC §5), sdre (nominal), miss (SPEC §7)."
     )
-    policy: Literal["independent", "overall"] = Field(
-        "overall", description="One Riccati equation per arm, or one for the stacked model."
+    policy: Literal["independent", "overall", "object"] = Field(
+        "overall",
+        description="One Riccati equation per arm, one for the stacked model, or 'object': "
+        "the object pose as the state (cooplift's own; type 'sdre', plant mode 'closed').",
     )
+    object_q: float = Field(
+        2.5e4, gt=0, description="Object policy: weight on the object pose error [1/m^2]."
+    )
+    object_v: float = Field(0.0, ge=0, description="Object policy: rate weight relative to q.")
     left: ArmWeights = ArmWeights()
     right: ArmWeights = ArmWeights(r=[1e-3, 1e-3, 1e-3])
     a: float = Field(15.0, gt=0, description="Design parameter a (Paper B: 15).")
@@ -335,9 +343,24 @@ class Scenario(ScenarioBase):
         c = self.controller
         arms = list(nominal.arms)
         comp = DualArmCompensation(arms, nominal.obj, friction=c.compensate_friction,
-                                   feedforward=c.feedforward)  # fmt: skip
+                                   feedforward=c.feedforward,
+                                   share_inertia=self.plant.share_inertia)  # fmt: skip
         Qhat = [np.diag([w.q] * 3 + [w.q * w.v] * 3) for w in (c.left, c.right)]
         Rhat = [np.diag(w.r) for w in (c.left, c.right)]
+        if c.policy == "object":
+            if c.type != "sdre" or self.plant.mode != "closed":
+                raise ConfigError(
+                    "controller.policy",
+                    "'independent' or 'overall' ('object' needs controller.type = 'sdre' and "
+                    "plant.mode = 'closed')",
+                    "object",
+                )
+            from cooplift.controllers.object_space import ObjectSpaceSDRE
+
+            Qo = np.diag([c.object_q] * 3 + [c.object_q * c.object_v] * 3)
+            R6 = np.diag([*c.left.r, *c.right.r])
+            return ObjectSpaceSDRE(nominal, Qo, R6, compensation=comp,
+                                   riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
         if c.type == "robust_sdre":
             return RobustSDRE(arms, Qhat, Rhat, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
                               gamma0=self.uncertainty.gamma0, compensation=comp, policy=c.policy,
