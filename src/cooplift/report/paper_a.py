@@ -254,9 +254,8 @@ def _figures(
             label="reference" if k == 0 else None,
         )
     if carry:
-        from cooplift.plants.quad_team import QuadTeam, TeamParams
+        from cooplift.plants.quad_team import QuadTeam
 
-        del TeamParams
         team = QuadTeam(sc.team_params())
         Q = np.array([team.quad_positions(x) for x in res.states[:: max(1, len(t) // 400)]])
         for k in range(n):

@@ -53,6 +53,8 @@ from cooplift.plants.quad_team import (
     QuadTeam,
     TeamParams,
     euler_from_quaternion,
+    quaternion_from_euler,
+    rotation_matrix,
     team_state,
 )
 from cooplift.plants.quadrotor import (
@@ -381,8 +383,6 @@ class Scenario(ScenarioBase):
         att = list(self.initial_attitude)
         att[2] += r0.position[3]
         # state holds the composite COM; the trajectory is of the payload centre
-        from cooplift.plants.quad_team import quaternion_from_euler, rotation_matrix
-
         R0 = rotation_matrix(quaternion_from_euler(*att))
         p0 = r0.position[:3] + np.asarray(self.initial_offset) + R0 @ nominal.com_offset
         x0 = team_state(p0, att)
