@@ -30,7 +30,7 @@ def _grasped_state(model: DualArm, pose=(0.0, -0.3, 0.0)) -> np.ndarray:
     gl, gr = model.grasp_poses(pose)
     ql = model.left.inverse_kinematics(*gl, "up")
     qr = model.right.inverse_kinematics(*gr, "up")
-    return np.concatenate([ql, np.zeros(3), qr, np.zeros(3)])
+    return np.concatenate([ql, qr, np.zeros(6)])  # plant state [qL, qR, qdL, qdR]
 
 
 # --------------------------------------------------------------------------- split
@@ -59,7 +59,7 @@ def test_min_effort_split_sums_to_object_wrench_and_minimises_effort():
 def test_min_effort_split_of_a_symmetric_static_hold_is_half_the_weight_each():
     model = _model()
     x = _grasped_state(model, (0.0, 0.0, 0.0))
-    Js = [model.left.jacobian(x[0:3]), model.right.jacobian(x[6:9])]
+    Js = [model.left.jacobian(x[0:3]), model.right.jacobian(x[3:6])]
     Ws = [grasp_transport(r) for r in model.obj.grasp_offsets]
     # zero own torques: only the object's weight is shared
     f = min_effort_split(Js, Ws, [np.zeros(3), np.zeros(3)], np.array([0.0, -52.0, 0.0]))
@@ -73,16 +73,15 @@ def test_sharing_mode_matches_its_numpy_definition():
     plant = DualArmPlant(model, "sharing", saturation=False)
     rng = np.random.default_rng(1)
     x = _grasped_state(model)
-    x[3:6] = rng.normal(size=3) * 0.3
-    x[9:12] = rng.normal(size=3) * 0.3
+    x[6:12] = rng.normal(size=6) * 0.3
     u = rng.normal(size=6) * 10
     xd = plant.derivative(0.0, x, u, np.zeros(6))
     f = plant._f.copy()
-    qdd = np.r_[xd[3:6], xd[9:12]]
+    qdd = xd[6:12]
     pose, w = model.object_pose(x)
     Js, rs, taus, ags = [], [], [], []
     for k, arm in enumerate(model.arms):
-        q, qd = x[6 * k : 6 * k + 3], x[6 * k + 3 : 6 * k + 6]
+        q, qd = x[3 * k : 3 * k + 3], x[6 + 3 * k : 9 + 3 * k]
         lhs = arm.inverse_dynamics(q, qd, qdd[3 * k : 3 * k + 3])
         np.testing.assert_allclose(lhs, u[3 * k : 3 * k + 3] + arm.jacobian(q).T @ f[k], atol=1e-9)
         Js.append(arm.jacobian(q))
@@ -112,7 +111,7 @@ def test_closed_chain_keeps_the_grasp_constraint_and_obeys_newton_euler():
     plant = DualArmPlant(model, "closed", saturation=False)
     x = _grasped_state(model)
     assert model.constraint_violation(x)[0] < 1e-12
-    ql, qr = x[0:3], x[6:9]
+    ql, qr = x[0:3], x[3:6]
     u_hold = np.concatenate([model.left.gravity(ql), model.right.gravity(qr)]) + 20.0
     worst = 0.0
     for i in range(2000):  # 2 s at 1 ms: the object falls and swings under these torques
@@ -127,7 +126,7 @@ def test_closed_chain_keeps_the_grasp_constraint_and_obeys_newton_euler():
     w = model.grasp_wrenches(x, u)
     pose, phid = model.object_pose(x)
     xd = plant.derivative(0.0, x, u, np.zeros(6))
-    ag = model.left.jacobian(x[0:3]) @ xd[3:6] + model.left.jacobian_dot_qd(x[0:3], x[3:6])
+    ag = model.left.jacobian(x[0:3]) @ xd[6:9] + model.left.jacobian_dot_qd(x[0:3], x[6:9])
     r = model.left.forward_kinematics(x[0:3])[:2] - pose[:2]
     a_o = np.array(
         [ag[0] + ag[2] * r[1] + phid**2 * r[0], ag[1] - ag[2] * r[0] + phid**2 * r[1], ag[2]]
@@ -136,7 +135,7 @@ def test_closed_chain_keeps_the_grasp_constraint_and_obeys_newton_euler():
     lhs = np.array([obj.mass * a_o[0], obj.mass * (a_o[1] + 9.81), obj.centroidal_inertia * a_o[2]])
     rhs = np.zeros(3)
     for k, arm in enumerate(model.arms):
-        rk = arm.forward_kinematics(x[6 * k : 6 * k + 3])[:2] - pose[:2]
+        rk = arm.forward_kinematics(x[3 * k : 3 * k + 3])[:2] - pose[:2]
         rhs -= grasp_transport(rk) @ w[k]
     np.testing.assert_allclose(lhs, rhs, atol=1e-8)
 
@@ -151,9 +150,10 @@ def test_independent_mode_is_two_single_arm_plants():
     xd = plant.derivative(0.0, x, u, np.zeros(6))
     for k, p in enumerate((pl, pr)):
         single = ArmPlant(model.arms[k])
-        want = single.derivative(0.0, x[6 * k : 6 * k + 6], u[3 * k : 3 * k + 3], np.zeros(3))
-        np.testing.assert_allclose(xd[6 * k : 6 * k + 6], want, rtol=1e-12, atol=1e-12)
-        ua, _sat = single.actuate(x[6 * k : 6 * k + 6], 1e3 * np.ones(3))
+        arm_k = np.r_[3 * k : 3 * k + 3, 6 + 3 * k : 9 + 3 * k]  # [q_k, qd_k] in the plant state
+        want = single.derivative(0.0, x[arm_k], u[3 * k : 3 * k + 3], np.zeros(3))
+        np.testing.assert_allclose(xd[arm_k], want, rtol=1e-12, atol=1e-12)
+        ua, _sat = single.actuate(x[arm_k], 1e3 * np.ones(3))
         ub, _satb = plant.actuate(x, 1e3 * np.ones(6))
         np.testing.assert_allclose(ub[3 * k : 3 * k + 3], ua)
         assert p.payload > 0

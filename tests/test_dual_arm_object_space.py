@@ -21,7 +21,7 @@ def _state(model: DualArm) -> np.ndarray:
     gl, gr = model.grasp_poses((0.02, -0.2, 0.05))
     ql = model.left.inverse_kinematics(*gl, "up")
     qr = model.right.inverse_kinematics(*gr, "up")
-    return np.concatenate([ql, np.zeros(3), qr, np.zeros(3)])
+    return np.concatenate([ql, qr, np.zeros(6)])
 
 
 def test_input_matrix_is_the_closed_chain_response_to_torques():
@@ -29,9 +29,9 @@ def test_input_matrix_is_the_closed_chain_response_to_torques():
     model = _model()
     ctrl = ObjectSpaceSDRE(model, np.eye(6), np.eye(6))
     x = _state(model)
-    q = np.concatenate([x[0:3], x[6:9]])
+    q = x[0:6]
     _, B = ctrl.sdc(q)
-    u0 = np.concatenate([model.left.gravity(x[0:3]), model.right.gravity(x[6:9])])
+    u0 = np.concatenate([model.left.gravity(x[0:3]), model.right.gravity(x[3:6])])
     du = np.random.default_rng(0).normal(size=6)
     pose, _ = model.object_pose(x)
     r = model.left.forward_kinematics(x[0:3])[:2] - pose[:2]
@@ -49,9 +49,9 @@ def test_feedback_torques_are_the_r_weighted_minimum_norm_distribution():
     R = np.diag([1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-3])
     ctrl = ObjectSpaceSDRE(model, np.diag([1e4] * 3 + [0] * 3), R)
     x = _state(model)
-    ref_q = np.concatenate([x[0:3], x[6:9]]) + 0.01
+    ref_q = x[0:6] + 0.01
     u = ctrl.update(0.0, x, Reference(ref_q, np.zeros(6), np.zeros(6)))
-    _, B = ctrl.sdc(np.concatenate([x[0:3], x[6:9]]))
+    _, B = ctrl.sdc(x[0:6])
     G = B[3:6]  # M^-1 Gamma: torques -> object acceleration
     w = G @ u  # the object acceleration the feedback commands
     Ri = np.linalg.inv(R)

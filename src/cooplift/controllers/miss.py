@@ -26,6 +26,7 @@ from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError, RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
+from cooplift.plants.dual_arm import arm_major_index
 from cooplift.protocols import FloatArray, Reference
 
 __all__ = ["MiSS"]
@@ -75,6 +76,7 @@ class MiSS:
     ) -> None:
         self.arms = list(arms)
         n = len(self.arms)
+        self._am = arm_major_index(n)
         if len(Q) != n or len(R) != n:
             raise ConfigError("controller.weights", f"one weight set per arm ({n})", len(Q))
         self.Q = [check_weight(f"controller.Q[{k}]", q, 6, definite=False) for k, q in enumerate(Q)]
@@ -120,7 +122,8 @@ class MiSS:
         self.riccati.reset()
 
     def design(self, state: FloatArray) -> list[FloatArray]:
-        """Nominal SDRE solutions per arm at ``state``."""
+        """Nominal SDRE solutions per arm at ``state`` (positions first)."""
+        state = state[self._am]
         for k, arm in enumerate(self.arms):
             ws = self._ws[k]
             K.sdc(arm._p, state[6 * k : 6 * k + 6], self._A[k], self._B[k], ws["D"], ws["Dinv"],
@@ -146,6 +149,7 @@ class MiSS:
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         P = self.design(state)
         n = len(self.arms)
+        state = state[self._am]
         e = np.empty((n, 6))
         for k in range(n):
             e[k, 0:3] = state[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]

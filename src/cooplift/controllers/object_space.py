@@ -89,8 +89,7 @@ class ObjectSpaceSDRE:
 
     def object_state(self, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Object pose and rate ``(x, y, phi)``, ``(xd, yd, phid)`` from both arms' joints."""
-        x = np.concatenate([q[0:3], qd[0:3], q[3:6], qd[3:6]])
-        pose, _ = self.model.object_pose(x)
+        pose, _ = self.model.object_pose(np.concatenate([q, qd]))
         rate = np.zeros(3)
         for k, arm in enumerate(self.model.arms):
             qk, qdk = q[3 * k : 3 * k + 3], qd[3 * k : 3 * k + 3]
@@ -103,8 +102,7 @@ class ObjectSpaceSDRE:
         """``(A, B)`` of the object model at joint angles ``q`` (6,)."""
         from cooplift.plants.dual_arm import grasp_transport
 
-        x = np.concatenate([q[0:3], np.zeros(3), q[3:6], np.zeros(3)])
-        pose, _ = self.model.object_pose(x)
+        pose, _ = self.model.object_pose(np.concatenate([q, np.zeros(6)]))
         M = self._Mo.copy()
         Gam = np.empty((3, 6))
         for k, arm in enumerate(self.model.arms):
@@ -117,8 +115,8 @@ class ObjectSpaceSDRE:
         return self._A, self._B
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        q = np.concatenate([state[0:3], state[6:9]])
-        qd = np.concatenate([state[3:6], state[9:12]])
+        q = state[0:6]
+        qd = state[6:12]
         A, B = self.sdc(q)
         try:
             P = self.solver.solve(A, B, self.Q, self.R)

@@ -56,6 +56,7 @@ from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError, RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
+from cooplift.plants.dual_arm import arm_major_index
 from cooplift.protocols import FloatArray, Reference
 
 __all__ = [
@@ -344,6 +345,7 @@ class DualArmCompensation:
         self._grasp_transport = grasp_transport
         self.last_shares = np.zeros((len(self.arms), 3))
         self._kw = None
+        self._am = arm_major_index(len(self.arms))
 
     def shares(self, reference: Reference) -> FloatArray:
         """Object wrench shares ``f_e,k`` (n_arms, 3) on the desired motion (compiled, 2 arms)."""
@@ -407,6 +409,7 @@ class DualArmCompensation:
 
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         n = len(self.arms)
+        state = state[self._am]
         u = np.empty(3 * n)
         fe = self.shares(reference)
         self.last_shares = fe
@@ -429,9 +432,10 @@ class DualArmCompensation:
 class RobustSDRE:
     """Robust SDRE tracking of one or more planar arms (SPEC §5).
 
-    State packing: arm ``k`` owns states ``6k .. 6k+5`` (``[q, qd]``) and
-    inputs ``3k .. 3k+2``; the reference holds the joint positions, rates and
-    accelerations of all arms, arm by arm.
+    State packing: positions first, ``[q_1, .., q_n, qd_1, .., qd_n]`` (the
+    plant's, SPEC eqs. 34-35; :func:`~cooplift.plants.dual_arm.arm_major_index`
+    gives the per-arm blocks), inputs ``3k .. 3k+2``; the reference holds the
+    joint positions, rates and accelerations of all arms, arm by arm.
 
     Parameters
     ----------
@@ -484,6 +488,7 @@ class RobustSDRE:
     ) -> None:
         self.arms = list(arms)
         n = len(self.arms)
+        self._am = arm_major_index(n)
         if theorem_every < 1:
             raise ConfigError("controller.theorem_every", "an integer >= 1", theorem_every)
         self.theorem_every = int(theorem_every)
@@ -552,6 +557,7 @@ class RobustSDRE:
     def design(self, state: FloatArray) -> list[FloatArray]:
         """Solve the step's auxiliary Riccati equations at ``state``; return ``K_k`` per arm."""
         n = len(self.arms)
+        state = state[self._am]
         for k in range(n):
             xk = state[6 * k : 6 * k + 6]
             H, M = self.bounds(k, xk)
@@ -585,12 +591,13 @@ class RobustSDRE:
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         P = self.design(state)
         n = len(self.arms)
+        sa = state[self._am]
         u = np.empty(3 * n)
         d = self._diag
         for k in range(n):
             e = np.empty(6)
-            e[0:3] = state[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
-            e[3:6] = state[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
+            e[0:3] = sa[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
+            e[3:6] = sa[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
             Ke = P[k] @ e
             uk = -(self.Rhat_inv[k] @ (self._Bu[k].T @ Ke))
             u[3 * k : 3 * k + 3] = uk

@@ -1,12 +1,16 @@
 """Two 3-link planar arms and one rigid object (Paper B §3, SPEC §6).
 
-State packing (the one place it is defined, :data:`ARM_SLICES`)::
+State packing (defined here, once: :func:`arm_major_index`).  The plant state
+is the paper's (SPEC eqs. 34-35), positions first::
 
-    x = [qL1, qL2, qL3, qdL1, qdL2, qdL3,  qR1, qR2, qR3, qdR1, qdR2, qdR3]
-    u = [uL1, uL2, uL3,  uR1, uR2, uR3]
+    x = [qL1, qL2, qL3, qR1, qR2, qR3,  qdL1, qdL2, qdL3, qdR1, qdR2, qdR3]
+    u = [uL1, uL2, uL3, uR1, uR2, uR3]
 
-so arm ``k`` owns states ``6k .. 6k+5`` and inputs ``3k .. 3k+2``; the
-overall SDC model (SPEC eqs. 34-35) is block diagonal in exactly these blocks.
+The compiled kernels and the controllers work *arm-major*,
+``[qL, qdL, qR, qdR]`` = ``x[TO_ARM_MAJOR]``, where each arm's 6-state SDC
+block is contiguous; ``FROM_ARM_MAJOR`` turns it back.  The overall SDC model
+is block diagonal with arm ``k`` owning states ``{3k..3k+2, 6+3k..6+3k+2}``
+and inputs ``3k..3k+2``.
 
 Three plant modes (:class:`DualArmPlant`):
 
@@ -51,21 +55,34 @@ from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.protocols import FloatArray
 
 __all__ = [
-    "ARM_SLICES",
+    "FROM_ARM_MAJOR",
     "INPUT_SLICES",
+    "TO_ARM_MAJOR",
     "DualArm",
     "DualArmPlant",
     "ObjectParams",
     "PlantMode",
+    "arm_major_index",
     "grasp_transport",
     "min_effort_split",
 ]
 
 PlantMode = Literal["independent", "sharing", "closed"]
 
-#: State slice of each arm in the packed 12-state vector.
-ARM_SLICES = (slice(0, 6), slice(6, 12))
-#: Input slice of each arm in the packed 6-input vector.
+
+def arm_major_index(n_arms: int) -> np.ndarray:
+    """Index ``i`` with ``x[i] = [q_1, qd_1, q_2, qd_2, ...]`` for ``x = [q_1.., qd_1..]``."""
+    idx: list[int] = []
+    for k in range(n_arms):
+        idx += [3 * k + j for j in range(3)] + [3 * n_arms + 3 * k + j for j in range(3)]
+    return np.array(idx, dtype=np.int64)
+
+
+#: Plant state (positions first) -> arm-major ``[qL, qdL, qR, qdR]``.
+TO_ARM_MAJOR = arm_major_index(2)
+#: Arm-major -> plant state.
+FROM_ARM_MAJOR = np.argsort(TO_ARM_MAJOR)
+#: Input slice of each arm in the 6-input vector.
 INPUT_SLICES = (slice(0, 3), slice(3, 6))
 
 
@@ -746,7 +763,8 @@ class DualArm:
         pose = np.empty(3)
         rL = np.empty(2)
         rR = np.empty(2)
-        w = _object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+        xa = np.asarray(x, float)[TO_ARM_MAJOR]
+        w = _object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
                          pose, rL, rR, np.zeros((3, 3)))  # fmt: skip
         return pose, float(w)
 
@@ -758,7 +776,7 @@ class DualArm:
         """
         x = np.asarray(x, float)
         fl = self.arms[0].forward_kinematics(x[0:3])
-        fr = self.arms[1].forward_kinematics(x[6:9])
+        fr = self.arms[1].forward_kinematics(x[3:6])
         ga = self._ob[6:8]
         phl, phr = fl[2] - ga[0], fr[2] - ga[1]
         dphi = math.atan2(math.sin(phr - phl), math.cos(phr - phl))
@@ -773,7 +791,8 @@ class DualArm:
     def closed_chain_accelerations(self, x, u) -> FloatArray:
         """Joint accelerations (6,) of the closed chain (SPEC §6 mode C)."""
         xdot = np.empty(12)
-        closed_chain_derivative(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+        xa = np.asarray(x, float)[TO_ARM_MAJOR]
+        closed_chain_derivative(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
                                 np.asarray(u, float), xdot, self._ws3, self._wv)  # fmt: skip
         return np.concatenate([xdot[3:6], xdot[9:12]])
 
@@ -784,7 +803,7 @@ class DualArm:
         qdd = self.closed_chain_accelerations(x, u)
         out = np.empty((2, 3))
         for k, arm in enumerate(self.arms):
-            q, qd = x[6 * k : 6 * k + 3], x[6 * k + 3 : 6 * k + 6]
+            q, qd = x[3 * k : 3 * k + 3], x[6 + 3 * k : 9 + 3 * k]
             tau = arm.inverse_dynamics(q, qd, qdd[3 * k : 3 * k + 3]) - u[3 * k : 3 * k + 3]
             out[k] = np.linalg.solve(arm.jacobian(q).T, tau)
         return out
@@ -792,7 +811,8 @@ class DualArm:
     def sharing_loads(self, x, qdd_lag, qdd_o_lag, *, use_inertia: bool = True) -> FloatArray:
         """Mode-P shares ``f_k`` (2, 3) on the given (lagged) accelerations."""
         f = np.empty((2, 3))
-        sharing_loads(self.arms[0]._p, self.arms[1]._p, self._ob, np.asarray(x, float),
+        sharing_loads(self.arms[0]._p, self.arms[1]._p, self._ob,
+                      np.asarray(x, float)[TO_ARM_MAJOR],
                       np.asarray(qdd_lag, float), np.asarray(qdd_o_lag, float), use_inertia, f,
                       self._ws3, self._wv)  # fmt: skip
         return f
@@ -800,6 +820,8 @@ class DualArm:
 
 class DualArmPlant:
     """Two arms (and an object) as a simulation plant; see the module docstring.
+
+    State ``[qL, qR, qdL, qdR]`` (positions first), inputs ``[uL, uR]``.
 
     Parameters
     ----------
@@ -823,9 +845,9 @@ class DualArmPlant:
     n_inputs = 6
     n_disturbance = 6
     state_names = tuple(
-        f"{a} {n}" for a in ("left", "right")
-        for n in ("q1 [rad]", "q2 [rad]", "q3 [rad]", "qd1 [rad/s]", "qd2 [rad/s]", "qd3 [rad/s]")
-    )  # fmt: skip
+        [f"{a} q{i} [rad]" for a in ("left", "right") for i in (1, 2, 3)]
+        + [f"{a} qd{i} [rad/s]" for a in ("left", "right") for i in (1, 2, 3)]
+    )
     input_names = tuple(f"{a} u{i} [N m]" for a in ("left", "right") for i in (1, 2, 3))
     task_names = ("left x [m]", "left y [m]", "right x [m]", "right y [m]")
     input_groups = {"left": slice(0, 3), "right": slice(3, 6)}  # noqa: RUF012
@@ -870,25 +892,26 @@ class DualArmPlant:
 
     # ------------------------------------------------------------- protocol
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        return self._derivative_arm_major(x[TO_ARM_MAJOR], u + d)[FROM_ARM_MAJOR]
+
+    def _derivative_arm_major(self, xa: FloatArray, u: FloatArray) -> FloatArray:
         xdot = np.empty(12)
         if self.mode == "closed":
-            closed_chain_derivative(
-                self._pL, self._pR, self._ob, x, u + d, xdot, self._ws3, self._wv
-            )
+            closed_chain_derivative(self._pL, self._pR, self._ob, xa, u, xdot, self._ws3, self._wv)
             return xdot
         f = self._f
         if self.mode == "sharing" and not self.share_inertia:
-            sharing_derivative(self._pL, self._pR, self._ob, x, u + d, xdot, f, self._ws3,
+            sharing_derivative(self._pL, self._pR, self._ob, xa, u, xdot, f, self._ws3,
                                self._wv, self._big)  # fmt: skip
             return xdot
         if self.mode == "sharing":
-            sharing_loads(self._pL, self._pR, self._ob, x, self._qdd_lag, self._qdd_o_lag,
+            sharing_loads(self._pL, self._pR, self._ob, xa, self._qdd_lag, self._qdd_o_lag,
                           self.share_inertia, f, self._ws3, self._wv)  # fmt: skip
-        loaded_derivative(self._pL, self._pR, x, u + d, f, xdot, self._ws3, self._wv)
+        loaded_derivative(self._pL, self._pR, xa, u, f, xdot, self._ws3, self._wv)
         return xdot
 
     def _limits(self, x: FloatArray) -> None:
-        K.torque_limits(self._pL, x[3:6], self._lo[0:3], self._hi[0:3])
+        K.torque_limits(self._pL, x[6:9], self._lo[0:3], self._hi[0:3])
         K.torque_limits(self._pR, x[9:12], self._lo[3:6], self._hi[3:6])
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -909,10 +932,11 @@ class DualArmPlant:
 
     def _update_lag(self, x: FloatArray, u: FloatArray) -> None:
         # accelerations at the start of this control period with the current loads
-        xdot = self.derivative(0.0, x, u, np.zeros(6))
+        xa = x[TO_ARM_MAJOR]
+        xdot = self._derivative_arm_major(xa, u)
         self._qdd_lag[0:3] = xdot[3:6]
         self._qdd_lag[3:6] = xdot[9:12]
-        object_acceleration(self._pL, self._pR, self._ob, x, xdot, self._qdd_o_lag,
+        object_acceleration(self._pL, self._pR, self._ob, xa, xdot, self._qdd_o_lag,
                             self._ws3, self._wv)  # fmt: skip
 
     def task_output(self, x: FloatArray) -> FloatArray:
@@ -920,7 +944,7 @@ class DualArmPlant:
         tmp = np.empty(3)
         K.forward_kinematics(self._oL, x[0:3], tmp)
         out[0:2] = tmp[:2]
-        K.forward_kinematics(self._oR, x[6:9], tmp)
+        K.forward_kinematics(self._oR, x[3:6], tmp)
         out[2:4] = tmp[:2]
         return out
 

@@ -112,13 +112,13 @@ def _figures(key: str, res: SimulationResult, directory: Path) -> list[str]:
     names = ("q1", "q2", "q3")
     fig, axes = new_figure(2, 2, size=(11, 7))
     for col, arm in enumerate(("left", "right")):
-        o = 6 * col
+        o = 3 * col  # plant state [qL, qR, qdL, qdR]
         for i in range(3):
             axes[0, col].plot(t, res.states[:, o + i], color=f"C{i}", label=names[i])
             axes[0, col].plot(
                 t, res.reference_position[:, 3 * col + i], color=f"C{i}", ls="--", lw=0.8
             )
-            axes[1, col].plot(t, res.states[:, o + 3 + i], color=f"C{i}", label=f"d{names[i]}")
+            axes[1, col].plot(t, res.states[:, 6 + o + i], color=f"C{i}", label=f"d{names[i]}")
             axes[1, col].plot(
                 t, res.reference_velocity[:, 3 * col + i], color=f"C{i}", ls="--", lw=0.8
             )

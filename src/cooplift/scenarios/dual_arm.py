@@ -392,7 +392,7 @@ class Scenario(ScenarioBase):
         else:
             q0 = r0.position
         self._check_holdable(true_model.arms, q0, obj)
-        x0 = np.concatenate([q0[0:3], np.zeros(3), q0[3:6], np.zeros(3)])
+        x0 = np.concatenate([q0, np.zeros(6)])  # [qL, qR, qdL, qdR]
         plant = DualArmPlant(
             true_model,
             self.plant.mode,
