@@ -134,3 +134,14 @@ def test_chattering_index_of_a_sinusoid():
     # mean |du/dt| of A sin(w t) over whole periods is 2 A w / pi, summed over columns
     assert chattering_index(u, dt) == pytest.approx(2 * 3 * w / np.pi, rel=1e-3)
     assert chattering_index(np.ones((50, 3)), dt) == 0.0
+
+
+def test_attitude_rate_feedforward_differences_the_desired_angles():
+    law = CascadedSDRELaw(
+        EulerModel.from_quadrotor(SET_B), attitude_rate_feedforward=True, rate_filter=0.0
+    )
+    assert law._desired_rates(0.0, 0.1, -0.2) == (0.0, 0.0)  # no history yet
+    np.testing.assert_allclose(law._desired_rates(0.01, 0.1 + 0.003, -0.2 - 0.001), [0.3, -0.1])
+    off = CascadedSDRELaw(EulerModel.from_quadrotor(SET_B))
+    off._desired_rates(0.0, 0.1, 0.0)
+    assert off._desired_rates(0.01, 0.2, 0.0) == (0.0, 0.0)

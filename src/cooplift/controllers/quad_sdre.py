@@ -200,6 +200,12 @@ class CascadedSDRELaw:
         Largest commanded roll/pitch [rad] ([P] safety limit, default 0.6).
     min_thrust_fraction
         Floor of ``v_z + g`` as a fraction of ``g`` (keeps the thrust positive).
+    attitude_rate_feedforward
+        If True, the desired roll and pitch rates are the backward difference of
+        the desired angles between control steps, low-pass filtered with time
+        constant ``rate_filter`` [s]; if False (default, SPEC §3), they are zero.
+    rate_filter
+        Time constant of that filter [s].
     frozen
         If True, the rotational SDC is evaluated once at hover (zero rates):
         the law becomes the LQR at hover (see :mod:`cooplift.controllers.quad_lqr`).
@@ -217,6 +223,8 @@ class CascadedSDRELaw:
         *,
         max_tilt: float = 0.6,
         min_thrust_fraction: float = 0.1,
+        attitude_rate_feedforward: bool = False,
+        rate_filter: float = 0.02,
         frozen: bool = False,
         riccati_hold_steps: int = 0,
     ) -> None:
@@ -255,6 +263,14 @@ class CascadedSDRELaw:
             A0, B0 = rotational_sdc(np.zeros(6), model, 0.0)
             self._Pr = self.solver.solve(A0, B0, self.Qr, self.Rr)
         self.omega_bar = 0.0
+        self.rate_ff = attitude_rate_feedforward
+        if not (math.isfinite(rate_filter) and rate_filter >= 0):
+            raise ConfigError(
+                "controller.rate_filter", "a non-negative time constant (s)", rate_filter
+            )
+        self.rate_filter = rate_filter
+        self._att_prev: tuple[float, float, float] | None = None
+        self._att_rate = np.zeros(2)
         self.diag: dict[str, FloatArray] = {
             "wrench_cmd": np.zeros(4),
             "attitude_ref": np.zeros(3),
@@ -283,6 +299,16 @@ class CascadedSDRELaw:
         self._Pr = P
         return P
 
+    def _desired_rates(self, t: float, phi_d: float, theta_d: float) -> tuple[float, float]:
+        if not self.rate_ff:
+            return 0.0, 0.0
+        if self._att_prev is not None and t > self._att_prev[0]:
+            dt = t - self._att_prev[0]
+            raw = np.array([phi_d - self._att_prev[1], theta_d - self._att_prev[2]]) / dt
+            self._att_rate = self._att_rate + dt / (self.rate_filter + dt) * (raw - self._att_rate)
+        self._att_prev = (t, phi_d, theta_d)
+        return float(self._att_rate[0]), float(self._att_rate[1])
+
     def wrench(self, t: float, z: FloatArray, ref: Reference) -> FloatArray:
         """Wrench ``(F, tau_phi, tau_theta, tau_psi)`` for Euler state ``z`` and a pose
         reference ``(x, y, z, psi)`` with rates and accelerations."""
@@ -308,8 +334,9 @@ class CascadedSDRELaw:
         theta_d = math.asin(s_th)
         # ---- rotational
         xr = z[ROT]
-        xrd = np.array([phi_d, 0.0, theta_d, 0.0, psi_d, dp[3]])
-        xrd_dot = np.array([0.0, 0.0, 0.0, 0.0, dp[3], ddp[3]])
+        dphi_d, dtheta_d = self._desired_rates(t, phi_d, theta_d)
+        xrd = np.array([phi_d, dphi_d, theta_d, dtheta_d, psi_d, dp[3]])
+        xrd_dot = np.array([dphi_d, 0.0, dtheta_d, 0.0, dp[3], ddp[3]])
         er = xr - xrd
         er[4] = _wrap(er[4])
         A, B = rotational_sdc(xr, self.model, self.omega_bar)

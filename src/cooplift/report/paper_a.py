@@ -41,6 +41,7 @@ HIGH_DRAG = {
     "quadrotor.translational_drag": [0.032, 0.032, 0.048],
     "payload.translational_drag": [0.032, 0.032, 0.048],
 }
+RATE_FF = {"controller.attitude_rate_feedforward": True}
 NOISE = {
     "controller.sensor_noise.position": 0.005,
     "controller.sensor_noise.velocity": 0.02,
@@ -65,6 +66,8 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
     "spiral_sdre": ("paper-a-spiral", {"controller.type": "sdre"}, True),
     "spiral_lqr": ("paper-a-spiral", {"controller.type": "lqr"}, False),
     "spiral_rosmc_spec_gains": ("paper-a-spiral", SPEC_GAINS, False),
+    "spiral_rate_ff": ("paper-a-spiral", RATE_FF, False),
+    "spiral_rate_ff_sdre": ("paper-a-spiral", {**RATE_FF, "controller.type": "sdre"}, False),
     "spiral_high_drag": ("paper-a-spiral", HIGH_DRAG, False),
     "spiral_high_drag_sdre": ("paper-a-spiral", {**HIGH_DRAG, "controller.type": "sdre"}, False),
     "spiral_noise": ("paper-a-spiral", NOISE, False),
@@ -468,6 +471,7 @@ def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
     cmp("grasp", "grasp_sdre", "grasp approach")
     cmp("point_to_point", "point_to_point_sdre", "point to point")
     cmp("spiral", "spiral_sdre", "spiral")
+    cmp("spiral_rate_ff", "spiral_rate_ff_sdre", "spiral, attitude-rate feed-forward")
     cmp("spiral_high_drag", "spiral_high_drag_sdre", "spiral, 57x drag")
     cmp("spiral_noise", "spiral_noise_sdre", "spiral, noisy per-vehicle sensing")
     g = c.get("grasp")
@@ -571,6 +575,21 @@ def _findings(c: dict[str, Any]) -> list[str]:
             f"({sp['max_position_error_m'] * 1e3:.0f} vs "
             f"{sd['max_position_error_m'] * 1e3:.0f} mm) "
             "are set by the first second (velocity step of the spiral start)."
+        )
+    rf, rs = c.get("spiral_rate_ff"), c.get("spiral_rate_ff_sdre")
+    if rf and rs and sp and sd:
+        f.append(
+            "Most of the spiral error after the start-up is the SPEC §3 simplification of "
+            "zero desired roll/pitch rates. With `controller.attitude_rate_feedforward = "
+            "true` (filtered differences of the desired angles) the max error after 5 s "
+            f"falls from {(sd.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} to "
+            f"{(rs.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} mm (SDRE) and from "
+            f"{(sp.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} to "
+            f"{(rf.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} mm (ROSMC); ROSMC "
+            "stays ahead (whole-run max "
+            f"{rf['max_position_error_m'] * 1e3:.1f} vs {rs['max_position_error_m'] * 1e3:.1f} mm,"
+            f" RMS {rf['rms_position_error_m'] * 1e3:.1f} vs "
+            f"{rs['rms_position_error_m'] * 1e3:.1f} mm)."
         )
     lq = c.get("spiral_lqr")
     if lq and sd:

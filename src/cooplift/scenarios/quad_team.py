@@ -216,6 +216,9 @@ class ControllerSection(Strict):
     yaw_bandwidth: float | None = Field(
         None, gt=0, description="Yaw w_n [rad/s]; default attitude_bandwidth."
     )
+    attitude_rate_feedforward: bool = Field(
+        False, description="Use filtered differences of the desired roll/pitch as desired rates."
+    )
     max_tilt: float = Field(0.6, gt=0, lt=1.5, description="Largest commanded tilt [rad] ([P]).")
     allocation_weights: Annotated[
         list[Annotated[float, Field(gt=0)]], Field(min_length=4, max_length=4)
@@ -339,7 +342,11 @@ class Scenario(ScenarioBase):
     def _law_factory(self, model: EulerModel):
         c = self.controller
         w = self._weights()
-        kw = {"max_tilt": c.max_tilt, "riccati_hold_steps": c.riccati_hold_steps}
+        kw = {
+            "max_tilt": c.max_tilt,
+            "riccati_hold_steps": c.riccati_hold_steps,
+            "attitude_rate_feedforward": c.attitude_rate_feedforward,
+        }
         if c.type == "rosmc":
             return lambda: ROSMCLaw(
                 model,
