@@ -463,7 +463,9 @@ def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
             {
                 "claim": f"ROSMC tracks better than the nominal SDRE ({what}, same gust and seed)",
                 "measured": f"max {ma * 1e3:.1f} vs {mb * 1e3:.1f} mm, RMS {ra * 1e3:.2f} vs "
-                f"{rb * 1e3:.2f} mm",
+                f"{rb * 1e3:.2f} mm (after 5 s: max "
+                f"{(a.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} vs "
+                f"{(b.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm)",
                 "verdict": "yes" if ok else "no",
             }
         )
