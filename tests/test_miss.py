@@ -68,3 +68,23 @@ def test_bad_parameters_are_config_errors(kw, field):
     with pytest.raises(ConfigError) as info:
         MiSS([_arm()], [Q], [R], **kw)
     assert info.value.field == field
+
+
+def test_two_arms_with_compensation_match_an_independent_per_arm_computation():
+    """Plant state is positions first [qL, qR, qdL, qdR]; u_add gets that state unchanged."""
+    from cooplift.controllers.robust_sdre import DualArmCompensation
+
+    arms = [_arm(), PlanarArm(ArmParams(base=(0.5, 0.0), inertias=(1.0, 0.5, 0.2)))]
+    comp = DualArmCompensation(arms)
+    ctrl = MiSS(arms, [Q, Q], [R, R], k_sigma=(0.0, 0.0, 0.0), compensation=comp)
+    rng = np.random.default_rng(8)
+    x = np.concatenate([rng.uniform(-2, 2, 6), rng.normal(size=6)])  # [qL, qR, qdL, qdR]
+    ref = Reference(x[:6] + 0.01, np.zeros(6), np.zeros(6))
+    u = ctrl.update(0.0, x, ref)
+    for k, arm in enumerate(arms):
+        q, qd = x[3 * k : 3 * k + 3], x[6 + 3 * k : 9 + 3 * k]
+        A, B = arm.sdc(q, qd)
+        P = solve_care(A, B, Q, R)
+        e = np.concatenate([q - ref.position[3 * k : 3 * k + 3], qd])
+        want = -np.linalg.solve(R, B.T @ P @ e) + arm.gravity(q) + arm.friction_nonviscous(qd)
+        np.testing.assert_allclose(u[3 * k : 3 * k + 3], want, rtol=1e-8, atol=1e-8)

@@ -133,3 +133,24 @@ def test_scenario_policies_give_the_same_closed_loop():
     b = with_overrides(sc, {"controller.policy": "independent"}).run()
     assert a.status.ok and b.status.ok
     np.testing.assert_allclose(a.input_applied, b.input_applied, rtol=1e-7, atol=1e-7)
+
+
+def test_two_arms_with_compensation_use_the_plant_state_order():
+    """Plant state [qL, qR, qdL, qdR]: each arm's feedback and u_add at its own joints."""
+    from cooplift.controllers.robust_sdre import DualArmCompensation
+
+    arms = [_arm(), PlanarArm(ArmParams(base=(0.5, 0.0), inertias=(1.0, 0.5, 0.2)))]
+    comp = DualArmCompensation(arms)
+    ctrl = RobustSDRE(arms, [QHAT, QHAT], [RHAT, RHAT], gamma0=GAMMA0, compensation=comp)
+    rng = np.random.default_rng(9)
+    x = np.concatenate([rng.uniform(-2, 2, 6), rng.normal(size=6)])
+    ref = Reference(x[:6] + 0.01, np.zeros(6), np.zeros(6))
+    u = ctrl.update(0.0, x, ref)
+    for k, arm in enumerate(arms):
+        q, qd = x[3 * k : 3 * k + 3], x[6 + 3 * k : 9 + 3 * k]
+        single = RobustSDRE([arm], [QHAT], [RHAT], gamma0=GAMMA0)
+        u_k = single.update(
+            0.0, np.concatenate([q, qd]), Reference(q + 0.01, np.zeros(3), np.zeros(3))
+        )
+        want = u_k + arm.gravity(q) + arm.friction_nonviscous(qd)
+        np.testing.assert_allclose(u[3 * k : 3 * k + 3], want, rtol=1e-8, atol=1e-8)

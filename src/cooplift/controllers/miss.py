@@ -149,11 +149,11 @@ class MiSS:
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         P = self.design(state)
         n = len(self.arms)
-        state = state[self._am]
+        sa = state[self._am]  # arm-major; ``state`` (positions first) goes to u_add
         e = np.empty((n, 6))
         for k in range(n):
-            e[k, 0:3] = state[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
-            e[k, 3:6] = state[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
+            e[k, 0:3] = sa[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
+            e[k, 3:6] = sa[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
         if self._e0 is None:
             self._e0 = e.copy()
         u = np.empty(3 * n)

@@ -36,6 +36,9 @@ PAPER = {
     },
 }
 
+#: Paper B's gamma0 without the length part (closed-chain extras).
+MASS_ONLY_GAMMA0 = [0.0, 0.0, 0.0, 0.5, 0.3, 0.2]
+
 #: Error bound of the robustness study [m] (SPEC §8's end-effector accuracy E_max for arms).
 ROBUSTNESS_BOUND_M = 0.04
 #: A tighter second bound [m] (ten times the paper's Table 2 error).
@@ -58,6 +61,18 @@ def case_scenarios(quick: bool = False) -> dict[str, Any]:
             coop,
             {"plant.mode": "closed", "controller.type": "sdre", "controller.policy": "object"},
         ),
+        "cooperative_closed_chain_mass_only": with_overrides(
+            coop, {"plant.mode": "closed", "uncertainty.gamma0": MASS_ONLY_GAMMA0}
+        ),
+        "cooperative_object_space_mass_only": with_overrides(
+            coop,
+            {
+                "plant.mode": "closed",
+                "controller.type": "sdre",
+                "controller.policy": "object",
+                "uncertainty.gamma0": MASS_ONLY_GAMMA0,
+            },
+        ),  # fmt: skip
     }
     if quick:
         cases = {k: with_overrides(v, {"sim.t_final": 1.0}) for k, v in cases.items()
@@ -376,6 +391,10 @@ def _differences(m: dict[str, Any]) -> list[str]:
         "gains as the overall policy (block-diagonal model), hence the same run",
         "cooperative_object_space": "cooplift's own policy (object pose as the state, six "
         "torques as inputs, redundancy resolved by R) on the closed chain, nominal SDRE",
+        "cooperative_closed_chain_mass_only": "the closed chain with the mass part of gamma0 "
+        "only (lengths exact): the grasp no longer contradicts the nominal joint targets",
+        "cooperative_object_space_mass_only": "the object-space policy with the mass part of "
+        "gamma0 only",
     }
     for key, text in extra.items():
         if key in m:
