@@ -72,7 +72,7 @@ def case_scenarios(quick: bool = False) -> dict[str, Any]:
                 "controller.policy": "object",
                 "uncertainty.gamma0": MASS_ONLY_GAMMA0,
             },
-        ),  # fmt: skip
+        ),
     }
     if quick:
         cases = {k: with_overrides(v, {"sim.t_final": 1.0}) for k, v in cases.items()
