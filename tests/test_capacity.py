@@ -54,37 +54,41 @@ def _linear(threshold, slope=0.3):
 
     def f(m):
         g = slope * (threshold - m)
-        return Evaluation(m, g >= 0, (Margin("c", g), Margin("other", 0.9)))
+        return Evaluation(m, g >= 0, (Margin("c", g), Margin("other", 10.0)))
 
     return f
 
 
-def test_guided_refinement_is_exact_for_a_linear_margin():
-    # with a linear margin the secant predicts the threshold exactly, so one round
-    # of two runs (just below and just above it) closes the bracket
-    T = 6.4321
-    r = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2)
-    assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
-    stepping = [e.mass_kg for e in r.evaluations if e.mass_kg in np.arange(0.0, 9.0)]
-    assert len(r.evaluations) - len(stepping) == 2
-    plain = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2, guided=False)
-    assert len(plain.evaluations) > len(r.evaluations)
-    assert plain.capacity_kg <= T < plain.upper_kg
+def test_guided_search_is_exact_for_a_linear_margin():
+    # with a linear margin the secant through the first two feasible masses (round
+    # 1: 0 and 1 kg) hits the threshold, so round 2 (just below and just above it)
+    # closes the bracket: two rounds, four runs, wherever the threshold lies
+    for T in (6.4321, 3.3, 7.9):
+        r = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2)
+        assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
+        assert (r.rounds, len(r.evaluations)) == (2, 4)
+        plain = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2, guided=False)
+        assert plain.capacity_kg <= T < plain.upper_kg
+        assert plain.rounds > r.rounds
 
 
-def test_guided_refinement_keeps_the_guarantee_for_a_curved_margin():
-    # a strongly concave margin makes the secant overshoot; the safeguard must
-    # still deliver a bracket narrower than tol around the threshold
+@pytest.mark.parametrize("power", [0.5, 1.5, 4.0])
+@pytest.mark.parametrize("batch", [1, 2, 3])
+def test_guided_search_keeps_the_guarantee_for_curved_margins(power, batch):
+    # a curved margin makes the predictions miss (a concave one overshoots); the
+    # safeguards must still deliver a bracket narrower than tol around the threshold,
+    # in no more rounds than plain stepping + k-section
     T = 3.77
 
     def f(m):
-        g = 0.6 * (1 - (m / T) ** 4)
+        g = 0.6 * (1 - (m / T) ** power)
         return Evaluation(m, g >= 0, (Margin("c", g),))
 
-    for batch in (1, 2, 3):
-        r = search_capacity(f, step=1.0, tol=0.01, batch=batch)
-        assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
-        assert r.binding_constraint == "c"
+    r = search_capacity(f, step=0.5, tol=0.01, batch=batch)
+    assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
+    assert r.binding_constraint == "c"
+    plain = search_capacity(f, step=0.5, tol=0.01, batch=batch, guided=False)
+    assert r.rounds <= plain.rounds
 
 
 def test_infeasible_start_brackets_from_zero_and_nothing_feasible_is_none():
@@ -212,8 +216,16 @@ def test_error_bound_margin_matches_theory():
     assert m.value == pytest.approx((e_max - _exact_position(1.0)) / e_max, rel=1e-9)
     first = next(t for t in res.time if _exact_position(t) > e_max)
     assert m.violation_time == pytest.approx(first)
+    # applied from t = 0.6 s on: same worst sample, first violation at 0.6 s
+    late = ErrorBound("toy", e_max, after=0.6).margin(res)
+    assert late.value == m.value and late.violation_time == pytest.approx(0.6)
+    assert ErrorBound("toy", 2.0, after=0.6).margin(res).value == pytest.approx(
+        (2.0 - _exact_position(1.0)) / 2.0
+    )
     with pytest.raises(ConfigError, match="error_bound"):
         ErrorBound("toy", 0.0)
+    with pytest.raises(ConfigError, match="error_after"):
+        ErrorBound("toy", 0.1, after=-1.0)
 
 
 def test_run_completed_margin_uses_the_exit_status():
@@ -292,3 +304,44 @@ def test_parallel_search_agrees_with_serial():
     par = scenario_capacity(sc, tol=0.1, step=2.0, workers=2)
     assert abs(serial.capacity_kg - par.capacity_kg) <= 0.1
     assert serial.binding_constraint == par.binding_constraint
+
+
+# ---------------------------------------------------------------- command line
+def test_dlcc_command_writes_json_and_margin_plot(tmp_path, capsys):
+    from cooplift.cli import main
+
+    out = tmp_path / "d"
+    sets = [a for k, v in FAST.items() for a in ("--set", f"{k}={v}")]
+    args = ["dlcc", "single-arm-line", "--compare", "--out", str(out), "--workers", "1"]
+    assert main([*args, "--tol", "0.1", "--step", "1.5", *sets]) == 0
+    printed = capsys.readouterr().out
+    assert "torque_envelope[arm.u" in printed and "capacity" in printed
+    doc = __import__("json").loads((out / "dlcc.json").read_text())
+    entry = doc["sdre"]["single"]
+    assert set(entry) == {"capacity_kg", "binding_constraint", "binding_time_s"}
+    assert entry["binding_constraint"].startswith("torque_envelope[arm.u")
+    assert 0 < entry["capacity_kg"] < 10
+    assert (out / "margins_sdre_single.png").stat().st_size > 1000
+    details = __import__("json").loads((out / "dlcc_details.json").read_text())
+    evs = details["sdre"]["single"]["evaluations"]
+    assert any(e["feasible"] for e in evs) and any(not e["feasible"] for e in evs)
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--controller", "nope"], "--controller"),
+        (["--policy", "cooperative"], "--policy"),
+        (["--compare", "--controller", "sdre"], "--compare"),
+        (["--tol", "0"], "tol"),
+        (["--error-bound", "-1"], "--error-bound"),
+    ],
+)
+def test_dlcc_bad_options_are_one_line_exit_2(tmp_path, capsys, args, field):
+    from cooplift.cli import main
+
+    out = tmp_path / "d"
+    assert main(["dlcc", "single-arm-line", "--out", str(out), "--workers", "1", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0], err
+    assert not out.exists()

@@ -239,7 +239,7 @@ def _count(db: Path) -> int:
 
 
 def test_sigkill_then_rerun_stores_every_case_exactly_once(tmp_path):
-    spec = write(tmp_path, spec_text(masses="[1.0, 4.0, 8.0, 11.5]", seeds=6, t_final=2.0))
+    spec = write(tmp_path, spec_text(masses="[1.0, 4.0, 8.0, 11.5]", seeds=6, t_final=1.0))
     db = tmp_path / "r.sqlite"
     args = [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db)]
     args += ["--workers", "1", "--no-report", "-q"]
@@ -295,23 +295,25 @@ def test_local_processes_and_dask_local_cluster_give_identical_rows(tmp_path):
     assert results["processes"] == results["dask"]
 
 
-def test_run_status_report_on_the_command_line(tmp_path):
+def test_run_status_report_on_the_command_line(tmp_path, capsys):
     spec = write(tmp_path, spec_text(masses="[2.0, 11.5]", seeds=2, t_final=0.3))
     db = tmp_path / "r.sqlite"
     out = tmp_path / "rep"
-    p = cli("sweep", str(spec), "--db", str(db), "--workers", "1", "--out", str(out))
-    assert p.returncode == 0, p.stderr
-    assert "pass rate" in p.stdout and "4/4 cases stored" in p.stdout
+    assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "pass rate" in printed and "4/4 cases stored" in printed
     for f in ("max_error_hist.png", "input_norm_hist.png", "capacity_by_controller.png"):
         assert (out / f).stat().st_size > 1000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stored"] == 4 and summary["planned"] == 4
     assert summary["statuses"] == {"completed": 4}
     # the explicit form and the report command read the same file
-    again = cli("sweep", "run", str(spec), "--db", str(db), "--workers", "1", "--no-report")
-    assert again.returncode == 0 and "4 already in" in again.stderr
-    rep = cli("sweep", "report", str(db), "--out", str(tmp_path / "rep2"))
-    assert rep.returncode == 0 and "by controller" in rep.stdout
+    again = ["sweep", "run", str(spec), "--db", str(db), "--workers", "1", "--no-report"]
+    assert main(again) == 0 and "4 already in" in capsys.readouterr().err
+    assert main(["sweep", "report", str(db), "--out", str(tmp_path / "rep2")]) == 0
+    assert "by controller" in capsys.readouterr().out
+    assert main(["sweep", "status", str(db)]) == 0
+    assert "4/4 stored" in capsys.readouterr().out
 
 
 def test_spec_model_schema_documents_every_field():

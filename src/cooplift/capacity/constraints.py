@@ -161,7 +161,7 @@ class ErrorBound:
     """C2: the task error norm of ``group`` stays at or below ``e_max`` [m].
 
     The margin at one sample is ``(e_max - ||e(t)||) / e_max``; samples without a
-    task reference (NaN) are ignored.
+    task reference (NaN) and samples before ``after`` are ignored.
 
     Parameters
     ----------
@@ -170,14 +170,21 @@ class ErrorBound:
         task outputs together.
     e_max
         The bound E_max [m], > 0.
+    after
+        Apply the bound from this time on [s] (default 0: the whole run), for
+        trajectories whose start the team cannot follow exactly (a spiral
+        entered from rest).
     """
 
     group: str | None
     e_max: float
+    after: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.e_max) and self.e_max > 0):
             raise ConfigError("error_bound", "a positive number of metres", self.e_max)
+        if not (math.isfinite(self.after) and self.after >= 0):
+            raise ConfigError("error_after", "a time >= 0 s", self.after)
 
     @property
     def name(self) -> str:
@@ -185,7 +192,10 @@ class ErrorBound:
 
     def margin(self, result: SimulationResult) -> Margin:
         en = result.error_norm(self.group)
-        return _worst(result.time, (self.e_max - en) / self.e_max, self.name)
+        m = (self.e_max - en) / self.e_max
+        if self.after > 0:
+            m = np.where(result.time >= self.after, m, np.nan)
+        return _worst(result.time, m, self.name)
 
 
 @dataclass(frozen=True)
@@ -211,10 +221,10 @@ _UNIT = re.compile(r"\s*\[[^\]]*\]\s*$")
 
 
 def actuator_label(result: SimulationResult, index: int) -> str:
-    """``"left.u2"`` for input 1 of group ``left`` named ``"u2 [N m]"``.
+    """``"left.u2"`` for input 1 of group ``left`` named ``"u2 [N m]"`` or ``"left u2 [N m]"``.
 
-    The unit in brackets is dropped; the group name is prefixed unless the
-    input name already carries a dotted prefix (``"q0.w1"``).
+    The unit in brackets is dropped; the group name is prefixed (once) unless
+    the input name already carries a dotted prefix (``"q0.w1"``).
     """
     base = _UNIT.sub("", result.input_names[index]).strip() or f"u{index + 1}"
     if "." in base:
@@ -222,12 +232,18 @@ def actuator_label(result: SimulationResult, index: int) -> str:
     n = len(result.input_names)
     for group, sl in result.input_groups.items():
         if index in range(n)[sl]:
+            if base.startswith(group) and base[len(group) : len(group) + 1] in (" ", "_"):
+                base = base[len(group) + 1 :].strip()
             return f"{group}.{base}"
     return base
 
 
 def standard_constraints(
-    result: SimulationResult, error_bound: float, *, kind: str = "torque_envelope"
+    result: SimulationResult,
+    error_bound: float,
+    *,
+    kind: str = "torque_envelope",
+    error_after: float = 0.0,
 ) -> list[Constraint]:
     """C1 per actuator, C2 per task group and C3 for the structure of ``result``.
 
@@ -240,13 +256,15 @@ def standard_constraints(
     kind
         Prefix of the C1 names: ``"torque_envelope"`` for motors with a
         torque-speed envelope, ``"rotor_envelope"`` for rotors.
+    error_after
+        C2 applies from this time on [s].
     """
     out: list[Constraint] = [
         InputEnvelope(i, f"{kind}[{actuator_label(result, i)}]")
         for i in range(len(result.input_names))
     ]
     groups: Sequence[str | None] = list(result.task_groups) or [None]
-    out.extend(ErrorBound(g, error_bound) for g in groups)
+    out.extend(ErrorBound(g, error_bound, error_after) for g in groups)
     out.append(RunCompleted())
     return out
 

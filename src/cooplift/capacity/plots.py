@@ -48,7 +48,7 @@ def plot_margins(result: CapacityResult, path: Path, *, title: str = "") -> Path
                 else None)  # fmt: skip
     ax.axhline(0.0, color="k", lw=0.8)
     if result.capacity_kg is not None:
-        ax.axvline(result.capacity_kg, color="green", lw=1.2,
+        ax.axvline(result.capacity_kg, color="black", ls="-.", lw=1.2,
                    label=f"capacity {result.capacity_kg:.3f} kg")  # fmt: skip
     if result.upper_kg is not None:
         hi = max(ev.mass_kg for ev in result.evaluations)

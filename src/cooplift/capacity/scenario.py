@@ -4,7 +4,9 @@ Everything goes through the :class:`~cooplift.scenarios.base.ScenarioBase`
 API (``with_payload``, ``with_controller``, ``run``), so it works for every
 scenario kind.  Policies (independent / cooperative load sharing) are found
 generically: a kind that has them declares ``policy_types`` (or a ``policy``
-field whose type is a ``Literal``) and optionally ``with_policy(name)``.
+field whose type is a ``Literal``) and optionally ``with_policy(name)``; for
+kinds that do not (yet), :data:`POLICY_OVERRIDES` lists the dotted-path
+overrides that select each policy.
 """
 
 from __future__ import annotations
@@ -49,12 +51,43 @@ def envelope_kind(kind: str) -> str:
 
 
 # ------------------------------------------------------------------ policies
+#: Load-sharing policies of kinds that do not declare ``policy_types`` /
+#: ``with_policy`` themselves, as the overrides that switch to each.  Paper B:
+#: ``independent`` is Case 1 (separate arms, each with its share of the payload
+#: as a point mass, one Riccati equation per arm), ``cooperative`` is Case 2
+#: (both arms hold one object, minimum-effort split, stacked Riccati equation).
+POLICY_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "dual_arm": {
+        "independent": {"plant.mode": "independent", "controller.policy": "independent"},
+        "cooperative": {"plant.mode": "sharing", "controller.policy": "overall"},
+    },
+}
+
+
+def _registered(scenario: ScenarioBase) -> dict[str, dict[str, Any]] | None:
+    cls = type(scenario)
+    if getattr(cls, "policy_types", None) or callable(getattr(scenario, "with_policy", None)):
+        return None  # the kind knows its policies
+    return POLICY_OVERRIDES.get(scenario.kind)
+
+
+def _get(doc: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        if not isinstance(doc, dict) or part not in doc:
+            return None
+        doc = doc[part]
+    return doc
+
+
 def policy_types(scenario: ScenarioBase) -> tuple[str, ...]:
     """Load-sharing policies a scenario can switch between (empty if it has none)."""
     cls = type(scenario)
     declared = getattr(cls, "policy_types", None)
     if declared:
         return tuple(declared)
+    reg = _registered(scenario)
+    if reg:
+        return tuple(reg)
     f = cls.model_fields.get("policy")
     if f is not None:
         args = typing.get_args(f.annotation)
@@ -68,6 +101,12 @@ def current_policy(scenario: ScenarioBase) -> str:
     p = getattr(scenario, "policy", None)
     if isinstance(p, str):
         return p
+    reg = _registered(scenario)
+    if reg:
+        doc = scenario.model_dump(mode="json")
+        for name, over in reg.items():
+            if all(_get(doc, k) == v for k, v in over.items()):
+                return name
     try:
         return str(scenario.prepare().metadata.get("policy", "single"))
     except ConfigError:
@@ -80,6 +119,9 @@ def _with_policy(scenario: ScenarioBase, policy: str) -> ScenarioBase:
         return fn(policy)
     from cooplift.scenarios.base import with_overrides
 
+    reg = _registered(scenario)
+    if reg:
+        return with_overrides(scenario, reg[policy])
     return with_overrides(scenario, {"policy": policy})
 
 
@@ -121,6 +163,8 @@ class ScenarioFeasibility:
         E_max [m]; default by scenario kind (SPEC §8).
     constraints
         Override the standard C1 (per actuator), C2 (per task group), C3 set.
+    error_after
+        C2 applies from this time on [s] (default 0: the whole run).
     """
 
     def __init__(
@@ -128,6 +172,8 @@ class ScenarioFeasibility:
         scenario: ScenarioBase,
         error_bound: float | None = None,
         constraints: Sequence[Constraint] | None = None,
+        *,
+        error_after: float = 0.0,
     ) -> None:
         self.kind = scenario.kind
         self.error_bound = (
@@ -135,6 +181,9 @@ class ScenarioFeasibility:
         )
         if not (math.isfinite(self.error_bound) and self.error_bound > 0):
             raise ConfigError("--error-bound", "a positive number of metres", error_bound)
+        if not (math.isfinite(error_after) and error_after >= 0):
+            raise ConfigError("--error-after", "a time >= 0 s", error_after)
+        self.error_after = float(error_after)
         self.constraints = None if constraints is None else tuple(constraints)
         self._doc = scenario.model_dump(mode="json", exclude_none=True)
         self._scenario: ScenarioBase | None = scenario
@@ -167,7 +216,9 @@ class ScenarioFeasibility:
         if res.status is ExitStatus.INTERRUPTED:
             raise KeyboardInterrupt
         cons = self.constraints or tuple(
-            standard_constraints(res, self.error_bound, kind=envelope_kind(self.kind))
+            standard_constraints(
+                res, self.error_bound, kind=envelope_kind(self.kind), error_after=self.error_after
+            )
         )
         margins = tuple(c.margin(res) for c in cons)
         return Evaluation(
@@ -191,6 +242,7 @@ def scenario_capacity(
     controller: str | None = None,
     policy: str | None = None,
     error_bound: float | None = None,
+    error_after: float = 0.0,
     start: float = 0.0,
     step: float | None = None,
     tol: float = 0.01,
@@ -198,6 +250,7 @@ def scenario_capacity(
     workers: int = 1,
     pool: Any = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
+    guided: bool = True,
 ) -> CapacityResult:
     """DLCC of one scenario with one controller and policy.
 
@@ -209,6 +262,8 @@ def scenario_capacity(
         Choose them (default: the scenario's own).
     error_bound
         E_max [m] (default 0.04 for arms, 0.1 for quadrotor teams).
+    error_after
+        Apply E_max from this time on [s] (default 0: the whole run).
     start, step, tol
         m0, Δm and δ of SPEC §8 [kg].  ``step`` defaults to the scenario's own
         payload (1 kg if that is zero).
@@ -221,6 +276,8 @@ def scenario_capacity(
         An existing :class:`concurrent.futures.Executor` to evaluate on.
     on_evaluation
         Progress callback, called with each :class:`Evaluation`.
+    guided
+        Margin-guided stepping and refinement (see :func:`search_capacity`).
     """
     sc = select(scenario, controller, policy)
     if step is None:
@@ -229,8 +286,15 @@ def scenario_capacity(
         max_mass = start + 64 * step
     if not (isinstance(workers, int) and workers >= 1):
         raise ConfigError("--workers", "an integer >= 1", workers)
-    feas = ScenarioFeasibility(sc, error_bound)
-    kwargs = dict(start=start, step=step, tol=tol, max_mass=max_mass, on_evaluation=on_evaluation)
+    feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)
+    kwargs = dict(
+        start=start,
+        step=step,
+        tol=tol,
+        max_mass=max_mass,
+        on_evaluation=on_evaluation,
+        guided=guided,
+    )
     if pool is None and workers > 1:
         from cooplift.sweeps.executors import spawn_pool
 

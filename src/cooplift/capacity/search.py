@@ -166,6 +166,9 @@ class CapacityResult:
 
 
 Feasibility = Callable[[float], "Evaluation | bool"]
+
+#: A guided stepping round jumps at most this many steps ahead of the last feasible mass.
+JUMP = 8
 MapFn = Callable[[Callable[[float], Any], Sequence[float]], Iterable[Any]]
 
 
@@ -264,22 +267,43 @@ def search_capacity(
                     on_evaluation(ev)
         return [seen[m] for m in masses]
 
-    # --- stepping: m0, m0 + Δm, ... in rounds of `batch`
+    # --- stepping: m0, m0 + Δm, ... in rounds of `batch`.  Guided: once two feasible
+    # masses predict the threshold, try just below/above it (at most `JUMP` steps ahead)
     lo: float | None = None  # largest feasible mass known
     hi: float | None = None  # smallest infeasible mass above lo
-    i = 0
+    guessed_at: float | None = None  # lo of the last guided round
+    plain_next = False  # safeguard: one unguided round after a poor guided one
+
+    def guess_now() -> float | None:
+        nonlocal guessed_at
+        if not guided or plain_next or lo is None or lo == guessed_at:
+            return None  # same lo: the prediction would repeat
+        g = _root_guess(seen, lo)
+        if g is not None:
+            guessed_at = lo
+        return g
+
     while hi is None:
-        masses = [round(start + (i + j) * step, 9) for j in range(batch)]
-        masses = [m for m in masses if m <= max_mass + 1e-12]
+        guess = guess_now()
+        if guess is not None and lo is not None:
+            r = min(guess, lo + JUMP * step, max_mass)
+            masses = _refine_points(lo, max_mass + 0.45 * tol, tol, min(batch, 2), r)
+            masses += [lo + j * step for j in range(1, batch - len(masses) + 1)]
+        else:
+            first = start if lo is None else lo + step
+            masses = [first + j * step for j in range(batch)]
+        masses = sorted({round(m, 9) for m in masses if m <= max_mass + 1e-9})
         if not masses:
             break
+        lo_before = lo
         for m, ev in zip(masses, evaluate(masses)):
             if ev.feasible:
                 lo = m
             else:
                 hi = m
                 break
-        i += batch
+        # a guided round that advanced less than one step is followed by a plain one
+        plain_next = guess is not None and (lo_before is None or lo - lo_before < step)
     if hi is not None and lo is None and hi > 0:
         # even m0 failed: bracket [0, m0]
         ev0 = evaluate([0.0])[0]
@@ -293,10 +317,9 @@ def search_capacity(
         return _finish(seen, None, min(seen), True, t0, rounds, tol, binding=lightest)
 
     # --- refine [lo, hi] until narrower than tol
-    use_guess = guided
     while hi - lo > tol:
-        width, lo_before = hi - lo, lo
-        guess = _root_guess(seen, lo) if use_guess else None
+        width = hi - lo
+        guess = guess_now()
         pts = _refine_points(lo, hi, tol, batch, guess)
         for m, ev in zip(pts, evaluate(pts)):
             if ev.feasible:
@@ -304,9 +327,8 @@ def search_capacity(
             else:
                 hi = m
                 break
-        # safeguard: after a guided round that found no new feasible mass (the secant
-        # would repeat) or did not halve the bracket, one plain k-section round
-        use_guess = guided and (guess is None or (lo > lo_before and hi - lo <= 0.5 * width))
+        # safeguard: after a guided round that did not halve the bracket, a plain one
+        plain_next = guess is not None and hi - lo > 0.5 * width
     return _finish(seen, lo, hi, True, t0, rounds, tol)
 
 
@@ -318,35 +340,54 @@ def _margin_of(ev: Evaluation, name: str) -> float | None:
 
 
 def _root_guess(seen: dict[float, Evaluation], lo: float) -> float | None:
-    """Secant estimate of where the binding margin at ``lo`` reaches zero.
+    """Where the binding margin at ``lo`` is predicted to reach zero.
 
     Uses the constraint that is tightest at ``lo`` (the largest feasible mass)
-    and its margin at the next lighter feasible mass.  ``None`` without two
-    such points or when that margin does not decrease with the mass.
+    and its margin at the lighter feasible masses: a quadratic through the
+    three heaviest when it has a root beyond ``lo`` (it follows the curvature
+    of a margin that falls faster near the limit), else the secant through
+    the two heaviest.  ``None`` without two such points or when that margin
+    does not decrease with the mass.
     """
     ev_lo = seen[lo]
     b = ev_lo.binding
     if b is None or not ev_lo.margins or not math.isfinite(b.value):
         return None
-    lighter = [m for m in seen if m < lo and seen[m].feasible]
-    if not lighter:
+    pts = [(lo, b.value)]
+    for m in sorted((m for m in seen if m < lo and seen[m].feasible), reverse=True)[:2]:
+        g = _margin_of(seen[m], b.name)
+        if g is None:
+            break
+        pts.append((m, g))
+    if len(pts) < 2 or not pts[1][1] > pts[0][1]:
         return None
-    m1 = max(lighter)
-    g1 = _margin_of(seen[m1], b.name)
-    g2 = b.value
-    if g1 is None or not g1 > g2:
-        return None
-    return lo + g2 * (lo - m1) / (g1 - g2)
+    (x0, g0), (x1, g1) = pts[0], pts[1]
+    secant = x0 + g0 * (x0 - x1) / (g1 - g0)
+    if len(pts) == 3:
+        x2, g2 = pts[2]
+        # Newton form g(x) = g0 + d1 (x - x0) + d2 (x - x0)(x - x1)
+        d1 = (g1 - g0) / (x1 - x0)
+        d2 = ((g2 - g1) / (x2 - x1) - d1) / (x2 - x0)
+        # in u = x - x0: d2 u^2 + (d1 + d2 (x0 - x1)) u + g0 = 0
+        a, bq, c = d2, d1 + d2 * (x0 - x1), g0
+        if abs(a) > 1e-12:
+            disc = bq * bq - 4 * a * c
+            if disc >= 0:
+                roots = [(-bq + sgn * math.sqrt(disc)) / (2 * a) for sgn in (1.0, -1.0)]
+                ahead = [u for u in roots if u > 0]
+                if ahead:
+                    return x0 + min(ahead)
+    return secant
 
 
 def _refine_points(
     lo: float, hi: float, tol: float, batch: int, guess: float | None
 ) -> list[float]:
-    """Masses to evaluate in one refinement round, increasing.
+    """Masses to evaluate in one round, increasing.
 
     Without a guess: the ``batch`` points splitting ``[lo, hi]`` evenly
     (bisection for one).  With a guess ``r``: ``r -/+ 0.45 tol`` (if both
-    confirm, the bracket is narrower than ``tol``), with one slot the side of
+    confirm, the bracket is narrower than ``tol``); with one slot, the side of
     ``r`` not yet confirmed; slots left over split the widest remaining gap.
     """
     width = hi - lo

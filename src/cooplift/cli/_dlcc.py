@@ -46,6 +46,10 @@ def dlcc(
         float | None,
         typer.Option("--error-bound", help="E_max [m] (default 0.04 arms, 0.1 quadrotors)."),
     ] = None,
+    error_after: Annotated[
+        float,
+        typer.Option("--error-after", help="Apply E_max from this time on [s] (default 0)."),
+    ] = 0.0,
     start: Annotated[float, typer.Option("--start", help="First payload m0 [kg].")] = 0.0,
     step: Annotated[
         float | None, typer.Option("--step", help="Stepping increment [kg] (default: payload).")
@@ -102,7 +106,12 @@ def dlcc(
         err.print(f"  m = {ev.mass_kg:8.4f} kg  {verdict}{detail}  ({ev.wall_s:.1f} s)")
 
     search: dict[str, Any] = dict(
-        error_bound=error_bound, start=start, step=step, tol=tol, max_mass=max_mass
+        error_bound=error_bound,
+        error_after=error_after,
+        start=start,
+        step=step,
+        tol=tol,
+        max_mass=max_mass,
     )
     if compare:
 

@@ -60,6 +60,7 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
         "n_cases": len(plan.cases),
         "axes": plan.axes,
         "error_bound": plan.error_bound,
+        "error_after": spec.error_after,
         "spec": spec.model_dump(mode="json"),
     }
     rows = [(c.index, c.key, json.dumps(c.params, sort_keys=True)) for c in plan.cases]
@@ -95,7 +96,7 @@ def run_sweep(
     ex = executor if executor is not None else InlineExecutor()
     done = store.done_keys()
     todo = [
-        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound)
+        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound, c.error_after)
         for c in plan.cases
         if c.key not in done
     ]

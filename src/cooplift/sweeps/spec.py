@@ -24,7 +24,7 @@ each a dotted path into the scenario with its values::
 Grid sampling takes the Cartesian product (first axis outermost); random
 sampling draws ``samples`` distinct cases with ``numpy.random.default_rng(seed)``.
 Each case is the fully resolved scenario document; its *case key* is the
-SHA-256 of its canonical JSON (with the error bound), so two cases never
+SHA-256 of its canonical JSON (with the error bound and ``error_after``), so two cases never
 share a row of the results store and a re-run finds the finished ones.
 """
 
@@ -120,6 +120,9 @@ class SweepSpec(Strict):
     error_bound: float | None = Field(
         None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
     )
+    error_after: float = Field(
+        0.0, ge=0, description="Apply E_max from this time of each run on [s] (default 0)."
+    )
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="Dotted-path overrides applied to every case."
     )
@@ -176,6 +179,8 @@ class Case:
         The fully resolved scenario document.
     error_bound
         E_max of the pass criterion [m].
+    error_after
+        E_max applies from this time on [s].
     """
 
     index: int
@@ -183,6 +188,7 @@ class Case:
     params: dict[str, Any]
     doc: dict[str, Any]
     error_bound: float
+    error_after: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -282,15 +288,14 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
             where = ", ".join(f"{k}={v!r}" for k, v in params.items())
             raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
         doc = sc.model_dump(mode="json", exclude_none=True)
-        key = hashlib.sha256(
-            canonical_json({"scenario": doc, "error_bound": e_max}).encode()
-        ).hexdigest()[:32]
+        ident = {"scenario": doc, "error_bound": e_max, "error_after": spec.error_after}
+        key = hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
         if key in seen:  # two axis values that give the same scenario
             raise ConfigError(
                 "axes", "values that give distinct scenarios (duplicate case)", params
             )
         seen.add(key)
-        cases.append(Case(len(cases), key, params, doc, e_max))
+        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
     return SweepPlan(spec, source, base.kind, e_max, cases)
 
 

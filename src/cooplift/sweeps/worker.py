@@ -60,6 +60,7 @@ class CaseTask:
     params: dict[str, Any]
     doc: dict[str, Any]
     error_bound: float
+    error_after: float = 0.0
 
 
 def _clean(obj: Any) -> Any:
@@ -108,7 +109,9 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         return _finish(row, t0)
     if res.status is ExitStatus.INTERRUPTED:
         raise KeyboardInterrupt
-    cons = standard_constraints(res, task.error_bound, kind=envelope_kind(sc.kind))
+    cons = standard_constraints(
+        res, task.error_bound, kind=envelope_kind(sc.kind), error_after=task.error_after
+    )
     margins = tuple(c.margin(res) for c in cons)
     ev = Evaluation(sc.payload_kg, not any(m.violated for m in margins), margins)
     env = [m.value for m in margins if m.name.endswith("]") and "envelope[" in m.name]
