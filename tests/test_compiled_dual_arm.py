@@ -1,0 +1,170 @@
+"""The compiled dual-arm closed loop reproduces the reference Python loop (Paper B)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cooplift.controllers.robust_sdre import _bounds_kernel, _BoundsWork
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim import ExitStatus
+from cooplift.sim.compiled import _dual_common as DC
+from cooplift.sim.compiled.dual_arm import run_dual_arm
+
+FIELDS = (
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "input_lower",
+    "input_upper",
+)
+
+
+def both(name: str, overrides: dict):
+    sc = with_overrides(load_scenario(name), overrides)
+    fast = run_dual_arm(sc, sc.prepare())
+    assert fast is not None, "configuration not compiled"
+    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    assert fast.metadata.get("engine") == "compiled"
+    return fast, ref
+
+
+def assert_same(fast, ref, *, rtol=1e-9):
+    assert fast.status is ref.status
+    assert fast.message == ref.message
+    if np.isnan(ref.status_time):
+        assert np.isnan(fast.status_time)
+    else:
+        assert fast.status_time == ref.status_time
+    assert fast.time.shape == ref.time.shape
+    np.testing.assert_array_equal(fast.time, ref.time)
+    for name in FIELDS:
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert a.shape == b.shape, name
+        np.testing.assert_array_equal(np.isinf(a), np.isinf(b), err_msg=name)
+        fin = np.isfinite(b)
+        scale = max(1.0, float(np.abs(b[fin]).max())) if fin.any() else 1.0
+        np.testing.assert_allclose(a[fin], b[fin], rtol=0, atol=rtol * scale, err_msg=name)
+    np.testing.assert_array_equal(fast.saturated, ref.saturated)
+    assert list(fast.extras) == list(ref.extras)
+    for key, b in ref.extras.items():
+        a = fast.extras[key]
+        assert a.shape == b.shape, key
+        scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
+        np.testing.assert_allclose(a, b, rtol=0, atol=rtol * scale, err_msg=key)
+    assert fast.state_names == ref.state_names
+    fm, rm = fast.metrics, ref.metrics
+    assert fm.keys() == rm.keys()
+    for key, value in rm.items():
+        if isinstance(value, float):
+            assert fm[key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
+        elif not isinstance(value, dict):
+            assert fm[key] == value, key
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        # Case 2: robust SDRE, overall policy, load-sharing plant, parametric uncertainty
+        ("paper-b-cooperative", {"sim.t_final": 1.0}),
+        # Case 1: robust SDRE, independent policy, point masses
+        ("paper-b-independent", {"sim.t_final": 1.0}),
+        # the MiSS baseline
+        ("paper-b-cooperative-miss", {"sim.t_final": 1.0}),
+        # nominal SDRE under both policies
+        ("paper-b-cooperative", {"sim.t_final": 0.5, "controller.type": "sdre"}),
+        (
+            "paper-b-cooperative",
+            {"sim.t_final": 0.5, "controller.type": "sdre", "controller.policy": "independent"},
+        ),
+        # robust SDRE with one Riccati equation per arm on the shared object
+        ("paper-b-cooperative", {"sim.t_final": 0.5, "controller.policy": "independent"}),
+        # exact closed chain: the torque-speed envelope is active
+        ("paper-b-cooperative", {"sim.t_final": 0.3, "plant.mode": "closed"}),
+        # no uncertainty (no vertices), another seed, other bound options, feedforward
+        ("paper-b-cooperative", {"sim.t_final": 0.3, "uncertainty.gamma0": [0.0] * 6}),
+        (
+            "paper-b-cooperative",
+            {
+                "sim.t_final": 0.3,
+                "seed": 3,
+                "controller.feedforward": True,
+                "controller.compensate_friction": False,
+                "controller.bound": "elementwise",
+                "controller.vertices": "upper",
+            },
+        ),
+        # substeps
+        ("paper-b-cooperative", {"sim.t_final": 0.3, "sim.dt_control": 0.002, "sim.dt_sim": 5e-4}),
+    ],
+    ids=[
+        "case2-robust-overall",
+        "case1-robust-independent",
+        "case2-miss",
+        "sdre-overall",
+        "sdre-independent",
+        "case2-robust-independent-policy",
+        "closed-chain-saturating",
+        "no-uncertainty",
+        "options-seed",
+        "substeps",
+    ],
+)
+def test_compiled_dual_arm_equals_python(name, overrides):
+    fast, ref = both(name, overrides)
+    assert fast.status is ExitStatus.COMPLETED
+    assert_same(fast, ref)
+
+
+def test_uncertain_seeded_draw_is_used():
+    """A non-zero seeded gamma: the true plant differs from the nominal model."""
+    over = {"sim.t_final": 0.5, "uncertainty.gamma0": [0.2, 0.1, 0.1, 0.4, 0.3, 0.2],
+            "uncertainty.seed": 7}  # fmt: skip
+    fast, ref = both("paper-b-cooperative", over)
+    assert np.any(np.array(fast.metadata["gamma_left"]) > 0)
+    assert_same(fast, ref)
+
+
+def test_saturating_case_really_saturates():
+    fast, _ = both("paper-b-cooperative", {"sim.t_final": 0.3, "plant.mode": "closed"})
+    assert fast.saturated.any()
+
+
+def test_divergence_status_matches_python():
+    # the largest joint angle of Case 2 grows from 4.0908 to 4.0912 rad early in the run
+    fast, ref = both("paper-b-cooperative", {"sim.t_final": 0.5, "sim.state_bound": 4.0911})
+    assert fast.status is ExitStatus.DIVERGED
+    assert fast.status_time > 0.0
+    assert_same(fast, ref)
+
+
+def test_not_compiled_configurations_return_none():
+    sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.log_every": 10})
+    assert run_dual_arm(sc, sc.prepare()) is None
+    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
+    assert run_dual_arm(sc, sc.prepare()) is None
+
+
+def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
+    prep = load_scenario("paper-b-cooperative").prepare()
+    ctrl = prep.controller
+    rng = np.random.default_rng(0)
+    w = _BoundsWork()
+    W = np.zeros((5, 3, 3))
+    for trial in range(40):
+        k = trial % 2
+        x = rng.normal(size=6) * 2.0
+        dominant = trial % 4 < 2
+        H, M, H2, M2 = (np.zeros((6, 6)) for _ in range(4))
+        A0, B0 = np.zeros((6, 6)), np.zeros((6, 3))
+        args = (ctrl.arms[k]._p, ctrl.pv[k], x, ctrl.Rhat[k], 0.5, dominant, 1e-6)
+        _bounds_kernel(*args, H, M, w.A0, w.B0, w.Av, w.Bv, w.D, w.Dinv, w.C, w.dD, w.E)
+        DC.uncertainty_bounds(*args, H2, M2, A0, B0, w.D, w.Dinv, w.C, w.dD, w.E, W)
+        np.testing.assert_array_equal(H2, H)
+        np.testing.assert_array_equal(M2, M)
+        np.testing.assert_array_equal(A0, w.A0)
+        np.testing.assert_array_equal(B0, w.B0)
