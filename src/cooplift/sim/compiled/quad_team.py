@@ -1,0 +1,730 @@
+"""Compiled closed loop of the ``quad_team`` scenario kind (carry mode).
+
+The whole control period runs in one ``@njit(cache=True)`` function without
+Python calls or allocations: the payload reference, the structure state that
+quadrotor 0 reconstructs from its own measurement (SPEC §2 A2; with perfect
+sensing every vehicle computes the same wrench, so the reference controller
+evaluates one law), the SDRE cascade (constant translational gain, the 6x6
+rotational Riccati equation solved warm), the ROSMC integral sliding terms,
+the Moore–Penrose split, the rotor-speed commands and their clipping, the
+logging and the RK4 substeps of the rigid team under the wind.
+
+The rotational Riccati state lives in the law's own
+:class:`~cooplift.riccati.WarmCARE` arrays, so this loop and the Python loop
+share the solver, its warm start and its cold fallback: when the warm path
+cannot accept a step the kernel returns to Python, which runs
+``solver.solve_with_gain`` (warm retry, then cold) and the law's gain-hold
+policy for that step, and resumes the kernel.
+
+Covered (:func:`run_quad_team` returns ``None`` for anything else, which
+then runs in Python): ``mode = "carry"`` with the ``rosmc``, ``sdre`` and
+``lqr`` controllers and perfect sensing; spiral, point-to-point and hold
+trajectories; no wind, constant wind, the 1-cos gust, Dryden turbulence
+alone or added to them (its samples are drawn beforehand from the
+disturbance's own generator, which nothing else uses, so the sequence is the
+reference's); the attitude-rate feed-forward; any ``log_every``.  Not
+covered: sensor noise (one law per vehicle, fed from a shared generator) and
+the grasp mode (a different plant).
+
+The reference path is :func:`cooplift.sim.simulate` with the objects built by
+:meth:`cooplift.scenarios.quad_team.Scenario.prepare`;
+``tests/test_compiled_quad_team.py`` checks that both give the same result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from cooplift.errors import RiccatiError
+from cooplift.riccati import kernels as RK
+from cooplift.sim.compiled import _quad_common as QC
+from cooplift.sim.result import ExitStatus, SimulationResult
+
+__all__ = ["run_quad_team"]
+
+# loop return codes
+RUN_DONE = 0
+RUN_NEED_SOLVE = 1
+RUN_DIVERGED = 2
+RUN_NON_FINITE = 3
+RUN_NON_FINITE_COMMAND = 4
+
+# law parameters ``lp``
+L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3  # 4..10: I_x, I_y, I_z, K_fa (3), J_r
+L_RATE_FF, L_RATE_FILTER, L_FROZEN, L_ROSMC, L_CENTRAL, L_HAS_COM = 11, 12, 13, 14, 15, 16
+L_KS_T, L_ETA_T, L_PHI_T = 17, 18, 21  # eta: 3 entries
+L_KS_R, L_ETA_R, L_PHI_R = 22, 23, 26
+LP_SIZE = 27
+
+# persistent controller memory ``mem``
+M_OMEGA_BAR = 0
+M_SURF_T = 1  # one surface: [started, t_prev, e0 (6), integral (6), prev_rate (6)]
+M_SURF_R = 21
+SURF_SIZE = 20
+M_ATT = 41  # [have previous, t, phi_d, theta_d, rate_phi, rate_theta]
+MEM_SIZE = 47
+
+# diagnostics columns: wrench_cmd, attitude_ref, riccati_held, s_trans, s_rot,
+# switch_trans, switch_rot, wrench_spread
+D_WRENCH, D_ATT, D_HELD, D_S_T, D_S_R, D_SW_T, D_SW_R, D_SPREAD = 0, 4, 7, 8, 11, 14, 17, 20
+D_SIZE = 24
+
+# solver counters ``cnt``: calls, iterations, factorisations, last iterations
+C_CALLS, C_ITS, C_FACT, C_LAST = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _wrap(a):  # pragma: no cover - compiled
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _solve3(M, b, out, LU):  # pragma: no cover - compiled
+    """``out = M^-1 b`` for a 3x3 ``M`` (LU with partial pivoting; ``LU`` workspace)."""
+    for i in range(3):
+        out[i] = b[i]
+        for j in range(3):
+            LU[i, j] = M[i, j]
+    for k in range(3):
+        p = k
+        for i in range(k + 1, 3):
+            if abs(LU[i, k]) > abs(LU[p, k]):
+                p = i
+        if p != k:
+            for j in range(3):
+                tmp = LU[k, j]
+                LU[k, j] = LU[p, j]
+                LU[p, j] = tmp
+            tmp = out[k]
+            out[k] = out[p]
+            out[p] = tmp
+        for i in range(k + 1, 3):
+            f = LU[i, k] / LU[k, k]
+            for j in range(k + 1, 3):
+                LU[i, j] -= f * LU[k, j]
+            out[i] -= f * out[k]
+    for k in range(2, -1, -1):
+        acc = out[k]
+        for j in range(k + 1, 3):
+            acc -= LU[k, j] * out[j]
+        out[k] = acc / LU[k, k]
+
+
+@njit(cache=True)
+def _surface(mem, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU):  # pragma: no cover
+    """One step of :meth:`cooplift.controllers.rosmc.IntegralSlidingSurface.input`.
+
+    ``Acl`` = ``A - B K`` of this step; writes the sliding variable into ``s``
+    and the switching input ``-(G B)^-1 [k_s s + eta sat(s / Phi)]`` into ``sw``.
+    """
+    if mem[o] == 0.0:
+        mem[o] = 1.0
+        for j in range(6):
+            mem[o + 2 + j] = e[j]
+            mem[o + 8 + j] = 0.0
+    else:
+        dt = t - mem[o + 1]
+        for j in range(6):
+            mem[o + 8 + j] = mem[o + 8 + j] + dt * mem[o + 14 + j]
+    mem[o + 1] = t
+    for r in range(6):
+        acc = 0.0
+        for c in range(6):
+            acc += Acl[r, c] * e[c]
+        mem[o + 14 + r] = acc
+    for j in range(6):
+        w6[j] = e[j] - mem[o + 2 + j] - mem[o + 8 + j]
+    for r in range(3):
+        acc = 0.0
+        for c in range(6):
+            acc += G[r, c] * w6[c]
+        s[r] = acc
+    for r in range(3):
+        w3[r] = ks * s[r] + eta[r] * min(max(s[r] / phi, -1.0), 1.0)
+    _solve3(GB, w3, sw, LU)
+    for r in range(3):
+        sw[r] = -sw[r]
+
+
+@njit(cache=True)
+def _loop(
+    i0, N, sub, dt, every, bound, x, use_given, held_now,
+    mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, poff, hi,
+    traj, wind, wtab,
+    lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
+    r0, Rz0, com, op, ginv,
+    fs, ist, P, Plast, Phold, A, B, mem, cnt,
+    T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Run control steps ``i0..N``; return ``(code, i)`` (``RUN_*`` codes).
+
+    ``use_given``: 0 solve the step's Riccati equation warm; 1 the caller has
+    just solved it (P in the solver state); 2 use ``Phold`` (gain hold).
+    """
+    n_in = hi.shape[0]
+    nq = n_in // 4
+    h = dt / sub
+    # workspaces
+    R = np.zeros((3, 3))
+    Rq = np.zeros((3, 3))
+    Rs = np.zeros((3, 3))
+    LU = np.zeros((3, 3))
+    v3a = np.zeros(3)
+    v3b = np.zeros(3)
+    v3c = np.zeros(3)
+    v3d = np.zeros(3)
+    pos = np.zeros(4)
+    vel = np.zeros(4)
+    acc4 = np.zeros(4)
+    rpos = np.zeros(4)
+    z = np.zeros(12)
+    xd = np.zeros(6)
+    xdd = np.zeros(6)
+    et = np.zeros(6)
+    er = np.zeros(6)
+    xrd = np.zeros(6)
+    xrdd = np.zeros(6)
+    w6 = np.zeros(6)
+    v = np.zeros(3)
+    tau = np.zeros(3)
+    s_t = np.zeros(3)
+    s_r = np.zeros(3)
+    sw_t = np.zeros(3)
+    sw_r = np.zeros(3)
+    w3 = np.zeros(3)
+    BtP = np.zeros((3, 6))
+    Kr = np.zeros((3, 6))
+    Aclr = np.zeros((6, 6))
+    U = np.zeros(4)
+    uq = np.zeros(4)
+    cmd = np.zeros(n_in)
+    ua = np.zeros(n_in)
+    wnd = np.zeros(3)
+    wk = np.zeros(48 + 7 * rb.shape[0])
+    k1 = np.zeros(13)
+    k2 = np.zeros(13)
+    k3 = np.zeros(13)
+    k4 = np.zeros(13)
+    xs = np.zeros(13)
+    m = lp[L_M]
+    g = lp[L_G]
+    stilt = lp[L_SIN_TILT]
+    rosmc = lp[L_ROSMC] != 0.0
+    for i in range(i0, N + 1):
+        t = i * dt
+        QC.trajectory_eval(traj, t, pos, vel, acc4)
+        # --- the structure state quadrotor 0 measures (or the true one, centralised)
+        if lp[L_CENTRAL] != 0.0:
+            QC.euler_state(x, R, v3a, z)
+        else:
+            QC.measured_structure(x, r0, Rz0, R, Rq, Rs, v3a, v3b, v3c, v3d, z)
+        # --- rotational SDC and its Riccati equation (first: the only step that can fail)
+        QC.rotational_sdc(z[0:6], lp, mem[M_OMEGA_BAR], A, B)
+        if lp[L_FROZEN] != 0.0:
+            Puse = Pfz
+        else:
+            if use_given == 0:
+                _, ok, its, nfact, _ = RK.warm_solve_blocks(A, B, Qr, Rr, fs, ist)
+                cnt[C_FACT] += nfact
+                if not ok:
+                    return RUN_NEED_SOLVE, i
+                cnt[C_CALLS] += 1
+                cnt[C_ITS] += its
+                cnt[C_LAST] = its
+                Puse = P
+            elif use_given == 1:
+                Puse = P
+            else:
+                Puse = Phold
+            if use_given != 2:
+                for a in range(6):
+                    for c in range(6):
+                        Plast[a, c] = P[a, c]
+        use_given = 0
+        # --- reference of the composite centre of mass
+        for j in range(4):
+            rpos[j] = pos[j]
+        if lp[L_HAS_COM] != 0.0:
+            QC.rotation(x[6:10], R)
+            for j in range(3):
+                rpos[j] = rpos[j] + (R[j, 0] * com[0] + R[j, 1] * com[1] + R[j, 2] * com[2])
+        # --- translational subsystem (order z, x, y)
+        for a in range(3):
+            ax = (2, 0, 1)[a]
+            xd[2 * a] = rpos[ax]
+            xd[2 * a + 1] = vel[ax]
+            xdd[2 * a] = vel[ax]
+            xdd[2 * a + 1] = acc4[ax]
+        for j in range(6):
+            et[j] = z[6 + j] - xd[j]
+        for a in range(6):
+            accv = 0.0
+            for c in range(6):
+                accv += At[a, c] * xd[c]
+            w6[a] = xdd[a] - accv
+        for a in range(3):
+            acc1 = 0.0
+            acc2 = 0.0
+            for c in range(6):
+                acc1 += Btp[a, c] * w6[c]
+                acc2 += Kt[a, c] * et[c]
+            v[a] = acc1 - acc2
+        if rosmc:
+            _surface(mem, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T],
+                     lp[L_ETA_T:L_ETA_T + 3], lp[L_PHI_T], s_t, sw_t, w6, w3, LU)  # fmt: skip
+            for a in range(3):
+                v[a] = v[a] + sw_t[a]
+        phi = z[0]
+        theta = z[2]
+        acc_z = max(v[0] + g, lp[L_MIN_ACC])
+        F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
+        ux = m * v[1] / F
+        uy = m * v[2] / F
+        psi_d = rpos[3]
+        sps = math.sin(psi_d)
+        cps = math.cos(psi_d)
+        s_phi = min(max(ux * sps - uy * cps, -stilt), stilt)
+        phi_d = math.asin(s_phi)
+        s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
+        theta_d = math.asin(s_th)
+        # --- desired attitude rates (optional filtered differences)
+        dphi_d = 0.0
+        dtheta_d = 0.0
+        if lp[L_RATE_FF] != 0.0:
+            if mem[M_ATT] != 0.0 and t > mem[M_ATT + 1]:
+                dta = t - mem[M_ATT + 1]
+                raw0 = (phi_d - mem[M_ATT + 2]) / dta
+                raw1 = (theta_d - mem[M_ATT + 3]) / dta
+                gain = dta / (lp[L_RATE_FILTER] + dta)
+                mem[M_ATT + 4] = mem[M_ATT + 4] + gain * (raw0 - mem[M_ATT + 4])
+                mem[M_ATT + 5] = mem[M_ATT + 5] + gain * (raw1 - mem[M_ATT + 5])
+            mem[M_ATT] = 1.0
+            mem[M_ATT + 1] = t
+            mem[M_ATT + 2] = phi_d
+            mem[M_ATT + 3] = theta_d
+            dphi_d = mem[M_ATT + 4]
+            dtheta_d = mem[M_ATT + 5]
+        # --- rotational subsystem
+        xrd[0] = phi_d
+        xrd[1] = dphi_d
+        xrd[2] = theta_d
+        xrd[3] = dtheta_d
+        xrd[4] = psi_d
+        xrd[5] = vel[3]
+        xrdd[0] = dphi_d
+        xrdd[1] = 0.0
+        xrdd[2] = dtheta_d
+        xrdd[3] = 0.0
+        xrdd[4] = vel[3]
+        xrdd[5] = acc4[3]
+        for j in range(6):
+            er[j] = z[j] - xrd[j]
+        er[4] = _wrap(er[4])
+        # K = Rinv (B' P)
+        for a in range(3):
+            for c in range(6):
+                accv = 0.0
+                for k in range(6):
+                    accv += B[k, a] * Puse[k, c]
+                BtP[a, c] = accv
+        for a in range(3):
+            for c in range(6):
+                accv = 0.0
+                for k in range(3):
+                    accv += Rrinv[a, k] * BtP[k, c]
+                Kr[a, c] = accv
+        for a in range(6):
+            accv = 0.0
+            for c in range(6):
+                accv += A[a, c] * xrd[c]
+            w6[a] = xrdd[a] - accv
+        for a in range(3):
+            acc1 = 0.0
+            acc2 = 0.0
+            for c in range(6):
+                acc1 += Bp[a, c] * w6[c]
+                acc2 += Kr[a, c] * er[c]
+            tau[a] = acc1 - acc2
+        if rosmc:
+            for a in range(6):
+                for c in range(6):
+                    accv = 0.0
+                    for k in range(3):
+                        accv += B[a, k] * Kr[k, c]
+                    Aclr[a, c] = A[a, c] - accv
+            _surface(mem, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R],
+                     lp[L_ETA_R:L_ETA_R + 3], lp[L_PHI_R], s_r, sw_r, w6, w3, LU)  # fmt: skip
+            for a in range(3):
+                tau[a] = tau[a] + sw_r[a]
+        U[0] = F
+        U[1] = tau[0]
+        U[2] = tau[1]
+        U[3] = tau[2]
+        # --- Moore-Penrose shares -> signed rotor speeds; next step's gyroscopic sum
+        total = 0.0
+        for q in range(nq):
+            for a in range(4):
+                uq[a] = (op[4 * q + a, 0] * U[0] + op[4 * q + a, 1] * U[1]
+                         + op[4 * q + a, 2] * U[2] + op[4 * q + a, 3] * U[3])  # fmt: skip
+            for a in range(4):
+                w2 = (ginv[q, a, 0] * uq[0] + ginv[q, a, 1] * uq[1]
+                      + ginv[q, a, 2] * uq[2] + ginv[q, a, 3] * uq[3])  # fmt: skip
+                sg = 1.0 if w2 > 0.0 else (-1.0 if w2 < 0.0 else 0.0)
+                cmd[4 * q + a] = sg * math.sqrt(abs(w2))
+            total += cmd[4 * q] - cmd[4 * q + 1] + cmd[4 * q + 2] - cmd[4 * q + 3]
+        mem[M_OMEGA_BAR] = total
+        for j in range(n_in):
+            if not abs(cmd[j]) < math.inf:
+                return RUN_NON_FINITE_COMMAND, i
+        # --- actuator: clip to [0, omega_max]
+        for j in range(n_in):
+            ua[j] = min(max(cmd[j], 0.0), hi[j])
+        # --- log
+        if i % every == 0:
+            row = i // every
+            T[row] = t
+            for j in range(13):
+                X[row, j] = x[j]
+            for j in range(4):
+                RP[row, j] = pos[j]
+                RV[row, j] = vel[j]
+            QC.rotation(x[6:10], R)
+            for j in range(3):
+                Y[row, j] = x[j] + (R[j, 0] * poff[0] + R[j, 1] * poff[1] + R[j, 2] * poff[2])
+                YR[row, j] = pos[j]
+            for j in range(n_in):
+                UC[row, j] = cmd[j]
+                UA[row, j] = ua[j]
+                SAT[row, j] = ua[j] != cmd[j]
+                LO[row, j] = 0.0
+                HI[row, j] = hi[j]
+            for j in range(4):
+                DG[row, D_WRENCH + j] = U[j]
+                DG[row, D_SPREAD + j] = 0.0
+            DG[row, D_ATT] = phi_d
+            DG[row, D_ATT + 1] = theta_d
+            DG[row, D_ATT + 2] = psi_d
+            DG[row, D_HELD] = held_now
+            for j in range(3):
+                DG[row, D_S_T + j] = s_t[j]
+                DG[row, D_S_R + j] = s_r[j]
+                DG[row, D_SW_T + j] = sw_t[j]
+                DG[row, D_SW_R + j] = sw_r[j]
+        if i == N:
+            break
+        # --- RK4 substeps with the input held
+        tt = t
+        for _ in range(sub):
+            QC.wind_eval(wind, wtab, tt, wnd)
+            QC.team_derivative(x, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                               yrot, yrot_t, wk, k1)  # fmt: skip
+            for j in range(13):
+                xs[j] = x[j] + (0.5 * h) * k1[j]
+            QC.wind_eval(wind, wtab, tt + 0.5 * h, wnd)
+            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                               yrot, yrot_t, wk, k2)  # fmt: skip
+            for j in range(13):
+                xs[j] = x[j] + (0.5 * h) * k2[j]
+            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                               yrot, yrot_t, wk, k3)  # fmt: skip
+            for j in range(13):
+                xs[j] = x[j] + h * k3[j]
+            QC.wind_eval(wind, wtab, tt + h, wnd)
+            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                               yrot, yrot_t, wk, k4)  # fmt: skip
+            for j in range(13):
+                x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            tt += h
+        big = 0.0
+        for j in range(13):
+            if not abs(x[j]) < math.inf:
+                return RUN_NON_FINITE, i + 1
+            big = max(big, abs(x[j]))
+        if big > bound:
+            return RUN_DIVERGED, i + 1
+        held_now = 0.0
+    return RUN_DONE, N
+
+
+# ----------------------------------------------------------------- Python side
+def _trajectory_vector(traj) -> np.ndarray | None:
+    from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral
+
+    out = np.zeros(QC.TRAJ_SIZE)
+    if type(traj) is Spiral:
+        out[:8] = [QC.TRAJ_SPIRAL, traj.r, traj.w, traj.z0, traj.climb, traj.cx, traj.cy, traj.yaw]
+    elif type(traj) is QuinticPose:
+        out[0], out[1], out[2] = QC.TRAJ_QUINTIC, traj.duration, traj.t0
+        out[3:7] = traj.start
+        out[7:11] = traj.goal
+    elif type(traj) is HoldPose:
+        out[0] = QC.TRAJ_HOLD
+        out[1:5] = traj.pose
+    else:
+        return None
+    return out
+
+
+def _wind_vector(dist, t_end: float) -> tuple[np.ndarray, np.ndarray] | None:
+    from cooplift.disturbances import (
+        ConstantWind,
+        DiscreteGust,
+        DrydenTurbulence,
+        NoDisturbance,
+        SumWind,
+    )
+
+    w = np.zeros(QC.WIND_SIZE)
+    table = np.zeros((2, 3))
+    parts = list(dist.parts) if type(dist) is SumWind else [dist]
+    turb = None
+    if len(parts) == 2 and type(parts[1]) is DrydenTurbulence:
+        turb = parts.pop()
+    elif len(parts) == 1 and type(parts[0]) is DrydenTurbulence:
+        turb = parts.pop()
+    if len(parts) > 1:
+        return None
+    base = parts[0] if parts else None
+    if base is None or type(base) is NoDisturbance:
+        if base is not None and base.force(0.0, np.zeros(13)).shape != (3,):
+            return None
+        w[0] = QC.WIND_NONE
+    elif type(base) is ConstantWind:
+        w[0] = QC.WIND_CONSTANT
+        w[1:4] = base.velocity
+    elif type(base) is DiscreteGust:
+        w[0] = QC.WIND_GUST
+        w[1:4] = base.amplitude
+        w[4], w[5], w[6] = base.start, base.rise_time, base.end
+    else:
+        return None
+    if turb is not None:
+        # draw the samples the run will read, from the disturbance's own generator
+        turb.force(t_end + 2.0 * turb.dt, np.zeros(13))
+        table = np.ascontiguousarray(np.array(turb._samples, dtype=float))
+        w[7], w[8] = 1.0, turb.dt
+    return w, table
+
+
+def _law_vectors(law, ctrl) -> dict | None:
+    from cooplift.controllers.quad_sdre import CascadedSDRELaw, rotational_sdc
+    from cooplift.controllers.rosmc import ROSMCLaw
+
+    rosmc = type(law) is ROSMCLaw
+    if not (rosmc or type(law) is CascadedSDRELaw):
+        return None
+    md = law.model
+    lp = np.zeros(LP_SIZE)
+    lp[L_M], lp[L_G], lp[L_SIN_TILT], lp[L_MIN_ACC] = md.mass, md.gravity, law.sin_tilt, law.min_acc
+    lp[4:7] = md.inertia
+    lp[7:10] = md.angular_drag
+    lp[10] = md.rotor_inertia
+    lp[L_RATE_FF] = float(law.rate_ff)
+    lp[L_RATE_FILTER] = law.rate_filter
+    lp[L_FROZEN] = float(law.frozen)
+    lp[L_ROSMC] = float(rosmc)
+    lp[L_CENTRAL] = float(ctrl.centralised)
+    lp[L_HAS_COM] = float(bool(np.any(ctrl.com)))
+    _, Br = rotational_sdc(np.zeros(6), md, 0.0)
+    Gt = np.linalg.pinv(law.Bt)
+    Gr = np.linalg.pinv(Br)
+    out = {
+        "At": law.At, "Btp": law.Bt_pinv, "Kt": law.Kt, "Aclt": law.At - law.Bt @ law.Kt,
+        "Gt": Gt, "GBt": Gt @ law.Bt, "Qr": law.Qr, "Rr": law.Rr, "Rrinv": law.Rr_inv,
+        "Bp": np.linalg.pinv(Br), "Gr": Gr, "GBr": Gr @ Br,
+        "Pfz": law._Pr if law.frozen else np.zeros((6, 6)),
+    }  # fmt: skip
+    if rosmc:
+        for key, o_ks, o_eta, o_phi in (
+            ("trans", L_KS_T, L_ETA_T, L_PHI_T),
+            ("rot", L_KS_R, L_ETA_R, L_PHI_R),
+        ):
+            p = law.surfaces[key].params
+            lp[o_ks], lp[o_eta : o_eta + 3], lp[o_phi] = p.k_s, p.eta, p.boundary_layer
+    out = {k: np.ascontiguousarray(v, dtype=float) for k, v in out.items()}
+    out["lp"] = lp
+    return out
+
+
+def _diag_names(rosmc: bool) -> list[tuple[str, slice]]:
+    names = [
+        ("wrench_cmd", slice(D_WRENCH, D_WRENCH + 4)),
+        ("attitude_ref", slice(D_ATT, D_ATT + 3)),
+        ("riccati_held", slice(D_HELD, D_HELD + 1)),
+    ]
+    if rosmc:
+        names += [
+            ("s_trans", slice(D_S_T, D_S_T + 3)),
+            ("s_rot", slice(D_S_R, D_S_R + 3)),
+            ("switch_trans", slice(D_SW_T, D_SW_T + 3)),
+            ("switch_rot", slice(D_SW_R, D_SW_R + 3)),
+        ]
+    names.append(("wrench_spread", slice(D_SPREAD, D_SPREAD + 4)))
+    return names
+
+
+def _store_controller_state(law, mem, Plast, solved_any: bool, rosmc: bool) -> None:
+    """Leave the law's Python state where the Python loop would (P, Omega_bar, surfaces)."""
+    law.omega_bar = float(mem[M_OMEGA_BAR])
+    if not law.frozen:
+        law._Pr = Plast.copy() if solved_any else None
+    if rosmc:
+        for key, o in (("trans", M_SURF_T), ("rot", M_SURF_R)):
+            surf = law.surfaces[key]
+            if mem[o] != 0.0:
+                surf.t_prev = float(mem[o + 1])
+                surf.e0 = mem[o + 2 : o + 8].copy()
+                surf.integral = mem[o + 8 : o + 14].copy()
+                surf.prev_rate = mem[o + 14 : o + 20].copy()
+    if law.rate_ff and mem[M_ATT] != 0.0:
+        law._att_prev = (float(mem[M_ATT + 1]), float(mem[M_ATT + 2]), float(mem[M_ATT + 3]))
+        law._att_rate = mem[M_ATT + 4 : M_ATT + 6].copy()
+
+
+def run_quad_team(scenario, prep) -> SimulationResult | None:
+    """Run a prepared ``quad_team`` scenario with the compiled loop.
+
+    Parameters
+    ----------
+    scenario
+        The :class:`cooplift.scenarios.quad_team.Scenario`.
+    prep
+        Its :class:`~cooplift.scenarios.base.Prepared` objects (plant,
+        controller, trajectory, x0, settings, disturbance); the compiled loop
+        reads their parameters and uses the law's own Riccati solver state.
+        ``prep.finalize`` (the scenario's extra metrics) is applied to the
+        result.
+
+    Returns
+    -------
+    SimulationResult or None
+        ``None`` for a configuration the loop does not cover (see the module
+        docstring); the caller then runs the Python loop.
+    """
+    from cooplift.controllers.quad_sdre import DecentralisedTeamController
+    from cooplift.plants.quad_team import QuadTeam
+
+    plant, ctrl = prep.plant, prep.controller
+    if type(plant) is not QuadTeam or type(ctrl) is not DecentralisedTeamController:
+        return None
+    if len(ctrl.laws) != 1 or ctrl.noise is not None:
+        return None
+    law = ctrl.laws[0]
+    lv = _law_vectors(law, ctrl)
+    traj = _trajectory_vector(prep.trajectory)
+    st = prep.settings
+    N, sub, dt, every = st.n_control_steps, st.substeps, st.dt_control, st.log_every
+    if lv is None or traj is None or prep.disturbance is None:
+        return None
+    wv = _wind_vector(prep.disturbance, N * dt)
+    if wv is None:
+        return None
+    wind, wtab = wv
+    rosmc = lv["lp"][L_ROSMC] != 0.0
+    c = plant.consts
+    n_in = plant.n_inputs
+    yaw0 = float(ctrl.yaw[0])
+    cy, sy = math.cos(yaw0), math.sin(yaw0)
+    Rz0 = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    solver = law.solver
+    fs, ist, P = solver._fs, solver._ist, solver._P
+    n_log = N // every + 1
+    T = np.zeros(n_log)
+    X = np.zeros((n_log, 13))
+    RP = np.zeros((n_log, 4))
+    RV = np.zeros((n_log, 4))
+    Y = np.zeros((n_log, 3))
+    YR = np.zeros((n_log, 3))
+    UC = np.zeros((n_log, n_in))
+    UA = np.zeros((n_log, n_in))
+    SAT = np.zeros((n_log, n_in), dtype=np.bool_)
+    LO = np.zeros((n_log, n_in))
+    HI = np.zeros((n_log, n_in))
+    DG = np.zeros((n_log, D_SIZE))
+    x = np.array(prep.x0, dtype=float)
+    A = np.zeros((6, 6))
+    B = np.zeros((6, 3))
+    Plast = np.zeros((6, 6))
+    Phold = np.zeros((6, 6))
+    mem = np.zeros(MEM_SIZE)
+    mem[M_OMEGA_BAR] = law.omega_bar
+    cnt = np.zeros(4, dtype=np.int64)
+    f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    plant_args = (
+        float(c.mass), float(c.gravity), f(c.inertia), f(c.inertia_inv), f(c.wrench_map),
+        f(c.gyro), f(c.r_bodies), f(c.kft), f(c.angular_drag), f(c.yaw_rot), f(c.yaw_rot_t),
+        f(c.payload_offset), f(plant._hi),
+    )  # fmt: skip
+    law_args = tuple(lv[k] for k in ("lp", "At", "Btp", "Kt", "Aclt", "Gt", "GBt", "Qr", "Rr",
+                                     "Rrinv", "Bp", "Gr", "GBr", "Pfz"))  # fmt: skip
+    team_args = (f(ctrl.r[0]), Rz0, f(ctrl.com), f(ctrl.allocator.operator),
+                 f(ctrl.allocator.gamma_inv))  # fmt: skip
+    logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
+    status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
+    i, use_given, held_now = 0, 0, 0.0
+    solved_any = bool(law.frozen)
+    while True:
+        code, i = _loop(
+            i, N, sub, dt, every, st.state_bound, x, use_given, held_now,
+            *plant_args, traj, wind, wtab, *law_args, *team_args,
+            fs, ist, P, Plast, Phold, A, B, mem, cnt, *logs,
+        )  # fmt: skip
+        if code == RUN_NEED_SOLVE:
+            # the kernel has A, B of step i: run the solver's cold path and the hold policy
+            last_good = Plast.copy() if solved_any else None
+            try:
+                solver.solve_with_gain(A.copy(), B.copy(), law.Qr, law.Rr, copy=False)
+            except RiccatiError as err:
+                try:
+                    Phold[:] = law.hold.on_failure(err, last_good)
+                except RiccatiError as final:
+                    status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(final)
+                    break
+                use_given, held_now = 2, float(law.hold.held)
+                continue
+            law.hold.on_success()
+            solved_any = True
+            use_given, held_now = 1, 0.0
+            continue
+        if code == RUN_DONE:
+            break
+        t_stop = i * dt
+        if code == RUN_DIVERGED:
+            status, status_time = ExitStatus.DIVERGED, t_stop
+            message = (
+                f"state magnitude {np.max(np.abs(x)):.3g} exceeded the bound "
+                f"{st.state_bound:g} at t = {t_stop:.4g} s"
+            )
+        elif code == RUN_NON_FINITE:
+            status, status_time = ExitStatus.NON_FINITE, t_stop
+            message = f"state became non-finite at t = {t_stop:.4g} s"
+        else:
+            status, status_time = ExitStatus.NON_FINITE, t_stop
+            message = "controller returned a non-finite command"
+        break
+    # rows logged: every control instant before the stop (the stop step itself is
+    # logged only when the run completed)
+    n_steps = N + 1 if code == RUN_DONE else i
+    k = (n_steps - 1) // every + 1 if n_steps > 0 else 0
+    _store_controller_state(law, mem, Plast, solved_any, rosmc)
+    stats = solver.stats
+    stats.calls += int(cnt[C_CALLS])
+    stats.newton_iterations += int(cnt[C_ITS])
+    stats.factorisations += int(cnt[C_FACT])
+    extras = {name: DG[:k, sl].copy() for name, sl in _diag_names(rosmc)}
+    res = SimulationResult(
+        time=T[:k], states=X[:k], reference_position=RP[:k], reference_velocity=RV[:k],
+        task=Y[:k], task_reference=YR[:k], input_commanded=UC[:k], input_applied=UA[:k],
+        saturated=SAT[:k], input_lower=LO[:k], input_upper=HI[:k],
+        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
+        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
+        task_groups=dict(plant.task_groups), extras=extras,
+        status=status, status_time=status_time, message=message,
+        metadata={**prep.metadata, "engine": "compiled"},
+    )  # fmt: skip
+    if prep.finalize is not None:
+        prep.finalize(res)
+    return res
