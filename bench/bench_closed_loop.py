@@ -26,6 +26,8 @@ from _common import Row, ratio
 CASES = {
     # name: (scenario, overrides applied to every engine)
     "single_arm": ("single-arm-line", {}),
+    # Paper A spiral: 4 quadrotors, decentralised ROSMC, 1-cos gust, 40 s
+    "quad_spiral": ("paper-a-spiral", {}),
 }
 
 
@@ -55,6 +57,8 @@ def _time_run(make, repeat: int) -> tuple[float, object]:
 def _naive(scenario):
     prep = scenario.prepare()
     prep.controller.solver = _ScipySolver()
+    for law in getattr(prep.controller, "laws", ()):  # quad_team: one solver per vehicle law
+        law.solver = _ScipySolver()
     return prep.run
 
 
