@@ -28,6 +28,8 @@ CASES = {
     "single_arm": ("single-arm-line", {}),
     # Paper A spiral: 4 quadrotors, decentralised ROSMC, 1-cos gust, 40 s
     "quad_spiral": ("paper-a-spiral", {}),
+    # Paper B Case 2: two arms, one object, robust SDRE (overall policy), 5 s at 1 kHz
+    "dual_arm": ("paper-b-cooperative", {}),
 }
 
 
@@ -41,6 +43,13 @@ class _ScipySolver:
 
     def solve(self, A, B, Q, R):
         return self._solve(A, B, Q, R)
+
+    def solve_with_gain(self, A, B, Q, R, *, copy=True):
+        """``(P, K)`` as WarmCARE returns them (the dual-arm ArmRiccati calls this)."""
+        import numpy as np
+
+        P = self._solve(A, B, Q, R)
+        return P, np.linalg.solve(R, B.T @ P)
 
 
 def _time_run(make, repeat: int) -> tuple[float, object]:
@@ -59,7 +68,36 @@ def _naive(scenario):
     prep.controller.solver = _ScipySolver()
     for law in getattr(prep.controller, "laws", ()):  # quad_team: one solver per vehicle law
         law.solver = _ScipySolver()
+    # dual_arm: ArmRiccati (RobustSDRE, MiSS; StackedSDRE wraps a MiSS as ``_law``) holds one
+    # stacked solver (overall policy) or one per arm (independent policy)
+    ctrl = getattr(prep.controller, "_law", prep.controller)
+    ric = getattr(ctrl, "riccati", None)
+    if ric is not None:
+        if ric.policy == "overall":
+            ric.solver = _ScipySolver()
+        else:
+            ric.solvers = [_ScipySolver() for _ in ric.solvers]
     return prep.run
+
+
+def _compiled_run(scenario):
+    """The compiled run; for ``dual_arm`` directly, until the scenario has its hook."""
+    if scenario.kind == "dual_arm" and type(scenario).run_compiled is _base_run_compiled():
+        from cooplift.sim.compiled.dual_arm import run_dual_arm
+
+        def run():
+            prep = scenario.prepare()
+            prep.metadata.update(scenario=scenario.name, kind=scenario.kind, seed=scenario.seed)
+            return run_dual_arm(scenario, prep)
+
+        return run
+    return scenario.run
+
+
+def _base_run_compiled():
+    from cooplift.scenarios.base import ScenarioBase
+
+    return ScenarioBase.run_compiled
 
 
 def _startup() -> float:
@@ -89,8 +127,8 @@ def run(quick: bool) -> list[Row]:
         sim_s = base.sim.t_final
         fast = with_overrides(base, {"sim.engine": "compiled"})
         slow = with_overrides(base, {"sim.engine": "python"})
-        fast.run()  # load (or compile) the kernels outside the timing
-        t_fast, _ = _time_run(lambda fast=fast: fast.run, repeat)
+        _compiled_run(fast)()  # load (or compile) the kernels outside the timing
+        t_fast, _ = _time_run(lambda fast=fast: _compiled_run(fast), repeat)
         t_py, _ = _time_run(lambda slow=slow: slow.run, repeat)
         t_naive, _ = _time_run(lambda slow=slow: _naive(slow), 1)
         note = f"{sim_s:g} s simulated, dt_control {base.sim.dt_control:g} s"

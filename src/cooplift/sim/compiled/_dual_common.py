@@ -1,18 +1,27 @@
 """Compiled helpers of the dual-arm closed loop.
 
-:func:`uncertainty_bounds` gives, bit for bit, the ``H`` and ``M`` of
-:func:`cooplift.controllers.robust_sdre._bounds_kernel` (the same kernels, the
-same floating-point operations in the same order) with the work that does not
-depend on the vertex done once: per vertex it needs only the velocity block of
-``A(x, v)``, so it calls the arm kernels ``mass_matrix``, ``inv3`` and
-``coriolis_matrix`` instead of the whole ``sdc`` (which also fills ``A``'s
-position block and ``B``), and forms ``Rhat (D0 dA)`` once instead of once per
-output entry.  ``tests/test_compiled_dual_arm.py`` checks the equality.
+:func:`uncertainty_bounds` returns, bit for bit, the ``H``, ``M`` (and the
+nominal SDC ``A0``, ``B0``) of
+:func:`cooplift.controllers.robust_sdre._bounds_kernel`, about ten times
+faster.  It evaluates the same formulas with the same floating-point
+operations in the same order (sums start from ``0.0``, no reassociation, no
+fast-math), but does the work that does not depend on the vertex once per
+call: the joint trigonometry of ``mass_matrix`` and ``mass_matrix_partials``,
+the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex it forms only the
+velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``, the formulas of
+:mod:`cooplift.plants._arm_kernels` ``mass_matrix``, ``inv3``,
+``mass_matrix_partials`` and ``coriolis_matrix`` in scalars), and
+``Rhat (D0 dA)`` once instead of once per output entry.  Because it restates
+those formulas, ``tests/test_compiled_dual_arm.py`` checks the bit-for-bit
+equality with the reference kernel on random states; a change to the arm
+kernels or to ``_bounds_kernel`` that is not mirrored here fails that test.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
 
 from __future__ import annotations
+
+import math
 
 from numba import njit
 
@@ -24,94 +33,177 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
                        W):  # fmt: skip  # pragma: no cover - compiled
     """``H``, ``M`` (6x6) at arm state ``x``; ``A0``, ``B0`` get the nominal SDC.
 
-    Arguments as :func:`~cooplift.controllers.robust_sdre._bounds_kernel`;
-    ``W`` is unused (kept for the call signature).
+    Arguments as :func:`~cooplift.controllers.robust_sdre._bounds_kernel`
+    without its ``Av``, ``Bv`` workspaces; ``W`` is unused (kept for the call
+    signature).  ``D`` holds ``D(q)`` of the nominal arm on return.
     """
     K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
     # loop invariants (D0 = D(q) of the nominal arm, Rhat, nominal velocity block)
-    d00 = D[0, 0]
+    z00 = D[0, 0]
     r00 = Rhat[0, 0]
     a00 = A0[3, 3]
     eh00 = 0.0
     em00 = 0.0
-    d01 = D[0, 1]
+    z01 = D[0, 1]
     r01 = Rhat[0, 1]
     a01 = A0[3, 4]
     eh01 = 0.0
     em01 = 0.0
-    d02 = D[0, 2]
+    z02 = D[0, 2]
     r02 = Rhat[0, 2]
     a02 = A0[3, 5]
     eh02 = 0.0
     em02 = 0.0
-    d10 = D[1, 0]
+    z10 = D[1, 0]
     r10 = Rhat[1, 0]
     a10 = A0[4, 3]
     eh10 = 0.0
     em10 = 0.0
-    d11 = D[1, 1]
+    z11 = D[1, 1]
     r11 = Rhat[1, 1]
     a11 = A0[4, 4]
     eh11 = 0.0
     em11 = 0.0
-    d12 = D[1, 2]
+    z12 = D[1, 2]
     r12 = Rhat[1, 2]
     a12 = A0[4, 5]
     eh12 = 0.0
     em12 = 0.0
-    d20 = D[2, 0]
+    z20 = D[2, 0]
     r20 = Rhat[2, 0]
     a20 = A0[5, 3]
     eh20 = 0.0
     em20 = 0.0
-    d21 = D[2, 1]
+    z21 = D[2, 1]
     r21 = Rhat[2, 1]
     a21 = A0[5, 4]
     eh21 = 0.0
     em21 = 0.0
-    d22 = D[2, 2]
+    z22 = D[2, 2]
     r22 = Rhat[2, 2]
     a22 = A0[5, 5]
     eh22 = 0.0
     em22 = 0.0
     ia2 = 1.0 / (alpha * alpha)
-    q = x[:3]
-    qd = x[3:]
+    c2 = math.cos(x[1])
+    c3 = math.cos(x[2])
+    c23 = math.cos(x[1] + x[2])
+    s2 = math.sin(x[1])
+    s3 = math.sin(x[2])
+    s23 = math.sin(x[1] + x[2])
+    w0 = x[3]
+    w1 = x[4]
+    w2 = x[5]
     for v in range(pv.shape[0]):
         p = pv[v]
         # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus A0's:
         # dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA, in
         # the reference's order of operations (sums start from 0.0)
-        K.mass_matrix(p, q, D)
-        K.inv3(D, Dinv)
-        K.coriolis_matrix(p, q, qd, dD, C)
-        c00 = C[0, 0] + p[15]
-        c01 = C[0, 1]
-        c02 = C[0, 2]
-        c10 = C[1, 0]
-        c11 = C[1, 1] + p[16]
-        c12 = C[1, 2]
-        c20 = C[2, 0]
-        c21 = C[2, 1]
-        c22 = C[2, 2] + p[17]
-        v00 = -(((0.0 + Dinv[0, 0] * c00) + Dinv[0, 1] * c10) + Dinv[0, 2] * c20) - a00
-        v01 = -(((0.0 + Dinv[0, 0] * c01) + Dinv[0, 1] * c11) + Dinv[0, 2] * c21) - a01
-        v02 = -(((0.0 + Dinv[0, 0] * c02) + Dinv[0, 1] * c12) + Dinv[0, 2] * c22) - a02
-        v10 = -(((0.0 + Dinv[1, 0] * c00) + Dinv[1, 1] * c10) + Dinv[1, 2] * c20) - a10
-        v11 = -(((0.0 + Dinv[1, 0] * c01) + Dinv[1, 1] * c11) + Dinv[1, 2] * c21) - a11
-        v12 = -(((0.0 + Dinv[1, 0] * c02) + Dinv[1, 1] * c12) + Dinv[1, 2] * c22) - a12
-        v20 = -(((0.0 + Dinv[2, 0] * c00) + Dinv[2, 1] * c10) + Dinv[2, 2] * c20) - a20
-        v21 = -(((0.0 + Dinv[2, 0] * c01) + Dinv[2, 1] * c11) + Dinv[2, 2] * c21) - a21
-        v22 = -(((0.0 + Dinv[2, 0] * c02) + Dinv[2, 1] * c12) + Dinv[2, 2] * c22) - a22
-        g00 = ((0.0 + d00 * v00) + d01 * v10) + d02 * v20
-        g01 = ((0.0 + d00 * v01) + d01 * v11) + d02 * v21
-        g02 = ((0.0 + d00 * v02) + d01 * v12) + d02 * v22
-        g10 = ((0.0 + d10 * v00) + d11 * v10) + d12 * v20
-        g11 = ((0.0 + d10 * v01) + d11 * v11) + d12 * v21
-        g12 = ((0.0 + d10 * v02) + d11 * v12) + d12 * v22
-        g20 = ((0.0 + d20 * v00) + d21 * v10) + d22 * v20
-        g21 = ((0.0 + d20 * v01) + d21 * v11) + d22 * v21
-        g22 = ((0.0 + d20 * v02) + d21 * v12) + d22 * v22
+        l1, l2 = p[0], p[1]
+        m1, m2, m3 = p[3], p[4], p[5]
+        r1, r2, r3 = p[6], p[7], p[8]
+        I1, I2, I3 = p[9], p[10], p[11]
+        # K.mass_matrix with the joint trigonometry of this step
+        d11 = (
+            I1 + I2 + I3 + m1 * r1 * r1
+            + m2 * (l1 * l1 + r2 * r2 + 2.0 * l1 * r2 * c2)
+            + m3 * (l1 * l1 + l2 * l2 + r3 * r3 + 2.0 * l1 * l2 * c2
+                    + 2.0 * l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
+        )  # fmt: skip
+        d12 = (
+            I2
+            + I3
+            + m2 * (r2 * r2 + l1 * r2 * c2)
+            + m3 * (l2 * l2 + r3 * r3 + l1 * l2 * c2 + l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
+        )
+        d13 = I3 + m3 * (r3 * r3 + l1 * r3 * c23 + l2 * r3 * c3)
+        d22 = I2 + I3 + m2 * r2 * r2 + m3 * (l2 * l2 + r3 * r3 + 2.0 * l2 * r3 * c3)
+        d23 = I3 + m3 * (r3 * r3 + l2 * r3 * c3)
+        d33 = I3 + m3 * r3 * r3
+        # K.inv3
+        k00 = d22 * d33 - d23 * d23
+        k01 = d23 * d13 - d12 * d33
+        k02 = d12 * d23 - d22 * d13
+        inv = 1.0 / (d11 * k00 + d12 * k01 + d13 * k02)
+        i00 = k00 * inv
+        i10 = k01 * inv
+        i20 = k02 * inv
+        i01 = (d13 * d23 - d12 * d33) * inv
+        i11 = (d11 * d33 - d13 * d13) * inv
+        i21 = (d12 * d13 - d11 * d23) * inv
+        i02 = (d12 * d23 - d13 * d22) * inv
+        i12 = (d13 * d12 - d11 * d23) * inv
+        i22 = (d11 * d22 - d12 * d12) * inv
+        # K.mass_matrix_partials (first index: the joint)
+        ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
+        p100 = 2.0 * ha
+        p101 = ha
+        p110 = ha
+        p102 = -m3 * l1 * r3 * s23
+        p120 = p102
+        p200 = -2.0 * m3 * r3 * (l1 * s23 + l2 * s3)
+        p201 = -m3 * l1 * r3 * s23 - 2.0 * m3 * l2 * r3 * s3
+        p210 = p201
+        p202 = -m3 * r3 * (l1 * s23 + l2 * s3)
+        p220 = p202
+        p211 = -2.0 * m3 * l2 * r3 * s3
+        p212 = -m3 * l2 * r3 * s3
+        p221 = p212
+        # K.coriolis_matrix, then + diag(bv) as K.sdc does
+        t0 = 0.5 * (0.0 + 0.0 - 0.0) * w0
+        t1 = 0.5 * (p100 + 0.0 - 0.0) * w1
+        t2 = 0.5 * (p200 + 0.0 - 0.0) * w2
+        c00 = ((0.0 + t0) + t1) + t2 + p[15]
+        t0 = 0.5 * (0.0 + p100 - 0.0) * w0
+        t1 = 0.5 * (p101 + p101 - 0.0) * w1
+        t2 = 0.5 * (p201 + p102 - 0.0) * w2
+        c01 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + p200 - 0.0) * w0
+        t1 = 0.5 * (p102 + p201 - 0.0) * w1
+        t2 = 0.5 * (p202 + p202 - 0.0) * w2
+        c02 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + 0.0 - p100) * w0
+        t1 = 0.5 * (p110 + 0.0 - p110) * w1
+        t2 = 0.5 * (p210 + 0.0 - p120) * w2
+        c10 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + p110 - p101) * w0
+        t1 = 0.5 * (0.0 + 0.0 - 0.0) * w1
+        t2 = 0.5 * (p211 + 0.0 - 0.0) * w2
+        c11 = ((0.0 + t0) + t1) + t2 + p[16]
+        t0 = 0.5 * (0.0 + p210 - p102) * w0
+        t1 = 0.5 * (0.0 + p211 - 0.0) * w1
+        t2 = 0.5 * (p212 + p212 - 0.0) * w2
+        c12 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + 0.0 - p200) * w0
+        t1 = 0.5 * (p120 + 0.0 - p210) * w1
+        t2 = 0.5 * (p220 + 0.0 - p220) * w2
+        c20 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + p120 - p201) * w0
+        t1 = 0.5 * (0.0 + 0.0 - p211) * w1
+        t2 = 0.5 * (p221 + 0.0 - p221) * w2
+        c21 = ((0.0 + t0) + t1) + t2
+        t0 = 0.5 * (0.0 + p220 - p202) * w0
+        t1 = 0.5 * (0.0 + p221 - p212) * w1
+        t2 = 0.5 * (0.0 + 0.0 - 0.0) * w2
+        c22 = ((0.0 + t0) + t1) + t2 + p[17]
+        v00 = -(((0.0 + i00 * c00) + i01 * c10) + i02 * c20) - a00
+        v01 = -(((0.0 + i00 * c01) + i01 * c11) + i02 * c21) - a01
+        v02 = -(((0.0 + i00 * c02) + i01 * c12) + i02 * c22) - a02
+        v10 = -(((0.0 + i10 * c00) + i11 * c10) + i12 * c20) - a10
+        v11 = -(((0.0 + i10 * c01) + i11 * c11) + i12 * c21) - a11
+        v12 = -(((0.0 + i10 * c02) + i11 * c12) + i12 * c22) - a12
+        v20 = -(((0.0 + i20 * c00) + i21 * c10) + i22 * c20) - a20
+        v21 = -(((0.0 + i20 * c01) + i21 * c11) + i22 * c21) - a21
+        v22 = -(((0.0 + i20 * c02) + i21 * c12) + i22 * c22) - a22
+        g00 = ((0.0 + z00 * v00) + z01 * v10) + z02 * v20
+        g01 = ((0.0 + z00 * v01) + z01 * v11) + z02 * v21
+        g02 = ((0.0 + z00 * v02) + z01 * v12) + z02 * v22
+        g10 = ((0.0 + z10 * v00) + z11 * v10) + z12 * v20
+        g11 = ((0.0 + z10 * v01) + z11 * v11) + z12 * v21
+        g12 = ((0.0 + z10 * v02) + z11 * v12) + z12 * v22
+        g20 = ((0.0 + z20 * v00) + z21 * v10) + z22 * v20
+        g21 = ((0.0 + z20 * v01) + z21 * v11) + z22 * v21
+        g22 = ((0.0 + z20 * v02) + z21 * v12) + z22 * v22
         h00 = ((0.0 + r00 * g00) + r01 * g10) + r02 * g20
         h01 = ((0.0 + r00 * g01) + r01 * g11) + r02 * g21
         h02 = ((0.0 + r00 * g02) + r01 * g12) + r02 * g22

@@ -491,6 +491,7 @@ _EX_COLUMNS = {
 }
 _EX_SIZE = 33
 
+
 def run_dual_arm(scenario, prep) -> SimulationResult | None:
     """Run a prepared ``dual_arm`` scenario with the compiled loop.
 
