@@ -53,6 +53,10 @@ def case_scenarios(quick: bool = False) -> dict[str, Any]:
         "cooperative": coop,
         "cooperative_miss": load_scenario("paper-b-cooperative-miss"),
         "cooperative_sdre": coop.with_controller("sdre"),
+        "cooperative_miss_same_weight": with_overrides(
+            load_scenario("paper-b-cooperative-miss"),
+            {"controller.miss_weight_scale": coop.controller.c**2},
+        ),
         "cooperative_closed_chain": with_overrides(coop, {"plant.mode": "closed"}),
         "cooperative_independent_policy": with_overrides(
             coop, {"controller.policy": "independent"}
@@ -167,6 +171,7 @@ def _figures(key: str, res: SimulationResult, directory: Path) -> list[str]:
         ax.plot(res.task_reference[:, idx[0]], res.task_reference[:, idx[1]], color="k", ls="--",
                 lw=0.8)  # fmt: skip
     ax.set_title("end-effector paths (dashed: desired)", fontsize=9)
+    ax.tick_params(axis="x", labelrotation=45)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
@@ -212,7 +217,7 @@ def robustness_study(seeds: list[int], t_final: float | None = None) -> dict[str
     out: dict[str, Any] = {"seeds": seeds, "bound_m": ROBUSTNESS_BOUND_M,
                            "tight_bound_m": ROBUSTNESS_TIGHT_M, "controllers": {}}  # fmt: skip
     for name, sc0 in ctrls.items():
-        errs, inputs, statuses = [], [], []
+        errs, inputs, statuses, per_arm = [], [], [], []
         for s in seeds:
             ov: dict[str, Any] = {"uncertainty.seed": s}
             if t_final is not None:
@@ -222,11 +227,14 @@ def robustness_study(seeds: list[int], t_final: float | None = None) -> dict[str
             gm = res.group_metrics()
             e = max(gm["left"]["max_error_m"], gm["right"]["max_error_m"])
             errs.append(e if res.status.ok else math.inf)
+            per_arm.append([gm[a]["max_error_m"] if res.status.ok else math.inf
+                            for a in ("left", "right")])  # fmt: skip
             inputs.append(max(gm["left"]["max_input_norm"], gm["right"]["max_input_norm"]))
             statuses.append(res.status.value)
         ea = np.asarray(errs)
         out["controllers"][name] = {
             "max_error_m": [float(v) if math.isfinite(v) else None for v in ea],
+            "max_error_left_right_m": per_arm,
             "max_input_norm": inputs,
             "status": statuses,
             "fraction_below_bound": float(np.mean(ea < ROBUSTNESS_BOUND_M)),
@@ -234,6 +242,14 @@ def robustness_study(seeds: list[int], t_final: float | None = None) -> dict[str
             "median_max_error_m": float(np.median(ea)),
             "worst_max_error_m": float(np.max(ea)) if np.all(np.isfinite(ea)) else None,
         }
+    c = out["controllers"]
+    if seeds:
+        rob_arms = np.asarray(c["robust_sdre"]["max_error_left_right_m"])
+        for other in ("miss", "sdre"):
+            oth = np.asarray(c[other]["max_error_left_right_m"])
+            out[f"fraction_robust_below_{other}_both_arms"] = float(
+                np.mean(np.all(rob_arms < oth, axis=1))
+            )
     return out
 
 
@@ -324,6 +340,12 @@ def _report(m: dict[str, Any], figures: dict[str, list[str]], rob: dict[str, Any
                      f"{c['fraction_below_tight_bound']:.2f} | {_mm(c['median_max_error_m'])} | "
                      f"{_mm(c['worst_max_error_m'])} |")  # fmt: skip
         L.append("")
+        for other in ("miss", "sdre"):
+            key = f"fraction_robust_below_{other}_both_arms"
+            if key in rob:
+                L.append(f"- Seeds on which the robust SDRE's max error is below {other}'s for "
+                         f"both arms: {rob[key]:.2f}.")  # fmt: skip
+        L.append("")
     L.append("## Calibrations\n")
     L.append(CALIBRATION_NOTE)
     L.append("\n## Figures\n")
@@ -384,6 +406,8 @@ def _differences(m: dict[str, Any]) -> list[str]:
     extra = {
         "cooperative_sdre": "the nominal SDRE with Q = c^2 Qhat (no H, M): what the auxiliary "
         "system adds to the certainty-equivalent design",
+        "cooperative_miss_same_weight": "MiSS with the robust design's position weight "
+        "c^2 Qhat instead of Qhat: separates the effect of the weights from that of the laws",
         "cooperative_closed_chain": "Case 2 on the exact closed chain (SPEC mode C) instead of "
         "the load-sharing model; with length uncertainty the true chain cannot match both "
         "arms' nominal targets, so the arms fight through the object",
