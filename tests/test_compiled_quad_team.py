@@ -146,10 +146,24 @@ def test_clipped_rotors_are_reproduced():
     assert_same(fast, ref)
 
 
-def test_noisy_sensing_and_grasp_are_left_to_python():
-    sc = load_scenario("paper-a-spiral")
-    noisy = with_overrides(sc, {"sim.t_final": 0.1, "controller.sensor_noise.position": 0.01})
-    assert compiled(noisy) is None
+NOISE = {
+    "controller.sensor_noise.position": 0.005,
+    "controller.sensor_noise.velocity": 0.02,
+    "controller.sensor_noise.attitude": 0.005,
+    "controller.sensor_noise.rate": 0.02,
+    "controller.yaw_bandwidth": 2.0,
+}
+
+
+@pytest.mark.parametrize("kind", ["rosmc", "sdre"])
+def test_noisy_sensing_one_law_per_vehicle_equals_python(kind):
+    # the report's spiral_noise cases: four laws, four Riccati solvers, pre-drawn noise
+    fast, ref = both({**NOISE, "sim.t_final": 1.5, "controller.type": kind, "seed": 2})
+    assert ref.extras["wrench_spread"].max() > 0.0
+    assert_same(fast, ref)
+
+
+def test_grasp_mode_is_left_to_python():
     grasp = with_overrides(load_scenario("paper-a-grasp"), {"sim.t_final": 0.1})
     assert compiled(grasp) is None
 

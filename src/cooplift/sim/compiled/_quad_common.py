@@ -7,8 +7,9 @@ to rounding:
 
 - :func:`rotation` <- :func:`cooplift.plants.quad_team.rotation_matrix`;
 - :func:`team_derivative` <- :func:`cooplift.plants.quad_team.team_derivative`;
-- :func:`measured_structure` <- ``measure_quadrotor`` followed by
-  ``structure_from_measurement`` (perfect sensing, SPEC §2 A2);
+- :func:`measured_structure` <- ``measure_quadrotor``, the optional sensor
+  noise of ``DecentralisedTeamController`` (draws supplied by the caller) and
+  ``structure_from_measurement`` (SPEC §2 A2);
 - :func:`euler_state` <- :func:`cooplift.plants.quad_team.team_euler_state`
   (the centralised baseline);
 - :func:`trajectory_eval` <- :class:`~cooplift.trajectories.spatial.Spiral`,
@@ -113,12 +114,60 @@ def _cross(a, b, out):
 
 
 @njit(cache=True)
-def measured_structure(x, r, Rz, R, Rq, Rs, v3a, v3b, wq, rates, z):
-    """Structure Euler state as the quadrotor at ``r`` with yaw rotation ``Rz``
-    reconstructs it from its own (noise-free) measurement, into ``z`` (12,).
+def _small_rotation(v, M):
+    """``I + sin(a) K + (1 - cos a) K^2`` of the rotation vector ``v`` into ``M`` (3, 3)
+    (:func:`cooplift.controllers.quad_sdre._small_rotation`)."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = 1.0 if i == j else 0.0
+    if a == 0.0:
+        return
+    k0 = v[0] / a
+    k1 = v[1] / a
+    k2 = v[2] / a
+    sa = math.sin(a)
+    ca = 1 - math.cos(a)
+    # K = [[0, -k2, k1], [k2, 0, -k0], [-k1, k0, 0]]
+    K00 = 0.0
+    K01 = -k2
+    K02 = k1
+    K10 = k2
+    K11 = 0.0
+    K12 = -k0
+    K20 = -k1
+    K21 = k0
+    K22 = 0.0
+    KK00 = K00 * K00 + K01 * K10 + K02 * K20
+    KK01 = K00 * K01 + K01 * K11 + K02 * K21
+    KK02 = K00 * K02 + K01 * K12 + K02 * K22
+    KK10 = K10 * K00 + K11 * K10 + K12 * K20
+    KK11 = K10 * K01 + K11 * K11 + K12 * K21
+    KK12 = K10 * K02 + K11 * K12 + K12 * K22
+    KK20 = K20 * K00 + K21 * K10 + K22 * K20
+    KK21 = K20 * K01 + K21 * K11 + K22 * K21
+    KK22 = K20 * K02 + K21 * K12 + K22 * K22
+    M[0, 0] = (M[0, 0] + sa * K00) + ca * KK00
+    M[0, 1] = (M[0, 1] + sa * K01) + ca * KK01
+    M[0, 2] = (M[0, 2] + sa * K02) + ca * KK02
+    M[1, 0] = (M[1, 0] + sa * K10) + ca * KK10
+    M[1, 1] = (M[1, 1] + sa * K11) + ca * KK11
+    M[1, 2] = (M[1, 2] + sa * K12) + ca * KK12
+    M[2, 0] = (M[2, 0] + sa * K20) + ca * KK20
+    M[2, 1] = (M[2, 1] + sa * K21) + ca * KK21
+    M[2, 2] = (M[2, 2] + sa * K22) + ca * KK22
 
-    ``R``, ``Rq``, ``Rs`` are (3, 3) and ``v3a``, ``v3b``, ``wq``, ``rates`` (3,)
-    workspaces.
+
+@njit(cache=True)
+def measured_structure(x, r, Rz, sig, nz, noisy, R, Rq, Rs, v3a, v3b, wq, rates, z):
+    """Structure Euler state as the quadrotor at ``r`` with yaw rotation ``Rz``
+    reconstructs it from its own measurement, into ``z`` (12,).
+
+    With ``noisy``, the measurement is perturbed as
+    ``DecentralisedTeamController._measured_structure`` does: ``sig`` = the
+    standard deviations (position, velocity, attitude, rate), ``nz`` (4, 3) the
+    standard normal draws in the reference's order.  ``R``, ``Rq``, ``Rs`` are
+    (3, 3) and ``v3a``, ``v3b``, ``wq``, ``rates`` (3,) workspaces.
     """
     rotation(x[6:10], R)
     w = x[10:13]
@@ -137,11 +186,29 @@ def measured_structure(x, r, Rz, R, Rq, Rs, v3a, v3b, wq, rates, z):
             Rq[i, j] = R[i, 0] * Rz[0, j] + R[i, 1] * Rz[1, j] + R[i, 2] * Rz[2, j]
     for i in range(3):
         wq[i] = Rz[0, i] * w[0] + Rz[1, i] * w[1] + Rz[2, i] * w[2]
+    if noisy:
+        pq0 = pq0 + sig[0] * nz[0, 0]
+        pq1 = pq1 + sig[0] * nz[0, 1]
+        pq2 = pq2 + sig[0] * nz[0, 2]
+        vq0 = vq0 + sig[1] * nz[1, 0]
+        vq1 = vq1 + sig[1] * nz[1, 1]
+        vq2 = vq2 + sig[1] * nz[1, 2]
+        for j in range(3):
+            v3a[j] = sig[2] * nz[2, j]
+        _small_rotation(v3a, Rs)
+        for i in range(3):
+            for j in range(3):
+                R[i, j] = Rq[i, 0] * Rs[0, j] + Rq[i, 1] * Rs[1, j] + Rq[i, 2] * Rs[2, j]
+        for i in range(3):
+            for j in range(3):
+                Rq[i, j] = R[i, j]
+        for j in range(3):
+            wq[j] = wq[j] + sig[3] * nz[3, j]
     # structure_from_measurement: R = R_q Rz', w = Rz w_q, p = p_q - R r, v = v_q - R (w x r)
     for i in range(3):
         for j in range(3):
             Rs[i, j] = Rq[i, 0] * Rz[j, 0] + Rq[i, 1] * Rz[j, 1] + Rq[i, 2] * Rz[j, 2]
-    _mv3(Rz, wq, rates)  # rates used as the reconstructed body rates w
+    _mv3(Rz, wq, rates)  # rates holds the reconstructed body rates w here
     ws0 = rates[0]
     ws1 = rates[1]
     ws2 = rates[2]

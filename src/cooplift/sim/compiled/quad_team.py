@@ -1,13 +1,14 @@
 """Compiled closed loop of the ``quad_team`` scenario kind (carry mode).
 
 The whole control period runs in one ``@njit(cache=True)`` function without
-Python calls or allocations: the payload reference, the structure state that
-quadrotor 0 reconstructs from its own measurement (SPEC §2 A2; with perfect
+Python calls or allocations: the payload reference, the structure state each
+law reconstructs from its vehicle's own measurement (SPEC §2 A2; with perfect
 sensing every vehicle computes the same wrench, so the reference controller
-evaluates one law), the SDRE cascade (constant translational gain, the 6x6
-rotational Riccati equation solved warm), the ROSMC integral sliding terms,
-the Moore–Penrose split, the rotor-speed commands and their clipping, the
-logging and the RK4 substeps of the rigid team under the wind.
+evaluates one law; with noisy sensing every vehicle runs its own), the SDRE
+cascade (constant translational gain, the 6x6 rotational Riccati equation
+solved warm), the ROSMC integral sliding terms, the Moore–Penrose split, the
+rotor-speed commands and their clipping, the logging and the RK4 substeps of
+the rigid team under the wind.
 
 The rotational Riccati state lives in the law's own
 :class:`~cooplift.riccati.WarmCARE` arrays, so this loop and the Python loop
@@ -18,13 +19,15 @@ policy for that step, and resumes the kernel.
 
 Covered (:func:`run_quad_team` returns ``None`` for anything else, which
 then runs in Python): ``mode = "carry"`` with the ``rosmc``, ``sdre`` and
-``lqr`` controllers and perfect sensing; spiral, point-to-point and hold
-trajectories; no wind, constant wind, the 1-cos gust, Dryden turbulence
-alone or added to them (its samples are drawn beforehand from the
-disturbance's own generator, which nothing else uses, so the sequence is the
-reference's); the attitude-rate feed-forward; any ``log_every``.  Not
-covered: sensor noise (one law per vehicle, fed from a shared generator) and
-the grasp mode (a different plant).
+``lqr`` controllers; perfect or noisy per-vehicle sensing (noisy: one law and
+one Riccati solver per vehicle, as in the reference; every normal the
+controller would draw is drawn beforehand from its own generator, in the
+same order); spiral, point-to-point and hold trajectories; no wind, constant
+wind, the 1-cos gust, Dryden turbulence alone or added to them (its samples
+are drawn beforehand from the disturbance's own generator, which nothing
+else uses, so the sequence is the reference's); the attitude-rate
+feed-forward; RK4 substeps; any ``log_every``.  Not covered: the grasp mode
+(a different plant, :class:`~cooplift.plants.quadrotor.QuadSwarm`).
 
 The reference path is :func:`cooplift.sim.simulate` with the objects built by
 :meth:`cooplift.scenarios.quad_team.Scenario.prepare`;
@@ -150,23 +153,41 @@ def _surface(mem, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU):  # prag
 
 
 @njit(cache=True)
+def _rotor_speeds(op, ginv, q, U, uq, out):  # pragma: no cover - compiled
+    """Vehicle ``q``'s signed rotor speeds ``signed_sqrt(Gamma_q^-1 [H^+]_q U)`` into ``out``."""
+    for a in range(4):
+        uq[a] = (op[4 * q + a, 0] * U[0] + op[4 * q + a, 1] * U[1]
+                 + op[4 * q + a, 2] * U[2] + op[4 * q + a, 3] * U[3])  # fmt: skip
+    for a in range(4):
+        w2 = (ginv[q, a, 0] * uq[0] + ginv[q, a, 1] * uq[1]
+              + ginv[q, a, 2] * uq[2] + ginv[q, a, 3] * uq[3])  # fmt: skip
+        sg = 1.0 if w2 > 0.0 else (-1.0 if w2 < 0.0 else 0.0)
+        out[a] = sg * math.sqrt(abs(w2))
+
+
+@njit(cache=True)
 def _loop(
-    i0, N, sub, dt, every, bound, x, use_given, held_now,
+    i0, N, sub, dt, every, bound, x, given, held,
     mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, poff, hi,
     traj, wind, wtab,
     lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
-    r0, Rz0, com, op, ginv,
-    fs, ist, P, Plast, Phold, A, B, mem, cnt,
+    rq, Rzq, com, op, ginv, sig, NZ,
+    FS, IST, Plast, Phold, A, B, mem, cnt,
     T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Run control steps ``i0..N``; return ``(code, i)`` (``RUN_*`` codes).
+    """Run control steps ``i0..N``; return ``(code, i, law)`` (``RUN_*`` codes).
 
-    ``use_given``: 0 solve the step's Riccati equation warm; 1 the caller has
-    just solved it (P in the solver state); 2 use ``Phold`` (gain hold).
+    Per law ``l`` (one, or one per vehicle with noisy sensing): ``FS[l]``,
+    ``IST[l]`` its Riccati solver state, ``given[l]`` 0 solve the step's
+    Riccati equation warm, 1 already solved (P in the solver state), 2 use
+    ``Phold[l]`` (gain hold); ``held[l]`` its logged ``riccati_held``.
+    ``RUN_NEED_SOLVE`` names the law whose warm solve failed.
     """
     n_in = hi.shape[0]
     nq = n_in // 4
+    nl = FS.shape[0]
     h = dt / sub
+    noisy = NZ.shape[0] > 1
     # workspaces
     R = np.zeros((3, 3))
     Rq = np.zeros((3, 3))
@@ -180,7 +201,7 @@ def _loop(
     vel = np.zeros(4)
     acc4 = np.zeros(4)
     rpos = np.zeros(4)
-    z = np.zeros(12)
+    Z = np.zeros((nl, 12))
     xd = np.zeros(6)
     xdd = np.zeros(6)
     et = np.zeros(6)
@@ -198,11 +219,14 @@ def _loop(
     BtP = np.zeros((3, 6))
     Kr = np.zeros((3, 6))
     Aclr = np.zeros((6, 6))
-    U = np.zeros(4)
+    Ul = np.zeros((nl, 4))
     uq = np.zeros(4)
+    ws = np.zeros(4)
     cmd = np.zeros(n_in)
     ua = np.zeros(n_in)
     wnd = np.zeros(3)
+    hold_now = np.zeros(nl, dtype=np.int64)
+    sd0 = np.zeros(12)  # law 0's s_trans, s_rot, switch_trans, switch_rot
     wk = np.zeros(48 + 7 * rb.shape[0])
     k1 = np.zeros(13)
     k2 = np.zeros(13)
@@ -213,37 +237,43 @@ def _loop(
     g = lp[L_G]
     stilt = lp[L_SIN_TILT]
     rosmc = lp[L_ROSMC] != 0.0
+    hp = IST[0, RK.H_P]
+    phi_d0 = 0.0
+    theta_d0 = 0.0
+    psi_d0 = 0.0
     for i in range(i0, N + 1):
         t = i * dt
         QC.trajectory_eval(traj, t, pos, vel, acc4)
-        # --- the structure state quadrotor 0 measures (or the true one, centralised)
-        if lp[L_CENTRAL] != 0.0:
-            QC.euler_state(x, R, v3a, z)
-        else:
-            QC.measured_structure(x, r0, Rz0, R, Rq, Rs, v3a, v3b, v3c, v3d, z)
-        # --- rotational SDC and its Riccati equation (first: the only step that can fail)
-        QC.rotational_sdc(z[0:6], lp, mem[M_OMEGA_BAR], A, B)
-        if lp[L_FROZEN] != 0.0:
-            Puse = Pfz
-        else:
-            if use_given == 0:
-                _, ok, its, nfact, _ = RK.warm_solve_blocks(A, B, Qr, Rr, fs, ist)
-                cnt[C_FACT] += nfact
-                if not ok:
-                    return RUN_NEED_SOLVE, i
-                cnt[C_CALLS] += 1
-                cnt[C_ITS] += its
-                cnt[C_LAST] = its
-                Puse = P
-            elif use_given == 1:
-                Puse = P
+        # --- every law: its measured structure state, rotational SDC and Riccati
+        # equation (first: the only step that can fail, and it changes no law state)
+        for ll in range(nl):
+            z = Z[ll]
+            if lp[L_CENTRAL] != 0.0:
+                QC.euler_state(x, R, v3a, z)
             else:
-                Puse = Phold
-            if use_given != 2:
+                QC.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[i if noisy else 0, ll],
+                                      noisy, R, Rq, Rs, v3a, v3b, v3c, v3d, z)  # fmt: skip
+            QC.rotational_sdc(z[0:6], lp, mem[ll, M_OMEGA_BAR], A[ll], B[ll])
+            if lp[L_FROZEN] != 0.0:
+                continue
+            if given[ll] == 0:
+                _, ok, its, nfact, _ = RK.warm_solve_blocks(A[ll], B[ll], Qr, Rr, FS[ll], IST[ll])
+                cnt[ll, C_FACT] += nfact
+                if not ok:
+                    return RUN_NEED_SOLVE, i, ll
+                cnt[ll, C_CALLS] += 1
+                cnt[ll, C_ITS] += its
+                cnt[ll, C_LAST] = its
+                given[ll] = 1
+                held[ll] = 0.0
+            if given[ll] != 2:
+                P = FS[ll, hp : hp + 36].reshape((6, 6))
                 for a in range(6):
                     for c in range(6):
-                        Plast[a, c] = P[a, c]
-        use_given = 0
+                        Plast[ll, a, c] = P[a, c]
+        for ll in range(nl):
+            hold_now[ll] = given[ll] == 2
+            given[ll] = 0
         # --- reference of the composite centre of mass
         for j in range(4):
             rpos[j] = pos[j]
@@ -251,134 +281,154 @@ def _loop(
             QC.rotation(x[6:10], R)
             for j in range(3):
                 rpos[j] = rpos[j] + (R[j, 0] * com[0] + R[j, 1] * com[1] + R[j, 2] * com[2])
-        # --- translational subsystem (order z, x, y)
-        for a in range(3):
-            ax = (2, 0, 1)[a]
-            xd[2 * a] = rpos[ax]
-            xd[2 * a + 1] = vel[ax]
-            xdd[2 * a] = vel[ax]
-            xdd[2 * a + 1] = acc4[ax]
-        for j in range(6):
-            et[j] = z[6 + j] - xd[j]
-        for a in range(6):
-            accv = 0.0
-            for c in range(6):
-                accv += At[a, c] * xd[c]
-            w6[a] = xdd[a] - accv
-        for a in range(3):
-            acc1 = 0.0
-            acc2 = 0.0
-            for c in range(6):
-                acc1 += Btp[a, c] * w6[c]
-                acc2 += Kt[a, c] * et[c]
-            v[a] = acc1 - acc2
-        if rosmc:
-            _surface(mem, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T],
-                     lp[L_ETA_T:L_ETA_T + 3], lp[L_PHI_T], s_t, sw_t, w6, w3, LU)  # fmt: skip
+        for ll in range(nl):
+            z = Z[ll]
+            mm = mem[ll]
+            if lp[L_FROZEN] != 0.0:
+                Puse = Pfz
+            elif hold_now[ll] != 0:
+                Puse = Phold[ll]
+            else:
+                Puse = Plast[ll]
+            Al = A[ll]
+            Bl = B[ll]
+            # --- translational subsystem (order z, x, y)
             for a in range(3):
-                v[a] = v[a] + sw_t[a]
-        phi = z[0]
-        theta = z[2]
-        acc_z = max(v[0] + g, lp[L_MIN_ACC])
-        F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
-        ux = m * v[1] / F
-        uy = m * v[2] / F
-        psi_d = rpos[3]
-        sps = math.sin(psi_d)
-        cps = math.cos(psi_d)
-        s_phi = min(max(ux * sps - uy * cps, -stilt), stilt)
-        phi_d = math.asin(s_phi)
-        s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
-        theta_d = math.asin(s_th)
-        # --- desired attitude rates (optional filtered differences)
-        dphi_d = 0.0
-        dtheta_d = 0.0
-        if lp[L_RATE_FF] != 0.0:
-            if mem[M_ATT] != 0.0 and t > mem[M_ATT + 1]:
-                dta = t - mem[M_ATT + 1]
-                raw0 = (phi_d - mem[M_ATT + 2]) / dta
-                raw1 = (theta_d - mem[M_ATT + 3]) / dta
-                gain = dta / (lp[L_RATE_FILTER] + dta)
-                mem[M_ATT + 4] = mem[M_ATT + 4] + gain * (raw0 - mem[M_ATT + 4])
-                mem[M_ATT + 5] = mem[M_ATT + 5] + gain * (raw1 - mem[M_ATT + 5])
-            mem[M_ATT] = 1.0
-            mem[M_ATT + 1] = t
-            mem[M_ATT + 2] = phi_d
-            mem[M_ATT + 3] = theta_d
-            dphi_d = mem[M_ATT + 4]
-            dtheta_d = mem[M_ATT + 5]
-        # --- rotational subsystem
-        xrd[0] = phi_d
-        xrd[1] = dphi_d
-        xrd[2] = theta_d
-        xrd[3] = dtheta_d
-        xrd[4] = psi_d
-        xrd[5] = vel[3]
-        xrdd[0] = dphi_d
-        xrdd[1] = 0.0
-        xrdd[2] = dtheta_d
-        xrdd[3] = 0.0
-        xrdd[4] = vel[3]
-        xrdd[5] = acc4[3]
-        for j in range(6):
-            er[j] = z[j] - xrd[j]
-        er[4] = _wrap(er[4])
-        # K = Rinv (B' P)
-        for a in range(3):
-            for c in range(6):
-                accv = 0.0
-                for k in range(6):
-                    accv += B[k, a] * Puse[k, c]
-                BtP[a, c] = accv
-        for a in range(3):
-            for c in range(6):
-                accv = 0.0
-                for k in range(3):
-                    accv += Rrinv[a, k] * BtP[k, c]
-                Kr[a, c] = accv
-        for a in range(6):
-            accv = 0.0
-            for c in range(6):
-                accv += A[a, c] * xrd[c]
-            w6[a] = xrdd[a] - accv
-        for a in range(3):
-            acc1 = 0.0
-            acc2 = 0.0
-            for c in range(6):
-                acc1 += Bp[a, c] * w6[c]
-                acc2 += Kr[a, c] * er[c]
-            tau[a] = acc1 - acc2
-        if rosmc:
+                ax = (2, 0, 1)[a]
+                xd[2 * a] = rpos[ax]
+                xd[2 * a + 1] = vel[ax]
+                xdd[2 * a] = vel[ax]
+                xdd[2 * a + 1] = acc4[ax]
+            for j in range(6):
+                et[j] = z[6 + j] - xd[j]
             for a in range(6):
+                accv = 0.0
+                for c in range(6):
+                    accv += At[a, c] * xd[c]
+                w6[a] = xdd[a] - accv
+            for a in range(3):
+                acc1 = 0.0
+                acc2 = 0.0
+                for c in range(6):
+                    acc1 += Btp[a, c] * w6[c]
+                    acc2 += Kt[a, c] * et[c]
+                v[a] = acc1 - acc2
+            if rosmc:
+                _surface(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T],
+                         lp[L_ETA_T:L_ETA_T + 3], lp[L_PHI_T], s_t, sw_t, w6, w3, LU)  # fmt: skip
+                for a in range(3):
+                    v[a] = v[a] + sw_t[a]
+            phi = z[0]
+            theta = z[2]
+            acc_z = max(v[0] + g, lp[L_MIN_ACC])
+            F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
+            ux = m * v[1] / F
+            uy = m * v[2] / F
+            psi_d = rpos[3]
+            sps = math.sin(psi_d)
+            cps = math.cos(psi_d)
+            s_phi = min(max(ux * sps - uy * cps, -stilt), stilt)
+            phi_d = math.asin(s_phi)
+            s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
+            theta_d = math.asin(s_th)
+            # --- desired attitude rates (optional filtered differences)
+            dphi_d = 0.0
+            dtheta_d = 0.0
+            if lp[L_RATE_FF] != 0.0:
+                if mm[M_ATT] != 0.0 and t > mm[M_ATT + 1]:
+                    dta = t - mm[M_ATT + 1]
+                    raw0 = (phi_d - mm[M_ATT + 2]) / dta
+                    raw1 = (theta_d - mm[M_ATT + 3]) / dta
+                    gain = dta / (lp[L_RATE_FILTER] + dta)
+                    mm[M_ATT + 4] = mm[M_ATT + 4] + gain * (raw0 - mm[M_ATT + 4])
+                    mm[M_ATT + 5] = mm[M_ATT + 5] + gain * (raw1 - mm[M_ATT + 5])
+                mm[M_ATT] = 1.0
+                mm[M_ATT + 1] = t
+                mm[M_ATT + 2] = phi_d
+                mm[M_ATT + 3] = theta_d
+                dphi_d = mm[M_ATT + 4]
+                dtheta_d = mm[M_ATT + 5]
+            # --- rotational subsystem
+            xrd[0] = phi_d
+            xrd[1] = dphi_d
+            xrd[2] = theta_d
+            xrd[3] = dtheta_d
+            xrd[4] = psi_d
+            xrd[5] = vel[3]
+            xrdd[0] = dphi_d
+            xrdd[1] = 0.0
+            xrdd[2] = dtheta_d
+            xrdd[3] = 0.0
+            xrdd[4] = vel[3]
+            xrdd[5] = acc4[3]
+            for j in range(6):
+                er[j] = z[j] - xrd[j]
+            er[4] = _wrap(er[4])
+            # K = Rinv (B' P)
+            for a in range(3):
+                for c in range(6):
+                    accv = 0.0
+                    for k in range(6):
+                        accv += Bl[k, a] * Puse[k, c]
+                    BtP[a, c] = accv
+            for a in range(3):
                 for c in range(6):
                     accv = 0.0
                     for k in range(3):
-                        accv += B[a, k] * Kr[k, c]
-                    Aclr[a, c] = A[a, c] - accv
-            _surface(mem, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R],
-                     lp[L_ETA_R:L_ETA_R + 3], lp[L_PHI_R], s_r, sw_r, w6, w3, LU)  # fmt: skip
+                        accv += Rrinv[a, k] * BtP[k, c]
+                    Kr[a, c] = accv
+            for a in range(6):
+                accv = 0.0
+                for c in range(6):
+                    accv += Al[a, c] * xrd[c]
+                w6[a] = xrdd[a] - accv
             for a in range(3):
-                tau[a] = tau[a] + sw_r[a]
-        U[0] = F
-        U[1] = tau[0]
-        U[2] = tau[1]
-        U[3] = tau[2]
-        # --- Moore-Penrose shares -> signed rotor speeds; next step's gyroscopic sum
-        total = 0.0
+                acc1 = 0.0
+                acc2 = 0.0
+                for c in range(6):
+                    acc1 += Bp[a, c] * w6[c]
+                    acc2 += Kr[a, c] * er[c]
+                tau[a] = acc1 - acc2
+            if rosmc:
+                for a in range(6):
+                    for c in range(6):
+                        accv = 0.0
+                        for k in range(3):
+                            accv += Bl[a, k] * Kr[k, c]
+                        Aclr[a, c] = Al[a, c] - accv
+                _surface(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R],
+                         lp[L_ETA_R:L_ETA_R + 3], lp[L_PHI_R], s_r, sw_r, w6, w3, LU)  # fmt: skip
+                for a in range(3):
+                    tau[a] = tau[a] + sw_r[a]
+            Ul[ll, 0] = F
+            Ul[ll, 1] = tau[0]
+            Ul[ll, 2] = tau[1]
+            Ul[ll, 3] = tau[2]
+            if ll == 0:  # the logged diagnostics are those of law 0
+                phi_d0 = phi_d
+                theta_d0 = theta_d
+                psi_d0 = psi_d
+                for a in range(3):
+                    sd0[a] = s_t[a]
+                    sd0[3 + a] = s_r[a]
+                    sd0[6 + a] = sw_t[a]
+                    sd0[9 + a] = sw_r[a]
+        # --- Moore-Penrose shares -> signed rotor speeds (vehicle q applies its own law's)
         for q in range(nq):
+            lq = q if nl > 1 else 0
+            _rotor_speeds(op, ginv, q, Ul[lq], uq, ws)
             for a in range(4):
-                uq[a] = (op[4 * q + a, 0] * U[0] + op[4 * q + a, 1] * U[1]
-                         + op[4 * q + a, 2] * U[2] + op[4 * q + a, 3] * U[3])  # fmt: skip
-            for a in range(4):
-                w2 = (ginv[q, a, 0] * uq[0] + ginv[q, a, 1] * uq[1]
-                      + ginv[q, a, 2] * uq[2] + ginv[q, a, 3] * uq[3])  # fmt: skip
-                sg = 1.0 if w2 > 0.0 else (-1.0 if w2 < 0.0 else 0.0)
-                cmd[4 * q + a] = sg * math.sqrt(abs(w2))
-            total += cmd[4 * q] - cmd[4 * q + 1] + cmd[4 * q + 2] - cmd[4 * q + 3]
-        mem[M_OMEGA_BAR] = total
+                cmd[4 * q + a] = ws[a]
+        # every law's next gyroscopic coefficient: the team's Omega_bar from its own wrench
+        for ll in range(nl):
+            total = 0.0
+            for q in range(nq):
+                _rotor_speeds(op, ginv, q, Ul[ll], uq, ws)
+                total += ws[0] - ws[1] + ws[2] - ws[3]
+            mem[ll, M_OMEGA_BAR] = total
         for j in range(n_in):
             if not abs(cmd[j]) < math.inf:
-                return RUN_NON_FINITE_COMMAND, i
+                return RUN_NON_FINITE_COMMAND, i, 0
         # --- actuator: clip to [0, omega_max]
         for j in range(n_in):
             ua[j] = min(max(cmd[j], 0.0), hi[j])
@@ -402,17 +452,19 @@ def _loop(
                 LO[row, j] = 0.0
                 HI[row, j] = hi[j]
             for j in range(4):
-                DG[row, D_WRENCH + j] = U[j]
-                DG[row, D_SPREAD + j] = 0.0
-            DG[row, D_ATT] = phi_d
-            DG[row, D_ATT + 1] = theta_d
-            DG[row, D_ATT + 2] = psi_d
-            DG[row, D_HELD] = held_now
-            for j in range(3):
-                DG[row, D_S_T + j] = s_t[j]
-                DG[row, D_S_R + j] = s_r[j]
-                DG[row, D_SW_T + j] = sw_t[j]
-                DG[row, D_SW_R + j] = sw_r[j]
+                DG[row, D_WRENCH + j] = Ul[0, j]
+                lo_u = Ul[0, j]
+                hi_u = Ul[0, j]
+                for ll in range(1, nl):
+                    lo_u = min(lo_u, Ul[ll, j])
+                    hi_u = max(hi_u, Ul[ll, j])
+                DG[row, D_SPREAD + j] = hi_u - lo_u
+            DG[row, D_ATT] = phi_d0
+            DG[row, D_ATT + 1] = theta_d0
+            DG[row, D_ATT + 2] = psi_d0
+            DG[row, D_HELD] = held[0]
+            for j in range(12):
+                DG[row, D_S_T + j] = sd0[j]
         if i == N:
             break
         # --- RK4 substeps with the input held
@@ -441,12 +493,11 @@ def _loop(
         big = 0.0
         for j in range(13):
             if not abs(x[j]) < math.inf:
-                return RUN_NON_FINITE, i + 1
+                return RUN_NON_FINITE, i + 1, 0
             big = max(big, abs(x[j]))
         if big > bound:
-            return RUN_DIVERGED, i + 1
-        held_now = 0.0
-    return RUN_DONE, N
+            return RUN_DIVERGED, i + 1, 0
+    return RUN_DONE, N, 0
 
 
 # ----------------------------------------------------------------- Python side
@@ -567,7 +618,7 @@ def _diag_names(rosmc: bool) -> list[tuple[str, slice]]:
 
 
 def _store_controller_state(law, mem, Plast, solved_any: bool, rosmc: bool) -> None:
-    """Leave the law's Python state where the Python loop would (P, Omega_bar, surfaces)."""
+    """Leave a law's Python state where the Python loop would (P, Omega_bar, surfaces)."""
     law.omega_bar = float(mem[M_OMEGA_BAR])
     if not law.frozen:
         law._Pr = Plast.copy() if solved_any else None
@@ -584,6 +635,21 @@ def _store_controller_state(law, mem, Plast, solved_any: bool, rosmc: bool) -> N
         law._att_rate = mem[M_ATT + 4 : M_ATT + 6].copy()
 
 
+def _noise_draws(ctrl, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor-noise sigmas and every standard normal the Python controller would draw.
+
+    ``DecentralisedTeamController`` draws, at each control step and for each
+    vehicle in order, 3 normals each for position, velocity, attitude and rate
+    from its own generator; drawing them in one call gives the same sequence.
+    """
+    nz = ctrl.noise
+    if nz is None or ctrl.centralised:
+        return np.zeros(4), np.zeros((1, 1, 4, 3))
+    sig = np.array([nz.position, nz.velocity, nz.attitude, nz.rate], dtype=float)
+    draws = ctrl.rng.standard_normal(n_steps * ctrl.n * 12).reshape(n_steps, ctrl.n, 4, 3)
+    return sig, draws
+
+
 def run_quad_team(scenario, prep) -> SimulationResult | None:
     """Run a prepared ``quad_team`` scenario with the compiled loop.
 
@@ -593,10 +659,11 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
         The :class:`cooplift.scenarios.quad_team.Scenario`.
     prep
         Its :class:`~cooplift.scenarios.base.Prepared` objects (plant,
-        controller, trajectory, x0, settings, disturbance); the compiled loop
-        reads their parameters and uses the law's own Riccati solver state.
-        ``prep.finalize`` (the scenario's extra metrics) is applied to the
-        result.
+        controller, trajectory, x0, settings, disturbance), freshly built: the
+        compiled loop reads their parameters, uses the laws' own Riccati
+        solver states and draws the sensor noise from the controller's
+        generator.  ``prep.finalize`` (the scenario's extra metrics) is
+        applied to the result.
 
     Returns
     -------
@@ -610,27 +677,36 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     plant, ctrl = prep.plant, prep.controller
     if type(plant) is not QuadTeam or type(ctrl) is not DecentralisedTeamController:
         return None
-    if len(ctrl.laws) != 1 or ctrl.noise is not None:
-        return None
-    law = ctrl.laws[0]
+    laws = ctrl.laws
+    law = laws[0]
     lv = _law_vectors(law, ctrl)
     traj = _trajectory_vector(prep.trajectory)
     st = prep.settings
     N, sub, dt, every = st.n_control_steps, st.substeps, st.dt_control, st.log_every
     if lv is None or traj is None or prep.disturbance is None:
         return None
+    if len(laws) not in (1, ctrl.n) or any(type(w) is not type(law) for w in laws):
+        return None
     wv = _wind_vector(prep.disturbance, N * dt)
     if wv is None:
         return None
     wind, wtab = wv
+    solvers = [w.solver for w in laws]
+    if any(s._fs.shape != solvers[0]._fs.shape or s._ist.shape != solvers[0]._ist.shape
+           for s in solvers):  # fmt: skip
+        return None
     rosmc = lv["lp"][L_ROSMC] != 0.0
     c = plant.consts
     n_in = plant.n_inputs
-    yaw0 = float(ctrl.yaw[0])
-    cy, sy = math.cos(yaw0), math.sin(yaw0)
-    Rz0 = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    solver = law.solver
-    fs, ist, P = solver._fs, solver._ist, solver._P
+    nl = len(laws)
+    Rzq = np.zeros((ctrl.n, 3, 3))
+    for q in range(ctrl.n):
+        cy, sy = math.cos(float(ctrl.yaw[q])), math.sin(float(ctrl.yaw[q]))
+        Rzq[q] = [[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]]
+    sig, NZ = _noise_draws(ctrl, N + 1)
+    # the solver states, stacked (copied back into each solver around its cold solves)
+    FS = np.array([s._fs for s in solvers])
+    IST = np.array([s._ist for s in solvers])
     n_log = N // every + 1
     T = np.zeros(n_log)
     X = np.zeros((n_log, 13))
@@ -645,13 +721,15 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     HI = np.zeros((n_log, n_in))
     DG = np.zeros((n_log, D_SIZE))
     x = np.array(prep.x0, dtype=float)
-    A = np.zeros((6, 6))
-    B = np.zeros((6, 3))
-    Plast = np.zeros((6, 6))
-    Phold = np.zeros((6, 6))
-    mem = np.zeros(MEM_SIZE)
-    mem[M_OMEGA_BAR] = law.omega_bar
-    cnt = np.zeros(4, dtype=np.int64)
+    A = np.zeros((nl, 6, 6))
+    B = np.zeros((nl, 6, 3))
+    Plast = np.zeros((nl, 6, 6))
+    Phold = np.zeros((nl, 6, 6))
+    mem = np.zeros((nl, MEM_SIZE))
+    mem[:, M_OMEGA_BAR] = [w.omega_bar for w in laws]
+    cnt = np.zeros((nl, 4), dtype=np.int64)
+    given = np.zeros(nl, dtype=np.int64)
+    held = np.zeros(nl)
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     plant_args = (
         float(c.mass), float(c.gravity), f(c.inertia), f(c.inertia_inv), f(c.wrench_map),
@@ -660,34 +738,40 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     )  # fmt: skip
     law_args = tuple(lv[k] for k in ("lp", "At", "Btp", "Kt", "Aclt", "Gt", "GBt", "Qr", "Rr",
                                      "Rrinv", "Bp", "Gr", "GBr", "Pfz"))  # fmt: skip
-    team_args = (f(ctrl.r[0]), Rz0, f(ctrl.com), f(ctrl.allocator.operator),
-                 f(ctrl.allocator.gamma_inv))  # fmt: skip
+    team_args = (f(ctrl.r), Rzq, f(ctrl.com), f(ctrl.allocator.operator),
+                 f(ctrl.allocator.gamma_inv), sig, NZ)  # fmt: skip
     logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
-    i, use_given, held_now = 0, 0, 0.0
-    solved_any = bool(law.frozen)
+    i = 0
+    solved_any = [bool(law.frozen)] * nl
     while True:
-        code, i = _loop(
-            i, N, sub, dt, every, st.state_bound, x, use_given, held_now,
+        code, i, ll = _loop(
+            i, N, sub, dt, every, st.state_bound, x, given, held,
             *plant_args, traj, wind, wtab, *law_args, *team_args,
-            fs, ist, P, Plast, Phold, A, B, mem, cnt, *logs,
+            FS, IST, Plast, Phold, A, B, mem, cnt, *logs,
         )  # fmt: skip
         if code == RUN_NEED_SOLVE:
-            # the kernel has A, B of step i: run the solver's cold path and the hold policy
-            last_good = Plast.copy() if solved_any else None
+            # the kernel has law ll's A, B of step i: run its solver's cold path and
+            # its hold policy on the solver's own arrays
+            lw, solver = laws[ll], solvers[ll]
+            solver._fs[:] = FS[ll]
+            solver._ist[:] = IST[ll]
+            last_good = Plast[ll].copy() if solved_any[ll] else None
             try:
-                solver.solve_with_gain(A.copy(), B.copy(), law.Qr, law.Rr, copy=False)
+                solver.solve_with_gain(A[ll].copy(), B[ll].copy(), lw.Qr, lw.Rr, copy=False)
             except RiccatiError as err:
+                FS[ll], IST[ll] = solver._fs, solver._ist
                 try:
-                    Phold[:] = law.hold.on_failure(err, last_good)
+                    Phold[ll] = lw.hold.on_failure(err, last_good)
                 except RiccatiError as final:
                     status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(final)
                     break
-                use_given, held_now = 2, float(law.hold.held)
+                given[ll], held[ll] = 2, float(lw.hold.held)
                 continue
-            law.hold.on_success()
-            solved_any = True
-            use_given, held_now = 1, 0.0
+            FS[ll], IST[ll] = solver._fs, solver._ist
+            lw.hold.on_success()
+            solved_any[ll] = True
+            given[ll], held[ll] = 1, 0.0
             continue
         if code == RUN_DONE:
             break
@@ -709,11 +793,14 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     # logged only when the run completed)
     n_steps = N + 1 if code == RUN_DONE else i
     k = (n_steps - 1) // every + 1 if n_steps > 0 else 0
-    _store_controller_state(law, mem, Plast, solved_any, rosmc)
-    stats = solver.stats
-    stats.calls += int(cnt[C_CALLS])
-    stats.newton_iterations += int(cnt[C_ITS])
-    stats.factorisations += int(cnt[C_FACT])
+    for ll, (lw, solver) in enumerate(zip(laws, solvers)):
+        solver._fs[:] = FS[ll]
+        solver._ist[:] = IST[ll]
+        _store_controller_state(lw, mem[ll], Plast[ll], solved_any[ll], rosmc)
+        stats = solver.stats
+        stats.calls += int(cnt[ll, C_CALLS])
+        stats.newton_iterations += int(cnt[ll, C_ITS])
+        stats.factorisations += int(cnt[ll, C_FACT])
     extras = {name: DG[:k, sl].copy() for name, sl in _diag_names(rosmc)}
     res = SimulationResult(
         time=T[:k], states=X[:k], reference_position=RP[:k], reference_velocity=RV[:k],
