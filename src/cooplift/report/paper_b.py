@@ -367,10 +367,11 @@ c = 5, alpha = 0.5, the shapes of Qhat and Rhat, Rhat's exponent q = -2) and cal
    motor inertia; SPEC: uniform bars) and viscous friction (0.1, 0.1, 0.05) N m s/rad (SPEC:
    0.5, 0.4, 0.2). With these the discrete spectral radius at the start pose is 0.93 with
    SPEC's p = 4. Chosen for 1 kHz stability, not to match any reported number.
-2. the weight exponent p of Qhat = 5 x 10^p blkdiag(I3, 0): p = 2 (SPEC proposes p = 4 and
-   says to tune p towards the paper's few-mm errors). In one Case 2 run (seed 0),
-   p = 4, 2, 1 give robust-SDRE max errors of about 0.2, 2.3 and 6.7 mm; p = 2 is the
-   integer exponent closest to Table 2's 3.7 mm.
+2. the weight exponent p of Qhat = 5 x 10^p blkdiag(I3, 0): p = 1 (SPEC proposes p = 4 and
+   says to tune p towards the paper's few-mm errors). In the Case 2 run (seed 0), p = 4, 3,
+   2, 1 give robust-SDRE max errors of 0.15/0.16, 0.47/0.50, 1.51/1.60 and 4.88/4.94 mm
+   (left/right); p = 1 is the integer exponent closest, in ratio, to Table 2's 3.7/3.5 mm.
+   The same Qhat, Rhat serve every case and controller (MiSS uses Qhat itself, SPEC §7).
 
 Masses, lengths, motors, the path and the object are SPEC's values. The input norms
 (about 45 N m against the paper's 79) are set by gravity and the load, so they are not
@@ -382,7 +383,7 @@ def _differences(m: dict[str, Any]) -> list[str]:
         "independent": "the paper's 67/43 mm come from its own arm data, which we do not have; "
         "with our calibrated placeholders both arms stay within a few mm",
         "cooperative": "compared with Table 2 (3.7/3.5 mm; the text's 37/35 mm is ten times "
-        "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude",
+        "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude (one integer exponent, not a fit)",
         "cooperative_miss": "MiSS's gains of [19] are unknown (SPEC [P] K_sigma, Phi); it uses "
         "Qhat, a position weight c^2 = 25 times smaller than the robust design's",
     }
