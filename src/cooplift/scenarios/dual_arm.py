@@ -34,6 +34,7 @@ from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_ef
 from cooplift.protocols import FloatArray, Reference
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
+from cooplift.sim.result import SimulationResult
 from cooplift.trajectories.planar import ArmJointReference
 from cooplift.uncertainty import draw_gamma, perturb_arm
 
@@ -242,6 +243,14 @@ class Scenario(ScenarioBase):
         return self.model_copy(
             update={"controller": self.controller.model_copy(update={"type": name})}
         )
+
+    def run_compiled(self) -> SimulationResult | None:
+        """The compiled closed loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
+        from cooplift.sim.compiled.dual_arm import run_dual_arm
+
+        prep = self.prepare()
+        prep.metadata.update(scenario=self.name, kind=self.kind, seed=self.seed)
+        return run_dual_arm(self, prep)
 
     # ------------------------------------------------------------------ building
     def arm_params(self) -> tuple[ArmParams, ArmParams]:
