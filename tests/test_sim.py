@@ -211,3 +211,21 @@ def test_builtin_arm_components_conform():
 
     prep = load_scenario("single-arm-line").prepare()
     check_components(prep.plant, prep.controller, prep.trajectory, prep.x0)
+
+
+def test_timeseries_npz_and_csv_hold_the_same_exact_numbers(tmp_path):
+    plant = LinearPlant([[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]])
+    res = simulate(plant, Zero(), JointHold((0.0,)), np.array([0.3, 0.1]), SimSettings(t_final=0.2))
+    res.save(tmp_path / "a", plots=False, timeseries="npz")
+    res.save(tmp_path / "b", plots=False)
+    res.save(tmp_path / "c", plots=False, timeseries="none")
+    z = np.load(tmp_path / "a" / "timeseries.npz")
+    csv = np.genfromtxt(tmp_path / "b" / "timeseries.csv", delimiter=",", skip_header=1)
+    names = list(res.columns())
+    assert list(z.keys()) == names
+    for j, name in enumerate(names):
+        np.testing.assert_array_equal(z[name], res.columns()[name])
+        np.testing.assert_array_equal(csv[:, j], np.asarray(res.columns()[name], float))
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["metrics.json"]
+    with pytest.raises(ConfigError, match="timeseries"):
+        res.save(tmp_path / "d", timeseries="xlsx")

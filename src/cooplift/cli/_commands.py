@@ -90,7 +90,8 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     if res.partial:
         console.print(f"[red]run ended early[/red]: {res.message}")
     if out is not None:
-        console.print(f"results: {out}/metrics.json, {out}/timeseries.csv")
+        files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
+        console.print("results: " + ", ".join(files))
         if plots:
             console.print("plots: " + ", ".join(f"{out}/{p}" for p in plots))
 
@@ -107,12 +108,21 @@ def run(
         typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+    timeseries: Annotated[
+        str,
+        typer.Option(
+            "--timeseries",
+            help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
+        ),
+    ] = "csv",
 ) -> int:
-    """Run a scenario and write metrics.json, timeseries.csv and figures into --out."""
+    """Run a scenario and write metrics.json, the time series and figures into --out."""
+    if timeseries not in ("csv", "npz", "none"):
+        raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
     res = _progress_run(sc, quiet)
-    res.save(target, plots=not no_plots)
+    res.save(target, plots=not no_plots, timeseries=timeseries)
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)

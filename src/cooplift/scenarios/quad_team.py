@@ -359,6 +359,16 @@ class Scenario(ScenarioBase):
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
 
+    def run_compiled(self):
+        """The compiled closed loop (:mod:`cooplift.sim.compiled.quad_team`), where it applies."""
+        from cooplift.sim.compiled.quad_team import run_quad_team
+
+        prep = self.prepare()
+        prep.metadata.setdefault("scenario", self.name)
+        prep.metadata.setdefault("kind", self.kind)
+        prep.metadata.setdefault("seed", self.seed)
+        return run_quad_team(self, prep)
+
     def prepare(self) -> Prepared:
         nominal = self.team_params()
         rng = np.random.default_rng(self.seed)

@@ -231,10 +231,9 @@ class SimulationResult:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
             with os.fdopen(fd, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(names)
-                for row in data:
-                    w.writerow([repr(float(v)) for v in row])
+                csv.writer(fh, lineterminator="\n").writerow(names)
+                # %.17g round-trips every float64 exactly
+                np.savetxt(fh, data, fmt="%.17g", delimiter=",")
             publish(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -247,25 +246,68 @@ class SimulationResult:
 
         return plot_result(self, Path(directory), prefix=prefix)
 
-    def save(
-        self, directory: str | os.PathLike[str], *, plots: bool = True, overwrite: bool = True
-    ) -> Path:
-        """Write ``metrics.json``, ``timeseries.csv`` and (optionally) PNG figures.
+    def write_npz(self, path: str | os.PathLike[str]) -> Path:
+        """Write the time series to a compressed-free ``.npz`` (atomically).
 
+        Keys are the column names of :meth:`columns`; ``numpy.load`` reads it
+        back exactly, much faster than CSV for long runs.
+        """
+        path = Path(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **{k: np.asarray(v) for k, v in self.columns().items()})
+            publish(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    def save(
+        self,
+        directory: str | os.PathLike[str],
+        *,
+        plots: bool = True,
+        overwrite: bool = True,
+        timeseries: str = "csv",
+    ) -> Path:
+        """Write ``metrics.json``, the time series and (optionally) PNG figures.
+
+        Parameters
+        ----------
+        directory
+            Target directory (created; replaced if it exists and ``overwrite``).
+        plots
+            Write the standard PNG figures.
+        overwrite
+            Replace an existing directory (only once the new one is complete).
+        timeseries
+            ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
+            binary and exact, fast for long runs) or ``"none"``.
+
+        Notes
+        -----
         The files are written into a temporary sibling directory that is renamed
         into place at the end, so an interrupted save leaves either nothing or a
         complete result.  A partial run is saved too, with ``"partial": true``
         in ``metrics.json``.
         """
+        if timeseries not in ("csv", "npz", "none"):
+            from cooplift.errors import ConfigError
+
+            raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
         with atomic_directory(directory, overwrite=overwrite) as tmp:
-            self.write_into(tmp, plots=plots)
+            self.write_into(tmp, plots=plots, timeseries=timeseries)
         return Path(directory)
 
-    def write_into(self, directory: Path, *, plots: bool = True) -> None:
+    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "csv") -> None:
         """Write the result files into an existing directory (no atomicity)."""
         meta = {"metadata": _jsonable(self.metadata), **self.metrics}
         (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
-        self.write_csv(directory / "timeseries.csv")
+        if timeseries == "csv":
+            self.write_csv(directory / "timeseries.csv")
+        elif timeseries == "npz":
+            self.write_npz(directory / "timeseries.npz")
         if plots:
             self.plot(directory)
 
