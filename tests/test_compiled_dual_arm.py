@@ -60,7 +60,9 @@ def assert_same(fast, ref, *, rtol=1e-9):
     fm, rm = fast.metrics, ref.metrics
     assert fm.keys() == rm.keys()
     for key, value in rm.items():
-        if isinstance(value, float):
+        if isinstance(value, float) and np.isnan(value):
+            assert np.isnan(fm[key]), key
+        elif isinstance(value, float):
             assert fm[key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
         elif not isinstance(value, dict):
             assert fm[key] == value, key
@@ -100,6 +102,16 @@ def assert_same(fast, ref, *, rtol=1e-9):
         ),
         # substeps
         ("paper-b-cooperative", {"sim.t_final": 0.3, "sim.dt_control": 0.002, "sim.dt_sim": 5e-4}),
+        # the OCR'd time scaling, no torque envelope
+        (
+            "paper-b-cooperative",
+            {"sim.t_final": 0.3, "path.profile": "paper-literal", "saturation": False},
+        ),
+        # MiSS, one equation per arm, on the exact closed chain
+        (
+            "paper-b-cooperative-miss",
+            {"sim.t_final": 0.3, "controller.policy": "independent", "plant.mode": "closed"},
+        ),
     ],
     ids=[
         "case2-robust-overall",
@@ -112,6 +124,8 @@ def assert_same(fast, ref, *, rtol=1e-9):
         "no-uncertainty",
         "options-seed",
         "substeps",
+        "literal-profile-unsaturated",
+        "miss-independent-closed",
     ],
 )
 def test_compiled_dual_arm_equals_python(name, overrides):
@@ -139,6 +153,20 @@ def test_divergence_status_matches_python():
     fast, ref = both("paper-b-cooperative", {"sim.t_final": 0.5, "sim.state_bound": 4.0911})
     assert fast.status is ExitStatus.DIVERGED
     assert fast.status_time > 0.0
+    assert_same(fast, ref)
+
+
+def test_riccati_failure_status_matches_python(monkeypatch):
+    """A cold solve that fails before any gain exists stops both loops the same way."""
+    from cooplift.errors import RiccatiError
+    from cooplift.riccati import WarmCARE
+
+    def fail(self, *args):
+        raise RiccatiError("not-stabilisable", "injected failure")
+
+    monkeypatch.setattr(WarmCARE, "_slow", fail)
+    fast, ref = both("paper-b-cooperative", {"sim.t_final": 0.1})
+    assert fast.status is ExitStatus.RICCATI_FAILURE
     assert_same(fast, ref)
 
 

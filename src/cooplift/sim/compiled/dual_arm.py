@@ -749,8 +749,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
             law._e0 = e0.copy()
     else:
         law._step = k
-    extras = {}
-    for key in keys:
+    extras = {}  # the Python loop creates each diagnostic at its first logged row
+    for key in keys if k else ():
         extras[key] = EX[:k, _EX_COLUMNS[key]].copy()
     if kind == CTRL_ROBUST and k:
         margin = extras["theorem_margin"]
@@ -759,7 +759,7 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
             margin[:] = ev[np.arange(k) // every]
         else:
             margin[:] = 0.0
-    if mode != MODE_INDEPENDENT:
+    if mode != MODE_INDEPENDENT and k:
         extras["constraint_position_m"] = EX[:k, 31:32].copy()
         extras["constraint_angle_rad"] = EX[:k, 32:33].copy()
     res = SimulationResult(
