@@ -13,6 +13,9 @@ import math
 import numpy as np
 import pytest
 
+from cooplift.errors import RiccatiError
+from cooplift.riccati import WarmCARE
+from cooplift.riccati import kernels as RK
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled.quad_team import run_quad_team
@@ -179,3 +182,47 @@ def test_solver_state_is_shared_with_the_controller():
     assert law.solver.stats.calls == res.time.size
     np.testing.assert_array_equal(law._Pr, law.solver._P)
     assert law.omega_bar > 0.0
+
+
+def _failing_solves(monkeypatch, fail_at: set[int]) -> None:
+    """Make every warm solve fall back to the cold path, and the cold path of each
+    solver raise on its ``fail_at`` calls (counted per solver, from 1)."""
+    slow = WarmCARE._slow
+
+    def flaky(self, A, B, Q, R, code):
+        self._n_slow = getattr(self, "_n_slow", 0) + 1
+        if self._n_slow in fail_at:
+            self._active[:] = 0
+            raise RiccatiError("not-converged", f"injected failure {self._n_slow}")
+        return slow(self, A, B, Q, R, code)
+
+    monkeypatch.setattr(WarmCARE, "_slow", flaky)
+
+
+def _both_prepared(sc):
+    """Compiled and Python runs of ``sc`` whose warm Riccati path never converges."""
+    out = []
+    for engine in ("compiled", "python"):
+        prep = sc.prepare()
+        prep.metadata.update(scenario=sc.name, kind=sc.kind, seed=sc.seed)
+        for law in prep.controller.laws:
+            law.solver._fs[RK.F_TOL] = 1e-300  # warm never accepted: cold every step
+        out.append(run_quad_team(sc, prep) if engine == "compiled" else prep.run())
+    fast, ref = out
+    assert fast.metadata.pop("engine") == "compiled"
+    return fast, ref
+
+
+@pytest.mark.parametrize("noise", [False, True], ids=["one-law", "four-laws"])
+def test_riccati_gain_hold_and_failure_match_python(monkeypatch, noise):
+    base = {**NOISE, "seed": 1} if noise else {}
+    # failures 5-6 of each solver are held (2 steps allowed); failures 9-11 end the run
+    _failing_solves(monkeypatch, {5, 6, 9, 10, 11})
+    sc = with_overrides(
+        load_scenario("paper-a-spiral"),
+        {**base, "sim.t_final": 0.5, "controller.riccati_hold_steps": 2},
+    )
+    fast, ref = _both_prepared(sc)
+    assert ref.status is ExitStatus.RICCATI_FAILURE
+    assert ref.extras["riccati_held"].max() > 0.0
+    assert_same(fast, ref)
