@@ -381,9 +381,10 @@ calibrated."""
 def _differences(m: dict[str, Any]) -> list[str]:
     why = {
         "independent": "the paper's 67/43 mm come from its own arm data, which we do not have; "
-        "with our calibrated placeholders both arms stay within a few mm",
+        "our calibrated placeholder arms carry the point masses with smaller errors",
         "cooperative": "compared with Table 2 (3.7/3.5 mm; the text's 37/35 mm is ten times "
-        "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude (one integer exponent, not a fit)",
+        "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude (one integer "
+        "exponent, not a fit)",
         "cooperative_miss": "MiSS's gains of [19] are unknown (SPEC [P] K_sigma, Phi); it uses "
         "Qhat, a position weight c^2 = 25 times smaller than the robust design's",
     }
@@ -432,6 +433,7 @@ def _differences(m: dict[str, Any]) -> list[str]:
             if "max_constraint_violation_m" in e and e.get("plant_mode") == "closed":
                 line += f", grasp constraint kept to {e['max_constraint_violation_m']:.1e} m"
             out.append(line + ".")  # fmt: skip
+    out.extend(_findings(m))
     if "cooperative" in m and "cooperative_miss" in m:
         for arm in ("left", "right"):
             r_ours = (
@@ -447,6 +449,41 @@ def _differences(m: dict[str, Any]) -> list[str]:
             )
             out.append(f"- MiSS/robust ratios, {arm}: error {r_ours:.2f} (paper {r_pap:.2f}), "
                        f"input norm {u_ours:.3f} (paper about 1.027).")  # fmt: skip
+    return out
+
+
+def _findings(m: dict[str, Any]) -> list[str]:
+    """Comparisons that go beyond the paper's claims, stated from the numbers."""
+    out: list[str] = []
+
+    def pair(key: str) -> tuple[float, float]:
+        return m[key]["left"]["max_error_m"], m[key]["right"]["max_error_m"]
+
+    if "cooperative" in m and "cooperative_sdre" in m:
+        (rl, rr), (nl, nr) = pair("cooperative"), pair("cooperative_sdre")
+        verdict = "smaller" if rl < nl and rr < nr else "not smaller"
+        out.append(f"- Finding: the robust SDRE's errors ({_mm(rl)}/{_mm(rr)} mm) are {verdict} "
+                   f"than the nominal SDRE's with the same Q = c^2 Qhat ({_mm(nl)}/{_mm(nr)} "
+                   "mm): on this model the auxiliary-system terms H + a^2 M, which weight the "
+                   "joint rates, do not buy accuracy.")  # fmt: skip
+    if "cooperative_miss" in m and "cooperative_miss_same_weight" in m:
+        (ml, mr), (wl, wr) = pair("cooperative_miss"), pair("cooperative_miss_same_weight")
+        out.append(f"- Finding: MiSS with Qhat gives {_mm(ml)}/{_mm(mr)} mm, with c^2 Qhat "
+                   f"{_mm(wl)}/{_mm(wr)} mm; most of the robust-versus-MiSS gap comes from the "
+                   "25 times larger position weight of the robust design (SPEC §7 gives MiSS "
+                   "Qhat), not from the auxiliary system.")  # fmt: skip
+    if "cooperative_closed_chain" in m and "cooperative_closed_chain_mass_only" in m:
+        (cl, cr), (ol, orr) = (
+            pair("cooperative_closed_chain"),
+            pair("cooperative_closed_chain_mass_only"),
+        )
+        sat = max(m["cooperative_closed_chain"][a]["saturated_fraction"] for a in ("left", "right"))
+        out.append(f"- Finding: on the exact closed chain the length uncertainty is what hurts: "
+                   f"{_mm(cl)}/{_mm(cr)} mm with up to {sat:.0%} of samples saturated, against "
+                   f"{_mm(ol)}/{_mm(orr)} mm with mass uncertainty only. Nominal joint targets "
+                   "of two arms whose true lengths differ cannot both be met on a rigid grasp, "
+                   "so the joint-space controllers squeeze the object; the load-sharing model "
+                   "(mode P) cannot show this.")  # fmt: skip
     return out
 
 
