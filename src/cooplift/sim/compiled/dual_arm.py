@@ -10,10 +10,15 @@ torque-speed envelope, the RK4 substeps of the plant (modes ``independent``,
 diagnostics and the plant's grasp-constraint monitor.
 
 The physics are the reference's own compiled kernels
-(:mod:`cooplift.plants.dual_arm`, :mod:`cooplift.plants._arm_kernels`,
-:func:`cooplift.controllers.robust_sdre._bounds_kernel`); what the reference
-does in NumPy (reference assembly, feedback laws, compensation, theorem
-matrix, constraint violation) is ported here in the same order of operations.
+(:mod:`cooplift.plants.dual_arm` for the plant modes and the object shares,
+:mod:`cooplift.plants._arm_kernels`, the IK of :mod:`._arm_common`); the
+robust design's vertex bounds come from
+:func:`cooplift.sim.compiled._dual_common.uncertainty_bounds`, which is
+bit-for-bit :func:`cooplift.controllers.robust_sdre._bounds_kernel` with the
+vertex-independent work hoisted (tested).  What the reference does in NumPy
+(reference assembly and unwrapping, feedback laws, MiSS surface, compensation,
+theorem matrix, constraint violation) is ported here in the same order of
+operations.
 
 The Riccati equations are solved on the controller's own
 :class:`~cooplift.riccati.WarmCARE` state (one stacked block-diagonal solver
