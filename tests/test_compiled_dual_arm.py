@@ -170,6 +170,54 @@ def test_riccati_failure_status_matches_python(monkeypatch):
     assert_same(fast, ref)
 
 
+def _failing_cold_solves(monkeypatch, fail_at: set[int]) -> None:
+    """The cold path of each solver raises on its ``fail_at`` calls (counted from 1)."""
+    from cooplift.errors import RiccatiError
+    from cooplift.riccati import WarmCARE
+
+    slow = WarmCARE._slow
+
+    def flaky(self, A, B, Q, R, code):
+        self._n_slow = getattr(self, "_n_slow", 0) + 1
+        if self._n_slow in fail_at:
+            self._active[:] = 0
+            raise RiccatiError("not-converged", f"injected failure {self._n_slow}")
+        return slow(self, A, B, Q, R, code)
+
+    monkeypatch.setattr(WarmCARE, "_slow", flaky)
+
+
+@pytest.mark.parametrize(
+    ("name", "policy"),
+    [
+        ("paper-b-cooperative", "overall"),
+        ("paper-b-cooperative", "independent"),
+        ("paper-b-cooperative-miss", "overall"),
+    ],
+    ids=["robust-overall", "robust-independent", "miss-overall"],
+)
+def test_riccati_gain_hold_then_failure_match_python(monkeypatch, name, policy):
+    """Warm solves never accepted (cold every step); failures 5-6 are held, 9-11 end the run."""
+    from cooplift.riccati import kernels as RK
+
+    _failing_cold_solves(monkeypatch, {5, 6, 9, 10, 11})
+    sc = with_overrides(
+        load_scenario(name),
+        {"sim.t_final": 0.05, "controller.policy": policy, "controller.riccati_hold_steps": 2},
+    )
+    out = []
+    for engine in ("compiled", "python"):
+        prep = sc.prepare()
+        ric = prep.controller.riccati
+        for solver in [ric.solver] if policy == "overall" else ric.solvers:
+            solver._fs[RK.F_TOL] = 1e-300  # the warm path is never accepted
+        out.append(run_dual_arm(sc, prep) if engine == "compiled" else prep.run())
+    fast, ref = out
+    assert ref.status is ExitStatus.RICCATI_FAILURE
+    assert ref.extras["riccati_held"].max() > 0.0
+    assert_same(fast, ref)
+
+
 def test_not_compiled_configurations_return_none():
     sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.log_every": 10})
     assert run_dual_arm(sc, sc.prepare()) is None
