@@ -166,6 +166,178 @@ def _rotor_speeds(op, ginv, q, U, uq, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _law_wrench(t, z, mm, Puse, Al, Bl, rpos, vel, acc4, lp, At, Btp, Kt, Aclt, Gt, GBt,
+                Rrinv, Bp, Gr, GBr, U, s_t, s_r, sw_t, sw_r, wsp, LU):  # fmt: skip
+    """One law's wrench ``U`` (:meth:`CascadedSDRELaw.wrench`, ROSMC terms included).
+
+    ``z`` the measured structure state, ``mm`` the law's memory (surfaces,
+    rate filter), ``Puse`` its Riccati solution and ``Al``, ``Bl`` the step's
+    rotational SDC; writes the sliding variables and switching inputs into
+    ``s_t``, ``s_r``, ``sw_t``, ``sw_r`` and returns ``(phi_d, theta_d, psi_d)``.
+    ``wsp`` is a float workspace of at least 123 entries.
+    """  # pragma: no cover - compiled
+    xd = wsp[0:6]
+    xdd = wsp[6:12]
+    et = wsp[12:18]
+    er = wsp[18:24]
+    xrd = wsp[24:30]
+    xrdd = wsp[30:36]
+    w6 = wsp[36:42]
+    v = wsp[42:45]
+    tau = wsp[45:48]
+    w3 = wsp[48:51]
+    BtP = wsp[51:69].reshape((3, 6))
+    Kr = wsp[69:87].reshape((3, 6))
+    Aclr = wsp[87:123].reshape((6, 6))
+    m = lp[L_M]
+    g = lp[L_G]
+    stilt = lp[L_SIN_TILT]
+    rosmc = lp[L_ROSMC] != 0.0
+
+    # --- translational subsystem (order z, x, y)
+    for a in range(3):
+        ax = (2, 0, 1)[a]
+        xd[2 * a] = rpos[ax]
+        xd[2 * a + 1] = vel[ax]
+        xdd[2 * a] = vel[ax]
+        xdd[2 * a + 1] = acc4[ax]
+    for j in range(6):
+        et[j] = z[6 + j] - xd[j]
+    for a in range(6):
+        accv = 0.0
+        for c in range(6):
+            accv += At[a, c] * xd[c]
+        w6[a] = xdd[a] - accv
+    for a in range(3):
+        acc1 = 0.0
+        acc2 = 0.0
+        for c in range(6):
+            acc1 += Btp[a, c] * w6[c]
+            acc2 += Kt[a, c] * et[c]
+        v[a] = acc1 - acc2
+    if rosmc:
+        _surface(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T],
+                 lp[L_ETA_T:L_ETA_T + 3], lp[L_PHI_T], s_t, sw_t, w6, w3, LU)  # fmt: skip
+        for a in range(3):
+            v[a] = v[a] + sw_t[a]
+    phi = z[0]
+    theta = z[2]
+    acc_z = max(v[0] + g, lp[L_MIN_ACC])
+    F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
+    ux = m * v[1] / F
+    uy = m * v[2] / F
+    psi_d = rpos[3]
+    sps = math.sin(psi_d)
+    cps = math.cos(psi_d)
+    s_phi = min(max(ux * sps - uy * cps, -stilt), stilt)
+    phi_d = math.asin(s_phi)
+    s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
+    theta_d = math.asin(s_th)
+    # --- desired attitude rates (optional filtered differences)
+    dphi_d = 0.0
+    dtheta_d = 0.0
+    if lp[L_RATE_FF] != 0.0:
+        if mm[M_ATT] != 0.0 and t > mm[M_ATT + 1]:
+            dta = t - mm[M_ATT + 1]
+            raw0 = (phi_d - mm[M_ATT + 2]) / dta
+            raw1 = (theta_d - mm[M_ATT + 3]) / dta
+            gain = dta / (lp[L_RATE_FILTER] + dta)
+            mm[M_ATT + 4] = mm[M_ATT + 4] + gain * (raw0 - mm[M_ATT + 4])
+            mm[M_ATT + 5] = mm[M_ATT + 5] + gain * (raw1 - mm[M_ATT + 5])
+        mm[M_ATT] = 1.0
+        mm[M_ATT + 1] = t
+        mm[M_ATT + 2] = phi_d
+        mm[M_ATT + 3] = theta_d
+        dphi_d = mm[M_ATT + 4]
+        dtheta_d = mm[M_ATT + 5]
+    # --- rotational subsystem
+    xrd[0] = phi_d
+    xrd[1] = dphi_d
+    xrd[2] = theta_d
+    xrd[3] = dtheta_d
+    xrd[4] = psi_d
+    xrd[5] = vel[3]
+    xrdd[0] = dphi_d
+    xrdd[1] = 0.0
+    xrdd[2] = dtheta_d
+    xrdd[3] = 0.0
+    xrdd[4] = vel[3]
+    xrdd[5] = acc4[3]
+    for j in range(6):
+        er[j] = z[j] - xrd[j]
+    er[4] = _wrap(er[4])
+    # K = Rinv (B' P)
+    for a in range(3):
+        for c in range(6):
+            accv = 0.0
+            for k in range(6):
+                accv += Bl[k, a] * Puse[k, c]
+            BtP[a, c] = accv
+    for a in range(3):
+        for c in range(6):
+            accv = 0.0
+            for k in range(3):
+                accv += Rrinv[a, k] * BtP[k, c]
+            Kr[a, c] = accv
+    for a in range(6):
+        accv = 0.0
+        for c in range(6):
+            accv += Al[a, c] * xrd[c]
+        w6[a] = xrdd[a] - accv
+    for a in range(3):
+        acc1 = 0.0
+        acc2 = 0.0
+        for c in range(6):
+            acc1 += Bp[a, c] * w6[c]
+            acc2 += Kr[a, c] * er[c]
+        tau[a] = acc1 - acc2
+    if rosmc:
+        for a in range(6):
+            for c in range(6):
+                accv = 0.0
+                for k in range(3):
+                    accv += Bl[a, k] * Kr[k, c]
+                Aclr[a, c] = Al[a, c] - accv
+        _surface(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R],
+                 lp[L_ETA_R:L_ETA_R + 3], lp[L_PHI_R], s_r, sw_r, w6, w3, LU)  # fmt: skip
+        for a in range(3):
+            tau[a] = tau[a] + sw_r[a]
+    U[0] = F
+    U[1] = tau[0]
+    U[2] = tau[1]
+    U[3] = tau[2]
+    return phi_d, theta_d, psi_d
+
+
+@njit(cache=True)
+def _rk4_period(x, ua, sub, h, t, wind, wtab, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                yrot, yrot_t, wk, Kst, xs, wnd):  # fmt: skip  # pragma: no cover - compiled
+    """``sub`` RK4 steps of ``h`` from ``t`` with the rotor speeds ``ua`` held
+    (:func:`cooplift.sim.rk4_step`, the wind read at each stage's time); ``Kst`` (4, 13)."""
+    tt = t
+    for _ in range(sub):
+        for st in range(4):
+            if st == 0:
+                for j in range(13):
+                    xs[j] = x[j]
+                QC.wind_eval(wind, wtab, tt, wnd)
+            elif st < 3:
+                for j in range(13):
+                    xs[j] = x[j] + (0.5 * h) * Kst[st - 1, j]
+                if st == 1:
+                    QC.wind_eval(wind, wtab, tt + 0.5 * h, wnd)
+            else:
+                for j in range(13):
+                    xs[j] = x[j] + h * Kst[2, j]
+                QC.wind_eval(wind, wtab, tt + h, wnd)
+            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                               yrot, yrot_t, wk, Kst[st])  # fmt: skip
+        for j in range(13):
+            x[j] = x[j] + (h / 6.0) * (Kst[0, j] + 2.0 * Kst[1, j] + 2.0 * Kst[2, j] + Kst[3, j])
+        tt += h
+
+
+@njit(cache=True)
 def _loop(
     i0, N, sub, dt, every, bound, x, given, held,
     mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, poff, hi,
@@ -202,23 +374,11 @@ def _loop(
     acc4 = np.zeros(4)
     rpos = np.zeros(4)
     Z = np.zeros((nl, 12))
-    xd = np.zeros(6)
-    xdd = np.zeros(6)
-    et = np.zeros(6)
-    er = np.zeros(6)
-    xrd = np.zeros(6)
-    xrdd = np.zeros(6)
-    w6 = np.zeros(6)
-    v = np.zeros(3)
-    tau = np.zeros(3)
     s_t = np.zeros(3)
     s_r = np.zeros(3)
     sw_t = np.zeros(3)
     sw_r = np.zeros(3)
-    w3 = np.zeros(3)
-    BtP = np.zeros((3, 6))
-    Kr = np.zeros((3, 6))
-    Aclr = np.zeros((6, 6))
+    wsp = np.zeros(123)
     Ul = np.zeros((nl, 4))
     uq = np.zeros(4)
     ws = np.zeros(4)
@@ -228,15 +388,8 @@ def _loop(
     hold_now = np.zeros(nl, dtype=np.int64)
     sd0 = np.zeros(12)  # law 0's s_trans, s_rot, switch_trans, switch_rot
     wk = np.zeros(48 + 7 * rb.shape[0])
-    k1 = np.zeros(13)
-    k2 = np.zeros(13)
-    k3 = np.zeros(13)
-    k4 = np.zeros(13)
+    Kst = np.zeros((4, 13))
     xs = np.zeros(13)
-    m = lp[L_M]
-    g = lp[L_G]
-    stilt = lp[L_SIN_TILT]
-    rosmc = lp[L_ROSMC] != 0.0
     hp = IST[0, RK.H_P]
     phi_d0 = 0.0
     theta_d0 = 0.0
@@ -290,120 +443,10 @@ def _loop(
                 Puse = Phold[ll]
             else:
                 Puse = Plast[ll]
-            Al = A[ll]
-            Bl = B[ll]
-            # --- translational subsystem (order z, x, y)
-            for a in range(3):
-                ax = (2, 0, 1)[a]
-                xd[2 * a] = rpos[ax]
-                xd[2 * a + 1] = vel[ax]
-                xdd[2 * a] = vel[ax]
-                xdd[2 * a + 1] = acc4[ax]
-            for j in range(6):
-                et[j] = z[6 + j] - xd[j]
-            for a in range(6):
-                accv = 0.0
-                for c in range(6):
-                    accv += At[a, c] * xd[c]
-                w6[a] = xdd[a] - accv
-            for a in range(3):
-                acc1 = 0.0
-                acc2 = 0.0
-                for c in range(6):
-                    acc1 += Btp[a, c] * w6[c]
-                    acc2 += Kt[a, c] * et[c]
-                v[a] = acc1 - acc2
-            if rosmc:
-                _surface(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T],
-                         lp[L_ETA_T:L_ETA_T + 3], lp[L_PHI_T], s_t, sw_t, w6, w3, LU)  # fmt: skip
-                for a in range(3):
-                    v[a] = v[a] + sw_t[a]
-            phi = z[0]
-            theta = z[2]
-            acc_z = max(v[0] + g, lp[L_MIN_ACC])
-            F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
-            ux = m * v[1] / F
-            uy = m * v[2] / F
-            psi_d = rpos[3]
-            sps = math.sin(psi_d)
-            cps = math.cos(psi_d)
-            s_phi = min(max(ux * sps - uy * cps, -stilt), stilt)
-            phi_d = math.asin(s_phi)
-            s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
-            theta_d = math.asin(s_th)
-            # --- desired attitude rates (optional filtered differences)
-            dphi_d = 0.0
-            dtheta_d = 0.0
-            if lp[L_RATE_FF] != 0.0:
-                if mm[M_ATT] != 0.0 and t > mm[M_ATT + 1]:
-                    dta = t - mm[M_ATT + 1]
-                    raw0 = (phi_d - mm[M_ATT + 2]) / dta
-                    raw1 = (theta_d - mm[M_ATT + 3]) / dta
-                    gain = dta / (lp[L_RATE_FILTER] + dta)
-                    mm[M_ATT + 4] = mm[M_ATT + 4] + gain * (raw0 - mm[M_ATT + 4])
-                    mm[M_ATT + 5] = mm[M_ATT + 5] + gain * (raw1 - mm[M_ATT + 5])
-                mm[M_ATT] = 1.0
-                mm[M_ATT + 1] = t
-                mm[M_ATT + 2] = phi_d
-                mm[M_ATT + 3] = theta_d
-                dphi_d = mm[M_ATT + 4]
-                dtheta_d = mm[M_ATT + 5]
-            # --- rotational subsystem
-            xrd[0] = phi_d
-            xrd[1] = dphi_d
-            xrd[2] = theta_d
-            xrd[3] = dtheta_d
-            xrd[4] = psi_d
-            xrd[5] = vel[3]
-            xrdd[0] = dphi_d
-            xrdd[1] = 0.0
-            xrdd[2] = dtheta_d
-            xrdd[3] = 0.0
-            xrdd[4] = vel[3]
-            xrdd[5] = acc4[3]
-            for j in range(6):
-                er[j] = z[j] - xrd[j]
-            er[4] = _wrap(er[4])
-            # K = Rinv (B' P)
-            for a in range(3):
-                for c in range(6):
-                    accv = 0.0
-                    for k in range(6):
-                        accv += Bl[k, a] * Puse[k, c]
-                    BtP[a, c] = accv
-            for a in range(3):
-                for c in range(6):
-                    accv = 0.0
-                    for k in range(3):
-                        accv += Rrinv[a, k] * BtP[k, c]
-                    Kr[a, c] = accv
-            for a in range(6):
-                accv = 0.0
-                for c in range(6):
-                    accv += Al[a, c] * xrd[c]
-                w6[a] = xrdd[a] - accv
-            for a in range(3):
-                acc1 = 0.0
-                acc2 = 0.0
-                for c in range(6):
-                    acc1 += Bp[a, c] * w6[c]
-                    acc2 += Kr[a, c] * er[c]
-                tau[a] = acc1 - acc2
-            if rosmc:
-                for a in range(6):
-                    for c in range(6):
-                        accv = 0.0
-                        for k in range(3):
-                            accv += Bl[a, k] * Kr[k, c]
-                        Aclr[a, c] = Al[a, c] - accv
-                _surface(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R],
-                         lp[L_ETA_R:L_ETA_R + 3], lp[L_PHI_R], s_r, sw_r, w6, w3, LU)  # fmt: skip
-                for a in range(3):
-                    tau[a] = tau[a] + sw_r[a]
-            Ul[ll, 0] = F
-            Ul[ll, 1] = tau[0]
-            Ul[ll, 2] = tau[1]
-            Ul[ll, 3] = tau[2]
+            phi_d, theta_d, psi_d = _law_wrench(
+                t, z, mm, Puse, A[ll], B[ll], rpos, vel, acc4, lp, At, Btp, Kt, Aclt, Gt, GBt,
+                Rrinv, Bp, Gr, GBr, Ul[ll], s_t, s_r, sw_t, sw_r, wsp, LU,
+            )  # fmt: skip
             if ll == 0:  # the logged diagnostics are those of law 0
                 phi_d0 = phi_d
                 theta_d0 = theta_d
@@ -468,28 +511,8 @@ def _loop(
         if i == N:
             break
         # --- RK4 substeps with the input held
-        tt = t
-        for _ in range(sub):
-            QC.wind_eval(wind, wtab, tt, wnd)
-            QC.team_derivative(x, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
-                               yrot, yrot_t, wk, k1)  # fmt: skip
-            for j in range(13):
-                xs[j] = x[j] + (0.5 * h) * k1[j]
-            QC.wind_eval(wind, wtab, tt + 0.5 * h, wnd)
-            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
-                               yrot, yrot_t, wk, k2)  # fmt: skip
-            for j in range(13):
-                xs[j] = x[j] + (0.5 * h) * k2[j]
-            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
-                               yrot, yrot_t, wk, k3)  # fmt: skip
-            for j in range(13):
-                xs[j] = x[j] + h * k3[j]
-            QC.wind_eval(wind, wtab, tt + h, wnd)
-            QC.team_derivative(xs, ua, wnd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
-                               yrot, yrot_t, wk, k4)  # fmt: skip
-            for j in range(13):
-                x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            tt += h
+        _rk4_period(x, ua, sub, h, t, wind, wtab, mass, grav, Ic, Iinv, Wm, gyro, rb, kft,
+                    ang, yrot, yrot_t, wk, Kst, xs, wnd)  # fmt: skip
         big = 0.0
         for j in range(13):
             if not abs(x[j]) < math.inf:
