@@ -70,9 +70,11 @@ def _naive(scenario):
         law.solver = _ScipySolver()
     # dual_arm: ArmRiccati (RobustSDRE, MiSS; StackedSDRE wraps a MiSS as ``_law``) holds one
     # stacked solver (overall policy) or one per arm (independent policy)
+    from cooplift.controllers.robust_sdre import ArmRiccati
+
     ctrl = getattr(prep.controller, "_law", prep.controller)
     ric = getattr(ctrl, "riccati", None)
-    if ric is not None:
+    if isinstance(ric, ArmRiccati):
         if ric.policy == "overall":
             ric.solver = _ScipySolver()
         else:
