@@ -322,3 +322,15 @@ def test_spec_model_schema_documents_every_field():
         props
     )
     assert all(props[k].get("description") for k in props)
+
+
+def test_the_shipped_example_plans_40_cases_and_its_cases_run():
+    from cooplift.sweeps.worker import CaseTask, run_case
+
+    example = Path(__file__).parents[1] / "examples" / "sweeps" / "arm-robustness.toml"
+    plan = plan_sweep(*load_spec(example))
+    assert len(plan.cases) == 40 and plan.error_bound == 0.04
+    for c in (plan.cases[0], plan.cases[-1]):  # lightest and heaviest payload
+        row = run_case(CaseTask(c.index, c.key, c.params, c.doc, c.error_bound))
+        assert row["status"] == "completed" and row["case_key"] == c.key
+        assert row["payload_kg"] == c.params["payload.mass"]

@@ -40,6 +40,10 @@ __all__ = [
     "select",
 ]
 
+#: ``workers=None``: use a process pool only when one closed-loop run takes longer
+#: than this [s]; below it, starting the spawn workers costs more than it saves.
+AUTO_POOL_RUN_S = 1.0
+
 #: Name prefix of C1 per scenario kind (arm motors have a torque-speed envelope;
 #: quadrotor rotors are limited to the speed where the motor envelope meets the load).
 ENVELOPE_KIND: dict[str, str] = {"quad_team": "rotor_envelope"}
@@ -247,7 +251,7 @@ def scenario_capacity(
     step: float | None = None,
     tol: float = 0.01,
     max_mass: float | None = None,
-    workers: int = 1,
+    workers: int | None = 1,
     pool: Any = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     guided: bool = True,
@@ -271,7 +275,9 @@ def scenario_capacity(
         Stop stepping beyond this mass [kg]; default ``start + 64 step``.
     workers
         Parallel simulations per round (a spawn-safe process pool is created
-        unless ``pool`` is given).
+        unless ``pool`` is given).  ``None``: run ``start`` in this process
+        first and use all cores only if that run took longer than
+        :data:`AUTO_POOL_RUN_S`.
     pool
         An existing :class:`concurrent.futures.Executor` to evaluate on.
     on_evaluation
@@ -284,9 +290,18 @@ def scenario_capacity(
         step = sc.payload_kg if sc.payload_kg > 0 else 1.0
     if max_mass is None:
         max_mass = start + 64 * step
-    if not (isinstance(workers, int) and workers >= 1):
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ConfigError("--workers", "an integer >= 1", workers)
     feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)
+    known: list[Evaluation] = []
+    if workers is None:  # probe: is a run long enough for a pool to pay off?
+        if not (math.isfinite(start) and start >= 0):
+            raise ConfigError("start", "a finite number >= 0 (kg)", start)
+        probe = feas(start)
+        known.append(probe)
+        if on_evaluation is not None:
+            on_evaluation(probe)
+        workers = auto_workers(probe.wall_s) if pool is None else _pool_size(pool)
     kwargs = dict(
         start=start,
         step=step,
@@ -294,15 +309,30 @@ def scenario_capacity(
         max_mass=max_mass,
         on_evaluation=on_evaluation,
         guided=guided,
+        known=known,
     )
     if pool is None and workers > 1:
         from cooplift.sweeps.executors import spawn_pool
 
         with spawn_pool(workers) as own:
-            return search_capacity(feas, batch=workers, map_fn=own.map, **kwargs)
-    if pool is not None and workers > 1:
-        return search_capacity(feas, batch=workers, map_fn=pool.map, **kwargs)
-    return search_capacity(feas, **kwargs)
+            result = search_capacity(feas, batch=workers, map_fn=own.map, **kwargs)
+    elif pool is not None and workers > 1:
+        result = search_capacity(feas, batch=workers, map_fn=pool.map, **kwargs)
+    else:
+        result = search_capacity(feas, **kwargs)
+    result.wall_s += sum(e.wall_s for e in known)  # the probe run
+    return result
+
+
+def auto_workers(run_s: float) -> int:
+    """Workers for runs of ``run_s`` seconds: all cores if a run is long, else 1."""
+    from cooplift.sweeps.executors import default_workers
+
+    return default_workers() if run_s > AUTO_POOL_RUN_S else 1
+
+
+def _pool_size(pool: Any) -> int:
+    return int(getattr(pool, "_max_workers", 1) or 1)
 
 
 def compare_capacity(
@@ -310,7 +340,7 @@ def compare_capacity(
     *,
     controllers: Sequence[str] | None = None,
     policies: Sequence[str] | None = None,
-    workers: int = 1,
+    workers: int | None = 1,
     on_start: Callable[[str, str], None] | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     **search: Any,
@@ -320,10 +350,16 @@ def compare_capacity(
     Returns ``{controller: {policy: CapacityResult}}``.  The policy key is the
     policy actually used (for a kind without a policy switch, the policy
     recorded in its run metadata, e.g. ``"single"`` or ``"decentralised"``).
-    Remaining keyword arguments go to :func:`scenario_capacity`.
+    ``workers=None`` times one run of ``scenario`` and uses all cores only if
+    it took longer than :data:`AUTO_POOL_RUN_S`.  Remaining keyword arguments
+    go to :func:`scenario_capacity`.
     """
     ctrls = list(controllers) if controllers else list(scenario.controller_types)
     out: dict[str, dict[str, CapacityResult]] = {}
+    if workers is None:  # one probe run of the scenario decides for every search
+        t0 = time.perf_counter()
+        scenario.run()
+        workers = auto_workers(time.perf_counter() - t0)
 
     def body(pool: Any) -> None:
         for c in ctrls:

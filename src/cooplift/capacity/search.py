@@ -198,6 +198,7 @@ def search_capacity(
     map_fn: MapFn | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     guided: bool = True,
+    known: Iterable[Evaluation] = (),
 ) -> CapacityResult:
     """Find the largest feasible payload mass (SPEC §8).
 
@@ -230,6 +231,8 @@ def search_capacity(
         never slower than bisection by more than a factor of two and keeps
         its guarantee (final bracket < ``tol``).  Feasibility callables that
         return plain bools are always bisected.
+    known
+        Evaluations already made (e.g. a probe run): not repeated.
 
     Returns
     -------
@@ -247,7 +250,7 @@ def search_capacity(
         raise ConfigError("batch", "an integer >= 1", batch)
 
     t0 = time.perf_counter()
-    seen: dict[float, Evaluation] = {}
+    seen: dict[float, Evaluation] = {round(e.mass_kg, 9): e for e in known}
     rounds = 0
 
     def evaluate(masses: Sequence[float]) -> list[Evaluation]:

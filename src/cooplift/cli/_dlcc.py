@@ -60,7 +60,10 @@ def dlcc(
     ] = None,
     workers: Annotated[
         int | None,
-        typer.Option("--workers", help="Parallel runs per search round (default: all cores)."),
+        typer.Option(
+            "--workers",
+            help="Parallel runs per round (default: all cores if one run takes over 1 s).",
+        ),
     ] = None,
     sets: Annotated[
         list[str] | None,
@@ -85,14 +88,13 @@ def dlcc(
     from cooplift.capacity.scenario import current_policy, select
     from cooplift.cli._commands import load_with_sets
     from cooplift.sim.result import write_json_atomic
-    from cooplift.sweeps.executors import default_workers
 
     if compare and (controller or policy):
         raise ConfigError("--compare", "no --controller/--policy with --compare", True)
     sc = load_with_sets(scenario, sets or [])
-    n = default_workers() if workers is None else workers
-    if n < 1:
+    if workers is not None and workers < 1:
         raise ConfigError("--workers", "an integer >= 1", workers)
+    n = workers
     target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
