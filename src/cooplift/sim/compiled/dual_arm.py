@@ -172,7 +172,7 @@ def _loop(
     T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, EX,
     Ak, Bk, Hk, Mk, Dk, Dinvk, A0, B0, Wb, D, Dinv, Cm, dD, E,
     ws3, wv, ws3c, wvc, big, fsh, fplant, rq, rqd, rqdd, rtask, q3, J, Jinv, s3, v3, task2,
-    xc, e, Ke, u, ua, lo, hi, xd, xdotd, ao, t3, t4, t6, G, xs, k1, k2, k3, k4,
+    xc, e, Ke, u, ua, lo, hi, xd, xdotd, ao, t3, t4, t6, G, xs, kk,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Run control steps ``i0..N``; return ``(code, i)`` (``_arm_common.RUN_*``).
 
@@ -245,10 +245,10 @@ def _loop(
             for s in range(ns):
                 if given[s] != 0:
                     continue
-                if s == 0:
-                    res = RK.warm_solve_blocks(SA[0], SB[0], SQ[0], SR[0], fs0, ist0)
-                else:
-                    res = RK.warm_solve_blocks(SA[1], SB[1], SQ[1], SR[1], fs1, ist1)
+                # one call site: the solver kernel is compiled into this loop once
+                fs = fs0 if s == 0 else fs1
+                ist = ist0 if s == 0 else ist1
+                res = RK.warm_solve_blocks(SA[s], SB[s], SQ[s], SR[s], fs, ist)
                 istat[s, 0] += 1
                 istat[s, 2] += res[3]
                 if not res[1]:
@@ -418,19 +418,21 @@ def _loop(
         if i == N:
             break
         # ---------------------------------------------------------- RK4 substeps
+        # (one derivative call site: stage s evaluates at xa + c_s h k_{s-1}, with
+        # c_s h formed as the Python rk4_step forms it, (0.5 h) or h)
         for _ in range(sub):
-            _plant_derivative(mode, pt, obt, xa, ua, k1, fplant, ws3, wv, big)
+            for stage in range(4):
+                if stage == 0:
+                    for j in range(12):
+                        xs[j] = xa[j]
+                else:
+                    ch = h if stage == 3 else 0.5 * h
+                    kp = kk[stage - 1]
+                    for j in range(12):
+                        xs[j] = xa[j] + ch * kp[j]
+                _plant_derivative(mode, pt, obt, xs, ua, kk[stage], fplant, ws3, wv, big)
             for j in range(12):
-                xs[j] = xa[j] + 0.5 * h * k1[j]
-            _plant_derivative(mode, pt, obt, xs, ua, k2, fplant, ws3, wv, big)
-            for j in range(12):
-                xs[j] = xa[j] + 0.5 * h * k2[j]
-            _plant_derivative(mode, pt, obt, xs, ua, k3, fplant, ws3, wv, big)
-            for j in range(12):
-                xs[j] = xa[j] + h * k3[j]
-            _plant_derivative(mode, pt, obt, xs, ua, k4, fplant, ws3, wv, big)
-            for j in range(12):
-                xa[j] = xa[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                xa[j] = xa[j] + (h / 6.0) * (kk[0, j] + 2.0 * kk[1, j] + 2.0 * kk[2, j] + kk[3, j])
         bigv = 0.0
         for j in range(12):
             if not abs(xa[j]) < math.inf:
@@ -664,8 +666,7 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
         Jinv=np.zeros((3, 3)), s3=z3(), v3=z3(), task2=np.zeros(2), xc=np.zeros(12),
         e=np.zeros((2, 6)), Ke=np.zeros(6), u=np.zeros(6), ua=np.zeros(6), lo=np.zeros(6),
         hi=np.zeros(6), xd=np.zeros(12), xdotd=np.zeros(12), ao=z3(), t3=z3(), t4=z3(),
-        t6=np.zeros((3, 6)), G=np.zeros((3, 6)), xs=np.zeros(12), k1=np.zeros(12),
-        k2=np.zeros(12), k3=np.zeros(12), k4=np.zeros(12),
+        t6=np.zeros((3, 6)), G=np.zeros((3, 6)), xs=np.zeros(12), kk=np.zeros((4, 12)),
     )  # fmt: skip
     flags = np.zeros(6, dtype=np.int64)
     given = np.zeros(2, dtype=np.int64)
