@@ -78,10 +78,8 @@ def assert_same(fast, ref, *, rtol: float = 1e-9) -> None:
         np.testing.assert_allclose(fast.extras[key], b, rtol=0, atol=rtol * scale, err_msg=key)
     fm, rm = fast.metrics, ref.metrics
     assert set(fm) == set(rm)
-    # the chattering index differences rotor commands: compare it a little looser
     for key, value in rm.items():
-        tol = 1e-6 if key == "chattering_rad_s2" else 1e-7
-        assert _close(fm[key], value, tol), (key, fm[key], value)
+        assert _close(fm[key], value, rtol), (key, fm[key], value)
 
 
 CASES = {
