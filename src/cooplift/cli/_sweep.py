@@ -19,11 +19,11 @@ import time
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import typer
 from typer.core import TyperGroup
 
 from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error
+from cooplift.errors import ConfigError
 
 __all__ = ["sweep_app"]
 
@@ -35,9 +35,7 @@ class DefaultRunGroup(TyperGroup):
 
     default_command = "run"
 
-    def resolve_command(
-        self, ctx: click.Context, args: list[str]
-    ) -> tuple[str | None, click.Command | None, list[str]]:
+    def resolve_command(self, ctx: Any, args: list[str]) -> tuple[str | None, Any, list[str]]:
         if args and args[0] not in self.commands and not args[0].startswith("-"):
             args = [self.default_command, *args]
         return super().resolve_command(ctx, args)
@@ -124,7 +122,9 @@ def _write_report(store, meta, rows, summary, out: Path, console) -> None:
 @sweep_app.command("run")
 def sweep_run(
     spec: Annotated[Path, typer.Argument(help="Sweep file (TOML).")],
-    db: Annotated[Path, typer.Option("--db", help="Results file (SQLite); resumed if it exists.")],
+    db: Annotated[
+        Path | None, typer.Option("--db", help="Results file (SQLite); resumed if it exists.")
+    ] = None,
     workers: Annotated[
         int | None, typer.Option("--workers", help="Local worker processes (default: all cores).")
     ] = None,
@@ -143,6 +143,10 @@ def sweep_run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> int:
     """Run (or resume) a sweep: one row per case in --db, then a summary and plots."""
+    if db is None:
+        raise ConfigError(
+            "--db", "a results file, e.g. --db out/sweep.sqlite (resumed if it exists)"
+        )
     from rich.console import Console
     from rich.progress import (
         BarColumn,
