@@ -114,7 +114,10 @@ def run(quick: bool) -> list[Row]:
     )
 
     t_final = 8.0 if quick else 40.0
-    sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": t_final})
+    # the Python reference loop (bench_closed_loop.py times the compiled one)
+    sc = with_overrides(
+        load_scenario("paper-a-spiral"), {"sim.t_final": t_final, "sim.engine": "python"}
+    )
     t0 = time.perf_counter()
     res = sc.run()
     wall = time.perf_counter() - t0

@@ -87,3 +87,35 @@ def test_uncertain_plant_is_still_tracked_and_seed_reproducible():
     assert not np.array_equal(a.states, other.states)
     # parametric error degrades tracking but keeps it bounded
     assert a.metrics["max_error_m"] < 0.04
+
+
+def test_joint_reference_is_continuous_where_the_closed_form_wraps():
+    """An arm whose base is right of its target crosses q1 = +-pi on Paper B's line."""
+    from cooplift.trajectories.planar import ArmJointReference, StraightLine
+    from cooplift.trajectories.profiles import Quintic
+
+    arm = PlanarArm(ArmParams(base=(0.5, 0.0)))
+    line = StraightLine((0.1, -0.5), (0.1, 0.5), np.pi, Quintic(5.0))
+    ref = ArmJointReference(arm, line, elbow="down", t_check=5.0)
+    raw = np.array([ref._evaluate(t).position for t in np.linspace(0, 5, 501)])
+    assert np.abs(np.diff(raw, axis=0)).max() > 6.0  # the closed form jumps by 2 pi
+    q = np.array([ref(t).position for t in np.linspace(0, 5, 501)])
+    assert np.abs(np.diff(q, axis=0)).max() < 0.05
+    for t in (0.0, 1.3, 2.5, 4.9):  # still an IK solution of the same pose
+        np.testing.assert_allclose(
+            arm.forward_kinematics(ref(t).position)[:2], line(t).pose[:2], atol=1e-12
+        )
+
+
+def test_right_handed_arm_tracks_through_the_wrap():
+    sc = with_overrides(
+        load_scenario("single-arm-line"),
+        {"arm.base": [0.5, 0.0], "path.start": [0.1, -0.5], "path.end": [0.1, 0.5],
+         "path.phi": 3.141592653589793, "path.elbow": "down", "sim.t_final": 5.0},
+    )  # fmt: skip
+    fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
+    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    for res in (fast, ref):
+        assert res.status.ok
+        assert res.metrics["max_error_m"] < 1e-3
+    np.testing.assert_allclose(fast.states, ref.states, atol=1e-9)

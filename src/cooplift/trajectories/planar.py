@@ -16,6 +16,8 @@ from cooplift.trajectories.profiles import Quintic
 
 __all__ = ["ArmJointReference", "Hold", "StraightLine", "TaskPose"]
 
+TWO_PI = 2.0 * math.pi
+
 Profile = Callable[[float], tuple[float, float, float]]
 
 
@@ -102,6 +104,19 @@ class ArmJointReference:
         If given, the path is sampled on ``[0, t_check]`` at construction and
         an :class:`UnreachablePoseError` naming the time is raised if any
         pose is out of reach or singular.
+    check_samples
+        Minimum number of samples on ``[0, t_check]`` (at least one every
+        20 ms is taken).
+
+    Notes
+    -----
+    Closed-form IK returns ``q1`` wrapped to ``(-pi, pi]`` and ``q3 = phi - q1 -
+    q2``, which jumps by ``2 pi`` when a joint crosses ``+-pi`` (an arm whose
+    base is to the right of its target does so when the path crosses the
+    base height).  The reference is kept continuous by shifting each joint by
+    the multiple of ``2 pi`` nearest to an unwrapped anchor: the samples taken
+    at construction (or ``q(0)`` alone when ``t_check`` is None), so the
+    reference stays a pure function of ``t``.
     """
 
     def __init__(
@@ -117,11 +132,31 @@ class ArmJointReference:
         self.path = path
         self.elbow = elbow
         self._Jinv = np.zeros((3, 3))
-        if t_check is not None:
-            for t in np.linspace(0.0, t_check, check_samples):
-                self(float(t))
+        if t_check is not None and t_check > 0:
+            n = int(min(max(check_samples, math.ceil(t_check / 0.02) + 1), 20001))
+            times = np.linspace(0.0, float(t_check), n)
+            raw = np.array([self._evaluate(float(t)).position for t in times])
+            self.anchor = np.unwrap(raw, axis=0)
+            self.anchor_dt = float(times[1] - times[0])
+        else:
+            self.anchor = self._evaluate(0.0).position[None, :].copy()
+            self.anchor_dt = math.inf
+
+    def anchor_index(self, t: float) -> int:
+        """Row of :attr:`anchor` used at time ``t`` (nearest sample, clamped)."""
+        if not math.isfinite(self.anchor_dt):
+            return 0
+        return int(min(max(np.round(t / self.anchor_dt), 0.0), self.anchor.shape[0] - 1.0))
 
     def __call__(self, t: float) -> Reference:
+        ref = self._evaluate(t)
+        a = self.anchor[self.anchor_index(t)]
+        q = ref.position
+        q += TWO_PI * np.round((a - q) / TWO_PI)
+        return ref
+
+    def _evaluate(self, t: float) -> Reference:
+        """The reference with IK angles as the closed form returns them (wrapped)."""
         tp = self.path(t)
         x, y, phi = (float(v) for v in tp.pose)
         try:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from cooplift.plants import _arm_kernels as K
@@ -25,6 +26,7 @@ from cooplift.plants import _arm_kernels as K
 # layout of the ``path`` vector
 PATH_X0, PATH_Y0, PATH_X1, PATH_Y1, PATH_PHI, PATH_T, PATH_EXTRAP, PATH_PROFILE = range(8)
 PATH_SIZE = 8
+TWO_PI = 2.0 * math.pi
 PROFILE_QUINTIC = 0.0
 PROFILE_LITERAL = 1.0
 
@@ -150,3 +152,19 @@ def line_reference(path, dx, dy, dphi, t, p_kin, elbow_up, q, qd, qdd, task, J, 
     task[0] = x
     task[1] = y
     return True
+
+
+@njit(cache=True)
+def unwrap_to_anchor(q, anchor, adt, t):
+    """Shift each joint of ``q`` by the multiple of 2 pi nearest to the anchor row at ``t``.
+
+    Mirrors :meth:`cooplift.trajectories.planar.ArmJointReference.__call__`;
+    ``adt = inf`` means a single anchor row.
+    """
+    if adt < math.inf:
+        idx = min(max(np.round(t / adt), 0.0), anchor.shape[0] - 1.0)
+    else:
+        idx = 0.0
+    a = anchor[int(idx)]
+    for j in range(q.shape[0]):
+        q[j] = q[j] + TWO_PI * np.round((a[j] - q[j]) / TWO_PI)

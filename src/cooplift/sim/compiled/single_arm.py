@@ -32,7 +32,7 @@ __all__ = ["run_single_arm"]
 
 @njit(cache=True)
 def _loop(
-    i0, N, sub, dt, bound, x, p_true, p_ctrl, path, elbow_up, flags,
+    i0, N, sub, dt, bound, x, p_true, p_ctrl, path, elbow_up, anchor, adt, flags,
     Q, R, Rinv, fs, ist, P, Plast, Phold, use_given,
     T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, HELD, held_now,
     A, B, D, Dinv, Cm, dD, work, J, Jinv, s3, v3, qr, qdr, qddr, task, e, u, ua, lo, hi,
@@ -50,6 +50,7 @@ def _loop(
         if not C.line_reference(path, 0.0, 0.0, 0.0, t, p_ctrl, elbow_up, qr, qdr, qddr,
                                 task, J, Jinv, s3, v3):  # fmt: skip
             return C.RUN_BAD_REFERENCE, i
+        C.unwrap_to_anchor(qr, anchor, adt, t)
         # --- controller: SDC at the measured state, Riccati, feedback + u_add
         K.sdc(p_ctrl, x, A, B, D, Dinv, Cm, dD)
         if use_given == 0:
@@ -234,7 +235,8 @@ def run_single_arm(scenario, prep) -> SimulationResult:
     n_logged = 0
     while True:
         code, i = _loop(
-            i, N, sub, dt, st.state_bound, x, p_true, p_ctrl, path, elbow_up, flags,
+            i, N, sub, dt, st.state_bound, x, p_true, p_ctrl, path, elbow_up,
+            ref.anchor, ref.anchor_dt, flags,
             Q, R, Rinv, fs, ist, P, Plast, Phold, use_given,
             T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, HELD, held_now,
             A, B, ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"], **scratch,
