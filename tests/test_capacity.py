@@ -293,9 +293,23 @@ def test_capacity_is_monotone_in_a_looser_error_bound():
     assert binds[0] == "error_bound[arm]" and binds[-1].startswith("torque_envelope")
 
 
-def test_a_payload_the_motors_cannot_hold_is_a_static_failure():
-    ev = ScenarioFeasibility(_arm())(500.0)
+@pytest.mark.parametrize(
+    ("name", "policy", "fields"),
+    [
+        ("single-arm-line", None, {"payload.mass"}),
+        ("paper-b-cooperative", "cooperative", {"object.mass"}),
+        ("paper-b-cooperative", "independent", {"payload.left", "payload.right"}),
+    ],
+)
+def test_a_payload_the_motors_cannot_hold_is_a_static_failure(name, policy, fields):
+    from cooplift.capacity.scenario import select
+
+    sc = select(load_scenario(name), None, policy)
+    feas = ScenarioFeasibility(sc)
+    assert feas.payload_fields == fields
+    ev = feas(500.0)  # refused when the scenario is built: no simulation
     assert not ev.feasible and ev.binding.label == "static_hold"
+    assert ev.binding.violation_time == 0.0
 
 
 def test_parallel_search_agrees_with_serial():

@@ -191,6 +191,7 @@ class ScenarioFeasibility:
         self.constraints = None if constraints is None else tuple(constraints)
         self._doc = scenario.model_dump(mode="json", exclude_none=True)
         self._scenario: ScenarioBase | None = scenario
+        self.payload_fields = payload_fields(scenario)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -214,7 +215,7 @@ class ScenarioFeasibility:
         except InfeasibleLoadError as err:
             return _static_failure(mass_kg, str(err), t0)
         except ConfigError as err:
-            if err.field.startswith("payload"):  # the motors cannot hold it at rest
+            if err.field in self.payload_fields:  # the actuators cannot hold it at rest
                 return _static_failure(mass_kg, str(err), t0)
             raise
         if res.status is ExitStatus.INTERRUPTED:
@@ -232,6 +233,27 @@ class ScenarioFeasibility:
             wall_s=time.perf_counter() - t0,
             message=res.message,
         )
+
+
+def _leaves(doc: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(doc, dict):
+        out: dict[str, Any] = {}
+        for k, v in doc.items():
+            out.update(_leaves(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: doc}
+
+
+def payload_fields(scenario: ScenarioBase) -> frozenset[str]:
+    """Dotted paths that ``with_payload`` changes (``payload.mass``, ``object.mass``, ...).
+
+    A :class:`ConfigError` naming one of them while a scenario is built means
+    the actuators cannot hold that payload at rest: an infeasible mass, not a
+    configuration mistake.
+    """
+    a = _leaves(scenario.with_payload(1.0).model_dump(mode="json"))
+    b = _leaves(scenario.with_payload(2.0).model_dump(mode="json"))
+    return frozenset(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 
 
 def _static_failure(mass: float, message: str, t0: float) -> Evaluation:
