@@ -122,3 +122,27 @@ def test_a_run_that_ends_early_exits_3_and_saves_a_marked_partial_result(tmp_pat
     assert metrics["status"] == "diverged"
     assert metrics["status_time_s"] > 0
     assert "ended early" in p.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["run"], "Missing argument"),
+        (["run", "single-arm-line", "--bogus"], "No such option: --bogus"),
+        (["dlcc"], "Missing argument"),
+        (["scenarios", "show"], "Missing argument"),
+        (["no-such-command"], "No such command"),
+        (["run", "single-arm-line", "--timeseries", "xlsx"], "--timeseries"),
+    ],
+)
+def test_usage_errors_are_one_line_exit_2(args, needle, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert needle in err and "Traceback" not in err
+
+
+def test_builtin_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "single-arm-line").mkdir()  # e.g. an earlier --out single-arm-line
+    assert load_scenario("single-arm-line").name == "single-arm-line"

@@ -50,36 +50,63 @@ def error(message: str) -> None:
     sys.stderr.write(f"cooplift: error: {message}\n")
 
 
+def _click_modules() -> list:
+    """The click implementations in use: typer >= 0.20 vendors one (``typer._click``)."""
+    mods = []
+    try:
+        from typer import _click as vendored
+
+        mods.append(vendored)
+    except ImportError:  # pragma: no cover - older typer
+        pass
+    try:
+        import click
+
+        mods.append(click)
+    except ImportError:  # pragma: no cover - click not installed separately
+        pass
+    return mods
+
+
+def _exc(name: str) -> tuple[type[BaseException], ...]:
+    found = []
+    for mod in _click_modules():
+        cls = getattr(mod.exceptions, name, None) or getattr(mod, name, None)
+        if isinstance(cls, type) and cls not in found:
+            found.append(cls)
+    return tuple(found)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    import click
-
     _register()
     command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else argv
+    no_args_help = _exc("NoArgsIsHelpError")
+    usage = _exc("UsageError")
+    exit_ = _exc("Exit")
+    abort = _exc("Abort")
+    click_exc = _exc("ClickException")
     try:
         rv = command.main(args=args, prog_name="cooplift", standalone_mode=False)
     except CoopliftError as err:
         error(str(err))
         code = EXIT_BAD_INPUT
-    except click.exceptions.NoArgsIsHelpError as err:
+    except no_args_help as err:
         sys.stdout.write(err.ctx.get_help() + "\n")
         code = EXIT_OK
-    except click.exceptions.UsageError as err:
+    except usage as err:
         msg = err.format_message()
         if err.ctx is not None:
             msg += f" (see `{err.ctx.command_path} --help`)"
         error(msg)
         code = EXIT_BAD_INPUT
-    except click.exceptions.Exit as err:
+    except exit_ as err:
         code = err.exit_code
-    except click.exceptions.Abort:
+    except (*abort, KeyboardInterrupt):
         error("interrupted")
         code = EXIT_INTERRUPTED
-    except KeyboardInterrupt:
-        error("interrupted")
-        code = EXIT_INTERRUPTED
-    except click.ClickException as err:
+    except click_exc as err:
         error(err.format_message())
         code = EXIT_BAD_INPUT
     else:

@@ -308,8 +308,10 @@ def read_toml(path: Path, *, what: str = "SCENARIO") -> dict[str, Any]:
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
     path = Path(source)
-    if path.suffix != ".toml" and not path.exists():
-        path = builtin_path(str(source))
+    if not path.is_file() and path.suffix != ".toml" and (BUILTIN_DIR / f"{source}.toml").is_file():
+        path = BUILTIN_DIR / f"{source}.toml"  # a built-in name (even if a directory is so named)
+    elif not path.exists() and path.suffix != ".toml":
+        path = builtin_path(str(source))  # neither a file nor a built-in: say so
     return parse_scenario(read_toml(path))
 
 
