@@ -228,6 +228,16 @@ class ControllerSection(Strict):
     sensor_noise: NoiseSection = NoiseSection()
     riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that reuse the last P.")
 
+    @model_validator(mode="after")
+    def _lqr_reads_the_true_state(self):
+        nz = self.sensor_noise
+        if self.type == "lqr" and (nz.position or nz.velocity or nz.attitude or nz.rate):
+            raise ValueError(
+                "no sensor_noise with type = 'lqr': the centralised baseline reads the true "
+                "state (use rosmc or sdre for per-vehicle noisy sensing)"
+            )
+        return self
+
 
 class WindSection(Strict):
     """``[wind]``: none, constant, gust (SPEC §4 1-cos) or dryden; ``turbulence`` adds Dryden."""
