@@ -185,12 +185,15 @@ class StackedSDRE:
     ``u = -R^-1 B' P e + u_add`` per arm.
     """
 
-    def __init__(self, arms, Q, R, *, compensation=None, policy="overall") -> None:
+    def __init__(
+        self, arms, Q, R, *, compensation=None, policy="overall", dt=1e-3, riccati_hold_steps=0
+    ) -> None:
         from cooplift.controllers.miss import MiSS
 
         # MiSS with zero switching gain is exactly the nominal SDRE law
         self._law = MiSS(arms, Q, R, k_sigma=(0.0, 0.0, 0.0), compensation=compensation,
-                         policy=policy)  # fmt: skip
+                         policy=policy, dt=dt,
+                         riccati_hold_steps=riccati_hold_steps)  # fmt: skip
         self.policy = policy
 
     @property
@@ -377,7 +380,9 @@ class Scenario(ScenarioBase):
                               riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
         if c.type == "sdre":
             return StackedSDRE(arms, [c.c**2 * q for q in Qhat], Rhat, compensation=comp,
-                               policy=c.policy)  # fmt: skip
+                               policy=c.policy,
+                               dt=dt if dt is not None else self.sim.dt_control,
+                               riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
         from cooplift.controllers.miss import MiSS
 
         return MiSS(arms, [c.miss_weight_scale * q for q in Qhat], Rhat, k_sigma=c.k_sigma,
