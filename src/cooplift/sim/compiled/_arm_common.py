@@ -30,13 +30,15 @@ TWO_PI = 2.0 * math.pi
 PROFILE_QUINTIC = 0.0
 PROFILE_LITERAL = 1.0
 
-# loop return codes
-RUN_DONE = 0
-RUN_NEED_SOLVE = 1
-RUN_DIVERGED = 2
-RUN_NON_FINITE = 3
-RUN_BAD_REFERENCE = 4
-RUN_NON_FINITE_COMMAND = 5
+# loop return codes (shared by every compiled loop)
+from cooplift.sim.compiled._status import (  # noqa: E402, F401
+    RUN_BAD_REFERENCE,
+    RUN_DIVERGED,
+    RUN_DONE,
+    RUN_NEED_SOLVE,
+    RUN_NON_FINITE,
+    RUN_NON_FINITE_COMMAND,
+)
 
 
 @njit(cache=True)

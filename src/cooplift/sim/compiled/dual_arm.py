@@ -50,6 +50,7 @@ from cooplift.plants import dual_arm as DA
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _arm_common as C
 from cooplift.sim.compiled import _dual_common as DC
+from cooplift.sim.compiled._status import stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
 
 __all__ = ["run_dual_arm"]
@@ -722,22 +723,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
             break
         t_stop = i * dt
         n_logged = i
-        if code == C.RUN_DIVERGED:
-            xp = xa  # same magnitudes in either order
-            status, status_time = ExitStatus.DIVERGED, t_stop
-            message = (
-                f"state magnitude {float(np.max(np.abs(xp))):.3g} exceeded the bound "
-                f"{st.state_bound:g} at t = {t_stop:.4g} s"
-            )
-        elif code == C.RUN_NON_FINITE:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = f"state became non-finite at t = {t_stop:.4g} s"
-        elif code == C.RUN_NON_FINITE_COMMAND:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = "controller returned a non-finite command"
-        else:
-            status, status_time = ExitStatus.CONTROLLER_ERROR, t_stop
-            message = f"the reference left the workspace at t = {t_stop:.4g} s"
+        # xa holds the same magnitudes as the plant-order state
+        status, status_time, message = stop_status(code, t_stop, xa, st.state_bound)
         break
     k = n_logged
     # solver counters of the warm calls made inside the kernel

@@ -44,16 +44,18 @@ from numba import njit
 from cooplift.errors import RiccatiError
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _quad_common as QC
+from cooplift.sim.compiled._status import (
+    RUN_DIVERGED,
+    RUN_DONE,
+    RUN_NEED_SOLVE,
+    RUN_NON_FINITE,
+    RUN_NON_FINITE_COMMAND,
+    stop_status,
+)
 from cooplift.sim.result import ExitStatus, SimulationResult
 
 __all__ = ["run_quad_team"]
 
-# loop return codes
-RUN_DONE = 0
-RUN_NEED_SOLVE = 1
-RUN_DIVERGED = 2
-RUN_NON_FINITE = 3
-RUN_NON_FINITE_COMMAND = 4
 
 # law parameters ``lp``
 L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3  # 4..10: I_x, I_y, I_z, K_fa (3), J_r
@@ -799,18 +801,7 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
         if code == RUN_DONE:
             break
         t_stop = i * dt
-        if code == RUN_DIVERGED:
-            status, status_time = ExitStatus.DIVERGED, t_stop
-            message = (
-                f"state magnitude {np.max(np.abs(x)):.3g} exceeded the bound "
-                f"{st.state_bound:g} at t = {t_stop:.4g} s"
-            )
-        elif code == RUN_NON_FINITE:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = f"state became non-finite at t = {t_stop:.4g} s"
-        else:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = "controller returned a non-finite command"
+        status, status_time, message = stop_status(code, t_stop, x, st.state_bound)
         break
     # rows logged: every control instant before the stop (the stop step itself is
     # logged only when the run completed)

@@ -25,6 +25,7 @@ from cooplift.errors import RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _arm_common as C
+from cooplift.sim.compiled._status import stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
 
 __all__ = ["run_single_arm"]
@@ -265,21 +266,7 @@ def run_single_arm(scenario, prep) -> SimulationResult:
             break
         t_stop = i * dt
         n_logged = i
-        if code == C.RUN_DIVERGED:
-            status, status_time = ExitStatus.DIVERGED, t_stop
-            message = (
-                f"state magnitude {np.max(np.abs(x)):.3g} exceeded the bound "
-                f"{st.state_bound:g} at t = {t_stop:.4g} s"
-            )
-        elif code == C.RUN_NON_FINITE:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = f"state became non-finite at t = {t_stop:.4g} s"
-        elif code == C.RUN_NON_FINITE_COMMAND:
-            status, status_time = ExitStatus.NON_FINITE, t_stop
-            message = "controller returned a non-finite command"
-        else:
-            status, status_time = ExitStatus.CONTROLLER_ERROR, t_stop
-            message = f"the reference left the workspace at t = {t_stop:.4g} s"
+        status, status_time, message = stop_status(code, t_stop, x, st.state_bound)
         break
     # keep the controller's P consistent with the Python loop
     ctrl._P = Plast.copy() if solved_any else None
