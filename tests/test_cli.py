@@ -146,3 +146,41 @@ def test_builtin_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "single-arm-line").mkdir()  # e.g. an earlier --out single-arm-line
     assert load_scenario("single-arm-line").name == "single-arm-line"
+
+
+def test_bad_out_paths_are_refused_before_running(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("keep me")
+    for out in (afile, afile / "sub"):
+        assert main(["run", "single-arm-line", "--out", str(out), "--set", "sim.t_final=0.01"]) == 2
+        assert "--out" in capsys.readouterr().err
+    assert afile.read_text() == "keep me"
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "thesis.tex").write_text("x")
+    assert main(["run", "single-arm-line", "--out", str(other), "--set", "sim.t_final=0.01"]) == 2
+    assert (other / "thesis.tex").exists()
+    # an earlier result is replaced
+    res_dir = tmp_path / "res"
+    args = ["run", "single-arm-line", "--out", str(res_dir), "--no-plots", "-q"]
+    assert main([*args, "--set", "sim.t_final=0.01"]) == 0
+    assert main([*args, "--set", "sim.t_final=0.02"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "notes", "res"]
+
+
+def test_t_final_must_be_a_whole_number_of_control_periods(capsys):
+    assert main(["validate", "single-arm-line", "--set", "sim.t_final=0.0015"]) == 2
+    assert "sim.t_final" in capsys.readouterr().err
+
+
+def test_scenario_text_with_control_characters_round_trips():
+    import tomllib
+
+    sc = with_overrides_cli("single-arm-line", {"description": "line one\r\nline\ttwo \x07"})
+    assert parse_scenario(tomllib.loads(sc.to_toml())) == sc
+
+
+def with_overrides_cli(name, overrides):
+    from cooplift.scenarios import with_overrides
+
+    return with_overrides(load_scenario(name), overrides)

@@ -334,3 +334,18 @@ def test_the_shipped_example_plans_40_cases_and_its_cases_run():
         row = run_case(CaseTask(c.index, c.key, c.params, c.doc, c.error_bound))
         assert row["status"] == "completed" and row["case_key"] == c.key
         assert row["payload_kg"] == c.params["payload.mass"]
+
+
+def test_a_case_refused_for_its_configuration_is_not_labelled_a_payload_limit():
+    from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift.sweeps.worker import CaseTask, run_case
+
+    base = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.01})
+    doc = base.model_dump(mode="json", exclude_none=True)
+    bad_path = {**doc, "path": {**doc["path"], "end": [0.0, 5.0]}}
+    heavy = {**doc, "payload": {"mass": 80.0}}
+    rows = [run_case(CaseTask(i, f"k{i}", {}, d, 0.04)) for i, d in enumerate([bad_path, heavy])]
+    assert rows[0]["status"] == "rejected"
+    assert rows[0]["binding_constraint"] == "invalid[path]"
+    assert rows[1]["status"] == "rejected"
+    assert rows[1]["binding_constraint"] == "static_hold"

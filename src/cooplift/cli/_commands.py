@@ -9,8 +9,9 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_OK, EXIT_PARTIAL, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
 from cooplift.errors import ConfigError
+from cooplift.sim.result import ExitStatus
 
 scenarios_app = typer.Typer(
     help="List the built-in scenarios, or print one as TOML.", invoke_without_command=True
@@ -121,12 +122,38 @@ def run(
         raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
+    check_output_directory(target, marker="metrics.json")
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
+    if res.status is ExitStatus.INTERRUPTED:
+        return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def check_output_directory(target: Path, *, marker: str) -> None:
+    """Refuse an output path that cannot hold a result, before any work is done.
+
+    ``target`` may be missing (it is created) or a directory that is empty or
+    holds an earlier result (a ``marker`` file such as ``metrics.json``; it is
+    replaced once the new result is complete).  Anything else is a one-line
+    :class:`ConfigError` naming ``--out``.
+    """
+    if target.exists() and not target.is_dir():
+        raise ConfigError("--out", "a directory path, not an existing file", str(target))
+    if target.is_dir() and any(target.iterdir()) and not (target / marker).exists():
+        raise ConfigError(
+            "--out",
+            f"a new or empty directory, or an earlier result (with {marker}): it would be replaced",
+            str(target),
+        )
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError("--out", "a path whose parents are directories", str(parent))
+            break
 
 
 @scenarios_app.callback()

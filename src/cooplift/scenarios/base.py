@@ -348,7 +348,17 @@ def _toml_value(v: Any) -> str:
             raise CoopliftError("cannot write a non-finite number to TOML")
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        out = []
+        for ch in v:
+            if ch == "\\":
+                out.append("\\\\")
+            elif ch == '"':
+                out.append('\\"')
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                out.append(f"\\u{ord(ch):04x}")
+            else:
+                out.append(ch)
+        return '"' + "".join(out) + '"'
     if isinstance(v, list | tuple | np.ndarray):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise CoopliftError(f"cannot write {type(v).__name__} to TOML")

@@ -32,7 +32,7 @@ from cooplift.errors import ConfigError, UnreachablePoseError
 from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
 from cooplift.protocols import FloatArray, Reference
-from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
+from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
 from cooplift.sim.result import SimulationResult
 from cooplift.trajectories.planar import ArmJointReference
@@ -243,9 +243,8 @@ class Scenario(ScenarioBase):
     def with_controller(self, name: str) -> Self:
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
-        return self.model_copy(
-            update={"controller": self.controller.model_copy(update={"type": name})}
-        )
+        # re-validated (model_copy would skip the validators that couple fields)
+        return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
 
     def run_compiled(self) -> SimulationResult | None:
         """The compiled closed loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""

@@ -66,7 +66,7 @@ from cooplift.plants.quadrotor import (
     motor_torque,
 )
 from cooplift.protocols import Disturbance
-from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
+from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
 
@@ -330,9 +330,8 @@ class Scenario(ScenarioBase):
     def with_controller(self, name: str) -> Self:
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
-        return self.model_copy(
-            update={"controller": self.controller.model_copy(update={"type": name})}
-        )
+        # re-validated (model_copy would skip the validators that couple fields)
+        return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
 
     # ---------------------------------------------------------------- builders
     def team_params(self) -> TeamParams:

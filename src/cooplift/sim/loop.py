@@ -67,6 +67,13 @@ class SimSettings:
             raise ConfigError(
                 "sim.dt_control", "a period no longer than sim.t_final", self.dt_control
             )
+        periods = self.t_final / self.dt_control
+        if abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
+            raise ConfigError(
+                "sim.t_final",
+                f"a whole number of control periods (sim.dt_control = {self.dt_control:g} s)",
+                self.t_final,
+            )
         if self.dt_sim is not None:
             if not (math.isfinite(self.dt_sim) and self.dt_sim > 0):
                 raise ConfigError("sim.dt_sim", "a positive number of seconds", self.dt_sim)

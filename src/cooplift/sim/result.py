@@ -362,11 +362,18 @@ class atomic_directory:
         self.tmp: Path | None = None
 
     def __enter__(self) -> Path:
-        parent = self.target.parent
-        parent.mkdir(parents=True, exist_ok=True)
-        if self.target.exists() and not self.overwrite:
-            from cooplift.errors import ConfigError
+        from cooplift.errors import ConfigError
 
+        parent = self.target.parent
+        if self.target.exists() and not self.target.is_dir():
+            raise ConfigError("--out", "a directory path, not an existing file", str(self.target))
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise ConfigError(
+                "--out", f"a creatable directory ({err.strerror})", str(parent)
+            ) from None
+        if self.target.exists() and not self.overwrite:
             raise ConfigError("--out", "a directory that does not exist yet", str(self.target))
         self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
         return self.tmp

@@ -79,6 +79,7 @@ def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: floa
     def rate(rs: Sequence[dict[str, Any]], key: str) -> float | None:
         return (sum(int(r[key]) for r in rs) / len(rs)) if rs else None
 
+    completed = [r for r in rows if r.get("status") == "completed"]
     by: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         by[str(r.get("controller"))].append(r)
@@ -87,7 +88,9 @@ def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: floa
             "cases": len(rs),
             "pass_rate": rate(rs, "passed"),
             "feasible_rate": rate(rs, "feasible"),
-            "median_max_error_m": _quantiles([r["max_error_m"] for r in rs])["median"],
+            "median_max_error_m": _quantiles(
+                [r["max_error_m"] for r in rs if r.get("status") == "completed"]
+            )["median"],
             "capacity_kg": empirical_capacity(rs),
         }
         for c, rs in sorted(by.items())
@@ -99,8 +102,9 @@ def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: floa
         statuses=dict(sorted(statuses.items())),
         pass_rate=rate(rows, "passed"),
         feasible_rate=rate(rows, "feasible"),
-        max_error_m=_quantiles([r["max_error_m"] for r in rows]),
-        max_input_norm=_quantiles([r["max_input_norm"] for r in rows]),
+        # distributions over completed runs only: a run cut short has a truncated maximum
+        max_error_m=_quantiles([r["max_error_m"] for r in completed]),
+        max_input_norm=_quantiles([r["max_input_norm"] for r in completed]),
         by_controller=per,
     )
 

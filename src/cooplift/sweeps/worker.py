@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.capacity.constraints import standard_constraints
-from cooplift.capacity.scenario import envelope_kind
+from cooplift.capacity.scenario import envelope_kind, payload_fields
 from cooplift.capacity.search import Evaluation
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.scenarios.base import parse_scenario
@@ -102,8 +102,14 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     try:
         res = sc.run()
     except (InfeasibleLoadError, ConfigError) as err:
+        # only a payload the actuators cannot hold is a load-capacity verdict; any
+        # other refusal is this case's configuration (deterministic, so stored too)
+        static = isinstance(err, InfeasibleLoadError) or (
+            getattr(err, "field", None) in payload_fields(sc)
+        )
+        binding = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
         row.update(
-            status="rejected", passed=0, feasible=0, binding_constraint="static_hold",
+            status="rejected", passed=0, feasible=0, binding_constraint=binding,
             binding_time_s=0.0, message=str(err), metrics=json.dumps({}),
         )  # fmt: skip
         return _finish(row, t0)
