@@ -23,7 +23,7 @@ import numpy as np
 
 from cooplift.controllers.robust_sdre import ArmRiccati, Policy
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError, RiccatiError
+from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
@@ -128,17 +128,11 @@ class MiSS:
             ws = self._ws[k]
             K.sdc(arm._p, state[6 * k : 6 * k + 6], self._A[k], self._B[k], ws["D"], ws["Dinv"],
                   ws["C"], ws["dD"])  # fmt: skip
-        try:
-            P = self.riccati.solve(self._A, self._B, self.Q, self.R)
-        except RiccatiError as err:
-            if self._P is None:
-                raise
-            self.hold.on_failure(err, self._P[0])
-            self._diag["riccati_held"][0] = self.hold.held
-            return self._P
-        self.hold.on_success()
-        self._diag["riccati_held"][0] = 0.0
-        self._P = [p.copy() for p in P]
+        self._P = self.hold.guard(
+            lambda: [p.copy() for p in self.riccati.solve(self._A, self._B, self.Q, self.R)],
+            self._P,
+        )
+        self._diag["riccati_held"][0] = self.hold.held
         return self._P
 
     def gains(self, state: FloatArray) -> list[FloatArray]:

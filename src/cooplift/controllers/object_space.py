@@ -33,7 +33,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError, RiccatiError
+from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, Reference
 
 __all__ = ["ObjectSpaceSDRE"]
@@ -118,14 +118,8 @@ class ObjectSpaceSDRE:
         q = state[0:6]
         qd = state[6:12]
         A, B = self.sdc(q)
-        try:
-            P = self.solver.solve(A, B, self.Q, self.R)
-            self.hold.on_success()
-            self._diag["riccati_held"][0] = 0.0
-            self._P = P
-        except RiccatiError as err:
-            P = self.hold.on_failure(err, self._P)
-            self._diag["riccati_held"][0] = self.hold.held
+        P = self._P = self.hold.guard(lambda: self.solver.solve(A, B, self.Q, self.R), self._P)
+        self._diag["riccati_held"][0] = self.hold.held
         pose, rate = self.object_state(q, qd)
         pose_d, rate_d = self.object_state(reference.position, reference.velocity)
         e = np.concatenate([pose - pose_d, rate - rate_d])

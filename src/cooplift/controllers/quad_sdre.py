@@ -39,7 +39,7 @@ import numpy as np
 
 from cooplift.allocation.moore_penrose import Allocator
 from cooplift.controllers.sdre import RiccatiGainHold
-from cooplift.errors import ConfigError, RiccatiError
+from cooplift.errors import ConfigError
 from cooplift.plants.quad_team import (
     TeamParams,
     measure_quadrotor,
@@ -288,16 +288,9 @@ class CascadedSDRELaw:
     def _riccati(self, A: FloatArray, B: FloatArray) -> FloatArray:
         if self.frozen and self._Pr is not None:
             return self._Pr
-        try:
-            P = self.solver.solve(A, B, self.Qr, self.Rr)
-        except RiccatiError as err:
-            P = self.hold.on_failure(err, self._Pr)
-            self.diag["riccati_held"][0] = self.hold.held
-            return P
-        self.hold.on_success()
-        self.diag["riccati_held"][0] = 0.0
-        self._Pr = P
-        return P
+        self._Pr = self.hold.guard(lambda: self.solver.solve(A, B, self.Qr, self.Rr), self._Pr)
+        self.diag["riccati_held"][0] = self.hold.held
+        return self._Pr
 
     def _desired_rates(self, t: float, phi_d: float, theta_d: float) -> tuple[float, float]:
         if not self.rate_ff:

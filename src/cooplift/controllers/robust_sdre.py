@@ -53,7 +53,7 @@ import numpy as np
 from numba import njit
 
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError, RiccatiError
+from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
@@ -570,17 +570,13 @@ class RobustSDRE:
             self._Qbar[k] += self._cQ[k]
             self._diag["H_trace"][k] = np.trace(H)
             self._diag["M_trace"][k] = np.trace(M)
-        try:
-            P = self.riccati.solve(self._A, self._Bbar, self._Qbar, self._Rbar)
-        except RiccatiError as err:
-            if self._P is None:
-                raise
-            self.hold.on_failure(err, self._P[0])
-            self._diag["riccati_held"][0] = self.hold.held
-            return self._P
-        self.hold.on_success()
-        self._diag["riccati_held"][0] = 0.0
-        self._P = [p.copy() for p in P]
+        self._P = self.hold.guard(
+            lambda: [
+                p.copy() for p in self.riccati.solve(self._A, self._Bbar, self._Qbar, self._Rbar)
+            ],
+            self._P,
+        )
+        self._diag["riccati_held"][0] = self.hold.held
         return self._P
 
     def gains(self, state: FloatArray) -> list[FloatArray]:

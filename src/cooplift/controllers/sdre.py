@@ -14,6 +14,7 @@ force: SPEC §5 eqs. 32-33) and ``u_ff`` is an optional model feed-forward.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TypeVar
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from cooplift.protocols import FloatArray, Reference
 
 __all__ = ["ArmCompensation", "RiccatiGainHold", "SDRETracking", "check_weight"]
 
+T = TypeVar("T")
 SDCFunction = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 TermFunction = Callable[[float, FloatArray, Reference], FloatArray]
 
@@ -70,7 +72,7 @@ class RiccatiGainHold:
         self.held = 0
         self.failures = 0
 
-    def on_failure(self, err: RiccatiError, last: FloatArray | None) -> FloatArray:
+    def on_failure(self, err: RiccatiError, last: T | None) -> T:
         self.failures += 1
         if last is None or self.held >= self.max_hold:
             raise err
@@ -79,6 +81,20 @@ class RiccatiGainHold:
 
     def on_success(self) -> None:
         self.held = 0
+
+    def guard(self, solve: Callable[[], T], last: T | None) -> T:
+        """Run ``solve()``; on a :class:`RiccatiError` return ``last`` if the policy allows.
+
+        The one place where a controller's Riccati solve meets the fallback:
+        success resets the hold count, a failure reuses ``last`` (the last good
+        solution) for at most ``max_hold`` consecutive steps, then re-raises.
+        """
+        try:
+            value = solve()
+        except RiccatiError as err:
+            return self.on_failure(err, last)
+        self.on_success()
+        return value
 
 
 class SDRETracking:
@@ -150,16 +166,9 @@ class SDRETracking:
 
     def riccati(self, A: FloatArray, B: FloatArray) -> FloatArray:
         """Solve the step's Riccati equation, applying the hold policy on failure."""
-        try:
-            P = self.solver.solve(A, B, self.Q, self.R)
-        except RiccatiError as err:
-            P = self.hold.on_failure(err, self._P)
-            self._diag["riccati_held"][0] = self.hold.held
-            return P
-        self.hold.on_success()
-        self._diag["riccati_held"][0] = 0.0
-        self._P = P
-        return P
+        self._P = self.hold.guard(lambda: self.solver.solve(A, B, self.Q, self.R), self._P)
+        self._diag["riccati_held"][0] = self.hold.held
+        return self._P
 
     def gain(self, x: FloatArray) -> FloatArray:
         """Feedback gain ``R^-1 B(x)' P(x)`` at state ``x``."""
