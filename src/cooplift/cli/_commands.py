@@ -122,7 +122,7 @@ def run(
         raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
-    check_output_directory(target, marker="metrics.json")
+    check_output_directory(target)
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
     if not quiet:
@@ -133,27 +133,15 @@ def run(
     return EXIT_PARTIAL if res.partial else EXIT_OK
 
 
-def check_output_directory(target: Path, *, marker: str) -> None:
-    """Refuse an output path that cannot hold a result, before any work is done.
+def check_output_directory(target: Path, *, option: str = "--out") -> Path:
+    """Refuse, before any work, an output path cooplift may not write.
 
-    ``target`` may be missing (it is created) or a directory that is empty or
-    holds an earlier result (a ``marker`` file such as ``metrics.json``; it is
-    replaced once the new result is complete).  Anything else is a one-line
-    :class:`ConfigError` naming ``--out``.
+    The rules are those of :mod:`cooplift.sim.outdir`; returns the directory
+    that will receive the files.
     """
-    if target.exists() and not target.is_dir():
-        raise ConfigError("--out", "a directory path, not an existing file", str(target))
-    if target.is_dir() and any(target.iterdir()) and not (target / marker).exists():
-        raise ConfigError(
-            "--out",
-            f"a new or empty directory, or an earlier result (with {marker}): it would be replaced",
-            str(target),
-        )
-    for parent in target.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError("--out", "a path whose parents are directories", str(parent))
-            break
+    from cooplift.sim.outdir import check_output_directory as check
+
+    return check(target, option=option)
 
 
 @scenarios_app.callback()
@@ -238,6 +226,7 @@ def reproduce(
 
     if paper not in PAPERS:
         raise ConfigError("PAPER", " or ".join(PAPERS), paper)
+    check_output_directory(out)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
     typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")

@@ -86,7 +86,8 @@ def dlcc(
 
     from cooplift.capacity import compare_capacity, scenario_capacity
     from cooplift.capacity.scenario import current_policy, select
-    from cooplift.cli._commands import load_with_sets
+    from cooplift.cli._commands import check_output_directory, load_with_sets
+    from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
 
     if compare and (controller or policy):
@@ -95,7 +96,10 @@ def dlcc(
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "an integer >= 1", workers)
     n = workers
-    target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
+    target = (
+        out if out is not None else Path("out") / "dlcc" / _slug(sc.name or Path(scenario).stem)
+    )
+    check_output_directory(target)
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
 
@@ -154,16 +158,19 @@ def dlcc(
                     f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
                     "payload on the masses tried; the capacity is the first transition found"
                 )
-            if not no_plots:
-                from cooplift.capacity.plots import plot_margins
-
-                name = f"margins_{_slug(c)}_{_slug(p)}.png"
-                plots.append(
-                    plot_margins(r, target / name, title=f"{sc.name or scenario}: {c} / {p}")
-                )
     console.print(table)
-    write_json_atomic(target / "dlcc.json", summary)
-    write_json_atomic(target / "dlcc_details.json", details)
+    with atomic_directory(target, kind="dlcc") as tmp:
+        write_json_atomic(tmp / "dlcc.json", summary)
+        write_json_atomic(tmp / "dlcc_details.json", details)
+        if not no_plots:
+            from cooplift.capacity.plots import plot_margins
+
+            for c, per in results.items():
+                for p, r in per.items():
+                    name = f"margins_{_slug(c)}_{_slug(p)}.png"
+                    title = f"{sc.name or scenario}: {c} / {p}"
+                    plot_margins(r, tmp / name, title=title)
+                    plots.append(target / name)
     if not quiet:
         console.print(f"results: {target}/dlcc.json, {target}/dlcc_details.json")
         if plots:

@@ -109,13 +109,15 @@ def _report_dir(db: Path, out: Path | None) -> Path:
 
 
 def _write_report(store, meta, rows, summary, out: Path, console) -> None:
+    from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
     from cooplift.sweeps.report import write_plots
 
-    plots = write_plots(
-        rows, out, error_bound=float(meta.get("error_bound", "nan")), title=meta.get("name", "")
-    )
-    write_json_atomic(out / "summary.json", summary.to_dict())
+    with atomic_directory(out, kind="sweep-report") as tmp:
+        plots = write_plots(
+            rows, tmp, error_bound=float(meta.get("error_bound", "nan")), title=meta.get("name", "")
+        )
+        write_json_atomic(tmp / "summary.json", summary.to_dict())
     console.print(f"report: {out}/summary.json; plots: " + ", ".join(p.name for p in plots))
 
 
@@ -157,9 +159,14 @@ def sweep_run(
         TimeRemainingColumn,
     )
 
+    from cooplift.sim.outdir import check_output_directory
     from cooplift.sweeps.executors import make_executor
     from cooplift.sweeps.runner import open_sweep, run_sweep
+    from cooplift.sweeps.store import check_db_path
 
+    check_db_path(db)
+    if not no_report:
+        check_output_directory(_report_dir(db, out))
     executor = make_executor(workers, scheduler=scheduler, dask_local=dask_local)
     plan, store = open_sweep(spec, db)
     err = Console(stderr=True)
@@ -259,8 +266,10 @@ def sweep_report(
     """Summary (pass rate, error and input distributions, capacity per controller) and plots."""
     from rich.console import Console
 
+    from cooplift.sim.outdir import check_output_directory
     from cooplift.sweeps.store import SweepStore
 
+    check_output_directory(_report_dir(db, out))
     console = Console(width=max(100, Console().width))
     with SweepStore.open(db) as store:
         meta = store.meta()

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.errors import ConfigError
 from cooplift.sim import SimulationResult, atomic_directory
+from cooplift.sim.outdir import check_output_directory
 
 __all__ = ["CASES", "reproduce", "run_cases"]
 
@@ -669,8 +669,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         The content of ``metrics.json``.
     """
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError("--out", "a directory path", str(out_dir))
+    check_output_directory(out_dir)
     t0 = time.perf_counter()
     runs = run_cases(quick=quick)
     cases = {k: _case_entry(res, sc, wall) for k, (res, sc, wall) in runs.items()}
@@ -686,7 +685,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "arrival_tolerance_s": ARRIVAL_TOLERANCE_S,
         "python": platform.python_version(),
     }
-    with atomic_directory(out_dir) as tmp:
+    with atomic_directory(out_dir, kind="reproduce") as tmp:
         figures: list[str] = []
         for key, other in (
             ("grasp", "grasp_sdre"),

@@ -515,8 +515,10 @@ def reproduce(
     dict
         The content of ``metrics.json``.
     """
+    from cooplift.sim.outdir import atomic_directory, check_output_directory
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_output_directory(out_dir)
     metrics: dict[str, Any] = {}
     figs: dict[str, list[str]] = {}
     runs: dict[str, SimulationResult] = {}
@@ -528,11 +530,6 @@ def reproduce(
         wall = time.perf_counter() - t0
         runs[key] = res
         metrics[key] = case_metrics(res, sc, wall)
-        if figures:
-            figs[key] = _figures(key, res, out_dir)
-    cmp = _comparison_figure(runs, out_dir) if figures else None
-    if cmp:
-        figs["comparison"] = [cmp]
     if seeds is None:
         seeds = list(range(3)) if quick else list(range(50))
     rob = None
@@ -542,6 +539,13 @@ def reproduce(
         )
         metrics["robustness"] = rob
     metrics["checks"] = [{"claim": c, "held": ok, "detail": d} for c, ok, d in _checks(metrics)]
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
-    (out_dir / "report.md").write_text(_report(metrics, figs, rob, quick))
+    with atomic_directory(out_dir, kind="reproduce") as tmp:
+        if figures:
+            for key, res in runs.items():
+                figs[key] = _figures(key, res, tmp)
+            cmp = _comparison_figure(runs, tmp)
+            if cmp:
+                figs["comparison"] = [cmp]
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+        (tmp / "report.md").write_text(_report(metrics, figs, rob, quick))
     return metrics

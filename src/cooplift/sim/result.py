@@ -7,7 +7,6 @@ import enum
 import json
 import math
 import os
-import shutil
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.protocols import FloatArray
+from cooplift.sim.outdir import atomic_directory
 
 __all__ = [
     "ExitStatus",
@@ -276,27 +276,29 @@ class SimulationResult:
         Parameters
         ----------
         directory
-            Target directory (created; replaced if it exists and ``overwrite``).
+            Target directory: created if missing; an empty directory or an earlier
+            cooplift result (see :mod:`cooplift.sim.outdir`) is accepted, anything
+            else is refused with a :class:`~cooplift.errors.ConfigError`.
         plots
             Write the standard PNG figures.
         overwrite
-            Replace an existing directory (only once the new one is complete).
+            Update an earlier result (only once the new one is complete); only the
+            files cooplift wrote there are replaced.
         timeseries
             ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
             binary and exact, fast for long runs) or ``"none"``.
 
         Notes
         -----
-        The files are written into a temporary sibling directory that is renamed
-        into place at the end, so an interrupted save leaves either nothing or a
-        complete result.  A partial run is saved too, with ``"partial": true``
-        in ``metrics.json``.
+        The files are written into a staging directory that is published at the
+        end, so an interrupted save leaves the earlier content as it was.  A
+        partial run is saved too, with ``"partial": true`` in ``metrics.json``.
         """
         if timeseries not in ("csv", "npz", "none"):
             from cooplift.errors import ConfigError
 
             raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
-        with atomic_directory(directory, overwrite=overwrite) as tmp:
+        with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
         return Path(directory)
 
@@ -346,50 +348,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     return obj
-
-
-class atomic_directory:
-    """Context manager giving a temporary directory renamed to ``target`` on success.
-
-    On an exception inside the block the temporary directory is removed and
-    ``target`` is left untouched.  With ``overwrite=True`` an existing
-    ``target`` is replaced only once the new content is complete.
-    """
-
-    def __init__(self, target: str | os.PathLike[str], *, overwrite: bool = True) -> None:
-        self.target = Path(target)
-        self.overwrite = overwrite
-        self.tmp: Path | None = None
-
-    def __enter__(self) -> Path:
-        from cooplift.errors import ConfigError
-
-        parent = self.target.parent
-        if self.target.exists() and not self.target.is_dir():
-            raise ConfigError("--out", "a directory path, not an existing file", str(self.target))
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise ConfigError(
-                "--out", f"a creatable directory ({err.strerror})", str(parent)
-            ) from None
-        if self.target.exists() and not self.overwrite:
-            raise ConfigError("--out", "a directory that does not exist yet", str(self.target))
-        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        assert self.tmp is not None
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return
-        old = None
-        if self.target.exists():
-            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
-            os.replace(self.target, old)
-        publish(self.tmp, self.target, directory=True)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
 
 
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:

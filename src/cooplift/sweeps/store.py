@@ -33,7 +33,7 @@ from typing import Any
 from cooplift.errors import StoreError
 from cooplift.sweeps.worker import METRIC_COLUMNS
 
-__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore"]
+__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore", "check_db_path"]
 
 FORMAT = "cooplift-sweep"
 SCHEMA_VERSION = 1
@@ -43,6 +43,38 @@ _HEADER = b"SQLite format 3\x00"
 
 def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def check_db_path(path: str | Path, *, option: str = "--db") -> Path:
+    """Refuse, before any work, a results-file path that cannot hold a store.
+
+    The file may be missing (its directory must then exist or be creatable
+    and writable) or a regular file in a writable directory (SQLite's WAL
+    needs to create ``-wal``/``-shm`` files beside it).
+    """
+    import os
+
+    from cooplift.errors import ConfigError
+
+    p = Path(path)
+    if str(p) in ("", ".", "..") or p.name in ("", ".", ".."):
+        raise ConfigError(option, "a file path, e.g. out/sweep.sqlite", str(p))
+    if p.exists() or p.is_symlink():
+        if not p.is_file():
+            raise ConfigError(option, "a regular file (or a new path), not a directory", str(p))
+        if not os.access(p, os.R_OK | os.W_OK) or not os.access(
+            p.resolve().parent, os.W_OK | os.X_OK
+        ):
+            raise ConfigError(option, "a file in a directory you can write to", str(p))
+        return p
+    for parent in Path(os.path.abspath(p)).parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(option, "a path whose parents are directories", str(parent))
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError(option, "a path under a directory you can write to", str(parent))
+            break
+    return p
 
 
 def _quote(name: str) -> str:
