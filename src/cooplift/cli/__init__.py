@@ -7,7 +7,8 @@ Exit codes (also in the README):
 - 2: bad input (a scenario field, a file, an option): one line naming it;
 - 3: the run ended early with a recorded status (diverged, non-finite,
   Riccati failure): the partial result is saved and marked ``"partial": true``;
-- 130: interrupted (Ctrl-C).
+- 130: interrupted (Ctrl-C, or SIGTERM as sent by ``timeout`` and batch
+  schedulers, which is handled the same way).
 """
 
 from __future__ import annotations
@@ -77,8 +78,23 @@ def _exc(name: str) -> tuple[type[BaseException], ...]:
     return tuple(found)
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM handler: stop like Ctrl-C (finished work is kept, workers are stopped)."""
+    raise KeyboardInterrupt
+
+
+def _handle_sigterm() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
+    if argv is None:
+        _handle_sigterm()
     _register()
     command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else argv

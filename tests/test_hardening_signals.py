@@ -1,0 +1,122 @@
+"""Workers die with their driver: real processes, real signals (issue 15, item 2)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to list processes")
+
+
+def _children(pid: int) -> set[int]:
+    """Every live descendant of ``pid`` (from /proc)."""
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if fields[0] != "Z":
+                parent[int(d.name)] = int(fields[1])
+    out: set[int] = set()
+    frontier = {pid}
+    while frontier:
+        frontier = {c for c, p in parent.items() if p in frontier} - out
+        out |= frontier
+    return out
+
+
+def _alive(pids: set[int]) -> set[int]:
+    live = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            live.add(p)
+    return live
+
+
+def _spec(tmp_path: Path, n: int = 400) -> Path:
+    spec = tmp_path / "s.toml"
+    masses = ", ".join(f"{0.5 + 0.001 * i:.3f}" for i in range(n))
+    spec.write_text(
+        'scenario = "single-arm-line"\n[overrides]\nsim.t_final = 0.5\n'
+        f'[[axes]]\npath = "payload.mass"\nvalues = [{masses}]\n'
+    )
+    return spec
+
+
+def _rows(db: Path) -> int:
+    try:
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=5)
+        try:
+            return int(con.execute("SELECT count(*) FROM cases").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path, set[int]]:
+    db = tmp_path / "s.sqlite"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cooplift", "sweep", str(_spec(tmp_path)), "--db", str(db),
+         "--workers", "2", "--no-report", "-q"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 120
+    while _rows(db) < 2:
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline, "the sweep stored no case in 120 s"
+        time.sleep(0.2)
+    kids = _children(proc.pid)
+    assert len(kids) >= 2  # two workers (and the resource tracker)
+    return proc, db, kids
+
+
+def _wait_gone(pids: set[int], timeout: float = 15.0) -> set[int]:
+    deadline = time.time() + timeout
+    while _alive(pids) and time.time() < deadline:
+        time.sleep(0.1)
+    return _alive(pids)
+
+
+def test_sigkill_of_the_sweep_driver_ends_its_workers(tmp_path):
+    proc, db, kids = _start_sweep(tmp_path)
+    proc.kill()
+    proc.wait(10)
+    t0 = time.time()
+    left = _wait_gone(kids)
+    assert left == set(), f"processes left behind: {left}"
+    assert time.time() - t0 < 10
+    assert _rows(db) >= 2  # the stored rows survive the kill
+
+
+def test_sigterm_is_handled_like_ctrl_c(tmp_path):
+    proc, db, kids = _start_sweep(tmp_path)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in err and "run again to resume" in err
+    assert _wait_gone(kids) == set()
+    n = _rows(db)
+    assert n >= 2 and f"{n} of 400 cases stored" in err
+
+
+def test_sigint_stops_workers_and_keeps_rows(tmp_path):
+    proc, db, kids = _start_sweep(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert _wait_gone(kids) == set()
+    assert not os.path.exists(str(db) + "-journal")
