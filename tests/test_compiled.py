@@ -83,7 +83,7 @@ def test_compiled_divergence_status_matches_python():
 
 
 def test_engine_compiled_is_refused_where_there_is_no_compiled_loop():
-    sc = with_overrides(load_scenario("single-arm-line"), {"sim.log_every": 10})
+    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
     with pytest.raises(ConfigError, match="sim.engine"):
         with_overrides(sc, {"sim.engine": "compiled"}).run()
     # auto falls back to the Python loop

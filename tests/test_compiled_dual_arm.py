@@ -219,8 +219,12 @@ def test_riccati_gain_hold_then_failure_match_python(monkeypatch, name, policy):
 
 
 def test_not_compiled_configurations_return_none():
-    sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.log_every": 10})
-    assert run_dual_arm(sc, sc.prepare()) is None
+    import dataclasses
+
+    sc = load_scenario("paper-b-cooperative")
+    prep = sc.prepare()  # a decimating loop (library use; scenarios always log every sample)
+    prep.settings = dataclasses.replace(prep.settings, log_every=10)
+    assert run_dual_arm(sc, prep) is None
     sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
     assert run_dual_arm(sc, sc.prepare()) is None
 

@@ -226,6 +226,9 @@ def test_timeseries_npz_and_csv_hold_the_same_exact_numbers(tmp_path):
     for j, name in enumerate(names):
         np.testing.assert_array_equal(z[name], res.columns()[name])
         np.testing.assert_array_equal(csv[:, j], np.asarray(res.columns()[name], float))
-    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["metrics.json"]
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
+        ".cooplift-result.json",
+        "metrics.json",
+    ]
     with pytest.raises(ConfigError, match="timeseries"):
         res.save(tmp_path / "d", timeseries="xlsx")

@@ -70,7 +70,13 @@ class SimSection(Strict):
     state_bound: float = Field(
         1e4, gt=0, description="Stop as diverged when any state exceeds this magnitude."
     )
-    log_every: int = Field(1, ge=1, description="Keep every k-th control sample in the log.")
+    log_every: int = Field(
+        1,
+        ge=1,
+        le=1_000_000,
+        description="Keep every k-th control sample in the saved time series and figures "
+        "(metrics and verdicts always use every sample).",
+    )
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",
         description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
@@ -84,7 +90,7 @@ class SimSection(Strict):
             dt_control=self.dt_control,
             dt_sim=self.dt_sim,
             state_bound=self.state_bound,
-            log_every=self.log_every,
+            log_every=1,  # every engine logs every sample; the result thins what it saves
         )
 
 
@@ -163,6 +169,7 @@ class ScenarioBase(Strict):
         if self.sim.engine != "python":
             res = self.run_compiled()
             if res is not None:
+                res.log_every = self.sim.log_every
                 return res
             if self.sim.engine == "compiled":
                 raise ConfigError(
@@ -174,7 +181,9 @@ class ScenarioBase(Strict):
         prep.metadata.setdefault("scenario", self.name)
         prep.metadata.setdefault("kind", self.kind)
         prep.metadata.setdefault("seed", self.seed)
-        return prep.run(progress)
+        res = prep.run(progress)
+        res.log_every = self.sim.log_every
+        return res
 
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""

@@ -49,7 +49,9 @@ class SimSettings:
         The run stops with ``ExitStatus.DIVERGED`` once any state component
         exceeds this magnitude [state units].
     log_every
-        Keep every ``log_every``-th control sample in the result (1 = all).
+        Keep every ``log_every``-th control sample in the *saved* time series
+        (1 = all).  The result holds every sample, so metrics, margins and
+        verdicts never depend on it.
     """
 
     t_final: float
@@ -170,7 +172,7 @@ def simulate(
     sub = settings.substeps
     dt = settings.dt_control
     h = dt / sub
-    every = settings.log_every
+    every = 1  # metrics need every sample; log_every thins only what is saved (result.log_every)
     n_log = N // every + 1
 
     ref0 = trajectory(0.0)
@@ -308,6 +310,7 @@ def simulate(
         status_time=status_time,
         message=message,
         metadata=dict(metadata or {}),
+        log_every=settings.log_every,
     )
 
 

@@ -11,7 +11,7 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -107,6 +107,11 @@ class SimulationResult:
     message: str = ""
     metadata: dict[str, Any] = field(default_factory=dict)
     extra_metrics: dict[str, Any] = field(default_factory=dict)
+    log_every: int = 1
+    """Stride of the saved time series (``sim.log_every``); the arrays hold every sample."""
+
+    #: Figures draw at most about this many points per line (longer series are thinned).
+    MAX_PLOT_POINTS: ClassVar[int] = 20_000
 
     # ------------------------------------------------------------------ metrics
     @property
@@ -187,8 +192,36 @@ class SimulationResult:
         return m
 
     # ------------------------------------------------------------------ export
-    def columns(self) -> dict[str, FloatArray]:
-        """Flat named columns (``name [unit]`` -> 1-D array), in a stable order."""
+    def thinned(self, every: int) -> SimulationResult:
+        """A copy keeping every ``every``-th sample (rows 0, every, 2 every, ...).
+
+        For saving and drawing only: the metrics of the copy are those of the
+        thinned series, so compute metrics on the full result.
+        """
+        if every <= 1:
+            return self
+        import dataclasses
+
+        sl = slice(None, None, every)
+        arrays = {
+            name: getattr(self, name)[sl]
+            for name in (
+                "time", "states", "reference_position", "reference_velocity", "task",
+                "task_reference", "input_commanded", "input_applied", "saturated",
+                "input_lower", "input_upper",
+            )
+        }  # fmt: skip
+        extras = {k: np.asarray(v)[sl] for k, v in self.extras.items()}
+        return dataclasses.replace(self, **arrays, extras=extras, log_every=1)
+
+    def columns(self, every: int | None = None) -> dict[str, FloatArray]:
+        """Flat named columns (``name [unit]`` -> 1-D array), in a stable order.
+
+        ``every`` thins the rows (default :attr:`log_every`, what a saved result keeps).
+        """
+        every = self.log_every if every is None else every
+        if every > 1:
+            return self.thinned(every).columns(1)
         cols: dict[str, FloatArray] = {"t [s]": self.time}
         for i, n in enumerate(self.state_names):
             cols[n] = self.states[:, i]
@@ -215,10 +248,10 @@ class SimulationResult:
         return cols
 
     def to_pandas(self):  # -> pandas.DataFrame
-        """The time series as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
+        """Every sample as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
         import pandas as pd
 
-        cols = self.columns()
+        cols = self.columns(1)
         t = cols.pop("t [s]")
         return pd.DataFrame(cols, index=pd.Index(t, name="t [s]"))
 
@@ -241,10 +274,16 @@ class SimulationResult:
         return path
 
     def plot(self, directory: str | os.PathLike[str], *, prefix: str = "") -> list[Path]:
-        """Write the standard figures as PNG files into ``directory``; return their paths."""
+        """Write the standard figures as PNG files into ``directory``; return their paths.
+
+        The series drawn keep every :attr:`log_every`-th sample, and are thinned
+        further to at most about :attr:`MAX_PLOT_POINTS` points per line.
+        """
         from cooplift.report.plots import plot_result
 
-        return plot_result(self, Path(directory), prefix=prefix)
+        n = int(self.time.size)
+        every = max(self.log_every, -(-n // self.MAX_PLOT_POINTS) if n else 1)
+        return plot_result(self.thinned(every), Path(directory), prefix=prefix)
 
     def write_npz(self, path: str | os.PathLike[str]) -> Path:
         """Write the time series to a compressed-free ``.npz`` (atomically).
