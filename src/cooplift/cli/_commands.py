@@ -177,10 +177,29 @@ def validate(
     scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
     sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
 ) -> None:
-    """Check a scenario file (fields, reachability, payload at rest) without running it."""
+    """Check a scenario file (fields, reachability, payload at rest, size) without running it.
+
+    Also estimates the run: control samples, memory of the logged arrays, and
+    compute time (measured on a run of at most 200 control steps).
+    """
+    import time
+
+    from cooplift.scenarios import with_overrides
+
     sc = load_with_sets(scenario, sets or [])
-    sc.prepare()
-    typer.echo(f"ok: {sc.name or scenario} ({sc.kind})")
+    b = sc.check_budget(sc.prepare())
+    probe_steps = min(200, b.steps - 1)
+    probe = with_overrides(sc, {"sim.t_final": probe_steps * sc.sim.dt_control})
+    probe.run()  # warm-up (a compiled loop may load from its cache)
+    t0 = time.perf_counter()
+    probe.run()
+    per_step = (time.perf_counter() - t0) / probe_steps
+    mib = b.bytes / 2**20
+    typer.echo(
+        f"ok: {sc.name or scenario} ({sc.kind}): {b.steps:,} control samples x {b.signals} "
+        f"signals, about {mib:,.1f} MiB of arrays, about {per_step * (b.steps - 1):,.1f} s "
+        f"to run (measured on {probe_steps} steps)"
+    )
 
 
 @app.command()

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
@@ -53,10 +53,38 @@ KINDS: dict[str, str] = {
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 
+#: Largest magnitude of any number in a scenario or sweep file.  Fields carry their own
+#: physical ranges; this bound (no quantity of a scenario in SI units comes near it)
+#: keeps every other number from overflowing the arithmetic built on it.
+MAX_MAGNITUDE = 1e9
+#: Largest integer (seeds, counts): what NumPy's generators and SQLite hold exactly.
+MAX_INTEGER = 2**63 - 1
+
+
+def _check_magnitude(value: Any) -> Any:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        if abs(value) > MAX_INTEGER:
+            raise ValueError("an integer of magnitude at most 2**63 - 1")
+    elif isinstance(value, float):
+        if abs(value) > MAX_MAGNITUDE:
+            raise ValueError(f"a number of magnitude at most {MAX_MAGNITUDE:g}")
+    elif isinstance(value, list | tuple):
+        for v in value:
+            _check_magnitude(v)
+    return value
+
+
 class Strict(BaseModel):
-    """Base of every scenario section: unknown keys, NaN and inf are rejected."""
+    """Base of every scenario section: unknown keys, NaN, inf and huge numbers are rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _bounded(cls, value: Any) -> Any:
+        return _check_magnitude(value)
 
 
 class SimSection(Strict):
@@ -68,7 +96,7 @@ class SimSection(Strict):
         None, gt=0, le=1.0, description="RK4 step [s]; must divide dt_control; default dt_control."
     )
     state_bound: float = Field(
-        1e4, gt=0, description="Stop as diverged when any state exceeds this magnitude."
+        1e4, gt=0, le=1e9, description="Stop as diverged when any state exceeds this magnitude."
     )
     log_every: int = Field(
         1,
@@ -166,6 +194,8 @@ class ScenarioBase(Strict):
         produce the same :class:`SimulationResult` (the test suite checks that
         they agree).
         """
+        if self.sim.t_final / self.sim.dt_control > 1e6:  # short runs always fit
+            self.check_budget()
         if self.sim.engine != "python":
             res = self.run_compiled()
             if res is not None:
@@ -185,9 +215,75 @@ class ScenarioBase(Strict):
         res.log_every = self.sim.log_every
         return res
 
+    def budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """What a run of this scenario will hold in memory (from its sizes, nothing is run).
+
+        Every engine logs every control sample of the state, references, task
+        output and inputs as float64 arrays, and copies them once into the
+        result; ``prepared`` (from :meth:`prepare`) gives the sizes.
+        """
+        prep = prepared if prepared is not None else self.prepare()
+        st = prep.settings
+        steps = st.n_control_steps + 1
+        nq = int(np.asarray(prep.trajectory(0.0).position).size)
+        nk = len(prep.plant.task_names)
+        m, n = prep.plant.n_inputs, prep.plant.n_states
+        signals = 1 + n + 2 * nq + 2 * nk + 5 * m
+        return RunBudget(
+            steps=steps, substeps=st.substeps, signals=signals, bytes=2 * 8 * steps * signals
+        )
+
+    def check_budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """:meth:`budget`; a run that cannot fit in memory is a one-line :class:`ConfigError`."""
+        b = self.budget(prepared)
+        avail = available_memory()
+        if avail is not None and b.bytes > 0.8 * avail:
+            raise ConfigError(
+                "sim.t_final",
+                f"a run that fits in memory: {b.steps:,} control samples x {b.signals} logged "
+                f"signals need about {_gib(b.bytes)} of arrays, {_gib(avail)} is available "
+                "(shorten sim.t_final or lengthen sim.dt_control)",
+                self.sim.t_final,
+            )
+        return b
+
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""
         return dumps_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+@dataclass(frozen=True)
+class RunBudget:
+    """Size of one run: control samples, RK4 substeps per sample, logged signals, bytes."""
+
+    steps: int
+    substeps: int
+    signals: int
+    bytes: int
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate (``MemAvailable``, capped by a cgroup limit)."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    try:
+        raw = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if raw != "max":
+            left = int(raw) - used
+            avail = left if avail is None else min(avail, left)
+    except (OSError, ValueError):
+        pass
+    return avail
 
 
 # --------------------------------------------------------------------- loading

@@ -111,9 +111,12 @@ class UncertaintySection(Strict):
     the controller keeps the nominal values.  Draws come from ``seed``.
     """
 
-    gamma0: Annotated[list[NonNeg], Field(min_length=6, max_length=6)] = Field(
+    gamma0: Annotated[
+        list[Annotated[float, Field(ge=0, le=10)]], Field(min_length=6, max_length=6)
+    ] = Field(
         [0.0] * 6,
-        description="Bounds on the relative errors of (l1, l2, l3, m1, m2, m3); paper: "
+        description="Bounds on the relative errors of (l1, l2, l3, m1, m2, m3), each in "
+        "[0, 10] (10: a true value up to 11 times the nominal); paper: "
         "[0.3, 0.1, 0.05, 0.5, 0.3, 0.2].",
     )
     seed: int | None = Field(None, ge=0, description="Seed of the draw; default: scenario seed.")

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.sweeps.executors import Executor, InlineExecutor
-from cooplift.sweeps.spec import SweepPlan, load_spec, plan_sweep
+from cooplift.sweeps.spec import SweepPlan, check_cases, load_spec, plan_sweep
 from cooplift.sweeps.store import SweepStore
 from cooplift.sweeps.worker import CaseTask, run_case
 
@@ -46,10 +46,15 @@ class SweepRun:
 def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepStore]:
     """Validate the sweep file, plan its cases and open (or create) its store.
 
-    Every configuration error is raised before the store is touched.
+    Every configuration error is raised before the store is touched: every
+    case is built as ``cooplift run`` builds it (:func:`check_cases`), except
+    when ``db`` already holds this very plan (its cases were checked when it
+    was created), so a resumed sweep starts at once.
     """
     spec, root = load_spec(spec_path)
-    plan = plan_sweep(spec, root)
+    plan = plan_sweep(spec, root, check=False)
+    if SweepStore.existing_plan_hash(db) != plan.plan_hash:
+        check_cases(plan)
     meta: dict[str, Any] = {
         "name": spec.name or Path(spec_path).stem,
         "description": spec.description,

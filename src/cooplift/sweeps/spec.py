@@ -33,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +43,7 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from cooplift.capacity.constraints import default_error_bound
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
     Strict,
@@ -53,7 +54,22 @@ from cooplift.scenarios.base import (
     with_overrides,
 )
 
-__all__ = ["Axis", "Case", "SweepPlan", "SweepSpec", "canonical_json", "load_spec", "plan_sweep"]
+__all__ = [
+    "MAX_CASES",
+    "Axis",
+    "Case",
+    "SweepPlan",
+    "SweepSpec",
+    "canonical_json",
+    "check_cases",
+    "load_spec",
+    "plan_sweep",
+]
+
+#: Most cases one sweep may plan.  Planning keeps every resolved case (about 3.5 kB
+#: each) and the store holds the whole plan, so a larger study is split into several
+#: sweeps (several files; ``cooplift sweep report`` reads each).
+MAX_CASES = 100_000
 
 
 class Axis(Strict):
@@ -87,6 +103,16 @@ class Axis(Strict):
                 raise ValueError("values must be distinct")
         return self
 
+    def size(self) -> int:
+        """Number of grid values of this axis (without building them)."""
+        if self.values is not None:
+            return len(self.values)
+        if self.seeds is not None:
+            return self.seeds
+        if self.count == 1 or self.low == self.high:
+            return 1
+        return int(self.count or 1)
+
     def grid_values(self) -> list[Any]:
         """The values of this axis on a grid."""
         if self.values is not None:
@@ -115,7 +141,9 @@ class SweepSpec(Strict):
     description: str = Field("", description="One or two sentences for humans.")
     scenario: str = Field(description="Built-in scenario name or TOML path (relative to the file).")
     sampling: Literal["grid", "random"] = Field("grid", description="grid or random.")
-    samples: int | None = Field(None, ge=1, le=10_000_000, description="Random: number of cases.")
+    samples: int | None = Field(
+        None, ge=1, le=MAX_CASES, description=f"Random: number of cases (at most {MAX_CASES:,})."
+    )
     seed: int = Field(0, ge=0, description="Seed of the random sampling.")
     error_bound: float | None = Field(
         None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
@@ -242,12 +270,14 @@ def _apply(base: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
     return with_overrides(base, overrides)
 
 
-def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
+def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True) -> SweepPlan:
     """Validate every case of ``spec`` and compute its key.
 
     Every error is raised before any simulation, naming the sweep-file field:
     ``overrides.<path>``, ``axes[i].path``, ``axes[i].values[j]``,
-    ``axes[i].low``/``high`` or ``samples``.
+    ``axes[i].low``/``high`` or ``samples``.  With ``check`` every case is
+    also built as ``cooplift run`` builds it (:func:`check_cases`); a grid of
+    more than :data:`MAX_CASES` cases is refused before any case is made.
     """
     base, source = _base_scenario(spec, root)
     try:
@@ -273,6 +303,14 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
                 raise ConfigError(where, f"{err.field}: {err.expected}", value) from None
 
     if spec.sampling == "grid":
+        n = math.prod(ax.size() for ax in spec.axes)
+        if n > MAX_CASES:
+            sizes = " x ".join(str(ax.size()) for ax in spec.axes)
+            raise ConfigError(
+                "axes",
+                f"a grid of at most {MAX_CASES:,} cases; this one has {sizes} = {n:,} "
+                "(split it into several sweeps)",
+            )
         combos = itertools.product(*[ax.grid_values() for ax in spec.axes])
         param_sets = [dict(zip([a.path for a in spec.axes], c)) for c in combos]
     else:
@@ -295,8 +333,46 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
                 "axes", "values that give distinct scenarios (duplicate case)", params
             )
         seen.add(key)
+        if check:
+            _check_case(sc, params)
         cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
     return SweepPlan(spec, source, base.kind, e_max, cases)
+
+
+def check_cases(plan: SweepPlan) -> None:
+    """Build every case of ``plan`` as ``cooplift run`` would; the first that cannot run raises."""
+    for c in plan.cases:
+        _check_case(parse_scenario(c.doc), c.params)
+
+
+def _check_case(sc: ScenarioBase, params: Mapping[str, Any]) -> None:
+    """Build the case as ``cooplift run`` would (without running it); refuse what cannot run.
+
+    A payload the actuators cannot hold at rest is a result of the sweep (its
+    row says ``rejected``/``static_hold``), not a mistake in the file; any other
+    refusal (a ``t_final`` that is not a whole number of control periods, a
+    path outside the workspace, a run too large for memory) stops the sweep
+    before its first case, naming the case.
+    """
+    from cooplift.capacity.scenario import payload_fields
+
+    try:
+        sc.check_budget(sc.prepare())
+    except InfeasibleLoadError:
+        return
+    except ConfigError as err:
+        if err.field in payload_fields(sc):
+            return
+        where = ", ".join(f"{k}={_short(v)}" for k, v in params.items())
+        raise ConfigError(f"case ({where}): {err.field}", err.expected, err.got) from None
+    except UnreachablePoseError as err:
+        where = ", ".join(f"{k}={_short(v)}" for k, v in params.items())
+        raise ConfigError(f"case ({where})", f"a reachable path ({err})") from None
+
+
+def _short(v: Any) -> str:
+    r = repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
 
 
 def _bound(kind: str) -> float:

@@ -154,6 +154,18 @@ class SweepStore:
             raise
         return store
 
+    @classmethod
+    def existing_plan_hash(cls, path: str | Path) -> str | None:
+        """The plan hash of the store at ``path``, or None (missing, empty or unreadable)."""
+        p = Path(path)
+        try:
+            if not p.is_file() or p.stat().st_size == 0:
+                return None
+            with cls.open(p) as store:
+                return store.meta().get("plan_hash")
+        except (StoreError, OSError):
+            return None
+
     @staticmethod
     def _check_header(p: Path, *, allow_empty: bool) -> None:
         try:
