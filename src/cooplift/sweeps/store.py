@@ -182,7 +182,7 @@ class SweepStore:
     def _connect(p: Path, *, readonly: bool) -> sqlite3.Connection:
         try:
             if readonly:
-                con = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
+                con = SweepStore._connect_readonly(p)
             else:
                 con = sqlite3.connect(str(p), timeout=30)
             con.isolation_level = None  # explicit transactions
@@ -190,6 +190,29 @@ class SweepStore:
             return con
         except sqlite3.DatabaseError as err:
             raise StoreError(f"{p}: cannot open as SQLite ({err})") from None
+
+    @staticmethod
+    def _connect_readonly(p: Path) -> sqlite3.Connection:
+        """A read-only connection (``mode=ro``), also for a store in a read-only directory.
+
+        A WAL database opened ``mode=ro`` needs its ``-shm`` file, which SQLite
+        cannot create in a directory it may not write; there the file is
+        opened ``immutable=1`` instead (nobody can be writing it either).
+        """
+        uri = p.resolve().as_uri()
+        con = sqlite3.connect(f"{uri}?mode=ro", uri=True, timeout=30)
+        try:
+            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            return con
+        except sqlite3.OperationalError:
+            con.close()
+        wal = Path(str(p) + "-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            raise StoreError(
+                f"{p}: cannot read it here: its write-ahead log ({wal.name}) holds changes and "
+                "the directory is not writable (copy both files to a writable directory)"
+            )
+        return sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, timeout=30)
 
     def _set_wal(self) -> None:
         with self._guard("setting WAL mode"):
@@ -269,6 +292,80 @@ class SweepStore:
         missing = {"plan", "cases", "results"} - tables
         if missing:
             raise StoreError(f"{p}: incomplete store (missing {', '.join(sorted(missing))})")
+        self._check_meta(meta)
+        self._check_plan(meta)
+
+    def _check_meta(self, meta: Mapping[str, str]) -> None:
+        """Every value the reports read parses (a hand-edited value is a one-line error)."""
+        p = self.path
+
+        def bad(key: str, expected: str) -> StoreError:
+            return StoreError(
+                f"{p}: damaged store: meta {key!r} should be {expected}, it is "
+                f"{_short(meta.get(key))}"
+            )
+
+        for key in ("plan_hash", "n_cases", "error_bound"):
+            if key not in meta:
+                raise StoreError(f"{p}: damaged store: meta {key!r} is missing")
+        h = meta["plan_hash"]
+        if len(h) != 64 or any(ch not in "0123456789abcdef" for ch in h):
+            raise bad("plan_hash", "a SHA-256 hex digest")
+        try:
+            n = int(meta["n_cases"])
+        except ValueError:
+            raise bad("n_cases", "an integer") from None
+        if n < 1:
+            raise bad("n_cases", "an integer >= 1")
+        try:
+            e = float(meta["error_bound"])
+        except ValueError:
+            raise bad("error_bound", "a number [m]") from None
+        if not (e > 0 and e < float("inf")):
+            raise bad("error_bound", "a positive finite number [m]")
+        if "error_after" in meta:
+            try:
+                ea = float(meta["error_after"])
+            except ValueError:
+                raise bad("error_after", "a number [s]") from None
+            if not (ea >= 0 and ea < float("inf")):
+                raise bad("error_after", "a finite number >= 0 [s]")
+        if "axes" in meta:
+            try:
+                axes = json.loads(meta["axes"])
+            except (ValueError, RecursionError):
+                raise bad("axes", "a JSON list of axis paths") from None
+            if not (isinstance(axes, list) and all(isinstance(a, str) for a in axes)):
+                raise bad("axes", "a JSON list of axis paths")
+
+    def _check_plan(self, meta: Mapping[str, str]) -> None:
+        """The ``plan`` table is the plan its hash and count describe, and rows belong to it."""
+        import hashlib
+
+        p = self.path
+        h = hashlib.sha256()
+        n = 0
+        with self._guard("checking the plan"):
+            for (key,) in self.con.execute("SELECT case_key FROM plan ORDER BY idx"):
+                if not isinstance(key, str):
+                    raise StoreError(f"{p}: damaged store: a plan row has no case key")
+                h.update(key.encode())
+                n += 1
+            stray = self.con.execute(
+                "SELECT count(*) FROM cases WHERE case_key NOT IN (SELECT case_key FROM plan)"
+            ).fetchone()[0]
+        if n != int(meta["n_cases"]):
+            raise StoreError(
+                f"{p}: damaged store: the plan table has {n} cases, its meta says "
+                f"{meta['n_cases']}; refusing to read or extend it"
+            )
+        if h.hexdigest() != meta["plan_hash"]:
+            raise StoreError(
+                f"{p}: damaged store: the plan table does not match its plan hash "
+                "(edited?); refusing to read or extend it"
+            )
+        if stray:
+            raise StoreError(f"{p}: damaged store: {stray} stored case(s) are not in its plan")
 
     def close(self) -> None:
         """Close the connection (idempotent)."""
@@ -328,6 +425,11 @@ class SweepStore:
                 self.con.execute("ROLLBACK")
                 raise
         return cur.rowcount == 1
+
+
+def _short(v: object, limit: int = 80) -> str:
+    r = repr(v)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
 def _sql_str(s: str) -> str:
