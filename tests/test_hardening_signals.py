@@ -46,11 +46,11 @@ def _alive(pids: set[int]) -> set[int]:
     return live
 
 
-def _spec(tmp_path: Path, n: int = 400) -> Path:
+def _spec(tmp_path: Path, n: int = 1000) -> Path:
     spec = tmp_path / "s.toml"
     masses = ", ".join(f"{0.5 + 0.001 * i:.3f}" for i in range(n))
     spec.write_text(
-        'scenario = "single-arm-line"\n[overrides]\nsim.t_final = 0.5\n'
+        'scenario = "single-arm-line"\n[overrides]\nsim.t_final = 2.0\n'
         f'[[axes]]\npath = "payload.mass"\nvalues = [{masses}]\n'
     )
     return spec
@@ -110,13 +110,14 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     assert "interrupted" in err and "run again to resume" in err
     assert _wait_gone(kids) == set()
     n = _rows(db)
-    assert n >= 2 and f"{n} of 400 cases stored" in err
+    assert n >= 2 and f"{n} of 1000 cases stored" in err
 
 
 def test_sigint_stops_workers_and_keeps_rows(tmp_path):
     proc, db, kids = _start_sweep(tmp_path)
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
     assert _wait_gone(kids) == set()
     assert not os.path.exists(str(db) + "-journal")

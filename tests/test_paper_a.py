@@ -59,7 +59,7 @@ def test_rank_deficient_allocation_names_the_layout():
         load_scenario("paper-a-point-to-point"),
         {
             "quadrotors": [{"position": [0.5, 0, 0]}, {"position": [-0.5, 0, 0]}],
-            "controller.allocation_weights": [1.0, 1e300, 1e300, 1.0],
+            "controller.allocation_weights": [1.0, 1e12, 1e12, 1.0],
         },
     )
     with pytest.raises(ConfigError, match=r"quadrotors\[\*\]\.position"):

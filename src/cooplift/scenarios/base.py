@@ -54,9 +54,10 @@ BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 
 #: Largest magnitude of any number in a scenario or sweep file.  Fields carry their own
-#: physical ranges; this bound (no quantity of a scenario in SI units comes near it)
-#: keeps every other number from overflowing the arithmetic built on it.
-MAX_MAGNITUDE = 1e9
+#: physical ranges; this bound (far above any physical quantity of a scenario in SI
+#: units, and above the 1e12 a weight may use to switch a channel off) keeps every
+#: other number from overflowing the arithmetic built on it (1e300 squared is inf).
+MAX_MAGNITUDE = 1e15
 #: Largest integer (seeds, counts): what NumPy's generators and SQLite hold exactly.
 MAX_INTEGER = 2**63 - 1
 
