@@ -21,6 +21,24 @@ __all__ = [
 ]
 
 
+#: Characters of a bad value quoted in an error message (the rest is elided).
+QUOTE_LIMIT = 300
+
+
+def short_repr(value: object, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` of at most ``limit`` characters, safe for any nesting depth."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 4, 12, 12, 12, 12
+    r.maxstring, r.maxother, r.maxlong = limit, limit, limit
+    try:
+        text = r.repr(value)
+    except (RecursionError, ValueError):  # a pathological object
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 class CoopliftError(Exception):
     """Base class of every error cooplift raises on purpose."""
 
@@ -44,7 +62,7 @@ class ConfigError(CoopliftError, ValueError):
         self.got = got
         msg = f"{field}: expected {expected}"
         if got is not ...:
-            msg += f", got {got!r}"
+            msg += f", got {short_repr(got)}"
         super().__init__(msg)
 
 

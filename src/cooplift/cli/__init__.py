@@ -46,9 +46,41 @@ def _register() -> None:
                 raise
 
 
+#: Longest error line printed (a bad value inside it is already cut to a few hundred chars).
+MAX_ERROR_CHARS = 2000
+
+
+def plain(text: object) -> str:
+    """``text`` with every control character written as an escape (``\\x1b``, ``\\n``).
+
+    What a user or a file names (scenario names, paths, store metadata) is
+    printed literally: no terminal escape sequence, no line break of its own.
+    """
+    s = str(text)
+    if s.isprintable():
+        return s
+    out = []
+    for ch in s:
+        if ch.isprintable() or ch == " ":
+            out.append(ch)
+        else:
+            out.append(repr(ch)[1:-1] if ord(ch) < 0x10000 else f"\\U{ord(ch):08x}")
+    return "".join(out)
+
+
+def literal(text: object) -> str:
+    """``text`` for a rich console: control characters escaped, rich markup escaped."""
+    from rich.markup import escape
+
+    return escape(plain(text))
+
+
 def error(message: str) -> None:
-    """Print a one-line error to stderr."""
-    sys.stderr.write(f"cooplift: error: {message}\n")
+    """Print a one-line error to stderr (control characters escaped, length bounded)."""
+    line = plain(message)
+    if len(line) > MAX_ERROR_CHARS:
+        line = line[: MAX_ERROR_CHARS - 4] + " ..."
+    sys.stderr.write(f"cooplift: error: {line}\n")
 
 
 def _click_modules() -> list:

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app, literal, plain
 from cooplift.errors import ConfigError
 from cooplift.sim.result import ExitStatus
 
@@ -21,7 +21,7 @@ app.add_typer(scenarios_app, name="scenarios")
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
     """``["payload.mass=3.0", "sim.t_final=2"]`` -> ``{"payload.mass": 3.0, ...}`` (TOML values)."""
-    import tomllib
+    from cooplift.scenarios.base import MAX_FILE_BYTES, loads_toml
 
     out: dict[str, Any] = {}
     for item in items:
@@ -29,9 +29,13 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError("--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass=3.0", item)
+        if len(item) > MAX_FILE_BYTES:
+            raise ConfigError("--set", f"a value of at most {MAX_FILE_BYTES // 2**20} MiB", key)
         try:
-            value = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
+            value = loads_toml(f"v = {raw.strip()}", where=f"--set {key}")["v"]
+        except ConfigError as err:
+            if "nested" in err.expected:
+                raise
             value = raw.strip()  # a bare word is a string
         out[key] = value
     return out
@@ -68,7 +72,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     from rich.table import Table
 
     console = Console()
-    table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
+    table = Table(title=literal(f"{res.metadata.get('scenario', '')}: {res.status.value}"))
     table.add_column("group")
     table.add_column("max error (mm)", justify="right")
     table.add_column("RMS error (mm)", justify="right")
@@ -81,7 +85,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
             return "-" if v is None else f"{v * scale:.{digits}f}"
 
         table.add_row(
-            name,
+            literal(name),
             fmt("max_error_m", 1e3),
             fmt("rms_error_m", 1e3),
             fmt("max_input_norm"),
@@ -89,12 +93,12 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
         )
     console.print(table)
     if res.partial:
-        console.print(f"[red]run ended early[/red]: {res.message}")
+        console.print(f"[red]run ended early[/red]: {literal(res.message)}")
     if out is not None:
         files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-        console.print("results: " + ", ".join(files))
+        console.print("results: " + literal(", ".join(files)))
         if plots:
-            console.print("plots: " + ", ".join(f"{out}/{p}" for p in plots))
+            console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
 
 
 @app.command()
@@ -196,7 +200,7 @@ def validate(
     per_step = (time.perf_counter() - t0) / probe_steps
     mib = b.bytes / 2**20
     typer.echo(
-        f"ok: {sc.name or scenario} ({sc.kind}): {b.steps:,} control samples x {b.signals} "
+        f"ok: {plain(sc.name or scenario)} ({sc.kind}): {b.steps:,} control samples x {b.signals} "
         f"signals, about {mib:,.1f} MiB of arrays, about {per_step * (b.steps - 1):,.1f} s "
         f"to run (measured on {probe_steps} steps)"
     )
@@ -248,4 +252,4 @@ def reproduce(
     check_output_directory(out)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
-    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")
+    typer.echo(plain(f"wrote {out}/report.md, {out}/metrics.json and figures"))

@@ -82,10 +82,10 @@ def dlcc(
     payload into --out.
     """
     from rich.console import Console
-    from rich.markup import escape
 
     from cooplift.capacity import compare_capacity, scenario_capacity
     from cooplift.capacity.scenario import current_policy, select
+    from cooplift.cli import literal as escape
     from cooplift.cli._commands import check_output_directory, load_with_sets
     from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
@@ -155,8 +155,9 @@ def dlcc(
             )  # fmt: skip
             if not r.monotone:
                 err.print(
-                    f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
-                    "payload on the masses tried; the capacity is the first transition found"
+                    f"[yellow]warning[/yellow]: {escape(c)}/{escape(p)}: feasibility is not "
+                    "monotone in the payload on the masses tried; the capacity is the first "
+                    "transition found"
                 )
     console.print(table)
     with atomic_directory(target, kind="dlcc") as tmp:
@@ -172,8 +173,8 @@ def dlcc(
                     plot_margins(r, tmp / name, title=title)
                     plots.append(target / name)
     if not quiet:
-        console.print(f"results: {target}/dlcc.json, {target}/dlcc_details.json")
+        console.print(escape(f"results: {target}/dlcc.json, {target}/dlcc_details.json"))
         if plots:
-            console.print("plots: " + ", ".join(str(p) for p in plots))
+            console.print("plots: " + escape(", ".join(str(p) for p in plots)))
     sys.stdout.flush()
     return EXIT_OK

@@ -22,7 +22,7 @@ from typing import Annotated, Any
 import typer
 from typer.core import TyperGroup
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, literal, plain
 from cooplift.errors import ConfigError
 
 __all__ = ["sweep_app"]
@@ -54,9 +54,9 @@ def _fmt(v: float | None, scale: float = 1.0, digits: int = 2) -> str:
 
 
 def _print_summary(store, meta: dict[str, str], console) -> Any:
-    from rich.markup import escape
     from rich.table import Table
 
+    from cooplift.cli import literal as escape
     from cooplift.sweeps.report import summarize
 
     rows = store.rows()
@@ -115,10 +115,15 @@ def _write_report(store, meta, rows, summary, out: Path, console) -> None:
 
     with atomic_directory(out, kind="sweep-report") as tmp:
         plots = write_plots(
-            rows, tmp, error_bound=float(meta.get("error_bound", "nan")), title=meta.get("name", "")
+            rows,
+            tmp,
+            error_bound=float(meta.get("error_bound", "nan")),
+            title=plain(meta.get("name", "")),
         )
         write_json_atomic(tmp / "summary.json", summary.to_dict())
-    console.print(f"report: {out}/summary.json; plots: " + ", ".join(p.name for p in plots))
+    console.print(
+        literal(f"report: {out}/summary.json; plots: " + ", ".join(p.name for p in plots))
+    )
 
 
 @sweep_app.command("run")
@@ -192,8 +197,10 @@ def sweep_run(
         progress.update(task_id, total=todo)
         if not quiet:
             err.print(
-                f"{len(plan.cases)} cases, {skipped} already in {db}, {todo} to run on "
-                f"{executor.description}"
+                literal(
+                    f"{len(plan.cases)} cases, {skipped} already in {db}, {todo} to run on "
+                    f"{executor.description}"
+                )
             )
 
     def on_case(row: dict[str, Any] | None, failure: str | None) -> None:
@@ -202,7 +209,7 @@ def sweep_run(
             state["passed"] += 1
         if failure is not None:
             state["failed"] += 1
-            err.print(f"[red]case failed[/red] (not stored, retried on re-run): {failure}")
+            err.print(f"[red]case failed[/red] (not stored, retried on re-run): {literal(failure)}")
         progress.update(task_id, advance=1, passed=state["passed"])
         if not tty and not quiet and state["todo"]:
             step = max(1, state["todo"] // 10)
@@ -247,10 +254,10 @@ def sweep_status(
         planned, counts = store.n_planned(), store.counts()
         done = sum(counts.values())
         last = store.con.execute("SELECT max(finished_at) FROM cases").fetchone()[0]
-    typer.echo(f"{db}: sweep {meta.get('name', '?')!r} of {meta.get('scenario', '?')}")
+    typer.echo(plain(f"{db}: sweep {meta.get('name', '?')!r} of {meta.get('scenario', '?')}"))
     typer.echo(f"cases: {done}/{planned} stored ({100 * done / max(planned, 1):.1f} %)")
-    typer.echo("statuses: " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-"))
-    typer.echo(f"created {meta.get('created', '?')}, last case {last or '-'}")
+    typer.echo(plain("statuses: " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-")))
+    typer.echo(plain(f"created {meta.get('created', '?')}, last case {last or '-'}"))
     if done < planned:
         typer.echo("incomplete: run the same `cooplift sweep SPEC --db FILE` to resume")
     return EXIT_OK

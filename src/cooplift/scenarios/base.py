@@ -391,28 +391,87 @@ def builtin_text(name: str) -> str:
     return builtin_path(name).read_text()
 
 
+#: Largest scenario or sweep file read [bytes] (a built-in scenario is about 2 kB).
+MAX_FILE_BYTES = 16 * 2**20
+#: Deepest nesting of tables and arrays accepted in a file or a --set value.
+MAX_NESTING = 32
+
+
 def read_toml(path: Path, *, what: str = "SCENARIO") -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`."""
+    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`.
+
+    Only regular files are read (a FIFO, a device such as ``/dev/zero`` or a
+    socket is refused before it is opened), of at most :data:`MAX_FILE_BYTES`,
+    nested at most :data:`MAX_NESTING` deep.
+    """
+    import os
+    import stat
+
     try:
-        raw = path.read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError(what, "an existing file", str(path)) from None
-    except IsADirectoryError:
-        raise ConfigError(what, "a file, not a directory", str(path)) from None
     except OSError as err:
         raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(what, "a file, not a directory", str(path))
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(what, "a regular file (not a FIFO, device or socket)", str(path))
+    if st.st_size > MAX_FILE_BYTES:
+        raise ConfigError(
+            what,
+            f"a file of at most {MAX_FILE_BYTES // 2**20} MiB ({st.st_size:,} bytes)",
+            str(path),
+        )
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # swapped since the stat
+                raise ConfigError(what, "a regular file", str(path))
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(what, f"a file of at most {MAX_FILE_BYTES // 2**20} MiB", str(path))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(what, "a UTF-8 TOML text file", str(path)) from None
+    return loads_toml(text, where=str(path))
+
+
+def loads_toml(text: str, *, where: str) -> dict[str, Any]:
+    """Parse TOML text with the nesting limit; errors name ``where``."""
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(str(path), f"valid TOML ({err})") from None
+        raise ConfigError(where, f"valid TOML ({err})") from None
+    except RecursionError:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep") from None
+    if _doc_depth(doc) > MAX_NESTING:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep")
+    return doc
+
+
+def _doc_depth(doc: Any) -> int:
+    """Nesting depth of a parsed document (iterative: no recursion limit)."""
+    best = 0
+    stack = [(doc, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v)
+    return best
 
 
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
+    if len(str(source)) > 4096 or "\0" in str(source):
+        raise ConfigError("SCENARIO", "a file path or a built-in scenario name", str(source))
     path = Path(source)
     if not path.is_file() and path.suffix != ".toml" and (BUILTIN_DIR / f"{source}.toml").is_file():
         path = BUILTIN_DIR / f"{source}.toml"  # a built-in name (even if a directory is so named)

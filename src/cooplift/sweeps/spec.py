@@ -139,7 +139,11 @@ class SweepSpec(Strict):
 
     name: str = Field("", description="Short name of the study.")
     description: str = Field("", description="One or two sentences for humans.")
-    scenario: str = Field(description="Built-in scenario name or TOML path (relative to the file).")
+    scenario: str = Field(
+        min_length=1,
+        max_length=4096,
+        description="Built-in scenario name or TOML path (relative to the file).",
+    )
     sampling: Literal["grid", "random"] = Field("grid", description="grid or random.")
     samples: int | None = Field(
         None, ge=1, le=MAX_CASES, description=f"Random: number of cases (at most {MAX_CASES:,})."
