@@ -133,3 +133,33 @@ def test_a_corrupt_file_is_a_one_line_error(tmp_path, capsys):
     db.write_bytes(bytes(data))
     assert main(["sweep", "status", str(db)]) == 2
     _one_line(capsys, str(db))
+
+
+def test_a_reordered_spec_resumes_the_same_sweep(tmp_path, capsys):
+    spec, db = _sweep(tmp_path)
+    _edit(db, "DELETE FROM cases WHERE idx IN (1, 2)")  # as if interrupted
+    con = sqlite3.connect(db)
+    before = dict(con.execute("SELECT case_key, idx FROM plan"))
+    kept = con.execute("SELECT case_key, finished_at FROM cases ORDER BY idx").fetchall()
+    con.close()
+    text = spec.read_text()
+    reordered = tmp_path / "reordered.toml"
+    reordered.write_text(
+        text.replace("values = [0.5, 0.75, 1.0, 1.25]", "values = [1.25, 1.0, 0.5, 0.75]")
+    )
+    assert reordered.read_text() != text
+    args = ["--db", str(db), "--workers", "1", "-q", "--no-report"]
+    assert main(["sweep", str(reordered), *args]) == 0
+    con = sqlite3.connect(db)
+    rows = dict(con.execute("SELECT case_key, idx FROM cases"))
+    again = con.execute(
+        "SELECT case_key, finished_at FROM cases WHERE case_key IN (?, ?) ORDER BY idx",
+        [k for k, _ in kept],
+    ).fetchall()
+    con.close()
+    assert rows == before  # every case once, at the index the store gave it
+    assert again == kept  # finished cases untouched
+    other = tmp_path / "other.toml"
+    other.write_text(text.replace("values = [0.5, 0.75, 1.0, 1.25]", "values = [0.5, 0.75]"))
+    assert main(["sweep", str(other), *args]) == 2
+    _one_line(capsys, "different sweep")

@@ -54,7 +54,7 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
     spec, root = load_spec(spec_path)
     plan = plan_sweep(spec, root, check=False)
     if SweepStore.existing_plan_hash(db) != plan.plan_hash:
-        check_cases(plan)
+        check_cases(plan)  # (a reordered spec is checked again: cheap next to running it)
     meta: dict[str, Any] = {
         "name": spec.name or Path(spec_path).stem,
         "description": spec.description,
@@ -100,8 +100,9 @@ def run_sweep(
     """
     ex = executor if executor is not None else InlineExecutor()
     done = store.done_keys()
+    index = store.plan_index()  # a reordered spec keeps the indices of the store's plan
     todo = [
-        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound, c.error_after)
+        CaseTask(index.get(c.key, c.index), c.key, c.params, c.doc, c.error_bound, c.error_after)
         for c in plan.cases
         if c.key not in done
     ]

@@ -126,7 +126,8 @@ class SweepStore:
         ------
         StoreError
             If the file is not a cooplift store, is corrupt, or belongs to a
-            different sweep (another plan hash).
+            different sweep (other cases; the same cases in another order are
+            the same sweep, and keep the indices the store gave them).
         """
         p = Path(path)
         if p.exists() and not p.is_file():
@@ -143,7 +144,10 @@ class SweepStore:
             else:
                 store._validate()  # before anything is written to a file that may be foreign
                 have = store.meta().get("plan_hash")
-                if have != meta["plan_hash"]:
+                same_cases = have == meta["plan_hash"] or set(store.plan_index()) == {
+                    key for _, key, _ in plan
+                }  # the same cases listed in another order are the same sweep
+                if not same_cases:
                     raise StoreError(
                         f"{p}: holds a different sweep (plan {str(have)[:12]}..., this spec "
                         f"gives {str(meta['plan_hash'])[:12]}...); use another --db file"
@@ -388,6 +392,11 @@ class SweepStore:
         """Number of cases in the sweep."""
         with self._guard("reading the plan"):
             return int(self.con.execute("SELECT count(*) FROM plan").fetchone()[0])
+
+    def plan_index(self) -> dict[str, int]:
+        """Case key -> index of every planned case, as recorded when the store was created."""
+        with self._guard("reading the plan"):
+            return {r[0]: int(r[1]) for r in self.con.execute("SELECT case_key, idx FROM plan")}
 
     def done_keys(self) -> set[str]:
         """Case keys already stored."""
