@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 import typing
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from cooplift.capacity.constraints import (
@@ -277,6 +277,7 @@ def scenario_capacity(
     pool: Any = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     guided: bool = True,
+    known: Iterable[Evaluation] = (),
 ) -> CapacityResult:
     """DLCC of one scenario with one controller and policy.
 
@@ -306,6 +307,9 @@ def scenario_capacity(
         Progress callback, called with each :class:`Evaluation`.
     guided
         Margin-guided stepping and refinement (see :func:`search_capacity`).
+    known
+        Evaluations of this very search made earlier (a resumed search, see
+        :mod:`cooplift.capacity.journal`): not run again.
     """
     sc = select(scenario, controller, policy)
     if step is None:
@@ -315,14 +319,16 @@ def scenario_capacity(
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ConfigError("--workers", "an integer >= 1", workers)
     feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)
-    known: list[Evaluation] = []
+    known = list(known)
     if workers is None:  # probe: is a run long enough for a pool to pay off?
         if not (math.isfinite(start) and start >= 0):
             raise ConfigError("start", "a finite number >= 0 (kg)", start)
-        probe = feas(start)
-        known.append(probe)
-        if on_evaluation is not None:
-            on_evaluation(probe)
+        probe = next((e for e in known if round(e.mass_kg, 9) == round(start, 9)), None)
+        if probe is None:
+            probe = feas(start)
+            known.append(probe)
+            if on_evaluation is not None:
+                on_evaluation(probe)
         workers = auto_workers(probe.wall_s) if pool is None else _pool_size(pool)
     kwargs = dict(
         start=start,
@@ -365,6 +371,7 @@ def compare_capacity(
     workers: int | None = 1,
     on_start: Callable[[str, str], None] | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
+    known_for: Callable[[str, str, ScenarioBase], Iterable[Evaluation]] | None = None,
     **search: Any,
 ) -> dict[str, dict[str, CapacityResult]]:
     """DLCC for every controller and policy of a scenario.
@@ -373,8 +380,10 @@ def compare_capacity(
     policy actually used (for a kind without a policy switch, the policy
     recorded in its run metadata, e.g. ``"single"`` or ``"decentralised"``).
     ``workers=None`` times one run of ``scenario`` and uses all cores only if
-    it took longer than :data:`AUTO_POOL_RUN_S`.  Remaining keyword arguments
-    go to :func:`scenario_capacity`.
+    it took longer than :data:`AUTO_POOL_RUN_S`.  ``known_for(controller,
+    policy, scenario)`` gives the evaluations already made for one search (a
+    resumed comparison).  Remaining keyword arguments go to
+    :func:`scenario_capacity`.
     """
     ctrls = list(controllers) if controllers else list(scenario.controller_types)
     out: dict[str, dict[str, CapacityResult]] = {}
@@ -392,9 +401,11 @@ def compare_capacity(
                 name = p if p is not None else current_policy(sc)
                 if on_start is not None:
                     on_start(c, name)
+                prior = known_for(c, name, sc) if known_for is not None else ()
                 out.setdefault(c, {})[name] = scenario_capacity(
-                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, **search
-                )
+                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, known=prior,
+                    **search,
+                )  # fmt: skip
 
     if workers > 1:
         from cooplift.sweeps.executors import spawn_pool

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_OK, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, plain
 from cooplift.errors import ConfigError
 
 __all__ = ["dlcc"]
@@ -71,6 +71,12 @@ def dlcc(
     ] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the result.")] = False,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume", help="Continue an interrupted search (same options): reuse its runs."
+        ),
+    ] = False,
 ) -> int:
     """Heaviest payload carried along the trajectory within the actuator envelopes and E_max.
 
@@ -79,11 +85,13 @@ def dlcc(
     E_max, or a run that stops early), then bisects to --tol.  Prints the
     capacity and the binding constraint with its time, and writes dlcc.json,
     dlcc_details.json and a plot of every constraint's margin against the
-    payload into --out.
+    payload into --out.  Every evaluation is journaled as it finishes; after
+    Ctrl-C (or SIGTERM), the same command with --resume runs only the rest.
     """
     from rich.console import Console
 
     from cooplift.capacity import compare_capacity, scenario_capacity
+    from cooplift.capacity.journal import EvaluationJournal, journal_path, search_id
     from cooplift.capacity.scenario import current_policy, select
     from cooplift.cli import literal as escape
     from cooplift.cli._commands import check_output_directory, load_with_sets
@@ -119,20 +127,55 @@ def dlcc(
         tol=tol,
         max_mass=max_mass,
     )
-    if compare:
+    journal = EvaluationJournal(journal_path(target), resume=resume)
+    current = {"search": ""}
 
-        def begin(c: str, p: str) -> None:
-            if not quiet:
-                err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+    def ident(c: str, p: str, s: Any) -> str:
+        return search_id(s.model_dump(mode="json"), c, p, **search)
 
-        results = compare_capacity(
-            sc, workers=n, on_start=begin, on_evaluation=show, **search
-        )  # fmt: skip
-    else:
-        chosen = select(sc, controller, policy)
-        c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
-        p = current_policy(chosen)
-        results = {c: {p: scenario_capacity(chosen, workers=n, on_evaluation=show, **search)}}
+    def record(ev) -> None:
+        journal.record(current["search"], ev)
+        show(ev)
+
+    if resume and not quiet:
+        err.print(escape(f"resuming: {journal.n_known} evaluation(s) in {journal.path}"))
+    try:
+        if compare:
+
+            def begin(c: str, p: str) -> None:
+                if not quiet:
+                    err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+
+            def known_for(c: str, p: str, s: Any) -> list:
+                current["search"] = ident(c, p, s)
+                return journal.known(current["search"])
+
+            results = compare_capacity(
+                sc, workers=n, on_start=begin, on_evaluation=record, known_for=known_for,
+                **search,
+            )  # fmt: skip
+        else:
+            chosen = select(sc, controller, policy)
+            c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
+            p = current_policy(chosen)
+            current["search"] = ident(c, p, chosen)
+            cap = scenario_capacity(
+                chosen, workers=n, on_evaluation=record, known=journal.known(current["search"]),
+                **search,
+            )  # fmt: skip
+            results = {c: {p: cap}}
+    except KeyboardInterrupt:
+        journal.close()
+        error(
+            plain(
+                f"interrupted: {journal.n_known} evaluation(s) kept in {journal.path}; "
+                "run the same command with --resume to continue"
+            )
+        )
+        return EXIT_INTERRUPTED
+    except BaseException:
+        journal.close()
+        raise
 
     from rich.table import Table
 
@@ -172,6 +215,7 @@ def dlcc(
                     title = f"{sc.name or scenario}: {c} / {p}"
                     plot_margins(r, tmp / name, title=title)
                     plots.append(target / name)
+    journal.remove()  # the result is saved: nothing left to resume
     if not quiet:
         console.print(escape(f"results: {target}/dlcc.json, {target}/dlcc_details.json"))
         if plots:
