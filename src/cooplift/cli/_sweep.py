@@ -23,7 +23,7 @@ import typer
 from typer.core import TyperGroup
 
 from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, literal, plain
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, StoreError
 
 __all__ = ["sweep_app"]
 
@@ -173,6 +173,9 @@ def sweep_run(
     if not no_report:
         check_output_directory(_report_dir(db, out))
     executor = make_executor(workers, scheduler=scheduler, dask_local=dask_local)
+    preflight = getattr(executor, "preflight", None)
+    if preflight is not None:
+        preflight()  # an unreachable scheduler: one line, before any store exists
     plan, store = open_sweep(spec, db)
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
@@ -226,6 +229,15 @@ def sweep_run(
         store.close()
         error(f"interrupted: {n} of {len(plan.cases)} cases stored in {db}; run again to resume")
         return EXIT_INTERRUPTED
+    except StoreError as err:  # e.g. the disk is full: the rows written so far are intact
+        try:
+            n = len(store.done_keys())
+        except StoreError:
+            n = -1
+        store.close()
+        kept = f"{n} of {len(plan.cases)} cases stored" if n >= 0 else "earlier cases kept"
+        error(f"{err}; {kept}; fix it and run the same command to resume")
+        return EXIT_CASES_FAILED
     try:
         if not no_report:
             meta = store.meta()

@@ -227,14 +227,24 @@ class DaskExecutor:
             else f"Dask LocalCluster ({self.n_local} {'processes' if processes else 'threads'})"
         )
 
+    def preflight(self) -> None:
+        """Connect to the scheduler once, before anything is written (one-line error if not)."""
+        if not self.scheduler:
+            return
+        with self._client(timeout="5s") as client:
+            if not client.scheduler_info().get("workers"):
+                raise ConfigError(
+                    "--scheduler", "a Dask scheduler with at least one worker", self.scheduler
+                )
+
     @contextlib.contextmanager
-    def _client(self) -> Iterator[Any]:
+    def _client(self, timeout: str = "10s") -> Iterator[Any]:
         from distributed import Client, LocalCluster
 
         if self.scheduler:
             try:
-                client = Client(self.scheduler, timeout="10s")
-            except (OSError, TimeoutError) as err:
+                client = Client(self.scheduler, timeout=timeout)
+            except (OSError, TimeoutError, ValueError) as err:
                 raise ConfigError(
                     "--scheduler", f"a reachable Dask scheduler ({err})", self.scheduler
                 ) from None

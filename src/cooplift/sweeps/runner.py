@@ -70,6 +70,11 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
     }
     rows = [(c.index, c.key, json.dumps(c.params, sort_keys=True)) for c in plan.cases]
     store = SweepStore.create_or_resume(db, meta=meta, plan=rows)
+    try:
+        store.lock_for_run()
+    except BaseException:
+        store.close()
+        raise
     return plan, store
 
 

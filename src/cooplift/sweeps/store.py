@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import os
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -52,8 +53,6 @@ def check_db_path(path: str | Path, *, option: str = "--db") -> Path:
     and writable) or a regular file in a writable directory (SQLite's WAL
     needs to create ``-wal``/``-shm`` files beside it).
     """
-    import os
-
     from cooplift.errors import ConfigError
 
     p = Path(path)
@@ -371,10 +370,41 @@ class SweepStore:
         if stray:
             raise StoreError(f"{p}: damaged store: {stray} stored case(s) are not in its plan")
 
+    def lock_for_run(self) -> None:
+        """Take the store's run lock: one sweep process writes a store at a time.
+
+        An exclusive ``flock`` on the file itself (SQLite uses POSIX record
+        locks, which are independent), held until :meth:`close` or the end of
+        the process, also by SIGKILL.  A second ``cooplift sweep`` on the same
+        file is refused with a one-line :class:`StoreError`; readers (``sweep
+        status``/``report``) take no lock.  To share a sweep's work between
+        machines, run it once on a Dask cluster (``--scheduler``).
+        """
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise StoreError(
+                f"{self.path}: another `cooplift sweep` is running on this file; wait for it "
+                "(or stop it) and run again to resume"
+            ) from None
+        except OSError:
+            os.close(fd)  # a file system without flock: no lock, as before
+            return
+        self._lock_fd = fd
+
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Close the connection and release the run lock (idempotent)."""
         with contextlib.suppress(sqlite3.Error):
             self.con.close()
+        fd = getattr(self, "_lock_fd", None)
+        if fd is not None:
+            self._lock_fd = None
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def __enter__(self) -> SweepStore:
         return self
