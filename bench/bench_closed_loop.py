@@ -83,23 +83,10 @@ def _naive(scenario):
 
 
 def _compiled_run(scenario):
-    """The compiled run; for ``dual_arm`` directly, until the scenario has its hook."""
-    if scenario.kind == "dual_arm" and type(scenario).run_compiled is _base_run_compiled():
-        from cooplift.sim.compiled.dual_arm import run_dual_arm
+    """The compiled run (``sim.engine = "compiled"``: an error if it is not available)."""
+    from cooplift.scenarios import with_overrides
 
-        def run():
-            prep = scenario.prepare()
-            prep.metadata.update(scenario=scenario.name, kind=scenario.kind, seed=scenario.seed)
-            return run_dual_arm(scenario, prep)
-
-        return run
-    return scenario.run
-
-
-def _base_run_compiled():
-    from cooplift.scenarios.base import ScenarioBase
-
-    return ScenarioBase.run_compiled
+    return with_overrides(scenario, {"sim.engine": "compiled"}).run
 
 
 def _startup() -> float:

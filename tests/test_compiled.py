@@ -17,7 +17,7 @@ def both(name: str, overrides: dict):
     fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.get("engine") == "compiled"
-    assert "engine" not in ref.metadata
+    assert ref.metadata.get("engine") == "python"
     return fast, ref
 
 

@@ -14,11 +14,20 @@ control period (zero-order hold) and integrates ``derivative`` with RK4.
 Any object with the right methods satisfies a protocol; no inheritance is
 needed.  :func:`cooplift.sim.check_components` is the conformance check that
 the test suite runs over every built-in plant and controller.
+
+Compiled speed (optional).  A component may also define ``compiled()``,
+returning a :class:`KernelSpec` (its law as ``numba.njit`` functions with the
+standard signature of its role, named by import path, and the arrays they
+read and update) or ``None``.  The compiled engine
+(:mod:`cooplift.sim.compiled.compose`) runs a closed loop compiled only when
+every component of the loop offers kernels; ``sim.engine = "auto"`` otherwise
+runs the Python loop and records why.  The standard signatures are listed in
+:data:`KERNEL_SIGNATURES` and described in ``docs/extending.md``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -26,9 +35,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "KERNEL_SIGNATURES",
     "Controller",
     "Disturbance",
     "FloatArray",
+    "KernelSpec",
     "NoDisturbance",
     "Plant",
     "Reference",
@@ -63,6 +74,69 @@ class Reference:
     velocity: FloatArray
     acceleration: FloatArray
     task: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+#: The standard kernel signatures, per role and slot (``n`` states, ``m`` inputs,
+#: ``nq`` reference coordinates, ``ny`` task outputs, ``nd`` disturbance inputs).
+#: ``params`` and ``state`` are the tuples of a :class:`KernelSpec`; outputs are
+#: written into the preallocated arrays named last.
+KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
+    "controller": {
+        "update": "update(t, x[n], q_r[nq], qd_r[nq], qdd_r[nq], params, state, u[m], "
+        "diag[k]) -> int  (0: done; > 0: a request the component's on_request serves, "
+        "then update is called again for the same step)",
+    },
+    "plant": {
+        "derivative": "derivative(t, x[n], u[m], d[nd], params, state, xdot[n]) -> None",
+        "actuate": "actuate(x[n], u_cmd[m], params, state, u_app[m], lo[m], hi[m]) -> None",
+        "task": "task(x[n], params, state, y[ny]) -> None",
+    },
+    "trajectory": {
+        "evaluate": "evaluate(t, params, state, q[nq], qd[nq], qdd[nq], task[ny]) -> bool  "
+        "(False: no reference at t, e.g. an unreachable pose)",
+    },
+    "disturbance": {"force": "force(t, x[n], params, state, d[nd]) -> None"},
+}
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """The compiled form of a component, returned by its optional ``compiled()``.
+
+    Attributes
+    ----------
+    role
+        ``"controller"``, ``"plant"``, ``"trajectory"`` or ``"disturbance"``.
+    functions
+        Slot name -> ``"package.module:function"`` of an ``@njit(cache=True)``
+        function with the slot's standard signature (:data:`KERNEL_SIGNATURES`).
+        The engine imports them by name into a generated loop module, so the
+        loop is cached on disk like any numba function.
+    params
+        Tuple of read-only arguments (arrays, floats, integers) passed to every slot.
+    state
+        Tuple of arrays the kernels update (integrator states, warm starts,
+        workspaces); the component keeps references to them, so the Python
+        object sees the state the compiled loop leaves.
+    diagnostics
+        Controllers: name -> length of each logged diagnostic; ``update`` writes
+        them, in this order, into its ``diag`` argument.
+    on_request
+        Controllers: ``on_request(code, t)`` is called in Python when ``update``
+        returns ``code > 0`` (e.g. a Riccati solve the kernel cannot do); it
+        updates ``state`` and may raise a :class:`~cooplift.errors.CoopliftError`
+        (which ends the run with the matching status, as in the Python loop).
+    finish
+        Called once after the run (e.g. to copy the last solution back).
+    """
+
+    role: str
+    functions: Mapping[str, str]
+    params: tuple = ()
+    state: tuple = ()
+    diagnostics: Mapping[str, int] = field(default_factory=dict)
+    on_request: Callable[[int, float], None] | None = None
+    finish: Callable[[], None] | None = None
 
 
 @runtime_checkable
@@ -115,6 +189,9 @@ class NoDisturbance:
 
     def force(self, t: float, state: FloatArray) -> FloatArray:
         return self._zero
+
+    def compiled(self) -> KernelSpec:
+        return KernelSpec("disturbance", {"force": "cooplift.disturbances._kernels:no_force"})
 
 
 @runtime_checkable

@@ -33,6 +33,7 @@ if typing.TYPE_CHECKING:
 __all__ = [
     "ScenarioFeasibility",
     "compare_capacity",
+    "controller_names",
     "current_policy",
     "envelope_kind",
     "policy_types",
@@ -135,8 +136,9 @@ def select(
     """A copy of ``scenario`` using ``controller`` and ``policy`` (None: keep)."""
     sc = scenario
     if controller is not None:
-        if controller not in sc.controller_types:
-            raise ConfigError("--controller", " or ".join(sc.controller_types), controller)
+        names = controller_names(sc)
+        if controller not in names:
+            raise ConfigError("--controller", " or ".join(names), controller)
         sc = sc.with_controller(controller)
     if policy is not None:
         kinds = policy_types(sc)
@@ -151,12 +153,21 @@ def select(
     return sc
 
 
+def controller_names(scenario: ScenarioBase) -> tuple[str, ...]:
+    """The built-in controllers of the kind, and the scenario's own if it is a plugin."""
+    names = tuple(scenario.controller_types)
+    own = getattr(getattr(scenario, "controller", None), "type", None)
+    if isinstance(own, str) and own not in names:
+        names = (own, *names)
+    return names
+
+
 # --------------------------------------------------------------- feasibility
 class ScenarioFeasibility:
     """Feasibility of a scenario at a payload mass: run it and check C1-C3.
 
-    Picklable (it carries the scenario as a JSON document), so a process pool
-    can evaluate several masses at once.  A worker returns an
+    Picklable (it carries the scenario object, whose class a worker imports by
+    name), so a process pool can evaluate several masses at once.  A worker returns an
     :class:`Evaluation` (margins only), never the time series.
 
     Parameters
@@ -189,23 +200,11 @@ class ScenarioFeasibility:
             raise ConfigError("--error-after", "a time >= 0 s", error_after)
         self.error_after = float(error_after)
         self.constraints = None if constraints is None else tuple(constraints)
-        self._doc = scenario.model_dump(mode="json", exclude_none=True)
-        self._scenario: ScenarioBase | None = scenario
+        # the scenario object itself travels to the workers (pickled with a reference to
+        # its class), so a worker rebuilds exactly its components, a user's subclass
+        # or plugin controller included, never a built-in re-parsed from its document
+        self.scenario = scenario
         self.payload_fields = payload_fields(scenario)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = dict(self.__dict__)
-        state["_scenario"] = None
-        return state
-
-    @property
-    def scenario(self) -> ScenarioBase:
-        """The scenario (re-validated from its document after unpickling)."""
-        if self._scenario is None:
-            from cooplift.scenarios.base import parse_scenario
-
-            self._scenario = parse_scenario(self._doc)
-        return self._scenario
 
     def __call__(self, mass_kg: float) -> Evaluation:
         t0 = time.perf_counter()
@@ -376,7 +375,7 @@ def compare_capacity(
     it took longer than :data:`AUTO_POOL_RUN_S`.  Remaining keyword arguments
     go to :func:`scenario_capacity`.
     """
-    ctrls = list(controllers) if controllers else list(scenario.controller_types)
+    ctrls = list(controllers) if controllers else list(controller_names(scenario))
     out: dict[str, dict[str, CapacityResult]] = {}
     if workers is None:  # one probe run of the scenario decides for every search
         t0 = time.perf_counter()

@@ -188,9 +188,32 @@ def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario n
 def validate(
     scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
     sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+    import_plugins: Annotated[
+        bool,
+        typer.Option(
+            "--import-plugins",
+            help="Also import the plugin modules the file names (runs their code) and "
+            "check their parameters.",
+        ),
+    ] = False,
 ) -> None:
-    """Check a scenario file (fields, reachability, payload at rest) without running it."""
+    """Check a scenario file (fields, reachability, payload at rest) without running it.
+
+    Plugin modules the file names are listed, not imported (importing runs their
+    code), unless --import-plugins is given.
+    """
+    from cooplift.plugins import plugin_modules
+
     sc = load_with_sets(scenario, sets or [])
+    plugins = plugin_modules(sc.model_dump(mode="json"))
+    for field, name, module in plugins:
+        typer.echo(f"imports: {module} (from {field} = {name!r})")
+    if plugins and not import_plugins:
+        typer.echo(
+            f"ok: {sc.name or scenario} ({sc.kind}): fields valid; plugin modules not "
+            "imported (--import-plugins imports them and checks the whole scenario)"
+        )
+        return
     sc.prepare()
     typer.echo(f"ok: {sc.name or scenario} ({sc.kind})")
 

@@ -18,10 +18,11 @@ from typing import TypeVar
 
 import numpy as np
 
+from cooplift.controllers import _sdre_kernels as SK
 from cooplift.errors import ConfigError, RiccatiError
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
-__all__ = ["ArmCompensation", "RiccatiGainHold", "SDRETracking", "check_weight"]
+__all__ = ["ArmCompensation", "ArmSDC", "RiccatiGainHold", "SDRETracking", "check_weight"]
 
 T = TypeVar("T")
 SDCFunction = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
@@ -154,6 +155,8 @@ class SDRETracking:
         self._P: FloatArray | None = None
         self._diag = {"riccati_held": np.zeros(1)}
         self.n, self.m = n, m
+        self._xs = np.zeros(n)
+        self._tmp = np.zeros(m)
 
     @property
     def P(self) -> FloatArray | None:
@@ -181,12 +184,117 @@ class SDRETracking:
         P = self.riccati(A, B)
         xd = np.concatenate([reference.position, reference.velocity])
         e = state - xd
-        u = -(self.Rinv @ (B.T @ (P @ e)))
+        u = np.empty(self.m)
+        SK.sdre_feedback(P, B, self.Rinv, e, self._xs, self._tmp, u)
         if self.compensation is not None:
             u = u + self.compensation(t, state, reference)
         if self.feedforward is not None:
             u = u + self.feedforward(t, state, reference)
         return u
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if not isinstance(self.sdc, ArmSDC):
+            return "its SDC model is a Python callable, not an ArmSDC"
+        comp = self.compensation
+        if not isinstance(comp, ArmCompensation) or comp.external_wrench is not None:
+            return "its compensation is not an ArmCompensation without external wrench"
+        if comp.arm is not self.sdc.arm:
+            return "its compensation and SDC model use different arm models"
+        if self.feedforward is not None:
+            return "its feed-forward is a Python callable"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The arm SDRE kernel (:func:`cooplift.controllers._sdre_kernels.arm_sdre_update`).
+
+        Offered when the SDC model is an :class:`ArmSDC` and the compensation an
+        :class:`ArmCompensation` of the same arm (no Python callables in the
+        law).  The kernel runs the warm Riccati step on this controller's own
+        solver state; when the warm step is not accepted it asks Python, which
+        runs the solver's cold path and the gain-hold policy (:meth:`_serve`).
+        """
+        if self.compiled_reason():
+            return None
+        comp = self.compensation
+        assert isinstance(comp, ArmCompensation) and isinstance(self.sdc, ArmSDC)
+        fs, ist, P = self.solver.kernel_state()
+        n, m = self.n, self.m
+        z = np.zeros
+        self._k = k = dict(
+            Pgiven=z((n, n)), Plast=z((n, n)), mode=np.zeros(2, dtype=np.int64),
+            held=z(1), A=z((n, n)), B=z((n, m)),
+        )  # fmt: skip
+        ws = comp.workspace
+        flags = np.zeros(2)
+        flags[SK.FLAG_FRICTION] = float(comp.use_friction)
+        flags[SK.FLAG_FEEDFORWARD] = float(comp.use_ff)
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._sdre_kernels:arm_sdre_update"},
+            params=(self.sdc.arm.kernel_params, self.Q, self.R, self.Rinv, flags),
+            state=(
+                fs,
+                ist,
+                P,
+                k["Pgiven"],
+                k["Plast"],
+                k["mode"],
+                k["held"],
+                k["A"],
+                k["B"],
+                ws["D"],
+                ws["Dinv"],
+                ws["C"],
+                ws["dD"],
+                z(n),
+                z(n),
+                z(m),
+                z(m),
+            ),
+            diagnostics={"riccati_held": 1},
+            on_request=self._serve,
+            finish=self._finish,
+        )
+
+    def _serve(self, code: int, t: float) -> None:
+        """The kernel could not accept the warm Riccati step: solve here (cold path, hold)."""
+        k = self._k
+        if k["held"][0] == 0.0:
+            self.hold.on_success()  # the kernel solved the steps since the last request
+        last = k["Plast"].copy() if k["mode"][1] else None
+        try:
+            P, _ = self.solver.solve_with_gain(k["A"].copy(), k["B"].copy(), self.Q, self.R)
+        except RiccatiError as err:
+            k["Pgiven"][:] = self.hold.on_failure(err, last)  # re-raises when it may not hold
+            k["held"][0] = float(self.hold.held)
+        else:
+            self.hold.on_success()
+            k["Pgiven"][:] = P
+            k["Plast"][:] = P
+            k["held"][0] = 0.0
+            k["mode"][1] = 1
+        k["mode"][0] = SK.MODE_GIVEN
+
+    def _finish(self) -> None:
+        k = self._k
+        self._P = k["Plast"].copy() if k["mode"][1] else None
+        self._diag["riccati_held"][0] = k["held"][0]
+
+
+class ArmSDC:
+    """The SDC model ``x -> (A(x), B(x))`` of a planar arm (SPEC eq. 30), as a callable.
+
+    Passing it (rather than a lambda) to :class:`SDRETracking` lets the
+    controller offer its compiled kernel.
+    """
+
+    def __init__(self, arm) -> None:
+        self.arm = arm
+
+    def __call__(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return self.arm.sdc(x[:3], x[3:])
 
 
 class ArmCompensation:
@@ -214,18 +322,25 @@ class ArmCompensation:
         self.external_wrench = external_wrench
         self.use_ff = feedforward
         self.use_friction = friction
-        self._bv = np.asarray(arm.params.viscous, float)
+        self._flags = np.zeros(2)
+        self._flags[SK.FLAG_FRICTION] = float(friction)
+        self._flags[SK.FLAG_FEEDFORWARD] = float(feedforward)
+        self._tmp = np.zeros(3)
+        from cooplift.plants._arm_kernels import workspace
+
+        self._ws = workspace()
+
+    @property
+    def workspace(self) -> dict[str, FloatArray]:
+        return self._ws
 
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        q, qd = state[:3], state[3:6]
-        u = self.arm.gravity(q)
-        if self.use_friction:
-            u = u + self.arm.friction_nonviscous(qd)
+        u = np.empty(3)
+        ws = self._ws
+        SK.arm_compensation(self.arm.kernel_params, np.asarray(state, float), reference.velocity,
+                            reference.acceleration, self._flags, ws["D"], ws["C"], ws["dD"],
+                            self._tmp, u)  # fmt: skip
         if self.external_wrench is not None:
             fe = self.external_wrench(t, state, reference)
-            u = u - self.arm.jacobian(q).T @ fe
-        if self.use_ff:
-            D = self.arm.mass_matrix(q)
-            C = self.arm.coriolis_matrix(q, qd)
-            u = u + D @ reference.acceleration + (C + np.diag(self._bv)) @ reference.velocity
+            u = u - self.arm.jacobian(state[:3]).T @ fe
         return u

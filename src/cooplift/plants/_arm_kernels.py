@@ -33,6 +33,8 @@ P_LAYOUT = {
     "wnl1": 29, "wnl2": 30, "wnl3": 31,
 }  # fmt: skip
 N_PARAMS = 32
+# named offsets into ``p`` (the literals of the kernels below follow the same layout)
+L1, G, XB, YB, BV1, US1, WNL1 = (P_LAYOUT[k] for k in ("l1", "g", "xb", "yb", "bv1", "us1", "wnl1"))
 
 
 @njit(cache=True)
@@ -293,6 +295,86 @@ def torque_limits(p, qd, lo, hi):
         lo[i] = -us - slope * qd[i]
 
 
+@njit(cache=True)
+def inverse_kinematics(p, x, y, phi, elbow_up, q):
+    """Closed-form IK into ``q``; returns False when the pose is unreachable.
+
+    Wrist point ``(x, y) - l3 (cos phi, sin phi)``, two-link IK for the first
+    two joints, ``q3 = phi - q1 - q2``.  ``elbow_up`` picks the solution whose
+    elbow is higher, ties broken towards ``q2 < 0`` (up) / ``q2 > 0`` (down);
+    ``q1`` is wrapped to ``(-pi, pi]``.
+    """
+    l1 = p[0]
+    l2 = p[1]
+    l3 = p[2]
+    wx = x - p[XB] - l3 * math.cos(phi)
+    wy = y - p[YB] - l3 * math.sin(phi)
+    r2 = wx * wx + wy * wy
+    c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    tol = 1e-12
+    if c2 > 1.0 + tol or c2 < -1.0 - tol:
+        return False
+    c2 = min(1.0, max(-1.0, c2))
+    best_y = 0.0
+    best_s = 0.0
+    best_q1 = 0.0
+    best_q2 = 0.0
+    for k in range(2):
+        sign = 1.0 if k == 0 else -1.0
+        q2 = sign * math.acos(c2)
+        q1 = math.atan2(wy, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+        ey = p[YB] + l1 * math.sin(q1)
+        if k == 0:
+            take = True
+        elif elbow_up:
+            take = ey > best_y or (ey == best_y and -sign > best_s)
+        else:
+            take = ey < best_y or (ey == best_y and -sign < best_s)
+        if take:
+            best_y = ey
+            best_s = -sign
+            best_q1 = q1
+            best_q2 = q2
+    q1 = math.atan2(math.sin(best_q1), math.cos(best_q1))
+    q[0] = q1
+    q[1] = best_q2
+    q[2] = phi - q1 - best_q2
+    return True
+
+
+# ------------------------------------------------------------------
+# The arm as a plant of the compiled engine (standard signatures, see
+# cooplift.protocols.KERNEL_SIGNATURES).  params = (p_dynamics, p_kinematics,
+# saturation flag), state = (D, Dinv, C, dD, work) of :func:`workspace`.
+@njit(cache=True)
+def plant_derivative(t, x, u, d, params, state, xdot):
+    """``xdot`` of the arm under applied torques ``u`` and joint torques ``d``."""
+    forward_dynamics(params[0], x, u, d, xdot, state[0], state[1], state[2], state[3], state[4])
+
+
+@njit(cache=True)
+def plant_actuate(x, u_cmd, params, state, u_app, lo, hi):
+    """Clip ``u_cmd`` to the torque-speed envelope at the joint rates (if saturating)."""
+    if params[2] != 0.0:
+        torque_limits(params[0], x[3:], lo, hi)
+        for j in range(3):
+            u_app[j] = min(max(u_cmd[j], lo[j]), hi[j])
+    else:
+        for j in range(3):
+            lo[j] = -math.inf
+            hi[j] = math.inf
+            u_app[j] = u_cmd[j]
+
+
+@njit(cache=True)
+def plant_task(x, params, state, y):
+    """End-effector position ``(x, y)`` with the kinematic parameters."""
+    out = state[4][0]
+    forward_kinematics(params[1], x[:3], out)
+    y[0] = out[0]
+    y[1] = out[1]
+
+
 def workspace() -> dict[str, np.ndarray]:
     """Fresh workspace arrays for the kernels above."""
     return {
@@ -302,3 +384,8 @@ def workspace() -> dict[str, np.ndarray]:
         "dD": np.zeros((3, 3, 3)),
         "work": np.zeros((3, 3)),
     }
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

@@ -25,7 +25,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants import _arm_kernels as K
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = ["ArmParams", "ArmPlant", "PlanarArm"]
 
@@ -244,6 +244,14 @@ class PlanarArm:
         self._p = self.params._packed
         self._ws = K.workspace()
 
+    @property
+    def kernel_params(self) -> FloatArray:
+        """The packed parameter vector the kernels of ``_arm_kernels`` read (``P_LAYOUT``).
+
+        Shared, not copied: do not modify it.
+        """
+        return self._p
+
     # ------------------------------------------------------------- dynamics
     def mass_matrix(self, q) -> FloatArray:
         """Joint-space inertia ``D(q)`` (3x3, symmetric positive definite) [kg m^2]."""
@@ -382,36 +390,19 @@ class PlanarArm:
         """
         if elbow not in ("up", "down"):
             raise ConfigError("elbow", "'up' or 'down'", elbow)
-        p = self._p
-        l1, l2, l3 = float(p[0]), float(p[1]), float(p[2])
-        wx = float(x) - p[13] - l3 * math.cos(phi)
-        wy = float(y) - p[14] - l3 * math.sin(phi)
-        r2 = wx * wx + wy * wy
-        c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-        tol = 1e-12
-        if c2 > 1.0 + tol or c2 < -1.0 - tol:
-            dist = math.sqrt(r2)
+        q = np.empty(3)
+        if not K.inverse_kinematics(self._p, float(x), float(y), float(phi), elbow == "up", q):
+            p = self._p
+            l1, l2, l3 = float(p[0]), float(p[1]), float(p[2])
+            wx = float(x) - p[K.XB] - l3 * math.cos(phi)
+            wy = float(y) - p[K.YB] - l3 * math.sin(phi)
+            dist = math.hypot(wx, wy)
             raise UnreachablePoseError(
                 f"pose (x={x:.4g} m, y={y:.4g} m, phi={phi:.4g} rad) is unreachable: the wrist "
                 f"is {dist:.4g} m from the base, the arm reaches "
                 f"{abs(l1 - l2):.4g}..{l1 + l2:.4g} m"
             )
-        c2 = min(1.0, max(-1.0, c2))
-        best = None
-        for sign in (1.0, -1.0):
-            q2 = sign * math.acos(c2)
-            q1 = math.atan2(wy, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-            elbow_y = p[14] + l1 * math.sin(q1)
-            cand = (elbow_y, -sign, q1, q2)  # tie: 'up' prefers q2 < 0
-            if best is None:
-                best = [cand, cand]
-            else:
-                best = [max(best[0], cand), min(best[1], cand)]
-        assert best is not None
-        _, _, q1, q2 = best[0] if elbow == "up" else best[1]
-        q1 = math.atan2(math.sin(q1), math.cos(q1))
-        q3 = float(phi) - q1 - q2
-        return np.array([q1, q2, q3])
+        return q
 
     def gravity_check(self, q) -> None:
         """Raise :class:`InfeasibleLoadError` if the motors cannot hold ``q`` at rest."""
@@ -492,3 +483,14 @@ class ArmPlant:
         out = np.empty(3)
         K.forward_kinematics(self.kinematics._p, x[:3], out)
         return out[:2]
+
+    def compiled(self) -> KernelSpec:
+        """The arm's kernels for the compiled engine (:mod:`cooplift.plants._arm_kernels`)."""
+        ws = K.workspace()
+        fn = "cooplift.plants._arm_kernels:plant_"
+        return KernelSpec(
+            "plant",
+            {"derivative": fn + "derivative", "actuate": fn + "actuate", "task": fn + "task"},
+            params=(self._p, self.kinematics.kernel_params, float(self.saturation)),
+            state=(ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"]),
+        )

@@ -257,6 +257,15 @@ class WarmCARE:
             return self._P, self._K
         return self._slow(A, B, Q, R, code)
 
+    def kernel_state(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """``(fs, ist, P)``: the state arrays of the warm kernel and the solution view.
+
+        For a compiled controller that calls
+        :func:`cooplift.riccati.kernels.warm_solve_blocks` itself: the kernel
+        updates them in place, so this solver continues from the same warm start.
+        """
+        return self._fs, self._ist, self._P
+
     def reset(self) -> None:
         """Forget the warm start: the next call solves cold."""
         self._active[:] = 0

@@ -74,8 +74,9 @@ class SimSection(Strict):
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",
         description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
-        "'compiled' (a numba-compiled loop, where the kind has one) or 'auto' (compiled "
-        "when available, else python).",
+        "'compiled' (a numba-compiled loop composed of the components' kernels; an error "
+        "if a component offers none) or 'auto' (compiled when every component offers "
+        "kernels, else python; metadata.engine and engine_reason record which and why).",
     )
 
     def settings(self) -> SimSettings:
@@ -148,33 +149,67 @@ class ScenarioBase(Strict):
         """A copy using controller ``name`` (one of ``controller_types``)."""
         raise NotImplementedError
 
-    def run_compiled(self) -> SimulationResult | None:
-        """Run with a compiled closed loop; ``None`` if this kind/configuration has none."""
-        return None
+    def compiled_loop(
+        self, prep: Prepared
+    ) -> tuple[Callable[[], SimulationResult | None] | None, str]:
+        """The compiled closed loop for ``prep``'s components, or ``(None, why not)``.
+
+        Default: the loop composed of the components' own kernels
+        (:mod:`cooplift.sim.compiled.compose`), available when every component
+        offers them (``compiled()``).  The runner may still return ``None``
+        (the loop does not cover the configuration); the Python loop then runs.
+        """
+        from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+        plan, why = kernel_plan(prep)
+        if plan is None:
+            return None, why
+        def runner() -> SimulationResult:
+            res = run_composed(prep, plan)
+            if prep.finalize is not None:
+                prep.finalize(res)
+            return res
+
+        return runner, why
 
     # -- shared ------------------------------------------------------------
+    def _prepared(self) -> Prepared:
+        prep = self.prepare()
+        prep.metadata.setdefault("scenario", self.name)
+        prep.metadata.setdefault("kind", self.kind)
+        prep.metadata.setdefault("seed", self.seed)
+        return prep
+
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Run the scenario and return its result (check ``result.status``).
 
         ``sim.engine`` picks the reference Python loop or a compiled one; both
         produce the same :class:`SimulationResult` (the test suite checks that
-        they agree).
+        they agree).  ``auto`` compiles when every component offers kernels;
+        ``metadata["engine"]`` and ``metadata["engine_reason"]`` say which ran and why.
+        ``compiled`` refuses, naming the component, when that is not possible.
         """
-        if self.sim.engine != "python":
-            res = self.run_compiled()
+        prep = self._prepared()
+        if self.sim.engine == "python":
+            reason = "sim.engine = 'python'"
+        else:
+            runner, reason = self.compiled_loop(prep)
+            res = runner() if runner is not None else None
             if res is not None:
+                res.metadata.update(engine="compiled", engine_reason=reason)
                 return res
-            if self.sim.engine == "compiled":
-                raise ConfigError(
-                    "sim.engine",
-                    "'python' or 'auto' (no compiled loop for this scenario)",
-                    "compiled",
+            if runner is not None:
+                reason = (
+                    f"the compiled {self.kind} loop does not cover these components or "
+                    "settings (it runs the built-in ones)"
                 )
-        prep = self.prepare()
-        prep.metadata.setdefault("scenario", self.name)
-        prep.metadata.setdefault("kind", self.kind)
-        prep.metadata.setdefault("seed", self.seed)
-        return prep.run(progress)
+            if self.sim.engine == "compiled":
+                raise ConfigError("sim.engine", f"'auto' or 'python' ({reason})", "compiled")
+            if runner is not None:  # the loop declined: start again from fresh components
+                prep = self._prepared()
+        res = prep.run(progress)
+        res.metadata.update(engine="python", engine_reason=reason)
+        return res
 
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""
@@ -334,7 +369,13 @@ def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> Scen
     doc = copy.deepcopy(scenario.model_dump(mode="json", exclude_none=True))
     for key, value in overrides.items():
         _set_path(doc, key, value)
-    return parse_scenario(doc)
+    cls = type(scenario)
+    if doc.get("kind") != scenario.kind:
+        return parse_scenario(doc)
+    try:  # keep the scenario's own class (a user's subclass stays itself)
+        return cls.model_validate(doc)
+    except ValidationError as err:
+        raise validation_to_config_error(err) from None
 
 
 # --------------------------------------------------------------------- TOML out

@@ -34,7 +34,6 @@ from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_ef
 from cooplift.protocols import FloatArray, Reference
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
-from cooplift.sim.result import SimulationResult
 from cooplift.trajectories.planar import ArmJointReference
 from cooplift.uncertainty import draw_gamma, perturb_arm
 
@@ -246,13 +245,12 @@ class Scenario(ScenarioBase):
         # re-validated (model_copy would skip the validators that couple fields)
         return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
 
-    def run_compiled(self) -> SimulationResult | None:
-        """The compiled closed loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
+    def compiled_loop(self, prep: Prepared):
+        """The compiled dual-arm loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
         from cooplift.sim.compiled.dual_arm import run_dual_arm
 
-        prep = self.prepare()
-        prep.metadata.update(scenario=self.name, kind=self.kind, seed=self.seed)
-        return run_dual_arm(self, prep)
+        why = "the compiled dual-arm loop covers these components"
+        return (lambda: run_dual_arm(self, prep)), why
 
     # ------------------------------------------------------------------ building
     def arm_params(self) -> tuple[ArmParams, ArmParams]:

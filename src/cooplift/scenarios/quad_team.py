@@ -368,15 +368,12 @@ class Scenario(ScenarioBase):
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
 
-    def run_compiled(self):
-        """The compiled closed loop (:mod:`cooplift.sim.compiled.quad_team`), where it applies."""
+    def compiled_loop(self, prep: Prepared):
+        """The compiled quadrotor-team loop (:mod:`cooplift.sim.compiled.quad_team`)."""
         from cooplift.sim.compiled.quad_team import run_quad_team
 
-        prep = self.prepare()
-        prep.metadata.setdefault("scenario", self.name)
-        prep.metadata.setdefault("kind", self.kind)
-        prep.metadata.setdefault("seed", self.seed)
-        return run_quad_team(self, prep)
+        why = "the compiled quadrotor-team loop covers these components"
+        return (lambda: run_quad_team(self, prep)), why
 
     def prepare(self) -> Prepared:
         nominal = self.team_params()

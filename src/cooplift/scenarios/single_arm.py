@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Literal, Self
+from typing import Any, Literal, Self
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
-from cooplift.controllers.sdre import ArmCompensation, SDRETracking
+from cooplift.controllers.sdre import ArmCompensation, ArmSDC, SDRETracking
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants.arm import ArmPlant, PlanarArm
+from cooplift.plugins import BuildContext, build_plugin, resolve
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
 from cooplift.trajectories.planar import ArmJointReference
@@ -28,15 +29,45 @@ class Payload(Strict):
 
 
 class SingleArmController(Strict):
-    """``[controller]``: nominal SDRE tracking with the u_add compensation (SPEC §3, §5)."""
+    """``[controller]``: nominal SDRE tracking with the u_add compensation (SPEC §3, §5).
 
-    type: Literal["sdre"] = Field("sdre", description="Controller: sdre.")
+    ``type`` may also name a plugin controller (``"package.module:factory"`` or a
+    name registered in the ``cooplift.controllers`` entry-point group, see
+    :mod:`cooplift.plugins`); its own parameters go in ``[controller.params]``
+    and the SDRE fields below are then not used.
+    """
+
+    type: str = Field(
+        "sdre",
+        description="Controller: sdre, or a plugin ('package.module:factory' or a name "
+        "registered in the cooplift.controllers entry-point group).",
+    )
+    params: dict[str, Any] = Field(
+        {}, description="Parameters of a plugin controller (validated by its factory)."
+    )
     weights: ArmWeights = ArmWeights()
     feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d (SPEC §5 flag).")
     compensate_friction: bool = Field(True, description="Include b_nv(qd) in u_add.")
     riccati_hold_steps: int = Field(
         0, ge=0, description="Failed Riccati solves that may reuse the last gain before stopping."
     )
+
+    @field_validator("type")
+    @classmethod
+    def _known_type(cls, name: str) -> str:
+        if name != "sdre":
+            try:
+                resolve(name, "controller", "controller.type")  # syntax / registration only
+            except ConfigError as err:
+                other = err.expected.removeprefix("a built-in controller, ")
+                raise ValueError(f"'sdre' or {other}") from None
+        return name
+
+    @model_validator(mode="after")
+    def _params_for_plugins(self) -> Self:
+        if self.type == "sdre" and self.params:
+            raise ValueError("no [controller.params] for the built-in sdre (a plugin's table)")
+        return self
 
 
 class Scenario(ScenarioBase):
@@ -66,16 +97,12 @@ class Scenario(ScenarioBase):
         return self.model_copy(update={"payload": Payload(mass=float(mass_kg))})
 
     def with_controller(self, name: str) -> Self:
+        if name == self.controller.type:
+            return self
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
-        return self
-
-    def run_compiled(self):
-        from cooplift.sim.compiled.single_arm import run_single_arm
-
-        prep = self.prepare()
-        prep.metadata.update(scenario=self.name, kind=self.kind, seed=self.seed)
-        return run_single_arm(self, prep)
+        ctrl = self.controller.model_copy(update={"type": name, "params": {}})
+        return self.model_copy(update={"controller": ctrl})
 
     def prepare(self) -> Prepared:
         nominal = self.arm.params(payload=self.payload.mass)
@@ -102,24 +129,15 @@ class Scenario(ScenarioBase):
             ) from None
         x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
 
-        w = self.controller.weights
-        Q = np.diag([w.q] * 3 + [w.q * w.v] * 3)
-        comp = ArmCompensation(ctrl_arm, friction=self.controller.compensate_friction,
-                               feedforward=self.controller.feedforward)  # fmt: skip
-
-        def sdc(x):
-            return ctrl_arm.sdc(x[:3], x[3:])
-
-        controller = SDRETracking(
-            sdc,
-            Q,
-            np.diag(w.r),
-            compensation=comp,
-            blocks=ARM_BLOCKS,
-            riccati_hold_steps=self.controller.riccati_hold_steps,
-        )
         # SPEC §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
         plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
+        if self.controller.type == "sdre":
+            controller = self._sdre(ctrl_arm)
+        else:
+            ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed)
+            controller = build_plugin(
+                self.controller.type, "controller", "controller.type", ctx, self.controller.params
+            )
         meta = {
             "controller": self.controller.type,
             "policy": "single",
@@ -127,3 +145,13 @@ class Scenario(ScenarioBase):
             "gamma": gamma.tolist(),
         }
         return Prepared(plant, controller, ref, x0, self.sim.settings(), metadata=meta)
+
+    def _sdre(self, ctrl_arm: PlanarArm) -> SDRETracking:
+        c = self.controller
+        w = c.weights
+        Q = np.diag([w.q] * 3 + [w.q * w.v] * 3)
+        comp = ArmCompensation(ctrl_arm, friction=c.compensate_friction, feedforward=c.feedforward)
+        return SDRETracking(
+            ArmSDC(ctrl_arm), Q, np.diag(w.r), compensation=comp, blocks=ARM_BLOCKS,
+            riccati_hold_steps=c.riccati_hold_steps,
+        )  # fmt: skip

@@ -96,7 +96,7 @@ def run_sweep(
     ex = executor if executor is not None else InlineExecutor()
     done = store.done_keys()
     todo = [
-        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound, c.error_after)
+        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound, c.error_after, c.scenario)
         for c in plan.cases
         if c.key not in done
     ]

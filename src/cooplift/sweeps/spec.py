@@ -34,7 +34,7 @@ import hashlib
 import itertools
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -181,6 +181,9 @@ class Case:
         E_max of the pass criterion [m].
     error_after
         E_max applies from this time on [s].
+    scenario
+        The validated scenario object itself (its class and plugin references),
+        which the worker runs; ``doc`` is its record in the store.
     """
 
     index: int
@@ -189,6 +192,7 @@ class Case:
     doc: dict[str, Any]
     error_bound: float
     error_after: float = 0.0
+    scenario: Any = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -295,7 +299,7 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
                 "axes", "values that give distinct scenarios (duplicate case)", params
             )
         seen.add(key)
-        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
+        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after, sc))
     return SweepPlan(spec, source, base.kind, e_max, cases)
 
 

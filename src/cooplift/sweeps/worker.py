@@ -61,6 +61,8 @@ class CaseTask:
     doc: dict[str, Any]
     error_bound: float
     error_after: float = 0.0
+    scenario: Any = None
+    """The scenario object to run (pickled with its class); ``None``: rebuild from ``doc``."""
 
 
 def _clean(obj: Any) -> Any:
@@ -94,7 +96,7 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     so a re-run retries the case.
     """
     t0 = time.perf_counter()
-    sc = parse_scenario(task.doc)
+    sc = task.scenario if task.scenario is not None else parse_scenario(task.doc)
     row: dict[str, Any] = {"case_key": task.key, "idx": task.index}
     row["params"] = json.dumps(_clean(task.params), sort_keys=True)
     row["payload_kg"] = _num(sc.payload_kg)

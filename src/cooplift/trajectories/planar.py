@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cooplift.errors import ConfigError, UnreachablePoseError
-from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
+from cooplift.trajectories import _planar_kernels as PK
 from cooplift.trajectories.profiles import Quintic
 
 __all__ = ["ArmJointReference", "Hold", "StraightLine", "TaskPose"]
@@ -131,7 +131,9 @@ class ArmJointReference:
         self.arm = arm
         self.path = path
         self.elbow = elbow
+        self._J = np.zeros((3, 3))
         self._Jinv = np.zeros((3, 3))
+        self._v3 = np.zeros(3)
         if t_check is not None and t_check > 0:
             n = int(min(max(check_samples, math.ceil(t_check / 0.02) + 1), 20001))
             times = np.linspace(0.0, float(t_check), n)
@@ -150,29 +152,48 @@ class ArmJointReference:
 
     def __call__(self, t: float) -> Reference:
         ref = self._evaluate(t)
-        a = self.anchor[self.anchor_index(t)]
-        q = ref.position
-        q += TWO_PI * np.round((a - q) / TWO_PI)
+        PK.unwrap_to_anchor(ref.position, self.anchor, self.anchor_dt, float(t))
         return ref
 
     def _evaluate(self, t: float) -> Reference:
         """The reference with IK angles as the closed form returns them (wrapped)."""
         tp = self.path(t)
         x, y, phi = (float(v) for v in tp.pose)
-        try:
-            q = self.arm.inverse_kinematics(x, y, phi, self.elbow)  # type: ignore[arg-type]
-        except UnreachablePoseError as err:
-            raise UnreachablePoseError(f"at t = {t:.3g} s: {err}") from None
-        J = self.arm.jacobian(q)
-        Jinv = self._Jinv
-        det = K.inv3(J, Jinv)
-        if abs(det) < 1e-9:
+        q, qd, qdd = np.empty(3), np.empty(3), np.empty(3)
+        code = PK.joint_reference(
+            self.arm.kernel_params, tp.pose, tp.velocity, tp.acceleration, self.elbow == "up",
+            q, qd, qdd, self._J, self._Jinv, self._v3,
+        )  # fmt: skip
+        if code == PK.REF_UNREACHABLE:
+            try:  # the arm's own message
+                self.arm.inverse_kinematics(x, y, phi, self.elbow)  # type: ignore[arg-type]
+            except UnreachablePoseError as err:
+                raise UnreachablePoseError(f"at t = {t:.3g} s: {err}") from None
+        if code != PK.REF_OK:
             raise UnreachablePoseError(
                 f"at t = {t:.3g} s the pose ({x:.4g}, {y:.4g}, {phi:.4g}) is singular (det J = 0)"
             )
-        qd = Jinv @ tp.velocity
-        qdd = Jinv @ (tp.acceleration - self.arm.jacobian_dot_qd(q, qd))
         return Reference(q, qd, qdd, np.array([x, y]))
+
+    def compiled(self) -> KernelSpec | None:
+        """Kernels of this reference when its path is a :class:`StraightLine` (else None)."""
+        line = self.path
+        if not isinstance(line, StraightLine) or not hasattr(line.profile, "kernel_record"):
+            return None
+        rec = np.zeros(PK.PATH_SIZE)
+        rec[PK.PATH_X0], rec[PK.PATH_Y0] = line.start
+        rec[PK.PATH_X1], rec[PK.PATH_Y1] = line.end
+        rec[PK.PATH_PHI] = line.phi
+        rec[PK.PATH_PROFILE], rec[PK.PATH_T], rec[PK.PATH_EXTRAP] = line.profile.kernel_record()
+        return KernelSpec(
+            "trajectory",
+            {"evaluate": "cooplift.trajectories._planar_kernels:arm_line_evaluate"},
+            params=(rec, self.arm.kernel_params, self.elbow == "up", self.anchor, self.anchor_dt),
+            state=(np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), np.zeros(3)),
+        )
+
+    def compiled_reason(self) -> str:
+        return "its path is not a StraightLine with a kernel time scaling"
 
 
 def check_finite_path(name: str, points) -> None:

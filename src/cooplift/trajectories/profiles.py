@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 from cooplift.errors import ConfigError
+from cooplift.trajectories import _planar_kernels as PK
 
 __all__ = ["LiteralPaperB", "Quintic"]
 
@@ -34,16 +35,11 @@ class Quintic:
             raise ConfigError("duration", "a positive number of seconds", self.duration)
 
     def __call__(self, t: float) -> tuple[float, float, float]:
-        T = self.duration
-        if t <= 0.0:
-            return 0.0, 0.0, 0.0
-        if t >= T and not self.extrapolate:
-            return 1.0, 0.0, 0.0
-        tau = t / T
-        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-        ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
-        dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (T * T)
-        return s, ds, dds
+        return PK.quintic(self.duration, self.extrapolate, float(t))
+
+    def kernel_record(self) -> tuple[float, float, float]:
+        """``(profile code, duration, extrapolate)`` for the compiled kernels."""
+        return PK.PROFILE_QUINTIC, self.duration, float(self.extrapolate)
 
 
 @dataclass(frozen=True)
@@ -63,9 +59,8 @@ class LiteralPaperB:
             raise ConfigError("duration", "a positive number of seconds", self.duration)
 
     def __call__(self, t: float) -> tuple[float, float, float]:
-        T = self.duration
-        tau = max(t, 0.0) / T
-        s = 6.625 * tau**4 - 12.125 * tau**3 + 6.25 * tau**2
-        ds = (26.5 * tau**3 - 36.375 * tau**2 + 12.5 * tau) / T
-        dds = (79.5 * tau**2 - 72.75 * tau + 12.5) / (T * T)
-        return s, ds, dds
+        return PK.literal_paper_b(self.duration, float(t))
+
+    def kernel_record(self) -> tuple[float, float, float]:
+        """``(profile code, duration, extrapolate)`` for the compiled kernels."""
+        return PK.PROFILE_LITERAL, self.duration, 0.0

@@ -306,3 +306,8 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
             for j in range(3):
                 H[3 + i, 3 + j] += EH[i, j]
                 M[3 + i, 3 + j] += EM[i, j]
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

@@ -463,3 +463,8 @@ def team_derivative(
     xd[0] = x[3]
     xd[1] = x[4]
     xd[2] = x[5]
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

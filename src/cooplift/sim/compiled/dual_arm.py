@@ -11,7 +11,8 @@ diagnostics and the plant's grasp-constraint monitor.
 
 The physics are the reference's own compiled kernels
 (:mod:`cooplift.plants.dual_arm` for the plant modes and the object shares,
-:mod:`cooplift.plants._arm_kernels`, the IK of :mod:`._arm_common`); the
+:mod:`cooplift.plants._arm_kernels`, the line references of
+:mod:`cooplift.trajectories._planar_kernels`); the
 robust design's vertex bounds come from
 :func:`cooplift.sim.compiled._dual_common.uncertainty_bounds`, which is
 bit-for-bit :func:`cooplift.controllers.robust_sdre._bounds_kernel` with the
@@ -48,10 +49,11 @@ from cooplift.errors import RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants import dual_arm as DA
 from cooplift.riccati import kernels as RK
-from cooplift.sim.compiled import _arm_common as C
 from cooplift.sim.compiled import _dual_common as DC
+from cooplift.sim.compiled import _status as C
 from cooplift.sim.compiled._status import stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.trajectories import _planar_kernels as PK
 
 __all__ = ["run_dual_arm"]
 
@@ -89,7 +91,7 @@ def _reference(cfg, t, paths, pn, anchor, rq, rqd, rqdd, rtask, q3, J, Jinv, s3,
     """Both arms' joint references (``DualArmReference``); False if a pose is unreachable."""
     elbow_up = cfg[CF_ELBOW_UP] != 0.0
     for k in range(2):
-        if not C.line_reference(paths[k], 0.0, 0.0, 0.0, t, pn[k], elbow_up, q3, rqd[3 * k :],
+        if not PK.line_reference(paths[k], 0.0, 0.0, 0.0, t, pn[k], elbow_up, q3, rqd[3 * k :],
                                 rqdd[3 * k :], task2, J, Jinv, s3, v3):  # fmt: skip
             return False
         for j in range(3):
@@ -175,7 +177,7 @@ def _loop(
     ws3, wv, ws3c, wvc, big, fsh, fplant, rq, rqd, rqdd, rtask, q3, J, Jinv, s3, v3, task2,
     xc, e, Ke, u, ua, lo, hi, xd, xdotd, ao, t3, t4, t6, G, xs, kk,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Run control steps ``i0..N``; return ``(code, i)`` (``_arm_common.RUN_*``).
+    """Run control steps ``i0..N``; return ``(code, i)`` (``_status.RUN_*``).
 
     ``flags[FL_HOLD]`` 1: this step reuses ``Plast`` (gain hold); ``given[s]``
     1: solver ``s`` already holds this step's solution.  On ``RUN_NEED_SOLVE``
@@ -449,22 +451,16 @@ def _loop(
 
 # --------------------------------------------------------------------------- driver
 def _paths(ref) -> np.ndarray | None:
-    """``(2, PATH_SIZE)`` path vectors of both arms' grasp lines (None if not lines)."""
-    out = np.zeros((2, C.PATH_SIZE))
+    """``(2, PATH_SIZE)`` line records of both arms' grasp lines (None if not lines).
+
+    Each arm reference offers its own record through ``compiled()``.
+    """
+    out = np.zeros((2, PK.PATH_SIZE))
     for k, r in enumerate(ref.refs):
-        line = r.path
-        if type(line).__name__ != "StraightLine":
+        spec = r.compiled() if callable(getattr(r, "compiled", None)) else None
+        if spec is None:
             return None
-        prof = line.profile
-        kind = type(prof).__name__
-        if kind not in ("Quintic", "LiteralPaperB"):
-            return None
-        out[k, C.PATH_X0], out[k, C.PATH_Y0] = line.start
-        out[k, C.PATH_X1], out[k, C.PATH_Y1] = line.end
-        out[k, C.PATH_PHI] = line.phi
-        out[k, C.PATH_T] = prof.duration
-        out[k, C.PATH_EXTRAP] = float(getattr(prof, "extrapolate", False))
-        out[k, C.PATH_PROFILE] = C.PROFILE_QUINTIC if kind == "Quintic" else C.PROFILE_LITERAL
+        out[k] = spec.params[0]
     return out
 
 
@@ -768,3 +764,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     if prep.finalize is not None:
         prep.finalize(res)
     return res
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

@@ -829,3 +829,8 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     if prep.finalize is not None:
         prep.finalize(res)
     return res
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

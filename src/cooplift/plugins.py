@@ -1,0 +1,217 @@
+"""Components from outside cooplift: a scenario file names them, cooplift builds them.
+
+A scenario section whose ``type`` is not a built-in name refers to a *factory*:
+
+- ``type = "package.module:factory"``: an import path (module, colon, attribute);
+- ``type = "pd-gravity"``: a short name registered by an installed package in the
+  entry-point group of the role (:data:`GROUPS`), e.g. in its ``pyproject.toml``::
+
+      [project.entry-points."cooplift.controllers"]
+      pd-gravity = "mypkg.control:pd_gravity"
+
+The factory is called as ``factory(context, params)``: ``context`` is a
+:class:`BuildContext` (the nominal model the controller may use, the plant, the
+trajectory, the control period, the seed) and ``params`` the section's
+``params`` table.  If the factory declares ``Params`` (a pydantic model class,
+as an attribute or as the annotation of its second argument), the table is
+validated with it and the factory receives the model instance; errors name
+the field, e.g. ``controller.params.kp[1]``.  Otherwise it receives a plain
+dict.
+
+Loading a plugin imports its module, which runs that module's code, as any
+Python import does: only name modules you trust.  :func:`plugin_modules` lists
+the modules a scenario document would import without importing them
+(``cooplift validate`` prints them).  The module must be importable in every
+process that runs the scenario (install it, or put its folder on ``PYTHONPATH``):
+worker processes of the capacity search and of sweeps import it by name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from cooplift.errors import ConfigError
+
+__all__ = [
+    "GROUPS",
+    "BuildContext",
+    "PluginRef",
+    "build_plugin",
+    "is_plugin_type",
+    "plugin_modules",
+    "resolve",
+]
+
+#: Entry-point group of each plugin role.
+GROUPS: dict[str, str] = {
+    "controller": "cooplift.controllers",
+    "plant": "cooplift.plants",
+    "trajectory": "cooplift.trajectories",
+    "disturbance": "cooplift.disturbances",
+}
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """What a plugin factory receives besides its own parameters.
+
+    Attributes
+    ----------
+    kind
+        Scenario kind (``"single_arm"``, ...).
+    model
+        The controller's nominal model (for ``single_arm``: the
+        :class:`~cooplift.plants.arm.PlanarArm` with the payload, nominal
+        parameters even when the plant is perturbed).
+    plant, trajectory
+        The simulation plant and the trajectory of the run.
+    dt_control
+        Control period [s].
+    seed
+        The scenario seed (for a controller that draws random numbers).
+    """
+
+    kind: str
+    model: Any
+    plant: Any
+    trajectory: Any
+    dt_control: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class PluginRef:
+    """A resolved plugin reference: ``module:attr`` (and the name it was given by)."""
+
+    module: str
+    attr: str
+    name: str
+
+    @property
+    def path(self) -> str:
+        return f"{self.module}:{self.attr}"
+
+
+def is_plugin_type(name: str) -> bool:
+    """True if ``name`` is an import path (``module:attr``) rather than a short name."""
+    return ":" in name
+
+
+def _split(path: str, field: str, name: str) -> tuple[str, str]:
+    module, _, attr = path.partition(":")
+    parts = module.split(".")
+    if (
+        not attr
+        or not all(p.isidentifier() for p in parts)
+        or not all(a.isidentifier() for a in attr.split("."))
+    ):
+        raise ConfigError(field, "an import path 'package.module:factory'", name)
+    return module, attr
+
+
+def resolve(name: str, role: str, field: str) -> PluginRef:
+    """Resolve ``name`` (import path or registered short name) without importing it."""
+    if is_plugin_type(name):
+        return PluginRef(*_split(name, field, name), name)
+    group = GROUPS[role]
+    found = [ep for ep in entry_points(group=group) if ep.name == name]
+    if not found:
+        raise ConfigError(
+            field, f"a built-in {role}, 'package.module:factory' or a name registered in "
+            f"the entry-point group {group!r}", name,
+        )  # fmt: skip
+    return PluginRef(*_split(found[0].value, field, name), name)
+
+
+def _params_model(factory: Any) -> type[BaseModel] | None:
+    declared = getattr(factory, "Params", None)
+    if isinstance(declared, type) and issubclass(declared, BaseModel):
+        return declared
+    try:
+        hints = typing.get_type_hints(factory)
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError, NameError):
+        return None
+    names = [p.name for p in sig.parameters.values()]
+    if len(names) >= 2:
+        ann = hints.get(names[1])
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            return ann
+    return None
+
+
+def load(ref: PluginRef, field: str) -> Any:
+    """Import the plugin's module and return its factory (a one-line error if it fails)."""
+    try:
+        obj: Any = importlib.import_module(ref.module)
+    except ImportError as err:
+        raise ConfigError(
+            field, f"an importable module ({err}; install it or add its folder to PYTHONPATH)",
+            ref.name,
+        ) from None  # fmt: skip
+    for part in ref.attr.split("."):
+        if not hasattr(obj, part):
+            raise ConfigError(field, f"a name defined in module {ref.module!r}", ref.name)
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ConfigError(field, "a callable factory", ref.name)
+    return obj
+
+
+def build_plugin(
+    name: str, role: str, field: str, context: BuildContext, params: Mapping[str, Any]
+) -> Any:
+    """Resolve, import, validate ``params`` and call the factory; return what it builds."""
+    from cooplift.scenarios.base import validation_to_config_error
+
+    ref = resolve(name, role, field)
+    factory = load(ref, field)
+    model = _params_model(factory)
+    if model is not None:
+        try:
+            arg: Any = model.model_validate(dict(params))
+        except ValidationError as err:
+            raise validation_to_config_error(err, prefix=(role, "params")) from None
+    else:
+        arg = dict(params)
+    try:
+        built = factory(context, arg)
+    except ConfigError:
+        raise
+    except Exception as err:  # the plugin's own failure, reported in one line
+        msg = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise ConfigError(field, f"a factory called as factory(context, params) ({msg})",
+                          ref.name) from None  # fmt: skip
+    verb = {"controller": "update", "plant": "derivative", "trajectory": "__call__",
+            "disturbance": "force"}[role]  # fmt: skip
+    if not callable(getattr(built, verb, None)):
+        raise ConfigError(field, f"a factory that returns a {role} (with {verb}())", ref.name)
+    return built
+
+
+def plugin_modules(doc: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """``(field, name, module)`` of every plugin a scenario document names (not imported)."""
+    out: list[tuple[str, str, str]] = []
+    for role in GROUPS:
+        section = doc.get(role)
+        if not isinstance(section, Mapping):
+            continue
+        name = section.get("type")
+        if not isinstance(name, str):
+            continue
+        field = f"{role}.type"
+        if is_plugin_type(name):
+            out.append((field, name, _split(name, field, name)[0]))
+            continue
+        for ep in entry_points(group=GROUPS[role]):
+            if ep.name == name:
+                out.append((field, name, ep.value.partition(":")[0]))
+    return out
