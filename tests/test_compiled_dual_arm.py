@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
-from cooplift.controllers.robust_sdre import _bounds_kernel, _BoundsWork
+from cooplift.controllers import _robust_kernels as DC
+from cooplift.controllers.robust_sdre import _BoundsWork
+from cooplift.plants import _arm_kernels as K
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
-from cooplift.sim.compiled import _dual_common as DC
 from cooplift.sim.compiled.dual_arm import run_dual_arm
 
 FIELDS = (
@@ -225,6 +227,64 @@ def test_not_compiled_configurations_return_none():
     assert run_dual_arm(sc, sc.prepare()) is None
 
 
+@njit(cache=True)
+def _bounds_oracle(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, Av, Bv, D, Dinv, C, dD, E):
+    """The bounds as the plain composition of the arm's SDC kernel at every vertex.
+
+    The test oracle of the hoisted library kernel (same operations, same order).
+    """
+    K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
+    D0 = D.copy()
+    EH = E[0]
+    EM = E[1]
+    EH[:, :] = 0.0
+    EM[:, :] = 0.0
+    dA = np.empty((3, 3))
+    G = np.empty((3, 3))
+    ia2 = 1.0 / (alpha * alpha)
+    for v in range(pv.shape[0]):
+        K.sdc(pv[v], x, Av, Bv, D, Dinv, C, dD)
+        for i in range(3):
+            for j in range(3):
+                dA[i, j] = Av[3 + i, 3 + j] - A0[3 + i, 3 + j]
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += D0[i, k] * dA[k, j]
+                G[i, j] = acc
+        for i in range(3):
+            for j in range(3):
+                nh = 0.0
+                nm = 0.0
+                for k in range(3):
+                    rg = 0.0
+                    for m in range(3):
+                        rg += Rhat[k, m] * G[m, j]
+                    nh += G[k, i] * rg
+                    nm += dA[k, i] * dA[k, j]
+                EH[i, j] = max(EH[i, j], abs(nh))
+                EM[i, j] = max(EM[i, j], abs(nm) * ia2)
+    H[:, :] = 0.0
+    M[:, :] = 0.0
+    for i in range(6):
+        H[i, i] = eps
+        M[i, i] = eps
+    for i in range(3):
+        if dominant:
+            sh = 0.0
+            sm = 0.0
+            for j in range(3):
+                sh += EH[i, j]
+                sm += EM[i, j]
+            H[3 + i, 3 + i] += sh
+            M[3 + i, 3 + i] += sm
+        else:
+            for j in range(3):
+                H[3 + i, 3 + j] += EH[i, j]
+                M[3 + i, 3 + j] += EM[i, j]
+
+
 def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     prep = load_scenario("paper-b-cooperative").prepare()
     ctrl = prep.controller
@@ -237,8 +297,9 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
         dominant = trial % 4 < 2
         H, M, H2, M2 = (np.zeros((6, 6)) for _ in range(4))
         A0, B0 = np.zeros((6, 6)), np.zeros((6, 3))
-        args = (ctrl.arms[k]._p, ctrl.pv[k], x, ctrl.Rhat[k], 0.5, dominant, 1e-6)
-        _bounds_kernel(*args, H, M, w.A0, w.B0, w.Av, w.Bv, w.D, w.Dinv, w.C, w.dD, w.E)
+        args = (ctrl.arms[k].kernel_params, ctrl.pv[k], x, ctrl.Rhat[k], 0.5, dominant, 1e-6)
+        Av, Bv = np.zeros((6, 6)), np.zeros((6, 3))
+        _bounds_oracle(*args, H, M, w.A0, w.B0, Av, Bv, w.D, w.Dinv, w.C, w.dD, w.E)
         DC.uncertainty_bounds(*args, H2, M2, A0, B0, w.D, w.Dinv, w.C, w.dD, w.E, W)
         np.testing.assert_array_equal(H2, H)
         np.testing.assert_array_equal(M2, M)

@@ -46,6 +46,8 @@ def both(overrides: dict, name: str = "paper-a-spiral"):
     assert fast is not None, "configuration not covered by the compiled loop"
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.pop("engine") == "compiled"
+    assert ref.metadata.pop("engine") == "python"
+    ref.metadata.pop("engine_reason")
     return fast, ref
 
 

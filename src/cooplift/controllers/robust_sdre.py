@@ -50,8 +50,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Literal
 
 import numpy as np
-from numba import njit
 
+from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
@@ -103,83 +103,16 @@ def vertex_parameters(
     return out
 
 
-@njit(cache=True)
-def _bounds_kernel(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, Av, Bv, D, Dinv, C, dD, E):
-    """H and M (6x6) at state ``x`` from the vertex parameter vectors ``pv``."""
-    K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
-    D0 = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            D0[i, j] = D[i, j]
-    EH = E[0]
-    EM = E[1]
-    for i in range(3):
-        for j in range(3):
-            EH[i, j] = 0.0
-            EM[i, j] = 0.0
-    dA = np.empty((3, 3))
-    G = np.empty((3, 3))
-    ia2 = 1.0 / (alpha * alpha)
-    for v in range(pv.shape[0]):
-        K.sdc(pv[v], x, Av, Bv, D, Dinv, C, dD)
-        for i in range(3):
-            for j in range(3):
-                dA[i, j] = Av[3 + i, 3 + j] - A0[3 + i, 3 + j]
-        # G = D0 dA  (the velocity block of B# dA)
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += D0[i, k] * dA[k, j]
-                G[i, j] = acc
-        for i in range(3):
-            for j in range(3):
-                nh = 0.0
-                nm = 0.0
-                for k in range(3):
-                    rg = 0.0
-                    for m in range(3):
-                        rg += Rhat[k, m] * G[m, j]
-                    nh += G[k, i] * rg
-                    nm += dA[k, i] * dA[k, j]
-                nh = abs(nh)
-                nm = abs(nm) * ia2
-                if nh > EH[i, j]:
-                    EH[i, j] = nh
-                if nm > EM[i, j]:
-                    EM[i, j] = nm
-    for i in range(6):
-        for j in range(6):
-            H[i, j] = 0.0
-            M[i, j] = 0.0
-        H[i, i] = eps
-        M[i, i] = eps
-    for i in range(3):
-        if dominant:
-            sh = 0.0
-            sm = 0.0
-            for j in range(3):
-                sh += EH[i, j]
-                sm += EM[i, j]
-            H[3 + i, 3 + i] += sh
-            M[3 + i, 3 + i] += sm
-        else:
-            for j in range(3):
-                H[3 + i, 3 + j] += EH[i, j]
-                M[3 + i, 3 + j] += EM[i, j]
-
-
 class _BoundsWork:
     def __init__(self) -> None:
         self.A0 = np.zeros((6, 6))
         self.B0 = np.zeros((6, 3))
-        self.Av = np.zeros((6, 6))
-        self.Bv = np.zeros((6, 3))
         self.D = np.zeros((3, 3))
         self.Dinv = np.zeros((3, 3))
         self.C = np.zeros((3, 3))
         self.dD = np.zeros((3, 3, 3))
         self.E = np.zeros((2, 3, 3))
+        self.W = np.zeros((5, 3, 3))
 
 
 def uncertainty_bounds(
@@ -222,9 +155,9 @@ def uncertainty_bounds(
     H = np.empty((6, 6))
     M = np.empty((6, 6))
     w = _BoundsWork()
-    _bounds_kernel(arm._p, pv, np.asarray(x, float), np.asarray(Rhat, float), float(alpha),
-                   bound == "dominant", float(eps), H, M, w.A0, w.B0, w.Av, w.Bv, w.D, w.Dinv,
-                   w.C, w.dD, w.E)  # fmt: skip
+    RB.uncertainty_bounds(arm.kernel_params, pv, np.asarray(x, float), np.asarray(Rhat, float),
+                          float(alpha), bound == "dominant", float(eps), H, M, w.A0, w.B0, w.D,
+                          w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
     return H, M
 
 
@@ -549,9 +482,9 @@ class RobustSDRE:
     def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
         w = self._w[k]
-        _bounds_kernel(self.arms[k]._p, self.pv[k], xk, self.Rhat[k], self.alpha,
-                       self.bound == "dominant", self.eps, self._H[k], self._M[k], w.A0, w.B0,
-                       w.Av, w.Bv, w.D, w.Dinv, w.C, w.dD, w.E)  # fmt: skip
+        RB.uncertainty_bounds(self.arms[k].kernel_params, self.pv[k], xk, self.Rhat[k],
+                              self.alpha, self.bound == "dominant", self.eps, self._H[k],
+                              self._M[k], w.A0, w.B0, w.D, w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
         return self._H[k], self._M[k]
 
     def design(self, state: FloatArray) -> list[FloatArray]:

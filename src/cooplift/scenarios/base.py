@@ -164,6 +164,7 @@ class ScenarioBase(Strict):
         plan, why = kernel_plan(prep)
         if plan is None:
             return None, why
+
         def runner() -> SimulationResult:
             res = run_composed(prep, plan)
             if prep.finalize is not None:

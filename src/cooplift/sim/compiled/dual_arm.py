@@ -14,9 +14,8 @@ The physics are the reference's own compiled kernels
 :mod:`cooplift.plants._arm_kernels`, the line references of
 :mod:`cooplift.trajectories._planar_kernels`); the
 robust design's vertex bounds come from
-:func:`cooplift.sim.compiled._dual_common.uncertainty_bounds`, which is
-bit-for-bit :func:`cooplift.controllers.robust_sdre._bounds_kernel` with the
-vertex-independent work hoisted (tested).  What the reference does in NumPy
+:func:`cooplift.controllers._robust_kernels.uncertainty_bounds`, which is
+the kernel the Python robust SDRE calls too.  What the reference does in NumPy
 (reference assembly and unwrapping, feedback laws, MiSS surface, compensation,
 theorem matrix, constraint violation) is ported here in the same order of
 operations.
@@ -45,11 +44,11 @@ import math
 import numpy as np
 from numba import njit
 
+from cooplift.controllers import _robust_kernels as DC
 from cooplift.errors import RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants import dual_arm as DA
 from cooplift.riccati import kernels as RK
-from cooplift.sim.compiled import _dual_common as DC
 from cooplift.sim.compiled import _status as C
 from cooplift.sim.compiled._status import stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
@@ -539,9 +538,12 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     paths = _paths(ref)
     if paths is None:
         return None
-    pn = np.ascontiguousarray(np.stack([a._p for a in arms]))
+    pn = np.ascontiguousarray(np.stack([a.kernel_params for a in arms]))
     kin = [0, 1, 2, 13, 14]  # lengths and base: all the reference's IK reads
-    if any(not np.array_equal(r.arm._p[kin], a._p[kin]) for r, a in zip(ref.refs, arms)):
+    if any(
+        not np.array_equal(r.arm.kernel_params[kin], a.kernel_params[kin])
+        for r, a in zip(ref.refs, arms)
+    ):
         return None  # the reference's IK uses other kinematics than the controller
     if not (np.array_equal(plant._oL, pn[0]) and np.array_equal(plant._oR, pn[1])):
         return None  # task output through other kinematics
@@ -630,8 +632,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
         SR = np.zeros((2, nu, nu))
     ns = len(solvers)
     s1 = solvers[-1]
-    fs0, ist0, P0 = solvers[0]._fs, solvers[0]._ist, solvers[0]._P
-    fs1, ist1, P1 = s1._fs, s1._ist, s1._P
+    fs0, ist0, P0 = solvers[0].kernel_state()
+    fs1, ist1, P1 = s1.kernel_state()
     hold = law.hold
 
     n1 = N + 1

@@ -717,7 +717,8 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
         return None
     wind, wtab = wv
     solvers = [w.solver for w in laws]
-    if any(s._fs.shape != solvers[0]._fs.shape or s._ist.shape != solvers[0]._ist.shape
+    if any(s.kernel_state()[0].shape != solvers[0].kernel_state()[0].shape
+           or s.kernel_state()[1].shape != solvers[0].kernel_state()[1].shape
            for s in solvers):  # fmt: skip
         return None
     rosmc = lv["lp"][L_ROSMC] != 0.0
@@ -730,8 +731,8 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
         Rzq[q] = [[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]]
     sig, NZ = _noise_draws(ctrl, N + 1)
     # the solver states, stacked (copied back into each solver around its cold solves)
-    FS = np.array([s._fs for s in solvers])
-    IST = np.array([s._ist for s in solvers])
+    FS = np.array([s.kernel_state()[0] for s in solvers])
+    IST = np.array([s.kernel_state()[1] for s in solvers])
     n_log = N // every + 1
     T = np.zeros(n_log)
     X = np.zeros((n_log, 13))
@@ -779,13 +780,13 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
             # the kernel has law ll's A, B of step i: run its solver's cold path and
             # its hold policy on the solver's own arrays
             lw, solver = laws[ll], solvers[ll]
-            solver._fs[:] = FS[ll]
-            solver._ist[:] = IST[ll]
+            solver.kernel_state()[0][:] = FS[ll]
+            solver.kernel_state()[1][:] = IST[ll]
             last_good = Plast[ll].copy() if solved_any[ll] else None
             try:
                 solver.solve_with_gain(A[ll].copy(), B[ll].copy(), lw.Qr, lw.Rr, copy=False)
             except RiccatiError as err:
-                FS[ll], IST[ll] = solver._fs, solver._ist
+                FS[ll], IST[ll] = solver.kernel_state()[:2]
                 try:
                     Phold[ll] = lw.hold.on_failure(err, last_good)
                 except RiccatiError as final:
@@ -793,7 +794,7 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
                     break
                 given[ll], held[ll] = 2, float(lw.hold.held)
                 continue
-            FS[ll], IST[ll] = solver._fs, solver._ist
+            FS[ll], IST[ll] = solver.kernel_state()[:2]
             lw.hold.on_success()
             solved_any[ll] = True
             given[ll], held[ll] = 1, 0.0
@@ -808,8 +809,8 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     n_steps = N + 1 if code == RUN_DONE else i
     k = (n_steps - 1) // every + 1 if n_steps > 0 else 0
     for ll, (lw, solver) in enumerate(zip(laws, solvers)):
-        solver._fs[:] = FS[ll]
-        solver._ist[:] = IST[ll]
+        solver.kernel_state()[0][:] = FS[ll]
+        solver.kernel_state()[1][:] = IST[ll]
         _store_controller_state(lw, mem[ll], Plast[ll], solved_any[ll], rosmc)
         stats = solver.stats
         stats.calls += int(cnt[ll, C_CALLS])

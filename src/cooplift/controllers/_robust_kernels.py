@@ -1,20 +1,22 @@
-"""Compiled helpers of the dual-arm closed loop.
+"""Compiled kernel of the robust SDRE's uncertainty bounds (SPEC §5 eqs. 9-10).
 
-:func:`uncertainty_bounds` returns, bit for bit, the ``H``, ``M`` (and the
-nominal SDC ``A0``, ``B0``) of
-:func:`cooplift.controllers.robust_sdre._bounds_kernel`, about ten times
-faster.  It evaluates the same formulas with the same floating-point
-operations in the same order (sums start from ``0.0``, no reassociation, no
-fast-math), but does the work that does not depend on the vertex once per
-call: the joint trigonometry of ``mass_matrix`` and ``mass_matrix_partials``,
+:func:`uncertainty_bounds` is the one implementation of the bounds: the Python
+:class:`cooplift.controllers.robust_sdre.RobustSDRE` and the compiled dual-arm
+loop both call it.  It returns, bit for bit, the ``H``, ``M`` (and the nominal
+SDC ``A0``, ``B0``) of the plain composition of the arm kernels (``sdc`` at
+every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``),
+about ten times faster.  It evaluates the same formulas with the same
+floating-point operations in the same order (sums start from ``0.0``, no
+reassociation, no fast-math), but does the work that does not depend on the
+vertex once per call: the joint trigonometry of ``mass_matrix`` and ``mass_matrix_partials``,
 the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex it forms only the
 velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``, the formulas of
 :mod:`cooplift.plants._arm_kernels` ``mass_matrix``, ``inv3``,
 ``mass_matrix_partials`` and ``coriolis_matrix`` in scalars), and
 ``Rhat (D0 dA)`` once instead of once per output entry.  Because it restates
-those formulas, ``tests/test_compiled_dual_arm.py`` checks the bit-for-bit
-equality with the reference kernel on random states; a change to the arm
-kernels or to ``_bounds_kernel`` that is not mirrored here fails that test.
+the velocity block of the arm's SDC in scalars, ``tests/test_compiled_dual_arm.py``
+checks the bit-for-bit equality with the plain composition on random states; a
+change to the arm kernels that is not mirrored here fails that test.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -33,9 +35,12 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
                        W):  # fmt: skip  # pragma: no cover - compiled
     """``H``, ``M`` (6x6) at arm state ``x``; ``A0``, ``B0`` get the nominal SDC.
 
-    Arguments as :func:`~cooplift.controllers.robust_sdre._bounds_kernel`
-    without its ``Av``, ``Bv`` workspaces; ``W`` is unused (kept for the call
-    signature).  ``D`` holds ``D(q)`` of the nominal arm on return.
+    ``p0`` nominal packed arm parameters, ``pv`` the vertex parameter vectors
+    (:func:`~cooplift.controllers.robust_sdre.vertex_parameters`), ``Rhat``
+    (3x3), ``alpha``, ``dominant`` (row-sum bound) and ``eps`` as in
+    :func:`~cooplift.controllers.robust_sdre.uncertainty_bounds`; ``D``,
+    ``Dinv``, ``C``, ``dD``, ``E`` (2x3x3) are workspaces, ``W`` is unused.
+    ``D`` holds ``D(q)`` of the nominal arm on return.
     """
     K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
     # loop invariants (D0 = D(q) of the nominal arm, Rhat, nominal velocity block)
