@@ -63,8 +63,16 @@ def assert_same(fast, ref, *, atol=1e-9):
     ids=["nominal", "uncertain", "feedforward", "substeps", "literal-profile", "saturating"],
 )
 def test_compiled_single_arm_equals_python(overrides):
+    """Both engines run the same kernels in the same order: equal to the last bit."""
     fast, ref = both("single-arm-line", overrides)
-    assert_same(fast, ref)
+    assert_same(fast, ref, atol=0.0)
+    names = ("states", "input_commanded", "input_applied", "task", "task_reference",
+             "reference_position", "reference_velocity", "input_lower", "input_upper")  # fmt: skip
+    for name in names:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+    assert fast.extras.keys() == ref.extras.keys()
+    for key in fast.extras:
+        np.testing.assert_array_equal(fast.extras[key], ref.extras[key], err_msg=key)
 
 
 def test_saturating_case_really_saturates():

@@ -56,10 +56,8 @@ def python_controller(context, params: PDGains) -> PDGravity:
 
 
 @njit(cache=True)
-def pd_gravity_update(t, x, q_r, qd_r, qdd_r, params, state, u, diag):
-    """The standard controller slot; ``params = (p_arm, kp, kd)``, ``state = (g,)``."""
-    p, kp, kd = params[0], params[1], params[2]
-    g = state[0]
+def pd_gravity_update(t, x, q_r, qd_r, qdd_r, u, diag, p, kp, kd, g):
+    """The standard controller slot, then ``params = (p, kp, kd)`` and ``state = (g,)``."""
     arm_kernels.gravity(p, x[:3], g)
     for j in range(3):
         u[j] = g[j] + kp[j] * (q_r[j] - x[j]) + kd[j] * (qd_r[j] - x[3 + j])
@@ -78,7 +76,7 @@ class PDGravityKernel:
         u = np.empty(3)
         pd_gravity_update(
             t, state, reference.position, reference.velocity, reference.acceleration,
-            self.params, self.state, u, self._diag,
+            u, self._diag, *self.params, *self.state,
         )  # fmt: skip
         return u
 

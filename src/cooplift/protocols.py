@@ -78,24 +78,25 @@ class Reference:
 
 #: The standard kernel signatures, per role and slot (``n`` states, ``m`` inputs,
 #: ``nq`` reference coordinates, ``ny`` task outputs, ``nd`` disturbance inputs).
-#: ``params`` and ``state`` are the tuples of a :class:`KernelSpec`; outputs are
-#: written into the preallocated arrays named last.
+#: Outputs are preallocated arrays the kernel writes; ``*params, *state`` are the
+#: entries of the :class:`KernelSpec` tuples, passed as separate arguments (the
+#: engine unpacks the tuples once per run, not in the loop).
 KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
     "controller": {
-        "update": "update(t, x[n], q_r[nq], qd_r[nq], qdd_r[nq], params, state, u[m], "
-        "diag[k]) -> int  (0: done; > 0: a request the component's on_request serves, "
+        "update": "update(t, x[n], q_r[nq], qd_r[nq], qdd_r[nq], u[m], diag[k], *params, "
+        "*state) -> int  (0: done; > 0: a request the component's on_request serves, "
         "then update is called again for the same step)",
     },
     "plant": {
-        "derivative": "derivative(t, x[n], u[m], d[nd], params, state, xdot[n]) -> None",
-        "actuate": "actuate(x[n], u_cmd[m], params, state, u_app[m], lo[m], hi[m]) -> None",
-        "task": "task(x[n], params, state, y[ny]) -> None",
+        "derivative": "derivative(t, x[n], u[m], d[nd], xdot[n], *params, *state) -> None",
+        "actuate": "actuate(x[n], u_cmd[m], u_app[m], lo[m], hi[m], *params, *state) -> None",
+        "task": "task(x[n], y[ny], *params, *state) -> None",
     },
     "trajectory": {
-        "evaluate": "evaluate(t, params, state, q[nq], qd[nq], qdd[nq], task[ny]) -> bool  "
+        "evaluate": "evaluate(t, q[nq], qd[nq], qdd[nq], task[ny], *params, *state) -> bool  "
         "(False: no reference at t, e.g. an unreachable pose)",
     },
-    "disturbance": {"force": "force(t, x[n], params, state, d[nd]) -> None"},
+    "disturbance": {"force": "force(t, x[n], d[nd], *params, *state) -> None"},
 }
 
 
@@ -113,7 +114,8 @@ class KernelSpec:
         The engine imports them by name into a generated loop module, so the
         loop is cached on disk like any numba function.
     params
-        Tuple of read-only arguments (arrays, floats, integers) passed to every slot.
+        Tuple of read-only arguments (arrays, floats, integers) passed to every slot
+        after its standard arguments.
     state
         Tuple of arrays the kernels update (integrator states, warm starts,
         workspaces); the component keeps references to them, so the Python

@@ -25,7 +25,7 @@ MODE_WARM, MODE_GIVEN = 0, 1
 FLAG_FRICTION, FLAG_FEEDFORWARD = 0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sdre_feedback(P, B, Rinv, e, xs, tmp, u):
     """``u = -(R^-1 (B' (P e)))``; ``xs`` (n,) and ``tmp`` (m,) are workspaces."""
     n = e.shape[0]
@@ -47,7 +47,7 @@ def sdre_feedback(P, B, Rinv, e, xs, tmp, u):
         u[r] = -acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, out):
     """``u_add = G(q) [+ b_nv(qd)] [+ D qdd_r + (C + diag b_v) qd_r]`` into ``out`` (3,).
 
@@ -69,8 +69,9 @@ def arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, out):
             out[r] = out[r] + (acc + p[K.BV1 + r] * qd_r[r])
 
 
-@njit(cache=True)
-def arm_sdre_update(t, x, q_r, qd_r, qdd_r, params, state, u, diag):
+@njit(cache=True, inline="always")
+def arm_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, p, Q, R, Rinv, flags, fs, ist, P, Pgiven,
+                    Plast, mode, held, A, B, D, Dinv, Cm, dD, e, xs, tmp, comp):  # fmt: skip
     """Standard controller slot: SDRE tracking of one arm plus its compensation.
 
     ``params = (p_ctrl, Q, R, Rinv, flags)``;
@@ -82,30 +83,25 @@ def arm_sdre_update(t, x, q_r, qd_r, qdd_r, params, state, u, diag):
     (or the held one) in ``Pgiven``, sets ``mode`` to ``MODE_GIVEN`` and this
     function is called again for the same step.
     """
-    p, Q, R, Rinv, flags = params[0], params[1], params[2], params[3], params[4]
-    fs, ist, P, Pgiven, Plast = state[0], state[1], state[2], state[3], state[4]
-    mode, held = state[5], state[6]
-    A, B, D, Dinv, Cm, dD = state[7], state[8], state[9], state[10], state[11], state[12]
-    e, xs, tmp, comp = state[13], state[14], state[15], state[16]
     K.sdc(p, x, A, B, D, Dinv, Cm, dD)
     if mode[0] == MODE_WARM:
         if not RK.warm_solve_blocks(A, B, Q, R, fs, ist)[1]:
             return REQUEST_SOLVE
         Puse = P
-        Plast[:, :] = P
+        for r in range(P.shape[0]):
+            for c in range(P.shape[1]):
+                Plast[r, c] = P[r, c]
         held[0] = 0.0
         mode[1] = 1  # a solution exists
     else:
         Puse = Pgiven
         mode[0] = MODE_WARM
-    n = x.shape[0]
-    nq = q_r.shape[0]
-    for j in range(nq):
+    for j in range(3):
         e[j] = x[j] - q_r[j]
-        e[nq + j] = x[nq + j] - qd_r[j]
-    sdre_feedback(Puse, B, Rinv, e[:n], xs, tmp, u)
+        e[3 + j] = x[3 + j] - qd_r[j]
+    sdre_feedback(Puse, B, Rinv, e, xs, tmp, u)
     arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, comp)
-    for j in range(u.shape[0]):
+    for j in range(3):
         u[j] = u[j] + comp[j]
     diag[0] = held[0]
     if not math.isfinite(diag[0]):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True)
-def no_force(t, x, params, state, d):
+@njit(cache=True, inline="always")
+def no_force(t, x, d):
     """The zero disturbance: ``d`` is left at zero (the engine allocates it zeroed)."""
     return

@@ -344,19 +344,19 @@ def inverse_kinematics(p, x, y, phi, elbow_up, q):
 
 # ------------------------------------------------------------------
 # The arm as a plant of the compiled engine (standard signatures, see
-# cooplift.protocols.KERNEL_SIGNATURES).  params = (p_dynamics, p_kinematics,
+# cooplift.protocols.KERNEL_SIGNATURES): params = (p_dynamics, p_kinematics,
 # saturation flag), state = (D, Dinv, C, dD, work) of :func:`workspace`.
-@njit(cache=True)
-def plant_derivative(t, x, u, d, params, state, xdot):
+@njit(cache=True, inline="always")
+def plant_derivative(t, x, u, d, xdot, p, p_kin, saturate, D, Dinv, C, dD, work):
     """``xdot`` of the arm under applied torques ``u`` and joint torques ``d``."""
-    forward_dynamics(params[0], x, u, d, xdot, state[0], state[1], state[2], state[3], state[4])
+    forward_dynamics(p, x, u, d, xdot, D, Dinv, C, dD, work)
 
 
-@njit(cache=True)
-def plant_actuate(x, u_cmd, params, state, u_app, lo, hi):
+@njit(cache=True, inline="always")
+def plant_actuate(x, u_cmd, u_app, lo, hi, p, p_kin, saturate, D, Dinv, C, dD, work):
     """Clip ``u_cmd`` to the torque-speed envelope at the joint rates (if saturating)."""
-    if params[2] != 0.0:
-        torque_limits(params[0], x[3:], lo, hi)
+    if saturate != 0.0:
+        torque_limits(p, x[3:], lo, hi)
         for j in range(3):
             u_app[j] = min(max(u_cmd[j], lo[j]), hi[j])
     else:
@@ -366,11 +366,11 @@ def plant_actuate(x, u_cmd, params, state, u_app, lo, hi):
             u_app[j] = u_cmd[j]
 
 
-@njit(cache=True)
-def plant_task(x, params, state, y):
+@njit(cache=True, inline="always")
+def plant_task(x, y, p, p_kin, saturate, D, Dinv, C, dD, work):
     """End-effector position ``(x, y)`` with the kinematic parameters."""
-    out = state[4][0]
-    forward_kinematics(params[1], x[:3], out)
+    out = work[0]
+    forward_kinematics(p_kin, x[:3], out)
     y[0] = out[0]
     y[1] = out[1]
 

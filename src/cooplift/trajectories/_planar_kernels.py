@@ -29,7 +29,7 @@ PATH_SIZE = 8
 REF_OK, REF_UNREACHABLE, REF_SINGULAR = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def quintic(T, extrapolate, t):
     """Rest-to-rest quintic ``(s, s', s'')`` at ``t`` for duration ``T``."""
     if t <= 0.0:
@@ -43,7 +43,7 @@ def quintic(T, extrapolate, t):
     return s, ds, dds
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def literal_paper_b(T, t):
     """Paper B's OCR'd polynomial ``(s, s', s'')`` at ``t`` for duration ``T``."""
     tau = max(t, 0.0) / T
@@ -53,7 +53,7 @@ def literal_paper_b(T, t):
     return s, ds, dds
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile(code, T, extrapolate, t):
     """The time scaling with profile ``code`` (``PROFILE_*``)."""
     if code == PROFILE_QUINTIC:
@@ -61,7 +61,7 @@ def profile(code, T, extrapolate, t):
     return literal_paper_b(T, t)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def line_pose(path, dx, dy, dphi, t, pose, vel, acc):
     """Pose, velocity and acceleration of the (offset) straight line at ``t``."""
     s, ds, dds = profile(path[PATH_PROFILE], path[PATH_T], path[PATH_EXTRAP], t)
@@ -80,13 +80,13 @@ def line_pose(path, dx, dy, dphi, t, pose, vel, acc):
     acc[2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mat3_vec(M, v, out):
     for i in range(3):
         out[i] = M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_reference(p_kin, pose, vel, acc, elbow_up, q, qd, qdd, J, Jinv, v3):
     """``q`` by IK, ``qd = J^-1 xd``, ``qdd = J^-1 (xdd - Jdot qd)``; returns ``REF_*``."""
     if not K.inverse_kinematics(p_kin, pose[0], pose[1], pose[2], elbow_up, q):
@@ -118,7 +118,7 @@ def unwrap_to_anchor(q, anchor, adt, t):
         q[j] = q[j] + TWO_PI * np.round((a[j] - q[j]) / TWO_PI)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def line_reference(path, dx, dy, dphi, t, p_kin, elbow_up, q, qd, qdd, task, J, Jinv, s3, v3):
     """Joint reference of one arm on the (offset) line, before unwrapping; False if none.
 
@@ -136,14 +136,13 @@ def line_reference(path, dx, dy, dphi, t, p_kin, elbow_up, q, qd, qdd, task, J, 
 # ------------------------------------------------------------------
 # ArmJointReference on a StraightLine as a trajectory of the compiled engine.
 # params = (path record, p_kin, elbow_up, anchor, anchor_dt), state = (J, Jinv, s3, v3).
-@njit(cache=True)
-def arm_line_evaluate(t, params, state, q, qd, qdd, task):
+@njit(cache=True, inline="always")
+def arm_line_evaluate(t, q, qd, qdd, task, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3, v3):
     """Standard trajectory slot: the unwrapped joint reference at ``t``."""
-    ok = line_reference(params[0], 0.0, 0.0, 0.0, t, params[1], params[2], q, qd, qdd, task,
-                        state[0], state[1], state[2], state[3])  # fmt: skip
-    if not ok:
+    if not line_reference(path, 0.0, 0.0, 0.0, t, p_kin, elbow_up, q, qd, qdd, task, J, Jinv,
+                          s3, v3):  # fmt: skip
         return False
-    unwrap_to_anchor(q, params[3], params[4], t)
+    unwrap_to_anchor(q, anchor, adt, t)
     return True
 
 

@@ -75,52 +75,58 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
          T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG,
          qr, qdr, qddr, task, u, ua, lo, hi, d, xs, k1, k2, k3, k4, y, diag):
     """Control steps i0..N; returns (code, step, request)."""
-    n = x.shape[0]
-    m = u.shape[0]
+    n = {n}  # the dimensions are constants of the composition (unrolled loops)
+    m = {m}
+    # each component's records, unpacked once (indexing a tuple in the loop costs)
+{unpack}
     h = dt / sub
     for i in range(i0, N + 1):
         t = i * dt
-        if not reference_evaluate(t, tp, ts, qr, qdr, qddr, task):
+        if not reference_evaluate(t, qr, qdr, qddr, task{T}):
             return RUN_BAD_REFERENCE, i, 0
-        req = controller_update(t, x, qr, qdr, qddr, cp, cs, u, diag)
+        req = controller_update(t, x, qr, qdr, qddr, u, diag{C})
         if req != 0:
             return RUN_NEED_SOLVE, i, req
         for j in range(m):
             if not abs(u[j]) < math.inf:
                 return RUN_NON_FINITE_COMMAND, i, 0
-        plant_actuate(x, u, pp, ps, ua, lo, hi)
+        plant_actuate(x, u, ua, lo, hi{P})
+        plant_task(x, y{P})
         T[i] = t
-        X[i, :] = x
-        RP[i, :] = qr
-        RV[i, :] = qdr
-        plant_task(x, pp, ps, y)
-        Y[i, :] = y
-        YR[i, :] = task
-        UC[i, :] = u
-        UA[i, :] = ua
+        for j in range(n):
+            X[i, j] = x[j]
+        for j in range(qr.shape[0]):
+            RP[i, j] = qr[j]
+            RV[i, j] = qdr[j]
+        for j in range(y.shape[0]):
+            Y[i, j] = y[j]
+            YR[i, j] = task[j]
         for j in range(m):
+            UC[i, j] = u[j]
+            UA[i, j] = ua[j]
             SAT[i, j] = ua[j] != u[j]
-        LO[i, :] = lo
-        HI[i, :] = hi
-        DG[i, :] = diag
+            LO[i, j] = lo[j]
+            HI[i, j] = hi[j]
+        for j in range(diag.shape[0]):
+            DG[i, j] = diag[j]
         if i == N:
             break
         tt = t
         for _ in range(sub):
-            disturbance_force(tt, x, dp, ds, d)
-            plant_derivative(tt, x, ua, d, pp, ps, k1)
+            disturbance_force(tt, x, d{D})
+            plant_derivative(tt, x, ua, d, k1{P})
             for j in range(n):
                 xs[j] = x[j] + 0.5 * h * k1[j]
-            disturbance_force(tt + 0.5 * h, xs, dp, ds, d)
-            plant_derivative(tt + 0.5 * h, xs, ua, d, pp, ps, k2)
+            disturbance_force(tt + 0.5 * h, xs, d{D})
+            plant_derivative(tt + 0.5 * h, xs, ua, d, k2{P})
             for j in range(n):
                 xs[j] = x[j] + 0.5 * h * k2[j]
-            disturbance_force(tt + 0.5 * h, xs, dp, ds, d)
-            plant_derivative(tt + 0.5 * h, xs, ua, d, pp, ps, k3)
+            disturbance_force(tt + 0.5 * h, xs, d{D})
+            plant_derivative(tt + 0.5 * h, xs, ua, d, k3{P})
             for j in range(n):
                 xs[j] = x[j] + h * k3[j]
-            disturbance_force(tt + h, xs, dp, ds, d)
-            plant_derivative(tt + h, xs, ua, d, pp, ps, k4)
+            disturbance_force(tt + h, xs, d{D})
+            plant_derivative(tt + h, xs, ua, d, k4{P})
             for j in range(n):
                 x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             tt += h
@@ -195,15 +201,20 @@ def _ref(path: str) -> tuple[str, str]:
     return module, attr
 
 
-def _loop_module(plan: Mapping[str, KernelSpec]):
-    refs = tuple(plan[role].functions[slot] for role in ROLES for slot in SLOTS[role])
+def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
+    refs = (
+        *(plan[role].functions[slot] for role in ROLES for slot in SLOTS[role]),
+        *(len(plan[role].params) * 1000 + len(plan[role].state) for role in ROLES),
+        n,
+        m,
+    )
     mod = _LOADED.get(refs)
     if mod is None:
-        mod = _LOADED[refs] = _build_loop_module(plan)
+        mod = _LOADED[refs] = _build_loop_module(plan, n, m)
     return mod
 
 
-def _build_loop_module(plan: Mapping[str, KernelSpec]):
+def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
     names: list[str] = []
     imports: list[str] = []
     deps: list[Path] = []
@@ -218,7 +229,19 @@ def _build_loop_module(plan: Mapping[str, KernelSpec]):
     codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
                  RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
                  RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND)  # fmt: skip
-    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), **codes)
+    unpack, extra = [], {}
+    for role, key, (pn, sn) in (("controller", "C", ("cp", "cs")), ("plant", "P", ("pp", "ps")),
+                                ("trajectory", "T", ("tp", "ts")),
+                                ("disturbance", "D", ("dp", "ds"))):  # fmt: skip
+        spec = plan[role]
+        names_p = [f"{pn}{i}" for i in range(len(spec.params))]
+        names_s = [f"{sn}{i}" for i in range(len(spec.state))]
+        for tup, items in ((pn, names_p), (sn, names_s)):
+            if items:
+                unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
+        extra[key] = "".join(f", {v}" for v in names_p + names_s)
+    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), n=n, m=m,
+                            unpack="\n".join(unpack) or "    pass", **extra, **codes)  # fmt: skip
     text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
     digest = hashlib.sha256(text.encode())
     digest.update(_kernelcache.source_digest(sorted(set(deps))).encode())
@@ -251,13 +274,13 @@ def _write(key: str, text: str) -> Path:
 
 
 def _args(t: tuple) -> tuple:
-    return t if len(t) else (0.0,)
+    return tuple(t) if len(t) else (0.0,)  # an empty record is passed as a placeholder
 
 
 def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`)."""
-    mod = _loop_module(plan)
     plant = prep.plant
+    mod = _loop_module(plan, int(plant.n_states), int(plant.n_inputs))
     st = prep.settings
     N, sub, dt = st.n_control_steps, st.substeps, st.dt_control
     x = np.array(prep.x0, dtype=float)
