@@ -180,17 +180,37 @@ def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario n
 def validate(
     scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
     sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+    import_plugins: Annotated[
+        bool,
+        typer.Option(
+            "--import-plugins",
+            help="Also import the plugin modules the file names (runs their code) and "
+            "check their parameters.",
+        ),
+    ] = False,
 ) -> None:
     """Check a scenario file (fields, reachability, payload at rest, size) without running it.
 
-    Also estimates the run: control samples, memory of the logged arrays, and
-    compute time (measured on a run of at most 200 control steps).
+    Plugin modules the file names are listed, not imported (importing runs their
+    code), unless --import-plugins is given.  Also estimates the run: control
+    samples, memory of the logged arrays, and compute time (measured on a run of
+    at most 200 control steps).
     """
     import time
 
+    from cooplift.plugins import plugin_modules
     from cooplift.scenarios import with_overrides
 
     sc = load_with_sets(scenario, sets or [])
+    plugins = plugin_modules(sc.model_dump(mode="json"))
+    for field, name, module in plugins:
+        typer.echo(f"imports: {plain(module)} (from {field} = {plain(repr(name))})")
+    if plugins and not import_plugins:
+        typer.echo(
+            f"ok: {plain(sc.name or scenario)} ({sc.kind}): fields valid; plugin modules not "
+            "imported (--import-plugins imports them and checks the whole scenario)"
+        )
+        return
     b = sc.check_budget(sc.prepare())
     probe_steps = min(200, b.steps - 1)
     probe = with_overrides(sc, {"sim.t_final": probe_steps * sc.sim.dt_control})

@@ -107,7 +107,15 @@ def run_sweep(
     done = store.done_keys()
     index = store.plan_index()  # a reordered spec keeps the indices of the store's plan
     todo = [
-        CaseTask(index.get(c.key, c.index), c.key, c.params, c.doc, c.error_bound, c.error_after)
+        CaseTask(
+            index.get(c.key, c.index),
+            c.key,
+            c.params,
+            c.doc,
+            c.error_bound,
+            c.error_after,
+            c.scenario,
+        )
         for c in plan.cases
         if c.key not in done
     ]

@@ -35,7 +35,7 @@ import itertools
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -213,6 +213,9 @@ class Case:
         E_max of the pass criterion [m].
     error_after
         E_max applies from this time on [s].
+    scenario
+        The validated scenario object itself (its class and plugin references),
+        which the worker runs; ``doc`` is its record in the store.
     """
 
     index: int
@@ -221,6 +224,7 @@ class Case:
     doc: dict[str, Any]
     error_bound: float
     error_after: float = 0.0
+    scenario: Any = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -339,7 +343,7 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
         seen.add(key)
         if check:
             _check_case(sc, params)
-        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
+        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after, sc))
     return SweepPlan(spec, source, base.kind, e_max, cases)
 
 

@@ -11,11 +11,11 @@ diagnostics and the plant's grasp-constraint monitor.
 
 The physics are the reference's own compiled kernels
 (:mod:`cooplift.plants.dual_arm` for the plant modes and the object shares,
-:mod:`cooplift.plants._arm_kernels`, the IK of :mod:`._arm_common`); the
+:mod:`cooplift.plants._arm_kernels`, the line references of
+:mod:`cooplift.trajectories._planar_kernels`); the
 robust design's vertex bounds come from
-:func:`cooplift.sim.compiled._dual_common.uncertainty_bounds`, which is
-bit-for-bit :func:`cooplift.controllers.robust_sdre._bounds_kernel` with the
-vertex-independent work hoisted (tested).  What the reference does in NumPy
+:func:`cooplift.controllers._robust_kernels.uncertainty_bounds`, which is
+the kernel the Python robust SDRE calls too.  What the reference does in NumPy
 (reference assembly and unwrapping, feedback laws, MiSS surface, compensation,
 theorem matrix, constraint violation) is ported here in the same order of
 operations.
@@ -44,14 +44,15 @@ import math
 import numpy as np
 from numba import njit
 
+from cooplift.controllers import _robust_kernels as DC
 from cooplift.errors import RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants import dual_arm as DA
 from cooplift.riccati import kernels as RK
-from cooplift.sim.compiled import _arm_common as C
-from cooplift.sim.compiled import _dual_common as DC
+from cooplift.sim.compiled import _status as C
 from cooplift.sim.compiled._status import stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.trajectories import _planar_kernels as PK
 
 __all__ = ["run_dual_arm"]
 
@@ -89,7 +90,7 @@ def _reference(cfg, t, paths, pn, anchor, rq, rqd, rqdd, rtask, q3, J, Jinv, s3,
     """Both arms' joint references (``DualArmReference``); False if a pose is unreachable."""
     elbow_up = cfg[CF_ELBOW_UP] != 0.0
     for k in range(2):
-        if not C.line_reference(paths[k], 0.0, 0.0, 0.0, t, pn[k], elbow_up, q3, rqd[3 * k :],
+        if not PK.line_reference(paths[k], 0.0, 0.0, 0.0, t, pn[k], elbow_up, q3, rqd[3 * k :],
                                 rqdd[3 * k :], task2, J, Jinv, s3, v3):  # fmt: skip
             return False
         for j in range(3):
@@ -175,7 +176,7 @@ def _loop(
     ws3, wv, ws3c, wvc, big, fsh, fplant, rq, rqd, rqdd, rtask, q3, J, Jinv, s3, v3, task2,
     xc, e, Ke, u, ua, lo, hi, xd, xdotd, ao, t3, t4, t6, G, xs, kk,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Run control steps ``i0..N``; return ``(code, i)`` (``_arm_common.RUN_*``).
+    """Run control steps ``i0..N``; return ``(code, i)`` (``_status.RUN_*``).
 
     ``flags[FL_HOLD]`` 1: this step reuses ``Plast`` (gain hold); ``given[s]``
     1: solver ``s`` already holds this step's solution.  On ``RUN_NEED_SOLVE``
@@ -449,22 +450,16 @@ def _loop(
 
 # --------------------------------------------------------------------------- driver
 def _paths(ref) -> np.ndarray | None:
-    """``(2, PATH_SIZE)`` path vectors of both arms' grasp lines (None if not lines)."""
-    out = np.zeros((2, C.PATH_SIZE))
+    """``(2, PATH_SIZE)`` line records of both arms' grasp lines (None if not lines).
+
+    Each arm reference offers its own record through ``compiled()``.
+    """
+    out = np.zeros((2, PK.PATH_SIZE))
     for k, r in enumerate(ref.refs):
-        line = r.path
-        if type(line).__name__ != "StraightLine":
+        spec = r.compiled() if callable(getattr(r, "compiled", None)) else None
+        if spec is None:
             return None
-        prof = line.profile
-        kind = type(prof).__name__
-        if kind not in ("Quintic", "LiteralPaperB"):
-            return None
-        out[k, C.PATH_X0], out[k, C.PATH_Y0] = line.start
-        out[k, C.PATH_X1], out[k, C.PATH_Y1] = line.end
-        out[k, C.PATH_PHI] = line.phi
-        out[k, C.PATH_T] = prof.duration
-        out[k, C.PATH_EXTRAP] = float(getattr(prof, "extrapolate", False))
-        out[k, C.PATH_PROFILE] = C.PROFILE_QUINTIC if kind == "Quintic" else C.PROFILE_LITERAL
+        out[k] = spec.params[0]
     return out
 
 
@@ -543,9 +538,12 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     paths = _paths(ref)
     if paths is None:
         return None
-    pn = np.ascontiguousarray(np.stack([a._p for a in arms]))
+    pn = np.ascontiguousarray(np.stack([a.kernel_params for a in arms]))
     kin = [0, 1, 2, 13, 14]  # lengths and base: all the reference's IK reads
-    if any(not np.array_equal(r.arm._p[kin], a._p[kin]) for r, a in zip(ref.refs, arms)):
+    if any(
+        not np.array_equal(r.arm.kernel_params[kin], a.kernel_params[kin])
+        for r, a in zip(ref.refs, arms)
+    ):
         return None  # the reference's IK uses other kinematics than the controller
     if not (np.array_equal(plant._oL, pn[0]) and np.array_equal(plant._oR, pn[1])):
         return None  # task output through other kinematics
@@ -634,8 +632,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
         SR = np.zeros((2, nu, nu))
     ns = len(solvers)
     s1 = solvers[-1]
-    fs0, ist0, P0 = solvers[0]._fs, solvers[0]._ist, solvers[0]._P
-    fs1, ist1, P1 = s1._fs, s1._ist, s1._P
+    fs0, ist0, P0 = solvers[0].kernel_state()
+    fs1, ist1, P1 = s1.kernel_state()
     hold = law.hold
 
     n1 = N + 1
@@ -768,3 +766,8 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     if prep.finalize is not None:
         prep.finalize(res)
     return res
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())
