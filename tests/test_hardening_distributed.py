@@ -33,6 +33,8 @@ def _rows(db: Path) -> tuple[int, int]:
     con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=10)
     try:
         return tuple(con.execute("SELECT count(*), count(DISTINCT case_key) FROM cases").fetchone())
+    except sqlite3.OperationalError:  # the driver is still creating the schema
+        return (0, 0)
     finally:
         con.close()
 
