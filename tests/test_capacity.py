@@ -27,6 +27,13 @@ from cooplift.sim import ExitStatus, SimSettings, simulate
 
 
 # ------------------------------------------------------------------ synthetic search
+def _grid_cost(threshold: float, step: float, start: float = 0.0) -> int:
+    """Masses of the probe + coarse grid: 0 .. upper = 2 x the first failing grid mass."""
+    fail = start + (math.floor((threshold - start) / step) + 1) * step
+    upper = max(2 * fail, fail + step)
+    return math.floor(upper / step + 1e-9) + 1
+
+
 @pytest.mark.parametrize("batch", [1, 2, 3])
 @pytest.mark.parametrize("threshold", [0.004, 2.5, 7.3219, 11.2434])
 def test_bisection_brackets_a_known_threshold(threshold, batch):
@@ -41,12 +48,12 @@ def test_bisection_brackets_a_known_threshold(threshold, batch):
     assert r.capacity_kg <= threshold < r.upper_kg
     assert r.upper_kg - r.capacity_kg <= tol
     assert r.bounded and r.monotone
+    assert r.intervals == [(0.0, r.capacity_kg)] and not r.notes()
     assert len(calls) == len(set(calls)), "a mass was evaluated twice"
-    # cost from theory: stepping visits floor(T/step) + 2 masses (rounded up to whole
-    # batches); each refinement round shrinks the bracket by (batch + 1)
-    steps = math.floor(threshold / step) + 2
+    # cost from theory: the coarse grid on [0, 2 x first failure], then rounds that
+    # shrink the bracket by (batch + 1) each
     rounds = math.ceil(math.log(step / tol) / math.log(batch + 1))
-    assert len(calls) <= batch * math.ceil(steps / batch) + batch * rounds
+    assert len(calls) <= _grid_cost(threshold, step) + batch * rounds
 
 
 def _linear(threshold, slope=0.3):
@@ -60,13 +67,13 @@ def _linear(threshold, slope=0.3):
 
 
 def test_guided_search_is_exact_for_a_linear_margin():
-    # with a linear margin the secant through the first two feasible masses (round
-    # 1: 0 and 1 kg) hits the threshold, so round 2 (just below and just above it)
-    # closes the bracket: two rounds, four runs, wherever the threshold lies
+    # with a linear margin the secant through the two heaviest feasible grid masses
+    # hits the threshold, so one refinement round (just below and just above it)
+    # closes the bracket, wherever the threshold lies
     for T in (6.4321, 3.3, 7.9):
         r = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2)
         assert r.capacity_kg <= T < r.upper_kg <= r.capacity_kg + 0.01
-        assert (r.rounds, len(r.evaluations)) == (2, 4)
+        assert len(r.evaluations) == _grid_cost(T, 1.0) + 2
         plain = search_capacity(_linear(T), step=1.0, tol=0.01, batch=2, guided=False)
         assert plain.capacity_kg <= T < plain.upper_kg
         assert plain.rounds > r.rounds
@@ -77,7 +84,7 @@ def test_guided_search_is_exact_for_a_linear_margin():
 def test_guided_search_keeps_the_guarantee_for_curved_margins(power, batch):
     # a curved margin makes the predictions miss (a concave one overshoots); the
     # safeguards must still deliver a bracket narrower than tol around the threshold,
-    # in no more rounds than plain stepping + k-section
+    # in no more rounds than plain grid + k-section
     T = 3.77
 
     def f(m):
@@ -91,28 +98,52 @@ def test_guided_search_keeps_the_guarantee_for_curved_margins(power, batch):
     assert r.rounds <= plain.rounds
 
 
-def test_infeasible_start_brackets_from_zero_and_nothing_feasible_is_none():
+def test_infeasible_start_scans_down_to_zero_and_nothing_feasible_is_none():
     r = search_capacity(lambda m: m <= 0.7, start=2.0, step=1.0, tol=0.01)
-    assert r.capacity_kg <= 0.7 < r.upper_kg
+    assert r.capacity_kg <= 0.7 < r.upper_kg and r.monotone
+    assert r.intervals == [(0.0, r.capacity_kg)]
     r = search_capacity(lambda m: False, start=0.0, step=1.0)
-    assert r.capacity_kg is None and r.upper_kg == 0.0
+    assert r.capacity_kg is None and r.upper_kg == 0.0 and r.intervals == []
     assert r.binding_constraint == "infeasible"
+    assert r.lightest_fails and "the lightest payload tried, 0 kg, fails" in r.notes()[0]
 
 
 def test_unbounded_search_says_so():
     r = search_capacity(lambda m: True, step=1.0, max_mass=5.0)
     assert not r.bounded and r.capacity_kg == 5.0 and r.binding_constraint == "none"
+    assert any("still feasible at the end of the scan" in n for n in r.notes())
 
 
-def test_non_monotone_feasibility_is_reported():
-    # feasible on [0, 2.3] and again on [4.5, 6]; the first round (3, 4, 5) sees 3
-    # fail and 5 pass, which contradicts monotonicity
+def test_non_monotone_feasibility_finds_every_interval_and_is_flagged():
+    # feasible on [0, 2.3] and again on [4.5, 6]: the largest feasible payload is 6 kg,
+    # and the scan reports both intervals with both ends of each refined to tol
     def f(m):
         return m <= 2.3 or 4.5 <= m <= 6.0
 
-    r = search_capacity(f, step=1.0, batch=3, start=3.0)
-    assert not r.monotone
-    assert r.capacity_kg <= 2.3 < r.upper_kg
+    for batch in (1, 3):
+        r = search_capacity(f, step=1.0, batch=batch, start=3.0, tol=0.01)
+        assert not r.monotone
+        assert r.capacity_kg <= 6.0 < r.upper_kg <= r.capacity_kg + 0.01
+        (a0, b0), (a1, b1) = r.intervals
+        assert a0 == 0.0 and b0 <= 2.3 < b0 + 0.01
+        assert a1 - 0.01 < 4.5 <= a1 and b1 == r.capacity_kg
+        assert any("not monotone" in n for n in r.notes())
+
+
+def test_a_failing_lightest_probe_is_not_the_end():
+    # infeasible at 0 kg only (like MiSS at zero payload): the capacity is still found,
+    # the interval starts just above 0 and the result says the lightest probe failed
+    r = search_capacity(lambda m: 0.0 < m <= 4.2, step=1.0, tol=0.01)
+    assert r.capacity_kg <= 4.2 < r.upper_kg and not r.monotone
+    ((a, b),) = r.intervals
+    assert 0.0 < a <= 0.01 and b == r.capacity_kg
+    assert r.lightest_fails and r.notes()[0].startswith("the lightest payload tried, 0 kg")
+
+
+def test_a_monotone_flag_comes_from_the_measurements():
+    # a hole between grid points cannot be seen; the flag says what was measured
+    r = search_capacity(lambda m: not (1.2 < m < 1.4) and m <= 3.5, step=1.0, tol=0.01)
+    assert r.monotone and r.capacity_kg <= 3.5 < r.upper_kg
 
 
 @pytest.mark.parametrize(

@@ -36,10 +36,13 @@ __all__ = [
     "ErrorBound",
     "InputEnvelope",
     "Margin",
+    "Requirements",
     "RunCompleted",
     "actuator_label",
     "default_error_bound",
+    "judge",
     "standard_constraints",
+    "workspace_exit",
 ]
 
 #: E_max per scenario kind [m] (SPEC §8 values).
@@ -277,3 +280,171 @@ def default_error_bound(kind: str) -> float:
         raise ConfigError(
             "--error-bound", f"a value (no default E_max for scenario kind {kind!r})"
         ) from None
+
+
+# ------------------------------------------------------------------ requirements
+@dataclass(frozen=True)
+class Requirements:
+    """What a run must achieve: the one definition of *pass* for runs, sweeps and DLCC.
+
+    Built from a scenario's ``[requirements]`` section with the defaults of its
+    kind resolved (:meth:`cooplift.scenarios.base.RequirementsSection.resolve`).
+
+    Attributes
+    ----------
+    error_bound
+        E_max [m]: the task error norm of every task group stays at or below it (C2).
+    error_after
+        C2 applies from this time on [s] (0: the whole run).
+    actuator_envelope
+        Every commanded input stays inside its actuator envelope (C1).
+    envelope
+        Name prefix of C1 (``"torque_envelope"``, ``"rotor_envelope"``).
+    workspace_margin, workspace_min
+        The workspace is the bounding box of the task reference widened on every
+        side by ``workspace_margin`` times the larger of its diagonal and
+        ``workspace_min`` [m]; leaving it ends the run as ``diverged``.
+        ``workspace_margin = inf`` switches the check off.
+    ground_z, ground_tolerance
+        A task height (``z``) more than ``ground_tolerance`` below ``ground_z``
+        [m] ends the run as ``ground_contact``; ``ground_z = None``: no ground.
+    """
+
+    error_bound: float
+    error_after: float = 0.0
+    actuator_envelope: bool = True
+    envelope: str = "torque_envelope"
+    workspace_margin: float = 1.0
+    workspace_min: float = 1.0
+    ground_z: float | None = None
+    ground_tolerance: float = 0.05
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "error_bound_m": self.error_bound,
+            "error_after_s": self.error_after,
+            "actuator_envelope": self.actuator_envelope,
+            "workspace_margin": self.workspace_margin
+            if math.isfinite(self.workspace_margin)
+            else None,
+            "workspace_min_m": self.workspace_min,
+            "ground_z_m": self.ground_z,
+            "ground_tolerance_m": self.ground_tolerance,
+        }
+
+    def constraints(self, result: SimulationResult) -> list[Constraint]:
+        """C1 (if ``actuator_envelope``), C2 and C3 for the structure of ``result``."""
+        cons = standard_constraints(
+            result, self.error_bound, kind=self.envelope, error_after=self.error_after
+        )
+        if not self.actuator_envelope:
+            cons = [c for c in cons if not isinstance(c, InputEnvelope)]
+        return cons
+
+
+_Z_NAME = re.compile(r"(^|[ .])z \[m\]$")
+
+
+def _first(mask: np.ndarray) -> int | None:
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
+
+
+def workspace_exit(
+    result: SimulationResult, req: Requirements
+) -> tuple[ExitStatus, float, str] | None:
+    """The first sample at which the task left the workspace or went below the ground.
+
+    Returns ``(status, time, message)`` or ``None`` when the task stayed inside.
+    Only task outputs in metres are checked (all built-in kinds' task outputs
+    are positions).
+    """
+    Y, R = result.task, result.task_reference
+    if Y.size == 0:
+        return None
+    events: list[tuple[int, ExitStatus, str]] = []
+    if req.ground_z is not None:
+        zcols = [i for i, n in enumerate(result.task_names) if _Z_NAME.search(n)]
+        if zcols:
+            floor = req.ground_z - req.ground_tolerance
+            with np.errstate(invalid="ignore"):
+                below = np.any(Y[:, zcols] < floor, axis=1)
+            k = _first(below)
+            if k is not None:
+                z = float(np.min(Y[k, zcols]))
+                events.append(
+                    (
+                        k,
+                        ExitStatus.GROUND_CONTACT,
+                        f"the team went below the ground: z = {z:.3f} m < "
+                        f"{req.ground_z:g} m - {req.ground_tolerance:g} m at t = "
+                        f"{result.time[k]:.3f} s",
+                    )
+                )
+    if math.isfinite(req.workspace_margin):
+        cols = [i for i, n in enumerate(result.task_names) if n.endswith("[m]")]
+        fin = np.isfinite(R[:, cols]) if cols else np.zeros((0, 0), bool)
+        if cols and np.any(fin):
+            lo = np.nanmin(np.where(fin, R[:, cols], np.nan), axis=0)
+            hi = np.nanmax(np.where(fin, R[:, cols], np.nan), axis=0)
+            lo = np.where(np.isfinite(lo), lo, 0.0)
+            hi = np.where(np.isfinite(hi), hi, 0.0)
+            size = max(float(np.linalg.norm(hi - lo)), req.workspace_min)
+            pad = req.workspace_margin * size
+            with np.errstate(invalid="ignore"):
+                out = np.any((Y[:, cols] < lo - pad) | (Y[:, cols] > hi + pad), axis=1)
+            k = _first(out)
+            if k is not None:
+                events.append(
+                    (
+                        k,
+                        ExitStatus.DIVERGED,
+                        f"the task left the workspace (the reference's bounding box widened "
+                        f"by {pad:.3g} m) at t = {result.time[k]:.3f} s",
+                    )
+                )
+    if not events:
+        return None
+    k, status, msg = min(events, key=lambda e: e[0])
+    return status, float(result.time[k]), msg
+
+
+def _describe(c: Constraint, m: Margin, result: SimulationResult) -> str:
+    """One sentence on a violated constraint, with its numbers."""
+    at = f" at t = {m.violation_time:.3f} s" if math.isfinite(m.violation_time) else ""
+    if isinstance(c, ErrorBound):
+        worst = c.e_max * (1.0 - m.value)
+        window = f" after t = {c.after:g} s" if c.after > 0 else ""
+        return (
+            f"{m.name}: task error {worst * 1e3:.1f} mm exceeds E_max = {c.e_max * 1e3:g} mm"
+            f"{window} (first{at})"
+        )
+    if isinstance(c, InputEnvelope):
+        return (
+            f"{m.name}: commanded input outside the actuator envelope (first{at}; worst "
+            f"{-m.value:.3g} half-widths beyond the edge at t = {m.time:.3f} s)"
+        )
+    if isinstance(c, RunCompleted):
+        msg = f": {result.message}" if result.message else ""
+        return f"status: the run ended as {result.status.value}{at}{msg}"
+    return f"{m.name}: violated{at} (margin {m.value:.3g})"
+
+
+def judge(result: SimulationResult, req: Requirements):
+    """The verdict of ``result`` against ``req`` and the margins it was judged on.
+
+    Returns ``(Verdict, margins)``: the verdict passes when no margin is
+    negative; its reasons describe every violated constraint.
+    """
+    from cooplift.sim.result import Verdict
+
+    cons = req.constraints(result)
+    margins = tuple(c.margin(result) for c in cons)
+    bad = [(c, m) for c, m in zip(cons, margins) if m.violated]
+
+    def order(cm: tuple[Constraint, Margin]) -> tuple[int, float]:
+        t = cm[1].violation_time
+        return (0 if isinstance(cm[0], RunCompleted) else 1, t if math.isfinite(t) else math.inf)
+
+    reasons = tuple(_describe(c, m, result) for c, m in sorted(bad, key=order))
+    return Verdict(not reasons, reasons, req.to_dict()), margins

@@ -17,12 +17,7 @@ import typing
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from cooplift.capacity.constraints import (
-    Constraint,
-    Margin,
-    default_error_bound,
-    standard_constraints,
-)
+from cooplift.capacity.constraints import Constraint, Margin, judge
 from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.sim.result import ExitStatus
@@ -164,11 +159,11 @@ class ScenarioFeasibility:
     scenario
         The scenario, with its controller and policy already chosen.
     error_bound
-        E_max [m]; default by scenario kind (SPEC §8).
+        E_max [m]; default: the scenario's ``requirements.error_bound`` (by kind, SPEC §8).
     constraints
-        Override the standard C1 (per actuator), C2 (per task group), C3 set.
+        Override the requirements' C1 (per actuator), C2 (per task group), C3 set.
     error_after
-        C2 applies from this time on [s] (default 0: the whole run).
+        C2 applies from this time on [s]; default: ``requirements.error_after``.
     """
 
     def __init__(
@@ -177,17 +172,23 @@ class ScenarioFeasibility:
         error_bound: float | None = None,
         constraints: Sequence[Constraint] | None = None,
         *,
-        error_after: float = 0.0,
+        error_after: float | None = None,
     ) -> None:
         self.kind = scenario.kind
-        self.error_bound = (
-            default_error_bound(scenario.kind) if error_bound is None else float(error_bound)
-        )
-        if not (math.isfinite(self.error_bound) and self.error_bound > 0):
+        if error_bound is not None and not (math.isfinite(error_bound) and error_bound > 0):
             raise ConfigError("--error-bound", "a positive number of metres", error_bound)
-        if not (math.isfinite(error_after) and error_after >= 0):
+        if error_after is not None and not (math.isfinite(error_after) and error_after >= 0):
             raise ConfigError("--error-after", "a time >= 0 s", error_after)
-        self.error_after = float(error_after)
+        over: dict[str, float] = {}
+        if error_bound is not None:
+            over["error_bound"] = float(error_bound)
+        if error_after is not None:
+            over["error_after"] = float(error_after)
+        #: The scenario's ``[requirements]`` (kind defaults, CLI overrides): the same
+        #: definition of *pass* as a run's verdict and a sweep row's.
+        self.requirements = scenario.resolved_requirements(**over)
+        self.error_bound = self.requirements.error_bound
+        self.error_after = self.requirements.error_after
         self.constraints = None if constraints is None else tuple(constraints)
         self._doc = scenario.model_dump(mode="json", exclude_none=True)
         self._scenario: ScenarioBase | None = scenario
@@ -220,15 +221,15 @@ class ScenarioFeasibility:
             raise
         if res.status is ExitStatus.INTERRUPTED:
             raise KeyboardInterrupt
-        cons = self.constraints or tuple(
-            standard_constraints(
-                res, self.error_bound, kind=envelope_kind(self.kind), error_after=self.error_after
-            )
-        )
-        margins = tuple(c.margin(res) for c in cons)
+        if self.constraints is None:
+            verdict, margins = judge(res, self.requirements)
+            ok = verdict.passed
+        else:
+            margins = tuple(c.margin(res) for c in self.constraints)
+            ok = not any(m.violated for m in margins)
         return Evaluation(
             mass_kg,
-            not any(m.violated for m in margins),
+            ok,
             margins,
             wall_s=time.perf_counter() - t0,
             message=res.message,
@@ -268,8 +269,8 @@ def scenario_capacity(
     controller: str | None = None,
     policy: str | None = None,
     error_bound: float | None = None,
-    error_after: float = 0.0,
-    start: float = 0.0,
+    error_after: float | None = None,
+    start: float | None = None,
     step: float | None = None,
     tol: float = 0.01,
     max_mass: float | None = None,
@@ -287,14 +288,16 @@ def scenario_capacity(
     controller, policy
         Choose them (default: the scenario's own).
     error_bound
-        E_max [m] (default 0.04 for arms, 0.1 for quadrotor teams).
+        E_max [m] (default: the scenario's requirements; 0.04 for arms, 0.1 for
+        quadrotor teams).
     error_after
-        Apply E_max from this time on [s] (default 0: the whole run).
+        Apply E_max from this time on [s] (default: the scenario's requirements).
     start, step, tol
-        m0, Δm and δ of SPEC §8 [kg].  ``step`` defaults to the scenario's own
-        payload (1 kg if that is zero).
+        m0, Δm and δ of SPEC §8 [kg].  ``start`` and ``step`` default to the
+        scenario's own payload (``step``: 1 kg if that is zero).
     max_mass
-        Stop stepping beyond this mass [kg]; default ``start + 64 step``.
+        Upper end of the coarse scan [kg]; default twice the first failing mass
+        (see :func:`~cooplift.capacity.search.search_capacity`).
     workers
         Parallel simulations per round (a spawn-safe process pool is created
         unless ``pool`` is given).  ``None``: run ``start`` in this process
@@ -308,10 +311,10 @@ def scenario_capacity(
         Margin-guided stepping and refinement (see :func:`search_capacity`).
     """
     sc = select(scenario, controller, policy)
+    if start is None:
+        start = sc.payload_kg
     if step is None:
         step = sc.payload_kg if sc.payload_kg > 0 else 1.0
-    if max_mass is None:
-        max_mass = start + 64 * step
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ConfigError("--workers", "an integer >= 1", workers)
     feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)

@@ -1,26 +1,28 @@
-"""The DLCC search of SPEC §8: step the payload up until a constraint fails, then bisect.
+"""The DLCC search of SPEC §8: probe, scan a coarse grid, refine every transition.
 
 The search knows nothing about simulations: it asks a *feasibility callable*
-``feasible(mass_kg) -> Evaluation | bool`` and assumes feasibility is monotone
-in the mass (every mass below a feasible one is feasible).  It checks that
-assumption on the masses it evaluated and reports a violation instead of
-hiding it.
+``feasible(mass_kg) -> Evaluation | bool``.  It does not assume that
+feasibility is monotone in the mass: it probes from the start mass, steps up
+until a mass fails, scans the rest of a coarse grid from 0 to an upper bound,
+and refines both ends of every feasible interval it found.  The capacity is
+the heaviest feasible mass; the result lists the intervals and says whether
+the measured feasibility was monotone.
 
 With ``batch = k > 1`` the callable is evaluated on ``k`` masses at once
-through ``map_fn`` (e.g. a process pool's ``map``): the stepping phase tries
-``k`` consecutive steps per round, and the refinement splits the bracket into
-``k + 1`` parts per round instead of two (k-section), so the bracket shrinks
-by ``k + 1`` per round of parallel runs.
+through ``map_fn`` (e.g. a process pool's ``map``): the grid is evaluated
+``k`` masses per round, and a refinement splits its bracket into ``k + 1``
+parts per round instead of two (k-section).
 
-When the evaluations carry margins, the refinement is *guided*: the margin of
-the tightest constraint is nearly linear in the mass on the feasible side, so
-a secant through the two heaviest feasible masses predicts the threshold and
-the next round tries just below and just above it (safeguarded by k-section
-rounds; see :func:`search_capacity`).
+When the evaluations carry margins, the refinement of an interval's upper end
+is *guided*: the margin of the tightest constraint is nearly linear in the
+mass on the feasible side, so a secant through the heaviest feasible masses
+predicts the threshold and the next round tries just below and just above it
+(safeguarded by k-section rounds; see :func:`search_capacity`).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -30,7 +32,7 @@ from typing import Any
 from cooplift.capacity.constraints import Margin
 from cooplift.errors import ConfigError
 
-__all__ = ["CapacityResult", "Evaluation", "search_capacity"]
+__all__ = ["CapacityResult", "Evaluation", "feasible_intervals", "search_capacity"]
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,7 @@ class CapacityResult:
     ----------
     capacity_kg
         The largest mass found feasible (the lower end of the final bracket);
-        ``None`` when even the smallest mass tried was infeasible.
+        ``None`` when no mass tried was feasible.
     upper_kg
         The smallest mass found infeasible (``None`` if none was found below
         ``max_mass``).  ``upper_kg - capacity_kg <= tol`` when bounded.
@@ -108,10 +110,16 @@ class CapacityResult:
     evaluations
         Every evaluation, sorted by mass.
     monotone
-        False when some evaluated feasible mass lies above an infeasible one:
-        the bracket is then only one of possibly several transitions.
+        True only when the evaluated masses show one feasible interval that
+        starts at the lightest mass tried (measured, not assumed).
     bounded
-        False when the search reached ``max_mass`` without a failure.
+        False when the heaviest mass of the scan was feasible (the capacity
+        is then at least ``capacity_kg``).
+    intervals
+        Feasible intervals ``[(lightest, heaviest), ...]`` among the evaluated
+        masses, each end refined to ``tol`` (except at 0 and the scan's end).
+    scan_upper_kg
+        Upper end of the coarse scan [kg].
     wall_s
         Total wall time of the search [s].
     rounds
@@ -127,11 +135,38 @@ class CapacityResult:
     wall_s: float = 0.0
     rounds: int = 0
     tol: float = 0.01
+    intervals: list[tuple[float, float]] = field(default_factory=list)
+    scan_upper_kg: float | None = None
+
+    @property
+    def lightest(self) -> Evaluation | None:
+        """The evaluation at the lightest mass tried."""
+        return self.evaluations[0] if self.evaluations else None
+
+    @property
+    def lightest_fails(self) -> bool:
+        """True when the lightest mass tried was infeasible."""
+        return bool(self.evaluations) and not self.evaluations[0].feasible
 
     @property
     def binding_constraint(self) -> str:
         """Name of the binding constraint (``"none"`` when unbounded)."""
         return "none" if self.binding is None else self.binding.label
+
+    def notes(self) -> list[str]:
+        """Plain sentences on what the scan measured beyond the capacity itself."""
+        out: list[str] = []
+        lt = self.lightest
+        if lt is not None and not lt.feasible:
+            b = lt.binding
+            why = "" if b is None else f" ({b.label})"
+            out.append(f"the lightest payload tried, {lt.mass_kg:g} kg, fails{why}")
+        if len(self.intervals) > 1 or (self.intervals and not self.monotone):
+            spans = ", ".join(f"[{a:.3f}, {b:.3f}] kg" for a, b in self.intervals)
+            out.append(f"feasibility is not monotone in the payload: feasible on {spans}")
+        if not self.bounded and self.scan_upper_kg is not None:
+            out.append(f"still feasible at the end of the scan, {self.scan_upper_kg:g} kg")
+        return out
 
     @property
     def binding_time_s(self) -> float | None:
@@ -159,6 +194,10 @@ class CapacityResult:
             "tolerance_kg": self.tol,
             "bounded": self.bounded,
             "monotone": self.monotone,
+            "feasible_intervals_kg": [list(iv) for iv in self.intervals],
+            "scan_upper_kg": self.scan_upper_kg,
+            "lightest_feasible": None if self.lightest is None else self.lightest.feasible,
+            "notes": self.notes(),
             "rounds": self.rounds,
             "evaluations": [e.to_dict() for e in self.evaluations],
             "wall_s": self.wall_s,
@@ -167,8 +206,6 @@ class CapacityResult:
 
 Feasibility = Callable[[float], "Evaluation | bool"]
 
-#: A guided stepping round jumps at most this many steps ahead of the last feasible mass.
-JUMP = 8
 MapFn = Callable[[Callable[[float], Any], Sequence[float]], Iterable[Any]]
 
 
@@ -193,28 +230,44 @@ def search_capacity(
     start: float = 0.0,
     step: float = 1.0,
     tol: float = 0.01,
-    max_mass: float = 1000.0,
+    max_mass: float | None = None,
     batch: int = 1,
     map_fn: MapFn | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     guided: bool = True,
     known: Iterable[Evaluation] = (),
 ) -> CapacityResult:
-    """Find the largest feasible payload mass (SPEC §8).
+    """Find the largest feasible payload mass and every feasible interval (SPEC §8).
+
+    The search does not assume that feasibility is monotone in the mass; it
+    measures it:
+
+    1. *Probe and step*: ``start``, ``start + step``, ... until a mass fails
+       (or ``max_mass`` is reached: the result is then unbounded).
+    2. *Coarse grid*: the rest of the grid ``{0} ∪ {start + j step}`` on
+       ``[0, upper]``, where ``upper`` is ``max_mass`` or, by default, twice the
+       first failing mass (at most ``start + 64 step``); when the top of a
+       default scan is feasible again, stepping goes on until a mass fails.
+    3. *Refine* every change of feasibility between neighbouring grid masses
+       to ``tol``: both ends of every feasible interval.
+
+    The capacity is the heaviest feasible mass found; ``intervals`` are the
+    runs of feasible masses among all evaluated ones, and ``monotone`` is true
+    only when those show one interval starting at the lightest mass tried.
 
     Parameters
     ----------
     feasible
         ``feasible(mass_kg)`` returns an :class:`Evaluation` (or a bool).
     start
-        First mass tried, m0 [kg].  If it is infeasible and positive, the
-        search brackets downwards from 0.
+        First mass tried, m0 [kg] (the scenario's own payload for a scenario search).
     step
-        Stepping increment Δm [kg].
+        Grid spacing Δm [kg].
     tol
-        Bisection tolerance δ [kg]: the final bracket is narrower than this.
+        Refinement tolerance δ [kg]: every reported interval end is within δ of
+        an evaluated mass on the other side.
     max_mass
-        Give up stepping beyond this mass [kg] (the result is then unbounded).
+        Upper end of the scan [kg] (default: see 2. above).
     batch
         Masses evaluated per round (use the number of parallel workers).
     map_fn
@@ -223,14 +276,14 @@ def search_capacity(
     on_evaluation
         Called with each evaluation as it arrives (progress display).
     guided
-        Use the margins to place refinement points: a secant through the
-        tightest constraint's margin at the two heaviest feasible masses
-        predicts where it reaches zero, and the round tries just below and
-        just above that mass.  A round that does not at least halve the
-        bracket is followed by a plain k-section round, so the search is
-        never slower than bisection by more than a factor of two and keeps
-        its guarantee (final bracket < ``tol``).  Feasibility callables that
-        return plain bools are always bisected.
+        Use the margins to place refinement points at the upper end of an
+        interval: a secant (a quadratic through three points, when it has a
+        root ahead) through the tightest constraint's margin at the heaviest
+        feasible masses predicts where it reaches zero, and the round tries just
+        below and just above that mass.  A round that does not halve the
+        bracket is followed by a plain k-section round, so the final bracket is
+        always below ``tol``.  Feasibility callables that return plain bools
+        are always bisected.
     known
         Evaluations already made (e.g. a probe run): not repeated.
 
@@ -243,9 +296,10 @@ def search_capacity(
     _check_positive("tol", tol)
     if tol < 1e-6:
         raise ConfigError("tol", "a tolerance >= 1e-6 kg", tol)
-    _check_positive("max_mass", max_mass)
-    if max_mass < start:
-        raise ConfigError("max_mass", f"a mass >= start ({start} kg)", max_mass)
+    if max_mass is not None:
+        _check_positive("max_mass", max_mass)
+        if max_mass < start:
+            raise ConfigError("max_mass", f"a mass >= start ({start} kg)", max_mass)
     if not (isinstance(batch, int) and batch >= 1):
         raise ConfigError("batch", "an integer >= 1", batch)
 
@@ -255,84 +309,86 @@ def search_capacity(
 
     def evaluate(masses: Sequence[float]) -> list[Evaluation]:
         nonlocal rounds
+        masses = [round(m, 9) for m in masses]
         todo = [m for m in dict.fromkeys(masses) if m not in seen]
-        if todo:
+        for i in range(0, len(todo), batch):
+            chunk = todo[i : i + batch]
             rounds += 1
             raw = (
-                list(map_fn(feasible, todo))
-                if map_fn is not None and len(todo) > 1
-                else [feasible(m) for m in todo]
+                list(map_fn(feasible, chunk))
+                if map_fn is not None and len(chunk) > 1
+                else [feasible(m) for m in chunk]
             )
-            for m, v in zip(todo, raw, strict=True):
+            for m, v in zip(chunk, raw, strict=True):
                 ev = _as_evaluation(m, v)
                 seen[m] = ev
                 if on_evaluation is not None:
                     on_evaluation(ev)
         return [seen[m] for m in masses]
 
-    # --- stepping: m0, m0 + Δm, ... in rounds of `batch`.  Guided: once two feasible
-    # masses predict the threshold, try just below/above it (at most `JUMP` steps ahead)
-    lo: float | None = None  # largest feasible mass known
-    hi: float | None = None  # smallest infeasible mass above lo
-    guessed_at: float | None = None  # lo of the last guided round
-    plain_next = False  # safeguard: one unguided round after a poor guided one
-
-    def guess_now() -> float | None:
-        nonlocal guessed_at
-        if not guided or plain_next or lo is None or lo == guessed_at:
-            return None  # same lo: the prediction would repeat
-        g = _root_guess(seen, lo)
-        if g is not None:
-            guessed_at = lo
-        return g
-
-    while hi is None:
-        guess = guess_now()
-        if guess is not None and lo is not None:
-            r = min(guess, lo + JUMP * step, max_mass)
-            masses = _refine_points(lo, max_mass + 0.45 * tol, tol, min(batch, 2), r)
-            masses += [lo + j * step for j in range(1, batch - len(masses) + 1)]
-        else:
-            first = start if lo is None else lo + step
-            masses = [first + j * step for j in range(batch)]
-        masses = sorted({round(m, 9) for m in masses if m <= max_mass + 1e-9})
+    # --- 1. probe at m0 and step up until a mass fails (or the scan's end)
+    cap = start + 64 * step if max_mass is None else max_mass
+    first_fail: float | None = None
+    j = 0
+    while first_fail is None:
+        masses = [start + (j + i) * step for i in range(batch)]
+        masses = [m for m in masses if m <= cap + 1e-9]
         if not masses:
             break
-        lo_before = lo
         for m, ev in zip(masses, evaluate(masses)):
-            if ev.feasible:
-                lo = m
-            else:
-                hi = m
+            if not ev.feasible:
+                first_fail = m
                 break
-        # a guided round that advanced less than one step is followed by a plain one
-        plain_next = guess is not None and (lo_before is None or lo - lo_before < step)
-    if hi is not None and lo is None and hi > 0:
-        # even m0 failed: bracket [0, m0]
-        ev0 = evaluate([0.0])[0]
-        if ev0.feasible:
-            lo = 0.0
-
-    if hi is None:  # never failed up to max_mass
-        return _finish(seen, lo, None, False, t0, rounds, tol)
-    if lo is None:  # nothing feasible
-        lightest = seen[min(seen)]
-        return _finish(seen, None, min(seen), True, t0, rounds, tol, binding=lightest)
-
-    # --- refine [lo, hi] until narrower than tol
-    while hi - lo > tol:
-        width = hi - lo
-        guess = guess_now()
-        pts = _refine_points(lo, hi, tol, batch, guess)
-        for m, ev in zip(pts, evaluate(pts)):
-            if ev.feasible:
-                lo = m
-            else:
-                hi = m
+        j += batch
+    # --- 2. the rest of the coarse grid on [0, upper]
+    if max_mass is not None:
+        upper = max_mass
+    elif first_fail is not None:
+        upper = min(max(2.0 * first_fail, first_fail + step), cap)
+    else:
+        upper = cap
+    n_below = math.floor(start / step + 1e-9)
+    grid = {0.0} | {start - i * step for i in range(1, n_below + 1)}
+    grid |= {start + i * step for i in range(math.floor((upper - start) / step + 1e-9) + 1)}
+    grid_sorted = sorted(round(m, 9) for m in grid if -1e-12 <= m <= upper + 1e-9)
+    grid_sorted = [max(m, 0.0) for m in grid_sorted]
+    evaluate(grid_sorted)
+    # feasible again at the top of a default scan: keep stepping until a mass fails
+    while max_mass is None and seen[grid_sorted[-1]].feasible:
+        nxt = [grid_sorted[-1] + (i + 1) * step for i in range(batch)]
+        nxt = [round(m, 9) for m in nxt if m <= cap + 1e-9]
+        if not nxt:
+            break
+        for m, ev in zip(nxt, evaluate(nxt)):
+            grid_sorted.append(m)
+            if not ev.feasible:
                 break
-        # safeguard: after a guided round that did not halve the bracket, a plain one
-        plain_next = guess is not None and hi - lo > 0.5 * width
-    return _finish(seen, lo, hi, True, t0, rounds, tol)
+    upper = grid_sorted[-1]
+
+    # --- 3. refine every change of feasibility between neighbouring grid masses
+    guessed_at: set[float] = set()
+    for a, b in itertools.pairwise(grid_sorted):
+        fa, fb = seen[a].feasible, seen[b].feasible
+        if fa == fb:
+            continue
+        lo, hi = a, b  # lo: the side with feasibility fa
+        plain_next = False
+        while hi - lo > tol:
+            width = hi - lo
+            guess = None
+            if fa and guided and not plain_next and lo not in guessed_at:
+                guess = _root_guess(seen, lo)
+                if guess is not None:
+                    guessed_at.add(lo)
+            pts = _refine_points(lo, hi, tol, batch, guess)
+            for m, ev in zip(pts, evaluate(pts)):
+                if ev.feasible == fa:
+                    lo = m
+                else:
+                    hi = m
+                    break
+            plain_next = guess is not None and hi - lo > 0.5 * width
+    return _finish(seen, upper, t0, rounds, tol)
 
 
 def _margin_of(ev: Evaluation, name: str) -> float | None:
@@ -411,29 +467,51 @@ def _refine_points(
     return out or [round(lo + 0.5 * width, 9)]
 
 
+def feasible_intervals(evaluations: Sequence[Evaluation]) -> list[tuple[float, float]]:
+    """Runs of consecutive feasible masses in ``evaluations``: ``[(lightest, heaviest), ...]``."""
+    out: list[tuple[float, float]] = []
+    cur: list[float] | None = None
+    for ev in sorted(evaluations, key=lambda e: e.mass_kg):
+        if ev.feasible:
+            if cur is None:
+                cur = [ev.mass_kg, ev.mass_kg]
+            else:
+                cur[1] = ev.mass_kg
+        elif cur is not None:
+            out.append((cur[0], cur[1]))
+            cur = None
+    if cur is not None:
+        out.append((cur[0], cur[1]))
+    return out
+
+
 def _finish(
-    seen: dict[float, Evaluation],
-    lo: float | None,
-    hi: float | None,
-    bounded: bool,
-    t0: float,
-    rounds: int,
-    tol: float,
-    binding: Evaluation | None = None,
+    seen: dict[float, Evaluation], upper: float, t0: float, rounds: int, tol: float
 ) -> CapacityResult:
     evs = [seen[m] for m in sorted(seen)]
-    ok = [e.mass_kg for e in evs if e.feasible]
-    bad = [e.mass_kg for e in evs if not e.feasible]
-    monotone = not (ok and bad and max(ok) > min(bad))
-    b_ev = binding if binding is not None else (seen[hi] if hi is not None else None)
+    intervals = feasible_intervals(evs)
+    lightest = evs[0]
+    monotone = len(intervals) == 0 or (len(intervals) == 1 and intervals[0][0] == lightest.mass_kg)
+    if not intervals:
+        return CapacityResult(
+            capacity_kg=None, upper_kg=lightest.mass_kg, binding=lightest.binding,
+            evaluations=evs, monotone=monotone, bounded=True,
+            wall_s=time.perf_counter() - t0, rounds=rounds, tol=tol, intervals=[],
+            scan_upper_kg=upper,
+        )  # fmt: skip
+    lo = intervals[-1][1]
+    above = [e for e in evs if e.mass_kg > lo and not e.feasible]
+    hi_ev = above[0] if above else None
     return CapacityResult(
         capacity_kg=lo,
-        upper_kg=hi,
-        binding=None if b_ev is None else b_ev.binding,
+        upper_kg=None if hi_ev is None else hi_ev.mass_kg,
+        binding=None if hi_ev is None else hi_ev.binding,
         evaluations=evs,
         monotone=monotone,
-        bounded=bounded,
+        bounded=hi_ev is not None,
         wall_s=time.perf_counter() - t0,
         rounds=rounds,
         tol=tol,
+        intervals=intervals,
+        scan_upper_kg=upper,
     )

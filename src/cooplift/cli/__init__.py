@@ -5,8 +5,11 @@ Exit codes (also in the README):
 - 0: success;
 - 1: an internal error (a bug: please report it, the traceback is shown);
 - 2: bad input (a scenario field, a file, an option): one line naming it;
-- 3: the run ended early with a recorded status (diverged, non-finite,
-  Riccati failure): the partial result is saved and marked ``"partial": true``;
+- 3: the run ended early with a recorded status (diverged, ground contact,
+  non-finite, Riccati failure): the partial result is saved and marked
+  ``"partial": true``;
+- 4: with ``run --check``: the run failed its verdict (any ``[requirements]``
+  not met, an early end included);
 - 130: interrupted (Ctrl-C).
 """
 
@@ -22,6 +25,7 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_PARTIAL = 3
+EXIT_VERDICT = 4
 EXIT_INTERRUPTED = 130
 
 app = typer.Typer(

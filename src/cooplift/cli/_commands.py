@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, EXIT_VERDICT, app
 from cooplift.errors import ConfigError
 from cooplift.sim.result import ExitStatus
 
@@ -63,33 +63,55 @@ def _progress_run(sc, quiet: bool):
         return sc.run(progress=lambda f: bar.update(task, completed=f))
 
 
+#: Verdict reasons printed under the run table (metrics.json has them all).
+_MAX_REASONS = 6
+
+
+def input_unit(res) -> str:
+    """The unit shared by every input name (``"N m"``, ``"rad/s"``), or ``""`` if mixed."""
+    import re
+
+    units = {m.group(1) for n in res.input_names if (m := re.search(r"\[([^\]]*)\]\s*$", n))}
+    return units.pop() if len(units) == 1 else ""
+
+
 def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console()
-    table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
+    verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+    table = Table(title=f"{res.metadata.get('scenario', '')}: status {res.status.value}{verdict}")
+    unit = input_unit(res)
     table.add_column("group")
     table.add_column("max error (mm)", justify="right")
     table.add_column("RMS error (mm)", justify="right")
-    table.add_column("max input norm", justify="right")
+    table.add_column(f"max input norm{f' ({unit})' if unit else ''}", justify="right")
     table.add_column("saturated", justify="right")
     for name, g in res.group_metrics().items():
 
-        def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g) -> str:
+        def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g, suffix: str = "") -> str:
             v = g.get(key)
-            return "-" if v is None else f"{v * scale:.{digits}f}"
+            return "-" if v is None else f"{v * scale:.{digits}f}{suffix}"
 
         table.add_row(
             name,
             fmt("max_error_m", 1e3),
             fmt("rms_error_m", 1e3),
             fmt("max_input_norm"),
-            fmt("saturated_fraction", 100.0, 1) + " %",
+            fmt("saturated_fraction", 100.0, 1, suffix=" %"),
         )
     console.print(table)
     if res.partial:
-        console.print(f"[red]run ended early[/red]: {res.message}")
+        console.print(f"[red]run ended early[/red] ({res.status.value}): {escape(res.message)}")
+    if res.verdict is not None and not res.verdict.passed:
+        console.print("[red]verdict fail[/red]:")
+        for reason in res.verdict.reasons[:_MAX_REASONS]:
+            console.print(f"  - {escape(reason)}", highlight=False)
+        if len(res.verdict.reasons) > _MAX_REASONS:
+            more = len(res.verdict.reasons) - _MAX_REASONS
+            console.print(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
     if out is not None:
         files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
         console.print("results: " + ", ".join(files))
@@ -108,7 +130,10 @@ def run(
         list[str] | None,
         typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+    quiet: Annotated[
+        bool,
+        typer.Option("--quiet", "-q", help="No table, no progress: one line with the outcome."),
+    ] = False,
     timeseries: Annotated[
         str,
         typer.Option(
@@ -116,6 +141,13 @@ def run(
             help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
         ),
     ] = "csv",
+    check: Annotated[
+        bool,
+        typer.Option(
+            "--check",
+            help="Exit 4 when the run fails its verdict ([requirements]), for scripts.",
+        ),
+    ] = False,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
     if timeseries not in ("csv", "npz", "none"):
@@ -128,8 +160,13 @@ def run(
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
+    else:
+        verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+        typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
+    if check and (res.verdict is None or not res.verdict.passed):
+        return EXIT_VERDICT
     return EXIT_PARTIAL if res.partial else EXIT_OK
 
 

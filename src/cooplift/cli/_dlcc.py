@@ -22,6 +22,13 @@ def _fmt_t(v: float | None) -> str:
     return "-" if v is None else f"{v:.3f} s"
 
 
+def _fmt_margin(v: float) -> str:
+    """A margin as the figures draw it: clipped at -1 (a diverged run's margin is huge)."""
+    from cooplift.capacity.plots import FLOOR
+
+    return f"< {FLOOR:+.0f}" if v < FLOOR else f"{v:+.3f}"
+
+
 def _slug(s: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s)
 
@@ -47,16 +54,25 @@ def dlcc(
         typer.Option("--error-bound", help="E_max [m] (default 0.04 arms, 0.1 quadrotors)."),
     ] = None,
     error_after: Annotated[
-        float,
-        typer.Option("--error-after", help="Apply E_max from this time on [s] (default 0)."),
-    ] = 0.0,
-    start: Annotated[float, typer.Option("--start", help="First payload m0 [kg].")] = 0.0,
+        float | None,
+        typer.Option(
+            "--error-after",
+            help="Apply E_max from this time on [s] (default: the scenario's [requirements]).",
+        ),
+    ] = None,
+    start: Annotated[
+        float | None,
+        typer.Option("--start", help="First payload m0 [kg] (default: the scenario's payload)."),
+    ] = None,
     step: Annotated[
-        float | None, typer.Option("--step", help="Stepping increment [kg] (default: payload).")
+        float | None, typer.Option("--step", help="Grid spacing [kg] (default: the payload).")
     ] = None,
     tol: Annotated[float, typer.Option("--tol", help="Bisection tolerance [kg].")] = 0.01,
     max_mass: Annotated[
-        float | None, typer.Option("--max-mass", help="Give up above this [kg].")
+        float | None,
+        typer.Option(
+            "--max-mass", help="Upper end of the scan [kg] (default: twice the first failure)."
+        ),
     ] = None,
     workers: Annotated[
         int | None,
@@ -72,14 +88,16 @@ def dlcc(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the result.")] = False,
 ) -> int:
-    """Heaviest payload carried along the trajectory within the actuator envelopes and E_max.
+    """Heaviest payload carried along the trajectory within the scenario's requirements.
 
-    Steps the payload up from --start by --step until a constraint fails (a
-    commanded torque or rotor speed outside its envelope, a task error above
-    E_max, or a run that stops early), then bisects to --tol.  Prints the
-    capacity and the binding constraint with its time, and writes dlcc.json,
-    dlcc_details.json and a plot of every constraint's margin against the
-    payload into --out.
+    A payload is feasible when its run passes the scenario's verdict
+    ([requirements]: commanded torques or rotor speeds inside their envelopes,
+    task error below E_max, a run that completes).  Probes --start (default:
+    the scenario's payload), steps up by --step until a mass fails, scans a
+    coarse grid from 0 to --max-mass, and refines both ends of every feasible
+    interval to --tol.  Prints the capacity, the feasible intervals and the
+    binding constraint with its time, and writes dlcc.json, dlcc_details.json
+    and a plot of every constraint's margin against the payload into --out.
     """
     from rich.console import Console
     from rich.markup import escape
@@ -97,14 +115,14 @@ def dlcc(
     n = workers
     target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
     err = Console(stderr=True)
-    console = Console(width=max(100, Console().width))
+    console = Console(width=max(140, Console().width))
 
     def show(ev) -> None:
         if quiet:
             return
         b = ev.binding
         verdict = "[green]feasible[/green]" if ev.feasible else "[red]fails[/red]"
-        detail = "" if b is None else f"  {escape(b.label)} margin {b.value:+.3f}"
+        detail = "" if b is None else f"  {escape(b.label)} margin {_fmt_margin(b.value)}"
         err.print(f"  m = {ev.mass_kg:8.4f} kg  {verdict}{detail}  ({ev.wall_s:.1f} s)")
 
     search: dict[str, Any] = dict(
@@ -133,27 +151,27 @@ def dlcc(
     from rich.table import Table
 
     table = Table(title=escape(f"DLCC: {sc.name or scenario}"))
-    for col in ("controller", "policy", "capacity", "binding constraint", "at t", "runs", "time"):
+    cols = ("controller", "policy", "capacity", "feasible intervals", "binding constraint",
+            "at t", "runs", "time")  # fmt: skip
+    for col in cols:
         table.add_column(
             col, justify="right" if col in ("capacity", "at t", "runs") else "left", no_wrap=True
         )
     summary: dict[str, dict[str, Any]] = {}
     details: dict[str, dict[str, Any]] = {}
     plots: list[Path] = []
+    notes: list[str] = []
     for c, per in results.items():
         for p, r in per.items():
             summary.setdefault(c, {})[p] = r.summary()
             details.setdefault(c, {})[p] = r.to_dict()
             cap = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
+            spans = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in r.intervals) or "-"
             table.add_row(
-                escape(c), escape(p), cap, escape(r.binding_constraint), _fmt_t(r.binding_time_s),
-                str(len(r.evaluations)), f"{r.wall_s:.1f} s",
+                escape(c), escape(p), cap, spans, escape(r.binding_constraint),
+                _fmt_t(r.binding_time_s), str(len(r.evaluations)), f"{r.wall_s:.1f} s",
             )  # fmt: skip
-            if not r.monotone:
-                err.print(
-                    f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
-                    "payload on the masses tried; the capacity is the first transition found"
-                )
+            notes += [f"{c}/{p}: {note}" for note in r.notes()]
             if not no_plots:
                 from cooplift.capacity.plots import plot_margins
 
@@ -162,6 +180,8 @@ def dlcc(
                     plot_margins(r, target / name, title=f"{sc.name or scenario}: {c} / {p}")
                 )
     console.print(table)
+    for note in notes:
+        console.print(f"[yellow]note[/yellow]: {escape(note)}")
     write_json_atomic(target / "dlcc.json", summary)
     write_json_atomic(target / "dlcc_details.json", details)
     if not quiet:

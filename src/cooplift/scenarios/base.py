@@ -13,6 +13,7 @@ whose field is the path in the file, e.g. ``arm.lengths[2]``.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import importlib
 import math
 import tomllib
@@ -31,6 +32,7 @@ from cooplift.sim import SimSettings, SimulationResult, simulate
 __all__ = [
     "KINDS",
     "Prepared",
+    "RequirementsSection",
     "ScenarioBase",
     "SimSection",
     "Strict",
@@ -88,6 +90,61 @@ class SimSection(Strict):
         )
 
 
+class RequirementsSection(Strict):
+    """``[requirements]``: what a run must achieve to *pass* (its verdict).
+
+    The same definition decides ``cooplift run``'s verdict (``--check``), a
+    sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
+    Defaults per kind: E_max = 0.04 m for arms, 0.1 m for quadrotor teams
+    (SPEC §8), over the whole run; commanded inputs inside their actuator
+    envelopes; the workspace is the task reference's bounding box widened by
+    its diagonal (at least 1 m) on every side; quadrotor teams have the ground
+    at z = 0.
+    """
+
+    error_bound: float | None = Field(
+        None, gt=0, description="E_max [m]; default 0.04 (arms) or 0.1 (quadrotor teams)."
+    )
+    error_after: float = Field(
+        0.0, ge=0, description="Apply E_max from this time on [s] (0: the whole run)."
+    )
+    actuator_envelope: bool = Field(
+        True, description="Every commanded input stays inside its actuator envelope."
+    )
+    workspace_margin: float = Field(
+        1.0,
+        ge=0,
+        description="Workspace: the reference's bounding box widened on every side by this "
+        "times its diagonal (at least workspace_min); leaving it ends the run as diverged.",
+    )
+    workspace_min: float = Field(
+        1.0, gt=0, description="Smallest size used for the workspace margin [m]."
+    )
+    ground_z: float | None = Field(
+        None, description="Ground height [m]; default 0 for quad_team, none for arms."
+    )
+    ground_tolerance: float = Field(
+        0.05, ge=0, description="Depth below ground_z that counts as ground contact [m]."
+    )
+
+    def resolve(self, kind: str, *, ground_z: float | None = None):
+        """The :class:`~cooplift.capacity.constraints.Requirements` with kind defaults filled."""
+        from cooplift.capacity.constraints import Requirements, default_error_bound
+        from cooplift.capacity.scenario import envelope_kind
+
+        return Requirements(
+            error_bound=self.error_bound if self.error_bound is not None
+            else default_error_bound(kind),
+            error_after=self.error_after,
+            actuator_envelope=self.actuator_envelope,
+            envelope=envelope_kind(kind),
+            workspace_margin=self.workspace_margin,
+            workspace_min=self.workspace_min,
+            ground_z=self.ground_z if self.ground_z is not None else ground_z,
+            ground_tolerance=self.ground_tolerance,
+        )  # fmt: skip
+
+
 @dataclass
 class Prepared:
     """Everything :func:`cooplift.sim.simulate` needs for one closed loop."""
@@ -126,6 +183,10 @@ class ScenarioBase(Strict):
     description: str = Field("", description="One or two sentences for humans.")
     seed: int = Field(0, ge=0, description="Seed of every random draw in the scenario.")
     sim: SimSection
+    requirements: RequirementsSection = RequirementsSection()
+
+    #: Ground height of this kind when ``requirements.ground_z`` is not given (None: no ground).
+    default_ground_z: ClassVar[float | None] = None
 
     #: Controller names this kind accepts in ``[controller] type``.
     controller_types: ClassVar[tuple[str, ...]] = ()
@@ -158,8 +219,32 @@ class ScenarioBase(Strict):
 
         ``sim.engine`` picks the reference Python loop or a compiled one; both
         produce the same :class:`SimulationResult` (the test suite checks that
-        they agree).
+        they agree).  The result is then judged against ``[requirements]``
+        (:meth:`judge`): leaving the workspace or hitting the ground sets the
+        status, and ``result.verdict`` says whether the run passed.
         """
+        return self.judge(self._run_engine(progress))
+
+    def resolved_requirements(self, **overrides: Any):
+        """The scenario's requirements with kind defaults (and ``overrides``) filled in."""
+        req = self.requirements.resolve(self.kind, ground_z=self.default_ground_z)
+        return dataclasses.replace(req, **overrides) if overrides else req
+
+    def judge(self, res: SimulationResult) -> SimulationResult:
+        """Apply the workspace/ground status and set ``res.verdict`` (see ``[requirements]``)."""
+        from cooplift.capacity.constraints import judge, workspace_exit
+        from cooplift.sim.result import ExitStatus
+
+        req = self.resolved_requirements()
+        if res.status is ExitStatus.COMPLETED:
+            exit_ = workspace_exit(res, req)
+            if exit_ is not None:
+                res.status, res.status_time, res.message = exit_
+        if res.status is not ExitStatus.INTERRUPTED:
+            res.verdict = judge(res, req)[0]
+        return res
+
+    def _run_engine(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         if self.sim.engine != "python":
             res = self.run_compiled()
             if res is not None:

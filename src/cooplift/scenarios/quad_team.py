@@ -316,6 +316,7 @@ class Scenario(ScenarioBase):
     )
 
     controller_types = ("rosmc", "sdre", "lqr")
+    default_ground_z = 0.0
 
     # --------------------------------------------------------------- protocol
     @property

@@ -1,12 +1,19 @@
 """Fixed-step closed-loop simulation and its result object."""
 
 from cooplift.sim.loop import SimSettings, check_components, rk4_step, simulate
-from cooplift.sim.result import ExitStatus, SimulationResult, atomic_directory, write_json_atomic
+from cooplift.sim.result import (
+    ExitStatus,
+    SimulationResult,
+    Verdict,
+    atomic_directory,
+    write_json_atomic,
+)
 
 __all__ = [
     "ExitStatus",
     "SimSettings",
     "SimulationResult",
+    "Verdict",
     "atomic_directory",
     "check_components",
     "rk4_step",

@@ -21,6 +21,7 @@ from cooplift.protocols import FloatArray
 __all__ = [
     "ExitStatus",
     "SimulationResult",
+    "Verdict",
     "atomic_directory",
     "publish",
     "write_json_atomic",
@@ -33,7 +34,11 @@ class ExitStatus(enum.Enum):
     COMPLETED = "completed"
     """The run reached ``t_final``."""
     DIVERGED = "diverged"
-    """A state left the divergence bound (``SimSettings.state_bound``)."""
+    """A state left the divergence bound (``SimSettings.state_bound``), or the task
+    output left the workspace of the scenario's requirements (the bounding box
+    of the task reference widened by a margin that scales with it)."""
+    GROUND_CONTACT = "ground_contact"
+    """A flying team went below the ground (``requirements.ground_z``): it crashed."""
     NON_FINITE = "non_finite"
     """A state, input or derivative became NaN or infinite."""
     RICCATI_FAILURE = "riccati_failure"
@@ -47,6 +52,33 @@ class ExitStatus(enum.Enum):
     @property
     def ok(self) -> bool:
         return self is ExitStatus.COMPLETED
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a run met its scenario's requirements (``[requirements]``).
+
+    ``status`` says how the simulation ended; the verdict says whether the run
+    did what was asked of it: the run completed, every commanded input stayed
+    inside its actuator envelope and the task error stayed below ``E_max`` in
+    the evaluation window.  ``reasons`` lists every requirement that failed.
+    """
+
+    passed: bool
+    reasons: tuple[str, ...] = ()
+    requirements: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def value(self) -> str:
+        """``"pass"`` or ``"fail"``."""
+        return "pass" if self.passed else "fail"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "verdict": self.value,
+            "verdict_reasons": list(self.reasons),
+            "requirements": dict(self.requirements),
+        }
 
 
 def _norms(a: FloatArray) -> FloatArray:
@@ -107,6 +139,8 @@ class SimulationResult:
     message: str = ""
     metadata: dict[str, Any] = field(default_factory=dict)
     extra_metrics: dict[str, Any] = field(default_factory=dict)
+    verdict: Verdict | None = None
+    """Set by :meth:`cooplift.scenarios.ScenarioBase.run` from the scenario's requirements."""
 
     # ------------------------------------------------------------------ metrics
     @property
@@ -169,6 +203,8 @@ class SimulationResult:
         un = self.input_norm()
         m: dict[str, Any] = {
             "status": self.status.value,
+            "verdict": None if self.verdict is None else self.verdict.value,
+            "verdict_reasons": [] if self.verdict is None else list(self.verdict.reasons),
             "partial": self.partial,
             "status_time_s": None if math.isnan(self.status_time) else self.status_time,
             "message": self.message,
@@ -184,6 +220,8 @@ class SimulationResult:
             "groups": self.group_metrics(),
         }
         m.update(self.extra_metrics)
+        if self.verdict is not None:
+            m["requirements"] = dict(self.verdict.requirements)
         return m
 
     # ------------------------------------------------------------------ export

@@ -60,7 +60,7 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
         "n_cases": len(plan.cases),
         "axes": plan.axes,
         "error_bound": plan.error_bound,
-        "error_after": spec.error_after,
+        "error_after": plan.error_after,
         "spec": spec.model_dump(mode="json"),
     }
     rows = [(c.index, c.key, json.dumps(c.params, sort_keys=True)) for c in plan.cases]

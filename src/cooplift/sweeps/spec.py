@@ -118,10 +118,15 @@ class SweepSpec(Strict):
     samples: int | None = Field(None, ge=1, le=10_000_000, description="Random: number of cases.")
     seed: int = Field(0, ge=0, description="Seed of the random sampling.")
     error_bound: float | None = Field(
-        None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
+        None,
+        gt=0,
+        description="E_max of the pass criterion [m]; default: the scenario's [requirements].",
     )
-    error_after: float = Field(
-        0.0, ge=0, description="Apply E_max from this time of each run on [s] (default 0)."
+    error_after: float | None = Field(
+        None,
+        ge=0,
+        description="Apply E_max from this time of each run on [s]; default: the scenario's "
+        "[requirements] (0 unless it says otherwise).",
     )
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="Dotted-path overrides applied to every case."
@@ -200,6 +205,7 @@ class SweepPlan:
     kind: str
     error_bound: float
     cases: list[Case]
+    error_after: float = 0.0
 
     @property
     def plan_hash(self) -> str:
@@ -254,7 +260,9 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
         fixed = _apply(base, spec.overrides)
     except ConfigError as err:
         raise ConfigError(f"overrides.{err.field}", err.expected, err.got) from None
-    e_max = spec.error_bound if spec.error_bound is not None else _bound(fixed.kind)
+    req = fixed.resolved_requirements()
+    e_max = spec.error_bound if spec.error_bound is not None else req.error_bound
+    e_after = spec.error_after if spec.error_after is not None else req.error_after
 
     # each axis value on its own, so that an error names the axis and the entry
     for i, ax in enumerate(spec.axes):
@@ -288,15 +296,15 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
             where = ", ".join(f"{k}={v!r}" for k, v in params.items())
             raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
         doc = sc.model_dump(mode="json", exclude_none=True)
-        ident = {"scenario": doc, "error_bound": e_max, "error_after": spec.error_after}
+        ident = {"scenario": doc, "error_bound": e_max, "error_after": e_after}
         key = hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
         if key in seen:  # two axis values that give the same scenario
             raise ConfigError(
                 "axes", "values that give distinct scenarios (duplicate case)", params
             )
         seen.add(key)
-        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
-    return SweepPlan(spec, source, base.kind, e_max, cases)
+        cases.append(Case(len(cases), key, params, doc, e_max, e_after))
+    return SweepPlan(spec, source, base.kind, e_max, cases, e_after)
 
 
 def _bound(kind: str) -> float:

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.capacity.constraints import standard_constraints
-from cooplift.capacity.scenario import envelope_kind, payload_fields
+from cooplift.capacity.constraints import judge
+from cooplift.capacity.scenario import payload_fields
 from cooplift.capacity.search import Evaluation
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.scenarios.base import parse_scenario
@@ -38,6 +38,7 @@ METRIC_COLUMNS: dict[str, str] = {
     "status_time_s": "REAL",
     "passed": "INTEGER NOT NULL",
     "feasible": "INTEGER NOT NULL",
+    "verdict": "TEXT",
     "max_error_m": "REAL",
     "rms_error_m": "REAL",
     "max_input_norm": "REAL",
@@ -109,17 +110,16 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         )
         binding = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
         row.update(
-            status="rejected", passed=0, feasible=0, binding_constraint=binding,
+            status="rejected", passed=0, feasible=0, verdict="fail", binding_constraint=binding,
             binding_time_s=0.0, message=str(err), metrics=json.dumps({}),
         )  # fmt: skip
         return _finish(row, t0)
     if res.status is ExitStatus.INTERRUPTED:
         raise KeyboardInterrupt
-    cons = standard_constraints(
-        res, task.error_bound, kind=envelope_kind(sc.kind), error_after=task.error_after
-    )
-    margins = tuple(c.margin(res) for c in cons)
-    ev = Evaluation(sc.payload_kg, not any(m.violated for m in margins), margins)
+    # the one definition of pass: the scenario's requirements, with the sweep's E_max window
+    req = sc.resolved_requirements(error_bound=task.error_bound, error_after=task.error_after)
+    verdict, margins = judge(res, req)
+    ev = Evaluation(sc.payload_kg, verdict.passed, margins)
     env = [m.value for m in margins if m.name.endswith("]") and "envelope[" in m.name]
     err_m = [m.value for m in margins if m.name.startswith("error_bound[")]
     metrics = res.metrics
@@ -131,21 +131,28 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         status_time_s=_num(res.status_time),
         passed=int(res.status.ok and all(v >= 0 for v in err_m)),
         feasible=int(ev.feasible),
+        verdict=verdict.value,
         max_error_m=_num(metrics.get("max_error_m")),
         rms_error_m=_num(metrics.get("rms_error_m")),
         max_input_norm=_num(metrics.get("max_input_norm")),
         saturated_fraction=_num(metrics.get("saturated_fraction")),
         envelope_margin=_num(min(env)) if env else None,
         error_margin=_num(min(err_m)) if err_m else None,
-        binding_constraint=None if binding is None else binding.label,
-        binding_time_s=(
-            None
-            if binding is None
-            else _num(binding.violation_time if binding.violated else binding.time)
-        ),
+        # a case that passed has no binding constraint (its tightest margin is in metrics)
+        binding_constraint=None if binding is None or ev.feasible else binding.label,
+        binding_time_s=(None if binding is None or ev.feasible else _num(binding.violation_time)),
         message=res.message,
         metrics=json.dumps(
-            _clean({**metrics, "margins": [m.to_dict() for m in margins]}), sort_keys=True
+            _clean(
+                {
+                    **metrics,
+                    "verdict": verdict.value,
+                    "verdict_reasons": list(verdict.reasons),
+                    "margins": [m.to_dict() for m in margins],
+                    "tightest": None if binding is None else binding.label,
+                }
+            ),
+            sort_keys=True,
         ),
     )
     del res  # the time series never leaves the worker
