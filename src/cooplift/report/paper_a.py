@@ -449,6 +449,43 @@ def _report(metrics: dict[str, Any], figures: list[str], quick: bool) -> str:
     return "".join(lines)
 
 
+def _mm(v: float | None, digits: int = 1) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v * 1e3:.{digits}f}"
+
+
+def tracking_claim(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[str, str]:
+    """Verdict and measurement of "case ``a`` tracks better than case ``b``".
+
+    Judged over the whole run (max and RMS error) and after the start-up
+    transient (max and RMS after 5 s), with rotor clipping counted against a
+    case: ``a`` must not clip rotors in more samples than ``b``.  Returns
+    ``("yes" | "no" | "partly: ...", measured text)``.
+    """
+    ma, mb = a["max_position_error_m"], b["max_position_error_m"]
+    ra, rb = a["rms_position_error_m"], b["rms_position_error_m"]
+    la, lb = a.get("max_position_error_after_5s_m"), b.get("max_position_error_after_5s_m")
+    qa, qb = a.get("rms_position_error_after_5s_m"), b.get("rms_position_error_after_5s_m")
+    sa = a.get("rotor_saturated_fraction") or 0.0
+    sb = b.get("rotor_saturated_fraction") or 0.0
+    whole = ma < mb and ra < rb
+    late = None if None in (la, lb, qa, qb) else (la < lb and qa < qb)
+    clip_ok = sa <= sb
+    measured = (
+        f"whole run: max {_mm(ma)} vs {_mm(mb)} mm, RMS {_mm(ra, 2)} vs {_mm(rb, 2)} mm; "
+        f"after 5 s: max {_mm(la)} vs {_mm(lb)} mm, RMS {_mm(qa, 2)} vs {_mm(qb, 2)} mm; "
+        f"rotors clipped in {sa * 100:.1f} % vs {sb * 100:.1f} % of samples"
+    )
+    parts = {"over the whole run": whole, "after 5 s": late, "without more rotor clipping": clip_ok}
+    known = {k: v for k, v in parts.items() if v is not None}
+    if all(known.values()):
+        return "yes", measured
+    if not any(v for k, v in known.items() if k != "without more rotor clipping"):
+        return "no", measured
+    held = [k for k, v in known.items() if v]
+    failed = [k for k, v in known.items() if not v]
+    return f"partly: holds {', '.join(held)}; not {', '.join(failed)}", measured
+
+
 def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
     out = []
 
@@ -456,17 +493,12 @@ def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
         a, b = c.get(key), c.get(other)
         if a is None or b is None:
             return
-        ma, mb = a["max_position_error_m"], b["max_position_error_m"]
-        ra, rb = a["rms_position_error_m"], b["rms_position_error_m"]
-        ok = ma < mb and ra < rb
+        verdict, measured = tracking_claim(a, b)
         out.append(
             {
                 "claim": f"ROSMC tracks better than the nominal SDRE ({what}, same gust and seed)",
-                "measured": f"max {ma * 1e3:.1f} vs {mb * 1e3:.1f} mm, RMS {ra * 1e3:.2f} vs "
-                f"{rb * 1e3:.2f} mm (after 5 s: max "
-                f"{(a.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} vs "
-                f"{(b.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm)",
-                "verdict": "yes" if ok else "no",
+                "measured": measured,
+                "verdict": verdict,
             }
         )
 
@@ -531,6 +563,63 @@ def _checks(c: dict[str, Any]) -> list[dict[str, str]]:
     return out
 
 
+def _late(m: Mapping[str, Any]) -> float:
+    v = m.get("max_position_error_after_5s_m")
+    return math.nan if v is None else float(v)
+
+
+def spiral_cascade_sentence(sp: Mapping[str, Any], sd: Mapping[str, Any]) -> str:
+    """Finding on the spiral after the start-up, ROSMC (``sp``) against SDRE (``sd``)."""
+    lr, ls = _late(sp), _late(sd)
+    if lr < ls:
+        how = (
+            "which the position sliding term treats as a matched disturbance and reduces: "
+            "after 5 s ROSMC"
+        )
+    else:
+        how = "which the position sliding term does not reduce here: after 5 s ROSMC"
+    return (
+        "With SPEC set-B drag (K_ft = 5.6e-4 N s/m per body) the 3 m/s gust pushes the "
+        "2.44 kg team with about 8 mN: the gust is nearly invisible in the errors. The "
+        "spiral's error after the start-up comes from the cascade (attitude references "
+        f"are followed with a lag, desired rates taken as zero), {how} {_mm(lr)} mm vs SDRE "
+        f"{_mm(ls)} mm. The overall maxima ({_mm(sp['max_position_error_m'], 0)} vs "
+        f"{_mm(sd['max_position_error_m'], 0)} mm) are set by the first second (velocity "
+        "step of the spiral start)."
+    )
+
+
+def rate_feedforward_sentence(
+    sp: Mapping[str, Any], sd: Mapping[str, Any], rf: Mapping[str, Any], rs: Mapping[str, Any]
+) -> str:
+    """Finding on attitude-rate feed-forward: how much it removes, and who stays ahead."""
+    falls_sdre = _late(rs) < _late(sd)
+    falls_rosmc = _late(rf) < _late(sp)
+    if falls_sdre and falls_rosmc:
+        lead = (
+            "Most of the spiral error after the start-up is the SPEC §3 simplification of "
+            "zero desired roll/pitch rates. With `controller.attitude_rate_feedforward = "
+            "true` (filtered differences of the desired angles) the max error after 5 s falls"
+        )
+    else:
+        lead = (
+            "The zero desired roll/pitch rates of SPEC §3 are not what limits the spiral "
+            "error after the start-up: with `controller.attitude_rate_feedforward = true` "
+            "the max error after 5 s goes"
+        )
+    verdict, _ = tracking_claim(rf, rs)
+    ahead = {"yes": "ROSMC stays ahead", "no": "ROSMC does not stay ahead"}.get(
+        verdict, f"ROSMC's lead is partial ({verdict.removeprefix('partly: ')})"
+    )
+    return (
+        f"{lead} from {_mm(_late(sd), 2)} to {_mm(_late(rs), 2)} mm (SDRE) and from "
+        f"{_mm(_late(sp), 2)} to {_mm(_late(rf), 2)} mm (ROSMC); {ahead} (whole-run max "
+        f"{_mm(rf['max_position_error_m'])} vs {_mm(rs['max_position_error_m'])} mm, RMS "
+        f"{_mm(rf['rms_position_error_m'])} vs {_mm(rs['rms_position_error_m'])} mm; after "
+        f"5 s {_mm(_late(rf), 2)} vs {_mm(_late(rs), 2)} mm)."
+    )
+
+
 def _findings(c: dict[str, Any]) -> list[str]:
     from cooplift.controllers.rosmc import cascade_modes, min_damping
 
@@ -566,33 +655,10 @@ def _findings(c: dict[str, Any]) -> list[str]:
             )
     sp, sd = c.get("spiral"), c.get("spiral_sdre")
     if sp and sd:
-        f.append(
-            "With SPEC set-B drag (K_ft = 5.6e-4 N s/m per body) the 3 m/s gust pushes the "
-            "2.44 kg team with about 8 mN: the gust is nearly invisible in the errors. The "
-            "spiral's error after the start-up comes from the cascade (attitude references "
-            "are followed with a lag, desired rates taken as zero), which the position "
-            "sliding term treats as a matched disturbance: after 5 s ROSMC "
-            f"{(sp.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm vs SDRE "
-            f"{(sd.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm. The overall maxima "
-            f"({sp['max_position_error_m'] * 1e3:.0f} vs "
-            f"{sd['max_position_error_m'] * 1e3:.0f} mm) "
-            "are set by the first second (velocity step of the spiral start)."
-        )
+        f.append(spiral_cascade_sentence(sp, sd))
     rf, rs = c.get("spiral_rate_ff"), c.get("spiral_rate_ff_sdre")
     if rf and rs and sp and sd:
-        f.append(
-            "Most of the spiral error after the start-up is the SPEC §3 simplification of "
-            "zero desired roll/pitch rates. With `controller.attitude_rate_feedforward = "
-            "true` (filtered differences of the desired angles) the max error after 5 s "
-            f"falls from {(sd.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} to "
-            f"{(rs.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} mm (SDRE) and from "
-            f"{(sp.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} to "
-            f"{(rf.get('max_position_error_after_5s_m') or 0) * 1e3:.2f} mm (ROSMC); ROSMC "
-            "stays ahead (whole-run max "
-            f"{rf['max_position_error_m'] * 1e3:.1f} vs {rs['max_position_error_m'] * 1e3:.1f} mm,"
-            f" RMS {rf['rms_position_error_m'] * 1e3:.1f} vs "
-            f"{rs['rms_position_error_m'] * 1e3:.1f} mm)."
-        )
+        f.append(rate_feedforward_sentence(sp, sd, rf, rs))
     lq = c.get("spiral_lqr")
     if lq and sd:
         diff = abs(lq["max_position_error_m"] - sd["max_position_error_m"])
@@ -619,8 +685,9 @@ def _findings(c: dict[str, Any]) -> list[str]:
             "Per-vehicle sensor noise (5 mm, 0.02 m/s, 5 mrad, 0.02 rad/s; every vehicle "
             "computes its own wrench from its own measurement): with yaw bandwidth 2 rad/s "
             f"ROSMC max after 5 s {(nz.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm "
-            f"vs SDRE {(nzs.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm, but the "
-            "switching terms pass the noise on (chattering "
+            f"vs SDRE {(nzs.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm, "
+            + ("but" if _late(nz) < _late(nzs) else "and")
+            + " the switching terms pass the noise on (chattering "
             f"{nz.get('chattering_rad_s2') or 0:.0f} vs {nzs.get('chattering_rad_s2') or 0:.0f} "
             f"rad/s^2, rotors clipped {(nz.get('rotor_saturated_fraction') or 0) * 100:.1f} % vs "
             f"{(nzs.get('rotor_saturated_fraction') or 0) * 100:.1f} % of samples)."

@@ -452,38 +452,103 @@ def _differences(m: dict[str, Any]) -> list[str]:
     return out
 
 
+def robust_vs_nominal_sentence(robust: tuple[float, float], nominal: tuple[float, float]) -> str:
+    """Finding on the robust SDRE against the nominal SDRE with the same weight (max errors [m])."""
+    (rl, rr), (nl, nr) = robust, nominal
+    head = (
+        f"- Finding: the robust SDRE's errors ({_mm(rl)}/{_mm(rr)} mm) are "
+        f"{{}} than the nominal SDRE's with the same Q = c^2 Qhat ({_mm(nl)}/{_mm(nr)} mm)"
+    )
+    if rl < nl and rr < nr:
+        return head.format("smaller") + (
+            ": on this model the auxiliary-system terms H + a^2 M, which weight the joint "
+            "rates, buy accuracy."
+        )
+    if rl > nl and rr > nr:
+        return head.format("larger") + (
+            ": on this model the auxiliary-system terms H + a^2 M, which weight the joint "
+            "rates, cost accuracy."
+        )
+    return head.format("neither smaller nor larger on both arms") + (
+        ": on this model the auxiliary-system terms H + a^2 M do not change the accuracy "
+        "consistently."
+    )
+
+
+def miss_weight_sentence(
+    miss: tuple[float, float], miss_same_weight: tuple[float, float], robust: tuple[float, float]
+) -> str:
+    """How much of the MiSS-versus-robust error gap the larger position weight explains."""
+    ml, mr = miss
+    wl, wr = miss_same_weight
+    gap = max(ml, mr) - max(robust)
+    by_weight = max(ml, mr) - max(wl, wr)
+    head = (
+        f"- Finding: MiSS with Qhat gives {_mm(ml)}/{_mm(mr)} mm, "
+        f"with c^2 Qhat {_mm(wl)}/{_mm(wr)} mm"
+    )
+    if gap <= 0:
+        return head + (
+            "; MiSS is not less accurate than the robust SDRE here, so there is no gap to explain."
+        )
+    share = by_weight / gap
+    if share > 0.5:
+        return head + (
+            f"; most ({min(share, 1.0):.0%}) of the robust-versus-MiSS gap in the worst arm's "
+            "error comes from the 25 times larger position weight of the robust design "
+            "(SPEC §7 gives MiSS Qhat), not from the auxiliary system."
+        )
+    return head + (
+        f"; the 25 times larger position weight of the robust design explains only "
+        f"{max(share, 0.0):.0%} of the robust-versus-MiSS gap in the worst arm's error: "
+        "most of it comes from elsewhere (the auxiliary system or the switching law)."
+    )
+
+
+def closed_chain_sentence(
+    full: tuple[float, float], mass_only: tuple[float, float], saturated: float
+) -> str:
+    """Whether length uncertainty hurts on the exact closed chain (max errors [m])."""
+    (cl, cr), (ol, orr) = full, mass_only
+    nums = (
+        f"{_mm(cl)}/{_mm(cr)} mm with up to {saturated:.0%} of samples saturated, against "
+        f"{_mm(ol)}/{_mm(orr)} mm with mass uncertainty only"
+    )
+    if max(cl, cr) > 1.5 * max(ol, orr):
+        return (
+            f"- Finding: on the exact closed chain the length uncertainty is what hurts: {nums}. "
+            "Nominal joint targets of two arms whose true lengths differ cannot both be met "
+            "on a rigid grasp, so the joint-space controllers squeeze the object; the "
+            "load-sharing model (mode P) cannot show this."
+        )
+    return (
+        f"- Finding: on the exact closed chain the length uncertainty adds little: {nums} "
+        "(less than 1.5 times the worst arm's error)."
+    )
+
+
 def _findings(m: dict[str, Any]) -> list[str]:
-    """Comparisons that go beyond the paper's claims, stated from the numbers."""
+    """Comparisons that go beyond the paper's claims, each sentence chosen from the numbers."""
     out: list[str] = []
 
     def pair(key: str) -> tuple[float, float]:
         return m[key]["left"]["max_error_m"], m[key]["right"]["max_error_m"]
 
     if "cooperative" in m and "cooperative_sdre" in m:
-        (rl, rr), (nl, nr) = pair("cooperative"), pair("cooperative_sdre")
-        verdict = "smaller" if rl < nl and rr < nr else "not smaller"
-        out.append(f"- Finding: the robust SDRE's errors ({_mm(rl)}/{_mm(rr)} mm) are {verdict} "
-                   f"than the nominal SDRE's with the same Q = c^2 Qhat ({_mm(nl)}/{_mm(nr)} "
-                   "mm): on this model the auxiliary-system terms H + a^2 M, which weight the "
-                   "joint rates, do not buy accuracy.")  # fmt: skip
-    if "cooperative_miss" in m and "cooperative_miss_same_weight" in m:
-        (ml, mr), (wl, wr) = pair("cooperative_miss"), pair("cooperative_miss_same_weight")
-        out.append(f"- Finding: MiSS with Qhat gives {_mm(ml)}/{_mm(mr)} mm, with c^2 Qhat "
-                   f"{_mm(wl)}/{_mm(wr)} mm; most of the robust-versus-MiSS gap comes from the "
-                   "25 times larger position weight of the robust design (SPEC §7 gives MiSS "
-                   "Qhat), not from the auxiliary system.")  # fmt: skip
-    if "cooperative_closed_chain" in m and "cooperative_closed_chain_mass_only" in m:
-        (cl, cr), (ol, orr) = (
-            pair("cooperative_closed_chain"),
-            pair("cooperative_closed_chain_mass_only"),
+        out.append(robust_vs_nominal_sentence(pair("cooperative"), pair("cooperative_sdre")))
+    if "cooperative_miss" in m and "cooperative_miss_same_weight" in m and "cooperative" in m:
+        out.append(
+            miss_weight_sentence(
+                pair("cooperative_miss"), pair("cooperative_miss_same_weight"), pair("cooperative")
+            )
         )
+    if "cooperative_closed_chain" in m and "cooperative_closed_chain_mass_only" in m:
         sat = max(m["cooperative_closed_chain"][a]["saturated_fraction"] for a in ("left", "right"))
-        out.append(f"- Finding: on the exact closed chain the length uncertainty is what hurts: "
-                   f"{_mm(cl)}/{_mm(cr)} mm with up to {sat:.0%} of samples saturated, against "
-                   f"{_mm(ol)}/{_mm(orr)} mm with mass uncertainty only. Nominal joint targets "
-                   "of two arms whose true lengths differ cannot both be met on a rigid grasp, "
-                   "so the joint-space controllers squeeze the object; the load-sharing model "
-                   "(mode P) cannot show this.")  # fmt: skip
+        out.append(
+            closed_chain_sentence(
+                pair("cooperative_closed_chain"), pair("cooperative_closed_chain_mass_only"), sat
+            )
+        )
     return out
 
 
