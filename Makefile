@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench docs-numbers clean
 
 setup: $(STAMP)
 
@@ -33,6 +33,11 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/run_all.py
+
+# rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 2 min)
+# and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
+docs-numbers: setup
+	$(BIN)/python -m cooplift.report.docs_numbers
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info .pytest_cache
