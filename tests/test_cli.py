@@ -48,7 +48,11 @@ def test_scenarios_list_and_show_round_trip(tmp_path, capsys):
         assert name in listed
     assert main(["scenarios", "show", "single-arm-line"]) == 0
     text = capsys.readouterr().out
+    assert load_scenario("single-arm-line").to_toml() != text  # the commented file itself
+    assert main(["scenarios", "show", "single-arm-line", "--resolved"]) == 0
+    text = capsys.readouterr().out  # every key written out, to copy and edit
     path = tmp_path / "copy.toml"
+    assert text.count("mass = 3.1") == 1
     path.write_text(text.replace("mass = 3.1", "mass = 2.0"))
     sc = load_scenario(path)
     assert sc.payload_kg == 2.0

@@ -28,6 +28,7 @@ def both(name: str, overrides: dict):
     sc = with_overrides(load_scenario(name), overrides)
     fast = run_dual_arm(sc, sc.prepare())
     assert fast is not None, "configuration not compiled"
+    sc.judge(fast)  # status and verdict from [requirements], as ScenarioBase.run does
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.get("engine") == "compiled"
     return fast, ref

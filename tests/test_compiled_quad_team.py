@@ -44,6 +44,7 @@ def both(overrides: dict, name: str = "paper-a-spiral"):
     sc = with_overrides(load_scenario(name), overrides)
     fast = compiled(sc)
     assert fast is not None, "configuration not covered by the compiled loop"
+    sc.judge(fast)  # status and verdict from [requirements], as ScenarioBase.run does
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.pop("engine") == "compiled"
     return fast, ref

@@ -214,11 +214,89 @@ def scenarios_list(ctx: typer.Context) -> None:
 
 
 @scenarios_app.command("show")
-def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
-    """Print a built-in scenario as TOML (copy it, edit it, `cooplift run` it)."""
+def scenarios_show(
+    name: Annotated[
+        str, typer.Argument(help="A built-in scenario name or a TOML file of your own.")
+    ],
+    resolved: Annotated[
+        bool,
+        typer.Option(
+            "--resolved", help="Every key with its value, defaults included (files: always)."
+        ),
+    ] = False,
+    sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+) -> None:
+    """Print a built-in scenario as TOML, or a scenario file with every default resolved."""
     from cooplift.scenarios import builtin_text
+    from cooplift.scenarios.base import builtin_names, commented_toml
 
-    sys.stdout.write(builtin_text(name))
+    is_builtin = name in builtin_names() and not Path(name).is_file()
+    if is_builtin and not resolved and not sets:
+        sys.stdout.write(builtin_text(name))
+        return
+    sc = load_with_sets(name, sets or [])
+    src = f"built-in scenario {name}" if is_builtin else str(name)
+    sys.stdout.write(
+        commented_toml(
+            sc,
+            header=f"{src}, every key resolved (cooplift {_version()}).\n"
+            "Keys shown as comments are computed from others when not set.",
+        )
+    )
+
+
+def _version() -> str:
+    from cooplift import __version__
+
+    return __version__
+
+
+@app.command()
+def new(
+    kind: Annotated[str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team.")],
+    file: Annotated[Path, typer.Argument(help="The TOML file to write (must not exist).")],
+    from_: Annotated[
+        str | None,
+        typer.Option(
+            "--from", help="Start from this built-in scenario (default: the kind's defaults)."
+        ),
+    ] = None,
+) -> None:
+    """Write a complete, commented scenario file: every key, its value and what it means."""
+    from cooplift.scenarios.base import (
+        KIND_REFERENCE,
+        commented_toml,
+        load_scenario,
+        parse_scenario,
+        scenario_class,
+    )
+    from cooplift.sim.result import publish
+
+    scenario_class(kind)  # one line naming `kind` if unknown
+    if file.exists():
+        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file))
+    if not file.parent.is_dir():
+        raise ConfigError("FILE", "a path in an existing directory", str(file))
+    if from_ is not None:
+        sc = load_scenario(from_)
+        if sc.kind != kind:
+            raise ConfigError("--from", f"a built-in scenario of kind {kind!r}", from_)
+        sc = sc.model_copy(update={"name": file.stem})
+        header = f"A {kind} scenario, from the built-in {from_} (cooplift {_version()})."
+    else:
+        ref = load_scenario(KIND_REFERENCE[kind])
+        doc = {"kind": kind, "name": file.stem, "sim": {"t_final": ref.sim.t_final}}
+        sc = parse_scenario(doc)
+        header = f"A {kind} scenario with the kind's defaults (cooplift {_version()})."
+    text = commented_toml(
+        sc,
+        header=header + "\nEvery key is given; delete the ones you do not change (they keep these"
+        "\nvalues). Run it with `cooplift run " + file.name + "`.",
+    )
+    tmp = file.with_name(f".{file.name}.tmp")
+    tmp.write_text(text)
+    publish(tmp, file)
+    typer.echo(f"wrote {file}")
 
 
 @app.command()
@@ -235,11 +313,33 @@ def validate(
 @app.command()
 def schema(
     kind: Annotated[str | None, typer.Argument(help="Scenario kind (default: all kinds).")] = None,
+    defaults: Annotated[
+        bool,
+        typer.Option(
+            "--defaults", help="A readable list instead: every key, its default and its meaning."
+        ),
+    ] = False,
 ) -> None:
     """Print the JSON schema of scenario files (for editor completion of TOML)."""
     from cooplift.scenarios.base import KINDS, scenario_class
 
     kinds = [kind] if kind else list(KINDS)
+    if defaults:
+        from cooplift.scenarios.base import (
+            KIND_REFERENCE,
+            commented_toml,
+            load_scenario,
+            parse_scenario,
+        )
+
+        for k in kinds:
+            scenario_class(k)
+            t = load_scenario(KIND_REFERENCE[k]).sim.t_final
+            sc = parse_scenario({"kind": k, "sim": {"t_final": t}})
+            sys.stdout.write(
+                commented_toml(sc, header=f"Defaults of kind {k} (sim.t_final is required).") + "\n"
+            )
+        return
     schemas = {}
     for k in kinds:
         try:

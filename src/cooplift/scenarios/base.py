@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import enum
 import importlib
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -400,18 +402,55 @@ def load_scenario(source: str | Path) -> ScenarioBase:
     return parse_scenario(read_toml(path))
 
 
+_PART = re.compile(r"^(?P<key>[A-Za-z_][\w-]*)(?P<idx>(?:\[\d+\])*)$")
+
+
+def _split_path(dotted: str) -> list[str | int]:
+    """``"quadrotors[0].position"`` -> ``["quadrotors", 0, "position"]``."""
+    out: list[str | int] = []
+    for part in dotted.split("."):
+        m = _PART.match(part.strip())
+        if m is None:
+            raise ConfigError(
+                "--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass or quadrotors[0].yaw",
+                dotted,
+            )  # fmt: skip
+        out.append(m["key"])
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m["idx"])]
+    return out
+
+
 def _set_path(doc: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
+    parts = _split_path(dotted)
     cur: Any = doc
     for i, key in enumerate(parts[:-1]):
+        where = format_loc(parts[: i + 1])
+        if isinstance(key, int):
+            if not isinstance(cur, list):
+                raise ConfigError(where, "a key, not an index (this is not a list)", cur)
+            if not key < len(cur):
+                raise ConfigError(where, f"an index below {len(cur)} (the list's length)", key)
+            cur = cur[key]
+            continue
         nxt = cur.get(key) if isinstance(cur, dict) else None
         if nxt is None:
+            if isinstance(parts[i + 1], int):
+                raise ConfigError(where, "a list of tables to index (none is given here)", key)
             nxt = {}
             cur[key] = nxt
-        if not isinstance(nxt, dict):
-            raise ConfigError(".".join(parts[: i + 1]), "a table to descend into", nxt)
+        if not isinstance(nxt, dict | list):
+            raise ConfigError(where, "a table to descend into", nxt)
         cur = nxt
-    cur[parts[-1]] = value
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(cur, list) or not last < len(cur):
+            n = len(cur) if isinstance(cur, list) else 0
+            raise ConfigError(format_loc(parts), f"an index below {n}", last)
+        cur[last] = value
+    elif isinstance(cur, dict):
+        cur[last] = value
+    else:
+        raise ConfigError(format_loc(parts[:-1]), "a table (use an index for a list)", last)
 
 
 def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
@@ -472,3 +511,57 @@ def dumps_toml(doc: Mapping[str, Any], _prefix: str = "") -> str:
                 lines.append(f"[[{name}]]")
                 lines.append(dumps_toml(item, f"{name}.").strip("\n"))
     return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+# --------------------------------------------------------------- commented TOML
+#: The built-in scenario each kind's defaults were calibrated on (``cooplift new KIND``).
+KIND_REFERENCE: dict[str, str] = {
+    "single_arm": "single-arm-line",
+    "dual_arm": "paper-b-cooperative",
+    "quad_team": "paper-a-spiral",
+}
+
+
+def _comment(info: Any) -> str:
+    desc = (getattr(info, "description", None) or "").strip()
+    return f"  # {desc}" if desc else ""
+
+
+def _commented(model: BaseModel, prefix: str = "") -> list[str]:
+    lines: list[str] = []
+    tables: list[tuple[str, Any, Any]] = []
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            tables.append((name, value, info))
+        elif isinstance(value, list) and value and all(isinstance(v, BaseModel) for v in value):
+            tables.append((name, value, info))
+        elif value is None:
+            lines.append(f"# {name} = (not set: computed){_comment(info)}")
+        else:
+            if isinstance(value, enum.Enum):
+                value = value.value
+            lines.append(f"{name} = {_toml_value(value)}{_comment(info)}")
+    for name, value, info in tables:
+        full = f"{prefix}{name}"
+        desc = _comment(info) or _comment(type(value[0] if isinstance(value, list) else value))
+        if isinstance(value, list):
+            for item in value:
+                lines += ["", f"[[{full}]]{desc}", *_commented(item, f"{full}.")]
+        else:
+            doc = (type(value).__doc__ or "").strip().splitlines()
+            first = re.sub(r"^``\[[^\]]*\]``(?: / ``\[[^\]]*\]``)?:\s*", "", doc[0]) if doc else ""
+            head = f"  # {first}" if first else desc
+            lines += ["", f"[{full}]{head}", *_commented(value, f"{full}.")]
+    return lines
+
+
+def commented_toml(scenario: ScenarioBase, *, header: str = "") -> str:
+    """The scenario as TOML with every key, resolved, and each key's description as a comment.
+
+    Keys whose default is computed from others (``None`` in the model, e.g. the
+    link inertias of a uniform bar) are written as comments.  The text parses
+    back to the same scenario.
+    """
+    out = [f"# {line}" if line else "#" for line in header.splitlines()] if header else []
+    return "\n".join([*out, *_commented(scenario)]) + "\n"

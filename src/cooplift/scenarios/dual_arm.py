@@ -22,7 +22,7 @@ masses, the controller and the task output (direct kinematics, Paper B eqs.
 from __future__ import annotations
 
 import math
-from typing import Literal, Self
+from typing import Annotated, Literal, Self
 
 import numpy as np
 from pydantic import Field
@@ -33,7 +33,17 @@ from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
 from cooplift.protocols import FloatArray, Reference
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
-from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
+from cooplift.scenarios.sections import (
+    ArmSection,
+    ArmWeights,
+    LinePath,
+    NonNeg,
+    NonNeg3,
+    Pos3,
+    PosFloat,
+    UncertaintySection,
+    Vec2,
+)
 from cooplift.sim.result import SimulationResult
 from cooplift.trajectories.planar import ArmJointReference
 from cooplift.uncertainty import draw_gamma, perturb_arm
@@ -85,6 +95,66 @@ class PlantSection(Strict):
     )
 
 
+PAPER_B_GAMMA0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]
+"""Paper B's bounds on the relative errors of (l1, l2, l3, m1, m2, m3)."""
+
+
+class DualArmSection(ArmSection):
+    """``[left_arm]`` / ``[right_arm]``: SPEC §6 placeholders with the two calibrated values.
+
+    The link inertias (SPEC: uniform bars m l^2/12) and the viscous friction are
+    calibrated (docs/paper_b.md): without them the robust design's poles (about
+    1e5 rad/s) make a 1 kHz controller unstable.
+    """
+
+    inertias: Pos3 | None = Field(
+        [1.0, 0.5, 0.2],
+        description="Centroidal inertias [kg m^2] (calibrated: link + reflected motor inertia).",
+    )
+    viscous: NonNeg3 = Field(
+        [0.1, 0.1, 0.05],
+        description="Viscous friction b_v [N m s/rad] (calibrated; SPEC 0.5, 0.4, 0.2).",
+    )
+
+
+class LeftArmSection(DualArmSection):
+    """``[left_arm]`` (base at x = -0.5 m)."""
+
+    base: Vec2 = Field([-0.5, 0.0], description="Position of joint 1 [m].")
+
+
+class RightArmSection(DualArmSection):
+    """``[right_arm]`` (base at x = +0.5 m)."""
+
+    base: Vec2 = Field([0.5, 0.0], description="Position of joint 1 [m].")
+
+
+class DualArmWeights(ArmWeights):
+    """Riccati weights of one arm, ``Qhat = q blkdiag(I3, v I3)``, ``Rhat = diag(r)``.
+
+    ``q = 5 x 10^p`` with p = 1, calibrated (SPEC §9 proposal p = 4, "tune p to hit
+    max|e| of a few mm").
+    """
+
+    q: PosFloat = Field(5.0e1, description="Position weight (5 x 10^p, p = 1 calibrated).")
+
+
+class RightArmWeights(DualArmWeights):
+    """Weights of the right arm (Paper B: R = 1e-3 I)."""
+
+    r: Pos3 = Field([1e-3, 1e-3, 1e-3], description="Diagonal of R [1/(N m)^2].")
+
+
+class DualArmUncertainty(UncertaintySection):
+    """``[uncertainty]``: Paper B's bounds by default (``gamma0 = 0`` for the nominal plant)."""
+
+    gamma0: Annotated[list[NonNeg], Field(min_length=6, max_length=6)] = Field(
+        PAPER_B_GAMMA0,
+        description="Bounds on the relative errors of (l1, l2, l3, m1, m2, m3); default Paper "
+        "B's [0.3, 0.1, 0.05, 0.5, 0.3, 0.2].",
+    )
+
+
 class DualArmController(Strict):
     """``[controller]``: which law, which policy, and its design parameters."""
 
@@ -100,8 +170,8 @@ class DualArmController(Strict):
         2.5e4, gt=0, description="Object policy: weight on the object pose error [1/m^2]."
     )
     object_v: float = Field(0.0, ge=0, description="Object policy: rate weight relative to q.")
-    left: ArmWeights = ArmWeights()
-    right: ArmWeights = ArmWeights(r=[1e-3, 1e-3, 1e-3])
+    left: DualArmWeights = DualArmWeights()
+    right: RightArmWeights = RightArmWeights()
     a: float = Field(15.0, gt=0, description="Design parameter a (Paper B: 15).")
     b: float = Field(30.0, gt=0, description="Design parameter b (Paper B: 30).")
     c: float = Field(5.0, gt=0, description="Design parameter c (Paper B: 5).")
@@ -211,14 +281,14 @@ class Scenario(ScenarioBase):
     """Two arms carrying a payload along Paper B's straight line."""
 
     kind: Literal["dual_arm"] = "dual_arm"
-    left_arm: ArmSection = ArmSection(base=[-0.5, 0.0])
-    right_arm: ArmSection = ArmSection(base=[0.5, 0.0])
+    left_arm: LeftArmSection = LeftArmSection()
+    right_arm: RightArmSection = RightArmSection()
     plant: PlantSection = PlantSection()
     payload: PayloadSection = PayloadSection()
     object: ObjectSection = ObjectSection()
     path: LinePath = LinePath()
     controller: DualArmController = DualArmController()
-    uncertainty: UncertaintySection = UncertaintySection()
+    uncertainty: DualArmUncertainty = DualArmUncertainty()
     saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
 
     controller_types = ("robust_sdre", "sdre", "miss")

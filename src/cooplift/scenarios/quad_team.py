@@ -66,7 +66,7 @@ from cooplift.plants.quadrotor import (
     motor_torque,
 )
 from cooplift.protocols import Disturbance
-from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
+from cooplift.scenarios.base import Prepared, ScenarioBase, SimSection, Strict, with_overrides
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
 
@@ -185,7 +185,7 @@ class TrajectorySection(Strict):
 
 
 class SlidingSection(Strict):
-    """Switching term of one ROSMC subsystem (SPEC §4 defaults)."""
+    """Switching term of one ROSMC subsystem (``[controller.rotational]``: SPEC §4 defaults)."""
 
     k_s: float = Field(2.0, ge=0, description="Reaching gain [1/s].")
     eta0: float = Field(0.1, ge=0, description="Switching margin eta_0.")
@@ -196,6 +196,29 @@ class SlidingSection(Strict):
         return SlidingParams(
             self.k_s, self.eta0, tuple(self.disturbance_bound), self.boundary_layer
         )
+
+
+class TranslationalSliding(SlidingSection):
+    """``[controller.translational]``: the position subsystem's switching term, calibrated.
+
+    SPEC §4 proposes k_s = 2, eta0 = 0.1, Phi = 0.05 (slope k_s + eta0/Phi = 4 1/s inside
+    the layer); linearised at hover that leaves the position/attitude cascade with a mode
+    of damping ratio 0.006 (:func:`cooplift.controllers.rosmc.cascade_modes`), which rings
+    for tens of seconds.  The default is slope 1 1/s (damping >= 0.30); `reproduce
+    paper-a` also runs the SPEC values.
+    """
+
+    k_s: float = Field(0.5, ge=0, description="Reaching gain [1/s] (SPEC §4: 2; calibrated).")
+    eta0: float = Field(0.05, ge=0, description="Switching margin eta_0 (SPEC §4: 0.1).")
+    boundary_layer: float = Field(0.1, gt=0, description="Boundary layer Phi (SPEC §4: 0.05).")
+
+
+class QuadSimSection(SimSection):
+    """``[sim]`` of a quadrotor team: a 5 ms control period by default (SPEC: 1-10 ms)."""
+
+    dt_control: float = Field(
+        0.005, gt=0, le=1.0, description="Control period [s]; SDRE solved every step."
+    )
 
 
 class NoiseSection(Strict):
@@ -223,7 +246,7 @@ class ControllerSection(Strict):
     allocation_weights: Annotated[
         list[Annotated[float, Field(gt=0)]], Field(min_length=4, max_length=4)
     ] = Field([1.0, 1.0, 1.0, 1.0], description="(w_F, w_M, w_M, w_psi) of W_q (SPEC §2).")
-    translational: SlidingSection = SlidingSection()
+    translational: TranslationalSliding = TranslationalSliding()
     rotational: SlidingSection = SlidingSection()
     sensor_noise: NoiseSection = NoiseSection()
     riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that reuse the last P.")
@@ -240,9 +263,14 @@ class ControllerSection(Strict):
 
 
 class WindSection(Strict):
-    """``[wind]``: none, constant, gust (SPEC §4 1-cos) or dryden; ``turbulence`` adds Dryden."""
+    """``[wind]``: none, constant, gust (SPEC §4 1-cos) or dryden; ``turbulence`` adds Dryden.
 
-    type: Literal["none", "constant", "gust", "dryden"] = Field("gust", description="Model.")
+    No ``[wind]`` (or no ``type``) means no wind; the Paper A scenarios set the gust.
+    """
+
+    type: Literal["none", "constant", "gust", "dryden"] = Field(
+        "none", description="Model (default: no wind)."
+    )
     velocity: Vec3 = Field([0.0, 0.0, 0.0], description="constant: wind velocity [m/s].")
     amplitude: Vec3 = Field([3.0, 0.0, 0.0], description="gust: peak V_m [m/s].")
     start: float = Field(5.0, description="gust: t0 [s].")
@@ -282,7 +310,7 @@ class GraspSection(Strict):
     payload_position: Vec3 = Field([0.0, 0.0, 0.0], description="Payload centre at rest [m].")
     duration: float = Field(5.0, gt=0, description="Common quintic duration of every approach [s].")
     arrival_radius: float = Field(
-        0.02, gt=0, description="Arrived: within this of the grasp point [m]."
+        0.01, gt=0, description="Arrived: within this of the grasp point [m]."
     )
 
 
@@ -290,6 +318,7 @@ class Scenario(ScenarioBase):
     """A team of quadrotors grasping or carrying one payload (Paper A)."""
 
     kind: Literal["quad_team"] = "quad_team"
+    sim: QuadSimSection
     mode: Literal["carry", "grasp"] = Field("carry", description="carry or grasp (see module doc).")
     quadrotor: QuadrotorSection = QuadrotorSection()
     quadrotors: list[QuadrotorPlacement] = Field(
