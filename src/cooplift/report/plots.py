@@ -7,6 +7,7 @@ needed), so it is safe in worker processes and headless CI.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
 
 from cooplift.sim.result import publish
 
-__all__ = ["new_figure", "plot_result", "save_figure"]
+__all__ = ["build_figures", "new_figure", "plot_result", "save_figure", "state_pairs"]
 
 
 def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0, 5.0)):
@@ -53,44 +54,168 @@ def _mark_status(ax, res: SimulationResult) -> None:
                 va="top", fontsize=8)  # fmt: skip
 
 
-def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> list[Path]:
-    """Write the standard figures of a run into ``directory``.
+_UNIT = re.compile(r"\s*\[([^\]]*)\]\s*$")
 
-    Figures: ``states.png`` (each position-like state against its reference,
-    and the rates), ``inputs.png`` (commanded and applied input with the
-    actuator envelope), ``path.png`` (task-space path against the desired
-    one), ``errors.png`` (task error norm per group) and ``input_norms.png``.
+
+def _unit(name: str) -> str:
+    m = _UNIT.search(name)
+    return m.group(1) if m else ""
+
+
+def _bare(name: str) -> str:
+    """``"q0.dx [m/s]"`` -> ``"dx"``; ``"left q1 [rad]"`` -> ``"left q1"``."""
+    base = _UNIT.sub("", name).strip()
+    return base.rsplit(".", 1)[-1]
+
+
+def _units_label(what: str, names: list[str]) -> str:
+    units = sorted({u for u in (_unit(n) for n in names) if u})
+    return f"{what} [{', '.join(units)}]" if units else what
+
+
+#: Pose references (x, y, z, psi) per vehicle: the state names that match each coordinate.
+_POSE = ("x", "y", "z", "psi")
+
+
+def state_pairs(
+    res: SimulationResult,
+) -> tuple[list[tuple[int | None, int]], list[tuple[int | None, int]]]:
+    """Which state each reference component belongs to: ``(positions, rates)``.
+
+    Each list holds ``(state index or None, reference index)``.  Arms have states
+    ``[q, qdot]`` with ``q`` the reference; teams track poses ``(x, y, z, psi)``
+    per vehicle, matched by state name (``x``/``vx``/``dx`` ...); a reference
+    component without a matching state (the team's yaw, held as a quaternion)
+    gets ``None``.
     """
-    directory = Path(directory)
-    t = res.time
-    out: list[Path] = []
-    nq = res.reference_position.shape[1]
     n = res.states.shape[1]
+    nq = res.reference_position.shape[1]
+    if n == 2 * nq:
+        return [(i, i) for i in range(nq)], [(nq + i, i) for i in range(nq)]
+    pos: list[tuple[int | None, int]] = []
+    vel: list[tuple[int | None, int]] = []
+    if nq % 4 == 0:
+        names = [_UNIT.sub("", s).strip() for s in res.state_names]
+        k_veh = nq // 4
+        for i in range(nq):
+            k, c = divmod(i, 4)
+            pre = f"q{k}." if k_veh > 1 else ""
+            coord = _POSE[c]
 
-    # states against references
-    fig, axes = new_figure(2, 1, size=(9, 6))
-    ax_p, ax_v = axes[0, 0], axes[1, 0]
-    colours = [f"C{i % 10}" for i in range(max(nq, 1))]
-    for i in range(min(nq, n)):
-        ax_p.plot(t, res.states[:, i], color=colours[i], label=res.state_names[i])
-        ax_p.plot(t, res.reference_position[:, i], color=colours[i], ls="--", lw=0.8)
-        if nq + i < n:
-            ax_v.plot(t, res.states[:, nq + i], color=colours[i], label=res.state_names[nq + i])
-            ax_v.plot(t, res.reference_velocity[:, i], color=colours[i], ls="--", lw=0.8)
-    ax_p.set_ylabel("position (solid) / reference (dashed)")
-    ax_v.set_ylabel("rate (solid) / reference (dashed)")
-    ax_v.set_xlabel("t [s]")
-    for ax in (ax_p, ax_v):
+            def find(cands: tuple[str, ...], pre=pre) -> int | None:
+                for cand in cands:
+                    for j, nm in enumerate(names):
+                        if nm == pre + cand or (not pre and nm == cand):
+                            return j
+                return None
+
+            pos.append((find((coord,)), i))
+            vel.append((find(("v" + coord, "d" + coord)), i))
+        return pos, vel
+    return [(None, i) for i in range(nq)], [(None, i) for i in range(nq)]
+
+
+def _ref_name(res: SimulationResult, i: int) -> str:
+    nq = res.reference_position.shape[1]
+    if res.states.shape[1] != 2 * nq and nq % 4 == 0:
+        k, c = divmod(i, 4)
+        return (f"q{k}." if nq > 4 else "") + _POSE[c]
+    return f"component {i}"
+
+
+def _title(fig, res: SimulationResult, what: str) -> None:
+    name = res.metadata.get("scenario") or res.metadata.get("kind") or "run"
+    ctrl = res.metadata.get("controller")
+    extra = f" ({ctrl})" if ctrl else ""
+    status = "" if res.status.ok else f", {res.status.value}"
+    fig.suptitle(f"{name}{extra}: {what}{status}", fontsize=11)
+
+
+def _plot_states(res: SimulationResult):
+    t = res.time
+    pos, vel = state_pairs(res)
+    paired = {j for j, _ in pos + vel if j is not None}
+    others = [j for j in range(res.states.shape[1]) if j not in paired]
+    rows = 2 + (1 if others else 0)
+    fig, axes = new_figure(rows, 1, size=(9, 3 * rows))
+    labels = []
+    for ax, pairs, ref, what in (
+        (axes[0, 0], pos, res.reference_position, "position"),
+        (axes[1, 0], vel, res.reference_velocity, "rate"),
+    ):
+        names = []
+        for c, (j, i) in enumerate(pairs):
+            col = f"C{c % 10}"
+            if j is not None:
+                ax.plot(t, res.states[:, j], color=col, label=res.state_names[j])
+                names.append(res.state_names[j])
+                lab = None
+            else:
+                lab = f"{_ref_name(res, i)} reference (no matching state)"
+            ax.plot(t, ref[:, i], color=col, ls="--", lw=0.8, label=lab)
+        ax.set_ylabel(_units_label(f"{what} (solid) / reference (dashed)", names))
+        labels.append(ax)
+    if others:
+        ax = axes[2, 0]
+        for c, j in enumerate(others):
+            ax.plot(t, res.states[:, j], color=f"C{c % 10}", label=res.state_names[j])
+        ax.set_ylabel(_units_label("other states", [res.state_names[j] for j in others]))
+        labels.append(ax)
+    labels[-1].set_xlabel("t [s]")
+    for ax in labels:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=3, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=4, loc="best")
         _mark_status(ax, res)
-    out.append(save_figure(fig, directory / f"{prefix}states.png"))
+    _title(fig, res, "states and references")
+    return fig
+
+
+def _plot_path(res: SimulationResult):
+    groups = [(name, list(range(res.task.shape[1]))[sl]) for name, sl in res.task_groups.items()]
+    groups = [(g, idx) for g, idx in groups if len(idx) >= 2]
+    if not groups:
+        return None
+    three_d = any(len(idx) >= 3 for _, idx in groups)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 6), layout="constrained")
+    ax = fig.add_subplot(projection="3d" if three_d else None)
+    for gi, (name, idx) in enumerate(groups):
+        cols = idx[:3] if three_d else idx[:2]
+        act = [res.task[:, c] for c in cols]
+        ref = [res.task_reference[:, c] for c in cols]
+        ax.plot(*act, color=f"C{gi}", label=name)
+        ax.plot(*ref, color=f"C{gi}", ls="--", lw=0.8, label=f"{name} desired")
+    first = groups[0][1]
+    ax.set_xlabel(
+        f"{_bare(res.task_names[first[0]]).split()[-1]} [{_unit(res.task_names[first[0]])}]"
+    )
+    ax.set_ylabel(
+        f"{_bare(res.task_names[first[1]]).split()[-1]} [{_unit(res.task_names[first[1]])}]"
+    )
+    if three_d:
+        ax.set_zlabel(
+            f"{_bare(res.task_names[first[2]]).split()[-1]} [{_unit(res.task_names[first[2]])}]"
+        )
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    _title(fig, res, "task-space path (solid) and desired (dashed)")
+    return fig
+
+
+def build_figures(res: SimulationResult) -> dict[str, Figure]:
+    """The standard figures of a run, by file stem (see :func:`plot_result`)."""
+    t = res.time
+    figs: dict[str, Figure] = {"states": _plot_states(res)}
 
     # inputs with envelope
     m = res.input_applied.shape[1]
     cols = min(m, 3)
     rows = int(np.ceil(m / cols)) if m else 1
-    fig, axes = new_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.6))
+    fig, axes = new_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.8))
     for i in range(m):
         ax = axes[i // cols, i % cols]
         ax.plot(t, res.input_commanded[:, i], color="0.6", lw=0.8, label="commanded")
@@ -100,31 +225,22 @@ def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> 
             ax.plot(t, lo, color="C3", lw=0.8, ls=":", label="envelope")
         if np.all(np.isfinite(hi)):
             ax.plot(t, hi, color="C3", lw=0.8, ls=":")
-        ax.set_title(res.input_names[i], fontsize=9)
+        ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9)
+        unit = _unit(res.input_names[i])
+        if i % cols == 0:
+            ax.set_ylabel(f"input [{unit}]" if unit else "input")
+        if i // cols == rows - 1 or i + cols >= m:
+            ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
         if i == 0:
             ax.legend(fontsize=7)
     for j in range(m, rows * cols):
         axes[j // cols, j % cols].set_visible(False)
-    out.append(save_figure(fig, directory / f"{prefix}inputs.png"))
-
-    # task-space path per group (first two coordinates of each group)
-    if res.task.shape[1] >= 2:
-        fig, axes = new_figure(1, 1, size=(6, 6))
-        ax = axes[0, 0]
-        for gi, (name, sl) in enumerate(res.task_groups.items()):
-            idx = list(range(res.task.shape[1]))[sl]
-            if len(idx) < 2:
-                continue
-            ax.plot(res.task[:, idx[0]], res.task[:, idx[1]], color=f"C{gi}", label=f"{name}")
-            ax.plot(res.task_reference[:, idx[0]], res.task_reference[:, idx[1]],
-                    color=f"C{gi}", ls="--", lw=0.8, label=f"{name} desired")  # fmt: skip
-        ax.set_xlabel(res.task_names[0])
-        ax.set_ylabel(res.task_names[1])
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        out.append(save_figure(fig, directory / f"{prefix}path.png"))
+    _title(fig, res, "commanded and applied inputs, actuator envelope")
+    figs["inputs"] = fig
+    path_fig = _plot_path(res)
+    if path_fig is not None:
+        figs["path"] = path_fig
 
     # error norms
     fig, axes = new_figure(1, 1, size=(8, 4))
@@ -136,7 +252,8 @@ def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> 
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _mark_status(ax, res)
-    out.append(save_figure(fig, directory / f"{prefix}errors.png"))
+    _title(fig, res, "task error norm per group")
+    figs["errors"] = fig
 
     # input norms
     fig, axes = new_figure(1, 1, size=(8, 4))
@@ -144,8 +261,22 @@ def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> 
     for name in res.input_groups:
         ax.plot(t, res.input_norm(name), label=name)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("applied input norm")
+    ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    out.append(save_figure(fig, directory / f"{prefix}input_norms.png"))
-    return out
+    _title(fig, res, "applied input norm per group")
+    figs["input_norms"] = fig
+    return figs
+
+
+def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> list[Path]:
+    """Write the standard figures of a run into ``directory``.
+
+    Figures: ``states.png`` (each state against its matching reference, and
+    every other state), ``inputs.png`` (commanded and applied input with the
+    actuator envelope), ``path.png`` (task-space path against the desired
+    one; 3-D for teams), ``errors.png`` (task error norm per group) and
+    ``input_norms.png``.  Every figure has a title and every axis its unit.
+    """
+    directory = Path(directory)
+    return [save_figure(f, directory / f"{prefix}{k}.png") for k, f in build_figures(res).items()]

@@ -1,0 +1,69 @@
+"""Figures: states paired with their own references, every state shown, titles and units."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from cooplift.report.plots import build_figures, plot_result, state_pairs
+from cooplift.scenarios import load_scenario, with_overrides
+
+_UNIT = re.compile(r"\[[^\]]+\]")
+
+
+def _run(name: str, t: float):
+    return with_overrides(load_scenario(name), {"sim.t_final": t}).run()
+
+
+def test_team_states_pair_with_the_matching_references():
+    res = _run("paper-a-spiral", 0.5)
+    pos, vel = state_pairs(res)
+    names = res.state_names
+    # references (x, y, z, psi): x, y, z are states 0-2; yaw lives in the quaternion
+    assert [(names[j] if j is not None else None) for j, _ in pos] == [
+        "x [m]", "y [m]", "z [m]", None]  # fmt: skip
+    assert [(names[j] if j is not None else None) for j, _ in vel] == [
+        "vx [m/s]", "vy [m/s]", "vz [m/s]", None]  # fmt: skip
+    grasp = _run("paper-a-grasp", 0.1)
+    pos, vel = state_pairs(grasp)
+    assert grasp.state_names[pos[4][0]] == "q1.x [m]" and pos[4][1] == 4
+    assert grasp.state_names[vel[7][0]] == "q1.dpsi [rad/s]"
+    arm = _run("single-arm-line", 0.1)
+    assert state_pairs(arm) == ([(0, 0), (1, 1), (2, 2)], [(3, 0), (4, 1), (5, 2)])
+
+
+@pytest.mark.parametrize("name", ["paper-a-spiral", "paper-b-cooperative", "single-arm-line"])
+def test_every_state_is_drawn_and_every_axis_has_a_unit_and_a_title(name):
+    res = _run(name, 0.2)
+    figs = build_figures(res)
+    assert set(figs) == {"states", "inputs", "path", "errors", "input_norms"}
+    drawn = {ln.get_label() for ax in figs["states"].axes for ln in ax.get_lines()}
+    assert set(res.state_names) <= drawn
+    for key, fig in figs.items():
+        assert fig._suptitle is not None and fig._suptitle.get_text(), key
+        for ax in fig.axes:
+            if not ax.get_visible():
+                continue
+            if ax.get_ylabel():  # shared-row panels label the first column
+                assert _UNIT.search(ax.get_ylabel()), (key, ax.get_ylabel())
+            if ax.get_xlabel():
+                assert _UNIT.search(ax.get_xlabel()), (key, ax.get_xlabel())
+        assert any(ax.get_xlabel() for ax in fig.axes), key
+    assert figs["input_norms"].axes[0].get_ylabel().endswith("[N m]" if "arm" in name
+                                                              or "paper-b" in name else "[rad/s]")  # fmt: skip
+
+
+def test_team_path_is_3d_and_dual_arm_path_is_not_labelled_left():
+    team = build_figures(_run("paper-a-spiral", 0.2))["path"].axes[0]
+    assert team.name == "3d" and team.get_zlabel() == "z [m]"
+    arms = build_figures(_run("paper-b-cooperative", 0.2))["path"].axes[0]
+    assert (arms.get_xlabel(), arms.get_ylabel()) == ("x [m]", "y [m]")
+    assert {t.get_text() for t in arms.get_legend().get_texts()} >= {"left", "right"}
+
+
+def test_plot_result_writes_png_files(tmp_path):
+    paths = plot_result(_run("single-arm-line", 0.1), tmp_path)
+    assert [p.name for p in paths] == [
+        "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
+    assert all(p.stat().st_size > 1000 for p in paths)
