@@ -151,8 +151,10 @@ def test_run_sweep_row_and_dlcc_share_one_definition_of_pass():
         assert [m.value for m in ev.margins] == [m.value for m in margins]
         doc = sc.model_dump(mode="json", exclude_none=True)
         row = run_case(CaseTask(0, "k", {}, doc, e_max))
-        assert row["verdict"] == res.verdict.value
         assert row["feasible"] == int(res.verdict.passed)
+        blob = json.loads(row["metrics"])
+        assert blob["verdict"] == res.verdict.value
+        assert blob["verdict_reasons"] == list(res.verdict.reasons)
         # a case that passed names no binding constraint
         assert (row["binding_constraint"] is None) == res.verdict.passed
     assert not ScenarioFeasibility(base, error_bound=1e-4)(base.payload_kg).feasible

@@ -38,7 +38,6 @@ METRIC_COLUMNS: dict[str, str] = {
     "status_time_s": "REAL",
     "passed": "INTEGER NOT NULL",
     "feasible": "INTEGER NOT NULL",
-    "verdict": "TEXT",
     "max_error_m": "REAL",
     "rms_error_m": "REAL",
     "max_input_norm": "REAL",
@@ -110,7 +109,7 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         )
         binding = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
         row.update(
-            status="rejected", passed=0, feasible=0, verdict="fail", binding_constraint=binding,
+            status="rejected", passed=0, feasible=0, binding_constraint=binding,
             binding_time_s=0.0, message=str(err), metrics=json.dumps({}),
         )  # fmt: skip
         return _finish(row, t0)
@@ -130,8 +129,7 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         status=res.status.value,
         status_time_s=_num(res.status_time),
         passed=int(res.status.ok and all(v >= 0 for v in err_m)),
-        feasible=int(ev.feasible),
-        verdict=verdict.value,
+        feasible=int(ev.feasible),  # the run's verdict (1: pass), as for run --check and DLCC
         max_error_m=_num(metrics.get("max_error_m")),
         rms_error_m=_num(metrics.get("rms_error_m")),
         max_input_norm=_num(metrics.get("max_input_norm")),
