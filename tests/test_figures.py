@@ -50,8 +50,8 @@ def test_every_state_is_drawn_and_every_axis_has_a_unit_and_a_title(name):
             if ax.get_xlabel():
                 assert _UNIT.search(ax.get_xlabel()), (key, ax.get_xlabel())
         assert any(ax.get_xlabel() for ax in fig.axes), key
-    assert figs["input_norms"].axes[0].get_ylabel().endswith("[N m]" if "arm" in name
-                                                              or "paper-b" in name else "[rad/s]")  # fmt: skip
+    unit = "[rad/s]" if name.startswith("paper-a") else "[N m]"
+    assert figs["input_norms"].axes[0].get_ylabel().endswith(unit)
 
 
 def test_team_path_is_3d_and_dual_arm_path_is_not_labelled_left():
