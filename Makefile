@@ -34,7 +34,7 @@ lint: setup
 bench: setup
 	$(BIN)/python bench/run_all.py
 
-# rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 2 min)
+# rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 3 min)
 # and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
 docs-numbers: setup
 	$(BIN)/python -m cooplift.report.docs_numbers

@@ -138,8 +138,42 @@ def study_runs() -> dict[str, Any]:
     return _round(out)
 
 
+def study_paper_a() -> dict[str, Any]:
+    """Paper A's cases and claim checks (``cooplift reproduce paper-a`` without figures)."""
+    from cooplift.report.paper_a import _case_entry, _checks, run_cases
+
+    runs = run_cases(quick=False)
+    cases = {k: _case_entry(res, sc, wall) for k, (res, sc, wall) in runs.items()}
+    for entry in cases.values():
+        entry.pop("run_time_s", None)  # machine-dependent
+        for k in [k for k in entry if k.endswith("error_m") or k.endswith("5s_m")]:
+            if entry[k] is not None:
+                entry[k[:-2] + "_mm"] = 1e3 * entry[k]  # the unit the docs quote
+        entry["rotor_saturated_percent"] = 100.0 * (entry.get("rotor_saturated_fraction") or 0.0)
+    derived: dict[str, Any] = {}
+    paper = [cases[k] for k in ("grasp", "point_to_point", "spiral") if k in cases]
+    if paper:
+        derived["paper_cases_max_rotor_speed_rad_s"] = max(
+            c["max_rotor_speed_rad_s"] for c in paper
+        )
+        derived["paper_cases_rotor_limit_rad_s"] = paper[0]["rotor_speed_limit_rad_s"]
+        derived["paper_cases_clipped_fraction"] = max(c["rotor_saturated_fraction"] for c in paper)
+    nz, nzs = cases.get("spiral_noise"), cases.get("spiral_noise_sdre")
+    if nz and nzs and nzs.get("chattering_rad_s2"):
+        derived["noise_chattering_ratio"] = nz["chattering_rad_s2"] / nzs["chattering_rad_s2"]
+    arr = [a for a in cases.get("grasp", {}).get("arrival_times_s") or [] if a is not None]
+    if arr:
+        derived["grasp_first_arrival_s"] = min(arr)
+        derived["grasp_last_arrival_s"] = max(arr)
+    return _round({"cases": cases, "checks": _checks(cases), "derived": derived})
+
+
 #: Study name -> function returning its JSON-ready result.
-STUDIES: dict[str, Callable[[], dict[str, Any]]] = {"dlcc": study_dlcc, "runs": study_runs}
+STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
+    "dlcc": study_dlcc,
+    "runs": study_runs,
+    "paper_a": study_paper_a,
+}
 
 
 # ------------------------------------------------------------------ renderers
@@ -206,7 +240,51 @@ def render_runs_table(data: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def render_paper_a_claims(data: Mapping[str, Any]) -> str:
+    """Paper A's claims, what was measured and the computed verdict."""
+    lines = ["| Paper A claims | we measured | holds? |", "|---|---|---|"]
+    for c in data["paper_a"]["checks"]:
+        lines.append(f"| {c['claim']} | {c['measured']} | {c['verdict']} |")
+    return "\n".join(lines)
+
+
+def render_paper_a_errors(data: Mapping[str, Any]) -> str:
+    """Max/RMS errors of ROSMC and SDRE per case, whole run and after 5 s [mm]."""
+    cases = data["paper_a"]["cases"]
+    rows = (
+        ("grasp (worst vehicle)", "grasp"),
+        ("point to point", "point_to_point"),
+        ("spiral", "spiral"),
+        ("spiral, attitude-rate feed-forward", "spiral_rate_ff"),
+        ("spiral, 57× drag", "spiral_high_drag"),
+        ("spiral, noisy per-vehicle sensing", "spiral_noise"),
+    )
+    lines = [
+        "| case | ROSMC max / RMS [mm] | SDRE max / RMS [mm] | ROSMC / SDRE max after 5 s "
+        "[mm] | ROSMC / SDRE rotors clipped [%] |",
+        "|---|---|---|---|---|",
+    ]
+
+    def mm(v: float | None, d: int = 1) -> str:
+        return "n/a" if v is None else f"{v * 1e3:.{d}f}"
+
+    for label, key in rows:
+        a, b = cases.get(key), cases.get(f"{key}_sdre")
+        if a is None or b is None:
+            continue
+        late_a, late_b = a["max_position_error_after_5s_m"], b["max_position_error_after_5s_m"]
+        clip_a, clip_b = 100 * a["rotor_saturated_fraction"], 100 * b["rotor_saturated_fraction"]
+        lines.append(
+            f"| {label} | {mm(a['max_position_error_m'])} / {mm(a['rms_position_error_m'])} "
+            f"| {mm(b['max_position_error_m'])} / {mm(b['rms_position_error_m'])} "
+            f"| {mm(late_a)} / {mm(late_b)} | {clip_a:.1f} / {clip_b:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 RENDERERS: dict[str, Callable[..., str]] = {
+    "paper-a-claims": render_paper_a_claims,
+    "paper-a-errors": render_paper_a_errors,
     "dlcc-table": render_dlcc_table,
     "dlcc-notes": render_dlcc_notes,
     "runs-table": render_runs_table,
@@ -318,7 +396,12 @@ def main(argv: list[str] | None = None) -> int:
     data = load_numbers()
     for rel in DOCS:
         path = ROOT / rel
-        if path.is_file() and render_file(path, data):
+        try:
+            changed = path.is_file() and render_file(path, data)
+        except NumbersError as err:
+            print(f"{rel}: {err}", file=sys.stderr)
+            return 1
+        if changed:
             print(f"updated {rel}")
     return 0
 
