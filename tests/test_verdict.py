@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from cooplift.capacity import ScenarioFeasibility, scenario_capacity
+from cooplift.capacity import ScenarioFeasibility
 from cooplift.capacity.constraints import Requirements, judge, workspace_exit
 from cooplift.cli import main
 from cooplift.scenarios import load_scenario, parse_scenario, with_overrides
@@ -160,19 +160,27 @@ def test_run_sweep_row_and_dlcc_share_one_definition_of_pass():
     assert not ScenarioFeasibility(base, error_bound=1e-4)(base.payload_kg).feasible
 
 
-def test_miss_dlcc_on_paper_b_cooperative_is_finite_with_its_interval():
+def test_miss_dlcc_on_paper_b_cooperative_is_finite_with_its_interval(tmp_path, capsys):
     # MiSS fails at 0 kg (error_bound[left]) but carries a range of payloads: the
     # search scans past the failing lightest probe and reports the interval
     sc = load_scenario("paper-b-cooperative")
-    r = scenario_capacity(sc, controller="miss", policy="cooperative", workers=1)
-    assert r.capacity_kg is not None and math.isfinite(r.capacity_kg) and r.bounded
-    assert r.capacity_kg > sc.payload_kg
-    assert r.upper_kg - r.capacity_kg <= r.tol
-    assert r.intervals and r.intervals[-1][1] == r.capacity_kg
-    lo, hi = r.intervals[-1]
-    assert lo <= sc.payload_kg <= hi  # the paper's own payload is inside it
-    assert r.lightest_fails and not r.monotone
-    assert any("lightest payload tried, 0 kg, fails" in n for n in r.notes())
+    out = tmp_path / "dlcc"
+    argv = ["dlcc", "paper-b-cooperative", "--controller", "miss", "--policy", "cooperative",
+            "--out", str(out), "--no-plots", "--workers", "1", "-q"]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "note: miss/cooperative: the lightest payload tried, 0 kg, fails" in printed
+    assert "feasibility is not monotone" in printed
+    r = json.loads((out / "dlcc_details.json").read_text())["miss"]["cooperative"]
+    cap = r["capacity_kg"]
+    assert cap is not None and math.isfinite(cap) and r["bounded"] and cap > sc.payload_kg
+    assert r["upper_kg"] - cap <= r["tolerance_kg"]
+    lo, hi = r["feasible_intervals_kg"][-1]
+    assert hi == cap and lo <= sc.payload_kg <= hi  # the paper's own payload is inside it
+    assert r["lightest_feasible"] is False and r["monotone"] is False
+    # the search probed the scenario's own payload first
+    assert r["evaluations"][0]["mass_kg"] == 0.0  # sorted by mass; 0 kg is on the grid
+    assert any(e["mass_kg"] == sc.payload_kg and e["feasible"] for e in r["evaluations"])
 
 
 def test_requirements_section_is_validated_with_the_field_named():

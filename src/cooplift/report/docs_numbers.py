@@ -61,9 +61,10 @@ DLCC_CASES: tuple[tuple[str, str, dict[str, Any], str], ...] = (
 )
 
 
-def _round(x: Any, digits: int = 6) -> Any:
+def _round(x: Any, digits: int = 10) -> Any:
+    """Floats to ``digits`` significant digits (stable files), non-finite to None."""
     if isinstance(x, float):
-        return round(x, digits) if math.isfinite(x) else None
+        return float(f"{x:.{digits}g}") if math.isfinite(x) else None
     if isinstance(x, Mapping):
         return {k: _round(v, digits) for k, v in x.items()}
     if isinstance(x, list | tuple):
@@ -168,11 +169,48 @@ def study_paper_a() -> dict[str, Any]:
     return _round({"cases": cases, "checks": _checks(cases), "derived": derived})
 
 
+def study_paper_b() -> dict[str, Any]:
+    """Paper B measurements quoted in docs/paper_b.md (weight calibration, literal mode P)."""
+    import numpy as np
+
+    from cooplift.report.paper_b import case_metrics, case_scenarios
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    sc = load_scenario("paper-b-cooperative")
+    p_sweep = {}
+    for p in (4, 3, 2, 1):
+        q = 5.0 * 10.0**p
+        g = with_overrides(sc, {"controller.left.q": q, "controller.right.q": q}).run()
+        gm = g.group_metrics()
+        p_sweep[str(p)] = {a: 1e3 * gm[a]["max_error_m"] for a in ("left", "right")}
+    res = with_overrides(sc, {"plant.share_inertia": True}).run()
+    sat = np.any(res.saturated, axis=1)
+    worst = np.maximum(res.error_norm("left"), res.error_norm("right"))
+    gm = res.group_metrics()
+    literal = {
+        "status": res.status.value,
+        "first_saturation_s": float(res.time[np.argmax(sat)]) if sat.any() else None,
+        "error_passes_10mm_s": float(res.time[np.argmax(worst > 0.01)])
+        if np.any(worst > 0.01)
+        else None,
+        "max_error_left_mm": 1e3 * gm["left"]["max_error_m"],
+        "max_error_right_mm": 1e3 * gm["right"]["max_error_m"],
+        "saturated_percent": 100.0 * float(np.mean(sat)),
+    }
+    cases = case_scenarios()
+    violations = {}
+    for key in ("cooperative", "cooperative_closed_chain"):
+        r = cases[key].run()
+        violations[key] = case_metrics(r, cases[key], 0.0).get("max_constraint_violation_m")
+    return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations})
+
+
 #: Study name -> function returning its JSON-ready result.
 STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
     "dlcc": study_dlcc,
     "runs": study_runs,
     "paper_a": study_paper_a,
+    "paper_b": study_paper_b,
 }
 
 
