@@ -133,3 +133,20 @@ def test_paper_b_findings_are_assembled_from_the_numbers():
     }
     text = " ".join(_findings(m))
     assert "are larger than" in text and "explains only" in text and "adds little" in text
+
+
+def test_lqr_high_drag_and_spec_yaw_sentences_branches():
+    from cooplift.report.paper_a import high_drag_sentence, lqr_sentence, spec_yaw_noise_sentence
+
+    sd = {**_case(0.168, 0.02, 0.006, 0.005), "max_body_rate_rad_s": 0.6}
+    assert "differ by only 0.20 mm" in lqr_sentence(_case(0.1682, 0.02, 0.006, 0.005), sd)
+    s = lqr_sentence(_case(0.175, 0.02, 0.006, 0.005), sd)
+    assert "differ by 7.00 mm" in s and "gains matter" in s
+    sp = _case(0.16, 0.02, 0.0028, 0.002)
+    assert "the gust matters" in high_drag_sentence(_case(0.16, 0.02, 0.031, 0.01), sd, sp)
+    assert "hardly changes" in high_drag_sentence(_case(0.16, 0.02, 0.003, 0.002), sd, sp)
+    ny = {"max_position_error_m": 0.17, "rotor_saturated_fraction": 0.96}
+    nys = {"max_position_error_m": 0.19, "rotor_saturated_fraction": 0.73}
+    assert "exceeds the rotors' drag-torque authority" in spec_yaw_noise_sentence(ny, nys)
+    calm = {"max_position_error_m": 0.01, "rotor_saturated_fraction": 0.0}
+    assert "keep enough drag-torque authority" in spec_yaw_noise_sentence(calm, calm)

@@ -620,6 +620,55 @@ def rate_feedforward_sentence(
     )
 
 
+def lqr_sentence(lq: Mapping[str, Any], sd: Mapping[str, Any]) -> str:
+    """Centralised hover LQR against the decentralised SDRE on the spiral."""
+    diff = abs(lq["max_position_error_m"] - sd["max_position_error_m"])
+    rate = sd.get("max_body_rate_rad_s")
+    rate_s = "n/a" if rate is None else f"{rate:.2f}"
+    if diff < 1e-3:
+        return (
+            f"The centralised hover LQR and the decentralised SDRE differ by only "
+            f"{diff * 1e3:.2f} mm in max error on the spiral: the body rates stay below "
+            f"{rate_s} rad/s, where the state-dependent coefficients barely move from their "
+            "hover values, and with perfect sensing every vehicle reconstructs the structure "
+            "state exactly."
+        )
+    return (
+        f"The centralised hover LQR and the decentralised SDRE differ by {diff * 1e3:.2f} mm "
+        f"in max error on the spiral (body rates up to {rate_s} rad/s): the state-dependent "
+        "gains matter on this path."
+    )
+
+
+def high_drag_sentence(hd: Mapping[str, Any], hs: Mapping[str, Any], sp: Mapping[str, Any]) -> str:
+    """Whether the gust matters with variant Z's drag (57x), against set B's."""
+    lead = (
+        "the gust matters"
+        if _late(hd) > 2.0 * _late(sp)
+        else "the gust still hardly changes the error"
+    )
+    return (
+        f"With variant Z's drag coefficients (57x) {lead}: ROSMC max after 5 s "
+        f"{_mm(_late(hd))} mm (set B: {_mm(_late(sp))} mm) vs SDRE {_mm(_late(hs))} mm."
+    )
+
+
+def spec_yaw_noise_sentence(ny: Mapping[str, Any], nys: Mapping[str, Any]) -> str:
+    """Noise with the SPEC yaw bandwidth: clipping explained only when it happens."""
+    ca = ny.get("rotor_saturated_fraction") or 0.0
+    cb = nys.get("rotor_saturated_fraction") or 0.0
+    head = (
+        "The same noise with the SPEC attitude bandwidth on yaw (8 rad/s): max error "
+        f"ROSMC {ny['max_position_error_m']:.3g} m, SDRE {nys['max_position_error_m']:.3g} m; "
+        f"rotors clipped {ca * 100:.0f} % / {cb * 100:.0f} % of samples"
+    )
+    if max(ca, cb) > 0.1:
+        return (
+            head + ": yaw-rate noise times the yaw gain exceeds the rotors' drag-torque authority."
+        )
+    return head + ": the rotors keep enough drag-torque authority for the yaw-rate noise."
+
+
 def _findings(c: dict[str, Any]) -> list[str]:
     from cooplift.controllers.rosmc import cascade_modes, min_damping
 
@@ -661,23 +710,10 @@ def _findings(c: dict[str, Any]) -> list[str]:
         f.append(rate_feedforward_sentence(sp, sd, rf, rs))
     lq = c.get("spiral_lqr")
     if lq and sd:
-        diff = abs(lq["max_position_error_m"] - sd["max_position_error_m"])
-        rate = sd.get("max_body_rate_rad_s")
-        f.append(
-            "The centralised hover LQR and the decentralised SDRE differ by "
-            f"{diff * 1e3:.2f} mm in max error on the spiral: the body rates stay below "
-            + ("n/a" if rate is None else f"{rate:.2f}")
-            + " rad/s, where the state-dependent coefficients barely move from their hover "
-            "values, and with perfect sensing every vehicle reconstructs the structure "
-            "state exactly."
-        )
+        f.append(lqr_sentence(lq, sd))
     hd, hs = c.get("spiral_high_drag"), c.get("spiral_high_drag_sdre")
-    if hd and hs:
-        f.append(
-            "With variant Z's drag coefficients (57x) the gust matters: ROSMC max after 5 s "
-            f"{(hd.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm vs SDRE "
-            f"{(hs.get('max_position_error_after_5s_m') or 0) * 1e3:.1f} mm."
-        )
+    if hd and hs and sp and sd:
+        f.append(high_drag_sentence(hd, hs, sp))
     nz, nzs = c.get("spiral_noise"), c.get("spiral_noise_sdre")
     ny, nys = c.get("spiral_noise_spec_yaw"), c.get("spiral_noise_spec_yaw_sdre")
     if nz and nzs:
@@ -693,14 +729,7 @@ def _findings(c: dict[str, Any]) -> list[str]:
             f"{(nzs.get('rotor_saturated_fraction') or 0) * 100:.1f} % of samples)."
         )
     if ny and nys:
-        f.append(
-            "The same noise with the SPEC attitude bandwidth on yaw (8 rad/s): max error "
-            f"ROSMC {ny['max_position_error_m']:.3g} m, SDRE {nys['max_position_error_m']:.3g} m; "
-            "rotors clipped "
-            f"{(ny.get('rotor_saturated_fraction') or 0) * 100:.0f} % / "
-            f"{(nys.get('rotor_saturated_fraction') or 0) * 100:.0f} % of samples: yaw-rate noise "
-            "times the yaw gain exceeds the rotors' drag-torque authority."
-        )
+        f.append(spec_yaw_noise_sentence(ny, nys))
     f.append(
         "The set-B inertia violates the rigid-body triangle inequality (I_z = 7.6566e-3 > "
         "I_x + I_y = 7.6556e-3 kg m^2) by 1e-6 kg m^2; harmless for the simulation, but no "
