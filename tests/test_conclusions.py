@@ -150,3 +150,22 @@ def test_lqr_high_drag_and_spec_yaw_sentences_branches():
     assert "exceeds the rotors' drag-torque authority" in spec_yaw_noise_sentence(ny, nys)
     calm = {"max_position_error_m": 0.01, "rotor_saturated_fraction": 0.0}
     assert "keep enough drag-torque authority" in spec_yaw_noise_sentence(calm, calm)
+
+
+def test_paper_b_differences_sentences_follow_the_numbers():
+    from cooplift.report.paper_b import PAPER, _differences
+
+    def arms(le, re):
+        return {a: {"max_error_m": v, "max_input_norm": 45.0, "saturated_fraction": 0.0}
+                for a, v in (("left", le), ("right", re))}  # fmt: skip
+
+    small = PAPER["independent"]["left"]["max_error_m"] / 10
+    big = PAPER["independent"]["left"]["max_error_m"] * 10
+    m = {"independent": arms(small, small), "cooperative": arms(0.005, 0.005),
+         "cooperative_independent_policy": arms(0.005, 0.005)}  # fmt: skip
+    text = "\n".join(_differences(m))
+    assert "with smaller errors" in text and "hence the same run" in text
+    m = {"independent": arms(big, big), "cooperative": arms(0.005, 0.005),
+         "cooperative_independent_policy": arms(0.006, 0.005)}  # fmt: skip
+    text = "\n".join(_differences(m))
+    assert "with larger errors" in text and "yet a different run (a defect)" in text

@@ -381,7 +381,7 @@ calibrated."""
 def _differences(m: dict[str, Any]) -> list[str]:
     why = {
         "independent": "the paper's 67/43 mm come from its own arm data, which we do not have; "
-        "our calibrated placeholder arms carry the point masses with smaller errors",
+        "our calibrated placeholder arms carry the point masses with {smaller} errors",
         "cooperative": "compared with Table 2 (3.7/3.5 mm; the text's 37/35 mm is ten times "
         "larger, SPEC §9 ambiguity 3); p was calibrated towards this magnitude (one integer "
         "exponent, not a fit)",
@@ -397,8 +397,9 @@ def _differences(m: dict[str, Any]) -> list[str]:
             p = PAPER[key][arm]
             ref = p.get("table2_max_error_m", p["max_error_m"])
             ratio = ours / ref if ref else math.nan
+            text = why[key].format(smaller="smaller" if ratio < 1 else "larger")
             out.append(f"- {key}, {arm}: {_mm(ours)} mm against {_mm(ref)} mm "
-                       f"({ratio:.2g} times the paper's): {why[key]}.")  # fmt: skip
+                       f"({ratio:.2g} times the paper's): {text}.")  # fmt: skip
         pu = [PAPER[key][a].get("max_input_norm") for a in ("left", "right")]
         if pu[0] is not None:
             ou = [m[key][a]["max_input_norm"] for a in ("left", "right")]
@@ -414,7 +415,7 @@ def _differences(m: dict[str, Any]) -> list[str]:
         "the load-sharing model; with length uncertainty the true chain cannot match both "
         "arms' nominal targets, so the arms fight through the object",
         "cooperative_independent_policy": "Case 2 with one Riccati equation per arm: the same "
-        "gains as the overall policy (block-diagonal model), hence the same run",
+        "gains as the overall policy (block-diagonal model), {same}",
         "cooperative_object_space": "cooplift's own policy (object pose as the state, six "
         "torques as inputs, redundancy resolved by R) on the closed chain, nominal SDRE",
         "cooperative_closed_chain_mass_only": "the closed chain with the mass part of gamma0 "
@@ -425,6 +426,15 @@ def _differences(m: dict[str, Any]) -> list[str]:
     for key, text in extra.items():
         if key in m:
             e = m[key]
+            if "{same}" in text:
+                ref = m.get("cooperative")
+                same = ref is not None and all(
+                    abs(e[a]["max_error_m"] - ref[a]["max_error_m"]) <= 1e-9
+                    for a in ("left", "right")
+                )
+                text = text.format(
+                    same="hence the same run" if same else "yet a different run (a defect)"
+                )
             line = (
                 f"- {key}: {text}. Max errors {_mm(e['left']['max_error_m'])}/"
                 f"{_mm(e['right']['max_error_m'])} mm, max input norms "
