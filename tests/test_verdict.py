@@ -127,6 +127,11 @@ def test_the_workspace_is_the_reference_box_widened_by_its_diagonal():
     task[20:, 1] = 4.0 + 2.6
     status, t, _ = workspace_exit(_result(task, ref), Requirements(0.1, workspace_margin=0.5))
     assert t == pytest.approx(2.0)
+    # a run that starts off the path: the start is inside the workspace
+    off = ref.copy()
+    off[:, 0] += 20.0
+    off[-5:, 0] = ref[-5:, 0]  # ... and comes back
+    assert workspace_exit(_result(off, ref), req) is None
     # off: no workspace check
     assert workspace_exit(_result(task, ref), Requirements(0.1, workspace_margin=math.inf)) is None
     # ground: a task height below ground_z - tolerance, whichever comes first

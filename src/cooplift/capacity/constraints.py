@@ -301,9 +301,10 @@ class Requirements:
     envelope
         Name prefix of C1 (``"torque_envelope"``, ``"rotor_envelope"``).
     workspace_margin, workspace_min
-        The workspace is the bounding box of the task reference widened on every
-        side by ``workspace_margin`` times the larger of its diagonal and
-        ``workspace_min`` [m]; leaving it ends the run as ``diverged``.
+        The workspace is the bounding box of the task reference and the task's
+        start, widened on every side by ``workspace_margin`` times the larger of
+        its diagonal and ``workspace_min`` [m]; leaving it ends the run as
+        ``diverged``.
         ``workspace_margin = inf`` switches the check off.
     ground_z, ground_tolerance
         A task height (``z``) more than ``ground_tolerance`` below ``ground_z``
@@ -389,6 +390,9 @@ def workspace_exit(
             hi = np.nanmax(np.where(fin, R[:, cols], np.nan), axis=0)
             lo = np.where(np.isfinite(lo), lo, 0.0)
             hi = np.where(np.isfinite(hi), hi, 0.0)
+            y0 = Y[0, cols]  # the start counts as inside (a run may start off the path)
+            lo = np.where(np.isfinite(y0), np.minimum(lo, y0), lo)
+            hi = np.where(np.isfinite(y0), np.maximum(hi, y0), hi)
             size = max(float(np.linalg.norm(hi - lo)), req.workspace_min)
             pad = req.workspace_margin * size
             with np.errstate(invalid="ignore"):

@@ -99,9 +99,9 @@ class RequirementsSection(Strict):
     sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
     Defaults per kind: E_max = 0.04 m for arms, 0.1 m for quadrotor teams
     (SPEC §8), over the whole run; commanded inputs inside their actuator
-    envelopes; the workspace is the task reference's bounding box widened by
-    its diagonal (at least 1 m) on every side; quadrotor teams have the ground
-    at z = 0.
+    envelopes; the workspace is the bounding box of the task reference and the
+    start, widened by its diagonal (at least 1 m) on every side; quadrotor
+    teams have the ground at z = 0.
     """
 
     error_bound: float | None = Field(
@@ -116,8 +116,9 @@ class RequirementsSection(Strict):
     workspace_margin: float = Field(
         1.0,
         ge=0,
-        description="Workspace: the reference's bounding box widened on every side by this "
-        "times its diagonal (at least workspace_min); leaving it ends the run as diverged.",
+        description="Workspace: the bounding box of the reference and the start, widened on "
+        "every side by this times its diagonal (at least workspace_min); leaving it ends the "
+        "run as diverged.",
     )
     workspace_min: float = Field(
         1.0, gt=0, description="Smallest size used for the workspace margin [m]."
