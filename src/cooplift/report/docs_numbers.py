@@ -116,12 +116,17 @@ def study_dlcc() -> dict[str, Any]:
 
 def study_runs() -> dict[str, Any]:
     """Status, verdict and errors of every built-in scenario (``cooplift run NAME``)."""
+    import numpy as np
+
     from cooplift.scenarios import builtin_names, load_scenario
 
     out: dict[str, Any] = {}
     for name in builtin_names():
         res = load_scenario(name).run()
         m = res.metrics
+        after = m["requirements"]["error_after_s"]
+        window = res.time >= after
+        judged = max(float(np.max(res.error_norm(g)[window])) for g in res.task_groups)
         row = {
             "status": m["status"],
             "verdict": m["verdict"],
@@ -130,6 +135,7 @@ def study_runs() -> dict[str, Any]:
             "rms_error_mm": 1e3 * m["rms_error_m"],
             "saturated_percent": 100.0 * m["saturated_fraction"],
             "error_bound_mm": 1e3 * m["requirements"]["error_bound_m"],
+            "judged_max_error_mm": 1e3 * judged,
             "error_after_s": m["requirements"]["error_after_s"],
         }
         for k in ("max_position_error_after_5s_m", "rms_position_error_after_5s_m"):
@@ -267,12 +273,13 @@ def render_dlcc_notes(data: Mapping[str, Any], cases: str = "") -> str:
 def render_runs_table(data: Mapping[str, Any]) -> str:
     """Status and verdict of every built-in scenario."""
     lines = [
-        "| scenario | status | verdict | max error [mm] | E_max [mm] | from t [s] |",
+        "| scenario | status | verdict | worst task group's max error from t [mm] "
+        "| E_max [mm] | from t [s] |",
         "|---|---|---|---:|---:|---:|",
     ]
     for name, r in data["runs"].items():
         lines.append(
-            f"| {name} | {r['status']} | {r['verdict']} | {r['max_error_mm']:.2f} "
+            f"| {name} | {r['status']} | {r['verdict']} | {r['judged_max_error_mm']:.2f} "
             f"| {r['error_bound_mm']:g} | {r['error_after_s']:g} |"
         )
     return "\n".join(lines)
