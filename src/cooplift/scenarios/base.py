@@ -13,8 +13,11 @@ whose field is the path in the file, e.g. ``arm.lengths[2]``.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import enum
 import importlib
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,6 +34,7 @@ from cooplift.sim import SimSettings, SimulationResult, simulate
 __all__ = [
     "KINDS",
     "Prepared",
+    "RequirementsSection",
     "ScenarioBase",
     "SimSection",
     "Strict",
@@ -124,6 +128,62 @@ class SimSection(Strict):
         )
 
 
+class RequirementsSection(Strict):
+    """``[requirements]``: what a run must achieve to *pass* (its verdict).
+
+    The same definition decides ``cooplift run``'s verdict (``--check``), a
+    sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
+    Defaults per kind: E_max = 0.04 m for arms, 0.1 m for quadrotor teams
+    (SPEC §8), over the whole run; commanded inputs inside their actuator
+    envelopes; the workspace is the bounding box of the task reference and the
+    start, widened by its diagonal (at least 1 m) on every side; quadrotor
+    teams have the ground at z = 0.
+    """
+
+    error_bound: float | None = Field(
+        None, gt=0, description="E_max [m]; default 0.04 (arms) or 0.1 (quadrotor teams)."
+    )
+    error_after: float = Field(
+        0.0, ge=0, description="Apply E_max from this time on [s] (0: the whole run)."
+    )
+    actuator_envelope: bool = Field(
+        True, description="Every commanded input stays inside its actuator envelope."
+    )
+    workspace_margin: float = Field(
+        1.0,
+        ge=0,
+        description="Workspace: the bounding box of the reference and the start, widened on "
+        "every side by this times its diagonal (at least workspace_min); leaving it ends the "
+        "run as diverged.",
+    )
+    workspace_min: float = Field(
+        1.0, gt=0, description="Smallest size used for the workspace margin [m]."
+    )
+    ground_z: float | None = Field(
+        None, description="Ground height [m]; default 0 for quad_team, none for arms."
+    )
+    ground_tolerance: float = Field(
+        0.05, ge=0, description="Depth below ground_z that counts as ground contact [m]."
+    )
+
+    def resolve(self, kind: str, *, ground_z: float | None = None):
+        """The :class:`~cooplift.capacity.constraints.Requirements` with kind defaults filled."""
+        from cooplift.capacity.constraints import Requirements, default_error_bound
+        from cooplift.capacity.scenario import envelope_kind
+
+        return Requirements(
+            error_bound=self.error_bound if self.error_bound is not None
+            else default_error_bound(kind),
+            error_after=self.error_after,
+            actuator_envelope=self.actuator_envelope,
+            envelope=envelope_kind(kind),
+            workspace_margin=self.workspace_margin,
+            workspace_min=self.workspace_min,
+            ground_z=self.ground_z if self.ground_z is not None else ground_z,
+            ground_tolerance=self.ground_tolerance,
+        )  # fmt: skip
+
+
 @dataclass
 class Prepared:
     """Everything :func:`cooplift.sim.simulate` needs for one closed loop."""
@@ -162,6 +222,10 @@ class ScenarioBase(Strict):
     description: str = Field("", description="One or two sentences for humans.")
     seed: int = Field(0, ge=0, description="Seed of every random draw in the scenario.")
     sim: SimSection
+    requirements: RequirementsSection = RequirementsSection()
+
+    #: Ground height of this kind when ``requirements.ground_z`` is not given (None: no ground).
+    default_ground_z: ClassVar[float | None] = None
 
     #: Controller names this kind accepts in ``[controller] type``.
     controller_types: ClassVar[tuple[str, ...]] = ()
@@ -224,7 +288,32 @@ class ScenarioBase(Strict):
         they agree).  ``auto`` compiles when every component offers kernels;
         ``metadata["engine"]`` and ``metadata["engine_reason"]`` say which ran and why.
         ``compiled`` refuses, naming the component, when that is not possible.
+        The result is then judged against ``[requirements]`` (:meth:`judge`):
+        leaving the workspace or hitting the ground sets the status, and
+        ``result.verdict`` says whether the run passed.
         """
+        return self.judge(self._run_engine(progress))
+
+    def resolved_requirements(self, **overrides: Any):
+        """The scenario's requirements with kind defaults (and ``overrides``) filled in."""
+        req = self.requirements.resolve(self.kind, ground_z=self.default_ground_z)
+        return dataclasses.replace(req, **overrides) if overrides else req
+
+    def judge(self, res: SimulationResult) -> SimulationResult:
+        """Apply the workspace/ground status and set ``res.verdict`` (see ``[requirements]``)."""
+        from cooplift.capacity.constraints import judge, workspace_exit
+        from cooplift.sim.result import ExitStatus
+
+        req = self.resolved_requirements()
+        if res.status is ExitStatus.COMPLETED:
+            exit_ = workspace_exit(res, req)
+            if exit_ is not None:
+                res.status, res.status_time, res.message = exit_
+        if res.status is not ExitStatus.INTERRUPTED:
+            res.verdict = judge(res, req)[0]
+        return res
+
+    def _run_engine(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         if self.sim.t_final / self.sim.dt_control > 1e6:  # short runs always fit
             self.check_budget()
         prep = self._prepared()
@@ -515,18 +604,55 @@ def load_scenario(source: str | Path) -> ScenarioBase:
     return parse_scenario(read_toml(path))
 
 
+_PART = re.compile(r"^(?P<key>[A-Za-z_][\w-]*)(?P<idx>(?:\[\d+\])*)$")
+
+
+def _split_path(dotted: str) -> list[str | int]:
+    """``"quadrotors[0].position"`` -> ``["quadrotors", 0, "position"]``."""
+    out: list[str | int] = []
+    for part in dotted.split("."):
+        m = _PART.match(part.strip())
+        if m is None:
+            raise ConfigError(
+                "--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass or quadrotors[0].yaw",
+                dotted,
+            )  # fmt: skip
+        out.append(m["key"])
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m["idx"])]
+    return out
+
+
 def _set_path(doc: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
+    parts = _split_path(dotted)
     cur: Any = doc
     for i, key in enumerate(parts[:-1]):
+        where = format_loc(parts[: i + 1])
+        if isinstance(key, int):
+            if not isinstance(cur, list):
+                raise ConfigError(where, "a key, not an index (this is not a list)", cur)
+            if not key < len(cur):
+                raise ConfigError(where, f"an index below {len(cur)} (the list's length)", key)
+            cur = cur[key]
+            continue
         nxt = cur.get(key) if isinstance(cur, dict) else None
         if nxt is None:
+            if isinstance(parts[i + 1], int):
+                raise ConfigError(where, "a list of tables to index (none is given here)", key)
             nxt = {}
             cur[key] = nxt
-        if not isinstance(nxt, dict):
-            raise ConfigError(".".join(parts[: i + 1]), "a table to descend into", nxt)
+        if not isinstance(nxt, dict | list):
+            raise ConfigError(where, "a table to descend into", nxt)
         cur = nxt
-    cur[parts[-1]] = value
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(cur, list) or not last < len(cur):
+            n = len(cur) if isinstance(cur, list) else 0
+            raise ConfigError(format_loc(parts), f"an index below {n}", last)
+        cur[last] = value
+    elif isinstance(cur, dict):
+        cur[last] = value
+    else:
+        raise ConfigError(format_loc(parts[:-1]), "a table (use an index for a list)", last)
 
 
 def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
@@ -593,3 +719,57 @@ def dumps_toml(doc: Mapping[str, Any], _prefix: str = "") -> str:
                 lines.append(f"[[{name}]]")
                 lines.append(dumps_toml(item, f"{name}.").strip("\n"))
     return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+# --------------------------------------------------------------- commented TOML
+#: The built-in scenario each kind's defaults were calibrated on (``cooplift new KIND``).
+KIND_REFERENCE: dict[str, str] = {
+    "single_arm": "single-arm-line",
+    "dual_arm": "paper-b-cooperative",
+    "quad_team": "paper-a-spiral",
+}
+
+
+def _comment(info: Any) -> str:
+    desc = (getattr(info, "description", None) or "").strip()
+    return f"  # {desc}" if desc else ""
+
+
+def _commented(model: BaseModel, prefix: str = "") -> list[str]:
+    lines: list[str] = []
+    tables: list[tuple[str, Any, Any]] = []
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            tables.append((name, value, info))
+        elif isinstance(value, list) and value and all(isinstance(v, BaseModel) for v in value):
+            tables.append((name, value, info))
+        elif value is None:
+            lines.append(f"# {name} = (not set: computed){_comment(info)}")
+        else:
+            if isinstance(value, enum.Enum):
+                value = value.value
+            lines.append(f"{name} = {_toml_value(value)}{_comment(info)}")
+    for name, value, info in tables:
+        full = f"{prefix}{name}"
+        desc = _comment(info) or _comment(type(value[0] if isinstance(value, list) else value))
+        if isinstance(value, list):
+            for item in value:
+                lines += ["", f"[[{full}]]{desc}", *_commented(item, f"{full}.")]
+        else:
+            doc = (type(value).__doc__ or "").strip().splitlines()
+            first = re.sub(r"^``\[[^\]]*\]``(?: / ``\[[^\]]*\]``)?:\s*", "", doc[0]) if doc else ""
+            head = f"  # {first}" if first else desc
+            lines += ["", f"[{full}]{head}", *_commented(value, f"{full}.")]
+    return lines
+
+
+def commented_toml(scenario: ScenarioBase, *, header: str = "") -> str:
+    """The scenario as TOML with every key, resolved, and each key's description as a comment.
+
+    Keys whose default is computed from others (``None`` in the model, e.g. the
+    link inertias of a uniform bar) are written as comments.  The text parses
+    back to the same scenario.
+    """
+    out = [f"# {line}" if line else "#" for line in header.splitlines()] if header else []
+    return "\n".join([*out, *_commented(scenario)]) + "\n"
