@@ -108,7 +108,7 @@ def test_printed_names_are_literal(tmp_path, name):
     env = {**os.environ, "COLUMNS": "200", "TERM": "dumb"}
     for argv in (["run", str(f), "--set", "sim.t_final=0.01", "--no-plots", "--out", "o"],
                  ["dlcc", str(f), "--set", "sim.t_final=0.01", "--no-plots", "--out", "d",
-                  "--max-mass", "0.3", "--step", "0.2"],
+                  "--start", "0", "--max-mass", "0.3", "--step", "0.2"],
                  ["validate", str(f)]):  # fmt: skip
         r = subprocess.run([sys.executable, "-m", "cooplift", *argv], cwd=tmp_path,
                            capture_output=True, text=True, timeout=120, env=env)  # fmt: skip

@@ -693,7 +693,15 @@ def _toml_value(v: Any) -> str:
         return '"' + "".join(out) + '"'
     if isinstance(v, list | tuple | np.ndarray):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):  # an inline table (e.g. a plugin's empty [controller.params])
+        items = ", ".join(f"{_toml_key(str(k))} = {_toml_value(x)}" for k, x in v.items())
+        return "{" + (f" {items} " if items else "") + "}"
     raise CoopliftError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_key(key: str) -> str:
+    bare = key and all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in key)
+    return key if bare else _toml_value(key)
 
 
 def dumps_toml(doc: Mapping[str, Any], _prefix: str = "") -> str:

@@ -461,7 +461,10 @@ class SweepStore:
                 cur = self.con.execute(sql, values)
                 self.con.execute("COMMIT")
             except BaseException:
-                self.con.execute("ROLLBACK")
+                # a Ctrl-C may land after COMMIT: roll back only an open transaction, so
+                # the interrupt (not a "no transaction is active" error) is what propagates
+                if self.con.in_transaction:
+                    self.con.execute("ROLLBACK")
                 raise
         return cur.rowcount == 1
 
