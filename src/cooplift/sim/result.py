@@ -308,6 +308,10 @@ class SimulationResult:
             self.write_csv(directory / "timeseries.csv")
         elif timeseries == "npz":
             self.write_npz(directory / "timeseries.npz")
+        if timeseries != "none":
+            from cooplift.sim.load import write_layout  # what cooplift.load_result needs
+
+            write_layout(self, directory)
         if plots:
             self.plot(directory)
 

@@ -1,0 +1,182 @@
+"""Load a run directory written by :meth:`SimulationResult.save` back into a result.
+
+A run directory holds ``metrics.json`` (metadata, status and metrics), the
+time series (``timeseries.csv`` or ``timeseries.npz``, one column per signal,
+see :meth:`SimulationResult.columns`) and ``layout.json``: the names, the
+group slices and the shapes of the extras, i.e. what the flat columns do not
+say by themselves.  :func:`load_result` reads the three and rebuilds the same
+:class:`SimulationResult`: equal arrays (CSV is written with 17 significant
+digits, so every float64 comes back bit for bit), the same names, groups,
+status and metrics.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cooplift.errors import ConfigError
+from cooplift.sim.result import ExitStatus, SimulationResult, write_json_atomic
+
+__all__ = ["LAYOUT_FILE", "LAYOUT_VERSION", "layout_of", "load_result", "write_layout"]
+
+LAYOUT_FILE = "layout.json"
+LAYOUT_VERSION = 1
+
+
+def layout_of(result: SimulationResult) -> dict[str, Any]:
+    """What :func:`load_result` needs beyond the columns, as a JSON-ready dictionary."""
+
+    def slices(groups) -> dict[str, list[int]]:
+        return {str(k): [int(s.start or 0), int(s.stop)] for k, s in groups.items()}
+
+    return {
+        "layout_version": LAYOUT_VERSION,
+        "state_names": list(result.state_names),
+        "input_names": list(result.input_names),
+        "task_names": list(result.task_names),
+        "reference_size": int(result.reference_position.shape[1]),
+        "input_groups": slices(result.input_groups),
+        "task_groups": slices(result.task_groups),
+        # None: a 1-D extra (one column named by its key); k: k columns key_0..key_{k-1}
+        "extras": {
+            k: (None if np.ndim(v) == 1 else int(np.shape(v)[1])) for k, v in result.extras.items()
+        },
+        "extra_metrics": sorted(result.extra_metrics),
+    }
+
+
+def write_layout(result: SimulationResult, directory: str | os.PathLike[str]) -> Path:
+    """Write ``layout.json`` for ``result`` into ``directory`` (atomically)."""
+    return write_json_atomic(Path(directory) / LAYOUT_FILE, layout_of(result))
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("DIR", f"a run directory with {path.name}", str(path.parent)) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(str(path), f"a readable JSON file ({err})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(str(path), "a JSON object", type(doc).__name__)
+    return doc
+
+
+def _read_columns(directory: Path) -> dict[str, np.ndarray]:
+    npz = directory / "timeseries.npz"
+    csv_path = directory / "timeseries.csv"
+    if npz.is_file():
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                return {k: np.asarray(data[k]) for k in data.files}
+        except (OSError, ValueError) as err:
+            raise ConfigError(str(npz), f"a readable .npz file ({err})") from None
+    if csv_path.is_file():
+        try:
+            with csv_path.open(newline="") as fh:
+                header = next(csv.reader(fh))
+                data = np.loadtxt(fh, delimiter=",", dtype=float, ndmin=2)
+        except (OSError, StopIteration, ValueError) as err:
+            raise ConfigError(str(csv_path), f"a readable time-series CSV ({err})") from None
+        if data.size == 0:
+            data = np.zeros((0, len(header)))
+        if data.shape[1] != len(header):
+            raise ConfigError(str(csv_path), f"{len(header)} values per row", data.shape[1])
+        return {name: data[:, i].copy() for i, name in enumerate(header)}
+    raise ConfigError(
+        "DIR", "a run directory with timeseries.csv or timeseries.npz", str(directory)
+    )
+
+
+def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
+    """The :class:`SimulationResult` saved in a run directory.
+
+    Parameters
+    ----------
+    directory
+        A directory written by :meth:`SimulationResult.save` or ``cooplift run``
+        with a time series (``--timeseries csv`` or ``npz``; ``npz`` is read
+        when both exist).
+
+    Returns
+    -------
+    SimulationResult
+        With the arrays, names, groups, extras, status, metadata and extra
+        metrics of the saved run; ``result.metrics`` equals the saved
+        ``metrics.json`` (up to JSON's spelling of tuples and NaN).
+
+    Raises
+    ------
+    ConfigError
+        When a file is missing, unreadable or does not match the layout.
+    """
+    d = Path(directory)
+    if not d.is_dir():
+        raise ConfigError("DIR", "an existing run directory", str(d))
+    meta = _read_json(d / "metrics.json")
+    layout = _read_json(d / LAYOUT_FILE)
+    if layout.get("layout_version") != LAYOUT_VERSION:
+        raise ConfigError(
+            f"{d / LAYOUT_FILE}.layout_version", str(LAYOUT_VERSION), layout.get("layout_version")
+        )
+    cols = _read_columns(d)
+
+    def col(name: str) -> np.ndarray:
+        try:
+            return np.asarray(cols[name], dtype=float)
+        except KeyError:
+            raise ConfigError("DIR", f"a time series with the column {name!r}", str(d)) from None
+
+    def stack(names: list[str], rows: int) -> np.ndarray:
+        if not names:
+            return np.zeros((rows, 0))
+        return np.column_stack([col(n) for n in names])
+
+    t = col("t [s]")
+    N = t.shape[0]
+    sn = [str(s) for s in layout["state_names"]]
+    inn = [str(s) for s in layout["input_names"]]
+    tn = [str(s) for s in layout["task_names"]]
+    q = int(layout["reference_size"])
+    extras: dict[str, np.ndarray] = {}
+    for key, width in layout["extras"].items():
+        if width is None:
+            extras[key] = col(key)
+        else:
+            extras[key] = stack([f"{key}_{j}" for j in range(int(width))], N)
+    status_time = meta.get("status_time_s")
+    try:
+        status = ExitStatus(meta.get("status", "completed"))
+    except ValueError:
+        raise ConfigError("metrics.json.status", "a run status", meta.get("status")) from None
+    return SimulationResult(
+        time=t,
+        states=stack(sn, N),
+        reference_position=stack([f"ref_pos_{i}" for i in range(q)], N),
+        reference_velocity=stack([f"ref_vel_{i}" for i in range(q)], N),
+        task=stack(tn, N),
+        task_reference=stack([f"{n} desired" for n in tn], N),
+        input_commanded=stack([f"{n} commanded" for n in inn], N),
+        input_applied=stack([f"{n} applied" for n in inn], N),
+        saturated=stack([f"{n} saturated" for n in inn], N) != 0.0,
+        input_lower=stack([f"{n} lower" for n in inn], N),
+        input_upper=stack([f"{n} upper" for n in inn], N),
+        state_names=tuple(sn),
+        input_names=tuple(inn),
+        task_names=tuple(tn),
+        input_groups={k: slice(a, b) for k, (a, b) in layout["input_groups"].items()},
+        task_groups={k: slice(a, b) for k, (a, b) in layout["task_groups"].items()},
+        extras=extras,
+        status=status,
+        status_time=math.nan if status_time is None else float(status_time),
+        message=str(meta.get("message", "")),
+        metadata=dict(meta.get("metadata") or {}),
+        extra_metrics={k: meta[k] for k in layout["extra_metrics"] if k in meta},
+    )
