@@ -471,6 +471,10 @@ class ArmPlant:
         )
         return xdot
 
+    def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """SDC form ``(A, B)`` of the (true) arm at ``x`` (SPEC eq. 30, :meth:`PlanarArm.sdc`)."""
+        return self.arm.sdc(x[:3], x[3:])
+
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         lo = np.empty(3)
         hi = np.empty(3)

@@ -910,6 +910,21 @@ class DualArmPlant:
         loaded_derivative(self._pL, self._pR, xa, u, f, xdot, self._ws3, self._wv)
         return xdot
 
+    def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Block-diagonal SDC form of the two arms at ``x``, in the plant's state order.
+
+        Each arm's block is :meth:`PlanarArm.sdc`; the object's load (modes P
+        and C) is not in it, as in the controllers, which compensate it.
+        """
+        xa = np.asarray(x, dtype=float)[TO_ARM_MAJOR]
+        A = np.zeros((12, 12))
+        B = np.zeros((12, 6))
+        for k, arm in enumerate(self.model.arms):
+            Ak, Bk = arm.sdc(xa[6 * k : 6 * k + 3], xa[6 * k + 3 : 6 * k + 6])
+            A[6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = Ak
+            B[6 * k : 6 * k + 6, 3 * k : 3 * k + 3] = Bk
+        return A[np.ix_(FROM_ARM_MAJOR, FROM_ARM_MAJOR)], B[FROM_ARM_MAJOR]
+
     def _limits(self, x: FloatArray) -> None:
         K.torque_limits(self._pL, x[6:9], self._lo[0:3], self._hi[0:3])
         K.torque_limits(self._pR, x[9:12], self._lo[3:6], self._hi[3:6])
