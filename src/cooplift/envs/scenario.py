@@ -1,0 +1,292 @@
+"""A Gymnasium environment around any cooplift scenario.
+
+One control period per ``step``, exactly as :func:`cooplift.sim.simulate`
+runs it: the action (or the scenario's controller plus the action, with
+``residual=True``) goes through the plant's actuator model, is held for the
+control period and the plant is integrated with the same RK4 steps
+(:func:`cooplift.sim.rk4_step` on ``plant.derivative``, whose built-in
+versions are the compiled kernels), with the scenario's disturbance.  With
+``residual=True`` and a zero action a rollout reproduces ``scenario.run()``
+on the Python engine sample for sample (the test suite checks it).
+
+Observation
+    ``[x, r.position, r.velocity]``: the plant state and the reference
+    (desired generalised coordinates and rates) at the current time,
+    float64.  ``info`` also carries the time, the task error and the applied
+    input.
+Action
+    The plant input (joint torques [N m] or rotor speeds [rad/s]) inside the
+    actuator envelope at rest, or with ``residual=True`` a correction added
+    to the scenario's own controller, within ``+-residual_scale`` times the
+    half-width of that envelope.  The actuator model still clips the sum.
+Reward
+    ``-(||e||^2 / error_scale^2 + effort_weight ||u / u_scale||^2) dt``, with
+    ``e`` the task error after the step [m] (end effector or payload),
+    ``u`` the applied input, ``u_scale`` the half-width of the actuator
+    envelope at rest per input and ``dt`` the control period: the negative
+    tracking error and input effort, integrated over the step, so an
+    episode's return does not depend on ``dt``.
+Termination
+    ``terminated`` when the run ends as the simulation loop would end it
+    (state non-finite or beyond ``sim.state_bound``, a Riccati failure or
+    another numerical error of the controller, a non-finite command), or when
+    ``error_limit`` is set and the task error exceeds it; ``info["status"]``
+    is the :class:`~cooplift.sim.ExitStatus` value and ``info["verdict"]``
+    says why; the failing step's reward is ``-failure_cost`` per second of
+    the episode left.  ``truncated`` at ``sim.t_final``.
+Reset
+    ``reset(seed=...)`` seeds the environment's generator; each reset draws a
+    new scenario seed from it (``randomize=True``), so the scenario's
+    parametric uncertainty, wind and sensor noise are redrawn as the scenario
+    defines them, and rebuilds the plant, controller, trajectory and initial
+    state with :meth:`ScenarioBase.prepare`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
+from cooplift.protocols import NoDisturbance
+from cooplift.sim import ExitStatus, rk4_step
+
+__all__ = ["ScenarioEnv"]
+
+
+def _load(scenario: Any, overrides: dict[str, Any] | None):
+    from cooplift.scenarios import ScenarioBase, load_scenario, with_overrides
+
+    sc = scenario if isinstance(scenario, ScenarioBase) else load_scenario(scenario)
+    if overrides:
+        sc = with_overrides(sc, overrides)
+    return sc
+
+
+class ScenarioEnv(gym.Env):
+    """``gymnasium.make("cooplift/Scenario-v0", scenario="single-arm-line")``.
+
+    Parameters
+    ----------
+    scenario
+        A built-in scenario name, a TOML path or a scenario object (any kind,
+        with the plant and controller it builds, user components included).
+    residual
+        Act on top of the scenario's controller instead of replacing it.
+    overrides
+        Dotted-path overrides applied once, e.g. ``{"sim.t_final": 1.0}``.
+    randomize
+        Draw a new scenario seed at every reset (default); ``False`` keeps
+        the scenario's own seed, so every episode is the same run.
+    error_scale
+        Task error that costs 1 per second [m] (default 0.01 m).
+    effort_weight
+        Weight of the normalised input effort (default 1e-3).
+    residual_scale
+        Residual action bound as a fraction of the actuator half-width.
+    error_limit
+        Terminate once the task error exceeds this [m] (default: never).
+    normalize_actions
+        Actions in ``[-1, 1]`` per input, mapped affinely onto the bounds
+        above (what most learning libraries expect).
+    failure_cost
+        Reward per second of the episode left when the run fails (status not
+        completed): ``-failure_cost * (t_final - t)`` (default 100, the cost
+        of an error of 10 ``error_scale``).
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        scenario: Any = "single-arm-line",
+        *,
+        residual: bool = False,
+        overrides: dict[str, Any] | None = None,
+        randomize: bool = True,
+        error_scale: float = 0.01,
+        effort_weight: float = 1e-3,
+        residual_scale: float = 0.2,
+        error_limit: float | None = None,
+        failure_cost: float = 100.0,
+        normalize_actions: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None:
+            raise ConfigError("render_mode", "None (use `cooplift run --animate`)", render_mode)
+        for name, value in (("error_scale", error_scale), ("residual_scale", residual_scale)):
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(name, "a positive number", value)
+        if not (math.isfinite(effort_weight) and effort_weight >= 0):
+            raise ConfigError("effort_weight", "a non-negative number", effort_weight)
+        if error_limit is not None and not error_limit > 0:
+            raise ConfigError("error_limit", "a positive number of metres or None", error_limit)
+        self.base = _load(scenario, overrides)
+        self.residual = bool(residual)
+        self.randomize = bool(randomize)
+        self.error_scale = float(error_scale)
+        self.effort_weight = float(effort_weight)
+        self.error_limit = None if error_limit is None else float(error_limit)
+        if not (math.isfinite(failure_cost) and failure_cost >= 0):
+            raise ConfigError("failure_cost", "a non-negative number", failure_cost)
+        self.failure_cost = float(failure_cost)
+        self.render_mode = None
+        self._build(self.base)
+        n, m = self.plant.n_states, self.plant.n_inputs
+        nq = self._ref.position.shape[0]
+        lo, hi = self.plant.input_limits(self.x0)
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ConfigError(
+                "scenario", "a plant with finite input limits (an actuator envelope) for the action"
+            )
+        self._u_scale = np.maximum(0.5 * (hi - lo), 1e-12)
+        self._normalize = bool(normalize_actions)
+        self._a_mid = np.zeros(m) if self.residual else 0.5 * (lo + hi)
+        self._a_half = self._u_scale * (residual_scale if self.residual else 1.0)
+        if self._normalize:
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float64)
+        elif self.residual:
+            half = residual_scale * self._u_scale
+            self.action_space = gym.spaces.Box(-half, half, dtype=np.float64)
+        else:
+            self.action_space = gym.spaces.Box(lo, hi, dtype=np.float64)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(n + 2 * nq,), dtype=np.float64
+        )
+
+    # ------------------------------------------------------------------ setup
+    def _build(self, sc) -> None:
+        prep = sc.prepare()
+        self.scenario = sc
+        self.plant = prep.plant
+        self.controller = prep.controller
+        self.trajectory = prep.trajectory
+        self.x0 = np.asarray(prep.x0, dtype=float)
+        self.disturbance = (
+            prep.disturbance
+            if prep.disturbance is not None
+            else NoDisturbance(self.plant.n_disturbance)
+        )
+        st = prep.settings
+        self.dt = st.dt_control
+        self._sub = st.substeps
+        self._h = self.dt / self._sub
+        self._N = st.n_control_steps
+        self._bound = st.state_bound
+        self.x = self.x0.copy()
+        self.i = 0
+        self._ref = self.trajectory(0.0)
+        self._u = np.zeros(self.plant.n_inputs)
+        self._done = False
+
+    def _scenario_for(self, seed: int):
+        sc = self.base
+        update: dict[str, Any] = {"seed": seed}
+        unc = getattr(sc, "uncertainty", None)
+        if unc is not None and getattr(unc, "seed", None) is not None:
+            update["uncertainty"] = unc.model_copy(update={"seed": seed})
+        return sc.model_copy(update=update)
+
+    def _obs(self) -> np.ndarray:
+        r = self._ref
+        return np.concatenate([self.x, r.position, r.velocity])
+
+    def _error(self) -> float:
+        y = self.plant.task_output(self.x)
+        yd = self._ref.task
+        if yd.shape != y.shape:
+            return 0.0
+        e = y - yd
+        return float(math.sqrt(float(e @ e)))
+
+    def _info(self, status: ExitStatus, verdict: str, err: float | None = None) -> dict[str, Any]:
+        return {
+            "t": self.i * self.dt,
+            "status": status.value,
+            "verdict": verdict,
+            "task_error_m": self._error() if err is None else err,
+            "input_applied": self._u.copy(),
+            "scenario_seed": int(self.scenario.seed),
+        }
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self.randomize:
+            self._build(self._scenario_for(int(self.np_random.integers(0, 2**31 - 1))))
+        else:
+            self._build(self.base)
+        return self._obs(), self._info(ExitStatus.COMPLETED, "running")
+
+    def step(self, action):
+        if self._done:
+            raise ConfigError("step", "reset() after the episode ended")
+        a = np.asarray(action, dtype=float).reshape(self.plant.n_inputs)
+        if self._normalize:
+            a = self._a_mid + self._a_half * a
+        t = self.i * self.dt
+        status, verdict = ExitStatus.COMPLETED, "running"
+        if self.residual:
+            try:
+                u_cmd = np.asarray(self.controller.update(t, self.x.copy(), self._ref), float) + a
+            except RiccatiError as err:
+                return self._fail(ExitStatus.RICCATI_FAILURE, str(err))
+            except SimulationDiverged as err:
+                return self._fail(ExitStatus.DIVERGED, str(err))
+            except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
+                if isinstance(err, ConfigError):
+                    raise
+                return self._fail(ExitStatus.CONTROLLER_ERROR, f"{type(err).__name__}: {err}")
+        else:
+            u_cmd = a
+        if not np.all(np.isfinite(u_cmd)):
+            return self._fail(ExitStatus.NON_FINITE, "non-finite command")
+        u_app, _ = self.plant.actuate(self.x, u_cmd)
+        self._u = np.asarray(u_app, dtype=float)
+        plant, dist, u = self.plant, self.disturbance, self._u
+
+        def f(tt, xx):
+            return plant.derivative(tt, xx, u, dist.force(tt, xx))
+
+        x = self.x
+        tt = t
+        try:
+            for _ in range(self._sub):
+                x = rk4_step(f, tt, x, self._h)
+                tt += self._h
+        except SimulationDiverged as err:
+            return self._fail(ExitStatus.DIVERGED, str(err))
+        except FloatingPointError as err:
+            return self._fail(ExitStatus.NON_FINITE, str(err))
+        self.i += 1
+        self.x = x
+        t1 = self.i * self.dt
+        big = float(np.max(np.abs(x)))  # NaN propagates through max
+        if not math.isfinite(big):
+            return self._fail(ExitStatus.NON_FINITE, f"state became non-finite at t = {t1:.4g} s")
+        if big > self._bound:
+            return self._fail(
+                ExitStatus.DIVERGED, f"state magnitude {big:.3g} exceeded {self._bound:g}"
+            )
+        self._ref = self.trajectory(t1)
+        err = self._error()
+        un = u / self._u_scale
+        reward = -(err * err / self.error_scale**2 + self.effort_weight * float(un @ un)) * self.dt
+        terminated = False
+        if self.error_limit is not None and err > self.error_limit:
+            terminated, verdict = True, f"task error {err:.4g} m above error_limit"
+        truncated = self.i >= self._N
+        if truncated and not terminated:
+            verdict = "reached t_final"
+        self._done = terminated or truncated
+        return self._obs(), float(reward), terminated, truncated, self._info(status, verdict, err)
+
+    def _fail(self, status: ExitStatus, message: str):
+        self._done = True
+        penalty = -float(self._N - self.i) * self.dt * self.failure_cost
+        obs = np.nan_to_num(self._obs(), nan=0.0, posinf=self._bound, neginf=-self._bound)
+        return obs, penalty, True, False, self._info(status, message)
