@@ -116,6 +116,12 @@ def run(
             help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
         ),
     ] = "csv",
+    animate: Annotated[
+        bool,
+        typer.Option(
+            "--animate", help="Also write animation.gif (and animation.mp4 where ffmpeg is)."
+        ),
+    ] = False,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
     if timeseries not in ("csv", "npz", "none"):
@@ -125,12 +131,32 @@ def run(
     check_output_directory(target, marker="metrics.json")
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
+    write_scenario(sc, target)
+    if animate:
+        from cooplift.report.animate import animate as write_animation
+
+        write_animation(res, sc, target / "animation.gif")
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def write_scenario(sc, target: Path) -> Path:
+    """Keep the scenario that was run beside its result (``scenario.toml``, for `report`)."""
+    import os
+    import tempfile
+
+    from cooplift.sim.result import publish
+
+    path = target / "scenario.toml"
+    fd, tmp = tempfile.mkstemp(dir=target, prefix=".scenario.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(sc.to_toml())
+    publish(tmp, path)
+    return path
 
 
 def check_output_directory(target: Path, *, marker: str) -> None:

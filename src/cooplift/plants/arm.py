@@ -353,6 +353,25 @@ class PlanarArm:
         K.forward_kinematics(self._p, np.asarray(q, float), out)
         return out
 
+    def joint_positions(self, q) -> FloatArray:
+        """Base, elbow, wrist and end-effector positions, ``(4, 2)`` [m] (for drawing).
+
+        Each is :meth:`forward_kinematics` of the chain cut after that link
+        (the later link lengths set to zero), so the chain's law stays in one
+        kernel.
+        """
+        q = np.asarray(q, float)
+        out = np.empty((4, 2))
+        out[0] = self._p[13:15]
+        p = self._p.copy()
+        tip = np.empty(3)
+        for k in (1, 2, 3):
+            p[k:3] = 0.0
+            p[:k] = self._p[:k]
+            K.forward_kinematics(p, q, tip)
+            out[k] = tip[:2]
+        return out
+
     def jacobian(self, q) -> FloatArray:
         """Planar Jacobian mapping ``qd`` to ``(xd, yd, phid)`` (3x3)."""
         out = np.empty((3, 3))

@@ -338,56 +338,10 @@ def _figures(
 
 
 def _animation(key: str, res: SimulationResult, sc, path: Path, frames: int = 60) -> str:
-    """Animated GIF of the team carrying the payload (matplotlib + pillow)."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """Animated GIF of the team carrying the payload (:func:`cooplift.report.animate.animate`)."""
+    from cooplift.report.animate import animate
 
-    from cooplift.plants.quad_team import QuadTeam, rotation_matrix
-
-    team = QuadTeam(sc.team_params())
-    tp = team.params
-    arm = sc.quadrotor.params().arm_length
-    idx = np.linspace(0, len(res.time) - 1, frames).astype(int)
-    fig, ax = _fig(size=(5.5, 5), projection="3d")
-    a = ax[0, 0]
-    ref = res.task_reference
-    lo = np.min(np.vstack([ref, res.task]), axis=0) - 0.8
-    hi = np.max(np.vstack([ref, res.task]), axis=0) + 0.8
-    a.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", color="gray", lw=0.8)
-    (trail,) = a.plot([], [], [], color="C0", lw=1.0)
-    (bars,) = a.plot([], [], [], color="saddlebrown", lw=2.5)
-    arms = [a.plot([], [], [], color="C3", lw=1.5)[0] for _ in range(2 * tp.n)]
-    a.set_xlim(lo[0], hi[0])
-    a.set_ylim(lo[1], hi[1])
-    a.set_zlim(lo[2], hi[2])
-    a.set_xlabel("x [m]")
-    a.set_ylabel("y [m]")
-    a.set_zlabel("z [m]")
-    title = a.set_title("")
-
-    def draw(j: int):
-        i = idx[j]
-        x = res.states[i]
-        R = rotation_matrix(x[6:10])
-        Q = team.quad_positions(x)
-        c = team.task_output(x)
-        pts = []
-        for q in Q:  # payload: bars from the centre to each grasp point
-            pts += [c, q, [np.nan] * 3]
-        P = np.array(pts)
-        bars.set_data_3d(P[:, 0], P[:, 1], P[:, 2])
-        for k in range(tp.n):
-            cy, sy = math.cos(tp.yaws[k]), math.sin(tp.yaws[k])
-            for m, v in enumerate(([cy, sy, 0.0], [-sy, cy, 0.0])):
-                e = R @ (arm * np.array(v))
-                seg = np.array([Q[k] - e, Q[k] + e])
-                arms[2 * k + m].set_data_3d(seg[:, 0], seg[:, 1], seg[:, 2])
-        tr = res.task[: i + 1]
-        trail.set_data_3d(tr[:, 0], tr[:, 1], tr[:, 2])
-        title.set_text(f"{key}: t = {res.time[i]:.1f} s")
-        return [bars, trail, *arms]
-
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=12), dpi=70)
+    animate(res, sc, path, frames=frames, title=key, mp4=False)
     return path.name
 
 
