@@ -1,4 +1,4 @@
-"""``cooplift run | scenarios | validate | schema | reproduce``."""
+"""``cooplift run | scenarios | validate | schema | reproduce | report``."""
 
 from __future__ import annotations
 
@@ -266,4 +266,14 @@ def reproduce(
         raise ConfigError("PAPER", " or ".join(PAPERS), paper)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
-    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")
+    typer.echo(f"wrote {out}/report.md, {out}/report.html, {out}/metrics.json and figures")
+
+
+@app.command()
+def report(
+    directory: Annotated[Path, typer.Argument(help="A run directory (cooplift run --out DIR).")],
+) -> None:
+    """Write DIR/report.html: metrics, every figure and an interactive replay (opens offline)."""
+    from cooplift.report.html import write_report
+
+    typer.echo(f"wrote {write_report(directory)}")

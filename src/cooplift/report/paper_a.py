@@ -661,4 +661,8 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         metrics["figures"] = figures
         (tmp / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
         (tmp / "report.md").write_text(_report(metrics, figures, quick))
+        from cooplift.report.html import write_report
+
+        key = next(iter(runs))
+        write_report(tmp, replay=runs[key][:2], title=f"Paper A reproduction ({key})")
     return _clean(metrics)

@@ -520,9 +520,11 @@ def reproduce(
     metrics: dict[str, Any] = {}
     figs: dict[str, list[str]] = {}
     runs: dict[str, SimulationResult] = {}
+    scs = {}
     for key, sc in case_scenarios(quick).items():
         if t_final is not None:
             sc = with_overrides(sc, {"sim.t_final": t_final})
+        scs[key] = sc
         t0 = time.perf_counter()
         res = sc.run()
         wall = time.perf_counter() - t0
@@ -544,4 +546,8 @@ def reproduce(
     metrics["checks"] = [{"claim": c, "held": ok, "detail": d} for c, ok, d in _checks(metrics)]
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
     (out_dir / "report.md").write_text(_report(metrics, figs, rob, quick))
+    from cooplift.report.html import write_report
+
+    key = next(iter(runs))
+    write_report(out_dir, replay=(runs[key], scs[key]), title=f"Paper B reproduction ({key})")
     return metrics
