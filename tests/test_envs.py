@@ -13,6 +13,13 @@ from cooplift.errors import ConfigError  # noqa: E402
 from cooplift.scenarios import load_scenario, with_overrides  # noqa: E402
 
 SHORT = {"sim.t_final": 0.1}
+
+# check_env's advice (normalised Box actions, finite observation bounds) is not a failure:
+# physical units are the default, normalize_actions=True gives [-1, 1], and the reference part
+# of the observation has no bound.
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:.*(symmetric and normalized|Box observation space).*:UserWarning"
+)
 KINDS = {
     "single_arm": "single-arm-line",
     "dual_arm (sharing)": "paper-b-cooperative",

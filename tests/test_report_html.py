@@ -66,6 +66,18 @@ def test_report_without_time_series_says_why(tmp_path):
         write_report(tmp_path)
 
 
+def test_reproduce_writes_the_report_with_a_replay(tmp_path):
+    from cooplift.report import paper_b
+
+    paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
+    page = (tmp_path / "report.html").read_text()
+    assert 'id="replay-data"' in page and "Paper B reproduction" in page
+    # `cooplift report` on the paper's directory redraws the kept replay
+    (tmp_path / "report.html").unlink()
+    assert main(["report", str(tmp_path)]) == 0
+    assert 'id="replay-data"' in (tmp_path / "report.html").read_text()
+
+
 def test_cli_report_bad_directory_exits_2(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "DIR" in capsys.readouterr().err

@@ -24,10 +24,12 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.errors import ConfigError
+from cooplift.sim.result import write_json_atomic
 
 __all__ = ["render_report", "replay_script", "write_report"]
 
 REPORT_FILE = "report.html"
+REPLAY_FILE = "replay.json"
 _FIGURES = (".png", ".gif")
 _CSS = """
 body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1040px;
@@ -232,8 +234,9 @@ def write_report(
         A run directory (``cooplift run``: ``metrics.json``, the time series,
         ``scenario.toml``, figures) or a reproduced paper's directory.
     replay
-        ``(result, scenario)`` to replay; default: the run saved in
-        ``directory`` (none for a paper directory unless given).
+        ``(result, scenario)`` to replay (its scene is also kept in
+        ``replay.json``); default: the run saved in ``directory``, else a
+        ``replay.json`` kept there by an earlier call (a paper's directory).
     title
         Page title (default from the metadata).
     frames
@@ -255,11 +258,18 @@ def write_report(
         raise ConfigError(str(mpath), "a JSON object", type(metrics).__name__)
     meta = metrics.get("metadata") or {}
     note = ""
+    kept = d / REPLAY_FILE
     if replay is not None:
         res, sc = replay
         data = scene(res, sc, frames=frames).to_dict()
+        write_json_atomic(kept, data)  # so that `cooplift report DIR` can redraw it
     elif "groups" in metrics:
         data, note = _run_replay(d, metrics, frames)
+    elif kept.is_file():
+        try:
+            data = json.loads(kept.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ConfigError(str(kept), f"a readable JSON file ({err})") from None
     else:
         data, note = None, "no single run in this directory"
     name = title or meta.get("scenario") or metrics.get("paper") or d.name
