@@ -37,7 +37,7 @@ app = typer.Typer(
 def _register() -> None:
     from cooplift.cli import _commands  # noqa: F401  (registers run, scenarios, ...)
 
-    for optional in ("_dlcc", "_sweep"):
+    for optional in ("_dlcc", "_sweep", "_report"):
         try:
             __import__(f"cooplift.cli.{optional}")
         except ModuleNotFoundError as err:

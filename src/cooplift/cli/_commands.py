@@ -1,4 +1,4 @@
-"""``cooplift run | scenarios | validate | schema | reproduce | report``."""
+"""``cooplift run | scenarios | validate | schema | reproduce``."""
 
 from __future__ import annotations
 
@@ -131,7 +131,9 @@ def run(
     check_output_directory(target, marker="metrics.json")
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
-    write_scenario(sc, target)
+    from cooplift.sim.load import write_scenario
+
+    write_scenario(sc, target)  # so that `cooplift report` can redraw the run
     if animate:
         from cooplift.report.animate import animate as write_animation
 
@@ -142,21 +144,6 @@ def run(
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK
-
-
-def write_scenario(sc, target: Path) -> Path:
-    """Keep the scenario that was run beside its result (``scenario.toml``, for `report`)."""
-    import os
-    import tempfile
-
-    from cooplift.sim.result import publish
-
-    path = target / "scenario.toml"
-    fd, tmp = tempfile.mkstemp(dir=target, prefix=".scenario.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(sc.to_toml())
-    publish(tmp, path)
-    return path
 
 
 def check_output_directory(target: Path, *, marker: str) -> None:
@@ -266,14 +253,4 @@ def reproduce(
         raise ConfigError("PAPER", " or ".join(PAPERS), paper)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
-    typer.echo(f"wrote {out}/report.md, {out}/report.html, {out}/metrics.json and figures")
-
-
-@app.command()
-def report(
-    directory: Annotated[Path, typer.Argument(help="A run directory (cooplift run --out DIR).")],
-) -> None:
-    """Write DIR/report.html: metrics, every figure and an interactive replay (opens offline)."""
-    from cooplift.report.html import write_report
-
-    typer.echo(f"wrote {write_report(directory)}")
+    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")

@@ -24,10 +24,19 @@ import numpy as np
 from cooplift.errors import ConfigError
 from cooplift.sim.result import ExitStatus, SimulationResult, write_json_atomic
 
-__all__ = ["LAYOUT_FILE", "LAYOUT_VERSION", "layout_of", "load_result", "write_layout"]
+__all__ = [
+    "LAYOUT_FILE",
+    "LAYOUT_VERSION",
+    "SCENARIO_FILE",
+    "layout_of",
+    "load_result",
+    "write_layout",
+    "write_scenario",
+]
 
 LAYOUT_FILE = "layout.json"
 LAYOUT_VERSION = 1
+SCENARIO_FILE = "scenario.toml"
 
 
 def layout_of(result: SimulationResult) -> dict[str, Any]:
@@ -55,6 +64,27 @@ def layout_of(result: SimulationResult) -> dict[str, Any]:
 def write_layout(result: SimulationResult, directory: str | os.PathLike[str]) -> Path:
     """Write ``layout.json`` for ``result`` into ``directory`` (atomically)."""
     return write_json_atomic(Path(directory) / LAYOUT_FILE, layout_of(result))
+
+
+def write_scenario(scenario, directory: str | os.PathLike[str]) -> Path:
+    """Keep the scenario that was run beside its result (``scenario.toml``, atomically).
+
+    ``cooplift report`` rebuilds the run's geometry (arms, vehicles) from it.
+    """
+    import tempfile
+
+    from cooplift.sim.result import publish
+
+    path = Path(directory) / SCENARIO_FILE
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".scenario.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(scenario.to_toml())
+        publish(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
 
 def _read_json(path: Path) -> dict[str, Any]:
