@@ -104,6 +104,12 @@ def run(
         Path | None, typer.Option("--out", help="Output directory (default out/<name>).")
     ] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    animate: Annotated[
+        bool,
+        typer.Option(
+            "--animate", help="Also write animation.gif (and animation.mp4 where ffmpeg is)."
+        ),
+    ] = False,
     sets: Annotated[
         list[str] | None,
         typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
@@ -116,12 +122,6 @@ def run(
             help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
         ),
     ] = "csv",
-    animate: Annotated[
-        bool,
-        typer.Option(
-            "--animate", help="Also write animation.gif (and animation.mp4 where ffmpeg is)."
-        ),
-    ] = False,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
     if timeseries not in ("csv", "npz", "none"):
