@@ -39,6 +39,12 @@ LAYOUT_VERSION = 1
 SCENARIO_FILE = "scenario.toml"
 
 
+def _result_fields() -> set[str]:
+    import dataclasses
+
+    return {f.name for f in dataclasses.fields(SimulationResult)}
+
+
 def layout_of(result: SimulationResult) -> dict[str, Any]:
     """What :func:`load_result` needs beyond the columns, as a JSON-ready dictionary."""
 
@@ -186,7 +192,18 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
         status = ExitStatus(meta.get("status", "completed"))
     except ValueError:
         raise ConfigError("metrics.json.status", "a run status", meta.get("status")) from None
+    kwargs: dict[str, Any] = {}
+    if meta.get("verdict") is not None and "verdict" in _result_fields():
+        # results that carry a requirements verdict (pass/fail with reasons)
+        from cooplift.sim import result as result_module
+
+        kwargs["verdict"] = result_module.Verdict(
+            passed=meta["verdict"] == "pass",
+            reasons=tuple(str(r) for r in meta.get("verdict_reasons") or ()),
+            requirements=dict(meta.get("requirements") or {}),
+        )
     return SimulationResult(
+        **kwargs,
         time=t,
         states=stack(sn, N),
         reference_position=stack([f"ref_pos_{i}" for i in range(q)], N),
