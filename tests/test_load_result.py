@@ -95,3 +95,17 @@ def test_bad_directories_are_one_line_errors(tmp_path):
     out = res.save(tmp_path / "none", plots=False, timeseries="none")
     with pytest.raises(ConfigError, match="layout.json"):
         cooplift.load_result(out)
+
+
+def test_top_level_names_stay_lazy():
+    """`import cooplift` and its top-level helpers pull in no optional heavy package."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, cooplift; cooplift.load_result; cooplift.linearize; "
+        "import cooplift.report.animate, cooplift.report.html; "
+        "heavy = {'control', 'gymnasium', 'matplotlib', 'pandas', 'dask'} & set(sys.modules); "
+        "assert not heavy, heavy"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
