@@ -153,3 +153,12 @@ def test_bad_arguments_are_one_line_errors():
         ScenarioEnv("no-such-scenario")
     with pytest.raises(ConfigError, match="render_mode"):
         ScenarioEnv("single-arm-line", render_mode="human")
+
+
+def test_docs_snippet_runs():
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
+    for code in re.findall(r"```python\n(.*?)```", doc, re.S):
+        exec(compile(code, "docs/gym.md", "exec"), {})
