@@ -215,8 +215,11 @@ def _run_replay(directory: Path, metrics: Mapping[str, Any], frames: int):
     sc = _scenario_of(directory, metrics.get("metadata") or {})
     if sc is None:
         return None, "the scenario of this run is unknown (no scenario.toml)"
-    res = load_result(directory)
-    return scene(res, sc, frames=frames).to_dict(), ""
+    try:
+        res = load_result(directory)
+        return scene(res, sc, frames=frames).to_dict(), ""
+    except ConfigError as err:  # e.g. a kind without a drawing: the rest of the report stands
+        return None, str(err)
 
 
 def write_report(
