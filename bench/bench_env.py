@@ -7,6 +7,8 @@ For the single arm (``single-arm-line``) and Paper B Case 2
   scenario's own controller in the loop, so the same work as a run) and, for
   the single arm, with direct torques (no controller: the cost of the
   environment itself);
+- the same with ``cache_reference=True`` (the joint reference, whose inverse
+  kinematics is the largest part of a step, kept from the first episode);
 - through ``scenario.run()`` on the Python engine (the same loop, the
   baseline the environment reproduces sample for sample) and on the compiled
   engine (one numba kernel per run: the ceiling, with no per-step Python).
@@ -95,6 +97,16 @@ def run(quick: bool = False) -> list[Row]:
                     py, direct / py,
                     note=f"target >= {TARGET:,.0f} steps/s: {met}; compiled scenario.run(): "
                          f"{comp:,.0f} steps/s")
+            )  # fmt: skip
+            env = ScenarioEnv(name, residual=False, randomize=False, overrides=over,
+                              cache_reference=True)  # fmt: skip
+            _episode_rate(env, hold)  # the first episode fills the cache
+            cached = statistics.median(_episode_rate(env, hold) for _ in range(repeat))
+            met = "met" if cached >= TARGET else "NOT met"
+            rows.append(
+                Row(f"env.{label}.direct_cached_steps_per_s", cached, "1/s",
+                    "scenario.run() python", py, cached / py,
+                    note=f"cache_reference=True; target >= {TARGET:,.0f} steps/s: {met}")
             )  # fmt: skip
     return rows
 

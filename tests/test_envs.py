@@ -162,3 +162,16 @@ def test_docs_snippet_runs():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
     for code in re.findall(r"```python\n(.*?)```", doc, re.S):
         exec(compile(code, "docs/gym.md", "exec"), {})
+
+
+@pytest.mark.parametrize("name", ["single-arm-line", "paper-b-cooperative", "paper-a-grasp"])
+def test_cached_reference_is_the_reference_of_every_seed(name):
+    """cache_reference=True gives the same episodes: the built-in references ignore the seed."""
+    plain = ScenarioEnv(name, residual=True, overrides=SHORT)
+    cached = ScenarioEnv(name, residual=True, overrides=SHORT, cache_reference=True)
+    zero = np.zeros(plain.action_space.shape)
+    for seed in (1, 2, 3):
+        a = rollout(plain, seed, lambda o: zero)
+        b = rollout(cached, seed, lambda o: zero)
+        assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
+    assert len(cached._refs) == cached._N + 1

@@ -89,6 +89,13 @@ class ScenarioEnv(gym.Env):
         Residual action bound as a fraction of the actuator half-width.
     error_limit
         Terminate once the task error exceeds this [m] (default: never).
+    cache_reference
+        Keep the reference of every step from the first episode and reuse it
+        in later ones instead of evaluating the trajectory again (the joint
+        references of the arms solve the inverse kinematics at every step).
+        Only valid when the reference does not depend on the scenario seed,
+        which holds for the built-in kinds (their references use the nominal
+        model; the test suite checks it); default off.
     normalize_actions
         Actions in ``[-1, 1]`` per input, mapped affinely onto the bounds
         above (what most learning libraries expect).
@@ -107,6 +114,7 @@ class ScenarioEnv(gym.Env):
         residual: bool = False,
         overrides: dict[str, Any] | None = None,
         randomize: bool = True,
+        cache_reference: bool = False,
         error_scale: float = 0.01,
         effort_weight: float = 1e-3,
         residual_scale: float = 0.2,
@@ -127,6 +135,7 @@ class ScenarioEnv(gym.Env):
         self.base = _load(scenario, overrides)
         self.residual = bool(residual)
         self.randomize = bool(randomize)
+        self._refs: list | None = [] if cache_reference else None
         self.error_scale = float(error_scale)
         self.effort_weight = float(effort_weight)
         self.error_limit = None if error_limit is None else float(error_limit)
@@ -179,9 +188,21 @@ class ScenarioEnv(gym.Env):
         self._bound = st.state_bound
         self.x = self.x0.copy()
         self.i = 0
-        self._ref = self.trajectory(0.0)
+        self._ref = self._reference(0)
         self._u = np.zeros(self.plant.n_inputs)
         self._done = False
+
+    def _reference(self, i: int):
+        """The reference at step ``i`` (kept across episodes with ``cache_reference``)."""
+        refs = self._refs
+        if refs is None:
+            return self.trajectory(i * self.dt)
+        if i < len(refs):
+            return refs[i]
+        ref = self.trajectory(i * self.dt)
+        if i == len(refs):
+            refs.append(ref)
+        return ref
 
     def _scenario_for(self, seed: int):
         sc = self.base
@@ -272,7 +293,7 @@ class ScenarioEnv(gym.Env):
             return self._fail(
                 ExitStatus.DIVERGED, f"state magnitude {big:.3g} exceeded {self._bound:g}"
             )
-        self._ref = self.trajectory(t1)
+        self._ref = self._reference(self.i)
         err = self._error()
         un = u / self._u_scale
         reward = -(err * err / self.error_scale**2 + self.effort_weight * float(un @ un)) * self.dt
