@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 import typing
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from cooplift.capacity.constraints import (
@@ -33,6 +33,7 @@ if typing.TYPE_CHECKING:
 __all__ = [
     "ScenarioFeasibility",
     "compare_capacity",
+    "controller_names",
     "current_policy",
     "envelope_kind",
     "policy_types",
@@ -135,8 +136,9 @@ def select(
     """A copy of ``scenario`` using ``controller`` and ``policy`` (None: keep)."""
     sc = scenario
     if controller is not None:
-        if controller not in sc.controller_types:
-            raise ConfigError("--controller", " or ".join(sc.controller_types), controller)
+        names = controller_names(sc)
+        if controller not in names:
+            raise ConfigError("--controller", " or ".join(names), controller)
         sc = sc.with_controller(controller)
     if policy is not None:
         kinds = policy_types(sc)
@@ -151,12 +153,21 @@ def select(
     return sc
 
 
+def controller_names(scenario: ScenarioBase) -> tuple[str, ...]:
+    """The built-in controllers of the kind, and the scenario's own if it is a plugin."""
+    names = tuple(scenario.controller_types)
+    own = getattr(getattr(scenario, "controller", None), "type", None)
+    if isinstance(own, str) and own not in names:
+        names = (own, *names)
+    return names
+
+
 # --------------------------------------------------------------- feasibility
 class ScenarioFeasibility:
     """Feasibility of a scenario at a payload mass: run it and check C1-C3.
 
-    Picklable (it carries the scenario as a JSON document), so a process pool
-    can evaluate several masses at once.  A worker returns an
+    Picklable (it carries the scenario object, whose class a worker imports by
+    name), so a process pool can evaluate several masses at once.  A worker returns an
     :class:`Evaluation` (margins only), never the time series.
 
     Parameters
@@ -189,23 +200,11 @@ class ScenarioFeasibility:
             raise ConfigError("--error-after", "a time >= 0 s", error_after)
         self.error_after = float(error_after)
         self.constraints = None if constraints is None else tuple(constraints)
-        self._doc = scenario.model_dump(mode="json", exclude_none=True)
-        self._scenario: ScenarioBase | None = scenario
+        # the scenario object itself travels to the workers (pickled with a reference to
+        # its class), so a worker rebuilds exactly its components, a user's subclass
+        # or plugin controller included, never a built-in re-parsed from its document
+        self.scenario = scenario
         self.payload_fields = payload_fields(scenario)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = dict(self.__dict__)
-        state["_scenario"] = None
-        return state
-
-    @property
-    def scenario(self) -> ScenarioBase:
-        """The scenario (re-validated from its document after unpickling)."""
-        if self._scenario is None:
-            from cooplift.scenarios.base import parse_scenario
-
-            self._scenario = parse_scenario(self._doc)
-        return self._scenario
 
     def __call__(self, mass_kg: float) -> Evaluation:
         t0 = time.perf_counter()
@@ -277,6 +276,7 @@ def scenario_capacity(
     pool: Any = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     guided: bool = True,
+    known: Iterable[Evaluation] = (),
 ) -> CapacityResult:
     """DLCC of one scenario with one controller and policy.
 
@@ -306,6 +306,9 @@ def scenario_capacity(
         Progress callback, called with each :class:`Evaluation`.
     guided
         Margin-guided stepping and refinement (see :func:`search_capacity`).
+    known
+        Evaluations of this very search made earlier (a resumed search, see
+        :mod:`cooplift.capacity.journal`): not run again.
     """
     sc = select(scenario, controller, policy)
     if step is None:
@@ -315,14 +318,16 @@ def scenario_capacity(
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ConfigError("--workers", "an integer >= 1", workers)
     feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)
-    known: list[Evaluation] = []
+    known = list(known)
     if workers is None:  # probe: is a run long enough for a pool to pay off?
         if not (math.isfinite(start) and start >= 0):
             raise ConfigError("start", "a finite number >= 0 (kg)", start)
-        probe = feas(start)
-        known.append(probe)
-        if on_evaluation is not None:
-            on_evaluation(probe)
+        probe = next((e for e in known if round(e.mass_kg, 9) == round(start, 9)), None)
+        if probe is None:
+            probe = feas(start)
+            known.append(probe)
+            if on_evaluation is not None:
+                on_evaluation(probe)
         workers = auto_workers(probe.wall_s) if pool is None else _pool_size(pool)
     kwargs = dict(
         start=start,
@@ -365,6 +370,7 @@ def compare_capacity(
     workers: int | None = 1,
     on_start: Callable[[str, str], None] | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
+    known_for: Callable[[str, str, ScenarioBase], Iterable[Evaluation]] | None = None,
     **search: Any,
 ) -> dict[str, dict[str, CapacityResult]]:
     """DLCC for every controller and policy of a scenario.
@@ -373,10 +379,12 @@ def compare_capacity(
     policy actually used (for a kind without a policy switch, the policy
     recorded in its run metadata, e.g. ``"single"`` or ``"decentralised"``).
     ``workers=None`` times one run of ``scenario`` and uses all cores only if
-    it took longer than :data:`AUTO_POOL_RUN_S`.  Remaining keyword arguments
-    go to :func:`scenario_capacity`.
+    it took longer than :data:`AUTO_POOL_RUN_S`.  ``known_for(controller,
+    policy, scenario)`` gives the evaluations already made for one search (a
+    resumed comparison).  Remaining keyword arguments go to
+    :func:`scenario_capacity`.
     """
-    ctrls = list(controllers) if controllers else list(scenario.controller_types)
+    ctrls = list(controllers) if controllers else list(controller_names(scenario))
     out: dict[str, dict[str, CapacityResult]] = {}
     if workers is None:  # one probe run of the scenario decides for every search
         t0 = time.perf_counter()
@@ -392,9 +400,11 @@ def compare_capacity(
                 name = p if p is not None else current_policy(sc)
                 if on_start is not None:
                     on_start(c, name)
+                prior = known_for(c, name, sc) if known_for is not None else ()
                 out.setdefault(c, {})[name] = scenario_capacity(
-                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, **search
-                )
+                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, known=prior,
+                    **search,
+                )  # fmt: skip
 
     if workers > 1:
         from cooplift.sweeps.executors import spawn_pool

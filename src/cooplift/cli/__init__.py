@@ -7,7 +7,8 @@ Exit codes (also in the README):
 - 2: bad input (a scenario field, a file, an option): one line naming it;
 - 3: the run ended early with a recorded status (diverged, non-finite,
   Riccati failure): the partial result is saved and marked ``"partial": true``;
-- 130: interrupted (Ctrl-C).
+- 130: interrupted (Ctrl-C, or SIGTERM as sent by ``timeout`` and batch
+  schedulers, which is handled the same way).
 """
 
 from __future__ import annotations
@@ -45,9 +46,41 @@ def _register() -> None:
                 raise
 
 
+#: Longest error line printed (a bad value inside it is already cut to a few hundred chars).
+MAX_ERROR_CHARS = 2000
+
+
+def plain(text: object) -> str:
+    """``text`` with every control character written as an escape (``\\x1b``, ``\\n``).
+
+    What a user or a file names (scenario names, paths, store metadata) is
+    printed literally: no terminal escape sequence, no line break of its own.
+    """
+    s = str(text)
+    if s.isprintable():
+        return s
+    out = []
+    for ch in s:
+        if ch.isprintable() or ch == " ":
+            out.append(ch)
+        else:
+            out.append(repr(ch)[1:-1] if ord(ch) < 0x10000 else f"\\U{ord(ch):08x}")
+    return "".join(out)
+
+
+def literal(text: object) -> str:
+    """``text`` for a rich console: control characters escaped, rich markup escaped."""
+    from rich.markup import escape
+
+    return escape(plain(text))
+
+
 def error(message: str) -> None:
-    """Print a one-line error to stderr."""
-    sys.stderr.write(f"cooplift: error: {message}\n")
+    """Print a one-line error to stderr (control characters escaped, length bounded)."""
+    line = plain(message)
+    if len(line) > MAX_ERROR_CHARS:
+        line = line[: MAX_ERROR_CHARS - 4] + " ..."
+    sys.stderr.write(f"cooplift: error: {line}\n")
 
 
 def _click_modules() -> list:
@@ -77,8 +110,23 @@ def _exc(name: str) -> tuple[type[BaseException], ...]:
     return tuple(found)
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM handler: stop like Ctrl-C (finished work is kept, workers are stopped)."""
+    raise KeyboardInterrupt
+
+
+def _handle_sigterm() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
+    if argv is None:
+        _handle_sigterm()
     _register()
     command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else argv

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app, literal, plain
 from cooplift.errors import ConfigError
 from cooplift.sim.result import ExitStatus
 
@@ -21,7 +21,7 @@ app.add_typer(scenarios_app, name="scenarios")
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
     """``["payload.mass=3.0", "sim.t_final=2"]`` -> ``{"payload.mass": 3.0, ...}`` (TOML values)."""
-    import tomllib
+    from cooplift.scenarios.base import MAX_FILE_BYTES, loads_toml
 
     out: dict[str, Any] = {}
     for item in items:
@@ -29,9 +29,13 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError("--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass=3.0", item)
+        if len(item) > MAX_FILE_BYTES:
+            raise ConfigError("--set", f"a value of at most {MAX_FILE_BYTES // 2**20} MiB", key)
         try:
-            value = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
+            value = loads_toml(f"v = {raw.strip()}", where=f"--set {key}")["v"]
+        except ConfigError as err:
+            if "nested" in err.expected:
+                raise
             value = raw.strip()  # a bare word is a string
         out[key] = value
     return out
@@ -68,7 +72,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     from rich.table import Table
 
     console = Console()
-    table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
+    table = Table(title=literal(f"{res.metadata.get('scenario', '')}: {res.status.value}"))
     table.add_column("group")
     table.add_column("max error (mm)", justify="right")
     table.add_column("RMS error (mm)", justify="right")
@@ -81,7 +85,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
             return "-" if v is None else f"{v * scale:.{digits}f}"
 
         table.add_row(
-            name,
+            literal(name),
             fmt("max_error_m", 1e3),
             fmt("rms_error_m", 1e3),
             fmt("max_input_norm"),
@@ -89,12 +93,12 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
         )
     console.print(table)
     if res.partial:
-        console.print(f"[red]run ended early[/red]: {res.message}")
+        console.print(f"[red]run ended early[/red]: {literal(res.message)}")
     if out is not None:
         files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-        console.print("results: " + ", ".join(files))
+        console.print("results: " + literal(", ".join(files)))
         if plots:
-            console.print("plots: " + ", ".join(f"{out}/{p}" for p in plots))
+            console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
 
 
 @app.command()
@@ -128,7 +132,7 @@ def run(
         raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
-    check_output_directory(target, marker="metrics.json")
+    check_output_directory(target)
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
     from cooplift.sim.load import write_scenario
@@ -146,27 +150,15 @@ def run(
     return EXIT_PARTIAL if res.partial else EXIT_OK
 
 
-def check_output_directory(target: Path, *, marker: str) -> None:
-    """Refuse an output path that cannot hold a result, before any work is done.
+def check_output_directory(target: Path, *, option: str = "--out") -> Path:
+    """Refuse, before any work, an output path cooplift may not write.
 
-    ``target`` may be missing (it is created) or a directory that is empty or
-    holds an earlier result (a ``marker`` file such as ``metrics.json``; it is
-    replaced once the new result is complete).  Anything else is a one-line
-    :class:`ConfigError` naming ``--out``.
+    The rules are those of :mod:`cooplift.sim.outdir`; returns the directory
+    that will receive the files.
     """
-    if target.exists() and not target.is_dir():
-        raise ConfigError("--out", "a directory path, not an existing file", str(target))
-    if target.is_dir() and any(target.iterdir()) and not (target / marker).exists():
-        raise ConfigError(
-            "--out",
-            f"a new or empty directory, or an earlier result (with {marker}): it would be replaced",
-            str(target),
-        )
-    for parent in target.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError("--out", "a path whose parents are directories", str(parent))
-            break
+    from cooplift.sim.outdir import check_output_directory as check
+
+    return check(target, option=option)
 
 
 @scenarios_app.callback()
@@ -201,11 +193,50 @@ def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario n
 def validate(
     scenario: Annotated[str, typer.Argument(help="A TOML file or a built-in scenario name.")],
     sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+    import_plugins: Annotated[
+        bool,
+        typer.Option(
+            "--import-plugins",
+            help="Also import the plugin modules the file names (runs their code) and "
+            "check their parameters.",
+        ),
+    ] = False,
 ) -> None:
-    """Check a scenario file (fields, reachability, payload at rest) without running it."""
+    """Check a scenario file (fields, reachability, payload at rest, size) without running it.
+
+    Plugin modules the file names are listed, not imported (importing runs their
+    code), unless --import-plugins is given.  Also estimates the run: control
+    samples, memory of the logged arrays, and compute time (measured on a run of
+    at most 200 control steps).
+    """
+    import time
+
+    from cooplift.plugins import plugin_modules
+    from cooplift.scenarios import with_overrides
+
     sc = load_with_sets(scenario, sets or [])
-    sc.prepare()
-    typer.echo(f"ok: {sc.name or scenario} ({sc.kind})")
+    plugins = plugin_modules(sc.model_dump(mode="json"))
+    for field, name, module in plugins:
+        typer.echo(f"imports: {plain(module)} (from {field} = {plain(repr(name))})")
+    if plugins and not import_plugins:
+        typer.echo(
+            f"ok: {plain(sc.name or scenario)} ({sc.kind}): fields valid; plugin modules not "
+            "imported (--import-plugins imports them and checks the whole scenario)"
+        )
+        return
+    b = sc.check_budget(sc.prepare())
+    probe_steps = min(200, b.steps - 1)
+    probe = with_overrides(sc, {"sim.t_final": probe_steps * sc.sim.dt_control})
+    probe.run()  # warm-up (a compiled loop may load from its cache)
+    t0 = time.perf_counter()
+    probe.run()
+    per_step = (time.perf_counter() - t0) / probe_steps
+    mib = b.bytes / 2**20
+    typer.echo(
+        f"ok: {plain(sc.name or scenario)} ({sc.kind}): {b.steps:,} control samples x {b.signals} "
+        f"signals, about {mib:,.1f} MiB of arrays, about {per_step * (b.steps - 1):,.1f} s "
+        f"to run (measured on {probe_steps} steps)"
+    )
 
 
 @app.command()
@@ -251,6 +282,7 @@ def reproduce(
 
     if paper not in PAPERS:
         raise ConfigError("PAPER", " or ".join(PAPERS), paper)
+    check_output_directory(out)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
-    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")
+    typer.echo(plain(f"wrote {out}/report.md, {out}/metrics.json and figures"))

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_OK, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, plain
 from cooplift.errors import ConfigError
 
 __all__ = ["dlcc"]
@@ -71,6 +71,12 @@ def dlcc(
     ] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the result.")] = False,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume", help="Continue an interrupted search (same options): reuse its runs."
+        ),
+    ] = False,
 ) -> int:
     """Heaviest payload carried along the trajectory within the actuator envelopes and E_max.
 
@@ -79,14 +85,17 @@ def dlcc(
     E_max, or a run that stops early), then bisects to --tol.  Prints the
     capacity and the binding constraint with its time, and writes dlcc.json,
     dlcc_details.json and a plot of every constraint's margin against the
-    payload into --out.
+    payload into --out.  Every evaluation is journaled as it finishes; after
+    Ctrl-C (or SIGTERM), the same command with --resume runs only the rest.
     """
     from rich.console import Console
-    from rich.markup import escape
 
     from cooplift.capacity import compare_capacity, scenario_capacity
+    from cooplift.capacity.journal import EvaluationJournal, journal_path, search_id
     from cooplift.capacity.scenario import current_policy, select
-    from cooplift.cli._commands import load_with_sets
+    from cooplift.cli import literal as escape
+    from cooplift.cli._commands import check_output_directory, load_with_sets
+    from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
 
     if compare and (controller or policy):
@@ -95,7 +104,10 @@ def dlcc(
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "an integer >= 1", workers)
     n = workers
-    target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
+    target = (
+        out if out is not None else Path("out") / "dlcc" / _slug(sc.name or Path(scenario).stem)
+    )
+    check_output_directory(target)
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
 
@@ -115,20 +127,55 @@ def dlcc(
         tol=tol,
         max_mass=max_mass,
     )
-    if compare:
+    journal = EvaluationJournal(journal_path(target), resume=resume)
+    current = {"search": ""}
 
-        def begin(c: str, p: str) -> None:
-            if not quiet:
-                err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+    def ident(c: str, p: str, s: Any) -> str:
+        return search_id(s.model_dump(mode="json"), c, p, **search)
 
-        results = compare_capacity(
-            sc, workers=n, on_start=begin, on_evaluation=show, **search
-        )  # fmt: skip
-    else:
-        chosen = select(sc, controller, policy)
-        c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
-        p = current_policy(chosen)
-        results = {c: {p: scenario_capacity(chosen, workers=n, on_evaluation=show, **search)}}
+    def record(ev) -> None:
+        journal.record(current["search"], ev)
+        show(ev)
+
+    if resume and not quiet:
+        err.print(escape(f"resuming: {journal.n_known} evaluation(s) in {journal.path}"))
+    try:
+        if compare:
+
+            def begin(c: str, p: str) -> None:
+                if not quiet:
+                    err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+
+            def known_for(c: str, p: str, s: Any) -> list:
+                current["search"] = ident(c, p, s)
+                return journal.known(current["search"])
+
+            results = compare_capacity(
+                sc, workers=n, on_start=begin, on_evaluation=record, known_for=known_for,
+                **search,
+            )  # fmt: skip
+        else:
+            chosen = select(sc, controller, policy)
+            c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
+            p = current_policy(chosen)
+            current["search"] = ident(c, p, chosen)
+            cap = scenario_capacity(
+                chosen, workers=n, on_evaluation=record, known=journal.known(current["search"]),
+                **search,
+            )  # fmt: skip
+            results = {c: {p: cap}}
+    except KeyboardInterrupt:
+        journal.close()
+        error(
+            plain(
+                f"interrupted: {journal.n_known} evaluation(s) kept in {journal.path}; "
+                "run the same command with --resume to continue"
+            )
+        )
+        return EXIT_INTERRUPTED
+    except BaseException:
+        journal.close()
+        raise
 
     from rich.table import Table
 
@@ -151,22 +198,27 @@ def dlcc(
             )  # fmt: skip
             if not r.monotone:
                 err.print(
-                    f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
-                    "payload on the masses tried; the capacity is the first transition found"
-                )
-            if not no_plots:
-                from cooplift.capacity.plots import plot_margins
-
-                name = f"margins_{_slug(c)}_{_slug(p)}.png"
-                plots.append(
-                    plot_margins(r, target / name, title=f"{sc.name or scenario}: {c} / {p}")
+                    f"[yellow]warning[/yellow]: {escape(c)}/{escape(p)}: feasibility is not "
+                    "monotone in the payload on the masses tried; the capacity is the first "
+                    "transition found"
                 )
     console.print(table)
-    write_json_atomic(target / "dlcc.json", summary)
-    write_json_atomic(target / "dlcc_details.json", details)
+    with atomic_directory(target, kind="dlcc") as tmp:
+        write_json_atomic(tmp / "dlcc.json", summary)
+        write_json_atomic(tmp / "dlcc_details.json", details)
+        if not no_plots:
+            from cooplift.capacity.plots import plot_margins
+
+            for c, per in results.items():
+                for p, r in per.items():
+                    name = f"margins_{_slug(c)}_{_slug(p)}.png"
+                    title = f"{sc.name or scenario}: {c} / {p}"
+                    plot_margins(r, tmp / name, title=title)
+                    plots.append(target / name)
+    journal.remove()  # the result is saved: nothing left to resume
     if not quiet:
-        console.print(f"results: {target}/dlcc.json, {target}/dlcc_details.json")
+        console.print(escape(f"results: {target}/dlcc.json, {target}/dlcc_details.json"))
         if plots:
-            console.print("plots: " + ", ".join(str(p) for p in plots))
+            console.print("plots: " + escape(", ".join(str(p) for p in plots)))
     sys.stdout.flush()
     return EXIT_OK

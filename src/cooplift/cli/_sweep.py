@@ -22,8 +22,8 @@ from typing import Annotated, Any
 import typer
 from typer.core import TyperGroup
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error
-from cooplift.errors import ConfigError
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, literal, plain
+from cooplift.errors import ConfigError, StoreError
 
 __all__ = ["sweep_app"]
 
@@ -54,9 +54,9 @@ def _fmt(v: float | None, scale: float = 1.0, digits: int = 2) -> str:
 
 
 def _print_summary(store, meta: dict[str, str], console) -> Any:
-    from rich.markup import escape
     from rich.table import Table
 
+    from cooplift.cli import literal as escape
     from cooplift.sweeps.report import summarize
 
     rows = store.rows()
@@ -109,14 +109,21 @@ def _report_dir(db: Path, out: Path | None) -> Path:
 
 
 def _write_report(store, meta, rows, summary, out: Path, console) -> None:
+    from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
     from cooplift.sweeps.report import write_plots
 
-    plots = write_plots(
-        rows, out, error_bound=float(meta.get("error_bound", "nan")), title=meta.get("name", "")
+    with atomic_directory(out, kind="sweep-report") as tmp:
+        plots = write_plots(
+            rows,
+            tmp,
+            error_bound=float(meta.get("error_bound", "nan")),
+            title=plain(meta.get("name", "")),
+        )
+        write_json_atomic(tmp / "summary.json", summary.to_dict())
+    console.print(
+        literal(f"report: {out}/summary.json; plots: " + ", ".join(p.name for p in plots))
     )
-    write_json_atomic(out / "summary.json", summary.to_dict())
-    console.print(f"report: {out}/summary.json; plots: " + ", ".join(p.name for p in plots))
 
 
 @sweep_app.command("run")
@@ -157,10 +164,18 @@ def sweep_run(
         TimeRemainingColumn,
     )
 
+    from cooplift.sim.outdir import check_output_directory
     from cooplift.sweeps.executors import make_executor
     from cooplift.sweeps.runner import open_sweep, run_sweep
+    from cooplift.sweeps.store import check_db_path
 
+    check_db_path(db)
+    if not no_report:
+        check_output_directory(_report_dir(db, out))
     executor = make_executor(workers, scheduler=scheduler, dask_local=dask_local)
+    preflight = getattr(executor, "preflight", None)
+    if preflight is not None:
+        preflight()  # an unreachable scheduler: one line, before any store exists
     plan, store = open_sweep(spec, db)
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
@@ -185,8 +200,10 @@ def sweep_run(
         progress.update(task_id, total=todo)
         if not quiet:
             err.print(
-                f"{len(plan.cases)} cases, {skipped} already in {db}, {todo} to run on "
-                f"{executor.description}"
+                literal(
+                    f"{len(plan.cases)} cases, {skipped} already in {db}, {todo} to run on "
+                    f"{executor.description}"
+                )
             )
 
     def on_case(row: dict[str, Any] | None, failure: str | None) -> None:
@@ -195,7 +212,7 @@ def sweep_run(
             state["passed"] += 1
         if failure is not None:
             state["failed"] += 1
-            err.print(f"[red]case failed[/red] (not stored, retried on re-run): {failure}")
+            err.print(f"[red]case failed[/red] (not stored, retried on re-run): {literal(failure)}")
         progress.update(task_id, advance=1, passed=state["passed"])
         if not tty and not quiet and state["todo"]:
             step = max(1, state["todo"] // 10)
@@ -212,6 +229,15 @@ def sweep_run(
         store.close()
         error(f"interrupted: {n} of {len(plan.cases)} cases stored in {db}; run again to resume")
         return EXIT_INTERRUPTED
+    except StoreError as err:  # e.g. the disk is full: the rows written so far are intact
+        try:
+            n = len(store.done_keys())
+        except StoreError:
+            n = -1
+        store.close()
+        kept = f"{n} of {len(plan.cases)} cases stored" if n >= 0 else "earlier cases kept"
+        error(f"{err}; {kept}; fix it and run the same command to resume")
+        return EXIT_CASES_FAILED
     try:
         if not no_report:
             meta = store.meta()
@@ -240,10 +266,10 @@ def sweep_status(
         planned, counts = store.n_planned(), store.counts()
         done = sum(counts.values())
         last = store.con.execute("SELECT max(finished_at) FROM cases").fetchone()[0]
-    typer.echo(f"{db}: sweep {meta.get('name', '?')!r} of {meta.get('scenario', '?')}")
+    typer.echo(plain(f"{db}: sweep {meta.get('name', '?')!r} of {meta.get('scenario', '?')}"))
     typer.echo(f"cases: {done}/{planned} stored ({100 * done / max(planned, 1):.1f} %)")
-    typer.echo("statuses: " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-"))
-    typer.echo(f"created {meta.get('created', '?')}, last case {last or '-'}")
+    typer.echo(plain("statuses: " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-")))
+    typer.echo(plain(f"created {meta.get('created', '?')}, last case {last or '-'}"))
     if done < planned:
         typer.echo("incomplete: run the same `cooplift sweep SPEC --db FILE` to resume")
     return EXIT_OK
@@ -259,8 +285,10 @@ def sweep_report(
     """Summary (pass rate, error and input distributions, capacity per controller) and plots."""
     from rich.console import Console
 
+    from cooplift.sim.outdir import check_output_directory
     from cooplift.sweeps.store import SweepStore
 
+    check_output_directory(_report_dir(db, out))
     console = Console(width=max(100, Console().width))
     with SweepStore.open(db) as store:
         meta = store.meta()

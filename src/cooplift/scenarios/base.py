@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
@@ -53,10 +53,39 @@ KINDS: dict[str, str] = {
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 
+#: Largest magnitude of any number in a scenario or sweep file.  Fields carry their own
+#: physical ranges; this bound (far above any physical quantity of a scenario in SI
+#: units, and above the 1e12 a weight may use to switch a channel off) keeps every
+#: other number from overflowing the arithmetic built on it (1e300 squared is inf).
+MAX_MAGNITUDE = 1e15
+#: Largest integer (seeds, counts): what NumPy's generators and SQLite hold exactly.
+MAX_INTEGER = 2**63 - 1
+
+
+def _check_magnitude(value: Any) -> Any:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        if abs(value) > MAX_INTEGER:
+            raise ValueError("an integer of magnitude at most 2**63 - 1")
+    elif isinstance(value, float):
+        if abs(value) > MAX_MAGNITUDE:
+            raise ValueError(f"a number of magnitude at most {MAX_MAGNITUDE:g}")
+    elif isinstance(value, list | tuple):
+        for v in value:
+            _check_magnitude(v)
+    return value
+
+
 class Strict(BaseModel):
-    """Base of every scenario section: unknown keys, NaN and inf are rejected."""
+    """Base of every scenario section: unknown keys, NaN, inf and huge numbers are rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _bounded(cls, value: Any) -> Any:
+        return _check_magnitude(value)
 
 
 class SimSection(Strict):
@@ -68,14 +97,21 @@ class SimSection(Strict):
         None, gt=0, le=1.0, description="RK4 step [s]; must divide dt_control; default dt_control."
     )
     state_bound: float = Field(
-        1e4, gt=0, description="Stop as diverged when any state exceeds this magnitude."
+        1e4, gt=0, le=1e9, description="Stop as diverged when any state exceeds this magnitude."
     )
-    log_every: int = Field(1, ge=1, description="Keep every k-th control sample in the log.")
+    log_every: int = Field(
+        1,
+        ge=1,
+        le=1_000_000,
+        description="Keep every k-th control sample in the saved time series and figures "
+        "(metrics and verdicts always use every sample).",
+    )
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",
         description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
-        "'compiled' (a numba-compiled loop, where the kind has one) or 'auto' (compiled "
-        "when available, else python).",
+        "'compiled' (a numba-compiled loop composed of the components' kernels; an error "
+        "if a component offers none) or 'auto' (compiled when every component offers "
+        "kernels, else python; metadata.engine and engine_reason record which and why).",
     )
 
     def settings(self) -> SimSettings:
@@ -84,7 +120,7 @@ class SimSection(Strict):
             dt_control=self.dt_control,
             dt_sim=self.dt_sim,
             state_bound=self.state_bound,
-            log_every=self.log_every,
+            log_every=1,  # every engine logs every sample; the result thins what it saves
         )
 
 
@@ -148,37 +184,142 @@ class ScenarioBase(Strict):
         """A copy using controller ``name`` (one of ``controller_types``)."""
         raise NotImplementedError
 
-    def run_compiled(self) -> SimulationResult | None:
-        """Run with a compiled closed loop; ``None`` if this kind/configuration has none."""
-        return None
+    def compiled_loop(
+        self, prep: Prepared
+    ) -> tuple[Callable[[], SimulationResult | None] | None, str]:
+        """The compiled closed loop for ``prep``'s components, or ``(None, why not)``.
+
+        Default: the loop composed of the components' own kernels
+        (:mod:`cooplift.sim.compiled.compose`), available when every component
+        offers them (``compiled()``).  The runner may still return ``None``
+        (the loop does not cover the configuration); the Python loop then runs.
+        """
+        from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+        plan, why = kernel_plan(prep)
+        if plan is None:
+            return None, why
+
+        def runner() -> SimulationResult:
+            res = run_composed(prep, plan)
+            if prep.finalize is not None:
+                prep.finalize(res)
+            return res
+
+        return runner, why
 
     # -- shared ------------------------------------------------------------
+    def _prepared(self) -> Prepared:
+        prep = self.prepare()
+        prep.metadata.setdefault("scenario", self.name)
+        prep.metadata.setdefault("kind", self.kind)
+        prep.metadata.setdefault("seed", self.seed)
+        return prep
+
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Run the scenario and return its result (check ``result.status``).
 
         ``sim.engine`` picks the reference Python loop or a compiled one; both
         produce the same :class:`SimulationResult` (the test suite checks that
-        they agree).
+        they agree).  ``auto`` compiles when every component offers kernels;
+        ``metadata["engine"]`` and ``metadata["engine_reason"]`` say which ran and why.
+        ``compiled`` refuses, naming the component, when that is not possible.
         """
-        if self.sim.engine != "python":
-            res = self.run_compiled()
+        if self.sim.t_final / self.sim.dt_control > 1e6:  # short runs always fit
+            self.check_budget()
+        prep = self._prepared()
+        if self.sim.engine == "python":
+            reason = "sim.engine = 'python'"
+        else:
+            runner, reason = self.compiled_loop(prep)
+            res = runner() if runner is not None else None
             if res is not None:
+                res.metadata.update(engine="compiled", engine_reason=reason)
+                res.log_every = self.sim.log_every
                 return res
-            if self.sim.engine == "compiled":
-                raise ConfigError(
-                    "sim.engine",
-                    "'python' or 'auto' (no compiled loop for this scenario)",
-                    "compiled",
+            if runner is not None:
+                reason = (
+                    f"the compiled {self.kind} loop does not cover these components or "
+                    "settings (it runs the built-in ones)"
                 )
-        prep = self.prepare()
-        prep.metadata.setdefault("scenario", self.name)
-        prep.metadata.setdefault("kind", self.kind)
-        prep.metadata.setdefault("seed", self.seed)
-        return prep.run(progress)
+            if self.sim.engine == "compiled":
+                raise ConfigError("sim.engine", f"'auto' or 'python' ({reason})", "compiled")
+            if runner is not None:  # the loop declined: start again from fresh components
+                prep = self._prepared()
+        res = prep.run(progress)
+        res.metadata.update(engine="python", engine_reason=reason)
+        res.log_every = self.sim.log_every
+        return res
+
+    def budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """What a run of this scenario will hold in memory (from its sizes, nothing is run).
+
+        Every engine logs every control sample of the state, references, task
+        output and inputs as float64 arrays, and copies them once into the
+        result; ``prepared`` (from :meth:`prepare`) gives the sizes.
+        """
+        prep = prepared if prepared is not None else self.prepare()
+        st = prep.settings
+        steps = st.n_control_steps + 1
+        nq = int(np.asarray(prep.trajectory(0.0).position).size)
+        nk = len(prep.plant.task_names)
+        m, n = prep.plant.n_inputs, prep.plant.n_states
+        signals = 1 + n + 2 * nq + 2 * nk + 5 * m
+        return RunBudget(
+            steps=steps, substeps=st.substeps, signals=signals, bytes=2 * 8 * steps * signals
+        )
+
+    def check_budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """:meth:`budget`; a run that cannot fit in memory is a one-line :class:`ConfigError`."""
+        b = self.budget(prepared)
+        avail = available_memory()
+        if avail is not None and b.bytes > 0.8 * avail:
+            raise ConfigError(
+                "sim.t_final",
+                f"a run that fits in memory: {b.steps:,} control samples x {b.signals} logged "
+                f"signals need about {_gib(b.bytes)} of arrays, {_gib(avail)} is available "
+                "(shorten sim.t_final or lengthen sim.dt_control)",
+                self.sim.t_final,
+            )
+        return b
 
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""
         return dumps_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+@dataclass(frozen=True)
+class RunBudget:
+    """Size of one run: control samples, RK4 substeps per sample, logged signals, bytes."""
+
+    steps: int
+    substeps: int
+    signals: int
+    bytes: int
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate (``MemAvailable``, capped by a cgroup limit)."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    try:
+        raw = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if raw != "max":
+            left = int(raw) - used
+            avail = left if avail is None else min(avail, left)
+    except (OSError, ValueError):
+        pass
+    return avail
 
 
 # --------------------------------------------------------------------- loading
@@ -285,28 +426,87 @@ def builtin_text(name: str) -> str:
     return builtin_path(name).read_text()
 
 
+#: Largest scenario or sweep file read [bytes] (a built-in scenario is about 2 kB).
+MAX_FILE_BYTES = 16 * 2**20
+#: Deepest nesting of tables and arrays accepted in a file or a --set value.
+MAX_NESTING = 32
+
+
 def read_toml(path: Path, *, what: str = "SCENARIO") -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`."""
+    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`.
+
+    Only regular files are read (a FIFO, a device such as ``/dev/zero`` or a
+    socket is refused before it is opened), of at most :data:`MAX_FILE_BYTES`,
+    nested at most :data:`MAX_NESTING` deep.
+    """
+    import os
+    import stat
+
     try:
-        raw = path.read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError(what, "an existing file", str(path)) from None
-    except IsADirectoryError:
-        raise ConfigError(what, "a file, not a directory", str(path)) from None
     except OSError as err:
         raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(what, "a file, not a directory", str(path))
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(what, "a regular file (not a FIFO, device or socket)", str(path))
+    if st.st_size > MAX_FILE_BYTES:
+        raise ConfigError(
+            what,
+            f"a file of at most {MAX_FILE_BYTES // 2**20} MiB ({st.st_size:,} bytes)",
+            str(path),
+        )
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # swapped since the stat
+                raise ConfigError(what, "a regular file", str(path))
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(what, f"a file of at most {MAX_FILE_BYTES // 2**20} MiB", str(path))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(what, "a UTF-8 TOML text file", str(path)) from None
+    return loads_toml(text, where=str(path))
+
+
+def loads_toml(text: str, *, where: str) -> dict[str, Any]:
+    """Parse TOML text with the nesting limit; errors name ``where``."""
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(str(path), f"valid TOML ({err})") from None
+        raise ConfigError(where, f"valid TOML ({err})") from None
+    except RecursionError:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep") from None
+    if _doc_depth(doc) > MAX_NESTING:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep")
+    return doc
+
+
+def _doc_depth(doc: Any) -> int:
+    """Nesting depth of a parsed document (iterative: no recursion limit)."""
+    best = 0
+    stack = [(doc, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v)
+    return best
 
 
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
+    if len(str(source)) > 4096 or "\0" in str(source):
+        raise ConfigError("SCENARIO", "a file path or a built-in scenario name", str(source))
     path = Path(source)
     if not path.is_file() and path.suffix != ".toml" and (BUILTIN_DIR / f"{source}.toml").is_file():
         path = BUILTIN_DIR / f"{source}.toml"  # a built-in name (even if a directory is so named)
@@ -334,7 +534,13 @@ def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> Scen
     doc = copy.deepcopy(scenario.model_dump(mode="json", exclude_none=True))
     for key, value in overrides.items():
         _set_path(doc, key, value)
-    return parse_scenario(doc)
+    cls = type(scenario)
+    if doc.get("kind") != scenario.kind:
+        return parse_scenario(doc)
+    try:  # keep the scenario's own class (a user's subclass stays itself)
+        return cls.model_validate(doc)
+    except ValidationError as err:
+        raise validation_to_config_error(err) from None
 
 
 # --------------------------------------------------------------------- TOML out

@@ -7,16 +7,16 @@ import enum
 import json
 import math
 import os
-import shutil
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from cooplift.protocols import FloatArray
+from cooplift.sim.outdir import atomic_directory
 
 __all__ = [
     "ExitStatus",
@@ -107,6 +107,11 @@ class SimulationResult:
     message: str = ""
     metadata: dict[str, Any] = field(default_factory=dict)
     extra_metrics: dict[str, Any] = field(default_factory=dict)
+    log_every: int = 1
+    """Stride of the saved time series (``sim.log_every``); the arrays hold every sample."""
+
+    #: Figures draw at most about this many points per line (longer series are thinned).
+    MAX_PLOT_POINTS: ClassVar[int] = 20_000
 
     # ------------------------------------------------------------------ metrics
     @property
@@ -187,8 +192,36 @@ class SimulationResult:
         return m
 
     # ------------------------------------------------------------------ export
-    def columns(self) -> dict[str, FloatArray]:
-        """Flat named columns (``name [unit]`` -> 1-D array), in a stable order."""
+    def thinned(self, every: int) -> SimulationResult:
+        """A copy keeping every ``every``-th sample (rows 0, every, 2 every, ...).
+
+        For saving and drawing only: the metrics of the copy are those of the
+        thinned series, so compute metrics on the full result.
+        """
+        if every <= 1:
+            return self
+        import dataclasses
+
+        sl = slice(None, None, every)
+        arrays = {
+            name: getattr(self, name)[sl]
+            for name in (
+                "time", "states", "reference_position", "reference_velocity", "task",
+                "task_reference", "input_commanded", "input_applied", "saturated",
+                "input_lower", "input_upper",
+            )
+        }  # fmt: skip
+        extras = {k: np.asarray(v)[sl] for k, v in self.extras.items()}
+        return dataclasses.replace(self, **arrays, extras=extras, log_every=1)
+
+    def columns(self, every: int | None = None) -> dict[str, FloatArray]:
+        """Flat named columns (``name [unit]`` -> 1-D array), in a stable order.
+
+        ``every`` thins the rows (default :attr:`log_every`, what a saved result keeps).
+        """
+        every = self.log_every if every is None else every
+        if every > 1:
+            return self.thinned(every).columns(1)
         cols: dict[str, FloatArray] = {"t [s]": self.time}
         for i, n in enumerate(self.state_names):
             cols[n] = self.states[:, i]
@@ -215,10 +248,10 @@ class SimulationResult:
         return cols
 
     def to_pandas(self):  # -> pandas.DataFrame
-        """The time series as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
+        """Every sample as a :class:`pandas.DataFrame` indexed by time (needs pandas)."""
         import pandas as pd
 
-        cols = self.columns()
+        cols = self.columns(1)
         t = cols.pop("t [s]")
         return pd.DataFrame(cols, index=pd.Index(t, name="t [s]"))
 
@@ -241,10 +274,16 @@ class SimulationResult:
         return path
 
     def plot(self, directory: str | os.PathLike[str], *, prefix: str = "") -> list[Path]:
-        """Write the standard figures as PNG files into ``directory``; return their paths."""
+        """Write the standard figures as PNG files into ``directory``; return their paths.
+
+        The series drawn keep every :attr:`log_every`-th sample, and are thinned
+        further to at most about :attr:`MAX_PLOT_POINTS` points per line.
+        """
         from cooplift.report.plots import plot_result
 
-        return plot_result(self, Path(directory), prefix=prefix)
+        n = int(self.time.size)
+        every = max(self.log_every, -(-n // self.MAX_PLOT_POINTS) if n else 1)
+        return plot_result(self.thinned(every), Path(directory), prefix=prefix)
 
     def write_npz(self, path: str | os.PathLike[str]) -> Path:
         """Write the time series to a compressed-free ``.npz`` (atomically).
@@ -276,27 +315,29 @@ class SimulationResult:
         Parameters
         ----------
         directory
-            Target directory (created; replaced if it exists and ``overwrite``).
+            Target directory: created if missing; an empty directory or an earlier
+            cooplift result (see :mod:`cooplift.sim.outdir`) is accepted, anything
+            else is refused with a :class:`~cooplift.errors.ConfigError`.
         plots
             Write the standard PNG figures.
         overwrite
-            Replace an existing directory (only once the new one is complete).
+            Update an earlier result (only once the new one is complete); only the
+            files cooplift wrote there are replaced.
         timeseries
             ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
             binary and exact, fast for long runs) or ``"none"``.
 
         Notes
         -----
-        The files are written into a temporary sibling directory that is renamed
-        into place at the end, so an interrupted save leaves either nothing or a
-        complete result.  A partial run is saved too, with ``"partial": true``
-        in ``metrics.json``.
+        The files are written into a staging directory that is published at the
+        end, so an interrupted save leaves the earlier content as it was.  A
+        partial run is saved too, with ``"partial": true`` in ``metrics.json``.
         """
         if timeseries not in ("csv", "npz", "none"):
             from cooplift.errors import ConfigError
 
             raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
-        with atomic_directory(directory, overwrite=overwrite) as tmp:
+        with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
         return Path(directory)
 
@@ -350,50 +391,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     return obj
-
-
-class atomic_directory:
-    """Context manager giving a temporary directory renamed to ``target`` on success.
-
-    On an exception inside the block the temporary directory is removed and
-    ``target`` is left untouched.  With ``overwrite=True`` an existing
-    ``target`` is replaced only once the new content is complete.
-    """
-
-    def __init__(self, target: str | os.PathLike[str], *, overwrite: bool = True) -> None:
-        self.target = Path(target)
-        self.overwrite = overwrite
-        self.tmp: Path | None = None
-
-    def __enter__(self) -> Path:
-        from cooplift.errors import ConfigError
-
-        parent = self.target.parent
-        if self.target.exists() and not self.target.is_dir():
-            raise ConfigError("--out", "a directory path, not an existing file", str(self.target))
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise ConfigError(
-                "--out", f"a creatable directory ({err.strerror})", str(parent)
-            ) from None
-        if self.target.exists() and not self.overwrite:
-            raise ConfigError("--out", "a directory that does not exist yet", str(self.target))
-        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        assert self.tmp is not None
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return
-        old = None
-        if self.target.exists():
-            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
-            os.replace(self.target, old)
-        publish(self.tmp, self.target, directory=True)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
 
 
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:

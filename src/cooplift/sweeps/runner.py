@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.sweeps.executors import Executor, InlineExecutor
-from cooplift.sweeps.spec import SweepPlan, load_spec, plan_sweep
+from cooplift.sweeps.spec import SweepPlan, check_cases, load_spec, plan_sweep
 from cooplift.sweeps.store import SweepStore
 from cooplift.sweeps.worker import CaseTask, run_case
 
@@ -46,10 +46,15 @@ class SweepRun:
 def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepStore]:
     """Validate the sweep file, plan its cases and open (or create) its store.
 
-    Every configuration error is raised before the store is touched.
+    Every configuration error is raised before the store is touched: every
+    case is built as ``cooplift run`` builds it (:func:`check_cases`), except
+    when ``db`` already holds this very plan (its cases were checked when it
+    was created), so a resumed sweep starts at once.
     """
     spec, root = load_spec(spec_path)
-    plan = plan_sweep(spec, root)
+    plan = plan_sweep(spec, root, check=False)
+    if SweepStore.existing_plan_hash(db) != plan.plan_hash:
+        check_cases(plan)  # (a reordered spec is checked again: cheap next to running it)
     meta: dict[str, Any] = {
         "name": spec.name or Path(spec_path).stem,
         "description": spec.description,
@@ -65,6 +70,11 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
     }
     rows = [(c.index, c.key, json.dumps(c.params, sort_keys=True)) for c in plan.cases]
     store = SweepStore.create_or_resume(db, meta=meta, plan=rows)
+    try:
+        store.lock_for_run()
+    except BaseException:
+        store.close()
+        raise
     return plan, store
 
 
@@ -95,8 +105,17 @@ def run_sweep(
     """
     ex = executor if executor is not None else InlineExecutor()
     done = store.done_keys()
+    index = store.plan_index()  # a reordered spec keeps the indices of the store's plan
     todo = [
-        CaseTask(c.index, c.key, c.params, c.doc, c.error_bound, c.error_after)
+        CaseTask(
+            index.get(c.key, c.index),
+            c.key,
+            c.params,
+            c.doc,
+            c.error_bound,
+            c.error_after,
+            c.scenario,
+        )
         for c in plan.cases
         if c.key not in done
     ]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import os
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -33,7 +34,7 @@ from typing import Any
 from cooplift.errors import StoreError
 from cooplift.sweeps.worker import METRIC_COLUMNS
 
-__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore"]
+__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore", "check_db_path"]
 
 FORMAT = "cooplift-sweep"
 SCHEMA_VERSION = 1
@@ -43,6 +44,36 @@ _HEADER = b"SQLite format 3\x00"
 
 def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def check_db_path(path: str | Path, *, option: str = "--db") -> Path:
+    """Refuse, before any work, a results-file path that cannot hold a store.
+
+    The file may be missing (its directory must then exist or be creatable
+    and writable) or a regular file in a writable directory (SQLite's WAL
+    needs to create ``-wal``/``-shm`` files beside it).
+    """
+    from cooplift.errors import ConfigError
+
+    p = Path(path)
+    if str(p) in ("", ".", "..") or p.name in ("", ".", ".."):
+        raise ConfigError(option, "a file path, e.g. out/sweep.sqlite", str(p))
+    if p.exists() or p.is_symlink():
+        if not p.is_file():
+            raise ConfigError(option, "a regular file (or a new path), not a directory", str(p))
+        if not os.access(p, os.R_OK | os.W_OK) or not os.access(
+            p.resolve().parent, os.W_OK | os.X_OK
+        ):
+            raise ConfigError(option, "a file in a directory you can write to", str(p))
+        return p
+    for parent in Path(os.path.abspath(p)).parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(option, "a path whose parents are directories", str(parent))
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError(option, "a path under a directory you can write to", str(parent))
+            break
+    return p
 
 
 def _quote(name: str) -> str:
@@ -94,7 +125,8 @@ class SweepStore:
         ------
         StoreError
             If the file is not a cooplift store, is corrupt, or belongs to a
-            different sweep (another plan hash).
+            different sweep (other cases; the same cases in another order are
+            the same sweep, and keep the indices the store gave them).
         """
         p = Path(path)
         if p.exists() and not p.is_file():
@@ -111,7 +143,10 @@ class SweepStore:
             else:
                 store._validate()  # before anything is written to a file that may be foreign
                 have = store.meta().get("plan_hash")
-                if have != meta["plan_hash"]:
+                same_cases = have == meta["plan_hash"] or set(store.plan_index()) == {
+                    key for _, key, _ in plan
+                }  # the same cases listed in another order are the same sweep
+                if not same_cases:
                     raise StoreError(
                         f"{p}: holds a different sweep (plan {str(have)[:12]}..., this spec "
                         f"gives {str(meta['plan_hash'])[:12]}...); use another --db file"
@@ -121,6 +156,18 @@ class SweepStore:
             store.close()
             raise
         return store
+
+    @classmethod
+    def existing_plan_hash(cls, path: str | Path) -> str | None:
+        """The plan hash of the store at ``path``, or None (missing, empty or unreadable)."""
+        p = Path(path)
+        try:
+            if not p.is_file() or p.stat().st_size == 0:
+                return None
+            with cls.open(p) as store:
+                return store.meta().get("plan_hash")
+        except (StoreError, OSError):
+            return None
 
     @staticmethod
     def _check_header(p: Path, *, allow_empty: bool) -> None:
@@ -138,7 +185,7 @@ class SweepStore:
     def _connect(p: Path, *, readonly: bool) -> sqlite3.Connection:
         try:
             if readonly:
-                con = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
+                con = SweepStore._connect_readonly(p)
             else:
                 con = sqlite3.connect(str(p), timeout=30)
             con.isolation_level = None  # explicit transactions
@@ -146,6 +193,29 @@ class SweepStore:
             return con
         except sqlite3.DatabaseError as err:
             raise StoreError(f"{p}: cannot open as SQLite ({err})") from None
+
+    @staticmethod
+    def _connect_readonly(p: Path) -> sqlite3.Connection:
+        """A read-only connection (``mode=ro``), also for a store in a read-only directory.
+
+        A WAL database opened ``mode=ro`` needs its ``-shm`` file, which SQLite
+        cannot create in a directory it may not write; there the file is
+        opened ``immutable=1`` instead (nobody can be writing it either).
+        """
+        uri = p.resolve().as_uri()
+        con = sqlite3.connect(f"{uri}?mode=ro", uri=True, timeout=30)
+        try:
+            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            return con
+        except sqlite3.OperationalError:
+            con.close()
+        wal = Path(str(p) + "-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            raise StoreError(
+                f"{p}: cannot read it here: its write-ahead log ({wal.name}) holds changes and "
+                "the directory is not writable (copy both files to a writable directory)"
+            )
+        return sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, timeout=30)
 
     def _set_wal(self) -> None:
         with self._guard("setting WAL mode"):
@@ -225,11 +295,116 @@ class SweepStore:
         missing = {"plan", "cases", "results"} - tables
         if missing:
             raise StoreError(f"{p}: incomplete store (missing {', '.join(sorted(missing))})")
+        self._check_meta(meta)
+        self._check_plan(meta)
+
+    def _check_meta(self, meta: Mapping[str, str]) -> None:
+        """Every value the reports read parses (a hand-edited value is a one-line error)."""
+        p = self.path
+
+        def bad(key: str, expected: str) -> StoreError:
+            return StoreError(
+                f"{p}: damaged store: meta {key!r} should be {expected}, it is "
+                f"{_short(meta.get(key))}"
+            )
+
+        for key in ("plan_hash", "n_cases", "error_bound"):
+            if key not in meta:
+                raise StoreError(f"{p}: damaged store: meta {key!r} is missing")
+        h = meta["plan_hash"]
+        if len(h) != 64 or any(ch not in "0123456789abcdef" for ch in h):
+            raise bad("plan_hash", "a SHA-256 hex digest")
+        try:
+            n = int(meta["n_cases"])
+        except ValueError:
+            raise bad("n_cases", "an integer") from None
+        if n < 1:
+            raise bad("n_cases", "an integer >= 1")
+        try:
+            e = float(meta["error_bound"])
+        except ValueError:
+            raise bad("error_bound", "a number [m]") from None
+        if not (e > 0 and e < float("inf")):
+            raise bad("error_bound", "a positive finite number [m]")
+        if "error_after" in meta:
+            try:
+                ea = float(meta["error_after"])
+            except ValueError:
+                raise bad("error_after", "a number [s]") from None
+            if not (ea >= 0 and ea < float("inf")):
+                raise bad("error_after", "a finite number >= 0 [s]")
+        if "axes" in meta:
+            try:
+                axes = json.loads(meta["axes"])
+            except (ValueError, RecursionError):
+                raise bad("axes", "a JSON list of axis paths") from None
+            if not (isinstance(axes, list) and all(isinstance(a, str) for a in axes)):
+                raise bad("axes", "a JSON list of axis paths")
+
+    def _check_plan(self, meta: Mapping[str, str]) -> None:
+        """The ``plan`` table is the plan its hash and count describe, and rows belong to it."""
+        import hashlib
+
+        p = self.path
+        h = hashlib.sha256()
+        n = 0
+        with self._guard("checking the plan"):
+            for (key,) in self.con.execute("SELECT case_key FROM plan ORDER BY idx"):
+                if not isinstance(key, str):
+                    raise StoreError(f"{p}: damaged store: a plan row has no case key")
+                h.update(key.encode())
+                n += 1
+            stray = self.con.execute(
+                "SELECT count(*) FROM cases WHERE case_key NOT IN (SELECT case_key FROM plan)"
+            ).fetchone()[0]
+        if n != int(meta["n_cases"]):
+            raise StoreError(
+                f"{p}: damaged store: the plan table has {n} cases, its meta says "
+                f"{meta['n_cases']}; refusing to read or extend it"
+            )
+        if h.hexdigest() != meta["plan_hash"]:
+            raise StoreError(
+                f"{p}: damaged store: the plan table does not match its plan hash "
+                "(edited?); refusing to read or extend it"
+            )
+        if stray:
+            raise StoreError(f"{p}: damaged store: {stray} stored case(s) are not in its plan")
+
+    def lock_for_run(self) -> None:
+        """Take the store's run lock: one sweep process writes a store at a time.
+
+        An exclusive ``flock`` on the file itself (SQLite uses POSIX record
+        locks, which are independent), held until :meth:`close` or the end of
+        the process, also by SIGKILL.  A second ``cooplift sweep`` on the same
+        file is refused with a one-line :class:`StoreError`; readers (``sweep
+        status``/``report``) take no lock.  To share a sweep's work between
+        machines, run it once on a Dask cluster (``--scheduler``).
+        """
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise StoreError(
+                f"{self.path}: another `cooplift sweep` is running on this file; wait for it "
+                "(or stop it) and run again to resume"
+            ) from None
+        except OSError:
+            os.close(fd)  # a file system without flock: no lock, as before
+            return
+        self._lock_fd = fd
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Close the connection and release the run lock (idempotent)."""
         with contextlib.suppress(sqlite3.Error):
             self.con.close()
+        fd = getattr(self, "_lock_fd", None)
+        if fd is not None:
+            self._lock_fd = None
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
     def __enter__(self) -> SweepStore:
         return self
@@ -247,6 +422,11 @@ class SweepStore:
         """Number of cases in the sweep."""
         with self._guard("reading the plan"):
             return int(self.con.execute("SELECT count(*) FROM plan").fetchone()[0])
+
+    def plan_index(self) -> dict[str, int]:
+        """Case key -> index of every planned case, as recorded when the store was created."""
+        with self._guard("reading the plan"):
+            return {r[0]: int(r[1]) for r in self.con.execute("SELECT case_key, idx FROM plan")}
 
     def done_keys(self) -> set[str]:
         """Case keys already stored."""
@@ -284,6 +464,11 @@ class SweepStore:
                 self.con.execute("ROLLBACK")
                 raise
         return cur.rowcount == 1
+
+
+def _short(v: object, limit: int = 80) -> str:
+    r = repr(v)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
 def _sql_str(s: str) -> str:
