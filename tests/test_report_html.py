@@ -156,3 +156,48 @@ def test_replay_in_a_headless_browser(browser, run_dirs, name, tmp_path):
     if os.environ.get("COOPLIFT_SCREENSHOT_DIR"):
         page.screenshot(path=str(Path(os.environ["COOPLIFT_SCREENSHOT_DIR"]) / f"{name}.png"))
     page.close()
+
+
+def test_report_and_run_extras_are_listed_as_cooplift_files(tmp_path):
+    from cooplift.sim.outdir import read_marker
+
+    d = tmp_path / "run"
+    args = ["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d), "-q",
+            "--no-plots"]  # fmt: skip
+    assert main([*args, "--animate"]) == 0
+    assert main(["report", str(d)]) == 0
+    files = set(read_marker(d)["files"])
+    assert {"scenario.toml", "animation.gif", "report.html", "layout.json"} <= files
+    assert main(["report", str(d)]) == 0  # its own report.html is replaced
+    # a new run replaces the result: the old animation and report go with it
+    assert main(args) == 0
+    assert not (d / "animation.gif").exists() and not (d / "report.html").exists()
+
+
+def test_files_cooplift_did_not_write_are_never_replaced(tmp_path, capsys):
+    d = tmp_path / "run"
+    args = ["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d), "-q",
+            "--no-plots"]  # fmt: skip
+    assert main(args) == 0
+    (d / "report.html").write_text("my notes")
+    assert main(["report", str(d)]) == 2
+    assert (d / "report.html").read_text() == "my notes"
+    # a result saved by the library (no scenario.toml) with the user's own scenario.toml
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    lib = tmp_path / "lib"
+    with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05}).run().save(
+        lib, plots=False
+    )
+    (lib / "scenario.toml").write_text("# my own scenario\n")
+    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(lib),
+                 "-q", "--no-plots"]) == 2  # fmt: skip
+    assert (lib / "scenario.toml").read_text() == "# my own scenario\n"
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    (plain / "metrics.json").write_text('{"status": "completed"}')
+    (plain / "report.html").write_text("mine")
+    with pytest.raises(ConfigError, match="report.html"):
+        write_report(plain)
+    assert (plain / "report.html").read_text() == "mine"
+    capsys.readouterr()

@@ -134,20 +134,25 @@ def run(
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
     check_output_directory(target)
     res = _progress_run(sc, quiet)
-    res.save(target, plots=not no_plots, timeseries=timeseries)
-    from cooplift.sim.load import write_scenario
-
-    write_scenario(sc, target)  # so that `cooplift report` can redraw the run
-    if animate:
-        from cooplift.report.animate import animate as write_animation
-
-        write_animation(res, sc, target / "animation.gif")
+    res.save(target, plots=not no_plots, timeseries=timeseries,
+             also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def _run_extras(res, sc, directory: Path, animate: bool) -> None:
+    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`) and the animation."""
+    from cooplift.sim.load import write_scenario
+
+    write_scenario(sc, directory)
+    if animate:
+        from cooplift.report.animate import animate as write_animation
+
+        write_animation(res, sc, directory / "animation.gif")
 
 
 def check_output_directory(target: Path, *, option: str = "--out") -> Path:

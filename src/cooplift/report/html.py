@@ -265,7 +265,10 @@ def write_report(
     if replay is not None:
         res, sc = replay
         data = scene(res, sc, frames=frames).to_dict()
-        write_json_atomic(kept, data)  # so that `cooplift report DIR` can redraw it
+        from cooplift.sim.outdir import STAGING_MARKER
+
+        if (d / STAGING_MARKER).is_file():  # inside a result being written (reproduce)
+            write_json_atomic(kept, data)  # so that `cooplift report DIR` can redraw it
     elif "groups" in metrics:
         data, note = _run_replay(d, metrics, frames)
     elif kept.is_file():
@@ -278,9 +281,24 @@ def write_report(
     name = title or meta.get("scenario") or metrics.get("paper") or d.name
     page = render_report(metrics, _figures(d), data, title=f"cooplift report: {name}",
                          replay_note=note)  # fmt: skip
-    target = d / REPORT_FILE
+    return _publish(d, page)
+
+
+def _publish(d: Path, page: str) -> Path:
+    """Write ``report.html``: into a staging directory as it is, into an earlier result
+    through its marker (:func:`cooplift.sim.outdir.add_to_result`), never over a file
+    cooplift did not write."""
+    from cooplift.sim.outdir import MARKER, STAGING_MARKER, add_to_result
     from cooplift.sim.result import publish
 
+    target = d / REPORT_FILE
+    if (d / MARKER).is_file():
+        return add_to_result(d, REPORT_FILE, page.encode("utf-8"))
+    if target.exists() and not (d / STAGING_MARKER).is_file():
+        raise ConfigError(
+            "DIR", f"a directory without a {REPORT_FILE} of its own (cooplift did not write it)",
+            str(d),
+        )  # fmt: skip
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".report.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:

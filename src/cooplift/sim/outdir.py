@@ -43,6 +43,7 @@ __all__ = [
     "MARKER",
     "MARKER_FORMAT",
     "MARKER_VERSION",
+    "add_to_result",
     "atomic_directory",
     "check_output_directory",
     "read_marker",
@@ -359,3 +360,40 @@ class atomic_directory:
                 os.replace(self.tmp / MARKER, target / MARKER)
             finally:
                 shutil.rmtree(trash, ignore_errors=True)
+
+
+def add_to_result(directory: str | os.PathLike[str], name: str, data: bytes) -> Path:
+    """Write one file into an earlier result and list it in the result's marker.
+
+    For a file derived from a result after it was published (``cooplift report``
+    writes ``report.html``).  ``directory`` must hold a valid marker; a file of
+    that name cooplift did not write (not listed in the marker) is refused with
+    a one-line :class:`ConfigError` and left alone.  The file is written to a
+    temporary name and renamed, then the marker is updated, under the
+    directory's lock.
+    """
+    d = Path(directory)
+    if not _plain_name(name):
+        raise ConfigError("name", "a plain file name", name)
+    with _locked(d):
+        marker = read_marker(d)
+        if marker is None:
+            raise ConfigError("DIR", f"a directory cooplift wrote (with {MARKER})", str(d))
+        target = d / name
+        if (target.exists() or target.is_symlink()) and name not in marker["files"]:
+            raise ConfigError(
+                "DIR", f"a result without a {name} of its own (cooplift did not write it)", str(d)
+            )
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=f"{_STAGING_PREFIX}f-", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.chmod(tmp, 0o666 & ~_umask())
+            doc = dict(marker)
+            doc["files"] = sorted({*marker["files"], name})
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        _write_marker(d, doc)
+    return target

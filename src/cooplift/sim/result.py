@@ -8,7 +8,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -309,6 +309,7 @@ class SimulationResult:
         plots: bool = True,
         overwrite: bool = True,
         timeseries: str = "csv",
+        also: Callable[[Path], object] | None = None,
     ) -> Path:
         """Write ``metrics.json``, the time series and (optionally) PNG figures.
 
@@ -326,6 +327,9 @@ class SimulationResult:
         timeseries
             ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
             binary and exact, fast for long runs) or ``"none"``.
+        also
+            Called with the staging directory to add files to the same result
+            (``cooplift run`` adds ``scenario.toml`` and the animation).
 
         Notes
         -----
@@ -339,6 +343,8 @@ class SimulationResult:
             raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
         with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
+            if also is not None:
+                also(tmp)
         return Path(directory)
 
     def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "csv") -> None:
