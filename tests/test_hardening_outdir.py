@@ -96,7 +96,8 @@ def test_an_earlier_result_is_recognised_by_its_marker_only(tmp_path, capsys):
     assert main([*args, *FAST]) == 0
     marker = json.loads((out / MARKER).read_text())
     assert marker["format"] == "cooplift-result" and marker["version"] == MARKER_VERSION
-    assert set(marker["files"]) == {"metrics.json", "timeseries.csv"}
+    assert set(marker["files"]) == {"metrics.json", "timeseries.csv", "layout.json",
+                                    "scenario.toml"}  # fmt: skip
     # a file the user adds to a result is kept when the result is replaced
     (out / "notes.md").write_text("my notes")
     assert main([*args, "--set", "sim.t_final=0.02", "--timeseries", "npz"]) == 0

@@ -183,7 +183,7 @@ def test_dlcc_of_the_plugin_scenario_is_the_same_with_one_and_two_workers(tmp_pa
                 "--set", "sim.t_final=2.0", "--no-plots", "--quiet",
                 "--out", str(tmp_path / w))  # fmt: skip
         assert r.returncode == 0, r.stderr
-        doc = json.loads(next((tmp_path / w).glob("*.json")).read_text())
+        doc = json.loads((tmp_path / w / "dlcc.json").read_text())  # not the hidden marker
         (cap,) = [v for k, v in _walk(doc) if k == "capacity_kg"]
         (ctrl,) = doc.keys()
         found[w] = cap, ctrl
