@@ -12,6 +12,10 @@ Two modes:
   result's ``arrival_time_spread_s`` is the spread of the instants at which the
   vehicles enter (and stay in) a ball of radius ``grasp.arrival_radius``
   around their grasp points.
+* ``mode = "mission"``: Paper A's whole mission in one run -- approach on
+  time-scaled references to one commanded contact time, inelastic grasp, lift off
+  the ground, carry along ``[trajectory]``, put down, release, hover
+  (``[mission]``; see :mod:`cooplift.scenarios.quad_mission`).  Python loop only.
 
 The plant uses parameters perturbed by ``[uncertainty]`` (seeded), the
 controller the nominal ones.
@@ -67,6 +71,7 @@ from cooplift.plants.quadrotor import (
 )
 from cooplift.protocols import Disturbance
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
+from cooplift.scenarios.quad_mission import MissionSection
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
 
@@ -128,6 +133,7 @@ class QuadrotorPlacement(Strict):
     start_attitude: Vec3 = Field(
         [0.0, 0.0, 0.0], description="Grasp mode: start (phi, theta, psi) [rad]."
     )
+    start_velocity: Vec3 = Field([0.0, 0.0, 0.0], description="Mission mode: start velocity [m/s].")
 
 
 class PayloadSection(Strict):
@@ -290,7 +296,9 @@ class Scenario(ScenarioBase):
     """A team of quadrotors grasping or carrying one payload (Paper A)."""
 
     kind: Literal["quad_team"] = "quad_team"
-    mode: Literal["carry", "grasp"] = Field("carry", description="carry or grasp (see module doc).")
+    mode: Literal["carry", "grasp", "mission"] = Field(
+        "carry", description="carry, grasp or mission (see module doc)."
+    )
     quadrotor: QuadrotorSection = QuadrotorSection()
     quadrotors: list[QuadrotorPlacement] = Field(
         default_factory=lambda: [
@@ -308,6 +316,7 @@ class Scenario(ScenarioBase):
     wind: WindSection = WindSection()
     uncertainty: UncertaintySection = UncertaintySection()
     grasp: GraspSection = GraspSection()
+    mission: MissionSection = MissionSection()
     initial_attitude: Vec3 = Field(
         [0.0, 0.0, 0.0], description="carry: initial (phi, theta, psi) of the team [rad]."
     )
@@ -368,9 +377,21 @@ class Scenario(ScenarioBase):
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
 
+    def run(self, progress=None) -> SimulationResult:
+        """As :meth:`ScenarioBase.run`; ``mode = "mission"`` runs the hybrid sequence of
+        :func:`cooplift.scenarios.quad_mission.run_mission` (Python loop)."""
+        if self.mode == "mission":
+            from cooplift.scenarios.quad_mission import run_mission
+
+            return run_mission(self, progress)
+        return super().run(progress)
+
     def run_compiled(self):
         """The compiled closed loop (:mod:`cooplift.sim.compiled.quad_team`), where it applies."""
         from cooplift.sim.compiled.quad_team import run_quad_team
+
+        if self.mode == "mission":
+            return None
 
         prep = self.prepare()
         prep.metadata.setdefault("scenario", self.name)
@@ -392,6 +413,10 @@ class Scenario(ScenarioBase):
         }
         if self.mode == "grasp":
             return self._prepare_grasp(nominal, rng, wind, meta)
+        if self.mode == "mission":
+            from cooplift.scenarios.quad_mission import prepare_approach
+
+            return prepare_approach(self)
         true = perturb_team(nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
         plant = QuadTeam(true)
         nz = self.controller.sensor_noise

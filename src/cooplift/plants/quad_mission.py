@@ -1,0 +1,438 @@
+"""Paper A's continuous mission (SPEC §10): free vehicles, a payload on the ground, the
+inelastic grasp and the release.
+
+Two plants and the two discrete maps between them:
+
+* :class:`FreeFlight` -- ``n`` separate quadrotors (SPEC §1 model each, the
+  :class:`~cooplift.plants.quadrotor.QuadSwarm` dynamics) and the payload as a
+  free rigid body resting on the ground.  State ``[x_1 .. x_n (12 each, SPEC §1
+  order), payload (13: p, v, q, w as in :mod:`cooplift.plants.quad_team`)]``.
+* :class:`GroundedTeam` -- the rigidly grasped team of
+  :class:`~cooplift.plants.quad_team.QuadTeam` plus the same ground contact on
+  the payload.  State: the 13-vector of the team.
+* :func:`attach_state` -- the perfectly inelastic grasp: the composite's linear
+  momentum and its angular momentum about the composite centre of mass equal the
+  sums over the vehicles and the payload just before contact (SPEC §10); the
+  vehicles snap onto their grasp points with the payload's attitude.
+* :func:`release_state` -- the reverse map: every body leaves with the rigid-body
+  velocity of its own point, ``v + R (w x r)``, and the team's angular velocity,
+  so linear and angular momentum are unchanged (parallel-axis theorem).
+
+Ground contact ([P], SPEC §10 proposal): a unilateral spring-damper at the
+payload's support points (the tips of the cross, ``contact_depth`` below its
+centre).  At each point with penetration ``d > 0`` the normal force is
+``max(0, k d - c dz)`` (no pull: it never holds the payload down), and the
+tangential force is a regularised Coulomb friction ``-min(c_t |v_t|, mu f_n)
+v_t / |v_t|``.  The rigid-body dynamics themselves are the kernels of
+:mod:`cooplift.plants.quad_team` (:func:`team_derivative`; the free payload is a
+"team" with no rotors); this module only adds the contact wrench.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cooplift.errors import ConfigError
+from cooplift.plants.quad_team import (
+    N_STATES,
+    Payload,
+    QuadTeam,
+    TeamConstants,
+    TeamParams,
+    euler_rate_matrix,
+    quaternion_from_euler,
+    rotation_matrix,
+    team_derivative,
+)
+from cooplift.plants.quadrotor import QuadSwarm
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "FreeFlight",
+    "GroundContact",
+    "GroundedTeam",
+    "attach_state",
+    "contact_points",
+    "contact_rate",
+    "contact_wrench",
+    "free_momentum",
+    "payload_constants",
+    "payload_rest_state",
+    "release_state",
+    "team_momentum",
+    "vehicle_kinematics",
+]
+
+P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
+
+
+@dataclass(frozen=True)
+class GroundContact:
+    """Unilateral spring-damper ground under the payload (SPEC §10, every value [P])."""
+
+    stiffness: float = 2.0e3
+    """k per support point [N/m]; four points give a static sink of ``m_p g / (4 k)``
+    (0.6 mm for 0.5 kg)."""
+    damping: float = 15.0
+    """c per support point [N s/m]: damping ratio about 0.5 vertically and 0.8 in
+    rocking for the 0.5 kg cross (the fastest contact mode stays inside RK4's
+    stability region at a 5 ms step; :func:`contact_rate` checks it)."""
+    friction: float = 0.5
+    """Coulomb coefficient mu [-]."""
+    tangential_damping: float = 15.0
+    """Slope c_t of the regularised friction below the Coulomb limit [N s/m]."""
+    height: float = 0.0
+    """Ground height [m]."""
+    contact_depth: float = 0.2
+    """Support points below the payload centre [m] (legs under the cross's tips)."""
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "damping", "friction", "tangential_damping", "contact_depth"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0) or (name == "stiffness" and v == 0):
+                raise ConfigError(f"mission.ground.{name}", "a non-negative finite number", v)
+        if not math.isfinite(self.height):
+            raise ConfigError("mission.ground.height", "a finite number (m)", self.height)
+
+
+def contact_points(half_length: float, depth: float) -> FloatArray:
+    """Support points of the cross in its own frame (from its centre): the four tips,
+    ``depth`` below it, (4, 3) [m]."""
+    L = float(half_length)
+    return np.array([[L, 0.0, -depth], [0.0, L, -depth], [-L, 0.0, -depth], [0.0, -L, -depth]])
+
+
+def contact_rate(ground: GroundContact, payload: Payload, half_length: float) -> float:
+    """Largest modulus of the free payload's contact eigenvalues [1/s] (vertical bounce,
+    rocking on two tips, viscous sliding and the rocking that sliding at depth
+    drives); the team's are slower (more mass and inertia).  RK4 needs
+    ``rate * h`` below about 2.5."""
+    m, I = payload.mass, payload.inertia
+    L, d = float(half_length), ground.contact_depth
+    k, c, ct = ground.stiffness, ground.damping, ground.tangential_damping
+    rates = [4 * ct / m, 4 * ct * d * d / min(I[0], I[1]), 4 * ct * L * L / I[2]]
+    for mass, kk, cc in ((m, 4 * k, 4 * c), (min(I[0], I[1]), 2 * k * L * L, 2 * c * L * L)):
+        rates += [float(abs(r)) for r in np.roots([mass, cc, kk])]
+    return max(rates)
+
+
+def contact_wrench(
+    p: FloatArray,
+    v: FloatArray,
+    R: FloatArray,
+    w: FloatArray,
+    points: FloatArray,
+    ground: GroundContact,
+) -> tuple[FloatArray, FloatArray, float]:
+    """Ground force on a rigid body with support ``points`` (body frame, from its
+    reference point ``p``): world force (3,), torque about ``p`` in the body frame
+    (3,), and the total normal force [N]."""
+    f_tot = np.zeros(3)
+    tau_w = np.zeros(3)
+    normal = 0.0
+    for pt in points:
+        r = R @ pt
+        z = p[2] + r[2]
+        pen = ground.height - z
+        if pen <= 0.0:
+            continue
+        vel = v + R @ np.cross(w, pt)
+        fn = max(0.0, ground.stiffness * pen - ground.damping * vel[2])
+        vt = vel[:2]
+        speed = math.hypot(vt[0], vt[1])
+        f = np.array([0.0, 0.0, fn])
+        if speed > 0.0:
+            mag = min(ground.tangential_damping * speed, ground.friction * fn)
+            f[:2] = -mag * vt / speed
+        f_tot += f
+        tau_w += np.cross(r, f)
+        normal += fn
+    return f_tot, R.T @ tau_w, normal
+
+
+def _add_contact(
+    xd: FloatArray, x: FloatArray, c: TeamConstants, points: FloatArray, ground: GroundContact
+) -> float:
+    """Add the ground's wrench to a rigid-body derivative in place; return the normal force."""
+    R = rotation_matrix(x[Q])
+    f, tau, normal = contact_wrench(x[P], x[V], R, x[W], points, ground)
+    if normal > 0.0:
+        xd[V] += f / c.mass
+        xd[W] += c.inertia_inv @ tau
+    return normal
+
+
+def payload_constants(payload: Payload, gravity: float) -> TeamConstants:
+    """The payload alone as a rotor-less rigid body for :func:`team_derivative`."""
+    I = np.diag(payload.inertia).astype(float)
+    if min(payload.inertia) <= 0 or payload.mass <= 0:
+        raise ConfigError("payload", "a positive mass and inertia for the mission's free payload")
+    return TeamConstants(
+        mass=float(payload.mass),
+        gravity=float(gravity),
+        inertia=I,
+        inertia_inv=np.linalg.inv(I),
+        wrench_map=np.zeros((4, 0)),
+        gyro=np.zeros(0),
+        r_bodies=np.zeros((1, 3)),
+        kft=np.array([payload.translational_drag], dtype=float),
+        angular_drag=np.zeros((0, 3)),
+        yaw_rot=np.zeros((0, 3, 3)),
+        yaw_rot_t=np.zeros((0, 3, 3)),
+        payload_offset=np.zeros(3),
+    )
+
+
+def payload_rest_state(
+    centre: FloatArray,
+    yaw: float,
+    payload: Payload,
+    ground: GroundContact,
+    gravity: float,
+    n: int = 4,
+) -> FloatArray:
+    """The payload at static equilibrium on the ground below ``centre`` (x, y used):
+    the springs' compression carries its weight exactly."""
+    sink = payload.mass * gravity / (n * ground.stiffness)
+    x = np.zeros(N_STATES)
+    x[P] = [centre[0], centre[1], ground.height + ground.contact_depth - sink]
+    x[Q] = quaternion_from_euler(0.0, 0.0, yaw)
+    return x
+
+
+class FreeFlight:
+    """Separate quadrotors and a free payload on the ground (see the module docstring).
+
+    Input: ``4 n`` rotor speeds; disturbance: the world wind (3,).  Task output:
+    the vehicles' positions (3 n) and the payload centre (3).
+    """
+
+    n_disturbance = 3
+
+    def __init__(self, team: TeamParams, ground: GroundContact, half_length: float) -> None:
+        self.team = team
+        self.ground = ground
+        self.swarm = QuadSwarm(team.quadrotors)
+        self.n = team.n
+        self.nq = 12 * team.n
+        self.pc = payload_constants(team.payload, team.gravity)
+        self.points = contact_points(half_length, ground.contact_depth)
+        self.n_states = self.nq + N_STATES
+        self.n_inputs = self.swarm.n_inputs
+        self.state_names = self.swarm.state_names + tuple(
+            f"payload.{s}" for s in QuadTeam(team).state_names
+        )
+        self.input_names = self.swarm.input_names
+        self.task_names = (
+            *self.swarm.task_names,
+            "payload.x [m]",
+            "payload.y [m]",
+            "payload.z [m]",
+        )
+        self.input_groups: Mapping[str, slice] = dict(self.swarm.input_groups)
+        self.task_groups: Mapping[str, slice] = {
+            **self.swarm.task_groups,
+            "payload": slice(self.nq // 4, self.nq // 4 + 3),
+        }
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """Each vehicle's SPEC §1 dynamics; the payload's rigid body with the ground."""
+        out = np.empty(self.n_states)
+        out[: self.nq] = self.swarm.derivative(t, x[: self.nq], u, d)
+        xp = x[self.nq :]
+        xd = team_derivative(t, xp, np.zeros(0), d, self.pc)
+        _add_contact(xd, xp, self.pc, self.points, self.ground)
+        out[self.nq :] = xd
+        return out
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Clip rotor speeds to ``[0, omega_max]``."""
+        return self.swarm.actuate(x[: self.nq], u_cmd)
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotor-speed limits [rad/s]."""
+        return self.swarm.input_limits(x[: self.nq])
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Vehicle positions (3 n) and payload centre (3) [m]."""
+        return np.concatenate([self.swarm.task_output(x[: self.nq]), x[self.nq : self.nq + 3]])
+
+    def normal_force(self, x: FloatArray) -> float:
+        """Total ground normal force on the payload [N]."""
+        xp = x[self.nq :]
+        R = rotation_matrix(xp[Q])
+        return contact_wrench(xp[P], xp[V], R, xp[W], self.points, self.ground)[2]
+
+    def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
+        """Logged each control step: the ground's normal force on the payload [N]."""
+        return {"normal_force_N": np.array([self.normal_force(x)])}
+
+
+class GroundedTeam(QuadTeam):
+    """The rigidly grasped team (:class:`QuadTeam`) with the ground under its payload."""
+
+    def __init__(self, params: TeamParams, ground: GroundContact, half_length: float) -> None:
+        super().__init__(params)
+        self.ground = ground
+        # support points relative to the composite centre of mass, frame B
+        self.points = contact_points(half_length, ground.contact_depth) - params.com_offset
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """:func:`team_derivative` plus the ground's wrench."""
+        xd = super().derivative(t, x, u, d)
+        _add_contact(xd, x, self.consts, self.points, self.ground)
+        return xd
+
+    def normal_force(self, x: FloatArray) -> float:
+        """Total ground normal force on the payload [N]."""
+        R = rotation_matrix(x[Q])
+        return contact_wrench(x[P], x[V], R, x[W], self.points, self.ground)[2]
+
+    def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
+        """Logged each control step: the ground's normal force on the payload [N]."""
+        return {"normal_force_N": np.array([self.normal_force(x)])}
+
+
+# ------------------------------------------------------------------ kinematics
+def _euler_rotation(phi: float, theta: float, psi: float) -> FloatArray:
+    return rotation_matrix(quaternion_from_euler(phi, theta, psi))
+
+
+def vehicle_kinematics(xq: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """World position, world velocity, rotation and body rates of one SPEC §1 state.
+
+    The Euler rates are turned into body rates exactly (``w_b = E^-1 (dphi, dtheta,
+    dpsi)``); at the small angles of a grasp the two differ by the SPEC §1
+    small-angle approximation only.
+    """
+    phi, theta, psi = xq[0], xq[2], xq[4]
+    R = _euler_rotation(phi, theta, psi)
+    wb = np.linalg.solve(euler_rate_matrix(phi, theta), np.array([xq[1], xq[3], xq[5]]))
+    return np.array([xq[8], xq[10], xq[6]]), np.array([xq[9], xq[11], xq[7]]), R, wb
+
+
+def _euler_state(p: FloatArray, v: FloatArray, R: FloatArray, wb: FloatArray) -> FloatArray:
+    phi = math.atan2(R[2, 1], R[2, 2])
+    theta = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    psi = math.atan2(R[1, 0], R[0, 0])
+    rates = euler_rate_matrix(phi, theta) @ wb
+    return np.array(
+        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
+    )
+
+
+def _rz(a: float) -> FloatArray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def free_momentum(
+    x: FloatArray, team: TeamParams, about: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Linear momentum [kg m/s] and angular momentum about the world point ``about``
+    [kg m^2/s] of the separate bodies (vehicles and payload), world frame."""
+    n = team.n
+    L = np.zeros(3)
+    H = np.zeros(3)
+    for k, qp in enumerate(team.quadrotors):
+        p, v, R, wb = vehicle_kinematics(x[12 * k : 12 * k + 12])
+        L += qp.mass * v
+        H += qp.mass * np.cross(p - about, v) + R @ (np.diag(qp.inertia) @ wb)
+    xp = x[12 * n :]
+    Rp = rotation_matrix(xp[Q])
+    mp = team.payload.mass
+    L += mp * xp[V]
+    H += mp * np.cross(xp[P] - about, xp[V]) + Rp @ (np.diag(team.payload.inertia) @ xp[W])
+    return L, H
+
+
+def team_momentum(x: FloatArray, team: TeamParams) -> tuple[FloatArray, FloatArray]:
+    """Linear momentum and angular momentum about the composite centre of mass of the
+    rigid team, world frame."""
+    R = rotation_matrix(x[Q])
+    return team.mass * x[V], R @ (team.inertia @ x[W])
+
+
+def attach_state(x: FloatArray, team: TeamParams) -> tuple[FloatArray, dict[str, Any]]:
+    """Perfectly inelastic grasp: the free state (12 n + 13) -> the team state (13).
+
+    The composite frame takes the payload's attitude; its centre of mass the point
+    that makes the vehicles sit on their grasp points.  Velocity and angular
+    velocity follow from conservation of the linear momentum and of the angular
+    momentum about that centre of mass (computed with the bodies' actual
+    positions and velocities just before contact).  Returns the team state and a
+    record of the impact (momenta, kinetic energy lost, contact speeds, offsets
+    from the grasp points, vehicle and payload attitudes).
+    """
+    n = team.n
+    xp = x[12 * n :]
+    Rp = rotation_matrix(xp[Q])
+    p_com = xp[P] + Rp @ team.com_offset
+    L, H = free_momentum(x, team, p_com)
+    v_com = L / team.mass
+    w_body = np.linalg.solve(team.inertia, Rp.T @ H)
+    xt = np.zeros(N_STATES)
+    xt[P] = p_com
+    xt[V] = v_com
+    xt[Q] = xp[Q] / np.linalg.norm(xp[Q])
+    xt[W] = w_body
+    # record
+    speeds, offsets, atts, ke_before = [], [], [], 0.0
+    for k, (qp, att) in enumerate(zip(team.quadrotors, team.attachments)):
+        p, v, _R, wb = vehicle_kinematics(x[12 * k : 12 * k + 12])
+        grasp = xp[P] + Rp @ np.asarray(att.position)
+        grasp_v = xp[V] + Rp @ np.cross(xp[W], np.asarray(att.position))
+        speeds.append(float(np.linalg.norm(v - grasp_v)))
+        offsets.append(float(np.linalg.norm(p - grasp)))
+        atts.append([float(x[12 * k]), float(x[12 * k + 2]), float(x[12 * k + 4])])
+        ke_before += 0.5 * qp.mass * float(v @ v) + 0.5 * float(wb @ np.diag(qp.inertia) @ wb)
+    ke_before += 0.5 * team.payload.mass * float(xp[V] @ xp[V]) + 0.5 * float(
+        xp[W] @ np.diag(team.payload.inertia) @ xp[W]
+    )
+    ke_after = 0.5 * team.mass * float(v_com @ v_com) + 0.5 * float(w_body @ team.inertia @ w_body)
+    L2, H2 = team_momentum(xt, team)
+    from cooplift.plants.quad_team import euler_from_quaternion
+
+    info = {
+        "contact_speeds_m_s": speeds,
+        "grasp_offsets_m": offsets,
+        "vehicle_attitudes_rad": atts,
+        "payload_attitude_rad": list(euler_from_quaternion(xp[Q])),
+        "linear_momentum_before": L.tolist(),
+        "linear_momentum_after": L2.tolist(),
+        "angular_momentum_before": H.tolist(),
+        "angular_momentum_after": H2.tolist(),
+        "kinetic_energy_lost_J": ke_before - ke_after,
+    }
+    return xt, info
+
+
+def release_state(x: FloatArray, team: TeamParams) -> FloatArray:
+    """Reverse map: the team state (13) -> the free state (12 n + 13).
+
+    Vehicle ``k`` leaves from ``p + R r_k`` with velocity ``v + R (w x r_k)``,
+    attitude ``R R_z(psi_k)`` and body rates ``R_z(psi_k)^T w``; the payload from
+    its centre with the same rigid-body velocity field.
+    """
+    n = team.n
+    R = rotation_matrix(x[Q])
+    w = x[W]
+    out = np.zeros(12 * n + N_STATES)
+    for k, (r, yaw) in enumerate(zip(team.positions, team.yaws)):
+        Rz = _rz(float(yaw))
+        p = x[P] + R @ r
+        v = x[V] + R @ np.cross(w, r)
+        out[12 * k : 12 * k + 12] = _euler_state(p, v, R @ Rz, Rz.T @ w)
+    c = -team.com_offset
+    xp = out[12 * n :]
+    xp[P] = x[P] + R @ c
+    xp[V] = x[V] + R @ np.cross(w, c)
+    xp[Q] = x[Q] / np.linalg.norm(x[Q])
+    xp[W] = w
+    return out
