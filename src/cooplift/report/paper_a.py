@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.errors import ConfigError
+from cooplift.report import paper_a_mission as _mission
 from cooplift.sim import SimulationResult, atomic_directory
 
 __all__ = ["CASES", "reproduce", "run_cases"]
@@ -78,6 +79,8 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
         {**NOISE_SPEC_YAW, "controller.type": "sdre"},
         False,
     ),
+    # the whole mission in one run (cooplift.report.paper_a_mission); full length in quick too
+    "mission": ("paper-a-mission", {}, True),
 }
 QUICK_T_FINAL = {"paper-a-grasp": 6.0, "paper-a-point-to-point": 12.0, "paper-a-spiral": 12.0}
 
@@ -134,7 +137,7 @@ def run_cases(
         if keys is None and quick and not in_quick:
             continue
         ov = dict(overrides)
-        if quick:
+        if quick and name in QUICK_T_FINAL:
             ov["sim.t_final"] = QUICK_T_FINAL[name]
         sc = with_overrides(load_scenario(name), ov) if ov else load_scenario(name)
         t0 = time.perf_counter()
@@ -159,6 +162,10 @@ def _case_entry(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
             "n_quadrotors": len(sc.quadrotors),
         }
     )
+    if getattr(sc, "mode", None) == "mission":
+        from cooplift.report.paper_a_mission import mission_entry
+
+        entry.update(mission_entry(res))
     return _clean(entry)
 
 
@@ -681,7 +688,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "seed": first_sc.seed,
         "dt_control_s": first_sc.sim.dt_control,
         "cases": cases,
-        "checks": _checks(cases),
+        "checks": _checks(cases) + _mission.mission_checks(cases),
         "findings": _findings(cases),
         "arrival_tolerance_s": ARRIVAL_TOLERANCE_S,
         "python": platform.python_version(),
@@ -703,8 +710,15 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
                 figures.append(
                     _animation(key, res, sc, tmp / f"team_{key}.gif", frames=30 if quick else 80)
                 )
+        if "mission" in runs:
+            res, _, _ = runs["mission"]
+            figures += _mission.mission_figures(res, cases["mission"], tmp)
+            figures.append(
+                _mission.mission_animation(res, tmp / "mission.gif", frames=30 if quick else 90)
+            )
         metrics["total_time_s"] = round(time.perf_counter() - t0, 1)
         metrics["figures"] = figures
         (tmp / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-        (tmp / "report.md").write_text(_report(metrics, figures, quick))
+        report = _report(metrics, figures, quick) + _mission.mission_report(cases.get("mission"))
+        (tmp / "report.md").write_text(report)
     return _clean(metrics)
