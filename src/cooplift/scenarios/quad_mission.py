@@ -636,7 +636,8 @@ def mission_metrics(
     if t.size and t[-1] >= t_r:
         k_r = int(np.searchsorted(t, t_r))
         out["release_payload_position_m"] = res.states[k_r, 12 * n : 12 * n + 3].tolist()
-    out["max_position_error_m"] = float(np.max(res.error_norm())) if t.size else None
+    errs = [p["max_position_error_m"] for p in phases if p["max_position_error_m"] is not None]
+    out["max_position_error_m"] = max(errs) if errs else None
     out["max_rotor_speed_rad_s"] = float(np.max(res.input_applied)) if t.size else None
     out["min_rotor_speed_rad_s"] = float(np.min(res.input_applied)) if t.size else None
     out["rotor_speed_limit_rad_s"] = float(np.max(res.input_upper)) if t.size else None
