@@ -311,6 +311,26 @@ def test_builtin_mission_validates():
     assert prep.metadata["mode"] == "mission"
 
 
+@pytest.mark.slow
+def test_reproduce_paper_a_has_the_mission_case(tmp_path, monkeypatch):
+    from cooplift.report import paper_a
+
+    monkeypatch.setattr(paper_a, "CASES", {"mission": ("paper-a-mission", SHORT, True)})
+    metrics = paper_a.reproduce(tmp_path / "pa", quick=True)
+    on_disk = json.loads((tmp_path / "pa" / "metrics.json").read_text())
+    m = on_disk["cases"]["mission"]
+    assert m == metrics["cases"]["mission"]
+    assert [p["name"] for p in m["phases"]] == list(PHASES)
+    assert set(m["phases"][0]) == {"name", "start_s", "end_s", "max_position_error_m"}
+    for key in ("arrival_time_spread_s", "contact_speed_max_m_s", "final_payload_height_m"):
+        assert isinstance(m[key], float)
+    for name in ("mission_path3d.png", "mission_errors.png", "mission_rotors.png", "mission.gif"):
+        assert (tmp_path / "pa" / name).stat().st_size > 0
+    report = (tmp_path / "pa" / "report.md").read_text()
+    assert "## Continuous mission" in report and "| carry |" in report
+    assert any("same time (continuous mission)" in c["claim"] for c in on_disk["checks"])
+
+
 # ------------------------------------------------------------ regression
 def _summary(res) -> dict:
     m = res.extra_metrics
