@@ -28,6 +28,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError
 from cooplift.report import paper_a_mission as _mission
+from cooplift.report import paper_a_uncertainty as _unc
 from cooplift.sim import SimulationResult, atomic_directory
 
 __all__ = ["CASES", "reproduce", "run_cases"]
@@ -117,6 +118,8 @@ METRIC_KEYS = (
 ARRIVAL_TOLERANCE_S = 0.1
 #: "bounded" error after the start-up: SPEC §8's accuracy bound for quadrotors [m]
 ERROR_BOUND_M = 0.1
+#: run the parameter-error study (cooplift.report.paper_a_uncertainty) in reproduce
+UNCERTAINTY_STUDY = True
 #: the cases that stand for the paper's own figures
 PAPER_CASES = ("grasp", "point_to_point", "spiral")
 
@@ -681,6 +684,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
     t0 = time.perf_counter()
     runs = run_cases(quick=quick)
     cases = {k: _case_entry(res, sc, wall) for k, (res, sc, wall) in runs.items()}
+    uncertainty = _unc.uncertainty_study(quick) if UNCERTAINTY_STUDY else None
     first_sc = next(iter(runs.values()))[1]
     metrics: dict[str, Any] = {
         "paper": "A",
@@ -688,9 +692,12 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "seed": first_sc.seed,
         "dt_control_s": first_sc.sim.dt_control,
         "cases": cases,
-        "checks": _checks(cases) + _mission.mission_checks(cases),
+        "checks": _checks(cases)
+        + _mission.mission_checks(cases)
+        + _unc.uncertainty_checks(uncertainty),
         "findings": _findings(cases),
         "arrival_tolerance_s": ARRIVAL_TOLERANCE_S,
+        "uncertainty": uncertainty,
         "python": platform.python_version(),
     }
     with atomic_directory(out_dir) as tmp:
@@ -716,9 +723,15 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
             figures.append(
                 _mission.mission_animation(res, tmp / "mission.gif", frames=30 if quick else 90)
             )
+        if uncertainty is not None:
+            figures.append(_unc.uncertainty_figure(uncertainty, tmp / "paper_a_uncertainty.png"))
         metrics["total_time_s"] = round(time.perf_counter() - t0, 1)
         metrics["figures"] = figures
         (tmp / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-        report = _report(metrics, figures, quick) + _mission.mission_report(cases.get("mission"))
+        report = (
+            _report(metrics, figures, quick)
+            + _mission.mission_report(cases.get("mission"))
+            + _unc.uncertainty_report(uncertainty)
+        )
         (tmp / "report.md").write_text(report)
     return _clean(metrics)
