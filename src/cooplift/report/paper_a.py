@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.errors import ConfigError
+from cooplift.report import paper_a_inputs as _inputs
 from cooplift.report import paper_a_mission as _mission
 from cooplift.report import paper_a_uncertainty as _unc
 from cooplift.sim import SimulationResult, atomic_directory
@@ -711,6 +712,11 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
                 res, sc, _ = runs[key]
                 cmp = runs[other][0] if other in runs else None
                 figures += _figures(key, res, cmp, sc, tmp)
+                figures += _inputs.input_figures(key, res, sc, tmp)
+        wind_key = next((k for k in ("spiral", "point_to_point", "grasp") if k in runs), None)
+        if wind_key is not None:
+            res, sc, _ = runs[wind_key]
+            figures.append(_inputs.wind_figure(wind_key, res, sc, tmp))
         for key in ("point_to_point", "spiral"):
             if key in runs:
                 res, sc, _ = runs[key]
