@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report import paper_b_hold as _hold
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.result import SimulationResult
 
@@ -541,7 +542,11 @@ def reproduce(
             seeds, t_final=t_final if t_final is not None else (1.0 if quick else None)
         )
         metrics["robustness"] = rob
+    # after the path: a hold phase (cooplift.report.paper_b_hold); not with a t_final override
+    hold = _hold.hold_study(quick) if t_final is None else None
+    if hold is not None:
+        metrics["hold"] = hold
     metrics["checks"] = [{"claim": c, "held": ok, "detail": d} for c, ok, d in _checks(metrics)]
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
-    (out_dir / "report.md").write_text(_report(metrics, figs, rob, quick))
+    (out_dir / "report.md").write_text(_report(metrics, figs, rob, quick) + _hold.hold_report(hold))
     return metrics
