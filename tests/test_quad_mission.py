@@ -287,6 +287,7 @@ def test_a_missed_grasp_is_reported_and_stops_the_run():
     sc = with_overrides(_short(), {"mission.capture_radius": 1e-6})
     res = sc.run()
     assert res.extra_metrics["mission_status"] == "grasp_missed"
+    assert res.status.value == "task_failed" and res.partial and "grasp missed" in res.message
     assert res.time[-1] <= sc.mission.contact_time  # nothing after the failed grasp
 
 

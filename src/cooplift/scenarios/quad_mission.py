@@ -403,6 +403,12 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
             segs.append(("free", seg3, t_r))
             status = seg3.status
     res = _stitch(segs, free, true, status, meta)
+    if mission_status == "grasp_missed" and attach_info is not None:
+        res.status, res.status_time = ExitStatus.TASK_FAILED, t_c
+        res.message = (
+            f"grasp missed: a vehicle was {max(attach_info['grasp_offsets_m']):.3g} m from its "
+            f"grasp point at t_c = {t_c:g} s (mission.capture_radius = {ms.capture_radius:g} m)"
+        )
     res.extra_metrics.update(
         mission_metrics(res, sc, true, goals, attach_info, mission_status, info)
     )

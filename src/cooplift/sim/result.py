@@ -43,6 +43,9 @@ class ExitStatus(enum.Enum):
     """The controller raised another cooplift numerical error."""
     INTERRUPTED = "interrupted"
     """The user interrupted the run (Ctrl-C)."""
+    TASK_FAILED = "task_failed"
+    """The scenario's task could not go on (the mission's grasp missed its capture
+    radius); the run stops there."""
 
     @property
     def ok(self) -> bool:
