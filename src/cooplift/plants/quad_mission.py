@@ -48,6 +48,7 @@ from cooplift.plants.quad_team import (
     euler_rate_matrix,
     quaternion_from_euler,
     rotation_matrix,
+    structure_from_measurement,
     team_derivative,
 )
 from cooplift.plants.quadrotor import QuadSwarm
@@ -67,6 +68,7 @@ __all__ = [
     "release_state",
     "team_momentum",
     "vehicle_kinematics",
+    "yaw_rotation",
 ]
 
 P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
@@ -318,16 +320,13 @@ def vehicle_kinematics(xq: FloatArray) -> tuple[FloatArray, FloatArray, FloatArr
 
 
 def _euler_state(p: FloatArray, v: FloatArray, R: FloatArray, wb: FloatArray) -> FloatArray:
-    phi = math.atan2(R[2, 1], R[2, 2])
-    theta = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    psi = math.atan2(R[1, 0], R[0, 0])
-    rates = euler_rate_matrix(phi, theta) @ wb
-    return np.array(
-        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
-    )
+    """SPEC §1 state of a body at ``p`` with velocity ``v``, rotation ``R``, body rates
+    ``wb`` (the structure-state map of quad_team with a zero offset)."""
+    return structure_from_measurement(p, v, R, wb, np.zeros(3), 0.0)
 
 
-def _rz(a: float) -> FloatArray:
+def yaw_rotation(a: float) -> FloatArray:
+    """``R_z(a)``."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -425,7 +424,7 @@ def release_state(x: FloatArray, team: TeamParams) -> FloatArray:
     w = x[W]
     out = np.zeros(12 * n + N_STATES)
     for k, (r, yaw) in enumerate(zip(team.positions, team.yaws)):
-        Rz = _rz(float(yaw))
+        Rz = yaw_rotation(float(yaw))
         p = x[P] + R @ r
         v = x[V] + R @ np.cross(w, r)
         out[12 * k : 12 * k + 12] = _euler_state(p, v, R @ Rz, Rz.T @ w)

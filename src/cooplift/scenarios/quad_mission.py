@@ -48,6 +48,7 @@ from cooplift.plants.quad_mission import (
     contact_rate,
     payload_rest_state,
     release_state,
+    yaw_rotation,
 )
 from cooplift.plants.quad_team import TeamParams, rotation_matrix
 from cooplift.plants.quadrotor import hover_state
@@ -152,11 +153,6 @@ def _whole_periods(value: float, dt: float, field: str) -> int:
     return k
 
 
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _carry_reference(sc: Scenario, rest_pose: np.ndarray, t_c: float, rest_z: float) -> Piecewise:
     """The payload centre's reference from attach to release (global time)."""
     ms = sc.mission
@@ -188,7 +184,7 @@ def _carry_reference(sc: Scenario, rest_pose: np.ndarray, t_c: float, rest_z: fl
 def _vehicle_refs(ref: Reference, team: TeamParams) -> tuple[np.ndarray, np.ndarray]:
     """Where each vehicle should be (pose and rates) given the payload's reference."""
     psi, dpsi = ref.position[3], ref.velocity[3]
-    Rz = _rz(psi)
+    Rz = yaw_rotation(psi)
     dRz = dpsi * np.array(
         [[-math.sin(psi), -math.cos(psi), 0], [math.cos(psi), -math.sin(psi), 0], [0, 0, 0]]
     )
