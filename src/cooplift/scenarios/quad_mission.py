@@ -50,7 +50,7 @@ from cooplift.plants.quad_mission import (
     release_state,
     yaw_rotation,
 )
-from cooplift.plants.quad_team import TeamParams, rotation_matrix
+from cooplift.plants.quad_team import TeamParams
 from cooplift.plants.quadrotor import hover_state
 from cooplift.protocols import Reference
 from cooplift.scenarios.base import Prepared, Strict
@@ -339,6 +339,12 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
     ground, xp0, rest_pose, goals = st.ground, st.xp0, st.rest_pose, st.goals
     n_c, n_r = st.n_c, st.n_r
     segs: list[tuple[str, SimulationResult, float]] = []
+
+    def part(t0: float, dur: float):
+        if progress is None:
+            return None
+        return lambda f: progress(min(1.0, (t0 + f * dur) / T))
+
     seg1 = simulate(
         free,
         st.swarm(),
@@ -347,6 +353,7 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
         st.settings(t_c),
         disturbance=wind,
         metadata=meta,
+        progress=part(0.0, t_c),
     )
     segs.append(("free", seg1, 0.0))
     info: dict[str, Any] = {"initial_distances_m": st.dist0}
@@ -375,6 +382,7 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
             st.settings((n_r - n_c) * dt),
             disturbance=_ShiftedWind(wind, t_c),
             metadata=meta,
+            progress=part(t_c, t_r - t_c),
         )
         segs.append(("team", seg2, t_c))
         status = seg2.status
@@ -395,6 +403,7 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
                 st.settings(T - t_r),
                 disturbance=_ShiftedWind(wind, t_r),
                 metadata=meta,
+                progress=part(t_r, T - t_r),
             )
             segs.append(("free", seg3, t_r))
             status = seg3.status
@@ -651,8 +660,3 @@ def mission_metrics(
     out["seed"] = sc.seed
     out["engine"] = "python"
     return out
-
-
-def rotation_of_payload(x: np.ndarray, n: int) -> np.ndarray:
-    """Payload rotation matrix from a free-layout state (for plots)."""
-    return rotation_matrix(x[12 * n + 6 : 12 * n + 10])
