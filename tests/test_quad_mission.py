@@ -111,6 +111,30 @@ def test_time_scaled_reference_reaches_the_grasp_at_t_c_at_rest_from_any_start(s
     assert f == pytest.approx(0.5) and df < 0
 
 
+@pytest.mark.parametrize("kind", ["point_to_point", "spiral"])
+def test_carry_reference_is_continuous_across_its_pieces(kind):
+    from cooplift.scenarios.quad_mission import _carry_reference
+
+    ov = dict(SHORT)
+    if kind == "spiral":
+        ov.update({"trajectory.type": "spiral", "trajectory.radius": 0.3, "trajectory.z0": 0.8})
+    sc = with_overrides(load_scenario("paper-a-mission"), ov)
+    ms = sc.mission
+    rest = np.array([0.0, 0.0, 0.2, 0.0])
+    ref = _carry_reference(sc, rest, ms.contact_time, 0.2)
+    t_g = ms.contact_time + ms.ground_hold
+    t_l = t_g + ms.lift_time
+    t_p = t_l + ms.carry_time
+    for tb in (t_g, t_l, t_p):
+        a, b = ref(tb - 1e-9), ref(tb + 1e-9)
+        np.testing.assert_allclose(a.position, b.position, atol=1e-6)
+        np.testing.assert_allclose(a.velocity, b.velocity, atol=1e-6)
+        np.testing.assert_allclose(a.acceleration, b.acceleration, atol=1e-5)
+    end = ref(t_p + ms.put_down_time)
+    np.testing.assert_allclose(end.position[2], 0.2, atol=1e-12)  # back on the ground
+    np.testing.assert_allclose(end.velocity, 0.0, atol=1e-12)
+
+
 def test_hermite_piece_has_the_derivatives_it_reports():
     h = HermitePose([0, 0, 0, 0], [1, -1, 0.5, 0], [0, 2, 0, 0], [1, 2, 3, 0.4], [0, 0, -1, 0],
                     [0.5, 0, 0, 0], 2.0, t0=1.0)  # fmt: skip
