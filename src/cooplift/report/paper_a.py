@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report import paper_a_inputs as _inputs
+from cooplift.report import paper_a_mission as _mission
+from cooplift.report import paper_a_uncertainty as _unc
 from cooplift.sim import SimulationResult, atomic_directory
 from cooplift.sim.outdir import check_output_directory
 
@@ -78,6 +81,8 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
         {**NOISE_SPEC_YAW, "controller.type": "sdre"},
         False,
     ),
+    # the whole mission in one run (cooplift.report.paper_a_mission); full length in quick too
+    "mission": ("paper-a-mission", {}, True),
 }
 QUICK_T_FINAL = {"paper-a-grasp": 6.0, "paper-a-point-to-point": 12.0, "paper-a-spiral": 12.0}
 
@@ -114,6 +119,8 @@ METRIC_KEYS = (
 ARRIVAL_TOLERANCE_S = 0.1
 #: "bounded" error after the start-up: SPEC §8's accuracy bound for quadrotors [m]
 ERROR_BOUND_M = 0.1
+#: run the parameter-error study (cooplift.report.paper_a_uncertainty) in reproduce
+UNCERTAINTY_STUDY = True
 #: the cases that stand for the paper's own figures
 PAPER_CASES = ("grasp", "point_to_point", "spiral")
 
@@ -134,7 +141,7 @@ def run_cases(
         if keys is None and quick and not in_quick:
             continue
         ov = dict(overrides)
-        if quick:
+        if quick and name in QUICK_T_FINAL:
             ov["sim.t_final"] = QUICK_T_FINAL[name]
         sc = with_overrides(load_scenario(name), ov) if ov else load_scenario(name)
         t0 = time.perf_counter()
@@ -159,6 +166,10 @@ def _case_entry(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
             "n_quadrotors": len(sc.quadrotors),
         }
     )
+    if getattr(sc, "mode", None) == "mission":
+        from cooplift.report.paper_a_mission import mission_entry
+
+        entry.update(mission_entry(res))
     return _clean(entry)
 
 
@@ -723,6 +734,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
     t0 = time.perf_counter()
     runs = run_cases(quick=quick)
     cases = {k: _case_entry(res, sc, wall) for k, (res, sc, wall) in runs.items()}
+    uncertainty = _unc.uncertainty_study(quick) if UNCERTAINTY_STUDY else None
     first_sc = next(iter(runs.values()))[1]
     metrics: dict[str, Any] = {
         "paper": "A",
@@ -730,9 +742,12 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "seed": first_sc.seed,
         "dt_control_s": first_sc.sim.dt_control,
         "cases": cases,
-        "checks": _checks(cases),
+        "checks": _checks(cases)
+        + _mission.mission_checks(cases)
+        + _unc.uncertainty_checks(uncertainty),
         "findings": _findings(cases),
         "arrival_tolerance_s": ARRIVAL_TOLERANCE_S,
+        "uncertainty": uncertainty,
         "python": platform.python_version(),
     }
     with atomic_directory(out_dir, kind="reproduce") as tmp:
@@ -746,16 +761,34 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
                 res, sc, _ = runs[key]
                 cmp = runs[other][0] if other in runs else None
                 figures += _figures(key, res, cmp, sc, tmp)
+                figures += _inputs.input_figures(key, res, sc, tmp)
+        wind_key = next((k for k in ("spiral", "point_to_point", "grasp") if k in runs), None)
+        if wind_key is not None:
+            res, sc, _ = runs[wind_key]
+            figures.append(_inputs.wind_figure(wind_key, res, sc, tmp))
         for key in ("point_to_point", "spiral"):
             if key in runs:
                 res, sc, _ = runs[key]
                 figures.append(
                     _animation(key, res, sc, tmp / f"team_{key}.gif", frames=30 if quick else 80)
                 )
+        if "mission" in runs:
+            res, _, _ = runs["mission"]
+            figures += _mission.mission_figures(res, cases["mission"], tmp)
+            figures.append(
+                _mission.mission_animation(res, tmp / "mission.gif", frames=30 if quick else 90)
+            )
+        if uncertainty is not None:
+            figures.append(_unc.uncertainty_figure(uncertainty, tmp / "paper_a_uncertainty.png"))
         metrics["total_time_s"] = round(time.perf_counter() - t0, 1)
         metrics["figures"] = figures
         (tmp / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-        (tmp / "report.md").write_text(_report(metrics, figures, quick))
+        report = (
+            _report(metrics, figures, quick)
+            + _mission.mission_report(cases.get("mission"))
+            + _unc.uncertainty_report(uncertainty)
+        )
+        (tmp / "report.md").write_text(report)
         from cooplift.report.html import write_report
 
         key = next(iter(runs))
