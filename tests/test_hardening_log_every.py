@@ -20,7 +20,9 @@ def _metrics_equal(a: dict, b: dict) -> None:
         assert a[key] == b[key], key
 
 
-@pytest.mark.parametrize("name", builtin_names())
+# the mission cannot be cut to 0.05 s (its phases need their times): tests/test_quad_mission.py
+# checks log_every on a short mission
+@pytest.mark.parametrize("name", [n for n in builtin_names() if n != "paper-a-mission"])
 def test_metrics_are_independent_of_log_every(name):
     base = load_scenario(name)
     dt = base.sim.dt_control

@@ -30,11 +30,16 @@ def test_study_pairs_the_draws_and_matches_a_direct_run(monkeypatch):
             "seed": 1,
             "controller.type": "sdre",
             "sim.t_final": 6.0,
+            "requirements.ground_z": unc.GROUND_Z_M,
         },
     )
-    direct = sc.run().extra_metrics["max_position_error_after_5s_m"]
+    run = sc.run()
+    assert run.status.ok, run.message
+    direct = run.extra_metrics["max_position_error_after_5s_m"]
     assert np.isclose(s["max_position_error_after_5s_m"][1], direct, rtol=1e-12)
     assert e["rosmc_lower_fraction"] is not None
+    # the sag below the start that the lowered ground lets the study measure
+    assert min(s["min_height_m"]) < 0
     assert e["sdre"]["summary_max_after_5s_m"]["n"] == 2
     checks = unc.uncertainty_checks(u)
     assert len(checks) == 1 and checks[0]["verdict"] in ("yes", "no")

@@ -389,3 +389,15 @@ if __name__ == "__main__":
         FIXTURE.parent.mkdir(parents=True, exist_ok=True)
         FIXTURE.write_text(json.dumps(_summary(_short().run()), indent=1) + "\n")
         print(f"wrote {FIXTURE}")
+
+
+def test_log_every_thins_only_what_a_mission_saves(tmp_path):
+    full = _short().run()
+    thin = with_overrides(_short(), {"sim.log_every": 5}).run()
+    for key in ("status", "max_error_m", "rms_error_m", "max_input_norm", "saturated_fraction"):
+        assert full.metrics[key] == thin.metrics[key], key
+    np.testing.assert_array_equal(full.states, thin.states)
+    thin.save(tmp_path / "r", plots=False, timeseries="npz")
+    with np.load(tmp_path / "r" / "timeseries.npz") as z:
+        t = z[next(k for k in z.files if k.startswith("t"))]
+    np.testing.assert_array_equal(t, full.time[::5])

@@ -32,6 +32,12 @@ __all__ = [
 #: relative half-widths of the uniform mass and inertia errors (issue 12: ±30 %)
 MASS_ERROR = 0.3
 INERTIA_ERROR = 0.3
+#: Ground height of the study's runs [m].  The carry paths start at rest at z = 0, where the
+#: built-in scenarios' ground is; with +-30 % mass error a team sags up to about 0.15 m in
+#: its first second (measured: ``min_height_m``), which would end the run as ground contact
+#: before the post-transient window.  The study lowers the ground by 1 m so that the error
+#: after 5 s is measured, and reports the sag itself per seed.
+GROUND_Z_M = -1.0
 #: seeds per (path, law): full run and --quick
 SEEDS = {"full": 50, "quick": 10}
 #: path key -> built-in scenario
@@ -68,6 +74,7 @@ def uncertainty_study(
         "inertia_error": INERTIA_ERROR,
         "seeds": list(range(n_seeds)),
         "measure": "position error of the payload centre from t = 5 s on",
+        "ground_z_m": GROUND_Z_M,
         "paths": {},
     }
     for path, name in PATHS.items():
@@ -80,6 +87,7 @@ def uncertainty_study(
                 "status": [],
                 "rotor_saturated_fraction": [],
                 "team_mass_error": [],
+                "min_height_m": [],
             }
             for seed in range(n_seeds):
                 ov: dict[str, Any] = {
@@ -87,6 +95,7 @@ def uncertainty_study(
                     "uncertainty.inertia": INERTIA_ERROR,
                     "seed": seed,
                     "controller.type": law,
+                    "requirements.ground_z": GROUND_Z_M,
                 }
                 if quick:
                     ov["sim.t_final"] = QUICK_T_FINAL
@@ -101,6 +110,8 @@ def uncertainty_study(
                     m.get("rms_position_error_after_5s_m") if ok else None
                 )
                 per["status"].append(res.status.value)
+                z = res.task[:, res.task_names.index("z [m]")]
+                per["min_height_m"].append(float(np.min(z)))
                 per["rotor_saturated_fraction"].append(m.get("rotor_saturated_fraction"))
                 true_mass = sc.prepare().plant.params.mass
                 per["team_mass_error"].append(true_mass / sc.team_params().mass - 1.0)
@@ -148,6 +159,17 @@ def uncertainty_checks(u: dict[str, Any] | None) -> list[dict[str, str]]:
     return out
 
 
+def _lowest(u: dict[str, Any]) -> float:
+    zs = [
+        z
+        for e in u["paths"].values()
+        for law in LAWS
+        for z in e[law]["per_seed"].get("min_height_m", [])
+        if z is not None
+    ]
+    return min(zs) if zs else float("nan")
+
+
 def uncertainty_report(u: dict[str, Any] | None) -> str:
     """Markdown section of the report."""
     if not u:
@@ -158,7 +180,10 @@ def uncertainty_report(u: dict[str, Any] | None) -> str:
         f"(uniform, seeds 0–{len(u['seeds']) - 1}, plant only), plus the built-ins' ±25 % "
         "drag error; the same draws for both laws.  Post-transient error (from 5 s on), mm"
         + (f"; runs shortened to {u['t_final_s']:g} s (--quick)" if u.get("t_final_s") else "")
-        + f".  Study time {u['run_time_s']} s.\n\n",
+        + f".  Study time {u['run_time_s']} s.  The paths start at rest at z = 0; the "
+        f"runs put the ground at z = {u.get('ground_z_m', GROUND_Z_M):g} m, because a team "
+        f"with a mass error sags below its start (down to {_lowest(u) * 1e3:.0f} mm) in its "
+        "first second, which with the ground at z = 0 ends the run as ground contact.\n\n",
         "| path | law | median max | 90 % max | worst max | median RMS | failed | "
         "ROSMC lower |\n|---|---|---|---|---|---|---|---|\n",
     ]

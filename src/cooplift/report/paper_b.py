@@ -629,9 +629,7 @@ def reproduce(
             if cmp:
                 figs["comparison"] = [cmp]
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
-        (tmp / "report.md").write_text(
-            _report(metrics, figs, rob, quick) + _hold.hold_report(hold)
-        )
+        (tmp / "report.md").write_text(_report(metrics, figs, rob, quick) + _hold.hold_report(hold))
         from cooplift.report.html import write_report
 
         key = next(iter(runs))

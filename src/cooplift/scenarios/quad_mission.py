@@ -216,8 +216,6 @@ class _Setup:
             raise ConfigError(
                 "sim.engine", "'python' or 'auto' (the mission runs on the Python loop)", "compiled"
             )
-        if sc.sim.log_every != 1:
-            raise ConfigError("sim.log_every", "1 in mode = 'mission'", sc.sim.log_every)
         if sc.payload.shape != "cross":
             raise ConfigError(
                 "payload.shape", "'cross' in mode = 'mission' (the ground supports its tips)"

@@ -418,6 +418,7 @@ class Scenario(ScenarioBase):
             res.metadata.update(
                 engine="python", engine_reason="mode = 'mission' runs on the Python loop"
             )
+            res.log_every = self.sim.log_every  # thins only what is saved and drawn
             return self.judge(res)
         return super().run(progress)
 
