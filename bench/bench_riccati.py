@@ -11,6 +11,14 @@ Cases (SPEC §3, §5), each a 1 kHz slowly varying state sequence:
   so the blocks are {rotation + x + y} (10 states / 3 inputs) and {z} (2 / 1)
 * ``quad_n12_m6``    one quadrotor as SPEC §4 controls it: the rotational 6-state block
   plus three translational 2-state chains with virtual inputs (4 blocks)
+* ``dense_n12_m6``   the two Paper B arms' own stacked SDC matrices along the shipped
+  ``paper-b-cooperative`` path, with its weights, rotated by fixed orthogonal changes of
+  state and input coordinates (``bench/dense_care.py``): no block structure
+* ``dense_n12_m6_spec`` the same with SPEC §9's p = 4 weights (worse conditioned)
+
+Each case also times the cold solve (``riccati.cold_solve.*``): our
+:func:`cooplift.riccati.solve_care` against the same baselines, interleaved on
+the same matrices (best of a few calls each).
 
 Ours: :class:`cooplift.riccati.WarmCARE` (warm Newton–Kleinman, blocks from
 :func:`cooplift.riccati.detect_blocks`), timed call by call along the sequence.
@@ -38,6 +46,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from _common import Row, per_call_ns, ratio
+from dense_care import dense_arm_sequence
 
 Case = tuple[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], str]
 
@@ -348,7 +357,8 @@ def bench_case(name: str, seq, note: str, stride: int, reps: int) -> list[Row]:
             f"WarmCARE blocks {sizes}; {len(seq) - 1} warm steps; "
             f"Lyapunov solves/step {stats.newton_iterations / max(1, stats.calls - 1):.2f} "
             f"(factorisations {stats.factorisations / max(1, stats.calls - 1):.2f}), "
-            f"fallbacks {stats.fallbacks}",
+            f"fallbacks {stats.fallbacks}"
+            + ("; target <= 25 us" if name.startswith("dense") else ""),
         )
     ]
     # baselines on the same matrices (every `stride`-th step)
@@ -370,10 +380,13 @@ def bench_case(name: str, seq, note: str, stride: int, reps: int) -> list[Row]:
         base = statistics.median(times) / 1e3
         maxdiff[bname] = diff
         target = {"scipy.solve_continuous_are": 15.0, "slycot.sb02md": 3.0}.get(bname)
+        if name.startswith("dense"):
+            target = None
         tnote = f"target >= {target:g}x" if target else ""
         rows.append(
             Row(f"riccati.gain_update.{name}", ours, "us", bname, base, ratio(base, ours), tnote)
         )
+    rows += cold_rows(name, seq, idx)
     # accuracy: warm P vs our cold solve on the same matrices
     cold = max(_relmax(Ps[j - 1], solve_care(*seq[j])) for j in idx)
     rows.append(
@@ -388,6 +401,56 @@ def bench_case(name: str, seq, note: str, stride: int, reps: int) -> list[Row]:
         )
     )
     return rows
+
+
+def cold_rows(name: str, seq, idx: list[int], best_of: int = 3) -> list[Row]:
+    """Cold solve: ours vs each baseline on the same matrices, interleaved."""
+    from cooplift.riccati import solve_care
+
+    fns: dict[str, Callable] = {"cooplift.solve_care": solve_care}
+    skipped = {}
+    for bname, fn in _baselines().items():
+        if isinstance(fn, str):
+            skipped[bname] = fn
+        else:
+            fns[bname] = fn
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for j in idx:
+        for k, fn in fns.items():
+            fn(*seq[j])  # warm-up
+            best = math.inf
+            for _ in range(best_of):
+                t0 = time.perf_counter_ns()
+                fn(*seq[j])
+                best = min(best, time.perf_counter_ns() - t0)
+            times[k].append(best)
+    ours = statistics.median(times["cooplift.solve_care"]) / 1e3
+    rows = []
+    for k, v in times.items():
+        if k == "cooplift.solve_care":
+            continue
+        base = statistics.median(v) / 1e3
+        note = "target >= 1x" if k == "slycot.sb02md" else ""
+        rows.append(Row(f"riccati.cold_solve.{name}", ours, "us", k, base, ratio(base, ours), note))
+    for k, why in skipped.items():
+        rows.append(Row(f"riccati.cold_solve.{name}", ours, "us", k, None, None, why))
+    return rows
+
+
+def dense_cases(steps: int) -> list[Case]:
+    """The dense (rotated) 12×6 Paper B arm sequences (``bench/dense_care.py``)."""
+    return [
+        (
+            "dense_n12_m6",
+            dense_arm_sequence(steps),
+            "Paper B arms, shipped weights, rotated: one dense 12x6 block",
+        ),
+        (
+            "dense_n12_m6_spec",
+            dense_arm_sequence(steps, weights="spec"),
+            "Paper B arms, SPEC p = 4 weights, rotated: one dense 12x6 block",
+        ),
+    ]
 
 
 # ------------------------------------------------------- compile / load times
@@ -445,6 +508,7 @@ def _all_cases(steps: int) -> Iterator[Case]:
     cases, _ = arm_cases(steps)
     yield from cases
     yield from quad_cases(steps)
+    yield from dense_cases(steps)
 
 
 def run(quick: bool) -> list[Row]:

@@ -640,3 +640,85 @@ def test_import_does_not_load_numba():
     code = "import sys, cooplift.riccati; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# ------------------------------------------------ dense (unstructured) sequence
+def _dense_sequence(steps, weights="scenario"):
+    """The benchmark's rotated Paper B arm sequence (bench/dense_care.py)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "dense_care.py"
+    spec = importlib.util.spec_from_file_location("dense_care", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.dense_arm_sequence(steps, weights=weights), mod
+
+
+def test_dense_sequence_is_a_rotation_of_the_block_model():
+    seq, mod = _dense_sequence(3)
+    blk = mod.dense_arm_sequence(3, rotate=False)
+    T, U = mod.rotation(12, 1234), mod.rotation(6, 5678)
+    np.testing.assert_allclose(T.T @ T, np.eye(12), atol=1e-14)
+    A, B, Q, R = seq[1]
+    assert np.count_nonzero(np.abs(A) < 1e-12) == 0  # no zero left: no block structure
+    P = solve_care(A, B, Q, R)
+    Pb = solve_care(*blk[1])
+    # same Riccati problem in rotated coordinates: P_rot = T' P T
+    assert rel(P, T.T @ Pb @ T) < 1e-9
+
+
+@pytest.mark.parametrize("weights", ["scenario", "spec"])
+def test_warm_equals_cold_on_dense_sequence(weights):
+    seq, _ = _dense_sequence(120, weights)
+    solver = WarmCARE(12, 6)
+    tol = solver.tol
+    for k, data in enumerate(seq):
+        P, K = solver.solve_with_gain(*data)
+        if k % 10:
+            continue
+        A, B, Q, R = data
+        Pc = solve_care(A, B, Q, R)
+        # the acceptance test bounds the last Newton correction by tol ||P||_F, and the
+        # chord contracts at least 4x a step: P is within tol of the exact solution
+        assert np.linalg.norm(P - Pc) <= 2.0 * tol * np.linalg.norm(Pc) + 1e-11 * np.linalg.norm(
+            Pc
+        )
+        assert rel(P, Pc) < 1e-8
+        assert care_residual(A, B, Q, R, P) < 1e-8
+        assert hurwitz(closed_loop(A, B, R, P))  # the stabilising solution
+    assert solver.stats.fallbacks == 0
+    assert solver.stats.cold_solves == 1
+
+
+def test_warm_tolerance_reaches_rounding_floor():
+    # a tolerance near the rounding floor is still reachable (the residual is formed
+    # as a Gram product, so the Newton correction goes down to ~1e-12)
+    seq, _ = _dense_sequence(30, "spec")
+    solver = WarmCARE(12, 6, tol=1e-11)
+    for data in seq:
+        P = solver.solve(*data)
+    assert solver.stats.fallbacks == 0
+    assert rel(P, solve_care(*seq[-1])) < 1e-10
+
+
+def test_cold_fast_path_equals_careful_path():
+    from cooplift.riccati import care
+
+    for seed, (n, m) in enumerate([(1, 1), (3, 2), (6, 3), (12, 6)]):
+        A, B, Q, R = random_system(seed, n, m)
+        fast = care._solve_fast(A, B, Q, R, care.RESIDUAL_RTOL)
+        assert fast is not None
+        slow = care._solve_careful(A, B, Q, R, care.RESIDUAL_RTOL)
+        assert rel(fast, slow) < 1e-10
+        np.testing.assert_array_equal(fast, fast.T)
+    # data the fast path does not accept go to the careful path (and its typed errors)
+    A = np.diag([1.0, -1.0])
+    B = np.array([[0.0], [1.0]])
+    assert care._solve_fast(A, B, np.eye(2), np.eye(1), 1e-8) is None
+
+
+def test_kernel_residual_bound_is_the_cold_one():
+    from cooplift.riccati import care, kernels
+
+    assert kernels.RESIDUAL_RTOL == care.RESIDUAL_RTOL

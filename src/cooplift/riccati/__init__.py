@@ -11,7 +11,7 @@ Public API
     ``G = B R^-1 B'``.
 ``lqr_gain(A, B, Q, R)``
     ``K = R^-1 B' P``.
-``WarmCARE(n, m, blocks=None, tol=1e-10, max_iter=8, chord=2)``
+``WarmCARE(n, m, blocks=None, tol=1e-9, max_iter=8, chord=3)``
     Reusable solver for SDRE loops: ``solve``, ``gain``, ``solve_with_gain``,
     ``stats``.  Warm Newton–Kleinman (Kleinman 1968) in numba kernels, block by
     block, with a cold fallback.

@@ -6,11 +6,15 @@ fast path is checked against and falls back to.
 Algorithms
 ----------
 * Cold solve: the Schur method on the Hamiltonian matrix (Laub 1979), with
-  the stable invariant subspace picked by an ordered real Schur form, followed
-  by at most four Newton–Kleinman refinement steps (Kleinman 1968) when the
-  residual is not yet at rounding level.  If that fails the residual test,
-  :func:`scipy.linalg.solve_continuous_are` (balanced extended-pencil QZ) is
-  tried before giving up.
+  the stable invariant subspace picked by an ordered real Schur form (LAPACK
+  ``dgees`` through SciPy's low-level wrappers), then, when the residual is
+  not yet at rounding level, one Newton–Kleinman correction (Kleinman 1968)
+  computed from the same Schur form (a quasi-triangular Lyapunov solve,
+  ``dtrsyl``).  The closed loop is proved Hurwitz by a Lyapunov certificate
+  (``P > 0`` and ``Q + PGP - Res > 0``) or, failing that, by its eigenvalues.
+  If the residual test fails, :func:`scipy.linalg.solve_continuous_are`
+  (balanced extended-pencil QZ) is tried before giving up.  The PBH
+  stabilisability test runs only when a solve fails, to name the cause.
 * Reference Newton–Kleinman: each iteration sets ``K = R^-1 B'P``,
   ``Acl = A - B K`` and solves ``Acl'P + P Acl = -(Q + K'RK)`` with
   :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels–Stewart).
@@ -26,9 +30,12 @@ IEEE Trans. Automatic Control 24(6), 1979.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 
 from cooplift.errors import RiccatiError
 
@@ -59,12 +66,16 @@ PBH_RTOL = 1e-10
 #: Eigenvalues of A with ``Re >= -UNSTABLE_RTOL * max(1, ||A||_F)`` are
 #: checked by the PBH test.
 UNSTABLE_RTOL = 1e-10
-#: Refinement is attempted when the Schur solution's residual exceeds this.
-POLISH_RTOL = 1e-13
+#: A Newton correction of the Schur solution is computed when its relative residual
+#: exceeds this: a backward-stable Schur solve of a reasonably conditioned problem
+#: leaves 1e-13..1e-11 (n up to a few dozen), so larger values mean lost accuracy.
+POLISH_RTOL = 1e-10
 
 
 def _as_matrix(x: ArrayLike, name: str) -> FloatArray:
     """Convert ``x`` to a 2-D float64 array or raise ``RiccatiError('dimension')``."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2:
+        return np.array(x, order="C")  # private copy
     try:
         arr = np.asarray(x)
     except (TypeError, ValueError) as exc:  # ragged lists and the like
@@ -80,9 +91,26 @@ def _as_matrix(x: ArrayLike, name: str) -> FloatArray:
     return np.array(arr, dtype=np.float64, order="C")  # private copy
 
 
-def _symmetrised(x: FloatArray, name: str, cause: str) -> FloatArray:
-    nrm = float(np.linalg.norm(x))
-    asym = float(np.linalg.norm(x - x.T))
+def _fro(x: FloatArray) -> float:
+    """Frobenius norm (one dot product; :func:`numpy.linalg.norm` near over/underflow)."""
+    v = x.ravel()
+    s = float(v @ v)
+    if 1e-290 < s < 1e290 or s == 0.0:
+        return math.sqrt(s)
+    return float(np.linalg.norm(x))
+
+
+def _fast_matrix(x: ArrayLike, name: str) -> FloatArray:
+    """``x`` itself when it already is a 2-D float64 array, else :func:`_as_matrix`."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2:
+        return x
+    return _as_matrix(x, name)
+
+
+def _symmetrised(x: FloatArray, name: str, cause: str, nrm: float | None = None) -> FloatArray:
+    if nrm is None:
+        nrm = _fro(x)
+    asym = _fro(x - x.T)
     if asym > SYMMETRY_RTOL * nrm:
         raise RiccatiError(
             cause, f"{name} is not symmetric (||{name}-{name}'||/||{name}|| = {asym / nrm:.2e})"
@@ -112,12 +140,23 @@ def check_care_inputs(
         ``"dimension"`` for non-numeric data, wrong shapes, empty matrices or a
         clearly non-symmetric Q; ``"non-finite"`` for NaN/inf entries;
         ``"singular-R"`` when R is not symmetric positive definite (or is
-        numerically singular, condition number above 1e14).
+        numerically singular: reciprocal condition number below 1e-14).
     """
-    A = _as_matrix(A, "A")
-    B = _as_matrix(B, "B")
-    Q = _as_matrix(Q, "Q")
-    R = _as_matrix(R, "R")
+    return _checked(A, B, Q, R)[:4]
+
+
+def _checked(
+    A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, *, copy: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`check_care_inputs` that also returns the lower Cholesky factor of R.
+
+    ``copy=False`` may return A and B themselves (for callers that do not modify them).
+    """
+    conv = _as_matrix if copy else _fast_matrix
+    A = conv(A, "A")
+    B = conv(B, "B")
+    Q = conv(Q, "Q")
+    R = conv(R, "R")
     n = A.shape[0]
     if n == 0 or A.shape != (n, n):
         raise RiccatiError("dimension", f"A must be square and non-empty, got {A.shape}")
@@ -128,25 +167,34 @@ def check_care_inputs(
         raise RiccatiError("dimension", f"Q must be {n}×{n}, got {Q.shape}")
     if R.shape != (m, m):
         raise RiccatiError("dimension", f"R must be {m}×{m}, got {R.shape}")
-    for name, x in (("A", A), ("B", B), ("Q", Q), ("R", R)):
-        if not np.all(np.isfinite(x)):
-            raise RiccatiError("non-finite", f"{name} has NaN or infinite entries")
     with np.errstate(all="ignore"):
-        Q = _symmetrised(Q, "Q", "dimension")
-        R = _symmetrised(R, "R", "singular-R")
-        try:
-            w = np.linalg.eigvalsh(R)
-        except np.linalg.LinAlgError:
-            raise RiccatiError("singular-R", "eigenvalues of R could not be computed") from None
-        if not np.all(np.isfinite(w)) or w[0] <= 0.0 or w[0] <= 1e-14 * w[-1]:
+        # a finite sum of the four norms proves every entry finite (one test, not eight)
+        nq = _fro(Q)
+        nr = _fro(R)
+        if not math.isfinite(_fro(A) + _fro(B) + nq + nr):
+            for name, x in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+                if not np.isfinite(x).all():
+                    raise RiccatiError("non-finite", f"{name} has NaN or infinite entries")
+            for name, x in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+                if not np.isfinite(np.linalg.norm(x)):
+                    raise RiccatiError("non-finite", f"the norm of {name} overflows")
+        Q = _symmetrised(Q, "Q", "dimension", nq)
+        R = _symmetrised(R, "R", "singular-R", nr)
+        # Cholesky proves R > 0; its 1-norm condition estimate rejects a singular R
+        L, info = lapack.dpotrf(R, lower=1, clean=1)
+        rc = 0.0
+        if info == 0:
+            rc, info = lapack.dpocon(L, float(np.abs(R).sum(axis=0).max()), uplo="L")
+        if info != 0 or not rc > 1e-14:
+            try:
+                w = np.linalg.eigvalsh(R)
+            except np.linalg.LinAlgError:
+                raise RiccatiError("singular-R", "eigenvalues of R could not be computed") from None
             raise RiccatiError(
                 "singular-R",
                 f"R must be symmetric positive definite (eigenvalues in [{w[0]:.3g}, {w[-1]:.3g}])",
             )
-        for name, x in (("A", A), ("B", B), ("Q", Q), ("R", R)):
-            if not np.isfinite(np.linalg.norm(x)):
-                raise RiccatiError("non-finite", f"the norm of {name} overflows")
-    return A, B, Q, R
+    return A, B, Q, R, L
 
 
 def care_residual(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike) -> float:
@@ -240,38 +288,53 @@ def _check_stabilisable(A: FloatArray, B: FloatArray) -> None:
                 )
 
 
-def _axis_scale(A: FloatArray, G: FloatArray, Q: FloatArray) -> float:
-    return float(np.linalg.norm(A) + np.sqrt(np.linalg.norm(G) * np.linalg.norm(Q)))
+def _diagnose(A: FloatArray, B: FloatArray, err: RiccatiError) -> RiccatiError:
+    """The error to raise for a failed solve: the PBH test's, if it fails, else ``err``."""
+    try:
+        _check_stabilisable(A, B)
+    except RiccatiError as pbh:
+        return pbh
+    return err
 
 
-def _hamiltonian_schur(A: FloatArray, G: FloatArray, Q: FloatArray) -> FloatArray:
+def _select_lhp(wr: float, wi: float) -> bool:
+    """``dgees`` ordering: stable eigenvalues first."""
+    return wr < 0.0
+
+
+def _hamiltonian_schur(
+    A: FloatArray, G: FloatArray, Q: FloatArray, gn: float, qn: float, axis_tol: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Stabilising solution from the ordered real Schur form of the Hamiltonian (Laub 1979).
 
     The state is first rescaled by a scalar ``c`` (``x = c x~``, so ``G~ = G / c^2``,
-    ``Q~ = c^2 Q``, ``P = P~ / c^2``) that equalises ``||G~||`` and ``||Q~||``.
+    ``Q~ = c^2 Q``, ``P = P~ / c^2``) that equalises ``||G~||`` and ``||Q~||``
+    (``gn``, ``qn`` are ``||G||_F``, ``||Q||_F``).  LAPACK ``dgees`` (stable
+    eigenvalues first) through SciPy's low-level wrappers,
+    then ``P~ = U21 U11^-1`` from the LU factors of ``U11'`` (``dgetrf``/``dgecon``/``dgetrs``).
+
+    Returns
+    -------
+    P, T11, U11, lu, piv
+        The solution; the stable quasi-triangular block of the Schur form and the
+        first block of its Schur vectors (``A - G P = U11 T11 U11^-1``, the scalar
+        rescaling leaves ``A - G P`` unchanged); the LU factors of ``U11'``.
     """
     n = A.shape[0]
-    gn = float(np.linalg.norm(G))
-    qn = float(np.linalg.norm(Q))
     c2 = np.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
-    H = np.block([[A, -G / c2], [-c2 * Q, -A.T]])
-    try:
-        T, Z, sdim = sla.schur(H, output="real", sort="lhp")
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise RiccatiError("residual", f"Schur form of the Hamiltonian failed ({exc})") from None
-    # real parts of the eigenvalues from the 1×1 / 2×2 diagonal blocks
-    re = np.empty(2 * n)
-    i = 0
-    while i < 2 * n:
-        if i + 1 < 2 * n and T[i + 1, i] != 0.0:
-            re[i] = re[i + 1] = 0.5 * (T[i, i] + T[i + 1, i + 1])
-            i += 2
-        else:
-            re[i] = T[i, i]
-            i += 1
-    tol = AXIS_RTOL * _axis_scale(A, G, Q)
-    closest = float(np.min(np.abs(re)))
-    if sdim != n or closest <= tol:
+    H = np.empty((2 * n, 2 * n), order="F")
+    H[:n, :n] = A
+    H[:n, n:] = G
+    H[:n, n:] *= -1.0 / c2
+    H[n:, :n] = Q
+    H[n:, :n] *= -c2
+    H[n:, n:] = A.T
+    H[n:, n:] *= -1.0
+    T, sdim, wr, _, Z, _, info = lapack.dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
+    if info != 0 and info != 2 * n + 2:  # 2n+2: ordering rounding (checked below)
+        raise RiccatiError("residual", f"Schur form of the Hamiltonian failed (dgees info {info})")
+    closest = float(np.min(np.abs(wr)))
+    if sdim != n or closest <= axis_tol:
         raise RiccatiError(
             "imaginary-axis",
             f"the Hamiltonian has eigenvalues on or near the imaginary axis (min |Re| = "
@@ -279,19 +342,62 @@ def _hamiltonian_schur(A: FloatArray, G: FloatArray, Q: FloatArray) -> FloatArra
             "(Q, A) is not detectable on the imaginary axis",
         )
     U11 = Z[:n, :n]
-    U21 = Z[n:, :n]
-    try:
-        rc = 1.0 / np.linalg.cond(U11)
-    except np.linalg.LinAlgError:
-        rc = 0.0
-    if not rc > 1e3 * np.finfo(float).eps:
+    lu, piv, info = lapack.dgetrf(U11.T)
+    rc = 0.0
+    if info == 0:
+        rc, info = lapack.dgecon(lu, float(np.abs(U11).sum(axis=1).max()))
+    if info != 0 or not rc > 1e3 * np.finfo(float).eps:
         raise RiccatiError(
             "not-stabilisable",
             f"the stable invariant subspace is not a graph (rcond(U11) = {rc:.2e}): "
             "(A, B) is not stabilisable",
         )
-    P = np.linalg.solve(U11.T, U21.T).T / c2
-    return 0.5 * (P + P.T)
+    X, info = lapack.dgetrs(lu, piv, Z[n:, :n].T)  # X = U11'^-1 U21' = P~'
+    P = X.T + X
+    P *= 0.5 / c2
+    return P, T[:n, :n], U11, lu, piv
+
+
+def _schur_newton_step(
+    P: FloatArray, Res: FloatArray, T11: FloatArray, U11: FloatArray, lu, piv
+) -> FloatArray | None:
+    """One Newton–Kleinman correction ``P + D``, ``Acl'D + D Acl = -Res``, from the Schur form.
+
+    With ``Acl = U11 T11 U11^-1``, ``Y = U11' D U11`` solves the quasi-triangular
+    Lyapunov equation ``T11'Y + Y T11 = -U11' Res U11`` (LAPACK ``dtrsyl``), so
+    the correction costs O(n^3) with no new factorisation.  ``None`` on failure.
+    """
+    C = U11.T @ Res @ U11
+    Y, scale, info = lapack.dtrsyl(T11, T11, -C, trana="T", tranb="N", isgn=1)
+    if info < 0 or not scale > 0.0:
+        return None
+    W, _ = lapack.dgetrs(lu, piv, Y / scale)  # U11'^-1 Y
+    D, _ = lapack.dgetrs(lu, piv, W.T)  # U11'^-1 W' = D'
+    Pn = P + 0.5 * (D + D.T)
+    return Pn if np.isfinite(Pn).all() else None
+
+
+def _lyapunov_certificate(P: FloatArray, Q: FloatArray, G: FloatArray, Res: FloatArray) -> bool:
+    """``True`` when ``P > 0`` and ``Q + P G P - Res > 0``, which prove ``A - G P`` Hurwitz.
+
+    ``Acl'P + P Acl = Res - Q - P G P`` with ``Acl = A - G P`` (Lyapunov's theorem).
+    """
+    W = Q + P @ G @ P - Res
+    return lapack.dpotrf(P, lower=1)[1] == 0 and lapack.dpotrf(W, lower=1)[1] == 0
+
+
+def _residual_full(
+    A: FloatArray, G: FloatArray, Q: FloatArray, P: FloatArray, qn: float
+) -> tuple[float, FloatArray]:
+    """:func:`_residual` and the residual matrix ``A'P + PA - PGP + Q`` (``qn = ||Q||_F``)."""
+    AtP = A.T @ P
+    PGP = P @ (G @ P)
+    res = AtP + AtP.T
+    res -= PGP
+    res += Q
+    den = max(1.0, qn + 2.0 * _fro(AtP) + _fro(PGP))
+    val = _fro(res) / den
+    return (val if math.isfinite(val) else math.inf), res
 
 
 def newton_kleinman_reference(
@@ -396,39 +502,119 @@ def solve_care(
     >>> round(float(P[0, 0]), 12)  # 1 + sqrt(2)
     2.414213562373
     """
-    A, B, Q, R = check_care_inputs(A, B, Q, R)
-    _check_stabilisable(A, B)
+    P = _solve_fast(A, B, Q, R, rtol)
+    if P is not None:
+        return P
+    return _solve_careful(A, B, Q, R, rtol)
+
+
+_COLD: tuple | None = None
+
+
+def _cold_kernels() -> tuple:
+    """The compiled pieces of the fast path (numba is imported on the first solve only)."""
+    global _COLD
+    if _COLD is None:
+        from cooplift.riccati import kernels
+
+        _COLD = (kernels.cold_prepare, kernels.cold_finish, kernels.cold_work_size)
+    return _COLD
+
+
+def _solve_fast(
+    A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, rtol: float
+) -> FloatArray | None:
+    """The Schur method with the checks in compiled kernels; ``None`` unless clean.
+
+    Accepts only what the careful path would accept without refinement: the
+    same residual bound (``min(rtol, POLISH_RTOL)``) and a Lyapunov certificate
+    of the closed loop.  Anything else (bad input, axis eigenvalues, a
+    non-graph subspace, a larger residual) goes to :func:`_solve_careful`.
+    """
+    arrs = (A, B, Q, R)
+    if not all(type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2 for x in arrs):
+        return None
+    n = A.shape[0]  # type: ignore[union-attr]
+    m = B.shape[1]  # type: ignore[union-attr]
+    if (
+        n == 0
+        or m == 0
+        or A.shape != (n, n)  # type: ignore[union-attr]
+        or B.shape[0] != n  # type: ignore[union-attr]
+        or Q.shape != (n, n)  # type: ignore[union-attr]
+        or R.shape != (m, m)  # type: ignore[union-attr]
+    ):
+        return None
+    A, B, Q, R = (np.ascontiguousarray(x) for x in arrs)
+    prepare, finish, work_size = _cold_kernels()
+    w = np.empty(work_size(n, m))
+    H = np.empty((2 * n, 2 * n), order="F")
+    code, c2, scale = prepare(A, B, Q, R, SYMMETRY_RTOL, H, w)
+    if code != 0:
+        return None
+    _, sdim, wr, _, Z, _, info = lapack.dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
+    if info != 0:
+        return None
+    P = np.empty((n, n))
+    code, _ = finish(
+        A,
+        B,
+        Z,
+        wr,
+        sdim,
+        c2,
+        AXIS_RTOL * scale,
+        min(rtol, POLISH_RTOL),
+        P,
+        w,
+        np.empty(n, np.int64),
+    )
+    return P if code == 0 else None
+
+
+def _solve_careful(
+    A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, rtol: float
+) -> FloatArray:
+    """The checked NumPy/LAPACK path of :func:`solve_care` (raises the typed errors)."""
+    A, B, Q, R, L = _checked(A, B, Q, R, copy=False)
     with np.errstate(all="ignore"):
-        G = B @ np.linalg.solve(R, B.T)
-        G = 0.5 * (G + G.T)
-        if not np.all(np.isfinite(G)):
+        Y, _ = lapack.dpotrs(L, B.T, lower=1)  # R^-1 B'
+        G = B @ Y
+        G += G.T
+        G *= 0.5
+        gn = _fro(G)
+        if not math.isfinite(gn):
             raise RiccatiError("non-finite", "B R^-1 B' overflows")
-        P = _hamiltonian_schur(A, G, Q)
-        margin = AXIS_RTOL * _axis_scale(A, G, Q)
-        res = _residual(A, G, Q, P)
-        if not res <= POLISH_RTOL and np.all(np.isfinite(P)) and is_hurwitz(A - G @ P, margin):
-            try:
-                P2, _, res2 = newton_kleinman_reference(A, B, Q, R, P, tol=POLISH_RTOL, max_iter=4)
-            except (np.linalg.LinAlgError, ValueError):
-                res2 = float("inf")
-            if res2 < res and is_hurwitz(A - G @ P2, margin):
-                P, res = P2, res2
-        if not res <= rtol or not is_hurwitz(A - G @ P, margin):
-            # second opinion: scipy's balanced extended-pencil solver
-            try:
-                P3 = sla.solve_continuous_are(A, B, Q, R)
-                P3 = 0.5 * (P3 + P3.T)
-                res3 = _residual(A, G, Q, P3)
-            except (np.linalg.LinAlgError, ValueError):
-                res3 = float("inf")
-            if res3 <= rtol and is_hurwitz(A - G @ P3, margin):
-                return P3
-            raise RiccatiError(
-                "residual",
-                f"no accurate stabilising solution found (relative residual {res:.2e}, "
-                f"tolerance {rtol:.1e})",
-            )
-    return P
+        qn = _fro(Q)
+        margin = AXIS_RTOL * (_fro(A) + math.sqrt(gn * qn))
+        try:
+            P, T11, U11, lu, piv = _hamiltonian_schur(A, G, Q, gn, qn, margin)
+        except RiccatiError as err:
+            raise _diagnose(A, B, err) from None
+        res, Res = _residual_full(A, G, Q, P, qn)
+        if not res <= POLISH_RTOL and np.isfinite(res):
+            P2 = _schur_newton_step(P, Res, T11, U11, lu, piv)
+            if P2 is not None:
+                res2, Res2 = _residual_full(A, G, Q, P2, qn)
+                if res2 < res:
+                    P, res, Res = P2, res2, Res2
+        if res <= rtol and (_lyapunov_certificate(P, Q, G, Res) or is_hurwitz(A - G @ P, margin)):
+            return P
+        # second opinion: scipy's balanced extended-pencil solver
+        try:
+            P3 = sla.solve_continuous_are(A, B, Q, R)
+            P3 = 0.5 * (P3 + P3.T)
+            res3 = _residual(A, G, Q, P3)
+        except (np.linalg.LinAlgError, ValueError):
+            res3 = float("inf")
+        if res3 <= rtol and is_hurwitz(A - G @ P3, margin):
+            return P3
+        err = RiccatiError(
+            "residual",
+            f"no accurate stabilising solution found (relative residual {res:.2e}, "
+            f"tolerance {rtol:.1e})",
+        )
+        raise _diagnose(A, B, err) from None
 
 
 def lqr_gain(

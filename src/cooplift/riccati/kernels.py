@@ -15,13 +15,18 @@ Kernel for jitted callers
     inverse of the SPD input weight), all float64 C-contiguous; ``m = 0`` is
     allowed.  ``P`` (n×n) holds the warm start on entry and the last iterate
     on exit; ``K`` (m×n) receives ``Rinv B' P``.  ``tol`` bounds the relative
-    residual (normalisation as :func:`cooplift.riccati.care_residual`),
-    ``max_iter`` the number of Lyapunov solves.  ``fwork`` (float64, 1-D) and
+    Newton correction ``||P+ - P||_F / ||P+||_F`` of the last step (the error
+    of P to first order: a residual mapped through the inverse Lyapunov
+    operator, so it is scaled by ||P|| and the conditioning and reachable in
+    floating point, unlike a bare residual bound), ``max_iter`` the number of
+    Lyapunov solves.  ``fwork`` (float64, 1-D) and
     ``iwork`` (int64, 1-D) must hold at least ``nk_work_size(n, m)`` entries
     (a ``(nf, ni)`` pair, also callable from jitted code).
 
-    ``status``: 0 converged to the stabilising solution (residual at most
-    ``tol`` and the final closed loop ``A - B K`` proved Hurwitz by a
+    ``status``: 0 converged to the stabilising solution (last correction at
+    most ``tol``, relative residual (normalisation as
+    :func:`cooplift.riccati.care_residual`) at most ``RESIDUAL_RTOL`` and the
+    final closed loop ``A - B K`` proved Hurwitz by a
     Lyapunov certificate: X > 0 with ``Acl_f'X + X Acl_f < 0``, X obtained
     from the last factorised operator); 1 not converged in
     ``max_iter``; 2 Lyapunov operator singular (warm start not stabilising);
@@ -61,13 +66,16 @@ NK_NOT_STABILISING = 3
 NK_NON_FINITE = 4
 # extra status codes of warm_solve_blocks (per block)
 WB_BAD_R = 5
+#: Largest relative residual a warm result may have (``care.RESIDUAL_RTOL``, the
+#: cold solver's acceptance bound; a test checks that the two agree).
+RESIDUAL_RTOL = 1e-8
 
 
 @njit(cache=True)
 def nk_work_size(n, m):  # pragma: no cover - compiled
     """Float and int work sizes ``(nf, ni)`` for :func:`newton_kleinman_block`."""
     N = n * (n + 1) // 2
-    return 7 * n * n + n * m + N * N + N, N
+    return 7 * n * n + 3 * n * m + m * m + N * N + N, N
 
 
 @njit(cache=True)
@@ -223,37 +231,53 @@ def spd_inverse(R, Rinv, L, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _residual(A, G, Q, P, T1, T2, Res, n):  # pragma: no cover - compiled
-    """Relative CARE residual (normalisation of ``care_residual``).
+def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
+    """Relative CARE residual (normalisation of ``care_residual``), ``G = F F'``.
 
     On exit ``Res`` holds the residual matrix ``A'P + PA - PGP + Q``,
-    ``T2 = G P`` and ``T1 = A'P``.
+    ``T1 = A'P``, ``W = P F`` (n×m) and ``T2 = G P = F W'``.  ``P G P`` is
+    formed as the Gram product ``W W'``: its rounding error is bounded by
+    ``||PGP||`` itself, where ``P (G P)`` can lose digits to cancellation
+    (entries of ``|P| |G| |P|`` many orders above ``PGP`` when ``||G||`` is
+    large), which would put a floor under any Newton correction.
     """
-    # T1 = A'P, T2 = G P
+    m = F.shape[1]
     for i in range(n):
         for j in range(n):
             s = 0.0
-            t = 0.0
             for k in range(n):
                 s += A[k, i] * P[k, j]
-                t += G[i, k] * P[k, j]
             T1[i, j] = s
+        for c in range(m):
+            s = 0.0
+            for k in range(n):
+                s += P[i, k] * F[k, c]
+            W[i, c] = s
+    for i in range(n):
+        for j in range(n):
+            t = 0.0
+            for c in range(m):
+                t += F[i, c] * W[j, c]
             T2[i, j] = t
     nq = 0.0
     na = 0.0
     npgp = 0.0
     nres = 0.0
     for i in range(n):
-        for j in range(n):
+        for j in range(i, n):
             pgp = 0.0
-            for k in range(n):
-                pgp += P[i, k] * T2[k, j]
+            for c in range(m):
+                pgp += W[i, c] * W[j, c]
             r = T1[i, j] + T1[j, i] - pgp + Q[i, j]
             Res[i, j] = r
-            nres += r * r
-            nq += Q[i, j] * Q[i, j]
+            Res[j, i] = r
+            w2 = 1.0 if i == j else 2.0
+            nres += w2 * r * r
+            nq += w2 * Q[i, j] * Q[i, j]
+            npgp += w2 * pgp * pgp
+    for i in range(n):
+        for j in range(n):
             na += T1[i, j] * T1[i, j]
-            npgp += pgp * pgp
     den = np.sqrt(nq) + 2.0 * np.sqrt(na) + np.sqrt(npgp)
     if den < 1.0:
         den = 1.0
@@ -261,6 +285,24 @@ def _residual(A, G, Q, P, T1, T2, Res, n):  # pragma: no cover - compiled
     if not val < np.inf:
         return np.inf
     return val
+
+
+@njit(cache=True)
+def _factor_gram(B, Rinv, L, F):  # pragma: no cover - compiled
+    """``F = B L`` with ``Rinv = L L'`` (Cholesky): ``B Rinv B' = F F'``; ``False``: not SPD."""
+    m = B.shape[1]
+    for i in range(m):
+        for j in range(m):
+            L[i, j] = Rinv[i, j]
+    if not cholesky_inplace(L, m):
+        return False
+    for i in range(B.shape[0]):
+        for c in range(m):
+            s = 0.0
+            for k in range(c, m):
+                s += B[i, k] * L[k, c]
+            F[i, c] = s
+    return True
 
 
 @njit(cache=True)
@@ -283,6 +325,12 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
     M = fwork[o : o + N * N].reshape((N, N))
     o += N * N
     rhs = fwork[o : o + N]
+    o += N
+    F = fwork[o : o + n * m].reshape((n, m))
+    o += n * m
+    W = fwork[o : o + n * m].reshape((n, m))
+    o += n * m
+    Lr = fwork[o : o + m * m].reshape((m, m))
     piv = iwork
 
     # BR = B Rinv (n×m), G = BR B' (symmetric)
@@ -302,26 +350,19 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
 
     status = NK_NOT_CONVERGED
     its = 0
-    res = np.inf
+    if not _factor_gram(B, Rinv, Lr, F):
+        return 0, np.inf, NK_SINGULAR
+    # Newton–Kleinman in correction form: P+ = P + D with Acl'D + D Acl = -Res(P),
+    # the same iterate as Acl'P+ + P+ Acl = -(Q + PGP), but the rounding error of
+    # the Lyapunov solve scales with ||D|| instead of ||P|| (built-in refinement)
+    res = _residual(A, F, Q, P, T1, T2, C, W, n)  # C = Res(P), T2 = G P
     while its < max_iter:
-        # T2 = G P ; Acl = A - G P ; C = Q + P G P
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for k in range(n):
-                    s += G[i, k] * P[k, j]
-                T2[i, j] = s
+        if not res < np.inf:
+            status = NK_NON_FINITE
+            break
         for i in range(n):
             for j in range(n):
                 Acl[i, j] = A[i, j] - T2[i, j]
-        for i in range(n):
-            for j in range(i, n):
-                s = 0.0
-                for k in range(n):
-                    s += P[i, k] * T2[k, j]
-                v = Q[i, j] + s
-                C[i, j] = v
-                C[j, i] = v
         lyap_build(Acl, n, M)
         rmin = lu_factor(M, piv, N)
         if not rmin > 1e-13:
@@ -337,7 +378,7 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
         r = 0
         for i in range(n):
             for j in range(i, n):
-                v = rhs[r]
+                v = P[i, j] + rhs[r]
                 if not abs(v) < np.inf:
                     finite = False
                 Pold[i, j] = P[i, j]
@@ -349,8 +390,17 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
         if not finite:
             status = NK_NON_FINITE
             break
-        res = _residual(A, G, Q, P, T1, T2, C, n)
-        if res <= tol:
+        res = _residual(A, F, Q, P, T1, T2, C, W, n)
+        # relative Newton correction ||P+ - P||_F / ||P+||_F (the error of P, to first
+        # order; that of P+ is smaller still, Newton converging quadratically)
+        dn = 0.0
+        pn = 0.0
+        for i in range(n):
+            for j in range(n):
+                d = P[i, j] - Pold[i, j]
+                dn += d * d
+                pn += P[i, j] * P[i, j]
+        if dn <= tol * tol * pn and res <= RESIDUAL_RTOL:
             # Lyapunov certificate (Lyapunov's theorem): with the operator of
             # Acl just factorised, solve Acl'X + X Acl = -I.  The final closed
             # loop is Acl_f = A - G P = Acl - G dP (dP = P - Pold), and
@@ -393,7 +443,8 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
             if cholesky_inplace(C, n):
                 status = NK_OK
                 break
-            # otherwise take another step from the new iterate
+            # otherwise take another step from the new iterate (C, T2 were reused)
+            res = _residual(A, F, Q, P, T1, T2, C, W, n)
     # gain K = Rinv B' P = (B Rinv)' P  (Rinv symmetric)
     for c in range(m):
         for j in range(n):
@@ -481,7 +532,7 @@ def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
 def chord_work_size(n, m):  # pragma: no cover - compiled
     """Float work size for :func:`chord_block`."""
     N = n * (n + 1) // 2
-    return 6 * n * n + n * m + N
+    return 6 * n * n + 3 * n * m + m * m + N
 
 
 @njit(cache=True)
@@ -497,7 +548,10 @@ def chord_block(
     factorisation.  Converges linearly, at a rate proportional to
     ``||A - G P - Aref||``, so it is used only for warm starts.
 
-    Acceptance needs the relative residual at most ``tol`` and a Lyapunov
+    Acceptance needs a last correction ``||D||_F <= tol ||P||_F`` (after
+    it the remaining error is below ``||D||/3``: steps contracting by less
+    than 4x stop the chord), the relative residual at most
+    ``RESIDUAL_RTOL`` and a Lyapunov
     certificate that the final closed loop ``Acl = A - G P`` is Hurwitz:
     either ``P > 0`` and ``Q + P G P - Res > 0`` (then
     ``Acl'P + P Acl = Res - Q - PGP < 0``), or, with ``Xref > 0`` solving
@@ -524,15 +578,24 @@ def chord_block(
     BR = fwork[o : o + n * m].reshape((n, m))
     o += n * m
     rhs = fwork[o : o + N]
+    o += N
+    F = fwork[o : o + n * m].reshape((n, m))
+    o += n * m
+    Wf = fwork[o : o + n * m].reshape((n, m))
+    o += n * m
+    Lr = fwork[o : o + m * m].reshape((m, m))
     _gram(B, Rinv, BR, G)
-    res = _residual(A, G, Q, P, T1, T2, Res, n)
+    if not _factor_gram(B, Rinv, Lr, F):
+        return 0, np.inf, NK_NOT_CONVERGED
+    res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
     its = 0
     status = NK_NOT_CONVERGED
+    small = False  # the last correction was at most tol relative
     while True:
         if not res < np.inf:
             status = NK_NON_FINITE
             break
-        if res <= tol:
+        if small and res <= RESIDUAL_RTOL:
             # certificate 1 (X = P): Acl'P + P Acl = Res - Q - P G P, so P > 0
             # and Q + P G P - Res > 0 prove Acl Hurwitz (T2 = G P, Res from the
             # last residual evaluation).  Needs Q + PGP > 0 (true when the
@@ -571,15 +634,22 @@ def chord_block(
                 r += 1
         lu_solve(Mref, pref, N, rhs)
         r = 0
+        dn = 0.0
+        pn = 0.0
         for i in range(n):
             for j in range(i, n):
-                v = P[i, j] + rhs[r]
+                d = rhs[r]
+                v = P[i, j] + d
                 P[i, j] = v
                 P[j, i] = v
+                w2 = 1.0 if i == j else 2.0
+                dn += w2 * d * d
+                pn += w2 * v * v
                 r += 1
         its += 1
-        new = _residual(A, G, Q, P, T1, T2, Res, n)
-        if new > tol and not new <= 0.25 * res:
+        small = dn <= tol * tol * pn
+        new = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
+        if not small and not new <= 0.25 * res:
             res = new
             break  # contraction too slow: the frozen operator is stale
         res = new
@@ -599,7 +669,7 @@ H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_BPIV = 9, 10, 11, 12, 13, 14
 H_CHORD, H_MAXIT = 15, 16
 HEADER = 17
 REF_OPERATOR, REF_DATA = 1, 2  # bits of ref_ok: frozen operator valid, block data stored
-F_TOL, F_SYM = 0, 1  # fs[0] = residual tolerance, fs[1] = symmetry tolerance
+F_TOL, F_SYM = 0, 1  # fs[0] = correction tolerance, fs[1] = symmetry tolerance
 FHEADER = 2
 
 
@@ -612,7 +682,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     A, B, Q, R
         Full CARE data (C-contiguous float64).
     fs
-        float64 solver state: ``[tol, sym_rtol]`` (residual tolerance and the
+        float64 solver state: ``[tol, sym_rtol]`` (correction tolerance and the
         relative asymmetry of Q, R that is symmetrised), then P (n×n, last
         solution; diagonal blocks read and written, off-block entries left
         alone), K (m×n), Pprev (the solution before), per-block residuals,
@@ -889,7 +959,7 @@ def state_layout(
     layout
         Their int64 layout from :func:`cooplift.riccati.blocks.block_layout`.
     tol, sym_rtol, max_iter
-        Residual tolerance, symmetrisation tolerance, Newton–Kleinman limit.
+        Correction tolerance, symmetrisation tolerance, Newton–Kleinman limit.
     max_chord
         Chord steps per block before refactorising (0 disables the chord).
 
@@ -907,7 +977,7 @@ def state_layout(
         ns, mi = len(s_idx), len(i_idx)
         N = ns * (ns + 1) // 2
         gathered = 3 * ns * ns + 2 * ns * mi + 3 * mi * mi
-        need = max(7 * ns * ns + ns * mi + N * N + N, 6 * ns * ns + ns * mi + N)
+        need = max(nk_work_size(ns, mi)[0], chord_work_size(ns, mi))
         nfw = max(nfw, gathered + need)
         niw = max(niw, N)
         nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi
@@ -939,3 +1009,141 @@ def state_layout(
     ist[:HEADER] = h
     ist[HEADER : HEADER + len(layout)] = layout
     return fs, ist
+
+
+# ------------------------------------------------------------------ cold solve
+# Fast path of :func:`cooplift.riccati.solve_care`: the checks, B R^-1 B', the
+# Hamiltonian, the solution from the Schur vectors, its residual and a Lyapunov
+# certificate in two kernels around one LAPACK ``dgees`` call (made from Python
+# through SciPy's wrapper).  The
+# kernels only accept clean problems; anything else returns a non-zero code
+# and the careful NumPy path of ``care.py`` decides (and raises the typed error).
+
+
+@njit(cache=True)
+def cold_work_size(n, m):  # pragma: no cover - compiled
+    """Float work size of :func:`cold_prepare` / :func:`cold_finish`."""
+    return 6 * n * n + 3 * m * m + 3 * n * m
+
+
+@njit(cache=True)
+def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
+    """Checks, ``G = B R^-1 B'`` and the scaled Hamiltonian ``H`` (2n×2n, any order).
+
+    ``w`` (float64, ``cold_work_size(n, m)``) receives the symmetrised Q, then G.
+    Returns ``(code, c2, scale)``: ``code`` 0 clean (finite, Q and R symmetric
+    to ``sym_rtol``, R numerically positive definite), 1 otherwise; ``c2`` the
+    state scaling of ``H = [[A, -G/c2], [-c2 Q, -A']]`` and ``scale`` the
+    imaginary-axis scale ``||A||_F + sqrt(||G||_F ||Q||_F)``.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nn = n * n
+    Qs = w[0:nn].reshape((n, n))
+    G = w[nn : 2 * nn].reshape((n, n))
+    o = 2 * nn
+    Rs = w[o : o + m * m].reshape((m, m))
+    o += m * m
+    Rinv = w[o : o + m * m].reshape((m, m))
+    o += m * m
+    L = w[o : o + m * m].reshape((m, m))
+    o += m * m
+    BR = w[o : o + n * m].reshape((n, m))
+    o += n * m
+    F = w[o : o + n * m].reshape((n, m))
+    if not (_finite(A) and _finite(B)):
+        return 1, 1.0, 0.0
+    if _finite_sym(Q, sym_rtol) != 0 or _finite_sym(R, sym_rtol) != 0:
+        return 1, 1.0, 0.0
+    for i in range(n):
+        for j in range(n):
+            Qs[i, j] = 0.5 * (Q[i, j] + Q[j, i])
+    for i in range(m):
+        for j in range(m):
+            Rs[i, j] = 0.5 * (R[i, j] + R[j, i])
+    if not spd_inverse(Rs, Rinv, L, m):
+        return 1, 1.0, 0.0
+    _gram(B, Rinv, BR, G)
+    if not _factor_gram(B, Rinv, L, F):
+        return 1, 1.0, 0.0
+    na = 0.0
+    gn = 0.0
+    qn = 0.0
+    for i in range(n):
+        for j in range(n):
+            na += A[i, j] * A[i, j]
+            gn += G[i, j] * G[i, j]
+            qn += Qs[i, j] * Qs[i, j]
+    na = np.sqrt(na)
+    gn = np.sqrt(gn)
+    qn = np.sqrt(qn)
+    if not (na < np.inf and gn < np.inf and qn < np.inf):
+        return 1, 1.0, 0.0
+    c2 = np.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = A[i, j]
+            H[i, n + j] = -G[i, j] / c2
+            H[n + i, j] = -c2 * Qs[i, j]
+            H[n + i, n + j] = -A[j, i]
+    return 0, c2, na + np.sqrt(gn * qn)
+
+
+@njit(cache=True)
+def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no cover
+    """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur vectors ``Z``, checked.
+
+    ``w`` is the work array filled by :func:`cold_prepare` (symmetrised Q and G).
+    Returns ``(code, residual)``: 0 accepted (``sdim == n``, no eigenvalue within
+    ``axis_tol`` of the imaginary axis, U11 well pivoted, relative residual at
+    most ``rtol`` and the Lyapunov certificate ``P > 0``, ``Q + PGP - Res > 0``
+    proving ``A - G P`` Hurwitz); non-zero: not accepted here.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nn = n * n
+    Q = w[0:nn].reshape((n, n))
+    o = 2 * nn + 3 * m * m + n * m
+    F = w[o : o + n * m].reshape((n, m))
+    Wb = w[o + n * m : o + 2 * n * m].reshape((n, m))
+    o = w.shape[0] - 4 * nn
+    M = w[o : o + nn].reshape((n, n))
+    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
+    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
+    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    if sdim != n:
+        return 2, np.inf
+    for i in range(2 * n):
+        if not abs(wr[i]) > axis_tol:
+            return 2, np.inf
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = Z[j, i]  # U11'
+    if not lu_factor(M, piv, n) > 1e3 * 2.220446049250313e-16:
+        return 3, np.inf
+    rhs = T1[0]
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Z[n + k, i]  # column k of U21'
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            P[i, k] = rhs[i]  # X = U11'^-1 U21' = P~'
+    for i in range(n):
+        for j in range(i, n):
+            v = 0.5 * (P[i, j] + P[j, i]) / c2
+            P[i, j] = v
+            P[j, i] = v
+    res = _residual(A, F, Q, P, T1, T2, Res, Wb, n)
+    if not res <= rtol:
+        return 4, res
+    # certificate: Acl'P + P Acl = Res - Q - P G P  (T2 = G P)
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += P[i, k] * T2[k, j]
+            T1[i, j] = Q[i, j] + acc - Res[i, j]
+            M[i, j] = P[i, j]
+    if not (cholesky_inplace(T1, n) and cholesky_inplace(M, n)):
+        return 5, res
+    return 0, res

@@ -86,10 +86,13 @@ class WarmCARE:
        ``P_last``; its last operator becomes the frozen one;
     4. if that fails too, the cold solve (counted in ``stats.fallbacks``).
 
-    A warm result is accepted only when its relative residual is at most
-    ``tol`` and a Lyapunov certificate proves the closed loop ``A - B K``
-    Hurwitz, so it is the stabilising solution and equals the cold one to
-    about ``cond * tol``.
+    A warm result is accepted only when the last Newton correction is at most
+    ``tol`` relative to P (``||dP||_F <= tol ||P||_F``: the residual mapped
+    through the inverse Lyapunov operator of the closed loop, i.e. the error
+    of P to first order, scaled by ||P|| and the conditioning), its relative
+    residual is at most 1e-8 (the cold solver's bound) and a Lyapunov
+    certificate proves the closed loop ``A - B K`` Hurwitz.  So it is the
+    stabilising solution and equals the cold one to about ``tol``.
 
     Parameters
     ----------
@@ -102,8 +105,10 @@ class WarmCARE:
         gain).  ``None``: one dense block.  See
         :func:`~cooplift.riccati.detect_blocks`.
     tol
-        Relative residual accepted from the warm path (normalisation of
-        :func:`~cooplift.riccati.care_residual`).
+        Relative size of the last Newton (or chord) correction accepted from
+        the warm path; the warm P is then within about ``tol`` (relative) of
+        the exact solution.  A bare residual bound is not used: near the
+        rounding floor of an ill-conditioned problem it is unreachable.
     max_iter
         Newton–Kleinman iterations per block before falling back.
     chord
@@ -149,9 +154,9 @@ class WarmCARE:
         n: int,
         m: int,
         blocks: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
-        tol: float = 1e-10,
+        tol: float = 1e-9,
         max_iter: int = 8,
-        chord: int = 2,
+        chord: int = 3,
     ) -> None:
         from cooplift.riccati import kernels  # numba is imported only here
 
