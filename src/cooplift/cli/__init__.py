@@ -59,12 +59,13 @@ def _click_modules() -> list:
         mods.append(vendored)
     except ImportError:  # pragma: no cover - older typer
         pass
-    try:
-        import click
+    if not mods or "click" in sys.modules:  # the separate click only if it is in use
+        try:
+            import click
 
-        mods.append(click)
-    except ImportError:  # pragma: no cover - click not installed separately
-        pass
+            mods.append(click)
+        except ImportError:  # pragma: no cover - click not installed separately
+            pass
     return mods
 
 

@@ -11,7 +11,6 @@ import typer
 
 from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
 from cooplift.errors import ConfigError
-from cooplift.sim.result import ExitStatus
 
 scenarios_app = typer.Typer(
     help="List the built-in scenarios, or print one as TOML.", invoke_without_command=True
@@ -128,6 +127,8 @@ def run(
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
+    from cooplift.sim.result import ExitStatus  # numpy: only for commands that run
+
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK

@@ -33,9 +33,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 
 from cooplift.errors import RiccatiError
 
@@ -49,6 +47,21 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+def _lapack():
+    """``scipy.linalg.lapack``, imported on first use (not by ``import cooplift``)."""
+    from scipy.linalg import lapack
+
+    return lapack
+
+
+def _sla():
+    """``scipy.linalg``, imported on first use."""
+    import scipy.linalg
+
+    return scipy.linalg
+
 
 #: Relative asymmetry ``||X - X'||_F / ||X||_F`` of Q or R that is silently
 #: symmetrised; anything larger is rejected.
@@ -140,18 +153,15 @@ def check_care_inputs(
         ``"dimension"`` for non-numeric data, wrong shapes, empty matrices or a
         clearly non-symmetric Q; ``"non-finite"`` for NaN/inf entries;
         ``"singular-R"`` when R is not symmetric positive definite (or is
-        numerically singular: reciprocal condition number below 1e-14).
+        numerically singular, condition number above 1e14).
     """
-    return _checked(A, B, Q, R)[:4]
+    return _checked(A, B, Q, R)
 
 
 def _checked(
     A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, *, copy: bool = True
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """:func:`check_care_inputs` that also returns the lower Cholesky factor of R.
-
-    ``copy=False`` may return A and B themselves (for callers that do not modify them).
-    """
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`check_care_inputs`; ``copy=False`` may return A and B themselves."""
     conv = _as_matrix if copy else _fast_matrix
     A = conv(A, "A")
     B = conv(B, "B")
@@ -180,21 +190,16 @@ def _checked(
                     raise RiccatiError("non-finite", f"the norm of {name} overflows")
         Q = _symmetrised(Q, "Q", "dimension", nq)
         R = _symmetrised(R, "R", "singular-R", nr)
-        # Cholesky proves R > 0; its 1-norm condition estimate rejects a singular R
-        L, info = lapack.dpotrf(R, lower=1, clean=1)
-        rc = 0.0
-        if info == 0:
-            rc, info = lapack.dpocon(L, float(np.abs(R).sum(axis=0).max()), uplo="L")
-        if info != 0 or not rc > 1e-14:
-            try:
-                w = np.linalg.eigvalsh(R)
-            except np.linalg.LinAlgError:
-                raise RiccatiError("singular-R", "eigenvalues of R could not be computed") from None
+        try:
+            w = np.linalg.eigvalsh(R)
+        except np.linalg.LinAlgError:
+            raise RiccatiError("singular-R", "eigenvalues of R could not be computed") from None
+        if not np.all(np.isfinite(w)) or w[0] <= 0.0 or w[0] <= 1e-14 * w[-1]:
             raise RiccatiError(
                 "singular-R",
                 f"R must be symmetric positive definite (eigenvalues in [{w[0]:.3g}, {w[-1]:.3g}])",
             )
-    return A, B, Q, R, L
+    return A, B, Q, R
 
 
 def care_residual(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, P: ArrayLike) -> float:
@@ -320,6 +325,7 @@ def _hamiltonian_schur(
         first block of its Schur vectors (``A - G P = U11 T11 U11^-1``, the scalar
         rescaling leaves ``A - G P`` unchanged); the LU factors of ``U11'``.
     """
+    lapack = _lapack()
     n = A.shape[0]
     c2 = np.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
     H = np.empty((2 * n, 2 * n), order="F")
@@ -367,6 +373,7 @@ def _schur_newton_step(
     Lyapunov equation ``T11'Y + Y T11 = -U11' Res U11`` (LAPACK ``dtrsyl``), so
     the correction costs O(n^3) with no new factorisation.  ``None`` on failure.
     """
+    lapack = _lapack()
     C = U11.T @ Res @ U11
     Y, scale, info = lapack.dtrsyl(T11, T11, -C, trana="T", tranb="N", isgn=1)
     if info < 0 or not scale > 0.0:
@@ -383,7 +390,12 @@ def _lyapunov_certificate(P: FloatArray, Q: FloatArray, G: FloatArray, Res: Floa
     ``Acl'P + P Acl = Res - Q - P G P`` with ``Acl = A - G P`` (Lyapunov's theorem).
     """
     W = Q + P @ G @ P - Res
-    return lapack.dpotrf(P, lower=1)[1] == 0 and lapack.dpotrf(W, lower=1)[1] == 0
+    try:
+        np.linalg.cholesky(P)
+        np.linalg.cholesky(W)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _residual_full(
@@ -444,7 +456,7 @@ def newton_kleinman_reference(
         while it < max_iter:
             K = np.linalg.solve(R, B.T @ P)
             Acl = A - B @ K
-            P = sla.solve_continuous_lyapunov(Acl.T, -(Q + K.T @ R @ K))
+            P = _sla().solve_continuous_lyapunov(Acl.T, -(Q + K.T @ R @ K))
             P = 0.5 * (P + P.T)
             it += 1
             res = _residual(A, G, Q, P)
@@ -502,10 +514,120 @@ def solve_care(
     >>> round(float(P[0, 0]), 12)  # 1 + sqrt(2)
     2.414213562373
     """
-    P = _solve_fast(A, B, Q, R, rtol)
-    if P is not None:
-        return P
+    if _plain(A, B, Q, R):
+        small = A.shape[0] <= SMALL_N  # type: ignore[union-attr]
+        P = (_solve_small if small else _solve_fast)(A, B, Q, R, rtol)  # type: ignore[arg-type]
+        if P is not None:
+            return P
     return _solve_careful(A, B, Q, R, rtol)
+
+
+#: Problems with at most this many states take the NumPy-only fast path
+#: (:func:`_solve_small`): no SciPy or compiled kernel is loaded for them.
+SMALL_N = 8
+
+
+def _plain(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> bool:
+    """Float64 2-D arrays of consistent, non-empty shapes (the fast paths' precondition)."""
+    for x in (A, B, Q, R):
+        if not (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2):
+            return False
+    n = A.shape[0]  # type: ignore[union-attr]
+    m = B.shape[1]  # type: ignore[union-attr]
+    return (
+        n > 0
+        and m > 0
+        and A.shape == (n, n)  # type: ignore[union-attr]
+        and B.shape[0] == n  # type: ignore[union-attr]
+        and Q.shape == (n, n)  # type: ignore[union-attr]
+        and R.shape == (m, m)  # type: ignore[union-attr]
+    )
+
+
+def _solve_small(
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float
+) -> FloatArray | None:
+    """Eigenvectors of the Hamiltonian, then Newton–Kleinman; ``None`` unless clean.
+
+    For small n (NumPy only, so a short run need not import SciPy or load a
+    compiled kernel): ``P0 = Re(V2 V1^-1)`` from the n stable eigenvectors of
+    the scaled Hamiltonian (MacFarlane 1963, Potter 1966), then Newton
+    corrections ``Acl'D + D Acl = -Res(P)`` on the Kronecker form (n^2
+    unknowns), the residual formed with ``P G P = (P F)(P F)'``,
+    ``G = F F'``.  Accepted when a correction is at most 1e-12 relative, the
+    residual at most ``min(rtol, POLISH_RTOL)`` and the Lyapunov certificate
+    holds; anything else goes to :func:`_solve_careful`.
+    """
+    n = A.shape[0]
+    with np.errstate(all="ignore"):
+        if not (np.isfinite(A).all() and np.isfinite(B).all()):
+            return None
+        if not (np.isfinite(Q).all() and np.isfinite(R).all()):
+            return None
+        qn, rn = _fro(Q), _fro(R)
+        if _fro(Q - Q.T) > SYMMETRY_RTOL * qn or _fro(R - R.T) > SYMMETRY_RTOL * rn:
+            return None
+        Q = 0.5 * (Q + Q.T)
+        R = 0.5 * (R + R.T)
+        w = np.linalg.eigvalsh(R)
+        if not (np.isfinite(w).all() and w[0] > 1e-14 * w[-1] and w[0] > 0.0):
+            return None
+        try:
+            L = np.linalg.cholesky(R)
+            F = np.linalg.solve(L, B.T).T  # G = B R^-1 B' = F F'
+        except np.linalg.LinAlgError:
+            return None
+        G = F @ F.T
+        gn, qn, an = _fro(G), _fro(Q), _fro(A)
+        if not math.isfinite(gn + qn + an):
+            return None
+        c2 = math.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
+        H = np.block([[A, -G / c2], [-c2 * Q, -A.T]])
+        try:
+            ev, V = np.linalg.eig(H)
+        except np.linalg.LinAlgError:
+            return None
+        stable = ev.real < 0.0
+        if np.count_nonzero(stable) != n:
+            return None
+        if not np.min(np.abs(ev.real)) > AXIS_RTOL * (an + math.sqrt(gn * qn)):
+            return None
+        try:
+            X = np.linalg.solve(V[:n, stable].T, V[n:, stable].T)  # V1^-T V2^T = P~'
+        except np.linalg.LinAlgError:
+            return None
+        P = X.real.T + X.real
+        P *= 0.5 / c2
+        eye = np.eye(n)
+        for _ in range(4):
+            W = P @ F
+            AtP = A.T @ P
+            PGP = W @ W.T
+            Res = AtP + AtP.T - PGP + Q
+            Acl_t = (A - G @ P).T
+            M = np.kron(Acl_t, eye) + np.kron(eye, Acl_t)
+            try:
+                D = np.linalg.solve(M, -Res.ravel()).reshape(n, n)
+            except np.linalg.LinAlgError:
+                return None
+            D = 0.5 * (D + D.T)
+            P = P + D
+            if not np.isfinite(P).all():
+                return None
+            if _fro(D) <= 1e-12 * _fro(P):
+                break
+        else:
+            return None
+        W = P @ F
+        AtP = A.T @ P
+        PGP = W @ W.T
+        Res = AtP + AtP.T - PGP + Q
+        den = max(1.0, qn + 2.0 * _fro(AtP) + _fro(PGP))
+        if not _fro(Res) / den <= min(rtol, POLISH_RTOL):
+            return None
+        if not _lyapunov_certificate(P, Q, G, Res):
+            return None
+    return P
 
 
 _COLD: tuple | None = None
@@ -531,28 +653,17 @@ def _solve_fast(
     of the closed loop.  Anything else (bad input, axis eigenvalues, a
     non-graph subspace, a larger residual) goes to :func:`_solve_careful`.
     """
-    arrs = (A, B, Q, R)
-    if not all(type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2 for x in arrs):
-        return None
     n = A.shape[0]  # type: ignore[union-attr]
     m = B.shape[1]  # type: ignore[union-attr]
-    if (
-        n == 0
-        or m == 0
-        or A.shape != (n, n)  # type: ignore[union-attr]
-        or B.shape[0] != n  # type: ignore[union-attr]
-        or Q.shape != (n, n)  # type: ignore[union-attr]
-        or R.shape != (m, m)  # type: ignore[union-attr]
-    ):
-        return None
-    A, B, Q, R = (np.ascontiguousarray(x) for x in arrs)
+    A, B, Q, R = (np.ascontiguousarray(x) for x in (A, B, Q, R))
     prepare, finish, work_size = _cold_kernels()
     w = np.empty(work_size(n, m))
     H = np.empty((2 * n, 2 * n), order="F")
     code, c2, scale = prepare(A, B, Q, R, SYMMETRY_RTOL, H, w)
     if code != 0:
         return None
-    _, sdim, wr, _, Z, _, info = lapack.dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
+    dgees = _lapack().dgees
+    _, sdim, wr, _, Z, _, info = dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
     if info != 0:
         return None
     P = np.empty((n, n))
@@ -576,10 +687,9 @@ def _solve_careful(
     A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, rtol: float
 ) -> FloatArray:
     """The checked NumPy/LAPACK path of :func:`solve_care` (raises the typed errors)."""
-    A, B, Q, R, L = _checked(A, B, Q, R, copy=False)
+    A, B, Q, R = _checked(A, B, Q, R, copy=False)
     with np.errstate(all="ignore"):
-        Y, _ = lapack.dpotrs(L, B.T, lower=1)  # R^-1 B'
-        G = B @ Y
+        G = B @ np.linalg.solve(R, B.T)
         G += G.T
         G *= 0.5
         gn = _fro(G)
@@ -602,7 +712,7 @@ def _solve_careful(
             return P
         # second opinion: scipy's balanced extended-pencil solver
         try:
-            P3 = sla.solve_continuous_are(A, B, Q, R)
+            P3 = _sla().solve_continuous_are(A, B, Q, R)
             P3 = 0.5 * (P3 + P3.T)
             res3 = _residual(A, G, Q, P3)
         except (np.linalg.LinAlgError, ValueError):

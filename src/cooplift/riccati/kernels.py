@@ -977,7 +977,8 @@ def state_layout(
         ns, mi = len(s_idx), len(i_idx)
         N = ns * (ns + 1) // 2
         gathered = 3 * ns * ns + 2 * ns * mi + 3 * mi * mi
-        need = max(nk_work_size(ns, mi)[0], chord_work_size(ns, mi))
+        # the Python functions behind the kernels: no compiled code loaded here
+        need = max(nk_work_size.py_func(ns, mi)[0], chord_work_size.py_func(ns, mi))
         nfw = max(nfw, gathered + need)
         niw = max(niw, N)
         nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi

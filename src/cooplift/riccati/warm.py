@@ -7,7 +7,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
 from cooplift.errors import RiccatiError
@@ -319,7 +318,9 @@ class WarmCARE:
             if not is_hurwitz(Ab):
                 raise RiccatiError("not-stabilisable", "a block without inputs has a non-Hurwitz A")
             with np.errstate(all="ignore"):
-                Pb = sla.solve_continuous_lyapunov(Ab.T, -Qb)
+                from scipy.linalg import solve_continuous_lyapunov
+
+                Pb = solve_continuous_lyapunov(Ab.T, -Qb)
             Pb = 0.5 * (Pb + Pb.T)
             Kb = np.zeros((0, Ab.shape[0]))
             G = np.zeros_like(Ab)

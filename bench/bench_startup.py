@@ -1,0 +1,70 @@
+"""Benchmark: cold start of the command line, in fresh processes.
+
+The whole ``cooplift run single-arm-line --no-plots --timeseries none`` (the
+metrics table printed, ``metrics.json`` written) is timed as a subprocess,
+interleaved with fresh interpreters that only start (``python -c pass``) or
+import NumPy and SciPy (``python -c "import numpy, scipy"``): the ratio to
+those is what the machine cannot make faster.  Target: at most 1.0 s wall.
+
+``COOPLIFT_BASELINE_SRC=/path/to/old/src`` adds the same command run from
+another source tree (``PYTHONPATH``), e.g. an earlier commit unpacked with
+``git archive``, as a before/after row.  Compiled kernels come from numba's
+cache (one untimed run first fills it).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import Row, ratio
+
+COMMAND = ["run", "single-arm-line", "--no-plots", "--timeseries", "none"]
+
+
+def _cli(out: Path) -> list[str]:
+    code = "import sys; from cooplift.cli import main; sys.argv[0] = 'cooplift'; main()"
+    return [sys.executable, "-c", code, *COMMAND, "--out", str(out)]
+
+
+def _time(cmd: list[str], env: dict[str, str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return time.perf_counter() - t0
+
+
+def run(quick: bool) -> list[Row]:
+    """Benchmark entry point (see the module docstring)."""
+    reps = 3 if quick else 7
+    env = dict(os.environ, MPLBACKEND="Agg")
+    base_src = os.environ.get("COOPLIFT_BASELINE_SRC")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        cases: dict[str, tuple[list[str], dict[str, str]]] = {
+            "python -c pass": ([sys.executable, "-c", "pass"], env),
+            "python -c 'import numpy, scipy'": ([sys.executable, "-c", "import numpy, scipy"], env),
+            "cooplift": (_cli(out), env),
+        }
+        if base_src:
+            benv = dict(env, PYTHONPATH=base_src)
+            cases["cooplift (baseline source)"] = (_cli(Path(tmp) / "base"), benv)
+        for cmd, e in cases.values():  # fill caches (numba, OS) untimed
+            subprocess.run(cmd, env=e, check=True, capture_output=True)
+        times: dict[str, list[float]] = {k: [] for k in cases}
+        for _ in range(reps):
+            for k, (cmd, e) in cases.items():
+                times[k].append(_time(cmd, e))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    ours = med.pop("cooplift")
+    note = (
+        f"median of {reps} (min {min(times['cooplift']):.2f} s); "
+        f"`cooplift {' '.join(COMMAND)}`; target <= 1.0 s"
+    )
+    rows = [Row("startup.cli_run_single_arm", ours, "s", k, v, ratio(v, ours), note)
+            for k, v in med.items()]  # fmt: skip
+    return rows
