@@ -184,3 +184,60 @@ def with_overrides_cli(name, overrides):
     from cooplift.scenarios import with_overrides
 
     return with_overrides(load_scenario(name), overrides)
+
+
+def test_default_timeseries_is_npz_and_reloads_to_the_same_arrays(tmp_path):
+    import numpy as np
+
+    sc = load_scenario("single-arm-line").model_copy(deep=True)
+    args = ["run", "single-arm-line", "--no-plots", "--quiet", "--set", "sim.t_final=0.2"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["metrics.json", "timeseries.npz"]
+    assert main([*args, "--timeseries", "csv", "--out", str(tmp_path / "b")]) == 0
+    z = np.load(tmp_path / "a" / "timeseries.npz")
+    csv = np.genfromtxt(tmp_path / "b" / "timeseries.csv", delimiter=",", names=True)
+    assert len(z.files) == len(csv.dtype.names)
+    for j, name in enumerate(z.files):  # the same numbers, bit for bit, in the same order
+        np.testing.assert_array_equal(z[name], csv[csv.dtype.names[j]])
+    assert sc.sim.t_final == 5.0  # the builtin is untouched
+
+
+def test_parquet_timeseries_reloads_to_the_same_arrays(tmp_path):
+    import numpy as np
+
+    pq = pytest.importorskip("pyarrow.parquet")
+    args = ["run", "single-arm-line", "--no-plots", "--quiet", "--set", "sim.t_final=0.2"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--timeseries", "parquet", "--out", str(tmp_path / "p")]) == 0
+    z = np.load(tmp_path / "a" / "timeseries.npz")
+    table = pq.read_table(tmp_path / "p" / "timeseries.parquet")
+    assert table.column_names == z.files
+    for name in z.files:
+        np.testing.assert_array_equal(table.column(name).to_numpy(), z[name])
+
+
+def test_log_every_thins_the_time_series_and_keeps_metrics_exact(tmp_path):
+    import numpy as np
+
+    args = ["run", "single-arm-line", "--no-plots", "--quiet", "--set", "sim.t_final=0.5"]
+    assert main([*args, "--out", str(tmp_path / "all")]) == 0
+    assert main([*args, "--log-every", "7", "--out", str(tmp_path / "thin")]) == 0
+    full = json.loads((tmp_path / "all" / "metrics.json").read_text())
+    thin = json.loads((tmp_path / "thin" / "metrics.json").read_text())
+    assert thin.pop("log_every") == 7
+    z_all = np.load(tmp_path / "all" / "timeseries.npz")
+    z_thin = np.load(tmp_path / "thin" / "timeseries.npz")
+    assert thin.pop("logged_samples") == z_thin["t [s]"].size == (z_all["t [s]"].size + 6) // 7
+    assert thin.pop("metadata") == full.pop("metadata")
+    assert thin == full  # every metric from every control sample, bit for bit
+    for name in z_all.files:
+        np.testing.assert_array_equal(z_thin[name], z_all[name][::7])
+    # a thin pass-through to sim.log_every: the same as --set, and validated the same way
+    sets = [*args, "--set", "sim.log_every=7", "--out", str(tmp_path / "set")]
+    assert main(sets) == 0
+    assert (
+        json.loads((tmp_path / "set" / "metrics.json").read_text())["max_error_m"]
+        == (full["max_error_m"])
+    )
+    assert main([*args, "--log-every", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()

@@ -661,6 +661,7 @@ def test_dense_sequence_is_a_rotation_of_the_block_model():
     T, U = mod.rotation(12, 1234), mod.rotation(6, 5678)
     np.testing.assert_allclose(T.T @ T, np.eye(12), atol=1e-14)
     A, B, Q, R = seq[1]
+    np.testing.assert_allclose(B, T.T @ blk[1][1] @ U, atol=1e-12)
     assert np.count_nonzero(np.abs(A) < 1e-12) == 0  # no zero left: no block structure
     P = solve_care(A, B, Q, R)
     Pb = solve_care(*blk[1])
@@ -674,7 +675,7 @@ def test_warm_equals_cold_on_dense_sequence(weights):
     solver = WarmCARE(12, 6)
     tol = solver.tol
     for k, data in enumerate(seq):
-        P, K = solver.solve_with_gain(*data)
+        P = solver.solve(*data)
         if k % 10:
             continue
         A, B, Q, R = data

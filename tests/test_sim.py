@@ -145,7 +145,7 @@ def test_riccati_failure_mid_run_ends_with_status_and_saves_partial(tmp_path):
     assert 0.0 < res.status_time < 5.0
     # the last logged state is the last good one: its SDC still had an input
     assert res.states[-1, 0] < 0.5
-    out = res.save(tmp_path / "run", plots=False)
+    out = res.save(tmp_path / "run", plots=False, timeseries="csv")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["partial"] is True and metrics["status"] == "riccati_failure"
     assert (out / "timeseries.csv").read_text().count("\n") == res.time.size + 1
@@ -181,7 +181,7 @@ def test_save_is_atomic_on_failure(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(type(res), "write_csv", boom)
+    monkeypatch.setattr(type(res), "write_npz", boom)
     with pytest.raises(RuntimeError):
         res.save(tmp_path / "out", plots=False)
     assert list(tmp_path.iterdir()) == []
@@ -217,7 +217,7 @@ def test_timeseries_npz_and_csv_hold_the_same_exact_numbers(tmp_path):
     plant = LinearPlant([[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]])
     res = simulate(plant, Zero(), JointHold((0.0,)), np.array([0.3, 0.1]), SimSettings(t_final=0.2))
     res.save(tmp_path / "a", plots=False, timeseries="npz")
-    res.save(tmp_path / "b", plots=False)
+    res.save(tmp_path / "b", plots=False, timeseries="csv")
     res.save(tmp_path / "c", plots=False, timeseries="none")
     z = np.load(tmp_path / "a" / "timeseries.npz")
     csv = np.genfromtxt(tmp_path / "b" / "timeseries.csv", delimiter=",", skip_header=1)

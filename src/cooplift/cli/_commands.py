@@ -73,7 +73,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     table.add_column("RMS error (mm)", justify="right")
     table.add_column("max input norm", justify="right")
     table.add_column("saturated", justify="right")
-    for name, g in res.group_metrics().items():
+    for name, g in res.metrics["groups"].items():  # exact even with --log-every
 
         def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g) -> str:
             v = g.get(key)
@@ -112,13 +112,27 @@ def run(
         str,
         typer.Option(
             "--timeseries",
-            help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
+            help="Time-series file: npz (default: binary, exact, fastest), parquet (columnar, "
+            "needs pyarrow), csv (text) or none.",
         ),
-    ] = "csv",
+    ] = "npz",
+    log_every: Annotated[
+        int | None,
+        typer.Option("--log-every", help="Keep every N-th control sample (sets sim.log_every)."),
+    ] = None,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
-    if timeseries not in ("csv", "npz", "none"):
-        raise ConfigError("--timeseries", "csv, npz or none", timeseries)
+    if timeseries not in ("npz", "parquet", "csv", "none"):
+        raise ConfigError("--timeseries", "npz, parquet, csv or none", timeseries)
+    if timeseries == "parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise ConfigError(
+                "--timeseries", "npz, csv or none (parquet needs pyarrow)", timeseries
+            )
+    if log_every is not None:
+        sets = [*(sets or []), f"sim.log_every={log_every}"]
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
     check_output_directory(target, marker="metrics.json")

@@ -158,8 +158,14 @@ class ScenarioBase(Strict):
 
         ``sim.engine`` picks the reference Python loop or a compiled one; both
         produce the same :class:`SimulationResult` (the test suite checks that
-        they agree).
+        they agree).  ``sim.log_every = k > 1`` keeps every k-th sample of the
+        time series; the loop itself logs every control sample, so the metrics
+        stay exact (:meth:`SimulationResult.thinned`).
         """
+        if self.sim.log_every > 1:
+            every = self.sim.log_every
+            full = self.model_copy(update={"sim": self.sim.model_copy(update={"log_every": 1})})
+            return full.run(progress).thinned(every)
         if self.sim.engine != "python":
             res = self.run_compiled()
             if res is not None:

@@ -10,7 +10,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ import numpy as np
 from cooplift.protocols import FloatArray
 
 __all__ = [
+    "TIMESERIES_FORMATS",
     "ExitStatus",
     "SimulationResult",
     "atomic_directory",
@@ -47,6 +48,12 @@ class ExitStatus(enum.Enum):
     @property
     def ok(self) -> bool:
         return self is ExitStatus.COMPLETED
+
+
+#: Time-series file formats of :meth:`SimulationResult.save` (the first is the default):
+#: ``npz`` (NumPy, exact, fastest), ``parquet`` (columnar, pandas/pyarrow read it; needs
+#: the ``parquet`` extra), ``csv`` (text, exact with 17 digits, slow and large), ``none``.
+TIMESERIES_FORMATS = ("npz", "parquet", "csv", "none")
 
 
 def _norms(a: FloatArray) -> FloatArray:
@@ -186,6 +193,42 @@ class SimulationResult:
         m.update(self.extra_metrics)
         return m
 
+    def thinned(self, every: int) -> SimulationResult:
+        """Every ``every``-th row (from the first), with this run's exact metrics.
+
+        The metrics of the returned result (``metrics``, including ``groups`` and
+        ``saturation_events``) are those computed here from every control
+        sample, not from the kept rows; ``metrics["log_every"]`` and
+        ``metrics["logged_samples"]`` say what was kept.
+        """
+        every = int(every)
+        if every < 1:
+            from cooplift.errors import ConfigError
+
+            raise ConfigError("log_every", "an integer >= 1", every)
+        exact = dict(self.metrics)
+        exact["log_every"] = every
+        sl = slice(None, None, every)
+        out = replace(
+            self,
+            time=self.time[sl].copy(),
+            states=self.states[sl].copy(),
+            reference_position=self.reference_position[sl].copy(),
+            reference_velocity=self.reference_velocity[sl].copy(),
+            task=self.task[sl].copy(),
+            task_reference=self.task_reference[sl].copy(),
+            input_commanded=self.input_commanded[sl].copy(),
+            input_applied=self.input_applied[sl].copy(),
+            saturated=self.saturated[sl].copy(),
+            input_lower=self.input_lower[sl].copy(),
+            input_upper=self.input_upper[sl].copy(),
+            extras={k: np.asarray(v)[sl].copy() for k, v in self.extras.items()},
+            metadata=dict(self.metadata),
+            extra_metrics=exact,
+        )
+        exact["logged_samples"] = int(out.time.size)
+        return out
+
     # ------------------------------------------------------------------ export
     def columns(self) -> dict[str, FloatArray]:
         """Flat named columns (``name [unit]`` -> 1-D array), in a stable order."""
@@ -263,13 +306,44 @@ class SimulationResult:
             raise
         return path
 
+    def write_parquet(self, path: str | os.PathLike[str]) -> Path:
+        """Write the time series to a Parquet file (atomically; needs ``pyarrow``).
+
+        One float64 column per name of :meth:`columns`, uncompressed;
+        ``pandas.read_parquet`` or ``pyarrow.parquet.read_table`` read it back
+        exactly.
+        """
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            from cooplift.errors import ConfigError
+
+            raise ConfigError(
+                "timeseries",
+                "npz, csv or none (parquet needs pyarrow: pip install 'cooplift[parquet]')",
+                "parquet",
+            ) from None
+        path = Path(path)
+        cols = self.columns()
+        table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".parquet")
+        os.close(fd)
+        try:
+            pq.write_table(table, tmp, compression="none")
+            publish(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
     def save(
         self,
         directory: str | os.PathLike[str],
         *,
         plots: bool = True,
         overwrite: bool = True,
-        timeseries: str = "csv",
+        timeseries: str = "npz",
     ) -> Path:
         """Write ``metrics.json``, the time series and (optionally) PNG figures.
 
@@ -282,8 +356,10 @@ class SimulationResult:
         overwrite
             Replace an existing directory (only once the new one is complete).
         timeseries
-            ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
-            binary and exact, fast for long runs) or ``"none"``.
+            ``"npz"`` (``timeseries.npz``, default: binary and exact, the fastest),
+            ``"parquet"`` (``timeseries.parquet``, columnar, needs pyarrow),
+            ``"csv"`` (``timeseries.csv``: text, large and slow for long runs) or
+            ``"none"`` (see :data:`TIMESERIES_FORMATS`).
 
         Notes
         -----
@@ -292,15 +368,15 @@ class SimulationResult:
         complete result.  A partial run is saved too, with ``"partial": true``
         in ``metrics.json``.
         """
-        if timeseries not in ("csv", "npz", "none"):
+        if timeseries not in TIMESERIES_FORMATS:
             from cooplift.errors import ConfigError
 
-            raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
+            raise ConfigError("timeseries", ", ".join(map(repr, TIMESERIES_FORMATS)), timeseries)
         with atomic_directory(directory, overwrite=overwrite) as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
         return Path(directory)
 
-    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "csv") -> None:
+    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "npz") -> None:
         """Write the result files into an existing directory (no atomicity)."""
         meta = {"metadata": _jsonable(self.metadata), **self.metrics}
         (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
@@ -308,6 +384,8 @@ class SimulationResult:
             self.write_csv(directory / "timeseries.csv")
         elif timeseries == "npz":
             self.write_npz(directory / "timeseries.npz")
+        elif timeseries == "parquet":
+            self.write_parquet(directory / "timeseries.parquet")
         if plots:
             self.plot(directory)
 
