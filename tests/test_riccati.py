@@ -351,7 +351,8 @@ def test_warm_equals_cold_along_sequence(blocks):
     assert st_.fallbacks == 0
     assert st_.cold_solves == (1 if blocks is None else 2)
     assert st_.newton_iterations > 0
-    assert st_.last_residual < 1e-12
+    # accepted on the estimated error of P (tol = 1e-9 relative); residual bound 1e-8
+    assert st_.last_residual < 1e-8
 
 
 def test_warm_uses_chord_steps_and_skips_unchanged_blocks():
@@ -643,16 +644,25 @@ def test_import_does_not_load_numba():
 
 
 # ------------------------------------------------ dense (unstructured) sequence
+_DENSE: dict = {}
+
+
 def _dense_sequence(steps, weights="scenario"):
-    """The benchmark's rotated Paper B arm sequence (bench/dense_care.py)."""
+    """The benchmark's rotated Paper B arm sequence (bench/dense_care.py), built once."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "bench" / "dense_care.py"
-    spec = importlib.util.spec_from_file_location("dense_care", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.dense_arm_sequence(steps, weights=weights), mod
+    if "mod" not in _DENSE:
+        path = Path(__file__).resolve().parents[1] / "bench" / "dense_care.py"
+        spec = importlib.util.spec_from_file_location("dense_care", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        _DENSE["mod"] = mod
+    mod = _DENSE["mod"]
+    if weights not in _DENSE:
+        _DENSE[weights] = mod.dense_arm_sequence(120, weights=weights)
+    assert steps <= 120
+    return _DENSE[weights][:steps], mod
 
 
 def test_dense_sequence_is_a_rotation_of_the_block_model():
@@ -682,9 +692,7 @@ def test_warm_equals_cold_on_dense_sequence(weights):
         Pc = solve_care(A, B, Q, R)
         # the acceptance test bounds the last Newton correction by tol ||P||_F, and the
         # chord contracts at least 4x a step: P is within tol of the exact solution
-        assert np.linalg.norm(P - Pc) <= 2.0 * tol * np.linalg.norm(Pc) + 1e-11 * np.linalg.norm(
-            Pc
-        )
+        assert np.linalg.norm(P - Pc) <= 2.0 * tol * np.linalg.norm(Pc) + 1e-11 * np.linalg.norm(Pc)
         assert rel(P, Pc) < 1e-8
         assert care_residual(A, B, Q, R, P) < 1e-8
         assert hurwitz(closed_loop(A, B, R, P))  # the stabilising solution

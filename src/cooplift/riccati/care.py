@@ -554,8 +554,10 @@ def _solve_small(
     the scaled Hamiltonian (MacFarlane 1963, Potter 1966), then Newton
     corrections ``Acl'D + D Acl = -Res(P)`` on the Kronecker form (n^2
     unknowns), the residual formed with ``P G P = (P F)(P F)'``,
-    ``G = F F'``.  Accepted when a correction is at most 1e-12 relative, the
-    residual at most ``min(rtol, POLISH_RTOL)`` and the Lyapunov certificate
+    ``G = F F'``, until a correction is at most 1e-9 relative (Newton
+    converges quadratically: the error left is far smaller) or stops
+    shrinking below 1e-7 (the rounding floor).  Accepted when the residual is
+    then at most ``min(rtol, POLISH_RTOL)`` and the Lyapunov certificate
     holds; anything else goes to :func:`_solve_careful`.
     """
     n = A.shape[0]
@@ -599,7 +601,8 @@ def _solve_small(
         P = X.real.T + X.real
         P *= 0.5 / c2
         eye = np.eye(n)
-        for _ in range(4):
+        d_prev = math.inf
+        for _ in range(6):
             W = P @ F
             AtP = A.T @ P
             PGP = W @ W.T
@@ -614,8 +617,13 @@ def _solve_small(
             P = P + D
             if not np.isfinite(P).all():
                 return None
-            if _fro(D) <= 1e-12 * _fro(P):
+            dn, pn = _fro(D), _fro(P)
+            d = dn / pn if pn > 0.0 else (0.0 if dn == 0.0 else math.inf)
+            # quadratic convergence: after a correction of 1e-9 the error is far below it;
+            # a correction that stops shrinking is the rounding floor
+            if d <= 1e-9 or (d <= 1e-7 and d > 0.5 * d_prev):
                 break
+            d_prev = d
         else:
             return None
         W = P @ F
@@ -648,10 +656,12 @@ def _solve_fast(
 ) -> FloatArray | None:
     """The Schur method with the checks in compiled kernels; ``None`` unless clean.
 
-    Accepts only what the careful path would accept without refinement: the
-    same residual bound (``min(rtol, POLISH_RTOL)``) and a Lyapunov certificate
-    of the closed loop.  Anything else (bad input, axis eigenvalues, a
-    non-graph subspace, a larger residual) goes to :func:`_solve_careful`.
+    Accepts what the careful path would accept: a residual at most
+    ``min(rtol, POLISH_RTOL)`` and a Lyapunov certificate from the kernel, or
+    else, from the same Schur form, after the careful path's Newton correction
+    (residual above ``POLISH_RTOL``) and with its closed-loop eigenvalue check
+    (certificate not available).  Anything else (bad input, axis eigenvalues,
+    a non-graph subspace, no accurate solution) goes to :func:`_solve_careful`.
     """
     n = A.shape[0]  # type: ignore[union-attr]
     m = B.shape[1]  # type: ignore[union-attr]
@@ -662,12 +672,12 @@ def _solve_fast(
     code, c2, scale = prepare(A, B, Q, R, SYMMETRY_RTOL, H, w)
     if code != 0:
         return None
-    dgees = _lapack().dgees
-    _, sdim, wr, _, Z, _, info = dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
+    lapack = _lapack()
+    T, sdim, wr, _, Z, _, info = lapack.dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
     if info != 0:
         return None
     P = np.empty((n, n))
-    code, _ = finish(
+    code, res = finish(
         A,
         B,
         Z,
@@ -680,7 +690,32 @@ def _solve_fast(
         w,
         np.empty(n, np.int64),
     )
-    return P if code == 0 else None
+    if code == 0:
+        return P
+    if code not in (4, 5) or not math.isfinite(res):
+        return None
+    with np.errstate(all="ignore"):
+        Qs = w[: n * n].reshape(n, n)
+        G = w[n * n : 2 * n * n].reshape(n, n)
+        qn = _fro(Qs)
+        r0, Res = _residual_full(A, G, Qs, P, qn)
+        if code == 4:  # residual above POLISH_RTOL: the careful path's Newton correction
+            U11 = Z[:n, :n]
+            lu, piv, info = lapack.dgetrf(U11.T)
+            if info != 0:
+                return None
+            P2 = _schur_newton_step(P, Res, T[:n, :n], U11, lu, piv)
+            if P2 is None:
+                return None
+            r2, Res2 = _residual_full(A, G, Qs, P2, qn)
+            if not r2 < r0:
+                return None
+            P, r0, Res = P2, r2, Res2
+        if not r0 <= rtol:
+            return None
+        if _lyapunov_certificate(P, Qs, G, Res) or is_hurwitz(A - G @ P, AXIS_RTOL * scale):
+            return P
+    return None
 
 
 def _solve_careful(

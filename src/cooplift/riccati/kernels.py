@@ -548,9 +548,12 @@ def chord_block(
     factorisation.  Converges linearly, at a rate proportional to
     ``||A - G P - Aref||``, so it is used only for warm starts.
 
-    Acceptance needs a last correction ``||D||_F <= tol ||P||_F`` (after
-    it the remaining error is below ``||D||/3``: steps contracting by less
-    than 4x stop the chord), the relative residual at most
+    Acceptance needs the error left after the last correction D to be at
+    most ``tol ||P||_F``: either ``||D||_F`` itself is (steps contracting by
+    less than 4x stop the chord, so the error left is below ``||D||/3``), or
+    ``2 rho / (1 - rho) ||D||_F`` is, with the contraction rate ``rho`` taken
+    as the larger of the residual's ratio over the step and (after the first
+    step) the corrections' ratio; then the relative residual at most
     ``RESIDUAL_RTOL`` and a Lyapunov
     certificate that the final closed loop ``Acl = A - G P`` is Hurwitz:
     either ``P > 0`` and ``Q + P G P - Res > 0`` (then
@@ -590,7 +593,8 @@ def chord_block(
     res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
     its = 0
     status = NK_NOT_CONVERGED
-    small = False  # the last correction was at most tol relative
+    small = False  # the error left after the last correction is at most tol relative
+    dn_prev = 0.0
     while True:
         if not res < np.inf:
             status = NK_NON_FINITE
@@ -647,8 +651,18 @@ def chord_block(
                 pn += w2 * v * v
                 r += 1
         its += 1
-        small = dn <= tol * tol * pn
         new = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
+        # error left after this step: about rho / (1 - rho) times the correction for a
+        # linear contraction rate rho, estimated by the residual's and (after the
+        # first step) the corrections' ratios; a correction below tol needs no estimate
+        rho = new / res if res > 0.0 else 1.0
+        if dn_prev > 0.0:
+            rho = max(rho, np.sqrt(dn / dn_prev))
+        small = dn <= tol * tol * pn
+        if not small and rho < 0.25:
+            f = 2.0 * rho / (1.0 - rho)  # twice the linear-rate estimate, for safety
+            small = f * f * dn <= tol * tol * pn
+        dn_prev = dn
         if not small and not new <= 0.25 * res:
             res = new
             break  # contraction too slow: the frozen operator is stale
