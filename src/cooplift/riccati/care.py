@@ -647,8 +647,37 @@ def _cold_kernels() -> tuple:
     if _COLD is None:
         from cooplift.riccati import kernels
 
-        _COLD = (kernels.cold_prepare, kernels.cold_finish, kernels.cold_work_size)
+        _COLD = (
+            kernels.cold_prepare,
+            kernels.cold_finish,
+            kernels.cold_work_size,
+            _slicot_selector() or _select_lhp,
+        )
     return _COLD
+
+
+def _slicot_selector():
+    """SLICOT's ``SB02MV`` (stable eigenvalue: ``wr < 0``) as a C callback, or ``None``.
+
+    Where slycot (the ``slicot`` extra) is installed, its library's ``sb02mv_``
+    is handed to ``dgees`` as a PyCapsule, which SciPy's f2py wrapper calls
+    directly instead of calling back into Python for every eigenvalue.  Only
+    the library is loaded (``ctypes``), not the slycot package.
+    """
+    import ctypes
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("slycot._wrapper")
+        if spec is None or spec.origin is None:
+            return None
+        addr = ctypes.cast(ctypes.CDLL(spec.origin).sb02mv_, ctypes.c_void_p).value
+        new = ctypes.pythonapi.PyCapsule_New
+        new.restype = ctypes.py_object
+        new.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p]
+        return new(addr, None, None)
+    except (ImportError, OSError, AttributeError, ValueError):
+        return None
 
 
 def _solve_fast(
@@ -666,14 +695,14 @@ def _solve_fast(
     n = A.shape[0]  # type: ignore[union-attr]
     m = B.shape[1]  # type: ignore[union-attr]
     A, B, Q, R = (np.ascontiguousarray(x) for x in (A, B, Q, R))
-    prepare, finish, work_size = _cold_kernels()
+    prepare, finish, work_size, select = _cold_kernels()
     w = np.empty(work_size(n, m))
     H = np.empty((2 * n, 2 * n), order="F")
     code, c2, scale = prepare(A, B, Q, R, SYMMETRY_RTOL, H, w)
     if code != 0:
         return None
     lapack = _lapack()
-    T, sdim, wr, _, Z, _, info = lapack.dgees(_select_lhp, H, compute_v=1, sort_t=1, overwrite_a=1)
+    T, sdim, wr, _, Z, _, info = lapack.dgees(select, H, compute_v=1, sort_t=1, overwrite_a=1)
     if info != 0:
         return None
     P = np.empty((n, n))
