@@ -742,7 +742,7 @@ def test_slicot_selector_orders_like_the_python_one():
     if select is None:
         pytest.skip("slycot (the 'slicot' extra) is not installed")
     H = np.random.default_rng(3).standard_normal((16, 16))
-    T1, s1, wr1, *_ = lapack.dgees(select, H, compute_v=1, sort_t=1)
-    T2, s2, wr2, *_ = lapack.dgees(care._select_lhp, H, compute_v=1, sort_t=1)
+    T1, s1, *_ = lapack.dgees(select, H, compute_v=1, sort_t=1)
+    T2, s2, *_ = lapack.dgees(care._select_lhp, H, compute_v=1, sort_t=1)
     assert s1 == s2 == np.count_nonzero(np.linalg.eigvals(H).real < 0)
     np.testing.assert_array_equal(T1, T2)
