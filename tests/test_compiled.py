@@ -83,8 +83,13 @@ def test_compiled_divergence_status_matches_python():
 
 
 def test_engine_compiled_is_refused_where_there_is_no_compiled_loop():
-    sc = with_overrides(load_scenario("single-arm-line"), {"sim.log_every": 10})
+    # the load-sharing plant with the object's inertia shared has no compiled loop
+    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
     with pytest.raises(ConfigError, match="sim.engine"):
         with_overrides(sc, {"sim.engine": "compiled"}).run()
     # auto falls back to the Python loop
-    assert with_overrides(sc, {"sim.t_final": 0.1}).run().status.ok
+    assert with_overrides(sc, {"sim.t_final": 0.05}).run().status.ok
+    # a decimated log is thinned outside the loops: the compiled loop still runs
+    arm = with_overrides(load_scenario("single-arm-line"), {"sim.log_every": 10})
+    res = with_overrides(arm, {"sim.engine": "compiled", "sim.t_final": 0.1}).run()
+    assert res.status.ok and res.time.size == 11

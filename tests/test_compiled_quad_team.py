@@ -44,7 +44,11 @@ def both(overrides: dict, name: str = "paper-a-spiral"):
     sc = with_overrides(load_scenario(name), overrides)
     fast = compiled(sc)
     assert fast is not None, "configuration not covered by the compiled loop"
-    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    # the reference loop itself (as the compiled one, it decimates any sim.log_every)
+    py = with_overrides(sc, {"sim.engine": "python"})
+    prep = py.prepare()
+    prep.metadata.update(scenario=py.name, kind=py.kind, seed=py.seed)
+    ref = prep.run()
     assert fast.metadata.pop("engine") == "compiled"
     return fast, ref
 
