@@ -19,7 +19,6 @@ from cooplift.cli import (
     plain,
 )
 from cooplift.errors import ConfigError
-from cooplift.sim.result import ExitStatus
 
 scenarios_app = typer.Typer(
     help="List the built-in scenarios, or print one as TOML.", invoke_without_command=True
@@ -102,7 +101,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     table.add_column("RMS error (mm)", justify="right")
     table.add_column(f"max input norm{f' ({unit})' if unit else ''}", justify="right")
     table.add_column("saturated", justify="right")
-    for name, g in res.group_metrics().items():
+    for name, g in res.metrics["groups"].items():  # exact even with --log-every
 
         def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g, suffix: str = "") -> str:
             v = g.get(key)
@@ -157,9 +156,10 @@ def run(
         str,
         typer.Option(
             "--timeseries",
-            help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
+            help="Time-series file: npz (default: binary, exact, fastest), parquet (columnar, "
+            "needs pyarrow), csv (text) or none.",
         ),
-    ] = "csv",
+    ] = "npz",
     check: Annotated[
         bool,
         typer.Option(
@@ -167,10 +167,27 @@ def run(
             help="Exit 4 when the run fails its verdict ([requirements]), for scripts.",
         ),
     ] = False,
+    log_every: Annotated[
+        int | None,
+        typer.Option(
+            "--log-every",
+            help="Keep every N-th control sample in the saved time series and figures (sets "
+            "sim.log_every; metrics and verdicts use every sample).",
+        ),
+    ] = None,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
-    if timeseries not in ("csv", "npz", "none"):
-        raise ConfigError("--timeseries", "csv, npz or none", timeseries)
+    if timeseries not in ("npz", "parquet", "csv", "none"):
+        raise ConfigError("--timeseries", "npz, parquet, csv or none", timeseries)
+    if timeseries == "parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise ConfigError(
+                "--timeseries", "npz, csv or none (parquet needs pyarrow)", timeseries
+            )
+    if log_every is not None:
+        sets = [*(sets or []), f"sim.log_every={log_every}"]
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
     check_output_directory(target)
@@ -183,6 +200,8 @@ def run(
     else:
         verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
         typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
+    from cooplift.sim.result import ExitStatus  # numpy: only for commands that run
+
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     if check and (res.verdict is None or not res.verdict.passed):
