@@ -72,7 +72,7 @@ def test_bad_parameters_are_config_errors(kw, field):
 
 def test_two_arms_with_compensation_match_an_independent_per_arm_computation():
     """Plant state is positions first [qL, qR, qdL, qdR]; u_add gets that state unchanged."""
-    from cooplift.controllers.robust_sdre import DualArmCompensation
+    from cooplift.controllers.compensation import DualArmCompensation
 
     arms = [_arm(), PlanarArm(ArmParams(base=(0.5, 0.0), inertias=(1.0, 0.5, 0.2)))]
     comp = DualArmCompensation(arms)

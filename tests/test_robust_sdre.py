@@ -137,7 +137,7 @@ def test_scenario_policies_give_the_same_closed_loop():
 
 def test_two_arms_with_compensation_use_the_plant_state_order():
     """Plant state [qL, qR, qdL, qdR]: each arm's feedback and u_add at its own joints."""
-    from cooplift.controllers.robust_sdre import DualArmCompensation
+    from cooplift.controllers.compensation import DualArmCompensation
 
     arms = [_arm(), PlanarArm(ArmParams(base=(0.5, 0.0), inertias=(1.0, 0.5, 0.2)))]
     comp = DualArmCompensation(arms)

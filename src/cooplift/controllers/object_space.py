@@ -9,7 +9,7 @@ xd_o, yd_o, phid_o]``; the inputs are the six joint torques.  For a rigid grasp
 
 so the SDC pair is ``A = [[0, I], [0, 0]]``, ``B = [[0], [M^-1 Gamma]]`` (6x6);
 gravity, friction and the object's load go into ``u_add`` (the same
-:class:`~cooplift.controllers.robust_sdre.DualArmCompensation` as the other
+:class:`~cooplift.controllers.compensation.DualArmCompensation` as the other
 laws) and the velocity-product terms ``n`` are left to the feedback.  The
 Riccati solution gives ``u = -R^-1 B' P e + u_add``: the feedback torques lie
 in the range of ``R^-1 Gamma'``, i.e. the Riccati input weight ``R`` resolves

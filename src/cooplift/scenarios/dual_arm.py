@@ -27,15 +27,18 @@ from typing import Literal, Self
 import numpy as np
 from pydantic import Field
 
-from cooplift.controllers.robust_sdre import DualArmCompensation, RobustSDRE
+from cooplift.controllers.compensation import DualArmCompensation
+from cooplift.controllers.robust_sdre import RobustSDRE
+from cooplift.controllers.stacked import StackedSDRE
+from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, UnreachablePoseError
 from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
+from cooplift.trajectories.dual_arm import DualArmReference
 from cooplift.trajectories.planar import ArmJointReference
-from cooplift.uncertainty import draw_gamma, perturb_arm
 
 __all__ = ["DualArmReference", "Scenario", "StackedSDRE"]
 
@@ -121,89 +124,6 @@ class DualArmController(Strict):
     feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d to u_add.")
     compensate_friction: bool = Field(True, description="Include b_nv(qd) in u_add.")
     riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that may reuse a gain.")
-
-
-class DualArmReference:
-    """Joint references of both arms for an object path: ``Reference`` of 6 joints, task 4.
-
-    ``position = [qL, qR]`` etc.; ``task = [xL, yL, xR, yR]``, the desired
-    end-effector positions.
-
-    The closed-form IK returns angles wrapped to ``(-pi, pi]`` (and ``q3 = phi -
-    q1 - q2``), which jumps by ``2 pi`` when a joint crosses ``+-pi``.  Each
-    joint angle is therefore shifted by the multiple of ``2 pi`` that puts it
-    nearest to an unwrapped anchor sampled every ``anchor_dt`` seconds on
-    ``[0, t_final]`` at construction (so the reference stays a pure function
-    of ``t``).  Evaluated references are memoised by ``t`` (the same instance
-    serves every run of a scenario family, see :func:`_shared_reference`).
-    """
-
-    def __init__(
-        self,
-        refs: tuple[ArmJointReference, ArmJointReference],
-        t_final: float = 5.0,
-        anchor_dt: float = 0.005,
-    ) -> None:
-        self.refs = refs
-        self._memo: dict[float, Reference] = {}
-        self._dt = float(anchor_dt)
-        n = max(2, math.ceil(t_final / anchor_dt) + 2)
-        raw = np.array(
-            [np.concatenate([r(i * anchor_dt).position for r in refs]) for i in range(n)]
-        )
-        self._anchor = np.unwrap(raw, axis=0)
-
-    def __call__(self, t: float) -> Reference:
-        ref = self._memo.get(t)
-        if ref is None:
-            ref = self._evaluate(t)
-            if len(self._memo) < 200_000:
-                self._memo[t] = ref
-        return ref
-
-    def _unwrap(self, q: FloatArray, t: float) -> FloatArray:
-        i = min(max(round(t / self._dt), 0), self._anchor.shape[0] - 1)
-        a = self._anchor[i]
-        return q + 2.0 * np.pi * np.round((a - q) / (2.0 * np.pi))
-
-    def _evaluate(self, t: float) -> Reference:
-        a = self.refs[0](t)
-        b = self.refs[1](t)
-        return Reference(
-            self._unwrap(np.concatenate([a.position, b.position]), t),
-            np.concatenate([a.velocity, b.velocity]),
-            np.concatenate([a.acceleration, b.acceleration]),
-            np.concatenate([a.task, b.task]),
-        )
-
-
-class StackedSDRE:
-    """Nominal SDRE of several arms (SPEC §3) under the independent or overall policy.
-
-    A thin driver of :class:`~cooplift.controllers.robust_sdre.ArmRiccati`:
-    ``u = -R^-1 B' P e + u_add`` per arm.
-    """
-
-    def __init__(
-        self, arms, Q, R, *, compensation=None, policy="overall", dt=1e-3, riccati_hold_steps=0
-    ) -> None:
-        from cooplift.controllers.miss import MiSS
-
-        # MiSS with zero switching gain is exactly the nominal SDRE law
-        self._law = MiSS(arms, Q, R, k_sigma=(0.0, 0.0, 0.0), compensation=compensation,
-                         policy=policy, dt=dt,
-                         riccati_hold_steps=riccati_hold_steps)  # fmt: skip
-        self.policy = policy
-
-    @property
-    def diagnostics(self):
-        return {"riccati_held": self._law.diagnostics["riccati_held"]}
-
-    def gains(self, state: FloatArray) -> list[FloatArray]:
-        return self._law.gains(state)
-
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        return self._law.update(t, state, reference)
 
 
 class Scenario(ScenarioBase):

@@ -8,13 +8,13 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from cooplift.controllers.sdre import ArmCompensation, ArmSDC, SDRETracking
+from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants.arm import ArmPlant, PlanarArm
 from cooplift.plugins import BuildContext, build_plugin, resolve
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
 from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
 from cooplift.trajectories.planar import ArmJointReference
-from cooplift.uncertainty import draw_gamma, perturb_arm
 
 __all__ = ["ARM_BLOCKS", "Scenario"]
 

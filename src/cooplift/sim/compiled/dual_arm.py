@@ -467,15 +467,15 @@ def _law(ctrl):
     """``(kind, law object, extra keys)`` of a dual-arm controller, or None if not compiled."""
     from cooplift.controllers.miss import MiSS
     from cooplift.controllers.robust_sdre import RobustSDRE
+    from cooplift.controllers.stacked import StackedSDRE
 
     if type(ctrl) is RobustSDRE:
         return CTRL_ROBUST, ctrl, ("theorem_margin", "u_robust", "u_feedback", "H_trace",
                                    "M_trace", "riccati_held")  # fmt: skip
     if type(ctrl) is MiSS:
         return CTRL_MISS, ctrl, ("sliding_surface", "u_switch", "riccati_held")
-    law = getattr(ctrl, "_law", None)
-    if type(ctrl).__name__ == "StackedSDRE" and type(law) is MiSS:
-        return CTRL_MISS, law, ("riccati_held",)
+    if type(ctrl) is StackedSDRE and type(ctrl.law) is MiSS:
+        return CTRL_MISS, ctrl.law, ("riccati_held",)
     return None
 
 
@@ -513,8 +513,9 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
         a disturbance, the ``object`` policy, ``share_inertia``, other
         trajectories or controllers); those run in Python.
     """
-    from cooplift.controllers.robust_sdre import DualArmCompensation
+    from cooplift.controllers.compensation import DualArmCompensation
     from cooplift.plants.dual_arm import DualArmPlant
+    from cooplift.trajectories.dual_arm import DualArmReference
 
     st = prep.settings
     plant = prep.plant
@@ -523,7 +524,7 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
         return None
     if type(plant) is not DualArmPlant or plant.share_inertia:
         return None
-    if type(ref).__name__ != "DualArmReference" or len(ref.refs) != 2:
+    if type(ref) is not DualArmReference or len(ref.refs) != 2:
         return None
     found = _law(prep.controller)
     if found is None:
@@ -568,7 +569,7 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     cfg[CF_CTRL] = kind
     cfg[CF_MODE] = mode
     cfg[CF_SAT] = float(plant.saturation)
-    cfg[CF_ADT] = ref._dt
+    cfg[CF_ADT] = ref.anchor_dt
     cfg[CF_ELBOW_UP] = float(ref.refs[0].elbow == "up")
     if ref.refs[1].elbow != ref.refs[0].elbow:
         return None
@@ -675,7 +676,7 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     z = np.zeros((2, 6))
     e0 = np.zeros((2, 6))
     comp_idx = np.arange(12)  # both laws hand u_add the plant state (arm-major inside)
-    anchor = np.ascontiguousarray(ref._anchor)
+    anchor = np.ascontiguousarray(ref.anchor)
 
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
     i = 0
