@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError
+from cooplift.plants import _quad_kernels as QK
 from cooplift.plants.quadrotor import QuadrotorParams, rotor_mapping
 from cooplift.protocols import FloatArray
 
@@ -56,7 +57,6 @@ __all__ = [
 
 P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
 N_STATES = 13
-_QUAT_GAIN = 1.0  # [1/s] drives |q| back to 1 without changing the rotation
 
 
 @dataclass(frozen=True)
@@ -302,14 +302,9 @@ class TeamConstants(NamedTuple):
 # ------------------------------------------------------------------ rotations
 def rotation_matrix(q: FloatArray) -> FloatArray:
     """Rotation matrix of a (not necessarily unit) quaternion ``(w, x, y, z)``."""
-    w, x, y, z = q / math.sqrt(float(q @ q))
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    R = np.empty((3, 3))
+    QK.rotation(np.asarray(q, float), R)
+    return R
 
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> FloatArray:
@@ -389,51 +384,14 @@ def team_derivative(
     wrench_map @ omega**2`` and the rotor gyroscopic torque
     ``sum_q J_r Omega_bar_q (w x e3)``.
     """
-    q = x[Q]
-    w = x[W]
-    qq = float(q @ q)
-    R = rotation_matrix(q)
-    U = c.wrench_map @ (omega * omega)
-    tau = U[1:4].copy()
-    tau += float(c.gyro @ omega) * np.array([w[1], -w[0], 0.0])
-    # translational drag on each body's relative airspeed, and its moment
-    r = c.r_bodies
-    S = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    vb = x[V][None, :] + r @ (R @ S).T  # world velocities of the bodies: v + R (w x r)
-    fb = c.kft * (wind[None, :] - vb)  # world forces
-    fB = fb @ R  # in frame B
-    tau += np.array(
-        [
-            np.sum(r[:, 1] * fB[:, 2] - r[:, 2] * fB[:, 1]),
-            np.sum(r[:, 2] * fB[:, 0] - r[:, 0] * fB[:, 2]),
-            np.sum(r[:, 0] * fB[:, 1] - r[:, 1] * fB[:, 0]),
-        ]
-    )
-    # rotational drag of each quadrotor in its own frame
-    wq = c.yaw_rot_t @ w  # (n, 3): body rates in each vehicle's frame
-    tau -= np.einsum("kij,kj->i", c.yaw_rot, c.angular_drag * wq * np.abs(wq))
-    Iw = c.inertia @ w
-    dw = c.inertia_inv @ (tau - _cross(w, Iw))
-    acc = (R[:, 2] * U[0] + np.sum(fb, axis=0)) / c.mass
-    acc[2] -= c.gravity
-    qw, qx, qy, qz = q
-    dq = (
-        0.5
-        * np.array(
-            [
-                -qx * w[0] - qy * w[1] - qz * w[2],
-                qw * w[0] + qy * w[2] - qz * w[1],
-                qw * w[1] + qz * w[0] - qx * w[2],
-                qw * w[2] + qx * w[1] - qy * w[0],
-            ]
-        )
-        + _QUAT_GAIN * (1.0 - qq) * q
-    )
+    nb = c.r_bodies.shape[0]
     xd = np.empty(N_STATES)
-    xd[P] = x[V]
-    xd[V] = acc
-    xd[Q] = dq
-    xd[W] = dw
+    wk = np.empty(48 + 7 * nb)
+    QK.team_derivative(
+        np.asarray(x, float), np.asarray(omega, float), np.asarray(wind, float), c.mass,
+        c.gravity, c.inertia, c.inertia_inv, c.wrench_map, c.gyro, c.r_bodies, c.kft,
+        c.angular_drag, c.yaw_rot, c.yaw_rot_t, wk, xd,
+    )  # fmt: skip
     return xd
 
 
