@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cooplift.allocation.moore_penrose import Allocator
+from cooplift.controllers import _quad_kernels as CK
 from cooplift.controllers.sdre import RiccatiGainHold
 from cooplift.errors import ConfigError
 from cooplift.plants.quad_team import (
@@ -166,20 +167,12 @@ def rotational_sdc(
     ``omega_bar`` is the total ``sum_q J_r Omega_bar_q / J_r`` (rad/s) used in the
     gyroscopic entries; aerodynamic drag enters as ``-K_fa |rate| / I``.
     """
-    Ix, Iy, Iz = model.inertia
+    Ix, Iy, Iz = (float(v) for v in model.inertia)
     ka = model.angular_drag
-    jr = model.rotor_inertia
-    dph, dth, dps = xr[1], xr[3], xr[5]
-    A = np.zeros((6, 6))
-    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
-    A[1, 1] = -ka[0] / Ix * abs(dph)
-    A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
-    A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
-    A[3, 3] = -ka[1] / Iy * abs(dth)
-    A[5, 1] = (Ix - Iy) / Iz * dth
-    A[5, 5] = -ka[2] / Iz * abs(dps)
-    B = np.zeros((6, 3))
-    B[1, 0], B[3, 1], B[5, 2] = 1.0 / Ix, 1.0 / Iy, 1.0 / Iz
+    A = np.empty((6, 6))
+    B = np.empty((6, 3))
+    CK.rotational_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]),
+                      float(ka[2]), float(model.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
     return A, B
 
 

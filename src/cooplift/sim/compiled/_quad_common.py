@@ -19,7 +19,6 @@ to rounding:
   :class:`~cooplift.disturbances.DiscreteGust`, and
   :class:`~cooplift.disturbances.DrydenTurbulence` read from its pre-drawn
   sample table (alone or summed with the others);
-- :func:`rotational_sdc` <- :func:`cooplift.controllers.quad_sdre.rotational_sdc`.
 
 All are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -303,38 +302,6 @@ def wind_eval(wind, table, t, out):
         a = s - k
         for j in range(3):
             out[j] = out[j] + ((1.0 - a) * table[k, j] + a * table[k + 1, j])
-
-
-@njit(cache=True)
-def rotational_sdc(xr, lp, omega_bar, A, B):
-    """SPEC §3 ``(A_r, B_r)`` into ``A`` (6, 6), ``B`` (6, 3).
-
-    ``lp[4:11]`` = ``(I_x, I_y, I_z, K_fa x, y, z, J_r)`` of the nominal model.
-    """
-    Ix = lp[4]
-    Iy = lp[5]
-    Iz = lp[6]
-    jr = lp[10]
-    dph = xr[1]
-    dth = xr[3]
-    dps = xr[5]
-    for i in range(6):
-        for j in range(6):
-            A[i, j] = 0.0
-        for j in range(3):
-            B[i, j] = 0.0
-    A[0, 1] = 1.0
-    A[2, 3] = 1.0
-    A[4, 5] = 1.0
-    A[1, 1] = -lp[7] / Ix * abs(dph)
-    A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
-    A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
-    A[3, 3] = -lp[8] / Iy * abs(dth)
-    A[5, 1] = (Ix - Iy) / Iz * dth
-    A[5, 5] = -lp[9] / Iz * abs(dps)
-    B[1, 0] = 1.0 / Ix
-    B[3, 1] = 1.0 / Iy
-    B[5, 2] = 1.0 / Iz
 
 
 from cooplift import _kernelcache  # noqa: E402

@@ -41,6 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cooplift.controllers import _quad_kernels as CK
 from cooplift.errors import RiccatiError
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _quad_common as QC
@@ -58,7 +59,8 @@ __all__ = ["run_quad_team"]
 
 
 # law parameters ``lp``
-L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3  # 4..10: I_x, I_y, I_z, K_fa (3), J_r
+L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3
+L_IX, L_IY, L_IZ, L_KA, L_JR = 4, 5, 6, 7, 10  # K_fa: 3 entries
 L_RATE_FF, L_RATE_FILTER, L_FROZEN, L_ROSMC, L_CENTRAL, L_HAS_COM = 11, 12, 13, 14, 15, 16
 L_KS_T, L_ETA_T, L_PHI_T = 17, 18, 21  # eta: 3 entries
 L_KS_R, L_ETA_R, L_PHI_R = 22, 23, 26
@@ -408,7 +410,9 @@ def _loop(
             else:
                 QC.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[i if noisy else 0, ll],
                                       noisy, R, Rq, Rs, v3a, v3b, v3c, v3d, z)  # fmt: skip
-            QC.rotational_sdc(z[0:6], lp, mem[ll, M_OMEGA_BAR], A[ll], B[ll])
+            ka = L_KA
+            CK.rotational_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[ka], lp[ka + 1],
+                              lp[ka + 2], lp[L_JR], mem[ll, M_OMEGA_BAR], A[ll], B[ll])  # fmt: skip
             if lp[L_FROZEN] != 0.0:
                 continue
             if given[ll] == 0:
@@ -595,9 +599,9 @@ def _law_vectors(law, ctrl) -> dict | None:
     md = law.model
     lp = np.zeros(LP_SIZE)
     lp[L_M], lp[L_G], lp[L_SIN_TILT], lp[L_MIN_ACC] = md.mass, md.gravity, law.sin_tilt, law.min_acc
-    lp[4:7] = md.inertia
-    lp[7:10] = md.angular_drag
-    lp[10] = md.rotor_inertia
+    lp[L_IX : L_IZ + 1] = md.inertia
+    lp[L_KA : L_KA + 3] = md.angular_drag
+    lp[L_JR] = md.rotor_inertia
     lp[L_RATE_FF] = float(law.rate_ff)
     lp[L_RATE_FILTER] = law.rate_filter
     lp[L_FROZEN] = float(law.frozen)
