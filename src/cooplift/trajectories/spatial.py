@@ -14,6 +14,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, Reference
+from cooplift.trajectories import _spatial_kernels as TK
 
 __all__ = ["HoldPose", "QuinticPose", "Spiral", "Stacked", "quintic_profile"]
 
@@ -30,16 +31,13 @@ def _pose(v: Sequence[float], field: str) -> FloatArray:
 def quintic_profile(tau: float) -> tuple[float, float, float]:
     """Rest-to-rest quintic ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its first two
     derivatives with respect to ``tau`` (clamped to ``[0, 1]``)."""
-    if tau <= 0.0:
-        return 0.0, 0.0, 0.0
-    if tau >= 1.0:
-        return 1.0, 0.0, 0.0
-    t2, t3 = tau * tau, tau**3
-    return (
-        10 * t3 - 15 * t3 * tau + 6 * t3 * t2,
-        30 * t2 - 60 * t3 + 30 * t2 * t2,
-        60 * tau - 180 * t2 + 120 * t3,
-    )
+    return TK.quintic_profile(float(tau))
+
+
+def _evaluate(rec: FloatArray, t: float) -> Reference:
+    pos, vel, acc = np.empty(4), np.empty(4), np.empty(4)
+    TK.pose_eval(rec, float(t), pos, vel, acc)
+    return Reference(pos, vel, acc, pos[:3].copy())
 
 
 class HoldPose:
@@ -49,8 +47,14 @@ class HoldPose:
         self.pose = _pose(pose, "trajectory.pose")
 
     def __call__(self, t: float) -> Reference:
-        z = np.zeros(4)
-        return Reference(self.pose.copy(), z, z.copy(), self.pose[:3].copy())
+        return _evaluate(self.kernel_record(), t)
+
+    def kernel_record(self) -> FloatArray:
+        """The record of :func:`cooplift.trajectories._spatial_kernels.pose_eval`."""
+        rec = np.zeros(TK.TRAJ_SIZE)
+        rec[0] = TK.TRAJ_HOLD
+        rec[1:5] = self.pose
+        return rec
 
 
 class QuinticPose:
@@ -69,13 +73,17 @@ class QuinticPose:
         if not (math.isfinite(duration) and duration > 0):
             raise ConfigError("trajectory.duration", "a positive duration (s)", duration)
         self.duration, self.t0 = float(duration), float(t0)
+        self._rec = np.zeros(TK.TRAJ_SIZE)
+        self._rec[0:3] = TK.TRAJ_QUINTIC, self.duration, self.t0
+        self._rec[3:7] = self.start
+        self._rec[7:11] = self.goal
 
     def __call__(self, t: float) -> Reference:
-        s, ds, dds = quintic_profile((t - self.t0) / self.duration)
-        d = self.goal - self.start
-        T = self.duration
-        pos = self.start + s * d
-        return Reference(pos, ds / T * d, dds / T**2 * d, pos[:3].copy())
+        return _evaluate(self._rec, t)
+
+    def kernel_record(self) -> FloatArray:
+        """The record of :func:`cooplift.trajectories._spatial_kernels.pose_eval`."""
+        return self._rec.copy()
 
 
 class Spiral:
@@ -124,14 +132,16 @@ class Spiral:
         )
         self.cx, self.cy = (float(c) for c in center)
         self.yaw = float(yaw)
+        self._rec = np.zeros(TK.TRAJ_SIZE)
+        self._rec[:8] = (TK.TRAJ_SPIRAL, self.r, self.w, self.z0, self.climb, self.cx, self.cy,
+                         self.yaw)  # fmt: skip
 
     def __call__(self, t: float) -> Reference:
-        c, s = math.cos(self.w * t), math.sin(self.w * t)
-        r, w = self.r, self.w
-        pos = np.array([self.cx + r * c, self.cy + r * s, self.z0 + self.climb * t, self.yaw])
-        vel = np.array([-r * w * s, r * w * c, self.climb, 0.0])
-        acc = np.array([-r * w * w * c, -r * w * w * s, 0.0, 0.0])
-        return Reference(pos, vel, acc, pos[:3].copy())
+        return _evaluate(self._rec, t)
+
+    def kernel_record(self) -> FloatArray:
+        """The record of :func:`cooplift.trajectories._spatial_kernels.pose_eval`."""
+        return self._rec.copy()
 
 
 class Stacked:

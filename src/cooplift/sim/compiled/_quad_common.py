@@ -12,9 +12,8 @@ to rounding:
   ``structure_from_measurement`` (SPEC §2 A2);
 - :func:`euler_state` <- :func:`cooplift.plants.quad_team.team_euler_state`
   (the centralised baseline);
-- :func:`trajectory_eval` <- :class:`~cooplift.trajectories.spatial.Spiral`,
-  :class:`~cooplift.trajectories.spatial.QuinticPose`,
-  :class:`~cooplift.trajectories.spatial.HoldPose`;
+- ``trajectory_eval`` is the trajectories' own kernel
+  (:func:`cooplift.trajectories._spatial_kernels.pose_eval`);
 - :func:`wind_eval` <- :class:`~cooplift.disturbances.ConstantWind`,
   :class:`~cooplift.disturbances.DiscreteGust`, and
   :class:`~cooplift.disturbances.DrydenTurbulence` read from its pre-drawn
@@ -33,11 +32,14 @@ from cooplift.plants._quad_kernels import cross3 as _cross
 from cooplift.plants._quad_kernels import mv3 as _mv3
 from cooplift.plants._quad_kernels import rotation, team_derivative  # noqa: F401
 
-# trajectory codes (first entry of the ``traj`` vector)
-TRAJ_SPIRAL = 0.0
-TRAJ_QUINTIC = 1.0
-TRAJ_HOLD = 2.0
-TRAJ_SIZE = 12
+# the pose trajectories' records and their kernel (the trajectories' own)
+from cooplift.trajectories._spatial_kernels import (  # noqa: F401
+    TRAJ_HOLD,
+    TRAJ_QUINTIC,
+    TRAJ_SIZE,
+    TRAJ_SPIRAL,
+)
+from cooplift.trajectories._spatial_kernels import pose_eval as trajectory_eval  # noqa: F401
 
 # wind vector layout: [base type, v0, v1, v2, t0, T_g, t1, turbulence, dryden dt]
 WIND_NONE = 0.0
@@ -211,61 +213,6 @@ def measured_structure(x, r, Rz, sig, nz, noisy, R, Rq, Rs, v3a, v3b, wq, rates,
     z[9] = vv0
     z[10] = p1
     z[11] = vv1
-
-
-@njit(cache=True)
-def trajectory_eval(traj, t, pos, vel, acc):
-    """Pose reference ``(x, y, z, psi)``, its rate and acceleration at ``t``.
-
-    ``traj``: ``[TRAJ_SPIRAL, r, w, z0, climb, cx, cy, yaw]``,
-    ``[TRAJ_QUINTIC, T, t0, start(4), goal(4)]`` or ``[TRAJ_HOLD, pose(4)]``.
-    """
-    kind = traj[0]
-    if kind == TRAJ_SPIRAL:
-        r = traj[1]
-        w = traj[2]
-        c = math.cos(w * t)
-        s = math.sin(w * t)
-        pos[0] = traj[5] + r * c
-        pos[1] = traj[6] + r * s
-        pos[2] = traj[3] + traj[4] * t
-        pos[3] = traj[7]
-        vel[0] = -r * w * s
-        vel[1] = r * w * c
-        vel[2] = traj[4]
-        vel[3] = 0.0
-        acc[0] = -r * w * w * c
-        acc[1] = -r * w * w * s
-        acc[2] = 0.0
-        acc[3] = 0.0
-    elif kind == TRAJ_QUINTIC:
-        T = traj[1]
-        tau = (t - traj[2]) / T
-        if tau <= 0.0:
-            s = 0.0
-            ds = 0.0
-            dds = 0.0
-        elif tau >= 1.0:
-            s = 1.0
-            ds = 0.0
-            dds = 0.0
-        else:
-            t2 = tau * tau
-            t3 = math.pow(tau, 3.0)
-            s = 10 * t3 - 15 * t3 * tau + 6 * t3 * t2
-            ds = 30 * t2 - 60 * t3 + 30 * t2 * t2
-            dds = 60 * tau - 180 * t2 + 120 * t3
-        T2 = math.pow(T, 2.0)
-        for j in range(4):
-            d = traj[7 + j] - traj[3 + j]
-            pos[j] = traj[3 + j] + s * d
-            vel[j] = ds / T * d
-            acc[j] = dds / T2 * d
-    else:
-        for j in range(4):
-            pos[j] = traj[1 + j]
-            vel[j] = 0.0
-            acc[j] = 0.0
 
 
 @njit(cache=True)

@@ -531,21 +531,12 @@ def _loop(
 
 # ----------------------------------------------------------------- Python side
 def _trajectory_vector(traj) -> np.ndarray | None:
-    from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral
-
-    out = np.zeros(QC.TRAJ_SIZE)
-    if type(traj) is Spiral:
-        out[:8] = [QC.TRAJ_SPIRAL, traj.r, traj.w, traj.z0, traj.climb, traj.cx, traj.cy, traj.yaw]
-    elif type(traj) is QuinticPose:
-        out[0], out[1], out[2] = QC.TRAJ_QUINTIC, traj.duration, traj.t0
-        out[3:7] = traj.start
-        out[7:11] = traj.goal
-    elif type(traj) is HoldPose:
-        out[0] = QC.TRAJ_HOLD
-        out[1:5] = traj.pose
-    else:
+    """The trajectory's own kernel record (None if it offers none)."""
+    rec = getattr(traj, "kernel_record", None)
+    if not callable(rec):
         return None
-    return out
+    out = np.asarray(rec(), dtype=float)
+    return out if out.shape == (QC.TRAJ_SIZE,) else None
 
 
 def _wind_vector(dist, t_end: float) -> tuple[np.ndarray, np.ndarray] | None:
