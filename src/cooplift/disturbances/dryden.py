@@ -113,6 +113,15 @@ class DrydenTurbulence:
                 self._x[i] = self._Ad[i] @ self._x[i] + self._Ld[i] @ self.rng.standard_normal(n)
             self._samples.append(self._output())
 
+    def sample_table(self, t_end: float) -> FloatArray:
+        """The samples on the grid ``k dt`` covering ``[0, t_end]`` (K, 3), drawn now if needed.
+
+        The draws come from this disturbance's own generator in grid order, so
+        reading the table (e.g. the compiled loop) gives the values ``force`` returns.
+        """
+        self._extend(math.floor(max(t_end, 0.0) / self.dt) + 1)
+        return np.array(self._samples, dtype=float)
+
     def force(self, t: float, state: FloatArray) -> FloatArray:
         """Turbulent wind velocity at time ``t >= 0`` [m/s]."""
         s = max(t, 0.0) / self.dt

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from cooplift.disturbances import _kernels as DK
 from cooplift.errors import ConfigError
 from cooplift.protocols import Disturbance, FloatArray
 
@@ -70,14 +71,7 @@ class DiscreteGust:
 
     def profile(self, t: float) -> float:
         """Scalar gust shape in ``[0, 1]``."""
-        t0, tg, t1 = self.start, self.rise_time, self.end
-        if t <= t0 or t >= t1 + tg:
-            return 0.0
-        if t < t0 + tg:
-            return 0.5 * (1.0 - math.cos(math.pi * (t - t0) / tg))
-        if t <= t1:
-            return 1.0
-        return 0.5 * (1.0 + math.cos(math.pi * (t - t1) / tg))
+        return DK.gust_profile(float(t), self.start, self.rise_time, self.end)
 
     @property
     def duration(self) -> float:

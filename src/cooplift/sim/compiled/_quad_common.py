@@ -15,7 +15,7 @@ to rounding:
 - ``trajectory_eval`` is the trajectories' own kernel
   (:func:`cooplift.trajectories._spatial_kernels.pose_eval`);
 - :func:`wind_eval` <- :class:`~cooplift.disturbances.ConstantWind`,
-  :class:`~cooplift.disturbances.DiscreteGust`, and
+  :class:`~cooplift.disturbances.DiscreteGust` (its own gust kernel), and
   :class:`~cooplift.disturbances.DrydenTurbulence` read from its pre-drawn
   sample table (alone or summed with the others);
 
@@ -28,6 +28,7 @@ import math
 
 from numba import njit
 
+from cooplift.disturbances import _kernels as DK
 from cooplift.plants._quad_kernels import cross3 as _cross
 from cooplift.plants._quad_kernels import mv3 as _mv3
 from cooplift.plants._quad_kernels import rotation, team_derivative  # noqa: F401
@@ -227,17 +228,7 @@ def wind_eval(wind, table, t, out):
         for j in range(3):
             out[j] = wind[1 + j]
     elif kind == WIND_GUST:
-        t0 = wind[4]
-        tg = wind[5]
-        t1 = wind[6]
-        if t <= t0 or t >= t1 + tg:
-            prof = 0.0
-        elif t < t0 + tg:
-            prof = 0.5 * (1.0 - math.cos(math.pi * (t - t0) / tg))
-        elif t <= t1:
-            prof = 1.0
-        else:
-            prof = 0.5 * (1.0 + math.cos(math.pi * (t - t1) / tg))
+        prof = DK.gust_profile(t, wind[4], wind[5], wind[6])
         for j in range(3):
             out[j] = prof * wind[1 + j]
     else:

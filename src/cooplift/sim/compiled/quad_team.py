@@ -574,8 +574,7 @@ def _wind_vector(dist, t_end: float) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if turb is not None:
         # draw the samples the run will read, from the disturbance's own generator
-        turb.force(t_end + 2.0 * turb.dt, np.zeros(13))
-        table = np.ascontiguousarray(np.array(turb._samples, dtype=float))
+        table = np.ascontiguousarray(turb.sample_table(t_end + 2.0 * turb.dt))
         w[7], w[8] = 1.0, turb.dt
     return w, table
 
