@@ -245,3 +245,44 @@ def test_the_example_controller_passes_the_conformance_check_and_holds_a_pose(pl
         np.testing.assert_allclose(u, arm.gravity(q), rtol=1e-14)  # on the pose: u = G(q)
         xdot = plant.derivative(0.0, x, u, np.zeros(3))
         np.testing.assert_allclose(xdot, 0.0, atol=1e-12)  # so the arm stays at rest
+
+
+class _BrokenKernel:
+    """A controller whose kernel cannot be compiled with its records (a user's bug)."""
+
+    def update(self, t, state, reference):
+        return np.zeros(3)
+
+    def compiled(self):
+        from cooplift.protocols import KernelSpec
+
+        return KernelSpec(
+            "controller", {"update": f"{__name__}:_bad_update"}, params=(np.zeros(3),)
+        )
+
+
+def _bad_update(t, x, q_r, qd_r, qdd_r, u, diag, p):  # not jitted: numba cannot call it
+    return 0
+
+
+class _RaisingCompiled(_BrokenKernel):
+    def compiled(self):
+        raise RuntimeError("forgot to build the record")
+
+
+@pytest.mark.parametrize(
+    ("ctrl", "match"),
+    [
+        (_BrokenKernel(), r"^sim\.engine: expected kernels that compile together \(.*_bad_update"),
+        (_RaisingCompiled(), r"^sim\.engine: expected a controller whose compiled\(\) works"),
+    ],
+    ids=["kernel-does-not-compile", "compiled-raises"],
+)
+def test_a_broken_user_kernel_is_one_line_naming_it(ctrl, match):
+    from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+    prep = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.01}).prepare()
+    prep.controller = ctrl
+    with pytest.raises(ConfigError, match=match):
+        plan, _ = kernel_plan(prep)
+        run_composed(prep, plan)

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
@@ -153,7 +154,13 @@ def _spec_of(role: str, obj: Any) -> tuple[KernelSpec | None, str]:
     fn = getattr(obj, "compiled", None)
     if not callable(fn):
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
-    spec = fn()
+    try:
+        spec = fn()
+    except Exception as err:  # a broken compiled() is the component's bug: say whose
+        msg = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise ConfigError(
+            "sim.engine", f"a {role} whose compiled() works ({component_name(obj)}: {msg})"
+        ) from None
     if spec is None:
         why = getattr(obj, "compiled_reason", None)
         why = why() if callable(why) else "compiled() returned None"
@@ -303,11 +310,18 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     p, t_, d_ = plan["plant"], plan["trajectory"], plan["disturbance"]
     comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
                  _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
+    logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
     i, k = 0, 0
     while True:
-        code, i, req = mod.loop(i, N, sub, dt, st.state_bound, x, *comp_args,
-                                T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, *scratch)  # fmt: skip
+        try:
+            code, i, req = mod.loop(i, N, sub, dt, st.state_bound, x, *comp_args, *logs, *scratch)
+        except NumbaError as err:  # a kernel that does not compile with its records
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
+            raise ConfigError(
+                "sim.engine", f"kernels that compile together ({names}): {first}"
+            ) from None
         if code == RUN_NEED_SOLVE:
             t = i * dt
             if ctrl.on_request is None:
