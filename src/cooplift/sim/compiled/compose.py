@@ -96,10 +96,10 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
         T[i] = t
         for j in range(n):
             X[i, j] = x[j]
-        for j in range(qr.shape[0]):
+        for j in range({nq}):
             RP[i, j] = qr[j]
             RV[i, j] = qdr[j]
-        for j in range(y.shape[0]):
+        for j in range({ny}):
             Y[i, j] = y[j]
             YR[i, j] = task[j]
         for j in range(m):
@@ -108,7 +108,7 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
             SAT[i, j] = ua[j] != u[j]
             LO[i, j] = lo[j]
             HI[i, j] = hi[j]
-        for j in range(diag.shape[0]):
+        for j in range({nk}):
             DG[i, j] = diag[j]
         if i == N:
             break
@@ -208,20 +208,23 @@ def _ref(path: str) -> tuple[str, str]:
     return module, attr
 
 
-def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
+def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     refs = (
         *(plan[role].functions[slot] for role in ROLES for slot in SLOTS[role]),
         *(len(plan[role].params) * 1000 + len(plan[role].state) for role in ROLES),
         n,
         m,
+        nq,
+        ny,
+        nk,
     )
     mod = _LOADED.get(refs)
     if mod is None:
-        mod = _LOADED[refs] = _build_loop_module(plan, n, m)
+        mod = _LOADED[refs] = _build_loop_module(plan, n, m, nq, ny, nk)
     return mod
 
 
-def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
+def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     names: list[str] = []
     imports: list[str] = []
     deps: list[Path] = []
@@ -247,7 +250,8 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
             if items:
                 unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
         extra[key] = "".join(f", {v}" for v in names_p + names_s)
-    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), n=n, m=m,
+    dims = dict(n=n, m=m, nq=nq, ny=ny, nk=nk)
+    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), **dims,
                             unpack="\n".join(unpack) or "    pass", **extra, **codes)  # fmt: skip
     text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
     digest = hashlib.sha256(text.encode())
@@ -287,7 +291,6 @@ def _args(t: tuple) -> tuple:
 def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`)."""
     plant = prep.plant
-    mod = _loop_module(plan, int(plant.n_states), int(plant.n_inputs))
     st = prep.settings
     N, sub, dt = st.n_control_steps, st.substeps, st.dt_control
     x = np.array(prep.x0, dtype=float)
@@ -297,6 +300,7 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     nq = ref0.position.shape[0]
     ctrl = plan["controller"]
     nk = sum(int(v) for v in ctrl.diagnostics.values())
+    mod = _loop_module(plan, n, m, nq, ny, nk)
     n1 = N + 1
     T = np.zeros(n1)
     X, UC, UA = np.zeros((n1, n)), np.zeros((n1, m)), np.zeros((n1, m))
