@@ -286,3 +286,27 @@ def test_a_broken_user_kernel_is_one_line_naming_it(ctrl, match):
     with pytest.raises(ConfigError, match=match):
         plan, _ = kernel_plan(prep)
         run_composed(prep, plan)
+
+
+def test_dask_worker_processes_run_the_plugin_controller(plugin_path, tmp_path):
+    """A real LocalCluster of worker processes imports the plugin by name and runs it."""
+    from cooplift.sweeps import DaskExecutor, open_sweep, run_sweep
+
+    spec = tmp_path / "pd-dask.toml"
+    spec.write_text(f"""
+scenario = "{KERNEL_TOML}"
+[overrides]
+sim.t_final = 0.2
+[[axes]]
+path = "payload.mass"
+values = [1.0, 2.0]
+""")
+    db = tmp_path / "pd-dask.sqlite"
+    plan, store = open_sweep(spec, db)
+    with store:
+        run = run_sweep(plan, store, executor=DaskExecutor(None, workers=2, processes=True))
+    assert run.stored == 2 and not run.failed, run.failed
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT controller, status, metrics FROM cases").fetchall()
+    con.close()
+    assert [r[:2] for r in rows] == [("pd_gravity:kernel_controller", "completed")] * 2
