@@ -5,9 +5,13 @@ Exit codes (also in the README):
 - 0: success;
 - 1: an internal error (a bug: please report it, the traceback is shown);
 - 2: bad input (a scenario field, a file, an option): one line naming it;
-- 3: the run ended early with a recorded status (diverged, non-finite,
-  Riccati failure): the partial result is saved and marked ``"partial": true``;
-- 130: interrupted (Ctrl-C).
+- 3: the run ended early with a recorded status (diverged, ground contact,
+  non-finite, Riccati failure): the partial result is saved and marked
+  ``"partial": true``;
+- 4: with ``run --check``: the run failed its verdict (any ``[requirements]``
+  not met, an early end included);
+- 130: interrupted (Ctrl-C, or SIGTERM as sent by ``timeout`` and batch
+  schedulers, which is handled the same way).
 """
 
 from __future__ import annotations
@@ -22,7 +26,17 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_PARTIAL = 3
+EXIT_VERDICT = 4
 EXIT_INTERRUPTED = 130
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        from cooplift import __version__
+
+        typer.echo(f"cooplift {__version__}")
+        raise typer.Exit(0)
+
 
 app = typer.Typer(
     name="cooplift",
@@ -32,6 +46,19 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        help="Print the version and exit.",
+        callback=_version_callback,
+        is_eager=True,
+    ),
+) -> None:
+    """Design, simulate and stress-test controllers for robot teams carrying one payload."""
 
 
 def _register() -> None:
@@ -45,9 +72,41 @@ def _register() -> None:
                 raise
 
 
+#: Longest error line printed (a bad value inside it is already cut to a few hundred chars).
+MAX_ERROR_CHARS = 2000
+
+
+def plain(text: object) -> str:
+    """``text`` with every control character written as an escape (``\\x1b``, ``\\n``).
+
+    What a user or a file names (scenario names, paths, store metadata) is
+    printed literally: no terminal escape sequence, no line break of its own.
+    """
+    s = str(text)
+    if s.isprintable():
+        return s
+    out = []
+    for ch in s:
+        if ch.isprintable() or ch == " ":
+            out.append(ch)
+        else:
+            out.append(repr(ch)[1:-1] if ord(ch) < 0x10000 else f"\\U{ord(ch):08x}")
+    return "".join(out)
+
+
+def literal(text: object) -> str:
+    """``text`` for a rich console: control characters escaped, rich markup escaped."""
+    from rich.markup import escape
+
+    return escape(plain(text))
+
+
 def error(message: str) -> None:
-    """Print a one-line error to stderr."""
-    sys.stderr.write(f"cooplift: error: {message}\n")
+    """Print a one-line error to stderr (control characters escaped, length bounded)."""
+    line = plain(message)
+    if len(line) > MAX_ERROR_CHARS:
+        line = line[: MAX_ERROR_CHARS - 4] + " ..."
+    sys.stderr.write(f"cooplift: error: {line}\n")
 
 
 def _click_modules() -> list:
@@ -77,8 +136,23 @@ def _exc(name: str) -> tuple[type[BaseException], ...]:
     return tuple(found)
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM handler: stop like Ctrl-C (finished work is kept, workers are stopped)."""
+    raise KeyboardInterrupt
+
+
+def _handle_sigterm() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
+    if argv is None:
+        _handle_sigterm()
     _register()
     command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else argv

@@ -9,7 +9,15 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_PARTIAL, app
+from cooplift.cli import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_PARTIAL,
+    EXIT_VERDICT,
+    app,
+    literal,
+    plain,
+)
 from cooplift.errors import ConfigError
 from cooplift.sim.result import ExitStatus
 
@@ -21,7 +29,7 @@ app.add_typer(scenarios_app, name="scenarios")
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
     """``["payload.mass=3.0", "sim.t_final=2"]`` -> ``{"payload.mass": 3.0, ...}`` (TOML values)."""
-    import tomllib
+    from cooplift.scenarios.base import MAX_FILE_BYTES, loads_toml
 
     out: dict[str, Any] = {}
     for item in items:
@@ -29,9 +37,13 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError("--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass=3.0", item)
+        if len(item) > MAX_FILE_BYTES:
+            raise ConfigError("--set", f"a value of at most {MAX_FILE_BYTES // 2**20} MiB", key)
         try:
-            value = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
+            value = loads_toml(f"v = {raw.strip()}", where=f"--set {key}")["v"]
+        except ConfigError as err:
+            if "nested" in err.expected:
+                raise
             value = raw.strip()  # a bare word is a string
         out[key] = value
     return out
@@ -63,38 +75,61 @@ def _progress_run(sc, quiet: bool):
         return sc.run(progress=lambda f: bar.update(task, completed=f))
 
 
+#: Verdict reasons printed under the run table (metrics.json has them all).
+_MAX_REASONS = 6
+
+
+def input_unit(res) -> str:
+    """The unit shared by every input name (``"N m"``, ``"rad/s"``), or ``""`` if mixed."""
+    import re
+
+    units = {m.group(1) for n in res.input_names if (m := re.search(r"\[([^\]]*)\]\s*$", n))}
+    return units.pop() if len(units) == 1 else ""
+
+
 def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     from rich.console import Console
     from rich.table import Table
 
     console = Console()
-    table = Table(title=f"{res.metadata.get('scenario', '')}: {res.status.value}")
+    verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+    table = Table(
+        title=literal(f"{res.metadata.get('scenario', '')}: status {res.status.value}{verdict}")
+    )
+    unit = input_unit(res)
     table.add_column("group")
     table.add_column("max error (mm)", justify="right")
     table.add_column("RMS error (mm)", justify="right")
-    table.add_column("max input norm", justify="right")
+    table.add_column(f"max input norm{f' ({unit})' if unit else ''}", justify="right")
     table.add_column("saturated", justify="right")
     for name, g in res.group_metrics().items():
 
-        def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g) -> str:
+        def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g, suffix: str = "") -> str:
             v = g.get(key)
-            return "-" if v is None else f"{v * scale:.{digits}f}"
+            return "-" if v is None else f"{v * scale:.{digits}f}{suffix}"
 
         table.add_row(
-            name,
+            literal(name),
             fmt("max_error_m", 1e3),
             fmt("rms_error_m", 1e3),
             fmt("max_input_norm"),
-            fmt("saturated_fraction", 100.0, 1) + " %",
+            fmt("saturated_fraction", 100.0, 1, suffix=" %"),
         )
     console.print(table)
     if res.partial:
-        console.print(f"[red]run ended early[/red]: {res.message}")
+        console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
+    if res.verdict is not None and not res.verdict.passed:
+        console.print("[red]verdict fail[/red]:")
+        for reason in res.verdict.reasons[:_MAX_REASONS]:
+            console.print(f"  - {literal(reason)}", highlight=False)
+        if len(res.verdict.reasons) > _MAX_REASONS:
+            more = len(res.verdict.reasons) - _MAX_REASONS
+            console.print(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
     if out is not None:
         files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-        console.print("results: " + ", ".join(files))
+        console.print("results: " + literal(", ".join(files)))
         if plots:
-            console.print("plots: " + ", ".join(f"{out}/{p}" for p in plots))
+            console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
 
 
 @app.command()
@@ -108,7 +143,10 @@ def run(
         list[str] | None,
         typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+    quiet: Annotated[
+        bool,
+        typer.Option("--quiet", "-q", help="No table, no progress: one line with the outcome."),
+    ] = False,
     timeseries: Annotated[
         str,
         typer.Option(
@@ -116,44 +154,44 @@ def run(
             help="Time-series file: csv (default), npz (binary, exact, fast) or none.",
         ),
     ] = "csv",
+    check: Annotated[
+        bool,
+        typer.Option(
+            "--check",
+            help="Exit 4 when the run fails its verdict ([requirements]), for scripts.",
+        ),
+    ] = False,
 ) -> int:
     """Run a scenario and write metrics.json, the time series and figures into --out."""
     if timeseries not in ("csv", "npz", "none"):
         raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
-    check_output_directory(target, marker="metrics.json")
+    check_output_directory(target)
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
+    else:
+        verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+        typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
+    if check and (res.verdict is None or not res.verdict.passed):
+        return EXIT_VERDICT
     return EXIT_PARTIAL if res.partial else EXIT_OK
 
 
-def check_output_directory(target: Path, *, marker: str) -> None:
-    """Refuse an output path that cannot hold a result, before any work is done.
+def check_output_directory(target: Path, *, option: str = "--out") -> Path:
+    """Refuse, before any work, an output path cooplift may not write.
 
-    ``target`` may be missing (it is created) or a directory that is empty or
-    holds an earlier result (a ``marker`` file such as ``metrics.json``; it is
-    replaced once the new result is complete).  Anything else is a one-line
-    :class:`ConfigError` naming ``--out``.
+    The rules are those of :mod:`cooplift.sim.outdir`; returns the directory
+    that will receive the files.
     """
-    if target.exists() and not target.is_dir():
-        raise ConfigError("--out", "a directory path, not an existing file", str(target))
-    if target.is_dir() and any(target.iterdir()) and not (target / marker).exists():
-        raise ConfigError(
-            "--out",
-            f"a new or empty directory, or an earlier result (with {marker}): it would be replaced",
-            str(target),
-        )
-    for parent in target.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError("--out", "a path whose parents are directories", str(parent))
-            break
+    from cooplift.sim.outdir import check_output_directory as check
+
+    return check(target, option=option)
 
 
 @scenarios_app.callback()
@@ -177,11 +215,89 @@ def scenarios_list(ctx: typer.Context) -> None:
 
 
 @scenarios_app.command("show")
-def scenarios_show(name: Annotated[str, typer.Argument(help="Built-in scenario name.")]) -> None:
-    """Print a built-in scenario as TOML (copy it, edit it, `cooplift run` it)."""
+def scenarios_show(
+    name: Annotated[
+        str, typer.Argument(help="A built-in scenario name or a TOML file of your own.")
+    ],
+    resolved: Annotated[
+        bool,
+        typer.Option(
+            "--resolved", help="Every key with its value, defaults included (files: always)."
+        ),
+    ] = False,
+    sets: Annotated[list[str] | None, typer.Option("--set", help="Override a field.")] = None,
+) -> None:
+    """Print a built-in scenario as TOML, or a scenario file with every default resolved."""
     from cooplift.scenarios import builtin_text
+    from cooplift.scenarios.base import builtin_names, commented_toml
 
-    sys.stdout.write(builtin_text(name))
+    is_builtin = name in builtin_names() and not Path(name).is_file()
+    if is_builtin and not resolved and not sets:
+        sys.stdout.write(builtin_text(name))
+        return
+    sc = load_with_sets(name, sets or [])
+    src = f"built-in scenario {name}" if is_builtin else str(name)
+    sys.stdout.write(
+        commented_toml(
+            sc,
+            header=f"{src}, every key resolved (cooplift {_version()}).\n"
+            "Keys shown as comments are computed from others when not set.",
+        )
+    )
+
+
+def _version() -> str:
+    from cooplift import __version__
+
+    return __version__
+
+
+@app.command()
+def new(
+    kind: Annotated[str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team.")],
+    file: Annotated[Path, typer.Argument(help="The TOML file to write (must not exist).")],
+    from_: Annotated[
+        str | None,
+        typer.Option(
+            "--from", help="Start from this built-in scenario (default: the kind's defaults)."
+        ),
+    ] = None,
+) -> None:
+    """Write a complete, commented scenario file: every key, its value and what it means."""
+    from cooplift.scenarios.base import (
+        KIND_REFERENCE,
+        commented_toml,
+        load_scenario,
+        parse_scenario,
+        scenario_class,
+    )
+    from cooplift.sim.result import publish
+
+    scenario_class(kind)  # one line naming `kind` if unknown
+    if file.exists():
+        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file))
+    if not file.parent.is_dir():
+        raise ConfigError("FILE", "a path in an existing directory", str(file))
+    if from_ is not None:
+        sc = load_scenario(from_)
+        if sc.kind != kind:
+            raise ConfigError("--from", f"a built-in scenario of kind {kind!r}", from_)
+        sc = sc.model_copy(update={"name": file.stem})
+        header = f"A {kind} scenario, from the built-in {from_} (cooplift {_version()})."
+    else:
+        ref = load_scenario(KIND_REFERENCE[kind])
+        doc = {"kind": kind, "name": file.stem, "sim": {"t_final": ref.sim.t_final}}
+        sc = parse_scenario(doc)
+        header = f"A {kind} scenario with the kind's defaults (cooplift {_version()})."
+    text = commented_toml(
+        sc,
+        header=header + "\nEvery key is given; delete the ones you do not change (they keep these"
+        "\nvalues). Run it with `cooplift run " + file.name + "`.",
+    )
+    tmp = file.with_name(f".{file.name}.tmp")
+    tmp.write_text(text)
+    publish(tmp, file)
+    typer.echo(f"wrote {file}")
 
 
 @app.command()
@@ -197,35 +313,73 @@ def validate(
         ),
     ] = False,
 ) -> None:
-    """Check a scenario file (fields, reachability, payload at rest) without running it.
+    """Check a scenario file (fields, reachability, payload at rest, size) without running it.
 
     Plugin modules the file names are listed, not imported (importing runs their
-    code), unless --import-plugins is given.
+    code), unless --import-plugins is given.  Also estimates the run: control
+    samples, memory of the logged arrays, and compute time (measured on a run of
+    at most 200 control steps).
     """
+    import time
+
     from cooplift.plugins import plugin_modules
+    from cooplift.scenarios import with_overrides
 
     sc = load_with_sets(scenario, sets or [])
     plugins = plugin_modules(sc.model_dump(mode="json"))
     for field, name, module in plugins:
-        typer.echo(f"imports: {module} (from {field} = {name!r})")
+        typer.echo(f"imports: {plain(module)} (from {field} = {plain(repr(name))})")
     if plugins and not import_plugins:
         typer.echo(
-            f"ok: {sc.name or scenario} ({sc.kind}): fields valid; plugin modules not "
+            f"ok: {plain(sc.name or scenario)} ({sc.kind}): fields valid; plugin modules not "
             "imported (--import-plugins imports them and checks the whole scenario)"
         )
         return
-    sc.prepare()
-    typer.echo(f"ok: {sc.name or scenario} ({sc.kind})")
+    b = sc.check_budget(sc.prepare())
+    probe_steps = min(200, b.steps - 1)
+    probe = with_overrides(sc, {"sim.t_final": probe_steps * sc.sim.dt_control})
+    probe.run()  # warm-up (a compiled loop may load from its cache)
+    t0 = time.perf_counter()
+    probe.run()
+    per_step = (time.perf_counter() - t0) / probe_steps
+    mib = b.bytes / 2**20
+    typer.echo(
+        f"ok: {plain(sc.name or scenario)} ({sc.kind}): {b.steps:,} control samples x {b.signals} "
+        f"signals, about {mib:,.1f} MiB of arrays, about {per_step * (b.steps - 1):,.1f} s "
+        f"to run (measured on {probe_steps} steps)"
+    )
 
 
 @app.command()
 def schema(
     kind: Annotated[str | None, typer.Argument(help="Scenario kind (default: all kinds).")] = None,
+    defaults: Annotated[
+        bool,
+        typer.Option(
+            "--defaults", help="A readable list instead: every key, its default and its meaning."
+        ),
+    ] = False,
 ) -> None:
     """Print the JSON schema of scenario files (for editor completion of TOML)."""
     from cooplift.scenarios.base import KINDS, scenario_class
 
     kinds = [kind] if kind else list(KINDS)
+    if defaults:
+        from cooplift.scenarios.base import (
+            KIND_REFERENCE,
+            commented_toml,
+            load_scenario,
+            parse_scenario,
+        )
+
+        for k in kinds:
+            scenario_class(k)
+            t = load_scenario(KIND_REFERENCE[k]).sim.t_final
+            sc = parse_scenario({"kind": k, "sim": {"t_final": t}})
+            sys.stdout.write(
+                commented_toml(sc, header=f"Defaults of kind {k} (sim.t_final is required).") + "\n"
+            )
+        return
     schemas = {}
     for k in kinds:
         try:
@@ -261,6 +415,7 @@ def reproduce(
 
     if paper not in PAPERS:
         raise ConfigError("PAPER", " or ".join(PAPERS), paper)
+    check_output_directory(out)
     module = importlib.import_module(PAPERS[paper])
     module.reproduce(out, quick=quick)
-    typer.echo(f"wrote {out}/report.md, {out}/metrics.json and figures")
+    typer.echo(plain(f"wrote {out}/report.md, {out}/metrics.json and figures"))

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_OK, app
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, plain
 from cooplift.errors import ConfigError
 
 __all__ = ["dlcc"]
@@ -20,6 +20,13 @@ def _fmt_kg(v: float | None) -> str:
 
 def _fmt_t(v: float | None) -> str:
     return "-" if v is None else f"{v:.3f} s"
+
+
+def _fmt_margin(v: float) -> str:
+    """A margin as the figures draw it: clipped at -1 (a diverged run's margin is huge)."""
+    from cooplift.capacity.plots import FLOOR
+
+    return f"< {FLOOR:+.0f}" if v < FLOOR else f"{v:+.3f}"
 
 
 def _slug(s: str) -> str:
@@ -47,16 +54,25 @@ def dlcc(
         typer.Option("--error-bound", help="E_max [m] (default 0.04 arms, 0.1 quadrotors)."),
     ] = None,
     error_after: Annotated[
-        float,
-        typer.Option("--error-after", help="Apply E_max from this time on [s] (default 0)."),
-    ] = 0.0,
-    start: Annotated[float, typer.Option("--start", help="First payload m0 [kg].")] = 0.0,
+        float | None,
+        typer.Option(
+            "--error-after",
+            help="Apply E_max from this time on [s] (default: the scenario's [requirements]).",
+        ),
+    ] = None,
+    start: Annotated[
+        float | None,
+        typer.Option("--start", help="First payload m0 [kg] (default: the scenario's payload)."),
+    ] = None,
     step: Annotated[
-        float | None, typer.Option("--step", help="Stepping increment [kg] (default: payload).")
+        float | None, typer.Option("--step", help="Grid spacing [kg] (default: the payload).")
     ] = None,
     tol: Annotated[float, typer.Option("--tol", help="Bisection tolerance [kg].")] = 0.01,
     max_mass: Annotated[
-        float | None, typer.Option("--max-mass", help="Give up above this [kg].")
+        float | None,
+        typer.Option(
+            "--max-mass", help="Upper end of the scan [kg] (default: twice the first failure)."
+        ),
     ] = None,
     workers: Annotated[
         int | None,
@@ -71,22 +87,34 @@ def dlcc(
     ] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the figures.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the result.")] = False,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume", help="Continue an interrupted search (same options): reuse its runs."
+        ),
+    ] = False,
 ) -> int:
-    """Heaviest payload carried along the trajectory within the actuator envelopes and E_max.
+    """Heaviest payload carried along the trajectory within the scenario's requirements.
 
-    Steps the payload up from --start by --step until a constraint fails (a
-    commanded torque or rotor speed outside its envelope, a task error above
-    E_max, or a run that stops early), then bisects to --tol.  Prints the
-    capacity and the binding constraint with its time, and writes dlcc.json,
-    dlcc_details.json and a plot of every constraint's margin against the
-    payload into --out.
+    A payload is feasible when its run passes the scenario's verdict
+    ([requirements]: commanded torques or rotor speeds inside their envelopes,
+    task error below E_max, a run that completes).  Probes --start (default:
+    the scenario's payload), steps up by --step until a mass fails, scans a
+    coarse grid from 0 to --max-mass, and refines both ends of every feasible
+    interval to --tol.  Prints the capacity, the feasible intervals and the
+    binding constraint with its time, and writes dlcc.json, dlcc_details.json
+    and a plot of every constraint's margin against the payload into --out.
+    Every evaluation is journaled as it finishes; after Ctrl-C (or SIGTERM),
+    the same command with --resume runs only the rest.
     """
     from rich.console import Console
-    from rich.markup import escape
 
     from cooplift.capacity import compare_capacity, scenario_capacity
+    from cooplift.capacity.journal import EvaluationJournal, journal_path, search_id
     from cooplift.capacity.scenario import current_policy, select
-    from cooplift.cli._commands import load_with_sets
+    from cooplift.cli import literal as escape
+    from cooplift.cli._commands import check_output_directory, load_with_sets
+    from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
 
     if compare and (controller or policy):
@@ -95,16 +123,19 @@ def dlcc(
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "an integer >= 1", workers)
     n = workers
-    target = out if out is not None else Path("out") / "dlcc" / (sc.name or Path(scenario).stem)
+    target = (
+        out if out is not None else Path("out") / "dlcc" / _slug(sc.name or Path(scenario).stem)
+    )
+    check_output_directory(target)
     err = Console(stderr=True)
-    console = Console(width=max(100, Console().width))
+    console = Console(width=max(140, Console().width))
 
     def show(ev) -> None:
         if quiet:
             return
         b = ev.binding
         verdict = "[green]feasible[/green]" if ev.feasible else "[red]fails[/red]"
-        detail = "" if b is None else f"  {escape(b.label)} margin {b.value:+.3f}"
+        detail = "" if b is None else f"  {escape(b.label)} margin {_fmt_margin(b.value)}"
         err.print(f"  m = {ev.mass_kg:8.4f} kg  {verdict}{detail}  ({ev.wall_s:.1f} s)")
 
     search: dict[str, Any] = dict(
@@ -115,58 +146,99 @@ def dlcc(
         tol=tol,
         max_mass=max_mass,
     )
-    if compare:
+    journal = EvaluationJournal(journal_path(target), resume=resume)
+    current = {"search": ""}
 
-        def begin(c: str, p: str) -> None:
-            if not quiet:
-                err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+    def ident(c: str, p: str, s: Any) -> str:
+        return search_id(s.model_dump(mode="json"), c, p, **search)
 
-        results = compare_capacity(
-            sc, workers=n, on_start=begin, on_evaluation=show, **search
-        )  # fmt: skip
-    else:
-        chosen = select(sc, controller, policy)
-        c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
-        p = current_policy(chosen)
-        results = {c: {p: scenario_capacity(chosen, workers=n, on_evaluation=show, **search)}}
+    def record(ev) -> None:
+        journal.record(current["search"], ev)
+        show(ev)
+
+    if resume and not quiet:
+        err.print(escape(f"resuming: {journal.n_known} evaluation(s) in {journal.path}"))
+    try:
+        if compare:
+
+            def begin(c: str, p: str) -> None:
+                if not quiet:
+                    err.print(f"[bold]{escape(c)} / {escape(p)}[/bold]")
+
+            def known_for(c: str, p: str, s: Any) -> list:
+                current["search"] = ident(c, p, s)
+                return journal.known(current["search"])
+
+            results = compare_capacity(
+                sc, workers=n, on_start=begin, on_evaluation=record, known_for=known_for,
+                **search,
+            )  # fmt: skip
+        else:
+            chosen = select(sc, controller, policy)
+            c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
+            p = current_policy(chosen)
+            current["search"] = ident(c, p, chosen)
+            cap = scenario_capacity(
+                chosen, workers=n, on_evaluation=record, known=journal.known(current["search"]),
+                **search,
+            )  # fmt: skip
+            results = {c: {p: cap}}
+    except KeyboardInterrupt:
+        journal.close()
+        error(
+            plain(
+                f"interrupted: {journal.n_known} evaluation(s) kept in {journal.path}; "
+                "run the same command with --resume to continue"
+            )
+        )
+        return EXIT_INTERRUPTED
+    except BaseException:
+        journal.close()
+        raise
 
     from rich.table import Table
 
     table = Table(title=escape(f"DLCC: {sc.name or scenario}"))
-    for col in ("controller", "policy", "capacity", "binding constraint", "at t", "runs", "time"):
+    cols = ("controller", "policy", "capacity", "feasible intervals", "binding constraint",
+            "at t", "runs", "time")  # fmt: skip
+    for col in cols:
         table.add_column(
             col, justify="right" if col in ("capacity", "at t", "runs") else "left", no_wrap=True
         )
     summary: dict[str, dict[str, Any]] = {}
     details: dict[str, dict[str, Any]] = {}
     plots: list[Path] = []
+    notes: list[str] = []
     for c, per in results.items():
         for p, r in per.items():
             summary.setdefault(c, {})[p] = r.summary()
             details.setdefault(c, {})[p] = r.to_dict()
             cap = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
+            spans = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in r.intervals) or "-"
             table.add_row(
-                escape(c), escape(p), cap, escape(r.binding_constraint), _fmt_t(r.binding_time_s),
-                str(len(r.evaluations)), f"{r.wall_s:.1f} s",
+                escape(c), escape(p), cap, spans, escape(r.binding_constraint),
+                _fmt_t(r.binding_time_s), str(len(r.evaluations)), f"{r.wall_s:.1f} s",
             )  # fmt: skip
-            if not r.monotone:
-                err.print(
-                    f"[yellow]warning[/yellow]: {c}/{p}: feasibility is not monotone in the "
-                    "payload on the masses tried; the capacity is the first transition found"
-                )
-            if not no_plots:
-                from cooplift.capacity.plots import plot_margins
-
-                name = f"margins_{_slug(c)}_{_slug(p)}.png"
-                plots.append(
-                    plot_margins(r, target / name, title=f"{sc.name or scenario}: {c} / {p}")
-                )
+            notes += [f"{c}/{p}: {note}" for note in r.notes()]
     console.print(table)
-    write_json_atomic(target / "dlcc.json", summary)
-    write_json_atomic(target / "dlcc_details.json", details)
+    for note in notes:
+        console.print(f"[yellow]note[/yellow]: {escape(note)}")
+    with atomic_directory(target, kind="dlcc") as tmp:
+        write_json_atomic(tmp / "dlcc.json", summary)
+        write_json_atomic(tmp / "dlcc_details.json", details)
+        if not no_plots:
+            from cooplift.capacity.plots import plot_margins
+
+            for c, per in results.items():
+                for p, r in per.items():
+                    name = f"margins_{_slug(c)}_{_slug(p)}.png"
+                    title = f"{sc.name or scenario}: {c} / {p}"
+                    plot_margins(r, tmp / name, title=title)
+                    plots.append(target / name)
+    journal.remove()  # the result is saved: nothing left to resume
     if not quiet:
-        console.print(f"results: {target}/dlcc.json, {target}/dlcc_details.json")
+        console.print(escape(f"results: {target}/dlcc.json, {target}/dlcc_details.json"))
         if plots:
-            console.print("plots: " + ", ".join(str(p) for p in plots))
+            console.print("plots: " + escape(", ".join(str(p) for p in plots)))
     sys.stdout.flush()
     return EXIT_OK

@@ -13,8 +13,11 @@ whose field is the path in the file, e.g. ``arm.lengths[2]``.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import enum
 import importlib
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +25,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
@@ -31,6 +34,7 @@ from cooplift.sim import SimSettings, SimulationResult, simulate
 __all__ = [
     "KINDS",
     "Prepared",
+    "RequirementsSection",
     "ScenarioBase",
     "SimSection",
     "Strict",
@@ -53,10 +57,39 @@ KINDS: dict[str, str] = {
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 
+#: Largest magnitude of any number in a scenario or sweep file.  Fields carry their own
+#: physical ranges; this bound (far above any physical quantity of a scenario in SI
+#: units, and above the 1e12 a weight may use to switch a channel off) keeps every
+#: other number from overflowing the arithmetic built on it (1e300 squared is inf).
+MAX_MAGNITUDE = 1e15
+#: Largest integer (seeds, counts): what NumPy's generators and SQLite hold exactly.
+MAX_INTEGER = 2**63 - 1
+
+
+def _check_magnitude(value: Any) -> Any:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        if abs(value) > MAX_INTEGER:
+            raise ValueError("an integer of magnitude at most 2**63 - 1")
+    elif isinstance(value, float):
+        if abs(value) > MAX_MAGNITUDE:
+            raise ValueError(f"a number of magnitude at most {MAX_MAGNITUDE:g}")
+    elif isinstance(value, list | tuple):
+        for v in value:
+            _check_magnitude(v)
+    return value
+
+
 class Strict(BaseModel):
-    """Base of every scenario section: unknown keys, NaN and inf are rejected."""
+    """Base of every scenario section: unknown keys, NaN, inf and huge numbers are rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _bounded(cls, value: Any) -> Any:
+        return _check_magnitude(value)
 
 
 class SimSection(Strict):
@@ -68,9 +101,15 @@ class SimSection(Strict):
         None, gt=0, le=1.0, description="RK4 step [s]; must divide dt_control; default dt_control."
     )
     state_bound: float = Field(
-        1e4, gt=0, description="Stop as diverged when any state exceeds this magnitude."
+        1e4, gt=0, le=1e9, description="Stop as diverged when any state exceeds this magnitude."
     )
-    log_every: int = Field(1, ge=1, description="Keep every k-th control sample in the log.")
+    log_every: int = Field(
+        1,
+        ge=1,
+        le=1_000_000,
+        description="Keep every k-th control sample in the saved time series and figures "
+        "(metrics and verdicts always use every sample).",
+    )
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",
         description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
@@ -85,8 +124,64 @@ class SimSection(Strict):
             dt_control=self.dt_control,
             dt_sim=self.dt_sim,
             state_bound=self.state_bound,
-            log_every=self.log_every,
+            log_every=1,  # every engine logs every sample; the result thins what it saves
         )
+
+
+class RequirementsSection(Strict):
+    """``[requirements]``: what a run must achieve to *pass* (its verdict).
+
+    The same definition decides ``cooplift run``'s verdict (``--check``), a
+    sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
+    Defaults per kind: E_max = 0.04 m for arms, 0.1 m for quadrotor teams
+    (SPEC §8), over the whole run; commanded inputs inside their actuator
+    envelopes; the workspace is the bounding box of the task reference and the
+    start, widened by its diagonal (at least 1 m) on every side; quadrotor
+    teams have the ground at z = 0.
+    """
+
+    error_bound: float | None = Field(
+        None, gt=0, description="E_max [m]; default 0.04 (arms) or 0.1 (quadrotor teams)."
+    )
+    error_after: float = Field(
+        0.0, ge=0, description="Apply E_max from this time on [s] (0: the whole run)."
+    )
+    actuator_envelope: bool = Field(
+        True, description="Every commanded input stays inside its actuator envelope."
+    )
+    workspace_margin: float = Field(
+        1.0,
+        ge=0,
+        description="Workspace: the bounding box of the reference and the start, widened on "
+        "every side by this times its diagonal (at least workspace_min); leaving it ends the "
+        "run as diverged.",
+    )
+    workspace_min: float = Field(
+        1.0, gt=0, description="Smallest size used for the workspace margin [m]."
+    )
+    ground_z: float | None = Field(
+        None, description="Ground height [m]; default 0 for quad_team, none for arms."
+    )
+    ground_tolerance: float = Field(
+        0.05, ge=0, description="Depth below ground_z that counts as ground contact [m]."
+    )
+
+    def resolve(self, kind: str, *, ground_z: float | None = None):
+        """The :class:`~cooplift.capacity.constraints.Requirements` with kind defaults filled."""
+        from cooplift.capacity.constraints import Requirements, default_error_bound
+        from cooplift.capacity.scenario import envelope_kind
+
+        return Requirements(
+            error_bound=self.error_bound if self.error_bound is not None
+            else default_error_bound(kind),
+            error_after=self.error_after,
+            actuator_envelope=self.actuator_envelope,
+            envelope=envelope_kind(kind),
+            workspace_margin=self.workspace_margin,
+            workspace_min=self.workspace_min,
+            ground_z=self.ground_z if self.ground_z is not None else ground_z,
+            ground_tolerance=self.ground_tolerance,
+        )  # fmt: skip
 
 
 @dataclass
@@ -127,6 +222,10 @@ class ScenarioBase(Strict):
     description: str = Field("", description="One or two sentences for humans.")
     seed: int = Field(0, ge=0, description="Seed of every random draw in the scenario.")
     sim: SimSection
+    requirements: RequirementsSection = RequirementsSection()
+
+    #: Ground height of this kind when ``requirements.ground_z`` is not given (None: no ground).
+    default_ground_z: ClassVar[float | None] = None
 
     #: Controller names this kind accepts in ``[controller] type``.
     controller_types: ClassVar[tuple[str, ...]] = ()
@@ -189,7 +288,34 @@ class ScenarioBase(Strict):
         they agree).  ``auto`` compiles when every component offers kernels;
         ``metadata["engine"]`` and ``metadata["engine_reason"]`` say which ran and why.
         ``compiled`` refuses, naming the component, when that is not possible.
+        The result is then judged against ``[requirements]`` (:meth:`judge`):
+        leaving the workspace or hitting the ground sets the status, and
+        ``result.verdict`` says whether the run passed.
         """
+        return self.judge(self._run_engine(progress))
+
+    def resolved_requirements(self, **overrides: Any):
+        """The scenario's requirements with kind defaults (and ``overrides``) filled in."""
+        req = self.requirements.resolve(self.kind, ground_z=self.default_ground_z)
+        return dataclasses.replace(req, **overrides) if overrides else req
+
+    def judge(self, res: SimulationResult) -> SimulationResult:
+        """Apply the workspace/ground status and set ``res.verdict`` (see ``[requirements]``)."""
+        from cooplift.capacity.constraints import judge, workspace_exit
+        from cooplift.sim.result import ExitStatus
+
+        req = self.resolved_requirements()
+        if res.status is ExitStatus.COMPLETED:
+            exit_ = workspace_exit(res, req)
+            if exit_ is not None:
+                res.status, res.status_time, res.message = exit_
+        if res.status is not ExitStatus.INTERRUPTED:
+            res.verdict = judge(res, req)[0]
+        return res
+
+    def _run_engine(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
+        if self.sim.t_final / self.sim.dt_control > 1e6:  # short runs always fit
+            self.check_budget()
         prep = self._prepared()
         if self.sim.engine == "python":
             reason = "sim.engine = 'python'"
@@ -198,6 +324,7 @@ class ScenarioBase(Strict):
             res = runner() if runner is not None else None
             if res is not None:
                 res.metadata.update(engine="compiled", engine_reason=reason)
+                res.log_every = self.sim.log_every
                 return res
             if runner is not None:
                 reason = (
@@ -210,11 +337,78 @@ class ScenarioBase(Strict):
                 prep = self._prepared()
         res = prep.run(progress)
         res.metadata.update(engine="python", engine_reason=reason)
+        res.log_every = self.sim.log_every
         return res
+
+    def budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """What a run of this scenario will hold in memory (from its sizes, nothing is run).
+
+        Every engine logs every control sample of the state, references, task
+        output and inputs as float64 arrays, and copies them once into the
+        result; ``prepared`` (from :meth:`prepare`) gives the sizes.
+        """
+        prep = prepared if prepared is not None else self.prepare()
+        st = prep.settings
+        steps = st.n_control_steps + 1
+        nq = int(np.asarray(prep.trajectory(0.0).position).size)
+        nk = len(prep.plant.task_names)
+        m, n = prep.plant.n_inputs, prep.plant.n_states
+        signals = 1 + n + 2 * nq + 2 * nk + 5 * m
+        return RunBudget(
+            steps=steps, substeps=st.substeps, signals=signals, bytes=2 * 8 * steps * signals
+        )
+
+    def check_budget(self, prepared: Prepared | None = None) -> RunBudget:
+        """:meth:`budget`; a run that cannot fit in memory is a one-line :class:`ConfigError`."""
+        b = self.budget(prepared)
+        avail = available_memory()
+        if avail is not None and b.bytes > 0.8 * avail:
+            raise ConfigError(
+                "sim.t_final",
+                f"a run that fits in memory: {b.steps:,} control samples x {b.signals} logged "
+                f"signals need about {_gib(b.bytes)} of arrays, {_gib(avail)} is available "
+                "(shorten sim.t_final or lengthen sim.dt_control)",
+                self.sim.t_final,
+            )
+        return b
 
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""
         return dumps_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+@dataclass(frozen=True)
+class RunBudget:
+    """Size of one run: control samples, RK4 substeps per sample, logged signals, bytes."""
+
+    steps: int
+    substeps: int
+    signals: int
+    bytes: int
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate (``MemAvailable``, capped by a cgroup limit)."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    try:
+        raw = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if raw != "max":
+            left = int(raw) - used
+            avail = left if avail is None else min(avail, left)
+    except (OSError, ValueError):
+        pass
+    return avail
 
 
 # --------------------------------------------------------------------- loading
@@ -321,28 +515,87 @@ def builtin_text(name: str) -> str:
     return builtin_path(name).read_text()
 
 
+#: Largest scenario or sweep file read [bytes] (a built-in scenario is about 2 kB).
+MAX_FILE_BYTES = 16 * 2**20
+#: Deepest nesting of tables and arrays accepted in a file or a --set value.
+MAX_NESTING = 32
+
+
 def read_toml(path: Path, *, what: str = "SCENARIO") -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`."""
+    """Read a TOML file, turning every failure into a one-line :class:`ConfigError`.
+
+    Only regular files are read (a FIFO, a device such as ``/dev/zero`` or a
+    socket is refused before it is opened), of at most :data:`MAX_FILE_BYTES`,
+    nested at most :data:`MAX_NESTING` deep.
+    """
+    import os
+    import stat
+
     try:
-        raw = path.read_bytes()
+        st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError(what, "an existing file", str(path)) from None
-    except IsADirectoryError:
-        raise ConfigError(what, "a file, not a directory", str(path)) from None
     except OSError as err:
         raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(what, "a file, not a directory", str(path))
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(what, "a regular file (not a FIFO, device or socket)", str(path))
+    if st.st_size > MAX_FILE_BYTES:
+        raise ConfigError(
+            what,
+            f"a file of at most {MAX_FILE_BYTES // 2**20} MiB ({st.st_size:,} bytes)",
+            str(path),
+        )
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # swapped since the stat
+                raise ConfigError(what, "a regular file", str(path))
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ConfigError(what, f"a readable file ({err.strerror})", str(path)) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(what, f"a file of at most {MAX_FILE_BYTES // 2**20} MiB", str(path))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(what, "a UTF-8 TOML text file", str(path)) from None
+    return loads_toml(text, where=str(path))
+
+
+def loads_toml(text: str, *, where: str) -> dict[str, Any]:
+    """Parse TOML text with the nesting limit; errors name ``where``."""
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(str(path), f"valid TOML ({err})") from None
+        raise ConfigError(where, f"valid TOML ({err})") from None
+    except RecursionError:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep") from None
+    if _doc_depth(doc) > MAX_NESTING:
+        raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep")
+    return doc
+
+
+def _doc_depth(doc: Any) -> int:
+    """Nesting depth of a parsed document (iterative: no recursion limit)."""
+    best = 0
+    stack = [(doc, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            best = max(best, d)
+            stack.extend((x, d + 1) for x in v)
+    return best
 
 
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
+    if len(str(source)) > 4096 or "\0" in str(source):
+        raise ConfigError("SCENARIO", "a file path or a built-in scenario name", str(source))
     path = Path(source)
     if not path.is_file() and path.suffix != ".toml" and (BUILTIN_DIR / f"{source}.toml").is_file():
         path = BUILTIN_DIR / f"{source}.toml"  # a built-in name (even if a directory is so named)
@@ -351,18 +604,55 @@ def load_scenario(source: str | Path) -> ScenarioBase:
     return parse_scenario(read_toml(path))
 
 
+_PART = re.compile(r"^(?P<key>[A-Za-z_][\w-]*)(?P<idx>(?:\[\d+\])*)$")
+
+
+def _split_path(dotted: str) -> list[str | int]:
+    """``"quadrotors[0].position"`` -> ``["quadrotors", 0, "position"]``."""
+    out: list[str | int] = []
+    for part in dotted.split("."):
+        m = _PART.match(part.strip())
+        if m is None:
+            raise ConfigError(
+                "--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass or quadrotors[0].yaw",
+                dotted,
+            )  # fmt: skip
+        out.append(m["key"])
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m["idx"])]
+    return out
+
+
 def _set_path(doc: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
+    parts = _split_path(dotted)
     cur: Any = doc
     for i, key in enumerate(parts[:-1]):
+        where = format_loc(parts[: i + 1])
+        if isinstance(key, int):
+            if not isinstance(cur, list):
+                raise ConfigError(where, "a key, not an index (this is not a list)", cur)
+            if not key < len(cur):
+                raise ConfigError(where, f"an index below {len(cur)} (the list's length)", key)
+            cur = cur[key]
+            continue
         nxt = cur.get(key) if isinstance(cur, dict) else None
         if nxt is None:
+            if isinstance(parts[i + 1], int):
+                raise ConfigError(where, "a list of tables to index (none is given here)", key)
             nxt = {}
             cur[key] = nxt
-        if not isinstance(nxt, dict):
-            raise ConfigError(".".join(parts[: i + 1]), "a table to descend into", nxt)
+        if not isinstance(nxt, dict | list):
+            raise ConfigError(where, "a table to descend into", nxt)
         cur = nxt
-    cur[parts[-1]] = value
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(cur, list) or not last < len(cur):
+            n = len(cur) if isinstance(cur, list) else 0
+            raise ConfigError(format_loc(parts), f"an index below {n}", last)
+        cur[last] = value
+    elif isinstance(cur, dict):
+        cur[last] = value
+    else:
+        raise ConfigError(format_loc(parts[:-1]), "a table (use an index for a list)", last)
 
 
 def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
@@ -429,3 +719,57 @@ def dumps_toml(doc: Mapping[str, Any], _prefix: str = "") -> str:
                 lines.append(f"[[{name}]]")
                 lines.append(dumps_toml(item, f"{name}.").strip("\n"))
     return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+# --------------------------------------------------------------- commented TOML
+#: The built-in scenario each kind's defaults were calibrated on (``cooplift new KIND``).
+KIND_REFERENCE: dict[str, str] = {
+    "single_arm": "single-arm-line",
+    "dual_arm": "paper-b-cooperative",
+    "quad_team": "paper-a-spiral",
+}
+
+
+def _comment(info: Any) -> str:
+    desc = (getattr(info, "description", None) or "").strip()
+    return f"  # {desc}" if desc else ""
+
+
+def _commented(model: BaseModel, prefix: str = "") -> list[str]:
+    lines: list[str] = []
+    tables: list[tuple[str, Any, Any]] = []
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            tables.append((name, value, info))
+        elif isinstance(value, list) and value and all(isinstance(v, BaseModel) for v in value):
+            tables.append((name, value, info))
+        elif value is None:
+            lines.append(f"# {name} = (not set: computed){_comment(info)}")
+        else:
+            if isinstance(value, enum.Enum):
+                value = value.value
+            lines.append(f"{name} = {_toml_value(value)}{_comment(info)}")
+    for name, value, info in tables:
+        full = f"{prefix}{name}"
+        desc = _comment(info) or _comment(type(value[0] if isinstance(value, list) else value))
+        if isinstance(value, list):
+            for item in value:
+                lines += ["", f"[[{full}]]{desc}", *_commented(item, f"{full}.")]
+        else:
+            doc = (type(value).__doc__ or "").strip().splitlines()
+            first = re.sub(r"^``\[[^\]]*\]``(?: / ``\[[^\]]*\]``)?:\s*", "", doc[0]) if doc else ""
+            head = f"  # {first}" if first else desc
+            lines += ["", f"[{full}]{head}", *_commented(value, f"{full}.")]
+    return lines
+
+
+def commented_toml(scenario: ScenarioBase, *, header: str = "") -> str:
+    """The scenario as TOML with every key, resolved, and each key's description as a comment.
+
+    Keys whose default is computed from others (``None`` in the model, e.g. the
+    link inertias of a uniform bar) are written as comments.  The text parses
+    back to the same scenario.
+    """
+    out = [f"# {line}" if line else "#" for line in header.splitlines()] if header else []
+    return "\n".join([*out, *_commented(scenario)]) + "\n"

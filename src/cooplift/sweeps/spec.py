@@ -33,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,7 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from cooplift.capacity.constraints import default_error_bound
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
     Strict,
@@ -53,7 +54,22 @@ from cooplift.scenarios.base import (
     with_overrides,
 )
 
-__all__ = ["Axis", "Case", "SweepPlan", "SweepSpec", "canonical_json", "load_spec", "plan_sweep"]
+__all__ = [
+    "MAX_CASES",
+    "Axis",
+    "Case",
+    "SweepPlan",
+    "SweepSpec",
+    "canonical_json",
+    "check_cases",
+    "load_spec",
+    "plan_sweep",
+]
+
+#: Most cases one sweep may plan.  Planning keeps every resolved case (about 3.5 kB
+#: each) and the store holds the whole plan, so a larger study is split into several
+#: sweeps (several files; ``cooplift sweep report`` reads each).
+MAX_CASES = 100_000
 
 
 class Axis(Strict):
@@ -87,6 +103,16 @@ class Axis(Strict):
                 raise ValueError("values must be distinct")
         return self
 
+    def size(self) -> int:
+        """Number of grid values of this axis (without building them)."""
+        if self.values is not None:
+            return len(self.values)
+        if self.seeds is not None:
+            return self.seeds
+        if self.count == 1 or self.low == self.high:
+            return 1
+        return int(self.count or 1)
+
     def grid_values(self) -> list[Any]:
         """The values of this axis on a grid."""
         if self.values is not None:
@@ -113,15 +139,26 @@ class SweepSpec(Strict):
 
     name: str = Field("", description="Short name of the study.")
     description: str = Field("", description="One or two sentences for humans.")
-    scenario: str = Field(description="Built-in scenario name or TOML path (relative to the file).")
+    scenario: str = Field(
+        min_length=1,
+        max_length=4096,
+        description="Built-in scenario name or TOML path (relative to the file).",
+    )
     sampling: Literal["grid", "random"] = Field("grid", description="grid or random.")
-    samples: int | None = Field(None, ge=1, le=10_000_000, description="Random: number of cases.")
+    samples: int | None = Field(
+        None, ge=1, le=MAX_CASES, description=f"Random: number of cases (at most {MAX_CASES:,})."
+    )
     seed: int = Field(0, ge=0, description="Seed of the random sampling.")
     error_bound: float | None = Field(
-        None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
+        None,
+        gt=0,
+        description="E_max of the pass criterion [m]; default: the scenario's [requirements].",
     )
-    error_after: float = Field(
-        0.0, ge=0, description="Apply E_max from this time of each run on [s] (default 0)."
+    error_after: float | None = Field(
+        None,
+        ge=0,
+        description="Apply E_max from this time of each run on [s]; default: the scenario's "
+        "[requirements] (0 unless it says otherwise).",
     )
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="Dotted-path overrides applied to every case."
@@ -204,6 +241,7 @@ class SweepPlan:
     kind: str
     error_bound: float
     cases: list[Case]
+    error_after: float = 0.0
 
     @property
     def plan_hash(self) -> str:
@@ -246,19 +284,23 @@ def _apply(base: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
     return with_overrides(base, overrides)
 
 
-def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
+def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True) -> SweepPlan:
     """Validate every case of ``spec`` and compute its key.
 
     Every error is raised before any simulation, naming the sweep-file field:
     ``overrides.<path>``, ``axes[i].path``, ``axes[i].values[j]``,
-    ``axes[i].low``/``high`` or ``samples``.
+    ``axes[i].low``/``high`` or ``samples``.  With ``check`` every case is
+    also built as ``cooplift run`` builds it (:func:`check_cases`); a grid of
+    more than :data:`MAX_CASES` cases is refused before any case is made.
     """
     base, source = _base_scenario(spec, root)
     try:
         fixed = _apply(base, spec.overrides)
     except ConfigError as err:
         raise ConfigError(f"overrides.{err.field}", err.expected, err.got) from None
-    e_max = spec.error_bound if spec.error_bound is not None else _bound(fixed.kind)
+    req = fixed.resolved_requirements()
+    e_max = spec.error_bound if spec.error_bound is not None else req.error_bound
+    e_after = spec.error_after if spec.error_after is not None else req.error_after
 
     # each axis value on its own, so that an error names the axis and the entry
     for i, ax in enumerate(spec.axes):
@@ -277,6 +319,14 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
                 raise ConfigError(where, f"{err.field}: {err.expected}", value) from None
 
     if spec.sampling == "grid":
+        n = math.prod(ax.size() for ax in spec.axes)
+        if n > MAX_CASES:
+            sizes = " x ".join(str(ax.size()) for ax in spec.axes)
+            raise ConfigError(
+                "axes",
+                f"a grid of at most {MAX_CASES:,} cases; this one has {sizes} = {n:,} "
+                "(split it into several sweeps)",
+            )
         combos = itertools.product(*[ax.grid_values() for ax in spec.axes])
         param_sets = [dict(zip([a.path for a in spec.axes], c)) for c in combos]
     else:
@@ -292,15 +342,53 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None) -> SweepPlan:
             where = ", ".join(f"{k}={v!r}" for k, v in params.items())
             raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
         doc = sc.model_dump(mode="json", exclude_none=True)
-        ident = {"scenario": doc, "error_bound": e_max, "error_after": spec.error_after}
+        ident = {"scenario": doc, "error_bound": e_max, "error_after": e_after}
         key = hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
         if key in seen:  # two axis values that give the same scenario
             raise ConfigError(
                 "axes", "values that give distinct scenarios (duplicate case)", params
             )
         seen.add(key)
-        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after, sc))
-    return SweepPlan(spec, source, base.kind, e_max, cases)
+        if check:
+            _check_case(sc, params)
+        cases.append(Case(len(cases), key, params, doc, e_max, e_after, sc))
+    return SweepPlan(spec, source, base.kind, e_max, cases, e_after)
+
+
+def check_cases(plan: SweepPlan) -> None:
+    """Build every case of ``plan`` as ``cooplift run`` would; the first that cannot run raises."""
+    for c in plan.cases:
+        _check_case(c.scenario if c.scenario is not None else parse_scenario(c.doc), c.params)
+
+
+def _check_case(sc: ScenarioBase, params: Mapping[str, Any]) -> None:
+    """Build the case as ``cooplift run`` would (without running it); refuse what cannot run.
+
+    A payload the actuators cannot hold at rest is a result of the sweep (its
+    row says ``rejected``/``static_hold``), not a mistake in the file; any other
+    refusal (a ``t_final`` that is not a whole number of control periods, a
+    path outside the workspace, a run too large for memory) stops the sweep
+    before its first case, naming the case.
+    """
+    from cooplift.capacity.scenario import payload_fields
+
+    try:
+        sc.check_budget(sc.prepare())
+    except InfeasibleLoadError:
+        return
+    except ConfigError as err:
+        if err.field in payload_fields(sc):
+            return
+        where = ", ".join(f"{k}={_short(v)}" for k, v in params.items())
+        raise ConfigError(f"case ({where}): {err.field}", err.expected, err.got) from None
+    except UnreachablePoseError as err:
+        where = ", ".join(f"{k}={_short(v)}" for k, v in params.items())
+        raise ConfigError(f"case ({where})", f"a reachable path ({err})") from None
+
+
+def _short(v: Any) -> str:
+    r = repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
 
 
 def _bound(kind: str) -> float:
