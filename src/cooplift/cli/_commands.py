@@ -139,6 +139,12 @@ def run(
         Path | None, typer.Option("--out", help="Output directory (default out/<name>).")
     ] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    animate: Annotated[
+        bool,
+        typer.Option(
+            "--animate", help="Also write animation.gif (and animation.mp4 where ffmpeg is)."
+        ),
+    ] = False,
     sets: Annotated[
         list[str] | None,
         typer.Option("--set", help="Override a field, e.g. --set payload.mass=3.0 (repeatable)."),
@@ -169,7 +175,8 @@ def run(
     target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
     check_output_directory(target)
     res = _progress_run(sc, quiet)
-    res.save(target, plots=not no_plots, timeseries=timeseries)
+    res.save(target, plots=not no_plots, timeseries=timeseries,
+             also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
@@ -181,6 +188,17 @@ def run(
     if check and (res.verdict is None or not res.verdict.passed):
         return EXIT_VERDICT
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def _run_extras(res, sc, directory: Path, animate: bool) -> None:
+    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`) and the animation."""
+    from cooplift.sim.load import write_scenario
+
+    write_scenario(sc, directory)
+    if animate:
+        from cooplift.report.animate import animate as write_animation
+
+        write_animation(res, sc, directory / "animation.gif")
 
 
 def check_output_directory(target: Path, *, option: str = "--out") -> Path:

@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report import paper_a_inputs as _inputs
+from cooplift.report import paper_a_mission as _mission
+from cooplift.report import paper_a_uncertainty as _unc
 from cooplift.sim import SimulationResult, atomic_directory
 from cooplift.sim.outdir import check_output_directory
 
@@ -78,6 +81,8 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
         {**NOISE_SPEC_YAW, "controller.type": "sdre"},
         False,
     ),
+    # the whole mission in one run (cooplift.report.paper_a_mission); full length in quick too
+    "mission": ("paper-a-mission", {}, True),
 }
 QUICK_T_FINAL = {"paper-a-grasp": 6.0, "paper-a-point-to-point": 12.0, "paper-a-spiral": 12.0}
 
@@ -114,6 +119,8 @@ METRIC_KEYS = (
 ARRIVAL_TOLERANCE_S = 0.1
 #: "bounded" error after the start-up: SPEC §8's accuracy bound for quadrotors [m]
 ERROR_BOUND_M = 0.1
+#: run the parameter-error study (cooplift.report.paper_a_uncertainty) in reproduce
+UNCERTAINTY_STUDY = True
 #: the cases that stand for the paper's own figures
 PAPER_CASES = ("grasp", "point_to_point", "spiral")
 
@@ -134,7 +141,7 @@ def run_cases(
         if keys is None and quick and not in_quick:
             continue
         ov = dict(overrides)
-        if quick:
+        if quick and name in QUICK_T_FINAL:
             ov["sim.t_final"] = QUICK_T_FINAL[name]
         sc = with_overrides(load_scenario(name), ov) if ov else load_scenario(name)
         t0 = time.perf_counter()
@@ -159,6 +166,10 @@ def _case_entry(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
             "n_quadrotors": len(sc.quadrotors),
         }
     )
+    if getattr(sc, "mode", None) == "mission":
+        from cooplift.report.paper_a_mission import mission_entry
+
+        entry.update(mission_entry(res))
     return _clean(entry)
 
 
@@ -338,56 +349,10 @@ def _figures(
 
 
 def _animation(key: str, res: SimulationResult, sc, path: Path, frames: int = 60) -> str:
-    """Animated GIF of the team carrying the payload (matplotlib + pillow)."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """Animated GIF of the team carrying the payload (:func:`cooplift.report.animate.animate`)."""
+    from cooplift.report.animate import animate
 
-    from cooplift.plants.quad_team import QuadTeam, rotation_matrix
-
-    team = QuadTeam(sc.team_params())
-    tp = team.params
-    arm = sc.quadrotor.params().arm_length
-    idx = np.linspace(0, len(res.time) - 1, frames).astype(int)
-    fig, ax = _fig(size=(5.5, 5), projection="3d")
-    a = ax[0, 0]
-    ref = res.task_reference
-    lo = np.min(np.vstack([ref, res.task]), axis=0) - 0.8
-    hi = np.max(np.vstack([ref, res.task]), axis=0) + 0.8
-    a.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", color="gray", lw=0.8)
-    (trail,) = a.plot([], [], [], color="C0", lw=1.0)
-    (bars,) = a.plot([], [], [], color="saddlebrown", lw=2.5)
-    arms = [a.plot([], [], [], color="C3", lw=1.5)[0] for _ in range(2 * tp.n)]
-    a.set_xlim(lo[0], hi[0])
-    a.set_ylim(lo[1], hi[1])
-    a.set_zlim(lo[2], hi[2])
-    a.set_xlabel("x [m]")
-    a.set_ylabel("y [m]")
-    a.set_zlabel("z [m]")
-    title = a.set_title("")
-
-    def draw(j: int):
-        i = idx[j]
-        x = res.states[i]
-        R = rotation_matrix(x[6:10])
-        Q = team.quad_positions(x)
-        c = team.task_output(x)
-        pts = []
-        for q in Q:  # payload: bars from the centre to each grasp point
-            pts += [c, q, [np.nan] * 3]
-        P = np.array(pts)
-        bars.set_data_3d(P[:, 0], P[:, 1], P[:, 2])
-        for k in range(tp.n):
-            cy, sy = math.cos(tp.yaws[k]), math.sin(tp.yaws[k])
-            for m, v in enumerate(([cy, sy, 0.0], [-sy, cy, 0.0])):
-                e = R @ (arm * np.array(v))
-                seg = np.array([Q[k] - e, Q[k] + e])
-                arms[2 * k + m].set_data_3d(seg[:, 0], seg[:, 1], seg[:, 2])
-        tr = res.task[: i + 1]
-        trail.set_data_3d(tr[:, 0], tr[:, 1], tr[:, 2])
-        title.set_text(f"{key}: t = {res.time[i]:.1f} s")
-        return [bars, trail, *arms]
-
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=12), dpi=70)
+    animate(res, sc, path, frames=frames, title=key, mp4=False)
     return path.name
 
 
@@ -769,6 +734,7 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
     t0 = time.perf_counter()
     runs = run_cases(quick=quick)
     cases = {k: _case_entry(res, sc, wall) for k, (res, sc, wall) in runs.items()}
+    uncertainty = _unc.uncertainty_study(quick) if UNCERTAINTY_STUDY else None
     first_sc = next(iter(runs.values()))[1]
     metrics: dict[str, Any] = {
         "paper": "A",
@@ -776,9 +742,12 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "seed": first_sc.seed,
         "dt_control_s": first_sc.sim.dt_control,
         "cases": cases,
-        "checks": _checks(cases),
+        "checks": _checks(cases)
+        + _mission.mission_checks(cases)
+        + _unc.uncertainty_checks(uncertainty),
         "findings": _findings(cases),
         "arrival_tolerance_s": ARRIVAL_TOLERANCE_S,
+        "uncertainty": uncertainty,
         "python": platform.python_version(),
     }
     with atomic_directory(out_dir, kind="reproduce") as tmp:
@@ -792,14 +761,36 @@ def reproduce(out_dir: Path, quick: bool = False) -> dict[str, Any]:
                 res, sc, _ = runs[key]
                 cmp = runs[other][0] if other in runs else None
                 figures += _figures(key, res, cmp, sc, tmp)
+                figures += _inputs.input_figures(key, res, sc, tmp)
+        wind_key = next((k for k in ("spiral", "point_to_point", "grasp") if k in runs), None)
+        if wind_key is not None:
+            res, sc, _ = runs[wind_key]
+            figures.append(_inputs.wind_figure(wind_key, res, sc, tmp))
         for key in ("point_to_point", "spiral"):
             if key in runs:
                 res, sc, _ = runs[key]
                 figures.append(
                     _animation(key, res, sc, tmp / f"team_{key}.gif", frames=30 if quick else 80)
                 )
+        if "mission" in runs:
+            res, _, _ = runs["mission"]
+            figures += _mission.mission_figures(res, cases["mission"], tmp)
+            figures.append(
+                _mission.mission_animation(res, tmp / "mission.gif", frames=30 if quick else 90)
+            )
+        if uncertainty is not None:
+            figures.append(_unc.uncertainty_figure(uncertainty, tmp / "paper_a_uncertainty.png"))
         metrics["total_time_s"] = round(time.perf_counter() - t0, 1)
         metrics["figures"] = figures
         (tmp / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-        (tmp / "report.md").write_text(_report(metrics, figures, quick))
+        report = (
+            _report(metrics, figures, quick)
+            + _mission.mission_report(cases.get("mission"))
+            + _unc.uncertainty_report(uncertainty)
+        )
+        (tmp / "report.md").write_text(report)
+        from cooplift.report.html import write_report
+
+        key = next(iter(runs))
+        write_report(tmp, replay=runs[key][:2], title=f"Paper A reproduction ({key})")
     return _clean(metrics)

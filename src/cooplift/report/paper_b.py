@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report import paper_b_hold as _hold
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.result import SimulationResult
 
@@ -597,9 +598,11 @@ def reproduce(
     metrics: dict[str, Any] = {}
     figs: dict[str, list[str]] = {}
     runs: dict[str, SimulationResult] = {}
+    scs = {}
     for key, sc in case_scenarios(quick).items():
         if t_final is not None:
             sc = with_overrides(sc, {"sim.t_final": t_final})
+        scs[key] = sc
         t0 = time.perf_counter()
         res = sc.run()
         wall = time.perf_counter() - t0
@@ -613,6 +616,10 @@ def reproduce(
             seeds, t_final=t_final if t_final is not None else (1.0 if quick else None)
         )
         metrics["robustness"] = rob
+    # after the path: a hold phase (cooplift.report.paper_b_hold); not with a t_final override
+    hold = _hold.hold_study(quick) if t_final is None else None
+    if hold is not None:
+        metrics["hold"] = hold
     metrics["checks"] = [{"claim": c, "held": ok, "detail": d} for c, ok, d in _checks(metrics)]
     with atomic_directory(out_dir, kind="reproduce") as tmp:
         if figures:
@@ -622,5 +629,11 @@ def reproduce(
             if cmp:
                 figs["comparison"] = [cmp]
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
-        (tmp / "report.md").write_text(_report(metrics, figs, rob, quick))
+        (tmp / "report.md").write_text(
+            _report(metrics, figs, rob, quick) + _hold.hold_report(hold)
+        )
+        from cooplift.report.html import write_report
+
+        key = next(iter(runs))
+        write_report(tmp, replay=(runs[key], scs[key]), title=f"Paper B reproduction ({key})")
     return metrics
