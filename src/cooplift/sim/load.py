@@ -1,7 +1,7 @@
 """Load a run directory written by :meth:`SimulationResult.save` back into a result.
 
 A run directory holds ``metrics.json`` (metadata, status and metrics), the
-time series (``timeseries.csv`` or ``timeseries.npz``, one column per signal,
+time series (``timeseries.npz``, ``.parquet`` or ``.csv``, one column per signal,
 see :meth:`SimulationResult.columns`) and ``layout.json``: the names, the
 group slices and the shapes of the extras, i.e. what the flat columns do not
 say by themselves.  :func:`load_result` reads the three and rebuilds the same
@@ -114,6 +114,19 @@ def _read_columns(directory: Path) -> dict[str, np.ndarray]:
                 return {k: np.asarray(data[k]) for k in data.files}
         except (OSError, ValueError) as err:
             raise ConfigError(str(npz), f"a readable .npz file ({err})") from None
+    parquet = directory / "timeseries.parquet"
+    if parquet.is_file():
+        try:
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ConfigError(
+                str(parquet), "pyarrow to read it (pip install 'cooplift[parquet]')"
+            ) from None
+        try:
+            table = pq.read_table(parquet)
+        except (OSError, ValueError) as err:
+            raise ConfigError(str(parquet), f"a readable Parquet file ({err})") from None
+        return {name: table.column(name).to_numpy() for name in table.column_names}
     if csv_path.is_file():
         try:
             with csv_path.open(newline="") as fh:
@@ -127,7 +140,9 @@ def _read_columns(directory: Path) -> dict[str, np.ndarray]:
             raise ConfigError(str(csv_path), f"{len(header)} values per row", data.shape[1])
         return {name: data[:, i].copy() for i, name in enumerate(header)}
     raise ConfigError(
-        "DIR", "a run directory with timeseries.csv or timeseries.npz", str(directory)
+        "DIR",
+        "a run directory with timeseries.npz, timeseries.parquet or timeseries.csv",
+        str(directory),
     )
 
 
@@ -138,8 +153,8 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
     ----------
     directory
         A directory written by :meth:`SimulationResult.save` or ``cooplift run``
-        with a time series (``--timeseries csv`` or ``npz``; ``npz`` is read
-        when both exist).
+        with a time series (``--timeseries npz``, ``parquet`` or ``csv``; the
+        first of these that exists is read).
 
     Returns
     -------

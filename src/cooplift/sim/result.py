@@ -19,6 +19,7 @@ from cooplift.protocols import FloatArray
 from cooplift.sim.outdir import atomic_directory
 
 __all__ = [
+    "TIMESERIES_FORMATS",
     "ExitStatus",
     "SimulationResult",
     "Verdict",
@@ -82,6 +83,12 @@ class Verdict:
             "verdict_reasons": list(self.reasons),
             "requirements": dict(self.requirements),
         }
+
+
+#: Time-series file formats of :meth:`SimulationResult.save` (the first is the default):
+#: ``npz`` (NumPy, exact, fastest), ``parquet`` (columnar, pandas/pyarrow read it; needs
+#: the ``parquet`` extra), ``csv`` (text, exact with 17 digits, slow and large), ``none``.
+TIMESERIES_FORMATS = ("npz", "parquet", "csv", "none")
 
 
 def _norms(a: FloatArray) -> FloatArray:
@@ -343,13 +350,44 @@ class SimulationResult:
             raise
         return path
 
+    def write_parquet(self, path: str | os.PathLike[str]) -> Path:
+        """Write the time series to a Parquet file (atomically; needs ``pyarrow``).
+
+        One float64 column per name of :meth:`columns`, uncompressed;
+        ``pandas.read_parquet`` or ``pyarrow.parquet.read_table`` read it back
+        exactly.
+        """
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            from cooplift.errors import ConfigError
+
+            raise ConfigError(
+                "timeseries",
+                "npz, csv or none (parquet needs pyarrow: pip install 'cooplift[parquet]')",
+                "parquet",
+            ) from None
+        path = Path(path)
+        cols = self.columns()
+        table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".parquet")
+        os.close(fd)
+        try:
+            pq.write_table(table, tmp, compression="none")
+            publish(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
     def save(
         self,
         directory: str | os.PathLike[str],
         *,
         plots: bool = True,
         overwrite: bool = True,
-        timeseries: str = "csv",
+        timeseries: str = "npz",
         also: Callable[[Path], object] | None = None,
     ) -> Path:
         """Write ``metrics.json``, the time series and (optionally) PNG figures.
@@ -366,8 +404,10 @@ class SimulationResult:
             Update an earlier result (only once the new one is complete); only the
             files cooplift wrote there are replaced.
         timeseries
-            ``"csv"`` (``timeseries.csv``, default), ``"npz"`` (``timeseries.npz``,
-            binary and exact, fast for long runs) or ``"none"``.
+            ``"npz"`` (``timeseries.npz``, default: binary and exact, the fastest),
+            ``"parquet"`` (``timeseries.parquet``, columnar, needs pyarrow),
+            ``"csv"`` (``timeseries.csv``: text, large and slow for long runs) or
+            ``"none"`` (see :data:`TIMESERIES_FORMATS`).
         also
             Called with the staging directory to add files to the same result
             (``cooplift run`` adds ``scenario.toml`` and the animation).
@@ -378,24 +418,29 @@ class SimulationResult:
         end, so an interrupted save leaves the earlier content as it was.  A
         partial run is saved too, with ``"partial": true`` in ``metrics.json``.
         """
-        if timeseries not in ("csv", "npz", "none"):
+        if timeseries not in TIMESERIES_FORMATS:
             from cooplift.errors import ConfigError
 
-            raise ConfigError("timeseries", "'csv', 'npz' or 'none'", timeseries)
+            raise ConfigError("timeseries", ", ".join(map(repr, TIMESERIES_FORMATS)), timeseries)
         with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
             if also is not None:
                 also(tmp)
         return Path(directory)
 
-    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "csv") -> None:
+    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "npz") -> None:
         """Write the result files into an existing directory (no atomicity)."""
         meta = {"metadata": _jsonable(self.metadata), **self.metrics}
+        if self.log_every > 1:  # the saved series is thinned; the metrics above are not
+            meta["log_every"] = self.log_every
+            meta["logged_samples"] = len(range(0, self.time.size, self.log_every))
         (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
         if timeseries == "csv":
             self.write_csv(directory / "timeseries.csv")
         elif timeseries == "npz":
             self.write_npz(directory / "timeseries.npz")
+        elif timeseries == "parquet":
+            self.write_parquet(directory / "timeseries.parquet")
         if timeseries != "none":
             from cooplift.sim.load import write_layout  # what cooplift.load_result needs
 

@@ -178,7 +178,7 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
     plant = prep.plant
     dist = prep.disturbance if prep.disturbance is not None else NoDisturbance(plant.n_disturbance)
     if getattr(prep.settings, "log_every", 1) != 1:
-        return None, "sim.log_every > 1 is decimated by the Python loop"
+        return None, "SimSettings.log_every > 1 (the composed loop logs every sample)"
     comps = {"controller": prep.controller, "plant": plant, "trajectory": prep.trajectory,
              "disturbance": dist}  # fmt: skip
     plan: dict[str, KernelSpec] = {}
