@@ -120,7 +120,8 @@ def test_zero_residual_reproduces_scenario_run(name):
 
 
 def test_divergence_terminates_with_the_run_status():
-    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0, "sim.state_bound": 3.0})
+    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0, "sim.state_bound": 3.0},
+                      requirements=False)  # fmt: skip
     env.reset(seed=0)
     hi = env.action_space.high
     done = False
@@ -137,7 +138,8 @@ def test_divergence_terminates_with_the_run_status():
 
 
 def test_error_limit_is_a_verdict():
-    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0}, error_limit=0.01)
+    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0}, error_limit=0.01,
+                      requirements=False)  # fmt: skip
     env.reset(seed=0)
     done = False
     while not done:
@@ -175,3 +177,22 @@ def test_cached_reference_is_the_reference_of_every_seed(name):
         b = rollout(cached, seed, lambda o: zero)
         assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
     assert len(cached._refs) == cached._N + 1
+
+
+def test_requirements_end_the_episode_as_the_verdict_would():
+    # the scenario's own loop passes its requirements: no early end
+    env = ScenarioEnv("single-arm-line", residual=True, randomize=False,
+                      overrides={"sim.t_final": 0.3})  # fmt: skip
+    assert env._req is not None
+    _, _, info = rollout(env, 0, lambda o: np.zeros(3))
+    res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.3}).run()
+    assert res.verdict.passed and info["verdict"] == "reached t_final"
+    # no torque: the arm falls off the path, the error bound fails
+    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0})
+    _, _, info = rollout(env, 0, lambda o: np.zeros(3))
+    assert info["verdict"].startswith("verdict fail: task error of arm")
+    assert info["status"] == "completed"
+    # rotors off: the team falls to the ground
+    env = ScenarioEnv("paper-a-point-to-point", overrides={"sim.t_final": 3.0})
+    _, _, info = rollout(env, 0, lambda o: np.zeros(env.action_space.shape))
+    assert info["status"] == "ground_contact" and "below the ground" in info["verdict"]

@@ -30,7 +30,8 @@ Termination
     ``terminated`` when the run ends as the simulation loop would end it
     (state non-finite or beyond ``sim.state_bound``, a Riccati failure or
     another numerical error of the controller, a non-finite command), or when
-    ``error_limit`` is set and the task error exceeds it; ``info["status"]``
+    ``error_limit`` is set and the task error exceeds it, or the scenario's
+    requirements fail (see ``requirements``); ``info["status"]``
     is the :class:`~cooplift.sim.ExitStatus` value and ``info["verdict"]``
     says why; the failing step's reward is ``-failure_cost`` per second of
     the episode left.  ``truncated`` at ``sim.t_final``.
@@ -89,6 +90,15 @@ class ScenarioEnv(gym.Env):
         Residual action bound as a fraction of the actuator half-width.
     error_limit
         Terminate once the task error exceeds this [m] (default: never).
+    requirements
+        Also end the episode on the scenario's ``[requirements]`` (when the
+        scenario has them): a commanded input outside its actuator envelope
+        (C1, if required) or a task group's error above ``E_max`` after
+        ``error_after`` (C2) terminates with ``verdict`` "verdict fail: ...",
+        as ``scenario.run()`` would judge the run failed; a task below the
+        ground terminates with status ``ground_contact``.  The workspace
+        exit that ``scenario.run()`` judges after the run (the reference's
+        bounding box) is not checked per step.
     cache_reference
         Keep the reference of every step from the first episode and reuse it
         in later ones instead of evaluating the trajectory again (the joint
@@ -115,6 +125,7 @@ class ScenarioEnv(gym.Env):
         overrides: dict[str, Any] | None = None,
         randomize: bool = True,
         cache_reference: bool = False,
+        requirements: bool = True,
         error_scale: float = 0.01,
         effort_weight: float = 1e-3,
         residual_scale: float = 0.2,
@@ -136,6 +147,7 @@ class ScenarioEnv(gym.Env):
         self.residual = bool(residual)
         self.randomize = bool(randomize)
         self._refs: list | None = [] if cache_reference else None
+        self.use_requirements = bool(requirements)
         self.error_scale = float(error_scale)
         self.effort_weight = float(effort_weight)
         self.error_limit = None if error_limit is None else float(error_limit)
@@ -189,6 +201,14 @@ class ScenarioEnv(gym.Env):
         self.x = self.x0.copy()
         self.i = 0
         self._ref = self._reference(0)
+        self._req = None
+        resolve = getattr(sc, "resolved_requirements", None)
+        if self.use_requirements and callable(resolve):
+            self._req = resolve()
+            names = tuple(self.plant.task_names)
+            self._zcols = [i for i, n in enumerate(names) if n == "z [m]" or n.endswith(".z [m]")
+                           or n.endswith(" z [m]")]  # fmt: skip
+            self._groups = list(self.plant.task_groups.items())
         self._u = np.zeros(self.plant.n_inputs)
         self._done = False
 
@@ -266,6 +286,14 @@ class ScenarioEnv(gym.Env):
             u_cmd = a
         if not np.all(np.isfinite(u_cmd)):
             return self._fail(ExitStatus.NON_FINITE, "non-finite command")
+        envelope_fail = ""
+        req = self._req
+        if req is not None and req.actuator_envelope:
+            lo, hi = self.plant.input_limits(self.x)
+            bad = np.flatnonzero((u_cmd < lo) | (u_cmd > hi))
+            if bad.size:
+                name = self.plant.input_names[int(bad[0])]
+                envelope_fail = f"commanded {name} outside its actuator envelope at t = {t:.4g} s"
         u_app, _ = self.plant.actuate(self.x, u_cmd)
         self._u = np.asarray(u_app, dtype=float)
         plant, dist, u = self.plant, self.disturbance, self._u
@@ -300,11 +328,36 @@ class ScenarioEnv(gym.Env):
         terminated = False
         if self.error_limit is not None and err > self.error_limit:
             terminated, verdict = True, f"task error {err:.4g} m above error_limit"
+        if req is not None and not terminated:
+            why = envelope_fail or self._requirement_failure(t1)
+            if why.startswith("ground:"):
+                return self._fail(ExitStatus.GROUND_CONTACT, why.removeprefix("ground: "))
+            if why:
+                terminated, verdict = True, f"verdict fail: {why}"
         truncated = self.i >= self._N
         if truncated and not terminated:
             verdict = "reached t_final"
         self._done = terminated or truncated
         return self._obs(), float(reward), terminated, truncated, self._info(status, verdict, err)
+
+    def _requirement_failure(self, t: float) -> str:
+        """The first failed requirement after a step (ground contact, error bound), or ``""``."""
+        req = self._req
+        y = self.plant.task_output(self.x)
+        if req.ground_z is not None and self._zcols:
+            z = float(np.min(y[self._zcols]))
+            if z < req.ground_z - req.ground_tolerance:
+                floor = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
+                return f"ground: the task went below the ground: z = {z:.3f} m < {floor}, t = {t:.4g} s"
+        yd = self._ref.task
+        if t >= req.error_after and yd.shape == y.shape:
+            e = y - yd
+            for name, sl in self._groups:
+                en = float(np.sqrt(np.sum(e[sl] ** 2)))
+                if en > req.error_bound:
+                    return (f"task error of {name} {en * 1e3:.3g} mm above E_max "
+                            f"{req.error_bound * 1e3:.3g} mm at t = {t:.4g} s")  # fmt: skip
+        return ""
 
     def _fail(self, status: ExitStatus, message: str):
         self._done = True
