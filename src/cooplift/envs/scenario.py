@@ -348,7 +348,10 @@ class ScenarioEnv(gym.Env):
             z = float(np.min(y[self._zcols]))
             if z < req.ground_z - req.ground_tolerance:
                 floor = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
-                return f"ground: the task went below the ground: z = {z:.3f} m < {floor}, t = {t:.4g} s"
+                return (
+                    f"ground: the task went below the ground: z = {z:.3f} m < {floor} "
+                    f"at t = {t:.4g} s"
+                )
         yd = self._ref.task
         if t >= req.error_after and yd.shape == y.shape:
             e = y - yd
