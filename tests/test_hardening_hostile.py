@@ -142,3 +142,14 @@ def test_store_metadata_is_printed_literally(tmp_path, capsys):
     out = cap.out + cap.err
     assert "\x1b" not in out and "\x07" not in out
     assert "\\x1b]0;pwned\\x07" in out and "a\\x1b[2Jb" in out
+
+
+def test_a_scenario_name_cannot_steer_the_default_output_path(tmp_path, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    f = _hostile_scenario(work, '"../../escaped"')
+    assert main(["run", str(f), "--set", "sim.t_final=0.01", "--no-plots", "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
+    (made,) = (work / "out").iterdir()
+    assert made.name == "_.._escaped" or "escaped" in made.name

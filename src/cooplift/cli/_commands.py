@@ -125,7 +125,7 @@ def run(
     if timeseries not in ("csv", "npz", "none"):
         raise ConfigError("--timeseries", "csv, npz or none", timeseries)
     sc = load_with_sets(scenario, sets or [])
-    target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
+    target = out if out is not None else Path("out") / safe_name(sc.name or Path(scenario).stem)
     check_output_directory(target)
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries)
@@ -135,6 +135,12 @@ def run(
     if res.status is ExitStatus.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def safe_name(name: str) -> str:
+    """A scenario name as one directory name (no separators, no '..', no control characters)."""
+    out = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name).strip(".")
+    return out[:100] or "result"
 
 
 def check_output_directory(target: Path, *, option: str = "--out") -> Path:

@@ -94,7 +94,7 @@ def dlcc(
     from cooplift.capacity.journal import EvaluationJournal, journal_path, search_id
     from cooplift.capacity.scenario import current_policy, select
     from cooplift.cli import literal as escape
-    from cooplift.cli._commands import check_output_directory, load_with_sets
+    from cooplift.cli._commands import check_output_directory, load_with_sets, safe_name
     from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
 
@@ -105,7 +105,7 @@ def dlcc(
         raise ConfigError("--workers", "an integer >= 1", workers)
     n = workers
     target = (
-        out if out is not None else Path("out") / "dlcc" / _slug(sc.name or Path(scenario).stem)
+        out if out is not None else Path("out") / "dlcc" / safe_name(sc.name or Path(scenario).stem)
     )
     check_output_directory(target)
     err = Console(stderr=True)
