@@ -18,6 +18,15 @@ from cooplift.errors import StoreError
 from cooplift.sweeps.runner import open_sweep, run_sweep
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default, so Python turns it into KeyboardInterrupt.
+
+    A shell starts background jobs with SIGINT ignored and children inherit that; a
+    test suite run in the background would otherwise test nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _spec(tmp_path: Path, n: int, t_final: float = 0.05) -> Path:
     spec = tmp_path / "s.toml"
     masses = ", ".join(f"{0.5 + 0.001 * i:.3f}" for i in range(n))
@@ -35,6 +44,14 @@ def _rows(db: Path) -> tuple[int, int]:
         return tuple(con.execute("SELECT count(*), count(DISTINCT case_key) FROM cases").fetchone())
     finally:
         con.close()
+
+
+def _rows_or_zero(db: Path) -> int:
+    """Rows stored so far; 0 while the store is still being created."""
+    try:
+        return _rows(db)[0] if db.exists() else 0
+    except sqlite3.Error:
+        return 0
 
 
 def _one_line(capsys, *needles: str) -> None:
@@ -107,11 +124,11 @@ def test_two_sweeps_on_one_store_the_second_is_refused_then_resumes(tmp_path, ca
     first = subprocess.Popen(
         [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
          "--workers", "1", "-q", "--no-report"],
-        stderr=subprocess.PIPE, text=True,
+        stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )  # fmt: skip
     try:
         deadline = time.time() + 120
-        while not db.exists() or _rows(db)[0] < 1:
+        while _rows_or_zero(db) < 1:
             assert first.poll() is None, first.communicate()
             assert time.time() < deadline
             time.sleep(0.1)

@@ -16,6 +16,15 @@ ARGS = ["single-arm-line", "--set", "sim.engine=python", "--set", "sim.t_final=2
         "--workers", "1", "--no-plots", "-q"]  # fmt: skip
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default, so Python turns it into KeyboardInterrupt.
+
+    A shell starts background jobs with SIGINT ignored and children inherit that; a
+    test suite run in the background would otherwise test nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _answer(out: Path) -> tuple[dict, list]:
     summary = json.loads((out / "dlcc.json").read_text())
     details = json.loads((out / "dlcc_details.json").read_text())
@@ -42,7 +51,8 @@ def test_sigint_then_resume_gives_the_uninterrupted_answer(tmp_path):
     out = tmp_path / "cut"
     jpath = journal_path(out)
     proc = subprocess.Popen([sys.executable, "-m", "cooplift", "dlcc", *ARGS, "--out", str(out)],
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)  # fmt: skip
     deadline = time.time() + 120
     while _journal_lines(jpath) < 3:
         assert proc.poll() is None, proc.communicate()

@@ -15,6 +15,15 @@ import pytest
 pytestmark = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to list processes")
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default, so Python turns it into KeyboardInterrupt.
+
+    A shell starts background jobs with SIGINT ignored and children inherit that; a
+    test suite run in the background would otherwise test nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _children(pid: int) -> set[int]:
     """Every live descendant of ``pid`` (from /proc)."""
     parent: dict[int, int] = {}
@@ -72,7 +81,7 @@ def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path, set[int]]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "cooplift", "sweep", str(_spec(tmp_path)), "--db", str(db),
          "--workers", "2", "--no-report", "-q"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )  # fmt: skip
     deadline = time.time() + 120
     while _rows(db) < 2:
