@@ -5,8 +5,11 @@ Exit codes (also in the README):
 - 0: success;
 - 1: an internal error (a bug: please report it, the traceback is shown);
 - 2: bad input (a scenario field, a file, an option): one line naming it;
-- 3: the run ended early with a recorded status (diverged, non-finite,
-  Riccati failure): the partial result is saved and marked ``"partial": true``;
+- 3: the run ended early with a recorded status (diverged, ground contact,
+  non-finite, Riccati failure): the partial result is saved and marked
+  ``"partial": true``;
+- 4: with ``run --check``: the run failed its verdict (any ``[requirements]``
+  not met, an early end included);
 - 130: interrupted (Ctrl-C, or SIGTERM as sent by ``timeout`` and batch
   schedulers, which is handled the same way).
 """
@@ -23,7 +26,17 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_PARTIAL = 3
+EXIT_VERDICT = 4
 EXIT_INTERRUPTED = 130
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        from cooplift import __version__
+
+        typer.echo(f"cooplift {__version__}")
+        raise typer.Exit(0)
+
 
 app = typer.Typer(
     name="cooplift",
@@ -33,6 +46,19 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        help="Print the version and exit.",
+        callback=_version_callback,
+        is_eager=True,
+    ),
+) -> None:
+    """Design, simulate and stress-test controllers for robot teams carrying one payload."""
 
 
 def _register() -> None:

@@ -65,7 +65,7 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
         "n_cases": len(plan.cases),
         "axes": plan.axes,
         "error_bound": plan.error_bound,
-        "error_after": spec.error_after,
+        "error_after": plan.error_after,
         "spec": spec.model_dump(mode="json"),
     }
     rows = [(c.index, c.key, json.dumps(c.params, sort_keys=True)) for c in plan.cases]
@@ -107,7 +107,15 @@ def run_sweep(
     done = store.done_keys()
     index = store.plan_index()  # a reordered spec keeps the indices of the store's plan
     todo = [
-        CaseTask(index.get(c.key, c.index), c.key, c.params, c.doc, c.error_bound, c.error_after)
+        CaseTask(
+            index.get(c.key, c.index),
+            c.key,
+            c.params,
+            c.doc,
+            c.error_bound,
+            c.error_after,
+            c.scenario,
+        )
         for c in plan.cases
         if c.key not in done
     ]

@@ -35,7 +35,7 @@ import itertools
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -150,10 +150,15 @@ class SweepSpec(Strict):
     )
     seed: int = Field(0, ge=0, description="Seed of the random sampling.")
     error_bound: float | None = Field(
-        None, gt=0, description="E_max of the pass criterion [m]; default by scenario kind."
+        None,
+        gt=0,
+        description="E_max of the pass criterion [m]; default: the scenario's [requirements].",
     )
-    error_after: float = Field(
-        0.0, ge=0, description="Apply E_max from this time of each run on [s] (default 0)."
+    error_after: float | None = Field(
+        None,
+        ge=0,
+        description="Apply E_max from this time of each run on [s]; default: the scenario's "
+        "[requirements] (0 unless it says otherwise).",
     )
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="Dotted-path overrides applied to every case."
@@ -213,6 +218,9 @@ class Case:
         E_max of the pass criterion [m].
     error_after
         E_max applies from this time on [s].
+    scenario
+        The validated scenario object itself (its class and plugin references),
+        which the worker runs; ``doc`` is its record in the store.
     """
 
     index: int
@@ -221,6 +229,7 @@ class Case:
     doc: dict[str, Any]
     error_bound: float
     error_after: float = 0.0
+    scenario: Any = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -232,6 +241,7 @@ class SweepPlan:
     kind: str
     error_bound: float
     cases: list[Case]
+    error_after: float = 0.0
 
     @property
     def plan_hash(self) -> str:
@@ -288,7 +298,9 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
         fixed = _apply(base, spec.overrides)
     except ConfigError as err:
         raise ConfigError(f"overrides.{err.field}", err.expected, err.got) from None
-    e_max = spec.error_bound if spec.error_bound is not None else _bound(fixed.kind)
+    req = fixed.resolved_requirements()
+    e_max = spec.error_bound if spec.error_bound is not None else req.error_bound
+    e_after = spec.error_after if spec.error_after is not None else req.error_after
 
     # each axis value on its own, so that an error names the axis and the entry
     for i, ax in enumerate(spec.axes):
@@ -330,7 +342,7 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
             where = ", ".join(f"{k}={v!r}" for k, v in params.items())
             raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
         doc = sc.model_dump(mode="json", exclude_none=True)
-        ident = {"scenario": doc, "error_bound": e_max, "error_after": spec.error_after}
+        ident = {"scenario": doc, "error_bound": e_max, "error_after": e_after}
         key = hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
         if key in seen:  # two axis values that give the same scenario
             raise ConfigError(
@@ -339,14 +351,14 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
         seen.add(key)
         if check:
             _check_case(sc, params)
-        cases.append(Case(len(cases), key, params, doc, e_max, spec.error_after))
-    return SweepPlan(spec, source, base.kind, e_max, cases)
+        cases.append(Case(len(cases), key, params, doc, e_max, e_after, sc))
+    return SweepPlan(spec, source, base.kind, e_max, cases, e_after)
 
 
 def check_cases(plan: SweepPlan) -> None:
     """Build every case of ``plan`` as ``cooplift run`` would; the first that cannot run raises."""
     for c in plan.cases:
-        _check_case(parse_scenario(c.doc), c.params)
+        _check_case(c.scenario if c.scenario is not None else parse_scenario(c.doc), c.params)
 
 
 def _check_case(sc: ScenarioBase, params: Mapping[str, Any]) -> None:
