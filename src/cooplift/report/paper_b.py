@@ -597,9 +597,11 @@ def reproduce(
     metrics: dict[str, Any] = {}
     figs: dict[str, list[str]] = {}
     runs: dict[str, SimulationResult] = {}
+    scs = {}
     for key, sc in case_scenarios(quick).items():
         if t_final is not None:
             sc = with_overrides(sc, {"sim.t_final": t_final})
+        scs[key] = sc
         t0 = time.perf_counter()
         res = sc.run()
         wall = time.perf_counter() - t0
@@ -623,4 +625,8 @@ def reproduce(
                 figs["comparison"] = [cmp]
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
         (tmp / "report.md").write_text(_report(metrics, figs, rob, quick))
+        from cooplift.report.html import write_report
+
+        key = next(iter(runs))
+        write_report(tmp, replay=(runs[key], scs[key]), title=f"Paper B reproduction ({key})")
     return metrics
