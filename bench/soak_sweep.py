@@ -2,7 +2,9 @@
 
 Runs one sweep uninterrupted (the reference), then the same sweep into a new
 file while killing its driver with SIGKILL at random intervals and starting it
-again, until a run ends by itself.  Then compares the two stores case by case:
+again, until a run ends by itself.  (The first run checks every case before it
+creates its store; the first kill comes 4-10 s after the store exists, since a
+kill before that only repeats the check.)  Then compares the two stores case by case:
 every case must be present exactly once (0 lost, 0 duplicated) with the same
 result columns (everything except ``wall_s``, ``worker`` and ``finished_at``),
 and no process of a killed driver may outlive it (its spawn workers and the
@@ -83,6 +85,19 @@ def _sweep_cmd(spec: Path, db: Path, workers: int) -> list[str]:
             "--workers", str(workers), "--no-report", "-q"]  # fmt: skip
 
 
+def _has_plan(db: Path) -> bool:
+    if not db.exists():
+        return False
+    try:
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return con.execute("SELECT count(*) FROM plan").fetchone()[0] > 0
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return False
+
+
 def _rows(db: Path) -> dict[str, tuple]:
     con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
     try:
@@ -136,6 +151,12 @@ def main() -> int:
     t0 = time.perf_counter()
     while True:
         proc = subprocess.Popen(_sweep_cmd(spec, soak_db, args.workers))
+        if not _has_plan(soak_db):
+            # the first run checks every case before it creates the store (nothing is
+            # written before that); a kill in that phase only repeats it, so the clock
+            # of the first kill starts once the store exists
+            while proc.poll() is None and not _has_plan(soak_db):
+                time.sleep(0.1)
         life = rng.uniform(args.kill_min, args.kill_max)
         try:
             code = proc.wait(timeout=life)
