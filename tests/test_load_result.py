@@ -52,7 +52,7 @@ def result(request):
     return sc.run()
 
 
-@pytest.mark.parametrize("fmt", ["csv", "npz"])
+@pytest.mark.parametrize("fmt", ["csv", "npz", "parquet"])
 def test_round_trip_is_exact(result, fmt, tmp_path):
     out = result.save(tmp_path / "run", plots=False, timeseries=fmt)
     back = cooplift.load_result(out)
