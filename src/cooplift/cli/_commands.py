@@ -189,7 +189,7 @@ def run(
     if log_every is not None:
         sets = [*(sets or []), f"sim.log_every={log_every}"]
     sc = load_with_sets(scenario, sets or [])
-    target = out if out is not None else Path("out") / (sc.name or Path(scenario).stem)
+    target = out if out is not None else Path("out") / safe_name(sc.name or Path(scenario).stem)
     check_output_directory(target)
     res = _progress_run(sc, quiet)
     res.save(target, plots=not no_plots, timeseries=timeseries,
@@ -207,6 +207,12 @@ def run(
     if check and (res.verdict is None or not res.verdict.passed):
         return EXIT_VERDICT
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def safe_name(name: str) -> str:
+    """A scenario name as one directory name (no separators, no '..', no control characters)."""
+    out = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name).strip(".")
+    return out[:100] or "result"
 
 
 def _run_extras(res, sc, directory: Path, animate: bool) -> None:

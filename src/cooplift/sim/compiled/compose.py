@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
@@ -95,10 +96,10 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
         T[i] = t
         for j in range(n):
             X[i, j] = x[j]
-        for j in range(qr.shape[0]):
+        for j in range({nq}):
             RP[i, j] = qr[j]
             RV[i, j] = qdr[j]
-        for j in range(y.shape[0]):
+        for j in range({ny}):
             Y[i, j] = y[j]
             YR[i, j] = task[j]
         for j in range(m):
@@ -107,7 +108,7 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
             SAT[i, j] = ua[j] != u[j]
             LO[i, j] = lo[j]
             HI[i, j] = hi[j]
-        for j in range(diag.shape[0]):
+        for j in range({nk}):
             DG[i, j] = diag[j]
         if i == N:
             break
@@ -153,7 +154,13 @@ def _spec_of(role: str, obj: Any) -> tuple[KernelSpec | None, str]:
     fn = getattr(obj, "compiled", None)
     if not callable(fn):
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
-    spec = fn()
+    try:
+        spec = fn()
+    except Exception as err:  # a broken compiled() is the component's bug: say whose
+        msg = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise ConfigError(
+            "sim.engine", f"a {role} whose compiled() works ({component_name(obj)}: {msg})"
+        ) from None
     if spec is None:
         why = getattr(obj, "compiled_reason", None)
         why = why() if callable(why) else "compiled() returned None"
@@ -171,7 +178,7 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
     plant = prep.plant
     dist = prep.disturbance if prep.disturbance is not None else NoDisturbance(plant.n_disturbance)
     if getattr(prep.settings, "log_every", 1) != 1:
-        return None, "sim.log_every > 1 is decimated by the Python loop"
+        return None, "SimSettings.log_every > 1 (the composed loop logs every sample)"
     comps = {"controller": prep.controller, "plant": plant, "trajectory": prep.trajectory,
              "disturbance": dist}  # fmt: skip
     plan: dict[str, KernelSpec] = {}
@@ -201,20 +208,23 @@ def _ref(path: str) -> tuple[str, str]:
     return module, attr
 
 
-def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
+def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     refs = (
         *(plan[role].functions[slot] for role in ROLES for slot in SLOTS[role]),
         *(len(plan[role].params) * 1000 + len(plan[role].state) for role in ROLES),
         n,
         m,
+        nq,
+        ny,
+        nk,
     )
     mod = _LOADED.get(refs)
     if mod is None:
-        mod = _LOADED[refs] = _build_loop_module(plan, n, m)
+        mod = _LOADED[refs] = _build_loop_module(plan, n, m, nq, ny, nk)
     return mod
 
 
-def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
+def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     names: list[str] = []
     imports: list[str] = []
     deps: list[Path] = []
@@ -240,7 +250,8 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int):
             if items:
                 unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
         extra[key] = "".join(f", {v}" for v in names_p + names_s)
-    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), n=n, m=m,
+    dims = dict(n=n, m=m, nq=nq, ny=ny, nk=nk)
+    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), **dims,
                             unpack="\n".join(unpack) or "    pass", **extra, **codes)  # fmt: skip
     text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
     digest = hashlib.sha256(text.encode())
@@ -280,7 +291,6 @@ def _args(t: tuple) -> tuple:
 def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`)."""
     plant = prep.plant
-    mod = _loop_module(plan, int(plant.n_states), int(plant.n_inputs))
     st = prep.settings
     N, sub, dt = st.n_control_steps, st.substeps, st.dt_control
     x = np.array(prep.x0, dtype=float)
@@ -290,6 +300,7 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     nq = ref0.position.shape[0]
     ctrl = plan["controller"]
     nk = sum(int(v) for v in ctrl.diagnostics.values())
+    mod = _loop_module(plan, n, m, nq, ny, nk)
     n1 = N + 1
     T = np.zeros(n1)
     X, UC, UA = np.zeros((n1, n)), np.zeros((n1, m)), np.zeros((n1, m))
@@ -303,11 +314,18 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     p, t_, d_ = plan["plant"], plan["trajectory"], plan["disturbance"]
     comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
                  _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
+    logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
     i, k = 0, 0
     while True:
-        code, i, req = mod.loop(i, N, sub, dt, st.state_bound, x, *comp_args,
-                                T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, *scratch)  # fmt: skip
+        try:
+            code, i, req = mod.loop(i, N, sub, dt, st.state_bound, x, *comp_args, *logs, *scratch)
+        except NumbaError as err:  # a kernel that does not compile with its records
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
+            raise ConfigError(
+                "sim.engine", f"kernels that compile together ({names}): {first}"
+            ) from None
         if code == RUN_NEED_SOLVE:
             t = i * dt
             if ctrl.on_request is None:
