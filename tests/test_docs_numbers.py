@@ -37,6 +37,7 @@ def test_a_moved_number_fails_the_check(tmp_path):
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(dn.ROOT / rel, dst)
     shutil.copytree(dn.ROOT / dn.NUMBERS_DIR, tmp_path / dn.NUMBERS_DIR)
+    shutil.copytree(dn.ROOT / dn.DATA_DIR, tmp_path / dn.DATA_DIR)
     assert dn.check(tmp_path) == []
     path = tmp_path / dn.NUMBERS_DIR / "dlcc.json"
     data = json.loads(path.read_text())
@@ -56,3 +57,15 @@ def test_unknown_markers_are_errors():
         dn.render_text("<!--n:dlcc/nope:.2f-->1<!--/n-->", dn.load_numbers())
     with pytest.raises(dn.NumbersError, match="unknown renderer"):
         dn.render_text("<!-- numbers: nope -->\n<!-- /numbers -->", dn.load_numbers())
+
+
+def test_inline_values_pick_rows_by_their_fields_and_scale_units():
+    from cooplift.report.docs_numbers import NumbersError, render_text
+
+    rows = [{"law": "a", "k": 1.0, "e": [0.0123]}, {"law": "b", "k": 1, "e": [0.5]}]
+    data = {"s": {"rows": rows}}
+    a, b = "<!--n:s/rows/law=a,k=1/e/0:mm.1f-->", "<!--n:s/rows/law=b/e/0:pct.0f-->"
+    text = f"{a}?<!--/n--> {b}?<!--/n-->"
+    assert render_text(text, data) == f"{a}12.3<!--/n--> {b}50<!--/n-->"
+    with pytest.raises(NumbersError, match="2 rows match"):
+        render_text("<!--n:s/rows/k=1/e/0:.1f-->?<!--/n-->", data)
