@@ -100,4 +100,6 @@ def test_engine_compiled_is_refused_where_there_is_no_compiled_loop():
     # a decimated log is thinned outside the loops: the compiled loop still runs
     arm = with_overrides(load_scenario("single-arm-line"), {"sim.log_every": 10})
     res = with_overrides(arm, {"sim.engine": "compiled", "sim.t_final": 0.1}).run()
-    assert res.status.ok and res.time.size == 11
+    # the result keeps every sample (metrics need them); only the saved series is thinned
+    assert res.status.ok and res.time.size == 101 and res.log_every == 10
+    assert res.columns()["t [s]"].size == 11

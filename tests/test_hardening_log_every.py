@@ -50,7 +50,7 @@ def test_dlcc_and_verdicts_are_independent_of_log_every():
 def test_saved_series_keep_every_kth_sample(tmp_path):
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1, "sim.log_every": 10})
     res = sc.run()
-    res.save(tmp_path / "r", plots=True)
+    res.save(tmp_path / "r", plots=True, timeseries="csv")
     with open(tmp_path / "r" / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))[1:]
     n = res.time.size

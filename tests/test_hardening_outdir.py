@@ -96,14 +96,14 @@ def test_an_earlier_result_is_recognised_by_its_marker_only(tmp_path, capsys):
     assert main([*args, *FAST]) == 0
     marker = json.loads((out / MARKER).read_text())
     assert marker["format"] == "cooplift-result" and marker["version"] == MARKER_VERSION
-    assert set(marker["files"]) == {"metrics.json", "timeseries.csv", "layout.json",
+    assert set(marker["files"]) == {"metrics.json", "timeseries.npz", "layout.json",
                                     "scenario.toml"}  # fmt: skip
     # a file the user adds to a result is kept when the result is replaced
     (out / "notes.md").write_text("my notes")
-    assert main([*args, "--set", "sim.t_final=0.02", "--timeseries", "npz"]) == 0
+    assert main([*args, "--set", "sim.t_final=0.02", "--timeseries", "csv"]) == 0
     assert (out / "notes.md").read_text() == "my notes"
-    assert not (out / "timeseries.csv").exists()  # ours, no longer part of the result
-    assert (out / "timeseries.npz").exists()
+    assert not (out / "timeseries.npz").exists()  # ours, no longer part of the result
+    assert (out / "timeseries.csv").exists()
     assert json.loads((out / "metrics.json").read_text())["duration_s"] == pytest.approx(0.02, 0.1)
     # a marker of another format version is not ours
     (out / MARKER).write_text(json.dumps({**marker, "version": 999}))
