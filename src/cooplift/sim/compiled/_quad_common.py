@@ -5,21 +5,19 @@ same order of operations where it matters), so that
 :mod:`cooplift.sim.compiled.quad_team` reproduces :func:`cooplift.sim.simulate`
 to rounding:
 
-- :func:`rotation` <- :func:`cooplift.plants.quad_team.rotation_matrix`;
-- :func:`team_derivative` <- :func:`cooplift.plants.quad_team.team_derivative`;
+- (``rotation`` and ``team_derivative`` are the plant's own kernels,
+  :mod:`cooplift.plants._quad_kernels`, imported here);
 - :func:`measured_structure` <- ``measure_quadrotor``, the optional sensor
   noise of ``DecentralisedTeamController`` (draws supplied by the caller) and
   ``structure_from_measurement`` (SPEC §2 A2);
 - :func:`euler_state` <- :func:`cooplift.plants.quad_team.team_euler_state`
   (the centralised baseline);
-- :func:`trajectory_eval` <- :class:`~cooplift.trajectories.spatial.Spiral`,
-  :class:`~cooplift.trajectories.spatial.QuinticPose`,
-  :class:`~cooplift.trajectories.spatial.HoldPose`;
+- ``trajectory_eval`` is the trajectories' own kernel
+  (:func:`cooplift.trajectories._spatial_kernels.pose_eval`);
 - :func:`wind_eval` <- :class:`~cooplift.disturbances.ConstantWind`,
-  :class:`~cooplift.disturbances.DiscreteGust`, and
+  :class:`~cooplift.disturbances.DiscreteGust` (its own gust kernel), and
   :class:`~cooplift.disturbances.DrydenTurbulence` read from its pre-drawn
   sample table (alone or summed with the others);
-- :func:`rotational_sdc` <- :func:`cooplift.controllers.quad_sdre.rotational_sdc`.
 
 All are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -30,36 +28,25 @@ import math
 
 from numba import njit
 
-# trajectory codes (first entry of the ``traj`` vector)
-TRAJ_SPIRAL = 0.0
-TRAJ_QUINTIC = 1.0
-TRAJ_HOLD = 2.0
-TRAJ_SIZE = 12
+from cooplift.disturbances import _kernels as DK
+from cooplift.plants._quad_kernels import cross3 as _cross
+from cooplift.plants._quad_kernels import mv3 as _mv3
+from cooplift.plants._quad_kernels import rotation, team_derivative  # noqa: F401
+
+# the pose trajectories' records and their kernel (the trajectories' own)
+from cooplift.trajectories._spatial_kernels import (  # noqa: F401
+    TRAJ_HOLD,
+    TRAJ_QUINTIC,
+    TRAJ_SIZE,
+    TRAJ_SPIRAL,
+)
+from cooplift.trajectories._spatial_kernels import pose_eval as trajectory_eval  # noqa: F401
 
 # wind vector layout: [base type, v0, v1, v2, t0, T_g, t1, turbulence, dryden dt]
 WIND_NONE = 0.0
 WIND_CONSTANT = 1.0
 WIND_GUST = 2.0
 WIND_SIZE = 9
-
-
-@njit(cache=True)
-def rotation(q, R):
-    """Rotation matrix of the (not necessarily unit) quaternion ``q`` into ``R`` (3, 3)."""
-    nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    w = q[0] / nrm
-    x = q[1] / nrm
-    y = q[2] / nrm
-    z = q[3] / nrm
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - w * z)
-    R[0, 2] = 2 * (x * z + w * y)
-    R[1, 0] = 2 * (x * y + w * z)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - w * x)
-    R[2, 0] = 2 * (x * z - w * y)
-    R[2, 1] = 2 * (y * z + w * x)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
 @njit(cache=True)
@@ -98,19 +85,6 @@ def euler_state(x, R, rates, z):
     z[9] = x[3]
     z[10] = x[1]
     z[11] = x[4]
-
-
-@njit(cache=True)
-def _mv3(M, v, out):
-    for i in range(3):
-        out[i] = M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2]
-
-
-@njit(cache=True)
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
 
 
 @njit(cache=True)
@@ -243,61 +217,6 @@ def measured_structure(x, r, Rz, sig, nz, noisy, R, Rq, Rs, v3a, v3b, wq, rates,
 
 
 @njit(cache=True)
-def trajectory_eval(traj, t, pos, vel, acc):
-    """Pose reference ``(x, y, z, psi)``, its rate and acceleration at ``t``.
-
-    ``traj``: ``[TRAJ_SPIRAL, r, w, z0, climb, cx, cy, yaw]``,
-    ``[TRAJ_QUINTIC, T, t0, start(4), goal(4)]`` or ``[TRAJ_HOLD, pose(4)]``.
-    """
-    kind = traj[0]
-    if kind == TRAJ_SPIRAL:
-        r = traj[1]
-        w = traj[2]
-        c = math.cos(w * t)
-        s = math.sin(w * t)
-        pos[0] = traj[5] + r * c
-        pos[1] = traj[6] + r * s
-        pos[2] = traj[3] + traj[4] * t
-        pos[3] = traj[7]
-        vel[0] = -r * w * s
-        vel[1] = r * w * c
-        vel[2] = traj[4]
-        vel[3] = 0.0
-        acc[0] = -r * w * w * c
-        acc[1] = -r * w * w * s
-        acc[2] = 0.0
-        acc[3] = 0.0
-    elif kind == TRAJ_QUINTIC:
-        T = traj[1]
-        tau = (t - traj[2]) / T
-        if tau <= 0.0:
-            s = 0.0
-            ds = 0.0
-            dds = 0.0
-        elif tau >= 1.0:
-            s = 1.0
-            ds = 0.0
-            dds = 0.0
-        else:
-            t2 = tau * tau
-            t3 = math.pow(tau, 3.0)
-            s = 10 * t3 - 15 * t3 * tau + 6 * t3 * t2
-            ds = 30 * t2 - 60 * t3 + 30 * t2 * t2
-            dds = 60 * tau - 180 * t2 + 120 * t3
-        T2 = math.pow(T, 2.0)
-        for j in range(4):
-            d = traj[7 + j] - traj[3 + j]
-            pos[j] = traj[3 + j] + s * d
-            vel[j] = ds / T * d
-            acc[j] = dds / T2 * d
-    else:
-        for j in range(4):
-            pos[j] = traj[1 + j]
-            vel[j] = 0.0
-            acc[j] = 0.0
-
-
-@njit(cache=True)
 def wind_eval(wind, table, t, out):
     """World-frame wind velocity at ``t`` into ``out`` (3,).
 
@@ -309,17 +228,7 @@ def wind_eval(wind, table, t, out):
         for j in range(3):
             out[j] = wind[1 + j]
     elif kind == WIND_GUST:
-        t0 = wind[4]
-        tg = wind[5]
-        t1 = wind[6]
-        if t <= t0 or t >= t1 + tg:
-            prof = 0.0
-        elif t < t0 + tg:
-            prof = 0.5 * (1.0 - math.cos(math.pi * (t - t0) / tg))
-        elif t <= t1:
-            prof = 1.0
-        else:
-            prof = 0.5 * (1.0 + math.cos(math.pi * (t - t1) / tg))
+        prof = DK.gust_profile(t, wind[4], wind[5], wind[6])
         for j in range(3):
             out[j] = prof * wind[1 + j]
     else:
@@ -331,138 +240,6 @@ def wind_eval(wind, table, t, out):
         a = s - k
         for j in range(3):
             out[j] = out[j] + ((1.0 - a) * table[k, j] + a * table[k + 1, j])
-
-
-@njit(cache=True)
-def rotational_sdc(xr, lp, omega_bar, A, B):
-    """SPEC §3 ``(A_r, B_r)`` into ``A`` (6, 6), ``B`` (6, 3).
-
-    ``lp[4:11]`` = ``(I_x, I_y, I_z, K_fa x, y, z, J_r)`` of the nominal model.
-    """
-    Ix = lp[4]
-    Iy = lp[5]
-    Iz = lp[6]
-    jr = lp[10]
-    dph = xr[1]
-    dth = xr[3]
-    dps = xr[5]
-    for i in range(6):
-        for j in range(6):
-            A[i, j] = 0.0
-        for j in range(3):
-            B[i, j] = 0.0
-    A[0, 1] = 1.0
-    A[2, 3] = 1.0
-    A[4, 5] = 1.0
-    A[1, 1] = -lp[7] / Ix * abs(dph)
-    A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
-    A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
-    A[3, 3] = -lp[8] / Iy * abs(dth)
-    A[5, 1] = (Ix - Iy) / Iz * dth
-    A[5, 5] = -lp[9] / Iz * abs(dps)
-    B[1, 0] = 1.0 / Ix
-    B[3, 1] = 1.0 / Iy
-    B[5, 2] = 1.0 / Iz
-
-
-@njit(cache=True)
-def team_derivative(
-    x, om, wind, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wk, xd
-):
-    """Rigid-team dynamics (see :func:`cooplift.plants.quad_team.team_derivative`) into ``xd``.
-
-    ``wk`` is a float workspace of at least ``48 + 7 * nb`` entries
-    (``nb`` = quadrotors + payload).
-    """
-    nb = rb.shape[0]
-    nq = ang.shape[0]
-    nin = om.shape[0]
-    R = wk[0:9].reshape((3, 3))
-    RS = wk[9:18].reshape((3, 3))
-    U = wk[18:22]
-    tau = wk[22:25]
-    Iw = wk[25:28]
-    cr = wk[28:31]
-    sfb = wk[31:34]
-    tmp = wk[34:37]
-    vb = wk[48 : 48 + 3 * nb].reshape((nb, 3))
-    fb = wk[48 + 3 * nb : 48 + 6 * nb].reshape((nb, 3))
-    q = x[6:10]
-    w = x[10:13]
-    qq = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
-    rotation(q, R)
-    for r in range(4):
-        acc = 0.0
-        for j in range(nin):
-            acc += Wm[r, j] * (om[j] * om[j])
-        U[r] = acc
-    gsum = 0.0
-    for j in range(nin):
-        gsum += gyro[j] * om[j]
-    tau[0] = U[1] + gsum * w[1]
-    tau[1] = U[2] + gsum * -w[0]
-    tau[2] = U[3] + gsum * 0.0
-    # translational drag on each body's relative airspeed, and its moment
-    w0 = w[0]
-    w1 = w[1]
-    w2 = w[2]
-    for i in range(3):
-        RS[i, 0] = R[i, 0] * 0.0 + R[i, 1] * w2 + R[i, 2] * -w1
-        RS[i, 1] = R[i, 0] * -w2 + R[i, 1] * 0.0 + R[i, 2] * w0
-        RS[i, 2] = R[i, 0] * w1 + R[i, 1] * -w0 + R[i, 2] * 0.0
-    for b in range(nb):
-        for i in range(3):
-            vb[b, i] = x[3 + i] + (rb[b, 0] * RS[i, 0] + rb[b, 1] * RS[i, 1] + rb[b, 2] * RS[i, 2])
-            fb[b, i] = kft[b, i] * (wind[i] - vb[b, i])
-    tx = 0.0
-    ty = 0.0
-    tz = 0.0
-    for b in range(nb):
-        f0 = fb[b, 0] * R[0, 0] + fb[b, 1] * R[1, 0] + fb[b, 2] * R[2, 0]
-        f1 = fb[b, 0] * R[0, 1] + fb[b, 1] * R[1, 1] + fb[b, 2] * R[2, 1]
-        f2 = fb[b, 0] * R[0, 2] + fb[b, 1] * R[1, 2] + fb[b, 2] * R[2, 2]
-        tx += rb[b, 1] * f2 - rb[b, 2] * f1
-        ty += rb[b, 2] * f0 - rb[b, 0] * f2
-        tz += rb[b, 0] * f1 - rb[b, 1] * f0
-    tau[0] += tx
-    tau[1] += ty
-    tau[2] += tz
-    # rotational drag of each quadrotor in its own frame
-    for i in range(3):
-        tmp[i] = 0.0
-    for k in range(nq):
-        for j in range(3):
-            wqj = yrot_t[k, j, 0] * w0 + yrot_t[k, j, 1] * w1 + yrot_t[k, j, 2] * w2
-            dj = ang[k, j] * wqj * abs(wqj)
-            for i in range(3):
-                tmp[i] += yrot[k, i, j] * dj
-    for i in range(3):
-        tau[i] -= tmp[i]
-    _mv3(Ic, w, Iw)
-    _cross(w, Iw, cr)
-    for i in range(3):
-        tmp[i] = tau[i] - cr[i]
-    _mv3(Iinv, tmp, xd[10:13])
-    for i in range(3):
-        acc = 0.0
-        for b in range(nb):
-            acc += fb[b, i]
-        sfb[i] = acc
-    for i in range(3):
-        xd[3 + i] = (R[i, 2] * U[0] + sfb[i]) / mass
-    xd[5] -= grav
-    qw = q[0]
-    qx = q[1]
-    qy = q[2]
-    qz = q[3]
-    gq = 1.0 * (1.0 - qq)
-    xd[6] = 0.5 * (-qx * w0 - qy * w1 - qz * w2) + gq * qw
-    xd[7] = 0.5 * (qw * w0 + qy * w2 - qz * w1) + gq * qx
-    xd[8] = 0.5 * (qw * w1 + qz * w0 - qx * w2) + gq * qy
-    xd[9] = 0.5 * (qw * w2 + qx * w1 - qy * w0) + gq * qz
-    xd[0] = x[3]
-    xd[1] = x[4]
-    xd[2] = x[5]
 
 
 from cooplift import _kernelcache  # noqa: E402

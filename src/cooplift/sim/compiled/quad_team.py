@@ -41,6 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cooplift.controllers import _quad_kernels as CK
 from cooplift.errors import RiccatiError
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _quad_common as QC
@@ -58,7 +59,8 @@ __all__ = ["run_quad_team"]
 
 
 # law parameters ``lp``
-L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3  # 4..10: I_x, I_y, I_z, K_fa (3), J_r
+L_M, L_G, L_SIN_TILT, L_MIN_ACC = 0, 1, 2, 3
+L_IX, L_IY, L_IZ, L_KA, L_JR = 4, 5, 6, 7, 10  # K_fa: 3 entries
 L_RATE_FF, L_RATE_FILTER, L_FROZEN, L_ROSMC, L_CENTRAL, L_HAS_COM = 11, 12, 13, 14, 15, 16
 L_KS_T, L_ETA_T, L_PHI_T = 17, 18, 21  # eta: 3 entries
 L_KS_R, L_ETA_R, L_PHI_R = 22, 23, 26
@@ -408,7 +410,9 @@ def _loop(
             else:
                 QC.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[i if noisy else 0, ll],
                                       noisy, R, Rq, Rs, v3a, v3b, v3c, v3d, z)  # fmt: skip
-            QC.rotational_sdc(z[0:6], lp, mem[ll, M_OMEGA_BAR], A[ll], B[ll])
+            ka = L_KA
+            CK.rotational_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[ka], lp[ka + 1],
+                              lp[ka + 2], lp[L_JR], mem[ll, M_OMEGA_BAR], A[ll], B[ll])  # fmt: skip
             if lp[L_FROZEN] != 0.0:
                 continue
             if given[ll] == 0:
@@ -527,21 +531,12 @@ def _loop(
 
 # ----------------------------------------------------------------- Python side
 def _trajectory_vector(traj) -> np.ndarray | None:
-    from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral
-
-    out = np.zeros(QC.TRAJ_SIZE)
-    if type(traj) is Spiral:
-        out[:8] = [QC.TRAJ_SPIRAL, traj.r, traj.w, traj.z0, traj.climb, traj.cx, traj.cy, traj.yaw]
-    elif type(traj) is QuinticPose:
-        out[0], out[1], out[2] = QC.TRAJ_QUINTIC, traj.duration, traj.t0
-        out[3:7] = traj.start
-        out[7:11] = traj.goal
-    elif type(traj) is HoldPose:
-        out[0] = QC.TRAJ_HOLD
-        out[1:5] = traj.pose
-    else:
+    """The trajectory's own kernel record (None if it offers none)."""
+    rec = getattr(traj, "kernel_record", None)
+    if not callable(rec):
         return None
-    return out
+    out = np.asarray(rec(), dtype=float)
+    return out if out.shape == (QC.TRAJ_SIZE,) else None
 
 
 def _wind_vector(dist, t_end: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -579,8 +574,7 @@ def _wind_vector(dist, t_end: float) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if turb is not None:
         # draw the samples the run will read, from the disturbance's own generator
-        turb.force(t_end + 2.0 * turb.dt, np.zeros(13))
-        table = np.ascontiguousarray(np.array(turb._samples, dtype=float))
+        table = np.ascontiguousarray(turb.sample_table(t_end + 2.0 * turb.dt))
         w[7], w[8] = 1.0, turb.dt
     return w, table
 
@@ -595,9 +589,9 @@ def _law_vectors(law, ctrl) -> dict | None:
     md = law.model
     lp = np.zeros(LP_SIZE)
     lp[L_M], lp[L_G], lp[L_SIN_TILT], lp[L_MIN_ACC] = md.mass, md.gravity, law.sin_tilt, law.min_acc
-    lp[4:7] = md.inertia
-    lp[7:10] = md.angular_drag
-    lp[10] = md.rotor_inertia
+    lp[L_IX : L_IZ + 1] = md.inertia
+    lp[L_KA : L_KA + 3] = md.angular_drag
+    lp[L_JR] = md.rotor_inertia
     lp[L_RATE_FF] = float(law.rate_ff)
     lp[L_RATE_FILTER] = law.rate_filter
     lp[L_FROZEN] = float(law.frozen)
