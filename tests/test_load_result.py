@@ -109,3 +109,15 @@ def test_top_level_names_stay_lazy():
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_thinned_run_reloads_with_its_exact_metrics(tmp_path):
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.2, "sim.log_every": 7})
+    res = sc.run()
+    res.save(tmp_path / "r", plots=False, timeseries="npz")
+    back = cooplift.load_result(tmp_path / "r")
+    np.testing.assert_array_equal(back.time, res.time[::7])
+    saved = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    for key in ("samples", "max_error_m", "rms_error_m", "groups", "log_every", "logged_samples"):
+        assert back.metrics[key] == saved[key], key
+    assert back.metrics["samples"] == res.time.size  # every control sample, not the kept rows

@@ -240,5 +240,19 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
         status_time=math.nan if status_time is None else float(status_time),
         message=str(meta.get("message", "")),
         metadata=dict(meta.get("metadata") or {}),
-        extra_metrics={k: meta[k] for k in layout["extra_metrics"] if k in meta},
+        extra_metrics=_extra_metrics(meta, layout),
     )
+
+
+#: Metrics computed from the arrays; a run saved with ``log_every > 1`` keeps those of every
+#: control sample in metrics.json, while its saved arrays are thinned.
+_EXACT_KEYS = ("duration_s", "samples", "max_error_m", "rms_error_m", "max_input_norm",
+               "saturated_fraction", "saturation_events", "groups", "log_every",
+               "logged_samples")  # fmt: skip
+
+
+def _extra_metrics(meta: dict[str, Any], layout: dict[str, Any]) -> dict[str, Any]:
+    extra = {k: meta[k] for k in layout["extra_metrics"] if k in meta}
+    if int(meta.get("log_every", 1) or 1) > 1:  # thinned arrays: keep the exact metrics
+        extra.update({k: meta[k] for k in _EXACT_KEYS if k in meta})
+    return extra

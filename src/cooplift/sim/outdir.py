@@ -45,6 +45,7 @@ __all__ = [
     "MARKER_VERSION",
     "add_to_result",
     "atomic_directory",
+    "check_creatable",
     "check_output_directory",
     "read_marker",
     "resolve_output",
@@ -173,14 +174,19 @@ def check_output_directory(
         if not os.access(path, os.W_OK | os.X_OK):
             raise ConfigError(option, "a directory you can write to", shown)
         return path
-    for parent in path.parents:
+    check_creatable(path, option=option)
+    return path
+
+
+def check_creatable(path: str | os.PathLike[str], *, option: str) -> None:
+    """Refuse a new ``path`` whose nearest existing parent is a file or not writable."""
+    for parent in Path(os.path.abspath(path)).parents:
         if parent.exists():
             if not parent.is_dir():
                 raise ConfigError(option, "a path whose parents are directories", str(parent))
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise ConfigError(option, "a path under a directory you can write to", str(parent))
             break
-    return path
 
 
 def _marker_doc(kind: str, files: list[str], state: str) -> dict[str, Any]:

@@ -66,13 +66,9 @@ def check_db_path(path: str | Path, *, option: str = "--db") -> Path:
         ):
             raise ConfigError(option, "a file in a directory you can write to", str(p))
         return p
-    for parent in Path(os.path.abspath(p)).parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError(option, "a path whose parents are directories", str(parent))
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise ConfigError(option, "a path under a directory you can write to", str(parent))
-            break
+    from cooplift.sim.outdir import check_creatable
+
+    check_creatable(p, option=option)
     return p
 
 
