@@ -25,7 +25,7 @@ __all__ = [
     "mission_report",
 ]
 
-#: the stated tolerance on the mission's arrival spread [s] ([P], issue 12)
+#: the stated tolerance on the mission's arrival spread [s] ([P]: our bound, not Paper A's)
 ARRIVAL_SPREAD_TOLERANCE_S = 0.05
 
 #: keys of the run's extra metrics copied into the ``mission`` case

@@ -29,7 +29,7 @@ __all__ = [
     "uncertainty_study",
 ]
 
-#: relative half-widths of the uniform mass and inertia errors (issue 12: ±30 %)
+#: relative half-widths of the uniform mass and inertia errors (our study; Paper A gives no level)
 MASS_ERROR = 0.3
 INERTIA_ERROR = 0.3
 #: Ground height of the study's runs [m].  The carry paths start at rest at z = 0, where the

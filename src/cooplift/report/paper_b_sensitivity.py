@@ -1,4 +1,4 @@
-"""Calibration sensitivity of Paper B's findings (issue 12, item 4).
+"""Calibration sensitivity of Paper B's findings (SPEC placeholders against their calibration).
 
 Two of the reproduction's findings hold under one calibration only.  This study
 reruns Case 2 (``paper-b-cooperative``, seed 0) over
