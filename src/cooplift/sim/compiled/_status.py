@@ -17,6 +17,17 @@ RUN_DIVERGED = 2
 RUN_NON_FINITE = 3
 RUN_BAD_REFERENCE = 4
 RUN_NON_FINITE_COMMAND = 5
+RUN_CHUNK = 6  # the call ran its chunk of steps; call again from the returned step
+
+#: Control steps per call of a compiled loop: a bounded wall time per call (well under a
+#: second for the built-in loops), so Ctrl-C is seen between calls and the run keeps what
+#: it has computed (status ``interrupted``), as the Python loop does.
+CHUNK_STEPS = 4096
+
+
+def interrupted(t: float) -> tuple[ExitStatus, float, str]:
+    """``(status, status_time, message)`` of a compiled run stopped by Ctrl-C at ``t``."""
+    return ExitStatus.INTERRUPTED, t, "interrupted by the user"
 
 
 def stop_status(

@@ -37,12 +37,15 @@ from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
 from cooplift.protocols import KernelSpec, NoDisturbance
 from cooplift.sim.compiled._status import (
+    CHUNK_STEPS,
     RUN_BAD_REFERENCE,
+    RUN_CHUNK,
     RUN_DIVERGED,
     RUN_DONE,
     RUN_NEED_SOLVE,
     RUN_NON_FINITE,
     RUN_NON_FINITE_COMMAND,
+    interrupted,
     stop_status,
 )
 from cooplift.sim.result import ExitStatus, SimulationResult
@@ -69,13 +72,14 @@ RUN_DIVERGED = {RUN_DIVERGED}
 RUN_NON_FINITE = {RUN_NON_FINITE}
 RUN_BAD_REFERENCE = {RUN_BAD_REFERENCE}
 RUN_NON_FINITE_COMMAND = {RUN_NON_FINITE_COMMAND}
+RUN_CHUNK = {RUN_CHUNK}
 
 
 @njit(cache=True)
-def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
+def loop(i0, i1, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
          T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG,
          qr, qdr, qddr, task, u, ua, lo, hi, d, xs, k1, k2, k3, k4, y, diag):
-    """Control steps i0..N; returns (code, step, request)."""
+    """Control steps i0..min(i1, N); returns (code, step, request)."""
     n = {n}  # the dimensions are constants of the composition (unrolled loops)
     m = {m}
     # each component's records, unpacked once (indexing a tuple in the loop costs)
@@ -138,10 +142,24 @@ def loop(i0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
             big = max(big, abs(x[j]))
         if big > bound:
             return RUN_DIVERGED, i + 1, 0
+        if i == i1:
+            return RUN_CHUNK, i + 1, 0
     return RUN_DONE, N, 0
 '''
 
 _LOADED: dict[str, Any] = {}
+
+
+def _call(mod, plan, i, N, sub, dt, bound, x, comp_args, logs, scratch):
+    """One chunk of the composed loop (at most ``CHUNK_STEPS`` control steps)."""
+    try:
+        return mod.loop(i, i + CHUNK_STEPS - 1, N, sub, dt, bound, x, *comp_args, *logs, *scratch)
+    except NumbaError as err:  # a kernel that does not compile with its records
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
+        raise ConfigError(
+            "sim.engine", f"kernels that compile together ({names}): {first}"
+        ) from None
 
 
 def component_name(obj: Any) -> str:
@@ -238,7 +256,7 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
             deps.extend(_kernelcache.dependency_files(module))
     codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
                  RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
-                 RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND)  # fmt: skip
+                 RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND, RUN_CHUNK=RUN_CHUNK)  # fmt: skip
     unpack, extra = [], {}
     for role, key, (pn, sn) in (("controller", "C", ("cp", "cs")), ("plant", "P", ("pp", "ps")),
                                 ("trajectory", "T", ("tp", "ts")),
@@ -317,43 +335,43 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
     i, k = 0, 0
-    while True:
-        try:
-            code, i, req = mod.loop(i, N, sub, dt, st.state_bound, x, *comp_args, *logs, *scratch)
-        except NumbaError as err:  # a kernel that does not compile with its records
-            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
-            raise ConfigError(
-                "sim.engine", f"kernels that compile together ({names}): {first}"
-            ) from None
-        if code == RUN_NEED_SOLVE:
-            t = i * dt
-            if ctrl.on_request is None:
-                status, status_time = ExitStatus.CONTROLLER_ERROR, t
-                message = f"controller kernel returned request {req} and has no on_request"
-                k = i
+    try:
+        while True:
+            code, i, req = _call(mod, plan, i, N, sub, dt, st.state_bound, x, comp_args, logs,
+                                 scratch)  # fmt: skip
+            if code == RUN_CHUNK:
+                continue
+            if code == RUN_NEED_SOLVE:
+                t = i * dt
+                if ctrl.on_request is None:
+                    status, status_time = ExitStatus.CONTROLLER_ERROR, t
+                    message = f"controller kernel returned request {req} and has no on_request"
+                    k = i
+                    break
+                try:
+                    ctrl.on_request(int(req), t)
+                except RiccatiError as err:
+                    status, status_time, message, k = ExitStatus.RICCATI_FAILURE, t, str(err), i
+                    break
+                except SimulationDiverged as err:
+                    status, status_time, message, k = ExitStatus.DIVERGED, t, str(err), i
+                    break
+                except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
+                    if isinstance(err, ConfigError):
+                        raise
+                    status, status_time, k = ExitStatus.CONTROLLER_ERROR, t, i
+                    message = f"{type(err).__name__}: {err}"
+                    break
+                continue
+            if code == RUN_DONE:
+                k = N + 1
                 break
-            try:
-                ctrl.on_request(int(req), t)
-            except RiccatiError as err:
-                status, status_time, message, k = ExitStatus.RICCATI_FAILURE, t, str(err), i
-                break
-            except SimulationDiverged as err:
-                status, status_time, message, k = ExitStatus.DIVERGED, t, str(err), i
-                break
-            except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
-                if isinstance(err, ConfigError):
-                    raise
-                status, status_time, k = ExitStatus.CONTROLLER_ERROR, t, i
-                message = f"{type(err).__name__}: {err}"
-                break
-            continue
-        if code == RUN_DONE:
-            k = N + 1
+            k = i
+            status, status_time, message = stop_status(code, i * dt, x, st.state_bound)
             break
+    except KeyboardInterrupt:  # seen between chunks: keep the steps already run
+        status, status_time, message = interrupted(i * dt)
         k = i
-        status, status_time, message = stop_status(code, i * dt, x, st.state_bound)
-        break
     for spec in plan.values():
         if spec.finish is not None:
             spec.finish()

@@ -50,7 +50,7 @@ from cooplift.plants import _arm_kernels as K
 from cooplift.plants import dual_arm as DA
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _status as C
-from cooplift.sim.compiled._status import stop_status
+from cooplift.sim.compiled._status import CHUNK_STEPS, interrupted, stop_status
 from cooplift.sim.result import ExitStatus, SimulationResult
 from cooplift.trajectories import _planar_kernels as PK
 
@@ -167,7 +167,7 @@ def _plant_derivative(mode, pt, ob, xa, u, xdot, fsh, ws3, wv, big):  # pragma: 
 
 @njit(cache=True)
 def _loop(
-    i0, N, cfg, flags, held_now, xa, pn, pt, ob, obt, paths, anchor, to_plant, comp_idx,
+    i0, i1, N, cfg, flags, held_now, xa, pn, pt, ob, obt, paths, anchor, to_plant, comp_idx,
     pv, Rhat, Rinv, cQ, Wq, Wr, ksig, cols, ns,
     SA, SB, SQ, SR, fs0, ist0, fs1, ist1, P0, P1, given, Plast, istat, fstat,
     z, e0, Tbuf,
@@ -445,6 +445,8 @@ def _loop(
         flags[FL_HOLD] = 0
         for s in range(ns):
             given[s] = 0
+        if i == i1:
+            return C.RUN_CHUNK, i + 1
     return C.RUN_DONE, N
 
 
@@ -683,48 +685,55 @@ def run_dual_arm(scenario, prep) -> SimulationResult | None:
     held_now = 0.0
     solved_any = False
     n_logged = 0
-    while True:
-        code, i = _loop(
-            i, N, cfg, flags, held_now, xa, pn, pt, ob, obt, paths, anchor, DA.TO_ARM_MAJOR,
-            comp_idx, pv, Rhat, Rinv, cQ, Wq, Wr, ksig,
-            cols, ns, SA, SB, SQ, SR, fs0, ist0, fs1, ist1, P0, P1, given, Plast, istat, fstat,
-            z, e0, Tbuf, T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, EX, **work,
-        )  # fmt: skip
-        if flags[FL_SUCCESS]:
-            # steps solved inside the kernel since the last return
-            hold.on_success()
-            solved_any = True
-            flags[FL_SUCCESS] = 0
-        if code == C.RUN_NEED_SOLVE:
-            s = int(flags[FL_SOLVER])
-            solver = solvers[s]
-            try:
-                # what WarmCARE._run does after a kernel call that was not accepted
-                solver._slow(SA[s], SB[s], SQ[s], SR[s], int(flags[FL_CODE]))
-            except RiccatiError as err:
-                if not solved_any:
-                    status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(err)
-                    n_logged = i
-                    break
-                try:
-                    hold.on_failure(err, Plast[0])
-                except RiccatiError as final:
-                    status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(final)
-                    n_logged = i
-                    break
-                flags[FL_HOLD] = 1
-                held_now = float(hold.held)
+    try:
+        while True:
+            code, i = _loop(
+                i, i + CHUNK_STEPS - 1, N, cfg, flags, held_now, xa, pn, pt, ob, obt, paths,
+                anchor, DA.TO_ARM_MAJOR, comp_idx, pv, Rhat, Rinv, cQ, Wq, Wr, ksig,
+                cols, ns, SA, SB, SQ, SR, fs0, ist0, fs1, ist1, P0, P1, given, Plast, istat, fstat,
+                z, e0, Tbuf, T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, EX, **work,
+            )  # fmt: skip
+            if flags[FL_SUCCESS]:
+                # steps solved inside the kernel since the last return
+                hold.on_success()
+                solved_any = True
+                flags[FL_SUCCESS] = 0
+            if code == C.RUN_CHUNK:
                 continue
-            given[s] = 1
-            continue
-        if code == C.RUN_DONE:
-            n_logged = N + 1
+            if code == C.RUN_NEED_SOLVE:
+                s = int(flags[FL_SOLVER])
+                solver = solvers[s]
+                try:
+                    # what WarmCARE._run does after a kernel call that was not accepted
+                    solver._slow(SA[s], SB[s], SQ[s], SR[s], int(flags[FL_CODE]))
+                except RiccatiError as err:
+                    if not solved_any:
+                        status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(err)
+                        n_logged = i
+                        break
+                    try:
+                        hold.on_failure(err, Plast[0])
+                    except RiccatiError as final:
+                        status, status_time = ExitStatus.RICCATI_FAILURE, i * dt
+                        message = str(final)
+                        n_logged = i
+                        break
+                    flags[FL_HOLD] = 1
+                    held_now = float(hold.held)
+                    continue
+                given[s] = 1
+                continue
+            if code == C.RUN_DONE:
+                n_logged = N + 1
+                break
+            t_stop = i * dt
+            n_logged = i
+            # xa holds the same magnitudes as the plant-order state
+            status, status_time, message = stop_status(code, t_stop, xa, st.state_bound)
             break
-        t_stop = i * dt
+    except KeyboardInterrupt:  # seen between chunks: keep the steps already run
+        status, status_time, message = interrupted(i * dt)
         n_logged = i
-        # xa holds the same magnitudes as the plant-order state
-        status, status_time, message = stop_status(code, t_stop, xa, st.state_bound)
-        break
     k = n_logged
     # solver counters of the warm calls made inside the kernel
     for s, solver in enumerate(solvers):

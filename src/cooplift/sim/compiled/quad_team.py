@@ -46,11 +46,14 @@ from cooplift.errors import RiccatiError
 from cooplift.riccati import kernels as RK
 from cooplift.sim.compiled import _quad_common as QC
 from cooplift.sim.compiled._status import (
+    CHUNK_STEPS,
+    RUN_CHUNK,
     RUN_DIVERGED,
     RUN_DONE,
     RUN_NEED_SOLVE,
     RUN_NON_FINITE,
     RUN_NON_FINITE_COMMAND,
+    interrupted,
     stop_status,
 )
 from cooplift.sim.result import ExitStatus, SimulationResult
@@ -343,7 +346,7 @@ def _rk4_period(x, ua, sub, h, t, wind, wtab, mass, grav, Ic, Iinv, Wm, gyro, rb
 
 @njit(cache=True)
 def _loop(
-    i0, N, sub, dt, every, bound, x, given, held,
+    i0, i1, N, sub, dt, every, bound, x, given, held,
     mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, poff, hi,
     traj, wind, wtab,
     lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
@@ -526,6 +529,8 @@ def _loop(
             big = max(big, abs(x[j]))
         if big > bound:
             return RUN_DIVERGED, i + 1, 0
+        if i == i1:
+            return RUN_CHUNK, i + 1, 0
     return RUN_DONE, N, 0
 
 
@@ -764,40 +769,47 @@ def run_quad_team(scenario, prep) -> SimulationResult | None:
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
     i = 0
     solved_any = [bool(law.frozen)] * nl
-    while True:
-        code, i, ll = _loop(
-            i, N, sub, dt, every, st.state_bound, x, given, held,
-            *plant_args, traj, wind, wtab, *law_args, *team_args,
-            FS, IST, Plast, Phold, A, B, mem, cnt, *logs,
-        )  # fmt: skip
-        if code == RUN_NEED_SOLVE:
-            # the kernel has law ll's A, B of step i: run its solver's cold path and
-            # its hold policy on the solver's own arrays
-            lw, solver = laws[ll], solvers[ll]
-            solver.kernel_state()[0][:] = FS[ll]
-            solver.kernel_state()[1][:] = IST[ll]
-            last_good = Plast[ll].copy() if solved_any[ll] else None
-            try:
-                solver.solve_with_gain(A[ll].copy(), B[ll].copy(), lw.Qr, lw.Rr, copy=False)
-            except RiccatiError as err:
-                FS[ll], IST[ll] = solver.kernel_state()[:2]
-                try:
-                    Phold[ll] = lw.hold.on_failure(err, last_good)
-                except RiccatiError as final:
-                    status, status_time, message = ExitStatus.RICCATI_FAILURE, i * dt, str(final)
-                    break
-                given[ll], held[ll] = 2, float(lw.hold.held)
+    try:
+        while True:
+            code, i, ll = _loop(
+                i, i + CHUNK_STEPS - 1, N, sub, dt, every, st.state_bound, x, given, held,
+                *plant_args, traj, wind, wtab, *law_args, *team_args,
+                FS, IST, Plast, Phold, A, B, mem, cnt, *logs,
+            )  # fmt: skip
+            if code == RUN_CHUNK:
                 continue
-            FS[ll], IST[ll] = solver.kernel_state()[:2]
-            lw.hold.on_success()
-            solved_any[ll] = True
-            given[ll], held[ll] = 1, 0.0
-            continue
-        if code == RUN_DONE:
+            if code == RUN_NEED_SOLVE:
+                # the kernel has law ll's A, B of step i: run its solver's cold path and
+                # its hold policy on the solver's own arrays
+                lw, solver = laws[ll], solvers[ll]
+                solver.kernel_state()[0][:] = FS[ll]
+                solver.kernel_state()[1][:] = IST[ll]
+                last_good = Plast[ll].copy() if solved_any[ll] else None
+                try:
+                    solver.solve_with_gain(A[ll].copy(), B[ll].copy(), lw.Qr, lw.Rr, copy=False)
+                except RiccatiError as err:
+                    FS[ll], IST[ll] = solver.kernel_state()[:2]
+                    try:
+                        Phold[ll] = lw.hold.on_failure(err, last_good)
+                    except RiccatiError as final:
+                        status, status_time = ExitStatus.RICCATI_FAILURE, i * dt
+                        message = str(final)
+                        break
+                    given[ll], held[ll] = 2, float(lw.hold.held)
+                    continue
+                FS[ll], IST[ll] = solver.kernel_state()[:2]
+                lw.hold.on_success()
+                solved_any[ll] = True
+                given[ll], held[ll] = 1, 0.0
+                continue
+            if code == RUN_DONE:
+                break
+            t_stop = i * dt
+            status, status_time, message = stop_status(code, t_stop, x, st.state_bound)
             break
-        t_stop = i * dt
-        status, status_time, message = stop_status(code, t_stop, x, st.state_bound)
-        break
+    except KeyboardInterrupt:  # seen between chunks: keep the steps already run
+        status, status_time, message = interrupted(i * dt)
+        code = RUN_CHUNK
     # rows logged: every control instant before the stop (the stop step itself is
     # logged only when the run completed)
     n_steps = N + 1 if code == RUN_DONE else i

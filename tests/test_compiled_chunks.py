@@ -1,0 +1,96 @@
+"""Compiled loops run in chunks of control steps: the same numbers whatever the chunk,
+and Ctrl-C between chunks keeps the steps already run (status ``interrupted``)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+import cooplift
+from cooplift.cli import main
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim.compiled import compose, dual_arm, quad_team
+from cooplift.sim.result import ExitStatus
+
+CASES = {
+    "single-arm-line": 0.5,
+    "paper-b-cooperative": 0.3,
+    "paper-b-cooperative-miss": 0.3,
+    "paper-b-independent": 0.3,
+    "paper-a-spiral": 2.0,
+}
+
+
+def _arrays(res):
+    return (res.time, res.states, res.input_commanded, res.input_applied, res.task,
+            *(np.asarray(v) for _, v in sorted(res.extras.items())))  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_a_chunked_run_equals_one_call(name, monkeypatch):
+    sc = with_overrides(load_scenario(name), {"sim.t_final": CASES[name], "sim.engine": "compiled"})
+    whole = sc.run()
+    for mod in (compose, dual_arm, quad_team):
+        monkeypatch.setattr(mod, "CHUNK_STEPS", 7)
+    chunked = sc.run()
+    assert chunked.status is whole.status is ExitStatus.COMPLETED
+    for a, b in zip(_arrays(whole), _arrays(chunked), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def _interrupt_after(seconds: float):
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    return old
+
+
+@pytest.mark.parametrize(("name", "t_final"), [("single-arm-line", 300.0),
+                                               ("paper-b-cooperative", 60.0)])  # fmt: skip
+def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
+    base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
+    t0 = time.perf_counter()
+    with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
+    setup = time.perf_counter() - t0  # building the components, before the loop runs
+    for mod in (compose, dual_arm):
+        monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
+    long = with_overrides(base, {"sim.t_final": t_final})
+    old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
+    try:
+        res = long.run()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert res.status is ExitStatus.INTERRUPTED and res.partial
+    assert res.verdict is None  # an interrupted run is not judged
+    k = res.time.size
+    assert 0 < k < round(t_final / base.sim.dt_control) + 1
+    # the kept steps are exactly those of a run that ends there
+    dt = base.sim.dt_control
+    short = with_overrides(base, {"sim.t_final": (k - 1) * dt}).run()
+    np.testing.assert_array_equal(res.states, short.states)
+    np.testing.assert_array_equal(res.input_applied, short.input_applied)
+
+
+def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_path):
+    args = ["run", "single-arm-line", "--no-plots", "-q", "--set", 'sim.engine="compiled"']
+    t0 = time.perf_counter()
+    assert main([*args, "--set", "sim.t_final=0.01", "--out", str(tmp_path / "warm")]) == 0
+    old = _interrupt_after(3.0 * (time.perf_counter() - t0) + 0.3)  # inside the 4 s loop
+    try:
+        code = main([*args, "--set", "sim.t_final=400.0", "--out", str(tmp_path / "r")])
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert code == 130
+    saved = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert saved["status"] == "interrupted" and saved["partial"] is True
+    back = cooplift.load_result(tmp_path / "r")
+    assert back.status is ExitStatus.INTERRUPTED
+    assert 0 < back.time.size == saved["samples"] < 400_001
