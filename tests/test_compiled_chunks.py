@@ -4,6 +4,7 @@ and Ctrl-C between chunks keeps the steps already run (status ``interrupted``)."
 from __future__ import annotations
 
 import json
+import os
 import signal
 import time
 
@@ -43,8 +44,10 @@ def test_a_chunked_run_equals_one_call(name, monkeypatch):
 
 
 def _interrupt_after(seconds: float):
+    """A real SIGINT to this process after ``seconds`` (as Ctrl-C in a terminal sends)."""
+
     def handler(signum, frame):
-        raise KeyboardInterrupt
+        os.kill(os.getpid(), signal.SIGINT)
 
     old = signal.signal(signal.SIGALRM, handler)
     signal.setitimer(signal.ITIMER_REAL, seconds)
