@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup demo test lint bench docs-numbers clean
+.PHONY: setup demo test lint bench docs-numbers docs-bench clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,14 @@ bench: setup
 # and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
 docs-numbers: setup
 	$(BIN)/python -m cooplift.report.docs_numbers
+
+# run the benchmarks on a quiet machine, keep their rows as docs/numbers/bench.json and
+# re-render the README's speed table from them
+docs-bench: bench
+	$(BIN)/python -c "import json; d = json.load(open('out/bench/results.json')); \
+	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'machine', 'threads', \
+	'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"
+	$(BIN)/python -m cooplift.report.docs_numbers --render
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info .pytest_cache

@@ -328,7 +328,81 @@ def render_paper_a_errors(data: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: The README's speed table: (label, bench figure, baseline prefixes), read from
+#: ``docs/numbers/bench.json``, the copy of ``out/bench/results.json`` that
+#: ``make docs-bench`` takes after running ``make bench``.
+SPEED_ROWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("SDRE gain update, arm overall model n=12, m=6", "riccati.gain_update.arms_n12_m6",
+     ("scipy", "slycot")),
+    ("SDRE gain update, robust auxiliary model n=12, m=18", "riccati.gain_update.robust_n12_m18",
+     ("scipy", "slycot")),
+    ("SDRE gain update, one quadrotor n=12, m=4", "riccati.gain_update.quad_n12_m4",
+     ("scipy", "slycot")),
+    ("SDRE gain update, dense n=12, m=6 (no block structure)", "riccati.gain_update.dense_n12_m6",
+     ("scipy", "slycot")),
+    ("cold Riccati solve, dense n=12, m=6", "riccati.cold_solve.dense_n12_m6", ("slycot",)),
+    ("single arm, 5 s at 1 kHz, compiled loop", "closed_loop.single_arm.compiled",
+     ("python", "naive")),
+    ("Paper B Case 2, 5 s at 1 kHz, compiled loop", "closed_loop.dual_arm.compiled",
+     ("python", "naive")),
+    ("Paper A spiral, 40 s at 200 Hz, compiled loop", "closed_loop.quad_spiral.compiled",
+     ("python", "naive")),
+    ("DLCC search, single arm, to 0.01 kg", "dlcc.search.single_arm.guided_vs_bisection",
+     ("plain bisection",)),
+    ("sweep, 2 workers, steady state", "sweep.steady_throughput.workers2", ("1 worker",)),
+    ("sweep, 2 workers, end to end (40 cases)", "sweep.throughput.workers2", ("1 worker",)),
+    ("`cooplift run single-arm-line --no-plots --timeseries none`", "startup.cli_run_single_arm",
+     ("python -c 'import numpy",)),
+    ("Gymnasium env steps, single arm, direct torques", "env.single_arm.direct_steps_per_s",
+     ("scenario.run() python",)),
+)  # fmt: skip
+
+_RATES = ("1/s", "cases/s", "x real time")
+
+
+def _quantity(value: float, unit: str) -> str:
+    if unit == "us":
+        return f"{value:.1f} µs"
+    if unit == "s":
+        return f"{value:.3g} s"
+    if unit == "1/s":
+        return f"{value:,.0f} steps/s"
+    return f"{value:.3g} {unit}"
+
+
+def render_speed_table(data: Mapping[str, Any]) -> str:
+    """The README's speed table from the committed bench results (see :data:`SPEED_ROWS`)."""
+    rows = data["bench"]["rows"]
+    out = ["| figure | ours | baseline | ratio |", "|---|---:|---|---:|"]
+    for label, figure, baselines in SPEED_ROWS:
+        mine = [r for r in rows if r["figure"] == figure]
+        if not mine:
+            raise NumbersError(f"no bench figure {figure!r} in docs/numbers/bench.json")
+        plain = next((r for r in mine if not r["baseline"]), None)
+        ours = _quantity(mine[0]["value"], mine[0]["unit"])
+        rt = re.search(r"([\d.]+)x real time", plain["note"]) if plain else None
+        if rt:
+            ours += f" ({float(rt.group(1)):.0f}× real time)"
+        first = True
+        for prefix in baselines:
+            base = next((r for r in mine if r["baseline"].startswith(prefix)), None)
+            if base is None or base["baseline_value"] is None:
+                raise NumbersError(f"no baseline {prefix!r} for bench figure {figure!r}")
+            b = float(base["baseline_value"])
+            v = float(base["value"])
+            unit = base["unit"]
+            ratio = v / b if unit in _RATES else b / v
+            name = base["baseline"].split(" (")[0] if unit in _RATES else base["baseline"]
+            out.append(
+                f"| {label if first else ''} | {ours if first else ''} | "
+                f"{name} {_quantity(b, 'us' if unit == 'us' else unit)} | {ratio:.2f}× |"
+            )
+            first = False
+    return "\n".join(out)
+
+
 RENDERERS: dict[str, Callable[..., str]] = {
+    "speed-table": render_speed_table,
     "paper-a-claims": render_paper_a_claims,
     "paper-a-errors": render_paper_a_errors,
     "dlcc-table": render_dlcc_table,
