@@ -7,12 +7,14 @@ import json
 import os
 import signal
 import time
+import types
 
 import numpy as np
 import pytest
 
 import cooplift
 from cooplift.cli import main
+from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.compiled import compose, dual_arm, quad_team
 from cooplift.sim.result import ExitStatus
@@ -79,6 +81,9 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
     short = with_overrides(base, {"sim.t_final": (k - 1) * dt}).run()
     np.testing.assert_array_equal(res.states, short.states)
     np.testing.assert_array_equal(res.input_applied, short.input_applied)
+    # a study of many runs (reproduce, docs-numbers) stops on it instead of reporting it
+    with pytest.raises(KeyboardInterrupt):
+        run_or_stop(types.SimpleNamespace(run=lambda: res))
 
 
 def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_path):

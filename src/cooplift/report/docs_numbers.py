@@ -29,6 +29,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from cooplift.report._runs import run_or_stop
+
 __all__ = [
     "DOCS",
     "RENDERERS",
@@ -123,7 +125,7 @@ def study_runs() -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     for name in builtin_names():
-        res = load_scenario(name).run()
+        res = run_or_stop(load_scenario(name))
         m = res.metrics
         after = m["requirements"]["error_after_s"]
         window = res.time >= after
@@ -187,10 +189,10 @@ def study_paper_b() -> dict[str, Any]:
     p_sweep = {}
     for p in (4, 3, 2, 1):
         q = 5.0 * 10.0**p
-        g = with_overrides(sc, {"controller.left.q": q, "controller.right.q": q}).run()
+        g = run_or_stop(with_overrides(sc, {"controller.left.q": q, "controller.right.q": q}))
         gm = g.group_metrics()
         p_sweep[str(p)] = {a: 1e3 * gm[a]["max_error_m"] for a in ("left", "right")}
-    res = with_overrides(sc, {"plant.share_inertia": True}).run()
+    res = run_or_stop(with_overrides(sc, {"plant.share_inertia": True}))
     sat = np.any(res.saturated, axis=1)
     worst = np.maximum(res.error_norm("left"), res.error_norm("right"))
     gm = res.group_metrics()
@@ -207,7 +209,7 @@ def study_paper_b() -> dict[str, Any]:
     cases = case_scenarios()
     violations = {}
     for key in ("cooperative", "cooperative_closed_chain"):
-        r = cases[key].run()
+        r = run_or_stop(cases[key])
         violations[key] = case_metrics(r, cases[key], 0.0).get("max_constraint_violation_m")
     return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations})
 

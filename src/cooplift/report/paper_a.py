@@ -29,6 +29,7 @@ import numpy as np
 from cooplift.report import paper_a_inputs as _inputs
 from cooplift.report import paper_a_mission as _mission
 from cooplift.report import paper_a_uncertainty as _unc
+from cooplift.report._runs import run_or_stop
 from cooplift.sim import SimulationResult, atomic_directory
 from cooplift.sim.outdir import check_output_directory
 
@@ -145,7 +146,7 @@ def run_cases(
             ov["sim.t_final"] = QUICK_T_FINAL[name]
         sc = with_overrides(load_scenario(name), ov) if ov else load_scenario(name)
         t0 = time.perf_counter()
-        res = sc.run()
+        res = run_or_stop(sc)
         wall = time.perf_counter() - t0
         if log is not None:
             log(f"{key}: {res.status.value} in {wall:.1f} s")

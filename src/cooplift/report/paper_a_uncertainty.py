@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report._runs import run_or_stop
+
 __all__ = [
     "INERTIA_ERROR",
     "MASS_ERROR",
@@ -100,7 +102,7 @@ def uncertainty_study(
                 if quick:
                     ov["sim.t_final"] = QUICK_T_FINAL
                 sc = with_overrides(base, ov)
-                res = sc.run()
+                res = run_or_stop(sc)
                 m = res.extra_metrics
                 ok = res.status.ok
                 per["max_position_error_after_5s_m"].append(

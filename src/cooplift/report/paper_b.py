@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.report import paper_b_hold as _hold
+from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.result import SimulationResult
 
@@ -224,7 +225,7 @@ def robustness_study(seeds: list[int], t_final: float | None = None) -> dict[str
             if t_final is not None:
                 ov["sim.t_final"] = t_final
             sc = with_overrides(sc0, ov)
-            res = sc.run()
+            res = run_or_stop(sc)
             gm = res.group_metrics()
             e = max(gm["left"]["max_error_m"], gm["right"]["max_error_m"])
             errs.append(e if res.status.ok else math.inf)
@@ -604,7 +605,7 @@ def reproduce(
             sc = with_overrides(sc, {"sim.t_final": t_final})
         scs[key] = sc
         t0 = time.perf_counter()
-        res = sc.run()
+        res = run_or_stop(sc)
         wall = time.perf_counter() - t0
         runs[key] = res
         metrics[key] = case_metrics(res, sc, wall)

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report._runs import run_or_stop
+
 __all__ = ["CASES", "HOLD_S", "hold_report", "hold_study"]
 
 #: length of the hold after the path ends [s] ([P])
@@ -57,7 +59,7 @@ def hold_study(quick: bool = False) -> dict[str, Any]:
         sc = load_scenario(name)
         dur = sc.path.duration
         sc = with_overrides(sc, {"sim.t_final": dur + out["hold_s"]})
-        res = sc.run()
+        res = run_or_stop(sc)
         entry = {"scenario": name, "path_duration_s": dur, "status": res.status.value}
         for arm in ("left", "right"):
             entry[arm] = _arm(res, arm, dur)

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.report._runs import run_or_stop
+
 __all__ = [
     "BEGIN",
     "END",
@@ -115,7 +117,7 @@ def run_grid(
             continue
         sc = _case(base, law, scale, rate, p, g["t_final"])
         w0 = time.perf_counter()
-        res = sc.run()
+        res = run_or_stop(sc)
         row = {"law": law, "inertia_scale": scale, "rate_hz": rate, "exponent": p}
         row.update(_measure(res))
         row["run_time_s"] = round(time.perf_counter() - w0, 2)
@@ -132,7 +134,7 @@ def run_grid(
     ):
         if g["t_final"] is not None:
             sc = with_overrides(sc, {"sim.t_final": g["t_final"]})
-        res = sc.run()
+        res = run_or_stop(sc)
         row = {"case": label, "plant_mode": getattr(sc.plant, "mode", None)}
         row.update(_measure(res))
         plants.append(row)
