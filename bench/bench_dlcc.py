@@ -28,7 +28,7 @@ def _search(workers: int, guided: bool, quick: bool):
     kw = dict(step=sc.payload_kg, tol=0.01, guided=guided, batch=workers)
     t0 = time.perf_counter()
     if workers > 1:
-        from cooplift.sweeps.executors import spawn_pool
+        from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as pool:
             r = search_capacity(feas, map_fn=pool.map, **kw)

@@ -342,7 +342,7 @@ def scenario_capacity(
         known=known,
     )
     if pool is None and workers > 1:
-        from cooplift.sweeps.executors import spawn_pool
+        from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as own:
             result = search_capacity(feas, batch=workers, map_fn=own.map, **kwargs)
@@ -356,7 +356,7 @@ def scenario_capacity(
 
 def auto_workers(run_s: float) -> int:
     """Workers for runs of ``run_s`` seconds: all cores if a run is long, else 1."""
-    from cooplift.sweeps.executors import default_workers
+    from cooplift.parallel import default_workers
 
     return default_workers() if run_s > AUTO_POOL_RUN_S else 1
 
@@ -410,7 +410,7 @@ def compare_capacity(
                 )  # fmt: skip
 
     if workers > 1:
-        from cooplift.sweeps.executors import spawn_pool
+        from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as pool:
             body(pool)

@@ -13,14 +13,12 @@ only inside :class:`DaskExecutor`.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
-import os
-import signal
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Any, Protocol, TypeVar
 
 from cooplift.errors import ConfigError, CoopliftError
+from cooplift.parallel import default_workers, spawn_pool
 
 __all__ = [
     "DaskExecutor",
@@ -36,100 +34,12 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-def default_workers() -> int:
-    """Cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
 class Executor(Protocol):
     """Runs a function over items and yields results as they complete."""
 
     def imap_unordered(
         self, fn: Callable[[T], R], items: Iterable[T]
     ) -> Iterator[tuple[T, R | BaseException]]: ...
-
-
-def _ignore_sigint() -> None:
-    """Ctrl-C is handled by the parent alone."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def die_with_parent(parent_pid: int, *, poll_s: float = 0.5) -> None:
-    """Make this (worker) process end when ``parent_pid`` ends, however it ends.
-
-    On Linux the kernel sends SIGKILL at the parent's death
-    (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon thread also polls the
-    parent pid every ``poll_s`` seconds and exits the process when the worker
-    has been re-parented.  Both cover a driver killed with SIGKILL, which runs
-    no clean-up of its own.
-    """
-    import sys
-    import threading
-    import time
-
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(Exception):
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            pr_set_pdeathsig = 1
-            libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != parent_pid:  # the parent died before the watch was set
-        os._exit(1)
-
-    def watch() -> None:
-        while True:
-            time.sleep(poll_s)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="cooplift-parent-watch", daemon=True).start()
-
-
-def _worker_init(parent_pid: int) -> None:
-    """Initialiser of sweep worker processes: no Ctrl-C of their own, die with the driver."""
-    _ignore_sigint()
-    die_with_parent(parent_pid)
-
-
-@contextlib.contextmanager
-def spawn_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A ``ProcessPoolExecutor`` with the spawn start method (no forked state).
-
-    Workers ignore SIGINT and end when this process ends, even by SIGKILL
-    (:func:`die_with_parent`); on exit (also on Ctrl-C or SIGTERM, which the
-    CLI turns into ``KeyboardInterrupt``) pending work is cancelled and the
-    worker processes are stopped.
-    """
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ConfigError("--workers", "an integer >= 1", workers)
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_worker_init,
-        initargs=(os.getpid(),),
-    )
-    try:
-        yield pool
-    except BaseException:
-        _stop(pool)
-        raise
-    else:
-        pool.shutdown(wait=True)
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    procs = list(getattr(pool, "_processes", {}).values())  # stop running cases too
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.terminate()
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.join(timeout=5)
 
 
 class InlineExecutor:
