@@ -10,13 +10,19 @@ A scenario section whose ``type`` is not a built-in name refers to a *factory*:
       pd-gravity = "mypkg.control:pd_gravity"
 
 The factory is called as ``factory(context, params)``: ``context`` is a
-:class:`BuildContext` (the nominal model the controller may use, the plant, the
-trajectory, the control period, the seed) and ``params`` the section's
+:class:`BuildContext` (the nominal model, the plant, the trajectory, the
+disturbance, the control period, the seed) and ``params`` the section's
 ``params`` table.  If the factory declares ``Params`` (a pydantic model class,
 as an attribute or as the annotation of its second argument), the table is
 validated with it and the factory receives the model instance; errors name
 the field, e.g. ``controller.params.kp[1]``.  Otherwise it receives a plain
 dict.
+
+Which roles take a plugin depends on the scenario kind (its class's
+``plugin_roles``).  ``single_arm`` takes all four, built in the order
+trajectory, plant, disturbance, controller: each factory's context holds the
+components already built and, for its own role, the built-in component it
+replaces (so a plugin may wrap it).
 
 Loading a plugin imports its module, which runs that module's code, as any
 Python import does: only name modules you trust.  :func:`plugin_modules` lists
@@ -45,6 +51,7 @@ __all__ = [
     "BuildContext",
     "PluginRef",
     "build_plugin",
+    "check_type",
     "is_plugin_type",
     "plugin_modules",
     "resolve",
@@ -71,12 +78,14 @@ class BuildContext:
         The controller's nominal model (for ``single_arm``: the
         :class:`~cooplift.plants.arm.PlanarArm` with the payload, nominal
         parameters even when the plant is perturbed).
-    plant, trajectory
-        The simulation plant and the trajectory of the run.
+    plant, trajectory, disturbance
+        The simulation plant, the trajectory and the disturbance of the run
+        (``None``: none), as far as they are built; for the factory's own role,
+        the built-in component it replaces.
     dt_control
         Control period [s].
     seed
-        The scenario seed (for a controller that draws random numbers).
+        The scenario seed (for a component that draws random numbers).
     """
 
     kind: str
@@ -85,6 +94,7 @@ class BuildContext:
     trajectory: Any
     dt_control: float
     seed: int
+    disturbance: Any = None
 
 
 @dataclass(frozen=True)
@@ -197,15 +207,40 @@ def build_plugin(
     return built
 
 
+def check_type(name: str, role: str, builtins: tuple[str, ...]) -> str:
+    """A section's ``type``: a built-in name, or a plugin reference that resolves (not imported).
+
+    Raises ``ValueError`` (for a pydantic validator) naming what is expected.
+    """
+    if name in builtins:
+        return name
+    try:
+        resolve(name, role, f"{role}.type")  # syntax / registration only
+    except ConfigError as err:
+        other = err.expected.removeprefix(f"a built-in {role}, ")
+        raise ValueError(" or ".join(repr(b) for b in builtins) + f" or {other}") from None
+    return name
+
+
 def plugin_modules(doc: Mapping[str, Any]) -> list[tuple[str, str, str]]:
-    """``(field, name, module)`` of every plugin a scenario document names (not imported)."""
+    """``(field, name, module)`` of every plugin a scenario document names (not imported).
+
+    The roles a kind accepts plugins for, and their built-in names, are the
+    ``plugin_roles`` of its scenario class; a document of another kind names none.
+    """
+    from cooplift.scenarios.base import KINDS, scenario_class
+
+    kind = doc.get("kind")
+    if not isinstance(kind, str) or kind not in KINDS:
+        return []
+    roles = scenario_class(kind).plugin_roles
     out: list[tuple[str, str, str]] = []
-    for role in GROUPS:
+    for role, builtins in roles.items():
         section = doc.get(role)
         if not isinstance(section, Mapping):
             continue
         name = section.get("type")
-        if not isinstance(name, str):
+        if not isinstance(name, str) or name in builtins:
             continue
         field = f"{role}.type"
         if is_plugin_type(name):

@@ -230,6 +230,10 @@ class ScenarioBase(Strict):
     #: Controller names this kind accepts in ``[controller] type``.
     controller_types: ClassVar[tuple[str, ...]] = ()
 
+    #: Roles whose section may name a plugin (:mod:`cooplift.plugins`), each with its
+    #: built-in names; a kind without an entry takes no plugin for that role.
+    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {}
+
     # -- to be provided by each kind --------------------------------------
     def prepare(self) -> Prepared:
         """Build plant, controller, trajectory and initial state."""

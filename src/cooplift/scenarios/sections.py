@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal, Self
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from cooplift.plants.arm import ArmParams
+from cooplift.plugins import check_type
 from cooplift.scenarios.base import Strict
 from cooplift.trajectories.planar import StraightLine
 from cooplift.trajectories.profiles import LiteralPaperB, Quintic
 
-__all__ = ["ArmSection", "ArmWeights", "LinePath", "Pos3", "UncertaintySection"]
+__all__ = [
+    "ArmSection",
+    "ArmWeights",
+    "ComponentSection",
+    "LinePath",
+    "Pos3",
+    "UncertaintySection",
+]
 
 PosFloat = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
@@ -120,3 +128,38 @@ class UncertaintySection(Strict):
         "[0.3, 0.1, 0.05, 0.5, 0.3, 0.2].",
     )
     seed: int | None = Field(None, ge=0, description="Seed of the draw; default: scenario seed.")
+
+
+class ComponentSection(Strict):
+    """A section naming one component: a built-in name, or a plugin and its parameters.
+
+    Subclasses set :attr:`role` and :attr:`builtins` (the first is the default
+    ``type``).  A plugin is ``"package.module:factory"`` or a name registered in
+    the role's entry-point group (:mod:`cooplift.plugins`); the reference is
+    checked here without importing anything, ``params`` when it is built.
+    """
+
+    role: ClassVar[str]
+    builtins: ClassVar[tuple[str, ...]]
+
+    type: str
+    params: dict[str, Any] = Field(
+        {}, description="Parameters of a plugin (validated by its factory's Params model)."
+    )
+
+    @field_validator("type")
+    @classmethod
+    def _known_type(cls, name: str) -> str:
+        return check_type(name, cls.role, cls.builtins)
+
+    @model_validator(mode="after")
+    def _params_for_plugins(self) -> Self:
+        if self.type in self.builtins and self.params:
+            raise ValueError(
+                f"no [{self.role}.params] for the built-in {self.type} (a plugin's table)"
+            )
+        return self
+
+    @property
+    def is_plugin(self) -> bool:
+        return self.type not in self.builtins

@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal, Self
+import dataclasses
+from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field
 
 from cooplift.controllers.sdre import ArmCompensation, ArmSDC, SDRETracking
 from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants.arm import ArmPlant, PlanarArm
-from cooplift.plugins import BuildContext, build_plugin, resolve
+from cooplift.plugins import BuildContext, build_plugin
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
-from cooplift.scenarios.sections import ArmSection, ArmWeights, LinePath, UncertaintySection
+from cooplift.scenarios.sections import (
+    ArmSection,
+    ArmWeights,
+    ComponentSection,
+    LinePath,
+    UncertaintySection,
+)
 from cooplift.trajectories.planar import ArmJointReference
 
 __all__ = ["ARM_BLOCKS", "Scenario"]
@@ -28,7 +35,14 @@ class Payload(Strict):
     mass: float = Field(3.1, ge=0, le=1e4, description="Payload mass [kg].")
 
 
-class SingleArmController(Strict):
+def _plugin_doc(role: str, builtin: str) -> str:
+    return (
+        f"{role.capitalize()}: {builtin}, or a plugin ('package.module:factory' or a name "
+        f"registered in the cooplift.{role}s entry-point group)."
+    )
+
+
+class SingleArmController(ComponentSection):
     """``[controller]``: nominal SDRE tracking with the u_add compensation (SPEC §3, §5).
 
     ``type`` may also name a plugin controller (``"package.module:factory"`` or a
@@ -37,11 +51,10 @@ class SingleArmController(Strict):
     and the SDRE fields below are then not used.
     """
 
-    type: str = Field(
-        "sdre",
-        description="Controller: sdre, or a plugin ('package.module:factory' or a name "
-        "registered in the cooplift.controllers entry-point group).",
-    )
+    role = "controller"
+    builtins = ("sdre",)
+
+    type: str = Field("sdre", description=_plugin_doc("controller", "sdre"))
     params: dict[str, Any] = Field(
         {}, description="Parameters of a plugin controller (validated by its factory)."
     )
@@ -52,22 +65,41 @@ class SingleArmController(Strict):
         0, ge=0, description="Failed Riccati solves that may reuse the last gain before stopping."
     )
 
-    @field_validator("type")
-    @classmethod
-    def _known_type(cls, name: str) -> str:
-        if name != "sdre":
-            try:
-                resolve(name, "controller", "controller.type")  # syntax / registration only
-            except ConfigError as err:
-                other = err.expected.removeprefix("a built-in controller, ")
-                raise ValueError(f"'sdre' or {other}") from None
-        return name
 
-    @model_validator(mode="after")
-    def _params_for_plugins(self) -> Self:
-        if self.type == "sdre" and self.params:
-            raise ValueError("no [controller.params] for the built-in sdre (a plugin's table)")
-        return self
+class PlantChoice(ComponentSection):
+    """``[plant]``: the simulated arm (default: the rigid arm of ``[arm]`` and ``[payload]``).
+
+    A plugin factory gets the built-in plant as ``context.plant`` (it may wrap it)
+    and the nominal arm as ``context.model``; it returns a plant with 6 states
+    ``(q, qd)`` and 3 joint-torque inputs, which the trajectory and controller use.
+    """
+
+    role = "plant"
+    builtins = ("arm",)
+
+    type: str = Field("arm", description=_plugin_doc("plant", "arm"))
+
+
+class TrajectoryChoice(ComponentSection):
+    """``[trajectory]``: the joint reference (default: the IK of the ``[path]`` line).
+
+    A plugin factory gets the built-in reference as ``context.trajectory``; it
+    returns a trajectory of joint positions, rates and accelerations (3 each).
+    """
+
+    role = "trajectory"
+    builtins = ("path",)
+
+    type: str = Field("path", description=_plugin_doc("trajectory", "path"))
+
+
+class DisturbanceChoice(ComponentSection):
+    """``[disturbance]``: extra joint torques on the plant [N m] (default: none)."""
+
+    role = "disturbance"
+    builtins = ("none",)
+
+    type: str = Field("none", description=_plugin_doc("disturbance", "none"))
 
 
 class Scenario(ScenarioBase):
@@ -78,6 +110,9 @@ class Scenario(ScenarioBase):
     payload: Payload = Payload()
     path: LinePath = LinePath()
     controller: SingleArmController = SingleArmController()
+    plant: PlantChoice = PlantChoice()
+    trajectory: TrajectoryChoice = TrajectoryChoice()
+    disturbance: DisturbanceChoice = DisturbanceChoice()
     uncertainty: UncertaintySection = UncertaintySection()
     saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
     initial_offset: list[float] = Field(
@@ -88,6 +123,12 @@ class Scenario(ScenarioBase):
     )
 
     controller_types = ("sdre",)
+    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {
+        "trajectory": TrajectoryChoice.builtins,
+        "plant": PlantChoice.builtins,
+        "disturbance": DisturbanceChoice.builtins,
+        "controller": SingleArmController.builtins,
+    }
 
     @property
     def payload_kg(self) -> float:
@@ -120,21 +161,32 @@ class Scenario(ScenarioBase):
             ref = ArmJointReference(ctrl_arm, line, elbow=self.path.elbow, t_check=t_check)
         except UnreachablePoseError as err:
             raise ConfigError("path", f"a path inside the arm's workspace ({err})") from None
-        r0 = ref(0.0)
-        try:
-            true_arm.gravity_check(r0.position)
-        except InfeasibleLoadError as err:
-            raise ConfigError(
-                "payload.mass", f"a payload the motors can hold at rest ({err})"
-            ) from None
-        x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
-
         # SPEC §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
         plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
+        ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed)
+        meta: dict[str, Any] = {}
+        # plugins in the order trajectory, plant, disturbance, controller (cooplift.plugins)
+        for section in (self.trajectory, self.plant, self.disturbance):
+            if section.is_plugin:
+                built = build_plugin(
+                    section.type, section.role, f"{section.role}.type", ctx, section.params
+                )
+                ctx = dataclasses.replace(ctx, **{section.role: built})
+                meta[section.role] = section.type
+        plant, ref, disturbance = ctx.plant, ctx.trajectory, ctx.disturbance
+        r0 = ref(0.0)
+        if not self.plant.is_plugin:  # the static hold of the built-in arm
+            try:
+                true_arm.gravity_check(r0.position)
+            except InfeasibleLoadError as err:
+                raise ConfigError(
+                    "payload.mass", f"a payload the motors can hold at rest ({err})"
+                ) from None
+        x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
+
         if self.controller.type == "sdre":
             controller = self._sdre(ctrl_arm)
         else:
-            ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed)
             controller = build_plugin(
                 self.controller.type, "controller", "controller.type", ctx, self.controller.params
             )
@@ -143,8 +195,11 @@ class Scenario(ScenarioBase):
             "policy": "single",
             "payload_kg": self.payload.mass,
             "gamma": gamma.tolist(),
+            **meta,
         }
-        return Prepared(plant, controller, ref, x0, self.sim.settings(), metadata=meta)
+        return Prepared(
+            plant, controller, ref, x0, self.sim.settings(), disturbance=disturbance, metadata=meta
+        )
 
     def _sdre(self, ctrl_arm: PlanarArm) -> SDRETracking:
         c = self.controller

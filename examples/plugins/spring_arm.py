@@ -1,0 +1,73 @@
+"""A spring-balanced arm, as a cooplift plant plugin (see docs/extending.md).
+
+Industrial arms often carry a gravity balancer: a preloaded spring on a joint
+that holds part of the weight so the motors need not.  Here each joint ``i``
+gets the passive torque
+
+    tau_s,i = preload_i + stiffness_i (rest_i - q_i)    [N m]
+
+on top of the built-in rigid arm.  The plant wraps the built-in one (the
+factory receives it as ``context.plant``) and adds the spring torque to its
+disturbance input, which the arm model defines as an extra joint torque, so
+the arm's own dynamics, actuator envelope and task output are reused, not
+restated.  The controller does not know about the spring.
+
+A scenario file names the factory: ``[plant] type = "spring_arm:spring_balanced"``
+(this folder must be on ``PYTHONPATH``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+NonNeg3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
+
+
+class SpringParams(BaseModel):
+    """``[plant.params]`` (validated by cooplift before the factory runs)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    preload: Vec3 = [0.0, 0.0, 0.0]
+    """Spring torque at the rest angles [N m]."""
+    stiffness: NonNeg3 = [0.0, 0.0, 0.0]
+    """Torsional stiffness of each spring [N m/rad]."""
+    rest: Vec3 = [0.0, 0.0, 0.0]
+    """Joint angles at which each spring gives its preload [rad]."""
+
+
+class SpringBalancedArm:
+    """The built-in arm plant plus a preloaded torsional spring at each joint."""
+
+    def __init__(self, arm_plant, preload, stiffness, rest) -> None:
+        self.arm = arm_plant
+        self.preload = np.asarray(preload, float)
+        self.stiffness = np.asarray(stiffness, float)
+        self.rest = np.asarray(rest, float)
+        for name in ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
+                     "task_names", "input_groups", "task_groups"):  # fmt: skip
+            setattr(self, name, getattr(arm_plant, name))
+
+    def spring_torque(self, q):
+        return self.preload + self.stiffness * (self.rest - q)
+
+    def derivative(self, t, x, u, d):
+        return self.arm.derivative(t, x, u, d + self.spring_torque(x[:3]))
+
+    def actuate(self, x, u_cmd):
+        return self.arm.actuate(x, u_cmd)
+
+    def input_limits(self, x):
+        return self.arm.input_limits(x)
+
+    def task_output(self, x):
+        return self.arm.task_output(x)
+
+
+def spring_balanced(context, params: SpringParams) -> SpringBalancedArm:
+    """Factory: wraps the scenario's built-in arm plant (``context.plant``)."""
+    return SpringBalancedArm(context.plant, params.preload, params.stiffness, params.rest)

@@ -1,0 +1,232 @@
+"""Plugins beyond controllers: a single-arm plant, trajectory and disturbance from a file.
+
+The example plant (examples/plugins/spring_arm.py) wraps the built-in arm and
+adds a preloaded torsional spring through the arm's joint-torque disturbance
+input.  Independent checks: with no spring it is the built-in arm bit for bit;
+a constant-torque disturbance plugin equals a spring of preload only; every
+worker process (capacity search, sweeps, Dask) gives the in-process numbers.
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cooplift.capacity import scenario_capacity
+from cooplift.errors import ConfigError
+from cooplift.plugins import plugin_modules
+from cooplift.scenarios import load_scenario, with_overrides
+
+ROOT = Path(__file__).resolve().parent.parent
+PLUGINS = ROOT / "examples" / "plugins"
+SPRING_TOML = PLUGINS / "spring_arm.toml"
+SIGNALS = ("states", "input_commanded", "input_applied", "task", "reference_position")
+
+PARTS = '''
+import numpy as np
+from pydantic import BaseModel
+
+
+class Torque(BaseModel):
+    torque: list[float]
+
+
+class ConstantTorque:
+    def __init__(self, torque):
+        self.torque = np.asarray(torque, float)
+
+    def force(self, t, state):
+        return self.torque
+
+
+def constant_torque(context, params: Torque):
+    assert context.disturbance is None  # the built-in "none" it replaces
+    return ConstantTorque(params.torque)
+
+
+class Frozen:
+    """The built-in reference held at its value at time ``at`` (rates zero)."""
+
+    def __init__(self, ref, at):
+        r = ref(at)
+        self._r = type(r)(r.position.copy(), 0 * r.velocity, 0 * r.acceleration)
+        self.arm = ref.arm
+
+    def __call__(self, t):
+        return self._r
+
+
+def frozen(context, params):
+    return Frozen(context.trajectory, float(params.get("at", 0.0)))
+
+
+def not_a_plant(context, params):
+    return object()
+'''
+
+
+@pytest.fixture
+def plugin_path(monkeypatch, tmp_path):
+    """The example folder and a module of test parts, importable here and in workers."""
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    (parts / "arm_parts.py").write_text(textwrap.dedent(PARTS))
+    for p in (PLUGINS, parts):
+        monkeypatch.syspath_prepend(str(p))
+    old = os.environ.get("PYTHONPATH")
+    path = os.pathsep.join([str(PLUGINS), str(parts), *([old] if old else [])])
+    monkeypatch.setenv("PYTHONPATH", path)
+    return parts
+
+
+def spring(**over):
+    return with_overrides(load_scenario(SPRING_TOML), {"sim.t_final": 1.0, **over})
+
+
+def run(sc, engine="python"):
+    return with_overrides(sc, {"sim.engine": engine}).run()
+
+
+def test_a_spring_of_zero_is_the_builtin_arm_bit_for_bit(plugin_path):
+    zero = {"plant.params": {"preload": [0.0] * 3, "stiffness": [0.0] * 3}}
+    plug = run(spring(**zero))
+    builtin = run(with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 1.0}))
+    for name in SIGNALS:
+        np.testing.assert_array_equal(getattr(plug, name), getattr(builtin, name), err_msg=name)
+    assert plug.metadata["plant"] == "spring_arm:spring_balanced"
+    assert "plant" not in builtin.metadata
+    # and the spring really acts: another run, a smaller shoulder torque
+    sprung = run(spring())
+    assert not np.array_equal(sprung.states, builtin.states)
+    assert sprung.input_applied[:, 0].mean() < builtin.input_applied[:, 0].mean() - 15
+
+
+def test_a_disturbance_plugin_equals_the_same_torque_from_the_plant(plugin_path):
+    torque = [25.0, 0.0, 5.0]
+    by_plant = run(spring(**{"plant.params.stiffness": [0.0] * 3}))
+    by_dist = with_overrides(
+        load_scenario("single-arm-line"),
+        {"sim.t_final": 1.0, "disturbance.type": "arm_parts:constant_torque",
+         "disturbance.params.torque": torque},
+    )  # fmt: skip
+    res = run(by_dist)
+    assert res.metadata["disturbance"] == "arm_parts:constant_torque"
+    for name in SIGNALS:
+        np.testing.assert_array_equal(getattr(res, name), getattr(by_plant, name), err_msg=name)
+
+
+def test_a_trajectory_plugin_gets_the_builtin_reference_and_replaces_it(plugin_path):
+    sc = with_overrides(
+        load_scenario("single-arm-line"),
+        {"sim.t_final": 0.5, "trajectory.type": "arm_parts:frozen", "trajectory.params.at": 0.0},
+    )
+    prep = sc.prepare()
+    assert type(prep.trajectory).__name__ == "Frozen"
+    res = run(sc)
+    ref = res.reference_position
+    np.testing.assert_array_equal(ref, np.broadcast_to(ref[0], ref.shape))  # held
+    assert res.metadata["trajectory"] == "arm_parts:frozen"
+
+
+def test_the_compiled_engine_refuses_a_plant_without_kernels_in_one_line(plugin_path):
+    res = spring().run()  # auto
+    assert res.metadata["engine"] == "python"
+    assert (
+        "plant SpringBalancedArm (spring_arm) offers no compiled kernel"
+        in (res.metadata["engine_reason"])
+    )
+    with pytest.raises(ConfigError, match=r"^sim\.engine: .*plant SpringBalancedArm") as err:
+        run(spring(), "compiled")
+    assert "\n" not in str(err.value)
+
+
+def test_bad_plugin_sections_are_one_line_naming_the_field(plugin_path):
+    base = load_scenario("single-arm-line")
+    cases = [
+        ({"plant.type": "spring arm"}, r"^plant\.type: expected 'arm' or 'package\.module"),
+        ({"trajectory.type": "x"}, r"^trajectory\.type: expected 'path' or .*cooplift\.traj"),
+        ({"plant.params.preload": [1.0]}, r"^plant: expected no \[plant\.params\] for the"),
+        ({"disturbance.typo": 1}, r"^disturbance\.typo: expected a known key"),
+    ]
+    for over, match in cases:
+        with pytest.raises(ConfigError, match=match):
+            with_overrides(base, over)
+    with pytest.raises(ConfigError, match=r"^plant\.params\.stiffness\[1\]: expected a number >="):
+        spring(**{"plant.params.stiffness": [1.0, -1.0, 0.0]}).prepare()
+    with pytest.raises(ConfigError, match=r"^plant\.type: expected a factory that returns a plant"):
+        with_overrides(base, {"plant.type": "arm_parts:not_a_plant"}).prepare()
+
+
+def test_validate_lists_the_plant_module_without_importing_it():
+    doc = load_scenario(SPRING_TOML).model_dump(mode="json")
+    assert plugin_modules(doc) == [("plant.type", "spring_arm:spring_balanced", "spring_arm")]
+    builtin = load_scenario("single-arm-line").model_dump(mode="json")
+    assert plugin_modules(builtin) == []  # built-in names are not plugins
+    env = {**os.environ, "PYTHONPATH": ""}  # the module cannot be imported here
+    r = subprocess.run(
+        [sys.executable, "-m", "cooplift", "validate", str(SPRING_TOML)],
+        capture_output=True, text=True, env=env, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "imports: spring_arm (from plant.type = 'spring_arm:spring_balanced')" in r.stdout
+
+
+def test_dlcc_workers_rebuild_the_plugin_plant(plugin_path):
+    sc = spring(**{"sim.t_final": 2.0})
+    kw = dict(start=0.0, step=4.0, tol=0.25, max_mass=40.0)
+    one = scenario_capacity(sc, workers=1, **kw)
+    two = scenario_capacity(sc, workers=2, **kw)
+    builtin = scenario_capacity(
+        with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 2.0}), workers=1, **kw
+    )
+    assert two.capacity_kg == one.capacity_kg
+    assert one.capacity_kg != builtin.capacity_kg  # the spring carries part of the load
+
+
+def _sweep_rows(executor, tmp_path, name):
+    from cooplift.sweeps import open_sweep, run_sweep
+
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(f"""
+scenario = "{SPRING_TOML}"
+[overrides]
+sim.t_final = 0.3
+[[axes]]
+path = "payload.mass"
+values = [1.0, 4.0]
+""")
+    plan, store = open_sweep(spec, tmp_path / f"{name}.sqlite")
+    with store:
+        result = run_sweep(plan, store, executor=executor)
+    assert result.stored == 2 and not result.failed, result.failed
+    con = sqlite3.connect(tmp_path / f"{name}.sqlite")
+    rows = con.execute("SELECT payload_kg, status, max_error_m FROM cases ORDER BY idx").fetchall()
+    con.close()
+    return rows
+
+
+def _expected_rows():
+    out = []
+    for mass in (1.0, 4.0):
+        res = spring(**{"sim.t_final": 0.3, "payload.mass": mass}).run()
+        out.append((mass, res.status.value, res.metrics["max_error_m"]))
+    return out
+
+
+def test_sweep_processes_and_dask_workers_run_the_plugin_plant(plugin_path, tmp_path):
+    from cooplift.sweeps import DaskExecutor, ProcessExecutor
+
+    expected = _expected_rows()
+    builtin = load_scenario("single-arm-line")
+    other = with_overrides(builtin, {"sim.t_final": 0.3, "payload.mass": 4.0}).run()
+    assert other.metrics["max_error_m"] != expected[1][2]  # the rows can tell them apart
+    assert _sweep_rows(ProcessExecutor(2), tmp_path, "proc") == expected
+    dask = DaskExecutor(None, workers=2, processes=True)
+    assert _sweep_rows(dask, tmp_path, "dask") == expected
