@@ -25,10 +25,12 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, Field, ValidationError
 
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
+from cooplift.scenarios._strict import Strict
+from cooplift.scenarios.derive import section_of
 from cooplift.sim import SimSettings, SimulationResult, simulate
 
 __all__ = [
@@ -57,59 +59,17 @@ KINDS: dict[str, str] = {
 BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 
-#: Largest magnitude of any number in a scenario or sweep file.  Fields carry their own
-#: physical ranges; this bound (far above any physical quantity of a scenario in SI
-#: units, and above the 1e12 a weight may use to switch a channel off) keeps every
-#: other number from overflowing the arithmetic built on it (1e300 squared is inf).
-MAX_MAGNITUDE = 1e15
-#: Largest integer (seeds, counts): what NumPy's generators and SQLite hold exactly.
-MAX_INTEGER = 2**63 - 1
+#: Ranges of the ``[sim]`` values.
+SIM_BOUNDS: dict[str, dict[str, float]] = {
+    "t_final": {"gt": 0, "le": 3600}, "dt_control": {"gt": 0, "le": 1.0},
+    "dt_sim": {"gt": 0, "le": 1.0}, "state_bound": {"gt": 0, "le": 1e9},
+    "log_every": {"ge": 1, "le": 1_000_000},
+}  # fmt: skip
 
 
-def _check_magnitude(value: Any) -> Any:
-    if isinstance(value, bool):
-        return value
-    if isinstance(value, int):
-        if abs(value) > MAX_INTEGER:
-            raise ValueError("an integer of magnitude at most 2**63 - 1")
-    elif isinstance(value, float):
-        if abs(value) > MAX_MAGNITUDE:
-            raise ValueError(f"a number of magnitude at most {MAX_MAGNITUDE:g}")
-    elif isinstance(value, list | tuple):
-        for v in value:
-            _check_magnitude(v)
-    return value
+class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
+    """``[sim]``: the fixed-step loop (the fields of :class:`cooplift.sim.SimSettings`)."""
 
-
-class Strict(BaseModel):
-    """Base of every scenario section: unknown keys, NaN, inf and huge numbers are rejected."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
-
-    @field_validator("*", mode="after")
-    @classmethod
-    def _bounded(cls, value: Any) -> Any:
-        return _check_magnitude(value)
-
-
-class SimSection(Strict):
-    """``[sim]``: the fixed-step loop (see :class:`cooplift.sim.SimSettings`)."""
-
-    t_final: float = Field(gt=0, le=3600, description="Duration of the run [s].")
-    dt_control: float = Field(1e-3, gt=0, le=1.0, description="Control period [s].")
-    dt_sim: float | None = Field(
-        None, gt=0, le=1.0, description="RK4 step [s]; must divide dt_control; default dt_control."
-    )
-    state_bound: float = Field(
-        1e4, gt=0, le=1e9, description="Stop as diverged when any state exceeds this magnitude."
-    )
-    log_every: int = Field(
-        1,
-        ge=1,
-        le=1_000_000,
-        description="Keep every k-th control sample in the saved time series and figures "
-        "(metrics and verdicts always use every sample).",
-    )
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",
         description="Closed-loop engine: 'python' (the reference loop of cooplift.sim), "
@@ -119,13 +79,8 @@ class SimSection(Strict):
     )
 
     def settings(self) -> SimSettings:
-        return SimSettings(
-            t_final=self.t_final,
-            dt_control=self.dt_control,
-            dt_sim=self.dt_sim,
-            state_bound=self.state_bound,
-            log_every=1,  # every engine logs every sample; the result thins what it saves
-        )
+        # every engine logs every sample; the result thins what it saves (SimulationResult)
+        return SimSettings(**{**self.values(), "log_every": 1})
 
 
 class RequirementsSection(Strict):

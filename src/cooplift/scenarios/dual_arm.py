@@ -36,6 +36,7 @@ from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
 from cooplift.protocols import FloatArray
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
+from cooplift.scenarios.derive import section_of
 from cooplift.scenarios.sections import (
     ArmSection,
     ArmWeights,
@@ -65,21 +66,16 @@ class PayloadSection(Strict):
     right: float = Field(2.2, ge=0, le=1e3, description="Point mass of the right arm [kg].")
 
 
-class ObjectSection(Strict):
-    """``[object]``: the rigid bar both arms hold (Case 2)."""
-
-    mass: float = Field(5.3, ge=0, le=1e3, description="Object mass [kg].")
-    width: float = Field(0.2, ge=0, le=10, description="Distance between the grasp points [m].")
-    inertia: float | None = Field(
-        None, ge=0, description="Centroidal inertia [kg m^2]; default m width^2 / 12."
+class ObjectSection(
+    section_of(
+        ObjectParams,
+        bounds={"mass": {"ge": 0, "le": 1e3}, "width": {"ge": 0, "le": 10}, "inertia": {"ge": 0}},
     )
-    grasp_angles: list[float] = Field(
-        [0.0, math.pi], min_length=2, max_length=2,
-        description="End-effector orientation relative to the object, left and right [rad].",
-    )  # fmt: skip
+):
+    """``[object]``: the rigid bar both arms hold (Case 2; the fields of ObjectParams)."""
 
     def params(self) -> ObjectParams:
-        return ObjectParams(self.mass, self.width, self.inertia, tuple(self.grasp_angles))
+        return self.build()
 
 
 class PlantSection(Strict):

@@ -54,6 +54,7 @@ from cooplift.plants.quad_team import TeamParams
 from cooplift.plants.quadrotor import hover_state
 from cooplift.protocols import Reference
 from cooplift.scenarios.base import Prepared, Strict
+from cooplift.scenarios.derive import section_of
 from cooplift.sim import SimSettings, SimulationResult, simulate
 from cooplift.sim.result import ExitStatus
 from cooplift.trajectories.mission import (
@@ -74,29 +75,22 @@ __all__ = ["PHASES", "GroundSection", "MissionSection", "prepare_approach", "run
 PHASES = ("approach", "attach", "ground", "lift", "carry", "put_down", "settle", "release", "hover")
 
 
-class GroundSection(Strict):
-    """``[mission.ground]``: the unilateral spring-damper under the payload ([P], SPEC §10)."""
-
-    stiffness: float = Field(2.0e3, gt=0, description="k per support point [N/m] ([P]).")
-    damping: float = Field(15.0, ge=0, description="c per support point [N s/m] ([P]).")
-    friction: float = Field(0.5, ge=0, description="Coulomb coefficient mu ([P]).")
-    tangential_damping: float = Field(
-        15.0, ge=0, description="Slope of the regularised friction [N s/m] ([P])."
+class GroundSection(
+    section_of(
+        GroundContact,
+        bounds={
+            "stiffness": {"gt": 0},
+            "damping": {"ge": 0},
+            "friction": {"ge": 0},
+            "tangential_damping": {"ge": 0},
+            "contact_depth": {"ge": 0},
+        },
     )
-    height: float = Field(0.0, description="Ground height [m].")
-    contact_depth: float = Field(
-        0.2, ge=0, description="Support points (the cross's tips) below the payload centre [m]."
-    )
+):
+    """``[mission.ground]``: the unilateral spring-damper under the payload ([P], SPEC §10).
 
-    def build(self) -> GroundContact:
-        return GroundContact(
-            self.stiffness,
-            self.damping,
-            self.friction,
-            self.tangential_damping,
-            self.height,
-            self.contact_depth,
-        )
+    The fields of :class:`~cooplift.plants.quad_mission.GroundContact`; ``build()`` makes it.
+    """
 
 
 class MissionSection(Strict):

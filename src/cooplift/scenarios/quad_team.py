@@ -71,6 +71,7 @@ from cooplift.plants.quadrotor import (
 )
 from cooplift.protocols import Disturbance
 from cooplift.scenarios.base import Prepared, ScenarioBase, SimSection, Strict, with_overrides
+from cooplift.scenarios.derive import section_of
 from cooplift.scenarios.quad_mission import MissionSection
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
@@ -81,45 +82,37 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 NonNeg3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
 Pos3 = Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
 Pose = Annotated[list[float], Field(min_length=4, max_length=4)]
+SENSOR_FIELDS = ("position", "velocity", "attitude", "rate")
 
 
-class QuadrotorSection(Strict):
-    """``[quadrotor]``: parameters shared by every vehicle (a preset plus overrides)."""
+#: Ranges of the ``[quadrotor]`` overrides (every element of a list).
+QUAD_BOUNDS: dict[str, dict[str, float]] = {
+    "mass": {"gt": 0}, "arm_length": {"gt": 0}, "inertia": {"gt": 0},
+    "thrust_coefficient": {"gt": 0}, "drag_coefficient": {"gt": 0}, "angular_drag": {"ge": 0},
+    "translational_drag": {"ge": 0}, "motor_stall_torque": {"gt": 0},
+    "motor_no_load_speed": {"gt": 0}, "rotor_speed_limit": {"gt": 0},
+}  # fmt: skip
+
+
+class QuadrotorSection(
+    section_of(
+        QuadrotorParams,
+        exclude=("rotor_inertia", "gravity"),
+        bounds=QUAD_BOUNDS,
+        optional=True,
+        optional_doc="Default: the preset's value.",
+    )
+):
+    """``[quadrotor]``: parameters shared by every vehicle (a preset plus overrides).
+
+    Every override is a field of :class:`~cooplift.plants.quadrotor.QuadrotorParams`.
+    """
 
     preset: Literal["B", "Z"] = Field("B", description="SPEC §1 parameter set: B (default) or Z.")
-    mass: float | None = Field(None, gt=0, description="m [kg].")
-    arm_length: float | None = Field(None, gt=0, description="l [m].")
-    inertia: Pos3 | None = Field(None, description="(I_x, I_y, I_z) [kg m^2].")
-    thrust_coefficient: float | None = Field(None, gt=0, description="k_T [N s^2].")
-    drag_coefficient: float | None = Field(None, gt=0, description="k_D [N m s^2].")
-    angular_drag: NonNeg3 | None = Field(None, description="K_fa [N m s].")
-    translational_drag: NonNeg3 | None = Field(None, description="K_ft [N s/m].")
-    motor_stall_torque: float | None = Field(None, gt=0, description="tau_s [N m].")
-    motor_no_load_speed: float | None = Field(None, gt=0, description="w_nl [rad/s].")
-    rotor_speed_limit: float | None = Field(
-        None, gt=0, description="Rotor-speed limit [rad/s]; default: the motor envelope (~423)."
-    )
 
     def params(self) -> QuadrotorParams:
-        base = PRESETS[self.preset]
-        upd: dict[str, Any] = {}
-        for name in (
-            "mass",
-            "arm_length",
-            "thrust_coefficient",
-            "drag_coefficient",
-            "motor_stall_torque",
-            "motor_no_load_speed",
-            "rotor_speed_limit",
-        ):
-            v = getattr(self, name)
-            if v is not None:
-                upd[name] = v
-        for name in ("inertia", "angular_drag", "translational_drag"):
-            v = getattr(self, name)
-            if v is not None:
-                upd[name] = tuple(v)
-        return dataclasses.replace(base, **upd)
+        given = {k: v for k, v in self.values().items() if v is not None}
+        return dataclasses.replace(PRESETS[self.preset], **given)
 
 
 class QuadrotorPlacement(Strict):
@@ -136,18 +129,20 @@ class QuadrotorPlacement(Strict):
     start_velocity: Vec3 = Field([0.0, 0.0, 0.0], description="Mission mode: start velocity [m/s].")
 
 
-class PayloadSection(Strict):
-    """``[payload]``: the carried object."""
+class PayloadSection(
+    section_of(
+        Payload,
+        only=("mass", "translational_drag"),
+        bounds={"mass": {"ge": 0, "le": 1e3}, "translational_drag": {"ge": 0}},
+    )
+):
+    """``[payload]``: the carried object (mass and drag: the fields of Payload)."""
 
     shape: Literal["cross", "custom"] = Field(
         "cross", description="cross: two crossed uniform bars; custom: give inertia."
     )
-    mass: float = Field(0.5, ge=0, le=1e3, description="m_p [kg].")
     half_length: float = Field(0.5, gt=0, description="Cross: half-length of each bar [m].")
     inertia: NonNeg3 | None = Field(None, description="custom: principal moments [kg m^2].")
-    translational_drag: NonNeg3 = Field(
-        [5.567e-4, 5.567e-4, 6.354e-4], description="Drag on its relative airspeed [N s/m] ([P])."
-    )
 
     @model_validator(mode="after")
     def _inertia_given(self):
@@ -161,7 +156,7 @@ class PayloadSection(Strict):
             inertia = (ip, ip, 2 * ip)
         else:
             inertia = tuple(self.inertia)  # type: ignore[arg-type]
-        return Payload(self.mass, inertia, tuple(self.translational_drag))
+        return self.build(inertia=inertia)
 
 
 class TrajectorySection(Strict):
@@ -190,18 +185,21 @@ class TrajectorySection(Strict):
         return HoldPose(self.start)
 
 
-class SlidingSection(Strict):
+class SlidingSection(
+    section_of(
+        SlidingParams,
+        bounds={
+            "k_s": {"ge": 0},
+            "eta0": {"ge": 0},
+            "disturbance_bound": {"ge": 0},
+            "boundary_layer": {"gt": 0},
+        },
+    )
+):
     """Switching term of one ROSMC subsystem (``[controller.rotational]``: SPEC §4 defaults)."""
 
-    k_s: float = Field(2.0, ge=0, description="Reaching gain [1/s].")
-    eta0: float = Field(0.1, ge=0, description="Switching margin eta_0.")
-    disturbance_bound: NonNeg3 = Field([0.0, 0.0, 0.0], description="Assumed bound on |G d|.")
-    boundary_layer: float = Field(0.05, gt=0, description="Boundary layer Phi.")
-
     def params(self) -> SlidingParams:
-        return SlidingParams(
-            self.k_s, self.eta0, tuple(self.disturbance_bound), self.boundary_layer
-        )
+        return self.build()
 
 
 class TranslationalSliding(SlidingSection):
@@ -227,13 +225,8 @@ class QuadSimSection(SimSection):
     )
 
 
-class NoiseSection(Strict):
+class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_FIELDS})):
     """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
-
-    position: float = Field(0.0, ge=0, description="[m]")
-    velocity: float = Field(0.0, ge=0, description="[m/s]")
-    attitude: float = Field(0.0, ge=0, description="[rad]")
-    rate: float = Field(0.0, ge=0, description="[rad/s]")
 
 
 class ControllerSection(Strict):
@@ -452,7 +445,7 @@ class Scenario(ScenarioBase):
         true = perturb_team(nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
         plant = QuadTeam(true)
         nz = self.controller.sensor_noise
-        noise = SensorNoise(nz.position, nz.velocity, nz.attitude, nz.rate)
+        noise = nz.build()
         controller = DecentralisedTeamController(
             nominal,
             self._law_factory(EulerModel.from_team(nominal)),

@@ -9,6 +9,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 from cooplift.plants.arm import ArmParams
 from cooplift.plugins import check_type
 from cooplift.scenarios.base import Strict
+from cooplift.scenarios.derive import section_of
 from cooplift.trajectories.planar import StraightLine
 from cooplift.trajectories.profiles import LiteralPaperB, Quintic
 
@@ -28,24 +29,21 @@ NonNeg3 = Annotated[list[NonNeg], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
 
 
-class ArmSection(Strict):
-    """``[arm]``: physical parameters of a 3-link arm (defaults: SPEC §6 placeholders)."""
+#: Ranges of the ``[arm]`` values (every element of a list).
+ARM_BOUNDS: dict[str, dict[str, float]] = {
+    "lengths": {"gt": 0}, "masses": {"gt": 0}, "com": {"ge": 0}, "inertias": {"ge": 0},
+    "gravity": {"ge": 0}, "viscous": {"ge": 0}, "coulomb": {"ge": 0}, "static": {"ge": 0},
+    "stribeck_speed": {"gt": 0}, "smoothing_speed": {"gt": 0}, "stall_torque": {"gt": 0},
+    "no_load_speed": {"gt": 0},
+}  # fmt: skip
 
-    lengths: Pos3 = Field([0.5, 0.5, 0.2], description="Link lengths [m].")
-    masses: Pos3 = Field([4.0, 3.0, 1.0], description="Link masses [kg].")
-    com: NonNeg3 | None = Field(None, description="Joint-to-COM distances [m]; default mid-link.")
-    inertias: NonNeg3 | None = Field(
-        None, description="Centroidal inertias [kg m^2]; default uniform bars m l^2/12."
-    )
-    base: Vec2 = Field([-0.5, 0.0], description="Position of joint 1 [m].")
-    gravity: NonNeg = Field(9.81, description="Gravity along -Y [m/s^2].")
-    viscous: NonNeg3 = Field([0.5, 0.4, 0.2], description="Viscous friction b_v [N m s/rad].")
-    coulomb: NonNeg3 = Field([0.5, 0.4, 0.2], description="Coulomb friction b_d [N m].")
-    static: NonNeg3 = Field([0.7, 0.6, 0.3], description="Static friction b_s [N m].")
-    stribeck_speed: PosFloat = Field(0.05, description="Stribeck velocity epsilon [rad/s].")
-    smoothing_speed: PosFloat = Field(0.01, description="tanh smoothing velocity [rad/s].")
-    stall_torque: Pos3 = Field([150.0, 100.0, 50.0], description="Motor stall torques [N m].")
-    no_load_speed: Pos3 = Field([3.5, 3.5, 3.5], description="Motor no-load speeds [rad/s].")
+
+class ArmSection(section_of(ArmParams, exclude=("payload",), bounds=ARM_BOUNDS)):
+    """``[arm]``: physical parameters of a 3-link arm (defaults: SPEC §6 placeholders).
+
+    Every key, default and description is a field of
+    :class:`~cooplift.plants.arm.ArmParams`; the payload comes from ``[payload]``.
+    """
 
     @field_validator("com")
     @classmethod
@@ -58,22 +56,7 @@ class ArmSection(Strict):
         return com
 
     def params(self, payload: float = 0.0) -> ArmParams:
-        return ArmParams(
-            lengths=tuple(self.lengths),
-            masses=tuple(self.masses),
-            com=None if self.com is None else tuple(self.com),
-            inertias=None if self.inertias is None else tuple(self.inertias),
-            base=tuple(self.base),
-            gravity=self.gravity,
-            viscous=tuple(self.viscous),
-            coulomb=tuple(self.coulomb),
-            static=tuple(self.static),
-            stribeck_speed=self.stribeck_speed,
-            smoothing_speed=self.smoothing_speed,
-            stall_torque=tuple(self.stall_torque),
-            no_load_speed=tuple(self.no_load_speed),
-            payload=payload,
-        )
+        return self.build(payload=payload)
 
 
 class LinePath(Strict):

@@ -1,0 +1,180 @@
+"""Scenario sections take their keys, defaults and docs from the parameter dataclasses."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from cooplift.controllers.quad_sdre import SensorNoise
+from cooplift.controllers.rosmc import SlidingParams
+from cooplift.errors import ConfigError
+from cooplift.plants.arm import ArmParams
+from cooplift.plants.dual_arm import ObjectParams
+from cooplift.plants.quad_mission import GroundContact
+from cooplift.plants.quad_team import Payload
+from cooplift.plants.quadrotor import PRESETS, QuadrotorParams
+from cooplift.scenarios import parse_scenario
+from cooplift.scenarios.base import SimSection
+from cooplift.scenarios.derive import ParamsSection, field_docs, section_of
+from cooplift.scenarios.dual_arm import ObjectSection
+from cooplift.scenarios.quad_mission import GroundSection
+from cooplift.scenarios.quad_team import (
+    NoiseSection,
+    PayloadSection,
+    QuadrotorSection,
+    SlidingSection,
+)
+from cooplift.scenarios.sections import ArmSection
+from cooplift.sim import SimSettings
+
+#: section -> (dataclass, the fields it does not take)
+DERIVED = {
+    ArmSection: (ArmParams, {"payload"}),
+    ObjectSection: (ObjectParams, set()),
+    GroundSection: (GroundContact, set()),
+    SlidingSection: (SlidingParams, set()),
+    NoiseSection: (SensorNoise, set()),
+    PayloadSection: (Payload, {"inertia"}),  # computed from the shape
+    QuadrotorSection: (QuadrotorParams, {"rotor_inertia", "gravity"}),
+    SimSection: (SimSettings, set()),
+}
+
+
+def _init_fields(cls):
+    return [f for f in dataclasses.fields(cls) if f.init]
+
+
+@pytest.mark.parametrize("section", list(DERIVED), ids=lambda s: s.__name__)
+def test_every_parameter_is_a_key_with_its_default_and_doc(section):
+    cls, left_out = DERIVED[section]
+    fields = section.model_fields
+    docs = field_docs(cls)
+    for f in _init_fields(cls):
+        if f.name in left_out:
+            assert f.name not in section.derived
+            continue
+        assert f.name in section.derived, f.name
+        info = fields[f.name]
+        assert info.description and info.description.startswith(docs[f.name]), f.name
+        if section is QuadrotorSection:  # overrides of a preset: not given by default
+            assert info.default is None
+        elif f.default is not dataclasses.MISSING:
+            want = list(f.default) if isinstance(f.default, tuple) else f.default
+            assert info.default == want, f.name
+
+
+@pytest.mark.parametrize(
+    ("section", "required"),
+    [(ArmSection, {}), (ObjectSection, {}), (GroundSection, {}), (SlidingSection, {}),
+     (NoiseSection, {}), (SimSection, {"t_final": 2.0})],
+    ids=lambda s: getattr(s, "__name__", ""),
+)  # fmt: skip
+def test_the_default_section_builds_the_default_dataclass(section, required):
+    cls, _ = DERIVED[section]
+    built = section(**required).build(**({"payload": 0.0} if cls is ArmParams else {}))
+    assert built == cls(**required)
+
+
+def test_quadrotor_overrides_fall_back_to_the_preset():
+    assert QuadrotorSection().params() == PRESETS["B"]
+    assert QuadrotorSection(preset="Z").params() == PRESETS["Z"]
+    assert QuadrotorSection(mass=0.6, inertia=[1e-3, 1e-3, 2e-3]).params() == dataclasses.replace(
+        PRESETS["B"], mass=0.6, inertia=(1e-3, 1e-3, 2e-3)
+    )
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ({"arm": {"lengths": [0.5, 0.0, 0.2]}}, "arm.lengths[1]: expected a number > 0.0, got 0.0"),
+        ({"arm": {"com": [0.6, 0.1, 0.1]}}, "arm.com: expected distances within the links"),
+        ({"arm": {"base": [0.0]}}, "arm.base: expected a list of at least 2 items"),
+        ({"arm": {"gravity": -9.81}}, "arm.gravity: expected a number >= 0.0, got -9.81"),
+        ({"arm": {"stall": 1.0}}, "arm.stall: expected a known key"),
+        ({"sim": {"t_final": 4000.0}}, "sim.t_final: expected a number <= 3600.0, got 4000.0"),
+    ],
+)
+def test_a_bad_value_is_one_line_naming_the_key(doc, message):
+    full = {"kind": "single_arm", "sim": {"t_final": 1.0}}
+    for k, v in doc.items():
+        full[k] = {**full.get(k, {}), **v}
+    with pytest.raises(ConfigError) as err:
+        parse_scenario(full)
+    assert str(err.value).startswith(message)
+    assert "\n" not in str(err.value)
+
+
+# ----------------------------------------------------- the mechanism on its own
+@dataclasses.dataclass(frozen=True)
+class _Attr:
+    """A dataclass documented field by field."""
+
+    gain: float = 2.0
+    """Proportional gain [1/s]."""
+    offsets: tuple[float, float] = (0.0, 1.0)
+    """Offsets ``x`` and ``y`` [m]."""
+    limit: float | None = None
+    """Upper limit [N]; ``None`` means unlimited."""
+    on: bool = True
+    """Switch."""
+    derived: float = dataclasses.field(default=0.0, init=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Numpy:
+    """A NumPy-style dataclass.
+
+    Attributes
+    ----------
+    a, b
+        Two lengths sharing one description [m].
+    n
+        A count
+        over two lines.
+    """
+
+    a: float
+    b: float = 1.0
+    n: int = 3
+
+
+def test_section_of_a_field_documented_dataclass():
+    sec = section_of(_Attr, bounds={"gain": {"gt": 0}, "offsets": {"ge": 0}})
+    assert issubclass(sec, ParamsSection) and sec.derived == ("gain", "offsets", "limit", "on")
+    f = sec.model_fields
+    assert f["offsets"].default == [0.0, 1.0]
+    assert f["offsets"].description == "Offsets x and y [m]."
+    assert f["limit"].description == "Upper limit [N]; not set means unlimited."
+    assert sec().build() == _Attr()
+    assert sec(limit=3.0, offsets=[1.0, 2.0]).build() == _Attr(limit=3.0, offsets=(1.0, 2.0))
+    with pytest.raises(ValueError, match="greater than 0"):
+        sec(gain=0.0)
+    with pytest.raises(ValueError, match="at least 2 items"):
+        sec(offsets=[1.0])
+    with pytest.raises(ValueError, match="greater than or equal to 0"):
+        sec(offsets=[1.0, -1.0])
+
+
+def test_section_of_a_numpy_documented_dataclass():
+    sec = section_of(_Numpy)
+    f = sec.model_fields
+    assert f["a"].is_required() and f["b"].default == 1.0
+    assert f["a"].description == f["b"].description == "Two lengths sharing one description [m]."
+    assert f["n"].description == "A count over two lines."
+    assert sec(a=2.0).build() == _Numpy(2.0)
+
+
+def test_section_of_refuses_what_it_cannot_derive():
+    @dataclasses.dataclass
+    class Odd:
+        pair: tuple[float, str] = (0.0, "x")
+
+    with pytest.raises(TypeError, match="one element type"):
+        section_of(Odd)
+    with pytest.raises(TypeError, match="unknown bounds"):
+        section_of(_Numpy, bounds={"a": {"positive": 1}})
+    with pytest.raises(TypeError, match="no field 'nope'"):
+        section_of(_Numpy, exclude=("nope",))
+    with pytest.raises(TypeError, match="not a derived field"):
+        section_of(_Numpy, exclude=("a",), bounds={"a": {"gt": 0}})
