@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.report._runs import run_or_stop
+from cooplift.report.lines import render_lines_table, study_lines
 
 __all__ = [
     "DOCS",
@@ -220,6 +221,7 @@ STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
     "runs": study_runs,
     "paper_a": study_paper_a,
     "paper_b": study_paper_b,
+    "lines": study_lines,
 }
 
 
@@ -410,6 +412,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "dlcc-table": render_dlcc_table,
     "dlcc-notes": render_dlcc_notes,
     "runs-table": render_runs_table,
+    "lines-table": render_lines_table,
 }
 
 # ------------------------------------------------------------------ rendering
