@@ -10,7 +10,6 @@ worker process (capacity search, sweeps, Dask) gives the in-process numbers.
 from __future__ import annotations
 
 import os
-import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -190,28 +189,6 @@ def test_dlcc_workers_rebuild_the_plugin_plant(plugin_path):
     assert one.capacity_kg != builtin.capacity_kg  # the spring carries part of the load
 
 
-def _sweep_rows(executor, tmp_path, name):
-    from cooplift.sweeps import open_sweep, run_sweep
-
-    spec = tmp_path / f"{name}.toml"
-    spec.write_text(f"""
-scenario = "{SPRING_TOML}"
-[overrides]
-sim.t_final = 0.3
-[[axes]]
-path = "payload.mass"
-values = [1.0, 4.0]
-""")
-    plan, store = open_sweep(spec, tmp_path / f"{name}.sqlite")
-    with store:
-        result = run_sweep(plan, store, executor=executor)
-    assert result.stored == 2 and not result.failed, result.failed
-    con = sqlite3.connect(tmp_path / f"{name}.sqlite")
-    rows = con.execute("SELECT payload_kg, status, max_error_m FROM cases ORDER BY idx").fetchall()
-    con.close()
-    return rows
-
-
 def _expected_rows():
     out = []
     for mass in (1.0, 4.0):
@@ -220,13 +197,14 @@ def _expected_rows():
     return out
 
 
-def test_sweep_processes_and_dask_workers_run_the_plugin_plant(plugin_path, tmp_path):
+def test_sweep_processes_and_dask_workers_run_the_plugin_plant(plugin_path, plugin_sweep, tmp_path):
     from cooplift.sweeps import DaskExecutor, ProcessExecutor
 
     expected = _expected_rows()
     builtin = load_scenario("single-arm-line")
     other = with_overrides(builtin, {"sim.t_final": 0.3, "payload.mass": 4.0}).run()
     assert other.metrics["max_error_m"] != expected[1][2]  # the rows can tell them apart
-    assert _sweep_rows(ProcessExecutor(2), tmp_path, "proc") == expected
+    cols = dict(t_final=0.3, masses=[1.0, 4.0], columns="payload_kg, status, max_error_m")
+    assert plugin_sweep(SPRING_TOML, ProcessExecutor(2), tmp_path, "proc", **cols) == expected
     dask = DaskExecutor(None, workers=2, processes=True)
-    assert _sweep_rows(dask, tmp_path, "dask") == expected
+    assert plugin_sweep(SPRING_TOML, dask, tmp_path, "dask", **cols) == expected

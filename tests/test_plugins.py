@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -204,27 +203,13 @@ def _walk(doc):
             yield from _walk(v)
 
 
-def test_a_sweep_over_the_plugin_scenario_stores_its_controller(plugin_path, tmp_path):
-    from cooplift.sweeps import ProcessExecutor, open_sweep, run_sweep
+def test_a_sweep_over_the_plugin_scenario_stores_its_controller(
+    plugin_path, plugin_sweep, tmp_path
+):
+    from cooplift.sweeps import ProcessExecutor
 
-    spec = tmp_path / "pd-sweep.toml"
-    spec.write_text(f"""
-name = "pd-sweep"
-scenario = "{PY_TOML}"
-[overrides]
-sim.t_final = 0.5
-[[axes]]
-path = "payload.mass"
-values = [1.0, 4.0]
-""")
-    db = tmp_path / "pd.sqlite"
-    plan, store = open_sweep(spec, db)
-    with store:
-        run = run_sweep(plan, store, executor=ProcessExecutor(2))
-    assert run.stored == 2 and not run.failed
-    con = sqlite3.connect(db)
-    rows = con.execute("SELECT controller, status FROM cases").fetchall()
-    con.close()
+    rows = plugin_sweep(PY_TOML, ProcessExecutor(2), tmp_path, "pd-sweep", t_final=0.5,
+                        masses=[1.0, 4.0], columns="controller, status")  # fmt: skip
     assert rows == [("pd_gravity:python_controller", "completed")] * 2
 
 
@@ -288,25 +273,11 @@ def test_a_broken_user_kernel_is_one_line_naming_it(ctrl, match):
         run_composed(prep, plan)
 
 
-def test_dask_worker_processes_run_the_plugin_controller(plugin_path, tmp_path):
+def test_dask_worker_processes_run_the_plugin_controller(plugin_path, plugin_sweep, tmp_path):
     """A real LocalCluster of worker processes imports the plugin by name and runs it."""
-    from cooplift.sweeps import DaskExecutor, open_sweep, run_sweep
+    from cooplift.sweeps import DaskExecutor
 
-    spec = tmp_path / "pd-dask.toml"
-    spec.write_text(f"""
-scenario = "{KERNEL_TOML}"
-[overrides]
-sim.t_final = 0.2
-[[axes]]
-path = "payload.mass"
-values = [1.0, 2.0]
-""")
-    db = tmp_path / "pd-dask.sqlite"
-    plan, store = open_sweep(spec, db)
-    with store:
-        run = run_sweep(plan, store, executor=DaskExecutor(None, workers=2, processes=True))
-    assert run.stored == 2 and not run.failed, run.failed
-    con = sqlite3.connect(db)
-    rows = con.execute("SELECT controller, status, metrics FROM cases").fetchall()
-    con.close()
+    dask = DaskExecutor(None, workers=2, processes=True)
+    rows = plugin_sweep(KERNEL_TOML, dask, tmp_path, "pd-dask", t_final=0.2,
+                        masses=[1.0, 2.0], columns="controller, status, metrics")  # fmt: skip
     assert [r[:2] for r in rows] == [("pd_gravity:kernel_controller", "completed")] * 2

@@ -75,18 +75,14 @@ __all__ = ["PHASES", "GroundSection", "MissionSection", "prepare_approach", "run
 PHASES = ("approach", "attach", "ground", "lift", "carry", "put_down", "settle", "release", "hover")
 
 
-class GroundSection(
-    section_of(
-        GroundContact,
-        bounds={
-            "stiffness": {"gt": 0},
-            "damping": {"ge": 0},
-            "friction": {"ge": 0},
-            "tangential_damping": {"ge": 0},
-            "contact_depth": {"ge": 0},
-        },
-    )
-):
+#: Ranges of the ``[mission.ground]`` values.
+GROUND_BOUNDS: dict[str, dict[str, float]] = {
+    "stiffness": {"gt": 0}, "damping": {"ge": 0}, "friction": {"ge": 0},
+    "tangential_damping": {"ge": 0}, "contact_depth": {"ge": 0},
+}  # fmt: skip
+
+
+class GroundSection(section_of(GroundContact, bounds=GROUND_BOUNDS)):
     """``[mission.ground]``: the unilateral spring-damper under the payload ([P], SPEC §10).
 
     The fields of :class:`~cooplift.plants.quad_mission.GroundContact`; ``build()`` makes it.

@@ -185,17 +185,14 @@ class TrajectorySection(Strict):
         return HoldPose(self.start)
 
 
-class SlidingSection(
-    section_of(
-        SlidingParams,
-        bounds={
-            "k_s": {"ge": 0},
-            "eta0": {"ge": 0},
-            "disturbance_bound": {"ge": 0},
-            "boundary_layer": {"gt": 0},
-        },
-    )
-):
+#: Ranges of a ``[controller.rotational]`` / ``[controller.translational]`` value.
+SLIDING_BOUNDS: dict[str, dict[str, float]] = {
+    "k_s": {"ge": 0}, "eta0": {"ge": 0}, "disturbance_bound": {"ge": 0},
+    "boundary_layer": {"gt": 0},
+}  # fmt: skip
+
+
+class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):
     """Switching term of one ROSMC subsystem (``[controller.rotational]``: SPEC §4 defaults)."""
 
     def params(self) -> SlidingParams:

@@ -1,0 +1,36 @@
+"""Helpers shared by test modules."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+
+def sweep_rows(scenario, executor, tmp_path: Path, name: str, *, t_final: float,
+               masses: list[float], columns: str) -> list[tuple]:  # fmt: skip
+    """Sweep ``scenario`` (a file) over ``payload.mass`` on ``executor``; ``columns`` per case."""
+    from cooplift.sweeps import open_sweep, run_sweep
+
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(
+        f'scenario = "{scenario}"\n[overrides]\nsim.t_final = {t_final!r}\n'
+        f'[[axes]]\npath = "payload.mass"\nvalues = {[float(m) for m in masses]!r}\n'
+    )
+    db = tmp_path / f"{name}.sqlite"
+    plan, store = open_sweep(spec, db)
+    with store:
+        result = run_sweep(plan, store, executor=executor)
+    assert result.stored == len(masses) and not result.failed, result.failed
+    con = sqlite3.connect(db)
+    try:
+        return con.execute(f"SELECT {columns} FROM cases ORDER BY idx").fetchall()
+    finally:
+        con.close()
+
+
+@pytest.fixture
+def plugin_sweep():
+    """:func:`sweep_rows`, for tests that sweep a plugin scenario."""
+    return sweep_rows
