@@ -208,3 +208,81 @@ def test_sweep_processes_and_dask_workers_run_the_plugin_plant(plugin_path, plug
     assert plugin_sweep(SPRING_TOML, ProcessExecutor(2), tmp_path, "proc", **cols) == expected
     dask = DaskExecutor(None, workers=2, processes=True)
     assert plugin_sweep(SPRING_TOML, dask, tmp_path, "dask", **cols) == expected
+
+
+# ------------------------------------------------------------ dual_arm controllers
+DUAL_PARTS = '''
+import numpy as np
+
+
+class DualPD:
+    """PD plus each arm's own gravity, state [qL, qR, qdL, qdR] (a user's dual-arm law)."""
+
+    def __init__(self, arms, kp, kd):
+        self.arms, self.kp, self.kd = arms, kp, kd
+        self.calls = 0
+
+    def update(self, t, state, reference):
+        self.calls += 1
+        q, qd = state[:6], state[6:]
+        g = np.concatenate([self.arms[0].gravity(q[:3]), self.arms[1].gravity(q[3:])])
+        return g + self.kp * (reference.position - q) + self.kd * (reference.velocity - qd)
+
+
+def dual_pd(context, params):
+    assert context.kind == "dual_arm"
+    return DualPD(context.model.arms, float(params.get("kp", 900.0)), float(params.get("kd", 60.0)))
+'''
+
+
+@pytest.fixture
+def dual_parts(monkeypatch, tmp_path):
+    parts = tmp_path / "dual_parts"
+    parts.mkdir()
+    (parts / "dual_pd.py").write_text(textwrap.dedent(DUAL_PARTS))
+    monkeypatch.syspath_prepend(str(parts))
+    old = os.environ.get("PYTHONPATH")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(parts), *([old] if old else [])]))
+
+
+def dual(**over):
+    return with_overrides(
+        load_scenario("paper-b-cooperative"),
+        {"sim.t_final": 0.3, "controller.type": "dual_pd:dual_pd", **over},
+    )
+
+
+def test_a_dual_arm_plugin_controller_runs_on_the_python_loop(dual_parts):
+    sc = dual()
+    prep = sc.prepare()
+    assert type(prep.controller).__name__ == "DualPD"
+    res = sc.run()
+    assert res.metadata["engine"] == "python" and res.metadata["controller"] == "dual_pd:dual_pd"
+    assert "controller DualPD (dual_pd) is a plugin" in res.metadata["engine_reason"]
+    builtin = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.3}).run()
+    assert not np.array_equal(res.input_commanded, builtin.input_commanded)
+    with pytest.raises(ConfigError, match=r"^sim\.engine: .*controller DualPD") as err:
+        with_overrides(sc, {"sim.engine": "compiled"}).run()
+    assert "\n" not in str(err.value)
+    assert plugin_modules(sc.model_dump(mode="json")) == [
+        ("controller.type", "dual_pd:dual_pd", "dual_pd")
+    ]
+    with pytest.raises(ConfigError, match=r"^controller\.type: expected 'robust_sdre' or 'sdre'"):
+        dual(**{"controller.type": "pd"})
+    with pytest.raises(ConfigError, match=r"^controller: expected no \[controller\.params\]"):
+        with_overrides(load_scenario("paper-b-cooperative"), {"controller.params.kp": 1.0})
+
+
+def test_dlcc_workers_rebuild_the_dual_arm_plugin_controller(dual_parts):
+    sc = dual(**{"controller.params.kp": 400.0})
+    kw = dict(start=0.0, step=8.0, tol=1.0, max_mass=40.0)
+    one = scenario_capacity(sc, workers=1, **kw)
+    two = scenario_capacity(sc, workers=2, **kw)
+    # a batch of two tries other masses than one at a time: the same capacity within tol
+    assert abs(two.capacity_kg - one.capacity_kg) <= kw["tol"]
+    # every payload both searches tried has the same margins: the same law ran
+    seen = {e.mass_kg: [m.value for m in e.margins] for e in one.evaluations}
+    common = [e for e in two.evaluations if e.mass_kg in seen]
+    assert common
+    for e in common:
+        assert [m.value for m in e.margins] == seen[e.mass_kg], e.mass_kg

@@ -22,7 +22,7 @@ masses, the controller and the task output (direct kinematics, Paper B eqs.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Self
+from typing import Annotated, ClassVar, Literal, Self
 
 import numpy as np
 from pydantic import Field
@@ -34,12 +34,14 @@ from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, UnreachablePoseError
 from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
+from cooplift.plugins import BuildContext, build_plugin
 from cooplift.protocols import FloatArray
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.scenarios.derive import section_of
 from cooplift.scenarios.sections import (
     ArmSection,
     ArmWeights,
+    ComponentSection,
     LinePath,
     NonNeg,
     NonNeg3,
@@ -153,11 +155,24 @@ class DualArmUncertainty(UncertaintySection):
     )
 
 
-class DualArmController(Strict):
-    """``[controller]``: which law, which policy, and its design parameters."""
+class DualArmController(ComponentSection):
+    """``[controller]``: which law, which policy, and its design parameters.
 
-    type: Literal["robust_sdre", "sdre", "miss"] = Field(
-        "robust_sdre", description="robust_sdre (SPEC §5), sdre (nominal), miss (SPEC §7)."
+    ``type`` may also name a plugin controller (``"package.module:factory"`` or a
+    name registered in the ``cooplift.controllers`` entry-point group, see
+    :mod:`cooplift.plugins`): its factory gets the nominal :class:`DualArm` as
+    ``context.model``, its own parameters in ``[controller.params]``; it runs on
+    the Python loop and the fields below are not used.
+    """
+
+    role = "controller"
+    builtins = ("robust_sdre", "sdre", "miss")
+
+    type: str = Field(
+        "robust_sdre",
+        description="robust_sdre (SPEC §5), sdre (nominal), miss (SPEC §7), or a plugin "
+        "('package.module:factory' or a name registered in the cooplift.controllers "
+        "entry-point group).",
     )
     policy: Literal["independent", "overall", "object"] = Field(
         "overall",
@@ -207,6 +222,7 @@ class Scenario(ScenarioBase):
     saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
 
     controller_types = ("robust_sdre", "sdre", "miss")
+    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
 
     # ------------------------------------------------------------------ contract
     @property
@@ -233,8 +249,14 @@ class Scenario(ScenarioBase):
 
     def compiled_loop(self, prep: Prepared):
         """The compiled dual-arm loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
+        from cooplift.sim.compiled.compose import component_name
         from cooplift.sim.compiled.dual_arm import run_dual_arm
 
+        if self.controller.is_plugin:
+            return None, (
+                f"controller {component_name(prep.controller)} is a plugin; the compiled "
+                "dual-arm loop runs the built-in laws only"
+            )
         why = "the compiled dual-arm loop covers these components"
         return (lambda: run_dual_arm(self, prep)), why
 
@@ -397,7 +419,12 @@ class Scenario(ScenarioBase):
             share_inertia=self.plant.share_inertia,
             output_model=nominal,
         )
-        controller = self.build_controller(nominal)
+        if self.controller.is_plugin:
+            ctx = BuildContext(self.kind, nominal, plant, ref, self.sim.dt_control, self.seed)
+            controller = build_plugin(self.controller.type, "controller", "controller.type",
+                                      ctx, self.controller.params)  # fmt: skip
+        else:
+            controller = self.build_controller(nominal)
         meta = {
             "controller": self.controller.type,
             "policy": self.controller.policy,
