@@ -286,3 +286,50 @@ def test_dlcc_workers_rebuild_the_dual_arm_plugin_controller(dual_parts):
     assert common
     for e in common:
         assert [m.value for m in e.margins] == seen[e.mass_kg], e.mass_kg
+
+
+# ------------------------------------------------------------ quad_team controllers
+QUAD_PARTS = '''
+import math
+
+import numpy as np
+
+
+class HoverThrust:
+    """Open loop: every rotor at the speed that carries the team and payload (a user's law)."""
+
+    def __init__(self, team):
+        mass = sum(q.mass for q in team.quadrotors) + team.payload.mass
+        k_t = team.quadrotors[0].thrust_coefficient
+        g = team.quadrotors[0].gravity
+        w = math.sqrt(mass * g / (4 * len(team.quadrotors) * k_t))
+        self.u = np.full(4 * len(team.quadrotors), w)
+
+    def update(self, t, state, reference):
+        return self.u.copy()
+
+
+def hover(context, params):
+    assert context.kind == "quad_team" and context.disturbance is not None  # the wind
+    return HoverThrust(context.model)
+'''
+
+
+def test_a_quad_team_plugin_controller_runs_in_carry_mode_only(monkeypatch, tmp_path):
+    (tmp_path / "quad_parts.py").write_text(textwrap.dedent(QUAD_PARTS))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    over = {"sim.t_final": 0.5, "controller.type": "quad_parts:hover"}
+    sc = with_overrides(load_scenario("paper-a-spiral"), over)
+    res = sc.run()
+    assert res.metadata["engine"] == "python" and res.metadata["controller"] == "quad_parts:hover"
+    assert res.metadata["policy"] == "plugin"
+    assert "controller HoverThrust (quad_parts) is a plugin" in res.metadata["engine_reason"]
+    u = res.input_commanded
+    np.testing.assert_array_equal(u, np.broadcast_to(u[0], u.shape))  # the plugin's command
+    assert u[0, 0] == pytest.approx(sc.prepare().controller.u[0])
+    with pytest.raises(ConfigError, match=r"^sim\.engine: .*controller HoverThrust"):
+        with_overrides(sc, {"sim.engine": "compiled"}).run()
+    with pytest.raises(ConfigError, match=r"^controller: expected a built-in controller in mode"):
+        with_overrides(load_scenario("paper-a-grasp"), {"controller.type": "quad_parts:hover"})
+    with pytest.raises(ConfigError, match=r"^controller\.type: expected 'rosmc' or 'sdre' or"):
+        with_overrides(load_scenario("paper-a-spiral"), {"controller.type": "hover"})

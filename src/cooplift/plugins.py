@@ -23,7 +23,9 @@ Which roles take a plugin depends on the scenario kind (its class's
 trajectory, plant, disturbance, controller: each factory's context holds the
 components already built and, for its own role, the built-in component it
 replaces (so a plugin may wrap it).  ``dual_arm`` takes a controller (its
-context's ``model`` is the nominal :class:`~cooplift.plants.dual_arm.DualArm`).
+context's ``model`` is the nominal :class:`~cooplift.plants.dual_arm.DualArm`), and
+``quad_team`` in carry mode a controller of the whole team (``model``: the nominal
+:class:`~cooplift.plants.quad_team.TeamParams`).
 
 Loading a plugin imports its module, which runs that module's code, as any
 Python import does: only name modules you trust.  :func:`plugin_modules` lists

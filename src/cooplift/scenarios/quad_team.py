@@ -4,7 +4,8 @@ Two modes:
 
 * ``mode = "carry"``: the team (composite rigid body, full 3-D rotation) carries
   the payload along ``[trajectory]`` under ``[wind]``; the controller is
-  decentralised (SPEC §2 A2) unless ``controller.type = "lqr"`` (centralised).
+  decentralised (SPEC §2 A2) unless ``controller.type = "lqr"`` (centralised), or a
+  plugin controller of the whole team (:mod:`cooplift.plugins`).
 * ``mode = "grasp"``: every quadrotor starts from its own position and attitude
   (``quadrotors[k].start_offset``, ``start_attitude``) and flies, separately
   simulated, a rest-to-rest quintic of the common duration ``grasp.duration`` to
@@ -25,10 +26,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from cooplift.controllers.quad_lqr import hover_lqr_law
 from cooplift.controllers.quad_sdre import (
@@ -69,10 +70,12 @@ from cooplift.plants.quadrotor import (
     motor_available_torque,
     motor_torque,
 )
+from cooplift.plugins import BuildContext, build_plugin
 from cooplift.protocols import Disturbance
 from cooplift.scenarios.base import Prepared, ScenarioBase, SimSection, Strict, with_overrides
 from cooplift.scenarios.derive import section_of
 from cooplift.scenarios.quad_mission import MissionSection
+from cooplift.scenarios.sections import ComponentSection
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Spiral, Stacked
 
@@ -226,10 +229,25 @@ class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_
     """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
 
 
-class ControllerSection(Strict):
-    """``[controller]``: rosmc (default), sdre (nominal) or lqr (centralised, hover gains)."""
+class ControllerSection(ComponentSection):
+    """``[controller]``: rosmc (default), sdre (nominal) or lqr (centralised, hover gains).
 
-    type: Literal["rosmc", "sdre", "lqr"] = Field("rosmc", description="Controller.")
+    ``type`` may also name a plugin controller of the whole team (carry mode;
+    ``"package.module:factory"`` or a name in the ``cooplift.controllers``
+    entry-point group, :mod:`cooplift.plugins`): its factory gets the nominal
+    :class:`~cooplift.plants.quad_team.TeamParams` as ``context.model`` and its
+    own ``[controller.params]``; it runs on the Python loop and the fields below
+    are not used.
+    """
+
+    role = "controller"
+    builtins = ("rosmc", "sdre", "lqr")
+
+    type: str = Field(
+        "rosmc",
+        description="Controller: rosmc, sdre, lqr, or a plugin ('package.module:factory' or "
+        "a name registered in the cooplift.controllers entry-point group; carry mode).",
+    )
     attitude_bandwidth: float = Field(8.0, gt=0, description="Attitude w_n [rad/s] (SPEC §4).")
     position_bandwidth: float = Field(2.0, gt=0, description="Position w_n [rad/s] (SPEC §4).")
     yaw_bandwidth: float | None = Field(
@@ -344,7 +362,19 @@ class Scenario(ScenarioBase):
     )
 
     controller_types = ("rosmc", "sdre", "lqr")
+    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
     default_ground_z = 0.0
+
+    @field_validator("controller")
+    @classmethod
+    def _plugins_carry(cls, ctrl: ControllerSection, info: ValidationInfo) -> ControllerSection:
+        mode = info.data.get("mode", "carry")
+        if ctrl.is_plugin and mode != "carry":
+            raise ValueError(
+                f"a built-in controller in mode {mode!r}, which builds one per vehicle "
+                "(a plugin controller runs in mode 'carry')"
+            )
+        return ctrl
 
     # --------------------------------------------------------------- protocol
     @property
@@ -418,6 +448,13 @@ class Scenario(ScenarioBase):
 
         if self.mode == "mission":
             return None, "mode = 'mission' runs on the Python loop"
+        if self.controller.is_plugin:
+            from cooplift.sim.compiled.compose import component_name
+
+            return None, (
+                f"controller {component_name(prep.controller)} is a plugin; the compiled "
+                "quadrotor-team loop runs the built-in laws only"
+            )
         why = "the compiled quadrotor-team loop covers these components"
         return (lambda: run_quad_team(self, prep)), why
 
@@ -441,17 +478,21 @@ class Scenario(ScenarioBase):
             return prepare_approach(self)
         true = perturb_team(nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
         plant = QuadTeam(true)
-        nz = self.controller.sensor_noise
-        noise = nz.build()
-        controller = DecentralisedTeamController(
-            nominal,
-            self._law_factory(EulerModel.from_team(nominal)),
-            weights=tuple(self.controller.allocation_weights),
-            noise=noise,
-            rng=np.random.default_rng([self.seed, 2]),
-            centralised=self.controller.type == "lqr",
-        )
         traj = self.trajectory.build()
+        if self.controller.is_plugin:
+            ctx = BuildContext(self.kind, nominal, plant, traj, self.sim.dt_control, self.seed,
+                               disturbance=wind)  # fmt: skip
+            controller = build_plugin(self.controller.type, "controller", "controller.type",
+                                      ctx, self.controller.params)  # fmt: skip
+        else:
+            controller = DecentralisedTeamController(
+                nominal,
+                self._law_factory(EulerModel.from_team(nominal)),
+                weights=tuple(self.controller.allocation_weights),
+                noise=self.controller.sensor_noise.build(),
+                rng=np.random.default_rng([self.seed, 2]),
+                centralised=self.controller.type == "lqr",
+            )
         r0 = traj(0.0)
         att = list(self.initial_attitude)
         att[2] += r0.position[3]
@@ -459,7 +500,8 @@ class Scenario(ScenarioBase):
         R0 = rotation_matrix(quaternion_from_euler(*att))
         p0 = r0.position[:3] + np.asarray(self.initial_offset) + R0 @ nominal.com_offset
         x0 = team_state(p0, att)
-        meta["policy"] = "centralised" if self.controller.type == "lqr" else "decentralised"
+        meta["policy"] = {"lqr": "centralised", "rosmc": "decentralised",
+                          "sdre": "decentralised"}.get(self.controller.type, "plugin")  # fmt: skip
         return Prepared(
             plant,
             controller,
