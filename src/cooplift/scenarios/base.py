@@ -68,7 +68,10 @@ SIM_BOUNDS: dict[str, dict[str, float]] = {
 
 
 class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
-    """``[sim]``: the fixed-step loop (the fields of :class:`cooplift.sim.SimSettings`)."""
+    """``[sim]``: the fixed-step loop.
+
+    Every key but ``engine`` is a field of :class:`cooplift.sim.SimSettings`.
+    """
 
     engine: Literal["auto", "python", "compiled"] = Field(
         "auto",

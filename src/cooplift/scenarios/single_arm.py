@@ -12,7 +12,7 @@ from cooplift.controllers.sdre import ArmCompensation, ArmSDC, SDRETracking
 from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants.arm import ArmPlant, PlanarArm
-from cooplift.plugins import BuildContext, build_plugin
+from cooplift.plugins import GROUPS, BuildContext, build_plugin
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
 from cooplift.scenarios.sections import (
     ArmSection,
@@ -38,7 +38,7 @@ class Payload(Strict):
 def _plugin_doc(role: str, builtin: str) -> str:
     return (
         f"{role.capitalize()}: {builtin}, or a plugin ('package.module:factory' or a name "
-        f"registered in the cooplift.{role}s entry-point group)."
+        f"registered in the {GROUPS[role]} entry-point group)."
     )
 
 
