@@ -66,7 +66,10 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
     for mod in (compose, dual_arm):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
-    old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
+    t0 = time.perf_counter()
+    long.prepare()  # building the long run's components (a 60 s dual-arm reference: ~1 s)
+    prep = time.perf_counter() - t0  # counted too: with warm kernels setup alone is ~0.05 s
+    old = _interrupt_after(3.0 * setup + prep + 0.3)  # inside the loop (it runs for seconds)
     try:
         res = long.run()
     finally:
@@ -90,7 +93,11 @@ def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_
     args = ["run", "single-arm-line", "--no-plots", "-q", "--set", 'sim.engine="compiled"']
     t0 = time.perf_counter()
     assert main([*args, "--set", "sim.t_final=0.01", "--out", str(tmp_path / "warm")]) == 0
-    old = _interrupt_after(3.0 * (time.perf_counter() - t0) + 0.3)  # inside the 4 s loop
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()  # building the 400 s run's components (its reference check)
+    with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 400.0}).prepare()
+    prep = time.perf_counter() - t0
+    old = _interrupt_after(3.0 * setup + prep + 0.3)  # inside the 4 s loop
     try:
         code = main([*args, "--set", "sim.t_final=400.0", "--out", str(tmp_path / "r")])
     finally:
