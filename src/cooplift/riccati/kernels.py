@@ -680,11 +680,39 @@ def chord_block(
 H_NB, H_N, H_M = 0, 1, 2
 H_P, H_K, H_PPREV, H_BRES, H_FWORK, H_BSTORE = 3, 4, 5, 6, 7, 8
 H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_BPIV = 9, 10, 11, 12, 13, 14
-H_CHORD, H_MAXIT = 15, 16
-HEADER = 17
-REF_OPERATOR, REF_DATA = 1, 2  # bits of ref_ok: frozen operator valid, block data stored
+H_CHORD, H_MAXIT, H_PPREV2 = 15, 16, 17
+HEADER = 18
+# bits of ref_ok: frozen operator valid, block data stored, linear extrapolation
+# predicted the last solution better than quadratic (so use it next)
+REF_OPERATOR, REF_DATA, REF_LINEAR = 1, 2, 4
 F_TOL, F_SYM = 0, 1  # fs[0] = correction tolerance, fs[1] = symmetry tolerance
 FHEADER = 2
+
+
+@njit(cache=True)
+def _warm_start(P, Pprev, Pprev2, sidx, order, Pb):  # pragma: no cover - compiled
+    """Start of a block's warm solve: the last solution extrapolated along the sequence.
+
+    ``order`` 0: ``P``; 1: ``2 P - Pprev`` (linear); 2: ``3 P - 3 Pprev + Pprev2``
+    (quadratic), the three last solutions read at the block's states ``sidx``.
+    Along a smooth sequence sampled every h the error of the start is O(h),
+    O(h^2) and O(h^3): on the 1 kHz arm sequences about 1e-4, 1e-7 and 1e-10
+    relative, so the quadratic start is already within the tolerance and one
+    chord step accepts it.
+    """
+    ns = Pb.shape[0]
+    for a in range(ns):
+        ia = sidx[a]
+        for c in range(ns):
+            ic = sidx[c]
+            p = P[ia, ic]
+            if order == 0:
+                Pb[a, c] = p
+            elif order == 1:
+                Pb[a, c] = p + (p - Pprev[ia, ic])
+            else:
+                q = Pprev[ia, ic]
+                Pb[a, c] = p + 3.0 * (p - q) - (p - Pprev2[ia, ic])
 
 
 @njit(cache=True)
@@ -747,6 +775,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     P = fs[meta[H_P] : meta[H_P] + n * n].reshape((n, n))
     K = fs[meta[H_K] : meta[H_K] + m * n].reshape((m, n))
     Pprev = fs[meta[H_PPREV] : meta[H_PPREV] + n * n].reshape((n, n))
+    Pprev2 = fs[meta[H_PPREV2] : meta[H_PPREV2] + n * n].reshape((n, n))
     bres = fs[meta[H_BRES] : meta[H_BRES] + nb]
     fwork = fs[meta[H_FWORK] : meta[H_BSTORE]]
     bstore = fs[meta[H_BSTORE] :]
@@ -819,21 +848,23 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         off += ni * ni
         wk = fwork[off:]
         extrapolate = active[b] >= 2
+        # order of the extrapolation: 2 (quadratic, three solutions known and it
+        # predicted the last one better than linear), 1 (linear) or 0 (hold)
+        order = 0
+        if extrapolate:
+            order = 2 if active[b] >= 3 and (refok[b] & REF_LINEAR) == 0 else 1
         for a in range(ns):
             ia = sidx[a]
             for c in range(ns):
                 ic = sidx[c]
                 Ab[a, c] = A[ia, ic]
                 Qb[a, c] = 0.5 * (Q[ia, ic] + Q[ic, ia])
-                if extrapolate:
-                    Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
-                else:
-                    Pb[a, c] = P[ia, ic]
             for c in range(ni):
                 Bb[a, c] = B[ia, iidx[c]]
         for a in range(ni):
             for c in range(ni):
                 Rb[a, c] = 0.5 * (R[iidx[a], iidx[c]] + R[iidx[c], iidx[a]])
+        _warm_start(P, Pprev, Pprev2, sidx, order, Pb)
         # the gathered A, Q, P-start, B, ... are contiguous in fwork: A|Q|P0|B|K|R
         if refok[b] & REF_DATA:
             # unchanged data (bit for bit) since the last solve: P, K still hold
@@ -857,14 +888,16 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                         same = False
                         break
             if same:
+                # a held step: the history collapses to the one solution
                 for a in range(ns):
                     for c in range(ns):
                         Pprev[sidx[a], sidx[c]] = P[sidx[a], sidx[c]]
+                        Pprev2[sidx[a], sidx[c]] = P[sidx[a], sidx[c]]
                 bstat[b] = NK_OK
                 bits[b] = 0
                 if bres[b] > res_max:
                     res_max = bres[b]
-                if active[b] < 2:
+                if active[b] < 3:
                     active[b] += 1
                 continue
         if not spd_inverse(Rb, Rib, Lb, ni):
@@ -881,14 +914,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                 Ab, Bb, Qb, Rib, Pb, Kb, Mref, pref, Aref, Xref, tol, max_chord, wk
             )
             if st != NK_OK:  # restart Newton-Kleinman from the original start
-                for a in range(ns):
-                    for c in range(ns):
-                        ia = sidx[a]
-                        ic = sidx[c]
-                        if extrapolate:
-                            Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
-                        else:
-                            Pb[a, c] = P[ia, ic]
+                _warm_start(P, Pprev, Pprev2, sidx, order, Pb)
         if st != NK_OK:
             refok[b] = 0
             # from the (extrapolated) start, then, if that was extrapolated and
@@ -926,10 +952,29 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         if res > res_max:
             res_max = res
         if st == NK_OK:
+            # which extrapolation would have predicted this solution better
+            # (only known with three earlier solutions): use it next time
+            if active[b] >= 3:
+                el = 0.0
+                eq = 0.0
+                for a in range(ns):
+                    ia = sidx[a]
+                    for c in range(ns):
+                        ic = sidx[c]
+                        d1 = P[ia, ic] - Pprev[ia, ic]
+                        lin = Pb[a, c] - (P[ia, ic] + d1)
+                        quad = lin - (d1 - (Pprev[ia, ic] - Pprev2[ia, ic]))
+                        el += lin * lin
+                        eq += quad * quad
+                if eq <= el:
+                    refok[b] &= ~REF_LINEAR
+                else:
+                    refok[b] |= REF_LINEAR
             for a in range(ns):
                 ia = sidx[a]
                 for c in range(ns):
                     ic = sidx[c]
+                    Pprev2[ia, ic] = Pprev[ia, ic]
                     Pprev[ia, ic] = P[ia, ic]
                     P[ia, ic] = Pb[a, c]
                 for c in range(ni):
@@ -944,7 +989,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
             for i in range(ni * ni):
                 bstore[fd + 2 * ns * ns + ns * ni + i] = fwork[o1 + i]
             refok[b] |= REF_DATA
-            if active[b] < 2:
+            if active[b] < 3:
                 active[b] += 1
         else:
             all_ok = False
@@ -1002,7 +1047,14 @@ def state_layout(
     h[H_CHORD] = max_chord
     h[H_MAXIT] = max_iter
     o = FHEADER
-    for key, size in ((H_P, n * n), (H_K, m * n), (H_PPREV, n * n), (H_BRES, nb), (H_FWORK, nfw)):
+    for key, size in (
+        (H_P, n * n),
+        (H_K, m * n),
+        (H_PPREV, n * n),
+        (H_PPREV2, n * n),
+        (H_BRES, nb),
+        (H_FWORK, nfw),
+    ):
         h[key] = o
         o += size
     h[H_BSTORE] = o

@@ -76,10 +76,13 @@ class WarmCARE:
     Later calls run, per block and in a compiled kernel:
 
     1. nothing, if the block's data are bit-for-bit those of its last solve;
-    2. otherwise, from the start ``2 P_last - P_before`` (linear extrapolation
-       along the trajectory; ``P_last`` on the second call), up to ``chord``
-       chord steps: Newton–Kleinman corrections whose Lyapunov operator is
-       frozen at the last factorisation, so each step is one back-substitution;
+    2. otherwise, from the last solutions extrapolated along the trajectory
+       (quadratic ``3 P_1 - 3 P_2 + P_3`` once three are known, linear
+       ``2 P_1 - P_2`` on the third call or when, at the last step, linear
+       predicted the solution better; ``P_1`` on the second call), up to
+       ``chord`` chord steps: Newton–Kleinman corrections whose Lyapunov
+       operator is frozen at the last factorisation, so each step is one
+       multiplication by its stored inverse;
     3. if that is not accepted, Newton–Kleinman (Kleinman 1968) with a fresh
        factorisation each iteration, from the same start and then from
        ``P_last``; its last operator becomes the frozen one;
