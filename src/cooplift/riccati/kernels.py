@@ -235,49 +235,64 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     """Relative CARE residual (normalisation of ``care_residual``), ``G = F F'``.
 
     On exit ``Res`` holds the residual matrix ``A'P + PA - PGP + Q``,
-    ``T1 = A'P``, ``W = P F`` (n×m) and ``T2 = G P = F W'``.  ``P G P`` is
-    formed as the Gram product ``W W'``: its rounding error is bounded by
+    ``T1 = A'P``, ``W = F'P`` (m×n) and ``T2 = G P = F W``.  ``P G P`` is
+    formed as the Gram product ``W'W``: its rounding error is bounded by
     ``||PGP||`` itself, where ``P (G P)`` can lose digits to cancellation
     (entries of ``|P| |G| |P|`` many orders above ``PGP`` when ``||G||`` is
     large), which would put a floor under any Newton correction.
+
+    The products are formed row by row (``row_i += a_ik row_k``, as
+    :func:`_matmul_rows`): no loop-carried sum, so they run at the machine's
+    throughput instead of the latency of a chain of additions (1.8x faster
+    at n = 12), each entry still summed in one fixed order.
     """
     m = F.shape[1]
     for i in range(n):
+        T1i = T1[i]
         for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += A[k, i] * P[k, j]
-            T1[i, j] = s
-        for c in range(m):
-            s = 0.0
-            for k in range(n):
-                s += P[i, k] * F[k, c]
-            W[i, c] = s
-    for i in range(n):
+            T1i[j] = 0.0
+        for k in range(n):
+            a = A[k, i]
+            Pk = P[k]
+            for j in range(n):
+                T1i[j] += a * Pk[j]
+    for c in range(m):
+        Wc = W[c]
         for j in range(n):
-            t = 0.0
-            for c in range(m):
-                t += F[i, c] * W[j, c]
-            T2[i, j] = t
+            Wc[j] = 0.0
+        for k in range(n):
+            f = F[k, c]
+            Pk = P[k]
+            for j in range(n):
+                Wc[j] += f * Pk[j]
     nq = 0.0
     na = 0.0
     npgp = 0.0
     nres = 0.0
     for i in range(n):
-        for j in range(i, n):
-            pgp = 0.0
-            for c in range(m):
-                pgp += W[i, c] * W[j, c]
-            r = T1[i, j] + T1[j, i] - pgp + Q[i, j]
-            Res[i, j] = r
-            Res[j, i] = r
-            w2 = 1.0 if i == j else 2.0
-            nres += w2 * r * r
-            nq += w2 * Q[i, j] * Q[i, j]
-            npgp += w2 * pgp * pgp
-    for i in range(n):
+        T2i = T2[i]
+        Ri = Res[i]
         for j in range(n):
-            na += T1[i, j] * T1[i, j]
+            T2i[j] = 0.0
+            Ri[j] = 0.0
+        for c in range(m):
+            f = F[i, c]
+            w = W[c, i]
+            Wc = W[c]
+            for j in range(n):
+                T2i[j] += f * Wc[j]
+            for j in range(n):
+                Ri[j] += w * Wc[j]  # row i of P G P = W'W
+        T1i = T1[i]
+        Qi = Q[i]
+        for j in range(n):
+            pgp = Ri[j]
+            r = T1i[j] + T1[j, i] - pgp + Qi[j]
+            Ri[j] = r
+            nres += r * r
+            nq += Qi[j] * Qi[j]
+            npgp += pgp * pgp
+            na += T1i[j] * T1i[j]
     den = np.sqrt(nq) + 2.0 * np.sqrt(na) + np.sqrt(npgp)
     if den < 1.0:
         den = 1.0
@@ -285,6 +300,79 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     if not val < np.inf:
         return np.inf
     return val
+
+
+@njit(cache=True)
+def _matmul_rows(X, Y, Z, n):  # pragma: no cover - compiled
+    """``Z = X Y`` (n×n), row by row: ``Z[i] += X[i, k] Y[k]`` (no loop-carried sum)."""
+    for i in range(n):
+        Zi = Z[i]
+        for j in range(n):
+            Zi[j] = 0.0
+        for k in range(n):
+            x = X[i, k]
+            Yk = Y[k]
+            for j in range(n):
+                Zi[j] += x * Yk[j]
+
+
+@njit(cache=True)
+def lu_inverse_t(M, piv, N, XT, X):  # pragma: no cover - compiled
+    """``XT = (M^-1)'`` from the factors of :func:`lu_factor` (``X``: N×N scratch).
+
+    Solves ``M X = I`` with the identity as a matrix right-hand side, so every
+    substitution step updates a whole row of X (no loop-carried sum).
+    """
+    for i in range(N):
+        for j in range(N):
+            X[i, j] = 0.0
+    # the identity with the row interchanges of the factorisation applied
+    for i in range(N):
+        X[i, i] = 1.0
+    for k in range(N):
+        p = piv[k]
+        if p != k:
+            Xk = X[k]
+            Xp = X[p]
+            for c in range(N):
+                t = Xk[c]
+                Xk[c] = Xp[c]
+                Xp[c] = t
+    for i in range(N):  # L (unit lower triangular)
+        Xi = X[i]
+        for j in range(i):
+            f = M[i, j]
+            if f != 0.0:
+                Xj = X[j]
+                for c in range(N):
+                    Xi[c] -= f * Xj[c]
+    for i in range(N - 1, -1, -1):  # U
+        Xi = X[i]
+        for j in range(i + 1, N):
+            f = M[i, j]
+            if f != 0.0:
+                Xj = X[j]
+                for c in range(N):
+                    Xi[c] -= f * Xj[c]
+        d = 1.0 / M[i, i]
+        for c in range(N):
+            Xi[c] *= d
+    for i in range(N):
+        for j in range(N):
+            XT[j, i] = X[i, j]
+
+
+@njit(cache=True)
+def inverse_apply_t(XT, N, b, y):  # pragma: no cover - compiled
+    """``y = X b`` from ``XT = X'``: ``y += b_j XT[j]``, contiguous rows, no loop-carried sum."""
+    for i in range(N):
+        y[i] = 0.0
+    for j in range(N):
+        bj = b[j]
+        if bj != 0.0:
+            Xj = XT[j]
+            for i in range(N):
+                y[i] += Xj[i] * bj
 
 
 @njit(cache=True)
@@ -328,7 +416,7 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
     o += N
     F = fwork[o : o + n * m].reshape((n, m))
     o += n * m
-    W = fwork[o : o + n * m].reshape((n, m))
+    W = fwork[o : o + n * m].reshape((m, n))
     o += n * m
     Lr = fwork[o : o + m * m].reshape((m, m))
     piv = iwork
@@ -532,21 +620,20 @@ def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
 def chord_work_size(n, m):  # pragma: no cover - compiled
     """Float work size for :func:`chord_block`."""
     N = n * (n + 1) // 2
-    return 6 * n * n + 3 * n * m + m * m + N
+    return 6 * n * n + 3 * n * m + m * m + 2 * N
 
 
 @njit(cache=True)
-def chord_block(
-    A, B, Q, Rinv, P, K, Mref, pref, Aref, Xref, tol, max_iter, fwork
-):  # pragma: no cover
+def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork):  # pragma: no cover
     """Simplified (chord) Newton–Kleinman with a frozen Lyapunov operator.
 
-    Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the LU factors
-    ``Mref``/``pref`` of the operator of an earlier closed loop ``Aref`` (from
-    :func:`newton_kleinman_block`, possibly at an earlier control step) and
-    sets ``P += D``: one back-substitution per step instead of a
-    factorisation.  Converges linearly, at a rate proportional to
-    ``||A - G P - Aref||``, so it is used only for warm starts.
+    Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the inverse
+    ``Minv_t`` (stored transposed, :func:`lu_inverse_t`) of the operator of an
+    earlier closed loop ``Aref`` (from :func:`newton_kleinman_block`, possibly
+    at an earlier control step) and sets ``P += D``: one matrix-vector product
+    (:func:`inverse_apply_t`) per step instead of a factorisation.
+    Converges linearly, at a rate proportional to ``||A - G P - Aref||``, so
+    it is used only for warm starts.
 
     Acceptance needs the error left after the last correction D to be at
     most ``tol ||P||_F``: either ``||D||_F`` itself is (steps contracting by
@@ -571,7 +658,7 @@ def chord_block(
     m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
-    G = fwork[0:nn].reshape((n, n))
+    # fwork[0:nn] is unused (kept so the layout matches chord_work_size)
     Res = fwork[nn : 2 * nn].reshape((n, n))
     T1 = fwork[2 * nn : 3 * nn].reshape((n, n))
     T2 = fwork[3 * nn : 4 * nn].reshape((n, n))
@@ -584,10 +671,18 @@ def chord_block(
     o += N
     F = fwork[o : o + n * m].reshape((n, m))
     o += n * m
-    Wf = fwork[o : o + n * m].reshape((n, m))
+    Wf = fwork[o : o + n * m].reshape((m, n))
     o += n * m
     Lr = fwork[o : o + m * m].reshape((m, m))
-    _gram(B, Rinv, BR, G)
+    o += m * m
+    ysol = fwork[o : o + N]
+    # BR = B Rinv (for K); G = B Rinv B' itself is not needed here (G P = F W)
+    for i in range(n):
+        for c in range(m):
+            s = 0.0
+            for k in range(m):
+                s += B[i, k] * Rinv[k, c]
+            BR[i, c] = s
     if not _factor_gram(B, Rinv, Lr, F):
         return 0, np.inf, NK_NOT_CONVERGED
     res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
@@ -604,12 +699,10 @@ def chord_block(
             # and Q + P G P - Res > 0 prove Acl Hurwitz (T2 = G P, Res from the
             # last residual evaluation).  Needs Q + PGP > 0 (true when the
             # inputs reach every state Q does not weight, e.g. velocities).
+            _matmul_rows(P, T2, W, n)
             for i in range(n):
                 for j in range(n):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += P[i, k] * T2[k, j]
-                    W[i, j] = Q[i, j] + acc - Res[i, j]
+                    W[i, j] += Q[i, j] - Res[i, j]
                     E[i, j] = P[i, j]
             if cholesky_inplace(W, n) and cholesky_inplace(E, n):
                 status = NK_OK
@@ -618,12 +711,7 @@ def chord_block(
             for i in range(n):
                 for j in range(n):
                     E[i, j] = A[i, j] - T2[i, j] - Aref[i, j]
-            for i in range(n):
-                for j in range(n):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += Xref[i, k] * E[k, j]
-                    T1[i, j] = acc
+            _matmul_rows(Xref, E, T1, n)
             for i in range(n):
                 for j in range(n):
                     W[i, j] = (1.0 if i == j else 0.0) - T1[i, j] - T1[j, i]
@@ -634,9 +722,9 @@ def chord_block(
         r = 0
         for i in range(n):
             for j in range(i, n):
-                rhs[r] = -Res[i, j]
+                ysol[r] = -Res[i, j]
                 r += 1
-        lu_solve(Mref, pref, N, rhs)
+        inverse_apply_t(Minv_t, N, ysol, rhs)
         r = 0
         dn = 0.0
         pn = 0.0
@@ -679,7 +767,7 @@ def chord_block(
 # header of the ``meta`` array read by warm_solve_blocks (see blocks.block_layout)
 H_NB, H_N, H_M = 0, 1, 2
 H_P, H_K, H_PPREV, H_BRES, H_FWORK, H_BSTORE = 3, 4, 5, 6, 7, 8
-H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_BPIV = 9, 10, 11, 12, 13, 14
+H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_IEND = 9, 10, 11, 12, 13, 14
 H_CHORD, H_MAXIT, H_PPREV2 = 15, 16, 17
 HEADER = 18
 # bits of ref_ok: frozen operator valid, block data stored, linear extrapolation
@@ -727,20 +815,23 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         float64 solver state: ``[tol, sym_rtol]`` (correction tolerance and the
         relative asymmetry of Q, R that is symmetrised), then P (n×n, last
         solution; diagonal blocks read and written, off-block entries left
-        alone), K (m×n), Pprev (the solution before), per-block residuals,
-        work space, and per block the frozen Lyapunov operator (LU factors,
-        closed loop, certificate X).
+        alone), K (m×n), Pprev and Pprev2 (the two solutions before),
+        per-block residuals, work space, and per block the frozen Lyapunov
+        operator (its inverse, transposed; closed loop; certificate X) and
+        the data of the last solve.
     ist
         int64 solver state: a header of ``HEADER`` entries (sizes, limits and
         the offsets of the arrays in ``fs`` and ``ist``, see ``H_*``), the
         block layout ``[sptr[nb+1], sidx[n], iptr[nb+1], iidx[...], sblk[n],
         iblk[m]]``, then per block ``active`` (0 no warm start: skipped and
         left to the caller; 1 last solution in P; 2 last two in P and Pprev,
-        so the start is the extrapolation ``2 P - Pprev``), status,
+        so the start is the linear extrapolation ``2 P - Pprev``; 3 last three,
+        quadratic ``3 P - 3 Pprev + Pprev2``, see :func:`_warm_start`), status,
         iterations, ``ref_ok`` (bits ``REF_OPERATOR``: frozen operator valid,
-        ``REF_DATA``: the block data that P solves are stored; the caller clears
-        both after solving a block itself), work space and the LU pivots of the
-        frozen operators.  Built by :func:`state_layout`.
+        ``REF_DATA``: the block data that P solves are stored, ``REF_LINEAR``:
+        linear extrapolation predicted the last solution better; the caller
+        clears them after solving a block itself) and work space.  Built by
+        :func:`state_layout`.
 
     Returns
     -------
@@ -750,7 +841,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     all_ok : bool
         Every block was active and was solved.
     iterations : int
-        Lyapunov solves (chord back-substitutions and Newton–Kleinman steps).
+        Lyapunov solves (chord steps and Newton–Kleinman steps).
     factorisations : int
         Newton–Kleinman steps (each factorises a Lyapunov operator).
     residual : float
@@ -783,8 +874,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     bstat = ist[meta[H_BSTAT] : meta[H_BSTAT] + nb]
     bits = ist[meta[H_BITS] : meta[H_BITS] + nb]
     refok = ist[meta[H_REFOK] : meta[H_REFOK] + nb]
-    iwork = ist[meta[H_IWORK] : meta[H_BPIV]]
-    bpiv = ist[meta[H_BPIV] :]
+    iwork = ist[meta[H_IWORK] : meta[H_IEND]]
     max_chord = meta[H_CHORD]
 
     if not (_finite(A) and _finite(B)):
@@ -808,7 +898,6 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     nfact = 0
     res_max = 0.0
     foff = 0
-    ioff = 0
     for b in range(nb):
         s0 = meta[o_sptr + b]
         ns = meta[o_sptr + b + 1] - s0
@@ -822,8 +911,6 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         fd = foff + N * N + 2 * ns * ns  # previous block data: A, B, Q, R
         nd = 2 * ns * ns + ns * ni + ni * ni
         foff += N * N + 2 * ns * ns + nd
-        pref = bpiv[ioff : ioff + N]
-        ioff += N
         if active[b] == 0:
             all_ok = False
             continue
@@ -911,7 +998,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         res = np.inf
         if (refok[b] & REF_OPERATOR) and max_chord > 0:
             its, res, st = chord_block(
-                Ab, Bb, Qb, Rib, Pb, Kb, Mref, pref, Aref, Xref, tol, max_chord, wk
+                Ab, Bb, Qb, Rib, Pb, Kb, Mref, Aref, Xref, tol, max_chord, wk
             )
             if st != NK_OK:  # restart Newton-Kleinman from the original start
                 _warm_start(P, Pprev, Pprev2, sidx, order, Pb)
@@ -937,13 +1024,19 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                 o_acl = nn
                 o_x = 6 * nn
                 o_m = 7 * nn + ns * ni
-                for i in range(N * N):
-                    bstore[fb + i] = wk[o_m + i]
+                # its inverse, transposed (chord steps multiply by it); the
+                # scratch follows newton_kleinman_block's work space
+                o_x2 = nk_work_size(ns, ni)[0]
+                lu_inverse_t(
+                    wk[o_m : o_m + N * N].reshape((N, N)),
+                    iwork,
+                    N,
+                    Mref,
+                    wk[o_x2 : o_x2 + N * N].reshape((N, N)),
+                )
                 for i in range(nn):
                     bstore[fb + N * N + i] = wk[o_acl + i]
                     bstore[fb + N * N + nn + i] = wk[o_x + i]
-                for i in range(N):
-                    pref[i] = iwork[i]
                 refok[b] |= REF_OPERATOR
         bstat[b] = st
         bits[b] = its
@@ -1031,17 +1124,16 @@ def state_layout(
     nfw = 1
     niw = 1
     nstore = 0
-    npiv = 0
     for s_idx, i_idx in blocks:
         ns, mi = len(s_idx), len(i_idx)
         N = ns * (ns + 1) // 2
         gathered = 3 * ns * ns + 2 * ns * mi + 3 * mi * mi
         # the Python functions behind the kernels: no compiled code loaded here
-        need = max(nk_work_size.py_func(ns, mi)[0], chord_work_size.py_func(ns, mi))
+        # newton_kleinman_block's work, then N×N scratch to invert its operator
+        need = max(nk_work_size.py_func(ns, mi)[0] + N * N, chord_work_size.py_func(ns, mi))
         nfw = max(nfw, gathered + need)
         niw = max(niw, N)
         nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi
-        npiv += N
     h = np.zeros(HEADER, dtype=np.int64)
     h[H_NB], h[H_N], h[H_M] = nb, n, m
     h[H_CHORD] = max_chord
@@ -1071,8 +1163,8 @@ def state_layout(
     ):
         h[key] = o
         o += size
-    h[H_BPIV] = o
-    ist = np.zeros(o + npiv, dtype=np.int64)
+    h[H_IEND] = o
+    ist = np.zeros(o, dtype=np.int64)
     ist[:HEADER] = h
     ist[HEADER : HEADER + len(layout)] = layout
     return fs, ist
@@ -1172,7 +1264,7 @@ def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no
     Q = w[0:nn].reshape((n, n))
     o = 2 * nn + 3 * m * m + n * m
     F = w[o : o + n * m].reshape((n, m))
-    Wb = w[o + n * m : o + 2 * n * m].reshape((n, m))
+    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
     o = w.shape[0] - 4 * nn
     M = w[o : o + nn].reshape((n, n))
     T1 = w[o + nn : o + 2 * nn].reshape((n, n))
