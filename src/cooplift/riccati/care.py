@@ -515,16 +515,10 @@ def solve_care(
     2.414213562373
     """
     if _plain(A, B, Q, R):
-        small = A.shape[0] <= SMALL_N  # type: ignore[union-attr]
-        P = (_solve_small if small else _solve_fast)(A, B, Q, R, rtol)  # type: ignore[arg-type]
+        P = _solve_fast(A, B, Q, R, rtol)  # type: ignore[arg-type]
         if P is not None:
             return P
     return _solve_careful(A, B, Q, R, rtol)
-
-
-#: Problems with at most this many states take the NumPy-only fast path
-#: (:func:`_solve_small`): no SciPy or compiled kernel is loaded for them.
-SMALL_N = 8
 
 
 def _plain(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> bool:
@@ -544,99 +538,10 @@ def _plain(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> bool:
     )
 
 
-def _solve_small(
-    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float
-) -> FloatArray | None:
-    """Eigenvectors of the Hamiltonian, then Newton–Kleinman; ``None`` unless clean.
-
-    For small n (NumPy only, so a short run need not import SciPy or load a
-    compiled kernel): ``P0 = Re(V2 V1^-1)`` from the n stable eigenvectors of
-    the scaled Hamiltonian (MacFarlane 1963, Potter 1966), then Newton
-    corrections ``Acl'D + D Acl = -Res(P)`` on the Kronecker form (n^2
-    unknowns), the residual formed with ``P G P = (P F)(P F)'``,
-    ``G = F F'``, until a correction is at most 1e-9 relative (Newton
-    converges quadratically: the error left is far smaller) or stops
-    shrinking below 1e-7 (the rounding floor).  Accepted when the residual is
-    then at most ``min(rtol, POLISH_RTOL)`` and the Lyapunov certificate
-    holds; anything else goes to :func:`_solve_careful`.
-    """
-    n = A.shape[0]
-    with np.errstate(all="ignore"):
-        if not (np.isfinite(A).all() and np.isfinite(B).all()):
-            return None
-        if not (np.isfinite(Q).all() and np.isfinite(R).all()):
-            return None
-        qn, rn = _fro(Q), _fro(R)
-        if _fro(Q - Q.T) > SYMMETRY_RTOL * qn or _fro(R - R.T) > SYMMETRY_RTOL * rn:
-            return None
-        Q = 0.5 * (Q + Q.T)
-        R = 0.5 * (R + R.T)
-        w = np.linalg.eigvalsh(R)
-        if not (np.isfinite(w).all() and w[0] > 1e-14 * w[-1] and w[0] > 0.0):
-            return None
-        try:
-            L = np.linalg.cholesky(R)
-            F = np.linalg.solve(L, B.T).T  # G = B R^-1 B' = F F'
-        except np.linalg.LinAlgError:
-            return None
-        G = F @ F.T
-        gn, qn, an = _fro(G), _fro(Q), _fro(A)
-        if not math.isfinite(gn + qn + an):
-            return None
-        c2 = math.sqrt(gn / qn) if gn > 0.0 and qn > 0.0 else 1.0
-        H = np.block([[A, -G / c2], [-c2 * Q, -A.T]])
-        try:
-            ev, V = np.linalg.eig(H)
-        except np.linalg.LinAlgError:
-            return None
-        stable = ev.real < 0.0
-        if np.count_nonzero(stable) != n:
-            return None
-        if not np.min(np.abs(ev.real)) > AXIS_RTOL * (an + math.sqrt(gn * qn)):
-            return None
-        try:
-            X = np.linalg.solve(V[:n, stable].T, V[n:, stable].T)  # V1^-T V2^T = P~'
-        except np.linalg.LinAlgError:
-            return None
-        P = X.real.T + X.real
-        P *= 0.5 / c2
-        eye = np.eye(n)
-        d_prev = math.inf
-        for _ in range(6):
-            W = P @ F
-            AtP = A.T @ P
-            PGP = W @ W.T
-            Res = AtP + AtP.T - PGP + Q
-            Acl_t = (A - G @ P).T
-            M = np.kron(Acl_t, eye) + np.kron(eye, Acl_t)
-            try:
-                D = np.linalg.solve(M, -Res.ravel()).reshape(n, n)
-            except np.linalg.LinAlgError:
-                return None
-            D = 0.5 * (D + D.T)
-            P = P + D
-            if not np.isfinite(P).all():
-                return None
-            dn, pn = _fro(D), _fro(P)
-            d = dn / pn if pn > 0.0 else (0.0 if dn == 0.0 else math.inf)
-            # quadratic convergence: after a correction of 1e-9 the error is far below it;
-            # a correction that stops shrinking is the rounding floor
-            if d <= 1e-9 or (d <= 1e-7 and d > 0.5 * d_prev):
-                break
-            d_prev = d
-        else:
-            return None
-        W = P @ F
-        AtP = A.T @ P
-        PGP = W @ W.T
-        Res = AtP + AtP.T - PGP + Q
-        den = max(1.0, qn + 2.0 * _fro(AtP) + _fro(PGP))
-        if not _fro(Res) / den <= min(rtol, POLISH_RTOL):
-            return None
-        if not _lyapunov_certificate(P, Q, G, Res):
-            return None
-    return P
-
+#: Independent blocks are solved separately only when each has at least this many
+#: states: below that, the fixed cost of one more Schur form (the LAPACK call and
+#: its set-up, about 10 us) outweighs the smaller Hamiltonian.
+SPLIT_MIN_STATES = 4
 
 _COLD: tuple | None = None
 
@@ -648,10 +553,10 @@ def _cold_kernels() -> tuple:
         from cooplift.riccati import kernels
 
         _COLD = (
-            kernels.cold_prepare,
-            kernels.cold_finish,
-            kernels.cold_work_size,
+            kernels.cold_stage,
+            kernels.cold_work_size.py_func,  # a formula: no compiled call per solve
             _slicot_selector() or _select_lhp,
+            _lapack().dgees,
         )
     return _COLD
 
@@ -681,69 +586,101 @@ def _slicot_selector():
 
 
 def _solve_fast(
-    A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, rtol: float
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float
 ) -> FloatArray | None:
     """The Schur method with the checks in compiled kernels; ``None`` unless clean.
 
-    Accepts what the careful path would accept: a residual at most
-    ``min(rtol, POLISH_RTOL)`` and a Lyapunov certificate from the kernel, or
-    else, from the same Schur form, after the careful path's Newton correction
-    (residual above ``POLISH_RTOL``) and with its closed-loop eigenvalue check
-    (certificate not available).  Anything else (bad input, axis eigenvalues,
-    a non-graph subspace, no accurate solution) goes to :func:`_solve_careful`.
+    A problem whose data are block diagonal after a permutation of states and
+    inputs (:func:`~cooplift.riccati.kernels.cold_components`; every block with
+    states and inputs) is solved block by block: its stabilising solution is
+    the block-diagonal assembly of the blocks' (it is unique, and the assembly
+    is one), at a fraction of the cost of one Schur form of the whole
+    Hamiltonian (two 6-state blocks: two 12×12 Schur forms instead of one
+    24×24).
+
+    Each block (or the whole problem) is accepted as the careful path would
+    accept it: the Schur solution, or, when its residual is above
+    ``min(rtol, POLISH_RTOL)``, the careful path's Newton correction from the
+    same Schur form (computed in the kernel, kept when it lowers the
+    residual), with a residual at most ``rtol`` and the Lyapunov certificate,
+    or else the closed-loop eigenvalue check.  Anything else (bad input, axis
+    eigenvalues, a non-graph subspace, no accurate solution) returns ``None``
+    and the whole problem goes to :func:`_solve_careful`.
     """
-    n = A.shape[0]  # type: ignore[union-attr]
-    m = B.shape[1]  # type: ignore[union-attr]
-    A, B, Q, R = (np.ascontiguousarray(x) for x in (A, B, Q, R))
-    prepare, finish, work_size, select = _cold_kernels()
+    if not (A.flags.c_contiguous and B.flags.c_contiguous):
+        A, B = np.ascontiguousarray(A), np.ascontiguousarray(B)
+    if not (Q.flags.c_contiguous and R.flags.c_contiguous):
+        Q, R = np.ascontiguousarray(Q), np.ascontiguousarray(R)
+    return _solve_block(A, B, Q, R, rtol, SPLIT_MIN_STATES)
+
+
+def _solve_blocks(
+    A: FloatArray,
+    B: FloatArray,
+    Q: FloatArray,
+    R: FloatArray,
+    rtol: float,
+    lab: np.ndarray,
+    count: int,
+) -> FloatArray | None:
+    """Solve the independent blocks labelled ``lab`` (states, then inputs) and assemble P."""
+    from cooplift.riccati.kernels import cold_block_copy
+
+    n = A.shape[0]
+    P = np.zeros((n, n))
+    ns_all = np.bincount(lab[:n], minlength=count)
+    mi_all = np.bincount(lab[n:][lab[n:] >= 0], minlength=count)
+    for c in range(count):
+        ns, mi = int(ns_all[c]), int(mi_all[c])
+        Ab, Qb = np.empty((ns, ns)), np.empty((ns, ns))
+        Bb, Rb = np.empty((ns, mi)), np.empty((mi, mi))
+        cold_block_copy(0, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, P)
+        Pb = _solve_block(Ab, Bb, Qb, Rb, rtol, 0)
+        if Pb is None:
+            return None
+        cold_block_copy(1, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
+    return P
+
+
+def _solve_block(
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float, split: int
+) -> FloatArray | None:
+    """One problem through the compiled stages and one LAPACK ``dgees``.
+
+    ``split > 0``: independent blocks of at least that many states each are
+    solved one by one instead (:func:`_solve_blocks`).
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    stage, work_size, select, dgees = _cold_kernels()
     w = np.empty(work_size(n, m))
     H = np.empty((2 * n, 2 * n), order="F")
-    code, c2, scale = prepare(A, B, Q, R, SYMMETRY_RTOL, H, w)
+    iw = np.empty(n + m, np.int64)
+    P = np.empty((n, n))
+    fpar = np.array([SYMMETRY_RTOL, 1.0, 0.0, 0.0, 0.0, float(split)])
+    # (stage 1 is given arrays of the types of dgees's outputs, so that both
+    # stages run one compiled specialisation)
+    code, c2, scale = stage(1, A, B, Q, R, H, H, H, w, 0, P, w, iw, fpar)
+    if code < 0:
+        return _solve_blocks(A, B, Q, R, rtol, iw, int(-code))
     if code != 0:
         return None
-    lapack = _lapack()
-    T, sdim, wr, _, Z, _, info = lapack.dgees(select, H, compute_v=1, sort_t=1, overwrite_a=1)
+    T, sdim, wr, _, Z, _, info = dgees(select, H, compute_v=1, sort_t=1, overwrite_a=1)
     if info != 0:
         return None
-    P = np.empty((n, n))
-    code, res = finish(
-        A,
-        B,
-        Z,
-        wr,
-        sdim,
-        c2,
-        AXIS_RTOL * scale,
-        min(rtol, POLISH_RTOL),
-        P,
-        w,
-        np.empty(n, np.int64),
-    )
+    fpar[1] = c2
+    fpar[2] = AXIS_RTOL * scale
+    fpar[3] = min(rtol, POLISH_RTOL)
+    fpar[4] = rtol
+    code, res, _ = stage(2, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar)
     if code == 0:
         return P
-    if code not in (4, 5) or not math.isfinite(res):
-        return None
-    with np.errstate(all="ignore"):
-        Qs = w[: n * n].reshape(n, n)
-        G = w[n * n : 2 * n * n].reshape(n, n)
-        qn = _fro(Qs)
-        r0, Res = _residual_full(A, G, Qs, P, qn)
-        if code == 4:  # residual above POLISH_RTOL: the careful path's Newton correction
-            U11 = Z[:n, :n]
-            lu, piv, info = lapack.dgetrf(U11.T)
-            if info != 0:
-                return None
-            P2 = _schur_newton_step(P, Res, T[:n, :n], U11, lu, piv)
-            if P2 is None:
-                return None
-            r2, Res2 = _residual_full(A, G, Qs, P2, qn)
-            if not r2 < r0:
-                return None
-            P, r0, Res = P2, r2, Res2
-        if not r0 <= rtol:
-            return None
-        if _lyapunov_certificate(P, Qs, G, Res) or is_hurwitz(A - G @ P, AXIS_RTOL * scale):
-            return P
+    if code == 5 and math.isfinite(res):
+        # residual accepted but no certificate: the careful path's eigenvalue check
+        with np.errstate(all="ignore"):
+            G = w[n * n : 2 * n * n].reshape(n, n)
+            if is_hurwitz(A - G @ P, AXIS_RTOL * scale):
+                return P
     return None
 
 

@@ -1182,7 +1182,92 @@ def state_layout(
 @njit(cache=True)
 def cold_work_size(n, m):  # pragma: no cover - compiled
     """Float work size of :func:`cold_prepare` / :func:`cold_finish`."""
-    return 6 * n * n + 3 * m * m + 3 * n * m
+    return 9 * n * n + 3 * m * m + 3 * n * m + 20
+
+
+@njit(cache=True)
+def _small_solve(S, k):  # pragma: no cover - compiled
+    """Solve the k×k system ``S[:, :k] x = S[:, k]`` (k <= 4) in place; ``False`` if singular.
+
+    Gaussian elimination with partial pivoting on the augmented rows of ``S``
+    (k×(k+1)); the solution is left in ``S[:, k]``.
+    """
+    scale = 0.0
+    for i in range(k):
+        for j in range(k):
+            v = abs(S[i, j])
+            if v > scale:
+                scale = v
+    if not (scale > 0.0 and scale < np.inf):
+        return False
+    for c in range(k):
+        p = c
+        for i in range(c + 1, k):
+            if abs(S[i, c]) > abs(S[p, c]):
+                p = i
+        if not abs(S[p, c]) > 1e-14 * scale:
+            return False
+        if p != c:
+            for j in range(k + 1):
+                t = S[c, j]
+                S[c, j] = S[p, j]
+                S[p, j] = t
+        for i in range(c + 1, k):
+            f = S[i, c] / S[c, c]
+            for j in range(c, k + 1):
+                S[i, j] -= f * S[c, j]
+    for i in range(k - 1, -1, -1):
+        s = S[i, k]
+        for j in range(i + 1, k):
+            s -= S[i, j] * S[j, k]
+        S[i, k] = s / S[i, i]
+    return True
+
+
+@njit(cache=True)
+def quasi_triangular_lyapunov(T, C, Y, S):  # pragma: no cover - compiled
+    """Solve ``T'Y + Y T = C`` for Y, T (n×n) quasi-upper-triangular (a real Schur form).
+
+    Bartels–Stewart by diagonal blocks (1×1, or 2×2 where ``T[k+1, k] != 0``):
+    block ``(k, l)`` solves ``T_kk' Y_kl + Y_kl T_ll = C_kl - sum_{i<k} T_ik' Y_il
+    - sum_{j<l} Y_kj T_jl``, a system of at most 4 unknowns (``S``: 4×5
+    scratch).  Returns ``False`` when one of them is singular (an eigenvalue
+    pair with ``lambda_k + lambda_l = 0``).
+    """
+    n = T.shape[0]
+    k0 = 0
+    while k0 < n:
+        sk = 2 if k0 + 1 < n and T[k0 + 1, k0] != 0.0 else 1
+        l0 = 0
+        while l0 < n:
+            sl = 2 if l0 + 1 < n and T[l0 + 1, l0] != 0.0 else 1
+            kk = sk * sl
+            for p in range(sk):
+                for q in range(sl):
+                    a = k0 + p
+                    b = l0 + q
+                    s = C[a, b]
+                    for r in range(k0):
+                        s -= T[r, a] * Y[r, b]
+                    for r in range(l0):
+                        s -= Y[a, r] * T[r, b]
+                    row = p * sl + q
+                    S[row, kk] = s
+                    for c in range(kk):
+                        S[row, c] = 0.0
+                    # sum_p' T[k0+p', a] y[p', q] + sum_q' y[p, q'] T[l0+q', b]
+                    for pp in range(sk):
+                        S[row, pp * sl + q] += T[k0 + pp, a]
+                    for qq in range(sl):
+                        S[row, p * sl + qq] += T[l0 + qq, b]
+            if not _small_solve(S, kk):
+                return False
+            for p in range(sk):
+                for q in range(sl):
+                    Y[k0 + p, l0 + q] = S[p * sl + q, kk]
+            l0 += sl
+        k0 += sk
+    return True
 
 
 @njit(cache=True)
@@ -1249,14 +1334,24 @@ def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no cover
-    """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur vectors ``Z``, checked.
+def cold_finish(
+    A, B, Z, T, wr, sdim, c2, axis_tol, polish_rtol, rtol, P, w, piv
+):  # pragma: no cover
+    """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur form ``T``, ``Z``, checked.
 
     ``w`` is the work array filled by :func:`cold_prepare` (symmetrised Q and G).
+    When the relative residual exceeds ``polish_rtol``, one Newton–Kleinman
+    correction ``Acl'D + D Acl = -Res`` is computed from the same Schur form
+    (``Acl = A - G P = U11 T11 U11^-1``, so ``Y = U11' D U11`` solves
+    ``T11'Y + Y T11 = -U11' Res U11``, :func:`quasi_triangular_lyapunov`) and
+    kept when it lowers the residual.
+
     Returns ``(code, residual)``: 0 accepted (``sdim == n``, no eigenvalue within
     ``axis_tol`` of the imaginary axis, U11 well pivoted, relative residual at
     most ``rtol`` and the Lyapunov certificate ``P > 0``, ``Q + PGP - Res > 0``
-    proving ``A - G P`` Hurwitz); non-zero: not accepted here.
+    proving ``A - G P`` Hurwitz); 2 eigenvalues on or near the axis; 3 U11
+    singular; 4 residual above ``rtol``; 5 certificate failed (residual
+    accepted: the caller may check the closed-loop eigenvalues instead).
     """
     n = A.shape[0]
     m = B.shape[1]
@@ -1265,11 +1360,15 @@ def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no
     o = 2 * nn + 3 * m * m + n * m
     F = w[o : o + n * m].reshape((n, m))
     Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
-    o = w.shape[0] - 4 * nn
+    o = 2 * nn + 3 * m * m + 3 * n * m
     M = w[o : o + nn].reshape((n, n))
     T1 = w[o + nn : o + 2 * nn].reshape((n, n))
     T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
     Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    P2 = w[o + 4 * nn : o + 5 * nn].reshape((n, n))
+    Y = w[o + 5 * nn : o + 6 * nn].reshape((n, n))
+    Ct = w[o + 6 * nn : o + 7 * nn].reshape((n, n))
+    S = w[o + 7 * nn : o + 7 * nn + 20].reshape((4, 5))
     if sdim != n:
         return 2, np.inf
     for i in range(2 * n):
@@ -1293,16 +1392,271 @@ def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no
             P[i, j] = v
             P[j, i] = v
     res = _residual(A, F, Q, P, T1, T2, Res, Wb, n)
+    if not res <= polish_rtol and res < np.inf:
+        # Ct = -U11' Res U11 (T1 = U11' first, then T1 Res into Y), then Y
+        # from the quasi-triangular form
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = Z[j, i]
+        _matmul_rows(T1, Res, Y, n)
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = Z[i, j]  # U11
+        _matmul_rows(Y, T1, Ct, n)
+        for i in range(n):
+            for j in range(n):
+                Ct[i, j] = -Ct[i, j]
+        if quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
+            # D = U11'^-1 Y U11^-1: Wt = U11'^-1 Y, then D' = U11'^-1 Wt'
+            for k in range(n):
+                for i in range(n):
+                    rhs[i] = Y[i, k]
+                lu_solve(M, piv, n, rhs)
+                for i in range(n):
+                    Ct[i, k] = rhs[i]
+            for k in range(n):
+                for i in range(n):
+                    rhs[i] = Ct[k, i]
+                lu_solve(M, piv, n, rhs)
+                for i in range(n):
+                    Y[i, k] = rhs[i]  # D'[i, k] = D[k, i]
+            finite = True
+            for i in range(n):
+                for j in range(n):
+                    v = P[i, j] + 0.5 * (Y[i, j] + Y[j, i])
+                    if not abs(v) < np.inf:
+                        finite = False
+                    P2[i, j] = v
+            if finite:
+                # the residual of P2 into the other buffers; keep whichever is smaller
+                for i in range(n):
+                    for j in range(n):
+                        Ct[i, j] = Res[i, j]
+                        Y[i, j] = T2[i, j]
+                res2 = _residual(A, F, Q, P2, T1, T2, Res, Wb, n)
+                if res2 < res:
+                    res = res2
+                    for i in range(n):
+                        for j in range(n):
+                            P[i, j] = P2[i, j]
+                else:
+                    for i in range(n):
+                        for j in range(n):
+                            Res[i, j] = Ct[i, j]
+                            T2[i, j] = Y[i, j]
     if not res <= rtol:
         return 4, res
     # certificate: Acl'P + P Acl = Res - Q - P G P  (T2 = G P)
+    _matmul_rows(P, T2, T1, n)
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += P[i, k] * T2[k, j]
-            T1[i, j] = Q[i, j] + acc - Res[i, j]
+            T1[i, j] += Q[i, j] - Res[i, j]
             M[i, j] = P[i, j]
-    if not (cholesky_inplace(T1, n) and cholesky_inplace(M, n)):
+    if cholesky_inplace(T1, n) and cholesky_inplace(M, n):
+        return 0, res
+    # certificate 2 (Q + PGP - Res is only semidefinite, e.g. Q weights positions
+    # only): X > 0 with Acl0'X + X Acl0 = -I for Acl0 = U11 T11 U11^-1 (the
+    # Schur form's closed loop: Y = U11' X U11 solves T11'Y + Y T11 = -U11'U11),
+    # and I - X E - E'X > 0 for E = A - G P - Acl0, prove A - G P Hurwitz
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = Z[j, i]  # U11' again (M held P for the Cholesky test)
+    if not lu_factor(M, piv, n) > 0.0:
         return 5, res
-    return 0, res
+    for i in range(n):
+        for j in range(n):
+            T1[i, j] = Z[j, i]  # U11'
+            P2[i, j] = Z[i, j]  # U11
+    _matmul_rows(T1, P2, Y, n)
+    for i in range(n):
+        for j in range(n):
+            Ct[i, j] = -Y[i, j]
+    if not quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
+        return 5, res
+    # X = U11'^-1 Y U11^-1: columns of U11'^-1 Y, then of U11'^-1 (that)'
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Y[i, k]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            Ct[i, k] = rhs[i]
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Ct[k, i]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            Y[i, k] = rhs[i]  # X'[i, k]
+    # Acl0' = U11'^-1 (U11 T11)': columns k of (U11 T11)' are rows k of U11 T11
+    _matmul_rows(P2, T[:n, :n], Ct, n)  # U11 T11
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Ct[k, i]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            P2[k, i] = rhs[i]  # Acl0[k, i] = (Acl0')[i, k]
+    for i in range(n):
+        for j in range(n):
+            P2[i, j] = A[i, j] - T2[i, j] - P2[i, j]  # E
+    for i in range(n):
+        for j in range(n):
+            Ct[i, j] = 0.5 * (Y[i, j] + Y[j, i])  # X, symmetrised
+    _matmul_rows(Ct, P2, T1, n)  # X E
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = (1.0 if i == j else 0.0) - T1[i, j] - T1[j, i]
+    if cholesky_inplace(M, n) and cholesky_inplace(Ct, n):
+        return 0, res
+    return 5, res
+
+
+@njit(cache=True)
+def cold_components(A, B, Q, R, lab):  # pragma: no cover - compiled
+    """Independent blocks of a CARE: connected components of its coupling graph.
+
+    States ``i``, ``j`` are coupled by a non-zero ``A[i, j]``, ``A[j, i]``,
+    ``Q[i, j]`` or ``Q[j, i]``; state ``i`` and input ``k`` by ``B[i, k]``;
+    inputs ``k``, ``l`` by ``R[k, l]`` or ``R[l, k]`` (a non-finite entry
+    couples too).  ``lab`` (int64, n + m) receives the component of each state
+    then each input, numbered from 0 in order of first state; inputs coupled
+    to no state (a zero column of B, not coupled through R to one that is) get
+    ``-1``: they do not enter ``B R^-1 B'``.  Returns the number of components
+    that contain a state, or 0 when one of them has no input (not split off:
+    its P solves a Lyapunov equation, not a CARE).
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nv = n + m
+    for v in range(nv):
+        lab[v] = v
+    # union-find with the smaller root as the representative (path halving)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if A[i, j] != 0.0 or A[j, i] != 0.0 or Q[i, j] != 0.0 or Q[j, i] != 0.0:
+                _union(lab, i, j)
+        for k in range(m):
+            if B[i, k] != 0.0:
+                _union(lab, i, n + k)
+    for k in range(m):
+        for j in range(k + 1, m):
+            if R[k, j] != 0.0 or R[j, k] != 0.0:
+                _union(lab, n + k, n + j)
+    for v in range(nv):
+        lab[v] = _find(lab, v)
+    # renumber: roots in increasing order (a state is the root of any component
+    # that has one, the smallest index being the root)
+    count = 0
+    for v in range(n):
+        if lab[v] == v:
+            has_input = False
+            for k in range(m):
+                if lab[n + k] == v:
+                    has_input = True
+                    break
+            if not has_input:
+                return 0  # states without an input
+            lab[v] = -1 - count  # mark the root with its new number
+            count += 1
+    for v in range(nv):
+        r = lab[v]
+        if r >= 0:
+            # an input whose root is an input: no state in its component
+            lab[v] = -1 - lab[r] if r < n else -(n + 1)
+    for v in range(nv):
+        if lab[v] == -(n + 1):
+            lab[v] = -1
+        elif lab[v] < 0:
+            lab[v] = -1 - lab[v]
+    return count
+
+
+@njit(cache=True)
+def _find(lab, v):  # pragma: no cover - compiled
+    while lab[v] != v:
+        lab[v] = lab[lab[v]]
+        v = lab[v]
+    return v
+
+
+@njit(cache=True)
+def _union(lab, a, b):  # pragma: no cover - compiled
+    ra = _find(lab, a)
+    rb = _find(lab, b)
+    if ra < rb:
+        lab[rb] = ra
+    elif rb < ra:
+        lab[ra] = rb
+
+
+@njit(cache=True)
+def cold_stage(stage, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar):  # pragma: no cover
+    """The compiled stages of the cold solve, in one function (one cached kernel to load).
+
+    ``stage`` 1: :func:`cold_components` into ``iw`` (n + m int64); when there
+    are several blocks, each with at least ``fpar[5]`` states, returns
+    ``(-count, 0, 0)`` (the caller solves them one by one); otherwise
+    :func:`cold_prepare` (``fpar[0]`` the symmetry tolerance), returning
+    ``(code, c2, scale)``.  ``stage`` 2: :func:`cold_finish` with ``fpar[1:5] =
+    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``.
+    ``Z``, ``T`` and ``wr`` are dgees's outputs (for stage 1 any arrays of the
+    same types).
+    """
+    if stage == 1:
+        n = A.shape[0]
+        count = cold_components(A, B, Q, R, iw)
+        if count > 1 and fpar[5] > 0.0:
+            smallest = n
+            for c in range(count):
+                size = 0
+                for i in range(n):
+                    if iw[i] == c:
+                        size += 1
+                if size < smallest:
+                    smallest = size
+            if smallest >= fpar[5]:
+                return -float(count), 0.0, 0.0
+        code, c2, scale = cold_prepare(A, B, Q, R, fpar[0], H, w)
+        return float(code), c2, scale
+    code, res = cold_finish(A, B, Z, T, wr, sdim, fpar[1], fpar[2], fpar[3], fpar[4], P, w, iw)
+    return float(code), res, 0.0
+
+
+@njit(cache=True)
+def cold_block_copy(mode, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb):  # pragma: no cover
+    """Gather (``mode`` 0) block ``c`` into ``Ab, Bb, Qb, Rb``, or scatter (1) ``Pb`` into P.
+
+    ``lab`` labels the states, then the inputs (:func:`cold_components`); the
+    block's states and inputs are taken in increasing order.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    a = 0
+    for i in range(n):
+        if lab[i] != c:
+            continue
+        b = 0
+        for j in range(n):
+            if lab[j] == c:
+                if mode == 0:
+                    Ab[a, b] = A[i, j]
+                    Qb[a, b] = Q[i, j]
+                else:
+                    P[i, j] = Pb[a, b]
+                b += 1
+        if mode == 0:
+            b = 0
+            for k in range(m):
+                if lab[n + k] == c:
+                    Bb[a, b] = B[i, k]
+                    b += 1
+        a += 1
+    if mode == 0:
+        a = 0
+        for k in range(m):
+            if lab[n + k] != c:
+                continue
+            b = 0
+            for j in range(m):
+                if lab[n + j] == c:
+                    Rb[a, b] = R[k, j]
+                    b += 1
+            a += 1
