@@ -199,6 +199,19 @@ class WarmCARE:
         self._ix = [
             (np.ix_(s, s), np.ix_(s, i), np.ix_(i, i), np.ix_(i, s)) for s, i in self.blocks
         ]
+        # entries that couple different blocks (or an input in no block): must be 0
+        self._masks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if nb > 1 or sum(len(i) for _, i in self.blocks) < m:
+            sb = np.full(n, -1)
+            ib = np.full(m, -2)
+            for b, (s, i) in enumerate(self.blocks):
+                sb[list(s)] = b
+                ib[list(i)] = b
+            rb = ib.copy()
+            rb[rb == -2] = -3  # an input in no block: its R couplings must vanish too
+            mr = rb[:, None] != ib[None, :]
+            np.fill_diagonal(mr, False)
+            self._masks = (sb[:, None] != sb[None, :], sb[:, None] != ib[None, :], mr)
 
     # ------------------------------------------------------------------ API
     def solve(self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> FloatArray:
@@ -255,6 +268,11 @@ class WarmCARE:
             )
         st = self.stats
         st.calls += 1
+        if m > 0 and not self._active.any():
+            # nothing to warm-start (first call, or after a failure): the cold path
+            # directly, with the kernel's checks done here (so a run whose every
+            # solve is cold, or whose first is, need not load the warm kernel)
+            return self._slow(A, B, Q, R, 12 if self._off_block(A, B, Q, R) else 10)
         code, ok, its, nfact, res = self._kernel(A, B, Q, R, self._fs, self._ist)
         st.factorisations += nfact
         if ok:
@@ -263,6 +281,14 @@ class WarmCARE:
             st.last_residual = res
             return self._P, self._K
         return self._slow(A, B, Q, R, code)
+
+    def _off_block(self, A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> bool:
+        """A non-zero entry outside the blocks (what the kernel's code 12 reports)."""
+        masks = self._masks
+        if masks is None:
+            return False
+        ma, mb, mr = masks
+        return bool(np.any(A[ma]) or np.any(Q[ma]) or np.any(B[mb]) or np.any(R[mr]))
 
     def kernel_state(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """``(fs, ist, P)``: the state arrays of the warm kernel and the solution view.
