@@ -268,7 +268,7 @@ class WarmCARE:
             )
         st = self.stats
         st.calls += 1
-        if m > 0 and not self._active.any():
+        if m > 0 and not any(self._active.tolist()):  # (ndarray.any: 10x slower here)
             # nothing to warm-start (first call, or after a failure): the cold path
             # directly, with the kernel's checks done here (so a run whose every
             # solve is cold, or whose first is, need not load the warm kernel)
