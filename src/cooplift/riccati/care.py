@@ -673,6 +673,10 @@ def _solve_block(
     fpar[3] = min(rtol, POLISH_RTOL)
     fpar[4] = rtol
     code, res, _ = stage(2, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar)
+    if code == 6:  # Newton polish and/or the Schur-form certificate needed
+        from cooplift.riccati.kernels import cold_refine
+
+        code, res = cold_refine(A, B, Z, T, res, fpar[3], rtol, P, w, iw)
     if code == 0:
         return P
     if code == 5 and math.isfinite(res):

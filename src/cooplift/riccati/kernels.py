@@ -1340,18 +1340,13 @@ def cold_finish(
     """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur form ``T``, ``Z``, checked.
 
     ``w`` is the work array filled by :func:`cold_prepare` (symmetrised Q and G).
-    When the relative residual exceeds ``polish_rtol``, one Newton–Kleinman
-    correction ``Acl'D + D Acl = -Res`` is computed from the same Schur form
-    (``Acl = A - G P = U11 T11 U11^-1``, so ``Y = U11' D U11`` solves
-    ``T11'Y + Y T11 = -U11' Res U11``, :func:`quasi_triangular_lyapunov`) and
-    kept when it lowers the residual.
-
     Returns ``(code, residual)``: 0 accepted (``sdim == n``, no eigenvalue within
     ``axis_tol`` of the imaginary axis, U11 well pivoted, relative residual at
-    most ``rtol`` and the Lyapunov certificate ``P > 0``, ``Q + PGP - Res > 0``
-    proving ``A - G P`` Hurwitz); 2 eigenvalues on or near the axis; 3 U11
-    singular; 4 residual above ``rtol``; 5 certificate failed (residual
-    accepted: the caller may check the closed-loop eigenvalues instead).
+    most ``polish_rtol`` and the Lyapunov certificate ``P > 0``,
+    ``Q + PGP - Res > 0`` proving ``A - G P`` Hurwitz); 2 eigenvalues on or
+    near the axis; 3 U11 singular; 6 a finite residual above ``polish_rtol``
+    or no certificate: :func:`cold_refine` continues from the state left in
+    ``w`` (a separate kernel, loaded only by the problems that need it).
     """
     n = A.shape[0]
     m = B.shape[1]
@@ -1365,10 +1360,6 @@ def cold_finish(
     T1 = w[o + nn : o + 2 * nn].reshape((n, n))
     T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
     Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
-    P2 = w[o + 4 * nn : o + 5 * nn].reshape((n, n))
-    Y = w[o + 5 * nn : o + 6 * nn].reshape((n, n))
-    Ct = w[o + 6 * nn : o + 7 * nn].reshape((n, n))
-    S = w[o + 7 * nn : o + 7 * nn + 20].reshape((4, 5))
     if sdim != n:
         return 2, np.inf
     for i in range(2 * n):
@@ -1392,7 +1383,64 @@ def cold_finish(
             P[i, j] = v
             P[j, i] = v
     res = _residual(A, F, Q, P, T1, T2, Res, Wb, n)
-    if not res <= polish_rtol and res < np.inf:
+    if not res < np.inf:
+        return 4, res
+    if not res <= polish_rtol:
+        return 6, res
+    if _certificate_p(P, Q, T2, Res, T1, M, n):
+        return 0, res
+    return 6, res
+
+
+@njit(cache=True)
+def _certificate_p(P, Q, T2, Res, T1, M, n):  # pragma: no cover - compiled
+    """``P > 0`` and ``Q + P G P - Res > 0`` (``T2 = G P``): ``A - G P`` is Hurwitz.
+
+    ``Acl'P + P Acl = Res - Q - P G P`` (Lyapunov's theorem).  ``T1``, ``M``
+    are overwritten.
+    """
+    _matmul_rows(P, T2, T1, n)
+    for i in range(n):
+        for j in range(n):
+            T1[i, j] += Q[i, j] - Res[i, j]
+            M[i, j] = P[i, j]
+    return cholesky_inplace(T1, n) and cholesky_inplace(M, n)
+
+
+@njit(cache=True)
+def cold_refine(A, B, Z, T, res, polish_rtol, rtol, P, w, piv):  # pragma: no cover
+    """Finish what :func:`cold_finish` left with code 6 (its state is in ``w``, ``piv``).
+
+    When the relative residual ``res`` exceeds ``polish_rtol``, one
+    Newton–Kleinman correction ``Acl'D + D Acl = -Res`` from the same Schur
+    form (``Acl = A - G P = U11 T11 U11^-1``, so ``Y = U11' D U11`` solves
+    ``T11'Y + Y T11 = -U11' Res U11``, :func:`quasi_triangular_lyapunov`),
+    kept when it lowers the residual.  Then a residual at most ``rtol`` and a
+    certificate that ``A - G P`` is Hurwitz: ``P > 0`` and ``Q + PGP - Res > 0``,
+    or else one from the Schur form (for semidefinite ``Q + PGP``).
+
+    Returns ``(code, residual)``: 0 accepted; 4 residual above ``rtol``; 5
+    residual accepted but no certificate (the caller may check the closed-loop
+    eigenvalues).
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nn = n * n
+    Q = w[0:nn].reshape((n, n))
+    o = 2 * nn + 3 * m * m + n * m
+    F = w[o : o + n * m].reshape((n, m))
+    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
+    o = 2 * nn + 3 * m * m + 3 * n * m
+    M = w[o : o + nn].reshape((n, n))
+    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
+    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
+    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    P2 = w[o + 4 * nn : o + 5 * nn].reshape((n, n))
+    Y = w[o + 5 * nn : o + 6 * nn].reshape((n, n))
+    Ct = w[o + 6 * nn : o + 7 * nn].reshape((n, n))
+    S = w[o + 7 * nn : o + 7 * nn + 20].reshape((4, 5))
+    rhs = T1[0]
+    if not res <= polish_rtol:
         # Ct = -U11' Res U11 (T1 = U11' first, then T1 Res into Y), then Y
         # from the quasi-triangular form
         for i in range(n):
@@ -1446,13 +1494,7 @@ def cold_finish(
                             T2[i, j] = Y[i, j]
     if not res <= rtol:
         return 4, res
-    # certificate: Acl'P + P Acl = Res - Q - P G P  (T2 = G P)
-    _matmul_rows(P, T2, T1, n)
-    for i in range(n):
-        for j in range(n):
-            T1[i, j] += Q[i, j] - Res[i, j]
-            M[i, j] = P[i, j]
-    if cholesky_inplace(T1, n) and cholesky_inplace(M, n):
+    if _certificate_p(P, Q, T2, Res, T1, M, n):
         return 0, res
     # certificate 2 (Q + PGP - Res is only semidefinite, e.g. Q weights positions
     # only): X > 0 with Acl0'X + X Acl0 = -I for Acl0 = U11 T11 U11^-1 (the
@@ -1596,9 +1638,10 @@ def cold_stage(stage, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar):  # pragma:
     ``(-count, 0, 0)`` (the caller solves them one by one); otherwise
     :func:`cold_prepare` (``fpar[0]`` the symmetry tolerance), returning
     ``(code, c2, scale)``.  ``stage`` 2: :func:`cold_finish` with ``fpar[1:5] =
-    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``.
-    ``Z``, ``T`` and ``wr`` are dgees's outputs (for stage 1 any arrays of the
-    same types).
+    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``; code
+    6: continue with :func:`cold_refine`, a kernel of its own so that problems
+    that do not need it do not load it.  ``Z``, ``T`` and ``wr`` are dgees's
+    outputs (for stage 1 any arrays of the same types).
     """
     if stage == 1:
         n = A.shape[0]
