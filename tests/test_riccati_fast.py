@@ -259,3 +259,57 @@ def test_small_problems_take_the_compiled_path(n):
     P = care._solve_fast(A, B, Q, R, care.RESIDUAL_RTOL)
     assert P is not None
     assert _rel_fro(P, sla.solve_continuous_are(A, B, Q, R)) < 1e-10
+
+
+def _arm_blocks():
+    return [(range(6), range(3)), (range(6, 12), range(3, 6))]
+
+
+@pytest.mark.parametrize("where", ["A", "B", "Q", "R"])
+def test_first_call_detects_a_block_violation(where):
+    """The first call (no warm start) skips the kernel: its off-block check is done in Python."""
+    A, B, Q, R = (x.copy() for x in _two_arm_problem(7))
+    if where == "A":
+        A[1, 8] = 0.3
+    elif where == "B":
+        B[2, 4] = 0.2
+    elif where == "Q":
+        Q[0, 7] = Q[7, 0] = 1.0
+    else:
+        R[0, 4] = R[4, 0] = 1e-4
+    solver = WarmCARE(12, 6, blocks=_arm_blocks())
+    P = solver.solve(A, B, Q, R)
+    assert solver.stats.block_violations == 1
+    assert _rel_fro(P, solve_care(A, B, Q, R)) < 1e-9
+    # a clean first call is no violation, and the second call is warm
+    solver = WarmCARE(12, 6, blocks=_arm_blocks())
+    A0, B0, Q0, R0 = _two_arm_problem(7)
+    solver.solve(A0, B0, Q0, R0)
+    solver.solve(1.001 * A0, B0, Q0, R0)
+    assert solver.stats.block_violations == 0 and solver.stats.cold_solves == 2
+    assert solver.stats.newton_iterations > 0
+
+
+def test_first_call_input_in_no_block():
+    A, B, Q, R = _two_arm_problem(8)
+    B = np.hstack([B, np.zeros((12, 1))])
+    R = sla.block_diag(R, [[1.0]])
+    blocks = _arm_blocks()
+    solver = WarmCARE(12, 7, blocks=blocks)
+    P, K = solver.solve_with_gain(A, B, Q, R)
+    assert solver.stats.block_violations == 0
+    assert np.all(K[6] == 0.0)  # the input reaches no state: zero gain, P as without it
+    assert _rel_fro(P, solve_care(A, B[:, :6], Q, R[:6, :6])) < 1e-12
+    R2 = R.copy()
+    R2[6, 0] = R2[0, 6] = 1e-4  # the unassigned input is coupled: a violation
+    solver = WarmCARE(12, 7, blocks=blocks)
+    solver.solve(A, B, Q, R2)
+    assert solver.stats.block_violations == 1
+
+
+def test_first_call_bad_input_is_a_typed_error():
+    A, B, Q, R = (x.copy() for x in _two_arm_problem(9))
+    A[3, 3] = np.nan
+    with pytest.raises(RiccatiError) as exc:
+        WarmCARE(12, 6, blocks=_arm_blocks()).solve(A, B, Q, R)
+    assert exc.value.cause == "non-finite"
