@@ -1,7 +1,8 @@
 """Cold (from-scratch) CARE solver, residual, LQR gain and a NumPy Newton–Kleinman.
 
-Nothing in this module imports numba; it is the slow, careful path that every
-fast path is checked against and falls back to.
+numba is imported only on the first solve, for the compiled stages of the fast
+path (:mod:`cooplift.riccati.kernels`); the careful NumPy/LAPACK path here is
+what every fast path is checked against and falls back to.
 
 Algorithms
 ----------
@@ -15,6 +16,11 @@ Algorithms
   If the residual test fails, :func:`scipy.linalg.solve_continuous_are`
   (balanced extended-pencil QZ) is tried before giving up.  The PBH
   stabilisability test runs only when a solve fails, to name the cause.
+  The fast path (:func:`_solve_fast`) runs the same steps in compiled kernels
+  around one ``dgees`` call (the certificate, failing ``P > 0`` and
+  ``Q + PGP - Res > 0``, also from the Schur form), solves a block-diagonal
+  problem block by block, and hands anything it does not accept to the
+  careful path, which raises the typed errors.
 * Reference Newton–Kleinman: each iteration sets ``K = R^-1 B'P``,
   ``Acl = A - B K`` and solves ``Acl'P + P Acl = -(Q + K'RK)`` with
   :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels–Stewart).
