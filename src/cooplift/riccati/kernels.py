@@ -235,49 +235,64 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     """Relative CARE residual (normalisation of ``care_residual``), ``G = F F'``.
 
     On exit ``Res`` holds the residual matrix ``A'P + PA - PGP + Q``,
-    ``T1 = A'P``, ``W = P F`` (n×m) and ``T2 = G P = F W'``.  ``P G P`` is
-    formed as the Gram product ``W W'``: its rounding error is bounded by
+    ``T1 = A'P``, ``W = F'P`` (m×n) and ``T2 = G P = F W``.  ``P G P`` is
+    formed as the Gram product ``W'W``: its rounding error is bounded by
     ``||PGP||`` itself, where ``P (G P)`` can lose digits to cancellation
     (entries of ``|P| |G| |P|`` many orders above ``PGP`` when ``||G||`` is
     large), which would put a floor under any Newton correction.
+
+    The products are formed row by row (``row_i += a_ik row_k``, as
+    :func:`_matmul_rows`): no loop-carried sum, so they run at the machine's
+    throughput instead of the latency of a chain of additions (1.8x faster
+    at n = 12), each entry still summed in one fixed order.
     """
     m = F.shape[1]
     for i in range(n):
+        T1i = T1[i]
         for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += A[k, i] * P[k, j]
-            T1[i, j] = s
-        for c in range(m):
-            s = 0.0
-            for k in range(n):
-                s += P[i, k] * F[k, c]
-            W[i, c] = s
-    for i in range(n):
+            T1i[j] = 0.0
+        for k in range(n):
+            a = A[k, i]
+            Pk = P[k]
+            for j in range(n):
+                T1i[j] += a * Pk[j]
+    for c in range(m):
+        Wc = W[c]
         for j in range(n):
-            t = 0.0
-            for c in range(m):
-                t += F[i, c] * W[j, c]
-            T2[i, j] = t
+            Wc[j] = 0.0
+        for k in range(n):
+            f = F[k, c]
+            Pk = P[k]
+            for j in range(n):
+                Wc[j] += f * Pk[j]
     nq = 0.0
     na = 0.0
     npgp = 0.0
     nres = 0.0
     for i in range(n):
-        for j in range(i, n):
-            pgp = 0.0
-            for c in range(m):
-                pgp += W[i, c] * W[j, c]
-            r = T1[i, j] + T1[j, i] - pgp + Q[i, j]
-            Res[i, j] = r
-            Res[j, i] = r
-            w2 = 1.0 if i == j else 2.0
-            nres += w2 * r * r
-            nq += w2 * Q[i, j] * Q[i, j]
-            npgp += w2 * pgp * pgp
-    for i in range(n):
+        T2i = T2[i]
+        Ri = Res[i]
         for j in range(n):
-            na += T1[i, j] * T1[i, j]
+            T2i[j] = 0.0
+            Ri[j] = 0.0
+        for c in range(m):
+            f = F[i, c]
+            w = W[c, i]
+            Wc = W[c]
+            for j in range(n):
+                T2i[j] += f * Wc[j]
+            for j in range(n):
+                Ri[j] += w * Wc[j]  # row i of P G P = W'W
+        T1i = T1[i]
+        Qi = Q[i]
+        for j in range(n):
+            pgp = Ri[j]
+            r = T1i[j] + T1[j, i] - pgp + Qi[j]
+            Ri[j] = r
+            nres += r * r
+            nq += Qi[j] * Qi[j]
+            npgp += pgp * pgp
+            na += T1i[j] * T1i[j]
     den = np.sqrt(nq) + 2.0 * np.sqrt(na) + np.sqrt(npgp)
     if den < 1.0:
         den = 1.0
@@ -285,6 +300,79 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     if not val < np.inf:
         return np.inf
     return val
+
+
+@njit(cache=True)
+def _matmul_rows(X, Y, Z, n):  # pragma: no cover - compiled
+    """``Z = X Y`` (n×n), row by row: ``Z[i] += X[i, k] Y[k]`` (no loop-carried sum)."""
+    for i in range(n):
+        Zi = Z[i]
+        for j in range(n):
+            Zi[j] = 0.0
+        for k in range(n):
+            x = X[i, k]
+            Yk = Y[k]
+            for j in range(n):
+                Zi[j] += x * Yk[j]
+
+
+@njit(cache=True)
+def lu_inverse_t(M, piv, N, XT, X):  # pragma: no cover - compiled
+    """``XT = (M^-1)'`` from the factors of :func:`lu_factor` (``X``: N×N scratch).
+
+    Solves ``M X = I`` with the identity as a matrix right-hand side, so every
+    substitution step updates a whole row of X (no loop-carried sum).
+    """
+    for i in range(N):
+        for j in range(N):
+            X[i, j] = 0.0
+    # the identity with the row interchanges of the factorisation applied
+    for i in range(N):
+        X[i, i] = 1.0
+    for k in range(N):
+        p = piv[k]
+        if p != k:
+            Xk = X[k]
+            Xp = X[p]
+            for c in range(N):
+                t = Xk[c]
+                Xk[c] = Xp[c]
+                Xp[c] = t
+    for i in range(N):  # L (unit lower triangular)
+        Xi = X[i]
+        for j in range(i):
+            f = M[i, j]
+            if f != 0.0:
+                Xj = X[j]
+                for c in range(N):
+                    Xi[c] -= f * Xj[c]
+    for i in range(N - 1, -1, -1):  # U
+        Xi = X[i]
+        for j in range(i + 1, N):
+            f = M[i, j]
+            if f != 0.0:
+                Xj = X[j]
+                for c in range(N):
+                    Xi[c] -= f * Xj[c]
+        d = 1.0 / M[i, i]
+        for c in range(N):
+            Xi[c] *= d
+    for i in range(N):
+        for j in range(N):
+            XT[j, i] = X[i, j]
+
+
+@njit(cache=True)
+def inverse_apply_t(XT, N, b, y):  # pragma: no cover - compiled
+    """``y = X b`` from ``XT = X'``: ``y += b_j XT[j]``, contiguous rows, no loop-carried sum."""
+    for i in range(N):
+        y[i] = 0.0
+    for j in range(N):
+        bj = b[j]
+        if bj != 0.0:
+            Xj = XT[j]
+            for i in range(N):
+                y[i] += Xj[i] * bj
 
 
 @njit(cache=True)
@@ -328,7 +416,7 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
     o += N
     F = fwork[o : o + n * m].reshape((n, m))
     o += n * m
-    W = fwork[o : o + n * m].reshape((n, m))
+    W = fwork[o : o + n * m].reshape((m, n))
     o += n * m
     Lr = fwork[o : o + m * m].reshape((m, m))
     piv = iwork
@@ -532,21 +620,20 @@ def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
 def chord_work_size(n, m):  # pragma: no cover - compiled
     """Float work size for :func:`chord_block`."""
     N = n * (n + 1) // 2
-    return 6 * n * n + 3 * n * m + m * m + N
+    return 6 * n * n + 3 * n * m + m * m + 2 * N
 
 
 @njit(cache=True)
-def chord_block(
-    A, B, Q, Rinv, P, K, Mref, pref, Aref, Xref, tol, max_iter, fwork
-):  # pragma: no cover
+def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork):  # pragma: no cover
     """Simplified (chord) Newton–Kleinman with a frozen Lyapunov operator.
 
-    Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the LU factors
-    ``Mref``/``pref`` of the operator of an earlier closed loop ``Aref`` (from
-    :func:`newton_kleinman_block`, possibly at an earlier control step) and
-    sets ``P += D``: one back-substitution per step instead of a
-    factorisation.  Converges linearly, at a rate proportional to
-    ``||A - G P - Aref||``, so it is used only for warm starts.
+    Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the inverse
+    ``Minv_t`` (stored transposed, :func:`lu_inverse_t`) of the operator of an
+    earlier closed loop ``Aref`` (from :func:`newton_kleinman_block`, possibly
+    at an earlier control step) and sets ``P += D``: one matrix-vector product
+    (:func:`inverse_apply_t`) per step instead of a factorisation.
+    Converges linearly, at a rate proportional to ``||A - G P - Aref||``, so
+    it is used only for warm starts.
 
     Acceptance needs the error left after the last correction D to be at
     most ``tol ||P||_F``: either ``||D||_F`` itself is (steps contracting by
@@ -571,7 +658,7 @@ def chord_block(
     m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
-    G = fwork[0:nn].reshape((n, n))
+    # fwork[0:nn] is unused (kept so the layout matches chord_work_size)
     Res = fwork[nn : 2 * nn].reshape((n, n))
     T1 = fwork[2 * nn : 3 * nn].reshape((n, n))
     T2 = fwork[3 * nn : 4 * nn].reshape((n, n))
@@ -584,10 +671,18 @@ def chord_block(
     o += N
     F = fwork[o : o + n * m].reshape((n, m))
     o += n * m
-    Wf = fwork[o : o + n * m].reshape((n, m))
+    Wf = fwork[o : o + n * m].reshape((m, n))
     o += n * m
     Lr = fwork[o : o + m * m].reshape((m, m))
-    _gram(B, Rinv, BR, G)
+    o += m * m
+    ysol = fwork[o : o + N]
+    # BR = B Rinv (for K); G = B Rinv B' itself is not needed here (G P = F W)
+    for i in range(n):
+        for c in range(m):
+            s = 0.0
+            for k in range(m):
+                s += B[i, k] * Rinv[k, c]
+            BR[i, c] = s
     if not _factor_gram(B, Rinv, Lr, F):
         return 0, np.inf, NK_NOT_CONVERGED
     res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
@@ -604,12 +699,10 @@ def chord_block(
             # and Q + P G P - Res > 0 prove Acl Hurwitz (T2 = G P, Res from the
             # last residual evaluation).  Needs Q + PGP > 0 (true when the
             # inputs reach every state Q does not weight, e.g. velocities).
+            _matmul_rows(P, T2, W, n)
             for i in range(n):
                 for j in range(n):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += P[i, k] * T2[k, j]
-                    W[i, j] = Q[i, j] + acc - Res[i, j]
+                    W[i, j] += Q[i, j] - Res[i, j]
                     E[i, j] = P[i, j]
             if cholesky_inplace(W, n) and cholesky_inplace(E, n):
                 status = NK_OK
@@ -618,12 +711,7 @@ def chord_block(
             for i in range(n):
                 for j in range(n):
                     E[i, j] = A[i, j] - T2[i, j] - Aref[i, j]
-            for i in range(n):
-                for j in range(n):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += Xref[i, k] * E[k, j]
-                    T1[i, j] = acc
+            _matmul_rows(Xref, E, T1, n)
             for i in range(n):
                 for j in range(n):
                     W[i, j] = (1.0 if i == j else 0.0) - T1[i, j] - T1[j, i]
@@ -634,9 +722,9 @@ def chord_block(
         r = 0
         for i in range(n):
             for j in range(i, n):
-                rhs[r] = -Res[i, j]
+                ysol[r] = -Res[i, j]
                 r += 1
-        lu_solve(Mref, pref, N, rhs)
+        inverse_apply_t(Minv_t, N, ysol, rhs)
         r = 0
         dn = 0.0
         pn = 0.0
@@ -679,12 +767,40 @@ def chord_block(
 # header of the ``meta`` array read by warm_solve_blocks (see blocks.block_layout)
 H_NB, H_N, H_M = 0, 1, 2
 H_P, H_K, H_PPREV, H_BRES, H_FWORK, H_BSTORE = 3, 4, 5, 6, 7, 8
-H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_BPIV = 9, 10, 11, 12, 13, 14
-H_CHORD, H_MAXIT = 15, 16
-HEADER = 17
-REF_OPERATOR, REF_DATA = 1, 2  # bits of ref_ok: frozen operator valid, block data stored
+H_ACTIVE, H_BSTAT, H_BITS, H_REFOK, H_IWORK, H_IEND = 9, 10, 11, 12, 13, 14
+H_CHORD, H_MAXIT, H_PPREV2 = 15, 16, 17
+HEADER = 18
+# bits of ref_ok: frozen operator valid, block data stored, linear extrapolation
+# predicted the last solution better than quadratic (so use it next)
+REF_OPERATOR, REF_DATA, REF_LINEAR = 1, 2, 4
 F_TOL, F_SYM = 0, 1  # fs[0] = correction tolerance, fs[1] = symmetry tolerance
 FHEADER = 2
+
+
+@njit(cache=True)
+def _warm_start(P, Pprev, Pprev2, sidx, order, Pb):  # pragma: no cover - compiled
+    """Start of a block's warm solve: the last solution extrapolated along the sequence.
+
+    ``order`` 0: ``P``; 1: ``2 P - Pprev`` (linear); 2: ``3 P - 3 Pprev + Pprev2``
+    (quadratic), the three last solutions read at the block's states ``sidx``.
+    Along a smooth sequence sampled every h the error of the start is O(h),
+    O(h^2) and O(h^3): on the 1 kHz arm sequences about 1e-4, 1e-7 and 1e-10
+    relative, so the quadratic start is already within the tolerance and one
+    chord step accepts it.
+    """
+    ns = Pb.shape[0]
+    for a in range(ns):
+        ia = sidx[a]
+        for c in range(ns):
+            ic = sidx[c]
+            p = P[ia, ic]
+            if order == 0:
+                Pb[a, c] = p
+            elif order == 1:
+                Pb[a, c] = p + (p - Pprev[ia, ic])
+            else:
+                q = Pprev[ia, ic]
+                Pb[a, c] = p + 3.0 * (p - q) - (p - Pprev2[ia, ic])
 
 
 @njit(cache=True)
@@ -699,20 +815,23 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         float64 solver state: ``[tol, sym_rtol]`` (correction tolerance and the
         relative asymmetry of Q, R that is symmetrised), then P (n×n, last
         solution; diagonal blocks read and written, off-block entries left
-        alone), K (m×n), Pprev (the solution before), per-block residuals,
-        work space, and per block the frozen Lyapunov operator (LU factors,
-        closed loop, certificate X).
+        alone), K (m×n), Pprev and Pprev2 (the two solutions before),
+        per-block residuals, work space, and per block the frozen Lyapunov
+        operator (its inverse, transposed; closed loop; certificate X) and
+        the data of the last solve.
     ist
         int64 solver state: a header of ``HEADER`` entries (sizes, limits and
         the offsets of the arrays in ``fs`` and ``ist``, see ``H_*``), the
         block layout ``[sptr[nb+1], sidx[n], iptr[nb+1], iidx[...], sblk[n],
         iblk[m]]``, then per block ``active`` (0 no warm start: skipped and
         left to the caller; 1 last solution in P; 2 last two in P and Pprev,
-        so the start is the extrapolation ``2 P - Pprev``), status,
+        so the start is the linear extrapolation ``2 P - Pprev``; 3 last three,
+        quadratic ``3 P - 3 Pprev + Pprev2``, see :func:`_warm_start`), status,
         iterations, ``ref_ok`` (bits ``REF_OPERATOR``: frozen operator valid,
-        ``REF_DATA``: the block data that P solves are stored; the caller clears
-        both after solving a block itself), work space and the LU pivots of the
-        frozen operators.  Built by :func:`state_layout`.
+        ``REF_DATA``: the block data that P solves are stored, ``REF_LINEAR``:
+        linear extrapolation predicted the last solution better; the caller
+        clears them after solving a block itself) and work space.  Built by
+        :func:`state_layout`.
 
     Returns
     -------
@@ -722,7 +841,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     all_ok : bool
         Every block was active and was solved.
     iterations : int
-        Lyapunov solves (chord back-substitutions and Newton–Kleinman steps).
+        Lyapunov solves (chord steps and Newton–Kleinman steps).
     factorisations : int
         Newton–Kleinman steps (each factorises a Lyapunov operator).
     residual : float
@@ -747,6 +866,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     P = fs[meta[H_P] : meta[H_P] + n * n].reshape((n, n))
     K = fs[meta[H_K] : meta[H_K] + m * n].reshape((m, n))
     Pprev = fs[meta[H_PPREV] : meta[H_PPREV] + n * n].reshape((n, n))
+    Pprev2 = fs[meta[H_PPREV2] : meta[H_PPREV2] + n * n].reshape((n, n))
     bres = fs[meta[H_BRES] : meta[H_BRES] + nb]
     fwork = fs[meta[H_FWORK] : meta[H_BSTORE]]
     bstore = fs[meta[H_BSTORE] :]
@@ -754,8 +874,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     bstat = ist[meta[H_BSTAT] : meta[H_BSTAT] + nb]
     bits = ist[meta[H_BITS] : meta[H_BITS] + nb]
     refok = ist[meta[H_REFOK] : meta[H_REFOK] + nb]
-    iwork = ist[meta[H_IWORK] : meta[H_BPIV]]
-    bpiv = ist[meta[H_BPIV] :]
+    iwork = ist[meta[H_IWORK] : meta[H_IEND]]
     max_chord = meta[H_CHORD]
 
     if not (_finite(A) and _finite(B)):
@@ -779,7 +898,6 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     nfact = 0
     res_max = 0.0
     foff = 0
-    ioff = 0
     for b in range(nb):
         s0 = meta[o_sptr + b]
         ns = meta[o_sptr + b + 1] - s0
@@ -793,8 +911,6 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         fd = foff + N * N + 2 * ns * ns  # previous block data: A, B, Q, R
         nd = 2 * ns * ns + ns * ni + ni * ni
         foff += N * N + 2 * ns * ns + nd
-        pref = bpiv[ioff : ioff + N]
-        ioff += N
         if active[b] == 0:
             all_ok = False
             continue
@@ -819,21 +935,23 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         off += ni * ni
         wk = fwork[off:]
         extrapolate = active[b] >= 2
+        # order of the extrapolation: 2 (quadratic, three solutions known and it
+        # predicted the last one better than linear), 1 (linear) or 0 (hold)
+        order = 0
+        if extrapolate:
+            order = 2 if active[b] >= 3 and (refok[b] & REF_LINEAR) == 0 else 1
         for a in range(ns):
             ia = sidx[a]
             for c in range(ns):
                 ic = sidx[c]
                 Ab[a, c] = A[ia, ic]
                 Qb[a, c] = 0.5 * (Q[ia, ic] + Q[ic, ia])
-                if extrapolate:
-                    Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
-                else:
-                    Pb[a, c] = P[ia, ic]
             for c in range(ni):
                 Bb[a, c] = B[ia, iidx[c]]
         for a in range(ni):
             for c in range(ni):
                 Rb[a, c] = 0.5 * (R[iidx[a], iidx[c]] + R[iidx[c], iidx[a]])
+        _warm_start(P, Pprev, Pprev2, sidx, order, Pb)
         # the gathered A, Q, P-start, B, ... are contiguous in fwork: A|Q|P0|B|K|R
         if refok[b] & REF_DATA:
             # unchanged data (bit for bit) since the last solve: P, K still hold
@@ -857,14 +975,16 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                         same = False
                         break
             if same:
+                # a held step: the history collapses to the one solution
                 for a in range(ns):
                     for c in range(ns):
                         Pprev[sidx[a], sidx[c]] = P[sidx[a], sidx[c]]
+                        Pprev2[sidx[a], sidx[c]] = P[sidx[a], sidx[c]]
                 bstat[b] = NK_OK
                 bits[b] = 0
                 if bres[b] > res_max:
                     res_max = bres[b]
-                if active[b] < 2:
+                if active[b] < 3:
                     active[b] += 1
                 continue
         if not spd_inverse(Rb, Rib, Lb, ni):
@@ -878,17 +998,10 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         res = np.inf
         if (refok[b] & REF_OPERATOR) and max_chord > 0:
             its, res, st = chord_block(
-                Ab, Bb, Qb, Rib, Pb, Kb, Mref, pref, Aref, Xref, tol, max_chord, wk
+                Ab, Bb, Qb, Rib, Pb, Kb, Mref, Aref, Xref, tol, max_chord, wk
             )
             if st != NK_OK:  # restart Newton-Kleinman from the original start
-                for a in range(ns):
-                    for c in range(ns):
-                        ia = sidx[a]
-                        ic = sidx[c]
-                        if extrapolate:
-                            Pb[a, c] = 2.0 * P[ia, ic] - Pprev[ia, ic]
-                        else:
-                            Pb[a, c] = P[ia, ic]
+                _warm_start(P, Pprev, Pprev2, sidx, order, Pb)
         if st != NK_OK:
             refok[b] = 0
             # from the (extrapolated) start, then, if that was extrapolated and
@@ -911,13 +1024,19 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                 o_acl = nn
                 o_x = 6 * nn
                 o_m = 7 * nn + ns * ni
-                for i in range(N * N):
-                    bstore[fb + i] = wk[o_m + i]
+                # its inverse, transposed (chord steps multiply by it); the
+                # scratch follows newton_kleinman_block's work space
+                o_x2 = nk_work_size(ns, ni)[0]
+                lu_inverse_t(
+                    wk[o_m : o_m + N * N].reshape((N, N)),
+                    iwork,
+                    N,
+                    Mref,
+                    wk[o_x2 : o_x2 + N * N].reshape((N, N)),
+                )
                 for i in range(nn):
                     bstore[fb + N * N + i] = wk[o_acl + i]
                     bstore[fb + N * N + nn + i] = wk[o_x + i]
-                for i in range(N):
-                    pref[i] = iwork[i]
                 refok[b] |= REF_OPERATOR
         bstat[b] = st
         bits[b] = its
@@ -926,10 +1045,29 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         if res > res_max:
             res_max = res
         if st == NK_OK:
+            # which extrapolation would have predicted this solution better
+            # (only known with three earlier solutions): use it next time
+            if active[b] >= 3:
+                el = 0.0
+                eq = 0.0
+                for a in range(ns):
+                    ia = sidx[a]
+                    for c in range(ns):
+                        ic = sidx[c]
+                        d1 = P[ia, ic] - Pprev[ia, ic]
+                        lin = Pb[a, c] - (P[ia, ic] + d1)
+                        quad = lin - (d1 - (Pprev[ia, ic] - Pprev2[ia, ic]))
+                        el += lin * lin
+                        eq += quad * quad
+                if eq <= el:
+                    refok[b] &= ~REF_LINEAR
+                else:
+                    refok[b] |= REF_LINEAR
             for a in range(ns):
                 ia = sidx[a]
                 for c in range(ns):
                     ic = sidx[c]
+                    Pprev2[ia, ic] = Pprev[ia, ic]
                     Pprev[ia, ic] = P[ia, ic]
                     P[ia, ic] = Pb[a, c]
                 for c in range(ni):
@@ -944,7 +1082,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
             for i in range(ni * ni):
                 bstore[fd + 2 * ns * ns + ns * ni + i] = fwork[o1 + i]
             refok[b] |= REF_DATA
-            if active[b] < 2:
+            if active[b] < 3:
                 active[b] += 1
         else:
             all_ok = False
@@ -986,23 +1124,29 @@ def state_layout(
     nfw = 1
     niw = 1
     nstore = 0
-    npiv = 0
     for s_idx, i_idx in blocks:
         ns, mi = len(s_idx), len(i_idx)
         N = ns * (ns + 1) // 2
         gathered = 3 * ns * ns + 2 * ns * mi + 3 * mi * mi
         # the Python functions behind the kernels: no compiled code loaded here
-        need = max(nk_work_size.py_func(ns, mi)[0], chord_work_size.py_func(ns, mi))
+        # newton_kleinman_block's work, then N×N scratch to invert its operator
+        need = max(nk_work_size.py_func(ns, mi)[0] + N * N, chord_work_size.py_func(ns, mi))
         nfw = max(nfw, gathered + need)
         niw = max(niw, N)
         nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi
-        npiv += N
     h = np.zeros(HEADER, dtype=np.int64)
     h[H_NB], h[H_N], h[H_M] = nb, n, m
     h[H_CHORD] = max_chord
     h[H_MAXIT] = max_iter
     o = FHEADER
-    for key, size in ((H_P, n * n), (H_K, m * n), (H_PPREV, n * n), (H_BRES, nb), (H_FWORK, nfw)):
+    for key, size in (
+        (H_P, n * n),
+        (H_K, m * n),
+        (H_PPREV, n * n),
+        (H_PPREV2, n * n),
+        (H_BRES, nb),
+        (H_FWORK, nfw),
+    ):
         h[key] = o
         o += size
     h[H_BSTORE] = o
@@ -1019,8 +1163,8 @@ def state_layout(
     ):
         h[key] = o
         o += size
-    h[H_BPIV] = o
-    ist = np.zeros(o + npiv, dtype=np.int64)
+    h[H_IEND] = o
+    ist = np.zeros(o, dtype=np.int64)
     ist[:HEADER] = h
     ist[HEADER : HEADER + len(layout)] = layout
     return fs, ist
@@ -1038,7 +1182,92 @@ def state_layout(
 @njit(cache=True)
 def cold_work_size(n, m):  # pragma: no cover - compiled
     """Float work size of :func:`cold_prepare` / :func:`cold_finish`."""
-    return 6 * n * n + 3 * m * m + 3 * n * m
+    return 9 * n * n + 3 * m * m + 3 * n * m + 20
+
+
+@njit(cache=True)
+def _small_solve(S, k):  # pragma: no cover - compiled
+    """Solve the k×k system ``S[:, :k] x = S[:, k]`` (k <= 4) in place; ``False`` if singular.
+
+    Gaussian elimination with partial pivoting on the augmented rows of ``S``
+    (k×(k+1)); the solution is left in ``S[:, k]``.
+    """
+    scale = 0.0
+    for i in range(k):
+        for j in range(k):
+            v = abs(S[i, j])
+            if v > scale:
+                scale = v
+    if not (scale > 0.0 and scale < np.inf):
+        return False
+    for c in range(k):
+        p = c
+        for i in range(c + 1, k):
+            if abs(S[i, c]) > abs(S[p, c]):
+                p = i
+        if not abs(S[p, c]) > 1e-14 * scale:
+            return False
+        if p != c:
+            for j in range(k + 1):
+                t = S[c, j]
+                S[c, j] = S[p, j]
+                S[p, j] = t
+        for i in range(c + 1, k):
+            f = S[i, c] / S[c, c]
+            for j in range(c, k + 1):
+                S[i, j] -= f * S[c, j]
+    for i in range(k - 1, -1, -1):
+        s = S[i, k]
+        for j in range(i + 1, k):
+            s -= S[i, j] * S[j, k]
+        S[i, k] = s / S[i, i]
+    return True
+
+
+@njit(cache=True)
+def quasi_triangular_lyapunov(T, C, Y, S):  # pragma: no cover - compiled
+    """Solve ``T'Y + Y T = C`` for Y, T (n×n) quasi-upper-triangular (a real Schur form).
+
+    Bartels–Stewart by diagonal blocks (1×1, or 2×2 where ``T[k+1, k] != 0``):
+    block ``(k, l)`` solves ``T_kk' Y_kl + Y_kl T_ll = C_kl - sum_{i<k} T_ik' Y_il
+    - sum_{j<l} Y_kj T_jl``, a system of at most 4 unknowns (``S``: 4×5
+    scratch).  Returns ``False`` when one of them is singular (an eigenvalue
+    pair with ``lambda_k + lambda_l = 0``).
+    """
+    n = T.shape[0]
+    k0 = 0
+    while k0 < n:
+        sk = 2 if k0 + 1 < n and T[k0 + 1, k0] != 0.0 else 1
+        l0 = 0
+        while l0 < n:
+            sl = 2 if l0 + 1 < n and T[l0 + 1, l0] != 0.0 else 1
+            kk = sk * sl
+            for p in range(sk):
+                for q in range(sl):
+                    a = k0 + p
+                    b = l0 + q
+                    s = C[a, b]
+                    for r in range(k0):
+                        s -= T[r, a] * Y[r, b]
+                    for r in range(l0):
+                        s -= Y[a, r] * T[r, b]
+                    row = p * sl + q
+                    S[row, kk] = s
+                    for c in range(kk):
+                        S[row, c] = 0.0
+                    # sum_p' T[k0+p', a] y[p', q] + sum_q' y[p, q'] T[l0+q', b]
+                    for pp in range(sk):
+                        S[row, pp * sl + q] += T[k0 + pp, a]
+                    for qq in range(sl):
+                        S[row, p * sl + qq] += T[l0 + qq, b]
+            if not _small_solve(S, kk):
+                return False
+            for p in range(sk):
+                for q in range(sl):
+                    Y[k0 + p, l0 + q] = S[p * sl + q, kk]
+            l0 += sl
+        k0 += sk
+    return True
 
 
 @njit(cache=True)
@@ -1105,14 +1334,19 @@ def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no cover
-    """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur vectors ``Z``, checked.
+def cold_finish(
+    A, B, Z, T, wr, sdim, c2, axis_tol, polish_rtol, rtol, P, w, piv
+):  # pragma: no cover
+    """Solution ``P = U21 U11^-1 / c2`` from the ordered Schur form ``T``, ``Z``, checked.
 
     ``w`` is the work array filled by :func:`cold_prepare` (symmetrised Q and G).
     Returns ``(code, residual)``: 0 accepted (``sdim == n``, no eigenvalue within
     ``axis_tol`` of the imaginary axis, U11 well pivoted, relative residual at
-    most ``rtol`` and the Lyapunov certificate ``P > 0``, ``Q + PGP - Res > 0``
-    proving ``A - G P`` Hurwitz); non-zero: not accepted here.
+    most ``polish_rtol`` and the Lyapunov certificate ``P > 0``,
+    ``Q + PGP - Res > 0`` proving ``A - G P`` Hurwitz); 2 eigenvalues on or
+    near the axis; 3 U11 singular; 6 a finite residual above ``polish_rtol``
+    or no certificate: :func:`cold_refine` continues from the state left in
+    ``w`` (a separate kernel, loaded only by the problems that need it).
     """
     n = A.shape[0]
     m = B.shape[1]
@@ -1120,8 +1354,8 @@ def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no
     Q = w[0:nn].reshape((n, n))
     o = 2 * nn + 3 * m * m + n * m
     F = w[o : o + n * m].reshape((n, m))
-    Wb = w[o + n * m : o + 2 * n * m].reshape((n, m))
-    o = w.shape[0] - 4 * nn
+    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
+    o = 2 * nn + 3 * m * m + 3 * n * m
     M = w[o : o + nn].reshape((n, n))
     T1 = w[o + nn : o + 2 * nn].reshape((n, n))
     T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
@@ -1149,16 +1383,323 @@ def cold_finish(A, B, Z, wr, sdim, c2, axis_tol, rtol, P, w, piv):  # pragma: no
             P[i, j] = v
             P[j, i] = v
     res = _residual(A, F, Q, P, T1, T2, Res, Wb, n)
-    if not res <= rtol:
+    if not res < np.inf:
         return 4, res
-    # certificate: Acl'P + P Acl = Res - Q - P G P  (T2 = G P)
+    if not res <= polish_rtol:
+        return 6, res
+    if _certificate_p(P, Q, T2, Res, T1, M, n):
+        return 0, res
+    return 6, res
+
+
+@njit(cache=True)
+def _certificate_p(P, Q, T2, Res, T1, M, n):  # pragma: no cover - compiled
+    """``P > 0`` and ``Q + P G P - Res > 0`` (``T2 = G P``): ``A - G P`` is Hurwitz.
+
+    ``Acl'P + P Acl = Res - Q - P G P`` (Lyapunov's theorem).  ``T1``, ``M``
+    are overwritten.
+    """
+    _matmul_rows(P, T2, T1, n)
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += P[i, k] * T2[k, j]
-            T1[i, j] = Q[i, j] + acc - Res[i, j]
+            T1[i, j] += Q[i, j] - Res[i, j]
             M[i, j] = P[i, j]
-    if not (cholesky_inplace(T1, n) and cholesky_inplace(M, n)):
+    return cholesky_inplace(T1, n) and cholesky_inplace(M, n)
+
+
+@njit(cache=True)
+def cold_refine(A, B, Z, T, res, polish_rtol, rtol, P, w, piv):  # pragma: no cover
+    """Finish what :func:`cold_finish` left with code 6 (its state is in ``w``, ``piv``).
+
+    When the relative residual ``res`` exceeds ``polish_rtol``, one
+    Newton–Kleinman correction ``Acl'D + D Acl = -Res`` from the same Schur
+    form (``Acl = A - G P = U11 T11 U11^-1``, so ``Y = U11' D U11`` solves
+    ``T11'Y + Y T11 = -U11' Res U11``, :func:`quasi_triangular_lyapunov`),
+    kept when it lowers the residual.  Then a residual at most ``rtol`` and a
+    certificate that ``A - G P`` is Hurwitz: ``P > 0`` and ``Q + PGP - Res > 0``,
+    or else one from the Schur form (for semidefinite ``Q + PGP``).
+
+    Returns ``(code, residual)``: 0 accepted; 4 residual above ``rtol``; 5
+    residual accepted but no certificate (the caller may check the closed-loop
+    eigenvalues).
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nn = n * n
+    Q = w[0:nn].reshape((n, n))
+    o = 2 * nn + 3 * m * m + n * m
+    F = w[o : o + n * m].reshape((n, m))
+    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
+    o = 2 * nn + 3 * m * m + 3 * n * m
+    M = w[o : o + nn].reshape((n, n))
+    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
+    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
+    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    P2 = w[o + 4 * nn : o + 5 * nn].reshape((n, n))
+    Y = w[o + 5 * nn : o + 6 * nn].reshape((n, n))
+    Ct = w[o + 6 * nn : o + 7 * nn].reshape((n, n))
+    S = w[o + 7 * nn : o + 7 * nn + 20].reshape((4, 5))
+    rhs = T1[0]
+    if not res <= polish_rtol:
+        # Ct = -U11' Res U11 (T1 = U11' first, then T1 Res into Y), then Y
+        # from the quasi-triangular form
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = Z[j, i]
+        _matmul_rows(T1, Res, Y, n)
+        for i in range(n):
+            for j in range(n):
+                T1[i, j] = Z[i, j]  # U11
+        _matmul_rows(Y, T1, Ct, n)
+        for i in range(n):
+            for j in range(n):
+                Ct[i, j] = -Ct[i, j]
+        if quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
+            # D = U11'^-1 Y U11^-1: Wt = U11'^-1 Y, then D' = U11'^-1 Wt'
+            for k in range(n):
+                for i in range(n):
+                    rhs[i] = Y[i, k]
+                lu_solve(M, piv, n, rhs)
+                for i in range(n):
+                    Ct[i, k] = rhs[i]
+            for k in range(n):
+                for i in range(n):
+                    rhs[i] = Ct[k, i]
+                lu_solve(M, piv, n, rhs)
+                for i in range(n):
+                    Y[i, k] = rhs[i]  # D'[i, k] = D[k, i]
+            finite = True
+            for i in range(n):
+                for j in range(n):
+                    v = P[i, j] + 0.5 * (Y[i, j] + Y[j, i])
+                    if not abs(v) < np.inf:
+                        finite = False
+                    P2[i, j] = v
+            if finite:
+                # the residual of P2 into the other buffers; keep whichever is smaller
+                for i in range(n):
+                    for j in range(n):
+                        Ct[i, j] = Res[i, j]
+                        Y[i, j] = T2[i, j]
+                res2 = _residual(A, F, Q, P2, T1, T2, Res, Wb, n)
+                if res2 < res:
+                    res = res2
+                    for i in range(n):
+                        for j in range(n):
+                            P[i, j] = P2[i, j]
+                else:
+                    for i in range(n):
+                        for j in range(n):
+                            Res[i, j] = Ct[i, j]
+                            T2[i, j] = Y[i, j]
+    if not res <= rtol:
+        return 4, res
+    if _certificate_p(P, Q, T2, Res, T1, M, n):
+        return 0, res
+    # certificate 2 (Q + PGP - Res is only semidefinite, e.g. Q weights positions
+    # only): X > 0 with Acl0'X + X Acl0 = -I for Acl0 = U11 T11 U11^-1 (the
+    # Schur form's closed loop: Y = U11' X U11 solves T11'Y + Y T11 = -U11'U11),
+    # and I - X E - E'X > 0 for E = A - G P - Acl0, prove A - G P Hurwitz
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = Z[j, i]  # U11' again (M held P for the Cholesky test)
+    if not lu_factor(M, piv, n) > 0.0:
         return 5, res
-    return 0, res
+    for i in range(n):
+        for j in range(n):
+            T1[i, j] = Z[j, i]  # U11'
+            P2[i, j] = Z[i, j]  # U11
+    _matmul_rows(T1, P2, Y, n)
+    for i in range(n):
+        for j in range(n):
+            Ct[i, j] = -Y[i, j]
+    if not quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
+        return 5, res
+    # X = U11'^-1 Y U11^-1: columns of U11'^-1 Y, then of U11'^-1 (that)'
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Y[i, k]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            Ct[i, k] = rhs[i]
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Ct[k, i]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            Y[i, k] = rhs[i]  # X'[i, k]
+    # Acl0' = U11'^-1 (U11 T11)': columns k of (U11 T11)' are rows k of U11 T11
+    _matmul_rows(P2, T[:n, :n], Ct, n)  # U11 T11
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Ct[k, i]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            P2[k, i] = rhs[i]  # Acl0[k, i] = (Acl0')[i, k]
+    for i in range(n):
+        for j in range(n):
+            P2[i, j] = A[i, j] - T2[i, j] - P2[i, j]  # E
+    for i in range(n):
+        for j in range(n):
+            Ct[i, j] = 0.5 * (Y[i, j] + Y[j, i])  # X, symmetrised
+    _matmul_rows(Ct, P2, T1, n)  # X E
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = (1.0 if i == j else 0.0) - T1[i, j] - T1[j, i]
+    if cholesky_inplace(M, n) and cholesky_inplace(Ct, n):
+        return 0, res
+    return 5, res
+
+
+@njit(cache=True)
+def cold_components(A, B, Q, R, lab):  # pragma: no cover - compiled
+    """Independent blocks of a CARE: connected components of its coupling graph.
+
+    States ``i``, ``j`` are coupled by a non-zero ``A[i, j]``, ``A[j, i]``,
+    ``Q[i, j]`` or ``Q[j, i]``; state ``i`` and input ``k`` by ``B[i, k]``;
+    inputs ``k``, ``l`` by ``R[k, l]`` or ``R[l, k]`` (a non-finite entry
+    couples too).  ``lab`` (int64, n + m) receives the component of each state
+    then each input, numbered from 0 in order of first state; inputs coupled
+    to no state (a zero column of B, not coupled through R to one that is) get
+    ``-1``: they do not enter ``B R^-1 B'``.  Returns the number of components
+    that contain a state, or 0 when one of them has no input (not split off:
+    its P solves a Lyapunov equation, not a CARE).
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    nv = n + m
+    for v in range(nv):
+        lab[v] = v
+    # union-find with the smaller root as the representative (path halving)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if A[i, j] != 0.0 or A[j, i] != 0.0 or Q[i, j] != 0.0 or Q[j, i] != 0.0:
+                _union(lab, i, j)
+        for k in range(m):
+            if B[i, k] != 0.0:
+                _union(lab, i, n + k)
+    for k in range(m):
+        for j in range(k + 1, m):
+            if R[k, j] != 0.0 or R[j, k] != 0.0:
+                _union(lab, n + k, n + j)
+    for v in range(nv):
+        lab[v] = _find(lab, v)
+    # renumber: roots in increasing order (a state is the root of any component
+    # that has one, the smallest index being the root)
+    count = 0
+    for v in range(n):
+        if lab[v] == v:
+            has_input = False
+            for k in range(m):
+                if lab[n + k] == v:
+                    has_input = True
+                    break
+            if not has_input:
+                return 0  # states without an input
+            lab[v] = -1 - count  # mark the root with its new number
+            count += 1
+    for v in range(nv):
+        r = lab[v]
+        if r >= 0:
+            # an input whose root is an input: no state in its component
+            lab[v] = -1 - lab[r] if r < n else -(n + 1)
+    for v in range(nv):
+        if lab[v] == -(n + 1):
+            lab[v] = -1
+        elif lab[v] < 0:
+            lab[v] = -1 - lab[v]
+    return count
+
+
+@njit(cache=True)
+def _find(lab, v):  # pragma: no cover - compiled
+    while lab[v] != v:
+        lab[v] = lab[lab[v]]
+        v = lab[v]
+    return v
+
+
+@njit(cache=True)
+def _union(lab, a, b):  # pragma: no cover - compiled
+    ra = _find(lab, a)
+    rb = _find(lab, b)
+    if ra < rb:
+        lab[rb] = ra
+    elif rb < ra:
+        lab[ra] = rb
+
+
+@njit(cache=True)
+def cold_stage(stage, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar):  # pragma: no cover
+    """The compiled stages of the cold solve, in one function (one cached kernel to load).
+
+    ``stage`` 1: :func:`cold_components` into ``iw`` (n + m int64); when there
+    are several blocks, each with at least ``fpar[5]`` states, returns
+    ``(-count, 0, 0)`` (the caller solves them one by one); otherwise
+    :func:`cold_prepare` (``fpar[0]`` the symmetry tolerance), returning
+    ``(code, c2, scale)``.  ``stage`` 2: :func:`cold_finish` with ``fpar[1:5] =
+    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``; code
+    6: continue with :func:`cold_refine`, a kernel of its own so that problems
+    that do not need it do not load it.  ``Z``, ``T`` and ``wr`` are dgees's
+    outputs (for stage 1 any arrays of the same types).
+    """
+    if stage == 1:
+        n = A.shape[0]
+        count = cold_components(A, B, Q, R, iw)
+        if count > 1 and fpar[5] > 0.0:
+            smallest = n
+            for c in range(count):
+                size = 0
+                for i in range(n):
+                    if iw[i] == c:
+                        size += 1
+                if size < smallest:
+                    smallest = size
+            if smallest >= fpar[5]:
+                return -float(count), 0.0, 0.0
+        code, c2, scale = cold_prepare(A, B, Q, R, fpar[0], H, w)
+        return float(code), c2, scale
+    code, res = cold_finish(A, B, Z, T, wr, sdim, fpar[1], fpar[2], fpar[3], fpar[4], P, w, iw)
+    return float(code), res, 0.0
+
+
+@njit(cache=True)
+def cold_block_copy(mode, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb):  # pragma: no cover
+    """Gather (``mode`` 0) block ``c`` into ``Ab, Bb, Qb, Rb``, or scatter (1) ``Pb`` into P.
+
+    ``lab`` labels the states, then the inputs (:func:`cold_components`); the
+    block's states and inputs are taken in increasing order.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    a = 0
+    for i in range(n):
+        if lab[i] != c:
+            continue
+        b = 0
+        for j in range(n):
+            if lab[j] == c:
+                if mode == 0:
+                    Ab[a, b] = A[i, j]
+                    Qb[a, b] = Q[i, j]
+                else:
+                    P[i, j] = Pb[a, b]
+                b += 1
+        if mode == 0:
+            b = 0
+            for k in range(m):
+                if lab[n + k] == c:
+                    Bb[a, b] = B[i, k]
+                    b += 1
+        a += 1
+    if mode == 0:
+        a = 0
+        for k in range(m):
+            if lab[n + k] != c:
+                continue
+            b = 0
+            for j in range(m):
+                if lab[n + j] == c:
+                    Rb[a, b] = R[k, j]
+                    b += 1
+            a += 1
