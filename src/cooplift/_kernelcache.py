@@ -11,18 +11,30 @@ which hashes the sources of every module whose jitted functions it reaches
 transitively), compares the digest with the one stored beside its cache, and
 deletes the module's cached code if they differ.  The dependency list is what
 the module actually imports, not a hand-kept list.
+
+Loading cached machine code, not compiling it, is what a process that runs a
+scenario does.  Numba's ``Cache.load_overload`` first *refreshes* the target
+context, which imports every lowering registry numba has (its whole NumPy and
+CPython implementation, SciPy's BLAS and LAPACK through ``numba.np.linalg``):
+about 0.3 s of a 1 s command, needed to compile but not to load.  Importing
+this module therefore installs :func:`_load_overload_without_refresh`, which
+initialises only the numba runtime (the symbols loaded code calls) and loads.
+A cache miss still compiles as before: numba's compiler refreshes both contexts
+itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
+behaviour, and so does a numba without the internals this relies on.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 import types
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["dependency_files", "refresh", "source_digest"]
+__all__ = ["dependency_files", "fast_cache_loads", "refresh", "source_digest"]
 
 
 def _is_kernel(obj: Any) -> bool:
@@ -89,3 +101,38 @@ def refresh(ns: Mapping[str, Any]) -> None:
         stamp.write_text(digest + "\n")
     except OSError:  # a read-only install: numba then caches elsewhere or not at all
         return
+
+
+def _load_overload_without_refresh(self, sig, target_context):  # a numba Cache method
+    from numba.core.runtime import rtsys
+
+    rtsys.initialize(target_context)  # NRT symbols and atomics: what loaded code calls
+    with self._guard_against_spurious_io_errors():
+        return self._load_overload(sig, target_context)
+
+
+def fast_cache_loads() -> bool:
+    """Load numba's cached code without importing every lowering registry first.
+
+    Returns True when installed (idempotent); False when switched off with
+    ``COOPLIFT_NUMBA_REFRESH=1`` or when numba's ``Cache`` lacks the methods
+    this relies on (its own loader is then left as it is).
+    """
+    if os.environ.get("COOPLIFT_NUMBA_REFRESH") == "1":
+        return False
+    try:
+        from numba.core import caching
+        from numba.core.runtime import rtsys
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return False
+    cache = caching.Cache
+    if cache.load_overload is _load_overload_without_refresh:
+        return True
+    needed = ("_load_overload", "_guard_against_spurious_io_errors")
+    if not all(hasattr(cache, n) for n in needed) or not hasattr(rtsys, "initialize"):
+        return False
+    cache.load_overload = _load_overload_without_refresh
+    return True
+
+
+fast_cache_loads()

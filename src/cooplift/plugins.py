@@ -33,7 +33,6 @@ import inspect
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -122,6 +121,8 @@ def resolve(name: str, role: str, field: str) -> PluginRef:
     if is_plugin_type(name):
         return PluginRef(*_split(name, field, name), name)
     group = GROUPS[role]
+    from importlib.metadata import entry_points  # slow to import; only for named plugins
+
     found = [ep for ep in entry_points(group=group) if ep.name == name]
     if not found:
         raise ConfigError(
@@ -211,6 +212,8 @@ def plugin_modules(doc: Mapping[str, Any]) -> list[tuple[str, str, str]]:
         if is_plugin_type(name):
             out.append((field, name, _split(name, field, name)[0]))
             continue
+        from importlib.metadata import entry_points
+
         for ep in entry_points(group=GROUPS[role]):
             if ep.name == name:
                 out.append((field, name, ep.value.partition(":")[0]))

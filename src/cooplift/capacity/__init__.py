@@ -10,24 +10,51 @@
 - :mod:`~cooplift.capacity.plots`: margins against payload mass.
 """
 
-from cooplift.capacity.constraints import (
-    DEFAULT_ERROR_BOUND,
-    Constraint,
-    ErrorBound,
-    InputEnvelope,
-    Margin,
-    RunCompleted,
-    default_error_bound,
-    standard_constraints,
-)
-from cooplift.capacity.scenario import (
-    ScenarioFeasibility,
-    compare_capacity,
-    policy_types,
-    scenario_capacity,
-    select,
-)
-from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from cooplift._lazy import lazy_exports
+
+if TYPE_CHECKING:  # the names, for type checkers; imported on first use at run time
+    from cooplift.capacity.constraints import (
+        DEFAULT_ERROR_BOUND,
+        Constraint,
+        ErrorBound,
+        InputEnvelope,
+        Margin,
+        RunCompleted,
+        default_error_bound,
+        standard_constraints,
+    )
+    from cooplift.capacity.scenario import (
+        ScenarioFeasibility,
+        compare_capacity,
+        policy_types,
+        scenario_capacity,
+        select,
+    )
+    from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
+
+#: Where each public name lives (submodules are imported on first use).
+_EXPORTS = {
+    "CapacityResult": "search",
+    "Constraint": "constraints",
+    "DEFAULT_ERROR_BOUND": "constraints",
+    "ErrorBound": "constraints",
+    "Evaluation": "search",
+    "InputEnvelope": "constraints",
+    "Margin": "constraints",
+    "RunCompleted": "constraints",
+    "ScenarioFeasibility": "scenario",
+    "compare_capacity": "scenario",
+    "default_error_bound": "constraints",
+    "policy_types": "scenario",
+    "scenario_capacity": "scenario",
+    "search_capacity": "search",
+    "select": "scenario",
+    "standard_constraints": "constraints",
+}
 
 __all__ = [
     "DEFAULT_ERROR_BOUND",
@@ -47,3 +74,4 @@ __all__ = [
     "select",
     "standard_constraints",
 ]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

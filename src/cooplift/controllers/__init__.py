@@ -9,6 +9,23 @@ See :class:`cooplift.protocols.Controller`.
   :mod:`~cooplift.controllers.quad_lqr`: quadrotor-team controllers (Paper A).
 """
 
-from cooplift.controllers.sdre import ArmCompensation, SDRETracking
+from __future__ import annotations
 
-__all__ = ["ArmCompensation", "SDRETracking"]
+from typing import TYPE_CHECKING
+
+from cooplift._lazy import lazy_exports
+
+if TYPE_CHECKING:  # the names, for type checkers; imported on first use at run time
+    from cooplift.controllers.sdre import ArmCompensation, SDRETracking
+
+#: Where each public name lives (submodules are imported on first use).
+_EXPORTS = {
+    "ArmCompensation": "sdre",
+    "SDRETracking": "sdre",
+}
+
+__all__ = [
+    "ArmCompensation",
+    "SDRETracking",
+]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cooplift.errors import ConfigError
-from cooplift.plants.arm import ArmParams
-from cooplift.plants.quad_team import TeamParams
-from cooplift.plants.quadrotor import QuadrotorParams
+
+if TYPE_CHECKING:  # annotations only: an arm scenario does not import the flying plants
+    from cooplift.plants.arm import ArmParams
+    from cooplift.plants.quad_team import TeamParams
+    from cooplift.plants.quadrotor import QuadrotorParams
 
 __all__ = ["PAPER_B_GAMMA0", "draw_gamma", "perturb_arm", "perturb_quadrotor", "perturb_team"]
 

@@ -110,12 +110,12 @@ def unwrap_to_anchor(q, anchor, adt, t):
     ``adt = inf`` means a single anchor row.
     """
     if adt < math.inf:
-        idx = min(max(np.round(t / adt), 0.0), anchor.shape[0] - 1.0)
+        idx = min(max(np.rint(t / adt), 0.0), anchor.shape[0] - 1.0)
     else:
         idx = 0.0
     a = anchor[int(idx)]
     for j in range(q.shape[0]):
-        q[j] = q[j] + TWO_PI * np.round((a[j] - q[j]) / TWO_PI)
+        q[j] = q[j] + TWO_PI * np.rint((a[j] - q[j]) / TWO_PI)
 
 
 @njit(cache=True, inline="always")
