@@ -145,6 +145,8 @@ class InputEnvelope:
     name: str
 
     def margin(self, result: SimulationResult) -> Margin:
+        if not result.series_kept:  # computed block by block while the run went
+            return result.run_stats().margin(self)
         u = result.input_commanded[:, self.index]
         lo = result.input_lower[:, self.index]
         hi = result.input_upper[:, self.index]
@@ -194,6 +196,8 @@ class ErrorBound:
         return f"error_bound[{self.group or 'task'}]"
 
     def margin(self, result: SimulationResult) -> Margin:
+        if not result.series_kept:  # computed block by block while the run went
+            return result.run_stats().margin(self)
         en = result.error_norm(self.group)
         m = (self.e_max - en) / self.e_max
         if self.after > 0:
@@ -358,8 +362,11 @@ def workspace_exit(
 
     Returns ``(status, time, message)`` or ``None`` when the task stayed inside.
     Only task outputs in metres are checked (all built-in kinds' task outputs
-    are positions).
+    are positions).  A run that kept no series is checked on the samples it
+    kept for this (:meth:`cooplift.sim.metrics.RunStats.workspace_view`).
     """
+    if not result.series_kept:
+        result = result.run_stats().workspace_view()
     Y, R = result.task, result.task_reference
     if Y.size == 0:
         return None

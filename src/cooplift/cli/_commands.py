@@ -57,10 +57,14 @@ def load_with_sets(scenario: str, sets: list[str]):
     return sc
 
 
-def _progress_run(sc, quiet: bool):
-    """Run a scenario with a rich progress bar on an interactive terminal."""
+def _progress_run(sc, quiet: bool, keep_series: bool = True):
+    """Run a scenario with a rich progress bar on an interactive terminal.
+
+    ``keep_series=False``: nothing will be saved or drawn from the series, so the
+    run computes its metrics as it goes and keeps none (flat memory).
+    """
     if quiet or not sys.stderr.isatty():
-        return sc.run()
+        return sc.run(keep_series=keep_series)
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     with Progress(
@@ -71,7 +75,7 @@ def _progress_run(sc, quiet: bool):
         transient=True,
     ) as bar:
         task = bar.add_task(sc.name or sc.kind, total=1.0)
-        return sc.run(progress=lambda f: bar.update(task, completed=f))
+        return sc.run(progress=lambda f: bar.update(task, completed=f), keep_series=keep_series)
 
 
 #: Verdict reasons printed under the run table (metrics.json has them all).
@@ -191,7 +195,8 @@ def run(
     sc = load_with_sets(scenario, sets or [])
     target = out if out is not None else Path("out") / safe_name(sc.name or Path(scenario).stem)
     check_output_directory(target)
-    res = _progress_run(sc, quiet)
+    keep = timeseries != "none" or not no_plots or animate  # anything to write from it?
+    res = _progress_run(sc, quiet, keep)
     res.save(target, plots=not no_plots, timeseries=timeseries,
              also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:

@@ -198,7 +198,13 @@ class Prepared:
     finalize: Callable[[SimulationResult], None] | None = None
     """Called on the result to add scenario-specific metrics (``extra_metrics``)."""
 
-    def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
+    def run(
+        self,
+        progress: Callable[[float], None] | None = None,
+        *,
+        keep_series: bool = True,
+        requirements: Any = None,
+    ) -> SimulationResult:
         res = simulate(
             self.plant,
             self.controller,
@@ -208,6 +214,8 @@ class Prepared:
             disturbance=self.disturbance,
             metadata=self.metadata,
             progress=progress,
+            keep_series=keep_series or self.finalize is not None,
+            requirements=requirements,
         )
         if self.finalize is not None:
             self.finalize(res)
@@ -249,7 +257,7 @@ class ScenarioBase(Strict):
         raise NotImplementedError
 
     def compiled_loop(
-        self, prep: Prepared
+        self, prep: Prepared, *, keep_series: bool = True
     ) -> tuple[Callable[[], SimulationResult | None] | None, str]:
         """The compiled closed loop for ``prep``'s components, or ``(None, why not)``.
 
@@ -257,6 +265,8 @@ class ScenarioBase(Strict):
         (:mod:`cooplift.sim.compiled.compose`), available when every component
         offers them (``compiled()``).  The runner may still return ``None``
         (the loop does not cover the configuration); the Python loop then runs.
+        ``keep_series=False`` asks for a run that keeps only its metrics
+        (:class:`~cooplift.sim.metrics.RunStats`); a loop may keep the series anyway.
         """
         from cooplift.sim.compiled.compose import kernel_plan, run_composed
 
@@ -264,8 +274,11 @@ class ScenarioBase(Strict):
         if plan is None:
             return None, why
 
+        keep = keep_series or prep.finalize is not None  # extra metrics read the series
+        stream = None if keep else self.resolved_requirements()
+
         def runner() -> SimulationResult:
-            res = run_composed(prep, plan)
+            res = run_composed(prep, plan, keep_series=keep, requirements=stream)
             if prep.finalize is not None:
                 prep.finalize(res)
             return res
@@ -280,7 +293,9 @@ class ScenarioBase(Strict):
         prep.metadata.setdefault("seed", self.seed)
         return prep
 
-    def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
+    def run(
+        self, progress: Callable[[float], None] | None = None, *, keep_series: bool = True
+    ) -> SimulationResult:
         """Run the scenario and return its result (check ``result.status``).
 
         ``sim.engine`` picks the reference Python loop or a compiled one; both
@@ -291,8 +306,12 @@ class ScenarioBase(Strict):
         The result is then judged against ``[requirements]`` (:meth:`judge`):
         leaving the workspace or hitting the ground sets the status, and
         ``result.verdict`` says whether the run passed.
+
+        ``keep_series=False`` keeps no time series: metrics, margins and the
+        verdict are computed as the run goes and are the same (memory stays flat
+        in simulated time; ``result.series_kept`` says which it was).
         """
-        return self.judge(self._run_engine(progress))
+        return self.judge(self._run_engine(progress, keep_series=keep_series))
 
     def resolved_requirements(self, **overrides: Any):
         """The scenario's requirements with kind defaults (and ``overrides``) filled in."""
@@ -313,14 +332,16 @@ class ScenarioBase(Strict):
             res.verdict = judge(res, req)[0]
         return res
 
-    def _run_engine(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
-        if self.sim.t_final / self.sim.dt_control > 1e6:  # short runs always fit
+    def _run_engine(
+        self, progress: Callable[[float], None] | None = None, *, keep_series: bool = True
+    ) -> SimulationResult:
+        if keep_series and self.sim.t_final / self.sim.dt_control > 1e6:  # short runs fit
             self.check_budget()
         prep = self._prepared()
         if self.sim.engine == "python":
             reason = "sim.engine = 'python'"
         else:
-            runner, reason = self.compiled_loop(prep)
+            runner, reason = self._compiled_runner(prep, keep_series)
             res = runner() if runner is not None else None
             if res is not None:
                 res.metadata.update(engine="compiled", engine_reason=reason)
@@ -335,10 +356,19 @@ class ScenarioBase(Strict):
                 raise ConfigError("sim.engine", f"'auto' or 'python' ({reason})", "compiled")
             if runner is not None:  # the loop declined: start again from fresh components
                 prep = self._prepared()
-        res = prep.run(progress)
+        stream = None if keep_series else self.resolved_requirements()
+        res = prep.run(progress, keep_series=keep_series, requirements=stream)
         res.metadata.update(engine="python", engine_reason=reason)
         res.log_every = self.sim.log_every
         return res
+
+    def _compiled_runner(self, prep: Prepared, keep_series: bool):
+        """:meth:`compiled_loop`, asked for a run without series where the kind's loop can."""
+        import inspect
+
+        if keep_series or "keep_series" not in inspect.signature(self.compiled_loop).parameters:
+            return self.compiled_loop(prep)  # a loop that always keeps its series
+        return self.compiled_loop(prep, keep_series=False)
 
     def budget(self, prepared: Prepared | None = None) -> RunBudget:
         """What a run of this scenario will hold in memory (from its sizes, nothing is run).

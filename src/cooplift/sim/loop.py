@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,7 +28,11 @@ from cooplift.protocols import (
     ReportsDiagnostics,
     Trajectory,
 )
+from cooplift.sim.metrics import BLOCK_ROWS, RunStats
 from cooplift.sim.result import ExitStatus, SimulationResult
+
+if TYPE_CHECKING:
+    from cooplift.capacity.constraints import Requirements
 
 __all__ = ["SimSettings", "check_components", "rk4_step", "simulate"]
 
@@ -130,6 +135,8 @@ def simulate(
     disturbance: Disturbance | None = None,
     metadata: Mapping[str, object] | None = None,
     progress: Callable[[float], None] | None = None,
+    keep_series: bool = True,
+    requirements: Requirements | None = None,
 ) -> SimulationResult:
     """Run a closed loop and return a :class:`SimulationResult`.
 
@@ -153,6 +160,14 @@ def simulate(
         Stored in the result (scenario name, seed, ...).
     progress
         Optional callback receiving the fraction of the run completed.
+    keep_series
+        False: keep no time series; the metrics (and the margins of
+        ``requirements``) are computed block by block as the run goes
+        (:class:`~cooplift.sim.metrics.RunStats`), so memory does not grow with
+        the simulated time.  They equal those of a run that kept its series.
+    requirements
+        With ``keep_series=False``: the requirements the result will be judged
+        on (:meth:`cooplift.scenarios.ScenarioBase.resolved_requirements`).
 
     Returns
     -------
@@ -172,8 +187,9 @@ def simulate(
     sub = settings.substeps
     dt = settings.dt_control
     h = dt / sub
-    every = 1  # metrics need every sample; log_every thins only what is saved (result.log_every)
-    n_log = N // every + 1
+    # every sample is logged (metrics need them all; log_every thins only what is saved);
+    # without the series, into buffers of BLOCK_ROWS rows fed to `stats` when full
+    n_log = N + 1 if keep_series else min(N + 1, BLOCK_ROWS)
 
     ref0 = trajectory(0.0)
     nq = ref0.position.shape[0]
@@ -199,7 +215,21 @@ def simulate(
     status_time = math.nan
     message = ""
     k = 0  # number of logged rows
+    base = 0  # rows already fed to `stats` (without the series)
     bound = settings.state_bound
+    layout = SimulationResult(
+        time=T[:0], states=X[:0], reference_position=RP[:0], reference_velocity=RV[:0],
+        task=Y[:0], task_reference=YR[:0], input_commanded=UC[:0], input_applied=UA[:0],
+        saturated=SAT[:0], input_lower=LO[:0], input_upper=HI[:0],
+        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
+        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
+        task_groups=dict(plant.task_groups), metadata=dict(metadata or {}),
+        log_every=settings.log_every,
+    )  # fmt: skip
+    stats = None if keep_series else RunStats(layout, requirements)
+    buffers = {"time": T, "states": X, "reference_position": RP, "reference_velocity": RV,
+               "task": Y, "task_reference": YR, "input_commanded": UC, "input_applied": UA,
+               "saturated": SAT, "input_lower": LO, "input_upper": HI}  # fmt: skip
 
     def log_extra(row: int, values: Mapping[str, FloatArray]) -> None:
         for key, val in values.items():
@@ -238,26 +268,31 @@ def simulate(
                 message = "controller returned a non-finite command"
                 break
             u_app, sat = plant.actuate(x, u_cmd)
-            if i % every == 0:
-                row = k
-                T[row] = t
-                X[row] = x
-                RP[row] = ref.position
-                RV[row] = ref.velocity
-                Y[row] = plant.task_output(x)
-                if ref.task.shape[0] == nk:
-                    YR[row] = ref.task
-                else:
-                    YR[row] = np.nan
-                UC[row] = u_cmd
-                UA[row] = u_app
-                SAT[row] = sat
-                LO[row], HI[row] = _plant_limits(plant, x)
-                if diag_ctrl:
-                    log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
-                if monitor is not None:
-                    log_extra(row, monitor(t, x))
-                k += 1
+            # every control sample is logged
+            if stats is not None and k - base == n_log:
+                stats.feed(stats.block(n_log, buffers))
+                base = k
+            row = k - base
+            T[row] = t
+            X[row] = x
+            RP[row] = ref.position
+            RV[row] = ref.velocity
+            Y[row] = plant.task_output(x)
+            if ref.task.shape[0] == nk:
+                YR[row] = ref.task
+            else:
+                YR[row] = np.nan
+            UC[row] = u_cmd
+            UA[row] = u_app
+            SAT[row] = sat
+            LO[row], HI[row] = _plant_limits(plant, x)
+            if diag_ctrl and stats is None:
+                log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
+            if monitor is not None:
+                watched = monitor(t, x)
+                if stats is None:
+                    log_extra(row, watched)
+            k += 1
             if progress is not None and i % 100 == 0:
                 progress(i / N)
             if i == N:
@@ -288,6 +323,9 @@ def simulate(
 
     if progress is not None:
         progress(1.0)
+    if stats is not None:
+        stats.feed(stats.block(k - base, buffers))
+        return stats.result(status=status, status_time=status_time, message=message)
     return SimulationResult(
         time=T[:k].copy(),
         states=X[:k].copy(),

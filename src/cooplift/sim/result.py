@@ -11,12 +11,15 @@ import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from cooplift.protocols import FloatArray
 from cooplift.sim.outdir import atomic_directory
+
+if TYPE_CHECKING:
+    from cooplift.sim.metrics import RunStats
 
 __all__ = [
     "TIMESERIES_FORMATS",
@@ -153,6 +156,12 @@ class SimulationResult:
     """Set by :meth:`cooplift.scenarios.ScenarioBase.run` from the scenario's requirements."""
     log_every: int = 1
     """Stride of the saved time series (``sim.log_every``); the arrays hold every sample."""
+    stats: RunStats | None = field(default=None, repr=False, compare=False)
+    """Metrics and margins computed as the run went (:class:`~cooplift.sim.metrics.RunStats`),
+    for a run that kept no time series (``series_kept`` False)."""
+    series_kept: bool = True
+    """False when the run kept no time series (its arrays are empty, ``stats`` holds
+    its metrics and margins): nothing to save as a time series or to draw."""
 
     #: Figures draw at most about this many points per line (longer series are thinned).
     MAX_PLOT_POINTS: ClassVar[int] = 20_000
@@ -182,6 +191,23 @@ class SimulationResult:
             u = u[:, self.input_groups[group]]
         return _norms(u)
 
+    def run_stats(self) -> RunStats:
+        """The run's :class:`~cooplift.sim.metrics.RunStats`: streamed, or from the arrays.
+
+        A result that kept its series computes them from its arrays (fed as one
+        block); one that did not returns those computed while it ran.  The two
+        are equal exactly (the tests check it).
+        """
+        if not self.series_kept:
+            if self.stats is None:
+                raise ValueError("a result without its series must carry its stats")
+            return self.stats
+        from cooplift.sim.metrics import RunStats
+
+        st = RunStats(self)
+        st.feed(self)
+        return st
+
     def group_metrics(self) -> dict[str, dict[str, float]]:
         """Per-group metrics.
 
@@ -189,33 +215,21 @@ class SimulationResult:
         ``max_input_norm`` (applied input) and ``saturated_fraction`` (fraction
         of samples at which any input of the group was saturated).
         """
-        out: dict[str, dict[str, float]] = {}
-        for name in self.task_groups:
-            en = self.error_norm(name)
-            d = out.setdefault(name, {})
-            d["max_error_m"] = float(np.max(en)) if en.size else math.nan
-            d["rms_error_m"] = float(np.sqrt(np.mean(en**2))) if en.size else math.nan
-        for name, sl in self.input_groups.items():
-            un = self.input_norm(name)
-            d = out.setdefault(name, {})
-            d["max_input_norm"] = float(np.max(un)) if un.size else math.nan
-            sat = self.saturated[:, sl]
-            d["saturated_fraction"] = float(np.mean(np.any(sat, axis=1))) if sat.size else 0.0
-        return out
+        return self.run_stats().group_metrics()
 
     def saturation_events(self) -> dict[str, int]:
         """Number of times each input entered saturation (rising edges of ``saturated``)."""
-        if not self.saturated.size:
-            return {}
-        sat = self.saturated.astype(np.int8)
-        onsets = sat[0] + np.sum(np.diff(sat, axis=0) == 1, axis=0)
-        return {name: int(c) for name, c in zip(self.input_names, onsets) if c}
+        return self.run_stats().saturation_events()
 
     @property
     def metrics(self) -> dict[str, Any]:
-        """All metrics as a JSON-serialisable dictionary."""
-        en = self.error_norm()
-        un = self.input_norm()
+        """All metrics as a JSON-serialisable dictionary.
+
+        ``rms_error_m`` is ``sqrt(sum / samples)`` with the sum of the squared
+        error norms rounded once (:class:`~cooplift.sim.metrics.ExactSum`), so a
+        run that streamed its metrics gives the same numbers as one that kept
+        every sample.
+        """
         m: dict[str, Any] = {
             "status": self.status.value,
             "verdict": None if self.verdict is None else self.verdict.value,
@@ -223,16 +237,7 @@ class SimulationResult:
             "partial": self.partial,
             "status_time_s": None if math.isnan(self.status_time) else self.status_time,
             "message": self.message,
-            "duration_s": float(self.time[-1] - self.time[0]) if self.time.size else 0.0,
-            "samples": int(self.time.size),
-            "max_error_m": float(np.max(en)) if en.size else math.nan,
-            "rms_error_m": float(np.sqrt(np.mean(en**2))) if en.size else math.nan,
-            "max_input_norm": float(np.max(un)) if un.size else math.nan,
-            "saturated_fraction": (
-                float(np.mean(np.any(self.saturated, axis=1))) if self.saturated.size else 0.0
-            ),
-            "saturation_events": self.saturation_events(),
-            "groups": self.group_metrics(),
+            **self.run_stats().metrics(),
         }
         m.update(self.extra_metrics)
         if self.verdict is not None:
@@ -422,18 +427,30 @@ class SimulationResult:
             from cooplift.errors import ConfigError
 
             raise ConfigError("timeseries", ", ".join(map(repr, TIMESERIES_FORMATS)), timeseries)
+        self._check_series(timeseries, plots)
         with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
             self.write_into(tmp, plots=plots, timeseries=timeseries)
             if also is not None:
                 also(tmp)
         return Path(directory)
 
+    def _check_series(self, timeseries: str, plots: bool) -> None:
+        if not self.series_kept and (timeseries != "none" or plots):
+            from cooplift.errors import ConfigError
+
+            raise ConfigError(
+                "timeseries",
+                "'none' and no plots (this run kept no time series, only its metrics)",
+                timeseries if timeseries != "none" else "plots",
+            )
+
     def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "npz") -> None:
         """Write the result files into an existing directory (no atomicity)."""
+        self._check_series(timeseries, plots)
         meta = {"metadata": _jsonable(self.metadata), **self.metrics}
         if self.log_every > 1:  # the saved series is thinned; the metrics above are not
             meta["log_every"] = self.log_every
-            meta["logged_samples"] = len(range(0, self.time.size, self.log_every))
+            meta["logged_samples"] = len(range(0, meta["samples"], self.log_every))
         (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
         if timeseries == "csv":
             self.write_csv(directory / "timeseries.csv")

@@ -76,10 +76,10 @@ RUN_CHUNK = {RUN_CHUNK}
 
 
 @njit(cache=True)
-def loop(i0, i1, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
+def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
          T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG,
          qr, qdr, qddr, task, u, ua, lo, hi, d, xs, k1, k2, k3, k4, y, diag):
-    """Control steps i0..min(i1, N); returns (code, step, request)."""
+    """Control steps i0..min(i1, N), step i logged in row i - r0; returns (code, step, request)."""
     n = {n}  # the dimensions are constants of the composition (unrolled loops)
     m = {m}
     # each component's records, unpacked once (indexing a tuple in the loop costs)
@@ -97,23 +97,24 @@ def loop(i0, i1, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
                 return RUN_NON_FINITE_COMMAND, i, 0
         plant_actuate(x, u, ua, lo, hi{P})
         plant_task(x, y{P})
-        T[i] = t
+        r = i - r0
+        T[r] = t
         for j in range(n):
-            X[i, j] = x[j]
+            X[r, j] = x[j]
         for j in range({nq}):
-            RP[i, j] = qr[j]
-            RV[i, j] = qdr[j]
+            RP[r, j] = qr[j]
+            RV[r, j] = qdr[j]
         for j in range({ny}):
-            Y[i, j] = y[j]
-            YR[i, j] = task[j]
+            Y[r, j] = y[j]
+            YR[r, j] = task[j]
         for j in range(m):
-            UC[i, j] = u[j]
-            UA[i, j] = ua[j]
-            SAT[i, j] = ua[j] != u[j]
-            LO[i, j] = lo[j]
-            HI[i, j] = hi[j]
+            UC[r, j] = u[j]
+            UA[r, j] = ua[j]
+            SAT[r, j] = ua[j] != u[j]
+            LO[r, j] = lo[j]
+            HI[r, j] = hi[j]
         for j in range({nk}):
-            DG[i, j] = diag[j]
+            DG[r, j] = diag[j]
         if i == N:
             break
         tt = t
@@ -150,10 +151,10 @@ def loop(i0, i1, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
 _LOADED: dict[str, Any] = {}
 
 
-def _call(mod, plan, i, N, sub, dt, bound, x, comp_args, logs, scratch):
-    """One chunk of the composed loop (at most ``CHUNK_STEPS`` control steps)."""
+def _call(mod, plan, i, i1, r0, N, sub, dt, bound, x, comp_args, logs, scratch):
+    """Control steps ``i`` to ``i1`` of the composed loop, step ``s`` logged in row ``s - r0``."""
     try:
-        return mod.loop(i, i + CHUNK_STEPS - 1, N, sub, dt, bound, x, *comp_args, *logs, *scratch)
+        return mod.loop(i, i1, r0, N, sub, dt, bound, x, *comp_args, *logs, *scratch)
     except NumbaError as err:  # a kernel that does not compile with its records
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
@@ -306,8 +307,21 @@ def _args(t: tuple) -> tuple:
     return tuple(t) if len(t) else (0.0,)  # an empty record is passed as a placeholder
 
 
-def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
-    """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`)."""
+def run_composed(
+    prep: Any,
+    plan: Mapping[str, KernelSpec],
+    *,
+    keep_series: bool = True,
+    requirements: Any = None,
+) -> SimulationResult:
+    """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`).
+
+    ``keep_series=False`` logs each chunk of ``CHUNK_STEPS`` steps into buffers of
+    that many rows and feeds them to a :class:`~cooplift.sim.metrics.RunStats`
+    (with the margins of ``requirements``): the result keeps only its metrics,
+    equal to those of a run that kept every row, and memory does not grow with
+    the simulated time.
+    """
     plant = prep.plant
     st = prep.settings
     N, sub, dt = st.n_control_steps, st.substeps, st.dt_control
@@ -319,7 +333,7 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     ctrl = plan["controller"]
     nk = sum(int(v) for v in ctrl.diagnostics.values())
     mod = _loop_module(plan, n, m, nq, ny, nk)
-    n1 = N + 1
+    n1 = N + 1 if keep_series else min(N + 1, CHUNK_STEPS)  # rows of the log buffers
     T = np.zeros(n1)
     X, UC, UA = np.zeros((n1, n)), np.zeros((n1, m)), np.zeros((n1, m))
     RP, RV = np.zeros((n1, nq)), np.zeros((n1, nq))
@@ -333,13 +347,35 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
                  _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
     logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG)
+    names = dict(
+        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
+        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
+        task_groups=dict(plant.task_groups), metadata=dict(prep.metadata),
+    )  # fmt: skip
+    stats = None
+    if not keep_series:
+        from cooplift.sim.metrics import RunStats
+
+        layout = SimulationResult(
+            time=T[:0], states=X[:0], reference_position=RP[:0], reference_velocity=RV[:0],
+            task=Y[:0], task_reference=YR[:0], input_commanded=UC[:0], input_applied=UA[:0],
+            saturated=SAT[:0], input_lower=LO[:0], input_upper=HI[:0], **names,
+        )  # fmt: skip
+        stats = RunStats(layout, requirements)
+        buffers = dict(zip(("time", "states", "reference_position", "reference_velocity",
+                            "task", "task_reference", "input_commanded", "input_applied",
+                            "saturated", "input_lower", "input_upper"), logs))  # fmt: skip
     status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
-    i, k = 0, 0
+    i, k, r0 = 0, 0, 0  # next step, rows logged, step of buffer row 0 (without the series)
     try:
         while True:
-            code, i, req = _call(mod, plan, i, N, sub, dt, st.state_bound, x, comp_args, logs,
-                                 scratch)  # fmt: skip
+            i1 = i + CHUNK_STEPS - 1 if stats is None else r0 + CHUNK_STEPS - 1
+            code, i, req = _call(mod, plan, i, i1, r0, N, sub, dt, st.state_bound, x,
+                                 comp_args, logs, scratch)  # fmt: skip
             if code == RUN_CHUNK:
+                if stats is not None:  # the buffers hold steps r0 .. i - 1
+                    stats.feed(stats.block(i - r0, buffers))
+                    r0 = i
                 continue
             if code == RUN_NEED_SOLVE:
                 t = i * dt
@@ -375,20 +411,19 @@ def run_composed(prep: Any, plan: Mapping[str, KernelSpec]) -> SimulationResult:
     for spec in plan.values():
         if spec.finish is not None:
             spec.finish()
+    if ref0.task.shape[0] != ny:
+        YR[:] = np.nan
+    if stats is not None:
+        stats.feed(stats.block(k - r0, buffers))
+        return stats.result(status=status, status_time=status_time, message=message)
     extras: dict[str, np.ndarray] = {}
     col = 0
     for name, size in ctrl.diagnostics.items():
         extras[name] = DG[:k, col : col + int(size)].copy()
         col += int(size)
-    if ref0.task.shape[0] != ny:
-        YR[:] = np.nan
     return SimulationResult(
         time=T[:k], states=X[:k], reference_position=RP[:k], reference_velocity=RV[:k],
         task=Y[:k], task_reference=YR[:k], input_commanded=UC[:k], input_applied=UA[:k],
-        saturated=SAT[:k], input_lower=LO[:k], input_upper=HI[:k],
-        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups), extras=extras,
-        status=status, status_time=status_time, message=message,
-        metadata=dict(prep.metadata),
+        saturated=SAT[:k], input_lower=LO[:k], input_upper=HI[:k], extras=extras,
+        status=status, status_time=status_time, message=message, **names,
     )  # fmt: skip
