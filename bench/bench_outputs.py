@@ -7,6 +7,13 @@
   just after start-up: the first command (imports, compiled-kernel loads, the
   reference, the run, the files) and a second identical command in the same
   process (what each further run of a study costs).  Target: >= 15x real time.
+* ``outputs.paper_b_run.with_plots``: the same command with its default outputs
+  *and* the default figures (no ``--no-plots``), first and next command.
+* ``outputs.paper_b_first.*``: where the first command's time goes, in a fresh
+  process: imports of the command line, the scenario (its kind's modules and
+  kernels' Python side), preparing the run (the reference), the run (loading
+  the compiled kernels, the loop, the verdict), writing ``metrics.json`` and
+  ``timeseries.npz``, and the figures (matplotlib's import included).
 * ``outputs.spiral_40s``: the 40 s ``paper-a-spiral`` run, file size and
   command time, npz against CSV.
 """
@@ -44,14 +51,53 @@ _DRIVER = textwrap.dedent(
 )
 
 
-def _run(scenario: str, fmt: str, tmp: Path) -> dict:
+_PHASES = textwrap.dedent(
+    """
+    import json, sys, time
+    from pathlib import Path
+    t = [time.perf_counter()]
+    def lap():
+        t.append(time.perf_counter())
+    from cooplift.cli import main  # the command line and what it imports
+    from cooplift.cli._commands import load_with_sets
+    lap()
+    sc = load_with_sets(sys.argv[1], [])
+    lap()
+    prep = sc._prepared()
+    lap()
+    res = sc.run()
+    lap()
+    res.save(Path(sys.argv[2]) / "files", plots=False)
+    lap()
+    res.save(Path(sys.argv[2]) / "plots", plots=True, timeseries="none")
+    lap()
+    names = ["imports", "scenario", "prepare", "run", "files", "plots"]
+    print(json.dumps({n: b - a for n, a, b in zip(names, t[:-1], t[1:])}))
+    """
+)
+
+
+def _run(scenario: str, fmt: str, tmp: Path, plots: bool = False) -> dict:
     env = dict(os.environ, MPLBACKEND="Agg")
-    out = tmp / f"{scenario}-{fmt}"
+    out = tmp / f"{scenario}-{fmt}-{int(plots)}"
+    driver = _DRIVER if not plots else _DRIVER.replace('"--no-plots", ', "")
     p = subprocess.run(
-        [sys.executable, "-c", _DRIVER, scenario, fmt, str(out)],
+        [sys.executable, "-c", driver, scenario, fmt, str(out)],
         env=env, check=True, capture_output=True, text=True,
     )  # fmt: skip
     return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _phases(scenario: str, tmp: Path, reps: int) -> dict[str, float]:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    runs = []
+    for k in range(reps):
+        p = subprocess.run(
+            [sys.executable, "-c", _PHASES, scenario, str(tmp / f"phases-{k}")],
+            env=env, check=True, capture_output=True, text=True,
+        )  # fmt: skip
+        runs.append(json.loads(p.stdout.strip().splitlines()[-1]))
+    return {k: sorted(r[k] for r in runs)[len(runs) // 2] for k in runs[0]}
 
 
 def _best(scenario: str, fmt: str, tmp: Path, reps: int) -> dict:
@@ -86,6 +132,38 @@ def run(quick: bool) -> list[Row]:
                     ratio(old[key], new[key]),
                     f"{what}: {new[key]:.2f} s (npz) vs {old[key]:.2f} s (csv) for 5 s simulated;"
                     " target >= 15x",
+                )
+            )
+        plotted = [_run("paper-b-cooperative", "default", t, plots=True) for _ in range(reps)]
+        for key in ("first", "second"):
+            best = min(r[key] for r in plotted)
+            rows.append(
+                Row(
+                    f"outputs.paper_b_run.with_plots.{key}",
+                    sim_s / best,
+                    "x real time",
+                    "--no-plots",
+                    sim_s / new[key],
+                    ratio(best, new[key]),
+                    f"default outputs and the 5 default figures: {best:.2f} s; ratio: the "
+                    "command with its figures takes this many times as long as without",
+                )
+            )
+        ph = _phases("paper-b-cooperative", t, reps)
+        total = sum(ph.values())
+        for k, v in ph.items():
+            rows.append(
+                Row(
+                    f"outputs.paper_b_first.{k}",
+                    v,
+                    "s",
+                    "whole first command",
+                    total,
+                    None,
+                    f"{100 * v / total:.0f} % of {total:.2f} s (median of {reps} fresh processes; "
+                    "imports: the command line; scenario: its kind's modules; prepare: the "
+                    "reference; run: kernel loads, loop, verdict; files: metrics.json and "
+                    "timeseries.npz; plots: matplotlib and the 5 figures)",
                 )
             )
         if not quick:

@@ -10,11 +10,19 @@ those is what the machine cannot make faster.  Target: at most 1.0 s wall.
 another source tree (``PYTHONPATH``), e.g. an earlier commit unpacked with
 ``git archive``, as a before/after row.  Compiled kernels come from numba's
 cache (one untimed run first fills it).
+
+Python caches the bytecode of every module it imports (``__pycache__``), as it
+does by default; an environment with ``PYTHONDONTWRITEBYTECODE`` set (some CI
+and sandboxes) compiles every cooplift module from source in every process, so
+that variable is removed for the timed commands and the same command with it
+set is a row of its own.  Each row also reports the processes' CPU time
+(user + system), which a shared machine disturbs less than wall time.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -32,16 +40,23 @@ def _cli(out: Path) -> list[str]:
     return [sys.executable, "-c", code, *COMMAND, "--out", str(out)]
 
 
-def _time(cmd: list[str], env: dict[str, str]) -> float:
-    t0 = time.perf_counter()
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _time(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one command."""
+    c0, t0 = _cpu(), time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu() - c0
 
 
 def run(quick: bool) -> list[Row]:
     """Benchmark entry point (see the module docstring)."""
     reps = 3 if quick else 7
     env = dict(os.environ, MPLBACKEND="Agg")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # Python's default: bytecode is cached
     base_src = os.environ.get("COOPLIFT_BASELINE_SRC")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
@@ -49,22 +64,31 @@ def run(quick: bool) -> list[Row]:
             "python -c pass": ([sys.executable, "-c", "pass"], env),
             "python -c 'import numpy, scipy'": ([sys.executable, "-c", "import numpy, scipy"], env),
             "cooplift": (_cli(out), env),
+            "cooplift, no bytecode cache (PYTHONDONTWRITEBYTECODE=1)": (
+                _cli(out),
+                dict(env, PYTHONDONTWRITEBYTECODE="1"),
+            ),
         }
         if base_src:
             benv = dict(env, PYTHONPATH=base_src)
             cases["cooplift (baseline source)"] = (_cli(Path(tmp) / "base"), benv)
         for cmd, e in cases.values():  # fill caches (numba, OS) untimed
             subprocess.run(cmd, env=e, check=True, capture_output=True)
-        times: dict[str, list[float]] = {k: [] for k in cases}
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in cases}
         for _ in range(reps):
             for k, (cmd, e) in cases.items():
                 times[k].append(_time(cmd, e))
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
     ours = med.pop("cooplift")
+    ours_cpu = cpu["cooplift"]
     note = (
-        f"median of {reps} (min {min(times['cooplift']):.2f} s); "
-        f"`cooplift {' '.join(COMMAND)}`; target <= 1.0 s"
+        f"median of {reps} (min {min(w for w, _ in times['cooplift']):.2f} s, CPU "
+        f"{ours_cpu:.2f} s); `cooplift {' '.join(COMMAND)}`; target <= 1.0 s"
     )
-    rows = [Row("startup.cli_run_single_arm", ours, "s", k, v, ratio(v, ours), note)
-            for k, v in med.items()]  # fmt: skip
+    rows = [
+        Row("startup.cli_run_single_arm", ours, "s", k, v, ratio(v, ours),
+            f"{note}; baseline CPU {cpu[k]:.2f} s (CPU ratio {cpu[k] / ours_cpu:.2f})")
+        for k, v in med.items()
+    ]  # fmt: skip
     return rows

@@ -60,12 +60,13 @@ def _interrupt_after(seconds: float):
                                                ("paper-b-cooperative", 60.0)])  # fmt: skip
 def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
     base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
-    t0 = time.perf_counter()
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
-    setup = time.perf_counter() - t0  # building the components, before the loop runs
     for mod in (compose, dual_arm):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
+    t0 = time.perf_counter()
+    long._prepared()  # building the components (the reference grows with t_final)
+    setup = time.perf_counter() - t0  # before the loop runs
     old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
     try:
         res = long.run()
@@ -88,8 +89,9 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
 
 def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_path):
     args = ["run", "single-arm-line", "--no-plots", "-q", "--set", 'sim.engine="compiled"']
-    t0 = time.perf_counter()
     assert main([*args, "--set", "sim.t_final=0.01", "--out", str(tmp_path / "warm")]) == 0
+    t0 = time.perf_counter()  # building the 400 s run's components (its reference grows)
+    with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 400.0})._prepared()
     old = _interrupt_after(3.0 * (time.perf_counter() - t0) + 0.3)  # inside the 4 s loop
     try:
         code = main([*args, "--set", "sim.t_final=400.0", "--out", str(tmp_path / "r")])

@@ -63,8 +63,9 @@ def _progress_run(sc, quiet: bool, keep_series: bool = True):
     ``keep_series=False``: nothing will be saved or drawn from the series, so the
     run computes its metrics as it goes and keeps none (flat memory).
     """
+    kw = _series_kwargs(sc, keep_series)
     if quiet or not sys.stderr.isatty():
-        return sc.run(keep_series=keep_series)
+        return sc.run(**kw)
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     with Progress(
@@ -75,7 +76,16 @@ def _progress_run(sc, quiet: bool, keep_series: bool = True):
         transient=True,
     ) as bar:
         task = bar.add_task(sc.name or sc.kind, total=1.0)
-        return sc.run(progress=lambda f: bar.update(task, completed=f), keep_series=keep_series)
+        return sc.run(progress=lambda f: bar.update(task, completed=f), **kw)
+
+
+def _series_kwargs(sc, keep_series: bool) -> dict[str, bool]:
+    """``run`` keyword asking for no series, where the kind's ``run`` offers it."""
+    if keep_series:
+        return {}
+    import inspect
+
+    return {"keep_series": False} if "keep_series" in inspect.signature(sc.run).parameters else {}
 
 
 #: Verdict reasons printed under the run table (metrics.json has them all).
