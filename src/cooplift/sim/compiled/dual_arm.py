@@ -102,7 +102,7 @@ def _reference(cfg, t, paths, pn, anchor, rq, rqd, rqdd, rtask, q3, J, Jinv, s3,
     idx = min(max(idx, 0.0), anchor.shape[0] - 1.0)
     a = anchor[int(idx)]
     for j in range(6):
-        rq[j] = rq[j] + TWO_PI * np.round((a[j] - rq[j]) / TWO_PI)
+        rq[j] = rq[j] + TWO_PI * np.rint((a[j] - rq[j]) / TWO_PI)
     return True
 
 
