@@ -5,8 +5,9 @@
 the kernels, then times the run and reads its peak resident set size
 (``ru_maxrss``):
 
-* ``growth.per_step``: wall time per control step of the run that keeps no time
-  series (``run(keep_series=False)``, what ``cooplift run --timeseries none
+* ``growth.per_step``: wall time per control step (marginal: the time of a 1 s
+  run in the same process, the fixed cost of a run, is taken off) of the run that
+  keeps no time series (``run(keep_series=False)``, what ``cooplift run --timeseries none
   --no-plots``, sweeps and the capacity search do), against the 10 s run:
   target within 10 % from 10 s to 1,000 s (ratio ``>= 0.9``).
 * ``growth.peak_rss``: peak RSS of the same runs against the 10 s run (flat:
@@ -30,14 +31,18 @@ _CHILD = textwrap.dedent(
     from cooplift.scenarios import load_scenario, with_overrides
     t_final, keep = float(sys.argv[1]), sys.argv[2] == "keep"
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": t_final})
-    with_overrides(sc, {"sim.t_final": 1.0}).run(keep_series=keep)  # load the kernels
+    one = with_overrides(sc, {"sim.t_final": 1.0})
+    one.run(keep_series=keep)  # load the kernels
+    t0 = time.perf_counter()
+    one.run(keep_series=keep)
+    one_s = time.perf_counter() - t0  # fixed cost of a run and its first 1,000 steps
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()
     res = sc.run(keep_series=keep)
     seconds = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     steps = round(t_final / sc.sim.dt_control)
-    print(json.dumps({"seconds": seconds, "steps": steps, "peak_mb": peak / 1024,
+    print(json.dumps({"seconds": seconds, "steps": steps, "peak_mb": peak / 1024, "one_s": one_s,
                       "before_mb": before / 1024, "status": res.status.value,
                       "samples": res.metrics["samples"]}))
     """
@@ -61,7 +66,9 @@ def run(quick: bool) -> list[Row]:
     lean = {t: _measure(t, keep=False) for t in spans}
     full = _measure(100.0, keep=True)
     base = lean[spans[0]]
-    us = {t: 1e6 * r["seconds"] / r["steps"] for t, r in lean.items()}
+    # marginal cost per step: the 1 s run's time (building the components, the first
+    # 1,000 steps) taken off, so a fixed cost per run does not read as a change per step
+    us = {t: 1e6 * (r["seconds"] - r["one_s"]) / (r["steps"] - 1000) for t, r in lean.items()}
     rows: list[Row] = []
     for t in spans[1:]:
         rows.append(
@@ -73,7 +80,8 @@ def run(quick: bool) -> list[Row]:
                 us[spans[0]],
                 ratio(us[spans[0]], us[t]),
                 f"single-arm-line compiled, no series kept; {lean[t]['seconds']:.2f} s for "
-                f"{t:g} s simulated; target: ratio >= 0.9 (within 10 %)",
+                f"{t:g} s simulated (a 1 s run: {lean[t]['one_s']:.3f} s, taken off); "
+                "target: ratio >= 0.9 (within 10 %)",
             )
         )
     for t in spans:
