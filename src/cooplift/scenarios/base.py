@@ -449,7 +449,10 @@ def format_loc(loc: Sequence[Any]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += ("." if out else "") + str(part)
+            name = str(part)
+            if not name.isprintable():  # a key with a line break stays on one line
+                name = repr(name)[1:-1]
+            out += ("." if out else "") + name
     return out or "(document)"
 
 
