@@ -12,7 +12,9 @@ the kernels, then times the run and reads its peak resident set size
   target within 10 % from 10 s to 1,000 s (ratio ``>= 0.9``).
 * ``growth.peak_rss``: peak RSS of the same runs against the 10 s run (flat:
   ratio near 1), and the run that keeps every row at 100 s as the baseline it
-  replaces (about 0.3 KB a control step).
+  replaces (about 0.3 KB a control step).  The peak is the run's own: on Linux
+  it is reset (``/proc/self/clear_refs``) after the warm-up, so loading or
+  compiling the kernels does not hide it.
 """
 
 from __future__ import annotations
@@ -28,7 +30,25 @@ from _common import Row, ratio
 _CHILD = textwrap.dedent(
     """
     import json, resource, sys, time
+    from pathlib import Path
     from cooplift.scenarios import load_scenario, with_overrides
+
+    def peak_mb():  # the peak RSS since the last reset (Linux), else of the whole process
+        try:
+            for line in Path("/proc/self/status").read_text().splitlines():
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+        except OSError:
+            pass
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    def reset_peak():  # Linux: writing 5 to clear_refs resets VmHWM to the current RSS
+        try:
+            Path("/proc/self/clear_refs").write_text("5")
+            return True
+        except OSError:
+            return False
+
     t_final, keep = float(sys.argv[1]), sys.argv[2] == "keep"
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": t_final})
     one = with_overrides(sc, {"sim.t_final": 1.0})
@@ -36,14 +56,15 @@ _CHILD = textwrap.dedent(
     t0 = time.perf_counter()
     one.run(keep_series=keep)
     one_s = time.perf_counter() - t0  # fixed cost of a run and its first 1,000 steps
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    reset = reset_peak()
+    before = peak_mb()
     t0 = time.perf_counter()
     res = sc.run(keep_series=keep)
     seconds = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = peak_mb()
     steps = round(t_final / sc.sim.dt_control)
-    print(json.dumps({"seconds": seconds, "steps": steps, "peak_mb": peak / 1024, "one_s": one_s,
-                      "before_mb": before / 1024, "status": res.status.value,
+    print(json.dumps({"seconds": seconds, "steps": steps, "peak_mb": peak, "one_s": one_s,
+                      "before_mb": before, "reset": reset, "status": res.status.value,
                       "samples": res.metrics["samples"]}))
     """
 )
@@ -93,8 +114,9 @@ def run(quick: bool) -> list[Row]:
                 f"{spans[0]:g} s run",
                 base["peak_mb"],
                 ratio(base["peak_mb"], lean[t]["peak_mb"]),
-                f"peak RSS of the process, no series kept (before the run: "
-                f"{lean[t]['before_mb']:.0f} MB); flat: ratio near 1",
+                f"peak RSS during the run, no series kept (RSS before it: "
+                f"{lean[t]['before_mb']:.0f} MB{'' if lean[t]['reset'] else '; peak not reset'}"
+                "); flat: ratio near 1",
             )
         )
     rows.append(
