@@ -43,8 +43,8 @@ docs-numbers: setup
 # re-render the README's speed table from them
 docs-bench: bench
 	$(BIN)/python -c "import json; d = json.load(open('out/bench/results.json')); \
-	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'machine', 'threads', \
-	'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"
+	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'load_start', 'load_end', \
+	'machine', 'threads', 'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"
 	$(BIN)/python -m cooplift.report.docs_numbers --render
 
 clean:

@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     failed = []
     modules = sorted(HERE.glob("bench_*.py"))
     t_start = time.time()
+    load_start = os.getloadavg()[0]  # the machine may be shared: say how busy it was
     for path in modules:
         if args.only and args.only not in path.stem:
             continue
@@ -121,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "quick": args.quick,
         "seconds": round(time.time() - t_start, 1),
+        "load_start": round(load_start, 2),
+        "load_end": round(os.getloadavg()[0], 2),
         "machine": {"platform": platform.platform(), "processor": platform.processor()},
         "threads": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
         "versions": _versions(),
