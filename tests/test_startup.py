@@ -75,3 +75,16 @@ def test_lazy_namespaces_resolve_every_public_name(package):
     sub = next(iter(mod._EXPORTS.values()))
     if "." not in sub:
         exec(f"from {package} import {sub} as _m", {})
+
+
+def test_the_cold_solve_loads_lapack_without_scipy_linalg_and_shares_it_later():
+    code = """
+import sys
+from cooplift.riccati import care
+flapack = care._lapack()
+print("scipy.linalg" in sys.modules)
+from scipy.linalg import lapack
+print(lapack.dgees is flapack.dgees and lapack.dtrsyl is flapack.dtrsyl)
+"""
+    p = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert p.stdout.split() == ["False", "True"]

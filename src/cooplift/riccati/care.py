@@ -37,6 +37,8 @@ IEEE Trans. Automatic Control 24(6), 1979.
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -55,8 +57,45 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
+_FLAPACK = None
+
+
 def _lapack():
-    """``scipy.linalg.lapack``, imported on first use (not by ``import cooplift``)."""
+    """SciPy's LAPACK wrappers (``dgees``, ``dgetrf``, ...), loaded on first use.
+
+    ``scipy.linalg.lapack`` re-exports the functions of the compiled module
+    ``scipy.linalg._flapack``; importing it by name runs ``scipy/linalg/__init__``
+    first, which imports all of ``scipy.linalg`` (about 0.15-0.3 s, a large part
+    of a short run's start-up, while the cold solve needs five functions).  So
+    the extension is loaded from its file under its own name, without its
+    package; it is registered in ``sys.modules`` so that a later
+    ``import scipy.linalg`` reuses the same module.  Where the file cannot be
+    found (another SciPy layout), the public module is imported instead.
+    """
+    global _FLAPACK
+    if _FLAPACK is None:
+        name = "scipy.linalg._flapack"
+        mod = sys.modules.get(name)
+        if mod is None:
+            mod = _load_flapack(name)
+        _FLAPACK = mod
+    return _FLAPACK
+
+
+def _load_flapack(name: str):
+    import importlib.util
+
+    import scipy
+
+    folder = Path(scipy.__file__).parent / "linalg"
+    files = sorted(folder.glob("_flapack.*.so")) + sorted(folder.glob("_flapack.*.pyd"))
+    if files:
+        spec = importlib.util.spec_from_file_location(name, files[0])
+        if spec is not None and spec.loader is not None:
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            sys.modules[name] = mod
+            return mod
     from scipy.linalg import lapack
 
     return lapack
