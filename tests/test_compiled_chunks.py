@@ -16,7 +16,7 @@ import cooplift
 from cooplift.cli import main
 from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
-from cooplift.sim.compiled import compose, dual_arm, quad_team
+from cooplift.sim.compiled import compose, dual_arm
 from cooplift.sim.result import ExitStatus
 
 CASES = {
@@ -37,7 +37,7 @@ def _arrays(res):
 def test_a_chunked_run_equals_one_call(name, monkeypatch):
     sc = with_overrides(load_scenario(name), {"sim.t_final": CASES[name], "sim.engine": "compiled"})
     whole = sc.run()
-    for mod in (compose, dual_arm, quad_team):
+    for mod in (compose, dual_arm):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 7)
     chunked = sc.run()
     assert chunked.status is whole.status is ExitStatus.COMPLETED

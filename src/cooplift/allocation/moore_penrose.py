@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from cooplift.allocation import _kernels as AK
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray
 
@@ -195,10 +196,10 @@ class Allocator:
         self.n = positions.shape[0]
         self.H = allocation_matrix(positions, yaws)
         self.weights = _weight_vector(self.n, weights)
-        self.operator = _allocation_operator(self.H, self.weights)  # (4n, 4)
+        self.operator = np.ascontiguousarray(_allocation_operator(self.H, self.weights))  # (4n, 4)
         g = np.asarray(gammas, dtype=float)
         try:
-            self.gamma_inv = np.array([np.linalg.inv(gk) for gk in g])
+            self.gamma_inv = np.ascontiguousarray([np.linalg.inv(gk) for gk in g], dtype=float)
         except np.linalg.LinAlgError as err:
             raise ConfigError("quadrotor", "rotor parameters with an invertible Gamma") from err
 
@@ -208,8 +209,19 @@ class Allocator:
 
     def share(self, q: int, U: FloatArray) -> FloatArray:
         """Quadrotor ``q``'s own ``u_q`` (4,) for composite wrench ``U`` (decentralised use)."""
-        return self.operator[4 * q : 4 * q + 4] @ U
+        out = np.empty(4)
+        AK.share(self.operator, int(q), np.asarray(U, dtype=float), out)
+        return out
 
     def rotor_speed_squares(self, q: int, u_q: FloatArray) -> FloatArray:
         """``Gamma_q^-1 u_q``: quadrotor ``q``'s requested squared rotor speeds."""
-        return self.gamma_inv[q] @ u_q
+        out = np.empty(4)
+        AK.speed_squares(self.gamma_inv, int(q), np.asarray(u_q, dtype=float), out)
+        return out
+
+    def rotor_speeds(self, q: int, U: FloatArray) -> FloatArray:
+        """Quadrotor ``q``'s signed rotor speeds for the team wrench ``U`` (decentralised use)."""
+        out = np.empty(4)
+        AK.rotor_speeds(self.operator, self.gamma_inv, int(q), np.asarray(U, dtype=float),
+                         np.empty(4), out)  # fmt: skip
+        return out

@@ -17,7 +17,9 @@ It is a cascade:
 
 Each subsystem uses ``u = u_ff - R^-1 B' P(x) e`` with
 ``u_ff = B^+ (xdot_d - A(x) x_d)``.  :class:`cooplift.controllers.rosmc.ROSMCLaw`
-adds the integral sliding-mode term through :meth:`CascadedSDRELaw.correction`.
+adds the integral sliding-mode terms (the law's ``sliding`` parameters).  The law is
+the kernel :func:`cooplift.controllers._quad_kernels.cascade_wrench`, which
+:meth:`CascadedSDRELaw.wrench` calls and the compiled engine composes.
 
 Weights (SPEC §4, [P]): per second-order channel ``Q_i = diag(q_p, 0)`` and
 ``R_i = q_p (b_i / w_n^2)^2``, which gives an LQR loop with natural frequency
@@ -40,15 +42,11 @@ import numpy as np
 from cooplift.allocation.moore_penrose import Allocator
 from cooplift.controllers import _quad_kernels as CK
 from cooplift.controllers.sdre import RiccatiGainHold
-from cooplift.errors import ConfigError
-from cooplift.plants.quad_team import (
-    TeamParams,
-    measure_quadrotor,
-    rotation_matrix,
-    structure_from_measurement,
-)
+from cooplift.errors import ConfigError, RiccatiError
+from cooplift.plants import _quad_kernels as PK
+from cooplift.plants.quad_team import TeamParams
 from cooplift.plants.quadrotor import QuadrotorParams, signed_sqrt
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = [
     "CascadedSDRELaw",
@@ -61,9 +59,6 @@ __all__ = [
     "rotational_sdc",
     "translational_sdc",
 ]
-
-ROT = slice(0, 6)
-TRANS = slice(6, 12)
 
 
 @dataclass(frozen=True)
@@ -176,10 +171,6 @@ def rotational_sdc(
     return A, B
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class CascadedSDRELaw:
     """Nominal SDRE cascade producing the wrench of one rigid body.
 
@@ -205,6 +196,15 @@ class CascadedSDRELaw:
     riccati_hold_steps
         Failed Riccati solves that may reuse the last solution before the
         :class:`~cooplift.errors.RiccatiError` propagates.
+    sliding
+        ``(translational, rotational)`` :class:`~cooplift.controllers.rosmc.SlidingParams`
+        of the integral sliding terms (ROSMC), or ``None`` (the nominal cascade).
+
+    Notes
+    -----
+    ``memory`` (layout ``M_*`` of :mod:`cooplift.controllers._quad_kernels`) holds
+    what the law carries from step to step: ``omega_bar``, the sliding surfaces and
+    the desired-rate filter.
     """
 
     name = "sdre"
@@ -220,6 +220,7 @@ class CascadedSDRELaw:
         rate_filter: float = 0.02,
         frozen: bool = False,
         riccati_hold_steps: int = 0,
+        sliding=None,
     ) -> None:
         from cooplift.riccati import WarmCARE, lqr_gain
 
@@ -248,6 +249,8 @@ class CascadedSDRELaw:
             self.Qr[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = q
             self.Rr[i, i] = r
         self.Rr_inv = np.linalg.inv(self.Rr)
+        _, Br = rotational_sdc(np.zeros(6), model, 0.0)  # B_r does not depend on the state
+        self.Br_pinv = np.linalg.pinv(Br)
         self.solver = WarmCARE(6, 3)
         self.hold = RiccatiGainHold(riccati_hold_steps)
         self.frozen = frozen
@@ -255,27 +258,66 @@ class CascadedSDRELaw:
         if frozen:
             A0, B0 = rotational_sdc(np.zeros(6), model, 0.0)
             self._Pr = self.solver.solve(A0, B0, self.Qr, self.Rr)
-        self.omega_bar = 0.0
         self.rate_ff = attitude_rate_feedforward
         if not (math.isfinite(rate_filter) and rate_filter >= 0):
             raise ConfigError(
                 "controller.rate_filter", "a non-negative time constant (s)", rate_filter
             )
         self.rate_filter = rate_filter
-        self._att_prev: tuple[float, float, float] | None = None
-        self._att_rate = np.zeros(2)
+        self.sliding = sliding
+        self.memory = np.zeros(CK.MEM_SIZE)
+        lp = np.zeros(CK.LP_SIZE)
+        lp[CK.L_M], lp[CK.L_G] = model.mass, model.gravity
+        lp[CK.L_SIN_TILT], lp[CK.L_MIN_ACC] = self.sin_tilt, self.min_acc
+        lp[CK.L_IX : CK.L_IZ + 1] = model.inertia
+        lp[CK.L_KA : CK.L_KA + 3] = model.angular_drag
+        lp[CK.L_JR] = model.rotor_inertia
+        lp[CK.L_RATE_FF], lp[CK.L_RATE_FILTER] = float(self.rate_ff), self.rate_filter
+        lp[CK.L_FROZEN] = float(frozen)
+        if sliding is not None:
+            lp[CK.L_ROSMC] = 1.0
+            for sp, ks, eta, phi in zip(sliding, (CK.L_KS_T, CK.L_KS_R),
+                                        (CK.L_ETA_T, CK.L_ETA_R), (CK.L_PHI_T, CK.L_PHI_R)):  # fmt: skip
+                lp[ks], lp[eta : eta + 3], lp[phi] = sp.k_s, sp.eta, sp.boundary_layer
+        self.lp = lp
+        Gt, Gr = np.linalg.pinv(self.Bt), np.linalg.pinv(Br)
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        # the law's constant arrays, in the order of the kernels' arguments
+        self._consts = tuple(f(a) for a in (
+            lp, self.At, self.Bt_pinv, self.Kt, self.At - self.Bt @ self.Kt, Gt, Gt @ self.Bt,
+            self.Qr, self.Rr, self.Rr_inv, self.Br_pinv, Gr, Gr @ Br,
+        ))  # fmt: skip
+        self._A, self._B = np.zeros((6, 6)), np.zeros((6, 3))
+        self._sl = np.zeros(CK.SL_SIZE)
+        self._wsp = np.zeros(CK.WRENCH_WORK)
+        self._LU = np.zeros((3, 3))
         self.diag: dict[str, FloatArray] = {
             "wrench_cmd": np.zeros(4),
             "attitude_ref": np.zeros(3),
             "riccati_held": np.zeros(1),
         }
+        if sliding is not None:
+            for key in ("s_trans", "s_rot", "switch_trans", "switch_rot"):
+                self.diag[key] = np.zeros(3)
 
-    # -------------------------------------------------------------- hooks
-    def correction(
-        self, sub: str, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
-    ) -> FloatArray:
-        """Extra input of subsystem ``sub`` (``"trans"`` or ``"rot"``); zero here."""
-        return np.zeros(B.shape[1])
+    @property
+    def omega_bar(self) -> float:
+        """Total ``sum_q J_r Omega_bar_q / J_r`` [rad/s] of the next step's gyroscopic terms."""
+        return float(self.memory[CK.M_OMEGA_BAR])
+
+    @omega_bar.setter
+    def omega_bar(self, value: float) -> None:
+        self.memory[CK.M_OMEGA_BAR] = value
+
+    @property
+    def P(self) -> FloatArray | None:
+        """The latest rotational Riccati solution (None before the first step)."""
+        return self._Pr
+
+    def set_solution(self, P: FloatArray | None) -> None:
+        """Set the latest solution (a compiled run leaves its last one here)."""
+        if not self.frozen:
+            self._Pr = None if P is None else np.array(P, dtype=float)
 
     # ---------------------------------------------------------------- law
     def _riccati(self, A: FloatArray, B: FloatArray) -> FloatArray:
@@ -285,56 +327,44 @@ class CascadedSDRELaw:
         self.diag["riccati_held"][0] = self.hold.held
         return self._Pr
 
-    def _desired_rates(self, t: float, phi_d: float, theta_d: float) -> tuple[float, float]:
-        if not self.rate_ff:
-            return 0.0, 0.0
-        if self._att_prev is not None and t > self._att_prev[0]:
-            dt = t - self._att_prev[0]
-            raw = np.array([phi_d - self._att_prev[1], theta_d - self._att_prev[2]]) / dt
-            self._att_rate = self._att_rate + dt / (self.rate_filter + dt) * (raw - self._att_rate)
-        self._att_prev = (t, phi_d, theta_d)
-        return float(self._att_rate[0]), float(self._att_rate[1])
-
     def wrench(self, t: float, z: FloatArray, ref: Reference) -> FloatArray:
         """Wrench ``(F, tau_phi, tau_theta, tau_psi)`` for Euler state ``z`` and a pose
-        reference ``(x, y, z, psi)`` with rates and accelerations."""
-        m, g = self.model.mass, self.model.gravity
-        p, dp, ddp = ref.position, ref.velocity, ref.acceleration
-        # ---- translational (order z, x, y)
-        xd = np.array([p[2], dp[2], p[0], dp[0], p[1], dp[1]])
-        xd_dot = np.array([dp[2], ddp[2], dp[0], ddp[0], dp[1], ddp[1]])
-        et = z[TRANS] - xd
-        v = self.Bt_pinv @ (xd_dot - self.At @ xd) - self.Kt @ et
-        v = v + self.correction("trans", t, et, self.At, self.Bt, self.Kt)
-        phi, theta = z[0], z[2]
-        acc_z = max(v[0] + g, self.min_acc)
-        F = m * acc_z / max(math.cos(phi) * math.cos(theta), 0.2)
-        ux, uy = m * v[1] / F, m * v[2] / F
-        psi_d = p[3]
-        sps, cps = math.sin(psi_d), math.cos(psi_d)
-        s_phi = float(np.clip(ux * sps - uy * cps, -self.sin_tilt, self.sin_tilt))
-        phi_d = math.asin(s_phi)
-        s_th = float(
-            np.clip((ux * cps + uy * sps) / math.cos(phi_d), -self.sin_tilt, self.sin_tilt)
-        )
-        theta_d = math.asin(s_th)
-        # ---- rotational
-        xr = z[ROT]
-        dphi_d, dtheta_d = self._desired_rates(t, phi_d, theta_d)
-        xrd = np.array([phi_d, dphi_d, theta_d, dtheta_d, psi_d, dp[3]])
-        xrd_dot = np.array([dphi_d, 0.0, dtheta_d, 0.0, dp[3], ddp[3]])
-        er = xr - xrd
-        er[4] = _wrap(er[4])
-        A, B = rotational_sdc(xr, self.model, self.omega_bar)
+        reference ``(x, y, z, psi)`` with rates and accelerations
+        (:func:`cooplift.controllers._quad_kernels.cascade_wrench`)."""
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        z = f(z)
+        A, B = self._A, self._B
+        CK.law_sdc(z, self.memory, self.lp, A, B)
         P = self._riccati(A, B)
-        K = self.Rr_inv @ (B.T @ P)
-        Bp = np.linalg.pinv(B)
-        tau = Bp @ (xrd_dot - A @ xrd) - K @ er
-        tau = tau + self.correction("rot", t, er, A, B, K)
-        U = np.array([F, tau[0], tau[1], tau[2]])
+        c = self._consts
+        U, att = np.empty(4), np.empty(3)
+        CK.cascade_wrench(float(t), z, self.memory, P, A, B, f(ref.position), f(ref.velocity),
+                          f(ref.acceleration), c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[9],
+                          c[10], c[11], c[12], U, att, self._sl, self._wsp, self._LU)  # fmt: skip
         self.diag["wrench_cmd"] = U
-        self.diag["attitude_ref"] = np.array([phi_d, theta_d, psi_d])
+        self.diag["attitude_ref"] = att
+        if self.sliding is not None:
+            for key, at in (("s_trans", CK.SL_S_T), ("s_rot", CK.SL_S_R),
+                            ("switch_trans", CK.SL_SW_T), ("switch_rot", CK.SL_SW_R)):  # fmt: skip
+                self.diag[key] = self._sl[at : at + 3].copy()
         return U
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`kernel_params` returns None (empty if it does not)."""
+        base = CascadedSDRELaw
+        for name in ("wrench", "_riccati"):
+            if getattr(type(self), name) is not getattr(base, name):
+                return f"{type(self).__qualname__} overrides {name}()"
+        return ""
+
+    def kernel_params(self) -> tuple | None:
+        """The constant arrays of :func:`cooplift.controllers._quad_kernels.team_update`
+        (``lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz``), or None
+        when this law is not the kernel's (a subclass that changes the law)."""
+        if self.compiled_reason():
+            return None
+        Pfz = self._Pr if self.frozen else np.zeros((6, 6))
+        return (*self._consts, np.ascontiguousarray(Pfz, dtype=float))
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
@@ -414,15 +444,6 @@ class SensorNoise:
         return any(v > 0 for v in (self.position, self.velocity, self.attitude, self.rate))
 
 
-def _small_rotation(v: FloatArray) -> FloatArray:
-    a = float(np.linalg.norm(v))
-    if a == 0.0:
-        return np.eye(3)
-    k = v / a
-    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(a) * Kx + (1 - math.cos(a)) * (Kx @ Kx)
-
-
 class DecentralisedTeamController:
     """SPEC §2 A2: each quadrotor controls the structure from its own measurement.
 
@@ -473,62 +494,55 @@ class DecentralisedTeamController:
         self.centralised = centralised
         n_laws = self.n if self.noise is not None and not centralised else 1
         self.laws = [make_law() for _ in range(n_laws)]
-        self.com = team.com_offset
+        self.com = np.ascontiguousarray(team.com_offset, dtype=float)
+        self._has_com = bool(np.any(self.com))
         self._diag: dict[str, FloatArray] = {}
+        # the sensing model's arrays: attachments, yaw rotations, noise levels
+        self._rq = np.ascontiguousarray(self.r, dtype=float)
+        self._Rzq = np.zeros((self.n, 3, 3))
+        for q, a in enumerate(self.yaw):
+            c, s = math.cos(float(a)), math.sin(float(a))
+            self._Rzq[q] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        nz = self.noise
+        self._sig = (
+            np.array([nz.position, nz.velocity, nz.attitude, nz.rate]) if nz else np.zeros(4)
+        )
+        self._no_noise = np.zeros((4, 3))
+        self._sense = np.zeros(PK.SENSE_WORK)
+        self._uq, self._ws = np.zeros(4), np.zeros(4)
 
-    def _team_omega_bar(self, U: FloatArray) -> float:
-        """``sum_q (w1 - w2 + w3 - w4)`` of the rotor speeds the split of ``U`` gives."""
-        total = 0.0
-        for q in range(self.n):
-            w = signed_sqrt(self.allocator.rotor_speed_squares(q, self.allocator.share(q, U)))
-            total += float(w[0] - w[1] + w[2] - w[3])
-        return total
-
-    def _measured_structure(self, x: FloatArray, q: int) -> FloatArray:
-        p, v, R, w = measure_quadrotor(x, self.r[q], self.yaw[q])
+    def _structure_state(self, x: FloatArray, ll: int) -> FloatArray:
+        """The structure's Euler state as law ``ll``'s vehicle measures it (SPEC §2 A2)."""
+        z = np.empty(12)
+        if self.centralised:
+            PK.euler_state(x, np.empty(3), z)
+            return z
+        nz = self._no_noise
         if self.noise is not None:
-            nz = self.noise
-            rng = self.rng
-            p = p + nz.position * rng.standard_normal(3)
-            v = v + nz.velocity * rng.standard_normal(3)
-            R = R @ _small_rotation(nz.attitude * rng.standard_normal(3))
-            w = w + nz.rate * rng.standard_normal(3)
-        return structure_from_measurement(p, v, R, w, self.r[q], self.yaw[q])
-
-    def _com_reference(self, x: FloatArray, ref: Reference) -> Reference:
-        """The payload-centre reference shifted to the composite centre of mass."""
-        if not np.any(self.com):
-            return ref
-        pos = ref.position.copy()
-        pos[:3] = pos[:3] + rotation_matrix(x[6:10]) @ self.com
-        return Reference(pos, ref.velocity, ref.acceleration, ref.task)
+            nz = self.rng.standard_normal(12).reshape(4, 3)
+        PK.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
+                              self.noise is not None, z, self._sense)  # fmt: skip
+        return z
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        ref = self._com_reference(state, reference)
-        cmd = np.zeros(4 * self.n)
-        U_all = []
-        if len(self.laws) == 1:
-            if self.centralised:
-                from cooplift.plants.quad_team import team_euler_state
-
-                z = team_euler_state(state)
-            else:
-                z = self._measured_structure(state, 0)
-            U = self.laws[0].wrench(t, z, ref)
-            U_all = [U] * self.n
-        else:
-            for q in range(self.n):
-                U_all.append(self.laws[q].wrench(t, self._measured_structure(state, q), ref))
-        for q in range(self.n):
-            u_q = self.allocator.share(q, U_all[q])
-            cmd[4 * q : 4 * q + 4] = signed_sqrt(self.allocator.rotor_speed_squares(q, u_q))
+        x = np.ascontiguousarray(state, dtype=float)
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        rpos = np.empty(4)
+        CK.com_reference(x, f(reference.position), self.com, self._has_com, np.empty((3, 3)),
+                         rpos)  # fmt: skip
+        ref = Reference(rpos, f(reference.velocity), f(reference.acceleration), reference.task)
+        U_all = np.empty((len(self.laws), 4))
+        for ll, law in enumerate(self.laws):
+            U_all[ll] = law.wrench(t, self._structure_state(x, ll), ref)
+        cmd = np.empty(4 * self.n)
+        op, ginv, uq, ws = self.allocator.operator, self.allocator.gamma_inv, self._uq, self._ws
+        CK.team_commands(op, ginv, U_all, cmd, uq, ws)
         # gyroscopic coefficient of the next step: every vehicle knows the allocation, so
         # it computes the whole team's sum of Omega_bar from its own wrench, no messages
-        for k, law in enumerate(self.laws):
-            law.omega_bar = self._team_omega_bar(U_all[k])
+        for ll, law in enumerate(self.laws):
+            law.omega_bar = CK.team_omega_bar(op, ginv, U_all[ll], uq, ws)
         diag = dict(self.laws[0].diagnostics)
-        U_arr = np.array(U_all)
-        diag["wrench_spread"] = np.max(U_arr, axis=0) - np.min(U_arr, axis=0)
+        diag["wrench_spread"] = np.max(U_all, axis=0) - np.min(U_all, axis=0)
         self._diag = diag
         return cmd
 
@@ -536,3 +550,107 @@ class DecentralisedTeamController:
     def diagnostics(self) -> Mapping[str, FloatArray]:
         """Law diagnostics of quadrotor 0 plus the spread of ``U^(q)`` across quadrotors."""
         return self._diag
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if type(self).update is not DecentralisedTeamController.update:
+            return f"{type(self).__qualname__} overrides update()"
+        for law in self.laws:
+            why = getattr(law, "compiled_reason", None)
+            if not callable(why) or not callable(getattr(law, "kernel_params", None)):
+                return f"its law {type(law).__qualname__} offers no kernel parameters"
+            if why():
+                return f"its law: {why()}"
+        first = self.laws[0].kernel_params()
+        for law in self.laws[1:]:
+            if not all(np.array_equal(a, b) for a, b in zip(first, law.kernel_params())):
+                return "its vehicles' laws have different parameters"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The team kernel (:func:`cooplift.controllers._quad_kernels.team_update`).
+
+        Offered when every law is the kernel's cascade (SDRE, ROSMC or the hover LQR).
+        The kernel runs each law's warm Riccati step on a stacked copy of the law's own
+        solver state; a step it cannot accept is solved in Python (``on_request``: the
+        solver's cold path and the law's gain-hold policy), and the sensor normals are
+        drawn from this controller's generator in the Python loop's order.  ``finish``
+        leaves the laws' memory, solutions and solver counters where the Python loop would.
+        """
+        if self.compiled_reason():
+            return None
+        laws, nl = self.laws, len(self.laws)
+        solvers = [law.solver for law in laws]
+        st = [s.kernel_state() for s in solvers]
+        if any(a[0].shape != st[0][0].shape or a[1].shape != st[0][1].shape for a in st):
+            return None
+        z = np.zeros
+        noisy = self.noise is not None and not self.centralised
+        tr = z(CK.TEAM_SIZE)
+        tr[CK.T_CENTRAL], tr[CK.T_HAS_COM], tr[CK.T_NOISY] = self.centralised, self._has_com, noisy
+        k = dict(
+            FS=np.array([a[0] for a in st]), IST=np.array([a[1] for a in st]),
+            mem=np.array([law.memory for law in laws]), mode=z(nl, dtype=np.int64),
+            held=z(nl), Plast=z((nl, 6, 6)), Phold=z((nl, 6, 6)), A=z((nl, 6, 6)),
+            B=z((nl, 6, 3)), cnt=z((nl, 3), dtype=np.int64),
+            NZ=z((256 if noisy else 1, nl, 4, 3)), nzk=np.array([256 if noisy else 0]),
+            Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)),
+            wk=z(CK.TEAM_WORK),
+        )  # fmt: skip
+        solved = [law.P is not None and not law.frozen for law in laws]
+        for ll, law in enumerate(laws):
+            if solved[ll]:
+                k["Plast"][ll] = law.P
+
+        def serve(code: int, t: float) -> None:
+            if code == CK.REQUEST_NOISE:
+                k["NZ"][:] = self.rng.standard_normal(k["NZ"].size).reshape(k["NZ"].shape)
+                k["nzk"][0] = 0
+                return
+            ll = code - CK.REQUEST_SOLVE
+            law, (fs, ist, _) = laws[ll], st[ll]
+            fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
+            last = k["Plast"][ll].copy() if solved[ll] else None
+            try:
+                law.solver.solve_with_gain(k["A"][ll].copy(), k["B"][ll].copy(), law.Qr, law.Rr,
+                                           copy=False)  # fmt: skip
+            except RiccatiError as err:
+                k["FS"][ll], k["IST"][ll] = fs, ist
+                k["Phold"][ll] = law.hold.on_failure(err, last)  # re-raises when it may not hold
+                k["mode"][ll], k["held"][ll] = CK.MODE_HELD, float(law.hold.held)
+                return
+            k["FS"][ll], k["IST"][ll] = fs, ist
+            law.hold.on_success()
+            solved[ll] = True
+            k["mode"][ll], k["held"][ll] = CK.MODE_SOLVED, 0.0
+
+        def finish() -> None:
+            for ll, law in enumerate(laws):
+                fs, ist, _ = st[ll]
+                fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
+                law.memory[:] = k["mem"][ll]
+                if solved[ll]:
+                    law.set_solution(k["Plast"][ll])
+                stats = law.solver.stats
+                stats.calls += int(k["cnt"][ll, CK.C_CALLS])
+                stats.newton_iterations += int(k["cnt"][ll, CK.C_ITS])
+                stats.factorisations += int(k["cnt"][ll, CK.C_FACT])
+
+        diag = {"wrench_cmd": 4, "attitude_ref": 3, "riccati_held": 1}
+        if laws[0].lp[CK.L_ROSMC] != 0.0:
+            diag.update(s_trans=3, s_rot=3, switch_trans=3, switch_rot=3)
+        diag["wrench_spread"] = 4
+        team = (tr, self._rq, self._Rzq, self.com, self.allocator.operator,
+                self.allocator.gamma_inv, self._sig)  # fmt: skip
+        names = ("FS", "IST", "mem", "mode", "held", "Plast", "Phold", "A", "B", "cnt", "NZ",
+                 "nzk", "Z", "Ul", "att", "sl", "wk")  # fmt: skip
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._quad_kernels:team_update"},
+            params=(*laws[0].kernel_params(), *team),
+            state=tuple(k[n] for n in names),
+            diagnostics=diag,
+            on_request=serve,
+            finish=finish,
+        )

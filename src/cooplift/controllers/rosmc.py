@@ -25,11 +25,11 @@ counterpart of the one above.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from cooplift.controllers import _rosmc_kernels as RK
 from cooplift.controllers.quad_sdre import CascadedSDRELaw, EulerModel, SDREWeights
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray
@@ -80,36 +80,42 @@ class SlidingParams:
 
 
 class IntegralSlidingSurface:
-    """The SDRE-designed integral surface of one subsystem (discrete accumulation)."""
+    """The SDRE-designed integral surface of one subsystem (discrete accumulation).
+
+    Its memory (layout ``S_*`` of :mod:`cooplift.controllers._rosmc_kernels`) is
+    ``memory``; :func:`~cooplift.controllers._rosmc_kernels.sliding_input` is the law.
+    """
 
     def __init__(self, params: SlidingParams) -> None:
         self.params = params
-        self.e0: FloatArray | None = None
-        self.integral: FloatArray | None = None
-        self.t_prev: float | None = None
-        self.prev_rate: FloatArray | None = None
+        self.memory = np.zeros(RK.SURF_SIZE)
         self.s = np.zeros(3)
         self.switching = np.zeros(3)
+        self._work = (np.zeros(6), np.zeros(3), np.zeros((3, 3)))
+
+    def _field(self, at: int, size: int) -> FloatArray | None:
+        return self.memory[at : at + size].copy() if self.memory[RK.S_STARTED] else None
+
+    @property
+    def e0(self) -> FloatArray | None:
+        """The error at the first step (None before it)."""
+        return self._field(RK.S_E0, 6)
+
+    @property
+    def integral(self) -> FloatArray | None:
+        """The accumulated ``int (A - B K) e`` (None before the first step)."""
+        return self._field(RK.S_INTEGRAL, 6)
 
     def input(
         self, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
     ) -> FloatArray:
         """Switching input ``-(G B)^-1 [k_s s + eta sat(s/Phi)]`` at time ``t``."""
-        if self.e0 is None:
-            self.e0 = e.copy()
-            self.integral = np.zeros_like(e)
-        else:
-            dt = t - self.t_prev
-            self.integral = self.integral + dt * self.prev_rate
-        self.t_prev = t
-        self.prev_rate = (A - B @ K) @ e
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         G = np.linalg.pinv(B)
-        s = G @ (e - self.e0 - self.integral)
         p = self.params
-        sw = p.k_s * s + p.eta * np.clip(s / p.boundary_layer, -1.0, 1.0)
-        self.s = s
-        self.switching = -np.linalg.solve(G @ B, sw)
-        return self.switching
+        RK.sliding_input(self.memory, 0, float(t), f(e), f(A - B @ K), f(G), f(G @ B), p.k_s,
+                         f(p.eta), p.boundary_layer, self.s, self.switching, *self._work)  # fmt: skip
+        return self.switching.copy()
 
 
 class ROSMCLaw(CascadedSDRELaw):
@@ -122,6 +128,9 @@ class ROSMCLaw(CascadedSDRELaw):
     translational, rotational
         Switching parameters of the position (units of m/s for ``s``, m/s^2 for
         ``eta``) and attitude (N m s for ``s``, N m for ``eta``) subsystems.
+
+    The surfaces live in the law's ``memory`` (the kernel
+    :func:`cooplift.controllers._quad_kernels.cascade_wrench` runs them).
     """
 
     name = "rosmc"
@@ -135,28 +144,8 @@ class ROSMCLaw(CascadedSDRELaw):
         rotational: SlidingParams | None = None,
         **kwargs,
     ) -> None:
-        super().__init__(model, weights, **kwargs)
-        self.surfaces = {
-            "trans": IntegralSlidingSurface(translational or SlidingParams()),
-            "rot": IntegralSlidingSurface(rotational or SlidingParams()),
-        }
-        self.diag["s_trans"] = np.zeros(3)
-        self.diag["s_rot"] = np.zeros(3)
-        self.diag["switch_trans"] = np.zeros(3)
-        self.diag["switch_rot"] = np.zeros(3)
-
-    def correction(
-        self, sub: str, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
-    ) -> FloatArray:
-        surf = self.surfaces[sub]
-        u = surf.input(t, e, A, B, K)
-        self.diag[f"s_{sub}"] = surf.s.copy()
-        self.diag[f"switch_{sub}"] = u.copy()
-        return u
-
-    @property
-    def diagnostics(self) -> Mapping[str, FloatArray]:
-        return self.diag
+        sliding = (translational or SlidingParams(), rotational or SlidingParams())
+        super().__init__(model, weights, sliding=sliding, **kwargs)
 
 
 def chattering_index(u: FloatArray, dt: float) -> float:

@@ -22,8 +22,9 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 
+from cooplift.disturbances import _kernels as DK
 from cooplift.errors import ConfigError
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = ["DrydenTurbulence"]
 
@@ -101,17 +102,25 @@ class DrydenTurbulence:
             self._C.append(gain * C)
             # start in the stationary distribution
             self._x.append(np.linalg.cholesky(Pss) @ rng.standard_normal(n))
-        self._samples: list[FloatArray] = [self._output()]
+        self._table = np.zeros((64, 3))
+        self._table[0] = self._output()
+        self._n = 1  # samples drawn so far
 
     def _output(self) -> FloatArray:
         return np.array([(self._C[i] @ self._x[i]).item() for i in range(3)])
 
     def _extend(self, k: int) -> None:
-        while len(self._samples) <= k:
+        """Draw the samples up to index ``k`` (the table grows by doubling)."""
+        if k >= self._table.shape[0]:
+            grown = np.zeros((max(2 * self._table.shape[0], k + 1), 3))
+            grown[: self._n] = self._table[: self._n]
+            self._table = grown
+        while self._n <= k:
             for i in range(3):
                 n = self._x[i].shape[0]
                 self._x[i] = self._Ad[i] @ self._x[i] + self._Ld[i] @ self.rng.standard_normal(n)
-            self._samples.append(self._output())
+            self._table[self._n] = self._output()
+            self._n += 1
 
     def sample_table(self, t_end: float) -> FloatArray:
         """The samples on the grid ``k dt`` covering ``[0, t_end]`` (K, 3), drawn now if needed.
@@ -120,12 +129,29 @@ class DrydenTurbulence:
         reading the table (e.g. the compiled loop) gives the values ``force`` returns.
         """
         self._extend(math.floor(max(t_end, 0.0) / self.dt) + 1)
-        return np.array(self._samples, dtype=float)
+        return self._table[: self._n].copy()
 
     def force(self, t: float, state: FloatArray) -> FloatArray:
         """Turbulent wind velocity at time ``t >= 0`` [m/s]."""
-        s = max(t, 0.0) / self.dt
-        k = math.floor(s)
-        self._extend(k + 1)
-        a = s - k
-        return (1.0 - a) * self._samples[k] + a * self._samples[k + 1]
+        self._extend(math.floor(max(t, 0.0) / self.dt) + 1)
+        out = np.empty(3)
+        DK.turbulence(self._table, self.dt, float(t), out)
+        return out
+
+    def kernel_record(self) -> FloatArray:
+        """Record of :func:`cooplift.disturbances._kernels.wind_velocity` (turbulence on)."""
+        rec = np.zeros(DK.WIND_SIZE)
+        rec[DK.W_TURB], rec[DK.W_DT] = 1.0, self.dt
+        return rec
+
+    def compiled(self, horizon: float | None = None) -> KernelSpec | None:
+        """The wind kernel on the samples covering ``[0, horizon]`` [s], drawn now from this
+        disturbance's own generator (the engine passes the run's length)."""
+        if horizon is None:
+            return None
+        from cooplift.disturbances.wind import wind_spec
+
+        return wind_spec(self.kernel_record(), self.sample_table(horizon + 2.0 * self.dt))
+
+    def compiled_reason(self) -> str:
+        return "its samples need the run's horizon (compiled(horizon=...))"

@@ -9,9 +9,29 @@ import numpy as np
 
 from cooplift.disturbances import _kernels as DK
 from cooplift.errors import ConfigError
-from cooplift.protocols import Disturbance, FloatArray
+from cooplift.protocols import Disturbance, FloatArray, KernelSpec
 
 __all__ = ["ConstantWind", "DiscreteGust", "SumWind"]
+
+
+def wind_spec(rec: FloatArray, table: FloatArray | None = None) -> KernelSpec:
+    """The compiled form of a wind record (:func:`cooplift.disturbances._kernels.wind_velocity`)."""
+    tab = np.zeros((2, 3)) if table is None else np.ascontiguousarray(table, dtype=float)
+    return KernelSpec(
+        "disturbance",
+        {"force": "cooplift.disturbances._kernels:wind_velocity"},
+        params=(rec, tab),
+        state=(np.zeros(3),),
+    )
+
+
+def _record(**fields: float | Sequence[float]) -> FloatArray:
+    rec = np.zeros(DK.WIND_SIZE)
+    for name, value in fields.items():
+        at = getattr(DK, name)
+        v = np.atleast_1d(np.asarray(value, dtype=float))
+        rec[at : at + v.size] = v
+    return rec
 
 
 def _vec3(v: Sequence[float], field: str) -> FloatArray:
@@ -30,6 +50,13 @@ class ConstantWind:
     def force(self, t: float, state: FloatArray) -> FloatArray:
         """Wind velocity [m/s]."""
         return self.velocity
+
+    def kernel_record(self) -> FloatArray:
+        """Record of :func:`cooplift.disturbances._kernels.wind_velocity`."""
+        return _record(W_CONST=self.velocity)
+
+    def compiled(self) -> KernelSpec:
+        return wind_spec(self.kernel_record())
 
 
 class DiscreteGust:
@@ -82,6 +109,14 @@ class DiscreteGust:
         """Wind velocity [m/s]."""
         return self.profile(t) * self.amplitude
 
+    def kernel_record(self) -> FloatArray:
+        """Record of :func:`cooplift.disturbances._kernels.wind_velocity`."""
+        return _record(W_AMP=self.amplitude, W_T0=self.start, W_TG=self.rise_time,
+                       W_T1=self.end, W_GUST=1.0)  # fmt: skip
+
+    def compiled(self) -> KernelSpec:
+        return wind_spec(self.kernel_record())
+
 
 class SumWind:
     """Sum of several wind models (e.g. gust plus turbulence)."""
@@ -95,3 +130,36 @@ class SumWind:
         for p in self.parts:
             out = out + p.force(t, state)
         return out
+
+    def _records(self) -> list[FloatArray] | None:
+        recs = [getattr(p, "kernel_record", None) for p in self.parts]
+        return [r() for r in recs] if all(callable(r) for r in recs) else None
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        recs = self._records()
+        if recs is None:
+            return "not all its parts are wind models with a kernel record"
+        turb = [r[DK.W_TURB] != 0.0 for r in recs]
+        gust = [r[DK.W_GUST] != 0.0 for r in recs]
+        steady = [not (a or b) for a, b in zip(turb, gust)]
+        if sum(turb) > 1 or sum(gust) > 1 or sum(steady) > 1:
+            return "it sums more than one wind of a kind (constant, gust, turbulence)"
+        if len(recs) > 2 and any(turb[:-1]):
+            return "its turbulence is not its last part (the kernel adds it last)"
+        return ""
+
+    def compiled(self, horizon: float | None = None) -> KernelSpec | None:
+        """One :func:`~cooplift.disturbances._kernels.wind_velocity` record for the sum
+        (at most one constant wind, one gust and one turbulence, added in the order the
+        Python sum adds them); ``horizon`` [s] as for :class:`DrydenTurbulence`."""
+        if self.compiled_reason():
+            return None
+        table = None
+        for p in self.parts:
+            sample = getattr(p, "sample_table", None)
+            if callable(sample):
+                if horizon is None:
+                    return None
+                table = p.compiled(horizon=horizon).params[1]
+        return wind_spec(np.sum(self._records(), axis=0), table)

@@ -150,4 +150,191 @@ def team_derivative(
     xd[2] = x[5]
 
 
+@njit(cache=True)
+def euler_rates(phi, theta, w, out):
+    """``E(phi, theta) @ w`` (ZYX Euler-angle rates of the body rates ``w``) into ``out``."""
+    sp = math.sin(phi)
+    cp = math.cos(phi)
+    tt = math.tan(theta)
+    ct = math.cos(theta)
+    out[0] = w[0] + sp * tt * w[1] + cp * tt * w[2]
+    out[1] = cp * w[1] - sp * w[2]
+    out[2] = sp / ct * w[1] + cp / ct * w[2]
+
+
+@njit(cache=True)
+def _pack_euler(phi, theta, psi, rates, p, v, z):
+    """SPEC §1 order ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]`` into ``z``."""
+    z[0] = phi
+    z[1] = rates[0]
+    z[2] = theta
+    z[3] = rates[1]
+    z[4] = psi
+    z[5] = rates[2]
+    z[6] = p[2]
+    z[7] = v[2]
+    z[8] = p[0]
+    z[9] = v[0]
+    z[10] = p[1]
+    z[11] = v[1]
+
+
+@njit(cache=True)
+def euler_state(x, rates, z):
+    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,); ``rates`` (3,) workspace."""
+    nrm = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    w = x[6] / nrm
+    qx = x[7] / nrm
+    qy = x[8] / nrm
+    qz = x[9] / nrm
+    phi = math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    theta = math.asin(max(-1.0, min(1.0, 2 * (w * qy - qz * qx))))
+    psi = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    euler_rates(phi, theta, x[10:13], rates)
+    _pack_euler(phi, theta, psi, rates, x[0:3], x[3:6], z)
+
+
+@njit(cache=True)
+def measure(x, r, Rz, pq, vq, Rq, wq, R, t1, t2):
+    """What the quadrotor at ``r`` (frame B, from the COM) with yaw rotation ``Rz`` measures:
+    its world position ``pq``, velocity ``vq``, rotation ``Rq = R Rz`` and body rates
+    ``wq = Rz' w``.  ``R`` (3, 3), ``t1``, ``t2`` (3,) are workspaces."""
+    rotation(x[6:10], R)
+    w = x[10:13]
+    mv3(R, r, t1)
+    cross3(w, r, t2)
+    for i in range(3):
+        pq[i] = x[i] + t1[i]
+    mv3(R, t2, t1)
+    for i in range(3):
+        vq[i] = x[3 + i] + t1[i]
+        for j in range(3):
+            Rq[i, j] = R[i, 0] * Rz[0, j] + R[i, 1] * Rz[1, j] + R[i, 2] * Rz[2, j]
+    for i in range(3):
+        wq[i] = Rz[0, i] * w[0] + Rz[1, i] * w[1] + Rz[2, i] * w[2]
+
+
+@njit(cache=True)
+def small_rotation(v, M):
+    """``I + sin(a) K + (1 - cos a) K^2`` of the rotation vector ``v`` (``a = |v|``) into ``M``."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = 1.0 if i == j else 0.0
+    if a == 0.0:
+        return
+    k0 = v[0] / a
+    k1 = v[1] / a
+    k2 = v[2] / a
+    sa = math.sin(a)
+    ca = 1 - math.cos(a)
+    K = ((0.0, -k2, k1), (k2, 0.0, -k0), (-k1, k0, 0.0))
+    for i in range(3):
+        for j in range(3):
+            kk = K[i][0] * K[0][j] + K[i][1] * K[1][j] + K[i][2] * K[2][j]
+            M[i, j] = (M[i, j] + sa * K[i][j]) + ca * kk
+
+
+@njit(cache=True)
+def add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1):
+    """Perturb a measurement: ``sig`` = standard deviations (position, velocity,
+    attitude, rate), ``nz`` (4, 3) standard normals; the attitude error is the
+    small rotation ``Rq <- Rq exp(sig_att nz[2])``."""
+    for j in range(3):
+        pq[j] = pq[j] + sig[0] * nz[0, j]
+        vq[j] = vq[j] + sig[1] * nz[1, j]
+        t1[j] = sig[2] * nz[2, j]
+    small_rotation(t1, Rs)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = Rq[i, 0] * Rs[0, j] + Rq[i, 1] * Rs[1, j] + Rq[i, 2] * Rs[2, j]
+    for i in range(3):
+        for j in range(3):
+            Rq[i, j] = R[i, j]
+    for j in range(3):
+        wq[j] = wq[j] + sig[3] * nz[3, j]
+
+
+@njit(cache=True)
+def structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3):
+    """Invert :func:`measure`: the structure's Euler state (SPEC §1 order) into ``z`` as the
+    quadrotor reconstructs it (SPEC §2 A2); ``R`` (3, 3), ``w``, ``t1..t3`` (3,) workspaces."""
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = Rq[i, 0] * Rz[j, 0] + Rq[i, 1] * Rz[j, 1] + Rq[i, 2] * Rz[j, 2]
+    mv3(Rz, wq, w)
+    mv3(R, r, t1)
+    cross3(w, r, t2)
+    for i in range(3):
+        t3[i] = pq[i] - t1[i]  # structure position
+    mv3(R, t2, t1)
+    for i in range(3):
+        t2[i] = vq[i] - t1[i]  # structure velocity
+    phi = math.atan2(R[2, 1], R[2, 2])
+    theta = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    psi = math.atan2(R[1, 0], R[0, 0])
+    euler_rates(phi, theta, w, t1)
+    _pack_euler(phi, theta, psi, t1, t3, t2, z)
+
+
+#: Float workspace entries of :func:`measured_structure`.
+SENSE_WORK = 54
+
+
+@njit(cache=True)
+def measured_structure(x, r, Rz, sig, nz, noisy, z, wk):
+    """The structure's Euler state as the quadrotor at ``r`` (yaw rotation ``Rz``)
+    reconstructs it from its own, optionally noisy (``sig``, ``nz``: :func:`add_noise`),
+    measurement, into ``z`` (12,); ``wk`` holds :data:`SENSE_WORK` floats."""
+    R = wk[0:9].reshape((3, 3))
+    Rq = wk[9:18].reshape((3, 3))
+    Rs = wk[18:27].reshape((3, 3))
+    pq = wk[27:30]
+    vq = wk[30:33]
+    wq = wk[33:36]
+    t1 = wk[36:39]
+    t2 = wk[39:42]
+    t3 = wk[42:45]
+    w = wk[45:48]
+    measure(x, r, Rz, pq, vq, Rq, wq, R, t1, t2)
+    if noisy:
+        add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1)
+    structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3)
+
+
+# --------------------------------------------------------- standard plant slots
+#: Float workspace entries of the plant slots for ``nb`` bodies (quadrotors + payload).
+def plant_work(nb: int) -> int:
+    return 48 + 7 * nb
+
+
+@njit(cache=True)
+def plant_derivative(t, x, u, d, xdot, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                     yrot_t, wmax, poff, wk):  # fmt: skip
+    """Standard ``derivative`` slot of :class:`~cooplift.plants.quad_team.QuadTeam`
+    (``d`` = the world-frame wind velocity)."""
+    team_derivative(x, u, d, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wk,
+                    xdot)  # fmt: skip
+
+
+@njit(cache=True)
+def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                  yrot_t, wmax, poff, wk):  # fmt: skip
+    """Standard ``actuate`` slot: every rotor speed clipped to ``[0, omega_max]``."""
+    for j in range(u_cmd.shape[0]):
+        u_app[j] = min(max(u_cmd[j], 0.0), wmax[j])
+        lo[j] = 0.0
+        hi[j] = wmax[j]
+
+
+@njit(cache=True)
+def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
+               wk):  # fmt: skip
+    """Standard ``task`` slot: the payload centre ``p + R poff`` in the world frame."""
+    R = wk[0:9].reshape((3, 3))
+    rotation(x[6:10], R)
+    for j in range(3):
+        y[j] = x[j] + (R[j, 0] * poff[0] + R[j, 1] * poff[1] + R[j, 2] * poff[2])
+
+
 _kernelcache.refresh(globals())

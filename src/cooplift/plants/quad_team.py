@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from cooplift.errors import ConfigError
 from cooplift.plants import _quad_kernels as QK
 from cooplift.plants.quadrotor import QuadrotorParams, rotor_mapping
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
     "Attachment",
@@ -356,18 +356,9 @@ def team_state(
 def team_euler_state(x: FloatArray) -> FloatArray:
     """The team state in the SPEC §1 Euler order
     ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]``."""
-    phi, theta, psi = euler_from_quaternion(x[Q])
-    rates = euler_rate_matrix(phi, theta) @ x[W]
-    p, v = x[P], x[V]
-    return np.array(
-        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
-    )
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    z = np.empty(12)
+    QK.euler_state(np.asarray(x, float), np.empty(3), z)
+    return z
 
 
 def team_derivative(
@@ -400,12 +391,12 @@ def measure_quadrotor(x: FloatArray, r: FloatArray, yaw: float) -> tuple[FloatAr
     """What quadrotor at ``r`` (from the COM, frame B) with yaw offset ``yaw`` measures.
 
     Returns its own world position, world velocity, rotation matrix and body
-    rates in its own frame.
+    rates in its own frame (:func:`cooplift.plants._quad_kernels.measure`).
     """
-    R = rotation_matrix(x[Q])
-    w = x[W]
-    Rz = _rz(yaw)
-    return x[P] + R @ r, x[V] + R @ _cross(w, r), R @ Rz, Rz.T @ w
+    pq, vq, Rq, wq = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3)
+    QK.measure(np.asarray(x, float), np.asarray(r, float), _rz(yaw), pq, vq, Rq, wq,
+               np.empty((3, 3)), np.empty(3), np.empty(3))  # fmt: skip
+    return pq, vq, Rq, wq
 
 
 def structure_from_measurement(
@@ -413,18 +404,11 @@ def structure_from_measurement(
 ) -> FloatArray:
     """Invert :func:`measure_quadrotor`: the structure's Euler state (SPEC §1 order)
     as quadrotor ``q`` reconstructs it from its own measurement (SPEC §2 A2)."""
-    Rz = _rz(yaw)
-    R = R_q @ Rz.T
-    w = Rz @ w_q
-    p = p_q - R @ r
-    v = v_q - R @ _cross(w, r)
-    phi = math.atan2(R[2, 1], R[2, 2])
-    theta = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    psi = math.atan2(R[1, 0], R[0, 0])
-    rates = euler_rate_matrix(phi, theta) @ w
-    return np.array(
-        [phi, rates[0], theta, rates[1], psi, rates[2], p[2], v[2], p[0], v[0], p[1], v[1]]
-    )
+    z = np.empty(12)
+    f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    QK.structure_state(f(p_q), f(v_q), f(R_q), f(w_q), f(r), _rz(yaw), z, np.empty((3, 3)),
+                       *(np.empty(3) for _ in range(4)))  # fmt: skip
+    return z
 
 
 class QuadTeam:
@@ -444,7 +428,8 @@ class QuadTeam:
         n = params.n
         self.n_states = N_STATES
         self.n_inputs = 4 * n
-        self._hi = params.omega_max
+        self._hi = np.ascontiguousarray(params.omega_max, dtype=float)
+        self._wk = np.zeros(QK.plant_work(self.consts.r_bodies.shape[0]))
         self.state_names = (
             "x [m]",
             "y [m]",
@@ -473,7 +458,9 @@ class QuadTeam:
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Clip each rotor speed to ``[0, omega_max]``; flag the clipped ones."""
-        u = np.clip(u_cmd, 0.0, self._hi)
+        u_cmd = np.asarray(u_cmd, float)
+        u, lo, hi = np.empty_like(u_cmd), np.empty_like(u_cmd), np.empty_like(u_cmd)
+        QK.plant_actuate(x, u_cmd, u, lo, hi, *self._kernel_params(), self._wk)
         return u, u != u_cmd
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -482,7 +469,25 @@ class QuadTeam:
 
     def task_output(self, x: FloatArray) -> FloatArray:
         """Payload centre in the world frame [m]."""
-        return x[P] + rotation_matrix(x[Q]) @ self.consts.payload_offset
+        y = np.empty(3)
+        QK.plant_task(np.asarray(x, float), y, *self._kernel_params(), self._wk)
+        return y
+
+    def _kernel_params(self) -> tuple:
+        c = self.consts
+        return (float(c.mass), float(c.gravity), c.inertia, c.inertia_inv, c.wrench_map, c.gyro,
+                c.r_bodies, c.kft, c.angular_drag, c.yaw_rot, c.yaw_rot_t, self._hi,
+                c.payload_offset)  # fmt: skip
+
+    def compiled(self) -> KernelSpec:
+        """The team's kernels (:mod:`cooplift.plants._quad_kernels`, the standard plant slots)."""
+        mod = "cooplift.plants._quad_kernels"
+        return KernelSpec(
+            "plant",
+            {slot: f"{mod}:plant_{slot}" for slot in ("derivative", "actuate", "task")},
+            params=self._kernel_params(),
+            state=(np.zeros(self._wk.size),),
+        )
 
     def quad_positions(self, x: FloatArray) -> FloatArray:
         """World positions of the quadrotor centres, (n, 3) [m]."""

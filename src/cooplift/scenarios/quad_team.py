@@ -423,13 +423,11 @@ class Scenario(ScenarioBase):
         return super().run(progress)
 
     def compiled_loop(self, prep: Prepared):
-        """The compiled quadrotor-team loop (:mod:`cooplift.sim.compiled.quad_team`)."""
-        from cooplift.sim.compiled.quad_team import run_quad_team
-
+        """The loop composed of the components' kernels (:mod:`cooplift.sim.compiled.compose`);
+        the mission (three runs joined by the grasp and release maps) runs in Python."""
         if self.mode == "mission":
             return None, "mode = 'mission' runs on the Python loop"
-        why = "the compiled quadrotor-team loop covers these components"
-        return (lambda: run_quad_team(self, prep)), why
+        return super().compiled_loop(prep)
 
     def prepare(self) -> Prepared:
         nominal = self.team_params()

@@ -78,4 +78,14 @@ def pose_eval(traj, t, pos, vel, acc):
             acc[j] = 0.0
 
 
+@njit(cache=True)
+def pose_reference(t, q, qd, qdd, task, rec):
+    """Standard trajectory slot: the pose of record ``rec`` (:func:`pose_eval`) and
+    ``task = (x, y, z)``."""
+    pose_eval(rec, t, q, qd, qdd)
+    for j in range(3):
+        task[j] = q[j]
+    return True
+
+
 _kernelcache.refresh(globals())

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from cooplift.errors import ConfigError
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 from cooplift.trajectories import _spatial_kernels as TK
 
 __all__ = ["HoldPose", "QuinticPose", "Spiral", "Stacked", "quintic_profile"]
@@ -35,12 +35,27 @@ def quintic_profile(tau: float) -> tuple[float, float, float]:
 
 
 def _evaluate(rec: FloatArray, t: float) -> Reference:
-    pos, vel, acc = np.empty(4), np.empty(4), np.empty(4)
-    TK.pose_eval(rec, float(t), pos, vel, acc)
-    return Reference(pos, vel, acc, pos[:3].copy())
+    pos, vel, acc, task = np.empty(4), np.empty(4), np.empty(4), np.empty(3)
+    TK.pose_reference(float(t), pos, vel, acc, task, rec)
+    return Reference(pos, vel, acc, task)
 
 
-class HoldPose:
+class _PoseKernel:
+    """The compiled form shared by the pose trajectories (their record and its kernel)."""
+
+    def kernel_record(self) -> FloatArray:
+        raise NotImplementedError
+
+    def compiled(self) -> KernelSpec:
+        """:func:`cooplift.trajectories._spatial_kernels.pose_reference` on this record."""
+        return KernelSpec(
+            "trajectory",
+            {"evaluate": "cooplift.trajectories._spatial_kernels:pose_reference"},
+            params=(self.kernel_record(),),
+        )
+
+
+class HoldPose(_PoseKernel):
     """Stay at ``pose`` ``(x, y, z[, psi])``."""
 
     def __init__(self, pose: Sequence[float]) -> None:
@@ -57,7 +72,7 @@ class HoldPose:
         return rec
 
 
-class QuinticPose:
+class QuinticPose(_PoseKernel):
     """Rest-to-rest quintic from ``start`` to ``goal`` over ``duration`` seconds,
     beginning at ``t0``; holds the end poses outside ``[t0, t0 + duration]``."""
 
@@ -86,7 +101,7 @@ class QuinticPose:
         return self._rec.copy()
 
 
-class Spiral:
+class Spiral(_PoseKernel):
     """Climbing helix (SPEC §9): ``x = c_x + r cos(w t)``, ``y = c_y + r sin(w t)``,
     ``z = z0 + climb t``, constant yaw.
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import math
 import os
 import sys
@@ -168,12 +169,15 @@ def component_name(obj: Any) -> str:
     return f"{cls.__qualname__} ({cls.__module__})"
 
 
-def _spec_of(role: str, obj: Any) -> tuple[KernelSpec | None, str]:
+def _spec_of(role: str, obj: Any, horizon: float) -> tuple[KernelSpec | None, str]:
     fn = getattr(obj, "compiled", None)
     if not callable(fn):
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
     try:
-        spec = fn()
+        # a component whose kernel reads samples drawn beforehand (e.g. turbulence) takes
+        # the run's length: compiled(horizon=t_final)
+        wants = "horizon" in inspect.signature(fn).parameters
+        spec = fn(horizon=horizon) if wants else fn()
     except Exception as err:  # a broken compiled() is the component's bug: say whose
         msg = f"{type(err).__name__}: {err}".splitlines()[0]
         raise ConfigError(
@@ -200,8 +204,9 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
     comps = {"controller": prep.controller, "plant": plant, "trajectory": prep.trajectory,
              "disturbance": dist}  # fmt: skip
     plan: dict[str, KernelSpec] = {}
+    horizon = prep.settings.n_control_steps * prep.settings.dt_control
     for role in ROLES:
-        spec, why = _spec_of(role, comps[role])
+        spec, why = _spec_of(role, comps[role], horizon)
         if spec is None:
             return None, why
         plan[role] = spec
