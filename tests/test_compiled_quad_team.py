@@ -1,9 +1,11 @@
-"""The compiled quadrotor-team loop reproduces the reference Python loop.
+"""The quadrotor team on the composed compiled loop equals the Python loop bit for bit.
 
-Each case runs a short (1-3 s) ``quad_team`` scenario twice: through
-:func:`cooplift.sim.compiled.quad_team.run_quad_team` and through the Python
-loop (``sim.engine = "python"``), and compares every logged array, the
-diagnostics, the status and the metrics (the scenario's extra metrics too).
+Both engines call the same kernels (sensing, SDRE cascade, ROSMC surfaces,
+Moore–Penrose split, plant, pose reference, wind), so each case runs a short
+``quad_team`` scenario on ``sim.engine = "compiled"`` and ``"python"`` and
+compares every logged array, diagnostic, status and metric exactly.  A
+component without a kernel (a user's controller or law) runs on the Python loop
+under ``auto`` and is refused, by name, under ``compiled``.
 """
 
 from __future__ import annotations
@@ -13,12 +15,13 @@ import math
 import numpy as np
 import pytest
 
-from cooplift.errors import RiccatiError
+from cooplift.errors import ConfigError, RiccatiError
 from cooplift.riccati import WarmCARE
 from cooplift.riccati import kernels as RK
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.scenarios.quad_team import Scenario as QuadScenario
 from cooplift.sim import ExitStatus
-from cooplift.sim.compiled.quad_team import run_quad_team
+from cooplift.sim.compiled.compose import kernel_plan, run_composed
 
 ARRAYS = (
     "time",
@@ -31,58 +34,42 @@ ARRAYS = (
     "input_applied",
     "input_lower",
     "input_upper",
+    "saturated",
 )
-
-
-def compiled(sc):
-    prep = sc.prepare()
-    prep.metadata.update(scenario=sc.name, kind=sc.kind, seed=sc.seed)
-    return run_quad_team(sc, prep)
 
 
 def both(overrides: dict, name: str = "paper-a-spiral"):
     sc = with_overrides(load_scenario(name), overrides)
-    fast = compiled(sc)
-    assert fast is not None, "configuration not covered by the compiled loop"
-    sc.judge(fast)  # status and verdict from [requirements], as ScenarioBase.run does
+    fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.pop("engine") == "compiled"
     assert ref.metadata.pop("engine") == "python"
+    assert fast.metadata.pop("engine_reason") == "every component offers kernels"
     ref.metadata.pop("engine_reason")
     return fast, ref
 
 
-def _close(a, b, rtol: float) -> bool:
+def _same(a, b) -> bool:
     if isinstance(b, dict):
-        return set(a) == set(b) and all(_close(a[k], b[k], rtol) for k in b)
-    if isinstance(b, float):
-        if math.isnan(b):
-            return math.isnan(a)
-        return abs(a - b) <= rtol * abs(b) + 1e-12
+        return set(a) == set(b) and all(_same(a[k], b[k]) for k in b)
+    if isinstance(b, float) and math.isnan(b):
+        return isinstance(a, float) and math.isnan(a)
     return a == b
 
 
-def assert_same(fast, ref, *, rtol: float = 1e-9) -> None:
+def assert_same(fast, ref) -> None:
     assert fast.status is ref.status
     assert fast.message == ref.message
-    assert fast.status_time == ref.status_time or (
-        math.isnan(fast.status_time) and math.isnan(ref.status_time)
-    )
+    assert _same(fast.status_time, ref.status_time)
     assert fast.metadata == ref.metadata
     for name in ARRAYS:
-        a, b = getattr(fast, name), getattr(ref, name)
-        assert a.shape == b.shape, name
-        scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
-        np.testing.assert_allclose(a, b, rtol=0, atol=rtol * scale, err_msg=name)
-    np.testing.assert_array_equal(fast.saturated, ref.saturated)
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert list(fast.extras) == list(ref.extras)
     for key, b in ref.extras.items():
-        scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
-        np.testing.assert_allclose(fast.extras[key], b, rtol=0, atol=rtol * scale, err_msg=key)
-    fm, rm = fast.metrics, ref.metrics
-    assert set(fm) == set(rm)
-    for key, value in rm.items():
-        assert _close(fm[key], value, rtol), (key, fm[key], value)
+        np.testing.assert_array_equal(fast.extras[key], b, err_msg=key)
+    assert set(fast.metrics) == set(ref.metrics)
+    for key, value in ref.metrics.items():
+        assert _same(fast.metrics[key], value), (key, fast.metrics[key], value)
 
 
 CASES = {
@@ -94,7 +81,7 @@ CASES = {
     "spiral-sdre": {"sim.t_final": 3.0, "controller.type": "sdre"},
     # the centralised hover LQR
     "spiral-lqr": {"sim.t_final": 2.0, "controller.type": "lqr"},
-    # attitude-rate feed-forward, RK4 substeps, decimated log
+    # attitude-rate feed-forward, RK4 substeps, thinned saves
     "rate-ff-substeps": {
         "sim.t_final": 1.5,
         "controller.attitude_rate_feedforward": True,
@@ -109,6 +96,10 @@ CASES = {
         "wind.turbulence": True,
         "seed": 3,
     },
+    # Dryden turbulence alone
+    "dryden-alone": {"sim.t_final": 1.0, "wind.type": "dryden", "seed": 4},
+    # 30 % mass and inertia errors in the plant (the uncertainty study's draws)
+    "uncertainty": {"sim.t_final": 1.5, "uncertainty.mass": 0.3, "uncertainty.inertia": 0.3},
     # quintic point-to-point, asymmetric layout (COM off the payload centre), yaw offsets
     "p2p-asymmetric": {
         "sim.t_final": 1.5,
@@ -125,6 +116,8 @@ CASES = {
         "uncertainty.mass": 0.1,
         "uncertainty.inertia": 0.1,
     },
+    # hold a pose
+    "hold": {"sim.t_final": 1.0, "trajectory.type": "hold", "trajectory.start": [0, 0, 1, 0.1]},
 }
 
 
@@ -132,6 +125,11 @@ CASES = {
 def test_compiled_quad_team_equals_python(overrides):
     fast, ref = both(overrides)
     assert ref.status is ExitStatus.COMPLETED
+    assert_same(fast, ref)
+
+
+def test_point_to_point_scenario_equals_python():
+    fast, ref = both({"sim.t_final": 2.0}, name="paper-a-point-to-point")
     assert_same(fast, ref)
 
 
@@ -161,27 +159,42 @@ NOISE = {
 
 @pytest.mark.parametrize("kind", ["rosmc", "sdre"])
 def test_noisy_sensing_one_law_per_vehicle_equals_python(kind):
-    # the report's spiral_noise cases: four laws, four Riccati solvers, pre-drawn noise
+    # the report's spiral_noise cases: four laws, four Riccati solvers; 1.5 s is 301 steps,
+    # so the kernel refills its 256-step buffer of normals from the controller's generator
     fast, ref = both({**NOISE, "sim.t_final": 1.5, "controller.type": kind, "seed": 2})
     assert ref.extras["wrench_spread"].max() > 0.0
     assert_same(fast, ref)
 
 
-def test_grasp_mode_is_left_to_python():
+def test_grasp_mode_is_left_to_python_and_named():
     grasp = with_overrides(load_scenario("paper-a-grasp"), {"sim.t_final": 0.1})
-    assert compiled(grasp) is None
+    res = grasp.run()
+    assert res.metadata["engine"] == "python"
+    assert "SwarmController" in res.metadata["engine_reason"]
+    with pytest.raises(ConfigError, match="SwarmController"):
+        with_overrides(grasp, {"sim.engine": "compiled"}).run()
 
 
-def test_solver_state_is_shared_with_the_controller():
+def test_solver_state_and_law_memory_are_left_where_python_leaves_them():
     sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.5})
-    prep = sc.prepare()
-    law = prep.controller.laws[0]
-    res = run_quad_team(sc, prep)
+    runs = []
+    for engine in ("compiled", "python"):
+        prep = sc.prepare()
+        if engine == "compiled":
+            plan, why = kernel_plan(prep)
+            assert plan is not None, why
+            res = run_composed(prep, plan)
+        else:
+            res = prep.run()
+        runs.append((prep.controller.laws[0], res))
+    (law, res), (law_py, _) = runs
     assert res.status.ok
     # the first step solved cold in Python, then the warm kernel took over
-    assert law.solver.stats.cold_solves == 1
-    assert law.solver.stats.calls == res.time.size
-    np.testing.assert_array_equal(law._Pr, law.solver._P)
+    assert law.solver.stats.cold_solves == law_py.solver.stats.cold_solves == 1
+    assert law.solver.stats.calls == law_py.solver.stats.calls == res.time.size
+    np.testing.assert_array_equal(law.P, law.solver.kernel_state()[2])
+    np.testing.assert_array_equal(law.P, law_py.P)
+    np.testing.assert_array_equal(law.memory, law_py.memory)
     assert law.omega_bar > 0.0
 
 
@@ -193,7 +206,7 @@ def _failing_solves(monkeypatch, fail_at: set[int]) -> None:
     def flaky(self, A, B, Q, R, code):
         self._n_slow = getattr(self, "_n_slow", 0) + 1
         if self._n_slow in fail_at:
-            self._active[:] = 0
+            self.reset()
             raise RiccatiError("not-converged", f"injected failure {self._n_slow}")
         return slow(self, A, B, Q, R, code)
 
@@ -205,13 +218,17 @@ def _both_prepared(sc):
     out = []
     for engine in ("compiled", "python"):
         prep = sc.prepare()
-        prep.metadata.update(scenario=sc.name, kind=sc.kind, seed=sc.seed)
         for law in prep.controller.laws:
-            law.solver._fs[RK.F_TOL] = 1e-300  # warm never accepted: cold every step
-        out.append(run_quad_team(sc, prep) if engine == "compiled" else prep.run())
-    fast, ref = out
-    assert fast.metadata.pop("engine") == "compiled"
-    return fast, ref
+            law.solver.kernel_state()[0][RK.F_TOL] = 1e-300  # warm never accepted
+        if engine == "compiled":
+            plan, why = kernel_plan(prep)
+            assert plan is not None, why
+            res = run_composed(prep, plan)
+            prep.finalize(res)  # the scenario's metrics, as Prepared.run applies them
+            out.append(res)
+        else:
+            out.append(prep.run())
+    return out
 
 
 @pytest.mark.parametrize("noise", [False, True], ids=["one-law", "four-laws"])
@@ -227,3 +244,65 @@ def test_riccati_gain_hold_and_failure_match_python(monkeypatch, noise):
     assert ref.status is ExitStatus.RICCATI_FAILURE
     assert ref.extras["riccati_held"].max() > 0.0
     assert_same(fast, ref)
+
+
+# ----------------------------------------------------------- a user's components
+class HoverThrust:
+    """A user's controller: every rotor at the speed that carries the team's weight."""
+
+    def __init__(self, team) -> None:
+        k_t = team.quadrotors[0].thrust_coefficient
+        self.w = np.full(4 * team.n, math.sqrt(team.mass * team.gravity / (4 * team.n * k_t)))
+
+    def update(self, t, state, reference):
+        return self.w.copy()
+
+
+class HoverScenario(QuadScenario):
+    """The spiral scenario with the user's controller in place of ROSMC."""
+
+    def prepare(self):
+        prep = super().prepare()
+        prep.controller = HoverThrust(self.team_params())
+        return prep
+
+
+def _user_scenario(**sim) -> HoverScenario:
+    base = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.2})
+    data = base.model_dump()
+    data["sim"].update(sim)
+    return HoverScenario.model_validate(data)
+
+
+def test_a_users_controller_runs_on_the_python_loop_and_says_why():
+    res = _user_scenario().run()
+    assert res.status is ExitStatus.COMPLETED
+    assert res.metadata["engine"] == "python"
+    assert "HoverThrust" in res.metadata["engine_reason"]
+    assert "no compiled kernel" in res.metadata["engine_reason"]
+    # it really ran the user's law: every command is the hover speed
+    np.testing.assert_array_equal(res.input_commanded, np.broadcast_to(
+        res.input_commanded[0], res.input_commanded.shape))  # fmt: skip
+
+
+def test_a_users_controller_on_the_compiled_engine_is_one_line_naming_it():
+    with pytest.raises(ConfigError) as err:
+        _user_scenario(engine="compiled").run()
+    msg = str(err.value)
+    assert "\n" not in msg and "HoverThrust" in msg and "sim.engine" in msg
+
+
+def test_a_users_law_is_never_replaced_by_the_built_in_kernel():
+    from cooplift.controllers.rosmc import ROSMCLaw
+
+    class DampedROSMC(ROSMCLaw):  # a user's variant of the law: its own wrench
+        def wrench(self, t, z, ref):
+            return 0.9 * super().wrench(t, z, ref)
+
+    sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.1})
+    prep = sc.prepare()
+    model = prep.controller.laws[0].model
+    prep.controller.laws = [DampedROSMC(model)]
+    plan, why = kernel_plan(prep)
+    assert plan is None
+    assert "DampedROSMC overrides wrench()" in why

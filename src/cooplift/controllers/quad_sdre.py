@@ -276,8 +276,8 @@ class CascadedSDRELaw:
         lp[CK.L_FROZEN] = float(frozen)
         if sliding is not None:
             lp[CK.L_ROSMC] = 1.0
-            for sp, ks, eta, phi in zip(sliding, (CK.L_KS_T, CK.L_KS_R),
-                                        (CK.L_ETA_T, CK.L_ETA_R), (CK.L_PHI_T, CK.L_PHI_R)):  # fmt: skip
+            fields = ((CK.L_KS_T, CK.L_ETA_T, CK.L_PHI_T), (CK.L_KS_R, CK.L_ETA_R, CK.L_PHI_R))
+            for sp, (ks, eta, phi) in zip(sliding, fields):
                 lp[ks], lp[eta : eta + 3], lp[phi] = sp.k_s, sp.eta, sp.boundary_layer
         self.lp = lp
         Gt, Gr = np.linalg.pinv(self.Bt), np.linalg.pinv(Br)

@@ -114,7 +114,8 @@ class IntegralSlidingSurface:
         G = np.linalg.pinv(B)
         p = self.params
         RK.sliding_input(self.memory, 0, float(t), f(e), f(A - B @ K), f(G), f(G @ B), p.k_s,
-                         f(p.eta), p.boundary_layer, self.s, self.switching, *self._work)  # fmt: skip
+                         f(p.eta), p.boundary_layer, self.s, self.switching,
+                         *self._work)  # fmt: skip
         return self.switching.copy()
 
 

@@ -181,7 +181,7 @@ def _pack_euler(phi, theta, psi, rates, p, v, z):
 
 @njit(cache=True)
 def euler_state(x, rates, z):
-    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,); ``rates`` (3,) workspace."""
+    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,) (``rates``: workspace)."""
     nrm = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     w = x[6] / nrm
     qx = x[7] / nrm
