@@ -41,7 +41,7 @@ def test_weight_rule_gives_the_requested_natural_frequency_and_damping():
     np.testing.assert_allclose(-eig.real / np.abs(eig), np.sqrt(0.5), rtol=1e-8)
     Ar, Br = rotational_sdc(np.zeros(6), model, 0.0)
     law.wrench(0.0, hover_state([0, 0, 0]), _ref([0, 0, 0, 0]))
-    K = law.Rr_inv @ Br.T @ law._Pr
+    K = law.Rr_inv @ Br.T @ law.P
     eig = np.linalg.eigvals(Ar - Br @ K)
     np.testing.assert_allclose(np.abs(eig), 8.0, rtol=1e-8)
 
@@ -140,8 +140,8 @@ def test_attitude_rate_feedforward_differences_the_desired_angles():
     law = CascadedSDRELaw(
         EulerModel.from_quadrotor(SET_B), attitude_rate_feedforward=True, rate_filter=0.0
     )
-    assert law._desired_rates(0.0, 0.1, -0.2) == (0.0, 0.0)  # no history yet
-    np.testing.assert_allclose(law._desired_rates(0.01, 0.1 + 0.003, -0.2 - 0.001), [0.3, -0.1])
+    assert law.desired_rates(0.0, 0.1, -0.2) == (0.0, 0.0)  # no history yet
+    np.testing.assert_allclose(law.desired_rates(0.01, 0.1 + 0.003, -0.2 - 0.001), [0.3, -0.1])
     off = CascadedSDRELaw(EulerModel.from_quadrotor(SET_B))
-    off._desired_rates(0.0, 0.1, 0.0)
-    assert off._desired_rates(0.01, 0.2, 0.0) == (0.0, 0.0)
+    off.desired_rates(0.0, 0.1, 0.0)
+    assert off.desired_rates(0.01, 0.2, 0.0) == (0.0, 0.0)

@@ -107,6 +107,53 @@ def _wrap(a):
 
 
 @njit(cache=True)
+def desired_rates(t, phi_d, theta_d, mm, lp):
+    """The desired roll and pitch rates: zero (SPEC §3) or, with ``L_RATE_FF``, the
+    backward differences of the desired angles between control steps, low-pass filtered
+    with time constant ``L_RATE_FILTER`` (filter memory at ``mm[M_ATT]``)."""
+    if lp[L_RATE_FF] == 0.0:
+        return 0.0, 0.0
+    f = mm[M_ATT : M_ATT + 6]
+    if f[A_HAVE] != 0.0 and t > f[A_T]:
+        dta = t - f[A_T]
+        raw0 = (phi_d - f[A_PHI]) / dta
+        raw1 = (theta_d - f[A_THETA]) / dta
+        gain = dta / (lp[L_RATE_FILTER] + dta)
+        f[A_RATE] = f[A_RATE] + gain * (raw0 - f[A_RATE])
+        f[A_RATE + 1] = f[A_RATE + 1] + gain * (raw1 - f[A_RATE + 1])
+    f[A_HAVE] = 1.0
+    f[A_T] = t
+    f[A_PHI] = phi_d
+    f[A_THETA] = theta_d
+    return f[A_RATE], f[A_RATE + 1]
+
+
+@njit(cache=True)
+def _subsystem_input(A, Bp, K, xd, xdd, e, w6, out):
+    """``out = B^+ (xdot_d - A x_d) - K e`` of one subsystem (``w6`` (6,) a workspace)."""
+    for a in range(6):
+        accv = 0.0
+        for c in range(6):
+            accv += A[a, c] * xd[c]
+        w6[a] = xdd[a] - accv
+    for a in range(3):
+        acc1 = 0.0
+        acc2 = 0.0
+        for c in range(6):
+            acc1 += Bp[a, c] * w6[c]
+            acc2 += K[a, c] * e[c]
+        out[a] = acc1 - acc2
+
+
+@njit(cache=True)
+def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
+    """Add the subsystem's switching input (surface memory at ``mm[o]``) to ``out``."""
+    SK.sliding_input(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU)
+    for a in range(3):
+        out[a] = out[a] + sw[a]
+
+
+@njit(cache=True)
 def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, Gt, GBt,
                    Rrinv, Bp, Gr, GBr, U, att, sl, wsp, LU):  # fmt: skip
     """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (SPEC §3, §4).
@@ -145,24 +192,11 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
         xdd[2 * a + 1] = acc[ax]
     for j in range(6):
         et[j] = z[6 + j] - xd[j]
-    for a in range(6):
-        accv = 0.0
-        for c in range(6):
-            accv += At[a, c] * xd[c]
-        w6[a] = xdd[a] - accv
-    for a in range(3):
-        acc1 = 0.0
-        acc2 = 0.0
-        for c in range(6):
-            acc1 += Btp[a, c] * w6[c]
-            acc2 += Kt[a, c] * et[c]
-        v[a] = acc1 - acc2
+    _subsystem_input(At, Btp, Kt, xd, xdd, et, w6, v)
     if rosmc:
-        SK.sliding_input(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T], lp[L_ETA_T:L_ETA_T + 3],
-                         lp[L_PHI_T], sl[SL_S_T:SL_S_T + 3], sl[SL_SW_T:SL_SW_T + 3], w6, w3,
-                         LU)  # fmt: skip
-        for a in range(3):
-            v[a] = v[a] + sl[SL_SW_T + a]
+        _slide(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T], lp[L_ETA_T:L_ETA_T + 3],
+               lp[L_PHI_T], sl[SL_S_T:SL_S_T + 3], sl[SL_SW_T:SL_SW_T + 3], w6, w3, LU,
+               v)  # fmt: skip
     # --- thrust and desired attitude
     phi = z[0]
     theta = z[2]
@@ -177,24 +211,7 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     phi_d = math.asin(s_phi)
     s_th = min(max((ux * cps + uy * sps) / math.cos(phi_d), -stilt), stilt)
     theta_d = math.asin(s_th)
-    # --- desired roll and pitch rates: zero, or filtered backward differences
-    dphi_d = 0.0
-    dtheta_d = 0.0
-    if lp[L_RATE_FF] != 0.0:
-        f = mm[M_ATT : M_ATT + 6]
-        if f[A_HAVE] != 0.0 and t > f[A_T]:
-            dta = t - f[A_T]
-            raw0 = (phi_d - f[A_PHI]) / dta
-            raw1 = (theta_d - f[A_THETA]) / dta
-            gain = dta / (lp[L_RATE_FILTER] + dta)
-            f[A_RATE] = f[A_RATE] + gain * (raw0 - f[A_RATE])
-            f[A_RATE + 1] = f[A_RATE + 1] + gain * (raw1 - f[A_RATE + 1])
-        f[A_HAVE] = 1.0
-        f[A_T] = t
-        f[A_PHI] = phi_d
-        f[A_THETA] = theta_d
-        dphi_d = f[A_RATE]
-        dtheta_d = f[A_RATE + 1]
+    dphi_d, dtheta_d = desired_rates(t, phi_d, theta_d, mm, lp)
     # --- rotational subsystem: tau = B^+ (xdot_d - A x_d) - K e [+ switch], K = R^-1 B' P
     xrd[0] = phi_d
     xrd[1] = dphi_d
@@ -223,18 +240,7 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
             for k in range(3):
                 accv += Rrinv[a, k] * BtP[k, c]
             Kr[a, c] = accv
-    for a in range(6):
-        accv = 0.0
-        for c in range(6):
-            accv += Al[a, c] * xrd[c]
-        w6[a] = xrdd[a] - accv
-    for a in range(3):
-        acc1 = 0.0
-        acc2 = 0.0
-        for c in range(6):
-            acc1 += Bp[a, c] * w6[c]
-            acc2 += Kr[a, c] * er[c]
-        tau[a] = acc1 - acc2
+    _subsystem_input(Al, Bp, Kr, xrd, xrdd, er, w6, tau)
     if rosmc:
         for a in range(6):
             for c in range(6):
@@ -242,11 +248,9 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
                 for k in range(3):
                     accv += Bl[a, k] * Kr[k, c]
                 Aclr[a, c] = Al[a, c] - accv
-        SK.sliding_input(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R], lp[L_ETA_R:L_ETA_R + 3],
-                         lp[L_PHI_R], sl[SL_S_R:SL_S_R + 3], sl[SL_SW_R:SL_SW_R + 3], w6, w3,
-                         LU)  # fmt: skip
-        for a in range(3):
-            tau[a] = tau[a] + sl[SL_SW_R + a]
+        _slide(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R], lp[L_ETA_R:L_ETA_R + 3],
+               lp[L_PHI_R], sl[SL_S_R:SL_S_R + 3], sl[SL_SW_R:SL_SW_R + 3], w6, w3, LU,
+               tau)  # fmt: skip
     U[0] = F
     U[1] = tau[0]
     U[2] = tau[1]

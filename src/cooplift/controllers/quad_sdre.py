@@ -320,6 +320,11 @@ class CascadedSDRELaw:
             self._Pr = None if P is None else np.array(P, dtype=float)
 
     # ---------------------------------------------------------------- law
+    def desired_rates(self, t: float, phi_d: float, theta_d: float) -> tuple[float, float]:
+        """The desired roll and pitch rates of this step (zero unless
+        ``attitude_rate_feedforward``); advances the law's filter."""
+        return CK.desired_rates(float(t), float(phi_d), float(theta_d), self.memory, self.lp)
+
     def _riccati(self, A: FloatArray, B: FloatArray) -> FloatArray:
         if self.frozen and self._Pr is not None:
             return self._Pr
