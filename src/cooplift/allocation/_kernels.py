@@ -13,7 +13,7 @@ from numba import njit
 from cooplift import _kernelcache
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def share(op, q, U, out):
     """Quadrotor ``q``'s own ``u_q = [W^-1 H^T (H W^-1 H^T)^-1]_q U`` (4,) into ``out``."""
     for a in range(4):
@@ -21,7 +21,7 @@ def share(op, q, U, out):
                   + op[4 * q + a, 2] * U[2] + op[4 * q + a, 3] * U[3])  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def speed_squares(ginv, q, uq, out):
     """Quadrotor ``q``'s requested squared rotor speeds ``Gamma_q^-1 u_q`` into ``out``."""
     for a in range(4):
@@ -29,7 +29,7 @@ def speed_squares(ginv, q, uq, out):
                   + ginv[q, a, 2] * uq[2] + ginv[q, a, 3] * uq[3])  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotor_speeds(op, ginv, q, U, uq, out):
     """Quadrotor ``q``'s signed rotor speeds ``sign(w2) sqrt|w2|``, ``w2 = Gamma_q^-1 u_q``
     of the share ``u_q`` of the wrench ``U``, into ``out`` (4,); ``uq`` (4,) a workspace."""

@@ -64,7 +64,7 @@ MODE_WARM, MODE_SOLVED, MODE_HELD = 0, 1, 2
 C_CALLS, C_ITS, C_FACT = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotational_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
     """SPEC §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]`` into ``A``, ``B``.
 
@@ -94,19 +94,19 @@ def rotational_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
     B[5, 2] = 1.0 / Iz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def law_sdc(z, mm, lp, A, B):
     """The law's rotational SDC at its measured structure state ``z`` (memory ``mm``)."""
     rotational_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
                    lp[L_JR], mm[M_OMEGA_BAR], A, B)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def desired_rates(t, phi_d, theta_d, mm, lp):
     """The desired roll and pitch rates: zero (SPEC §3) or, with ``L_RATE_FF``, the
     backward differences of the desired angles between control steps, low-pass filtered
@@ -128,7 +128,7 @@ def desired_rates(t, phi_d, theta_d, mm, lp):
     return f[A_RATE], f[A_RATE + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _subsystem_input(A, Bp, K, xd, xdd, e, w6, out):
     """``out = B^+ (xdot_d - A x_d) - K e`` of one subsystem (``w6`` (6,) a workspace)."""
     for a in range(6):
@@ -145,7 +145,7 @@ def _subsystem_input(A, Bp, K, xd, xdd, e, w6, out):
         out[a] = acc1 - acc2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
     """Add the subsystem's switching input (surface memory at ``mm[o]``) to ``out``."""
     SK.sliding_input(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU)
@@ -153,7 +153,7 @@ def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
         out[a] = out[a] + sw[a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, Gt, GBt,
                    Rrinv, Bp, Gr, GBr, U, att, sl, wsp, LU):  # fmt: skip
     """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (SPEC §3, §4).
@@ -260,7 +260,7 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     att[2] = psi_d
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def com_reference(x, pos, com, has_com, R, rpos):
     """The payload-centre pose reference shifted to the composite centre of mass,
     ``p_d + R(q) c``, into ``rpos`` (4,); ``R`` (3, 3) a workspace."""
@@ -272,7 +272,7 @@ def com_reference(x, pos, com, has_com, R, rpos):
             rpos[j] = rpos[j] + (R[j, 0] * com[0] + R[j, 1] * com[1] + R[j, 2] * com[2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def team_commands(op, ginv, Ul, cmd, uq, ws):
     """Every vehicle's signed rotor speeds from its own law's wrench (``Ul`` (n_laws, 4):
     one law shared by all, or one per vehicle) into ``cmd`` (4 n)."""
@@ -284,7 +284,7 @@ def team_commands(op, ginv, Ul, cmd, uq, ws):
             cmd[4 * q + a] = ws[a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def team_omega_bar(op, ginv, U, uq, ws):
     """``sum_q (w1 - w2 + w3 - w4)`` of the rotor speeds the split of ``U`` gives: the
     gyroscopic coefficient every vehicle computes from its own wrench (no messages)."""

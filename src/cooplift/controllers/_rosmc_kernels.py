@@ -49,7 +49,7 @@ def solve3(M, b, out, LU):
         out[k] = acc / LU[k, k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sliding_input(mem, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU):
     """One step of the integral sliding surface whose memory starts at ``mem[o]``.
 

@@ -53,7 +53,7 @@ def turbulence(table, dt, t, out):
         out[j] = (1.0 - a) * table[k, j] + a * table[k + 1, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wind_velocity(t, x, d, rec, table, tmp):
     """Standard ``force`` slot of the wind models: ``d = constant + gust(t) [+ turbulence(t)]``
     (record layout ``W_*``; ``table`` the turbulence samples, ``tmp`` (3,) a workspace)."""

@@ -1,9 +1,11 @@
-"""Compiled kernels of the rigid quadrotor team (SPEC §1): rotations and the team dynamics.
+"""Compiled kernels of the rigid quadrotor team (SPEC §1, §2): rotations, the team
+dynamics, the vehicles' measurement model and the standard plant slots.
 
-:func:`cooplift.plants.quad_team.team_derivative` and
-:func:`~cooplift.plants.quad_team.rotation_matrix` call these, and the compiled
-quadrotor-team loop composes them, so the formulas exist once.
-``@njit(cache=True)``, no LAPACK.
+:mod:`cooplift.plants.quad_team` (``team_derivative``, ``rotation_matrix``,
+``measure_quadrotor``, ``structure_from_measurement``, ``team_euler_state``, the
+:class:`~cooplift.plants.quad_team.QuadTeam` methods) and the team controller call
+these, and the composed compiled loop calls the ``plant_*`` slots, so the formulas
+exist once.  ``@njit(cache=True)``, no LAPACK.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from cooplift import _kernelcache
 QUAT_GAIN = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotation(q, R):
     """Rotation matrix of the (not necessarily unit) quaternion ``q`` into ``R`` (3, 3)."""
     nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -37,109 +39,135 @@ def rotation(q, R):
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mv3(M, v, out):
     for i in range(3):
         out[i] = M[i, 0] * v[0] + M[i, 1] * v[1] + M[i, 2] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cross3(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
-def team_derivative(
-    x, om, wind, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wk, xd
-):
-    """Rigid-team dynamics of :func:`cooplift.plants.quad_team.team_derivative` into ``xd``.
+@njit(cache=True, inline="always")
+def team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                    yrot_t, wmax, poff, wk):  # fmt: skip
+    """Rigid-team dynamics into ``xd`` (rotor speeds ``om``, world wind velocity ``wind``):
+    :func:`cooplift.plants.quad_team.team_derivative`, and the standard ``derivative``
+    slot of :class:`~cooplift.plants.quad_team.QuadTeam`.
 
-    ``wk`` is a float workspace of at least ``48 + 7 * nb`` entries
-    (``nb`` = quadrotors + payload).
+    Written on scalars (no workspace views: each costs two reference-count updates,
+    and this runs four times per RK4 step); ``wmax``, ``poff``, ``wk`` are the other
+    slots' parameters.
     """
     nb = rb.shape[0]
     nq = ang.shape[0]
     nin = om.shape[0]
-    R = wk[0:9].reshape((3, 3))
-    RS = wk[9:18].reshape((3, 3))
-    U = wk[18:22]
-    tau = wk[22:25]
-    Iw = wk[25:28]
-    cr = wk[28:31]
-    sfb = wk[31:34]
-    tmp = wk[34:37]
-    vb = wk[48 : 48 + 3 * nb].reshape((nb, 3))
-    fb = wk[48 + 3 * nb : 48 + 6 * nb].reshape((nb, 3))
-    q = x[6:10]
-    w = x[10:13]
-    qq = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
-    rotation(q, R)
-    for r in range(4):
-        acc = 0.0
-        for j in range(nin):
-            acc += Wm[r, j] * (om[j] * om[j])
-        U[r] = acc
+    qw = x[6]
+    qx = x[7]
+    qy = x[8]
+    qz = x[9]
+    w0 = x[10]
+    w1 = x[11]
+    w2 = x[12]
+    qq = qw * qw + qx * qx + qy * qy + qz * qz
+    # rotation matrix of the (normalised) quaternion, as :func:`rotation`
+    nrm = math.sqrt(qq)
+    a = qw / nrm
+    b = qx / nrm
+    c = qy / nrm
+    d = qz / nrm
+    r00 = 1 - 2 * (c * c + d * d)
+    r01 = 2 * (b * c - a * d)
+    r02 = 2 * (b * d + a * c)
+    r10 = 2 * (b * c + a * d)
+    r11 = 1 - 2 * (b * b + d * d)
+    r12 = 2 * (c * d - a * b)
+    r20 = 2 * (b * d - a * c)
+    r21 = 2 * (c * d + a * b)
+    r22 = 1 - 2 * (b * b + c * c)
+    # wrench of the squared rotor speeds and the rotors' gyroscopic torque
+    U0 = 0.0
+    U1 = 0.0
+    U2 = 0.0
+    U3 = 0.0
     gsum = 0.0
     for j in range(nin):
+        o2 = om[j] * om[j]
+        U0 += Wm[0, j] * o2
+        U1 += Wm[1, j] * o2
+        U2 += Wm[2, j] * o2
+        U3 += Wm[3, j] * o2
+    for j in range(nin):
         gsum += gyro[j] * om[j]
-    tau[0] = U[1] + gsum * w[1]
-    tau[1] = U[2] + gsum * -w[0]
-    tau[2] = U[3] + gsum * 0.0
+    tau0 = U1 + gsum * w1
+    tau1 = U2 + gsum * -w0
+    tau2 = U3 + gsum * 0.0
     # translational drag on each body's relative airspeed, and its moment
-    w0 = w[0]
-    w1 = w[1]
-    w2 = w[2]
-    for i in range(3):
-        RS[i, 0] = R[i, 0] * 0.0 + R[i, 1] * w2 + R[i, 2] * -w1
-        RS[i, 1] = R[i, 0] * -w2 + R[i, 1] * 0.0 + R[i, 2] * w0
-        RS[i, 2] = R[i, 0] * w1 + R[i, 1] * -w0 + R[i, 2] * 0.0
-    for b in range(nb):
-        for i in range(3):
-            vb[b, i] = x[3 + i] + (rb[b, 0] * RS[i, 0] + rb[b, 1] * RS[i, 1] + rb[b, 2] * RS[i, 2])
-            fb[b, i] = kft[b, i] * (wind[i] - vb[b, i])
+    s00 = r00 * 0.0 + r01 * w2 + r02 * -w1
+    s01 = r00 * -w2 + r01 * 0.0 + r02 * w0
+    s02 = r00 * w1 + r01 * -w0 + r02 * 0.0
+    s10 = r10 * 0.0 + r11 * w2 + r12 * -w1
+    s11 = r10 * -w2 + r11 * 0.0 + r12 * w0
+    s12 = r10 * w1 + r11 * -w0 + r12 * 0.0
+    s20 = r20 * 0.0 + r21 * w2 + r22 * -w1
+    s21 = r20 * -w2 + r21 * 0.0 + r22 * w0
+    s22 = r20 * w1 + r21 * -w0 + r22 * 0.0
     tx = 0.0
     ty = 0.0
     tz = 0.0
-    for b in range(nb):
-        f0 = fb[b, 0] * R[0, 0] + fb[b, 1] * R[1, 0] + fb[b, 2] * R[2, 0]
-        f1 = fb[b, 0] * R[0, 1] + fb[b, 1] * R[1, 1] + fb[b, 2] * R[2, 1]
-        f2 = fb[b, 0] * R[0, 2] + fb[b, 1] * R[1, 2] + fb[b, 2] * R[2, 2]
-        tx += rb[b, 1] * f2 - rb[b, 2] * f1
-        ty += rb[b, 2] * f0 - rb[b, 0] * f2
-        tz += rb[b, 0] * f1 - rb[b, 1] * f0
-    tau[0] += tx
-    tau[1] += ty
-    tau[2] += tz
+    sf0 = 0.0
+    sf1 = 0.0
+    sf2 = 0.0
+    for k in range(nb):
+        b0 = rb[k, 0]
+        b1 = rb[k, 1]
+        b2 = rb[k, 2]
+        fb0 = kft[k, 0] * (wind[0] - (x[3] + (b0 * s00 + b1 * s01 + b2 * s02)))
+        fb1 = kft[k, 1] * (wind[1] - (x[4] + (b0 * s10 + b1 * s11 + b2 * s12)))
+        fb2 = kft[k, 2] * (wind[2] - (x[5] + (b0 * s20 + b1 * s21 + b2 * s22)))
+        f0 = fb0 * r00 + fb1 * r10 + fb2 * r20
+        f1 = fb0 * r01 + fb1 * r11 + fb2 * r21
+        f2 = fb0 * r02 + fb1 * r12 + fb2 * r22
+        tx += b1 * f2 - b2 * f1
+        ty += b2 * f0 - b0 * f2
+        tz += b0 * f1 - b1 * f0
+        sf0 += fb0
+        sf1 += fb1
+        sf2 += fb2
+    tau0 += tx
+    tau1 += ty
+    tau2 += tz
     # rotational drag of each quadrotor in its own frame
-    for i in range(3):
-        tmp[i] = 0.0
+    m0 = 0.0
+    m1 = 0.0
+    m2 = 0.0
     for k in range(nq):
         for j in range(3):
             wqj = yrot_t[k, j, 0] * w0 + yrot_t[k, j, 1] * w1 + yrot_t[k, j, 2] * w2
             dj = ang[k, j] * wqj * abs(wqj)
-            for i in range(3):
-                tmp[i] += yrot[k, i, j] * dj
+            m0 += yrot[k, 0, j] * dj
+            m1 += yrot[k, 1, j] * dj
+            m2 += yrot[k, 2, j] * dj
+    tau0 -= m0
+    tau1 -= m1
+    tau2 -= m2
+    # I dw/dt = tau - w x I w
+    i0 = Ic[0, 0] * w0 + Ic[0, 1] * w1 + Ic[0, 2] * w2
+    i1 = Ic[1, 0] * w0 + Ic[1, 1] * w1 + Ic[1, 2] * w2
+    i2 = Ic[2, 0] * w0 + Ic[2, 1] * w1 + Ic[2, 2] * w2
+    e0 = tau0 - (w1 * i2 - w2 * i1)
+    e1 = tau1 - (w2 * i0 - w0 * i2)
+    e2 = tau2 - (w0 * i1 - w1 * i0)
     for i in range(3):
-        tau[i] -= tmp[i]
-    mv3(Ic, w, Iw)
-    cross3(w, Iw, cr)
-    for i in range(3):
-        tmp[i] = tau[i] - cr[i]
-    mv3(Iinv, tmp, xd[10:13])
-    for i in range(3):
-        acc = 0.0
-        for b in range(nb):
-            acc += fb[b, i]
-        sfb[i] = acc
-    for i in range(3):
-        xd[3 + i] = (R[i, 2] * U[0] + sfb[i]) / mass
+        xd[10 + i] = Iinv[i, 0] * e0 + Iinv[i, 1] * e1 + Iinv[i, 2] * e2
+    xd[3] = (r02 * U0 + sf0) / mass
+    xd[4] = (r12 * U0 + sf1) / mass
+    xd[5] = (r22 * U0 + sf2) / mass
     xd[5] -= grav
-    qw = q[0]
-    qx = q[1]
-    qy = q[2]
-    qz = q[3]
     gq = QUAT_GAIN * (1.0 - qq)
     xd[6] = 0.5 * (-qx * w0 - qy * w1 - qz * w2) + gq * qw
     xd[7] = 0.5 * (qw * w0 + qy * w2 - qz * w1) + gq * qx
@@ -150,7 +178,7 @@ def team_derivative(
     xd[2] = x[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def euler_rates(phi, theta, w, out):
     """``E(phi, theta) @ w`` (ZYX Euler-angle rates of the body rates ``w``) into ``out``."""
     sp = math.sin(phi)
@@ -162,7 +190,7 @@ def euler_rates(phi, theta, w, out):
     out[2] = sp / ct * w[1] + cp / ct * w[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pack_euler(phi, theta, psi, rates, p, v, z):
     """SPEC §1 order ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]`` into ``z``."""
     z[0] = phi
@@ -179,7 +207,7 @@ def _pack_euler(phi, theta, psi, rates, p, v, z):
     z[11] = v[1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def euler_state(x, rates, z):
     """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,) (``rates``: workspace)."""
     nrm = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
@@ -194,7 +222,7 @@ def euler_state(x, rates, z):
     _pack_euler(phi, theta, psi, rates, x[0:3], x[3:6], z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(x, r, Rz, pq, vq, Rq, wq, R, t1, t2):
     """What the quadrotor at ``r`` (frame B, from the COM) with yaw rotation ``Rz`` measures:
     its world position ``pq``, velocity ``vq``, rotation ``Rq = R Rz`` and body rates
@@ -214,7 +242,7 @@ def measure(x, r, Rz, pq, vq, Rq, wq, R, t1, t2):
         wq[i] = Rz[0, i] * w[0] + Rz[1, i] * w[1] + Rz[2, i] * w[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def small_rotation(v, M):
     """``I + sin(a) K + (1 - cos a) K^2`` of the rotation vector ``v`` (``a = |v|``) into ``M``."""
     a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
@@ -235,7 +263,7 @@ def small_rotation(v, M):
             M[i, j] = (M[i, j] + sa * K[i][j]) + ca * kk
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1):
     """Perturb a measurement: ``sig`` = standard deviations (position, velocity,
     attitude, rate), ``nz`` (4, 3) standard normals; the attitude error is the
@@ -255,7 +283,7 @@ def add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1):
         wq[j] = wq[j] + sig[3] * nz[3, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3):
     """Invert :func:`measure`: the structure's Euler state (SPEC §1 order) into ``z`` as the
     quadrotor reconstructs it (SPEC §2 A2); ``R`` (3, 3), ``w``, ``t1..t3`` (3,) workspaces."""
@@ -281,7 +309,7 @@ def structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3):
 SENSE_WORK = 54
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measured_structure(x, r, Rz, sig, nz, noisy, z, wk):
     """The structure's Euler state as the quadrotor at ``r`` (yaw rotation ``Rz``)
     reconstructs it from its own, optionally noisy (``sig``, ``nz``: :func:`add_noise`),
@@ -308,16 +336,7 @@ def plant_work(nb: int) -> int:
     return 48 + 7 * nb
 
 
-@njit(cache=True)
-def plant_derivative(t, x, u, d, xdot, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                     yrot_t, wmax, poff, wk):  # fmt: skip
-    """Standard ``derivative`` slot of :class:`~cooplift.plants.quad_team.QuadTeam`
-    (``d`` = the world-frame wind velocity)."""
-    team_derivative(x, u, d, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wk,
-                    xdot)  # fmt: skip
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
                   yrot_t, wmax, poff, wk):  # fmt: skip
     """Standard ``actuate`` slot: every rotor speed clipped to ``[0, omega_max]``."""
@@ -327,7 +346,7 @@ def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, k
         hi[j] = wmax[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
                wk):  # fmt: skip
     """Standard ``task`` slot: the payload centre ``p + R poff`` in the world frame."""

@@ -379,9 +379,9 @@ def team_derivative(
     xd = np.empty(N_STATES)
     wk = np.empty(48 + 7 * nb)
     QK.team_derivative(
-        np.asarray(x, float), np.asarray(omega, float), np.asarray(wind, float), c.mass,
-        c.gravity, c.inertia, c.inertia_inv, c.wrench_map, c.gyro, c.r_bodies, c.kft,
-        c.angular_drag, c.yaw_rot, c.yaw_rot_t, wk, xd,
+        float(t), np.asarray(x, float), np.asarray(omega, float), np.asarray(wind, float), xd,
+        c.mass, c.gravity, c.inertia, c.inertia_inv, c.wrench_map, c.gyro, c.r_bodies, c.kft,
+        c.angular_drag, c.yaw_rot, c.yaw_rot_t, c.payload_offset, c.payload_offset, wk,
     )  # fmt: skip
     return xd
 
@@ -484,7 +484,11 @@ class QuadTeam:
         mod = "cooplift.plants._quad_kernels"
         return KernelSpec(
             "plant",
-            {slot: f"{mod}:plant_{slot}" for slot in ("derivative", "actuate", "task")},
+            {
+                "derivative": f"{mod}:team_derivative",
+                "actuate": f"{mod}:plant_actuate",
+                "task": f"{mod}:plant_task",
+            },
             params=self._kernel_params(),
             state=(np.zeros(self._wk.size),),
         )

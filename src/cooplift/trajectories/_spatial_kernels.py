@@ -1,7 +1,7 @@
 """Compiled kernels of the pose trajectories (:mod:`cooplift.trajectories.spatial`).
 
 The Python classes call :func:`pose_eval` on their record (``kernel_record()``)
-and the compiled quadrotor-team loop composes it, so each formula exists once.
+and the composed compiled loop calls :func:`pose_reference`, so each formula exists once.
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def pose_eval(traj, t, pos, vel, acc):
             acc[j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pose_reference(t, q, qd, qdd, task, rec):
     """Standard trajectory slot: the pose of record ``rec`` (:func:`pose_eval`) and
     ``task = (x, y, z)``."""
