@@ -22,7 +22,9 @@ read and update) or ``None``.  The compiled engine
 (:mod:`cooplift.sim.compiled.compose`) runs a closed loop compiled only when
 every component of the loop offers kernels; ``sim.engine = "auto"`` otherwise
 runs the Python loop and records why.  The standard signatures are listed in
-:data:`KERNEL_SIGNATURES` and described in ``docs/extending.md``.
+:data:`KERNEL_SIGNATURES` and described in ``docs/extending.md``.  A component whose
+kernel reads values drawn beforehand (e.g. turbulence samples) may accept
+``compiled(horizon=...)``: the engine then passes the run's length [s].
 """
 
 from __future__ import annotations

@@ -169,6 +169,13 @@ def component_name(obj: Any) -> str:
     return f"{cls.__qualname__} ({cls.__module__})"
 
 
+def _takes_horizon(fn: Any) -> bool:
+    try:
+        return "horizon" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):  # no signature to read: call it without
+        return False
+
+
 def _spec_of(role: str, obj: Any, horizon: float) -> tuple[KernelSpec | None, str]:
     fn = getattr(obj, "compiled", None)
     if not callable(fn):
@@ -176,8 +183,7 @@ def _spec_of(role: str, obj: Any, horizon: float) -> tuple[KernelSpec | None, st
     try:
         # a component whose kernel reads samples drawn beforehand (e.g. turbulence) takes
         # the run's length: compiled(horizon=t_final)
-        wants = "horizon" in inspect.signature(fn).parameters
-        spec = fn(horizon=horizon) if wants else fn()
+        spec = fn(horizon=horizon) if _takes_horizon(fn) else fn()
     except Exception as err:  # a broken compiled() is the component's bug: say whose
         msg = f"{type(err).__name__}: {err}".splitlines()[0]
         raise ConfigError(
