@@ -100,3 +100,41 @@ def test_perturbations_stay_in_their_bounds_and_leave_nominal_alone():
     assert a == b and a != tp
     with pytest.raises(ConfigError, match=r"uncertainty\.drag"):
         perturb_quadrotor(SET_B, rng, drag=1.5)
+
+
+def _kernel_force(spec, t: float) -> np.ndarray:
+    from cooplift.disturbances._kernels import wind_velocity
+
+    d = np.empty(3)
+    wind_velocity(float(t), np.zeros(13), d, *spec.params, *spec.state)
+    return d
+
+
+def test_the_compiled_wind_is_the_python_wind_to_the_bit():
+    gust = DiscreteGust((2.0, -1.0, 0.5), start=0.3, rise_time=0.4, end=0.9)
+    steady = ConstantWind((1.0, 0.5, -0.2))
+    turb = DrydenTurbulence(np.random.default_rng(5))
+    twin = DrydenTurbulence(np.random.default_rng(5))  # the same draws, read in Python
+    models = {"gust": gust, "steady": steady, "sum": SumWind([steady, gust])}
+    specs = {k: m.compiled() for k, m in models.items()}
+    specs["turbulence"] = turb.compiled(horizon=2.0)
+    models["turbulence"] = twin
+    specs["gust+turbulence"] = SumWind([gust, turb]).compiled(horizon=2.0)
+    models["gust+turbulence"] = SumWind([gust, twin])
+    for t in np.linspace(0.0, 2.0, 97):
+        for key, model in models.items():
+            np.testing.assert_array_equal(_kernel_force(specs[key], t), model.force(t, None), key)
+
+
+def test_winds_the_kernel_cannot_sum_say_why_and_turbulence_needs_the_horizon():
+    g1, g2 = DiscreteGust(), DiscreteGust((0.0, 1.0, 0.0))
+    two = SumWind([g1, g2])
+    assert two.compiled() is None
+    assert "more than one wind of a kind" in two.compiled_reason()
+    turb = DrydenTurbulence(np.random.default_rng(0))
+    assert turb.compiled() is None and "horizon" in turb.compiled_reason()
+    assert SumWind([turb, ConstantWind(), g1]).compiled(horizon=1.0) is None  # adds it last
+    # past the samples drawn for the horizon the kernel gives NaN (the run then fails
+    # as non-finite) instead of a made-up wind
+    spec = turb.compiled(horizon=1.0)
+    assert np.all(np.isnan(_kernel_force(spec, 5.0)))
