@@ -46,7 +46,7 @@ SL_S_T, SL_S_R, SL_SW_T, SL_SW_R = 0, 3, 6, 9
 SL_SIZE = 12
 
 #: Float workspace entries of :func:`cascade_wrench`.
-WRENCH_WORK = 123
+WRENCH_WORK = 51
 
 #: Named layout of the team record ``tr``: centralised (true state), COM offset non-zero,
 #: noisy sensing.
@@ -155,7 +155,7 @@ def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
 
 @njit(cache=True, inline="always")
 def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, Gt, GBt,
-                   Rrinv, Bp, Gr, GBr, U, att, sl, wsp, LU):  # fmt: skip
+                   Rrinv, Bp, Gr, GBr, U, att, sl, wsp, w36, Aclr, LU):  # fmt: skip
     """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (SPEC §3, §4).
 
     ``z`` the Euler state, ``mm`` the law's memory (``M_*``), ``P`` the step's rotational
@@ -164,7 +164,8 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     ``At``, ``Btp = B_t^+``, ``Kt``, ``Aclt = A_t - B_t K_t``, ``Gt = B_t^+``,
     ``GBt = G_t B_t``; rotational ``Rrinv``, ``Bp = B_r^+``, ``Gr``, ``GBr``.  Writes
     ``(phi_d, theta_d, psi_d)`` into ``att`` and, with ROSMC on, the sliding variables
-    and switching inputs into ``sl`` (``SL_*``).  ``wsp`` holds ``WRENCH_WORK`` floats.
+    and switching inputs into ``sl`` (``SL_*``).  Workspaces: ``wsp`` (``WRENCH_WORK``),
+    ``w36`` (2, 3, 6), ``Aclr`` (6, 6), ``LU`` (3, 3).
     """
     xd = wsp[0:6]
     xdd = wsp[6:12]
@@ -176,9 +177,8 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     v = wsp[42:45]
     tau = wsp[45:48]
     w3 = wsp[48:51]
-    BtP = wsp[51:69].reshape((3, 6))
-    Kr = wsp[69:87].reshape((3, 6))
-    Aclr = wsp[87:123].reshape((6, 6))
+    BtP = w36[0]
+    Kr = w36[1]
     m = lp[L_M]
     g = lp[L_G]
     stilt = lp[L_SIN_TILT]
@@ -300,7 +300,7 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
                 lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
                 tr, rq, Rzq, com, op, ginv, sig,
                 FS, IST, mem, mode, held, Plast, Phold, A, B, cnt, NZ, nzk, Z, Ul, att, sl,
-                wk):  # fmt: skip
+                wk, w33, w36, w66):  # fmt: skip
     """Standard controller slot of the decentralised team (SPEC §2 A2).
 
     Per law ``l`` (one, or one per vehicle with noisy sensing): ``FS[l]``, ``IST[l]`` its
@@ -317,19 +317,20 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     if noisy and nzk[0] >= NZ.shape[0]:
         return REQUEST_NOISE
     rpos = wk[0:4]
-    R = wk[4:13].reshape((3, 3))
-    uq = wk[13:17]
-    ws = wk[17:21]
-    sw = wk[21 : 21 + PK.SENSE_WORK]
-    wsp = wk[21 + PK.SENSE_WORK : 21 + PK.SENSE_WORK + WRENCH_WORK]
-    LU = wk[21 + PK.SENSE_WORK + WRENCH_WORK : 30 + PK.SENSE_WORK + WRENCH_WORK].reshape((3, 3))
+    uq = wk[4:8]
+    ws = wk[8:12]
+    sw = wk[12 : 12 + PK.SENSE_WORK]
+    wsp = wk[12 + PK.SENSE_WORK : 12 + PK.SENSE_WORK + WRENCH_WORK]
+    R = w33[0]
+    LU = w33[1]
+    sense = w33[2:5]
     row = nzk[0] if noisy else 0
     for ll in range(nl):
         z = Z[ll]
         if tr[T_CENTRAL] != 0.0:
             PK.euler_state(x, ws, z)
         else:
-            PK.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[row, ll], noisy, z, sw)
+            PK.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[row, ll], noisy, z, sw, sense)
         law_sdc(z, mem[ll], lp, A[ll], B[ll])
         if lp[L_FROZEN] != 0.0:
             continue
@@ -357,8 +358,8 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
             Puse = Plast[ll]
         mode[ll] = MODE_WARM
         cascade_wrench(t, Z[ll], mem[ll], Puse, A[ll], B[ll], rpos, qdr, qddr, lp, At, Btp, Kt,
-                       Aclt, Gt, GBt, Rrinv, Bp, Gr, GBr, Ul[ll], att[ll], sl[ll], wsp,
-                       LU)  # fmt: skip
+                       Aclt, Gt, GBt, Rrinv, Bp, Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36,
+                       w66, LU)  # fmt: skip
     team_commands(op, ginv, Ul, u, uq, ws)
     for ll in range(nl):
         mem[ll, M_OMEGA_BAR] = team_omega_bar(op, ginv, Ul[ll], uq, ws)
@@ -386,8 +387,9 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     return 0
 
 
-#: Float workspace entries of :func:`team_update`.
-TEAM_WORK = 30 + PK.SENSE_WORK + WRENCH_WORK
+#: Float workspace entries of :func:`team_update` (besides its ``w33`` (5, 3, 3),
+#: ``w36`` (2, 3, 6) and ``w66`` (6, 6) matrices).
+TEAM_WORK = 12 + PK.SENSE_WORK + WRENCH_WORK
 
 
 _kernelcache.refresh(globals())

@@ -290,6 +290,7 @@ class CascadedSDRELaw:
         self._A, self._B = np.zeros((6, 6)), np.zeros((6, 3))
         self._sl = np.zeros(CK.SL_SIZE)
         self._wsp = np.zeros(CK.WRENCH_WORK)
+        self._w36, self._w66 = np.zeros((2, 3, 6)), np.zeros((6, 6))
         self._LU = np.zeros((3, 3))
         self.diag: dict[str, FloatArray] = {
             "wrench_cmd": np.zeros(4),
@@ -341,11 +342,12 @@ class CascadedSDRELaw:
         A, B = self._A, self._B
         CK.law_sdc(z, self.memory, self.lp, A, B)
         P = self._riccati(A, B)
-        c = self._consts
+        lp, At, Btp, Kt, Aclt, Gt, GBt, _, _, Rrinv, Bp, Gr, GBr = self._consts
         U, att = np.empty(4), np.empty(3)
         CK.cascade_wrench(float(t), z, self.memory, P, A, B, f(ref.position), f(ref.velocity),
-                          f(ref.acceleration), c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[9],
-                          c[10], c[11], c[12], U, att, self._sl, self._wsp, self._LU)  # fmt: skip
+                          f(ref.acceleration), lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp, Gr,
+                          GBr, U, att, self._sl, self._wsp, self._w36, self._w66,
+                          self._LU)  # fmt: skip
         self.diag["wrench_cmd"] = U
         self.diag["attitude_ref"] = att
         if self.sliding is not None:
@@ -513,7 +515,7 @@ class DecentralisedTeamController:
             np.array([nz.position, nz.velocity, nz.attitude, nz.rate]) if nz else np.zeros(4)
         )
         self._no_noise = np.zeros((4, 3))
-        self._sense = np.zeros(PK.SENSE_WORK)
+        self._sense = (np.zeros(PK.SENSE_WORK), np.zeros((3, 3, 3)))
         self._uq, self._ws = np.zeros(4), np.zeros(4)
 
     def _structure_state(self, x: FloatArray, ll: int) -> FloatArray:
@@ -526,7 +528,7 @@ class DecentralisedTeamController:
         if self.noise is not None:
             nz = self.rng.standard_normal(12).reshape(4, 3)
         PK.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
-                              self.noise is not None, z, self._sense)  # fmt: skip
+                              self.noise is not None, z, *self._sense)  # fmt: skip
         return z
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
@@ -601,7 +603,7 @@ class DecentralisedTeamController:
             B=z((nl, 6, 3)), cnt=z((nl, 3), dtype=np.int64),
             NZ=z((256 if noisy else 1, nl, 4, 3)), nzk=np.array([256 if noisy else 0]),
             Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)),
-            wk=z(CK.TEAM_WORK),
+            wk=z(CK.TEAM_WORK), w33=z((5, 3, 3)), w36=z((2, 3, 6)), w66=z((6, 6)),
         )  # fmt: skip
         solved = [law.P is not None and not law.frozen for law in laws]
         for ll, law in enumerate(laws):
@@ -649,7 +651,7 @@ class DecentralisedTeamController:
         team = (tr, self._rq, self._Rzq, self.com, self.allocator.operator,
                 self.allocator.gamma_inv, self._sig)  # fmt: skip
         names = ("FS", "IST", "mem", "mode", "held", "Plast", "Phold", "A", "B", "cnt", "NZ",
-                 "nzk", "Z", "Ul", "att", "sl", "wk")  # fmt: skip
+                 "nzk", "Z", "Ul", "att", "sl", "wk", "w33", "w36", "w66")  # fmt: skip
         return KernelSpec(
             "controller",
             {"update": "cooplift.controllers._quad_kernels:team_update"},

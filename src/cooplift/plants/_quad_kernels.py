@@ -305,25 +305,26 @@ def structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3):
     _pack_euler(phi, theta, psi, t1, t3, t2, z)
 
 
-#: Float workspace entries of :func:`measured_structure`.
-SENSE_WORK = 54
+#: Float workspace entries of :func:`measured_structure` (and its (3, 3, 3) matrices).
+SENSE_WORK = 27
 
 
 @njit(cache=True, inline="always")
-def measured_structure(x, r, Rz, sig, nz, noisy, z, wk):
+def measured_structure(x, r, Rz, sig, nz, noisy, z, wk, w33):
     """The structure's Euler state as the quadrotor at ``r`` (yaw rotation ``Rz``)
     reconstructs it from its own, optionally noisy (``sig``, ``nz``: :func:`add_noise`),
-    measurement, into ``z`` (12,); ``wk`` holds :data:`SENSE_WORK` floats."""
-    R = wk[0:9].reshape((3, 3))
-    Rq = wk[9:18].reshape((3, 3))
-    Rs = wk[18:27].reshape((3, 3))
-    pq = wk[27:30]
-    vq = wk[30:33]
-    wq = wk[33:36]
-    t1 = wk[36:39]
-    t2 = wk[39:42]
-    t3 = wk[42:45]
-    w = wk[45:48]
+    measurement, into ``z`` (12,); ``wk`` holds :data:`SENSE_WORK` floats, ``w33``
+    three (3, 3) matrices."""
+    R = w33[0]
+    Rq = w33[1]
+    Rs = w33[2]
+    pq = wk[0:3]
+    vq = wk[3:6]
+    wq = wk[6:9]
+    t1 = wk[9:12]
+    t2 = wk[12:15]
+    t3 = wk[15:18]
+    w = wk[18:21]
     measure(x, r, Rz, pq, vq, Rq, wq, R, t1, t2)
     if noisy:
         add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1)
@@ -331,11 +332,6 @@ def measured_structure(x, r, Rz, sig, nz, noisy, z, wk):
 
 
 # --------------------------------------------------------- standard plant slots
-#: Float workspace entries of the plant slots for ``nb`` bodies (quadrotors + payload).
-def plant_work(nb: int) -> int:
-    return 48 + 7 * nb
-
-
 @njit(cache=True, inline="always")
 def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
                   yrot_t, wmax, poff, wk):  # fmt: skip
@@ -349,11 +345,11 @@ def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, k
 @njit(cache=True, inline="always")
 def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
                wk):  # fmt: skip
-    """Standard ``task`` slot: the payload centre ``p + R poff`` in the world frame."""
-    R = wk[0:9].reshape((3, 3))
-    rotation(x[6:10], R)
+    """Standard ``task`` slot: the payload centre ``p + R poff`` in the world frame
+    (``wk``: the (3, 3) workspace of the plant slots)."""
+    rotation(x[6:10], wk)
     for j in range(3):
-        y[j] = x[j] + (R[j, 0] * poff[0] + R[j, 1] * poff[1] + R[j, 2] * poff[2])
+        y[j] = x[j] + (wk[j, 0] * poff[0] + wk[j, 1] * poff[1] + wk[j, 2] * poff[2])
 
 
 _kernelcache.refresh(globals())

@@ -375,9 +375,8 @@ def team_derivative(
     wrench_map @ omega**2`` and the rotor gyroscopic torque
     ``sum_q J_r Omega_bar_q (w x e3)``.
     """
-    nb = c.r_bodies.shape[0]
     xd = np.empty(N_STATES)
-    wk = np.empty(48 + 7 * nb)
+    wk = np.empty((3, 3))  # the plant slots' workspace (unused by the dynamics)
     QK.team_derivative(
         float(t), np.asarray(x, float), np.asarray(omega, float), np.asarray(wind, float), xd,
         c.mass, c.gravity, c.inertia, c.inertia_inv, c.wrench_map, c.gyro, c.r_bodies, c.kft,
@@ -429,7 +428,7 @@ class QuadTeam:
         self.n_states = N_STATES
         self.n_inputs = 4 * n
         self._hi = np.ascontiguousarray(params.omega_max, dtype=float)
-        self._wk = np.zeros(QK.plant_work(self.consts.r_bodies.shape[0]))
+        self._wk = np.zeros((3, 3))  # the plant slots' workspace
         self.state_names = (
             "x [m]",
             "y [m]",
@@ -490,7 +489,7 @@ class QuadTeam:
                 "task": f"{mod}:plant_task",
             },
             params=self._kernel_params(),
-            state=(np.zeros(self._wk.size),),
+            state=(np.zeros((3, 3)),),
         )
 
     def quad_positions(self, x: FloatArray) -> FloatArray:
