@@ -582,8 +582,10 @@ class DecentralisedTeamController:
         The kernel runs each law's warm Riccati step on a stacked copy of the law's own
         solver state; a step it cannot accept is solved in Python (``on_request``: the
         solver's cold path and the law's gain-hold policy), and the sensor normals are
-        drawn from this controller's generator in the Python loop's order.  ``finish``
-        leaves the laws' memory, solutions and solver counters where the Python loop would.
+        drawn from this controller's generator in the Python loop's order, 256 steps at a
+        time (so after a run the generator may stand up to 255 steps further on than after
+        the Python loop).  ``finish`` leaves the laws' memory, solutions and solver
+        counters where the Python loop would.
         """
         if self.compiled_reason():
             return None
