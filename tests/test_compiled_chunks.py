@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import time
 import types
 
 import numpy as np
@@ -56,17 +55,31 @@ def _interrupt_after(seconds: float):
     return old
 
 
+def _interrupt_inside_the_loop(monkeypatch, seconds: float = 0.3) -> None:
+    """Arm :func:`_interrupt_after` when the compiled loop's first chunk starts, so the
+    SIGINT lands inside the loop however long building the components takes (on a
+    loaded machine a clock started before ``run`` can fire during the set-up)."""
+    for mod, name in ((compose, "_call"), (dual_arm, "_loop")):
+        inner = getattr(mod, name)
+
+        def first_call(*args, _inner=inner, _mod=mod, _name=name, **kw):
+            setattr(_mod, _name, _inner)  # later chunks call the loop directly
+            _interrupt_after(seconds)
+            return _inner(*args, **kw)
+
+        monkeypatch.setattr(mod, name, first_call)
+
+
 @pytest.mark.parametrize(("name", "t_final"), [("single-arm-line", 300.0),
                                                ("paper-b-cooperative", 60.0)])  # fmt: skip
 def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
     base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
-    t0 = time.perf_counter()
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
-    setup = time.perf_counter() - t0  # building the components, before the loop runs
     for mod in (compose, dual_arm):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
-    old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
+    old = signal.getsignal(signal.SIGALRM)
+    _interrupt_inside_the_loop(monkeypatch)  # the loop runs for seconds
     try:
         res = long.run()
     finally:
@@ -86,11 +99,11 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
         run_or_stop(types.SimpleNamespace(run=lambda: res))
 
 
-def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_path):
+def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_path, monkeypatch):
     args = ["run", "single-arm-line", "--no-plots", "-q", "--set", 'sim.engine="compiled"']
-    t0 = time.perf_counter()
     assert main([*args, "--set", "sim.t_final=0.01", "--out", str(tmp_path / "warm")]) == 0
-    old = _interrupt_after(3.0 * (time.perf_counter() - t0) + 0.3)  # inside the 4 s loop
+    old = signal.getsignal(signal.SIGALRM)
+    _interrupt_inside_the_loop(monkeypatch)  # the loop runs for about 4 s
     try:
         code = main([*args, "--set", "sim.t_final=400.0", "--out", str(tmp_path / "r")])
     finally:
