@@ -323,7 +323,7 @@ def test_a_quad_team_plugin_controller_runs_in_carry_mode_only(monkeypatch, tmp_
     res = sc.run()
     assert res.metadata["engine"] == "python" and res.metadata["controller"] == "quad_parts:hover"
     assert res.metadata["policy"] == "plugin"
-    assert "controller HoverThrust (quad_parts) is a plugin" in res.metadata["engine_reason"]
+    assert "controller HoverThrust (quad_parts) offers no compiled kernel" in res.metadata["engine_reason"]
     u = res.input_commanded
     np.testing.assert_array_equal(u, np.broadcast_to(u[0], u.shape))  # the plugin's command
     assert u[0, 0] == pytest.approx(sc.prepare().controller.u[0])

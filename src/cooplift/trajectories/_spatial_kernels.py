@@ -1,7 +1,7 @@
 """Compiled kernels of the pose trajectories (:mod:`cooplift.trajectories.spatial`).
 
 The Python classes call :func:`pose_eval` on their record (``kernel_record()``)
-and the compiled quadrotor-team loop composes it, so each formula exists once.
+and the composed compiled loop calls :func:`pose_reference`, so each formula exists once.
 """
 
 from __future__ import annotations
@@ -76,6 +76,16 @@ def pose_eval(traj, t, pos, vel, acc):
             pos[j] = traj[1 + j]
             vel[j] = 0.0
             acc[j] = 0.0
+
+
+@njit(cache=True, inline="always")
+def pose_reference(t, q, qd, qdd, task, rec):
+    """Standard trajectory slot: the pose of record ``rec`` (:func:`pose_eval`) and
+    ``task = (x, y, z)``."""
+    pose_eval(rec, t, q, qd, qdd)
+    for j in range(3):
+        task[j] = q[j]
+    return True
 
 
 _kernelcache.refresh(globals())
