@@ -16,7 +16,7 @@ import cooplift
 from cooplift.cli import main
 from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
-from cooplift.sim.compiled import compose, dual_arm, quad_team
+from cooplift.sim.compiled import compose, quad_team
 from cooplift.sim.result import ExitStatus
 
 CASES = {
@@ -37,7 +37,7 @@ def _arrays(res):
 def test_a_chunked_run_equals_one_call(name, monkeypatch):
     sc = with_overrides(load_scenario(name), {"sim.t_final": CASES[name], "sim.engine": "compiled"})
     whole = sc.run()
-    for mod in (compose, dual_arm, quad_team):
+    for mod in (compose, quad_team):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 7)
     chunked = sc.run()
     assert chunked.status is whole.status is ExitStatus.COMPLETED
@@ -63,7 +63,7 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
     t0 = time.perf_counter()
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
     setup = time.perf_counter() - t0  # building the components, before the loop runs
-    for mod in (compose, dual_arm):
+    for mod in (compose,):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
     old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)

@@ -1,6 +1,14 @@
-"""The compiled dual-arm closed loop reproduces the reference Python loop (Paper B)."""
+"""The compiled dual-arm closed loop equals the Python loop bit for bit (Paper B).
+
+The dual-arm scenario runs on the generic composed loop
+(:mod:`cooplift.sim.compiled.compose`): the plant, the reference and the
+controllers (robust SDRE, MiSS, the nominal SDRE) offer their own kernels, and
+the Python classes call the same kernels, so both engines give identical arrays.
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -8,12 +16,14 @@ from numba import njit
 
 from cooplift.controllers import _robust_kernels as DC
 from cooplift.controllers.robust_sdre import _BoundsWork
+from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
-from cooplift.sim.compiled.dual_arm import run_dual_arm
+from cooplift.sim.compiled.compose import kernel_plan
 
 FIELDS = (
+    "time",
     "states",
     "reference_position",
     "reference_velocity",
@@ -23,50 +33,42 @@ FIELDS = (
     "input_applied",
     "input_lower",
     "input_upper",
+    "saturated",
 )
+
+
+def _compiled(sc, prep):
+    runner, why = sc.compiled_loop(prep)
+    assert runner is not None, why
+    return sc.judge(runner())  # status and verdict from [requirements], as ScenarioBase.run does
 
 
 def both(name: str, overrides: dict):
     sc = with_overrides(load_scenario(name), overrides)
-    fast = run_dual_arm(sc, sc.prepare())
-    assert fast is not None, "configuration not compiled"
-    sc.judge(fast)  # status and verdict from [requirements], as ScenarioBase.run does
+    fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.get("engine") == "compiled"
     return fast, ref
 
 
-def assert_same(fast, ref, *, rtol=1e-9):
+def assert_same(fast, ref):
     assert fast.status is ref.status
     assert fast.message == ref.message
     if np.isnan(ref.status_time):
         assert np.isnan(fast.status_time)
     else:
         assert fast.status_time == ref.status_time
-    assert fast.time.shape == ref.time.shape
-    np.testing.assert_array_equal(fast.time, ref.time)
     for name in FIELDS:
-        a, b = getattr(fast, name), getattr(ref, name)
-        assert a.shape == b.shape, name
-        np.testing.assert_array_equal(np.isinf(a), np.isinf(b), err_msg=name)
-        fin = np.isfinite(b)
-        scale = max(1.0, float(np.abs(b[fin]).max())) if fin.any() else 1.0
-        np.testing.assert_allclose(a[fin], b[fin], rtol=0, atol=rtol * scale, err_msg=name)
-    np.testing.assert_array_equal(fast.saturated, ref.saturated)
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert list(fast.extras) == list(ref.extras)
     for key, b in ref.extras.items():
-        a = fast.extras[key]
-        assert a.shape == b.shape, key
-        scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
-        np.testing.assert_allclose(a, b, rtol=0, atol=rtol * scale, err_msg=key)
+        np.testing.assert_array_equal(fast.extras[key], b, err_msg=key)
     assert fast.state_names == ref.state_names
     fm, rm = fast.metrics, ref.metrics
     assert fm.keys() == rm.keys()
     for key, value in rm.items():
         if isinstance(value, float) and np.isnan(value):
             assert np.isnan(fm[key]), key
-        elif isinstance(value, float):
-            assert fm[key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
         elif not isinstance(value, dict):
             assert fm[key] == value, key
 
@@ -214,22 +216,43 @@ def test_riccati_gain_hold_then_failure_match_python(monkeypatch, name, policy):
         ric = prep.controller.riccati
         for solver in [ric.solver] if policy == "overall" else ric.solvers:
             solver._fs[RK.F_TOL] = 1e-300  # the warm path is never accepted
-        out.append(run_dual_arm(sc, prep) if engine == "compiled" else prep.run())
+        out.append(_compiled(sc, prep) if engine == "compiled" else sc.judge(prep.run()))
     fast, ref = out
     assert ref.status is ExitStatus.RICCATI_FAILURE
     assert ref.extras["riccati_held"].max() > 0.0
     assert_same(fast, ref)
 
 
-def test_not_compiled_configurations_return_none():
-    import dataclasses
-
+def test_configurations_without_kernels_fall_back_or_refuse():
+    """No kernel: ``auto`` runs Python and says why, ``compiled`` is a one-line error."""
     sc = load_scenario("paper-b-cooperative")
     prep = sc.prepare()  # a decimating loop (library use; scenarios always log every sample)
     prep.settings = dataclasses.replace(prep.settings, log_every=10)
-    assert run_dual_arm(sc, prep) is None
-    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
-    assert run_dual_arm(sc, sc.prepare()) is None
+    assert kernel_plan(prep)[0] is None
+    for over, who in (({"plant.share_inertia": True}, "DualArmPlant"),
+                      ({"controller.policy": "object", "controller.type": "sdre",
+                        "plant.mode": "closed"}, "ObjectSpaceSDRE")):  # fmt: skip
+        sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.01, **over})
+        plan, why = kernel_plan(sc.prepare())
+        assert plan is None and who in why
+        res = sc.run()
+        assert res.metadata["engine"] == "python" and who in res.metadata["engine_reason"]
+        with pytest.raises(ConfigError, match=who) as err:
+            with_overrides(sc, {"sim.engine": "compiled"}).run()
+        assert "\n" not in str(err.value)
+
+
+def test_a_python_compensation_runs_in_python_and_is_named():
+    """A user's compensation callable: the controller offers no kernel and says whose."""
+    sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.02})
+    prep = sc.prepare()
+    comp = prep.controller.compensation
+    prep.controller.compensation = lambda t, x, ref: comp(t, x, ref)
+    assert prep.controller.compiled() is None
+    plan, why = kernel_plan(prep)
+    assert plan is None and "RobustSDRE" in why and "compensation" in why
+    ref = sc.prepare().run()
+    np.testing.assert_array_equal(prep.run().input_applied, ref.input_applied)
 
 
 @njit(cache=True)

@@ -25,9 +25,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
+from cooplift.controllers._compensation_kernels import dual_compensation
 from cooplift.plants import _arm_kernels as K
+from cooplift.riccati import kernels as RK
 
 
 @njit(cache=True)
@@ -311,6 +314,191 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
             for j in range(3):
                 H[3 + i, 3 + j] += EH[i, j]
                 M[3 + i, 3 + j] += EM[i, j]
+
+
+# ----------------------------------------------------------------- ArmRiccati's warm step
+#: Request code of the controller slots: a warm Riccati step was not accepted.
+REQUEST_SOLVE = 1
+#: Named layout of the int ``mode`` record kept across calls:
+#: ``M_HOLD`` this step uses ``Plast`` as given (a held or an external solution),
+#: ``M_HAVE`` a solution exists, ``M_SOLVER``/``M_CODE`` the solver that asked and its
+#: kernel code, ``M_STEP`` control steps done, ``M_E0`` MiSS: ``e(0)`` is stored.
+M_HOLD, M_HAVE, M_SOLVER, M_CODE, M_STEP, M_E0 = range(6)
+N_MODE = 6
+#: Columns of ``istat`` (per solver): warm calls, Newton iterations, factorisations.
+S_CALLS, S_ITS, S_FACT, S_LAST = range(4)
+
+
+@njit(cache=True)
+def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held,
+                 istat, fstat):  # fmt: skip  # pragma: no cover - compiled
+    """Warm step of :class:`~cooplift.controllers.robust_sdre.ArmRiccati` for per-arm data.
+
+    ``Ak, Bk, Qk, Rk`` (n_arms, ...) per arm.  One solver (``SA.shape[0] == 1``):
+    the stacked block-diagonal equation, arm ``k``'s inputs at ``cols[k]``; else
+    one per arm.  ``fs, ist, Ps``: tuples of the solvers' ``kernel_state()``.
+    Solution blocks go to ``Plast``.  Returns :data:`REQUEST_SOLVE` (``mode``
+    names the solver and code) when a warm step is not accepted; solvers whose
+    ``given`` flag is set already hold this step's solution.
+    """
+    if mode[M_HOLD] != 0:
+        return 0
+    n = Ak.shape[0]
+    nu = Bk.shape[2]
+    ns = SA.shape[0]
+    for k in range(n):
+        s = 0 if ns == 1 else k
+        o = 6 * k if ns == 1 else 0
+        for r in range(6):
+            for c in range(6):
+                SA[s, o + r, o + c] = Ak[k, r, c]
+                SQ[s, o + r, o + c] = Qk[k, r, c]
+            for c in range(nu):
+                SB[s, o + r, cols[k, c]] = Bk[k, r, c]
+        for r in range(nu):
+            for c in range(nu):
+                SR[s, cols[k, r], cols[k, c]] = Rk[k, r, c]
+    for s in range(ns):
+        if given[s] != 0:
+            continue
+        res = RK.warm_solve_blocks(SA[s], SB[s], SQ[s], SR[s], fs[s], ist[s])
+        istat[s, S_CALLS] += 1
+        istat[s, S_FACT] += res[3]
+        if not res[1]:
+            mode[M_SOLVER] = s
+            mode[M_CODE] = res[0]
+            return REQUEST_SOLVE
+        istat[s, S_ITS] += res[2]
+        istat[s, S_LAST] = res[2]
+        fstat[s] = res[4]
+        given[s] = 1
+    for k in range(n):
+        P = Ps[0] if ns == 1 else Ps[k]
+        o = 6 * k if ns == 1 else 0
+        for r in range(6):
+            for c in range(6):
+                Plast[k, r, c] = P[o + r, o + c]
+    held[0] = 0.0
+    mode[M_HAVE] = 1
+    return 0
+
+
+@njit(cache=True)
+def step_done(given, mode):  # pragma: no cover - compiled
+    """End of a control step: the next one solves its own equations."""
+    mode[M_HOLD] = 0
+    mode[M_STEP] += 1
+    for s in range(given.shape[0]):
+        given[s] = 0
+
+
+# ----------------------------------------------------------------- robust SDRE slot
+#: Named layout of the robust controller's ``cfg`` record.
+C_ALPHA, C_AB2, C_A2, C_EPS, C_DOMINANT, C_THEOREM, C_EVERY, C_COMP = range(8)
+N_CFG = 8
+
+
+@njit(cache=True)
+def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD,
+                  E, W):  # fmt: skip  # pragma: no cover - compiled
+    """The auxiliary system of every arm at plant-order ``x``: ``A``, ``Bbar``, ``Qbar``.
+
+    ``Qbar = H + a^2 M + c^2 Qhat`` with the vertex bounds ``H, M``
+    (:func:`uncertainty_bounds`), ``Bbar = [B, alpha (I - B B#)]``.
+    """
+    alpha = cfg[C_ALPHA]
+    for j in range(am.shape[0]):
+        xa[j] = x[am[j]]
+    for k in range(pn.shape[0]):
+        uncertainty_bounds(pn[k], pv[k], xa[6 * k : 6 * k + 6], Rhat[k], alpha,
+                           cfg[C_DOMINANT] != 0.0, cfg[C_EPS], Hk[k], Mk[k], A0, B0, D, Dinv, C,
+                           dD, E, W)  # fmt: skip
+        for r in range(6):
+            for c in range(6):
+                Ak[k, r, c] = A0[r, c]
+                Wq[k, r, c] = Hk[k, r, c] + cfg[C_A2] * Mk[k, r, c]
+            for c in range(3):
+                Bk[k, r, c] = B0[r, c]
+                Bk[k, r, 3 + c] = alpha if r == c else 0.0
+        for r in range(6):
+            for c in range(6):
+                Wq[k, r, c] += cQ[k, r, c]
+
+
+@njit(cache=True)
+def robust_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, pv, Rhat, Rinv, cQ, Rbar, cols, cfg,
+                  comp, fs, ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat,
+                  margin, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD, E, W, e, Ke, t3, G, TT,
+                  cu):  # fmt: skip  # pragma: no cover - compiled
+    """Standard controller slot of :class:`~cooplift.controllers.robust_sdre.RobustSDRE`.
+
+    ``u = -Rhat^-1 B' K e + u_add`` per arm, ``K`` the auxiliary Riccati
+    solution; ``diag`` = theorem_margin (n), u_robust (3n), u_feedback (3n),
+    H_trace (n), M_trace (n), riccati_held (1).  The theorem's margin (smallest
+    eigenvalue of ``c^2 Qhat - 2 (a^2 + b^2) Omega' Omega``) is evaluated every
+    ``cfg[C_EVERY]`` steps and held in ``margin`` in between.  ``comp`` holds
+    the trailing arguments of
+    :func:`~cooplift.controllers._compensation_kernels.dual_compensation`
+    (used when ``cfg[C_COMP]``).
+    """
+    n = pn.shape[0]
+    robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD,
+                  E, W)  # fmt: skip
+    req = arms_riccati(Ak, Bk, Wq, Rbar, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode,
+                       held, istat, fstat)  # fmt: skip
+    if req != 0:
+        return req
+    alpha = cfg[C_ALPHA]
+    ab2 = cfg[C_AB2]
+    theorem = cfg[C_THEOREM] != 0.0 and mode[M_STEP] % int(cfg[C_EVERY]) == 0
+    for k in range(n):
+        P = Plast[k]
+        for j in range(3):
+            e[j] = xa[6 * k + j] - q_r[3 * k + j]
+            e[3 + j] = xa[6 * k + 3 + j] - qd_r[3 * k + j]
+        for r in range(6):
+            acc = 0.0
+            for c in range(6):
+                acc += P[r, c] * e[c]
+            Ke[r] = acc
+        for r in range(3):  # uk = -(Rhat^-1 (B' (K e)))
+            acc = 0.0
+            for c in range(6):
+                acc += Bk[k, c, r] * Ke[c]
+            t3[r] = acc
+        for r in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += Rinv[k, r, c] * t3[c]
+            u[3 * k + r] = -acc
+            diag[4 * n + 3 * k + r] = -acc
+            diag[n + 3 * k + r] = -(alpha / ab2) * Ke[r]
+        if theorem:  # T = cQ - 2 ab2 (Omega' Omega), Omega = -(alpha / ab2) P[0:3, :]
+            for r in range(3):
+                for c in range(6):
+                    G[r, c] = -(alpha / ab2) * P[r, c]
+            for r in range(6):
+                for c in range(6):
+                    acc = 0.0
+                    for m in range(3):
+                        acc += G[m, r] * G[m, c]
+                    TT[r, c] = cQ[k, r, c] - 2.0 * ab2 * acc
+            margin[k] = np.linalg.eigvalsh(TT)[0]
+        trh = 0.0
+        trm = 0.0
+        for j in range(6):
+            trh += Hk[k, j, j]
+            trm += Mk[k, j, j]
+        diag[k] = margin[k]
+        diag[7 * n + k] = trh
+        diag[8 * n + k] = trm
+    diag[9 * n] = held[0]
+    if cfg[C_COMP] != 0.0:
+        dual_compensation(xa, q_r, qd_r, qdd_r, cu, *comp)
+        for j in range(3 * n):
+            u[j] += cu[j]
+    step_done(given, mode)
+    return 0
 
 
 from cooplift import _kernelcache  # noqa: E402

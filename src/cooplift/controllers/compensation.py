@@ -6,8 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from cooplift.controllers import _compensation_kernels as CK
 from cooplift.plants.arm import PlanarArm
-from cooplift.plants.dual_arm import arm_major_index
+from cooplift.plants.dual_arm import arm_major_index, grasp_transport, workspace
 from cooplift.protocols import FloatArray, Reference
 
 __all__ = ["DualArmCompensation"]
@@ -42,43 +43,49 @@ class DualArmCompensation:
 
     def __init__(self, arms: Sequence[PlanarArm], obj=None, *, friction: bool = True,
                  feedforward: bool = False, share_inertia: bool = False) -> None:  # fmt: skip
-        from cooplift.plants.dual_arm import grasp_transport
-
         self.arms = list(arms)
         self.obj = obj
         self.friction = friction
         self.feedforward = feedforward
         self.share_inertia = bool(share_inertia)
-        self._bv = [np.diag(a.params.viscous) for a in self.arms]
-        self._grasp_transport = grasp_transport
         self.last_shares = np.zeros((len(self.arms), 3))
-        self._kw = None
         self._am = arm_major_index(len(self.arms))
+        n = len(self.arms)
+        loaded = obj is not None and not (obj.mass == 0.0 and obj.centroidal_inertia == 0.0)
+        # the kernel splits the object wrench itself for two arms; else shares_reference does
+        self._python_shares = loaded and n != 2
+        flags = np.zeros(CK.N_FLAGS)
+        flags[CK.FLAG_FRICTION] = float(friction)
+        flags[CK.FLAG_FEEDFORWARD] = float(feedforward)
+        flags[CK.FLAG_SHARE_INERTIA] = float(share_inertia)
+        flags[CK.FLAG_SHARES] = float(loaded and n == 2)
+        ob = obj.packed(self.arms[0].params.gravity) if obj is not None else np.zeros(9)
+        pn = np.ascontiguousarray(np.stack([a.kernel_params for a in self.arms]))
+        ws3, wv = workspace()
+        z = np.zeros
+        self._fsh = z((n, 3))
+        self._kargs = (pn, ob, flags, self._fsh, z(12), z(12), z(3), ws3, wv, z((3, 3)),
+                       z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3))  # fmt: skip
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`kernel_args` is None (empty if it is not)."""
+        if self._python_shares:
+            return f"the object split of {len(self.arms)} arms is Python (shares_reference)"
+        return ""
+
+    def kernel_args(self) -> tuple | None:
+        """The trailing arguments of the compensation kernel, or None.
+
+        :func:`~cooplift.controllers._compensation_kernels.dual_compensation`,
+        for a controller kernel that adds this term itself; None when the term
+        needs Python (:meth:`compiled_reason`).
+        """
+        return None if self._python_shares else self._kargs
 
     def shares(self, reference: Reference) -> FloatArray:
-        """Object wrench shares ``f_e,k`` (n_arms, 3) on the desired motion (compiled, 2 arms)."""
-        n = len(self.arms)
-        if self.obj is None or (self.obj.mass == 0.0 and self.obj.centroidal_inertia == 0.0):
-            return np.zeros((n, 3))
-        if n != 2:
-            return self.shares_reference(reference)
-        from cooplift.plants import dual_arm as da
-
-        if self._kw is None:
-            self._kw = (da._workspace(), self.obj.packed(self.arms[0].params.gravity),
-                        np.empty(12), np.empty(12), np.empty(3), np.empty((2, 3)))  # fmt: skip
-        (ws3, wv), ob, xd, xdot, ao, f = self._kw
-        pos, vel, acc = reference.position, reference.velocity, reference.acceleration
-        for k in range(2):
-            xd[6 * k : 6 * k + 3] = pos[3 * k : 3 * k + 3]
-            xd[6 * k + 3 : 6 * k + 6] = vel[3 * k : 3 * k + 3]
-            xdot[6 * k : 6 * k + 3] = vel[3 * k : 3 * k + 3]
-            xdot[6 * k + 3 : 6 * k + 6] = acc[3 * k : 3 * k + 3]
-        pL, pR = self.arms[0]._p, self.arms[1]._p
-        da.object_acceleration(pL, pR, ob, xd, xdot, ao, ws3, wv)
-        qdd = np.concatenate([acc[0:3], acc[3:6]])
-        da.sharing_loads(pL, pR, ob, xd, qdd, ao, self.share_inertia, f, ws3, wv)
-        return f.copy()
+        """Object wrench shares ``f_e,k`` (n_arms, 3) on the desired motion."""
+        self(0.0, np.concatenate([reference.position, reference.velocity]), reference)
+        return self.last_shares.copy()
 
     def shares_reference(self, reference: Reference) -> FloatArray:
         """Plain-NumPy version of :meth:`shares` (any number of arms; the test reference)."""
@@ -103,7 +110,7 @@ class DualArmCompensation:
         a_o = acc.copy()
         for p in poses:
             r = p[:2] - centre
-            Ws.append(self._grasp_transport(r))
+            Ws.append(grasp_transport(r))
         # object acceleration from the mean grasp acceleration (centripetal terms cancel
         # for symmetric grasps; keep them for general offsets)
         for p in poses:
@@ -116,21 +123,11 @@ class DualArmCompensation:
         return np.array(min_effort_split(Js, Ws, taus, f_e))
 
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        n = len(self.arms)
-        state = state[self._am]
-        u = np.empty(3 * n)
-        fe = self.shares(reference)
-        self.last_shares = fe
-        for k, arm in enumerate(self.arms):
-            q = state[6 * k : 6 * k + 3]
-            qd = state[6 * k + 3 : 6 * k + 6]
-            uk = arm.gravity(q)
-            if self.friction:
-                uk += arm.friction_nonviscous(qd)
-            uk -= arm.jacobian(q).T @ fe[k]
-            if self.feedforward:
-                qd_d = reference.velocity[3 * k : 3 * k + 3]
-                qdd_d = reference.acceleration[3 * k : 3 * k + 3]
-                uk += arm.mass_matrix(q) @ qdd_d + (arm.coriolis_matrix(q, qd) + self._bv[k]) @ qd_d
-            u[3 * k : 3 * k + 3] = uk
+        u = np.empty(3 * len(self.arms))
+        if self._python_shares:
+            self._fsh[:] = self.shares_reference(reference)
+        xa = np.asarray(state, float)[self._am]
+        CK.dual_compensation(xa, reference.position, reference.velocity, reference.acceleration,
+                             u, *self._kargs)  # fmt: skip
+        self.last_shares = self._fsh.copy()
         return u

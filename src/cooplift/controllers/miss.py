@@ -21,13 +21,14 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from cooplift.controllers.robust_sdre import ArmRiccati, Policy
+from cooplift.controllers import _miss_kernels as MK
+from cooplift.controllers import _robust_kernels as RB
+from cooplift.controllers.robust_sdre import ArmRiccati, Policy, _stack, kernel_compensation
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError
-from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = ["MiSS"]
 
@@ -94,77 +95,111 @@ class MiSS:
         self.k_sigma = ks
         self.phi = float(phi)
         self.dt = float(dt)
-        self.compensation = compensation
-        self.riccati = ArmRiccati(n, 6, 3, policy)
+        self._riccati = self.riccati = ArmRiccati(n, 6, 3, policy)
         self.policy = policy
         self.hold = RiccatiGainHold(riccati_hold_steps)
-        self._A = [np.zeros((6, 6)) for _ in range(n)]
-        self._B = [np.zeros((6, 3)) for _ in range(n)]
-        self._ws = [K.workspace() for _ in range(n)]
-        self._z = np.zeros((n, 6))
-        self._e0: FloatArray | None = None
-        self._P: list[FloatArray] | None = None
-        self._diag = {
-            "sliding_surface": np.zeros(3 * n),
-            "u_switch": np.zeros(3 * n),
-            "riccati_held": np.zeros(1),
-        }
+        cfg = np.zeros(MK.N_CFG)
+        cfg[MK.C_PHI], cfg[MK.C_DT], cfg[MK.C_FULL] = self.phi, self.dt, 1.0
+        self._cfg = cfg
+        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self.Q),
+                        _stack(self.R), _stack(self.Rinv), ks, self.riccati.cols, cfg,
+                        ())  # fmt: skip
+        self.compensation = compensation
+        z = np.zeros
+        self._z = z((n, 6))
+        self._e0 = z((n, 6))
+        self._state = (*self.riccati.kernel_state(), self._z, self._e0, z((n, 6, 6)),
+                       z((n, 6, 3)), z((n, 3, 3)), z((n, 3, 3)), z((3, 3)), z((3, 3, 3)),
+                       z(6 * n), z((n, 6)), z(3), z((3, 6)), z((3, 6)), z(6),
+                       z(3 * n))  # fmt: skip
+        self._flat = z(6 * n + 1)
+        f = self._flat
+        self._diag = {"sliding_surface": f[0 : 3 * n], "u_switch": f[3 * n : 6 * n],
+                      "riccati_held": f[6 * n :]}  # fmt: skip
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
+    @property
+    def compensation(self) -> TermFunction | None:
+        """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
+        return self._compensation
+
+    @compensation.setter
+    def compensation(self, comp: TermFunction | None) -> None:
+        self._compensation = comp
+        args, why = kernel_compensation(comp, self.arms)
+        self._cfg[MK.C_COMP] = float(comp is not None and not why)
+        self._comp_reason = why
+        self._params = (*self._params[:-1], args)
+
     def reset(self) -> None:
         """Restart the surface integrator and the warm starts."""
         self._z[:] = 0.0
-        self._e0 = None
-        self._P = None
+        self._e0[:] = 0.0
         self.riccati.reset()
 
     def design(self, state: FloatArray) -> list[FloatArray]:
         """Nominal SDRE solutions per arm at ``state`` (positions first)."""
-        state = state[self._am]
-        for k, arm in enumerate(self.arms):
-            ws = self._ws[k]
-            K.sdc(arm._p, state[6 * k : 6 * k + 6], self._A[k], self._B[k], ws["D"], ws["Dinv"],
-                  ws["C"], ws["dD"])  # fmt: skip
-        self._P = self.hold.guard(
-            lambda: [p.copy() for p in self.riccati.solve(self._A, self._B, self.Q, self.R)],
-            self._P,
-        )
+        p, st = self._params, self._state
+        Ak, Bk = st[15], st[16]
+        MK.miss_design(np.asarray(state, float), p[0], p[1], st[21], Ak, Bk, st[17], st[18],
+                       st[19], st[20])  # fmt: skip
+        rk = self._riccati
+        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(Ak, Bk, p[2], p[3])],
+                            rk.solution)  # fmt: skip
+        rk.Plast[:] = P
+        rk.mode[RB.M_HAVE] = 1
+        rk.held[0] = self.hold.held
         self._diag["riccati_held"][0] = self.hold.held
-        return self._P
+        return P
 
     def gains(self, state: FloatArray) -> list[FloatArray]:
         """Feedback gains ``R^-1 B' K`` (3x6) per arm."""
         P = self.design(state)
-        return [self.Rinv[k] @ (self._B[k].T @ P[k]) for k in range(len(self.arms))]
+        B = self._state[16]
+        return [self.Rinv[k] @ (B[k].T @ P[k]) for k in range(len(self.arms))]
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        P = self.design(state)
-        n = len(self.arms)
-        sa = state[self._am]  # arm-major; ``state`` (positions first) goes to u_add
-        e = np.empty((n, 6))
-        for k in range(n):
-            e[k, 0:3] = sa[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
-            e[k, 3:6] = sa[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
-        if self._e0 is None:
-            self._e0 = e.copy()
-        u = np.empty(3 * n)
-        d = self._diag
-        for k in range(n):
-            A, B = self._A[k], self._B[k]
-            G = self.Rinv[k] @ (B.T @ P[k])
-            u_opt = -(G @ e[k])
-            w = e[k] - self._e0[k] - self._z[k]
-            D = self._ws[k]["D"]  # D(q) of this step, left by K.sdc
-            s = D @ w[3:6]
-            u_sw = -self.k_sigma * np.clip(s / self.phi, -1.0, 1.0)
-            u[3 * k : 3 * k + 3] = u_opt + u_sw
-            d["sliding_surface"][3 * k : 3 * k + 3] = s
-            d["u_switch"][3 * k : 3 * k + 3] = u_sw
-            # z(t + dt) = z(t) + dt (A - B G) e
-            self._z[k] += self.dt * ((A - B @ G) @ e[k])
-        if self.compensation is not None:
+        x = np.asarray(state, float)
+        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
+            self.design(x)
+            self._riccati.mode[RB.M_HOLD] = 1
+        u = np.empty(3 * len(self.arms))
+        while MK.miss_update(t, x, reference.position, reference.velocity,
+                             reference.acceleration, u, self._flat, *self._params,
+                             *self._state):  # fmt: skip
+            self._riccati.serve(self.hold)
+        self._riccati.flush(self.hold)
+        if self.compensation is not None and self._cfg[MK.C_COMP] == 0.0:
             u += self.compensation(t, state, reference)
         return u
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.riccati is not self._riccati:
+            return "its Riccati solver was replaced by a Python object"
+        return self._comp_reason
+
+    def compiled(self, *, surface_diagnostics: bool = True) -> KernelSpec | None:
+        """The slot :func:`~cooplift.controllers._miss_kernels.miss_update` on these records.
+
+        ``surface_diagnostics=False`` logs ``riccati_held`` alone (the nominal
+        SDRE's diagnostics).  Cold Riccati solves and the gain hold run in
+        Python (:meth:`ArmRiccati.serve`).
+        """
+        if self.compiled_reason():
+            return None
+        params, diag = self._params, {k: v.size for k, v in self._diag.items()}
+        if not surface_diagnostics:
+            cfg = self._cfg.copy()
+            cfg[MK.C_FULL] = 0.0
+            params, diag = (*params[:7], cfg, params[8]), {"riccati_held": 1}
+        return KernelSpec(
+            "controller", {"update": "cooplift.controllers._miss_kernels:miss_update"},
+            params=params, state=self._state, diagnostics=diag,
+            on_request=lambda code, t: self._riccati.serve(self.hold),
+            finish=lambda: self._riccati.flush(self.hold),
+        )  # fmt: skip

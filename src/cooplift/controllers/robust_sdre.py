@@ -53,11 +53,11 @@ import numpy as np
 
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, RiccatiError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = [
     "ArmRiccati",
@@ -206,34 +206,103 @@ class ArmRiccati:
             N, Mn = n_arms * n_x, n_arms * n_u
             blocks = [(list(range(k * n_x, (k + 1) * n_x)), cols[k]) for k in range(n_arms)]
             self.solver = WarmCARE(N, Mn, blocks=blocks)
-            self._A = np.zeros((N, N))
-            self._B = np.zeros((N, Mn))
-            self._Q = np.zeros((N, N))
-            self._R = np.zeros((Mn, Mn))
-            self._ixB = [np.ix_(range(k * n_x, (k + 1) * n_x), cols[k]) for k in range(n_arms)]
-            self._ixR = [np.ix_(cols[k], cols[k]) for k in range(n_arms)]
+
+        # the warm step's kernel state (RB.arms_riccati), shared with the controller kernels
+        self._solvers = [self.solver] if policy == "overall" else list(self.solvers)
+        ks = [sv.kernel_state() for sv in self._solvers]
+        ns = len(self._solvers)
+        nxs, nus = (n_arms * n_x, n_arms * n_u) if policy == "overall" else (n_x, n_u)
+        nb = 1 if policy == "overall" else n_arms
+        z = np.zeros
+        self.cols = np.array(self.cols if policy == "overall" else [list(range(n_u))] * n_arms,
+                             dtype=np.int64)  # fmt: skip
+        self.given = z(ns, dtype=np.int64)
+        self.Plast = z((n_arms, n_x, n_x))
+        self.mode = z(RB.N_MODE, dtype=np.int64)
+        self.held = z(1)
+        self._istat = z((ns, 4), dtype=np.int64)
+        self._fstat = z(ns)
+        self._state = (tuple(k[0] for k in ks), tuple(k[1] for k in ks), tuple(k[2] for k in ks),
+                       z((nb, nxs, nxs)), z((nb, nxs, nus)), z((nb, nxs, nxs)), z((nb, nus, nus)),
+                       self.given, self.Plast, self.mode, self.held, self._istat,
+                       self._fstat)  # fmt: skip
+
+    def kernel_state(self) -> tuple:
+        """``(fs, ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat)``.
+
+        The state arguments of :func:`~cooplift.controllers._robust_kernels.arms_riccati`
+        (``fs, ist, Ps`` tuples of the solvers' own warm-start arrays).
+        """
+        return self._state
 
     def reset(self) -> None:
-        """Forget the warm starts."""
-        if self.policy == "independent":
-            for s in self.solvers:
-                s.reset()
-        else:
-            self.solver.reset()
+        """Forget the warm starts and the last solution."""
+        for sv in self._solvers:
+            sv.reset()
+        self.mode[:] = 0
+        self.given[:] = 0
+        self.held[0] = 0.0
+
+    def serve(self, hold: RiccatiGainHold) -> None:
+        """``on_request`` of the controller kernels: the cold path, then the hold policy.
+
+        The kernel returned because solver ``mode[M_SOLVER]``'s warm step was
+        not accepted: solve it here as :meth:`WarmCARE.solve_with_gain
+        <cooplift.riccati.WarmCARE.solve_with_gain>` would.  On failure the
+        last solution is held if ``hold`` allows (``mode[M_HOLD]``); otherwise
+        the :class:`~cooplift.errors.RiccatiError` propagates.
+        """
+        if self.held[0] == 0.0:
+            hold.on_success()  # the kernel solved the steps since the last request
+        s = int(self.mode[RB.M_SOLVER])
+        SA, SB, SQ, SR = self._state[3:7]
+        try:
+            self._solvers[s].cold_after_kernel(SA[s], SB[s], SQ[s], SR[s],
+                                               int(self.mode[RB.M_CODE]))  # fmt: skip
+        except RiccatiError as err:
+            hold.on_failure(err, True if self.mode[RB.M_HAVE] else None)  # raises if no hold
+            self.mode[RB.M_HOLD] = 1
+            self.held[0] = float(hold.held)
+            return
+        self.given[s] = 1
+
+    def flush(self, hold: RiccatiGainHold) -> None:
+        """Add the kernel's warm-call counts to the solvers' ``stats``; sync ``hold``."""
+        for s, sv in enumerate(self._solvers):
+            row = self._istat[s]
+            if row[RB.S_CALLS]:
+                st = sv.stats
+                st.calls += int(row[RB.S_CALLS])
+                st.newton_iterations += int(row[RB.S_ITS])
+                st.factorisations += int(row[RB.S_FACT])
+                st.last_iterations = int(row[RB.S_LAST])
+                st.last_residual = float(self._fstat[s])
+                row[:] = 0
+        if self.held[0] == 0.0 and self.mode[RB.M_HAVE]:
+            hold.on_success()
+
+    @property
+    def solution(self) -> list[FloatArray] | None:
+        """Copies of the last per-arm solutions (None before the first)."""
+        return [p.copy() for p in self.Plast] if self.mode[RB.M_HAVE] else None
 
     def solve(self, A, B, Q, R) -> list[FloatArray]:
-        if self.policy == "independent":
-            return [s.solve_with_gain(a, b, q, r, copy=False)[0]
-                    for s, a, b, q, r in zip(self.solvers, A, B, Q, R)]  # fmt: skip
-        nx = self.n_x
-        for k in range(self.n_arms):
-            sl = slice(k * nx, (k + 1) * nx)
-            self._A[sl, sl] = A[k]
-            self._Q[sl, sl] = Q[k]
-            self._B[self._ixB[k]] = B[k]
-            self._R[self._ixR[k]] = R[k]
-        P, _ = self.solver.solve_with_gain(self._A, self._B, self._Q, self._R, copy=False)
-        return [P[k * nx : (k + 1) * nx, k * nx : (k + 1) * nx] for k in range(self.n_arms)]
+        """Per-arm solutions ``P_k`` of per-arm data (views, overwritten by the next call)."""
+        Ak, Bk, Qk, Rk = (np.ascontiguousarray(np.asarray(v, float)) for v in (A, B, Q, R))
+        st = self._state
+        hold = self.mode[RB.M_HOLD]
+        self.mode[RB.M_HOLD] = 0
+        try:
+            while RB.arms_riccati(Ak, Bk, Qk, Rk, self.cols, *st):
+                s = int(self.mode[RB.M_SOLVER])
+                self._solvers[s].cold_after_kernel(st[3][s], st[4][s], st[5][s], st[6][s],
+                                                   int(self.mode[RB.M_CODE]))  # fmt: skip
+                self.given[s] = 1
+        finally:
+            self.given[:] = 0
+            self.mode[RB.M_HOLD] = hold
+            self.flush(RiccatiGainHold())
+        return list(self.Plast)
 
 
 # ----------------------------------------------------------------- compensation
@@ -322,39 +391,56 @@ class RobustSDRE:
         self.pv = [vertex_parameters(arm, gamma0, vertices=vertices) for arm in self.arms]
         self.bound = bound
         self.eps = float(eps)
-        self.compensation = compensation
-        self.riccati = ArmRiccati(n, 6, 6, policy, n_first=3)
+        self._riccati = self.riccati = ArmRiccati(n, 6, 6, policy, n_first=3)
         self.policy = policy
         self.hold = RiccatiGainHold(riccati_hold_steps)
         self._w = [_BoundsWork() for _ in range(n)]
         self._H = [np.zeros((6, 6)) for _ in range(n)]
         self._M = [np.zeros((6, 6)) for _ in range(n)]
-        self._A = [np.zeros((6, 6)) for _ in range(n)]
-        self._Bu = [np.zeros((6, 3)) for _ in range(n)]
-        self._Bbar = [np.zeros((6, 6)) for _ in range(n)]
-        self._Qbar = [np.zeros((6, 6)) for _ in range(n)]
-        self._Rbar = []
-        for k in range(n):
-            self._Bbar[k][0:3, 3:6] = self.alpha * np.eye(3)
-            Rb = np.zeros((6, 6))
-            Rb[0:3, 0:3] = self.Rhat[k]
-            Rb[3:6, 3:6] = self.ab2 * np.eye(3)
-            self._Rbar.append(Rb)
-        self._cQ = [self.c**2 * q for q in self.Qhat]
-        self._P: list[FloatArray] | None = None
-        self._diag = {
-            "theorem_margin": np.zeros(n),
-            "u_robust": np.zeros(3 * n),
-            "u_feedback": np.zeros(3 * n),
-            "H_trace": np.zeros(n),
-            "M_trace": np.zeros(n),
-            "riccati_held": np.zeros(1),
-        }
         self.check_theorem = True
+        # the kernel's records (RB.robust_update): params, then state
+        cfg = np.zeros(RB.N_CFG)
+        cfg[RB.C_ALPHA], cfg[RB.C_AB2], cfg[RB.C_A2] = self.alpha, self.ab2, self.a**2
+        cfg[RB.C_EPS], cfg[RB.C_DOMINANT] = self.eps, float(bound == "dominant")
+        cfg[RB.C_EVERY] = self.theorem_every
+        Rbar = np.zeros((n, 6, 6))
+        for k in range(n):
+            Rbar[k, 0:3, 0:3] = self.Rhat[k]
+            Rbar[k, 3:6, 3:6] = self.ab2 * np.eye(3)
+        self._cfg = cfg
+        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self.pv),
+                        _stack(self.Rhat), _stack(self.Rhat_inv),
+                        _stack([self.c**2 * q for q in self.Qhat]), Rbar, self.riccati.cols, cfg,
+                        ())  # fmt: skip
+        self.compensation = compensation
+        z = np.zeros
+        w = self._w[0]
+        self._flat = z(9 * n + 1)
+        self._state = (*self.riccati.kernel_state(), z(n), z((n, 6, 6)), z((n, 6, 6)),
+                       z((n, 6, 6)), z((n, 6, 6)), z((n, 6, 6)), z(6 * n), w.A0, w.B0, w.D,
+                       w.Dinv, w.C, w.dD, w.E, w.W, z(6), z(6), z(3), z((3, 6)), z((6, 6)),
+                       z(3 * n))  # fmt: skip
+        f = self._flat
+        self._diag = {"theorem_margin": f[0:n], "u_robust": f[n : 4 * n],
+                      "u_feedback": f[4 * n : 7 * n], "H_trace": f[7 * n : 8 * n],
+                      "M_trace": f[8 * n : 9 * n], "riccati_held": f[9 * n :]}  # fmt: skip
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
+
+    @property
+    def compensation(self) -> TermFunction | None:
+        """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
+        return self._compensation
+
+    @compensation.setter
+    def compensation(self, comp: TermFunction | None) -> None:
+        self._compensation = comp
+        args, why = kernel_compensation(comp, self.arms)
+        self._cfg[RB.C_COMP] = float(comp is not None and not why)
+        self._comp_reason = why
+        self._params = (*self._params[:-1], args)
 
     def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
@@ -366,54 +452,88 @@ class RobustSDRE:
 
     def design(self, state: FloatArray) -> list[FloatArray]:
         """Solve the step's auxiliary Riccati equations at ``state``; return ``K_k`` per arm."""
-        n = len(self.arms)
-        state = state[self._am]
-        for k in range(n):
-            xk = state[6 * k : 6 * k + 6]
-            H, M = self.bounds(k, xk)
-            w = self._w[k]
-            # bounds() left the nominal SDC of this state in w.A0, w.B0
-            self._A[k][:] = w.A0
-            self._Bu[k][:] = w.B0
-            self._Bbar[k][:, 0:3] = w.B0
-            np.add(H, self.a**2 * M, out=self._Qbar[k])
-            self._Qbar[k] += self._cQ[k]
-            self._diag["H_trace"][k] = np.trace(H)
-            self._diag["M_trace"][k] = np.trace(M)
-        self._P = self.hold.guard(
-            lambda: [
-                p.copy() for p in self.riccati.solve(self._A, self._Bbar, self._Qbar, self._Rbar)
-            ],
-            self._P,
-        )
+        p, st = self._params, self._state
+        Ak, Bk, Wq, Hk, Mk = st[14:19]
+        RB.robust_design(np.asarray(state, float), p[0], p[1], p[2], p[3], p[5], p[8], Ak, Bk, Wq,
+                         Hk, Mk, *st[19:28])  # fmt: skip
+        rk = self._riccati
+        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(Ak, Bk, Wq, p[6])],
+                            rk.solution)  # fmt: skip
+        rk.Plast[:] = P
+        rk.mode[RB.M_HAVE] = 1
+        rk.held[0] = self.hold.held
         self._diag["riccati_held"][0] = self.hold.held
-        return self._P
+        for k in range(len(self.arms)):
+            self._diag["H_trace"][k] = np.trace(Hk[k])
+            self._diag["M_trace"][k] = np.trace(Mk[k])
+        return P
 
     def gains(self, state: FloatArray) -> list[FloatArray]:
         """Applied feedback gains ``Rhat^-1 B' K`` (3x6) per arm at ``state``."""
         P = self.design(state)
-        return [self.Rhat_inv[k] @ (self._Bu[k].T @ P[k]) for k in range(len(self.arms))]
+        B = self._state[15]
+        return [self.Rhat_inv[k] @ (B[k][:, 0:3].T @ P[k]) for k in range(len(self.arms))]
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        P = self.design(state)
-        n = len(self.arms)
-        sa = state[self._am]
-        u = np.empty(3 * n)
-        d = self._diag
-        for k in range(n):
-            e = np.empty(6)
-            e[0:3] = sa[6 * k : 6 * k + 3] - reference.position[3 * k : 3 * k + 3]
-            e[3:6] = sa[6 * k + 3 : 6 * k + 6] - reference.velocity[3 * k : 3 * k + 3]
-            Ke = P[k] @ e
-            uk = -(self.Rhat_inv[k] @ (self._Bu[k].T @ Ke))
-            u[3 * k : 3 * k + 3] = uk
-            d["u_feedback"][3 * k : 3 * k + 3] = uk
-            d["u_robust"][3 * k : 3 * k + 3] = -(self.alpha / self.ab2) * Ke[0:3]
-            if self.check_theorem and self._step % self.theorem_every == 0:
-                Omega = -(self.alpha / self.ab2) * P[k][0:3, :]
-                T = self._cQ[k] - 2.0 * self.ab2 * (Omega.T @ Omega)
-                d["theorem_margin"][k] = np.linalg.eigvalsh(T)[0]
-        self._step += 1
-        if self.compensation is not None:
+        x = np.asarray(state, float)
+        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
+            self.design(x)
+            self._riccati.mode[RB.M_HOLD] = 1
+        self._cfg[RB.C_THEOREM] = float(self.check_theorem)
+        u = np.empty(3 * len(self.arms))
+        while RB.robust_update(t, x, reference.position, reference.velocity,
+                               reference.acceleration, u, self._flat, *self._params,
+                               *self._state):  # fmt: skip
+            self._riccati.serve(self.hold)
+        self._riccati.flush(self.hold)
+        if self.compensation is not None and self._cfg[RB.C_COMP] == 0.0:
             u += self.compensation(t, state, reference)
         return u
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.riccati is not self._riccati:
+            return "its Riccati solver was replaced by a Python object"
+        return self._comp_reason
+
+    def compiled(self) -> KernelSpec | None:
+        """The slot :func:`~cooplift.controllers._robust_kernels.robust_update` on this
+        controller's records; cold Riccati solves and the gain hold run in Python
+        (:meth:`ArmRiccati.serve`)."""
+        if self.compiled_reason():
+            return None
+        self._cfg[RB.C_THEOREM] = float(self.check_theorem)
+        return KernelSpec(
+            "controller", {"update": "cooplift.controllers._robust_kernels:robust_update"},
+            params=self._params, state=self._state,
+            diagnostics={k: v.size for k, v in self._diag.items()},
+            on_request=lambda code, t: self._riccati.serve(self.hold),
+            finish=lambda: self._riccati.flush(self.hold),
+        )  # fmt: skip
+
+
+def _stack(arrays) -> np.ndarray:
+    return np.ascontiguousarray(np.stack([np.asarray(a, float) for a in arrays]))
+
+
+def kernel_compensation(compensation, arms) -> tuple[tuple, str]:
+    """``(args, why)``: the compensation's kernel arguments (or a placeholder) and why not.
+
+    ``args`` are the trailing arguments of
+    :func:`~cooplift.controllers._compensation_kernels.dual_compensation`;
+    ``why`` is empty when the controller kernel adds the term itself.
+    """
+    from cooplift.controllers.compensation import DualArmCompensation
+
+    get = getattr(compensation, "kernel_args", None)
+    args = get() if callable(get) else None
+    if args is not None:
+        return args, ""
+    placeholder = DualArmCompensation(arms).kernel_args()
+    assert placeholder is not None
+    if compensation is None:
+        return placeholder, ""
+    why = getattr(compensation, "compiled_reason", None)
+    why = why() if callable(why) else "a Python callable"
+    return placeholder, f"its compensation offers no kernel ({why})"

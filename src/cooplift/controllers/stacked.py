@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = ["StackedSDRE"]
 
@@ -39,3 +39,10 @@ class StackedSDRE:
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         return self._law.update(t, state, reference)
+
+    def compiled_reason(self) -> str:
+        return self._law.compiled_reason()
+
+    def compiled(self) -> KernelSpec | None:
+        """The zero-gain MiSS kernel, logging ``riccati_held`` alone."""
+        return self._law.compiled(surface_diagnostics=False)

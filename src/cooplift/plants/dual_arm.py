@@ -52,7 +52,7 @@ from numba import njit
 from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import ArmParams, PlanarArm
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
     "FROM_ARM_MAJOR",
@@ -65,6 +65,7 @@ __all__ = [
     "arm_major_index",
     "grasp_transport",
     "min_effort_split",
+    "workspace",
 ]
 
 PlantMode = Literal["independent", "sharing", "closed"]
@@ -82,6 +83,7 @@ def arm_major_index(n_arms: int) -> np.ndarray:
 TO_ARM_MAJOR = arm_major_index(2)
 #: Arm-major -> plant state.
 FROM_ARM_MAJOR = np.argsort(TO_ARM_MAJOR)
+TO_ARM_MAJOR_T = tuple(int(i) for i in TO_ARM_MAJOR)  # a compile-time constant of the kernels
 #: Input slice of each arm in the 6-input vector.
 INPUT_SLICES = (slice(0, 3), slice(3, 6))
 
@@ -714,8 +716,95 @@ def object_acceleration(pL, pR, ob, x, xdot, out, ws3, wv):
         out[2] += 0.5 * a[2]
 
 
-def _workspace() -> tuple[np.ndarray, np.ndarray]:
+@njit(cache=True)
+def constraint_violation(pL, pR, ob, x, out, fl, fr):  # pragma: no cover - compiled
+    """``out = (position [m], angle [rad])`` of the grasp constraint at plant-order ``x``.
+
+    The distance between the object origins implied by the two grasps and the
+    difference of the implied object angles; ``fl``, ``fr`` (3,) are workspaces.
+    """
+    K.forward_kinematics(pL, x[0:3], fl)
+    K.forward_kinematics(pR, x[3:6], fr)
+    phl = fl[2] - ob[6]
+    phr = fr[2] - ob[7]
+    dphi = math.atan2(math.sin(phr - phl), math.cos(phr - phl))
+    ph = phl + 0.5 * dphi
+    c = math.cos(ph)
+    s = math.sin(ph)
+    dx = (fl[0] - (c * ob[2] - s * ob[3])) - (fr[0] - (c * ob[4] - s * ob[5]))
+    dy = (fl[1] - (s * ob[2] + c * ob[3])) - (fr[1] - (s * ob[4] + c * ob[5]))
+    out[0] = math.sqrt(dx * dx + dy * dy)
+    out[1] = abs(dphi)
+
+
+# --------------------------------------------------------------------- plant slots
+# DualArmPlant as a plant of the compiled engine (standard slots, protocols.KERNEL_SIGNATURES):
+# params = (mode, saturation, pL, pR, oL, oR, ob), state = (xa, ua, xda, f, ws3, wv, big, t3, t4)
+# (``oL``, ``oR``: the arms whose kinematics give the task output).
+MODE_INDEPENDENT, MODE_SHARING, MODE_CLOSED = 0, 1, 2
+PLANT_MODES = {"independent": MODE_INDEPENDENT, "sharing": MODE_SHARING, "closed": MODE_CLOSED}
+
+
+@njit(cache=True)
+def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv,
+                     big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
+    """``xdot`` (plant order) for applied input ``u`` plus disturbance torques ``d``."""
+    for j in range(12):
+        xa[j] = x[TO_ARM_MAJOR_T[j]]
+    for j in range(6):
+        ua[j] = u[j] + d[j]
+    if mode == MODE_CLOSED:
+        closed_chain_derivative(pL, pR, ob, xa, ua, xda, ws3, wv)
+    elif mode == MODE_SHARING:
+        sharing_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, big)
+    else:
+        loaded_derivative(pL, pR, xa, ua, f, xda, ws3, wv)
+    for j in range(12):
+        xdot[TO_ARM_MAJOR_T[j]] = xda[j]
+
+
+@njit(cache=True)
+def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
+                  big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
+    """The torque-speed envelope at ``x`` (SPEC eqs. 39-40) and the clipped input."""
+    if sat:
+        K.torque_limits(pL, x[6:9], lo[0:3], hi[0:3])
+        K.torque_limits(pR, x[9:12], lo[3:6], hi[3:6])
+        for j in range(6):
+            ua[j] = min(max(u[j], lo[j]), hi[j])
+    else:
+        for j in range(6):
+            lo[j] = -math.inf
+            hi[j] = math.inf
+            ua[j] = u[j]
+
+
+@njit(cache=True)
+def plant_task(x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
+               t4):  # fmt: skip  # pragma: no cover - compiled
+    """End-effector positions ``[xL, yL, xR, yR]`` by the output model's kinematics."""
+    K.forward_kinematics(oL, x[0:3], t3)
+    y[0] = t3[0]
+    y[1] = t3[1]
+    K.forward_kinematics(oR, x[3:6], t3)
+    y[2] = t3[0]
+    y[3] = t3[1]
+
+
+@njit(cache=True)
+def plant_monitor(t, x, out, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
+                  t4):  # fmt: skip  # pragma: no cover - compiled
+    """Logged diagnostics: the grasp constraint violation (modes sharing and closed)."""
+    if mode != MODE_INDEPENDENT:
+        constraint_violation(pL, pR, ob, x, out, t3, t4)
+
+
+def workspace() -> tuple[np.ndarray, np.ndarray]:
+    """The ``(ws3, wv)`` workspaces of this module's two-arm kernels."""
     return np.zeros((23, 3, 3)), np.zeros((24, 3))
+
+
+_workspace = workspace
 
 
 # ----------------------------------------------------------------------------- model
@@ -772,20 +861,13 @@ class DualArm:
         """Grasp-constraint violation: ``(position [m], orientation [rad])``.
 
         Position: distance between the object origins implied by the left and
-        the right grasp; orientation: difference of the implied object angles.
+        the right grasp; orientation: difference of the implied object angles
+        (:func:`constraint_violation`).
         """
-        x = np.asarray(x, float)
-        fl = self.arms[0].forward_kinematics(x[0:3])
-        fr = self.arms[1].forward_kinematics(x[3:6])
-        ga = self._ob[6:8]
-        phl, phr = fl[2] - ga[0], fr[2] - ga[1]
-        dphi = math.atan2(math.sin(phr - phl), math.cos(phr - phl))
-        ph = phl + 0.5 * dphi
-        c, s = math.cos(ph), math.sin(ph)
-        (lx, ly), (rx, ry) = self._ob[2:4], self._ob[4:6]
-        oL = fl[:2] - np.array([c * lx - s * ly, s * lx + c * ly])
-        oR = fr[:2] - np.array([c * rx - s * ry, s * rx + c * ry])
-        return float(np.linalg.norm(oL - oR)), abs(dphi)
+        out = np.empty(2)
+        constraint_violation(self.arms[0]._p, self.arms[1]._p, self._ob,
+                             np.asarray(x, float), out, np.empty(3), np.empty(3))  # fmt: skip
+        return float(out[0]), float(out[1])
 
     # -------------------------------------------------------------- dynamics
     def closed_chain_accelerations(self, x, u) -> FloatArray:
@@ -884,6 +966,11 @@ class DualArmPlant:
         self._qdd_o_lag = np.zeros(3)
         self._big = np.zeros((6, 7))
         self._fx = np.zeros((2, 3))
+        self._kparams = (PLANT_MODES[mode], bool(saturation), self._pL, self._pR, self._oL,
+                         self._oR, self._ob)  # fmt: skip
+        ws3, wv = _workspace()
+        self._kargs = (*self._kparams, np.zeros(12), np.zeros(6), np.zeros(12), self._f, ws3, wv,
+                       self._big, np.zeros(3), np.zeros(3))  # fmt: skip
 
     def reset(self) -> None:
         """Forget the lagged accelerations of mode P."""
@@ -892,23 +979,46 @@ class DualArmPlant:
 
     # ------------------------------------------------------------- protocol
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        return self._derivative_arm_major(x[TO_ARM_MAJOR], u + d)[FROM_ARM_MAJOR]
+        if self.mode == "sharing" and self.share_inertia:
+            return self._derivative_arm_major(x[TO_ARM_MAJOR], u + d)[FROM_ARM_MAJOR]
+        xdot = np.empty(12)
+        plant_derivative(t, x, u, d, xdot, *self._kargs)
+        return xdot
 
     def _derivative_arm_major(self, xa: FloatArray, u: FloatArray) -> FloatArray:
+        """Mode P with ``share_inertia``: loads of the lagged accelerations (Python only)."""
         xdot = np.empty(12)
-        if self.mode == "closed":
-            closed_chain_derivative(self._pL, self._pR, self._ob, xa, u, xdot, self._ws3, self._wv)
-            return xdot
+        if self.mode != "sharing" or not self.share_inertia:
+            plant_derivative(0.0, xa[FROM_ARM_MAJOR], u, np.zeros(6), xdot, *self._kargs)
+            return xdot[TO_ARM_MAJOR]
         f = self._f
-        if self.mode == "sharing" and not self.share_inertia:
-            sharing_derivative(self._pL, self._pR, self._ob, xa, u, xdot, f, self._ws3,
-                               self._wv, self._big)  # fmt: skip
-            return xdot
-        if self.mode == "sharing":
-            sharing_loads(self._pL, self._pR, self._ob, xa, self._qdd_lag, self._qdd_o_lag,
-                          self.share_inertia, f, self._ws3, self._wv)  # fmt: skip
+        sharing_loads(self._pL, self._pR, self._ob, xa, self._qdd_lag, self._qdd_o_lag,
+                      self.share_inertia, f, self._ws3, self._wv)  # fmt: skip
         loaded_derivative(self._pL, self._pR, xa, u, f, xdot, self._ws3, self._wv)
         return xdot
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.mode == "sharing" and self.share_inertia:
+            return "share_inertia lags the accelerations in actuate (Python only)"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The plant slots of this module (``plant_derivative`` and siblings), or None.
+
+        The monitor slot logs the grasp-constraint violation in modes sharing and closed.
+        """
+        if self.compiled_reason():
+            return None
+        slots = {s: f"{__name__}:plant_{s}" for s in ("derivative", "actuate", "task")}
+        diag = {}
+        if self.mode != "independent":
+            slots["monitor"] = f"{__name__}:plant_monitor"
+            diag = {"constraint_position_m": 1, "constraint_angle_rad": 1}
+        n = len(self._kparams)
+        return KernelSpec("plant", slots, params=self._kargs[:n], state=self._kargs[n:],
+                          diagnostics=diag)  # fmt: skip
 
     def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Block-diagonal SDC form of the two arms at ``x``, in the plant's state order.
@@ -925,22 +1035,15 @@ class DualArmPlant:
             B[6 * k : 6 * k + 6, 3 * k : 3 * k + 3] = Bk
         return A[np.ix_(FROM_ARM_MAJOR, FROM_ARM_MAJOR)], B[FROM_ARM_MAJOR]
 
-    def _limits(self, x: FloatArray) -> None:
-        K.torque_limits(self._pL, x[6:9], self._lo[0:3], self._hi[0:3])
-        K.torque_limits(self._pR, x[9:12], self._lo[3:6], self._hi[3:6])
-
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        if not self.saturation:
-            return np.full(6, -np.inf), np.full(6, np.inf)
-        self._limits(x)
-        return self._lo.copy(), self._hi.copy()
+        lo, hi = np.empty(6), np.empty(6)
+        plant_actuate(np.asarray(x, float), np.zeros(6), np.empty(6), lo, hi, *self._kargs)
+        return lo, hi
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        if self.saturation:
-            self._limits(x)
-            applied = np.minimum(np.maximum(u_cmd, self._lo), self._hi)
-        else:
-            applied = np.array(u_cmd, dtype=float)
+        u_cmd = np.asarray(u_cmd, dtype=float)
+        applied = np.empty(6)
+        plant_actuate(x, u_cmd, applied, self._lo, self._hi, *self._kargs)
         if self.mode == "sharing" and self.share_inertia:
             self._update_lag(x, applied)
         return applied, applied != u_cmd
@@ -956,16 +1059,18 @@ class DualArmPlant:
 
     def task_output(self, x: FloatArray) -> FloatArray:
         out = np.empty(4)
-        tmp = np.empty(3)
-        K.forward_kinematics(self._oL, x[0:3], tmp)
-        out[0:2] = tmp[:2]
-        K.forward_kinematics(self._oR, x[3:6], tmp)
-        out[2:4] = tmp[:2]
+        plant_task(np.asarray(x, float), out, *self._kargs)
         return out
 
     def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
         """Logged diagnostics: the grasp constraint violation (closed and sharing modes)."""
         if self.mode == "independent":
             return {}
-        pos, ang = self.model.constraint_violation(x)
-        return {"constraint_position_m": np.array([pos]), "constraint_angle_rad": np.array([ang])}
+        out = np.empty(2)
+        plant_monitor(t, np.asarray(x, float), out, *self._kargs)
+        return {"constraint_position_m": out[0:1], "constraint_angle_rad": out[1:2]}
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())

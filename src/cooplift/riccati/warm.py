@@ -270,6 +270,22 @@ class WarmCARE:
         """
         return self._fs, self._ist, self._P
 
+    def cold_after_kernel(
+        self, A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike, code: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """Finish a step whose warm kernel call was not accepted.
+
+        For compiled code that calls :func:`cooplift.riccati.kernels.warm_solve_blocks`
+        on :meth:`kernel_state` itself: given the same data and the kernel's
+        returned ``code``, this runs what :meth:`solve_with_gain` runs after
+        that call (the cold path of the blocks it did not accept) and returns
+        the internal ``(P, K)``.  Raises :class:`RiccatiError` as
+        :meth:`solve_with_gain` does.
+        """
+        A, B = _fast_f64(A, "A"), _fast_f64(B, "B")
+        Q, R = _fast_f64(Q, "Q"), _fast_f64(R, "R")
+        return self._slow(A, B, Q, R, int(code))
+
     def reset(self) -> None:
         """Forget the warm start: the next call solves cold."""
         self._active[:] = 0

@@ -235,13 +235,6 @@ class Scenario(ScenarioBase):
         # re-validated (model_copy would skip the validators that couple fields)
         return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
 
-    def compiled_loop(self, prep: Prepared):
-        """The compiled dual-arm loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
-        from cooplift.sim.compiled.dual_arm import run_dual_arm
-
-        why = "the compiled dual-arm loop covers these components"
-        return (lambda: run_dual_arm(self, prep)), why
-
     # ------------------------------------------------------------------ building
     def arm_params(self) -> tuple[ArmParams, ArmParams]:
         """Nominal parameters of both arms (with the Case 1 point masses if independent)."""

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
+from cooplift.trajectories import _planar_kernels as PK
 from cooplift.trajectories.planar import ArmJointReference
 
 __all__ = ["DualArmReference"]
@@ -42,6 +44,14 @@ class DualArmReference:
             [np.concatenate([r(i * anchor_dt).position for r in refs]) for i in range(n)]
         )
         self._anchor = np.unwrap(raw, axis=0)
+        specs = [r.compiled() if callable(getattr(r, "compiled", None)) else None for r in refs]
+        self._arm_specs = specs if all(sp is not None and sp.functions.get("evaluate") == _LINE
+                                       and len(sp.params) == 5 and len(sp.state) == 4
+                                       for sp in specs) else None  # fmt: skip
+        if self._arm_specs is not None:
+            a, b = self._arm_specs
+            self._kargs = (self._anchor, self._dt, *a.params, *b.params, *a.state, *b.state,
+                           np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))  # fmt: skip
 
     @property
     def anchor(self) -> FloatArray:
@@ -66,6 +76,11 @@ class DualArmReference:
         return q + 2.0 * np.pi * np.round((a - q) / (2.0 * np.pi))
 
     def _evaluate(self, t: float) -> Reference:
+        if self._arm_specs is not None:
+            q, qd, qdd, task = np.empty(6), np.empty(6), np.empty(6), np.empty(4)
+            if dual_line_evaluate(float(t), q, qd, qdd, task, *self._kargs):
+                return Reference(q, qd, qdd, task)
+            # unreachable: the arm reference raises its own message below
         a = self.refs[0](t)
         b = self.refs[1](t)
         return Reference(
@@ -74,3 +89,48 @@ class DualArmReference:
             np.concatenate([a.acceleration, b.acceleration]),
             np.concatenate([a.task, b.task]),
         )
+
+    def compiled_reason(self) -> str:
+        return "" if self._arm_specs is not None else "an arm reference offers no line kernel"
+
+    def compiled(self) -> KernelSpec | None:
+        """:func:`dual_line_evaluate` when both arm references are lines with kernels."""
+        if self._arm_specs is None:
+            return None
+        return KernelSpec("trajectory", {"evaluate": "cooplift.trajectories.dual_arm:"
+                                                     "dual_line_evaluate"},
+                          params=self._kargs[:12], state=self._kargs[12:])  # fmt: skip
+
+
+_LINE = "cooplift.trajectories._planar_kernels:arm_line_evaluate"
+
+
+# params = (anchor, anchor_dt, *left arm_line_evaluate params (5), *right params (5)),
+# state = (*left state (4), *right state (4), q3, qd3, qdd3, task2)
+@njit(cache=True)
+def dual_line_evaluate(t, q, qd, qdd, task, anchor, adt, pa0, pa1, pa2, pa3, pa4, pb0, pb1, pb2,
+                       pb3, pb4, sa0, sa1, sa2, sa3, sb0, sb1, sb2, sb3, q3, qd3, qdd3,
+                       task2):  # fmt: skip  # pragma: no cover - compiled
+    """Standard trajectory slot: both arms' references, unwrapped against ``anchor``."""
+    for k in range(2):
+        if k == 0:
+            ok = PK.arm_line_evaluate(t, q3, qd3, qdd3, task2, pa0, pa1, pa2, pa3, pa4, sa0, sa1,
+                                      sa2, sa3)  # fmt: skip
+        else:
+            ok = PK.arm_line_evaluate(t, q3, qd3, qdd3, task2, pb0, pb1, pb2, pb3, pb4, sb0, sb1,
+                                      sb2, sb3)  # fmt: skip
+        if not ok:
+            return False
+        for j in range(3):
+            q[3 * k + j] = q3[j]
+            qd[3 * k + j] = qd3[j]
+            qdd[3 * k + j] = qdd3[j]
+        task[2 * k] = task2[0]
+        task[2 * k + 1] = task2[1]
+    PK.unwrap_to_anchor(q, anchor, adt, t)
+    return True
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())
