@@ -108,7 +108,7 @@ def test_update_logs_theorem_margin_and_robust_input():
     d = ctrl.diagnostics
     assert u.shape == (3,) and np.all(np.isfinite(u))
     np.testing.assert_allclose(d["u_feedback"], u)  # no compensation given
-    (P,) = ctrl._P
+    (P,) = ctrl.P
     e = np.concatenate([x[:3] - ref.position, x[3:]])
     Omega = -(0.5 / 1125.0) * P[:3]
     np.testing.assert_allclose(d["u_robust"], Omega @ e)

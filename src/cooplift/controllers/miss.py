@@ -122,6 +122,11 @@ class MiSS:
         return self._diag
 
     @property
+    def P(self) -> list[FloatArray] | None:
+        """Copies of the Riccati solutions per arm used at the latest step (None before)."""
+        return self._riccati.solution
+
+    @property
     def compensation(self) -> TermFunction | None:
         """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
         return self._compensation

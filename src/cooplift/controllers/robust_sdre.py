@@ -293,7 +293,7 @@ class ArmRiccati:
         hold = self.mode[RB.M_HOLD]
         self.mode[RB.M_HOLD] = 0
         try:
-            while RB.arms_riccati(Ak, Bk, Qk, Rk, self.cols, *st):
+            while RB.arms_riccati(Ak, Bk, Qk, Rk, self.cols, *st[3:7], *st[0:3], *st[7:]):
                 s = int(self.mode[RB.M_SOLVER])
                 self._solvers[s].cold_after_kernel(st[3][s], st[4][s], st[5][s], st[6][s],
                                                    int(self.mode[RB.M_CODE]))  # fmt: skip
@@ -428,6 +428,11 @@ class RobustSDRE:
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
+
+    @property
+    def P(self) -> list[FloatArray] | None:
+        """Copies of the Riccati solutions per arm used at the latest step (None before)."""
+        return self._riccati.solution
 
     @property
     def compensation(self) -> TermFunction | None:

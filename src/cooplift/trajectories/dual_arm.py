@@ -113,12 +113,14 @@ def dual_line_evaluate(t, q, qd, qdd, task, anchor, adt, pa0, pa1, pa2, pa3, pa4
                        task2):  # fmt: skip  # pragma: no cover - compiled
     """Standard trajectory slot: both arms' references, unwrapped against ``anchor``."""
     for k in range(2):
+        # each arm's line reference before its own unwrapping: the joint angles are
+        # unwrapped once, against the two-arm anchor (params 3, 4 of an arm: its anchor)
         if k == 0:
-            ok = PK.arm_line_evaluate(t, q3, qd3, qdd3, task2, pa0, pa1, pa2, pa3, pa4, sa0, sa1,
-                                      sa2, sa3)  # fmt: skip
+            ok = PK.line_reference(pa0, 0.0, 0.0, 0.0, t, pa1, pa2, q3, qd3, qdd3, task2, sa0,
+                                   sa1, sa2, sa3)  # fmt: skip
         else:
-            ok = PK.arm_line_evaluate(t, q3, qd3, qdd3, task2, pb0, pb1, pb2, pb3, pb4, sb0, sb1,
-                                      sb2, sb3)  # fmt: skip
+            ok = PK.line_reference(pb0, 0.0, 0.0, 0.0, t, pb1, pb2, q3, qd3, qdd3, task2, sb0,
+                                   sb1, sb2, sb3)  # fmt: skip
         if not ok:
             return False
         for j in range(3):
