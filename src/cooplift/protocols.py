@@ -91,6 +91,8 @@ KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
         "derivative": "derivative(t, x[n], u[m], d[nd], xdot[n], *params, *state) -> None",
         "actuate": "actuate(x[n], u_cmd[m], u_app[m], lo[m], hi[m], *params, *state) -> None",
         "task": "task(x[n], y[ny], *params, *state) -> None",
+        "monitor": "optional: monitor(t, x[n], out[k], *params, *state) -> None  (the "
+        "plant's logged diagnostics, named with their lengths in the spec's diagnostics)",
     },
     "trajectory": {
         "evaluate": "evaluate(t, q[nq], qd[nq], qdd[nq], task[ny], *params, *state) -> bool  "
@@ -122,7 +124,8 @@ class KernelSpec:
         object sees the state the compiled loop leaves.
     diagnostics
         Controllers: name -> length of each logged diagnostic; ``update`` writes
-        them, in this order, into its ``diag`` argument.
+        them, in this order, into its ``diag`` argument.  Plants with the
+        optional ``monitor`` slot: the same for what ``monitor`` writes.
     on_request
         Controllers: ``on_request(code, t)`` is called in Python when ``update``
         returns ``code > 0`` (e.g. a Riccati solve the kernel cannot do); it

@@ -407,16 +407,18 @@ def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, 
     (:func:`uncertainty_bounds`), ``Bbar = [B, alpha (I - B B#)]``.
     """
     alpha = cfg[C_ALPHA]
+    a2 = cfg[C_A2]
+    dominant = cfg[C_DOMINANT] != 0.0
+    eps = cfg[C_EPS]
     for j in range(am.shape[0]):
         xa[j] = x[am[j]]
     for k in range(pn.shape[0]):
-        uncertainty_bounds(pn[k], pv[k], xa[6 * k : 6 * k + 6], Rhat[k], alpha,
-                           cfg[C_DOMINANT] != 0.0, cfg[C_EPS], Hk[k], Mk[k], A0, B0, D, Dinv, C,
-                           dD, E, W)  # fmt: skip
+        uncertainty_bounds(pn[k], pv[k], xa[6 * k : 6 * k + 6], Rhat[k], alpha, dominant, eps,
+                           Hk[k], Mk[k], A0, B0, D, Dinv, C, dD, E, W)  # fmt: skip
         for r in range(6):
             for c in range(6):
                 Ak[k, r, c] = A0[r, c]
-                Wq[k, r, c] = Hk[k, r, c] + cfg[C_A2] * Mk[k, r, c]
+                Wq[k, r, c] = Hk[k, r, c] + a2 * Mk[k, r, c]
             for c in range(3):
                 Bk[k, r, c] = B0[r, c]
                 Bk[k, r, 3 + c] = alpha if r == c else 0.0

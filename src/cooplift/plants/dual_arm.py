@@ -83,7 +83,6 @@ def arm_major_index(n_arms: int) -> np.ndarray:
 TO_ARM_MAJOR = arm_major_index(2)
 #: Arm-major -> plant state.
 FROM_ARM_MAJOR = np.argsort(TO_ARM_MAJOR)
-TO_ARM_MAJOR_T = tuple(int(i) for i in TO_ARM_MAJOR)  # a compile-time constant of the kernels
 #: Input slice of each arm in the 6-input vector.
 INPUT_SLICES = (slice(0, 3), slice(3, 6))
 
@@ -749,8 +748,10 @@ PLANT_MODES = {"independent": MODE_INDEPENDENT, "sharing": MODE_SHARING, "closed
 def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv,
                      big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
     """``xdot`` (plant order) for applied input ``u`` plus disturbance torques ``d``."""
-    for j in range(12):
-        xa[j] = x[TO_ARM_MAJOR_T[j]]
+    for k in range(2):  # arm-major (x[TO_ARM_MAJOR])
+        for j in range(3):
+            xa[6 * k + j] = x[3 * k + j]
+            xa[6 * k + 3 + j] = x[6 + 3 * k + j]
     for j in range(6):
         ua[j] = u[j] + d[j]
     if mode == MODE_CLOSED:
@@ -759,8 +760,10 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
         sharing_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, big)
     else:
         loaded_derivative(pL, pR, xa, ua, f, xda, ws3, wv)
-    for j in range(12):
-        xdot[TO_ARM_MAJOR_T[j]] = xda[j]
+    for k in range(2):
+        for j in range(3):
+            xdot[3 * k + j] = xda[6 * k + j]
+            xdot[6 + 3 * k + j] = xda[6 * k + 3 + j]
 
 
 @njit(cache=True)
