@@ -22,8 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from cooplift.controllers import _miss_kernels as MK
-from cooplift.controllers import _robust_kernels as RB
-from cooplift.controllers.robust_sdre import ArmRiccati, Policy, _stack, kernel_compensation
+from cooplift.controllers.robust_sdre import ArmKernelLaw, ArmRiccati, Policy, _stack
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError
 from cooplift.plants.arm import PlanarArm
@@ -35,7 +34,7 @@ __all__ = ["MiSS"]
 TermFunction = Callable[[float, FloatArray, Reference], FloatArray]
 
 
-class MiSS:
+class MiSS(ArmKernelLaw):
     """Mixed SDRE-SMC tracking of one or more planar arms (SPEC §7).
 
     Parameters
@@ -61,6 +60,10 @@ class MiSS:
     -----
     ``diagnostics``: ``sliding_surface`` (3 per arm), ``u_switch`` and ``riccati_held``.
     """
+
+    _kernel = staticmethod(MK.miss_update)
+    _slot = "cooplift.controllers._miss_kernels:miss_update"
+    _c_comp = MK.C_COMP
 
     def __init__(
         self,
@@ -121,24 +124,6 @@ class MiSS:
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
-    @property
-    def P(self) -> list[FloatArray] | None:
-        """Copies of the Riccati solutions per arm used at the latest step (None before)."""
-        return self._riccati.solution
-
-    @property
-    def compensation(self) -> TermFunction | None:
-        """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
-        return self._compensation
-
-    @compensation.setter
-    def compensation(self, comp: TermFunction | None) -> None:
-        self._compensation = comp
-        args, why = kernel_compensation(comp, self.arms)
-        self._cfg[MK.C_COMP] = float(comp is not None and not why)
-        self._comp_reason = why
-        self._params = (*self._params[:-1], args)
-
     def reset(self) -> None:
         """Restart the surface integrator and the warm starts."""
         self._z[:] = 0.0
@@ -151,14 +136,7 @@ class MiSS:
         Ak, Bk = st[15], st[16]
         MK.miss_design(np.asarray(state, float), p[0], p[1], st[21], Ak, Bk, st[17], st[18],
                        st[19], st[20])  # fmt: skip
-        rk = self._riccati
-        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(Ak, Bk, p[2], p[3])],
-                            rk.solution)  # fmt: skip
-        rk.Plast[:] = P
-        rk.mode[RB.M_HAVE] = 1
-        rk.held[0] = self.hold.held
-        self._diag["riccati_held"][0] = self.hold.held
-        return P
+        return self._solve_held(Ak, Bk, p[2], p[3])
 
     def gains(self, state: FloatArray) -> list[FloatArray]:
         """Feedback gains ``R^-1 B' K`` (3x6) per arm."""
@@ -166,28 +144,7 @@ class MiSS:
         B = self._state[16]
         return [self.Rinv[k] @ (B[k].T @ P[k]) for k in range(len(self.arms))]
 
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        x = np.asarray(state, float)
-        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
-            self.design(x)
-            self._riccati.mode[RB.M_HOLD] = 1
-        u = np.empty(3 * len(self.arms))
-        while MK.miss_update(t, x, reference.position, reference.velocity,
-                             reference.acceleration, u, self._flat, *self._params,
-                             *self._state):  # fmt: skip
-            self._riccati.serve(self.hold)
-        self._riccati.flush(self.hold)
-        if self.compensation is not None and self._cfg[MK.C_COMP] == 0.0:
-            u += self.compensation(t, state, reference)
-        return u
-
     # ------------------------------------------------------------ compiled form
-    def compiled_reason(self) -> str:
-        """Why :meth:`compiled` returns None (empty if it does not)."""
-        if self.riccati is not self._riccati:
-            return "its Riccati solver was replaced by a Python object"
-        return self._comp_reason
-
     def compiled(self, *, surface_diagnostics: bool = True) -> KernelSpec | None:
         """The slot :func:`~cooplift.controllers._miss_kernels.miss_update` on these records.
 
@@ -195,16 +152,9 @@ class MiSS:
         SDRE's diagnostics).  Cold Riccati solves and the gain hold run in
         Python (:meth:`ArmRiccati.serve`).
         """
-        if self.compiled_reason():
-            return None
         params, diag = self._params, {k: v.size for k, v in self._diag.items()}
         if not surface_diagnostics:
             cfg = self._cfg.copy()
             cfg[MK.C_FULL] = 0.0
             params, diag = (*params[:7], cfg, params[8]), {"riccati_held": 1}
-        return KernelSpec(
-            "controller", {"update": "cooplift.controllers._miss_kernels:miss_update"},
-            params=params, state=self._state, diagnostics=diag,
-            on_request=lambda code, t: self._riccati.serve(self.hold),
-            finish=lambda: self._riccati.flush(self.hold),
-        )  # fmt: skip
+        return self._spec(params, diag)

@@ -307,7 +307,87 @@ class ArmRiccati:
 
 # ----------------------------------------------------------------- compensation
 # ----------------------------------------------------------------- controller
-class RobustSDRE:
+class ArmKernelLaw:
+    """What the several-arm laws (robust SDRE, MiSS) share around their kernel.
+
+    A subclass sets ``_kernel`` (its controller slot, an ``@njit`` function), ``_slot``
+    (its import path) and ``_c_comp`` (the index of the compensation flag in its
+    ``cfg`` record), and builds ``_params`` (ending with the compensation's kernel
+    arguments), ``_state`` (starting with :meth:`ArmRiccati.kernel_state`),
+    ``_flat`` (the diagnostics) and ``_cfg``.  :meth:`update` calls the kernel,
+    serving its Riccati requests (:meth:`ArmRiccati.serve`), as the compiled
+    engine does through :meth:`compiled`.
+    """
+
+    _kernel: Callable
+    _slot: str
+    _c_comp: int
+
+    @property
+    def P(self) -> list[FloatArray] | None:
+        """Copies of the Riccati solutions per arm used at the latest step (None before)."""
+        return self._riccati.solution
+
+    @property
+    def compensation(self) -> TermFunction | None:
+        """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
+        return self._compensation
+
+    @compensation.setter
+    def compensation(self, comp: TermFunction | None) -> None:
+        self._compensation = comp
+        args, why = kernel_compensation(comp, self.arms)
+        self._cfg[self._c_comp] = float(comp is not None and not why)
+        self._comp_reason = why
+        self._params = (*self._params[:-1], args)
+
+    def _solve_held(self, A, B, Q, R) -> list[FloatArray]:
+        """``self.riccati.solve`` under the gain hold; the result becomes the kernel's ``Plast``."""
+        rk = self._riccati
+        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(A, B, Q, R)],
+                            rk.solution)  # fmt: skip
+        rk.Plast[:] = P
+        rk.mode[RB.M_HAVE] = 1
+        rk.held[0] = self.hold.held
+        self._diag["riccati_held"][0] = self.hold.held
+        return P
+
+    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        x = np.asarray(state, float)
+        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
+            self.design(x)
+            self._riccati.mode[RB.M_HOLD] = 1
+        self._before_update()
+        u = np.empty(3 * len(self.arms))
+        while self._kernel(t, x, reference.position, reference.velocity, reference.acceleration,
+                           u, self._flat, *self._params, *self._state):  # fmt: skip
+            self._riccati.serve(self.hold)
+        self._riccati.flush(self.hold)
+        if self.compensation is not None and self._cfg[self._c_comp] == 0.0:
+            u += self.compensation(t, state, reference)
+        return u
+
+    def _before_update(self) -> None:
+        pass
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.riccati is not self._riccati:
+            return "its Riccati solver was replaced by a Python object"
+        return self._comp_reason
+
+    def _spec(self, params: tuple, diagnostics: Mapping[str, int]) -> KernelSpec | None:
+        if self.compiled_reason():
+            return None
+        self._before_update()
+        return KernelSpec(
+            "controller", {"update": self._slot}, params=params, state=self._state,
+            diagnostics=diagnostics, on_request=lambda code, t: self._riccati.serve(self.hold),
+            finish=lambda: self._riccati.flush(self.hold),
+        )  # fmt: skip
+
+
+class RobustSDRE(ArmKernelLaw):
     """Robust SDRE tracking of one or more planar arms (SPEC §5).
 
     State packing: positions first, ``[q_1, .., q_n, qd_1, .., qd_n]`` (the
@@ -345,6 +425,10 @@ class RobustSDRE:
     optimal part ``-Rhat^-1 B' K e``), ``H_trace`` and ``M_trace`` per arm and
     ``riccati_held``.
     """
+
+    _kernel = staticmethod(RB.robust_update)
+    _slot = "cooplift.controllers._robust_kernels:robust_update"
+    _c_comp = RB.C_COMP
 
     def __init__(
         self,
@@ -429,24 +513,6 @@ class RobustSDRE:
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
-    @property
-    def P(self) -> list[FloatArray] | None:
-        """Copies of the Riccati solutions per arm used at the latest step (None before)."""
-        return self._riccati.solution
-
-    @property
-    def compensation(self) -> TermFunction | None:
-        """``(t, x, ref) -> u_add``, added to the feedback (its kernel when it offers one)."""
-        return self._compensation
-
-    @compensation.setter
-    def compensation(self, comp: TermFunction | None) -> None:
-        self._compensation = comp
-        args, why = kernel_compensation(comp, self.arms)
-        self._cfg[RB.C_COMP] = float(comp is not None and not why)
-        self._comp_reason = why
-        self._params = (*self._params[:-1], args)
-
     def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
         w = self._w[k]
@@ -461,13 +527,7 @@ class RobustSDRE:
         Ak, Bk, Wq, Hk, Mk = st[14:19]
         RB.robust_design(np.asarray(state, float), p[0], p[1], p[2], p[3], p[5], p[8], Ak, Bk, Wq,
                          Hk, Mk, *st[19:28])  # fmt: skip
-        rk = self._riccati
-        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(Ak, Bk, Wq, p[6])],
-                            rk.solution)  # fmt: skip
-        rk.Plast[:] = P
-        rk.mode[RB.M_HAVE] = 1
-        rk.held[0] = self.hold.held
-        self._diag["riccati_held"][0] = self.hold.held
+        P = self._solve_held(Ak, Bk, Wq, p[6])
         for k in range(len(self.arms)):
             self._diag["H_trace"][k] = np.trace(Hk[k])
             self._diag["M_trace"][k] = np.trace(Mk[k])
@@ -479,43 +539,15 @@ class RobustSDRE:
         B = self._state[15]
         return [self.Rhat_inv[k] @ (B[k][:, 0:3].T @ P[k]) for k in range(len(self.arms))]
 
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        x = np.asarray(state, float)
-        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
-            self.design(x)
-            self._riccati.mode[RB.M_HOLD] = 1
+    def _before_update(self) -> None:
         self._cfg[RB.C_THEOREM] = float(self.check_theorem)
-        u = np.empty(3 * len(self.arms))
-        while RB.robust_update(t, x, reference.position, reference.velocity,
-                               reference.acceleration, u, self._flat, *self._params,
-                               *self._state):  # fmt: skip
-            self._riccati.serve(self.hold)
-        self._riccati.flush(self.hold)
-        if self.compensation is not None and self._cfg[RB.C_COMP] == 0.0:
-            u += self.compensation(t, state, reference)
-        return u
 
     # ------------------------------------------------------------ compiled form
-    def compiled_reason(self) -> str:
-        """Why :meth:`compiled` returns None (empty if it does not)."""
-        if self.riccati is not self._riccati:
-            return "its Riccati solver was replaced by a Python object"
-        return self._comp_reason
-
     def compiled(self) -> KernelSpec | None:
         """The slot :func:`~cooplift.controllers._robust_kernels.robust_update` on this
         controller's records; cold Riccati solves and the gain hold run in Python
         (:meth:`ArmRiccati.serve`)."""
-        if self.compiled_reason():
-            return None
-        self._cfg[RB.C_THEOREM] = float(self.check_theorem)
-        return KernelSpec(
-            "controller", {"update": "cooplift.controllers._robust_kernels:robust_update"},
-            params=self._params, state=self._state,
-            diagnostics={k: v.size for k, v in self._diag.items()},
-            on_request=lambda code, t: self._riccati.serve(self.hold),
-            finish=lambda: self._riccati.flush(self.hold),
-        )  # fmt: skip
+        return self._spec(self._params, {k: v.size for k, v in self._diag.items()})
 
 
 def _stack(arrays) -> np.ndarray:

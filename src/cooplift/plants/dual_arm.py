@@ -769,17 +769,20 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
 @njit(cache=True)
 def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
                   big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
-    """The torque-speed envelope at ``x`` (SPEC eqs. 39-40) and the clipped input."""
-    if sat:
-        K.torque_limits(pL, x[6:9], lo[0:3], hi[0:3])
-        K.torque_limits(pR, x[9:12], lo[3:6], hi[3:6])
-        for j in range(6):
-            ua[j] = min(max(u[j], lo[j]), hi[j])
-    else:
-        for j in range(6):
-            lo[j] = -math.inf
-            hi[j] = math.inf
-            ua[j] = u[j]
+    """The torque-speed envelope at ``x`` (SPEC eqs. 39-40) and the clipped input.
+
+    Each arm's actuator is the single arm's (:func:`cooplift.plants._arm_kernels.plant_actuate`).
+    """
+    s = 1.0 if sat else 0.0
+    for k in range(2):
+        p = pL if k == 0 else pR
+        for j in range(3):  # the arm's [q, qd] (its actuator reads qd)
+            xa[6 * k + j] = x[3 * k + j]
+            xa[6 * k + 3 + j] = x[6 + 3 * k + j]
+        o = 3 * k
+        K.plant_actuate(xa[6 * k : 6 * k + 6], u[o : o + 3], ua[o : o + 3], lo[o : o + 3],
+                        hi[o : o + 3], p, p, s, ws3[0], ws3[1], ws3[2], ws3[19:22],
+                        ws3[3])  # fmt: skip
 
 
 @njit(cache=True)
