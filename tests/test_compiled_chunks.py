@@ -60,12 +60,14 @@ def _interrupt_after(seconds: float):
                                                ("paper-b-cooperative", 60.0)])  # fmt: skip
 def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
     base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
-    t0 = time.perf_counter()
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
-    setup = time.perf_counter() - t0  # building the components, before the loop runs
     for mod in (compose,):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
+    long.prepare()  # its reference (memoised per process) is built before the clock too
+    t0 = time.perf_counter()
+    long.prepare()
+    setup = time.perf_counter() - t0  # building the components, before the loop runs
     old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
     try:
         res = long.run()
