@@ -333,3 +333,13 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
         np.testing.assert_array_equal(M2, M)
         np.testing.assert_array_equal(A0, w.A0)
         np.testing.assert_array_equal(B0, w.B0)
+
+
+def test_a_plant_monitor_without_kernel_is_not_silently_dropped():
+    """The Python loop logs ``monitor()``; kernels without a monitor slot do not compile."""
+    prep = load_scenario("paper-b-cooperative").prepare()
+    spec = prep.plant.compiled()
+    slots = {k: v for k, v in spec.functions.items() if k != "monitor"}
+    prep.plant.compiled = lambda: dataclasses.replace(spec, functions=slots, diagnostics={})
+    plan, why = kernel_plan(prep)
+    assert plan is None and "monitor" in why and "DualArmPlant" in why

@@ -208,6 +208,11 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
         if spec is None:
             return None, why
         plan[role] = spec
+    monitor = getattr(plant, "monitor", None)  # logged by the Python loop: the kernels must too
+    if callable(monitor) and "monitor" not in plan["plant"].functions:
+        if monitor(0.0, np.array(prep.x0, dtype=float)):
+            return None, (f"plant {component_name(plant)} logs monitor() diagnostics "
+                          "that its kernels do not (no monitor slot)")  # fmt: skip
     return plan, "every component offers kernels"
 
 
