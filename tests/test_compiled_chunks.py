@@ -92,7 +92,11 @@ def test_cli_saves_a_loadable_partial_result_of_an_interrupted_compiled_run(tmp_
     args = ["run", "single-arm-line", "--no-plots", "-q", "--set", 'sim.engine="compiled"']
     t0 = time.perf_counter()
     assert main([*args, "--set", "sim.t_final=0.01", "--out", str(tmp_path / "warm")]) == 0
-    old = _interrupt_after(3.0 * (time.perf_counter() - t0) + 0.3)  # inside the 4 s loop
+    warm = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the 400 s run's own build (its reference samples 400 s)
+    with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 400.0}).prepare()
+    build = time.perf_counter() - t0
+    old = _interrupt_after(3.0 * (warm + build) + 0.3)  # inside the 4 s loop
     try:
         code = main([*args, "--set", "sim.t_final=400.0", "--out", str(tmp_path / "r")])
     finally:
