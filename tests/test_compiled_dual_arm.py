@@ -343,3 +343,23 @@ def test_a_plant_monitor_without_kernel_is_not_silently_dropped():
     prep.plant.compiled = lambda: dataclasses.replace(spec, functions=slots, diagnostics={})
     plan, why = kernel_plan(prep)
     assert plan is None and "monitor" in why and "DualArmPlant" in why
+
+
+def test_a_replaced_riccati_solver_is_used_and_not_compiled():
+    """A solver swapped into the controller's ArmRiccati is called, never the built-in kernel."""
+    prep = load_scenario("paper-b-cooperative").prepare()
+    ric = prep.controller.riccati
+    calls = []
+    real = ric.solver
+
+    class Counting:
+        def solve_with_gain(self, A, B, Q, R):
+            calls.append(1)
+            return real.solve_with_gain(A, B, Q, R)
+
+    ric.solver = Counting()
+    assert prep.controller.compiled() is None
+    assert "replaced" in prep.controller.compiled_reason()
+    x = np.array(prep.x0, dtype=float)
+    prep.controller.update(0.0, x, prep.trajectory(0.0))
+    assert calls == [1]

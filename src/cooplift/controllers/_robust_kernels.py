@@ -330,19 +330,8 @@ S_CALLS, S_ITS, S_FACT, S_LAST = range(4)
 
 
 @njit(cache=True)
-def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held,
-                 istat, fstat):  # fmt: skip  # pragma: no cover - compiled
-    """Warm step of :class:`~cooplift.controllers.robust_sdre.ArmRiccati` for per-arm data.
-
-    ``Ak, Bk, Qk, Rk`` (n_arms, ...) per arm.  One solver (``SA.shape[0] == 1``):
-    the stacked block-diagonal equation, arm ``k``'s inputs at ``cols[k]``; else
-    one per arm.  ``fs, ist, Ps``: tuples of the solvers' ``kernel_state()``.
-    Solution blocks go to ``Plast``.  Returns :data:`REQUEST_SOLVE` (``mode``
-    names the solver and code) when a warm step is not accepted; solvers whose
-    ``given`` flag is set already hold this step's solution.
-    """
-    if mode[M_HOLD] != 0:
-        return 0
+def arms_riccati_data(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR):  # pragma: no cover - compiled
+    """The equations of :func:`arms_riccati`: one stacked (``SA.shape[0] == 1``) or one per arm."""
     n = Ak.shape[0]
     nu = Bk.shape[2]
     ns = SA.shape[0]
@@ -358,6 +347,25 @@ def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast
         for r in range(nu):
             for c in range(nu):
                 SR[s, cols[k, r], cols[k, c]] = Rk[k, r, c]
+
+
+@njit(cache=True)
+def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held,
+                 istat, fstat):  # fmt: skip  # pragma: no cover - compiled
+    """Warm step of :class:`~cooplift.controllers.robust_sdre.ArmRiccati` for per-arm data.
+
+    ``Ak, Bk, Qk, Rk`` (n_arms, ...) per arm.  One solver (``SA.shape[0] == 1``):
+    the stacked block-diagonal equation, arm ``k``'s inputs at ``cols[k]``; else
+    one per arm.  ``fs, ist, Ps``: tuples of the solvers' ``kernel_state()``.
+    Solution blocks go to ``Plast``.  Returns :data:`REQUEST_SOLVE` (``mode``
+    names the solver and code) when a warm step is not accepted; solvers whose
+    ``given`` flag is set already hold this step's solution.
+    """
+    if mode[M_HOLD] != 0:
+        return 0
+    arms_riccati_data(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR)
+    n = Ak.shape[0]
+    ns = SA.shape[0]
     for s in range(ns):
         if given[s] != 0:
             continue

@@ -286,10 +286,26 @@ class ArmRiccati:
         """Copies of the last per-arm solutions (None before the first)."""
         return [p.copy() for p in self.Plast] if self.mode[RB.M_HAVE] else None
 
+    @property
+    def kernel_ready(self) -> bool:
+        """False when ``solver``/``solvers`` were replaced (then :meth:`solve` calls them)."""
+        now = [self.solver] if self.policy == "overall" else list(self.solvers)
+        return len(now) == len(self._solvers) and all(a is b for a, b in zip(now, self._solvers))
+
     def solve(self, A, B, Q, R) -> list[FloatArray]:
         """Per-arm solutions ``P_k`` of per-arm data (views, overwritten by the next call)."""
         Ak, Bk, Qk, Rk = (np.ascontiguousarray(np.asarray(v, float)) for v in (A, B, Q, R))
         st = self._state
+        if not self.kernel_ready:  # a replaced solver: its own solve_with_gain on the equations
+            RB.arms_riccati_data(Ak, Bk, Qk, Rk, self.cols, *st[3:7])
+            now = [self.solver] if self.policy == "overall" else list(self.solvers)
+            nx = self.n_x
+            for k in range(self.n_arms):
+                s, o = (0, k * nx) if self.policy == "overall" else (k, 0)
+                if k == 0 or self.policy != "overall":
+                    P, _ = now[s].solve_with_gain(st[3][s], st[4][s], st[5][s], st[6][s])
+                self.Plast[k] = P[o : o + nx, o : o + nx]
+            return list(self.Plast)
         hold = self.mode[RB.M_HOLD]
         self.mode[RB.M_HOLD] = 0
         try:
@@ -354,7 +370,7 @@ class ArmKernelLaw:
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         x = np.asarray(state, float)
-        if self.riccati is not self._riccati:  # a replaced solver: solved in Python, then held
+        if not self._kernel_riccati():  # a replaced solver: solved in Python, then held
             self.design(x)
             self._riccati.mode[RB.M_HOLD] = 1
         self._before_update()
@@ -370,9 +386,12 @@ class ArmKernelLaw:
     def _before_update(self) -> None:
         pass
 
+    def _kernel_riccati(self) -> bool:
+        return self.riccati is self._riccati and self._riccati.kernel_ready
+
     def compiled_reason(self) -> str:
         """Why :meth:`compiled` returns None (empty if it does not)."""
-        if self.riccati is not self._riccati:
+        if not self._kernel_riccati():
             return "its Riccati solver was replaced by a Python object"
         return self._comp_reason
 
