@@ -15,7 +15,7 @@ import cooplift
 from cooplift.cli import main
 from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
-from cooplift.sim.compiled import compose, dual_arm
+from cooplift.sim.compiled import compose
 from cooplift.sim.result import ExitStatus
 
 CASES = {
@@ -36,7 +36,7 @@ def _arrays(res):
 def test_a_chunked_run_equals_one_call(name, monkeypatch):
     sc = with_overrides(load_scenario(name), {"sim.t_final": CASES[name], "sim.engine": "compiled"})
     whole = sc.run()
-    for mod in (compose, dual_arm):
+    for mod in (compose,):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 7)
     chunked = sc.run()
     assert chunked.status is whole.status is ExitStatus.COMPLETED
@@ -59,7 +59,7 @@ def _interrupt_inside_the_loop(monkeypatch, seconds: float = 0.3) -> None:
     """Arm :func:`_interrupt_after` when the compiled loop's first chunk starts, so the
     SIGINT lands inside the loop however long building the components takes (on a
     loaded machine a clock started before ``run`` can fire during the set-up)."""
-    for mod, name in ((compose, "_call"), (dual_arm, "_loop")):
+    for mod, name in ((compose, "_call"),):
         inner = getattr(mod, name)
 
         def first_call(*args, _inner=inner, _mod=mod, _name=name, **kw):
@@ -75,7 +75,7 @@ def _interrupt_inside_the_loop(monkeypatch, seconds: float = 0.3) -> None:
 def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
     base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock
-    for mod in (compose, dual_arm):
+    for mod in (compose,):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
     old = signal.getsignal(signal.SIGALRM)

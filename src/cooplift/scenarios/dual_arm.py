@@ -247,19 +247,6 @@ class Scenario(ScenarioBase):
         # re-validated (model_copy would skip the validators that couple fields)
         return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
 
-    def compiled_loop(self, prep: Prepared):
-        """The compiled dual-arm loop (:mod:`cooplift.sim.compiled.dual_arm`), where it applies."""
-        from cooplift.sim.compiled.compose import component_name
-        from cooplift.sim.compiled.dual_arm import run_dual_arm
-
-        if self.controller.is_plugin:
-            return None, (
-                f"controller {component_name(prep.controller)} is a plugin; the compiled "
-                "dual-arm loop runs the built-in laws only"
-            )
-        why = "the compiled dual-arm loop covers these components"
-        return (lambda: run_dual_arm(self, prep)), why
-
     # ------------------------------------------------------------------ building
     def arm_params(self) -> tuple[ArmParams, ArmParams]:
         """Nominal parameters of both arms (with the Case 1 point masses if independent)."""
