@@ -258,7 +258,7 @@ def test_a_dual_arm_plugin_controller_runs_on_the_python_loop(dual_parts):
     assert type(prep.controller).__name__ == "DualPD"
     res = sc.run()
     assert res.metadata["engine"] == "python" and res.metadata["controller"] == "dual_pd:dual_pd"
-    assert "controller DualPD (dual_pd) is a plugin" in res.metadata["engine_reason"]
+    assert "controller DualPD (dual_pd) offers no compiled kernel" in res.metadata["engine_reason"]
     builtin = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.3}).run()
     assert not np.array_equal(res.input_commanded, builtin.input_commanded)
     with pytest.raises(ConfigError, match=r"^sim\.engine: .*controller DualPD") as err:
