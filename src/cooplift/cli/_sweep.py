@@ -176,7 +176,7 @@ def sweep_run(
     preflight = getattr(executor, "preflight", None)
     if preflight is not None:
         preflight()  # an unreachable scheduler: one line, before any store exists
-    plan, store = open_sweep(spec, db)
+    plan, store = open_sweep(spec, db, executor)  # checks on the workers it keeps
     err = Console(stderr=True)
     console = Console(width=max(100, Console().width))
     state: dict[str, Any] = {"passed": 0, "done": 0, "failed": 0, "todo": 0, "t0": time.time()}

@@ -6,6 +6,11 @@ top-level function (picklable by reference) and its results small: a sweep
 worker returns metrics, never time series.  At most ``2 x workers`` items are
 in flight, so a 10,000-case sweep never holds 10,000 pending tasks.
 
+Workers are started once, at the first call, and kept for the next calls (a
+sweep checks its cases and then runs them on the same processes) until
+:meth:`close` or the end of a ``with`` block; an interrupted or failed call
+stops them at once.
+
 Dask is an optional extra (``pip install cooplift[dask]``): it is imported
 only inside :class:`DaskExecutor`.
 """
@@ -47,9 +52,27 @@ def default_workers() -> int:
 class Executor(Protocol):
     """Runs a function over items and yields results as they complete."""
 
+    workers: int
+    description: str
+
     def imap_unordered(
         self, fn: Callable[[T], R], items: Iterable[T]
     ) -> Iterator[tuple[T, R | BaseException]]: ...
+
+    def close(self) -> None: ...
+
+
+class _Reusable:
+    """``with`` support for executors whose workers outlive one call."""
+
+    def close(self) -> None:
+        """Stop the workers (a later call starts new ones)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _ignore_sigint() -> None:
@@ -132,7 +155,7 @@ def _stop(pool: ProcessPoolExecutor) -> None:
             p.join(timeout=5)
 
 
-class InlineExecutor:
+class InlineExecutor(_Reusable):
     """Run every item in this process, one after the other (``--workers 1``)."""
 
     workers = 1
@@ -150,8 +173,8 @@ class InlineExecutor:
                 yield item, err
 
 
-class ProcessExecutor:
-    """Local worker processes (spawn start method).
+class ProcessExecutor(_Reusable):
+    """Local worker processes (spawn start method), started once and reused.
 
     Parameters
     ----------
@@ -164,22 +187,48 @@ class ProcessExecutor:
             raise ConfigError("--workers", "an integer >= 1", workers)
         self.workers = workers
         self.description = f"{workers} local processes"
+        self._stack: contextlib.ExitStack | None = None
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _started(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            stack = contextlib.ExitStack()
+            self._pool = stack.enter_context(spawn_pool(self.workers))
+            self._stack = stack
+        return self._pool
+
+    def close(self) -> None:
+        """Let the worker processes end (after the work already submitted)."""
+        stack = self._stack
+        self._pool = self._stack = None
+        if stack is not None:
+            stack.close()  # spawn_pool's normal exit: shutdown(wait=True)
+
+    def _abort(self) -> None:
+        """Stop the worker processes now, cancelling their work."""
+        pool, stack = self._pool, self._stack
+        self._pool = self._stack = None
+        if pool is not None:
+            _stop(pool)
+        if stack is not None:
+            stack.pop_all()  # already stopped
 
     def imap_unordered(
         self, fn: Callable[[T], R], items: Iterable[T]
     ) -> Iterator[tuple[T, R | BaseException]]:
         it = iter(items)
-        with spawn_pool(self.workers) as pool:
-            pending: dict[Future[R], T] = {}
+        pool = self._started()
+        pending: dict[Future[R], T] = {}
 
-            def fill() -> None:
-                while len(pending) < 2 * self.workers:
-                    try:
-                        item = next(it)
-                    except StopIteration:
-                        return
-                    pending[pool.submit(fn, item)] = item
+        def fill() -> None:
+            while len(pending) < 2 * self.workers:
+                try:
+                    item = next(it)
+                except StopIteration:
+                    return
+                pending[pool.submit(fn, item)] = item
 
+        try:
             fill()
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -188,10 +237,15 @@ class ProcessExecutor:
                     err = fut.exception()
                     yield item, (err if err is not None else fut.result())
                 fill()
+        except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
+            self._abort()
+            raise
+        if getattr(pool, "_broken", False):  # a worker died: start fresh ones next time
+            self._abort()
 
 
-class DaskExecutor:
-    """Cases as tasks on a Dask cluster.
+class DaskExecutor(_Reusable):
+    """Cases as tasks on a Dask cluster (a local cluster is started once and reused).
 
     Parameters
     ----------
@@ -226,6 +280,27 @@ class DaskExecutor:
             if scheduler
             else f"Dask LocalCluster ({self.n_local} {'processes' if processes else 'threads'})"
         )
+        self._stack: contextlib.ExitStack | None = None
+        self._live: Any = None
+
+    def _started(self) -> Any:
+        if self._live is None:
+            stack = contextlib.ExitStack()
+            try:
+                self._live = stack.enter_context(self._client())
+            except BaseException:
+                stack.close()
+                raise
+            self._stack = stack
+        return self._live
+
+    def close(self) -> None:
+        """Disconnect (and stop the local cluster, if this executor started one)."""
+        stack = self._stack
+        self._live = self._stack = None
+        if stack is not None:
+            with contextlib.suppress(Exception):
+                stack.close()
 
     def preflight(self) -> None:
         """Connect to the scheduler once, before anything is written (one-line error if not)."""
@@ -269,39 +344,41 @@ class DaskExecutor:
         from distributed import as_completed
 
         it = iter(items)
-        with self._client() as client:
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-            self.workers = n_workers
-            limit = 2 * n_workers
-            pending: dict[Any, tuple[Any, T]] = {}
-            ac = as_completed()
+        client = self._started()
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        self.workers = n_workers
+        limit = 2 * n_workers
+        pending: dict[Any, tuple[Any, T]] = {}
+        ac = as_completed()
 
-            def fill() -> None:
-                while len(pending) < limit:
-                    try:
-                        item = next(it)
-                    except StopIteration:
-                        return
-                    fut = client.submit(fn, item, pure=False, retries=self.retries)
-                    pending[fut.key] = (fut, item)
-                    ac.add(fut)
+        def fill() -> None:
+            while len(pending) < limit:
+                try:
+                    item = next(it)
+                except StopIteration:
+                    return
+                fut = client.submit(fn, item, pure=False, retries=self.retries)
+                pending[fut.key] = (fut, item)
+                ac.add(fut)
 
+        try:
             fill()
-            try:
-                for fut in ac:
-                    _, item = pending.pop(fut.key)
-                    try:
-                        result: Any = fut.result()
-                    except (KeyboardInterrupt, SystemExit):
-                        raise
-                    except Exception as err:  # a failed or killed task
-                        result = err
-                    fut.release()
-                    yield item, result
-                    fill()
-            except BaseException:
+            for fut in ac:
+                _, item = pending.pop(fut.key)
+                try:
+                    result: Any = fut.result()
+                except (KeyboardInterrupt, SystemExit):
+                    raise
+                except Exception as err:  # a failed or killed task
+                    result = err
+                fut.release()
+                yield item, result
+                fill()
+        except BaseException:
+            with contextlib.suppress(Exception):
                 client.cancel([f for f, _ in pending.values()])
-                raise
+            self.close()
+            raise
 
 
 def _require_dask() -> None:

@@ -2,18 +2,31 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-from collections.abc import Callable
+import math
+import pickle
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cooplift.errors import ConfigError
 from cooplift.sweeps.executors import Executor, InlineExecutor
 from cooplift.sweeps.spec import SweepPlan, check_cases, load_spec, plan_sweep
 from cooplift.sweeps.store import SweepStore
-from cooplift.sweeps.worker import CaseTask, run_case
+from cooplift.sweeps.worker import CaseBatch, CaseFailure, SweepContext, check_batch, run_batch
 
-__all__ = ["SweepRun", "open_sweep", "run_sweep"]
+__all__ = ["SweepRun", "batches", "open_sweep", "run_sweep"]
+
+#: Aim of one task's compute time [s]: long enough that a task's overhead (a
+#: round trip to a worker, one store transaction) is small, short enough to
+#: balance the end of the sweep between workers and to commit often.
+TASK_SECONDS = 0.5
+#: Most cases in one task (and so in one store transaction).
+MAX_BATCH = 64
+#: Cases per task of the check before the store exists (a check is milliseconds).
+CHECK_BATCH = 64
 
 
 @dataclass
@@ -43,18 +56,68 @@ class SweepRun:
         return self.skipped + self.stored == self.total
 
 
-def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepStore]:
+def _context(plan: SweepPlan) -> tuple[str, bytes]:
+    """The sweep's shared part, pickled once, and its token (for the workers' caches)."""
+    if plan.base is None:
+        raise ValueError("a plan made by plan_sweep (it holds the base scenario)")
+    ctx = SweepContext(plan.base, dict(plan.spec.overrides), plan.error_bound, plan.error_after)
+    blob = pickle.dumps(ctx, protocol=pickle.HIGHEST_PROTOCOL)
+    return hashlib.sha256(plan.plan_hash.encode() + blob).hexdigest()[:24], blob
+
+
+def batches(
+    plan: SweepPlan, cases: Sequence[tuple[int, str, dict[str, Any]]], size: Callable[[], int]
+) -> Iterator[CaseBatch]:
+    """``cases`` of ``plan`` as consecutive :class:`CaseBatch` es, each ``size()`` long."""
+    token, blob = _context(plan)
+    i = 0
+    while i < len(cases):
+        n = max(1, int(size()))
+        yield CaseBatch(token, blob, tuple(cases[i : i + n]))
+        i += n
+
+
+def _check_on(plan: SweepPlan, executor: Executor) -> None:
+    """Build every case as ``cooplift run`` would, on the executor's workers.
+
+    Raises the :class:`ConfigError` of the first case (in plan order) that cannot run.
+    """
+    cases = [(c.index, c.key, c.params) for c in plan.cases]
+    first: tuple[int, str, str, Any] | None = None
+    for _, res in executor.imap_unordered(check_batch, batches(plan, cases, lambda: CHECK_BATCH)):
+        if isinstance(res, BaseException):
+            raise res
+        if res is not None and (first is None or res[0] < first[0]):
+            first = res
+    if first is not None:
+        _, fld, expected, got = first  # the field already names the case
+        raise ConfigError(fld, expected, got)
+
+
+def open_sweep(
+    spec_path: str | Path, db: str | Path, executor: Executor | None = None
+) -> tuple[SweepPlan, SweepStore]:
     """Validate the sweep file, plan its cases and open (or create) its store.
 
     Every configuration error is raised before the store is touched: every
     case is built as ``cooplift run`` builds it (:func:`check_cases`), except
     when ``db`` already holds this very plan (its cases were checked when it
-    was created), so a resumed sweep starts at once.
+    was created), so a resumed sweep starts at once.  With ``executor`` the
+    check runs on its workers, many cases per task, and the workers stay up
+    for :func:`run_sweep` (on an error they are stopped).
     """
     spec, root = load_spec(spec_path)
     plan = plan_sweep(spec, root, check=False)
     if SweepStore.existing_plan_hash(db) != plan.plan_hash:
-        check_cases(plan)  # (a reordered spec is checked again: cheap next to running it)
+        # (a reordered spec is checked again: cheap next to running it)
+        if executor is None or isinstance(executor, InlineExecutor):
+            check_cases(plan)
+        else:
+            try:
+                _check_on(plan, executor)
+            except BaseException:
+                executor.close()
+                raise
     meta: dict[str, Any] = {
         "name": spec.name or Path(spec_path).stem,
         "description": spec.description,
@@ -78,6 +141,40 @@ def open_sweep(spec_path: str | Path, db: str | Path) -> tuple[SweepPlan, SweepS
     return plan, store
 
 
+class _Sizer:
+    """Cases per task from the measured time per case (:data:`TASK_SECONDS` a task).
+
+    Starts at one case per task; never so large that fewer than four tasks per
+    worker remain, so the last tasks end together.
+    """
+
+    def __init__(self, todo: int, workers: int, fixed: int | None) -> None:
+        self.left = todo
+        self.workers = max(1, workers)
+        self.fixed = fixed
+        self.seconds = 0.0
+        self.cases = 0
+
+    def record(self, rows: Sequence[Any]) -> None:
+        for r in rows:
+            if isinstance(r, dict) and r.get("wall_s") is not None:
+                self.seconds += float(r["wall_s"])
+                self.cases += 1
+
+    def __call__(self) -> int:
+        if self.fixed is not None:
+            n = self.fixed
+        elif self.cases == 0:
+            n = 1
+        else:
+            per = self.seconds / self.cases
+            n = max(1, min(MAX_BATCH, math.floor(TASK_SECONDS / max(per, 1e-6))))
+            n = max(1, min(n, self.left // (4 * self.workers) or 1))
+        n = min(n, max(self.left, 1))
+        self.left -= n
+        return n
+
+
 def run_sweep(
     plan: SweepPlan,
     store: SweepStore,
@@ -85,6 +182,7 @@ def run_sweep(
     *,
     on_start: Callable[[int, int], None] | None = None,
     on_case: Callable[[dict[str, Any] | None, str | None], None] | None = None,
+    batch_size: int | None = None,
 ) -> SweepRun:
     """Run the cases of ``plan`` that ``store`` does not hold yet.
 
@@ -93,44 +191,49 @@ def run_sweep(
     plan, store
         From :func:`open_sweep`.
     executor
-        Where to run (default: in this process).
+        Where to run (default: in this process).  Its workers are stopped
+        when the sweep ends.
     on_start
         Called once with ``(cases to run, cases already stored)``.
     on_case
         Called after each case with ``(row, None)`` or ``(None, error)``.
+    batch_size
+        Cases per task; default: adaptive, about :data:`TASK_SECONDS` of
+        compute per task (one case per task until the first has been timed).
+        The rows do not depend on it.
 
-    Each row is written in its own transaction as soon as its case finishes;
-    ``KeyboardInterrupt`` propagates after the executor has been stopped, with
-    every finished case stored.
+    The rows of a task are written in one transaction as soon as it finishes
+    (streamed: nothing is held back for the end); ``KeyboardInterrupt``
+    propagates after the executor has been stopped, with every finished task
+    stored.
     """
+    if batch_size is not None and not (isinstance(batch_size, int) and batch_size >= 1):
+        raise ConfigError("batch_size", "an integer >= 1", batch_size)
     ex = executor if executor is not None else InlineExecutor()
     done = store.done_keys()
     index = store.plan_index()  # a reordered spec keeps the indices of the store's plan
-    todo = [
-        CaseTask(
-            index.get(c.key, c.index),
-            c.key,
-            c.params,
-            c.doc,
-            c.error_bound,
-            c.error_after,
-            c.scenario,
-        )
-        for c in plan.cases
-        if c.key not in done
-    ]
+    todo = [(index.get(c.key, c.index), c.key, c.params) for c in plan.cases if c.key not in done]
     run = SweepRun(total=len(plan.cases), skipped=len(plan.cases) - len(todo))
     if on_start is not None:
         on_start(len(todo), run.skipped)
-    for task, result in ex.imap_unordered(run_case, todo):
-        if isinstance(result, BaseException):
-            msg = f"{type(result).__name__}: {result}".splitlines()[0]
-            run.failed.append((task.index, msg))
-            if on_case is not None:
-                on_case(None, msg)
-            continue
-        store.insert(result)  # False only if another run stored it meanwhile
-        run.stored += 1
-        if on_case is not None:
-            on_case(result, None)
+    sizer = _Sizer(len(todo), getattr(ex, "workers", 1), batch_size)
+    try:
+        for batch, result in ex.imap_unordered(run_batch, batches(plan, todo, sizer)):
+            if isinstance(result, BaseException):  # the whole task failed (a lost worker)
+                msg = f"{type(result).__name__}: {result}".splitlines()[0]
+                result = [CaseFailure(i, msg) for i, _, _ in batch.cases]
+            rows = [r for r in result if isinstance(r, dict)]
+            sizer.record(rows)
+            store.insert_many(rows)  # existing keys (another run stored them) are kept
+            run.stored += len(rows)
+            for r in result:
+                if isinstance(r, CaseFailure):
+                    run.failed.append((r.index, r.message))
+                if on_case is not None:
+                    if isinstance(r, CaseFailure):
+                        on_case(None, r.message)
+                    else:
+                        on_case(r, None)
+    finally:
+        ex.close()
     return run

@@ -21,6 +21,10 @@ each a dotted path into the scenario with its values::
     path = "uncertainty.seed"
     seeds = 8                        # the integers 0 .. 7
 
+    [[axes]]                         # a table value sets several keys of one table at once
+    path = "controller"
+    values = [{ type = "robust_sdre", policy = "overall" }, { type = "miss" }]
+
 Grid sampling takes the Cartesian product (first axis outermost); random
 sampling draws ``samples`` distinct cases with ``numpy.random.default_rng(seed)``.
 Each case is the fully resolved scenario document; its *case key* is the
@@ -60,9 +64,13 @@ __all__ = [
     "Case",
     "SweepPlan",
     "SweepSpec",
+    "build_case",
     "canonical_json",
+    "case_key",
     "check_cases",
+    "expand_params",
     "load_spec",
+    "plan_scenario",
     "plan_sweep",
 ]
 
@@ -242,6 +250,9 @@ class SweepPlan:
     error_bound: float
     cases: list[Case]
     error_after: float = 0.0
+    base: Any = field(default=None, compare=False, repr=False)
+    """The base scenario object (its class and plugin references); a case is
+    :func:`build_case` of it with ``spec.overrides`` and the case's ``params``."""
 
     @property
     def plan_hash(self) -> str:
@@ -280,8 +291,41 @@ def _base_scenario(spec: SweepSpec, root: Path | None) -> tuple[ScenarioBase, st
         raise ConfigError("scenario", err.expected, ref) from None
 
 
+def expand_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Axis values as dotted-path overrides: a table value sets each of its keys.
+
+    ``{"controller": {"type": "miss", "policy": "overall"}}`` becomes
+    ``{"controller.type": "miss", "controller.policy": "overall"}``, so a table
+    value changes only the keys it names (the rest of ``[controller]`` stays).
+    """
+    out: dict[str, Any] = {}
+    for path, value in params.items():
+        if isinstance(value, Mapping) and value:
+            out.update(_flatten(value, path + "."))
+        else:
+            out[path] = value
+    return out
+
+
 def _apply(base: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
-    return with_overrides(base, overrides)
+    return with_overrides(base, expand_params(overrides))
+
+
+def build_case(
+    base: ScenarioBase, overrides: Mapping[str, Any], params: Mapping[str, Any]
+) -> ScenarioBase:
+    """The scenario of one case: ``base`` with the sweep's overrides and the case's axis values.
+
+    The one place a case is made, by the planner (for its key) and by every
+    worker (to run it), so both build the same scenario.
+    """
+    return _apply(base, {**overrides, **params})
+
+
+def case_key(doc: Mapping[str, Any], error_bound: float, error_after: float) -> str:
+    """The case key: SHA-256 (32 hex digits) of the resolved document and the pass window."""
+    ident = {"scenario": doc, "error_bound": error_bound, "error_after": error_after}
+    return hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
 
 
 def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True) -> SweepPlan:
@@ -334,16 +378,15 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
 
     cases: list[Case] = []
     seen: set[str] = set()
-    base_doc_overrides = dict(spec.overrides)
+    overrides = dict(spec.overrides)
     for params in param_sets:
         try:
-            sc = _apply(base, {**base_doc_overrides, **params})
+            sc = build_case(base, overrides, params)
         except ConfigError as err:
             where = ", ".join(f"{k}={v!r}" for k, v in params.items())
             raise ConfigError(f"axes ({where})", f"{err.field}: {err.expected}", err.got) from None
         doc = sc.model_dump(mode="json", exclude_none=True)
-        ident = {"scenario": doc, "error_bound": e_max, "error_after": e_after}
-        key = hashlib.sha256(canonical_json(ident).encode()).hexdigest()[:32]
+        key = case_key(doc, e_max, e_after)
         if key in seen:  # two axis values that give the same scenario
             raise ConfigError(
                 "axes", "values that give distinct scenarios (duplicate case)", params
@@ -351,14 +394,24 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
         seen.add(key)
         if check:
             _check_case(sc, params)
-        cases.append(Case(len(cases), key, params, doc, e_max, e_after, sc))
-    return SweepPlan(spec, source, base.kind, e_max, cases, e_after)
+        # the scenario object is not kept: workers rebuild it from the base (build_case)
+        cases.append(Case(len(cases), key, params, doc, e_max, e_after))
+    return SweepPlan(spec, source, base.kind, e_max, cases, e_after, base)
 
 
 def check_cases(plan: SweepPlan) -> None:
     """Build every case of ``plan`` as ``cooplift run`` would; the first that cannot run raises."""
     for c in plan.cases:
-        _check_case(c.scenario if c.scenario is not None else parse_scenario(c.doc), c.params)
+        _check_case(plan_scenario(plan, c), c.params)
+
+
+def plan_scenario(plan: SweepPlan, case: Case) -> ScenarioBase:
+    """The scenario object of one planned case."""
+    if case.scenario is not None:
+        return case.scenario
+    if plan.base is None:
+        return parse_scenario(case.doc)
+    return build_case(plan.base, plan.spec.overrides, case.params)
 
 
 def _check_case(sc: ScenarioBase, params: Mapping[str, Any]) -> None:

@@ -11,11 +11,16 @@ Layout (schema version :data:`SCHEMA_VERSION`, also in ``PRAGMA user_version``;
           wall_s, worker, finished_at)         one row per finished case
     results (VIEW)                             cases + one column per axis
 
-A row of ``cases`` is written in its own transaction as its case finishes, so
-a sweep killed at any point (Ctrl-C, SIGKILL, a lost Dask worker) keeps every
-finished case and a re-run with the same file runs only the others.  The file
-is the one output that is not written via a temporary name: it is append-only
-per case by design.
+Rows of ``cases`` are written as their cases finish, a batch of finished
+cases per transaction (:meth:`SweepStore.insert_many`), so a sweep killed at
+any point (Ctrl-C, SIGKILL of the driver or a worker, a lost Dask worker) keeps
+every committed case, and a re-run with the same file runs only the others.
+The journal is WAL with ``synchronous=NORMAL``: a commit is a write to the log,
+not an ``fsync`` (which limited a loaded machine to about one case a second);
+a process killed in any way loses nothing it committed, and an operating-system
+crash or power cut may lose the last commits (never the file's consistency),
+which the next run simply runs again.  The file is the one output that is not
+written via a temporary name: it is append-only by design.
 
 Read it from pandas with ``pandas.read_sql("SELECT * FROM results", sqlite3.connect(path))``.
 """
@@ -216,7 +221,9 @@ class SweepStore:
     def _set_wal(self) -> None:
         with self._guard("setting WAL mode"):
             self.con.execute("PRAGMA journal_mode=WAL")
-            self.con.execute("PRAGMA synchronous=FULL")
+            # WAL + NORMAL: commits survive the death of any process (SIGKILL, OOM);
+            # only an OS crash may drop the newest commits, which a resume reruns
+            self.con.execute("PRAGMA synchronous=NORMAL")
 
     @contextlib.contextmanager
     def _guard(self, what: str) -> Iterator[None]:
@@ -248,8 +255,12 @@ class SweepStore:
 )"""
             )
             axes = list(meta.get("axes", []))
+            taken = {"case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker"}
+            # an axis named like a result column (a `controller` table axis) gets a prefix
             extra = "".join(
-                f", json_extract(params, {_sql_str('$.' + _quote(a))}) AS {_quote(a)}" for a in axes
+                f", json_extract(params, {_sql_str('$.' + _quote(a))}) AS "
+                f"{_quote(a if a not in taken else 'axis:' + a)}"
+                for a in axes
             )
             self.con.execute(f"CREATE VIEW results AS SELECT *{extra} FROM cases ORDER BY idx")
             rows = {
@@ -441,20 +452,47 @@ class SweepStore:
             return {r[0]: int(r[1]) for r in self.con.execute(q)}
 
     # ------------------------------------------------------------ writing
+    _COLS = ("case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker")
+
     def insert(self, row: Mapping[str, Any]) -> bool:
         """Store one finished case in its own transaction; False if it was already there."""
+        return self.insert_many([row]) == 1
+
+    def insert_many(self, rows: Sequence[Mapping[str, Any]]) -> int:
+        """Store finished cases in one transaction; returns how many were new.
+
+        A case already stored (by an earlier run) is left as it is, so a case
+        is never stored twice.  If the transaction fails (the disk is full),
+        the rows are retried one transaction each, so every row that fits is
+        kept before the :class:`StoreError` propagates.
+        """
         if self.readonly:
             raise StoreError(f"{self.path}: opened read-only")
-        cols = ["case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker", "finished_at"]
-        values = [row.get(c) for c in cols[:-1]] + [_now()]
+        if not rows:
+            return 0
+        try:
+            return self._insert(rows)
+        except StoreError:
+            if len(rows) == 1:
+                raise
+        n = 0
+        for row in rows:  # keep whatever fits, then report the failure
+            n += self._insert([row])
+        return n
+
+    def _insert(self, rows: Sequence[Mapping[str, Any]]) -> int:
+        cols = [*self._COLS, "finished_at"]
+        now = _now()
+        values = [[row.get(c) for c in self._COLS] + [now] for row in rows]
         sql = (
             f"INSERT INTO cases ({', '.join(_quote(c) for c in cols)}) "
             f"VALUES ({', '.join('?' * len(cols))}) ON CONFLICT(case_key) DO NOTHING"
         )
         with self._guard("writing a case"):
+            before = self.con.total_changes
             self.con.execute("BEGIN IMMEDIATE")
             try:
-                cur = self.con.execute(sql, values)
+                self.con.executemany(sql, values)
                 self.con.execute("COMMIT")
             except BaseException:
                 # a Ctrl-C may land after COMMIT: roll back only an open transaction, so
@@ -462,7 +500,7 @@ class SweepStore:
                 if self.con.in_transaction:
                     self.con.execute("ROLLBACK")
                 raise
-        return cur.rowcount == 1
+        return self.con.total_changes - before
 
 
 def _short(v: object, limit: int = 80) -> str:

@@ -1,11 +1,19 @@
-"""The sweep worker: run one case, return its metrics row (never its time series).
+"""The sweep worker: run cases, return their metrics rows (never their time series).
 
-:func:`run_case` is a top-level function of a module without side effects at
-import, so process pools with the spawn start method and Dask workers can
-import it by name.  The row it returns is a flat dict of numbers and short
-strings plus one JSON blob; the :class:`~cooplift.sim.SimulationResult` is
-dropped before returning, so a worker never holds more than one case's time
-series.
+:func:`run_batch`, :func:`check_batch` and :func:`run_case` are top-level
+functions of a module without side effects at import, so process pools with
+the spawn start method and Dask workers can import them by name.
+
+A :class:`CaseBatch` is many cases of one sweep: the sweep's shared part (its
+base scenario, overrides and pass window: a :class:`SweepContext`, pickled
+once by the driver) and, per case, only its index, key and axis values.  A
+worker unpickles a context once and keeps it (:func:`context_of`), builds
+each case from it exactly as the planner did (:func:`~cooplift.sweeps.spec.build_case`),
+checks that the case's key is the planned one, and runs it.
+
+A row is a flat dict of numbers and short strings plus one JSON blob; the
+:class:`~cooplift.sim.SimulationResult` is dropped before the next case, so a
+worker never holds more than one case's time series.
 """
 
 from __future__ import annotations
@@ -13,8 +21,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import socket
 import time
+from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +38,17 @@ from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.scenarios.base import parse_scenario
 from cooplift.sim.result import ExitStatus
 
-__all__ = ["METRIC_COLUMNS", "CaseTask", "run_case"]
+__all__ = [
+    "METRIC_COLUMNS",
+    "CaseBatch",
+    "CaseFailure",
+    "CaseTask",
+    "SweepContext",
+    "check_batch",
+    "context_of",
+    "run_batch",
+    "run_case",
+]
 
 #: Result columns of a case row, with their SQLite types (the store's schema).
 METRIC_COLUMNS: dict[str, str] = {
@@ -87,6 +108,115 @@ def _num(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+@dataclass(frozen=True)
+class SweepContext:
+    """What every case of one sweep shares (sent to a worker once, then kept)."""
+
+    base: Any
+    """The base scenario object (pickled with its class, so a user's plugin stays itself)."""
+    overrides: dict[str, Any]
+    error_bound: float
+    error_after: float = 0.0
+
+
+@dataclass(frozen=True)
+class CaseBatch:
+    """Cases of one sweep for one task: ``(index, key, params)`` each, and the shared context.
+
+    ``context`` is the pickled :class:`SweepContext` (the same bytes object for
+    every batch of a sweep, so the driver pickles it once); ``token`` names it
+    in a worker's cache.
+    """
+
+    token: str
+    context: bytes
+    cases: tuple[tuple[int, str, dict[str, Any]], ...]
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+
+@dataclass(frozen=True)
+class CaseFailure:
+    """A case whose run raised (a bug, not a result): not stored, retried on the next run."""
+
+    index: int
+    message: str
+
+
+#: Contexts this process has unpickled, newest last (a worker serves one sweep at a time).
+_CONTEXTS: OrderedDict[str, SweepContext] = OrderedDict()
+_KEEP_CONTEXTS = 4
+
+
+def context_of(batch: CaseBatch) -> SweepContext:
+    """The batch's context, unpickled once per process and kept for the next batches."""
+    ctx = _CONTEXTS.get(batch.token)
+    if ctx is None:
+        ctx = pickle.loads(batch.context)
+        _CONTEXTS[batch.token] = ctx
+        while len(_CONTEXTS) > _KEEP_CONTEXTS:
+            _CONTEXTS.popitem(last=False)
+    else:
+        _CONTEXTS.move_to_end(batch.token)
+    return ctx
+
+
+def _build(ctx: SweepContext, key: str, params: Mapping[str, Any]) -> Any:
+    from cooplift.sweeps.spec import build_case, case_key
+
+    sc = build_case(ctx.base, ctx.overrides, params)
+    got = case_key(sc.model_dump(mode="json", exclude_none=True), ctx.error_bound, ctx.error_after)
+    if got != key:  # the worker would run another scenario than the one planned
+        raise RuntimeError(
+            f"case {params!r} rebuilt in the worker has key {got}, planned {key} "
+            "(is the scenario class deterministic?)"
+        )
+    return sc
+
+
+def run_batch(batch: CaseBatch) -> list[dict[str, Any] | CaseFailure]:
+    """Run every case of ``batch``; one row (or :class:`CaseFailure`) per case, in order.
+
+    A case that raises does not stop the others of its batch.
+    """
+    ctx = context_of(batch)
+    out: list[dict[str, Any] | CaseFailure] = []
+    for index, key, params in batch.cases:
+        t0 = time.perf_counter()
+        try:
+            sc = _build(ctx, key, params)
+            out.append(_run(sc, index, key, params, ctx.error_bound, ctx.error_after, t0))
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as err:  # reported per case by the runner
+            out.append(CaseFailure(index, f"{type(err).__name__}: {err}".splitlines()[0]))
+    return out
+
+
+def check_batch(batch: CaseBatch) -> tuple[int, str, str, Any] | None:
+    """Build every case of ``batch`` as ``cooplift run`` would (without running it).
+
+    Returns ``None`` when all can run, else ``(index, field, expected, got)``
+    of the first :class:`~cooplift.errors.ConfigError` (see
+    :func:`~cooplift.sweeps.spec.check_cases`).
+    """
+    from cooplift.sweeps.spec import _check_case
+
+    ctx = context_of(batch)
+    for index, key, params in batch.cases:
+        try:
+            _check_case(_build(ctx, key, params), params)
+        except ConfigError as err:
+            got = err.got
+            try:
+                pickle.dumps(got)
+            except Exception:  # pragma: no cover - an unpicklable value: send its repr
+                got = repr(got)
+            return index, err.field, err.expected, got
+    return None
+
+
 def run_case(task: CaseTask) -> dict[str, Any]:
     """Run one case and return its row for the results store.
 
@@ -97,8 +227,20 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     """
     t0 = time.perf_counter()
     sc = task.scenario if task.scenario is not None else parse_scenario(task.doc)
-    row: dict[str, Any] = {"case_key": task.key, "idx": task.index}
-    row["params"] = json.dumps(_clean(task.params), sort_keys=True)
+    return _run(sc, task.index, task.key, task.params, task.error_bound, task.error_after, t0)
+
+
+def _run(
+    sc: Any,
+    index: int,
+    key: str,
+    params: Mapping[str, Any],
+    error_bound: float,
+    error_after: float,
+    t0: float,
+) -> dict[str, Any]:
+    row: dict[str, Any] = {"case_key": key, "idx": index}
+    row["params"] = json.dumps(_clean(params), sort_keys=True)
     row["payload_kg"] = _num(sc.payload_kg)
     row["controller"] = getattr(getattr(sc, "controller", None), "type", None)
     try:
@@ -118,7 +260,7 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     if res.status is ExitStatus.INTERRUPTED:
         raise KeyboardInterrupt
     # the one definition of pass: the scenario's requirements, with the sweep's E_max window
-    req = sc.resolved_requirements(error_bound=task.error_bound, error_after=task.error_after)
+    req = sc.resolved_requirements(error_bound=error_bound, error_after=error_after)
     verdict, margins = judge(res, req)
     ev = Evaluation(sc.payload_kg, verdict.passed, margins)
     env = [m.value for m in margins if m.name.endswith("]") and "envelope[" in m.name]
