@@ -85,7 +85,7 @@ def _print_summary(store, meta: dict[str, str], console) -> Any:
     if s.by_controller:
         per = Table(title="by controller")
         for col in ("controller", "cases", "pass rate", "feasible", "median max error [mm]",
-                    "capacity [kg]"):  # fmt: skip
+                    "p95 [mm]", "capacity [kg]"):  # fmt: skip
             per.add_column(escape(col), justify="left" if col == "controller" else "right")
         for c, d in s.by_controller.items():
             per.add_row(
@@ -94,6 +94,7 @@ def _print_summary(store, meta: dict[str, str], console) -> Any:
                 _fmt(d["pass_rate"], 100, 1) + " %",
                 _fmt(d["feasible_rate"], 100, 1) + " %",
                 _fmt(d["median_max_error_m"], 1e3),
+                _fmt(d.get("max_error_m", {}).get("p95"), 1e3),
                 _fmt(d["capacity_kg"], 1.0, 3),
             )
         console.print(per)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SweepSummary", "empirical_capacity", "summarize", "write_plots"]
+__all__ = ["SweepSummary", "empirical_capacity", "group_rows", "summarize", "write_plots"]
 
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 
@@ -43,6 +43,24 @@ def empirical_capacity(rows: Sequence[dict[str, Any]], flag: str = "feasible") -
             break
         best = m
     return best
+
+
+def group_rows(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """Rows by controller, sorted by label.
+
+    The label is the controller type (``robust_sdre``), with its policy
+    (``robust_sdre / independent``) when the sweep runs one type under
+    several policies.
+    """
+    policies: dict[str, set[str]] = defaultdict(set)
+    for r in rows:
+        policies[str(r.get("controller"))].add(str(r.get("policy") or ""))
+    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        c = str(r.get("controller"))
+        label = f"{c} / {r.get('policy')}" if len(policies[c]) > 1 else c
+        by[label].append(r)
+    return dict(sorted(by.items()))
 
 
 @dataclass
@@ -80,21 +98,19 @@ def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: floa
         return (sum(int(r[key]) for r in rs) / len(rs)) if rs else None
 
     completed = [r for r in rows if r.get("status") == "completed"]
-    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        by[str(r.get("controller"))].append(r)
-    per = {
-        c: {
+    per = {}
+    for c, rs in group_rows(rows).items():
+        done = [r for r in rs if r.get("status") == "completed"]
+        q = _quantiles([r["max_error_m"] for r in done])
+        per[c] = {
             "cases": len(rs),
             "pass_rate": rate(rs, "passed"),
             "feasible_rate": rate(rs, "feasible"),
-            "median_max_error_m": _quantiles(
-                [r["max_error_m"] for r in rs if r.get("status") == "completed"]
-            )["median"],
+            "median_max_error_m": q["median"],
+            "max_error_m": q,
+            "rms_error_m": _quantiles([r["rms_error_m"] for r in done]),
             "capacity_kg": empirical_capacity(rs),
         }
-        for c, rs in sorted(by.items())
-    }
     return SweepSummary(
         planned=planned,
         stored=n,
@@ -112,19 +128,21 @@ def summarize(rows: Sequence[dict[str, Any]], *, planned: int, error_bound: floa
 def write_plots(
     rows: Sequence[dict[str, Any]], directory: Path, *, error_bound: float, title: str = ""
 ) -> list[Path]:
-    """Histograms of max error and max input norm, and capacity against controller.
+    """The error distributions per controller, histograms, and capacity against controller.
 
-    Files: ``max_error_hist.png``, ``input_norm_hist.png`` and, when the
-    payload varies, ``capacity_by_controller.png`` (fraction of feasible cases
-    against payload per controller, and the empirical capacity of each).
+    Files: ``error_by_controller.png`` (per controller: the max and RMS task
+    error of every completed case as a box of its 5-95 % range with the cases
+    drawn over it, and the empirical distribution function of the max error,
+    with E_max), ``max_error_hist.png``, ``input_norm_hist.png`` and, when
+    the payload varies, ``capacity_by_controller.png`` (fraction of feasible
+    cases against payload per controller, and the empirical capacity of each).
     """
     from cooplift.report.plots import new_figure, save_figure
 
     directory = Path(directory)
     out: list[Path] = []
-    by: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        by[str(r.get("controller"))].append(r)
+    by = group_rows(rows)
+    out.append(_error_by_controller(by, directory, error_bound=error_bound, title=title))
 
     for key, fname, xlabel, scale, line in (
         ("max_error_m", "max_error_hist.png", "max task error [mm]", 1e3, error_bound * 1e3),
@@ -170,6 +188,69 @@ def write_plots(
         bx.set_title(title)
         out.append(save_figure(fig, directory / "capacity_by_controller.png"))
     return out
+
+
+def _finite_mm(rs: Sequence[dict[str, Any]], key: str) -> np.ndarray:
+    v = [r[key] for r in rs if r.get("status") == "completed" and r.get(key) is not None]
+    return np.array([x * 1e3 for x in v if math.isfinite(x)], dtype=float)
+
+
+def _error_by_controller(
+    by: dict[str, list[dict[str, Any]]], directory: Path, *, error_bound: float, title: str
+) -> Path:
+    from cooplift.report.plots import new_figure, save_figure
+
+    fig, axes = new_figure(1, 3, size=(15, 4.8))
+    names = list(by)
+    rng = np.random.default_rng(0)  # jitter of the drawn cases only
+    for ax, key, label in (
+        (axes[0, 0], "max_error_m", "max task error [mm]"),
+        (axes[0, 1], "rms_error_m", "RMS task error [mm]"),
+    ):
+        data = [_finite_mm(by[c], key) for c in names]
+        pos = [i + 1 for i, d in enumerate(data) if d.size]
+        if pos:
+            ax.boxplot(
+                [d for d in data if d.size],
+                positions=pos,
+                whis=(5, 95),
+                showfliers=False,
+                widths=0.5,
+            )
+        for i, d in enumerate(data):
+            if d.size:
+                x = i + 1 + rng.uniform(-0.18, 0.18, d.size)
+                ax.plot(x, d, ".", ms=2, alpha=0.35, color=f"C{i}")
+        if key == "max_error_m" and math.isfinite(error_bound):
+            ax.axhline(
+                error_bound * 1e3,
+                color="k",
+                ls="--",
+                lw=1,
+                label=f"E_max = {error_bound * 1e3:g} mm",
+            )
+            ax.legend(fontsize=8, loc="upper left")
+        ax.set_xticks(range(1, len(names) + 1))
+        ax.set_xticklabels(
+            [f"{c.replace(' / ', chr(10))}\n({len(by[c])} cases)" for c in names], fontsize=8
+        )
+        ax.set_ylabel(label)
+        ax.set_title("box: quartiles, whiskers: 5-95 %, line: median; dots: cases", fontsize=9)
+    cx = axes[0, 2]
+    for i, c in enumerate(names):
+        d = np.sort(_finite_mm(by[c], "max_error_m"))
+        if d.size:
+            cx.step(d, np.arange(1, d.size + 1) / d.size, where="post", color=f"C{i}", label=c)
+    if math.isfinite(error_bound):
+        cx.axvline(
+            error_bound * 1e3, color="k", ls="--", lw=1, label=f"E_max = {error_bound * 1e3:g} mm"
+        )
+    cx.set_xlabel("max task error [mm]")
+    cx.set_ylabel("fraction of completed cases below")
+    cx.set_ylim(0, 1.02)
+    cx.legend(fontsize=8)
+    cx.set_title(title or "error distribution per controller")
+    return save_figure(fig, directory / "error_by_controller.png")
 
 
 def params_of(row: dict[str, Any]) -> dict[str, Any]:
