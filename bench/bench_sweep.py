@@ -1,143 +1,285 @@
-"""Sweep throughput: cases per second on 1 and 2 local workers, and the speed-up.
+"""Sweeps at scale: the shipped 1,000-case Paper B study, end to end, and memory over 10,000 cases.
 
-Each measurement runs a fresh sweep (new SQLite file) of single-arm cases end
-to end as ``cooplift sweep`` does: plan, open the store, run every case, one
-transaction per row.  With 2 workers the time includes starting the spawn
-process pool (import and loading the cached numba kernels in each worker),
-which is what a user waits for.
+Every figure times a fresh sweep into a new SQLite file as ``cooplift sweep run``
+does it: read and plan the spec, check every case before the store exists,
+create the store, start the workers, run every case, store every row.  The
+2-worker time includes starting the worker processes (interpreter, imports,
+loading the cached numba kernels), which is what a user waits for.
+
+- ``sweep.paper_b_1000.*``: ``examples/sweeps/paper-b-robustness.toml`` (1,000
+  full 5 s Paper B Case 2 runs) in-process (``--workers 1``, the baseline), on
+  2 local processes and on a real Dask ``LocalCluster`` of 2 worker
+  processes.  Targets: at most 90 s on 2 workers, at least 1.8x from 1 to 2
+  workers end to end, Dask at least 0.8x the local processes' throughput
+  (and the same rows).
+- ``sweep.memory_10k.*``: a 10,000-case sweep of the same study with
+  ``sim.t_final = 0.1 s`` (short cases, so that 10,000 take about a minute)
+  on 2 local processes; every worker's resident memory (``VmRSS`` from
+  ``/proc``) is sampled every 0.2 s.  Target: peak under 300 MB per worker
+  and flat over the sweep (the median of the last tenth of the samples
+  against the first tenth, after the first 500 cases).
+
+``--quick`` runs 100 cases (25 seeds) and 1,000 memory cases instead.
 
 Usage: ``python bench/run_all.py --only sweep [--quick]``.
 """
 
 from __future__ import annotations
 
+import os
+import statistics
 import tempfile
+import threading
 import time
 from pathlib import Path
+from typing import Any
 
-from _common import Row, ratio
+from _common import Row
 
-SPEC = """
-name = "bench-sweep"
-scenario = "single-arm-line"
-[overrides]
-sim.t_final = {t_final}
-uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]
-[[axes]]
-path = "payload.mass"
-values = [2.0, 5.0, 8.0, 11.0]
-[[axes]]
-path = "uncertainty.seed"
-seeds = {seeds}
-"""
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "examples" / "sweeps" / "paper-b-robustness.toml"
+VOLATILE = {"wall_s", "worker", "finished_at"}
 
 
-DUAL = """
-name = "bench-sweep-dual"
-scenario = "paper-b-cooperative"
-[overrides]
-sim.t_final = {t_final}
-[[axes]]
-path = "object.mass"
-values = [3.0, 6.0]
-[[axes]]
-path = "uncertainty.seed"
-seeds = {seeds}
-"""
+def _spec(tmp: Path, name: str, seeds: int, t_final: float | None = None) -> Path:
+    """The shipped example with ``seeds`` draws (and a shorter run for the memory sweep)."""
+    text = EXAMPLE.read_text()
+    assert "seeds = 250 " in text, "the example's seed axis moved"
+    text = text.replace("seeds = 250 ", f"seeds = {seeds} ")
+    if t_final is not None:  # an [overrides] table before the first [[axes]]
+        text = text.replace("[[axes]]", f"[overrides]\nsim.t_final = {t_final}\n\n[[axes]]", 1)
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    return path
 
 
-def _sweep_seconds(spec: Path, db: Path, workers: int) -> tuple[float, int, float]:
-    """(end-to-end seconds, cases, steady-state cases/s after the first `workers` cases)."""
-    from cooplift.sweeps import make_executor, open_sweep, run_sweep
+def _rss_kb(pid: int) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
 
-    stamps: list[float] = []
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.add(int(d.name))
+            except (OSError, ValueError, IndexError):
+                continue
+    return out
+
+
+class _Sampler(threading.Thread):
+    """Samples the resident memory of this process's worker processes (spawned children)."""
+
+    def __init__(self, progress: list[int], period: float = 0.2) -> None:
+        super().__init__(daemon=True)
+        self.progress = progress
+        self.period = period
+        self.samples: dict[int, list[tuple[int, int]]] = {}  # pid -> (cases done, RSS kB)
+        self.stop = threading.Event()
+
+    def _workers(self) -> set[int]:
+        me = os.getpid()
+        out = set()
+        for p in _children(me):
+            try:
+                cmd = Path(f"/proc/{p}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
+                out.add(p)
+        return out
+
+    def run(self) -> None:
+        while not self.stop.wait(self.period):
+            for p in self._workers():
+                kb = _rss_kb(p)
+                if kb is not None:
+                    self.samples.setdefault(p, []).append((self.progress[0], kb))
+
+
+def _sweep(spec: Path, db: Path, executor: Any, *, progress: list[int] | None = None) -> dict:
+    """One sweep end to end; returns its timings and its rows."""
+    from cooplift.sweeps import open_sweep, run_sweep
+
+    stamps: list[tuple[float, int]] = []
+    count = progress if progress is not None else [0]
     t0 = time.perf_counter()
-    plan, store = open_sweep(spec, db)
+    c0 = time.process_time()
+    plan, store = open_sweep(spec, db, executor)
+    t_open = time.perf_counter() - t0
+
+    def on_case(row: Any, err: Any) -> None:
+        count[0] += 1
+        stamps.append((time.perf_counter(), count[0]))
+
     with store:
-        run = run_sweep(
-            plan,
-            store,
-            make_executor(workers),
-            on_case=lambda r, e: stamps.append(time.perf_counter()),
-        )
+        run = run_sweep(plan, store, executor, on_case=on_case)
+        rows = store.rows()
+    wall = time.perf_counter() - t0
+    driver_cpu = time.process_time() - c0
     if run.failed or not run.complete:
         raise RuntimeError(f"benchmark sweep incomplete: {run.failed[:1]}")
-    k = workers  # by then every worker has started and finished one case
-    span = stamps[-1] - stamps[k - 1] if len(stamps) > k else 0.0
-    steady = (len(stamps) - k) / span if span > 0 else float("nan")
-    return time.perf_counter() - t0, run.total, steady
+    n = run.total
+    # steady state: the cases finished between 10 % and 90 % of the sweep, over that span
+    lo = next(t for t, k in stamps if k >= 0.1 * n)
+    hi = next(t for t, k in stamps if k >= 0.9 * n)
+    k_lo = next(k for t, k in stamps if k >= 0.1 * n)
+    k_hi = next(k for t, k in stamps if k >= 0.9 * n)
+    steady = (k_hi - k_lo) / (hi - lo) if hi > lo else float("nan")
+    busy = sum(float(r["wall_s"]) for r in rows)
+    return {
+        "wall": wall,
+        "open": t_open,
+        "first_row": stamps[0][0] - t0 if stamps else float("nan"),
+        "n": n,
+        "steady": steady,
+        "busy": busy,
+        "driver_cpu": driver_cpu,
+        "rows": {r["case_key"]: {k: v for k, v in r.items() if k not in VOLATILE} for r in rows},
+    }
 
 
 def run(quick: bool = False) -> list[Row]:
-    """Throughput with 1 and 2 workers (``quick``: 8 cases of 1 s, else 40 of 5 s)."""
-    t_final, seeds = (1.0, 2) if quick else (5.0, 10)
+    """The three 1,000-case sweeps and the 10,000-case memory sweep (``quick``: 100 and 1,000)."""
+    from cooplift.sweeps import DaskExecutor, InlineExecutor, ProcessExecutor
+
+    seeds = 25 if quick else 250
+    mem_seeds = 250 if quick else 2500
     rows: list[Row] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        spec = Path(tmp) / "bench.toml"
-        spec.write_text(SPEC.format(t_final=t_final, seeds=seeds))
-        # warm-up: compile/load the kernels once in this process
-        warm = Path(tmp) / "warm.toml"
-        warm.write_text(SPEC.format(t_final=0.1, seeds=1).replace("[2.0, 5.0, 8.0, 11.0]", "[2.0]"))
-        _sweep_seconds(warm, Path(tmp) / "warm.sqlite", 1)
-        secs: dict[int, float] = {}
-        steady: dict[int, float] = {}
-        n = 0
-        for w in (1, 2):
-            secs[w], n, steady[w] = _sweep_seconds(spec, Path(tmp) / f"w{w}.sqlite", w)
-        # longer cases (the dual-arm robust SDRE): pool start matters less
-        dual = Path(tmp) / "dual.toml"
-        dual.write_text(DUAL.format(t_final=1.0 if quick else 2.0, seeds=2 if quick else 4))
-        _sweep_seconds(dual, Path(tmp) / "dwarm.sqlite", 1)  # fills the store, loads kernels
-        dsecs: dict[int, float] = {}
-        dn = 0
-        for w in (1, 2):
-            dsecs[w], dn, _ = _sweep_seconds(dual, Path(tmp) / f"d{w}.sqlite", w)
-    per1, per2 = secs[1] / n, secs[2] / n
-    note = f"{n} single-arm cases, t_final = {t_final:g} s, fresh SQLite file, end to end"
-    rows.append(Row("sweep.throughput.workers1", n / secs[1], "cases/s", note=note))
-    rows.append(
-        Row(
-            "sweep.throughput.workers2",
-            n / secs[2],
-            "cases/s",
-            baseline="1 worker (cases/s)",
-            baseline_value=n / secs[1],
-            note=note + "; includes starting 2 spawn workers",
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        spec = _spec(tmp, "paper-b", seeds)
+        # warm-up: load the kernels in this process (the workers load their own)
+        _sweep(_spec(tmp, "warm", 1, t_final=0.1), tmp / "warm.sqlite", InlineExecutor())
+        one = _sweep(spec, tmp / "w1.sqlite", InlineExecutor())
+        two = _sweep(spec, tmp / "w2.sqlite", ProcessExecutor(2))
+        dask = None
+        try:
+            dask = _sweep(spec, tmp / "dask.sqlite", DaskExecutor(None, workers=2))
+        except Exception as err:  # dask not installed: say so in the rows
+            dask_note = f"not measured ({type(err).__name__}: {err})"
+        n = one["n"]
+        label = f"{n} Paper B Case 2 cases of 5 s (examples/sweeps/paper-b-robustness.toml"
+        label += ", seeds 0-24)" if quick else ")"
+
+        def detail(m: dict, workers: int) -> str:
+            eff = m["busy"] / (workers * m["wall"])
+            return (
+                f"plan+check+store {m['open']:.1f} s, first row at {m['first_row']:.1f} s, "
+                f"steady {m['steady']:.2f} cases/s, driver CPU "
+                f"{1e3 * m['driver_cpu'] / m['n']:.1f} ms/case, "
+                f"workers busy {100 * eff:.0f} % of {workers} x wall"
+            )
+
+        rows.append(
+            Row(
+                "sweep.paper_b_1000.workers1",
+                one["wall"],
+                "s",
+                note=f"{label}, in-process; {detail(one, 1)}",
+            )
         )
-    )
-    rows.append(
-        Row(
-            "sweep.steady_throughput.workers2",
-            steady[2],
-            "cases/s",
-            baseline="1 worker, steady (cases/s)",
-            baseline_value=steady[1],
-            note="after every worker finished its first case (pool start excluded); "
-            f"speed-up {steady[2] / steady[1]:.2f}",
+        rows.append(
+            Row(
+                "sweep.paper_b_1000.workers2",
+                two["wall"],
+                "s",
+                baseline="1 worker (in-process)",
+                baseline_value=one["wall"],
+                ratio=one["wall"] / two["wall"],
+                note=f"{label}, 2 local processes, end to end incl. worker start; target <= 90 s "
+                f"and ratio >= 1.8; {detail(two, 2)}; rows identical to 1 worker: "
+                f"{'yes' if two['rows'] == one['rows'] else 'NO'}",
+            )
         )
-    )
-    rows.append(
-        Row(
-            "sweep.case_time.workers2",
-            per2,
-            "s",
-            baseline="1 worker",
-            baseline_value=per1,
-            ratio=ratio(per1, per2),
-            note="wall time per case; ratio = speed-up of 2 workers over 1",
+        rows.append(
+            Row(
+                "sweep.throughput.workers2",
+                n / two["wall"],
+                "cases/s",
+                baseline="1 worker (cases/s)",
+                baseline_value=n / one["wall"],
+                note=f"{label}, end to end incl. worker start; target ratio >= 1.8",
+            )
         )
-    )
-    rows.append(
-        Row(
-            "sweep.throughput.dual_arm.workers2",
-            dn / dsecs[2],
-            "cases/s",
-            baseline="1 worker (cases/s)",
-            baseline_value=dn / dsecs[1],
-            note=f"{dn} paper-b-cooperative cases of {1.0 if quick else 2.0:g} s, end to end; "
-            f"speed-up {dsecs[1] / dsecs[2]:.2f}",
+        rows.append(
+            Row(
+                "sweep.steady_throughput.workers2",
+                two["steady"],
+                "cases/s",
+                baseline="1 worker, steady (cases/s)",
+                baseline_value=one["steady"],
+                note="cases finished between 10 % and 90 % of the sweep, over that span; "
+                f"speed-up {two['steady'] / one['steady']:.2f}",
+            )
         )
-    )
+        if dask is not None:
+            rows.append(
+                Row(
+                    "sweep.throughput.dask2",
+                    n / dask["wall"],
+                    "cases/s",
+                    baseline="2 local processes (cases/s)",
+                    baseline_value=n / two["wall"],
+                    note=f"{label}, Dask LocalCluster of 2 worker processes, end to end incl. "
+                    f"cluster start; target ratio >= 0.8; {detail(dask, 2)}; rows identical to "
+                    f"local processes: {'yes' if dask['rows'] == two['rows'] else 'NO'}",
+                )
+            )
+        else:
+            rows.append(Row("sweep.throughput.dask2", float("nan"), "cases/s", note=dask_note))
+
+        # memory: 10,000 short cases on 2 local processes, RSS of each worker sampled
+        mem_spec = _spec(tmp, "memory", mem_seeds, t_final=0.1)
+        progress = [0]
+        sampler = _Sampler(progress)
+        sampler.start()
+        try:
+            mem = _sweep(mem_spec, tmp / "mem.sqlite", ProcessExecutor(2), progress=progress)
+        finally:
+            sampler.stop.set()
+            sampler.join()
+        peaks, drifts = [], []
+        skip = min(500, mem["n"] // 10)
+        for series in sampler.samples.values():
+            peaks.append(max(kb for _, kb in series) / 1024)
+            late = [kb for k, kb in series if k >= skip]
+            if len(late) >= 20:
+                tenth = max(1, len(late) // 10)
+                first = statistics.median(late[:tenth])
+                last = statistics.median(late[-tenth:])
+                drifts.append((last - first) / 1024)
+        m = mem["n"]
+        rows.append(
+            Row(
+                "sweep.memory_10k.peak_rss_per_worker",
+                max(peaks) if peaks else float("nan"),
+                "MB",
+                note=f"{m} Paper B cases with sim.t_final = 0.1 s on 2 local processes "
+                f"({m / mem['wall']:.1f} cases/s, {mem['wall']:.0f} s); peak VmRSS of each worker: "
+                + ", ".join(f"{p:.0f}" for p in sorted(peaks))
+                + " MB; target < 300 MB",
+            )
+        )
+        rows.append(
+            Row(
+                "sweep.memory_10k.rss_drift_per_worker",
+                max(drifts, key=abs) if drifts else float("nan"),
+                "MB",
+                note=f"median RSS over the last tenth of the samples minus the first tenth, after "
+                f"{skip} cases, per worker: "
+                + ", ".join(f"{d:+.1f}" for d in drifts)
+                + f" MB; {sum(len(s) for s in sampler.samples.values())} samples; target: flat",
+            )
+        )
     return rows
 
 

@@ -2,9 +2,9 @@
 
 - :mod:`~cooplift.sweeps.spec`: the sweep file (TOML, pydantic) and the seeded
   case generator;
-- :mod:`~cooplift.sweeps.worker`: the spawn-safe worker (one case -> one row of metrics);
+- :mod:`~cooplift.sweeps.worker`: the spawn-safe worker (a batch of cases -> their rows);
 - :mod:`~cooplift.sweeps.executors`: in-process, local processes, Dask;
-- :mod:`~cooplift.sweeps.store`: the SQLite store (WAL, one transaction per case);
+- :mod:`~cooplift.sweeps.store`: the SQLite store (WAL, one transaction per finished task);
 - :mod:`~cooplift.sweeps.runner`: plan, skip finished cases, run, store;
 - :mod:`~cooplift.sweeps.report`: summary and figures.
 """

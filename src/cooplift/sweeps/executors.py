@@ -23,6 +23,7 @@ import os
 import signal
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
 from cooplift.errors import ConfigError, CoopliftError
@@ -145,7 +146,7 @@ def spawn_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    procs = list(getattr(pool, "_processes", {}).values())  # stop running cases too
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # stop running cases too
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
@@ -176,16 +177,24 @@ class InlineExecutor(_Reusable):
 class ProcessExecutor(_Reusable):
     """Local worker processes (spawn start method), started once and reused.
 
+    A worker that dies (SIGKILL, the OOM killer, a crash in compiled code)
+    breaks the pool: new workers are started and the items that were in
+    flight are submitted again, each at most ``retries`` times; an item that
+    keeps killing its worker is yielded with the error.
+
     Parameters
     ----------
     workers
         Number of processes.
+    retries
+        Times an item lost with a dead worker is run again.
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, *, retries: int = 1) -> None:
         if not (isinstance(workers, int) and workers >= 1):
             raise ConfigError("--workers", "an integer >= 1", workers)
         self.workers = workers
+        self.retries = retries
         self.description = f"{workers} local processes"
         self._stack: contextlib.ExitStack | None = None
         self._pool: ProcessPoolExecutor | None = None
@@ -211,37 +220,56 @@ class ProcessExecutor(_Reusable):
         if pool is not None:
             _stop(pool)
         if stack is not None:
-            stack.pop_all()  # already stopped
+            stack.close()  # (shutting down a stopped pool returns at once)
 
     def imap_unordered(
         self, fn: Callable[[T], R], items: Iterable[T]
     ) -> Iterator[tuple[T, R | BaseException]]:
         it = iter(items)
-        pool = self._started()
-        pending: dict[Future[R], T] = {}
+        pending: dict[Future[R], tuple[T, int]] = {}
+        again: list[tuple[T, int]] = []  # lost with a dead worker: (item, tries so far)
 
         def fill() -> None:
+            pool = self._started()
             while len(pending) < 2 * self.workers:
-                try:
-                    item = next(it)
-                except StopIteration:
-                    return
-                pending[pool.submit(fn, item)] = item
+                if again:
+                    item, tries = again.pop(0)
+                else:
+                    try:
+                        item, tries = next(it), 0
+                    except StopIteration:
+                        return
+                pending[pool.submit(fn, item)] = (item, tries)
 
         try:
             fill()
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                broken = False
                 for fut in done:
-                    item = pending.pop(fut)
+                    item, tries = pending.pop(fut)
                     err = fut.exception()
+                    if isinstance(err, BrokenProcessPool) and tries < self.retries:
+                        again.append((item, tries + 1))
+                        broken = True
+                        continue
                     yield item, (err if err is not None else fut.result())
+                if broken:  # every other item in flight is lost too: new workers, submit again
+                    lost = list(pending.values())
+                    pending.clear()
+                    self._abort()
+                    for item, tries in lost:
+                        if tries < self.retries:
+                            again.append((item, tries + 1))
+                        else:
+                            yield item, BrokenProcessPool("a worker process died (retried)")
                 fill()
         except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
             self._abort()
             raise
-        if getattr(pool, "_broken", False):  # a worker died: start fresh ones next time
-            self._abort()
+        pool = self._pool
+        if pool is not None and getattr(pool, "_broken", False):
+            self._abort()  # a worker died at the very end: start fresh ones next time
 
 
 class DaskExecutor(_Reusable):

@@ -195,6 +195,21 @@ def _finite_mm(rs: Sequence[dict[str, Any]], key: str) -> np.ndarray:
     return np.array([x * 1e3 for x in v if math.isfinite(x)], dtype=float)
 
 
+def _log_if_wide(ax: Any, data: Sequence[np.ndarray], axis: str) -> None:
+    """A log axis when the errors span more than a factor of 5 (one law far from the others)."""
+    v = np.concatenate([d for d in data if d.size]) if any(d.size for d in data) else np.array([])
+    v = v[v > 0]
+    if v.size and v.max() > 5 * v.min():
+        from matplotlib.ticker import FuncFormatter
+
+        (ax.set_yscale if axis == "y" else ax.set_xscale)("log")
+        target = ax.yaxis if axis == "y" else ax.xaxis
+        target.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        # minor ticks: label 2, 3 and 5 of each decade only (the others crowd the axis)
+        lead = lambda x: f"{x:.0e}"[0]  # noqa: E731
+        target.set_minor_formatter(FuncFormatter(lambda x, _: f"{x:g}" if lead(x) in "235" else ""))
+
+
 def _error_by_controller(
     by: dict[str, list[dict[str, Any]]], directory: Path, *, error_bound: float, title: str
 ) -> Path:
@@ -230,6 +245,7 @@ def _error_by_controller(
                 label=f"E_max = {error_bound * 1e3:g} mm",
             )
             ax.legend(fontsize=8, loc="upper left")
+        _log_if_wide(ax, data, "y")
         ax.set_xticks(range(1, len(names) + 1))
         ax.set_xticklabels(
             [f"{c.replace(' / ', chr(10))}\n({len(by[c])} cases)" for c in names], fontsize=8
@@ -240,11 +256,19 @@ def _error_by_controller(
     for i, c in enumerate(names):
         d = np.sort(_finite_mm(by[c], "max_error_m"))
         if d.size:
-            cx.step(d, np.arange(1, d.size + 1) / d.size, where="post", color=f"C{i}", label=c)
+            cx.step(
+                d,
+                np.arange(1, d.size + 1) / d.size,
+                where="post",
+                color=f"C{i}",
+                ls=("-", "--", ":", "-.")[i % 4],  # equal distributions stay visible
+                label=c,
+            )
     if math.isfinite(error_bound):
         cx.axvline(
             error_bound * 1e3, color="k", ls="--", lw=1, label=f"E_max = {error_bound * 1e3:g} mm"
         )
+    _log_if_wide(cx, [_finite_mm(by[c], "max_error_m") for c in names], "x")
     cx.set_xlabel("max task error [mm]")
     cx.set_ylabel("fraction of completed cases below")
     cx.set_ylim(0, 1.02)
