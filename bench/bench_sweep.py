@@ -12,14 +12,16 @@ loading the cached numba kernels), which is what a user waits for.
   processes.  Targets: at most 90 s on 2 workers, at least 1.8x from 1 to 2
   workers end to end, Dask at least 0.8x the local processes' throughput
   (and the same rows).
-- ``sweep.memory_10k.*``: a 10,000-case sweep of the same study with
-  ``sim.t_final = 0.1 s`` (short cases, so that 10,000 take about a minute)
-  on 2 local processes; every worker's resident memory (``VmRSS`` from
-  ``/proc``) is sampled every 0.2 s.  Target: peak under 300 MB per worker
-  and flat over the sweep (the median of the last tenth of the samples
-  against the first tenth, after the first 500 cases).
+- ``sweep.memory_10k.*``: a 10,000-case sweep of short single-arm cases
+  (``single-arm-line`` with ``sim.t_final = 0.1 s``, 20 payloads x 500
+  uncertainty draws, so that 10,000 take about a minute) on 2 local
+  processes; every worker's resident memory (``VmRSS`` from ``/proc``) is
+  sampled every 0.2 s.  Target: peak under 300 MB per worker and flat over
+  the sweep (the median of the last tenth of the samples against the first
+  tenth, after the first 500 cases).  The workers of the 1,000-case Paper B
+  sweep are sampled too (in the note of ``sweep.paper_b_1000.workers2``).
 
-``--quick`` runs 100 cases (25 seeds) and 1,000 memory cases instead.
+``--quick`` runs 100 Paper B cases (25 seeds) and 1,000 memory cases instead.
 
 Usage: ``python bench/run_all.py --only sweep [--quick]``.
 """
@@ -51,6 +53,23 @@ def _spec(tmp: Path, name: str, seeds: int, t_final: float | None = None) -> Pat
     path = tmp / f"{name}.toml"
     path.write_text(text)
     return path
+
+
+MEMORY = """
+name = "bench-memory"
+scenario = "single-arm-line"
+[overrides]
+sim.t_final = 0.1
+uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]
+[[axes]]
+path = "payload.mass"
+low = 1.0
+high = 10.5
+count = 20
+[[axes]]
+path = "uncertainty.seed"
+seeds = {seeds}
+"""
 
 
 def _rss_kb(pid: int) -> int | None:
@@ -152,7 +171,7 @@ def run(quick: bool = False) -> list[Row]:
     from cooplift.sweeps import DaskExecutor, InlineExecutor, ProcessExecutor
 
     seeds = 25 if quick else 250
-    mem_seeds = 250 if quick else 2500
+    mem_seeds = 50 if quick else 500
     rows: list[Row] = []
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
@@ -160,7 +179,15 @@ def run(quick: bool = False) -> list[Row]:
         # warm-up: load the kernels in this process (the workers load their own)
         _sweep(_spec(tmp, "warm", 1, t_final=0.1), tmp / "warm.sqlite", InlineExecutor())
         one = _sweep(spec, tmp / "w1.sqlite", InlineExecutor())
-        two = _sweep(spec, tmp / "w2.sqlite", ProcessExecutor(2))
+        two_progress = [0]
+        two_rss = _Sampler(two_progress)
+        two_rss.start()
+        try:
+            two = _sweep(spec, tmp / "w2.sqlite", ProcessExecutor(2), progress=two_progress)
+        finally:
+            two_rss.stop.set()
+            two_rss.join()
+        two_peaks = sorted(max(kb for _, kb in v) / 1024 for v in two_rss.samples.values())
         dask = None
         try:
             dask = _sweep(spec, tmp / "dask.sqlite", DaskExecutor(None, workers=2))
@@ -197,7 +224,9 @@ def run(quick: bool = False) -> list[Row]:
                 ratio=one["wall"] / two["wall"],
                 note=f"{label}, 2 local processes, end to end incl. worker start; target <= 90 s "
                 f"and ratio >= 1.8; {detail(two, 2)}; rows identical to 1 worker: "
-                f"{'yes' if two['rows'] == one['rows'] else 'NO'}",
+                f"{'yes' if two['rows'] == one['rows'] else 'NO'}; peak VmRSS per worker "
+                + ", ".join(f"{p:.0f}" for p in two_peaks)
+                + " MB",
             )
         )
         rows.append(
@@ -207,6 +236,7 @@ def run(quick: bool = False) -> list[Row]:
                 "cases/s",
                 baseline="1 worker (cases/s)",
                 baseline_value=n / one["wall"],
+                ratio=one["wall"] / two["wall"],
                 note=f"{label}, end to end incl. worker start; target ratio >= 1.8",
             )
         )
@@ -217,8 +247,8 @@ def run(quick: bool = False) -> list[Row]:
                 "cases/s",
                 baseline="1 worker, steady (cases/s)",
                 baseline_value=one["steady"],
-                note="cases finished between 10 % and 90 % of the sweep, over that span; "
-                f"speed-up {two['steady'] / one['steady']:.2f}",
+                ratio=two["steady"] / one["steady"],
+                note="cases finished between 10 % and 90 % of the sweep, over that span",
             )
         )
         if dask is not None:
@@ -229,6 +259,7 @@ def run(quick: bool = False) -> list[Row]:
                     "cases/s",
                     baseline="2 local processes (cases/s)",
                     baseline_value=n / two["wall"],
+                    ratio=two["wall"] / dask["wall"],
                     note=f"{label}, Dask LocalCluster of 2 worker processes, end to end incl. "
                     f"cluster start; target ratio >= 0.8; {detail(dask, 2)}; rows identical to "
                     f"local processes: {'yes' if dask['rows'] == two['rows'] else 'NO'}",
@@ -238,7 +269,8 @@ def run(quick: bool = False) -> list[Row]:
             rows.append(Row("sweep.throughput.dask2", float("nan"), "cases/s", note=dask_note))
 
         # memory: 10,000 short cases on 2 local processes, RSS of each worker sampled
-        mem_spec = _spec(tmp, "memory", mem_seeds, t_final=0.1)
+        mem_spec = tmp / "memory.toml"
+        mem_spec.write_text(MEMORY.format(seeds=mem_seeds))
         progress = [0]
         sampler = _Sampler(progress)
         sampler.start()
@@ -263,7 +295,7 @@ def run(quick: bool = False) -> list[Row]:
                 "sweep.memory_10k.peak_rss_per_worker",
                 max(peaks) if peaks else float("nan"),
                 "MB",
-                note=f"{m} Paper B cases with sim.t_final = 0.1 s on 2 local processes "
+                note=f"{m} single-arm-line cases of 0.1 s on 2 local processes "
                 f"({m / mem['wall']:.1f} cases/s, {mem['wall']:.0f} s); peak VmRSS of each worker: "
                 + ", ".join(f"{p:.0f}" for p in sorted(peaks))
                 + " MB; target < 300 MB",

@@ -351,8 +351,13 @@ SPEED_ROWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      ("python", "naive")),
     ("DLCC search, single arm, to 0.01 kg", "dlcc.search.single_arm.guided_vs_bisection",
      ("plain bisection",)),
-    ("sweep, 2 workers, steady state", "sweep.steady_throughput.workers2", ("1 worker",)),
-    ("sweep, 2 workers, end to end (40 cases)", "sweep.throughput.workers2", ("1 worker",)),
+    ("sweep of 1,000 Paper B cases, 2 workers, end to end", "sweep.paper_b_1000.workers2",
+     ("1 worker",)),
+    ("the same sweep, 2 workers, steady state", "sweep.steady_throughput.workers2",
+     ("1 worker",)),
+    ("the same sweep on a Dask LocalCluster of 2 workers", "sweep.throughput.dask2",
+     ("2 local processes",)),
+    ("10,000-case sweep, peak memory per worker", "sweep.memory_10k.peak_rss_per_worker", ()),
     ("`cooplift run single-arm-line --no-plots --timeseries none`", "startup.cli_run_single_arm",
      ("python -c 'import numpy",)),
     ("Gymnasium env steps, single arm, direct torques", "env.single_arm.direct_steps_per_s",
@@ -367,6 +372,8 @@ def _quantity(value: float, unit: str) -> str:
         return f"{value:.1f} µs"
     if unit == "s":
         return f"{value:.3g} s"
+    if unit == "MB":
+        return f"{value:.0f} MB"
     if unit == "1/s":
         return f"{value:,.0f} steps/s"
     return f"{value:.3g} {unit}"
@@ -385,6 +392,8 @@ def render_speed_table(data: Mapping[str, Any]) -> str:
         rt = re.search(r"([\d.]+)x real time", plain["note"]) if plain else None
         if rt:
             ours += f" ({float(rt.group(1)):.0f}× real time)"
+        if not baselines:  # a figure with no baseline (a memory peak): the value alone
+            out.append(f"| {label} | {ours} | - | - |")
         first = True
         for prefix in baselines:
             base = next((r for r in mine if r["baseline"].startswith(prefix)), None)
