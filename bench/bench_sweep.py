@@ -199,7 +199,13 @@ def run(quick: bool = False) -> list[Row]:
 
         def detail(m: dict, workers: int) -> str:
             eff = m["busy"] / (workers * m["wall"])
+            # the wall time not spent in cases on every worker: planning, the check, worker
+            # start, task round trips, an unbalanced end (robust to other jobs' load,
+            # which slows the cases, not this)
+            over = m["wall"] - m["busy"] / workers
             return (
+                f"overhead {over:.1f} s ({1e3 * over / m['n']:.1f} ms/case) = wall - "
+                f"sum(case wall_s) / {workers}; "
                 f"plan+check+store {m['open']:.1f} s, first row at {m['first_row']:.1f} s, "
                 f"steady {m['steady']:.2f} cases/s, driver CPU "
                 f"{1e3 * m['driver_cpu'] / m['n']:.1f} ms/case, "

@@ -1,10 +1,13 @@
-"""Soak test: SIGKILL a sweep driver every few seconds until the sweep completes.
+"""Soak test: SIGKILL a sweep driver (or one of its workers) every few seconds until it completes.
 
 Runs one sweep uninterrupted (the reference), then the same sweep into a new
 file while killing its driver with SIGKILL at random intervals and starting it
-again, until a run ends by itself.  (The first run checks every case before it
-creates its store; the first kill comes 4-10 s after the store exists, since a
-kill before that only repeats the check.)  Then compares the two stores case by case:
+again, until a run ends by itself.  With ``--worker-kills P`` a kill hits one
+worker process instead of the driver with probability P (the driver then starts
+new workers and runs the lost batches again, so the same run goes on).  (The
+first run checks every case on its workers before it creates its store; the
+first kill comes 4-10 s after the store exists, since a kill before that only
+repeats the check.)  Then compares the two stores case by case:
 every case must be present exactly once (0 lost, 0 duplicated) with the same
 result columns (everything except ``wall_s``, ``worker`` and ``finished_at``),
 and no process of a killed driver may outlive it (its spawn workers and the
@@ -13,7 +16,7 @@ resource tracker end with it).
 Usage::
 
     python bench/soak_sweep.py                      # 2,000 cases, kills every 4-10 s
-    python bench/soak_sweep.py --cases 200 --kill-min 1 --kill-max 3
+    python bench/soak_sweep.py --cases 200 --kill-min 1 --kill-max 3 --worker-kills 0.5
 
 Exits 1 if any case is lost, duplicated or different, or a process was left
 behind.  Not part of ``bench/run_all.py`` (it takes minutes, not seconds).
@@ -80,6 +83,13 @@ def _alive(pids: set[int]) -> set[int]:
     return live
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def _sweep_cmd(spec: Path, db: Path, workers: int) -> list[str]:
     return [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
             "--workers", str(workers), "--no-report", "-q"]  # fmt: skip
@@ -123,6 +133,9 @@ def main() -> int:
     ap.add_argument("--kill-min", type=float, default=4.0, help="shortest life of a driver [s]")
     ap.add_argument("--kill-max", type=float, default=10.0, help="longest life of a driver [s]")
     ap.add_argument("--seed", type=int, default=0, help="seed of the kill times")
+    ap.add_argument(
+        "--worker-kills", type=float, default=0.0, help="probability that a kill hits a worker"
+    )
     ap.add_argument("--dir", type=Path, default=None, help="work directory (default: a temp dir)")
     args = ap.parse_args()
 
@@ -146,11 +159,13 @@ def main() -> int:
     print(f"reference: {n} cases uninterrupted in {t_ref:.1f} s")
 
     rng = random.Random(args.seed)
-    kills = 0
+    kills = worker_kills = reruns = 0
     orphans: set[int] = set()
     t0 = time.perf_counter()
+    proc = None
     while True:
-        proc = subprocess.Popen(_sweep_cmd(spec, soak_db, args.workers))
+        if proc is None:
+            proc = subprocess.Popen(_sweep_cmd(spec, soak_db, args.workers))
         if not _has_plan(soak_db):
             # the first run checks every case before it creates the store (nothing is
             # written before that); a kill in that phase only repeats it, so the clock
@@ -161,6 +176,14 @@ def main() -> int:
         try:
             code = proc.wait(timeout=life)
         except subprocess.TimeoutExpired:
+            workers = sorted(
+                p for p in _descendants(proc.pid)
+                if b"spawn_main" in _cmdline(p) and b"resource_tracker" not in _cmdline(p)
+            )  # fmt: skip
+            if workers and rng.random() < args.worker_kills:
+                os.kill(rng.choice(workers), signal.SIGKILL)  # the same driver goes on
+                worker_kills += 1
+                continue
             kids = _descendants(proc.pid)
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait()
@@ -173,6 +196,13 @@ def main() -> int:
                 orphans |= left
                 for p in left:  # do not let them disturb the next run
                     os.kill(p, signal.SIGKILL)
+            proc = None
+            continue
+        if code == 1 and reruns < 20:
+            # a batch lost with two killed workers is reported, not stored (exit 1): the
+            # same command resumes it, as a user would
+            reruns += 1
+            proc = None
             continue
         if code != 0:
             print(f"soak: a run exited with {code}")
@@ -185,7 +215,8 @@ def main() -> int:
     extra = len(set(got) - set(ref))
     differ = sum(1 for k in set(ref) & set(got) if ref[k] != got[k])
     print(
-        f"soak: completed after {kills} SIGKILLs in {t_soak:.1f} s; {len(got)} rows; "
+        f"soak: completed after {kills} SIGKILLs of the driver and {worker_kills} of a worker "
+        f"({reruns} runs ended with unstored cases) in {t_soak:.1f} s; {len(got)} rows; "
         f"lost {lost}, duplicated 0, unexpected {extra}, different {differ}, "
         f"processes left behind {len(orphans)}"
     )
