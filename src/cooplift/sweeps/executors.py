@@ -228,33 +228,49 @@ class ProcessExecutor(_Reusable):
         it = iter(items)
         pending: dict[Future[R], tuple[T, int]] = {}
         again: list[tuple[T, int]] = []  # lost with a dead worker: (item, tries so far)
+        fruitless = 0  # pool restarts in a row with nothing finished in between
 
-        def fill() -> None:
-            pool = self._started()
-            while len(pending) < 2 * self.workers:
-                if again:
-                    item, tries = again.pop(0)
-                else:
-                    try:
-                        item, tries = next(it), 0
-                    except StopIteration:
-                        return
-                pending[pool.submit(fn, item)] = (item, tries)
+        def take() -> tuple[T, int] | None:
+            if again:
+                return again.pop(0)
+            try:
+                return next(it), 0
+            except StopIteration:
+                return None
 
         try:
-            fill()
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            while True:
                 broken = False
-                for fut in done:
-                    item, tries = pending.pop(fut)
-                    err = fut.exception()
-                    if isinstance(err, BrokenProcessPool) and tries < self.retries:
-                        again.append((item, tries + 1))
+                pool = self._started()
+                while len(pending) < 2 * self.workers:
+                    nxt = take()
+                    if nxt is None:
+                        break
+                    try:
+                        pending[pool.submit(fn, nxt[0])] = nxt
+                    except BrokenProcessPool:  # it broke since the last wait: not run, not tried
+                        again.insert(0, nxt)
                         broken = True
-                        continue
-                    yield item, (err if err is not None else fut.result())
-                if broken:  # every other item in flight is lost too: new workers, submit again
+                        break
+                if not pending and not broken:
+                    break
+                if not broken:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        item, tries = pending.pop(fut)
+                        err = fut.exception()
+                        if isinstance(err, BrokenProcessPool):
+                            broken = True
+                            if tries < self.retries:
+                                again.append((item, tries + 1))
+                                continue
+                        else:
+                            fruitless = 0
+                        yield item, (err if err is not None else fut.result())
+                if broken:  # every item in flight is lost: new workers, submit them again
+                    fruitless += 1
+                    if fruitless > 3:
+                        raise BrokenProcessPool("worker processes keep dying as they start")
                     lost = list(pending.values())
                     pending.clear()
                     self._abort()
@@ -263,7 +279,6 @@ class ProcessExecutor(_Reusable):
                             again.append((item, tries + 1))
                         else:
                             yield item, BrokenProcessPool("a worker process died (retried)")
-                fill()
         except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
             self._abort()
             raise
