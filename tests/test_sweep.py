@@ -78,8 +78,8 @@ def test_grid_plan_is_the_product_with_unique_stable_keys(tmp_path):
     again = plan_sweep(*load_spec(write(tmp_path, spec_text(), "again.toml")))
     assert [c.key for c in again.cases] == keys and again.plan_hash == plan.plan_hash
     # the key is that of the resolved scenario: the override is in the document
-    assert plan.cases[0].doc["payload"]["mass"] == 1.0
-    assert plan.cases[0].doc["sim"]["t_final"] == 0.5
+    assert plan.doc(plan.cases[0])["payload"]["mass"] == 1.0
+    assert plan.doc(plan.cases[0])["sim"]["t_final"] == 0.5
     # a different error bound is a different sweep
     other = plan_sweep(*load_spec(write(tmp_path, spec_text(extra="error_bound = 0.01"), "e.toml")))
     assert not set(keys) & {c.key for c in other.cases}
@@ -331,7 +331,7 @@ def test_the_shipped_example_plans_40_cases_and_its_cases_run():
     plan = plan_sweep(*load_spec(example))
     assert len(plan.cases) == 40 and plan.error_bound == 0.04
     for c in (plan.cases[0], plan.cases[-1]):  # lightest and heaviest payload
-        row = run_case(CaseTask(c.index, c.key, c.params, c.doc, c.error_bound))
+        row = run_case(CaseTask(c.index, c.key, c.params, plan.doc(c), c.error_bound))
         assert row["status"] == "completed" and row["case_key"] == c.key
         assert row["payload_kg"] == c.params["payload.mass"]
 

@@ -184,7 +184,7 @@ def test_a_table_value_sets_only_the_keys_it_names(tmp_path):
         'values = [{ type = "sdre", policy = "independent" }, { type = "miss" }]\n'
     )
     plan = plan_sweep(*load_spec(spec))
-    a, b = (c.doc["controller"] for c in plan.cases)
+    a, b = (plan.doc(c)["controller"] for c in plan.cases)
     assert (a["type"], a["policy"], b["type"], b["policy"]) == (
         "sdre",
         "independent",
@@ -208,15 +208,17 @@ def test_a_table_value_sets_only_the_keys_it_names(tmp_path):
 def test_the_shipped_paper_b_study_plans_1000_full_runs_and_reports_per_controller(tmp_path):
     plan = plan_sweep(*load_spec(EXAMPLE))
     assert len(plan.cases) == 1000
-    assert {c.doc["sim"]["t_final"] for c in plan.cases} == {5.0}  # the scenario's own duration
-    kinds = {(c.doc["controller"]["type"], c.doc["controller"]["policy"]) for c in plan.cases}
+    docs = [plan.doc(c) for c in plan.cases[::10]]  # every controller, every 10th draw
+    assert {d["sim"]["t_final"] for d in docs} == {5.0}  # the scenario's own duration
+    kinds = {(d["controller"]["type"], d["controller"]["policy"]) for d in docs}
     assert kinds == {
         ("robust_sdre", "overall"),
         ("robust_sdre", "independent"),
         ("sdre", "overall"),
         ("miss", "overall"),
     }
-    assert {c.doc["uncertainty"]["gamma0"][0] for c in plan.cases} == {0.3}  # its own model
+    assert {d["uncertainty"]["gamma0"][0] for d in docs} == {0.3}  # its own model
+    assert {d["uncertainty"]["seed"] for d in docs} == set(range(0, 250, 10))
     # one draw per controller through the commands a user runs
     small = tmp_path / "pb.toml"
     small.write_text(EXAMPLE.read_text().replace("seeds = 250 ", "seeds = 1 "))

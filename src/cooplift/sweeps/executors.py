@@ -33,6 +33,7 @@ __all__ = [
     "Executor",
     "InlineExecutor",
     "ProcessExecutor",
+    "WorkersLost",
     "default_workers",
     "make_executor",
     "spawn_pool",
@@ -61,6 +62,10 @@ class Executor(Protocol):
     ) -> Iterator[tuple[T, R | BaseException]]: ...
 
     def close(self) -> None: ...
+
+
+class WorkersLost(RuntimeError):
+    """The workers keep dying: the executor gives up (the finished items were yielded)."""
 
 
 class _Reusable:
@@ -229,6 +234,7 @@ class ProcessExecutor(_Reusable):
         pending: dict[Future[R], tuple[T, int]] = {}
         again: list[tuple[T, int]] = []  # lost with a dead worker: (item, tries so far)
         fruitless = 0  # pool restarts in a row with nothing finished in between
+        ran = False  # the current pool finished an item (a death before that is not the items')
 
         def take() -> tuple[T, int] | None:
             if again:
@@ -261,24 +267,28 @@ class ProcessExecutor(_Reusable):
                         err = fut.exception()
                         if isinstance(err, BrokenProcessPool):
                             broken = True
-                            if tries < self.retries:
-                                again.append((item, tries + 1))
-                                continue
-                        else:
-                            fruitless = 0
+                            pending[fut] = (item, tries)  # handled with the others below
+                            continue
+                        fruitless, ran = 0, True
                         yield item, (err if err is not None else fut.result())
                 if broken:  # every item in flight is lost: new workers, submit them again
                     fruitless += 1
-                    if fruitless > 3:
-                        raise BrokenProcessPool("worker processes keep dying as they start")
+                    if fruitless > 5:
+                        raise WorkersLost(
+                            "local worker processes keep dying (killed or out of memory) "
+                            "before they finish anything"
+                        )
                     lost = list(pending.values())
                     pending.clear()
                     self._abort()
                     for item, tries in lost:
-                        if tries < self.retries:
+                        if not ran:  # the pool died starting up: not these items' doing
+                            again.append((item, tries))
+                        elif tries < self.retries:
                             again.append((item, tries + 1))
                         else:
                             yield item, BrokenProcessPool("a worker process died (retried)")
+                    ran = False
         except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
             self._abort()
             raise

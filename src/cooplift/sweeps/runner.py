@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.errors import ConfigError
-from cooplift.sweeps.executors import Executor, InlineExecutor
+from cooplift.sweeps.executors import Executor, InlineExecutor, WorkersLost
 from cooplift.sweeps.spec import SweepPlan, check_cases, load_spec, plan_sweep
 from cooplift.sweeps.store import SweepStore
 from cooplift.sweeps.worker import CaseBatch, CaseFailure, SweepContext, check_batch, run_batch
@@ -217,8 +217,10 @@ def run_sweep(
     if on_start is not None:
         on_start(len(todo), run.skipped)
     sizer = _Sizer(len(todo), getattr(ex, "workers", 1), batch_size)
+    seen: set[int] = set()
     try:
         for batch, result in ex.imap_unordered(run_batch, batches(plan, todo, sizer)):
+            seen.update(i for i, _, _ in batch.cases)
             if isinstance(result, BaseException):  # the whole task failed (a lost worker)
                 msg = f"{type(result).__name__}: {result}".splitlines()[0]
                 result = [CaseFailure(i, msg) for i, _, _ in batch.cases]
@@ -234,6 +236,8 @@ def run_sweep(
                         on_case(None, r.message)
                     else:
                         on_case(r, None)
+    except WorkersLost as err:  # every case not finished counts as failed (not stored)
+        run.failed.extend((i, str(err)) for i, _, _ in todo if i not in seen)
     finally:
         ex.close()
     return run

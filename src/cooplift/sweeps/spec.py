@@ -221,20 +221,22 @@ class Case:
     params
         The axis values of this case (dotted path -> value).
     doc
-        The fully resolved scenario document.
+        The fully resolved scenario document, or ``None`` in a plan made by
+        :func:`plan_sweep`, which keeps only the key (a document is about 16 kB
+        in memory; :meth:`SweepPlan.doc` rebuilds it).
     error_bound
         E_max of the pass criterion [m].
     error_after
         E_max applies from this time on [s].
     scenario
-        The validated scenario object itself (its class and plugin references),
-        which the worker runs; ``doc`` is its record in the store.
+        A scenario object to run instead of rebuilding the case (``None`` in a
+        plan: workers build each case from :attr:`SweepPlan.base`).
     """
 
     index: int
     key: str
     params: dict[str, Any]
-    doc: dict[str, Any]
+    doc: dict[str, Any] | None
     error_bound: float
     error_after: float = 0.0
     scenario: Any = field(default=None, compare=False, repr=False)
@@ -253,6 +255,12 @@ class SweepPlan:
     base: Any = field(default=None, compare=False, repr=False)
     """The base scenario object (its class and plugin references); a case is
     :func:`build_case` of it with ``spec.overrides`` and the case's ``params``."""
+
+    def doc(self, case: Case) -> dict[str, Any]:
+        """The fully resolved scenario document of ``case`` (the one its key hashes)."""
+        if case.doc is not None:
+            return case.doc
+        return plan_scenario(self, case).model_dump(mode="json", exclude_none=True)
 
     @property
     def plan_hash(self) -> str:
@@ -394,8 +402,9 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
         seen.add(key)
         if check:
             _check_case(sc, params)
-        # the scenario object is not kept: workers rebuild it from the base (build_case)
-        cases.append(Case(len(cases), key, params, doc, e_max, e_after))
+        # neither the scenario nor its document is kept (memory of a large plan): a
+        # worker rebuilds the case from the base (build_case) and checks its key
+        cases.append(Case(len(cases), key, params, None, e_max, e_after))
     return SweepPlan(spec, source, base.kind, e_max, cases, e_after, base)
 
 
@@ -410,6 +419,8 @@ def plan_scenario(plan: SweepPlan, case: Case) -> ScenarioBase:
     if case.scenario is not None:
         return case.scenario
     if plan.base is None:
+        if case.doc is None:
+            raise ValueError(f"case {case.index}: neither a document nor a base scenario")
         return parse_scenario(case.doc)
     return build_case(plan.base, plan.spec.overrides, case.params)
 

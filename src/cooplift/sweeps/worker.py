@@ -23,6 +23,7 @@ import math
 import os
 import pickle
 import socket
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -149,17 +150,21 @@ _CONTEXTS: OrderedDict[str, SweepContext] = OrderedDict()
 _KEEP_CONTEXTS = 4
 
 
+_CONTEXTS_LOCK = threading.Lock()  # Dask may run tasks on threads of one process
+
+
 def context_of(batch: CaseBatch) -> SweepContext:
     """The batch's context, unpickled once per process and kept for the next batches."""
-    ctx = _CONTEXTS.get(batch.token)
-    if ctx is None:
-        ctx = pickle.loads(batch.context)
-        _CONTEXTS[batch.token] = ctx
-        while len(_CONTEXTS) > _KEEP_CONTEXTS:
-            _CONTEXTS.popitem(last=False)
-    else:
-        _CONTEXTS.move_to_end(batch.token)
-    return ctx
+    with _CONTEXTS_LOCK:
+        ctx = _CONTEXTS.get(batch.token)
+        if ctx is None:
+            ctx = pickle.loads(batch.context)
+            _CONTEXTS[batch.token] = ctx
+            while len(_CONTEXTS) > _KEEP_CONTEXTS:
+                _CONTEXTS.popitem(last=False)
+        else:
+            _CONTEXTS.move_to_end(batch.token)
+        return ctx
 
 
 def _build(ctx: SweepContext, key: str, params: Mapping[str, Any]) -> Any:
