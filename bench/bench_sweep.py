@@ -274,50 +274,59 @@ def run(quick: bool = False) -> list[Row]:
         else:
             rows.append(Row("sweep.throughput.dask2", float("nan"), "cases/s", note=dask_note))
 
-        # memory: 10,000 short cases on 2 local processes, RSS of each worker sampled
-        mem_spec = tmp / "memory.toml"
-        mem_spec.write_text(MEMORY.format(seeds=mem_seeds))
-        progress = [0]
-        sampler = _Sampler(progress)
-        sampler.start()
-        try:
-            mem = _sweep(mem_spec, tmp / "mem.sqlite", ProcessExecutor(2), progress=progress)
-        finally:
-            sampler.stop.set()
-            sampler.join()
-        peaks, drifts = [], []
-        skip = min(500, mem["n"] // 10)
-        for series in sampler.samples.values():
-            peaks.append(max(kb for _, kb in series) / 1024)
-            late = [kb for k, kb in series if k >= skip]
-            if len(late) >= 20:
-                tenth = max(1, len(late) // 10)
-                first = statistics.median(late[:tenth])
-                last = statistics.median(late[-tenth:])
-                drifts.append((last - first) / 1024)
-        m = mem["n"]
-        rows.append(
-            Row(
-                "sweep.memory_10k.peak_rss_per_worker",
-                max(peaks) if peaks else float("nan"),
-                "MB",
-                note=f"{m} single-arm-line cases of 0.1 s on 2 local processes "
-                f"({m / mem['wall']:.1f} cases/s, {mem['wall']:.0f} s); peak VmRSS of each worker: "
-                + ", ".join(f"{p:.0f}" for p in sorted(peaks))
-                + " MB; target < 300 MB",
-            )
+        rows.extend(memory_rows(tmp, mem_seeds))
+    return rows
+
+
+def memory_rows(tmp: Path, seeds: int = 500) -> list[Row]:
+    """The memory sweep: 20 x ``seeds`` short single-arm cases on 2 local processes."""
+    from cooplift.sweeps import ProcessExecutor
+
+    rows: list[Row] = []
+    # memory: 10,000 short cases on 2 local processes, RSS of each worker sampled
+    mem_spec = tmp / "memory.toml"
+    mem_spec.write_text(MEMORY.format(seeds=seeds))
+    progress = [0]
+    sampler = _Sampler(progress)
+    sampler.start()
+    try:
+        mem = _sweep(mem_spec, tmp / "mem.sqlite", ProcessExecutor(2), progress=progress)
+    finally:
+        sampler.stop.set()
+        sampler.join()
+    peaks, drifts = [], []
+    skip = min(500, mem["n"] // 10)
+    for series in sampler.samples.values():
+        peaks.append(max(kb for _, kb in series) / 1024)
+        late = [kb for k, kb in series if k >= skip]
+        if len(late) >= 20:
+            tenth = max(1, len(late) // 10)
+            first = statistics.median(late[:tenth])
+            last = statistics.median(late[-tenth:])
+            drifts.append((last - first) / 1024)
+    m = mem["n"]
+    rows.append(
+        Row(
+            "sweep.memory_10k.peak_rss_per_worker",
+            max(peaks) if peaks else float("nan"),
+            "MB",
+            note=f"{m} single-arm-line cases of 0.1 s on 2 local processes "
+            f"({m / mem['wall']:.1f} cases/s, {mem['wall']:.0f} s); peak VmRSS of each worker: "
+            + ", ".join(f"{p:.0f}" for p in sorted(peaks))
+            + " MB; target < 300 MB",
         )
-        rows.append(
-            Row(
-                "sweep.memory_10k.rss_drift_per_worker",
-                max(drifts, key=abs) if drifts else float("nan"),
-                "MB",
-                note=f"median RSS over the last tenth of the samples minus the first tenth, after "
-                f"{skip} cases, per worker: "
-                + ", ".join(f"{d:+.1f}" for d in drifts)
-                + f" MB; {sum(len(s) for s in sampler.samples.values())} samples; target: flat",
-            )
+    )
+    rows.append(
+        Row(
+            "sweep.memory_10k.rss_drift_per_worker",
+            max(drifts, key=abs) if drifts else float("nan"),
+            "MB",
+            note=f"median RSS over the last tenth of the samples minus the first tenth, after "
+            f"{skip} cases, per worker: "
+            + ", ".join(f"{d:+.1f}" for d in drifts)
+            + f" MB; {sum(len(s) for s in sampler.samples.values())} samples; target: flat",
         )
+    )
     return rows
 
 
@@ -325,5 +334,10 @@ if __name__ == "__main__":
     import sys
 
     sys.path.insert(0, str(Path(__file__).parent))
-    for r in run(quick="--quick" in sys.argv):
-        print(r)
+    if "--memory-only" in sys.argv:  # python bench/bench_sweep.py --memory-only [--quick]
+        with tempfile.TemporaryDirectory() as tmp:
+            for r in memory_rows(Path(tmp), 50 if "--quick" in sys.argv else 500):
+                print(r)
+    else:
+        for r in run(quick="--quick" in sys.argv):
+            print(r)
