@@ -66,7 +66,10 @@ def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, mon
     for mod in (compose, dual_arm):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 200)
     long = with_overrides(base, {"sim.t_final": t_final})
-    old = _interrupt_after(3.0 * setup + 0.3)  # inside the loop (it runs for seconds)
+    t0 = time.perf_counter()
+    long.prepare()  # its build grows with t_final: the alarm must come after it
+    build = time.perf_counter() - t0
+    old = _interrupt_after(3.0 * setup + 2.0 * build + 0.3)  # inside the loop (seconds long)
     try:
         res = long.run()
     finally:
