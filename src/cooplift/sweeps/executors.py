@@ -64,8 +64,11 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-class WorkersLost(RuntimeError):
-    """The workers keep dying: the executor gives up (the finished items were yielded)."""
+class WorkersLost(CoopliftError, RuntimeError):
+    """The workers keep dying: the executor gives up (the finished items were yielded).
+
+    A :class:`CoopliftError`, so that the command line prints it as one line.
+    """
 
 
 class _Reusable:
