@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from cooplift.errors import ConfigError
 
-__all__ = ["default_workers", "die_with_parent", "spawn_pool"]
+__all__ = ["default_workers", "die_with_parent", "spawn_pool", "stop_pool"]
 
 
 def default_workers() -> int:
@@ -93,14 +93,20 @@ def spawn_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     try:
         yield pool
     except BaseException:
-        _stop(pool)
+        stop_pool(pool)
         raise
     else:
         pool.shutdown(wait=True)
 
 
-def _stop(pool: ProcessPoolExecutor) -> None:
-    procs = list(getattr(pool, "_processes", {}).values())  # stop running cases too
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel pending work and stop the worker processes, running ones included.
+
+    ``concurrent.futures`` has no public way to stop a worker in the middle of a
+    task, so the processes are taken from the pool (``_processes``, which is
+    ``None`` once the pool has shut down) and terminated.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # stop running cases too
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
