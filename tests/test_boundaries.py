@@ -14,6 +14,7 @@ FORBIDDEN = [
     ("capacity", "cooplift.sweeps"),
     ("parallel.py", "cooplift.sweeps"),
     ("parallel.py", "cooplift.capacity"),
+    ("sim", "cooplift.report"),
 ]
 
 

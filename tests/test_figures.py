@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from cooplift.report.plots import build_figures, plot_result, state_pairs
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim.plots import build_figures, plot_result, state_pairs
 
 _UNIT = re.compile(r"\[[^\]]+\]")
 

@@ -62,7 +62,7 @@ def test_saved_series_keep_every_kth_sample(tmp_path):
 
 
 def test_long_series_are_thinned_for_figures(tmp_path, monkeypatch):
-    from cooplift.report import plots
+    from cooplift.sim import plots
     from cooplift.sim.result import SimulationResult
 
     seen = []

@@ -25,7 +25,7 @@ code = main(["run", "single-arm-line", "--no-plots", "--timeseries", "none", "-q
              "--out", sys.argv[1]])
 mods = ["numba.np.arraymath", "scipy.linalg", "matplotlib", "pandas", "dask",
         "cooplift.plants.quad_team", "cooplift.disturbances.dryden", "cooplift.sweeps",
-        "cooplift.report.plots"]
+        "cooplift.sim.plots"]
 print(json.dumps({"code": code, "loaded": [m for m in mods if m in sys.modules]}))
 """
 

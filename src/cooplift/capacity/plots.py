@@ -24,7 +24,7 @@ def plot_margins(result: CapacityResult, path: Path, *, title: str = "") -> Path
     C3 (the run's exit status) is drawn as crosses at the masses where a run
     stopped early.
     """
-    from cooplift.report.plots import new_figure, save_figure
+    from cooplift.sim.plots import new_figure, save_figure
 
     series: dict[str, list[tuple[float, float]]] = defaultdict(list)
     stopped: list[tuple[float, str]] = []

@@ -1,5 +1,6 @@
-"""Reports: standard figures of a run, and the paper reproductions.
+"""Reports: the paper reproductions and the numbers the docs quote.
 
-- :mod:`~cooplift.report.plots`: PNG figures of a :class:`~cooplift.sim.SimulationResult`.
+The standard figures of one run are :mod:`cooplift.sim.plots` (beside the
+result they draw, so that ``cooplift.sim`` imports nothing from here).
 - :mod:`~cooplift.report.paper_a`, :mod:`~cooplift.report.paper_b`: ``reproduce(out_dir)``.
 """

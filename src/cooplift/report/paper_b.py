@@ -126,7 +126,7 @@ def case_metrics(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- figures
 def _figures(key: str, res: SimulationResult, directory: Path) -> list[str]:
-    from cooplift.report.plots import new_figure, save_figure
+    from cooplift.sim.plots import new_figure, save_figure
 
     t = res.time
     out = []
@@ -192,7 +192,7 @@ def _figures(key: str, res: SimulationResult, directory: Path) -> list[str]:
 
 
 def _comparison_figure(runs: dict[str, SimulationResult], directory: Path) -> str | None:
-    from cooplift.report.plots import new_figure, save_figure
+    from cooplift.sim.plots import new_figure, save_figure
 
     if "cooperative" not in runs or "cooperative_miss" not in runs:
         return None

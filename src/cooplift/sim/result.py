@@ -332,7 +332,7 @@ class SimulationResult:
         The series drawn keep every :attr:`log_every`-th sample, and are thinned
         further to at most about :attr:`MAX_PLOT_POINTS` points per line.
         """
-        from cooplift.report.plots import plot_result
+        from cooplift.sim.plots import plot_result
 
         n = int(self.time.size)
         every = max(self.log_every, -(-n // self.MAX_PLOT_POINTS) if n else 1)

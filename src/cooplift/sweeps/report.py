@@ -137,7 +137,7 @@ def write_plots(
     the payload varies, ``capacity_by_controller.png`` (fraction of feasible
     cases against payload per controller, and the empirical capacity of each).
     """
-    from cooplift.report.plots import new_figure, save_figure
+    from cooplift.sim.plots import new_figure, save_figure
 
     directory = Path(directory)
     out: list[Path] = []
@@ -213,7 +213,7 @@ def _log_if_wide(ax: Any, data: Sequence[np.ndarray], axis: str) -> None:
 def _error_by_controller(
     by: dict[str, list[dict[str, Any]]], directory: Path, *, error_bound: float, title: str
 ) -> Path:
-    from cooplift.report.plots import new_figure, save_figure
+    from cooplift.sim.plots import new_figure, save_figure
 
     fig, axes = new_figure(1, 3, size=(15, 4.8))
     names = list(by)
