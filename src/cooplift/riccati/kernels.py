@@ -1334,6 +1334,28 @@ def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _cold_views(w, n, m):  # pragma: no cover - compiled
+    """The cold path's work array (:func:`cold_work_size`) as named matrices.
+
+    Layout after :func:`cold_prepare`: symmetrised Q, G, three m×m (R, its
+    inverse, its factor), ``B R^-1``, F and Wb (the Gram factors), then the
+    n×n buffers M, T1, T2, Res from offset ``o`` (returned, for the buffers of
+    :func:`cold_refine` that follow them).
+    """
+    nn = n * n
+    Q = w[0:nn].reshape((n, n))
+    o = 2 * nn + 3 * m * m + n * m
+    F = w[o : o + n * m].reshape((n, m))
+    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
+    o = 2 * nn + 3 * m * m + 3 * n * m
+    M = w[o : o + nn].reshape((n, n))
+    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
+    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
+    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    return Q, F, Wb, M, T1, T2, Res, o
+
+
+@njit(cache=True)
 def cold_finish(
     A, B, Z, T, wr, sdim, c2, axis_tol, polish_rtol, rtol, P, w, piv
 ):  # pragma: no cover
@@ -1350,16 +1372,7 @@ def cold_finish(
     """
     n = A.shape[0]
     m = B.shape[1]
-    nn = n * n
-    Q = w[0:nn].reshape((n, n))
-    o = 2 * nn + 3 * m * m + n * m
-    F = w[o : o + n * m].reshape((n, m))
-    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
-    o = 2 * nn + 3 * m * m + 3 * n * m
-    M = w[o : o + nn].reshape((n, n))
-    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
-    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
-    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    Q, F, Wb, M, T1, T2, Res, _ = _cold_views(w, n, m)
     if sdim != n:
         return 2, np.inf
     for i in range(2 * n):
@@ -1390,6 +1403,27 @@ def cold_finish(
     if _certificate_p(P, Q, T2, Res, T1, M, n):
         return 0, res
     return 6, res
+
+
+@njit(cache=True)
+def _congruence_solve(M, piv, n, Y, W, rhs):  # pragma: no cover - compiled
+    """``Y <- (U'^-1 Y U^-1)'`` with ``M``, ``piv`` the LU factors of ``U'``.
+
+    Columns of ``W = U'^-1 Y`` first, then ``U'^-1 W'`` is the transpose of the
+    result; ``W`` and ``rhs`` (length ``n``) are overwritten.
+    """
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = Y[i, k]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            W[i, k] = rhs[i]
+    for k in range(n):
+        for i in range(n):
+            rhs[i] = W[k, i]
+        lu_solve(M, piv, n, rhs)
+        for i in range(n):
+            Y[i, k] = rhs[i]
 
 
 @njit(cache=True)
@@ -1426,15 +1460,7 @@ def cold_refine(A, B, Z, T, res, polish_rtol, rtol, P, w, piv):  # pragma: no co
     n = A.shape[0]
     m = B.shape[1]
     nn = n * n
-    Q = w[0:nn].reshape((n, n))
-    o = 2 * nn + 3 * m * m + n * m
-    F = w[o : o + n * m].reshape((n, m))
-    Wb = w[o + n * m : o + 2 * n * m].reshape((m, n))
-    o = 2 * nn + 3 * m * m + 3 * n * m
-    M = w[o : o + nn].reshape((n, n))
-    T1 = w[o + nn : o + 2 * nn].reshape((n, n))
-    T2 = w[o + 2 * nn : o + 3 * nn].reshape((n, n))
-    Res = w[o + 3 * nn : o + 4 * nn].reshape((n, n))
+    Q, F, Wb, M, T1, T2, Res, o = _cold_views(w, n, m)
     P2 = w[o + 4 * nn : o + 5 * nn].reshape((n, n))
     Y = w[o + 5 * nn : o + 6 * nn].reshape((n, n))
     Ct = w[o + 6 * nn : o + 7 * nn].reshape((n, n))
@@ -1455,19 +1481,7 @@ def cold_refine(A, B, Z, T, res, polish_rtol, rtol, P, w, piv):  # pragma: no co
             for j in range(n):
                 Ct[i, j] = -Ct[i, j]
         if quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
-            # D = U11'^-1 Y U11^-1: Wt = U11'^-1 Y, then D' = U11'^-1 Wt'
-            for k in range(n):
-                for i in range(n):
-                    rhs[i] = Y[i, k]
-                lu_solve(M, piv, n, rhs)
-                for i in range(n):
-                    Ct[i, k] = rhs[i]
-            for k in range(n):
-                for i in range(n):
-                    rhs[i] = Ct[k, i]
-                lu_solve(M, piv, n, rhs)
-                for i in range(n):
-                    Y[i, k] = rhs[i]  # D'[i, k] = D[k, i]
+            _congruence_solve(M, piv, n, Y, Ct, rhs)  # Y = D' for D = U11'^-1 Y U11^-1
             finite = True
             for i in range(n):
                 for j in range(n):
@@ -1515,19 +1529,7 @@ def cold_refine(A, B, Z, T, res, polish_rtol, rtol, P, w, piv):  # pragma: no co
             Ct[i, j] = -Y[i, j]
     if not quasi_triangular_lyapunov(T[:n, :n], Ct, Y, S):
         return 5, res
-    # X = U11'^-1 Y U11^-1: columns of U11'^-1 Y, then of U11'^-1 (that)'
-    for k in range(n):
-        for i in range(n):
-            rhs[i] = Y[i, k]
-        lu_solve(M, piv, n, rhs)
-        for i in range(n):
-            Ct[i, k] = rhs[i]
-    for k in range(n):
-        for i in range(n):
-            rhs[i] = Ct[k, i]
-        lu_solve(M, piv, n, rhs)
-        for i in range(n):
-            Y[i, k] = rhs[i]  # X'[i, k]
+    _congruence_solve(M, piv, n, Y, Ct, rhs)  # Y = X' for X = U11'^-1 Y U11^-1
     # Acl0' = U11'^-1 (U11 T11)': columns k of (U11 T11)' are rows k of U11 T11
     _matmul_rows(P2, T[:n, :n], Ct, n)  # U11 T11
     for k in range(n):
