@@ -73,6 +73,48 @@ def test_single_quadrotor_hovers_at_hover_speed():
     np.testing.assert_allclose(xd, 0.0, atol=1e-12)
 
 
+def test_euler_coefficients_read_off_the_sdc_kernel_are_the_spec_closed_forms():
+    p = VARIANT_Z
+    Ix, Iy, Iz = p.inertia
+    Kfa, Jr = p.angular_drag, p.rotor_inertia
+    expected = {
+        "a1": (Iy - Iz) / Ix, "a2": -Kfa[0] / Ix, "a3": Jr / Ix,
+        "a4": (Iz - Ix) / Iy, "a5": -Kfa[1] / Iy, "a6": -Jr / Iy,
+        "a7": (Ix - Iy) / Iz, "a8": -Kfa[2] / Iz,
+    }  # fmt: skip
+    got = p.euler_coefficients
+    assert got.keys() == expected.keys()
+    for k, v in expected.items():
+        assert got[k] == pytest.approx(v, rel=1e-15, abs=1e-300), k
+
+
+def test_single_quadrotor_rotational_rows_are_its_sdc_form():
+    """The plant's angular accelerations are ``A_r(x) x + B_r tau`` with the vehicle's
+    own ``Omega_bar``, written out from SPEC §1 here (drag ``-K_fa w |w| / I``)."""
+    p = SET_B
+    rng = np.random.default_rng(5)
+    Ix, Iy, Iz = p.inertia
+    Kfa, Jr = p.angular_drag, p.rotor_inertia
+    for _ in range(5):
+        x = rng.normal(size=12)
+        om = rng.uniform(150, 250, 4)
+        ob = om[0] - om[1] + om[2] - om[3]
+        _, tp, tt, ts = p.gamma @ om**2
+        dph, dth, dps = x[1], x[3], x[5]
+        spec = [
+            (Iy - Iz) / Ix * dth * dps - Kfa[0] / Ix * dph * abs(dph) + Jr / Ix * ob * dth
+            + tp / Ix,
+            (Iz - Ix) / Iy * dph * dps - Kfa[1] / Iy * dth * abs(dth) - Jr / Iy * ob * dph
+            + tt / Iy,
+            (Ix - Iy) / Iz * dph * dth - Kfa[2] / Iz * dps * abs(dps) + ts / Iz,
+        ]  # fmt: skip
+        xd = euler_derivative(0.0, x, om, np.zeros(3), p)
+        np.testing.assert_allclose(xd[[1, 3, 5]], spec, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(xd[[0, 2, 4]], x[[1, 3, 5]])
+        A, B = p.euler_sdc(x[:6], ob)
+        np.testing.assert_allclose(A @ x[:6] + B @ [tp, tt, ts], xd[:6], rtol=1e-13, atol=1e-13)
+
+
 def test_actuator_clips_to_zero_and_the_speed_limit():
     plant = Quadrotor(SET_B)
     u, sat = plant.actuate(np.zeros(12), np.array([-10.0, 100.0, 1e4, 200.0]))

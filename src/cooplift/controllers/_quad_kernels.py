@@ -1,6 +1,7 @@
 """Compiled kernels of the quadrotor controllers (SPEC §2-§4).
 
-- :func:`rotational_sdc`: the rotational SDC factorisation;
+- :func:`law_sdc`: the rotational SDC factorisation at the law's nominal model (the
+  plant's :func:`cooplift.plants._quad_kernels.euler_sdc`);
 - :func:`cascade_wrench`: the SDRE cascade of
   :class:`~cooplift.controllers.quad_sdre.CascadedSDRELaw` (the ROSMC sliding terms of
   :class:`~cooplift.controllers.rosmc.ROSMCLaw` included), given the step's Riccati
@@ -65,39 +66,10 @@ C_CALLS, C_ITS, C_FACT = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
-def rotational_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
-    """SPEC §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]`` into ``A``, ``B``.
-
-    ``Ix, Iy, Iz`` [kg m^2] and ``ka_*`` (rotational drag) of the nominal model,
-    ``jr`` the rotor inertia; ``omega_bar`` is the total ``sum_q J_r Omega_bar_q / J_r``
-    [rad/s] of the gyroscopic entries; drag enters as ``-K_fa |rate| / I``.
-    """
-    dph = xr[1]
-    dth = xr[3]
-    dps = xr[5]
-    for i in range(6):
-        for j in range(6):
-            A[i, j] = 0.0
-        for j in range(3):
-            B[i, j] = 0.0
-    A[0, 1] = 1.0
-    A[2, 3] = 1.0
-    A[4, 5] = 1.0
-    A[1, 1] = -ka_x / Ix * abs(dph)
-    A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
-    A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
-    A[3, 3] = -ka_y / Iy * abs(dth)
-    A[5, 1] = (Ix - Iy) / Iz * dth
-    A[5, 5] = -ka_z / Iz * abs(dps)
-    B[1, 0] = 1.0 / Ix
-    B[3, 1] = 1.0 / Iy
-    B[5, 2] = 1.0 / Iz
-
-
-@njit(cache=True, inline="always")
 def law_sdc(z, mm, lp, A, B):
-    """The law's rotational SDC at its measured structure state ``z`` (memory ``mm``)."""
-    rotational_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
+    """The law's rotational SDC at its measured structure state ``z`` (memory ``mm``): the
+    plant's :func:`cooplift.plants._quad_kernels.euler_sdc` with the law's nominal model."""
+    PK.euler_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
                    lp[L_JR], mm[M_OMEGA_BAR], A, B)  # fmt: skip
 
 

@@ -157,7 +157,8 @@ def translational_sdc(model: EulerModel) -> tuple[FloatArray, FloatArray]:
 def rotational_sdc(
     xr: FloatArray, model: EulerModel, omega_bar: float
 ) -> tuple[FloatArray, FloatArray]:
-    """SPEC §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]``.
+    """SPEC §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]``: the plant's
+    SDC kernel (:func:`cooplift.plants._quad_kernels.euler_sdc`) at the nominal ``model``.
 
     ``omega_bar`` is the total ``sum_q J_r Omega_bar_q / J_r`` (rad/s) used in the
     gyroscopic entries; aerodynamic drag enters as ``-K_fa |rate| / I``.
@@ -166,8 +167,8 @@ def rotational_sdc(
     ka = model.angular_drag
     A = np.empty((6, 6))
     B = np.empty((6, 3))
-    CK.rotational_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]),
-                      float(ka[2]), float(model.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
+    PK.euler_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]), float(ka[2]),
+                 float(model.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
     return A, B
 
 

@@ -1,11 +1,13 @@
-"""Compiled kernels of the rigid quadrotor team (SPEC §1, §2): rotations, the team
-dynamics, the vehicles' measurement model and the standard plant slots.
+"""Compiled kernels of the quadrotors (SPEC §1, §2): rotations, the rigid team's
+dynamics, one quadrotor's Euler model and its SDC form, the vehicles' measurement model
+and the standard plant slots.
 
 :mod:`cooplift.plants.quad_team` (``team_derivative``, ``rotation_matrix``,
 ``measure_quadrotor``, ``structure_from_measurement``, ``team_euler_state``, the
-:class:`~cooplift.plants.quad_team.QuadTeam` methods) and the team controller call
-these, and the composed compiled loop calls the ``plant_*`` slots, so the formulas
-exist once.  ``@njit(cache=True)``, no LAPACK.
+:class:`~cooplift.plants.quad_team.QuadTeam` methods), :mod:`cooplift.plants.quadrotor`
+(``euler_derivative``) and the controllers (the SDC, the sensing) call these, and the
+composed compiled loop calls the ``plant_*`` slots, so the formulas exist once.
+``@njit(cache=True)``, no LAPACK.
 """
 
 from __future__ import annotations
@@ -188,6 +190,85 @@ def euler_rates(phi, theta, w, out):
     out[0] = w[0] + sp * tt * w[1] + cp * tt * w[2]
     out[1] = cp * w[1] - sp * w[2]
     out[2] = sp / ct * w[1] + cp / ct * w[2]
+
+
+# ------------------------------------------------ one quadrotor: the SPEC §1 Euler model
+@njit(cache=True, inline="always")
+def euler_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
+    """SPEC §1 rotational dynamics in SDC form, ``d/dt xr = A_r(xr) xr + B_r tau``, of
+    ``xr = [phi, dphi, theta, dtheta, psi, dpsi]`` into ``A`` (6, 6), ``B`` (6, 3).
+
+    ``Ix, Iy, Iz`` [kg m^2], ``ka_*`` the rotational drag K_fa [N m s], ``jr`` one rotor's
+    inertia [kg m^2] and ``omega_bar`` the gyroscopic speed ``w1 - w2 + w3 - w4`` [rad/s]
+    (for a team: ``sum_q J_r Omega_bar_q / J_r``).  Drag enters as ``-K_fa |rate| / I``,
+    the gyroscopic sign as derived in :mod:`cooplift.plants.quadrotor`.  The plant
+    (:func:`euler_derivative`) evaluates it with its true parameters and rotor speeds, a
+    controller (:func:`cooplift.controllers._quad_kernels.law_sdc`) with its nominal model
+    and estimated ``omega_bar``.
+    """
+    dph = xr[1]
+    dth = xr[3]
+    dps = xr[5]
+    for i in range(6):
+        for j in range(6):
+            A[i, j] = 0.0
+        for j in range(3):
+            B[i, j] = 0.0
+    A[0, 1] = 1.0
+    A[2, 3] = 1.0
+    A[4, 5] = 1.0
+    A[1, 1] = -ka_x / Ix * abs(dph)
+    A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
+    A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
+    A[3, 3] = -ka_y / Iy * abs(dth)
+    A[5, 1] = (Ix - Iy) / Iz * dth
+    A[5, 5] = -ka_z / Iz * abs(dps)
+    B[1, 0] = 1.0 / Ix
+    B[3, 1] = 1.0 / Iy
+    B[5, 2] = 1.0 / Iz
+
+
+@njit(cache=True)
+def euler_derivative(x, om, wind, xd, mass, grav, inertia, ka, kt, jr, gamma, A, B):
+    """SPEC §1 model of one quadrotor: ``d/dt x`` of the 12-vector ``x`` into ``xd``.
+
+    ``om`` the applied rotor speeds (4,) [rad/s], ``wind`` the world wind velocity (3,)
+    [m/s]; ``inertia``, ``ka`` (K_fa), ``kt`` (K_ft) (3,) each, ``gamma`` the rotor
+    mapping (4, 4).  The rotational rows are :func:`euler_sdc` times the state plus
+    ``B_r tau``; translation: thrust along the body ``z`` axis, drag on the relative
+    airspeed, gravity.  ``A`` (6, 6), ``B`` (6, 3) are workspaces.
+    """
+    U0 = 0.0
+    U1 = 0.0
+    U2 = 0.0
+    U3 = 0.0
+    for j in range(4):
+        o2 = om[j] * om[j]
+        U0 += gamma[0, j] * o2
+        U1 += gamma[1, j] * o2
+        U2 += gamma[2, j] * o2
+        U3 += gamma[3, j] * o2
+    ob = om[0] - om[1] + om[2] - om[3]
+    euler_sdc(x[0:6], inertia[0], inertia[1], inertia[2], ka[0], ka[1], ka[2], jr, ob, A, B)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += A[i, j] * x[j]
+        xd[i] = acc + (B[i, 0] * U1 + B[i, 1] * U2 + B[i, 2] * U3)
+    cph = math.cos(x[0])
+    sph = math.sin(x[0])
+    cth = math.cos(x[2])
+    sth = math.sin(x[2])
+    cps = math.cos(x[4])
+    sps = math.sin(x[4])
+    ux = cph * sth * cps + sph * sps
+    uy = cph * sth * sps - sph * cps
+    xd[6] = x[7]
+    xd[7] = kt[2] / mass * (wind[2] - x[7]) - grav + cph * cth / mass * U0
+    xd[8] = x[9]
+    xd[9] = kt[0] / mass * (wind[0] - x[9]) + ux / mass * U0
+    xd[10] = x[11]
+    xd[11] = kt[1] / mass * (wind[1] - x[11]) + uy / mass * U0
 
 
 @njit(cache=True, inline="always")

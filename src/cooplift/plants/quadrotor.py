@@ -24,6 +24,7 @@ Rotational aerodynamic drag is applied as ``-K_fa * w * |w|`` (SPEC prints
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError
+from cooplift.plants import _quad_kernels as QK
 from cooplift.protocols import FloatArray
 
 __all__ = [
@@ -105,20 +107,33 @@ class QuadrotorParams:
 
     @property
     def euler_coefficients(self) -> dict[str, float]:
-        """The SPEC §1 coefficients a1..a8 (with the gyroscopic sign derived above)."""
-        Ix, Iy, Iz = self.inertia
-        Kfa = self.angular_drag
-        Jr = self.rotor_inertia
+        """The SPEC §1 coefficients a1..a8 (with the gyroscopic sign derived above), read
+        off the model's SDC kernel (:func:`cooplift.plants._quad_kernels.euler_sdc`): at
+        unit rates without rotor spin ``A_r`` holds ``a1, a2, a4, a5, a7, a8``, at zero
+        rates with ``Omega_bar = 1`` it holds ``a3, a6``."""
+        A0, _ = self.euler_sdc(np.array([0.0, 1.0, 0.0, 1.0, 0.0, 1.0]), 0.0)
+        A1, _ = self.euler_sdc(np.zeros(6), 1.0)
         return {
-            "a1": (Iy - Iz) / Ix,
-            "a2": -Kfa[0] / Ix,
-            "a3": Jr / Ix,
-            "a4": (Iz - Ix) / Iy,
-            "a5": -Kfa[1] / Iy,
-            "a6": -Jr / Iy,
-            "a7": (Ix - Iy) / Iz,
-            "a8": -Kfa[2] / Iz,
+            "a1": float(A0[1, 3]),
+            "a2": float(A0[1, 1]),
+            "a3": float(A1[1, 3]),
+            "a4": float(A0[3, 1]),
+            "a5": float(A0[3, 3]),
+            "a6": float(A1[3, 1]),
+            "a7": float(A0[5, 1]),
+            "a8": float(A0[5, 5]),
         }
+
+    def euler_sdc(self, xr: FloatArray, omega_bar: float) -> tuple[FloatArray, FloatArray]:
+        """SPEC §1 rotational SDC ``(A_r(xr), B_r)`` of ``[phi, dphi, theta, dtheta, psi,
+        dpsi]`` at gyroscopic speed ``omega_bar = w1 - w2 + w3 - w4`` [rad/s]
+        (:func:`cooplift.plants._quad_kernels.euler_sdc`)."""
+        A, B = np.empty((6, 6)), np.empty((6, 3))
+        Ix, Iy, Iz = (float(v) for v in self.inertia)
+        ka = tuple(float(v) for v in self.angular_drag)
+        QK.euler_sdc(np.ascontiguousarray(xr, dtype=float), Ix, Iy, Iz, *ka,
+                     float(self.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
+        return A, B
 
     @property
     def gamma(self) -> FloatArray:
@@ -238,7 +253,8 @@ def euler_derivative(
     wind: FloatArray,
     params: QuadrotorParams,
 ) -> FloatArray:
-    """SPEC §1 quadrotor model: time derivative of the 12-vector state.
+    """SPEC §1 quadrotor model: time derivative of the 12-vector state
+    (:func:`cooplift.plants._quad_kernels.euler_derivative`).
 
     Parameters
     ----------
@@ -253,40 +269,20 @@ def euler_derivative(
     params
         Physical parameters.
     """
-    w2 = omega * omega
-    U = params.gamma @ w2
-    F, tp, tt, ts = U
-    c = params.euler_coefficients
-    Ix, Iy, Iz = params.inertia
-    Kfa = params.angular_drag
-    Kft = params.translational_drag
-    m = params.mass
-    ob = omega[0] - omega[1] + omega[2] - omega[3]
-    ph, dph, th, dth, ps, dps = x[PHI], x[DPHI], x[THETA], x[DTHETA], x[PSI], x[DPSI]
-    cph, sph, cth, sth, cps, sps = (
-        math.cos(ph),
-        math.sin(ph),
-        math.cos(th),
-        math.sin(th),
-        math.cos(ps),
-        math.sin(ps),
-    )
-    ux = cph * sth * cps + sph * sps
-    uy = cph * sth * sps - sph * cps
     xd = np.empty(12)
-    xd[PHI] = dph
-    xd[DPHI] = c["a1"] * dth * dps - Kfa[0] / Ix * dph * abs(dph) + c["a3"] * ob * dth + tp / Ix
-    xd[THETA] = dth
-    xd[DTHETA] = c["a4"] * dph * dps - Kfa[1] / Iy * dth * abs(dth) + c["a6"] * ob * dph + tt / Iy
-    xd[PSI] = dps
-    xd[DPSI] = c["a7"] * dph * dth - Kfa[2] / Iz * dps * abs(dps) + ts / Iz
-    xd[Z] = x[DZ]
-    xd[DZ] = Kft[2] / m * (wind[2] - x[DZ]) - params.gravity + cph * cth / m * F
-    xd[X] = x[DX]
-    xd[DX] = Kft[0] / m * (wind[0] - x[DX]) + ux / m * F
-    xd[Y] = x[DY]
-    xd[DY] = Kft[1] / m * (wind[1] - x[DY]) + uy / m * F
+    f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    QK.euler_derivative(f(x), f(omega), f(wind), xd, *_euler_constants(params))
     return xd
+
+
+@functools.lru_cache(maxsize=64)
+def _euler_constants(p: QuadrotorParams) -> tuple:
+    """The arguments of :func:`cooplift.plants._quad_kernels.euler_derivative` after
+    ``xd``: the parameters as arrays and the two SDC workspaces."""
+    f = lambda v: np.array(v, dtype=float)  # noqa: E731
+    return (float(p.mass), float(p.gravity), f(p.inertia), f(p.angular_drag),
+            f(p.translational_drag), float(p.rotor_inertia), p.gamma, np.empty((6, 6)),
+            np.empty((6, 3)))  # fmt: skip
 
 
 @dataclass
