@@ -44,7 +44,7 @@ from cooplift.controllers import _quad_kernels as CK
 from cooplift.controllers.sdre import RiccatiGainHold
 from cooplift.errors import ConfigError, RiccatiError
 from cooplift.plants import _quad_kernels as PK
-from cooplift.plants.quad_team import TeamParams
+from cooplift.plants.quad_team import TeamParams, yaw_rotation
 from cooplift.plants.quadrotor import QuadrotorParams, signed_sqrt
 from cooplift.protocols import FloatArray, KernelSpec, Reference
 
@@ -507,10 +507,7 @@ class DecentralisedTeamController:
         self._diag: dict[str, FloatArray] = {}
         # the sensing model's arrays: attachments, yaw rotations, noise levels
         self._rq = np.ascontiguousarray(self.r, dtype=float)
-        self._Rzq = np.zeros((self.n, 3, 3))
-        for q, a in enumerate(self.yaw):
-            c, s = math.cos(float(a)), math.sin(float(a))
-            self._Rzq[q] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        self._Rzq = np.array([yaw_rotation(float(a)) for a in self.yaw]).reshape(self.n, 3, 3)
         nz = self.noise
         self._sig = (
             np.array([nz.position, nz.velocity, nz.attitude, nz.rate]) if nz else np.zeros(4)

@@ -289,16 +289,24 @@ def _pack_euler(phi, theta, psi, rates, p, v, z):
 
 
 @njit(cache=True, inline="always")
-def euler_state(x, rates, z):
-    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,) (``rates``: workspace)."""
-    nrm = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-    w = x[6] / nrm
-    qx = x[7] / nrm
-    qy = x[8] / nrm
-    qz = x[9] / nrm
+def euler_angles(q):
+    """ZYX Euler angles ``(phi, theta, psi)`` [rad] of the (not necessarily unit)
+    quaternion ``q = (w, x, y, z)``, ``R = R_z(psi) R_y(theta) R_x(phi)``."""
+    nrm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w = q[0] / nrm
+    qx = q[1] / nrm
+    qy = q[2] / nrm
+    qz = q[3] / nrm
     phi = math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
     theta = math.asin(max(-1.0, min(1.0, 2 * (w * qy - qz * qx))))
     psi = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return phi, theta, psi
+
+
+@njit(cache=True, inline="always")
+def euler_state(x, rates, z):
+    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,) (``rates``: workspace)."""
+    phi, theta, psi = euler_angles(x[6:10])
     euler_rates(phi, theta, x[10:13], rates)
     _pack_euler(phi, theta, psi, rates, x[0:3], x[3:6], z)
 

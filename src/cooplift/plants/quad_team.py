@@ -53,6 +53,7 @@ __all__ = [
     "team_derivative",
     "team_euler_state",
     "team_state",
+    "yaw_rotation",
 ]
 
 P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
@@ -104,7 +105,8 @@ def cross_layout(n: int = 4, radius: float = 0.5, yaw: float = 0.0) -> tuple[Att
     return tuple(out)
 
 
-def _rz(a: float) -> FloatArray:
+def yaw_rotation(a: float) -> FloatArray:
+    """``R_z(a)`` (3, 3): a quadrotor's body frame relative to the payload frame."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -208,7 +210,7 @@ class TeamParams:
         I = np.diag(self.payload.inertia).astype(float)
         I += self.payload.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
         for qp, r, psi in zip(self.quadrotors, self.positions, self.yaws):
-            Rz = _rz(psi)
+            Rz = yaw_rotation(psi)
             I += Rz @ np.diag(qp.inertia) @ Rz.T + qp.mass * (
                 float(r @ r) * np.eye(3) - np.outer(r, r)
             )
@@ -251,7 +253,7 @@ class TeamParams:
         rz = np.zeros((n, 3, 3))
         for k, (qp, psi) in enumerate(zip(self.quadrotors, self.yaws)):
             ang[k] = qp.angular_drag
-            rz[k] = _rz(psi)
+            rz[k] = yaw_rotation(psi)
         gyro = np.concatenate(
             [q.rotor_inertia * np.array([1.0, -1.0, 1.0, -1.0]) for q in self.quadrotors]
         )
@@ -323,19 +325,21 @@ def quaternion_from_euler(phi: float, theta: float, psi: float) -> FloatArray:
 
 
 def euler_from_quaternion(q: FloatArray) -> tuple[float, float, float]:
-    """ZYX Euler angles ``(phi, theta, psi)`` of a quaternion [rad]."""
-    w, x, y, z = q / math.sqrt(float(q @ q))
-    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return phi, theta, psi
+    """ZYX Euler angles ``(phi, theta, psi)`` of a quaternion [rad]
+    (:func:`cooplift.plants._quad_kernels.euler_angles`)."""
+    phi, theta, psi = QK.euler_angles(np.ascontiguousarray(q, dtype=float))
+    return float(phi), float(theta), float(psi)
 
 
 def euler_rate_matrix(phi: float, theta: float) -> FloatArray:
-    """``E`` with ``(dphi, dtheta, dpsi) = E @ w_body`` for ZYX angles."""
-    sp, cp = math.sin(phi), math.cos(phi)
-    tt, ct = math.tan(theta), math.cos(theta)
-    return np.array([[1.0, sp * tt, cp * tt], [0.0, cp, -sp], [0.0, sp / ct, cp / ct]])
+    """``E`` with ``(dphi, dtheta, dpsi) = E @ w_body`` for ZYX angles: the columns of
+    :func:`cooplift.plants._quad_kernels.euler_rates` applied to the unit body rates."""
+    E = np.empty((3, 3))
+    col = np.empty(3)
+    for j, e in enumerate(np.eye(3)):
+        QK.euler_rates(float(phi), float(theta), e, col)
+        E[:, j] = col
+    return E
 
 
 def team_state(
@@ -393,7 +397,7 @@ def measure_quadrotor(x: FloatArray, r: FloatArray, yaw: float) -> tuple[FloatAr
     rates in its own frame (:func:`cooplift.plants._quad_kernels.measure`).
     """
     pq, vq, Rq, wq = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3)
-    QK.measure(np.asarray(x, float), np.asarray(r, float), _rz(yaw), pq, vq, Rq, wq,
+    QK.measure(np.asarray(x, float), np.asarray(r, float), yaw_rotation(yaw), pq, vq, Rq, wq,
                np.empty((3, 3)), np.empty(3), np.empty(3))  # fmt: skip
     return pq, vq, Rq, wq
 
@@ -405,7 +409,7 @@ def structure_from_measurement(
     as quadrotor ``q`` reconstructs it from its own measurement (SPEC §2 A2)."""
     z = np.empty(12)
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
-    QK.structure_state(f(p_q), f(v_q), f(R_q), f(w_q), f(r), _rz(yaw), z, np.empty((3, 3)),
+    QK.structure_state(f(p_q), f(v_q), f(R_q), f(w_q), f(r), yaw_rotation(yaw), z, np.empty((3, 3)),
                        *(np.empty(3) for _ in range(4)))  # fmt: skip
     return z
 
