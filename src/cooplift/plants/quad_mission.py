@@ -46,10 +46,12 @@ from cooplift.plants.quad_team import (
     TeamConstants,
     TeamParams,
     euler_rate_matrix,
+    measure_quadrotor,
     quaternion_from_euler,
     rotation_matrix,
     structure_from_measurement,
     team_derivative,
+    yaw_rotation,
 )
 from cooplift.plants.quadrotor import QuadSwarm
 from cooplift.protocols import FloatArray
@@ -325,12 +327,6 @@ def _euler_state(p: FloatArray, v: FloatArray, R: FloatArray, wb: FloatArray) ->
     return structure_from_measurement(p, v, R, wb, np.zeros(3), 0.0)
 
 
-def yaw_rotation(a: float) -> FloatArray:
-    """``R_z(a)``."""
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def free_momentum(
     x: FloatArray, team: TeamParams, about: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -385,8 +381,7 @@ def attach_state(x: FloatArray, team: TeamParams) -> tuple[FloatArray, dict[str,
     speeds, offsets, atts, ke_before = [], [], [], 0.0
     for k, (qp, att) in enumerate(zip(team.quadrotors, team.attachments)):
         p, v, _R, wb = vehicle_kinematics(x[12 * k : 12 * k + 12])
-        grasp = xp[P] + Rp @ np.asarray(att.position)
-        grasp_v = xp[V] + Rp @ np.cross(xp[W], np.asarray(att.position))
+        grasp, grasp_v, _, _ = measure_quadrotor(xp, np.asarray(att.position, float), 0.0)
         speeds.append(float(np.linalg.norm(v - grasp_v)))
         offsets.append(float(np.linalg.norm(p - grasp)))
         atts.append([float(x[12 * k]), float(x[12 * k + 2]), float(x[12 * k + 4])])
@@ -416,22 +411,16 @@ def release_state(x: FloatArray, team: TeamParams) -> FloatArray:
     """Reverse map: the team state (13) -> the free state (12 n + 13).
 
     Vehicle ``k`` leaves from ``p + R r_k`` with velocity ``v + R (w x r_k)``,
-    attitude ``R R_z(psi_k)`` and body rates ``R_z(psi_k)^T w``; the payload from
-    its centre with the same rigid-body velocity field.
+    attitude ``R R_z(psi_k)`` and body rates ``R_z(psi_k)^T w`` (what it measures,
+    :func:`~cooplift.plants.quad_team.measure_quadrotor`); the payload from its centre
+    with the same rigid-body velocity field.
     """
     n = team.n
-    R = rotation_matrix(x[Q])
-    w = x[W]
     out = np.zeros(12 * n + N_STATES)
     for k, (r, yaw) in enumerate(zip(team.positions, team.yaws)):
-        Rz = yaw_rotation(float(yaw))
-        p = x[P] + R @ r
-        v = x[V] + R @ np.cross(w, r)
-        out[12 * k : 12 * k + 12] = _euler_state(p, v, R @ Rz, Rz.T @ w)
-    c = -team.com_offset
+        out[12 * k : 12 * k + 12] = _euler_state(*measure_quadrotor(x, r, float(yaw)))
     xp = out[12 * n :]
-    xp[P] = x[P] + R @ c
-    xp[V] = x[V] + R @ np.cross(w, c)
+    xp[P], xp[V], _, _ = measure_quadrotor(x, -team.com_offset, 0.0)
     xp[Q] = x[Q] / np.linalg.norm(x[Q])
-    xp[W] = w
+    xp[W] = x[W]
     return out
