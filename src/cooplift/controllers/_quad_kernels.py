@@ -24,6 +24,7 @@ from numba import njit
 from cooplift import _kernelcache
 from cooplift.allocation import _kernels as AK
 from cooplift.controllers import _rosmc_kernels as SK
+from cooplift.controllers import _sdre_kernels as GK
 from cooplift.plants import _quad_kernels as PK
 from cooplift.riccati import kernels as RK
 
@@ -200,18 +201,7 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     for j in range(6):
         er[j] = z[j] - xrd[j]
     er[4] = _wrap(er[4])
-    for a in range(3):
-        for c in range(6):
-            accv = 0.0
-            for k in range(6):
-                accv += Bl[k, a] * P[k, c]
-            BtP[a, c] = accv
-    for a in range(3):
-        for c in range(6):
-            accv = 0.0
-            for k in range(3):
-                accv += Rrinv[a, k] * BtP[k, c]
-            Kr[a, c] = accv
+    GK.sdre_gain(P, Bl, Rrinv, BtP, Kr)
     _subsystem_input(Al, Bp, Kr, xrd, xrdd, er, w6, tau)
     if rosmc:
         for a in range(6):

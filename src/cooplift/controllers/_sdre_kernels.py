@@ -48,6 +48,26 @@ def sdre_feedback(P, B, Rinv, e, xs, tmp, u):
 
 
 @njit(cache=True, inline="always")
+def sdre_gain(P, B, Rinv, BtP, K):
+    """The SDRE gain ``K = R^-1 (B' P)`` (m, n) of the step's Riccati solution ``P`` (n, n);
+    ``BtP`` (m, n) receives ``B' P``."""
+    n = B.shape[0]
+    m = B.shape[1]
+    for a in range(m):
+        for c in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += B[k, a] * P[k, c]
+            BtP[a, c] = acc
+    for a in range(m):
+        for c in range(n):
+            acc = 0.0
+            for k in range(m):
+                acc += Rinv[a, k] * BtP[k, c]
+            K[a, c] = acc
+
+
+@njit(cache=True, inline="always")
 def arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, out):
     """``u_add = G(q) [+ b_nv(qd)] [+ D qdd_r + (C + diag b_v) qd_r]`` into ``out`` (3,).
 
