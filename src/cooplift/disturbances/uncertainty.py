@@ -23,21 +23,34 @@ if TYPE_CHECKING:  # annotations only: an arm scenario does not import the flyin
     from cooplift.plants.quad_team import TeamParams
     from cooplift.plants.quadrotor import QuadrotorParams
 
-__all__ = ["PAPER_B_GAMMA0", "draw_gamma", "perturb_arm", "perturb_quadrotor", "perturb_team"]
+__all__ = [
+    "PAPER_B_GAMMA0",
+    "check_gamma0",
+    "draw_gamma",
+    "perturb_arm",
+    "perturb_quadrotor",
+    "perturb_team",
+]
 
 #: Paper B's bounds on the relative errors of (l1, l2, l3, m1, m2, m3) (SPEC §9).
 PAPER_B_GAMMA0 = (0.3, 0.1, 0.05, 0.5, 0.3, 0.2)
 
 
-def draw_gamma(gamma0: Sequence[float], rng: np.random.Generator) -> np.ndarray:
-    """``gamma = diag(rand(6)) gamma0``: each relative error uniform on ``[0, gamma0_i)``."""
+def check_gamma0(gamma0: Sequence[float]) -> np.ndarray:
+    """Paper B's error bounds ``gamma0`` as an array of 6 non-negative finite numbers,
+    or a :class:`ConfigError` naming ``uncertainty.gamma0``."""
     g0 = np.asarray(gamma0, dtype=float)
     if g0.shape != (6,):
         raise ConfigError("uncertainty.gamma0", "6 numbers (l1, l2, l3, m1, m2, m3)", g0.shape)
     for i, v in enumerate(g0):
         if not np.isfinite(v) or v < 0:
             raise ConfigError(f"uncertainty.gamma0[{i}]", "a non-negative finite number", float(v))
-    return rng.random(6) * g0
+    return g0
+
+
+def draw_gamma(gamma0: Sequence[float], rng: np.random.Generator) -> np.ndarray:
+    """``gamma = diag(rand(6)) gamma0``: each relative error uniform on ``[0, gamma0_i)``."""
+    return rng.random(6) * check_gamma0(gamma0)
 
 
 def perturb_arm(params: ArmParams, gamma: Sequence[float]) -> ArmParams:
@@ -46,14 +59,29 @@ def perturb_arm(params: ArmParams, gamma: Sequence[float]) -> ArmParams:
     return params.scaled(1.0 + g[:3], 1.0 + g[3:])
 
 
-def _check(fr: float, field: str) -> float:
-    if not (0.0 <= fr < 1.0):
-        raise ConfigError(field, "a relative error in [0, 1)", fr)
-    return float(fr)
+def _half_widths(mass: float, inertia: float, drag: float) -> tuple[float, float, float]:
+    """The relative half-widths, each checked to lie in ``[0, 1)``."""
+    out = []
+    for fr, name in ((mass, "mass"), (inertia, "inertia"), (drag, "drag")):
+        if not (0.0 <= fr < 1.0):
+            raise ConfigError(f"uncertainty.{name}", "a relative error in [0, 1)", fr)
+        out.append(float(fr))
+    return out[0], out[1], out[2]
 
 
-def _factor(rng: np.random.Generator, fr: float, size: int | None = None) -> np.ndarray | float:
-    return 1.0 + rng.uniform(-fr, fr, size=size) if fr > 0 else (np.ones(size) if size else 1.0)
+def _scaled(params, rng: np.random.Generator, widths: Sequence[tuple[str, float]]):
+    """A copy of the dataclass ``params`` with each named field multiplied by
+    ``1 + U(-w, w)`` (one draw per entry of a tuple field; no draw where ``w = 0``), the
+    fields drawn in the order given."""
+    changes = {}
+    for name, fr in widths:
+        value = getattr(params, name)
+        if isinstance(value, tuple):
+            f = 1.0 + rng.uniform(-fr, fr, size=len(value)) if fr > 0 else np.ones(len(value))
+            changes[name] = tuple(float(v) for v in np.asarray(value) * f)
+        else:
+            changes[name] = value * (float(1.0 + rng.uniform(-fr, fr)) if fr > 0 else 1.0)
+    return dataclasses.replace(params, **changes)
 
 
 def perturb_quadrotor(
@@ -72,21 +100,10 @@ def perturb_quadrotor(
         Relative half-widths for the mass, the three moments of inertia and the
         six drag coefficients K_fa, K_ft (SPEC §4 default: 25 % on drag).
     """
-    mass, inertia, drag = (
-        _check(v, f"uncertainty.{n}")
-        for v, n in ((mass, "mass"), (inertia, "inertia"), (drag, "drag"))
-    )
-    fm = float(_factor(rng, mass))
-    fi = _factor(rng, inertia, 3)
-    fa = _factor(rng, drag, 3)
-    ft = _factor(rng, drag, 3)
-    return dataclasses.replace(
-        params,
-        mass=params.mass * fm,
-        inertia=tuple(float(v) for v in np.asarray(params.inertia) * fi),
-        angular_drag=tuple(float(v) for v in np.asarray(params.angular_drag) * fa),
-        translational_drag=tuple(float(v) for v in np.asarray(params.translational_drag) * ft),
-    )
+    mass, inertia, drag = _half_widths(mass, inertia, drag)
+    widths = (("mass", mass), ("inertia", inertia), ("angular_drag", drag),
+              ("translational_drag", drag))  # fmt: skip
+    return _scaled(params, rng, widths)
 
 
 def perturb_team(
@@ -97,18 +114,13 @@ def perturb_team(
     inertia: float = 0.0,
     drag: float = 0.25,
 ) -> TeamParams:
-    """A perturbed copy of a team: every quadrotor and the payload drawn independently."""
+    """A perturbed copy of a team: every quadrotor (:func:`perturb_quadrotor`) and then
+    the payload (mass, inertia, translational drag) drawn independently."""
+    mass, inertia, drag = _half_widths(mass, inertia, drag)
     quads = tuple(
         perturb_quadrotor(q, rng, mass=mass, inertia=inertia, drag=drag) for q in params.quadrotors
     )
-    pl = params.payload
-    fm = float(_factor(rng, _check(mass, "uncertainty.mass")))
-    fi = _factor(rng, inertia, 3)
-    ft = _factor(rng, drag, 3)
-    payload = dataclasses.replace(
-        pl,
-        mass=pl.mass * fm,
-        inertia=tuple(float(v) for v in np.asarray(pl.inertia) * fi),
-        translational_drag=tuple(float(v) for v in np.asarray(pl.translational_drag) * ft),
+    widths = (("mass", mass), ("inertia", inertia), ("translational_drag", drag))
+    return dataclasses.replace(
+        params, quadrotors=quads, payload=_scaled(params.payload, rng, widths)
     )
-    return dataclasses.replace(params, quadrotors=quads, payload=payload)
