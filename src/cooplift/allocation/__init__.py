@@ -1,20 +1,10 @@
 """Wrench allocation for a rigidly grasped team (SPEC §2): weighted Moore–Penrose,
-its closed form for symmetric layouts, rotor speeds and the clipping report."""
+its closed form for symmetric layouts, rotor speeds and the clipping report.
 
-from cooplift.allocation.moore_penrose import (
-    Allocator,
-    ClipReport,
-    allocation_matrix,
-    clip_report,
-    closed_form_allocation,
-    weighted_pinv_allocation,
-)
+The names are those of :mod:`cooplift.allocation.moore_penrose` (its ``__all__``)."""
 
-__all__ = [
-    "Allocator",
-    "ClipReport",
-    "allocation_matrix",
-    "clip_report",
-    "closed_form_allocation",
-    "weighted_pinv_allocation",
-]
+from cooplift.allocation import moore_penrose
+from cooplift.allocation.moore_penrose import *  # noqa: F403
+
+__all__: list[str] = []
+__all__ += moore_penrose.__all__
