@@ -12,6 +12,7 @@ whose field is the path in the file, e.g. ``arm.lengths[2]``.
 
 from __future__ import annotations
 
+import collections
 import copy
 import dataclasses
 import enum
@@ -418,32 +419,30 @@ def format_loc(loc: Sequence[Any]) -> str:
     return out or "(document)"
 
 
+#: What a pydantic error type expects, as a template over the error's ``ctx``.
+_EXPECTED = {
+    "extra_forbidden": "a known key (check the spelling; `cooplift schema` lists them)",
+    "missing": "a value (this key is required)",
+    "finite_number": "a finite number",
+    "greater_than": "a number > {gt}",
+    "greater_than_equal": "a number >= {ge}",
+    "less_than_equal": "a number <= {le}",
+    "less_than": "a number < {lt}",
+    "too_short": "a list of at least {min_length} items",
+    "too_long": "a list of at most {max_length} items",
+    "model_type": "a table of keys",
+    "dict_type": "a table of keys",
+    "model_attributes_type": "a table of keys",
+    "list_type": "a list",
+}
+
+
 def _explain(err: Mapping[str, Any]) -> str:
     typ = err.get("type", "")
     msg = str(err.get("msg", "invalid value"))
     ctx = err.get("ctx") or {}
-    if typ == "extra_forbidden":
-        return "a known key (check the spelling; `cooplift schema` lists them)"
-    if typ == "missing":
-        return "a value (this key is required)"
-    if typ in ("finite_number",):
-        return "a finite number"
-    if typ == "greater_than":
-        return f"a number > {ctx.get('gt')}"
-    if typ == "greater_than_equal":
-        return f"a number >= {ctx.get('ge')}"
-    if typ == "less_than_equal":
-        return f"a number <= {ctx.get('le')}"
-    if typ == "less_than":
-        return f"a number < {ctx.get('lt')}"
-    if typ == "too_short":
-        return f"a list of at least {ctx.get('min_length')} items"
-    if typ == "too_long":
-        return f"a list of at most {ctx.get('max_length')} items"
-    if typ in ("model_type", "dict_type", "model_attributes_type"):
-        return "a table of keys"
-    if typ in ("list_type",):
-        return "a list"
+    if typ in _EXPECTED:
+        return _EXPECTED[typ].format_map(collections.defaultdict(lambda: None, ctx))
     if typ == "literal_error":
         return msg.replace("Input should be ", "")
     if typ == "value_error":
