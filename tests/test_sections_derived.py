@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 
+from cooplift.capacity.constraints import Requirements
 from cooplift.controllers.quad_sdre import SensorNoise
 from cooplift.controllers.rosmc import SlidingParams
 from cooplift.errors import ConfigError
@@ -15,7 +16,7 @@ from cooplift.plants.quad_mission import GroundContact
 from cooplift.plants.quad_team import Payload
 from cooplift.plants.quadrotor import PRESETS, QuadrotorParams
 from cooplift.scenarios import parse_scenario
-from cooplift.scenarios.base import SimSection
+from cooplift.scenarios.base import RequirementsSection, SimSection
 from cooplift.scenarios.derive import ParamsSection, field_docs, section_of
 from cooplift.scenarios.dual_arm import ObjectSection
 from cooplift.scenarios.quad_mission import GroundSection
@@ -38,7 +39,11 @@ DERIVED = {
     PayloadSection: (Payload, {"inertia"}),  # computed from the shape
     QuadrotorSection: (QuadrotorParams, {"rotor_inertia", "gravity"}),
     SimSection: (SimSettings, set()),
+    RequirementsSection: (Requirements, {"envelope"}),  # from the kind
 }
+
+#: section -> its fields that default to "not given" (the kind's default)
+KIND_DEFAULTS = {QuadrotorSection: "all", RequirementsSection: {"error_bound", "ground_z"}}
 
 
 def _init_fields(cls):
@@ -57,7 +62,8 @@ def test_every_parameter_is_a_key_with_its_default_and_doc(section):
         assert f.name in section.derived, f.name
         info = fields[f.name]
         assert info.description and info.description.startswith(docs[f.name]), f.name
-        if section is QuadrotorSection:  # overrides of a preset: not given by default
+        not_given = KIND_DEFAULTS.get(section, set())
+        if not_given == "all" or f.name in not_given:  # the preset's or the kind's value
             assert info.default is None
         elif f.default is not dataclasses.MISSING:
             want = list(f.default) if isinstance(f.default, tuple) else f.default
@@ -84,6 +90,17 @@ def test_quadrotor_overrides_fall_back_to_the_preset():
     )
 
 
+def test_requirements_fill_the_kind_defaults_and_keep_the_given_values():
+    arm = RequirementsSection().resolve("single_arm")
+    assert arm == Requirements(error_bound=0.04, envelope="torque_envelope")
+    quad = RequirementsSection().resolve("quad_team", ground_z=0.0)
+    assert quad == Requirements(error_bound=0.1, envelope="rotor_envelope", ground_z=0.0)
+    given = RequirementsSection(error_bound=0.2, ground_z=-1.0, workspace_margin=3.0)
+    assert given.resolve("quad_team", ground_z=0.0) == Requirements(
+        error_bound=0.2, envelope="rotor_envelope", ground_z=-1.0, workspace_margin=3.0
+    )
+
+
 @pytest.mark.parametrize(
     ("doc", "message"),
     [
@@ -93,6 +110,11 @@ def test_quadrotor_overrides_fall_back_to_the_preset():
         ({"arm": {"gravity": -9.81}}, "arm.gravity: expected a number >= 0.0, got -9.81"),
         ({"arm": {"stall": 1.0}}, "arm.stall: expected a known key"),
         ({"sim": {"t_final": 4000.0}}, "sim.t_final: expected a number <= 3600.0, got 4000.0"),
+        (
+            {"requirements": {"error_bound": 0.0}},
+            "requirements.error_bound: expected a number > 0.0, got 0.0",
+        ),
+        ({"requirements": {"envelope": "x"}}, "requirements.envelope: expected a known key"),
     ],
 )
 def test_a_bad_value_is_one_line_naming_the_key(doc, message):
@@ -178,3 +200,14 @@ def test_section_of_refuses_what_it_cannot_derive():
         section_of(_Numpy, exclude=("nope",))
     with pytest.raises(TypeError, match="not a derived field"):
         section_of(_Numpy, exclude=("a",), bounds={"a": {"gt": 0}})
+    with pytest.raises(TypeError, match="'c' is not a derived field"):
+        section_of(_Numpy, optional={"c": "Default: none."})
+
+
+def test_section_of_with_some_fields_not_given_by_default():
+    section = section_of(_Numpy, optional={"b": "Default: twice a."})
+    assert section.model_fields["a"].is_required()
+    assert section.model_fields["b"].default is None
+    assert section.model_fields["b"].description.endswith("[m]. Default: twice a.")
+    assert section.model_fields["n"].default == 3
+    assert section(a=1.0).values() == {"a": 1.0, "b": None, "n": 3}

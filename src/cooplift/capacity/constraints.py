@@ -292,27 +292,32 @@ class Requirements:
     """What a run must achieve: the one definition of *pass* for runs, sweeps and DLCC.
 
     Built from a scenario's ``[requirements]`` section with the defaults of its
-    kind resolved (:meth:`cooplift.scenarios.base.RequirementsSection.resolve`).
+    kind resolved (:meth:`cooplift.scenarios.base.RequirementsSection.resolve`),
+    whose keys, defaults and descriptions are these fields.  From Python,
+    ``workspace_margin = inf`` switches the workspace check off and
+    ``ground_z = None`` means no ground.
 
     Attributes
     ----------
     error_bound
         E_max [m]: the task error norm of every task group stays at or below it (C2).
     error_after
-        C2 applies from this time on [s] (0: the whole run).
+        Apply E_max from this time on [s] (0: the whole run).
     actuator_envelope
         Every commanded input stays inside its actuator envelope (C1).
     envelope
         Name prefix of C1 (``"torque_envelope"``, ``"rotor_envelope"``).
-    workspace_margin, workspace_min
-        The workspace is the bounding box of the task reference and the task's
-        start, widened on every side by ``workspace_margin`` times the larger of
-        its diagonal and ``workspace_min`` [m]; leaving it ends the run as
-        ``diverged``.
-        ``workspace_margin = inf`` switches the check off.
-    ground_z, ground_tolerance
-        A task height (``z``) more than ``ground_tolerance`` below ``ground_z``
-        [m] ends the run as ``ground_contact``; ``ground_z = None``: no ground.
+    workspace_margin
+        Workspace: the bounding box of the reference and the start, widened on
+        every side by this times its diagonal (at least workspace_min); leaving
+        it ends the run as diverged.
+    workspace_min
+        Smallest size used for the workspace margin [m].
+    ground_z
+        Ground height [m]: a task height (z) more than ground_tolerance below it
+        ends the run as ground_contact.
+    ground_tolerance
+        Depth below ground_z that counts as ground contact [m].
     """
 
     error_bound: float

@@ -28,6 +28,7 @@ from typing import Any, ClassVar, Literal, Self
 import numpy as np
 from pydantic import BaseModel, Field, ValidationError
 
+from cooplift.capacity.constraints import Requirements, default_error_bound
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
 from cooplift.scenarios._strict import Strict
@@ -87,60 +88,47 @@ class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
         return SimSettings(**{**self.values(), "log_every": 1})
 
 
-class RequirementsSection(Strict):
+#: Ranges of the ``[requirements]`` values.
+REQUIREMENT_BOUNDS: dict[str, dict[str, float]] = {
+    "error_bound": {"gt": 0}, "error_after": {"ge": 0}, "workspace_margin": {"ge": 0},
+    "workspace_min": {"gt": 0}, "ground_tolerance": {"ge": 0},
+}  # fmt: skip
+
+
+class RequirementsSection(
+    section_of(
+        Requirements,
+        exclude=("envelope",),
+        bounds=REQUIREMENT_BOUNDS,
+        optional={
+            "error_bound": "Default: 0.04 (arms) or 0.1 (quadrotor teams).",
+            "ground_z": "Default: 0 for quad_team, none for arms.",
+        },
+    )
+):
     """``[requirements]``: what a run must achieve to *pass* (its verdict).
 
     The same definition decides ``cooplift run``'s verdict (``--check``), a
     sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
-    Defaults per kind: E_max = 0.04 m for arms, 0.1 m for quadrotor teams
-    (SPEC §8), over the whole run; commanded inputs inside their actuator
-    envelopes; the workspace is the bounding box of the task reference and the
-    start, widened by its diagonal (at least 1 m) on every side; quadrotor
-    teams have the ground at z = 0.
+    Every key, default and description is a field of
+    :class:`~cooplift.capacity.constraints.Requirements`; the envelope follows
+    from the kind.  Defaults per kind: E_max = 0.04 m for arms, 0.1 m for
+    quadrotor teams (SPEC §8), over the whole run; commanded inputs inside their
+    actuator envelopes; the workspace is the bounding box of the task reference
+    and the start, widened by its diagonal (at least 1 m) on every side;
+    quadrotor teams have the ground at z = 0.
     """
 
-    error_bound: float | None = Field(
-        None, gt=0, description="E_max [m]; default 0.04 (arms) or 0.1 (quadrotor teams)."
-    )
-    error_after: float = Field(
-        0.0, ge=0, description="Apply E_max from this time on [s] (0: the whole run)."
-    )
-    actuator_envelope: bool = Field(
-        True, description="Every commanded input stays inside its actuator envelope."
-    )
-    workspace_margin: float = Field(
-        1.0,
-        ge=0,
-        description="Workspace: the bounding box of the reference and the start, widened on "
-        "every side by this times its diagonal (at least workspace_min); leaving it ends the "
-        "run as diverged.",
-    )
-    workspace_min: float = Field(
-        1.0, gt=0, description="Smallest size used for the workspace margin [m]."
-    )
-    ground_z: float | None = Field(
-        None, description="Ground height [m]; default 0 for quad_team, none for arms."
-    )
-    ground_tolerance: float = Field(
-        0.05, ge=0, description="Depth below ground_z that counts as ground contact [m]."
-    )
-
-    def resolve(self, kind: str, *, ground_z: float | None = None):
+    def resolve(self, kind: str, *, ground_z: float | None = None) -> Requirements:
         """The :class:`~cooplift.capacity.constraints.Requirements` with kind defaults filled."""
-        from cooplift.capacity.constraints import Requirements, default_error_bound
         from cooplift.capacity.scenario import envelope_kind
 
-        return Requirements(
-            error_bound=self.error_bound if self.error_bound is not None
-            else default_error_bound(kind),
-            error_after=self.error_after,
-            actuator_envelope=self.actuator_envelope,
-            envelope=envelope_kind(kind),
-            workspace_margin=self.workspace_margin,
-            workspace_min=self.workspace_min,
-            ground_z=self.ground_z if self.ground_z is not None else ground_z,
-            ground_tolerance=self.ground_tolerance,
-        )  # fmt: skip
+        values = self.values()
+        if values["error_bound"] is None:
+            values["error_bound"] = default_error_bound(kind)
+        if values["ground_z"] is None:
+            values["ground_z"] = ground_z
+        return Requirements(**values, envelope=envelope_kind(kind))
 
 
 @dataclass

@@ -107,7 +107,7 @@ def section_of(
     exclude: tuple[str, ...] = (),
     only: tuple[str, ...] | None = None,
     bounds: Mapping[str, Mapping[str, float]] | None = None,
-    optional: bool = False,
+    optional: bool | Mapping[str, str] = False,
     optional_doc: str = "",
 ) -> type[ParamsSection]:
     """A :class:`ParamsSection` base whose fields are ``cls``'s init fields.
@@ -122,9 +122,10 @@ def section_of(
         Per field, the pydantic constraints of a value (``gt``, ``ge``, ``lt``,
         ``le``); for a tuple field they apply to every element.
     optional
-        Every field defaults to ``None`` ("not given": the section's own rule
+        True: every field defaults to ``None`` ("not given": the section's own rule
         supplies the value, e.g. a preset), and ``optional_doc`` is appended to
-        each description.
+        each description.  A mapping ``{field: doc}``: only those fields, each
+        with its own ``doc`` of what "not given" means.
 
     Subclass the result to add the section's docstring, validators and methods.
     """
@@ -140,11 +141,12 @@ def section_of(
             raise TypeError(f"{cls.__name__}.{f.name}: unknown bounds {sorted(unknown)}")
         ann = _annotation(hints[f.name], dict(bounds.get(f.name, {})), f"{cls.__name__}.{f.name}")
         doc = docs.get(f.name, "")
-        if optional:
+        if optional is True or (isinstance(optional, Mapping) and f.name in optional):
             default: Any = None
             if not _allows_none(hints[f.name]):
                 ann = ann | None
-            doc = f"{doc} {optional_doc}".strip()
+            note = optional_doc if optional is True else optional[f.name]
+            doc = f"{doc} {note}".strip()
         elif f.default is not dataclasses.MISSING:
             default = list(f.default) if isinstance(f.default, tuple) else f.default
         elif f.default_factory is not dataclasses.MISSING:
@@ -155,9 +157,9 @@ def section_of(
     for name in [*exclude, *(only or ())]:
         if name not in {f.name for f in dataclasses.fields(cls)}:
             raise TypeError(f"{cls.__name__} has no field {name!r}")
-    for name in bounds:
+    for name in [*bounds, *(optional if isinstance(optional, Mapping) else ())]:
         if name not in fields:
-            raise TypeError(f"bounds for {name!r}, which is not a derived field of {cls.__name__}")
+            raise TypeError(f"{name!r} is not a derived field of {cls.__name__}")
     model = create_model(f"{cls.__name__}Fields", __base__=ParamsSection, **fields)
     model.source = cls
     model.derived = tuple(fields)
