@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from cooplift.capacity.constraints import Requirements
-from cooplift.controllers.quad_sdre import SensorNoise
+from cooplift.controllers.quad_sdre import SDREWeights, SensorNoise
 from cooplift.controllers.rosmc import SlidingParams
 from cooplift.errors import ConfigError
 from cooplift.plants.arm import ArmParams
@@ -21,6 +21,7 @@ from cooplift.scenarios.derive import ParamsSection, field_docs, section_of
 from cooplift.scenarios.dual_arm import ObjectSection
 from cooplift.scenarios.quad_mission import GroundSection
 from cooplift.scenarios.quad_team import (
+    ControllerSection,
     NoiseSection,
     PayloadSection,
     QuadrotorSection,
@@ -40,6 +41,7 @@ DERIVED = {
     QuadrotorSection: (QuadrotorParams, {"rotor_inertia", "gravity"}),
     SimSection: (SimSettings, set()),
     RequirementsSection: (Requirements, {"envelope"}),  # from the kind
+    ControllerSection: (SDREWeights, {"q_p"}),  # the bandwidths (q_p only scales P)
 }
 
 #: section -> its fields that default to "not given" (the kind's default)

@@ -229,8 +229,17 @@ class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_
     """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
 
 
-class ControllerSection(ComponentSection):
+#: The SPEC §4 weight-rule bandwidths a scenario sets (``q_p`` only scales P).
+BANDWIDTHS = ("attitude_bandwidth", "position_bandwidth", "yaw_bandwidth")
+
+
+class ControllerSection(
+    section_of(SDREWeights, only=BANDWIDTHS, bounds={k: {"gt": 0} for k in BANDWIDTHS}),
+    ComponentSection,
+):
     """``[controller]``: rosmc (default), sdre (nominal) or lqr (centralised, hover gains).
+
+    The bandwidths are fields of :class:`~cooplift.controllers.quad_sdre.SDREWeights`.
 
     ``type`` may also name a plugin controller of the whole team (carry mode;
     ``"package.module:factory"`` or a name in the ``cooplift.controllers``
@@ -247,11 +256,6 @@ class ControllerSection(ComponentSection):
         "rosmc",
         description="Controller: rosmc, sdre, lqr, or a plugin ('package.module:factory' or "
         "a name registered in the cooplift.controllers entry-point group; carry mode).",
-    )
-    attitude_bandwidth: float = Field(8.0, gt=0, description="Attitude w_n [rad/s] (SPEC §4).")
-    position_bandwidth: float = Field(2.0, gt=0, description="Position w_n [rad/s] (SPEC §4).")
-    yaw_bandwidth: float | None = Field(
-        None, gt=0, description="Yaw w_n [rad/s]; default attitude_bandwidth."
     )
     attitude_rate_feedforward: bool = Field(
         False, description="Use filtered differences of the desired roll/pitch as desired rates."
@@ -402,10 +406,7 @@ class Scenario(ScenarioBase):
         )
 
     def _weights(self) -> SDREWeights:
-        c = self.controller
-        return SDREWeights(
-            c.attitude_bandwidth, c.position_bandwidth, yaw_bandwidth=c.yaw_bandwidth
-        )
+        return self.controller.build()
 
     def _law_factory(self, model: EulerModel):
         c = self.controller
