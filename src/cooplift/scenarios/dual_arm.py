@@ -47,6 +47,7 @@ from cooplift.scenarios.sections import (
     NonNeg3,
     Pos3,
     PosFloat,
+    Saturation,
     UncertaintySection,
     Vec2,
 )
@@ -219,7 +220,7 @@ class Scenario(ScenarioBase):
     path: LinePath = LinePath()
     controller: DualArmController = DualArmController()
     uncertainty: DualArmUncertainty = DualArmUncertainty()
-    saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
+    saturation: Saturation = True
 
     controller_types = ("robust_sdre", "sdre", "miss")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}

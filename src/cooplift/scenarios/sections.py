@@ -19,6 +19,7 @@ __all__ = [
     "ComponentSection",
     "LinePath",
     "Pos3",
+    "Saturation",
     "UncertaintySection",
 ]
 
@@ -27,6 +28,8 @@ NonNeg = Annotated[float, Field(ge=0)]
 Pos3 = Annotated[list[PosFloat], Field(min_length=3, max_length=3)]
 NonNeg3 = Annotated[list[NonNeg], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+#: The arm kinds' top-level ``saturation`` key (default True).
+Saturation = Annotated[bool, Field(description="Apply the motor torque-speed envelope.")]
 
 
 #: Ranges of the ``[arm]`` values (every element of a list).

@@ -19,6 +19,7 @@ from cooplift.scenarios.sections import (
     ArmWeights,
     ComponentSection,
     LinePath,
+    Saturation,
     UncertaintySection,
 )
 from cooplift.trajectories.planar import ArmJointReference
@@ -114,7 +115,7 @@ class Scenario(ScenarioBase):
     trajectory: TrajectoryChoice = TrajectoryChoice()
     disturbance: DisturbanceChoice = DisturbanceChoice()
     uncertainty: UncertaintySection = UncertaintySection()
-    saturation: bool = Field(True, description="Apply the motor torque-speed envelope.")
+    saturation: Saturation = True
     initial_offset: list[float] = Field(
         [0.0, 0.0, 0.0],
         min_length=3,
