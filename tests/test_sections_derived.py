@@ -9,6 +9,7 @@ import pytest
 from cooplift.capacity.constraints import Requirements
 from cooplift.controllers.quad_sdre import SDREWeights, SensorNoise
 from cooplift.controllers.rosmc import SlidingParams
+from cooplift.disturbances.uncertainty import QuadUncertainty
 from cooplift.errors import ConfigError
 from cooplift.plants.arm import ArmParams
 from cooplift.plants.dual_arm import ObjectParams
@@ -27,6 +28,7 @@ from cooplift.scenarios.quad_team import (
     QuadrotorSection,
     SlidingSection,
 )
+from cooplift.scenarios.quad_team import UncertaintySection as QuadUncertaintySection
 from cooplift.scenarios.sections import ArmSection
 from cooplift.sim import SimSettings
 
@@ -42,6 +44,7 @@ DERIVED = {
     SimSection: (SimSettings, set()),
     RequirementsSection: (Requirements, {"envelope"}),  # from the kind
     ControllerSection: (SDREWeights, {"q_p"}),  # the bandwidths (q_p only scales P)
+    QuadUncertaintySection: (QuadUncertainty, set()),
 }
 
 #: section -> its fields that default to "not given" (the kind's default)
@@ -75,7 +78,7 @@ def test_every_parameter_is_a_key_with_its_default_and_doc(section):
 @pytest.mark.parametrize(
     ("section", "required"),
     [(ArmSection, {}), (ObjectSection, {}), (GroundSection, {}), (SlidingSection, {}),
-     (NoiseSection, {}), (SimSection, {"t_final": 2.0})],
+     (NoiseSection, {}), (SimSection, {"t_final": 2.0}), (QuadUncertaintySection, {})],
     ids=lambda s: getattr(s, "__name__", ""),
 )  # fmt: skip
 def test_the_default_section_builds_the_default_dataclass(section, required):

@@ -25,6 +25,8 @@ if TYPE_CHECKING:  # annotations only: an arm scenario does not import the flyin
 
 __all__ = [
     "PAPER_B_GAMMA0",
+    "QUAD_UNCERTAINTY",
+    "QuadUncertainty",
     "check_gamma0",
     "draw_gamma",
     "perturb_arm",
@@ -59,14 +61,27 @@ def perturb_arm(params: ArmParams, gamma: Sequence[float]) -> ArmParams:
     return params.scaled(1.0 + g[:3], 1.0 + g[3:])
 
 
-def _half_widths(mass: float, inertia: float, drag: float) -> tuple[float, float, float]:
-    """The relative half-widths, each checked to lie in ``[0, 1)``."""
-    out = []
-    for fr, name in ((mass, "mass"), (inertia, "inertia"), (drag, "drag")):
-        if not (0.0 <= fr < 1.0):
-            raise ConfigError(f"uncertainty.{name}", "a relative error in [0, 1)", fr)
-        out.append(float(fr))
-    return out[0], out[1], out[2]
+@dataclasses.dataclass(frozen=True)
+class QuadUncertainty:
+    """Relative half-widths of a quadrotor team's uniform parametric errors (plant only):
+    each parameter is multiplied by ``1 + U(-w, w)``, ``0 <= w < 1``."""
+
+    mass: float = 0.0
+    """Mass of each body."""
+    inertia: float = 0.0
+    """Moments of inertia of each body."""
+    drag: float = 0.25
+    """K_fa and K_ft (SPEC §4: 25 %)."""
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "inertia", "drag"):
+            fr = getattr(self, name)
+            if not (0.0 <= fr < 1.0):
+                raise ConfigError(f"uncertainty.{name}", "a relative error in [0, 1)", fr)
+
+
+#: The default half-widths (SPEC §4: 25 % on drag, exact mass and inertia).
+QUAD_UNCERTAINTY = QuadUncertainty()
 
 
 def _scaled(params, rng: np.random.Generator, widths: Sequence[tuple[str, float]]):
@@ -88,9 +103,9 @@ def perturb_quadrotor(
     params: QuadrotorParams,
     rng: np.random.Generator,
     *,
-    mass: float = 0.0,
-    inertia: float = 0.0,
-    drag: float = 0.25,
+    mass: float = QUAD_UNCERTAINTY.mass,
+    inertia: float = QUAD_UNCERTAINTY.inertia,
+    drag: float = QUAD_UNCERTAINTY.drag,
 ) -> QuadrotorParams:
     """A perturbed copy of one quadrotor's parameters.
 
@@ -98,9 +113,10 @@ def perturb_quadrotor(
     ----------
     mass, inertia, drag
         Relative half-widths for the mass, the three moments of inertia and the
-        six drag coefficients K_fa, K_ft (SPEC §4 default: 25 % on drag).
+        six drag coefficients K_fa, K_ft (:class:`QuadUncertainty`; SPEC §4
+        default: 25 % on drag).
     """
-    mass, inertia, drag = _half_widths(mass, inertia, drag)
+    QuadUncertainty(mass, inertia, drag)  # the checks
     widths = (("mass", mass), ("inertia", inertia), ("angular_drag", drag),
               ("translational_drag", drag))  # fmt: skip
     return _scaled(params, rng, widths)
@@ -110,13 +126,13 @@ def perturb_team(
     params: TeamParams,
     rng: np.random.Generator,
     *,
-    mass: float = 0.0,
-    inertia: float = 0.0,
-    drag: float = 0.25,
+    mass: float = QUAD_UNCERTAINTY.mass,
+    inertia: float = QUAD_UNCERTAINTY.inertia,
+    drag: float = QUAD_UNCERTAINTY.drag,
 ) -> TeamParams:
     """A perturbed copy of a team: every quadrotor (:func:`perturb_quadrotor`) and then
     the payload (mass, inertia, translational drag) drawn independently."""
-    mass, inertia, drag = _half_widths(mass, inertia, drag)
+    QuadUncertainty(mass, inertia, drag)  # the checks
     quads = tuple(
         perturb_quadrotor(q, rng, mass=mass, inertia=inertia, drag=drag) for q in params.quadrotors
     )

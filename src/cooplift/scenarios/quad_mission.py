@@ -236,9 +236,7 @@ class _Setup:
         self.nominal = nominal = sc.team_params()
         rng = np.random.default_rng(sc.seed)
         unc = sc.uncertainty
-        self.true = true = perturb_team(
-            nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag
-        )
+        self.true = true = perturb_team(nominal, rng, **unc.values())
         self.wind = sc.wind.build(np.random.default_rng([sc.seed, 1]))
         self.ground = ground = ms.ground.build()
         h = sc.sim.dt_sim or dt

@@ -51,6 +51,7 @@ from cooplift.disturbances import (
     perturb_quadrotor,
     perturb_team,
 )
+from cooplift.disturbances.uncertainty import QuadUncertainty
 from cooplift.errors import ConfigError
 from cooplift.plants.quad_team import (
     Attachment,
@@ -314,12 +315,13 @@ class WindSection(Strict):
         return SumWind([base, dryden()]) if self.turbulence else base
 
 
-class UncertaintySection(Strict):
-    """``[uncertainty]``: relative half-widths of uniform parametric errors (plant only)."""
+class UncertaintySection(
+    section_of(QuadUncertainty, bounds={k: {"ge": 0, "lt": 1} for k in ("mass", "inertia", "drag")})
+):
+    """``[uncertainty]``: relative half-widths of uniform parametric errors (plant only).
 
-    mass: float = Field(0.0, ge=0, lt=1, description="Mass of each body.")
-    inertia: float = Field(0.0, ge=0, lt=1, description="Moments of inertia of each body.")
-    drag: float = Field(0.25, ge=0, lt=1, description="K_fa and K_ft (SPEC §4: 25 %).")
+    The keys are the fields of :class:`~cooplift.disturbances.uncertainty.QuadUncertainty`.
+    """
 
 
 class GraspSection(Strict):
@@ -468,7 +470,7 @@ class Scenario(ScenarioBase):
             from cooplift.scenarios.quad_mission import prepare_approach
 
             return prepare_approach(self)
-        true = perturb_team(nominal, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
+        true = perturb_team(nominal, rng, **unc.values())
         plant = QuadTeam(true)
         traj = self.trajectory.build()
         if self.controller.is_plugin:
@@ -509,10 +511,7 @@ class Scenario(ScenarioBase):
 
     def _prepare_grasp(self, nominal: TeamParams, rng, wind, meta) -> Prepared:
         unc = self.uncertainty
-        quads_true = tuple(
-            perturb_quadrotor(q, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
-            for q in nominal.quadrotors
-        )
+        quads_true = tuple(perturb_quadrotor(q, rng, **unc.values()) for q in nominal.quadrotors)
         plant = QuadSwarm(quads_true)
         base = np.asarray(self.grasp.payload_position, dtype=float)
         trajs, x0 = [], []
