@@ -1,7 +1,8 @@
 """Compiled kernel of the Moore–Penrose split and the rotor commands (SPEC §2).
 
 :class:`cooplift.allocation.moore_penrose.Allocator` and the quadrotor-team
-controller kernel call :func:`rotor_speeds`, so the formula exists once.
+controller kernel call :func:`rotor_speeds`, and the one-vehicle controller
+:func:`vehicle_speeds`, so the formula exists once.
 """
 
 from __future__ import annotations
@@ -34,6 +35,14 @@ def rotor_speeds(op, ginv, q, U, uq, out):
     """Quadrotor ``q``'s signed rotor speeds ``sign(w2) sqrt|w2|``, ``w2 = Gamma_q^-1 u_q``
     of the share ``u_q`` of the wrench ``U``, into ``out`` (4,); ``uq`` (4,) a workspace."""
     share(op, q, U, uq)
+    vehicle_speeds(ginv, q, uq, out)
+
+
+@njit(cache=True, inline="always")
+def vehicle_speeds(ginv, q, uq, out):
+    """Quadrotor ``q``'s signed rotor speeds ``sign(w2) sqrt|w2|``, ``w2 = Gamma_q^-1 u_q``,
+    for its own wrench ``u_q`` (4,) into ``out`` (4,): a request below zero becomes a
+    negative speed command that the actuator then clips (so the clipping is logged)."""
     speed_squares(ginv, q, uq, out)
     for a in range(4):
         w2 = out[a]

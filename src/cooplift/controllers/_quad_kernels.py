@@ -253,7 +253,7 @@ def team_omega_bar(op, ginv, U, uq, ws):
     total = 0.0
     for q in range(op.shape[0] // 4):
         AK.rotor_speeds(op, ginv, q, U, uq, ws)
-        total += ws[0] - ws[1] + ws[2] - ws[3]
+        total += PK.omega_bar(ws)
     return total
 
 

@@ -39,13 +39,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cooplift.allocation import _kernels as AK
 from cooplift.allocation.moore_penrose import Allocator
 from cooplift.controllers import _quad_kernels as CK
 from cooplift.controllers.sdre import RiccatiGainHold
 from cooplift.errors import ConfigError, RiccatiError
 from cooplift.plants import _quad_kernels as PK
 from cooplift.plants.quad_team import TeamParams, yaw_rotation
-from cooplift.plants.quadrotor import QuadrotorParams, signed_sqrt
+from cooplift.plants.quadrotor import QuadrotorParams
 from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = [
@@ -393,11 +394,13 @@ class QuadrotorController:
         self.law = law
         self.gamma_inv = np.linalg.inv(params.gamma)
         self.jr = params.rotor_inertia
+        self._ginv = self.gamma_inv[None]
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         U = self.law.wrench(t, state, reference)
-        w = signed_sqrt(self.gamma_inv @ U)
-        self.law.omega_bar = float(w[0] - w[1] + w[2] - w[3])
+        w = np.empty(4)
+        AK.vehicle_speeds(self._ginv, 0, np.ascontiguousarray(U, dtype=float), w)
+        self.law.omega_bar = float(PK.omega_bar(w))
         return w
 
     @property

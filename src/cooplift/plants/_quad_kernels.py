@@ -194,6 +194,13 @@ def euler_rates(phi, theta, w, out):
 
 # ------------------------------------------------ one quadrotor: the SPEC §1 Euler model
 @njit(cache=True, inline="always")
+def omega_bar(w):
+    """The gyroscopic speed ``w1 - w2 + w3 - w4`` of one vehicle's rotor speeds ``w`` (4,)
+    [rad/s] (rotors 1 and 3 spin about ``-z_b``, :mod:`cooplift.plants.quadrotor`)."""
+    return w[0] - w[1] + w[2] - w[3]
+
+
+@njit(cache=True, inline="always")
 def euler_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
     """SPEC §1 rotational dynamics in SDC form, ``d/dt xr = A_r(xr) xr + B_r tau``, of
     ``xr = [phi, dphi, theta, dtheta, psi, dpsi]`` into ``A`` (6, 6), ``B`` (6, 3).
@@ -248,7 +255,7 @@ def euler_derivative(x, om, wind, xd, mass, grav, inertia, ka, kt, jr, gamma, A,
         U1 += gamma[1, j] * o2
         U2 += gamma[2, j] * o2
         U3 += gamma[3, j] * o2
-    ob = om[0] - om[1] + om[2] - om[3]
+    ob = omega_bar(om)
     euler_sdc(x[0:6], inertia[0], inertia[1], inertia[2], ka[0], ka[1], ka[2], jr, ob, A, B)
     for i in range(6):
         acc = 0.0

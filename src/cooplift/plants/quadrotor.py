@@ -48,7 +48,6 @@ __all__ = [
     "motor_available_torque",
     "motor_torque",
     "rotor_mapping",
-    "signed_sqrt",
 ]
 
 # state indices (the one place the SPEC §1 vector is laid out)
@@ -228,12 +227,6 @@ def rotor_mapping(k_t: float, k_d: float, arm: float) -> FloatArray:
             [k_d, -k_d, k_d, -k_d],
         ]
     )
-
-
-def signed_sqrt(v: FloatArray) -> FloatArray:
-    """``sign(v) sqrt(|v|)``: a requested squared speed below zero becomes a negative
-    speed command that the actuator then clips (so the clipping is logged)."""
-    return np.sign(v) * np.sqrt(np.abs(v))
 
 
 def motor_torque(omega: FloatArray, omega_dot: FloatArray, params: QuadrotorParams) -> FloatArray:
