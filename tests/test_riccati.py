@@ -733,16 +733,59 @@ def test_kernel_residual_bound_is_the_cold_one():
     assert kernels.RESIDUAL_RTOL == care.RESIDUAL_RTOL
 
 
-def test_slicot_selector_orders_like_the_python_one():
+@pytest.mark.parametrize("N", [1, 2, 7, 16, 24])
+def test_compiled_schur_is_lapacks_sorted_dgees(N):
+    """The kernels' dgees + dtrsen (C entry points) give dgees's own sorted Schur form."""
     from scipy.linalg import lapack
 
-    from cooplift.riccati import care
+    from cooplift.riccati import _lapack, care
 
-    select = care._slicot_selector()
-    if select is None:
-        pytest.skip("slycot (the 'slicot' extra) is not installed")
-    H = np.random.default_rng(3).standard_normal((16, 16))
-    T1, s1, *_ = lapack.dgees(select, H, compute_v=1, sort_t=1)
-    T2, s2, *_ = lapack.dgees(care._select_lhp, H, compute_v=1, sort_t=1)
-    assert s1 == s2 == np.count_nonzero(np.linalg.eigvals(H).real < 0)
-    np.testing.assert_array_equal(T1, T2)
+    H = np.random.default_rng(N).standard_normal((N, N))
+    T, Z = np.asfortranarray(H.copy()), np.empty((N, N), order="F")
+    wr, wi = np.empty(N), np.empty(N)
+    nf, ni = _lapack.schur_work_size(N)
+    info, sdim = _lapack.schur_stable_first(
+        T, Z, wr, wi, np.empty(nf), np.empty(ni, np.int32), _lapack.addresses()
+    )
+    T2, s2, wr2, wi2, Z2, _, info2 = lapack.dgees(care._select_lhp, H, compute_v=1, sort_t=1)
+    assert info == info2 == 0
+    assert sdim == s2 == np.count_nonzero(np.linalg.eigvals(H).real < 0)
+    np.testing.assert_array_equal(T, T2)
+    np.testing.assert_array_equal(Z, Z2)
+    np.testing.assert_array_equal(wr, wr2)
+    np.testing.assert_array_equal(wi, wi2)
+    # and it is a Schur form: H = Z T Z', Z orthogonal, stable block first
+    np.testing.assert_allclose(Z @ T @ Z.T, H, atol=1e-12 * max(1.0, np.abs(H).max()))
+    np.testing.assert_allclose(Z.T @ Z, np.eye(N), atol=1e-13)
+    assert np.all(wr[:sdim] < 0) and np.all(wr[sdim:] >= 0)
+
+
+def test_compiled_cold_solve_caches_across_processes():
+    """The kernel that calls LAPACK through addresses is loaded from numba's cache.
+
+    The addresses are arguments, not constants in the compiled code, so a later
+    process finds an earlier one's cache entry (a kernel that refused to cache would
+    be compiled again by every process: misses in the second run).  The project's
+    own cache is used, so that the test costs a compile only on a fresh checkout.
+    """
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from cooplift.riccati import solve_care, kernels\n"
+        "P = solve_care(np.array([[1.0]]), np.array([[1.0]]), np.eye(1), np.eye(1))\n"
+        "assert abs(P[0, 0] - (1 + 2 ** 0.5)) < 1e-12\n"
+        "st = kernels.cold_solve.stats\n"
+        "print(sum(st.cache_hits.values()), sum(st.cache_misses.values()))\n"
+    )
+    env = dict(os.environ)
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        ).stdout.split()
+        for _ in range(2)
+    ]
+    assert runs[0] in (["0", "1"], ["1", "0"])  # compiled and saved, or loaded
+    assert runs[1] == ["1", "0"]  # loaded, not compiled again

@@ -583,151 +583,70 @@ def _plain(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> bool:
     )
 
 
-#: Independent blocks are solved separately only when each has at least this many
-#: states: below that, the fixed cost of one more Schur form (the LAPACK call and
-#: its set-up, about 10 us) outweighs the smaller Hamiltonian.
-SPLIT_MIN_STATES = 4
+#: Independent blocks are solved separately when each has at least this many
+#: states.  The blocks are split inside the compiled solve, where one more Schur
+#: form costs only its arithmetic (about 1 us for a 2-state block), so every
+#: split pays: two 6-state blocks take two 12×12 Schur forms instead of one
+#: 24×24 (about 4x less work).
+SPLIT_MIN_STATES = 1
 
 _COLD: tuple | None = None
 
 
 def _cold_kernels() -> tuple:
-    """The compiled pieces of the fast path (numba is imported on the first solve only)."""
+    """The compiled fast path and the LAPACK addresses it calls (numba imported here)."""
     global _COLD
     if _COLD is None:
-        from cooplift.riccati import kernels
+        from cooplift.riccati import _lapack, kernels
 
-        _COLD = (
-            kernels.cold_stage,
-            kernels.cold_work_size.py_func,  # a formula: no compiled call per solve
-            _slicot_selector() or _select_lhp,
-            _lapack().dgees,
-        )
+        _COLD = (kernels.cold_solve, _lapack.addresses())
     return _COLD
 
 
-def _slicot_selector():
-    """SLICOT's ``SB02MV`` (stable eigenvalue: ``wr < 0``) as a C callback, or ``None``.
-
-    Where slycot (the ``slicot`` extra) is installed, its library's ``sb02mv_``
-    is handed to ``dgees`` as a PyCapsule, which SciPy's f2py wrapper calls
-    directly instead of calling back into Python for every eigenvalue.  Only
-    the library is loaded (``ctypes``), not the slycot package.
-    """
-    import ctypes
-    import importlib.util
-
-    try:
-        spec = importlib.util.find_spec("slycot._wrapper")
-        if spec is None or spec.origin is None:
-            return None
-        addr = ctypes.cast(ctypes.CDLL(spec.origin).sb02mv_, ctypes.c_void_p).value
-        new = ctypes.pythonapi.PyCapsule_New
-        new.restype = ctypes.py_object
-        new.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p]
-        return new(addr, None, None)
-    except (ImportError, OSError, AttributeError, ValueError):
-        return None
+_FPAR: dict[float, np.ndarray] = {}
 
 
 def _solve_fast(
     A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float
 ) -> FloatArray | None:
-    """The Schur method with the checks in compiled kernels; ``None`` unless clean.
+    """The Schur method with its checks in one compiled call; ``None`` unless clean.
 
-    A problem whose data are block diagonal after a permutation of states and
-    inputs (:func:`~cooplift.riccati.kernels.cold_components`; every block with
-    states and inputs) is solved block by block: its stabilising solution is
-    the block-diagonal assembly of the blocks' (it is unique, and the assembly
-    is one), at a fraction of the cost of one Schur form of the whole
-    Hamiltonian (two 6-state blocks: two 12×12 Schur forms instead of one
-    24×24).
-
-    Each block (or the whole problem) is accepted as the careful path would
-    accept it: the Schur solution, or, when its residual is above
+    :func:`~cooplift.riccati.kernels.cold_solve`: the input checks, ``G = B R^-1 B'``,
+    the ordered real Schur form of the Hamiltonian (LAPACK ``dgees`` and
+    ``dtrsen`` called from the kernel, :mod:`cooplift.riccati._lapack`), the
+    solution from its stable subspace and, when its residual is above
     ``min(rtol, POLISH_RTOL)``, the careful path's Newton correction from the
-    same Schur form (computed in the kernel, kept when it lowers the
-    residual), with a residual at most ``rtol`` and the Lyapunov certificate,
-    or else the closed-loop eigenvalue check.  Anything else (bad input, axis
+    same Schur form, kept when it lowers the residual; a problem that is block
+    diagonal after a permutation of states and inputs is solved block by
+    block.  Each block (or the whole problem) is accepted as the careful path
+    would accept it: a residual at most ``rtol`` and a Lyapunov certificate
+    (``P > 0`` and ``Q + PGP - Res > 0``, or one from the Schur form), or else
+    the closed-loop eigenvalue check.  Anything else (bad input, axis
     eigenvalues, a non-graph subspace, no accurate solution) returns ``None``
-    and the whole problem goes to :func:`_solve_careful`.
+    and the whole problem goes to :func:`_solve_careful`, which raises the
+    typed errors.
     """
     if not (A.flags.c_contiguous and B.flags.c_contiguous):
         A, B = np.ascontiguousarray(A), np.ascontiguousarray(B)
     if not (Q.flags.c_contiguous and R.flags.c_contiguous):
         Q, R = np.ascontiguousarray(Q), np.ascontiguousarray(R)
-    return _solve_block(A, B, Q, R, rtol, SPLIT_MIN_STATES)
-
-
-def _solve_blocks(
-    A: FloatArray,
-    B: FloatArray,
-    Q: FloatArray,
-    R: FloatArray,
-    rtol: float,
-    lab: np.ndarray,
-    count: int,
-) -> FloatArray | None:
-    """Solve the independent blocks labelled ``lab`` (states, then inputs) and assemble P."""
-    from cooplift.riccati.kernels import cold_block_copy
-
+    solve, lp = _cold_kernels()
+    fpar = _FPAR.get(rtol)
+    if fpar is None:
+        fpar = np.array(
+            [SYMMETRY_RTOL, AXIS_RTOL, min(rtol, POLISH_RTOL), rtol, float(SPLIT_MIN_STATES)]
+        )
+        if len(_FPAR) < 16:
+            _FPAR[rtol] = fpar
     n = A.shape[0]
-    P = np.zeros((n, n))
-    ns_all = np.bincount(lab[:n], minlength=count)
-    mi_all = np.bincount(lab[n:][lab[n:] >= 0], minlength=count)
-    for c in range(count):
-        ns, mi = int(ns_all[c]), int(mi_all[c])
-        Ab, Qb = np.empty((ns, ns)), np.empty((ns, ns))
-        Bb, Rb = np.empty((ns, mi)), np.empty((mi, mi))
-        cold_block_copy(0, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, P)
-        Pb = _solve_block(Ab, Bb, Qb, Rb, rtol, 0)
-        if Pb is None:
-            return None
-        cold_block_copy(1, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
-    return P
-
-
-def _solve_block(
-    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, rtol: float, split: int
-) -> FloatArray | None:
-    """One problem through the compiled stages and one LAPACK ``dgees``.
-
-    ``split > 0``: independent blocks of at least that many states each are
-    solved one by one instead (:func:`_solve_blocks`).
-    """
-    n = A.shape[0]
-    m = B.shape[1]
-    stage, work_size, select, dgees = _cold_kernels()
-    w = np.empty(work_size(n, m))
-    H = np.empty((2 * n, 2 * n), order="F")
-    iw = np.empty(n + m, np.int64)
     P = np.empty((n, n))
-    fpar = np.array([SYMMETRY_RTOL, 1.0, 0.0, 0.0, 0.0, float(split)])
-    # (stage 1 is given arrays of the types of dgees's outputs, so that both
-    # stages run one compiled specialisation)
-    code, c2, scale = stage(1, A, B, Q, R, H, H, H, w, 0, P, w, iw, fpar)
-    if code < 0:
-        return _solve_blocks(A, B, Q, R, rtol, iw, int(-code))
-    if code != 0:
-        return None
-    T, sdim, wr, _, Z, _, info = dgees(select, H, compute_v=1, sort_t=1, overwrite_a=1)
-    if info != 0:
-        return None
-    fpar[1] = c2
-    fpar[2] = AXIS_RTOL * scale
-    fpar[3] = min(rtol, POLISH_RTOL)
-    fpar[4] = rtol
-    code, res, _ = stage(2, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar)
-    if code == 6:  # Newton polish and/or the Schur-form certificate needed
-        from cooplift.riccati.kernels import cold_refine
-
-        code, res = cold_refine(A, B, Z, T, res, fpar[3], rtol, P, w, iw)
+    code, res, scale = solve(A, B, Q, R, P, fpar, lp)
     if code == 0:
         return P
     if code == 5 and math.isfinite(res):
         # residual accepted but no certificate: the careful path's eigenvalue check
         with np.errstate(all="ignore"):
-            G = w[n * n : 2 * n * n].reshape(n, n)
+            G = B @ np.linalg.solve(0.5 * (R + R.T), B.T)
             if is_hurwitz(A - G @ P, AXIS_RTOL * scale):
                 return P
     return None

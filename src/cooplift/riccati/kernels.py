@@ -43,11 +43,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cooplift.riccati._lapack import schur_stable_first, schur_work_size
+
 __all__ = [
     "check_offblock",
     "cholesky_inplace",
     "chord_block",
     "chord_work_size",
+    "cold_solve",
     "lu_factor",
     "lu_solve",
     "lyap_build",
@@ -1631,38 +1634,113 @@ def _union(lab, a, b):  # pragma: no cover - compiled
         lab[ra] = rb
 
 
-@njit(cache=True)
-def cold_stage(stage, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar):  # pragma: no cover
-    """The compiled stages of the cold solve, in one function (one cached kernel to load).
+#: ``fpar`` layout of :func:`cold_solve`.
+CP_SYM_RTOL, CP_AXIS_RTOL, CP_POLISH_RTOL, CP_RTOL, CP_SPLIT = 0, 1, 2, 3, 4
 
-    ``stage`` 1: :func:`cold_components` into ``iw`` (n + m int64); when there
-    are several blocks, each with at least ``fpar[5]`` states, returns
-    ``(-count, 0, 0)`` (the caller solves them one by one); otherwise
-    :func:`cold_prepare` (``fpar[0]`` the symmetry tolerance), returning
-    ``(code, c2, scale)``.  ``stage`` 2: :func:`cold_finish` with ``fpar[1:5] =
-    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``; code
-    6: continue with :func:`cold_refine`, a kernel of its own so that problems
-    that do not need it do not load it.  ``Z``, ``T`` and ``wr`` are dgees's
-    outputs (for stage 1 any arrays of the same types).
+
+@njit(cache=True)
+def cold_solve(A, B, Q, R, P, fpar, lp):  # pragma: no cover - compiled
+    """The whole fast cold solve in one compiled call (LAPACK through ``lp``).
+
+    ``fpar`` = (symmetry tolerance, imaginary-axis tolerance relative to the
+    scale ``||A||_F + sqrt(||G||_F ||Q||_F)``, polish threshold, accepted
+    residual, smallest block worth splitting off); ``lp`` the addresses of
+    :func:`cooplift.riccati._lapack.addresses`.  ``P`` (n×n) receives the
+    solution.  A problem whose data are block diagonal after a permutation of
+    states and inputs (:func:`cold_components`), every block with at least
+    ``fpar[4]`` states, is solved block by block and ``P`` assembled: the
+    stabilising solution is unique and the assembly is one.
+
+    Returns ``(code, residual, scale)``: the codes of :func:`cold_refine` (0
+    accepted, 4 residual above tolerance, 5 residual accepted but no
+    Lyapunov certificate: the caller checks the closed-loop eigenvalues with
+    the axis margin ``fpar[1] * scale``) and of :func:`cold_finish` (1 bad
+    input, 2 eigenvalues on or near the imaginary axis, 3 U11 singular), 7
+    the Schur form failed; over blocks, the first failure, else 5 if any
+    block has 5; ``residual`` the largest of the blocks'.
     """
-    if stage == 1:
-        n = A.shape[0]
-        count = cold_components(A, B, Q, R, iw)
-        if count > 1 and fpar[5] > 0.0:
-            smallest = n
-            for c in range(count):
-                size = 0
-                for i in range(n):
-                    if iw[i] == c:
-                        size += 1
-                if size < smallest:
-                    smallest = size
-            if smallest >= fpar[5]:
-                return -float(count), 0.0, 0.0
-        code, c2, scale = cold_prepare(A, B, Q, R, fpar[0], H, w)
-        return float(code), c2, scale
-    code, res = cold_finish(A, B, Z, T, wr, sdim, fpar[1], fpar[2], fpar[3], fpar[4], P, w, iw)
-    return float(code), res, 0.0
+    n = A.shape[0]
+    m = B.shape[1]
+    lab = np.empty(n + m, np.int64)
+    count = cold_components(A, B, Q, R, lab)
+    if count > 1:
+        smallest = n
+        for c in range(count):
+            size = 0
+            for i in range(n):
+                if lab[i] == c:
+                    size += 1
+            smallest = min(smallest, size)
+        if smallest >= fpar[CP_SPLIT]:
+            return _cold_blocks(A, B, Q, R, P, fpar, lp, lab, count)
+    return _cold_one(A, B, Q, R, P, fpar, lp)
+
+
+@njit(cache=True)
+def _cold_blocks(A, B, Q, R, P, fpar, lp, lab, count):  # pragma: no cover - compiled
+    """:func:`cold_solve` block by block (``lab``, ``count`` from :func:`cold_components`)."""
+    n = A.shape[0]
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.0
+    worst = 0
+    res_max = 0.0
+    scale_max = 0.0
+    for c in range(count):
+        ns = 0
+        mi = 0
+        for i in range(n):
+            if lab[i] == c:
+                ns += 1
+        for k in range(m):
+            if lab[n + k] == c:
+                mi += 1
+        Ab = np.empty((ns, ns))
+        Qb = np.empty((ns, ns))
+        Bb = np.empty((ns, mi))
+        Rb = np.empty((mi, mi))
+        Pb = np.empty((ns, ns))
+        cold_block_copy(0, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
+        code, res, scale = _cold_one(Ab, Bb, Qb, Rb, Pb, fpar, lp)
+        if code != 0 and code != 5:
+            return code, res, scale
+        if code == 5:
+            worst = 5
+        res_max = max(res_max, res)
+        scale_max = max(scale_max, scale)
+        cold_block_copy(1, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
+    return worst, res_max, scale_max
+
+
+@njit(cache=True)
+def _cold_one(A, B, Q, R, P, fpar, lp):  # pragma: no cover - compiled
+    """:func:`cold_solve` of one block: prepare, ordered Schur form, solution, checks."""
+    n = A.shape[0]
+    m = B.shape[1]
+    N = 2 * n
+    w = np.empty(cold_work_size(n, m))
+    H = np.empty((N, N)).T  # Fortran order for LAPACK
+    code, c2, scale = cold_prepare(A, B, Q, R, fpar[CP_SYM_RTOL], H, w)
+    if code != 0:
+        return 1, np.inf, 0.0
+    Z = np.empty((N, N)).T
+    wr = np.empty(N)
+    wi = np.empty(N)
+    nf, ni = schur_work_size(N)
+    work = np.empty(nf)
+    iwork = np.empty(ni, np.int32)
+    info, sdim = schur_stable_first(H, Z, wr, wi, work, iwork, lp)
+    if info != 0:
+        return 7, np.inf, scale
+    piv = np.empty(n, np.int64)
+    polish = fpar[CP_POLISH_RTOL]
+    rtol = fpar[CP_RTOL]
+    axis = fpar[CP_AXIS_RTOL] * scale
+    code, res = cold_finish(A, B, Z, H, wr, sdim, c2, axis, polish, rtol, P, w, piv)
+    if code == 6:
+        code, res = cold_refine(A, B, Z, H, res, polish, rtol, P, w, piv)
+    return code, res, scale
 
 
 @njit(cache=True)
