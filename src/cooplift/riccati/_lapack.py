@@ -63,27 +63,11 @@ def addresses() -> np.ndarray:
 
 
 def _cython_lapack():
-    import importlib.util
-    import sys
-    from pathlib import Path
+    from cooplift.riccati.care import load_linalg_extension
 
-    name = "scipy.linalg.cython_lapack"
-    mod = sys.modules.get(name)
-    if mod is not None:
-        return mod
-    import scipy
-
-    files = sorted((Path(scipy.__file__).parent / "linalg").glob("cython_lapack.*"))
-    files = [f for f in files if f.suffix in (".so", ".pyd")]
-    if files:
-        spec = importlib.util.spec_from_file_location(name, files[0])
-        if spec is not None and spec.loader is not None:
-            mod = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(mod)
-            sys.modules[name] = mod
-            return mod
-    import scipy.linalg.cython_lapack as mod  # other SciPy layouts
-
+    mod = load_linalg_extension("cython_lapack")
+    if mod is None:
+        import scipy.linalg.cython_lapack as mod  # other SciPy layouts
     return mod
 
 

@@ -83,12 +83,31 @@ def _lapack():
 
 
 def _load_flapack(name: str):
+    mod = load_linalg_extension("_flapack")
+    if mod is None:
+        from scipy.linalg import lapack
+
+        return lapack
+    return mod
+
+
+def load_linalg_extension(stem: str):
+    """The compiled module ``scipy.linalg.<stem>`` loaded from its file, or ``None``.
+
+    Loaded under its own name and registered in ``sys.modules`` (so that a later
+    ``import scipy.linalg`` reuses it) without running ``scipy/linalg/__init__``;
+    ``None`` where no such file is found (another SciPy layout).
+    """
     import importlib.util
 
     import scipy
 
+    name = f"scipy.linalg.{stem}"
+    mod = sys.modules.get(name)
+    if mod is not None:
+        return mod
     folder = Path(scipy.__file__).parent / "linalg"
-    files = sorted(folder.glob("_flapack.*.so")) + sorted(folder.glob("_flapack.*.pyd"))
+    files = sorted(folder.glob(f"{stem}.*.so")) + sorted(folder.glob(f"{stem}.*.pyd"))
     if files:
         spec = importlib.util.spec_from_file_location(name, files[0])
         if spec is not None and spec.loader is not None:
@@ -96,9 +115,7 @@ def _load_flapack(name: str):
             spec.loader.exec_module(mod)
             sys.modules[name] = mod
             return mod
-    from scipy.linalg import lapack
-
-    return lapack
+    return None
 
 
 def _sla():
