@@ -583,18 +583,26 @@ def solve_care(
     return _solve_careful(A, B, Q, R, rtol)
 
 
+_F8 = np.dtype(np.float64)
+
+
 def _plain(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> bool:
     """Float64 2-D arrays of consistent, non-empty shapes (the fast paths' precondition)."""
-    for x in (A, B, Q, R):
-        if not (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 2):
+    nd = np.ndarray
+    if not (type(A) is nd and type(B) is nd and type(Q) is nd and type(R) is nd):
+        return False
+    if not (A.dtype is _F8 and B.dtype is _F8 and Q.dtype is _F8 and R.dtype is _F8):  # type: ignore[union-attr]
+        if not all(x.dtype == np.float64 for x in (A, B, Q, R)):  # type: ignore[union-attr]
             return False
-    n = A.shape[0]  # type: ignore[union-attr]
-    m = B.shape[1]  # type: ignore[union-attr]
+    sa = A.shape  # type: ignore[union-attr]
+    sb = B.shape  # type: ignore[union-attr]
+    if len(sb) != 2:
+        return False
+    n, m = sb
     return (
         n > 0
         and m > 0
-        and A.shape == (n, n)  # type: ignore[union-attr]
-        and B.shape[0] == n  # type: ignore[union-attr]
+        and sa == (n, n)
         and Q.shape == (n, n)  # type: ignore[union-attr]
         and R.shape == (m, m)  # type: ignore[union-attr]
     )
