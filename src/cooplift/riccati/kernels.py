@@ -250,24 +250,8 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     at n = 12), each entry still summed in one fixed order.
     """
     m = F.shape[1]
-    for i in range(n):
-        T1i = T1[i]
-        for j in range(n):
-            T1i[j] = 0.0
-        for k in range(n):
-            a = A[k, i]
-            Pk = P[k]
-            for j in range(n):
-                T1i[j] += a * Pk[j]
-    for c in range(m):
-        Wc = W[c]
-        for j in range(n):
-            Wc[j] = 0.0
-        for k in range(n):
-            f = F[k, c]
-            Pk = P[k]
-            for j in range(n):
-                Wc[j] += f * Pk[j]
+    _matmul_tn_rows(A, P, T1, n, n, n)  # A'P
+    _matmul_tn_rows(F, P, W, n, m, n)  # F'P
     nq = 0.0
     na = 0.0
     npgp = 0.0
@@ -303,6 +287,20 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     if not val < np.inf:
         return np.inf
     return val
+
+
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _matmul_tn_rows(X, Y, Z, r, p, q):  # pragma: no cover - compiled
+    """``Z = X' Y`` (X r×p, Y r×q), row by row: ``Z[i] += X[k, i] Y[k]``, k increasing."""
+    for i in range(p):
+        Zi = Z[i]
+        for j in range(q):
+            Zi[j] = 0.0
+        for k in range(r):
+            x = X[k, i]
+            Yk = Y[k]
+            for j in range(q):
+                Zi[j] += x * Yk[j]
 
 
 @njit(cache=True)
@@ -403,41 +401,17 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
     m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
-    G = fwork[0:nn].reshape((n, n))
-    Acl = fwork[nn : 2 * nn].reshape((n, n))
-    C = fwork[2 * nn : 3 * nn].reshape((n, n))
-    T1 = fwork[3 * nn : 4 * nn].reshape((n, n))
-    T2 = fwork[4 * nn : 5 * nn].reshape((n, n))
-    Pold = fwork[5 * nn : 6 * nn].reshape((n, n))
-    X = fwork[6 * nn : 7 * nn].reshape((n, n))
-    o = 7 * nn
-    BR = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    M = fwork[o : o + N * N].reshape((N, N))
-    o += N * N
+    sq = fwork[0 : 7 * nn].reshape((7, n, n))
+    G, Acl, C, T1, T2, Pold, X = sq[0], sq[1], sq[2], sq[3], sq[4], sq[5], sq[6]
+    BR, o = _carve(fwork, 7 * nn, n, m)
+    M, o = _carve(fwork, o, N, N)
     rhs = fwork[o : o + N]
-    o += N
-    F = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    W = fwork[o : o + n * m].reshape((m, n))
-    o += n * m
-    Lr = fwork[o : o + m * m].reshape((m, m))
+    F, o = _carve(fwork, o + N, n, m)
+    W, o = _carve(fwork, o, m, n)
+    Lr, o = _carve(fwork, o, m, m)
     piv = iwork
 
-    # BR = B Rinv (n×m), G = BR B' (symmetric)
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
-    for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for c in range(m):
-                s += BR[i, c] * B[j, c]
-            G[i, j] = s
-            G[j, i] = s
+    _gram(B, Rinv, BR, G)  # BR = B Rinv (n×m), G = BR B' (symmetric)
 
     status = NK_NOT_CONVERGED
     its = 0
@@ -599,17 +573,29 @@ def _finite(X):  # pragma: no cover - compiled
     return True
 
 
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _carve(w, o, r, c):  # pragma: no cover - compiled
+    """``w[o : o + r c]`` as an r×c matrix (a view), and the offset after it."""
+    return w[o : o + r * c].reshape((r, c)), o + r * c
+
+
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _product(X, Y, Z):  # pragma: no cover - compiled
+    """``Z = X Y`` for small matrices, entry by entry (each a sum in increasing index order)."""
+    for i in range(X.shape[0]):
+        for c in range(Y.shape[1]):
+            s = 0.0
+            for k in range(X.shape[1]):
+                s += X[i, k] * Y[k, c]
+            Z[i, c] = s
+
+
 @njit(cache=True)
 def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
     """``BR = B Rinv`` and ``G = BR B'`` (symmetric)."""
     n = B.shape[0]
     m = B.shape[1]
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
+    _product(B, Rinv, BR)
     for i in range(n):
         for j in range(i, n):
             s = 0.0
@@ -662,30 +648,15 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
     N = n * (n + 1) // 2
     nn = n * n
     # fwork[0:nn] is unused (kept so the layout matches chord_work_size)
-    Res = fwork[nn : 2 * nn].reshape((n, n))
-    T1 = fwork[2 * nn : 3 * nn].reshape((n, n))
-    T2 = fwork[3 * nn : 4 * nn].reshape((n, n))
-    W = fwork[4 * nn : 5 * nn].reshape((n, n))
-    E = fwork[5 * nn : 6 * nn].reshape((n, n))
-    o = 6 * nn
-    BR = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
+    sq = fwork[nn : 6 * nn].reshape((5, n, n))
+    Res, T1, T2, W, E = sq[0], sq[1], sq[2], sq[3], sq[4]
+    BR, o = _carve(fwork, 6 * nn, n, m)
     rhs = fwork[o : o + N]
-    o += N
-    F = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    Wf = fwork[o : o + n * m].reshape((m, n))
-    o += n * m
-    Lr = fwork[o : o + m * m].reshape((m, m))
-    o += m * m
+    F, o = _carve(fwork, o + N, n, m)
+    Wf, o = _carve(fwork, o, m, n)
+    Lr, o = _carve(fwork, o, m, m)
     ysol = fwork[o : o + N]
-    # BR = B Rinv (for K); G = B Rinv B' itself is not needed here (G P = F W)
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
+    _product(B, Rinv, BR)  # for K; G = B Rinv B' itself is not needed here (G P = F W)
     if not _factor_gram(B, Rinv, Lr, F):
         return 0, np.inf, NK_NOT_CONVERGED
     res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
@@ -919,24 +890,13 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
             continue
         sidx = meta[o_sidx + s0 : o_sidx + s0 + ns]
         iidx = meta[o_iidx + i0 : o_iidx + i0 + ni]
-        off = 0
-        Ab = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Qb = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Pb = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Bb = fwork[off : off + ns * ni].reshape((ns, ni))
-        off += ns * ni
-        Kb = fwork[off : off + ni * ns].reshape((ni, ns))
-        off += ni * ns
-        Rb = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        Rib = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        Lb = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        wk = fwork[off:]
+        sq = fwork[0 : 3 * ns * ns].reshape((3, ns, ns))
+        Ab, Qb, Pb = sq[0], sq[1], sq[2]
+        Bb, off = _carve(fwork, 3 * ns * ns, ns, ni)
+        Kb, off = _carve(fwork, off, ni, ns)
+        sr = fwork[off : off + 3 * ni * ni].reshape((3, ni, ni))
+        Rb, Rib, Lb = sr[0], sr[1], sr[2]
+        wk = fwork[off + 3 * ni * ni :]
         extrapolate = active[b] >= 2
         # order of the extrapolation: 2 (quadratic, three solutions known and it
         # predicted the last one better than linear), 1 (linear) or 0 (hold)
@@ -1286,18 +1246,12 @@ def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
     n = A.shape[0]
     m = B.shape[1]
     nn = n * n
-    Qs = w[0:nn].reshape((n, n))
-    G = w[nn : 2 * nn].reshape((n, n))
-    o = 2 * nn
-    Rs = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    Rinv = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    L = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    BR = w[o : o + n * m].reshape((n, m))
-    o += n * m
-    F = w[o : o + n * m].reshape((n, m))
+    sq = w[0 : 2 * nn].reshape((2, n, n))
+    Qs, G = sq[0], sq[1]
+    sr = w[2 * nn : 2 * nn + 3 * m * m].reshape((3, m, m))
+    Rs, Rinv, L = sr[0], sr[1], sr[2]
+    BR, o = _carve(w, 2 * nn + 3 * m * m, n, m)
+    F, o = _carve(w, o, n, m)
     if not (_finite(A) and _finite(B)):
         return 1, 1.0, 0.0
     if _finite_sym(Q, sym_rtol) != 0 or _finite_sym(R, sym_rtol) != 0:
