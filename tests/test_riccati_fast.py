@@ -216,6 +216,38 @@ def test_block_split_equals_the_rotated_dense_solve(seed):
     assert _rel_fro(P, care._solve_careful(A, B, Q, R, 1e-8)) < 1e-10
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_small_blocks_are_split_and_match_the_whole_solve(seed):
+    """Blocks of 1, 2, 3 and 4 states (one with two inputs) are solved one by one in the kernel.
+
+    The assembly must be the stabilising solution of the whole problem: scipy's
+    solver on the same data, and our careful path, which solves it unsplit.
+    """
+    rng = np.random.default_rng(40 + seed)
+    sizes, inputs = (1, 2, 3, 4), (1, 1, 1, 2)
+    blocks = []
+    for ns, ni in zip(sizes, inputs, strict=True):
+        A = rng.standard_normal((ns, ns)) + 0.5 * np.eye(ns)  # unstable modes, mostly
+        B = rng.standard_normal((ns, ni))
+        W = rng.standard_normal((ns, ns))
+        blocks.append((A, B, W @ W.T + 0.1 * np.eye(ns), np.diag(rng.uniform(0.1, 2.0, ni))))
+    A, B, Q, R = (sla.block_diag(*(b[i] for b in blocks)) for i in range(4))
+    ps = rng.permutation(10)
+    pi = rng.permutation(5)
+    A, B, Q, R = A[np.ix_(ps, ps)], B[np.ix_(ps, pi)], Q[np.ix_(ps, ps)], R[np.ix_(pi, pi)]
+    count, lab = _components(A, B, Q, R)
+    assert count == 4
+    P = care._solve_fast(A, B, Q, R, care.RESIDUAL_RTOL)
+    assert P is not None  # taken by the compiled path
+    assert _rel_fro(P, sla.solve_continuous_are(A, B, Q, R)) < 1e-10
+    assert _rel_fro(P, care._solve_careful(A, B, Q, R, 1e-8)) < 1e-10
+    assert care_residual(A, B, Q, R, P) < 1e-12
+    other = lab[:10][:, None] != lab[:10][None, :]
+    assert np.all(P[other] == 0.0)  # exactly block diagonal
+    G = B @ np.linalg.solve(R, B.T)
+    assert np.all(np.linalg.eigvals(A - G @ P).real < 0)
+
+
 def test_block_split_keeps_the_typed_error():
     A, B, Q, R = _two_arm_problem(0)
     A[6, 6] = 1.0  # an unstable position mode in the second arm...
