@@ -16,8 +16,10 @@ Algorithms
   If the residual test fails, :func:`scipy.linalg.solve_continuous_are`
   (balanced extended-pencil QZ) is tried before giving up.  The PBH
   stabilisability test runs only when a solve fails, to name the cause.
-  The fast path (:func:`_solve_fast`) runs the same steps in compiled kernels
-  around one ``dgees`` call (the certificate, failing ``P > 0`` and
+  The fast path (:func:`_solve_fast`) runs the same steps in one compiled
+  call (:func:`cooplift.riccati.kernels.cold_solve`), which calls LAPACK
+  ``dgees`` and ``dtrsen`` itself through ``scipy.linalg.cython_lapack``
+  (:mod:`cooplift.riccati._lapack`; the certificate, failing ``P > 0`` and
   ``Q + PGP - Res > 0``, also from the Schur form), solves a block-diagonal
   problem block by block, and hands anything it does not accept to the
   careful path, which raises the typed errors.

@@ -43,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cooplift import _kernelcache
 from cooplift.riccati._lapack import schur_stable_first, schur_work_size
 
 __all__ = [
@@ -1737,3 +1738,7 @@ def cold_block_copy(mode, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb):  # pragma:
                     Rb[a, b] = R[k, j]
                     b += 1
             a += 1
+
+
+# the cold solve embeds the Schur kernel of riccati/_lapack.py: a change there drops this cache
+_kernelcache.refresh(globals())
