@@ -43,11 +43,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cooplift import _kernelcache
+from cooplift.riccati._lapack import schur_stable_first, schur_work_size
+
 __all__ = [
     "check_offblock",
     "cholesky_inplace",
     "chord_block",
     "chord_work_size",
+    "cold_solve",
     "lu_factor",
     "lu_solve",
     "lyap_build",
@@ -247,24 +251,8 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     at n = 12), each entry still summed in one fixed order.
     """
     m = F.shape[1]
-    for i in range(n):
-        T1i = T1[i]
-        for j in range(n):
-            T1i[j] = 0.0
-        for k in range(n):
-            a = A[k, i]
-            Pk = P[k]
-            for j in range(n):
-                T1i[j] += a * Pk[j]
-    for c in range(m):
-        Wc = W[c]
-        for j in range(n):
-            Wc[j] = 0.0
-        for k in range(n):
-            f = F[k, c]
-            Pk = P[k]
-            for j in range(n):
-                Wc[j] += f * Pk[j]
+    _matmul_tn_rows(A, P, T1, n, n, n)  # A'P
+    _matmul_tn_rows(F, P, W, n, m, n)  # F'P
     nq = 0.0
     na = 0.0
     npgp = 0.0
@@ -300,6 +288,20 @@ def _residual(A, F, Q, P, T1, T2, Res, W, n):  # pragma: no cover - compiled
     if not val < np.inf:
         return np.inf
     return val
+
+
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _matmul_tn_rows(X, Y, Z, r, p, q):  # pragma: no cover - compiled
+    """``Z = X' Y`` (X r×p, Y r×q), row by row: ``Z[i] += X[k, i] Y[k]``, k increasing."""
+    for i in range(p):
+        Zi = Z[i]
+        for j in range(q):
+            Zi[j] = 0.0
+        for k in range(r):
+            x = X[k, i]
+            Yk = Y[k]
+            for j in range(q):
+                Zi[j] += x * Yk[j]
 
 
 @njit(cache=True)
@@ -400,41 +402,17 @@ def newton_kleinman_block(A, B, Q, Rinv, P, K, tol, max_iter, fwork, iwork):  # 
     m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
-    G = fwork[0:nn].reshape((n, n))
-    Acl = fwork[nn : 2 * nn].reshape((n, n))
-    C = fwork[2 * nn : 3 * nn].reshape((n, n))
-    T1 = fwork[3 * nn : 4 * nn].reshape((n, n))
-    T2 = fwork[4 * nn : 5 * nn].reshape((n, n))
-    Pold = fwork[5 * nn : 6 * nn].reshape((n, n))
-    X = fwork[6 * nn : 7 * nn].reshape((n, n))
-    o = 7 * nn
-    BR = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    M = fwork[o : o + N * N].reshape((N, N))
-    o += N * N
+    sq = fwork[0 : 7 * nn].reshape((7, n, n))
+    G, Acl, C, T1, T2, Pold, X = sq[0], sq[1], sq[2], sq[3], sq[4], sq[5], sq[6]
+    BR, o = _carve(fwork, 7 * nn, n, m)
+    M, o = _carve(fwork, o, N, N)
     rhs = fwork[o : o + N]
-    o += N
-    F = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    W = fwork[o : o + n * m].reshape((m, n))
-    o += n * m
-    Lr = fwork[o : o + m * m].reshape((m, m))
+    F, o = _carve(fwork, o + N, n, m)
+    W, o = _carve(fwork, o, m, n)
+    Lr, o = _carve(fwork, o, m, m)
     piv = iwork
 
-    # BR = B Rinv (n×m), G = BR B' (symmetric)
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
-    for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for c in range(m):
-                s += BR[i, c] * B[j, c]
-            G[i, j] = s
-            G[j, i] = s
+    _gram(B, Rinv, BR, G)  # BR = B Rinv (n×m), G = BR B' (symmetric)
 
     status = NK_NOT_CONVERGED
     its = 0
@@ -596,17 +574,29 @@ def _finite(X):  # pragma: no cover - compiled
     return True
 
 
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _carve(w, o, r, c):  # pragma: no cover - compiled
+    """``w[o : o + r c]`` as an r×c matrix (a view), and the offset after it."""
+    return w[o : o + r * c].reshape((r, c)), o + r * c
+
+
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _product(X, Y, Z):  # pragma: no cover - compiled
+    """``Z = X Y`` for small matrices, entry by entry (each a sum in increasing index order)."""
+    for i in range(X.shape[0]):
+        for c in range(Y.shape[1]):
+            s = 0.0
+            for k in range(X.shape[1]):
+                s += X[i, k] * Y[k, c]
+            Z[i, c] = s
+
+
 @njit(cache=True)
 def _gram(B, Rinv, BR, G):  # pragma: no cover - compiled
     """``BR = B Rinv`` and ``G = BR B'`` (symmetric)."""
     n = B.shape[0]
     m = B.shape[1]
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
+    _product(B, Rinv, BR)
     for i in range(n):
         for j in range(i, n):
             s = 0.0
@@ -659,30 +649,15 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
     N = n * (n + 1) // 2
     nn = n * n
     # fwork[0:nn] is unused (kept so the layout matches chord_work_size)
-    Res = fwork[nn : 2 * nn].reshape((n, n))
-    T1 = fwork[2 * nn : 3 * nn].reshape((n, n))
-    T2 = fwork[3 * nn : 4 * nn].reshape((n, n))
-    W = fwork[4 * nn : 5 * nn].reshape((n, n))
-    E = fwork[5 * nn : 6 * nn].reshape((n, n))
-    o = 6 * nn
-    BR = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
+    sq = fwork[nn : 6 * nn].reshape((5, n, n))
+    Res, T1, T2, W, E = sq[0], sq[1], sq[2], sq[3], sq[4]
+    BR, o = _carve(fwork, 6 * nn, n, m)
     rhs = fwork[o : o + N]
-    o += N
-    F = fwork[o : o + n * m].reshape((n, m))
-    o += n * m
-    Wf = fwork[o : o + n * m].reshape((m, n))
-    o += n * m
-    Lr = fwork[o : o + m * m].reshape((m, m))
-    o += m * m
+    F, o = _carve(fwork, o + N, n, m)
+    Wf, o = _carve(fwork, o, m, n)
+    Lr, o = _carve(fwork, o, m, m)
     ysol = fwork[o : o + N]
-    # BR = B Rinv (for K); G = B Rinv B' itself is not needed here (G P = F W)
-    for i in range(n):
-        for c in range(m):
-            s = 0.0
-            for k in range(m):
-                s += B[i, k] * Rinv[k, c]
-            BR[i, c] = s
+    _product(B, Rinv, BR)  # for K; G = B Rinv B' itself is not needed here (G P = F W)
     if not _factor_gram(B, Rinv, Lr, F):
         return 0, np.inf, NK_NOT_CONVERGED
     res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
@@ -916,24 +891,13 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
             continue
         sidx = meta[o_sidx + s0 : o_sidx + s0 + ns]
         iidx = meta[o_iidx + i0 : o_iidx + i0 + ni]
-        off = 0
-        Ab = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Qb = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Pb = fwork[off : off + ns * ns].reshape((ns, ns))
-        off += ns * ns
-        Bb = fwork[off : off + ns * ni].reshape((ns, ni))
-        off += ns * ni
-        Kb = fwork[off : off + ni * ns].reshape((ni, ns))
-        off += ni * ns
-        Rb = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        Rib = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        Lb = fwork[off : off + ni * ni].reshape((ni, ni))
-        off += ni * ni
-        wk = fwork[off:]
+        sq = fwork[0 : 3 * ns * ns].reshape((3, ns, ns))
+        Ab, Qb, Pb = sq[0], sq[1], sq[2]
+        Bb, off = _carve(fwork, 3 * ns * ns, ns, ni)
+        Kb, off = _carve(fwork, off, ni, ns)
+        sr = fwork[off : off + 3 * ni * ni].reshape((3, ni, ni))
+        Rb, Rib, Lb = sr[0], sr[1], sr[2]
+        wk = fwork[off + 3 * ni * ni :]
         extrapolate = active[b] >= 2
         # order of the extrapolation: 2 (quadratic, three solutions known and it
         # predicted the last one better than linear), 1 (linear) or 0 (hold)
@@ -1283,18 +1247,12 @@ def cold_prepare(A, B, Q, R, sym_rtol, H, w):  # pragma: no cover - compiled
     n = A.shape[0]
     m = B.shape[1]
     nn = n * n
-    Qs = w[0:nn].reshape((n, n))
-    G = w[nn : 2 * nn].reshape((n, n))
-    o = 2 * nn
-    Rs = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    Rinv = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    L = w[o : o + m * m].reshape((m, m))
-    o += m * m
-    BR = w[o : o + n * m].reshape((n, m))
-    o += n * m
-    F = w[o : o + n * m].reshape((n, m))
+    sq = w[0 : 2 * nn].reshape((2, n, n))
+    Qs, G = sq[0], sq[1]
+    sr = w[2 * nn : 2 * nn + 3 * m * m].reshape((3, m, m))
+    Rs, Rinv, L = sr[0], sr[1], sr[2]
+    BR, o = _carve(w, 2 * nn + 3 * m * m, n, m)
+    F, o = _carve(w, o, n, m)
     if not (_finite(A) and _finite(B)):
         return 1, 1.0, 0.0
     if _finite_sym(Q, sym_rtol) != 0 or _finite_sym(R, sym_rtol) != 0:
@@ -1631,38 +1589,113 @@ def _union(lab, a, b):  # pragma: no cover - compiled
         lab[ra] = rb
 
 
-@njit(cache=True)
-def cold_stage(stage, A, B, Q, R, H, Z, T, wr, sdim, P, w, iw, fpar):  # pragma: no cover
-    """The compiled stages of the cold solve, in one function (one cached kernel to load).
+#: ``fpar`` layout of :func:`cold_solve`.
+CP_SYM_RTOL, CP_AXIS_RTOL, CP_POLISH_RTOL, CP_RTOL, CP_SPLIT = 0, 1, 2, 3, 4
 
-    ``stage`` 1: :func:`cold_components` into ``iw`` (n + m int64); when there
-    are several blocks, each with at least ``fpar[5]`` states, returns
-    ``(-count, 0, 0)`` (the caller solves them one by one); otherwise
-    :func:`cold_prepare` (``fpar[0]`` the symmetry tolerance), returning
-    ``(code, c2, scale)``.  ``stage`` 2: :func:`cold_finish` with ``fpar[1:5] =
-    (c2, axis_tol, polish_rtol, rtol)``, returns ``(code, residual, 0)``; code
-    6: continue with :func:`cold_refine`, a kernel of its own so that problems
-    that do not need it do not load it.  ``Z``, ``T`` and ``wr`` are dgees's
-    outputs (for stage 1 any arrays of the same types).
+
+@njit(cache=True)
+def cold_solve(A, B, Q, R, P, fpar, lp):  # pragma: no cover - compiled
+    """The whole fast cold solve in one compiled call (LAPACK through ``lp``).
+
+    ``fpar`` = (symmetry tolerance, imaginary-axis tolerance relative to the
+    scale ``||A||_F + sqrt(||G||_F ||Q||_F)``, polish threshold, accepted
+    residual, smallest block worth splitting off); ``lp`` the addresses of
+    :func:`cooplift.riccati._lapack.addresses`.  ``P`` (n×n) receives the
+    solution.  A problem whose data are block diagonal after a permutation of
+    states and inputs (:func:`cold_components`), every block with at least
+    ``fpar[4]`` states, is solved block by block and ``P`` assembled: the
+    stabilising solution is unique and the assembly is one.
+
+    Returns ``(code, residual, scale)``: the codes of :func:`cold_refine` (0
+    accepted, 4 residual above tolerance, 5 residual accepted but no
+    Lyapunov certificate: the caller checks the closed-loop eigenvalues with
+    the axis margin ``fpar[1] * scale``) and of :func:`cold_finish` (1 bad
+    input, 2 eigenvalues on or near the imaginary axis, 3 U11 singular), 7
+    the Schur form failed; over blocks, the first failure, else 5 if any
+    block has 5; ``residual`` the largest of the blocks'.
     """
-    if stage == 1:
-        n = A.shape[0]
-        count = cold_components(A, B, Q, R, iw)
-        if count > 1 and fpar[5] > 0.0:
-            smallest = n
-            for c in range(count):
-                size = 0
-                for i in range(n):
-                    if iw[i] == c:
-                        size += 1
-                if size < smallest:
-                    smallest = size
-            if smallest >= fpar[5]:
-                return -float(count), 0.0, 0.0
-        code, c2, scale = cold_prepare(A, B, Q, R, fpar[0], H, w)
-        return float(code), c2, scale
-    code, res = cold_finish(A, B, Z, T, wr, sdim, fpar[1], fpar[2], fpar[3], fpar[4], P, w, iw)
-    return float(code), res, 0.0
+    n = A.shape[0]
+    m = B.shape[1]
+    lab = np.empty(n + m, np.int64)
+    count = cold_components(A, B, Q, R, lab)
+    if count > 1:
+        smallest = n
+        for c in range(count):
+            size = 0
+            for i in range(n):
+                if lab[i] == c:
+                    size += 1
+            smallest = min(smallest, size)
+        if smallest >= fpar[CP_SPLIT]:
+            return _cold_blocks(A, B, Q, R, P, fpar, lp, lab, count)
+    return _cold_one(A, B, Q, R, P, fpar, lp)
+
+
+@njit(cache=True)
+def _cold_blocks(A, B, Q, R, P, fpar, lp, lab, count):  # pragma: no cover - compiled
+    """:func:`cold_solve` block by block (``lab``, ``count`` from :func:`cold_components`)."""
+    n = A.shape[0]
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.0
+    worst = 0
+    res_max = 0.0
+    scale_max = 0.0
+    for c in range(count):
+        ns = 0
+        mi = 0
+        for i in range(n):
+            if lab[i] == c:
+                ns += 1
+        for k in range(m):
+            if lab[n + k] == c:
+                mi += 1
+        Ab = np.empty((ns, ns))
+        Qb = np.empty((ns, ns))
+        Bb = np.empty((ns, mi))
+        Rb = np.empty((mi, mi))
+        Pb = np.empty((ns, ns))
+        cold_block_copy(0, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
+        code, res, scale = _cold_one(Ab, Bb, Qb, Rb, Pb, fpar, lp)
+        if code != 0 and code != 5:
+            return code, res, scale
+        if code == 5:
+            worst = 5
+        res_max = max(res_max, res)
+        scale_max = max(scale_max, scale)
+        cold_block_copy(1, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb)
+    return worst, res_max, scale_max
+
+
+@njit(cache=True)
+def _cold_one(A, B, Q, R, P, fpar, lp):  # pragma: no cover - compiled
+    """:func:`cold_solve` of one block: prepare, ordered Schur form, solution, checks."""
+    n = A.shape[0]
+    m = B.shape[1]
+    N = 2 * n
+    w = np.empty(cold_work_size(n, m))
+    H = np.empty((N, N)).T  # Fortran order for LAPACK
+    code, c2, scale = cold_prepare(A, B, Q, R, fpar[CP_SYM_RTOL], H, w)
+    if code != 0:
+        return 1, np.inf, 0.0
+    Z = np.empty((N, N)).T
+    wr = np.empty(N)
+    wi = np.empty(N)
+    nf, ni = schur_work_size(N)
+    work = np.empty(nf)
+    iwork = np.empty(ni, np.int32)
+    info, sdim = schur_stable_first(H, Z, wr, wi, work, iwork, lp)
+    if info != 0:
+        return 7, np.inf, scale
+    piv = np.empty(n, np.int64)
+    polish = fpar[CP_POLISH_RTOL]
+    rtol = fpar[CP_RTOL]
+    axis = fpar[CP_AXIS_RTOL] * scale
+    code, res = cold_finish(A, B, Z, H, wr, sdim, c2, axis, polish, rtol, P, w, piv)
+    if code == 6:
+        code, res = cold_refine(A, B, Z, H, res, polish, rtol, P, w, piv)
+    return code, res, scale
 
 
 @njit(cache=True)
@@ -1705,3 +1738,7 @@ def cold_block_copy(mode, A, B, Q, R, P, lab, c, Ab, Bb, Qb, Rb, Pb):  # pragma:
                     Rb[a, b] = R[k, j]
                     b += 1
             a += 1
+
+
+# the cold solve embeds the Schur kernel of riccati/_lapack.py: a change there drops this cache
+_kernelcache.refresh(globals())
