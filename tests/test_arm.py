@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
+from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import ArmParams, ArmPlant, PlanarArm
 from cooplift.sim import rk4_step
 
@@ -229,3 +230,44 @@ def test_gravity_check_rejects_a_payload_the_motors_cannot_hold():
     arm = PlanarArm(ArmParams(payload=100.0))
     with pytest.raises(InfeasibleLoadError, match="stall torque"):
         arm.gravity_check(np.zeros(3))
+
+
+@SETTINGS
+@given(q=q_strategy, qd=qd_strategy)
+def test_coriolis_terms_are_the_christoffel_sum_over_the_full_partials(arm, q, qd):
+    # the scalar Coriolis kernel writes out the zero structure of dD/dq by hand; the
+    # plain Christoffel sum over the full 3x3x3 tensor, in the same order, is the oracle
+    dD = np.empty((3, 3, 3))
+    K.mass_matrix_partials(arm.kernel_params, q, dD)
+    assert np.all(dD[0] == 0.0) and dD[1, 1, 1] == dD[1, 1, 2] == dD[1, 2, 2] == dD[2, 2, 2] == 0.0
+    np.testing.assert_array_equal(dD, dD.transpose(0, 2, 1))
+    expected = np.empty((3, 3))
+    for k in range(3):
+        for j in range(3):
+            acc = 0.0
+            for i in range(3):
+                acc += 0.5 * (float(dD[i, k, j]) + float(dD[j, k, i]) - float(dD[k, i, j])) * qd[i]
+            expected[k, j] = acc
+    np.testing.assert_array_equal(arm.coriolis_matrix(q, qd), expected)
+
+
+def test_inv3_inverts_general_matrices_and_reports_singular_ones():
+    rng = np.random.default_rng(3)
+    out = np.empty((3, 3))
+    for _ in range(50):
+        a = rng.normal(size=(3, 3))
+        det = K.inv3(a, out)
+        assert det == pytest.approx(np.linalg.det(a), rel=1e-10)
+        np.testing.assert_allclose(out @ a, np.eye(3), atol=1e-9 * np.linalg.cond(a))
+    out[:] = 7.0
+    assert K.inv3(np.ones((3, 3)), out) == 0.0
+    assert np.all(out == 7.0)  # left untouched
+
+
+@SETTINGS
+@given(qd=qd_strategy)
+def test_friction_is_viscous_plus_nonviscous_part(qd):
+    arm = PlanarArm()
+    np.testing.assert_array_equal(
+        arm.friction(qd), np.asarray(arm.params.viscous) * qd + arm.friction_nonviscous(qd)
+    )

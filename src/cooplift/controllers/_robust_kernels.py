@@ -5,18 +5,16 @@
 loop both call it.  It returns, bit for bit, the ``H``, ``M`` (and the nominal
 SDC ``A0``, ``B0``) of the plain composition of the arm kernels (``sdc`` at
 every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``),
-about ten times faster.  It evaluates the same formulas with the same
-floating-point operations in the same order (sums start from ``0.0``, no
-reassociation, no fast-math), but does the work that does not depend on the
-vertex once per call: the joint trigonometry of ``mass_matrix`` and ``mass_matrix_partials``,
-the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex it forms only the
-velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``, the formulas of
-:mod:`cooplift.plants._arm_kernels` ``mass_matrix``, ``inv3``,
-``mass_matrix_partials`` and ``coriolis_matrix`` in scalars), and
-``Rhat (D0 dA)`` once instead of once per output entry.  Because it restates
-the velocity block of the arm's SDC in scalars, ``tests/test_compiled_dual_arm.py``
-checks the bit-for-bit equality with the plain composition on random states; a
-change to the arm kernels that is not mirrored here fails that test.
+about ten times faster.  The arm laws come from the scalar term kernels of
+:mod:`cooplift.plants._arm_kernels` (``mass_matrix_terms``, ``inv3_terms``,
+``mass_matrix_partial_terms``, ``coriolis_terms``), the same ones the array
+kernels ``mass_matrix``, ``inv3``, ``mass_matrix_partials`` and
+``coriolis_matrix`` fill their outputs from, so the same floating-point
+operations run in the same order (sums start from ``0.0``, no reassociation,
+no fast-math).  What does not depend on the vertex is done once per call: the
+joint trigonometry, the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex the
+kernel forms the velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``)
+and ``Rhat (D0 dA)`` once instead of once per output entry.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -31,6 +29,8 @@ from numba import njit
 from cooplift.controllers._compensation_kernels import dual_compensation
 from cooplift.plants import _arm_kernels as K
 from cooplift.riccati import kernels as RK
+
+BV1 = K.BV1
 
 
 @njit(cache=True)
@@ -107,93 +107,21 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
         # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus A0's:
         # dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA, in
         # the reference's order of operations (sums start from 0.0)
-        l1, l2 = p[0], p[1]
-        m1, m2, m3 = p[3], p[4], p[5]
-        r1, r2, r3 = p[6], p[7], p[8]
-        I1, I2, I3 = p[9], p[10], p[11]
-        # K.mass_matrix with the joint trigonometry of this step
-        d11 = (
-            I1 + I2 + I3 + m1 * r1 * r1
-            + m2 * (l1 * l1 + r2 * r2 + 2.0 * l1 * r2 * c2)
-            + m3 * (l1 * l1 + l2 * l2 + r3 * r3 + 2.0 * l1 * l2 * c2
-                    + 2.0 * l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
-        )  # fmt: skip
-        d12 = (
-            I2
-            + I3
-            + m2 * (r2 * r2 + l1 * r2 * c2)
-            + m3 * (l2 * l2 + r3 * r3 + l1 * l2 * c2 + l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
+        # K.mass_matrix, K.inv3, K.mass_matrix_partials, K.coriolis_matrix with the
+        # joint trigonometry of this step, then + diag(bv) as K.sdc does
+        d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
+        det, i00, i01, i02, i10, i11, i12, i20, i21, i22 = K.inv3_terms(
+            d11, d12, d13, d12, d22, d23, d13, d23, d33
         )
-        d13 = I3 + m3 * (r3 * r3 + l1 * r3 * c23 + l2 * r3 * c3)
-        d22 = I2 + I3 + m2 * r2 * r2 + m3 * (l2 * l2 + r3 * r3 + 2.0 * l2 * r3 * c3)
-        d23 = I3 + m3 * (r3 * r3 + l2 * r3 * c3)
-        d33 = I3 + m3 * r3 * r3
-        # K.inv3
-        k00 = d22 * d33 - d23 * d23
-        k01 = d23 * d13 - d12 * d33
-        k02 = d12 * d23 - d22 * d13
-        inv = 1.0 / (d11 * k00 + d12 * k01 + d13 * k02)
-        i00 = k00 * inv
-        i10 = k01 * inv
-        i20 = k02 * inv
-        i01 = (d13 * d23 - d12 * d33) * inv
-        i11 = (d11 * d33 - d13 * d13) * inv
-        i21 = (d12 * d13 - d11 * d23) * inv
-        i02 = (d12 * d23 - d13 * d22) * inv
-        i12 = (d13 * d12 - d11 * d23) * inv
-        i22 = (d11 * d22 - d12 * d12) * inv
-        # K.mass_matrix_partials (first index: the joint)
-        ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
-        p100 = 2.0 * ha
-        p101 = ha
-        p110 = ha
-        p102 = -m3 * l1 * r3 * s23
-        p120 = p102
-        p200 = -2.0 * m3 * r3 * (l1 * s23 + l2 * s3)
-        p201 = -m3 * l1 * r3 * s23 - 2.0 * m3 * l2 * r3 * s3
-        p210 = p201
-        p202 = -m3 * r3 * (l1 * s23 + l2 * s3)
-        p220 = p202
-        p211 = -2.0 * m3 * l2 * r3 * s3
-        p212 = -m3 * l2 * r3 * s3
-        p221 = p212
-        # K.coriolis_matrix, then + diag(bv) as K.sdc does
-        t0 = 0.5 * (0.0 + 0.0 - 0.0) * w0
-        t1 = 0.5 * (p100 + 0.0 - 0.0) * w1
-        t2 = 0.5 * (p200 + 0.0 - 0.0) * w2
-        c00 = ((0.0 + t0) + t1) + t2 + p[15]
-        t0 = 0.5 * (0.0 + p100 - 0.0) * w0
-        t1 = 0.5 * (p101 + p101 - 0.0) * w1
-        t2 = 0.5 * (p201 + p102 - 0.0) * w2
-        c01 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + p200 - 0.0) * w0
-        t1 = 0.5 * (p102 + p201 - 0.0) * w1
-        t2 = 0.5 * (p202 + p202 - 0.0) * w2
-        c02 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + 0.0 - p100) * w0
-        t1 = 0.5 * (p110 + 0.0 - p110) * w1
-        t2 = 0.5 * (p210 + 0.0 - p120) * w2
-        c10 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + p110 - p101) * w0
-        t1 = 0.5 * (0.0 + 0.0 - 0.0) * w1
-        t2 = 0.5 * (p211 + 0.0 - 0.0) * w2
-        c11 = ((0.0 + t0) + t1) + t2 + p[16]
-        t0 = 0.5 * (0.0 + p210 - p102) * w0
-        t1 = 0.5 * (0.0 + p211 - 0.0) * w1
-        t2 = 0.5 * (p212 + p212 - 0.0) * w2
-        c12 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + 0.0 - p200) * w0
-        t1 = 0.5 * (p120 + 0.0 - p210) * w1
-        t2 = 0.5 * (p220 + 0.0 - p220) * w2
-        c20 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + p120 - p201) * w0
-        t1 = 0.5 * (0.0 + 0.0 - p211) * w1
-        t2 = 0.5 * (p221 + 0.0 - p221) * w2
-        c21 = ((0.0 + t0) + t1) + t2
-        t0 = 0.5 * (0.0 + p220 - p202) * w0
-        t1 = 0.5 * (0.0 + p221 - p212) * w1
-        t2 = 0.5 * (0.0 + 0.0 - 0.0) * w2
-        c22 = ((0.0 + t0) + t1) + t2 + p[17]
+        if det == 0.0:
+            raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
+        h100, h101, h102, h200, h201, h202, h211, h212 = K.mass_matrix_partial_terms(p, s2, s3, s23)
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = K.coriolis_terms(
+            h100, h101, h102, h200, h201, h202, h211, h212, w0, w1, w2
+        )
+        c00 = c00 + p[BV1]
+        c11 = c11 + p[BV1 + 1]
+        c22 = c22 + p[BV1 + 2]
         v00 = -(((0.0 + i00 * c00) + i01 * c10) + i02 * c20) - a00
         v01 = -(((0.0 + i00 * c01) + i01 * c11) + i02 * c21) - a01
         v02 = -(((0.0 + i00 * c02) + i01 * c12) + i02 * c22) - a02

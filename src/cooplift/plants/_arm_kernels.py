@@ -37,16 +37,22 @@ N_PARAMS = 32
 L1, G, XB, YB, BV1, US1, WNL1 = (P_LAYOUT[k] for k in ("l1", "g", "xb", "yb", "bv1", "us1", "wnl1"))
 
 
-@njit(cache=True)
-def mass_matrix(p, q, out):
-    """Joint-space inertia matrix D(q) into ``out`` (3x3) [kg m^2]."""
+# ------------------------------------------------------------------ scalar terms
+# The laws in scalars, written once: the array kernels below fill their output
+# arrays from them, and loops that evaluate the laws many times at one joint
+# configuration (the robust SDRE's uncertainty-box vertices) call them with the
+# trigonometry computed once.  ``inline="always"`` lets numba fold them into the
+# caller, where the tuple results become registers.
+@njit(cache=True, inline="always")
+def mass_matrix_terms(p, c2, c3, c23):
+    """Distinct entries ``(d11, d12, d13, d22, d23, d33)`` of D(q) [kg m^2].
+
+    ``c2 = cos q2``, ``c3 = cos q3``, ``c23 = cos(q2 + q3)``.
+    """
     l1, l2 = p[0], p[1]
     m1, m2, m3 = p[3], p[4], p[5]
     r1, r2, r3 = p[6], p[7], p[8]
     I1, I2, I3 = p[9], p[10], p[11]
-    c2 = math.cos(q[1])
-    c3 = math.cos(q[2])
-    c23 = math.cos(q[1] + q[2])
     d11 = (
         I1 + I2 + I3 + m1 * r1 * r1
         + m2 * (l1 * l1 + r2 * r2 + 2.0 * l1 * r2 * c2)
@@ -63,6 +69,103 @@ def mass_matrix(p, q, out):
     d22 = I2 + I3 + m2 * r2 * r2 + m3 * (l2 * l2 + r3 * r3 + 2.0 * l2 * r3 * c3)
     d23 = I3 + m3 * (r3 * r3 + l2 * r3 * c3)
     d33 = I3 + m3 * r3 * r3
+    return d11, d12, d13, d22, d23, d33
+
+
+@njit(cache=True, inline="always")
+def mass_matrix_partial_terms(p, s2, s3, s23):
+    """Distinct non-zero entries of dD/dq_i: ``(h100, h101, h102, h200, h201, h202, h211, h212)``.
+
+    ``hikj = dD_kj/dq_i`` (``i`` the joint, 0-based); D does not depend on
+    ``q1``, and the remaining entries follow by symmetry (``hijk = hikj``) or
+    are zero.  ``s2 = sin q2``, ``s3 = sin q3``, ``s23 = sin(q2 + q3)``.
+    """
+    l1, l2 = p[0], p[1]
+    m2, m3 = p[4], p[5]
+    r2, r3 = p[7], p[8]
+    ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
+    h100 = 2.0 * ha
+    h102 = -m3 * l1 * r3 * s23
+    h200 = -2.0 * m3 * r3 * (l1 * s23 + l2 * s3)
+    h201 = -m3 * l1 * r3 * s23 - 2.0 * m3 * l2 * r3 * s3
+    h202 = -m3 * r3 * (l1 * s23 + l2 * s3)
+    h211 = -2.0 * m3 * l2 * r3 * s3
+    h212 = -m3 * l2 * r3 * s3
+    return h100, ha, h102, h200, h201, h202, h211, h212
+
+
+@njit(cache=True, inline="always")
+def coriolis_terms(h100, h101, h102, h200, h201, h202, h211, h212, w0, w1, w2):
+    """Entries ``(c00, c01, c02, c10, c11, c12, c20, c21, c22)`` of C(q, qd).
+
+    Christoffel form ``C[k, j] = sum_i 0.5 (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) qd_i``
+    with the partials of :func:`mass_matrix_partial_terms` and ``qd = (w0, w1, w2)``;
+    each sum runs over ``i = 0, 1, 2`` from ``0.0``, the zero partials written
+    as ``0.0`` so that every operation of the full sum is kept.
+    """
+    h110, h120, h210, h220, h221 = h101, h102, h201, h202, h212
+    c00 = (((0.0 + 0.5 * (0.0 + 0.0 - 0.0) * w0) + 0.5 * (h100 + 0.0 - 0.0) * w1)
+           + 0.5 * (h200 + 0.0 - 0.0) * w2)  # fmt: skip
+    c01 = (((0.0 + 0.5 * (0.0 + h100 - 0.0) * w0) + 0.5 * (h101 + h101 - 0.0) * w1)
+           + 0.5 * (h201 + h102 - 0.0) * w2)  # fmt: skip
+    c02 = (((0.0 + 0.5 * (0.0 + h200 - 0.0) * w0) + 0.5 * (h102 + h201 - 0.0) * w1)
+           + 0.5 * (h202 + h202 - 0.0) * w2)  # fmt: skip
+    c10 = (((0.0 + 0.5 * (0.0 + 0.0 - h100) * w0) + 0.5 * (h110 + 0.0 - h110) * w1)
+           + 0.5 * (h210 + 0.0 - h120) * w2)  # fmt: skip
+    c11 = (((0.0 + 0.5 * (0.0 + h110 - h101) * w0) + 0.5 * (0.0 + 0.0 - 0.0) * w1)
+           + 0.5 * (h211 + 0.0 - 0.0) * w2)  # fmt: skip
+    c12 = (((0.0 + 0.5 * (0.0 + h210 - h102) * w0) + 0.5 * (0.0 + h211 - 0.0) * w1)
+           + 0.5 * (h212 + h212 - 0.0) * w2)  # fmt: skip
+    c20 = (((0.0 + 0.5 * (0.0 + 0.0 - h200) * w0) + 0.5 * (h120 + 0.0 - h210) * w1)
+           + 0.5 * (h220 + 0.0 - h220) * w2)  # fmt: skip
+    c21 = (((0.0 + 0.5 * (0.0 + h120 - h201) * w0) + 0.5 * (0.0 + 0.0 - h211) * w1)
+           + 0.5 * (h221 + 0.0 - h221) * w2)  # fmt: skip
+    c22 = (((0.0 + 0.5 * (0.0 + h220 - h202) * w0) + 0.5 * (0.0 + h221 - h212) * w1)
+           + 0.5 * (0.0 + 0.0 - 0.0) * w2)  # fmt: skip
+    return c00, c01, c02, c10, c11, c12, c20, c21, c22
+
+
+@njit(cache=True, inline="always")
+def inv3_terms(a00, a01, a02, a10, a11, a12, a20, a21, a22):
+    """Determinant and entries of the inverse of a 3x3 matrix by cofactors.
+
+    Returns ``(det, i00, i01, i02, i10, i11, i12, i20, i21, i22)``; when
+    ``det == 0`` the nine entries are NaN.
+    """
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    inv = 1.0 / det if det != 0.0 else math.nan
+    return (
+        det,
+        c00 * inv,
+        (a02 * a21 - a01 * a22) * inv,
+        (a01 * a12 - a02 * a11) * inv,
+        c01 * inv,
+        (a00 * a22 - a02 * a20) * inv,
+        (a02 * a10 - a00 * a12) * inv,
+        c02 * inv,
+        (a01 * a20 - a00 * a21) * inv,
+        (a00 * a11 - a01 * a10) * inv,
+    )
+
+
+@njit(cache=True, inline="always")
+def friction_nonviscous_term(p, i, w):
+    """Smoothed Stribeck friction of joint ``i`` at rate ``w`` [N m] (the non-viscous part)."""
+    bd = p[18 + i]
+    bs = p[21 + i]
+    return (bd + (bs - bd) * math.exp(-abs(w) / p[24])) * math.tanh(w / p[25])
+
+
+# ------------------------------------------------------------------ array kernels
+@njit(cache=True)
+def mass_matrix(p, q, out):
+    """Joint-space inertia matrix D(q) into ``out`` (3x3) [kg m^2]."""
+    d11, d12, d13, d22, d23, d33 = mass_matrix_terms(
+        p, math.cos(q[1]), math.cos(q[2]), math.cos(q[1] + q[2])
+    )
     out[0, 0] = d11
     out[0, 1] = d12
     out[1, 0] = d12
@@ -77,45 +180,44 @@ def mass_matrix(p, q, out):
 @njit(cache=True)
 def mass_matrix_partials(p, q, dD):
     """Partial derivatives dD/dq_i into ``dD`` (3x3x3, first index i)."""
-    l1, l2 = p[0], p[1]
-    m2, m3 = p[4], p[5]
-    r2, r3 = p[7], p[8]
-    s2 = math.sin(q[1])
-    s3 = math.sin(q[2])
-    s23 = math.sin(q[1] + q[2])
+    h100, h101, h102, h200, h201, h202, h211, h212 = mass_matrix_partial_terms(
+        p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
+    )
     dD[:, :, :] = 0.0
-    ha = -(m2 * l1 * r2 + m3 * l1 * l2) * s2 - m3 * l1 * r3 * s23
-    # derivative with respect to q2
-    dD[1, 0, 0] = 2.0 * ha
-    dD[1, 0, 1] = ha
-    dD[1, 1, 0] = ha
-    dD[1, 0, 2] = -m3 * l1 * r3 * s23
-    dD[1, 2, 0] = dD[1, 0, 2]
-    # derivative with respect to q3
-    dD[2, 0, 0] = -2.0 * m3 * r3 * (l1 * s23 + l2 * s3)
-    dD[2, 0, 1] = -m3 * l1 * r3 * s23 - 2.0 * m3 * l2 * r3 * s3
-    dD[2, 1, 0] = dD[2, 0, 1]
-    dD[2, 0, 2] = -m3 * r3 * (l1 * s23 + l2 * s3)
-    dD[2, 2, 0] = dD[2, 0, 2]
-    dD[2, 1, 1] = -2.0 * m3 * l2 * r3 * s3
-    dD[2, 1, 2] = -m3 * l2 * r3 * s3
-    dD[2, 2, 1] = dD[2, 1, 2]
+    dD[1, 0, 0] = h100
+    dD[1, 0, 1] = h101
+    dD[1, 1, 0] = h101
+    dD[1, 0, 2] = h102
+    dD[1, 2, 0] = h102
+    dD[2, 0, 0] = h200
+    dD[2, 0, 1] = h201
+    dD[2, 1, 0] = h201
+    dD[2, 0, 2] = h202
+    dD[2, 2, 0] = h202
+    dD[2, 1, 1] = h211
+    dD[2, 1, 2] = h212
+    dD[2, 2, 1] = h212
 
 
 @njit(cache=True)
 def coriolis_matrix(p, q, qd, dD, out):
-    """Christoffel-form Coriolis matrix C(q, qd) into ``out``; ``dD`` is workspace.
+    """Christoffel-form Coriolis matrix C(q, qd) into ``out`` (:func:`coriolis_terms`).
 
-    ``C[k, j] = sum_i 0.5 (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) qd_i``, so that
     ``C @ qd`` is the Coriolis/centrifugal torque and ``Ddot - 2C`` is skew.
+    ``dD`` (3x3x3) is kept in the signature for the callers' workspace layout
+    and is not touched.
     """
-    mass_matrix_partials(p, q, dD)
-    for k in range(3):
-        for j in range(3):
-            acc = 0.0
-            for i in range(3):
-                acc += 0.5 * (dD[i, k, j] + dD[j, k, i] - dD[k, i, j]) * qd[i]
-            out[k, j] = acc
+    h = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2]))
+    c = coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], qd[0], qd[1], qd[2])
+    out[0, 0] = c[0]
+    out[0, 1] = c[1]
+    out[0, 2] = c[2]
+    out[1, 0] = c[3]
+    out[1, 1] = c[4]
+    out[1, 2] = c[5]
+    out[2, 0] = c[6]
+    out[2, 1] = c[7]
+    out[2, 2] = c[8]
 
 
 @njit(cache=True)
@@ -136,25 +238,16 @@ def gravity(p, q, out):
 @njit(cache=True)
 def friction(p, qd, out):
     """Joint friction b(qd) into ``out`` [N m]: viscous plus smoothed Stribeck term."""
-    eps = p[24]
-    eps_s = p[25]
     for i in range(3):
         w = qd[i]
-        bd = p[18 + i]
-        bs = p[21 + i]
-        out[i] = p[15 + i] * w + (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(w / eps_s)
+        out[i] = p[15 + i] * w + friction_nonviscous_term(p, i, w)
 
 
 @njit(cache=True)
 def friction_nonviscous(p, qd, out):
     """The non-viscous part of the friction (the part not in the SDC matrix A) [N m]."""
-    eps = p[24]
-    eps_s = p[25]
     for i in range(3):
-        w = qd[i]
-        bd = p[18 + i]
-        bs = p[21 + i]
-        out[i] = (bd + (bs - bd) * math.exp(-abs(w) / eps)) * math.tanh(w / eps_s)
+        out[i] = friction_nonviscous_term(p, i, qd[i])
 
 
 @njit(cache=True)
@@ -208,24 +301,24 @@ def jacobian_dot_qd(p, q, qd, out):
 
 @njit(cache=True)
 def inv3(a, out):
-    """Inverse of a 3x3 matrix by cofactors into ``out``; returns the determinant."""
-    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
-    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
-    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
-    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
-    if det == 0.0:
+    """Inverse of a 3x3 matrix by cofactors into ``out``; returns the determinant.
+
+    The entries are those of :func:`inv3_terms`.  A singular matrix
+    (determinant 0) leaves ``out`` untouched and returns 0.0.
+    """
+    r = inv3_terms(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1], a[2, 2])
+    if r[0] == 0.0:
         return 0.0
-    inv = 1.0 / det
-    out[0, 0] = c00 * inv
-    out[1, 0] = c01 * inv
-    out[2, 0] = c02 * inv
-    out[0, 1] = (a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]) * inv
-    out[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) * inv
-    out[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) * inv
-    out[0, 2] = (a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]) * inv
-    out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) * inv
-    out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * inv
-    return det
+    out[0, 0] = r[1]
+    out[0, 1] = r[2]
+    out[0, 2] = r[3]
+    out[1, 0] = r[4]
+    out[1, 1] = r[5]
+    out[1, 2] = r[6]
+    out[2, 0] = r[7]
+    out[2, 1] = r[8]
+    out[2, 2] = r[9]
+    return r[0]
 
 
 @njit(cache=True)
