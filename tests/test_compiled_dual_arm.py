@@ -319,9 +319,12 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     rng = np.random.default_rng(0)
     w = _BoundsWork()
     W = np.zeros((5, 3, 3))
-    for trial in range(40):
+    # random states, then states with exact zeros (at rest, straight arm), where the
+    # signs of zero intermediate results come into play
+    special = [np.zeros(6), np.r_[0.3, -1.2, 0.7, 0.0, 0.0, 0.0], np.r_[0.0, 0.0, 0.0, 0.5, 0, -1]]
+    for trial in range(46):
         k = trial % 2
-        x = rng.normal(size=6) * 2.0
+        x = rng.normal(size=6) * 2.0 if trial < 40 else special[(trial - 40) % 3]
         dominant = trial % 4 < 2
         H, M, H2, M2 = (np.zeros((6, 6)) for _ in range(4))
         A0, B0 = np.zeros((6, 6)), np.zeros((6, 3))
@@ -329,8 +332,8 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
         Av, Bv = np.zeros((6, 6)), np.zeros((6, 3))
         _bounds_oracle(*args, H, M, w.A0, w.B0, Av, Bv, w.D, w.Dinv, w.C, w.dD, w.E)
         DC.uncertainty_bounds(*args, H2, M2, A0, B0, w.D, w.Dinv, w.C, w.dD, w.E, W)
-        np.testing.assert_array_equal(H2, H)
-        np.testing.assert_array_equal(M2, M)
+        np.testing.assert_array_equal(H2.view(np.int64), H.view(np.int64))  # every bit
+        np.testing.assert_array_equal(M2.view(np.int64), M.view(np.int64))
         np.testing.assert_array_equal(A0, w.A0)
         np.testing.assert_array_equal(B0, w.B0)
 

@@ -14,7 +14,12 @@ operations run in the same order (sums start from ``0.0``, no reassociation,
 no fast-math).  What does not depend on the vertex is done once per call: the
 joint trigonometry, the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex the
 kernel forms the velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``)
-and ``Rhat (D0 dA)`` once instead of once per output entry.
+and ``Rhat (D0 dA)`` once instead of once per output entry.  The 3x3 products
+of that loop (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the leading
+``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but ``-0.0``,
+so this can change only the sign of an intermediate zero, which no later
+``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of the
+bounds removes; ``H`` and ``M`` keep every bit.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -33,6 +38,68 @@ from cooplift.riccati import kernels as RK
 BV1 = K.BV1
 
 
+# 3x3 matrices as row-major 9-tuples: inlined, they stay in registers
+@njit(cache=True, inline="always")
+def _dot3(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """``a . b`` summed in index order (see the module docstring for the missing ``0.0 +``)."""
+    return (a0 * b0 + a1 * b1) + a2 * b2
+
+
+@njit(cache=True, inline="always")
+def _row_times(a0, a1, a2, b):  # pragma: no cover - compiled
+    """The row ``(a0, a1, a2) @ b``."""
+    return (
+        _dot3(a0, a1, a2, b[0], b[3], b[6]),
+        _dot3(a0, a1, a2, b[1], b[4], b[7]),
+        _dot3(a0, a1, a2, b[2], b[5], b[8]),
+    )
+
+
+@njit(cache=True, inline="always")
+def _mat3(a, b):  # pragma: no cover - compiled
+    """``a @ b``."""
+    return (
+        _row_times(a[0], a[1], a[2], b)
+        + _row_times(a[3], a[4], a[5], b)
+        + _row_times(a[6], a[7], a[8], b)
+    )
+
+
+@njit(cache=True, inline="always")
+def _tmat3(a, b):  # pragma: no cover - compiled
+    """``a' @ b``."""
+    return _mat3((a[0], a[3], a[6], a[1], a[4], a[7], a[2], a[5], a[8]), b)
+
+
+@njit(cache=True, inline="always")
+def _absmax_row(c, x, o, s):  # pragma: no cover - compiled
+    """Entries ``o..o+2`` of the running maximum ``max(c, |x| s)``."""
+    y0 = abs(x[o]) * s
+    y1 = abs(x[o + 1]) * s
+    y2 = abs(x[o + 2]) * s
+    return (
+        y0 if y0 > c[o] else c[o],
+        y1 if y1 > c[o + 1] else c[o + 1],
+        y2 if y2 > c[o + 2] else c[o + 2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _absmax(c, x, s):  # pragma: no cover - compiled
+    """The running entrywise maximum ``max(c, |x| s)`` (a NaN entry of ``x`` is passed over)."""
+    return _absmax_row(c, x, 0, s) + _absmax_row(c, x, 3, s) + _absmax_row(c, x, 6, s)
+
+
+@njit(cache=True, inline="always")
+def _block3(a, r, c):  # pragma: no cover - compiled
+    """The 3x3 block of array ``a`` at row ``r``, column ``c`` as a tuple."""
+    return (
+        a[r, c], a[r, c + 1], a[r, c + 2],
+        a[r + 1, c], a[r + 1, c + 1], a[r + 1, c + 2],
+        a[r + 2, c], a[r + 2, c + 1], a[r + 2, c + 2],
+    )  # fmt: skip
+
+
 @njit(cache=True)
 def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
                        W):  # fmt: skip  # pragma: no cover - compiled
@@ -46,52 +113,13 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
     ``D`` holds ``D(q)`` of the nominal arm on return.
     """
     K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
-    # loop invariants (D0 = D(q) of the nominal arm, Rhat, nominal velocity block)
-    z00 = D[0, 0]
-    r00 = Rhat[0, 0]
-    a00 = A0[3, 3]
-    eh00 = 0.0
-    em00 = 0.0
-    z01 = D[0, 1]
-    r01 = Rhat[0, 1]
-    a01 = A0[3, 4]
-    eh01 = 0.0
-    em01 = 0.0
-    z02 = D[0, 2]
-    r02 = Rhat[0, 2]
-    a02 = A0[3, 5]
-    eh02 = 0.0
-    em02 = 0.0
-    z10 = D[1, 0]
-    r10 = Rhat[1, 0]
-    a10 = A0[4, 3]
-    eh10 = 0.0
-    em10 = 0.0
-    z11 = D[1, 1]
-    r11 = Rhat[1, 1]
-    a11 = A0[4, 4]
-    eh11 = 0.0
-    em11 = 0.0
-    z12 = D[1, 2]
-    r12 = Rhat[1, 2]
-    a12 = A0[4, 5]
-    eh12 = 0.0
-    em12 = 0.0
-    z20 = D[2, 0]
-    r20 = Rhat[2, 0]
-    a20 = A0[5, 3]
-    eh20 = 0.0
-    em20 = 0.0
-    z21 = D[2, 1]
-    r21 = Rhat[2, 1]
-    a21 = A0[5, 4]
-    eh21 = 0.0
-    em21 = 0.0
-    z22 = D[2, 2]
-    r22 = Rhat[2, 2]
-    a22 = A0[5, 5]
-    eh22 = 0.0
-    em22 = 0.0
+    # loop invariants: D0 = D(q) of the nominal arm, Rhat, the nominal velocity block,
+    # the joint trigonometry
+    Z = _block3(D, 0, 0)
+    R = _block3(Rhat, 0, 0)
+    A = _block3(A0, 3, 3)
+    eh = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    em = eh
     ia2 = 1.0 / (alpha * alpha)
     c2 = math.cos(x[1])
     c3 = math.cos(x[2])
@@ -99,130 +127,30 @@ def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, D
     s2 = math.sin(x[1])
     s3 = math.sin(x[2])
     s23 = math.sin(x[1] + x[2])
-    w0 = x[3]
-    w1 = x[4]
-    w2 = x[5]
     for v in range(pv.shape[0]):
         p = pv[v]
-        # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus A0's:
-        # dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA, in
-        # the reference's order of operations (sums start from 0.0)
-        # K.mass_matrix, K.inv3, K.mass_matrix_partials, K.coriolis_matrix with the
-        # joint trigonometry of this step, then + diag(bv) as K.sdc does
+        # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
+        # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
         d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
-        det, i00, i01, i02, i10, i11, i12, i20, i21, i22 = K.inv3_terms(
-            d11, d12, d13, d12, d22, d23, d13, d23, d33
-        )
-        if det == 0.0:
+        r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+        if r[0] == 0.0:
             raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
-        h100, h101, h102, h200, h201, h202, h211, h212 = K.mass_matrix_partial_terms(p, s2, s3, s23)
-        c00, c01, c02, c10, c11, c12, c20, c21, c22 = K.coriolis_terms(
-            h100, h101, h102, h200, h201, h202, h211, h212, w0, w1, w2
-        )
-        c00 = c00 + p[BV1]
-        c11 = c11 + p[BV1 + 1]
-        c22 = c22 + p[BV1 + 2]
-        v00 = -(((0.0 + i00 * c00) + i01 * c10) + i02 * c20) - a00
-        v01 = -(((0.0 + i00 * c01) + i01 * c11) + i02 * c21) - a01
-        v02 = -(((0.0 + i00 * c02) + i01 * c12) + i02 * c22) - a02
-        v10 = -(((0.0 + i10 * c00) + i11 * c10) + i12 * c20) - a10
-        v11 = -(((0.0 + i10 * c01) + i11 * c11) + i12 * c21) - a11
-        v12 = -(((0.0 + i10 * c02) + i11 * c12) + i12 * c22) - a12
-        v20 = -(((0.0 + i20 * c00) + i21 * c10) + i22 * c20) - a20
-        v21 = -(((0.0 + i20 * c01) + i21 * c11) + i22 * c21) - a21
-        v22 = -(((0.0 + i20 * c02) + i21 * c12) + i22 * c22) - a22
-        g00 = ((0.0 + z00 * v00) + z01 * v10) + z02 * v20
-        g01 = ((0.0 + z00 * v01) + z01 * v11) + z02 * v21
-        g02 = ((0.0 + z00 * v02) + z01 * v12) + z02 * v22
-        g10 = ((0.0 + z10 * v00) + z11 * v10) + z12 * v20
-        g11 = ((0.0 + z10 * v01) + z11 * v11) + z12 * v21
-        g12 = ((0.0 + z10 * v02) + z11 * v12) + z12 * v22
-        g20 = ((0.0 + z20 * v00) + z21 * v10) + z22 * v20
-        g21 = ((0.0 + z20 * v01) + z21 * v11) + z22 * v21
-        g22 = ((0.0 + z20 * v02) + z21 * v12) + z22 * v22
-        h00 = ((0.0 + r00 * g00) + r01 * g10) + r02 * g20
-        h01 = ((0.0 + r00 * g01) + r01 * g11) + r02 * g21
-        h02 = ((0.0 + r00 * g02) + r01 * g12) + r02 * g22
-        h10 = ((0.0 + r10 * g00) + r11 * g10) + r12 * g20
-        h11 = ((0.0 + r10 * g01) + r11 * g11) + r12 * g21
-        h12 = ((0.0 + r10 * g02) + r11 * g12) + r12 * g22
-        h20 = ((0.0 + r20 * g00) + r21 * g10) + r22 * g20
-        h21 = ((0.0 + r20 * g01) + r21 * g11) + r22 * g21
-        h22 = ((0.0 + r20 * g02) + r21 * g12) + r22 * g22
-        nh = abs(((0.0 + g00 * h00) + g10 * h10) + g20 * h20)
-        nm = abs(((0.0 + v00 * v00) + v10 * v10) + v20 * v20) * ia2
-        if nh > eh00:
-            eh00 = nh
-        if nm > em00:
-            em00 = nm
-        nh = abs(((0.0 + g00 * h01) + g10 * h11) + g20 * h21)
-        nm = abs(((0.0 + v00 * v01) + v10 * v11) + v20 * v21) * ia2
-        if nh > eh01:
-            eh01 = nh
-        if nm > em01:
-            em01 = nm
-        nh = abs(((0.0 + g00 * h02) + g10 * h12) + g20 * h22)
-        nm = abs(((0.0 + v00 * v02) + v10 * v12) + v20 * v22) * ia2
-        if nh > eh02:
-            eh02 = nh
-        if nm > em02:
-            em02 = nm
-        nh = abs(((0.0 + g01 * h00) + g11 * h10) + g21 * h20)
-        nm = abs(((0.0 + v01 * v00) + v11 * v10) + v21 * v20) * ia2
-        if nh > eh10:
-            eh10 = nh
-        if nm > em10:
-            em10 = nm
-        nh = abs(((0.0 + g01 * h01) + g11 * h11) + g21 * h21)
-        nm = abs(((0.0 + v01 * v01) + v11 * v11) + v21 * v21) * ia2
-        if nh > eh11:
-            eh11 = nh
-        if nm > em11:
-            em11 = nm
-        nh = abs(((0.0 + g01 * h02) + g11 * h12) + g21 * h22)
-        nm = abs(((0.0 + v01 * v02) + v11 * v12) + v21 * v22) * ia2
-        if nh > eh12:
-            eh12 = nh
-        if nm > em12:
-            em12 = nm
-        nh = abs(((0.0 + g02 * h00) + g12 * h10) + g22 * h20)
-        nm = abs(((0.0 + v02 * v00) + v12 * v10) + v22 * v20) * ia2
-        if nh > eh20:
-            eh20 = nh
-        if nm > em20:
-            em20 = nm
-        nh = abs(((0.0 + g02 * h01) + g12 * h11) + g22 * h21)
-        nm = abs(((0.0 + v02 * v01) + v12 * v11) + v22 * v21) * ia2
-        if nh > eh21:
-            eh21 = nh
-        if nm > em21:
-            em21 = nm
-        nh = abs(((0.0 + g02 * h02) + g12 * h12) + g22 * h22)
-        nm = abs(((0.0 + v02 * v02) + v12 * v12) + v22 * v22) * ia2
-        if nh > eh22:
-            eh22 = nh
-        if nm > em22:
-            em22 = nm
+        h = K.mass_matrix_partial_terms(p, s2, s3, s23)
+        c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], x[3], x[4], x[5])
+        Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
+              c[8] + p[BV1 + 2])  # fmt: skip
+        Q = _mat3(r[1:], Cb)
+        V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
+             -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
+        G = _mat3(Z, V)
+        eh = _absmax(eh, _tmat3(G, _mat3(R, G)), 1.0)
+        em = _absmax(em, _tmat3(V, V), ia2)
     EH = E[0]
     EM = E[1]
-    EH[0, 0] = eh00
-    EM[0, 0] = em00
-    EH[0, 1] = eh01
-    EM[0, 1] = em01
-    EH[0, 2] = eh02
-    EM[0, 2] = em02
-    EH[1, 0] = eh10
-    EM[1, 0] = em10
-    EH[1, 1] = eh11
-    EM[1, 1] = em11
-    EH[1, 2] = eh12
-    EM[1, 2] = em12
-    EH[2, 0] = eh20
-    EM[2, 0] = em20
-    EH[2, 1] = eh21
-    EM[2, 1] = em21
-    EH[2, 2] = eh22
-    EM[2, 2] = em22
+    for i in range(3):
+        for j in range(3):
+            EH[i, j] = eh[3 * i + j]
+            EM[i, j] = em[3 * i + j]
     for i in range(6):
         for j in range(6):
             H[i, j] = 0.0
