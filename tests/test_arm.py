@@ -271,3 +271,35 @@ def test_friction_is_viscous_plus_nonviscous_part(qd):
     np.testing.assert_array_equal(
         arm.friction(qd), np.asarray(arm.params.viscous) * qd + arm.friction_nonviscous(qd)
     )
+
+
+def test_arm_terms_are_the_separate_kernels_bit_for_bit():
+    # arm_terms shares the joint trigonometry between the laws; it must not change a bit
+    arm = PlanarArm(ArmParams(payload=0.7))
+    p = arm.kernel_params
+    rng = np.random.default_rng(5)
+    states = [rng.uniform(-4, 4, 6) for _ in range(200)] + [np.zeros(6), np.r_[0.0, 0, 0, 1, -2, 0]]
+    for x in states:
+        q, qd = x[:3], x[3:]
+        got = [np.full((3, 3), 9.0) for _ in range(5)] + [np.empty(3), np.empty(3)]
+        det = K.arm_terms(p, q, qd, *got)
+        D, Dinv, C, J, Jinv = (np.full((3, 3), 9.0) for _ in range(5))
+        K.mass_matrix(p, q, D)
+        K.inv3(D, Dinv)
+        K.coriolis_matrix(p, q, qd, np.empty((3, 3, 3)), C)
+        G, b, jd = np.empty(3), np.empty(3), np.empty(3)
+        K.gravity(p, q, G)
+        K.friction(p, qd, b)
+        h = np.empty(3)
+        for i in range(3):  # h = C qd + G + b, summed as the closed-chain plant did
+            acc = float(G[i]) + float(b[i])
+            for j in range(3):
+                acc += float(C[i, j]) * float(qd[j])
+            h[i] = acc
+        K.jacobian(p, q, J)
+        det_ref = K.inv3(J, Jinv)
+        K.jacobian_dot_qd(p, q, qd, jd)
+        want = [D, Dinv, C, J, Jinv, h, jd]
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g.view(np.int64), w.view(np.int64))
+        assert det == det_ref

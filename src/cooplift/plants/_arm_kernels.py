@@ -159,6 +159,54 @@ def friction_nonviscous_term(p, i, w):
     return (bd + (bs - bd) * math.exp(-abs(w) / p[24])) * math.tanh(w / p[25])
 
 
+@njit(cache=True, inline="always")
+def gravity_terms(p, c1, c12, c123):
+    """Gravity torque ``(G1, G2, G3)`` [N m]; ``c1 = cos q1``, ``c12 = cos(q1 + q2)``, ``c123``."""
+    l1, l2 = p[0], p[1]
+    m1, m2, m3 = p[3], p[4], p[5]
+    r1, r2, r3 = p[6], p[7], p[8]
+    g = p[12]
+    g3 = g * m3 * r3 * c123
+    g2 = g * (m2 * r2 + m3 * l2) * c12 + g3
+    g1 = g * (m1 * r1 + m2 * l1 + m3 * l1) * c1 + g2
+    return g1, g2, g3
+
+
+@njit(cache=True, inline="always")
+def jacobian_terms(p, s1, s12, s123, c1, c12, c123):
+    """Planar Jacobian (rows x, y, phi) as a row-major 9-tuple.
+
+    ``s1 = sin q1``, ``s12 = sin(q1 + q2)``, ``s123 = sin(q1 + q2 + q3)``, likewise ``c``.
+    """
+    l1, l2, l3 = p[0], p[1], p[2]
+    j02 = -l3 * s123
+    j01 = -l2 * s12 + j02
+    j00 = -l1 * s1 + j01
+    j12 = l3 * c123
+    j11 = l2 * c12 + j12
+    j10 = l1 * c1 + j11
+    return j00, j01, j02, j10, j11, j12, 1.0, 1.0, 1.0
+
+
+@njit(cache=True, inline="always")
+def jacobian_dot_qd_terms(p, s1, s12, s123, c1, c12, c123, w0, w1, w2):
+    """``Jdot(q, qd) @ qd`` as a 3-tuple (trigonometry as in :func:`jacobian_terms`)."""
+    l1, l2, l3 = p[0], p[1], p[2]
+    w12 = w0 + w1
+    w123 = w12 + w2
+    a0 = -(l1 * c1 * w0 * w0 + l2 * c12 * w12 * w12 + l3 * c123 * w123 * w123)
+    a1 = -(l1 * s1 * w0 * w0 + l2 * s12 * w12 * w12 + l3 * s123 * w123 * w123)
+    return a0, a1, 0.0
+
+
+@njit(cache=True, inline="always")
+def _store3x3(out, t):
+    """Entries of the row-major 9-tuple ``t`` into the 3x3 array ``out``."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = t[3 * i + j]
+
+
 # ------------------------------------------------------------------ array kernels
 @njit(cache=True)
 def mass_matrix(p, q, out):
@@ -166,15 +214,7 @@ def mass_matrix(p, q, out):
     d11, d12, d13, d22, d23, d33 = mass_matrix_terms(
         p, math.cos(q[1]), math.cos(q[2]), math.cos(q[1] + q[2])
     )
-    out[0, 0] = d11
-    out[0, 1] = d12
-    out[1, 0] = d12
-    out[0, 2] = d13
-    out[2, 0] = d13
-    out[1, 1] = d22
-    out[1, 2] = d23
-    out[2, 1] = d23
-    out[2, 2] = d33
+    _store3x3(out, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
 
 
 @njit(cache=True)
@@ -183,20 +223,9 @@ def mass_matrix_partials(p, q, dD):
     h100, h101, h102, h200, h201, h202, h211, h212 = mass_matrix_partial_terms(
         p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
     )
-    dD[:, :, :] = 0.0
-    dD[1, 0, 0] = h100
-    dD[1, 0, 1] = h101
-    dD[1, 1, 0] = h101
-    dD[1, 0, 2] = h102
-    dD[1, 2, 0] = h102
-    dD[2, 0, 0] = h200
-    dD[2, 0, 1] = h201
-    dD[2, 1, 0] = h201
-    dD[2, 0, 2] = h202
-    dD[2, 2, 0] = h202
-    dD[2, 1, 1] = h211
-    dD[2, 1, 2] = h212
-    dD[2, 2, 1] = h212
+    _store3x3(dD[0], (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    _store3x3(dD[1], (h100, h101, h102, h101, 0.0, 0.0, h102, 0.0, 0.0))
+    _store3x3(dD[2], (h200, h201, h202, h201, h211, h212, h202, h212, 0.0))
 
 
 @njit(cache=True)
@@ -209,30 +238,17 @@ def coriolis_matrix(p, q, qd, dD, out):
     """
     h = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2]))
     c = coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], qd[0], qd[1], qd[2])
-    out[0, 0] = c[0]
-    out[0, 1] = c[1]
-    out[0, 2] = c[2]
-    out[1, 0] = c[3]
-    out[1, 1] = c[4]
-    out[1, 2] = c[5]
-    out[2, 0] = c[6]
-    out[2, 1] = c[7]
-    out[2, 2] = c[8]
+    _store3x3(out, c)
 
 
 @njit(cache=True)
 def gravity(p, q, out):
     """Gravity torque G(q) into ``out`` (3,) [N m]."""
-    l1, l2 = p[0], p[1]
-    m1, m2, m3 = p[3], p[4], p[5]
-    r1, r2, r3 = p[6], p[7], p[8]
-    g = p[12]
-    c1 = math.cos(q[0])
-    c12 = math.cos(q[0] + q[1])
-    c123 = math.cos(q[0] + q[1] + q[2])
-    out[2] = g * m3 * r3 * c123
-    out[1] = g * (m2 * r2 + m3 * l2) * c12 + out[2]
-    out[0] = g * (m1 * r1 + m2 * l1 + m3 * l1) * c1 + out[1]
+    a12 = q[0] + q[1]
+    g = gravity_terms(p, math.cos(q[0]), math.cos(a12), math.cos(a12 + q[2]))
+    out[0] = g[0]
+    out[1] = g[1]
+    out[2] = g[2]
 
 
 @njit(cache=True)
@@ -265,38 +281,71 @@ def forward_kinematics(p, q, out):
 @njit(cache=True)
 def jacobian(p, q, out):
     """Planar Jacobian (rows x, y, phi) into ``out`` (3x3)."""
-    l1, l2, l3 = p[0], p[1], p[2]
-    a1 = q[0]
     a12 = q[0] + q[1]
     a123 = a12 + q[2]
-    s1, s12, s123 = math.sin(a1), math.sin(a12), math.sin(a123)
-    c1, c12, c123 = math.cos(a1), math.cos(a12), math.cos(a123)
-    out[0, 2] = -l3 * s123
-    out[0, 1] = -l2 * s12 + out[0, 2]
-    out[0, 0] = -l1 * s1 + out[0, 1]
-    out[1, 2] = l3 * c123
-    out[1, 1] = l2 * c12 + out[1, 2]
-    out[1, 0] = l1 * c1 + out[1, 1]
-    out[2, 0] = 1.0
-    out[2, 1] = 1.0
-    out[2, 2] = 1.0
+    j = jacobian_terms(
+        p, math.sin(q[0]), math.sin(a12), math.sin(a123), math.cos(q[0]), math.cos(a12),
+        math.cos(a123),
+    )  # fmt: skip
+    _store3x3(out, j)
 
 
 @njit(cache=True)
 def jacobian_dot_qd(p, q, qd, out):
     """The velocity-product acceleration ``Jdot(q, qd) @ qd`` into ``out`` (3,)."""
-    l1, l2, l3 = p[0], p[1], p[2]
-    w1 = qd[0]
-    w12 = qd[0] + qd[1]
-    w123 = w12 + qd[2]
-    a1 = q[0]
     a12 = q[0] + q[1]
     a123 = a12 + q[2]
-    out[0] = -(l1 * math.cos(a1) * w1 * w1 + l2 * math.cos(a12) * w12 * w12
-               + l3 * math.cos(a123) * w123 * w123)  # fmt: skip
-    out[1] = -(l1 * math.sin(a1) * w1 * w1 + l2 * math.sin(a12) * w12 * w12
-               + l3 * math.sin(a123) * w123 * w123)  # fmt: skip
-    out[2] = 0.0
+    a = jacobian_dot_qd_terms(
+        p, math.sin(q[0]), math.sin(a12), math.sin(a123), math.cos(q[0]), math.cos(a12),
+        math.cos(a123), qd[0], qd[1], qd[2],
+    )  # fmt: skip
+    out[0] = a[0]
+    out[1] = a[1]
+    out[2] = a[2]
+
+
+@njit(cache=True)
+def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
+    """All joint-space terms of one arm at ``(q, qd)``, each joint sine and cosine once.
+
+    Into ``D`` = D(q), ``Dinv`` = D^-1, ``C`` = C(q, qd), ``J``, ``Jinv`` = J^-1,
+    ``h`` = C qd + G + b(qd) and ``jdqd`` = Jdot qd, the values of
+    :func:`mass_matrix`, :func:`inv3`, :func:`coriolis_matrix`, :func:`gravity`,
+    :func:`friction`, :func:`jacobian` and :func:`jacobian_dot_qd`.  Returns
+    ``det J`` (0.0 at a singular configuration, ``Jinv`` then untouched).
+    """
+    a12 = q[0] + q[1]
+    a123 = a12 + q[2]
+    s1, s12, s123 = math.sin(q[0]), math.sin(a12), math.sin(a123)
+    c1, c12, c123 = math.cos(q[0]), math.cos(a12), math.cos(a123)
+    q23 = q[1] + q[2]
+    d11, d12, d13, d22, d23, d33 = mass_matrix_terms(p, math.cos(q[1]), math.cos(q[2]),
+                                                     math.cos(q23))  # fmt: skip
+    _store3x3(D, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
+    r = inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+    if r[0] != 0.0:
+        _store3x3(Dinv, r[1:])
+    w0, w1, w2 = qd[0], qd[1], qd[2]
+    hh = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q23))
+    c = coriolis_terms(hh[0], hh[1], hh[2], hh[3], hh[4], hh[5], hh[6], hh[7], w0, w1, w2)
+    _store3x3(C, c)
+    g = gravity_terms(p, c1, c12, c123)
+    for i in range(3):
+        w = qd[i]
+        acc = g[i] + (p[BV1 + i] * w + friction_nonviscous_term(p, i, w))
+        for j in range(3):
+            acc += C[i, j] * qd[j]
+        h[i] = acc
+    j = jacobian_terms(p, s1, s12, s123, c1, c12, c123)
+    _store3x3(J, j)
+    rj = inv3_terms(j[0], j[1], j[2], j[3], j[4], j[5], j[6], j[7], j[8])
+    if rj[0] != 0.0:
+        _store3x3(Jinv, rj[1:])
+    a = jacobian_dot_qd_terms(p, s1, s12, s123, c1, c12, c123, w0, w1, w2)
+    jdqd[0] = a[0]
+    jdqd[1] = a[1]
+    jdqd[2] = a[2]
+    return rj[0] if rj[0] != 0.0 else 0.0
 
 
 @njit(cache=True)
@@ -309,15 +358,7 @@ def inv3(a, out):
     r = inv3_terms(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1], a[2, 2])
     if r[0] == 0.0:
         return 0.0
-    out[0, 0] = r[1]
-    out[0, 1] = r[2]
-    out[0, 2] = r[3]
-    out[1, 0] = r[4]
-    out[1, 1] = r[5]
-    out[1, 2] = r[6]
-    out[2, 0] = r[7]
-    out[2, 1] = r[8]
-    out[2, 2] = r[9]
+    _store3x3(out, r[1:])
     return r[0]
 
 

@@ -7,12 +7,14 @@ The functions of :mod:`cooplift.plants._arm_kernels` under a stable name:
 
 from cooplift.plants._arm_kernels import (
     P_LAYOUT,
+    arm_terms,
     coriolis_matrix,
     forward_dynamics,
     forward_kinematics,
     friction,
     friction_nonviscous,
     gravity,
+    inv3,
     inverse_kinematics,
     jacobian,
     jacobian_dot_qd,
@@ -24,12 +26,14 @@ from cooplift.plants._arm_kernels import (
 
 __all__ = [
     "P_LAYOUT",
+    "arm_terms",
     "coriolis_matrix",
     "forward_dynamics",
     "forward_kinematics",
     "friction",
     "friction_nonviscous",
     "gravity",
+    "inv3",
     "inverse_kinematics",
     "jacobian",
     "jacobian_dot_qd",

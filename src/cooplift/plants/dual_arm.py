@@ -208,21 +208,8 @@ def _mtv(A, x, out):
 
 @njit(cache=True)
 def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
-    """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd)."""
-    K.mass_matrix(p, q, D)
-    K.inv3(D, Dinv)
-    K.coriolis_matrix(p, q, qd, dD, C)
-    K.gravity(p, q, tmp[0])
-    K.friction(p, qd, tmp[1])
-    for i in range(3):
-        acc = tmp[0, i] + tmp[1, i]
-        for j in range(3):
-            acc += C[i, j] * qd[j]
-        h[i] = acc
-    K.jacobian(p, q, J)
-    det = K.inv3(J, Jinv)
-    K.jacobian_dot_qd(p, q, qd, jdqd)
-    return det
+    """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd) (``K.arm_terms``)."""
+    return K.arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd)
 
 
 @njit(cache=True)
