@@ -152,11 +152,14 @@ def inv3_terms(a00, a01, a02, a10, a11, a12, a20, a21, a22):
 
 
 @njit(cache=True, inline="always")
-def friction_nonviscous_term(p, i, w):
-    """Smoothed Stribeck friction of joint ``i`` at rate ``w`` [N m] (the non-viscous part)."""
-    bd = p[18 + i]
-    bs = p[21 + i]
-    return (bd + (bs - bd) * math.exp(-abs(w) / p[24])) * math.tanh(w / p[25])
+def friction_nonviscous_terms(p, w0, w1, w2):
+    """Smoothed Stribeck friction (the non-viscous part) of the joints at rates ``w`` [N m]."""
+    eps = p[24]
+    eps_s = p[25]
+    f0 = (p[18] + (p[21] - p[18]) * math.exp(-abs(w0) / eps)) * math.tanh(w0 / eps_s)
+    f1 = (p[19] + (p[22] - p[19]) * math.exp(-abs(w1) / eps)) * math.tanh(w1 / eps_s)
+    f2 = (p[20] + (p[23] - p[20]) * math.exp(-abs(w2) / eps)) * math.tanh(w2 / eps_s)
+    return f0, f1, f2
 
 
 @njit(cache=True, inline="always")
@@ -254,16 +257,17 @@ def gravity(p, q, out):
 @njit(cache=True)
 def friction(p, qd, out):
     """Joint friction b(qd) into ``out`` [N m]: viscous plus smoothed Stribeck term."""
+    f = friction_nonviscous_terms(p, qd[0], qd[1], qd[2])
     for i in range(3):
-        w = qd[i]
-        out[i] = p[15 + i] * w + friction_nonviscous_term(p, i, w)
+        out[i] = p[BV1 + i] * qd[i] + f[i]
 
 
 @njit(cache=True)
 def friction_nonviscous(p, qd, out):
     """The non-viscous part of the friction (the part not in the SDC matrix A) [N m]."""
+    f = friction_nonviscous_terms(p, qd[0], qd[1], qd[2])
     for i in range(3):
-        out[i] = friction_nonviscous_term(p, i, qd[i])
+        out[i] = f[i]
 
 
 @njit(cache=True)
@@ -330,9 +334,9 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     c = coriolis_terms(hh[0], hh[1], hh[2], hh[3], hh[4], hh[5], hh[6], hh[7], w0, w1, w2)
     _store3x3(C, c)
     g = gravity_terms(p, c1, c12, c123)
+    f = friction_nonviscous_terms(p, w0, w1, w2)
     for i in range(3):
-        w = qd[i]
-        acc = g[i] + (p[BV1 + i] * w + friction_nonviscous_term(p, i, w))
+        acc = g[i] + (p[BV1 + i] * qd[i] + f[i])
         for j in range(3):
             acc += C[i, j] * qd[j]
         h[i] = acc
