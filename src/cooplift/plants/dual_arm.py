@@ -188,7 +188,7 @@ def min_effort_split(jacobians, transports, taus, f_e) -> list[FloatArray]:
 
 
 # ----------------------------------------------------------------------------- kernels
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mv(A, x, out):
     for i in range(3):
         acc = 0.0
@@ -197,7 +197,7 @@ def _mv(A, x, out):
         out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mtv(A, x, out):
     for i in range(3):
         acc = 0.0
@@ -206,7 +206,7 @@ def _mtv(A, x, out):
         out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
     """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd)."""
     K.mass_matrix(p, q, D)
@@ -225,7 +225,7 @@ def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
     return det
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
     """Object pose ``(x, y, phi)`` (mean of the two grasp estimates), world grasp offsets.
 
@@ -252,7 +252,7 @@ def _object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
     return 0.5 * (x[3] + x[4] + x[5] + x[9] + x[10] + x[11])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _transport(r, W):
     for i in range(3):
         for j in range(3):
@@ -261,11 +261,29 @@ def _transport(r, W):
     W[2, 1] = r[0]
 
 
+@njit(cache=True, inline="always")
+def _share_terms(W, Jinv, T, S, Ssum):
+    """One arm's part of the minimum-effort split: ``T = W J^-T``, ``S = T T'``, ``Ssum += S``."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += W[i, m] * Jinv[j, m]
+            T[i, j] = acc
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += T[i, m] * T[j, m]
+            S[i, j] = acc
+            Ssum[i, j] += acc
+
+
 @njit(cache=True)
 def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
     """``xdot`` of the exact closed chain (SPEC §6 mode C); returns min |det J|.
 
-    ``ws3`` is a (23, 3, 3) and ``wv`` a (24, 3) float workspace.
+    ``ws3`` is a (27, 3, 3) and ``wv`` a (24, 3) float workspace (:func:`workspace`).
     """
     pose = wv[0]
     rL = wv[1]
@@ -395,19 +413,7 @@ def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv
         tmp = ws3[17 + k]
         _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, dD, J, Jinv, h, jd, tmp)
         _transport(rL if k == 0 else rR, W)
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += W[i, m] * Jinv[j, m]
-                T[i, j] = acc
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += T[i, m] * T[j, m]
-                S[i, j] = acc
-                Ssum[i, j] += acc
+        _share_terms(W, Jinv, T, S, Ssum)
         for i in range(3):
             acc = h[i]
             if use_inertia:
@@ -435,7 +441,7 @@ def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv
         f_out[k, 2] = a[2] + W[2, 0] * a[0] * -1.0 + W[2, 1] * a[1] * -1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mm(A, B, out):
     for i in range(3):
         for j in range(3):
@@ -446,32 +452,34 @@ def _mm(A, B, out):
 
 
 @njit(cache=True)
-def _solve_inplace(A, b):
-    """Solve ``A y = b`` (small dense, partial pivoting); ``b`` is overwritten by ``y``."""
-    n = b.shape[0]
+def _solve_augmented(Ab):
+    """Solve ``A y = b`` in place for ``Ab = [A | b]`` (n x (n + 1)); ``y`` ends in column n.
+
+    Gaussian elimination with partial pivoting (the first largest pivot),
+    rows of the augmented matrix eliminated together.
+    """
+    n = Ab.shape[0]
     for c in range(n):
         piv = c
-        big = abs(A[c, c])
+        big = abs(Ab[c, c])
         for r in range(c + 1, n):
-            if abs(A[r, c]) > big:
-                big = abs(A[r, c])
+            if abs(Ab[r, c]) > big:
+                big = abs(Ab[r, c])
                 piv = r
         if piv != c:
-            for j in range(n):
-                A[c, j], A[piv, j] = A[piv, j], A[c, j]
-            b[c], b[piv] = b[piv], b[c]
-        d = A[c, c]
+            for j in range(n + 1):
+                Ab[c, j], Ab[piv, j] = Ab[piv, j], Ab[c, j]
+        d = Ab[c, c]
         for r in range(c + 1, n):
-            f = A[r, c] / d
+            f = Ab[r, c] / d
             if f != 0.0:
-                for j in range(c, n):
-                    A[r, j] -= f * A[c, j]
-                b[r] -= f * b[c]
+                for j in range(c, n + 1):
+                    Ab[r, j] -= f * Ab[c, j]
     for c in range(n - 1, -1, -1):
-        acc = b[c]
+        acc = Ab[c, n]
         for j in range(c + 1, n):
-            acc -= A[c, j] * b[j]
-        b[c] = acc / A[c, c]
+            acc -= Ab[c, j] * Ab[j, n]
+        Ab[c, n] = acc / Ab[c, c]
 
 
 @njit(cache=True)
@@ -488,7 +496,7 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     the arms (a plain mean does not, and the loop goes unstable).  ``a_o`` is
     linear in the joint accelerations, so the loads and the accelerations
     solve one 6x6 linear system (no lag).  ``big`` is a
-    (6, 7) workspace; the shares ``f_k`` are written to ``f_out`` (2, 3).
+    (6, 7) workspace (the augmented system); the shares ``f_k`` are written to ``f_out`` (2, 3).
     """
     pose = wv[0]
     rL = wv[1]
@@ -507,10 +515,6 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     for k in range(2):
         p = pL if k == 0 else pR
         o = 6 * k
-        D = ws3[1 + 8 * k]
-        Dinv = ws3[2 + 8 * k]
-        C = ws3[3 + 8 * k]
-        J = ws3[4 + 8 * k]
         Jinv = ws3[5 + 8 * k]
         W = ws3[6 + 8 * k]
         T = ws3[7 + 8 * k]
@@ -518,23 +522,12 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
         h = wv[4 + 8 * k]
         jd = wv[5 + 8 * k]
         Ft = wv[7 + 8 * k]
-        tmp = ws3[17 + k]
-        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, ws3[19:22], J, Jinv, h, jd, tmp)
+        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], ws3[1 + 8 * k], ws3[2 + 8 * k],
+                   ws3[3 + 8 * k], ws3[19:22], ws3[4 + 8 * k], Jinv, h, jd,
+                   ws3[17 + k])  # fmt: skip
         r = rL if k == 0 else rR
         _transport(r, W)
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += W[i, m] * Jinv[j, m]
-                T[i, j] = acc
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += T[i, m] * T[j, m]
-                S[i, j] = acc
-                Ssum[i, j] += acc
+        _share_terms(W, Jinv, T, S, Ssum)
         _mv(T, h, Ft)
         for i in range(3):
             rest[i] -= Ft[i]
@@ -545,11 +538,13 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
         gk[2] = jd[2]
     Om = ws3[22]
     K.inv3(Ssum, Om)
+    # Y_k = Om S_k, once per arm; S_k Om is its transpose bit for bit (S_k and Om are
+    # exactly symmetric: their entries are formed by commuted products)
+    for k in range(2):
+        _mm(Om, ws3[8 + 8 * k], ws3[23 + k])
     # a_o = sum_k (Om S_k) (object acceleration implied by grasp k): c0 is its velocity part
     for k in range(2):
-        S = ws3[8 + 8 * k]
-        Y = ws3[17 + k]
-        _mm(Om, S, Y)
+        Y = ws3[23 + k]
         gk = wv[6 + 8 * k]
         for i in range(3):
             acc = 0.0
@@ -560,7 +555,6 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     _mv(Om, rest, lam)
     # E_k = D^-1 J^T W^-1 S_k Om M_o ; F0_k = Ft_k + S_k lam
     for k in range(2):
-        D = ws3[1 + 8 * k]
         Dinv = ws3[2 + 8 * k]
         J = ws3[4 + 8 * k]
         S = ws3[8 + 8 * k]
@@ -571,30 +565,26 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
         _mv(S, lam, a)
         for i in range(3):
             Ft[i] += a[i]  # now F0_k (COM-referred)
-        X = ws3[7 + 8 * k]  # reuse T's slot: X = S Om M_o
+        X = ws3[7 + 8 * k]  # T's slot: E_k
+        Yk = ws3[23 + k]
         Y = ws3[17 + k]
-        _mm(S, Om, Y)
-        for i in range(3):
-            X[i, 0] = Y[i, 0] * ob[0]
-            X[i, 1] = Y[i, 1] * ob[0]
-            X[i, 2] = Y[i, 2] * ob[1]
-        # Winv X -> rows: [X0, X1, r_y X0 - r_x X1 + X2]
+        # Winv (S Om M_o) -> rows: [X0, X1, r_y X0 - r_x X1 + X2], X = S Om M_o = Yk' M_o
         for j in range(3):
-            Y[0, j] = X[0, j]
-            Y[1, j] = X[1, j]
-            Y[2, j] = r[1] * X[0, j] - r[0] * X[1, j] + X[2, j]
-        # Z = J^T Y, E = D^-1 Z  (store E in X)
+            mj = ob[0] if j < 2 else ob[1]
+            x0 = Yk[j, 0] * mj
+            x1 = Yk[j, 1] * mj
+            Y[0, j] = x0
+            Y[1, j] = x1
+            Y[2, j] = r[1] * x0 - r[0] * x1 + Yk[j, 2] * mj
+        # Z = J^T Y (into W's slot, no longer needed), E = D^-1 Z
+        Z = ws3[6 + 8 * k]
         for i in range(3):
             for j in range(3):
                 acc = 0.0
                 for m in range(3):
                     acc += J[m, i] * Y[m, j]
-                tmp3 = acc
-                X[i, j] = tmp3
-        _mm(Dinv, X, Y)
-        for i in range(3):
-            for j in range(3):
-                X[i, j] = Y[i, j]
+                Z[i, j] = acc
+        _mm(Dinv, Z, X)
         # b_k = D^-1 (u - h + J^T W^-1 F0) - E c0
         g0 = wv[23]
         g0[0] = Ft[0]
@@ -609,67 +599,63 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
                 acc += Dinv[i, j] * a[j] - X[i, j] * c0[j]
             big[3 * k + i, 6] = acc
     # Lambda = I + [E_k V_j],  V_j = Om S_j W_j^-T J_j = G_j^T  (symmetric effective inertia)
+    for jj in range(2):
+        J = ws3[4 + 8 * jj]
+        r = rL if jj == 0 else rR
+        U = ws3[17]
+        for c in range(3):
+            U[0, c] = J[0, c] + r[1] * J[2, c]
+            U[1, c] = J[1, c] - r[0] * J[2, c]
+            U[2, c] = J[2, c]
+        _mm(ws3[23 + jj], U, ws3[25 + jj])
     for k in range(2):
         X = ws3[7 + 8 * k]
         for jj in range(2):
-            J = ws3[4 + 8 * jj]
-            S = ws3[8 + 8 * jj]
-            r = rL if jj == 0 else rR
-            U = ws3[17]
-            for c in range(3):
-                U[0, c] = J[0, c] + r[1] * J[2, c]
-                U[1, c] = J[1, c] - r[0] * J[2, c]
-                U[2, c] = J[2, c]
-            Y = ws3[18]
-            _mm(Om, S, Y)
-            V = ws3[0]
-            _mm(Y, U, V)
+            V = ws3[25 + jj]
             for i in range(3):
                 for c in range(3):
                     acc = 0.0
                     for m in range(3):
                         acc += X[i, m] * V[m, c]
                     big[3 * k + i, 3 * jj + c] = acc + (1.0 if (k == jj and i == c) else 0.0)
-    rhs = big[:, 6].copy()
-    _solve_inplace(big[:, 0:6], rhs)
+    _solve_augmented(big)
     # a_o and the shares
     ao = wv[21]
     for i in range(3):
         ao[i] = c0[i]
     for jj in range(2):
         J = ws3[4 + 8 * jj]
-        S = ws3[8 + 8 * jj]
         r = rL if jj == 0 else rR
         a = wv[3]
         b = wv[23]
-        _mv(J, rhs[3 * jj : 3 * jj + 3], a)
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += J[i, j] * big[3 * jj + j, 6]
+            a[i] = acc
         b[0] = a[0] + r[1] * a[2]
         b[1] = a[1] - r[0] * a[2]
         b[2] = a[2]
-        Y = ws3[18]
-        _mm(Om, S, Y)
-        _mv(Y, b, a)
+        _mv(ws3[23 + jj], b, a)
         for i in range(3):
             ao[i] += a[i]
+    m0 = ob[0] * ao[0]
+    m1 = ob[0] * ao[1]
+    m2 = ob[1] * ao[2]
     for k in range(2):
         o = 6 * k
-        S = ws3[8 + 8 * k]
         Ft = wv[7 + 8 * k]
         r = rL if k == 0 else rR
-        Y = ws3[17 + k]
-        _mm(S, Om, Y)
-        m0 = ob[0] * ao[0]
-        m1 = ob[0] * ao[1]
-        m2 = ob[1] * ao[2]
-        F0 = Ft[0] - (Y[0, 0] * m0 + Y[0, 1] * m1 + Y[0, 2] * m2)
-        F1 = Ft[1] - (Y[1, 0] * m0 + Y[1, 1] * m1 + Y[1, 2] * m2)
-        F2 = Ft[2] - (Y[2, 0] * m0 + Y[2, 1] * m1 + Y[2, 2] * m2)
+        Y = ws3[23 + k]  # (S_k Om)[i, j] = Y[j, i]
+        F0 = Ft[0] - (Y[0, 0] * m0 + Y[1, 0] * m1 + Y[2, 0] * m2)
+        F1 = Ft[1] - (Y[0, 1] * m0 + Y[1, 1] * m1 + Y[2, 1] * m2)
+        F2 = Ft[2] - (Y[0, 2] * m0 + Y[1, 2] * m1 + Y[2, 2] * m2)
         f_out[k, 0] = F0
         f_out[k, 1] = F1
         f_out[k, 2] = r[1] * F0 - r[0] * F1 + F2
         for i in range(3):
             xdot[o + i] = x[o + 3 + i]
-            xdot[o + 3 + i] = rhs[3 * k + i]
+            xdot[o + 3 + i] = big[3 * k + i, 6]
 
 
 @njit(cache=True)
@@ -807,7 +793,7 @@ def plant_monitor(t, x, out, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3,
 
 def workspace() -> tuple[np.ndarray, np.ndarray]:
     """The ``(ws3, wv)`` workspaces of this module's two-arm kernels."""
-    return np.zeros((23, 3, 3)), np.zeros((24, 3))
+    return np.zeros((27, 3, 3)), np.zeros((24, 3))
 
 
 _workspace = workspace
