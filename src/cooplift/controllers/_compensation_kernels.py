@@ -23,8 +23,8 @@ N_FLAGS = 4
 
 
 @njit(cache=True)
-def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, xdotd, ao, ws3, wv, D,
-                      Cm, dD, J, t3, t4):  # fmt: skip  # pragma: no cover - compiled
+def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3, wv, D, Cm, dD,
+                      J, t3, t4):  # fmt: skip  # pragma: no cover - compiled
     """``u_add`` (3 per arm) into ``out`` at the arm-major state ``xa``.
 
     ``pn`` (n_arms, N_PARAMS) the nominal arms, ``ob`` the packed object.  With
@@ -39,10 +39,7 @@ def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, xdotd, 
             for j in range(3):
                 xd[6 * k + j] = q_r[3 * k + j]
                 xd[6 * k + 3 + j] = qd_r[3 * k + j]
-                xdotd[6 * k + j] = qd_r[3 * k + j]
-                xdotd[6 * k + 3 + j] = qdd_r[3 * k + j]
-        DA.object_acceleration(pn[0], pn[1], ob, xd, xdotd, ao, ws3, wv)
-        DA.sharing_loads(pn[0], pn[1], ob, xd, qdd_r, ao, flags[FLAG_SHARE_INERTIA] != 0.0, fsh,
+        DA.desired_loads(pn[0], pn[1], ob, xd, qdd_r, flags[FLAG_SHARE_INERTIA] != 0.0, ao, fsh,
                          ws3, wv)  # fmt: skip
     for k in range(n):
         p = pn[k]

@@ -64,7 +64,7 @@ class DualArmCompensation:
         ws3, wv = workspace()
         z = np.zeros
         self._fsh = z((n, 3))
-        self._kargs = (pn, ob, flags, self._fsh, z(12), z(12), z(3), ws3, wv, z((3, 3)),
+        self._kargs = (pn, ob, flags, self._fsh, z(12), z(3), ws3, wv, z((3, 3)),
                        z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3))  # fmt: skip
 
     def compiled_reason(self) -> str:

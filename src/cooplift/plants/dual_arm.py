@@ -208,9 +208,15 @@ def _mtv(A, x, out):
 
 @njit(cache=True, inline="always")
 def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
-    """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd)."""
+    """D, D^-1, J, J^-1, h = C qd + G + b and Jdot qd of one arm at (q, qd); returns det J."""
     K.mass_matrix(p, q, D)
     K.inv3(D, Dinv)
+    return _arm_motion_terms(p, q, qd, C, dD, J, Jinv, h, jdqd, tmp)
+
+
+@njit(cache=True, inline="always")
+def _arm_motion_terms(p, q, qd, C, dD, J, Jinv, h, jdqd, tmp):
+    """:func:`_arm_terms` without the mass matrix: J, J^-1, h and Jdot qd; returns det J."""
     K.coriolis_matrix(p, q, qd, dD, C)
     K.gravity(p, q, tmp[0])
     K.friction(p, qd, tmp[1])
@@ -382,23 +388,42 @@ def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv
     ``tau_k = D_k qdd_k^lag + h_k`` (without the ``D qdd`` term if
     ``use_inertia`` is False), ``f_e = -[m_o (a_o^lag + g); I_o phi_dd^lag]``.
     """
+    _loads_arms(pL, pR, ob, x, qdd_lag, use_inertia, ws3, wv)
+    _loads_split(ob, qdd_o_lag, f_out, ws3, wv)
+
+
+@njit(cache=True)
+def desired_loads(pL, pR, ob, x, qdd, use_inertia, ao, f_out, ws3, wv):
+    """:func:`sharing_loads` on a motion ``(x, qdd)`` with the object acceleration it implies.
+
+    The same as :func:`object_acceleration` into ``ao`` followed by
+    :func:`sharing_loads` with ``qdd_o_lag = ao`` (bit for bit), with the
+    object pose and each arm's Jacobian terms evaluated once.
+    """
+    w = _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv)
+    for i in range(3):
+        ao[i] = 0.0
+    for k in range(2):
+        _grasp_acceleration(ws3[4 + 8 * k], qdd[3 * k : 3 * k + 3], wv[5 + 8 * k], wv[1 + k], w,
+                            wv[9 + 8 * k], ao)  # fmt: skip
+    _loads_split(ob, ao, f_out, ws3, wv)
+
+
+@njit(cache=True, inline="always")
+def _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv):
+    """The per-arm part of :func:`sharing_loads`: ``F~_k = T_k tau_k``; returns ``phi_dot``."""
     pose = wv[0]
     rL = wv[1]
     rR = wv[2]
-    _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
     Ssum = ws3[0]
-    rest = wv[3]
     for i in range(3):
         for j in range(3):
             Ssum[i, j] = 0.0
-    rest[0] = -ob[0] * qdd_o_lag[0]
-    rest[1] = -ob[0] * (qdd_o_lag[1] + ob[8])
-    rest[2] = -ob[1] * qdd_o_lag[2]
     for k in range(2):
         p = pL if k == 0 else pR
         o = 6 * k
         D = ws3[1 + 8 * k]
-        Dinv = ws3[2 + 8 * k]
         C = ws3[3 + 8 * k]
         J = ws3[4 + 8 * k]
         Jinv = ws3[5 + 8 * k]
@@ -411,20 +436,35 @@ def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv
         tau = wv[6 + 8 * k]
         Ft = wv[7 + 8 * k]
         tmp = ws3[17 + k]
-        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, dD, J, Jinv, h, jd, tmp)
+        q = x[o : o + 3]
+        if use_inertia:  # D^-1 is not needed
+            K.mass_matrix(p, q, D)
+        _arm_motion_terms(p, q, x[o + 3 : o + 6], C, dD, J, Jinv, h, jd, tmp)
         _transport(rL if k == 0 else rR, W)
         _share_terms(W, Jinv, T, S, Ssum)
         for i in range(3):
             acc = h[i]
             if use_inertia:
                 for j in range(3):
-                    acc += D[i, j] * qdd_lag[3 * k + j]
+                    acc += D[i, j] * qdd[3 * k + j]
             tau[i] = acc
         _mv(T, tau, Ft)
+    return w
+
+
+@njit(cache=True, inline="always")
+def _loads_split(ob, qdd_o, f_out, ws3, wv):
+    """The split of :func:`sharing_loads` once every arm's ``F~_k`` is known."""
+    rest = wv[3]
+    rest[0] = -ob[0] * qdd_o[0]
+    rest[1] = -ob[0] * (qdd_o[1] + ob[8])
+    rest[2] = -ob[1] * qdd_o[2]
+    for k in range(2):
+        Ft = wv[7 + 8 * k]
         for i in range(3):
             rest[i] -= Ft[i]
     Om = ws3[22]
-    K.inv3(Ssum, Om)
+    K.inv3(ws3[0], Om)
     lam = wv[20]
     _mv(Om, rest, lam)
     for k in range(2):
@@ -439,6 +479,20 @@ def sharing_loads(pL, pR, ob, x, qdd_lag, qdd_o_lag, use_inertia, f_out, ws3, wv
         f_out[k, 0] = a[0]
         f_out[k, 1] = a[1]
         f_out[k, 2] = a[2] + W[2, 0] * a[0] * -1.0 + W[2, 1] * a[1] * -1.0
+
+
+@njit(cache=True, inline="always")
+def _grasp_acceleration(J, qdd, jd, r, w, a, out):
+    """``out += 0.5 a_o(grasp)``: the object acceleration grasp ``r`` implies (``a`` scratch).
+
+    ``a = J qdd + Jdot qd`` is the grasp's acceleration, ``a_grasp = a_o + phidd x r - w^2 r``.
+    """
+    _mv(J, qdd, a)
+    for i in range(3):
+        a[i] += jd[i]
+    out[0] += 0.5 * (a[0] + a[2] * r[1] + w * w * r[0])
+    out[1] += 0.5 * (a[1] - a[2] * r[0] + w * w * r[1])
+    out[2] += 0.5 * a[2]
 
 
 @njit(cache=True, inline="always")
@@ -687,18 +741,11 @@ def object_acceleration(pL, pR, ob, x, xdot, out, ws3, wv):
         p = pL if k == 0 else pR
         o = 6 * k
         J = ws3[4 + 8 * k]
-        a = wv[7 + 8 * k]
         jd = wv[5 + 8 * k]
-        r = rL if k == 0 else rR
         K.jacobian(p, x[o : o + 3], J)
-        _mv(J, xdot[o + 3 : o + 6], a)
         K.jacobian_dot_qd(p, x[o : o + 3], x[o + 3 : o + 6], jd)
-        for i in range(3):
-            a[i] += jd[i]
-        # a_grasp = a_o + phidd x r - w^2 r
-        out[0] += 0.5 * (a[0] + a[2] * r[1] + w * w * r[0])
-        out[1] += 0.5 * (a[1] - a[2] * r[0] + w * w * r[1])
-        out[2] += 0.5 * a[2]
+        _grasp_acceleration(J, xdot[o + 3 : o + 6], jd, rL if k == 0 else rR, w, wv[7 + 8 * k],
+                            out)  # fmt: skip
 
 
 @njit(cache=True)
