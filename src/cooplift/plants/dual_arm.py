@@ -267,24 +267,6 @@ def _transport(r, W):
     W[2, 1] = r[0]
 
 
-@njit(cache=True, inline="always")
-def _share_terms(W, Jinv, T, S, Ssum):
-    """One arm's part of the minimum-effort split: ``T = W J^-T``, ``S = T T'``, ``Ssum += S``."""
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc += W[i, m] * Jinv[j, m]
-            T[i, j] = acc
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc += T[i, m] * T[j, m]
-            S[i, j] = acc
-            Ssum[i, j] += acc
-
-
 @njit(cache=True)
 def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
     """``xdot`` of the exact closed chain (SPEC §6 mode C); returns min |det J|.
@@ -429,7 +411,6 @@ def _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv):
         Jinv = ws3[5 + 8 * k]
         W = ws3[6 + 8 * k]
         T = ws3[7 + 8 * k]  # W J^-T
-        S = ws3[8 + 8 * k]
         dD = ws3[19:22]
         h = wv[4 + 8 * k]
         jd = wv[5 + 8 * k]
@@ -441,7 +422,7 @@ def _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv):
             K.mass_matrix(p, q, D)
         _arm_motion_terms(p, q, x[o + 3 : o + 6], C, dD, J, Jinv, h, jd, tmp)
         _transport(rL if k == 0 else rR, W)
-        _share_terms(W, Jinv, T, S, Ssum)
+        _share_terms(ws3, 8 * k)
         for i in range(3):
             acc = h[i]
             if use_inertia:
@@ -552,164 +533,198 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     solve one 6x6 linear system (no lag).  ``big`` is a
     (6, 7) workspace (the augmented system); the shares ``f_k`` are written to ``f_out`` (2, 3).
     """
-    pose = wv[0]
-    rL = wv[1]
-    rR = wv[2]
-    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
-    Ssum = ws3[0]
-    rest = wv[3]
-    c0 = wv[22]
+    # Past the kernels of each arm, the workspaces are indexed, not sliced: a view costs
+    # reference counting.  ws3 slots: 0 Ssum, arm k at 8k + (1 D, 2 D^-1, 3 C, 4 J, 5 J^-1,
+    # 6 W then Z, 7 T then E_k, 8 S_k), 17 U, 18 Y, 22 Om, 23 + k Om S_k, 25 + k V_k;
+    # wv rows: 0 pose, 1 rL, 2 rR, 3 rest, arm k at 8k + (4 h, 5 Jdot qd, 6 g_k, 7 F~_k),
+    # 20 lam, 21 a_o, 22 c0, 23 scratch.
+    w = _object_pose(pL, pR, ob, x, wv[0], wv[1], wv[2], ws3[22])
     for i in range(3):
-        c0[i] = 0.0
+        wv[22, i] = 0.0
         for j in range(3):
-            Ssum[i, j] = 0.0
-    rest[0] = 0.0
-    rest[1] = -ob[0] * ob[8]
-    rest[2] = 0.0
+            ws3[0, i, j] = 0.0
+    wv[3, 0] = 0.0
+    wv[3, 1] = -ob[0] * ob[8]
+    wv[3, 2] = 0.0
     for k in range(2):
-        p = pL if k == 0 else pR
         o = 6 * k
-        Jinv = ws3[5 + 8 * k]
-        W = ws3[6 + 8 * k]
-        T = ws3[7 + 8 * k]
-        S = ws3[8 + 8 * k]
-        h = wv[4 + 8 * k]
-        jd = wv[5 + 8 * k]
-        Ft = wv[7 + 8 * k]
-        _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], ws3[1 + 8 * k], ws3[2 + 8 * k],
-                   ws3[3 + 8 * k], ws3[19:22], ws3[4 + 8 * k], Jinv, h, jd,
+        b = 8 * k
+        _arm_terms(pL if k == 0 else pR, x[o : o + 3], x[o + 3 : o + 6], ws3[1 + b], ws3[2 + b],
+                   ws3[3 + b], ws3[19:22], ws3[4 + b], ws3[5 + b], wv[4 + b], wv[5 + b],
                    ws3[17 + k])  # fmt: skip
-        r = rL if k == 0 else rR
-        _transport(r, W)
-        _share_terms(W, Jinv, T, S, Ssum)
-        _mv(T, h, Ft)
+        rx = wv[1 + k, 0]
+        ry = wv[1 + k, 1]
+        _transport_ws(rx, ry, ws3, 6 + b)
+        _share_terms(ws3, b)
+        for i in range(3):  # F~_k = T h; rest -= F~_k
+            acc = 0.0
+            for j in range(3):
+                acc += ws3[7 + b, i, j] * wv[4 + b, j]
+            wv[7 + b, i] = acc
         for i in range(3):
-            rest[i] -= Ft[i]
+            wv[3, i] -= wv[7 + b, i]
         # g_k = W^-T jd + [w^2 r_x, w^2 r_y, 0]  (W^-T = [[1,0,r_y],[0,1,-r_x],[0,0,1]])
-        gk = wv[6 + 8 * k]
-        gk[0] = jd[0] + r[1] * jd[2] + w * w * r[0]
-        gk[1] = jd[1] - r[0] * jd[2] + w * w * r[1]
-        gk[2] = jd[2]
-    Om = ws3[22]
-    K.inv3(Ssum, Om)
+        jd0 = wv[5 + b, 0]
+        jd1 = wv[5 + b, 1]
+        jd2 = wv[5 + b, 2]
+        wv[6 + b, 0] = jd0 + ry * jd2 + w * w * rx
+        wv[6 + b, 1] = jd1 - rx * jd2 + w * w * ry
+        wv[6 + b, 2] = jd2
+    K.inv3(ws3[0], ws3[22])
     # Y_k = Om S_k, once per arm; S_k Om is its transpose bit for bit (S_k and Om are
-    # exactly symmetric: their entries are formed by commuted products)
+    # exactly symmetric: their mirrored entries are the same commuted products)
     for k in range(2):
-        _mm(Om, ws3[8 + 8 * k], ws3[23 + k])
+        _mm_ws(ws3, 22, 8 + 8 * k, 23 + k)
     # a_o = sum_k (Om S_k) (object acceleration implied by grasp k): c0 is its velocity part
     for k in range(2):
-        Y = ws3[23 + k]
-        gk = wv[6 + 8 * k]
         for i in range(3):
             acc = 0.0
             for j in range(3):
-                acc += Y[i, j] * gk[j]
-            c0[i] += acc
-    lam = wv[20]
-    _mv(Om, rest, lam)
+                acc += ws3[23 + k, i, j] * wv[6 + 8 * k, j]
+            wv[22, i] += acc
+    for i in range(3):  # lam = Om rest
+        acc = 0.0
+        for j in range(3):
+            acc += ws3[22, i, j] * wv[3, j]
+        wv[20, i] = acc
     # E_k = D^-1 J^T W^-1 S_k Om M_o ; F0_k = Ft_k + S_k lam
     for k in range(2):
-        Dinv = ws3[2 + 8 * k]
-        J = ws3[4 + 8 * k]
-        S = ws3[8 + 8 * k]
-        r = rL if k == 0 else rR
-        Ft = wv[7 + 8 * k]
-        h = wv[4 + 8 * k]
-        a = wv[21]
-        _mv(S, lam, a)
-        for i in range(3):
-            Ft[i] += a[i]  # now F0_k (COM-referred)
-        X = ws3[7 + 8 * k]  # T's slot: E_k
-        Yk = ws3[23 + k]
-        Y = ws3[17 + k]
-        # Winv (S Om M_o) -> rows: [X0, X1, r_y X0 - r_x X1 + X2], X = S Om M_o = Yk' M_o
+        b = 8 * k
+        rx = wv[1 + k, 0]
+        ry = wv[1 + k, 1]
+        for i in range(3):  # F0_k (COM-referred) = F~_k + S_k lam
+            acc = 0.0
+            for j in range(3):
+                acc += ws3[8 + b, i, j] * wv[20, j]
+            wv[7 + b, i] += acc
+        # Winv (S Om M_o) -> rows [X0, X1, r_y X0 - r_x X1 + X2], S Om M_o = (Om S)' M_o (18)
         for j in range(3):
             mj = ob[0] if j < 2 else ob[1]
-            x0 = Yk[j, 0] * mj
-            x1 = Yk[j, 1] * mj
-            Y[0, j] = x0
-            Y[1, j] = x1
-            Y[2, j] = r[1] * x0 - r[0] * x1 + Yk[j, 2] * mj
-        # Z = J^T Y (into W's slot, no longer needed), E = D^-1 Z
-        Z = ws3[6 + 8 * k]
-        for i in range(3):
+            x0 = ws3[23 + k, j, 0] * mj
+            x1 = ws3[23 + k, j, 1] * mj
+            ws3[18, 0, j] = x0
+            ws3[18, 1, j] = x1
+            ws3[18, 2, j] = ry * x0 - rx * x1 + ws3[23 + k, j, 2] * mj
+        for i in range(3):  # Z = J^T Y (W's slot)
             for j in range(3):
                 acc = 0.0
                 for m in range(3):
-                    acc += J[m, i] * Y[m, j]
-                Z[i, j] = acc
-        _mm(Dinv, Z, X)
+                    acc += ws3[4 + b, m, i] * ws3[18, m, j]
+                ws3[6 + b, i, j] = acc
+        _mm_ws(ws3, 2 + b, 6 + b, 7 + b)  # E_k = D^-1 Z (T's slot)
         # b_k = D^-1 (u - h + J^T W^-1 F0) - E c0
-        g0 = wv[23]
-        g0[0] = Ft[0]
-        g0[1] = Ft[1]
-        g0[2] = r[1] * Ft[0] - r[0] * Ft[1] + Ft[2]
-        _mtv(J, g0, a)
+        g0 = wv[7 + b, 0]
+        g1 = wv[7 + b, 1]
+        g2 = ry * wv[7 + b, 0] - rx * wv[7 + b, 1] + wv[7 + b, 2]
         for i in range(3):
-            a[i] += u[3 * k + i] - h[i]
+            wv[23, i] = ((0.0 + ws3[4 + b, 0, i] * g0) + ws3[4 + b, 1, i] * g1) + ws3[
+                4 + b, 2, i
+            ] * g2
+        for i in range(3):
+            wv[23, i] += u[3 * k + i] - wv[4 + b, i]
         for i in range(3):
             acc = 0.0
             for j in range(3):
-                acc += Dinv[i, j] * a[j] - X[i, j] * c0[j]
+                acc += ws3[2 + b, i, j] * wv[23, j] - ws3[7 + b, i, j] * wv[22, j]
             big[3 * k + i, 6] = acc
     # Lambda = I + [E_k V_j],  V_j = Om S_j W_j^-T J_j = G_j^T  (symmetric effective inertia)
     for jj in range(2):
-        J = ws3[4 + 8 * jj]
-        r = rL if jj == 0 else rR
-        U = ws3[17]
+        b = 8 * jj
+        rx = wv[1 + jj, 0]
+        ry = wv[1 + jj, 1]
         for c in range(3):
-            U[0, c] = J[0, c] + r[1] * J[2, c]
-            U[1, c] = J[1, c] - r[0] * J[2, c]
-            U[2, c] = J[2, c]
-        _mm(ws3[23 + jj], U, ws3[25 + jj])
+            ws3[17, 0, c] = ws3[4 + b, 0, c] + ry * ws3[4 + b, 2, c]
+            ws3[17, 1, c] = ws3[4 + b, 1, c] - rx * ws3[4 + b, 2, c]
+            ws3[17, 2, c] = ws3[4 + b, 2, c]
+        _mm_ws(ws3, 23 + jj, 17, 25 + jj)
     for k in range(2):
-        X = ws3[7 + 8 * k]
         for jj in range(2):
-            V = ws3[25 + jj]
             for i in range(3):
                 for c in range(3):
                     acc = 0.0
                     for m in range(3):
-                        acc += X[i, m] * V[m, c]
+                        acc += ws3[7 + 8 * k, i, m] * ws3[25 + jj, m, c]
                     big[3 * k + i, 3 * jj + c] = acc + (1.0 if (k == jj and i == c) else 0.0)
     _solve_augmented(big)
     # a_o and the shares
-    ao = wv[21]
     for i in range(3):
-        ao[i] = c0[i]
+        wv[21, i] = wv[22, i]
     for jj in range(2):
-        J = ws3[4 + 8 * jj]
-        r = rL if jj == 0 else rR
-        a = wv[3]
-        b = wv[23]
-        for i in range(3):
+        b = 8 * jj
+        rx = wv[1 + jj, 0]
+        ry = wv[1 + jj, 1]
+        for i in range(3):  # a = J qdd_j
             acc = 0.0
             for j in range(3):
-                acc += J[i, j] * big[3 * jj + j, 6]
-            a[i] = acc
-        b[0] = a[0] + r[1] * a[2]
-        b[1] = a[1] - r[0] * a[2]
-        b[2] = a[2]
-        _mv(ws3[23 + jj], b, a)
+                acc += ws3[4 + b, i, j] * big[3 * jj + j, 6]
+            wv[3, i] = acc
+        b0 = wv[3, 0] + ry * wv[3, 2]
+        b1 = wv[3, 1] - rx * wv[3, 2]
+        b2 = wv[3, 2]
         for i in range(3):
-            ao[i] += a[i]
-    m0 = ob[0] * ao[0]
-    m1 = ob[0] * ao[1]
-    m2 = ob[1] * ao[2]
+            s0 = ((0.0 + ws3[23 + jj, i, 0] * b0) + ws3[23 + jj, i, 1] * b1) + ws3[
+                23 + jj, i, 2
+            ] * b2
+            wv[21, i] += s0
+    m0 = ob[0] * wv[21, 0]
+    m1 = ob[0] * wv[21, 1]
+    m2 = ob[1] * wv[21, 2]
     for k in range(2):
         o = 6 * k
-        Ft = wv[7 + 8 * k]
-        r = rL if k == 0 else rR
-        Y = ws3[23 + k]  # (S_k Om)[i, j] = Y[j, i]
-        F0 = Ft[0] - (Y[0, 0] * m0 + Y[1, 0] * m1 + Y[2, 0] * m2)
-        F1 = Ft[1] - (Y[0, 1] * m0 + Y[1, 1] * m1 + Y[2, 1] * m2)
-        F2 = Ft[2] - (Y[0, 2] * m0 + Y[1, 2] * m1 + Y[2, 2] * m2)
+        b = 8 * k
+        Y = 23 + k  # (S_k Om)[i, j] = (Om S_k)[j, i]
+        F0 = wv[7 + b, 0] - (ws3[Y, 0, 0] * m0 + ws3[Y, 1, 0] * m1 + ws3[Y, 2, 0] * m2)
+        F1 = wv[7 + b, 1] - (ws3[Y, 0, 1] * m0 + ws3[Y, 1, 1] * m1 + ws3[Y, 2, 1] * m2)
+        F2 = wv[7 + b, 2] - (ws3[Y, 0, 2] * m0 + ws3[Y, 1, 2] * m1 + ws3[Y, 2, 2] * m2)
         f_out[k, 0] = F0
         f_out[k, 1] = F1
-        f_out[k, 2] = r[1] * F0 - r[0] * F1 + F2
+        f_out[k, 2] = wv[1 + k, 1] * F0 - wv[1 + k, 0] * F1 + F2
         for i in range(3):
             xdot[o + i] = x[o + 3 + i]
             xdot[o + 3 + i] = big[3 * k + i, 6]
+
+
+@njit(cache=True, inline="always")
+def _mm_ws(ws3, a, b, out):
+    """``ws3[out] = ws3[a] @ ws3[b]`` (3x3, sums from 0.0), by index (no views)."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += ws3[a, i, k] * ws3[b, k, j]
+            ws3[out, i, j] = acc
+
+
+@njit(cache=True, inline="always")
+def _transport_ws(rx, ry, ws3, s):
+    """:func:`_transport` into ``ws3[s]``."""
+    for i in range(3):
+        for j in range(3):
+            ws3[s, i, j] = 1.0 if i == j else 0.0
+    ws3[s, 2, 0] = -ry
+    ws3[s, 2, 1] = rx
+
+
+@njit(cache=True, inline="always")
+def _share_terms(ws3, b):
+    """One arm's part of the minimum-effort split: ``T = W J^-T``, ``S = T T'``, ``Ssum += S``.
+
+    By index in ``ws3`` (no views): the arm's ``W, J^-1, T, S`` at ``6 + b, 5 + b, 7 + b,
+    8 + b``, ``Ssum`` at 0.
+    """
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += ws3[6 + b, i, m] * ws3[5 + b, j, m]
+            ws3[7 + b, i, j] = acc
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += ws3[7 + b, i, m] * ws3[7 + b, j, m]
+            ws3[8 + b, i, j] = acc
+            ws3[0, i, j] += acc
 
 
 @njit(cache=True)
