@@ -105,6 +105,46 @@ def test_sharing_mode_matches_its_numpy_definition():
     np.testing.assert_allclose(np.array(min_effort_split(Js, Ws, taus, f_e)), f, atol=1e-9)
 
 
+def test_desired_loads_is_object_acceleration_then_sharing_loads_bit_for_bit():
+    """The fused kernel of the compensation reuses its terms; its numbers are the two kernels'."""
+    from cooplift.plants import dual_arm as DA
+
+    model = _model()
+    pL, pR = (arm.kernel_params for arm in model.arms)
+    ob = model.obj.packed(model.arms[0].params.gravity)
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        x = _grasped_state(model, (0.1 * rng.normal(), -0.3 + 0.1 * rng.normal(), 0.0))
+        x[6:12] = rng.normal(size=6)
+        xa = x[DA.TO_ARM_MAJOR]
+        qdd = rng.normal(size=6) * 3.0
+        xdot = np.zeros(12)
+        xdot[3:6], xdot[9:12] = qdd[0:3], qdd[3:6]
+        for inertia in (False, True):
+            ao1, ao2 = np.zeros(3), np.zeros(3)
+            f1, f2 = np.zeros((2, 3)), np.zeros((2, 3))
+            ws3, wv = DA.workspace()
+            DA.object_acceleration(pL, pR, ob, xa, xdot, ao1, ws3, wv)
+            DA.sharing_loads(pL, pR, ob, xa, qdd, ao1, inertia, f1, ws3, wv)
+            ws3, wv = DA.workspace()
+            DA.desired_loads(pL, pR, ob, xa, qdd, inertia, ao2, f2, ws3, wv)
+            np.testing.assert_array_equal(ao1, ao2)
+            np.testing.assert_array_equal(f1, f2)
+
+
+def test_the_augmented_solve_of_the_sharing_system_solves_it():
+    from cooplift.plants.dual_arm import _solve_augmented
+
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 6):
+        A = rng.normal(size=(n, n)) + n * np.eye(n)
+        A[[0, -1]] = A[[-1, 0]]  # a pivot to find
+        b = rng.normal(size=n)
+        Ab = np.hstack([A, b[:, None]])
+        _solve_augmented(Ab)
+        np.testing.assert_allclose(Ab[:, n], np.linalg.solve(A, b), rtol=1e-12, atol=1e-13)
+
+
 # --------------------------------------------------------------------------- closed chain
 def test_closed_chain_keeps_the_grasp_constraint_and_obeys_newton_euler():
     model = _model()

@@ -312,13 +312,7 @@ def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
         ck[0] = -w * w * r[0]
         ck[1] = -w * w * r[1]
         ck[2] = 0.0
-        # T = W J^-T  (3x3) stored in tmp
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for m in range(3):
-                    acc += W[i, m] * Jinv[j, m]
-                tmp[i, j] = acc
+        _grasp_map(ws3, 6 + 8 * k, 5 + 8 * k, 17 + k)  # T = W J^-T, stored in tmp
         # E = D J^-1 W^T ; Mt += T E ; rhs -= T (D J^-1 (c - Jd qd) + h - u)
         for i in range(3):
             a[i] = ck[i] - jd[i]
@@ -706,18 +700,25 @@ def _transport_ws(rx, ry, ws3, s):
 
 
 @njit(cache=True, inline="always")
+def _grasp_map(ws3, w, jinv, out):
+    """``ws3[out] = W J^-T`` for ``W = ws3[w]``, ``J^-1 = ws3[jinv]`` (joint torques -> the
+    COM-referred wrench of the grasp), by index."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for m in range(3):
+                acc += ws3[w, i, m] * ws3[jinv, j, m]
+            ws3[out, i, j] = acc
+
+
+@njit(cache=True, inline="always")
 def _share_terms(ws3, b):
     """One arm's part of the minimum-effort split: ``T = W J^-T``, ``S = T T'``, ``Ssum += S``.
 
     By index in ``ws3`` (no views): the arm's ``W, J^-1, T, S`` at ``6 + b, 5 + b, 7 + b,
     8 + b``, ``Ssum`` at 0.
     """
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc += ws3[6 + b, i, m] * ws3[5 + b, j, m]
-            ws3[7 + b, i, j] = acc
+    _grasp_map(ws3, 6 + b, 5 + b, 7 + b)
     for i in range(3):
         for j in range(3):
             acc = 0.0
