@@ -67,7 +67,7 @@ def test_long_series_are_thinned_for_figures(tmp_path, monkeypatch):
 
     seen = []
     monkeypatch.setattr(
-        plots, "plot_result", lambda r, d, prefix="": seen.append(r.time.size) or []
+        plots, "plot_result", lambda r, d, prefix="", **kw: seen.append(r.time.size) or []
     )
     monkeypatch.setattr(SimulationResult, "MAX_PLOT_POINTS", 30)
     res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1}).run()

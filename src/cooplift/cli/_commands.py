@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -202,13 +203,14 @@ def run(
             )
     if log_every is not None:
         sets = [*(sets or []), f"sim.log_every={log_every}"]
-    sc = load_with_sets(scenario, sets or [])
-    target = out if out is not None else Path("out") / safe_name(sc.name or Path(scenario).stem)
-    check_output_directory(target)
-    keep = timeseries != "none" or not no_plots or animate  # anything to write from it?
-    res = _progress_run(sc, quiet, keep)
-    res.save(target, plots=not no_plots, timeseries=timeseries,
-             also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
+    with _figure_process(not no_plots):  # imports matplotlib on the other core meanwhile
+        sc = load_with_sets(scenario, sets or [])
+        target = out if out is not None else Path("out") / safe_name(sc.name or Path(scenario).stem)
+        check_output_directory(target)
+        keep = timeseries != "none" or not no_plots or animate  # anything to write from it?
+        res = _progress_run(sc, quiet, keep)
+        res.save(target, plots=not no_plots, timeseries=timeseries,
+                 also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
         plots = sorted(p.name for p in target.glob("*.png"))
         print_metrics(res, target, plots)
@@ -222,6 +224,15 @@ def run(
     if check and (res.verdict is None or not res.verdict.passed):
         return EXIT_VERDICT
     return EXIT_PARTIAL if res.partial else EXIT_OK
+
+
+def _figure_process(plots: bool):
+    """The process that draws the figures, started now (see `cooplift.sim.plots.prestarted`)."""
+    if not plots:
+        return contextlib.nullcontext()
+    from cooplift.sim.plots import prestarted
+
+    return prestarted()
 
 
 def safe_name(name: str) -> str:

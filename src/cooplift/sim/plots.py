@@ -6,6 +6,7 @@ needed), so it is safe in worker processes and headless CI.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import tempfile
@@ -15,6 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator
+
     from matplotlib.figure import Figure
 
     from cooplift.sim.result import SimulationResult
@@ -206,12 +209,8 @@ def _plot_path(res: SimulationResult):
     return fig
 
 
-def build_figures(res: SimulationResult) -> dict[str, Figure]:
-    """The standard figures of a run, by file stem (see :func:`plot_result`)."""
+def _plot_inputs(res: SimulationResult):
     t = res.time
-    figs: dict[str, Figure] = {"states": _plot_states(res)}
-
-    # inputs with envelope
     m = res.input_applied.shape[1]
     cols = min(m, 3)
     rows = int(np.ceil(m / cols)) if m else 1
@@ -237,39 +236,70 @@ def build_figures(res: SimulationResult) -> dict[str, Figure]:
     for j in range(m, rows * cols):
         axes[j // cols, j % cols].set_visible(False)
     _title(fig, res, "commanded and applied inputs, actuator envelope")
-    figs["inputs"] = fig
-    path_fig = _plot_path(res)
-    if path_fig is not None:
-        figs["path"] = path_fig
+    return fig
 
-    # error norms
+
+def _plot_errors(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.task_groups:
-        ax.plot(t, 1e3 * res.error_norm(name), label=name)
+        ax.plot(res.time, 1e3 * res.error_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("task error norm [mm]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _mark_status(ax, res)
     _title(fig, res, "task error norm per group")
-    figs["errors"] = fig
+    return fig
 
-    # input norms
+
+def _plot_input_norms(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.input_groups:
-        ax.plot(t, res.input_norm(name), label=name)
+        ax.plot(res.time, res.input_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _title(fig, res, "applied input norm per group")
-    figs["input_norms"] = fig
-    return figs
+    return fig
 
 
-def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> list[Path]:
+#: The standard figures by file stem, in the order they are written.  A builder
+#: returns None when its figure does not apply (no 2-D task group: no path).
+_FIGURES: dict[str, Callable[[SimulationResult], Figure | None]] = {
+    "states": _plot_states,
+    "inputs": _plot_inputs,
+    "path": _plot_path,
+    "errors": _plot_errors,
+    "input_norms": _plot_input_norms,
+}
+
+#: How :func:`plot_result` shares the figures between two processes: two groups of
+#: about equal drawing time (Paper B, 5 s: states + path 0.62 s of CPU, the other
+#: three 0.65 s; the 3-D path of a team is the heavier one there).
+_SHARES = (("inputs", "errors", "input_norms"), ("states", "path"))
+
+
+def build_figures(res: SimulationResult) -> dict[str, Figure]:
+    """The standard figures of a run, by file stem (see :func:`plot_result`)."""
+    figs = {key: build(res) for key, build in _FIGURES.items()}
+    return {key: fig for key, fig in figs.items() if fig is not None}
+
+
+def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[str, Path]:
+    out = {}
+    for key in keys:
+        fig = _FIGURES[key](res)
+        if fig is not None:
+            out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
+    return out
+
+
+def plot_result(
+    res: SimulationResult, directory: Path, *, prefix: str = "", workers: int | None = None
+) -> list[Path]:
     """Write the standard figures of a run into ``directory``.
 
     Figures: ``states.png`` (each state against its matching reference, and
@@ -277,6 +307,89 @@ def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> 
     actuator envelope), ``path.png`` (task-space path against the desired
     one; 3-D for teams), ``errors.png`` (task error norm per group) and
     ``input_norms.png``.  Every figure has a title and every axis its unit.
+
+    ``workers``: processes drawing them.  ``None`` (default) draws on two cores
+    when it is safe to fork (:func:`cooplift.sim._fork.can_fork`: POSIX, two
+    usable CPUs, no other thread running), else in this process; ``1`` always in
+    this process.  A forked child writes its share with the same atomic writes;
+    its exception is raised here.  The files are the same either way.
     """
+    from cooplift.sim import _fork
+
     directory = Path(directory)
-    return [save_figure(f, directory / f"{prefix}{k}.png") for k, f in build_figures(res).items()]
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: expected a positive number of processes, got {workers}")
+    server = _PRESTARTED[-1] if _PRESTARTED else None
+    if server is not None and workers is None:
+        try:
+            return server.call(_plot_in_server, res, directory.resolve(), prefix)
+        except _fork.ServerGone:
+            pass  # draw here instead
+    parallel = _fork.can_fork() if workers is None else workers >= 2 and hasattr(os, "fork")
+    if not parallel:
+        done = _write(res, directory, prefix, _FIGURES)
+    else:
+        _import_matplotlib()  # once, before the fork: the child inherits it
+        child = _fork.fork_call(_write, res, directory, prefix, _SHARES[1])
+        try:
+            done = _write(res, directory, prefix, _SHARES[0])
+        except KeyboardInterrupt:
+            child.cancel()
+            raise
+        except BaseException:
+            child.wait()  # let it finish its atomic writes, then report ours
+            raise
+        done.update(child.result())
+    return [done[key] for key in _FIGURES if key in done]
+
+
+def _import_matplotlib() -> None:
+    import matplotlib.backends.backend_agg  # what savefig draws with
+    import matplotlib.figure  # noqa: F401
+
+
+def _plot_in_server(res: SimulationResult, directory: Path, prefix: str) -> list[Path]:
+    return plot_result(res, directory, prefix=prefix)
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw one small figure (its first-use costs: fonts, text, ticks)."""
+    import io
+
+    _import_matplotlib()
+    fig, axes = new_figure(size=(2.0, 1.5))
+    axes[0, 0].plot([0.0, 1.0], [0.0, 1.0], label="x [m]")
+    axes[0, 0].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("warm-up", fontsize=11)
+    fig.savefig(io.BytesIO(), dpi=110)
+
+
+#: The figure processes started by :func:`prestarted` (innermost last).
+_PRESTARTED: list = []
+
+
+@contextlib.contextmanager
+def prestarted() -> Iterator[None]:
+    """Within the block, :func:`plot_result` draws in a process started at its entry.
+
+    The process forks at once and imports matplotlib (and draws a small figure
+    to warm it up) on the second core while this one goes on with the run, so
+    the figures at the end cost their drawing only (on two cores, see
+    :func:`plot_result`), not the import.  Where forking is not safe
+    (:func:`cooplift.sim._fork.can_fork`) the block runs as it would without it.
+    The process ends with the block.  ``cooplift run`` uses it when it writes
+    figures.
+    """
+    from cooplift.sim import _fork
+
+    if not _fork.can_fork():
+        yield
+        return
+    server = _fork.Server.start(_warm_up)
+    _PRESTARTED.append(server)
+    try:
+        yield
+    finally:
+        _PRESTARTED.remove(server)
+        server.close()

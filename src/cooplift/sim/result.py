@@ -326,17 +326,21 @@ class SimulationResult:
             raise
         return path
 
-    def plot(self, directory: str | os.PathLike[str], *, prefix: str = "") -> list[Path]:
+    def plot(
+        self, directory: str | os.PathLike[str], *, prefix: str = "", workers: int | None = None
+    ) -> list[Path]:
         """Write the standard figures as PNG files into ``directory``; return their paths.
 
         The series drawn keep every :attr:`log_every`-th sample, and are thinned
         further to at most about :attr:`MAX_PLOT_POINTS` points per line.
+        ``workers``: see :func:`cooplift.sim.plots.plot_result` (default: two
+        processes where it is safe to fork).
         """
         from cooplift.sim.plots import plot_result
 
         n = int(self.time.size)
         every = max(self.log_every, -(-n // self.MAX_PLOT_POINTS) if n else 1)
-        return plot_result(self.thinned(every), Path(directory), prefix=prefix)
+        return plot_result(self.thinned(every), Path(directory), prefix=prefix, workers=workers)
 
     def write_npz(self, path: str | os.PathLike[str]) -> Path:
         """Write the time series to a compressed-free ``.npz`` (atomically).

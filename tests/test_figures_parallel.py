@@ -1,0 +1,90 @@
+"""Figures drawn on two processes: the same files as on one, failures reported, no leftovers."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim import _fork, plots
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork (POSIX)")
+
+
+@pytest.fixture(scope="module")
+def res():
+    return with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.2}).run()
+
+
+def _files(directory):
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+def test_two_processes_write_the_same_files_as_one(res, tmp_path):
+    one = plots.plot_result(res, tmp_path / "one", workers=1)
+    two = plots.plot_result(res, tmp_path / "two", workers=2)
+    assert [p.name for p in one] == [p.name for p in two] == [
+        "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
+    assert _files(tmp_path / "one") == _files(tmp_path / "two")
+
+
+def test_a_failing_figure_in_the_child_is_raised_here_and_leaves_no_temporary_file(
+    res, tmp_path, monkeypatch
+):
+    def broken(r):
+        raise ValueError("states figure: broken on purpose")
+
+    assert "states" in plots._SHARES[1]  # drawn by the forked child
+    monkeypatch.setitem(plots._FIGURES, "states", broken)
+    with pytest.raises(ValueError, match="broken on purpose"):
+        plots.plot_result(res, tmp_path, workers=2)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert not [n for n in names if n.startswith(".")], names  # no half-written file
+    assert "states.png" not in names
+
+
+def test_a_figure_process_started_early_draws_the_same_files(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    plots.plot_result(res, tmp_path / "here", workers=1)
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        paths = plots.plot_result(res, tmp_path / "there")
+        assert os.waitpid(server.pid, os.WNOHANG) == (0, 0)  # still serving
+    assert not plots._PRESTARTED
+    with pytest.raises(ChildProcessError):  # ended and reaped with the block
+        os.waitpid(server.pid, os.WNOHANG)
+    assert [p.parent.name for p in paths] == ["there"] * 5
+    assert _files(tmp_path / "here") == _files(tmp_path / "there")
+
+
+def test_an_error_in_the_early_process_is_raised_here(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        with pytest.raises(ValueError, match="workers: expected a positive number"):
+            server.call(_zero_workers, res, tmp_path)
+        assert server.call(_square, 3) == 9  # and it goes on serving
+
+
+def _zero_workers(res, directory):
+    return plots.plot_result(res, directory, workers=0)
+
+
+def _square(x):
+    return x * x
+
+
+def _kill_self():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_fork_call_returns_raises_and_reports_a_killed_child():
+    assert _fork.fork_call(_square, 7).result() == 49
+    with pytest.raises(TypeError):
+        _fork.fork_call(_square, None).result()
+    with pytest.raises(RuntimeError, match="without a result"):
+        _fork.fork_call(_kill_self).result()
