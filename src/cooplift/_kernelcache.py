@@ -22,11 +22,23 @@ initialises only the numba runtime (the symbols loaded code calls) and loads.
 A cache miss still compiles as before: numba's compiler refreshes both contexts
 itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
 behaviour, and so does a numba without the internals this relies on.
+
+Loaded code that calls LAPACK or BLAS (``np.linalg.solve``, ``@`` on matrices)
+takes the routines from SciPy's Cython modules ``scipy.linalg.cython_lapack``
+and ``cython_blas``: numba's C helper imports them by name at the first call,
+and importing a submodule runs its package first, ``scipy.linalg`` with all of
+its Python (about 0.15 s of CPU here, for two tables of function pointers).
+:func:`preload_lapack_modules` loads the two extension modules from their files
+instead (the same modules, registered under the same names), and gives them to
+``scipy.linalg`` as attributes when that package is imported later, as its own
+import would have.  ``COOPLIFT_LAPACK_PRELOAD=0`` switches it off.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.machinery
+import importlib.util
 import os
 import sys
 import types
@@ -34,7 +46,13 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["dependency_files", "fast_cache_loads", "refresh", "source_digest"]
+__all__ = [
+    "dependency_files",
+    "fast_cache_loads",
+    "preload_lapack_modules",
+    "refresh",
+    "source_digest",
+]
 
 
 def _is_kernel(obj: Any) -> bool:
@@ -135,4 +153,78 @@ def fast_cache_loads() -> bool:
     return True
 
 
+_LAPACK_MODULES = ("cython_blas", "cython_lapack")
+
+
+class _GiveSubmodules:
+    """A one-shot import hook: once ``scipy.linalg`` is imported, set the preloaded
+    extension modules as its attributes (what importing them through it does)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "scipy.linalg":
+            return None
+        sys.meta_path.remove(self)
+        for finder in sys.meta_path:
+            find = getattr(finder, "find_spec", None)
+            spec = find(name, path, target) if find is not None else None
+            if spec is not None:
+                break
+        else:
+            return None
+        loader = spec.loader
+        run = getattr(loader, "exec_module", None)
+        if run is None:
+            return spec
+
+        def exec_module(module):
+            run(module)
+            for sub in _LAPACK_MODULES:
+                mod = sys.modules.get(f"scipy.linalg.{sub}")
+                if mod is not None and not hasattr(module, sub):
+                    setattr(module, sub, mod)
+
+        loader.exec_module = exec_module
+        return spec
+
+
+def preload_lapack_modules() -> bool:
+    """Load ``scipy.linalg.cython_blas``/``cython_lapack`` without ``scipy.linalg``.
+
+    Returns True when both are in :data:`sys.modules` afterwards (preloaded now or
+    imported before); False when switched off (``COOPLIFT_LAPACK_PRELOAD=0``) or
+    when SciPy's files are not where this expects them (nothing is changed then:
+    numba imports them the ordinary way).
+    """
+    names = [f"scipy.linalg.{sub}" for sub in _LAPACK_MODULES]
+    if all(n in sys.modules for n in names):
+        return True
+    if os.environ.get("COOPLIFT_LAPACK_PRELOAD") == "0" or "scipy.linalg" in sys.modules:
+        return False
+    try:
+        spec = importlib.util.find_spec("scipy")
+        base = Path(next(iter(spec.submodule_search_locations or ()))) / "linalg"
+        files = {}
+        for sub, full in zip(_LAPACK_MODULES, names, strict=True):
+            found = [base / (sub + suf) for suf in importlib.machinery.EXTENSION_SUFFIXES]
+            files[full] = next(p for p in found if p.is_file())
+    except (ImportError, ValueError, StopIteration, AttributeError, TypeError):
+        return False
+    for full, path in files.items():
+        if full in sys.modules:
+            continue
+        spec = importlib.util.spec_from_file_location(full, path)
+        if spec is None or spec.loader is None:
+            return False
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[full] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[full]
+            raise
+    sys.meta_path.insert(0, _GiveSubmodules())
+    return True
+
+
 fast_cache_loads()
+preload_lapack_modules()
