@@ -32,7 +32,8 @@ _SCRIPT = textwrap.dedent(
 def _run(env_extra: dict[str, str]) -> list[str]:
     import os
 
-    env = {k: v for k, v in os.environ.items() if k != "COOPLIFT_LAPACK_PRELOAD"}
+    drop = ("COOPLIFT_LAPACK_PRELOAD", "COOPLIFT_NUMBA_REFRESH")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
     p = subprocess.run(
         [sys.executable, "-c", _SCRIPT], env={**env, **env_extra},
         capture_output=True, text=True, check=True,

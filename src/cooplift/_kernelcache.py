@@ -31,7 +31,8 @@ its Python (about 0.15 s of CPU here, for two tables of function pointers).
 :func:`preload_lapack_modules` loads the two extension modules from their files
 instead (the same modules, registered under the same names), and gives them to
 ``scipy.linalg`` as attributes when that package is imported later, as its own
-import would have.  ``COOPLIFT_LAPACK_PRELOAD=0`` switches it off.
+import would have.  ``COOPLIFT_LAPACK_PRELOAD=0`` switches it off (and so does
+``COOPLIFT_NUMBA_REFRESH=1``: numba's own behaviour throughout).
 """
 
 from __future__ import annotations
@@ -191,14 +192,16 @@ def preload_lapack_modules() -> bool:
     """Load ``scipy.linalg.cython_blas``/``cython_lapack`` without ``scipy.linalg``.
 
     Returns True when both are in :data:`sys.modules` afterwards (preloaded now or
-    imported before); False when switched off (``COOPLIFT_LAPACK_PRELOAD=0``) or
+    imported before); False when switched off (``COOPLIFT_LAPACK_PRELOAD=0`` or
+    ``COOPLIFT_NUMBA_REFRESH=1``) or
     when SciPy's files are not where this expects them (nothing is changed then:
     numba imports them the ordinary way).
     """
     names = [f"scipy.linalg.{sub}" for sub in _LAPACK_MODULES]
     if all(n in sys.modules for n in names):
         return True
-    if os.environ.get("COOPLIFT_LAPACK_PRELOAD") == "0" or "scipy.linalg" in sys.modules:
+    off = os.environ.get("COOPLIFT_LAPACK_PRELOAD") == "0"
+    if off or os.environ.get("COOPLIFT_NUMBA_REFRESH") == "1" or "scipy.linalg" in sys.modules:
         return False
     try:
         spec = importlib.util.find_spec("scipy")
