@@ -88,3 +88,29 @@ def test_fork_call_returns_raises_and_reports_a_killed_child():
         _fork.fork_call(_square, None).result()
     with pytest.raises(RuntimeError, match="without a result"):
         _fork.fork_call(_kill_self).result()
+
+
+def test_the_environment_can_keep_the_figures_in_this_process(res, tmp_path, monkeypatch):
+    from cooplift.errors import ConfigError
+
+    monkeypatch.setenv("COOPLIFT_PLOT_WORKERS", "1")
+    with plots.prestarted():
+        assert not plots._PRESTARTED  # no early process
+        assert len(plots.plot_result(res, tmp_path)) == 5
+    monkeypatch.setenv("COOPLIFT_PLOT_WORKERS", "two")
+    with pytest.raises(ConfigError, match="COOPLIFT_PLOT_WORKERS"):
+        plots.plot_result(res, tmp_path)
+
+
+def test_cli_refuses_a_bad_worker_count_in_one_line_before_running(tmp_path):
+    import subprocess
+    import sys
+
+    env = dict(os.environ, COOPLIFT_PLOT_WORKERS="0", MPLBACKEND="Agg")
+    p = subprocess.run(
+        [sys.executable, "-m", "cooplift", "run", "single-arm-line", "--out", str(tmp_path / "r")],
+        env=env, capture_output=True, text=True,
+    )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert "COOPLIFT_PLOT_WORKERS" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "r").exists()

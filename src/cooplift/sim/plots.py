@@ -308,11 +308,14 @@ def plot_result(
     one; 3-D for teams), ``errors.png`` (task error norm per group) and
     ``input_norms.png``.  Every figure has a title and every axis its unit.
 
-    ``workers``: processes drawing them.  ``None`` (default) draws on two cores
-    when it is safe to fork (:func:`cooplift.sim._fork.can_fork`: POSIX, two
-    usable CPUs, no other thread running), else in this process; ``1`` always in
-    this process.  A forked child writes its share with the same atomic writes;
-    its exception is raised here.  The files are the same either way.
+    ``workers``: processes drawing them.  ``None`` (default) takes
+    ``COOPLIFT_PLOT_WORKERS`` from the environment if set, else draws on two
+    cores when it is safe to fork (:func:`cooplift.sim._fork.can_fork`: POSIX,
+    two usable CPUs, no other thread running), else in this process; ``1``
+    always in this process (a machine busy with other work gains nothing from a
+    second process: it costs a few percent more CPU in all).  A forked child
+    writes its share with the same atomic writes; its exception is raised here.
+    The files are the same either way.
     """
     from cooplift.sim import _fork
 
@@ -320,11 +323,13 @@ def plot_result(
     if workers is not None and workers < 1:
         raise ValueError(f"workers: expected a positive number of processes, got {workers}")
     server = _PRESTARTED[-1] if _PRESTARTED else None
-    if server is not None and workers is None:
+    if server is not None and workers is None:  # (only started when the default allows it)
         try:
             return server.call(_plot_in_server, res, directory.resolve(), prefix)
         except _fork.ServerGone:
             pass  # draw here instead
+    if workers is None:
+        workers = _env_workers()
     parallel = _fork.can_fork() if workers is None else workers >= 2 and hasattr(os, "fork")
     if not parallel:
         done = _write(res, directory, prefix, _FIGURES)
@@ -341,6 +346,18 @@ def plot_result(
             raise
         done.update(child.result())
     return [done[key] for key in _FIGURES if key in done]
+
+
+def _env_workers() -> int | None:
+    """``COOPLIFT_PLOT_WORKERS`` (a positive integer), or None when unset or empty."""
+    raw = os.environ.get("COOPLIFT_PLOT_WORKERS", "").strip()
+    if not raw:
+        return None
+    if not raw.isdigit() or int(raw) < 1:
+        from cooplift.errors import ConfigError
+
+        raise ConfigError("COOPLIFT_PLOT_WORKERS", "a positive integer (1: no second process)", raw)
+    return int(raw)
 
 
 def _import_matplotlib() -> None:
@@ -377,13 +394,14 @@ def prestarted() -> Iterator[None]:
     to warm it up) on the second core while this one goes on with the run, so
     the figures at the end cost their drawing only (on two cores, see
     :func:`plot_result`), not the import.  Where forking is not safe
-    (:func:`cooplift.sim._fork.can_fork`) the block runs as it would without it.
+    (:func:`cooplift.sim._fork.can_fork`), or with ``COOPLIFT_PLOT_WORKERS`` set,
+    the block runs as it would without it.
     The process ends with the block.  ``cooplift run`` uses it when it writes
     figures.
     """
     from cooplift.sim import _fork
 
-    if not _fork.can_fork():
+    if _env_workers() is not None or not _fork.can_fork():
         yield
         return
     server = _fork.Server.start(_warm_up)
