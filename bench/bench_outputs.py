@@ -8,7 +8,16 @@
   reference, the run, the files) and a second identical command in the same
   process (what each further run of a study costs).  Target: >= 15x real time.
 * ``outputs.paper_b_run.with_plots``: the same command with its default outputs
-  *and* the default figures (no ``--no-plots``), first and next command.
+  *and* the default figures (no ``--no-plots``), first and next command.  The
+  command starts its figure process before the run (matplotlib's import and
+  warm-up on the second core) and draws the five figures in two processes;
+  ``outputs.paper_b_run.with_plots_serial`` is the same command with
+  ``COOPLIFT_PLOT_WORKERS=1`` (everything in one process, as before), in the
+  same run.  Notes give the CPU time of the whole process tree too (a shared
+  machine shifts it less than wall time; two processes cost some more CPU).
+* ``outputs.figures``: the five figures of one 5 s Paper B result, drawn in a
+  process that has drawn them once already (matplotlib imported and warm):
+  two processes (``plot_result`` default) against one (``workers=1``).
 * ``outputs.paper_b_first.*``: where the first command's time goes, in a fresh
   process: imports of the command line, the scenario (its kind's modules and
   kernels' Python side), preparing the run (the reference), the run (loading
@@ -22,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -77,15 +87,50 @@ _PHASES = textwrap.dedent(
 )
 
 
-def _run(scenario: str, fmt: str, tmp: Path, plots: bool = False) -> dict:
+_FIGURES = textwrap.dedent(
+    """
+    import json, resource, sys, time
+    from pathlib import Path
+    from cooplift.cli._commands import load_with_sets
+    res = load_with_sets(sys.argv[1], []).run()
+    out = Path(sys.argv[2])
+    def cpu():
+        return sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF,
+                   resource.RUSAGE_CHILDREN) for f in ("ru_utime", "ru_stime"))
+    res.plot(out / "warm", workers=1)
+    best = {}
+    for k in range(int(sys.argv[3])):
+        for workers in (1, None):
+            c0, t0 = cpu(), time.perf_counter()
+            res.plot(out / f"w{workers}", workers=workers)
+            wall, c = time.perf_counter() - t0, cpu() - c0
+            key = "one" if workers == 1 else "two"
+            best[key] = min(best.get(key, (wall, c)), (wall, c))
+    print(json.dumps(best))
+    """
+)
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(scenario: str, fmt: str, tmp: Path, plots: bool = False, serial: bool = False) -> dict:
     env = dict(os.environ, MPLBACKEND="Agg")
-    out = tmp / f"{scenario}-{fmt}-{int(plots)}"
+    env.pop("COOPLIFT_PLOT_WORKERS", None)
+    if serial:
+        env["COOPLIFT_PLOT_WORKERS"] = "1"
+    out = tmp / f"{scenario}-{fmt}-{int(plots)}-{int(serial)}"
     driver = _DRIVER if not plots else _DRIVER.replace('"--no-plots", ', "")
+    c0 = _children_cpu()
     p = subprocess.run(
         [sys.executable, "-c", driver, scenario, fmt, str(out)],
         env=env, check=True, capture_output=True, text=True,
     )  # fmt: skip
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    doc = json.loads(p.stdout.strip().splitlines()[-1])
+    doc["cpu"] = _children_cpu() - c0  # both commands, interpreter start-up included
+    return doc
 
 
 def _phases(scenario: str, tmp: Path, reps: int) -> dict[str, float]:
@@ -105,6 +150,7 @@ def _best(scenario: str, fmt: str, tmp: Path, reps: int) -> dict:
     return {
         "first": min(r["first"] for r in runs),
         "second": min(r["second"] for r in runs),
+        "cpu": min(r["cpu"] for r in runs),
         "files": runs[0]["files"],
     }
 
@@ -131,12 +177,19 @@ def run(quick: bool) -> list[Row]:
                     sim_s / old[key],
                     ratio(old[key], new[key]),
                     f"{what}: {new[key]:.2f} s (npz) vs {old[key]:.2f} s (csv) for 5 s simulated;"
-                    " target >= 15x",
+                    f" target >= 15x; CPU of both commands with interpreter start-up: "
+                    f"{new['cpu']:.2f} s vs {old['cpu']:.2f} s",
                 )
             )
-        plotted = [_run("paper-b-cooperative", "default", t, plots=True) for _ in range(reps)]
+        plotted, serial = [], []
+        for _ in range(reps):  # interleaved: the machine's load hits both alike
+            plotted.append(_run("paper-b-cooperative", "default", t, plots=True))
+            serial.append(_run("paper-b-cooperative", "default", t, plots=True, serial=True))
+        cpu_two = min(r["cpu"] for r in plotted)
+        cpu_one = min(r["cpu"] for r in serial)
         for key in ("first", "second"):
             best = min(r[key] for r in plotted)
+            one = min(r[key] for r in serial)
             rows.append(
                 Row(
                     f"outputs.paper_b_run.with_plots.{key}",
@@ -149,6 +202,38 @@ def run(quick: bool) -> list[Row]:
                     "command with its figures takes this many times as long as without",
                 )
             )
+            rows.append(
+                Row(
+                    f"outputs.paper_b_run.with_plots_serial.{key}",
+                    sim_s / best,
+                    "x real time",
+                    "COOPLIFT_PLOT_WORKERS=1 (figures in the command's process)",
+                    sim_s / one,
+                    ratio(one, best),
+                    f"{best:.2f} s (figure process started before the run, 2 processes "
+                    f"drawing) vs {one:.2f} s (1 process); CPU of both commands with "
+                    f"interpreter start-up: {cpu_two:.2f} s vs {cpu_one:.2f} s",
+                )
+            )
+        p = subprocess.run(
+            [sys.executable, "-c", _FIGURES, "paper-b-cooperative", str(t / "figures"),
+             str(max(reps, 2))],
+            env=dict(os.environ, MPLBACKEND="Agg"), check=True, capture_output=True, text=True,
+        )  # fmt: skip
+        fig = json.loads(p.stdout.strip().splitlines()[-1])
+        (w2, c2), (w1, c1) = fig["two"], fig["one"]
+        rows.append(
+            Row(
+                "outputs.figures.two_processes",
+                w2,
+                "s",
+                "one process (workers=1)",
+                w1,
+                ratio(w1, w2),
+                f"the 5 figures of a 5 s Paper B result, matplotlib warm; CPU {c2:.2f} s "
+                f"(both processes) vs {c1:.2f} s; best of {max(reps, 2)}",
+            )
+        )
         ph = _phases("paper-b-cooperative", t, reps)
         total = sum(ph.values())
         for k, v in ph.items():
