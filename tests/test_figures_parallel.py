@@ -114,3 +114,24 @@ def test_cli_refuses_a_bad_worker_count_in_one_line_before_running(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "COOPLIFT_PLOT_WORKERS" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
+    import io
+
+    import matplotlib as mpl
+
+    for key in plots.build_figures(res):  # drawn once here, twice by savefig
+        path = plots.save_figure(plots._FIGURES[key](res), tmp_path / f"{key}.png")
+        ref = io.BytesIO()
+        plots._FIGURES[key](res).savefig(ref, dpi=110, format="png")
+        assert path.read_bytes() == ref.getvalue(), key
+    # savefig settings the single draw does not honour send it through savefig
+    with mpl.rc_context({"savefig.facecolor": "yellow"}):
+        assert not plots._default_savefig()
+        path = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "yellow.png")
+        ref = io.BytesIO()
+        plots._FIGURES["errors"](res).savefig(ref, dpi=110, format="png")
+        assert path.read_bytes() == ref.getvalue()
+    svg = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "errors.svg")
+    assert svg.read_text().lstrip().startswith("<?xml")

@@ -37,17 +37,61 @@ def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0
 
 
 def save_figure(fig: Figure, path: Path, *, dpi: int = 110) -> Path:
-    """Save ``fig`` to ``path`` atomically (temporary file, then rename)."""
+    """Save ``fig`` to ``path`` atomically (temporary file, then rename).
+
+    A PNG with matplotlib's default ``savefig.*`` settings is drawn once, with
+    the figure's layout engine run inside that draw (as an on-screen canvas
+    does): ``Figure.savefig`` draws a figure that has a layout engine twice,
+    once without rendering to lay it out, which is about a quarter of its CPU
+    time here.  The bytes are the same as ``savefig``'s (checked by a test).
+    Other formats, or ``savefig.*`` rcParams changed from their defaults, go
+    through ``savefig``.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
+        if path.suffix.lower() == ".png" and _default_savefig():
+            _draw_png_once(fig, tmp, dpi)
+        else:
+            fig.savefig(tmp, dpi=dpi)
         publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+#: ``savefig.*`` settings under which :func:`_draw_png_once` equals ``savefig``.
+_SAVEFIG_DEFAULTS = {
+    "savefig.bbox": (None, "standard"),
+    "savefig.facecolor": ("auto",),
+    "savefig.edgecolor": ("auto",),
+    "savefig.transparent": (False,),
+    "savefig.orientation": ("portrait",),
+}
+
+
+def _default_savefig() -> bool:
+    import matplotlib as mpl
+
+    return all(mpl.rcParams[k] in ok for k, ok in _SAVEFIG_DEFAULTS.items())
+
+
+def _draw_png_once(fig: Figure, filename: str, dpi: float) -> None:
+    import matplotlib.image
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    old_dpi = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()  # runs the layout engine, then renders
+        matplotlib.image.imsave(
+            filename, canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi
+        )
+    finally:
+        fig.set_dpi(old_dpi)
 
 
 def _mark_status(ax, res: SimulationResult) -> None:
