@@ -22,7 +22,10 @@
   process: imports of the command line, the scenario (its kind's modules and
   kernels' Python side), preparing the run (the reference), the run (loading
   the compiled kernels, the loop, the verdict), writing ``metrics.json`` and
-  ``timeseries.npz``, and the figures (matplotlib's import included).
+  ``timeseries.npz``, and the figures (matplotlib's import included: this
+  driver calls ``SimulationResult.save`` without the command's early figure
+  process, so the import is serial here; the five figures are drawn on two
+  processes, ``plot_result``'s default).
 * ``outputs.spiral_40s``: the 40 s ``paper-a-spiral`` run, file size and
   command time, npz against CSV.
 """

@@ -15,8 +15,11 @@ Python caches the bytecode of every module it imports (``__pycache__``), as it
 does by default; an environment with ``PYTHONDONTWRITEBYTECODE`` set (some CI
 and sandboxes) compiles every cooplift module from source in every process, so
 that variable is removed for the timed commands and the same command with it
-set is a row of its own.  Each row also reports the processes' CPU time
-(user + system), which a shared machine disturbs less than wall time.
+set is a row of its own, and so is the command with numba's LAPACK tables
+imported through the ``scipy.linalg`` package (``COOPLIFT_LAPACK_PRELOAD=0``,
+see ``cooplift._kernelcache``) instead of loaded from their files.  Each row
+also reports the processes' CPU time (user + system), which a shared machine
+disturbs less than wall time.
 """
 
 from __future__ import annotations
@@ -67,6 +70,10 @@ def run(quick: bool) -> list[Row]:
             "cooplift, no bytecode cache (PYTHONDONTWRITEBYTECODE=1)": (
                 _cli(out),
                 dict(env, PYTHONDONTWRITEBYTECODE="1"),
+            ),
+            "cooplift, LAPACK through scipy.linalg (COOPLIFT_LAPACK_PRELOAD=0)": (
+                _cli(out),
+                dict(env, COOPLIFT_LAPACK_PRELOAD="0"),
             ),
         }
         if base_src:
