@@ -36,13 +36,13 @@ def test_a_failing_figure_in_the_child_is_raised_here_and_leaves_no_temporary_fi
     def broken(r):
         raise ValueError("states figure: broken on purpose")
 
-    assert "states" in plots._SHARES[1]  # drawn by the forked child
-    monkeypatch.setitem(plots._FIGURES, "states", broken)
+    child = plots._shares(res)[1][0]  # a figure the forked child draws
+    monkeypatch.setitem(plots._FIGURES, child, broken)
     with pytest.raises(ValueError, match="broken on purpose"):
         plots.plot_result(res, tmp_path, workers=2)
     names = sorted(p.name for p in tmp_path.iterdir())
     assert not [n for n in names if n.startswith(".")], names  # no half-written file
-    assert "states.png" not in names
+    assert f"{child}.png" not in names
 
 
 def test_a_figure_process_started_early_draws_the_same_files(res, tmp_path):
@@ -72,6 +72,13 @@ def test_an_error_in_the_early_process_is_raised_here(res, tmp_path):
 
 def _zero_workers(res, directory):
     return plots.plot_result(res, directory, workers=0)
+
+
+def test_the_two_shares_hold_every_figure_once():
+    for name in ("paper-b-cooperative", "paper-a-spiral", "single-arm-line"):
+        r = with_overrides(load_scenario(name), {"sim.t_final": 0.05}).run()
+        here, there = plots._shares(r)
+        assert here and there and sorted(here + there) == sorted(plots._FIGURES)
 
 
 def _square(x):

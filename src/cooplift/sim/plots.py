@@ -78,7 +78,7 @@ def _default_savefig() -> bool:
     return all(mpl.rcParams[k] in ok for k, ok in _SAVEFIG_DEFAULTS.items())
 
 
-def _draw_png_once(fig: Figure, filename: str, dpi: float) -> None:
+def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
     import matplotlib.image
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -320,10 +320,31 @@ _FIGURES: dict[str, Callable[[SimulationResult], Figure | None]] = {
     "input_norms": _plot_input_norms,
 }
 
-#: How :func:`plot_result` shares the figures between two processes: two groups of
-#: about equal drawing time (Paper B, 5 s: states + path 0.62 s of CPU, the other
-#: three 0.65 s; the 3-D path of a team is the heavier one there).
-_SHARES = (("inputs", "errors", "input_norms"), ("states", "path"))
+
+def _cost(res: SimulationResult, key: str) -> float:
+    """Rough CPU seconds to draw figure ``key`` (fitted to measured draws: Paper B,
+    the Paper A spiral, the single arm): a states row (legend placed by "best"
+    among a dozen lines) about 0.2 s, an input panel about 0.07 s, a one-axes
+    figure about 0.1 s."""
+    if key == "states":
+        pos, vel = state_pairs(res)
+        paired = {j for j, _ in pos + vel if j is not None}
+        return 0.2 * (3 if len(paired) < res.states.shape[1] else 2)
+    if key == "inputs":
+        return 0.05 + 0.07 * res.input_applied.shape[1]
+    return 0.15 if key == "path" and res.task.shape[1] >= 3 else 0.1
+
+
+def _shares(res: SimulationResult) -> tuple[list[str], list[str]]:
+    """The figures split in two groups of about equal drawing time (longest first)."""
+    here: list[str] = []
+    there: list[str] = []
+    load = [0.0, 0.0]
+    for key in sorted(_FIGURES, key=lambda k: -_cost(res, k)):
+        i = 0 if load[0] <= load[1] else 1
+        (here, there)[i].append(key)
+        load[i] += _cost(res, key)
+    return here, there
 
 
 def build_figures(res: SimulationResult) -> dict[str, Figure]:
@@ -379,9 +400,10 @@ def plot_result(
         done = _write(res, directory, prefix, _FIGURES)
     else:
         _import_matplotlib()  # once, before the fork: the child inherits it
-        child = _fork.fork_call(_write, res, directory, prefix, _SHARES[1])
+        here, there = _shares(res)
+        child = _fork.fork_call(_write, res, directory, prefix, there)
         try:
-            done = _write(res, directory, prefix, _SHARES[0])
+            done = _write(res, directory, prefix, here)
         except KeyboardInterrupt:
             child.cancel()
             raise
@@ -423,7 +445,7 @@ def _warm_up() -> None:
     axes[0, 0].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("warm-up", fontsize=11)
-    fig.savefig(io.BytesIO(), dpi=110)
+    _draw_png_once(fig, io.BytesIO(), 110)
 
 
 #: The figure processes started by :func:`prestarted` (innermost last).
