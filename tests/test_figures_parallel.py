@@ -54,10 +54,26 @@ def test_a_figure_process_started_early_draws_the_same_files(res, tmp_path):
         paths = plots.plot_result(res, tmp_path / "there")
         assert os.waitpid(server.pid, os.WNOHANG) == (0, 0)  # still serving
     assert not plots._PRESTARTED
-    with pytest.raises(ChildProcessError):  # ended and reaped with the block
+    with plots.prestarted():  # the next block (a second command) finds it warm
+        assert plots._PRESTARTED[-1] is server
+        plots.plot_result(res, tmp_path / "again")
+    plots.close_figure_process()
+    with pytest.raises(ChildProcessError):  # ended and reaped
         os.waitpid(server.pid, os.WNOHANG)
     assert [p.parent.name for p in paths] == ["there"] * 5
-    assert _files(tmp_path / "here") == _files(tmp_path / "there")
+    assert _files(tmp_path / "here") == _files(tmp_path / "there") == _files(tmp_path / "again")
+
+
+def test_a_dead_figure_process_is_replaced_and_the_figures_still_written(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        os.kill(server.pid, signal.SIGKILL)
+        assert len(plots.plot_result(res, tmp_path / "a")) == 5  # drawn here instead
+    with plots.prestarted():
+        assert plots._PRESTARTED[-1] is not server  # a new one
+    plots.close_figure_process()
 
 
 def test_an_error_in_the_early_process_is_raised_here(res, tmp_path):
@@ -68,6 +84,7 @@ def test_an_error_in_the_early_process_is_raised_here(res, tmp_path):
         with pytest.raises(ValueError, match="workers: expected a positive number"):
             server.call(_zero_workers, res, tmp_path)
         assert server.call(_square, 3) == 9  # and it goes on serving
+    plots.close_figure_process()
 
 
 def _zero_workers(res, directory):

@@ -181,6 +181,22 @@ class Server:
         os.close(rep_w)
         return cls(pid, os.fdopen(job_w, "wb"), os.fdopen(rep_r, "rb"))
 
+    @property
+    def alive(self) -> bool:
+        """Not closed, and the child has not ended."""
+        if self._jobs is None:
+            return False
+        try:
+            pid, _ = os.waitpid(self.pid, os.WNOHANG)
+        except ChildProcessError:
+            pid = self.pid
+        if pid == self.pid:  # ended (and now reaped)
+            self._jobs.close()
+            self._replies.close()
+            self._jobs = self._replies = None
+            return False
+        return True
+
     def call(self, fn: Callable[..., Any], *args: Any) -> Any:
         """``fn(*args)`` in the child: its value, or its exception raised here."""
         if self._jobs is None:
@@ -197,7 +213,7 @@ class Server:
             raise
         if data is None:
             self.close()
-            raise RuntimeError(f"worker process {self.pid} ended without a result")
+            raise ServerGone(f"worker process {self.pid} ended without a result")
         ok, value = pickle.loads(data)
         if ok:
             return value

@@ -6,6 +6,7 @@ needed), so it is safe in worker processes and headless CI.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import re
@@ -387,12 +388,14 @@ def plot_result(
     directory = Path(directory)
     if workers is not None and workers < 1:
         raise ValueError(f"workers: expected a positive number of processes, got {workers}")
-    server = _PRESTARTED[-1] if _PRESTARTED else None
+    server = _kept_server() if _PRESTARTED else None  # (None in a forked child)
     if server is not None and workers is None:  # (only started when the default allows it)
+        before = _temporaries(directory, prefix)
         try:
             return server.call(_plot_in_server, res, directory.resolve(), prefix)
-        except _fork.ServerGone:
-            pass  # draw here instead
+        except _fork.ServerGone:  # it was killed: draw here instead
+            for tmp in _temporaries(directory, prefix) - before:  # what it left half-written
+                tmp.unlink(missing_ok=True)
     if workers is None:
         workers = _env_workers()
     parallel = _fork.can_fork() if workers is None else workers >= 2 and hasattr(os, "fork")
@@ -412,6 +415,13 @@ def plot_result(
             raise
         done.update(child.result())
     return [done[key] for key in _FIGURES if key in done]
+
+
+def _temporaries(directory: Path, prefix: str) -> set[Path]:
+    """Files named like :func:`save_figure`'s temporary files of the standard figures."""
+    if not directory.is_dir():
+        return set()
+    return {t for key in _FIGURES for t in directory.glob(f".{prefix}{key}.*.png")}
 
 
 def _env_workers() -> int | None:
@@ -448,8 +458,28 @@ def _warm_up() -> None:
     _draw_png_once(fig, io.BytesIO(), 110)
 
 
-#: The figure processes started by :func:`prestarted` (innermost last).
+#: The figure process of :func:`prestarted` while a block runs (innermost last).
 _PRESTARTED: list = []
+#: ``(owner pid, server)``: the figure process kept for the next block of this process.
+_KEPT: list = []
+
+
+def _kept_server():
+    """The kept figure process, if this process started it and it is still serving."""
+    if _KEPT and _KEPT[0][0] == os.getpid() and _KEPT[0][1].alive:
+        return _KEPT[0][1]
+    return None
+
+
+def close_figure_process() -> None:
+    """End the figure process :func:`prestarted` keeps (also done at interpreter exit)."""
+    if _KEPT and _KEPT[0][0] == os.getpid():
+        _KEPT.pop()[1].close()
+    else:
+        _KEPT.clear()  # inherited through a fork: not ours to end
+
+
+atexit.register(close_figure_process)
 
 
 @contextlib.contextmanager
@@ -461,19 +491,27 @@ def prestarted() -> Iterator[None]:
     the figures at the end cost their drawing only (on two cores, see
     :func:`plot_result`), not the import.  Where forking is not safe
     (:func:`cooplift.sim._fork.can_fork`), or with ``COOPLIFT_PLOT_WORKERS`` set,
-    the block runs as it would without it.
-    The process ends with the block.  ``cooplift run`` uses it when it writes
-    figures.
+    the block runs as it would without it.  The process is kept, idle, for the
+    next block of the same process (a second ``cooplift run`` in one
+    interpreter then finds matplotlib imported and warm), and ends at
+    interpreter exit or with :func:`close_figure_process`.  ``cooplift run``
+    uses it when it writes figures.
     """
     from cooplift.sim import _fork
 
-    if _env_workers() is not None or not _fork.can_fork():
+    if _env_workers() is not None:
         yield
         return
-    server = _fork.Server.start(_warm_up)
+    server = _kept_server()
+    if server is None:
+        if not _fork.can_fork():
+            yield
+            return
+        close_figure_process()
+        server = _fork.Server.start(_warm_up)
+        _KEPT.append((os.getpid(), server))
     _PRESTARTED.append(server)
     try:
         yield
     finally:
         _PRESTARTED.remove(server)
-        server.close()
