@@ -6,6 +6,8 @@ needed), so it is safe in worker processes and headless CI.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import re
 import tempfile
@@ -15,6 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator
+
     from matplotlib.figure import Figure
 
     from cooplift.sim.result import SimulationResult
@@ -34,17 +38,61 @@ def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0
 
 
 def save_figure(fig: Figure, path: Path, *, dpi: int = 110) -> Path:
-    """Save ``fig`` to ``path`` atomically (temporary file, then rename)."""
+    """Save ``fig`` to ``path`` atomically (temporary file, then rename).
+
+    A PNG with matplotlib's default ``savefig.*`` settings is drawn once, with
+    the figure's layout engine run inside that draw (as an on-screen canvas
+    does): ``Figure.savefig`` draws a figure that has a layout engine twice,
+    once without rendering to lay it out, which is about a quarter of its CPU
+    time here.  The bytes are the same as ``savefig``'s (checked by a test).
+    Other formats, or ``savefig.*`` rcParams changed from their defaults, go
+    through ``savefig``.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
+        if path.suffix.lower() == ".png" and _default_savefig():
+            _draw_png_once(fig, tmp, dpi)
+        else:
+            fig.savefig(tmp, dpi=dpi)
         publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+#: ``savefig.*`` settings under which :func:`_draw_png_once` equals ``savefig``.
+_SAVEFIG_DEFAULTS = {
+    "savefig.bbox": (None, "standard"),
+    "savefig.facecolor": ("auto",),
+    "savefig.edgecolor": ("auto",),
+    "savefig.transparent": (False,),
+    "savefig.orientation": ("portrait",),
+}
+
+
+def _default_savefig() -> bool:
+    import matplotlib as mpl
+
+    return all(mpl.rcParams[k] in ok for k, ok in _SAVEFIG_DEFAULTS.items())
+
+
+def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
+    import matplotlib.image
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    old_dpi = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()  # runs the layout engine, then renders
+        matplotlib.image.imsave(
+            filename, canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi
+        )
+    finally:
+        fig.set_dpi(old_dpi)
 
 
 def _mark_status(ax, res: SimulationResult) -> None:
@@ -206,12 +254,8 @@ def _plot_path(res: SimulationResult):
     return fig
 
 
-def build_figures(res: SimulationResult) -> dict[str, Figure]:
-    """The standard figures of a run, by file stem (see :func:`plot_result`)."""
+def _plot_inputs(res: SimulationResult):
     t = res.time
-    figs: dict[str, Figure] = {"states": _plot_states(res)}
-
-    # inputs with envelope
     m = res.input_applied.shape[1]
     cols = min(m, 3)
     rows = int(np.ceil(m / cols)) if m else 1
@@ -237,39 +281,91 @@ def build_figures(res: SimulationResult) -> dict[str, Figure]:
     for j in range(m, rows * cols):
         axes[j // cols, j % cols].set_visible(False)
     _title(fig, res, "commanded and applied inputs, actuator envelope")
-    figs["inputs"] = fig
-    path_fig = _plot_path(res)
-    if path_fig is not None:
-        figs["path"] = path_fig
+    return fig
 
-    # error norms
+
+def _plot_errors(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.task_groups:
-        ax.plot(t, 1e3 * res.error_norm(name), label=name)
+        ax.plot(res.time, 1e3 * res.error_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("task error norm [mm]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _mark_status(ax, res)
     _title(fig, res, "task error norm per group")
-    figs["errors"] = fig
+    return fig
 
-    # input norms
+
+def _plot_input_norms(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.input_groups:
-        ax.plot(t, res.input_norm(name), label=name)
+        ax.plot(res.time, res.input_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _title(fig, res, "applied input norm per group")
-    figs["input_norms"] = fig
-    return figs
+    return fig
 
 
-def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> list[Path]:
+#: The standard figures by file stem, in the order they are written.  A builder
+#: returns None when its figure does not apply (no 2-D task group: no path).
+_FIGURES: dict[str, Callable[[SimulationResult], Figure | None]] = {
+    "states": _plot_states,
+    "inputs": _plot_inputs,
+    "path": _plot_path,
+    "errors": _plot_errors,
+    "input_norms": _plot_input_norms,
+}
+
+
+def _cost(res: SimulationResult, key: str) -> float:
+    """Rough CPU seconds to draw figure ``key`` (fitted to measured draws: Paper B,
+    the Paper A spiral, the single arm): a states row (legend placed by "best"
+    among a dozen lines) about 0.2 s, an input panel about 0.07 s, a one-axes
+    figure about 0.1 s."""
+    if key == "states":
+        pos, vel = state_pairs(res)
+        paired = {j for j, _ in pos + vel if j is not None}
+        return 0.2 * (3 if len(paired) < res.states.shape[1] else 2)
+    if key == "inputs":
+        return 0.05 + 0.07 * res.input_applied.shape[1]
+    return 0.15 if key == "path" and res.task.shape[1] >= 3 else 0.1
+
+
+def _shares(res: SimulationResult) -> tuple[list[str], list[str]]:
+    """The figures split in two groups of about equal drawing time (longest first)."""
+    here: list[str] = []
+    there: list[str] = []
+    load = [0.0, 0.0]
+    for key in sorted(_FIGURES, key=lambda k: -_cost(res, k)):
+        i = 0 if load[0] <= load[1] else 1
+        (here, there)[i].append(key)
+        load[i] += _cost(res, key)
+    return here, there
+
+
+def build_figures(res: SimulationResult) -> dict[str, Figure]:
+    """The standard figures of a run, by file stem (see :func:`plot_result`)."""
+    figs = {key: build(res) for key, build in _FIGURES.items()}
+    return {key: fig for key, fig in figs.items() if fig is not None}
+
+
+def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[str, Path]:
+    out = {}
+    for key in keys:
+        fig = _FIGURES[key](res)
+        if fig is not None:
+            out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
+    return out
+
+
+def plot_result(
+    res: SimulationResult, directory: Path, *, prefix: str = "", workers: int | None = None
+) -> list[Path]:
     """Write the standard figures of a run into ``directory``.
 
     Figures: ``states.png`` (each state against its matching reference, and
@@ -277,6 +373,145 @@ def plot_result(res: SimulationResult, directory: Path, *, prefix: str = "") -> 
     actuator envelope), ``path.png`` (task-space path against the desired
     one; 3-D for teams), ``errors.png`` (task error norm per group) and
     ``input_norms.png``.  Every figure has a title and every axis its unit.
+
+    ``workers``: processes drawing them.  ``None`` (default) takes
+    ``COOPLIFT_PLOT_WORKERS`` from the environment if set, else draws on two
+    cores when it is safe to fork (:func:`cooplift.sim._fork.can_fork`: POSIX,
+    two usable CPUs, no other thread running), else in this process; ``1``
+    always in this process (a machine busy with other work gains nothing from a
+    second process: it costs a few percent more CPU in all).  A forked child
+    writes its share with the same atomic writes; its exception is raised here.
+    The files are the same either way.
     """
+    from cooplift.sim import _fork
+
     directory = Path(directory)
-    return [save_figure(f, directory / f"{prefix}{k}.png") for k, f in build_figures(res).items()]
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: expected a positive number of processes, got {workers}")
+    server = _kept_server() if _PRESTARTED else None  # (None in a forked child)
+    if server is not None and workers is None:  # (only started when the default allows it)
+        before = _temporaries(directory, prefix)
+        try:
+            return server.call(_plot_in_server, res, directory.resolve(), prefix)
+        except _fork.ServerGone:  # it was killed: draw here instead
+            for tmp in _temporaries(directory, prefix) - before:  # what it left half-written
+                tmp.unlink(missing_ok=True)
+    if workers is None:
+        workers = _env_workers()
+    parallel = _fork.can_fork() if workers is None else workers >= 2 and hasattr(os, "fork")
+    if not parallel:
+        done = _write(res, directory, prefix, _FIGURES)
+    else:
+        _import_matplotlib()  # once, before the fork: the child inherits it
+        here, there = _shares(res)
+        child = _fork.fork_call(_write, res, directory, prefix, there)
+        try:
+            done = _write(res, directory, prefix, here)
+        except KeyboardInterrupt:
+            child.cancel()
+            raise
+        except BaseException:
+            child.wait()  # let it finish its atomic writes, then report ours
+            raise
+        done.update(child.result())
+    return [done[key] for key in _FIGURES if key in done]
+
+
+def _temporaries(directory: Path, prefix: str) -> set[Path]:
+    """Files named like :func:`save_figure`'s temporary files of the standard figures."""
+    if not directory.is_dir():
+        return set()
+    return {t for key in _FIGURES for t in directory.glob(f".{prefix}{key}.*.png")}
+
+
+def _env_workers() -> int | None:
+    """``COOPLIFT_PLOT_WORKERS`` (a positive integer), or None when unset or empty."""
+    raw = os.environ.get("COOPLIFT_PLOT_WORKERS", "").strip()
+    if not raw:
+        return None
+    if not raw.isdigit() or int(raw) < 1:
+        from cooplift.errors import ConfigError
+
+        raise ConfigError("COOPLIFT_PLOT_WORKERS", "a positive integer (1: no second process)", raw)
+    return int(raw)
+
+
+def _import_matplotlib() -> None:
+    import matplotlib.backends.backend_agg  # what savefig draws with
+    import matplotlib.figure  # noqa: F401
+
+
+def _plot_in_server(res: SimulationResult, directory: Path, prefix: str) -> list[Path]:
+    return plot_result(res, directory, prefix=prefix)
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw one small figure (its first-use costs: fonts, text, ticks)."""
+    import io
+
+    _import_matplotlib()
+    fig, axes = new_figure(size=(2.0, 1.5))
+    axes[0, 0].plot([0.0, 1.0], [0.0, 1.0], label="x [m]")
+    axes[0, 0].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("warm-up", fontsize=11)
+    _draw_png_once(fig, io.BytesIO(), 110)
+
+
+#: The figure process of :func:`prestarted` while a block runs (innermost last).
+_PRESTARTED: list = []
+#: ``(owner pid, server)``: the figure process kept for the next block of this process.
+_KEPT: list = []
+
+
+def _kept_server():
+    """The kept figure process, if this process started it and it is still serving."""
+    if _KEPT and _KEPT[0][0] == os.getpid() and _KEPT[0][1].alive:
+        return _KEPT[0][1]
+    return None
+
+
+def close_figure_process() -> None:
+    """End the figure process :func:`prestarted` keeps (also done at interpreter exit)."""
+    if _KEPT and _KEPT[0][0] == os.getpid():
+        _KEPT.pop()[1].close()
+    else:
+        _KEPT.clear()  # inherited through a fork: not ours to end
+
+
+atexit.register(close_figure_process)
+
+
+@contextlib.contextmanager
+def prestarted() -> Iterator[None]:
+    """Within the block, :func:`plot_result` draws in a process started at its entry.
+
+    The process forks at once and imports matplotlib (and draws a small figure
+    to warm it up) on the second core while this one goes on with the run, so
+    the figures at the end cost their drawing only (on two cores, see
+    :func:`plot_result`), not the import.  Where forking is not safe
+    (:func:`cooplift.sim._fork.can_fork`), or with ``COOPLIFT_PLOT_WORKERS`` set,
+    the block runs as it would without it.  The process is kept, idle, for the
+    next block of the same process (a second ``cooplift run`` in one
+    interpreter then finds matplotlib imported and warm), and ends at
+    interpreter exit or with :func:`close_figure_process`.  ``cooplift run``
+    uses it when it writes figures.
+    """
+    from cooplift.sim import _fork
+
+    if _env_workers() is not None:
+        yield
+        return
+    server = _kept_server()
+    if server is None:
+        if not _fork.can_fork():
+            yield
+            return
+        close_figure_process()
+        server = _fork.Server.start(_warm_up)
+        _KEPT.append((os.getpid(), server))
+    _PRESTARTED.append(server)
+    try:
+        yield
+    finally:
+        _PRESTARTED.remove(server)

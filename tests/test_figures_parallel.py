@@ -1,0 +1,161 @@
+"""Figures drawn on two processes: the same files as on one, failures reported, no leftovers."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim import _fork, plots
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork (POSIX)")
+
+
+@pytest.fixture(scope="module")
+def res():
+    return with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.2}).run()
+
+
+def _files(directory):
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+def test_two_processes_write_the_same_files_as_one(res, tmp_path):
+    one = plots.plot_result(res, tmp_path / "one", workers=1)
+    two = plots.plot_result(res, tmp_path / "two", workers=2)
+    assert [p.name for p in one] == [p.name for p in two] == [
+        "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
+    assert _files(tmp_path / "one") == _files(tmp_path / "two")
+
+
+def test_a_failing_figure_in_the_child_is_raised_here_and_leaves_no_temporary_file(
+    res, tmp_path, monkeypatch
+):
+    def broken(r):
+        raise ValueError("states figure: broken on purpose")
+
+    child = plots._shares(res)[1][0]  # a figure the forked child draws
+    monkeypatch.setitem(plots._FIGURES, child, broken)
+    with pytest.raises(ValueError, match="broken on purpose"):
+        plots.plot_result(res, tmp_path, workers=2)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert not [n for n in names if n.startswith(".")], names  # no half-written file
+    assert f"{child}.png" not in names
+
+
+def test_a_figure_process_started_early_draws_the_same_files(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    plots.plot_result(res, tmp_path / "here", workers=1)
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        paths = plots.plot_result(res, tmp_path / "there")
+        assert os.waitpid(server.pid, os.WNOHANG) == (0, 0)  # still serving
+    assert not plots._PRESTARTED
+    with plots.prestarted():  # the next block (a second command) finds it warm
+        assert plots._PRESTARTED[-1] is server
+        plots.plot_result(res, tmp_path / "again")
+    plots.close_figure_process()
+    with pytest.raises(ChildProcessError):  # ended and reaped
+        os.waitpid(server.pid, os.WNOHANG)
+    assert [p.parent.name for p in paths] == ["there"] * 5
+    assert _files(tmp_path / "here") == _files(tmp_path / "there") == _files(tmp_path / "again")
+
+
+def test_a_dead_figure_process_is_replaced_and_the_figures_still_written(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        os.kill(server.pid, signal.SIGKILL)
+        assert len(plots.plot_result(res, tmp_path / "a")) == 5  # drawn here instead
+    with plots.prestarted():
+        assert plots._PRESTARTED[-1] is not server  # a new one
+    plots.close_figure_process()
+
+
+def test_an_error_in_the_early_process_is_raised_here(res, tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    with plots.prestarted():
+        server = plots._PRESTARTED[-1]
+        with pytest.raises(ValueError, match="workers: expected a positive number"):
+            server.call(_zero_workers, res, tmp_path)
+        assert server.call(_square, 3) == 9  # and it goes on serving
+    plots.close_figure_process()
+
+
+def _zero_workers(res, directory):
+    return plots.plot_result(res, directory, workers=0)
+
+
+def test_the_two_shares_hold_every_figure_once():
+    for name in ("paper-b-cooperative", "paper-a-spiral", "single-arm-line"):
+        r = with_overrides(load_scenario(name), {"sim.t_final": 0.05}).run()
+        here, there = plots._shares(r)
+        assert here and there and sorted(here + there) == sorted(plots._FIGURES)
+
+
+def _square(x):
+    return x * x
+
+
+def _kill_self():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_fork_call_returns_raises_and_reports_a_killed_child():
+    assert _fork.fork_call(_square, 7).result() == 49
+    with pytest.raises(TypeError):
+        _fork.fork_call(_square, None).result()
+    with pytest.raises(RuntimeError, match="without a result"):
+        _fork.fork_call(_kill_self).result()
+
+
+def test_the_environment_can_keep_the_figures_in_this_process(res, tmp_path, monkeypatch):
+    from cooplift.errors import ConfigError
+
+    monkeypatch.setenv("COOPLIFT_PLOT_WORKERS", "1")
+    with plots.prestarted():
+        assert not plots._PRESTARTED  # no early process
+        assert len(plots.plot_result(res, tmp_path)) == 5
+    monkeypatch.setenv("COOPLIFT_PLOT_WORKERS", "two")
+    with pytest.raises(ConfigError, match="COOPLIFT_PLOT_WORKERS"):
+        plots.plot_result(res, tmp_path)
+
+
+def test_cli_refuses_a_bad_worker_count_in_one_line_before_running(tmp_path):
+    import subprocess
+    import sys
+
+    env = dict(os.environ, COOPLIFT_PLOT_WORKERS="0", MPLBACKEND="Agg")
+    p = subprocess.run(
+        [sys.executable, "-m", "cooplift", "run", "single-arm-line", "--out", str(tmp_path / "r")],
+        env=env, capture_output=True, text=True,
+    )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert "COOPLIFT_PLOT_WORKERS" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
+    import io
+
+    import matplotlib as mpl
+
+    for key in plots.build_figures(res):  # drawn once here, twice by savefig
+        path = plots.save_figure(plots._FIGURES[key](res), tmp_path / f"{key}.png")
+        ref = io.BytesIO()
+        plots._FIGURES[key](res).savefig(ref, dpi=110, format="png")
+        assert path.read_bytes() == ref.getvalue(), key
+    # savefig settings the single draw does not honour send it through savefig
+    with mpl.rc_context({"savefig.facecolor": "yellow"}):
+        assert not plots._default_savefig()
+        path = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "yellow.png")
+        ref = io.BytesIO()
+        plots._FIGURES["errors"](res).savefig(ref, dpi=110, format="png")
+        assert path.read_bytes() == ref.getvalue()
+    svg = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "errors.svg")
+    assert svg.read_text().lstrip().startswith("<?xml")
