@@ -50,6 +50,7 @@ from typing import Any
 __all__ = [
     "dependency_files",
     "fast_cache_loads",
+    "load_linalg_extension",
     "preload_lapack_modules",
     "refresh",
     "source_digest",
@@ -155,6 +156,9 @@ def fast_cache_loads() -> bool:
 
 
 _LAPACK_MODULES = ("cython_blas", "cython_lapack")
+#: Stems of ``scipy.linalg`` extensions loaded from their files before ``scipy.linalg``
+#: itself was imported; the package gets them as attributes when it is.
+_PRELOADED: list[str] = []
 
 
 class _GiveSubmodules:
@@ -179,7 +183,7 @@ class _GiveSubmodules:
 
         def exec_module(module):
             run(module)
-            for sub in _LAPACK_MODULES:
+            for sub in _PRELOADED:
                 mod = sys.modules.get(f"scipy.linalg.{sub}")
                 if mod is not None and not hasattr(module, sub):
                     setattr(module, sub, mod)
@@ -188,14 +192,64 @@ class _GiveSubmodules:
         return spec
 
 
+def _linalg_extension_file(stem: str) -> Path | None:
+    try:
+        spec = importlib.util.find_spec("scipy")
+        base = Path(next(iter(spec.submodule_search_locations or ()))) / "linalg"
+    except (ImportError, ValueError, StopIteration, AttributeError, TypeError):
+        return None
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = base / (stem + suffix)
+        if path.is_file():
+            return path
+    return None
+
+
+def load_linalg_extension(stem: str) -> types.ModuleType | None:
+    """The compiled module ``scipy.linalg.<stem>`` loaded from its file, or ``None``.
+
+    Registered in :data:`sys.modules` under its own name, without running
+    ``scipy/linalg/__init__`` (about 0.15-0.3 s here); a later ``import
+    scipy.linalg`` reuses the module and gets it as an attribute.  ``None`` where
+    no such file is found (another SciPy layout): the caller imports it the
+    ordinary way then.  The one loader of SciPy extensions in cooplift (numba's
+    LAPACK tables, the Riccati solver's ``_flapack`` and ``cython_lapack``).
+    """
+    name = f"scipy.linalg.{stem}"
+    mod = sys.modules.get(name)
+    if mod is not None:
+        return mod
+    path = _linalg_extension_file(stem)
+    if path is None:
+        return None
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        return None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    package = sys.modules.get("scipy.linalg")
+    if package is not None:
+        setattr(package, stem, module)
+    else:
+        if not _PRELOADED:
+            sys.meta_path.insert(0, _GiveSubmodules())
+        _PRELOADED.append(stem)
+    return module
+
+
 def preload_lapack_modules() -> bool:
     """Load ``scipy.linalg.cython_blas``/``cython_lapack`` without ``scipy.linalg``.
 
     Returns True when both are in :data:`sys.modules` afterwards (preloaded now or
     imported before); False when switched off (``COOPLIFT_LAPACK_PRELOAD=0`` or
     ``COOPLIFT_NUMBA_REFRESH=1``) or
-    when SciPy's files are not where this expects them (nothing is changed then:
-    numba imports them the ordinary way).
+    when SciPy's files are not where this expects them (numba imports them the
+    ordinary way then).
     """
     names = [f"scipy.linalg.{sub}" for sub in _LAPACK_MODULES]
     if all(n in sys.modules for n in names):
@@ -203,30 +257,9 @@ def preload_lapack_modules() -> bool:
     off = os.environ.get("COOPLIFT_LAPACK_PRELOAD") == "0"
     if off or os.environ.get("COOPLIFT_NUMBA_REFRESH") == "1" or "scipy.linalg" in sys.modules:
         return False
-    try:
-        spec = importlib.util.find_spec("scipy")
-        base = Path(next(iter(spec.submodule_search_locations or ()))) / "linalg"
-        files = {}
-        for sub, full in zip(_LAPACK_MODULES, names, strict=True):
-            found = [base / (sub + suf) for suf in importlib.machinery.EXTENSION_SUFFIXES]
-            files[full] = next(p for p in found if p.is_file())
-    except (ImportError, ValueError, StopIteration, AttributeError, TypeError):
+    if any(_linalg_extension_file(sub) is None for sub in _LAPACK_MODULES):
         return False
-    for full, path in files.items():
-        if full in sys.modules:
-            continue
-        spec = importlib.util.spec_from_file_location(full, path)
-        if spec is None or spec.loader is None:
-            return False
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[full] = module
-        try:
-            spec.loader.exec_module(module)
-        except BaseException:
-            del sys.modules[full]
-            raise
-    sys.meta_path.insert(0, _GiveSubmodules())
-    return True
+    return all(load_linalg_extension(sub) is not None for sub in _LAPACK_MODULES)
 
 
 fast_cache_loads()

@@ -63,7 +63,7 @@ def addresses() -> np.ndarray:
 
 
 def _cython_lapack():
-    from cooplift.riccati.care import load_linalg_extension
+    from cooplift._kernelcache import load_linalg_extension
 
     mod = load_linalg_extension("cython_lapack")
     if mod is None:

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -85,39 +84,14 @@ def _lapack():
 
 
 def _load_flapack(name: str):
+    from cooplift._kernelcache import load_linalg_extension
+
     mod = load_linalg_extension("_flapack")
     if mod is None:
         from scipy.linalg import lapack
 
         return lapack
     return mod
-
-
-def load_linalg_extension(stem: str):
-    """The compiled module ``scipy.linalg.<stem>`` loaded from its file, or ``None``.
-
-    Loaded under its own name and registered in ``sys.modules`` (so that a later
-    ``import scipy.linalg`` reuses it) without running ``scipy/linalg/__init__``;
-    ``None`` where no such file is found (another SciPy layout).
-    """
-    import importlib.util
-
-    import scipy
-
-    name = f"scipy.linalg.{stem}"
-    mod = sys.modules.get(name)
-    if mod is not None:
-        return mod
-    folder = Path(scipy.__file__).parent / "linalg"
-    files = sorted(folder.glob(f"{stem}.*.so")) + sorted(folder.glob(f"{stem}.*.pyd"))
-    if files:
-        spec = importlib.util.spec_from_file_location(name, files[0])
-        if spec is not None and spec.loader is not None:
-            mod = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(mod)
-            sys.modules[name] = mod
-            return mod
-    return None
 
 
 def _sla():
