@@ -31,8 +31,11 @@ its Python (about 0.15 s of CPU here, for two tables of function pointers).
 :func:`preload_lapack_modules` loads the two extension modules from their files
 instead (the same modules, registered under the same names), and gives them to
 ``scipy.linalg`` as attributes when that package is imported later, as its own
-import would have.  ``COOPLIFT_LAPACK_PRELOAD=0`` switches it off (and so does
-``COOPLIFT_NUMBA_REFRESH=1``: numba's own behaviour throughout).
+import would have.  The Riccati solver loads ``_flapack`` and ``cython_lapack``
+through the same :func:`load_linalg_extension`.  ``COOPLIFT_LAPACK_PRELOAD=0``
+switches all of it off (every SciPy module is then imported through its
+package); ``COOPLIFT_NUMBA_REFRESH=1`` switches off the preload for numba (numba's
+own behaviour throughout).
 """
 
 from __future__ import annotations
@@ -212,13 +215,16 @@ def load_linalg_extension(stem: str) -> types.ModuleType | None:
     ``scipy/linalg/__init__`` (about 0.15-0.3 s here); a later ``import
     scipy.linalg`` reuses the module and gets it as an attribute.  ``None`` where
     no such file is found (another SciPy layout): the caller imports it the
-    ordinary way then.  The one loader of SciPy extensions in cooplift (numba's
-    LAPACK tables, the Riccati solver's ``_flapack`` and ``cython_lapack``).
+    ordinary way then, and also under ``COOPLIFT_LAPACK_PRELOAD=0``.  The one
+    loader of SciPy extensions in cooplift (numba's LAPACK tables, the Riccati
+    solver's ``_flapack`` and ``cython_lapack``).
     """
     name = f"scipy.linalg.{stem}"
     mod = sys.modules.get(name)
     if mod is not None:
         return mod
+    if os.environ.get("COOPLIFT_LAPACK_PRELOAD") == "0":
+        return None
     path = _linalg_extension_file(stem)
     if path is None:
         return None
