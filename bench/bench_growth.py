@@ -3,7 +3,8 @@
 ``single-arm-line`` is run for 10, 100 and 1,000 s of simulated time (10 and
 100 s with ``--quick``), each in a fresh process that first runs 1 s to load
 the kernels, then times the run and reads its peak resident set size
-(``ru_maxrss``):
+(``ru_maxrss``); a run's time is the best of 5 (10 s), 3 (100 s) or 1 (1,000 s),
+since a single 0.07 s sample of the 10 s run varies by 10-40 % on the shared machine:
 
 * ``growth.per_step``: wall time per control step (marginal: the time of a 1 s
   run in the same process, the fixed cost of a run, is taken off) of the run that
@@ -58,9 +59,12 @@ _CHILD = textwrap.dedent(
     one_s = time.perf_counter() - t0  # fixed cost of a run and its first 1,000 steps
     reset = reset_peak()
     before = peak_mb()
-    t0 = time.perf_counter()
-    res = sc.run(keep_series=keep)
-    seconds = time.perf_counter() - t0
+    seconds, res = float("inf"), None
+    for _ in range(int(sys.argv[3])):  # best of n: one 0.07 s sample is too noisy
+        res = None  # the last run's rows are not held during the next
+        t0 = time.perf_counter()
+        res = sc.run(keep_series=keep)
+        seconds = min(seconds, time.perf_counter() - t0)
     peak = peak_mb()
     steps = round(t_final / sc.sim.dt_control)
     print(json.dumps({"seconds": seconds, "steps": steps, "peak_mb": peak, "one_s": one_s,
@@ -72,8 +76,9 @@ _CHILD = textwrap.dedent(
 
 def _measure(t_final: float, keep: bool) -> dict:
     env = dict(os.environ, MPLBACKEND="Agg")
+    repeat = 5 if t_final <= 10.0 else 3 if t_final <= 100.0 else 1
     p = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(t_final), "keep" if keep else "stream"],
+        [sys.executable, "-c", _CHILD, str(t_final), "keep" if keep else "stream", str(repeat)],
         env=env, check=True, capture_output=True, text=True,
     )  # fmt: skip
     out = json.loads(p.stdout.strip().splitlines()[-1])
