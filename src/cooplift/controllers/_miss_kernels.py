@@ -13,6 +13,7 @@ from numba import njit
 from cooplift import _kernelcache
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers._compensation_kernels import dual_compensation
+from cooplift.controllers._sdre_kernels import sdre_gain
 from cooplift.plants import _arm_kernels as K
 
 #: Named layout of the ``cfg`` record: boundary layer, control period, compensation
@@ -58,18 +59,7 @@ def miss_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, Q, R, Rinv, ksig, cols,
     full = cfg[C_FULL] != 0.0
     for k in range(n):
         P = Plast[k]
-        for r in range(3):  # G = R^-1 (B' P); u_opt = -(G e)
-            for c in range(6):
-                acc = 0.0
-                for m in range(6):
-                    acc += Bk[k, m, r] * P[m, c]
-                t6[r, c] = acc
-        for r in range(3):
-            for c in range(6):
-                acc = 0.0
-                for m in range(3):
-                    acc += Rinv[k, r, m] * t6[m, c]
-                G[r, c] = acc
+        sdre_gain(P, Bk[k], Rinv[k], t6, G)  # G = R^-1 (B' P); u_opt = -(G e)
         for r in range(3):
             acc = 0.0
             for c in range(6):
