@@ -79,14 +79,19 @@ class Forked:
             os.close(self._fd)
         except OSError:
             pass
-        try:
-            os.kill(self.pid, signal.SIGINT)
-        except ProcessLookupError:
-            pass
-        try:
-            os.waitpid(self.pid, 0)
-        except ChildProcessError:
-            pass
+        _end(self.pid, signal.SIGINT)
+
+
+def _end(pid: int, sig: int) -> None:
+    """Send ``sig`` to the child ``pid`` (if it still runs) and reap it."""
+    try:
+        os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
+    try:
+        os.waitpid(pid, 0)
+    except ChildProcessError:
+        pass
 
 
 def _payload(fn: Callable[..., Any], args: tuple[Any, ...]) -> bytes:
@@ -234,14 +239,7 @@ class Server:
             except OSError:
                 pass
         self._jobs = self._replies = None
-        try:
-            os.kill(self.pid, signal.SIGINT if interrupt else signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        try:
-            os.waitpid(self.pid, 0)
-        except ChildProcessError:
-            pass
+        _end(self.pid, signal.SIGINT if interrupt else signal.SIGTERM)
 
 
 class ServerGone(RuntimeError):
