@@ -1,5 +1,5 @@
 """``python -m cooplift`` is the ``cooplift`` command."""
 
-from cooplift.cli import main
+from cooplift._console import main
 
 main()

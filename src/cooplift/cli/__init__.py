@@ -150,12 +150,34 @@ def _handle_sigterm() -> None:
         signal.signal(signal.SIGTERM, _terminate)
 
 
+class _Interrupted(Exception):
+    """Ctrl-C (or SIGTERM) inside a command that the command did not handle itself."""
+
+
+def _interrupt_is_reported(command):
+    """``command`` with a KeyboardInterrupt raised as :class:`_Interrupted`.
+
+    typer turns one, while it parses the arguments or runs the command, into a silent
+    ``Exit(130)``, and :func:`main` could not tell it from a command that returned 130
+    after saying why; this way it prints one line.
+    """
+    for name in ("make_context", "invoke"):
+        method = getattr(command, name)
+
+        def reporting(*args, _method=method, **kwargs):
+            try:
+                return _method(*args, **kwargs)
+            except KeyboardInterrupt as err:
+                raise _Interrupted from err
+
+        setattr(command, name, reporting)
+    return command
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     if argv is None:
         _handle_sigterm()
-    _register()
-    command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else argv
     no_args_help = _exc("NoArgsIsHelpError")
     usage = _exc("UsageError")
@@ -163,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     abort = _exc("Abort")
     click_exc = _exc("ClickException")
     try:
+        _register()
+        command = _interrupt_is_reported(typer.main.get_command(app))
         rv = command.main(args=args, prog_name="cooplift", standalone_mode=False)
     except CoopliftError as err:
         error(str(err))
@@ -178,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         code = EXIT_BAD_INPUT
     except exit_ as err:
         code = err.exit_code
-    except (*abort, KeyboardInterrupt):
+    except (*abort, KeyboardInterrupt, _Interrupted):
         error("interrupted")
         code = EXIT_INTERRUPTED
     except click_exc as err:

@@ -82,6 +82,37 @@ class Forked:
         _end(self.pid, signal.SIGINT)
 
 
+def _fork(fds: tuple[int, ...]) -> int:
+    """``os.fork()`` with SIGINT and SIGTERM held until it has returned on both sides.
+
+    A Ctrl-C that lands inside the fork would interrupt Python's at-fork hooks (a
+    stray "Exception ignored" traceback from logging's lock); held, it is raised in
+    the parent once the child exists, which is then ended and reaped, with ``fds``
+    (the pipes made for it) closed.  The child starts with nothing pending.
+    """
+    held = (signal.SIGINT, signal.SIGTERM)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        pid = os.fork()
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        raise
+    if pid == 0:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        return 0
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # runs a held handler now
+    except BaseException:
+        for fd in fds:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        _end(pid, signal.SIGTERM)
+        raise
+    return pid
+
+
 def _end(pid: int, sig: int) -> None:
     """Send ``sig`` to the child ``pid`` (if it still runs) and reap it."""
     try:
@@ -117,7 +148,7 @@ def fork_call(fn: Callable[..., Any], *args: Any) -> Forked:
         except (AttributeError, OSError, ValueError):
             pass
     r, w = os.pipe()
-    pid = os.fork()
+    pid = _fork((r, w))
     if pid == 0:  # the child: never returns into the parent's code
         code = 1
         try:
@@ -170,7 +201,7 @@ class Server:
                 pass
         job_r, job_w = os.pipe()
         rep_r, rep_w = os.pipe()
-        pid = os.fork()
+        pid = _fork((job_r, job_w, rep_r, rep_w))
         if pid == 0:
             code = 1
             try:
