@@ -34,3 +34,22 @@ def sweep_rows(scenario, executor, tmp_path: Path, name: str, *, t_final: float,
 def plugin_sweep():
     """:func:`sweep_rows`, for tests that sweep a plugin scenario."""
     return sweep_rows
+
+
+def stored_rows(db: Path) -> int:
+    """Rows in a sweep database's ``cases`` table, read-only while another process writes
+    it (0 before the file or the table exists)."""
+    try:
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=5)
+        try:
+            return int(con.execute("SELECT count(*) FROM cases").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+@pytest.fixture
+def count_rows():
+    """:func:`stored_rows`, for tests that watch a sweep run in another process."""
+    return stored_rows

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -65,18 +64,7 @@ def _spec(tmp_path: Path, n: int = 1000) -> Path:
     return spec
 
 
-def _rows(db: Path) -> int:
-    try:
-        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=5)
-        try:
-            return int(con.execute("SELECT count(*) FROM cases").fetchone()[0])
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
-
-
-def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path, set[int]]:
+def _start_sweep(tmp_path: Path, count_rows) -> tuple[subprocess.Popen, Path, set[int]]:
     db = tmp_path / "s.sqlite"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cooplift", "sweep", str(_spec(tmp_path)), "--db", str(db),
@@ -84,7 +72,7 @@ def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path, set[int]]:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )  # fmt: skip
     deadline = time.time() + 120
-    while _rows(db) < 2:
+    while count_rows(db) < 2:
         assert proc.poll() is None, proc.communicate()
         assert time.time() < deadline, "the sweep stored no case in 120 s"
         time.sleep(0.2)
@@ -100,30 +88,30 @@ def _wait_gone(pids: set[int], timeout: float = 15.0) -> set[int]:
     return _alive(pids)
 
 
-def test_sigkill_of_the_sweep_driver_ends_its_workers(tmp_path):
-    proc, db, kids = _start_sweep(tmp_path)
+def test_sigkill_of_the_sweep_driver_ends_its_workers(tmp_path, count_rows):
+    proc, db, kids = _start_sweep(tmp_path, count_rows)
     proc.kill()
     proc.wait(10)
     t0 = time.time()
     left = _wait_gone(kids)
     assert left == set(), f"processes left behind: {left}"
     assert time.time() - t0 < 10
-    assert _rows(db) >= 2  # the stored rows survive the kill
+    assert count_rows(db) >= 2  # the stored rows survive the kill
 
 
-def test_sigterm_is_handled_like_ctrl_c(tmp_path):
-    proc, db, kids = _start_sweep(tmp_path)
+def test_sigterm_is_handled_like_ctrl_c(tmp_path, count_rows):
+    proc, db, kids = _start_sweep(tmp_path, count_rows)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "interrupted" in err and "run again to resume" in err
     assert _wait_gone(kids) == set()
-    n = _rows(db)
+    n = count_rows(db)
     assert n >= 2 and f"{n} of 1000 cases stored" in err
 
 
-def test_sigint_stops_workers_and_keeps_rows(tmp_path):
-    proc, db, kids = _start_sweep(tmp_path)
+def test_sigint_stops_workers_and_keeps_rows(tmp_path, count_rows):
+    proc, db, kids = _start_sweep(tmp_path, count_rows)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -227,25 +227,14 @@ def test_missing_file_is_one_line_exit_2(tmp_path, capsys):
 
 
 # ------------------------------------------------------------ resume, executors
-def _count(db: Path) -> int:
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1)
-        try:
-            return int(con.execute("SELECT count(*) FROM cases").fetchone()[0])
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
-
-
-def test_sigkill_then_rerun_stores_every_case_exactly_once(tmp_path):
+def test_sigkill_then_rerun_stores_every_case_exactly_once(tmp_path, count_rows):
     spec = write(tmp_path, spec_text(masses="[1.0, 4.0, 8.0, 11.5]", seeds=6, t_final=1.0))
     db = tmp_path / "r.sqlite"
     args = [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db)]
     args += ["--workers", "1", "--no-report", "-q"]
     proc = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 240
-    while _count(db) < 3 and proc.poll() is None and time.time() < deadline:
+    while count_rows(db) < 3 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)

@@ -126,18 +126,7 @@ def test_a_killed_local_worker_loses_and_repeats_no_case_of_its_batch(tmp_path):
     con.close()
 
 
-def _count(db: Path) -> int:
-    try:
-        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=1)
-        try:
-            return int(con.execute("SELECT count(*) FROM cases").fetchone()[0])
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
-
-
-def test_sigkill_of_the_driver_mid_batches_then_resume_gives_the_same_rows(tmp_path):
+def test_sigkill_of_the_driver_mid_batches_then_resume_gives_the_same_rows(tmp_path, count_rows):
     spec = _spec(tmp_path, 36, t_final=0.3)
     ref = tmp_path / "ref.sqlite"
     _sweep(spec, ref, InlineExecutor())
@@ -146,7 +135,7 @@ def test_sigkill_of_the_driver_mid_batches_then_resume_gives_the_same_rows(tmp_p
     args += ["--workers", "2", "--no-report", "-q"]
     proc = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 240
-    while _count(db) < 6 and proc.poll() is None and time.time() < deadline:
+    while count_rows(db) < 6 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
