@@ -82,13 +82,15 @@ class Forked:
         _end(self.pid, signal.SIGINT)
 
 
-def _fork(fds: tuple[int, ...]) -> int:
+def _fork(fds: tuple[int, ...], *, plain_sigterm: bool = False) -> int:
     """``os.fork()`` with SIGINT and SIGTERM held until it has returned on both sides.
 
     A Ctrl-C that lands inside the fork would interrupt Python's at-fork hooks (a
     stray "Exception ignored" traceback from logging's lock); held, it is raised in
     the parent once the child exists, which is then ended and reaped, with ``fds``
-    (the pipes made for it) closed.  The child starts with nothing pending.
+    (the pipes made for it) closed.  The child starts with nothing pending;
+    ``plain_sigterm`` gives it SIGTERM's default action (the kernel ends it, no
+    Python code runs: nothing half-imported speaks on the shared stderr).
     """
     held = (signal.SIGINT, signal.SIGTERM)
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, held)
@@ -98,6 +100,8 @@ def _fork(fds: tuple[int, ...]) -> int:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         raise
     if pid == 0:
+        if plain_sigterm:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         return 0
     try:
@@ -201,7 +205,8 @@ class Server:
                 pass
         job_r, job_w = os.pipe()
         rep_r, rep_w = os.pipe()
-        pid = _fork((job_r, job_w, rep_r, rep_w))
+        # closed between calls, it holds nothing to finish: SIGTERM ends it at once
+        pid = _fork((job_r, job_w, rep_r, rep_w), plain_sigterm=True)
         if pid == 0:
             code = 1
             try:
