@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, plain
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, app, error, plain
 from cooplift.errors import ConfigError
 
 __all__ = ["dlcc"]
@@ -241,4 +241,6 @@ def dlcc(
         if plots:
             console.print("plots: " + escape(", ".join(str(p) for p in plots)))
     sys.stdout.flush()
-    return EXIT_OK
+    # no payload feasible for any controller and policy searched: the search's answer is a failure
+    none = all(r.capacity_kg is None for per in results.values() for r in per.values())
+    return EXIT_VERDICT if none else EXIT_OK

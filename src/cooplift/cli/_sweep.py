@@ -22,7 +22,7 @@ from typing import Annotated, Any
 import typer
 from typer.core import TyperGroup
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, app, error, literal, plain
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, app, error, literal, plain
 from cooplift.errors import ConfigError, StoreError
 
 __all__ = ["sweep_app"]
@@ -250,6 +250,10 @@ def sweep_run(
                 f"case {result.failed[0][0]}: {result.failed[0][1]}"
             )
             return EXIT_CASES_FAILED
+        rows = store.rows()
+        if rows and not any(r.get("feasible") for r in rows):  # every case failed its verdict
+            error(f"no case of {len(rows)} met its requirements (feasible 0 %)")
+            return EXIT_VERDICT
     finally:
         store.close()
     return EXIT_OK

@@ -84,8 +84,9 @@ def _table(obj: Any, depth: int = 0) -> str:
             inner = _table(v, depth + 1) if isinstance(v, Mapping | list) else None
             value = inner if inner is not None else html.escape(_fmt(v))
             cls = ""
-            if k == "status":
-                cls = ' class="status-ok"' if v == "completed" else ' class="status-bad"'
+            if k in ("status", "verdict"):
+                good = v == ("completed" if k == "status" else "pass")
+                cls = ' class="status-ok"' if good else ' class="status-bad"'
             rows.append(f"<tr><th>{html.escape(str(k))}</th><td{cls}>{value}</td></tr>")
         return "<table>" + "".join(rows) + "</table>"
     if isinstance(obj, list):
@@ -155,6 +156,13 @@ def render_report(
         parts.append(
             f'<p>Run status: <span class="{"status-ok" if ok else "status-bad"}">'
             f"{html.escape(str(status))}</span> {html.escape(str(msg))}</p>"
+        )
+    verdict = metrics.get("verdict")
+    if verdict is not None:  # a completed run can still fail its requirements
+        reasons = "; ".join(str(r) for r in metrics.get("verdict_reasons") or ())
+        parts.append(
+            f'<p>Verdict: <span class="{"status-ok" if verdict == "pass" else "status-bad"}">'
+            f"{html.escape(str(verdict))}</span> {html.escape(reasons)}</p>"
         )
     parts.append("<h2>Replay</h2>")
     if replay is not None:

@@ -243,10 +243,14 @@ class Scenario(ScenarioBase):
         return self.model_copy(update={"object": self.object.model_copy(update={"mass": m})})
 
     def with_controller(self, name: str) -> Self:
+        if name == self.controller.type:  # its own, also a plugin's
+            return self
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
         # re-validated (model_copy would skip the validators that couple fields)
-        return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
+        # a plugin's [controller.params] are its own: the built-in gets none
+        over = {"controller.type": name, "controller.params": {}}
+        return with_overrides(self, over)  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ building
     def arm_params(self) -> tuple[ArmParams, ArmParams]:

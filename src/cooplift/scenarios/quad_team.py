@@ -393,10 +393,14 @@ class Scenario(ScenarioBase):
         )
 
     def with_controller(self, name: str) -> Self:
+        if name == self.controller.type:  # its own, also a plugin's
+            return self
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
         # re-validated (model_copy would skip the validators that couple fields)
-        return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
+        # a plugin's [controller.params] are its own: the built-in gets none
+        over = {"controller.type": name, "controller.params": {}}
+        return with_overrides(self, over)  # type: ignore[return-value]
 
     # ---------------------------------------------------------------- builders
     def team_params(self) -> TeamParams:

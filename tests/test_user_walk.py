@@ -1,0 +1,168 @@
+"""A new user's walk through the docs: what failed for them, now tested.
+
+Each test reproduces one thing a user met while following README.md and docs/ with
+components of their own (written from docs/extending.md) and with runs that fail; it
+failed before its fix.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import textwrap
+
+import pytest
+
+from cooplift.capacity import compare_capacity
+from cooplift.capacity.scenario import controller_names, select
+from cooplift.cli import main
+from cooplift.scenarios import load_scenario, with_overrides
+
+# a user's dual-arm and team controllers, with a [controller.params] table of their own
+USER_PARTS = '''
+import math
+
+import numpy as np
+
+
+class DualPD:
+    """Joint PD plus each arm's gravity (the user's own dual-arm law)."""
+
+    def __init__(self, arms, kp):
+        self.arms, self.kp = arms, kp
+
+    def update(self, t, state, reference):
+        q, qd = state[:6], state[6:]
+        g = np.concatenate([self.arms[0].gravity(q[:3]), self.arms[1].gravity(q[3:])])
+        return g + self.kp * (reference.position - q) + 0.1 * self.kp * (reference.velocity - qd)
+
+
+def dual_pd(context, params):
+    return DualPD(context.model.arms, float(params.get("kp", 900.0)))
+
+
+class Hover:
+    def __init__(self, team, scale):
+        mass = sum(q.mass for q in team.quadrotors) + team.payload.mass
+        k_t = team.quadrotors[0].thrust_coefficient
+        w = math.sqrt(mass * team.quadrotors[0].gravity / (4 * len(team.quadrotors) * k_t))
+        self.u = np.full(4 * len(team.quadrotors), scale * w)
+
+    def update(self, t, state, reference):
+        return self.u.copy()
+
+
+def hover(context, params):
+    return Hover(context.model, float(params.get("scale", 1.0)))
+'''
+
+
+@pytest.fixture
+def user_parts(monkeypatch, tmp_path):
+    parts = tmp_path / "user_parts"
+    parts.mkdir()
+    (parts / "mylab.py").write_text(textwrap.dedent(USER_PARTS))
+    monkeypatch.syspath_prepend(str(parts))
+    old = os.environ.get("PYTHONPATH")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(parts), *([old] if old else [])]))
+
+
+@pytest.mark.parametrize(
+    "builtin, plugin, params",
+    [("paper-b-cooperative", "mylab:dual_pd", {"kp": 400.0}),
+     ("paper-a-point-to-point", "mylab:hover", {"scale": 1.0})],
+)  # fmt: skip
+def test_the_capacity_search_takes_a_plugin_controller_of_every_kind(
+    user_parts, builtin, plugin, params
+):
+    """`dlcc --controller OWN` and `--compare` on a dual-arm or team scenario with a plugin.
+
+    Before: `with_controller` knew only the built-ins, so selecting the scenario's own
+    controller failed with 'controller.type: expected robust_sdre or sdre or miss', and
+    switching to a built-in kept the plugin's [controller.params] and was refused.
+    """
+    sc = with_overrides(
+        load_scenario(builtin), {"controller.type": plugin, "controller.params": params}
+    )
+    names = controller_names(sc)
+    assert names[0] == plugin
+    assert select(sc, plugin, None) is sc  # its own controller, unchanged
+    for name in names[1:]:
+        other = select(sc, name, None)
+        assert other.controller.type == name and other.controller.params == {}
+        other.prepare()  # the built-in builds without the plugin's table
+
+
+def test_dlcc_compare_runs_the_dual_arm_plugin_beside_the_builtins(user_parts):
+    sc = with_overrides(
+        load_scenario("paper-b-cooperative"),
+        {"sim.t_final": 0.1, "controller.type": "mylab:dual_pd", "controller.params.kp": 400.0},
+    )
+    got = compare_capacity(
+        sc, controllers=["mylab:dual_pd", "sdre"], policies=["cooperative"], workers=1,
+        start=0.0, step=10.0, tol=5.0, max_mass=20.0,
+    )  # fmt: skip
+    assert set(got) == {"mylab:dual_pd", "sdre"}
+    own = got["mylab:dual_pd"]["cooperative"]
+    builtin = got["sdre"]["cooperative"]
+    # two different laws ran: their margins at the same payload differ
+    m_own = {e.mass_kg: [m.value for m in e.margins] for e in own.evaluations}
+    m_sdre = {e.mass_kg: [m.value for m in e.margins] for e in builtin.evaluations}
+    common = set(m_own) & set(m_sdre)
+    assert common and any(m_own[m] != m_sdre[m] for m in common)
+
+
+def test_the_report_headline_shows_a_failed_verdict_of_a_completed_run(tmp_path):
+    """An error far past its bound: the run completes, and report.html must say it failed.
+
+    Before: the headline read 'Run status: completed' in green; the verdict was only a
+    row deep in the metadata table.
+    """
+    out = tmp_path / "far"
+    args = ["run", "single-arm-line", "--set", "sim.t_final=0.2", "--no-plots", "-q",
+            "--set", "requirements.error_bound=1e-9", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    assert main([*args[:-1], str(tmp_path / "far-check"), "--check"]) == 4
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "completed" and metrics["verdict"] == "fail"
+    assert main(["report", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert 'Verdict: <span class="status-bad">fail</span>' in page
+    assert "error_bound[arm]" in page.split("<h2>")[0]  # the reason, in the headline
+    ok = tmp_path / "ok"
+    assert main([*args[:6], "--no-plots", "-q", "--out", str(ok)]) == 0
+    assert main(["report", str(ok)]) == 0
+    assert 'Verdict: <span class="status-ok">pass</span>' in (ok / "report.html").read_text()
+
+
+def test_a_capacity_search_with_nothing_feasible_exits_4(tmp_path, capsys):
+    """The first probe and every lighter payload fail: the answer is a failure (exit 4)."""
+    args = ["dlcc", "single-arm-line", "--set", "sim.t_final=0.2", "--workers", "1",
+            "--no-plots", "-q", "--tol", "1.0"]  # fmt: skip
+    fails = tmp_path / "none"
+    assert main([*args, "--error-bound", "1e-9", "--out", str(fails)]) == 4
+    (per,) = json.loads((fails / "dlcc.json").read_text()).values()
+    assert per["single"]["capacity_kg"] is None
+    assert "none feasible" in capsys.readouterr().out
+    # the same search with a reachable bound answers, exit 0
+    assert main([*args, "--max-mass", "4", "--out", str(tmp_path / "some")]) == 0
+
+
+def test_a_sweep_whose_cases_all_fail_exits_4(tmp_path, capsys):
+    """Every case rejected (the motors cannot hold the payload): stored, and exit 4."""
+    spec = tmp_path / "heavy.toml"
+    spec.write_text(
+        'name = "heavy"\nscenario = "single-arm-line"\n[overrides]\nsim.t_final = 0.2\n'
+        '[[axes]]\npath = "payload.mass"\nvalues = [200.0, 300.0]\n'
+    )
+    db = tmp_path / "heavy.sqlite"
+    assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q"]) == 4
+    err = capsys.readouterr().err
+    assert "no case of 2 met its requirements" in err and "Traceback" not in err
+    with sqlite3.connect(db) as con:
+        assert con.execute("select status, feasible from cases").fetchall() == [
+            ("rejected", 0),
+            ("rejected", 0),
+        ]
+    assert (tmp_path / "heavy-report" / "summary.json").is_file()  # the report is written
