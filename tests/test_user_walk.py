@@ -11,12 +11,15 @@ import json
 import os
 import sqlite3
 import textwrap
+from pathlib import Path
 
 import pytest
 
 from cooplift.capacity import compare_capacity
 from cooplift.capacity.scenario import controller_names, select
 from cooplift.cli import main
+from cooplift.errors import ConfigError
+from cooplift.report.animate import scene
 from cooplift.scenarios import load_scenario, with_overrides
 
 # a user's dual-arm and team controllers, with a [controller.params] table of their own
@@ -166,3 +169,64 @@ def test_a_sweep_whose_cases_all_fail_exits_4(tmp_path, capsys):
             ("rejected", 0),
         ]
     assert (tmp_path / "heavy-report" / "summary.json").is_file()  # the report is written
+
+
+PLUGINS = Path(__file__).resolve().parents[1] / "examples" / "plugins"
+
+BARE_PLANT = '''
+import numpy as np
+
+
+class Capped:
+    """The built-in arm plant behind a torque cap, kept as `inner` (no `arm` attribute)."""
+
+    def __init__(self, inner, cap):
+        self.inner, self.cap = inner, cap
+        for name in ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
+                     "task_names", "input_groups", "task_groups"):
+            setattr(self, name, getattr(inner, name))
+
+    def derivative(self, t, x, u, d):
+        return self.inner.derivative(t, x, u, d)
+
+    def input_limits(self, x):
+        lo, hi = self.inner.input_limits(x)
+        return np.maximum(lo, -self.cap), np.minimum(hi, self.cap)
+
+    def actuate(self, x, u_cmd):
+        lo, hi = self.input_limits(x)
+        u = np.clip(u_cmd, lo, hi)
+        return u, u != u_cmd
+
+    def task_output(self, x):
+        return self.inner.task_output(x)
+
+
+def capped(context, params):
+    return Capped(context.plant, float(params.get("cap", 200.0)))
+'''
+
+
+def test_the_example_plugin_plant_is_drawn_and_a_bare_one_refused(monkeypatch, tmp_path):
+    """`run --animate` and `report` of examples/plugins/spring_arm.toml, and of a user plant.
+
+    Before: the spring-balanced example (whose `arm` is the built-in ArmPlant it wraps)
+    crashed both with "AttributeError: 'ArmPlant' object has no attribute 'joint_positions'"
+    (exit 1); a plant with no arm was refused naming `scenario` and 'a built-in kind'.
+    """
+    (tmp_path / "bare_plant.py").write_text(textwrap.dedent(BARE_PLANT))
+    for p in (PLUGINS, tmp_path):
+        monkeypatch.syspath_prepend(str(p))
+    spring = tmp_path / "spring"
+    args = ["run", str(PLUGINS / "spring_arm.toml"), "--set", "sim.t_final=0.2", "-q"]
+    assert main([*args, "--no-plots", "--animate", "--out", str(spring)]) == 0
+    assert (spring / "animation.gif").stat().st_size > 0
+    assert main(["report", str(spring)]) == 0
+    assert 'id="replay-data"' in (spring / "report.html").read_text()
+
+    over = {"sim.t_final": 0.2, "plant.type": "bare_plant:capped"}
+    sc = with_overrides(load_scenario("single-arm-line"), over)
+    res = sc.run()
+    with pytest.raises(ConfigError, match=r"^plant: expected a plant with a drawing") as err:
+        scene(res, sc)
+    assert "Capped (bare_plant)" in str(err.value) and "\n" not in str(err.value)

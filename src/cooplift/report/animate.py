@@ -139,14 +139,28 @@ def _arm_layers(arms, qs: np.ndarray, colors) -> list[Layer]:
     return layers
 
 
+def _drawn_arm(plant: Any) -> Any:
+    """The planar arm model a one-arm plant draws with: the first ``arm`` attribute, followed
+    through wrappers (a plugin plant wrapping the built-in one), that has ``joint_positions``."""
+    obj = plant
+    for _ in range(4):
+        obj = getattr(obj, "arm", None)
+        if obj is None:
+            return None
+        if callable(getattr(obj, "joint_positions", None)):
+            return obj
+    return None
+
+
 def _arm_scene(res, prep, idx, title: str) -> Scene:
     plant = prep.plant
     X = res.states[idx]
     layers = _paths(res, idx, 2)
-    if hasattr(plant, "arm"):  # one arm
-        layers += _arm_layers([plant.arm], [X[:, :3]], ["#4c72b0"])
-        tips = np.array([plant.arm.joint_positions(q)[3] for q in X[:, :3]])
-        if plant.arm.params.payload > 0:
+    arm = _drawn_arm(plant)
+    if arm is not None:  # one arm
+        layers += _arm_layers([arm], [X[:, :3]], ["#4c72b0"])
+        tips = np.array([arm.joint_positions(q)[3] for q in X[:, :3]])
+        if arm.params.payload > 0:
             layers.append(Layer("payload", _xy0(tips[:, None, :]), kind="points",
                                 color="#8c564b", width=9.0))  # fmt: skip
     else:  # two arms: plant state [qL, qR, qdL, qdR]
@@ -260,14 +274,15 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
         raise ConfigError("result", f"a run of this scenario ({plant.n_states} states)",
                           result.states.shape[1])  # fmt: skip
     if scenario.kind in ("single_arm", "dual_arm") and (
-        hasattr(plant, "arm") or hasattr(getattr(plant, "model", None), "arms")
+        _drawn_arm(plant) is not None or hasattr(getattr(plant, "model", None), "arms")
     ):
         return _arm_scene(result, prep, idx, label)
     if scenario.kind == "quad_team":
         return _team_scene(result, prep, scenario, idx, label)
     raise ConfigError(
-        "scenario", "a built-in kind with a drawing (single_arm, dual_arm, quad_team)",
-        f"{scenario.kind} ({type(plant).__name__})",
+        "plant", "a plant with a drawing (a built-in one, or a plugin whose `arm` attribute "
+        "is the built-in arm plant or a PlanarArm)",
+        f"{scenario.kind} plant {type(plant).__name__} ({type(plant).__module__})",
     )  # fmt: skip
 
 
