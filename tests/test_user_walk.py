@@ -230,3 +230,28 @@ def test_the_example_plugin_plant_is_drawn_and_a_bare_one_refused(monkeypatch, t
     with pytest.raises(ConfigError, match=r"^plant: expected a plant with a drawing") as err:
         scene(res, sc)
     assert "Capped (bare_plant)" in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "option, expected",
+    [(["--tol", "-1"], "--tol: expected a positive number (kg), got -1.0"),
+     (["--step", "0"], "--step: expected a positive number (kg), got 0.0"),
+     (["--start", "-1"], "--start: expected a finite number >= 0 (kg), got -1.0"),
+     (["--max-mass", "1"], "--max-mass: expected a mass >= the first payload (3.1 kg), got 1.0")],
+)  # fmt: skip
+def test_dlcc_bad_options_name_the_option_typed(tmp_path, capsys, option, expected):
+    """Before: 'tol: ...', 'max_mass: ... (3.1 kg)' named the library's argument."""
+    out = tmp_path / "x"
+    assert main(["dlcc", "single-arm-line", *option, "-q", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"cooplift: error: {expected}\n"
+    assert not out.exists()
+
+
+def test_a_huge_run_is_refused_in_one_short_line(capsys):
+    """A mistyped period: before, the line printed a 300-digit sample count and GiB figure."""
+    assert main(["validate", "single-arm-line", "--set", "sim.dt_control=1e-300"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cooplift: error: sim.t_final: expected a run that fits in memory: ")
+    assert "5e+300 control samples" in err and "TiB of arrays" in err
+    assert err.count("\n") == 1 and len(err) < 300

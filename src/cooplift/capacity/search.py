@@ -299,7 +299,7 @@ def search_capacity(
     if max_mass is not None:
         _check_positive("max_mass", max_mass)
         if max_mass < start:
-            raise ConfigError("max_mass", f"a mass >= start ({start} kg)", max_mass)
+            raise ConfigError("max_mass", f"a mass >= the first payload ({start:g} kg)", max_mass)
     if not (isinstance(batch, int) and batch >= 1):
         raise ConfigError("batch", "an integer >= 1", batch)
 

@@ -192,6 +192,12 @@ def dlcc(
             )
         )
         return EXIT_INTERRUPTED
+    except ConfigError as err:  # name the option the user typed, not the search's argument
+        journal.close()
+        flag = {"start": "--start", "step": "--step", "tol": "--tol", "max_mass": "--max-mass"}
+        if err.field in flag:
+            raise ConfigError(flag[err.field], err.expected, err.got) from None
+        raise
     except BaseException:
         journal.close()
         raise

@@ -346,8 +346,8 @@ class ScenarioBase(Strict):
         if avail is not None and b.bytes > 0.8 * avail:
             raise ConfigError(
                 "sim.t_final",
-                f"a run that fits in memory: {b.steps:,} control samples x {b.signals} logged "
-                f"signals need about {_gib(b.bytes)} of arrays, {_gib(avail)} is available "
+                f"a run that fits in memory: {_count(b.steps)} control samples x {b.signals} "
+                f"logged signals need about {_gib(b.bytes)} of arrays, {_gib(avail)} is available "
                 "(shorten sim.t_final or lengthen sim.dt_control)",
                 self.sim.t_final,
             )
@@ -368,7 +368,13 @@ class RunBudget:
     bytes: int
 
 
+def _count(n: int) -> str:
+    return f"{n:,}" if n < 10**12 else f"{float(n):.3g}"
+
+
 def _gib(n: float) -> str:
+    if n >= 2**40:  # a mistyped period can ask for 1e300 bytes: keep the line short
+        return f"{n / 2**40:.3g} TiB"
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
 
 
