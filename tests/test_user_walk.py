@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sqlite3
 import textwrap
 from pathlib import Path
@@ -255,3 +256,38 @@ def test_a_huge_run_is_refused_in_one_short_line(capsys):
     assert err.startswith("cooplift: error: sim.t_final: expected a run that fits in memory: ")
     assert "5e+300 control samples" in err and "TiB of arrays" in err
     assert err.count("\n") == 1 and len(err) < 300
+
+
+def _outside_markers(text: str) -> str:
+    from cooplift.report import docs_numbers as dn
+
+    text = dn._BLOCK.sub("", text)
+    return dn._INLINE.sub("", text)
+
+
+def _section(text: str, start: str, end: str) -> str:
+    i = text.index(start)
+    return text[i : text.index(end, i)]
+
+
+#: measured quantities: a number then one of these units (inputs such as "5 s" or "5 ms" are
+#: parameters of the study, not results)
+MEASURED = re.compile(r"(?<![\w.])\d[\d.,]*\s*(?:mm/s|mm|µJ|N\b|%|m\b)")
+
+
+@pytest.mark.parametrize(
+    "doc, start, end",
+    [("README.md", "With ±", "## Load-carrying capacity"),
+     ("README.md", "- **Paper B.** The orderings", "Each finding has a condition"),
+     ("docs/paper_a.md", "`reproduce paper-a` therefore also draws", "## What reproduces"),
+     ("docs/paper_a.md", "- Start distances", "## Input and wind figures")],
+)  # fmt: skip
+def test_quoted_paper_numbers_are_rendered_not_typed(doc, start, end):
+    """Before: the parameter-error medians (38 / 40 mm against 153 / 157 mm), its table, the
+    mission's distances, speeds, offsets and phase errors, and the Paper B ordering's
+    4.9 / 22.5 / 34.0 mm were typed by hand into README.md and docs/paper_a.md."""
+    from cooplift.report import docs_numbers as dn
+
+    text = _section((dn.ROOT / doc).read_text(), start, end)
+    assert MEASURED.findall(_outside_markers(text)) == []
+    assert "<!--n:" in text

@@ -151,6 +151,7 @@ def study_runs() -> dict[str, Any]:
 
 def study_paper_a() -> dict[str, Any]:
     """Paper A's cases and claim checks (``cooplift reproduce paper-a`` without figures)."""
+    from cooplift.report import paper_a_uncertainty as _unc
     from cooplift.report.paper_a import _case_entry, _checks, run_cases
 
     runs = run_cases(quick=False)
@@ -161,6 +162,14 @@ def study_paper_a() -> dict[str, Any]:
             if entry[k] is not None:
                 entry[k[:-2] + "_mm"] = 1e3 * entry[k]  # the unit the docs quote
         entry["rotor_saturated_percent"] = 100.0 * (entry.get("rotor_saturated_fraction") or 0.0)
+    unc = _unc.uncertainty_study(quick=False)
+    checks = _checks(cases) + _unc.uncertainty_checks(unc)
+    return _round({"cases": cases, "checks": checks, "derived": paper_a_derived(cases),
+                   "uncertainty": _uncertainty_numbers(unc)})  # fmt: skip
+
+
+def paper_a_derived(cases: Mapping[str, Any]) -> dict[str, Any]:
+    """Numbers the docs quote that combine Paper A's cases (and the mission's sentence parts)."""
     derived: dict[str, Any] = {}
     paper = [cases[k] for k in ("grasp", "point_to_point", "spiral") if k in cases]
     if paper:
@@ -176,7 +185,63 @@ def study_paper_a() -> dict[str, Any]:
     if arr:
         derived["grasp_first_arrival_s"] = min(arr)
         derived["grasp_last_arrival_s"] = max(arr)
-    return _round({"cases": cases, "checks": _checks(cases), "derived": derived})
+    mission = cases.get("mission")
+    if mission:
+        dist = mission["initial_distances_m"]
+        derived["mission_start_distance_min_m"] = min(dist)
+        derived["mission_start_distance_max_m"] = max(dist)
+        derived["mission_contact_speed_max_mm_s"] = 1e3 * mission["contact_speed_max_m_s"]
+        derived["mission_contact_speed_min_mm_s"] = 1e3 * min(mission["contact_speeds_m_s"])
+        att = mission["attach"]
+        derived["mission_grasp_offset_min_mm"] = 1e3 * min(att["grasp_offsets_m"])
+        derived["mission_grasp_offset_max_mm"] = 1e3 * max(att["grasp_offsets_m"])
+        derived["mission_grasp_energy_lost_uJ"] = 1e6 * att["kinetic_energy_lost_J"]
+        same = all(
+            att[f"{k}_momentum_before"] == att[f"{k}_momentum_after"] for k in ("linear", "angular")
+        )
+        derived["mission_momenta_phrase"] = (
+            "agree to rounding" if same else "differ (see `attach` in metrics.json)"
+        )
+        derived["mission_liftoff_after_grasp_ms"] = 1e3 * (
+            mission["liftoff_time_s"] - mission["contact_time_s"]
+        )
+        spread, dt = mission["arrival_time_spread_s"], mission["dt_control_s"]
+        derived["mission_arrival_phrase"] = (
+            f"in the same {1e3 * dt:g} ms sample"
+            if spread == 0.0
+            else f"within {spread:.3f} s ({spread / dt:.0f} samples of {1e3 * dt:g} ms)"
+        )
+    return derived
+
+
+def _uncertainty_numbers(u: Mapping[str, Any]) -> dict[str, Any]:
+    """The parameter-error study (``reproduce paper-a``) without its per-seed lists, in mm,
+    with the sentence parts the docs quote chosen from the numbers."""
+    out: dict[str, Any] = {
+        "n_seeds": len(u["seeds"]),
+        "mass_error_percent": 100.0 * u["mass_error"],
+        "inertia_error_percent": 100.0 * u["inertia_error"],
+        "paths": {},
+    }
+    lower, failed = [], 0
+    for path, e in u["paths"].items():
+        entry: dict[str, Any] = {"rosmc_lower_fraction": e["rosmc_lower_fraction"]}
+        for law in ("rosmc", "sdre"):
+            summ = e[law]["summary_max_after_5s_m"]
+            entry[law] = {
+                k + "_mm": None if summ[k] is None else 1e3 * summ[k]
+                for k in ("median", "p90", "max")
+            }
+            entry[law]["failed_runs"] = e[law]["failed_runs"]
+            failed += e[law]["failed_runs"]
+        lower.append(e["rosmc_lower_fraction"])
+        out["paths"][path] = entry
+    worst = min(x for x in lower if x is not None) if lower else None
+    out["rosmc_lower_on"] = (
+        "every seed" if worst == 1.0 else f"at least {100 * (worst or 0.0):.0f} % of the seeds"
+    )
+    out["failed_runs_phrase"] = "no run fails" if failed == 0 else f"{failed} runs fail"
+    return out
 
 
 def study_paper_b() -> dict[str, Any]:
@@ -287,6 +352,21 @@ def render_runs_table(data: Mapping[str, Any]) -> str:
             f"| {name} | {r['status']} | {r['verdict']} | {r['judged_max_error_mm']:.2f} "
             f"| {r['error_bound_mm']:g} | {r['error_after_s']:g} |"
         )
+    return "\n".join(lines)
+
+
+def render_paper_a_uncertainty(data: Mapping[str, Any]) -> str:
+    """The parameter-error study: max error after 5 s per path and law [mm]."""
+    lines = ["| path | law | median [mm] | 90th percentile [mm] | worst [mm] |",
+             "|---|---|---:|---:|---:|"]  # fmt: skip
+    names = {"rosmc": "ROSMC", "sdre": "SDRE"}
+    for path, e in data["paper_a"]["uncertainty"]["paths"].items():
+        for law, label in names.items():
+            r = e[law]
+            lines.append(
+                f"| {path.replace('_', ' ')} | {label} | {r['median_mm']:.1f} "
+                f"| {r['p90_mm']:.1f} | {r['max_mm']:.1f} |"
+            )
     return "\n".join(lines)
 
 
@@ -429,6 +509,7 @@ def render_speed_table(data: Mapping[str, Any]) -> str:
 RENDERERS: dict[str, Callable[..., str]] = {
     "speed-table": render_speed_table,
     "paper-a-claims": render_paper_a_claims,
+    "paper-a-uncertainty": render_paper_a_uncertainty,
     "paper-a-errors": render_paper_a_errors,
     "dlcc-table": render_dlcc_table,
     "dlcc-notes": render_dlcc_notes,
