@@ -291,3 +291,28 @@ def test_quoted_paper_numbers_are_rendered_not_typed(doc, start, end):
     text = _section((dn.ROOT / doc).read_text(), start, end)
     assert MEASURED.findall(_outside_markers(text)) == []
     assert "<!--n:" in text
+
+
+def test_the_sweeps_page_walkthrough_runs_as_written(monkeypatch, tmp_path, capsys):
+    """docs/sweeps.md: its first three commands, literally, then its pandas snippet.
+
+    Before: no test ran the page's commands or its Python block (the example's plan and two
+    of its cases were tested, not the walkthrough).
+    """
+    from cooplift.report import docs_numbers as dn
+
+    doc = (dn.ROOT / "docs" / "sweeps.md").read_text()
+    console = re.findall(r"```console\n(.*?)```", doc, flags=re.S)[0]
+    commands = [line[2:].split("#")[0].split() for line in console.splitlines()]
+    (tmp_path / "examples").symlink_to(dn.ROOT / "examples")
+    monkeypatch.chdir(tmp_path)
+    for argv in commands:
+        assert argv[0] == "cooplift"
+        assert main(argv[1:]) == 0, argv  # as written (the sweep on all cores)
+    capsys.readouterr()
+    (snippet,) = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+    names: dict = {}
+    exec(compile(snippet, "docs/sweeps.md", "exec"), names)
+    df = names["df"]
+    assert len(df) == 40 and set(df["payload.mass"]) == {2.0, 5.0, 8.0, 10.0, 11.5}
+    assert (tmp_path / "out" / "arm-report" / "summary.json").is_file()
