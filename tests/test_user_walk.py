@@ -316,3 +316,52 @@ def test_the_sweeps_page_walkthrough_runs_as_written(monkeypatch, tmp_path, caps
     df = names["df"]
     assert len(df) == 40 and set(df["payload.mass"]) == {2.0, 5.0, 8.0, 10.0, 11.5}
     assert (tmp_path / "out" / "arm-report" / "summary.json").is_file()
+
+
+LOOSE_PARTS = """
+import numpy as np
+from pydantic import BaseModel
+
+
+class Gains(BaseModel):  # pydantic's default: unknown keys are dropped
+    kp: float = 900.0
+
+
+class Hold:
+    def __init__(self, n, kp):
+        self.n, self.kp = n, kp
+
+    def update(self, t, state, reference):
+        return self.kp * (reference.position - state[:3])[: self.n]
+
+
+def hold(context, params: Gains):
+    return Hold(3, params.kp)
+
+
+def short(context, params: Gains):
+    return Hold(2, params.kp)  # two torques for a three-joint arm
+"""
+
+
+def test_a_plugin_parameter_typo_and_a_wrong_sized_command_are_one_line(
+    monkeypatch, tmp_path, capsys
+):
+    """Before: `controller.params.kpp = 1` ran with kp's default (pydantic dropped the key);
+    an update() returning 2 torques for 3 joints ended in numpy's broadcast traceback (exit 1)."""
+    (tmp_path / "loose.py").write_text(textwrap.dedent(LOOSE_PARTS))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    base = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--no-plots", "-q"]
+    typo = [*base, "--set", 'controller.type="loose:hold"', "--set", "controller.params.kpp=1"]
+    assert main([*typo, "--out", str(tmp_path / "a")]) == 2
+    assert capsys.readouterr().err == (
+        "cooplift: error: controller.params.kpp: expected a key of Gains (kp), got 1\n"
+    )
+    short = [*base, "--set", 'controller.type="loose:short"']
+    assert main([*short, "--out", str(tmp_path / "b")]) == 2
+    assert capsys.readouterr().err == (
+        "cooplift: error: controller Hold: expected an update() returning 3 inputs, got (2,)\n"
+    )
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    good = [*base, "--set", 'controller.type="loose:hold"', "--set", "controller.params.kp=50.0"]
+    assert main([*good, "--out", str(tmp_path / "c")]) == 0

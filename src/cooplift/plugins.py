@@ -162,6 +162,29 @@ def _params_model(factory: Any) -> type[BaseModel] | None:
     return None
 
 
+def _no_unknown_keys(model: type[BaseModel], params: Mapping[str, Any], role: str) -> None:
+    """A key the model does not declare is a typo, not a default: refuse it in one line.
+
+    pydantic drops unknown keys unless the model says ``extra="forbid"`` (then it reports
+    them itself) or ``extra="allow"`` (then the model wants them), so a misspelt parameter
+    would otherwise run the factory's default silently.
+    """
+    if model.model_config.get("extra") in ("allow", "forbid"):
+        return
+    known = set(model.model_fields)
+    for info in model.model_fields.values():
+        for alias in (info.alias, info.validation_alias):
+            if isinstance(alias, str):
+                known.add(alias)
+    for key in params:
+        if key not in known:
+            raise ConfigError(
+                f"{role}.params.{key}",
+                f"a key of {model.__name__} ({', '.join(sorted(model.model_fields)) or 'none'})",
+                params[key],
+            )
+
+
 def load(ref: PluginRef, field: str) -> Any:
     """Import the plugin's module and return its factory (a one-line error if it fails)."""
     try:
@@ -190,6 +213,7 @@ def build_plugin(
     factory = load(ref, field)
     model = _params_model(factory)
     if model is not None:
+        _no_unknown_keys(model, params, role)
         try:
             arg: Any = model.model_validate(dict(params))
         except ValidationError as err:

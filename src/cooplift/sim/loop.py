@@ -263,6 +263,9 @@ def simulate(
                 status, status_time = ExitStatus.CONTROLLER_ERROR, t
                 message = f"{type(err).__name__}: {err}"
                 break
+            if u_cmd.shape != (m,):  # a user's controller of the wrong size: one line
+                raise ConfigError(f"controller {type(controller).__name__}",
+                                  f"an update() returning {m} inputs", u_cmd.shape)  # fmt: skip
             if not np.all(np.isfinite(u_cmd)):
                 status, status_time = ExitStatus.NON_FINITE, t
                 message = "controller returned a non-finite command"
