@@ -2,7 +2,8 @@
 
 Needs playwright (``pip install playwright``, no browser download) and a
 chromium on the PATH (Debian: ``apt-get install chromium``).  Run
-``python examples/report_screenshot.py``.
+``python examples/report_screenshot.py`` (``--out PNG`` writes elsewhere; the test suite
+runs it so).
 """
 
 from __future__ import annotations
@@ -18,7 +19,12 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET = ROOT / "docs" / "img" / "report.png"
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=TARGET, help=f"PNG to write (default {TARGET})")
+    target = ap.parse_args(argv).out
     from playwright.sync_api import sync_playwright
 
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -40,10 +46,10 @@ def main() -> int:
                 "#replay-slider",
                 f"(s) => {{ s.value = '{int(n * 0.6)}'; s.dispatchEvent(new Event('input')); }}",
             )
-            TARGET.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(TARGET), clip={"x": 0, "y": 0, "width": 1000, "height": 900})
+            target.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(target), clip={"x": 0, "y": 0, "width": 1000, "height": 900})
             browser.close()
-    print(f"wrote {TARGET}")
+    print(f"wrote {target}")
     return 0
 
 

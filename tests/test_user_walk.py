@@ -365,3 +365,26 @@ def test_a_plugin_parameter_typo_and_a_wrong_sized_command_are_one_line(
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
     good = [*base, "--set", 'controller.type="loose:hold"', "--set", "controller.params.kp=50.0"]
     assert main([*good, "--out", str(tmp_path / "c")]) == 0
+
+
+def test_the_report_screenshot_example_runs(tmp_path):
+    """examples/report_screenshot.py (README's screenshot): no test ran it before."""
+    import shutil
+    import subprocess
+    import sys
+
+    pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    if shutil.which("chromium") is None and shutil.which("chromium-browser") is None:
+        pytest.skip("no chromium on this machine (.ci/run installs it with apt where it can)")
+    from PIL import Image
+
+    from cooplift.report import docs_numbers as dn
+
+    png = tmp_path / "report.png"
+    script = dn.ROOT / "examples" / "report_screenshot.py"
+    proc = subprocess.run([sys.executable, str(script), "--out", str(png)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    with Image.open(png) as im:
+        assert im.size == (1000, 900)
+        assert len(set(im.convert("L").getdata())) > 10  # a drawn page, not a blank one
