@@ -388,3 +388,33 @@ def test_the_report_screenshot_example_runs(tmp_path):
     with Image.open(png) as im:
         assert im.size == (1000, 900)
         assert len(set(im.convert("L").getdata())) > 10  # a drawn page, not a blank one
+
+
+def test_the_paper_b_report_states_its_own_weight_sweep_and_norms(tmp_path):
+    """report.md's calibration note: before, its p = 4..1 errors and the input norms were
+    typed into the text (0.15/0.16 ... 4.88/4.94 mm, 'about 45 N m'); now this run's."""
+    from cooplift.report import paper_b
+
+    m = paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
+    note = (tmp_path / "report.md").read_text().split("## Calibrations")[1]
+    sweep = m["weight_sweep_m"]
+    assert list(sweep) == ["4", "3", "2", "1"]
+    for p in sweep:
+        assert f"{1e3 * sweep[p]['left']:.2f}/{1e3 * sweep[p]['right']:.2f}" in note
+    coop = m["cooperative"]
+    norms = "/".join(f"{coop[a]['max_input_norm']:.0f}" for a in ("left", "right"))
+    assert f"({norms} N m against the paper's 79/79)" in note
+    # p = 1 is the calibrated weight itself: the same run as the Case 2 case
+    assert sweep["1"]["left"] == coop["left"]["max_error_m"]
+
+
+def test_the_weight_sweep_of_docs_numbers_is_the_reports():
+    """docs/numbers/paper_b.json's p sweep and report.md's come from one function."""
+    from cooplift.report import docs_numbers as dn
+    from cooplift.report.paper_b import weight_sweep
+
+    sweep = weight_sweep(load_scenario("paper-b-cooperative"))
+    doc = dn.load_numbers()["paper_b"]["p_sweep_mm"]
+    assert set(sweep) == set(doc)
+    for p, arms in sweep.items():  # the file keeps 10 digits
+        assert {a: 1e3 * v for a, v in arms.items()} == pytest.approx(doc[p], rel=1e-8)

@@ -248,16 +248,11 @@ def study_paper_b() -> dict[str, Any]:
     """Paper B measurements quoted in docs/paper_b.md (weight calibration, literal mode P)."""
     import numpy as np
 
-    from cooplift.report.paper_b import case_metrics, case_scenarios
+    from cooplift.report.paper_b import case_metrics, case_scenarios, weight_sweep
     from cooplift.scenarios import load_scenario, with_overrides
 
     sc = load_scenario("paper-b-cooperative")
-    p_sweep = {}
-    for p in (4, 3, 2, 1):
-        q = 5.0 * 10.0**p
-        g = run_or_stop(with_overrides(sc, {"controller.left.q": q, "controller.right.q": q}))
-        gm = g.group_metrics()
-        p_sweep[str(p)] = {a: 1e3 * gm[a]["max_error_m"] for a in ("left", "right")}
+    p_sweep = {p: {a: 1e3 * v for a, v in arms.items()} for p, arms in weight_sweep(sc).items()}
     res = run_or_stop(with_overrides(sc, {"plant.share_inertia": True}))
     sat = np.any(res.saturated, axis=1)
     worst = np.maximum(res.error_norm("left"), res.error_norm("right"))

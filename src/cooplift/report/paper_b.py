@@ -349,7 +349,7 @@ def _report(m: dict[str, Any], figures: dict[str, list[str]], rob: dict[str, Any
                          f"both arms: {rob[key]:.2f}.")  # fmt: skip
         L.append("")
     L.append("## Calibrations\n")
-    L.append(CALIBRATION_NOTE)
+    L.append(calibration_note(m, m.get("weight_sweep_m")))
     L.append("\n## Figures\n")
     for key, figs in figures.items():
         L.append(f"- {key}: " + ", ".join(f"[{f}]({f})" for f in figs))
@@ -371,13 +371,45 @@ c = 5, alpha = 0.5, the shapes of Qhat and Rhat, Rhat's exponent q = -2) and cal
    SPEC's p = 4. Chosen for 1 kHz stability, not to match any reported number.
 2. the weight exponent p of Qhat = 5 x 10^p blkdiag(I3, 0): p = 1 (SPEC proposes p = 4 and
    says to tune p towards the paper's few-mm errors). In the Case 2 run (seed 0), p = 4, 3,
-   2, 1 give robust-SDRE max errors of 0.15/0.16, 0.47/0.50, 1.51/1.60 and 4.88/4.94 mm
-   (left/right); p = 1 is the integer exponent closest, in ratio, to Table 2's 3.7/3.5 mm.
+   2, 1 give robust-SDRE max errors of {p_sweep} mm
+   (left/right); p = 1 is the integer exponent closest, in ratio, to Table 2's {table2} mm.
    The same Qhat, Rhat serve every case and controller (MiSS uses Qhat itself, SPEC §7).
 
 Masses, lengths, motors, the path and the object are SPEC's values. The input norms
-(about 45 N m against the paper's 79) are set by gravity and the load, so they are not
-calibrated."""
+({norms} N m against the paper's {paper_norms}) are set by gravity and the load, so they are
+not calibrated."""
+
+#: the exponents p of Qhat = 5 x 10^p blkdiag(I3, 0) the calibration note compares
+WEIGHT_EXPONENTS = (4, 3, 2, 1)
+
+
+def weight_sweep(sc: Any, exponents: tuple[int, ...] = WEIGHT_EXPONENTS) -> dict[str, Any]:
+    """Max end-effector error per arm [m] of ``sc`` (Case 2) with q = 5 x 10^p, per ``p``."""
+    out: dict[str, Any] = {}
+    for p in exponents:
+        q = 5.0 * 10.0**p
+        res = run_or_stop(with_overrides(sc, {"controller.left.q": q, "controller.right.q": q}))
+        gm = res.group_metrics()
+        out[str(p)] = {a: gm[a]["max_error_m"] for a in ("left", "right")}
+    return out
+
+
+def calibration_note(m: dict[str, Any], sweep: dict[str, Any] | None) -> str:
+    """:data:`CALIBRATION_NOTE` with this run's weight sweep and input norms."""
+
+    def pair(d: dict[str, float]) -> str:
+        return f"{_mm(d['left'])}/{_mm(d['right'])}"
+
+    paper = PAPER["cooperative"]
+    coop = m.get("cooperative")
+    return CALIBRATION_NOTE.format(
+        p_sweep=", ".join(pair(sweep[str(p)]) for p in WEIGHT_EXPONENTS) if sweep else "(not run)",
+        table2=pair({a: paper[a]["table2_max_error_m"] for a in ("left", "right")}),
+        norms="-" if coop is None else "/".join(
+            f"{coop[a]['max_input_norm']:.0f}" for a in ("left", "right")
+        ),
+        paper_norms="/".join(f"{paper[a]['max_input_norm']:.0f}" for a in ("left", "right")),
+    )  # fmt: skip
 
 
 def _differences(m: dict[str, Any]) -> list[str]:
@@ -617,6 +649,8 @@ def reproduce(
             seeds, t_final=t_final if t_final is not None else (1.0 if quick else None)
         )
         metrics["robustness"] = rob
+    # the calibration note's weight exponents, on this run's Case 2 scenario
+    metrics["weight_sweep_m"] = weight_sweep(scs["cooperative"]) if "cooperative" in scs else None
     # after the path: a hold phase (cooplift.report.paper_b_hold); not with a t_final override
     hold = _hold.hold_study(quick) if t_final is None else None
     if hold is not None:
