@@ -14,6 +14,7 @@ import sqlite3
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cooplift.capacity import compare_capacity
@@ -291,6 +292,8 @@ def test_quoted_paper_numbers_are_rendered_not_typed(doc, start, end):
     text = _section((dn.ROOT / doc).read_text(), start, end)
     assert MEASURED.findall(_outside_markers(text)) == []
     assert "<!--n:" in text
+    # the cascade's damping ratio (rosmc.cascade_modes) is rendered too
+    assert "damping 0.0" not in _outside_markers((dn.ROOT / doc).read_text())
 
 
 def test_the_sweeps_page_walkthrough_runs_as_written(monkeypatch, tmp_path, capsys):
@@ -387,7 +390,8 @@ def test_the_report_screenshot_example_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr
     with Image.open(png) as im:
         assert im.size == (1000, 900)
-        assert len(set(im.convert("L").getdata())) > 10  # a drawn page, not a blank one
+        gray = np.asarray(im.convert("L"))
+    assert len(np.unique(gray)) > 10  # a drawn page, not a blank one
 
 
 def test_the_paper_b_report_states_its_own_weight_sweep_and_norms(tmp_path):

@@ -170,7 +170,12 @@ def study_paper_a() -> dict[str, Any]:
 
 def paper_a_derived(cases: Mapping[str, Any]) -> dict[str, Any]:
     """Numbers the docs quote that combine Paper A's cases (and the mission's sentence parts)."""
+    from cooplift.report.paper_a import cascade_dampings
+
     derived: dict[str, Any] = {}
+    derived["cascade_damping_spec_gains"], derived["cascade_damping_builtin_gains"] = (
+        cascade_dampings()
+    )
     paper = [cases[k] for k in ("grasp", "point_to_point", "spiral") if k in cases]
     if paper:
         derived["paper_cases_max_rotor_speed_rad_s"] = max(

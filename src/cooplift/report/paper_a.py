@@ -635,12 +635,19 @@ def spec_yaw_noise_sentence(ny: Mapping[str, Any], nys: Mapping[str, Any]) -> st
     return head + ": the rotors keep enough drag-torque authority for the yaw-rate noise."
 
 
-def _findings(c: dict[str, Any]) -> list[str]:
+def cascade_dampings() -> tuple[float, float]:
+    """Least damping ratio of the hover-linearised ROSMC cascade with SPEC §4's switching
+    parameters (k_s = 2, eta0 = 0.1, Phi = 0.05) and with the built-ins' (0.5, 0.05, 0.1)."""
     from cooplift.controllers.rosmc import cascade_modes, min_damping
 
-    f = []
     z_spec = min_damping(cascade_modes(2.0, 8.0, 2.0 + 0.1 / 0.05))
     z_ours = min_damping(cascade_modes(2.0, 8.0, 0.5 + 0.05 / 0.1))
+    return z_spec, z_ours
+
+
+def _findings(c: dict[str, Any]) -> list[str]:
+    f = []
+    z_spec, z_ours = cascade_dampings()
     f.append(
         "SPEC §4's switching parameters (k_s = 2, eta0 = 0.1, Phi = 0.05) give the "
         "position-loop sliding term a slope of 4 1/s inside the boundary layer. Linearised "
