@@ -88,3 +88,107 @@ print(lapack.dgees is flapack.dgees and lapack.dtrsyl is flapack.dtrsyl)
 """
     p = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert p.stdout.split() == ["False", "True"]
+
+
+_RUNTIME_PROBE = """
+import sys
+import numpy as np
+from cooplift import _kernelcache
+if len(sys.argv) > 1:  # another cache file (missing or unreadable): numba's compile is kept
+    from pathlib import Path
+    _kernelcache._runtime_cache_file = lambda codegen: Path(sys.argv[1])
+from cooplift.riccati import kernels as RK
+from numba.core.runtime import rtsys
+M = np.array([[4.0, 1.0], [1.0, 3.0]])
+piv = np.zeros(2, dtype=np.int64)
+RK.lu_factor(M, piv, 2)  # a cached kernel: the runtime is initialised to load it
+lib = rtsys.library
+names = ("NRT_incref", "NRT_decref", "nrt_atomic_add", "nrt_unresolved_abort")
+print(all(lib.get_pointer_to_function(n) for n in names), bool(lib._disable_inspection),
+      M.tolist() == [[4.0, 1.0], [0.25, 2.75]], np.zeros(3).sum() == 0.0)
+"""
+
+
+def test_numbas_runtime_functions_load_from_their_cache_and_fall_back_to_a_compile(tmp_path):
+    def probe(*args: str, **env: str) -> list[str]:
+        e = dict(os.environ, **env)
+        p = subprocess.run([sys.executable, "-c", _RUNTIME_PROBE, *args], env=e, check=True,
+                           capture_output=True, text=True)  # fmt: skip
+        return p.stdout.split()
+
+    # loaded object code (no LLVM module to inspect), every runtime function resolved
+    assert probe() == ["True", "True", "True", "True"]
+    # numba's own initialisation: compiled in the process
+    assert probe(COOPLIFT_NUMBA_REFRESH="1") == ["True", "False", "True", "True"]
+    # no cache file yet: compiled, then written whole; the next process loads it
+    cache = tmp_path / "numba_runtime.nrt"
+    assert probe(str(cache)) == ["True", "False", "True", "True"]
+    assert cache.stat().st_size > 0 and not list(tmp_path.glob(".*.tmp"))
+    assert probe(str(cache)) == ["True", "True", "True", "True"]
+    cache.write_bytes(b"not a pickle")  # unreadable: compiled again, as numba would
+    assert probe(str(cache)) == ["True", "False", "True", "True"]
+
+
+_NAMES_PROBE = """
+import json, sys
+from llvmlite import binding as ll
+from numba.core import codegen
+from cooplift import _kernelcache
+assert codegen.CPUCodeLibrary._get_module_for_linking is _kernelcache._module_for_linking
+seen = []
+lazy = codegen.CPUCodeLibrary._unserialize.__func__
+def checked(cls, cg, state):
+    name, kind, (obj, bitcode) = state
+    mod = ll.parse_bitcode(bitcode)
+    parsed = {g.name for gs in (mod.functions, mod.global_variables) for g in gs
+              if not g.is_declaration}
+    seen.append([name, len(parsed), _kernelcache._elf_defined_symbols(obj) == parsed])
+    return lazy(cls, cg, state)
+codegen.CPUCodeLibrary._unserialize = classmethod(checked)
+from cooplift.scenarios import load_scenario
+res = load_scenario(sys.argv[1]).run()
+print(json.dumps({"status": res.status.value, "seen": seen}))
+"""
+
+
+@pytest.mark.parametrize("scenario", ["single-arm-line", "paper-b-cooperative"])
+def test_names_read_from_a_cached_object_equal_those_of_its_llvm_module(scenario):
+    """What numba learns by parsing a cached library's bitcode, read from its ELF symbols."""
+    p = subprocess.run([sys.executable, "-c", _NAMES_PROBE, scenario], check=True,
+                       capture_output=True, text=True)  # fmt: skip
+    info = json.loads(p.stdout.strip().splitlines()[-1])
+    assert info["status"] == "completed"
+    names = {name for name, _, _ in info["seen"]}
+    assert {"loop", "cold_solve", "nrt"} <= names  # the loop, the Riccati solve, the runtime
+    assert all(same and n > 3 for _, n, same in info["seen"])
+
+
+def test_not_an_elf_object_is_left_to_numba():
+    from cooplift import _kernelcache
+
+    assert _kernelcache._elf_defined_symbols(b"not an object file") is None
+    assert _kernelcache._elf_defined_symbols(b"\x7fELF\x02\x01" + b"\0" * 10) is None
+
+
+_LINK_PROBE = """
+import numpy as np
+from numba import njit
+from cooplift.riccati import kernels as RK
+M = np.array([[4.0, 1.0], [1.0, 3.0]])
+piv = np.zeros(2, dtype=np.int64)
+direct = RK.lu_factor(M.copy(), piv, 2)  # loaded from the cache, its bitcode not parsed
+@njit
+def calls_it(M, piv, n):
+    W = M.copy()
+    return W, RK.lu_factor(W, piv, n)
+W, linked = calls_it(M, piv, 2)  # a new compile that links the loaded library
+W0 = M.copy(); RK.lu_factor(W0, piv, 2)
+lib = RK.lu_factor.overloads[RK.lu_factor.signatures[0]].library
+print(direct == linked, np.array_equal(W, W0), lib._shared_module is not None)
+"""
+
+
+def test_a_kernel_loaded_without_its_llvm_module_still_links_into_a_new_compile():
+    p = subprocess.run([sys.executable, "-c", _LINK_PROBE], check=True, capture_output=True,
+                       text=True)  # fmt: skip
+    assert p.stdout.split() == ["True", "True", "True"]

@@ -23,6 +23,22 @@ A cache miss still compiles as before: numba's compiler refreshes both contexts
 itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
 behaviour, and so does a numba without the internals this relies on.
 
+Two more costs of a load are numba's, not the kernel's, and the lean loader
+skips them (both are switched off with the rest by ``COOPLIFT_NUMBA_REFRESH=1``):
+
+- numba compiles the LLVM functions of its runtime (reference counts, atomics)
+  in every process before the first kernel runs, about 30 ms;
+  :func:`initialize_runtime` compiles them once with object caching on, keeps the
+  object code in ``cooplift/__pycache__/numba_runtime.<key>.nrt`` (the key names
+  numba, llvmlite, Python, the CPU and the optimisation level) and loads it as a
+  cached kernel is loaded;
+- numba parses the whole LLVM bitcode stored beside each cached object to learn
+  which names the object defines (about 60 % of a load: 0.8 MB of bitcode for a
+  single-arm run).  :func:`_unserialize_lazily` reads the names from the object's
+  ELF symbol table instead (the same set: ``tests/test_startup.py`` checks it) and
+  parses the bitcode only when a new compile links the library.  Objects other
+  than 64-bit little-endian ELF are loaded by numba's own code.
+
 Loaded code that calls LAPACK or BLAS (``np.linalg.solve``, ``@`` on matrices)
 takes the routines from SciPy's Cython modules ``scipy.linalg.cython_lapack``
 and ``cython_blas``: numba's C helper imports them by name at the first call,
@@ -44,6 +60,7 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import os
+import struct
 import sys
 import types
 from collections.abc import Iterator, Mapping
@@ -53,6 +70,7 @@ from typing import Any
 __all__ = [
     "dependency_files",
     "fast_cache_loads",
+    "initialize_runtime",
     "load_linalg_extension",
     "preload_lapack_modules",
     "refresh",
@@ -127,11 +145,173 @@ def refresh(ns: Mapping[str, Any]) -> None:
 
 
 def _load_overload_without_refresh(self, sig, target_context):  # a numba Cache method
-    from numba.core.runtime import rtsys
-
-    rtsys.initialize(target_context)  # NRT symbols and atomics: what loaded code calls
+    initialize_runtime(target_context)  # NRT symbols and functions: what loaded code calls
     with self._guard_against_spurious_io_errors():
         return self._load_overload(sig, target_context)
+
+
+def _runtime_cache_file(codegen) -> Path:
+    """Where the compiled NRT functions of this numba, LLVM and CPU are kept."""
+    import llvmlite
+    import numba
+    from numba.core import config
+
+    key = repr((numba.__version__, llvmlite.__version__, sys.version_info[:2],
+                codegen.magic_tuple(), config.OPT, config.MACHINE_BITS))  # fmt: skip
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    return Path(__file__).resolve().parent / "__pycache__" / f"numba_runtime.{digest}.nrt"
+
+
+def _runtime_library(ctx):
+    """The NRT library numba's ``compile_nrt_functions`` builds, from its cached object code.
+
+    The same IR module (``nrtdynmod.create_nrt_module``), compiled once with
+    object caching on; later processes load that object code as numba loads a
+    cached kernel (``unserialize_library``) instead of optimising and compiling
+    the module again (about 30 ms of every process that runs a kernel).
+    """
+    import pickle
+
+    from numba.core.runtime import nrtdynmod
+
+    codegen = ctx.codegen()
+    path = _runtime_cache_file(codegen)
+    try:
+        state = pickle.loads(path.read_bytes())
+        if isinstance(state, tuple) and len(state) == 3 and state[:2] == ("nrt", "object"):
+            return codegen.unserialize_library(state)
+    except (OSError, pickle.UnpicklingError, EOFError, ValueError, TypeError):
+        pass  # no (readable) cache yet: compile below
+    ir_mod, library = nrtdynmod.create_nrt_module(ctx)
+    library.enable_object_caching()
+    library.add_ir_module(ir_mod)
+    library.finalize()
+    try:
+        data = pickle.dumps(library.serialize_using_object_code())
+        path.parent.mkdir(exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)  # whole or not at all, also with concurrent workers
+    except OSError:  # a read-only install: compile again in the next process
+        pass
+    return library
+
+
+def initialize_runtime(ctx) -> None:
+    """numba's ``rtsys.initialize(ctx)``, with its compiled functions loaded from a cache.
+
+    Numba compiles the few LLVM functions of its runtime (reference counting,
+    atomics) in every process before the first kernel runs; this registers the
+    same C helpers and takes the compiled functions from :func:`_runtime_library`.
+    Used where a cached kernel is loaded (:func:`fast_cache_loads`); numba's own
+    initialisation runs instead when its NRT debugging options are on, or where
+    its runtime lacks the attributes relied on (checked against numba 0.68).
+    """
+    from numba.core import config
+    from numba.core.compiler_lock import global_compiler_lock
+    from numba.core.runtime import rtsys
+
+    if getattr(rtsys, "_init", True):
+        return
+    if config.DEBUG_NRT or not hasattr(type(rtsys), "library"):
+        rtsys.initialize(ctx)
+        return
+    from llvmlite import binding as ll
+    from numba.core.runtime import _nrt_python as _nrt
+
+    with global_compiler_lock:
+        if rtsys._init:
+            return
+        if config.NRT_STATS:
+            _nrt.memsys_enable_stats()
+        for py_name, address in _nrt.c_helpers.items():  # as rtsys.initialize names them
+            ll.add_symbol(py_name if py_name.startswith("_") else "NRT_" + py_name, address)
+        rtsys._library = _runtime_library(ctx)
+        rtsys._init = True
+
+
+def _elf_defined_symbols(obj: bytes) -> set[str] | None:
+    """Names of the symbols an ELF64 little-endian object file defines (``None``: not one).
+
+    What numba reads from the parsed LLVM module beside a cached object: every
+    function and global variable the library defines (section and file symbols
+    and undefined references left out).
+    """
+    if obj[:4] != b"\x7fELF" or obj[4:6] != b"\x02\x01":  # ELFCLASS64, ELFDATA2LSB
+        return None
+    try:
+        (shoff,) = struct.unpack_from("<Q", obj, 0x28)
+        shentsize, shnum = struct.unpack_from("<HH", obj, 0x3A)
+        sections = [struct.unpack_from("<IIQQQQIIQQ", obj, shoff + i * shentsize)
+                    for i in range(shnum)]  # fmt: skip
+        names: set[str] = set()
+        for _, kind, _, _, offset, size, link, _, _, _ in sections:
+            if kind != 2:  # SHT_SYMTAB
+                continue
+            strings = sections[link][4]
+            table = obj[offset : offset + size]
+            for name, info, _, shndx, _, _ in struct.iter_unpack("<IBBHQQ", table):
+                if shndx == 0 or not name or info & 0xF in (3, 4):  # undefined, section, file
+                    continue
+                start = strings + name
+                names.add(obj[start : obj.index(b"\0", start)].decode())
+    except (struct.error, IndexError, ValueError, UnicodeDecodeError):
+        return None
+    return names
+
+
+def _unserialize_lazily(cls, codegen, state):  # a numba CodeLibrary classmethod
+    """numba's ``_unserialize`` of a cached object, leaving its LLVM module unparsed.
+
+    Numba parses the whole LLVM bitcode stored beside the machine code (most of
+    a load's cost) to learn the names the library defines, and keeps the module
+    to link it into a later compile.  The names are read from the object's own
+    symbol table instead, and the bitcode is parsed only if a new compile links
+    this library (:func:`_module_for_linking`).
+    """
+    name, kind, data = state
+    names = _elf_defined_symbols(data[0]) if kind == "object" else None
+    if names is None:
+        return _NUMBA_CODELIB["_unserialize"].__func__(cls, codegen, state)
+    object_code, shared_bitcode = data
+    self = codegen.create_library(name)
+    self.enable_object_caching()
+    self._set_compiled_object(object_code)
+    self._cooplift_bitcode = shared_bitcode
+    self._finalize_final_module()
+    self._codegen._engine._defined_symbols |= names
+    return self
+
+
+def _module_for_linking(self):  # a numba CodeLibrary method
+    bitcode = self.__dict__.pop("_cooplift_bitcode", None)
+    if bitcode is not None and self._shared_module is None:
+        from llvmlite import binding as ll
+
+        self._shared_module = ll.parse_bitcode(bitcode)
+    return _NUMBA_CODELIB["_get_module_for_linking"](self)
+
+
+#: numba's own CodeLibrary methods that :func:`fast_cache_loads` replaces.
+_NUMBA_CODELIB: dict[str, Any] = {}
+
+
+def _lazy_bitcode(codegen_module) -> bool:
+    lib = codegen_module.CPUCodeLibrary
+    if lib.__dict__.get("_get_module_for_linking") is _module_for_linking:
+        return True
+    engine = getattr(codegen_module, "JitEngine", None)
+    needed = ("_unserialize", "_get_module_for_linking", "_finalize_final_module",
+              "_set_compiled_object", "enable_object_caching")  # fmt: skip
+    if engine is None or not all(n in vars(lib) or hasattr(lib, n) for n in needed):
+        return False
+    if not hasattr(engine, "_load_defined_symbols") or "_unserialize" not in vars(lib):
+        return False
+    _NUMBA_CODELIB.update(_unserialize=vars(lib)["_unserialize"],
+                          _get_module_for_linking=lib._get_module_for_linking)  # fmt: skip
+    lib._unserialize = classmethod(_unserialize_lazily)
+    lib._get_module_for_linking = _module_for_linking
+    return True
 
 
 def fast_cache_loads() -> bool:
@@ -154,7 +334,10 @@ def fast_cache_loads() -> bool:
     needed = ("_load_overload", "_guard_against_spurious_io_errors")
     if not all(hasattr(cache, n) for n in needed) or not hasattr(rtsys, "initialize"):
         return False
+    from numba.core import codegen
+
     cache.load_overload = _load_overload_without_refresh
+    _lazy_bitcode(codegen)
     return True
 
 
