@@ -23,7 +23,7 @@ import json, sys
 from cooplift.cli import main
 code = main(["run", "single-arm-line", "--no-plots", "--timeseries", "none", "-q",
              "--out", sys.argv[1]])
-mods = ["numba.np.arraymath", "scipy.linalg", "matplotlib", "pandas", "dask",
+mods = ["numba.np.arraymath", "numba.np.arrayobj", "scipy.linalg", "matplotlib", "pandas", "dask",
         "cooplift.plants.quad_team", "cooplift.disturbances.dryden", "cooplift.sweeps",
         "cooplift.sim.plots"]
 print(json.dumps({"code": code, "loaded": [m for m in mods if m in sys.modules]}))
@@ -47,6 +47,7 @@ def test_a_single_arm_run_imports_only_what_it_uses(tmp_path):
     # numba's own loader (which refreshes every registry first) gives the same result
     info2, metrics2 = _probe(tmp_path, "refresh", COOPLIFT_NUMBA_REFRESH="1")
     assert "numba.np.arraymath" in info2["loaded"] and "scipy.linalg" in info2["loaded"]
+    assert "numba.np.arrayobj" in info2["loaded"]
     assert metrics2 == metrics
 
 
@@ -192,3 +193,27 @@ def test_a_kernel_loaded_without_its_llvm_module_still_links_into_a_new_compile(
     p = subprocess.run([sys.executable, "-c", _LINK_PROBE], check=True, capture_output=True,
                        text=True)  # fmt: skip
     assert p.stdout.split() == ["True", "True", "True"]
+
+
+_ENV_PROBE = """
+import sys
+import numpy as np
+from numba.core.environment import Environment
+from cooplift.scenarios import load_scenario
+assert load_scenario("single-arm-line").run().status.value == "completed"
+envs = [e for e in list(Environment._memo.values())
+        if e.globals.get("__name__") == "numba.np.arrayobj"]
+before = "numba.np.arrayobj" in sys.modules, all(len(e.globals) == 1 for e in envs)
+import numba.np.arrayobj as mod  # as numba's compiler does before a compile
+after = all(e.globals["__name__"] == mod.__name__ and e.globals["make_array"] is mod.make_array
+            and e.can_cache() for e in envs)
+print(len(envs) > 0, *before, after)
+"""
+
+
+def test_environments_of_numbas_own_modules_get_their_globals_when_those_are_imported():
+    """A cached kernel's environments of numba's modules wait for their import (object mode
+    reads them), instead of importing numba.np.arrayobj on every load."""
+    p = subprocess.run([sys.executable, "-c", _ENV_PROBE], check=True, capture_output=True,
+                       text=True)  # fmt: skip
+    assert p.stdout.split() == ["True", "False", "True", "True"]

@@ -23,7 +23,7 @@ A cache miss still compiles as before: numba's compiler refreshes both contexts
 itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
 behaviour, and so does a numba without the internals this relies on.
 
-Two more costs of a load are numba's, not the kernel's, and the lean loader
+Three more costs of a load are numba's, not the kernel's, and the lean loader
 skips them (both are switched off with the rest by ``COOPLIFT_NUMBA_REFRESH=1``):
 
 - numba compiles the LLVM functions of its runtime (reference counts, atomics)
@@ -37,7 +37,12 @@ skips them (both are switched off with the rest by ``COOPLIFT_NUMBA_REFRESH=1``)
   single-arm run).  :func:`_unserialize_lazily` reads the names from the object's
   ELF symbol table instead (the same set: ``tests/test_startup.py`` checks it) and
   parses the bitcode only when a new compile links the library.  Objects other
-  than 64-bit little-endian ELF are loaded by numba's own code.
+  than 64-bit little-endian ELF are loaded by numba's own code;
+- unpickling a cached kernel's environments imports the module of each compiled
+  function for its globals, which for numba's own implementation modules
+  (``numba.np.arrayobj`` and what it imports, about 35 ms) only object-mode code
+  reads; :func:`_rebuild_env_lazily` gives those environments their constants now
+  and their module's globals when that module is imported.
 
 Loaded code that calls LAPACK or BLAS (``np.linalg.solve``, ``@`` on matrices)
 takes the routines from SciPy's Cython modules ``scipy.linalg.cython_lapack``
@@ -292,6 +297,86 @@ def _module_for_linking(self):  # a numba CodeLibrary method
     return _NUMBA_CODELIB["_get_module_for_linking"](self)
 
 
+#: Globals of environments rebuilt before their numba module was imported, by module.
+_PENDING_GLOBALS: dict[str, list[dict[str, Any]]] = {}
+
+
+def _rebuild_env_lazily(modname, consts, env_name):  # replaces numba's environment._rebuild_env
+    """numba's ``_rebuild_env``, without importing a numba module for its globals.
+
+    A cached kernel's code keeps an environment per compiled function (its
+    constants, and its module's globals for object mode).  Unpickling one
+    imports the function's module; for numba's own implementation modules
+    (``numba.np.arrayobj`` and what it imports: about 35 ms) nothing reads those
+    globals, since only object-mode code does.  Such an environment gets its
+    constants now and a globals dict that is filled from the module when it is
+    imported (numba's compiler imports it before any compile).
+    """
+    from numba.core import environment
+
+    env = environment.lookup_environment(env_name)
+    if env is not None:
+        return env
+    if not isinstance(modname, str) or not modname.startswith("numba.") or modname in sys.modules:
+        return _NUMBA_ENV["_rebuild_env"](modname, consts, env_name)
+    scope: dict[str, Any] = {"__name__": modname}
+    env = environment.Environment(scope)
+    env.consts[:] = consts
+    env.env_name = env_name
+    environment.Environment._memo[env_name] = env
+    if not _PENDING_GLOBALS:
+        sys.meta_path.insert(0, _FillGlobals())
+    _PENDING_GLOBALS.setdefault(modname, []).append(scope)
+    return env
+
+
+class _FillGlobals:
+    """An import hook: when a module of :data:`_PENDING_GLOBALS` has been imported, copy
+    its namespace into the environments' globals waiting for it."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name not in _PENDING_GLOBALS:
+            return None
+        for finder in sys.meta_path:
+            find = getattr(finder, "find_spec", None)
+            spec = find(name, path, target) if find is not None and finder is not self else None
+            if spec is not None:
+                break
+        else:
+            return None
+        run = getattr(spec.loader, "exec_module", None)
+        if run is None:  # pragma: no cover - numba's modules are source files
+            return spec
+
+        def exec_module(module):
+            run(module)
+            for scope in _PENDING_GLOBALS.pop(name, ()):
+                scope.update(vars(module))
+            if not _PENDING_GLOBALS and self in sys.meta_path:
+                sys.meta_path.remove(self)
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+#: numba's own functions that :func:`fast_cache_loads` replaces.
+_NUMBA_ENV: dict[str, Any] = {}
+
+
+def _lazy_environments(environment_module) -> bool:
+    current = getattr(environment_module, "_rebuild_env", None)
+    if current is _rebuild_env_lazily:
+        return True
+    needed = ("Environment", "lookup_environment")
+    if current is None or not all(hasattr(environment_module, n) for n in needed):
+        return False
+    if not hasattr(environment_module.Environment, "_memo"):
+        return False
+    _NUMBA_ENV["_rebuild_env"] = current
+    environment_module._rebuild_env = _rebuild_env_lazily
+    return True
+
+
 #: numba's own CodeLibrary methods that :func:`fast_cache_loads` replaces.
 _NUMBA_CODELIB: dict[str, Any] = {}
 
@@ -334,10 +419,11 @@ def fast_cache_loads() -> bool:
     needed = ("_load_overload", "_guard_against_spurious_io_errors")
     if not all(hasattr(cache, n) for n in needed) or not hasattr(rtsys, "initialize"):
         return False
-    from numba.core import codegen
+    from numba.core import codegen, environment
 
     cache.load_overload = _load_overload_without_refresh
     _lazy_bitcode(codegen)
+    _lazy_environments(environment)
     return True
 
 
