@@ -17,7 +17,11 @@ and sandboxes) compiles every cooplift module from source in every process, so
 that variable is removed for the timed commands and the same command with it
 set is a row of its own, and so is the command with numba's LAPACK tables
 imported through the ``scipy.linalg`` package (``COOPLIFT_LAPACK_PRELOAD=0``,
-see ``cooplift._kernelcache``) instead of loaded from their files.  Each row
+see ``cooplift._kernelcache``) instead of loaded from their files, and so is the
+command with numba's own loader of cached kernels (``COOPLIFT_NUMBA_REFRESH=1``:
+every lowering registry imported first, numba's runtime compiled in the
+process, each cached library's LLVM bitcode parsed, numba's implementation
+modules imported for their environments' globals).  Each row
 also reports the processes' CPU time (user + system), which a shared machine
 disturbs less than wall time.
 """
@@ -74,6 +78,10 @@ def run(quick: bool) -> list[Row]:
             "cooplift, LAPACK through scipy.linalg (COOPLIFT_LAPACK_PRELOAD=0)": (
                 _cli(out),
                 dict(env, COOPLIFT_LAPACK_PRELOAD="0"),
+            ),
+            "cooplift, numba's own cache loader (COOPLIFT_NUMBA_REFRESH=1)": (
+                _cli(out),
+                dict(env, COOPLIFT_NUMBA_REFRESH="1"),
             ),
         }
         if base_src:
