@@ -216,3 +216,57 @@ def test_section_of_with_some_fields_not_given_by_default():
     assert section.model_fields["b"].description.endswith("[m]. Default: twice a.")
     assert section.model_fields["n"].default == 3
     assert section(a=1.0).values() == {"a": 1.0, "b": None, "n": 3}
+
+
+def test_field_docs_find_the_class_inspect_finds(tmp_path, monkeypatch):
+    """The class body comes from the module's parsed tree (one parse per module), and it is
+    the class ``inspect.getsource`` returns: the first of its qualified name, nested or not."""
+    import ast
+    import importlib
+    import inspect
+    import sys
+    import textwrap
+
+    from cooplift.scenarios import derive
+
+    (tmp_path / "twice_defined.py").write_text(
+        textwrap.dedent(
+            '''
+            import dataclasses
+            if True:
+                @dataclasses.dataclass
+                class P:
+                    a: float = 1.0
+                    """First a."""
+            @dataclasses.dataclass
+            class P:  # noqa: F811
+                a: float = 2.0
+                """Second a."""
+            def make():
+                @dataclasses.dataclass
+                class P:
+                    b: int = 0
+                    """Local b."""
+                return P
+            class Outer:
+                @dataclasses.dataclass
+                class P:
+                    c: int = 0
+                    """Nested c."""
+            '''
+        )
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("twice_defined")
+    try:
+        for cls in (mod.P, mod.make(), mod.Outer.P):
+            body = derive._class_body(cls)
+            expected = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+            assert [ast.dump(s) for s in body] == [ast.dump(s) for s in expected]
+        assert field_docs(mod.P) == {"a": "First a."}  # inspect's choice: the first of its name
+        assert field_docs(mod.make()) == {"b": "Local b."}
+        assert field_docs(mod.Outer.P) == {"c": "Nested c."}
+    finally:
+        sys.modules.pop("twice_defined", None)
+    for cls in (ArmParams, Requirements, QuadrotorParams, ObjectParams, SDREWeights):
+        assert derive._class_body(cls) is not None

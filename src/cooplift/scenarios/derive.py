@@ -38,13 +38,14 @@ __all__ = ["ParamsSection", "field_docs", "section_of"]
 def field_docs(cls: type) -> dict[str, str]:
     """``{field: one-line doc}`` of a dataclass (docstring ``Attributes`` or field strings)."""
     docs = _numpy_attributes(inspect.getdoc(cls) or "")
-    try:
-        source = textwrap.dedent(inspect.getsource(cls))
-    except (OSError, TypeError):  # pragma: no cover - no source (frozen app)
-        source = ""
-    if source:
-        body = ast.parse(source).body[0]
-        stmts = getattr(body, "body", [])
+    stmts = _class_body(cls)
+    if stmts is None:
+        try:
+            source = textwrap.dedent(inspect.getsource(cls))
+        except (OSError, TypeError):  # pragma: no cover - no source (frozen app)
+            source = ""
+        stmts = getattr(ast.parse(source).body[0], "body", []) if source else []
+    if stmts:
         for a, b in itertools.pairwise(stmts):
             if (
                 isinstance(a, ast.AnnAssign)
@@ -55,6 +56,46 @@ def field_docs(cls: type) -> dict[str, str]:
             ):
                 docs.setdefault(a.target.id, _one_line(b.value.value))
     return docs
+
+
+@functools.cache
+def _module_tree(filename: str) -> ast.Module | None:
+    """The parsed source of a module file, once per process (several sections share one)."""
+    import linecache
+
+    lines = linecache.getlines(filename)
+    try:
+        return ast.parse("".join(lines)) if lines else None
+    except SyntaxError:  # pragma: no cover - a module that imported parses
+        return None
+
+
+def _class_body(cls: type) -> list[ast.stmt] | None:
+    """The statements of ``cls``'s body, found in its module's tree by qualified name.
+
+    The class :func:`inspect.getsource` would return (the first ``class`` of that
+    qualified name, functions' classes under ``<locals>``), without parsing the
+    module again for each class and the class's own lines once more.
+    """
+    try:
+        filename = inspect.getsourcefile(cls)
+    except TypeError:
+        return None
+    tree = _module_tree(filename) if filename else None
+    if tree is None:
+        return None
+    want = cls.__qualname__.split(".")
+    todo: list[tuple[list[str], ast.AST]] = [([], tree)]
+    while todo:  # depth first, in source order, as inspect's class finder
+        path, node = todo.pop()
+        if isinstance(node, ast.ClassDef):
+            path = [*path, node.name]
+            if path == want:
+                return node.body
+        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            path = [*path, node.name, "<locals>"]
+        todo.extend((path, child) for child in reversed(list(ast.iter_child_nodes(node))))
+    return None
 
 
 def _numpy_attributes(doc: str) -> dict[str, str]:
