@@ -87,14 +87,43 @@ def _is_kernel(obj: Any) -> bool:
     return type(obj).__module__.startswith("numba.") and hasattr(obj, "py_func")
 
 
+#: Per module name, the kernel modules its namespace reaches (:func:`_kernel_modules`),
+#: kept once the module has finished importing (its namespace no longer grows).
+_REACHES: dict[str, tuple[str, ...]] = {}
+
+
+def _imported(mod: types.ModuleType) -> bool:
+    return not getattr(getattr(mod, "__spec__", None), "_initializing", False)
+
+
+#: Per module name, whether it holds a kernel (kept as :data:`_REACHES` is).
+_HOLDS: dict[str, bool] = {}
+
+
+def _holds_kernels(mod: types.ModuleType) -> bool:
+    hit = _HOLDS.get(mod.__name__)
+    if hit is None:
+        hit = any(_is_kernel(v) for v in list(vars(mod).values()))
+        if _imported(mod):
+            _HOLDS[mod.__name__] = hit
+    return hit
+
+
 def _kernel_modules(ns: Mapping[str, Any]) -> Iterator[str]:
     for value in list(ns.values()):
         if _is_kernel(value):
             yield value.py_func.__module__
-        elif isinstance(value, types.ModuleType) and any(
-            _is_kernel(v) for v in vars(value).values()
-        ):
+        elif isinstance(value, types.ModuleType) and _holds_kernels(value):
             yield value.__name__
+
+
+def _reached(mod: types.ModuleType) -> tuple[str, ...]:
+    hit = _REACHES.get(mod.__name__)
+    if hit is None:
+        hit = tuple(dict.fromkeys(_kernel_modules(vars(mod))))
+        if _imported(mod):
+            _REACHES[mod.__name__] = hit
+    return hit
 
 
 def dependency_files(module_name: str) -> list[Path]:
@@ -112,7 +141,7 @@ def dependency_files(module_name: str) -> list[Path]:
         if mod is None or path is None:
             continue
         files.add(Path(path).resolve())
-        todo.extend(_kernel_modules(vars(mod)))
+        todo.extend(_reached(mod))
     return sorted(files)
 
 
