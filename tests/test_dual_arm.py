@@ -249,3 +249,27 @@ def test_object_params_reject_negative_mass():
     with pytest.raises(ConfigError) as info:
         ObjectParams(mass=-1.0)
     assert info.value.field == "object.mass"
+
+
+@pytest.mark.parametrize("name", ["paper-b-cooperative", "paper-b-independent"])
+def test_the_two_arm_anchor_from_the_line_kernels_equals_each_arm_reference_bit_for_bit(name):
+    """The anchor table is filled by the arms' line kernels (one call per arm), and is what
+    evaluating each arm reference at every anchor time gives, as a user's reference would."""
+    from cooplift.trajectories.dual_arm import DualArmReference
+
+    ref = load_scenario(name)._prepared().trajectory
+    assert isinstance(ref, DualArmReference) and ref._arm_specs is not None
+    n, dt = ref.anchor.shape[0], ref.anchor_dt
+    raw = np.array([np.concatenate([r(i * dt).position for r in ref.refs]) for i in range(n)])
+    assert np.unwrap(raw, axis=0).tobytes() == ref.anchor.tobytes()
+
+    class NoKernel:  # an arm reference without kernels: evaluated sample by sample
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __call__(self, t):
+            return self.inner(t)
+
+    t_final = (n - 2) * dt
+    plain = DualArmReference((NoKernel(ref.refs[0]), NoKernel(ref.refs[1])), t_final, dt)
+    assert plain._arm_specs is None and plain.anchor.tobytes() == ref.anchor.tobytes()

@@ -40,14 +40,20 @@ class DualArmReference:
         self._memo: dict[float, Reference] = {}
         self._dt = float(anchor_dt)
         n = max(2, math.ceil(t_final / anchor_dt) + 2)
-        raw = np.array(
-            [np.concatenate([r(i * anchor_dt).position for r in refs]) for i in range(n)]
-        )
-        self._anchor = np.unwrap(raw, axis=0)
         specs = [r.compiled() if callable(getattr(r, "compiled", None)) else None for r in refs]
         self._arm_specs = specs if all(sp is not None and sp.functions.get("evaluate") == _LINE
                                        and len(sp.params) == 5 and len(sp.state) == 4
                                        for sp in specs) else None  # fmt: skip
+        raw = np.empty((n, 6))
+        done = 0
+        if self._arm_specs is not None:  # the arms' line kernels, sample by sample
+            for k, sp in enumerate(self._arm_specs):
+                ok = arm_line_samples(n, self._dt, raw[:, 3 * k : 3 * k + 3], *sp.params,
+                                      *sp.state)  # fmt: skip
+                done = ok if k == 0 else min(done, ok)
+        for i in range(done, n):  # each arm reference itself (and its error, if any)
+            raw[i] = np.concatenate([r(i * anchor_dt).position for r in refs])
+        self._anchor = np.unwrap(raw, axis=0)
         if self._arm_specs is not None:
             a, b = self._arm_specs
             self._kargs = (self._anchor, self._dt, *a.params, *b.params, *a.state, *b.state,
@@ -131,6 +137,25 @@ def dual_line_evaluate(t, q, qd, qdd, task, anchor, adt, pa0, pa1, pa2, pa3, pa4
         task[2 * k + 1] = task2[1]
     PK.unwrap_to_anchor(q, anchor, adt, t)
     return True
+
+
+@njit(cache=True)
+def arm_line_samples(n, dt, out, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3,
+                     v3):  # fmt: skip  # pragma: no cover - compiled
+    """``out[i]``: one arm's unwrapped joint reference at ``t = i dt`` for ``i < n``.
+
+    What the arm reference returns at those times (``arm_line_evaluate`` with its
+    params and state); returns how many rows were filled (``n``, or the index of
+    the first time with no reference).
+    """
+    q, qd, qdd, task = np.empty(3), np.empty(3), np.empty(3), np.empty(2)
+    for i in range(n):
+        if not PK.arm_line_evaluate(i * dt, q, qd, qdd, task, path, p_kin, elbow_up, anchor, adt,
+                                    J, Jinv, s3, v3):  # fmt: skip
+            return i
+        for j in range(3):
+            out[i, j] = q[j]
+    return n
 
 
 from cooplift import _kernelcache  # noqa: E402
