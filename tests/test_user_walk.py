@@ -422,3 +422,45 @@ def test_the_weight_sweep_of_docs_numbers_is_the_reports():
     assert set(sweep) == set(doc)
     for p, arms in sweep.items():  # the file keeps 10 digits
         assert {a: 1e3 * v for a, v in arms.items()} == pytest.approx(doc[p], rel=1e-8)
+
+
+RAISING_PARTS = """
+class Boom:
+    def update(self, t, state, reference):
+        raise RuntimeError("gain table not loaded")
+
+
+def boom(context, params):
+    return Boom()
+"""
+
+
+def test_an_exception_in_a_users_controller_names_the_users_code(monkeypatch, tmp_path, capsys):
+    """Before: the traceback alone, with the exit code documented as cooplift's own bug."""
+    (tmp_path / "raising.py").write_text(textwrap.dedent(RAISING_PARTS))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--no-plots", "-q"]
+    code = main([*run, "--set", 'controller.type="raising:boom"', "--out", str(tmp_path / "o")])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err
+    last = err.strip().splitlines()[-1]
+    where = f"{tmp_path / 'raising.py'}:4"
+    assert last == (
+        "cooplift: error: RuntimeError: gain table not loaded "
+        f"(raised in your own code at {where}; the traceback is above)"
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_exception_inside_cooplift_reads_as_a_bug_to_report():
+    from cooplift import cli
+
+    try:
+        cli._exc(123)  # getattr with a non-string name: a TypeError in cooplift's own frame
+    except TypeError as err:
+        assert cli._origin(err) is None
+    try:
+        exec(compile("int('x')", "/tmp/user_script.py", "exec"))
+    except ValueError as err:
+        assert cli._origin(err) == "/tmp/user_script.py:1"

@@ -3,7 +3,9 @@
 Exit codes (also in the README):
 
 - 0: success;
-- 1: an internal error (a bug: please report it, the traceback is shown);
+- 1: an unexpected exception: the traceback is shown, then one line saying
+  whether it was raised in a user's own code (a plugin's controller, plant,
+  ...: the file and line are named) or inside cooplift (a bug: please report it);
 - 2: bad input (a scenario field, a file, an option): one line naming it;
 - 3: the run ended early with a recorded status (diverged, ground contact,
   non-finite, Riccati failure): the partial result is saved and marked
@@ -174,6 +176,54 @@ def _interrupt_is_reported(command):
     return command
 
 
+def _origin(err: BaseException) -> str | None:
+    """``file:line`` of the innermost frame of ``err`` in a user's own code, or ``None``.
+
+    Frames in the standard library and installed packages (NumPy, SciPy, ...) are
+    passed over, so an error NumPy raises for a user's call is charged to the call;
+    ``None`` when that frame is cooplift's own (an internal error).
+    """
+    import sysconfig
+    from pathlib import Path
+
+    import cooplift
+
+    own = Path(cooplift.__file__).resolve().parent
+    libraries = {
+        Path(sysconfig.get_paths()[key]).resolve()
+        for key in ("stdlib", "platstdlib", "purelib", "platlib")
+    }
+    frames = []
+    tb = err.__traceback__
+    while tb is not None:
+        frames.append(tb)
+        tb = tb.tb_next
+    for tb in reversed(frames):
+        name = tb.tb_frame.f_code.co_filename
+        if name.startswith("<"):  # <string>, <frozen ...>: not a file a user can open
+            continue
+        path = Path(name).resolve()
+        if path.is_relative_to(own):
+            return None
+        if any(path.is_relative_to(lib) for lib in libraries):
+            continue
+        return f"{name}:{tb.tb_lineno}"
+    return None
+
+
+def _unexpected(err: Exception) -> None:
+    """Traceback of an unexpected exception, then one line saying where it came from."""
+    import traceback
+
+    traceback.print_exception(err)
+    what = f"{type(err).__name__}: {err}"
+    origin = _origin(err)
+    if origin is not None:
+        error(f"{what} (raised in your own code at {origin}; the traceback is above)")
+    else:
+        error(f"internal error, {what} (a bug in cooplift: please report it with the traceback)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     if argv is None:
@@ -208,6 +258,9 @@ def main(argv: list[str] | None = None) -> int:
     except click_exc as err:
         error(err.format_message())
         code = EXIT_BAD_INPUT
+    except Exception as err:  # reported with its traceback, exit 1
+        _unexpected(err)
+        code = EXIT_INTERNAL
     else:
         code = rv if isinstance(rv, int) else EXIT_OK
     if argv is None:
