@@ -15,7 +15,7 @@ import pytest
 from numba import njit
 
 from cooplift.controllers import _robust_kernels as DC
-from cooplift.controllers.robust_sdre import _BoundsWork
+from cooplift.controllers.robust_sdre import _BoundsWork, uncertainty_bounds, vertex_record
 from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.scenarios import load_scenario, with_overrides
@@ -313,29 +313,91 @@ def _bounds_oracle(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, Av, Bv, 
                 M[3 + i, 3 + j] += EM[i, j]
 
 
+def _same_bounds(p0, pv, x, Rhat, alpha, dominant):
+    """The library kernel on the vertex record equals the oracle on the rows, every bit."""
+    w = _BoundsWork()
+    args = (p0, pv, x, Rhat, alpha, dominant, 1e-6)
+    H, M, H2, M2 = (np.full((6, 6), np.nan) for _ in range(4))
+    A0, B0 = np.zeros((6, 6)), np.zeros((6, 3))
+    Av, Bv = np.zeros((6, 6)), np.zeros((6, 3))
+    _bounds_oracle(*args, H, M, w.A0, w.B0, Av, Bv, w.D, w.Dinv, w.C, w.dD, w.E)
+    fast = (p0, vertex_record(pv), *args[2:])
+    DC.uncertainty_bounds(*fast, H2, M2, A0, B0, w.D, w.Dinv, w.C, w.dD, w.E, w.W)
+    np.testing.assert_array_equal(H2.view(np.int64), H.view(np.int64))  # every bit
+    np.testing.assert_array_equal(M2.view(np.int64), M.view(np.int64))
+    np.testing.assert_array_equal(A0.view(np.int64), w.A0.view(np.int64))
+    np.testing.assert_array_equal(B0.view(np.int64), w.B0.view(np.int64))
+    return H2, M2
+
+
 def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     prep = load_scenario("paper-b-cooperative").prepare()
     ctrl = prep.controller
     rng = np.random.default_rng(0)
-    w = _BoundsWork()
-    W = np.zeros((5, 3, 3))
     # random states, then states with exact zeros (at rest, straight arm), where the
-    # signs of zero intermediate results come into play
-    special = [np.zeros(6), np.r_[0.3, -1.2, 0.7, 0.0, 0.0, 0.0], np.r_[0.0, 0.0, 0.0, 0.5, 0, -1]]
-    for trial in range(46):
+    # signs of zero intermediate results come into play, and non-finite rates (NaN
+    # entries of N(v) are passed over by the maxima; an infinite rate gives NaN and inf)
+    special = [np.zeros(6), np.r_[0.3, -1.2, 0.7, 0.0, 0.0, 0.0], np.r_[0.0, 0.0, 0.0, 0.5, 0, -1],
+               np.r_[0.1, 0.2, 0.3, np.nan, 0.0, 0.0], np.r_[0.1, 0.2, 0.3, np.inf, 1.0, 0.0],
+               np.r_[0.1, 0.2, 0.3, -np.inf, np.inf, 2.0]]  # fmt: skip
+    for trial in range(52):
         k = trial % 2
-        x = rng.normal(size=6) * 2.0 if trial < 40 else special[(trial - 40) % 3]
+        x = rng.normal(size=6) * 2.0 if trial < 40 else special[(trial - 40) % len(special)]
         dominant = trial % 4 < 2
-        H, M, H2, M2 = (np.zeros((6, 6)) for _ in range(4))
-        A0, B0 = np.zeros((6, 6)), np.zeros((6, 3))
-        args = (ctrl.arms[k].kernel_params, ctrl.pv[k], x, ctrl.Rhat[k], 0.5, dominant, 1e-6)
-        Av, Bv = np.zeros((6, 6)), np.zeros((6, 3))
-        _bounds_oracle(*args, H, M, w.A0, w.B0, Av, Bv, w.D, w.Dinv, w.C, w.dD, w.E)
-        DC.uncertainty_bounds(*args, H2, M2, A0, B0, w.D, w.Dinv, w.C, w.dD, w.E, W)
-        np.testing.assert_array_equal(H2.view(np.int64), H.view(np.int64))  # every bit
-        np.testing.assert_array_equal(M2.view(np.int64), M.view(np.int64))
-        np.testing.assert_array_equal(A0, w.A0)
-        np.testing.assert_array_equal(B0, w.B0)
+        p0 = ctrl.arms[k].kernel_params
+        H, M = _same_bounds(p0, ctrl.pv[k], x, ctrl.Rhat[k], 0.5, dominant)
+        if trial < 40:
+            assert np.isfinite(H).all() and np.isfinite(M).all()
+    # the vertex record's blocks: no vertex, one, a block and one more, rows in another order
+    arm = ctrl.arms[0]
+    x = rng.normal(size=6)
+    pv = ctrl.pv[0]
+    for rows in (pv[:0], pv[:1], pv[:3], pv[:16], pv[:17], pv[::-1], pv[rng.permutation(63)]):
+        _same_bounds(arm.kernel_params, rows, x, ctrl.Rhat[0], 0.5, True)
+    # one vertex's entries NaN, one vertex +-inf: passed over / kept as the scalar loop does
+    nan_row = pv.copy()
+    nan_row[5, :12] = np.nan
+    _same_bounds(arm.kernel_params, nan_row, x, ctrl.Rhat[0], 0.5, False)
+    H, _ = _same_bounds(arm.kernel_params, np.vstack([pv, np.full((1, pv.shape[1]), np.nan)]),
+                        x, ctrl.Rhat[0], 0.5, True)  # fmt: skip
+    np.testing.assert_array_equal(H, _same_bounds(arm.kernel_params, pv, x, ctrl.Rhat[0], 0.5,
+                                                  True)[0])  # fmt: skip
+
+
+def test_a_singular_vertex_raises_and_writes_no_bounds():
+    """A vertex whose mass matrix is singular (here: massless, inertia-free) is an error."""
+    prep = load_scenario("paper-b-cooperative").prepare()
+    ctrl = prep.controller
+    pv = ctrl.pv[1].copy()
+    pv[40, 3:12] = 0.0  # masses, COM distances and inertias of one vertex: D == 0
+    w = _BoundsWork()
+    H = np.full((6, 6), 7.0)
+    M = np.full((6, 6), 7.0)
+    w.E[:] = 7.0
+    x = np.r_[0.1, 0.4, -0.3, 0.2, 0.0, -0.1]
+    with pytest.raises(ZeroDivisionError, match="singular mass matrix at a vertex"):
+        DC.uncertainty_bounds(ctrl.arms[1].kernel_params, vertex_record(pv), x, ctrl.Rhat[1], 0.5,
+                              True, 1e-6, H, M, w.A0, w.B0, w.D, w.Dinv, w.C, w.dD, w.E,
+                              w.W)  # fmt: skip
+    assert (H == 7.0).all() and (M == 7.0).all() and (w.E == 7.0).all()
+    with pytest.raises(ZeroDivisionError, match="singular"):  # the user's wrapper too
+        uncertainty_bounds(ctrl.arms[1], x, ctrl.Rhat[1], 0.5, pv=pv)
+
+
+def test_vertex_record_layout():
+    """Parameter ``i`` of vertex ``v``: block ``v // V_LANES``, row ``i``, lane ``v % V_LANES``."""
+    prep = load_scenario("paper-b-cooperative").prepare()
+    pv = prep.controller.pv[0]
+    rec = vertex_record(pv)
+    L, R = DC.V_LANES, DC.V_ROWS
+    blocks = rec.reshape(-1, R, L)
+    assert blocks.shape[0] == -(-pv.shape[0] // L)
+    for v in (0, 1, 15, 16, 62):
+        np.testing.assert_array_equal(blocks[v // L, :, v % L], pv[v, :R])
+    np.testing.assert_array_equal(blocks[-1, :, 15], pv[-1, :R])  # filled with the last vertex
+    assert vertex_record(pv[:0]).size == 0
+    with pytest.raises(ConfigError, match="pv"):
+        vertex_record(pv[:, :10])
 
 
 def test_a_plant_monitor_without_kernel_is_not_silently_dropped():

@@ -72,25 +72,6 @@ def _tmat3(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _absmax_row(c, x, o, s):  # pragma: no cover - compiled
-    """Entries ``o..o+2`` of the running maximum ``max(c, |x| s)``."""
-    y0 = abs(x[o]) * s
-    y1 = abs(x[o + 1]) * s
-    y2 = abs(x[o + 2]) * s
-    return (
-        y0 if y0 > c[o] else c[o],
-        y1 if y1 > c[o + 1] else c[o + 1],
-        y2 if y2 > c[o + 2] else c[o + 2],
-    )
-
-
-@njit(cache=True, inline="always")
-def _absmax(c, x, s):  # pragma: no cover - compiled
-    """The running entrywise maximum ``max(c, |x| s)`` (a NaN entry of ``x`` is passed over)."""
-    return _absmax_row(c, x, 0, s) + _absmax_row(c, x, 3, s) + _absmax_row(c, x, 6, s)
-
-
-@njit(cache=True, inline="always")
 def _block3(a, r, c):  # pragma: no cover - compiled
     """The 3x3 block of array ``a`` at row ``r``, column ``c`` as a tuple."""
     return (
@@ -100,57 +81,109 @@ def _block3(a, r, c):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
+#: Vertices per block of the vertex record (see the module docstring).
+V_LANES = 16
+#: Parameters per vertex in the record: ``p[0:V_ROWS]`` of the packed vector, all that
+#: ``D(q)``, ``C(q, qd)`` and ``diag(bv)`` read.
+V_ROWS = BV1 + 3
+#: Size of the workspace ``W``: per lane the running maxima of the 9 entries of ``N_H``
+#: and of ``N_M`` and a singular-vertex flag.
+N_LANE_WORK = 19 * V_LANES
+
+
+@njit(cache=True, inline="always")
+def _vertex(P, o):  # pragma: no cover - compiled
+    """Parameters ``p[0:V_ROWS]`` of the vertex whose first entry is ``P[o]`` (a tuple)."""
+    L = V_LANES
+    return (
+        P[o], P[o + L], P[o + 2 * L], P[o + 3 * L], P[o + 4 * L], P[o + 5 * L],
+        P[o + 6 * L], P[o + 7 * L], P[o + 8 * L], P[o + 9 * L], P[o + 10 * L], P[o + 11 * L],
+        P[o + 12 * L], P[o + 13 * L], P[o + 14 * L], P[o + 15 * L], P[o + 16 * L],
+        P[o + 17 * L],
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # pragma: no cover
+    """Per lane of the vertex record ``P``: running maxima of ``|N_H(v)|``, ``|N_M(v)|``.
+
+    ``W[e * V_LANES + l]`` (``e < 9``) gets the largest ``|(G' Rhat G)_e|`` over the
+    vertices in lane ``l`` of every block, ``W[(9 + e) * V_LANES + l]`` that of
+    ``|(dA' dA)_e| ia2``, ``W[18 * V_LANES + l]`` 1.0 if one of them has a singular
+    mass matrix (else 0.0).  ``w`` are the joint rates, ``c``/``s`` the joint
+    cosines and sines, ``Z = D0``, ``R = Rhat`` and ``A`` the nominal velocity block
+    as row-major 9-tuples.  A NaN entry is passed over (``y if y > c else c``).
+
+    The inner loop runs over the lanes with no branch and no exception, so the
+    compiler evaluates several vertices in one vector instruction; ``error_model=
+    "numpy"`` removes the division's zero check, which :func:`K.inv3_terms
+    <cooplift.plants._arm_kernels.inv3_terms>` has already guarded.
+    """
+    L = V_LANES
+    for i in range(N_LANE_WORK):
+        W[i] = 0.0
+    for b in range(P.shape[0] // (V_ROWS * L)):
+        for l in range(L):
+            p = _vertex(P, b * V_ROWS * L + l)
+            # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
+            # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
+            d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
+            r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+            h = K.mass_matrix_partial_terms(p, s2, s3, s23)
+            c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
+            Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
+                  c[8] + p[BV1 + 2])  # fmt: skip
+            Q = _mat3(r[1:], Cb)
+            V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
+                 -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
+            G = _mat3(Z, V)
+            NH = _tmat3(G, _mat3(R, G))
+            NM = _tmat3(V, V)
+            for e in range(9):
+                y = abs(NH[e])
+                m = W[e * L + l]
+                W[e * L + l] = y if y > m else m
+                y = abs(NM[e]) * ia2
+                m = W[(9 + e) * L + l]
+                W[(9 + e) * L + l] = y if y > m else m
+            W[18 * L + l] = 1.0 if r[0] == 0.0 else W[18 * L + l]
+
+
 @njit(cache=True)
-def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
+def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
                        W):  # fmt: skip  # pragma: no cover - compiled
     """``H``, ``M`` (6x6) at arm state ``x``; ``A0``, ``B0`` get the nominal SDC.
 
-    ``p0`` nominal packed arm parameters, ``pv`` the vertex parameter vectors
-    (:func:`~cooplift.controllers.robust_sdre.vertex_parameters`), ``Rhat``
-    (3x3), ``alpha``, ``dominant`` (row-sum bound) and ``eps`` as in
-    :func:`~cooplift.controllers.robust_sdre.uncertainty_bounds`; ``D``,
-    ``Dinv``, ``C``, ``dD``, ``E`` (2x3x3) are workspaces, ``W`` is unused.
-    ``D`` holds ``D(q)`` of the nominal arm on return.
+    ``p0`` nominal packed arm parameters, ``P`` the vertex record
+    (:func:`~cooplift.controllers.robust_sdre.vertex_record` of the vertex
+    parameters), ``Rhat`` (3x3), ``alpha``, ``dominant`` (row-sum bound) and
+    ``eps`` as in :func:`~cooplift.controllers.robust_sdre.uncertainty_bounds`;
+    ``D``, ``Dinv``, ``C``, ``dD``, ``E`` (2x3x3) and ``W`` (:data:`N_LANE_WORK`)
+    are workspaces.  ``D`` holds ``D(q)`` of the nominal arm on return.  Raises
+    ``ZeroDivisionError`` when the mass matrix of a vertex is singular (``H``,
+    ``M`` and ``E`` are then not written).
     """
     K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
-    # loop invariants: D0 = D(q) of the nominal arm, Rhat, the nominal velocity block,
-    # the joint trigonometry
-    Z = _block3(D, 0, 0)
-    R = _block3(Rhat, 0, 0)
-    A = _block3(A0, 3, 3)
-    eh = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    em = eh
     ia2 = 1.0 / (alpha * alpha)
-    c2 = math.cos(x[1])
-    c3 = math.cos(x[2])
-    c23 = math.cos(x[1] + x[2])
-    s2 = math.sin(x[1])
-    s3 = math.sin(x[2])
-    s23 = math.sin(x[1] + x[2])
-    for v in range(pv.shape[0]):
-        p = pv[v]
-        # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
-        # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
-        d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
-        r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
-        if r[0] == 0.0:
+    vertex_maxima(P, x[3], x[4], x[5], math.cos(x[1]), math.cos(x[2]), math.cos(x[1] + x[2]),
+                  math.sin(x[1]), math.sin(x[2]), math.sin(x[1] + x[2]), _block3(D, 0, 0),
+                  _block3(Rhat, 0, 0), _block3(A0, 3, 3), ia2, W)  # fmt: skip
+    L = V_LANES
+    for l in range(L):
+        if W[18 * L + l] != 0.0:
             raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
-        h = K.mass_matrix_partial_terms(p, s2, s3, s23)
-        c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], x[3], x[4], x[5])
-        Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
-              c[8] + p[BV1 + 2])  # fmt: skip
-        Q = _mat3(r[1:], Cb)
-        V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
-             -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
-        G = _mat3(Z, V)
-        eh = _absmax(eh, _tmat3(G, _mat3(R, G)), 1.0)
-        em = _absmax(em, _tmat3(V, V), ia2)
     EH = E[0]
     EM = E[1]
-    for i in range(3):
-        for j in range(3):
-            EH[i, j] = eh[3 * i + j]
-            EM[i, j] = em[3 * i + j]
+    for e in range(9):
+        mh = 0.0
+        mm = 0.0
+        for l in range(L):
+            y = W[e * L + l]
+            mh = y if y > mh else mh
+            y = W[(9 + e) * L + l]
+            mm = y if y > mm else mm
+        EH[e // 3, e % 3] = mh
+        EM[e // 3, e % 3] = mm
     for i in range(6):
         for j in range(6):
             H[i, j] = 0.0

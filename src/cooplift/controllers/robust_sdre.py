@@ -65,6 +65,7 @@ __all__ = [
     "RobustSDRE",
     "uncertainty_bounds",
     "vertex_parameters",
+    "vertex_record",
 ]
 
 Policy = Literal["independent", "overall"]
@@ -102,6 +103,29 @@ def vertex_parameters(
     return out
 
 
+def vertex_record(pv: np.ndarray) -> np.ndarray:
+    """The vertex parameters ``pv`` laid out for the bounds kernel (a flat float array).
+
+    Blocks of :data:`~cooplift.controllers._robust_kernels.V_LANES` vertices; in
+    each block row ``i`` holds parameter ``i`` (``i <`` ``V_ROWS``) of the block's
+    vertices side by side, so that the kernel reads one parameter of consecutive
+    vertices from consecutive addresses.  The last block is filled up with copies
+    of the last vertex (a repeated vertex leaves the element-wise maxima as they
+    are).  ``pv``: the ``(n_vertices, N_PARAMS)`` rows of :func:`vertex_parameters`.
+    """
+    pv = np.asarray(pv, float)
+    if pv.ndim != 2 or pv.shape[1] != K.N_PARAMS:
+        raise ConfigError("pv", f"an (n_vertices, {K.N_PARAMS}) array of packed parameters",
+                          pv.shape)  # fmt: skip
+    nv, lanes, rows = pv.shape[0], RB.V_LANES, RB.V_ROWS
+    nb = -(-nv // lanes)
+    cols = np.empty((nb * lanes, rows))
+    cols[:nv] = pv[:, :rows]
+    if nv:
+        cols[nv:] = pv[-1, :rows]
+    return np.ascontiguousarray(cols.reshape(nb, lanes, rows).transpose(0, 2, 1)).ravel()
+
+
 class _BoundsWork:
     def __init__(self) -> None:
         self.A0 = np.zeros((6, 6))
@@ -111,7 +135,7 @@ class _BoundsWork:
         self.C = np.zeros((3, 3))
         self.dD = np.zeros((3, 3, 3))
         self.E = np.zeros((2, 3, 3))
-        self.W = np.zeros((5, 3, 3))
+        self.W = np.zeros(RB.N_LANE_WORK)
 
 
 def uncertainty_bounds(
@@ -154,7 +178,8 @@ def uncertainty_bounds(
     H = np.empty((6, 6))
     M = np.empty((6, 6))
     w = _BoundsWork()
-    RB.uncertainty_bounds(arm.kernel_params, pv, np.asarray(x, float), np.asarray(Rhat, float),
+    P = vertex_record(pv)
+    RB.uncertainty_bounds(arm.kernel_params, P, np.asarray(x, float), np.asarray(Rhat, float),
                           float(alpha), bound == "dominant", float(eps), H, M, w.A0, w.B0, w.D,
                           w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
     return H, M
@@ -492,6 +517,7 @@ class RobustSDRE(ArmKernelLaw):
         self.a, self.b, self.c, self.alpha = float(a), float(b), float(c), float(alpha)
         self.ab2 = self.a**2 + self.b**2
         self.pv = [vertex_parameters(arm, gamma0, vertices=vertices) for arm in self.arms]
+        self._vrec = [vertex_record(pv) for pv in self.pv]  # what the kernel reads
         self.bound = bound
         self.eps = float(eps)
         self._riccati = self.riccati = ArmRiccati(n, 6, 6, policy, n_first=3)
@@ -511,7 +537,7 @@ class RobustSDRE(ArmKernelLaw):
             Rbar[k, 0:3, 0:3] = self.Rhat[k]
             Rbar[k, 3:6, 3:6] = self.ab2 * np.eye(3)
         self._cfg = cfg
-        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self.pv),
+        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self._vrec),
                         _stack(self.Rhat), _stack(self.Rhat_inv),
                         _stack([self.c**2 * q for q in self.Qhat]), Rbar, self.riccati.cols, cfg,
                         ())  # fmt: skip
@@ -535,7 +561,7 @@ class RobustSDRE(ArmKernelLaw):
     def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
         w = self._w[k]
-        RB.uncertainty_bounds(self.arms[k].kernel_params, self.pv[k], xk, self.Rhat[k],
+        RB.uncertainty_bounds(self.arms[k].kernel_params, self._vrec[k], xk, self.Rhat[k],
                               self.alpha, self.bound == "dominant", self.eps, self._H[k],
                               self._M[k], w.A0, w.B0, w.D, w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
         return self._H[k], self._M[k]
