@@ -81,7 +81,8 @@ def _block3(a, r, c):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
-#: Vertices per block of the vertex record (see the module docstring).
+#: Vertices per block of the vertex record (see the module docstring); :func:`_lane_max`
+#: combines exactly 16 lanes.
 V_LANES = 16
 #: Parameters per vertex in the record: ``p[0:V_ROWS]`` of the packed vector, all that
 #: ``D(q)``, ``C(q, qd)`` and ``diag(bv)`` read.
@@ -101,6 +102,12 @@ def _vertex(P, o):  # pragma: no cover - compiled
         P[o + 12 * L], P[o + 13 * L], P[o + 14 * L], P[o + 15 * L], P[o + 16 * L],
         P[o + 17 * L],
     )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _larger(m, y):  # pragma: no cover - compiled
+    """``y if y > m else m``: the running maximum's step (a NaN ``y`` is passed over)."""
+    return y if y > m else m
 
 
 @njit(cache=True, error_model="numpy")
@@ -140,13 +147,21 @@ def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # 
             NH = _tmat3(G, _mat3(R, G))
             NM = _tmat3(V, V)
             for e in range(9):
-                y = abs(NH[e])
-                m = W[e * L + l]
-                W[e * L + l] = y if y > m else m
-                y = abs(NM[e]) * ia2
-                m = W[(9 + e) * L + l]
-                W[(9 + e) * L + l] = y if y > m else m
+                W[e * L + l] = _larger(W[e * L + l], abs(NH[e]))
+                W[(9 + e) * L + l] = _larger(W[(9 + e) * L + l], abs(NM[e]) * ia2)
             W[18 * L + l] = 1.0 if r[0] == 0.0 else W[18 * L + l]
+
+
+@njit(cache=True, inline="always")
+def _lane_max(W, o):  # pragma: no cover - compiled
+    """The largest of ``W[o:o + 16]``, pairwise (the lanes' maxima are never NaN)."""
+    a = (W[o], W[o + 1], W[o + 2], W[o + 3], W[o + 4], W[o + 5], W[o + 6], W[o + 7])
+    b = (W[o + 8], W[o + 9], W[o + 10], W[o + 11], W[o + 12], W[o + 13], W[o + 14], W[o + 15])
+    c = (_larger(a[0], b[0]), _larger(a[1], b[1]), _larger(a[2], b[2]), _larger(a[3], b[3]),
+         _larger(a[4], b[4]), _larger(a[5], b[5]), _larger(a[6], b[6]),
+         _larger(a[7], b[7]))  # fmt: skip
+    d = (_larger(c[0], c[4]), _larger(c[1], c[5]), _larger(c[2], c[6]), _larger(c[3], c[7]))
+    return _larger(_larger(d[0], d[2]), _larger(d[1], d[3]))
 
 
 @njit(cache=True)
@@ -169,21 +184,15 @@ def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Di
                   math.sin(x[1]), math.sin(x[2]), math.sin(x[1] + x[2]), _block3(D, 0, 0),
                   _block3(Rhat, 0, 0), _block3(A0, 3, 3), ia2, W)  # fmt: skip
     L = V_LANES
-    for l in range(L):
-        if W[18 * L + l] != 0.0:
-            raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
+    # every lane's maximum is >= 0.0 (it starts at 0.0) and never NaN, so the order in
+    # which the lanes are combined does not change a bit of the largest
+    if _lane_max(W, 18 * L) != 0.0:
+        raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
     EH = E[0]
     EM = E[1]
     for e in range(9):
-        mh = 0.0
-        mm = 0.0
-        for l in range(L):
-            y = W[e * L + l]
-            mh = y if y > mh else mh
-            y = W[(9 + e) * L + l]
-            mm = y if y > mm else mm
-        EH[e // 3, e % 3] = mh
-        EM[e // 3, e % 3] = mm
+        EH[e // 3, e % 3] = _lane_max(W, e * L)
+        EM[e // 3, e % 3] = _lane_max(W, (9 + e) * L)
     for i in range(6):
         for j in range(6):
             H[i, j] = 0.0
