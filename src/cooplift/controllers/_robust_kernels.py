@@ -4,22 +4,51 @@
 :class:`cooplift.controllers.robust_sdre.RobustSDRE` and the compiled dual-arm
 loop both call it.  It returns, bit for bit, the ``H``, ``M`` (and the nominal
 SDC ``A0``, ``B0``) of the plain composition of the arm kernels (``sdc`` at
-every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``),
-about ten times faster.  The arm laws come from the scalar term kernels of
-:mod:`cooplift.plants._arm_kernels` (``mass_matrix_terms``, ``inv3_terms``,
-``mass_matrix_partial_terms``, ``coriolis_terms``), the same ones the array
-kernels ``mass_matrix``, ``inv3``, ``mass_matrix_partials`` and
-``coriolis_matrix`` fill their outputs from, so the same floating-point
-operations run in the same order (sums start from ``0.0``, no reassociation,
-no fast-math).  What does not depend on the vertex is done once per call: the
-joint trigonometry, the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex the
-kernel forms the velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``)
-and ``Rhat (D0 dA)`` once instead of once per output entry.  The 3x3 products
-of that loop (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the leading
-``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but ``-0.0``,
-so this can change only the sign of an intermediate zero, which no later
-``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of the
-bounds removes; ``H`` and ``M`` keep every bit.
+every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``).  The
+arm laws come from the scalar term kernels of :mod:`cooplift.plants._arm_kernels`
+(``mass_matrix_terms``, ``inv3_terms``, ``mass_matrix_partial_terms``,
+``coriolis_terms``), the same ones the array kernels ``mass_matrix``, ``inv3``,
+``mass_matrix_partials`` and ``coriolis_matrix`` fill their outputs from, so the
+same floating-point operations run in the same order (no reassociation, no
+fast-math, no contraction into fused multiply-adds).
+
+What a call computes, in this order:
+
+1. ``K.sdc`` of the nominal arm: ``A0``, ``B0``, ``D0 = D(q)`` (in ``D``).
+2. The joint trigonometry ``cos q2, cos q3, cos(q2 + q3)`` and the sines, once.
+3. :func:`vertex_maxima`, for every vertex ``v`` of the vertex record: ``D(q, v)``,
+   its determinant and inverse, the partials ``dD/dq``, ``C(q, qd, v)``; the
+   velocity block of ``A(x, v)`` minus ``A0``'s, ``dA = -(D^-1 (C + diag(bv))) -
+   A0_vv`` (``K.sdc`` forms ``-(D^-1 (C + diag(bv)))`` the same way); ``G = D0 dA``;
+   ``N_H = G' (Rhat G)`` and ``N_M = dA' dA``.  Each of the 16 lanes keeps the
+   running maxima ``m = y if y > m else m`` from ``0.0`` of ``y = |N_H|`` and
+   ``y = |N_M| / alpha^2`` entry by entry over the vertices that fall in it (a
+   NaN entry is passed over, as in a scalar loop), and whether one of them had a
+   singular mass matrix.
+4. ``ZeroDivisionError`` if some vertex's determinant is exactly zero; then
+   ``E_H``, ``E_M`` are the largest of the 16 lane maxima.  Every lane maximum is
+   ``>= 0.0`` and never NaN, so the order in which vertices and lanes are combined
+   changes no bit: ``E`` is the element-wise maximum over the vertices.  The
+   record's padding (copies of the last vertex) changes nothing either.
+5. ``H = eps I`` plus, in the velocity block, ``diag`` of ``E_H``'s row sums
+   (``dominant``) or ``E_H`` itself; likewise ``M`` from ``E_M``.
+
+The 3x3 products of step 3 (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the
+leading ``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but
+``-0.0``, so this can change only the sign of an intermediate zero, which no
+later ``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of
+the bounds removes; ``H`` and ``M`` keep every bit.
+
+Vectorised across vertices.  :func:`~cooplift.controllers.robust_sdre.vertex_record`
+lays the vertex parameters out in blocks of :data:`V_LANES` vertices, one row per
+parameter, so one parameter of consecutive vertices sits at consecutive
+addresses.  The loop over a block's lanes has a constant trip count of 16 (LLVM
+does not vectorise a shorter loop that needs a run-time aliasing check), no
+branch and no exception: the singular check is a flag read after the loop, and
+``error_model="numpy"`` drops numba's zero check of ``1.0 / det``, which
+``inv3_terms`` only evaluates for ``det != 0``.  LLVM then evaluates several
+vertices per instruction (packed ``vmulpd``/``vaddpd``/``vdivpd`` on x86-64 with
+AVX); a packed IEEE operation rounds every lane as the scalar one does.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
