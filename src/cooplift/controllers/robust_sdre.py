@@ -165,7 +165,8 @@ def uncertainty_bounds(
     gamma0
         Relative bounds of (l1, l2, l3, m1, m2, m3); or give ``pv`` directly.
     pv
-        Vertex parameter vectors (:func:`vertex_parameters`).
+        Vertex parameter vectors (:func:`vertex_parameters`), laid out for the
+        kernel by :func:`vertex_record` at each call.
     bound
         ``"dominant"`` or ``"elementwise"`` (see the module docstring).
     eps
