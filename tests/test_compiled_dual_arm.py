@@ -352,7 +352,10 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     arm = ctrl.arms[0]
     x = rng.normal(size=6)
     pv = ctrl.pv[0]
-    for rows in (pv[:0], pv[:1], pv[:3], pv[:16], pv[:17], pv[::-1], pv[rng.permutation(63)]):
+    # (a last block of at most V_SHORT_TAIL vertices is evaluated vertex by vertex)
+    for n in (0, 1, 3, 4, 5, 16, 17, 20, 21, 32, 36, 37):
+        _same_bounds(arm.kernel_params, pv[:n], x, ctrl.Rhat[0], 0.5, True)
+    for rows in (pv[::-1], pv[rng.permutation(63)]):
         _same_bounds(arm.kernel_params, rows, x, ctrl.Rhat[0], 0.5, True)
     # one vertex's entries NaN, one vertex +-inf: passed over / kept as the scalar loop does
     nan_row = pv.copy()
@@ -390,12 +393,13 @@ def test_vertex_record_layout():
     pv = prep.controller.pv[0]
     rec = vertex_record(pv)
     L, R = DC.V_LANES, DC.V_ROWS
-    blocks = rec.reshape(-1, R, L)
+    assert rec[0] == pv.shape[0]
+    blocks = rec[L:].reshape(-1, R, L)
     assert blocks.shape[0] == -(-pv.shape[0] // L)
     for v in (0, 1, 15, 16, 62):
         np.testing.assert_array_equal(blocks[v // L, :, v % L], pv[v, :R])
     np.testing.assert_array_equal(blocks[-1, :, 15], pv[-1, :R])  # filled with the last vertex
-    assert vertex_record(pv[:0]).size == 0
+    np.testing.assert_array_equal(vertex_record(pv[:0]), np.zeros(L))
     with pytest.raises(ConfigError, match="pv"):
         vertex_record(pv[:, :10])
 

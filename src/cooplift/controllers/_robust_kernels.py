@@ -116,6 +116,8 @@ V_LANES = 16
 #: Parameters per vertex in the record: ``p[0:V_ROWS]`` of the packed vector, all that
 #: ``D(q)``, ``C(q, qd)`` and ``diag(bv)`` read.
 V_ROWS = BV1 + 3
+#: A last block with at most this many vertices is evaluated vertex by vertex.
+V_SHORT_TAIL = 4
 #: Size of the workspace ``W``: per lane the running maxima of the 9 entries of ``N_H``
 #: and of ``N_M`` and a singular-vertex flag.
 N_LANE_WORK = 19 * V_LANES
@@ -139,6 +141,33 @@ def _larger(m, y):  # pragma: no cover - compiled
     return y if y > m else m
 
 
+@njit(cache=True, inline="always")
+def _vertex_step(
+    P, o, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W
+):  # pragma: no cover
+    """Lane ``l`` of ``W`` takes the vertex whose first parameter is ``P[o]`` (see below)."""
+    L = V_LANES
+    p = _vertex(P, o)
+    # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
+    # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
+    d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
+    r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+    h = K.mass_matrix_partial_terms(p, s2, s3, s23)
+    c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
+    Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
+          c[8] + p[BV1 + 2])  # fmt: skip
+    Q = _mat3(r[1:], Cb)
+    V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
+         -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
+    G = _mat3(Z, V)
+    NH = _tmat3(G, _mat3(R, G))
+    NM = _tmat3(V, V)
+    for e in range(9):
+        W[e * L + l] = _larger(W[e * L + l], abs(NH[e]))
+        W[(9 + e) * L + l] = _larger(W[(9 + e) * L + l], abs(NM[e]) * ia2)
+    W[18 * L + l] = 1.0 if r[0] == 0.0 else W[18 * L + l]
+
+
 @njit(cache=True, error_model="numpy")
 def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # pragma: no cover
     """Per lane of the vertex record ``P``: running maxima of ``|N_H(v)|``, ``|N_M(v)|``.
@@ -150,35 +179,29 @@ def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # 
     cosines and sines, ``Z = D0``, ``R = Rhat`` and ``A`` the nominal velocity block
     as row-major 9-tuples.  A NaN entry is passed over (``y if y > c else c``).
 
-    The inner loop runs over the lanes with no branch and no exception, so the
-    compiler evaluates several vertices in one vector instruction; ``error_model=
-    "numpy"`` removes the division's zero check, which :func:`K.inv3_terms
-    <cooplift.plants._arm_kernels.inv3_terms>` has already guarded.
+    The loop over a block's lanes has no branch and no exception, so the compiler
+    evaluates several vertices in one vector instruction; ``error_model="numpy"``
+    removes the division's zero check, which :func:`K.inv3_terms
+    <cooplift.plants._arm_kernels.inv3_terms>` has already guarded.  A last,
+    partial block of at most :data:`V_SHORT_TAIL` vertices is evaluated vertex by
+    vertex (cheaper than 16 lanes for so few); a longer one as a whole block (its
+    padding repeats the last vertex).
     """
     L = V_LANES
     for i in range(N_LANE_WORK):
         W[i] = 0.0
-    for b in range(P.shape[0] // (V_ROWS * L)):
+    nv = int(P[0])
+    full = nv // L
+    tail = nv - full * L
+    blocks = full + 1 if tail > V_SHORT_TAIL else full
+    for b in range(blocks):
         for l in range(L):
-            p = _vertex(P, b * V_ROWS * L + l)
-            # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
-            # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
-            d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
-            r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
-            h = K.mass_matrix_partial_terms(p, s2, s3, s23)
-            c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
-            Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
-                  c[8] + p[BV1 + 2])  # fmt: skip
-            Q = _mat3(r[1:], Cb)
-            V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
-                 -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
-            G = _mat3(Z, V)
-            NH = _tmat3(G, _mat3(R, G))
-            NM = _tmat3(V, V)
-            for e in range(9):
-                W[e * L + l] = _larger(W[e * L + l], abs(NH[e]))
-                W[(9 + e) * L + l] = _larger(W[(9 + e) * L + l], abs(NM[e]) * ia2)
-            W[18 * L + l] = 1.0 if r[0] == 0.0 else W[18 * L + l]
+            _vertex_step(P, L + b * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z,
+                         R, A, ia2, W)  # fmt: skip
+    if blocks == full:
+        for l in range(tail):
+            _vertex_step(P, L + full * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23,
+                         Z, R, A, ia2, W)  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -106,8 +106,9 @@ def vertex_parameters(
 def vertex_record(pv: np.ndarray) -> np.ndarray:
     """The vertex parameters ``pv`` laid out for the bounds kernel (a flat float array).
 
-    Blocks of :data:`~cooplift.controllers._robust_kernels.V_LANES` vertices; in
-    each block row ``i`` holds parameter ``i`` (``i <`` ``V_ROWS``) of the block's
+    ``V_LANES`` (:mod:`~cooplift.controllers._robust_kernels`) entries of header,
+    the first the number of vertices, then blocks of ``V_LANES`` vertices; in each
+    block row ``i`` holds parameter ``i`` (``i <`` ``V_ROWS``) of the block's
     vertices side by side, so that the kernel reads one parameter of consecutive
     vertices from consecutive addresses.  The last block is filled up with copies
     of the last vertex (a repeated vertex leaves the element-wise maxima as they
@@ -123,7 +124,10 @@ def vertex_record(pv: np.ndarray) -> np.ndarray:
     cols[:nv] = pv[:, :rows]
     if nv:
         cols[nv:] = pv[-1, :rows]
-    return np.ascontiguousarray(cols.reshape(nb, lanes, rows).transpose(0, 2, 1)).ravel()
+    out = np.zeros(lanes + nb * rows * lanes)
+    out[0] = nv
+    out[lanes:] = cols.reshape(nb, lanes, rows).transpose(0, 2, 1).ravel()
+    return out
 
 
 class _BoundsWork:
