@@ -40,11 +40,13 @@ later ``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of
 the bounds removes; ``H`` and ``M`` keep every bit.
 
 Vectorised across vertices.  :func:`~cooplift.controllers.robust_sdre.vertex_record`
-lays the vertex parameters out in blocks of :data:`V_LANES` vertices, one row per
-parameter, so one parameter of consecutive vertices sits at consecutive
-addresses.  The loop over a block's lanes has a constant trip count of 16 (LLVM
-does not vectorise a shorter loop that needs a run-time aliasing check), no
-branch and no exception: the singular check is a flag read after the loop, and
+lays the vertex parameters out (after a header holding their number) in blocks of
+:data:`V_LANES` vertices, one row per parameter, so one parameter of consecutive
+vertices sits at consecutive addresses; a last block of at most
+:data:`V_SHORT_TAIL` vertices is evaluated vertex by vertex by the same code.
+The loop over a block's lanes has a constant trip count of 16 (LLVM does not
+vectorise a shorter loop that needs a run-time aliasing check), no branch and
+no exception: the singular check is a flag read after the loop, and
 ``error_model="numpy"`` drops numba's zero check of ``1.0 / det``, which
 ``inv3_terms`` only evaluates for ``det != 0``.  LLVM then evaluates several
 vertices per instruction (packed ``vmulpd``/``vaddpd``/``vdivpd`` on x86-64 with
