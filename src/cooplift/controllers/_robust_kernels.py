@@ -4,22 +4,53 @@
 :class:`cooplift.controllers.robust_sdre.RobustSDRE` and the compiled dual-arm
 loop both call it.  It returns, bit for bit, the ``H``, ``M`` (and the nominal
 SDC ``A0``, ``B0``) of the plain composition of the arm kernels (``sdc`` at
-every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``),
-about ten times faster.  The arm laws come from the scalar term kernels of
-:mod:`cooplift.plants._arm_kernels` (``mass_matrix_terms``, ``inv3_terms``,
-``mass_matrix_partial_terms``, ``coriolis_terms``), the same ones the array
-kernels ``mass_matrix``, ``inv3``, ``mass_matrix_partials`` and
-``coriolis_matrix`` fill their outputs from, so the same floating-point
-operations run in the same order (sums start from ``0.0``, no reassociation,
-no fast-math).  What does not depend on the vertex is done once per call: the
-joint trigonometry, the nominal ``sdc``, ``D0`` and ``Rhat``; per vertex the
-kernel forms the velocity block of ``A(x, v)`` (``-(D^-1 (C + diag(bv)))``)
-and ``Rhat (D0 dA)`` once instead of once per output entry.  The 3x3 products
-of that loop (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the leading
-``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but ``-0.0``,
-so this can change only the sign of an intermediate zero, which no later
-``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of the
-bounds removes; ``H`` and ``M`` keep every bit.
+every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``).  The
+arm laws come from the scalar term kernels of :mod:`cooplift.plants._arm_kernels`
+(``mass_matrix_terms``, ``inv3_terms``, ``mass_matrix_partial_terms``,
+``coriolis_terms``), the same ones the array kernels ``mass_matrix``, ``inv3``,
+``mass_matrix_partials`` and ``coriolis_matrix`` fill their outputs from, so the
+same floating-point operations run in the same order (no reassociation, no
+fast-math, no contraction into fused multiply-adds).
+
+What a call computes, in this order:
+
+1. ``K.sdc`` of the nominal arm: ``A0``, ``B0``, ``D0 = D(q)`` (in ``D``).
+2. The joint trigonometry ``cos q2, cos q3, cos(q2 + q3)`` and the sines, once.
+3. :func:`vertex_maxima`, for every vertex ``v`` of the vertex record: ``D(q, v)``,
+   its determinant and inverse, the partials ``dD/dq``, ``C(q, qd, v)``; the
+   velocity block of ``A(x, v)`` minus ``A0``'s, ``dA = -(D^-1 (C + diag(bv))) -
+   A0_vv`` (``K.sdc`` forms ``-(D^-1 (C + diag(bv)))`` the same way); ``G = D0 dA``;
+   ``N_H = G' (Rhat G)`` and ``N_M = dA' dA``.  Each of the 16 lanes keeps the
+   running maxima ``m = y if y > m else m`` from ``0.0`` of ``y = |N_H|`` and
+   ``y = |N_M| / alpha^2`` entry by entry over the vertices that fall in it (a
+   NaN entry is passed over, as in a scalar loop), and whether one of them had a
+   singular mass matrix.
+4. ``ZeroDivisionError`` if some vertex's determinant is exactly zero; then
+   ``E_H``, ``E_M`` are the largest of the 16 lane maxima.  Every lane maximum is
+   ``>= 0.0`` and never NaN, so the order in which vertices and lanes are combined
+   changes no bit: ``E`` is the element-wise maximum over the vertices.  The
+   record's padding (copies of the last vertex) changes nothing either.
+5. ``H = eps I`` plus, in the velocity block, ``diag`` of ``E_H``'s row sums
+   (``dominant``) or ``E_H`` itself; likewise ``M`` from ``E_M``.
+
+The 3x3 products of step 3 (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the
+leading ``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but
+``-0.0``, so this can change only the sign of an intermediate zero, which no
+later ``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of
+the bounds removes; ``H`` and ``M`` keep every bit.
+
+Vectorised across vertices.  :func:`~cooplift.controllers.robust_sdre.vertex_record`
+lays the vertex parameters out (after a header holding their number) in blocks of
+:data:`V_LANES` vertices, one row per parameter, so one parameter of consecutive
+vertices sits at consecutive addresses; a last block of at most
+:data:`V_SHORT_TAIL` vertices is evaluated vertex by vertex by the same code.
+The loop over a block's lanes has a constant trip count of 16 (LLVM does not
+vectorise a shorter loop that needs a run-time aliasing check), no branch and
+no exception: the singular check is a flag read after the loop, and
+``error_model="numpy"`` drops numba's zero check of ``1.0 / det``, which
+``inv3_terms`` only evaluates for ``det != 0``.  LLVM then evaluates several
+vertices per instruction (packed ``vmulpd``/``vaddpd``/``vdivpd`` on x86-64 with
+AVX); a packed IEEE operation rounds every lane as the scalar one does.
 
 All functions are ``@njit(cache=True)`` and call no LAPACK.
 """
@@ -72,25 +103,6 @@ def _tmat3(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _absmax_row(c, x, o, s):  # pragma: no cover - compiled
-    """Entries ``o..o+2`` of the running maximum ``max(c, |x| s)``."""
-    y0 = abs(x[o]) * s
-    y1 = abs(x[o + 1]) * s
-    y2 = abs(x[o + 2]) * s
-    return (
-        y0 if y0 > c[o] else c[o],
-        y1 if y1 > c[o + 1] else c[o + 1],
-        y2 if y2 > c[o + 2] else c[o + 2],
-    )
-
-
-@njit(cache=True, inline="always")
-def _absmax(c, x, s):  # pragma: no cover - compiled
-    """The running entrywise maximum ``max(c, |x| s)`` (a NaN entry of ``x`` is passed over)."""
-    return _absmax_row(c, x, 0, s) + _absmax_row(c, x, 3, s) + _absmax_row(c, x, 6, s)
-
-
-@njit(cache=True, inline="always")
 def _block3(a, r, c):  # pragma: no cover - compiled
     """The 3x3 block of array ``a`` at row ``r``, column ``c`` as a tuple."""
     return (
@@ -100,57 +112,141 @@ def _block3(a, r, c):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
+#: Vertices per block of the vertex record (see the module docstring); :func:`_lane_max`
+#: combines exactly 16 lanes.
+V_LANES = 16
+#: Parameters per vertex in the record: ``p[0:V_ROWS]`` of the packed vector, all that
+#: ``D(q)``, ``C(q, qd)`` and ``diag(bv)`` read.
+V_ROWS = BV1 + 3
+#: A last block with at most this many vertices is evaluated vertex by vertex.
+V_SHORT_TAIL = 4
+#: Size of the workspace ``W``: per lane the running maxima of the 9 entries of ``N_H``
+#: and of ``N_M`` and a singular-vertex flag.
+N_LANE_WORK = 19 * V_LANES
+
+
+@njit(cache=True, inline="always")
+def _vertex(P, o):  # pragma: no cover - compiled
+    """Parameters ``p[0:V_ROWS]`` of the vertex whose first entry is ``P[o]`` (a tuple)."""
+    L = V_LANES
+    return (
+        P[o], P[o + L], P[o + 2 * L], P[o + 3 * L], P[o + 4 * L], P[o + 5 * L],
+        P[o + 6 * L], P[o + 7 * L], P[o + 8 * L], P[o + 9 * L], P[o + 10 * L], P[o + 11 * L],
+        P[o + 12 * L], P[o + 13 * L], P[o + 14 * L], P[o + 15 * L], P[o + 16 * L],
+        P[o + 17 * L],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _larger(m, y):  # pragma: no cover - compiled
+    """``y if y > m else m``: the running maximum's step (a NaN ``y`` is passed over)."""
+    return y if y > m else m
+
+
+@njit(cache=True, inline="always")
+def _vertex_step(
+    P, o, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W
+):  # pragma: no cover
+    """Lane ``l`` of ``W`` takes the vertex whose first parameter is ``P[o]`` (see below)."""
+    L = V_LANES
+    p = _vertex(P, o)
+    # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
+    # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
+    d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
+    r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+    h = K.mass_matrix_partial_terms(p, s2, s3, s23)
+    c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
+    Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
+          c[8] + p[BV1 + 2])  # fmt: skip
+    Q = _mat3(r[1:], Cb)
+    V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
+         -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
+    G = _mat3(Z, V)
+    NH = _tmat3(G, _mat3(R, G))
+    NM = _tmat3(V, V)
+    for e in range(9):
+        W[e * L + l] = _larger(W[e * L + l], abs(NH[e]))
+        W[(9 + e) * L + l] = _larger(W[(9 + e) * L + l], abs(NM[e]) * ia2)
+    W[18 * L + l] = 1.0 if r[0] == 0.0 else W[18 * L + l]
+
+
+@njit(cache=True, error_model="numpy")
+def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # pragma: no cover
+    """Per lane of the vertex record ``P``: running maxima of ``|N_H(v)|``, ``|N_M(v)|``.
+
+    ``W[e * V_LANES + l]`` (``e < 9``) gets the largest ``|(G' Rhat G)_e|`` over the
+    vertices in lane ``l`` of every block, ``W[(9 + e) * V_LANES + l]`` that of
+    ``|(dA' dA)_e| ia2``, ``W[18 * V_LANES + l]`` 1.0 if one of them has a singular
+    mass matrix (else 0.0).  ``w`` are the joint rates, ``c``/``s`` the joint
+    cosines and sines, ``Z = D0``, ``R = Rhat`` and ``A`` the nominal velocity block
+    as row-major 9-tuples.  A NaN entry is passed over (``y if y > c else c``).
+
+    The loop over a block's lanes has no branch and no exception, so the compiler
+    evaluates several vertices in one vector instruction; ``error_model="numpy"``
+    removes the division's zero check, which :func:`K.inv3_terms
+    <cooplift.plants._arm_kernels.inv3_terms>` has already guarded.  A last,
+    partial block of at most :data:`V_SHORT_TAIL` vertices is evaluated vertex by
+    vertex (cheaper than 16 lanes for so few); a longer one as a whole block (its
+    padding repeats the last vertex).
+    """
+    L = V_LANES
+    for i in range(N_LANE_WORK):
+        W[i] = 0.0
+    nv = int(P[0])
+    full = nv // L
+    tail = nv - full * L
+    blocks = full + 1 if tail > V_SHORT_TAIL else full
+    for b in range(blocks):
+        for l in range(L):
+            _vertex_step(P, L + b * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z,
+                         R, A, ia2, W)  # fmt: skip
+    if blocks == full:
+        for l in range(tail):
+            _vertex_step(P, L + full * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23,
+                         Z, R, A, ia2, W)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _lane_max(W, o):  # pragma: no cover - compiled
+    """The largest of ``W[o:o + 16]``, pairwise (the lanes' maxima are never NaN)."""
+    a = (W[o], W[o + 1], W[o + 2], W[o + 3], W[o + 4], W[o + 5], W[o + 6], W[o + 7])
+    b = (W[o + 8], W[o + 9], W[o + 10], W[o + 11], W[o + 12], W[o + 13], W[o + 14], W[o + 15])
+    c = (_larger(a[0], b[0]), _larger(a[1], b[1]), _larger(a[2], b[2]), _larger(a[3], b[3]),
+         _larger(a[4], b[4]), _larger(a[5], b[5]), _larger(a[6], b[6]),
+         _larger(a[7], b[7]))  # fmt: skip
+    d = (_larger(c[0], c[4]), _larger(c[1], c[5]), _larger(c[2], c[6]), _larger(c[3], c[7]))
+    return _larger(_larger(d[0], d[2]), _larger(d[1], d[3]))
+
+
 @njit(cache=True)
-def uncertainty_bounds(p0, pv, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
+def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
                        W):  # fmt: skip  # pragma: no cover - compiled
     """``H``, ``M`` (6x6) at arm state ``x``; ``A0``, ``B0`` get the nominal SDC.
 
-    ``p0`` nominal packed arm parameters, ``pv`` the vertex parameter vectors
-    (:func:`~cooplift.controllers.robust_sdre.vertex_parameters`), ``Rhat``
-    (3x3), ``alpha``, ``dominant`` (row-sum bound) and ``eps`` as in
-    :func:`~cooplift.controllers.robust_sdre.uncertainty_bounds`; ``D``,
-    ``Dinv``, ``C``, ``dD``, ``E`` (2x3x3) are workspaces, ``W`` is unused.
-    ``D`` holds ``D(q)`` of the nominal arm on return.
+    ``p0`` nominal packed arm parameters, ``P`` the vertex record
+    (:func:`~cooplift.controllers.robust_sdre.vertex_record` of the vertex
+    parameters), ``Rhat`` (3x3), ``alpha``, ``dominant`` (row-sum bound) and
+    ``eps`` as in :func:`~cooplift.controllers.robust_sdre.uncertainty_bounds`;
+    ``D``, ``Dinv``, ``C``, ``dD``, ``E`` (2x3x3) and ``W`` (:data:`N_LANE_WORK`)
+    are workspaces.  ``D`` holds ``D(q)`` of the nominal arm on return.  Raises
+    ``ZeroDivisionError`` when the mass matrix of a vertex is singular (``H``,
+    ``M`` and ``E`` are then not written).
     """
     K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
-    # loop invariants: D0 = D(q) of the nominal arm, Rhat, the nominal velocity block,
-    # the joint trigonometry
-    Z = _block3(D, 0, 0)
-    R = _block3(Rhat, 0, 0)
-    A = _block3(A0, 3, 3)
-    eh = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    em = eh
     ia2 = 1.0 / (alpha * alpha)
-    c2 = math.cos(x[1])
-    c3 = math.cos(x[2])
-    c23 = math.cos(x[1] + x[2])
-    s2 = math.sin(x[1])
-    s3 = math.sin(x[2])
-    s23 = math.sin(x[1] + x[2])
-    for v in range(pv.shape[0]):
-        p = pv[v]
-        # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
-        # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
-        d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
-        r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
-        if r[0] == 0.0:
-            raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
-        h = K.mass_matrix_partial_terms(p, s2, s3, s23)
-        c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], x[3], x[4], x[5])
-        Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
-              c[8] + p[BV1 + 2])  # fmt: skip
-        Q = _mat3(r[1:], Cb)
-        V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
-             -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
-        G = _mat3(Z, V)
-        eh = _absmax(eh, _tmat3(G, _mat3(R, G)), 1.0)
-        em = _absmax(em, _tmat3(V, V), ia2)
+    vertex_maxima(P, x[3], x[4], x[5], math.cos(x[1]), math.cos(x[2]), math.cos(x[1] + x[2]),
+                  math.sin(x[1]), math.sin(x[2]), math.sin(x[1] + x[2]), _block3(D, 0, 0),
+                  _block3(Rhat, 0, 0), _block3(A0, 3, 3), ia2, W)  # fmt: skip
+    L = V_LANES
+    # every lane's maximum is >= 0.0 (it starts at 0.0) and never NaN, so the order in
+    # which the lanes are combined does not change a bit of the largest
+    if _lane_max(W, 18 * L) != 0.0:
+        raise ZeroDivisionError("uncertainty_bounds: singular mass matrix at a vertex")
     EH = E[0]
     EM = E[1]
-    for i in range(3):
-        for j in range(3):
-            EH[i, j] = eh[3 * i + j]
-            EM[i, j] = em[3 * i + j]
+    for e in range(9):
+        EH[e // 3, e % 3] = _lane_max(W, e * L)
+        EM[e // 3, e % 3] = _lane_max(W, (9 + e) * L)
     for i in range(6):
         for j in range(6):
             H[i, j] = 0.0
