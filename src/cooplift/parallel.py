@@ -14,12 +14,16 @@ import contextlib
 import multiprocessing
 import os
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
 
 from cooplift.errors import ConfigError
 
-__all__ = ["default_workers", "die_with_parent", "spawn_pool", "stop_pool"]
+__all__ = ["default_workers", "die_with_parent", "run_in_slot", "spawn_pool", "stop_pool"]
+
+#: In a worker of ``spawn_pool(slots=...)``: the pool's shared array of who runs what.
+_SLOTS: Any = None
 
 
 def default_workers() -> int:
@@ -67,15 +71,37 @@ def die_with_parent(parent_pid: int, *, poll_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="cooplift-parent-watch", daemon=True).start()
 
 
-def _worker_init(parent_pid: int) -> None:
+def _worker_init(parent_pid: int, slots: Any = None) -> None:
     """Initialiser of pool workers: no Ctrl-C of their own, die with the driver."""
+    global _SLOTS
+    _SLOTS = slots
     _ignore_sigint()
     die_with_parent(parent_pid)
 
 
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def run_in_slot(slot: int, fn: Callable[[T], R], item: T) -> R:
+    """In a worker: write this process's pid into ``slots[slot]``, then return ``fn(item)``.
+
+    With the ``slots`` array of :func:`spawn_pool` the driver learns which
+    worker process had started which task, so when a worker dies it can tell
+    the task that was running on it from the tasks that were only queued or
+    ran on a worker the pool stopped afterwards.
+    """
+    if _SLOTS is not None:
+        _SLOTS[slot] = os.getpid()
+    return fn(item)
+
+
 @contextlib.contextmanager
-def spawn_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+def spawn_pool(workers: int, *, slots: Any = None) -> Iterator[ProcessPoolExecutor]:
     """A ``ProcessPoolExecutor`` with the spawn start method (no forked state).
+
+    ``slots``: a shared integer array (``multiprocessing`` ``RawArray`` of the
+    spawn context) that :func:`run_in_slot` writes in the workers.
 
     Workers ignore SIGINT and end when this process ends, even by SIGKILL
     (:func:`die_with_parent`); on exit (also on Ctrl-C or SIGTERM, which the
@@ -88,7 +114,7 @@ def spawn_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init,
-        initargs=(os.getpid(),),
+        initargs=(os.getpid(),) if slots is None else (os.getpid(), slots),
     )
     try:
         yield pool

@@ -244,10 +244,18 @@ def sweep_run(
             meta = store.meta()
             summary, rows = _print_summary(store, meta, console)
             _write_report(store, meta, rows, summary, _report_dir(db, out), console)
+        if result.aborted is not None:
+            n = len(store.done_keys())
+            error(
+                f"{result.aborted}; {n} of {len(plan.cases)} cases stored in {db}; run the "
+                "same command to resume"
+            )
+            return EXIT_CASES_FAILED
         if result.failed:
             error(
-                f"{len(result.failed)} case(s) raised and were not stored; first: "
-                f"case {result.failed[0][0]}: {result.failed[0][1]}"
+                f"{len(result.failed)} case(s) failed and were not stored (`sweep status` "
+                f"lists them; the same command retries them); first: case "
+                f"{result.failed[0][0]}: {result.failed[0][1]}"
             )
             return EXIT_CASES_FAILED
     finally:
@@ -267,10 +275,22 @@ def sweep_status(
         planned, counts = store.n_planned(), store.counts()
         done = sum(counts.values())
         last = store.con.execute("SELECT max(finished_at) FROM cases").fetchone()[0]
+        failures = store.failures()
     typer.echo(plain(f"{db}: sweep {meta.get('name', '?')!r} of {meta.get('scenario', '?')}"))
     typer.echo(f"cases: {done}/{planned} stored ({100 * done / max(planned, 1):.1f} %)")
     typer.echo(plain("statuses: " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-")))
     typer.echo(plain(f"created {meta.get('created', '?')}, last case {last or '-'}"))
+    if failures:
+        crashed = sum(f["kind"] == "crashed" for f in failures)
+        typer.echo(
+            f"failed, not stored (retried on resume): {len(failures)} case(s), {crashed} of "
+            f"them by killing their worker process, {len(failures) - crashed} by raising"
+        )
+        for f in failures[:5]:
+            runs = f"failed in {f['attempts']} run(s)"
+            typer.echo(plain(f"  case {f['idx']} ({runs}): {f['reason']}"))
+        if len(failures) > 5:
+            typer.echo(f"  ... and {len(failures) - 5} more (table `failures` of the file)")
     if done < planned:
         typer.echo("incomplete: run the same `cooplift sweep SPEC --db FILE` to resume")
     return EXIT_OK

@@ -18,19 +18,24 @@ only inside :class:`DaskExecutor`.
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
+import signal
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
 from cooplift.errors import ConfigError, CoopliftError
-from cooplift.parallel import default_workers, spawn_pool, stop_pool
+from cooplift.parallel import default_workers, run_in_slot, spawn_pool, stop_pool
 
 __all__ = [
     "DaskExecutor",
     "Executor",
     "InlineExecutor",
     "ProcessExecutor",
+    "WorkerCrashed",
     "WorkersLost",
     "default_workers",
     "make_executor",
@@ -48,7 +53,11 @@ class Executor(Protocol):
     description: str
 
     def imap_unordered(
-        self, fn: Callable[[T], R], items: Iterable[T]
+        self,
+        fn: Callable[[T], R],
+        items: Iterable[T],
+        *,
+        split: Callable[[T], list[T] | None] | None = None,
     ) -> Iterator[tuple[T, R | BaseException]]: ...
 
     def close(self) -> None: ...
@@ -59,6 +68,10 @@ class WorkersLost(CoopliftError, RuntimeError):
 
     A :class:`CoopliftError`, so that the command line prints it as one line.
     """
+
+
+class WorkerCrashed(CoopliftError, RuntimeError):
+    """An item's worker process died while running it, more often than the retry limit."""
 
 
 class _Reusable:
@@ -81,9 +94,13 @@ class InlineExecutor(_Reusable):
     description = "in-process"
 
     def imap_unordered(
-        self, fn: Callable[[T], R], items: Iterable[T]
+        self,
+        fn: Callable[[T], R],
+        items: Iterable[T],
+        *,
+        split: Callable[[T], list[T] | None] | None = None,
     ) -> Iterator[tuple[T, R | BaseException]]:
-        for item in items:
+        for item in items:  # (nothing here can kill the process running an item)
             try:
                 yield item, fn(item)
             except (KeyboardInterrupt, SystemExit):
@@ -92,35 +109,75 @@ class InlineExecutor(_Reusable):
                 yield item, err
 
 
+def _describe_exit(code: int | None) -> str:
+    """How a worker process ended, in words (``-11`` -> ``killed by SIGSEGV``)."""
+    if code is None:
+        return "ended"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+@dataclass
+class _Entry:
+    """An item of :meth:`ProcessExecutor.imap_unordered` and what happened to it so far."""
+
+    item: Any
+    crashes: int = 0  # workers that died while running it
+    reason: str = ""
+    slot: int = -1
+
+
 class ProcessExecutor(_Reusable):
     """Local worker processes (spawn start method), started once and reused.
 
-    A worker that dies (SIGKILL, the OOM killer, a crash in compiled code)
-    breaks the pool: new workers are started and the items that were in
-    flight are submitted again, each at most ``retries`` times; an item that
-    keeps killing its worker is yielded with the error.
+    A worker that dies (SIGKILL, the OOM killer, a crash in compiled code, a
+    user's component calling ``os._exit``) breaks the pool.  The driver then
+    looks up which task was *running* on the dead process (each worker notes
+    its pid in a shared slot as it starts a task, :func:`~cooplift.parallel.run_in_slot`),
+    starts new workers and submits every lost task again.  Only that task is
+    charged with the death: the tasks that were queued, or running on a worker
+    the broken pool stopped, run again free.  A charged task of several cases
+    is split into one-case tasks (``split``), so one bad case cannot take its
+    batch with it; a task whose worker died under it more than ``retries``
+    times is yielded with a :class:`WorkerCrashed` error naming how the
+    process ended, and the other items go on.  Deaths that no running task
+    explains (new workers dying as they start) end the iteration with
+    :class:`WorkersLost` after six restarts in a row.
 
     Parameters
     ----------
     workers
         Number of processes.
     retries
-        Times an item lost with a dead worker is run again.
+        Times a task is run again after its worker died while running it
+        (default 1: a case that kills its worker twice is given up).
     """
 
     def __init__(self, workers: int, *, retries: int = 1) -> None:
         if not (isinstance(workers, int) and workers >= 1):
             raise ConfigError("--workers", "an integer >= 1", workers)
+        if not (isinstance(retries, int) and retries >= 0):
+            raise ConfigError("retries", "an integer >= 0", retries)
         self.workers = workers
         self.retries = retries
         self.description = f"{workers} local processes"
         self._stack: contextlib.ExitStack | None = None
         self._pool: ProcessPoolExecutor | None = None
+        self._slots: Any = None
+        self.restarts = 0
+        """Pools started again after a worker died (over this executor's life)."""
 
     def _started(self) -> ProcessPoolExecutor:
         if self._pool is None:
+            if self._slots is None:
+                ctx = multiprocessing.get_context("spawn")
+                self._slots = ctx.RawArray("q", 2 * self.workers)
             stack = contextlib.ExitStack()
-            self._pool = stack.enter_context(spawn_pool(self.workers))
+            self._pool = stack.enter_context(spawn_pool(self.workers, slots=self._slots))
             self._stack = stack
         return self._pool
 
@@ -141,19 +198,29 @@ class ProcessExecutor(_Reusable):
             stack.close()  # (shutting down a stopped pool returns at once)
 
     def imap_unordered(
-        self, fn: Callable[[T], R], items: Iterable[T]
+        self,
+        fn: Callable[[T], R],
+        items: Iterable[T],
+        *,
+        split: Callable[[T], list[T] | None] | None = None,
     ) -> Iterator[tuple[T, R | BaseException]]:
-        it = iter(items)
-        pending: dict[Future[R], tuple[T, int]] = {}
-        again: list[tuple[T, int]] = []  # lost with a dead worker: (item, tries so far)
-        fruitless = 0  # pool restarts in a row with nothing finished in between
-        ran = False  # the current pool finished an item (a death before that is not the items')
+        """Yield ``(item, fn(item) or its exception)`` as they finish.
 
-        def take() -> tuple[T, int] | None:
+        ``split(item)``: smaller items that together do the same work (or
+        ``None``); used for an item whose worker died while running it.  The
+        yielded pairs are then the smaller items'.
+        """
+        it = iter(items)
+        cap = 2 * self.workers
+        pending: dict[Future[R], _Entry] = {}
+        again: deque[_Entry] = deque()  # lost with a dead worker, to submit first
+        fruitless = 0  # pool restarts in a row that no running task explains
+
+        def take() -> _Entry | None:
             if again:
-                return again.pop(0)
+                return again.popleft()
             try:
-                return next(it), 0
+                return _Entry(next(it))
             except StopIteration:
                 return None
 
@@ -161,47 +228,76 @@ class ProcessExecutor(_Reusable):
             while True:
                 broken = False
                 pool = self._started()
-                while len(pending) < 2 * self.workers:
+                slots = self._slots
+                while len(pending) < cap:
                     nxt = take()
                     if nxt is None:
                         break
+                    used = {e.slot for e in pending.values()}
+                    nxt.slot = next(s for s in range(cap) if s not in used)
+                    slots[nxt.slot] = 0
                     try:
-                        pending[pool.submit(fn, nxt[0])] = nxt
-                    except BrokenProcessPool:  # it broke since the last wait: not run, not tried
-                        again.insert(0, nxt)
+                        pending[pool.submit(run_in_slot, nxt.slot, fn, nxt.item)] = nxt
+                    except (BrokenProcessPool, RuntimeError):  # it broke since the last wait
+                        again.appendleft(nxt)
                         broken = True
                         break
+                procs = list((getattr(pool, "_processes", None) or {}).values())
                 if not pending and not broken:
                     break
                 if not broken:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for fut in done:
-                        item, tries = pending.pop(fut)
+                        entry = pending.pop(fut)
                         err = fut.exception()
                         if isinstance(err, BrokenProcessPool):
                             broken = True
-                            pending[fut] = (item, tries)  # handled with the others below
+                            pending[fut] = entry  # handled with the others below
                             continue
-                        fruitless, ran = 0, True
-                        yield item, (err if err is not None else fut.result())
-                if broken:  # every item in flight is lost: new workers, submit them again
-                    fruitless += 1
-                    if fruitless > 5:
-                        raise WorkersLost(
-                            "local worker processes keep dying (killed or out of memory) "
-                            "before they finish anything"
+                        fruitless = 0
+                        yield entry.item, (err if err is not None else fut.result())
+                if not broken:
+                    continue
+                # every task in flight is lost: find the one running on the dead worker
+                lost = list(pending.values())
+                pending.clear()
+                started = {e.slot: int(slots[e.slot]) for e in lost}
+                self._abort()  # (joins the old workers: their exit codes are known now)
+                self.restarts += 1
+                dead = {
+                    p.pid: p.exitcode
+                    for p in procs
+                    if p.exitcode is not None and p.exitcode != -signal.SIGTERM
+                }  # the broken pool stops the others with SIGTERM
+                charged = False
+                for entry in lost:
+                    pid = started[entry.slot]
+                    if not pid or (dead and pid not in dead):
+                        again.append(entry)  # queued, or on a worker that was only stopped
+                        continue
+                    charged = True
+                    entry.crashes += 1
+                    entry.reason = _describe_exit(dead.get(pid, -signal.SIGTERM))
+                    parts = split(entry.item) if split is not None else None
+                    if parts:
+                        again.extend(_Entry(p) for p in parts)
+                    elif entry.crashes > self.retries:
+                        times = "once" if entry.crashes == 1 else f"{entry.crashes} times"
+                        yield (
+                            entry.item,
+                            WorkerCrashed(
+                                f"its worker process died while running it, {times} "
+                                f"(last: {entry.reason}); not run again"
+                            ),
                         )
-                    lost = list(pending.values())
-                    pending.clear()
-                    self._abort()
-                    for item, tries in lost:
-                        if not ran:  # the pool died starting up: not these items' doing
-                            again.append((item, tries))
-                        elif tries < self.retries:
-                            again.append((item, tries + 1))
-                        else:
-                            yield item, BrokenProcessPool("a worker process died (retried)")
-                    ran = False
+                    else:
+                        again.append(entry)
+                fruitless = 0 if charged else fruitless + 1
+                if fruitless > 5:
+                    raise WorkersLost(
+                        "local worker processes keep dying (killed or out of memory) "
+                        f"before they run anything: {fruitless} restarts in a row"
+                    )
         except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
             self._abort()
             raise
@@ -248,6 +344,7 @@ class DaskExecutor(_Reusable):
         )
         self._stack: contextlib.ExitStack | None = None
         self._live: Any = None
+        self._cluster: Any = None  # the LocalCluster this executor started
 
     def _started(self) -> Any:
         if self._live is None:
@@ -302,40 +399,89 @@ class DaskExecutor(_Reusable):
             ) as cluster,
             Client(cluster) as client,
         ):
-            yield client
+            self._cluster = cluster
+            try:
+                yield client
+            finally:
+                self._cluster = None
 
     def imap_unordered(
-        self, fn: Callable[[T], R], items: Iterable[T]
+        self,
+        fn: Callable[[T], R],
+        items: Iterable[T],
+        *,
+        split: Callable[[T], list[T] | None] | None = None,
     ) -> Iterator[tuple[T, R | BaseException]]:
-        from distributed import as_completed
+        """Yield ``(item, fn(item) or its exception)`` as they finish.
+
+        A lost worker is the scheduler's business: it runs the worker's tasks
+        again elsewhere, and gives a task up (``KilledWorker``) once workers
+        died running it more than ``distributed.scheduler.allowed-failures``
+        times (Dask's default: 3).  A worker holds more tasks than the one it
+        runs, and the scheduler charges all of them, so a task given up is
+        split (``split``, as in :meth:`ProcessExecutor.imap_unordered`) into
+        smaller ones, so that one bad case does not take its batch with it, and
+        a task that cannot be split runs once more with nothing else in flight;
+        given up again, it is yielded with a :class:`WorkerCrashed` error.
+        """
+        from distributed import wait as dask_wait
+        from distributed.scheduler import KilledWorker
 
         it = iter(items)
         client = self._started()
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
         self.workers = n_workers
         limit = 2 * n_workers
-        pending: dict[Any, tuple[Any, T]] = {}
-        ac = as_completed()
+        pending: dict[Any, tuple[Any, T, bool]] = {}  # key -> (future, item, run alone)
+        again: deque[T] = deque()  # parts of a task given up, to submit first
+        alone: deque[T] = deque()  # given up among others: to run once more, alone
+
+        def submit(item: T, solo: bool) -> None:
+            fut = client.submit(fn, item, pure=False, retries=self.retries)
+            pending[fut.key] = (fut, item, solo)
 
         def fill() -> None:
-            while len(pending) < limit:
-                try:
-                    item = next(it)
-                except StopIteration:
+            while alone:  # a suspect runs with nothing else in flight
+                if pending:
                     return
-                fut = client.submit(fn, item, pure=False, retries=self.retries)
-                pending[fut.key] = (fut, item)
-                ac.add(fut)
+                submit(alone.popleft(), True)
+                return
+            while len(pending) < limit:
+                if again:
+                    item = again.popleft()
+                else:
+                    try:
+                        item = next(it)
+                    except StopIteration:
+                        return
+                submit(item, False)
 
         try:
             fill()
-            for fut in ac:
-                _, item = pending.pop(fut.key)
+            while pending:
+                fut = self._next_done([f for f, _, _ in pending.values()], dask_wait)
+                if fut is None:
+                    continue
+                _, item, solo = pending.pop(fut.key)
                 try:
                     result: Any = fut.result()
                 except (KeyboardInterrupt, SystemExit):
                     raise
-                except Exception as err:  # a failed or killed task
+                except KilledWorker as err:
+                    fut.release()
+                    parts = split(item) if split is not None else None
+                    if parts or not solo:
+                        # a worker holds more than the task it runs, and every task it held
+                        # is charged with its death: the one that kills runs alone to be sure
+                        (again.extend if parts else alone.append)(parts or item)
+                        fill()
+                        continue
+                    result = WorkerCrashed(
+                        "Dask workers died while running it alone, each time (KilledWorker: "
+                        "more than distributed.scheduler.allowed-failures); not run again"
+                    )
+                    result.__cause__ = err
+                except Exception as err:  # a failed task
                     result = err
                 fut.release()
                 yield item, result
@@ -345,6 +491,27 @@ class DaskExecutor(_Reusable):
                 client.cancel([f for f, _ in pending.values()])
             self.close()
             raise
+
+    def _next_done(self, futures: list[Any], dask_wait: Any) -> Any:
+        """A finished future of ``futures``, or ``None`` after a few seconds without one.
+
+        Waiting, the local cluster is kept at its size: a ``LocalCluster``
+        closes a worker whose process keeps dying as it restarts (one that
+        did not come back within ``distributed.deploy.lost-worker-timeout``),
+        and with none left the sweep would wait forever.
+        """
+        try:
+            done = dask_wait(futures, timeout=5.0, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            done = set()
+        if done:
+            return next(iter(done))
+        cluster = self._cluster
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                if len(cluster.scheduler_info.get("workers", {})) < self.n_local:
+                    cluster.scale(self.n_local)  # reopens the closed workers
+        return None
 
 
 def _require_dask() -> None:

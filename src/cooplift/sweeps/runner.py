@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from cooplift.errors import ConfigError
-from cooplift.sweeps.executors import Executor, InlineExecutor, WorkersLost
+from cooplift.sweeps.executors import Executor, InlineExecutor, WorkerCrashed, WorkersLost
 from cooplift.sweeps.spec import SweepPlan, check_cases, load_spec, plan_sweep
 from cooplift.sweeps.store import SweepStore
 from cooplift.sweeps.worker import CaseBatch, CaseFailure, SweepContext, check_batch, run_batch
@@ -42,14 +42,21 @@ class SweepRun:
     stored
         Cases run and stored now.
     failed
-        ``(case index, one-line error)`` of cases whose worker raised; they
-        are not stored, so the next run retries them.
+        ``(case index, one-line error)`` of cases that raised, or whose worker
+        process died while running them more often than the executor retries
+        (see :class:`~cooplift.sweeps.executors.ProcessExecutor`); they are
+        not stored but noted in the store's ``failures`` table, and the next
+        run retries them.
+    aborted
+        Why the run stopped before every case was tried (the workers keep
+        dying before they run anything), or ``None``.
     """
 
     total: int
     skipped: int
     stored: int = 0
     failed: list[tuple[int, str]] = field(default_factory=list)
+    aborted: str | None = None
 
     @property
     def complete(self) -> bool:
@@ -75,6 +82,13 @@ def batches(
         n = max(1, int(size()))
         yield CaseBatch(token, blob, tuple(cases[i : i + n]))
         i += n
+
+
+def _one_case_each(batch: CaseBatch) -> list[CaseBatch] | None:
+    """A batch of several cases as one-case batches (``None`` for a single case)."""
+    if len(batch.cases) < 2:
+        return None
+    return [CaseBatch(batch.token, batch.context, (c,)) for c in batch.cases]
 
 
 def _check_on(plan: SweepPlan, executor: Executor) -> None:
@@ -217,17 +231,23 @@ def run_sweep(
     if on_start is not None:
         on_start(len(todo), run.skipped)
     sizer = _Sizer(len(todo), getattr(ex, "workers", 1), batch_size)
-    seen: set[int] = set()
+    keys = {i: k for i, k, _ in todo}
     try:
-        for batch, result in ex.imap_unordered(run_batch, batches(plan, todo, sizer)):
-            seen.update(i for i, _, _ in batch.cases)
-            if isinstance(result, BaseException):  # the whole task failed (a lost worker)
-                msg = f"{type(result).__name__}: {result}".splitlines()[0]
+        results = ex.imap_unordered(run_batch, batches(plan, todo, sizer), split=_one_case_each)
+        for batch, result in results:
+            crashed = isinstance(result, WorkerCrashed)
+            if isinstance(result, BaseException):  # the whole task failed
+                msg = str(result) if crashed else f"{type(result).__name__}: {result}"
+                msg = msg.splitlines()[0]
                 result = [CaseFailure(i, msg) for i, _, _ in batch.cases]
             rows = [r for r in result if isinstance(r, dict)]
             sizer.record(rows)
-            store.insert_many(rows)  # existing keys (another run stored them) are kept
-            run.stored += len(rows)
+            run.stored += store.insert_many(rows)  # a key already stored is kept, not counted
+            failures = [r for r in result if isinstance(r, CaseFailure)]
+            store.record_failures(
+                [(keys[f.index], f.index, "crashed" if crashed else "raised", f.message)
+                 for f in failures]
+            )  # fmt: skip
             for r in result:
                 if isinstance(r, CaseFailure):
                     run.failed.append((r.index, r.message))
@@ -236,8 +256,8 @@ def run_sweep(
                         on_case(None, r.message)
                     else:
                         on_case(r, None)
-    except WorkersLost as err:  # every case not finished counts as failed (not stored)
-        run.failed.extend((i, str(err)) for i, _, _ in todo if i not in seen)
+    except WorkersLost as err:  # the finished cases are stored; a resume runs the others
+        run.aborted = str(err)
     finally:
         ex.close()
     return run

@@ -9,6 +9,12 @@ Layout (schema version :data:`SCHEMA_VERSION`, also in ``PRAGMA user_version``;
                                                every planned case, written once
     cases(case_key TEXT PRIMARY KEY, idx, <metric columns>, params, metrics,
           wall_s, worker, finished_at)         one row per finished case
+    failures(case_key TEXT PRIMARY KEY, idx, kind, reason, attempts, last_at)
+                                               cases that failed and are not stored
+                                               (``raised``: the case raised; ``crashed``:
+                                               its worker process died running it); the
+                                               next run retries them, a stored row
+                                               clears its failure
     results (VIEW)                             cases + one column per axis
 
 Rows of ``cases`` are written as their cases finish, a batch of finished
@@ -92,6 +98,7 @@ class SweepStore:
         self.path = path
         self.con = con
         self.readonly = readonly
+        self._clears_failures = False  # set where the failures table is known to exist
 
     # ------------------------------------------------------------ opening
     @classmethod
@@ -153,6 +160,9 @@ class SweepStore:
                         f"gives {str(meta['plan_hash'])[:12]}...); use another --db file"
                     )
                 store._set_wal()
+                with store._guard("adding the failures table"):
+                    store.con.execute(_FAILURES_TABLE)  # (a store written before it existed)
+            store._clears_failures = True
         except BaseException:
             store.close()
             raise
@@ -262,6 +272,7 @@ class SweepStore:
                 f"{_quote(a if a not in taken else 'axis:' + a)}"
                 for a in axes
             )
+            self.con.execute(_FAILURES_TABLE)
             self.con.execute(f"CREATE VIEW results AS SELECT *{extra} FROM cases ORDER BY idx")
             rows = {
                 "format": FORMAT,
@@ -445,6 +456,21 @@ class SweepStore:
         with self._guard("reading cases"):
             return [dict(r) for r in self.con.execute("SELECT * FROM results")]
 
+    def failures(self) -> list[dict[str, Any]]:
+        """Cases that failed and are not stored (``idx, case_key, kind, reason, attempts,
+        last_at``), by case index; empty for a store written before failures were kept."""
+        with self._guard("reading failures"):
+            have = self.con.execute(
+                "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'failures'"
+            ).fetchone()[0]
+            if not have:
+                return []
+            q = (
+                "SELECT idx, case_key, kind, reason, attempts, last_at FROM failures "
+                "WHERE case_key NOT IN (SELECT case_key FROM cases) ORDER BY idx"
+            )
+            return [dict(r) for r in self.con.execute(q)]
+
     def counts(self) -> dict[str, int]:
         """Stored cases per status."""
         with self._guard("reading cases"):
@@ -480,6 +506,34 @@ class SweepStore:
             n += self._insert([row])
         return n
 
+    def record_failures(self, failures: Sequence[tuple[str, int, str, str]]) -> None:
+        """Note ``(case_key, idx, kind, reason)`` of cases that failed (one transaction).
+
+        ``kind`` is ``"raised"`` or ``"crashed"``; a case that failed before
+        counts one more attempt.  Nothing goes into ``cases``: the next run
+        retries these cases.
+        """
+        if self.readonly:
+            raise StoreError(f"{self.path}: opened read-only")
+        if not failures:
+            return
+        now = _now()
+        sql = (
+            "INSERT INTO failures (case_key, idx, kind, reason, attempts, last_at) "
+            "VALUES (?, ?, ?, ?, 1, ?) ON CONFLICT(case_key) DO UPDATE SET "
+            "kind = excluded.kind, reason = excluded.reason, attempts = attempts + 1, "
+            "last_at = excluded.last_at"
+        )
+        with self._guard("recording failed cases"):
+            self.con.execute("BEGIN IMMEDIATE")
+            try:
+                self.con.executemany(sql, [(k, i, kind, r, now) for k, i, kind, r in failures])
+                self.con.execute("COMMIT")
+            except BaseException:
+                if self.con.in_transaction:
+                    self.con.execute("ROLLBACK")
+                raise
+
     def _insert(self, rows: Sequence[Mapping[str, Any]]) -> int:
         cols = [*self._COLS, "finished_at"]
         now = _now()
@@ -493,6 +547,10 @@ class SweepStore:
             self.con.execute("BEGIN IMMEDIATE")
             try:
                 self.con.executemany(sql, values)
+                if self._clears_failures:
+                    self.con.executemany(
+                        "DELETE FROM failures WHERE case_key = ?", [(v[0],) for v in values]
+                    )
                 self.con.execute("COMMIT")
             except BaseException:
                 # a Ctrl-C may land after COMMIT: roll back only an open transaction, so
@@ -501,6 +559,16 @@ class SweepStore:
                     self.con.execute("ROLLBACK")
                 raise
         return self.con.total_changes - before
+
+
+_FAILURES_TABLE = """CREATE TABLE IF NOT EXISTS failures (
+  case_key TEXT PRIMARY KEY REFERENCES plan(case_key),
+  idx INTEGER NOT NULL,
+  kind TEXT NOT NULL,
+  reason TEXT NOT NULL,
+  attempts INTEGER NOT NULL,
+  last_at TEXT NOT NULL
+)"""
 
 
 def _short(v: object, limit: int = 80) -> str:
