@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import sys
 import tempfile
 import threading
 import time
@@ -39,6 +40,9 @@ from typing import Any
 from _common import Row
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the /proc helpers shared with the tests
+from proctree import rss_kb, spawn_workers  # noqa: E402
+
 EXAMPLE = ROOT / "examples" / "sweeps" / "paper-b-robustness.toml"
 VOLATILE = {"wall_s", "worker", "finished_at"}
 
@@ -72,28 +76,6 @@ seeds = {seeds}
 """
 
 
-def _rss_kb(pid: int) -> int | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except (OSError, ValueError):
-        return None
-    return None
-
-
-def _children(pid: int) -> set[int]:
-    out: set[int] = set()
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.add(int(d.name))
-            except (OSError, ValueError, IndexError):
-                continue
-    return out
-
-
 class _Sampler(threading.Thread):
     """Samples the resident memory of this process's worker processes (spawned children)."""
 
@@ -104,22 +86,13 @@ class _Sampler(threading.Thread):
         self.samples: dict[int, list[tuple[int, int]]] = {}  # pid -> (cases done, RSS kB)
         self.stop = threading.Event()
 
-    def _workers(self) -> set[int]:
-        me = os.getpid()
-        out = set()
-        for p in _children(me):
-            try:
-                cmd = Path(f"/proc/{p}/cmdline").read_bytes()
-            except OSError:
-                continue
-            if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
-                out.add(p)
-        return out
+    def _workers(self) -> list[int]:
+        return spawn_workers(os.getpid(), children_only=True)
 
     def run(self) -> None:
         while not self.stop.wait(self.period):
             for p in self._workers():
-                kb = _rss_kb(p)
+                kb = rss_kb(p)
                 if kb is not None:
                     self.samples.setdefault(p, []).append((self.progress[0], kb))
 

@@ -1,25 +1,33 @@
-"""Soak test: SIGKILL a sweep driver (or one of its workers) every few seconds until it completes.
+"""Soak: a long sweep whose worker processes (and, optionally, driver) are SIGKILLed as it runs.
 
-Runs one sweep uninterrupted (the reference), then the same sweep into a new
-file while killing its driver with SIGKILL at random intervals and starting it
-again, until a run ends by itself.  With ``--worker-kills P`` a kill hits one
-worker process instead of the driver with probability P (the driver then starts
-new workers and runs the lost batches again, so the same run goes on).  (The
-first run checks every case on its workers before it creates its store; the
-first kill comes 4-10 s after the store exists, since a kill before that only
-repeats the check.)  Then compares the two stores case by case:
-every case must be present exactly once (0 lost, 0 duplicated) with the same
-result columns (everything except ``wall_s``, ``worker`` and ``finished_at``),
-and no process of a killed driver may outlive it (its spawn workers and the
-resource tracker end with it).
+In one session, on the same machine:
 
-Usage::
+1. the reference: the sweep run undisturbed with ``cooplift sweep`` (timed);
+2. the soak: the same sweep into a new file while, every ``--kill-min``..``--kill-max``
+   seconds, one worker process is killed with SIGKILL (with probability
+   ``--driver-kills`` the driver instead: it is then started again, as a user would
+   run the same command to resume).  A kill waits until a row was stored since the
+   last one, so that it hits a sweep at work, not workers still starting (killing
+   those six times in a row is what ends a sweep with "keep dying", by design).
 
-    python bench/soak_sweep.py                      # 2,000 cases, kills every 4-10 s
-    python bench/soak_sweep.py --cases 200 --kill-min 1 --kill-max 3 --worker-kills 0.5
+Every worker's resident memory is sampled (``VmRSS`` every 0.2 s) in both runs.  The
+report: wall time and throughput of each run and their ratio, kills, the worker
+processes started, runs that ended with unstored cases, and a comparison of the two
+stores case by case: every case present exactly once (0 lost, 0 duplicated) with the
+same bytes in every result column (everything except ``wall_s``, ``worker`` and
+``finished_at``), no failure left in the ``failures`` table, and no process of a killed
+driver left behind.  A worker loss costs one pool restart (new interpreters, imports,
+cached kernels) and reruns the tasks that were in flight; nothing else.
 
-Exits 1 if any case is lost, duplicated or different, or a process was left
-behind.  Not part of ``bench/run_all.py`` (it takes minutes, not seconds).
+Usage (about 3 minutes on 2 idle cores; not part of ``make bench``)::
+
+    python bench/soak_sweep.py                          # 2,000 cases, a worker killed every 3-6 s
+    python bench/soak_sweep.py --cases 400 --kill-min 1 --kill-max 2
+    python bench/soak_sweep.py --driver-kills 0.3       # also SIGKILL the driver at times
+
+Exits 1 if any case is lost, duplicated or different, a failure is left, a run exits
+with anything but 0 (or 1 after a driver kill left cases unstored), or a process was
+left behind.
 """
 
 from __future__ import annotations
@@ -29,11 +37,17 @@ import os
 import random
 import signal
 import sqlite3
+import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the /proc helpers shared with the tests
+from proctree import alive, descendants, rss_kb, spawn_workers  # noqa: E402
 
 SPEC = """
 name = "soak"
@@ -54,75 +68,72 @@ seeds = {seeds}
 EXECUTION = {"wall_s", "worker", "finished_at"}
 
 
-def _descendants(pid: int) -> set[int]:
-    parent: dict[int, int] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if fields[0] != "Z":
-                parent[int(d.name)] = int(fields[1])
-    out: set[int] = set()
-    frontier = {pid}
-    while frontier:
-        frontier = {c for c, p in parent.items() if p in frontier} - out
-        out |= frontier
-    return out
-
-
-def _alive(pids: set[int]) -> set[int]:
-    live = set()
-    for p in pids:
-        try:
-            if Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
-                live.add(p)
-        except OSError:
-            pass
-    return live
-
-
-def _cmdline(pid: int) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
-
-
 def _sweep_cmd(spec: Path, db: Path, workers: int) -> list[str]:
     return [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
             "--workers", str(workers), "--no-report", "-q"]  # fmt: skip
 
 
-def _has_plan(db: Path) -> bool:
+def _count(db: Path, table: str) -> int:
+    """Rows of ``table`` in the store being written (0 before it exists)."""
     if not db.exists():
-        return False
+        return 0
     try:
-        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=5)
         try:
-            return con.execute("SELECT count(*) FROM plan").fetchone()[0] > 0
+            return int(con.execute(f"SELECT count(*) FROM {table}").fetchone()[0])
         finally:
             con.close()
     except sqlite3.Error:
-        return False
+        return 0
 
 
-def _rows(db: Path) -> dict[str, tuple]:
+def _has_plan(db: Path) -> bool:
+    return _count(db, "plan") > 0
+
+
+def _rows(db: Path) -> tuple[dict[str, tuple], int, int]:
+    """(case key -> result columns, rows - distinct keys, failures left)."""
     con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
     try:
         cur = con.execute("SELECT * FROM cases ORDER BY idx")
         names = [c[0] for c in cur.description]
         keep = [i for i, n in enumerate(names) if n not in EXECUTION]
-        out: dict[str, tuple] = {}
-        for r in cur:
-            out[r[0]] = tuple(r[i] for i in keep)
+        out = {r[0]: tuple(r[i] for i in keep) for r in cur}
         n, distinct = con.execute("SELECT count(*), count(DISTINCT case_key) FROM cases").fetchone()
-        if n != distinct:
-            raise SystemExit(f"duplicated rows: {n - distinct}")
-        return out
+        failed = con.execute(
+            "SELECT count(*) FROM failures WHERE case_key NOT IN (SELECT case_key FROM cases)"
+        ).fetchone()[0]
+        return out, n - distinct, failed
     finally:
         con.close()
+
+
+class _Memory(threading.Thread):
+    """Peak resident memory of every worker process of a driver [kB], sampled every 0.2 s."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.driver: int | None = None
+        self.peak: dict[int, int] = {}
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.wait(0.2):
+            if self.driver is None:
+                continue
+            for p in spawn_workers(self.driver):
+                kb = rss_kb(p)
+                if kb is not None:
+                    self.peak[p] = max(kb, self.peak.get(p, 0))
+
+    def summary(self) -> str:
+        mb = sorted(v / 1024 for v in self.peak.values())
+        if not mb:
+            return "no worker sampled"
+        return (
+            f"{len(mb)} workers, peak VmRSS median {statistics.median(mb):.0f} MB, "
+            f"max {mb[-1]:.0f} MB"
+        )
 
 
 def main() -> int:
@@ -130,12 +141,13 @@ def main() -> int:
     ap.add_argument("--cases", type=int, default=2000, help="cases (masses x seeds)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--t-final", type=float, default=1.0, help="sim.t_final of each case [s]")
-    ap.add_argument("--kill-min", type=float, default=4.0, help="shortest life of a driver [s]")
-    ap.add_argument("--kill-max", type=float, default=10.0, help="longest life of a driver [s]")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the kill times")
+    ap.add_argument("--kill-min", type=float, default=3.0, help="shortest time between kills [s]")
+    ap.add_argument("--kill-max", type=float, default=6.0, help="longest time between kills [s]")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the kill times and targets")
     ap.add_argument(
-        "--worker-kills", type=float, default=0.0, help="probability that a kill hits a worker"
-    )
+        "--driver-kills", type=float, default=0.0,
+        help="probability that a kill hits the driver instead of a worker",
+    )  # fmt: skip
     ap.add_argument("--dir", type=Path, default=None, help="work directory (default: a temp dir)")
     args = ap.parse_args()
 
@@ -146,26 +158,43 @@ def main() -> int:
     spec = root / "soak.toml"
     spec.write_text(SPEC.format(t_final=args.t_final, masses=masses, seeds=seeds))
     n = masses * seeds
-    print(f"soak: {n} cases, {args.workers} workers, kills every {args.kill_min}-"
-          f"{args.kill_max} s, in {root}")  # fmt: skip
+    print(
+        f"soak: {n} cases of {args.t_final} s, {args.workers} workers, a kill every "
+        f"{args.kill_min}-{args.kill_max} s (driver with p={args.driver_kills}), in {root}"
+    )
 
     ref_db, soak_db = root / "reference.sqlite", root / "soak.sqlite"
     for p in (ref_db, soak_db):
         for suffix in ("", "-wal", "-shm"):
             Path(str(p) + suffix).unlink(missing_ok=True)
+
+    ref_mem = _Memory()
+    ref_mem.start()
     t0 = time.perf_counter()
-    subprocess.run(_sweep_cmd(spec, ref_db, args.workers), check=True)
+    proc = subprocess.Popen(_sweep_cmd(spec, ref_db, args.workers))
+    ref_mem.driver = proc.pid
+    if proc.wait() != 0:
+        print(f"soak: the reference run exited with {proc.returncode}")
+        return 1
     t_ref = time.perf_counter() - t0
-    print(f"reference: {n} cases uninterrupted in {t_ref:.1f} s")
+    ref_mem.stop.set()
+    print(
+        f"reference: {n} cases undisturbed in {t_ref:.1f} s ({n / t_ref:.1f} cases/s); "
+        f"{ref_mem.summary()}"
+    )
 
     rng = random.Random(args.seed)
-    kills = worker_kills = reruns = 0
+    kills = worker_kills = reruns = stored_at_kill = 0
     orphans: set[int] = set()
+    seen_workers: set[int] = set()
+    mem = _Memory()
+    mem.start()
     t0 = time.perf_counter()
     proc = None
     while True:
         if proc is None:
             proc = subprocess.Popen(_sweep_cmd(spec, soak_db, args.workers))
+            mem.driver = proc.pid
         if not _has_plan(soak_db):
             # the first run checks every case before it creates the store (nothing is
             # written before that); a kill in that phase only repeats it, so the clock
@@ -176,31 +205,35 @@ def main() -> int:
         try:
             code = proc.wait(timeout=life)
         except subprocess.TimeoutExpired:
-            workers = sorted(
-                p for p in _descendants(proc.pid)
-                if b"spawn_main" in _cmdline(p) and b"resource_tracker" not in _cmdline(p)
-            )  # fmt: skip
-            if workers and rng.random() < args.worker_kills:
+            stored = _count(soak_db, "cases")
+            if stored <= stored_at_kill:
+                # nothing stored since the last kill (the new workers are still starting: a
+                # few seconds on a loaded machine): a kill now would test nothing but start-up
+                continue
+            stored_at_kill = stored
+            workers = spawn_workers(proc.pid)
+            seen_workers.update(workers)
+            if workers and rng.random() >= args.driver_kills:
                 os.kill(rng.choice(workers), signal.SIGKILL)  # the same driver goes on
                 worker_kills += 1
                 continue
-            kids = _descendants(proc.pid)
+            kids = descendants(proc.pid)
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait()
             kills += 1
             deadline = time.time() + 10
-            while _alive(kids) and time.time() < deadline:
+            while alive(kids) and time.time() < deadline:
                 time.sleep(0.05)
-            left = _alive(kids)
+            left = alive(kids)
             if left:
                 orphans |= left
                 for p in left:  # do not let them disturb the next run
                     os.kill(p, signal.SIGKILL)
             proc = None
             continue
-        if code == 1 and reruns < 20:
-            # a batch lost with two killed workers is reported, not stored (exit 1): the
-            # same command resumes it, as a user would
+        if code == 1 and kills and reruns < 20:
+            # after a driver kill a resumed run may still meet a case lost twice: the same
+            # command resumes it, as a user would
             reruns += 1
             proc = None
             continue
@@ -209,18 +242,26 @@ def main() -> int:
             return 1
         break
     t_soak = time.perf_counter() - t0
+    mem.stop.set()
+    seen_workers |= set(mem.peak)
 
-    ref, got = _rows(ref_db), _rows(soak_db)
+    (ref, ref_dup, _), (got, dup, failed) = _rows(ref_db), _rows(soak_db)
     lost = len(set(ref) - set(got))
     extra = len(set(got) - set(ref))
     differ = sum(1 for k in set(ref) & set(got) if ref[k] != got[k])
     print(
-        f"soak: completed after {kills} SIGKILLs of the driver and {worker_kills} of a worker "
-        f"({reruns} runs ended with unstored cases) in {t_soak:.1f} s; {len(got)} rows; "
-        f"lost {lost}, duplicated 0, unexpected {extra}, different {differ}, "
-        f"processes left behind {len(orphans)}"
+        f"soak: {n} cases in {t_soak:.1f} s ({n / t_soak:.1f} cases/s, "
+        f"{t_ref / t_soak:.2f}x the reference's throughput) with {worker_kills} SIGKILLs of a "
+        f"worker and {kills} of the driver; {len(seen_workers)} worker processes seen; "
+        f"{reruns} runs ended with unstored cases; {mem.summary()}"
     )
-    return 0 if (lost, extra, differ, len(orphans)) == (0, 0, 0, 0) and len(got) == n else 1
+    print(
+        f"soak: {len(got)} rows of {n}; lost {lost}, duplicated {dup + ref_dup}, unexpected "
+        f"{extra}, different {differ}, failures left {failed}, processes left behind "
+        f"{len(orphans)}"
+    )
+    bad = (lost, dup, ref_dup, extra, differ, failed, len(orphans)) != (0,) * 7
+    return 1 if bad or len(got) != n else 0
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["alive", "cmdline", "descendants", "parents", "spawn_workers"]
+__all__ = ["alive", "cmdline", "descendants", "parents", "rss_kb", "spawn_workers"]
 
 
 def _stat(pid: int | str) -> list[str] | None:
@@ -74,3 +74,14 @@ def spawn_workers(pid: int, *, children_only: bool = False) -> list[int]:
     return sorted(
         p for p in pids if b"spawn_main" in cmdline(p) and b"resource_tracker" not in cmdline(p)
     )
+
+
+def rss_kb(pid: int) -> int | None:
+    """Resident memory of ``pid`` [kB] (``VmRSS``), or ``None`` once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None

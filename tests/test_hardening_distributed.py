@@ -16,6 +16,7 @@ import pytest
 from cooplift.cli import main
 from cooplift.errors import StoreError
 from cooplift.sweeps.runner import open_sweep, run_sweep
+from proctree import spawn_workers
 
 
 def _default_sigint() -> None:
@@ -71,24 +72,6 @@ def test_an_unreachable_scheduler_is_refused_before_any_store(tmp_path, capsys):
     assert not db.exists()
 
 
-def _children(pid: int) -> dict[int, int]:
-    out = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                out[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
-def _cmdline(pid: int) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
-
-
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the worker")
 def test_a_local_cluster_worker_killed_mid_sweep_loses_and_repeats_nothing(tmp_path):
     from cooplift.sweeps.executors import DaskExecutor
@@ -102,10 +85,7 @@ def test_a_local_cluster_worker_killed_mid_sweep_loses_and_repeats_nothing(tmp_p
             return
         # a worker process: a child of this process (the nannies live in it) that runs
         # multiprocessing's spawn entry point, not its resource tracker
-        workers = sorted(
-            p for p, pp in _children(os.getpid()).items()
-            if pp == os.getpid() and b"spawn_main" in _cmdline(p)
-        )  # fmt: skip
+        workers = spawn_workers(os.getpid(), children_only=True)
         if workers:
             os.kill(workers[0], signal.SIGKILL)
             killed.append(workers[0])

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from proctree import alive as _alive
+from proctree import descendants as _children
+
 pytestmark = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to list processes")
 
 
@@ -21,37 +24,6 @@ def _default_sigint() -> None:
     test suite run in the background would otherwise test nothing.
     """
     signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
-def _children(pid: int) -> set[int]:
-    """Every live descendant of ``pid`` (from /proc)."""
-    parent: dict[int, int] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if fields[0] != "Z":
-                parent[int(d.name)] = int(fields[1])
-    out: set[int] = set()
-    frontier = {pid}
-    while frontier:
-        frontier = {c for c, p in parent.items() if p in frontier} - out
-        out |= frontier
-    return out
-
-
-def _alive(pids: set[int]) -> set[int]:
-    live = set()
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            live.add(p)
-    return live
 
 
 def _spec(tmp_path: Path, n: int = 1000) -> Path:
