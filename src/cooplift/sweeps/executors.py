@@ -215,6 +215,8 @@ class ProcessExecutor(_Reusable):
         pending: dict[Future[R], _Entry] = {}
         again: deque[_Entry] = deque()  # lost with a dead worker, to submit first
         fruitless = 0  # pool restarts in a row that no running task explains
+        seen_pool: Any = None
+        procs: dict[int, Any] = {}
 
         def take() -> _Entry | None:
             if again:
@@ -242,7 +244,9 @@ class ProcessExecutor(_Reusable):
                         again.appendleft(nxt)
                         broken = True
                         break
-                procs = list((getattr(pool, "_processes", None) or {}).values())
+                if pool is not seen_pool:  # the worker processes of this pool, as they start
+                    seen_pool, procs = pool, {}
+                procs.update(getattr(pool, "_processes", None) or {})
                 if not pending and not broken:
                     break
                 if not broken:
@@ -266,7 +270,7 @@ class ProcessExecutor(_Reusable):
                 self.restarts += 1
                 dead = {
                     p.pid: p.exitcode
-                    for p in procs
+                    for p in procs.values()
                     if p.exitcode is not None and p.exitcode != -signal.SIGTERM
                 }  # the broken pool stops the others with SIGTERM
                 charged = False
