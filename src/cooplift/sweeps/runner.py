@@ -233,7 +233,11 @@ def run_sweep(
     sizer = _Sizer(len(todo), getattr(ex, "workers", 1), batch_size)
     keys = {i: k for i, k, _ in todo}
     try:
-        results = ex.imap_unordered(run_batch, batches(plan, todo, sizer), split=_one_case_each)
+        items = batches(plan, todo, sizer)
+        try:
+            results = ex.imap_unordered(run_batch, items, split=_one_case_each)
+        except TypeError:  # an executor of one's own, without ``split``
+            results = ex.imap_unordered(run_batch, items)
         for batch, result in results:
             crashed = isinstance(result, WorkerCrashed)
             if isinstance(result, BaseException):  # the whole task failed
