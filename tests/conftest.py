@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sqlite3
 from pathlib import Path
 
@@ -53,3 +54,24 @@ def stored_rows(db: Path) -> int:
 def count_rows():
     """:func:`stored_rows`, for tests that watch a sweep run in another process."""
     return stored_rows
+
+
+def arm_sweep_spec(tmp_path: Path, n: int, t_final: float = 0.3, name: str = "s.toml") -> Path:
+    """A sweep file of ``n`` single-arm cases: payloads x uncertainty draws (30 kg: rejected)."""
+    masses = [2.0, 6.0, 30.0]
+    p = tmp_path / name
+    p.write_text(
+        f'scenario = "single-arm-line"\n[overrides]\nsim.t_final = {t_final}\n'
+        "uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]\n"
+        f'[[axes]]\npath = "payload.mass"\nvalues = {masses}\n'
+        f'[[axes]]\npath = "uncertainty.seed"\nseeds = {-(-n // len(masses))}\n'
+    )
+    return p
+
+
+def make_importable(monkeypatch, *folders: Path) -> None:
+    """Put ``folders`` on ``sys.path`` here and on ``PYTHONPATH`` for worker processes."""
+    for p in folders:
+        monkeypatch.syspath_prepend(str(p))
+    old = os.environ.get("PYTHONPATH")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([*map(str, folders), *([old] if old else [])]))

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import make_importable
 from cooplift.capacity import scenario_capacity
 from cooplift.errors import ConfigError
 from cooplift.plugins import plugin_modules
@@ -77,11 +78,7 @@ def plugin_path(monkeypatch, tmp_path):
     parts = tmp_path / "parts"
     parts.mkdir()
     (parts / "arm_parts.py").write_text(textwrap.dedent(PARTS))
-    for p in (PLUGINS, parts):
-        monkeypatch.syspath_prepend(str(p))
-    old = os.environ.get("PYTHONPATH")
-    path = os.pathsep.join([str(PLUGINS), str(parts), *([old] if old else [])])
-    monkeypatch.setenv("PYTHONPATH", path)
+    make_importable(monkeypatch, PLUGINS, parts)
     return parts
 
 
@@ -240,9 +237,7 @@ def dual_parts(monkeypatch, tmp_path):
     parts = tmp_path / "dual_parts"
     parts.mkdir()
     (parts / "dual_pd.py").write_text(textwrap.dedent(DUAL_PARTS))
-    monkeypatch.syspath_prepend(str(parts))
-    old = os.environ.get("PYTHONPATH")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(parts), *([old] if old else [])]))
+    make_importable(monkeypatch, parts)
 
 
 def dual(**over):

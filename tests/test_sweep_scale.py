@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import arm_sweep_spec as _spec
 from cooplift.cli import main
 from cooplift.errors import ConfigError
 from cooplift.sweeps import InlineExecutor, ProcessExecutor, load_spec, open_sweep, run_sweep
@@ -30,20 +31,6 @@ EXAMPLE = ROOT / "examples" / "sweeps" / "paper-b-robustness.toml"
 ENV = {**os.environ, "MPLBACKEND": "Agg"}
 #: every column that depends only on the case (the rest describe the execution)
 RESULT_COLUMNS = ["case_key", "idx", "params", *METRIC_COLUMNS]
-
-
-def _spec(tmp_path: Path, n: int, t_final: float = 0.3, name: str = "s.toml") -> Path:
-    """``n`` single-arm cases: payloads x uncertainty draws (a few rejected at 30 kg)."""
-    masses = [2.0, 6.0, 30.0]
-    seeds = -(-n // len(masses))
-    p = tmp_path / name
-    p.write_text(
-        f'scenario = "single-arm-line"\n[overrides]\nsim.t_final = {t_final}\n'
-        "uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]\n"
-        f'[[axes]]\npath = "payload.mass"\nvalues = {masses}\n'
-        f'[[axes]]\npath = "uncertainty.seed"\nseeds = {seeds}\n'
-    )
-    return p
 
 
 def _result_bytes(db: Path) -> dict[str, tuple]:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import arm_sweep_spec, make_importable
 from cooplift.sweeps import InlineExecutor, ProcessExecutor, open_sweep, run_sweep
 from cooplift.sweeps.store import SweepStore
 from cooplift.sweeps.worker import METRIC_COLUMNS
@@ -83,18 +84,6 @@ def crashing(context, params: Params):
 '''
 
 
-def _arm_spec(tmp_path: Path, n: int, t_final: float) -> Path:
-    masses = [2.0, 6.0, 30.0]  # 30 kg: rejected at build time, a row all the same
-    p = tmp_path / "arm.toml"
-    p.write_text(
-        f'scenario = "single-arm-line"\n[overrides]\nsim.t_final = {t_final}\n'
-        "uncertainty.gamma0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]\n"
-        f'[[axes]]\npath = "payload.mass"\nvalues = {masses}\n'
-        f'[[axes]]\npath = "uncertainty.seed"\nseeds = {-(-n // len(masses))}\n'
-    )
-    return p
-
-
 def _result_bytes(db: Path) -> dict[int, tuple]:
     """Case index -> the raw stored values of every result column."""
     con = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
@@ -122,7 +111,7 @@ def _sweep_cmd(spec: Path, db: Path, *extra: str) -> list[str]:
 
 def test_workers_killed_mid_sweep_lose_and_repeat_nothing(tmp_path, count_rows):
     """Two SIGKILLs of a worker of `cooplift sweep`: exit 0, each case once, same bytes."""
-    spec = _arm_spec(tmp_path, 120, t_final=2.0)
+    spec = arm_sweep_spec(tmp_path, 120, t_final=2.0)
     db = tmp_path / "killed.sqlite"
     proc = subprocess.Popen(_sweep_cmd(spec, db), env=_env(), stderr=subprocess.PIPE, text=True)
     killed: list[int] = []
@@ -158,9 +147,7 @@ def crashing_plugin(monkeypatch, tmp_path):
     parts = tmp_path / "parts"
     parts.mkdir()
     (parts / "crashing_arm.py").write_text(textwrap.dedent(CRASHING))
-    monkeypatch.syspath_prepend(str(parts))
-    old = os.environ.get("PYTHONPATH")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(parts), *([old] if old else [])]))
+    make_importable(monkeypatch, parts)
     return parts
 
 
@@ -245,7 +232,7 @@ if os.environ.get("COOPLIFT_TEST_KILL_WORKERS") and "spawn_main" in " ".join(sys
 
 
 def test_workers_dying_as_they_start_end_the_sweep_in_one_line_then_it_resumes(tmp_path):
-    spec = _arm_spec(tmp_path, 9, t_final=0.2)
+    spec = arm_sweep_spec(tmp_path, 9, t_final=0.2)
     db = tmp_path / "s.sqlite"
     store = open_sweep(spec, db)[1]  # the store and its plan (a resumed sweep skips the check)
     store.close()
