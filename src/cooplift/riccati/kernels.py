@@ -371,10 +371,9 @@ def inverse_apply_t(XT, N, b, y):  # pragma: no cover - compiled
         y[i] = 0.0
     for j in range(N):
         bj = b[j]
-        if bj != 0.0:
-            Xj = XT[j]
+        if bj != 0.0:  # XT[j, i], not a row view: a view costs reference counting
             for i in range(N):
-                y[i] += Xj[i] * bj
+                y[i] += XT[j, i] * bj
 
 
 @njit(cache=True)
