@@ -185,7 +185,7 @@ N_MODE = 6
 S_CALLS, S_ITS, S_FACT, S_LAST = range(4)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def arms_riccati_data(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR):  # pragma: no cover - compiled
     """The equations of :func:`arms_riccati`: one stacked (``SA.shape[0] == 1``) or one per arm."""
     n = Ak.shape[0]
@@ -205,7 +205,7 @@ def arms_riccati_data(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR):  # pragma: no cover
                 SR[s, cols[k, r], cols[k, c]] = Rk[k, r, c]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held,
                  istat, fstat):  # fmt: skip  # pragma: no cover - compiled
     """Warm step of :class:`~cooplift.controllers.robust_sdre.ArmRiccati` for per-arm data.
@@ -247,7 +247,7 @@ def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step_done(given, mode):  # pragma: no cover - compiled
     """End of a control step: the next one solves its own equations."""
     mode[M_HOLD] = 0
@@ -262,7 +262,7 @@ C_ALPHA, C_AB2, C_A2, C_EPS, C_DOMINANT, C_THEOREM, C_EVERY, C_COMP = range(8)
 N_CFG = 8
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD,
                   E, W):  # fmt: skip  # pragma: no cover - compiled
     """The auxiliary system of every arm at plant-order ``x``: ``A``, ``Bbar``, ``Qbar``.

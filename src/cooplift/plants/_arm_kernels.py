@@ -308,7 +308,7 @@ def jacobian_dot_qd(p, q, qd, out):
     out[2] = a[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     """All joint-space terms of one arm at ``(q, qd)``, each joint sine and cosine once.
 
