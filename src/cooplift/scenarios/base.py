@@ -152,6 +152,11 @@ class Prepared:
         keep_series: bool = True,
         requirements: Any = None,
     ) -> SimulationResult:
+        """The closed loop on the Python reference engine (:func:`cooplift.sim.simulate`).
+
+        ``Scenario.run`` is the one that picks the engine (``sim.engine``, the
+        compiled one under ``"auto"`` when it is available).
+        """
         res = simulate(
             self.plant,
             self.controller,
