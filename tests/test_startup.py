@@ -217,3 +217,45 @@ def test_environments_of_numbas_own_modules_get_their_globals_when_those_are_imp
     p = subprocess.run([sys.executable, "-c", _ENV_PROBE], check=True, capture_output=True,
                        text=True)  # fmt: skip
     assert p.stdout.split() == ["True", "False", "True", "True"]
+
+
+_CACHE_PROBE = """
+import sys
+import numpy as np
+from numba import njit
+from numba.core import caching
+import cooplift._kernelcache as kc  # installs cooplift's loader unless COOPLIFT_NUMBA_REFRESH=1
+
+@njit(cache=True)
+def scaled(x, s):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = s * x[i]
+    return out
+
+lean = caching.Cache.load_overload is kc._load_overload_without_refresh
+print(lean, float(scaled(np.arange(3.0), 2.0).sum()), len(scaled.stats.cache_hits))
+"""
+
+
+def test_a_cache_file_written_under_either_loader_loads_under_the_other(tmp_path):
+    """Before: an environment pickled while cooplift's loader was installed named
+    cooplift's rebuild function, and numba's own loader (COOPLIFT_NUMBA_REFRESH=1)
+    failed on every cached kernel with KeyError '_rebuild_env'."""
+    probe = tmp_path / "user_kernel.py"
+    probe.write_text(_CACHE_PROBE)
+    base = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    base.pop("COOPLIFT_NUMBA_REFRESH", None)
+    order = [("lean", "own", "lean"), ("own", "lean", "own")]
+    for k, modes in enumerate(order):
+        env = dict(base, NUMBA_CACHE_DIR=str(tmp_path / f"cache{k}"))
+        seen = []
+        for mode in modes:
+            e = dict(env, COOPLIFT_NUMBA_REFRESH="1") if mode == "own" else env
+            p = subprocess.run([sys.executable, str(probe)], env=e, capture_output=True,
+                               text=True)  # fmt: skip
+            assert p.returncode == 0, p.stderr
+            seen.append(p.stdout.split())
+        lean = [str(mode == "lean") for mode in modes]
+        want = [[lean[0], "6.0", "0"], [lean[1], "6.0", "1"], [lean[2], "6.0", "1"]]
+        assert seen == want, (modes, seen)

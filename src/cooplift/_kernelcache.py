@@ -346,8 +346,14 @@ def _rebuild_env_lazily(modname, consts, env_name):  # replaces numba's environm
     env = environment.lookup_environment(env_name)
     if env is not None:
         return env
+    original = _NUMBA_ENV.get("_rebuild_env")
+    if original is None:  # switched off (COOPLIFT_NUMBA_REFRESH=1): numba's own
+        original = environment._rebuild_env
+        if original is _rebuild_env_lazily:  # pragma: no cover - installed implies recorded
+            raise RuntimeError("cooplift: numba's _rebuild_env was replaced but not recorded")
+        return original(modname, consts, env_name)
     if not isinstance(modname, str) or not modname.startswith("numba.") or modname in sys.modules:
-        return _NUMBA_ENV["_rebuild_env"](modname, consts, env_name)
+        return original(modname, consts, env_name)
     scope: dict[str, Any] = {"__name__": modname}
     env = environment.Environment(scope)
     env.consts[:] = consts
@@ -357,6 +363,14 @@ def _rebuild_env_lazily(modname, consts, env_name):  # replaces numba's environm
         sys.meta_path.insert(0, _FillGlobals())
     _PENDING_GLOBALS.setdefault(modname, []).append(scope)
     return env
+
+
+# An environment pickled while this replacement is installed (a kernel compiled and
+# cached in this process) names its rebuild function by where it is found; named as
+# numba's own, a cache file stays loadable by numba alone, with or without cooplift
+# or its loader (``COOPLIFT_NUMBA_REFRESH=1``).
+_rebuild_env_lazily.__module__ = "numba.core.environment"
+_rebuild_env_lazily.__qualname__ = "_rebuild_env"
 
 
 class _FillGlobals:
