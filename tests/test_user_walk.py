@@ -8,7 +8,6 @@ failed before its fix.
 from __future__ import annotations
 
 import json
-import os
 import re
 import sqlite3
 import textwrap
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import make_importable
 from cooplift.capacity import compare_capacity
 from cooplift.capacity.scenario import controller_names, select
 from cooplift.cli import main
@@ -68,9 +68,7 @@ def user_parts(monkeypatch, tmp_path):
     parts = tmp_path / "user_parts"
     parts.mkdir()
     (parts / "mylab.py").write_text(textwrap.dedent(USER_PARTS))
-    monkeypatch.syspath_prepend(str(parts))
-    old = os.environ.get("PYTHONPATH")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(parts), *([old] if old else [])]))
+    make_importable(monkeypatch, parts)  # here and in worker processes
 
 
 @pytest.mark.parametrize(
