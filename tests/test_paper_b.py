@@ -123,3 +123,31 @@ if __name__ == "__main__":
         FIXTURE.parent.mkdir(parents=True, exist_ok=True)
         np.savez(FIXTURE, **data)
         print(f"wrote {FIXTURE} ({len(data['time'])} samples)")
+
+
+def test_the_start_pose_spectral_radii_are_the_zero_order_hold_closed_loops():
+    """docs/paper_b.md's calibration argument: at SPEC's p = 4, SPEC's placeholder arms give
+    a 1 kHz sampled loop that is unstable at the start pose and the calibrated arms one that
+    is stable; each radius equals that of scipy's zero-order-hold discretisation."""
+    import scipy.signal
+
+    from cooplift.report.paper_b import calibration_radii, spectral_radii
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    sc = load_scenario("paper-b-cooperative")
+    radii = calibration_radii(sc)
+    assert set(radii) == {"spec", "calibrated"}
+    assert min(radii["spec"].values()) > 10.0
+    assert max(radii["calibrated"].values()) < 1.0
+    # independent: scipy's ZOH of the same SDC model and the controller's own gains
+    prep = sc.prepare()
+    ctrl, x = prep.controller, prep.x0
+    dt = prep.settings.dt_control
+    want = {}
+    for k, (arm, K) in enumerate(zip(ctrl.arms, ctrl.gains(x), strict=True)):
+        A, B = arm.sdc(x[3 * k : 3 * k + 3], x[6 + 3 * k : 9 + 3 * k])
+        Phi, Gam, *_ = scipy.signal.cont2discrete((A, B, np.eye(6), np.zeros((6, 3))), dt)
+        want[("left", "right")[k]] = max(abs(np.linalg.eigvals(Phi - Gam @ K)))
+    got = spectral_radii(with_overrides(sc, {}))
+    for arm in ("left", "right"):
+        assert got[arm] == pytest.approx(want[arm], rel=1e-9)

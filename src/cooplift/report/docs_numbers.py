@@ -253,7 +253,12 @@ def study_paper_b() -> dict[str, Any]:
     """Paper B measurements quoted in docs/paper_b.md (weight calibration, literal mode P)."""
     import numpy as np
 
-    from cooplift.report.paper_b import case_metrics, case_scenarios, weight_sweep
+    from cooplift.report.paper_b import (
+        calibration_radii,
+        case_metrics,
+        case_scenarios,
+        weight_sweep,
+    )
     from cooplift.scenarios import load_scenario, with_overrides
 
     sc = load_scenario("paper-b-cooperative")
@@ -277,7 +282,8 @@ def study_paper_b() -> dict[str, Any]:
     for key in ("cooperative", "cooperative_closed_chain"):
         r = run_or_stop(cases[key])
         violations[key] = case_metrics(r, cases[key], 0.0).get("max_constraint_violation_m")
-    return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations})
+    return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations,
+                   "spectral_radius": calibration_radii(sc)})  # fmt: skip
 
 
 #: Study name -> function returning its JSON-ready result.

@@ -361,14 +361,16 @@ The paper's arm and motor data (its reference [12]) are not available; SPEC §6 
 placeholders. With them (link inertias m l^2/12, so the third joint sees 0.013 kg m^2), the
 auxiliary-system weight a^2 M (a = 15, alpha = 0.5) puts about 1e5 on the joint rates and the
 robust SDRE's closed loop has poles far above 1 kHz: a 1 kHz zero-order-hold controller is
-unstable (discrete spectral radius about 1340 at the start pose; the SPEC-default runs end
-saturated all the time or diverged). We kept every design value of the paper (a = 15, b = 30,
-c = 5, alpha = 0.5, the shapes of Qhat and Rhat, Rhat's exponent q = -2) and calibrated:
+unstable (discrete spectral radius {spec_radius} at the start pose, left/right arm, with SPEC's
+p = 4; the SPEC-default runs end saturated all the time or diverged). We kept every design
+value of the paper (a = 15, b = 30, c = 5, alpha = 0.5, the shapes of Qhat and Rhat, Rhat's
+exponent q = -2) and calibrated:
 
 1. link centroidal inertias (1.0, 0.5, 0.2) kg m^2 for both arms (a link plus its reflected
    motor inertia; SPEC: uniform bars) and viscous friction (0.1, 0.1, 0.05) N m s/rad (SPEC:
-   0.5, 0.4, 0.2). With these the discrete spectral radius at the start pose is 0.93 with
-   SPEC's p = 4. Chosen for 1 kHz stability, not to match any reported number.
+   0.5, 0.4, 0.2). With these the discrete spectral radius at the start pose is
+   {calibrated_radius} with SPEC's p = 4. Chosen for 1 kHz stability, not to match any
+   reported number.
 2. the weight exponent p of Qhat = 5 x 10^p blkdiag(I3, 0): p = 1 (SPEC proposes p = 4 and
    says to tune p towards the paper's few-mm errors). In the Case 2 run (seed 0), p = 4, 3,
    2, 1 give robust-SDRE max errors of {p_sweep} mm
@@ -394,6 +396,56 @@ def weight_sweep(sc: Any, exponents: tuple[int, ...] = WEIGHT_EXPONENTS) -> dict
     return out
 
 
+def spectral_radii(sc: Any) -> dict[str, float]:
+    """Spectral radius of each arm's sampled closed loop at the start pose of ``sc``.
+
+    The nominal arm's SDC model at the start state (``PlanarArm.sdc``), held over
+    ``sim.dt_control`` by a zero-order hold (``Phi = e^(A dt)``, ``Gamma =
+    int_0^dt e^(A s) ds B``), closed by the controller's applied gain
+    (``gains(x0)``, e.g. the robust SDRE's ``Rhat^-1 B' K``): the radius of
+    ``Phi - Gamma K``.  Above 1 the 1 kHz loop is unstable at the start.
+    """
+    import scipy.linalg as sla
+
+    from cooplift.errors import ConfigError
+
+    prep = sc.prepare()
+    ctrl = prep.controller
+    if not (hasattr(ctrl, "gains") and hasattr(ctrl, "arms")):
+        raise ConfigError("controller.type", "a per-arm gain law (robust_sdre or sdre)",
+                          type(ctrl).__name__)  # fmt: skip
+    x = np.asarray(prep.x0, float)
+    n = len(ctrl.arms)
+    dt = float(prep.settings.dt_control)
+    out = {}
+    for k, (arm, K) in enumerate(zip(ctrl.arms, ctrl.gains(x), strict=True)):
+        A, B = arm.sdc(x[3 * k : 3 * k + 3], x[3 * n + 3 * k : 3 * n + 3 * k + 3])
+        aug = np.zeros((9, 9))
+        aug[:6, :6], aug[:6, 6:] = A, B
+        E = sla.expm(aug * dt)
+        closed = E[:6, :6] - E[:6, 6:] @ np.asarray(K, float)
+        out[("left", "right")[k] if n == 2 else f"arm{k}"] = float(
+            np.max(np.abs(np.linalg.eigvals(closed)))
+        )
+    return out
+
+
+def calibration_radii(sc: Any) -> dict[str, dict[str, float]]:
+    """:func:`spectral_radii` of Case 2 at SPEC's ``p = 4``: ``"spec"`` with SPEC's
+    placeholder inertias (uniform bars) and viscous friction (the ``ArmParams``
+    defaults), ``"calibrated"`` with ``sc``'s arms."""
+    from cooplift.plants.arm import ArmParams
+
+    q = 5.0 * 10.0**4
+    p4 = with_overrides(sc, {"controller.left.q": q, "controller.right.q": q})
+    spec = ArmParams()
+    value = {f: None if getattr(spec, f) is None else list(getattr(spec, f))
+             for f in ("inertias", "viscous")}  # fmt: skip
+    arms = {f"{side}_arm.{f}": value[f] for side in ("left", "right")
+            for f in ("inertias", "viscous")}  # fmt: skip
+    return {"spec": spectral_radii(with_overrides(p4, arms)), "calibrated": spectral_radii(p4)}
+
+
 def calibration_note(m: dict[str, Any], sweep: dict[str, Any] | None) -> str:
     """:data:`CALIBRATION_NOTE` with this run's weight sweep and input norms."""
 
@@ -402,7 +454,16 @@ def calibration_note(m: dict[str, Any], sweep: dict[str, Any] | None) -> str:
 
     paper = PAPER["cooperative"]
     coop = m.get("cooperative")
+    radii = m.get("spectral_radius")
+
+    def radius(key: str, fmt: str) -> str:
+        if not radii:
+            return "(not computed)"
+        return "/".join(format(radii[key][a], fmt) for a in sorted(radii[key]))
+
     return CALIBRATION_NOTE.format(
+        spec_radius=radius("spec", ".0f"),
+        calibrated_radius=radius("calibrated", ".2f"),
         p_sweep=", ".join(pair(sweep[str(p)]) for p in WEIGHT_EXPONENTS) if sweep else "(not run)",
         table2=pair({a: paper[a]["table2_max_error_m"] for a in ("left", "right")}),
         norms="-" if coop is None else "/".join(
@@ -651,6 +712,8 @@ def reproduce(
         metrics["robustness"] = rob
     # the calibration note's weight exponents, on this run's Case 2 scenario
     metrics["weight_sweep_m"] = weight_sweep(scs["cooperative"]) if "cooperative" in scs else None
+    if "cooperative" in scs:
+        metrics["spectral_radius"] = calibration_radii(scs["cooperative"])
     # after the path: a hold phase (cooplift.report.paper_b_hold); not with a t_final override
     hold = _hold.hold_study(quick) if t_final is None else None
     if hold is not None:
