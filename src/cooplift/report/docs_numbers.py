@@ -282,8 +282,27 @@ def study_paper_b() -> dict[str, Any]:
     for key in ("cooperative", "cooperative_closed_chain"):
         r = run_or_stop(cases[key])
         violations[key] = case_metrics(r, cases[key], 0.0).get("max_constraint_violation_m")
+    # the calibrated centroidal inertias over SPEC's uniform bars (ArmParams' default), and
+    # how much smaller SPEC's p = 4 makes the robust SDRE's errors than the calibrated p = 1
+    from cooplift.plants.arm import ArmParams
+
+    prep = sc.prepare()
+    ratios = [
+        mine / bar
+        for arm in prep.controller.arms
+        for mine, bar in zip(
+            arm.params.centroidal_inertias,
+            ArmParams(lengths=arm.params.lengths, masses=arm.params.masses).centroidal_inertias,
+            strict=True,
+        )
+    ]
+    p_ratio = [p_sweep["1"][a] / p_sweep["4"][a] for a in ("left", "right")]
+    derived = {
+        "inertia_over_spec_bars": {"min": min(ratios), "max": max(ratios)},
+        "error_p1_over_p4": {"min": min(p_ratio), "max": max(p_ratio)},
+    }
     return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations,
-                   "spectral_radius": calibration_radii(sc)})  # fmt: skip
+                   "spectral_radius": calibration_radii(sc), "derived": derived})  # fmt: skip
 
 
 #: Study name -> function returning its JSON-ready result.
