@@ -454,11 +454,27 @@ def test_an_exception_in_a_users_controller_names_the_users_code(monkeypatch, tm
 def test_an_exception_inside_cooplift_reads_as_a_bug_to_report():
     from cooplift import cli
 
-    try:
+    with pytest.raises(TypeError) as caught:
         cli._exc(123)  # getattr with a non-string name: a TypeError in cooplift's own frame
-    except TypeError as err:
-        assert cli._origin(err) is None
-    try:
+    assert cli._origin(caught.value) is None
+    with pytest.raises(ValueError) as caught:
         exec(compile("int('x')", "/tmp/user_script.py", "exec"))
-    except ValueError as err:
-        assert cli._origin(err) == "/tmp/user_script.py:1"
+    assert cli._origin(caught.value) == "/tmp/user_script.py:1"
+
+
+def test_an_installed_plugin_package_is_the_users_code(monkeypatch, tmp_path):
+    """A user's plugin installed in site-packages is theirs, not a library to pass over;
+    NumPy's frames under a user's call are charged to the call."""
+    from cooplift import cli
+
+    site = tmp_path / "site-packages"
+    site.mkdir()
+    (site / "mylab_installed.py").write_text(
+        "import numpy as np\n\n\ndef bad():\n    return np.linalg.inv(np.zeros((2, 3)))\n"
+    )
+    monkeypatch.syspath_prepend(str(site))
+    import mylab_installed
+
+    with pytest.raises(np.linalg.LinAlgError) as caught:
+        mylab_installed.bad()
+    assert cli._origin(caught.value) == f"{site / 'mylab_installed.py'}:5"

@@ -176,23 +176,26 @@ def _interrupt_is_reported(command):
     return command
 
 
+#: Top-level packages cooplift is built on: a frame of theirs is charged to its caller.
+_FOUNDATIONS = frozenset({
+    "numpy", "scipy", "numba", "llvmlite", "matplotlib", "pydantic", "pydantic_core", "typer",
+    "click", "rich", "dask", "distributed", "control", "slycot", "gymnasium", "pandas",
+    "pyarrow",
+})  # fmt: skip
+
+
 def _origin(err: BaseException) -> str | None:
     """``file:line`` of the innermost frame of ``err`` in a user's own code, or ``None``.
 
-    Frames in the standard library and installed packages (NumPy, SciPy, ...) are
-    passed over, so an error NumPy raises for a user's call is charged to the call;
-    ``None`` when that frame is cooplift's own (an internal error).
+    Frames of the standard library and of the packages cooplift is built on
+    (NumPy, SciPy, ...) are passed over, so an error NumPy raises for a user's
+    call is charged to the call; a user's package installed in site-packages is
+    the user's code.  ``None`` when that frame is cooplift's own (an internal error).
     """
     import sysconfig
     from pathlib import Path
 
-    import cooplift
-
-    own = Path(cooplift.__file__).resolve().parent
-    libraries = {
-        Path(sysconfig.get_paths()[key]).resolve()
-        for key in ("stdlib", "platstdlib", "purelib", "platlib")
-    }
+    stdlib = {Path(sysconfig.get_paths()[k]).resolve() for k in ("stdlib", "platstdlib")}
     frames = []
     tb = err.__traceback__
     while tb is not None:
@@ -200,12 +203,16 @@ def _origin(err: BaseException) -> str | None:
         tb = tb.tb_next
     for tb in reversed(frames):
         name = tb.tb_frame.f_code.co_filename
-        if name.startswith("<"):  # <string>, <frozen ...>: not a file a user can open
+        module = str(tb.tb_frame.f_globals.get("__name__", ""))
+        top = module.partition(".")[0]
+        if top == "cooplift":
+            return None
+        if name.startswith("<") and not module:  # <frozen ...>: not a file a user can open
+            continue
+        if top in _FOUNDATIONS:
             continue
         path = Path(name).resolve()
-        if path.is_relative_to(own):
-            return None
-        if any(path.is_relative_to(lib) for lib in libraries):
+        if "site-packages" not in path.parts and any(path.is_relative_to(d) for d in stdlib):
             continue
         return f"{name}:{tb.tb_lineno}"
     return None
