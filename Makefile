@@ -37,7 +37,7 @@ bench: setup
 # rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 3 min)
 # and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
 docs-numbers: setup
-	$(BIN)/python -m cooplift.report.docs_numbers
+	$(BIN)/python -m cooplift_studies.docs_numbers
 
 # run the benchmarks on a quiet machine, keep their rows as docs/numbers/bench.json and
 # re-render the README's speed table from them
@@ -45,7 +45,7 @@ docs-bench: bench
 	$(BIN)/python -c "import json; d = json.load(open('out/bench/results.json')); \
 	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'load_start', 'load_end', \
 	'machine', 'threads', 'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"
-	$(BIN)/python -m cooplift.report.docs_numbers --render
+	$(BIN)/python -m cooplift_studies.docs_numbers --render
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info .pytest_cache

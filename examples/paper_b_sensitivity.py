@@ -4,7 +4,7 @@ docs/paper_b.md ("Calibration sensitivity").
     python examples/paper_b_sensitivity.py --write-docs   # the full grid (20-40 min)
     python examples/paper_b_sensitivity.py --tiny         # a 2-second smoke run
 
-See cooplift.report.paper_b_sensitivity for the grid and what each axis means.
+See cooplift_studies.paper_b_sensitivity for the grid and what each axis means.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from cooplift.report import paper_b_sensitivity as sens
+from cooplift_studies import paper_b_sensitivity as sens
 
 ROOT = Path(__file__).resolve().parents[1]
 

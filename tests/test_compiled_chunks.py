@@ -13,10 +13,10 @@ import pytest
 
 import cooplift
 from cooplift.cli import main
-from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.compiled import compose
 from cooplift.sim.result import ExitStatus
+from cooplift_studies._runs import run_or_stop
 
 CASES = {
     "single-arm-line": 0.5,

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from cooplift.report.paper_a import (
+from cooplift_studies.paper_a import (
     _checks,
     rate_feedforward_sentence,
     spiral_cascade_sentence,
     tracking_claim,
 )
-from cooplift.report.paper_b import (
+from cooplift_studies.paper_b import (
     _findings,
     closed_chain_sentence,
     miss_weight_sentence,
@@ -136,7 +136,7 @@ def test_paper_b_findings_are_assembled_from_the_numbers():
 
 
 def test_lqr_high_drag_and_spec_yaw_sentences_branches():
-    from cooplift.report.paper_a import high_drag_sentence, lqr_sentence, spec_yaw_noise_sentence
+    from cooplift_studies.paper_a import high_drag_sentence, lqr_sentence, spec_yaw_noise_sentence
 
     sd = {**_case(0.168, 0.02, 0.006, 0.005), "max_body_rate_rad_s": 0.6}
     assert "differ by only 0.20 mm" in lqr_sentence(_case(0.1682, 0.02, 0.006, 0.005), sd)
@@ -153,7 +153,7 @@ def test_lqr_high_drag_and_spec_yaw_sentences_branches():
 
 
 def test_paper_b_differences_sentences_follow_the_numbers():
-    from cooplift.report.paper_b import PAPER, _differences
+    from cooplift_studies.paper_b import PAPER, _differences
 
     def arms(le, re):
         return {a: {"max_error_m": v, "max_input_norm": 45.0, "saturated_fraction": 0.0}

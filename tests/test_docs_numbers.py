@@ -11,7 +11,7 @@ import shutil
 
 import pytest
 
-from cooplift.report import docs_numbers as dn
+from cooplift_studies import docs_numbers as dn
 
 
 def test_docs_agree_with_the_committed_numbers():
@@ -60,7 +60,7 @@ def test_unknown_markers_are_errors():
 
 
 def test_inline_values_pick_rows_by_their_fields_and_scale_units():
-    from cooplift.report.docs_numbers import NumbersError, render_text
+    from cooplift_studies.docs_numbers import NumbersError, render_text
 
     rows = [{"law": "a", "k": 1.0, "e": [0.0123]}, {"law": "b", "k": 1, "e": [0.5]}]
     data = {"s": {"rows": rows}}

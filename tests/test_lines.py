@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from cooplift.report import docs_numbers as dn
-from cooplift.report import lines as L
+from cooplift_studies import docs_numbers as dn
+from cooplift_studies import lines as L
 
 
 def _git(root: Path, *args: str) -> str:

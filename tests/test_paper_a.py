@@ -73,7 +73,7 @@ def test_grasp_vehicles_arrive_together():
     assert res.status.ok
     assert all(a is not None for a in m["arrival_times_s"])
     # the stated tolerance of the reproduction report
-    from cooplift.report.paper_a import ARRIVAL_TOLERANCE_S
+    from cooplift_studies.paper_a import ARRIVAL_TOLERANCE_S
 
     assert m["arrival_time_spread_s"] <= ARRIVAL_TOLERANCE_S
     # every approach is planned to end at grasp.duration: nobody arrives much later
@@ -110,7 +110,7 @@ def test_same_seed_same_run_different_seed_different_plant():
 
 @pytest.mark.slow
 def test_reproduce_quick_writes_the_report(tmp_path):
-    from cooplift.report import paper_a
+    from cooplift_studies import paper_a
 
     out = tmp_path / "paper-a"
     small = {

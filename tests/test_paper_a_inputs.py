@@ -6,8 +6,8 @@ import numpy as np
 
 from cooplift.allocation.moore_penrose import allocation_matrix
 from cooplift.plants.quad_team import QuadTeam
-from cooplift.report.paper_a_inputs import input_figures, vehicle_wrenches, wind_figure
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift_studies.paper_a_inputs import input_figures, vehicle_wrenches, wind_figure
 
 
 def test_vehicle_wrenches_sum_to_the_team_wrench_and_figures_are_written(tmp_path):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cooplift.report import paper_a_uncertainty as unc
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift_studies import paper_a_uncertainty as unc
 
 
 def test_study_pairs_the_draws_and_matches_a_direct_run(monkeypatch):

@@ -92,7 +92,7 @@ def test_closed_chain_scenario_keeps_constraint():
 
 
 def test_report_metrics_schema(tmp_path):
-    from cooplift.report import paper_b
+    from cooplift_studies import paper_b
 
     m = paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
     for key in ("independent", "cooperative", "cooperative_miss"):
@@ -108,7 +108,7 @@ def test_report_metrics_schema(tmp_path):
 
 
 def test_case_figures_are_written(tmp_path):
-    from cooplift.report.paper_b import _figures
+    from cooplift_studies.paper_b import _figures
 
     res = with_overrides(load_scenario("paper-b-independent"), {"sim.t_final": 0.02}).run()
     names = _figures("independent", res, tmp_path)
@@ -131,8 +131,8 @@ def test_the_start_pose_spectral_radii_are_the_zero_order_hold_closed_loops():
     is stable; each radius equals that of scipy's zero-order-hold discretisation."""
     import scipy.signal
 
-    from cooplift.report.paper_b import calibration_radii, spectral_radii
     from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift_studies.paper_b import calibration_radii, spectral_radii
 
     sc = load_scenario("paper-b-cooperative")
     radii = calibration_radii(sc)

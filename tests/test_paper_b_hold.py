@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cooplift.report import paper_b_hold as hold
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift_studies import paper_b_hold as hold
 
 
 def test_hold_study_splits_path_and_hold(monkeypatch):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from cooplift.report import paper_b_sensitivity as sens
+from cooplift_studies import paper_b_sensitivity as sens
 
 ROOT = Path(__file__).resolve().parents[1]
 

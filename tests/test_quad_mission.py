@@ -338,7 +338,7 @@ def test_builtin_mission_validates():
 
 @pytest.mark.slow
 def test_reproduce_paper_a_has_the_mission_case(tmp_path, monkeypatch):
-    from cooplift.report import paper_a
+    from cooplift_studies import paper_a
 
     monkeypatch.setattr(paper_a, "CASES", {"mission": ("paper-a-mission", SHORT, True)})
     metrics = paper_a.reproduce(tmp_path / "pa", quick=True)

@@ -74,7 +74,7 @@ def test_report_without_time_series_says_why(tmp_path):
 
 
 def test_reproduce_writes_the_report_with_a_replay(tmp_path):
-    from cooplift.report import paper_b
+    from cooplift_studies import paper_b
 
     paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
     page = (tmp_path / "report.html").read_text()

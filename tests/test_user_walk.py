@@ -258,7 +258,7 @@ def test_a_huge_run_is_refused_in_one_short_line(capsys):
 
 
 def _outside_markers(text: str) -> str:
-    from cooplift.report import docs_numbers as dn
+    from cooplift_studies import docs_numbers as dn
 
     text = dn._BLOCK.sub("", text)
     return dn._INLINE.sub("", text)
@@ -285,7 +285,7 @@ def test_quoted_paper_numbers_are_rendered_not_typed(doc, start, end):
     """Before: the parameter-error medians (38 / 40 mm against 153 / 157 mm), its table, the
     mission's distances, speeds, offsets and phase errors, and the Paper B ordering's
     4.9 / 22.5 / 34.0 mm were typed by hand into README.md and docs/paper_a.md."""
-    from cooplift.report import docs_numbers as dn
+    from cooplift_studies import docs_numbers as dn
 
     text = _section((dn.ROOT / doc).read_text(), start, end)
     assert MEASURED.findall(_outside_markers(text)) == []
@@ -300,7 +300,7 @@ def test_the_sweeps_page_walkthrough_runs_as_written(monkeypatch, tmp_path, caps
     Before: no test ran the page's commands or its Python block (the example's plan and two
     of its cases were tested, not the walkthrough).
     """
-    from cooplift.report import docs_numbers as dn
+    from cooplift_studies import docs_numbers as dn
 
     doc = (dn.ROOT / "docs" / "sweeps.md").read_text()
     console = re.findall(r"```console\n(.*?)```", doc, flags=re.S)[0]
@@ -379,7 +379,7 @@ def test_the_report_screenshot_example_runs(tmp_path):
         pytest.skip("no chromium on this machine (.ci/run installs it with apt where it can)")
     from PIL import Image
 
-    from cooplift.report import docs_numbers as dn
+    from cooplift_studies import docs_numbers as dn
 
     png = tmp_path / "report.png"
     script = dn.ROOT / "examples" / "report_screenshot.py"
@@ -395,7 +395,7 @@ def test_the_report_screenshot_example_runs(tmp_path):
 def test_the_paper_b_report_states_its_own_weight_sweep_and_norms(tmp_path):
     """report.md's calibration note: before, its p = 4..1 errors and the input norms were
     typed into the text (0.15/0.16 ... 4.88/4.94 mm, 'about 45 N m'); now this run's."""
-    from cooplift.report import paper_b
+    from cooplift_studies import paper_b
 
     m = paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
     note = (tmp_path / "report.md").read_text().split("## Calibrations")[1]
@@ -412,8 +412,8 @@ def test_the_paper_b_report_states_its_own_weight_sweep_and_norms(tmp_path):
 
 def test_the_weight_sweep_of_docs_numbers_is_the_reports():
     """docs/numbers/paper_b.json's p sweep and report.md's come from one function."""
-    from cooplift.report import docs_numbers as dn
-    from cooplift.report.paper_b import weight_sweep
+    from cooplift_studies import docs_numbers as dn
+    from cooplift_studies.paper_b import weight_sweep
 
     sweep = weight_sweep(load_scenario("paper-b-cooperative"))
     doc = dn.load_numbers()["paper_b"]["p_sweep_mm"]

@@ -468,23 +468,37 @@ def schema(
     sys.stdout.write(json.dumps(doc, indent=2) + "\n")
 
 
-PAPERS = {"paper-a": "cooplift.report.paper_a", "paper-b": "cooplift.report.paper_b"}
+#: The entry-point group through which installed packages add studies to ``reproduce``
+#: (the repository's ``cooplift_studies`` registers ``paper-a`` and ``paper-b``).
+STUDY_GROUP = "cooplift.studies"
+
+
+def _studies() -> dict[str, Any]:
+    """``{name: entry point}`` of the installed studies."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=STUDY_GROUP)}
 
 
 @app.command()
 def reproduce(
-    paper: Annotated[str, typer.Argument(help="paper-a or paper-b.")],
+    paper: Annotated[str, typer.Argument(help="A study: paper-a or paper-b.")],
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
     quick: Annotated[
         bool, typer.Option("--quick", help="Shorter runs and fewer seeds (for smoke tests).")
     ] = False,
 ) -> None:
     """Regenerate a paper's results: figures, metrics.json and report.md in --out."""
-    import importlib
-
-    if paper not in PAPERS:
-        raise ConfigError("PAPER", " or ".join(PAPERS), paper)
+    studies = _studies()
+    if paper not in studies:
+        if not studies:
+            want = (
+                f"an installed study (none is registered in {STUDY_GROUP!r}: install "
+                "cooplift from its repository, which ships cooplift_studies)"
+            )
+            raise ConfigError("PAPER", want, paper)
+        raise ConfigError("PAPER", " or ".join(sorted(studies)), paper)
     check_output_directory(out)
-    module = importlib.import_module(PAPERS[paper])
+    module = studies[paper].load()
     module.reproduce(out, quick=quick)
     typer.echo(plain(f"wrote {out}/report.md, {out}/metrics.json and figures"))

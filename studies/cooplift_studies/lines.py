@@ -1,6 +1,6 @@
 """Lines of Python per package folder, at the issue's base commit and now (for the docs).
 
-``python -m cooplift.report.docs_numbers lines`` runs :func:`study_lines` and
+``python -m cooplift_studies.docs_numbers lines`` runs :func:`study_lines` and
 re-renders the table marked ``<!-- numbers: lines-table -->`` in the README.
 The *before* column is read from git at :data:`BASE_COMMIT` (``git show``, so
 it never changes); the *after* column is the working tree when the study ran,
@@ -21,7 +21,7 @@ from typing import Any
 
 __all__ = ["BASE_COMMIT", "count_commit", "count_tree", "render_lines_table", "study_lines"]
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "src/cooplift"
 #: The commit the one-source-of-truth work started from: every file:line reference of the
 #: issue text (compiled/dual_arm.py:168, robust_sdre.py:107, capacity/scenario.py:192, ...)

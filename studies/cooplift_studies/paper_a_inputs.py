@@ -26,7 +26,7 @@ def vehicle_wrenches(res: SimulationResult, sc) -> np.ndarray:
 def input_figures(key: str, res: SimulationResult, sc, d: Path) -> list[str]:
     """``<key>_inputs.png``: per-vehicle thrust and torques (and the team wrench in carry
     mode, from the composite rotor map)."""
-    from cooplift.report.paper_a import _fig, _save
+    from cooplift_studies.paper_a import _fig, _save
 
     t = res.time
     U = vehicle_wrenches(res, sc)
@@ -59,7 +59,7 @@ def input_figures(key: str, res: SimulationResult, sc, d: Path) -> list[str]:
 def wind_figure(key: str, res: SimulationResult, sc, d: Path) -> str:
     """``wind_profile.png``: the world wind velocity the run's disturbance produced, with
     the same seed as the run (SPEC §4 gust; Dryden if configured)."""
-    from cooplift.report.paper_a import _fig, _save
+    from cooplift_studies.paper_a import _fig, _save
 
     wind = sc.wind.build(np.random.default_rng([sc.seed, 1]))
     t = res.time

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.report._runs import run_or_stop
+from cooplift_studies._runs import run_or_stop
 
 __all__ = ["CASES", "HOLD_S", "hold_report", "hold_study"]
 
@@ -79,7 +79,7 @@ def hold_report(h: dict[str, Any] | None) -> str:
     L = [
         "\n## After the path: a hold\n",
         f"The three paper cases rerun with the path's end point held for {h['hold_s']:g} s "
-        "after the path ends (`cooplift.report.paper_b_hold`).  Errors in mm.\n",
+        "after the path ends (`cooplift_studies.paper_b_hold`).  Errors in mm.\n",
         "| case | arm | status | max on the path | max in the hold | RMS in the hold | final | "
         "max‖u‖ in the hold [N m] | saturated in the hold |",
         "|---|---|---|---|---|---|---|---|---|",

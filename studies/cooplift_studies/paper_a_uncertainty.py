@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.report._runs import run_or_stop
+from cooplift_studies._runs import run_or_stop
 
 __all__ = [
     "INERTIA_ERROR",
@@ -215,7 +215,7 @@ def uncertainty_report(u: dict[str, Any] | None) -> str:
 def uncertainty_figure(u: dict[str, Any], path: Path) -> str:
     """Distributions of the post-transient max error per law and path, and the error
     against the team's mass error."""
-    from cooplift.report.paper_a import _fig, _save
+    from cooplift_studies.paper_a import _fig, _save
 
     paths = list(u["paths"])
     fig, ax = _fig(2, len(paths), (5.5 * len(paths), 8))

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.report import paper_a_inputs as _inputs
-from cooplift.report import paper_a_mission as _mission
-from cooplift.report import paper_a_uncertainty as _unc
-from cooplift.report._runs import run_or_stop
 from cooplift.sim import SimulationResult, atomic_directory
 from cooplift.sim.outdir import check_output_directory
+from cooplift_studies import paper_a_inputs as _inputs
+from cooplift_studies import paper_a_mission as _mission
+from cooplift_studies import paper_a_uncertainty as _unc
+from cooplift_studies._runs import run_or_stop
 
 __all__ = ["CASES", "reproduce", "run_cases"]
 
@@ -82,7 +82,7 @@ CASES: dict[str, tuple[str, dict[str, Any], bool]] = {
         {**NOISE_SPEC_YAW, "controller.type": "sdre"},
         False,
     ),
-    # the whole mission in one run (cooplift.report.paper_a_mission); full length in quick too
+    # the whole mission in one run (cooplift_studies.paper_a_mission); full length in quick too
     "mission": ("paper-a-mission", {}, True),
 }
 QUICK_T_FINAL = {"paper-a-grasp": 6.0, "paper-a-point-to-point": 12.0, "paper-a-spiral": 12.0}
@@ -120,7 +120,7 @@ METRIC_KEYS = (
 ARRIVAL_TOLERANCE_S = 0.1
 #: "bounded" error after the start-up: SPEC §8's accuracy bound for quadrotors [m]
 ERROR_BOUND_M = 0.1
-#: run the parameter-error study (cooplift.report.paper_a_uncertainty) in reproduce
+#: run the parameter-error study (cooplift_studies.paper_a_uncertainty) in reproduce
 UNCERTAINTY_STUDY = True
 #: the cases that stand for the paper's own figures
 PAPER_CASES = ("grasp", "point_to_point", "spiral")
@@ -168,7 +168,7 @@ def _case_entry(res: SimulationResult, sc, wall: float) -> dict[str, Any]:
         }
     )
     if getattr(sc, "mode", None) == "mission":
-        from cooplift.report.paper_a_mission import mission_entry
+        from cooplift_studies.paper_a_mission import mission_entry
 
         entry.update(mission_entry(res))
     return _clean(entry)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.report._runs import run_or_stop
+from cooplift_studies._runs import run_or_stop
 
 __all__ = [
     "BEGIN",

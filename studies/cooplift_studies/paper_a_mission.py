@@ -1,7 +1,7 @@
 """Paper A's continuous mission in ``cooplift reproduce paper-a``: the ``mission`` case's
 metrics entry, its claims, figures, animation and report section (SPEC §10).
 
-Hooked into :mod:`cooplift.report.paper_a` (case key ``mission``, scenario
+Hooked into :mod:`cooplift_studies.paper_a` (case key ``mission``, scenario
 ``paper-a-mission``); keys of the entry are documented in docs/paper_a.md.
 """
 
@@ -189,7 +189,7 @@ def _shade(ax, spans) -> None:
 
 def mission_figures(res: SimulationResult, m: dict[str, Any], d: Path) -> list[str]:
     """3-D paths coloured by phase, per-phase errors, rotor speeds, normal force."""
-    from cooplift.report.paper_a import _fig, _save
+    from cooplift_studies.paper_a import _fig, _save
 
     n = (res.task.shape[1] - 3) // 3
     t = res.time
@@ -261,7 +261,7 @@ def mission_animation(res: SimulationResult, path: Path, frames: int = 80) -> st
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     from cooplift.plants.quad_team import rotation_matrix
-    from cooplift.report.paper_a import _fig
+    from cooplift_studies.paper_a import _fig
 
     n = (res.task.shape[1] - 3) // 3
     idx = np.linspace(0, len(res.time) - 1, frames).astype(int)

@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.report import paper_b_hold as _hold
-from cooplift.report._runs import run_or_stop
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.result import SimulationResult
+from cooplift_studies import paper_b_hold as _hold
+from cooplift_studies._runs import run_or_stop
 
 __all__ = ["PAPER", "ROBUSTNESS_BOUND_M", "case_metrics", "case_scenarios", "reproduce"]
 
@@ -714,7 +714,7 @@ def reproduce(
     metrics["weight_sweep_m"] = weight_sweep(scs["cooperative"]) if "cooperative" in scs else None
     if "cooperative" in scs:
         metrics["spectral_radius"] = calibration_radii(scs["cooperative"])
-    # after the path: a hold phase (cooplift.report.paper_b_hold); not with a t_final override
+    # after the path: a hold phase (cooplift_studies.paper_b_hold); not with a t_final override
     hold = _hold.hold_study(quick) if t_final is None else None
     if hold is not None:
         metrics["hold"] = hold
