@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup demo test lint bench docs-numbers docs-bench clean
+.PHONY: setup demo test lint typecheck bench docs-numbers docs-bench clean
 
 setup: $(STAMP)
 
@@ -25,11 +25,17 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m ruff check .
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q
 
 lint: setup
 	$(BIN)/python -m ruff check .
 	$(BIN)/python -m ruff format --check .
+	$(BIN)/lint-imports --no-cache
+
+# the type checker on src/ (configuration in pyproject.toml; not yet clean, so not in `test`)
+typecheck: setup
+	$(BIN)/python -m mypy
 
 bench: setup
 	$(BIN)/python bench/run_all.py

@@ -9,19 +9,21 @@ import numpy as np
 import pytest
 
 from cooplift.capacity import (
-    ErrorBound,
     Evaluation,
-    InputEnvelope,
-    Margin,
-    RunCompleted,
     ScenarioFeasibility,
     scenario_capacity,
     search_capacity,
-    standard_constraints,
 )
-from cooplift.capacity.constraints import actuator_label
 from cooplift.errors import ConfigError
 from cooplift.protocols import Reference
+from cooplift.requirements import (
+    ErrorBound,
+    InputEnvelope,
+    Margin,
+    RunCompleted,
+    actuator_label,
+    standard_constraints,
+)
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus, SimSettings, simulate
 

@@ -89,8 +89,8 @@ def test_a_journal_of_another_search_is_not_used(tmp_path):
 
 
 def test_a_line_cut_short_is_run_again(tmp_path):
-    from cooplift.capacity.constraints import Margin
     from cooplift.capacity.search import Evaluation
+    from cooplift.requirements import Margin
 
     p = tmp_path / "j.jsonl"
     j = EvaluationJournal(p, resume=False)

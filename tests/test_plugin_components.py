@@ -21,8 +21,7 @@ import pytest
 from conftest import make_importable
 from cooplift.capacity import scenario_capacity
 from cooplift.errors import ConfigError
-from cooplift.plugins import plugin_modules
-from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.scenarios import load_scenario, plugin_modules, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 PLUGINS = ROOT / "examples" / "plugins"

@@ -17,8 +17,7 @@ import pytest
 
 from cooplift.capacity import scenario_capacity
 from cooplift.errors import ConfigError
-from cooplift.plugins import plugin_modules
-from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.scenarios import load_scenario, plugin_modules, with_overrides
 from cooplift.scenarios.single_arm import Scenario as SingleArm
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -6,7 +6,6 @@ import dataclasses
 
 import pytest
 
-from cooplift.capacity.constraints import Requirements
 from cooplift.controllers.quad_sdre import SDREWeights, SensorNoise
 from cooplift.controllers.rosmc import SlidingParams
 from cooplift.disturbances.uncertainty import QuadUncertainty
@@ -16,6 +15,7 @@ from cooplift.plants.dual_arm import ObjectParams
 from cooplift.plants.quad_mission import GroundContact
 from cooplift.plants.quad_team import Payload
 from cooplift.plants.quadrotor import PRESETS, QuadrotorParams
+from cooplift.requirements import Requirements
 from cooplift.scenarios import parse_scenario
 from cooplift.scenarios.base import RequirementsSection, SimSection
 from cooplift.scenarios.derive import ParamsSection, field_docs, section_of
@@ -96,12 +96,20 @@ def test_quadrotor_overrides_fall_back_to_the_preset():
 
 
 def test_requirements_fill_the_kind_defaults_and_keep_the_given_values():
-    arm = RequirementsSection().resolve("single_arm")
+    from cooplift.scenarios.base import scenario_class
+
+    def defaults(kind: str) -> dict:
+        cls = scenario_class(kind)  # the kind's facts live on its class
+        return {"error_bound": cls.default_error_bound, "envelope": cls.envelope_kind,
+                "ground_z": cls.default_ground_z}  # fmt: skip
+
+    arm = RequirementsSection().resolve(**defaults("single_arm"))
     assert arm == Requirements(error_bound=0.04, envelope="torque_envelope")
-    quad = RequirementsSection().resolve("quad_team", ground_z=0.0)
+    assert RequirementsSection().resolve(**defaults("dual_arm")) == arm
+    quad = RequirementsSection().resolve(**defaults("quad_team"))
     assert quad == Requirements(error_bound=0.1, envelope="rotor_envelope", ground_z=0.0)
     given = RequirementsSection(error_bound=0.2, ground_z=-1.0, workspace_margin=3.0)
-    assert given.resolve("quad_team", ground_z=0.0) == Requirements(
+    assert given.resolve(**defaults("quad_team")) == Requirements(
         error_bound=0.2, envelope="rotor_envelope", ground_z=-1.0, workspace_margin=3.0
     )
 

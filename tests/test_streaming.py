@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
-from cooplift.capacity.constraints import Requirements, judge, workspace_exit
 from cooplift.cli import main
+from cooplift.requirements import Requirements, judge, workspace_exit
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.metrics import ExactSum, RunStats
 from cooplift.sim.result import SimulationResult

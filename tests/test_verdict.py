@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from cooplift.capacity import ScenarioFeasibility
-from cooplift.capacity.constraints import Requirements, judge, workspace_exit
 from cooplift.cli import main
+from cooplift.requirements import Requirements, judge, workspace_exit
 from cooplift.scenarios import load_scenario, parse_scenario, with_overrides
 from cooplift.sim import ExitStatus, SimulationResult
 

@@ -28,7 +28,7 @@ context's ``model`` is the nominal :class:`~cooplift.plants.dual_arm.DualArm`), 
 :class:`~cooplift.plants.quad_team.TeamParams`).
 
 Loading a plugin imports its module, which runs that module's code, as any
-Python import does: only name modules you trust.  :func:`plugin_modules` lists
+Python import does: only name modules you trust.  :func:`cooplift.scenarios.plugin_modules` lists
 the modules a scenario document would import without importing them
 (``cooplift validate`` prints them).  The module must be importable in every
 process that runs the scenario (install it, or put its folder on ``PYTHONPATH``):
@@ -55,7 +55,7 @@ __all__ = [
     "build_plugin",
     "check_type",
     "is_plugin_type",
-    "plugin_modules",
+    "module_of",
     "resolve",
 ]
 
@@ -115,6 +115,12 @@ class PluginRef:
 def is_plugin_type(name: str) -> bool:
     """True if ``name`` is an import path (``module:attr``) rather than a short name."""
     return ":" in name
+
+
+def module_of(name: str, field: str) -> str:
+    """The module an import-path plugin ``name`` (``package.module:factory``) names,
+    checked for syntax only (not imported); ``field`` is named in the error."""
+    return _split(name, field, name)[0]
 
 
 def _split(path: str, field: str, name: str) -> tuple[str, str]:
@@ -207,7 +213,7 @@ def build_plugin(
     name: str, role: str, field: str, context: BuildContext, params: Mapping[str, Any]
 ) -> Any:
     """Resolve, import, validate ``params`` and call the factory; return what it builds."""
-    from cooplift.scenarios.base import validation_to_config_error
+    from cooplift._validation import validation_to_config_error
 
     ref = resolve(name, role, field)
     factory = load(ref, field)
@@ -248,35 +254,3 @@ def check_type(name: str, role: str, builtins: tuple[str, ...]) -> str:
         other = err.expected.removeprefix(f"a built-in {role}, ")
         raise ValueError(" or ".join(repr(b) for b in builtins) + f" or {other}") from None
     return name
-
-
-def plugin_modules(doc: Mapping[str, Any]) -> list[tuple[str, str, str]]:
-    """``(field, name, module)`` of every plugin a scenario document names (not imported).
-
-    The roles a kind accepts plugins for, and their built-in names, are the
-    ``plugin_roles`` of its scenario class; a document of another kind names none.
-    """
-    from cooplift.scenarios.base import KINDS, scenario_class
-
-    kind = doc.get("kind")
-    if not isinstance(kind, str) or kind not in KINDS:
-        return []
-    roles = scenario_class(kind).plugin_roles
-    out: list[tuple[str, str, str]] = []
-    for role, builtins in roles.items():
-        section = doc.get(role)
-        if not isinstance(section, Mapping):
-            continue
-        name = section.get("type")
-        if not isinstance(name, str) or name in builtins:
-            continue
-        field = f"{role}.type"
-        if is_plugin_type(name):
-            out.append((field, name, _split(name, field, name)[0]))
-            continue
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=GROUPS[role]):
-            if ep.name == name:
-                out.append((field, name, ep.value.partition(":")[0]))
-    return out

@@ -6,7 +6,9 @@ quadrotors' contributions, ``U = sum_q H_q u_q = H u_bar`` with
 
     H_q = [[1, 0, 0, 0], [y_q, c, -s, 0], [-x_q, s, c, 0], [0, 0, 0, 1]]
 
-(``c, s`` = cos, sin of the yaw offset).  Four equations with ``4 n``
+(``c, s`` = cos, sin of the yaw offset).  ``H`` is team geometry: it is
+:func:`cooplift.plants.quad_team.allocation_matrix`, beside the team it describes
+(re-exported here).  Four equations with ``4 n``
 unknowns: the minimiser of ``u_bar^T W u_bar`` subject to ``H u_bar = U`` is
 ``u_bar = W^-1 H^T (H W^-1 H^T)^-1 U``; ``W = I`` gives ``H^+ U``.
 """
@@ -21,6 +23,7 @@ from numpy.typing import NDArray
 
 from cooplift.allocation import _kernels as AK
 from cooplift.errors import ConfigError
+from cooplift.plants.quad_team import allocation_matrix
 from cooplift.protocols import FloatArray
 
 __all__ = [
@@ -33,19 +36,6 @@ __all__ = [
 ]
 
 _RANK_TOL = 1e-9
-
-
-def allocation_matrix(positions: FloatArray, yaws: FloatArray) -> FloatArray:
-    """``H = [H_1 ... H_n]`` (4 x 4n) for attachment points ``positions`` (n, 3) [m]
-    relative to the composite centre of mass and yaw offsets ``yaws`` (n,) [rad]."""
-    positions = np.asarray(positions, dtype=float)
-    n = positions.shape[0]
-    H = np.zeros((4, 4 * n))
-    for k in range(n):
-        x, y = positions[k, 0], positions[k, 1]
-        c, s = math.cos(yaws[k]), math.sin(yaws[k])
-        H[:, 4 * k : 4 * k + 4] = [[1, 0, 0, 0], [y, c, -s, 0], [-x, s, c, 0], [0, 0, 0, 1]]
-    return H
 
 
 def _weight_vector(n: int, weights: tuple[float, float, float, float]) -> FloatArray:

@@ -26,8 +26,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from cooplift.capacity.constraints import Margin
 from cooplift.capacity.search import Evaluation
+from cooplift.requirements import Margin
 
 __all__ = ["FORMAT", "EvaluationJournal", "journal_path", "search_id"]
 

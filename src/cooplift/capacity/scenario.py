@@ -5,8 +5,8 @@ API (``with_payload``, ``with_controller``, ``run``), so it works for every
 scenario kind.  Policies (independent / cooperative load sharing) are found
 generically: a kind that has them declares ``policy_types`` (or a ``policy``
 field whose type is a ``Literal``) and optionally ``with_policy(name)``; for
-kinds that do not (yet), :data:`POLICY_OVERRIDES` lists the dotted-path
-overrides that select each policy.
+kinds that do not (yet), the scenario class's ``policy_overrides`` lists the
+dotted-path overrides that select each policy.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import typing
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from cooplift.capacity.constraints import Constraint, Margin, judge
 from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
 from cooplift.errors import ConfigError, InfeasibleLoadError
+from cooplift.requirements import Constraint, Margin, judge
 from cooplift.sim.result import ExitStatus
 
 if typing.TYPE_CHECKING:
@@ -30,7 +30,6 @@ __all__ = [
     "compare_capacity",
     "controller_names",
     "current_policy",
-    "envelope_kind",
     "policy_types",
     "scenario_capacity",
     "select",
@@ -40,35 +39,12 @@ __all__ = [
 #: than this [s]; below it, starting the spawn workers costs more than it saves.
 AUTO_POOL_RUN_S = 1.0
 
-#: Name prefix of C1 per scenario kind (arm motors have a torque-speed envelope;
-#: quadrotor rotors are limited to the speed where the motor envelope meets the load).
-ENVELOPE_KIND: dict[str, str] = {"quad_team": "rotor_envelope"}
-
-
-def envelope_kind(kind: str) -> str:
-    """``"torque_envelope"`` or ``"rotor_envelope"``: the name prefix of C1 for ``kind``."""
-    return ENVELOPE_KIND.get(kind, "torque_envelope")
-
-
 # ------------------------------------------------------------------ policies
-#: Load-sharing policies of kinds that do not declare ``policy_types`` /
-#: ``with_policy`` themselves, as the overrides that switch to each.  Paper B:
-#: ``independent`` is Case 1 (separate arms, each with its share of the payload
-#: as a point mass, one Riccati equation per arm), ``cooperative`` is Case 2
-#: (both arms hold one object, minimum-effort split, stacked Riccati equation).
-POLICY_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
-    "dual_arm": {
-        "independent": {"plant.mode": "independent", "controller.policy": "independent"},
-        "cooperative": {"plant.mode": "sharing", "controller.policy": "overall"},
-    },
-}
-
-
 def _registered(scenario: ScenarioBase) -> dict[str, dict[str, Any]] | None:
     cls = type(scenario)
     if getattr(cls, "policy_types", None) or callable(getattr(scenario, "with_policy", None)):
         return None  # the kind knows its policies
-    return POLICY_OVERRIDES.get(scenario.kind)
+    return dict(cls.policy_overrides) or None
 
 
 def _get(doc: Any, dotted: str) -> Any:

@@ -29,8 +29,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from cooplift.capacity.constraints import Margin
 from cooplift.errors import ConfigError
+from cooplift.requirements import Margin
 
 __all__ = ["CapacityResult", "Evaluation", "feasible_intervals", "search_capacity"]
 

@@ -391,8 +391,7 @@ def validate(
     """
     import time
 
-    from cooplift.plugins import plugin_modules
-    from cooplift.scenarios import with_overrides
+    from cooplift.scenarios import plugin_modules, with_overrides
 
     sc = load_with_sets(scenario, sets or [])
     plugins = plugin_modules(sc.model_dump(mode="json"))

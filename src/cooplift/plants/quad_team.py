@@ -42,6 +42,7 @@ __all__ = [
     "Payload",
     "QuadTeam",
     "TeamParams",
+    "allocation_matrix",
     "cross_layout",
     "cross_payload",
     "euler_from_quaternion",
@@ -109,6 +110,26 @@ def yaw_rotation(a: float) -> FloatArray:
     """``R_z(a)`` (3, 3): a quadrotor's body frame relative to the payload frame."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def allocation_matrix(positions: FloatArray, yaws: FloatArray) -> FloatArray:
+    """The team's wrench map ``H = [H_1 ... H_n]`` (4 x 4n).
+
+    ``U = H u_bar`` sums the vehicles' wrenches ``u_q = (F_q, M_xq, M_yq, M_zq)``
+    into the composite's ``(F, tau_x, tau_y, tau_z)``; ``H_q`` depends only on
+    where vehicle ``q`` holds the payload: its attachment point ``positions[q]``
+    (n, 3) [m] relative to the composite centre of mass and its yaw offset
+    ``yaws[q]`` (n,) [rad] (Paper A's allocation; :mod:`cooplift.allocation`
+    inverts it).
+    """
+    positions = np.asarray(positions, dtype=float)
+    n = positions.shape[0]
+    H = np.zeros((4, 4 * n))
+    for k in range(n):
+        x, y = positions[k, 0], positions[k, 1]
+        c, s = math.cos(yaws[k]), math.sin(yaws[k])
+        H[:, 4 * k : 4 * k + 4] = [[1, 0, 0, 0], [y, c, -s, 0], [-x, s, c, 0], [0, 0, 0, 1]]
+    return H
 
 
 @dataclass(frozen=True)
@@ -225,8 +246,6 @@ class TeamParams:
     def wrench_map(self) -> FloatArray:
         """``(4, 4n)`` map from squared rotor speeds to the composite wrench
         ``(F, tau_x, tau_y, tau_z)``: ``sum_q H_q Gamma_q`` (SPEC §2)."""
-        from cooplift.allocation.moore_penrose import allocation_matrix
-
         H = allocation_matrix(self.positions, self.yaws)
         blocks = [
             H[:, 4 * k : 4 * k + 4]

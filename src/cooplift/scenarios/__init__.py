@@ -13,6 +13,7 @@ from cooplift.scenarios.base import (
     builtin_text,
     load_scenario,
     parse_scenario,
+    plugin_modules,
     with_overrides,
 )
 
@@ -24,5 +25,6 @@ __all__ = [
     "builtin_text",
     "load_scenario",
     "parse_scenario",
+    "plugin_modules",
     "with_overrides",
 ]

@@ -12,7 +12,6 @@ whose field is the path in the file, e.g. ``arm.lengths[2]``.
 
 from __future__ import annotations
 
-import collections
 import copy
 import dataclasses
 import enum
@@ -20,7 +19,7 @@ import importlib
 import math
 import re
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
@@ -28,9 +27,11 @@ from typing import Any, ClassVar, Literal, Self
 import numpy as np
 from pydantic import BaseModel, Field, ValidationError
 
-from cooplift.capacity.constraints import Requirements, default_error_bound
+from cooplift import plugins
+from cooplift._validation import format_loc, validation_to_config_error
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
+from cooplift.requirements import Requirements
 from cooplift.scenarios._strict import Strict
 from cooplift.scenarios.derive import section_of
 from cooplift.sim import SimSettings, SimulationResult, simulate
@@ -48,6 +49,7 @@ __all__ = [
     "format_loc",
     "load_scenario",
     "parse_scenario",
+    "plugin_modules",
     "with_overrides",
 ]
 
@@ -111,7 +113,7 @@ class RequirementsSection(
     The same definition decides ``cooplift run``'s verdict (``--check``), a
     sweep row's ``verdict`` and a payload's feasibility in the DLCC search.
     Every key, default and description is a field of
-    :class:`~cooplift.capacity.constraints.Requirements`; the envelope follows
+    :class:`~cooplift.requirements.Requirements`; the envelope follows
     from the kind.  Defaults per kind: E_max = 0.04 m for arms, 0.1 m for
     quadrotor teams (SPEC §8), over the whole run; commanded inputs inside their
     actuator envelopes; the workspace is the bounding box of the task reference
@@ -119,16 +121,18 @@ class RequirementsSection(
     quadrotor teams have the ground at z = 0.
     """
 
-    def resolve(self, kind: str, *, ground_z: float | None = None) -> Requirements:
-        """The :class:`~cooplift.capacity.constraints.Requirements` with kind defaults filled."""
-        from cooplift.capacity.scenario import envelope_kind
-
+    def resolve(
+        self, *, error_bound: float, envelope: str, ground_z: float | None = None
+    ) -> Requirements:
+        """The :class:`~cooplift.requirements.Requirements`, with a kind's defaults
+        (``error_bound`` [m], ``ground_z`` [m]) where the section gives none and the
+        kind's ``envelope`` name prefix (:attr:`ScenarioBase.envelope_kind`)."""
         values = self.values()
         if values["error_bound"] is None:
-            values["error_bound"] = default_error_bound(kind)
+            values["error_bound"] = error_bound
         if values["ground_z"] is None:
             values["ground_z"] = ground_z
-        return Requirements(**values, envelope=envelope_kind(kind))
+        return Requirements(**values, envelope=envelope)
 
 
 @dataclass
@@ -184,8 +188,24 @@ class ScenarioBase(Strict):
     sim: SimSection
     requirements: RequirementsSection = RequirementsSection()
 
+    # -- facts about the kind, one place each (the engine, the verdict, the capacity
+    # search and sweeps read them from here) ---------------------------------
     #: Ground height of this kind when ``requirements.ground_z`` is not given (None: no ground).
     default_ground_z: ClassVar[float | None] = None
+
+    #: E_max of this kind when ``requirements.error_bound`` is not given [m] (SPEC §8:
+    #: 0.04 m for arms, 0.1 m for quadrotor teams).
+    default_error_bound: ClassVar[float] = 0.04
+
+    #: Name prefix of the actuator-envelope requirement C1 of this kind:
+    #: ``"torque_envelope"`` (motors with a torque-speed envelope) or
+    #: ``"rotor_envelope"`` (rotor speeds).
+    envelope_kind: ClassVar[str] = "torque_envelope"
+
+    #: Load-sharing policies of a kind that declares no ``policy_types`` /
+    #: ``with_policy``: ``{policy: {dotted path: value}}``, the overrides that select
+    #: each (used by the capacity search's ``--compare``).
+    policy_overrides: ClassVar[dict[str, dict[str, Any]]] = {}
 
     #: Controller names this kind accepts in ``[controller] type``.
     controller_types: ClassVar[tuple[str, ...]] = ()
@@ -271,12 +291,17 @@ class ScenarioBase(Strict):
 
     def resolved_requirements(self, **overrides: Any):
         """The scenario's requirements with kind defaults (and ``overrides``) filled in."""
-        req = self.requirements.resolve(self.kind, ground_z=self.default_ground_z)
+        cls = type(self)
+        req = self.requirements.resolve(
+            error_bound=cls.default_error_bound,
+            envelope=cls.envelope_kind,
+            ground_z=cls.default_ground_z,
+        )
         return dataclasses.replace(req, **overrides) if overrides else req
 
     def judge(self, res: SimulationResult) -> SimulationResult:
         """Apply the workspace/ground status and set ``res.verdict`` (see ``[requirements]``)."""
-        from cooplift.capacity.constraints import judge, workspace_exit
+        from cooplift.requirements import judge, workspace_exit
         from cooplift.sim.result import ExitStatus
 
         req = self.resolved_requirements()
@@ -404,67 +429,6 @@ def available_memory() -> int | None:
 
 
 # --------------------------------------------------------------------- loading
-def format_loc(loc: Sequence[Any]) -> str:
-    """``("arms", 1, "lengths", 2)`` -> ``"arms[1].lengths[2]"``."""
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            name = str(part)
-            if not name.isprintable():  # a key with a line break stays on one line
-                name = repr(name)[1:-1]
-            out += ("." if out else "") + name
-    return out or "(document)"
-
-
-#: What a pydantic error type expects, as a template over the error's ``ctx``.
-_EXPECTED = {
-    "extra_forbidden": "a known key (check the spelling; `cooplift schema` lists them)",
-    "missing": "a value (this key is required)",
-    "finite_number": "a finite number",
-    "greater_than": "a number > {gt}",
-    "greater_than_equal": "a number >= {ge}",
-    "less_than_equal": "a number <= {le}",
-    "less_than": "a number < {lt}",
-    "too_short": "a list of at least {min_length} items",
-    "too_long": "a list of at most {max_length} items",
-    "model_type": "a table of keys",
-    "dict_type": "a table of keys",
-    "model_attributes_type": "a table of keys",
-    "list_type": "a list",
-}
-
-
-def _explain(err: Mapping[str, Any]) -> str:
-    typ = err.get("type", "")
-    msg = str(err.get("msg", "invalid value"))
-    ctx = err.get("ctx") or {}
-    if typ in _EXPECTED:
-        return _EXPECTED[typ].format_map(collections.defaultdict(lambda: None, ctx))
-    if typ == "literal_error":
-        return msg.replace("Input should be ", "")
-    if typ == "value_error":
-        return msg.removeprefix("Value error, ")
-    return msg.replace("Input should be ", "").replace("input should be ", "")
-
-
-def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ()) -> ConfigError:
-    """The first pydantic error as a :class:`ConfigError` naming the field path."""
-    first = err.errors()[0]
-    loc = [*prefix, *[p for p in first["loc"] if not _is_union_tag(p)]]
-    got = first.get("input", ...)
-    if first.get("type") in ("missing",):
-        got = ...
-    if isinstance(got, dict | list) and len(repr(got)) > 60:
-        got = ...
-    return ConfigError(format_loc(loc), _explain(first), got)
-
-
-def _is_union_tag(p: Any) -> bool:
-    return isinstance(p, str) and (p.startswith("function-") or ("[" in p and p.endswith("]")))
-
-
 def scenario_class(kind: Any) -> type[ScenarioBase]:
     """The ``Scenario`` class of a kind."""
     if not isinstance(kind, str) or kind not in KINDS:
@@ -474,6 +438,36 @@ def scenario_class(kind: Any) -> type[ScenarioBase]:
     except ModuleNotFoundError as err:  # pragma: no cover - a kind not built yet
         raise ConfigError("kind", f"an available kind ({kind!r} is not installed)", kind) from err
     return module.Scenario
+
+
+def plugin_modules(doc: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """``(field, name, module)`` of every plugin a scenario document names (not imported).
+
+    The roles a kind accepts plugins for, and their built-in names, are the
+    ``plugin_roles`` of its scenario class; a document of another kind names none.
+    """
+    kind = doc.get("kind")
+    if not isinstance(kind, str) or kind not in KINDS:
+        return []
+    roles = scenario_class(kind).plugin_roles
+    out: list[tuple[str, str, str]] = []
+    for role, builtins in roles.items():
+        section = doc.get(role)
+        if not isinstance(section, Mapping):
+            continue
+        name = section.get("type")
+        if not isinstance(name, str) or name in builtins:
+            continue
+        field = f"{role}.type"
+        if plugins.is_plugin_type(name):
+            out.append((field, name, plugins.module_of(name, field)))
+            continue
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=plugins.GROUPS[role]):
+            if ep.name == name:
+                out.append((field, name, ep.value.partition(":")[0]))
+    return out
 
 
 def parse_scenario(doc: Mapping[str, Any]) -> ScenarioBase:

@@ -22,7 +22,7 @@ masses, the controller and the task output (direct kinematics, Paper B eqs.
 from __future__ import annotations
 
 import math
-from typing import Annotated, ClassVar, Literal, Self
+from typing import Annotated, Any, ClassVar, Literal, Self
 
 import numpy as np
 from pydantic import Field
@@ -224,6 +224,16 @@ class Scenario(ScenarioBase):
 
     controller_types = ("robust_sdre", "sdre", "miss")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
+    default_error_bound = 0.04  # m (SPEC §8)
+    envelope_kind = "torque_envelope"
+    #: Paper B's two policies: ``independent`` is Case 1 (separate arms, each with its
+    #: share of the payload as a point mass, one Riccati equation per arm),
+    #: ``cooperative`` Case 2 (both arms hold one object, minimum-effort split,
+    #: stacked Riccati equation).
+    policy_overrides: ClassVar[dict[str, dict[str, Any]]] = {
+        "independent": {"plant.mode": "independent", "controller.policy": "independent"},
+        "cooperative": {"plant.mode": "sharing", "controller.policy": "overall"},
+    }
 
     # ------------------------------------------------------------------ contract
     @property

@@ -370,6 +370,8 @@ class Scenario(ScenarioBase):
     controller_types = ("rosmc", "sdre", "lqr")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
     default_ground_z = 0.0
+    default_error_bound = 0.1  # m (SPEC §8)
+    envelope_kind = "rotor_envelope"  # rotors are limited in speed, not torque
 
     @field_validator("controller")
     @classmethod

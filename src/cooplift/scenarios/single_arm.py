@@ -130,6 +130,8 @@ class Scenario(ScenarioBase):
         "disturbance": DisturbanceChoice.builtins,
         "controller": SingleArmController.builtins,
     }
+    default_error_bound = 0.04  # m (SPEC §8)
+    envelope_kind = "torque_envelope"
 
     @property
     def payload_kg(self) -> float:

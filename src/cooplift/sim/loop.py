@@ -32,7 +32,7 @@ from cooplift.sim.metrics import BLOCK_ROWS, RunStats
 from cooplift.sim.result import ExitStatus, SimulationResult
 
 if TYPE_CHECKING:
-    from cooplift.capacity.constraints import Requirements
+    from cooplift.requirements import Requirements
 
 __all__ = ["SimSettings", "check_components", "rk4_step", "simulate"]
 

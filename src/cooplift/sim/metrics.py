@@ -19,7 +19,7 @@ that kept its arrays (fed in one block), so the two are equal *exactly*:
   whole run, known only at the end: every sample that leaves the box of the
   reference seen *so far* (a smaller box with a smaller margin, so a superset
   of the samples that leave the final one) or goes below the ground is kept
-  (time and task output), and :func:`~cooplift.capacity.constraints.workspace_exit`
+  (time and task output), and :func:`~cooplift.requirements.workspace_exit`
   runs at the end on those samples with the final box (:meth:`RunStats.workspace_view`).
   A run that stays in its workspace keeps none.
 
@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from cooplift.capacity.constraints import Constraint, Margin, Requirements
+    from cooplift.requirements import Constraint, Margin, Requirements
     from cooplift.sim.result import SimulationResult
 
 __all__ = ["BLOCK_ROWS", "ExactSum", "RunStats"]
@@ -134,7 +134,7 @@ class RunStats:
         A result with the run's names and groups (its arrays are not read).
     requirements
         The scenario's resolved requirements
-        (:class:`~cooplift.capacity.constraints.Requirements`): their per-sample
+        (:class:`~cooplift.requirements.Requirements`): their per-sample
         constraints are tracked (:meth:`margin`) and the samples the workspace
         and ground checks need are kept (:meth:`workspace_view`).  ``None``:
         metrics only.
@@ -158,7 +158,7 @@ class RunStats:
         self._tracked: list[Constraint] = []
         self._ws: _Workspace | None = None
         if requirements is not None:
-            from cooplift.capacity.constraints import ErrorBound, InputEnvelope
+            from cooplift.requirements import ErrorBound, InputEnvelope
 
             self._tracked = [
                 c
@@ -220,8 +220,8 @@ class RunStats:
     # ------------------------------------------------------------------ results
     def margin(self, constraint: Constraint) -> Margin:
         """The margin of a tracked per-sample constraint over every sample fed."""
-        from cooplift.capacity.constraints import Margin
         from cooplift.errors import ConfigError
+        from cooplift.requirements import Margin
 
         acc = self._margins.get(constraint)
         if acc is None:

@@ -16,7 +16,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from cooplift.protocols import FloatArray
+from cooplift.requirements import Verdict
 from cooplift.sim.outdir import atomic_directory
+from cooplift.status import ExitStatus
 
 if TYPE_CHECKING:
     from cooplift.sim.metrics import RunStats
@@ -30,62 +32,6 @@ __all__ = [
     "publish",
     "write_json_atomic",
 ]
-
-
-class ExitStatus(enum.Enum):
-    """How a run ended.  Anything but ``COMPLETED`` marks the result partial."""
-
-    COMPLETED = "completed"
-    """The run reached ``t_final``."""
-    DIVERGED = "diverged"
-    """A state left the divergence bound (``SimSettings.state_bound``), or the task
-    output left the workspace of the scenario's requirements (the bounding box
-    of the task reference widened by a margin that scales with it)."""
-    GROUND_CONTACT = "ground_contact"
-    """A flying team went below the ground (``requirements.ground_z``): it crashed."""
-    NON_FINITE = "non_finite"
-    """A state, input or derivative became NaN or infinite."""
-    RICCATI_FAILURE = "riccati_failure"
-    """The controller's Riccati equation had no stabilising solution (and the
-    controller's fallback, if any, was exhausted)."""
-    CONTROLLER_ERROR = "controller_error"
-    """The controller raised another cooplift numerical error."""
-    INTERRUPTED = "interrupted"
-    """The user interrupted the run (Ctrl-C)."""
-    TASK_FAILED = "task_failed"
-    """The scenario's task could not go on (the mission's grasp missed its capture
-    radius); the run stops there."""
-
-    @property
-    def ok(self) -> bool:
-        return self is ExitStatus.COMPLETED
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """Whether a run met its scenario's requirements (``[requirements]``).
-
-    ``status`` says how the simulation ended; the verdict says whether the run
-    did what was asked of it: the run completed, every commanded input stayed
-    inside its actuator envelope and the task error stayed below ``E_max`` in
-    the evaluation window.  ``reasons`` lists every requirement that failed.
-    """
-
-    passed: bool
-    reasons: tuple[str, ...] = ()
-    requirements: Mapping[str, Any] = field(default_factory=dict)
-
-    @property
-    def value(self) -> str:
-        """``"pass"`` or ``"fail"``."""
-        return "pass" if self.passed else "fail"
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "verdict": self.value,
-            "verdict_reasons": list(self.reasons),
-            "requirements": dict(self.requirements),
-        }
 
 
 #: Time-series file formats of :meth:`SimulationResult.save` (the first is the default):

@@ -46,7 +46,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
-from cooplift.capacity.constraints import default_error_bound
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
@@ -54,6 +53,7 @@ from cooplift.scenarios.base import (
     builtin_path,
     parse_scenario,
     read_toml,
+    scenario_class,
     validation_to_config_error,
     with_overrides,
 )
@@ -457,7 +457,7 @@ def _short(v: Any) -> str:
 
 def _bound(kind: str) -> float:
     try:
-        return default_error_bound(kind)
+        return scenario_class(kind).default_error_bound
     except ConfigError:
         raise ConfigError("error_bound", f"a value (no default for kind {kind!r})") from None
 

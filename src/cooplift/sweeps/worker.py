@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from cooplift.capacity.constraints import judge
 from cooplift.capacity.scenario import payload_fields
 from cooplift.capacity.search import Evaluation
 from cooplift.errors import ConfigError, InfeasibleLoadError
+from cooplift.requirements import judge
 from cooplift.scenarios.base import parse_scenario
 from cooplift.sim.result import ExitStatus
 

@@ -1,4 +1,9 @@
-"""Feasibility constraints of the load-carrying-capacity search (SPEC §8, C1-C3).
+"""What a run must achieve, and whether it did: requirements, margins and the verdict.
+
+One definition decides ``cooplift run``'s verdict (``--check``), a sweep row's
+verdict and a payload's feasibility in the load-capacity search (SPEC §8,
+C1-C3): the engine (:mod:`cooplift.sim`) judges a run as it goes with it, and
+:mod:`cooplift.capacity` searches on it.  It imports neither.
 
 A constraint turns one :class:`~cooplift.sim.SimulationResult` into a
 :class:`Margin`: a normalised number that is ``>= 0`` when the constraint holds
@@ -21,32 +26,57 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from cooplift.errors import ConfigError
-from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.status import ExitStatus
+
+if TYPE_CHECKING:
+    from cooplift.sim.result import SimulationResult
 
 __all__ = [
-    "DEFAULT_ERROR_BOUND",
     "Constraint",
     "ErrorBound",
     "InputEnvelope",
     "Margin",
     "Requirements",
     "RunCompleted",
+    "Verdict",
     "actuator_label",
-    "default_error_bound",
     "judge",
     "standard_constraints",
     "workspace_exit",
 ]
 
-#: E_max per scenario kind [m] (SPEC §8 values).
-DEFAULT_ERROR_BOUND: dict[str, float] = {"single_arm": 0.04, "dual_arm": 0.04, "quad_team": 0.1}
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a run met its scenario's requirements (``[requirements]``).
+
+    ``status`` says how the simulation ended; the verdict says whether the run
+    did what was asked of it: the run completed, every commanded input stayed
+    inside its actuator envelope and the task error stayed below ``E_max`` in
+    the evaluation window.  ``reasons`` lists every requirement that failed.
+    """
+
+    passed: bool
+    reasons: tuple[str, ...] = ()
+    requirements: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def value(self) -> str:
+        """``"pass"`` or ``"fail"``."""
+        return "pass" if self.passed else "fail"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "verdict": self.value,
+            "verdict_reasons": list(self.reasons),
+            "requirements": dict(self.requirements),
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,16 +306,6 @@ def standard_constraints(
     return out
 
 
-def default_error_bound(kind: str) -> float:
-    """E_max of a scenario kind (SPEC §8); raises :class:`ConfigError` for an unknown kind."""
-    try:
-        return DEFAULT_ERROR_BOUND[kind]
-    except KeyError:
-        raise ConfigError(
-            "--error-bound", f"a value (no default E_max for scenario kind {kind!r})"
-        ) from None
-
-
 # ------------------------------------------------------------------ requirements
 @dataclass(frozen=True)
 class Requirements:
@@ -452,8 +472,6 @@ def judge(result: SimulationResult, req: Requirements):
     Returns ``(Verdict, margins)``: the verdict passes when no margin is
     negative; its reasons describe every violated constraint.
     """
-    from cooplift.sim.result import Verdict
-
     cons = req.constraints(result)
     margins = tuple(c.margin(result) for c in cons)
     bad = [(c, m) for c, m in zip(cons, margins) if m.violated]

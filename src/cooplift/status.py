@@ -1,0 +1,37 @@
+"""How a run ended: :class:`ExitStatus`, shared by the engine, the requirements and
+everything that reads a result (one definition, at the bottom of the layers)."""
+
+from __future__ import annotations
+
+import enum
+
+__all__ = ["ExitStatus"]
+
+
+class ExitStatus(enum.Enum):
+    """How a run ended.  Anything but ``COMPLETED`` marks the result partial."""
+
+    COMPLETED = "completed"
+    """The run reached ``t_final``."""
+    DIVERGED = "diverged"
+    """A state left the divergence bound (``SimSettings.state_bound``), or the task
+    output left the workspace of the scenario's requirements (the bounding box
+    of the task reference widened by a margin that scales with it)."""
+    GROUND_CONTACT = "ground_contact"
+    """A flying team went below the ground (``requirements.ground_z``): it crashed."""
+    NON_FINITE = "non_finite"
+    """A state, input or derivative became NaN or infinite."""
+    RICCATI_FAILURE = "riccati_failure"
+    """The controller's Riccati equation had no stabilising solution (and the
+    controller's fallback, if any, was exhausted)."""
+    CONTROLLER_ERROR = "controller_error"
+    """The controller raised another cooplift numerical error."""
+    INTERRUPTED = "interrupted"
+    """The user interrupted the run (Ctrl-C)."""
+    TASK_FAILED = "task_failed"
+    """The scenario's task could not go on (the mission's grasp missed its capture
+    radius); the run stops there."""
+
+    @property
+    def ok(self) -> bool:
+        return self is ExitStatus.COMPLETED
