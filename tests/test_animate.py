@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
+import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from PIL import Image
 
 from cooplift.errors import ConfigError
 from cooplift.plants.arm import PlanarArm
-from cooplift.report.animate import animate, scene
+from cooplift.report.animate import animate, ffmpeg_executable, scene
 from cooplift.scenarios import load_scenario, with_overrides
 
 CASES = {
@@ -78,15 +79,72 @@ def test_cli_run_animate_writes_the_gif(tmp_path):
     assert rc == 0
     assert (out / "animation.gif").stat().st_size > 1000
     assert (out / "scenario.toml").is_file()
-    assert (out / "animation.mp4").is_file() == bool(shutil.which("ffmpeg"))
+    assert (out / "animation.mp4").is_file() == (ffmpeg_executable() is not None)
 
 
-@pytest.mark.skipif(not shutil.which("ffmpeg"), reason="ffmpeg is not installed: no MP4 writer")
-def test_mp4_where_ffmpeg_is_present(tmp_path):
+def _boxes(data: bytes, start: int, end: int):
+    """``(type, payload_start, payload_end)`` of the ISO-BMFF boxes in ``data[start:end]``."""
+    pos = start
+    while pos + 8 <= end:
+        size, kind = struct.unpack(">I4s", data[pos : pos + 8])
+        head = 8
+        if size == 1:  # 64-bit size
+            size = struct.unpack(">Q", data[pos + 8 : pos + 16])[0]
+            head = 16
+        elif size == 0:  # to the end of the file
+            size = end - pos
+        assert size >= head and pos + size <= end, "a box runs past its parent"
+        yield kind.decode("latin-1"), pos + head, pos + size
+        pos += size
+    assert pos == end, "trailing bytes after the last box"
+
+
+def _mp4_video_samples(path: Path) -> tuple[str, int]:
+    """The ``ftyp`` major brand and the sample (frame) count of the first video track."""
+    data = path.read_bytes()
+    top = {k: (a, b) for k, a, b in _boxes(data, 0, len(data))}
+    assert {"ftyp", "moov", "mdat"} <= set(top), sorted(top)
+    a, _ = top["ftyp"]
+    brand = data[a : a + 4].decode("latin-1")
+    for kind, a, b in _boxes(data, *top["moov"]):
+        if kind != "trak":
+            continue
+        mdia = {k: (x, y) for k, x, y in _boxes(data, a, b)}["mdia"]
+        inner = {k: (x, y) for k, x, y in _boxes(data, *mdia)}
+        hdlr = inner["hdlr"][0]
+        if data[hdlr + 8 : hdlr + 12] != b"vide":  # version/flags, pre_defined, handler
+            continue
+        minf = {k: (x, y) for k, x, y in _boxes(data, *inner["minf"])}
+        stbl = {k: (x, y) for k, x, y in _boxes(data, *minf["stbl"])}
+        s = stbl["stsz"][0]
+        return brand, struct.unpack(">I", data[s + 8 : s + 12])[0]  # after sample_size
+    raise AssertionError("no video track")
+
+
+@pytest.mark.skipif(ffmpeg_executable() is None,
+                    reason="no ffmpeg: pip install 'cooplift[video]'")  # fmt: skip
+def test_mp4_is_a_valid_container_with_every_frame(tmp_path):
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1})
-    files = animate(sc.run(), sc, tmp_path / "a.gif", frames=4, dpi=40)
+    files = animate(sc.run(), sc, tmp_path / "a.gif", frames=5, dpi=40)
     assert [f.suffix for f in files] == [".gif", ".mp4"]
-    assert files[1].stat().st_size > 1000
+    brand, samples = _mp4_video_samples(files[1])
+    assert brand in {"isom", "mp41", "mp42", "iso5"}
+    assert samples == 5
+    assert not list(tmp_path.glob(".*")), "a temporary file was left behind"
+
+
+def test_mp4_requested_without_an_ffmpeg_is_one_clear_error(tmp_path, monkeypatch):
+    import cooplift.report.animate as A
+
+    monkeypatch.setattr(A, "ffmpeg_executable", lambda: None)
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05})
+    res = sc.run()
+    with pytest.raises(ConfigError, match=r"cooplift\[video\]"):
+        A.animate(res, sc, tmp_path / "a.gif", frames=3, dpi=30, mp4=True)
+    assert not list(tmp_path.iterdir())
+    # without mp4 the GIF alone is written, whether or not an ffmpeg is there
+    files = A.animate(res, sc, tmp_path / "a.gif", frames=3, dpi=30)
+    assert [f.name for f in files] == ["a.gif"]
 
 
 def test_bad_requests_are_one_line_errors(tmp_path):

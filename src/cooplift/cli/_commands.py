@@ -156,7 +156,8 @@ def run(
     animate: Annotated[
         bool,
         typer.Option(
-            "--animate", help="Also write animation.gif (and animation.mp4 where ffmpeg is)."
+            "--animate",
+            help="Also write animation.gif (and animation.mp4 with cooplift[video] or ffmpeg).",
         ),
     ] = False,
     sets: Annotated[

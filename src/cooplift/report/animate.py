@@ -3,9 +3,10 @@
 :func:`scene` turns a result and its scenario into a kind-independent list of
 drawable layers (polylines and points per frame, static paths and growing
 trails, all in world coordinates [m]); :func:`animate` draws that scene with
-matplotlib into a GIF (always, pillow) and an MP4 (where ffmpeg is on the
-path); the interactive HTML report (:mod:`cooplift.report.html`) replays the
-same scene in the browser.
+matplotlib into a GIF (always, pillow) and an MP4 (with an ffmpeg: the one
+the optional extra ``video`` installs, ``imageio-ffmpeg``, or one on the
+PATH; :func:`ffmpeg_executable`); the interactive HTML report
+(:mod:`cooplift.report.html`) replays the same scene in the browser.
 
 What is drawn, per kind:
 
@@ -32,7 +33,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError
 
-__all__ = ["Layer", "Scene", "animate", "scene"]
+__all__ = ["Layer", "Scene", "animate", "ffmpeg_executable", "scene"]
 
 NAN3 = (math.nan, math.nan, math.nan)
 
@@ -324,6 +325,29 @@ def _set(h, pts: np.ndarray, dim: int) -> None:
         h.set_data(pts[:, 0], pts[:, 1])
 
 
+def ffmpeg_executable() -> str | None:
+    """The ffmpeg that writes the MP4, or None when there is none.
+
+    The one bundled by ``imageio-ffmpeg`` (``pip install 'cooplift[video]'``,
+    :func:`imageio_ffmpeg.get_ffmpeg_exe`) first, else an ``ffmpeg`` on the
+    PATH.
+    """
+    import shutil
+
+    try:
+        import imageio_ffmpeg
+    except ModuleNotFoundError:
+        pass
+    else:
+        try:
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except RuntimeError:  # the package without a binary for this platform
+            exe = None
+        if exe and Path(exe).is_file():
+            return str(exe)
+    return shutil.which("ffmpeg")
+
+
 def animate(
     result,
     scenario,
@@ -335,7 +359,7 @@ def animate(
     mp4: bool | None = None,
     title: str | None = None,
 ) -> list[Path]:
-    """Write the run's animation: ``path`` (a ``.gif``) and, with ffmpeg, the ``.mp4`` beside it.
+    """Write the run's animation: ``path`` (a ``.gif``) and, with an ffmpeg, the ``.mp4`` beside it.
 
     Parameters
     ----------
@@ -348,8 +372,9 @@ def animate(
         simulated second, at least 12 and at most 120), frame rate and
         resolution.
     mp4
-        Also write ``path.with_suffix(".mp4")``: ``None`` (default) when
-        ffmpeg is available, ``True`` to require it, ``False`` never.
+        Also write ``path.with_suffix(".mp4")`` (H.264 by the ffmpeg of
+        :func:`ffmpeg_executable`): ``None`` (default) when an ffmpeg is
+        found, ``True`` to require one, ``False`` never.
 
     Returns
     -------
@@ -358,7 +383,8 @@ def animate(
     """
     import tempfile
 
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter, writers
+    from matplotlib import rc_context
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
     from cooplift.sim.result import publish
 
@@ -369,10 +395,14 @@ def animate(
         duration = float(result.time[-1] - result.time[0]) if result.time.size else 0.0
         frames = int(min(120, max(12, round(fps * duration))))
     sc = scene(result, scenario, frames=frames, title=title)
-    have_ffmpeg = writers.is_available("ffmpeg")
-    if mp4 and not have_ffmpeg:
-        raise ConfigError("mp4", "ffmpeg on the PATH for an MP4 (the GIF needs nothing)")
-    want_mp4 = have_ffmpeg if mp4 is None else bool(mp4)
+    ffmpeg = ffmpeg_executable() if mp4 is not False else None
+    if mp4 and ffmpeg is None:
+        raise ConfigError(
+            "mp4",
+            "an ffmpeg for an MP4: pip install 'cooplift[video]' (or ffmpeg on the PATH; "
+            "the GIF needs nothing)",
+        )
+    want_mp4 = ffmpeg is not None
     fig, _, handles, ttl = _draw(sc, (5.5, 5.0) if sc.dim == 3 else (6.0, 5.0))
     for h, ly in zip(handles, sc.layers):
         if ly.static:
@@ -396,7 +426,9 @@ def animate(
                                    suffix=target.suffix)  # fmt: skip
         os.close(fd)
         try:
-            anim.save(tmp, writer=writer, dpi=dpi)
+            # matplotlib's FFMpegWriter runs rcParams["animation.ffmpeg_path"]
+            with rc_context({"animation.ffmpeg_path": ffmpeg or "ffmpeg"}):
+                anim.save(tmp, writer=writer, dpi=dpi)
             publish(tmp, target)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
