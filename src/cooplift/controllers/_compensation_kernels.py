@@ -28,7 +28,7 @@ def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3
     """``u_add`` (3 per arm) into ``out`` at the arm-major state ``xa``.
 
     ``pn`` (n_arms, N_PARAMS) the nominal arms, ``ob`` the packed object.  With
-    ``flags[FLAG_SHARES]`` (two arms and an object with mass or inertia) the
+    ``flags[FLAG_SHARES]`` (two arms holding an object, of any mass) the
     shares ``fsh`` (n_arms, 3) are the minimum-effort split of the object
     wrench on the desired motion; otherwise ``fsh`` is used as given (zeros,
     or shares the caller computed).  The rest are workspaces.

@@ -22,7 +22,10 @@ class DualArmCompensation:
     (:func:`~cooplift.plants.dual_arm.min_effort_split`) of the object wrench
     ``-[m_o (a_o + g); I_o phi_dd]``, both evaluated on the *desired* motion
     (SPEC §6: "evaluate it on the desired motion for u_add"); point-mass
-    payloads are already part of each arm's gravity.
+    payloads are already part of each arm's gravity.  The split is made for
+    every held object, a massless one included: it also shares the arms' own
+    loads ``tau_k`` through the grasp (the internal wrench), as the plant's
+    load-sharing model does, so an object of mass 0 is the limit of light ones.
 
     Parameters
     ----------
@@ -51,7 +54,9 @@ class DualArmCompensation:
         self.last_shares = np.zeros((len(self.arms), 3))
         self._am = arm_major_index(len(self.arms))
         n = len(self.arms)
-        loaded = obj is not None and not (obj.mass == 0.0 and obj.centroidal_inertia == 0.0)
+        # a held object, massless or not, couples the arms: the split also shares their own
+        # loads (f_e = 0 still has internal wrenches), as the plant's mode P does
+        loaded = obj is not None
         # the kernel splits the object wrench itself for two arms; else shares_reference does
         self._python_shares = loaded and n != 2
         flags = np.zeros(CK.N_FLAGS)
@@ -92,7 +97,7 @@ class DualArmCompensation:
         from cooplift.plants.dual_arm import min_effort_split
 
         n = len(self.arms)
-        if self.obj is None or (self.obj.mass == 0.0 and self.obj.centroidal_inertia == 0.0):
+        if self.obj is None:
             return np.zeros((n, 3))
         Js, Ws, taus, acc = [], [], [], np.zeros(3)
         poses = []

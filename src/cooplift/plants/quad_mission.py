@@ -116,8 +116,11 @@ def contact_rate(ground: GroundContact, payload: Payload, half_length: float) ->
     """Largest modulus of the free payload's contact eigenvalues [1/s] (vertical bounce,
     rocking on two tips, viscous sliding and the rocking that sliding at depth
     drives); the team's are slower (more mass and inertia).  RK4 needs
-    ``rate * h`` below about 2.5."""
+    ``rate * h`` below about 2.5.  A massless payload (or one without inertia) is the limit of
+    light ones: its contact modes are infinitely fast (``inf``)."""
     m, I = payload.mass, payload.inertia
+    if not (m > 0 and min(I) > 0):
+        return math.inf
     L, d = float(half_length), ground.contact_depth
     k, c, ct = ground.stiffness, ground.damping, ground.tangential_damping
     rates = [4 * ct / m, 4 * ct * d * d / min(I[0], I[1]), 4 * ct * L * L / I[2]]

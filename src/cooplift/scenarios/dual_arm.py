@@ -322,7 +322,7 @@ class Scenario(ScenarioBase):
     def _check_holdable(self, arms: tuple[PlanarArm, PlanarArm], q0: FloatArray, obj) -> None:
         """ConfigError if the motors cannot hold the payload at rest at the start pose."""
         qs = (q0[0:3], q0[3:6])
-        if obj is None or obj.mass == 0.0:
+        if obj is None:
             shares = [np.zeros(3), np.zeros(3)]
         else:
             from cooplift.plants.dual_arm import grasp_transport
