@@ -33,6 +33,7 @@ CASES = {
         "paper-b-cooperative", **{"plant.mode": "closed"}
     ),
     "quadrotor team": lambda: plant_of("paper-a-grasp"),
+    "quadrotor team, rigid grasp": lambda: plant_of("paper-a-point-to-point"),
     "one quadrotor": lambda: (Quadrotor(), hover_state(np.array([0.0, 0.0, 1.0]))),
 }
 
@@ -210,3 +211,136 @@ def test_closed_loop_for_teams_and_two_arms():
     for name in ("paper-b-cooperative", "paper-a-grasp"):
         cl = cooplift.closed_loop_statespace(load_scenario(name), t=0.0)
         assert np.all(np.isfinite(cl.A))
+
+
+# ------------------------------------------------------------ zero-step limit
+def zero_step_limit(fun, z, h0, side=None):
+    """Oracle: differences at steps h0 2^-k (k < 8) fitted by a quintic in h, at h = 0.
+
+    Central differences, or one-sided ones towards ``side[j] = +-1`` (from a point close to a
+    kink, away from it, so that the steps stay long and the rounding small).  Independent of
+    cooplift's differentiator (a least-squares fit in every power of h, so a ``w |w|`` term at
+    the point, whose central difference is linear in h, is extrapolated too).
+    """
+    from numpy.polynomial import polynomial as P
+
+    f0 = np.asarray(fun(z), float)
+    J = np.empty((f0.size, z.size))
+    for j in range(z.size):
+        hs = h0[j] * 2.0 ** -np.arange(8)
+        cols = []
+        for h in hs:
+            zp, zm = z.copy(), z.copy()
+            if side is not None and side[j]:
+                zp[j] += side[j] * h
+            else:
+                zp[j] += h
+                zm[j] -= h
+            cols.append((np.asarray(fun(zp), float) - np.asarray(fun(zm), float)) / (zp[j] - zm[j]))
+        J[:, j] = P.polyfit(hs, np.array(cols), 5)[0]
+    return J
+
+
+def _arm_rates(plant):
+    if isinstance(plant, ArmPlant):
+        return slice(3, 6)
+    if getattr(plant, "n_states", 0) == 12 and hasattr(plant, "model"):
+        return slice(6, 12)
+    return None
+
+
+def _points(name):
+    """(label, plant, x, u): at rest and in motion, and for arms at micro rad/s."""
+    plant, x0 = CASES[name]()
+    x0 = np.array(x0, dtype=float)
+    rng = np.random.default_rng(11)
+    rates = _arm_rates(plant)
+    out = []
+    if rates is None:  # quadrotors: hover rotor speeds about the start (at rest)
+        u = np.full(plant.n_inputs, 300.0) + rng.uniform(-5, 5, plant.n_inputs)
+        out.append(("at rest", plant, x0, u))
+        moving = x0.copy()
+        for i, s in enumerate(plant.state_names):  # velocities and body rates
+            if s.endswith("/s]"):
+                moving[i] += rng.uniform(-0.8, 0.8)
+        assert np.any(moving != x0)
+        out.append(("in motion", plant, moving, u))
+        return out
+    u = rng.uniform(-5, 5, plant.n_inputs)
+    rest = x0.copy()
+    rest[rates] = 0.0
+    out.append(("at rest", plant, rest, u))
+    moving = rest.copy()
+    moving[rates] = rng.uniform(-0.8, 0.8, moving[rates].size)
+    out.append(("in motion", plant, moving, u))
+    micro = rest.copy()
+    micro[rates] = rng.uniform(-5e-6, 5e-6, micro[rates].size)
+    out.append(("micro rad/s", plant, micro, u))
+    return out
+
+
+def _zero_step_error(plant, x, u) -> tuple[float, float]:
+    """Largest error of linearize's A and B against the oracle, relative to max(1, max |.|)."""
+    d = np.zeros(plant.n_disturbance)
+    sys = cooplift.linearize(plant, x, u)
+    # steps that never straddle a joint rate's zero (the friction's kink there): one-sided,
+    # away from zero, for a component within 4e-3 of it
+    side = np.where((x != 0.0) & (np.abs(x) < 4e-3), np.sign(x), 0.0)
+    h0 = np.array([2e-3 * max(1.0, abs(v)) for v in x])
+    A = zero_step_limit(lambda z: plant.derivative(0.0, z, u, d), x, h0, side)
+    B = zero_step_limit(lambda z: plant.derivative(0.0, x, z, d), u,
+                        np.array([2e-3 * max(1.0, abs(v)) for v in u]))  # fmt: skip
+    return tuple(
+        float(np.max(np.abs(got - want)) / max(1.0, np.max(np.abs(want))))
+        for got, want in ((sys.A, A), (sys.B, B))
+    )
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_linearize_is_the_zero_step_limit(name):
+    """A and B agree with the extrapolated zero-step limit to 1e-8, at rest and in motion."""
+    for label, plant, x, u in _points(name):
+        err_a, err_b = _zero_step_error(plant, x, u)
+        assert err_a < 1e-8 and err_b < 1e-8, (name, label, err_a, err_b)
+
+
+def test_the_old_fixed_step_misses_the_friction_slope_at_rest():
+    """The issue's case: a step of eps^(1/3) straddles the friction's curvature about rest."""
+    plant, x0 = plant_of("single-arm-line")
+    x = np.concatenate([x0[:3], np.zeros(3)])
+    u = plant.arm.gravity(x[:3])
+    d = np.zeros(3)
+    exact = jacobians(plant, x, u)[0]
+    fixed = jacobians(plant, x, u, step=np.finfo(float).eps ** (1 / 3))[0]
+    scale = np.max(np.abs(exact))
+    assert np.max(np.abs(fixed - exact)) / scale > 1e-6  # what the default step gave
+    oracle = zero_step_limit(lambda z: plant.derivative(0.0, z, u, d), x, np.full(6, 2e-3))
+    assert np.max(np.abs(exact - oracle)) / scale < 1e-10
+
+
+def test_friction_slope_is_the_derivative_of_the_friction():
+    from cooplift.plants.arm import friction_nonviscous_slope
+
+    arm = PlanarArm()
+    p = arm.kernel_params
+    for w in (0.0, 1e-7, -3e-6, 4e-3, -0.05, 0.3, 2.0):
+        qd = np.full(3, w)
+        side = np.full(3, np.sign(w) if 0.0 < abs(w) < 4e-3 else 0.0)
+        want = np.diag(zero_step_limit(arm.friction_nonviscous, qd, np.full(3, 2e-3), side))
+        got = friction_nonviscous_slope(p, qd)
+        peak = np.asarray(p[21:24]) / p[25]  # the slope at rest, its largest
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * peak.max(), err_msg=str(w))
+        np.testing.assert_allclose(arm.friction_slope(qd), got + np.asarray(arm.params.viscous))
+    # continuous through rest, where it is b_s / eps_s
+    np.testing.assert_allclose(friction_nonviscous_slope(p, np.zeros(3)),
+                               np.asarray(p[21:24]) / p[25], rtol=1e-15)  # fmt: skip
+
+
+def test_zero_step_limit_refuses_a_jump():
+    from cooplift._numdiff import jacobian
+
+    J, err = jacobian(lambda z: np.array([z[0] * abs(z[0]), math.sin(z[1])]), np.array([0.0, 0.3]))
+    np.testing.assert_allclose(J, [[0.0, 0.0], [0.0, math.cos(0.3)]], atol=1e-12)
+    assert np.all(err < 1e-9)
+    with pytest.raises(ConfigError, match="does not converge"):
+        jacobian(lambda z: np.array([1.0 if z[0] > 0 else 0.0]), np.array([0.0]))

@@ -6,12 +6,15 @@ dropped and ``.`` made ``_``, since python-control reserves ``.``):
 
 :func:`linearize`
     ``xdot = f(t, x, u, d)`` about ``(x, u)``: ``A = df/dx``, ``B = df/du``.
-    The plant's own analytic Jacobians are used when it provides
-    ``jacobians(t, x, u, d) -> (A, B)``; otherwise central differences of
-    ``plant.derivative`` (step ``h_j = eps^(1/3) max(1, |z_j|)``, error
-    ``O(h^2)``, about 1e-10 relative for smooth plants).  Works for any plant
-    that follows :class:`cooplift.protocols.Plant`, the built-in ones (single
-    arm, two arms in every mode, the quadrotor team, one quadrotor) included.
+    The plant's own Jacobians are used when it provides
+    ``jacobians(t, x, u, d) -> (A, B)`` (the arm plants: exact to rounding,
+    their friction differentiated analytically); otherwise central
+    differences of ``plant.derivative`` extrapolated to the zero step with an
+    error estimate (:func:`cooplift._numdiff.jacobian`; a point where they do
+    not converge is refused).  ``step=h`` asks for plain central differences
+    of relative step ``h`` instead.  Works for any plant that follows
+    :class:`cooplift.protocols.Plant`, the built-in ones (single arm, two arms
+    in every mode, the quadrotor team, one quadrotor) included.
 :func:`sdc_statespace`
     The state-dependent-coefficient form ``xdot = A(x) x + B(x) u`` that the
     SDRE controllers solve, for plants with ``sdc(x) -> (A, B)`` (the arm
@@ -36,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from cooplift._numdiff import jacobian
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, Plant
 
@@ -96,6 +100,13 @@ def _central(fun, z: FloatArray, step: float | None) -> FloatArray:
     return J
 
 
+def _derivative(fun, z: FloatArray, step: float | None, name: str) -> FloatArray:
+    """``d fun / dz`` at ``z``: the zero-step limit, or plain central differences of ``step``."""
+    if step is not None:
+        return _central(fun, z, step)
+    return jacobian(fun, z, name=name)[0]
+
+
 def jacobians(
     plant: Plant,
     x: Any,
@@ -107,15 +118,17 @@ def jacobians(
 ) -> tuple[FloatArray, FloatArray]:
     """``(A, B) = (df/dx, df/du)`` of ``plant.derivative`` at ``(t, x, u, d)`` as arrays.
 
-    Uses ``plant.jacobians(t, x, u, d)`` when the plant defines it, else
-    central differences (``step`` overrides the relative step ``eps^(1/3)``).
+    Uses ``plant.jacobians(t, x, u, d)`` when the plant defines it (and no
+    ``step`` is given), else central differences extrapolated to the zero
+    step (:func:`cooplift._numdiff.jacobian`), or with ``step`` plain central
+    differences of that relative step.
     """
     n, m = int(plant.n_states), int(plant.n_inputs)
     x = _vector("x", x, n)
     u = _vector("u", u, m)
     d = np.zeros(plant.n_disturbance) if d is None else _vector("d", d, plant.n_disturbance)
     analytic = getattr(plant, "jacobians", None)
-    if callable(analytic):
+    if callable(analytic) and step is None:
         A, B = analytic(t, x.copy(), u.copy(), d.copy())
         A = np.asarray(A, dtype=float)
         B = np.asarray(B, dtype=float)
@@ -123,8 +136,8 @@ def jacobians(
             raise ConfigError("plant.jacobians", f"arrays of shapes ({n}, {n}) and ({n}, {m})",
                               (A.shape, B.shape))  # fmt: skip
         return A, B
-    A = _central(lambda z: plant.derivative(t, z, u, d), x, step)
-    B = _central(lambda z: plant.derivative(t, x, z, d), u, step)
+    A = _derivative(lambda z: plant.derivative(t, z, u, d), x, step, "x")
+    B = _derivative(lambda z: plant.derivative(t, x, z, d), u, step, "u")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise ConfigError("x, u", "a point where the plant's derivative is finite")
     return A, B
@@ -135,7 +148,7 @@ def _outputs(plant: Plant, x: FloatArray, outputs: str, step: float | None):
     if outputs == "state":
         return np.eye(n), _names(plant.state_names, n, "x")
     if outputs == "task":
-        C = _central(lambda z: plant.task_output(z), x, step)
+        C = _derivative(lambda z: plant.task_output(z), x, step, "x")
         return C, _names(plant.task_names, C.shape[0], "y")
     raise ConfigError("outputs", "'state' or 'task'", outputs)
 
@@ -168,7 +181,9 @@ def linearize(
         ``"state"`` (``C = I``, outputs named like the states) or ``"task"``
         (``C = d task_output / dx``: end-effector or payload position).
     step
-        Relative finite-difference step (default ``eps^(1/3)``).
+        Relative step of plain central differences (default None: the
+        plant's own Jacobians, else the zero-step limit of central
+        differences, see :func:`jacobians`).
     name
         System name (default the plant's class name).
 

@@ -17,6 +17,7 @@ cached); this module holds the parameters and a NumPy-facing API.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
@@ -27,7 +28,52 @@ from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseErr
 from cooplift.plants import _arm_kernels as K
 from cooplift.protocols import FloatArray, KernelSpec
 
-__all__ = ["ArmParams", "ArmPlant", "PlanarArm"]
+__all__ = [
+    "ArmParams",
+    "ArmPlant",
+    "PlanarArm",
+    "arm_jacobians",
+    "friction_linearised",
+    "friction_nonviscous_slope",
+]
+
+
+def friction_nonviscous_slope(p: FloatArray, qd) -> FloatArray:
+    """``d b_nv,j / d qd_j`` (3,) of the kernels' smoothed Stribeck friction [N m s/rad].
+
+    The derivative of :func:`cooplift.plants._arm_kernels.friction_nonviscous_terms`,
+    ``b_nv(w) = (b_d + (b_s - b_d) e^{-|w|/eps}) tanh(w/eps_s)``::
+
+        b_nv'(w) = (b_d + (b_s - b_d) e^{-|w|/eps}) (1 - tanh^2(w/eps_s)) / eps_s
+                   - (b_s - b_d) / eps e^{-|w|/eps} |tanh(w/eps_s)|
+
+    (``sign(w) tanh(w/eps_s) = |tanh(w/eps_s)|``, so the slope is continuous at
+    ``w = 0``, where it is ``b_s / eps_s``).  ``p`` is a packed parameter vector.
+    """
+    w = np.asarray(qd, dtype=float)
+    eps, eps_s = float(p[24]), float(p[25])
+    bd = np.asarray(p[18:21], dtype=float)
+    bs = np.asarray(p[21:24], dtype=float)
+    e = np.exp(-np.abs(w) / eps)
+    th = np.tanh(w / eps_s)
+    return (bd + (bs - bd) * e) * (1.0 - th * th) / eps_s - (bs - bd) / eps * e * np.abs(th)
+
+
+def friction_linearised(p: FloatArray, qd) -> FloatArray:
+    """A packed parameter vector whose friction is ``b``'s tangent slope at ``qd``, viscous.
+
+    The non-viscous coefficients are zeroed and each joint's viscous
+    coefficient becomes ``b_v + b_nv'(qd)``, so the friction's slope at ``qd``
+    is kept and its curvature is gone.  The arm's dynamics are affine in the
+    joint torque balance's friction term with coefficients that depend on
+    ``q`` only, so a plant built on these parameters has the same ``d xdot /
+    d qd`` at ``qd`` as the true one (used for exact Jacobians: the rest of
+    the model is quadratic in ``qd``).
+    """
+    out = np.array(p, dtype=float, copy=True)
+    out[15:18] = out[15:18] + friction_nonviscous_slope(p, qd)
+    out[18:24] = 0.0
+    return out
 
 
 def _vec3(name: str, value, *, positive: bool = False, nonneg: bool = False) -> tuple:
@@ -291,6 +337,10 @@ class PlanarArm:
         K.friction_nonviscous(self._p, np.asarray(qd, dtype=float), out)
         return out
 
+    def friction_slope(self, qd) -> FloatArray:
+        """``d b / d qd`` (3,), diagonal: viscous plus :func:`friction_nonviscous_slope`."""
+        return np.asarray(self.params.viscous, float) + friction_nonviscous_slope(self._p, qd)
+
     def energy(self, q, qd) -> float:
         """Kinetic plus potential energy [J] (potential zero at the base height)."""
         q = np.asarray(q, dtype=float)
@@ -481,6 +531,21 @@ class ArmPlant:
         )
         return xdot
 
+    def jacobians(self, t: float, x: FloatArray, u: FloatArray,
+                  d: FloatArray) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """``(df/dx, df/du)`` at ``(x, u, d)`` to rounding (:func:`arm_jacobians`)."""
+        return arm_jacobians(self, t, x, u, d, slice(0, 3), slice(3, 6))
+
+    def _with_params(self, p: FloatArray) -> ArmPlant:
+        """A copy of this plant whose dynamics use the packed parameters ``p``."""
+        other = copy.copy(self)
+        other._p = p
+        other._ws = K.workspace()
+        return other
+
+    def _friction_linearised(self, x: FloatArray) -> ArmPlant:
+        return self._with_params(friction_linearised(self._p, x[3:6]))
+
     def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """SDC form ``(A, B)`` of the (true) arm at ``x`` (SPEC eq. 30, :meth:`PlanarArm.sdc`)."""
         return self.arm.sdc(x[:3], x[3:])
@@ -517,3 +582,46 @@ class ArmPlant:
             params=(self._p, self.kinematics.kernel_params, float(self.saturation)),
             state=(ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"]),
         )
+
+
+def arm_jacobians(plant, t: float, x: FloatArray, u: FloatArray, d: FloatArray, q_idx,
+                  qd_idx) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """``(df/dx, df/du)`` of an arm plant (one arm or several), exact to rounding.
+
+    The columns of the joint angles and the inputs are the zero-step limits of
+    central differences of ``plant.derivative`` (:func:`cooplift._numdiff.jacobian`:
+    the dynamics are smooth in ``q`` and affine in ``u``).  The columns of the
+    joint rates are those of the plant with its friction replaced by the
+    tangent slope at ``x`` (``plant._friction_linearised(x)``, built on
+    :func:`friction_linearised`): the same derivative at ``x`` without the
+    smoothed Coulomb friction's curvature within a few micro rad/s of rest,
+    which a finite step straddles; the rest of the model is quadratic in the
+    rates, so those columns are exact for any step.
+
+    ``q_idx``, ``qd_idx`` locate the angles and the rates in ``x``.
+    """
+    from cooplift._numdiff import jacobian
+
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    d = np.asarray(d, dtype=float)
+    n = x.shape[0]
+    A = np.empty((n, n))
+    qi = np.arange(n)[q_idx]
+    wi = np.arange(n)[qd_idx]
+    smooth = plant._friction_linearised(x)
+
+    def in_q(z):
+        y = x.copy()
+        y[qi] = z
+        return plant.derivative(t, y, u, d)
+
+    def in_qd(z):
+        y = x.copy()
+        y[wi] = z
+        return smooth.derivative(t, y, u, d)
+
+    A[:, qi] = jacobian(in_q, x[qi], name="x")[0]
+    A[:, wi] = jacobian(in_qd, x[wi], name="x")[0]
+    B = jacobian(lambda z: plant.derivative(t, x, z, d), u, name="u")[0]
+    return A, B

@@ -42,6 +42,7 @@ are compiled with ``cache=True`` too.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -51,7 +52,7 @@ from numba import njit
 
 from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
-from cooplift.plants.arm import ArmParams, PlanarArm
+from cooplift.plants.arm import ArmParams, PlanarArm, arm_jacobians, friction_linearised
 from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
@@ -1052,6 +1053,32 @@ class DualArmPlant:
         n = len(self._kparams)
         return KernelSpec("plant", slots, params=self._kargs[:n], state=self._kargs[n:],
                           diagnostics=diag)  # fmt: skip
+
+    def jacobians(self, t: float, x: FloatArray, u: FloatArray,
+                  d: FloatArray) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """``(df/dx, df/du)`` at ``(x, u, d)`` to rounding, every mode
+        (:func:`~cooplift.plants.arm.arm_jacobians`)."""
+        return arm_jacobians(self, t, x, u, d, slice(0, 6), slice(6, 12))
+
+    def _friction_linearised(self, x: FloatArray) -> DualArmPlant:
+        """A copy whose arms' friction is its tangent slope at ``x``'s rates
+        (:func:`~cooplift.plants.arm.friction_linearised`), the mode-P lag shared."""
+        x = np.asarray(x, dtype=float)
+        other = copy.copy(self)
+        other._pL = friction_linearised(self._pL, x[6:9])
+        other._pR = friction_linearised(self._pR, x[9:12])
+        other._kparams = (self._kparams[0], self._kparams[1], other._pL, other._pR,
+                          *self._kparams[4:])  # fmt: skip
+        ws3, wv = _workspace()
+        n = len(self._kparams)
+        state = self._kargs[n:]
+        other._ws3, other._wv = _workspace()
+        other._kargs = (*other._kparams, state[0].copy(), state[1].copy(), state[2].copy(),
+                        state[3].copy(), ws3, wv, state[6].copy(), state[7].copy(),
+                        state[8].copy())  # fmt: skip
+        other._f = other._kargs[n + 3]
+        other._big = other._kargs[n + 6]
+        return other
 
     def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Block-diagonal SDC form of the two arms at ``x``, in the plant's state order.
