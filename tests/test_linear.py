@@ -29,6 +29,9 @@ CASES = {
     "single arm": lambda: plant_of("single-arm-line"),
     "two arms, independent": lambda: plant_of("paper-b-independent"),
     "two arms, sharing (mode P)": lambda: plant_of("paper-b-cooperative"),
+    "two arms, sharing with the lagged inertia": lambda: plant_of(
+        "paper-b-cooperative", **{"plant.share_inertia": True}
+    ),
     "two arms, closed chain (mode C)": lambda: plant_of(
         "paper-b-cooperative", **{"plant.mode": "closed"}
     ),
