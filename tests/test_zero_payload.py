@@ -37,9 +37,27 @@ def _cases():
     return out
 
 
+#: the two-arm plant modes and controller policies beyond the DLCC's two policies
+DUAL_ARM_MODES = [
+    (mode, ctrl, pol)
+    for mode, pols in (("sharing", ("independent",)), ("closed", ("independent", "overall")))
+    for pol in pols
+    for ctrl in ("robust_sdre", "sdre", "miss")
+] + [("closed", "sdre", "object")]
+
+
 @pytest.mark.parametrize(("name", "controller", "policy"), _cases())
 def test_zero_payload_is_the_limit_of_light_ones(name, controller, policy):
-    base = select(load_scenario(name), controller, policy)
+    _check_limit(select(load_scenario(name), controller, policy))
+
+
+@pytest.mark.parametrize(("mode", "controller", "policy"), DUAL_ARM_MODES)
+def test_zero_payload_is_the_limit_in_every_two_arm_mode(mode, controller, policy):
+    over = {"plant.mode": mode, "controller.type": controller, "controller.policy": policy}
+    _check_limit(with_overrides(load_scenario("paper-b-cooperative"), over))
+
+
+def _check_limit(base):
     refused = []
     for m in MASSES:
         try:
