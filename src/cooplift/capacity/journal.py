@@ -11,7 +11,9 @@ and ends with the answer an uninterrupted search gives.
 A search is identified by :func:`search_id`: the SHA-256 of the scenario
 document, the controller and policy, and every search setting.  Lines of
 another search (another ``--set``, ``--tol`` ...) are ignored, so a journal
-can never feed a search evaluations it did not make.  Floats are written with
+can never feed a search evaluations it did not make.  A search with a
+confidence bound journals its single draws instead, as lines with a
+``"draw"`` index (:meth:`EvaluationJournal.record_draw`).  Floats are written with
 ``repr`` precision (``inf`` and ``nan`` included), so a journaled evaluation
 is bit-identical to the one it records.
 """
@@ -108,6 +110,9 @@ class EvaluationJournal:
     def __init__(self, path: Path, *, resume: bool) -> None:
         self.path = Path(path)
         self._known: dict[str, dict[float, Evaluation]] = {}
+        #: Per search, the single draws of a search with a confidence bound:
+        #: ``{(mass, draw index): Evaluation}`` (lines with a ``"draw"`` key).
+        self._draws: dict[str, dict[tuple[float, int], Evaluation]] = {}
         if resume and self.path.is_file():
             self._read()
         elif self.path.exists() and not resume:
@@ -128,6 +133,13 @@ class EvaluationJournal:
                     if doc.get("format") != FORMAT:
                         continue
                     ev = _evaluation(doc["evaluation"])
+                    draw = doc.get("draw")
+                    if draw is not None:
+                        if not (isinstance(draw, int) and draw >= 0):
+                            continue
+                        key = (round(ev.mass_kg, 9), draw)
+                        self._draws.setdefault(str(doc["search"]), {})[key] = ev
+                        continue
                 except (ValueError, KeyError, TypeError, RecursionError):
                     continue
                 self._known.setdefault(str(doc["search"]), {})[round(ev.mass_kg, 9)] = ev
@@ -140,6 +152,26 @@ class EvaluationJournal:
     def n_known(self) -> int:
         return sum(len(v) for v in self._known.values())
 
+    def known_draws(self, search: str) -> dict[tuple[float, int], Evaluation]:
+        """Draws of ``search`` already journaled: ``{(mass, draw index): Evaluation}``."""
+        return dict(self._draws.get(search, {}))
+
+    @property
+    def n_draws(self) -> int:
+        """Draws journaled (all searches)."""
+        return sum(len(v) for v in self._draws.values())
+
+    def record_draw(self, search: str, mass_kg: float, index: int, ev: Evaluation) -> None:
+        """Append one draw of a search with a confidence bound (durably), unless journaled."""
+        seen = self._draws.setdefault(search, {})
+        key = (round(mass_kg, 9), int(index))
+        if key in seen:
+            return
+        seen[key] = ev
+        line = {"format": FORMAT, "search": search, "draw": int(index),
+                "evaluation": _evaluation_doc(ev)}  # fmt: skip
+        self._write(line)
+
     def record(self, search: str, ev: Evaluation) -> None:
         """Append one evaluation (durably) unless it is journaled already."""
         seen = self._known.setdefault(search, {})
@@ -148,6 +180,9 @@ class EvaluationJournal:
             return
         seen[key] = ev
         line = {"format": FORMAT, "search": search, "evaluation": _evaluation_doc(ev)}
+        self._write(line)
+
+    def _write(self, line: dict[str, Any]) -> None:
         self._fh.write(json.dumps(line) + "\n")
         self._fh.flush()
         with contextlib.suppress(OSError):

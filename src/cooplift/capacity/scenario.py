@@ -11,6 +11,7 @@ dotted-path overrides that select each policy.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import typing
@@ -182,6 +183,13 @@ class ScenarioFeasibility:
         # or plugin controller included, never a built-in re-parsed from its document
         self.scenario = scenario
         self.payload_fields = payload_fields(scenario)
+
+    def for_draw(self, index: int) -> ScenarioFeasibility:
+        """The same requirements on draw ``index`` of the scenario's random draws
+        (:meth:`~cooplift.scenarios.base.ScenarioBase.with_draw`)."""
+        other = copy.copy(self)
+        other.scenario = self.scenario.with_draw(index)
+        return other
 
     def __call__(self, mass_kg: float) -> Evaluation:
         t0 = time.perf_counter()

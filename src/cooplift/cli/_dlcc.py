@@ -93,6 +93,37 @@ def dlcc(
             "--resume", help="Continue an interrupted search (same options): reuse its runs."
         ),
     ] = False,
+    uncertain: Annotated[
+        int | None,
+        typer.Option(
+            "--uncertain",
+            help="N draws of the scenario's uncertainty per mass: a capacity with a confidence "
+            "bound on its pass probability.",
+        ),
+    ] = None,
+    confidence: Annotated[
+        float | None,
+        typer.Option(
+            "--confidence", help="With --uncertain: confidence of the lower bound (default 0.95)."
+        ),
+    ] = None,
+    pass_probability: Annotated[
+        float | None,
+        typer.Option(
+            "--pass-probability",
+            help="With --uncertain: required pass probability p (default 0.9).",
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="With --uncertain: run the draws on this Dask scheduler."),
+    ] = None,
+    dask_local: Annotated[
+        bool,
+        typer.Option(
+            "--dask-local", help="With --uncertain: run the draws on a Dask LocalCluster."
+        ),
+    ] = False,
 ) -> int:
     """Heaviest payload carried along the trajectory within the scenario's requirements.
 
@@ -106,7 +137,25 @@ def dlcc(
     and a plot of every constraint's margin against the payload into --out.
     Every evaluation is journaled as it finishes; after Ctrl-C (or SIGTERM),
     the same command with --resume runs only the rest.
+
+    With --uncertain N each mass is judged from N draws of the scenario's
+    uncertainty: feasible when the one-sided Clopper-Pearson lower bound at
+    --confidence on its pass probability is >= --pass-probability (see
+    docs/dlcc.md).
     """
+    if uncertain is not None or confidence is not None or pass_probability is not None or (
+        scheduler is not None or dask_local
+    ):
+        from cooplift.cli._dlcc_uncertain import dlcc_uncertain
+
+        return dlcc_uncertain(
+            scenario, uncertain=uncertain, confidence=confidence,
+            pass_probability=pass_probability, scheduler=scheduler, dask_local=dask_local,
+            controller=controller, policy=policy, compare=compare, out=out,
+            error_bound=error_bound, error_after=error_after, start=start, step=step, tol=tol,
+            max_mass=max_mass, workers=workers, sets=sets, no_plots=no_plots, quiet=quiet,
+            resume=resume,
+        )  # fmt: skip
     from rich.console import Console
 
     from cooplift.capacity import compare_capacity, scenario_capacity

@@ -46,6 +46,7 @@ __all__ = [
     "builtin_names",
     "builtin_path",
     "builtin_text",
+    "draw_seed",
     "format_loc",
     "load_scenario",
     "parse_scenario",
@@ -232,6 +233,30 @@ class ScenarioBase(Strict):
         """A copy using controller ``name`` (one of ``controller_types``)."""
         raise NotImplementedError
 
+    def random_sources(self) -> tuple[str, ...]:
+        """The fields whose random draws this scenario switches on (its seed's effect).
+
+        E.g. ``("uncertainty.gamma0",)`` for an arm with parametric
+        uncertainty, ``("uncertainty", "wind", "controller.sensor_noise")`` for a
+        team; empty when every seed gives the same run (a kind that declares
+        nothing is taken to have no randomness).  The capacity search with a
+        confidence bound refuses a scenario without any.
+        """
+        return ()
+
+    def with_draw(self, index: int) -> Self:
+        """A copy whose every random draw is draw ``index`` of this scenario's seed.
+
+        The seed becomes :func:`draw_seed` ``(seed, index)``; an ``[uncertainty]``
+        section with its own ``seed`` (the arms') has it derived the same way.
+        """
+        update: dict[str, Any] = {"seed": draw_seed(self.seed, index)}
+        unc = getattr(self, "uncertainty", None)
+        own = getattr(unc, "seed", None)
+        if isinstance(own, int):
+            update["uncertainty"] = unc.model_copy(update={"seed": draw_seed(own, index)})
+        return self.model_copy(update=update)
+
     def compiled_loop(
         self, prep: Prepared, *, keep_series: bool = True
     ) -> tuple[Callable[[], SimulationResult | None] | None, str]:
@@ -386,6 +411,18 @@ class ScenarioBase(Strict):
     def to_toml(self) -> str:
         """The scenario as a TOML document (comments are not kept)."""
         return dumps_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+def draw_seed(seed: int, index: int) -> int:
+    """The seed of draw ``index`` of a study seeded with ``seed`` (a 63-bit integer).
+
+    NumPy's ``SeedSequence([seed, index])`` hashes the pair, so the draws of
+    one seed are independent streams and the same pair always gives the same seed.
+    """
+    if not (isinstance(index, int) and index >= 0):
+        raise ConfigError("draw", "an integer >= 0", index)
+    state = np.random.SeedSequence([int(seed), index]).generate_state(1, dtype=np.uint64)
+    return int(state[0]) >> 1
 
 
 @dataclass(frozen=True)

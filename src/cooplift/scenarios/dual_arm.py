@@ -252,6 +252,9 @@ class Scenario(ScenarioBase):
             )
         return self.model_copy(update={"object": self.object.model_copy(update={"mass": m})})
 
+    def random_sources(self) -> tuple[str, ...]:
+        return self.uncertainty.sources()
+
     def with_controller(self, name: str) -> Self:
         if name == self.controller.type:  # its own, also a plugin's
             return self

@@ -394,6 +394,18 @@ class Scenario(ScenarioBase):
             update={"payload": self.payload.model_copy(update={"mass": float(mass_kg)})}
         )
 
+    def random_sources(self) -> tuple[str, ...]:
+        out: list[str] = []
+        if any(v > 0 for v in self.uncertainty.values().values()):
+            out.append("uncertainty")
+        w = self.wind
+        if (w.type == "dryden" or w.turbulence) and any(s > 0 for s in w.sigma):
+            out.append("wind")
+        nz = self.controller.sensor_noise
+        if any(getattr(nz, f) for f in SENSOR_FIELDS):
+            out.append("controller.sensor_noise")
+        return tuple(out)
+
     def with_controller(self, name: str) -> Self:
         if name == self.controller.type:  # its own, also a plugin's
             return self

@@ -115,6 +115,10 @@ class UncertaintySection(Strict):
     )
     seed: int | None = Field(None, ge=0, description="Seed of the draw; default: scenario seed.")
 
+    def sources(self) -> tuple[str, ...]:
+        """``("uncertainty.gamma0",)`` when some bound is non-zero, else ``()``."""
+        return ("uncertainty.gamma0",) if any(g > 0 for g in self.gamma0) else ()
+
 
 class ComponentSection(Strict):
     """A section naming one component: a built-in name, or a plugin and its parameters.

@@ -140,6 +140,9 @@ class Scenario(ScenarioBase):
     def with_payload(self, mass_kg: float) -> Self:
         return self.model_copy(update={"payload": Payload(mass=float(mass_kg))})
 
+    def random_sources(self) -> tuple[str, ...]:
+        return self.uncertainty.sources()
+
     def with_controller(self, name: str) -> Self:
         if name == self.controller.type:
             return self
