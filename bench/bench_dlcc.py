@@ -4,7 +4,9 @@ The search on ``single-arm-line`` (SPEC §8: step from 0 kg by the scenario's
 payload, refine to 0.01 kg) is timed end to end, including the process pool
 start for 2 workers.  The plain-bisection row shows what the margin-guided
 refinement saves (number of closed-loop runs and time).  Speed-issue target:
-under a minute on 2 cores.
+under a minute on 2 cores.  The last row is the capacity with a confidence bound
+(``--uncertain 100`` with Paper B's ``gamma0``, issue 22: at most 60 s on 2 cores) beside
+its ideal time, the runs it made times one run measured here, over 2 workers.
 
 Usage: ``python bench/run_all.py --only dlcc [--quick]``.
 """
@@ -37,12 +39,36 @@ def _search(workers: int, guided: bool, quick: bool):
     return time.perf_counter() - t0, r
 
 
+def _uncertain(quick: bool):
+    """``dlcc single-arm-line --uncertain 100`` with Paper B's gamma0 on 2 workers (quick: 30
+    draws, the 2.5 s path), and the time of one of its runs in this process."""
+    from cooplift.capacity.uncertain import uncertain_capacity
+    from cooplift.disturbances.uncertainty import PAPER_B_GAMMA0
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    over = {"uncertainty.gamma0": list(PAPER_B_GAMMA0)}
+    if quick:
+        over.update({"sim.t_final": 2.5, "path.duration": 2.5})
+    sc = with_overrides(load_scenario("single-arm-line"), over)
+    n = 30 if quick else 100
+    t0 = time.perf_counter()
+    r = uncertain_capacity(sc, draws=n, confidence=0.95, pass_probability=0.9, workers=2)
+    wall = time.perf_counter() - t0
+    runs = 5
+    t0 = time.perf_counter()
+    for i in range(runs):
+        sc.with_draw(i).run()
+    return wall, r, n, (time.perf_counter() - t0) / runs
+
+
 def run(quick: bool = False) -> list[Row]:
     """Search time and runs for (workers, guided) in (1, on), (2, on), (1, off)."""
     _search(1, True, True)  # warm-up: load the compiled kernels
     t1, r1 = _search(1, True, quick)
     t2, r2 = _search(2, True, quick)
     tb, rb = _search(1, False, quick)
+    tu, ru, n, run_s = _uncertain(quick)
+    ideal = ru.runs * run_s / 2
     what = "single-arm-line" + (" (2.5 s path)" if quick else "")
 
     def note(r) -> str:
@@ -70,6 +96,19 @@ def run(quick: bool = False) -> list[Row]:
             baseline_value=tb,
             ratio=ratio(tb, t1),
             note=f"bisection: {len(rb.evaluations)} runs, {rb.capacity_kg:.3f} kg",
+        ),
+        Row(
+            f"dlcc.uncertain.single_arm.n{n}.workers2",
+            tu,
+            "s",
+            baseline="runs x one run in-process / 2",
+            baseline_value=ideal,
+            ratio=ratio(ideal, tu),
+            note=(
+                f"{what}, gamma0 = Paper B, c = 0.95, p = 0.9: {ru.capacity_kg:.3f} kg "
+                f"(P_L {ru.at_capacity.lower:.3f}), {len(ru.evaluations)} masses, {ru.runs} "
+                f"runs of {run_s:.3f} s; target <= 60 s at N = 100"
+            ),
         ),
     ]
 
