@@ -320,3 +320,17 @@ def test_python_api_resume_runs_nothing_twice():
     again = uncertain_capacity(sc, known_draws=got, **kw)
     assert again.runs == 0 and again.to_dict() == ref.to_dict()
     assert ref.runs == len(got)
+
+
+def test_dask_threads_give_the_same_result():
+    pytest.importorskip("distributed")
+    from cooplift.sweeps.executors import DaskExecutor
+
+    sc = with_overrides(load_scenario("single-arm-line"),
+                        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2],
+                         "sim.t_final": 0.3})  # fmt: skip
+    kw = dict(draws=12, confidence=0.9, pass_probability=0.6, step=6.0, tol=0.5)
+    ref = uncertain_capacity(sc, workers=1, **kw)
+    with DaskExecutor(None, workers=1, processes=False) as ex:
+        got = uncertain_capacity(sc, executor=ex, **kw)
+    assert got.to_dict() == ref.to_dict()
