@@ -571,9 +571,9 @@ def plot_pass_probability(result: UncertainCapacity, path: Path, *, title: str =
     """Write ``path`` (PNG): the pass fraction at every mass with its Clopper-Pearson band.
 
     The band runs from the one-sided lower to the one-sided upper bound at
-    ``c`` (together a two-sided ``2c - 1`` interval); masses stopped early
-    (fewer than ``N`` draws) are drawn hollow.  The required ``p`` and the
-    capacity are marked.
+    ``c`` (together a two-sided ``2c - 1`` interval) over the masses with all ``N``
+    draws; masses stopped early (fewer draws) are hollow, with their bounds as bars.
+    The required ``p`` and the capacity are marked.
     """
     import numpy as np
 
@@ -588,14 +588,16 @@ def plot_pass_probability(result: UncertainCapacity, path: Path, *, title: str =
         hi = np.array([e.upper for e in evs])
         est = np.array([e.estimate for e in evs])
         c = result.confidence
-        ax.fill_between(m, lo, hi, step=None, color="C0", alpha=0.2,
-                        label=f"one-sided bounds at {c:g} (two-sided {2 * c - 1:g})")  # fmt: skip
-        ax.plot(m, lo, "-", color="C0", lw=0.8)
         full = np.array([not e.stopped_early for e in evs])
+        ax.fill_between(m[full], lo[full], hi[full], color="C0", alpha=0.2,
+                        label=f"one-sided bounds at {c:g} (two-sided {2 * c - 1:g})")  # fmt: skip
+        ax.plot(m[full], lo[full], "-", color="C0", lw=0.8)
         ax.plot(m[full], est[full], "o", color="C0", ms=4, label=f"pass fraction of {result.draws}")
         if (~full).any():
-            ax.plot(m[~full], est[~full], "o", mfc="none", color="C0", ms=4,
-                    label="stopped early (fewer draws)")  # fmt: skip
+            part = ~full
+            ax.errorbar(m[part], est[part], yerr=[est[part] - lo[part], hi[part] - est[part]],
+                        fmt="o", mfc="none", color="C0", ms=4, lw=0.8, capsize=2,
+                        label="stopped early: fewer draws, their bounds")  # fmt: skip
     ax.axhline(result.pass_probability, color="k", ls="--", lw=0.9,
                label=f"required p = {result.pass_probability:g}")  # fmt: skip
     if result.capacity_kg is not None:
