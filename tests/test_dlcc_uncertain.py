@@ -15,15 +15,17 @@ import pytest
 
 from cooplift.capacity.confidence import lower_bound, min_draws, passes_needed, upper_bound
 from cooplift.capacity.journal import EvaluationJournal, journal_path
-from cooplift.capacity.search import search_capacity
+from cooplift.capacity.search import Evaluation, search_capacity
 from cooplift.capacity.uncertain import (
     UncertainFeasibility,
     aggregate,
+    count_margin,
     missing_draws,
     uncertain_capacity,
 )
 from cooplift.cli import main
 from cooplift.errors import ConfigError
+from cooplift.requirements import Margin
 from cooplift.scenarios import load_scenario
 from cooplift.scenarios.base import draw_seed, with_overrides
 
@@ -99,8 +101,6 @@ def test_passes_needed_and_min_draws():
 
 # ------------------------------------------------------------- the verdicts
 def test_a_mass_stops_once_it_cannot_pass():
-    from cooplift.capacity.search import Evaluation
-
     n, k_min = 10, 8  # 2 failures allowed
     draws = {i: Evaluation(1.0, i not in (1, 4, 6)) for i in range(n)}
     ev = aggregate(1.0, draws, n, 0.9, 0.5, k_min)
@@ -156,6 +156,44 @@ def test_the_search_finds_the_mass_where_the_bound_crosses(n, c, p, seed, batch)
     assert any(e.stopped_early and e.n_run == n - feas.k_min + 1 for e in res.evaluations)
     # in one process only the draws that decide are run
     assert draw.calls == feas.runs == sum(e.n_run for e in res.evaluations)
+
+
+class LinearMargins:
+    """A synthetic draw with a margin: draw i passes at m while m <= m_i (m_i seeded normal),
+    its margin falling linearly in the mass, as a motor's torque margin does."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.th = 10.0 + np.random.default_rng(seed).normal(0.0, 0.8, n)
+
+    def __call__(self, item: tuple[float, int]) -> Evaluation:
+        m, i = item
+        v = (self.th[i] - m) / 10.0
+        return Evaluation(m, v >= 0, (Margin("c", v),))
+
+
+@pytest.mark.parametrize("guided", [True, False])
+def test_guided_refinement_on_the_draws_margins(guided):
+    n = 100
+    draw = LinearMargins(n, seed=2)
+    feas = UncertainFeasibility(draw, n, 0.95, 0.9)
+    res = search_capacity(feas, start=3.1, step=3.1, tol=0.01, guided=guided,
+                          map_fn=feas.map_masses)  # fmt: skip
+    m_star = sorted(draw.th, reverse=True)[feas.k_min - 1]  # the k_min-th largest threshold
+    assert res.capacity_kg <= m_star < res.upper_kg <= res.capacity_kg + 0.01
+
+
+def test_the_count_margin_has_the_sign_of_the_verdict():
+    rng = np.random.default_rng(4)
+    n = 20
+    for _ in range(300):
+        k_min = int(rng.integers(1, n + 1))
+        vals = rng.normal(0.0, 1.0, n)
+        run = [Evaluation(1.0, bool(v >= 0), (Margin("c", float(v)),)) for v in vals]
+        ev = aggregate(1.0, dict(enumerate(run)), n, 0.9, 0.5, k_min)
+        passes = int((vals >= 0).sum())
+        assert (count_margin(run, n, k_min) >= 0) == (passes >= k_min)
+        assert ev.feasible == (passes >= k_min)
+        assert (ev.margins[0].value >= 0) == ev.feasible
 
 
 def test_known_draws_are_not_run_again():

@@ -59,8 +59,9 @@ __all__ = [
 #: Largest ``N`` (draws per mass) accepted: 10^5 runs per mass is already days of work.
 MAX_DRAWS = 100_000
 
-#: Name of the margin an uncertain evaluation carries: ``P_L - p`` (>= 0: feasible).
-BOUND_MARGIN = "pass_probability_bound"
+#: Name of the margin an uncertain evaluation carries: the ``k_min``-th largest of its
+#: draws' binding margins, ``>= 0`` exactly when at least ``k_min`` draws pass (the verdict).
+COUNT_MARGIN = "pass_count"
 
 DrawKey = tuple[float, int]
 
@@ -208,12 +209,35 @@ def aggregate(
     lo = lower_bound(passes, len(run), confidence)
     hi = upper_bound(passes, len(run), confidence)
     ok = len(run) == n and passes >= k_min
-    margin = Margin(BOUND_MARGIN, lo - required)
+    margin = Margin(COUNT_MARGIN, count_margin(run, n, k_min))
     return UncertainEvaluation(
         mass, ok, (margin,), wall_s=sum(d.wall_s for d in run),
         message=f"{passes} of {len(run)} draws passed", draws=tuple(run), n_draws=n,
         passes=passes, lower=lo, upper=hi, confidence=confidence, required=required,
     )  # fmt: skip
+
+
+def _draw_margin(ev: Evaluation) -> float:
+    """A draw's binding margin, with the sign of its verdict (>= 0 passes, < 0 fails)."""
+    b = ev.binding
+    v = 1.0 if b is None else b.value
+    if math.isnan(v):
+        v = 0.0
+    return max(v, 0.0) if ev.feasible else min(v, -1e-12)
+
+
+def count_margin(run: Sequence[Evaluation], n: int, k_min: int) -> float:
+    """The ``k_min``-th largest binding margin of the ``n`` draws (the draws not run count as
+    ``+inf``): ``>= 0`` exactly when ``k_min`` or more draws pass.
+
+    Each draw's margin is nearly linear in the mass, and so is this order
+    statistic between the masses where the draws swap places, so the search's
+    margin-guided refinement can predict where it reaches zero.
+    """
+    vals = sorted((_draw_margin(d) for d in run), reverse=True)
+    unknown = n - len(vals)
+    j = k_min - 1 - unknown  # index among the known, after the unknown ones (+inf)
+    return math.inf if j < 0 else vals[j]
 
 
 def missing_draws(draws: Mapping[int, Evaluation], n: int, k_min: int) -> list[int]:
@@ -429,7 +453,7 @@ class UncertainCapacity:
         """The notes of the search, in terms of the pass probability."""
         out = []
         for n in self.search.notes():
-            out.append(n.replace("fails (pass_probability_bound)", "fails the bound"))
+            out.append(n.replace("fails (pass_count)", "fails the bound"))
         return out
 
     def summary(self) -> dict[str, Any]:
