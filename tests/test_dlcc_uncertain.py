@@ -358,6 +358,9 @@ def test_python_api_resume_runs_nothing_twice():
     again = uncertain_capacity(sc, known_draws=got, **kw)
     assert again.runs == 0 and again.to_dict() == ref.to_dict()
     assert ref.runs == len(got)
+    # without workers: draw 0 at the first mass is the probe, kept for the search
+    auto = uncertain_capacity(sc, **{**kw, "workers": None})
+    assert auto.to_dict() == ref.to_dict() and auto.runs == ref.runs
 
 
 def test_dask_threads_give_the_same_result():

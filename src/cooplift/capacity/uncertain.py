@@ -32,12 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cooplift.capacity.confidence import lower_bound, min_draws, passes_needed, upper_bound
-from cooplift.capacity.scenario import (
-    AUTO_POOL_RUN_S,
-    ScenarioFeasibility,
-    auto_workers,
-    select,
-)
+from cooplift.capacity.scenario import ScenarioFeasibility, auto_workers, select
 from cooplift.capacity.search import CapacityResult, Evaluation, _as_evaluation, search_capacity
 from cooplift.errors import ConfigError
 from cooplift.requirements import Margin
@@ -570,7 +565,7 @@ def uncertain_capacity(
     if executor is None:
         if workers is None:  # probe: one draw at the first mass, kept for the search
             run_s = feas.run_one(start, 0).wall_s
-            workers = auto_workers(run_s * draws) if run_s * draws > AUTO_POOL_RUN_S else 1
+            workers = auto_workers(run_s * draws)  # N such runs per mass
         if workers > 1:
             from cooplift.sweeps.executors import ProcessExecutor
 
