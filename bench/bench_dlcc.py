@@ -45,6 +45,7 @@ def _uncertain(quick: bool):
     from cooplift.capacity.uncertain import uncertain_capacity
     from cooplift.disturbances.uncertainty import PAPER_B_GAMMA0
     from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift.sweeps.executors import make_executor
 
     over = {"uncertainty.gamma0": list(PAPER_B_GAMMA0)}
     if quick:
@@ -52,7 +53,8 @@ def _uncertain(quick: bool):
     sc = with_overrides(load_scenario("single-arm-line"), over)
     n = 30 if quick else 100
     t0 = time.perf_counter()
-    r = uncertain_capacity(sc, draws=n, confidence=0.95, pass_probability=0.9, workers=2)
+    r = uncertain_capacity(sc, draws=n, confidence=0.95, pass_probability=0.9, workers=2,
+                           executor_for=make_executor)  # fmt: skip
     wall = time.perf_counter() - t0
     runs = 5
     t0 = time.perf_counter()

@@ -504,6 +504,7 @@ def uncertain_capacity(
     max_mass: float | None = None,
     workers: int | None = 1,
     executor: Executor | None = None,
+    executor_for: Callable[[int], Executor] | None = None,
     batch: int = 1,
     guided: bool = True,
     known_draws: Mapping[DrawKey, Evaluation] | None = None,
@@ -527,6 +528,11 @@ def uncertain_capacity(
         :data:`~cooplift.capacity.scenario.AUTO_POOL_RUN_S`.  Ignored with ``executor``.
     executor
         An executor of :mod:`cooplift.sweeps.executors` (e.g. Dask); not closed here.
+    executor_for
+        ``executor_for(k)``: an executor of ``k`` local workers, used (and closed)
+        when ``workers`` asks for more than one, e.g.
+        :func:`cooplift.sweeps.executors.make_executor` (the capacity layer does not
+        import the sweeps').
     batch
         Masses per round of the search (their draws run together); 1 bisects,
         which needs the fewest runs when ``N`` already fills the workers.
@@ -567,9 +573,14 @@ def uncertain_capacity(
             run_s = feas.run_one(start, 0).wall_s
             workers = auto_workers(run_s * draws)  # N such runs per mass
         if workers > 1:
-            from cooplift.sweeps.executors import ProcessExecutor
-
-            own = executor = ProcessExecutor(workers)
+            if executor_for is None:
+                raise ConfigError(
+                    "workers",
+                    "1, or an executor_for (e.g. cooplift.sweeps.executors.make_executor) "
+                    "to run the draws on several workers",
+                    workers,
+                )
+            own = executor = executor_for(workers)
     feas.executor = executor
     try:
         result = search_capacity(

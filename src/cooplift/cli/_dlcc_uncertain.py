@@ -106,10 +106,10 @@ def dlcc_uncertain(
         max_mass=max_mass, uncertain=uncertain, confidence=c, pass_probability=p,
     )  # fmt: skip
     ident = search_id(chosen.model_dump(mode="json"), cname, pname, **search)
+    from cooplift.sweeps.executors import make_executor
+
     executor = None
     if scheduler or dask_local:
-        from cooplift.sweeps.executors import make_executor
-
         executor = make_executor(workers, scheduler=scheduler, dask_local=dask_local)
         preflight = getattr(executor, "preflight", None)
         if preflight is not None:
@@ -139,6 +139,7 @@ def dlcc_uncertain(
                 chosen, draws=uncertain, confidence=c, pass_probability=p,
                 error_bound=error_bound, error_after=error_after, start=start, step=step,
                 tol=tol, max_mass=max_mass, workers=workers, executor=executor,
+                executor_for=make_executor,
                 known_draws=known, on_draw=on_draw, on_evaluation=show,
             )  # fmt: skip
         finally:
