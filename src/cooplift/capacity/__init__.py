@@ -4,7 +4,10 @@
   feasibility callable (:func:`search_capacity`);
 - :mod:`~cooplift.capacity.scenario`: the search on a scenario, per controller
   and policy (:func:`scenario_capacity`, :func:`compare_capacity`);
-- :mod:`~cooplift.capacity.plots`: margins against payload mass.
+- :mod:`~cooplift.capacity.plots`: margins against payload mass;
+- :mod:`~cooplift.capacity.uncertain`: the capacity with a confidence bound on its pass
+  probability over N draws of the uncertainty (:func:`uncertain_capacity`), with the
+  Clopper-Pearson bounds of :mod:`~cooplift.capacity.confidence`.
 
 A payload is feasible when its run meets the scenario's requirements: C1
 (actuator envelope), C2 (error bound), C3 (run completed), the
@@ -27,6 +30,7 @@ if TYPE_CHECKING:  # the names, for type checkers; imported on first use at run 
         select,
     )
     from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
+    from cooplift.capacity.uncertain import UncertainFeasibility, uncertain_capacity
 
 #: Where each public name lives (submodules are imported on first use).
 _EXPORTS = {
@@ -38,16 +42,20 @@ _EXPORTS = {
     "scenario_capacity": "scenario",
     "search_capacity": "search",
     "select": "scenario",
+    "UncertainFeasibility": "uncertain",
+    "uncertain_capacity": "uncertain",
 }
 
 __all__ = [
     "CapacityResult",
     "Evaluation",
     "ScenarioFeasibility",
+    "UncertainFeasibility",
     "compare_capacity",
     "policy_types",
     "scenario_capacity",
     "search_capacity",
     "select",
+    "uncertain_capacity",
 ]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
