@@ -210,6 +210,8 @@ def simulate(
     extras: dict[str, FloatArray] = {}
     diag_ctrl = isinstance(controller, ReportsDiagnostics)
     monitor = getattr(plant, "monitor", None)
+    # a hybrid plant steps itself: advance(t, x, u, force, h) locates its events in the step
+    advance = getattr(plant, "advance", None)
 
     status = ExitStatus.COMPLETED
     status_time = math.nan
@@ -303,7 +305,10 @@ def simulate(
             # integrate one control period with the input held
             tt = t
             for _ in range(sub):
-                x = rk4_step(f, tt, x, h)
+                if advance is None:
+                    x = rk4_step(f, tt, x, h)
+                else:
+                    x = advance(tt, x, u_app, dist.force, h)
                 tt += h
             if not np.all(np.isfinite(x)):
                 status, status_time = ExitStatus.NON_FINITE, (i + 1) * dt

@@ -1,0 +1,704 @@
+"""n quadrotors lifting one payload on cables: taut and slack cables, ground contact.
+
+Model (``docs/cables.md``)
+--------------------------
+* Each quadrotor is a rigid body (unit quaternion, body rates; rotors as in
+  :mod:`cooplift.plants.quadrotor`: ``[F, tau] = Gamma w^2``, rotational drag
+  ``-K_fa w |w|``, rotor gyroscopic torque ``J_r Omega_bar (w x e3)``).  Its cable
+  is attached at its centre of mass, so the cable force acts on its translation only.
+* The payload is a rigid body (principal inertia; cable ``i`` attached at ``r_i`` in
+  its frame) or a point mass (every ``r_i = 0``, no rotation).
+* Cable ``i`` (length ``L_i``) is massless.  Inextensible cables are unilateral
+  distance constraints ``phi_i = |p_i - a_i| - L_i <= 0``: *taut* (``phi_i = 0``,
+  tension ``lambda_i >= 0`` solved from the constrained dynamics) or *slack*
+  (``lambda_i = 0``, free flight).  Elastic cables (``Cable.stiffness``) are a
+  spring-damper ``max(0, k phi + c dphi)`` while ``phi > 0``, no constraint.
+* Ground: the payload *rests* (a resting contact that holds its position and
+  attitude: a flat base with friction; tipping is not modelled) until the cable
+  forces' lift exceeds its weight; when it comes down to ``rest_height`` above
+  the ground it stops (a plastic impact) and rests again.
+
+Taut tensions solve ``(J M^-1 J^T) lambda = J M^-1 F + c + 2 alpha dphi + beta^2 phi``
+(``J`` the constraint Jacobian, ``c`` the velocity-product terms of ``d^2 phi/dt^2``,
+optional Baumgarte gains ``alpha, beta``); after every step the positions and
+velocities are projected back onto the taut constraints (Gauss-Newton in the
+metric ``M``), so the residual stays at rounding level.
+
+Events (:meth:`CableTeam.advance`, the step the simulation loop calls instead of
+its RK4 step) are located within the step by root finding (Brent) on the event
+functions, integrated by RK4 from the step's start to the trial time, to
+``event_time_tol``: a taut cable's tension reaching zero, a slack cable's distance
+reaching its length, the normal force of the resting payload reaching zero, the
+airborne payload reaching its resting height.  A cable going taut (or a touchdown)
+applies the inelastic impulse of the velocity-level linear complementarity problem
+of every cable at its length (``P >= 0``, ``J v+ <= 0``, ``P . J v+ = 0``, solved by
+enumeration, exact for the team sizes here); the modes after an event solve the
+acceleration-level complementarity problem (tension >= 0 or the cable slackens;
+normal force >= 0 or the payload lifts).
+
+State (the one place it is laid out)::
+
+    x = [quad 0 (13), ..., quad n-1 (13), payload (13), taut flags (n), resting flag (1)]
+
+each body ``[p (3), v (3), q (4) = (w, x, y, z) body to world, w (3) body rates]``;
+a flag is 1.0 (taut / resting) or 0.0 and has zero derivative.  Input: the ``4 n``
+rotor speeds [rad/s]; disturbance: the world wind velocity (3,) [m/s] (each body's
+drag ``K_ft (wind - v)``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cooplift.errors import ConfigError, SimulationDiverged
+from cooplift.plants import _cable_kernels as CK
+from cooplift.plants.quadrotor import QuadrotorParams
+from cooplift.protocols import FloatArray
+
+__all__ = [
+    "Cable",
+    "CablePayload",
+    "CableTeam",
+    "CableTeamParams",
+    "Event",
+    "Geometry",
+    "body_slices",
+    "cable_team_state",
+    "quat_multiply",
+    "quat_rotation",
+]
+
+BODY = 13
+P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
+E3 = np.array([0.0, 0.0, 1.0])
+#: The largest team whose mode problems are solved by enumeration.
+MAX_CABLES = 12
+
+
+@dataclass(frozen=True)
+class Cable:
+    """One cable from a quadrotor's centre of mass to a point on the payload."""
+
+    length: float
+    """Unstretched length L [m]."""
+    attachment: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Attachment point on the payload, payload frame, from its centre of mass [m]."""
+    stiffness: float | None = None
+    """``None``: inextensible (a unilateral constraint).  Else an elastic cable of this
+    axial stiffness k [N/m]: tension ``max(0, k phi + c dphi)`` while ``phi > 0``."""
+    damping: float = 0.0
+    """Elastic cable: axial damping c [N s/m]."""
+
+
+@dataclass(frozen=True)
+class CablePayload:
+    """The lifted object."""
+
+    mass: float = 1.0
+    """Mass m_L [kg]."""
+    inertia: tuple[float, float, float] = (0.01, 0.01, 0.02)
+    """Principal moments of inertia about the centre of mass [kg m^2] (unused for a
+    point mass)."""
+    point_mass: bool = False
+    """True: a point mass (every cable attached at its centre, no rotation)."""
+    translational_drag: tuple[float, float, float] = (5.567e-4, 5.567e-4, 6.354e-4)
+    """Drag on the relative airspeed [N s/m]."""
+    rest_height: float = 0.05
+    """Height of the centre of mass above the ground when resting [m]."""
+
+
+@dataclass(frozen=True)
+class CableTeamParams:
+    """Quadrotors, their cables and the payload; ``cables[i]`` hangs quadrotor ``i``."""
+
+    quadrotors: tuple[QuadrotorParams, ...]
+    cables: tuple[Cable, ...]
+    payload: CablePayload = field(default_factory=CablePayload)
+    ground_z: float | None = 0.0
+    """Ground height [m]; ``None``: no ground (the payload never rests)."""
+    baumgarte: tuple[float, float] = (0.0, 0.0)
+    """``(alpha [1/s], beta [1/s])`` of the constraint stabilisation (0: projection only)."""
+    event_time_tol: float = 1e-10
+    """Width of the bracket an event time is located to [s]."""
+    length_tol: float = 1e-8
+    """A slack cable within this of its length joins an impulse / mode problem [m]."""
+
+    def __post_init__(self) -> None:
+        n = len(self.quadrotors)
+        if n < 1:
+            raise ConfigError("quadrotors", "at least one quadrotor", n)
+        if n > MAX_CABLES:
+            raise ConfigError("quadrotors", f"at most {MAX_CABLES} vehicles", n)
+        if len(self.cables) != n:
+            raise ConfigError("cables", f"one cable per quadrotor ({n})", len(self.cables))
+        for i, c in enumerate(self.cables):
+            if not (math.isfinite(c.length) and c.length > 0):
+                raise ConfigError(f"cables[{i}].length", "a positive length (m)", c.length)
+            if len(c.attachment) != 3 or not all(math.isfinite(v) for v in c.attachment):
+                raise ConfigError(f"cables[{i}].attachment", "three finite numbers", c.attachment)
+            if self.payload.point_mass and any(v != 0.0 for v in c.attachment):
+                raise ConfigError(
+                    f"cables[{i}].attachment", "(0, 0, 0) on a point-mass payload", c.attachment
+                )
+            if c.stiffness is not None and not (math.isfinite(c.stiffness) and c.stiffness > 0):
+                raise ConfigError(f"cables[{i}].stiffness", "a positive stiffness (N/m)",
+                                  c.stiffness)  # fmt: skip
+            if not (math.isfinite(c.damping) and c.damping >= 0):
+                raise ConfigError(f"cables[{i}].damping", "a damping >= 0 (N s/m)", c.damping)
+        pl = self.payload
+        if not (math.isfinite(pl.mass) and pl.mass > 0):
+            raise ConfigError("payload.mass", "a positive mass (kg)", pl.mass)
+        if not pl.point_mass and not all(math.isfinite(v) and v > 0 for v in pl.inertia):
+            raise ConfigError("payload.inertia", "three positive moments (kg m^2)", pl.inertia)
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def n(self) -> int:
+        """Number of quadrotors (and cables)."""
+        return len(self.quadrotors)
+
+    @property
+    def gravity(self) -> float:
+        """g [m/s^2] (the quadrotors')."""
+        return float(self.quadrotors[0].gravity)
+
+    @property
+    def attachments(self) -> FloatArray:
+        """Attachment points, (n, 3), payload frame [m]."""
+        return np.array([c.attachment for c in self.cables], dtype=float)
+
+    @property
+    def lengths(self) -> FloatArray:
+        """Cable lengths (n,) [m]."""
+        return np.array([c.length for c in self.cables], dtype=float)
+
+    @property
+    def elastic(self) -> NDArray[np.bool_]:
+        """Which cables are elastic (n,)."""
+        return np.array([c.stiffness is not None for c in self.cables])
+
+    @property
+    def n_states(self) -> int:
+        """Length of the state vector."""
+        return BODY * (self.n + 1) + self.n + 1
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """One located mode change.
+
+    ``kind``: ``"taut"`` (a cable went taut, with an impulse), ``"slack"``,
+    ``"liftoff"``, ``"touchdown"``; ``cable``: its index (-1 for the ground events);
+    ``impulse``: the cable's tension impulse [N s] (0 for the others).
+    """
+
+    time: float
+    kind: str
+    cable: int = -1
+    impulse: float = 0.0
+
+
+# ------------------------------------------------------------------ rotations
+def quat_rotation(q: FloatArray) -> FloatArray:
+    """Rotation matrix of the unit quaternion ``(w, x, y, z)``."""
+    w, x, y, z = q / math.sqrt(float(q @ q))
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product ``a b``."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def body_slices(n: int) -> dict[str, slice]:
+    """Slices of the state: ``quad0..``, ``payload``, ``taut``, ``resting``."""
+    out = {f"quad{k}": slice(BODY * k, BODY * (k + 1)) for k in range(n)}
+    out["payload"] = slice(BODY * n, BODY * (n + 1))
+    out["taut"] = slice(BODY * (n + 1), BODY * (n + 1) + n)
+    out["resting"] = slice(BODY * (n + 1) + n, BODY * (n + 1) + n + 1)
+    return out
+
+
+def cable_team_state(
+    quad_positions: FloatArray,
+    payload_position: Sequence[float],
+    *,
+    quad_quaternions: FloatArray | None = None,
+    payload_quaternion: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+    quad_velocities: FloatArray | None = None,
+    payload_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    payload_rates: Sequence[float] = (0.0, 0.0, 0.0),
+    quad_rates: FloatArray | None = None,
+) -> FloatArray:
+    """Pack a state with every flag 0 (use :meth:`CableTeam.initial_state` to set them)."""
+    pq = np.atleast_2d(np.asarray(quad_positions, float))
+    n = pq.shape[0]
+    x = np.zeros(BODY * (n + 1) + n + 1)
+    for k in range(n):
+        b = x[BODY * k : BODY * (k + 1)]
+        b[P] = pq[k]
+        b[V] = 0.0 if quad_velocities is None else quad_velocities[k]
+        b[Q] = (1.0, 0.0, 0.0, 0.0) if quad_quaternions is None else quad_quaternions[k]
+        b[W] = 0.0 if quad_rates is None else quad_rates[k]
+    b = x[BODY * n : BODY * (n + 1)]
+    b[P], b[V], b[Q], b[W] = payload_position, payload_velocity, payload_quaternion, payload_rates
+    return x
+
+
+# -------------------------------------------------------------------- plant
+class Geometry(NamedTuple):
+    """Cable geometry at one state (:func:`cooplift.plants._cable_kernels.geometry`)."""
+
+    R: FloatArray
+    a: FloatArray
+    n: FloatArray
+    b: FloatArray
+    phi: FloatArray
+    dphi: FloatArray
+    c: FloatArray
+    dist: FloatArray
+
+
+class CableTeam:
+    """Plant: quadrotors on cables to one payload (see the module docstring for x, u, d).
+
+    Parameters
+    ----------
+    params
+        The team's (true, possibly perturbed) parameters.
+
+    Attributes
+    ----------
+    events
+        Every located :class:`Event` of the steps :meth:`advance` took, in time order
+        (the plant is built fresh for each run).
+    """
+
+    n_disturbance = 3
+
+    def __init__(self, params: CableTeamParams) -> None:
+        self.params = params
+        n = params.n
+        self.n = n
+        self.n_states = params.n_states
+        self.n_inputs = 4 * n
+        qs = params.quadrotors
+        pl = params.payload
+        self._m = np.array([q.mass for q in qs], float)
+        self._I = np.array([q.inertia for q in qs], float)
+        self._hi = np.repeat([q.omega_max for q in qs], 4).astype(float)
+        self._elastic = params.elastic
+        self._mL = float(pl.mass)
+        self._point = bool(pl.point_mass)
+        self._JL = np.array(pl.inertia, float)
+        self._g = params.gravity
+        self._rest = None if params.ground_z is None else params.ground_z + pl.rest_height
+        #: the kernels' parameter record (:mod:`cooplift.plants._cable_kernels`)
+        self.kernel_params = (
+            self._m, self._I, np.array([q.gamma for q in qs]),
+            np.array([q.rotor_inertia for q in qs], float),
+            np.array([q.angular_drag for q in qs], float),
+            np.array([q.translational_drag for q in qs], float),
+            self._mL, 1.0 if self._point else 0.0, self._JL,
+            np.array(pl.translational_drag, float), params.attachments, params.lengths,
+            self._elastic.astype(float), np.array([c.stiffness or 0.0 for c in params.cables]),
+            np.array([c.damping for c in params.cables], float), float(self._g),
+            math.nan if self._rest is None else float(self._rest),
+            float(params.baumgarte[0]), float(params.baumgarte[1]), self._hi,
+        )  # fmt: skip
+        self.events: list[Event] = []
+        self._sl = body_slices(n)
+        names = ["x [m]", "y [m]", "z [m]", "vx [m/s]", "vy [m/s]", "vz [m/s]", "qw [-]",
+                 "qx [-]", "qy [-]", "qz [-]", "p [rad/s]", "q [rad/s]", "r [rad/s]"]  # fmt: skip
+        st = [f"q{k}.{s}" for k in range(n) for s in names]
+        st += [f"payload.{s}" for s in names]
+        st += [f"cable{i}.taut [-]" for i in range(n)] + ["payload.resting [-]"]
+        self.state_names = tuple(st)
+        self.input_names = tuple(f"q{k}.w{i + 1} [rad/s]" for k in range(n) for i in range(4))
+        self.task_names = ("x [m]", "y [m]", "z [m]")
+        self.input_groups: Mapping[str, slice] = {
+            f"quad{k}": slice(4 * k, 4 * k + 4) for k in range(n)
+        }
+        self.task_groups: Mapping[str, slice] = {"payload": slice(0, 3)}
+
+    # ------------------------------------------------------------ unpacking
+    def _split(self, x: FloatArray):
+        n = self.n
+        Qb = x[: BODY * n].reshape(n, BODY)
+        Lb = x[BODY * n : BODY * (n + 1)]
+        flags = x[BODY * (n + 1) : BODY * (n + 1) + n] > 0.5
+        resting = bool(x[-1] > 0.5)
+        return Qb, Lb, flags, resting
+
+    def geometry(self, x: FloatArray) -> Geometry:
+        """Cable directions, stretches and rates at ``x``."""
+        kp = self.kernel_params
+        return Geometry(*CK.geometry(np.ascontiguousarray(x, dtype=float), kp[10], kp[11]))
+
+    def _forces(self, x: FloatArray, u: FloatArray, wind: FloatArray, g: Geometry):
+        kp = self.kernel_params
+        return CK.free_forces(np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+                              np.asarray(wind, float), g.n, g.b, g.phi, g.dphi, *kp[:10],
+                              *kp[12:16])  # fmt: skip
+
+    def _solve(self, S, resting, g: Geometry, Fq, FL, tauL, *, stabilise: bool = True):
+        kp = self.kernel_params
+        return CK.solve_tensions(np.asarray(S, np.bool_), bool(resting), g.n, g.b, g.phi,
+                                 g.dphi, g.c, Fq, FL, tauL, kp[0], kp[6], kp[7], kp[8], kp[17],
+                                 kp[18], stabilise)  # fmt: skip
+
+    def _accelerations(self, lam, resting, g: Geometry, Fq, FL, tauL):
+        kp = self.kernel_params
+        return CK.accelerations(lam, bool(resting), g.n, g.b, Fq, FL, tauL, kp[0], kp[6], kp[7],
+                                kp[8])  # fmt: skip
+
+    def _taut_mask(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        return flags & ~self._elastic
+
+    def tensions(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """Cable tensions (n,) [N] at ``x`` with rotor speeds ``u`` and wind ``d``
+        (the constraint tensions of the taut cables, the elastic cables' forces)."""
+        g = self.geometry(x)
+        Fq, _, FL, tauL = self._forces(x, u, d, g)
+        _, _, flags, resting = self._split(x)
+        lam = self._solve(self._taut_mask(flags), resting, g, Fq, FL, tauL)
+        el = self._elastic
+        if np.any(el):
+            kp = self.kernel_params
+            ten = np.where(g.phi > 0, np.maximum(0.0, kp[13] * g.phi + kp[14] * g.dphi), 0.0)
+            lam[el] = ten[el]
+        return lam
+
+    def normal_force(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> float:
+        """Vertical ground reaction on the resting payload [N] (0 when airborne)."""
+        if not self._split(x)[3]:
+            return 0.0
+        out = np.empty(self.n + 1)
+        CK.event_values(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+                        np.asarray(d, float), out, *self.kernel_params)  # fmt: skip
+        return float(out[-1])
+
+    # ------------------------------------------------------------ protocol
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        """Time derivative in the mode the flags of ``x`` hold
+        (:func:`cooplift.plants._cable_kernels.derivative`)."""
+        xd = np.empty(self.n_states)
+        CK.derivative(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+                      np.asarray(d, float), xd, *self.kernel_params)  # fmt: skip
+        return xd
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Clip each rotor speed to ``[0, omega_max]``; flag the clipped ones."""
+        u_cmd = np.asarray(u_cmd, float)
+        u = np.clip(u_cmd, 0.0, self._hi)
+        return u, u != u_cmd
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Rotor-speed limits [rad/s]."""
+        return np.zeros(self.n_inputs), self._hi.copy()
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        """Payload centre of mass in the world frame [m]."""
+        return np.array(x[BODY * self.n : BODY * self.n + 3])
+
+    # ------------------------------------------------------------ hybrid step
+    def _rk4(self, t, x, u, force, h):
+        kp = self.kernel_params
+        k1, k2, k3, k4 = (np.empty(self.n_states) for _ in range(4))
+        CK.derivative(t, x, u, np.asarray(force(t, x), float), k1, *kp)
+        x2 = x + (0.5 * h) * k1
+        CK.derivative(t + 0.5 * h, x2, u, np.asarray(force(t + 0.5 * h, x2), float), k2, *kp)
+        x3 = x + (0.5 * h) * k2
+        CK.derivative(t + 0.5 * h, x3, u, np.asarray(force(t + 0.5 * h, x3), float), k3, *kp)
+        x4 = x + h * k3
+        CK.derivative(t + h, x4, u, np.asarray(force(t + h, x4), float), k4, *kp)
+        xn = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        CK.project(xn, *kp)
+        return xn
+
+    def _events(self, t, x, u, force) -> FloatArray:
+        out = np.empty(self.n + 1)
+        CK.event_values(t, x, u, np.asarray(force(t, x), float), out, *self.kernel_params)
+        return out
+
+    def advance(
+        self,
+        t: float,
+        x: FloatArray,
+        u: FloatArray,
+        force: Callable[[float, FloatArray], FloatArray],
+        h: float,
+    ) -> FloatArray:
+        """One step of ``h`` from ``(t, x)`` with rotor speeds ``u`` held and wind
+        ``force(t, x)``: RK4 in the current mode, projected onto the taut constraints,
+        every event inside the step located (Brent, to ``event_time_tol``) and handled.
+
+        Raises :class:`~cooplift.errors.SimulationDiverged` if the modes keep
+        switching without time advancing (a Zeno sequence)."""
+        from scipy.optimize import brentq
+
+        u = np.ascontiguousarray(u, dtype=float)
+        tol = self.params.event_time_tol
+        rem, tc, xc = float(h), float(t), np.array(x, float)
+        for _ in range(64):
+            xn = self._rk4(tc, xc, u, force, rem)
+            gn = self._events(tc + rem, xn, u, force)
+            hit = np.flatnonzero(gn < 0)
+            if hit.size == 0:
+                return self._elastic_flags(xn)
+            g0 = self._events(tc, xc, u, force)
+            best, which = rem, -1
+            for j in hit:
+                if g0[j] <= 0 and self._grazing(xc, int(j)):
+                    continue  # at a length or on the ground, moving away
+                if g0[j] <= 0:
+                    th = 0.0
+                else:
+
+                    def gj(s, j=j, tc=tc, xc=xc):
+                        xs = self._rk4(tc, xc, u, force, s)
+                        return self._events(tc + s, xs, u, force)[j]
+
+                    th = brentq(gj, 0.0, rem, xtol=tol, rtol=4 * np.finfo(float).eps)
+                if which < 0 or th < best:
+                    best, which = th, int(j)
+            if which < 0:
+                return self._elastic_flags(xn)
+            xe = self._rk4(tc, xc, u, force, best) if best > 0 else xc
+            te = tc + best
+            xc = self._handle(te, xe, u, force, which)
+            tc, rem = te, rem - best
+            if rem <= 1e-15 * max(1.0, abs(t)):
+                return self._elastic_flags(xc)
+        raise SimulationDiverged(
+            f"cable modes switched 64 times in one step at t = {t:.6g} s (a Zeno sequence)"
+        )
+
+    def _grazing(self, x: FloatArray, j: int) -> bool:
+        """A slack cable at its length that shortens, an airborne payload at its resting
+        height that rises: no event (the function is zero, not crossing)."""
+        _, Lb, flags, resting = self._split(x)
+        if j < self.n:
+            return (not flags[j]) and float(self.geometry(x).dphi[j]) <= 0.0
+        return (not resting) and float(Lb[5]) >= 0.0
+
+    def _elastic_flags(self, x: FloatArray) -> FloatArray:
+        el = self._elastic
+        if np.any(el):
+            g = self.geometry(x)
+            fl = x[self._sl["taut"]]
+            fl[el] = (g.phi > 0)[el].astype(float)
+        return x
+
+    def _project(self, x: FloatArray) -> FloatArray:
+        x = np.array(x, float)
+        CK.project(x, *self.kernel_params)
+        return x
+
+    # ------------------------------------------------------------- events
+    def _handle(self, t, x, u, force, which: int) -> FloatArray:
+        """Impulses and the new modes at an event of function ``which``."""
+        x = np.array(x, float)
+        n = self.n
+        _, Lb, flags, resting = self._split(x)
+        old_flags, old_rest = flags.copy(), resting
+        g = self.geometry(x)
+        cand = ~self._elastic & (flags | (g.phi > -self.params.length_tol))
+        touchdown = which == n and not resting  # the payload stops: a plastic impact
+        if touchdown:
+            Lb[V] = 0.0
+            Lb[W] = 0.0
+            resting = True
+            x[-1] = 1.0
+        impulses = np.zeros(n)
+        if touchdown or (which < n and not flags[which]):
+            impulses = self.impulse(x, cand)
+            x = self.apply_impulse(x, impulses, resting)
+        g = self.geometry(x)
+        cand = cand & ~(g.dphi < -1e-9)  # separating after the impulse
+        forced_slack = np.zeros(n, bool)
+        if which < n and flags[which]:
+            forced_slack[which] = True
+        no_rest = which == n and old_rest
+        S, rest = self._settle(t, x, u, force(t, x), cand, resting, forced_slack, no_rest)
+        x[self._sl["taut"]] = S.astype(float)
+        x[-1] = 1.0 if rest else 0.0
+        x = self._project(x)
+        for i in range(n):
+            if S[i] and not old_flags[i]:
+                self.events.append(Event(t, "taut", i, float(impulses[i])))
+            elif old_flags[i] and not S[i]:
+                self.events.append(Event(t, "slack", i))
+        if old_rest and not rest:
+            self.events.append(Event(t, "liftoff"))
+        elif rest and not old_rest:
+            self.events.append(Event(t, "touchdown"))
+        return x
+
+    def impulse(self, x: FloatArray, cand: NDArray[np.bool_]) -> FloatArray:
+        """Tension impulses (n,) [N s] of the inelastic impact of the cables in ``cand``:
+        the solution of the LCP ``P >= 0``, ``w = A P - J v- >= 0``, ``P . w = 0``
+        (``A = J M^-1 J^T``; every cable's stretching rate after the impact is
+        ``-w <= 0``), by enumeration of the active sets (payload fixed if resting)."""
+        resting = self._split(x)[3]
+        g = self.geometry(x)
+        idx = np.flatnonzero(cand)
+        out = np.zeros(self.n)
+        if idx.size == 0:
+            return out
+        kp = self.kernel_params
+        A = CK.mode_matrix(np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7],
+                           kp[8])  # fmt: skip
+        q = g.dphi[idx]  # J v-
+        k = idx.size
+        scale = max(1e-12, float(np.max(np.abs(q))))
+        for size in range(k, -1, -1):
+            for act in itertools.combinations(range(k), size):
+                a = list(act)
+                P = np.zeros(k)
+                if a:
+                    P[a] = np.linalg.solve(A[np.ix_(a, a)], q[a])
+                if np.any(P < -1e-12 * scale):
+                    continue
+                if np.any(A @ P - q < -1e-10 * scale):
+                    continue
+                out[idx] = np.maximum(P, 0.0)
+                return out
+        raise SimulationDiverged("the cable impulse problem has no solution (degenerate cables)")
+
+    def apply_impulse(self, x: FloatArray, P: FloatArray, resting: bool) -> FloatArray:
+        """The state after tension impulses ``P`` (n,) [N s]: ``v+ = v- - M^-1 J^T P``
+        (a resting payload does not move)."""
+        x = np.array(x, float)
+        Qb, Lb, _, _ = self._split(x)
+        g = self.geometry(x)
+        Qb[:, V] -= (P / self._m)[:, None] * g.n
+        if not resting:
+            Lb[V] += (P @ g.n) / self._mL
+            if not self._point:
+                Lb[W] += (P @ g.b) / self._JL
+        return x
+
+    def _settle(self, t, x, u, wind, cand, resting, forced_slack, no_rest):
+        """The acceleration-level mode problem: the taut cables (tension >= 0, the
+        others not stretching) and whether the payload rests (normal force >= 0, else
+        it lifts), by enumeration; ``forced_slack`` cables are left out if any mode
+        without them is consistent."""
+        n = self.n
+        g = self.geometry(x)
+        Fq, _, FL, tauL = self._forces(x, u, np.asarray(wind, float), g)
+        at_ground = self._rest is not None and (
+            resting or abs(x[BODY * n + 2] - self._rest) < self.params.length_tol
+        )
+        idx = np.flatnonzero(cand)
+        eps = 1e-9 * max(1.0, float(np.max(np.abs(Fq))), abs(float(FL[2])))
+        rest_opts = ([True] if at_ground and not no_rest else []) + [False]
+        r = self.kernel_params[10]
+        fallback = None
+        for size in range(idx.size, -1, -1):
+            for act in itertools.combinations(idx, size):
+                S = np.zeros(n, bool)
+                S[list(act)] = True
+                for rest in rest_opts:
+                    lam = self._solve(S, rest, g, Fq, FL, tauL, stabilise=False)
+                    if np.any(lam[S] < -eps):
+                        continue
+                    aq, aL, dwL = self._accelerations(lam, rest, g, Fq, FL, tauL)
+                    out = cand & ~S  # their d2phi: must not stretch
+                    if np.any(out):
+                        dd = aq[out] - aL - np.cross(dwL, r[out]) @ g.R.T
+                        phidd = np.einsum("ij,ij->i", g.n[out], dd) + g.c[out]
+                        if np.any(phidd > eps / self._m[out]):
+                            continue
+                    if rest and -(FL[2] + lam @ g.n[:, 2]) < -eps:
+                        continue
+                    if not rest and at_ground and aL[2] < -eps / self._mL:
+                        continue
+                    if np.any(S & forced_slack):
+                        fallback = fallback or (S, rest)
+                        continue
+                    return S, rest
+        if fallback is not None:
+            return fallback
+        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s")
+
+    # ------------------------------------------------------------- helpers
+    def initial_state(self, x: FloatArray, u: FloatArray | None = None,
+                      wind: FloatArray | None = None) -> FloatArray:  # fmt: skip
+        """``x`` with its flags set: the payload rests if it is at its resting height,
+        the cables at their length carry tension if the mode problem says so (with
+        rotor speeds ``u``, default hover of each vehicle alone)."""
+        x = np.array(x, float)
+        n = self.n
+        if u is None:
+            u = np.repeat([q.hover_speed for q in self.params.quadrotors], 4)
+        wind = np.zeros(3) if wind is None else np.asarray(wind, float)
+        x[self._sl["taut"]] = 0.0
+        rest = self._rest is not None and x[BODY * n + 2] <= self._rest + self.params.length_tol
+        x[-1] = 1.0 if rest else 0.0
+        g = self.geometry(x)
+        over = np.where(self._elastic, -np.inf, g.phi)
+        if np.any(over > self.params.length_tol):
+            i = int(np.argmax(over))
+            raise ConfigError(
+                f"cables[{i}]", "a start with every cable at most its length", float(g.dist[i])
+            )
+        cand = ~self._elastic & (g.phi > -self.params.length_tol)
+        S, rest = self._settle(0.0, x, np.asarray(u, float), wind, cand, rest,
+                               np.zeros(n, bool), False)  # fmt: skip
+        x[self._sl["taut"]] = S.astype(float)
+        x[-1] = 1.0 if rest else 0.0
+        return self._elastic_flags(self._project(x))
+
+    def kinetic_energy(self, x: FloatArray) -> float:
+        """Translational and rotational kinetic energy of every body [J]."""
+        Qb, Lb, _, _ = self._split(x)
+        e = 0.5 * float(self._m @ np.einsum("ij,ij->i", Qb[:, V], Qb[:, V]))
+        e += 0.5 * float(np.sum(self._I * Qb[:, W] ** 2))
+        e += 0.5 * self._mL * float(Lb[V] @ Lb[V])
+        if not self._point:
+            e += 0.5 * float(self._JL @ Lb[W] ** 2)
+        return e
+
+    def potential_energy(self, x: FloatArray) -> float:
+        """Gravitational potential energy of every body about z = 0 [J]."""
+        Qb, Lb, _, _ = self._split(x)
+        return self._g * (float(self._m @ Qb[:, 2]) + self._mL * float(Lb[2]))
+
+    def quad_positions(self, x: FloatArray) -> FloatArray:
+        """World positions of the quadrotors, (n, 3) [m]."""
+        return np.array(x[: BODY * self.n].reshape(self.n, BODY)[:, P])
+
+    def attachment_points(self, x: FloatArray) -> FloatArray:
+        """World positions of the cable attachments on the payload, (n, 3) [m]."""
+        return self.geometry(x).a
+
+    def swing_angle(self, x: FloatArray) -> float:
+        """Largest angle of a taut cable from the vertical [rad] (0 with none taut)."""
+        g = self.geometry(x)
+        _, _, flags, _ = self._split(x)
+        if not np.any(flags):
+            return 0.0
+        return float(np.max(np.arccos(np.clip(g.n[flags, 2], -1.0, 1.0))))
