@@ -23,6 +23,7 @@ from cooplift.plants.cable_team import (
     CableTeamParams,
     cable_team_state,
     quat_rotation,
+    quaternion_along,
 )
 from cooplift.plants.quadrotor import QuadrotorParams
 
@@ -54,18 +55,6 @@ def run(plant, x, u, seconds, h=1e-3, t=0.0):
 def thrust_speeds(q: QuadrotorParams, force: float) -> np.ndarray:
     """Four equal rotor speeds giving ``force`` [N] of thrust and no torque."""
     return np.full(4, math.sqrt(force / (4 * q.thrust_coefficient)))
-
-
-def align_quaternion(z: np.ndarray) -> np.ndarray:
-    """The unit quaternion (no yaw about its own axis) taking e3 to the unit vector z."""
-    z = z / np.linalg.norm(z)
-    axis = np.cross([0, 0, 1.0], z)
-    s = np.linalg.norm(axis)
-    if s < 1e-15:
-        return np.array([1.0, 0, 0, 0])
-    ang = math.atan2(s, z[2])
-    a = axis / s
-    return np.array([math.cos(ang / 2), *(math.sin(ang / 2) * a)])
 
 
 # ------------------------------------------------------------------ pendulum
@@ -159,7 +148,7 @@ def test_hover_tensions_equal_the_static_solution():
         nv = math.sin(a) * e + math.cos(a) * np.array([0, 0, 1.0])
         pq.append(np.array([ri[0], ri[1], 2.0]) + L * nv)
         f = q.mass * G * np.array([0, 0, 1.0]) + lam * nv  # thrust balances weight + cable
-        qq.append(align_quaternion(f))
+        qq.append(quaternion_along(f))
         u.append(thrust_speeds(q, float(np.linalg.norm(f))))
     u = np.concatenate(u)
     x = cable_team_state(np.array(pq), [0, 0, 2.0], quad_quaternions=np.array(qq))
@@ -187,7 +176,7 @@ def test_point_mass_tensions_solve_the_force_balance():
     qq, u = [], []
     for k in range(3):
         f = q.mass * G * np.array([0, 0, 1.0]) + lam[k] * N[k]
-        qq.append(align_quaternion(f))
+        qq.append(quaternion_along(f))
         u.append(thrust_speeds(q, float(np.linalg.norm(f))))
     u = np.concatenate(u)
     x = plant.initial_state(cable_team_state(pq, [0, 0, 0], quad_quaternions=np.array(qq)), u)

@@ -42,7 +42,7 @@ AUTO_POOL_RUN_S = 1.0
 
 #: Name prefix of C1 per scenario kind (arm motors have a torque-speed envelope;
 #: quadrotor rotors are limited to the speed where the motor envelope meets the load).
-ENVELOPE_KIND: dict[str, str] = {"quad_team": "rotor_envelope"}
+ENVELOPE_KIND: dict[str, str] = {"quad_team": "rotor_envelope", "cable_team": "rotor_envelope"}
 
 
 def envelope_kind(kind: str) -> str:

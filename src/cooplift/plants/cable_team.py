@@ -73,6 +73,7 @@ __all__ = [
     "cable_team_state",
     "quat_multiply",
     "quat_rotation",
+    "quaternion_along",
 ]
 
 BODY = 13
@@ -230,6 +231,17 @@ def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
             aw * bz + ax * by - ay * bx + az * bw,
         ]
     )
+
+
+def quaternion_along(z: FloatArray) -> FloatArray:
+    """The unit quaternion of the smallest rotation taking ``e3`` to the direction ``z``."""
+    z = np.asarray(z, float) / float(np.linalg.norm(z))
+    axis = np.cross([0.0, 0.0, 1.0], z)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-15:
+        return np.array([1.0, 0.0, 0.0, 0.0]) if z[2] > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+    ang = math.atan2(s, float(z[2]))
+    return np.array([math.cos(ang / 2), *(math.sin(ang / 2) * axis / s)])
 
 
 def body_slices(n: int) -> dict[str, slice]:
@@ -642,7 +654,9 @@ class CableTeam:
                     return S, rest
         if fallback is not None:
             return fallback
-        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s")
+        why = (" (the cables would tip the resting payload: its contact holds it level and "
+               "tipping about an edge is not modelled)") if at_ground else ""  # fmt: skip
+        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s{why}")
 
     # ------------------------------------------------------------- helpers
     def initial_state(self, x: FloatArray, u: FloatArray | None = None,

@@ -1,0 +1,152 @@
+"""The cable controllers, the ``cable_team`` kind and its built-in scenarios."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cooplift.capacity.scenario import ScenarioFeasibility
+from cooplift.controllers.cable import (
+    CableGains,
+    GeometricCableController,
+    SDRECableController,
+    allocate,
+    allocation_matrix,
+)
+from cooplift.errors import ConfigError
+from cooplift.plants.cable_team import (
+    BODY,
+    Cable,
+    CablePayload,
+    CableTeam,
+    CableTeamParams,
+    cable_team_state,
+    quaternion_along,
+)
+from cooplift.plants.quadrotor import QuadrotorParams
+from cooplift.protocols import Reference
+from cooplift.scenarios.base import load_scenario, parse_scenario, with_overrides
+
+
+def rigid_team(n=4) -> CableTeamParams:
+    r = [(0.4 * math.cos(2 * math.pi * k / n + 0.3), 0.3 * math.sin(2 * math.pi * k / n + 0.3),
+          0.05) for k in range(n)]  # fmt: skip
+    return CableTeamParams((QuadrotorParams(),) * n, tuple(Cable(1.0, ri) for ri in r),
+                           CablePayload(mass=1.0, inertia=(0.03, 0.05, 0.08)))  # fmt: skip
+
+
+# -------------------------------------------------------------- allocation
+def test_allocation_meets_the_wrench_and_the_null_space_changes_none():
+    P = allocation_matrix(rigid_team())
+    rng = np.random.default_rng(1)
+    w = rng.standard_normal(6)
+    mu0 = allocate(P, w)
+    assert mu0 == pytest.approx(np.linalg.pinv(P) @ w, abs=1e-12)  # minimum norm
+    z = rng.standard_normal(12)
+    weights = np.array([1.0, 2.0, 0.5, 3.0])
+    mu = allocate(P, w, weights, z)
+    assert P @ mu == pytest.approx(w, abs=1e-12)
+    # the weighted solution minimises sum w_i |mu_i|^2 among the mu with P mu = w
+    mw = allocate(P, w, weights)
+    W = np.repeat(weights, 3)
+    N = np.linalg.svd(P)[2][6:].T  # null-space basis
+    for _ in range(5):
+        other = mw + N @ rng.standard_normal(N.shape[1])
+        assert W @ mw**2 <= W @ other**2 + 1e-12
+
+
+@pytest.mark.parametrize("cls", [GeometricCableController, SDRECableController])
+def test_hover_is_an_equilibrium_of_the_closed_loop(cls):
+    """Vehicles at their cable ends in the allocation's directions, each tilted along
+    the force it is asked for: the command holds every body still and the plant's
+    tensions equal the allocation's."""
+    params = rigid_team()
+    ctrl = cls(params, CableGains(rest_height=0.05))
+    plant = CableTeam(params)
+    pL = np.array([0.0, 0.0, 1.5])
+    dirs = ctrl.nominal_directions(np.eye(3))
+    pq = pL + params.attachments + params.lengths[:, None] * dirs
+    x = cable_team_state(pq, pL)
+    x[BODY * 5 : BODY * 5 + 4] = 1.0  # taut
+    ref = Reference(np.array([*pL, 0.0]), np.zeros(4), np.zeros(4), pL.copy())
+    ctrl.update(0.0, x, ref)
+    want = ctrl.diagnostics["tension_ref"].copy()
+    assert np.all(want > 0) and ctrl.diagnostics["load_share"][0] == 1.0
+    for k, q in enumerate(params.quadrotors):
+        f = q.mass * q.gravity * np.array([0, 0, 1.0]) + want[k] * dirs[k]
+        x[BODY * k + 6 : BODY * k + 10] = quaternion_along(f)
+    u = ctrl.update(0.0, x, ref)
+    assert plant.tensions(0.0, x, u, np.zeros(3)) == pytest.approx(want, rel=1e-9)
+    xd = plant.derivative(0.0, x, u, np.zeros(3))
+    acc = np.concatenate([xd[BODY * k + 3 : BODY * k + 6] for k in range(5)])
+    assert np.max(np.abs(acc)) < 1e-9
+
+
+# ---------------------------------------------------------------- scenarios
+def test_cable_lift_4_lifts_carries_and_puts_down():
+    """The built-in: every cable goes taut before the lift-off (not all at once: the
+    load is uneven), none is slack while carrying, the payload is put down at the goal
+    and the cables go slack again; the constraint residual stays at rounding level."""
+    res = load_scenario("cable-lift-4").run()
+    assert res.status.ok and res.verdict.passed, res.verdict.reasons
+    m = res.extra_metrics
+    ev = m["events"]
+    taut = [e for e in ev if e["kind"] == "taut"]
+    slack = [e for e in ev if e["kind"] == "slack"]
+    assert sorted(e["cable"] for e in taut) == [0, 1, 2, 3]
+    assert len({round(e["time_s"], 6) for e in taut}) > 1  # one by one
+    (lift,) = m["liftoff_times_s"]
+    (down,) = m["touchdown_times_s"]
+    assert max(e["time_s"] for e in taut) <= lift < down
+    assert sorted(e["cable"] for e in slack) == [0, 1, 2, 3]
+    assert min(e["time_s"] for e in slack) >= down
+    assert m["max_constraint_residual_m"] <= 1e-9
+    assert res.states[-1, BODY * 4 : BODY * 4 + 3] == pytest.approx([3.0, 0.0, 0.05], abs=0.01)
+    assert m["taut_events"] == 4 and m["slack_events"] == 4  # regression (docs/cables.md)
+
+
+def short(name: str, t_final: float, **over):
+    return with_overrides(load_scenario(name), {"sim.t_final": t_final, **over})
+
+
+def test_geometric_baseline_lifts_the_point_mass():
+    res = short("cable-point-3", 4.0, **{"controller.type": "geometric"}).run()
+    assert res.status.ok
+    m = res.extra_metrics
+    assert len(m["liftoff_times_s"]) == 1 and m["taut_events"] == 3
+    assert m["max_constraint_residual_m"] <= 1e-9
+    assert res.states[-1, BODY * 3 + 2] > 0.5  # in the air
+
+
+def test_cable_requirements_judge_tension_swing_and_slack():
+    sc = short("cable-point-3", 3.0, **{"requirements.tension_bound": 1.0,
+                                        "requirements.swing_bound": 0.1,
+                                        "requirements.taut_window": [0.0, 3.0]})  # fmt: skip
+    res = sc.run()
+    assert not res.verdict.passed
+    names = " ".join(res.verdict.reasons)
+    for name in ("cable_tension", "payload_swing", "slack_cable"):
+        assert name in names
+    # the same definition decides a DLCC evaluation: a heavy load breaks the tension bound
+    feas = ScenarioFeasibility(short("cable-point-3", 3.0, **{"requirements.tension_bound": 4.0}))
+    ev = feas(2.0)
+    assert not ev.feasible and ev.binding.name == "cable_tension"
+
+
+def test_bad_cable_input_is_one_config_error():
+    doc = {"kind": "cable_team", "sim": {"t_final": 1.0}, "payload": {"shape": "point"},
+           "cables": [{"attachment": [0.1, 0.0, 0.0]}]}  # fmt: skip
+    with pytest.raises(ConfigError, match="attachment"):
+        parse_scenario(doc)
+    doc = {
+        "kind": "cable_team",
+        "sim": {"t_final": 1.0},
+        "trajectory": {"waypoints": [[0, 0, 0, 0], [1, 0, 0, 0]], "durations": [1.0, 2.0]},
+    }
+    with pytest.raises(ConfigError, match="trajectory"):
+        parse_scenario(doc)
+    sc = short("cable-point-3", 1.0, **{"sim.engine": "compiled"})
+    with pytest.raises(ConfigError, match="sim.engine"):
+        sc.run()
