@@ -150,3 +150,12 @@ def test_bad_cable_input_is_one_config_error():
     sc = short("cable-point-3", 1.0, **{"sim.engine": "compiled"})
     with pytest.raises(ConfigError, match="sim.engine"):
         sc.run()
+
+
+def test_same_seed_same_bytes_and_a_massless_load_is_a_static_failure():
+    a = short("cable-point-3", 2.0).run()
+    b = short("cable-point-3", 2.0).run()
+    assert a.states.tobytes() == b.states.tobytes()
+    assert a.extra_metrics["events"] == b.extra_metrics["events"]
+    ev = ScenarioFeasibility(short("cable-point-3", 2.0))(0.0)
+    assert not ev.feasible and ev.binding.name == "static_hold" and "payload.mass" in ev.message

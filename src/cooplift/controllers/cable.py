@@ -68,7 +68,7 @@ E3 = np.array([0.0, 0.0, 1.0])
 class CableGains:
     """Bandwidths and schedule of the cable controllers (the values are cooplift's [P])."""
 
-    payload_bandwidth: float = 1.2
+    payload_bandwidth: float = 2.0
     """Payload position loop natural frequency [rad/s]."""
     payload_attitude_bandwidth: float = 3.0
     """Payload attitude loop natural frequency [rad/s] (rigid payloads)."""

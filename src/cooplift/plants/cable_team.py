@@ -155,7 +155,8 @@ class CableTeamParams:
                 raise ConfigError(f"cables[{i}].damping", "a damping >= 0 (N s/m)", c.damping)
         pl = self.payload
         if not (math.isfinite(pl.mass) and pl.mass > 0):
-            raise ConfigError("payload.mass", "a positive mass (kg)", pl.mass)
+            raise ConfigError("payload.mass", "a positive mass (kg; a cable team needs a load)",
+                              pl.mass)  # fmt: skip
         if not pl.point_mass and not all(math.isfinite(v) and v > 0 for v in pl.inertia):
             raise ConfigError("payload.inertia", "three positive moments (kg m^2)", pl.inertia)
 

@@ -45,7 +45,14 @@ __all__ = [
 
 ROOT = Path(__file__).resolve().parents[3]
 #: Markdown files with marked numbers (relative to the repository root).
-DOCS = ("README.md", "docs/dlcc.md", "docs/paper_a.md", "docs/paper_b.md", "docs/sweeps.md")
+DOCS = (
+    "README.md",
+    "docs/dlcc.md",
+    "docs/paper_a.md",
+    "docs/paper_b.md",
+    "docs/sweeps.md",
+    "docs/cables.md",
+)
 NUMBERS_DIR = "docs/numbers"
 DATA_DIR = "docs/data"
 
@@ -305,6 +312,13 @@ def study_paper_b() -> dict[str, Any]:
                    "spectral_radius": calibration_radii(sc), "derived": derived})  # fmt: skip
 
 
+def study_cables() -> dict[str, Any]:
+    """The cable team's cases quoted in docs/cables.md (:mod:`cooplift.report.cables`)."""
+    from cooplift.report.cables import study_cables as cases
+
+    return _round(cases())
+
+
 #: Study name -> function returning its JSON-ready result.
 STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
     "dlcc": study_dlcc,
@@ -312,6 +326,7 @@ STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_a": study_paper_a,
     "paper_b": study_paper_b,
     "lines": study_lines,
+    "cables": study_cables,
 }
 
 

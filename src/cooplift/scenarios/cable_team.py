@@ -80,7 +80,7 @@ class CableEntry(Strict):
 class PayloadSection(Strict):
     """``[payload]``: a box (inertia and resting height from its size) or a point mass."""
 
-    mass: float = Field(1.0, ge=0, le=1e3, description="Mass [kg].")
+    mass: float = Field(1.0, gt=0, le=1e3, description="Mass [kg] (the cable model needs one).")
     shape: Literal["box", "point"] = Field("box", description="box or point (a point mass).")
     size: Pos3 = Field([0.8, 0.6, 0.1], description="box: edge lengths (x, y, z) [m].")
     com_offset: Vec3 = Field(
@@ -97,10 +97,10 @@ class PayloadSection(Strict):
     def payload(self) -> CablePayload:
         if self.shape == "point":
             rest = 0.05 if self.rest_height is None else self.rest_height
-            return CablePayload(mass=max(self.mass, 1e-6), point_mass=True, rest_height=rest,
+            return CablePayload(mass=self.mass, point_mass=True, rest_height=rest,
                                 translational_drag=tuple(self.translational_drag))  # fmt: skip
         a, b, c = self.size
-        m = max(self.mass, 1e-6)
+        m = self.mass
         inertia = (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
         rest = c / 2 - self.com_offset[2] if self.rest_height is None else self.rest_height
         return CablePayload(mass=m, inertia=inertia, rest_height=rest,
