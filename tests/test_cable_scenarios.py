@@ -159,3 +159,21 @@ def test_same_seed_same_bytes_and_a_massless_load_is_a_static_failure():
     assert a.extra_metrics["events"] == b.extra_metrics["events"]
     ev = ScenarioFeasibility(short("cable-point-3", 2.0))(0.0)
     assert not ev.feasible and ev.binding.name == "static_hold" and "payload.mass" in ev.message
+
+
+def test_gym_env_with_a_zero_residual_is_the_scenario_run_events_included():
+    from cooplift.envs import ScenarioEnv
+
+    over = {"sim.t_final": 2.0}
+    env = ScenarioEnv("cable-point-3", residual=True, randomize=False, overrides=over)
+    env.reset(seed=0)
+    n = env.plant.n_states
+    states = []
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape))
+        states.append(obs[:n])
+        done = term or trunc
+    res = short("cable-point-3", 2.0).run()
+    np.testing.assert_array_equal(np.array(states), res.states[1:])
+    assert [e.kind for e in env.plant.events] == [e["kind"] for e in res.extra_metrics["events"]]

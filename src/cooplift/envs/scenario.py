@@ -303,9 +303,13 @@ class ScenarioEnv(gym.Env):
 
         x = self.x
         tt = t
+        advance = getattr(plant, "advance", None)  # a hybrid plant steps itself (sim.loop)
         try:
             for _ in range(self._sub):
-                x = rk4_step(f, tt, x, self._h)
+                if advance is None:
+                    x = rk4_step(f, tt, x, self._h)
+                else:
+                    x = advance(tt, x, u, dist.force, self._h)
                 tt += self._h
         except SimulationDiverged as err:
             return self._fail(ExitStatus.DIVERGED, str(err))
