@@ -64,6 +64,12 @@ __all__ = [
 E3 = np.array([0.0, 0.0, 1.0])
 
 
+def _cross(a, b) -> FloatArray:
+    """``a x b`` of two 3-vectors (``np.cross`` costs ten times more on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])  # fmt: skip
+
+
 @dataclass(frozen=True)
 class CableGains:
     """Bandwidths and schedule of the cable controllers (the values are cooplift's [P])."""
@@ -124,14 +130,14 @@ def attitude_wrench(
     """Thrust and body moment that turn ``R e3`` towards the force ``f`` (world) with
     heading ``yaw``: the geometric SO(3) law ``M = -kR e_R - kW w + w x J w``,
     ``e_R = 1/2 (Rd^T R - R^T Rd)^v`` (Lee, Leok & McClamroch 2010); thrust ``f . R e3``."""
-    b3 = f / np.linalg.norm(f)
+    b3 = f / math.sqrt(float(f @ f))
     b1c = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    b2 = np.cross(b3, b1c)
-    b2 /= np.linalg.norm(b2)
-    Rd = np.column_stack([np.cross(b2, b3), b2, b3])
+    b2 = _cross(b3, b1c)
+    b2 /= math.sqrt(float(b2 @ b2))
+    Rd = np.column_stack([_cross(b2, b3), b2, b3])
     E = Rd.T @ R - R.T @ Rd
     eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-    M = -kR * eR - kW * w + np.cross(w, inertia * w)
+    M = -kR * eR - kW * w + _cross(w, inertia * w)
     return float(f @ R[:, 2]), M
 
 
@@ -233,7 +239,7 @@ class _CableTeamController:
         u = np.empty(4 * n)
         ten = np.empty(n)
         for k in range(n):
-            lam = float(np.linalg.norm(mu[k]))
+            lam = math.sqrt(float(mu[k] @ mu[k]))
             nd = mu[k] / lam if lam > 1e-9 else E3
             ten[k] = s * lam
             pk, vk = x[BODY * k : BODY * k + 3], x[BODY * k + 3 : BODY * k + 6]
@@ -272,7 +278,7 @@ class GeometricCableController(_CableTeamController):
         Rd = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         E = Rd.T @ R - R.T @ Rd
         eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-        M = -self._kRL * eR - self._kWL * w + np.cross(w, self._JL * w)
+        M = -self._kRL * eR - self._kWL * w + _cross(w, self._JL * w)
         return F, M
 
     def cable_forces(self, F, M, R, share):
