@@ -177,3 +177,32 @@ def test_gym_env_with_a_zero_residual_is_the_scenario_run_events_included():
     res = short("cable-point-3", 2.0).run()
     np.testing.assert_array_equal(np.array(states), res.states[1:])
     assert [e.kind for e in env.plant.events] == [e["kind"] for e in res.extra_metrics["events"]]
+
+
+def test_replay_draws_the_cables(tmp_path):
+    from cooplift.report.animate import scene
+
+    sc = short("cable-point-3", 2.0)
+    res = sc.run()
+    scn = scene(res, sc, frames=5)
+    names = [ly.name for ly in scn.layers]
+    assert {"cables", "payload", "quadrotors"} <= set(names)
+    cab = scn.layers[names.index("cables")].data
+    assert cab.shape == (5, 9, 3)  # 3 cables: vehicle, attachment, break
+    # every drawn cable is at most its length long
+    seg = np.linalg.norm(cab[:, 0::3] - cab[:, 1::3], axis=2)
+    assert np.all(seg <= 1.0 + 1e-9)
+
+
+@pytest.mark.parametrize("shape", ["point", "box"])
+def test_a_single_vehicle_lifts_its_load(shape):
+    """n = 1: a point mass, or a box on one cable above its centre of mass (the
+    allocation's moment rows are then rank-deficient: least squares)."""
+    doc = {"kind": "cable_team", "name": "one", "sim": {"t_final": 3.0},
+           "payload": {"shape": shape, "mass": 0.2, "size": [0.2, 0.2, 0.1]},
+           "cables": [{"attachment": [0.0, 0.0, 0.0 if shape == "point" else 0.05]}]}  # fmt: skip
+    res = parse_scenario(doc).run()
+    assert res.status.ok, res.message
+    m = res.extra_metrics
+    assert m["taut_events"] == 1 and len(m["liftoff_times_s"]) == 1
+    assert res.states[-1, BODY + 2] > 0.3

@@ -323,7 +323,9 @@ def _version() -> str:
 
 @app.command()
 def new(
-    kind: Annotated[str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team.")],
+    kind: Annotated[
+        str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team, cable_team.")
+    ],
     file: Annotated[Path, typer.Argument(help="The TOML file to write (must not exist).")],
     from_: Annotated[
         str | None,

@@ -113,11 +113,16 @@ def allocate(
 ) -> FloatArray:
     """Cable forces ``mu`` (3n) with ``P mu = w``: the weighted pseudo-inverse
     ``W^-1 P^T (P W^-1 P^T)^-1 w`` plus the null-space projection of ``z``
-    (``weights``: one per vehicle, default 1: the minimum-norm split)."""
+    (``weights``: one per vehicle, default 1: the minimum-norm split).  With fewer
+    than three cables on a rigid payload ``P`` has rank < 6: the inverse is then the
+    pseudo-inverse (the least-squares wrench; the moment about the cable line cannot
+    be made)."""
     n3 = P.shape[1]
     winv = np.ones(n3) if weights is None else np.repeat(1.0 / np.asarray(weights, float), 3)
     PW = P * winv[None, :]
-    G = PW.T @ np.linalg.inv(P @ PW.T)
+    PP = P @ PW.T
+    full = n3 >= P.shape[0] and np.linalg.matrix_rank(P) == P.shape[0]
+    G = PW.T @ (np.linalg.inv(PP) if full else np.linalg.pinv(PP))
     mu = G @ w
     if z is not None:
         mu = mu + z - G @ (P @ z)

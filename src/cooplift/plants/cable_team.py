@@ -710,6 +710,23 @@ class CableTeam:
         """World positions of the cable attachments on the payload, (n, 3) [m]."""
         return self.geometry(x).a
 
+    def drawing(self, states: FloatArray) -> dict[str, tuple[str, FloatArray]]:
+        """What a replay draws at each of ``states`` (F, n_states):
+        ``name -> ("line" | "points", (F, P, 3))`` world points, NaN rows breaking a line:
+        the cables (taut solid, slack too: a cable is drawn straight between its ends),
+        the payload outline through its attachments and the vehicles."""
+        nan = np.full(3, np.nan)
+        cables, outline, quads = [], [], []
+        for x in np.atleast_2d(states):
+            a = self.attachment_points(x)
+            q = self.quad_positions(x)
+            cables.append(np.vstack([row for k in range(self.n) for row in (q[k], a[k], nan)]))
+            c = x[BODY * self.n : BODY * self.n + 3]
+            outline.append(np.vstack([row for k in range(self.n) for row in (c, a[k], nan)]))
+            quads.append(q)
+        return {"cables": ("line", np.array(cables)), "payload": ("line", np.array(outline)),
+                "quadrotors": ("points", np.array(quads))}  # fmt: skip
+
     def swing_angle(self, x: FloatArray) -> float:
         """Largest angle of a taut cable from the vertical [rad] (0 with none taut)."""
         g = self.geometry(x)

@@ -18,6 +18,9 @@ What is drawn, per kind:
     Each quadrotor's arms and rotors (attitude from the state), the payload
     (bars from its centre to the grasp points), the desired payload or
     vehicle path and the path travelled, in 3-D.
+a plant with ``drawing(states)`` (``cable_team``)
+    What the plant names (the cable team: cables, payload outline, vehicles), with
+    the desired and travelled payload paths, in 3-D.
 """
 
 from __future__ import annotations
@@ -245,6 +248,20 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
     return Scene(title, 3, res.time[idx], layers)
 
 
+#: Colours of the layers a plant's ``drawing`` names (others: matplotlib's cycle).
+DRAWN_COLORS = {"cables": "#444444", "payload": "#8c564b", "quadrotors": "#c44e52"}
+
+
+def _drawn_scene(res, plant, idx, title: str) -> Scene:
+    """Layers from ``plant.drawing(states)``: name -> ``("line" | "points", (F, P, 3))``."""
+    layers = _paths(res, idx, 3)
+    for k, (name, (kind, data)) in enumerate(plant.drawing(res.states[idx]).items()):
+        layers.append(Layer(name, np.asarray(data, dtype=float), kind=kind,
+                            color=DRAWN_COLORS.get(name, f"C{k + 2}"),
+                            width=4.0 if kind == "points" else 1.5))  # fmt: skip
+    return Scene(title, 3, res.time[idx], layers)
+
+
 def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Scene:
     """The drawable frames of ``result``, a run of ``scenario``.
 
@@ -279,6 +296,8 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
         return _arm_scene(result, prep, idx, label)
     if scenario.kind == "quad_team":
         return _team_scene(result, prep, scenario, idx, label)
+    if callable(getattr(plant, "drawing", None)):  # a plant that draws itself (cable_team)
+        return _drawn_scene(result, plant, idx, label)
     raise ConfigError(
         "plant", "a plant with a drawing (a built-in one, or a plugin whose `arm` attribute "
         "is the built-in arm plant or a PlanarArm)",

@@ -52,7 +52,19 @@ def study_cables() -> dict[str, Any]:
             "rms_error_mm": 1e3 * m["rms_position_error_m"],
             "max_residual_m": m["max_constraint_residual_m"],
         }
+    out["dlcc"] = capacity()
     return out
+
+
+def capacity(name: str = "cable-lift-4", tol: float = 0.05) -> dict[str, Any]:
+    """``cooplift dlcc NAME --tol TOL`` (one process): capacity, binding constraint, time."""
+    from cooplift.capacity.scenario import scenario_capacity
+    from cooplift.scenarios import load_scenario
+
+    r = scenario_capacity(load_scenario(name), tol=tol, workers=1)
+    return {"scenario": name, "tol_kg": tol, **r.summary(),
+            "feasible_intervals_kg": [list(iv) for iv in r.intervals],
+            "runs": len(r.evaluations)}  # fmt: skip
 
 
 def tension_figure(path: str | Path, name: str = "cable-lift-4", controller: str = "sdre"):
