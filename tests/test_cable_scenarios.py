@@ -206,3 +206,37 @@ def test_a_single_vehicle_lifts_its_load(shape):
     m = res.extra_metrics
     assert m["taut_events"] == 1 and len(m["liftoff_times_s"]) == 1
     assert res.states[-1, BODY + 2] > 0.3
+
+
+PLUGIN = '''
+from pydantic import BaseModel, ConfigDict
+
+from cooplift.controllers.cable import CableGains, GeometricCableController
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+    cable_bandwidth: float = 4.0
+
+
+def controller(context, params: Params):
+    """A user's controller of the whole cable team: the baseline with its own gain."""
+    return GeometricCableController(
+        context.model, CableGains(cable_bandwidth=params.cable_bandwidth, rest_height=0.05)
+    )
+'''
+
+
+def test_a_plugin_controller_runs_the_cable_team(tmp_path, monkeypatch):
+    from conftest import make_importable
+
+    (tmp_path / "my_cable_law.py").write_text(PLUGIN)
+    make_importable(monkeypatch, tmp_path)
+    sc = short("cable-point-3", 2.5, **{"controller.type": "my_cable_law:controller",
+                                        "controller.params": {"cable_bandwidth": 5.0}})  # fmt: skip
+    res = sc.run()
+    assert res.status.ok and res.extra_metrics["taut_events"] == 3
+    assert sc.with_controller("sdre").controller.params == {}
+    with pytest.raises(ConfigError, match="controller"):
+        short("cable-point-3", 1.0, **{"controller.type": "my_cable_law:controller",
+                                       "controller.params": {"gain": 1.0}}).run()  # fmt: skip

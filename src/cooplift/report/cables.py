@@ -53,15 +53,21 @@ def study_cables() -> dict[str, Any]:
             "max_residual_m": m["max_constraint_residual_m"],
         }
     out["dlcc"] = capacity()
+    # without the tension bound the rotors bind
+    out["dlcc_no_tension_bound"] = capacity(overrides={"requirements.tension_bound": None})
     return out
 
 
-def capacity(name: str = "cable-lift-4", tol: float = 0.05) -> dict[str, Any]:
-    """``cooplift dlcc NAME --tol TOL`` (one process): capacity, binding constraint, time."""
+def capacity(
+    name: str = "cable-lift-4", tol: float = 0.05, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """``cooplift dlcc NAME --tol TOL [--set ...]`` (one process): capacity, binding
+    constraint, its time, the feasible intervals."""
     from cooplift.capacity.scenario import scenario_capacity
-    from cooplift.scenarios import load_scenario
+    from cooplift.scenarios import load_scenario, with_overrides
 
-    r = scenario_capacity(load_scenario(name), tol=tol, workers=1)
+    sc = with_overrides(load_scenario(name), overrides or {})
+    r = scenario_capacity(sc, tol=tol, workers=1)
     return {"scenario": name, "tol_kg": tol, **r.summary(),
             "feasible_intervals_kg": [list(iv) for iv in r.intervals],
             "runs": len(r.evaluations)}  # fmt: skip

@@ -31,6 +31,7 @@ from cooplift.plants.cable_team import (
     CableTeamParams,
     cable_team_state,
 )
+from cooplift.plugins import BuildContext, build_plugin
 from cooplift.scenarios.base import (
     Prepared,
     RequirementsSection,
@@ -41,6 +42,7 @@ from cooplift.scenarios.base import (
 )
 from cooplift.scenarios.derive import section_of
 from cooplift.scenarios.quad_team import QuadrotorSection, WindSection
+from cooplift.scenarios.sections import ComponentSection
 from cooplift.sim import SimulationResult
 from cooplift.trajectories.mission import Piecewise
 from cooplift.trajectories.spatial import QuinticPose
@@ -153,14 +155,27 @@ class ControllerSection(
         only=GAIN_FIELDS,
         bounds={**{k: {"gt": 0} for k in GAIN_FIELDS}, "spread_angle": {"ge": 0, "lt": 1.2},
                 "max_tilt": {"gt": 0, "lt": 1.5}, "slack_margin": {"ge": 0}},
-    )
+    ),
+    ComponentSection,
 ):  # fmt: skip
     """``[controller]``: sdre (cooplift's, default) or geometric (Lee, Sreenath & Kumar 2013).
 
-    The gains are fields of :class:`~cooplift.controllers.cable.CableGains`.
+    The gains are fields of :class:`~cooplift.controllers.cable.CableGains`.  ``type``
+    may also name a plugin controller of the whole team (``"package.module:factory"``
+    or a name in the ``cooplift.controllers`` entry-point group, :mod:`cooplift.plugins`):
+    its factory gets the nominal :class:`~cooplift.plants.cable_team.CableTeamParams` as
+    ``context.model`` and its own ``[controller.params]``; the gains below are then used
+    only to place the vehicles at the start.
     """
 
-    type: Literal["sdre", "geometric"] = Field("sdre", description="sdre or geometric.")
+    role = "controller"
+    builtins = ("sdre", "geometric")
+
+    type: str = Field(
+        "sdre",
+        description="Controller: sdre, geometric, or a plugin ('package.module:factory' or "
+        "a name registered in the cooplift.controllers entry-point group).",
+    )
     allocation_weights: list[Annotated[float, Field(gt=0)]] | None = Field(
         None, description="sdre: allocation weight per vehicle (default 1 each)."
     )
@@ -287,7 +302,7 @@ class Scenario(ScenarioBase):
     ground_z: float = Field(0.0, description="Ground height [m].")
 
     controller_types = ("sdre", "geometric")
-    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {}
+    plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
     default_ground_z = 0.0
 
     @model_validator(mode="after")
@@ -316,7 +331,9 @@ class Scenario(ScenarioBase):
             return self
         if name not in self.controller_types:
             raise ConfigError("controller.type", " or ".join(self.controller_types), name)
-        return with_overrides(self, {"controller.type": name})  # type: ignore[return-value]
+        # a plugin's [controller.params] are its own: the built-in gets none
+        over = {"controller.type": name, "controller.params": {}}
+        return with_overrides(self, over)  # type: ignore[return-value]
 
     def compiled_loop(self, prep: Prepared, *, keep_series: bool = True):
         return None, "the cable team runs on the Python loop (its plant locates its events)"
@@ -340,20 +357,27 @@ class Scenario(ScenarioBase):
         params = self.team_params()
         plant = CableTeam(params)
         gains = self.gains(params)
-        if self.controller.type == "geometric":
-            controller: Any = GeometricCableController(params, gains)
-        else:
-            w = self.controller.allocation_weights
-            controller = SDRECableController(params, gains, None if w is None else np.array(w))
+        w = self.controller.allocation_weights
+        sdre = SDRECableController(params, gains, None if w is None else np.array(w))
         traj = self.trajectory.build()
         wind = self.wind.build(np.random.default_rng([self.seed, 1]))
-        x0 = self.initial_state(params, plant, controller)
+        if self.controller.type == "geometric":
+            controller: Any = GeometricCableController(params, gains)
+        elif self.controller.is_plugin:
+            ctx = BuildContext(self.kind, params, plant, traj, self.sim.dt_control, self.seed,
+                               disturbance=wind)  # fmt: skip
+            controller = build_plugin(self.controller.type, "controller", "controller.type",
+                                      ctx, self.controller.params)  # fmt: skip
+        else:
+            controller = sdre
+        start = controller if hasattr(controller, "nominal_directions") else sdre
+        x0 = self.initial_state(params, plant, start)
         meta = {
             "controller": self.controller.type,
             "payload_kg": self.payload.mass,
             "seed": self.seed,
             "n_quadrotors": params.n,
-            "policy": "cooperative",
+            "policy": "cooperative" if not self.controller.is_plugin else "plugin",
         }
         return Prepared(
             plant,
