@@ -20,7 +20,6 @@ from typing import Annotated, Any, ClassVar, Literal, Self
 import numpy as np
 from pydantic import Field, model_validator
 
-from cooplift.capacity.constraints import Margin, Requirements, _worst
 from cooplift.controllers.cable import CableGains, GeometricCableController, SDRECableController
 from cooplift.errors import ConfigError
 from cooplift.plants.cable_team import (
@@ -32,6 +31,7 @@ from cooplift.plants.cable_team import (
     cable_team_state,
 )
 from cooplift.plugins import BuildContext, build_plugin
+from cooplift.requirements import Margin, Requirements, _worst
 from cooplift.scenarios.base import (
     Prepared,
     RequirementsSection,
@@ -194,8 +194,10 @@ class CableRequirementsSection(RequirementsSection):
         None, description="[t0, t1] [s]: no cable may be slack in it (e.g. while carrying)."
     )
 
-    def resolve(self, kind: str, *, ground_z: float | None = None) -> Requirements:
-        base = super().resolve(kind, ground_z=ground_z)
+    def resolve(
+        self, *, error_bound: float, envelope: str, ground_z: float | None = None
+    ) -> Requirements:
+        base = super().resolve(error_bound=error_bound, envelope=envelope, ground_z=ground_z)
         return CableRequirements(
             **{f.name: getattr(base, f.name) for f in dataclasses.fields(Requirements)},
             tension_bound=self.tension_bound,
@@ -253,7 +255,7 @@ class TautWindow:
 
 @dataclasses.dataclass(frozen=True)
 class CableRequirements(Requirements):
-    """:class:`~cooplift.capacity.constraints.Requirements` and the cable team's own."""
+    """:class:`~cooplift.requirements.Requirements` and the cable team's own."""
 
     tension_bound: float | None = None
     swing_bound: float | None = None
@@ -304,6 +306,8 @@ class Scenario(ScenarioBase):
     controller_types = ("sdre", "geometric")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
     default_ground_z = 0.0
+    default_error_bound = 0.3  # m, [P]: a payload swinging on cables (docs/cables.md)
+    envelope_kind = "rotor_envelope"  # rotors are limited in speed, not torque
 
     @model_validator(mode="after")
     def _layout(self):

@@ -4,7 +4,7 @@
 returns what the page quotes (event counts and times, tensions, swing, errors, the
 constraint residual, the wall time is left out: machine-dependent).
 ``tension_figure(path)`` draws the tensions of ``cable-lift-4`` with every located
-event marked.  ``python -m cooplift.report.cables FIGURE.png`` writes the figure.
+event marked.  ``python -m cooplift_studies.cables FIGURE.png`` writes the figure.
 """
 
 from __future__ import annotations
