@@ -165,26 +165,26 @@ def test_run_sweep_row_and_dlcc_share_one_definition_of_pass():
     assert not ScenarioFeasibility(base, error_bound=1e-4)(base.payload_kg).feasible
 
 
-def test_miss_dlcc_on_paper_b_cooperative_is_finite_with_its_interval(tmp_path, capsys):
-    # MiSS fails at 0 kg (error_bound[left]) but carries a range of payloads: the
-    # search scans past the failing lightest probe and reports the interval
+def test_miss_dlcc_on_paper_b_cooperative_is_finite_and_feasible_from_zero(tmp_path, capsys):
+    # MiSS carries a range of payloads from 0 kg on: a massless object is the limit of
+    # light ones (the controllers split the arms' own loads through the grasp at m = 0 as
+    # the plant does), so the search reports one interval from 0 and no note
     sc = load_scenario("paper-b-cooperative")
     out = tmp_path / "dlcc"
     argv = ["dlcc", "paper-b-cooperative", "--controller", "miss", "--policy", "cooperative",
             "--out", str(out), "--no-plots", "--workers", "1", "-q"]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out
-    assert "note: miss/cooperative: the lightest payload tried, 0 kg, fails" in printed
-    assert "feasibility is not monotone" in printed
+    assert "the lightest payload tried, 0 kg, fails" not in printed
+    assert "feasibility is not monotone" not in printed
     r = json.loads((out / "dlcc_details.json").read_text())["miss"]["cooperative"]
     cap = r["capacity_kg"]
     assert cap is not None and math.isfinite(cap) and r["bounded"] and cap > sc.payload_kg
     assert r["upper_kg"] - cap <= r["tolerance_kg"]
-    lo, hi = r["feasible_intervals_kg"][-1]
-    assert hi == cap and lo <= sc.payload_kg <= hi  # the paper's own payload is inside it
-    assert r["lightest_feasible"] is False and r["monotone"] is False
-    # the search probed the scenario's own payload first
-    assert r["evaluations"][0]["mass_kg"] == 0.0  # sorted by mass; 0 kg is on the grid
+    assert r["feasible_intervals_kg"] == [[0.0, cap]]
+    assert r["lightest_feasible"] is True and r["monotone"] is True
+    # the search probed the scenario's own payload; 0 kg is on the grid and passes
+    assert r["evaluations"][0]["mass_kg"] == 0.0 and r["evaluations"][0]["feasible"]
     assert any(e["mass_kg"] == sc.payload_kg and e["feasible"] for e in r["evaluations"])
 
 
