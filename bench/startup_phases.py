@@ -41,15 +41,19 @@ import cooplift.cli; cooplift.cli._register(); mark("cooplift.cli and its comman
 import cooplift.scenarios; mark("cooplift.scenarios (base, sections)")
 import cooplift.cli._commands as C
 import cooplift.scenarios.base as B
-prepared, judge, show = B.ScenarioBase._prepared, B.ScenarioBase.judge, C.print_metrics
+prepared, judge = B.ScenarioBase._prepared, B.ScenarioBase.judge
+answer, files = C.print_answer, C.print_files
 def _prepared(self):
     mark("parse, the kind's modules, validate"); r = prepared(self)
     mark("prepare (the reference)"); return r
 def _judge(self, res):
     mark("run (kernel loads + loop)"); return judge(self, res)
-def _show(*a, **k):
-    mark("verdict + files"); r = show(*a, **k); mark("print (rich)"); return r
-B.ScenarioBase._prepared, B.ScenarioBase.judge, C.print_metrics = _prepared, _judge, _show
+def _answer(*a, **k):
+    mark("verdict"); r = answer(*a, **k); mark("print the answer (rich)"); return r
+def _files(*a, **k):
+    mark("files (and figures)"); r = files(*a, **k); mark("print the files"); return r
+B.ScenarioBase._prepared, B.ScenarioBase.judge = _prepared, _judge
+C.print_answer, C.print_files = _answer, _files
 out = sys.argv.pop(1)
 code = cooplift.cli.main(sys.argv[1:])
 mark("end")

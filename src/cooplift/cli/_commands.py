@@ -102,6 +102,34 @@ def input_unit(res) -> str:
 
 
 def print_metrics(res, out: Path | None, plots: list[str]) -> None:
+    """The run's answer (:func:`print_answer`) and the files it wrote (:func:`print_files`)."""
+    print_answer(res)
+    if out is not None:
+        print_files(out, plots)
+
+
+def loop_speed(res) -> str:
+    """``"loop 33x real time (6,600 steps/s)"`` from the run's metadata, or ``""``.
+
+    The figures are those the run recorded (``metadata["real_time_factor"]``,
+    ``metadata["loop_steps_per_second"]``), not computed here.
+    """
+    rtf = res.metadata.get("real_time_factor")
+    if not isinstance(rtf, int | float) or isinstance(rtf, bool) or not rtf > 0:
+        return ""
+    text = f"loop {rtf:,.1f}x real time" if rtf < 10 else f"loop {rtf:,.0f}x real time"
+    rate = res.metadata.get("loop_steps_per_second")
+    if isinstance(rate, int | float) and not isinstance(rate, bool) and rate > 0:
+        text += f" ({rate:,.0f} steps/s)"
+    return text
+
+
+def print_answer(res) -> None:
+    """The verdict and the key metrics of a run, printed (and flushed) at once.
+
+    ``cooplift run`` calls it as soon as the loop has ended, before any file
+    or figure is written: the first line is the status and the verdict.
+    """
     from rich.console import Console
     from rich.table import Table
 
@@ -130,6 +158,9 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
             fmt("saturated_fraction", 100.0, 1, suffix=" %"),
         )
     console.print(table)
+    speed = loop_speed(res)
+    if speed:
+        console.print(speed, highlight=False)
     if res.partial:
         console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
     if res.verdict is not None and not res.verdict.passed:
@@ -139,11 +170,18 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
         if len(res.verdict.reasons) > _MAX_REASONS:
             more = len(res.verdict.reasons) - _MAX_REASONS
             console.print(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
-    if out is not None:
-        files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-        console.print("results: " + literal(", ".join(files)))
-        if plots:
-            console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
+    console.file.flush()
+
+
+def print_files(out: Path, plots: list[str]) -> None:
+    """The files a run wrote into ``out`` (after :func:`print_answer`)."""
+    from rich.console import Console
+
+    console = Console()
+    files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
+    console.print("results: " + literal(", ".join(files)))
+    if plots:
+        console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
 
 
 @app.command()
@@ -209,14 +247,15 @@ def run(
         check_output_directory(target)
         keep = timeseries != "none" or not no_plots or animate  # anything to write from it?
         res = _progress_run(sc, quiet, keep)
+        if quiet:  # the answer first, before any file or figure is written
+            verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+            typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
+        else:
+            print_answer(res)
         res.save(target, plots=not no_plots, timeseries=timeseries,
                  also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
-        plots = sorted(p.name for p in target.glob("*.png"))
-        print_metrics(res, target, plots)
-    else:
-        verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
-        typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
+        print_files(target, sorted(p.name for p in target.glob("*.png")))
     from cooplift.sim.result import ExitStatus  # numpy: only for commands that run
 
     if res.status is ExitStatus.INTERRUPTED:

@@ -1,0 +1,169 @@
+"""Benchmark: how soon `cooplift run` gives its answer, against a floor measured in the same run.
+
+``cooplift run paper-b-cooperative`` is run as a fresh process with its output
+going to a pipe (as in a script or CI log); the bench reads the output line by
+line and notes when the verdict line (the table title ``...: status completed,
+verdict pass``) arrives and when the process ends.  The same for
+``--no-plots``.
+
+The floor is what the machine cannot make faster (issue 25): a fresh
+``python -c "import numpy, scipy.linalg, numba"`` plus the loop's own time.
+The loop time is measured by a probe process that runs the scenario twice
+and times the composed loop (``run_composed``) of the second run, whose
+kernels are already loaded; where the run records ``metadata["loop_seconds"]``
+the probe reports that too (in the note).
+
+Rows (wall seconds, medians of fresh processes, interleaved so the machine's
+load hits each alike; the machine may be shared, so notes give the load):
+
+* ``answer.verdict``: time to the verdict line, with figures; target floor + 0.1 s;
+* ``answer.figures_after_verdict``: the command's end minus its verdict line;
+  target at most 0.4 s;
+* ``answer.no_plots``: the whole ``--no-plots`` command; target floor + 0.15 s;
+* ``answer.verdict_no_plots``: its verdict line;
+* ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
+  ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end).
+
+``python bench/bench_answer.py`` runs it alone and prints the rows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import Row, ratio
+
+SCENARIO = "paper-b-cooperative"
+
+_LOOP_PROBE = textwrap.dedent(
+    """
+    import json, sys, time
+    from cooplift.sim.compiled import compose
+    seen = []
+    inner = compose.run_composed
+    def timed(*a, **k):
+        t0 = time.perf_counter()
+        r = inner(*a, **k)
+        seen.append(time.perf_counter() - t0)
+        return r
+    compose.run_composed = timed
+    from cooplift.scenarios import load_scenario
+    sc = load_scenario(sys.argv[1])
+    sc.run()
+    res = sc.run()
+    print(json.dumps({"loop": seen[-1], "status": res.status.value,
+                      "meta": res.metadata.get("loop_seconds"),
+                      "rtf": res.metadata.get("real_time_factor"),
+                      "t_final": float(res.time[-1])}))
+    """
+)
+
+_IMPORTS = "import numpy, scipy.linalg, numba"
+
+
+def _command(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "cooplift", "run", SCENARIO, "--out", str(out), *extra]
+
+
+def _timed_answer(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(seconds to the verdict line, seconds to the process's end), output to a pipe."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    verdict = float("nan")
+    assert p.stdout is not None
+    for raw in p.stdout:
+        if verdict != verdict and b"verdict" in raw:
+            verdict = time.perf_counter() - t0
+    p.wait()
+    end = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {p.stderr.read().decode()[-2000:]}")
+    return verdict, end
+
+
+def _wall(cmd: list[str], env: dict[str, str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def run(quick: bool) -> list[Row]:
+    """Benchmark entry point (see the module docstring)."""
+    reps = 3 if quick else 7
+    env = dict(os.environ, MPLBACKEND="Agg")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.pop("COOPLIFT_PLOT_WORKERS", None)
+    load0 = os.getloadavg()[0]
+    imports_cmd = [sys.executable, "-c", _IMPORTS]
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        plots_cmd = _command(t / "plots")
+        bare_cmd = _command(t / "bare", "--no-plots")
+        probe = [sys.executable, "-c", _LOOP_PROBE, SCENARIO]
+        for cmd in (imports_cmd, plots_cmd, bare_cmd, probe):  # caches filled, untimed
+            subprocess.run(cmd, env=env, check=True, capture_output=True)
+        imports, loops, metas, with_plots, bare, full = [], [], [], [], [], []
+        full_env = dict(env, COOPLIFT_FULL_EXIT="1")
+        for _ in range(reps):  # interleaved
+            imports.append(_wall(imports_cmd, env))
+            p = subprocess.run(probe, env=env, check=True, capture_output=True, text=True)
+            doc = json.loads(p.stdout.strip().splitlines()[-1])
+            loops.append(doc["loop"])
+            metas.append(doc["meta"])
+            with_plots.append(_timed_answer(plots_cmd, env))
+            bare.append(_timed_answer(bare_cmd, env))
+            full.append(_timed_answer(bare_cmd, full_env))
+    load1 = os.getloadavg()[0]
+    med = statistics.median
+    imp, loop = med(imports), med(loops)
+    floor = imp + loop
+    verdict = med(v for v, _ in with_plots)
+    after = med(e - v for v, e in with_plots)
+    end = med(e for _, e in with_plots)
+    bare_end = med(e for _, e in bare)
+    bare_verdict = med(v for v, _ in bare)
+    full_end = med(e for _, e in full)
+    meta = [m for m in metas if m is not None]
+    recorded = f"; the run records loop_seconds {med(meta):.3f} s" if meta else ""
+    common = (
+        f"median of {reps} fresh processes, output to a pipe; floor = `python -c "
+        f"'{_IMPORTS}'` {imp:.3f} s + the warm loop {loop:.3f} s{recorded}; "
+        f"1-min load {load0:.1f} -> {load1:.1f}"
+    )
+    return [
+        Row("answer.verdict", verdict, "s", "floor (imports + loop)", floor,
+            ratio(floor, verdict),
+            f"`cooplift run {SCENARIO}` (figures too): its verdict line {verdict - floor:+.3f} s "
+            f"from the floor (target <= +0.1 s); {common}"),
+        Row("answer.figures_after_verdict", after, "s", "target", 0.4, ratio(0.4, after),
+            f"the whole command with figures ends {after:.3f} s after its verdict line "
+            f"({end:.3f} s in all; target <= 0.4 s); {common}"),
+        Row("answer.no_plots", bare_end, "s", "floor (imports + loop)", floor,
+            ratio(floor, bare_end),
+            f"`cooplift run {SCENARIO} --no-plots`: {bare_end - floor:+.3f} s from the floor "
+            f"(target <= +0.15 s); {common}"),
+        Row("answer.verdict_no_plots", bare_verdict, "s", "floor (imports + loop)", floor,
+            ratio(floor, bare_verdict),
+            f"its verdict line, {bare_verdict - floor:+.3f} s from the floor; {common}"),
+        Row("answer.no_plots_exit", bare_end, "s",
+            "the interpreter's own exit (COOPLIFT_FULL_EXIT=1)", full_end,
+            ratio(full_end, bare_end),
+            f"`--no-plots` ending with os._exit after atexit (cooplift._console) vs the "
+            f"interpreter's finalisation; {common}"),
+    ]  # fmt: skip
+
+
+if __name__ == "__main__":
+    for row in run(quick="--quick" in sys.argv):
+        print(f"{row.figure:32s} {row.value:8.3f} {row.unit}  vs {row.baseline} "
+              f"{row.baseline_value:.3f}  | {row.note}")  # fmt: skip
