@@ -51,15 +51,20 @@ def test_a_single_arm_run_imports_only_what_it_uses(tmp_path):
     assert metrics2 == metrics
 
 
-def test_the_lean_loader_is_installed_and_can_be_switched_off(monkeypatch):
+def test_the_lean_loader_is_given_to_cooplifts_kernels_and_can_be_switched_off(monkeypatch):
     from numba.core import caching
 
     from cooplift import _kernelcache
+    from cooplift.plants import _arm_kernels
 
-    assert caching.Cache.load_overload is _kernelcache._load_overload_without_refresh
-    assert _kernelcache.fast_cache_loads() is True  # idempotent
+    assert _kernelcache.fast_cache_loads() is True
+    lean = type(_arm_kernels.mass_matrix_terms._cache)
+    assert lean.__name__ == "LeanFunctionCache" and issubclass(lean, caching.FunctionCache)
+    assert lean.load_overload is not caching.Cache.load_overload
+    assert _kernelcache.adopt(vars(_arm_kernels)) > 0  # idempotent: counts those adopted
     monkeypatch.setenv("COOPLIFT_NUMBA_REFRESH", "1")
     assert _kernelcache.fast_cache_loads() is False
+    assert _kernelcache.adopt(vars(_arm_kernels)) == 0
 
 
 @pytest.mark.parametrize("package", LAZY_PACKAGES)
@@ -133,19 +138,17 @@ def test_numbas_runtime_functions_load_from_their_cache_and_fall_back_to_a_compi
 _NAMES_PROBE = """
 import json, sys
 from llvmlite import binding as ll
-from numba.core import codegen
 from cooplift import _kernelcache
-assert codegen.CPUCodeLibrary._get_module_for_linking is _kernelcache._module_for_linking
 seen = []
-lazy = codegen.CPUCodeLibrary._unserialize.__func__
-def checked(cls, cg, state):
+lazy = _kernelcache._unserialize_lazily
+def checked(cg, state):
     name, kind, (obj, bitcode) = state
     mod = ll.parse_bitcode(bitcode)
     parsed = {g.name for gs in (mod.functions, mod.global_variables) for g in gs
               if not g.is_declaration}
     seen.append([name, len(parsed), _kernelcache._elf_defined_symbols(obj) == parsed])
-    return lazy(cls, cg, state)
-codegen.CPUCodeLibrary._unserialize = classmethod(checked)
+    return lazy(cg, state)
+_kernelcache._unserialize_lazily = checked
 from cooplift.scenarios import load_scenario
 res = load_scenario(sys.argv[1]).run()
 print(json.dumps({"status": res.status.value, "seen": seen}))
@@ -224,7 +227,7 @@ import sys
 import numpy as np
 from numba import njit
 from numba.core import caching
-import cooplift._kernelcache as kc  # installs cooplift's loader unless COOPLIFT_NUMBA_REFRESH=1
+import cooplift._kernelcache as kc
 
 @njit(cache=True)
 def scaled(x, s):
@@ -233,15 +236,16 @@ def scaled(x, s):
         out[i] = s * x[i]
     return out
 
-lean = caching.Cache.load_overload is kc._load_overload_without_refresh
+kc.adopt(globals())  # as a cooplift kernel module: lean unless COOPLIFT_NUMBA_REFRESH=1
+lean = type(scaled._cache).__name__ == "LeanFunctionCache"
 print(lean, float(scaled(np.arange(3.0), 2.0).sum()), len(scaled.stats.cache_hits))
 """
 
 
 def test_a_cache_file_written_under_either_loader_loads_under_the_other(tmp_path):
-    """Before: an environment pickled while cooplift's loader was installed named
-    cooplift's rebuild function, and numba's own loader (COOPLIFT_NUMBA_REFRESH=1)
-    failed on every cached kernel with KeyError '_rebuild_env'."""
+    """A kernel given the lean loader and numba's own loader (COOPLIFT_NUMBA_REFRESH=1)
+    read each other's cache files (an environment pickled under either names numba's
+    own rebuild function)."""
     probe = tmp_path / "user_kernel.py"
     probe.write_text(_CACHE_PROBE)
     base = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))

@@ -16,15 +16,24 @@ Loading cached machine code, not compiling it, is what a process that runs a
 scenario does.  Numba's ``Cache.load_overload`` first *refreshes* the target
 context, which imports every lowering registry numba has (its whole NumPy and
 CPython implementation, SciPy's BLAS and LAPACK through ``numba.np.linalg``):
-about 0.3 s of a 1 s command, needed to compile but not to load.  Importing
-this module therefore installs :func:`_load_overload_without_refresh`, which
-initialises only the numba runtime (the symbols loaded code calls) and loads.
+about 0.3 s of a 1 s command, needed to compile but not to load.  :func:`refresh`
+therefore also *adopts* the module's kernels (:func:`adopt`): the cache objects
+of each ``@njit(cache=True)`` dispatcher the module defines are switched to
+cooplift's subclasses of numba's ``FunctionCache``, its cache file and its
+implementation (:func:`_lean_classes`), whose load initialises only the numba
+runtime (the symbols loaded code calls) and loads.  Nothing is loaded at
+import: a kernel loads its cached code at its first call, as numba's lazy
+dispatchers do.  numba's own classes and functions are not changed, so the
+user's own ``@njit(cache=True)`` functions load and compile exactly as without
+cooplift (``tests/test_kernelcache_contained.py`` checks it in a fresh process).
 A cache miss still compiles as before: numba's compiler refreshes both contexts
 itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
-behaviour, and so does a numba without the internals this relies on.
+behaviour for cooplift's kernels too, and so does a numba without the internals
+this relies on (the range it is tested with is pinned in ``pyproject.toml``).
 
 Three more costs of a load are numba's, not the kernel's, and the lean loader
-skips them (both are switched off with the rest by ``COOPLIFT_NUMBA_REFRESH=1``):
+skips them for cooplift's kernels (switched off with the rest by
+``COOPLIFT_NUMBA_REFRESH=1``):
 
 - numba compiles the LLVM functions of its runtime (reference counts, atomics)
   in every process before the first kernel runs, about 30 ms;
@@ -35,24 +44,28 @@ skips them (both are switched off with the rest by ``COOPLIFT_NUMBA_REFRESH=1``)
 - numba parses the whole LLVM bitcode stored beside each cached object to learn
   which names the object defines (about 60 % of a load: 0.8 MB of bitcode for a
   single-arm run).  :func:`_unserialize_lazily` reads the names from the object's
-  ELF symbol table instead (the same set: ``tests/test_startup.py`` checks it) and
-  parses the bitcode only when a new compile links the library.  Objects other
-  than 64-bit little-endian ELF are loaded by numba's own code;
+  ELF symbol table instead (the same set: ``tests/test_startup.py`` checks it),
+  into a library of a subclass of numba's (:func:`_lean_library_class`) that
+  parses the bitcode only when a new compile links it.  Objects other than
+  64-bit little-endian ELF are loaded by numba's own code;
 - unpickling a cached kernel's environments imports the module of each compiled
   function for its globals, which for numba's own implementation modules
   (``numba.np.arrayobj`` and what it imports, about 35 ms) only object-mode code
-  reads; :func:`_rebuild_env_lazily` gives those environments their constants now
-  and their module's globals when that module is imported.
+  reads; cooplift's cache file unpickles with :class:`_LeanUnpickler`, whose
+  :func:`_rebuild_env_lazily` gives those environments their constants now and
+  their module's globals when that module is imported (a one-shot import hook,
+  :class:`_FillGlobals`, that removes itself once they are filled).
 
 Loaded code that calls LAPACK or BLAS (``np.linalg.solve``, ``@`` on matrices)
 takes the routines from SciPy's Cython modules ``scipy.linalg.cython_lapack``
 and ``cython_blas``: numba's C helper imports them by name at the first call,
 and importing a submodule runs its package first, ``scipy.linalg`` with all of
 its Python (about 0.15 s of CPU here, for two tables of function pointers).
-:func:`preload_lapack_modules` loads the two extension modules from their files
-instead (the same modules, registered under the same names), and gives them to
-``scipy.linalg`` as attributes when that package is imported later, as its own
-import would have.  The Riccati solver loads ``_flapack`` and ``cython_lapack``
+:func:`preload_lapack_modules`, called by the first lean load, loads the two
+extension modules from their files instead (the same modules, registered under
+the same names), and gives them to ``scipy.linalg`` as attributes when that
+package is imported later, as its own import would have (a one-shot import hook
+that removes itself then).  The Riccati solver loads ``_flapack`` and ``cython_lapack``
 through the same :func:`load_linalg_extension`.  ``COOPLIFT_LAPACK_PRELOAD=0``
 switches all of it off (every SciPy module is then imported through its
 package); ``COOPLIFT_NUMBA_REFRESH=1`` switches off the preload for numba (numba's
@@ -65,6 +78,7 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import os
+import pickle
 import struct
 import sys
 import types
@@ -73,6 +87,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "adopt",
     "dependency_files",
     "fast_cache_loads",
     "initialize_runtime",
@@ -166,6 +181,7 @@ def refresh(ns: Mapping[str, Any]) -> None:
     digest = source_digest(dependency_files(name))
     cache = src.parent / "__pycache__"
     stamp = cache / f"{src.stem}.deps.sha256"
+    adopt(ns)
     try:
         if stamp.is_file() and stamp.read_text().strip() == digest:
             return
@@ -176,12 +192,6 @@ def refresh(ns: Mapping[str, Any]) -> None:
         stamp.write_text(digest + "\n")
     except OSError:  # a read-only install: numba then caches elsewhere or not at all
         return
-
-
-def _load_overload_without_refresh(self, sig, target_context):  # a numba Cache method
-    initialize_runtime(target_context)  # NRT symbols and functions: what loaded code calls
-    with self._guard_against_spurious_io_errors():
-        return self._load_overload(sig, target_context)
 
 
 def _runtime_cache_file(codegen) -> Path:
@@ -213,7 +223,7 @@ def _runtime_library(ctx):
     try:
         state = pickle.loads(path.read_bytes())
         if isinstance(state, tuple) and len(state) == 3 and state[:2] == ("nrt", "object"):
-            return codegen.unserialize_library(state)
+            return _unserialize_lazily(codegen, state) or codegen.unserialize_library(state)
     except (OSError, pickle.UnpicklingError, EOFError, ValueError, TypeError):
         pass  # no (readable) cache yet: compile below
     ir_mod, library = nrtdynmod.create_nrt_module(ctx)
@@ -294,21 +304,22 @@ def _elf_defined_symbols(obj: bytes) -> set[str] | None:
     return names
 
 
-def _unserialize_lazily(cls, codegen, state):  # a numba CodeLibrary classmethod
-    """numba's ``_unserialize`` of a cached object, leaving its LLVM module unparsed.
+def _unserialize_lazily(codegen, state):
+    """numba's ``CPUCodeLibrary._unserialize`` of a cached object, its LLVM module unparsed.
 
     Numba parses the whole LLVM bitcode stored beside the machine code (most of
     a load's cost) to learn the names the library defines, and keeps the module
     to link it into a later compile.  The names are read from the object's own
     symbol table instead, and the bitcode is parsed only if a new compile links
-    this library (:func:`_module_for_linking`).
+    this library (``_get_module_for_linking`` of :func:`_lean_library_class`).
+    ``None`` for anything else (numba's own ``unserialize_library`` then).
     """
     name, kind, data = state
     names = _elf_defined_symbols(data[0]) if kind == "object" else None
     if names is None:
-        return _NUMBA_CODELIB["_unserialize"].__func__(cls, codegen, state)
+        return None
     object_code, shared_bitcode = data
-    self = codegen.create_library(name)
+    self = _lean_library_class(codegen._library_class)(codegen, name)
     self.enable_object_caching()
     self._set_compiled_object(object_code)
     self._cooplift_bitcode = shared_bitcode
@@ -317,13 +328,33 @@ def _unserialize_lazily(cls, codegen, state):  # a numba CodeLibrary classmethod
     return self
 
 
-def _module_for_linking(self):  # a numba CodeLibrary method
-    bitcode = self.__dict__.pop("_cooplift_bitcode", None)
-    if bitcode is not None and self._shared_module is None:
-        from llvmlite import binding as ll
+#: Per numba library class, its subclass whose instances parse their bitcode when linked.
+_LEAN_LIBRARIES: dict[type, type] = {}
 
-        self._shared_module = ll.parse_bitcode(bitcode)
-    return _NUMBA_CODELIB["_get_module_for_linking"](self)
+
+def _lean_library_class(base: type) -> type:
+    """A subclass of numba's ``base`` library class for libraries loaded unparsed.
+
+    Only the libraries :func:`_unserialize_lazily` creates are of this class;
+    numba's own class is left as it is.
+    """
+    cls = _LEAN_LIBRARIES.get(base)
+    if cls is None:
+
+        def _get_module_for_linking(self):
+            bitcode = self.__dict__.pop("_cooplift_bitcode", None)
+            if bitcode is not None and self._shared_module is None:
+                from llvmlite import binding as ll
+
+                self._shared_module = ll.parse_bitcode(bitcode)
+            return base._get_module_for_linking(self)
+
+        cls = type(f"Lean{base.__name__}", (base,), {
+            "__module__": __name__, "_get_module_for_linking": _get_module_for_linking,
+            "__doc__": "A cached numba library whose LLVM bitcode is parsed when it is linked.",
+        })  # fmt: skip
+        _LEAN_LIBRARIES[base] = cls
+    return cls
 
 
 #: Globals of environments rebuilt before their numba module was imported, by module.
@@ -346,12 +377,7 @@ def _rebuild_env_lazily(modname, consts, env_name):  # replaces numba's environm
     env = environment.lookup_environment(env_name)
     if env is not None:
         return env
-    original = _NUMBA_ENV.get("_rebuild_env")
-    if original is None:  # switched off (COOPLIFT_NUMBA_REFRESH=1): numba's own
-        original = environment._rebuild_env
-        if original is _rebuild_env_lazily:  # pragma: no cover - installed implies recorded
-            raise RuntimeError("cooplift: numba's _rebuild_env was replaced but not recorded")
-        return original(modname, consts, env_name)
+    original = environment._rebuild_env
     if not isinstance(modname, str) or not modname.startswith("numba.") or modname in sys.modules:
         return original(modname, consts, env_name)
     scope: dict[str, Any] = {"__name__": modname}
@@ -363,14 +389,6 @@ def _rebuild_env_lazily(modname, consts, env_name):  # replaces numba's environm
         sys.meta_path.insert(0, _FillGlobals())
     _PENDING_GLOBALS.setdefault(modname, []).append(scope)
     return env
-
-
-# An environment pickled while this replacement is installed (a kernel compiled and
-# cached in this process) names its rebuild function by where it is found; named as
-# numba's own, a cache file stays loadable by numba alone, with or without cooplift
-# or its loader (``COOPLIFT_NUMBA_REFRESH=1``).
-_rebuild_env_lazily.__module__ = "numba.core.environment"
-_rebuild_env_lazily.__qualname__ = "_rebuild_env"
 
 
 class _FillGlobals:
@@ -402,72 +420,152 @@ class _FillGlobals:
         return spec
 
 
-#: numba's own functions that :func:`fast_cache_loads` replaces.
-_NUMBA_ENV: dict[str, Any] = {}
+class _LeanUnpickler(pickle.Unpickler):
+    """Unpickles a cached kernel with :func:`_rebuild_env_lazily` for numba's ``_rebuild_env``.
+
+    Only the streams cooplift's cache files read (:func:`_lean_classes`) use it.
+    """
+
+    def find_class(self, module, name):
+        if module == "numba.core.environment" and name == "_rebuild_env":
+            return _rebuild_env_lazily
+        return super().find_class(module, name)
 
 
-def _lazy_environments(environment_module) -> bool:
-    current = getattr(environment_module, "_rebuild_env", None)
-    if current is _rebuild_env_lazily:
-        return True
-    needed = ("Environment", "lookup_environment")
-    if current is None or not all(hasattr(environment_module, n) for n in needed):
-        return False
-    if not hasattr(environment_module.Environment, "_memo"):
-        return False
-    _NUMBA_ENV["_rebuild_env"] = current
-    environment_module._rebuild_env = _rebuild_env_lazily
-    return True
+#: The parameters of numba's ``CompileResult._rebuild`` that :func:`_rebuild_lean` mirrors.
+_REBUILD_PARAMS = ("target_context", "libdata", "fndesc", "env", "signature", "objectmode",
+                   "lifted", "typeann", "reload_init", "referenced_envs")  # fmt: skip
 
 
-#: numba's own CodeLibrary methods that :func:`fast_cache_loads` replaces.
-_NUMBA_CODELIB: dict[str, Any] = {}
+def _rebuild_lean(result_class, target_context, libdata, fndesc, env, signature, objectmode,
+                  lifted, typeann, reload_init, referenced_envs):  # fmt: skip
+    """numba's ``CompileResult._rebuild``, its library loaded by :func:`_unserialize_lazily`."""
+    if reload_init:
+        for fn in reload_init:
+            fn()
+    codegen = target_context.codegen()
+    library = _unserialize_lazily(codegen, libdata) or codegen.unserialize_library(libdata)
+    cfunc = target_context.get_executable(library, fndesc, env)
+    cr = result_class(target_context=target_context, typing_context=target_context.typing_context,
+                      library=library, environment=env, entry_point=cfunc, fndesc=fndesc,
+                      type_annotation=typeann, signature=signature, objectmode=objectmode,
+                      lifted=lifted, typing_error=None, call_helper=None, metadata=None,
+                      reload_init=reload_init, referenced_envs=referenced_envs)  # fmt: skip
+    for e in referenced_envs:
+        library.codegen.set_env(e.env_name, e)
+    return cr
 
 
-def _lazy_bitcode(codegen_module) -> bool:
-    lib = codegen_module.CPUCodeLibrary
-    if lib.__dict__.get("_get_module_for_linking") is _module_for_linking:
-        return True
-    engine = getattr(codegen_module, "JitEngine", None)
-    needed = ("_unserialize", "_get_module_for_linking", "_finalize_final_module",
-              "_set_compiled_object", "enable_object_caching")  # fmt: skip
-    if engine is None or not all(n in vars(lib) or hasattr(lib, n) for n in needed):
-        return False
-    if not hasattr(engine, "_load_defined_symbols") or "_unserialize" not in vars(lib):
-        return False
-    _NUMBA_CODELIB.update(_unserialize=vars(lib)["_unserialize"],
-                          _get_module_for_linking=lib._get_module_for_linking)  # fmt: skip
-    lib._unserialize = classmethod(_unserialize_lazily)
-    lib._get_module_for_linking = _module_for_linking
-    return True
+#: ``(cache, cache file, cache implementation)`` classes of :func:`_lean_classes`, once built.
+_LEAN: list[tuple[type, type, type]] = []
+
+
+def _lean_classes() -> tuple[type, type, type] | None:
+    """cooplift's subclasses of numba's ``FunctionCache``, its cache file and implementation.
+
+    A dispatcher that :func:`adopt` gives them loads its cached code the lean
+    way; every other dispatcher (the user's own) keeps numba's classes, which
+    are not changed.  ``None`` where numba lacks the internals relied on (then
+    nothing is adopted: numba loads as it does).
+    """
+    if _LEAN:
+        return _LEAN[0]
+    import inspect
+
+    from numba.core import caching, compiler
+    from numba.core.runtime import rtsys
+
+    needed = (
+        hasattr(caching, "FunctionCache") and hasattr(caching, "IndexDataCacheFile"),
+        hasattr(caching, "CompileResultCacheImpl") and hasattr(rtsys, "initialize"),
+        all(hasattr(caching.Cache, n)
+            for n in ("_load_overload", "_guard_against_spurious_io_errors")),
+        all(hasattr(caching.IndexDataCacheFile, n) for n in ("_load_data", "_data_path")),
+    )  # fmt: skip
+    if not all(needed):
+        return None
+    try:
+        params = tuple(inspect.signature(compiler.CompileResult._rebuild.__func__).parameters)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if params[1:] != _REBUILD_PARAMS:
+        return None
+
+    class LeanCacheFile(caching.IndexDataCacheFile):
+        """numba's cache file, its data unpickled by :class:`_LeanUnpickler`."""
+
+        def _load_data(self, name):
+            with open(self._data_path(name), "rb") as f:
+                return _LeanUnpickler(f).load()
+
+    class LeanCacheImpl(caching.CompileResultCacheImpl):
+        """numba's implementation, a cached library loaded by :func:`_unserialize_lazily`."""
+
+        def rebuild(self, target_context, payload):
+            return _rebuild_lean(compiler.CompileResult, target_context, *payload)
+
+    class LeanFunctionCache(caching.FunctionCache):
+        """numba's cache of one function, loaded without refreshing the target context.
+
+        numba's ``load_overload`` first refreshes the target context (imports
+        every lowering registry: needed to compile, not to load); this
+        initialises only the runtime (:func:`initialize_runtime`) and SciPy's
+        LAPACK tables (:func:`preload_lapack_modules`), then loads.  A miss
+        returns None, and the dispatcher compiles as numba does.
+        """
+
+        _impl_class = LeanCacheImpl
+
+        def load_overload(self, sig, target_context):
+            initialize_runtime(target_context)
+            preload_lapack_modules()
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+
+    for cls in (LeanCacheFile, LeanCacheImpl, LeanFunctionCache):
+        cls.__module__ = __name__
+    _LEAN.append((LeanFunctionCache, LeanCacheFile, LeanCacheImpl))
+    return _LEAN[0]
 
 
 def fast_cache_loads() -> bool:
-    """Load numba's cached code without importing every lowering registry first.
+    """Whether :func:`adopt` gives cooplift's kernels the lean loader (nothing is installed).
 
-    Returns True when installed (idempotent); False when switched off with
-    ``COOPLIFT_NUMBA_REFRESH=1`` or when numba's ``Cache`` lacks the methods
-    this relies on (its own loader is then left as it is).
+    False when switched off with ``COOPLIFT_NUMBA_REFRESH=1`` or when numba
+    lacks the internals this relies on (numba's own loader is used then).
     """
     if os.environ.get("COOPLIFT_NUMBA_REFRESH") == "1":
         return False
-    try:
-        from numba.core import caching
-        from numba.core.runtime import rtsys
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return False
-    cache = caching.Cache
-    if cache.load_overload is _load_overload_without_refresh:
-        return True
-    needed = ("_load_overload", "_guard_against_spurious_io_errors")
-    if not all(hasattr(cache, n) for n in needed) or not hasattr(rtsys, "initialize"):
-        return False
-    from numba.core import codegen, environment
+    return _lean_classes() is not None
 
-    cache.load_overload = _load_overload_without_refresh
-    _lazy_bitcode(codegen)
-    _lazy_environments(environment)
-    return True
+
+def adopt(ns: Mapping[str, Any]) -> int:
+    """Give the cached kernels defined in module ``ns`` cooplift's lean loader; how many.
+
+    Each ``@njit(cache=True)`` dispatcher of the module (not one it imported
+    from elsewhere) has its cache objects switched to the subclasses of
+    :func:`_lean_classes`; numba's classes and every other dispatcher are left
+    as they are.  Called by :func:`refresh` and for generated loop modules.
+    Nothing is loaded now: a kernel loads its cached code at its first call.
+    """
+    name = ns.get("__name__")
+    if not fast_cache_loads():
+        return 0
+    lean_cache, lean_file, lean_impl = _LEAN[0]
+    base = lean_cache.__mro__[1]
+    done = 0
+    for value in list(ns.values()):
+        if not _is_kernel(value) or value.py_func.__module__ != name:
+            continue
+        cache = getattr(value, "_cache", None)
+        if type(cache) is base:
+            cache.__class__ = lean_cache
+            cache._impl.__class__ = lean_impl
+            cache._cache_file.__class__ = lean_file
+            done += 1
+        elif type(cache) is lean_cache:
+            done += 1
+    return done
 
 
 _LAPACK_MODULES = ("cython_blas", "cython_lapack")
@@ -578,7 +676,3 @@ def preload_lapack_modules() -> bool:
     if any(_linalg_extension_file(sub) is None for sub in _LAPACK_MODULES):
         return False
     return all(load_linalg_extension(sub) is not None for sub in _LAPACK_MODULES)
-
-
-fast_cache_loads()
-preload_lapack_modules()

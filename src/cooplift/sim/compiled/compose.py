@@ -313,6 +313,7 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
     mod = importlib.util.module_from_spec(spec)
     sys.modules[key] = mod
     spec.loader.exec_module(mod)
+    _kernelcache.adopt(vars(mod))  # its cached loop loads through cooplift's lean loader
     return mod
 
 
