@@ -45,6 +45,7 @@ def both(overrides: dict, name: str = "paper-a-spiral"):
     assert fast.metadata.pop("engine") == "compiled"
     assert ref.metadata.pop("engine") == "python"
     assert fast.metadata.pop("engine_reason") == "every component offers kernels"
+    assert fast.metadata.pop("loop_module").endswith(".py")  # the generated loop's file
     ref.metadata.pop("engine_reason")
     return fast, ref
 

@@ -66,7 +66,7 @@ def _root(
 def _register() -> None:
     from cooplift.cli import _commands  # noqa: F401  (registers run, scenarios, ...)
 
-    for optional in ("_dlcc", "_sweep", "_report"):
+    for optional in ("_dlcc", "_sweep", "_report", "_cache"):
         try:
             __import__(f"cooplift.cli.{optional}")
         except ModuleNotFoundError as err:

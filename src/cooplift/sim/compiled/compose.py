@@ -51,7 +51,8 @@ from cooplift.sim.compiled._status import (
 )
 from cooplift.sim.result import ExitStatus, SimulationResult
 
-__all__ = ["component_name", "kernel_plan", "loop_dir", "run_composed"]
+__all__ = ["component_name", "kernel_plan", "loop_dir", "loop_dirs", "loop_module_name",
+           "run_composed"]
 
 ROLES = ("controller", "plant", "trajectory", "disturbance")
 SLOTS = {
@@ -270,15 +271,12 @@ def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: in
 def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     names: list[str] = []
     imports: list[str] = []
-    deps: list[Path] = []
     for role in ROLES:
         for slot in _slots(plan, role):
             module, attr = _ref(plan[role].functions[slot])
             alias = f"{role}_{slot}" if role != "trajectory" else "reference_evaluate"
             imports.append(f"from {module} import {attr} as {alias}")
             names.append(f"{module}:{attr}")
-            importlib.import_module(module)
-            deps.extend(_kernelcache.dependency_files(module))
     codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
                  RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
                  RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND, RUN_CHUNK=RUN_CHUNK)  # fmt: skip
@@ -302,9 +300,7 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
                             unpack="\n".join(unpack) or "    pass", **extra, **codes,
                             monitor=monitor)  # fmt: skip
     text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
-    digest = hashlib.sha256(text.encode())
-    digest.update(_kernelcache.source_digest(sorted(set(deps))).encode())
-    key = "cooplift_loop_" + digest.hexdigest()[:20]
+    key = loop_module_name(text, names)
     if key in sys.modules:
         return sys.modules[key]
     path = _write(key, text)
@@ -317,8 +313,39 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
     return mod
 
 
+def loop_module_name(text: str, kernels: list[str]) -> str:
+    """The name of the generated loop module of source ``text`` calling ``kernels``.
+
+    ``cooplift_loop_<controller>__<plant>_<hash>``: the controller's and the
+    plant's kernels (``kernels`` in the order of the module's docstring, each
+    ``package.module:function``; a module's leading ``_`` and trailing
+    ``_kernels`` left out) and 20 hex digits of a hash of ``text`` and of the
+    sources of every kernel module it reaches, so an edit to any of them gives
+    a new module.  The kernels' modules are imported.  ``cooplift cache prune``
+    recomputes it to find the modules no current source gives.
+    """
+    deps: list[Path] = []
+    for ref in kernels:
+        module, _ = _ref(ref)
+        importlib.import_module(module)
+        deps.extend(_kernelcache.dependency_files(module))
+    digest = hashlib.sha256(text.encode())
+    digest.update(_kernelcache.source_digest(sorted(set(deps))).encode())
+    parts = []
+    for ref in kernels[:2]:  # the controller's update, the plant's derivative
+        module, attr = _ref(ref)
+        stem = module.rsplit(".", 1)[-1].strip("_").removesuffix("_kernels")
+        parts.append("".join(c if c.isalnum() else "_" for c in f"{stem}_{attr}")[:32])
+    return f"cooplift_loop_{'__'.join(parts)}_{digest.hexdigest()[:20]}"
+
+
+def loop_dirs() -> tuple[Path, Path]:
+    """Where generated loop modules are written: :func:`loop_dir`, else a private temp folder."""
+    return loop_dir(), Path(tempfile.gettempdir()) / f"cooplift-loops-{os.getuid()}"
+
+
 def _write(key: str, text: str) -> Path:
-    for folder in (loop_dir(), Path(tempfile.gettempdir()) / f"cooplift-loops-{os.getuid()}"):
+    for folder in loop_dirs():
         path = folder / f"{key}.py"
         try:
             if path.is_file() and path.read_text() == text:
@@ -384,7 +411,8 @@ def run_composed(
     names = dict(
         state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
         task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups), metadata=dict(prep.metadata),
+        task_groups=dict(plant.task_groups),
+        metadata={**prep.metadata, "loop_module": str(mod.__file__)},
     )  # fmt: skip
     stats = None
     if not keep_series:
