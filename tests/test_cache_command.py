@@ -108,3 +108,15 @@ def test_the_command_lists_and_dry_runs(cache, capsys):
     out = capsys.readouterr().out.replace("\n", "")
     assert f"{old}.py" in out and f"would remove {loops}/{current}.py" not in out
     assert (loops / f"{old}.py").exists()  # a dry run removes nothing
+
+
+def test_a_run_records_its_generated_loop_whose_name_is_current():
+    from pathlib import Path
+
+    from cooplift.scenarios import load_scenario, with_overrides
+
+    res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05}).run()
+    path = Path(res.metadata["loop_module"])
+    assert path.is_file() and path.stem.startswith("cooplift_loop_sdre_arm_sdre_update__arm_")
+    assert C.loop_kernels(path)[0] == "cooplift.controllers._sdre_kernels:arm_sdre_update"
+    assert not C._loop_is_stale(path)

@@ -67,3 +67,45 @@ def test_plot_result_writes_png_files(tmp_path):
     assert [p.name for p in paths] == [
         "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_a_line_decimated_to_the_pixel_columns_spans_the_same_extent_in_every_column():
+    """M4 (Jugel et al. 2014): with one run of samples per pixel column, the polyline through
+    the first, last, smallest and largest sample of each run spans, in every column, the same
+    values as the polyline through all samples (its extremes there: the samples inside and
+    the line's values where it crosses the column's edges)."""
+    import numpy as np
+
+    from cooplift.sim.plots import decimate
+
+    columns, per = 300, 40
+    n = columns * per
+    rng = np.random.default_rng(7)
+    t = (np.arange(n) + 0.5) / n  # sample k lies in pixel column k // per
+    y = np.sin(9.0 * t) + 0.6 * rng.standard_normal(n)
+    y[4321] = 3.5  # a single spike survives
+    td, yd = decimate(t, y, columns)
+    assert td.size <= 4 * columns and np.all(np.diff(td) > 0)
+    assert yd.max() == y.max() and yd.min() == y.min()
+    for k in range(columns):  # every run keeps its extremes and ends
+        run = slice(k * per, (k + 1) * per)
+        inside = (td >= t[run][0]) & (td <= t[run][-1])
+        assert yd[inside].max() == y[run].max() and yd[inside].min() == y[run].min()
+        assert td[inside][0] == t[run][0] and td[inside][-1] == t[run][-1]
+    edges = np.arange(columns + 1) / columns
+
+    def spans(tt, yy):
+        at_edges = np.interp(edges, tt, yy)
+        out = []
+        for k in range(columns):
+            inside = yy[(tt >= edges[k]) & (tt <= edges[k + 1])]
+            vals = np.concatenate([inside, at_edges[k : k + 2]])
+            out.append((vals.min(), vals.max()))
+        return np.array(out)
+
+    np.testing.assert_array_equal(spans(td, yd), spans(t, y))
+    # short lines and lines with gaps are drawn as they are
+    assert decimate(t[:1200], y[:1200], columns)[1].size == 1200
+    gap = y.copy()
+    gap[100] = np.nan
+    assert decimate(t, gap, columns)[1].size == n

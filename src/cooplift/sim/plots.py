@@ -25,7 +25,10 @@ if TYPE_CHECKING:
 
 from cooplift.sim.result import publish
 
-__all__ = ["build_figures", "new_figure", "plot_result", "save_figure", "state_pairs"]
+__all__ = ["build_figures", "decimate", "new_figure", "plot_result", "save_figure", "state_pairs"]
+
+#: The resolution figures are written at (dots per inch, :func:`save_figure`'s default).
+DPI = 110
 
 
 def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0, 5.0)):
@@ -37,7 +40,7 @@ def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0
     return fig, axes
 
 
-def save_figure(fig: Figure, path: Path, *, dpi: int = 110) -> Path:
+def save_figure(fig: Figure, path: Path, *, dpi: int = DPI) -> Path:
     """Save ``fig`` to ``path`` atomically (temporary file, then rename).
 
     A PNG with matplotlib's default ``savefig.*`` settings is drawn once, with
@@ -93,6 +96,47 @@ def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
         )
     finally:
         fig.set_dpi(old_dpi)
+
+
+def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of the line ``(t, y)`` that a plot ``columns`` pixels wide shows.
+
+    ``t`` increasing.  The samples are cut into ``columns`` runs of equal count
+    and of each run the first, the last, the smallest and the largest are
+    kept, in order (the M4 aggregation of Jugel et al., "M4: a
+    visualization-oriented time series data aggregation", PVLDB 7(10), 2014).
+    When the runs are the pixel columns of the plot, the line drawn through
+    them covers the same pixels as the line through all samples (a test draws
+    both); :func:`_line` takes twice the axes' width, so that runs that do not
+    fall on column boundaries differ by less than a pixel.  A line with at most
+    ``4 * columns`` samples, or with a non-finite value (a gap the plot
+    shows), is returned as it is.
+    """
+    n = int(y.shape[0])
+    if columns < 1 or n <= 4 * columns or not np.all(np.isfinite(y)):
+        return t, y
+    per = -(-n // columns)
+    runs = -(-n // per)
+    block = np.empty(runs * per)
+    block[:n] = y
+    block[n:] = y[-1]
+    block = block.reshape(runs, per)
+    start = np.arange(runs) * per
+    keep = np.concatenate([start, start + np.argmin(block, axis=1),
+                           start + np.argmax(block, axis=1), start + per - 1])  # fmt: skip
+    keep = np.unique(np.minimum(keep, n - 1))
+    return t[keep], y[keep]
+
+
+def _columns(ax) -> int:
+    """An upper bound of the axes' width in pixels at :data:`DPI` (its subplot box)."""
+    return max(1, int(np.ceil(ax.get_position().width * ax.figure.get_figwidth() * DPI)))
+
+
+def _line(ax, t, y, **kwargs):
+    """``ax.plot(t, y, **kwargs)`` of the samples the axes' pixels show (:func:`decimate`)."""
+    td, yd = decimate(np.asarray(t), np.asarray(y), 2 * _columns(ax))
+    return ax.plot(td, yd, **kwargs)
 
 
 def _mark_status(ax, res: SimulationResult) -> None:
@@ -195,18 +239,18 @@ def _plot_states(res: SimulationResult):
         for c, (j, i) in enumerate(pairs):
             col = f"C{c % 10}"
             if j is not None:
-                ax.plot(t, res.states[:, j], color=col, label=res.state_names[j])
+                _line(ax, t, res.states[:, j], color=col, label=res.state_names[j])
                 names.append(res.state_names[j])
                 lab = None
             else:
                 lab = f"{_ref_name(res, i)} reference (no matching state)"
-            ax.plot(t, ref[:, i], color=col, ls="--", lw=0.8, label=lab)
+            _line(ax, t, ref[:, i], color=col, ls="--", lw=0.8, label=lab)
         ax.set_ylabel(_units_label(f"{what} (solid) / reference (dashed)", names))
         labels.append(ax)
     if others:
         ax = axes[2, 0]
         for c, j in enumerate(others):
-            ax.plot(t, res.states[:, j], color=f"C{c % 10}", label=res.state_names[j])
+            _line(ax, t, res.states[:, j], color=f"C{c % 10}", label=res.state_names[j])
         ax.set_ylabel(_units_label("other states", [res.state_names[j] for j in others]))
         labels.append(ax)
     labels[-1].set_xlabel("t [s]")
@@ -262,13 +306,13 @@ def _plot_inputs(res: SimulationResult):
     fig, axes = new_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.8))
     for i in range(m):
         ax = axes[i // cols, i % cols]
-        ax.plot(t, res.input_commanded[:, i], color="0.6", lw=0.8, label="commanded")
-        ax.plot(t, res.input_applied[:, i], color="C0", lw=1.0, label="applied")
+        _line(ax, t, res.input_commanded[:, i], color="0.6", lw=0.8, label="commanded")
+        _line(ax, t, res.input_applied[:, i], color="C0", lw=1.0, label="applied")
         lo, hi = res.input_lower[:, i], res.input_upper[:, i]
         if np.all(np.isfinite(lo)):
-            ax.plot(t, lo, color="C3", lw=0.8, ls=":", label="envelope")
+            _line(ax, t, lo, color="C3", lw=0.8, ls=":", label="envelope")
         if np.all(np.isfinite(hi)):
-            ax.plot(t, hi, color="C3", lw=0.8, ls=":")
+            _line(ax, t, hi, color="C3", lw=0.8, ls=":")
         ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9)
         unit = _unit(res.input_names[i])
         if i % cols == 0:
@@ -288,7 +332,7 @@ def _plot_errors(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.task_groups:
-        ax.plot(res.time, 1e3 * res.error_norm(name), label=name)
+        _line(ax, res.time, 1e3 * res.error_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("task error norm [mm]")
     ax.grid(True, alpha=0.3)
@@ -302,7 +346,7 @@ def _plot_input_norms(res: SimulationResult):
     fig, axes = new_figure(1, 1, size=(8, 4))
     ax = axes[0, 0]
     for name in res.input_groups:
-        ax.plot(res.time, res.input_norm(name), label=name)
+        _line(ax, res.time, res.input_norm(name), label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
