@@ -19,6 +19,8 @@ load hits each alike; the machine may be shared, so notes give the load):
 * ``answer.verdict``: time to the verdict line, with figures; target floor + 0.1 s;
 * ``answer.figures_after_verdict``: the command's end minus its verdict line;
   target at most 0.4 s;
+* ``answer.figures_after_verdict.one_process``: the same against
+  ``COOPLIFT_PLOT_WORKERS=1`` (figures in the command's own process);
 * ``answer.no_plots``: the whole ``--no-plots`` command; target floor + 0.15 s;
 * ``answer.verdict_no_plots``: its verdict line;
 * ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
@@ -112,8 +114,9 @@ def run(quick: bool) -> list[Row]:
         probe = [sys.executable, "-c", _LOOP_PROBE, SCENARIO]
         for cmd in (imports_cmd, plots_cmd, bare_cmd, probe):  # caches filled, untimed
             subprocess.run(cmd, env=env, check=True, capture_output=True)
-        imports, loops, metas, with_plots, bare, full = [], [], [], [], [], []
+        imports, loops, metas, with_plots, bare, full, serial = [], [], [], [], [], [], []
         full_env = dict(env, COOPLIFT_FULL_EXIT="1")
+        serial_env = dict(env, COOPLIFT_PLOT_WORKERS="1")
         for _ in range(reps):  # interleaved
             imports.append(_wall(imports_cmd, env))
             p = subprocess.run(probe, env=env, check=True, capture_output=True, text=True)
@@ -121,6 +124,7 @@ def run(quick: bool) -> list[Row]:
             loops.append(doc["loop"])
             metas.append(doc["meta"])
             with_plots.append(_timed_answer(plots_cmd, env))
+            serial.append(_timed_answer(plots_cmd, serial_env))
             bare.append(_timed_answer(bare_cmd, env))
             full.append(_timed_answer(bare_cmd, full_env))
     load1 = os.getloadavg()[0]
@@ -133,6 +137,7 @@ def run(quick: bool) -> list[Row]:
     bare_end = med(e for _, e in bare)
     bare_verdict = med(v for v, _ in bare)
     full_end = med(e for _, e in full)
+    after_serial = med(e - v for v, e in serial)
     meta = [m for m in metas if m is not None]
     recorded = f"; the run records loop_seconds {med(meta):.3f} s" if meta else ""
     common = (
@@ -148,6 +153,11 @@ def run(quick: bool) -> list[Row]:
         Row("answer.figures_after_verdict", after, "s", "target", 0.4, ratio(0.4, after),
             f"the whole command with figures ends {after:.3f} s after its verdict line "
             f"({end:.3f} s in all; target <= 0.4 s); {common}"),
+        Row("answer.figures_after_verdict.one_process", after, "s",
+            "COOPLIFT_PLOT_WORKERS=1 (figures drawn in the command's process)", after_serial,
+            ratio(after_serial, after),
+            f"figures after the verdict line: {after:.3f} s (a figure process started before "
+            f"the run, two drawing) vs {after_serial:.3f} s (one process); {common}"),
         Row("answer.no_plots", bare_end, "s", "floor (imports + loop)", floor,
             ratio(floor, bare_end),
             f"`cooplift run {SCENARIO} --no-plots`: {bare_end - floor:+.3f} s from the floor "

@@ -247,7 +247,7 @@ def initialize_runtime(ctx) -> None:
     Numba compiles the few LLVM functions of its runtime (reference counting,
     atomics) in every process before the first kernel runs; this registers the
     same C helpers and takes the compiled functions from :func:`_runtime_library`.
-    Used where a cached kernel is loaded (:func:`fast_cache_loads`); numba's own
+    Used where a cached kernel is loaded (the lean loader of :func:`_lean_classes`); numba's own
     initialisation runs instead when its NRT debugging options are on, or where
     its runtime lacks the attributes relied on (checked against numba 0.68).
     """
