@@ -48,7 +48,7 @@ def cache_show(ctx: typer.Context) -> None:
     table = Table()
     for col, just in (("module", "left"), ("kind", "left"), ("files", "right"),
                       ("size", "right"), ("stale", "right")):  # fmt: skip
-        table.add_column(col, justify=just)  # type: ignore[arg-type]
+        table.add_column(col, justify=just, overflow="fold")  # type: ignore[arg-type]
     for (kind, owner), group in sorted(_groups(files).items()):
         old = [f for f in group if f.path in stale]
         table.add_row(literal(owner), kind, str(len(group)), C.human(sum(f.size for f in group)),
