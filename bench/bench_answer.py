@@ -19,8 +19,9 @@ load hits each alike; the machine may be shared, so notes give the load):
 * ``answer.verdict``: time to the verdict line, with figures; target floor + 0.1 s;
 * ``answer.figures_after_verdict``: the command's end minus its verdict line;
   target at most 0.4 s;
-* ``answer.figures_after_verdict.one_process``: the same against
-  ``COOPLIFT_PLOT_WORKERS=1`` (figures in the command's own process);
+* ``answer.figures_after_verdict.one_process`` and ``.two_processes``: the
+  same against ``COOPLIFT_PLOT_WORKERS=1`` (figures in the command's own
+  process) and ``=2`` (two processes drawing, no early process);
 * ``answer.no_plots``: the whole ``--no-plots`` command; target floor + 0.15 s;
 * ``answer.verdict_no_plots``: its verdict line;
 * ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
@@ -114,7 +115,8 @@ def run(quick: bool) -> list[Row]:
         probe = [sys.executable, "-c", _LOOP_PROBE, SCENARIO]
         for cmd in (imports_cmd, plots_cmd, bare_cmd, probe):  # caches filled, untimed
             subprocess.run(cmd, env=env, check=True, capture_output=True)
-        imports, loops, metas, with_plots, bare, full, serial = [], [], [], [], [], [], []
+        imports, loops, metas, with_plots, bare, full, serial, two = ([] for _ in range(8))
+        two_env = dict(env, COOPLIFT_PLOT_WORKERS="2")
         full_env = dict(env, COOPLIFT_FULL_EXIT="1")
         serial_env = dict(env, COOPLIFT_PLOT_WORKERS="1")
         for _ in range(reps):  # interleaved
@@ -125,6 +127,7 @@ def run(quick: bool) -> list[Row]:
             metas.append(doc["meta"])
             with_plots.append(_timed_answer(plots_cmd, env))
             serial.append(_timed_answer(plots_cmd, serial_env))
+            two.append(_timed_answer(plots_cmd, two_env))
             bare.append(_timed_answer(bare_cmd, env))
             full.append(_timed_answer(bare_cmd, full_env))
     load1 = os.getloadavg()[0]
@@ -138,6 +141,9 @@ def run(quick: bool) -> list[Row]:
     bare_verdict = med(v for v, _ in bare)
     full_end = med(e for _, e in full)
     after_serial = med(e - v for v, e in serial)
+    after_two = med(e - v for v, e in two)
+    verdicts = (f"verdict lines {verdict:.3f} s (default), {med(v for v, _ in serial):.3f} s "
+                f"(one process), {med(v for v, _ in two):.3f} s (two)")
     meta = [m for m in metas if m is not None]
     recorded = f"; the run records loop_seconds {med(meta):.3f} s" if meta else ""
     common = (
@@ -156,8 +162,14 @@ def run(quick: bool) -> list[Row]:
         Row("answer.figures_after_verdict.one_process", after, "s",
             "COOPLIFT_PLOT_WORKERS=1 (figures drawn in the command's process)", after_serial,
             ratio(after_serial, after),
-            f"figures after the verdict line: {after:.3f} s (a figure process started before "
-            f"the run, two drawing) vs {after_serial:.3f} s (one process); {common}"),
+            f"figures after the verdict line: {after:.3f} s by default (a figure process "
+            f"started before the run where a core is free, cooplift.sim.plots.core_free) vs "
+            f"{after_serial:.3f} s (one process); {verdicts}; {common}"),
+        Row("answer.figures_after_verdict.two_processes", after, "s",
+            "COOPLIFT_PLOT_WORKERS=2 (two drawing, no early process)", after_two,
+            ratio(after_two, after),
+            f"figures after the verdict line: {after:.3f} s by default vs {after_two:.3f} s "
+            f"(always two processes drawing); {verdicts}; {common}"),
         Row("answer.no_plots", bare_end, "s", "floor (imports + loop)", floor,
             ratio(floor, bare_end),
             f"`cooplift run {SCENARIO} --no-plots`: {bare_end - floor:+.3f} s from the floor "

@@ -18,6 +18,13 @@ def res():
     return with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.2}).run()
 
 
+@pytest.fixture(autouse=True)
+def _a_core_is_free(request, monkeypatch):
+    """The early figure process is started whatever the machine's load (see core_free)."""
+    if "busy" not in request.node.name:
+        monkeypatch.setattr(plots, "core_free", lambda: True)
+
+
 def _files(directory):
     return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
 
@@ -159,3 +166,21 @@ def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
         assert path.read_bytes() == ref.getvalue()
     svg = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "errors.svg")
     assert svg.read_text().lstrip().startswith("<?xml")
+
+
+def test_on_a_busy_machine_the_figures_are_drawn_in_this_process(res, tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "getloadavg", lambda: (float(_fork.usable_cpus()), 0.0, 0.0))
+    assert plots.core_free() is False
+    monkeypatch.setattr(os, "getloadavg", lambda: (_fork.usable_cpus() - 0.6, 0.0, 0.0))
+    assert plots.core_free() is True
+    monkeypatch.setattr(plots, "core_free", lambda: False)
+
+    def no_fork(*args, **kwargs):
+        raise AssertionError("forked on a busy machine")
+
+    monkeypatch.setattr(_fork, "fork_call", no_fork)
+    monkeypatch.setattr(_fork.Server, "start", no_fork)
+    plots.close_figure_process()
+    with plots.prestarted():
+        assert not plots._PRESTARTED  # no early process
+        assert len(plots.plot_result(res, tmp_path)) == 5

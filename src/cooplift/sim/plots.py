@@ -421,7 +421,8 @@ def plot_result(
     ``workers``: processes drawing them.  ``None`` (default) takes
     ``COOPLIFT_PLOT_WORKERS`` from the environment if set, else draws on two
     cores when it is safe to fork (:func:`cooplift.sim._fork.can_fork`: POSIX,
-    two usable CPUs, no other thread running), else in this process; ``1``
+    two usable CPUs, no other thread running) and a core is free
+    (:func:`core_free`), else in this process; ``1``
     always in this process (a machine busy with other work gains nothing from a
     second process: it costs a few percent more CPU in all).  A forked child
     writes its share with the same atomic writes; its exception is raised here.
@@ -442,7 +443,10 @@ def plot_result(
                 tmp.unlink(missing_ok=True)
     if workers is None:
         workers = _env_workers()
-    parallel = _fork.can_fork() if workers is None else workers >= 2 and hasattr(os, "fork")
+    if workers is None:
+        parallel = _fork.can_fork() and core_free()
+    else:
+        parallel = workers >= 2 and hasattr(os, "fork")
     if not parallel:
         done = _write(res, directory, prefix, _FIGURES)
     else:
@@ -459,6 +463,25 @@ def plot_result(
             raise
         done.update(child.result())
     return [done[key] for key in _FIGURES if key in done]
+
+
+def core_free() -> bool:
+    """Whether a second drawing process would find a core of its own.
+
+    True when the machine's 1-minute load average is below its usable CPUs
+    minus one half (about one core idle on average), or where no load average
+    is known.  On a busier machine a second process shares a core with this
+    one and with the machine's other work: ``bench/bench_answer.py`` measured,
+    at a load of 11-13 on 2 cores, the verdict 3.3 s later and the whole
+    command longer with the figure process than without.
+    """
+    from cooplift.sim import _fork
+
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return True
+    return load < _fork.usable_cpus() - 0.5
 
 
 def _temporaries(directory: Path, prefix: str) -> set[Path]:
@@ -534,9 +557,10 @@ def prestarted() -> Iterator[None]:
     to warm it up) on the second core while this one goes on with the run, so
     the figures at the end cost their drawing only (on two cores, see
     :func:`plot_result`), not the import.  Where forking is not safe
-    (:func:`cooplift.sim._fork.can_fork`), or with ``COOPLIFT_PLOT_WORKERS`` set,
-    the block runs as it would without it.  The process is kept, idle, for the
-    next block of the same process (a second ``cooplift run`` in one
+    (:func:`cooplift.sim._fork.can_fork`), no core is free (:func:`core_free`:
+    the process would slow the run and its answer), or with
+    ``COOPLIFT_PLOT_WORKERS`` set, the block runs as it would without it.  The
+    process is kept, idle, for the next block of the same process (a second ``cooplift run`` in one
     interpreter then finds matplotlib imported and warm), and ends at
     interpreter exit or with :func:`close_figure_process`.  ``cooplift run``
     uses it when it writes figures.
@@ -548,7 +572,7 @@ def prestarted() -> Iterator[None]:
         return
     server = _kept_server()
     if server is None:
-        if not _fork.can_fork():
+        if not (_fork.can_fork() and core_free()):
             yield
             return
         close_figure_process()
