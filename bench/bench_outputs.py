@@ -10,7 +10,8 @@
 * ``outputs.paper_b_run.with_plots``: the same command with its default outputs
   *and* the default figures (no ``--no-plots``), first and next command.  The
   command starts its figure process before the run (matplotlib's import and
-  warm-up on the second core) and draws the five figures in two processes;
+  warm-up on the second core) and draws the five figures in two processes,
+  where a core is free (``cooplift.sim.plots.core_free``; else in one);
   ``outputs.paper_b_run.with_plots_serial`` is the same command with
   ``COOPLIFT_PLOT_WORKERS=1`` (everything in one process, as before), in the
   same run.  Notes give the CPU time of the whole process tree too (a shared
