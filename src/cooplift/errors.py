@@ -14,6 +14,7 @@ __all__ = [
     "CoopliftError",
     "DimensionError",
     "InfeasibleLoadError",
+    "ResultError",
     "RiccatiError",
     "SimulationDiverged",
     "StoreError",
@@ -100,3 +101,15 @@ class SimulationDiverged(CoopliftError, ArithmeticError):
 
 class StoreError(CoopliftError):
     """A results database is missing, corrupt or not a cooplift store."""
+
+
+class ResultError(ConfigError):
+    """A saved result (a run directory) is missing a file, damaged or not cooplift's.
+
+    Raised by :func:`cooplift.load_result` and ``cooplift report`` for every
+    defect of a result's files (a truncated or corrupt time series, a column
+    of text, a layout of the wrong types, a FIFO where a file should be ...),
+    never the raw ``BadZipFile``, ``KeyError`` or ``MemoryError``.  ``field``
+    names the file (and, where it applies, the entry inside it); the message
+    says what was expected.
+    """

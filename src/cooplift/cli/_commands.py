@@ -324,13 +324,19 @@ def _version() -> str:
 @app.command()
 def new(
     kind: Annotated[str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team.")],
-    file: Annotated[Path, typer.Argument(help="The TOML file to write (must not exist).")],
+    file: Annotated[
+        Path, typer.Argument(help="The TOML file to write (must not exist, unless --force).")
+    ],
     from_: Annotated[
         str | None,
         typer.Option(
             "--from", help="Start from this built-in scenario (default: the kind's defaults)."
         ),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option("--force", help="Replace FILE if it is a regular file (and say so)."),
+    ] = False,
 ) -> None:
     """Write a complete, commented scenario file: every key, its value and what it means."""
     from cooplift.scenarios.base import (
@@ -340,13 +346,9 @@ def new(
         parse_scenario,
         scenario_class,
     )
-    from cooplift.sim.result import publish
 
     scenario_class(kind)  # one line naming `kind` if unknown
-    if file.exists():
-        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file))
-    if not file.parent.is_dir():
-        raise ConfigError("FILE", "a path in an existing directory", str(file))
+    replaces = _check_new_file(file, force)
     if from_ is not None:
         sc = load_scenario(from_)
         if sc.kind != kind:
@@ -363,10 +365,54 @@ def new(
         header=header + "\nEvery key is given; delete the ones you do not change (they keep these"
         "\nvalues). Run it with `cooplift run " + file.name + "`.",
     )
-    tmp = file.with_name(f".{file.name}.tmp")
-    tmp.write_text(text)
-    publish(tmp, file)
-    typer.echo(f"wrote {file}")
+    from cooplift._files import write_atomic
+
+    try:
+        write_atomic(file, text, replace=replaces)
+    except FileExistsError:  # made by someone else since it was checked: left alone
+        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file)) from None
+    except OSError as err:
+        why = err.strerror
+        raise ConfigError("FILE", f"a file cooplift can write ({why})", str(file)) from None
+    if replaces:
+        typer.echo(f"replaced {plain(file)} (--force: the earlier file is gone)")
+    else:
+        typer.echo(f"wrote {plain(file)}")
+
+
+def _check_new_file(file: Path, force: bool) -> bool:
+    """Refuse, before any work, a FILE that ``new`` may not write; True if it replaces one.
+
+    ``new`` writes a new file; with ``--force`` it replaces a regular file, never a
+    symbolic link (dangling or not), a directory, a FIFO or a device.
+    """
+    import errno
+    import os
+    import stat
+
+    shown = str(file)
+    try:
+        st = os.lstat(file)
+    except FileNotFoundError:
+        st = None
+    except OSError as err:
+        why = "a shorter name" if err.errno == errno.ENAMETOOLONG else err.strerror
+        raise ConfigError("FILE", f"a file path ({why})", shown) from None
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise ConfigError("FILE", "a path that is not a symbolic link", shown)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError("FILE", "a file path, not a directory, FIFO or device", shown)
+        if not force:
+            raise ConfigError(
+                "FILE", "a new file (cooplift does not replace it; --force does)", shown
+            )
+    parent = file.parent
+    if not parent.is_dir():
+        raise ConfigError("FILE", "a path in an existing directory", shown)
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError("FILE", "a path in a directory you can write to", shown)
+    return st is not None
 
 
 @app.command()

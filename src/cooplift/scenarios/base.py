@@ -663,63 +663,73 @@ def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> Scen
 
 
 # --------------------------------------------------------------------- TOML out
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
+def _plain_value(v: Any, where: str) -> Any:
+    """``v`` as the types TOML writes (NumPy values and enums unwrapped); non-finite refused."""
+    if isinstance(v, enum.Enum):
+        v = v.value
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    elif isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, bool | int | str):
+        return v
     if isinstance(v, float):
         if not math.isfinite(v):
-            raise CoopliftError("cannot write a non-finite number to TOML")
-        return repr(v)
-    if isinstance(v, str):
-        out = []
-        for ch in v:
-            if ch == "\\":
-                out.append("\\\\")
-            elif ch == '"':
-                out.append('\\"')
-            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-                out.append(f"\\u{ord(ch):04x}")
-            else:
-                out.append(ch)
-        return '"' + "".join(out) + '"'
-    if isinstance(v, list | tuple | np.ndarray):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):  # an inline table (e.g. a plugin's empty [controller.params])
-        items = ", ".join(f"{_toml_key(str(k))} = {_toml_value(x)}" for k, x in v.items())
-        return "{" + (f" {items} " if items else "") + "}"
-    raise CoopliftError(f"cannot write {type(v).__name__} to TOML")
+            raise CoopliftError(f"cannot write a non-finite number to TOML ({where} = {v})")
+        return v
+    if isinstance(v, list | tuple):
+        return [_plain_value(x, f"{where}[{i}]") for i, x in enumerate(v)]
+    if isinstance(v, Mapping):
+        return {str(k): _plain_value(x, f"{where}.{k}" if where else str(k)) for k, x in v.items()}
+    raise CoopliftError(f"cannot write {type(v).__name__} to TOML ({where})")
+
+
+def dumps_toml(doc: Mapping[str, Any]) -> str:
+    """A scenario (or any) document as TOML text, written by ``tomli-w``.
+
+    Keys that need quoting (spaces, dots, ``]``, ``=``, non-ASCII) are quoted
+    and strings escaped, so the text parses back (``tomllib``) to ``doc``.
+    NumPy values are written as plain numbers; a non-finite number (which a
+    scenario cannot hold) or a value TOML has no type for is a
+    :class:`~cooplift.errors.CoopliftError`.
+    """
+    import tomli_w
+
+    return tomli_w.dumps(_plain_value(doc, ""))
 
 
 def _toml_key(key: str) -> str:
-    bare = key and all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in key)
-    return key if bare else _toml_value(key)
+    """One key as tomli-w writes it (bare, or quoted and escaped)."""
+    import tomli_w
+
+    return tomli_w.dumps({key: 0})[: -len(" = 0\n")]
 
 
-def dumps_toml(doc: Mapping[str, Any], _prefix: str = "") -> str:
-    """A small TOML writer for scenario documents (tables, arrays of tables, scalars)."""
-    lines: list[str] = []
-    tables: list[tuple[str, Any]] = []
-    for k, v in doc.items():
-        if isinstance(v, Mapping):
-            tables.append((k, v))
-        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
-            tables.append((k, v))
-        else:
-            lines.append(f"{k} = {_toml_value(v)}")
-    for k, v in tables:
-        name = f"{_prefix}{k}"
-        if isinstance(v, Mapping):
-            lines.append("")
-            lines.append(f"[{name}]")
-            lines.append(dumps_toml(v, f"{name}.").strip("\n"))
-        else:
-            for item in v:
-                lines.append("")
-                lines.append(f"[[{name}]]")
-                lines.append(dumps_toml(item, f"{name}.").strip("\n"))
-    return "\n".join(line for line in lines if line is not None) + "\n"
+def _toml_literal(v: Any) -> str:
+    """A value on one line: scalars as tomli-w writes them, arrays and tables inline."""
+    import tomli_w
+
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_literal(x) for x in v) + "]"
+    if isinstance(v, dict):
+        items = ", ".join(f"{_toml_key(k)} = {_toml_literal(x)}" for k, x in v.items())
+        return "{ " + items + " }" if items else "{}"
+    return tomli_w.dumps({"v": v})[len("v = ") : -1]
+
+
+def _toml_line(key: str, value: Any) -> str:
+    """``key = value`` on one line (a scalar written by tomli-w; an array inline)."""
+    return f"{_toml_key(key)} = {_toml_literal(_plain_value(value, key))}"
+
+
+def _toml_table(path: Sequence[str], value: Any) -> str:
+    """A table (or array of tables) at the dotted ``path``, with its header, by tomli-w."""
+    import tomli_w
+
+    doc: Any = _plain_value(value, ".".join(path))
+    for part in reversed(path):
+        doc = {part: doc}
+    return tomli_w.dumps(doc).rstrip("\n")
 
 
 # --------------------------------------------------------------- commented TOML
@@ -731,12 +741,31 @@ KIND_REFERENCE: dict[str, str] = {
 }
 
 
+_COMMENT_BAD = re.compile(r"[\x00-\x08\x0a-\x1f\x7f\u2028\u2029\x85]")
+
+
+def _comment_text(text: str) -> str:
+    """Text as the body of one TOML comment (control characters shown as escapes)."""
+    return _COMMENT_BAD.sub(lambda m: repr(m.group())[1:-1], text)
+
+
 def _comment(info: Any) -> str:
     desc = (getattr(info, "description", None) or "").strip()
-    return f"  # {desc}" if desc else ""
+    return f"  # {_comment_text(desc)}" if desc else ""
 
 
-def _commented(model: BaseModel, prefix: str = "") -> list[str]:
+def _is_table(value: Any) -> bool:
+    return isinstance(value, Mapping) or (
+        isinstance(value, list) and bool(value) and all(isinstance(v, Mapping) for v in value)
+    )
+
+
+def _commented(model: BaseModel, path: tuple[str, ...] = ()) -> list[str]:
+    """Lines of ``model``'s table: its keys with their descriptions, then its sub-tables.
+
+    Values are written by tomli-w (:func:`_toml_line`); a plain table value (a
+    plugin's ``params``) becomes a sub-table written by tomli-w (:func:`_toml_table`).
+    """
     lines: list[str] = []
     tables: list[tuple[str, Any, Any]] = []
     for name, info in type(model).model_fields.items():
@@ -747,21 +776,27 @@ def _commented(model: BaseModel, prefix: str = "") -> list[str]:
             tables.append((name, value, info))
         elif value is None:
             lines.append(f"# {name} = (not set: computed){_comment(info)}")
+        elif _is_table(value):
+            tables.append((name, value, info))
         else:
-            if isinstance(value, enum.Enum):
-                value = value.value
-            lines.append(f"{name} = {_toml_value(value)}{_comment(info)}")
+            lines.append(f"{_toml_line(name, value)}{_comment(info)}")
     for name, value, info in tables:
-        full = f"{prefix}{name}"
+        full = (*path, name)
+        header = ".".join(_toml_key(p) for p in full)
+        if not isinstance(value, BaseModel) and not (
+            isinstance(value, list) and isinstance(value[0], BaseModel)
+        ):
+            lines += ["", _toml_table(full, value)]
+            continue
         desc = _comment(info) or _comment(type(value[0] if isinstance(value, list) else value))
         if isinstance(value, list):
             for item in value:
-                lines += ["", f"[[{full}]]{desc}", *_commented(item, f"{full}.")]
+                lines += ["", f"[[{header}]]{desc}", *_commented(item, full)]
         else:
             doc = (type(value).__doc__ or "").strip().splitlines()
             first = re.sub(r"^``\[[^\]]*\]``(?: / ``\[[^\]]*\]``)?:\s*", "", doc[0]) if doc else ""
-            head = f"  # {first}" if first else desc
-            lines += ["", f"[{full}]{head}", *_commented(value, f"{full}.")]
+            head = f"  # {_comment_text(first)}" if first else desc
+            lines += ["", f"[{header}]{head}", *_commented(value, full)]
     return lines
 
 
@@ -772,5 +807,5 @@ def commented_toml(scenario: ScenarioBase, *, header: str = "") -> str:
     link inertias of a uniform bar) are written as comments.  The text parses
     back to the same scenario.
     """
-    out = [f"# {line}" if line else "#" for line in header.splitlines()] if header else []
-    return "\n".join([*out, *_commented(scenario)]) + "\n"
+    out = [f"# {_comment_text(line)}" if line else "#" for line in header.split("\n")]
+    return "\n".join([*(out if header else []), *_commented(scenario)]) + "\n"

@@ -37,6 +37,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from cooplift._files import umask, write_atomic
 from cooplift.errors import ConfigError
 
 __all__ = [
@@ -58,10 +59,7 @@ STAGING_MARKER = ".cooplift-staging"
 _STAGING_PREFIX = ".cooplift-staging-"
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+_umask = umask
 
 
 def read_marker(directory: Path) -> dict[str, Any] | None:
@@ -71,12 +69,18 @@ def read_marker(directory: Path) -> dict[str, Any] | None:
     object with ``format == MARKER_FORMAT``, ``version == MARKER_VERSION`` and a
     list of plain entry names in ``files``.
     """
-    p = directory / MARKER
+    from cooplift._files import loads_json, read_regular
+
+    class _Invalid(Exception):
+        pass
+
+    def fail(expected: str) -> _Invalid:
+        return _Invalid(expected)
+
     try:
-        if p.is_symlink() or not p.is_file() or p.stat().st_size > 1_000_000:
-            return None
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError):
+        raw = read_regular(directory / MARKER, limit=1_000_000, fail=fail, follow=False)
+        doc = loads_json(raw, fail=fail)
+    except _Invalid:
         return None
     if not isinstance(doc, dict) or doc.get("format") != MARKER_FORMAT:
         return None
@@ -204,16 +208,7 @@ def _marker_doc(kind: str, files: list[str], state: str) -> dict[str, Any]:
 
 
 def _write_marker(directory: Path, doc: dict[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{_STAGING_PREFIX}m-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
-            fh.write("\n")
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, directory / MARKER)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(directory / MARKER, json.dumps(doc, indent=2) + "\n")
 
 
 @contextlib.contextmanager
@@ -390,16 +385,8 @@ def add_to_result(directory: str | os.PathLike[str], name: str, data: bytes) -> 
             raise ConfigError(
                 "DIR", f"a result without a {name} of its own (cooplift did not write it)", str(d)
             )
-        fd, tmp = tempfile.mkstemp(dir=d, prefix=f"{_STAGING_PREFIX}f-", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.chmod(tmp, 0o666 & ~_umask())
-            doc = dict(marker)
-            doc["files"] = sorted({*marker["files"], name})
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        doc = dict(marker)
+        doc["files"] = sorted({*marker["files"], name})
+        write_atomic(target, data)
         _write_marker(d, doc)
     return target

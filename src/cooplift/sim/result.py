@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import csv
 import enum
+import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from cooplift._files import write_atomic
 from cooplift.protocols import FloatArray
 from cooplift.sim.outdir import atomic_directory
 
@@ -314,17 +315,16 @@ class SimulationResult:
         cols = self.columns()
         names = list(cols)
         data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                csv.writer(fh, lineterminator="\n").writerow(names)
-                # %.17g round-trips every float64 exactly
-                np.savetxt(fh, data, fmt="%.17g", delimiter=",")
-            publish(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+
+        def write(fh) -> None:
+            text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+            csv.writer(text, lineterminator="\n").writerow(names)
+            # %.17g round-trips every float64 exactly
+            np.savetxt(text, data, fmt="%.17g", delimiter=",")
+            text.flush()
+            text.detach()
+
+        return write_atomic(path, write)
 
     def plot(
         self, directory: str | os.PathLike[str], *, prefix: str = "", workers: int | None = None
@@ -349,15 +349,8 @@ class SimulationResult:
         back exactly, much faster than CSV for long runs.
         """
         path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **{k: np.asarray(v) for k, v in self.columns().items()})
-            publish(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        cols = {k: np.asarray(v) for k, v in self.columns().items()}
+        return write_atomic(path, lambda fh: np.savez(fh, **cols))
 
     def write_parquet(self, path: str | os.PathLike[str]) -> Path:
         """Write the time series to a Parquet file (atomically; needs ``pyarrow``).
@@ -380,15 +373,7 @@ class SimulationResult:
         path = Path(path)
         cols = self.columns()
         table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".parquet")
-        os.close(fd)
-        try:
-            pq.write_table(table, tmp, compression="none")
-            publish(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_atomic(path, lambda fh: pq.write_table(table, fh, compression="none"))
 
     def save(
         self,
@@ -455,7 +440,7 @@ class SimulationResult:
         if self.log_every > 1:  # the saved series is thinned; the metrics above are not
             meta["log_every"] = self.log_every
             meta["logged_samples"] = len(range(0, meta["samples"], self.log_every))
-        (directory / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2) + "\n")
+        write_json_atomic(directory / "metrics.json", meta)
         if timeseries == "csv":
             self.write_csv(directory / "timeseries.csv")
         elif timeseries == "npz":
@@ -510,13 +495,4 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     """Write ``data`` as JSON to ``path`` via a temporary file and a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(_jsonable(data), fh, indent=2)
-            fh.write("\n")
-        publish(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, json.dumps(_jsonable(data), indent=2) + "\n")
