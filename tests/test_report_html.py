@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from cooplift.cli import main
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, ResultError
 from cooplift.report.html import replay_script, write_report
 
 
@@ -64,13 +64,14 @@ def test_report_without_time_series_says_why(tmp_path):
     assert "No replay" in page and "--timeseries none" in page
     with pytest.raises(ConfigError, match="metrics.json"):
         write_report(tmp_path)
-    # a time series that does not match the layout: the report says so and keeps the rest
+    # a damaged result (a layout of another version): one error naming the file, no page
     d2 = tmp_path / "broken"
     assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d2), "-q",
                  "--no-plots"]) == 0  # fmt: skip
     (d2 / "layout.json").write_text('{"layout_version": 99}')
-    page = write_report(d2).read_text()
-    assert "No replay" in page and "layout_version" in page and "max error" in page
+    with pytest.raises(ResultError, match=r"layout\.json:layout_version"):
+        write_report(d2)
+    assert not (d2 / "report.html").exists()
 
 
 def test_reproduce_writes_the_report_with_a_replay(tmp_path):

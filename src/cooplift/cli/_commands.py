@@ -242,10 +242,16 @@ def safe_name(name: str) -> str:
 
 
 def _run_extras(res, sc, directory: Path, animate: bool) -> None:
-    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`) and the animation."""
+    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`), the replay of a
+    scenario with plugins (``replay.json``) and the animation."""
+    from cooplift.plugins import plugin_modules
     from cooplift.sim.load import write_scenario
 
     write_scenario(sc, directory)
+    if plugin_modules(sc.model_dump(mode="json")):  # `report` never imports a plugin
+        from cooplift.report.html import write_replay
+
+        write_replay(res, sc, directory)
     if animate:
         from cooplift.report.animate import animate as write_animation
 

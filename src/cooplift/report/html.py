@@ -17,16 +17,16 @@ import html
 import json
 import math
 import os
-import tempfile
+import stat
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, ResultError
 from cooplift.sim.result import write_json_atomic
 
-__all__ = ["render_report", "replay_script", "write_report"]
+__all__ = ["render_report", "replay_script", "write_replay", "write_report"]
 
 REPORT_FILE = "report.html"
 REPLAY_FILE = "replay.json"
@@ -118,19 +118,48 @@ def _group_table(groups: Mapping[str, Mapping[str, Any]]) -> str:
     return f"<table>{head}{''.join(rows)}</table>"
 
 
+#: Largest figure embedded [bytes] (the standard figures are about 100 kB).
+MAX_FIGURE_BYTES = 32 * 2**20
+
+
 def _figures(directory: Path) -> list[tuple[str, str]]:
+    """The figures of ``directory``: regular files in it only, never through a symbolic link.
+
+    A link (to a file outside the result or inside it), a FIFO or a figure larger
+    than :data:`MAX_FIGURE_BYTES` is left out: a report never embeds a file the
+    result folder does not itself hold.
+    """
+    from cooplift._files import read_regular
+
+    class _Skip(Exception):
+        pass
+
     out = []
     for p in sorted(directory.iterdir()):
-        if p.suffix.lower() in _FIGURES and p.is_file() and not p.name.startswith("."):
-            mime = "image/png" if p.suffix.lower() == ".png" else "image/gif"
-            data = base64.b64encode(p.read_bytes()).decode("ascii")
-            out.append((p.name, f"data:{mime};base64,{data}"))
+        if p.suffix.lower() not in _FIGURES or p.name.startswith("."):
+            continue
+        try:
+            if not stat.S_ISREG(os.lstat(p).st_mode):
+                continue
+            raw = read_regular(p, limit=MAX_FIGURE_BYTES, fail=_Skip, follow=False)
+        except (OSError, _Skip):
+            continue
+        mime = "image/png" if p.suffix.lower() == ".png" else "image/gif"
+        out.append((p.name, f"data:{mime};base64,{base64.b64encode(raw).decode('ascii')}"))
     return out
 
 
+#: Characters written as JSON escapes inside a ``<script>`` element: with none of them
+#: the text cannot end the element, open a comment (``<!--``) or enter HTML's
+#: double-escaped script state (``<script`` after ``<!--``), whatever a name holds.
+_SCRIPT_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028",
+                   "\u2029": "\\u2029"}  # fmt: skip
+
+
 def _json_script(data: Any) -> str:
-    # JSON inside <script>: keep "</" from closing the element
-    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """``data`` as JSON text that is safe in every parsing state of a ``<script>`` element."""
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    return text.translate(str.maketrans(_SCRIPT_ESCAPES))
 
 
 def render_report(
@@ -205,7 +234,7 @@ def _scenario_of(directory: Path, metadata: Mapping[str, Any]):
     from cooplift.scenarios.base import builtin_names, parse_scenario, read_toml
 
     path = directory / "scenario.toml"
-    if path.is_file():
+    if os.path.lexists(path):
         return parse_scenario(read_toml(path, what=str(path)))
     name = metadata.get("scenario")
     if isinstance(name, str) and name in builtin_names():
@@ -213,21 +242,67 @@ def _scenario_of(directory: Path, metadata: Mapping[str, Any]):
     return None
 
 
+def write_replay(result, scenario, directory: str | os.PathLike[str], *, frames: int = 240):
+    """Keep the replay of a run in ``directory/replay.json``, drawn now; None if it cannot be.
+
+    ``cooplift run`` calls it for a scenario that names a plugin: ``report``
+    never imports a plugin's module, so the geometry its plant gives is kept
+    with the result.  A plant without a drawing, or a plugin that fails when
+    it is built again, leaves no replay (the result itself is never lost to it).
+    """
+    from cooplift.report.animate import scene
+
+    try:
+        data = scene(result, scenario, frames=frames).to_dict()
+    except Exception:  # the replay is optional; the run's result is not
+        return None
+    return write_json_atomic(Path(directory) / REPLAY_FILE, data)
+
+
+def _kept_replay(path: Path) -> dict[str, Any]:
+    from cooplift.sim.load import read_result_json
+
+    return read_result_json(path)
+
+
 def _run_replay(directory: Path, metrics: Mapping[str, Any], frames: int):
-    """The replay scene of a run directory, or ``(None, why not)``."""
+    """The replay scene of a run directory, or ``(None, why not)``.
+
+    Reads ``replay.json`` when the run kept one; otherwise draws the run from
+    ``scenario.toml``, unless that names a plugin, whose module a report never
+    imports (reading a result runs none of its code).
+    """
+    from cooplift.plugins import plugin_modules
     from cooplift.report.animate import scene
     from cooplift.sim.load import load_result
 
-    if not any((directory / f).is_file() for f in ("timeseries.csv", "timeseries.npz")):
+    kept = directory / REPLAY_FILE
+    series = any(os.path.lexists(directory / f) for f in _SERIES_FILES)
+    if os.path.lexists(kept):
+        if series:
+            load_result(directory)  # a damaged result is an error, also with a replay kept
+        return _kept_replay(kept), ""
+    if not series:
         return None, "the run was saved without a time series (--timeseries none)"
     sc = _scenario_of(directory, metrics.get("metadata") or {})
     if sc is None:
         return None, "the scenario of this run is unknown (no scenario.toml)"
+    res = load_result(directory)  # a damaged result: one line naming the file (ResultError)
+    modules = sorted({m for _, _, m in plugin_modules(sc.model_dump(mode="json"))})
+    if modules:
+        return None, (
+            f"the scenario names plugin modules ({', '.join(modules)}), which a report never "
+            f"imports, and the run kept no {REPLAY_FILE}"
+        )
     try:
-        res = load_result(directory)
         return scene(res, sc, frames=frames).to_dict(), ""
+    except ResultError:
+        raise
     except ConfigError as err:  # e.g. a kind without a drawing: the rest of the report stands
         return None, str(err)
+
+
+_SERIES_FILES = ("timeseries.csv", "timeseries.npz", "timeseries.parquet")
 
 
 def write_report(
@@ -258,15 +333,13 @@ def write_report(
     d = Path(directory)
     if not d.is_dir():
         raise ConfigError("DIR", "an existing run or report directory", str(d))
+    from cooplift.sim.load import check_metrics, read_result_json
+
     mpath = d / "metrics.json"
-    try:
-        metrics = json.loads(mpath.read_text())
-    except FileNotFoundError:
-        raise ConfigError("DIR", "a directory with metrics.json", str(d)) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(str(mpath), f"a readable JSON file ({err})") from None
-    if not isinstance(metrics, dict):
-        raise ConfigError(str(mpath), "a JSON object", type(metrics).__name__)
+    if not os.path.lexists(mpath):
+        raise ConfigError("DIR", "a directory with metrics.json", str(d))
+    metrics = read_result_json(mpath)
+    check_metrics(metrics, mpath)
     meta = metrics.get("metadata") or {}
     note = ""
     kept = d / REPLAY_FILE
@@ -279,14 +352,12 @@ def write_report(
             write_json_atomic(kept, data)  # so that `cooplift report DIR` can redraw it
     elif "groups" in metrics:
         data, note = _run_replay(d, metrics, frames)
-    elif kept.is_file():
-        try:
-            data = json.loads(kept.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ConfigError(str(kept), f"a readable JSON file ({err})") from None
+    elif os.path.lexists(kept):
+        data = _kept_replay(kept)
     else:
         data, note = None, "no single run in this directory"
     name = title or meta.get("scenario") or metrics.get("paper") or d.name
+    name = str(name)
     page = render_report(metrics, _figures(d), data, title=f"cooplift report: {name}",
                          replay_note=note)  # fmt: skip
     return _publish(d, page)
@@ -296,23 +367,17 @@ def _publish(d: Path, page: str) -> Path:
     """Write ``report.html``: into a staging directory as it is, into an earlier result
     through its marker (:func:`cooplift.sim.outdir.add_to_result`), never over a file
     cooplift did not write."""
+    from cooplift._files import write_atomic
     from cooplift.sim.outdir import MARKER, STAGING_MARKER, add_to_result
-    from cooplift.sim.result import publish
 
     target = d / REPORT_FILE
-    if (d / MARKER).is_file():
+    if os.path.lexists(d / MARKER):
         return add_to_result(d, REPORT_FILE, page.encode("utf-8"))
-    if target.exists() and not (d / STAGING_MARKER).is_file():
+    staging = (d / STAGING_MARKER).is_file()  # inside a result cooplift is writing
+    try:
+        return write_atomic(target, page, replace=staging)
+    except FileExistsError:
         raise ConfigError(
             "DIR", f"a directory without a {REPORT_FILE} of its own (cooplift did not write it)",
             str(d),
-        )  # fmt: skip
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".report.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(page)
-        publish(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+        ) from None  # fmt: skip

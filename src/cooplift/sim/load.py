@@ -13,23 +13,27 @@ status and metrics.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cooplift.errors import ConfigError
+from cooplift._files import loads_json, open_regular, read_regular, write_atomic
+from cooplift.errors import ResultError
 from cooplift.sim.result import ExitStatus, SimulationResult, write_json_atomic
 
 __all__ = [
     "LAYOUT_FILE",
     "LAYOUT_VERSION",
     "SCENARIO_FILE",
+    "check_layout",
+    "check_metrics",
     "layout_of",
     "load_result",
+    "read_result_json",
     "write_layout",
     "write_scenario",
 ]
@@ -75,71 +79,239 @@ def write_layout(result: SimulationResult, directory: str | os.PathLike[str]) ->
 def write_scenario(scenario, directory: str | os.PathLike[str]) -> Path:
     """Keep the scenario that was run beside its result (``scenario.toml``, atomically).
 
-    ``cooplift report`` rebuilds the run's geometry (arms, vehicles) from it.
+    ``cooplift report`` rebuilds the run's geometry (arms, vehicles) from it
+    when the scenario names no plugin (a plugin's module is never imported to
+    read a result: :func:`write_replay` keeps what the replay needs instead).
     """
-    import tempfile
-
-    from cooplift.sim.result import publish
-
-    path = Path(directory) / SCENARIO_FILE
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".scenario.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(scenario.to_toml())
-        publish(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(Path(directory) / SCENARIO_FILE, scenario.to_toml())
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError("DIR", f"a run directory with {path.name}", str(path.parent)) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ConfigError(str(path), f"a readable JSON file ({err})") from None
+#: Largest ``metrics.json``, ``layout.json`` or ``replay.json`` read [bytes].
+MAX_JSON_BYTES = 64 * 2**20
+#: Largest time-series file read [bytes] (and most bytes its arrays may unpack to).
+MAX_SERIES_BYTES = 16 * 2**30
+#: Most columns (and most names in one list of the layout) a result may have.
+MAX_COLUMNS = 100_000
+_SERIES = ("timeseries.npz", "timeseries.parquet", "timeseries.csv")
+
+
+def _failing(path: Path, entry: str = ""):
+    """``fail(expected)`` for the reading helpers: a :class:`ResultError` naming the file."""
+    where = f"{path}{':' if entry else ''}{entry}"
+    return lambda expected: ResultError(where, expected)
+
+
+def read_result_json(path: Path, *, limit: int = MAX_JSON_BYTES) -> dict[str, Any]:
+    """A JSON object read from a result's file: regular, bounded, nested at most 64 deep.
+
+    A missing file names the directory; every other defect is a
+    :class:`ResultError` naming the file.
+    """
+    if not os.path.lexists(path):
+        raise ResultError("DIR", f"a run directory with {path.name}", str(path.parent))
+    fail = _failing(path)
+    doc = loads_json(read_regular(path, limit=limit, fail=fail), fail=fail)
     if not isinstance(doc, dict):
-        raise ConfigError(str(path), "a JSON object", type(doc).__name__)
+        raise fail(f"a JSON object, not {_json_type(doc)}")
     return doc
 
 
-def _read_columns(directory: Path) -> dict[str, np.ndarray]:
-    npz = directory / "timeseries.npz"
-    csv_path = directory / "timeseries.csv"
-    if npz.is_file():
+def _json_type(v: Any) -> str:
+    if v is None:
+        return "null"
+    return {bool: "a boolean", int: "a number", float: "a number", str: "a string",
+            list: "an array"}.get(type(v), "an object")  # fmt: skip
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+#: The keys of metrics.json that cooplift reads back, and what each must be.
+_META_TYPES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "status": (lambda v: isinstance(v, str), "a run status (a string)"),
+    "status_time_s": (lambda v: v is None or _is_number(v), "a number of seconds or null"),
+    "message": (lambda v: isinstance(v, str), "a string"),
+    "partial": (lambda v: isinstance(v, bool), "true or false"),
+    "metadata": (lambda v: v is None or isinstance(v, dict), "an object"),
+    "verdict": (lambda v: v in (None, "pass", "fail"), '"pass", "fail" or null'),
+    "verdict_reasons": (
+        lambda v: v is None or (isinstance(v, list) and all(isinstance(r, str) for r in v)),
+        "an array of strings",
+    ),
+    "requirements": (lambda v: v is None or isinstance(v, dict), "an object"),
+    "log_every": (
+        lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+        "an integer >= 1",
+    ),
+    "samples": (
+        lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+        "an integer >= 0",
+    ),
+    "groups": (
+        lambda v: isinstance(v, dict) and all(isinstance(g, dict) for g in v.values()),
+        "an object of one object per group",
+    ),
+}
+
+
+#: The numbers of each group that the report tabulates.
+_GROUP_NUMBERS = ("max_error_m", "rms_error_m", "max_input_norm", "saturated_fraction")
+
+
+def check_metrics(meta: Mapping[str, Any], path: Path) -> None:
+    """Refuse a ``metrics.json`` whose keys cooplift reads have the wrong types."""
+    for key, (ok, expected) in _META_TYPES.items():
+        if key in meta and not ok(meta[key]):
+            raise ResultError(f"{path}:{key}", expected, meta[key])
+    for name, g in (meta.get("groups") or {}).items():
+        for k in _GROUP_NUMBERS:
+            v = g.get(k)
+            if not (v is None or _is_number(v)):
+                raise ResultError(f"{path}:groups.{name}.{k}", "a number or null", v)
+    if "status" in meta:
         try:
-            with np.load(npz, allow_pickle=False) as data:
-                return {k: np.asarray(data[k]) for k in data.files}
-        except (OSError, ValueError) as err:
-            raise ConfigError(str(npz), f"a readable .npz file ({err})") from None
-    parquet = directory / "timeseries.parquet"
-    if parquet.is_file():
+            ExitStatus(meta["status"])
+        except ValueError:
+            known = ", ".join(s.value for s in ExitStatus)
+            raise ResultError(f"{path}:status", f"a run status ({known})", meta["status"]) from None
+
+
+_LAYOUT_KEYS = ("layout_version", "state_names", "input_names", "task_names",
+                "reference_size", "input_groups", "task_groups", "extras",
+                "extra_metrics")  # fmt: skip
+
+
+def _count(v: Any, most: int = MAX_COLUMNS) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= most
+
+
+def check_layout(layout: Mapping[str, Any], path: Path) -> None:
+    """Refuse a ``layout.json`` of unknown keys, wrong types or impossible sizes."""
+
+    def bad(key: str, expected: str, got: Any = ...) -> ResultError:
+        return ResultError(f"{path}:{key}", expected, got)
+
+    if layout.get("layout_version") != LAYOUT_VERSION:
+        raise bad("layout_version", str(LAYOUT_VERSION), layout.get("layout_version"))
+    for key in layout:
+        if key not in _LAYOUT_KEYS:
+            raise bad(key, f"no such key (a layout has {', '.join(_LAYOUT_KEYS)})")
+    for key in _LAYOUT_KEYS:
+        if key not in layout:
+            raise bad(key, "a key of every layout (it is missing)")
+    for key in ("state_names", "input_names", "task_names", "extra_metrics"):
+        v = layout[key]
+        if not (isinstance(v, list) and len(v) <= MAX_COLUMNS):
+            raise bad(key, f"an array of at most {MAX_COLUMNS:,} names", v)
+        for i, name in enumerate(v):
+            if not isinstance(name, str):
+                raise bad(f"{key}[{i}]", "a name (a string)", name)
+    if not _count(layout["reference_size"]):
+        raise bad("reference_size", f"an integer in [0, {MAX_COLUMNS:,}]", layout["reference_size"])
+    for key, names in (("input_groups", "input_names"), ("task_groups", "task_names")):
+        groups = layout[key]
+        if not isinstance(groups, dict):
+            raise bad(key, "an object of [start, stop] per group", groups)
+        n = len(layout[names])
+        for g, sl in groups.items():
+            if not (
+                isinstance(sl, list) and len(sl) == 2 and _count(sl[0], n) and _count(sl[1], n)
+                and sl[0] <= sl[1]
+            ):  # fmt: skip
+                raise bad(f"{key}.{g}", f"[start, stop], integers with 0 <= start <= stop <= {n}",
+                          sl)  # fmt: skip
+    extras = layout["extras"]
+    if not isinstance(extras, dict):
+        raise bad("extras", "an object of null or a column count per extra", extras)
+    for k, width in extras.items():
+        if not (width is None or (_count(width) and width >= 1)):
+            raise bad(f"extras.{k}", f"null or an integer in [1, {MAX_COLUMNS:,}]", width)
+
+
+def _check_column(name: str, a: np.ndarray, where: str) -> np.ndarray:
+    if a.ndim != 1:
+        raise ResultError(f"{where}:{name}", f"a column of one value per sample (shape {a.shape})")
+    if a.dtype.kind not in "biuf":
+        raise ResultError(f"{where}:{name}", f"a column of numbers (it holds {a.dtype})")
+    return a
+
+
+def _npz_columns(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+    import zlib
+
+    fail = _failing(path)
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as fh:
         try:
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise ConfigError(
-                str(parquet), "pyarrow to read it (pip install 'cooplift[parquet]')"
-            ) from None
+            with zipfile.ZipFile(fh) as zf:
+                infos = zf.infolist()
+            if len(infos) > 2 * MAX_COLUMNS:
+                raise fail(f"at most {2 * MAX_COLUMNS:,} arrays")
+            unpacked = sum(i.file_size for i in infos)
+            if unpacked > MAX_SERIES_BYTES:
+                raise fail(f"arrays of at most {MAX_SERIES_BYTES // 2**30} GiB in all")
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as data:
+                return {k: _check_column(k, np.asarray(data[k]), str(path)) for k in data.files}
+        except ResultError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
+                NotImplementedError, MemoryError) as err:  # fmt: skip
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise fail(f"a readable .npz file ({why[:200]})") from None
+
+
+def _parquet_columns(path: Path) -> dict[str, np.ndarray]:
+    fail = _failing(path)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise fail("pyarrow to read it (pip install 'cooplift[parquet]')") from None
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as fh:
         try:
-            table = pq.read_table(parquet)
-        except (OSError, ValueError) as err:
-            raise ConfigError(str(parquet), f"a readable Parquet file ({err})") from None
-        return {name: table.column(name).to_numpy() for name in table.column_names}
-    if csv_path.is_file():
+            table = pq.read_table(fh)
+            names = table.column_names
+            if len(set(names)) != len(names):
+                raise fail("each column once")
+            return {n: _check_column(n, table.column(n).to_numpy(), str(path)) for n in names}
+        except ResultError:
+            raise
+        except (OSError, ValueError, MemoryError, pa.ArrowException) as err:
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise fail(f"a readable Parquet file ({why[:200]})") from None
+
+
+def _csv_columns(path: Path) -> dict[str, np.ndarray]:
+    import io
+
+    fail = _failing(path)
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as raw:
+        fh = io.TextIOWrapper(raw, encoding="utf-8", newline="")
         try:
-            with csv_path.open(newline="") as fh:
-                header = next(csv.reader(fh))
-                data = np.loadtxt(fh, delimiter=",", dtype=float, ndmin=2)
-        except (OSError, StopIteration, ValueError) as err:
-            raise ConfigError(str(csv_path), f"a readable time-series CSV ({err})") from None
-        if data.size == 0:
-            data = np.zeros((0, len(header)))
-        if data.shape[1] != len(header):
-            raise ConfigError(str(csv_path), f"{len(header)} values per row", data.shape[1])
-        return {name: data[:, i].copy() for i, name in enumerate(header)}
-    raise ConfigError(
+            header = next(csv.reader(fh))
+            data = np.loadtxt(fh, delimiter=",", dtype=float, ndmin=2)
+        except StopIteration:
+            raise fail("a time-series CSV with a header row") from None
+        except (OSError, ValueError, UnicodeDecodeError, csv.Error, MemoryError) as err:
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise fail(f"a readable time-series CSV ({why[:200]})") from None
+    if len(set(header)) != len(header):
+        raise fail("each column once in the header")
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    if data.shape[1] != len(header):
+        raise fail(f"{len(header)} values per row, as in the header (a row has {data.shape[1]})")
+    return {name: data[:, i].copy() for i, name in enumerate(header)}
+
+
+def _read_columns(directory: Path) -> tuple[dict[str, np.ndarray], Path]:
+    for name, read in zip(_SERIES, (_npz_columns, _parquet_columns, _csv_columns)):
+        path = directory / name
+        if os.path.lexists(path):
+            return read(path), path
+    raise ResultError(
         "DIR",
         "a run directory with timeseries.npz, timeseries.parquet or timeseries.csv",
         str(directory),
@@ -148,6 +320,8 @@ def _read_columns(directory: Path) -> dict[str, np.ndarray]:
 
 def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
     """The :class:`SimulationResult` saved in a run directory.
+
+    Reading runs no code: no plugin module named in the result is imported.
 
     Parameters
     ----------
@@ -165,48 +339,59 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
 
     Raises
     ------
-    ConfigError
-        When a file is missing, unreadable or does not match the layout.
+    ResultError
+        (a :class:`~cooplift.errors.ConfigError`) when a file is missing, is not
+        a regular file, is larger than its limit (:data:`MAX_JSON_BYTES`,
+        :data:`MAX_SERIES_BYTES`), is damaged (a truncated or corrupt archive,
+        JSON nested too deep or with a key twice), holds values of the wrong
+        types (a column of text, a two-dimensional column, a layout whose
+        groups are not index ranges), or does not match the layout.  The
+        message names the file and what is wrong; no other exception escapes
+        for a damaged result.
     """
     d = Path(directory)
     if not d.is_dir():
-        raise ConfigError("DIR", "an existing run directory", str(d))
-    meta = _read_json(d / "metrics.json")
-    layout = _read_json(d / LAYOUT_FILE)
-    if layout.get("layout_version") != LAYOUT_VERSION:
-        raise ConfigError(
-            f"{d / LAYOUT_FILE}.layout_version", str(LAYOUT_VERSION), layout.get("layout_version")
-        )
-    cols = _read_columns(d)
+        raise ResultError("DIR", "an existing run directory", str(d))
+    mpath = d / "metrics.json"
+    meta = read_result_json(mpath)
+    check_metrics(meta, mpath)
+    lpath = d / LAYOUT_FILE
+    layout = read_result_json(lpath)
+    check_layout(layout, lpath)
+    cols, where = _read_columns(d)
 
     def col(name: str) -> np.ndarray:
         try:
-            return np.asarray(cols[name], dtype=float)
+            a = cols[name]
         except KeyError:
-            raise ConfigError("DIR", f"a time series with the column {name!r}", str(d)) from None
+            raise ResultError(str(where), f"a time series with the column {name!r}") from None
+        if a.shape[0] != N:
+            raise ResultError(f"{where}:{name}", f"{N} samples, as the time column has",
+                              a.shape[0])  # fmt: skip
+        return np.asarray(a, dtype=float)
 
     def stack(names: list[str], rows: int) -> np.ndarray:
         if not names:
             return np.zeros((rows, 0))
         return np.column_stack([col(n) for n in names])
 
+    if "t [s]" not in cols:
+        raise ResultError(str(where), "a time series with the column 't [s]'")
+    N = cols["t [s]"].shape[0]
     t = col("t [s]")
-    N = t.shape[0]
-    sn = [str(s) for s in layout["state_names"]]
-    inn = [str(s) for s in layout["input_names"]]
-    tn = [str(s) for s in layout["task_names"]]
-    q = int(layout["reference_size"])
+    sn, inn, tn = layout["state_names"], layout["input_names"], layout["task_names"]
+    q = layout["reference_size"]
     extras: dict[str, np.ndarray] = {}
     for key, width in layout["extras"].items():
         if width is None:
             extras[key] = col(key)
         else:
-            extras[key] = stack([f"{key}_{j}" for j in range(int(width))], N)
+            if width > len(cols):
+                raise ResultError(f"{lpath}:extras.{key}", f"at most {len(cols)} columns (the "
+                                  f"time series has {len(cols)})", width)  # fmt: skip
+            extras[key] = stack([f"{key}_{j}" for j in range(width)], N)
     status_time = meta.get("status_time_s")
-    try:
-        status = ExitStatus(meta.get("status", "completed"))
-    except ValueError:
-        raise ConfigError("metrics.json.status", "a run status", meta.get("status")) from None
+    status = ExitStatus(meta.get("status", "completed"))
     kwargs: dict[str, Any] = {}
     if meta.get("verdict") is not None and "verdict" in _result_fields():
         # results that carry a requirements verdict (pass/fail with reasons)
@@ -214,7 +399,7 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
 
         kwargs["verdict"] = result_module.Verdict(
             passed=meta["verdict"] == "pass",
-            reasons=tuple(str(r) for r in meta.get("verdict_reasons") or ()),
+            reasons=tuple(meta.get("verdict_reasons") or ()),
             requirements=dict(meta.get("requirements") or {}),
         )
     return SimulationResult(
