@@ -22,12 +22,15 @@ import contextlib
 import hashlib
 import json
 import os
+import stat
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from cooplift._files import read_regular, write_atomic
 from cooplift.capacity.constraints import Margin
 from cooplift.capacity.search import Evaluation
+from cooplift.errors import ConfigError
 
 __all__ = ["FORMAT", "EvaluationJournal", "journal_path", "search_id"]
 
@@ -93,8 +96,19 @@ def _evaluation(doc: Mapping[str, Any]) -> Evaluation:
     )
 
 
+#: Largest journal read back [bytes] (a line is about 400 bytes).
+MAX_JOURNAL_BYTES = 256 * 2**20
+
+
 class EvaluationJournal:
     """An append-only JSON-lines file of evaluations, keyed by search.
+
+    The file is created (or, for a new search, replaced by an empty one) when
+    the first evaluation is recorded, so a command refused before any work
+    leaves none behind.  Only a regular file that is a journal is read,
+    replaced or appended to: a symbolic link, a FIFO or a file of someone
+    else's at the journal's name is refused with a one-line
+    :class:`~cooplift.errors.ConfigError` and left as it is.
 
     Parameters
     ----------
@@ -108,29 +122,75 @@ class EvaluationJournal:
     def __init__(self, path: Path, *, resume: bool) -> None:
         self.path = Path(path)
         self._known: dict[str, dict[float, Evaluation]] = {}
-        if resume and self.path.is_file():
-            self._read()
-        elif self.path.exists() and not resume:
-            self.path.unlink()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = self.path.open("a", encoding="utf-8")
-        if self._fh.tell() > 0:
-            with self.path.open("rb") as fh:
-                fh.seek(-1, os.SEEK_END)
-                if fh.read(1) != b"\n":  # a line cut short by a kill: end it
-                    self._fh.write("\n")
+        self._fh: Any = None
+        self._fresh = not resume
+        st = self._lstat()
+        if st is not None:
+            if not stat.S_ISREG(st.st_mode):
+                raise self._refuse("a regular file (it is a symbolic link, FIFO or directory)")
+            if resume:
+                self._read()
+            elif not self._is_journal():
+                raise self._refuse("a DLCC journal cooplift wrote, or no file (it is another file)")
+
+    def _refuse(self, expected: str) -> ConfigError:
+        return ConfigError("journal", f"{expected}; nothing was changed", str(self.path))
+
+    def _lstat(self) -> os.stat_result | None:
+        try:
+            return os.lstat(self.path)
+        except FileNotFoundError:
+            return None
+        except OSError as err:
+            raise self._refuse(f"a readable path ({err.strerror})") from None
+
+    def _lines(self) -> list[str]:
+        def fail(expected: str) -> ConfigError:
+            return self._refuse(expected)
+
+        raw = read_regular(self.path, limit=MAX_JOURNAL_BYTES, fail=fail, follow=False)
+        return raw.decode("utf-8", errors="replace").splitlines()
+
+    def _is_journal(self) -> bool:
+        lines = self._lines()
+        if not lines:
+            return True
+        try:
+            return json.loads(lines[0]).get("format") == FORMAT
+        except (ValueError, AttributeError, RecursionError):
+            return False
 
     def _read(self) -> None:
-        with self.path.open(encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                try:  # a line cut short by a kill is skipped: that evaluation is run again
-                    doc = json.loads(line)
-                    if doc.get("format") != FORMAT:
-                        continue
-                    ev = _evaluation(doc["evaluation"])
-                except (ValueError, KeyError, TypeError, RecursionError):
+        for line in self._lines():
+            try:  # a line cut short by a kill is skipped: that evaluation is run again
+                doc = json.loads(line)
+                if doc.get("format") != FORMAT:
                     continue
-                self._known.setdefault(str(doc["search"]), {})[round(ev.mass_kg, 9)] = ev
+                ev = _evaluation(doc["evaluation"])
+            except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
+                continue
+            self._known.setdefault(str(doc["search"]), {})[round(ev.mass_kg, 9)] = ev
+
+    def _open(self) -> None:
+        """Create (or start again) the file and open it for appending, never through a link."""
+        if self._fh is not None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self._fresh:  # a new search: an empty journal replaces the earlier one (checked)
+            write_atomic(self.path, b"")
+            self._fresh = False
+        flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+        try:
+            fd = os.open(self.path, flags | getattr(os, "O_CLOEXEC", 0), 0o666)
+        except OSError as err:
+            raise self._refuse(f"a regular file cooplift can append to ({err.strerror})") from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            os.close(fd)
+            raise self._refuse("a regular file (not a FIFO or device)")
+        if st.st_size > 0 and os.pread(fd, 1, st.st_size - 1) != b"\n":
+            os.write(fd, b"\n")  # a line cut short by a kill: end it
+        self._fh = os.fdopen(fd, "a", encoding="utf-8")
 
     def known(self, search: str) -> list[Evaluation]:
         """Evaluations of ``search`` already journaled (in mass order)."""
@@ -147,6 +207,7 @@ class EvaluationJournal:
         if key in seen:
             return
         seen[key] = ev
+        self._open()
         line = {"format": FORMAT, "search": search, "evaluation": _evaluation_doc(ev)}
         self._fh.write(json.dumps(line) + "\n")
         self._fh.flush()
@@ -154,10 +215,29 @@ class EvaluationJournal:
             os.fsync(self._fh.fileno())
 
     def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self._fh.close()
+        if self._fh is not None:
+            with contextlib.suppress(OSError):
+                self._fh.close()
 
     def remove(self) -> None:
-        """Close and delete the journal (the search finished and its result is saved)."""
-        self.close()
-        self.path.unlink(missing_ok=True)
+        """Close and delete the journal (the search finished and its result is saved).
+
+        Only the file this journal wrote is deleted (the same file, not one put
+        at its name since).
+        """
+        fh, self._fh = self._fh, None
+        if fh is None:  # nothing appended in this process: the journal read on --resume
+            st = self._lstat()
+            if st is not None and stat.S_ISREG(st.st_mode) and self._is_journal():
+                self.path.unlink(missing_ok=True)
+            return
+        try:
+            mine = os.fstat(fh.fileno())
+            st = os.lstat(self.path)
+            if (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino):
+                self.path.unlink()
+        except OSError:
+            pass
+        finally:
+            with contextlib.suppress(OSError):
+                fh.close()
