@@ -456,6 +456,12 @@ def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ())
     got = first.get("input", ...)
     if first.get("type") in ("missing",):
         got = ...
+    # a model-level check that names the field it is about (see cooplift.sweeps.spec)
+    exc = (first.get("ctx") or {}).get("error")
+    sub = getattr(exc, "field_path", None)
+    if isinstance(sub, tuple):
+        loc += list(sub)
+        got = getattr(exc, "got", ...)
     if isinstance(got, dict | list) and len(repr(got)) > 60:
         got = ...
     return ConfigError(format_loc(loc), _explain(first), got)

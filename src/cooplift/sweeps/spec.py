@@ -62,6 +62,7 @@ __all__ = [
     "MAX_CASES",
     "Axis",
     "Case",
+    "FieldError",
     "SweepPlan",
     "SweepSpec",
     "build_case",
@@ -78,6 +79,19 @@ __all__ = [
 #: each) and the store holds the whole plan, so a larger study is split into several
 #: sweeps (several files; ``cooplift sweep report`` reads each).
 MAX_CASES = 100_000
+
+
+class FieldError(ValueError):
+    """A check across fields that names the one at fault (``field_path`` inside its table).
+
+    :func:`~cooplift.scenarios.base.validation_to_config_error` appends the path
+    to the table's own, so the one-line error says ``axes[1].path``.
+    """
+
+    def __init__(self, field_path: tuple[str | int, ...], expected: str, got: Any = ...) -> None:
+        super().__init__(expected)
+        self.field_path = field_path
+        self.got = got
 
 
 class Axis(Strict):
@@ -98,17 +112,21 @@ class Axis(Strict):
         given = [self.values is not None, self.low is not None or self.high is not None]
         given.append(self.seeds is not None)
         if sum(given) != 1:
-            raise ValueError("give exactly one of values, low/high, seeds")
+            raise ValueError("exactly one of values, low/high, seeds")
         if (self.low is None) != (self.high is None):
-            raise ValueError("give both low and high")
+            missing = "low" if self.low is None else "high"
+            raise FieldError((missing,), "a value (low and high go together)")
         if self.low is not None and self.high is not None and not self.high >= self.low:
-            raise ValueError(f"high ({self.high}) must be >= low ({self.low})")
+            raise FieldError(("high",), f"a number >= low ({self.low})", self.high)
         if self.count is not None and self.low is None:
-            raise ValueError("count goes with low/high")
+            raise FieldError(("count",), "no count without low/high", self.count)
         if self.values is not None:
-            canon = [canonical_json(v) for v in self.values]
-            if len(set(canon)) != len(canon):
-                raise ValueError("values must be distinct")
+            seen: set[str] = set()
+            for j, v in enumerate(self.values):
+                c = canonical_json(v)
+                if c in seen:
+                    raise FieldError(("values", j), "a value not given before in values", v)
+                seen.add(c)
         return self
 
     def size(self) -> int:
@@ -176,18 +194,19 @@ class SweepSpec(Strict):
     @model_validator(mode="after")
     def _sampling(self):
         if self.sampling == "random" and self.samples is None:
-            raise ValueError("sampling = 'random' needs samples = N")
+            raise FieldError(("samples",), "a number of cases N (sampling = 'random' needs it)")
         if self.sampling == "grid" and self.samples is not None:
-            raise ValueError("samples goes with sampling = 'random'")
-        paths = [a.path for a in self.axes]
-        dup = sorted({p for p in paths if paths.count(p) > 1})
-        if dup:
-            raise ValueError(f"axis path {dup[0]!r} appears twice")
-        for a in self.axes:
+            raise FieldError(("samples",), "no samples with sampling = 'grid'", self.samples)
+        seen: set[str] = set()
+        for i, a in enumerate(self.axes):
+            if a.path in seen:
+                raise FieldError(("axes", i, "path"), "a path no other axis has", a.path)
+            seen.add(a.path)
+        for i, a in enumerate(self.axes):
             if self.sampling == "random" and a.count is not None:
-                raise ValueError(f"axis {a.path!r}: count goes with sampling = 'grid'")
+                raise FieldError(("axes", i, "count"), "no count with sampling = 'random'", a.count)
             if self.sampling == "grid" and a.low is not None and a.count is None:
-                raise ValueError(f"axis {a.path!r}: a grid over low/high needs count")
+                raise FieldError(("axes", i, "count"), "a number of grid points over low/high")
         return self
 
 
@@ -196,14 +215,17 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-def _flatten(doc: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def _flatten(doc: Mapping[str, Any], prefix: str = "", *, where: str = "") -> dict[str, Any]:
+    """Nested tables as dotted keys; with ``where``, a key given twice (``sim.t_final``
+    and ``"sim.t_final"``) is refused naming it (``overrides.sim.t_final``)."""
     out: dict[str, Any] = {}
     for k, v in doc.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
+        flat = _flatten(v, key + ".", where=where) if isinstance(v, Mapping) else {key: v}
+        for fk, fv in flat.items():
+            if where and fk in out:
+                raise ConfigError(f"{where}.{fk}", "a key given once (it is given twice)", fv)
+            out[fk] = fv
     return out
 
 
@@ -280,7 +302,7 @@ def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     path = Path(path)
     doc = read_toml(path, what="SPEC")
     if "overrides" in doc and isinstance(doc["overrides"], Mapping):
-        doc = {**doc, "overrides": _flatten(doc["overrides"])}
+        doc = {**doc, "overrides": _flatten(doc["overrides"], where="overrides")}
     try:
         spec = SweepSpec.model_validate(doc)
     except ValidationError as err:

@@ -110,8 +110,13 @@ class SweepStore:
         if not p.is_file():
             raise StoreError(f"{p}: not a file")
         cls._check_header(p, allow_empty=False)
-        store = cls(p, cls._connect(p, readonly=readonly), readonly=readonly)
-        store._validate()
+        with _side_files_kept(p):
+            store = cls(p, cls._connect(p, readonly=readonly), readonly=readonly)
+            try:
+                store._validate()
+            except BaseException:
+                store.close()
+                raise
         return store
 
     @classmethod
@@ -142,16 +147,11 @@ class SweepStore:
         fresh = not p.exists() or p.stat().st_size == 0
         if not fresh:
             cls._check_header(p, allow_empty=True)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        store = cls(p, cls._connect(p, readonly=False), readonly=False)
-        try:
-            if fresh:
-                store._set_wal()
-                store._create(meta, plan)
-            else:
-                store._validate()  # before anything is written to a file that may be foreign
-                have = store.meta().get("plan_hash")
-                same_cases = have == meta["plan_hash"] or set(store.plan_index()) == {
+            # checked through a read-only connection first: a store that is refused (foreign,
+            # damaged, another sweep's) is left as it was, its -wal/-shm included
+            with _side_files_kept(p), cls.open(p, readonly=True) as seen:
+                have = seen.meta().get("plan_hash")
+                same_cases = have == meta["plan_hash"] or set(seen.plan_index()) == {
                     key for _, key, _ in plan
                 }  # the same cases listed in another order are the same sweep
                 if not same_cases:
@@ -159,6 +159,14 @@ class SweepStore:
                         f"{p}: holds a different sweep (plan {str(have)[:12]}..., this spec "
                         f"gives {str(meta['plan_hash'])[:12]}...); use another --db file"
                     )
+        p.parent.mkdir(parents=True, exist_ok=True)
+        store = cls(p, cls._connect(p, readonly=False), readonly=False)
+        try:
+            if fresh:
+                store._set_wal()
+                store._create(meta, plan)
+            else:
+                store._validate()  # the same checks, now under the connection that writes
                 store._set_wal()
                 with store._guard("adding the failures table"):
                     store.con.execute(_FAILURES_TABLE)  # (a store written before it existed)
@@ -280,6 +288,7 @@ class SweepStore:
                 "created": _now(),
                 **{k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()},
             }
+            rows["plan_digest"] = _plan_digest(rows, [(i, k, q) for i, k, q in plan])
             self.con.executemany("INSERT INTO meta VALUES (?, ?)", sorted(rows.items()))
             self.con.executemany("INSERT INTO plan VALUES (?, ?, ?)", plan)
             self.con.execute("COMMIT")
@@ -366,11 +375,15 @@ class SweepStore:
         p = self.path
         h = hashlib.sha256()
         n = 0
+        rows = []
         with self._guard("checking the plan"):
-            for (key,) in self.con.execute("SELECT case_key FROM plan ORDER BY idx"):
+            for idx, key, params in self.con.execute(
+                "SELECT idx, case_key, params FROM plan ORDER BY idx"
+            ):
                 if not isinstance(key, str):
                     raise StoreError(f"{p}: damaged store: a plan row has no case key")
                 h.update(key.encode())
+                rows.append((idx, key, params))
                 n += 1
             stray = self.con.execute(
                 "SELECT count(*) FROM cases WHERE case_key NOT IN (SELECT case_key FROM plan)"
@@ -387,6 +400,13 @@ class SweepStore:
             )
         if stray:
             raise StoreError(f"{p}: damaged store: {stray} stored case(s) are not in its plan")
+        # a store written before the digest was kept has only the plan hash (checked above)
+        if "plan_digest" in meta and _plan_digest(meta, rows) != meta["plan_digest"]:
+            raise StoreError(
+                f"{p}: damaged store: the plan (its cases' parameters or the sweep's settings) "
+                "does not match the digest it was stored with (edited?); refusing to read or "
+                "extend it"
+            )
 
     def lock_for_run(self) -> None:
         """Take the store's run lock: one sweep process writes a store at a time.
@@ -569,6 +589,47 @@ _FAILURES_TABLE = """CREATE TABLE IF NOT EXISTS failures (
   attempts INTEGER NOT NULL,
   last_at TEXT NOT NULL
 )"""
+
+
+#: The meta entries a sweep's plan is made of (with the plan rows, in its digest).
+_PLAN_META = ("format", "schema_version", "name", "description", "scenario", "kind",
+              "sampling", "plan_hash", "n_cases", "axes", "error_bound", "error_after",
+              "spec")  # fmt: skip
+
+
+def _plan_digest(meta: Mapping[str, Any], rows: Sequence[tuple[Any, Any, Any]]) -> str:
+    """SHA-256 of the plan as stored: its settings (meta) and every ``(idx, key, params)`` row.
+
+    Kept in meta ``plan_digest`` when the store is created; a store whose plan
+    or settings were edited afterwards no longer matches it.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    head = {k: meta.get(k) for k in _PLAN_META}
+    h.update(json.dumps(head, sort_keys=True, separators=(",", ":")).encode())
+    for row in rows:
+        h.update(b"\n" + json.dumps(list(row), separators=(",", ":")).encode())
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def _side_files_kept(p: Path) -> Iterator[None]:
+    """On a refusal inside the block, remove the ``-wal``/``-shm`` files the block created.
+
+    SQLite creates them beside a WAL database when it opens it; a store that is
+    refused is left as it was found: side files it had are kept, none are added.
+    """
+    sides = [Path(f"{p}{suffix}") for suffix in ("-wal", "-shm")]
+    had = {side: os.path.lexists(side) for side in sides}
+    try:
+        yield
+    except BaseException:
+        for side, existed in had.items():
+            if not existed:
+                with contextlib.suppress(OSError):
+                    side.unlink()
+        raise
 
 
 def _short(v: object, limit: int = 80) -> str:
