@@ -33,6 +33,7 @@ __all__ = [
     "MAX_JSON_DEPTH",
     "loads_json",
     "open_regular",
+    "path_problem",
     "read_regular",
     "size_text",
     "umask",
@@ -119,6 +120,19 @@ def _publish_new(tmp: str, path: Path) -> None:
         os.rename(tmp, path)
         return
     os.unlink(tmp)
+
+
+def path_problem(err: OSError) -> str:
+    """What a path that failed with ``err`` should have been, in words (for a one-line error)."""
+    if err.errno == errno.ENAMETOOLONG:
+        return "a shorter path (a name in it is longer than the file system allows)"
+    if err.errno == errno.ENOTDIR:
+        return "a path whose parents are directories"
+    if err.errno in (errno.EACCES, errno.EPERM):
+        return "a path you may access (permission denied)"
+    if err.errno == errno.ELOOP:
+        return "a path without a loop of symbolic links"
+    return f"a usable path ({err.strerror})"
 
 
 def size_text(n: int) -> str:

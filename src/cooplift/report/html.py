@@ -328,10 +328,15 @@ def write_report(
     frames
         Frames of the replay, sampled evenly over the run.
     """
+    from cooplift._files import path_problem
     from cooplift.report.animate import scene
 
     d = Path(directory)
-    if not d.is_dir():
+    try:
+        is_dir = d.is_dir()
+    except OSError as err:
+        raise ConfigError("DIR", path_problem(err), str(d)) from None
+    if not is_dir:
         raise ConfigError("DIR", "an existing run or report directory", str(d))
     from cooplift.sim.load import check_metrics, read_result_json
 

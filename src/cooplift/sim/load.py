@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from cooplift._files import loads_json, open_regular, read_regular, write_atomic
+from cooplift._files import loads_json, open_regular, path_problem, read_regular, write_atomic
 from cooplift.errors import ResultError
 from cooplift.sim.result import ExitStatus, SimulationResult, write_json_atomic
 
@@ -350,7 +350,11 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
         for a damaged result.
     """
     d = Path(directory)
-    if not d.is_dir():
+    try:
+        is_dir = d.is_dir()
+    except OSError as err:
+        raise ResultError("DIR", path_problem(err), str(d)) from None
+    if not is_dir:
         raise ResultError("DIR", "an existing run directory", str(d))
     mpath = d / "metrics.json"
     meta = read_result_json(mpath)

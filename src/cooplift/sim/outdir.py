@@ -37,7 +37,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from cooplift._files import umask, write_atomic
+from cooplift._files import path_problem, umask, write_atomic
 from cooplift.errors import ConfigError
 
 __all__ = [
@@ -126,6 +126,13 @@ def _foreign_entries(directory: Path, ignore: frozenset[str] = frozenset()) -> l
 
 def resolve_output(target: str | os.PathLike[str], *, option: str = "--out") -> Path:
     """The directory ``target`` names, with a symlink followed; refuse what cannot be one."""
+    try:
+        return _resolve_output(target, option)
+    except OSError as err:  # a name too long, a file where a folder should be, no permission
+        raise ConfigError(option, path_problem(err), str(target)) from None
+
+
+def _resolve_output(target: str | os.PathLike[str], option: str) -> Path:
     raw = Path(target)
     if str(raw) in ("", ".", "..") or raw.name in ("", ".", ".."):
         raise ConfigError(option, "a directory of its own, not '.' or '..'", str(raw))
@@ -156,7 +163,13 @@ def check_output_directory(
     Raises a one-line :class:`ConfigError` naming ``option`` otherwise.
     """
     path = resolve_output(target, option=option)
-    shown = str(target)
+    try:
+        return _check_output_directory(path, str(target), option, overwrite)
+    except OSError as err:
+        raise ConfigError(option, path_problem(err), str(target)) from None
+
+
+def _check_output_directory(path: Path, shown: str, option: str, overwrite: bool) -> Path:
     if path.exists() or path.is_symlink():
         if not path.is_dir():
             raise ConfigError(option, "a directory path, not an existing file", shown)
@@ -184,6 +197,13 @@ def check_output_directory(
 
 def check_creatable(path: str | os.PathLike[str], *, option: str) -> None:
     """Refuse a new ``path`` whose nearest existing parent is a file or not writable."""
+    try:
+        _check_creatable(path, option)
+    except OSError as err:
+        raise ConfigError(option, path_problem(err), str(path)) from None
+
+
+def _check_creatable(path: str | os.PathLike[str], option: str) -> None:
     for parent in Path(os.path.abspath(path)).parents:
         if parent.exists():
             if not parent.is_dir():

@@ -38,6 +38,7 @@ import datetime as _dt
 import json
 import os
 import sqlite3
+import stat
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -64,11 +65,18 @@ def check_db_path(path: str | Path, *, option: str = "--db") -> Path:
     and writable) or a regular file in a writable directory (SQLite's WAL
     needs to create ``-wal``/``-shm`` files beside it).
     """
+    from cooplift._files import path_problem
     from cooplift.errors import ConfigError
 
     p = Path(path)
     if str(p) in ("", ".", "..") or p.name in ("", ".", ".."):
         raise ConfigError(option, "a file path, e.g. out/sweep.sqlite", str(p))
+    try:
+        os.lstat(p)
+    except FileNotFoundError:
+        pass
+    except OSError as err:
+        raise ConfigError(option, path_problem(err), str(p)) from None
     if p.exists() or p.is_symlink():
         if not p.is_file():
             raise ConfigError(option, "a regular file (or a new path), not a directory", str(p))
@@ -105,10 +113,16 @@ class SweepStore:
     def open(cls, path: str | Path, *, readonly: bool = True) -> SweepStore:
         """Open an existing store; a missing, corrupt or foreign file is a :class:`StoreError`."""
         p = Path(path)
-        if not p.exists():
-            raise StoreError(f"{p}: no such file")
-        if not p.is_file():
-            raise StoreError(f"{p}: not a file")
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            raise StoreError(f"{p}: no such file") from None
+        except OSError as err:
+            from cooplift._files import path_problem
+
+            raise StoreError(f"{p}: expected {path_problem(err)}") from None
+        if not stat.S_ISREG(st.st_mode):
+            raise StoreError(f"{p}: not a regular file (a directory, FIFO or device)")
         cls._check_header(p, allow_empty=False)
         with _side_files_kept(p):
             store = cls(p, cls._connect(p, readonly=readonly), readonly=readonly)
@@ -190,11 +204,16 @@ class SweepStore:
 
     @staticmethod
     def _check_header(p: Path, *, allow_empty: bool) -> None:
-        try:
-            with p.open("rb") as fh:
+        from cooplift._files import open_regular
+
+        def fail(expected: str) -> StoreError:
+            return StoreError(f"{p}: expected {expected}")
+
+        with open_regular(p, limit=2**62, fail=fail) as fh:  # no wait on a FIFO
+            try:
                 head = fh.read(len(_HEADER))
-        except OSError as err:
-            raise StoreError(f"{p}: cannot read ({err.strerror})") from None
+            except OSError as err:
+                raise StoreError(f"{p}: cannot read ({err.strerror})") from None
         if not head and allow_empty:
             return
         if head != _HEADER:
