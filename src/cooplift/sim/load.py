@@ -246,11 +246,13 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
         try:
             with zipfile.ZipFile(fh) as zf:
                 infos = zf.infolist()
-            if len(infos) > 2 * MAX_COLUMNS:
-                raise fail(f"at most {2 * MAX_COLUMNS:,} arrays")
-            unpacked = sum(i.file_size for i in infos)
-            if unpacked > MAX_SERIES_BYTES:
-                raise fail(f"arrays of at most {MAX_SERIES_BYTES // 2**30} GiB in all")
+                if len(infos) > 2 * MAX_COLUMNS:
+                    raise fail(f"at most {2 * MAX_COLUMNS:,} arrays")
+                unpacked = sum(i.file_size for i in infos)
+                if unpacked > MAX_SERIES_BYTES:
+                    raise fail(f"arrays of at most {MAX_SERIES_BYTES // 2**30} GiB in all")
+                for info in infos:  # each array's header, before anything is allocated
+                    _check_npy_header(zf, info, fail)
             fh.seek(0)
             with np.load(fh, allow_pickle=False) as data:
                 return {k: _check_column(k, np.asarray(data[k]), str(path)) for k in data.files}
@@ -260,6 +262,23 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
                 NotImplementedError, MemoryError) as err:  # fmt: skip
             why = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise fail(f"a readable .npz file ({why[:200]})") from None
+
+
+def _check_npy_header(zf, info, fail) -> None:
+    """Refuse an array whose header claims more bytes than its member holds, or objects."""
+    from numpy.lib import format as npy
+
+    with zf.open(info) as m:
+        version = npy.read_magic(m)
+        read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+        shape, _, dtype = read(m, max_header_size=10_000)
+    name = info.filename.removesuffix(".npy")
+    if dtype.hasobject:
+        raise fail(f"arrays of numbers ({name!r} holds Python objects)")
+    need = math.prod(shape) * dtype.itemsize
+    if need > info.file_size:
+        raise fail(f"arrays as large as their headers say ({name!r} claims shape {shape}, "
+                   f"{need:,} bytes, in {info.file_size:,})")  # fmt: skip
 
 
 def _parquet_columns(path: Path) -> dict[str, np.ndarray]:
