@@ -669,3 +669,20 @@ def test_sweep_status_imports_no_plugin(tmp_path, monkeypatch):
                        capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert not mark.exists()
+
+
+@pytest.mark.parametrize(
+    "text, line",
+    [
+        ('kind = "single_arm"\n[payload]\nmass = 1.0\nmass = 2.0\n', "'mass = 2.0'"),
+        ('kind = "single_arm"\n[payload]\nmass = 1.0\n[payload]\nmass = 2.0\n', "'[payload]'"),
+    ],
+    ids=["key", "table"],
+)
+def test_a_key_given_twice_in_a_scenario_is_named(tmp_path, capsys, text, line):
+    path = tmp_path / "x.toml"
+    path.write_text(text)
+    before = snapshot(tmp_path)
+    assert main(["validate", str(path)]) == 2
+    one_line(capsys, str(path), line)
+    assert snapshot(tmp_path) == before

@@ -568,12 +568,26 @@ def loads_toml(text: str, *, where: str) -> dict[str, Any]:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(where, f"valid TOML ({err})") from None
+        raise ConfigError(where, f"valid TOML ({err}{_toml_line_of(text, str(err))})") from None
     except RecursionError:
         raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep") from None
     if _doc_depth(doc) > MAX_NESTING:
         raise ConfigError(where, f"TOML nested at most {MAX_NESTING} deep")
     return doc
+
+
+def _toml_line_of(text: str, message: str) -> str:
+    """``: <the line>`` of a TOML error's ``(at line N, ...)``: the key given twice is named."""
+    m = re.search(r"at line (\d+)", message)
+    if m is None:
+        return ""
+    lines = text.split("\n")
+    n = int(m.group(1))
+    if not 1 <= n <= len(lines):
+        return ""
+    line = lines[n - 1].strip()
+    line = line if len(line) <= 80 else line[:77] + "..."
+    return f": {line!r}" if line else ""
 
 
 def _doc_depth(doc: Any) -> int:
