@@ -159,6 +159,30 @@ def test_replay_in_a_headless_browser(browser, run_dirs, name, tmp_path):
     page.close()
 
 
+def test_a_name_that_opens_a_comment_and_a_script_does_not_swallow_the_page(browser, tmp_path):
+    """A scenario named ``</script><!--<script>``: the browser still parses the whole page.
+
+    Before, the name put the replay's JSON script element into HTML's double-escaped
+    state, and everything after it (the metrics, the figures, the replay's code) was
+    swallowed as script text.
+    """
+    d = tmp_path / "r"
+    name = "</script><!--<script>evil"
+    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.2", "--set",
+                 f'name="{name}"', "--out", str(d), "-q", "--no-plots"]) == 0  # fmt: skip
+    assert main(["report", str(d)]) == 0
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto((d / "report.html").as_uri())
+    page.wait_for_function("window.coopliftReplay && window.coopliftReplay.draws > 0")
+    assert errors == []
+    assert page.locator("h2").all_inner_texts() == ["Replay", "Metrics", "Figures"]
+    assert page.locator("h1").inner_text() == f"cooplift report: {name}"
+    assert page.evaluate("document.scripts.length") == 2  # the data and the replay's code
+    page.close()
+
+
 def test_report_and_run_extras_are_listed_as_cooplift_files(tmp_path):
     from cooplift.sim.outdir import read_marker
 
