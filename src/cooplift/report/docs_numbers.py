@@ -638,11 +638,9 @@ def render_file(path: Path, data: Mapping[str, Any]) -> bool:
     old = path.read_text()
     new = render_text(old, data)
     if new != old:
-        from cooplift.sim.result import publish
+        from cooplift._files import write_atomic
 
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(new)
-        publish(tmp, path)
+        write_atomic(path, new)
         return True
     return False
 

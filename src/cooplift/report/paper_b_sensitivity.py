@@ -217,11 +217,13 @@ def sensitivity_figure(data: dict[str, Any], path: Path) -> Path:
 
 def write_docs(data: dict[str, Any], docs: Path, data_path: Path, figure: Path) -> None:
     """Store ``data``, draw the figure and replace the docs block between the markers."""
+    from cooplift._files import write_atomic
+
     data_path.parent.mkdir(parents=True, exist_ok=True)
-    data_path.write_text(json.dumps(data, indent=1) + "\n")
+    write_atomic(data_path, json.dumps(data, indent=1) + "\n")
     sensitivity_figure(data, figure)
     text = docs.read_text()
     if BEGIN not in text or END not in text:
         raise ValueError(f"{docs}: no sensitivity markers")
     a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
-    docs.write_text(text[:a] + "\n" + render_tables(data) + "\n" + text[b:])
+    write_atomic(docs, text[:a] + "\n" + render_tables(data) + "\n" + text[b:])
