@@ -308,6 +308,13 @@ def _json_edit(r: Path, name: str, fn) -> None:
     p.write_text(json.dumps(fn(json.loads(p.read_text()))))
 
 
+def _link_out(r: Path, name: str) -> None:
+    """``name`` becomes a link to a copy outside the result (as if to a file of the reader's)."""
+    outside = r.parent / f"outside-{name}"
+    os.replace(r / name, outside)
+    (r / name).symlink_to(outside)
+
+
 def _set(key, value):
     def fn(doc):
         doc[key] = value
@@ -371,6 +378,12 @@ DAMAGED = {
         b"\xff\xfe{}"), "UTF-8"),
     "metrics-fifo": ("metrics.json", lambda r: (r / "metrics.json").unlink()
                      or os.mkfifo(r / "metrics.json"), "regular file"),
+    "metrics-link-out": ("metrics.json", lambda r: _link_out(r, "metrics.json"), "symbolic link"),
+    "layout-link-out": ("layout.json", lambda r: _link_out(r, "layout.json"), "symbolic link"),
+    "npz-link-out": ("timeseries.npz", lambda r: _link_out(r, "timeseries.npz"),
+                     "symbolic link"),
+    "scenario-link-out": ("scenario.toml", lambda r: _link_out(r, "scenario.toml"),
+                          "symbolic link"),
     "metrics-65-mib": ("metrics.json", lambda r: os.truncate(r / "metrics.json", 65 * 2**20),
                        "at most 64 MiB"),
 }  # fmt: skip
@@ -385,6 +398,8 @@ def test_a_damaged_result_is_one_line_and_one_exception(run_copy, tmp_path, caps
         assert main(["report", str(run_copy)]) == 2
     one_line(capsys, name, needle)
     assert snapshot(tmp_path) == before  # no report.html, nothing else touched
+    if name == "scenario.toml":  # read by report only (load_result needs no scenario)
+        return
     with deadline(), pytest.raises(ResultError, match=name) as info:
         cooplift.load_result(run_copy)
     assert needle in str(info.value)

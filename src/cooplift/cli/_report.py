@@ -14,7 +14,13 @@ from cooplift.cli import app
 def report(
     directory: Annotated[Path, typer.Argument(help="A run directory (cooplift run --out DIR).")],
 ) -> None:
-    """Write DIR/report.html: metrics, every figure and an interactive replay (opens offline)."""
+    """Write DIR/report.html: metrics, every figure and an interactive replay (opens offline).
+
+    Reading the result runs none of its code (no plugin module is imported) and the
+    page embeds only the folder's own regular files; a damaged file is one line naming
+    it (exit 2).
+    """
+    from cooplift.cli import plain
     from cooplift.report.html import write_report
 
-    typer.echo(f"wrote {write_report(directory)}")
+    typer.echo(f"wrote {plain(write_report(directory))}")

@@ -234,6 +234,8 @@ def _scenario_of(directory: Path, metadata: Mapping[str, Any]):
     from cooplift.scenarios.base import builtin_names, parse_scenario, read_toml
 
     path = directory / "scenario.toml"
+    if os.path.islink(path):  # the result's own file, not one of the reader's it points at
+        raise ResultError(str(path), "a regular file, not a symbolic link")
     if os.path.lexists(path):
         return parse_scenario(read_toml(path, what=str(path)))
     name = metadata.get("scenario")

@@ -104,13 +104,16 @@ def _failing(path: Path, entry: str = ""):
 def read_result_json(path: Path, *, limit: int = MAX_JSON_BYTES) -> dict[str, Any]:
     """A JSON object read from a result's file: regular, bounded, nested at most 64 deep.
 
+    The file must be the folder's own: a symbolic link (which could point at any
+    file of the reader's, to be shown in a report they share) is refused.
+
     A missing file names the directory; every other defect is a
     :class:`ResultError` naming the file.
     """
     if not os.path.lexists(path):
         raise ResultError("DIR", f"a run directory with {path.name}", str(path.parent))
     fail = _failing(path)
-    doc = loads_json(read_regular(path, limit=limit, fail=fail), fail=fail)
+    doc = loads_json(read_regular(path, limit=limit, fail=fail, follow=False), fail=fail)
     if not isinstance(doc, dict):
         raise fail(f"a JSON object, not {_json_type(doc)}")
     return doc
@@ -242,7 +245,7 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
     import zlib
 
     fail = _failing(path)
-    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as fh:
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail, follow=False) as fh:
         try:
             with zipfile.ZipFile(fh) as zf:
                 infos = zf.infolist()
@@ -288,7 +291,7 @@ def _parquet_columns(path: Path) -> dict[str, np.ndarray]:
         import pyarrow.parquet as pq
     except ImportError:
         raise fail("pyarrow to read it (pip install 'cooplift[parquet]')") from None
-    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as fh:
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail, follow=False) as fh:
         try:
             table = pq.read_table(fh)
             names = table.column_names
@@ -306,7 +309,7 @@ def _csv_columns(path: Path) -> dict[str, np.ndarray]:
     import io
 
     fail = _failing(path)
-    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail) as raw:
+    with open_regular(path, limit=MAX_SERIES_BYTES, fail=fail, follow=False) as raw:
         fh = io.TextIOWrapper(raw, encoding="utf-8", newline="")
         try:
             header = next(csv.reader(fh))
