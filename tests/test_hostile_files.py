@@ -527,6 +527,29 @@ def test_odd_plugin_keys_save_and_report_without_importing_the_plugin(tmp_path, 
     assert 'id="replay-data"' in page  # the replay, drawn from replay.json
 
 
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda d: {**d, "colour": "red"}, "replay.json:colour"),
+        (lambda d: {k: v for k, v in d.items() if k != "layers"}, "replay.json:layers"),
+        (lambda d: {**d, "dim": "3"}, "replay.json:dim"),
+        (lambda d: {**d, "layers": [{**d["layers"][0], "onclick": "x"}]}, "layers[0].onclick"),
+    ],
+    ids=["unknown-key", "missing-key", "dim-text", "layer-unknown-key"],
+)
+def test_a_damaged_kept_replay_is_one_line(run_copy, tmp_path, capsys, edit, needle):
+    from cooplift.report.animate import scene
+    from cooplift.scenarios import load_scenario
+
+    res = cooplift.load_result(run_copy)
+    doc = scene(res, load_scenario("single-arm-line"), frames=5).to_dict()
+    (run_copy / "replay.json").write_text(json.dumps(edit(doc)))
+    before = snapshot(tmp_path)
+    assert main(["report", str(run_copy)]) == 2
+    one_line(capsys, needle)
+    assert snapshot(tmp_path) == before
+
+
 def test_a_plugin_result_without_replay_says_why_and_imports_nothing(tmp_path, monkeypatch):
     from conftest import make_importable
 

@@ -261,10 +261,41 @@ def write_replay(result, scenario, directory: str | os.PathLike[str], *, frames:
     return write_json_atomic(Path(directory) / REPLAY_FILE, data)
 
 
+_REPLAY_KEYS = ("title", "dim", "time", "bounds", "layers")
+_LAYER_KEYS = ("name", "kind", "color", "width", "static", "trail", "dashed", "points", "data")
+
+
 def _kept_replay(path: Path) -> dict[str, Any]:
+    """A kept ``replay.json``: the scene's keys only, of the types the replay script reads."""
     from cooplift.sim.load import read_result_json
 
-    return read_result_json(path)
+    doc = read_result_json(path)
+
+    def bad(key: str, expected: str, got: Any = ...) -> ResultError:
+        return ResultError(f"{path}:{key}", expected, got)
+
+    for key in doc:
+        if key not in _REPLAY_KEYS:
+            raise bad(key, f"no such key (a replay has {', '.join(_REPLAY_KEYS)})")
+    for key in _REPLAY_KEYS:
+        if key not in doc:
+            raise bad(key, "a key of every replay (it is missing)")
+    if not isinstance(doc["title"], str):
+        raise bad("title", "a string", doc["title"])
+    if doc["dim"] not in (2, 3) or isinstance(doc["dim"], bool):
+        raise bad("dim", "2 or 3", doc["dim"])
+    for key in ("time", "bounds", "layers"):
+        if not isinstance(doc[key], list):
+            raise bad(key, "an array", doc[key])
+    for i, layer in enumerate(doc["layers"]):
+        if not isinstance(layer, dict):
+            raise bad(f"layers[{i}]", "an object", layer)
+        for key in layer:
+            if key not in _LAYER_KEYS:
+                raise bad(
+                    f"layers[{i}].{key}", f"no such key (a layer has {', '.join(_LAYER_KEYS)})"
+                )
+    return doc
 
 
 def _run_replay(directory: Path, metrics: Mapping[str, Any], frames: int):
