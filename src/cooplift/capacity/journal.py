@@ -28,9 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from cooplift._files import read_regular, write_atomic
-from cooplift.capacity.constraints import Margin
 from cooplift.capacity.search import Evaluation
 from cooplift.errors import ConfigError
+from cooplift.requirements import Margin
 
 __all__ = ["FORMAT", "EvaluationJournal", "journal_path", "search_id"]
 

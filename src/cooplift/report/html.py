@@ -305,8 +305,8 @@ def _run_replay(directory: Path, metrics: Mapping[str, Any], frames: int):
     ``scenario.toml``, unless that names a plugin, whose module a report never
     imports (reading a result runs none of its code).
     """
-    from cooplift.plugins import plugin_modules
     from cooplift.report.animate import scene
+    from cooplift.scenarios import plugin_modules
     from cooplift.sim.load import load_result
 
     kept = directory / REPLAY_FILE
