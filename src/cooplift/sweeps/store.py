@@ -4,7 +4,8 @@ Layout (schema version :data:`SCHEMA_VERSION`, also in ``PRAGMA user_version``;
 ``PRAGMA application_id`` is :data:`APPLICATION_ID`)::
 
     meta(key TEXT PRIMARY KEY, value TEXT)     format, schema_version, name, spec,
-                                               plan_hash, n_cases, axes, error_bound, ...
+                                               plan_hash, plan_digest, n_cases, axes,
+                                               error_bound, ...
     plan(idx INTEGER PRIMARY KEY, case_key TEXT UNIQUE, params TEXT)
                                                every planned case, written once
     cases(case_key TEXT PRIMARY KEY, idx, <metric columns>, params, metrics,
@@ -27,6 +28,12 @@ a process killed in any way loses nothing it committed, and an operating-system
 crash or power cut may lose the last commits (never the file's consistency),
 which the next run simply runs again.  The file is the one output that is not
 written via a temporary name: it is append-only by design.
+
+Every open checks the store before it is used (:meth:`SweepStore._validate`): the plan
+against ``plan_hash`` and ``plan_digest`` (the SHA-256 of the sweep's settings and every
+plan row with its parameters, :func:`_plan_digest`), so an edited plan is refused in one
+line.  A sweep checks an existing store through a read-only connection first: a store it
+refuses is left as it was, with the ``-wal``/``-shm`` files it had and none added.
 
 Read it from pandas with ``pandas.read_sql("SELECT * FROM results", sqlite3.connect(path))``.
 """
