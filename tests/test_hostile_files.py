@@ -724,3 +724,25 @@ def test_a_key_given_twice_in_a_scenario_is_named(tmp_path, capsys, text, line):
     assert main(["validate", str(path)]) == 2
     one_line(capsys, str(path), line)
     assert snapshot(tmp_path) == before
+
+
+def test_a_killed_writes_temporary_file_does_not_lock_the_result(run_copy, tmp_path, capsys):
+    left = run_copy / ".cooplift-tmp.report.html.k1ll3d.tmp"  # as write_atomic names them
+    left.write_text("<html>half")
+    mine = run_copy / ".report.html.tmp"  # a file of the user's, beside the result's own
+    mine.write_text("my draft\n")
+    argv = ["run", "single-arm-line", "--set", "sim.t_final=0.02", "-q", "--no-plots", "--out"]
+    assert main([*argv, str(run_copy)]) == 0  # the earlier result is updated ...
+    assert left.read_text() == "<html>half"  # ... and neither file is cooplift's to delete
+    assert mine.read_text() == "my draft\n"
+    fresh = tmp_path / "fresh"  # a folder holding only a leftover is still empty for cooplift
+    fresh.mkdir()
+    (fresh / left.name).write_text("<html>half")
+    assert main([*argv, str(fresh)]) == 0
+    theirs = tmp_path / "theirs"  # but a folder with a user's file is refused, as it was
+    theirs.mkdir()
+    (theirs / mine.name).write_text("my draft\n")
+    before = snapshot(theirs)
+    assert main([*argv, str(theirs)]) == 2
+    one_line(capsys, "--out", ".report.html.tmp")
+    assert snapshot(theirs) == before

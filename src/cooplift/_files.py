@@ -31,6 +31,8 @@ from typing import Any, BinaryIO
 
 __all__ = [
     "MAX_JSON_DEPTH",
+    "TEMP_PREFIX",
+    "is_temporary",
     "loads_json",
     "open_regular",
     "path_problem",
@@ -54,9 +56,19 @@ def umask() -> int:
     return mask
 
 
+#: How the name of every temporary file :func:`write_atomic` makes begins.
+TEMP_PREFIX = ".cooplift-tmp."
+
+
 def _temp_prefix(name: str) -> str:
     # a short prefix: a name near the file system's limit still leaves room for the suffix
-    return f".{name[:32]}."
+    return f"{TEMP_PREFIX}{name[:32]}."
+
+
+def is_temporary(name: str) -> bool:
+    """True for a name :func:`write_atomic` gives its temporary files (one a killed
+    process may have left behind): such a file is never taken for a user's own."""
+    return name.startswith(TEMP_PREFIX) and name.endswith(".tmp")
 
 
 def write_atomic(

@@ -37,7 +37,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from cooplift._files import path_problem, umask, write_atomic
+from cooplift._files import is_temporary, path_problem, umask, write_atomic
 from cooplift.errors import ConfigError
 
 __all__ = [
@@ -120,6 +120,8 @@ def _foreign_entries(directory: Path, ignore: frozenset[str] = frozenset()) -> l
             continue
         if entry.name in ours or entry.name in ignore or _is_staging(entry):
             continue
+        if is_temporary(entry.name) and entry.is_file() and not entry.is_symlink():
+            continue  # a temporary file of a killed write (kept, never replaced)
         out.append(entry.name)
     return out
 
