@@ -254,11 +254,13 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
                 unpacked = sum(i.file_size for i in infos)
                 if unpacked > MAX_SERIES_BYTES:
                     raise fail(f"arrays of at most {MAX_SERIES_BYTES // 2**30} GiB in all")
-                for info in infos:  # each array's header, before anything is allocated
-                    _check_npy_header(zf, info, fail)
-            fh.seek(0)
-            with np.load(fh, allow_pickle=False) as data:
-                return {k: _check_column(k, np.asarray(data[k]), str(path)) for k in data.files}
+                out = {}
+                for info in infos:  # each array: its header checked before it is allocated
+                    name, a = _npy_member(zf, info, fail)
+                    if name in out:
+                        raise fail(f"each array once ({name!r} is given twice)")
+                    out[name] = _check_column(name, a, str(path))
+                return out
         except ResultError:
             raise
         except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
@@ -267,21 +269,30 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
             raise fail(f"a readable .npz file ({why[:200]})") from None
 
 
-def _check_npy_header(zf, info, fail) -> None:
-    """Refuse an array whose header claims more bytes than its member holds, or objects."""
+def _npy_member(zf, info, fail) -> tuple[str, np.ndarray]:
+    """One ``.npy`` member of an archive, read once; its header is checked before any
+    allocation (a header claiming more bytes than the member holds, or Python objects,
+    which only unpickling could read, is refused), and its CRC when it is read."""
     from numpy.lib import format as npy
 
+    name = info.filename.removesuffix(".npy")
     with zf.open(info) as m:
         version = npy.read_magic(m)
         read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
-        shape, _, dtype = read(m, max_header_size=10_000)
-    name = info.filename.removesuffix(".npy")
-    if dtype.hasobject:
-        raise fail(f"arrays of numbers ({name!r} holds Python objects)")
-    need = math.prod(shape) * dtype.itemsize
-    if need > info.file_size:
-        raise fail(f"arrays as large as their headers say ({name!r} claims shape {shape}, "
-                   f"{need:,} bytes, in {info.file_size:,})")  # fmt: skip
+        shape, fortran, dtype = read(m, max_header_size=10_000)
+        if dtype.hasobject:
+            raise fail(f"arrays of numbers ({name!r} holds Python objects)")
+        need = math.prod(shape) * dtype.itemsize
+        if need > info.file_size:
+            raise fail(f"arrays as large as their headers say ({name!r} claims shape {shape}, "
+                       f"{need:,} bytes, in {info.file_size:,})")  # fmt: skip
+        buf = bytearray(need)
+        got = m.readinto(buf)
+        if got != need or m.read(1):  # reading to the end also checks the member's CRC
+            raise fail(f"arrays as large as their headers say ({name!r} holds other than "
+                       f"{need:,} bytes of data)")  # fmt: skip
+    a = np.frombuffer(buf, dtype=dtype)
+    return name, a.reshape(shape[::-1]).T if fortran else a.reshape(shape)
 
 
 def _parquet_columns(path: Path) -> dict[str, np.ndarray]:
