@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))
 
 #: the tools the suite runs with (not features a user asks for)
-TEST_TOOLS = {"pytest", "hypothesis", "ruff", "playwright", "tomli-w"}
+TEST_TOOLS = {"pytest", "hypothesis", "ruff", "playwright", "import-linter", "mypy"}
 
 
 def _name(requirement: str) -> str:
@@ -63,3 +63,8 @@ def test_all_is_the_features_and_test_the_tools():
 def test_make_setup_installs_features_and_test_tools():
     makefile = (ROOT / "Makefile").read_text("utf-8")
     assert "pip install --quiet -e '.[all,test]'" in makefile
+
+
+def test_tomli_w_is_a_core_dependency():
+    """cooplift writes every TOML file with tomli-w (scenario.toml of each result, `new`)."""
+    assert "tomli-w" in {_name(r) for r in PROJECT["project"]["dependencies"]}

@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from cooplift.cli import main
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, ResultError
 from cooplift.report.html import replay_script, write_report
 
 
@@ -64,13 +64,14 @@ def test_report_without_time_series_says_why(tmp_path):
     assert "No replay" in page and "--timeseries none" in page
     with pytest.raises(ConfigError, match="metrics.json"):
         write_report(tmp_path)
-    # a time series that does not match the layout: the report says so and keeps the rest
+    # a damaged result (a layout of another version): one error naming the file, no page
     d2 = tmp_path / "broken"
     assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d2), "-q",
                  "--no-plots"]) == 0  # fmt: skip
     (d2 / "layout.json").write_text('{"layout_version": 99}')
-    page = write_report(d2).read_text()
-    assert "No replay" in page and "layout_version" in page and "max error" in page
+    with pytest.raises(ResultError, match=r"layout\.json:layout_version"):
+        write_report(d2)
+    assert not (d2 / "report.html").exists()
 
 
 def test_reproduce_writes_the_report_with_a_replay(tmp_path):
@@ -155,6 +156,30 @@ def test_replay_in_a_headless_browser(browser, run_dirs, name, tmp_path):
     assert errors == []
     if os.environ.get("COOPLIFT_SCREENSHOT_DIR"):
         page.screenshot(path=str(Path(os.environ["COOPLIFT_SCREENSHOT_DIR"]) / f"{name}.png"))
+    page.close()
+
+
+def test_a_name_that_opens_a_comment_and_a_script_does_not_swallow_the_page(browser, tmp_path):
+    """A scenario named ``</script><!--<script>``: the browser still parses the whole page.
+
+    Before, the name put the replay's JSON script element into HTML's double-escaped
+    state, and everything after it (the metrics, the figures, the replay's code) was
+    swallowed as script text.
+    """
+    d = tmp_path / "r"
+    name = "</script><!--<script>evil"
+    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.2", "--set",
+                 f'name="{name}"', "--out", str(d), "-q", "--no-plots"]) == 0  # fmt: skip
+    assert main(["report", str(d)]) == 0
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto((d / "report.html").as_uri())
+    page.wait_for_function("window.coopliftReplay && window.coopliftReplay.draws > 0")
+    assert errors == []
+    assert page.locator("h2").all_inner_texts() == ["Replay", "Metrics", "Figures"]
+    assert page.locator("h1").inner_text() == f"cooplift report: {name}"
+    assert page.evaluate("document.scripts.length") == 2  # the data and the replay's code
     page.close()
 
 
