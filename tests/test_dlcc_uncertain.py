@@ -375,3 +375,12 @@ def test_dask_threads_give_the_same_result():
     with DaskExecutor(None, workers=1, processes=False) as ex:
         got = uncertain_capacity(sc, executor=ex, **kw)
     assert got.to_dict() == ref.to_dict()
+
+
+def test_cli_dask_local_gives_the_same_bytes(tmp_path):
+    pytest.importorskip("distributed")
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["dlcc", *ARGS, "--no-plots", "--workers", "1", "--out", str(a)]) == 0
+    assert main(["dlcc", *ARGS, "--no-plots", "--dask-local", "--workers", "1",
+                 "--out", str(b)]) == 0  # fmt: skip
+    assert _bytes(a) == _bytes(b)
