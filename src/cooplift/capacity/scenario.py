@@ -17,8 +17,9 @@ import typing
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from cooplift.budgets import workers_from
 from cooplift.capacity.constraints import Constraint, Margin, judge
-from cooplift.capacity.search import CapacityResult, Evaluation, search_capacity
+from cooplift.capacity.search import CapacityResult, Evaluation, check_search, search_capacity
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.sim.result import ExitStatus
 
@@ -27,11 +28,13 @@ if typing.TYPE_CHECKING:
 
 __all__ = [
     "ScenarioFeasibility",
+    "check_requirement_options",
     "compare_capacity",
     "controller_names",
     "current_policy",
     "envelope_kind",
     "policy_types",
+    "resolve_search",
     "scenario_capacity",
     "select",
 ]
@@ -158,6 +161,73 @@ def controller_names(scenario: ScenarioBase) -> tuple[str, ...]:
 
 
 # --------------------------------------------------------------- feasibility
+def _check_scenario(name: str, scenario: Any) -> None:
+    from cooplift.scenarios.base import ScenarioBase
+
+    if not isinstance(scenario, ScenarioBase):
+        raise TypeError(
+            f"{name}: expected a scenario object (cooplift.scenarios.load_scenario), "
+            f"got {type(scenario).__name__}"
+        )
+
+
+def check_requirement_options(error_bound: Any = None, error_after: Any = None) -> None:
+    """Refuse an ``--error-bound`` that is not a positive length or an ``--error-after`` < 0."""
+    for name, v, ok, what in (
+        ("--error-bound", error_bound, lambda x: x > 0, "a positive number of metres"),
+        ("--error-after", error_after, lambda x: x >= 0, "a time >= 0 s"),
+    ):
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise TypeError(f"{name}: expected a number, got {type(v).__name__}")
+        if not (math.isfinite(v) and ok(v)):
+            raise ConfigError(name, what, v)
+
+
+def resolve_search(
+    scenario: ScenarioBase,
+    *,
+    start: float | None = None,
+    step: float | None = None,
+    tol: float = 0.01,
+    max_mass: float | None = None,
+    names: dict[str, str] | None = None,
+) -> tuple[float, float]:
+    """``(start, step)`` of a search on ``scenario``, every setting checked (nothing is run).
+
+    ``start`` defaults to the scenario's payload and ``step`` to it too (1 kg
+    when that is zero); :func:`~cooplift.capacity.search.check_search` checks
+    them, ``tol`` and ``max_mass`` and the size of the coarse grid.  The first
+    payload must be one the scenario accepts.
+    """
+    given = tuple(k for k, v in (("start", start), ("step", step), ("max_mass", max_mass))
+                  if v is not None)  # fmt: skip
+    payload = float(scenario.payload_kg)
+    if start is None:
+        start = payload
+    if step is None:
+        step = payload if payload > 0 else 1.0
+    start, step, _, _ = check_search(start, step, tol, max_mass, names=names, given=given)
+    if "start" in given:
+        try:
+            scenario.with_payload(start)
+        except (ConfigError, ValueError) as err:  # pydantic's ValidationError included
+            label = (names or {}).get("start", "start")
+            raise ConfigError(label, f"a payload this scenario accepts ({_first_line(err)})",
+                              start) from None  # fmt: skip
+    return start, step
+
+
+def _first_line(err: BaseException) -> str:
+    from pydantic import ValidationError
+
+    if isinstance(err, ValidationError) and err.errors():
+        e = err.errors()[0]
+        return f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
+    return str(err).splitlines()[0] if str(err) else type(err).__name__
+
+
 class ScenarioFeasibility:
     """Feasibility of a scenario at a payload mass: run it and check C1-C3.
 
@@ -185,11 +255,9 @@ class ScenarioFeasibility:
         *,
         error_after: float | None = None,
     ) -> None:
+        _check_scenario("scenario", scenario)
         self.kind = scenario.kind
-        if error_bound is not None and not (math.isfinite(error_bound) and error_bound > 0):
-            raise ConfigError("--error-bound", "a positive number of metres", error_bound)
-        if error_after is not None and not (math.isfinite(error_after) and error_after >= 0):
-            raise ConfigError("--error-after", "a time >= 0 s", error_after)
+        check_requirement_options(error_bound, error_after)
         over: dict[str, float] = {}
         if error_bound is not None:
             over["error_bound"] = float(error_bound)
@@ -313,18 +381,14 @@ def scenario_capacity(
         Evaluations of this very search made earlier (a resumed search, see
         :mod:`cooplift.capacity.journal`): not run again.
     """
+    _check_scenario("scenario", scenario)
     sc = select(scenario, controller, policy)
-    if start is None:
-        start = sc.payload_kg
-    if step is None:
-        step = sc.payload_kg if sc.payload_kg > 0 else 1.0
-    if workers is not None and not (isinstance(workers, int) and workers >= 1):
-        raise ConfigError("--workers", "an integer >= 1", workers)
+    start, step = resolve_search(sc, start=start, step=step, tol=tol, max_mass=max_mass)
+    if workers is not None:
+        workers = workers_from("workers", workers)
     feas = ScenarioFeasibility(sc, error_bound, error_after=error_after)
     known = list(known)
     if workers is None:  # probe: is a run long enough for a pool to pay off?
-        if not (math.isfinite(start) and start >= 0):
-            raise ConfigError("start", "a finite number >= 0 (kg)", start)
         probe = next((e for e in known if round(e.mass_kg, 9) == round(start, 9)), None)
         if probe is None:
             probe = feas(start)
@@ -365,6 +429,12 @@ def _pool_size(pool: Any) -> int:
     return int(getattr(pool, "_max_workers", 1) or 1)
 
 
+#: Keyword arguments :func:`compare_capacity` passes on to :func:`scenario_capacity`.
+_SEARCH_KEYS = frozenset(
+    {"error_bound", "error_after", "start", "step", "tol", "max_mass", "guided"}
+)
+
+
 def compare_capacity(
     scenario: ScenarioBase,
     *,
@@ -387,7 +457,19 @@ def compare_capacity(
     resumed comparison).  Remaining keyword arguments go to
     :func:`scenario_capacity`.
     """
+    _check_scenario("scenario", scenario)
+    if workers is not None:
+        workers = workers_from("workers", workers)
+    unknown = set(search) - _SEARCH_KEYS
+    if unknown:
+        raise TypeError(f"compare_capacity: unexpected keyword argument {sorted(unknown)[0]!r}")
+    resolve_search(scenario, **{k: search[k] for k in ("start", "step", "tol", "max_mass")
+                                if k in search})  # fmt: skip
+    check_requirement_options(search.get("error_bound"), search.get("error_after"))
     ctrls = list(controllers) if controllers else list(controller_names(scenario))
+    for c in ctrls:
+        if c not in controller_names(scenario):
+            raise ConfigError("controllers", " or ".join(controller_names(scenario)), c)
     out: dict[str, dict[str, CapacityResult]] = {}
     if workers is None:  # one probe run of the scenario decides for every search
         t0 = time.perf_counter()

@@ -29,10 +29,18 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from cooplift.budgets import DLCC_MAX_GRID, DLCC_MAX_MASS_KG, DLCC_MIN_TOL_KG, check_count, count
 from cooplift.capacity.constraints import Margin
 from cooplift.errors import ConfigError
 
-__all__ = ["CapacityResult", "Evaluation", "feasible_intervals", "search_capacity"]
+__all__ = [
+    "CapacityResult",
+    "Evaluation",
+    "check_search",
+    "feasible_intervals",
+    "grid_size",
+    "search_capacity",
+]
 
 
 @dataclass(frozen=True)
@@ -217,11 +225,75 @@ def _as_evaluation(mass: float, verdict: Evaluation | bool) -> Evaluation:
     raise TypeError(f"feasibility callable returned {type(verdict).__name__}, not Evaluation/bool")
 
 
-def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+def _check_mass(name: str, value: object, *, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"{name}: expected a number of kg, got {type(value).__name__}")
+    v = float(value)
+    ok = math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
     if not ok:
         what = "a finite number >= 0 (kg)" if allow_zero else "a positive number (kg)"
         raise ConfigError(name, what, value)
+    if v > DLCC_MAX_MASS_KG:
+        raise ConfigError(name, f"at most {count(DLCC_MAX_MASS_KG)} kg", value)
+    return v
+
+
+#: The names of :func:`search_capacity`'s arguments, as :func:`check_search` reports them.
+ARGUMENTS = {"start": "start", "step": "step", "tol": "tol", "max_mass": "max_mass"}
+
+
+def grid_size(start: float, step: float, max_mass: float | None) -> float:
+    """Masses on the coarse grid of a search (an upper bound; no grid is built).
+
+    The grid is ``{0} ∪ {start ± j step}`` on ``[0, upper]``, where ``upper``
+    is ``max_mass`` or at most ``start + 64 step`` (see :func:`search_capacity`).
+    """
+    upper = start + 64 * step if max_mass is None else max_mass
+    return math.floor(start / step + 1e-9) + math.floor(max(upper - start, 0.0) / step + 1e-9) + 2
+
+
+def check_search(
+    start: float,
+    step: float,
+    tol: float,
+    max_mass: float | None = None,
+    *,
+    names: dict[str, str] | None = None,
+    given: tuple[str, ...] = ("start", "step", "max_mass"),
+) -> tuple[float, float, float, float | None]:
+    """Check a search's settings before anything is evaluated; return them as floats.
+
+    Every mass is finite, at least 0 and at most
+    :data:`~cooplift.budgets.DLCC_MAX_MASS_KG`; ``step`` and ``tol`` are
+    positive, ``tol >= DLCC_MIN_TOL_KG``; the coarse grid has at most
+    :data:`~cooplift.budgets.DLCC_MAX_GRID` masses (:class:`BudgetError`
+    naming the settings that make it, among ``given``).  ``names`` maps each
+    argument to the name an error shows (default: the argument's own, the
+    CLI gives its options).
+    """
+    nm = {**ARGUMENTS, **(names or {})}
+    start = _check_mass(nm["start"], start, allow_zero=True)
+    step = _check_mass(nm["step"], step)
+    tol = _check_mass(nm["tol"], tol)
+    if tol < DLCC_MIN_TOL_KG:
+        raise ConfigError(nm["tol"], f"a tolerance >= {DLCC_MIN_TOL_KG:g} kg", tol)
+    if max_mass is not None:
+        max_mass = _check_mass(nm["max_mass"], max_mass)
+        if max_mass < start:
+            raise ConfigError(
+                nm["max_mass"], f"a mass >= the first payload ({start:g} kg)", max_mass
+            )
+    n = grid_size(start, step, max_mass)
+    if n > DLCC_MAX_GRID:
+        upper = start + 64 * step if max_mass is None else max_mass
+        parts = ("step", "start") if max_mass is None else ("step", "max_mass")
+        blamed = [nm[k] for k in parts if k in given] or [nm["step"]]
+        check_count(
+            ", ".join(blamed), n, DLCC_MAX_GRID,
+            f"evaluate {{}} masses on the coarse grid (0 to {upper:g} kg in steps of {step:g} "
+            "kg)",
+        )  # fmt: skip
+    return start, step, tol, max_mass
 
 
 def search_capacity(
@@ -291,17 +363,20 @@ def search_capacity(
     -------
     CapacityResult
     """
-    _check_positive("start", start, allow_zero=True)
-    _check_positive("step", step)
-    _check_positive("tol", tol)
-    if tol < 1e-6:
-        raise ConfigError("tol", "a tolerance >= 1e-6 kg", tol)
-    if max_mass is not None:
-        _check_positive("max_mass", max_mass)
-        if max_mass < start:
-            raise ConfigError("max_mass", f"a mass >= the first payload ({start:g} kg)", max_mass)
-    if not (isinstance(batch, int) and batch >= 1):
+    if not callable(feasible):
+        raise TypeError(f"feasible: expected a callable, got {type(feasible).__name__}")
+    start, step, tol, max_mass = check_search(start, step, tol, max_mass)
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
         raise ConfigError("batch", "an integer >= 1", batch)
+    if map_fn is not None and not callable(map_fn):
+        raise TypeError(f"map_fn: expected a callable or None, got {type(map_fn).__name__}")
+    if on_evaluation is not None and not callable(on_evaluation):
+        raise TypeError(
+            f"on_evaluation: expected a callable or None, got {type(on_evaluation).__name__}"
+        )
+    known = list(known)
+    if not all(isinstance(e, Evaluation) for e in known):
+        raise TypeError("known: expected Evaluation objects")
 
     t0 = time.perf_counter()
     seen: dict[float, Evaluation] = {round(e.mass_kg, 9): e for e in known}

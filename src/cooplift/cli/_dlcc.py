@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -27,6 +29,20 @@ def _fmt_margin(v: float) -> str:
     from cooplift.capacity.plots import FLOOR
 
     return f"< {FLOOR:+.0f}" if v < FLOOR else f"{v:+.3f}"
+
+
+#: The names of the search's arguments as this command's options.
+_OPTION = {"start": "--start", "step": "--step", "tol": "--tol", "max_mass": "--max-mass"}
+
+
+def _missing_parents(path: Path) -> list[Path]:
+    """The folders above ``path`` that do not exist yet, deepest first."""
+    out = []
+    d = Path(os.path.abspath(path)).parent
+    while not d.exists():
+        out.append(d)
+        d = d.parent
+    return out
 
 
 def _slug(s: str) -> str:
@@ -109,24 +125,32 @@ def dlcc(
     """
     from rich.console import Console
 
+    from cooplift.budgets import workers_from
     from cooplift.capacity import compare_capacity, scenario_capacity
     from cooplift.capacity.journal import EvaluationJournal, journal_path, search_id
-    from cooplift.capacity.scenario import current_policy, select
+    from cooplift.capacity.scenario import (
+        check_requirement_options,
+        current_policy,
+        resolve_search,
+        select,
+    )
     from cooplift.cli import literal as escape
     from cooplift.cli._commands import check_output_directory, load_with_sets, safe_name
     from cooplift.sim.outdir import atomic_directory
     from cooplift.sim.result import write_json_atomic
 
+    # every option is checked before anything is run or written (no journal, no folder)
     if compare and (controller or policy):
         raise ConfigError("--compare", "no --controller/--policy with --compare", True)
+    n = None if workers is None else workers_from("--workers", workers)
+    check_requirement_options(error_bound, error_after)
     sc = load_with_sets(scenario, sets or [])
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", "an integer >= 1", workers)
-    n = workers
+    resolve_search(sc, start=start, step=step, tol=tol, max_mass=max_mass, names=_OPTION)
     target = (
         out if out is not None else Path("out") / "dlcc" / safe_name(sc.name or Path(scenario).stem)
     )
     check_output_directory(target)
+    chosen = None if compare else select(sc, controller, policy)
     err = Console(stderr=True)
     console = Console(width=max(140, Console().width))
 
@@ -146,7 +170,9 @@ def dlcc(
         tol=tol,
         max_mass=max_mass,
     )
-    journal = EvaluationJournal(journal_path(target), resume=resume)
+    jpath = journal_path(target)
+    created = _missing_parents(jpath)
+    journal = EvaluationJournal(jpath, resume=resume)
     current = {"search": ""}
 
     def ident(c: str, p: str, s: Any) -> str:
@@ -155,6 +181,16 @@ def dlcc(
     def record(ev) -> None:
         journal.record(current["search"], ev)
         show(ev)
+
+    def discard_if_empty() -> None:
+        """A search refused before its first evaluation leaves nothing behind."""
+        if journal.n_known == 0:
+            journal.remove()
+            for d in created:
+                with contextlib.suppress(OSError):
+                    d.rmdir()
+        else:
+            journal.close()
 
     if resume and not quiet:
         err.print(escape(f"resuming: {journal.n_known} evaluation(s) in {journal.path}"))
@@ -174,7 +210,7 @@ def dlcc(
                 **search,
             )  # fmt: skip
         else:
-            chosen = select(sc, controller, policy)
+            assert chosen is not None
             c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
             p = current_policy(chosen)
             current["search"] = ident(c, p, chosen)
@@ -192,14 +228,8 @@ def dlcc(
             )
         )
         return EXIT_INTERRUPTED
-    except ConfigError as err:  # name the option the user typed, not the search's argument
-        journal.close()
-        flag = {"start": "--start", "step": "--step", "tol": "--tol", "max_mass": "--max-mass"}
-        if err.field in flag:
-            raise ConfigError(flag[err.field], err.expected, err.got) from None
-        raise
     except BaseException:
-        journal.close()
+        discard_if_empty()
         raise
 
     from rich.table import Table

@@ -1,0 +1,205 @@
+"""The most work one input may ask for: every limit, in one place.
+
+An input that sizes work (a number of evaluations, grid points, cases,
+samples, workers, frames or pixels) is checked against its limit here before
+anything is allocated or run.  A refusal is one :class:`BudgetError` line that
+names the input and what it would need, e.g.::
+
+    dlcc --step: would evaluate 3e9 masses on the coarse grid; at most 100,000
+
+The table :data:`LIMITS` lists every limit; ``docs/limits.md`` shows it (a test
+checks that the page and this table agree).  Scenario keys keep their ranges in
+the scenario schema (``sim.log_every <= 1,000,000``); those that size a run are
+listed here too and the schema takes its bounds from these constants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cooplift.errors import ConfigError
+
+__all__ = [
+    "DLCC_MAX_GRID",
+    "DLCC_MAX_MASS_KG",
+    "DLCC_MIN_TOL_KG",
+    "LIMITS",
+    "MAX_ANIMATION_DPI",
+    "MAX_ANIMATION_FPS",
+    "MAX_ANIMATION_FRAMES",
+    "MAX_ANIMATION_PIXELS",
+    "MAX_AXIS_COUNT",
+    "MAX_AXIS_SEEDS",
+    "MAX_CASES",
+    "MAX_CONTROL_STEPS",
+    "MAX_INTEGRATION_STEPS",
+    "MAX_LOG_EVERY",
+    "MAX_REPLAY_FRAMES",
+    "MIN_MAX_WORKERS",
+    "BudgetError",
+    "Limit",
+    "check_count",
+    "check_int",
+    "count",
+    "markdown_table",
+    "max_workers",
+    "workers_from",
+]
+
+# ------------------------------------------------------------------ the limits
+#: Masses on the coarse grid of one DLCC search (``{0} ∪ {start ± j step}`` up to
+#: the scan's end).  Each mass is one closed-loop run; the refinement then adds at
+#: most ``log2(step / tol)`` runs per change of feasibility.
+DLCC_MAX_GRID = 100_000
+#: Heaviest payload a DLCC search may try [kg] (``--start``, ``--max-mass``); the
+#: built-in kinds accept at most 1e4 kg (one arm) and 1e3 kg (two arms, teams).
+DLCC_MAX_MASS_KG = 1e6
+#: Finest DLCC tolerance [kg]: masses are compared at 1e-9 kg.
+DLCC_MIN_TOL_KG = 1e-6
+#: Cases of one sweep (its plan and its store hold every case key).
+MAX_CASES = 100_000
+#: Grid points of one ``[[axes]]`` range (``count``).
+MAX_AXIS_COUNT = MAX_CASES
+#: ``seeds = N`` of one axis (the integers 0 .. N-1).
+MAX_AXIS_SEEDS = 1_000_000
+#: ``sim.log_every``: keep every N-th control sample.
+MAX_LOG_EVERY = 1_000_000
+#: Control periods of one run: ``sim.t_final / sim.dt_control``.
+MAX_CONTROL_STEPS = 100_000_000
+#: Integration steps of one run: control periods x ``dt_control / dt_sim``.
+MAX_INTEGRATION_STEPS = 1_000_000_000
+#: Local worker processes (``--workers``): the larger of this and twice the cores.
+MIN_MAX_WORKERS = 64
+#: Frames of an animation (:func:`cooplift.report.animate.animate`).
+MAX_ANIMATION_FRAMES = 1_000
+#: Frames per second of an animation.
+MAX_ANIMATION_FPS = 60
+#: Resolution of an animation [dots per inch of its 6 x 5 inch figure].
+MAX_ANIMATION_DPI = 300
+#: Pixels of all frames of an animation together (the GIF writer holds every frame).
+MAX_ANIMATION_PIXELS = 100_000_000
+#: Frames of the replay embedded in ``report.html``.
+MAX_REPLAY_FRAMES = 2_000
+
+
+def max_workers() -> int:
+    """Most local worker processes: :data:`MIN_MAX_WORKERS` or twice the cores, the larger."""
+    from cooplift.parallel import default_workers
+
+    return max(MIN_MAX_WORKERS, 2 * default_workers())
+
+
+@dataclass(frozen=True)
+class Limit:
+    """One row of the limits table.
+
+    Attributes
+    ----------
+    inputs
+        The options and keys it bounds, as a user types them.
+    limit
+        The limit, in words (the constant rendered).
+    why
+        What the input sizes.
+    """
+
+    inputs: str
+    limit: str
+    why: str
+
+
+def count(n: float) -> str:
+    """``n`` as a count a reader takes in at a glance: ``100,000``, ``3e9``, ``5.3e9``."""
+    if not math.isfinite(n):
+        return "infinitely many"
+    if abs(n) < 1e7:
+        return f"{int(n):,}" if float(n).is_integer() else f"{n:g}"
+    mant, _, exp = f"{n:.2g}".partition("e")
+    return f"{mant}e{int(exp)}"
+
+
+#: Every limit, as docs/limits.md lists it.
+LIMITS: tuple[Limit, ...] = (
+    Limit("`dlcc --start`, `--step`, `--max-mass`", f"{count(DLCC_MAX_GRID)} masses",
+          "masses on the coarse grid (each is one closed-loop run)"),
+    Limit("`dlcc --start`, `--max-mass`", f"{DLCC_MAX_MASS_KG:g} kg",
+          "heaviest payload tried"),
+    Limit("`dlcc --step`", "> 0 kg", "grid spacing (the grid count above bounds it)"),
+    Limit("`dlcc --tol`", f">= {DLCC_MIN_TOL_KG:g} kg",
+          "refinement: at most log2(step / tol) runs per change of feasibility"),
+    Limit("`dlcc --workers`, `sweep --workers`",
+          f"{MIN_MAX_WORKERS} or twice the cores, the larger", "local worker processes"),
+    Limit("sweep: cases (grid product or `samples`)", f"{count(MAX_CASES)} cases",
+          "cases planned and stored"),
+    Limit("sweep: `axes[].count`", f"{count(MAX_AXIS_COUNT)} points", "grid points of a range"),
+    Limit("sweep: `axes[].values`", f"{count(MAX_CASES)} values", "entries of a list"),
+    Limit("sweep: `axes[].seeds`", f"{count(MAX_AXIS_SEEDS)} seeds", "seeds of an axis"),
+    Limit("`sim.t_final / sim.dt_control`", f"{count(MAX_CONTROL_STEPS)} periods",
+          "control periods of one run"),
+    Limit("periods x `dt_control / dt_sim`", f"{count(MAX_INTEGRATION_STEPS)} steps",
+          "integration steps of one run"),
+    Limit("`sim.log_every`, `run --log-every`", f"{count(MAX_LOG_EVERY)}",
+          "every N-th control sample kept"),
+    Limit("`animate(frames=)`", f"{count(MAX_ANIMATION_FRAMES)} frames", "animation length"),
+    Limit("`animate(fps=)`", f"{MAX_ANIMATION_FPS} per second", "frame rate"),
+    Limit("`animate(dpi=)`", f"{MAX_ANIMATION_DPI} dpi", "frame size (6 x 5 inches)"),
+    Limit("`animate(frames=, dpi=)`", f"{count(MAX_ANIMATION_PIXELS)} pixels",
+          "all frames together (the GIF writer holds them)"),
+    Limit("`write_report(frames=)`", f"{count(MAX_REPLAY_FRAMES)} frames",
+          "frames of the replay in report.html"),
+)  # fmt: skip
+
+
+def markdown_table() -> str:
+    """:data:`LIMITS` as a Markdown table (the one in docs/limits.md)."""
+    rows = ["| input | at most | what it sizes |", "|---|---|---|"]
+    rows += [f"| {r.inputs} | {r.limit} | {r.why} |" for r in LIMITS]
+    return "\n".join(rows) + "\n"
+
+
+# ------------------------------------------------------------------ the checks
+class BudgetError(ConfigError):
+    """An input asks for more work than its limit allows.
+
+    The message reads ``"<input>: would <need>; at most <limit>"``.
+    """
+
+    def __init__(self, field: str, need: str, limit: str, got: object = ...) -> None:
+        super().__init__(field, f"at most {limit}", got)
+        self.need = need
+        self.args = (f"{field}: would {need}; at most {limit}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def check_count(field: str, n: float, limit: float, what: str) -> None:
+    """Refuse ``n`` units of work (``what``, e.g. ``"evaluate {} masses"``) above ``limit``."""
+    if not (math.isfinite(n) and n <= limit):
+        raise BudgetError(field, what.format(count(n)), count(limit))
+
+
+def check_int(
+    field: str, value: object, *, low: int = 1, high: int | None = None, what: str = "use {}"
+) -> int:
+    """``value`` as an int in ``[low, high]``; else a :class:`ConfigError` naming ``field``.
+
+    Above ``high`` the error is a :class:`BudgetError` that says what ``value`` would
+    do (``what``, e.g. ``"start {} worker processes"``).
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(field, "an integer", value)
+    if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+        raise ConfigError(field, "an integer", value)
+    v = int(value)
+    if v < low:
+        raise ConfigError(field, f"an integer >= {low}", value)
+    if high is not None and v > high:
+        raise BudgetError(field, what.format(count(v)), count(high), value)
+    return v
+
+
+def workers_from(field: str, value: object) -> int:
+    """A ``--workers`` value: an integer in ``[1, max_workers()]``."""
+    return check_int(field, value, low=1, high=max_workers(), what="start {} worker processes")
