@@ -52,14 +52,21 @@ def test_too_many_random_samples_are_refused(tmp_path, capsys):
     _one_line_error(capsys, "samples")
 
 
-def test_validate_estimates_and_refuses_what_cannot_fit(capsys):
+def test_validate_estimates_and_refuses_what_cannot_fit(capsys, monkeypatch):
     assert main(["validate", "single-arm-line"]) == 0
     out = capsys.readouterr().out
     assert "5,001 control samples" in out and "MiB" in out and "s to run" in out
+    # 3.6e7 samples fit the run budget (cooplift.budgets) but not 1 GiB of memory
+    monkeypatch.setattr("cooplift.scenarios.base.available_memory", lambda: 2**30)
+    huge = ["--set", "sim.dt_control=1e-4", "--set", "sim.t_final=3600"]
+    for cmd in ("validate", "run"):
+        assert main([cmd, "single-arm-line", *huge]) == 2
+        _one_line_error(capsys, "sim.t_final", "36,000,001 control samples", "GiB")
+    # 3.6e9 control periods exceed the run budget whatever the memory
     huge = ["--set", "sim.dt_control=1e-6", "--set", "sim.t_final=3600"]
     for cmd in ("validate", "run"):
         assert main([cmd, "single-arm-line", *huge]) == 2
-        _one_line_error(capsys, "sim.t_final", "3,600,000,001 control samples", "GiB")
+        _one_line_error(capsys, "sim.dt_control", "3.6e9 control periods", "at most 1e8")
 
 
 @pytest.mark.parametrize(

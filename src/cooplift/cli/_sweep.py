@@ -151,10 +151,14 @@ def sweep_run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> int:
     """Run (or resume) a sweep: one row per case in --db, then a summary and plots."""
+    from cooplift.budgets import workers_from
+
     if db is None:
         raise ConfigError(
             "--db", "a results file, e.g. --db out/sweep.sqlite (resumed if it exists)"
         )
+    if workers is not None:
+        workers = workers_from("--workers", workers)
     from rich.console import Console
     from rich.progress import (
         BarColumn,

@@ -26,8 +26,9 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
+from cooplift.budgets import MAX_CONTROL_STEPS, MAX_INTEGRATION_STEPS, MAX_LOG_EVERY, check_count
 from cooplift.capacity.constraints import Requirements, default_error_bound
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
@@ -65,7 +66,7 @@ BUILTIN_DIR = Path(__file__).parent / "builtin"
 SIM_BOUNDS: dict[str, dict[str, float]] = {
     "t_final": {"gt": 0, "le": 3600}, "dt_control": {"gt": 0, "le": 1.0},
     "dt_sim": {"gt": 0, "le": 1.0}, "state_bound": {"gt": 0, "le": 1e9},
-    "log_every": {"ge": 1, "le": 1_000_000},
+    "log_every": {"ge": 1, "le": MAX_LOG_EVERY},
 }  # fmt: skip
 
 
@@ -82,6 +83,23 @@ class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
         "if a component offers none) or 'auto' (compiled when every component offers "
         "kernels, else python; metadata.engine and engine_reason record which and why).",
     )
+
+    @model_validator(mode="after")
+    def _run_size(self):
+        """A run of at most MAX_CONTROL_STEPS periods and MAX_INTEGRATION_STEPS steps."""
+        t, dt, h = self.t_final, self.dt_control, self.dt_sim
+        periods = t / dt
+        check_count(
+            "sim.dt_control", periods, MAX_CONTROL_STEPS,
+            f"run {{}} control periods (sim.t_final = {t:g} s at {dt:g} s)",
+        )  # fmt: skip
+        if h is not None:
+            check_count(
+                "sim.dt_sim", periods * max(dt / h, 1.0), MAX_INTEGRATION_STEPS,
+                f"take {{}} integration steps ({periods:,.0f} control periods of "
+                f"{max(dt / h, 1.0):,.0f} steps of {h:g} s)",
+            )  # fmt: skip
+        return self
 
     def settings(self) -> SimSettings:
         # every engine logs every sample; the result thins what it saves (SimulationResult)
@@ -452,6 +470,9 @@ def _explain(err: Mapping[str, Any]) -> str:
 def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ()) -> ConfigError:
     """The first pydantic error as a :class:`ConfigError` naming the field path."""
     first = err.errors()[0]
+    cause = (first.get("ctx") or {}).get("error")
+    if isinstance(cause, ConfigError) and not prefix:  # a validator's own error, whole
+        return cause
     loc = [*prefix, *[p for p in first["loc"] if not _is_union_tag(p)]]
     got = first.get("input", ...)
     if first.get("type") in ("missing",):

@@ -46,6 +46,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
+from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
 from cooplift.capacity.constraints import default_error_bound
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
@@ -74,10 +75,9 @@ __all__ = [
     "plan_sweep",
 ]
 
-#: Most cases one sweep may plan.  Planning keeps every resolved case (about 3.5 kB
-#: each) and the store holds the whole plan, so a larger study is split into several
-#: sweeps (several files; ``cooplift sweep report`` reads each).
-MAX_CASES = 100_000
+# MAX_CASES: most cases one sweep may plan (cooplift.budgets, the one table of limits).
+# Planning keeps every case key and the store holds the whole plan, so a larger study
+# is split into several sweeps (several files; ``cooplift sweep report`` reads each).
 
 
 class Axis(Strict):
@@ -87,11 +87,17 @@ class Axis(Strict):
         pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
         description="Dotted path into the scenario, e.g. payload.mass, uncertainty.seed.",
     )
-    values: list[Any] | None = Field(None, min_length=1, description="Explicit values.")
+    values: list[Any] | None = Field(
+        None, min_length=1, max_length=MAX_CASES, description="Explicit values."
+    )
     low: float | None = Field(None, description="Lower end of a numeric range.")
     high: float | None = Field(None, description="Upper end of a numeric range.")
-    count: int | None = Field(None, ge=1, le=100_000, description="Grid points in [low, high].")
-    seeds: int | None = Field(None, ge=1, le=1_000_000, description="The integers 0 .. seeds-1.")
+    count: int | None = Field(
+        None, ge=1, le=MAX_AXIS_COUNT, description="Grid points in [low, high]."
+    )
+    seeds: int | None = Field(
+        None, ge=1, le=MAX_AXIS_SEEDS, description="The integers 0 .. seeds-1."
+    )
 
     @model_validator(mode="after")
     def _one_kind(self):
