@@ -27,15 +27,14 @@ __all__ = [
     "LIMITS",
     "MAX_ANIMATION_DPI",
     "MAX_ANIMATION_FPS",
-    "MAX_ANIMATION_FRAMES",
     "MAX_ANIMATION_PIXELS",
     "MAX_AXIS_COUNT",
     "MAX_AXIS_SEEDS",
     "MAX_CASES",
     "MAX_CONTROL_STEPS",
+    "MAX_FRAMES",
     "MAX_INTEGRATION_STEPS",
     "MAX_LOG_EVERY",
-    "MAX_REPLAY_FRAMES",
     "MIN_MAX_WORKERS",
     "BudgetError",
     "Limit",
@@ -71,16 +70,14 @@ MAX_CONTROL_STEPS = 100_000_000
 MAX_INTEGRATION_STEPS = 1_000_000_000
 #: Local worker processes (``--workers``): the larger of this and twice the cores.
 MIN_MAX_WORKERS = 64
-#: Frames of an animation (:func:`cooplift.report.animate.animate`).
-MAX_ANIMATION_FRAMES = 1_000
+#: Frames of an animation or of the replay in ``report.html`` (``frames=``).
+MAX_FRAMES = 2_000
 #: Frames per second of an animation.
 MAX_ANIMATION_FPS = 60
 #: Resolution of an animation [dots per inch of its 6 x 5 inch figure].
 MAX_ANIMATION_DPI = 300
 #: Pixels of all frames of an animation together (the GIF writer holds every frame).
 MAX_ANIMATION_PIXELS = 100_000_000
-#: Frames of the replay embedded in ``report.html``.
-MAX_REPLAY_FRAMES = 2_000
 
 
 def max_workers() -> int:
@@ -141,13 +138,12 @@ LIMITS: tuple[Limit, ...] = (
           "integration steps of one run"),
     Limit("`sim.log_every`, `run --log-every`", f"{count(MAX_LOG_EVERY)}",
           "every N-th control sample kept"),
-    Limit("`animate(frames=)`", f"{count(MAX_ANIMATION_FRAMES)} frames", "animation length"),
+    Limit("`animate(frames=)`, `scene(frames=)`, `write_report(frames=)`",
+          f"{count(MAX_FRAMES)} frames", "animation and replay length"),
     Limit("`animate(fps=)`", f"{MAX_ANIMATION_FPS} per second", "frame rate"),
     Limit("`animate(dpi=)`", f"{MAX_ANIMATION_DPI} dpi", "frame size (6 x 5 inches)"),
     Limit("`animate(frames=, dpi=)`", f"{count(MAX_ANIMATION_PIXELS)} pixels",
           "all frames together (the GIF writer holds them)"),
-    Limit("`write_report(frames=)`", f"{count(MAX_REPLAY_FRAMES)} frames",
-          "frames of the replay in report.html"),
 )  # fmt: skip
 
 

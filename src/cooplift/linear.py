@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from cooplift import _arguments as check
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, Plant
 
@@ -96,6 +97,18 @@ def _central(fun, z: FloatArray, step: float | None) -> FloatArray:
     return J
 
 
+def _check_point(
+    plant: Any, t: Any, step: Any, *, outputs: Any = "state", name: Any = None
+) -> None:
+    """The arguments of :func:`jacobians` and :func:`linearize` that are not arrays."""
+    check.plant("plant", plant)
+    check.number("t", t, what="a finite time [s]")
+    if step is not None:
+        check.number("step", step, low=0.0, strict=True, what="a positive relative step")
+    check.text("outputs", outputs)
+    check.text("name", name, optional=True)
+
+
 def jacobians(
     plant: Plant,
     x: Any,
@@ -110,6 +123,7 @@ def jacobians(
     Uses ``plant.jacobians(t, x, u, d)`` when the plant defines it, else
     central differences (``step`` overrides the relative step ``eps^(1/3)``).
     """
+    _check_point(plant, t, step)
     n, m = int(plant.n_states), int(plant.n_inputs)
     x = _vector("x", x, n)
     u = _vector("u", u, m)
@@ -185,6 +199,7 @@ def linearize(
     quaternion is a 4-vector: ``A`` then includes the direction off the unit
     sphere, along which ``f`` keeps the norm (a zero eigenvalue).
     """
+    _check_point(plant, t, step, outputs=outputs, name=name)
     control = _control()
     x = _vector("x", x, int(plant.n_states))
     A, B = jacobians(plant, x, u, d, t=t, step=step)
@@ -208,6 +223,9 @@ def sdc_statespace(plant: Plant, x: Any, *, outputs: str = "state", name: str | 
     this); elsewhere it is the frozen-coefficient model the SDRE solves, not a
     Jacobian.
     """
+    check.plant("plant", plant)
+    check.text("outputs", outputs)
+    check.text("name", name, optional=True)
     control = _control()
     fn = getattr(plant, "sdc", None)
     if not callable(fn):
@@ -275,6 +293,11 @@ def closed_loop_statespace(
     The controller is evaluated on deep copies (its integrators, warm starts
     and held gains are not advanced).
     """
+    check.scenario("scenario", scenario)
+    t = check.number("t", t, low=0.0, what="a finite time >= 0 s on the reference")
+    check.text("outputs", outputs)
+    if step is not None:
+        check.number("step", step, low=0.0, strict=True, what="a positive relative step")
     control = _control()
     prep = scenario.prepare()
     plant, ctrl = prep.plant, prep.controller

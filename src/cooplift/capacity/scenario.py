@@ -17,6 +17,7 @@ import typing
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from cooplift import _arguments as check
 from cooplift.budgets import workers_from
 from cooplift.capacity.constraints import Constraint, Margin, judge
 from cooplift.capacity.search import CapacityResult, Evaluation, check_search, search_capacity
@@ -132,6 +133,9 @@ def select(
     scenario: ScenarioBase, controller: str | None = None, policy: str | None = None
 ) -> ScenarioBase:
     """A copy of ``scenario`` using ``controller`` and ``policy`` (None: keep)."""
+    check.scenario("scenario", scenario)
+    check.text("controller", controller, optional=True)
+    check.text("policy", policy, optional=True)
     sc = scenario
     if controller is not None:
         names = controller_names(sc)
@@ -161,16 +165,6 @@ def controller_names(scenario: ScenarioBase) -> tuple[str, ...]:
 
 
 # --------------------------------------------------------------- feasibility
-def _check_scenario(name: str, scenario: Any) -> None:
-    from cooplift.scenarios.base import ScenarioBase
-
-    if not isinstance(scenario, ScenarioBase):
-        raise TypeError(
-            f"{name}: expected a scenario object (cooplift.scenarios.load_scenario), "
-            f"got {type(scenario).__name__}"
-        )
-
-
 def check_requirement_options(error_bound: Any = None, error_after: Any = None) -> None:
     """Refuse an ``--error-bound`` that is not a positive length or an ``--error-after`` < 0."""
     for name, v, ok, what in (
@@ -255,7 +249,7 @@ class ScenarioFeasibility:
         *,
         error_after: float | None = None,
     ) -> None:
-        _check_scenario("scenario", scenario)
+        check.scenario("scenario", scenario)
         self.kind = scenario.kind
         check_requirement_options(error_bound, error_after)
         over: dict[str, float] = {}
@@ -381,7 +375,7 @@ def scenario_capacity(
         Evaluations of this very search made earlier (a resumed search, see
         :mod:`cooplift.capacity.journal`): not run again.
     """
-    _check_scenario("scenario", scenario)
+    check.scenario("scenario", scenario)
     sc = select(scenario, controller, policy)
     start, step = resolve_search(sc, start=start, step=step, tol=tol, max_mass=max_mass)
     if workers is not None:
@@ -457,7 +451,7 @@ def compare_capacity(
     resumed comparison).  Remaining keyword arguments go to
     :func:`scenario_capacity`.
     """
-    _check_scenario("scenario", scenario)
+    check.scenario("scenario", scenario)
     if workers is not None:
         workers = workers_from("workers", workers)
     unknown = set(search) - _SEARCH_KEYS

@@ -202,6 +202,10 @@ def run(
                 "--timeseries", "npz, csv or none (parquet needs pyarrow)", timeseries
             )
     if log_every is not None:
+        from cooplift.budgets import MAX_LOG_EVERY, check_int
+
+        log_every = check_int("--log-every", log_every, low=1, high=MAX_LOG_EVERY,
+                              what="keep every {}-th control sample")  # fmt: skip
         sets = [*(sets or []), f"sim.log_every={log_every}"]
     with _figure_process(not no_plots):  # imports matplotlib on the other core meanwhile
         sc = load_with_sets(scenario, sets or [])

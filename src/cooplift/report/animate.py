@@ -245,6 +245,18 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
     return Scene(title, 3, res.time[idx], layers)
 
 
+def _check_run(result: Any, scenario: Any) -> None:
+    from cooplift import _arguments as check
+    from cooplift.sim.result import SimulationResult
+
+    if not isinstance(result, SimulationResult):
+        raise TypeError(
+            f"result: expected a SimulationResult (scenario.run(), cooplift.load_result), "
+            f"got {type(result).__name__}"
+        )
+    check.scenario("scenario", scenario)
+
+
 def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Scene:
     """The drawable frames of ``result``, a run of ``scenario``.
 
@@ -262,10 +274,12 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
     ConfigError
         For a scenario kind or plant without a drawing (one line, naming it).
     """
+    _check_run(result, scenario)
     if not result.time.size:
         raise ConfigError("result", "a run with at least one sample to animate")
-    if int(frames) < 1:
-        raise ConfigError("frames", "a positive number of frames", frames)
+    from cooplift.budgets import MAX_FRAMES, check_int
+
+    frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     idx = _frames(result.time.size, int(frames))
     prep = scenario.prepare()
     label = title or scenario.name or scenario.kind
@@ -324,6 +338,10 @@ def _set(h, pts: np.ndarray, dim: int) -> None:
         h.set_data(pts[:, 0], pts[:, 1])
 
 
+#: Size of an animation's frames [inches] (the 3-D figure is 5.5 x 5).
+_FIGSIZE_IN = (6.0, 5.0)
+
+
 def animate(
     result,
     scenario,
@@ -346,7 +364,9 @@ def animate(
     frames, fps, dpi
         Frame count (sampled evenly over the run; default ``fps`` frames per
         simulated second, at least 12 and at most 120), frame rate and
-        resolution.
+        resolution, each within its limit in :mod:`cooplift.budgets` (all
+        frames together at most ``MAX_ANIMATION_PIXELS`` pixels: the GIF
+        writer holds every frame), checked before anything is drawn.
     mp4
         Also write ``path.with_suffix(".mp4")``: ``None`` (default) when
         ffmpeg is available, ``True`` to require it, ``False`` never.
@@ -360,20 +380,37 @@ def animate(
 
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter, writers
 
+    from cooplift.budgets import (
+        MAX_ANIMATION_DPI,
+        MAX_ANIMATION_FPS,
+        MAX_ANIMATION_PIXELS,
+        MAX_FRAMES,
+        check_count,
+        check_int,
+    )
     from cooplift.sim.result import publish
 
+    _check_run(result, scenario)
+    fps = check_int("fps", fps, low=1, high=MAX_ANIMATION_FPS, what="show {} frames per second")
+    dpi = check_int("dpi", dpi, low=10, high=MAX_ANIMATION_DPI, what="draw at {} dpi")
+    if frames is not None:
+        frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ConfigError("path", "a .gif file name", str(path))
     if frames is None:
         duration = float(result.time[-1] - result.time[0]) if result.time.size else 0.0
         frames = int(min(120, max(12, round(fps * duration))))
+    w, h = _FIGSIZE_IN
+    px = frames * round(w * dpi) * round(h * dpi)
+    check_count("frames, dpi", px, MAX_ANIMATION_PIXELS,
+                f"hold {{}} pixels ({frames} frames at {dpi} dpi)")  # fmt: skip
     sc = scene(result, scenario, frames=frames, title=title)
     have_ffmpeg = writers.is_available("ffmpeg")
     if mp4 and not have_ffmpeg:
         raise ConfigError("mp4", "ffmpeg on the PATH for an MP4 (the GIF needs nothing)")
     want_mp4 = have_ffmpeg if mp4 is None else bool(mp4)
-    fig, _, handles, ttl = _draw(sc, (5.5, 5.0) if sc.dim == 3 else (6.0, 5.0))
+    fig, _, handles, ttl = _draw(sc, (5.5, 5.0) if sc.dim == 3 else _FIGSIZE_IN)
     for h, ly in zip(handles, sc.layers):
         if ly.static:
             _set(h, ly.data, sc.dim)

@@ -608,6 +608,9 @@ def _doc_depth(doc: Any) -> int:
 
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
+    from cooplift import _arguments as check
+
+    check.path("source", source)
     if len(str(source)) > 4096 or "\0" in str(source):
         raise ConfigError("SCENARIO", "a file path or a built-in scenario name", str(source))
     path = Path(source)
@@ -671,6 +674,10 @@ def _set_path(doc: dict[str, Any], dotted: str, value: Any) -> None:
 
 def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
     """A re-validated copy with dotted-path overrides, e.g. ``{"payload.mass": 3.0}``."""
+    from cooplift import _arguments as check
+
+    check.scenario("scenario", scenario)
+    check.mapping("overrides", overrides)
     doc = copy.deepcopy(scenario.model_dump(mode="json", exclude_none=True))
     for key, value in overrides.items():
         _set_path(doc, key, value)

@@ -168,6 +168,9 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
     ConfigError
         When a file is missing, unreadable or does not match the layout.
     """
+    from cooplift import _arguments as check
+
+    check.path("directory", directory)
     d = Path(directory)
     if not d.is_dir():
         raise ConfigError("DIR", "an existing run directory", str(d))

@@ -46,6 +46,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
+from cooplift import _arguments as _check
 from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
 from cooplift.capacity.constraints import default_error_bound
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
@@ -283,7 +284,7 @@ class SweepPlan:
 
 def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; errors name the field (``axes[1].values``)."""
-    path = Path(path)
+    path = _check.path("path", path)
     doc = read_toml(path, what="SPEC")
     if "overrides" in doc and isinstance(doc["overrides"], Mapping):
         doc = {**doc, "overrides": _flatten(doc["overrides"])}
@@ -351,6 +352,10 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
     also built as ``cooplift run`` builds it (:func:`check_cases`); a grid of
     more than :data:`MAX_CASES` cases is refused before any case is made.
     """
+    if not isinstance(spec, SweepSpec):
+        raise TypeError(f"spec: expected a SweepSpec (load_spec), got {type(spec).__name__}")
+    if root is not None:
+        root = _check.path("root", root)
     base, source = _base_scenario(spec, root)
     try:
         fixed = _apply(base, spec.overrides)
