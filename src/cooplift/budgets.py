@@ -41,6 +41,7 @@ __all__ = [
     "check_count",
     "check_int",
     "count",
+    "inputs",
     "markdown_table",
     "max_workers",
     "workers_from",
@@ -94,14 +95,16 @@ class Limit:
     Attributes
     ----------
     inputs
-        The options and keys it bounds, as a user types them.
+        The options and keys it bounds, each as a user writes it with its command
+        or file (``"dlcc --step"``, ``"sweep axes[].count"``, ``"sim.dt_sim"``,
+        ``"animate(dpi=)"``).
     limit
         The limit, in words (the constant rendered).
     why
         What the input sizes.
     """
 
-    inputs: str
+    inputs: tuple[str, ...]
     limit: str
     why: str
 
@@ -118,39 +121,46 @@ def count(n: float) -> str:
 
 #: Every limit, as docs/limits.md lists it.
 LIMITS: tuple[Limit, ...] = (
-    Limit("`dlcc --start`, `--step`, `--max-mass`", f"{count(DLCC_MAX_GRID)} masses",
-          "masses on the coarse grid (each is one closed-loop run)"),
-    Limit("`dlcc --start`, `--max-mass`", f"{DLCC_MAX_MASS_KG:g} kg",
-          "heaviest payload tried"),
-    Limit("`dlcc --step`", "> 0 kg", "grid spacing (the grid count above bounds it)"),
-    Limit("`dlcc --tol`", f">= {DLCC_MIN_TOL_KG:g} kg",
+    Limit(("dlcc --start", "dlcc --step", "dlcc --max-mass"), f"{count(DLCC_MAX_GRID)} masses",
+          "masses on the coarse grid, {0} and start ± j step up to the scan's end (each "
+          "mass is one closed-loop run)"),
+    Limit(("dlcc --start", "dlcc --step", "dlcc --tol", "dlcc --max-mass"),
+          f"{count(DLCC_MAX_MASS_KG)} kg", "payload masses tried"),
+    Limit(("dlcc --tol",), f"at least {DLCC_MIN_TOL_KG:g} kg",
           "refinement: at most log2(step / tol) runs per change of feasibility"),
-    Limit("`dlcc --workers`, `sweep --workers`",
+    Limit(("dlcc --workers", "sweep --workers"),
           f"{MIN_MAX_WORKERS} or twice the cores, the larger", "local worker processes"),
-    Limit("sweep: cases (grid product or `samples`)", f"{count(MAX_CASES)} cases",
-          "cases planned and stored"),
-    Limit("sweep: `axes[].count`", f"{count(MAX_AXIS_COUNT)} points", "grid points of a range"),
-    Limit("sweep: `axes[].values`", f"{count(MAX_CASES)} values", "entries of a list"),
-    Limit("sweep: `axes[].seeds`", f"{count(MAX_AXIS_SEEDS)} seeds", "seeds of an axis"),
-    Limit("`sim.t_final / sim.dt_control`", f"{count(MAX_CONTROL_STEPS)} periods",
-          "control periods of one run"),
-    Limit("periods x `dt_control / dt_sim`", f"{count(MAX_INTEGRATION_STEPS)} steps",
-          "integration steps of one run"),
-    Limit("`sim.log_every`, `run --log-every`", f"{count(MAX_LOG_EVERY)}",
+    Limit(("sweep samples", "sweep axes[].count", "sweep axes[].seeds"),
+          f"{count(MAX_CASES)} cases", "cases of one sweep (grid product or samples)"),
+    Limit(("sweep axes[].count",), f"{count(MAX_AXIS_COUNT)} points", "grid points of a range"),
+    Limit(("sweep axes[].values",), f"{count(MAX_CASES)} values", "entries of a list"),
+    Limit(("sweep axes[].seeds",), f"{count(MAX_AXIS_SEEDS)} seeds", "seeds of an axis"),
+    Limit(("sim.t_final", "sim.dt_control"), f"{count(MAX_CONTROL_STEPS)} periods",
+          "control periods of one run, t_final / dt_control"),
+    Limit(("sim.dt_sim",), f"{count(MAX_INTEGRATION_STEPS)} steps",
+          "integration steps of one run, periods x dt_control / dt_sim"),
+    Limit(("sim.log_every", "run --log-every"), f"{count(MAX_LOG_EVERY)}",
           "every N-th control sample kept"),
-    Limit("`animate(frames=)`, `scene(frames=)`, `write_report(frames=)`",
+    Limit(("animate(frames=)", "scene(frames=)", "write_report(frames=)"),
           f"{count(MAX_FRAMES)} frames", "animation and replay length"),
-    Limit("`animate(fps=)`", f"{MAX_ANIMATION_FPS} per second", "frame rate"),
-    Limit("`animate(dpi=)`", f"{MAX_ANIMATION_DPI} dpi", "frame size (6 x 5 inches)"),
-    Limit("`animate(frames=, dpi=)`", f"{count(MAX_ANIMATION_PIXELS)} pixels",
-          "all frames together (the GIF writer holds them)"),
+    Limit(("animate(fps=)",), f"{MAX_ANIMATION_FPS} per second", "frame rate"),
+    Limit(("animate(dpi=)",), f"{MAX_ANIMATION_DPI} dpi", "frame size (6 x 5 inches)"),
+    Limit(("animate(frames=)", "animate(dpi=)"), f"{count(MAX_ANIMATION_PIXELS)} pixels",
+          "all frames together (the GIF writer holds every one)"),
 )  # fmt: skip
+
+
+def inputs() -> tuple[str, ...]:
+    """Every input :data:`LIMITS` bounds, once each, in table order."""
+    return tuple(dict.fromkeys(name for row in LIMITS for name in row.inputs))
 
 
 def markdown_table() -> str:
     """:data:`LIMITS` as a Markdown table (the one in docs/limits.md)."""
-    rows = ["| input | at most | what it sizes |", "|---|---|---|"]
-    rows += [f"| {r.inputs} | {r.limit} | {r.why} |" for r in LIMITS]
+    rows = ["| input | limit | what it sizes |", "|---|---|---|"]
+    for r in LIMITS:
+        names = ", ".join(f"`{n}`" for n in r.inputs)
+        rows.append(f"| {names} | {r.limit} | {r.why} |")
     return "\n".join(rows) + "\n"
 
 

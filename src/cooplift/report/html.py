@@ -253,8 +253,10 @@ def write_report(
     frames
         Frames of the replay, sampled evenly over the run.
     """
+    from cooplift.budgets import MAX_FRAMES, check_int
     from cooplift.report.animate import scene
 
+    frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     d = Path(directory)
     if not d.is_dir():
         raise ConfigError("DIR", "an existing run or report directory", str(d))

@@ -86,7 +86,12 @@ class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
 
     @model_validator(mode="after")
     def _run_size(self):
-        """A run of at most MAX_CONTROL_STEPS periods and MAX_INTEGRATION_STEPS steps."""
+        """Refuse, as the file is read, what the loop refuses or what exceeds the run budget.
+
+        The budget (:mod:`cooplift.budgets`): at most ``MAX_CONTROL_STEPS``
+        control periods and ``MAX_INTEGRATION_STEPS`` integration steps.
+        """
+        self.settings()  # SimSettings checks the periods (a whole number, t_final >= dt)
         t, dt, h = self.t_final, self.dt_control, self.dt_sim
         periods = t / dt
         check_count(
