@@ -241,3 +241,67 @@ def test_replay_frames_are_refused(tmp_path, short_run, value):
     with pytest.raises(ConfigError, match=r"^frames: "):
         write_report(tmp_path, frames=value)
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------- public functions' arguments
+def _api_cases():
+    import numpy as np
+
+    import cooplift
+    from cooplift.capacity import compare_capacity, scenario_capacity, search_capacity, select
+    from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift.sweeps.spec import load_spec, plan_sweep
+
+    sc = load_scenario("single-arm-line")
+    plant = sc.prepare().plant
+    x, u = np.zeros(plant.n_states), np.zeros(plant.n_inputs)
+    ok = lambda m: True  # noqa: E731
+    return [
+        # (call, exception type, the argument its message starts with)
+        (lambda: with_overrides(sc, None), TypeError, "overrides"),
+        (lambda: with_overrides(None, {}), TypeError, "scenario"),
+        (lambda: with_overrides(sc, {3: 1.0}), TypeError, "overrides"),
+        (lambda: load_scenario(None), TypeError, "source"),
+        (lambda: cooplift.load_result(None), TypeError, "directory"),
+        (lambda: cooplift.linearize(None, x, u), TypeError, "plant"),
+        (lambda: cooplift.linearize(plant, x, u, t="0"), TypeError, "t"),
+        (lambda: cooplift.linearize(plant, x, u, step=0.0), ValueError, "step"),
+        (lambda: cooplift.linearize(plant, x, u, outputs=None), TypeError, "outputs"),
+        (lambda: cooplift.sdc_statespace("arm", x), TypeError, "plant"),
+        (lambda: cooplift.closed_loop_statespace("a-name"), TypeError, "scenario"),
+        (lambda: cooplift.closed_loop_statespace(sc, -1.0), ValueError, "t"),
+        (lambda: cooplift.closed_loop_statespace(sc, float("nan")), ValueError, "t"),
+        (lambda: search_capacity(None), TypeError, "feasible"),
+        (lambda: search_capacity(ok, step="1"), TypeError, "step"),
+        (lambda: search_capacity(ok, start=3.0, step=1e-9), ValueError, "step, start"),
+        (lambda: search_capacity(ok, step=1.0, max_mass=1e300), ValueError, "max_mass"),
+        (lambda: search_capacity(ok, tol=1e-12), ValueError, "tol"),
+        (lambda: search_capacity(ok, batch=0), ValueError, "batch"),
+        (lambda: search_capacity(ok, known=[1.0]), TypeError, "known"),
+        (lambda: scenario_capacity("a-name"), TypeError, "scenario"),
+        (lambda: scenario_capacity(sc, step=1e-12), ValueError, "step"),
+        (lambda: scenario_capacity(sc, workers=10**12), ValueError, "workers"),
+        (lambda: compare_capacity(sc, step=0.0), ValueError, "step"),
+        (lambda: compare_capacity(sc, stepp=1.0), TypeError, "compare_capacity"),
+        (lambda: compare_capacity(sc, controllers=["nope"]), ValueError, "controllers"),
+        (lambda: select(sc, 3), TypeError, "controller"),
+        (lambda: load_spec(None), TypeError, "path"),
+        (lambda: plan_sweep({"scenario": "x"}), TypeError, "spec"),
+    ]
+
+
+def test_public_functions_name_a_wrong_argument():
+    cases = _api_cases()
+    for i, (call, exc, name) in enumerate(cases):
+        with pytest.raises(exc) as info:
+            call()
+        assert str(info.value).startswith(name), (i, name, info.value)
+
+
+def test_search_capacity_with_a_tiny_step_evaluates_nothing():
+    from cooplift.capacity import search_capacity
+
+    calls = []
+    with pytest.raises(budgets.BudgetError, match="would evaluate 3e9 masses"):
+        search_capacity(lambda m: calls.append(m) or True, start=3.0, step=1e-9)
+    assert calls == []
