@@ -195,7 +195,7 @@ def check_int(
     do (``what``, e.g. ``"start {} worker processes"``).
     """
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(field, "an integer", value)
+        raise TypeError(f"{field}: expected an integer, got {type(value).__name__}")
     if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
         raise ConfigError(field, "an integer", value)
     v = int(value)

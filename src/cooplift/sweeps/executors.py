@@ -542,8 +542,12 @@ def make_executor(
     if scheduler:
         return DaskExecutor(scheduler)
     if dask_local:
+        from cooplift.budgets import workers_from
+
+        if workers is not None:
+            workers = workers_from("--workers", workers)
         return DaskExecutor(None, workers=workers)
-    n = default_workers() if workers is None else workers
-    if not (isinstance(n, int) and n >= 1):
-        raise ConfigError("--workers", "an integer >= 1", workers)
+    from cooplift.budgets import workers_from
+
+    n = default_workers() if workers is None else workers_from("--workers", workers)
     return InlineExecutor() if n == 1 else ProcessExecutor(n)
