@@ -46,7 +46,7 @@ def _no_staging_left(*dirs: Path) -> bool:
     "argv",
     [
         ["run", "single-arm-line", *FAST, "-q", "--no-plots"],
-        ["dlcc", "single-arm-line", *FAST, "-q", "--no-plots", "--max-mass", "0.5"],
+        ["dlcc", "single-arm-line", *FAST, "-q", "--no-plots", "--start", "0", "--max-mass", "0.5"],
         ["reproduce", "paper-b", "--quick"],
     ],
     ids=["run", "dlcc", "reproduce"],
