@@ -10,14 +10,14 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup demo test lint bench docs-numbers docs-bench clean
+.PHONY: setup demo test lint typecheck bench docs-numbers docs-bench clean
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[all]'
+	$(BIN)/python -m pip install --quiet -e '.[all,test]'
 	touch $(STAMP)
 
 demo: setup
@@ -25,11 +25,17 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m ruff check .
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q
 
 lint: setup
 	$(BIN)/python -m ruff check .
 	$(BIN)/python -m ruff format --check .
+	$(BIN)/lint-imports --no-cache
+
+# the type checker on src/ (configuration in pyproject.toml; not yet clean, so not in `test`)
+typecheck: setup
+	$(BIN)/python -m mypy
 
 bench: setup
 	$(BIN)/python bench/run_all.py
@@ -37,7 +43,7 @@ bench: setup
 # rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 3 min)
 # and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
 docs-numbers: setup
-	$(BIN)/python -m cooplift.report.docs_numbers
+	$(BIN)/python -m cooplift_studies.docs_numbers
 
 # run the benchmarks on a quiet machine, keep their rows as docs/numbers/bench.json and
 # re-render the README's speed table from them
@@ -45,7 +51,7 @@ docs-bench: bench
 	$(BIN)/python -c "import json; d = json.load(open('out/bench/results.json')); \
 	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'load_start', 'load_end', \
 	'machine', 'threads', 'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"
-	$(BIN)/python -m cooplift.report.docs_numbers --render
+	$(BIN)/python -m cooplift_studies.docs_numbers --render
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info .pytest_cache

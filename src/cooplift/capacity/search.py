@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cooplift.budgets import DLCC_MAX_GRID, DLCC_MAX_MASS_KG, DLCC_MIN_TOL_KG, check_count, count
-from cooplift.capacity.constraints import Margin
 from cooplift.errors import ConfigError
+from cooplift.requirements import Margin
 
 __all__ = [
     "CapacityResult",

@@ -48,7 +48,6 @@ from pydantic import Field, ValidationError, model_validator
 
 from cooplift import _arguments as _check
 from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
-from cooplift.capacity.constraints import default_error_bound
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
@@ -56,6 +55,7 @@ from cooplift.scenarios.base import (
     builtin_path,
     parse_scenario,
     read_toml,
+    scenario_class,
     validation_to_config_error,
     with_overrides,
 )
@@ -468,7 +468,7 @@ def _short(v: Any) -> str:
 
 def _bound(kind: str) -> float:
     try:
-        return default_error_bound(kind)
+        return scenario_class(kind).default_error_bound
     except ConfigError:
         raise ConfigError("error_bound", f"a value (no default for kind {kind!r})") from None
 
