@@ -305,3 +305,27 @@ def test_search_capacity_with_a_tiny_step_evaluates_nothing():
     with pytest.raises(budgets.BudgetError, match="would evaluate 3e9 masses"):
         search_capacity(lambda m: calls.append(m) or True, start=3.0, step=1e-9)
     assert calls == []
+
+
+# ------------------------------------------------------------ Ctrl-C in reproduce
+def test_ctrl_c_during_reproduce_is_interrupted_130_and_leaves_nothing(tmp_path):
+    """SIGINT to the whole process group (as a terminal sends it), a few seconds in."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "r"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cooplift", "reproduce", "paper-b", "--quick", "--out", str(out)],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    time.sleep(3.0)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the quick reproduction finished before the interrupt")
+    assert proc.returncode == 130, err[-2000:]
+    assert err.strip().splitlines() == ["cooplift: error: interrupted"], err[-2000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
