@@ -252,8 +252,9 @@ def test_a_huge_run_is_refused_in_one_short_line(capsys):
     """A mistyped period: before, the line printed a 300-digit sample count and GiB figure."""
     assert main(["validate", "single-arm-line", "--set", "sim.dt_control=1e-300"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("cooplift: error: sim.t_final: expected a run that fits in memory: ")
-    assert "5e+300 control samples" in err and "TiB of arrays" in err
+    # refused by the run budget (cooplift.budgets) as the file is read, before any memory estimate
+    assert err.startswith("cooplift: error: sim.dt_control: would run 5e300 control periods")
+    assert "at most 1e8" in err
     assert err.count("\n") == 1 and len(err) < 300
 
 
