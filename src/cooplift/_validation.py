@@ -66,6 +66,9 @@ def _explain(err: Mapping[str, Any]) -> str:
 def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ()) -> ConfigError:
     """The first pydantic error as a :class:`ConfigError` naming the field path."""
     first = err.errors()[0]
+    cause = (first.get("ctx") or {}).get("error")
+    if isinstance(cause, ConfigError) and not prefix:  # a validator's own error, whole
+        return cause
     loc = [*prefix, *[p for p in first["loc"] if not _is_union_tag(p)]]
     got = first.get("input", ...)
     if first.get("type") in ("missing",):

@@ -362,8 +362,10 @@ def write_report(
         Frames of the replay, sampled evenly over the run.
     """
     from cooplift._files import path_problem
+    from cooplift.budgets import MAX_FRAMES, check_int
     from cooplift.report.animate import scene
 
+    frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     d = Path(directory)
     try:
         is_dir = d.is_dir()

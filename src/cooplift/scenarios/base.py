@@ -25,10 +25,11 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from cooplift import plugins
 from cooplift._validation import format_loc, validation_to_config_error
+from cooplift.budgets import MAX_CONTROL_STEPS, MAX_INTEGRATION_STEPS, MAX_LOG_EVERY, check_count
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import Controller, Disturbance, FloatArray, Plant, Trajectory
 from cooplift.requirements import Requirements
@@ -69,7 +70,7 @@ BUILTIN_DIR = Path(__file__).parent / "builtin"
 SIM_BOUNDS: dict[str, dict[str, float]] = {
     "t_final": {"gt": 0, "le": 3600}, "dt_control": {"gt": 0, "le": 1.0},
     "dt_sim": {"gt": 0, "le": 1.0}, "state_bound": {"gt": 0, "le": 1e9},
-    "log_every": {"ge": 1, "le": 1_000_000},
+    "log_every": {"ge": 1, "le": MAX_LOG_EVERY},
 }  # fmt: skip
 
 
@@ -86,6 +87,28 @@ class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
         "if a component offers none) or 'auto' (compiled when every component offers "
         "kernels, else python; metadata.engine and engine_reason record which and why).",
     )
+
+    @model_validator(mode="after")
+    def _run_size(self):
+        """Refuse, as the file is read, what the loop refuses or what exceeds the run budget.
+
+        The budget (:mod:`cooplift.budgets`): at most ``MAX_CONTROL_STEPS``
+        control periods and ``MAX_INTEGRATION_STEPS`` integration steps.
+        """
+        self.settings()  # SimSettings checks the periods (a whole number, t_final >= dt)
+        t, dt, h = self.t_final, self.dt_control, self.dt_sim
+        periods = t / dt
+        check_count(
+            "sim.dt_control", periods, MAX_CONTROL_STEPS,
+            f"run {{}} control periods (sim.t_final = {t:g} s at {dt:g} s)",
+        )  # fmt: skip
+        if h is not None:
+            check_count(
+                "sim.dt_sim", periods * max(dt / h, 1.0), MAX_INTEGRATION_STEPS,
+                f"take {{}} integration steps ({periods:,.0f} control periods of "
+                f"{max(dt / h, 1.0):,.0f} steps of {h:g} s)",
+            )  # fmt: skip
+        return self
 
     def settings(self) -> SimSettings:
         # every engine logs every sample; the result thins what it saves (SimulationResult)
@@ -633,6 +656,9 @@ def _doc_depth(doc: Any) -> int:
 
 def load_scenario(source: str | Path) -> ScenarioBase:
     """Load a scenario from a TOML file path or a built-in scenario name."""
+    from cooplift import _arguments as check
+
+    check.path("source", source)
     if len(str(source)) > 4096 or "\0" in str(source):
         raise ConfigError("SCENARIO", "a file path or a built-in scenario name", str(source))
     path = Path(source)
@@ -696,6 +722,10 @@ def _set_path(doc: dict[str, Any], dotted: str, value: Any) -> None:
 
 def with_overrides(scenario: ScenarioBase, overrides: Mapping[str, Any]) -> ScenarioBase:
     """A re-validated copy with dotted-path overrides, e.g. ``{"payload.mass": 3.0}``."""
+    from cooplift import _arguments as check
+
+    check.scenario("scenario", scenario)
+    check.mapping("overrides", overrides)
     doc = copy.deepcopy(scenario.model_dump(mode="json", exclude_none=True))
     for key, value in overrides.items():
         _set_path(doc, key, value)

@@ -382,6 +382,9 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
         message names the file and what is wrong; no other exception escapes
         for a damaged result.
     """
+    from cooplift import _arguments as check
+
+    check.path("directory", directory)
     d = Path(directory)
     try:
         is_dir = d.is_dir()

@@ -46,6 +46,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
+from cooplift import _arguments as _check
+from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
@@ -75,10 +77,9 @@ __all__ = [
     "plan_sweep",
 ]
 
-#: Most cases one sweep may plan.  Planning keeps every resolved case (about 3.5 kB
-#: each) and the store holds the whole plan, so a larger study is split into several
-#: sweeps (several files; ``cooplift sweep report`` reads each).
-MAX_CASES = 100_000
+# MAX_CASES: most cases one sweep may plan (cooplift.budgets, the one table of limits).
+# Planning keeps every case key and the store holds the whole plan, so a larger study
+# is split into several sweeps (several files; ``cooplift sweep report`` reads each).
 
 
 class FieldError(ValueError):
@@ -101,11 +102,17 @@ class Axis(Strict):
         pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
         description="Dotted path into the scenario, e.g. payload.mass, uncertainty.seed.",
     )
-    values: list[Any] | None = Field(None, min_length=1, description="Explicit values.")
+    values: list[Any] | None = Field(
+        None, min_length=1, max_length=MAX_CASES, description="Explicit values."
+    )
     low: float | None = Field(None, description="Lower end of a numeric range.")
     high: float | None = Field(None, description="Upper end of a numeric range.")
-    count: int | None = Field(None, ge=1, le=100_000, description="Grid points in [low, high].")
-    seeds: int | None = Field(None, ge=1, le=1_000_000, description="The integers 0 .. seeds-1.")
+    count: int | None = Field(
+        None, ge=1, le=MAX_AXIS_COUNT, description="Grid points in [low, high]."
+    )
+    seeds: int | None = Field(
+        None, ge=1, le=MAX_AXIS_SEEDS, description="The integers 0 .. seeds-1."
+    )
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -299,7 +306,7 @@ class SweepPlan:
 
 def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; errors name the field (``axes[1].values``)."""
-    path = Path(path)
+    path = _check.path("path", path)
     doc = read_toml(path, what="SPEC")
     if "overrides" in doc and isinstance(doc["overrides"], Mapping):
         doc = {**doc, "overrides": _flatten(doc["overrides"], where="overrides")}
@@ -367,6 +374,10 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
     also built as ``cooplift run`` builds it (:func:`check_cases`); a grid of
     more than :data:`MAX_CASES` cases is refused before any case is made.
     """
+    if not isinstance(spec, SweepSpec):
+        raise TypeError(f"spec: expected a SweepSpec (load_spec), got {type(spec).__name__}")
+    if root is not None:
+        root = _check.path("root", root)
     base, source = _base_scenario(spec, root)
     try:
         fixed = _apply(base, spec.overrides)
