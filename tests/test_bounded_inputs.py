@@ -98,6 +98,7 @@ CLI_INPUTS = {
     "dlcc --step": (_dlcc("--step"), "--step", ()),
     "dlcc --max-mass": (_dlcc("--max-mass"), "--max-mass", ()),
     "dlcc --tol": (_dlcc("--tol"), "--tol", ()),
+    "dlcc --uncertain": (_dlcc("--uncertain"), "--uncertain", ()),
     "dlcc --workers": (_dlcc("--workers"), "--workers", ()),
     "sweep --workers": (
         lambda v, tmp: ["sweep", _spec(tmp, "2", "count"), "--db", "s.sqlite", "--workers", v],

@@ -57,6 +57,8 @@ DLCC_MAX_GRID = 100_000
 DLCC_MAX_MASS_KG = 1e6
 #: Finest DLCC tolerance [kg]: masses are compared at 1e-9 kg.
 DLCC_MIN_TOL_KG = 1e-6
+#: Draws per mass of a capacity with a confidence bound (``dlcc --uncertain N``).
+DLCC_MAX_DRAWS = 100_000
 #: Cases of one sweep (its plan and its store hold every case key).
 MAX_CASES = 100_000
 #: Grid points of one ``[[axes]]`` range (``count``).
@@ -128,6 +130,8 @@ LIMITS: tuple[Limit, ...] = (
           f"{count(DLCC_MAX_MASS_KG)} kg", "payload masses tried"),
     Limit(("dlcc --tol",), f"at least {DLCC_MIN_TOL_KG:g} kg",
           "refinement: at most log2(step / tol) runs per change of feasibility"),
+    Limit(("dlcc --uncertain",), f"{count(DLCC_MAX_DRAWS)} draws",
+          "closed-loop runs per mass of a capacity with a confidence bound"),
     Limit(("dlcc --workers", "sweep --workers"),
           f"{MIN_MAX_WORKERS} or twice the cores, the larger", "local worker processes"),
     Limit(("sweep samples", "sweep axes[].count", "sweep axes[].seeds"),

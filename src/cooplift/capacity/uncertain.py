@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cooplift import budgets
 from cooplift.capacity.confidence import lower_bound, min_draws, passes_needed, upper_bound
 from cooplift.capacity.scenario import ScenarioFeasibility, auto_workers, select
 from cooplift.capacity.search import CapacityResult, Evaluation, _as_evaluation, search_capacity
@@ -51,8 +52,8 @@ __all__ = [
     "uncertain_capacity",
 ]
 
-#: Largest ``N`` (draws per mass) accepted: 10^5 runs per mass is already days of work.
-MAX_DRAWS = 100_000
+#: Largest ``N`` (draws per mass) accepted (:data:`cooplift.budgets.DLCC_MAX_DRAWS`).
+MAX_DRAWS = budgets.DLCC_MAX_DRAWS
 
 #: Name of the margin an uncertain evaluation carries: the ``k_min``-th largest of its
 #: draws' binding margins, ``>= 0`` exactly when at least ``k_min`` draws pass (the verdict).
