@@ -1,0 +1,617 @@
+"""Compiled rigid-body kernels of kinematic trees read from URDF (``arm_team``).
+
+A *tree* here is a set of 1-DoF joints, each with a parent index smaller than
+its own (``-1`` for a joint fixed to the world).  A team of arms is such a tree
+with one root per arm: every kernel below works for one arm and for a whole
+team alike, and the team's mass matrix comes out block-diagonal by itself.
+
+The model is two arrays (see :mod:`cooplift.plants.urdf_model`, which fills them):
+
+``topo`` (n, 2) int64
+    ``topo[i] = (kind, parent)``, ``kind`` 0 revolute, 1 prismatic.
+``body`` (n, BODY_COLS) float64, per joint (column offsets below):
+    ``axis`` (3) the joint axis in the joint frame (unit),
+    ``Rt`` (9, row-major) and ``pt`` (3) the joint frame at ``q = 0`` in the
+    parent joint's frame (for a root: in the world, the arm's base pose folded in),
+    ``mass`` [kg], ``com`` (3) [m] in the joint frame, ``Ic`` (9) [kg m^2] the
+    rotational inertia about the centre of mass, in joint-frame axes.
+
+A frame (the tool tip) is its joint index and its placement ``(R, p)`` in that
+joint's frame.  Conventions are Pinocchio's: a spatial vector is ``[linear;
+angular]``; frame Jacobians are ``LOCAL_WORLD_ALIGNED`` (the velocity of the
+frame's origin and the angular velocity, both in world axes); gravity is a world
+vector, e.g. ``(0, 0, -9.81)``.
+
+Algorithms (Featherstone, *Rigid Body Dynamics Algorithms*, 2008): the
+recursive Newton-Euler algorithm in body frames (ch. 5.3), the composite rigid
+body algorithm (ch. 6.2), and for the Coriolis matrix the body-level
+factorisation of Echeandia & Wensing (2021, "Numerical methods to compute the
+Coriolis matrix and Christoffel symbols for rigid-body systems", JCND 16(9)),
+summed over subtrees, so that ``Mdot - 2 C`` is skew-symmetric.  None of the
+kernels calls LAPACK, so ``cache=True`` stores their machine code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Column offsets of one joint's row of ``body``.
+AXIS, RT, PT, MASS, COM, IC = 0, 3, 12, 15, 16, 19
+BODY_COLS = 28
+REVOLUTE, PRISMATIC = 0, 1
+
+
+# ------------------------------------------------------------------ small algebra
+@njit(cache=True, inline="always")
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True)
+def _axis_rotation(a, theta, R):
+    """Rodrigues: the rotation by ``theta`` about unit axis ``a``, into ``R``."""
+    s = math.sin(theta)
+    c1 = 1.0 - math.cos(theta)
+    x, y, z = a[0], a[1], a[2]
+    R[0, 0] = 1.0 - c1 * (y * y + z * z)
+    R[0, 1] = -s * z + c1 * x * y
+    R[0, 2] = s * y + c1 * x * z
+    R[1, 0] = s * z + c1 * x * y
+    R[1, 1] = 1.0 - c1 * (x * x + z * z)
+    R[1, 2] = -s * x + c1 * y * z
+    R[2, 0] = -s * y + c1 * x * z
+    R[2, 1] = s * x + c1 * y * z
+    R[2, 2] = 1.0 - c1 * (x * x + y * y)
+
+
+@njit(cache=True)
+def _local_placements(topo, body, q, Rl, pl):
+    """Each joint frame in its parent's frame at ``q``: ``Rl`` (n,3,3), ``pl`` (n,3)."""
+    n = topo.shape[0]
+    Rj = np.empty((3, 3))
+    for i in range(n):
+        b = body[i]
+        for r in range(3):
+            for c in range(3):
+                Rl[i, r, c] = b[RT + 3 * r + c]
+            pl[i, r] = b[PT + r]
+        if topo[i, 0] == REVOLUTE:
+            _axis_rotation(b[AXIS : AXIS + 3], q[i], Rj)
+            for r in range(3):
+                t0 = Rl[i, r, 0]
+                t1 = Rl[i, r, 1]
+                t2 = Rl[i, r, 2]
+                for c in range(3):
+                    Rl[i, r, c] = t0 * Rj[0, c] + t1 * Rj[1, c] + t2 * Rj[2, c]
+        else:
+            for r in range(3):
+                pl[i, r] += q[i] * (
+                    Rl[i, r, 0] * b[AXIS] + Rl[i, r, 1] * b[AXIS + 1] + Rl[i, r, 2] * b[AXIS + 2]
+                )
+
+
+@njit(cache=True)
+def joint_placements(topo, body, q, Rw, pw):
+    """World placement of every joint frame at ``q`` into ``Rw`` (n,3,3), ``pw`` (n,3)."""
+    n = topo.shape[0]
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    _local_placements(topo, body, q, Rl, pl)
+    for i in range(n):
+        lam = topo[i, 1]
+        if lam < 0:
+            Rw[i] = Rl[i]
+            pw[i] = pl[i]
+        else:
+            for r in range(3):
+                acc = pw[lam, r]
+                for k in range(3):
+                    acc += Rw[lam, r, k] * pl[i, k]
+                pw[i, r] = acc
+                for c in range(3):
+                    Rw[i, r, c] = (
+                        Rw[lam, r, 0] * Rl[i, 0, c]
+                        + Rw[lam, r, 1] * Rl[i, 1, c]
+                        + Rw[lam, r, 2] * Rl[i, 2, c]
+                    )
+
+
+@njit(cache=True)
+def frame_placement(topo, body, q, fjoint, fR, fp, R_out, p_out):
+    """World placement ``(R_out, p_out)`` of a frame on joint ``fjoint`` at offset ``(fR, fp)``."""
+    n = topo.shape[0]
+    Rw = np.empty((n, 3, 3))
+    pw = np.empty((n, 3))
+    joint_placements(topo, body, q, Rw, pw)
+    _frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, R_out, p_out)
+
+
+@njit(cache=True, inline="always")
+def _frame_from_joint(Rj, pj, fR, fp, R_out, p_out):
+    for r in range(3):
+        p_out[r] = pj[r] + Rj[r, 0] * fp[0] + Rj[r, 1] * fp[1] + Rj[r, 2] * fp[2]
+        for c in range(3):
+            R_out[r, c] = Rj[r, 0] * fR[0, c] + Rj[r, 1] * fR[1, c] + Rj[r, 2] * fR[2, c]
+
+
+# ------------------------------------------------------------------ dynamics
+@njit(cache=True)
+def _inertia_times(b, v, w, f, n_out):
+    """Spatial inertia of a body (joint frame) times the motion ``(v, w)``: force ``(f, n)``."""
+    m = b[MASS]
+    cx, cy, cz = b[COM], b[COM + 1], b[COM + 2]
+    # f = m (v - c x w)
+    f[0] = m * (v[0] - (cy * w[2] - cz * w[1]))
+    f[1] = m * (v[1] - (cz * w[0] - cx * w[2]))
+    f[2] = m * (v[2] - (cx * w[1] - cy * w[0]))
+    # n = Ic w + c x f
+    for r in range(3):
+        n_out[r] = b[IC + 3 * r] * w[0] + b[IC + 3 * r + 1] * w[1] + b[IC + 3 * r + 2] * w[2]
+    n_out[0] += cy * f[2] - cz * f[1]
+    n_out[1] += cz * f[0] - cx * f[2]
+    n_out[2] += cx * f[1] - cy * f[0]
+
+
+@njit(cache=True)
+def _rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc):
+    """Newton-Euler in joint frames; body velocities ``vel`` and accelerations ``acc``
+    (n, 6: linear, angular; the acceleration with gravity's ``-g`` at the roots) are kept."""
+    n = topo.shape[0]
+    _local_placements(topo, body, q, Rl, pl)
+    frc = np.empty((n, 6))
+    t = np.empty(3)
+    u = np.empty(3)
+    f = np.empty(3)
+    nn = np.empty(3)
+    vv = np.empty(3)
+    ww = np.empty(3)
+    for i in range(n):
+        b = body[i]
+        lam = topo[i, 1]
+        R = Rl[i]
+        p = pl[i]
+        # parent velocity and acceleration (world frame at a root: zero and -g)
+        if lam < 0:
+            for r in range(3):
+                vv[r] = 0.0
+                ww[r] = 0.0
+            vl0 = vv.copy()
+            wl0 = ww.copy()
+            al0 = np.empty(3)
+            for r in range(3):
+                al0[r] = -gravity[r]
+            bl0 = np.zeros(3)
+        else:
+            vl0 = vel[lam, 0:3].copy()
+            wl0 = vel[lam, 3:6].copy()
+            al0 = acc[lam, 0:3].copy()
+            bl0 = acc[lam, 3:6].copy()
+        # X: w' = R^T w, v' = R^T (v + w x p)
+        _cross(wl0, p, t)
+        _cross(bl0, p, u)
+        for r in range(3):
+            vel[i, r] = (
+                R[0, r] * (vl0[0] + t[0]) + R[1, r] * (vl0[1] + t[1]) + R[2, r] * (vl0[2] + t[2])
+            )
+            vel[i, 3 + r] = R[0, r] * wl0[0] + R[1, r] * wl0[1] + R[2, r] * wl0[2]
+            acc[i, r] = (
+                R[0, r] * (al0[0] + u[0]) + R[1, r] * (al0[1] + u[1]) + R[2, r] * (al0[2] + u[2])
+            )
+            acc[i, 3 + r] = R[0, r] * bl0[0] + R[1, r] * bl0[1] + R[2, r] * bl0[2]
+        # joint motion S qd, S qdd, and the velocity product v x (S qd)
+        a0, a1, a2 = b[AXIS], b[AXIS + 1], b[AXIS + 2]
+        v = vel[i, 0:3].copy()  # parent part of the velocity, before the joint's own
+        w = vel[i, 3:6].copy()
+        if topo[i, 0] == REVOLUTE:
+            vel[i, 3] += a0 * qd[i]
+            vel[i, 4] += a1 * qd[i]
+            vel[i, 5] += a2 * qd[i]
+            acc[i, 3] += a0 * qdd[i]
+            acc[i, 4] += a1 * qdd[i]
+            acc[i, 5] += a2 * qdd[i]
+            # v_i x_m (0, a qd) = (v_i.lin x a qd, v_i.ang x a qd); v_i x S = v_parent x S
+            sq0, sq1, sq2 = a0 * qd[i], a1 * qd[i], a2 * qd[i]
+            acc[i, 0] += v[1] * sq2 - v[2] * sq1
+            acc[i, 1] += v[2] * sq0 - v[0] * sq2
+            acc[i, 2] += v[0] * sq1 - v[1] * sq0
+            acc[i, 3] += w[1] * sq2 - w[2] * sq1
+            acc[i, 4] += w[2] * sq0 - w[0] * sq2
+            acc[i, 5] += w[0] * sq1 - w[1] * sq0
+        else:
+            vel[i, 0] += a0 * qd[i]
+            vel[i, 1] += a1 * qd[i]
+            vel[i, 2] += a2 * qd[i]
+            acc[i, 0] += a0 * qdd[i]
+            acc[i, 1] += a1 * qdd[i]
+            acc[i, 2] += a2 * qdd[i]
+            # v x_m (a qd, 0) = (w x a qd, 0)
+            sq0, sq1, sq2 = a0 * qd[i], a1 * qd[i], a2 * qd[i]
+            acc[i, 0] += w[1] * sq2 - w[2] * sq1
+            acc[i, 1] += w[2] * sq0 - w[0] * sq2
+            acc[i, 2] += w[0] * sq1 - w[1] * sq0
+        # body force f = I a + v x_f (I v)
+        v = vel[i, 0:3].copy()
+        w = vel[i, 3:6].copy()
+        _inertia_times(b, v, w, f, nn)
+        hv = f.copy()
+        hw = nn.copy()
+        _inertia_times(b, acc[i, 0:3].copy(), acc[i, 3:6].copy(), f, nn)
+        # (v, w) x_f (hv, hw) = (w x hv, w x hw + v x hv)
+        _cross(w, hv, t)
+        _cross(w, hw, u)
+        frc[i, 0] = f[0] + t[0]
+        frc[i, 1] = f[1] + t[1]
+        frc[i, 2] = f[2] + t[2]
+        _cross(v, hv, t)
+        frc[i, 3] = nn[0] + u[0] + t[0]
+        frc[i, 4] = nn[1] + u[1] + t[1]
+        frc[i, 5] = nn[2] + u[2] + t[2]
+    for i in range(n - 1, -1, -1):
+        b = body[i]
+        if topo[i, 0] == REVOLUTE:
+            tau[i] = b[AXIS] * frc[i, 3] + b[AXIS + 1] * frc[i, 4] + b[AXIS + 2] * frc[i, 5]
+        else:
+            tau[i] = b[AXIS] * frc[i, 0] + b[AXIS + 1] * frc[i, 1] + b[AXIS + 2] * frc[i, 2]
+        lam = topo[i, 1]
+        if lam >= 0:
+            R = Rl[i]
+            p = pl[i]
+            # to the parent: f' = R f, n' = R n + p x (R f)
+            for r in range(3):
+                f[r] = R[r, 0] * frc[i, 0] + R[r, 1] * frc[i, 1] + R[r, 2] * frc[i, 2]
+                nn[r] = R[r, 0] * frc[i, 3] + R[r, 1] * frc[i, 4] + R[r, 2] * frc[i, 5]
+            _cross(p, f, t)
+            for r in range(3):
+                frc[lam, r] += f[r]
+                frc[lam, 3 + r] += nn[r] + t[r]
+
+
+@njit(cache=True)
+def rnea(topo, body, gravity, q, qd, qdd, tau):
+    """Inverse dynamics ``tau = M(q) qdd + C(q, qd) qd + G(q)`` [N m or N], into ``tau``."""
+    n = topo.shape[0]
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    vel = np.empty((n, 6))
+    acc = np.empty((n, 6))
+    _rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc)
+
+
+@njit(cache=True)
+def _motion_transform(R, p, X):
+    """6x6 motion transform parent -> child for the child frame ``(R, p)`` in the parent."""
+    # X = [[R^T, -R^T [p]x], [0, R^T]]
+    for r in range(6):
+        for c in range(6):
+            X[r, c] = 0.0
+    for r in range(3):
+        for c in range(3):
+            X[r, c] = R[c, r]
+            X[3 + r, 3 + c] = R[c, r]
+    for r in range(3):
+        # row r of -R^T [p]x: -(R[:, r])^T [p]x ; ([p]x)_{kc}
+        e0, e1, e2 = R[0, r], R[1, r], R[2, r]
+        # (R^T [p]x)[r, c] = sum_k R[k, r] [p]x[k, c]
+        X[r, 3] = -(e1 * p[2] - e2 * p[1])
+        X[r, 4] = -(e2 * p[0] - e0 * p[2])
+        X[r, 5] = -(e0 * p[1] - e1 * p[0])
+
+
+@njit(cache=True)
+def _body_inertia_matrix(b, I6):
+    """6x6 spatial inertia of a body about its joint frame's origin, joint-frame axes."""
+    m = b[MASS]
+    c = b[COM : COM + 3]
+    cx = np.zeros((3, 3))
+    cx[0, 1], cx[0, 2], cx[1, 2] = -c[2], c[1], -c[0]
+    cx[1, 0], cx[2, 0], cx[2, 1] = c[2], -c[1], c[0]
+    for r in range(6):
+        for k in range(6):
+            I6[r, k] = 0.0
+    for r in range(3):
+        I6[r, r] = m
+        for k in range(3):
+            I6[r, 3 + k] = -m * cx[r, k]
+            I6[3 + r, k] = m * cx[r, k]
+            acc = b[IC + 3 * r + k]
+            for j in range(3):
+                acc -= m * cx[r, j] * cx[j, k]
+            I6[3 + r, 3 + k] = acc
+
+
+@njit(cache=True)
+def _subspace(topo, body, i, S):
+    for r in range(6):
+        S[r] = 0.0
+    off = 3 if topo[i, 0] == REVOLUTE else 0
+    for r in range(3):
+        S[off + r] = body[i, AXIS + r]
+
+
+@njit(cache=True)
+def crba(topo, body, q, M):
+    """Joint-space mass matrix ``M(q)`` (n, n) by the composite rigid body algorithm."""
+    n = topo.shape[0]
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    _local_placements(topo, body, q, Rl, pl)
+    X = np.empty((n, 6, 6))
+    Icomp = np.empty((n, 6, 6))
+    for i in range(n):
+        _motion_transform(Rl[i], pl[i], X[i])
+        _body_inertia_matrix(body[i], Icomp[i])
+    for i in range(n - 1, -1, -1):
+        lam = topo[i, 1]
+        if lam >= 0:
+            Icomp[lam] += X[i].T @ Icomp[i] @ X[i]
+    S = np.empty(6)
+    for i in range(n):
+        _subspace(topo, body, i, S)
+        F = Icomp[i] @ S
+        M[i, i] = F @ S
+        j = i
+        while topo[j, 1] >= 0:
+            F = X[j].T @ F
+            j = topo[j, 1]
+            _subspace(topo, body, j, S)
+            M[i, j] = F @ S
+            M[j, i] = M[i, j]
+        # joints of other branches (other arms) are not coupled
+    for i in range(n):
+        for j in range(n):
+            if not _related(topo, i, j):
+                M[i, j] = 0.0
+
+
+@njit(cache=True)
+def _related(topo, i, j):
+    """Whether one of joints ``i``, ``j`` is an ancestor of (or equal to) the other."""
+    a, b = (i, j) if i > j else (j, i)
+    while a > b:
+        a = topo[a, 1]
+    return a == b
+
+
+@njit(cache=True)
+def frame_jacobian(topo, body, q, fjoint, fR, fp, J):
+    """``LOCAL_WORLD_ALIGNED`` Jacobian (6, n) of a frame: rows ``[v_origin; omega]``."""
+    n = topo.shape[0]
+    Rw = np.empty((n, 3, 3))
+    pw = np.empty((n, 3))
+    joint_placements(topo, body, q, Rw, pw)
+    Rf = np.empty((3, 3))
+    pf = np.empty(3)
+    _frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, Rf, pf)
+    _jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J)
+
+
+@njit(cache=True)
+def _jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J):
+    n = topo.shape[0]
+    for r in range(6):
+        for c in range(n):
+            J[r, c] = 0.0
+    ax = np.empty(3)
+    d = np.empty(3)
+    t = np.empty(3)
+    k = fjoint
+    while k >= 0:
+        for r in range(3):
+            ax[r] = (
+                Rw[k, r, 0] * body[k, AXIS]
+                + Rw[k, r, 1] * body[k, AXIS + 1]
+                + Rw[k, r, 2] * body[k, AXIS + 2]
+            )
+        if topo[k, 0] == REVOLUTE:
+            for r in range(3):
+                d[r] = pf[r] - pw[k, r]
+            _cross(ax, d, t)
+            for r in range(3):
+                J[r, k] = t[r]
+                J[3 + r, k] = ax[r]
+        else:
+            for r in range(3):
+                J[r, k] = ax[r]
+        k = topo[k, 1]
+
+
+@njit(cache=True)
+def frame_bias_acceleration(topo, body, q, qd, fjoint, fR, fp, out):
+    """``Jdot(q, qd) qd`` of a frame, ``LOCAL_WORLD_ALIGNED``: the classical acceleration of
+    its origin and its angular acceleration [m/s^2, rad/s^2] when ``qdd = 0``, into ``out`` (6)."""
+    n = topo.shape[0]
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    vel = np.empty((n, 6))
+    acc = np.empty((n, 6))
+    tau = np.empty(n)
+    zero = np.zeros(n)
+    g0 = np.zeros(3)
+    _rnea_pass(topo, body, g0, q, qd, zero, tau, Rl, pl, vel, acc)
+    Rw = np.empty((n, 3, 3))
+    pw = np.empty((n, 3))
+    joint_placements(topo, body, q, Rw, pw)
+    j = fjoint
+    v = vel[j, 0:3]
+    w = vel[j, 3:6]
+    a = acc[j, 0:3]
+    al = acc[j, 3:6]
+    t = np.empty(3)
+    vp = np.empty(3)
+    ap = np.empty(3)
+    _cross(w, fp, t)
+    for r in range(3):
+        vp[r] = v[r] + t[r]
+    _cross(al, fp, t)
+    for r in range(3):
+        ap[r] = a[r] + t[r]
+    _cross(w, vp, t)
+    for r in range(3):
+        ap[r] += t[r]
+    for r in range(3):
+        out[r] = Rw[j, r, 0] * ap[0] + Rw[j, r, 1] * ap[1] + Rw[j, r, 2] * ap[2]
+        out[3 + r] = Rw[j, r, 0] * al[0] + Rw[j, r, 1] * al[1] + Rw[j, r, 2] * al[2]
+
+
+# ------------------------------------------------------------------ Coriolis matrix
+@njit(cache=True)
+def _crm(v, X):
+    """Motion cross-product matrix ``v x`` (6x6) of ``v = [lin; ang]``."""
+    for r in range(6):
+        for c in range(6):
+            X[r, c] = 0.0
+    _skew_into(v[3:6], X, 0, 0)
+    _skew_into(v[0:3], X, 0, 3)
+    _skew_into(v[3:6], X, 3, 3)
+
+
+@njit(cache=True, inline="always")
+def _skew_into(a, X, r0, c0):
+    X[r0, c0 + 1] += -a[2]
+    X[r0, c0 + 2] += a[1]
+    X[r0 + 1, c0] += a[2]
+    X[r0 + 1, c0 + 2] += -a[0]
+    X[r0 + 2, c0] += -a[1]
+    X[r0 + 2, c0 + 1] += a[0]
+
+
+@njit(cache=True)
+def coriolis_matrix(topo, body, q, qd, C):
+    """Coriolis matrix ``C(q, qd)`` (n, n) with ``C qd`` the velocity terms of :func:`rnea` and
+    ``Mdot - 2 C`` skew-symmetric.
+
+    World-frame spatial quantities at the world origin: ``S_j`` the joint axes,
+    ``v_i`` the body velocities, ``I_i`` the body inertias; with
+    ``B_i = (crf(v_i) I_i - I_i crm(v_i) + bar(I_i v_i)) / 2`` (``bar(f) v = crf(v) f``),
+    ``C_kj = S_k^T (Ic_d crm(v_j) S_j + Bc_d S_j)`` where ``d`` is the deeper of
+    ``k, j`` (zero unless one is the other's ancestor) and ``Ic_d``, ``Bc_d`` are
+    summed over the subtree of ``d``.
+    """
+    n = topo.shape[0]
+    Rw = np.empty((n, 3, 3))
+    pw = np.empty((n, 3))
+    joint_placements(topo, body, q, Rw, pw)
+    S = np.zeros((n, 6))
+    V = np.zeros((n, 6))
+    ax = np.empty(3)
+    t = np.empty(3)
+    for i in range(n):
+        for r in range(3):
+            ax[r] = (
+                Rw[i, r, 0] * body[i, AXIS]
+                + Rw[i, r, 1] * body[i, AXIS + 1]
+                + Rw[i, r, 2] * body[i, AXIS + 2]
+            )
+        if topo[i, 0] == REVOLUTE:
+            _cross(pw[i], ax, t)  # linear part at the world origin: p x omega
+            for r in range(3):
+                S[i, r] = t[r]
+                S[i, 3 + r] = ax[r]
+        else:
+            for r in range(3):
+                S[i, r] = ax[r]
+        lam = topo[i, 1]
+        for r in range(6):
+            V[i, r] = (V[lam, r] if lam >= 0 else 0.0) + S[i, r] * qd[i]
+    Ic = np.empty((n, 6, 6))
+    Bc = np.empty((n, 6, 6))
+    Il = np.empty((6, 6))
+    X = np.zeros((6, 6))
+    cm = np.empty((6, 6))
+    for i in range(n):
+        _body_inertia_matrix(body[i], Il)
+        # world-frame inertia: Xw^T Il Xw, Xw the transform world -> joint frame i
+        _motion_transform(Rw[i], pw[i], X)
+        Iw = X.T @ Il @ X
+        Ic[i] = Iw
+        _crm(V[i], cm)
+        h = Iw @ V[i]
+        bar = np.zeros((6, 6))
+        # bar(f) = [[0, -[fl]], [-[fl], -[fn]]]
+        neg_fl = -h[0:3]
+        neg_fn = -h[3:6]
+        _skew_into(neg_fl, bar, 0, 3)
+        _skew_into(neg_fl, bar, 3, 0)
+        _skew_into(neg_fn, bar, 3, 3)
+        Bc[i] = 0.5 * (-cm.T @ Iw - Iw @ cm + bar)
+    for i in range(n - 1, -1, -1):
+        lam = topo[i, 1]
+        if lam >= 0:
+            Ic[lam] += Ic[i]
+            Bc[lam] += Bc[i]
+    Sd = np.empty((n, 6))
+    for j in range(n):
+        _crm(V[j], cm)
+        Sd[j] = cm @ S[j]
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = 0.0
+    for d in range(n):
+        # pairs (k, j) with the deeper one d: d with each of its ancestors (and itself)
+        Fd = Ic[d] @ Sd[d] + Bc[d] @ S[d]  # column j = d
+        a = d
+        while a >= 0:
+            C[a, d] = S[a] @ Fd
+            a = topo[a, 1]
+        # row k = d, columns j = proper ancestors of d
+        Gd = Ic[d].T @ S[d]
+        Hd = Bc[d].T @ S[d]
+        a = topo[d, 1]
+        while a >= 0:
+            C[d, a] = Gd @ Sd[a] + Hd @ S[a]
+            a = topo[a, 1]
+
+
+# ------------------------------------------------------------------ forward dynamics
+@njit(cache=True)
+def cholesky_solve(M, b, x):
+    """Solve ``M x = b`` for symmetric positive-definite ``M`` (no LAPACK: kernels stay cached).
+
+    Returns ``False`` (and leaves ``x`` undefined) when ``M`` is not positive definite.
+    """
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def forward_dynamics(topo, body, gravity, q, qd, tau, qdd):
+    """``qdd = M(q)^-1 (tau - C(q, qd) qd - G(q))`` into ``qdd``; ``False`` if M is not SPD."""
+    n = topo.shape[0]
+    M = np.empty((n, n))
+    crba(topo, body, q, M)
+    h = np.empty(n)
+    rnea(topo, body, gravity, q, qd, np.zeros(n), h)
+    return cholesky_solve(M, tau - h, qdd)
+
+
+from cooplift import _kernelcache  # noqa: E402
+
+_kernelcache.refresh(globals())
