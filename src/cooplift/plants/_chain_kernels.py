@@ -45,6 +45,69 @@ REVOLUTE, PRISMATIC = 0, 1
 
 
 # ------------------------------------------------------------------ small algebra
+# Products of small matrices as loops: numba's ``@`` on 2-D arrays calls BLAS and
+# allocates; these write into given outputs (which must not alias the inputs).
+@njit(cache=True, inline="always")
+def mm(A, B, out):
+    """``out = A @ B``."""
+    for r in range(A.shape[0]):
+        for c in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[r, k] * B[k, c]
+            out[r, c] = acc
+
+
+@njit(cache=True, inline="always")
+def mtm(A, B, out):
+    """``out = A.T @ B``."""
+    for r in range(A.shape[1]):
+        for c in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[0]):
+                acc += A[k, r] * B[k, c]
+            out[r, c] = acc
+
+
+@njit(cache=True, inline="always")
+def mmt(A, B, out):
+    """``out = A @ B.T``."""
+    for r in range(A.shape[0]):
+        for c in range(B.shape[0]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[r, k] * B[c, k]
+            out[r, c] = acc
+
+
+@njit(cache=True, inline="always")
+def mv(A, x, out):
+    """``out = A @ x``."""
+    for r in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[r, k] * x[k]
+        out[r] = acc
+
+
+@njit(cache=True, inline="always")
+def mtv(A, x, out):
+    """``out = A.T @ x``."""
+    for c in range(A.shape[1]):
+        acc = 0.0
+        for k in range(A.shape[0]):
+            acc += A[k, c] * x[k]
+        out[c] = acc
+
+
+@njit(cache=True, inline="always")
+def dot(a, b):
+    acc = 0.0
+    for k in range(a.shape[0]):
+        acc += a[k] * b[k]
+    return acc
+
+
 @njit(cache=True, inline="always")
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -128,11 +191,11 @@ def frame_placement(topo, body, q, fjoint, fR, fp, R_out, p_out):
     Rw = np.empty((n, 3, 3))
     pw = np.empty((n, 3))
     joint_placements(topo, body, q, Rw, pw)
-    _frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, R_out, p_out)
+    frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, R_out, p_out)
 
 
 @njit(cache=True, inline="always")
-def _frame_from_joint(Rj, pj, fR, fp, R_out, p_out):
+def frame_from_joint(Rj, pj, fR, fp, R_out, p_out):
     for r in range(3):
         p_out[r] = pj[r] + Rj[r, 0] * fp[0] + Rj[r, 1] * fp[1] + Rj[r, 2] * fp[2]
         for c in range(3):
@@ -158,99 +221,78 @@ def _inertia_times(b, v, w, f, n_out):
 
 
 @njit(cache=True)
-def _rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc):
+def rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc):
     """Newton-Euler in joint frames; body velocities ``vel`` and accelerations ``acc``
     (n, 6: linear, angular; the acceleration with gravity's ``-g`` at the roots) are kept."""
     n = topo.shape[0]
     _local_placements(topo, body, q, Rl, pl)
     frc = np.empty((n, 6))
-    t = np.empty(3)
-    u = np.empty(3)
+    pv = np.empty(6)  # parent velocity
+    pa = np.empty(6)  # parent acceleration
     f = np.empty(3)
     nn = np.empty(3)
-    vv = np.empty(3)
-    ww = np.empty(3)
+    hv = np.empty(3)
+    hw = np.empty(3)
     for i in range(n):
         b = body[i]
         lam = topo[i, 1]
         R = Rl[i]
         p = pl[i]
-        # parent velocity and acceleration (world frame at a root: zero and -g)
-        if lam < 0:
+        if lam < 0:  # the world: at rest, accelerating at -g
             for r in range(3):
-                vv[r] = 0.0
-                ww[r] = 0.0
-            vl0 = vv.copy()
-            wl0 = ww.copy()
-            al0 = np.empty(3)
-            for r in range(3):
-                al0[r] = -gravity[r]
-            bl0 = np.zeros(3)
+                pv[r] = 0.0
+                pv[3 + r] = 0.0
+                pa[r] = -gravity[r]
+                pa[3 + r] = 0.0
         else:
-            vl0 = vel[lam, 0:3].copy()
-            wl0 = vel[lam, 3:6].copy()
-            al0 = acc[lam, 0:3].copy()
-            bl0 = acc[lam, 3:6].copy()
+            for r in range(6):
+                pv[r] = vel[lam, r]
+                pa[r] = acc[lam, r]
         # X: w' = R^T w, v' = R^T (v + w x p)
-        _cross(wl0, p, t)
-        _cross(bl0, p, u)
+        t0 = pv[0] + pv[4] * p[2] - pv[5] * p[1]
+        t1 = pv[1] + pv[5] * p[0] - pv[3] * p[2]
+        t2 = pv[2] + pv[3] * p[1] - pv[4] * p[0]
+        u0 = pa[0] + pa[4] * p[2] - pa[5] * p[1]
+        u1 = pa[1] + pa[5] * p[0] - pa[3] * p[2]
+        u2 = pa[2] + pa[3] * p[1] - pa[4] * p[0]
         for r in range(3):
-            vel[i, r] = (
-                R[0, r] * (vl0[0] + t[0]) + R[1, r] * (vl0[1] + t[1]) + R[2, r] * (vl0[2] + t[2])
-            )
-            vel[i, 3 + r] = R[0, r] * wl0[0] + R[1, r] * wl0[1] + R[2, r] * wl0[2]
-            acc[i, r] = (
-                R[0, r] * (al0[0] + u[0]) + R[1, r] * (al0[1] + u[1]) + R[2, r] * (al0[2] + u[2])
-            )
-            acc[i, 3 + r] = R[0, r] * bl0[0] + R[1, r] * bl0[1] + R[2, r] * bl0[2]
-        # joint motion S qd, S qdd, and the velocity product v x (S qd)
+            vel[i, r] = R[0, r] * t0 + R[1, r] * t1 + R[2, r] * t2
+            vel[i, 3 + r] = R[0, r] * pv[3] + R[1, r] * pv[4] + R[2, r] * pv[5]
+            acc[i, r] = R[0, r] * u0 + R[1, r] * u1 + R[2, r] * u2
+            acc[i, 3 + r] = R[0, r] * pa[3] + R[1, r] * pa[4] + R[2, r] * pa[5]
+        # joint motion S qd, S qdd, and the velocity product v_i x (S qd) = v_parent x (S qd)
         a0, a1, a2 = b[AXIS], b[AXIS + 1], b[AXIS + 2]
-        v = vel[i, 0:3].copy()  # parent part of the velocity, before the joint's own
-        w = vel[i, 3:6].copy()
+        v0, v1, v2 = vel[i, 0], vel[i, 1], vel[i, 2]
+        w0, w1, w2 = vel[i, 3], vel[i, 4], vel[i, 5]
+        s0, s1, s2 = a0 * qd[i], a1 * qd[i], a2 * qd[i]
         if topo[i, 0] == REVOLUTE:
-            vel[i, 3] += a0 * qd[i]
-            vel[i, 4] += a1 * qd[i]
-            vel[i, 5] += a2 * qd[i]
-            acc[i, 3] += a0 * qdd[i]
-            acc[i, 4] += a1 * qdd[i]
-            acc[i, 5] += a2 * qdd[i]
-            # v_i x_m (0, a qd) = (v_i.lin x a qd, v_i.ang x a qd); v_i x S = v_parent x S
-            sq0, sq1, sq2 = a0 * qd[i], a1 * qd[i], a2 * qd[i]
-            acc[i, 0] += v[1] * sq2 - v[2] * sq1
-            acc[i, 1] += v[2] * sq0 - v[0] * sq2
-            acc[i, 2] += v[0] * sq1 - v[1] * sq0
-            acc[i, 3] += w[1] * sq2 - w[2] * sq1
-            acc[i, 4] += w[2] * sq0 - w[0] * sq2
-            acc[i, 5] += w[0] * sq1 - w[1] * sq0
+            vel[i, 3] += s0
+            vel[i, 4] += s1
+            vel[i, 5] += s2
+            acc[i, 3] += a0 * qdd[i] + w1 * s2 - w2 * s1
+            acc[i, 4] += a1 * qdd[i] + w2 * s0 - w0 * s2
+            acc[i, 5] += a2 * qdd[i] + w0 * s1 - w1 * s0
+            acc[i, 0] += v1 * s2 - v2 * s1
+            acc[i, 1] += v2 * s0 - v0 * s2
+            acc[i, 2] += v0 * s1 - v1 * s0
         else:
-            vel[i, 0] += a0 * qd[i]
-            vel[i, 1] += a1 * qd[i]
-            vel[i, 2] += a2 * qd[i]
-            acc[i, 0] += a0 * qdd[i]
-            acc[i, 1] += a1 * qdd[i]
-            acc[i, 2] += a2 * qdd[i]
-            # v x_m (a qd, 0) = (w x a qd, 0)
-            sq0, sq1, sq2 = a0 * qd[i], a1 * qd[i], a2 * qd[i]
-            acc[i, 0] += w[1] * sq2 - w[2] * sq1
-            acc[i, 1] += w[2] * sq0 - w[0] * sq2
-            acc[i, 2] += w[0] * sq1 - w[1] * sq0
-        # body force f = I a + v x_f (I v)
-        v = vel[i, 0:3].copy()
-        w = vel[i, 3:6].copy()
-        _inertia_times(b, v, w, f, nn)
-        hv = f.copy()
-        hw = nn.copy()
-        _inertia_times(b, acc[i, 0:3].copy(), acc[i, 3:6].copy(), f, nn)
-        # (v, w) x_f (hv, hw) = (w x hv, w x hw + v x hv)
-        _cross(w, hv, t)
-        _cross(w, hw, u)
-        frc[i, 0] = f[0] + t[0]
-        frc[i, 1] = f[1] + t[1]
-        frc[i, 2] = f[2] + t[2]
-        _cross(v, hv, t)
-        frc[i, 3] = nn[0] + u[0] + t[0]
-        frc[i, 4] = nn[1] + u[1] + t[1]
-        frc[i, 5] = nn[2] + u[2] + t[2]
+            vel[i, 0] += s0
+            vel[i, 1] += s1
+            vel[i, 2] += s2
+            acc[i, 0] += a0 * qdd[i] + w1 * s2 - w2 * s1
+            acc[i, 1] += a1 * qdd[i] + w2 * s0 - w0 * s2
+            acc[i, 2] += a2 * qdd[i] + w0 * s1 - w1 * s0
+        # body force f = I a + v x_f (I v); (v, w) x_f (hv, hw) = (w x hv, w x hw + v x hv)
+        _inertia_times(b, vel[i, 0:3], vel[i, 3:6], hv, hw)
+        _inertia_times(b, acc[i, 0:3], acc[i, 3:6], f, nn)
+        v0, v1, v2 = vel[i, 0], vel[i, 1], vel[i, 2]
+        w0, w1, w2 = vel[i, 3], vel[i, 4], vel[i, 5]
+        frc[i, 0] = f[0] + w1 * hv[2] - w2 * hv[1]
+        frc[i, 1] = f[1] + w2 * hv[0] - w0 * hv[2]
+        frc[i, 2] = f[2] + w0 * hv[1] - w1 * hv[0]
+        frc[i, 3] = nn[0] + w1 * hw[2] - w2 * hw[1] + v1 * hv[2] - v2 * hv[1]
+        frc[i, 4] = nn[1] + w2 * hw[0] - w0 * hw[2] + v2 * hv[0] - v0 * hv[2]
+        frc[i, 5] = nn[2] + w0 * hw[1] - w1 * hw[0] + v0 * hv[1] - v1 * hv[0]
     for i in range(n - 1, -1, -1):
         b = body[i]
         if topo[i, 0] == REVOLUTE:
@@ -265,10 +307,12 @@ def _rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc):
             for r in range(3):
                 f[r] = R[r, 0] * frc[i, 0] + R[r, 1] * frc[i, 1] + R[r, 2] * frc[i, 2]
                 nn[r] = R[r, 0] * frc[i, 3] + R[r, 1] * frc[i, 4] + R[r, 2] * frc[i, 5]
-            _cross(p, f, t)
-            for r in range(3):
-                frc[lam, r] += f[r]
-                frc[lam, 3 + r] += nn[r] + t[r]
+            frc[lam, 0] += f[0]
+            frc[lam, 1] += f[1]
+            frc[lam, 2] += f[2]
+            frc[lam, 3] += nn[0] + p[1] * f[2] - p[2] * f[1]
+            frc[lam, 4] += nn[1] + p[2] * f[0] - p[0] * f[2]
+            frc[lam, 5] += nn[2] + p[0] * f[1] - p[1] * f[0]
 
 
 @njit(cache=True)
@@ -279,7 +323,7 @@ def rnea(topo, body, gravity, q, qd, qdd, tau):
     pl = np.empty((n, 3))
     vel = np.empty((n, 6))
     acc = np.empty((n, 6))
-    _rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc)
+    rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc)
 
 
 @njit(cache=True)
@@ -345,21 +389,28 @@ def crba(topo, body, q, M):
     for i in range(n):
         _motion_transform(Rl[i], pl[i], X[i])
         _body_inertia_matrix(body[i], Icomp[i])
+    T = np.empty((6, 6))
+    U = np.empty((6, 6))
     for i in range(n - 1, -1, -1):
         lam = topo[i, 1]
         if lam >= 0:
-            Icomp[lam] += X[i].T @ Icomp[i] @ X[i]
+            mm(Icomp[i], X[i], T)
+            mtm(X[i], T, U)
+            Icomp[lam] += U
     S = np.empty(6)
+    F = np.empty(6)
+    G = np.empty(6)
     for i in range(n):
         _subspace(topo, body, i, S)
-        F = Icomp[i] @ S
-        M[i, i] = F @ S
+        mv(Icomp[i], S, F)
+        M[i, i] = dot(F, S)
         j = i
         while topo[j, 1] >= 0:
-            F = X[j].T @ F
+            mtv(X[j], F, G)
+            F[:] = G
             j = topo[j, 1]
             _subspace(topo, body, j, S)
-            M[i, j] = F @ S
+            M[i, j] = dot(F, S)
             M[j, i] = M[i, j]
         # joints of other branches (other arms) are not coupled
     for i in range(n):
@@ -386,12 +437,12 @@ def frame_jacobian(topo, body, q, fjoint, fR, fp, J):
     joint_placements(topo, body, q, Rw, pw)
     Rf = np.empty((3, 3))
     pf = np.empty(3)
-    _frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, Rf, pf)
-    _jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J)
+    frame_from_joint(Rw[fjoint], pw[fjoint], fR, fp, Rf, pf)
+    jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J)
 
 
 @njit(cache=True)
-def _jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J):
+def jacobian_from_placements(topo, body, Rw, pw, fjoint, pf, J):
     n = topo.shape[0]
     for r in range(6):
         for c in range(n):
@@ -432,11 +483,18 @@ def frame_bias_acceleration(topo, body, q, qd, fjoint, fR, fp, out):
     tau = np.empty(n)
     zero = np.zeros(n)
     g0 = np.zeros(3)
-    _rnea_pass(topo, body, g0, q, qd, zero, tau, Rl, pl, vel, acc)
+    rnea_pass(topo, body, g0, q, qd, zero, tau, Rl, pl, vel, acc)
     Rw = np.empty((n, 3, 3))
     pw = np.empty((n, 3))
     joint_placements(topo, body, q, Rw, pw)
-    j = fjoint
+    frame_bias_from_pass(vel, acc, Rw, fjoint, fp, out)
+
+
+@njit(cache=True)
+def frame_bias_from_pass(vel, acc, Rw, j, fp, out):
+    """The bias acceleration of a frame at ``fp`` on joint ``j`` from a Newton-Euler pass run
+    with ``qdd = 0`` and zero gravity (its body velocities ``vel`` and accelerations ``acc``)
+    and the joints' world rotations ``Rw``."""
     v = vel[j, 0:3]
     w = vel[j, 3:6]
     a = acc[j, 0:3]
@@ -523,22 +581,38 @@ def coriolis_matrix(topo, body, q, qd, C):
     Il = np.empty((6, 6))
     X = np.zeros((6, 6))
     cm = np.empty((6, 6))
+    T = np.empty((6, 6))
+    U = np.empty((6, 6))
+    Iw = np.empty((6, 6))
+    bar = np.empty((6, 6))
+    h = np.empty(6)
+    neg_fl = np.empty(3)
+    neg_fn = np.empty(3)
     for i in range(n):
         _body_inertia_matrix(body[i], Il)
         # world-frame inertia: Xw^T Il Xw, Xw the transform world -> joint frame i
         _motion_transform(Rw[i], pw[i], X)
-        Iw = X.T @ Il @ X
+        mm(Il, X, T)
+        mtm(X, T, Iw)
         Ic[i] = Iw
         _crm(V[i], cm)
-        h = Iw @ V[i]
-        bar = np.zeros((6, 6))
+        mv(Iw, V[i], h)
+        for r in range(6):
+            for c in range(6):
+                bar[r, c] = 0.0
         # bar(f) = [[0, -[fl]], [-[fl], -[fn]]]
-        neg_fl = -h[0:3]
-        neg_fn = -h[3:6]
+        for r in range(3):
+            neg_fl[r] = -h[r]
+            neg_fn[r] = -h[3 + r]
         _skew_into(neg_fl, bar, 0, 3)
         _skew_into(neg_fl, bar, 3, 0)
         _skew_into(neg_fn, bar, 3, 3)
-        Bc[i] = 0.5 * (-cm.T @ Iw - Iw @ cm + bar)
+        # B = (crf(v) I - I crm(v) + bar) / 2, crf(v) = -crm(v)^T
+        mtm(cm, Iw, T)
+        mm(Iw, cm, U)
+        for r in range(6):
+            for c in range(6):
+                Bc[i, r, c] = 0.5 * (-T[r, c] - U[r, c] + bar[r, c])
     for i in range(n - 1, -1, -1):
         lam = topo[i, 1]
         if lam >= 0:
@@ -547,36 +621,43 @@ def coriolis_matrix(topo, body, q, qd, C):
     Sd = np.empty((n, 6))
     for j in range(n):
         _crm(V[j], cm)
-        Sd[j] = cm @ S[j]
+        mv(cm, S[j], Sd[j])
     for k in range(n):
         for j in range(n):
             C[k, j] = 0.0
+    Fd = np.empty(6)
+    Gd = np.empty(6)
+    Hd = np.empty(6)
     for d in range(n):
         # pairs (k, j) with the deeper one d: d with each of its ancestors (and itself)
-        Fd = Ic[d] @ Sd[d] + Bc[d] @ S[d]  # column j = d
+        mv(Ic[d], Sd[d], Fd)  # column j = d
+        mv(Bc[d], S[d], Gd)
+        for r in range(6):
+            Fd[r] += Gd[r]
         a = d
         while a >= 0:
-            C[a, d] = S[a] @ Fd
+            C[a, d] = dot(S[a], Fd)
             a = topo[a, 1]
         # row k = d, columns j = proper ancestors of d
-        Gd = Ic[d].T @ S[d]
-        Hd = Bc[d].T @ S[d]
+        mtv(Ic[d], S[d], Gd)
+        mtv(Bc[d], S[d], Hd)
         a = topo[d, 1]
         while a >= 0:
-            C[d, a] = Gd @ Sd[a] + Hd @ S[a]
+            C[d, a] = dot(Gd, Sd[a]) + dot(Hd, S[a])
             a = topo[a, 1]
 
 
 # ------------------------------------------------------------------ forward dynamics
 @njit(cache=True)
-def cholesky_solve(M, b, x):
-    """Solve ``M x = b`` for symmetric positive-definite ``M`` (no LAPACK: kernels stay cached).
+def cholesky_factor(M, L):
+    """Lower Cholesky factor of symmetric ``M`` into ``L``; ``False`` if not positive definite.
 
-    Returns ``False`` (and leaves ``x`` undefined) when ``M`` is not positive definite.
+    No LAPACK, so the kernels that call it stay cached on disk.
     """
     n = M.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
+        for i in range(j):
+            L[i, j] = 0.0
         s = M[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
@@ -588,6 +669,13 @@ def cholesky_solve(M, b, x):
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def cholesky_apply(L, b, x):
+    """Solve ``L L^T x = b`` for ``x`` (``x`` may be ``b``)."""
+    n = L.shape[0]
     for i in range(n):
         s = b[i]
         for k in range(i):
@@ -598,6 +686,15 @@ def cholesky_solve(M, b, x):
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def cholesky_solve(M, b, x):
+    """Solve ``M x = b`` for symmetric positive-definite ``M``; ``False`` if it is not."""
+    L = np.empty_like(M)
+    if not cholesky_factor(M, L):
+        return False
+    cholesky_apply(L, b, x)
     return True
 
 
