@@ -27,11 +27,14 @@ from cooplift.plants.urdf_model import ArmModel, stack_arms
 from cooplift.protocols import FloatArray
 
 __all__ = [
+    "DEFAULT_NO_LOAD_FACTOR",
     "ArmTeam",
+    "ArmTeamPlant",
     "TeamObject",
     "matrix_to_quat",
     "rpy_matrix",
     "solve_tip_ik",
+    "torque_envelope",
 ]
 
 #: Baumgarte rate of the grasp constraints [1/s] (critically damped error dynamics).  With
@@ -41,6 +44,29 @@ DEFAULT_ALPHA = 20.0
 DEFAULT_KQ = 20.0
 #: Velocity scale of the smoothed Coulomb friction ``tanh(qd / eps)`` [rad/s].
 DEFAULT_COULOMB_EPS = 0.01
+
+
+#: No-load speed of a joint's motor as a multiple of the URDF velocity limit [-].  URDF
+#: gives a rated speed and torque, not a motor curve: this assumption makes the joint
+#: deliver half its effort limit at its velocity limit (the linear torque-speed line of
+#: Paper B's motors, SPEC eqs. 39-40, with stall torque = the effort limit).
+DEFAULT_NO_LOAD_FACTOR = 2.0
+
+
+def torque_envelope(effort, velocity, qd, factor: float = DEFAULT_NO_LOAD_FACTOR):
+    """Torque-speed envelope ``(lo, hi)`` of joints at rates ``qd``.
+
+    ``hi = min(e, e (1 - qd / w))``, ``lo = max(-e, -e (1 + qd / w))`` with ``e`` the
+    effort limit [N m] and ``w = factor * velocity`` the no-load speed [rad/s]: the
+    URDF effort limit caps the torque, and a motor turning at speed loses torque in the
+    direction of its motion.
+    """
+    e = np.asarray(effort, dtype=float)
+    w = factor * np.asarray(velocity, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    hi = np.minimum(e, e * (1.0 - qd / w))
+    lo = np.maximum(-e, -e * (1.0 + qd / w))
+    return lo, hi
 
 
 def rpy_matrix(rpy) -> FloatArray:
@@ -390,3 +416,59 @@ class ArmTeam:
     def rest_state(self, R_o, p_o, seeds=None) -> FloatArray:
         """The state at rest with the object at ``(R_o, p_o)``."""
         return self.pack(self.solve_configuration(R_o, p_o, seeds), p_o, R_o)
+
+
+class ArmTeamPlant:
+    """The team as a :class:`~cooplift.protocols.Plant`: joint torques in, the chain's state out.
+
+    The actuator clips each commanded torque to its joint's
+    :func:`torque_envelope` (``saturation=True``); the task output is the object's
+    position [m]; :meth:`monitor` logs each grasp's position error [m].
+
+    Parameters
+    ----------
+    team
+        The (true) team.
+    saturation
+        Clip the torques to the envelope.
+    no_load_factor
+        See :data:`DEFAULT_NO_LOAD_FACTOR`.
+    """
+
+    def __init__(
+        self,
+        team: ArmTeam,
+        *,
+        saturation: bool = True,
+        no_load_factor: float = DEFAULT_NO_LOAD_FACTOR,
+    ) -> None:
+        self.team = team
+        self.saturation = bool(saturation)
+        self.no_load_factor = float(no_load_factor)
+        self.effort = np.concatenate([a.effort_limit for a in team.arms])
+        self.velocity = np.concatenate([a.velocity_limit for a in team.arms])
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        return self.team.derivative(x, u)
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        n = self.team.n
+        return torque_envelope(
+            self.effort, self.velocity, x[n + 7 : 2 * n + 7], self.no_load_factor
+        )
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        u = np.asarray(u_cmd, dtype=float)
+        if not self.saturation:
+            return u, np.zeros(u.shape, dtype=bool)
+        lo, hi = self.input_limits(x)
+        applied = np.minimum(np.maximum(u, lo), hi)
+        return applied, applied != u
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        n = self.team.n
+        return np.asarray(x[n : n + 3], dtype=float).copy()
+
+    def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
+        err = self.team.grasp_errors(x)
+        return {"grasp_error": np.linalg.norm(err[:, :3], axis=1)}
