@@ -47,6 +47,7 @@ __all__ = [
 
 #: E_max per scenario kind [m] (SPEC §8 values).
 DEFAULT_ERROR_BOUND: dict[str, float] = {"single_arm": 0.04, "dual_arm": 0.04, "quad_team": 0.1}
+DEFAULT_ERROR_BOUND["arm_team"] = 0.04  # as for Paper B's arms
 
 
 @dataclass(frozen=True, slots=True)

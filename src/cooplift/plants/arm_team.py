@@ -447,6 +447,24 @@ class ArmTeamPlant:
         self.no_load_factor = float(no_load_factor)
         self.effort = np.concatenate([a.effort_limit for a in team.arms])
         self.velocity = np.concatenate([a.velocity_limit for a in team.arms])
+        n = team.n
+        self.n_states, self.n_inputs, self.n_disturbance = team.nx, n, 0
+        groups = [f"arm{k}" for k in range(team.n_arms)]
+        joints = [f"{g}.{j}" for g, a in zip(groups, team.arms) for j in a.joint_names]
+        self.state_names = (
+            *(f"{j} q [rad]" for j in joints),
+            "object x [m]", "object y [m]", "object z [m]",
+            "object qw [-]", "object qx [-]", "object qy [-]", "object qz [-]",
+            *(f"{j} qd [rad/s]" for j in joints),
+            "object vx [m/s]", "object vy [m/s]", "object vz [m/s]",
+            "object wx [rad/s]", "object wy [rad/s]", "object wz [rad/s]",
+        )  # fmt: skip
+        self.input_names = tuple(
+            f"{g} {j} [N m]" for g, a in zip(groups, team.arms) for j in a.joint_names
+        )
+        self.task_names = ("object x [m]", "object y [m]", "object z [m]")
+        self.input_groups = {g: team.arm_slice(k) for k, g in enumerate(groups)}
+        self.task_groups = {"object": slice(0, 3)}
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         return self.team.derivative(x, u)

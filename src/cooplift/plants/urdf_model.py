@@ -23,6 +23,7 @@ their files are installed with the package (never downloaded at run time).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import math
 import xml.etree.ElementTree as ET
@@ -91,20 +92,35 @@ def robot_file(name: str, field: str = "urdf") -> Path:
     """Path of the URDF of a robot in :data:`ROBOTS`, from the installed ``example-robot-data``."""
     if name not in ROBOTS:
         raise ConfigError(field, f"a URDF file or one of {sorted(ROBOTS)}", name)
+    root = _robots_folder(field, name)
+    path = root / ROBOTS[name][0]
+    if not path.is_file():
+        raise ConfigError(field, f"example-robot-data to hold {ROBOTS[name][0]}", name)
+    return path
+
+
+@functools.lru_cache(maxsize=1)
+def _robots_dir() -> Path | None:
+    """The ``robots`` folder of the installed ``example-robot-data`` (None: not installed)."""
     try:
         dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as err:
-        raise ConfigError(
-            field, f"the 'urdf' extra installed for the shipped robot {name!r}"
-            " (pip install 'cooplift[urdf]')"
-        ) from err  # fmt: skip
+    except importlib.metadata.PackageNotFoundError:
+        return None
     marker = "share/example-robot-data/package.xml"
     for f in dist.files or ():
         if str(f).replace("\\", "/").endswith(marker):
-            path = Path(dist.locate_file(f)).parent / "robots" / ROBOTS[name][0]
-            if path.is_file():
-                return path
-    raise ConfigError(field, f"example-robot-data to hold {ROBOTS[name][0]}", name)
+            return Path(dist.locate_file(f)).parent / "robots"
+    return None
+
+
+def _robots_folder(field: str, name: str) -> Path:
+    root = _robots_dir()
+    if root is None:
+        raise ConfigError(
+            field, f"the 'urdf' extra installed for the shipped robot {name!r}"
+            " (pip install 'cooplift[urdf]')"
+        )  # fmt: skip
+    return root
 
 
 def _frozen(a) -> np.ndarray:
@@ -300,6 +316,27 @@ def read_urdf(
         path, name = Path(src).expanduser(), Path(src).stem
         if tip is None:
             raise ConfigError(tip_field, "the name of the tip frame in the URDF file")
+    try:
+        stamp = path.stat().st_mtime_ns
+    except OSError:
+        stamp = -1  # reduced_pinocchio_model names the missing file
+    return _read(str(path), stamp, name, tip, field, tip_field, default_damping, default_friction)
+
+
+@functools.lru_cache(maxsize=32)
+def _read(
+    path_str: str,
+    stamp: int,
+    name: str,
+    tip: str,
+    field: str,
+    tip_field: str,
+    default_damping: float,
+    default_friction: float,
+) -> ArmModel:
+    """:func:`read_urdf`'s work, once per file version, tip and defaults in a process (the
+    model is immutable)."""
+    path = Path(path_str)
     model = reduced_pinocchio_model(path, tip, field=field, tip_field=tip_field)
     pin = _pinocchio(field)
     stated = _dynamics_attributes(path)

@@ -56,6 +56,7 @@ KINDS: dict[str, str] = {
     "single_arm": "cooplift.scenarios.single_arm",
     "dual_arm": "cooplift.scenarios.dual_arm",
     "quad_team": "cooplift.scenarios.quad_team",
+    "arm_team": "cooplift.scenarios.arm_team",
 }
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
@@ -728,6 +729,7 @@ KIND_REFERENCE: dict[str, str] = {
     "single_arm": "single-arm-line",
     "dual_arm": "paper-b-cooperative",
     "quad_team": "paper-a-spiral",
+    "arm_team": "two-panda-box",
 }
 
 
