@@ -266,3 +266,25 @@ def test_energy_conserved_unforced_frictionless(two_pandas):
         swings.append(max(abs(e - E0) for e in energies))
     assert swings[0] <= 1e-6 * abs(E0)
     assert swings[0] / swings[1] > 10.0
+
+
+def test_massless_object_is_a_rigid_link(two_pandas):
+    """Zero mass (where DLCC starts): the tips' wrenches on the object balance and the
+    motion is the limit of a vanishing mass."""
+    base = two_pandas
+    x = base.rest_state(np.eye(3), [0.0, 0.0, 0.45])
+    x[base.n + 7 : 2 * base.n + 7] = np.linspace(-0.3, 0.3, base.n)  # not consistent: Baumgarte
+    tau = np.linspace(-5.0, 5.0, base.n)
+    out = {}
+    for m in (0.0, 1e-9):
+        obj = TeamObject(m, base.obj.size)
+        team = ArmTeam(list(base.arms), list(zip(base.gR, base.gp)), obj)
+        out[m] = team.derivative_and_wrenches(x, tau)
+    xdot, lam = out[0.0]
+    assert np.all(np.isfinite(xdot))
+    R = base.unpack(x)["R_o"]
+    r = [R @ base.gp[k] for k in range(2)]
+    assert np.abs(lam[:, :3].sum(axis=0)).max() < 1e-9 * np.abs(lam).max()
+    moment = sum(lam[k, 3:] + np.cross(r[k], lam[k, :3]) for k in range(2))
+    assert np.abs(moment).max() < 1e-9 * np.abs(lam).max()
+    assert np.abs(out[1e-9][0] - xdot).max() < 1e-6 * np.abs(xdot).max()

@@ -699,6 +699,47 @@ def cholesky_solve(M, b, x):
 
 
 @njit(cache=True)
+def lu_solve(K, b, x):
+    """Solve the square system ``K x = b`` by Gaussian elimination with partial pivoting.
+
+    ``K`` and ``b`` are left unchanged.  Returns ``False`` when a pivot is below
+    ``1e-13`` times the largest entry of ``K`` (numerically singular).
+    """
+    m = K.shape[0]
+    U = K.copy()
+    y = b.copy()
+    scale = 0.0
+    for r in range(m):
+        for c in range(m):
+            scale = max(scale, abs(U[r, c]))
+    if not scale > 0.0:
+        return False
+    for j in range(m):
+        p = j
+        for r in range(j + 1, m):
+            if abs(U[r, j]) > abs(U[p, j]):
+                p = r
+        if not abs(U[p, j]) > 1e-13 * scale:
+            return False
+        if p != j:
+            for c in range(m):
+                U[j, c], U[p, c] = U[p, c], U[j, c]
+            y[j], y[p] = y[p], y[j]
+        for r in range(j + 1, m):
+            f = U[r, j] / U[j, j]
+            if f != 0.0:
+                for c in range(j, m):
+                    U[r, c] -= f * U[j, c]
+                y[r] -= f * y[j]
+    for i in range(m - 1, -1, -1):
+        s = y[i]
+        for c in range(i + 1, m):
+            s -= U[i, c] * x[c]
+        x[i] = s / U[i, i]
+    return True
+
+
+@njit(cache=True)
 def forward_dynamics(topo, body, gravity, q, qd, tau, qdd):
     """``qdd = M(q)^-1 (tau - C(q, qd) qd - G(q))`` into ``qdd``; ``False`` if M is not SPD."""
     n = topo.shape[0]

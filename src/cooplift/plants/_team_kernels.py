@@ -23,10 +23,11 @@ force and moment at the tip, world axes)::
 - 2 alpha edot_k - alpha^2 e_k`` holds the constraint at the acceleration level with
 Baumgarte stabilisation (critically damped, rate ``alpha`` [1/s]) of the pose error
 ``e_k`` (tip position minus grasp position; half the vee of the skew part of
-``R_tip R_grasp^T``) and its rate ``edot_k``.  The multipliers solve the Schur
-complement ``(J M^-1 J^T + A M_o^-1 A^T) lam = gamma - J M^-1 f + A M_o^-1 w_o``
-(``f`` the joint forces), an SPD system while every arm's tip Jacobian has full row
-rank.  The quaternion's norm is held by ``quatdot += kq (1 - |quat|^2) quat``.
+``R_tip R_grasp^T``) and its rate ``edot_k``.  With ``qdd`` eliminated, the
+multipliers and the object's acceleration solve ``[[J M^-1 J^T, -A], [A^T, M_o]]
+[lam; nudot] = [gamma - J M^-1 f; w_o]`` (``f`` the joint forces; LU with partial
+pivoting), regular while every arm's tip Jacobian has full row rank, also for a
+massless object.  The quaternion's norm is held by ``quatdot += kq (1 - |quat|^2) quat``.
 
 Joint friction ``b(qd) = damping qd + coulomb tanh(qd / eps)`` (smoothed Coulomb).
 """
@@ -46,6 +47,7 @@ from cooplift.plants._chain_kernels import (
     frame_from_joint,
     jacobian_from_placements,
     joint_placements,
+    lu_solve,
     mm,
     mmt,
     mv,
@@ -190,16 +192,13 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
         gamma[o] += c0
         gamma[o + 1] += c1
         gamma[o + 2] += c2
-    # object: M_o^-1 and the wrench w_o
+    # the object: its world inertia and the wrench w_o (weight, gyroscopic term)
     mass = obj[0]
     Io = obj[1:10].reshape((3, 3))
     T3 = np.empty((3, 3))
     Iw = np.empty((3, 3))
     mm(Ro, Io, T3)
     mmt(T3, Ro, Iw)
-    Lw = np.empty((3, 3))
-    if not cholesky_factor(Iw, Lw):
-        return False
     hw = np.empty(3)
     mv(Iw, wo, hw)
     wext = np.empty(6)
@@ -208,21 +207,6 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     wext[3] = -(wo[1] * hw[2] - wo[2] * hw[1])
     wext[4] = -(wo[2] * hw[0] - wo[0] * hw[2])
     wext[5] = -(wo[0] * hw[1] - wo[1] * hw[0])
-    MoinvAT = np.empty((6, m6))  # M_o^-1 A^T
-    col = np.empty(3)
-    for c in range(m6):
-        for i in range(3):
-            MoinvAT[i, c] = A[c, i] / mass
-            col[i] = A[c, 3 + i]
-        cholesky_apply(Lw, col, col)
-        for i in range(3):
-            MoinvAT[3 + i, c] = col[i]
-    Moinv_w = np.empty(6)
-    for i in range(3):
-        Moinv_w[i] = wext[i] / mass
-        col[i] = wext[3 + i]
-    cholesky_apply(Lw, col, col)
-    Moinv_w[3:6] = col
     # joint side: M^-1 J^T and M^-1 f
     L = np.empty((n, n))
     if not cholesky_factor(M, L):
@@ -236,33 +220,37 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
         Y[:, c] = cn
     z = np.empty(n)
     cholesky_apply(L, f, z)
-    Lam = np.empty((m6, m6))
-    mm(A, MoinvAT, Lam)
-    JY = np.empty((m6, m6))
-    mm(J, Y, JY)
+    # [[J M^-1 J^T, -A], [A^T, M_o]] [lam; nudot] = [gamma - J M^-1 f; w_o]: regular while
+    # the tip Jacobians have full row rank, also for a massless object (M_o = 0)
+    m = m6 + 6
+    Kk = np.zeros((m, m))
+    mm(J, Y, Kk[:m6, :m6])
     for r in range(m6):
-        for c in range(m6):
-            Lam[r, c] += JY[r, c]
-    rhs = np.empty(m6)
-    t6 = np.empty(6)
-    mv(A, Moinv_w, rhs)
+        for c in range(6):
+            Kk[r, m6 + c] = -A[r, c]
+            Kk[m6 + c, r] = A[r, c]
+    for i in range(3):
+        Kk[m6 + i, m6 + i] = mass
+        for c in range(3):
+            Kk[m6 + 3 + i, m6 + 3 + c] = Iw[i, c]
+    rhs = np.empty(m)
     for r in range(m6):
         acc = 0.0
         for i in range(n):
             acc += J[r, i] * z[i]
-        rhs[r] += gamma[r] - acc
-    LL = np.empty((m6, m6))
-    if not cholesky_factor(Lam, LL):
+        rhs[r] = gamma[r] - acc
+    for i in range(6):
+        rhs[m6 + i] = wext[i]
+    sol = np.empty(m)
+    if not lu_solve(Kk, rhs, sol):
         return False
-    cholesky_apply(LL, rhs, lam)
+    for r in range(m6):
+        lam[r] = sol[r]
+    nud = sol[m6:]
     qdd = np.empty(n)
     mv(Y, lam, qdd)
     for i in range(n):
         qdd[i] += z[i]
-    nud = np.empty(6)
-    mv(MoinvAT, lam, t6)
-    for i in range(6):
-        nud[i] = Moinv_w[i] - t6[i]
     # assemble xdot
     for i in range(n):
         xdot[i] = qd[i]

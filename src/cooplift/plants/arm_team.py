@@ -111,7 +111,7 @@ class TeamObject:
     Attributes
     ----------
     mass
-        [kg].
+        [kg]; zero is allowed (the arms then hold a massless rigid link).
     size
         Edge lengths of its box shape along the object's axes [m] (drawn in reports;
         the inertia of a uniform box when ``inertia`` is not given).
@@ -126,8 +126,8 @@ class TeamObject:
 
     def __post_init__(self) -> None:
         m = float(self.mass)
-        if not (math.isfinite(m) and m > 0):
-            raise ConfigError("object.mass", "a positive number (kg)", self.mass)
+        if not (math.isfinite(m) and m >= 0):
+            raise ConfigError("object.mass", "a non-negative number (kg)", self.mass)
         object.__setattr__(self, "mass", m)
         try:
             size = tuple(float(v) for v in self.size)
@@ -137,9 +137,10 @@ class TeamObject:
             raise ConfigError("object.size", "3 positive edge lengths (m)", self.size)
         object.__setattr__(self, "size", size)
         I = self.inertia_matrix
-        if not (np.allclose(I, I.T) and np.linalg.eigvalsh(I).min() > 0):
+        psd = np.linalg.eigvalsh(I).min() >= -1e-12 * max(np.abs(I).max(), 1e-300)
+        if not (np.allclose(I, I.T) and psd):
             raise ConfigError(
-                "object.inertia", "a symmetric positive-definite inertia", self.inertia
+                "object.inertia", "a symmetric positive semi-definite inertia", self.inertia
             )
 
     @property

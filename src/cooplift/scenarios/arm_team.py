@@ -61,7 +61,7 @@ class ArmEntry(Strict):
 class ObjectEntry(Strict):
     """``[object]``: the rigid object the arms hold."""
 
-    mass: float = Field(3.0, gt=0, le=1e3, description="Mass [kg].")
+    mass: float = Field(3.0, ge=0, le=1e3, description="Mass [kg].")
     size: Pos3 = Field([0.2, 0.3, 0.15], description="Box edge lengths [m].")
     inertia: list[float] | None = Field(
         None,
