@@ -97,7 +97,11 @@ class TeamController(ComponentSection):
     )
     q_position: PosFloat = Field(400.0, description="SDRE weight on joint errors [1/rad^2].")
     q_velocity: float = Field(4.0, ge=0, description="SDRE weight on joint rate errors.")
-    r: PosFloat = Field(1e-2, description="SDRE weight on torques [1/(N m)^2].")
+    r: PosFloat = Field(
+        100.0,
+        description="SDRE weight on torques relative to their effort limits: R = diag(r / "
+        "effort^2) (a wrist's small torques cost as much as a shoulder's large ones).",
+    )
     kp: PosFloat = Field(100.0, description="Computed torque: position gain [1/s^2].")
     kd: PosFloat = Field(20.0, description="Computed torque: rate gain [1/s].")
     riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that may reuse a gain.")
@@ -150,6 +154,8 @@ class Scenario(ScenarioBase):
     saturation: bool = Field(True, description="Clip torques to the torque-speed envelope.")
 
     controller_types = ("sdre", "computed_torque")
+    default_error_bound = 0.04  # m, as Paper B's arms (SPEC §8)
+    envelope_kind = "torque_envelope"
     policy_types: ClassVar[tuple[str, ...]] = ("independent", "team")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
 
@@ -219,14 +225,15 @@ class Scenario(ScenarioBase):
 
         c = self.controller
         team = model.team
-        n = team.n
         if c.type == "computed_torque":
             return ComputedTorquePD(model, c.kp, c.kd)
         w = []
         for k in range(team.n_arms):
             nk = team.arms[k].n
             w += [c.q_position] * nk + [c.q_velocity] * nk
-        return TeamSDRE(model, np.diag(w), np.eye(n) * c.r, riccati_hold_steps=c.riccati_hold_steps)
+        effort = np.concatenate([a.effort_limit for a in team.arms])
+        R = np.diag(c.r / effort**2)
+        return TeamSDRE(model, np.diag(w), R, riccati_hold_steps=c.riccati_hold_steps)
 
     def prepare(self) -> Prepared:
         from cooplift.controllers.arm_team import TeamDesignModel
