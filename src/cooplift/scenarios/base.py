@@ -61,6 +61,7 @@ KINDS: dict[str, str] = {
     "dual_arm": "cooplift.scenarios.dual_arm",
     "quad_team": "cooplift.scenarios.quad_team",
     "cable_team": "cooplift.scenarios.cable_team",
+    "arm_team": "cooplift.scenarios.arm_team",
 }
 
 BUILTIN_DIR = Path(__file__).parent / "builtin"
@@ -815,6 +816,7 @@ KIND_REFERENCE: dict[str, str] = {
     "dual_arm": "paper-b-cooperative",
     "quad_team": "paper-a-spiral",
     "cable_team": "cable-lift-4",
+    "arm_team": "two-panda-box",
 }
 
 
