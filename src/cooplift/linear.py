@@ -18,7 +18,7 @@ dropped and ``.`` made ``_``, since python-control reserves ``.``):
 :func:`sdc_statespace`
     The state-dependent-coefficient form ``xdot = A(x) x + B(x) u`` that the
     SDRE controllers solve, for plants with ``sdc(x) -> (A, B)`` (the arm
-    plants, SPEC eq. 30: gravity and the non-viscous friction are outside
+    plants, Paper B eq. 30: gravity and the non-viscous friction are outside
     ``A``).
 :func:`closed_loop_statespace`
     A scenario's closed loop ``xdot = f(x, sat(kappa(t, x, r(t))))`` about a

@@ -1,7 +1,7 @@
 """What a run must achieve, and whether it did: requirements, margins and the verdict.
 
 One definition decides ``cooplift run``'s verdict (``--check``), a sweep row's
-verdict and a payload's feasibility in the load-capacity search (SPEC §8,
+verdict and a payload's feasibility in the load-capacity search (models.md §8,
 C1-C3): the engine (:mod:`cooplift.sim`) judges a run as it goes with it, and
 :mod:`cooplift.capacity` searches on it.  It imports neither.
 
@@ -160,7 +160,7 @@ class InputEnvelope:
     """C1: the commanded input ``index`` stays within ``[input_lower, input_upper]``.
 
     The margin at one sample is ``min(upper - u, u - lower) / ((upper - lower) / 2)``.
-    For an arm motor (SPEC eqs. 39-40) the half-width is the stall torque, so
+    For an arm motor (Paper B eqs. 39-40) the half-width is the stall torque, so
     the margin is the fraction of stall torque left before the envelope.
 
     Parameters

@@ -1,4 +1,4 @@
-"""Wrench allocation for a rigidly grasped team (SPEC §2): weighted Moore–Penrose,
+"""Wrench allocation for a rigidly grasped team (models.md §2): weighted Moore–Penrose,
 its closed form for symmetric layouts, rotor speeds and the clipping report.
 
 The names are those of :mod:`cooplift.allocation.moore_penrose` (its ``__all__``)."""

@@ -1,4 +1,4 @@
-"""Compiled kernel of the Moore–Penrose split and the rotor commands (SPEC §2).
+"""Compiled kernel of the Moore–Penrose split and the rotor commands (models.md §2).
 
 :class:`cooplift.allocation.moore_penrose.Allocator` and the quadrotor-team
 controller kernel call :func:`rotor_speeds`, and the one-vehicle controller

@@ -1,4 +1,4 @@
-"""Moore–Penrose allocation of the composite wrench to the quadrotors (SPEC §2).
+"""Moore–Penrose allocation of the composite wrench to the quadrotors (models.md §2).
 
 The team's wrench ``U = (F, tau_x, tau_y, tau_z)`` is the sum of the
 quadrotors' contributions, ``U = sum_q H_q u_q = H u_bar`` with
@@ -80,7 +80,7 @@ def closed_form_allocation(
     w_F: float = 1.0,
     w_M: float = 1.0,
 ) -> FloatArray:
-    """SPEC §2 closed form (Paper A eqs 31–32) of the weighted allocation.
+    """models.md §2 closed form (Paper A eqs 31–32) of the weighted allocation.
 
     Valid for identical weights ``W_q = diag(w_F, w_M, w_M, w_psi)`` and a layout
     with ``sum x_q = sum y_q = sum x_q y_q = 0``; raises :class:`ConfigError`
@@ -171,7 +171,7 @@ class Allocator:
     gammas
         Rotor mapping Gamma of each quadrotor (n, 4, 4).
     weights
-        ``(w_F, w_M, w_M, w_psi)`` of every quadrotor's ``W_q`` (SPEC §2);
+        ``(w_F, w_M, w_M, w_psi)`` of every quadrotor's ``W_q`` (models.md §2);
         ``w_M = inf`` forbids individual body moments (thrust-only split).
     """
 

@@ -1,4 +1,4 @@
-"""Dynamic load-carrying capacity (DLCC): the heaviest payload a team carries (SPEC §8).
+"""Dynamic load-carrying capacity (DLCC): the heaviest payload a team carries (models.md §8).
 
 - :mod:`~cooplift.capacity.search`: the stepping + bisection search on any
   feasibility callable (:func:`search_capacity`);

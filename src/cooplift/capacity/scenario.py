@@ -212,7 +212,7 @@ class ScenarioFeasibility:
     scenario
         The scenario, with its controller and policy already chosen.
     error_bound
-        E_max [m]; default: the scenario's ``requirements.error_bound`` (by kind, SPEC §8).
+        E_max [m]; default: the scenario's ``requirements.error_bound`` (by kind, models.md §8).
     constraints
         Override the requirements' C1 (per actuator), C2 (per task group), C3 set.
     error_after
@@ -340,7 +340,7 @@ def scenario_capacity(
     error_after
         Apply E_max from this time on [s] (default: the scenario's requirements).
     start, step, tol
-        m0, Δm and δ of SPEC §8 [kg].  ``start`` and ``step`` default to the
+        m0, Δm and δ of models.md §8 [kg].  ``start`` and ``step`` default to the
         scenario's own payload (``step``: 1 kg if that is zero).
     max_mass
         Upper end of the coarse scan [kg]; default twice the first failing mass

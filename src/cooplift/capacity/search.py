@@ -1,4 +1,4 @@
-"""The DLCC search of SPEC §8: probe, scan a coarse grid, refine every transition.
+"""The DLCC search of models.md §8: probe, scan a coarse grid, refine every transition.
 
 The search knows nothing about simulations: it asks a *feasibility callable*
 ``feasible(mass_kg) -> Evaluation | bool``.  It does not assume that
@@ -309,7 +309,7 @@ def search_capacity(
     guided: bool = True,
     known: Iterable[Evaluation] = (),
 ) -> CapacityResult:
-    """Find the largest feasible payload mass and every feasible interval (SPEC §8).
+    """Find the largest feasible payload mass and every feasible interval (models.md §8).
 
     The search does not assume that feasibility is monotone in the mass; it
     measures it:

@@ -1,4 +1,4 @@
-"""``cooplift dlcc``: the dynamic load-carrying capacity of a scenario (SPEC §8)."""
+"""``cooplift dlcc``: the dynamic load-carrying capacity of a scenario (models.md §8)."""
 
 from __future__ import annotations
 

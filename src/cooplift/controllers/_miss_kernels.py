@@ -1,4 +1,4 @@
-"""Compiled kernel of the mixed SDRE-SMC law (MiSS, SPEC §7) of several arms.
+"""Compiled kernel of the mixed SDRE-SMC law (MiSS, models.md §7) of several arms.
 
 :class:`cooplift.controllers.miss.MiSS` (and the nominal
 :class:`~cooplift.controllers.stacked.StackedSDRE`, its zero-gain case) call

@@ -1,4 +1,4 @@
-"""Compiled kernel of the robust SDRE's uncertainty bounds (SPEC §5 eqs. 9-10).
+"""Compiled kernel of the robust SDRE's uncertainty bounds (models.md §5 eqs. 9-10).
 
 :func:`uncertainty_bounds` is the one implementation of the bounds: the Python
 :class:`cooplift.controllers.robust_sdre.RobustSDRE` and the compiled dual-arm

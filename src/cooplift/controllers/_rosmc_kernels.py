@@ -1,4 +1,4 @@
-"""Compiled kernel of the ROSMC integral sliding surface (Paper A; SPEC §4).
+"""Compiled kernel of the ROSMC integral sliding surface (Paper A; models.md §4).
 
 :class:`cooplift.controllers.rosmc.IntegralSlidingSurface` and the cascade law's
 kernel (:func:`cooplift.controllers._quad_kernels.cascade_wrench`) call

@@ -1,4 +1,4 @@
-"""Compiled kernels of the SDRE tracking law and the arm's compensation (SPEC §3, §5).
+"""Compiled kernels of the SDRE tracking law and the arm's compensation (models.md §3, §5).
 
 :class:`cooplift.controllers.sdre.SDRETracking` and
 :class:`~cooplift.controllers.sdre.ArmCompensation` call these functions, and

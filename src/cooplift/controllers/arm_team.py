@@ -25,7 +25,7 @@ Both equal the chain's kinetic energy on the constraint manifold.
     A(z) = [[0, I], [0, -Mbar^-1 (C + D_v)]],   B(z) = [[0], [Mbar^-1]]
 
 with ``G``, ``b_c`` and the object's wrench share in the compensation
-``u_add = G + b_c + sum_k J_k^T w_k``, as Paper B's arms (SPEC §5 eqs. 30-33).  At
+``u_add = G + b_c + sum_k J_k^T w_k``, as Paper B's arms (models.md §5 eqs. 30-33).  At
 an equilibrium (``qd = 0``) ``A, B`` are the Jacobians of the gravity-compensated
 dynamics, so the SDRE gain there is the LQR gain (tested).
 

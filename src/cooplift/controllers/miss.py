@@ -1,4 +1,4 @@
-"""Mixed SDRE-SMC (MiSS), Paper B's baseline from its reference [19] (SPEC §7).
+"""Mixed SDRE-SMC (MiSS), Paper B's baseline from its reference [19] (models.md §7).
 
 For each arm, the nominal SDRE gain plus a boundary-layer switching term on an
 SDRE-designed integral sliding surface, with no auxiliary input::
@@ -11,7 +11,7 @@ SDRE-designed integral sliding surface, with no auxiliary input::
 Euler at the control period (the controller is called once per period, in
 time order).  At ``t = 0`` the surface is zero, so there is no reaching phase.
 
-The gains of [19] are not available; the defaults are SPEC §7's [P] values
+The gains of [19] are not available; the defaults are models.md §7's [P] values
 ``K_sigma = diag(5, 5, 2)`` N m and ``Phi = 0.02``.
 """
 
@@ -35,7 +35,7 @@ TermFunction = Callable[[float, FloatArray, Reference], FloatArray]
 
 
 class MiSS(ArmKernelLaw):
-    """Mixed SDRE-SMC tracking of one or more planar arms (SPEC §7).
+    """Mixed SDRE-SMC tracking of one or more planar arms (models.md §7).
 
     Parameters
     ----------

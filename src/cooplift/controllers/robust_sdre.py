@@ -1,4 +1,4 @@
-"""Robust SDRE via the auxiliary system (Paper B §2, SPEC §5), for one or more planar arms.
+"""Robust SDRE via the auxiliary system (Paper B §2, models.md §5), for one or more planar arms.
 
 For each arm with nominal SDC ``(A(x, v0), B(x))`` the controller solves, at
 every control step, the algebraic Riccati equation of the *auxiliary system*::
@@ -14,7 +14,7 @@ unmatched channel and is only logged.  For an arm ``B = [0; D^-1]``, so
 ``alpha (I - B B#)`` add nothing to the Riccati equation and are dropped (the
 auxiliary input has 3 rather than 6 entries per arm; the solution is the same).
 
-Uncertainty bounds (SPEC eqs. 9-10), evaluated at every step in a compiled
+Uncertainty bounds (Paper B eqs. 9-10), evaluated at every step in a compiled
 kernel: ``Delta A = A(x, v) - A(x, v0)`` at each vertex ``v`` of the box of
 relative parameter errors ``gamma_i in [0, gamma0_i]`` (the draw of Paper B is
 one-sided, ``gamma = diag(rand(6)) gamma0``); with ``vertices="upper"`` only
@@ -26,7 +26,7 @@ element-wise worst case ``E_ij = max_v |N_ij(v)|`` is taken; then
   positive semi-definite and >= every ``N(v)`` in the Loewner order (a
   symmetric matrix whose entries are bounded by ``E`` is dominated by the
   diagonal matrix of ``E``'s row sums);
-- ``bound="elementwise"``: ``H = E + eps I`` (SPEC's literal reading; ``E`` is
+- ``bound="elementwise"``: ``H = E + eps I`` (the literal reading of Paper B's eqs. 9-10; ``E`` is
   not guaranteed positive semi-definite).
 
 Vertex evaluation is a heuristic: ``Delta A`` is not affine in the
@@ -39,7 +39,7 @@ With Paper B's ``Qhat = q blkdiag(I3, 0)`` the velocity block of
 has a velocity component; the margin is logged as a diagnostic, not enforced.
 
 Policies: ``"overall"`` solves one Riccati equation for the stacked model
-(SPEC eqs. 34-35, block diagonal: the solver is given the blocks);
+(Paper B eqs. 34-35, block diagonal: the solver is given the blocks);
 ``"independent"`` solves one per arm.  Both give the same gains.
 """
 
@@ -154,7 +154,7 @@ def uncertainty_bounds(
     eps: float = 1e-6,
     vertices: str = "all",
 ) -> tuple[FloatArray, FloatArray]:
-    """Uncertainty bounds ``(H, M)`` (6x6 each) of SPEC eqs. (9)-(10) at state ``x``.
+    """Uncertainty bounds ``(H, M)`` (6x6 each) of Paper B eqs. (9)-(10) at state ``x``.
 
     Parameters
     ----------
@@ -437,10 +437,10 @@ class ArmKernelLaw:
 
 
 class RobustSDRE(ArmKernelLaw):
-    """Robust SDRE tracking of one or more planar arms (SPEC §5).
+    """Robust SDRE tracking of one or more planar arms (models.md §5).
 
     State packing: positions first, ``[q_1, .., q_n, qd_1, .., qd_n]`` (the
-    plant's, SPEC eqs. 34-35; :func:`~cooplift.plants.dual_arm.arm_major_index`
+    plant's, Paper B eqs. 34-35; :func:`~cooplift.plants.dual_arm.arm_major_index`
     gives the per-arm blocks), inputs ``3k .. 3k+2``; the reference holds the
     joint positions, rates and accelerations of all arms, arm by arm.
 

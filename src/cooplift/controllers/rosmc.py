@@ -1,11 +1,11 @@
-"""Robust optimal sliding-mode control (ROSMC, Paper A; SPEC §4).
+"""Robust optimal sliding-mode control (ROSMC, Paper A; models.md §4).
 
 Each subsystem of the SDRE cascade (:mod:`cooplift.controllers.quad_sdre`)
 gets an SDRE-designed integral sliding surface
 
     s(t) = G [ e(t) - e(0) - int_0^t (A(x) - B K(x)) e dtau ],   K = R^-1 B' P(x),
 
-with ``G = B^+`` (so ``G B = I``, SPEC §4 default).  ``s(0) = 0``: there is no
+with ``G = B^+`` (so ``G B = I``, models.md §4 default).  ``s(0) = 0``: there is no
 reaching phase, and on ``s = 0`` the error obeys the nominal optimal dynamics
 ``de/dt = (A - B K) e`` whatever the matched disturbance.  The input is
 
@@ -46,7 +46,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SlidingParams:
-    """Switching-term parameters of one subsystem (SPEC §4 defaults, [P])."""
+    """Switching-term parameters of one subsystem (models.md §4 defaults, [P])."""
 
     k_s: float = 2.0
     """Proportional reaching gain [1/s]."""

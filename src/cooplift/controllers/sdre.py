@@ -1,4 +1,4 @@
-"""Nominal SDRE tracking control (SPEC §3) and the arm's compensation term.
+"""Nominal SDRE tracking control (models.md §3) and the arm's compensation term.
 
 At every control step the state-dependent coefficient form ``xdot = A(x) x +
 B(x) u`` is evaluated at the measured state, the algebraic Riccati equation
@@ -8,7 +8,7 @@ B(x) u`` is evaluated at the measured state, the algebraic Riccati equation
 
 where ``x_d = [reference.position, reference.velocity]``, ``u_add`` collects
 what the SDC form cannot hold (gravity, the non-viscous friction, the object
-force: SPEC §5 eqs. 32-33) and ``u_ff`` is an optional model feed-forward.
+force: models.md §5 eqs. 32-33) and ``u_ff`` is an optional model feed-forward.
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ class SDRETracking:
         State and input weights (``Q`` positive semi-definite, ``R`` positive
         definite), constant.
     compensation
-        ``(t, x, reference) -> u_add``; added to the feedback (SPEC §5 eq. 33).
+        ``(t, x, reference) -> u_add``; added to the feedback (models.md §5 eq. 33).
     feedforward
         ``(t, x, reference) -> u_ff``; added too (optional).
     blocks
@@ -284,7 +284,7 @@ class SDRETracking:
 
 
 class ArmSDC:
-    """The SDC model ``x -> (A(x), B(x))`` of a planar arm (SPEC eq. 30), as a callable.
+    """The SDC model ``x -> (A(x), B(x))`` of a planar arm (Paper B eq. 30), as a callable.
 
     Passing it (rather than a lambda) to :class:`SDRETracking` lets the
     controller offer its compiled kernel.
@@ -298,7 +298,7 @@ class ArmSDC:
 
 
 class ArmCompensation:
-    """The compensation ``u_add = G(q) + b_nv(qd) - J^T f_e`` of SPEC §5 (eq. 32).
+    """The compensation ``u_add = G(q) + b_nv(qd) - J^T f_e`` of models.md §5 (eq. 32).
 
     Evaluated with the controller's (nominal) model at the measured state.
     ``external_wrench`` (optional) gives the object wrench ``f_e`` on the end
@@ -307,7 +307,7 @@ class ArmCompensation:
     model's gravity.
 
     With ``feedforward=True`` it also adds ``D qdd_d + (C + diag b_v) qd_d``
-    (SPEC §5 optional flag; off by default to stay faithful to the paper).
+    (models.md §5 optional flag; off by default to stay faithful to the paper).
     """
 
     def __init__(

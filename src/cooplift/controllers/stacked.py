@@ -8,7 +8,7 @@ __all__ = ["StackedSDRE"]
 
 
 class StackedSDRE:
-    """Nominal SDRE of several arms (SPEC §3) under the independent or overall policy.
+    """Nominal SDRE of several arms (models.md §3) under the independent or overall policy.
 
     A thin driver of :class:`~cooplift.controllers.robust_sdre.ArmRiccati`:
     ``u = -R^-1 B' P e + u_add`` per arm.

@@ -34,7 +34,7 @@ __all__ = [
     "perturb_team",
 ]
 
-#: Paper B's bounds on the relative errors of (l1, l2, l3, m1, m2, m3) (SPEC §9).
+#: Paper B's bounds on the relative errors of (l1, l2, l3, m1, m2, m3) (models.md §9).
 PAPER_B_GAMMA0 = (0.3, 0.1, 0.05, 0.5, 0.3, 0.2)
 
 
@@ -71,7 +71,7 @@ class QuadUncertainty:
     inertia: float = 0.0
     """Moments of inertia of each body."""
     drag: float = 0.25
-    """K_fa and K_ft (SPEC §4: 25 %)."""
+    """K_fa and K_ft (models.md §4: 25 %)."""
 
     def __post_init__(self) -> None:
         for name in ("mass", "inertia", "drag"):
@@ -80,7 +80,7 @@ class QuadUncertainty:
                 raise ConfigError(f"uncertainty.{name}", "a relative error in [0, 1)", fr)
 
 
-#: The default half-widths (SPEC §4: 25 % on drag, exact mass and inertia).
+#: The default half-widths (models.md §4: 25 % on drag, exact mass and inertia).
 QUAD_UNCERTAINTY = QuadUncertainty()
 
 
@@ -113,7 +113,7 @@ def perturb_quadrotor(
     ----------
     mass, inertia, drag
         Relative half-widths for the mass, the three moments of inertia and the
-        six drag coefficients K_fa, K_ft (:class:`QuadUncertainty`; SPEC §4
+        six drag coefficients K_fa, K_ft (:class:`QuadUncertainty`; models.md §4
         default: 25 % on drag).
     """
     QuadUncertainty(mass, inertia, drag)  # the checks

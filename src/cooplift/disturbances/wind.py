@@ -60,7 +60,7 @@ class ConstantWind:
 
 
 class DiscreteGust:
-    """1 - cos discrete gust with a plateau (SPEC §4).
+    """1 - cos discrete gust with a plateau (models.md §4).
 
     ``V(t) = V_m/2 (1 - cos(pi (t - t0)/T_g))`` on ``[t0, t0 + T_g]``,
     ``V_m`` until ``t1``, then the mirrored decay ``V_m/2 (1 + cos(pi (t - t1)/T_g))``
@@ -69,7 +69,7 @@ class DiscreteGust:
     Parameters
     ----------
     amplitude
-        Peak wind velocity ``V_m`` (3,) [m/s]; SPEC default 3 m/s along x.
+        Peak wind velocity ``V_m`` (3,) [m/s]; default 3 m/s along x (models.md §4).
     start
         ``t0`` [s] (default 5).
     rise_time

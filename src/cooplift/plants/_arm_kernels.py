@@ -1,4 +1,4 @@
-"""Compiled kernels of the 3-link planar arm (SPEC §6).
+"""Compiled kernels of the 3-link planar arm (models.md §6).
 
 Every function takes the packed parameter vector ``p`` (see :data:`P_LAYOUT`)
 and works on plain float64 arrays, so it can be called from Python and from
@@ -368,7 +368,7 @@ def inv3(a, out):
 
 @njit(cache=True)
 def sdc(p, x, A, B, D, Dinv, C, dD):
-    """State-dependent coefficients of SPEC eq. (30) into ``A`` (6x6), ``B`` (6x3).
+    """State-dependent coefficients of Paper B eq. (30) into ``A`` (6x6), ``B`` (6x3).
 
     ``A = [[0, I], [0, -D^-1 (C + diag(bv))]]``, ``B = [[0], [D^-1]]``.
     ``D``, ``Dinv``, ``C`` (3x3) and ``dD`` (3x3x3) are workspace; on return
@@ -425,7 +425,7 @@ def forward_dynamics(p, x, u, f_ext, xdot, D, Dinv, C, dD, work):
 
 @njit(cache=True)
 def torque_limits(p, qd, lo, hi):
-    """Motor torque-speed envelope (SPEC eqs. 39-40) into ``lo``, ``hi`` [N m]."""
+    """Motor torque-speed envelope (Paper B eqs. 39-40) into ``lo``, ``hi`` [N m]."""
     for i in range(3):
         us = p[26 + i]
         slope = us / p[29 + i]

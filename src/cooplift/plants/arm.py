@@ -1,14 +1,14 @@
-"""A 3-link planar arm in a vertical plane (Paper B §3, SPEC §6).
+"""A 3-link planar arm in a vertical plane (Paper B §3, models.md §6).
 
-Equation of motion (SPEC eq. 25)::
+Equation of motion (Paper B eq. 25)::
 
     D(q) qdd + C(q, qd) qd + G(q) + b(qd) = u + J(q)^T f_e
 
-with the mass matrix, Christoffel Coriolis matrix and gravity of SPEC §6, the
-smoothed Stribeck friction ``b`` and the motor torque-speed envelope of SPEC
+with the mass matrix, Christoffel Coriolis matrix and gravity of models.md §6, the
+smoothed Stribeck friction ``b`` and the motor torque-speed envelope of Paper B
 eqs. (39)-(40) as actuator saturation.  A point-mass payload at the end
-effector (SPEC §6 Case 1) is folded exactly into link 3 (composite mass,
-centre of mass and inertia), which is the same model as SPEC's augmentation
+effector (models.md §6 Case 1) is folded exactly into link 3 (composite mass,
+centre of mass and inertia), which is the same model as the augmentation
 ``D' = D + m J_v^T J_v``.
 
 The numerical work happens in :mod:`cooplift.plants._arm_kernels` (compiled,
@@ -97,7 +97,7 @@ def _vec3(name: str, value, *, positive: bool = False, nonneg: bool = False) -> 
 class ArmParams:
     """Physical parameters of one 3-link planar arm.
 
-    Defaults are the SPEC §6 placeholders ([P]; the parameters of Paper B's
+    Defaults are the models.md §6 placeholders ([P]; the parameters of Paper B's
     reference [12] are not available): both arms identical, ``r_i = l_i / 2``
     and ``I_i = m_i l_i^2 / 12`` (uniform bars) unless given.
 
@@ -279,7 +279,7 @@ class PlanarArm:
     Notes
     -----
     Every method returns new arrays.  Angles in rad, lengths in m, torques in
-    N m.  The SDC form ``sdc(q, qd)`` is SPEC eq. (30): gravity and the
+    N m.  The SDC form ``sdc(q, qd)`` is Paper B eq. (30): gravity and the
     non-viscous friction are not in ``A`` and belong in the compensation term.
     """
 
@@ -381,7 +381,7 @@ class PlanarArm:
         )
 
     def sdc(self, q, qd) -> tuple[FloatArray, FloatArray]:
-        """State-dependent coefficients ``(A, B)`` of SPEC eq. (30), 6x6 and 6x3."""
+        """State-dependent coefficients ``(A, B)`` of Paper B eq. (30), 6x6 and 6x3."""
         x = np.concatenate([np.asarray(q, float), np.asarray(qd, float)])
         A = np.empty((6, 6))
         B = np.empty((6, 3))
@@ -491,7 +491,7 @@ class ArmPlant:
     The actuator model clips each commanded torque to the motor's torque-speed
     envelope at the current joint rate.  The task output is the end-effector
     position ``(x, y)``, computed with ``kinematics`` (default: ``arm`` itself).
-    SPEC §9 evaluates perturbed lengths in the dynamics only and nominal
+    models.md §9 evaluates perturbed lengths in the dynamics only and nominal
     lengths for IK/FK, so an uncertain scenario passes the nominal arm here.
     The disturbance input (length 3) is an extra joint torque (zero by default).
     """
@@ -547,7 +547,7 @@ class ArmPlant:
         return self._with_params(friction_linearised(self._p, x[3:6]))
 
     def sdc(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """SDC form ``(A, B)`` of the (true) arm at ``x`` (SPEC eq. 30, :meth:`PlanarArm.sdc`)."""
+        """SDC form ``(A, B)`` of the true arm at ``x`` (Paper B eq. 30, :meth:`PlanarArm.sdc`)."""
         return self.arm.sdc(x[:3], x[3:])
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:

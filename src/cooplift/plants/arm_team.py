@@ -49,7 +49,7 @@ DEFAULT_COULOMB_EPS = 0.01
 #: No-load speed of a joint's motor as a multiple of the URDF velocity limit [-].  URDF
 #: gives a rated speed and torque, not a motor curve: this assumption makes the joint
 #: deliver half its effort limit at its velocity limit (the linear torque-speed line of
-#: Paper B's motors, SPEC eqs. 39-40, with stall torque = the effort limit).
+#: Paper B's motors, Paper B eqs. 39-40, with stall torque = the effort limit).
 DEFAULT_NO_LOAD_FACTOR = 2.0
 
 

@@ -1,7 +1,7 @@
-"""Two 3-link planar arms and one rigid object (Paper B §3, SPEC §6).
+"""Two 3-link planar arms and one rigid object (Paper B §3, models.md §6).
 
 State packing (defined here, once: :func:`arm_major_index`).  The plant state
-is the paper's (SPEC eqs. 34-35), positions first::
+is the paper's (Paper B eqs. 34-35), positions first::
 
     x = [qL1, qL2, qL3, qR1, qR2, qR3,  qdL1, qdL2, qdL3, qdR1, qdR2, qdR3]
     u = [uL1, uL2, uL3, uR1, uR2, uR3]
@@ -18,21 +18,21 @@ Three plant modes (:class:`DualArmPlant`):
     Paper B Case 1: no shared object; each arm carries its own point mass,
     folded into link 3 by :class:`~cooplift.plants.arm.ArmParams` ``payload``.
 ``"sharing"``
-    SPEC §6 mode P (the paper's load-sharing model, default for Case 2): the
+    models.md §6 mode P (the paper's load-sharing model, default for Case 2): the
     object's wrench ``f_e = -[m_o (a_o + g); I_o phi_dd]`` is split between
     the arms by the minimum-effort distribution (:func:`min_effort_split`)
     and each arm is loaded with its share.  By default ``tau_k = C qd + G + b``
     in the split and the object's inertia is resolved implicitly (one 6x6
     linear solve, :func:`sharing_derivative`; ``a_o`` is the split-weighted
     average of the object accelerations the two grasps imply).  With ``share_inertia=True``
-    the split uses SPEC's literal reading, ``tau_k = D qdd + h`` with the
+    the split uses Paper B's literal reading, ``tau_k = D qdd + h`` with the
     accelerations of the previous control step (updated in
     :meth:`DualArmPlant.actuate`); that one-step lag makes the arms'
     relative-wrench mode an integrator and the loop unstable (see
     ``docs/paper_b.md``), so it is kept only as an option.
 ``"closed"``
-    SPEC §6 mode C: the exact closed kinematic chain; the object's
-    acceleration solves SPEC's reduced equation and both arms follow it.
+    models.md §6 mode C: the exact closed kinematic chain; the object's
+    acceleration solves the reduced equation of models.md §6 and both arms follow it.
     :meth:`DualArmPlant.monitor` logs the grasp constraint violation.
 
 The per-arm numerical work is in the compiled kernels of
@@ -90,7 +90,7 @@ INPUT_SLICES = (slice(0, 3), slice(3, 6))
 
 @dataclass(frozen=True)
 class ObjectParams:
-    """A rigid bar held by both end effectors (SPEC §6 placeholders, [P]).
+    """A rigid bar held by both end effectors (models.md §6 placeholders, [P]).
 
     Attributes
     ----------
@@ -104,7 +104,7 @@ class ObjectParams:
         uniform bar, ``m_o width^2 / 12``.
     grasp_angles
         End-effector orientation relative to the object frame at each grasp
-        (left, right) [rad]; SPEC: ``(0, pi)``, the arms face each other.
+        (left, right) [rad]; placeholder ``(0, pi)``, the arms face each other.
     """
 
     mass: float = 5.3
@@ -154,7 +154,7 @@ def grasp_transport(r) -> FloatArray:
 
 
 def min_effort_split(jacobians, transports, taus, f_e) -> list[FloatArray]:
-    """Minimum-total-effort distribution of an object wrench between arms (SPEC §6, eqs. 26-27).
+    """Minimum-total-effort split of an object wrench between arms (models.md §6, eqs. 26-27).
 
     Minimises ``sum_k ||u_k||^2`` with ``u_k = tau_k - J_k^T f_k`` subject to
     ``sum_k W_k f_k = f_e``.
@@ -252,7 +252,7 @@ def _transport(r, W):
 
 @njit(cache=True)
 def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
-    """``xdot`` of the exact closed chain (SPEC §6 mode C); returns min |det J|.
+    """``xdot`` of the exact closed chain (models.md §6 mode C); returns min |det J|.
 
     ``ws3`` is a (27, 3, 3) and ``wv`` a (24, 3) float workspace (:func:`workspace`).
     """
@@ -492,7 +492,7 @@ def _solve_augmented(Ab):
 
 @njit(cache=True)
 def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
-    """``xdot`` of SPEC mode P with the object's inertia resolved implicitly.
+    """``xdot`` of mode P (models.md §6) with the object's inertia resolved implicitly.
 
     Each arm carries its minimum-effort share of ``f_e = -[m_o (a_o + g);
     I_o phi_dd]`` with ``tau_k = C_k qd_k + G_k + b_k`` (no own-inertia term).
@@ -797,7 +797,7 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
 @njit(cache=True)
 def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
                   big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
-    """The torque-speed envelope at ``x`` (SPEC eqs. 39-40) and the clipped input.
+    """The torque-speed envelope at ``x`` (Paper B eqs. 39-40) and the clipped input.
 
     Each arm's actuator is the single arm's (:func:`cooplift.plants._arm_kernels.plant_actuate`).
     """
@@ -905,7 +905,7 @@ class DualArm:
 
     # -------------------------------------------------------------- dynamics
     def closed_chain_accelerations(self, x, u) -> FloatArray:
-        """Joint accelerations (6,) of the closed chain (SPEC §6 mode C)."""
+        """Joint accelerations (6,) of the closed chain (models.md §6 mode C)."""
         xdot = np.empty(12)
         xa = np.asarray(x, float)[TO_ARM_MAJOR]
         closed_chain_derivative(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
@@ -944,16 +944,16 @@ class DualArmPlant:
     model
         The true (possibly perturbed) :class:`DualArm`.
     mode
-        ``"independent"``, ``"sharing"`` (SPEC mode P) or ``"closed"`` (mode C).
+        ``"independent"``, ``"sharing"`` (mode P) or ``"closed"`` (mode C).
     saturation
-        Clip each torque to its motor's torque-speed envelope (SPEC eqs. 39-40).
+        Clip each torque to its motor's torque-speed envelope (Paper B eqs. 39-40).
     output_model
         Model whose kinematics give the task output (direct kinematics of the
         measured joint angles, Paper B eqs. 37-38); default ``model``.  With
-        parametric uncertainty pass the nominal model (SPEC §9: nominal
+        parametric uncertainty pass the nominal model (models.md §9: nominal
         lengths for FK).
     share_inertia
-        Mode P only: SPEC's literal lagged reading (see the module docstring);
+        Mode P only: Paper B's literal lagged reading (see the module docstring);
         default False.
     """
 

@@ -2,7 +2,7 @@
 
 The team is simulated as one rigid body with full 3-D rotational dynamics
 (unit quaternion, no small-angle assumption).  Controllers may use the
-Euler-angle SDC form of SPEC §1/§3 with the composite mass and inertia; the
+Euler-angle SDC form of models.md §1/§3 with the composite mass and inertia; the
 conversion helpers are here.
 
 State (13), the one place it is laid out::
@@ -13,7 +13,7 @@ State (13), the one place it is laid out::
 velocity [m/s], ``q = (q_w, q_x, q_y, q_z)`` the unit quaternion rotating the
 payload frame B into the world frame, ``w`` the body angular velocity in B
 [rad/s].  Frame B is parallel to the payload axes with its origin at the
-composite centre of mass (SPEC §2; for a symmetric layout this is the
+composite centre of mass (models.md §2; for a symmetric layout this is the
 payload centre).
 
 Input: the ``4 n`` rotor speeds, quadrotor by quadrotor, rotors numbered as in
@@ -76,23 +76,23 @@ class Payload:
     """The carried object (payload frame at its centre of mass, principal axes)."""
 
     mass: float = 0.5
-    """Payload mass m_p [kg] (SPEC §2 nominal 0.5 kg)."""
+    """Payload mass m_p [kg] (models.md §2 nominal 0.5 kg)."""
     inertia: tuple[float, float, float] = (0.5 * 0.25 / 6, 0.5 * 0.25 / 6, 0.5 * 0.25 / 3)
     """Principal moments of inertia about its centre [kg m^2]; the default is the
-    SPEC §2 cross of two bars, half-length 0.5 m, 0.5 kg."""
+    models.md §2 cross of two bars, half-length 0.5 m, 0.5 kg."""
     translational_drag: tuple[float, float, float] = (5.567e-4, 5.567e-4, 6.354e-4)
     """Drag on the payload's relative airspeed [N s/m]; [P] default: one set-B
     quadrotor's K_ft (the cross is slender)."""
 
 
 def cross_payload(mass: float = 0.5, half_length: float = 0.5) -> Payload:
-    """Homogeneous cross of two crossed uniform bars (SPEC §2)."""
+    """Homogeneous cross of two crossed uniform bars (models.md §2)."""
     ip = mass * half_length**2 / 6.0
     return Payload(mass=mass, inertia=(ip, ip, 2.0 * ip))
 
 
 def cross_layout(n: int = 4, radius: float = 0.5, yaw: float = 0.0) -> tuple[Attachment, ...]:
-    """``n`` quadrotors evenly spaced on a circle (``n = 4``: the SPEC §2 cross).
+    """``n`` quadrotors evenly spaced on a circle (``n = 4``: the models.md §2 cross).
 
     Quadrotor ``k`` sits at angle ``2 pi k / n`` from the payload ``x`` axis.
     """
@@ -225,7 +225,7 @@ class TeamParams:
         """Composite inertia about the centre of mass in frame B (3x3) [kg m^2].
 
         ``I_p`` shifted by the parallel-axis theorem, plus each quadrotor's
-        ``R_z(psi_q) I_q R_z^T(psi_q) + m_q (|r_q|^2 I - r_q r_q^T)`` (SPEC §2).
+        ``R_z(psi_q) I_q R_z^T(psi_q) + m_q (|r_q|^2 I - r_q r_q^T)`` (models.md §2).
         """
         c = -self.com_offset  # payload centre relative to the composite COM
         I = np.diag(self.payload.inertia).astype(float)
@@ -245,7 +245,7 @@ class TeamParams:
     @property
     def wrench_map(self) -> FloatArray:
         """``(4, 4n)`` map from squared rotor speeds to the composite wrench
-        ``(F, tau_x, tau_y, tau_z)``: ``sum_q H_q Gamma_q`` (SPEC §2)."""
+        ``(F, tau_x, tau_y, tau_z)``: ``sum_q H_q Gamma_q`` (models.md §2)."""
         H = allocation_matrix(self.positions, self.yaws)
         blocks = [
             H[:, 4 * k : 4 * k + 4]
@@ -329,7 +329,7 @@ def rotation_matrix(q: FloatArray) -> FloatArray:
 
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> FloatArray:
-    """Unit quaternion of ``R = R_z(psi) R_y(theta) R_x(phi)`` (ZYX, SPEC §1)."""
+    """Unit quaternion of ``R = R_z(psi) R_y(theta) R_x(phi)`` (ZYX, models.md §1)."""
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
     cp, sp = math.cos(theta / 2), math.sin(theta / 2)
     cy, sy = math.cos(psi / 2), math.sin(psi / 2)
@@ -377,7 +377,7 @@ def team_state(
 
 
 def team_euler_state(x: FloatArray) -> FloatArray:
-    """The team state in the SPEC §1 Euler order
+    """The team state in the models.md §1 Euler order
     ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]``."""
     z = np.empty(12)
     QK.euler_state(np.asarray(x, float), np.empty(3), z)
@@ -424,8 +424,8 @@ def measure_quadrotor(x: FloatArray, r: FloatArray, yaw: float) -> tuple[FloatAr
 def structure_from_measurement(
     p_q: FloatArray, v_q: FloatArray, R_q: FloatArray, w_q: FloatArray, r: FloatArray, yaw: float
 ) -> FloatArray:
-    """Invert :func:`measure_quadrotor`: the structure's Euler state (SPEC §1 order)
-    as quadrotor ``q`` reconstructs it from its own measurement (SPEC §2 A2)."""
+    """Invert :func:`measure_quadrotor`: the structure's Euler state (models.md §1 order)
+    as quadrotor ``q`` reconstructs it from its own measurement (models.md §2 A2)."""
     z = np.empty(12)
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     QK.structure_state(f(p_q), f(v_q), f(R_q), f(w_q), f(r), yaw_rotation(yaw), z, np.empty((3, 3)),

@@ -215,7 +215,7 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
             frames_p.append(bars)
             frames_b.append(body)
             frames_r.append(rot)
-    else:  # separate vehicles flying to their grasp points (SPEC §1 states, 12 each)
+    else:  # separate vehicles flying to their grasp points (models.md §1 states, 12 each)
         from cooplift.plants.quadrotor import PHI, PSI, THETA
         from cooplift.plants.quadrotor import X as IX
         from cooplift.plants.quadrotor import Y as IY

@@ -154,7 +154,7 @@ class Scenario(ScenarioBase):
     saturation: bool = Field(True, description="Clip torques to the torque-speed envelope.")
 
     controller_types = ("sdre", "computed_torque")
-    default_error_bound = 0.04  # m, as Paper B's arms (SPEC §8)
+    default_error_bound = 0.04  # m, as Paper B's arms (models.md §8)
     envelope_kind = "torque_envelope"
     policy_types: ClassVar[tuple[str, ...]] = ("independent", "team")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}

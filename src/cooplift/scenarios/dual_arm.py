@@ -1,13 +1,13 @@
 """Scenario kind ``dual_arm``: two 3-link arms carrying a payload along a line (Paper B).
 
 Case 1 (``plant.mode = "independent"``): each arm carries its own point mass
-(``payload.left``, ``payload.right``).  Case 2 (``"sharing"``, SPEC mode P, or
+(``payload.left``, ``payload.right``).  Case 2 (``"sharing"``, mode P of models.md §6, or
 ``"closed"``, mode C): both hold one rigid object (``[object]``).  The path
 is the object's centre; each arm tracks its grasp point on it.
 
-Controllers (``controller.type``): ``robust_sdre`` (SPEC §5), ``sdre`` (the
+Controllers (``controller.type``): ``robust_sdre`` (models.md §5), ``sdre`` (the
 nominal SDRE with ``Q = c^2 Qhat``, the certainty-equivalent of the robust
-design) and ``miss`` (SPEC §7, weights ``miss_weight_scale * Qhat``, ``Rhat``).
+design) and ``miss`` (models.md §7, weights ``miss_weight_scale * Qhat``, ``Rhat``).
 Policies (``controller.policy``): ``independent`` (one Riccati equation per
 arm), ``overall`` (one stacked, block-diagonal equation) or ``object``
 (cooplift's own: the object pose as the state, the six torques as inputs,
@@ -16,7 +16,7 @@ arm), ``overall`` (one stacked, block-diagonal equation) or ``object``
 Uncertainty: one ``gamma = diag(rand(6)) gamma0`` per arm (left first) from
 the seeded generator; the plant's dynamics use the perturbed lengths and
 masses, the controller and the task output (direct kinematics, Paper B eqs.
-37-38) the nominal ones (SPEC §9).
+37-38) the nominal ones (models.md §9).
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ __all__ = ["DualArmReference", "Scenario", "StackedSDRE"]
 
 _REFERENCE_CACHE: dict[tuple, DualArmReference] = {}
 
-#: Paper B Case 1 split of the 5.3 kg payload (left : right), SPEC §8.
+#: Paper B Case 1 split of the 5.3 kg payload (left : right), models.md §8.
 CASE1_RATIO = (3.1, 2.2)
 
 
@@ -86,13 +86,13 @@ class PlantSection(Strict):
 
     mode: Literal["independent", "sharing", "closed"] = Field(
         "sharing",
-        description="independent: Case 1 point masses; sharing: SPEC mode P (minimum-effort "
-        "split, paper); closed: exact closed chain (SPEC mode C).",
+        description="independent: Case 1 point masses; sharing: mode P (minimum-effort "
+        "split, paper); closed: exact closed chain (mode C; models.md §6).",
     )
     share_inertia: bool = Field(
         False,
         description="Mode P: include each arm's own lagged inertial torque in the split "
-        "(SPEC's literal reading; unstable, see docs/paper_b.md).",
+        "(Paper B's literal reading; unstable, see docs/paper_b.md).",
     )
 
 
@@ -101,9 +101,9 @@ PAPER_B_GAMMA0 = [0.3, 0.1, 0.05, 0.5, 0.3, 0.2]
 
 
 class DualArmSection(ArmSection):
-    """``[left_arm]`` / ``[right_arm]``: SPEC §6 placeholders with the two calibrated values.
+    """``[left_arm]`` / ``[right_arm]``: models.md §6 placeholders with the two calibrated values.
 
-    The link inertias (SPEC: uniform bars m l^2/12) and the viscous friction are
+    The link inertias (placeholder: uniform bars m l^2/12) and the viscous friction are
     calibrated (docs/paper_b.md): without them the robust design's poles (about
     1e5 rad/s) make a 1 kHz controller unstable.
     """
@@ -114,7 +114,7 @@ class DualArmSection(ArmSection):
     )
     viscous: NonNeg3 = Field(
         [0.1, 0.1, 0.05],
-        description="Viscous friction b_v [N m s/rad] (calibrated; SPEC 0.5, 0.4, 0.2).",
+        description="Viscous friction b_v [N m s/rad] (calibrated; placeholder 0.5, 0.4, 0.2).",
     )
 
 
@@ -133,7 +133,7 @@ class RightArmSection(DualArmSection):
 class DualArmWeights(ArmWeights):
     """Riccati weights of one arm, ``Qhat = q blkdiag(I3, v I3)``, ``Rhat = diag(r)``.
 
-    ``q = 5 x 10^p`` with p = 1, calibrated (SPEC §9 proposal p = 4, "tune p to hit
+    ``q = 5 x 10^p`` with p = 1, calibrated (models.md §9 proposal p = 4, "tune p to hit
     max|e| of a few mm").
     """
 
@@ -171,7 +171,7 @@ class DualArmController(ComponentSection):
 
     type: str = Field(
         "robust_sdre",
-        description="robust_sdre (SPEC §5), sdre (nominal), miss (SPEC §7), or a plugin "
+        description="robust_sdre (models.md §5), sdre (nominal), miss (models.md §7), or a plugin "
         "('package.module:factory' or a name registered in the cooplift.controllers "
         "entry-point group).",
     )
@@ -201,7 +201,7 @@ class DualArmController(ComponentSection):
     )
     phi: float = Field(0.02, gt=0, description="MiSS boundary layer.")
     miss_weight_scale: float = Field(
-        1.0, gt=0, description="MiSS uses Q = miss_weight_scale * Qhat (SPEC §7: 1)."
+        1.0, gt=0, description="MiSS uses Q = miss_weight_scale * Qhat (models.md §7: 1)."
     )
     feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d to u_add.")
     compensate_friction: bool = Field(True, description="Include b_nv(qd) in u_add.")
@@ -224,7 +224,7 @@ class Scenario(ScenarioBase):
 
     controller_types = ("robust_sdre", "sdre", "miss")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
-    default_error_bound = 0.04  # m (SPEC §8)
+    default_error_bound = 0.04  # m (models.md §8)
     envelope_kind = "torque_envelope"
     #: Paper B's two policies: ``independent`` is Case 1 (separate arms, each with its
     #: share of the payload as a point mass, one Riccati equation per arm),

@@ -42,7 +42,7 @@ ARM_BOUNDS: dict[str, dict[str, float]] = {
 
 
 class ArmSection(section_of(ArmParams, exclude=("payload",), bounds=ARM_BOUNDS)):
-    """``[arm]``: physical parameters of a 3-link arm (defaults: SPEC §6 placeholders).
+    """``[arm]``: physical parameters of a 3-link arm (defaults: models.md §6 placeholders).
 
     Every key, default and description is a field of
     :class:`~cooplift.plants.arm.ArmParams`; the payload comes from ``[payload]``.
@@ -63,7 +63,7 @@ class ArmSection(section_of(ArmParams, exclude=("payload",), bounds=ARM_BOUNDS))
 
 
 class LinePath(Strict):
-    """``[path]``: a straight task-space line at constant orientation (Paper B, SPEC §9)."""
+    """``[path]``: a straight task-space line at constant orientation (Paper B, models.md §9)."""
 
     start: Vec2 = Field([0.0, -0.5], description="Start point (x, y) [m].")
     end: Vec2 = Field([0.0, 0.5], description="End point (x, y) [m].")
@@ -74,7 +74,7 @@ class LinePath(Strict):
         description="Time scaling: rest-to-rest quintic, or Paper B's OCR'd polynomial.",
     )
     extrapolate: bool = Field(
-        False, description="Keep evaluating the quintic after `duration` (SPEC §9 reading)."
+        False, description="Keep evaluating the quintic after `duration` (models.md §9 reading)."
     )
     elbow: Literal["up", "down"] = Field("up", description="IK branch.")
 
@@ -89,11 +89,13 @@ class LinePath(Strict):
 class ArmWeights(Strict):
     """Riccati weights of one arm: ``Q = q blkdiag(I3, v I3)``, ``R = diag(r)``.
 
-    Defaults are SPEC §9's reading of Paper B's weights: ``Q = 5e4 blkdiag(I3, 0)``
+    Defaults are models.md §9's reading of Paper B's weights: ``Q = 5e4 blkdiag(I3, 0)``
     (p = 4) and ``R = 1e-2 diag(0.1, 0.1, 1)`` (q = -2) for the left arm.
     """
 
-    q: PosFloat = Field(5.0e4, description="Position weight (SPEC: 5 x 10^p, p = 4).")
+    q: PosFloat = Field(
+        5.0e4, description="Position weight (Paper B: 5 x 10^p, p lost in the OCR; p = 4 proposed)."
+    )
     v: NonNeg = Field(0.0, description="Velocity weight relative to q (paper: 0).")
     r: Pos3 = Field([1e-3, 1e-3, 1e-2], description="Diagonal of R [1/(N m)^2].")
 

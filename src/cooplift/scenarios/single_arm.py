@@ -44,7 +44,7 @@ def _plugin_doc(role: str, builtin: str) -> str:
 
 
 class SingleArmController(ComponentSection):
-    """``[controller]``: nominal SDRE tracking with the u_add compensation (SPEC §3, §5).
+    """``[controller]``: nominal SDRE tracking with the u_add compensation (models.md §3, §5).
 
     ``type`` may also name a plugin controller (``"package.module:factory"`` or a
     name registered in the ``cooplift.controllers`` entry-point group, see
@@ -60,7 +60,7 @@ class SingleArmController(ComponentSection):
         {}, description="Parameters of a plugin controller (validated by its factory)."
     )
     weights: ArmWeights = ArmWeights()
-    feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d (SPEC §5 flag).")
+    feedforward: bool = Field(False, description="Add D qdd_d + (C + B_v) qd_d (models.md §5).")
     compensate_friction: bool = Field(True, description="Include b_nv(qd) in u_add.")
     riccati_hold_steps: int = Field(
         0, ge=0, description="Failed Riccati solves that may reuse the last gain before stopping."
@@ -130,7 +130,7 @@ class Scenario(ScenarioBase):
         "disturbance": DisturbanceChoice.builtins,
         "controller": SingleArmController.builtins,
     }
-    default_error_bound = 0.04  # m (SPEC §8)
+    default_error_bound = 0.04  # m (models.md §8)
     envelope_kind = "torque_envelope"
 
     @property
@@ -167,7 +167,7 @@ class Scenario(ScenarioBase):
             ref = ArmJointReference(ctrl_arm, line, elbow=self.path.elbow, t_check=t_check)
         except UnreachablePoseError as err:
             raise ConfigError("path", f"a path inside the arm's workspace ({err})") from None
-        # SPEC §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
+        # models.md §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
         plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
         ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed)
         meta: dict[str, Any] = {}

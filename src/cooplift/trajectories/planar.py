@@ -36,7 +36,7 @@ class StraightLine:
 
     ``pose(t) = start + (end - start) s(t)`` with the time scaling ``profile``
     (a rest-to-rest :class:`~cooplift.trajectories.profiles.Quintic` by
-    default).  Paper B's path is ``(0, -0.5) -> (0, 0.5)`` m in 5 s (SPEC §9).
+    default).  Paper B's path is ``(0, -0.5) -> (0, 0.5)`` m in 5 s (models.md §9).
 
     Attributes
     ----------

@@ -22,7 +22,7 @@ class Quintic:
     duration
         Time to go from 0 to 1 [s].
     extrapolate
-        If True the polynomial is evaluated beyond ``duration`` (SPEC §9
+        If True the polynomial is evaluated beyond ``duration`` (models.md §9
         reading of Paper B: "the distance grows after reaching the endpoint");
         if False (default) ``s`` stays at 1 after ``duration``.
     """
@@ -46,7 +46,7 @@ class Quintic:
 class LiteralPaperB:
     """The OCR'd polynomial of Paper B, ``6.625 tau^4 - 12.125 tau^3 + 6.25 tau^2``.
 
-    Kept as a switchable option (SPEC §9, ambiguity 1): it does not reach the
+    Kept as a switchable option (models.md §9, ambiguity 1): it does not reach the
     end point at rest (``s(1) = 0.75``, ``s'(1) != 0``), so some terms were
     lost in the OCR.  ``tau = t / duration``; normalised so the path length
     multiplies ``s``.
