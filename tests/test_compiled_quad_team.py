@@ -166,13 +166,12 @@ def test_noisy_sensing_one_law_per_vehicle_equals_python(kind):
     assert_same(fast, ref)
 
 
-def test_grasp_mode_is_left_to_python_and_named():
+def test_grasp_mode_runs_compiled():
+    # bit identity of the grasp: tests/test_compiled_mission.py
     grasp = with_overrides(load_scenario("paper-a-grasp"), {"sim.t_final": 0.1})
     res = grasp.run()
-    assert res.metadata["engine"] == "python"
-    assert "SwarmController" in res.metadata["engine_reason"]
-    with pytest.raises(ConfigError, match="SwarmController"):
-        with_overrides(grasp, {"sim.engine": "compiled"}).run()
+    assert res.metadata["engine"] == "compiled"
+    assert res.metadata["engine_reason"] == "every component offers kernels"
 
 
 def test_solver_state_and_law_memory_are_left_where_python_leaves_them():

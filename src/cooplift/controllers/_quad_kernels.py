@@ -9,7 +9,9 @@
 - :func:`team_update`: the standard controller slot of
   :class:`~cooplift.controllers.quad_sdre.DecentralisedTeamController`: every law's
   sensing, SDC, warm Riccati step and wrench, the Moore-Penrose shares and the rotor
-  commands.
+  commands;
+- :func:`swarm_update`: the same for separate quadrotors, each on its own law
+  (:class:`~cooplift.controllers.quad_sdre.SwarmController`).
 
 The Python classes call the same kernels (``wrench``, ``update``), so each formula
 exists once and both engines give the same bits.
@@ -257,6 +259,66 @@ def team_omega_bar(op, ginv, U, uq, ws):
     return total
 
 
+@njit(cache=True, inline="always")
+def law_riccati(ll, z, lp, Qr, Rr, FS, IST, mem, mode, held, Plast, A, B, cnt):
+    """Law ``ll``'s SDC at its measured state ``z`` and its warm Riccati step (the per-law
+    stacks of :func:`team_update`); False asks Python to solve it (``REQUEST_SOLVE + ll``).
+
+    The step changes no law state when it fails, so the request repeats it cleanly; a law
+    already ``MODE_SOLVED`` (a request of another law repeated the step) is not solved again.
+    """
+    law_sdc(z, mem[ll], lp, A[ll], B[ll])
+    if lp[L_FROZEN] != 0.0:
+        return True
+    if mode[ll] == MODE_WARM:
+        _, ok, its, nfact, _ = RK.warm_solve_blocks(A[ll], B[ll], Qr, Rr, FS[ll], IST[ll])
+        cnt[ll, C_FACT] += nfact
+        if not ok:
+            return False
+        cnt[ll, C_CALLS] += 1
+        cnt[ll, C_ITS] += its
+        mode[ll] = MODE_SOLVED
+        held[ll] = 0.0
+    if mode[ll] == MODE_SOLVED:
+        hp = IST[ll, RK.H_P]
+        P = FS[ll, hp : hp + 36].reshape((6, 6))
+        for a in range(6):
+            for c in range(6):
+                Plast[ll, a, c] = P[a, c]
+    return True
+
+
+@njit(cache=True, inline="always")
+def law_solution(ll, lp, Pfz, mode, Plast, Phold):
+    """The Riccati solution law ``ll`` uses this step (frozen, held or solved); resets its
+    mode for the next step."""
+    if lp[L_FROZEN] != 0.0:
+        Puse = Pfz
+    elif mode[ll] == MODE_HELD:
+        Puse = Phold[ll]
+    else:
+        Puse = Plast[ll]
+    mode[ll] = MODE_WARM
+    return Puse
+
+
+@njit(cache=True, inline="always")
+def law_diagnostics(diag, k, U, att, held, sl, rosmc):
+    """One law's diagnostics from ``diag[k]``: wrench_cmd, attitude_ref, riccati_held
+    [, s_trans, s_rot, switch_trans, switch_rot]; returns the next free entry."""
+    for j in range(4):
+        diag[k + j] = U[j]
+    for j in range(3):
+        diag[k + 4 + j] = att[j]
+    diag[k + 7] = held
+    k += 8
+    if rosmc:
+        for j in range(SL_SIZE):
+            diag[k + j] = sl[j]
+        k += SL_SIZE
+    return k
+
+
 @njit(cache=True)
 def team_update(t, x, qr, qdr, qddr, u, diag,
                 lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
@@ -274,7 +336,6 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     first and change no law state, so a request repeats the step cleanly.
     """
     nl = FS.shape[0]
-    hp = IST[0, RK.H_P]
     noisy = tr[T_NOISY] != 0.0
     if noisy and nzk[0] >= NZ.shape[0]:
         return REQUEST_NOISE
@@ -293,32 +354,11 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
             PK.euler_state(x, ws, z)
         else:
             PK.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[row, ll], noisy, z, sw, sense)
-        law_sdc(z, mem[ll], lp, A[ll], B[ll])
-        if lp[L_FROZEN] != 0.0:
-            continue
-        if mode[ll] == MODE_WARM:
-            _, ok, its, nfact, _ = RK.warm_solve_blocks(A[ll], B[ll], Qr, Rr, FS[ll], IST[ll])
-            cnt[ll, C_FACT] += nfact
-            if not ok:
-                return REQUEST_SOLVE + ll
-            cnt[ll, C_CALLS] += 1
-            cnt[ll, C_ITS] += its
-            mode[ll] = MODE_SOLVED
-            held[ll] = 0.0
-        if mode[ll] == MODE_SOLVED:
-            P = FS[ll, hp : hp + 36].reshape((6, 6))
-            for a in range(6):
-                for c in range(6):
-                    Plast[ll, a, c] = P[a, c]
+        if not law_riccati(ll, z, lp, Qr, Rr, FS, IST, mem, mode, held, Plast, A, B, cnt):
+            return REQUEST_SOLVE + ll
     com_reference(x, qr, com, tr[T_HAS_COM] != 0.0, R, rpos)
     for ll in range(nl):
-        if lp[L_FROZEN] != 0.0:
-            Puse = Pfz
-        elif mode[ll] == MODE_HELD:
-            Puse = Phold[ll]
-        else:
-            Puse = Plast[ll]
-        mode[ll] = MODE_WARM
+        Puse = law_solution(ll, lp, Pfz, mode, Plast, Phold)
         cascade_wrench(t, Z[ll], mem[ll], Puse, A[ll], B[ll], rpos, qdr, qddr, lp, At, Btp, Kt,
                        Aclt, Gt, GBt, Rrinv, Bp, Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36,
                        w66, LU)  # fmt: skip
@@ -327,18 +367,8 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
         mem[ll, M_OMEGA_BAR] = team_omega_bar(op, ginv, Ul[ll], uq, ws)
     if noisy:
         nzk[0] += 1
-    # diagnostics (law 0's, as the Python controller reports): wrench_cmd, attitude_ref,
-    # riccati_held[, s_trans, s_rot, switch_trans, switch_rot], wrench_spread
-    for j in range(4):
-        diag[j] = Ul[0, j]
-    for j in range(3):
-        diag[4 + j] = att[0, j]
-    diag[7] = held[0]
-    k = 8
-    if lp[L_ROSMC] != 0.0:
-        for j in range(SL_SIZE):
-            diag[8 + j] = sl[0, j]
-        k = 8 + SL_SIZE
+    # diagnostics (law 0's, as the Python controller reports), then wrench_spread
+    k = law_diagnostics(diag, 0, Ul[0], att[0], held[0], sl[0], lp[L_ROSMC] != 0.0)
     for j in range(4):
         lo = Ul[0, j]
         hi = Ul[0, j]
@@ -347,6 +377,49 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
             hi = max(hi, Ul[ll, j])
         diag[k + j] = hi - lo
     return 0
+
+
+@njit(cache=True)
+def swarm_update(t, x, qr, qdr, qddr, u, diag,
+                 lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz, ginv,
+                 FS, IST, mem, mode, held, Plast, Phold, A, B, cnt, Ul, att, sl, wk, w36, w66,
+                 LU):  # fmt: skip
+    """Standard controller slot of separate quadrotors, each on its own law
+    (:class:`~cooplift.controllers.quad_sdre.SwarmController`, the grasp's approach).
+
+    Vehicle ``k`` reads its SPEC §1 state ``x[12 k : 12 k + 12]`` (entries after the
+    vehicles, e.g. a free payload's, are not read) and its pose reference
+    ``qr[4 k : 4 k + 4]``; its law ``k`` (the stacks of :func:`team_update`) gives the
+    wrench, ``Gamma_k^-1`` (``ginv[k]``) the signed rotor speeds ``u[4 k : 4 k + 4]``,
+    and their ``w1 - w2 + w3 - w4`` the law's next gyroscopic speed.  Returns 0 or
+    ``REQUEST_SOLVE + k``.
+    """
+    nl = FS.shape[0]
+    ws = wk[0:4]
+    wsp = wk[4 : 4 + WRENCH_WORK]
+    for ll in range(nl):
+        z = x[12 * ll : 12 * ll + 12]
+        if not law_riccati(ll, z, lp, Qr, Rr, FS, IST, mem, mode, held, Plast, A, B, cnt):
+            return REQUEST_SOLVE + ll
+    rosmc = lp[L_ROSMC] != 0.0
+    k = 0
+    for ll in range(nl):
+        Puse = law_solution(ll, lp, Pfz, mode, Plast, Phold)
+        cascade_wrench(t, x[12 * ll : 12 * ll + 12], mem[ll], Puse, A[ll], B[ll],
+                       qr[4 * ll : 4 * ll + 4], qdr[4 * ll : 4 * ll + 4],
+                       qddr[4 * ll : 4 * ll + 4], lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp,
+                       Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36, w66, LU)  # fmt: skip
+        AK.vehicle_speeds(ginv, ll, Ul[ll], ws)
+        for a in range(4):
+            u[4 * ll + a] = ws[a]
+        mem[ll, M_OMEGA_BAR] = PK.omega_bar(ws)
+        k = law_diagnostics(diag, k, Ul[ll], att[ll], held[ll], sl[ll], rosmc)
+    return 0
+
+
+#: Float workspace entries of :func:`swarm_update` (besides its ``w36`` (2, 3, 6), ``w66``
+#: (6, 6) and ``LU`` (3, 3) matrices).
+SWARM_WORK = 4 + WRENCH_WORK
 
 
 #: Float workspace entries of :func:`team_update` (besides its ``w33`` (5, 3, 3),

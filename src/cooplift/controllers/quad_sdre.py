@@ -436,6 +436,44 @@ class SwarmController:
                 out[f"q{k}.{key}"] = val
         return out
 
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if type(self).update is not SwarmController.update:
+            return f"{type(self).__qualname__} overrides update()"
+        for c in self.controllers:
+            if type(c) is not QuadrotorController:
+                return f"its vehicle controller {type(c).__qualname__} is not QuadrotorController"
+        return _laws_reason([c.law for c in self.controllers])
+
+    def compiled(self) -> KernelSpec | None:
+        """The swarm kernel (:func:`cooplift.controllers._quad_kernels.swarm_update`): every
+        vehicle's law as :class:`DecentralisedTeamController`'s kernel runs it (warm
+        Riccati step in the kernel, the cold path and the gain hold in Python through
+        ``on_request``), its rotor speeds from its own ``Gamma^-1``."""
+        if self.compiled_reason():
+            return None
+        laws = [c.law for c in self.controllers]
+        made = _law_stacks(laws)
+        if made is None:
+            return None
+        k, solve, finish = made
+        z, nl = np.zeros, len(laws)
+        ginv = np.ascontiguousarray([c.gamma_inv for c in self.controllers], dtype=float)
+        work = dict(Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)), wk=z(CK.SWARM_WORK),
+                    w36=z((2, 3, 6)), w66=z((6, 6)), LU=z((3, 3)))  # fmt: skip
+        one = _law_diagnostics(laws[0])
+        diag = {f"q{q}.{key}": size for q in range(nl) for key, size in one.items()}
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._quad_kernels:swarm_update"},
+            params=(*laws[0].kernel_params(), ginv),
+            state=(*(k[n] for n in _LAW_STACKS), *work.values()),
+            diagnostics=diag,
+            on_request=lambda code, t: solve(code - CK.REQUEST_SOLVE),
+            finish=finish,
+        )
+
 
 @dataclass(frozen=True)
 class SensorNoise:
@@ -564,17 +602,7 @@ class DecentralisedTeamController:
         """Why :meth:`compiled` returns None (empty if it does not)."""
         if type(self).update is not DecentralisedTeamController.update:
             return f"{type(self).__qualname__} overrides update()"
-        for law in self.laws:
-            why = getattr(law, "compiled_reason", None)
-            if not callable(why) or not callable(getattr(law, "kernel_params", None)):
-                return f"its law {type(law).__qualname__} offers no kernel parameters"
-            if why():
-                return f"its law: {why()}"
-        first = self.laws[0].kernel_params()
-        for law in self.laws[1:]:
-            if not all(np.array_equal(a, b) for a, b in zip(first, law.kernel_params())):
-                return "its vehicles' laws have different parameters"
-        return ""
+        return _laws_reason(self.laws)
 
     def compiled(self) -> KernelSpec | None:
         """The team kernel (:func:`cooplift.controllers._quad_kernels.team_update`).
@@ -591,70 +619,31 @@ class DecentralisedTeamController:
         if self.compiled_reason():
             return None
         laws, nl = self.laws, len(self.laws)
-        solvers = [law.solver for law in laws]
-        st = [s.kernel_state() for s in solvers]
-        if any(a[0].shape != st[0][0].shape or a[1].shape != st[0][1].shape for a in st):
+        made = _law_stacks(laws)
+        if made is None:
             return None
+        k, solve, finish = made
         z = np.zeros
         noisy = self.noise is not None and not self.centralised
         tr = z(CK.TEAM_SIZE)
         tr[CK.T_CENTRAL], tr[CK.T_HAS_COM], tr[CK.T_NOISY] = self.centralised, self._has_com, noisy
-        k = dict(
-            FS=np.array([a[0] for a in st]), IST=np.array([a[1] for a in st]),
-            mem=np.array([law.memory for law in laws]), mode=z(nl, dtype=np.int64),
-            held=z(nl), Plast=z((nl, 6, 6)), Phold=z((nl, 6, 6)), A=z((nl, 6, 6)),
-            B=z((nl, 6, 3)), cnt=z((nl, 3), dtype=np.int64),
+        k.update(
             NZ=z((256 if noisy else 1, nl, 4, 3)), nzk=np.array([256 if noisy else 0]),
             Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)),
             wk=z(CK.TEAM_WORK), w33=z((5, 3, 3)), w36=z((2, 3, 6)), w66=z((6, 6)),
         )  # fmt: skip
-        solved = [law.P is not None and not law.frozen for law in laws]
-        for ll, law in enumerate(laws):
-            if solved[ll]:
-                k["Plast"][ll] = law.P
 
         def serve(code: int, t: float) -> None:
             if code == CK.REQUEST_NOISE:
                 k["NZ"][:] = self.rng.standard_normal(k["NZ"].size).reshape(k["NZ"].shape)
                 k["nzk"][0] = 0
                 return
-            ll = code - CK.REQUEST_SOLVE
-            law, (fs, ist, _) = laws[ll], st[ll]
-            fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
-            last = k["Plast"][ll].copy() if solved[ll] else None
-            try:
-                law.solver.solve_with_gain(k["A"][ll].copy(), k["B"][ll].copy(), law.Qr, law.Rr,
-                                           copy=False)  # fmt: skip
-            except RiccatiError as err:
-                k["FS"][ll], k["IST"][ll] = fs, ist
-                k["Phold"][ll] = law.hold.on_failure(err, last)  # re-raises when it may not hold
-                k["mode"][ll], k["held"][ll] = CK.MODE_HELD, float(law.hold.held)
-                return
-            k["FS"][ll], k["IST"][ll] = fs, ist
-            law.hold.on_success()
-            solved[ll] = True
-            k["mode"][ll], k["held"][ll] = CK.MODE_SOLVED, 0.0
+            solve(code - CK.REQUEST_SOLVE)
 
-        def finish() -> None:
-            for ll, law in enumerate(laws):
-                fs, ist, _ = st[ll]
-                fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
-                law.memory[:] = k["mem"][ll]
-                if solved[ll]:
-                    law.set_solution(k["Plast"][ll])
-                stats = law.solver.stats
-                stats.calls += int(k["cnt"][ll, CK.C_CALLS])
-                stats.newton_iterations += int(k["cnt"][ll, CK.C_ITS])
-                stats.factorisations += int(k["cnt"][ll, CK.C_FACT])
-
-        diag = {"wrench_cmd": 4, "attitude_ref": 3, "riccati_held": 1}
-        if laws[0].lp[CK.L_ROSMC] != 0.0:
-            diag.update(s_trans=3, s_rot=3, switch_trans=3, switch_rot=3)
-        diag["wrench_spread"] = 4
+        diag = {**_law_diagnostics(laws[0]), "wrench_spread": 4}
         team = (tr, self._rq, self._Rzq, self.com, self.allocator.operator,
                 self.allocator.gamma_inv, self._sig)  # fmt: skip
-        names = ("FS", "IST", "mem", "mode", "held", "Plast", "Phold", "A", "B", "cnt", "NZ",
-                 "nzk", "Z", "Ul", "att", "sl", "wk", "w33", "w36", "w66")  # fmt: skip
+        names = (*_LAW_STACKS, "NZ", "nzk", "Z", "Ul", "att", "sl", "wk", "w33", "w36", "w66")
         return KernelSpec(
             "controller",
             {"update": "cooplift.controllers._quad_kernels:team_update"},
@@ -664,3 +653,90 @@ class DecentralisedTeamController:
             on_request=serve,
             finish=finish,
         )
+
+
+# ------------------------------------------------- the laws' stacks of the kernels
+#: Per-law stacks shared by :func:`~cooplift.controllers._quad_kernels.team_update` and
+#: :func:`~cooplift.controllers._quad_kernels.swarm_update`, in their argument order.
+_LAW_STACKS = ("FS", "IST", "mem", "mode", "held", "Plast", "Phold", "A", "B", "cnt")
+
+
+def _laws_reason(laws: Sequence[CascadedSDRELaw]) -> str:
+    """Why these laws cannot run in one kernel (empty if they can): each must be the
+    kernel's cascade, all with the same parameters."""
+    for law in laws:
+        why = getattr(law, "compiled_reason", None)
+        if not callable(why) or not callable(getattr(law, "kernel_params", None)):
+            return f"its law {type(law).__qualname__} offers no kernel parameters"
+        if why():
+            return f"its law: {why()}"
+    first = laws[0].kernel_params()
+    for law in laws[1:]:
+        if not all(np.array_equal(a, b) for a, b in zip(first, law.kernel_params())):
+            return "its vehicles' laws have different parameters"
+    return ""
+
+
+def _law_diagnostics(law: CascadedSDRELaw) -> dict[str, int]:
+    """Names and sizes of one law's diagnostics, in the order it reports them."""
+    diag = {"wrench_cmd": 4, "attitude_ref": 3, "riccati_held": 1}
+    if law.lp[CK.L_ROSMC] != 0.0:
+        diag.update(s_trans=3, s_rot=3, switch_trans=3, switch_rot=3)
+    return diag
+
+
+def _law_stacks(laws: Sequence[CascadedSDRELaw]):
+    """``(stacks, solve, finish)`` of a kernel that runs ``laws``, or None when their
+    solvers' states differ in shape.
+
+    ``stacks`` holds the per-law arrays (:data:`_LAW_STACKS`); ``solve(l)`` serves a
+    ``REQUEST_SOLVE + l``: law ``l``'s Riccati step in Python (the solver's cold path and
+    the law's gain-hold policy); ``finish()`` leaves the laws' memory, solutions and
+    solver counters where the Python loop would.
+    """
+    nl = len(laws)
+    st = [law.solver.kernel_state() for law in laws]
+    if any(a[0].shape != st[0][0].shape or a[1].shape != st[0][1].shape for a in st):
+        return None
+    z = np.zeros
+    k = dict(
+        FS=np.array([a[0] for a in st]), IST=np.array([a[1] for a in st]),
+        mem=np.array([law.memory for law in laws]), mode=z(nl, dtype=np.int64),
+        held=z(nl), Plast=z((nl, 6, 6)), Phold=z((nl, 6, 6)), A=z((nl, 6, 6)),
+        B=z((nl, 6, 3)), cnt=z((nl, 3), dtype=np.int64),
+    )  # fmt: skip
+    solved = [law.P is not None and not law.frozen for law in laws]
+    for ll, law in enumerate(laws):
+        if solved[ll]:
+            k["Plast"][ll] = law.P
+
+    def solve(ll: int) -> None:
+        law, (fs, ist, _) = laws[ll], st[ll]
+        fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
+        last = k["Plast"][ll].copy() if solved[ll] else None
+        try:
+            law.solver.solve_with_gain(k["A"][ll].copy(), k["B"][ll].copy(), law.Qr, law.Rr,
+                                       copy=False)  # fmt: skip
+        except RiccatiError as err:
+            k["FS"][ll], k["IST"][ll] = fs, ist
+            k["Phold"][ll] = law.hold.on_failure(err, last)  # re-raises when it may not hold
+            k["mode"][ll], k["held"][ll] = CK.MODE_HELD, float(law.hold.held)
+            return
+        k["FS"][ll], k["IST"][ll] = fs, ist
+        law.hold.on_success()
+        solved[ll] = True
+        k["mode"][ll], k["held"][ll] = CK.MODE_SOLVED, 0.0
+
+    def finish() -> None:
+        for ll, law in enumerate(laws):
+            fs, ist, _ = st[ll]
+            fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
+            law.memory[:] = k["mem"][ll]
+            if solved[ll]:
+                law.set_solution(k["Plast"][ll])
+            stats = law.solver.stats
+            stats.calls += int(k["cnt"][ll, CK.C_CALLS])
+            stats.newton_iterations += int(k["cnt"][ll, CK.C_ITS])
+            stats.factorisations += int(k["cnt"][ll, CK.C_FACT])
+
+    return k, solve, finish

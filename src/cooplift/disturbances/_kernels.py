@@ -68,4 +68,11 @@ def wind_velocity(t, x, d, rec, table, tmp):
             d[j] = d[j] + tmp[j]
 
 
+@njit(cache=True, inline="always")
+def shifted_wind_velocity(t, x, d, rec, table, off, tmp):
+    """:func:`wind_velocity` at ``t + off[0]``: a wind of a global timeline seen from a
+    run that starts at ``off[0]`` (the later parts of Paper A's mission)."""
+    wind_velocity(t + off[0], x, d, rec, table, tmp)
+
+
 _kernelcache.refresh(globals())

@@ -448,4 +448,187 @@ def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t,
         y[j] = x[j] + (wk[j, 0] * poff[0] + wk[j, 1] * poff[1] + wk[j, 2] * poff[2])
 
 
+# ------------------------------------------------ separate quadrotors (QuadSwarm slots)
+@njit(cache=True, inline="always")
+def swarm_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B):
+    """Standard ``derivative`` slot of ``n`` separate quadrotors
+    (:class:`~cooplift.plants.quadrotor.QuadSwarm`): vehicle ``k``'s :func:`euler_derivative`
+    on ``x[12 k : 12 k + 12]`` with its rotor speeds ``u[4 k : 4 k + 4]``, all in the one
+    wind ``d``; per-vehicle parameters stacked (``mass`` (n,), ``inertia`` (n, 3), ...)."""
+    for k in range(mass.shape[0]):
+        euler_derivative(x[12 * k : 12 * k + 12], u[4 * k : 4 * k + 4], d,
+                         xd[12 * k : 12 * k + 12], mass[k], grav[k], inertia[k], ka[k], kt[k],
+                         jr[k], gamma[k], A, B)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def swarm_actuate(x, u_cmd, u_app, lo, hi, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B):
+    """Standard ``actuate`` slot: every rotor speed clipped to ``[0, omega_max]``."""
+    for j in range(u_cmd.shape[0]):
+        u_app[j] = min(max(u_cmd[j], 0.0), wmax[j])
+        lo[j] = 0.0
+        hi[j] = wmax[j]
+
+
+@njit(cache=True, inline="always")
+def swarm_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B):
+    """Standard ``task`` slot: the stacked vehicle positions ``(x, y, z)``."""
+    for k in range(mass.shape[0]):
+        y[3 * k] = x[12 * k + 8]
+        y[3 * k + 1] = x[12 * k + 10]
+        y[3 * k + 2] = x[12 * k + 6]
+
+
+# --------------------------------------------------- ground contact (Paper A's mission)
+#: Record of the ground: stiffness k, damping c, friction mu, tangential damping c_t and
+#: height per support point (:class:`~cooplift.plants.quad_mission.GroundContact`).
+G_K, G_C, G_MU, G_CT, G_H = 0, 1, 2, 3, 4
+GROUND_SIZE = 5
+
+
+@njit(cache=True, inline="always")
+def contact_wrench(x, pts, gnd, f, tau, R, wk):
+    """The ground's wrench on a rigid body with state ``x`` (13: p, v, q, w) and support
+    points ``pts`` (k, 3, body frame from its reference point): world force into ``f``,
+    torque about the reference point in the body frame into ``tau``; returns the total
+    normal force [N].  Each point below the ground (penetration ``d > 0``) pushes with
+    ``max(0, k d - c dz)`` and a regularised Coulomb friction ``-min(c_t |v_t|, mu f_n)
+    v_t / |v_t|`` (:mod:`cooplift.plants.quad_mission`); ``R`` (3, 3), ``wk`` (3, 3) are
+    workspaces (rows: the point's lever arm, its velocity, the world torque)."""
+    rotation(x[6:10], R)
+    for j in range(3):
+        f[j] = 0.0
+        wk[2, j] = 0.0
+    normal = 0.0
+    w0 = x[10]
+    w1 = x[11]
+    w2 = x[12]
+    for i in range(pts.shape[0]):
+        p0 = pts[i, 0]
+        p1 = pts[i, 1]
+        p2 = pts[i, 2]
+        for j in range(3):
+            wk[0, j] = R[j, 0] * p0 + R[j, 1] * p1 + R[j, 2] * p2
+        pen = gnd[G_H] - (x[2] + wk[0, 2])
+        if pen <= 0.0:
+            continue
+        c0 = w1 * p2 - w2 * p1
+        c1 = w2 * p0 - w0 * p2
+        c2 = w0 * p1 - w1 * p0
+        for j in range(3):
+            wk[1, j] = x[3 + j] + (R[j, 0] * c0 + R[j, 1] * c1 + R[j, 2] * c2)
+        fn = max(0.0, gnd[G_K] * pen - gnd[G_C] * wk[1, 2])
+        speed = math.hypot(wk[1, 0], wk[1, 1])
+        fx = 0.0
+        fy = 0.0
+        if speed > 0.0:
+            mag = min(gnd[G_CT] * speed, gnd[G_MU] * fn)
+            fx = -mag * wk[1, 0] / speed
+            fy = -mag * wk[1, 1] / speed
+        f[0] += fx
+        f[1] += fy
+        f[2] += fn
+        wk[2, 0] += wk[0, 1] * fn - wk[0, 2] * fy
+        wk[2, 1] += wk[0, 2] * fx - wk[0, 0] * fn
+        wk[2, 2] += wk[0, 0] * fy - wk[0, 1] * fx
+        normal += fn
+    for j in range(3):
+        tau[j] = R[0, j] * wk[2, 0] + R[1, j] * wk[2, 1] + R[2, j] * wk[2, 2]
+    return normal
+
+
+@njit(cache=True, inline="always")
+def add_contact(x, xd, mass, Iinv, pts, gnd, cw):
+    """Add the ground's wrench (:func:`contact_wrench`) to the rigid-body derivative ``xd``
+    of ``x`` (body of ``mass``, inverse inertia ``Iinv``); returns the normal force.
+    ``cw`` (4, 3, 3) is the workspace (force and torque in its first two rows)."""
+    f = cw[0, 0]
+    tau = cw[0, 1]
+    normal = contact_wrench(x, pts, gnd, f, tau, cw[1], cw[2])
+    if normal > 0.0:
+        for j in range(3):
+            xd[3 + j] = xd[3 + j] + f[j] / mass
+        for j in range(3):
+            xd[10 + j] = xd[10 + j] + (Iinv[j, 0] * tau[0] + Iinv[j, 1] * tau[1]
+                                       + Iinv[j, 2] * tau[2])  # fmt: skip
+    return normal
+
+
+@njit(cache=True, inline="always")
+def grounded_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                        yrot_t, wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+    """Standard ``derivative`` slot of the grasped team on the ground
+    (:class:`~cooplift.plants.quad_mission.GroundedTeam`): :func:`team_derivative` plus the
+    ground's wrench at the support points ``pts`` (from the composite centre of mass)."""
+    team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                    yrot_t, wmax, poff, wk)  # fmt: skip
+    add_contact(x, xd, mass, Iinv, pts, gnd, cw)
+
+
+@njit(cache=True, inline="always")
+def grounded_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
+                     yrot, yrot_t, wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+    """Standard ``actuate`` slot of the grounded team (the team's, :func:`plant_actuate`)."""
+    plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
+                  yrot_t, wmax, poff, wk)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def grounded_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
+                  pts, gnd, wk, cw):  # fmt: skip
+    """Standard ``task`` slot of the grounded team (the team's, :func:`plant_task`)."""
+    plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff, wk)
+
+
+@njit(cache=True, inline="always")
+def grounded_monitor(t, x, out, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t,
+                     wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+    """``monitor`` slot: the ground's normal force on the payload [N] into ``out[0]``."""
+    out[0] = contact_wrench(x, pts, gnd, cw[0, 0], cw[0, 1], cw[1], cw[2])
+
+
+@njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
+def free_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI,
+                    pIinv, pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B,
+                    om0, wk, cw):  # fmt: skip
+    """Standard ``derivative`` slot of the free vehicles and the payload on the ground
+    (:class:`~cooplift.plants.quad_mission.FreeFlight`): :func:`swarm_derivative` on the
+    ``12 n`` vehicle states, then the payload's rotor-less :func:`team_derivative` (its
+    constants ``pm .. poff``) plus the ground's wrench on its last 13."""
+    nq = 12 * mass.shape[0]
+    swarm_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
+    xp = x[nq:]
+    xdp = xd[nq:]
+    team_derivative(t, xp, om0, d, xdp, pm, pg, pI, pIinv, pWm, pgyro, prb, pkft, pang, pyrot,
+                    pyrot_t, poff, poff, wk)  # fmt: skip
+    add_contact(xp, xdp, pm, pIinv, pts, gnd, cw)
+
+
+@njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
+def free_actuate(x, u_cmd, u_app, lo, hi, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg,
+                 pI, pIinv, pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B,
+                 om0, wk, cw):  # fmt: skip
+    """Standard ``actuate`` slot of the free flight (the vehicles', :func:`swarm_actuate`)."""
+    swarm_actuate(x, u_cmd, u_app, lo, hi, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
+
+
+@njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
+def free_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI, pIinv, pWm, pgyro,
+              prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B, om0, wk, cw):  # fmt: skip
+    """Standard ``task`` slot: the vehicles' positions (3 n), then the payload centre (3)."""
+    n = mass.shape[0]
+    swarm_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
+    for j in range(3):
+        y[3 * n + j] = x[12 * n + j]
+
+
+@njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
+def free_monitor(t, x, out, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI, pIinv,
+                 pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B, om0, wk,
+                 cw):  # fmt: skip
+    """``monitor`` slot: the ground's normal force on the payload [N] into ``out[0]``."""
+    out[0] = contact_wrench(x[12 * mass.shape[0] :], pts, gnd, cw[0, 0], cw[0, 1], cw[1],
+                            cw[2])  # fmt: skip
+
+
 _kernelcache.refresh(globals())

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError
+from cooplift.plants import _quad_kernels as QK
 from cooplift.plants.quad_team import (
     N_STATES,
     Payload,
@@ -54,7 +55,7 @@ from cooplift.plants.quad_team import (
     yaw_rotation,
 )
 from cooplift.plants.quadrotor import QuadSwarm
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
     "FreeFlight",
@@ -65,6 +66,7 @@ __all__ = [
     "contact_rate",
     "contact_wrench",
     "free_momentum",
+    "ground_record",
     "payload_constants",
     "payload_rest_state",
     "release_state",
@@ -126,50 +128,25 @@ def contact_rate(ground: GroundContact, payload: Payload, half_length: float) ->
     return max(rates)
 
 
+def ground_record(ground: GroundContact) -> FloatArray:
+    """The ground as the record of the contact kernels (``G_*`` of ``plants._quad_kernels``)."""
+    rec = np.zeros(QK.GROUND_SIZE)
+    rec[QK.G_K], rec[QK.G_C], rec[QK.G_MU] = ground.stiffness, ground.damping, ground.friction
+    rec[QK.G_CT], rec[QK.G_H] = ground.tangential_damping, ground.height
+    return rec
+
+
 def contact_wrench(
-    p: FloatArray,
-    v: FloatArray,
-    R: FloatArray,
-    w: FloatArray,
-    points: FloatArray,
-    ground: GroundContact,
+    x: FloatArray, points: FloatArray, ground: GroundContact
 ) -> tuple[FloatArray, FloatArray, float]:
-    """Ground force on a rigid body with support ``points`` (body frame, from its
-    reference point ``p``): world force (3,), torque about ``p`` in the body frame
-    (3,), and the total normal force [N]."""
-    f_tot = np.zeros(3)
-    tau_w = np.zeros(3)
-    normal = 0.0
-    for pt in points:
-        r = R @ pt
-        z = p[2] + r[2]
-        pen = ground.height - z
-        if pen <= 0.0:
-            continue
-        vel = v + R @ np.cross(w, pt)
-        fn = max(0.0, ground.stiffness * pen - ground.damping * vel[2])
-        vt = vel[:2]
-        speed = math.hypot(vt[0], vt[1])
-        f = np.array([0.0, 0.0, fn])
-        if speed > 0.0:
-            mag = min(ground.tangential_damping * speed, ground.friction * fn)
-            f[:2] = -mag * vt / speed
-        f_tot += f
-        tau_w += np.cross(r, f)
-        normal += fn
-    return f_tot, R.T @ tau_w, normal
-
-
-def _add_contact(
-    xd: FloatArray, x: FloatArray, c: TeamConstants, points: FloatArray, ground: GroundContact
-) -> float:
-    """Add the ground's wrench to a rigid-body derivative in place; return the normal force."""
-    R = rotation_matrix(x[Q])
-    f, tau, normal = contact_wrench(x[P], x[V], R, x[W], points, ground)
-    if normal > 0.0:
-        xd[V] += f / c.mass
-        xd[W] += c.inertia_inv @ tau
-    return normal
+    """Ground force on a rigid body with state ``x`` (13: p, v, q, w) and support
+    ``points`` (body frame, from its reference point ``p``): world force (3,), torque
+    about ``p`` in the body frame (3,), and the total normal force [N]
+    (:func:`cooplift.plants._quad_kernels.contact_wrench`)."""
+    f, tau, ws = np.zeros(3), np.zeros(3), np.zeros((2, 3, 3))
+    normal = QK.contact_wrench(np.ascontiguousarray(x, dtype=float), points, ground_record(ground),
+                               f, tau, ws[0], ws[1])  # fmt: skip
+    return f, tau, float(normal)
 
 
 def payload_constants(payload: Payload, gravity: float) -> TeamConstants:
@@ -227,6 +204,8 @@ class FreeFlight:
         self.nq = 12 * team.n
         self.pc = payload_constants(team.payload, team.gravity)
         self.points = contact_points(half_length, ground.contact_depth)
+        self._gnd = ground_record(ground)
+        self._cw = np.zeros((3, 3, 3))
         self.n_states = self.nq + N_STATES
         self.n_inputs = self.swarm.n_inputs
         self.state_names = self.swarm.state_names + tuple(
@@ -251,7 +230,8 @@ class FreeFlight:
         out[: self.nq] = self.swarm.derivative(t, x[: self.nq], u, d)
         xp = x[self.nq :]
         xd = team_derivative(t, xp, np.zeros(0), d, self.pc)
-        _add_contact(xd, xp, self.pc, self.points, self.ground)
+        QK.add_contact(xp, xd, self.pc.mass, self.pc.inertia_inv, self.points, self._gnd,
+                       self._cw)  # fmt: skip
         out[self.nq :] = xd
         return out
 
@@ -269,13 +249,43 @@ class FreeFlight:
 
     def normal_force(self, x: FloatArray) -> float:
         """Total ground normal force on the payload [N]."""
-        xp = x[self.nq :]
-        R = rotation_matrix(xp[Q])
-        return contact_wrench(xp[P], xp[V], R, xp[W], self.points, self.ground)[2]
+        return contact_wrench(x[self.nq :], self.points, self.ground)[2]
 
     def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
         """Logged each control step: the ground's normal force on the payload [N]."""
         return {"normal_force_N": np.array([self.normal_force(x)])}
+
+    def compiled(self) -> KernelSpec:
+        """The free flight's kernels (``free_*`` of :mod:`cooplift.plants._quad_kernels`):
+        the vehicles' :meth:`QuadSwarm.compiled` records, the payload's rigid body and
+        the ground, and the normal force as the ``monitor`` slot."""
+        c = self.pc
+        mod = "cooplift.plants._quad_kernels"
+        swarm = self.swarm.compiled()
+        payload = (
+            float(c.mass),
+            float(c.gravity),
+            c.inertia,
+            c.inertia_inv,
+            c.wrench_map,
+            c.gyro,
+            c.r_bodies,
+            c.kft,
+            c.angular_drag,
+            c.yaw_rot,
+            c.yaw_rot_t,
+            c.payload_offset,
+        )
+        return KernelSpec(
+            "plant",
+            {slot: f"{mod}:free_{slot}" for slot in _SLOTS},
+            params=(*swarm.params, *payload, self.points, self._gnd),
+            state=(*swarm.state, np.zeros(0), np.zeros((3, 3)), np.zeros((3, 3, 3))),
+            diagnostics={"normal_force_N": 1},
+        )
+
+
+_SLOTS = ("derivative", "actuate", "task", "monitor")
 
 
 class GroundedTeam(QuadTeam):
@@ -285,18 +295,34 @@ class GroundedTeam(QuadTeam):
         super().__init__(params)
         self.ground = ground
         # support points relative to the composite centre of mass, frame B
-        self.points = contact_points(half_length, ground.contact_depth) - params.com_offset
+        self.points = np.ascontiguousarray(
+            contact_points(half_length, ground.contact_depth) - params.com_offset
+        )
+        self._gnd = ground_record(ground)
+        self._cw = np.zeros((3, 3, 3))
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         """:func:`team_derivative` plus the ground's wrench."""
         xd = super().derivative(t, x, u, d)
-        _add_contact(xd, x, self.consts, self.points, self.ground)
+        QK.add_contact(np.ascontiguousarray(x, dtype=float), xd, self.consts.mass,
+                       self.consts.inertia_inv, self.points, self._gnd, self._cw)  # fmt: skip
         return xd
 
     def normal_force(self, x: FloatArray) -> float:
         """Total ground normal force on the payload [N]."""
-        R = rotation_matrix(x[Q])
-        return contact_wrench(x[P], x[V], R, x[W], self.points, self.ground)[2]
+        return contact_wrench(x, self.points, self.ground)[2]
+
+    def compiled(self) -> KernelSpec:
+        """The team's kernels with the ground (``grounded_*`` of
+        :mod:`cooplift.plants._quad_kernels`), the normal force as the ``monitor`` slot."""
+        mod = "cooplift.plants._quad_kernels"
+        return KernelSpec(
+            "plant",
+            {slot: f"{mod}:grounded_{slot}" for slot in _SLOTS},
+            params=(*self._kernel_params(), self.points, self._gnd),
+            state=(np.zeros((3, 3)), np.zeros((3, 3, 3))),
+            diagnostics={"normal_force_N": 1},
+        )
 
     def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
         """Logged each control step: the ground's normal force on the payload [N]."""

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError
 from cooplift.plants import _quad_kernels as QK
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
     "PRESETS",
@@ -387,3 +387,17 @@ class QuadSwarm:
         """Stacked positions (3 n) [m]."""
         xs = x.reshape(self.n, 12)
         return xs[:, [X, Y, Z]].reshape(-1)
+
+    def compiled(self) -> KernelSpec:
+        """The swarm's kernels (``swarm_*`` of :mod:`cooplift.plants._quad_kernels`): each
+        vehicle's :func:`~cooplift.plants._quad_kernels.euler_derivative` with the
+        constants :meth:`derivative` passes it, stacked per vehicle."""
+        cs = [_euler_constants(p) for p in self.params]
+        stack = lambda i: np.ascontiguousarray([c[i] for c in cs], dtype=float)  # noqa: E731
+        mod = "cooplift.plants._quad_kernels"
+        return KernelSpec(
+            "plant",
+            {slot: f"{mod}:swarm_{slot}" for slot in ("derivative", "actuate", "task")},
+            params=(*(stack(i) for i in range(7)), self._hi.astype(float)),
+            state=(np.zeros((6, 6)), np.zeros((6, 3))),
+        )

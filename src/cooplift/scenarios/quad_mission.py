@@ -20,12 +20,18 @@ carry with a positive normal force.  The run is a sequence of three closed loops
 :func:`cooplift.sim.simulate` (free, attached, free) joined by the two maps; the
 stitched :class:`~cooplift.sim.SimulationResult` uses the free layout (12 n vehicle
 states, then the payload's 13) throughout: during the attached part the states are
-the release map of the team's state.  There is no compiled loop for the mission:
-``sim.engine = "auto"`` runs it on the Python loop (``metadata["engine"] = "python"``).
+the release map of the team's state.  Each of the three loops runs on the loop composed
+of its components' kernels (:mod:`cooplift.sim.compiled.compose`: the vehicles' swarm
+kernel, the free payload's and the grounded team's contact kernels, the pose programs of
+the references, the time-shifted wind) unless ``sim.engine = "python"``; the grasp and
+release maps run in Python between them, at the fixed instants ``t_c`` and ``t_r``.
+Lift-off and touchdown switch nothing: the ground's wrench is part of both plants (zero
+off the ground), and they are read off the logged normal force.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -52,7 +58,7 @@ from cooplift.plants.quad_mission import (
 )
 from cooplift.plants.quad_team import TeamParams
 from cooplift.plants.quadrotor import hover_state
-from cooplift.protocols import Reference
+from cooplift.protocols import KernelSpec, Reference
 from cooplift.scenarios.base import Prepared, Strict
 from cooplift.scenarios.derive import section_of
 from cooplift.sim import SimSettings, SimulationResult, simulate
@@ -129,11 +135,40 @@ class MissionSection(Strict):
 
 
 class _ShiftedWind:
+    """The mission's wind seen from a run that starts at ``offset`` [s] of its timeline."""
+
     def __init__(self, dist, offset: float) -> None:
-        self.dist, self.offset = dist, offset
+        self.dist, self.offset = dist, float(offset)
 
     def force(self, t: float, x):
         return self.dist.force(t + self.offset, x)
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        return "" if callable(getattr(self.dist, "compiled", None)) else "its wind has no kernel"
+
+    def compiled(self, horizon: float | None = None) -> KernelSpec | None:
+        """:func:`cooplift.disturbances._kernels.shifted_wind_velocity` on the wind's record
+        (its turbulence samples drawn to cover the shifted run)."""
+        fn = getattr(self.dist, "compiled", None)
+        if not callable(fn):
+            return None
+        if "horizon" in inspect.signature(fn).parameters:
+            if horizon is None:
+                return None
+            spec = fn(horizon=horizon + self.offset)
+        else:
+            spec = fn()
+        if spec is None or spec.functions.get("force") != _WIND:
+            return None
+        rec, table = spec.params
+        off = np.array([self.offset])
+        return KernelSpec("disturbance", {"force": _WIND_SHIFTED}, params=(rec, table, off),
+                          state=spec.state)  # fmt: skip
+
+
+_WIND = "cooplift.disturbances._kernels:wind_velocity"
+_WIND_SHIFTED = "cooplift.disturbances._kernels:shifted_wind_velocity"
 
 
 def _whole_periods(value: float, dt: float, field: str) -> int:
@@ -201,10 +236,6 @@ class _Setup:
             raise ConfigError(
                 "controller.sensor_noise",
                 "zero in mode = 'mission' (noise is modelled in carry mode)",
-            )
-        if sc.sim.engine == "compiled":
-            raise ConfigError(
-                "sim.engine", "'python' or 'auto' (the mission runs on the Python loop)", "compiled"
             )
         if sc.payload.shape != "cross":
             raise ConfigError(
@@ -285,7 +316,6 @@ class _Setup:
             "mode": "mission",
             "n_quadrotors": n,
             "policy": "separate, then decentralised",
-            "engine": "python",
             "scenario": sc.name,
             "kind": sc.kind,
         }
@@ -315,6 +345,42 @@ def prepare_approach(sc: Scenario) -> Prepared:
     )
 
 
+def _segment(
+    sc: Scenario,
+    engines: list[tuple[str, str]],
+    plant,
+    controller,
+    trajectory,
+    x0,
+    settings: SimSettings,
+    disturbance,
+    meta,
+    progress,
+) -> SimulationResult:
+    """One closed loop of the mission on the engine ``sim.engine`` picks: the loop composed
+    of the components' kernels (:mod:`cooplift.sim.compiled.compose`) when every one
+    offers them, else :func:`cooplift.sim.simulate`; ``engines`` collects
+    ``(engine, reason)``."""
+    from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+    reason = "sim.engine = 'python'"
+    if sc.sim.engine != "python":
+        prep = Prepared(plant, controller, trajectory, x0, settings, disturbance=disturbance,
+                        metadata=meta)  # fmt: skip
+        plan, reason = kernel_plan(prep)
+        if plan is not None:
+            engines.append(("compiled", reason))
+            res = run_composed(prep, plan)
+            if progress is not None:
+                progress(1.0)
+            return res
+        if sc.sim.engine == "compiled":
+            raise ConfigError("sim.engine", f"'auto' or 'python' ({reason})", "compiled")
+    engines.append(("python", reason))
+    return simulate(plant, controller, trajectory, x0, settings, disturbance=disturbance,
+                    metadata=meta, progress=progress)  # fmt: skip
+
+
 def run_mission(sc: Scenario, progress=None) -> SimulationResult:
     """Run the whole mission and return one stitched result with the phase log in
     ``extra_metrics`` (keys in docs/paper_a.md)."""
@@ -331,16 +397,9 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
             return None
         return lambda f: progress(min(1.0, (t0 + f * dur) / T))
 
-    seg1 = simulate(
-        free,
-        st.swarm(),
-        st.approach_ref,
-        st.x0,
-        st.settings(t_c),
-        disturbance=wind,
-        metadata=meta,
-        progress=part(0.0, t_c),
-    )
+    engines: list[tuple[str, str]] = []
+    seg1 = _segment(sc, engines, free, st.swarm(), st.approach_ref, st.x0, st.settings(t_c),
+                    wind, meta, part(0.0, t_c))  # fmt: skip
     segs.append(("free", seg1, 0.0))
     info: dict[str, Any] = {"initial_distances_m": st.dist0}
     status = seg1.status
@@ -360,16 +419,9 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
             centralised=sc.controller.type == "lqr",
         )
         carry_ref = _carry_reference(sc, rest_pose, t_c, float(xp0[2]))
-        seg2 = simulate(
-            team_plant,
-            controller,
-            TimeShifted(carry_ref, t_c),
-            xt,
-            st.settings((n_r - n_c) * dt),
-            disturbance=_ShiftedWind(wind, t_c),
-            metadata=meta,
-            progress=part(t_c, t_r - t_c),
-        )
+        seg2 = _segment(sc, engines, team_plant, controller, TimeShifted(carry_ref, t_c), xt,
+                        st.settings((n_r - n_c) * dt), _ShiftedWind(wind, t_c), meta,
+                        part(t_c, t_r - t_c))  # fmt: skip
         segs.append(("team", seg2, t_c))
         status = seg2.status
         if status.ok:
@@ -381,19 +433,16 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
                 goal = start + np.array([0.0, 0.0, ms.release_climb, 0.0])
                 hover_refs.append(QuinticPose(start, goal, ms.climb_time, t0=0.0))
             xp_rel = x_rel[12 * n :]
-            seg3 = simulate(
-                free,
-                st.swarm(),
-                Stacked([*hover_refs, HoldPose(np.append(xp_rel[:3], 0.0))]),
-                x_rel,
-                st.settings(T - t_r),
-                disturbance=_ShiftedWind(wind, t_r),
-                metadata=meta,
-                progress=part(t_r, T - t_r),
-            )
+            seg3 = _segment(sc, engines, free, st.swarm(),
+                            Stacked([*hover_refs, HoldPose(np.append(xp_rel[:3], 0.0))]),
+                            x_rel, st.settings(T - t_r), _ShiftedWind(wind, t_r), meta,
+                            part(t_r, T - t_r))  # fmt: skip
             segs.append(("free", seg3, t_r))
             status = seg3.status
     res = _stitch(segs, free, true, status, meta)
+    python = [why for engine, why in engines if engine == "python"]
+    res.metadata["engine"] = "python" if python else "compiled"
+    res.metadata["engine_reason"] = python[0] if python else engines[0][1]
     if mission_status == "grasp_missed" and attach_info is not None:
         res.status, res.status_time = ExitStatus.TASK_FAILED, t_c
         res.message = (
@@ -421,6 +470,15 @@ class _PayloadAwareSwarm:
     @property
     def diagnostics(self):
         return self.swarm.diagnostics
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        return self.swarm.compiled_reason()
+
+    def compiled(self) -> KernelSpec | None:
+        """The swarm's kernel, which reads the vehicles' states only (the payload's 13
+        states at the end are not read)."""
+        return self.swarm.compiled()
 
 
 def _stitch(segs, free: FreeFlight, team: TeamParams, status: ExitStatus, meta) -> SimulationResult:
@@ -644,5 +702,5 @@ def mission_metrics(
     out["controller"] = sc.controller.type
     out["payload_kg"] = sc.payload.mass
     out["seed"] = sc.seed
-    out["engine"] = "python"
+    out["engine"] = res.metadata.get("engine", "python")
     return out

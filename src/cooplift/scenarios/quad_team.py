@@ -16,7 +16,7 @@ Two modes:
 * ``mode = "mission"``: Paper A's whole mission in one run -- approach on
   time-scaled references to one commanded contact time, inelastic grasp, lift off
   the ground, carry along ``[trajectory]``, put down, release, hover
-  (``[mission]``; see :mod:`cooplift.scenarios.quad_mission`).  Python loop only.
+  (``[mission]``; see :mod:`cooplift.scenarios.quad_mission`).
 
 The plant uses parameters perturbed by ``[uncertainty]`` (seeded), the
 controller the nominal ones.
@@ -436,24 +436,23 @@ class Scenario(ScenarioBase):
 
     def run(self, progress=None) -> SimulationResult:
         """As :meth:`ScenarioBase.run`; ``mode = "mission"`` runs the hybrid sequence of
-        :func:`cooplift.scenarios.quad_mission.run_mission` (Python loop), judged
+        :func:`cooplift.scenarios.quad_mission.run_mission` (each of its closed loops on
+        the engine ``sim.engine`` picks, ``metadata["engine"]`` saying which), judged
         against ``[requirements]`` as every run is."""
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import run_mission
 
             res = run_mission(self, progress)
-            res.metadata.update(
-                engine="python", engine_reason="mode = 'mission' runs on the Python loop"
-            )
             res.log_every = self.sim.log_every  # thins only what is saved and drawn
             return self.judge(res)
         return super().run(progress)
 
     def compiled_loop(self, prep: Prepared):
         """The loop composed of the components' kernels (:mod:`cooplift.sim.compiled.compose`);
-        the mission (three runs joined by the grasp and release maps) runs in Python."""
+        the mission (three runs joined by the grasp and release maps) picks the engine of
+        each of its runs itself (:meth:`run`)."""
         if self.mode == "mission":
-            return None, "mode = 'mission' runs on the Python loop"
+            return None, "mode = 'mission' picks the engine of each of its closed loops"
         return super().compiled_loop(prep)
 
     def prepare(self) -> Prepared:

@@ -37,8 +37,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from cooplift.errors import ConfigError
-from cooplift.protocols import FloatArray, Reference
-from cooplift.trajectories.spatial import quintic_profile
+from cooplift.protocols import FloatArray, KernelSpec, Reference
+from cooplift.trajectories import _spatial_kernels as TK
+from cooplift.trajectories.spatial import pose_program, program_of, programs_spec, quintic_profile
 
 __all__ = [
     "HermitePose",
@@ -80,24 +81,24 @@ class HermitePose:
         c4 = -15 * dp + 7 * dv - da
         c5 = 6 * dp - 3 * dv + 0.5 * da
         self.c = np.array([p0, v0 * T, 0.5 * a0 * T * T, c3, c4, c5])
+        rec = np.zeros(TK.HERMITE_SIZE)
+        rec[0:3] = TK.TRAJ_HERMITE, T, self.t0
+        rec[3:19] = np.concatenate([p0, v0, p1, v1])
+        rec[19:43] = self.c.reshape(-1)
+        self._rec = rec
 
     def __call__(self, t: float) -> Reference:
-        p0, v0, _a0, p1, v1, _a1 = self.ends
-        tau = (t - self.t0) / self.T
-        if tau <= 0.0:
-            dt = t - self.t0
-            pos = p0 + v0 * dt
-            return Reference(pos, v0.copy(), np.zeros(4), pos[:3].copy())
-        if tau >= 1.0:
-            dt = t - self.t0 - self.T
-            pos = p1 + v1 * dt
-            return Reference(pos, v1.copy(), np.zeros(4), pos[:3].copy())
-        c, T = self.c, self.T
-        pw = np.array([1.0, tau, tau**2, tau**3, tau**4, tau**5])
-        pos = pw @ c
-        vel = (np.array([0, 1, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4]) @ c) / T
-        acc = (np.array([0, 0, 2, 6 * tau, 12 * tau**2, 20 * tau**3]) @ c) / (T * T)
+        pos, vel, acc = np.empty(4), np.empty(4), np.empty(4)
+        TK.hermite_eval(self._rec, float(t), pos, vel, acc)
         return Reference(pos, vel, acc, pos[:3].copy())
+
+    def kernel_record(self) -> FloatArray:
+        """The record of :func:`cooplift.trajectories._spatial_kernels.hermite_eval`."""
+        return self._rec.copy()
+
+    def program(self) -> tuple[float, FloatArray]:
+        """This piece as a one-row pose program (:func:`.spatial.program_of`)."""
+        return pose_program(self._rec)
 
 
 class Piecewise:
@@ -116,6 +117,27 @@ class Piecewise:
         i = int(np.searchsorted(self.starts, t, side="right")) - 1
         return self.parts[max(i, 0)](t)
 
+    def program(self) -> tuple[float, FloatArray] | None:
+        """The pieces as one pose program (``None`` unless every piece is a one-row program,
+        e.g. a pose, a Hermite piece or a time-shifted pose)."""
+        rows = []
+        for start, part in zip(self.starts, self.parts):
+            got = program_of(part)
+            if got is None or got[1].shape[0] != 1 or got[1][0, TK.ROW_SHIFT] != 0.0:
+                return None
+            row = got[1][0].copy()
+            row[TK.ROW_START], row[TK.ROW_SHIFT] = start, got[0]
+            rows.append(row)
+        return 0.0, np.array(rows)
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        return "" if self.program() is not None else "a piece is not a one-row pose program"
+
+    def compiled(self) -> KernelSpec | None:
+        """The program kernel (:func:`~cooplift.trajectories.spatial.programs_spec`)."""
+        return programs_spec([self.program()])
+
 
 class TimeShifted:
     """``traj(t + offset)``: a piece of a global timeline run from a local clock."""
@@ -125,6 +147,22 @@ class TimeShifted:
 
     def __call__(self, t: float) -> Reference:
         return self.traj(t + self.offset)
+
+    def program(self) -> tuple[float, FloatArray] | None:
+        """The shifted program (``None`` unless the trajectory is a program of its own
+        clock, offset zero)."""
+        got = program_of(self.traj)
+        if got is None or got[0] != 0.0:
+            return None
+        return self.offset, got[1]
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        return "" if self.program() is not None else "a piece is not a one-row pose program"
+
+    def compiled(self) -> KernelSpec | None:
+        """The program kernel (:func:`~cooplift.trajectories.spatial.programs_spec`)."""
+        return programs_spec([self.program()])
 
 
 def docking_distance(s: float) -> tuple[float, float]:

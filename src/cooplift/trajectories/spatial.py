@@ -16,7 +16,15 @@ from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, KernelSpec, Reference
 from cooplift.trajectories import _spatial_kernels as TK
 
-__all__ = ["HoldPose", "QuinticPose", "Spiral", "Stacked", "quintic_profile"]
+__all__ = [
+    "HoldPose",
+    "QuinticPose",
+    "Spiral",
+    "Stacked",
+    "pose_program",
+    "program_of",
+    "quintic_profile",
+]
 
 
 def _pose(v: Sequence[float], field: str) -> FloatArray:
@@ -40,11 +48,50 @@ def _evaluate(rec: FloatArray, t: float) -> Reference:
     return Reference(pos, vel, acc, task)
 
 
+def pose_program(rec: FloatArray) -> tuple[float, FloatArray]:
+    """A pose record as a one-row program (offset 0, the row active from ``-inf``)."""
+    row = np.zeros((1, TK.ROW_SIZE))
+    row[0, TK.ROW_START] = -math.inf
+    row[0, TK.ROW_REC : TK.ROW_REC + rec.shape[0]] = rec
+    return 0.0, row
+
+
+def program_of(traj) -> tuple[float, FloatArray] | None:
+    """``(offset, rows)`` of a pose trajectory that the program kernel
+    (:func:`cooplift.trajectories._spatial_kernels.program_eval`) evaluates as its
+    ``__call__`` does, or ``None``."""
+    fn = getattr(traj, "program", None)
+    return fn() if callable(fn) else None
+
+
+def programs_spec(progs) -> KernelSpec | None:
+    """The trajectory slot of pose programs side by side
+    (:func:`cooplift.trajectories._spatial_kernels.stacked_reference`), or ``None`` if one
+    of them is ``None``."""
+    if any(g is None for g in progs):
+        return None
+    nr = max(g[1].shape[0] for g in progs)
+    rows = np.zeros((len(progs), nr, TK.ROW_SIZE))
+    for k, (_, r) in enumerate(progs):
+        rows[k, : r.shape[0]] = r
+    return KernelSpec(
+        "trajectory",
+        {"evaluate": "cooplift.trajectories._spatial_kernels:stacked_reference"},
+        params=(np.array([g[0] for g in progs], dtype=float),
+                np.array([g[1].shape[0] for g in progs], dtype=np.int64), rows),
+        state=(np.zeros((3, 4)),),
+    )  # fmt: skip
+
+
 class _PoseKernel:
     """The compiled form shared by the pose trajectories (their record and its kernel)."""
 
     def kernel_record(self) -> FloatArray:
         raise NotImplementedError
+
+    def program(self) -> tuple[float, FloatArray]:
+        """This pose as a one-row program (:func:`program_of`)."""
+        return pose_program(self.kernel_record())
 
     def compiled(self) -> KernelSpec:
         """:func:`cooplift.trajectories._spatial_kernels.pose_reference` on this record."""
@@ -176,3 +223,15 @@ class Stacked:
             np.concatenate([r.acceleration for r in refs]),
             np.concatenate([r.task for r in refs]),
         )
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        for k, p in enumerate(self.parts):
+            if program_of(p) is None:
+                return f"its part {k} ({type(p).__qualname__}) is not a pose program"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """:func:`cooplift.trajectories._spatial_kernels.stacked_reference` on the parts'
+        programs (poses, Hermite pieces, piecewise and time-shifted ones)."""
+        return programs_spec([program_of(p) for p in self.parts])
