@@ -229,9 +229,8 @@ def test_configurations_without_kernels_fall_back_or_refuse():
     prep = sc.prepare()  # a decimating loop (library use; scenarios always log every sample)
     prep.settings = dataclasses.replace(prep.settings, log_every=10)
     assert kernel_plan(prep)[0] is None
-    for over, who in (({"plant.share_inertia": True}, "DualArmPlant"),
-                      ({"controller.policy": "object", "controller.type": "sdre",
-                        "plant.mode": "closed"}, "ObjectSpaceSDRE")):  # fmt: skip
+    # (the object-space policy has its kernel: tests/test_compiled_object_space.py)
+    for over, who in (({"plant.share_inertia": True}, "DualArmPlant"),):
         sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.01, **over})
         plan, why = kernel_plan(sc.prepare())
         assert plan is None and who in why

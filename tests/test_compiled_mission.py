@@ -60,11 +60,10 @@ def test_compiled_grasp_equals_python(overrides):
 
 
 def test_compiled_grasp_clips_rotors_as_python():
-    # a large start attitude saturates the rotors of the vehicles
-    sc = with_overrides(
-        load_scenario("paper-a-grasp"),
-        {"sim.t_final": 0.5, "quadrotors[0].start_attitude": [0.5, -0.4, 0.2]},
-    )
+    # a 1.7 m approach in 0.5 s: the rotors saturate (and the vehicle hits the ground)
+    over = {"sim.t_final": 0.5, "grasp.duration": 0.5,
+            "quadrotors[0].start_offset": [1.0, 1.0, -1.0]}  # fmt: skip
+    sc = with_overrides(load_scenario("paper-a-grasp"), over)
     fast, ref = both(sc)
     assert ref.saturated.any()
     assert_same(fast, ref)

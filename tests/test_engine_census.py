@@ -27,7 +27,6 @@ from test_quad_mission import SHORT
 #: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
 #: run on the Python loop; the reason is a part of their ``engine_reason``.
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
-    ("dual_arm", "closed", "object", "sdre"): "ObjectSpaceSDRE",
     ("dual_arm", "sharing+share_inertia", "independent", "robust_sdre"): "share_inertia",
     ("dual_arm", "sharing+share_inertia", "independent", "sdre"): "share_inertia",
     ("dual_arm", "sharing+share_inertia", "independent", "miss"): "share_inertia",

@@ -301,7 +301,7 @@ def test_mission_phase_log_lift_off_and_put_down(short_run):
     for p in m["phases"]:
         # the short run is brisk (1 s carry and put-down): bounded, not accurate
         assert p["max_position_error_m"] is not None and p["max_position_error_m"] < 0.25
-    assert res.metadata["engine"] == "python"
+    assert res.metadata["engine"] == "compiled"  # == Python: tests/test_compiled_mission.py
     # one continuous timeline in the free layout
     assert np.all(np.diff(res.time) > 0)
     assert res.states.shape[1] == 12 * 4 + 13
@@ -320,7 +320,6 @@ def test_a_missed_grasp_is_reported_and_stops_the_run():
     [
         ({"mission.ground.stiffness": 1e6}, r"mission\.ground"),
         ({"sim.t_final": 5.0}, r"sim\.t_final"),
-        ({"sim.engine": "compiled"}, r"sim\.engine"),
         ({"mission.dock_time": 2.6}, r"mission\.dock_time"),
         ({"mission.contact_time": 3.003}, r"mission\.contact_time"),
     ],

@@ -52,35 +52,30 @@ class DualArmCompensation:
         self._am = arm_major_index(len(self.arms))
         n = len(self.arms)
         loaded = obj is not None and not (obj.mass == 0.0 and obj.centroidal_inertia == 0.0)
-        # the kernel splits the object wrench itself for two arms; else shares_reference does
-        self._python_shares = loaded and n != 2
+        # the kernel splits the object wrench itself (two arms, or any number: narm_shares)
         flags = np.zeros(CK.N_FLAGS)
         flags[CK.FLAG_FRICTION] = float(friction)
         flags[CK.FLAG_FEEDFORWARD] = float(feedforward)
         flags[CK.FLAG_SHARE_INERTIA] = float(share_inertia)
-        flags[CK.FLAG_SHARES] = float(loaded and n == 2)
+        flags[CK.FLAG_SHARES] = float(loaded)
         ob = obj.packed(self.arms[0].params.gravity) if obj is not None else np.zeros(9)
         pn = np.ascontiguousarray(np.stack([a.kernel_params for a in self.arms]))
         ws3, wv = workspace()
         z = np.zeros
         self._fsh = z((n, 3))
         self._kargs = (pn, ob, flags, self._fsh, z(12), z(3), ws3, wv, z((3, 3)),
-                       z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3))  # fmt: skip
+                       z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3),
+                       *CK.narm_workspace(n))  # fmt: skip
 
     def compiled_reason(self) -> str:
-        """Why :meth:`kernel_args` is None (empty if it is not)."""
-        if self._python_shares:
-            return f"the object split of {len(self.arms)} arms is Python (shares_reference)"
+        """Why :meth:`kernel_args` is None (empty: never, every number of arms has a kernel)."""
         return ""
 
     def kernel_args(self) -> tuple | None:
-        """The trailing arguments of the compensation kernel, or None.
-
-        :func:`~cooplift.controllers._compensation_kernels.dual_compensation`,
-        for a controller kernel that adds this term itself; None when the term
-        needs Python (:meth:`compiled_reason`).
-        """
-        return None if self._python_shares else self._kargs
+        """The trailing arguments of the compensation kernel
+        (:func:`~cooplift.controllers._compensation_kernels.dual_compensation`), for a
+        controller kernel that adds this term itself."""
+        return self._kargs
 
     def shares(self, reference: Reference) -> FloatArray:
         """Object wrench shares ``f_e,k`` (n_arms, 3) on the desired motion."""
@@ -88,7 +83,9 @@ class DualArmCompensation:
         return self.last_shares.copy()
 
     def shares_reference(self, reference: Reference) -> FloatArray:
-        """Plain-NumPy version of :meth:`shares` (any number of arms; the test reference)."""
+        """Plain-NumPy version of :meth:`shares` (any number of arms): the test oracle of
+        the kernels (for two arms it agrees where the grasps are symmetric about the
+        object's centre, which the two-arm kernel takes from the object's geometry)."""
         from cooplift.plants.dual_arm import min_effort_split
 
         n = len(self.arms)
@@ -124,8 +121,6 @@ class DualArmCompensation:
 
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         u = np.empty(3 * len(self.arms))
-        if self._python_shares:
-            self._fsh[:] = self.shares_reference(reference)
         xa = np.asarray(state, float)[self._am]
         CK.dual_compensation(xa, reference.position, reference.velocity, reference.acceleration,
                              u, *self._kargs)  # fmt: skip

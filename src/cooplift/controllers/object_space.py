@@ -32,16 +32,19 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from cooplift.controllers import _object_kernels as OK
+from cooplift.controllers.robust_sdre import ArmKernelLaw, ArmRiccati
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError
-from cooplift.protocols import FloatArray, Reference
+from cooplift.plants.dual_arm import arm_major_index
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = ["ObjectSpaceSDRE"]
 
 TermFunction = Callable[[float, FloatArray, Reference], FloatArray]
 
 
-class ObjectSpaceSDRE:
+class ObjectSpaceSDRE(ArmKernelLaw):
     """Nominal SDRE on the object pose with six joint torques as inputs.
 
     Parameters
@@ -59,73 +62,74 @@ class ObjectSpaceSDRE:
 
     Notes
     -----
-    ``diagnostics``: ``object_error`` (pose error, 3) and ``riccati_held``.
+    ``diagnostics``: ``object_error`` (pose error, 3) and ``riccati_held``.  The law is
+    the kernel :func:`cooplift.controllers._object_kernels.object_update`, which
+    :meth:`update` calls and the composed compiled loop runs (:meth:`compiled`); its
+    Riccati equation is one 6x6 block of :class:`~cooplift.controllers.robust_sdre.ArmRiccati`
+    (warm step in the kernel, the cold path and the gain hold in Python).
     """
+
+    _kernel = staticmethod(OK.object_update)
+    _slot = "cooplift.controllers._object_kernels:object_update"
+    _c_comp = OK.C_COMP
 
     def __init__(self, model, Q, R, *, compensation: TermFunction | None = None,
                  riccati_hold_steps: int = 0) -> None:  # fmt: skip
-        from cooplift.riccati import WarmCARE
-
         if model.obj is None:
             raise ConfigError("object", "an object for object-space control")
         self.model = model
+        self.arms = list(model.arms)
         self.Q = check_weight("controller.Q", Q, 6, definite=False)
         self.R = check_weight("controller.R", R, 6, definite=True)
         self.Rinv = np.linalg.inv(self.R)
-        self.compensation = compensation
-        self.solver = WarmCARE(6, 6, blocks=[(range(6), range(6))])
+        self._riccati = self.riccati = ArmRiccati(1, 6, 6, "independent")
         self.hold = RiccatiGainHold(riccati_hold_steps)
-        self._A = np.zeros((6, 6))
-        self._A[0:3, 3:6] = np.eye(3)
-        self._B = np.zeros((6, 6))
-        self._P: FloatArray | None = None
-        ob = model.obj
-        self._Mo = np.diag([ob.mass, ob.mass, ob.centroidal_inertia])
-        self._diag = {"object_error": np.zeros(3), "riccati_held": np.zeros(1)}
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        pn = f(np.stack([a.kernel_params for a in self.arms]))
+        self._cfg = np.zeros(OK.N_CFG)
+        self._params = (arm_major_index(2), pn, f(model.obj.packed(self.arms[0].params.gravity)),
+                        f(self.Q[None]), f(self.R[None]), f(self.Rinv), self.riccati.cols,
+                        self._cfg, ())  # fmt: skip
+        self.compensation = compensation
+        z = np.zeros
+        self._flat = z(4)
+        self._state = (*self.riccati.kernel_state(), z((1, 6, 6)), z((1, 6, 6)), z(12), z(12),
+                       z((OK.N_WV, 3)), z((OK.N_WM, 3, 3)), z(6))  # fmt: skip
+        self._diag = {"object_error": self._flat[0:3], "riccati_held": self._flat[3:4]}
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
+    def _work(self):
+        st = self._state
+        return st[-7], st[-6], st[-3], st[-2]  # Ak, Bk, wv, wm
+
     def object_state(self, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Object pose and rate ``(x, y, phi)``, ``(xd, yd, phid)`` from both arms' joints."""
-        pose, _ = self.model.object_pose(np.concatenate([q, qd]))
-        rate = np.zeros(3)
-        for k, arm in enumerate(self.model.arms):
-            qk, qdk = q[3 * k : 3 * k + 3], qd[3 * k : 3 * k + 3]
-            v = arm.jacobian(qk) @ qdk
-            r = arm.forward_kinematics(qk)[:2] - pose[:2]
-            rate += 0.5 * np.array([v[0] + v[2] * r[1], v[1] - v[2] * r[0], v[2]])
+        xa = np.concatenate([q[0:3], qd[0:3], q[3:6], qd[3:6]]).astype(float)
+        pose, rate = np.empty(3), np.empty(3)
+        _, _, wv, wm = self._work()
+        OK.object_state(xa, self._params[1], self._params[2], pose, rate, wv, wm)
         return pose, rate
 
     def sdc(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(A, B)`` of the object model at joint angles ``q`` (6,)."""
-        from cooplift.plants.dual_arm import grasp_transport
+        q = np.asarray(q, float)
+        xa = np.concatenate([q[0:3], np.zeros(3), q[3:6], np.zeros(3)])
+        A, B = np.empty((6, 6)), np.empty((6, 6))
+        _, _, wv, wm = self._work()
+        OK.object_sdc(xa, self._params[1], self._params[2], A, B, wv, wm)
+        return A, B
 
-        pose, _ = self.model.object_pose(np.concatenate([q, np.zeros(6)]))
-        M = self._Mo.copy()
-        Gam = np.empty((3, 6))
-        for k, arm in enumerate(self.model.arms):
-            qk = q[3 * k : 3 * k + 3]
-            W = grasp_transport(arm.forward_kinematics(qk)[:2] - pose[:2])
-            T = W @ np.linalg.inv(arm.jacobian(qk)).T  # W J^-T
-            M += T @ arm.mass_matrix(qk) @ T.T
-            Gam[:, 3 * k : 3 * k + 3] = T
-        self._B[3:6, :] = np.linalg.solve(M, Gam)
-        return self._A, self._B
+    def design(self, state: FloatArray) -> list[FloatArray]:
+        """The step's Riccati solution at ``state`` by a replaced solver, under the hold."""
+        Ak, Bk, _, _ = self._work()
+        Ak[0], Bk[0] = self.sdc(np.asarray(state, float)[0:6])
+        return self._solve_held(Ak, Bk, self._params[3], self._params[4])
 
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        q = state[0:6]
-        qd = state[6:12]
-        A, B = self.sdc(q)
-        P = self._P = self.hold.guard(lambda: self.solver.solve(A, B, self.Q, self.R), self._P)
-        self._diag["riccati_held"][0] = self.hold.held
-        pose, rate = self.object_state(q, qd)
-        pose_d, rate_d = self.object_state(reference.position, reference.velocity)
-        e = np.concatenate([pose - pose_d, rate - rate_d])
-        e[2] = np.arctan2(np.sin(e[2]), np.cos(e[2]))
-        self._diag["object_error"][:] = e[0:3]
-        u = -(self.Rinv @ (B.T @ (P @ e)))
-        if self.compensation is not None:
-            u = u + self.compensation(t, state, reference)
-        return u
+    def compiled(self) -> KernelSpec | None:
+        """The slot :func:`~cooplift.controllers._object_kernels.object_update` on this
+        controller's records; cold Riccati solves and the gain hold run in Python
+        (:meth:`ArmRiccati.serve`)."""
+        return self._spec(self._params, {k: v.size for k, v in self._diag.items()})

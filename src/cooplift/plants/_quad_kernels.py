@@ -631,4 +631,37 @@ def free_monitor(t, x, out, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg
                             cw[2])  # fmt: skip
 
 
+@njit(cache=True)
+def release_rows(X, rq, Rzq, pc, eye, out, wk, w33):
+    """The release map of every team state ``X[i]`` (13) into the free layout ``out[i]``
+    (12 n + 13, :func:`cooplift.plants.quad_mission.release_state`): vehicle ``k`` at
+    ``rq[k]`` (from the composite centre of mass) with yaw rotation ``Rzq[k]`` gets the
+    SPEC §1 state of what it measures (:func:`measure`, :func:`structure_state` with a
+    zero offset), the payload centre (``pc``, from the centre of mass) its point's
+    position and velocity, the team's normalised quaternion and body rates.  ``eye`` is
+    the identity (3, 3); ``wk`` (8, 3), ``w33`` (2, 3, 3) are workspaces."""
+    n = rq.shape[0]
+    pq, vq, wq, t1, t2, t3, w, zero = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7]
+    Rq, R = w33[0], w33[1]
+    for j in range(3):
+        zero[j] = 0.0
+    for i in range(X.shape[0]):
+        x = X[i]
+        o = out[i]
+        for k in range(n):
+            measure(x, rq[k], Rzq[k], pq, vq, Rq, wq, R, t1, t2)
+            structure_state(pq, vq, Rq, wq, zero, eye, o[12 * k : 12 * k + 12], R, w, t1, t2,
+                            t3)  # fmt: skip
+        measure(x, pc, eye, pq, vq, Rq, wq, R, t1, t2)
+        b = 12 * n
+        q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+        nrm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        for j in range(3):
+            o[b + j] = pq[j]
+            o[b + 3 + j] = vq[j]
+            o[b + 10 + j] = x[10 + j]
+        for j in range(4):
+            o[b + 6 + j] = x[6 + j] / nrm
+
+
 _kernelcache.refresh(globals())

@@ -50,7 +50,6 @@ from cooplift.plants.quad_team import (
     measure_quadrotor,
     quaternion_from_euler,
     rotation_matrix,
-    structure_from_measurement,
     team_derivative,
     yaw_rotation,
 )
@@ -70,6 +69,7 @@ __all__ = [
     "payload_constants",
     "payload_rest_state",
     "release_state",
+    "release_states",
     "team_momentum",
     "vehicle_kinematics",
     "yaw_rotation",
@@ -347,12 +347,6 @@ def vehicle_kinematics(xq: FloatArray) -> tuple[FloatArray, FloatArray, FloatArr
     return np.array([xq[8], xq[10], xq[6]]), np.array([xq[9], xq[11], xq[7]]), R, wb
 
 
-def _euler_state(p: FloatArray, v: FloatArray, R: FloatArray, wb: FloatArray) -> FloatArray:
-    """SPEC §1 state of a body at ``p`` with velocity ``v``, rotation ``R``, body rates
-    ``wb`` (the structure-state map of quad_team with a zero offset)."""
-    return structure_from_measurement(p, v, R, wb, np.zeros(3), 0.0)
-
-
 def free_momentum(
     x: FloatArray, team: TeamParams, about: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -439,14 +433,18 @@ def release_state(x: FloatArray, team: TeamParams) -> FloatArray:
     Vehicle ``k`` leaves from ``p + R r_k`` with velocity ``v + R (w x r_k)``,
     attitude ``R R_z(psi_k)`` and body rates ``R_z(psi_k)^T w`` (what it measures,
     :func:`~cooplift.plants.quad_team.measure_quadrotor`); the payload from its centre
-    with the same rigid-body velocity field.
+    with the same rigid-body velocity field (:func:`release_states` of one state).
     """
-    n = team.n
-    out = np.zeros(12 * n + N_STATES)
-    for k, (r, yaw) in enumerate(zip(team.positions, team.yaws)):
-        out[12 * k : 12 * k + 12] = _euler_state(*measure_quadrotor(x, r, float(yaw)))
-    xp = out[12 * n :]
-    xp[P], xp[V], _, _ = measure_quadrotor(x, -team.com_offset, 0.0)
-    xp[Q] = x[Q] / np.linalg.norm(x[Q])
-    xp[W] = x[W]
+    return release_states(np.asarray(x, float)[None, :], team)[0]
+
+
+def release_states(X: FloatArray, team: TeamParams) -> FloatArray:
+    """:func:`release_state` of every row of ``X`` (N, 13) -> (N, 12 n + 13)
+    (:func:`cooplift.plants._quad_kernels.release_rows`)."""
+    X = np.ascontiguousarray(X, dtype=float).reshape(-1, N_STATES)
+    rq = np.ascontiguousarray(team.positions, dtype=float)
+    Rz = np.ascontiguousarray([yaw_rotation(float(a)) for a in team.yaws]).reshape(-1, 3, 3)
+    out = np.zeros((X.shape[0], 12 * team.n + N_STATES))
+    QK.release_rows(X, rq, Rz, np.ascontiguousarray(-team.com_offset, dtype=float),
+                    yaw_rotation(0.0), out, np.zeros((8, 3)), np.zeros((2, 3, 3)))  # fmt: skip
     return out

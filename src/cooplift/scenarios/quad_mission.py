@@ -54,7 +54,7 @@ from cooplift.plants.quad_mission import (
     contact_rate,
     payload_rest_state,
     release_state,
-    yaw_rotation,
+    release_states,
 )
 from cooplift.plants.quad_team import TeamParams
 from cooplift.plants.quadrotor import hover_state
@@ -206,19 +206,26 @@ def _carry_reference(sc: Scenario, rest_pose: np.ndarray, t_c: float, rest_z: fl
     )
 
 
-def _vehicle_refs(ref: Reference, team: TeamParams) -> tuple[np.ndarray, np.ndarray]:
-    """Where each vehicle should be (pose and rates) given the payload's reference."""
-    psi, dpsi = ref.position[3], ref.velocity[3]
-    Rz = yaw_rotation(psi)
-    dRz = dpsi * np.array(
-        [[-math.sin(psi), -math.cos(psi), 0], [math.cos(psi), -math.sin(psi), 0], [0, 0, 0]]
-    )
-    pos, vel = [], []
-    for att in team.attachments:
-        r = np.asarray(att.position)
-        pos.append(np.append(ref.position[:3] + Rz @ r, psi + att.yaw))
-        vel.append(np.append(ref.velocity[:3] + dRz @ r, dpsi))
-    return np.concatenate(pos), np.concatenate(vel)
+def _vehicle_refs(pos: np.ndarray, vel: np.ndarray, team: TeamParams):
+    """Where each vehicle should be (pose and rates, (N, n, 4) each) given the payload's
+    pose references ``pos`` and their rates ``vel`` (N, 4): ``p + R_z(psi) r_k`` and its
+    rate, yaw ``psi + psi_k``."""
+    psi, dpsi = pos[:, 3:4], vel[:, 3:4]
+    c, s = np.cos(psi), np.sin(psi)
+    r = np.asarray([att.position for att in team.attachments], dtype=float)  # (n, 3)
+    yaw = np.asarray([att.yaw for att in team.attachments], dtype=float)
+    rx, ry, rz = r[None, :, 0], r[None, :, 1], r[None, :, 2]
+    P = np.empty((pos.shape[0], team.n, 4))
+    V = np.empty_like(P)
+    P[:, :, 0] = pos[:, 0:1] + (c * rx - s * ry)
+    P[:, :, 1] = pos[:, 1:2] + (s * rx + c * ry)
+    P[:, :, 2] = pos[:, 2:3] + rz
+    P[:, :, 3] = psi + yaw[None, :]
+    V[:, :, 0] = vel[:, 0:1] + dpsi * (-s * rx - c * ry)
+    V[:, :, 1] = vel[:, 1:2] + dpsi * (c * rx - s * ry)
+    V[:, :, 2] = vel[:, 2:3]
+    V[:, :, 3] = dpsi
+    return P, V
 
 
 def _law_controllers(sc: Scenario, team: TeamParams) -> SwarmController:
@@ -501,19 +508,17 @@ def _stitch(segs, free: FreeFlight, team: TeamParams, status: ExitStatus, meta) 
             rows["Y"].append(r.task[sl])
             rows["YR"].append(r.task_reference[sl])
         else:
-            X = np.array([release_state(x, team) for x in r.states[sl]])
+            X = release_states(r.states[sl], team)
             rows["X"].append(X)
-            RP, RV, YR = [], [], []
-            for pr, vr in zip(r.reference_position[sl], r.reference_velocity[sl]):
-                ref = Reference(pr, vr, np.zeros(4))
-                vp, vv = _vehicle_refs(ref, team)
-                RP.append(np.concatenate([vp, pr]))
-                RV.append(np.concatenate([vv, vr]))
-                YR.append(np.concatenate([vp.reshape(n, 4)[:, :3].reshape(-1), pr[:3]]))
-            rows["RP"].append(np.array(RP).reshape(-1, 4 * n + 4))
-            rows["RV"].append(np.array(RV).reshape(-1, 4 * n + 4))
-            rows["YR"].append(np.array(YR).reshape(-1, 3 * n + 3))
-            rows["Y"].append(np.array([free.task_output(x) for x in X]).reshape(-1, 3 * n + 3))
+            pr, vr = r.reference_position[sl], r.reference_velocity[sl]
+            vp, vv = _vehicle_refs(pr, vr, team)  # (N, n, 4) each
+            rows["RP"].append(np.concatenate([vp.reshape(-1, 4 * n), pr], axis=1))
+            rows["RV"].append(np.concatenate([vv.reshape(-1, 4 * n), vr], axis=1))
+            rows["YR"].append(np.concatenate([vp[:, :, :3].reshape(-1, 3 * n), pr[:, :3]], axis=1))
+            nq = 12 * n
+            Y = np.concatenate([X[:, : nq].reshape(-1, n, 12)[:, :, [8, 10, 6]].reshape(-1, 3 * n),
+                                X[:, nq : nq + 3]], axis=1)  # fmt: skip
+            rows["Y"].append(Y)  # free.task_output of each row
         rows["UC"].append(r.input_commanded[sl])
         rows["UA"].append(r.input_applied[sl])
         rows["S"].append(r.saturated[sl])
