@@ -97,7 +97,11 @@ def test_compensation_of_n_arms_is_the_unloaded_term_minus_the_share():
         np.testing.assert_allclose(du[3 * k : 3 * k + 3], want, rtol=1e-9, atol=1e-9)
 
 
-def test_an_unloaded_object_gives_no_shares():
+def test_no_object_gives_no_shares_and_a_massless_one_shares_the_arms_own_loads():
     arms, ref = _team(3, np.random.default_rng(1))
+    np.testing.assert_array_equal(DualArmCompensation(arms, None).shares(ref), np.zeros((3, 3)))
+    # a held object of no mass still couples the arms: f_e = 0, internal wrenches remain
     comp = DualArmCompensation(arms, ObjectParams(mass=0.0, inertia=0.0))
-    np.testing.assert_array_equal(comp.shares(ref), np.zeros((3, 3)))
+    want = comp.shares_reference(ref)
+    assert np.abs(want).max() > 0.1
+    np.testing.assert_allclose(comp.shares(ref), want, rtol=1e-11, atol=1e-11)

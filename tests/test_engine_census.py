@@ -33,13 +33,22 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("dual_arm", "sharing+share_inertia", "overall", "robust_sdre"): "share_inertia",
     ("dual_arm", "sharing+share_inertia", "overall", "sdre"): "share_inertia",
     ("dual_arm", "sharing+share_inertia", "overall", "miss"): "share_inertia",
+    ("cable_team", "-", "-", "sdre"): "its plant locates its events",
+    ("cable_team", "-", "-", "geometric"): "its plant locates its events",
 }
 
-#: The scenario each kind's combinations start from, and what shortens its run.
+#: The built-in scenarios that still run on the Python loop, with a part of the reason.
+EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
+    "cable-lift-4": "its plant locates its events",
+    "cable-point-3": "its plant locates its events",
+}
+
+#: The scenario each kind's combinations start from (run for a few control periods).
 BASE = {
-    "single_arm": ("single-arm-line", {"sim.t_final": 0.005}),
-    "dual_arm": ("paper-b-cooperative", {"sim.t_final": 0.005}),
-    "quad_team": ("paper-a-spiral", {"sim.t_final": 0.025}),
+    "single_arm": "single-arm-line",
+    "dual_arm": "paper-b-cooperative",
+    "quad_team": "paper-a-spiral",
+    "cable_team": "cable-lift-4",
 }
 
 
@@ -58,7 +67,7 @@ def _choices(model: type, *path: str) -> tuple[str, ...]:
 def combinations() -> list[tuple[str, str, str, str, dict]]:
     """Every ``(kind, plant mode, policy, type, overrides)`` the schema may accept."""
     out = []
-    for kind, (_, _) in BASE.items():
+    for kind in BASE:
         cls = scenario_class(kind)
         modes = _choices(cls, "plant", "mode") or _choices(cls, "mode") or ("-",)
         policies = _choices(cls, "controller", "policy") or ("-",)
@@ -83,12 +92,12 @@ def combinations() -> list[tuple[str, str, str, str, dict]]:
 
 
 def _scenario(kind: str, mode: str, overrides: dict):
-    name, short = BASE[kind]
-    if kind == "quad_team" and mode == "grasp":
-        name, short = "paper-a-grasp", {"sim.t_final": 0.025}
-    if kind == "quad_team" and mode == "mission":
-        name, short = "paper-a-mission", SHORT
-    return with_overrides(load_scenario(name), {**short, **overrides})
+    name = BASE[kind]
+    if kind == "quad_team" and mode in ("grasp", "mission"):
+        name = f"paper-a-{mode}"
+    sc = load_scenario(name)
+    short = SHORT if mode == "mission" else {"sim.t_final": 5 * sc.sim.dt_control}
+    return with_overrides(sc, {**short, **overrides})
 
 
 @cache
@@ -118,6 +127,10 @@ def builtin_engine(name: str) -> tuple[str, str]:
 @pytest.mark.parametrize("name", builtin_names())
 def test_every_builtin_scenario_runs_compiled(name):
     engine, reason = builtin_engine(name)
+    if name in EXPECTED_BUILTIN_FALLBACK:
+        assert engine == "python", f"{name} now runs compiled: remove it from the list"
+        assert EXPECTED_BUILTIN_FALLBACK[name] in reason, reason
+        return
     assert engine == "compiled", f"{name} runs on the Python loop: {reason}"
 
 
@@ -144,11 +157,12 @@ def test_the_census_covers_what_the_schema_accepts():
     assert ("quad_team", "mission", "-", "rosmc") in COMBOS
     assert ("dual_arm", "closed", "object", "sdre") in COMBOS
     assert set(EXPECTED_FALLBACK) <= set(COMBOS)
+    assert set(EXPECTED_BUILTIN_FALLBACK) <= set(builtin_names())
 
 
 @pytest.mark.xfail(strict=True, reason="the census' goal: no accepted combination on Python")
 def test_no_combination_is_expected_to_fall_back():
-    assert not EXPECTED_FALLBACK
+    assert not EXPECTED_FALLBACK and not EXPECTED_BUILTIN_FALLBACK
 
 
 def table() -> str:

@@ -160,7 +160,7 @@ def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3
     """``u_add`` (3 per arm) into ``out`` at the arm-major state ``xa``.
 
     ``pn`` (n_arms, N_PARAMS) the nominal arms, ``ob`` the packed object.  With
-    ``flags[FLAG_SHARES]`` (an object with mass or inertia) the shares ``fsh``
+    ``flags[FLAG_SHARES]`` (the arms hold an object, of any mass) the shares ``fsh``
     (n_arms, 3) are the minimum-effort split of the object wrench on the desired
     motion (two arms: :func:`cooplift.plants.dual_arm.desired_loads`, on the object's
     grasp geometry; another number: :func:`narm_shares`); otherwise ``fsh`` is used as
