@@ -1,4 +1,4 @@
-"""Compiled kernel of the arms' compensation term on a shared object (SPEC §5 eq. 32).
+"""Compiled kernel of the arms' compensation term on a shared object (models.md §5 eq. 32).
 
 :class:`cooplift.controllers.compensation.DualArmCompensation` calls
 :func:`dual_compensation`, and so do the dual-arm controller kernels
@@ -36,7 +36,8 @@ NV_H, NV_JD, NV_TAU, NV_POSE, NV_FT = range(5)
 @njit(cache=True)
 def narm_shares(pn, ob, q_r, qd_r, qdd_r, use_inertia, fsh, A3, V3, G3, G):
     """Minimum-effort shares ``fsh`` (n_arms, 3) of the object wrench on the desired motion,
-    for any number of arms (SPEC §6 eqs. 26-27, :func:`~cooplift.plants.dual_arm.min_effort_split`).
+    for any number of arms (models.md §6, Paper B eqs. 26-27;
+    :func:`~cooplift.plants.dual_arm.min_effort_split`).
 
     The object centre is the mean of the grasp points and its rate the mean of the arms'
     joint-rate sums; its acceleration the mean grasp acceleration with the centripetal

@@ -1,4 +1,4 @@
-"""Compiled kernels of the quadrotor controllers (SPEC §2-§4).
+"""Compiled kernels of the quadrotor controllers (models.md §2-§4).
 
 - :func:`law_sdc`: the rotational SDC factorisation at the law's nominal model (the
   plant's :func:`cooplift.plants._quad_kernels.euler_sdc`);
@@ -83,7 +83,7 @@ def _wrap(a):
 
 @njit(cache=True, inline="always")
 def desired_rates(t, phi_d, theta_d, mm, lp):
-    """The desired roll and pitch rates: zero (SPEC §3) or, with ``L_RATE_FF``, the
+    """The desired roll and pitch rates: zero (models.md §3) or, with ``L_RATE_FF``, the
     backward differences of the desired angles between control steps, low-pass filtered
     with time constant ``L_RATE_FILTER`` (filter memory at ``mm[M_ATT]``)."""
     if lp[L_RATE_FF] == 0.0:
@@ -131,7 +131,7 @@ def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
 @njit(cache=True, inline="always")
 def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, Gt, GBt,
                    Rrinv, Bp, Gr, GBr, U, att, sl, wsp, w36, Aclr, LU):  # fmt: skip
-    """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (SPEC §3, §4).
+    """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (models.md §3, §4).
 
     ``z`` the Euler state, ``mm`` the law's memory (``M_*``), ``P`` the step's rotational
     Riccati solution and ``Al``, ``Bl`` the step's SDC; ``rpos``, ``vel``, ``acc`` the
@@ -325,7 +325,7 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
                 tr, rq, Rzq, com, op, ginv, sig,
                 FS, IST, mem, mode, held, Plast, Phold, A, B, cnt, NZ, nzk, Z, Ul, att, sl,
                 wk, w33, w36, w66):  # fmt: skip
-    """Standard controller slot of the decentralised team (SPEC §2 A2).
+    """Standard controller slot of the decentralised team (models.md §2 A2).
 
     Per law ``l`` (one, or one per vehicle with noisy sensing): ``FS[l]``, ``IST[l]`` its
     :class:`~cooplift.riccati.WarmCARE` state, ``mem[l]`` its memory, ``mode[l]`` the
@@ -387,7 +387,7 @@ def swarm_update(t, x, qr, qdr, qddr, u, diag,
     """Standard controller slot of separate quadrotors, each on its own law
     (:class:`~cooplift.controllers.quad_sdre.SwarmController`, the grasp's approach).
 
-    Vehicle ``k`` reads its SPEC §1 state ``x[12 k : 12 k + 12]`` (entries after the
+    Vehicle ``k`` reads its models.md §1 state ``x[12 k : 12 k + 12]`` (entries after the
     vehicles, e.g. a free payload's, are not read) and its pose reference
     ``qr[4 k : 4 k + 4]``; its law ``k`` (the stacks of :func:`team_update`) gives the
     wrench, ``Gamma_k^-1`` (``ginv[k]``) the signed rotor speeds ``u[4 k : 4 k + 4]``,

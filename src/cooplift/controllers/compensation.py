@@ -1,4 +1,4 @@
-"""The compensation term of several arms holding one object (SPEC §5 eq. 32, Paper B Case 2)."""
+"""The compensation term of several arms holding one object (models.md §5; Paper B Case 2)."""
 
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ __all__ = ["DualArmCompensation"]
 
 
 class DualArmCompensation:
-    """``u_add`` of SPEC §5 eq. (32) for several arms, on the nominal model.
+    """``u_add`` of models.md §5 eq. (32) for several arms, on the nominal model.
 
     ``u_add,k = G_k(q_k) + b_nv,k(qd_k) - J_k(q_k)^T f_e,k`` at the measured
     state.  With a shared object, ``f_e,k`` is the minimum-effort share
     (:func:`~cooplift.plants.dual_arm.min_effort_split`) of the object wrench
     ``-[m_o (a_o + g); I_o phi_dd]``, both evaluated on the *desired* motion
-    (SPEC §6: "evaluate it on the desired motion for u_add"); point-mass
+    (models.md §6: "evaluate it on the desired motion for u_add"); point-mass
     payloads are already part of each arm's gravity.  The split is made for
     every held object, a massless one included: it also shares the arms' own
     loads ``tau_k`` through the grasp (the internal wrench), as the plant's
@@ -36,9 +36,9 @@ class DualArmCompensation:
     friction
         Include ``b_nv``.
     feedforward
-        Add ``D qdd_d + (C + diag b_v) qd_d`` (SPEC §5 optional flag, off by default).
+        Add ``D qdd_d + (C + diag b_v) qd_d`` (models.md §5 optional flag, off by default).
     share_inertia
-        Use ``tau_k = D qdd_d + h`` in the split (SPEC's literal reading) instead of
+        Use ``tau_k = D qdd_d + h`` in the split (Paper B's literal reading) instead of
         ``tau_k = h``.  Keep it equal to the plant's
         :class:`~cooplift.plants.dual_arm.DualArmPlant` ``share_inertia`` so that the
         controller's split model is the plant's (default False for both).

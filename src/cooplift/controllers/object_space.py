@@ -2,7 +2,7 @@
 
 The state is the pose of the held object and its rate, ``z = [x_o, y_o, phi_o,
 xd_o, yd_o, phid_o]``; the inputs are the six joint torques.  For a rigid grasp
-(closed chain, SPEC §6 mode C) the object obeys::
+(closed chain, models.md §6 mode C) the object obeys::
 
     M(q) qdd_o + n(q, qd) = Gamma(q) u,    Gamma = [W_L J_L^-T, W_R J_R^-T]   (3x6)
     M = M_o + sum_k W_k J_k^-T D_k J_k^-1 W_k^T

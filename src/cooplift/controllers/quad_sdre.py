@@ -1,17 +1,17 @@
-"""Nominal SDRE control of a quadrotor or of a rigidly grasped team (SPEC §3).
+"""Nominal SDRE control of a quadrotor or of a rigidly grasped team (models.md §3).
 
-The law works on the SPEC §1 Euler-angle state
+The law works on the models.md §1 Euler-angle state
 ``z = [phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]`` of one rigid
 body (a single quadrotor, or the composite structure with its mass and
 inertia) and returns the wrench ``U = (F, tau_phi, tau_theta, tau_psi)``.
 It is a cascade:
 
 1. translational subsystem ``[z, dz, x, dx, y, dy]`` with virtual
-   accelerations ``v = (v_z, v_x, v_y)``: ``A_t`` is constant (SPEC §3), so its
+   accelerations ``v = (v_z, v_x, v_y)``: ``A_t`` is constant (models.md §3), so its
    Riccati gain is computed once;
 2. thrust ``F = m (v_z + g) / (c_phi c_theta)``, virtual inputs
    ``u_x = m v_x / F``, ``u_y = m v_y / F`` and the desired roll and pitch
-   (SPEC §3, with the desired rates taken as zero);
+   (models.md §3, with the desired rates taken as zero);
 3. rotational subsystem ``[phi, dphi, theta, dtheta, psi, dpsi]`` in SDC form,
    its 6x6 Riccati equation solved (warm-started) at every control step.
 
@@ -21,11 +21,11 @@ adds the integral sliding-mode terms (the law's ``sliding`` parameters).  The la
 the kernel :func:`cooplift.controllers._quad_kernels.cascade_wrench`, which
 :meth:`CascadedSDRELaw.wrench` calls and the compiled engine composes.
 
-Weights (SPEC §4, [P]): per second-order channel ``Q_i = diag(q_p, 0)`` and
+Weights (models.md §4, [P]): per second-order channel ``Q_i = diag(q_p, 0)`` and
 ``R_i = q_p (b_i / w_n^2)^2``, which gives an LQR loop with natural frequency
 ``w_n`` and damping 0.707 for the double integrator ``b_i u``.
 
-Team controllers: :class:`DecentralisedTeamController` (SPEC §2 A2: every
+Team controllers: :class:`DecentralisedTeamController` (models.md §2 A2: every
 quadrotor turns its own measured state into the structure state, runs its own
 copy of the law and applies its own Moore–Penrose share) and
 :class:`QuadrotorController` (one vehicle, used by the grasp phase).
@@ -64,7 +64,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EulerModel:
-    """The nominal rigid-body model a controller believes in (SPEC §1 form)."""
+    """The nominal rigid-body model a controller believes in (models.md §1 form)."""
 
     mass: float
     """m [kg]."""
@@ -93,7 +93,7 @@ class EulerModel:
 
     @classmethod
     def from_team(cls, tp: TeamParams) -> EulerModel:
-        """The composite structure's nominal model (SPEC §2): mass, diagonal of the
+        """The composite structure's nominal model (models.md §2): mass, diagonal of the
         parallel-axis inertia, summed drag coefficients."""
         I = np.diag(tp.inertia)
         ka = np.sum([q.angular_drag for q in tp.quadrotors], axis=0)
@@ -111,7 +111,7 @@ class EulerModel:
 
 @dataclass(frozen=True)
 class SDREWeights:
-    """Bandwidths of the SPEC §4 weight rule (defaults from SPEC §4, [P])."""
+    """Bandwidths of the models.md §4 weight rule (defaults from models.md §4, [P])."""
 
     attitude_bandwidth: float = 8.0
     """Natural frequency of the attitude channels [rad/s]."""
@@ -144,7 +144,7 @@ class SDREWeights:
 
 
 def translational_sdc(model: EulerModel) -> tuple[FloatArray, FloatArray]:
-    """SPEC §3 ``(A_t, B_t)`` of ``[z, dz, x, dx, y, dy]`` with virtual accelerations."""
+    """models.md §3 ``(A_t, B_t)`` of ``[z, dz, x, dx, y, dy]`` with virtual accelerations."""
     A = np.zeros((6, 6))
     B = np.zeros((6, 3))
     k = model.translational_drag
@@ -158,7 +158,7 @@ def translational_sdc(model: EulerModel) -> tuple[FloatArray, FloatArray]:
 def rotational_sdc(
     xr: FloatArray, model: EulerModel, omega_bar: float
 ) -> tuple[FloatArray, FloatArray]:
-    """SPEC §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]``: the plant's
+    """models.md §3 ``(A_r(x), B_r)`` of ``[phi, dphi, theta, dtheta, psi, dpsi]``: the plant's
     SDC kernel (:func:`cooplift.plants._quad_kernels.euler_sdc`) at the nominal ``model``.
 
     ``omega_bar`` is the total ``sum_q J_r Omega_bar_q / J_r`` (rad/s) used in the
@@ -181,7 +181,7 @@ class CascadedSDRELaw:
     model
         Nominal model (controller side).
     weights
-        SPEC §4 bandwidth rule.
+        models.md §4 bandwidth rule.
     max_tilt
         Largest commanded roll/pitch [rad] ([P] safety limit, default 0.6).
     min_thrust_fraction
@@ -189,7 +189,7 @@ class CascadedSDRELaw:
     attitude_rate_feedforward
         If True, the desired roll and pitch rates are the backward difference of
         the desired angles between control steps, low-pass filtered with time
-        constant ``rate_filter`` [s]; if False (default, SPEC §3), they are zero.
+        constant ``rate_filter`` [s]; if False (default, models.md §3), they are zero.
     rate_filter
         Time constant of that filter [s].
     frozen
@@ -387,7 +387,8 @@ LawFactory = Callable[[], CascadedSDRELaw]
 class QuadrotorController:
     """One quadrotor: law -> wrench -> ``Gamma^-1`` -> (signed) rotor-speed commands.
 
-    ``update`` expects the SPEC §1 state (the :class:`~cooplift.plants.quadrotor.Quadrotor` plant).
+    ``update`` expects the models.md §1 state
+    (the :class:`~cooplift.plants.quadrotor.Quadrotor` plant).
     """
 
     def __init__(self, params: QuadrotorParams, law: CascadedSDRELaw) -> None:
@@ -411,7 +412,7 @@ class QuadrotorController:
 class SwarmController:
     """Independent controllers of ``n`` separate quadrotors (the grasp phase).
 
-    ``state`` is the stacked SPEC §1 states, ``reference`` the stacked poses
+    ``state`` is the stacked models.md §1 states, ``reference`` the stacked poses
     (see :class:`cooplift.trajectories.spatial.Stacked`)."""
 
     def __init__(self, controllers: Sequence[QuadrotorController]) -> None:
@@ -494,7 +495,7 @@ class SensorNoise:
 
 
 class DecentralisedTeamController:
-    """SPEC §2 A2: each quadrotor controls the structure from its own measurement.
+    """models.md §2 A2: each quadrotor controls the structure from its own measurement.
 
     Quadrotor ``q`` measures its own position, velocity, attitude and rates
     (optionally with noise from its own seeded stream), reconstructs the
@@ -558,7 +559,7 @@ class DecentralisedTeamController:
         self._uq, self._ws = np.zeros(4), np.zeros(4)
 
     def _structure_state(self, x: FloatArray, ll: int) -> FloatArray:
-        """The structure's Euler state as law ``ll``'s vehicle measures it (SPEC §2 A2)."""
+        """The structure's Euler state as law ``ll``'s vehicle measures it (models.md §2 A2)."""
         z = np.empty(12)
         if self.centralised:
             PK.euler_state(x, np.empty(3), z)

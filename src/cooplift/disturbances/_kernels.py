@@ -27,7 +27,7 @@ def no_force(t, x, d):
 
 @njit(cache=True)
 def gust_profile(t, t0, tg, t1):
-    """The 1 - cos gust shape in ``[0, 1]`` (SPEC §4): rise on ``[t0, t0 + tg]``,
+    """The 1 - cos gust shape in ``[0, 1]`` (models.md §4): rise on ``[t0, t0 + tg]``,
     plateau to ``t1``, mirrored decay on ``[t1, t1 + tg]``, zero outside."""
     if t <= t0 or t >= t1 + tg:
         return 0.0

@@ -1,4 +1,4 @@
-"""Compiled kernels of the quadrotors (SPEC §1, §2): rotations, the rigid team's
+"""Compiled kernels of the quadrotors (models.md §1, §2): rotations, the rigid team's
 dynamics, one quadrotor's Euler model and its SDC form, the vehicles' measurement model
 and the standard plant slots.
 
@@ -192,7 +192,7 @@ def euler_rates(phi, theta, w, out):
     out[2] = sp / ct * w[1] + cp / ct * w[2]
 
 
-# ------------------------------------------------ one quadrotor: the SPEC §1 Euler model
+# ------------------------------------------------ one quadrotor: the models.md §1 Euler model
 @njit(cache=True, inline="always")
 def omega_bar(w):
     """The gyroscopic speed ``w1 - w2 + w3 - w4`` of one vehicle's rotor speeds ``w`` (4,)
@@ -202,7 +202,7 @@ def omega_bar(w):
 
 @njit(cache=True, inline="always")
 def euler_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
-    """SPEC §1 rotational dynamics in SDC form, ``d/dt xr = A_r(xr) xr + B_r tau``, of
+    """models.md §1 rotational dynamics in SDC form, ``d/dt xr = A_r(xr) xr + B_r tau``, of
     ``xr = [phi, dphi, theta, dtheta, psi, dpsi]`` into ``A`` (6, 6), ``B`` (6, 3).
 
     ``Ix, Iy, Iz`` [kg m^2], ``ka_*`` the rotational drag K_fa [N m s], ``jr`` one rotor's
@@ -237,7 +237,7 @@ def euler_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
 
 @njit(cache=True)
 def euler_derivative(x, om, wind, xd, mass, grav, inertia, ka, kt, jr, gamma, A, B):
-    """SPEC §1 model of one quadrotor: ``d/dt x`` of the 12-vector ``x`` into ``xd``.
+    """models.md §1 model of one quadrotor: ``d/dt x`` of the 12-vector ``x`` into ``xd``.
 
     ``om`` the applied rotor speeds (4,) [rad/s], ``wind`` the world wind velocity (3,)
     [m/s]; ``inertia``, ``ka`` (K_fa), ``kt`` (K_ft) (3,) each, ``gamma`` the rotor
@@ -280,7 +280,8 @@ def euler_derivative(x, om, wind, xd, mass, grav, inertia, ka, kt, jr, gamma, A,
 
 @njit(cache=True, inline="always")
 def _pack_euler(phi, theta, psi, rates, p, v, z):
-    """SPEC §1 order ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]`` into ``z``."""
+    """The models.md §1 order ``[phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]``
+    into ``z``."""
     z[0] = phi
     z[1] = rates[0]
     z[2] = theta
@@ -312,7 +313,8 @@ def euler_angles(q):
 
 @njit(cache=True, inline="always")
 def euler_state(x, rates, z):
-    """The team state ``x`` in the SPEC §1 Euler order into ``z`` (12,) (``rates``: workspace)."""
+    """The team state ``x`` in the models.md §1 Euler order into ``z`` (12,)
+    (``rates``: workspace)."""
     phi, theta, psi = euler_angles(x[6:10])
     euler_rates(phi, theta, x[10:13], rates)
     _pack_euler(phi, theta, psi, rates, x[0:3], x[3:6], z)
@@ -381,8 +383,8 @@ def add_noise(pq, vq, Rq, wq, sig, nz, Rs, R, t1):
 
 @njit(cache=True, inline="always")
 def structure_state(pq, vq, Rq, wq, r, Rz, z, R, w, t1, t2, t3):
-    """Invert :func:`measure`: the structure's Euler state (SPEC §1 order) into ``z`` as the
-    quadrotor reconstructs it (SPEC §2 A2); ``R`` (3, 3), ``w``, ``t1..t3`` (3,) workspaces."""
+    """Invert :func:`measure`: the structure's Euler state (models.md §1 order) into ``z`` as the
+    quadrotor reconstructs it (models.md §2 A2); ``R`` (3, 3), ``w``, ``t1..t3`` (3,) workspaces."""
     for i in range(3):
         for j in range(3):
             R[i, j] = Rq[i, 0] * Rz[j, 0] + Rq[i, 1] * Rz[j, 1] + Rq[i, 2] * Rz[j, 2]
@@ -636,7 +638,7 @@ def release_rows(X, rq, Rzq, pc, eye, out, wk, w33):
     """The release map of every team state ``X[i]`` (13) into the free layout ``out[i]``
     (12 n + 13, :func:`cooplift.plants.quad_mission.release_state`): vehicle ``k`` at
     ``rq[k]`` (from the composite centre of mass) with yaw rotation ``Rzq[k]`` gets the
-    SPEC §1 state of what it measures (:func:`measure`, :func:`structure_state` with a
+    models.md §1 state of what it measures (:func:`measure`, :func:`structure_state` with a
     zero offset), the payload centre (``pc``, from the centre of mass) its point's
     position and velocity, the team's normalised quaternion and body rates.  ``eye`` is
     the identity (3, 3); ``wk`` (8, 3), ``w33`` (2, 3, 3) are workspaces."""

@@ -1,24 +1,24 @@
-"""Paper A's continuous mission (SPEC §10): free vehicles, a payload on the ground, the
+"""Paper A's continuous mission (models.md §10): free vehicles, a payload on the ground, the
 inelastic grasp and the release.
 
 Two plants and the two discrete maps between them:
 
-* :class:`FreeFlight` -- ``n`` separate quadrotors (SPEC §1 model each, the
+* :class:`FreeFlight` -- ``n`` separate quadrotors (models.md §1 model each, the
   :class:`~cooplift.plants.quadrotor.QuadSwarm` dynamics) and the payload as a
-  free rigid body resting on the ground.  State ``[x_1 .. x_n (12 each, SPEC §1
+  free rigid body resting on the ground.  State ``[x_1 .. x_n (12 each, models.md §1
   order), payload (13: p, v, q, w as in :mod:`cooplift.plants.quad_team`)]``.
 * :class:`GroundedTeam` -- the rigidly grasped team of
   :class:`~cooplift.plants.quad_team.QuadTeam` plus the same ground contact on
   the payload.  State: the 13-vector of the team.
 * :func:`attach_state` -- the perfectly inelastic grasp: the composite's linear
   momentum and its angular momentum about the composite centre of mass equal the
-  sums over the vehicles and the payload just before contact (SPEC §10); the
+  sums over the vehicles and the payload just before contact (models.md §10); the
   vehicles snap onto their grasp points with the payload's attitude.
 * :func:`release_state` -- the reverse map: every body leaves with the rigid-body
   velocity of its own point, ``v + R (w x r)``, and the team's angular velocity,
   so linear and angular momentum are unchanged (parallel-axis theorem).
 
-Ground contact ([P], SPEC §10 proposal): a unilateral spring-damper at the
+Ground contact ([P], models.md §10 proposal): a unilateral spring-damper at the
 payload's support points (the tips of the cross, ``contact_depth`` below its
 centre).  At each point with penetration ``d > 0`` the normal force is
 ``max(0, k d - c dz)`` (no pull: it never holds the payload down), and the
@@ -80,7 +80,7 @@ P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
 
 @dataclass(frozen=True)
 class GroundContact:
-    """Unilateral spring-damper ground under the payload (SPEC §10, every value [P])."""
+    """Unilateral spring-damper ground under the payload (models.md §10, every value [P])."""
 
     stiffness: float = 2.0e3
     """k per support point [N/m]; four points give a static sink of ``m_p g / (4 k)``
@@ -228,7 +228,7 @@ class FreeFlight:
         }
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        """Each vehicle's SPEC §1 dynamics; the payload's rigid body with the ground."""
+        """Each vehicle's models.md §1 dynamics; the payload's rigid body with the ground."""
         out = np.empty(self.n_states)
         out[: self.nq] = self.swarm.derivative(t, x[: self.nq], u, d)
         xp = x[self.nq :]
@@ -338,10 +338,10 @@ def _euler_rotation(phi: float, theta: float, psi: float) -> FloatArray:
 
 
 def vehicle_kinematics(xq: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """World position, world velocity, rotation and body rates of one SPEC §1 state.
+    """World position, world velocity, rotation and body rates of one models.md §1 state.
 
     The Euler rates are turned into body rates exactly (``w_b = E^-1 (dphi, dtheta,
-    dpsi)``); at the small angles of a grasp the two differ by the SPEC §1
+    dpsi)``); at the small angles of a grasp the two differ by the models.md §1
     small-angle approximation only.
     """
     phi, theta, psi = xq[0], xq[2], xq[4]

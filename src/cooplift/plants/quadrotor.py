@@ -1,24 +1,24 @@
-"""Single quadrotor: parameters, rotor mapping, motor envelope and the SPEC §1 model.
+"""Single quadrotor: parameters, rotor mapping, motor envelope and the models.md §1 model.
 
-The Euler-angle model of SPEC §1 (Bouadi/Zeghlache form) with rotor speeds as
-the actuator.  State order (SPEC §1)::
+The Euler-angle model of models.md §1 (Bouadi/Zeghlache form) with rotor speeds as
+the actuator.  State order (models.md §1)::
 
     x = [phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy]
 
-Rotor numbering and spin (SPEC §1): rotor 1 on ``+x_b``, 2 on ``+y_b``, 3 on
+Rotor numbering and spin (models.md §1): rotor 1 on ``+x_b``, 2 on ``+y_b``, 3 on
 ``-x_b``, 4 on ``-y_b``.  The rotor mapping is ``[F, tau_phi, tau_theta,
-tau_psi] = Gamma @ omega**2`` with Gamma as printed in SPEC §1.
+tau_psi] = Gamma @ omega**2`` with Gamma as printed in models.md §1.
 
 Gyroscopic sign.  The yaw row of Gamma, ``k_D (w1^2 - w2^2 + w3^2 - w4^2)``,
 means the drag reaction of rotor 1 pushes the body towards ``+z``, so rotor 1
 spins about ``-z_b``.  The rotors' total angular momentum is then
 ``-J_r * Omega_bar * e3`` with ``Omega_bar = w1 - w2 + w3 - w4``, and the
 gyroscopic torque on the body is ``J_r * Omega_bar * (q, -p, 0)``.  Hence
-``a3 = +J_r/I_x`` and ``a6 = -J_r/I_y``: the opposite sign to SPEC §1 / Bouadi,
+``a3 = +J_r/I_x`` and ``a6 = -J_r/I_y``: the opposite sign to models.md §1 / Bouadi,
 whose printed signs belong to the opposite spin convention.  We keep Gamma
 and derive the gyroscopic sign from the angular momentum so the two agree.
 
-Rotational aerodynamic drag is applied as ``-K_fa * w * |w|`` (SPEC prints
+Rotational aerodynamic drag is applied as ``-K_fa * w * |w|`` (Bouadi's form
 ``a2 * dphi**2``, which has the wrong sign for negative rates).
 """
 
@@ -50,13 +50,13 @@ __all__ = [
     "rotor_mapping",
 ]
 
-# state indices (the one place the SPEC §1 vector is laid out)
+# state indices (the one place the models.md §1 vector is laid out)
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 
 
 @dataclass(frozen=True)
 class QuadrotorParams:
-    """Physical parameters of one quadrotor (SPEC §1, set B by default)."""
+    """Physical parameters of one quadrotor (models.md §1, set B by default)."""
 
     mass: float = 0.486
     """Vehicle mass m [kg]."""
@@ -77,9 +77,9 @@ class QuadrotorParams:
     gravity: float = 9.81
     """Gravitational acceleration g [m/s^2]."""
     motor_stall_torque: float = 0.1
-    """Motor stall torque tau_s of the torque-speed envelope [N m] (SPEC §8, [P])."""
+    """Motor stall torque tau_s of the torque-speed envelope [N m] (models.md §8, [P])."""
     motor_no_load_speed: float = 1000.0
-    """Motor no-load speed w_nl of the envelope [rad/s] (SPEC §8, [P])."""
+    """Motor no-load speed w_nl of the envelope [rad/s] (models.md §8, [P])."""
     rotor_speed_limit: float | None = None
     """Upper rotor-speed limit [rad/s]; ``None`` means the steady-state speed at
     which the rotor drag torque ``k_D w^2`` meets the motor envelope
@@ -106,7 +106,7 @@ class QuadrotorParams:
 
     @property
     def euler_coefficients(self) -> dict[str, float]:
-        """The SPEC §1 coefficients a1..a8 (with the gyroscopic sign derived above), read
+        """The models.md §1 coefficients a1..a8 (with the gyroscopic sign derived above), read
         off the model's SDC kernel (:func:`cooplift.plants._quad_kernels.euler_sdc`): at
         unit rates without rotor spin ``A_r`` holds ``a1, a2, a4, a5, a7, a8``, at zero
         rates with ``Omega_bar = 1`` it holds ``a3, a6``."""
@@ -124,7 +124,7 @@ class QuadrotorParams:
         }
 
     def euler_sdc(self, xr: FloatArray, omega_bar: float) -> tuple[FloatArray, FloatArray]:
-        """SPEC §1 rotational SDC ``(A_r(xr), B_r)`` of ``[phi, dphi, theta, dtheta, psi,
+        """models.md §1 rotational SDC ``(A_r(xr), B_r)`` of ``[phi, dphi, theta, dtheta, psi,
         dpsi]`` at gyroscopic speed ``omega_bar = w1 - w2 + w3 - w4`` [rad/s]
         (:func:`cooplift.plants._quad_kernels.euler_sdc`)."""
         A, B = np.empty((6, 6)), np.empty((6, 3))
@@ -202,7 +202,7 @@ def validate_quadrotor(p: QuadrotorParams, where: str) -> None:
 
 
 SET_B = QuadrotorParams()
-"""SPEC §1 default parameter set B (Bouadi)."""
+"""models.md §1 default parameter set B (Bouadi)."""
 
 VARIANT_Z = QuadrotorParams(
     mass=0.4,
@@ -210,14 +210,14 @@ VARIANT_Z = QuadrotorParams(
     inertia=(3.8278e-3, 3.8278e-3, 7.1345e-3),
     translational_drag=(0.032, 0.032, 0.048),
 )
-"""SPEC §1 variant Z (Zeghlache): m, l, I_z and K_ft differ from set B."""
+"""models.md §1 variant Z (Zeghlache): m, l, I_z and K_ft differ from set B."""
 
 PRESETS: dict[str, QuadrotorParams] = {"B": SET_B, "Z": VARIANT_Z}
 """Named presets (used by scenario files)."""
 
 
 def rotor_mapping(k_t: float, k_d: float, arm: float) -> FloatArray:
-    """Gamma of SPEC §1 mapping squared rotor speeds to ``(F, tau_phi, tau_theta, tau_psi)``."""
+    """Gamma of models.md §1: squared rotor speeds to ``(F, tau_phi, tau_theta, tau_psi)``."""
     lk = arm * k_t
     return np.array(
         [
@@ -230,12 +230,12 @@ def rotor_mapping(k_t: float, k_d: float, arm: float) -> FloatArray:
 
 
 def motor_torque(omega: FloatArray, omega_dot: FloatArray, params: QuadrotorParams) -> FloatArray:
-    """Motor torque a rotor demands: ``J_r dw/dt + k_D w^2`` [N m] (SPEC §8 C1)."""
+    """Motor torque a rotor demands: ``J_r dw/dt + k_D w^2`` [N m] (models.md §8 C1)."""
     return params.rotor_inertia * omega_dot + params.drag_coefficient * omega**2
 
 
 def motor_available_torque(omega: FloatArray, params: QuadrotorParams) -> FloatArray:
-    """Torque-speed envelope ``tau_s (1 - w / w_nl)`` [N m] (SPEC §8 C1)."""
+    """Torque-speed envelope ``tau_s (1 - w / w_nl)`` [N m] (models.md §8 C1)."""
     return params.motor_stall_torque * (1.0 - np.asarray(omega) / params.motor_no_load_speed)
 
 
@@ -246,7 +246,7 @@ def euler_derivative(
     wind: FloatArray,
     params: QuadrotorParams,
 ) -> FloatArray:
-    """SPEC §1 quadrotor model: time derivative of the 12-vector state
+    """models.md §1 quadrotor model: time derivative of the 12-vector state
     (:func:`cooplift.plants._quad_kernels.euler_derivative`).
 
     Parameters
@@ -254,7 +254,7 @@ def euler_derivative(
     t
         Time [s] (unused; the model is autonomous).
     x
-        State in SPEC §1 order.
+        State in models.md §1 order.
     omega
         Applied rotor speeds (4,) [rad/s].
     wind
@@ -280,7 +280,7 @@ def _euler_constants(p: QuadrotorParams) -> tuple:
 
 @dataclass
 class Quadrotor:
-    """One quadrotor (SPEC §1 Euler-angle model) with rotor speeds as input.
+    """One quadrotor (models.md §1 Euler-angle model) with rotor speeds as input.
 
     The actuator clips each commanded rotor speed to ``[0, omega_max]``; the
     disturbance vector is the world-frame wind velocity (3,) [m/s].
@@ -310,7 +310,7 @@ class Quadrotor:
     task_groups: Mapping[str, slice] = field(default_factory=lambda: {"position": slice(0, 3)})
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        """SPEC §1 dynamics for applied rotor speeds ``u`` and wind ``d``."""
+        """models.md §1 dynamics for applied rotor speeds ``u`` and wind ``d``."""
         return euler_derivative(t, x, u, d, self.params)
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -329,7 +329,7 @@ class Quadrotor:
 
 
 def hover_state(position: FloatArray, yaw: float = 0.0) -> FloatArray:
-    """SPEC §1 state vector at rest at ``position`` with yaw ``yaw``."""
+    """models.md §1 state vector at rest at ``position`` with yaw ``yaw``."""
     x = np.zeros(12)
     x[X], x[Y], x[Z] = position
     x[PSI] = yaw
@@ -340,7 +340,7 @@ class QuadSwarm:
     """``n`` independent quadrotors (no coupling) simulated side by side.
 
     Used for the grasp phase, where every vehicle flies separately to its grasp
-    point.  State: the SPEC §1 states stacked (12 n); input: rotor speeds (4 n);
+    point.  State: the models.md §1 states stacked (12 n); input: rotor speeds (4 n);
     disturbance: one shared world-frame wind velocity (3,).  Task output: the
     stacked positions ``(x, y, z)`` (3 n).
     """
@@ -366,7 +366,7 @@ class QuadSwarm:
         }
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        """Each vehicle's SPEC §1 dynamics."""
+        """Each vehicle's models.md §1 dynamics."""
         out = np.empty(self.n_states)
         for k, p in enumerate(self.params):
             out[12 * k : 12 * k + 12] = euler_derivative(

@@ -4,7 +4,7 @@ Two modes:
 
 * ``mode = "carry"``: the team (composite rigid body, full 3-D rotation) carries
   the payload along ``[trajectory]`` under ``[wind]``; the controller is
-  decentralised (SPEC §2 A2) unless ``controller.type = "lqr"`` (centralised), or a
+  decentralised (models.md §2 A2) unless ``controller.type = "lqr"`` (centralised), or a
   plugin controller of the whole team (:mod:`cooplift.plugins`).
 * ``mode = "grasp"``: every quadrotor starts from its own position and attitude
   (``quadrotors[k].start_offset``, ``start_attitude``) and flies, separately
@@ -112,7 +112,7 @@ class QuadrotorSection(
     Every override is a field of :class:`~cooplift.plants.quadrotor.QuadrotorParams`.
     """
 
-    preset: Literal["B", "Z"] = Field("B", description="SPEC §1 parameter set: B (default) or Z.")
+    preset: Literal["B", "Z"] = Field("B", description="Parameter set (models.md §1): B or Z.")
 
     def params(self) -> QuadrotorParams:
         given = {k: v for k, v in self.values().items() if v is not None}
@@ -197,7 +197,7 @@ SLIDING_BOUNDS: dict[str, dict[str, float]] = {
 
 
 class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):
-    """Switching term of one ROSMC subsystem (``[controller.rotational]``: SPEC §4 defaults)."""
+    """Switching term of one ROSMC subsystem (``[controller.rotational]``; models.md §4)."""
 
     def params(self) -> SlidingParams:
         return self.build()
@@ -206,20 +206,20 @@ class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):
 class TranslationalSliding(SlidingSection):
     """``[controller.translational]``: the position subsystem's switching term, calibrated.
 
-    SPEC §4 proposes k_s = 2, eta0 = 0.1, Phi = 0.05 (slope k_s + eta0/Phi = 4 1/s inside
+    models.md §4 proposes k_s = 2, eta0 = 0.1, Phi = 0.05 (slope k_s + eta0/Phi = 4 1/s inside
     the layer); linearised at hover that leaves the position/attitude cascade with a mode
     of damping ratio 0.006 (:func:`cooplift.controllers.rosmc.cascade_modes`), which rings
     for tens of seconds.  The default is slope 1 1/s (damping >= 0.30); `reproduce
-    paper-a` also runs the SPEC values.
+    paper-a` also runs the proposed values.
     """
 
-    k_s: float = Field(0.5, ge=0, description="Reaching gain [1/s] (SPEC §4: 2; calibrated).")
-    eta0: float = Field(0.05, ge=0, description="Switching margin eta_0 (SPEC §4: 0.1).")
-    boundary_layer: float = Field(0.1, gt=0, description="Boundary layer Phi (SPEC §4: 0.05).")
+    k_s: float = Field(0.5, ge=0, description="Reaching gain [1/s] (models.md §4: 2; calibrated).")
+    eta0: float = Field(0.05, ge=0, description="Switching margin eta_0 (models.md §4: 0.1).")
+    boundary_layer: float = Field(0.1, gt=0, description="Boundary layer Phi (models.md §4: 0.05).")
 
 
 class QuadSimSection(SimSection):
-    """``[sim]`` of a quadrotor team: a 5 ms control period by default (SPEC: 1-10 ms)."""
+    """``[sim]`` of a quadrotor team: a 5 ms control period by default."""
 
     dt_control: float = Field(
         0.005, gt=0, le=1.0, description="Control period [s]; SDRE solved every step."
@@ -230,7 +230,7 @@ class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_
     """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
 
 
-#: The SPEC §4 weight-rule bandwidths a scenario sets (``q_p`` only scales P).
+#: The models.md §4 weight-rule bandwidths a scenario sets (``q_p`` only scales P).
 BANDWIDTHS = ("attitude_bandwidth", "position_bandwidth", "yaw_bandwidth")
 
 
@@ -264,7 +264,7 @@ class ControllerSection(
     max_tilt: float = Field(0.6, gt=0, lt=1.5, description="Largest commanded tilt [rad] ([P]).")
     allocation_weights: Annotated[
         list[Annotated[float, Field(gt=0)]], Field(min_length=4, max_length=4)
-    ] = Field([1.0, 1.0, 1.0, 1.0], description="(w_F, w_M, w_M, w_psi) of W_q (SPEC §2).")
+    ] = Field([1.0, 1.0, 1.0, 1.0], description="(w_F, w_M, w_M, w_psi) of W_q (models.md §2).")
     translational: TranslationalSliding = TranslationalSliding()
     rotational: SlidingSection = SlidingSection()
     sensor_noise: NoiseSection = NoiseSection()
@@ -282,7 +282,7 @@ class ControllerSection(
 
 
 class WindSection(Strict):
-    """``[wind]``: none, constant, gust (SPEC §4 1-cos) or dryden; ``turbulence`` adds Dryden.
+    """``[wind]``: none, constant, gust (models.md §4 1-cos) or dryden; ``turbulence`` adds Dryden.
 
     No ``[wind]`` (or no ``type``) means no wind; the Paper A scenarios set the gust.
     """
@@ -351,7 +351,7 @@ class Scenario(ScenarioBase):
             QuadrotorPlacement(position=[0.0, -0.5, 0.0]),
         ],
         min_length=1,
-        description="One entry per vehicle (default: the SPEC §2 cross, L_c = 0.5 m).",
+        description="One entry per vehicle (default: the models.md §2 cross, L_c = 0.5 m).",
     )
     payload: PayloadSection = PayloadSection()
     trajectory: TrajectorySection = TrajectorySection()
@@ -370,7 +370,7 @@ class Scenario(ScenarioBase):
     controller_types = ("rosmc", "sdre", "lqr")
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {"controller": controller_types}
     default_ground_z = 0.0
-    default_error_bound = 0.1  # m (SPEC §8)
+    default_error_bound = 0.1  # m (models.md §8)
     envelope_kind = "rotor_envelope"  # rotors are limited in speed, not torque
 
     @field_validator("controller")
@@ -597,7 +597,7 @@ def case_metrics(
     radius: float = 0.02,
     duration: float = 0.0,
 ) -> dict[str, Any]:
-    """The Paper A metrics of one run (SPEC issue 4 schema; see docs/paper_a.md)."""
+    """The Paper A metrics of one run (schema in docs/paper_a.md)."""
     out: dict[str, Any] = {}
     if res.time.size == 0:
         return out
@@ -641,7 +641,7 @@ def case_metrics(
             "force_N": float(np.max(np.abs(dw[:, 0]))),
             "torque_Nm": float(np.max(np.linalg.norm(dw[:, 1:], axis=1))),
         }
-    # motor torque against the torque-speed envelope (SPEC §8 C1)
+    # motor torque against the torque-speed envelope (models.md §8 C1)
     quads = params.quadrotors if mode == "carry" else params
     qp = quads[0]
     wdot = np.gradient(W, res.time, axis=0) if W.shape[0] > 2 else np.zeros_like(W)

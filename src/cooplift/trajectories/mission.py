@@ -1,4 +1,4 @@
-"""References of Paper A's continuous mission (SPEC §10): time-scaled approaches that
+"""References of Paper A's continuous mission (models.md §10): time-scaled approaches that
 reach every grasp point at one commanded instant, and the payload's lift / carry /
 put-down sequence.
 
@@ -26,7 +26,7 @@ the arrival spread is at most the time ``d`` takes to cross that band,
 ``<= 2 eps / min |d'|`` over it (:func:`arrival_spread_bound`; finite only if
 ``eps < r``).  The tracking error starts at zero (the reference begins at the
 measured state), and the ROSMC's integral surface starts on the surface
-(``s(0) = 0``, SPEC §4).
+(``s(0) = 0``, models.md §4).
 """
 
 from __future__ import annotations

@@ -149,7 +149,7 @@ class QuinticPose(_PoseKernel):
 
 
 class Spiral(_PoseKernel):
-    """Climbing helix (SPEC §9): ``x = c_x + r cos(w t)``, ``y = c_y + r sin(w t)``,
+    """Climbing helix (models.md §9): ``x = c_x + r cos(w t)``, ``y = c_y + r sin(w t)``,
     ``z = z0 + climb t``, constant yaw.
 
     Parameters
