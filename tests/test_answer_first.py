@@ -69,7 +69,8 @@ def test_the_answer_has_left_the_process_before_the_figures_when_stdout_is_a_fil
     env = dict(os.environ, MPLBACKEND="Agg", COOPLIFT_PLOT_WORKERS="1")
     with log.open("wb") as fh:
         p = subprocess.run([sys.executable, "-c", _DRIVER, *args, *(["-q"] if quiet else [])],
-                           stdout=fh, stderr=subprocess.PIPE, env=env, text=True)  # fmt: skip
+                           stdout=fh, stderr=subprocess.PIPE, env=env, text=True,
+                           timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
     before = [line for line in p.stderr.splitlines() if line.startswith("stdout bytes")]
     assert len(before) == 1

@@ -26,7 +26,7 @@ VALUES = ("1e12", "1e-12", "0", "-1")
 #: The child: 2 GiB of address space, simulations replaced by a tripwire, one
 #: result per command line (exit code, stderr, whether a run started, folder change).
 DRIVER = r"""
-import contextlib, io, json, os, resource, signal, sys
+import contextlib, io, json, os, resource, signal, sys, time
 resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
 import cooplift.cli, cooplift.cli._commands, cooplift.cli._dlcc, cooplift.cli._sweep  # noqa
 import cooplift.scenarios.single_arm  # noqa: the imports are not the work being bounded
@@ -49,7 +49,8 @@ for argv in json.loads(sys.argv[1]):
     before = tree()
     err = io.StringIO()
     started = False
-    signal.alarm(10)
+    signal.alarm(120)  # a hang guard only: the limit is on CPU time, below
+    cpu = time.process_time()
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             code = cooplift.cli.main(argv)
@@ -57,7 +58,8 @@ for argv in json.loads(sys.argv[1]):
         code, started = None, True
     signal.alarm(0)
     out.append({"argv": argv, "code": code, "err": err.getvalue(), "started": started,
-                "changed": tree() != before, "tree": tree()})
+                "changed": tree() != before, "tree": tree(),
+                "cpu_s": time.process_time() - cpu})
 print(json.dumps(out))
 """
 
@@ -108,7 +110,7 @@ CLI_INPUTS = {
     "sweep samples": (_sweep("samples"), "samples", ()),
     "sweep axes[].count": (_sweep("count"), "axes[0].count", ()),
     "sweep axes[].seeds": (_sweep("seeds"), "axes[0].seeds", ()),
-    "sim.t_final": (_run_set("sim.t_final"), "sim.", ()),
+    "sim.t_final": (_run_set("sim.t_final"), "sim.t_final", ()),
     "sim.dt_control": (_run_set("sim.dt_control"), "sim.dt_control", ()),
     "sim.dt_sim": (_run_set("sim.dt_sim"), "sim.dt_sim", ()),
     "sim.log_every": (_run_set("sim.log_every"), "sim.log_every", ()),
@@ -156,6 +158,7 @@ def test_a_hostile_value_is_one_line_exit_2_and_leaves_nothing(tmp_path, name):
             assert got["started"], what
             continue
         assert got["code"] == 2 and not got["started"], what
+        assert got["cpu_s"] <= 10.0, what  # the refusal costs no work (CPU time: load-proof)
         lines = got["err"].strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("cooplift: error: "), what
         assert needle in lines[0], what
@@ -321,12 +324,13 @@ def test_ctrl_c_during_reproduce_is_interrupted_130_and_leaves_nothing(tmp_path)
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    time.sleep(3.0)
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
+    deadline = time.monotonic() + 300  # a loaded machine imports slowly
+    while not any(tmp_path.iterdir()) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the study has begun writing its staging folder
+    time.sleep(0.5)
+    assert proc.poll() is None, "the quick reproduction ended before the interrupt"
+    os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the quick reproduction finished before the interrupt")
     assert proc.returncode == 130, err[-2000:]
     assert err.strip().splitlines() == ["cooplift: error: interrupted"], err[-2000:]
     assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -68,7 +68,7 @@ def test_pendulum_period_is_the_elliptic_closed_form():
     u = np.zeros(4)
     x = plant.initial_state(x, u)
     assert x[-2] == 1.0 and x[-1] == 1.0  # taut, payload resting
-    X = run(plant, x, u, 2.5)
+    X = run(plant, x, u, 2.7)  # past 5T/4 = 2.55 s: two downward crossings
     px = X[:, 0]
     h = 1e-3
     s = np.flatnonzero((px[:-1] > 0) & (px[1:] <= 0))
@@ -76,7 +76,7 @@ def test_pendulum_period_is_the_elliptic_closed_form():
     T = 4 * math.sqrt(L / G) * ellipk(math.sin(th0 / 2) ** 2)
     # the first downward zero crossing is at a quarter period, the next at 5/4
     assert cross[0] == pytest.approx(T / 4, rel=1e-6)
-    assert len(cross) == 1 or cross[1] - cross[0] == pytest.approx(T, rel=1e-6)
+    assert len(cross) == 2 and cross[1] - cross[0] == pytest.approx(T, rel=1e-6)
     res = np.abs(np.linalg.norm(X[:, 0:3] - [0, 0, 3.0], axis=1) - L)
     assert res.max() <= 1e-9
     assert plant.events == []

@@ -358,7 +358,7 @@ def test_python_api_resume_runs_nothing_twice():
     again = uncertain_capacity(sc, known_draws=got, **kw)
     assert again.runs == 0 and again.to_dict() == ref.to_dict()
     assert ref.runs == len(got)
-    # without workers: draw 0 at the first mass is the probe, kept for the search
+    # no workers given and no executor_for: in this process, the same result
     auto = uncertain_capacity(sc, **{**kw, "workers": None})
     assert auto.to_dict() == ref.to_dict() and auto.runs == ref.runs
 

@@ -35,12 +35,18 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("dual_arm", "sharing+share_inertia", "overall", "miss"): "share_inertia",
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
+    ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "team", "computed_torque"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "computed_torque"): "offers no compiled kernel",
 }
 
 #: The built-in scenarios that still run on the Python loop, with a part of the reason.
 EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
     "cable-lift-4": "its plant locates its events",
     "cable-point-3": "its plant locates its events",
+    "two-panda-box": "offers no compiled kernel",
+    "three-ur5-plate": "offers no compiled kernel",
 }
 
 #: The scenario each kind's combinations start from (run for a few control periods).
@@ -49,6 +55,7 @@ BASE = {
     "dual_arm": "paper-b-cooperative",
     "quad_team": "paper-a-spiral",
     "cable_team": "cable-lift-4",
+    "arm_team": "two-panda-box",
 }
 
 
@@ -114,7 +121,7 @@ def census_of(kind: str, mode: str, policy: str, typ: str) -> tuple[str, str]:
 def _builtin_short(name: str):
     sc = load_scenario(name)
     if getattr(sc, "mode", None) == "mission":
-        return sc  # the whole timeline: its loops are the census' point
+        return with_overrides(sc, SHORT)  # every phase of the timeline, shortened
     return with_overrides(sc, {"sim.t_final": 5 * sc.sim.dt_control})
 
 

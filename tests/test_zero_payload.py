@@ -57,7 +57,23 @@ def test_zero_payload_is_the_limit_in_every_two_arm_mode(mode, controller, polic
     _check_limit(with_overrides(load_scenario("paper-b-cooperative"), over))
 
 
+#: Kinds that refuse exactly 0 kg (and accept any light payload), with the field and why:
+#: the exceptions to the limit, kept visible here.
+REFUSES_ZERO = {
+    "cable_team": ("payload.mass", "a massless payload leaves every cable slack: the taut "
+                   "cable constraint carries no tension and the team cannot lift it"),
+}  # fmt: skip
+
+
 def _check_limit(base):
+    if base.kind in REFUSES_ZERO:
+        field, _why = REFUSES_ZERO[base.kind]
+        with pytest.raises(ConfigError) as err:
+            base.with_payload(0.0).prepare()
+        assert err.value.field == field
+        for m in MASSES[1:]:
+            base.with_payload(m).prepare()  # light payloads are accepted
+        return
     refused = []
     for m in MASSES:
         try:

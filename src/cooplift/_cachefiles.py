@@ -273,8 +273,8 @@ def _loop_is_stale(path: Path) -> bool:
     try:
         text = path.read_text(encoding="utf-8")
         return loop_module_name(text, kernels) != path.stem
-    except Exception:  # a kernel module that no longer imports: the loop cannot run
-        return True
+    except (ImportError, AttributeError, OSError, UnicodeDecodeError):
+        return True  # a kernel module or function that no longer exists: it cannot run
 
 
 def remove(files: list[CacheFile]) -> int:

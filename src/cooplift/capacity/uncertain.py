@@ -214,12 +214,15 @@ def aggregate(
 
 
 def _draw_margin(ev: Evaluation) -> float:
-    """A draw's binding margin, with the sign of its verdict (>= 0 passes, < 0 fails)."""
+    """A draw's binding margin, with the sign of its verdict (>= 0 passes, < 0 fails).
+
+    A draw with no binding constraint, or whose binding margin is NaN, says nothing about
+    its distance from the threshold: it counts as ``+inf`` if it passed and ``-inf`` if it
+    failed (as the draws not run count as ``+inf``), never as a number near 0."""
     b = ev.binding
-    v = 1.0 if b is None else b.value
-    if math.isnan(v):
-        v = 0.0
-    return max(v, 0.0) if ev.feasible else min(v, -1e-12)
+    if b is None or math.isnan(b.value):
+        return math.inf if ev.feasible else -math.inf
+    return max(b.value, 0.0) if ev.feasible else min(b.value, -1e-12)
 
 
 def count_margin(run: Sequence[Evaluation], n: int, k_min: int) -> float:
@@ -570,7 +573,9 @@ def uncertain_capacity(
         raise ConfigError("start", "a finite number >= 0 (kg)", start)
     own = None
     if executor is None:
-        if workers is None:  # probe: one draw at the first mass, kept for the search
+        if workers is None and executor_for is None:
+            workers = 1  # no way to start workers: in this process, whatever a run costs
+        elif workers is None:  # probe: one draw at the first mass, kept for the search
             run_s = feas.run_one(start, 0).wall_s
             workers = auto_workers(run_s * draws)  # N such runs per mass
         if workers > 1:
