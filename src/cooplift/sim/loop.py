@@ -11,13 +11,14 @@ would chatter.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
+from cooplift.errors import ConfigError
 from cooplift.protocols import (
     Controller,
     Disturbance,
@@ -29,7 +30,17 @@ from cooplift.protocols import (
     Trajectory,
 )
 from cooplift.sim.metrics import BLOCK_ROWS, RunStats
-from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.sim.period import (
+    Log,
+    PythonPeriod,
+    Stop,
+    assemble,
+    interrupted,
+    layout,
+    non_finite_command,
+    rk4_step,
+)
+from cooplift.sim.result import SimulationResult
 
 if TYPE_CHECKING:
     from cooplift.capacity.constraints import Requirements
@@ -105,17 +116,6 @@ class SimSettings:
         return 1 if self.dt_sim is None else round(self.dt_control / self.dt_sim)
 
 
-def rk4_step(
-    f: Callable[[float, FloatArray], FloatArray], t: float, x: FloatArray, h: float
-) -> FloatArray:
-    """One classical Runge-Kutta step of ``xdot = f(t, x)`` with step ``h``."""
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * h, x + (0.5 * h) * k1)
-    k3 = f(t + 0.5 * h, x + (0.5 * h) * k2)
-    k4 = f(t + h, x + h * k3)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
 def _plant_limits(plant: Plant, x: FloatArray) -> tuple[FloatArray, FloatArray]:
     fn = getattr(plant, "input_limits", None)
     if fn is None:
@@ -186,50 +186,34 @@ def simulate(
     N = settings.n_control_steps
     sub = settings.substeps
     dt = settings.dt_control
-    h = dt / sub
+    bound = settings.state_bound
+    per = PythonPeriod(plant, controller, trajectory, dist, sub, dt / sub)
+    nk, m = len(plant.task_names), plant.n_inputs
+    stop: Stop | None = None
+    wall0 = time.perf_counter()
+    try:
+        ref0: Reference | None = per.reference(0.0)
+    except KeyboardInterrupt:
+        ref0, stop = None, interrupted(0.0)
+    except (Exception, SystemExit) as err:  # the component's failure, recorded
+        ref0, stop = None, per.fail(err, 0.0)
+    nq = max(per.nq, 0)
     # every sample is logged (metrics need them all; log_every thins only what is saved);
     # without the series, into buffers of BLOCK_ROWS rows fed to `stats` when full
     n_log = N + 1 if keep_series else min(N + 1, BLOCK_ROWS)
-
-    ref0 = trajectory(0.0)
-    nq = ref0.position.shape[0]
-    nk = len(plant.task_names)
-    m = plant.n_inputs
-    n = plant.n_states
-    T = np.zeros(n_log)
-    X = np.zeros((n_log, n))
-    RP = np.zeros((n_log, nq))
-    RV = np.zeros((n_log, nq))
-    Y = np.zeros((n_log, nk))
-    YR = np.zeros((n_log, nk))
-    UC = np.zeros((n_log, m))
-    UA = np.zeros((n_log, m))
-    SAT = np.zeros((n_log, m), dtype=bool)
-    LO = np.zeros((n_log, m))
-    HI = np.zeros((n_log, m))
+    log = Log(n_log, plant.n_states, m, nq, nk, None)
+    frame = layout(plant, metadata, settings.log_every, log.arrays)
+    if not keep_series:
+        log.stats = RunStats(frame, requirements)
+    a = log.arrays
+    T, X, RP, RV, Y, YR = (a["time"], a["states"], a["reference_position"],
+                           a["reference_velocity"], a["task"], a["task_reference"])  # fmt: skip
+    UC, UA, SAT, LO, HI = (a["input_commanded"], a["input_applied"], a["saturated"],
+                           a["input_lower"], a["input_upper"])  # fmt: skip
     extras: dict[str, FloatArray] = {}
     diag_ctrl = isinstance(controller, ReportsDiagnostics)
     monitor = getattr(plant, "monitor", None)
-
-    status = ExitStatus.COMPLETED
-    status_time = math.nan
-    message = ""
-    k = 0  # number of logged rows
-    base = 0  # rows already fed to `stats` (without the series)
-    bound = settings.state_bound
-    layout = SimulationResult(
-        time=T[:0], states=X[:0], reference_position=RP[:0], reference_velocity=RV[:0],
-        task=Y[:0], task_reference=YR[:0], input_commanded=UC[:0], input_applied=UA[:0],
-        saturated=SAT[:0], input_lower=LO[:0], input_upper=HI[:0],
-        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups), metadata=dict(metadata or {}),
-        log_every=settings.log_every,
-    )  # fmt: skip
-    stats = None if keep_series else RunStats(layout, requirements)
-    buffers = {"time": T, "states": X, "reference_position": RP, "reference_velocity": RV,
-               "task": Y, "task_reference": YR, "input_commanded": UC, "input_applied": UA,
-               "saturated": SAT, "input_lower": LO, "input_upper": HI}  # fmt: skip
+    keep = log.stats is None
 
     def log_extra(row: int, values: Mapping[str, FloatArray]) -> None:
         for key, val in values.items():
@@ -240,42 +224,23 @@ def simulate(
                 extras[key] = arr
             arr[row, : v.shape[0]] = v
 
-    u_app = np.zeros(m)
-
-    def f(tt: float, xx: FloatArray) -> FloatArray:
-        return plant.derivative(tt, xx, u_app, dist.force(tt, xx))
-
+    k = 0  # number of logged rows
+    steps = 0  # control periods integrated
+    t = 0.0
     try:
-        for i in range(N + 1):
+        for i in range(N + 1 if stop is None else 0):
             t = i * dt
-            ref: Reference = trajectory(t) if i else ref0
-            try:
-                u_cmd = np.asarray(controller.update(t, x.copy(), ref), dtype=float)
-            except RiccatiError as err:
-                status, status_time, message = ExitStatus.RICCATI_FAILURE, t, str(err)
-                break
-            except SimulationDiverged as err:
-                status, status_time, message = ExitStatus.DIVERGED, t, str(err)
-                break
-            except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
-                if isinstance(err, ConfigError):
-                    raise
-                status, status_time = ExitStatus.CONTROLLER_ERROR, t
-                message = f"{type(err).__name__}: {err}"
-                break
-            if u_cmd.shape != (m,):  # a user's controller of the wrong size: one line
-                raise ConfigError(f"controller {type(controller).__name__}",
-                                  f"an update() returning {m} inputs", u_cmd.shape)  # fmt: skip
+            ref: Reference = per.reference(t) if i else ref0  # type: ignore[assignment]
+            u_cmd = per.command(t, x, ref)
             if not np.all(np.isfinite(u_cmd)):
-                status, status_time = ExitStatus.NON_FINITE, t
-                message = "controller returned a non-finite command"
+                r = (ref.position, ref.velocity, ref.acceleration)
+                stop = non_finite_command(controller, trajectory, t, r)
                 break
-            u_app, sat = plant.actuate(x, u_cmd)
+            u_app, sat = per.actuate(x, u_cmd)
             # every control sample is logged
-            if stats is not None and k - base == n_log:
-                stats.feed(stats.block(n_log, buffers))
-                base = k
-            row = k - base
+            if not keep and k - log.base == n_log:
+                log.flush(k)
+            row = k - log.base
             T[row] = t
             X[row] = x
             RP[row] = ref.position
@@ -289,11 +254,13 @@ def simulate(
             UA[row] = u_app
             SAT[row] = sat
             LO[row], HI[row] = _plant_limits(plant, x)
-            if diag_ctrl and stats is None:
+            if diag_ctrl and keep:
+                per.who = "controller"
                 log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
             if monitor is not None:
+                per.who = "plant"
                 watched = monitor(t, x)
-                if stats is None:
+                if keep:
                     log_extra(row, watched)
             k += 1
             if progress is not None and i % 100 == 0:
@@ -301,58 +268,22 @@ def simulate(
             if i == N:
                 break
             # integrate one control period with the input held
-            tt = t
-            for _ in range(sub):
-                x = rk4_step(f, tt, x, h)
-                tt += h
-            if not np.all(np.isfinite(x)):
-                status, status_time = ExitStatus.NON_FINITE, (i + 1) * dt
-                message = f"state became non-finite at t = {(i + 1) * dt:.4g} s"
-                break
-            big = float(np.max(np.abs(x)))
-            if big > bound:
-                status, status_time = ExitStatus.DIVERGED, (i + 1) * dt
-                message = (
-                    f"state magnitude {big:.3g} exceeded the bound {bound:g} "
-                    f"at t = {(i + 1) * dt:.4g} s"
-                )
+            x_new = per.integrate(t, x, u_app)
+            steps += 1
+            stop = per.check_state(x_new, (i + 1) * dt, bound, (t, x, u_app))
+            x = x_new
+            if stop is not None:
                 break
     except KeyboardInterrupt:
-        status, status_time, message = ExitStatus.INTERRUPTED, t, "interrupted by the user"
-    except SimulationDiverged as err:  # raised by a plant
-        status, status_time, message = ExitStatus.DIVERGED, t, str(err)
-    except FloatingPointError as err:
-        status, status_time, message = ExitStatus.NON_FINITE, t, str(err)
+        stop = interrupted(t)
+    except (Exception, SystemExit) as err:  # the component's failure, recorded
+        stop = per.fail(err, t)
+    loop_seconds = time.perf_counter() - wall0
 
     if progress is not None:
         progress(1.0)
-    if stats is not None:
-        stats.feed(stats.block(k - base, buffers))
-        return stats.result(status=status, status_time=status_time, message=message)
-    return SimulationResult(
-        time=T[:k].copy(),
-        states=X[:k].copy(),
-        reference_position=RP[:k].copy(),
-        reference_velocity=RV[:k].copy(),
-        task=Y[:k].copy(),
-        task_reference=YR[:k].copy(),
-        input_commanded=UC[:k].copy(),
-        input_applied=UA[:k].copy(),
-        saturated=SAT[:k].copy(),
-        input_lower=LO[:k].copy(),
-        input_upper=HI[:k].copy(),
-        state_names=tuple(plant.state_names),
-        input_names=tuple(plant.input_names),
-        task_names=tuple(plant.task_names),
-        input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups),
-        extras={key: arr[:k].copy() for key, arr in extras.items()},
-        status=status,
-        status_time=status_time,
-        message=message,
-        metadata=dict(metadata or {}),
-        log_every=settings.log_every,
-    )
+    return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
+                    steps=steps, dt=dt)  # fmt: skip
 
 
 def check_components(

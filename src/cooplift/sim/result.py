@@ -49,7 +49,13 @@ class ExitStatus(enum.Enum):
     """The controller's Riccati equation had no stabilising solution (and the
     controller's fallback, if any, was exhausted)."""
     CONTROLLER_ERROR = "controller_error"
-    """The controller raised another cooplift numerical error."""
+    """The controller raised another cooplift numerical error, or the reference left the
+    manipulator's workspace."""
+    COMPONENT_ERROR = "component_error"
+    """A component (controller, plant, disturbance, trajectory), a user's plugin or a
+    built-in, raised an exception other than a cooplift numerical error (``SystemExit``
+    included), or returned a value of the wrong type or shape; the message names the
+    component, its role and the time, ``metadata["failure"]`` holds the details."""
     INTERRUPTED = "interrupted"
     """The user interrupted the run (Ctrl-C)."""
     TASK_FAILED = "task_failed"

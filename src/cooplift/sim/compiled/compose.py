@@ -23,10 +23,10 @@ import hashlib
 import importlib
 import importlib.util
 import inspect
-import math
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -35,7 +35,7 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from cooplift import _kernelcache
-from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
+from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import KernelSpec, NoDisturbance
 from cooplift.sim.compiled._status import (
     CHUNK_STEPS,
@@ -46,10 +46,22 @@ from cooplift.sim.compiled._status import (
     RUN_NEED_SOLVE,
     RUN_NON_FINITE,
     RUN_NON_FINITE_COMMAND,
-    interrupted,
-    stop_status,
 )
-from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.sim.period import (
+    ARRAYS,
+    BadReturn,
+    Log,
+    Stop,
+    assemble,
+    bad_reference,
+    component_name,
+    early_stop,
+    failure,
+    interrupted,
+    layout,
+    non_finite_command,
+)
+from cooplift.sim.result import SimulationResult
 
 __all__ = ["component_name", "kernel_plan", "loop_dir", "run_composed"]
 
@@ -167,12 +179,6 @@ def _call(mod, plan, i, i1, r0, N, sub, dt, bound, x, comp_args, logs, scratch):
         ) from None
 
 
-def component_name(obj: Any) -> str:
-    """``Class (module)`` of a component, for messages."""
-    cls = type(obj)
-    return f"{cls.__qualname__} ({cls.__module__})"
-
-
 def _takes_horizon(fn: Any) -> bool:
     try:
         return "horizon" in inspect.signature(fn).parameters
@@ -180,15 +186,56 @@ def _takes_horizon(fn: Any) -> bool:
         return False
 
 
+#: The Python methods of each role whose law a kernel replaces.
+VERBS = {
+    "controller": ("update",),
+    "plant": ("derivative", "actuate", "task_output", "input_limits", "monitor"),
+    "trajectory": ("__call__",),
+    "disturbance": ("force",),
+}
+
+
+def _own_kernel(role: str, obj: Any) -> tuple[Any, str]:
+    """``obj``'s bound ``compiled`` when its own class offers the kernel, else ``(None, why)``.
+
+    A kernel is offered only through the component's class: ``compiled`` found on
+    the instance or through ``__getattr__`` (an object delegating to another) is not
+    the object's own law, and neither is one inherited from a class that defines
+    the law (``update``, ``derivative``, ...) a subclass (or the instance) replaces.
+    """
+    cls = type(obj)
+    owner = next((c for c in cls.__mro__ if "compiled" in vars(c)), None)
+    if owner is None:
+        if callable(getattr(obj, "compiled", None)):
+            return None, (f"{role} {component_name(obj)} offers compiled() only through its "
+                          "instance or __getattr__ (a kernel must be its own class's: it "
+                          "runs as Python)")  # fmt: skip
+        return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
+    inst = vars(obj) if hasattr(obj, "__dict__") else {}
+    for verb in VERBS[role]:
+        if verb in inst and callable(inst[verb]):
+            return None, (f"{role} {component_name(obj)} replaces {verb}() on the instance: "
+                          "its kernels would not run it (it runs as Python)")  # fmt: skip
+        definer = next((c for c in cls.__mro__ if verb in vars(c)), None)
+        kernel_law = any(verb in vars(c) for c in owner.__mro__)  # the kernel's class has it
+        if kernel_law and definer is not owner and issubclass(definer, owner):
+            return None, (f"{role} {component_name(obj)} overrides {verb}() of "
+                          f"{owner.__qualname__}, whose compiled() kernels would not run it "
+                          "(it runs as Python)")  # fmt: skip
+    return vars(owner)["compiled"].__get__(obj, cls), ""
+
+
 def _spec_of(role: str, obj: Any, horizon: float) -> tuple[KernelSpec | None, str]:
-    fn = getattr(obj, "compiled", None)
+    fn, why = _own_kernel(role, obj)
+    if fn is None:
+        return None, why
     if not callable(fn):
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
     try:
         # a component whose kernel reads samples drawn beforehand (e.g. turbulence) takes
         # the run's length: compiled(horizon=t_final)
         spec = fn(horizon=horizon) if _takes_horizon(fn) else fn()
-    except Exception as err:  # a broken compiled() is the component's bug: say whose
+    except (Exception, SystemExit) as err:  # a broken compiled() is the component's bug
         msg = f"{type(err).__name__}: {err}".splitlines()[0]
         raise ConfigError(
             "sim.engine", f"a {role} whose compiled() works ({component_name(obj)}: {msg})"
@@ -222,7 +269,11 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
         plan[role] = spec
     monitor = getattr(plant, "monitor", None)  # logged by the Python loop: the kernels must too
     if callable(monitor) and "monitor" not in plan["plant"].functions:
-        if monitor(0.0, np.array(prep.x0, dtype=float)):
+        try:
+            logs = monitor(0.0, np.array(prep.x0, dtype=float))
+        except (Exception, SystemExit):  # the Python loop records the plant's failure
+            return None, f"plant {component_name(plant)}: monitor() raised at t = 0"
+        if logs:
             return None, (f"plant {component_name(plant)} logs monitor() diagnostics "
                           "that its kernels do not (no monitor slot)")  # fmt: skip
     return plan, "every component offers kernels"
@@ -349,26 +400,30 @@ def run_composed(
     that many rows and feeds them to a :class:`~cooplift.sim.metrics.RunStats`
     (with the margins of ``requirements``): the result keeps only its metrics,
     equal to those of a run that kept every row, and memory does not grow with
-    the simulated time.
+    the simulated time.  Statuses, messages and the result come from
+    :mod:`cooplift.sim.period`, as for the Python loop.
     """
+    from cooplift.sim.metrics import RunStats
+
     plant = prep.plant
     st = prep.settings
     N, sub, dt = st.n_control_steps, st.substeps, st.dt_control
     x = np.array(prep.x0, dtype=float)
     n, m = plant.n_states, plant.n_inputs
     nd, ny = plant.n_disturbance, len(plant.task_names)
+    dist = prep.disturbance if prep.disturbance is not None else NoDisturbance(nd)
     ref0 = prep.trajectory(0.0)
     nq = ref0.position.shape[0]
     ctrl = plan["controller"]
     nk = sum(int(v) for v in ctrl.diagnostics.values())
     mod = _loop_module(plan, n, m, nq, ny, nk)
     n1 = N + 1 if keep_series else min(N + 1, CHUNK_STEPS)  # rows of the log buffers
-    T = np.zeros(n1)
-    X, UC, UA = np.zeros((n1, n)), np.zeros((n1, m)), np.zeros((n1, m))
-    RP, RV = np.zeros((n1, nq)), np.zeros((n1, nq))
-    Y, YR = np.zeros((n1, ny)), np.zeros((n1, ny))
-    SAT = np.zeros((n1, m), dtype=np.bool_)
-    LO, HI, DG = np.zeros((n1, m)), np.zeros((n1, m)), np.zeros((n1, nk))
+    log = Log(n1, n, m, nq, ny, None)
+    frame = layout(plant, prep.metadata, 1, log.arrays)
+    if not keep_series:
+        log.stats = RunStats(frame, requirements)
+    a = log.arrays
+    DG = np.zeros((n1, nk))
     mdiag = plan["plant"].diagnostics if "monitor" in plan["plant"].functions else {}
     nm = sum(int(v) for v in mdiag.values())
     MG = np.zeros((n1, nm))
@@ -379,85 +434,82 @@ def run_composed(
     p, t_, d_ = plan["plant"], plan["trajectory"], plan["disturbance"]
     comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
                  _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
-    logs = (T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, MG)
-    names = dict(
-        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups), metadata=dict(prep.metadata),
-    )  # fmt: skip
-    stats = None
-    if not keep_series:
-        from cooplift.sim.metrics import RunStats
-
-        layout = SimulationResult(
-            time=T[:0], states=X[:0], reference_position=RP[:0], reference_velocity=RV[:0],
-            task=Y[:0], task_reference=YR[:0], input_commanded=UC[:0], input_applied=UA[:0],
-            saturated=SAT[:0], input_lower=LO[:0], input_upper=HI[:0], **names,
-        )  # fmt: skip
-        stats = RunStats(layout, requirements)
-        buffers = dict(zip(("time", "states", "reference_position", "reference_velocity",
-                            "task", "task_reference", "input_commanded", "input_applied",
-                            "saturated", "input_lower", "input_upper"), logs))  # fmt: skip
-    status, status_time, message = ExitStatus.COMPLETED, math.nan, ""
-    i, k, r0 = 0, 0, 0  # next step, rows logged, step of buffer row 0 (without the series)
+    logs = (*(a[k] for k in ARRAYS), DG, MG)
+    # load (or compile) the loop's machine code outside the timed part: steps N+1.. are none
+    _call(mod, plan, N + 1, N + 1, 0, N, sub, dt, st.state_bound, x.copy(), comp_args, logs,
+          scratch)  # fmt: skip
+    stop: Stop | None = None
+    i, k = 0, 0  # next step, rows logged (log.base: step of buffer row 0 without the series)
+    wall0 = time.perf_counter()
     try:
         while True:
-            i1 = i + CHUNK_STEPS - 1 if stats is None else r0 + CHUNK_STEPS - 1
-            code, i, req = _call(mod, plan, i, i1, r0, N, sub, dt, st.state_bound, x,
-                                 comp_args, logs, scratch)  # fmt: skip
+            r0 = log.base
+            i1 = i + CHUNK_STEPS - 1 if log.stats is None else r0 + CHUNK_STEPS - 1
+            i_start = i
+            try:
+                code, i, req = _call(mod, plan, i, i1, r0, N, sub, dt, st.state_bound, x,
+                                     comp_args, logs, scratch)  # fmt: skip
+            except ConfigError:
+                raise
+            except Exception as err:  # a kernel raised (numba's raise)
+                k, i = i_start, i_start
+                stop = failure("controller", prep.controller, i * dt, err)
+                break
             if code == RUN_CHUNK:
-                if stats is not None:  # the buffers hold steps r0 .. i - 1
-                    stats.feed(stats.block(i - r0, buffers))
-                    r0 = i
+                if log.stats is not None:  # the buffers hold steps r0 .. i - 1
+                    log.flush(i)
                 continue
             if code == RUN_NEED_SOLVE:
                 t = i * dt
                 if ctrl.on_request is None:
-                    status, status_time = ExitStatus.CONTROLLER_ERROR, t
-                    message = f"controller kernel returned request {req} and has no on_request"
                     k = i
+                    stop = failure("controller", prep.controller, t, BadReturn(
+                        f"kernel returned request {req} and has no on_request"))  # fmt: skip
                     break
                 try:
                     ctrl.on_request(int(req), t)
-                except RiccatiError as err:
-                    status, status_time, message, k = ExitStatus.RICCATI_FAILURE, t, str(err), i
-                    break
-                except SimulationDiverged as err:
-                    status, status_time, message, k = ExitStatus.DIVERGED, t, str(err), i
-                    break
-                except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
-                    if isinstance(err, ConfigError):
-                        raise
-                    status, status_time, k = ExitStatus.CONTROLLER_ERROR, t, i
-                    message = f"{type(err).__name__}: {err}"
+                except KeyboardInterrupt:
+                    raise
+                except (Exception, SystemExit) as err:  # recorded
+                    k = i
+                    stop = failure("controller", prep.controller, t, err)
                     break
                 continue
             if code == RUN_DONE:
                 k = N + 1
                 break
             k = i
-            status, status_time, message = stop_status(code, i * dt, x, st.state_bound)
+            t_stop = i * dt
+            if code == RUN_DIVERGED:
+                stop = early_stop("diverged", t_stop, x, st.state_bound)
+            elif code == RUN_NON_FINITE:
+                row = i - 1 - log.base  # the period that started at step i - 1
+                replay = (plant, dist, (i - 1) * dt, a["states"][row].copy(),
+                          a["input_applied"][row].copy(), sub, dt / sub)  # fmt: skip
+                stop = early_stop("non_finite", t_stop, x, st.state_bound, replay=replay)
+            elif code == RUN_NON_FINITE_COMMAND:
+                stop = non_finite_command(prep.controller, prep.trajectory, t_stop,
+                                          tuple(scratch[:3]))  # fmt: skip
+            elif code == RUN_BAD_REFERENCE:
+                stop = bad_reference(prep.trajectory, t_stop)
+            else:
+                raise ValueError(f"unknown compiled-loop code {code}")
             break
     except KeyboardInterrupt:  # seen between chunks: keep the steps already run
-        status, status_time, message = interrupted(i * dt)
+        stop = interrupted(i * dt)
         k = i
+    loop_seconds = time.perf_counter() - wall0
     for spec in plan.values():
         if spec.finish is not None:
             spec.finish()
     if ref0.task.shape[0] != ny:
-        YR[:] = np.nan
-    if stats is not None:
-        stats.feed(stats.block(k - r0, buffers))
-        return stats.result(status=status, status_time=status_time, message=message)
+        a["task_reference"][:] = np.nan
     extras: dict[str, np.ndarray] = {}  # created at the first logged row, as the Python loop
-    for sizes, log in ((ctrl.diagnostics, DG), (mdiag, MG)) if k else ():
+    for sizes, lg in ((ctrl.diagnostics, DG), (mdiag, MG)) if k and log.stats is None else ():
         col = 0
         for name, size in sizes.items():
-            extras[name] = log[:k, col : col + int(size)].copy()
+            extras[name] = lg[:k, col : col + int(size)].copy()
             col += int(size)
-    return SimulationResult(
-        time=T[:k], states=X[:k], reference_position=RP[:k], reference_velocity=RV[:k],
-        task=Y[:k], task_reference=YR[:k], input_commanded=UC[:k], input_applied=UA[:k],
-        saturated=SAT[:k], input_lower=LO[:k], input_upper=HI[:k], extras=extras,
-        status=status, status_time=status_time, message=message, **names,
-    )  # fmt: skip
+    steps = N if stop is None else k  # periods integrated (a stopped step logs no period)
+    return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
+                    steps=steps, dt=dt)  # fmt: skip
