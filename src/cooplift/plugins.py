@@ -185,6 +185,22 @@ def _no_unknown_keys(model: type[BaseModel], params: Mapping[str, Any], role: st
             )
 
 
+def _raised(err: BaseException) -> str:
+    """``Type: first line`` of a plugin's exception (``SystemExit(code)`` for sys.exit)."""
+    if isinstance(err, SystemExit):
+        return f"SystemExit({err.code!r}) raised"
+    text = str(err).strip()
+    return f"{type(err).__name__}: {text.splitlines()[0]}" if text else type(err).__name__
+
+
+def _where(err: BaseException) -> str:
+    """`` at file:line`` of the innermost frame of ``err`` in the plugin's code, or ``""``."""
+    from cooplift.sim.period import user_frames
+
+    frames = user_frames(err, limit=1)
+    return f" at {frames[0].split(' in ')[0]}" if frames else ""
+
+
 def load(ref: PluginRef, field: str) -> Any:
     """Import the plugin's module and return its factory (a one-line error if it fails)."""
     try:
@@ -193,6 +209,11 @@ def load(ref: PluginRef, field: str) -> Any:
         raise ConfigError(
             field, f"an importable module ({err}; install it or add its folder to PYTHONPATH)",
             ref.name,
+        ) from None  # fmt: skip
+    except (Exception, SystemExit) as err:  # the module's own code failed (sys.exit included)
+        raise ConfigError(
+            field, f"a module that imports without error ({_raised(err)} while importing "
+            f"{ref.module!r}{_where(err)})", ref.name,
         ) from None  # fmt: skip
     for part in ref.attr.split("."):
         if not hasattr(obj, part):
@@ -224,10 +245,9 @@ def build_plugin(
         built = factory(context, arg)
     except ConfigError:
         raise
-    except Exception as err:  # the plugin's own failure, reported in one line
-        msg = f"{type(err).__name__}: {err}".splitlines()[0]
-        raise ConfigError(field, f"a factory called as factory(context, params) ({msg})",
-                          ref.name) from None  # fmt: skip
+    except (Exception, SystemExit) as err:  # the plugin's own failure (sys.exit included)
+        raise ConfigError(field, f"a factory called as factory(context, params) "
+                          f"({_raised(err)}{_where(err)})", ref.name) from None  # fmt: skip
     verb = {"controller": "update", "plant": "derivative", "trajectory": "__call__",
             "disturbance": "force"}[role]  # fmt: skip
     if not callable(getattr(built, verb, None)):

@@ -132,6 +132,12 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
     console.print(table)
     if res.partial:
         console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
+        failure = res.metadata.get("failure")
+        frames = failure.get("frames") if isinstance(failure, dict) else None
+        if frames:  # the user's own frames, innermost last (none of cooplift's)
+            console.print("  in your code:", highlight=False)
+            for line in frames:
+                console.print(f"    {literal(str(line))}", highlight=False)
     if res.verdict is not None and not res.verdict.passed:
         console.print("[red]verdict fail[/red]:")
         for reason in res.verdict.reasons[:_MAX_REASONS]:

@@ -1,11 +1,12 @@
 """A Gymnasium environment around any cooplift scenario.
 
 One control period per ``step``, exactly as :func:`cooplift.sim.simulate`
-runs it: the action (or the scenario's controller plus the action, with
+runs it (the same :class:`cooplift.sim.period.PythonPeriod`, with its checks and
+statuses): the action (or the scenario's controller plus the action, with
 ``residual=True``) goes through the plant's actuator model, is held for the
 control period and the plant is integrated with the same RK4 steps
-(:func:`cooplift.sim.rk4_step` on ``plant.derivative``, whose built-in
-versions are the compiled kernels), with the scenario's disturbance.  With
+(on ``plant.derivative``, whose built-in versions are the compiled kernels),
+with the scenario's disturbance.  With
 ``residual=True`` and a zero action a rollout reproduces ``scenario.run()``
 on the Python engine sample for sample (the test suite checks it).
 
@@ -51,9 +52,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from cooplift.errors import ConfigError, CoopliftError, RiccatiError, SimulationDiverged
+from cooplift.errors import ConfigError
 from cooplift.protocols import NoDisturbance
-from cooplift.sim import ExitStatus, rk4_step
+from cooplift.sim import ExitStatus
+from cooplift.sim.period import PythonPeriod, Stop, non_finite_command
 
 __all__ = ["ScenarioEnv"]
 
@@ -198,6 +200,8 @@ class ScenarioEnv(gym.Env):
         self._h = self.dt / self._sub
         self._N = st.n_control_steps
         self._bound = st.state_bound
+        self._per = PythonPeriod(self.plant, self.controller, self.trajectory,
+                                 self.disturbance, self._sub, self._h)  # fmt: skip
         self.x = self.x0.copy()
         self.i = 0
         self._ref = self._reference(0)
@@ -216,10 +220,10 @@ class ScenarioEnv(gym.Env):
         """The reference at step ``i`` (kept across episodes with ``cache_reference``)."""
         refs = self._refs
         if refs is None:
-            return self.trajectory(i * self.dt)
+            return self._per.reference(i * self.dt)
         if i < len(refs):
             return refs[i]
-        ref = self.trajectory(i * self.dt)
+        ref = self._per.reference(i * self.dt)
         if i == len(refs):
             refs.append(ref)
         return ref
@@ -271,57 +275,48 @@ class ScenarioEnv(gym.Env):
             a = self._a_mid + self._a_half * a
         t = self.i * self.dt
         status, verdict = ExitStatus.COMPLETED, "running"
-        if self.residual:
-            try:
-                u_cmd = np.asarray(self.controller.update(t, self.x.copy(), self._ref), float) + a
-            except RiccatiError as err:
-                return self._fail(ExitStatus.RICCATI_FAILURE, str(err))
-            except SimulationDiverged as err:
-                return self._fail(ExitStatus.DIVERGED, str(err))
-            except (CoopliftError, ArithmeticError, np.linalg.LinAlgError) as err:
-                if isinstance(err, ConfigError):
-                    raise
-                return self._fail(ExitStatus.CONTROLLER_ERROR, f"{type(err).__name__}: {err}")
-        else:
-            u_cmd = a
-        if not np.all(np.isfinite(u_cmd)):
-            return self._fail(ExitStatus.NON_FINITE, "non-finite command")
-        envelope_fail = ""
+        per, ref = self._per, self._ref
+        if not np.all(np.isfinite(a)):
+            return self._fail(Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s"))
         req = self._req
-        if req is not None and req.actuator_envelope:
-            lo, hi = self.plant.input_limits(self.x)
-            bad = np.flatnonzero((u_cmd < lo) | (u_cmd > hi))
-            if bad.size:
-                name = self.plant.input_names[int(bad[0])]
-                envelope_fail = f"commanded {name} outside its actuator envelope at t = {t:.4g} s"
-        u_app, _ = self.plant.actuate(self.x, u_cmd)
-        self._u = np.asarray(u_app, dtype=float)
-        plant, dist, u = self.plant, self.disturbance, self._u
-
-        def f(tt, xx):
-            return plant.derivative(tt, xx, u, dist.force(tt, xx))
-
-        x = self.x
-        tt = t
-        try:
-            for _ in range(self._sub):
-                x = rk4_step(f, tt, x, self._h)
-                tt += self._h
-        except SimulationDiverged as err:
-            return self._fail(ExitStatus.DIVERGED, str(err))
-        except FloatingPointError as err:
-            return self._fail(ExitStatus.NON_FINITE, str(err))
+        envelope_fail = ""
+        try:  # the control period of cooplift.sim.period, as simulate() runs it
+            if self.residual:
+                u_cmd = per.command(t, self.x, ref) + a
+                if not np.all(np.isfinite(u_cmd)):
+                    r = (ref.position, ref.velocity, ref.acceleration)
+                    return self._fail(non_finite_command(self.controller, self.trajectory, t, r))
+            else:
+                u_cmd = a
+            if req is not None and req.actuator_envelope:
+                per.who = "plant"
+                lo, hi = self.plant.input_limits(self.x)
+                bad = np.flatnonzero((u_cmd < lo) | (u_cmd > hi))
+                if bad.size:
+                    name = self.plant.input_names[int(bad[0])]
+                    envelope_fail = (
+                        f"commanded {name} outside its actuator envelope at t = {t:.4g} s"
+                    )
+            u_app, _ = per.actuate(self.x, u_cmd)
+            self._u = u = np.asarray(u_app, dtype=float)
+            x = per.integrate(t, self.x, u)
+        except KeyboardInterrupt:
+            raise
+        except (Exception, SystemExit) as err:  # a component's failure: the loop's status
+            return self._fail(per.fail(err, t))
+        x_prev = self.x
         self.i += 1
         self.x = x
         t1 = self.i * self.dt
-        big = float(np.max(np.abs(x)))  # NaN propagates through max
-        if not math.isfinite(big):
-            return self._fail(ExitStatus.NON_FINITE, f"state became non-finite at t = {t1:.4g} s")
-        if big > self._bound:
-            return self._fail(
-                ExitStatus.DIVERGED, f"state magnitude {big:.3g} exceeded {self._bound:g}"
-            )
-        self._ref = self._reference(self.i)
+        stop = per.check_state(x, t1, self._bound, (t, x_prev, u))
+        if stop is not None:
+            return self._fail(stop)
+        try:
+            self._ref = self._reference(self.i)
+        except KeyboardInterrupt:
+            raise
+        except (Exception, SystemExit) as err:
+            return self._fail(per.fail(err, t1))
         err = self._error()
         un = u / self._u_scale
         reward = -(err * err / self.error_scale**2 + self.effort_weight * float(un @ un)) * self.dt
@@ -331,7 +326,8 @@ class ScenarioEnv(gym.Env):
         if req is not None and not terminated:
             why = envelope_fail or self._requirement_failure(t1)
             if why.startswith("ground:"):
-                return self._fail(ExitStatus.GROUND_CONTACT, why.removeprefix("ground: "))
+                why = why.removeprefix("ground: ")
+                return self._fail(Stop(ExitStatus.GROUND_CONTACT, t1, why))
             if why:
                 terminated, verdict = True, f"verdict fail: {why}"
         truncated = self.i >= self._N
@@ -362,8 +358,12 @@ class ScenarioEnv(gym.Env):
                             f"{req.error_bound * 1e3:.3g} mm at t = {t:.4g} s")  # fmt: skip
         return ""
 
-    def _fail(self, status: ExitStatus, message: str):
+    def _fail(self, stop: Stop):
+        """End the episode with ``stop`` (a status of :mod:`cooplift.sim.period`)."""
         self._done = True
         penalty = -float(self._N - self.i) * self.dt * self.failure_cost
         obs = np.nan_to_num(self._obs(), nan=0.0, posinf=self._bound, neginf=-self._bound)
-        return obs, penalty, True, False, self._info(status, message)
+        info = self._info(stop.status, stop.message)
+        if stop.failure is not None:
+            info["failure"] = dict(stop.failure)
+        return obs, penalty, True, False, info

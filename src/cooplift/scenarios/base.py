@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from cooplift.capacity.constraints import Requirements, default_error_bound
 from cooplift.errors import ConfigError, CoopliftError
@@ -193,6 +193,25 @@ class ScenarioBase(Strict):
     #: Roles whose section may name a plugin (:mod:`cooplift.plugins`), each with its
     #: built-in names; a kind without an entry takes no plugin for that role.
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {}
+
+    @model_validator(mode="after")
+    def _requirements_check_something(self) -> Self:
+        """A requirement that could check nothing is refused, naming it (not passed silently)."""
+        req = self.requirements
+        if req.error_after >= self.sim.t_final:
+            raise ConfigError(
+                "requirements.error_after",
+                f"a time before sim.t_final = {self.sim.t_final:g} s (from error_after on, "
+                "E_max would check no sample; lower it with sim.t_final)",
+                req.error_after,
+            )
+        if req.ground_z is not None and type(self).default_ground_z is None:
+            raise ConfigError(
+                "requirements.ground_z",
+                f"no ground for kind {self.kind!r} (its task has no height: nothing to check)",
+                req.ground_z,
+            )
+        return self
 
     # -- to be provided by each kind --------------------------------------
     def prepare(self) -> Prepared:
@@ -450,8 +469,15 @@ def _explain(err: Mapping[str, Any]) -> str:
 
 
 def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ()) -> ConfigError:
-    """The first pydantic error as a :class:`ConfigError` naming the field path."""
+    """The first pydantic error as a :class:`ConfigError` naming the field path.
+
+    A validator that raised a :class:`ConfigError` (naming the field itself) is
+    passed through as it is.
+    """
     first = err.errors()[0]
+    raised = (first.get("ctx") or {}).get("error")
+    if isinstance(raised, ConfigError) and not prefix:
+        return raised
     loc = [*prefix, *[p for p in first["loc"] if not _is_union_tag(p)]]
     got = first.get("input", ...)
     if first.get("type") in ("missing",):

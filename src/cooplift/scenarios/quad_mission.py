@@ -501,8 +501,30 @@ def _stitch(segs, free: FreeFlight, team: TeamParams, status: ExitStatus, meta) 
         status=status,
         status_time=(last.status_time + segs[-1][2]) if not status.ok else math.nan,
         message=last.message,
-        metadata=dict(meta),
+        metadata={**meta, **_segment_timing(segs), **_segment_failure(segs)},
     )
+
+
+def _segment_timing(segs) -> dict[str, float]:
+    """The loop timing of the whole mission: its segments' loops added up."""
+    from cooplift.sim.period import timing
+
+    secs = steps = simulated = 0.0
+    for _, r, _ in segs:
+        wall = float(r.metadata.get("loop_seconds", 0.0))
+        secs += wall
+        steps += round(float(r.metadata.get("loop_steps_per_second", 0.0)) * wall)
+        simulated += float(r.metadata.get("real_time_factor", 0.0)) * wall
+    return timing(secs, int(steps), simulated)
+
+
+def _segment_failure(segs) -> dict[str, object]:
+    """The last segment's failure record (``metadata["failure"]``), on the mission's clock."""
+    _, last, t0 = segs[-1]
+    rec = last.metadata.get("failure")
+    if not isinstance(rec, dict):
+        return {}
+    return {"failure": {**rec, "time_s": float(rec["time_s"]) + t0}}
 
 
 # ------------------------------------------------------------------ phase log

@@ -462,13 +462,13 @@ def layout(plant: Any, metadata: Mapping[str, Any] | None, log_every: int,
     )  # fmt: skip
 
 
-def timing(loop_seconds: float, steps: int, dt: float) -> dict[str, float]:
-    """The :data:`TIMING_KEYS` of ``steps`` periods of ``dt`` run in ``loop_seconds``."""
+def timing(loop_seconds: float, steps: int, simulated: float) -> dict[str, float]:
+    """The :data:`TIMING_KEYS` of ``steps`` periods (``simulated`` s) run in ``loop_seconds``."""
     wall = max(float(loop_seconds), 1e-9)
     return {
         "loop_seconds": float(loop_seconds),
         "loop_steps_per_second": steps / wall,
-        "real_time_factor": steps * dt / wall,
+        "real_time_factor": simulated / wall,
     }
 
 
@@ -505,7 +505,7 @@ def assemble(
 
         res = dataclasses.replace(frame, **rows, extras=ext, **fields)
         res.metadata = dict(frame.metadata)
-    res.metadata.update(timing(loop_seconds, steps, dt))
+    res.metadata.update(timing(loop_seconds, steps, steps * dt))
     if stop is not None and stop.failure is not None:
         res.metadata["failure"] = dict(stop.failure)
     return res
