@@ -234,7 +234,11 @@ def test_log_every_thins_the_time_series_and_keeps_metrics_exact(tmp_path):
     z_all = np.load(tmp_path / "all" / "timeseries.npz")
     z_thin = np.load(tmp_path / "thin" / "timeseries.npz")
     assert thin.pop("logged_samples") == z_thin["t [s]"].size == (z_all["t [s]"].size + 6) // 7
-    assert thin.pop("metadata") == full.pop("metadata")
+    timing = {"loop_seconds", "loop_steps_per_second", "real_time_factor"}  # wall times differ
+    meta_thin, meta_full = thin.pop("metadata"), full.pop("metadata")
+    assert {k: v for k, v in meta_thin.items() if k not in timing} == {
+        k: v for k, v in meta_full.items() if k not in timing
+    }
     assert thin == full  # every metric from every control sample, bit for bit
     for name in z_all.files:
         np.testing.assert_array_equal(z_thin[name], z_all[name][::7])

@@ -34,7 +34,8 @@ def _arrays(res):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_a_chunked_run_equals_one_call(name, monkeypatch):
-    sc = with_overrides(load_scenario(name), {"sim.t_final": CASES[name], "sim.engine": "compiled"})
+    over = {"sim.t_final": CASES[name], "sim.engine": "compiled", "requirements.error_after": 0.0}
+    sc = with_overrides(load_scenario(name), over)
     whole = sc.run()
     for mod in (compose,):
         monkeypatch.setattr(mod, "CHUNK_STEPS", 7)

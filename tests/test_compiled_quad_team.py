@@ -22,6 +22,7 @@ from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.scenarios.quad_team import Scenario as QuadScenario
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled.compose import kernel_plan, run_composed
+from cooplift.sim.period import TIMING_KEYS
 
 ARRAYS = (
     "time",
@@ -39,7 +40,8 @@ ARRAYS = (
 
 
 def both(overrides: dict, name: str = "paper-a-spiral"):
-    sc = with_overrides(load_scenario(name), overrides)
+    # a short run: E_max from t = 0 (the spiral's window from 5 s would check nothing)
+    sc = with_overrides(load_scenario(name), {"requirements.error_after": 0.0, **overrides})
     fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata.pop("engine") == "compiled"
@@ -61,7 +63,10 @@ def assert_same(fast, ref) -> None:
     assert fast.status is ref.status
     assert fast.message == ref.message
     assert _same(fast.status_time, ref.status_time)
-    assert fast.metadata == ref.metadata
+    drop = set(TIMING_KEYS)  # the loops' wall times differ; everything else is the same
+    assert {k: v for k, v in fast.metadata.items() if k not in drop} == {
+        k: v for k, v in ref.metadata.items() if k not in drop
+    }
     for name in ARRAYS:
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert list(fast.extras) == list(ref.extras)
@@ -176,7 +181,9 @@ def test_grasp_mode_is_left_to_python_and_named():
 
 
 def test_solver_state_and_law_memory_are_left_where_python_leaves_them():
-    sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.5})
+    sc = with_overrides(
+        load_scenario("paper-a-spiral"), {"sim.t_final": 0.5, "requirements.error_after": 0.0}
+    )
     runs = []
     for engine in ("compiled", "python"):
         prep = sc.prepare()
@@ -238,7 +245,12 @@ def test_riccati_gain_hold_and_failure_match_python(monkeypatch, noise):
     _failing_solves(monkeypatch, {5, 6, 9, 10, 11})
     sc = with_overrides(
         load_scenario("paper-a-spiral"),
-        {**base, "sim.t_final": 0.5, "controller.riccati_hold_steps": 2},
+        {
+            **base,
+            "sim.t_final": 0.5,
+            "requirements.error_after": 0.0,
+            "controller.riccati_hold_steps": 2,
+        },
     )
     fast, ref = _both_prepared(sc)
     assert ref.status is ExitStatus.RICCATI_FAILURE
@@ -268,7 +280,9 @@ class HoverScenario(QuadScenario):
 
 
 def _user_scenario(**sim) -> HoverScenario:
-    base = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.2})
+    base = with_overrides(
+        load_scenario("paper-a-spiral"), {"sim.t_final": 0.2, "requirements.error_after": 0.0}
+    )
     data = base.model_dump()
     data["sim"].update(sim)
     return HoverScenario.model_validate(data)
@@ -299,7 +313,9 @@ def test_a_users_law_is_never_replaced_by_the_built_in_kernel():
         def wrench(self, t, z, ref):
             return 0.9 * super().wrench(t, z, ref)
 
-    sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 0.1})
+    sc = with_overrides(
+        load_scenario("paper-a-spiral"), {"sim.t_final": 0.1, "requirements.error_after": 0.0}
+    )
     prep = sc.prepare()
     model = prep.controller.laws[0].model
     prep.controller.laws = [DampedROSMC(model)]

@@ -13,7 +13,8 @@ _UNIT = re.compile(r"\[[^\]]+\]")
 
 
 def _run(name: str, t: float):
-    return with_overrides(load_scenario(name), {"sim.t_final": t}).run()
+    over = {"sim.t_final": t, "requirements.error_after": 0.0}
+    return with_overrides(load_scenario(name), over).run()
 
 
 def test_team_states_pair_with_the_matching_references():

@@ -93,7 +93,8 @@ def _zero_workers(res, directory):
 
 def test_the_two_shares_hold_every_figure_once():
     for name in ("paper-b-cooperative", "paper-a-spiral", "single-arm-line"):
-        r = with_overrides(load_scenario(name), {"sim.t_final": 0.05}).run()
+        over = {"sim.t_final": 0.05, "requirements.error_after": 0.0}
+        r = with_overrides(load_scenario(name), over).run()
         here, there = plots._shares(r)
         assert here and there and sorted(here + there) == sorted(plots._FIGURES)
 

@@ -82,7 +82,8 @@ def test_grasp_vehicles_arrive_together():
 
 
 def test_carry_metrics_have_the_documented_keys():
-    sc = with_overrides(load_scenario("paper-a-spiral"), {"sim.t_final": 1.0, "seed": 3})
+    over = {"sim.t_final": 1.0, "seed": 3, "requirements.error_after": 0.0}
+    sc = with_overrides(load_scenario("paper-a-spiral"), over)
     res = sc.run()
     m = res.metrics
     for key in (

@@ -313,7 +313,8 @@ def hover(context, params):
 def test_a_quad_team_plugin_controller_runs_in_carry_mode_only(monkeypatch, tmp_path):
     (tmp_path / "quad_parts.py").write_text(textwrap.dedent(QUAD_PARTS))
     monkeypatch.syspath_prepend(str(tmp_path))
-    over = {"sim.t_final": 0.5, "controller.type": "quad_parts:hover"}
+    over = {"sim.t_final": 0.5, "requirements.error_after": 0.0,
+            "controller.type": "quad_parts:hover"}  # fmt: skip
     sc = with_overrides(load_scenario("paper-a-spiral"), over)
     res = sc.run()
     assert res.metadata["engine"] == "python" and res.metadata["controller"] == "quad_parts:hover"

@@ -30,7 +30,9 @@ Reward
 Termination
     ``terminated`` when the run ends as the simulation loop would end it
     (state non-finite or beyond ``sim.state_bound``, a Riccati failure or
-    another numerical error of the controller, a non-finite command), or when
+    another numerical error of the controller, a non-finite command or action,
+    a component that raised or returned a value of the wrong type or shape:
+    ``component_error``, ``info["failure"]`` names it), or when
     ``error_limit`` is set and the task error exceeds it, or the scenario's
     requirements fail (see ``requirements``); ``info["status"]``
     is the :class:`~cooplift.sim.ExitStatus` value and ``info["verdict"]``

@@ -55,6 +55,7 @@ __all__ = [
     "early_stop",
     "failure",
     "interrupted",
+    "kernel_raised",
     "layout",
     "non_finite_command",
     "rk4_step",
@@ -202,6 +203,19 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
         return Stop(ExitStatus.COMPONENT_ERROR, t, msg, _record(role, obj, t, text, err))
     return Stop(status, t, msg, _record(role, obj, t, f"{type(err).__name__}: "
                                         f"{_first_line(err)}", err))  # fmt: skip
+
+
+def kernel_raised(plan: Mapping[str, Any], t: float, err: BaseException) -> Stop:
+    """A kernel of a compiled loop raised (numba's ``raise``) in the chunk from ``t``.
+
+    The rows before the chunk are kept; which kernel raised is not known.
+    """
+    names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
+    text = f"{type(err).__name__}: {_first_line(err)}".rstrip(": ")
+    msg = f"a compiled kernel ({names}) raised {text} in the control steps from t = {t:.4g} s"
+    rec = {"role": "kernel", "component": names, "time_s": float(t), "error": text,
+           "frames": user_frames(err)}  # fmt: skip
+    return Stop(ExitStatus.COMPONENT_ERROR, t, msg, rec)
 
 
 def _finite(*arrays: np.ndarray) -> bool:

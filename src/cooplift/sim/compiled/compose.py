@@ -58,6 +58,7 @@ from cooplift.sim.period import (
     early_stop,
     failure,
     interrupted,
+    kernel_raised,
     layout,
     non_finite_command,
 )
@@ -451,9 +452,9 @@ def run_composed(
                                      comp_args, logs, scratch)  # fmt: skip
             except ConfigError:
                 raise
-            except Exception as err:  # a kernel raised (numba's raise)
+            except Exception as err:  # a kernel raised (numba's raise): which one is unknown
                 k, i = i_start, i_start
-                stop = failure("controller", prep.controller, i * dt, err)
+                stop = kernel_raised(plan, i * dt, err)
                 break
             if code == RUN_CHUNK:
                 if log.stats is not None:  # the buffers hold steps r0 .. i - 1
