@@ -100,3 +100,32 @@ def test_every_plugin_example_agrees_on_both_engines(name, monkeypatch):
     make_importable(monkeypatch, PLUGINS)
     sc = with_overrides(load_scenario(PLUGINS / name), SHORT)
     _check(sc, PLUGIN_CENSUS[name])
+
+
+def _unreachable_prep():
+    """single-arm-line whose line leaves the arm's reach within 1 s (no check)."""
+    import dataclasses
+
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 1.0})
+    prep = sc._prepared()
+    ref = prep.trajectory
+    ref.path = dataclasses.replace(ref.path, end=(0.0, 60.0))
+    return prep
+
+
+def test_a_reference_leaving_the_workspace_is_the_same_status_on_both_engines():
+    """The Python loop let UnreachablePoseError escape; the compiled loop recorded it."""
+    from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+    prep = _unreachable_prep()
+    plan, why = kernel_plan(prep)
+    assert plan is not None, why
+    fast = run_composed(prep, plan)
+    ref = _unreachable_prep().run()
+    assert ref.status.value == "controller_error"
+    assert "the reference left the workspace at t = " in ref.message
+    assert ref.metadata["failure"]["role"] == "trajectory"
+    assert 0.1 < ref.status_time < 1.0
+    for res in (fast, ref):
+        res.metadata.pop("engine", None)
+    _same(fast, ref)

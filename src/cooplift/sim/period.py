@@ -159,11 +159,22 @@ def _record(role: str, obj: Any, t: float, error: str, err: BaseException | None
     }
 
 
-def bad_reference(obj: Any, t: float) -> Stop:
-    """The reference left the manipulator's workspace at ``t`` (both engines)."""
+def bad_reference(obj: Any, t: float, err: BaseException | None = None) -> Stop:
+    """The reference left the manipulator's workspace at ``t`` (every engine).
+
+    ``err`` is the trajectory's :class:`~cooplift.errors.UnreachablePoseError`;
+    without it (a kernel said so) the Python trajectory is asked again at ``t``
+    for its own words, so both engines record the same failure.
+    """
+    if err is None:
+        try:
+            obj(t)
+        except (Exception, SystemExit) as again:  # only its message is wanted
+            err = again
     what = f"trajectory {component_name(obj)}: the reference left the workspace at t = {t:.4g} s"
+    error = "UnreachablePoseError" if err is None else f"{type(err).__name__}: {_first_line(err)}"
     return Stop(ExitStatus.CONTROLLER_ERROR, t, what,
-                _record("trajectory", obj, t, "UnreachablePoseError"))  # fmt: skip
+                _record("trajectory", obj, t, error, err))  # fmt: skip
 
 
 def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
@@ -185,9 +196,7 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
     elif isinstance(err, FloatingPointError):
         status, msg = ExitStatus.NON_FINITE, str(err)
     elif role == "trajectory" and isinstance(err, UnreachablePoseError):
-        stop = bad_reference(obj, t)
-        return Stop(stop.status, t, stop.message, _record("trajectory", obj, t, "Unreachable"
-                    f"PoseError: {_first_line(err)}", err))  # fmt: skip
+        return bad_reference(obj, t, err)
     elif isinstance(err, BadReturn):
         msg = f"{role} {component_name(obj)} {err.what} at t = {t:.4g} s"
         return Stop(ExitStatus.COMPONENT_ERROR, t, msg, _record(role, obj, t, err.what, err))
