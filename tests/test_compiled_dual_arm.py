@@ -409,9 +409,14 @@ def test_a_plant_monitor_without_kernel_is_not_silently_dropped():
     prep = load_scenario("paper-b-cooperative").prepare()
     spec = prep.plant.compiled()
     slots = {k: v for k, v in spec.functions.items() if k != "monitor"}
-    prep.plant.compiled = lambda: dataclasses.replace(spec, functions=slots, diagnostics={})
+
+    class NoMonitorKernel(type(prep.plant)):  # a kernel is offered by the class only
+        def compiled(self):
+            return dataclasses.replace(spec, functions=slots, diagnostics={})
+
+    prep.plant.__class__ = NoMonitorKernel
     plan, why = kernel_plan(prep)
-    assert plan is None and "monitor" in why and "DualArmPlant" in why
+    assert plan is None and "monitor" in why and "NoMonitorKernel" in why
 
 
 def test_a_replaced_riccati_solver_is_used_and_not_compiled():

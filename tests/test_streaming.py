@@ -171,5 +171,8 @@ def test_cli_run_without_series_writes_the_same_metrics(tmp_path):
     assert main([*args, "--out", str(b)]) == 0
     ma = json.loads((a / "metrics.json").read_text())
     mb = json.loads((b / "metrics.json").read_text())
+    for m in (ma, mb):  # the loops' wall times differ; every other key is the same
+        for key in ("loop_seconds", "loop_steps_per_second", "real_time_factor"):
+            assert m["metadata"].pop(key) > 0
     assert ma == mb
     assert not (a / "timeseries.npz").exists() and (b / "timeseries.npz").exists()

@@ -206,9 +206,9 @@ def _own_kernel(role: str, obj: Any) -> tuple[Any, str]:
     """
     cls = type(obj)
     owner = next((c for c in cls.__mro__ if "compiled" in vars(c)), None)
-    if owner is None:
+    if owner is None or "compiled" in getattr(obj, "__dict__", {}):
         if callable(getattr(obj, "compiled", None)):
-            return None, (f"{role} {component_name(obj)} offers compiled() only through its "
+            return None, (f"{role} {component_name(obj)} offers compiled() through its "
                           "instance or __getattr__ (a kernel must be its own class's: it "
                           "runs as Python)")  # fmt: skip
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
