@@ -413,3 +413,22 @@ def test_sys_modules_is_left_without_a_half_imported_plugin(tmp_path, monkeypatc
     assert _cli(["run", str(toml), "--out", str(tmp_path / "o")], capsys)[0] == 2
     assert not any(name.startswith("user_plugin_") and sys.modules[name] is None
                    for name in list(sys.modules))  # fmt: skip
+
+
+def test_the_gym_step_records_the_failure_simulate_records(tmp_path, monkeypatch):
+    from cooplift.envs.scenario import ScenarioEnv
+
+    toml = _scenario(tmp_path, monkeypatch, fault='raise ValueError("bad gain")')
+    env = ScenarioEnv(str(toml), residual=True, randomize=False, requirements=False)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape)
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+    assert terminated and steps == ROWS_KEPT + 1  # the step from t = 0.051 s failed
+    assert info["status"] == "component_error" and info["failure"]["role"] == "controller"
+    assert reward < 0
+    res = load_scenario(toml).run()
+    assert info["verdict"] == res.message and res.status.value == "component_error"

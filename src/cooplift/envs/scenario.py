@@ -57,7 +57,7 @@ import numpy as np
 from cooplift.errors import ConfigError
 from cooplift.protocols import NoDisturbance
 from cooplift.sim import ExitStatus
-from cooplift.sim.period import PythonPeriod, Stop, non_finite_command
+from cooplift.sim.period import BadReturn, PythonPeriod, Stop, non_finite_command
 
 __all__ = ["ScenarioEnv"]
 
@@ -206,7 +206,12 @@ class ScenarioEnv(gym.Env):
                                  self.disturbance, self._sub, self._h)  # fmt: skip
         self.x = self.x0.copy()
         self.i = 0
-        self._ref = self._reference(0)
+        try:
+            self._ref = self._reference(0)
+        except BadReturn as err:  # a reset has no status to record: one line, as bad input
+            raise ConfigError(
+                "trajectory", f"a trajectory whose reference at t = 0 is valid (it {err.what})"
+            ) from None
         self._req = None
         resolve = getattr(sc, "resolved_requirements", None)
         if self.use_requirements and callable(resolve):
