@@ -27,7 +27,8 @@ def test_metrics_are_independent_of_log_every(name):
     base = load_scenario(name)
     dt = base.sim.dt_control
     t_final = round(0.05 / dt) * dt
-    runs = {k: with_overrides(base, {"sim.t_final": t_final, "sim.log_every": k}).run()
+    over = {"sim.t_final": t_final, "requirements.error_after": 0.0}  # a window of the run
+    runs = {k: with_overrides(base, {**over, "sim.log_every": k}).run()
             for k in (1, 7)}  # fmt: skip
     _metrics_equal(runs[1].metrics, runs[7].metrics)
     assert runs[7].metrics["samples"] == round(t_final / dt) + 1 or runs[7].partial

@@ -349,7 +349,9 @@ def test_a_plugin_parameter_typo_and_a_wrong_sized_command_are_one_line(
     monkeypatch, tmp_path, capsys
 ):
     """Before: `controller.params.kpp = 1` ran with kp's default (pydantic dropped the key);
-    an update() returning 2 torques for 3 joints ended in numpy's broadcast traceback (exit 1)."""
+    an update() returning 2 torques for 3 joints ended in numpy's broadcast traceback (exit 1).
+    Now the typo is one line (exit 2) and the wrong-sized command ends the run with status
+    component_error, the message naming the controller (exit 3, the partial result saved)."""
     (tmp_path / "loose.py").write_text(textwrap.dedent(LOOSE_PARTS))
     monkeypatch.syspath_prepend(str(tmp_path))
     base = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--no-plots", "-q"]
@@ -359,11 +361,13 @@ def test_a_plugin_parameter_typo_and_a_wrong_sized_command_are_one_line(
         "cooplift: error: controller.params.kpp: expected a key of Gains (kp), got 1\n"
     )
     short = [*base, "--set", 'controller.type="loose:short"']
-    assert main([*short, "--out", str(tmp_path / "b")]) == 2
-    assert capsys.readouterr().err == (
-        "cooplift: error: controller Hold: expected an update() returning 3 inputs, got (2,)\n"
+    assert main([*short, "--out", str(tmp_path / "b")]) == 3
+    assert capsys.readouterr().out.startswith("component_error, verdict fail: ")
+    saved = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert saved["message"] == (
+        "controller Hold (loose) returned shape (2,) from update(), expected (3,) at t = 0 s"
     )
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    assert not (tmp_path / "a").exists()
     good = [*base, "--set", 'controller.type="loose:hold"', "--set", "controller.params.kp=50.0"]
     assert main([*good, "--out", str(tmp_path / "c")]) == 0
 
@@ -434,21 +438,23 @@ def boom(context, params):
 
 
 def test_an_exception_in_a_users_controller_names_the_users_code(monkeypatch, tmp_path, capsys):
-    """Before: the traceback alone, with the exit code documented as cooplift's own bug."""
+    """Before: the traceback alone, with the exit code documented as cooplift's own bug.
+    Now the run ends with status component_error (exit 3): one line naming the controller,
+    the samples before it saved, and the user's own frames (none of cooplift's)."""
     (tmp_path / "raising.py").write_text(textwrap.dedent(RAISING_PARTS))
     monkeypatch.syspath_prepend(str(tmp_path))
-    run = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--no-plots", "-q"]
+    run = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--no-plots"]
     code = main([*run, "--set", 'controller.type="raising:boom"', "--out", str(tmp_path / "o")])
-    assert code == 1
-    err = capsys.readouterr().err
-    assert "Traceback (most recent call last)" in err
-    last = err.strip().splitlines()[-1]
+    assert code == 3
+    out = capsys.readouterr()
+    assert "Traceback" not in out.out + out.err
     where = f"{tmp_path / 'raising.py'}:4"
-    assert last == (
-        "cooplift: error: RuntimeError: gain table not loaded "
-        f"(raised in your own code at {where}; the traceback is above)"
-    )
-    assert not (tmp_path / "o").exists()
+    saved = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert saved["status"] == "component_error"
+    assert "raised RuntimeError: gain table not loaded at t = 0 s" in saved["message"]
+    frames = saved["metadata"]["failure"]["frames"]
+    assert frames[-1].startswith(where) and not any("cooplift" in f for f in frames)
+    assert f"    {where}" in out.out  # the block of the user's frames
 
 
 def test_an_exception_inside_cooplift_reads_as_a_bug_to_report():

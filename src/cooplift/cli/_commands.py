@@ -137,7 +137,7 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
         if frames:  # the user's own frames, innermost last (none of cooplift's)
             console.print("  in your code:", highlight=False)
             for line in frames:
-                console.print(f"    {literal(str(line))}", highlight=False)
+                console.print(f"    {literal(str(line))}", highlight=False, soft_wrap=True)
     if res.verdict is not None and not res.verdict.passed:
         console.print("[red]verdict fail[/red]:")
         for reason in res.verdict.reasons[:_MAX_REASONS]:
