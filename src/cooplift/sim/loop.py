@@ -175,7 +175,12 @@ def simulate(
         Always returned, also when the run stops early; check ``status``.
         Numerical failures (divergence, NaN, Riccati failure) end the run with
         the matching :class:`ExitStatus` and the time; the samples up to the
-        last good state are kept.
+        last good state are kept.  A component that raises (``SystemExit``
+        included) or returns a value of the wrong type or shape ends it too
+        (``component_error``, naming it; ``metadata["failure"]``): the one map
+        of :mod:`cooplift.sim.period`, which the compiled loop and the
+        Gymnasium step share.  ``metadata`` also gets the loop's timing
+        (:data:`cooplift.sim.period.TIMING_KEYS`).
     """
     x = np.array(x0, dtype=float)
     if x.shape != (plant.n_states,):
