@@ -43,7 +43,7 @@ from cooplift.sim.period import (
 from cooplift.sim.result import SimulationResult
 
 if TYPE_CHECKING:
-    from cooplift.capacity.constraints import Requirements
+    from cooplift.requirements import Requirements
 
 __all__ = ["SimSettings", "check_components", "rk4_step", "simulate"]
 

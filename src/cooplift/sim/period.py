@@ -41,7 +41,8 @@ from cooplift.errors import (
 )
 from cooplift.protocols import Reference
 from cooplift.sim.metrics import RunStats
-from cooplift.sim.result import ExitStatus, SimulationResult
+from cooplift.sim.result import SimulationResult
+from cooplift.status import ExitStatus
 
 __all__ = [
     "ARRAYS",
