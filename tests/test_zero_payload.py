@@ -71,7 +71,8 @@ def _check_limit(base):
         # free payload on its ground: the contact gets infinitely fast as m -> 0)
         assert len(set(refused)) == 1, refused
         return
-    base = with_overrides(base, {"sim.t_final": T_FINAL})
+    # a short run: E_max from t = 0 (the spiral's window from 5 s would check nothing)
+    base = with_overrides(base, {"sim.t_final": T_FINAL, "requirements.error_after": 0.0})
     runs = [base.with_payload(m).run() for m in MASSES]
     statuses = {r.status for r in runs}
     assert len(statuses) == 1, statuses
