@@ -64,19 +64,21 @@ def _explain(err: Mapping[str, Any]) -> str:
 
 
 def validation_to_config_error(err: ValidationError, prefix: Sequence[Any] = ()) -> ConfigError:
-    """The first pydantic error as a :class:`ConfigError` naming the field path.
-
-    A validator that raised a :class:`ConfigError` (naming the field itself) is
-    passed through as it is.
-    """
+    """The first pydantic error as a :class:`ConfigError` naming the field path."""
     first = err.errors()[0]
-    raised = (first.get("ctx") or {}).get("error")
-    if isinstance(raised, ConfigError) and not prefix:
-        return raised
+    cause = (first.get("ctx") or {}).get("error")
+    if isinstance(cause, ConfigError) and not prefix:  # a validator's own error, whole
+        return cause
     loc = [*prefix, *[p for p in first["loc"] if not _is_union_tag(p)]]
     got = first.get("input", ...)
     if first.get("type") in ("missing",):
         got = ...
+    # a model-level check that names the field it is about (see cooplift.sweeps.spec)
+    exc = (first.get("ctx") or {}).get("error")
+    sub = getattr(exc, "field_path", None)
+    if isinstance(sub, tuple):
+        loc += list(sub)
+        got = getattr(exc, "got", ...)
     if isinstance(got, dict | list) and len(repr(got)) > 60:
         got = ...
     return ConfigError(format_loc(loc), _explain(first), got)

@@ -18,7 +18,7 @@ dropped and ``.`` made ``_``, since python-control reserves ``.``):
 :func:`sdc_statespace`
     The state-dependent-coefficient form ``xdot = A(x) x + B(x) u`` that the
     SDRE controllers solve, for plants with ``sdc(x) -> (A, B)`` (the arm
-    plants, SPEC eq. 30: gravity and the non-viscous friction are outside
+    plants, Paper B eq. 30: gravity and the non-viscous friction are outside
     ``A``).
 :func:`closed_loop_statespace`
     A scenario's closed loop ``xdot = f(x, sat(kappa(t, x, r(t))))`` about a
@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from cooplift import _arguments as check
 from cooplift._numdiff import jacobian
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, Plant
@@ -100,6 +101,18 @@ def _central(fun, z: FloatArray, step: float | None) -> FloatArray:
     return J
 
 
+def _check_point(
+    plant: Any, t: Any, step: Any, *, outputs: Any = "state", name: Any = None
+) -> None:
+    """The arguments of :func:`jacobians` and :func:`linearize` that are not arrays."""
+    check.plant("plant", plant)
+    check.number("t", t, what="a finite time [s]")
+    if step is not None:
+        check.number("step", step, low=0.0, strict=True, what="a positive relative step")
+    check.text("outputs", outputs)
+    check.text("name", name, optional=True)
+
+
 def _derivative(fun, z: FloatArray, step: float | None, name: str) -> FloatArray:
     """``d fun / dz`` at ``z``: the zero-step limit, or plain central differences of ``step``."""
     if step is not None:
@@ -123,6 +136,7 @@ def jacobians(
     step (:func:`cooplift._numdiff.jacobian`), or with ``step`` plain central
     differences of that relative step.
     """
+    _check_point(plant, t, step)
     n, m = int(plant.n_states), int(plant.n_inputs)
     x = _vector("x", x, n)
     u = _vector("u", u, m)
@@ -200,6 +214,7 @@ def linearize(
     quaternion is a 4-vector: ``A`` then includes the direction off the unit
     sphere, along which ``f`` keeps the norm (a zero eigenvalue).
     """
+    _check_point(plant, t, step, outputs=outputs, name=name)
     control = _control()
     x = _vector("x", x, int(plant.n_states))
     A, B = jacobians(plant, x, u, d, t=t, step=step)
@@ -223,6 +238,9 @@ def sdc_statespace(plant: Plant, x: Any, *, outputs: str = "state", name: str | 
     this); elsewhere it is the frozen-coefficient model the SDRE solves, not a
     Jacobian.
     """
+    check.plant("plant", plant)
+    check.text("outputs", outputs)
+    check.text("name", name, optional=True)
     control = _control()
     fn = getattr(plant, "sdc", None)
     if not callable(fn):
@@ -290,6 +308,11 @@ def closed_loop_statespace(
     The controller is evaluated on deep copies (its integrators, warm starts
     and held gains are not advanced).
     """
+    check.scenario("scenario", scenario)
+    t = check.number("t", t, low=0.0, what="a finite time >= 0 s on the reference")
+    check.text("outputs", outputs)
+    if step is not None:
+        check.number("step", step, low=0.0, strict=True, what="a positive relative step")
     control = _control()
     prep = scenario.prepare()
     plant, ctrl = prep.plant, prep.controller

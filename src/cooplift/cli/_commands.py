@@ -102,6 +102,34 @@ def input_unit(res) -> str:
 
 
 def print_metrics(res, out: Path | None, plots: list[str]) -> None:
+    """The run's answer (:func:`print_answer`) and the files it wrote (:func:`print_files`)."""
+    print_answer(res)
+    if out is not None:
+        print_files(out, plots)
+
+
+def loop_speed(res) -> str:
+    """``"loop 33x real time (6,600 steps/s)"`` from the run's metadata, or ``""``.
+
+    The figures are those the run recorded (``metadata["real_time_factor"]``,
+    ``metadata["loop_steps_per_second"]``), not computed here.
+    """
+    rtf = res.metadata.get("real_time_factor")
+    if not isinstance(rtf, int | float) or isinstance(rtf, bool) or not rtf > 0:
+        return ""
+    text = f"loop {rtf:,.1f}x real time" if rtf < 10 else f"loop {rtf:,.0f}x real time"
+    rate = res.metadata.get("loop_steps_per_second")
+    if isinstance(rate, int | float) and not isinstance(rate, bool) and rate > 0:
+        text += f" ({rate:,.0f} steps/s)"
+    return text
+
+
+def print_answer(res) -> None:
+    """The verdict and the key metrics of a run, printed (and flushed) at once.
+
+    ``cooplift run`` calls it as soon as the loop has ended, before any file
+    or figure is written: the first line is the status and the verdict.
+    """
     from rich.console import Console
     from rich.table import Table
 
@@ -130,6 +158,9 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
             fmt("saturated_fraction", 100.0, 1, suffix=" %"),
         )
     console.print(table)
+    speed = loop_speed(res)
+    if speed:
+        console.print(speed, highlight=False)
     if res.partial:
         console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
         failure = res.metadata.get("failure")
@@ -145,11 +176,18 @@ def print_metrics(res, out: Path | None, plots: list[str]) -> None:
         if len(res.verdict.reasons) > _MAX_REASONS:
             more = len(res.verdict.reasons) - _MAX_REASONS
             console.print(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
-    if out is not None:
-        files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-        console.print("results: " + literal(", ".join(files)))
-        if plots:
-            console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
+    console.file.flush()
+
+
+def print_files(out: Path, plots: list[str]) -> None:
+    """The files a run wrote into ``out`` (after :func:`print_answer`)."""
+    from rich.console import Console
+
+    console = Console()
+    files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
+    console.print("results: " + literal(", ".join(files)))
+    if plots:
+        console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
 
 
 @app.command()
@@ -209,6 +247,10 @@ def run(
                 "--timeseries", "npz, csv or none (parquet needs pyarrow)", timeseries
             )
     if log_every is not None:
+        from cooplift.budgets import MAX_LOG_EVERY, check_int
+
+        log_every = check_int("--log-every", log_every, low=1, high=MAX_LOG_EVERY,
+                              what="keep every {}-th control sample")  # fmt: skip
         sets = [*(sets or []), f"sim.log_every={log_every}"]
     with _figure_process(not no_plots):  # imports matplotlib on the other core meanwhile
         sc = load_with_sets(scenario, sets or [])
@@ -216,14 +258,15 @@ def run(
         check_output_directory(target)
         keep = timeseries != "none" or not no_plots or animate  # anything to write from it?
         res = _progress_run(sc, quiet, keep)
+        if quiet:  # the answer first, before any file or figure is written
+            verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
+            typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
+        else:
+            print_answer(res)
         res.save(target, plots=not no_plots, timeseries=timeseries,
                  also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
-        plots = sorted(p.name for p in target.glob("*.png"))
-        print_metrics(res, target, plots)
-    else:
-        verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
-        typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
+        print_files(target, sorted(p.name for p in target.glob("*.png")))
     from cooplift.sim.result import ExitStatus  # numpy: only for commands that run
 
     if res.status is ExitStatus.INTERRUPTED:
@@ -249,10 +292,16 @@ def safe_name(name: str) -> str:
 
 
 def _run_extras(res, sc, directory: Path, animate: bool) -> None:
-    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`) and the animation."""
+    """Files ``run`` adds to its result: ``scenario.toml`` (for `report`), the replay of a
+    scenario with plugins (``replay.json``) and the animation."""
+    from cooplift.scenarios import plugin_modules
     from cooplift.sim.load import write_scenario
 
     write_scenario(sc, directory)
+    if plugin_modules(sc.model_dump(mode="json")):  # `report` never imports a plugin
+        from cooplift.report.html import write_replay
+
+        write_replay(res, sc, directory)
     if animate:
         from cooplift.report.animate import animate as write_animation
 
@@ -330,14 +379,22 @@ def _version() -> str:
 
 @app.command()
 def new(
-    kind: Annotated[str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team.")],
-    file: Annotated[Path, typer.Argument(help="The TOML file to write (must not exist).")],
+    kind: Annotated[
+        str, typer.Argument(help="Scenario kind: single_arm, dual_arm, quad_team, cable_team.")
+    ],
+    file: Annotated[
+        Path, typer.Argument(help="The TOML file to write (must not exist, unless --force).")
+    ],
     from_: Annotated[
         str | None,
         typer.Option(
             "--from", help="Start from this built-in scenario (default: the kind's defaults)."
         ),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option("--force", help="Replace FILE if it is a regular file (and say so)."),
+    ] = False,
 ) -> None:
     """Write a complete, commented scenario file: every key, its value and what it means."""
     from cooplift.scenarios.base import (
@@ -347,13 +404,9 @@ def new(
         parse_scenario,
         scenario_class,
     )
-    from cooplift.sim.result import publish
 
     scenario_class(kind)  # one line naming `kind` if unknown
-    if file.exists():
-        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file))
-    if not file.parent.is_dir():
-        raise ConfigError("FILE", "a path in an existing directory", str(file))
+    replaces = _check_new_file(file, force)
     if from_ is not None:
         sc = load_scenario(from_)
         if sc.kind != kind:
@@ -370,10 +423,54 @@ def new(
         header=header + "\nEvery key is given; delete the ones you do not change (they keep these"
         "\nvalues). Run it with `cooplift run " + file.name + "`.",
     )
-    tmp = file.with_name(f".{file.name}.tmp")
-    tmp.write_text(text)
-    publish(tmp, file)
-    typer.echo(f"wrote {file}")
+    from cooplift._files import write_atomic
+
+    try:
+        write_atomic(file, text, replace=replaces)
+    except FileExistsError:  # made by someone else since it was checked: left alone
+        raise ConfigError("FILE", "a new file (cooplift does not replace it)", str(file)) from None
+    except OSError as err:
+        why = err.strerror
+        raise ConfigError("FILE", f"a file cooplift can write ({why})", str(file)) from None
+    if replaces:
+        typer.echo(f"replaced {plain(file)} (--force: the earlier file is gone)")
+    else:
+        typer.echo(f"wrote {plain(file)}")
+
+
+def _check_new_file(file: Path, force: bool) -> bool:
+    """Refuse, before any work, a FILE that ``new`` may not write; True if it replaces one.
+
+    ``new`` writes a new file; with ``--force`` it replaces a regular file, never a
+    symbolic link (dangling or not), a directory, a FIFO or a device.
+    """
+    import errno
+    import os
+    import stat
+
+    shown = str(file)
+    try:
+        st = os.lstat(file)
+    except FileNotFoundError:
+        st = None
+    except OSError as err:
+        why = "a shorter name" if err.errno == errno.ENAMETOOLONG else err.strerror
+        raise ConfigError("FILE", f"a file path ({why})", shown) from None
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise ConfigError("FILE", "a path that is not a symbolic link", shown)
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError("FILE", "a file path, not a directory, FIFO or device", shown)
+        if not force:
+            raise ConfigError(
+                "FILE", "a new file (cooplift does not replace it; --force does)", shown
+            )
+    parent = file.parent
+    if not parent.is_dir():
+        raise ConfigError("FILE", "a path in an existing directory", shown)
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError("FILE", "a path in a directory you can write to", shown)
+    return st is not None
 
 
 @app.command()

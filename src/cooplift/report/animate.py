@@ -19,6 +19,9 @@ What is drawn, per kind:
     Each quadrotor's arms and rotors (attitude from the state), the payload
     (bars from its centre to the grasp points), the desired payload or
     vehicle path and the path travelled, in 3-D.
+a plant with ``drawing(states)`` (``cable_team``)
+    What the plant names (the cable team: cables, payload outline, vehicles), with
+    the desired and travelled payload paths, in 3-D.
 """
 
 from __future__ import annotations
@@ -212,7 +215,7 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
             frames_p.append(bars)
             frames_b.append(body)
             frames_r.append(rot)
-    else:  # separate vehicles flying to their grasp points (SPEC §1 states, 12 each)
+    else:  # separate vehicles flying to their grasp points (models.md §1 states, 12 each)
         from cooplift.plants.quadrotor import PHI, PSI, THETA
         from cooplift.plants.quadrotor import X as IX
         from cooplift.plants.quadrotor import Y as IY
@@ -246,6 +249,32 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
     return Scene(title, 3, res.time[idx], layers)
 
 
+def _check_run(result: Any, scenario: Any) -> None:
+    from cooplift import _arguments as check
+    from cooplift.sim.result import SimulationResult
+
+    if not isinstance(result, SimulationResult):
+        raise TypeError(
+            f"result: expected a SimulationResult (scenario.run(), cooplift.load_result), "
+            f"got {type(result).__name__}"
+        )
+    check.scenario("scenario", scenario)
+
+
+#: Colours of the layers a plant's ``drawing`` names (others: matplotlib's cycle).
+DRAWN_COLORS = {"cables": "#444444", "payload": "#8c564b", "quadrotors": "#c44e52"}
+
+
+def _drawn_scene(res, plant, idx, title: str) -> Scene:
+    """Layers from ``plant.drawing(states)``: name -> ``("line" | "points", (F, P, 3))``."""
+    layers = _paths(res, idx, 3)
+    for k, (name, (kind, data)) in enumerate(plant.drawing(res.states[idx]).items()):
+        layers.append(Layer(name, np.asarray(data, dtype=float), kind=kind,
+                            color=DRAWN_COLORS.get(name, f"C{k + 2}"),
+                            width=4.0 if kind == "points" else 1.5))  # fmt: skip
+    return Scene(title, 3, res.time[idx], layers)
+
+
 def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Scene:
     """The drawable frames of ``result``, a run of ``scenario``.
 
@@ -263,10 +292,12 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
     ConfigError
         For a scenario kind or plant without a drawing (one line, naming it).
     """
+    _check_run(result, scenario)
     if not result.time.size:
         raise ConfigError("result", "a run with at least one sample to animate")
-    if int(frames) < 1:
-        raise ConfigError("frames", "a positive number of frames", frames)
+    from cooplift.budgets import MAX_FRAMES, check_int
+
+    frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     idx = _frames(result.time.size, int(frames))
     prep = scenario.prepare()
     label = title or scenario.name or scenario.kind
@@ -280,6 +311,8 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
         return _arm_scene(result, prep, idx, label)
     if scenario.kind == "quad_team":
         return _team_scene(result, prep, scenario, idx, label)
+    if callable(getattr(plant, "drawing", None)):  # a plant that draws itself (cable_team)
+        return _drawn_scene(result, plant, idx, label)
     raise ConfigError(
         "plant", "a plant with a drawing (a built-in one, or a plugin whose `arm` attribute "
         "is the built-in arm plant or a PlanarArm)",
@@ -323,6 +356,10 @@ def _set(h, pts: np.ndarray, dim: int) -> None:
         h.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
     else:
         h.set_data(pts[:, 0], pts[:, 1])
+
+
+#: Size of an animation's frames [inches] (the 3-D figure is 5.5 x 5).
+_FIGSIZE_IN = (6.0, 5.0)
 
 
 def ffmpeg_executable() -> str | None:
@@ -370,7 +407,9 @@ def animate(
     frames, fps, dpi
         Frame count (sampled evenly over the run; default ``fps`` frames per
         simulated second, at least 12 and at most 120), frame rate and
-        resolution.
+        resolution, each within its limit in :mod:`cooplift.budgets` (all
+        frames together at most ``MAX_ANIMATION_PIXELS`` pixels: the GIF
+        writer holds every frame), checked before anything is drawn.
     mp4
         Also write ``path.with_suffix(".mp4")`` (H.264 by the ffmpeg of
         :func:`ffmpeg_executable`): ``None`` (default) when an ffmpeg is
@@ -386,14 +425,31 @@ def animate(
     from matplotlib import rc_context
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
+    from cooplift.budgets import (
+        MAX_ANIMATION_DPI,
+        MAX_ANIMATION_FPS,
+        MAX_ANIMATION_PIXELS,
+        MAX_FRAMES,
+        check_count,
+        check_int,
+    )
     from cooplift.sim.result import publish
 
+    _check_run(result, scenario)
+    fps = check_int("fps", fps, low=1, high=MAX_ANIMATION_FPS, what="show {} frames per second")
+    dpi = check_int("dpi", dpi, low=10, high=MAX_ANIMATION_DPI, what="draw at {} dpi")
+    if frames is not None:
+        frames = check_int("frames", frames, low=1, high=MAX_FRAMES, what="draw {} frames")
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ConfigError("path", "a .gif file name", str(path))
     if frames is None:
         duration = float(result.time[-1] - result.time[0]) if result.time.size else 0.0
         frames = int(min(120, max(12, round(fps * duration))))
+    w, h = _FIGSIZE_IN
+    px = frames * round(w * dpi) * round(h * dpi)
+    check_count("frames, dpi", px, MAX_ANIMATION_PIXELS,
+                f"hold {{}} pixels ({frames} frames at {dpi} dpi)")  # fmt: skip
     sc = scene(result, scenario, frames=frames, title=title)
     ffmpeg = ffmpeg_executable() if mp4 is not False else None
     if mp4 and ffmpeg is None:
@@ -403,7 +459,7 @@ def animate(
             "the GIF needs nothing)",
         )
     want_mp4 = ffmpeg is not None
-    fig, _, handles, ttl = _draw(sc, (5.5, 5.0) if sc.dim == 3 else (6.0, 5.0))
+    fig, _, handles, ttl = _draw(sc, (5.5, 5.0) if sc.dim == 3 else _FIGSIZE_IN)
     for h, ly in zip(handles, sc.layers):
         if ly.static:
             _set(h, ly.data, sc.dim)

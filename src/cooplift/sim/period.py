@@ -424,8 +424,16 @@ class PythonPeriod:
             return k
 
         h, tt = self.h, t
+        # a hybrid plant steps itself: advance(t, x, u, force, h) locates its events in the step
+        advance = getattr(plant, "advance", None)
         for _ in range(self.sub):
-            x = rk4_step(f, tt, x, h)
+            if advance is None:
+                x = rk4_step(f, tt, x, h)
+            else:
+                self.who = "plant"
+                x = advance(tt, x, u_app, dist.force, h)
+                if type(x) is not np.ndarray or x.shape != (n,):
+                    x = _vector(x, n, "advance()")
             tt += h
         return x
 

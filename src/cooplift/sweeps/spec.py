@@ -46,6 +46,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
+from cooplift import _arguments as _check
+from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
     ScenarioBase,
@@ -62,6 +64,7 @@ __all__ = [
     "MAX_CASES",
     "Axis",
     "Case",
+    "FieldError",
     "SweepPlan",
     "SweepSpec",
     "build_case",
@@ -74,10 +77,22 @@ __all__ = [
     "plan_sweep",
 ]
 
-#: Most cases one sweep may plan.  Planning keeps every resolved case (about 3.5 kB
-#: each) and the store holds the whole plan, so a larger study is split into several
-#: sweeps (several files; ``cooplift sweep report`` reads each).
-MAX_CASES = 100_000
+# MAX_CASES: most cases one sweep may plan (cooplift.budgets, the one table of limits).
+# Planning keeps every case key and the store holds the whole plan, so a larger study
+# is split into several sweeps (several files; ``cooplift sweep report`` reads each).
+
+
+class FieldError(ValueError):
+    """A check across fields that names the one at fault (``field_path`` inside its table).
+
+    :func:`~cooplift.scenarios.base.validation_to_config_error` appends the path
+    to the table's own, so the one-line error says ``axes[1].path``.
+    """
+
+    def __init__(self, field_path: tuple[str | int, ...], expected: str, got: Any = ...) -> None:
+        super().__init__(expected)
+        self.field_path = field_path
+        self.got = got
 
 
 class Axis(Strict):
@@ -87,28 +102,38 @@ class Axis(Strict):
         pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$",
         description="Dotted path into the scenario, e.g. payload.mass, uncertainty.seed.",
     )
-    values: list[Any] | None = Field(None, min_length=1, description="Explicit values.")
+    values: list[Any] | None = Field(
+        None, min_length=1, max_length=MAX_CASES, description="Explicit values."
+    )
     low: float | None = Field(None, description="Lower end of a numeric range.")
     high: float | None = Field(None, description="Upper end of a numeric range.")
-    count: int | None = Field(None, ge=1, le=100_000, description="Grid points in [low, high].")
-    seeds: int | None = Field(None, ge=1, le=1_000_000, description="The integers 0 .. seeds-1.")
+    count: int | None = Field(
+        None, ge=1, le=MAX_AXIS_COUNT, description="Grid points in [low, high]."
+    )
+    seeds: int | None = Field(
+        None, ge=1, le=MAX_AXIS_SEEDS, description="The integers 0 .. seeds-1."
+    )
 
     @model_validator(mode="after")
     def _one_kind(self):
         given = [self.values is not None, self.low is not None or self.high is not None]
         given.append(self.seeds is not None)
         if sum(given) != 1:
-            raise ValueError("give exactly one of values, low/high, seeds")
+            raise ValueError("exactly one of values, low/high, seeds")
         if (self.low is None) != (self.high is None):
-            raise ValueError("give both low and high")
+            missing = "low" if self.low is None else "high"
+            raise FieldError((missing,), "a value (low and high go together)")
         if self.low is not None and self.high is not None and not self.high >= self.low:
-            raise ValueError(f"high ({self.high}) must be >= low ({self.low})")
+            raise FieldError(("high",), f"a number >= low ({self.low})", self.high)
         if self.count is not None and self.low is None:
-            raise ValueError("count goes with low/high")
+            raise FieldError(("count",), "no count without low/high", self.count)
         if self.values is not None:
-            canon = [canonical_json(v) for v in self.values]
-            if len(set(canon)) != len(canon):
-                raise ValueError("values must be distinct")
+            seen: set[str] = set()
+            for j, v in enumerate(self.values):
+                c = canonical_json(v)
+                if c in seen:
+                    raise FieldError(("values", j), "a value not given before in values", v)
+                seen.add(c)
         return self
 
     def size(self) -> int:
@@ -176,18 +201,19 @@ class SweepSpec(Strict):
     @model_validator(mode="after")
     def _sampling(self):
         if self.sampling == "random" and self.samples is None:
-            raise ValueError("sampling = 'random' needs samples = N")
+            raise FieldError(("samples",), "a number of cases N (sampling = 'random' needs it)")
         if self.sampling == "grid" and self.samples is not None:
-            raise ValueError("samples goes with sampling = 'random'")
-        paths = [a.path for a in self.axes]
-        dup = sorted({p for p in paths if paths.count(p) > 1})
-        if dup:
-            raise ValueError(f"axis path {dup[0]!r} appears twice")
-        for a in self.axes:
+            raise FieldError(("samples",), "no samples with sampling = 'grid'", self.samples)
+        seen: set[str] = set()
+        for i, a in enumerate(self.axes):
+            if a.path in seen:
+                raise FieldError(("axes", i, "path"), "a path no other axis has", a.path)
+            seen.add(a.path)
+        for i, a in enumerate(self.axes):
             if self.sampling == "random" and a.count is not None:
-                raise ValueError(f"axis {a.path!r}: count goes with sampling = 'grid'")
+                raise FieldError(("axes", i, "count"), "no count with sampling = 'random'", a.count)
             if self.sampling == "grid" and a.low is not None and a.count is None:
-                raise ValueError(f"axis {a.path!r}: a grid over low/high needs count")
+                raise FieldError(("axes", i, "count"), "a number of grid points over low/high")
         return self
 
 
@@ -196,14 +222,17 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-def _flatten(doc: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def _flatten(doc: Mapping[str, Any], prefix: str = "", *, where: str = "") -> dict[str, Any]:
+    """Nested tables as dotted keys; with ``where``, a key given twice (``sim.t_final``
+    and ``"sim.t_final"``) is refused naming it (``overrides.sim.t_final``)."""
     out: dict[str, Any] = {}
     for k, v in doc.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
+        flat = _flatten(v, key + ".", where=where) if isinstance(v, Mapping) else {key: v}
+        for fk, fv in flat.items():
+            if where and fk in out:
+                raise ConfigError(f"{where}.{fk}", "a key given once (it is given twice)", fv)
+            out[fk] = fv
     return out
 
 
@@ -277,10 +306,10 @@ class SweepPlan:
 
 def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; errors name the field (``axes[1].values``)."""
-    path = Path(path)
+    path = _check.path("path", path)
     doc = read_toml(path, what="SPEC")
     if "overrides" in doc and isinstance(doc["overrides"], Mapping):
-        doc = {**doc, "overrides": _flatten(doc["overrides"])}
+        doc = {**doc, "overrides": _flatten(doc["overrides"], where="overrides")}
     try:
         spec = SweepSpec.model_validate(doc)
     except ValidationError as err:
@@ -345,6 +374,10 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
     also built as ``cooplift run`` builds it (:func:`check_cases`); a grid of
     more than :data:`MAX_CASES` cases is refused before any case is made.
     """
+    if not isinstance(spec, SweepSpec):
+        raise TypeError(f"spec: expected a SweepSpec (load_spec), got {type(spec).__name__}")
+    if root is not None:
+        root = _check.path("root", root)
     base, source = _base_scenario(spec, root)
     try:
         fixed = _apply(base, spec.overrides)
