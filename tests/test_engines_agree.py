@@ -25,6 +25,8 @@ PLUGINS = ROOT / "examples" / "plugins"
 
 #: The engine ``sim.engine = "auto"`` picks for each built-in scenario.
 CENSUS = {
+    "cable-lift-4": "python",  # the cable team's plant locates its events in the step
+    "cable-point-3": "python",
     "paper-a-grasp": "python",  # the approach swarm offers no kernel
     "paper-a-mission": "python",  # the mission's phases run on the Python loop
     "paper-a-point-to-point": "compiled",
@@ -33,6 +35,8 @@ CENSUS = {
     "paper-b-cooperative-miss": "compiled",
     "paper-b-independent": "compiled",
     "single-arm-line": "compiled",
+    "three-ur5-plate": "python",  # the URDF arm team's plant offers no kernel
+    "two-panda-box": "python",
 }
 #: ... and for each plugin example (examples/plugins).
 PLUGIN_CENSUS = {
@@ -92,6 +96,12 @@ def test_every_builtin_scenario_agrees_on_both_engines(name):
         plan, why = sc.compiled_loop(prep)
         assert plan is None and CENSUS[name] == "python" and "mission" in why
         return
+    try:
+        sc.prepare()
+    except ConfigError as err:  # a robot model from an extra that is not installed
+        if "extra installed" in str(err):
+            pytest.skip(str(err))
+        raise
     _check(with_overrides(sc, SHORT), CENSUS[name])
 
 
