@@ -60,7 +60,7 @@ def _same(fast, ref) -> None:
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:
         np.testing.assert_array_equal(fast.extras[key], ref.extras[key], err_msg=key)
-    drop = {*TIMING_KEYS, "engine", "engine_reason"}
+    drop = {*TIMING_KEYS, "engine", "engine_reason", "loop_module"}  # the compiled run only
     assert {k: v for k, v in fast.metadata.items() if k not in drop} == {
         k: v for k, v in ref.metadata.items() if k not in drop
     }
