@@ -64,7 +64,7 @@ def assert_same(fast, ref) -> None:
     assert fast.status is ref.status
     assert fast.message == ref.message
     assert _same(fast.status_time, ref.status_time)
-    drop = set(TIMING_KEYS)  # the loops' wall times differ; everything else is the same
+    drop = {*TIMING_KEYS, "loop_module"}  # wall times, the compiled loop's file; all else equal
     assert {k: v for k, v in fast.metadata.items() if k not in drop} == {
         k: v for k, v in ref.metadata.items() if k not in drop
     }
