@@ -163,6 +163,12 @@ def print_answer(res) -> None:
         console.print(speed, highlight=False)
     if res.partial:
         console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
+        failure = res.metadata.get("failure")
+        frames = failure.get("frames") if isinstance(failure, dict) else None
+        if frames:  # the user's own frames, innermost last (none of cooplift's)
+            console.print("  in your code:", highlight=False)
+            for line in frames:
+                console.print(f"    {literal(str(line))}", highlight=False, soft_wrap=True)
     if res.verdict is not None and not res.verdict.passed:
         console.print("[red]verdict fail[/red]:")
         for reason in res.verdict.reasons[:_MAX_REASONS]:

@@ -240,6 +240,25 @@ class ScenarioBase(Strict):
     #: built-in names; a kind without an entry takes no plugin for that role.
     plugin_roles: ClassVar[dict[str, tuple[str, ...]]] = {}
 
+    @model_validator(mode="after")
+    def _requirements_check_something(self) -> Self:
+        """A requirement that could check nothing is refused, naming it (not passed silently)."""
+        req = self.requirements
+        if req.error_after >= self.sim.t_final:
+            raise ConfigError(
+                "requirements.error_after",
+                f"a time before sim.t_final = {self.sim.t_final:g} s (from error_after on, "
+                "E_max would check no sample; lower it with sim.t_final)",
+                req.error_after,
+            )
+        if req.ground_z is not None and type(self).default_ground_z is None:
+            raise ConfigError(
+                "requirements.ground_z",
+                f"no ground for kind {self.kind!r} (its task has no height: nothing to check)",
+                req.ground_z,
+            )
+        return self
+
     # -- to be provided by each kind --------------------------------------
     def prepare(self) -> Prepared:
         """Build plant, controller, trajectory and initial state."""
