@@ -141,7 +141,7 @@ class RequirementsSection(
     Every key, default and description is a field of
     :class:`~cooplift.requirements.Requirements`; the envelope follows
     from the kind.  Defaults per kind: E_max = 0.04 m for arms, 0.1 m for
-    quadrotor teams (SPEC §8), over the whole run; commanded inputs inside their
+    quadrotor teams (models.md §8), over the whole run; commanded inputs inside their
     actuator envelopes; the workspace is the bounding box of the task reference
     and the start, widened by its diagonal (at least 1 m) on every side;
     quadrotor teams have the ground at z = 0.
@@ -219,7 +219,7 @@ class ScenarioBase(Strict):
     #: Ground height of this kind when ``requirements.ground_z`` is not given (None: no ground).
     default_ground_z: ClassVar[float | None] = None
 
-    #: E_max of this kind when ``requirements.error_bound`` is not given [m] (SPEC §8:
+    #: E_max of this kind when ``requirements.error_bound`` is not given [m] (models.md §8:
     #: 0.04 m for arms, 0.1 m for quadrotor teams).
     default_error_bound: ClassVar[float] = 0.04
 

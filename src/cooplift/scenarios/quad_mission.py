@@ -1,4 +1,4 @@
-"""``quad_team`` with ``mode = "mission"``: Paper A's whole mission in one run (SPEC §10).
+"""``quad_team`` with ``mode = "mission"``: Paper A's whole mission in one run (models.md §10).
 
 Timeline (every duration a field of ``[mission]``; ``t_c`` = ``contact_time``)::
 
@@ -89,7 +89,7 @@ GROUND_BOUNDS: dict[str, dict[str, float]] = {
 
 
 class GroundSection(section_of(GroundContact, bounds=GROUND_BOUNDS)):
-    """``[mission.ground]``: the unilateral spring-damper under the payload ([P], SPEC §10).
+    """``[mission.ground]``: the unilateral spring-damper under the payload ([P], models.md §10).
 
     The fields of :class:`~cooplift.plants.quad_mission.GroundContact`; ``build()`` makes it.
     """
