@@ -1,61 +1,86 @@
-"""Package boundaries: which cooplift packages may import which (read from the source, AST)."""
+"""Package boundaries: the layers of ``[tool.importlinter]`` in pyproject.toml hold.
+
+The contracts are defined once, in pyproject.toml; ``make test`` runs ``lint-imports``
+and this test runs it too, so the suite alone also checks them.  A lazy import inside a
+function counts (only imports under ``TYPE_CHECKING`` are excluded, by the
+configuration).
+"""
 
 from __future__ import annotations
 
-import ast
+import shutil
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
-import cooplift
+import pytest
 
-SRC = Path(cooplift.__file__).parent
-
-#: (importing package or module, package it must not import from)
-FORBIDDEN = [
-    ("capacity", "cooplift.sweeps"),
-    ("parallel.py", "cooplift.sweeps"),
-    ("parallel.py", "cooplift.capacity"),
-    ("sim", "cooplift.report"),
-]
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def imported_modules(path: Path) -> set[str]:
-    """Every absolute module name a file imports (top level, lazy and TYPE_CHECKING alike)."""
-    tree = ast.parse(path.read_text(), filename=str(path))
-    out: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-            out.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return out
+def _lint_imports() -> str:
+    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
+    if not Path(exe).exists():
+        pytest.skip("import-linter is not installed (the test extra)")
+    return exe
 
 
-def _files(where: str) -> list[Path]:
-    p = SRC / where
-    return [p] if p.is_file() else sorted(p.rglob("*.py"))
+def test_the_layer_contracts_are_kept():
+    proc = subprocess.run([_lint_imports(), "--no-cache"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    assert "0 broken" in proc.stdout
 
 
-def test_forbidden_imports_are_absent():
-    bad = []
-    for where, target in FORBIDDEN:
-        for f in _files(where):
-            for mod in imported_modules(f):
-                if mod == target or mod.startswith(target + "."):
-                    bad.append(f"{f.relative_to(SRC)} imports {mod}")
-    assert not bad, bad
+def test_the_contracts_forbid_the_cycles_that_were_cut():
+    """The cuts stay cut: each former cycle is an upward import in the layers."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = next(c for c in cfg["contracts"] if c["type"] == "layers")["layers"]
+    rank = {}
+    for i, row in enumerate(layers):
+        for name in row.split("|"):
+            rank[name.strip()] = i  # 0 is the top
+    below = [  # (module, what it must not import): the lower one first
+        ("cooplift.sim", "cooplift.capacity"),
+        ("cooplift.requirements", "cooplift.sim"),
+        ("cooplift.scenarios", "cooplift.capacity"),
+        ("cooplift.plugins", "cooplift.scenarios"),
+        ("cooplift.plants", "cooplift.allocation"),
+        ("cooplift.capacity", "cooplift.sweeps"),
+        ("cooplift.parallel", "cooplift.sweeps"),
+        ("cooplift.parallel", "cooplift.capacity"),
+        ("cooplift.sim", "cooplift.report"),
+    ]
+    for low, high in below:
+        assert rank[low] > rank[high], (low, high)
 
 
-def test_the_checker_sees_a_lazy_import(tmp_path):
-    f = tmp_path / "m.py"
-    f.write_text("def g():\n    from cooplift.sweeps.executors import spawn_pool\n")
-    assert "cooplift.sweeps.executors" in imported_modules(f)
+def test_a_lazy_import_upwards_breaks_a_contract(tmp_path):
+    """The checker sees an import inside a function: a copy of the package with one
+    upward lazy import is refused."""
+    import cooplift
+
+    src = Path(cooplift.__file__).parent
+    pkg = tmp_path / "src" / "cooplift"
+    shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    parallel = pkg / "parallel.py"
+    parallel.write_text(parallel.read_text()
+                        + "\n\ndef _g():\n    from cooplift.sweeps import executors\n")  # fmt: skip
+    cfg = (ROOT / "pyproject.toml").read_text()
+    cfg = cfg.replace('root_packages = ["cooplift", "cooplift_studies"]',
+                      'root_packages = ["cooplift"]')  # fmt: skip
+    (tmp_path / "pyproject.toml").write_text(cfg)
+    env = {"PYTHONPATH": str(tmp_path / "src"), "PATH": "/usr/bin:/bin"}
+    proc = subprocess.run([_lint_imports(), "--no-cache", "--config", "pyproject.toml"],
+                          cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode != 0, proc.stdout[-3000:]
+    assert "cooplift.parallel -> cooplift.sweeps.executors" in proc.stdout, proc.stdout[-3000:]
 
 
 def test_sweeps_and_capacity_share_one_pool():
     from cooplift import parallel
-    from cooplift.capacity import scenario
     from cooplift.sweeps import executors
 
     assert executors.spawn_pool is parallel.spawn_pool
-    assert "cooplift.parallel" in imported_modules(Path(scenario.__file__))
