@@ -501,6 +501,15 @@ def _plugin_scenario(tmp_path: Path) -> Path:
     return path
 
 
+def _mark_would_show_an_import(env: dict, mark) -> None:
+    """The control: a child with the same environment that does import the plugin writes
+    the mark (so its absence below means no import)."""
+    p = subprocess.run([sys.executable, "-c", "import hostile_plugin"], capture_output=True,
+                       text=True, env=env, timeout=120)  # fmt: skip
+    assert p.returncode == 0 and mark.exists(), p.stderr
+    mark.unlink()
+
+
 def test_odd_plugin_keys_save_and_report_without_importing_the_plugin(tmp_path, monkeypatch):
     import tomllib
 
@@ -517,6 +526,7 @@ def test_odd_plugin_keys_save_and_report_without_importing_the_plugin(tmp_path, 
     # read in fresh processes that could import the plugin: none does
     mark = tmp_path / "imported.txt"
     env = {**os.environ, "COOPLIFT_TEST_MARK": str(mark), "MPLBACKEND": "Agg"}
+    _mark_would_show_an_import(env, mark)
     code = f"import cooplift; r = cooplift.load_result({str(out)!r}); print(r.time.size)"
     for argv in (["-m", "cooplift", "report", str(out)], ["-c", code]):
         p = subprocess.run([sys.executable, *argv], capture_output=True, text=True, env=env,
@@ -560,6 +570,7 @@ def test_a_plugin_result_without_replay_says_why_and_imports_nothing(tmp_path, m
     (out / "replay.json").unlink()  # a result written before replay.json was kept
     mark = tmp_path / "imported.txt"
     env = {**os.environ, "COOPLIFT_TEST_MARK": str(mark), "MPLBACKEND": "Agg"}
+    _mark_would_show_an_import(env, mark)
     p = subprocess.run([sys.executable, "-m", "cooplift", "report", str(out)],
                        capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
@@ -703,6 +714,7 @@ def test_sweep_status_imports_no_plugin(tmp_path, monkeypatch):
     assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q", "--no-report"]) == 0
     mark = tmp_path / "imported.txt"
     env = {**os.environ, "COOPLIFT_TEST_MARK": str(mark)}
+    _mark_would_show_an_import(env, mark)
     p = subprocess.run([sys.executable, "-m", "cooplift", "sweep", "status", str(db)],
                        capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
