@@ -50,7 +50,7 @@ import numpy as np
 
 from cooplift.plants.cable_team import BODY, CableTeamParams, quat_rotation
 from cooplift.protocols import FloatArray, Reference
-from cooplift.riccati.care import solve_care
+from cooplift.riccati.care import lqr_gain
 
 __all__ = [
     "CableGains",
@@ -296,11 +296,6 @@ class GeometricCableController(_CableTeamController):
         return self._kp, self._kd
 
 
-def _lqr_gain(A: FloatArray, B: FloatArray, Q: FloatArray, Rw: FloatArray) -> FloatArray:
-    P = solve_care(A, B, Q, Rw)
-    return np.linalg.solve(Rw, B.T @ P)
-
-
 class SDRECableController(_CableTeamController):
     """cooplift's SDRE cable controller (module doc).
 
@@ -327,9 +322,9 @@ class SDRECableController(_CableTeamController):
         B2 = np.array([[0.0], [1.0]])
         wl, wq = gains.payload_bandwidth, gains.cable_bandwidth
         # Bryson: position error 1 m costs as much as an acceleration of wl^2 (wq^2)
-        K = _lqr_gain(A2, B2, np.diag([wl**4, 0.0]), np.eye(1))
+        K = lqr_gain(A2, B2, np.diag([wl**4, 0.0]), np.eye(1))
         self._Kx = K[0] * self._mL  # force per (position, velocity) error
-        Kq = _lqr_gain(A2, B2, np.diag([wq**4, 0.0]), np.eye(1))
+        Kq = lqr_gain(A2, B2, np.diag([wq**4, 0.0]), np.eye(1))
         self._kp = self._m * Kq[0, 0]
         self._kd = self._m * Kq[0, 1]
         wr = gains.payload_attitude_bandwidth
@@ -354,7 +349,7 @@ class SDRECableController(_CableTeamController):
         B[3:, :] = np.diag(1.0 / J)
         # input weight: a unit angular acceleration costs 1 (J^-1 M scaled)
         Rw = np.diag(1.0 / J**2)
-        K = _lqr_gain(A, B, self._Qr, Rw)
+        K = lqr_gain(A, B, self._Qr, Rw)
         self.riccati_solves += 1
         M = -K @ np.concatenate([eR, w])
         return F, M
