@@ -54,25 +54,10 @@ from cooplift.plants._chain_kernels import (
     rnea,
     rnea_pass,
 )
+from cooplift.plants._quad_kernels import rotation as quat_to_matrix  # one definition
 
 #: Columns of the per-joint friction array: viscous [N m s/rad], Coulomb [N m], eps [rad/s].
 FRICTION_COLS = 3
-
-
-@njit(cache=True)
-def quat_to_matrix(qt, R):
-    """Rotation matrix of the quaternion ``qt = (w, x, y, z)`` (normalised here)."""
-    s = 1.0 / math.sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3])
-    w, x, y, z = qt[0] * s, qt[1] * s, qt[2] * s, qt[3] * s
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
 
 
 @njit(cache=True)
