@@ -103,7 +103,8 @@ def _scenario(kind: str, mode: str, overrides: dict):
     if kind == "quad_team" and mode in ("grasp", "mission"):
         name = f"paper-a-{mode}"
     sc = load_scenario(name)
-    short = SHORT if mode == "mission" else {"sim.t_final": 5 * sc.sim.dt_control}
+    short = SHORT if mode == "mission" else {"sim.t_final": 5 * sc.sim.dt_control,
+                                             "requirements.error_after": 0.0}  # fmt: skip
     return with_overrides(sc, {**short, **overrides})
 
 
@@ -122,7 +123,8 @@ def _builtin_short(name: str):
     sc = load_scenario(name)
     if getattr(sc, "mode", None) == "mission":
         return with_overrides(sc, SHORT)  # every phase of the timeline, shortened
-    return with_overrides(sc, {"sim.t_final": 5 * sc.sim.dt_control})
+    return with_overrides(sc, {"sim.t_final": 5 * sc.sim.dt_control,
+                               "requirements.error_after": 0.0})  # fmt: skip
 
 
 @cache

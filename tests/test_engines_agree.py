@@ -27,8 +27,8 @@ PLUGINS = ROOT / "examples" / "plugins"
 CENSUS = {
     "cable-lift-4": "python",  # the cable team's plant locates its events in the step
     "cable-point-3": "python",
-    "paper-a-grasp": "python",  # the approach swarm offers no kernel
-    "paper-a-mission": "python",  # the mission's phases run on the Python loop
+    "paper-a-grasp": "compiled",  # the approach swarm's kernel
+    "paper-a-mission": "compiled",  # its three loops, joined by the grasp and release maps
     "paper-a-point-to-point": "compiled",
     "paper-a-spiral": "compiled",
     "paper-b-cooperative": "compiled",
@@ -91,10 +91,13 @@ def test_the_census_lists_every_builtin_scenario():
 @pytest.mark.parametrize("name", sorted(CENSUS))
 def test_every_builtin_scenario_agrees_on_both_engines(name):
     sc = load_scenario(name)
-    if getattr(sc, "mode", None) == "mission":  # its phases need the whole timeline
-        prep = sc._prepared()
-        plan, why = sc.compiled_loop(prep)
-        assert plan is None and CENSUS[name] == "python" and "mission" in why
+    if getattr(sc, "mode", None) == "mission":
+        # three loops joined by the grasp and release maps; each loop's engines are compared
+        # bit for bit in tests/test_compiled_mission.py, here the engine the run reports
+        from test_quad_mission import SHORT as MISSION_SHORT
+
+        res = with_overrides(sc, MISSION_SHORT).run()
+        assert res.metadata["engine"] == CENSUS[name], res.metadata["engine_reason"]
         return
     try:
         sc.prepare()

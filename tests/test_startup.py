@@ -48,6 +48,11 @@ def test_a_single_arm_run_imports_only_what_it_uses(tmp_path):
     info2, metrics2 = _probe(tmp_path, "refresh", COOPLIFT_NUMBA_REFRESH="1")
     assert "numba.np.arraymath" in info2["loaded"] and "scipy.linalg" in info2["loaded"]
     assert "numba.np.arrayobj" in info2["loaded"]
+    from cooplift.sim.period import TIMING_KEYS
+
+    for m in (metrics, metrics2):  # the loop's wall time differs from run to run
+        for key in (*TIMING_KEYS, "loop_module"):
+            m["metadata"].pop(key, None)
     assert metrics2 == metrics
 
 
