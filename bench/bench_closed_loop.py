@@ -112,7 +112,8 @@ def run(quick: bool) -> list[Row]:
     for label, (name, overrides) in CASES.items():
         base = with_overrides(load_scenario(name), overrides)
         if quick:
-            base = with_overrides(base, {"sim.t_final": min(base.sim.t_final, 2.0)})
+            t = min(base.sim.t_final, 2.0)  # E_max from 0 on: a shortened run checks something
+            base = with_overrides(base, {"sim.t_final": t, "requirements.error_after": 0.0})
         sim_s = base.sim.t_final
         fast = with_overrides(base, {"sim.engine": "compiled"})
         slow = with_overrides(base, {"sim.engine": "python"})

@@ -70,7 +70,7 @@ def run(quick: bool = False) -> list[Row]:
     repeat = 2 if quick else 5
     rows: list[Row] = []
     for label, name in CASES.items():
-        over = {"sim.t_final": t_final}
+        over = {"sim.t_final": t_final, "requirements.error_after": 0.0}
         sc_py = with_overrides(load_scenario(name), {**over, "sim.engine": "python"})
         sc_c = with_overrides(load_scenario(name), {**over, "sim.engine": "compiled"})
         _run_rate(sc_c)  # load the cached kernels
