@@ -41,7 +41,7 @@ bench: setup
 	$(BIN)/python bench/run_all.py
 
 # rerun the studies whose numbers README.md and docs/ quote (docs/numbers/*.json, about 3 min)
-# and re-render the marked tables and values; tests/test_docs_numbers.py checks they agree
+# and re-render the marked tables and values; tests/docs/test_numbers.py checks they agree
 docs-numbers: setup
 	$(BIN)/python -m cooplift_studies.docs_numbers
 

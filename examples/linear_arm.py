@@ -2,7 +2,7 @@
 
 Run ``python examples/linear_arm.py`` to regenerate ``docs/img/linear-arm-bode.png``
 and the pole table between the markers in ``docs/linear.md``;
-``tests/test_docs_linear.py`` checks that the page holds what this script computes.
+``tests/docs/test_linear_page.py`` checks that the page holds what this script computes.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ runtime (the symbols loaded code calls) and loads.  Nothing is loaded at
 import: a kernel loads its cached code at its first call, as numba's lazy
 dispatchers do.  numba's own classes and functions are not changed, so the
 user's own ``@njit(cache=True)`` functions load and compile exactly as without
-cooplift (``tests/test_kernelcache_contained.py`` checks it in a fresh process).
+cooplift (``tests/test_kernelcache.py`` checks it in a fresh process).
 A cache miss still compiles as before: numba's compiler refreshes both contexts
 itself before compiling.  ``COOPLIFT_NUMBA_REFRESH=1`` keeps numba's own
 behaviour for cooplift's kernels too, and so does a numba without the internals
@@ -44,7 +44,7 @@ skips them for cooplift's kernels (switched off with the rest by
 - numba parses the whole LLVM bitcode stored beside each cached object to learn
   which names the object defines (about 60 % of a load: 0.8 MB of bitcode for a
   single-arm run).  :func:`_unserialize_lazily` reads the names from the object's
-  ELF symbol table instead (the same set: ``tests/test_startup.py`` checks it),
+  ELF symbol table instead (the same set: ``tests/test_lazy.py`` checks it),
   into a library of a subclass of numba's (:func:`_lean_library_class`) that
   parses the bitcode only when a new compile links it.  Objects other than
   64-bit little-endian ELF are loaded by numba's own code;

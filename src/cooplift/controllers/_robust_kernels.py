@@ -4,7 +4,7 @@
 :class:`cooplift.controllers.robust_sdre.RobustSDRE` and the compiled dual-arm
 loop both call it.  It returns, bit for bit, the ``H``, ``M`` (and the nominal
 SDC ``A0``, ``B0``) of the plain composition of the arm kernels (``sdc`` at
-every vertex, kept as the oracle in ``tests/test_compiled_dual_arm.py``).  The
+every vertex, kept as the oracle in ``tests/sim/compiled/test_compose_dual_arm.py``).  The
 arm laws come from the scalar term kernels of :mod:`cooplift.plants._arm_kernels`
 (``mass_matrix_terms``, ``inv3_terms``, ``mass_matrix_partial_terms``,
 ``coriolis_terms``), the same ones the array kernels ``mass_matrix``, ``inv3``,

@@ -1,0 +1,55 @@
+"""docs/extending.md section 3: every command of the walkthrough runs as the page says."""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "extending.md"
+
+
+def walkthrough() -> list[tuple[list[str], int]]:
+    """``(argv, expected exit code)`` of each ``cooplift`` line of section 3's shell block."""
+    section = DOC.read_text().split("## 3.", 1)[1]
+    (block,) = re.findall(r"```sh\n(.*?)```", section, flags=re.S)
+    out = []
+    for line in block.splitlines():
+        if not line.startswith("cooplift "):
+            continue
+        argv = shlex.split(line, comments=True)[1:]
+        code = 2 if re.search(r"#.*\bexit 2\b", line) else 0
+        out.append((argv, code))
+    return out
+
+
+def test_the_walkthrough_sets_the_plugin_path_and_covers_both_examples():
+    text = DOC.read_text().split("## 3.", 1)[1]
+    assert "export PYTHONPATH=examples/plugins" in text
+    files = {a for argv, _ in walkthrough() for a in argv if a.endswith(".toml")}
+    assert {Path(f).name for f in files} == {"pd_python.toml", "pd_kernel.toml", "spring_arm.toml"}
+    assert {code for _, code in walkthrough()} == {0, 2}
+
+
+@pytest.mark.parametrize(
+    ("argv", "code"), walkthrough(), ids=lambda v: " ".join(v) if isinstance(v, list) else str(v)
+)
+def test_a_walkthrough_command(argv, code, tmp_path):
+    argv = [str(ROOT / a) if a.startswith("examples/") else a for a in argv]
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT / "examples" / "plugins")}
+    r = subprocess.run(
+        [sys.executable, "-m", "cooplift", *argv],
+        capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == code, r.stderr
+    if code == 2:
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("cooplift: error: "), r.stderr
+    elif argv[0] == "validate":
+        assert "imports: " in r.stdout and "not imported" in r.stdout

@@ -1,0 +1,190 @@
+"""Engine census: which engine every built-in scenario and every accepted combination of
+``plant.mode`` x ``controller.policy`` x ``controller.type`` runs on under
+``sim.engine = "auto"``.
+
+The combinations are read off the schema (the ``Literal`` choices of each kind's
+sections and its ``controller_types``), so a new mode, policy or law joins the census by
+itself; a combination the schema refuses (a one-line ``ConfigError``) is not accepted
+and not counted.  Each accepted one runs a few control periods and reports
+``metadata["engine"]`` and ``metadata["engine_reason"]``.  Any that runs on the Python
+loop fails the census unless it is listed in :data:`EXPECTED_FALLBACK` with its reason
+(the goal is an empty list); an entry that has become compiled fails too, so the list
+cannot go stale.  ``cd tests && python -m sim.test_engine_census`` prints the table.
+"""
+
+from __future__ import annotations
+
+import typing
+from functools import cache
+
+import pytest
+
+from cooplift.errors import ConfigError
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.scenarios.base import builtin_names, scenario_class
+from scenarios.test_quad_mission import SHORT
+
+#: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
+#: run on the Python loop; the reason is a part of their ``engine_reason``.
+EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
+    ("dual_arm", "sharing+share_inertia", "independent", "robust_sdre"): "share_inertia",
+    ("dual_arm", "sharing+share_inertia", "independent", "sdre"): "share_inertia",
+    ("dual_arm", "sharing+share_inertia", "independent", "miss"): "share_inertia",
+    ("dual_arm", "sharing+share_inertia", "overall", "robust_sdre"): "share_inertia",
+    ("dual_arm", "sharing+share_inertia", "overall", "sdre"): "share_inertia",
+    ("dual_arm", "sharing+share_inertia", "overall", "miss"): "share_inertia",
+    ("cable_team", "-", "-", "sdre"): "its plant locates its events",
+    ("cable_team", "-", "-", "geometric"): "its plant locates its events",
+    ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "team", "computed_torque"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "computed_torque"): "offers no compiled kernel",
+}
+
+#: The built-in scenarios that still run on the Python loop, with a part of the reason.
+EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
+    "cable-lift-4": "its plant locates its events",
+    "cable-point-3": "its plant locates its events",
+    "two-panda-box": "offers no compiled kernel",
+    "three-ur5-plate": "offers no compiled kernel",
+}
+
+#: The scenario each kind's combinations start from (run for a few control periods).
+BASE = {
+    "single_arm": "single-arm-line",
+    "dual_arm": "paper-b-cooperative",
+    "quad_team": "paper-a-spiral",
+    "cable_team": "cable-lift-4",
+    "arm_team": "two-panda-box",
+}
+
+
+def _choices(model: type, *path: str) -> tuple[str, ...]:
+    """The ``Literal`` choices of the field at ``path`` of a pydantic model (``()``: none)."""
+    for name in path[:-1]:
+        if name not in model.model_fields:
+            return ()
+        model = model.model_fields[name].annotation
+    field = model.model_fields.get(path[-1])
+    if field is None:
+        return ()
+    return tuple(typing.get_args(field.annotation))
+
+
+def combinations() -> list[tuple[str, str, str, str, dict]]:
+    """Every ``(kind, plant mode, policy, type, overrides)`` the schema may accept."""
+    out = []
+    for kind in BASE:
+        cls = scenario_class(kind)
+        modes = _choices(cls, "plant", "mode") or _choices(cls, "mode") or ("-",)
+        policies = _choices(cls, "controller", "policy") or ("-",)
+        for mode in modes:
+            over_mode: dict = {}
+            if mode != "-":
+                over_mode = {"plant.mode": mode} if _choices(cls, "plant", "mode") else {
+                    "mode": mode}  # fmt: skip
+            variants = [(mode, over_mode)]
+            if kind == "dual_arm" and mode == "sharing":
+                variants.append(
+                    ("sharing+share_inertia", {**over_mode, "plant.share_inertia": True})
+                )
+            for label, over in variants:
+                for policy in policies:
+                    for typ in cls.controller_types:
+                        o = dict(over, **{"controller.type": typ})
+                        if policy != "-":
+                            o["controller.policy"] = policy
+                        out.append((kind, label, policy, typ, o))
+    return out
+
+
+def _scenario(kind: str, mode: str, overrides: dict):
+    name = BASE[kind]
+    if kind == "quad_team" and mode in ("grasp", "mission"):
+        name = f"paper-a-{mode}"
+    sc = load_scenario(name)
+    short = SHORT if mode == "mission" else {"sim.t_final": 5 * sc.sim.dt_control,
+                                             "requirements.error_after": 0.0}  # fmt: skip
+    return with_overrides(sc, {**short, **overrides})
+
+
+@cache
+def census_of(kind: str, mode: str, policy: str, typ: str) -> tuple[str, str]:
+    """``(engine, engine_reason)`` of one combination, or ``("refused", message)``."""
+    over = next(o for k, m, p, t, o in combinations() if (k, m, p, t) == (kind, mode, policy, typ))
+    try:
+        res = _scenario(kind, mode, over).run()
+    except ConfigError as err:
+        return "refused", str(err)
+    return res.metadata["engine"], res.metadata["engine_reason"]
+
+
+def _builtin_short(name: str):
+    sc = load_scenario(name)
+    if getattr(sc, "mode", None) == "mission":
+        return with_overrides(sc, SHORT)  # every phase of the timeline, shortened
+    return with_overrides(sc, {"sim.t_final": 5 * sc.sim.dt_control,
+                               "requirements.error_after": 0.0})  # fmt: skip
+
+
+@cache
+def builtin_engine(name: str) -> tuple[str, str]:
+    res = _builtin_short(name).run()
+    return res.metadata["engine"], res.metadata["engine_reason"]
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_builtin_scenario_runs_compiled(name):
+    engine, reason = builtin_engine(name)
+    if name in EXPECTED_BUILTIN_FALLBACK:
+        assert engine == "python", f"{name} now runs compiled: remove it from the list"
+        assert EXPECTED_BUILTIN_FALLBACK[name] in reason, reason
+        return
+    assert engine == "compiled", f"{name} runs on the Python loop: {reason}"
+
+
+COMBOS = [c[:4] for c in combinations()]
+
+
+@pytest.mark.parametrize("combo", COMBOS, ids=["/".join(c) for c in COMBOS])
+def test_every_accepted_combination_runs_compiled(combo):
+    engine, reason = census_of(*combo)
+    if engine == "refused":
+        pytest.skip(f"not accepted by the schema: {reason}")
+    if combo in EXPECTED_FALLBACK:
+        assert engine == "python", f"{combo} now runs compiled: remove it from EXPECTED_FALLBACK"
+        assert EXPECTED_FALLBACK[combo] in reason, reason
+        return
+    assert engine == "compiled", f"{combo} runs on the Python loop: {reason}"
+
+
+def test_the_census_covers_what_the_schema_accepts():
+    # the kinds of the built-in scenarios all have a base; each has modes and laws
+    kinds = {load_scenario(n).kind for n in builtin_names()}
+    assert kinds == set(BASE)
+    assert {c[0] for c in COMBOS} == kinds
+    assert ("quad_team", "mission", "-", "rosmc") in COMBOS
+    assert ("dual_arm", "closed", "object", "sdre") in COMBOS
+    assert set(EXPECTED_FALLBACK) <= set(COMBOS)
+    assert set(EXPECTED_BUILTIN_FALLBACK) <= set(builtin_names())
+
+
+@pytest.mark.xfail(strict=True, reason="the census' goal: no accepted combination on Python")
+def test_no_combination_is_expected_to_fall_back():
+    assert not EXPECTED_FALLBACK and not EXPECTED_BUILTIN_FALLBACK
+
+
+def table() -> str:
+    """The census as a text table (``cd tests && python -m sim.test_engine_census``)."""
+    lines = []
+    for name in builtin_names():
+        engine, reason = builtin_engine(name)
+        lines.append(f"{name:32s} {engine:9s} {reason}")
+    for combo in COMBOS:
+        engine, reason = census_of(*combo)
+        lines.append(f"{'/'.join(combo):32s} {engine:9s} {reason.splitlines()[0][:90]}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(table())
