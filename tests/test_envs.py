@@ -60,7 +60,8 @@ def test_normalized_actions_map_onto_the_envelope():
 def test_registered_ids_make_their_kind():
     for env_id, kind in (("cooplift/SingleArm-v0", "single_arm"),
                          ("cooplift/DualArm-v0", "dual_arm"),
-                         ("cooplift/QuadTeam-v0", "quad_team")):  # fmt: skip
+                         ("cooplift/QuadTeam-v0", "quad_team"),
+                         ("cooplift/CableTeam-v0", "cable_team")):  # fmt: skip
         env = gymnasium.make(env_id, overrides=SHORT)
         assert env.unwrapped.scenario.kind == kind
     env = gymnasium.make("cooplift/Scenario-v0", scenario="paper-b-cooperative")

@@ -6,6 +6,7 @@ Importing this module registers::
     cooplift/SingleArm-v0   single-arm-line        (kind single_arm)
     cooplift/DualArm-v0     paper-b-cooperative    (kind dual_arm)
     cooplift/QuadTeam-v0    paper-a-grasp          (kind quad_team)
+    cooplift/CableTeam-v0   cable-lift-4           (kind cable_team)
 
 Gymnasium 1.x finds environments only once the module that registers them is
 imported: ``import cooplift.envs`` first, or name the module in the id,
@@ -24,6 +25,7 @@ ENV_IDS = {
     "cooplift/SingleArm-v0": "single-arm-line",
     "cooplift/DualArm-v0": "paper-b-cooperative",
     "cooplift/QuadTeam-v0": "paper-a-grasp",
+    "cooplift/CableTeam-v0": "cable-lift-4",
 }
 
 
