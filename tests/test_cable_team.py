@@ -402,4 +402,89 @@ def test_elastic_cable_oscillates_at_the_spring_mass_period():
     s = np.flatnonzero((d[:-1] > 0) & (d[1:] <= 0))
     t_cross = 1e-4 * (s[0] + d[s[0]] / (d[s[0]] - d[s[0] + 1]))
     assert t_cross == pytest.approx(0.25 * 2 * math.pi * math.sqrt(mu / k), rel=1e-6)
-    assert plant.events == []  # elastic cables are forces, not located events
+    # the slack switch is a located event, at the quarter period itself
+    (ev,) = plant.events
+    assert ev.kind == "slack" and ev.cable == 0 and ev.impulse == 0.0
+    assert abs(ev.time - 0.5 * math.pi * math.sqrt(mu / k)) <= 1e-9
+    assert X[-1, -2] == 0.0
+
+
+def _elastic_pair(k: float, c: float, delta: float, v: float):
+    """A vehicle flying away from a point mass on a slack elastic cable, in free fall
+    (no thrust, no drag): the relative motion is free until the cable reaches its length
+    at delta / v, then a spring-damper with the reduced mass."""
+    q = quad()
+    mL, L = 0.5, 1.0
+    par = CableTeamParams((q,), (Cable(L, stiffness=k, damping=c),),
+                          payload(mass=mL, point_mass=True), ground_z=None)  # fmt: skip
+    plant = CableTeam(par)
+    e = np.array([0.0, 0.6, 0.8])
+    x = cable_team_state([(L - delta) * e], [0, 0, 0], quad_velocities=[v * e])
+    x = plant.initial_state(x, np.zeros(4))
+    assert x[-2] == 0.0
+    return plant, x, q.mass * mL / (q.mass + mL)
+
+
+def test_elastic_cable_goes_taut_and_slack_at_the_located_closed_form_times():
+    """Undamped: taut at delta / v, slack half a spring period pi sqrt(mu / k) later
+    (the stretch is (v / omega) sin(omega s)), both to 1e-9 s; no impulse.  Steps of
+    0.1 ms: RK4's own phase error over the stretch (omega h = 0.04 at 1 ms) would be
+    ~2e-9 s, and this checks the location, not the integrator."""
+    k, delta, v = 400.0, 0.0123, 0.7
+    plant, x, mu = _elastic_pair(k, 0.0, delta, v)
+    run(plant, x, np.zeros(4), 0.12, h=1e-4)
+    taut, slack = plant.events
+    t1 = delta / v
+    assert taut.kind == "taut" and abs(taut.time - t1) <= 1e-9 and taut.impulse == 0.0
+    assert slack.kind == "slack" and abs(slack.time - (t1 + math.pi * math.sqrt(mu / k))) <= 1e-9
+
+
+def test_damped_elastic_cable_goes_slack_where_its_force_reaches_zero():
+    """With damping the cable stops pulling where k phi + c dphi = 0, before phi = 0:
+    the damped oscillator's closed form phi(s) = (v / wd) exp(-z w s) sin(wd s) gives
+    that time (found here by bisection on the closed form, not the plant)."""
+    k, c, delta, v = 400.0, 2.0, 0.0123, 0.7
+    plant, x, mu = _elastic_pair(k, c, delta, v)
+    run(plant, x, np.zeros(4), 0.12, h=1e-4)  # 0.1 ms: see the undamped test
+    taut, slack = plant.events
+    w = math.sqrt(k / mu)
+    z = c / (2.0 * math.sqrt(k * mu))
+    wd = w * math.sqrt(1.0 - z * z)
+
+    def force(s: float) -> float:
+        ph = v / wd * math.exp(-z * w * s) * math.sin(wd * s)
+        dph = v * math.exp(-z * w * s) * (math.cos(wd * s) - z * w / wd * math.sin(wd * s))
+        return k * ph + c * dph
+
+    lo, hi = 0.5 * math.pi / wd, math.pi / wd  # force > 0 at the peak stretch, < 0 at phi = 0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if force(mid) > 0 else (lo, mid)
+    assert abs(taut.time - delta / v) <= 1e-9
+    assert slack.kind == "slack" and abs(slack.time - (delta / v + lo)) <= 1e-9
+
+
+# ------------------------------------------------------------------ tipping
+@pytest.mark.parametrize("corner", [True, False])
+def test_a_cable_at_a_corner_that_would_tip_the_resting_box_is_payload_tipped(corner):
+    """One vehicle straight above its attachment, pulling 3 m_L g: resting, that tension
+    exceeds the box's weight (the contact cannot hold it), and airborne, a corner cable
+    (lever r x e3 != 0) spins the box so its centre of mass would accelerate into the
+    ground.  No mode fits: the box would tip (not modelled), so PayloadTipped, not
+    SimulationDiverged.  The same pull above the centre of mass lifts the box."""
+    from cooplift.errors import PayloadTipped
+
+    q = quad()
+    mL, L = 0.2, 1.0
+    r = (0.4, 0.3, 0.05) if corner else (0.0, 0.0, 0.05)
+    box = payload(mass=mL, inertia=(mL * 0.37 / 12, mL * 0.65 / 12, mL * 1.0 / 12),
+                  rest_height=0.05)  # fmt: skip
+    plant = CableTeam(CableTeamParams((q,), (Cable(L, r),), box, ground_z=0.0))
+    x = cable_team_state([[r[0], r[1], 0.05 + r[2] + L]], [0, 0, 0.05])
+    u = thrust_speeds(q, q.mass * G + 3 * mL * G)
+    if corner:
+        with pytest.raises(PayloadTipped, match="tip"):
+            plant.initial_state(x, u)
+    else:
+        x = plant.initial_state(x, u)
+        assert x[-2] == 1.0 and x[-1] == 0.0  # taut, lifting

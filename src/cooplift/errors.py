@@ -14,6 +14,7 @@ __all__ = [
     "CoopliftError",
     "DimensionError",
     "InfeasibleLoadError",
+    "PayloadTipped",
     "ResultError",
     "RiccatiError",
     "SimulationDiverged",
@@ -97,6 +98,12 @@ class RiccatiError(CoopliftError, ArithmeticError):
 
 class SimulationDiverged(CoopliftError, ArithmeticError):
     """The simulated state left its bound or became non-finite."""
+
+
+class PayloadTipped(CoopliftError, ArithmeticError):
+    """A resting payload's cables would tip it about an edge, which the model does not
+    cover (:class:`~cooplift.plants.cable_team.CableTeam`): the run ends with status
+    ``payload_tipped``."""
 
 
 class StoreError(CoopliftError):

@@ -34,6 +34,11 @@ class ExitStatus(enum.Enum):
     component, its role and the time, ``metadata["failure"]`` holds the details."""
     INTERRUPTED = "interrupted"
     """The user interrupted the run (Ctrl-C)."""
+    PAYLOAD_TIPPED = "payload_tipped"
+    """A cable team's cables would tip its resting payload about an edge (no mode of
+    the cables and the ground contact is consistent while the payload rests; tipping is
+    not modelled, so the run stops there).  The plant's state, not the controller's
+    stability, ended the run (``docs/cables.md``)."""
     TASK_FAILED = "task_failed"
     """The scenario's task could not go on (the mission's grasp missed its capture
     radius); the run stops there."""

@@ -117,7 +117,8 @@ def free_forces(x, u, wind, nv, b, phi, dphi, m, I, gamma, jr, kfa, kft, mL, poi
                 elastic, kel, cel, grav):  # fmt: skip
     """Forces without the constraint tensions: on the vehicles ``Fq`` (n, 3), their
     angular accelerations ``dwq`` (n, 3), the payload force ``FL`` and body torque
-    ``tauL`` (with ``-w x J w`` and the elastic cables)."""
+    ``tauL`` (with ``-w x J w`` and the elastic cables flagged taut: the spring-damper
+    ``k phi + c dphi``, which the located events keep >= 0 while taut)."""
     n = m.shape[0]
     o = BODY * n
     Fq = np.empty((n, 3))
@@ -154,7 +155,7 @@ def free_forces(x, u, wind, nv, b, phi, dphi, m, I, gamma, jr, kfa, kft, mL, poi
         tauL[1] = -(w2 * i0 - w0 * i2)
         tauL[2] = -(w0 * i1 - w1 * i0)
     for i in range(n):
-        if elastic[i] > 0.5 and phi[i] > 0.0:
+        if elastic[i] > 0.5 and x[o + BODY + i] > 0.5:  # an elastic cable flagged taut
             ten = max(0.0, kel[i] * phi[i] + cel[i] * dphi[i])
             for j in range(3):
                 Fq[i, j] -= ten * nv[i, j]
@@ -236,6 +237,14 @@ def accelerations(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL):
     return aq, aL, dwL
 
 
+@njit(cache=True)
+def elastic_switch(phi, dphi, k, c):
+    """``min(k phi, k phi + c dphi)`` [N]: positive exactly where an elastic cable pulls
+    (stretched, and its spring-damper force positive), so its sign change is the
+    slack/taut event of the cable."""
+    return min(k * phi, k * phi + c * dphi)
+
+
 @njit(cache=True, inline="always")
 def _quat_rate(x, s, xd):
     qw, qx, qy, qz = x[s + 6], x[s + 7], x[s + 8], x[s + 9]
@@ -290,9 +299,9 @@ def derivative(t, x, u, wind, xd, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL
 def event_values(t, x, u, wind, out, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
                  elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
     """Event functions into ``out`` (n + 1): a taut cable's tension, minus a slack
-    cable's stretch ``phi``, the resting payload's normal force or the airborne
-    payload's height above its resting height; an event when one turns negative
-    (``inf``: no event, an elastic cable or no ground)."""
+    cable's stretch ``phi``, an elastic cable's :func:`elastic_switch` (taut) or minus it
+    (slack), the resting payload's normal force or the airborne payload's height above
+    its resting height; an event when one turns negative (``inf``: no ground)."""
     n = m.shape[0]
     o = BODY * n
     _R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
@@ -304,7 +313,8 @@ def event_values(t, x, u, wind, out, m, I, gamma, jr, kfa, kft, mL, point, JL, k
                          alpha, beta, True)  # fmt: skip
     for i in range(n):
         if elastic[i] > 0.5:
-            out[i] = np.inf
+            sw = elastic_switch(phi[i], dphi[i], kel[i], cel[i])
+            out[i] = sw if x[o + BODY + i] > 0.5 else -sw
         elif S[i]:
             out[i] = lam[i]
         else:

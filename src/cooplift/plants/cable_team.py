@@ -12,7 +12,8 @@ Model (``docs/cables.md``)
   distance constraints ``phi_i = |p_i - a_i| - L_i <= 0``: *taut* (``phi_i = 0``,
   tension ``lambda_i >= 0`` solved from the constrained dynamics) or *slack*
   (``lambda_i = 0``, free flight).  Elastic cables (``Cable.stiffness``) are a
-  spring-damper ``max(0, k phi + c dphi)`` while ``phi > 0``, no constraint.
+  spring-damper ``k phi + c dphi`` while it pulls (flagged taut; the switches are
+  located events), no constraint.
 * Ground: the payload *rests* (a resting contact that holds its position and
   attitude: a flat base with friction; tipping is not modelled) until the cable
   forces' lift exceeds its weight; when it comes down to ``rest_height`` above
@@ -28,8 +29,9 @@ Events (:meth:`CableTeam.advance`, the step the simulation loop calls instead of
 its RK4 step) are located within the step by root finding (Brent) on the event
 functions, integrated by RK4 from the step's start to the trial time, to
 ``event_time_tol``: a taut cable's tension reaching zero, a slack cable's distance
-reaching its length, the normal force of the resting payload reaching zero, the
-airborne payload reaching its resting height.  A cable going taut (or a touchdown)
+reaching its length, an elastic cable's spring-damper force starting or stopping
+to pull, the normal force of the resting payload reaching zero, the airborne
+payload reaching its resting height.  A cable going taut (or a touchdown)
 applies the inelastic impulse of the velocity-level linear complementarity problem
 of every cable at its length (``P >= 0``, ``J v+ <= 0``, ``P . J v+ = 0``, solved by
 enumeration, exact for the team sizes here); the modes after an event solve the
@@ -57,7 +59,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from cooplift.errors import ConfigError, SimulationDiverged
+from cooplift.errors import ConfigError, PayloadTipped, SimulationDiverged
 from cooplift.plants import _cable_kernels as CK
 from cooplift.plants.quadrotor import QuadrotorParams
 from cooplift.protocols import FloatArray
@@ -81,6 +83,9 @@ P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
 E3 = np.array([0.0, 0.0, 1.0])
 #: The largest team whose mode problems are solved by enumeration.
 MAX_CABLES = 12
+#: Trial step [s] that tells an elastic cable's event function growing from zero
+#: (just switched) from one falling through it.
+ELASTIC_PROBE = 1e-7
 
 
 @dataclass(frozen=True)
@@ -400,7 +405,7 @@ class CableTeam:
         el = self._elastic
         if np.any(el):
             kp = self.kernel_params
-            ten = np.where(g.phi > 0, np.maximum(0.0, kp[13] * g.phi + kp[14] * g.dphi), 0.0)
+            ten = np.where(flags, np.maximum(0.0, kp[13] * g.phi + kp[14] * g.dphi), 0.0)
             lam[el] = ten[el]
         return lam
 
@@ -469,7 +474,9 @@ class CableTeam:
         every event inside the step located (Brent, to ``event_time_tol``) and handled.
 
         Raises :class:`~cooplift.errors.SimulationDiverged` if the modes keep
-        switching without time advancing (a Zeno sequence)."""
+        switching without time advancing (a Zeno sequence), and
+        :class:`~cooplift.errors.PayloadTipped` if no mode is consistent while the
+        payload rests on the ground (the cables would tip it)."""
         from scipy.optimize import brentq
 
         u = np.ascontiguousarray(u, dtype=float)
@@ -480,11 +487,11 @@ class CableTeam:
             gn = self._events(tc + rem, xn, u, force)
             hit = np.flatnonzero(gn < 0)
             if hit.size == 0:
-                return self._elastic_flags(xn)
+                return xn
             g0 = self._events(tc, xc, u, force)
             best, which = rem, -1
             for j in hit:
-                if g0[j] <= 0 and self._grazing(xc, int(j)):
+                if g0[j] <= 0 and self._grazing(tc, xc, u, force, rem, int(j), g0[j]):
                     continue  # at a length or on the ground, moving away
                 if g0[j] <= 0:
                     th = 0.0
@@ -498,31 +505,40 @@ class CableTeam:
                 if which < 0 or th < best:
                     best, which = th, int(j)
             if which < 0:
-                return self._elastic_flags(xn)
+                return xn
             xe = self._rk4(tc, xc, u, force, best) if best > 0 else xc
             te = tc + best
             xc = self._handle(te, xe, u, force, which)
             tc, rem = te, rem - best
             if rem <= 1e-15 * max(1.0, abs(t)):
-                return self._elastic_flags(xc)
+                return xc
         raise SimulationDiverged(
             f"cable modes switched 64 times in one step at t = {t:.6g} s (a Zeno sequence)"
         )
 
-    def _grazing(self, x: FloatArray, j: int) -> bool:
+    def _grazing(self, t, x, u, force, rem, j: int, g0: float) -> bool:
         """A slack cable at its length that shortens, an airborne payload at its resting
-        height that rises: no event (the function is zero, not crossing)."""
+        height that rises, an elastic cable whose function grows from zero (it has just
+        switched: the function fell through zero in the other mode): no event (the
+        function is zero, not crossing)."""
         _, Lb, flags, resting = self._split(x)
         if j < self.n:
+            if self._elastic[j]:  # its sign at a short trial step: growing or not
+                s = min(rem, ELASTIC_PROBE)
+                return float(self._events(t + s, self._rk4(t, x, u, force, s), u, force)[j]) > g0
             return (not flags[j]) and float(self.geometry(x).dphi[j]) <= 0.0
         return (not resting) and float(Lb[5]) >= 0.0
 
     def _elastic_flags(self, x: FloatArray) -> FloatArray:
+        """``x`` with each elastic cable flagged taut where it pulls
+        (:func:`~cooplift.plants._cable_kernels.elastic_switch` > 0): the start."""
         el = self._elastic
         if np.any(el):
             g = self.geometry(x)
+            kp = self.kernel_params
             fl = x[self._sl["taut"]]
-            fl[el] = (g.phi > 0)[el].astype(float)
+            for i in np.flatnonzero(el):
+                fl[i] = float(CK.elastic_switch(g.phi[i], g.dphi[i], kp[13][i], kp[14][i]) > 0)
         return x
 
     def _project(self, x: FloatArray) -> FloatArray:
@@ -537,6 +553,9 @@ class CableTeam:
         n = self.n
         _, Lb, flags, resting = self._split(x)
         old_flags, old_rest = flags.copy(), resting
+        if which < n and self._elastic[which]:  # the spring-damper starts or stops pulling
+            x[self._sl["taut"].start + which] = 0.0 if flags[which] else 1.0
+            flags = self._split(x)[2]
         g = self.geometry(x)
         cand = ~self._elastic & (flags | (g.phi > -self.params.length_tol))
         touchdown = which == n and not resting  # the payload stops: a plastic impact
@@ -546,16 +565,18 @@ class CableTeam:
             resting = True
             x[-1] = 1.0
         impulses = np.zeros(n)
-        if touchdown or (which < n and not flags[which]):
+        elastic_event = which < n and bool(self._elastic[which])
+        if touchdown or (which < n and not flags[which] and not elastic_event):
             impulses = self.impulse(x, cand)
             x = self.apply_impulse(x, impulses, resting)
         g = self.geometry(x)
         cand = cand & ~(g.dphi < -1e-9)  # separating after the impulse
         forced_slack = np.zeros(n, bool)
-        if which < n and flags[which]:
+        if which < n and flags[which] and not elastic_event:
             forced_slack[which] = True
         no_rest = which == n and old_rest
         S, rest = self._settle(t, x, u, force(t, x), cand, resting, forced_slack, no_rest)
+        S = S | (self._elastic & flags)  # the elastic cables keep their (switched) flags
         x[self._sl["taut"]] = S.astype(float)
         x[-1] = 1.0 if rest else 0.0
         x = self._project(x)
@@ -655,9 +676,12 @@ class CableTeam:
                     return S, rest
         if fallback is not None:
             return fallback
-        why = (" (the cables would tip the resting payload: its contact holds it level and "
-               "tipping about an edge is not modelled)") if at_ground else ""  # fmt: skip
-        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s{why}")
+        if at_ground:
+            raise PayloadTipped(
+                f"no consistent cable mode at t = {t:.6g} s: the cables would tip the resting "
+                "payload (its contact holds it level; tipping about an edge is not modelled)"
+            )
+        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s")
 
     # ------------------------------------------------------------- helpers
     def initial_state(self, x: FloatArray, u: FloatArray | None = None,

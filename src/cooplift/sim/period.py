@@ -35,6 +35,7 @@ import numpy as np
 
 from cooplift.errors import (
     CoopliftError,
+    PayloadTipped,
     RiccatiError,
     SimulationDiverged,
     UnreachablePoseError,
@@ -182,6 +183,7 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
     """The one map from an exception raised by component ``obj`` (``role``) at ``t``.
 
     - ``RiccatiError``: ``riccati_failure``; ``SimulationDiverged``: ``diverged``;
+      ``PayloadTipped``: ``payload_tipped``;
       ``FloatingPointError``: ``non_finite`` (with the error's own message);
     - an :class:`~cooplift.errors.UnreachablePoseError` of the trajectory:
       ``controller_error``, "the reference left the workspace";
@@ -194,6 +196,8 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
         status, msg = ExitStatus.RICCATI_FAILURE, str(err)
     elif isinstance(err, SimulationDiverged):
         status, msg = ExitStatus.DIVERGED, str(err)
+    elif isinstance(err, PayloadTipped):
+        status, msg = ExitStatus.PAYLOAD_TIPPED, str(err)
     elif isinstance(err, FloatingPointError):
         status, msg = ExitStatus.NON_FINITE, str(err)
     elif role == "trajectory" and isinstance(err, UnreachablePoseError):
