@@ -240,3 +240,62 @@ def test_a_plugin_controller_runs_the_cable_team(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="controller"):
         short("cable-point-3", 1.0, **{"controller.type": "my_cable_law:controller",
                                        "controller.params": {"gain": 1.0}}).run()  # fmt: skip
+
+
+# ------------------------------------------------------- tipping, uncertainty
+def test_a_box_its_first_cables_would_tip_ends_as_payload_tipped_and_fails_its_verdict():
+    """cable-lift-4 with a 50 g box: the first taut corner cables would tip it (the
+    plant-level case is in test_cable_team.py); the run stops with its own status."""
+    from cooplift.status import ExitStatus
+
+    res = short("cable-lift-4", 2.2, **{"payload.mass": 0.05}).run()
+    assert res.status is ExitStatus.PAYLOAD_TIPPED and "tip" in res.message
+    assert 1.0 < res.status_time < 2.2
+    assert not res.verdict.passed and "payload_tipped" in " ".join(res.verdict.reasons)
+
+
+UNC = {"uncertainty.cable_length": 0.05, "uncertainty.payload_mass": 0.2,
+       "uncertainty.payload_inertia": 0.2, "uncertainty.mass": 0.1,
+       "uncertainty.inertia": 0.1, "uncertainty.drag": 0.25}  # fmt: skip
+
+
+def test_uncertainty_draws_the_plants_team_and_the_controller_keeps_the_nominal():
+    sc = load_scenario("cable-lift-4")
+    assert sc.random_sources() == ()
+    assert sc.prepare().plant.params == sc.team_params()  # every default 0: nominal
+    unc = with_overrides(sc, UNC)
+    assert unc.random_sources() == ("uncertainty",)
+    a, a2, b = (unc.with_draw(k).prepare() for k in (0, 0, 1))
+    nominal = unc.team_params()
+    La = a.plant.params.lengths
+    assert np.all(np.abs(La / nominal.lengths - 1.0) <= 0.05) and np.all(La != nominal.lengths)
+    assert La.tobytes() == a2.plant.params.lengths.tobytes()  # same draw, same bytes
+    assert not np.array_equal(La, b.plant.params.lengths)
+    pa, pn = a.plant.params.payload, nominal.payload
+    assert abs(pa.mass / pn.mass - 1.0) <= 0.2 and pa.mass != pn.mass
+    assert all(abs(i / j - 1.0) <= 0.2 for i, j in zip(pa.inertia, pn.inertia, strict=True))
+    qa = a.plant.params.quadrotors
+    assert len({q.mass for q in qa}) == 4  # each vehicle drawn on its own
+    assert a.controller.params == nominal  # the controller keeps the nominal team
+    # the vehicles start start_slack short of their drawn lengths
+    slack = np.array([c.start_slack for c in unc.cables])
+    assert a.plant.geometry(a.x0).dist == pytest.approx(La - slack, abs=1e-12)
+
+
+def test_dlcc_uncertain_runs_on_the_cable_team(tmp_path):
+    import json
+
+    from cooplift.cli import main
+
+    args = ["dlcc", "cable-lift-4", "--set", "uncertainty.payload_mass=0.1",
+            "--set", "sim.t_final=2.0", "--uncertain", "2", "--confidence", "0.5",
+            "--pass-probability", "0.5", "--step", "2", "--tol", "1.5", "--workers", "1",
+            "-q", "--out", str(tmp_path / "u")]  # fmt: skip
+    assert main(args) == 0
+    (per,) = json.loads((tmp_path / "u" / "dlcc.json").read_text()).values()
+    (s,) = per.values()
+    assert s["draws"] == 2 and s["capacity_kg"] is not None
+    # without a random source the same search is refused in one line (exit 2)
+    bare = [a for a in args if a != "uncertainty.payload_mass=0.1"]
+    bare.remove("--set")
+    assert main([*bare[:-1], str(tmp_path / "v")]) == 2

@@ -20,16 +20,19 @@ from cooplift.errors import ConfigError
 
 if TYPE_CHECKING:  # annotations only: an arm scenario does not import the flying plants
     from cooplift.plants.arm import ArmParams
+    from cooplift.plants.cable_team import CableTeamParams
     from cooplift.plants.quad_team import TeamParams
     from cooplift.plants.quadrotor import QuadrotorParams
 
 __all__ = [
     "PAPER_B_GAMMA0",
     "QUAD_UNCERTAINTY",
+    "CableUncertainty",
     "QuadUncertainty",
     "check_gamma0",
     "draw_gamma",
     "perturb_arm",
+    "perturb_cable_team",
     "perturb_quadrotor",
     "perturb_team",
 ]
@@ -140,3 +143,47 @@ def perturb_team(
     return dataclasses.replace(
         params, quadrotors=quads, payload=_scaled(params.payload, rng, widths)
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class CableUncertainty:
+    """Relative half-widths of a cable team's uniform parametric errors (plant only):
+    each parameter is multiplied by ``1 + U(-w, w)``, ``0 <= w < 1``.  Every default is
+    0 (the built-in cable scenarios run their nominal team)."""
+
+    payload_mass: float = 0.0
+    """The payload's mass."""
+    payload_inertia: float = 0.0
+    """The payload's three principal moments of inertia."""
+    cable_length: float = 0.0
+    """Each cable's length."""
+    mass: float = 0.0
+    """Each vehicle's mass."""
+    inertia: float = 0.0
+    """Each vehicle's moments of inertia."""
+    drag: float = 0.0
+    """Each vehicle's K_fa and K_ft, and the payload's translational drag."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            fr = getattr(self, f.name)
+            if not (0.0 <= fr < 1.0):
+                raise ConfigError(f"uncertainty.{f.name}", "a relative error in [0, 1)", fr)
+
+
+def perturb_cable_team(
+    params: CableTeamParams, rng: np.random.Generator, unc: CableUncertainty
+) -> CableTeamParams:
+    """A perturbed copy of a cable team, drawn in this order: every vehicle
+    (:func:`perturb_quadrotor` with ``unc.mass``, ``unc.inertia``, ``unc.drag``), the
+    payload (mass, inertia, translational drag) and the cable lengths (one draw each).
+    A half-width of 0 draws nothing."""
+    quads = tuple(
+        perturb_quadrotor(q, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
+        for q in params.quadrotors
+    )
+    widths = (("mass", unc.payload_mass), ("inertia", unc.payload_inertia),
+              ("translational_drag", unc.drag))  # fmt: skip
+    payload = _scaled(params.payload, rng, widths)
+    cables = tuple(_scaled(c, rng, (("length", unc.cable_length),)) for c in params.cables)
+    return dataclasses.replace(params, quadrotors=quads, payload=payload, cables=cables)

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from cooplift.controllers.cable import CableGains, GeometricCableController, SDRECableController
+from cooplift.disturbances.uncertainty import CableUncertainty, perturb_cable_team
 from cooplift.errors import ConfigError
 from cooplift.plants.cable_team import (
     BODY,
@@ -181,6 +182,21 @@ class ControllerSection(
     )
 
 
+_UNCERTAINTY_BASE: Any = section_of(
+    CableUncertainty,
+    bounds={f.name: {"ge": 0, "lt": 1} for f in dataclasses.fields(CableUncertainty)},
+)
+
+
+class CableUncertaintySection(_UNCERTAINTY_BASE):
+    """``[uncertainty]``: relative half-widths of uniform parametric errors (plant only:
+    the controllers keep the nominal team).
+
+    The keys are the fields of :class:`~cooplift.disturbances.uncertainty.CableUncertainty`;
+    every default is 0.
+    """
+
+
 class CableRequirementsSection(RequirementsSection):
     """``[requirements]``: every kind's, and the cable team's own bounds."""
 
@@ -300,6 +316,7 @@ class Scenario(ScenarioBase):
     trajectory: TrajectorySection = TrajectorySection()
     controller: ControllerSection = ControllerSection()
     wind: WindSection = WindSection()
+    uncertainty: CableUncertaintySection = CableUncertaintySection()
     requirements: CableRequirementsSection = CableRequirementsSection()
     ground_z: float = Field(0.0, description="Ground height [m].")
 
@@ -330,6 +347,23 @@ class Scenario(ScenarioBase):
             update={"payload": self.payload.model_copy(update={"mass": float(mass_kg)})}
         )
 
+    def random_sources(self) -> tuple[str, ...]:
+        out: list[str] = []
+        if any(v > 0 for v in self.uncertainty.values().values()):
+            out.append("uncertainty")
+        w = self.wind
+        if (w.type == "dryden" or w.turbulence) and any(s > 0 for s in w.sigma):
+            out.append("wind")
+        return tuple(out)
+
+    def true_params(self, nominal: CableTeamParams) -> CableTeamParams:
+        """The plant's team: ``nominal`` perturbed by ``[uncertainty]`` (seeded by ``seed``;
+        ``nominal`` itself when every half-width is 0)."""
+        unc = CableUncertainty(**self.uncertainty.values())
+        if not any(v > 0 for v in dataclasses.astuple(unc)):
+            return nominal
+        return perturb_cable_team(nominal, np.random.default_rng(self.seed), unc)
+
     def with_controller(self, name: str) -> Self:
         if name == self.controller.type:
             return self
@@ -359,7 +393,8 @@ class Scenario(ScenarioBase):
 
     def prepare(self) -> Prepared:
         params = self.team_params()
-        plant = CableTeam(params)
+        true = self.true_params(params)
+        plant = CableTeam(true)
         gains = self.gains(params)
         w = self.controller.allocation_weights
         sdre = SDRECableController(params, gains, None if w is None else np.array(w))
@@ -375,7 +410,7 @@ class Scenario(ScenarioBase):
         else:
             controller = sdre
         start = controller if hasattr(controller, "nominal_directions") else sdre
-        x0 = self.initial_state(params, plant, start)
+        x0 = self.initial_state(true, plant, start)
         meta = {
             "controller": self.controller.type,
             "payload_kg": self.payload.mass,
@@ -398,7 +433,7 @@ class Scenario(ScenarioBase):
         """Payload at rest at the first waypoint; each vehicle hovering above its
         attachment along the cable direction the controller's allocation asks for
         (:meth:`~cooplift.controllers.cable.GeometricCableController.nominal_directions`),
-        ``start_slack`` short of its length."""
+        ``start_slack`` short of its length (``params``: the plant's, true, team)."""
         w0 = self.trajectory.waypoints[0]
         z_rest = self.ground_z + params.payload.rest_height
         pL = np.array([w0[0], w0[1], max(w0[2], z_rest)])
@@ -406,8 +441,8 @@ class Scenario(ScenarioBase):
         R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         qL = np.array([math.cos(w0[3] / 2), 0.0, 0.0, math.sin(w0[3] / 2)])
         dirs = controller.nominal_directions(R)
-        pq = [pL + R @ params.attachments[k] + (e.length - e.start_slack) * dirs[k]
-              for k, e in enumerate(self.cables)]  # fmt: skip
+        pq = [pL + R @ params.attachments[k] + (c.length - e.start_slack) * dirs[k]
+              for k, (e, c) in enumerate(zip(self.cables, params.cables, strict=True))]  # fmt: skip
         x = cable_team_state(np.array(pq), pL, payload_quaternion=qL)
         hover = np.repeat([q.hover_speed for q in params.quadrotors], 4)
         return plant.initial_state(x, hover)
