@@ -9,7 +9,7 @@ log, RK4 substeps with the input held, state checks): the Python loop
 - :func:`failure`: the status, message and failure record of an exception
   raised by a component (controller, plant, disturbance, trajectory), the user's
   own included: a typed cooplift error keeps its status (``riccati_failure``,
-  ``diverged``, ``non_finite``, ``controller_error``); anything else, and a
+  ``diverged``, ``payload_tipped``, ``non_finite``, ``controller_error``); anything else, and a
   return value of the wrong type or shape, is ``component_error`` naming the
   component, its role and the time;
 - :func:`early_stop`: the status and message of a loop that stopped on a state
