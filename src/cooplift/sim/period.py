@@ -9,7 +9,7 @@ log, RK4 substeps with the input held, state checks): the Python loop
 - :func:`failure`: the status, message and failure record of an exception
   raised by a component (controller, plant, disturbance, trajectory), the user's
   own included: a typed cooplift error keeps its status (``riccati_failure``,
-  ``diverged``, ``non_finite``, ``controller_error``); anything else, and a
+  ``diverged``, ``payload_tipped``, ``non_finite``, ``controller_error``); anything else, and a
   return value of the wrong type or shape, is ``component_error`` naming the
   component, its role and the time;
 - :func:`early_stop`: the status and message of a loop that stopped on a state
@@ -35,6 +35,7 @@ import numpy as np
 
 from cooplift.errors import (
     CoopliftError,
+    PayloadTipped,
     RiccatiError,
     SimulationDiverged,
     UnreachablePoseError,
@@ -182,6 +183,7 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
     """The one map from an exception raised by component ``obj`` (``role``) at ``t``.
 
     - ``RiccatiError``: ``riccati_failure``; ``SimulationDiverged``: ``diverged``;
+      ``PayloadTipped``: ``payload_tipped``;
       ``FloatingPointError``: ``non_finite`` (with the error's own message);
     - an :class:`~cooplift.errors.UnreachablePoseError` of the trajectory:
       ``controller_error``, "the reference left the workspace";
@@ -194,6 +196,8 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
         status, msg = ExitStatus.RICCATI_FAILURE, str(err)
     elif isinstance(err, SimulationDiverged):
         status, msg = ExitStatus.DIVERGED, str(err)
+    elif isinstance(err, PayloadTipped):
+        status, msg = ExitStatus.PAYLOAD_TIPPED, str(err)
     elif isinstance(err, FloatingPointError):
         status, msg = ExitStatus.NON_FINITE, str(err)
     elif role == "trajectory" and isinstance(err, UnreachablePoseError):
