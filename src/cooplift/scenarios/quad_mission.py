@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import inspect
 import math
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 from pydantic import Field
@@ -72,10 +73,19 @@ from cooplift.trajectories.mission import (
 )
 from cooplift.trajectories.spatial import HoldPose, QuinticPose, Stacked
 
-if TYPE_CHECKING:  # pragma: no cover
-    from cooplift.scenarios.quad_team import Scenario
+__all__ = [
+    "PHASES",
+    "GroundSection",
+    "LawFactory",
+    "MissionScenario",
+    "MissionSection",
+    "prepare_approach",
+    "run_mission",
+]
 
-__all__ = ["PHASES", "GroundSection", "MissionSection", "prepare_approach", "run_mission"]
+#: ``model -> (() -> law)``: a fresh vehicle law of the scenario's ``controller.type`` on
+#: the Euler model of one vehicle or of the team (the scenario's own factory, passed in).
+LawFactory = Callable[[EulerModel], Callable[[], Any]]
 
 #: phase names in order (``attach`` and ``release`` are instants)
 PHASES = ("approach", "attach", "ground", "lift", "carry", "put_down", "settle", "release", "hover")
@@ -134,6 +144,43 @@ class MissionSection(Strict):
         )
 
 
+class MissionScenario(Protocol):
+    """What the mission reads of its scenario (the ``quad_team`` scenario in mode mission).
+
+    A protocol, so that this module does not import :mod:`cooplift.scenarios.quad_team`
+    (which imports this one); its sections are read by their field names.
+    """
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def mission(self) -> MissionSection: ...
+    @property
+    def controller(self) -> Any: ...
+    @property
+    def payload(self) -> Any: ...
+    @property
+    def sim(self) -> Any: ...
+    @property
+    def grasp(self) -> Any: ...
+    @property
+    def quadrotors(self) -> Any: ...
+    @property
+    def trajectory(self) -> Any: ...
+    @property
+    def uncertainty(self) -> Any: ...
+    @property
+    def wind(self) -> Any: ...
+
+    def team_params(self) -> TeamParams:
+        """The nominal team."""
+        ...
+
+
 class _ShiftedWind:
     """The mission's wind seen from a run that starts at ``offset`` [s] of its timeline."""
 
@@ -178,7 +225,9 @@ def _whole_periods(value: float, dt: float, field: str) -> int:
     return k
 
 
-def _carry_reference(sc: Scenario, rest_pose: np.ndarray, t_c: float, rest_z: float) -> Piecewise:
+def _carry_reference(
+    sc: MissionScenario, rest_pose: np.ndarray, t_c: float, rest_z: float
+) -> Piecewise:
     """The payload centre's reference from attach to release (global time)."""
     ms = sc.mission
     carry = sc.trajectory.build()
@@ -228,15 +277,16 @@ def _vehicle_refs(pos: np.ndarray, vel: np.ndarray, team: TeamParams):
     return P, V
 
 
-def _law_controllers(sc: Scenario, team: TeamParams) -> SwarmController:
-    make = sc._law_factory(EulerModel.from_quadrotor(team.quadrotors[0]))
+def _law_controllers(law_factory: LawFactory, team: TeamParams) -> SwarmController:
+    make = law_factory(EulerModel.from_quadrotor(team.quadrotors[0]))
     return SwarmController([QuadrotorController(q, make()) for q in team.quadrotors])
 
 
 class _Setup:
     """The validated pieces of a mission (built once, shared by prepare and run)."""
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: MissionScenario, law_factory: LawFactory) -> None:
+        self.law_factory = law_factory
         ms = sc.mission
         nz = sc.controller.sensor_noise
         if nz.position or nz.velocity or nz.attitude or nz.rate:
@@ -333,13 +383,14 @@ class _Setup:
         return SimSettings(duration, s.dt_control, s.dt_sim, s.state_bound, 1)
 
     def swarm(self) -> _PayloadAwareSwarm:
-        return _PayloadAwareSwarm(_law_controllers(self.sc, self.nominal), self.n)
+        return _PayloadAwareSwarm(_law_controllers(self.law_factory, self.nominal), self.n)
 
 
-def prepare_approach(sc: Scenario) -> Prepared:
+def prepare_approach(sc: MissionScenario, law_factory: LawFactory) -> Prepared:
     """The mission's first closed loop (approach) as a :class:`Prepared`; it validates the
-    whole ``[mission]``.  :meth:`Scenario.run` runs the full sequence."""
-    st = _Setup(sc)
+    whole ``[mission]``.  The scenario's ``run`` runs the full sequence (:func:`run_mission`).
+    ``law_factory`` makes the vehicles' laws (see :data:`LawFactory`)."""
+    st = _Setup(sc, law_factory)
     meta = dict(st.meta, mission_phase="approach only (Scenario.run runs the mission)")
     return Prepared(
         st.free,
@@ -353,7 +404,7 @@ def prepare_approach(sc: Scenario) -> Prepared:
 
 
 def _segment(
-    sc: Scenario,
+    sc: MissionScenario,
     engines: list[tuple[str, str]],
     plant,
     controller,
@@ -388,10 +439,11 @@ def _segment(
                     metadata=meta, progress=progress)  # fmt: skip
 
 
-def run_mission(sc: Scenario, progress=None) -> SimulationResult:
+def run_mission(sc: MissionScenario, law_factory: LawFactory, progress=None) -> SimulationResult:
     """Run the whole mission and return one stitched result with the phase log in
-    ``extra_metrics`` (keys in docs/paper_a.md)."""
-    st = _Setup(sc)
+    ``extra_metrics`` (keys in docs/paper_a.md); ``law_factory`` makes the vehicles' laws
+    and the team's (see :data:`LawFactory`)."""
+    st = _Setup(sc, law_factory)
     ms = sc.mission
     t_c, t_r, T, dt = ms.contact_time, ms.release_time, sc.sim.t_final, sc.sim.dt_control
     n, true, nominal, free, wind, meta = st.n, st.true, st.nominal, st.free, st.wind, st.meta
@@ -421,7 +473,7 @@ def run_mission(sc: Scenario, progress=None) -> SimulationResult:
         team_plant = GroundedTeam(true, ground, sc.payload.half_length)
         controller = DecentralisedTeamController(
             nominal,
-            sc._law_factory(EulerModel.from_team(nominal)),
+            law_factory(EulerModel.from_team(nominal)),
             weights=tuple(sc.controller.allocation_weights),
             centralised=sc.controller.type == "lqr",
         )
@@ -601,7 +653,7 @@ def _max_err(res: SimulationResult, group: str | list[str], t0: float, t1: float
 
 def mission_metrics(
     res: SimulationResult,
-    sc: Scenario,
+    sc: MissionScenario,
     team: TeamParams,
     goals: np.ndarray,
     attach: dict[str, Any] | None,

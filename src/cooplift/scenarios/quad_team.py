@@ -456,7 +456,7 @@ class Scenario(ScenarioBase):
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import run_mission
 
-            res = run_mission(self, progress)
+            res = run_mission(self, self._law_factory, progress)
             res.log_every = self.sim.log_every  # thins only what is saved and drawn
             return self.judge(res)
         return super().run(progress)
@@ -486,7 +486,7 @@ class Scenario(ScenarioBase):
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import prepare_approach
 
-            return prepare_approach(self)
+            return prepare_approach(self, self._law_factory)
         true = perturb_team(nominal, rng, **unc.values())
         plant = QuadTeam(true)
         traj = self.trajectory.build()
