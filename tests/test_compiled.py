@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from conftest import make_importable
 from cooplift.errors import ConfigError
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
@@ -90,9 +93,11 @@ def test_compiled_divergence_status_matches_python():
     assert_same(fast, ref)
 
 
-def test_engine_compiled_is_refused_where_there_is_no_compiled_loop():
-    # the load-sharing plant with the object's inertia shared has no compiled loop
-    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.share_inertia": True})
+def test_engine_compiled_is_refused_where_there_is_no_compiled_loop(monkeypatch):
+    # a plugin controller written in Python only has no compiled loop
+    plugins = Path(__file__).resolve().parents[1] / "examples" / "plugins"
+    make_importable(monkeypatch, plugins)
+    sc = load_scenario(plugins / "pd_python.toml")
     with pytest.raises(ConfigError, match="sim.engine"):
         with_overrides(sc, {"sim.engine": "compiled"}).run()
     # auto falls back to the Python loop

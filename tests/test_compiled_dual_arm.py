@@ -229,16 +229,8 @@ def test_configurations_without_kernels_fall_back_or_refuse():
     prep = sc.prepare()  # a decimating loop (library use; scenarios always log every sample)
     prep.settings = dataclasses.replace(prep.settings, log_every=10)
     assert kernel_plan(prep)[0] is None
-    # (the object-space policy has its kernel: tests/test_compiled_object_space.py)
-    for over, who in (({"plant.share_inertia": True}, "DualArmPlant"),):
-        sc = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.01, **over})
-        plan, why = kernel_plan(sc.prepare())
-        assert plan is None and who in why
-        res = sc.run()
-        assert res.metadata["engine"] == "python" and who in res.metadata["engine_reason"]
-        with pytest.raises(ConfigError, match=who) as err:
-            with_overrides(sc, {"sim.engine": "compiled"}).run()
-        assert "\n" not in str(err.value)
+    # (the object-space policy has its kernel: tests/test_compiled_object_space.py; mode P
+    # with share_inertia too: tests/plants/test_dual_arm_share_inertia.py)
 
 
 def test_a_python_compensation_runs_in_python_and_is_named():

@@ -27,12 +27,6 @@ from test_quad_mission import SHORT
 #: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
 #: run on the Python loop; the reason is a part of their ``engine_reason``.
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
-    ("dual_arm", "sharing+share_inertia", "independent", "robust_sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "independent", "sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "independent", "miss"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "robust_sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "miss"): "share_inertia",
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
     ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",

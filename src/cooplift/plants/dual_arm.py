@@ -26,8 +26,8 @@ Three plant modes (:class:`DualArmPlant`):
     linear solve, :func:`sharing_derivative`; ``a_o`` is the split-weighted
     average of the object accelerations the two grasps imply).  With ``share_inertia=True``
     the split uses Paper B's literal reading, ``tau_k = D qdd + h`` with the
-    accelerations of the previous control step (updated in
-    :meth:`DualArmPlant.actuate`); that one-step lag makes the arms'
+    accelerations of the previous control step (stored by the actuate slot,
+    :func:`plant_actuate`, on both engines); that one-step lag makes the arms'
     relative-wrench mode an integrator and the loop unstable (see
     ``docs/paper_b.md``), so it is kept only as an option.
 ``"closed"``
@@ -45,7 +45,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numba import njit
@@ -766,15 +766,27 @@ def constraint_violation(pL, pR, ob, x, out, fl, fr):  # pragma: no cover - comp
 
 # --------------------------------------------------------------------- plant slots
 # DualArmPlant as a plant of the compiled engine (standard slots, protocols.KERNEL_SIGNATURES):
-# params = (mode, saturation, pL, pR, oL, oR, ob), state = (xa, ua, xda, f, ws3, wv, big, t3, t4)
-# (``oL``, ``oR``: the arms whose kinematics give the task output).
-MODE_INDEPENDENT, MODE_SHARING, MODE_CLOSED = 0, 1, 2
+# params = (mode, saturation, pL, pR, oL, oR, ob), state = (xa, ua, xda, f, ws3, wv, big, t3, t4,
+# lag) (``oL``, ``oR``: the arms whose kinematics give the task output; ``lag`` (9,): mode P
+# with ``share_inertia``'s accelerations of the previous control step, the arms' qdd (6) in
+# arm order then the object's (a_x, a_y, phi_dd)).
+MODE_INDEPENDENT, MODE_SHARING, MODE_CLOSED, MODE_SHARING_LAGGED = 0, 1, 2, 3
 PLANT_MODES = {"independent": MODE_INDEPENDENT, "sharing": MODE_SHARING, "closed": MODE_CLOSED}
+#: Size of the ``lag`` state of the plant slots.
+LAG_SIZE = 9
+
+
+@njit(cache=True)
+def lagged_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, lag):  # pragma: no cover - compiled
+    """Arm-major ``xda`` of mode P with ``share_inertia``: the arms loaded with the
+    minimum-effort shares of the lagged accelerations ``lag`` (:func:`sharing_loads`)."""
+    sharing_loads(pL, pR, ob, xa, lag[0:6], lag[6:9], True, f, ws3, wv)
+    loaded_derivative(pL, pR, xa, ua, f, xda, ws3, wv)
 
 
 @njit(cache=True)
 def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv,
-                     big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
+                     big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
     """``xdot`` (plant order) for applied input ``u`` plus disturbance torques ``d``."""
     for k in range(2):  # arm-major (x[TO_ARM_MAJOR])
         for j in range(3):
@@ -786,6 +798,8 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
         closed_chain_derivative(pL, pR, ob, xa, ua, xda, ws3, wv)
     elif mode == MODE_SHARING:
         sharing_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, big)
+    elif mode == MODE_SHARING_LAGGED:
+        lagged_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, lag)
     else:
         loaded_derivative(pL, pR, xa, ua, f, xda, ws3, wv)
     for k in range(2):
@@ -795,11 +809,12 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
 
 
 @njit(cache=True)
-def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
-                  big, t3, t4):  # fmt: skip  # pragma: no cover - compiled
+def plant_envelope(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
+                   big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
     """The torque-speed envelope at ``x`` (Paper B eqs. 39-40) and the clipped input.
 
-    Each arm's actuator is the single arm's (:func:`cooplift.plants._arm_kernels.plant_actuate`).
+    Each arm's actuator is the single arm's (:func:`cooplift.plants._arm_kernels.plant_actuate`);
+    ``xa`` is left holding ``x`` arm-major.
     """
     s = 1.0 if sat else 0.0
     for k in range(2):
@@ -814,8 +829,24 @@ def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda,
 
 
 @njit(cache=True)
+def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
+                  big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`plant_envelope`; in mode P with ``share_inertia`` it then stores in ``lag``
+    the accelerations at the start of this control period (applied input, no
+    disturbance, the previous period's ``lag`` in the loads)."""
+    plant_envelope(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
+                   big, t3, t4, lag)  # fmt: skip
+    if mode == MODE_SHARING_LAGGED:
+        lagged_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, lag)
+        for j in range(3):
+            lag[j] = xda[3 + j]
+            lag[3 + j] = xda[9 + j]
+        object_acceleration(pL, pR, ob, xa, xda, lag[6:9], ws3, wv)
+
+
+@njit(cache=True)
 def plant_task(x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
-               t4):  # fmt: skip  # pragma: no cover - compiled
+               t4, lag):  # fmt: skip  # pragma: no cover - compiled
     """End-effector positions ``[xL, yL, xR, yR]`` by the output model's kinematics."""
     K.forward_kinematics(oL, x[0:3], t3)
     y[0] = t3[0]
@@ -827,7 +858,7 @@ def plant_task(x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big
 
 @njit(cache=True)
 def plant_monitor(t, x, out, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
-                  t4):  # fmt: skip  # pragma: no cover - compiled
+                  t4, lag):  # fmt: skip  # pragma: no cover - compiled
     """Logged diagnostics: the grasp constraint violation (modes sharing and closed)."""
     if mode != MODE_INDEPENDENT:
         constraint_violation(pL, pR, ob, x, out, t3, t4)
@@ -996,55 +1027,42 @@ class DualArmPlant:
         self._lo = np.empty(6)
         self._hi = np.empty(6)
         self._f = np.zeros((2, 3))
-        self._qdd_lag = np.zeros(6)
-        self._qdd_o_lag = np.zeros(3)
+        self._lag = np.zeros(LAG_SIZE)
         self._big = np.zeros((6, 7))
         self._fx = np.zeros((2, 3))
-        self._kparams = (PLANT_MODES[mode], bool(saturation), self._pL, self._pR, self._oL,
-                         self._oR, self._ob)  # fmt: skip
+        kmode = PLANT_MODES[mode]
+        if mode == "sharing" and self.share_inertia:
+            kmode = MODE_SHARING_LAGGED
+        self._kparams: tuple[Any, ...] = (kmode, bool(saturation), self._pL, self._pR,
+                                          self._oL, self._oR, self._ob)  # fmt: skip
         ws3, wv = _workspace()
-        self._kargs = (*self._kparams, np.zeros(12), np.zeros(6), np.zeros(12), self._f, ws3, wv,
-                       self._big, np.zeros(3), np.zeros(3))  # fmt: skip
+        self._kargs: tuple[Any, ...] = (*self._kparams, np.zeros(12), np.zeros(6), np.zeros(12),
+                                        self._f, ws3, wv, self._big, np.zeros(3), np.zeros(3),
+                                        self._lag)  # fmt: skip
 
     def reset(self) -> None:
         """Forget the lagged accelerations of mode P."""
-        self._qdd_lag[:] = 0.0
-        self._qdd_o_lag[:] = 0.0
+        self._lag[:] = 0.0
 
     # ------------------------------------------------------------- protocol
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        if self.mode == "sharing" and self.share_inertia:
-            return self._derivative_arm_major(x[TO_ARM_MAJOR], u + d)[FROM_ARM_MAJOR]
         xdot = np.empty(12)
         plant_derivative(t, x, u, d, xdot, *self._kargs)
         return xdot
 
-    def _derivative_arm_major(self, xa: FloatArray, u: FloatArray) -> FloatArray:
-        """Mode P with ``share_inertia``: loads of the lagged accelerations (Python only)."""
-        xdot = np.empty(12)
-        if self.mode != "sharing" or not self.share_inertia:
-            plant_derivative(0.0, xa[FROM_ARM_MAJOR], u, np.zeros(6), xdot, *self._kargs)
-            return xdot[TO_ARM_MAJOR]
-        f = self._f
-        sharing_loads(self._pL, self._pR, self._ob, xa, self._qdd_lag, self._qdd_o_lag,
-                      self.share_inertia, f, self._ws3, self._wv)  # fmt: skip
-        loaded_derivative(self._pL, self._pR, xa, u, f, xdot, self._ws3, self._wv)
-        return xdot
-
     # ------------------------------------------------------------ compiled form
     def compiled_reason(self) -> str:
-        """Why :meth:`compiled` returns None (empty if it does not)."""
-        if self.mode == "sharing" and self.share_inertia:
-            return "share_inertia lags the accelerations in actuate (Python only)"
+        """Why :meth:`compiled` returns None (empty: every mode has its kernels)."""
         return ""
 
-    def compiled(self) -> KernelSpec | None:
-        """The plant slots of this module (``plant_derivative`` and siblings), or None.
+    def compiled(self) -> KernelSpec:
+        """The plant slots of this module (``plant_derivative`` and siblings).
 
         The monitor slot logs the grasp-constraint violation in modes sharing and closed.
+        In mode P with ``share_inertia`` the lagged accelerations are the record's last
+        state (``lag``, updated by the actuate slot once a control period), the same
+        array as this plant's, so a compiled run and :meth:`actuate` share one memory.
         """
-        if self.compiled_reason():
-            return None
         slots = {s: f"{__name__}:plant_{s}" for s in ("derivative", "actuate", "task")}
         diag = {}
         if self.mode != "independent":
@@ -1075,7 +1093,7 @@ class DualArmPlant:
         other._ws3, other._wv = _workspace()
         other._kargs = (*other._kparams, state[0].copy(), state[1].copy(), state[2].copy(),
                         state[3].copy(), ws3, wv, state[6].copy(), state[7].copy(),
-                        state[8].copy())  # fmt: skip
+                        state[8].copy(), state[9])  # fmt: skip
         other._f = other._kargs[n + 3]
         other._big = other._kargs[n + 6]
         return other
@@ -1097,25 +1115,14 @@ class DualArmPlant:
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         lo, hi = np.empty(6), np.empty(6)
-        plant_actuate(np.asarray(x, float), np.zeros(6), np.empty(6), lo, hi, *self._kargs)
+        plant_envelope(np.asarray(x, float), np.zeros(6), np.empty(6), lo, hi, *self._kargs)
         return lo, hi
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, np.ndarray]:
         u_cmd = np.asarray(u_cmd, dtype=float)
         applied = np.empty(6)
-        plant_actuate(x, u_cmd, applied, self._lo, self._hi, *self._kargs)
-        if self.mode == "sharing" and self.share_inertia:
-            self._update_lag(x, applied)
+        plant_actuate(np.asarray(x, float), u_cmd, applied, self._lo, self._hi, *self._kargs)
         return applied, applied != u_cmd
-
-    def _update_lag(self, x: FloatArray, u: FloatArray) -> None:
-        # accelerations at the start of this control period with the current loads
-        xa = x[TO_ARM_MAJOR]
-        xdot = self._derivative_arm_major(xa, u)
-        self._qdd_lag[0:3] = xdot[3:6]
-        self._qdd_lag[3:6] = xdot[9:12]
-        object_acceleration(self._pL, self._pR, self._ob, xa, xdot, self._qdd_o_lag,
-                            self._ws3, self._wv)  # fmt: skip
 
     def task_output(self, x: FloatArray) -> FloatArray:
         out = np.empty(4)
