@@ -9,6 +9,10 @@ Rows:
   loops (30 s, in this process, warm), against the 40 s spiral's loop measured alike;
   target >= 150.
 * ``grasp.loop_realtime``     the same for the grasp's approach loop (8 s); target >= 200.
+* ``grasp.loop_realtime_frozen_gains``  the grasp with ``controller.type = "lqr"`` (the
+  same swarm kernel with its hover gains frozen: no Riccati solve), beside the grasp's
+  ROSMC loop of the same run: the part of the grasp's loop its four 6x6 warm Riccati
+  solves a step take (a profile, no target).
 
 The loops' wall time is the time spent in
 :func:`cooplift.sim.compiled.compose.run_composed` (timed by wrapping it), so the
@@ -40,10 +44,11 @@ def _wall(cmd: list[str], env: dict[str, str]) -> float:
     return time.perf_counter() - t0
 
 
-def _loop_seconds(name: str, repeat: int) -> tuple[float, float, str]:
-    """(best loop wall time [s], simulated time [s], engine) of a built-in scenario."""
+def _loop_seconds(name: str, repeat: int, over: dict | None = None) -> tuple[float, float, str]:
+    """(best loop wall time [s], simulated time [s], engine) of a built-in scenario
+    (with the overrides ``over``)."""
     import cooplift.sim.compiled.compose as C
-    from cooplift.scenarios import load_scenario
+    from cooplift.scenarios import load_scenario, with_overrides
 
     spent = [0.0]
     inner = C.run_composed
@@ -57,7 +62,7 @@ def _loop_seconds(name: str, repeat: int) -> tuple[float, float, str]:
 
     C.run_composed = timed
     try:
-        sc = load_scenario(name)
+        sc = with_overrides(load_scenario(name), over or {})
         sc.run()  # warm: the loop module compiled or loaded from the cache
         best, engine = float("inf"), ""
         for _ in range(repeat):
@@ -75,14 +80,25 @@ def run(quick: bool) -> list[Row]:
     rows: list[Row] = []
     spiral, t_spiral, _ = _loop_seconds("paper-a-spiral", reps)
     base_rt = t_spiral / spiral
+    grasp_rt = float("nan")
     for figure, name, target in (("mission.loop_realtime", "paper-a-mission", 150),
                                  ("grasp.loop_realtime", "paper-a-grasp", 200)):  # fmt: skip
         wall, t_sim, engine = _loop_seconds(name, reps)
         rt = t_sim / wall if wall > 0 else float("nan")
+        if name == "paper-a-grasp":
+            grasp_rt = rt
         rows.append(Row(figure, rt, "x real time", f"paper-a-spiral loop ({t_spiral:g} s)",
                         base_rt, ratio(base_rt, rt),
                         f"{engine}; {t_sim:g} s simulated in {wall:.3f} s (best of {reps}); "
                         f"target >= {target}"))  # fmt: skip
+    wall, t_sim, engine = _loop_seconds("paper-a-grasp", reps, {"controller.type": "lqr"})
+    rt = t_sim / wall if wall > 0 else float("nan")
+    share = 1.0 - grasp_rt / rt if rt == rt and grasp_rt == grasp_rt else float("nan")
+    rows.append(Row("grasp.loop_realtime_frozen_gains", rt, "x real time",
+                    "paper-a-grasp loop (rosmc, warm Riccati solves)", grasp_rt,
+                    ratio(grasp_rt, rt),
+                    f"{engine}; controller.type = lqr; the ROSMC grasp spends about "
+                    f"{100 * share:.0f} % of its loop beyond the frozen-gain one"))  # fmt: skip
     env = dict(os.environ, MPLBACKEND="Agg")
     with tempfile.TemporaryDirectory() as tmp:
         cmds = {n: _cli(n, Path(tmp) / n) for n in ("paper-a-spiral", "paper-a-mission")}
