@@ -81,9 +81,10 @@ _PHASES = textwrap.dedent(
     lap()
     res = sc.run()
     lap()
-    res.save(Path(sys.argv[2]) / "files", plots=False)
+    from cooplift.sim.output import save_result
+    save_result(res, Path(sys.argv[2]) / "files", plots=False)
     lap()
-    res.save(Path(sys.argv[2]) / "plots", plots=True, timeseries="none")
+    save_result(res, Path(sys.argv[2]) / "plots", plots=True, timeseries="none")
     lap()
     names = ["imports", "scenario", "prepare", "run", "files", "plots"]
     print(json.dumps({n: b - a for n, a, b in zip(names, t[:-1], t[1:])}))
@@ -101,12 +102,13 @@ _FIGURES = textwrap.dedent(
     def cpu():
         return sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF,
                    resource.RUSAGE_CHILDREN) for f in ("ru_utime", "ru_stime"))
-    res.plot(out / "warm", workers=1)
+    from cooplift.sim.plots import plot_run
+    plot_run(res, out / "warm", workers=1)
     best = {}
     for k in range(int(sys.argv[3])):
         for workers in (1, None):
             c0, t0 = cpu(), time.perf_counter()
-            res.plot(out / f"w{workers}", workers=workers)
+            plot_run(res, out / f"w{workers}", workers=workers)
             wall, c = time.perf_counter() - t0, cpu() - c0
             key = "one" if workers == 1 else "two"
             best[key] = min(best.get(key, (wall, c)), (wall, c))

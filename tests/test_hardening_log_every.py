@@ -64,13 +64,12 @@ def test_saved_series_keep_every_kth_sample(tmp_path):
 
 def test_long_series_are_thinned_for_figures(tmp_path, monkeypatch):
     from cooplift.sim import plots
-    from cooplift.sim.result import SimulationResult
 
     seen = []
     monkeypatch.setattr(
         plots, "plot_result", lambda r, d, prefix="", **kw: seen.append(r.time.size) or []
     )
-    monkeypatch.setattr(SimulationResult, "MAX_PLOT_POINTS", 30)
+    monkeypatch.setattr(plots, "MAX_PLOT_POINTS", 30)
     res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1}).run()
-    res.plot(tmp_path)
+    plots.plot_run(res, tmp_path)
     assert seen and seen[0] <= 30 and res.time.size == 101

@@ -263,8 +263,10 @@ def run(
             typer.echo(f"{res.status.value}{verdict}: {target}/metrics.json")
         else:
             print_answer(res)
-        res.save(target, plots=not no_plots, timeseries=timeseries,
-                 also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
+        from cooplift.sim.output import save_result
+
+        save_result(res, target, plots=not no_plots, timeseries=timeseries,
+                    also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
     if not quiet:
         print_files(target, sorted(p.name for p in target.glob("*.png")))
     from cooplift.sim.result import ExitStatus  # numpy: only for commands that run

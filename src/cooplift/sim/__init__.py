@@ -1,6 +1,7 @@
 """Fixed-step closed-loop simulation and its result object."""
 
 from cooplift.sim.loop import SimSettings, check_components, rk4_step, simulate
+from cooplift.sim.output import save_result
 from cooplift.sim.result import (
     ExitStatus,
     SimulationResult,
@@ -17,6 +18,7 @@ __all__ = [
     "atomic_directory",
     "check_components",
     "rk4_step",
+    "save_result",
     "simulate",
     "write_json_atomic",
 ]

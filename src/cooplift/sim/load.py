@@ -1,4 +1,4 @@
-"""Load a run directory written by :meth:`SimulationResult.save` back into a result.
+"""Load a run directory written by :func:`cooplift.sim.output.save_result` back into a result.
 
 A run directory holds ``metrics.json`` (metadata, status and metrics), the
 time series (``timeseries.npz``, ``.parquet`` or ``.csv``, one column per signal,
@@ -359,7 +359,7 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
     Parameters
     ----------
     directory
-        A directory written by :meth:`SimulationResult.save` or ``cooplift run``
+        A directory written by :func:`cooplift.sim.output.save_result` or ``cooplift run``
         with a time series (``--timeseries npz``, ``parquet`` or ``csv``; the
         first of these that exists is read).
 

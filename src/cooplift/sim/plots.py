@@ -25,7 +25,19 @@ if TYPE_CHECKING:
 
 from cooplift.sim.result import publish
 
-__all__ = ["build_figures", "decimate", "new_figure", "plot_result", "save_figure", "state_pairs"]
+__all__ = [
+    "MAX_PLOT_POINTS",
+    "build_figures",
+    "decimate",
+    "new_figure",
+    "plot_result",
+    "plot_run",
+    "save_figure",
+    "state_pairs",
+]
+
+#: :func:`plot_run` thins a run's series to at most about this many points per line.
+MAX_PLOT_POINTS = 20_000
 
 #: The resolution figures are written at (dots per inch, :func:`save_figure`'s default).
 DPI = 110
@@ -405,6 +417,24 @@ def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[st
         if fig is not None:
             out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
     return out
+
+
+def plot_run(
+    res: SimulationResult,
+    directory: str | os.PathLike[str],
+    *,
+    prefix: str = "",
+    workers: int | None = None,
+) -> list[Path]:
+    """Write the standard figures of a run as PNG files into ``directory``; return their paths.
+
+    The series drawn keep every ``res.log_every``-th sample (what a saved
+    result keeps), thinned further to at most about :data:`MAX_PLOT_POINTS`
+    points per line; :func:`plot_result` draws them (``workers`` as there).
+    """
+    n = int(res.time.size)
+    every = max(res.log_every, -(-n // MAX_PLOT_POINTS) if n else 1)
+    return plot_result(res.thinned(every), Path(directory), prefix=prefix, workers=workers)
 
 
 def plot_result(

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import csv
 import enum
-import io
+import importlib
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 
-#: Time-series file formats of :meth:`SimulationResult.save` (the first is the default):
+#: Time-series file formats of :func:`cooplift.sim.output.save_result` (the first is the default):
 #: ``npz`` (NumPy, exact, fastest), ``parquet`` (columnar, pandas/pyarrow read it; needs
 #: the ``parquet`` extra), ``csv`` (text, exact with 17 digits, slow and large), ``none``.
 TIMESERIES_FORMATS = ("npz", "parquet", "csv", "none")
@@ -109,9 +109,6 @@ class SimulationResult:
     series_kept: bool = True
     """False when the run kept no time series (its arrays are empty, ``stats`` holds
     its metrics and margins): nothing to save as a time series or to draw."""
-
-    #: Figures draw at most about this many points per line (longer series are thinned).
-    MAX_PLOT_POINTS: ClassVar[int] = 20_000
 
     # ------------------------------------------------------------------ metrics
     @property
@@ -255,150 +252,44 @@ class SimulationResult:
         t = cols.pop("t [s]")
         return pd.DataFrame(cols, index=pd.Index(t, name="t [s]"))
 
+    # ------------------------------------------------ deprecated: files and figures
+    # The result type neither writes nor draws itself (cooplift.sim.output and
+    # cooplift.sim.plots do; an import-linter contract forbids this module
+    # importing the figure code).  These forwards keep old code working: each
+    # warns and calls the function named, looked up when called.
+    def save(self, directory: str | os.PathLike[str], **kwargs: Any) -> Path:
+        """Deprecated: :func:`cooplift.sim.output.save_result` (same arguments)."""
+        return _forward("save", "cooplift.sim.output", "save_result")(self, directory, **kwargs)
+
+    def write_into(self, directory: Path, **kwargs: Any) -> None:
+        """Deprecated: :func:`cooplift.sim.output.write_result` (same arguments)."""
+        _forward("write_into", "cooplift.sim.output", "write_result")(self, directory, **kwargs)
+
     def write_csv(self, path: str | os.PathLike[str]) -> Path:
-        """Write the time series to a CSV file (atomically)."""
-        path = Path(path)
-        cols = self.columns()
-        names = list(cols)
-        data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-
-        def write(fh) -> None:
-            text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
-            csv.writer(text, lineterminator="\n").writerow(names)
-            # %.17g round-trips every float64 exactly
-            np.savetxt(text, data, fmt="%.17g", delimiter=",")
-            text.flush()
-            text.detach()
-
-        return write_atomic(path, write)
-
-    def plot(
-        self, directory: str | os.PathLike[str], *, prefix: str = "", workers: int | None = None
-    ) -> list[Path]:
-        """Write the standard figures as PNG files into ``directory``; return their paths.
-
-        The series drawn keep every :attr:`log_every`-th sample, and are thinned
-        further to at most about :attr:`MAX_PLOT_POINTS` points per line.
-        ``workers``: see :func:`cooplift.sim.plots.plot_result` (default: two
-        processes where it is safe to fork).
-        """
-        from cooplift.sim.plots import plot_result
-
-        n = int(self.time.size)
-        every = max(self.log_every, -(-n // self.MAX_PLOT_POINTS) if n else 1)
-        return plot_result(self.thinned(every), Path(directory), prefix=prefix, workers=workers)
+        """Deprecated: :func:`cooplift.sim.output.write_csv`."""
+        return _forward("write_csv", "cooplift.sim.output", "write_csv")(self, path)
 
     def write_npz(self, path: str | os.PathLike[str]) -> Path:
-        """Write the time series to a compressed-free ``.npz`` (atomically).
-
-        Keys are the column names of :meth:`columns`; ``numpy.load`` reads it
-        back exactly, much faster than CSV for long runs.
-        """
-        path = Path(path)
-        cols = {k: np.asarray(v) for k, v in self.columns().items()}
-        return write_atomic(path, lambda fh: np.savez(fh, **cols))
+        """Deprecated: :func:`cooplift.sim.output.write_npz`."""
+        return _forward("write_npz", "cooplift.sim.output", "write_npz")(self, path)
 
     def write_parquet(self, path: str | os.PathLike[str]) -> Path:
-        """Write the time series to a Parquet file (atomically; needs ``pyarrow``).
+        """Deprecated: :func:`cooplift.sim.output.write_parquet`."""
+        return _forward("write_parquet", "cooplift.sim.output", "write_parquet")(self, path)
 
-        One float64 column per name of :meth:`columns`, uncompressed;
-        ``pandas.read_parquet`` or ``pyarrow.parquet.read_table`` read it back
-        exactly.
-        """
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            from cooplift.errors import ConfigError
+    def plot(self, directory: str | os.PathLike[str], **kwargs: Any) -> list[Path]:
+        """Deprecated: :func:`cooplift.sim.plots.plot_run` (same arguments)."""
+        return _forward("plot", "cooplift.sim.plots", "plot_run")(self, directory, **kwargs)
 
-            raise ConfigError(
-                "timeseries",
-                "npz, csv or none (parquet needs pyarrow: pip install 'cooplift[parquet]')",
-                "parquet",
-            ) from None
-        path = Path(path)
-        cols = self.columns()
-        table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
-        return write_atomic(path, lambda fh: pq.write_table(table, fh, compression="none"))
 
-    def save(
-        self,
-        directory: str | os.PathLike[str],
-        *,
-        plots: bool = True,
-        overwrite: bool = True,
-        timeseries: str = "npz",
-        also: Callable[[Path], object] | None = None,
-    ) -> Path:
-        """Write ``metrics.json``, the time series and (optionally) PNG figures.
-
-        Parameters
-        ----------
-        directory
-            Target directory: created if missing; an empty directory or an earlier
-            cooplift result (see :mod:`cooplift.sim.outdir`) is accepted, anything
-            else is refused with a :class:`~cooplift.errors.ConfigError`.
-        plots
-            Write the standard PNG figures.
-        overwrite
-            Update an earlier result (only once the new one is complete); only the
-            files cooplift wrote there are replaced.
-        timeseries
-            ``"npz"`` (``timeseries.npz``, default: binary and exact, the fastest),
-            ``"parquet"`` (``timeseries.parquet``, columnar, needs pyarrow),
-            ``"csv"`` (``timeseries.csv``: text, large and slow for long runs) or
-            ``"none"`` (see :data:`TIMESERIES_FORMATS`).
-        also
-            Called with the staging directory to add files to the same result
-            (``cooplift run`` adds ``scenario.toml`` and the animation).
-
-        Notes
-        -----
-        The files are written into a staging directory that is published at the
-        end, so an interrupted save leaves the earlier content as it was.  A
-        partial run is saved too, with ``"partial": true`` in ``metrics.json``.
-        """
-        if timeseries not in TIMESERIES_FORMATS:
-            from cooplift.errors import ConfigError
-
-            raise ConfigError("timeseries", ", ".join(map(repr, TIMESERIES_FORMATS)), timeseries)
-        self._check_series(timeseries, plots)
-        with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
-            self.write_into(tmp, plots=plots, timeseries=timeseries)
-            if also is not None:
-                also(tmp)
-        return Path(directory)
-
-    def _check_series(self, timeseries: str, plots: bool) -> None:
-        if not self.series_kept and (timeseries != "none" or plots):
-            from cooplift.errors import ConfigError
-
-            raise ConfigError(
-                "timeseries",
-                "'none' and no plots (this run kept no time series, only its metrics)",
-                timeseries if timeseries != "none" else "plots",
-            )
-
-    def write_into(self, directory: Path, *, plots: bool = True, timeseries: str = "npz") -> None:
-        """Write the result files into an existing directory (no atomicity)."""
-        self._check_series(timeseries, plots)
-        meta = {"metadata": _jsonable(self.metadata), **self.metrics}
-        if self.log_every > 1:  # the saved series is thinned; the metrics above are not
-            meta["log_every"] = self.log_every
-            meta["logged_samples"] = len(range(0, meta["samples"], self.log_every))
-        write_json_atomic(directory / "metrics.json", meta)
-        if timeseries == "csv":
-            self.write_csv(directory / "timeseries.csv")
-        elif timeseries == "npz":
-            self.write_npz(directory / "timeseries.npz")
-        elif timeseries == "parquet":
-            self.write_parquet(directory / "timeseries.parquet")
-        if timeseries != "none":
-            from cooplift.sim.load import write_layout  # what cooplift.load_result needs
-
-            write_layout(self, directory)
-        if plots:
-            self.plot(directory)
+def _forward(method: str, module: str, function: str) -> Callable[..., Any]:
+    """``module.function``, after a :class:`DeprecationWarning` naming it for ``method``."""
+    warnings.warn(
+        f"SimulationResult.{method} is deprecated; use {module}.{function}(result, ...)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return cast(Callable[..., Any], getattr(importlib.import_module(module), function))
 
 
 def _umask() -> int:
