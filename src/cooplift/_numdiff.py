@@ -1,4 +1,4 @@
-"""Jacobians by central differences extrapolated to the zero step, with an error estimate.
+"""Jacobians by central differences extrapolated to the zero step, or by a complex step.
 
 :func:`jacobian` is the one numerical differentiator of cooplift's
 linearisations (:mod:`cooplift.linear` and the plants' ``jacobians``).  Each
@@ -10,6 +10,14 @@ tableau's entry of least estimated error is returned with that estimate.  The
 extrapolation is in all powers of ``h``, not only the even ones of a smooth
 function, so that a term like ``w |w|`` (smooth but for its second
 derivative, as a quadratic drag) at the point itself converges too.
+
+:func:`complex_step` is the exact alternative for a function that accepts
+complex arguments and is the analytic continuation of the real one (the
+quadrotor plants' compiled kernels, :mod:`cooplift.plants._quad_kernels`):
+``Im f(z + i h e_j) / h`` has no difference to cancel, so with ``h`` far below
+the scale of ``z`` it is the derivative to rounding (Squire and Trapp, "Using
+complex variables to estimate derivatives of real functions", SIAM Review 40(1),
+1998).
 """
 
 from __future__ import annotations
@@ -17,11 +25,17 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray
 
-__all__ = ["jacobian"]
+__all__ = ["complex_step", "jacobian"]
+
+#: Imaginary step of :func:`complex_step` (absolute): its truncation error is
+#: ``h^2 / 6`` times the third derivative, far below rounding for any state of
+#: physical size.
+COMPLEX_STEP = 1e-30
 
 #: Step reduction between tableau columns, and the number of steps tried.
 RATIO = 2.0
@@ -109,3 +123,29 @@ def jacobian(
                 f"zero-step limit does not converge, error estimate {err[j]:.2g})",
             )
     return J, err
+
+
+def complex_step(
+    fun: Callable[[NDArray[np.complex128]], NDArray[np.complex128]],
+    z: FloatArray,
+    *,
+    h: float = COMPLEX_STEP,
+) -> FloatArray:
+    """The Jacobian of ``fun`` at the real point ``z`` by a complex step, ``(m, n)``.
+
+    Column ``j`` is ``Im fun(z + i h e_j) / h``.  ``fun`` must take a complex
+    vector and be, on it, the analytic continuation of the real function (no
+    ``abs`` or comparisons of the imaginary part; see
+    :func:`cooplift.plants._quad_kernels.rabs`); its real part at ``z`` is then
+    the real function's value.
+    """
+    z = np.asarray(z, dtype=float)
+    zc = z.astype(np.complex128)
+    cols = []
+    for j in range(z.shape[0]):
+        zj = zc.copy()
+        zj[j] += 1j * h
+        cols.append(np.asarray(fun(zj)).imag / h)
+    if not cols:
+        return np.zeros((np.asarray(fun(zc)).shape[0], 0))
+    return np.column_stack(cols)

@@ -7,8 +7,11 @@ dropped and ``.`` made ``_``, since python-control reserves ``.``):
 :func:`linearize`
     ``xdot = f(t, x, u, d)`` about ``(x, u)``: ``A = df/dx``, ``B = df/du``.
     The plant's own Jacobians are used when it provides
-    ``jacobians(t, x, u, d) -> (A, B)`` (the arm plants: exact to rounding,
-    their friction differentiated analytically); otherwise central
+    ``jacobians(t, x, u, d) -> (A, B)``: the arm plants (exact to rounding,
+    their friction differentiated analytically) and the quadrotor plants (one
+    quadrotor, the separate vehicles, the rigid team: exact to rounding, a
+    complex step through their compiled kernels,
+    :func:`cooplift._numdiff.complex_step`); otherwise central
     differences of ``plant.derivative`` extrapolated to the zero step with an
     error estimate (:func:`cooplift._numdiff.jacobian`; a point where they do
     not converge is refused).  ``step=h`` asks for plain central differences
@@ -132,7 +135,8 @@ def jacobians(
     """``(A, B) = (df/dx, df/du)`` of ``plant.derivative`` at ``(t, x, u, d)`` as arrays.
 
     Uses ``plant.jacobians(t, x, u, d)`` when the plant defines it (and no
-    ``step`` is given), else central differences extrapolated to the zero
+    ``step`` is given: the arms analytically, the quadrotors by a complex
+    step), else central differences extrapolated to the zero
     step (:func:`cooplift._numdiff.jacobian`), or with ``step`` plain central
     differences of that relative step.
     """

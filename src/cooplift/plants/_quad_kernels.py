@@ -12,14 +12,75 @@ composed compiled loop calls the ``plant_*`` slots, so the formulas exist once.
 
 from __future__ import annotations
 
+import cmath
 import math
 
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from cooplift import _kernelcache
 
 #: [1/s] Gain of the term that drives the quaternion norm back to 1 (no effect on the rotation).
 QUAT_GAIN = 1.0
+
+
+# ---------------------------------------------- real or complex: the complex-step Jacobians
+# The dynamics kernels below call these instead of math.sqrt, math.sin, math.cos and abs,
+# so that they compile for complex128 states too (cooplift.plants.quad_team.QuadTeam and
+# cooplift.plants.quadrotor.Quadrotor differentiate them by a complex step).  On real
+# arguments each is the math function itself (the same machine code); on complex ones
+# sqrt, sin and cos are the analytic continuations and ``rabs`` is ``z`` or ``-z`` by the
+# sign of the real part: |x| for real x, and the derivative of |x| (its sign) carried by the
+# imaginary part, as the complex step needs (Martins, Sturdza and Alonso, "The
+# complex-step derivative approximation", ACM TOMS 29(3), 2003, section 3.3).
+def rsqrt(x):
+    """``math.sqrt`` of a real, ``cmath.sqrt`` of a complex number."""
+    return cmath.sqrt(x) if isinstance(x, complex) else math.sqrt(x)
+
+
+def rsin(x):
+    """``math.sin`` of a real, ``cmath.sin`` of a complex number."""
+    return cmath.sin(x) if isinstance(x, complex) else math.sin(x)
+
+
+def rcos(x):
+    """``math.cos`` of a real, ``cmath.cos`` of a complex number."""
+    return cmath.cos(x) if isinstance(x, complex) else math.cos(x)
+
+
+def rabs(x):
+    """``abs`` of a real number; ``z`` or ``-z`` by the sign of the real part of a complex."""
+    if isinstance(x, complex):
+        return x if x.real >= 0.0 else -x
+    return abs(x)
+
+
+@overload(rsqrt)
+def _rsqrt(x):
+    if isinstance(x, types.Complex):
+        return lambda x: cmath.sqrt(x)
+    return lambda x: math.sqrt(x)
+
+
+@overload(rsin)
+def _rsin(x):
+    if isinstance(x, types.Complex):
+        return lambda x: cmath.sin(x)
+    return lambda x: math.sin(x)
+
+
+@overload(rcos)
+def _rcos(x):
+    if isinstance(x, types.Complex):
+        return lambda x: cmath.cos(x)
+    return lambda x: math.cos(x)
+
+
+@overload(rabs)
+def _rabs(x):
+    if isinstance(x, types.Complex):
+        return lambda x: x if x.real >= 0.0 else -x
+    return lambda x: abs(x)
 
 
 @njit(cache=True, inline="always")
@@ -77,7 +138,7 @@ def team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft,
     w2 = x[12]
     qq = qw * qw + qx * qx + qy * qy + qz * qz
     # rotation matrix of the (normalised) quaternion, as :func:`rotation`
-    nrm = math.sqrt(qq)
+    nrm = rsqrt(qq)
     a = qw / nrm
     b = qx / nrm
     c = qy / nrm
@@ -150,7 +211,7 @@ def team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft,
     for k in range(nq):
         for j in range(3):
             wqj = yrot_t[k, j, 0] * w0 + yrot_t[k, j, 1] * w1 + yrot_t[k, j, 2] * w2
-            dj = ang[k, j] * wqj * abs(wqj)
+            dj = ang[k, j] * wqj * rabs(wqj)
             m0 += yrot[k, 0, j] * dj
             m1 += yrot[k, 1, j] * dj
             m2 += yrot[k, 2, j] * dj
@@ -224,12 +285,12 @@ def euler_sdc(xr, Ix, Iy, Iz, ka_x, ka_y, ka_z, jr, omega_bar, A, B):
     A[0, 1] = 1.0
     A[2, 3] = 1.0
     A[4, 5] = 1.0
-    A[1, 1] = -ka_x / Ix * abs(dph)
+    A[1, 1] = -ka_x / Ix * rabs(dph)
     A[1, 3] = (Iy - Iz) / Ix * dps + jr / Ix * omega_bar
     A[3, 1] = (Iz - Ix) / Iy * dps - jr / Iy * omega_bar
-    A[3, 3] = -ka_y / Iy * abs(dth)
+    A[3, 3] = -ka_y / Iy * rabs(dth)
     A[5, 1] = (Ix - Iy) / Iz * dth
-    A[5, 5] = -ka_z / Iz * abs(dps)
+    A[5, 5] = -ka_z / Iz * rabs(dps)
     B[1, 0] = 1.0 / Ix
     B[3, 1] = 1.0 / Iy
     B[5, 2] = 1.0 / Iz
@@ -262,12 +323,12 @@ def euler_derivative(x, om, wind, xd, mass, grav, inertia, ka, kt, jr, gamma, A,
         for j in range(6):
             acc += A[i, j] * x[j]
         xd[i] = acc + (B[i, 0] * U1 + B[i, 1] * U2 + B[i, 2] * U3)
-    cph = math.cos(x[0])
-    sph = math.sin(x[0])
-    cth = math.cos(x[2])
-    sth = math.sin(x[2])
-    cps = math.cos(x[4])
-    sps = math.sin(x[4])
+    cph = rcos(x[0])
+    sph = rsin(x[0])
+    cth = rcos(x[2])
+    sth = rsin(x[2])
+    cps = rcos(x[4])
+    sps = rsin(x[4])
     ux = cph * sth * cps + sph * sps
     uy = cph * sth * sps - sph * cps
     xd[6] = x[7]

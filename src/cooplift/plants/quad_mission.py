@@ -311,6 +311,20 @@ class GroundedTeam(QuadTeam):
                        self.consts.inertia_inv, self.points, self._gnd, self._cw)  # fmt: skip
         return xd
 
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(df/dx, df/du)`` by central differences extrapolated to the zero step
+        (:func:`cooplift._numdiff.jacobian`): the ground's wrench is not differentiated
+        by the team's complex step."""
+        from cooplift._numdiff import jacobian
+
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        A = jacobian(lambda z: self.derivative(t, z, u, d), x, name="x")[0]
+        B = jacobian(lambda z: self.derivative(t, x, z, d), u, name="u")[0]
+        return A, B
+
     def normal_force(self, x: FloatArray) -> float:
         """Total ground normal force on the payload [N]."""
         return contact_wrench(x, self.points, self.ground)[2]

@@ -478,6 +478,32 @@ class QuadTeam:
         """Composite rigid-body dynamics (:func:`team_derivative`)."""
         return team_derivative(t, x, u, d, self.consts)
 
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(df/dx, df/du)`` exactly: a complex step
+        (:func:`cooplift._numdiff.complex_step`) through the compiled
+        :func:`~cooplift.plants._quad_kernels.team_derivative`, compiled for complex128
+        (the quadratic drag's ``w |w|`` differentiated as ``2 |w|``)."""
+        from cooplift._numdiff import complex_step
+
+        c = self.consts
+        xc = np.asarray(x, dtype=float).astype(complex)
+        uc = np.asarray(u, dtype=float).astype(complex)
+        dc = np.asarray(d, dtype=float).astype(complex)
+        wk = np.empty((3, 3))
+
+        def f(xz: np.ndarray, uz: np.ndarray) -> np.ndarray:
+            xd = np.empty(N_STATES, complex)
+            QK.team_derivative(
+                float(t), xz, uz, dc, xd, c.mass, c.gravity, c.inertia, c.inertia_inv,
+                c.wrench_map, c.gyro, c.r_bodies, c.kft, c.angular_drag, c.yaw_rot, c.yaw_rot_t,
+                c.payload_offset, c.payload_offset, wk,
+            )  # fmt: skip
+            return xd
+
+        return complex_step(lambda z: f(z, uc), xc.real), complex_step(lambda w: f(xc, w), uc.real)
+
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Clip each rotor speed to ``[0, omega_max]``; flag the clipped ones."""
         u_cmd = np.asarray(u_cmd, float)

@@ -28,6 +28,7 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -278,6 +279,33 @@ def _euler_constants(p: QuadrotorParams) -> tuple:
             np.empty((6, 3)))  # fmt: skip
 
 
+def euler_jacobians(
+    x: FloatArray, omega: FloatArray, wind: FloatArray, params: QuadrotorParams
+) -> tuple[FloatArray, FloatArray]:
+    """``(A, B) = (d xdot / dx, d xdot / d omega)`` of :func:`euler_derivative`, exact.
+
+    A complex step (:func:`cooplift._numdiff.complex_step`) through the compiled
+    kernel itself, compiled for complex128: no second copy of the model, and no
+    truncation error (the rotational drag's ``|rate|`` is differentiated as
+    ``sign(rate)``, :func:`cooplift.plants._quad_kernels.rabs`).
+    """
+    from cooplift._numdiff import complex_step
+
+    consts = _euler_constants(params)[:-2]
+    A_ws, B_ws = np.empty((6, 6), complex), np.empty((6, 3), complex)
+    xc = np.asarray(x, dtype=float).astype(complex)
+    oc = np.asarray(omega, dtype=float).astype(complex)
+    wc = np.asarray(wind, dtype=float).astype(complex)
+    kernel: Any = QK.euler_derivative  # (numba's Dispatcher stubs take no argument tuple)
+
+    def f(xz: np.ndarray, oz: np.ndarray) -> np.ndarray:
+        xd = np.empty(12, complex)
+        kernel(xz, oz, wc, xd, *consts, A_ws, B_ws)
+        return xd
+
+    return complex_step(lambda z: f(z, oc), xc.real), complex_step(lambda w: f(xc, w), oc.real)
+
+
 @dataclass
 class Quadrotor:
     """One quadrotor (models.md §1 Euler-angle model) with rotor speeds as input.
@@ -312,6 +340,12 @@ class Quadrotor:
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         """models.md §1 dynamics for applied rotor speeds ``u`` and wind ``d``."""
         return euler_derivative(t, x, u, d, self.params)
+
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(df/dx, df/du)`` exactly (:func:`euler_jacobians`)."""
+        return euler_jacobians(x, u, d, self.params)
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Clip rotor speeds to ``[0, omega_max]``."""
@@ -373,6 +407,18 @@ class QuadSwarm:
                 t, x[12 * k : 12 * k + 12], u[4 * k : 4 * k + 4], d, p
             )
         return out
+
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(df/dx, df/du)`` exactly: each vehicle's :func:`euler_jacobians` on the
+        block diagonal (the vehicles are not coupled)."""
+        A = np.zeros((self.n_states, self.n_states))
+        B = np.zeros((self.n_states, self.n_inputs))
+        for k, p in enumerate(self.params):
+            s, r = slice(12 * k, 12 * k + 12), slice(4 * k, 4 * k + 4)
+            A[s, s], B[s, r] = euler_jacobians(x[s], u[r], d, p)
+        return A, B
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Clip rotor speeds to ``[0, omega_max]``."""
