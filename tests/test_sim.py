@@ -181,9 +181,11 @@ def test_save_is_atomic_on_failure(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(type(res), "write_npz", boom)
+    from cooplift.sim import output
+
+    monkeypatch.setattr(output, "write_npz", boom)
     with pytest.raises(RuntimeError):
-        res.save(tmp_path / "out", plots=False)
+        output.save_result(res, tmp_path / "out", plots=False)
     assert list(tmp_path.iterdir()) == []
 
 

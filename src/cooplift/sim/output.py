@@ -93,14 +93,6 @@ def write_parquet(res: SimulationResult, path: str | os.PathLike[str]) -> Path:
     return write_atomic(Path(path), lambda fh: pq.write_table(table, fh, compression="none"))
 
 
-#: Time-series format -> (file name, writer).
-_WRITERS: dict[str, tuple[str, Callable[[SimulationResult, Path], Path]]] = {
-    "npz": ("timeseries.npz", write_npz),
-    "parquet": ("timeseries.parquet", write_parquet),
-    "csv": ("timeseries.csv", write_csv),
-}
-
-
 def _check(res: SimulationResult, timeseries: str, plots: bool) -> None:
     if timeseries not in TIMESERIES_FORMATS:
         raise ConfigError("timeseries", ", ".join(map(repr, TIMESERIES_FORMATS)), timeseries)
@@ -130,8 +122,12 @@ def write_result(
         meta["logged_samples"] = len(range(0, meta["samples"], res.log_every))
     write_json_atomic(directory / "metrics.json", meta)
     if timeseries != "none":
-        name, writer = _WRITERS[timeseries]
-        writer(res, directory / name)
+        if timeseries == "npz":
+            write_npz(res, directory / "timeseries.npz")
+        elif timeseries == "parquet":
+            write_parquet(res, directory / "timeseries.parquet")
+        else:
+            write_csv(res, directory / "timeseries.csv")
         from cooplift.sim.load import write_layout
 
         write_layout(res, directory)
