@@ -19,6 +19,14 @@ def test_docs_agree_with_the_committed_numbers():
     assert not bad, f"{bad}: run `make docs-numbers` (or --render) and commit the result"
 
 
+def test_the_runs_table_has_a_row_for_every_built_in():
+    """docs/numbers/runs.json (the README's table of built-in runs) is not stale: a
+    built-in added without `python -m cooplift_studies.docs_numbers runs` fails here."""
+    from cooplift.scenarios import builtin_names
+
+    assert sorted(dn.load_numbers()["runs"]) == sorted(builtin_names())
+
+
 def test_every_study_has_a_committed_file_and_every_marker_resolves():
     data = dn.load_numbers()
     assert set(dn.STUDIES) <= set(data)
