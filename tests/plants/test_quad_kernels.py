@@ -90,3 +90,22 @@ def test_rotational_drag_is_differentiated_as_twice_its_rate():
         x[1] = rate
         A, _ = q.jacobians(0.0, x, u, np.zeros(3))
         np.testing.assert_allclose(A[1, 1], -2.0 * ka / Ix * abs(rate), rtol=1e-14, atol=0.0)
+
+
+def test_the_grounded_team_in_the_air_has_the_teams_jacobians():
+    """Off the ground the contact adds nothing: the grounded team's extrapolated
+    differences equal the rigid team's complex step."""
+    from cooplift.plants.quad_mission import GroundContact, GroundedTeam
+
+    team, x0 = _plant("paper-a-point-to-point")
+    grounded = GroundedTeam(team.params, GroundContact(), 0.5)
+    x = x0.copy()
+    x[2] += 5.0  # well above the ground
+    x[10:13] = [0.2, -0.1, 0.3]
+    u = np.full(team.n_inputs, 305.0)
+    d = np.zeros(3)
+    assert grounded.normal_force(x) == 0.0
+    A, B = team.jacobians(0.0, x, u, d)
+    A_g, B_g = grounded.jacobians(0.0, x, u, d)
+    np.testing.assert_allclose(A_g, A, rtol=0, atol=1e-8 * max(1.0, np.max(np.abs(A))))
+    np.testing.assert_allclose(B_g, B, rtol=0, atol=1e-8 * max(1.0, np.max(np.abs(B))))
