@@ -34,7 +34,8 @@ of each other) the internal spread of the SDRE controller.
 :class:`SDRECableController` -- cooplift's: the payload wrench from state-dependent
 Riccati equations (the translation a double integrator, so its gain is the LQR one;
 the rotation's SDC form ``d omega/dt = J^-1 [J omega]x omega + J^-1 M`` re-solved every
-control step), the allocation by the weighted pseudo-inverse
+control step by the warm-started Newton-Kleinman solver :class:`~cooplift.riccati.WarmCARE`,
+as in the other SDRE controllers), the allocation by the weighted pseudo-inverse
 ``mu = W^-1 P^T (P W^-1 P^T)^-1 w + (I - W^-1 P^T (P W^-1 P^T)^-1 P) z`` whose null-space
 term ``z`` spreads the cables outwards by ``spread_angle`` (internal forces that change
 no wrench), and per vehicle an LQR gain on the cable-end error (Bryson weights).
@@ -48,8 +49,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cooplift.controllers import _cable_kernels as CK
 from cooplift.plants.cable_team import BODY, CableTeamParams, quat_rotation
 from cooplift.protocols import FloatArray, Reference
+from cooplift.riccati import WarmCARE
 from cooplift.riccati.care import lqr_gain
 
 __all__ = [
@@ -57,6 +60,7 @@ __all__ = [
     "GeometricCableController",
     "SDRECableController",
     "allocate",
+    "allocation_gain",
     "allocation_matrix",
     "attitude_wrench",
 ]
@@ -108,21 +112,33 @@ def allocation_matrix(params: CableTeamParams) -> FloatArray:
     return np.vstack([top, np.hstack(hat)])
 
 
-def allocate(
-    P: FloatArray, w: FloatArray, weights: FloatArray | None = None, z: FloatArray | None = None
-) -> FloatArray:
-    """Cable forces ``mu`` (3n) with ``P mu = w``: the weighted pseudo-inverse
-    ``W^-1 P^T (P W^-1 P^T)^-1 w`` plus the null-space projection of ``z``
-    (``weights``: one per vehicle, default 1: the minimum-norm split).  With fewer
-    than three cables on a rigid payload ``P`` has rank < 6: the inverse is then the
-    pseudo-inverse (the least-squares wrench; the moment about the cable line cannot
-    be made)."""
+def allocation_gain(P: FloatArray, weights: FloatArray | None = None) -> FloatArray:
+    """``G = W^-1 P^T (P W^-1 P^T)^-1`` (3n x rows of ``P``) of :func:`allocate`
+    (``weights``: one per vehicle, default 1).  With fewer than three cables on a rigid
+    payload ``P`` has rank < 6: the inverse is then the pseudo-inverse (the
+    least-squares wrench; the moment about the cable line cannot be made)."""
     n3 = P.shape[1]
     winv = np.ones(n3) if weights is None else np.repeat(1.0 / np.asarray(weights, float), 3)
     PW = P * winv[None, :]
     PP = P @ PW.T
     full = n3 >= P.shape[0] and np.linalg.matrix_rank(P) == P.shape[0]
-    G = PW.T @ (np.linalg.inv(PP) if full else np.linalg.pinv(PP))
+    return PW.T @ (np.linalg.inv(PP) if full else np.linalg.pinv(PP))
+
+
+def allocate(
+    P: FloatArray,
+    w: FloatArray,
+    weights: FloatArray | None = None,
+    z: FloatArray | None = None,
+    *,
+    G: FloatArray | None = None,
+) -> FloatArray:
+    """Cable forces ``mu`` (3n) with ``P mu = w``: the weighted pseudo-inverse
+    ``G w = W^-1 P^T (P W^-1 P^T)^-1 w`` plus the null-space projection of ``z``
+    (``weights``: one per vehicle, default 1: the minimum-norm split; ``G``: the
+    :func:`allocation_gain` of ``P`` and ``weights`` if already known)."""
+    if G is None:
+        G = allocation_gain(P, weights)
     mu = G @ w
     if z is not None:
         mu = mu + z - G @ (P @ z)
@@ -134,27 +150,13 @@ def attitude_wrench(
 ) -> tuple[float, FloatArray]:
     """Thrust and body moment that turn ``R e3`` towards the force ``f`` (world) with
     heading ``yaw``: the geometric SO(3) law ``M = -kR e_R - kW w + w x J w``,
-    ``e_R = 1/2 (Rd^T R - R^T Rd)^v`` (Lee, Leok & McClamroch 2010); thrust ``f . R e3``."""
-    b3 = f / math.sqrt(float(f @ f))
-    b1c = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    b2 = _cross(b3, b1c)
-    b2 /= math.sqrt(float(b2 @ b2))
-    Rd = np.column_stack([_cross(b2, b3), b2, b3])
-    E = Rd.T @ R - R.T @ Rd
-    eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-    M = -kR * eR - kW * w + _cross(w, inertia * w)
-    return float(f @ R[:, 2]), M
-
-
-def _tilt_limited(f: FloatArray, max_tilt: float) -> FloatArray:
-    """``f`` with its angle from the vertical at most ``max_tilt`` (its vertical part kept)."""
-    fz = max(float(f[2]), 1e-3)
-    h = f[:2]
-    hn = float(np.linalg.norm(h))
-    lim = fz * math.tan(max_tilt)
-    if hn > lim:
-        h = h * (lim / hn)
-    return np.array([h[0], h[1], fz])
+    ``e_R = 1/2 (Rd^T R - R^T Rd)^v`` (Lee, Leok & McClamroch 2010); thrust ``f . R e3``
+    (:func:`cooplift.controllers._cable_kernels.attitude_wrench`)."""
+    M = np.empty(3)
+    c = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (3,)))  # noqa: E731
+    T = CK.attitude_wrench(c(f), float(yaw), np.ascontiguousarray(R, dtype=float), c(w),
+                           c(inertia), c(kR), c(kW), M)  # fmt: skip
+    return float(T), M
 
 
 class _CableTeamController:
@@ -195,8 +197,8 @@ class _CableTeamController:
         }
 
     # -- to be provided ---------------------------------------------------
-    def payload_wrench(self, ep, ev, R, w, acc_ref) -> tuple[FloatArray, FloatArray]:
-        """World force and body moment on the payload."""
+    def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0) -> tuple[FloatArray, FloatArray]:
+        """World force and body moment on the payload (reference heading ``yaw``)."""
         raise NotImplementedError
 
     def cable_forces(self, F, M, R, share) -> FloatArray:
@@ -225,7 +227,7 @@ class _CableTeamController:
         return mu / np.linalg.norm(mu, axis=1)[:, None]
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        x = np.asarray(state, float)
+        x = np.ascontiguousarray(state, dtype=float)
         n, g = self.n, self.gains
         o = BODY * n
         pL, vL = x[o : o + 3], x[o + 3 : o + 6]
@@ -239,24 +241,12 @@ class _CableTeamController:
         F = np.array([F[0], F[1], max(F[2], 0.0)])  # cables only pull
         mu = self.cable_forces(F, M, R, F[2] / n)
         kp, kd = self.vehicle_gains()
-        a = pL + self._r @ R.T
-        va = vL + np.cross(wL, self._r) @ R.T
         u = np.empty(4 * n)
         ten = np.empty(n)
-        for k in range(n):
-            lam = math.sqrt(float(mu[k] @ mu[k]))
-            nd = mu[k] / lam if lam > 1e-9 else E3
-            ten[k] = s * lam
-            pk, vk = x[BODY * k : BODY * k + 3], x[BODY * k + 3 : BODY * k + 6]
-            target = a[k] + (self._L[k] - (1.0 - s) * g.slack_margin) * nd
-            f = (self._m[k] * (self._g * E3 + ar[:3]) + s * lam * nd
-                 - kp[k] * (pk - target) - kd[k] * (vk - va[k]))  # fmt: skip
-            f = _tilt_limited(f, g.max_tilt)
-            Rk = quat_rotation(x[BODY * k + 6 : BODY * k + 10])
-            T, Mk = attitude_wrench(f, 0.0, Rk, x[BODY * k + 10 : BODY * k + 13], self._I[k],
-                                    self._kR[k], self._kW[k])  # fmt: skip
-            w2 = self._gamma_inv[k] @ np.array([T, *Mk])
-            u[4 * k : 4 * k + 4] = np.sqrt(np.maximum(w2, 0.0))
+        CK.vehicle_commands(x, R, np.ascontiguousarray(mu), s, np.ascontiguousarray(ar[:3]),
+                            self._m, self._I, self._kR, self._kW, self._gamma_inv, self._r,
+                            self._L, kp, kd, self._g, g.slack_margin, g.max_tilt, u,
+                            ten)  # fmt: skip
         self._diag = {"tension_ref": ten, "load_share": np.array([s])}
         return u
 
@@ -268,6 +258,7 @@ class GeometricCableController(_CableTeamController):
 
     def __init__(self, params: CableTeamParams, gains: CableGains = CableGains()) -> None:
         super().__init__(params, gains)
+        self._G = allocation_gain(self._P)
         z = gains.damping
         wl, wr = gains.payload_bandwidth, gains.payload_attitude_bandwidth
         wq = gains.cable_bandwidth
@@ -289,7 +280,7 @@ class GeometricCableController(_CableTeamController):
     def cable_forces(self, F, M, R, share):
         wb = R.T @ F if self._point else np.concatenate([R.T @ F, M])
         z = self._spread(R, share) if self._point else None
-        mub = allocate(self._P, wb, None, z).reshape(self.n, 3)
+        mub = allocate(self._P, wb, z=z, G=self._G).reshape(self.n, 3)
         return mub @ R.T
 
     def vehicle_gains(self):
@@ -318,6 +309,7 @@ class SDRECableController(_CableTeamController):
     ) -> None:
         super().__init__(params, gains)
         self._w = np.ones(self.n) if weights is None else np.asarray(weights, float)
+        self._G = allocation_gain(self._P, self._w)
         A2 = np.array([[0.0, 1.0], [0.0, 0.0]])
         B2 = np.array([[0.0], [1.0]])
         wl, wq = gains.payload_bandwidth, gains.cable_bandwidth
@@ -329,7 +321,38 @@ class SDRECableController(_CableTeamController):
         self._kd = self._m * Kq[0, 1]
         wr = gains.payload_attitude_bandwidth
         self._Qr = np.diag([wr**4] * 3 + [0.0] * 3)
+        J = self._JL
+        # the rotation's SDC data: A's lower-right block is rewritten every step
+        self._A = np.zeros((6, 6))
+        self._A[:3, 3:] = np.eye(3)
+        self._B = np.zeros((6, 3))
+        self._B[3:, :] = np.diag(1.0 / J)
+        # input weight: a unit angular acceleration costs 1 (J^-1 M scaled)
+        self._Rw = np.diag(1.0 / J**2)
+        #: the rotation's Riccati solver, warm-started from its last solution
+        self.solver = WarmCARE(6, 3)
         self.riccati_solves = 0
+
+    def attitude_sdc(self, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The rotation's SDC form at body rate ``w`` (the states ``[e_R, w]``):
+        ``A = [[0, I], [0, J^-1 [J w]x]]``, ``B = [0; J^-1]`` (``A`` is this
+        controller's array, rewritten by the next call)."""
+        J = self._JL
+        Jw = J * w
+        A = self._A
+        A[3:, 3:] = np.array([[0.0, -Jw[2], Jw[1]], [Jw[2], 0.0, -Jw[0]],
+                              [-Jw[1], Jw[0], 0.0]]) / J[:, None]  # fmt: skip
+        return A, self._B
+
+    def attitude_gain(self, w: FloatArray) -> FloatArray:
+        """Gain (3 x 6) on ``[e_R, w]``: the stabilising CARE solution of
+        :meth:`attitude_sdc` from :attr:`solver`, warm-started (equal to the cold
+        :func:`~cooplift.riccati.solve_care` one to its ``tol``, 1e-9 relative).
+        The returned array is the solver's, overwritten by the next call."""
+        A, B = self.attitude_sdc(w)
+        _, K = self.solver.solve_with_gain(A, B, self._Qr, self._Rw, copy=False)
+        self.riccati_solves += 1
+        return K
 
     def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0):
         F = self._mL * (acc_ref + self._g * E3) - self._Kx[0] * ep - self._Kx[1] * ev
@@ -339,24 +362,12 @@ class SDRECableController(_CableTeamController):
         Rd = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         E = Rd.T @ R - R.T @ Rd
         eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-        J = self._JL
-        Jw = J * w
-        hat = np.array([[0, -Jw[2], Jw[1]], [Jw[2], 0, -Jw[0]], [-Jw[1], Jw[0], 0]])
-        A = np.zeros((6, 6))
-        A[:3, 3:] = np.eye(3)
-        A[3:, 3:] = hat / J[:, None]  # J^-1 [J w]x : the SDC form of -J^-1 w x J w
-        B = np.zeros((6, 3))
-        B[3:, :] = np.diag(1.0 / J)
-        # input weight: a unit angular acceleration costs 1 (J^-1 M scaled)
-        Rw = np.diag(1.0 / J**2)
-        K = lqr_gain(A, B, self._Qr, Rw)
-        self.riccati_solves += 1
-        M = -K @ np.concatenate([eR, w])
+        M = -self.attitude_gain(w) @ np.concatenate([eR, w])
         return F, M
 
     def cable_forces(self, F, M, R, share):
         wb = R.T @ F if self._point else np.concatenate([R.T @ F, M])
-        mub = allocate(self._P, wb, self._w, self._spread(R, share)).reshape(self.n, 3)
+        mub = allocate(self._P, wb, z=self._spread(R, share), G=self._G).reshape(self.n, 3)
         return mub @ R.T
 
     def vehicle_gains(self):
