@@ -9,6 +9,7 @@ with the Jacobian taken by finite differences here (independent of the plant's).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -488,3 +489,35 @@ def test_a_cable_at_a_corner_that_would_tip_the_resting_box_is_payload_tipped(co
     else:
         x = plant.initial_state(x, u)
         assert x[-2] == 1.0 and x[-1] == 0.0  # taut, lifting
+
+
+# ------------------------------------------------------- the compiled RK4 step
+@pytest.mark.parametrize("state_wind", [False, True])
+def test_the_step_kernel_is_rk4_with_the_wind_read_at_every_stage_state(state_wind):
+    """``CableTeam._step`` (one kernel call, winds checked at the stage states) gives
+    the bits of classical RK4 written out here around the plant's ``derivative``, the
+    projection and the event functions, for a wind of time only and for one that reads
+    the state (then the kernel is rerun until the stage winds agree)."""
+    team, x = spinning_team(False)
+    par = team.params  # with drag: the wind acts
+    pl = CablePayload(mass=1.0, inertia=(0.02, 0.03, 0.04))
+    plant = CableTeam(dataclasses.replace(par, quadrotors=(QuadrotorParams(),) * par.n, payload=pl))
+    u = np.full(12, 300.0)
+
+    def wind(t, s):
+        w = np.array([math.sin(3.0 * t), 0.5, -0.2 * t])
+        return w + 0.1 * s[3:6] if state_wind else w
+
+    t, h = 0.3, 1e-3
+    k1 = plant.derivative(t, x, u, wind(t, x))
+    x2 = x + (0.5 * h) * k1
+    k2 = plant.derivative(t + 0.5 * h, x2, u, wind(t + 0.5 * h, x2))
+    x3 = x + (0.5 * h) * k2
+    k3 = plant.derivative(t + 0.5 * h, x3, u, wind(t + 0.5 * h, x3))
+    x4 = x + h * k3
+    k4 = plant.derivative(t + h, x4, u, wind(t + h, x4))
+    want = plant._project(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    got, g = plant._step(t, x, u, wind, h)
+    assert np.array_equal(got, want)
+    assert np.array_equal(g, plant._events(t + h, want, u, wind))
+    assert not np.array_equal(got, plant._step(t, x, u, calm, h)[0])  # the wind acts

@@ -1,9 +1,10 @@
 """Compiled kernels of the cable team (:mod:`cooplift.plants.cable_team`).
 
 The dynamics in the mode the state's flags hold (cable geometry, the forces without
-the tensions, the taut tensions, the accelerations), the event functions and the
-projection onto the taut constraints.  :class:`~cooplift.plants.cable_team.CableTeam`
-calls them for every step and every event, so the formulas exist once.
+the tensions, the taut tensions, the accelerations), the event functions, the
+projection onto the taut constraints and the RK4 step that uses them (:func:`rk4_step`).
+:class:`~cooplift.plants.cable_team.CableTeam` calls them for every step and every event,
+so the formulas exist once.
 ``@njit(cache=True)``, no LAPACK (a small Cholesky solve).
 
 Parameter record (``*params``, in this order; ``n`` vehicles)::
@@ -417,6 +418,48 @@ def actuate(x, u_cmd, u_app, lo, hi_out, m, I, gamma, jr, kfa, kft, mL, point, J
         lo[i] = 0.0
         hi_out[i] = hi[i]
         u_app[i] = min(max(u_cmd[i], 0.0), hi[i])
+
+
+@njit(cache=True)
+def rk4_step(t, x, u, W, h, X, xn, gn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
+             elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
+    """One classical RK4 step of ``h`` in the mode of the flags of ``x``, projected
+    (:func:`project`), and the event functions at its end (:func:`event_values`).
+
+    ``W`` (4, 3) holds the wind at the four stages (``t``, ``t + h/2`` twice,
+    ``t + h``); the stage states are written to ``X`` (4, len(x)) (``X[0] = x``), the
+    result to ``xn`` and the event values at ``(t + h, xn)`` with the wind ``W[3]`` to
+    ``gn`` (n + 1).  The caller checks the winds against the stage states (a wind may
+    depend on the state)."""
+    N = x.shape[0]
+    k1 = np.empty(N)
+    k2 = np.empty(N)
+    k3 = np.empty(N)
+    k4 = np.empty(N)
+    hh = 0.5 * h
+    for i in range(N):
+        X[0, i] = x[i]
+    derivative(t, x, u, W[0], k1, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
+               elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    for i in range(N):
+        X[1, i] = x[i] + hh * k1[i]
+    derivative(t + hh, X[1], u, W[1], k2, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r,
+               L, elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    for i in range(N):
+        X[2, i] = x[i] + hh * k2[i]
+    derivative(t + hh, X[2], u, W[2], k3, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r,
+               L, elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    for i in range(N):
+        X[3, i] = x[i] + h * k3[i]
+    derivative(t + h, X[3], u, W[3], k4, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
+               elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    h6 = h / 6.0
+    for i in range(N):
+        xn[i] = x[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    project(xn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav,
+            rest, alpha, beta, hi)  # fmt: skip
+    event_values(t + h, xn, u, W[3], gn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
+                 elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
 
 
 _kernelcache.refresh(globals())

@@ -212,6 +212,11 @@ class Event:
     impulse: float = 0.0
 
 
+def _same3(a, b: FloatArray) -> bool:
+    """Whether the wind ``a`` (3 numbers) has the bits of ``b`` (a NaN never does)."""
+    return bool(a[0] == b[0] and a[1] == b[1] and a[2] == b[2])
+
+
 # ------------------------------------------------------------------ rotations
 def quat_rotation(q: FloatArray) -> FloatArray:
     """Rotation matrix of the unit quaternion ``(w, x, y, z)``."""
@@ -442,19 +447,48 @@ class CableTeam:
         return np.array(x[BODY * self.n : BODY * self.n + 3])
 
     # ------------------------------------------------------------ hybrid step
-    def _rk4(self, t, x, u, force, h):
+    def _step(
+        self, t: float, x: FloatArray, u: FloatArray, force: Callable, h: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """RK4 from ``(t, x)`` over ``h`` in the current mode, projected, and the event
+        functions at its end: ``(x_next, g)``, by :func:`~cooplift.plants._cable_kernels.rk4_step`.
+
+        The kernel takes the four stage winds; they are first read at ``x`` and then
+        checked against ``force`` at the stage states the kernel returns, and the step
+        is rerun with the winds read there until they agree bit for bit (a wind that
+        does not depend on the state agrees at once; one that does converges in at most
+        three reruns, each fixing one more stage).  So the result is that of RK4 with the
+        wind read at every stage state."""
         kp = self.kernel_params
-        k1, k2, k3, k4 = (np.empty(self.n_states) for _ in range(4))
-        CK.derivative(t, x, u, np.asarray(force(t, x), float), k1, *kp)
-        x2 = x + (0.5 * h) * k1
-        CK.derivative(t + 0.5 * h, x2, u, np.asarray(force(t + 0.5 * h, x2), float), k2, *kp)
-        x3 = x + (0.5 * h) * k2
-        CK.derivative(t + 0.5 * h, x3, u, np.asarray(force(t + 0.5 * h, x3), float), k3, *kp)
-        x4 = x + h * k3
-        CK.derivative(t + h, x4, u, np.asarray(force(t + h, x4), float), k4, *kp)
-        xn = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        CK.project(xn, *kp)
-        return xn
+        N = self.n_states
+        X = np.empty((4, N))
+        xn = np.empty(N)
+        gn = np.empty(self.n + 1)
+        th = t + 0.5 * h
+        W = np.empty((4, 3))
+        W[0] = force(t, x)
+        W[1] = W[2] = force(th, x)
+        W[3] = force(t + h, x)
+        times = (th, th, t + h)
+        for _ in range(4):
+            CK.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
+            same = True
+            for i in range(1, 4):
+                wi = force(times[i - 1], X[i])
+                if not _same3(wi, W[i]):
+                    W[i] = wi
+                    same = False
+            if same:
+                break
+        else:
+            CK.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
+        we = force(t + h, xn)
+        if not _same3(we, W[3]):
+            CK.event_values(t + h, xn, u, np.asarray(we, float), gn, *kp)
+        return xn, gn
+
+    def _rk4(self, t, x, u, force, h) -> FloatArray:
+        return self._step(t, x, u, force, h)[0]
 
     def _events(self, t, x, u, force) -> FloatArray:
         out = np.empty(self.n + 1)
@@ -483,8 +517,7 @@ class CableTeam:
         tol = self.params.event_time_tol
         rem, tc, xc = float(h), float(t), np.array(x, float)
         for _ in range(64):
-            xn = self._rk4(tc, xc, u, force, rem)
-            gn = self._events(tc + rem, xn, u, force)
+            xn, gn = self._step(tc, xc, u, force, rem)
             hit = np.flatnonzero(gn < 0)
             if hit.size == 0:
                 return xn
@@ -498,8 +531,7 @@ class CableTeam:
                 else:
 
                     def gj(s, j=j, tc=tc, xc=xc):
-                        xs = self._rk4(tc, xc, u, force, s)
-                        return self._events(tc + s, xs, u, force)[j]
+                        return self._step(tc, xc, u, force, s)[1][j]
 
                     th = brentq(gj, 0.0, rem, xtol=tol, rtol=4 * np.finfo(float).eps)
                 if which < 0 or th < best:
@@ -525,7 +557,7 @@ class CableTeam:
         if j < self.n:
             if self._elastic[j]:  # its sign at a short trial step: growing or not
                 s = min(rem, ELASTIC_PROBE)
-                return float(self._events(t + s, self._rk4(t, x, u, force, s), u, force)[j]) > g0
+                return float(self._step(t, x, u, force, s)[1][j]) > g0
             return (not flags[j]) and float(self.geometry(x).dphi[j]) <= 0.0
         return (not resting) and float(Lb[5]) >= 0.0
 
