@@ -39,6 +39,10 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("arm_team", "-", "team", "computed_torque"): "offers no compiled kernel",
     ("arm_team", "-", "independent", "sdre"): "offers no compiled kernel",
     ("arm_team", "-", "independent", "computed_torque"): "offers no compiled kernel",
+    ("arm_team", "-", "team", "robust_sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "team", "miss"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "robust_sdre"): "offers no compiled kernel",
+    ("arm_team", "-", "independent", "miss"): "offers no compiled kernel",
 }
 
 #: The built-in scenarios that still run on the Python loop, with a part of the reason.

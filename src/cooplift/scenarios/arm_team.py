@@ -8,9 +8,11 @@ box size and inertia; ``[path]`` the waypoints, moved through rest to rest.  The
 initial configuration is solved from the grasps by inverse kinematics.  The plant
 is the exact closed chain (:mod:`cooplift.plants.arm_team`); the controllers
 (``controller.type``) are ``sdre`` and ``computed_torque``
-(:mod:`cooplift.controllers.arm_team`) or a plugin, under the ``team`` or
-``independent`` policy.  The model is the nominal one (no parametric uncertainty
-for this kind yet).  See ``docs/arm_team.md``.
+(:mod:`cooplift.controllers.arm_team`), ``robust_sdre`` and ``miss``
+(:mod:`cooplift.controllers.arm_team_robust`) or a plugin, under the ``team`` or
+``independent`` policy.  ``[uncertainty]`` perturbs the plant's link masses, link
+inertias and joint friction (:mod:`cooplift.plants.arm_team_uncertainty`); the
+controllers keep the nominal model.  See ``docs/arm_team.md``.
 """
 
 from __future__ import annotations
@@ -87,9 +89,12 @@ class TeamController(ComponentSection):
     """
 
     role = "controller"
-    builtins = ("sdre", "computed_torque")
+    builtins = ("sdre", "computed_torque", "robust_sdre", "miss")
 
-    type: str = Field("sdre", description="sdre, computed_torque, or a plugin.")
+    type: str = Field(
+        "sdre", description="sdre, computed_torque, robust_sdre (models.md §5), miss (§7), "
+        "or a plugin."
+    )
     policy: Literal["team", "independent"] = Field(
         "team",
         description="team: one Riccati equation, the object's inertia coupling the arms; "
@@ -105,6 +110,52 @@ class TeamController(ComponentSection):
     kp: PosFloat = Field(100.0, description="Computed torque: position gain [1/s^2].")
     kd: PosFloat = Field(20.0, description="Computed torque: rate gain [1/s].")
     riccati_hold_steps: int = Field(0, ge=0, description="Failed solves that may reuse a gain.")
+    a: PosFloat = Field(15.0, description="Robust SDRE: design parameter a (Paper B: 15).")
+    b: PosFloat = Field(30.0, description="Robust SDRE: design parameter b (Paper B: 30).")
+    c: PosFloat = Field(
+        5.0,
+        description="Robust SDRE: design parameter c (Paper B: 5); Qhat = Q / c^2, so that "
+        "c^2 Qhat is the SDRE's weight.",
+    )
+    alpha: PosFloat = Field(0.5, description="Robust SDRE: scale of the unmatched channel.")
+    vertices: Literal["all", "upper"] = Field(
+        "all", description="Robust SDRE: the uncertainty box's vertices for H, M."
+    )
+    bound: Literal["dominant", "elementwise"] = Field(
+        "dominant", description="Robust SDRE: how the vertices' worst case becomes H, M."
+    )
+    k_sigma: PosFloat = Field(
+        0.05, description="MiSS: switching gain of each joint, relative to its effort limit."
+    )
+    phi: PosFloat = Field(0.02, description="MiSS: boundary-layer width [N m s].")
+
+
+class TeamUncertainty(Strict):
+    """``[uncertainty]``: relative errors of the plant's arms (the controllers stay nominal).
+
+    Each link's mass, each link's inertia and each joint's friction are scaled by
+    ``1 + gamma``, ``gamma = U[0, 1) * bound`` drawn per joint from ``seed`` (one-sided, as
+    Paper B draws its errors).  The robust SDRE's bounds cover the same box.
+    """
+
+    mass: float = Field(0.0, ge=0, le=10, description="Bound of each link's relative mass error.")
+    inertia: float = Field(
+        0.0, ge=0, le=10, description="Bound of each link's relative inertia error."
+    )
+    friction: float = Field(
+        0.0, ge=0, le=10, description="Bound of each joint's relative friction error."
+    )
+    seed: int | None = Field(None, ge=0, description="Seed of the draw; default: scenario seed.")
+
+    def errors(self):
+        """The bounds as :class:`~cooplift.plants.arm_team_uncertainty.TeamParameterErrors`."""
+        from cooplift.plants.arm_team_uncertainty import TeamParameterErrors
+
+        return TeamParameterErrors(self.mass, self.inertia, self.friction)
+
+    def sources(self) -> tuple[str, ...]:
+        """``("uncertainty",)`` when some bound is non-zero, else ``()``."""
+        return ("uncertainty",) if max(self.mass, self.inertia, self.friction) > 0 else ()
 
 
 #: The Panda's "ready" configuration in Franka's own examples [rad].
@@ -150,10 +201,11 @@ class Scenario(ScenarioBase):
     object: ObjectEntry = ObjectEntry()
     path: TeamPath = Field(default_factory=_default_path, description="The object's path.")
     controller: TeamController = TeamController()
+    uncertainty: TeamUncertainty = TeamUncertainty()
     gravity: Vec3 = Field([0.0, 0.0, -9.81], description="Gravity [m/s^2].")
     saturation: bool = Field(True, description="Clip torques to the torque-speed envelope.")
 
-    controller_types = ("sdre", "computed_torque")
+    controller_types = ("sdre", "computed_torque", "robust_sdre", "miss")
     default_error_bound = 0.04  # m, as Paper B's arms (models.md §8)
     envelope_kind = "torque_envelope"
     policy_types: ClassVar[tuple[str, ...]] = ("independent", "team")
@@ -168,6 +220,19 @@ class Scenario(ScenarioBase):
         return self.model_copy(
             update={"object": self.object.model_copy(update={"mass": float(mass_kg)})}
         )
+
+    def random_sources(self) -> tuple[str, ...]:
+        return self.uncertainty.sources()
+
+    def plant_team(self, team):
+        """The plant's team: ``team`` with this scenario's draw of ``[uncertainty]``."""
+        from cooplift.plants.arm_team_uncertainty import scaled_team
+
+        unc = self.uncertainty
+        if not unc.sources():
+            return team
+        rng = np.random.default_rng(unc.seed if unc.seed is not None else self.seed)
+        return scaled_team(team, unc.errors().draw(team.n, rng))
 
     def with_controller(self, name: str) -> Self:
         if name == self.controller.type:
@@ -233,7 +298,21 @@ class Scenario(ScenarioBase):
             w += [c.q_position] * nk + [c.q_velocity] * nk
         effort = np.concatenate([a.effort_limit for a in team.arms])
         R = np.diag(c.r / effort**2)
-        return TeamSDRE(model, np.diag(w), R, riccati_hold_steps=c.riccati_hold_steps)
+        hold = c.riccati_hold_steps
+        if c.type == "robust_sdre":
+            from cooplift.controllers.arm_team_robust import TeamRobustSDRE
+
+            return TeamRobustSDRE(
+                model, np.diag(w) / c.c**2, R, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
+                uncertainty=self.uncertainty.errors(), vertices=c.vertices, bound=c.bound,
+                riccati_hold_steps=hold,
+            )  # fmt: skip
+        if c.type == "miss":
+            from cooplift.controllers.arm_team_robust import TeamMiSS
+
+            return TeamMiSS(model, np.diag(w), R, k_sigma=c.k_sigma * effort, phi=c.phi,
+                            dt=self.sim.dt_control, riccati_hold_steps=hold)  # fmt: skip
+        return TeamSDRE(model, np.diag(w), R, riccati_hold_steps=hold)
 
     def prepare(self) -> Prepared:
         from cooplift.controllers.arm_team import TeamDesignModel
@@ -244,7 +323,7 @@ class Scenario(ScenarioBase):
         seeds = [a.seed for a in self.arms]
         x0 = team.rest_state(first[0], first[1], seeds)
         ref = self._reference(team, x0[: team.n])
-        plant = ArmTeamPlant(team, saturation=self.saturation)
+        plant = ArmTeamPlant(self.plant_team(team), saturation=self.saturation)
         model = TeamDesignModel(team, self.controller.policy)
         if self.controller.is_plugin:
             ctx = BuildContext(self.kind, model, plant, ref, self.sim.dt_control, self.seed)
