@@ -36,6 +36,7 @@ __all__ = [
     "MAX_INTEGRATION_STEPS",
     "MAX_LOG_EVERY",
     "MIN_MAX_WORKERS",
+    "REPLAY_MESH_TRIANGLES",
     "BudgetError",
     "Limit",
     "check_count",
@@ -81,6 +82,10 @@ MAX_ANIMATION_FPS = 60
 MAX_ANIMATION_DPI = 300
 #: Pixels of all frames of an animation together (the GIF writer holds every frame).
 MAX_ANIMATION_PIXELS = 100_000_000
+#: Triangles of one URDF mesh in the report's 3-D replay: a larger mesh is decimated to
+#: this (a Panda's visual meshes, 135,000 triangles, become about 16,000; the report's
+#: HTML then grows by about 1 MB per robot model, plus three.js's 0.7 MB).
+REPLAY_MESH_TRIANGLES = 1_500
 
 
 def max_workers() -> int:

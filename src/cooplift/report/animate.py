@@ -19,6 +19,10 @@ What is drawn, per kind:
     Each quadrotor's arms and rotors (attitude from the state), the payload
     (bars from its centre to the grasp points), the desired payload or
     vehicle path and the path travelled, in 3-D.
+``arm_team``
+    Each arm from its base through its joint origins to its tip frame, the object's
+    box, the desired and travelled paths of the object, in 3-D; for the report also
+    the URDF meshes (:mod:`cooplift.report.arm_team_scene`).
 a plant with ``drawing(states)`` (``cable_team``)
     What the plant names (the cable team: cables, payload outline, vehicles), with
     the desired and travelled payload paths, in 3-D.
@@ -65,6 +69,9 @@ class Scene:
     dim: int
     time: np.ndarray
     layers: list[Layer] = field(default_factory=list)
+    #: Meshes and their placements per frame, for the report's WebGL replay
+    #: (:func:`cooplift.report.arm_team_scene.arm_meshes`); None: lines only.
+    meshes: dict[str, Any] | None = None
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -104,7 +111,7 @@ class Scene:
                 }
                 for ly in self.layers
             ],
-        }
+        } | ({} if self.meshes is None else {"meshes": self.meshes})
 
 
 def _frames(n: int, frames: int) -> np.ndarray:
@@ -275,7 +282,9 @@ def _drawn_scene(res, plant, idx, title: str) -> Scene:
     return Scene(title, 3, res.time[idx], layers)
 
 
-def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Scene:
+def scene(
+    result, scenario, *, frames: int = 60, title: str | None = None, meshes: bool = False
+) -> Scene:
     """The drawable frames of ``result``, a run of ``scenario``.
 
     Parameters
@@ -286,6 +295,9 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
         The scenario that produced it (its plant gives the geometry).
     frames
         Number of frames sampled evenly over the run.
+    meshes
+        Also the arms' URDF meshes and their placements (``arm_team``; for the
+        report's WebGL replay, :mod:`cooplift.report.arm_team_scene`).
 
     Raises
     ------
@@ -311,6 +323,12 @@ def scene(result, scenario, *, frames: int = 60, title: str | None = None) -> Sc
         return _arm_scene(result, prep, idx, label)
     if scenario.kind == "quad_team":
         return _team_scene(result, prep, scenario, idx, label)
+    if scenario.kind == "arm_team":
+        from cooplift.report.arm_team_scene import arm_meshes, arm_team_layers
+
+        layers = arm_team_layers(result, prep, scenario, idx)
+        mesh = arm_meshes(result, prep, scenario, idx) if meshes else None
+        return Scene(label, 3, result.time[idx], layers, meshes=mesh)
     if callable(getattr(plant, "drawing", None)):  # a plant that draws itself (cable_team)
         return _drawn_scene(result, plant, idx, label)
     raise ConfigError(

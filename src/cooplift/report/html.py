@@ -26,7 +26,7 @@ from typing import Any
 from cooplift.errors import ConfigError, ResultError
 from cooplift.sim.result import write_json_atomic
 
-__all__ = ["render_report", "replay_script", "write_replay", "write_report"]
+__all__ = ["render_report", "replay3d_scripts", "replay_script", "write_replay", "write_report"]
 
 REPORT_FILE = "report.html"
 REPLAY_FILE = "replay.json"
@@ -55,6 +55,25 @@ figcaption { font-size: 0.85em; color: #555; }
 def replay_script() -> str:
     """The replay's JavaScript (``cooplift/report/assets/replay.js``)."""
     return resources.files("cooplift.report").joinpath("assets/replay.js").read_text("utf-8")
+
+
+def _asset(name: str) -> str:
+    return resources.files("cooplift.report").joinpath(f"assets/{name}").read_text("utf-8")
+
+
+def _data_module(source: str) -> str:
+    return "data:text/javascript;base64," + base64.b64encode(source.encode("utf-8")).decode()
+
+
+def replay3d_scripts() -> str:
+    """The 3-D replay of a scene with meshes: three.js and its orbit controls as ``data:``
+    modules of an import map (vendored in ``assets/three``, MIT), then ``replay3d.js``."""
+    imports = {
+        "three": _data_module(_asset("three/three.module.min.js")),
+        "three/addons/OrbitControls.js": _data_module(_asset("three/OrbitControls.js")),
+    }
+    return (f'<script type="importmap">{_json_script({"imports": imports})}</script>\n'
+            f'<script type="module">{_asset("replay3d.js")}</script>')  # fmt: skip
 
 
 def _fmt(v: Any) -> str:
@@ -225,6 +244,8 @@ def render_report(
         )
     if replay is not None:
         parts.append(f"<script>{replay_script()}</script>")
+        if replay.get("meshes"):
+            parts.append(replay3d_scripts())
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
 
@@ -255,13 +276,15 @@ def write_replay(result, scenario, directory: str | os.PathLike[str], *, frames:
     from cooplift.report.animate import scene
 
     try:
-        data = scene(result, scenario, frames=frames).to_dict()
+        data = scene(result, scenario, frames=frames, meshes=True).to_dict()
     except Exception:  # the replay is optional; the run's result is not
         return None
     return write_json_atomic(Path(directory) / REPLAY_FILE, data)
 
 
 _REPLAY_KEYS = ("title", "dim", "time", "bounds", "layers")
+#: Keys a replay may have besides :data:`_REPLAY_KEYS` (an ``arm_team`` run's meshes).
+_OPTIONAL_KEYS = ("meshes",)
 _LAYER_KEYS = ("name", "kind", "color", "width", "static", "trail", "dashed", "points", "data")
 
 
@@ -275,8 +298,10 @@ def _kept_replay(path: Path) -> dict[str, Any]:
         return ResultError(f"{path}:{key}", expected, got)
 
     for key in doc:
-        if key not in _REPLAY_KEYS:
+        if key not in _REPLAY_KEYS + _OPTIONAL_KEYS:
             raise bad(key, f"no such key (a replay has {', '.join(_REPLAY_KEYS)})")
+    if "meshes" in doc and not isinstance(doc["meshes"], dict):
+        raise bad("meshes", "an object", doc["meshes"])
     for key in _REPLAY_KEYS:
         if key not in doc:
             raise bad(key, "a key of every replay (it is missing)")
@@ -328,7 +353,7 @@ def _run_replay(directory: Path, metrics: Mapping[str, Any], frames: int):
             f"imports, and the run kept no {REPLAY_FILE}"
         )
     try:
-        return scene(res, sc, frames=frames).to_dict(), ""
+        return scene(res, sc, frames=frames, meshes=True).to_dict(), ""
     except ResultError:
         raise
     except ConfigError as err:  # e.g. a kind without a drawing: the rest of the report stands
@@ -385,7 +410,7 @@ def write_report(
     kept = d / REPLAY_FILE
     if replay is not None:
         res, sc = replay
-        data = scene(res, sc, frames=frames).to_dict()
+        data = scene(res, sc, frames=frames, meshes=True).to_dict()
         from cooplift.sim.outdir import STAGING_MARKER
 
         if (d / STAGING_MARKER).is_file():  # inside a result being written (reproduce)
