@@ -59,3 +59,21 @@ def test_bad_uncertainty_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "uncertainty.mass" in err[0]
     assert not out.exists()
+
+
+def test_dlcc_uncertain_runs_on_arm_team(tmp_path):
+    """`dlcc --uncertain N` draws the arms' parameters: a capacity with a confidence bound
+    (short runs, two draws: the bound of 2 passes in 2 at 95 % is 1 - 0.05^(1/2))."""
+    import json
+
+    out = tmp_path / "dlcc"
+    argv = ["dlcc", "two-panda-box", "--uncertain", "2", "--pass-probability", "0.2",
+            "--set", "uncertainty.mass=0.2", "--set", "sim.t_final=0.05",
+            "--set", "requirements.error_after=0", "--max-mass", "3", "--tol", "3",
+            "--workers", "1", "--no-plots", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    row = json.loads((out / "dlcc.json").read_text())["sdre"]["team"]
+    assert row["draws"] == 2 and row["passes_at_capacity"] == 2
+    assert row["lower_bound_at_capacity"] == pytest.approx(0.05**0.5)
+    # without bounds the scenario has no random source: the search is refused
+    assert main([*argv[:-2], "--set", "uncertainty.mass=0", "--out", str(tmp_path / "x")]) == 2
