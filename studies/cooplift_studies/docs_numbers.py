@@ -52,6 +52,7 @@ DOCS = (
     "docs/paper_b.md",
     "docs/sweeps.md",
     "docs/cables.md",
+    "docs/arm_team.md",
 )
 NUMBERS_DIR = "docs/numbers"
 DATA_DIR = "docs/data"
@@ -312,6 +313,13 @@ def study_paper_b() -> dict[str, Any]:
                    "spectral_radius": calibration_radii(sc), "derived": derived})  # fmt: skip
 
 
+def study_arm_team() -> dict[str, Any]:
+    """two-panda-box's capacity under both policies (:mod:`cooplift_studies.arm_team`)."""
+    from cooplift_studies.arm_team import study_arm_team as run
+
+    return _round(run())
+
+
 def study_cables() -> dict[str, Any]:
     """The cable team's cases quoted in docs/cables.md (:mod:`cooplift_studies.cables`)."""
     from cooplift_studies.cables import study_cables as cases
@@ -327,6 +335,7 @@ STUDIES: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_b": study_paper_b,
     "lines": study_lines,
     "cables": study_cables,
+    "arm_team": study_arm_team,
 }
 
 

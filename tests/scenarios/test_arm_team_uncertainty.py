@@ -46,7 +46,7 @@ def test_nominal_by_default_and_draws_when_bounded():
 def test_two_panda_box_short_run_passes(controller):
     over = {"sim.t_final": 0.3, "controller.type": controller, **UNC}
     res = with_overrides(load_scenario("two-panda-box"), over).run()
-    assert res.status is ExitStatus.COMPLETED and res.verdict
+    assert res.status is ExitStatus.COMPLETED and res.verdict.passed
     assert res.metadata["controller"] == controller
     assert np.max(res.extras["grasp_error"]) < 1e-8
     assert load_scenario("two-panda-box").with_controller(controller).controller.type == controller
