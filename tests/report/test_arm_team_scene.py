@@ -144,3 +144,13 @@ def test_report_draws_the_meshes_offline_in_a_browser(report_dir):
         img = np.asarray(Image.open(BytesIO(shot)).convert("RGB"), dtype=float)
         assert img.std() > 5 and np.mean(np.min(img, axis=2) < 200) > 0.01
         b.close()
+
+
+def test_kept_replay_with_meshes_is_read_back(short_run, tmp_path):
+    """``write_replay`` keeps the meshes in replay.json; the report reads them back."""
+    from cooplift.report.html import _kept_replay, write_replay
+
+    sc, res = short_run
+    path = write_replay(res, sc, tmp_path, frames=3)
+    doc = _kept_replay(path)
+    assert len(doc["meshes"]["instances"]) == 22 and len(doc["time"]) == 3
