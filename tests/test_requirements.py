@@ -197,3 +197,12 @@ def test_requirements_section_is_validated_with_the_field_named():
     doc["requirements"] = {"eror_bound": 0.1}
     with pytest.raises(ConfigError, match=r"^requirements\.eror_bound:"):
         parse_scenario(doc)
+
+
+def test_a_verdict_has_no_truth_value():
+    """``if res.verdict:`` would pass a failed run: it raises instead, naming ``.passed``."""
+    from cooplift.requirements import Verdict
+
+    for passed in (True, False):
+        with pytest.raises(TypeError, match="verdict.passed"):
+            bool(Verdict(passed=passed))

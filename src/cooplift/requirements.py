@@ -71,6 +71,10 @@ class Verdict:
         """``"pass"`` or ``"fail"``."""
         return "pass" if self.passed else "fail"
 
+    def __bool__(self) -> bool:
+        """A verdict has no truth value: ``if verdict:`` would read a failed run as a pass."""
+        raise TypeError("a Verdict has no truth value: use verdict.passed (or verdict.value)")
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "verdict": self.value,

@@ -50,7 +50,7 @@ def test_builtin_starts_closed_and_its_reference_follows_the_path(prepared, name
 def test_two_panda_box_short_run_passes():
     sc = with_overrides(load_scenario("two-panda-box"), {"sim.t_final": 0.3})
     res = sc.run()
-    assert res.status is ExitStatus.COMPLETED and res.verdict
+    assert res.status is ExitStatus.COMPLETED and res.verdict is not None and res.verdict.passed
     assert res.metadata["robots"] == ["panda", "panda"]
     assert res.input_names[1] == "arm0 panda_joint2 [N m]"
     assert np.max(res.extras["grasp_error"]) < 1e-8
