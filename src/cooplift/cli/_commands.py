@@ -314,9 +314,9 @@ def check_output_directory(target: Path, *, option: str = "--out") -> Path:
     The rules are those of :mod:`cooplift.sim.outdir`; returns the directory
     that will receive the files.
     """
-    from cooplift.sim.outdir import check_output_directory as check
+    from cooplift.sim.outdir import check_output_directory
 
-    return check(target, option=option)
+    return check_output_directory(target, option=option)
 
 
 @scenarios_app.callback()

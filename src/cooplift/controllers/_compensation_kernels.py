@@ -18,7 +18,7 @@ from numba import njit
 
 from cooplift import _kernelcache
 from cooplift.controllers import _sdre_kernels as SK
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.plants import dual_arm as DA
 
 #: Named layout of the ``flags`` record (the first two are
@@ -68,14 +68,14 @@ def narm_shares(pn, ob, q_r, qd_r, qdd_r, use_inertia, fsh, A3, V3, G3, G):
         h = V3[k, NV_H]
         jd = V3[k, NV_JD]
         tau = V3[k, NV_TAU]
-        K.arm_terms(p, q, qd, D, A3[k, NA_DINV], A3[k, NA_C], J, A3[k, NA_JINV], h, jd)
+        ARM.arm_terms(p, q, qd, D, A3[k, NA_DINV], A3[k, NA_C], J, A3[k, NA_JINV], h, jd)
         for i in range(3):
             t = h[i]
             if use_inertia:
                 for j in range(3):
                     t += D[i, j] * qdd[j]
             tau[i] = t
-        K.forward_kinematics(p, q, V3[k, NV_POSE])
+        ARM.forward_kinematics(p, q, V3[k, NV_POSE])
         cx += V3[k, NV_POSE, 0]
         cy += V3[k, NV_POSE, 1]
         w += qd[0] + qd[1] + qd[2]
@@ -135,7 +135,7 @@ def narm_shares(pn, ob, q_r, qd_r, qdd_r, use_inertia, fsh, A3, V3, G3, G):
         for i in range(3):
             fe[i] -= V3[k, NV_FT, i]
     Om = G3[1]
-    K.inv3(Ssum, Om)
+    ARM.inv3(Ssum, Om)
     for i in range(3):
         lam[i] = Om[i, 0] * fe[0] + Om[i, 1] * fe[1] + Om[i, 2] * fe[2]
     for k in range(n):
@@ -183,7 +183,7 @@ def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3
         o = 6 * k
         SK.arm_compensation(p, xa[o : o + 6], qd_r[3 * k : 3 * k + 3], qdd_r[3 * k : 3 * k + 3],
                             flags, D, Cm, dD, t4, t3)  # fmt: skip
-        K.jacobian(p, xa[o : o + 3], J)
+        ARM.jacobian(p, xa[o : o + 3], J)
         for j in range(3):
             acc = 0.0
             for m in range(3):

@@ -14,7 +14,7 @@ from cooplift import _kernelcache
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers._compensation_kernels import dual_compensation
 from cooplift.controllers._sdre_kernels import sdre_gain
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 
 #: Named layout of the ``cfg`` record: boundary layer, control period, compensation
 #: in the kernel, full diagnostics (sliding_surface, u_switch, riccati_held) or the held count.
@@ -28,7 +28,7 @@ def miss_design(x, am, pn, xa, Ak, Bk, Dk, Dinvk, Cm, dD):  # pragma: no cover -
     for j in range(am.shape[0]):
         xa[j] = x[am[j]]
     for k in range(pn.shape[0]):
-        K.sdc(pn[k], xa[6 * k : 6 * k + 6], Ak[k], Bk[k], Dk[k], Dinvk[k], Cm, dD)
+        ARM.sdc(pn[k], xa[6 * k : 6 * k + 6], Ak[k], Bk[k], Dk[k], Dinvk[k], Cm, dD)
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ from numba import njit
 from cooplift import _kernelcache
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers._compensation_kernels import dual_compensation
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.plants import dual_arm as DA
 
 #: Named layout of the ``cfg`` record: compensation in the kernel (0/1).
@@ -41,7 +41,7 @@ def object_sdc(xa, pn, ob, A, B, wv, wm):
     ``M = M_o + sum_k T_k D_k T_k^T``, ``Gamma = [T_L, T_R]`` (the object pose from both
     grasps, :func:`cooplift.plants.dual_arm.object_pose`)."""
     pose = wv[V_POSE]
-    DA._object_pose(pn[0], pn[1], ob, xa, pose, wv[V_RL], wv[V_RR], wm[M_TMP])
+    DA.object_pose(pn[0], pn[1], ob, xa, pose, wv[V_RL], wv[V_RR], wm[M_TMP])
     M = wm[M_M]
     for i in range(3):
         for j in range(3):
@@ -53,13 +53,13 @@ def object_sdc(xa, pn, ob, A, B, wv, wm):
     fk = wv[V_FK]
     for k in range(2):
         q = xa[6 * k : 6 * k + 3]
-        K.forward_kinematics(pn[k], q, fk)
+        ARM.forward_kinematics(pn[k], q, fk)
         fk[0] -= pose[0]
         fk[1] -= pose[1]
-        DA._transport(fk, W)
-        K.jacobian(pn[k], q, J)
-        K.inv3(J, Ji)
-        K.mass_matrix(pn[k], q, D)
+        DA.grasp_transport_into(fk, W)
+        ARM.jacobian(pn[k], q, J)
+        ARM.inv3(J, Ji)
+        ARM.mass_matrix(pn[k], q, D)
         for i in range(3):  # T = W J^-T
             for j in range(3):
                 s = 0.0
@@ -75,7 +75,7 @@ def object_sdc(xa, pn, ob, A, B, wv, wm):
                 M[i, j] += s
                 wm[M_G + k, i, j] = T[i, j]
     Mi = wm[M_MI]
-    K.inv3(M, Mi)
+    ARM.inv3(M, Mi)
     for i in range(6):
         for j in range(6):
             A[i, j] = 1.0 if j == i + 3 else 0.0
@@ -93,7 +93,7 @@ def object_state(xa, pn, ob, pose, rate, wv, wm):
     """Object pose ``(x, y, phi)`` and rate ``(xd, yd, phid)`` from both arms' joints
     (arm-major ``xa``): the pose of :func:`cooplift.plants.dual_arm.object_pose`, the rate
     the mean over the grasps of ``(v_x + w r_y, v_y - w r_x, w)``, ``v = J qd``."""
-    DA._object_pose(pn[0], pn[1], ob, xa, pose, wv[V_RL], wv[V_RR], wm[M_TMP])
+    DA.object_pose(pn[0], pn[1], ob, xa, pose, wv[V_RL], wv[V_RR], wm[M_TMP])
     J = wm[M_J]
     fk = wv[V_FK]
     v = wv[V_V]
@@ -102,10 +102,10 @@ def object_state(xa, pn, ob, pose, rate, wv, wm):
     for k in range(2):
         q = xa[6 * k : 6 * k + 3]
         qd = xa[6 * k + 3 : 6 * k + 6]
-        K.jacobian(pn[k], q, J)
+        ARM.jacobian(pn[k], q, J)
         for i in range(3):
             v[i] = J[i, 0] * qd[0] + J[i, 1] * qd[1] + J[i, 2] * qd[2]
-        K.forward_kinematics(pn[k], q, fk)
+        ARM.forward_kinematics(pn[k], q, fk)
         rx = fk[0] - pose[0]
         ry = fk[1] - pose[1]
         rate[0] += 0.5 * (v[0] + v[2] * ry)

@@ -24,10 +24,10 @@ import math
 from numba import njit
 
 from cooplift import _kernelcache
-from cooplift.allocation import _kernels as AK
-from cooplift.controllers import _rosmc_kernels as SK
-from cooplift.controllers import _sdre_kernels as GK
-from cooplift.plants import _quad_kernels as PK
+from cooplift.allocation import kernels as ALLOC
+from cooplift.controllers import _rosmc_kernels as SMK
+from cooplift.controllers import _sdre_kernels as SK
+from cooplift.plants import quad_kernels as QUAD
 from cooplift.riccati import kernels as RK
 
 #: Named layout of a law's parameter record ``lp``.
@@ -39,9 +39,9 @@ L_KS_R, L_ETA_R, L_PHI_R = 20, 21, 24
 LP_SIZE = 25
 
 #: Named layout of a law's memory: the gyroscopic coefficient Omega_bar, the two sliding
-#: surfaces (``SK.SURF_SIZE`` each) and the desired-rate filter
+#: surfaces (``SMK.SURF_SIZE`` each) and the desired-rate filter
 #: ``[have previous, t, phi_d, theta_d, rate_phi, rate_theta]``.
-M_OMEGA_BAR, M_SURF_T, M_SURF_R, M_ATT = 0, 1, 1 + SK.SURF_SIZE, 1 + 2 * SK.SURF_SIZE
+M_OMEGA_BAR, M_SURF_T, M_SURF_R, M_ATT = 0, 1, 1 + SMK.SURF_SIZE, 1 + 2 * SMK.SURF_SIZE
 A_HAVE, A_T, A_PHI, A_THETA, A_RATE = 0, 1, 2, 3, 4  # offsets in the filter (A_RATE: 2)
 MEM_SIZE = M_ATT + 6
 
@@ -72,7 +72,7 @@ C_CALLS, C_ITS, C_FACT = 0, 1, 2
 def law_sdc(z, mm, lp, A, B):
     """The law's rotational SDC at its measured structure state ``z`` (memory ``mm``): the
     plant's :func:`cooplift.plants._quad_kernels.euler_sdc` with the law's nominal model."""
-    PK.euler_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
+    QUAD.euler_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
                    lp[L_JR], mm[M_OMEGA_BAR], A, B)  # fmt: skip
 
 
@@ -123,7 +123,7 @@ def _subsystem_input(A, Bp, K, xd, xdd, e, w6, out):
 @njit(cache=True, inline="always")
 def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
     """Add the subsystem's switching input (surface memory at ``mm[o]``) to ``out``."""
-    SK.sliding_input(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU)
+    SMK.sliding_input(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU)
     for a in range(3):
         out[a] = out[a] + sw[a]
 
@@ -203,7 +203,7 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
     for j in range(6):
         er[j] = z[j] - xrd[j]
     er[4] = _wrap(er[4])
-    GK.sdre_gain(P, Bl, Rrinv, BtP, Kr)
+    SK.sdre_gain(P, Bl, Rrinv, BtP, Kr)
     _subsystem_input(Al, Bp, Kr, xrd, xrdd, er, w6, tau)
     if rosmc:
         for a in range(6):
@@ -231,7 +231,7 @@ def com_reference(x, pos, com, has_com, R, rpos):
     for j in range(4):
         rpos[j] = pos[j]
     if has_com:
-        PK.rotation(x[6:10], R)
+        QUAD.rotation(x[6:10], R)
         for j in range(3):
             rpos[j] = rpos[j] + (R[j, 0] * com[0] + R[j, 1] * com[1] + R[j, 2] * com[2])
 
@@ -243,7 +243,7 @@ def team_commands(op, ginv, Ul, cmd, uq, ws):
     nq = op.shape[0] // 4
     nl = Ul.shape[0]
     for q in range(nq):
-        AK.rotor_speeds(op, ginv, q, Ul[q if nl > 1 else 0], uq, ws)
+        ALLOC.rotor_speeds(op, ginv, q, Ul[q if nl > 1 else 0], uq, ws)
         for a in range(4):
             cmd[4 * q + a] = ws[a]
 
@@ -254,8 +254,8 @@ def team_omega_bar(op, ginv, U, uq, ws):
     gyroscopic coefficient every vehicle computes from its own wrench (no messages)."""
     total = 0.0
     for q in range(op.shape[0] // 4):
-        AK.rotor_speeds(op, ginv, q, U, uq, ws)
-        total += PK.omega_bar(ws)
+        ALLOC.rotor_speeds(op, ginv, q, U, uq, ws)
+        total += QUAD.omega_bar(ws)
     return total
 
 
@@ -342,8 +342,8 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     rpos = wk[0:4]
     uq = wk[4:8]
     ws = wk[8:12]
-    sw = wk[12 : 12 + PK.SENSE_WORK]
-    wsp = wk[12 + PK.SENSE_WORK : 12 + PK.SENSE_WORK + WRENCH_WORK]
+    sw = wk[12 : 12 + QUAD.SENSE_WORK]
+    wsp = wk[12 + QUAD.SENSE_WORK : 12 + QUAD.SENSE_WORK + WRENCH_WORK]
     R = w33[0]
     LU = w33[1]
     sense = w33[2:5]
@@ -351,9 +351,9 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     for ll in range(nl):
         z = Z[ll]
         if tr[T_CENTRAL] != 0.0:
-            PK.euler_state(x, ws, z)
+            QUAD.euler_state(x, ws, z)
         else:
-            PK.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[row, ll], noisy, z, sw, sense)
+            QUAD.measured_structure(x, rq[ll], Rzq[ll], sig, NZ[row, ll], noisy, z, sw, sense)
         if not law_riccati(ll, z, lp, Qr, Rr, FS, IST, mem, mode, held, Plast, A, B, cnt):
             return REQUEST_SOLVE + ll
     com_reference(x, qr, com, tr[T_HAS_COM] != 0.0, R, rpos)
@@ -409,10 +409,10 @@ def swarm_update(t, x, qr, qdr, qddr, u, diag,
                        qr[4 * ll : 4 * ll + 4], qdr[4 * ll : 4 * ll + 4],
                        qddr[4 * ll : 4 * ll + 4], lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp,
                        Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36, w66, LU)  # fmt: skip
-        AK.vehicle_speeds(ginv, ll, Ul[ll], ws)
+        ALLOC.vehicle_speeds(ginv, ll, Ul[ll], ws)
         for a in range(4):
             u[4 * ll + a] = ws[a]
-        mem[ll, M_OMEGA_BAR] = PK.omega_bar(ws)
+        mem[ll, M_OMEGA_BAR] = QUAD.omega_bar(ws)
         k = law_diagnostics(diag, k, Ul[ll], att[ll], held[ll], sl[ll], rosmc)
     return 0
 
@@ -424,7 +424,7 @@ SWARM_WORK = 4 + WRENCH_WORK
 
 #: Float workspace entries of :func:`team_update` (besides its ``w33`` (5, 3, 3),
 #: ``w36`` (2, 3, 6) and ``w66`` (6, 6) matrices).
-TEAM_WORK = 12 + PK.SENSE_WORK + WRENCH_WORK
+TEAM_WORK = 12 + QUAD.SENSE_WORK + WRENCH_WORK
 
 
 _kernelcache.refresh(globals())

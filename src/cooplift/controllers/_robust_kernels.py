@@ -14,12 +14,12 @@ fast-math, no contraction into fused multiply-adds).
 
 What a call computes, in this order:
 
-1. ``K.sdc`` of the nominal arm: ``A0``, ``B0``, ``D0 = D(q)`` (in ``D``).
+1. ``ARM.sdc`` of the nominal arm: ``A0``, ``B0``, ``D0 = D(q)`` (in ``D``).
 2. The joint trigonometry ``cos q2, cos q3, cos(q2 + q3)`` and the sines, once.
 3. :func:`vertex_maxima`, for every vertex ``v`` of the vertex record: ``D(q, v)``,
    its determinant and inverse, the partials ``dD/dq``, ``C(q, qd, v)``; the
    velocity block of ``A(x, v)`` minus ``A0``'s, ``dA = -(D^-1 (C + diag(bv))) -
-   A0_vv`` (``K.sdc`` forms ``-(D^-1 (C + diag(bv)))`` the same way); ``G = D0 dA``;
+   A0_vv`` (``ARM.sdc`` forms ``-(D^-1 (C + diag(bv)))`` the same way); ``G = D0 dA``;
    ``N_H = G' (Rhat G)`` and ``N_M = dA' dA``.  Each of the 16 lanes keeps the
    running maxima ``m = y if y > m else m`` from ``0.0`` of ``y = |N_H|`` and
    ``y = |N_M| / alpha^2`` entry by entry over the vertices that fall in it (a
@@ -34,7 +34,7 @@ What a call computes, in this order:
    (``dominant``) or ``E_H`` itself; likewise ``M`` from ``E_M``.
 
 The 3x3 products of step 3 (``_dot3``) sum ``a0 b0 + a1 b1 + a2 b2`` without the
-leading ``0.0`` of the loops in ``K.sdc``: ``0.0 + y == y`` for every ``y`` but
+leading ``0.0`` of the loops in ``ARM.sdc``: ``0.0 + y == y`` for every ``y`` but
 ``-0.0``, so this can change only the sign of an intermediate zero, which no
 later ``+``, ``-`` or ``*`` turns into a different magnitude and the ``abs`` of
 the bounds removes; ``H`` and ``M`` keep every bit.
@@ -63,10 +63,10 @@ import numpy as np
 from numba import njit
 
 from cooplift.controllers._compensation_kernels import dual_compensation
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.riccati import kernels as RK
 
-BV1 = K.BV1
+BV1 = ARM.BV1
 
 
 # 3x3 matrices as row-major 9-tuples: inlined, they stay in registers
@@ -150,12 +150,12 @@ def _vertex_step(
     """Lane ``l`` of ``W`` takes the vertex whose first parameter is ``P[o]`` (see below)."""
     L = V_LANES
     p = _vertex(P, o)
-    # velocity block of A(x, v) as K.sdc forms it, -(D^-1 (C + diag(bv))), minus
+    # velocity block of A(x, v) as ARM.sdc forms it, -(D^-1 (C + diag(bv))), minus
     # A0's: dA; then G = D0 dA, Rhat G, and the entries of G' Rhat G and dA' dA
-    d11, d12, d13, d22, d23, d33 = K.mass_matrix_terms(p, c2, c3, c23)
-    r = K.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
-    h = K.mass_matrix_partial_terms(p, s2, s3, s23)
-    c = K.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
+    d11, d12, d13, d22, d23, d33 = ARM.mass_matrix_terms(p, c2, c3, c23)
+    r = ARM.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
+    h = ARM.mass_matrix_partial_terms(p, s2, s3, s23)
+    c = ARM.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
     Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
           c[8] + p[BV1 + 2])  # fmt: skip
     Q = _mat3(r[1:], Cb)
@@ -183,7 +183,7 @@ def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # 
 
     The loop over a block's lanes has no branch and no exception, so the compiler
     evaluates several vertices in one vector instruction; ``error_model="numpy"``
-    removes the division's zero check, which :func:`K.inv3_terms
+    removes the division's zero check, which :func:`ARM.inv3_terms
     <cooplift.plants._arm_kernels.inv3_terms>` has already guarded.  A last,
     partial block of at most :data:`V_SHORT_TAIL` vertices is evaluated vertex by
     vertex (cheaper than 16 lanes for so few); a longer one as a whole block (its
@@ -232,7 +232,7 @@ def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Di
     ``ZeroDivisionError`` when the mass matrix of a vertex is singular (``H``,
     ``M`` and ``E`` are then not written).
     """
-    K.sdc(p0, x, A0, B0, D, Dinv, C, dD)
+    ARM.sdc(p0, x, A0, B0, D, Dinv, C, dD)
     ia2 = 1.0 / (alpha * alpha)
     vertex_maxima(P, x[3], x[4], x[5], math.cos(x[1]), math.cos(x[2]), math.cos(x[1] + x[2]),
                   math.sin(x[1]), math.sin(x[2]), math.sin(x[1] + x[2]), _block3(D, 0, 0),

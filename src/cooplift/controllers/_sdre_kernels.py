@@ -12,7 +12,7 @@ import math
 from numba import njit
 
 from cooplift import _kernelcache
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.riccati import kernels as RK
 
 #: Request code of :func:`arm_sdre_update`: the warm Riccati step was not accepted.
@@ -74,19 +74,19 @@ def arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, out):
     The model is the controller's (packed parameters ``p``), evaluated at the
     measured state ``x``; ``tmp`` (3,) is a workspace.
     """
-    K.gravity(p, x[:3], out)
+    ARM.gravity(p, x[:3], out)
     if flags[FLAG_FRICTION] != 0.0:
-        K.friction_nonviscous(p, x[3:], tmp)
+        ARM.friction_nonviscous(p, x[3:], tmp)
         for j in range(3):
             out[j] = out[j] + tmp[j]
     if flags[FLAG_FEEDFORWARD] != 0.0:
-        K.mass_matrix(p, x[:3], D)
-        K.coriolis_matrix(p, x[:3], x[3:], dD, Cm)
+        ARM.mass_matrix(p, x[:3], D)
+        ARM.coriolis_matrix(p, x[:3], x[3:], dD, Cm)
         for r in range(3):
             acc = 0.0
             for c in range(3):
                 acc += D[r, c] * qdd_r[c] + Cm[r, c] * qd_r[c]
-            out[r] = out[r] + (acc + p[K.BV1 + r] * qd_r[r])
+            out[r] = out[r] + (acc + p[ARM.BV1 + r] * qd_r[r])
 
 
 @njit(cache=True, inline="always")
@@ -103,7 +103,7 @@ def arm_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, p, Q, R, Rinv, flags, fs, i
     (or the held one) in ``Pgiven``, sets ``mode`` to ``MODE_GIVEN`` and this
     function is called again for the same step.
     """
-    K.sdc(p, x, A, B, D, Dinv, Cm, dD)
+    ARM.sdc(p, x, A, B, D, Dinv, Cm, dD)
     if mode[0] == MODE_WARM:
         if not RK.warm_solve_blocks(A, B, Q, R, fs, ist)[1]:
             return REQUEST_SOLVE

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from cooplift.controllers import _compensation_kernels as CK
+from cooplift.controllers import _compensation_kernels as CPK
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index, grasp_transport, workspace
 from cooplift.protocols import FloatArray, Reference
@@ -58,11 +58,11 @@ class DualArmCompensation:
         # loads (f_e = 0 still has internal wrenches), as the plant's mode P does
         loaded = obj is not None
         # the kernel splits the object wrench itself (two arms, or any number: narm_shares)
-        flags = np.zeros(CK.N_FLAGS)
-        flags[CK.FLAG_FRICTION] = float(friction)
-        flags[CK.FLAG_FEEDFORWARD] = float(feedforward)
-        flags[CK.FLAG_SHARE_INERTIA] = float(share_inertia)
-        flags[CK.FLAG_SHARES] = float(loaded)
+        flags = np.zeros(CPK.N_FLAGS)
+        flags[CPK.FLAG_FRICTION] = float(friction)
+        flags[CPK.FLAG_FEEDFORWARD] = float(feedforward)
+        flags[CPK.FLAG_SHARE_INERTIA] = float(share_inertia)
+        flags[CPK.FLAG_SHARES] = float(loaded)
         ob = obj.packed(self.arms[0].params.gravity) if obj is not None else np.zeros(9)
         pn = np.ascontiguousarray(np.stack([a.kernel_params for a in self.arms]))
         ws3, wv = workspace()
@@ -70,7 +70,7 @@ class DualArmCompensation:
         self._fsh = z((n, 3))
         self._kargs = (pn, ob, flags, self._fsh, z(12), z(3), ws3, wv, z((3, 3)),
                        z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3),
-                       *CK.narm_workspace(n))  # fmt: skip
+                       *CPK.narm_workspace(n))  # fmt: skip
 
     def compiled_reason(self) -> str:
         """Why :meth:`kernel_args` is None (empty: never, every number of arms has a kernel)."""
@@ -127,7 +127,7 @@ class DualArmCompensation:
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         u = np.empty(3 * len(self.arms))
         xa = np.asarray(state, float)[self._am]
-        CK.dual_compensation(xa, reference.position, reference.velocity, reference.acceleration,
+        CPK.dual_compensation(xa, reference.position, reference.velocity, reference.acceleration,
                              u, *self._kargs)  # fmt: skip
         self.last_shares = self._fsh.copy()
         return u

@@ -39,12 +39,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cooplift.allocation import _kernels as AK
+from cooplift.allocation import kernels as ALLOC
 from cooplift.allocation.moore_penrose import Allocator
-from cooplift.controllers import _quad_kernels as CK
+from cooplift.controllers import _quad_kernels as QCK
 from cooplift.controllers.sdre import RiccatiGainHold
 from cooplift.errors import ConfigError, RiccatiError
-from cooplift.plants import _quad_kernels as PK
+from cooplift.plants import quad_kernels as QUAD
 from cooplift.plants.quad_team import TeamParams, yaw_rotation
 from cooplift.plants.quadrotor import QuadrotorParams
 from cooplift.protocols import FloatArray, KernelSpec, Reference
@@ -168,7 +168,7 @@ def rotational_sdc(
     ka = model.angular_drag
     A = np.empty((6, 6))
     B = np.empty((6, 3))
-    PK.euler_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]), float(ka[2]),
+    QUAD.euler_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]), float(ka[2]),
                  float(model.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
     return A, B
 
@@ -267,18 +267,20 @@ class CascadedSDRELaw:
             )
         self.rate_filter = rate_filter
         self.sliding = sliding
-        self.memory = np.zeros(CK.MEM_SIZE)
-        lp = np.zeros(CK.LP_SIZE)
-        lp[CK.L_M], lp[CK.L_G] = model.mass, model.gravity
-        lp[CK.L_SIN_TILT], lp[CK.L_MIN_ACC] = self.sin_tilt, self.min_acc
-        lp[CK.L_IX : CK.L_IZ + 1] = model.inertia
-        lp[CK.L_KA : CK.L_KA + 3] = model.angular_drag
-        lp[CK.L_JR] = model.rotor_inertia
-        lp[CK.L_RATE_FF], lp[CK.L_RATE_FILTER] = float(self.rate_ff), self.rate_filter
-        lp[CK.L_FROZEN] = float(frozen)
+        self.memory = np.zeros(QCK.MEM_SIZE)
+        lp = np.zeros(QCK.LP_SIZE)
+        lp[QCK.L_M], lp[QCK.L_G] = model.mass, model.gravity
+        lp[QCK.L_SIN_TILT], lp[QCK.L_MIN_ACC] = self.sin_tilt, self.min_acc
+        lp[QCK.L_IX : QCK.L_IZ + 1] = model.inertia
+        lp[QCK.L_KA : QCK.L_KA + 3] = model.angular_drag
+        lp[QCK.L_JR] = model.rotor_inertia
+        lp[QCK.L_RATE_FF], lp[QCK.L_RATE_FILTER] = float(self.rate_ff), self.rate_filter
+        lp[QCK.L_FROZEN] = float(frozen)
         if sliding is not None:
-            lp[CK.L_ROSMC] = 1.0
-            fields = ((CK.L_KS_T, CK.L_ETA_T, CK.L_PHI_T), (CK.L_KS_R, CK.L_ETA_R, CK.L_PHI_R))
+            lp[QCK.L_ROSMC] = 1.0
+            fields = (
+                (QCK.L_KS_T, QCK.L_ETA_T, QCK.L_PHI_T), (QCK.L_KS_R, QCK.L_ETA_R, QCK.L_PHI_R)
+            )
             for sp, (ks, eta, phi) in zip(sliding, fields):
                 lp[ks], lp[eta : eta + 3], lp[phi] = sp.k_s, sp.eta, sp.boundary_layer
         self.lp = lp
@@ -290,8 +292,8 @@ class CascadedSDRELaw:
             self.Qr, self.Rr, self.Rr_inv, self.Br_pinv, Gr, Gr @ Br,
         ))  # fmt: skip
         self._A, self._B = np.zeros((6, 6)), np.zeros((6, 3))
-        self._sl = np.zeros(CK.SL_SIZE)
-        self._wsp = np.zeros(CK.WRENCH_WORK)
+        self._sl = np.zeros(QCK.SL_SIZE)
+        self._wsp = np.zeros(QCK.WRENCH_WORK)
         self._w36, self._w66 = np.zeros((2, 3, 6)), np.zeros((6, 6))
         self._LU = np.zeros((3, 3))
         self.diag: dict[str, FloatArray] = {
@@ -306,11 +308,11 @@ class CascadedSDRELaw:
     @property
     def omega_bar(self) -> float:
         """Total ``sum_q J_r Omega_bar_q / J_r`` [rad/s] of the next step's gyroscopic terms."""
-        return float(self.memory[CK.M_OMEGA_BAR])
+        return float(self.memory[QCK.M_OMEGA_BAR])
 
     @omega_bar.setter
     def omega_bar(self, value: float) -> None:
-        self.memory[CK.M_OMEGA_BAR] = value
+        self.memory[QCK.M_OMEGA_BAR] = value
 
     @property
     def P(self) -> FloatArray | None:
@@ -326,7 +328,7 @@ class CascadedSDRELaw:
     def desired_rates(self, t: float, phi_d: float, theta_d: float) -> tuple[float, float]:
         """The desired roll and pitch rates of this step (zero unless
         ``attitude_rate_feedforward``); advances the law's filter."""
-        return CK.desired_rates(float(t), float(phi_d), float(theta_d), self.memory, self.lp)
+        return QCK.desired_rates(float(t), float(phi_d), float(theta_d), self.memory, self.lp)
 
     def _riccati(self, A: FloatArray, B: FloatArray) -> FloatArray:
         if self.frozen and self._Pr is not None:
@@ -342,19 +344,20 @@ class CascadedSDRELaw:
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         z = f(z)
         A, B = self._A, self._B
-        CK.law_sdc(z, self.memory, self.lp, A, B)
+        QCK.law_sdc(z, self.memory, self.lp, A, B)
         P = self._riccati(A, B)
         lp, At, Btp, Kt, Aclt, Gt, GBt, _, _, Rrinv, Bp, Gr, GBr = self._consts
         U, att = np.empty(4), np.empty(3)
-        CK.cascade_wrench(float(t), z, self.memory, P, A, B, f(ref.position), f(ref.velocity),
+        QCK.cascade_wrench(float(t), z, self.memory, P, A, B, f(ref.position), f(ref.velocity),
                           f(ref.acceleration), lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp, Gr,
                           GBr, U, att, self._sl, self._wsp, self._w36, self._w66,
                           self._LU)  # fmt: skip
         self.diag["wrench_cmd"] = U
         self.diag["attitude_ref"] = att
         if self.sliding is not None:
-            for key, at in (("s_trans", CK.SL_S_T), ("s_rot", CK.SL_S_R),
-                            ("switch_trans", CK.SL_SW_T), ("switch_rot", CK.SL_SW_R)):  # fmt: skip
+            slots = (("s_trans", QCK.SL_S_T), ("s_rot", QCK.SL_S_R),
+                     ("switch_trans", QCK.SL_SW_T), ("switch_rot", QCK.SL_SW_R))  # fmt: skip
+            for key, at in slots:
                 self.diag[key] = self._sl[at : at + 3].copy()
         return U
 
@@ -400,8 +403,8 @@ class QuadrotorController:
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         U = self.law.wrench(t, state, reference)
         w = np.empty(4)
-        AK.vehicle_speeds(self._ginv, 0, np.ascontiguousarray(U, dtype=float), w)
-        self.law.omega_bar = float(PK.omega_bar(w))
+        ALLOC.vehicle_speeds(self._ginv, 0, np.ascontiguousarray(U, dtype=float), w)
+        self.law.omega_bar = float(QUAD.omega_bar(w))
         return w
 
     @property
@@ -461,7 +464,7 @@ class SwarmController:
         k, solve, finish = made
         z, nl = np.zeros, len(laws)
         ginv = np.ascontiguousarray([c.gamma_inv for c in self.controllers], dtype=float)
-        work = dict(Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)), wk=z(CK.SWARM_WORK),
+        work = dict(Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, QCK.SL_SIZE)), wk=z(QCK.SWARM_WORK),
                     w36=z((2, 3, 6)), w66=z((6, 6)), LU=z((3, 3)))  # fmt: skip
         one = _law_diagnostics(laws[0])
         diag = {f"q{q}.{key}": size for q in range(nl) for key, size in one.items()}
@@ -471,7 +474,7 @@ class SwarmController:
             params=(*laws[0].kernel_params(), ginv),
             state=(*(k[n] for n in _LAW_STACKS), *work.values()),
             diagnostics=diag,
-            on_request=lambda code, t: solve(code - CK.REQUEST_SOLVE),
+            on_request=lambda code, t: solve(code - QCK.REQUEST_SOLVE),
             finish=finish,
         )
 
@@ -555,19 +558,19 @@ class DecentralisedTeamController:
             np.array([nz.position, nz.velocity, nz.attitude, nz.rate]) if nz else np.zeros(4)
         )
         self._no_noise = np.zeros((4, 3))
-        self._sense = (np.zeros(PK.SENSE_WORK), np.zeros((3, 3, 3)))
+        self._sense = (np.zeros(QUAD.SENSE_WORK), np.zeros((3, 3, 3)))
         self._uq, self._ws = np.zeros(4), np.zeros(4)
 
     def _structure_state(self, x: FloatArray, ll: int) -> FloatArray:
         """The structure's Euler state as law ``ll``'s vehicle measures it (models.md §2 A2)."""
         z = np.empty(12)
         if self.centralised:
-            PK.euler_state(x, np.empty(3), z)
+            QUAD.euler_state(x, np.empty(3), z)
             return z
         nz = self._no_noise
         if self.noise is not None:
             nz = self.rng.standard_normal(12).reshape(4, 3)
-        PK.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
+        QUAD.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
                               self.noise is not None, z, *self._sense)  # fmt: skip
         return z
 
@@ -575,7 +578,7 @@ class DecentralisedTeamController:
         x = np.ascontiguousarray(state, dtype=float)
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         rpos = np.empty(4)
-        CK.com_reference(x, f(reference.position), self.com, self._has_com, np.empty((3, 3)),
+        QCK.com_reference(x, f(reference.position), self.com, self._has_com, np.empty((3, 3)),
                          rpos)  # fmt: skip
         ref = Reference(rpos, f(reference.velocity), f(reference.acceleration), reference.task)
         U_all = np.empty((len(self.laws), 4))
@@ -583,11 +586,11 @@ class DecentralisedTeamController:
             U_all[ll] = law.wrench(t, self._structure_state(x, ll), ref)
         cmd = np.empty(4 * self.n)
         op, ginv, uq, ws = self.allocator.operator, self.allocator.gamma_inv, self._uq, self._ws
-        CK.team_commands(op, ginv, U_all, cmd, uq, ws)
+        QCK.team_commands(op, ginv, U_all, cmd, uq, ws)
         # gyroscopic coefficient of the next step: every vehicle knows the allocation, so
         # it computes the whole team's sum of Omega_bar from its own wrench, no messages
         for ll, law in enumerate(self.laws):
-            law.omega_bar = CK.team_omega_bar(op, ginv, U_all[ll], uq, ws)
+            law.omega_bar = QCK.team_omega_bar(op, ginv, U_all[ll], uq, ws)
         diag = dict(self.laws[0].diagnostics)
         diag["wrench_spread"] = np.max(U_all, axis=0) - np.min(U_all, axis=0)
         self._diag = diag
@@ -626,20 +629,21 @@ class DecentralisedTeamController:
         k, solve, finish = made
         z = np.zeros
         noisy = self.noise is not None and not self.centralised
-        tr = z(CK.TEAM_SIZE)
-        tr[CK.T_CENTRAL], tr[CK.T_HAS_COM], tr[CK.T_NOISY] = self.centralised, self._has_com, noisy
+        tr = z(QCK.TEAM_SIZE)
+        tr[QCK.T_CENTRAL], tr[QCK.T_HAS_COM] = self.centralised, self._has_com
+        tr[QCK.T_NOISY] = noisy
         k.update(
             NZ=z((256 if noisy else 1, nl, 4, 3)), nzk=np.array([256 if noisy else 0]),
-            Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, CK.SL_SIZE)),
-            wk=z(CK.TEAM_WORK), w33=z((5, 3, 3)), w36=z((2, 3, 6)), w66=z((6, 6)),
+            Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, QCK.SL_SIZE)),
+            wk=z(QCK.TEAM_WORK), w33=z((5, 3, 3)), w36=z((2, 3, 6)), w66=z((6, 6)),
         )  # fmt: skip
 
         def serve(code: int, t: float) -> None:
-            if code == CK.REQUEST_NOISE:
+            if code == QCK.REQUEST_NOISE:
                 k["NZ"][:] = self.rng.standard_normal(k["NZ"].size).reshape(k["NZ"].shape)
                 k["nzk"][0] = 0
                 return
-            solve(code - CK.REQUEST_SOLVE)
+            solve(code - QCK.REQUEST_SOLVE)
 
         diag = {**_law_diagnostics(laws[0]), "wrench_spread": 4}
         team = (tr, self._rq, self._Rzq, self.com, self.allocator.operator,
@@ -681,7 +685,7 @@ def _laws_reason(laws: Sequence[CascadedSDRELaw]) -> str:
 def _law_diagnostics(law: CascadedSDRELaw) -> dict[str, int]:
     """Names and sizes of one law's diagnostics, in the order it reports them."""
     diag = {"wrench_cmd": 4, "attitude_ref": 3, "riccati_held": 1}
-    if law.lp[CK.L_ROSMC] != 0.0:
+    if law.lp[QCK.L_ROSMC] != 0.0:
         diag.update(s_trans=3, s_rot=3, switch_trans=3, switch_rot=3)
     return diag
 
@@ -721,12 +725,12 @@ def _law_stacks(laws: Sequence[CascadedSDRELaw]):
         except RiccatiError as err:
             k["FS"][ll], k["IST"][ll] = fs, ist
             k["Phold"][ll] = law.hold.on_failure(err, last)  # re-raises when it may not hold
-            k["mode"][ll], k["held"][ll] = CK.MODE_HELD, float(law.hold.held)
+            k["mode"][ll], k["held"][ll] = QCK.MODE_HELD, float(law.hold.held)
             return
         k["FS"][ll], k["IST"][ll] = fs, ist
         law.hold.on_success()
         solved[ll] = True
-        k["mode"][ll], k["held"][ll] = CK.MODE_SOLVED, 0.0
+        k["mode"][ll], k["held"][ll] = QCK.MODE_SOLVED, 0.0
 
     def finish() -> None:
         for ll, law in enumerate(laws):
@@ -736,8 +740,8 @@ def _law_stacks(laws: Sequence[CascadedSDRELaw]):
             if solved[ll]:
                 law.set_solution(k["Plast"][ll])
             stats = law.solver.stats
-            stats.calls += int(k["cnt"][ll, CK.C_CALLS])
-            stats.newton_iterations += int(k["cnt"][ll, CK.C_ITS])
-            stats.factorisations += int(k["cnt"][ll, CK.C_FACT])
+            stats.calls += int(k["cnt"][ll, QCK.C_CALLS])
+            stats.newton_iterations += int(k["cnt"][ll, QCK.C_ITS])
+            stats.factorisations += int(k["cnt"][ll, QCK.C_FACT])
 
     return k, solve, finish

@@ -54,7 +54,7 @@ import numpy as np
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError, RiccatiError
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
 from cooplift.protocols import FloatArray, KernelSpec, Reference
@@ -94,12 +94,12 @@ def vertex_parameters(
         c for r in range(1, len(active) + 1) for c in itertools.combinations(active, r)
     ]  # fmt: skip
     if not active:
-        return np.zeros((0, K.N_PARAMS))
-    out = np.empty((len(combos), K.N_PARAMS))
+        return np.zeros((0, ARM.N_PARAMS))
+    out = np.empty((len(combos), ARM.N_PARAMS))
     for j, c in enumerate(combos):
         g = np.zeros(6)
         g[list(c)] = g0[list(c)]
-        out[j] = arm.params.scaled(1.0 + g[:3], 1.0 + g[3:])._packed
+        out[j] = arm.params.scaled(1.0 + g[:3], 1.0 + g[3:]).packed
     return out
 
 
@@ -115,8 +115,8 @@ def vertex_record(pv: np.ndarray) -> np.ndarray:
     are).  ``pv``: the ``(n_vertices, N_PARAMS)`` rows of :func:`vertex_parameters`.
     """
     pv = np.asarray(pv, float)
-    if pv.ndim != 2 or pv.shape[1] != K.N_PARAMS:
-        raise ConfigError("pv", f"an (n_vertices, {K.N_PARAMS}) array of packed parameters",
+    if pv.ndim != 2 or pv.shape[1] != ARM.N_PARAMS:
+        raise ConfigError("pv", f"an (n_vertices, {ARM.N_PARAMS}) array of packed parameters",
                           pv.shape)  # fmt: skip
     nv, lanes, rows = pv.shape[0], RB.V_LANES, RB.V_ROWS
     nb = -(-nv // lanes)

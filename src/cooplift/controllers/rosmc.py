@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cooplift.controllers import _rosmc_kernels as RK
+from cooplift.controllers import _rosmc_kernels as SMK
 from cooplift.controllers.quad_sdre import CascadedSDRELaw, EulerModel, SDREWeights
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray
@@ -88,23 +88,23 @@ class IntegralSlidingSurface:
 
     def __init__(self, params: SlidingParams) -> None:
         self.params = params
-        self.memory = np.zeros(RK.SURF_SIZE)
+        self.memory = np.zeros(SMK.SURF_SIZE)
         self.s = np.zeros(3)
         self.switching = np.zeros(3)
         self._work = (np.zeros(6), np.zeros(3), np.zeros((3, 3)))
 
     def _field(self, at: int, size: int) -> FloatArray | None:
-        return self.memory[at : at + size].copy() if self.memory[RK.S_STARTED] else None
+        return self.memory[at : at + size].copy() if self.memory[SMK.S_STARTED] else None
 
     @property
     def e0(self) -> FloatArray | None:
         """The error at the first step (None before it)."""
-        return self._field(RK.S_E0, 6)
+        return self._field(SMK.S_E0, 6)
 
     @property
     def integral(self) -> FloatArray | None:
         """The accumulated ``int (A - B K) e`` (None before the first step)."""
-        return self._field(RK.S_INTEGRAL, 6)
+        return self._field(SMK.S_INTEGRAL, 6)
 
     def input(
         self, t: float, e: FloatArray, A: FloatArray, B: FloatArray, K: FloatArray
@@ -113,7 +113,7 @@ class IntegralSlidingSurface:
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         G = np.linalg.pinv(B)
         p = self.params
-        RK.sliding_input(self.memory, 0, float(t), f(e), f(A - B @ K), f(G), f(G @ B), p.k_s,
+        SMK.sliding_input(self.memory, 0, float(t), f(e), f(A - B @ K), f(G), f(G @ B), p.k_s,
                          f(p.eta), p.boundary_layer, self.s, self.switching,
                          *self._work)  # fmt: skip
         return self.switching.copy()

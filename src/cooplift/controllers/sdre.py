@@ -326,7 +326,7 @@ class ArmCompensation:
         self._flags[SK.FLAG_FRICTION] = float(friction)
         self._flags[SK.FLAG_FEEDFORWARD] = float(feedforward)
         self._tmp = np.zeros(3)
-        from cooplift.plants._arm_kernels import workspace
+        from cooplift.plants.arm_kernels import workspace
 
         self._ws = workspace()
 

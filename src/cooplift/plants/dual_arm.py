@@ -65,7 +65,9 @@ __all__ = [
     "PlantMode",
     "arm_major_index",
     "grasp_transport",
+    "grasp_transport_into",
     "min_effort_split",
+    "object_pose",
     "workspace",
 ]
 
@@ -215,7 +217,7 @@ def _arm_terms(p, q, qd, D, Dinv, C, dD, J, Jinv, h, jdqd, tmp):
 
 
 @njit(cache=True, inline="always")
-def _object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
+def object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
     """Object pose ``(x, y, phi)`` (mean of the two grasp estimates), world grasp offsets.
 
     Returns the rates ``(phi_dot)`` and fills ``pose``, ``rL``, ``rR``.
@@ -242,7 +244,8 @@ def _object_pose(pL, pR, ob, x, pose, rL, rR, tmp):
 
 
 @njit(cache=True, inline="always")
-def _transport(r, W):
+def grasp_transport_into(r, W):
+    """:func:`grasp_transport` of the offset ``r`` (2,) into ``W`` (3, 3), compiled."""
     for i in range(3):
         for j in range(3):
             W[i, j] = 1.0 if i == j else 0.0
@@ -259,7 +262,7 @@ def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
     pose = wv[0]
     rL = wv[1]
     rR = wv[2]
-    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    w = object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
     Mt = ws3[0]
     rhs = wv[3]
     for i in range(3):
@@ -291,7 +294,7 @@ def closed_chain_derivative(pL, pR, ob, x, u, xdot, ws3, wv):
         det = _arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, Dinv, C, dD, J, Jinv, h, jd, tmp)
         detmin = min(detmin, abs(det))
         r = rL if k == 0 else rR
-        _transport(r, W)
+        grasp_transport_into(r, W)
         ck[0] = -w * w * r[0]
         ck[1] = -w * w * r[1]
         ck[2] = 0.0
@@ -374,7 +377,7 @@ def _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv):
     pose = wv[0]
     rL = wv[1]
     rR = wv[2]
-    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    w = object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
     Ssum = ws3[0]
     for i in range(3):
         for j in range(3):
@@ -394,7 +397,7 @@ def _loads_arms(pL, pR, ob, x, qdd, use_inertia, ws3, wv):
         Ft = wv[7 + 8 * k]
         # D^-1 (slot 2) is not used here; D only with the inertia term
         K.arm_terms(p, x[o : o + 3], x[o + 3 : o + 6], D, ws3[2 + 8 * k], C, J, Jinv, h, jd)
-        _transport(rL if k == 0 else rR, W)
+        grasp_transport_into(rL if k == 0 else rR, W)
         _share_terms(ws3, 8 * k)
         for i in range(3):
             acc = h[i]
@@ -511,7 +514,7 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     # 6 W then Z, 7 T then E_k, 8 S_k), 17 U, 18 Y, 22 Om, 23 + k Om S_k, 25 + k V_k;
     # wv rows: 0 pose, 1 rL, 2 rR, 3 rest, arm k at 8k + (4 h, 5 Jdot qd, 6 g_k, 7 F~_k),
     # 20 lam, 21 a_o, 22 c0, 23 scratch.
-    w = _object_pose(pL, pR, ob, x, wv[0], wv[1], wv[2], ws3[22])
+    w = object_pose(pL, pR, ob, x, wv[0], wv[1], wv[2], ws3[22])
     for i in range(3):
         wv[22, i] = 0.0
         for j in range(3):
@@ -729,7 +732,7 @@ def object_acceleration(pL, pR, ob, x, xdot, out, ws3, wv):
     pose = wv[0]
     rL = wv[1]
     rR = wv[2]
-    w = _object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
+    w = object_pose(pL, pR, ob, x, pose, rL, rR, ws3[22])
     for i in range(3):
         out[i] = 0.0
     for k in range(2):
@@ -887,7 +890,7 @@ class DualArm:
         rL = np.empty(2)
         rR = np.empty(2)
         xa = np.asarray(x, float)[TO_ARM_MAJOR]
-        w = _object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
+        w = object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
                          pose, rL, rR, np.zeros((3, 3)))  # fmt: skip
         return pose, float(w)
 

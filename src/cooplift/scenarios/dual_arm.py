@@ -291,7 +291,8 @@ class Scenario(ScenarioBase):
         """
         key = (
             self.path.model_dump_json(), self.object.width, tuple(self.object.grasp_angles),
-            tuple(arms[0]._p[[0, 1, 2, 13, 14]]), tuple(arms[1]._p[[0, 1, 2, 13, 14]]),
+            arms[0].params.lengths, arms[0].params.base,
+            arms[1].params.lengths, arms[1].params.base,
             self.sim.t_final,
         )  # fmt: skip
         ref = _REFERENCE_CACHE.get(key)

@@ -46,7 +46,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
-from cooplift import _arguments as _check
+from cooplift import _arguments
 from cooplift.budgets import MAX_AXIS_COUNT, MAX_AXIS_SEEDS, MAX_CASES
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.scenarios.base import (
@@ -306,7 +306,7 @@ class SweepPlan:
 
 def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; errors name the field (``axes[1].values``)."""
-    path = _check.path("path", path)
+    path = _arguments.path("path", path)
     doc = read_toml(path, what="SPEC")
     if "overrides" in doc and isinstance(doc["overrides"], Mapping):
         doc = {**doc, "overrides": _flatten(doc["overrides"], where="overrides")}
@@ -377,7 +377,7 @@ def plan_sweep(spec: SweepSpec, root: Path | None = None, *, check: bool = True)
     if not isinstance(spec, SweepSpec):
         raise TypeError(f"spec: expected a SweepSpec (load_spec), got {type(spec).__name__}")
     if root is not None:
-        root = _check.path("root", root)
+        root = _arguments.path("root", root)
     base, source = _base_scenario(spec, root)
     try:
         fixed = _apply(base, spec.overrides)

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 
 TWO_PI = 2.0 * math.pi
 
@@ -89,14 +89,14 @@ def mat3_vec(M, v, out):
 @njit(cache=True, inline="always")
 def joint_reference(p_kin, pose, vel, acc, elbow_up, q, qd, qdd, J, Jinv, v3):
     """``q`` by IK, ``qd = J^-1 xd``, ``qdd = J^-1 (xdd - Jdot qd)``; returns ``REF_*``."""
-    if not K.inverse_kinematics(p_kin, pose[0], pose[1], pose[2], elbow_up, q):
+    if not ARM.inverse_kinematics(p_kin, pose[0], pose[1], pose[2], elbow_up, q):
         return REF_UNREACHABLE
-    K.jacobian(p_kin, q, J)
-    det = K.inv3(J, Jinv)
+    ARM.jacobian(p_kin, q, J)
+    det = ARM.inv3(J, Jinv)
     if abs(det) < 1e-9:
         return REF_SINGULAR
     mat3_vec(Jinv, vel, qd)
-    K.jacobian_dot_qd(p_kin, q, qd, v3)  # (``vel`` may be ``v3``: consumed above)
+    ARM.jacobian_dot_qd(p_kin, q, qd, v3)  # (``vel`` may be ``v3``: consumed above)
     for j in range(3):
         v3[j] = acc[j] - v3[j]  # (``acc`` may be ``qdd``: read before written below)
     mat3_vec(Jinv, v3, qdd)

@@ -21,7 +21,7 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation
 
 from cooplift.errors import ConfigError
-from cooplift.plants import _chain_kernels as CK
+from cooplift.plants import chain_kernels as CHAIN
 from cooplift.protocols import FloatArray, Reference
 
 __all__ = ["IK_GAIN", "ObjectPath", "TeamJointReference"]
@@ -147,8 +147,9 @@ class TeamJointReference:
 
             def rate(t, q, arm=arm, gR=gR, gp=gp, R=R, p=p, J=J):
                 Rd, pd, vd = _tip_targets(path, gR, gp, t)
-                CK.frame_placement(arm.topo, arm.body, q, arm.tip_joint, arm.tip_R, arm.tip_p, R, p)
-                CK.frame_jacobian(arm.topo, arm.body, q, arm.tip_joint, arm.tip_R, arm.tip_p, J)
+                tip = (arm.tip_joint, arm.tip_R, arm.tip_p)
+                CHAIN.frame_placement(arm.topo, arm.body, q, *tip, R, p)
+                CHAIN.frame_jacobian(arm.topo, arm.body, q, *tip, J)
                 e = np.concatenate([pd - p, _log(Rd @ R.T)])
                 return J.T @ np.linalg.solve(J @ J.T, vd + IK_GAIN * e)  # J^+ (full row rank)
 

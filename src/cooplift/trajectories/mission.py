@@ -38,7 +38,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, KernelSpec, Reference
-from cooplift.trajectories import _spatial_kernels as TK
+from cooplift.trajectories import _spatial_kernels as SPK
 from cooplift.trajectories.spatial import pose_program, program_of, programs_spec, quintic_profile
 
 __all__ = [
@@ -81,15 +81,15 @@ class HermitePose:
         c4 = -15 * dp + 7 * dv - da
         c5 = 6 * dp - 3 * dv + 0.5 * da
         self.c = np.array([p0, v0 * T, 0.5 * a0 * T * T, c3, c4, c5])
-        rec = np.zeros(TK.HERMITE_SIZE)
-        rec[0:3] = TK.TRAJ_HERMITE, T, self.t0
+        rec = np.zeros(SPK.HERMITE_SIZE)
+        rec[0:3] = SPK.TRAJ_HERMITE, T, self.t0
         rec[3:19] = np.concatenate([p0, v0, p1, v1])
         rec[19:43] = self.c.reshape(-1)
         self._rec = rec
 
     def __call__(self, t: float) -> Reference:
         pos, vel, acc = np.empty(4), np.empty(4), np.empty(4)
-        TK.hermite_eval(self._rec, float(t), pos, vel, acc)
+        SPK.hermite_eval(self._rec, float(t), pos, vel, acc)
         return Reference(pos, vel, acc, pos[:3].copy())
 
     def kernel_record(self) -> FloatArray:
@@ -123,10 +123,10 @@ class Piecewise:
         rows = []
         for start, part in zip(self.starts, self.parts):
             got = program_of(part)
-            if got is None or got[1].shape[0] != 1 or got[1][0, TK.ROW_SHIFT] != 0.0:
+            if got is None or got[1].shape[0] != 1 or got[1][0, SPK.ROW_SHIFT] != 0.0:
                 return None
             row = got[1][0].copy()
-            row[TK.ROW_START], row[TK.ROW_SHIFT] = start, got[0]
+            row[SPK.ROW_START], row[SPK.ROW_SHIFT] = start, got[0]
             rows.append(row)
         return 0.0, np.array(rows)
 

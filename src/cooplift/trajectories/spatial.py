@@ -14,7 +14,7 @@ import numpy as np
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, KernelSpec, Reference
-from cooplift.trajectories import _spatial_kernels as TK
+from cooplift.trajectories import _spatial_kernels as SPK
 
 __all__ = [
     "HoldPose",
@@ -39,20 +39,20 @@ def _pose(v: Sequence[float], field: str) -> FloatArray:
 def quintic_profile(tau: float) -> tuple[float, float, float]:
     """Rest-to-rest quintic ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its first two
     derivatives with respect to ``tau`` (clamped to ``[0, 1]``)."""
-    return TK.quintic_profile(float(tau))
+    return SPK.quintic_profile(float(tau))
 
 
 def _evaluate(rec: FloatArray, t: float) -> Reference:
     pos, vel, acc, task = np.empty(4), np.empty(4), np.empty(4), np.empty(3)
-    TK.pose_reference(float(t), pos, vel, acc, task, rec)
+    SPK.pose_reference(float(t), pos, vel, acc, task, rec)
     return Reference(pos, vel, acc, task)
 
 
 def pose_program(rec: FloatArray) -> tuple[float, FloatArray]:
     """A pose record as a one-row program (offset 0, the row active from ``-inf``)."""
-    row = np.zeros((1, TK.ROW_SIZE))
-    row[0, TK.ROW_START] = -math.inf
-    row[0, TK.ROW_REC : TK.ROW_REC + rec.shape[0]] = rec
+    row = np.zeros((1, SPK.ROW_SIZE))
+    row[0, SPK.ROW_START] = -math.inf
+    row[0, SPK.ROW_REC : SPK.ROW_REC + rec.shape[0]] = rec
     return 0.0, row
 
 
@@ -71,7 +71,7 @@ def programs_spec(progs) -> KernelSpec | None:
     if any(g is None for g in progs):
         return None
     nr = max(g[1].shape[0] for g in progs)
-    rows = np.zeros((len(progs), nr, TK.ROW_SIZE))
+    rows = np.zeros((len(progs), nr, SPK.ROW_SIZE))
     for k, (_, r) in enumerate(progs):
         rows[k, : r.shape[0]] = r
     return KernelSpec(
@@ -113,8 +113,8 @@ class HoldPose(_PoseKernel):
 
     def kernel_record(self) -> FloatArray:
         """The record of :func:`cooplift.trajectories._spatial_kernels.pose_eval`."""
-        rec = np.zeros(TK.TRAJ_SIZE)
-        rec[0] = TK.TRAJ_HOLD
+        rec = np.zeros(SPK.TRAJ_SIZE)
+        rec[0] = SPK.TRAJ_HOLD
         rec[1:5] = self.pose
         return rec
 
@@ -135,8 +135,8 @@ class QuinticPose(_PoseKernel):
         if not (math.isfinite(duration) and duration > 0):
             raise ConfigError("trajectory.duration", "a positive duration (s)", duration)
         self.duration, self.t0 = float(duration), float(t0)
-        self._rec = np.zeros(TK.TRAJ_SIZE)
-        self._rec[0:3] = TK.TRAJ_QUINTIC, self.duration, self.t0
+        self._rec = np.zeros(SPK.TRAJ_SIZE)
+        self._rec[0:3] = SPK.TRAJ_QUINTIC, self.duration, self.t0
         self._rec[3:7] = self.start
         self._rec[7:11] = self.goal
 
@@ -194,8 +194,8 @@ class Spiral(_PoseKernel):
         )
         self.cx, self.cy = (float(c) for c in center)
         self.yaw = float(yaw)
-        self._rec = np.zeros(TK.TRAJ_SIZE)
-        self._rec[:8] = (TK.TRAJ_SPIRAL, self.r, self.w, self.z0, self.climb, self.cx, self.cy,
+        self._rec = np.zeros(SPK.TRAJ_SIZE)
+        self._rec[:8] = (SPK.TRAJ_SPIRAL, self.r, self.w, self.z0, self.climb, self.cx, self.cy,
                          self.yaw)  # fmt: skip
 
     def __call__(self, t: float) -> Reference:
