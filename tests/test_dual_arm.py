@@ -133,7 +133,7 @@ def test_desired_loads_is_object_acceleration_then_sharing_loads_bit_for_bit():
 
 
 def test_the_augmented_solve_of_the_sharing_system_solves_it():
-    from cooplift.plants.dual_arm import _solve_augmented
+    from cooplift._linalg import gauss_solve
 
     rng = np.random.default_rng(3)
     for n in (1, 3, 6):
@@ -141,7 +141,7 @@ def test_the_augmented_solve_of_the_sharing_system_solves_it():
         A[[0, -1]] = A[[-1, 0]]  # a pivot to find
         b = rng.normal(size=n)
         Ab = np.hstack([A, b[:, None]])
-        _solve_augmented(Ab)
+        gauss_solve(Ab, Ab[:, n], n, -1.0)  # the form sharing_derivative calls
         np.testing.assert_allclose(Ab[:, n], np.linalg.solve(A, b), rtol=1e-12, atol=1e-13)
 
 

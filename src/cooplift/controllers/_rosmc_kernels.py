@@ -10,43 +10,12 @@ from __future__ import annotations
 from numba import njit
 
 from cooplift import _kernelcache
+from cooplift._linalg import solve3
 
 #: Memory of one surface: started (0/1), time of the last step, e(0) (6), the
 #: accumulated integral (6) and the last integrand ``(A - B K) e`` (6).
 S_STARTED, S_T_PREV, S_E0, S_INTEGRAL, S_RATE = 0, 1, 2, 8, 14
 SURF_SIZE = 20
-
-
-@njit(cache=True)
-def solve3(M, b, out, LU):
-    """``out = M^-1 b`` for a 3x3 ``M`` (LU with partial pivoting; ``LU`` (3, 3) workspace)."""
-    for i in range(3):
-        out[i] = b[i]
-        for j in range(3):
-            LU[i, j] = M[i, j]
-    for k in range(3):
-        p = k
-        for i in range(k + 1, 3):
-            if abs(LU[i, k]) > abs(LU[p, k]):
-                p = i
-        if p != k:
-            for j in range(3):
-                tmp = LU[k, j]
-                LU[k, j] = LU[p, j]
-                LU[p, j] = tmp
-            tmp = out[k]
-            out[k] = out[p]
-            out[p] = tmp
-        for i in range(k + 1, 3):
-            f = LU[i, k] / LU[k, k]
-            for j in range(k + 1, 3):
-                LU[i, j] -= f * LU[k, j]
-            out[i] -= f * out[k]
-    for k in range(2, -1, -1):
-        acc = out[k]
-        for j in range(k + 1, 3):
-            acc -= LU[k, j] * out[j]
-        out[k] = acc / LU[k, k]
 
 
 @njit(cache=True, inline="always")

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
+from cooplift._linalg import inv3, inv3_terms, store3x3
+
 #: Index of each physical parameter in the packed vector ``p``.
 P_LAYOUT = {
     "l1": 0, "l2": 1, "l3": 2,
@@ -126,32 +128,6 @@ def coriolis_terms(h100, h101, h102, h200, h201, h202, h211, h212, w0, w1, w2):
 
 
 @njit(cache=True, inline="always")
-def inv3_terms(a00, a01, a02, a10, a11, a12, a20, a21, a22):
-    """Determinant and entries of the inverse of a 3x3 matrix by cofactors.
-
-    Returns ``(det, i00, i01, i02, i10, i11, i12, i20, i21, i22)``; when
-    ``det == 0`` the nine entries are NaN.
-    """
-    c00 = a11 * a22 - a12 * a21
-    c01 = a12 * a20 - a10 * a22
-    c02 = a10 * a21 - a11 * a20
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    inv = 1.0 / det if det != 0.0 else math.nan
-    return (
-        det,
-        c00 * inv,
-        (a02 * a21 - a01 * a22) * inv,
-        (a01 * a12 - a02 * a11) * inv,
-        c01 * inv,
-        (a00 * a22 - a02 * a20) * inv,
-        (a02 * a10 - a00 * a12) * inv,
-        c02 * inv,
-        (a01 * a20 - a00 * a21) * inv,
-        (a00 * a11 - a01 * a10) * inv,
-    )
-
-
-@njit(cache=True, inline="always")
 def friction_nonviscous_terms(p, w0, w1, w2):
     """Smoothed Stribeck friction (the non-viscous part) of the joints at rates ``w`` [N m]."""
     eps = p[24]
@@ -202,14 +178,6 @@ def jacobian_dot_qd_terms(p, s1, s12, s123, c1, c12, c123, w0, w1, w2):
     return a0, a1, 0.0
 
 
-@njit(cache=True, inline="always")
-def _store3x3(out, t):
-    """Entries of the row-major 9-tuple ``t`` into the 3x3 array ``out``."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = t[3 * i + j]
-
-
 # ------------------------------------------------------------------ array kernels
 @njit(cache=True)
 def mass_matrix(p, q, out):
@@ -217,7 +185,7 @@ def mass_matrix(p, q, out):
     d11, d12, d13, d22, d23, d33 = mass_matrix_terms(
         p, math.cos(q[1]), math.cos(q[2]), math.cos(q[1] + q[2])
     )
-    _store3x3(out, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
+    store3x3(out, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
 
 
 @njit(cache=True)
@@ -226,9 +194,9 @@ def mass_matrix_partials(p, q, dD):
     h100, h101, h102, h200, h201, h202, h211, h212 = mass_matrix_partial_terms(
         p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
     )
-    _store3x3(dD[0], (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-    _store3x3(dD[1], (h100, h101, h102, h101, 0.0, 0.0, h102, 0.0, 0.0))
-    _store3x3(dD[2], (h200, h201, h202, h201, h211, h212, h202, h212, 0.0))
+    store3x3(dD[0], (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    store3x3(dD[1], (h100, h101, h102, h101, 0.0, 0.0, h102, 0.0, 0.0))
+    store3x3(dD[2], (h200, h201, h202, h201, h211, h212, h202, h212, 0.0))
 
 
 @njit(cache=True)
@@ -241,7 +209,7 @@ def coriolis_matrix(p, q, qd, dD, out):
     """
     h = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2]))
     c = coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], qd[0], qd[1], qd[2])
-    _store3x3(out, c)
+    store3x3(out, c)
 
 
 @njit(cache=True)
@@ -291,7 +259,7 @@ def jacobian(p, q, out):
         p, math.sin(q[0]), math.sin(a12), math.sin(a123), math.cos(q[0]), math.cos(a12),
         math.cos(a123),
     )  # fmt: skip
-    _store3x3(out, j)
+    store3x3(out, j)
 
 
 @njit(cache=True)
@@ -325,14 +293,14 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     q23 = q[1] + q[2]
     d11, d12, d13, d22, d23, d33 = mass_matrix_terms(p, math.cos(q[1]), math.cos(q[2]),
                                                      math.cos(q23))  # fmt: skip
-    _store3x3(D, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
+    store3x3(D, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
     r = inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
     if r[0] != 0.0:
-        _store3x3(Dinv, r[1:])
+        store3x3(Dinv, r[1:])
     w0, w1, w2 = qd[0], qd[1], qd[2]
     hh = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q23))
     c = coriolis_terms(hh[0], hh[1], hh[2], hh[3], hh[4], hh[5], hh[6], hh[7], w0, w1, w2)
-    _store3x3(C, c)
+    store3x3(C, c)
     g = gravity_terms(p, c1, c12, c123)
     f = friction_nonviscous_terms(p, w0, w1, w2)
     for i in range(3):
@@ -341,29 +309,15 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
             acc += C[i, j] * qd[j]
         h[i] = acc
     j = jacobian_terms(p, s1, s12, s123, c1, c12, c123)
-    _store3x3(J, j)
+    store3x3(J, j)
     rj = inv3_terms(j[0], j[1], j[2], j[3], j[4], j[5], j[6], j[7], j[8])
     if rj[0] != 0.0:
-        _store3x3(Jinv, rj[1:])
+        store3x3(Jinv, rj[1:])
     a = jacobian_dot_qd_terms(p, s1, s12, s123, c1, c12, c123, w0, w1, w2)
     jdqd[0] = a[0]
     jdqd[1] = a[1]
     jdqd[2] = a[2]
     return rj[0] if rj[0] != 0.0 else 0.0
-
-
-@njit(cache=True)
-def inv3(a, out):
-    """Inverse of a 3x3 matrix by cofactors into ``out``; returns the determinant.
-
-    The entries are those of :func:`inv3_terms`.  A singular matrix
-    (determinant 0) leaves ``out`` untouched and returns 0.0.
-    """
-    r = inv3_terms(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1], a[2, 2])
-    if r[0] == 0.0:
-        return 0.0
-    _store3x3(out, r[1:])
-    return r[0]
 
 
 @njit(cache=True)

@@ -50,6 +50,7 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
+from cooplift._linalg import gauss_solve
 from cooplift.errors import ConfigError
 from cooplift.plants import _arm_kernels as K
 from cooplift.plants.arm import ArmParams, PlanarArm, arm_jacobians, friction_linearised
@@ -463,37 +464,6 @@ def _mm(A, B, out):
 
 
 @njit(cache=True)
-def _solve_augmented(Ab):
-    """Solve ``A y = b`` in place for ``Ab = [A | b]`` (n x (n + 1)); ``y`` ends in column n.
-
-    Gaussian elimination with partial pivoting (the first largest pivot),
-    rows of the augmented matrix eliminated together.
-    """
-    n = Ab.shape[0]
-    for c in range(n):
-        piv = c
-        big = abs(Ab[c, c])
-        for r in range(c + 1, n):
-            if abs(Ab[r, c]) > big:
-                big = abs(Ab[r, c])
-                piv = r
-        if piv != c:
-            for j in range(n + 1):
-                Ab[c, j], Ab[piv, j] = Ab[piv, j], Ab[c, j]
-        d = Ab[c, c]
-        for r in range(c + 1, n):
-            f = Ab[r, c] / d
-            if f != 0.0:
-                for j in range(c, n + 1):
-                    Ab[r, j] -= f * Ab[c, j]
-    for c in range(n - 1, -1, -1):
-        acc = Ab[c, n]
-        for j in range(c + 1, n):
-            acc -= Ab[c, j] * Ab[j, n]
-        Ab[c, n] = acc / Ab[c, c]
-
-
-@njit(cache=True)
 def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     """``xdot`` of mode P (models.md §6) with the object's inertia resolved implicitly.
 
@@ -621,7 +591,7 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
                     for m in range(3):
                         acc += ws3[7 + 8 * k, i, m] * ws3[25 + jj, m, c]
                     big[3 * k + i, 3 * jj + c] = acc + (1.0 if (k == jj and i == c) else 0.0)
-    _solve_augmented(big)
+    gauss_solve(big, big[:, 6], 6, -1.0)
     # a_o and the shares
     for i in range(3):
         wv[21, i] = wv[22, i]

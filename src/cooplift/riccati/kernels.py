@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
+from cooplift._linalg import cholesky_inplace, gauss_solve, lu_factor, lu_solve, spd_inverse
 from cooplift.riccati._lapack import schur_stable_first, schur_work_size
 
 __all__ = [
@@ -90,73 +91,6 @@ def _sym_index(i, j, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def lu_factor(M, piv, N):  # pragma: no cover - compiled
-    """In-place LU with partial pivoting of ``M[:N, :N]``; returns the pivot growth test.
-
-    Returns the smallest ``|u_kk| / max|M|`` (0.0 when exactly singular or non-finite).
-    """
-    scale = 0.0
-    for i in range(N):
-        for j in range(N):
-            v = abs(M[i, j])
-            if v > scale:
-                scale = v
-    if not (scale > 0.0 and scale < np.inf):
-        return 0.0
-    rmin = np.inf
-    for k in range(N):
-        p = k
-        amax = abs(M[k, k])
-        for i in range(k + 1, N):
-            v = abs(M[i, k])
-            if v > amax:
-                amax = v
-                p = i
-        piv[k] = p
-        if not amax > 0.0:
-            return 0.0
-        r = amax / scale
-        if r < rmin:
-            rmin = r
-        if p != k:
-            for j in range(N):
-                t = M[k, j]
-                M[k, j] = M[p, j]
-                M[p, j] = t
-        inv = 1.0 / M[k, k]
-        Mk = M[k]
-        for i in range(k + 1, N):
-            Mi = M[i]
-            f = Mi[k] * inv
-            Mi[k] = f
-            if f != 0.0:
-                for j in range(k + 1, N):
-                    Mi[j] -= f * Mk[j]
-    return rmin
-
-
-@njit(cache=True)
-def lu_solve(M, piv, N, b):  # pragma: no cover - compiled
-    """Solve ``M x = b`` in place with the factors from :func:`lu_factor`."""
-    for k in range(N):
-        p = piv[k]
-        if p != k:
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
-    for i in range(N):
-        s = b[i]
-        for j in range(i):
-            s -= M[i, j] * b[j]
-        b[i] = s
-    for i in range(N - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, N):
-            s -= M[i, j] * b[j]
-        b[i] = s / M[i, i]
-
-
-@njit(cache=True)
 def lyap_build(Acl, n, M):  # pragma: no cover - compiled
     """Matrix of ``X -> Acl'X + X Acl`` on the packed upper triangle of symmetric X."""
     N = n * (n + 1) // 2
@@ -170,68 +104,6 @@ def lyap_build(Acl, n, M):  # pragma: no cover - compiled
                 M[r, _sym_index(k, j, n)] += Acl[k, i]
                 M[r, _sym_index(i, k, n)] += Acl[k, j]
             r += 1
-
-
-@njit(cache=True)
-def cholesky_inplace(L, n):  # pragma: no cover - compiled
-    """Lower Cholesky factor of ``L[:n, :n]`` in place; ``False`` if not positive definite."""
-    for j in range(n):
-        d = L[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0 or not d < np.inf:
-            return False
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            s = L[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@njit(cache=True)
-def spd_inverse(R, Rinv, L, m):  # pragma: no cover - compiled
-    """``Rinv = R^-1`` for symmetric positive definite ``R`` via Cholesky (``L`` is scratch).
-
-    Returns ``False`` when R is not numerically positive definite (condition
-    estimate from the Cholesky diagonal above 1e14).
-    """
-    for i in range(m):
-        for j in range(m):
-            L[i, j] = R[i, j]
-    if not cholesky_inplace(L, m):
-        return False
-    dmin = np.inf
-    dmax = 0.0
-    for i in range(m):
-        if L[i, i] < dmin:
-            dmin = L[i, i]
-        if L[i, i] > dmax:
-            dmax = L[i, i]
-    if m > 0 and dmin * dmin <= 1e-14 * dmax * dmax:
-        return False
-    # columns of R^-1: solve L L' x = e_c
-    for c in range(m):
-        for i in range(m):
-            s = 1.0 if i == c else 0.0
-            for k in range(i):
-                s -= L[i, k] * Rinv[k, c]
-            Rinv[i, c] = s / L[i, i]
-        for i in range(m - 1, -1, -1):
-            s = Rinv[i, c]
-            for k in range(i + 1, m):
-                s -= L[k, i] * Rinv[k, c]
-            Rinv[i, c] = s / L[i, i]
-    for i in range(m):
-        for j in range(i + 1, m):
-            v = 0.5 * (Rinv[i, j] + Rinv[j, i])
-            Rinv[i, j] = v
-            Rinv[j, i] = v
-    return True
 
 
 @njit(cache=True)
@@ -1163,28 +1035,7 @@ def _small_solve(S, k):  # pragma: no cover - compiled
                 scale = v
     if not (scale > 0.0 and scale < np.inf):
         return False
-    for c in range(k):
-        p = c
-        for i in range(c + 1, k):
-            if abs(S[i, c]) > abs(S[p, c]):
-                p = i
-        if not abs(S[p, c]) > 1e-14 * scale:
-            return False
-        if p != c:
-            for j in range(k + 1):
-                t = S[c, j]
-                S[c, j] = S[p, j]
-                S[p, j] = t
-        for i in range(c + 1, k):
-            f = S[i, c] / S[c, c]
-            for j in range(c, k + 1):
-                S[i, j] -= f * S[c, j]
-    for i in range(k - 1, -1, -1):
-        s = S[i, k]
-        for j in range(i + 1, k):
-            s -= S[i, j] * S[j, k]
-        S[i, k] = s / S[i, i]
-    return True
+    return gauss_solve(S, S[:, k], k, 1e-14 * scale)
 
 
 @njit(cache=True)
