@@ -157,6 +157,8 @@ class SDRETracking:
         self.n, self.m = n, m
         self._xs = np.zeros(n)
         self._tmp = np.zeros(m)
+        self._k: dict[str, np.ndarray] | None = None  # the arm kernel's state (compiled())
+        self._spec: KernelSpec | None = None  # the kernel record update() runs
 
     @property
     def P(self) -> FloatArray | None:
@@ -180,6 +182,14 @@ class SDRETracking:
         return self.Rinv @ (B.T @ P)
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        """The step's command; an arm law (:meth:`compiled_reason` empty) runs its kernel.
+
+        The kernel (:func:`cooplift.controllers._sdre_kernels.arm_sdre_update`) is the one
+        the compiled engine runs, on the same state, so the two engines share one law;
+        a general SDC model is evaluated piece by piece here.
+        """
+        if not self.compiled_reason():
+            return self._update_kernel(t, state, reference)
         A, B = self.sdc(state)
         P = self.riccati(A, B)
         xd = np.concatenate([reference.position, reference.velocity])
@@ -190,6 +200,28 @@ class SDRETracking:
             u = u + self.compensation(t, state, reference)
         if self.feedforward is not None:
             u = u + self.feedforward(t, state, reference)
+        return u
+
+    def _update_kernel(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        """:meth:`update` through the arm kernel, serving its requests as the engine does."""
+        spec = self._spec if self._spec is not None else self.compiled()
+        assert spec is not None
+        self._spec = spec
+        f = np.ascontiguousarray
+        x = f(state, dtype=float)
+        q_r, qd_r = f(reference.position, dtype=float), f(reference.velocity, dtype=float)
+        qdd_r = f(reference.acceleration, dtype=float)
+        u, diag = np.empty(self.m), np.zeros(1)
+        t = float(t)
+        while True:
+            code = SK.arm_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, *spec.params, *spec.state)
+            if code == 0:
+                break
+            self._serve(code, t)
+        assert self._k is not None
+        if self._k["held"][0] == 0.0:
+            self.hold.on_success()  # the kernel's warm step succeeded
+        self._finish()
         return u
 
     # ------------------------------------------------------------ compiled form
@@ -222,10 +254,12 @@ class SDRETracking:
         fs, ist, P = self.solver.kernel_state()
         n, m = self.n, self.m
         z = np.zeros
-        self._k = k = dict(
-            Pgiven=z((n, n)), Plast=z((n, n)), mode=np.zeros(2, dtype=np.int64),
-            held=z(1), A=z((n, n)), B=z((n, m)),
-        )  # fmt: skip
+        if self._k is None:  # one state for the life of the controller, whichever engine steps
+            self._k = dict(
+                Pgiven=z((n, n)), Plast=z((n, n)), mode=np.zeros(2, dtype=np.int64),
+                held=z(1), A=z((n, n)), B=z((n, m)),
+            )  # fmt: skip
+        k = self._k
         ws = comp.workspace
         flags = np.zeros(2)
         flags[SK.FLAG_FRICTION] = float(comp.use_friction)
@@ -261,6 +295,7 @@ class SDRETracking:
     def _serve(self, code: int, t: float) -> None:
         """The kernel could not accept the warm Riccati step: solve here (cold path, hold)."""
         k = self._k
+        assert k is not None
         if k["held"][0] == 0.0:
             self.hold.on_success()  # the kernel solved the steps since the last request
         last = k["Plast"].copy() if k["mode"][1] else None
@@ -279,6 +314,7 @@ class SDRETracking:
 
     def _finish(self) -> None:
         k = self._k
+        assert k is not None
         self._P = k["Plast"].copy() if k["mode"][1] else None
         self._diag["riccati_held"][0] = k["held"][0]
 
