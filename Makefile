@@ -26,6 +26,7 @@ demo: setup
 test: setup
 	$(BIN)/python -m ruff check .
 	$(BIN)/lint-imports --no-cache
+	$(BIN)/python -m mypy
 	$(BIN)/python -m pytest -q
 
 lint: setup
@@ -33,7 +34,7 @@ lint: setup
 	$(BIN)/python -m ruff format --check .
 	$(BIN)/lint-imports --no-cache
 
-# the type checker on src/ (configuration in pyproject.toml; not yet clean, so not in `test`)
+# the type checker on src/ (configuration in pyproject.toml; also run by `test`)
 typecheck: setup
 	$(BIN)/python -m mypy
 

@@ -30,6 +30,7 @@ import pickle
 import re
 import time
 from pathlib import Path
+from typing import Any
 
 __all__ = ["CacheFile", "cache_files", "kernel_module_sources", "stale_files"]
 
@@ -92,7 +93,8 @@ def _locator(source: Path):
     """numba's cache locator for the functions of ``source`` (its own choice), or None."""
     from numba.core import caching
 
-    for cls in caching.CompileResultCacheImpl._locator_classes:
+    classes: list[Any] = list(caching.CompileResultCacheImpl._locator_classes)
+    for cls in classes:
         try:
             locator = cls.from_function(_stub, str(source))
         except Exception:  # a locator that cannot serve this file (IPython, zip)
@@ -121,7 +123,7 @@ def _kernel_files() -> list[CacheFile]:
     for name, source in kernel_module_sources().items():
         folder = _numba_cache_dir(source)
         stem = source.stem
-        dirs = {folder, source.parent / "__pycache__"} - {None}
+        dirs = {d for d in (folder, source.parent / "__pycache__") if d is not None}
         for d in dirs:
             for pattern in (f"{stem}.*.nbi", f"{stem}.*.nbc", f"{stem}.deps.sha256",
                             f"{stem}.*.tmp.*"):  # fmt: skip
@@ -250,8 +252,8 @@ def stale_files(files: list[CacheFile] | None = None, *, loops: str = "stale") -
                 name.rsplit(".", 2)[0] + ".nbi")  # fmt: skip
             ok = current_index.get(index)
             if ok is None:
-                ok = index in indexes and source is not None
-                ok = current_index[index] = ok and _index_is_current(index, source)
+                ok = index in indexes and source is not None and _index_is_current(index, source)
+                current_index[index] = ok
             if not ok:
                 stale.append(f)
     return stale

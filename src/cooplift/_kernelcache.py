@@ -201,7 +201,7 @@ def _runtime_cache_file(codegen) -> Path:
     from numba.core import config
 
     key = repr((numba.__version__, llvmlite.__version__, sys.version_info[:2],
-                codegen.magic_tuple(), config.OPT, config.MACHINE_BITS))  # fmt: skip
+                codegen.magic_tuple(), config.OPT, config.MACHINE_BITS))  # type: ignore[attr-defined]  # fmt: skip  # numba's config sets its options at run time
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     return Path(__file__).resolve().parent / "__pycache__" / f"numba_runtime.{digest}.nrt"
 
@@ -257,16 +257,16 @@ def initialize_runtime(ctx) -> None:
 
     if getattr(rtsys, "_init", True):
         return
-    if config.DEBUG_NRT or not hasattr(type(rtsys), "library"):
+    if config.DEBUG_NRT or not hasattr(type(rtsys), "library"):  # type: ignore[attr-defined]  # set at run time
         rtsys.initialize(ctx)
         return
     from llvmlite import binding as ll
-    from numba.core.runtime import _nrt_python as _nrt
+    from numba.core.runtime import _nrt_python as _nrt  # type: ignore[attr-defined]  # a C extension
 
     with global_compiler_lock:
         if rtsys._init:
             return
-        if config.NRT_STATS:
+        if config.NRT_STATS:  # type: ignore[attr-defined]  # set at run time
             _nrt.memsys_enable_stats()
         for py_name, address in _nrt.c_helpers.items():  # as rtsys.initialize names them
             ll.add_symbol(py_name if py_name.startswith("_") else "NRT_" + py_name, address)
@@ -485,7 +485,8 @@ def _lean_classes() -> tuple[type, type, type] | None:
     if not all(needed):
         return None
     try:
-        params = tuple(inspect.signature(compiler.CompileResult._rebuild.__func__).parameters)
+        rebuild: Any = compiler.CompileResult._rebuild  # a classmethod: its function is __func__
+        params = tuple(inspect.signature(rebuild.__func__).parameters)
     except (AttributeError, TypeError, ValueError):
         return None
     if params[1:] != _REBUILD_PARAMS:
@@ -552,13 +553,13 @@ def adopt(ns: Mapping[str, Any]) -> int:
     if not fast_cache_loads():
         return 0
     lean_cache, lean_file, lean_impl = _LEAN[0]
-    base = lean_cache.__mro__[1]
+    base: Any = lean_cache.__mro__[1]
     done = 0
     for value in list(ns.values()):
         if not _is_kernel(value) or value.py_func.__module__ != name:
             continue
-        cache = getattr(value, "_cache", None)
-        if type(cache) is base:
+        cache: Any = getattr(value, "_cache", None)
+        if cache.__class__ is base:
             cache.__class__ = lean_cache
             cache._impl.__class__ = lean_impl
             cache._cache_file.__class__ = lean_file
@@ -608,7 +609,8 @@ class _GiveSubmodules:
 def _linalg_extension_file(stem: str) -> Path | None:
     try:
         spec = importlib.util.find_spec("scipy")
-        base = Path(next(iter(spec.submodule_search_locations or ()))) / "linalg"
+        found = spec.submodule_search_locations if spec is not None else None
+        base = Path(next(iter(found or ()))) / "linalg"
     except (ImportError, ValueError, StopIteration, AttributeError, TypeError):
         return None
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:

@@ -29,7 +29,7 @@ kernel reads values drawn beforehand (e.g. turbulence samples) may accept
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -215,19 +215,28 @@ class Plant(Protocol):
         Named slices, e.g. ``{"left": slice(0, 3), "right": slice(3, 6)}``:
         metrics are computed per group.
 
-    n_states: int
-    n_inputs: int
-    n_disturbance: int
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    task_names: tuple[str, ...]
-    input_groups: Mapping[str, slice]
-    task_groups: Mapping[str, slice]
-
     Optionally a plant may define ``monitor(t, x) -> Mapping[str, ndarray]``
     (e.g. a closed-chain constraint violation); the loop logs it into the
     result's ``extras`` at every control sample.
     """
+
+    # read-only members: a plant may hold them as plain attributes of narrower types
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def n_inputs(self) -> int: ...
+    @property
+    def n_disturbance(self) -> int: ...
+    @property
+    def state_names(self) -> Sequence[str]: ...
+    @property
+    def input_names(self) -> Sequence[str]: ...
+    @property
+    def task_names(self) -> Sequence[str]: ...
+    @property
+    def input_groups(self) -> Mapping[str, slice]: ...
+    @property
+    def task_groups(self) -> Mapping[str, slice]: ...
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         """Time derivative of the state for applied input ``u``."""

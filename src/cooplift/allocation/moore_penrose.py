@@ -16,6 +16,7 @@ unknowns: the minimiser of ``u_bar^T W u_bar`` subject to ``H u_bar = U`` is
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ __all__ = [
 _RANK_TOL = 1e-9
 
 
-def _weight_vector(n: int, weights: tuple[float, float, float, float]) -> FloatArray:
+def _weight_vector(n: int, weights: Sequence[float]) -> FloatArray:
     w = np.tile(np.asarray(weights, dtype=float), n)
     if w.shape != (4 * n,) or np.any(~(w > 0)):
         raise ConfigError(
@@ -180,7 +181,7 @@ class Allocator:
         positions: FloatArray,
         yaws: FloatArray,
         gammas: FloatArray,
-        weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+        weights: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
     ) -> None:
         positions = np.asarray(positions, dtype=float)
         self.n = positions.shape[0]

@@ -375,7 +375,7 @@ def scenario_capacity(
             if on_evaluation is not None:
                 on_evaluation(probe)
         workers = auto_workers(probe.wall_s) if pool is None else _pool_size(pool)
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         start=start,
         step=step,
         tol=tol,
@@ -458,7 +458,7 @@ def compare_capacity(
     def body(pool: Any) -> None:
         for c in ctrls:
             base = select(scenario, c, None)
-            pols = list(policies) if policies else list(policy_types(base))
+            pols: list[str | None] = list(policies) if policies else list(policy_types(base))
             for p in pols or [None]:
                 sc = select(base, None, p)
                 name = p if p is not None else current_policy(sc)

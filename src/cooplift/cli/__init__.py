@@ -19,6 +19,7 @@ Exit codes (also in the README):
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import typer
 
@@ -130,7 +131,7 @@ def _click_modules() -> list:
     return mods
 
 
-def _exc(name: str) -> tuple[type[BaseException], ...]:
+def _exc(name: str) -> tuple[type[Any], ...]:  # click's classes, found at run time
     found = []
     for mod in _click_modules():
         cls = getattr(mod.exceptions, name, None) or getattr(mod, name, None)
@@ -259,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         code = EXIT_BAD_INPUT
     except exit_ as err:
         code = err.exit_code
-    except (*abort, KeyboardInterrupt, _Interrupted):
+    except abort + (KeyboardInterrupt, _Interrupted):  # noqa: RUF005  # mypy reads a sum
         error("interrupted")
         code = EXIT_INTERRUPTED
     except click_exc as err:

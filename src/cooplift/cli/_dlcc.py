@@ -298,10 +298,10 @@ def dlcc(
         for p, r in per.items():
             summary.setdefault(c, {})[p] = r.summary()
             details.setdefault(c, {})[p] = r.to_dict()
-            cap = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
+            cap_text = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
             spans = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in r.intervals) or "-"
             table.add_row(
-                escape(c), escape(p), cap, spans, escape(r.binding_constraint),
+                escape(c), escape(p), cap_text, spans, escape(r.binding_constraint),
                 _fmt_t(r.binding_time_s), str(len(r.evaluations)), f"{r.wall_s:.1f} s",
             )  # fmt: skip
             notes += [f"{c}/{p}: {note}" for note in r.notes()]

@@ -43,7 +43,7 @@ arm, ``Mbar`` and ``F`` make the design model the arm with the object rigidly at
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -149,7 +149,7 @@ class TeamDesignModel:
         n = self.team.n
         return np.asarray(x[:n], float), np.asarray(x[n + 7 : 2 * n + 7], float)
 
-    def terms(self, x) -> dict[str, object]:
+    def terms(self, x) -> dict[str, Any]:
         """``M, Mbar, C, G, b_c, J_k, A_k`` at plant state ``x`` (object pose measured)."""
         team = self.team
         n, N = team.n, team.n_arms

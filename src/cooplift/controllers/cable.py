@@ -195,7 +195,7 @@ class _CableTeamController:
         }
 
     # -- to be provided ---------------------------------------------------
-    def payload_wrench(self, ep, ev, R, w, acc_ref) -> tuple[FloatArray, FloatArray]:
+    def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0) -> tuple[FloatArray, FloatArray]:
         """World force and body moment on the payload."""
         raise NotImplementedError
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -79,15 +80,20 @@ class EulerModel:
     gravity: float = 9.81
     """g [m/s^2]."""
 
+    @staticmethod
+    def _vec3(v) -> tuple[float, float, float]:
+        a, b, c = v
+        return a, b, c
+
     @classmethod
     def from_quadrotor(cls, p: QuadrotorParams) -> EulerModel:
         """One vehicle's nominal model."""
         return cls(
             p.mass,
-            tuple(p.inertia),
+            cls._vec3(p.inertia),
             p.rotor_inertia,
-            tuple(p.angular_drag),
-            tuple(p.translational_drag),
+            cls._vec3(p.angular_drag),
+            cls._vec3(p.translational_drag),
             p.gravity,
         )
 
@@ -101,10 +107,10 @@ class EulerModel:
         kt = kt + np.asarray(tp.payload.translational_drag)
         return cls(
             tp.mass,
-            tuple(float(v) for v in I),
+            cls._vec3(float(v) for v in I),
             tp.quadrotors[0].rotor_inertia,
-            tuple(float(v) for v in ka),
-            tuple(float(v) for v in kt),
+            cls._vec3(float(v) for v in ka),
+            cls._vec3(float(v) for v in kt),
             tp.gravity,
         )
 
@@ -471,7 +477,7 @@ class SwarmController:
         return KernelSpec(
             "controller",
             {"update": "cooplift.controllers._quad_kernels:swarm_update"},
-            params=(*laws[0].kernel_params(), ginv),
+            params=(*_params_of(laws[0]), ginv),
             state=(*(k[n] for n in _LAW_STACKS), *work.values()),
             diagnostics=diag,
             on_request=lambda code, t: solve(code - QCK.REQUEST_SOLVE),
@@ -529,7 +535,7 @@ class DecentralisedTeamController:
         team: TeamParams,
         make_law: LawFactory,
         *,
-        weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+        weights: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
         noise: SensorNoise | None = None,
         rng: np.random.Generator | None = None,
         centralised: bool = False,
@@ -569,6 +575,7 @@ class DecentralisedTeamController:
             return z
         nz = self._no_noise
         if self.noise is not None:
+            assert self.rng is not None  # required with noise (__init__)
             nz = self.rng.standard_normal(12).reshape(4, 3)
         QUAD.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
                               self.noise is not None, z, *self._sense)  # fmt: skip
@@ -640,6 +647,7 @@ class DecentralisedTeamController:
 
         def serve(code: int, t: float) -> None:
             if code == QCK.REQUEST_NOISE:
+                assert self.rng is not None  # required with noise (__init__)
                 k["NZ"][:] = self.rng.standard_normal(k["NZ"].size).reshape(k["NZ"].shape)
                 k["nzk"][0] = 0
                 return
@@ -652,7 +660,7 @@ class DecentralisedTeamController:
         return KernelSpec(
             "controller",
             {"update": "cooplift.controllers._quad_kernels:team_update"},
-            params=(*laws[0].kernel_params(), *team),
+            params=(*_params_of(laws[0]), *team),
             state=tuple(k[n] for n in names),
             diagnostics=diag,
             on_request=serve,
@@ -675,11 +683,19 @@ def _laws_reason(laws: Sequence[CascadedSDRELaw]) -> str:
             return f"its law {type(law).__qualname__} offers no kernel parameters"
         if why():
             return f"its law: {why()}"
-    first = laws[0].kernel_params()
+    first = _params_of(laws[0])
     for law in laws[1:]:
-        if not all(np.array_equal(a, b) for a, b in zip(first, law.kernel_params())):
+        if not all(np.array_equal(a, b) for a, b in zip(first, _params_of(law))):
             return "its vehicles' laws have different parameters"
     return ""
+
+
+def _params_of(law: Any) -> tuple:
+    """``law.kernel_params()``, which a law the kernel runs returns (never None)."""
+    params = law.kernel_params()
+    if params is None:
+        raise TypeError(f"{type(law).__qualname__} is not the kernel's law (no kernel params)")
+    return params
 
 
 def _law_diagnostics(law: CascadedSDRELaw) -> dict[str, int]:

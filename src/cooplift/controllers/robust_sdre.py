@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Mapping, Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -221,18 +221,17 @@ class ArmRiccati:
         self.policy = policy
         self.n_arms, self.n_x, self.n_u = n_arms, n_x, n_u
         nf = n_u if n_first is None else n_first
+        cols: list[list[int]] = []  # the stacked solver's input columns per arm
         if policy == "independent":
             self.solvers = [
                 WarmCARE(n_x, n_u, blocks=[(range(n_x), range(n_u))]) for _ in range(n_arms)
             ]
         else:
             # input index of arm k's j-th input in the stacked vector
-            cols = []
             for k in range(n_arms):
                 c = [k * nf + j for j in range(nf)]
                 c += [n_arms * nf + k * (n_u - nf) + j for j in range(n_u - nf)]
                 cols.append(c)
-            self.cols = cols
             N, Mn = n_arms * n_x, n_arms * n_u
             blocks = [(list(range(k * n_x, (k + 1) * n_x)), cols[k]) for k in range(n_arms)]
             self.solver = WarmCARE(N, Mn, blocks=blocks)
@@ -244,7 +243,7 @@ class ArmRiccati:
         nxs, nus = (n_arms * n_x, n_arms * n_u) if policy == "overall" else (n_x, n_u)
         nb = 1 if policy == "overall" else n_arms
         z = np.zeros
-        self.cols = np.array(self.cols if policy == "overall" else [list(range(n_u))] * n_arms,
+        self.cols = np.array(cols if policy == "overall" else [list(range(n_u))] * n_arms,
                              dtype=np.int64)  # fmt: skip
         self.given = z(ns, dtype=np.int64)
         self.Plast = z((n_arms, n_x, n_x))
@@ -368,6 +367,21 @@ class ArmKernelLaw:
     _kernel: Callable
     _slot: str
     _c_comp: int
+    arms: list[PlanarArm]
+    hold: RiccatiGainHold
+    riccati: Any  # the ArmRiccati, or a replacement with solve(A, B, Q, R)
+    _riccati: ArmRiccati
+    _cfg: FloatArray
+    _params: tuple
+    _state: tuple
+    _flat: FloatArray
+    _diag: dict[str, FloatArray]
+    _compensation: TermFunction | None
+    _comp_reason: str
+
+    def design(self, state: FloatArray) -> list[FloatArray]:
+        """The Riccati solutions per arm at ``state`` (solved in Python)."""
+        raise NotImplementedError
 
     @property
     def P(self) -> list[FloatArray] | None:

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cooplift.controllers import _rosmc_kernels as SMK
 from cooplift.controllers.quad_sdre import CascadedSDRELaw, EulerModel, SDREWeights
@@ -163,7 +164,7 @@ def cascade_modes(
     attitude_bandwidth: float,
     sliding_gain: float,
     gravity: float = 9.81,
-) -> FloatArray:
+) -> NDArray[np.inexact]:
     """Eigenvalues of one horizontal axis of the ROSMC cascade, linearised at hover.
 
     States ``(x, dx, theta, dtheta, s)``: ``ddx = g theta``, the attitude loop
@@ -189,7 +190,7 @@ def cascade_modes(
     return np.linalg.eigvals(A)
 
 
-def min_damping(eigs: FloatArray) -> float:
+def min_damping(eigs: NDArray[np.inexact]) -> float:
     """Smallest damping ratio ``-Re/|lambda|`` among non-zero eigenvalues."""
     e = np.asarray(eigs)
     e = e[np.abs(e) > 1e-12]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cooplift.errors import ConfigError
+from cooplift.protocols import FloatArray
 
 if TYPE_CHECKING:  # annotations only: an arm scenario does not import the flying plants
     from cooplift.plants.arm import ArmParams
@@ -55,7 +56,7 @@ def draw_gamma(gamma0: Sequence[float], rng: np.random.Generator) -> np.ndarray:
     return rng.random(6) * check_gamma0(gamma0)
 
 
-def perturb_arm(params: ArmParams, gamma: Sequence[float]) -> ArmParams:
+def perturb_arm(params: ArmParams, gamma: Sequence[float] | FloatArray) -> ArmParams:
     """Arm parameters with ``l_true = l (1 + gamma[0:3])`` and ``m_true = m (1 + gamma[3:6])``."""
     g = np.asarray(gamma, dtype=float)
     return params.scaled(1.0 + g[:3], 1.0 + g[3:])

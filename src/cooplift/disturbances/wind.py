@@ -25,7 +25,7 @@ def wind_spec(rec: FloatArray, table: FloatArray | None = None) -> KernelSpec:
     )
 
 
-def _record(**fields: float | Sequence[float]) -> FloatArray:
+def _record(**fields: float | Sequence[float] | FloatArray) -> FloatArray:
     rec = np.zeros(DK.WIND_SIZE)
     for name, value in fields.items():
         at = getattr(DK, name)
@@ -133,7 +133,7 @@ class SumWind:
 
     def _records(self) -> list[FloatArray] | None:
         recs = [getattr(p, "kernel_record", None) for p in self.parts]
-        return [r() for r in recs] if all(callable(r) for r in recs) else None
+        return [r() for r in recs if callable(r)] if all(callable(r) for r in recs) else None
 
     def compiled_reason(self) -> str:
         """Why :meth:`compiled` returns None (empty if it does not)."""
@@ -161,5 +161,8 @@ class SumWind:
             if callable(sample):
                 if horizon is None:
                     return None
-                table = p.compiled(horizon=horizon).params[1]
-        return wind_spec(np.sum(self._records(), axis=0), table)
+                spec = p.compiled(horizon=horizon)  # type: ignore[attr-defined]  # a DrydenTurbulence
+                table = spec.params[1]
+        records = self._records()
+        assert records is not None  # compiled_reason() checked it
+        return wind_spec(np.sum(records, axis=0), table)

@@ -309,8 +309,8 @@ class ScenarioEnv(gym.Env):
             x = per.integrate(t, self.x, u)
         except KeyboardInterrupt:
             raise
-        except (Exception, SystemExit) as err:  # a component's failure: the loop's status
-            return self._fail(per.fail(err, t))
+        except (Exception, SystemExit) as exc:  # a component's failure: the loop's status
+            return self._fail(per.fail(exc, t))
         x_prev = self.x
         self.i += 1
         self.x = x
@@ -322,8 +322,8 @@ class ScenarioEnv(gym.Env):
             self._ref = self._reference(self.i)
         except KeyboardInterrupt:
             raise
-        except (Exception, SystemExit) as err:
-            return self._fail(per.fail(err, t1))
+        except (Exception, SystemExit) as exc:
+            return self._fail(per.fail(exc, t1))
         err = self._error()
         un = u / self._u_scale
         reward = -(err * err / self.error_scale**2 + self.effort_weight * float(un @ un)) * self.dt
@@ -345,7 +345,7 @@ class ScenarioEnv(gym.Env):
 
     def _requirement_failure(self, t: float) -> str:
         """The first failed requirement after a step (ground contact, error bound), or ``""``."""
-        req = self._req
+        req: Any = self._req  # set by reset()
         y = self.plant.task_output(self.x)
         if req.ground_z is not None and self._zcols:
             z = float(np.min(y[self._zcols]))

@@ -316,7 +316,7 @@ class ArmTeam:
         """
         xdot = np.empty(self.nx)
         lam = np.empty(6 * self.n_arms)
-        ok = TK.team_derivative(
+        ok = TK.team_derivative(  # type: ignore[call-arg]  # numba
             *self._kernel_args(),
             np.asarray(x, dtype=float),
             np.asarray(tau, dtype=float),
@@ -398,7 +398,7 @@ class ArmTeam:
             first = 0.5 * (lo + hi) if seeds is None or seeds[k] is None else seeds[k]
             tries = [np.asarray(first, dtype=float)]
             tries += [rng.uniform(lo, hi) for _ in range(restarts)]
-            best = (np.inf, None)
+            best: tuple[float, FloatArray | None] = (np.inf, None)
             for seed in tries:
                 qk, res = solve_tip_ik(arm, Rg, pg, seed)
                 if res < best[0]:

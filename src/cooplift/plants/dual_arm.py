@@ -45,7 +45,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numba import njit
@@ -973,6 +973,8 @@ class DualArmPlant:
         self._qdd_o_lag = np.zeros(3)
         self._big = np.zeros((6, 7))
         self._fx = np.zeros((2, 3))
+        self._kparams: tuple[Any, ...]  # the kernels' params, then their state
+        self._kargs: tuple[Any, ...]
         self._kparams = (PLANT_MODES[mode], bool(saturation), self._pL, self._pR, self._oL,
                          self._oR, self._ob)  # fmt: skip
         ws3, wv = _workspace()

@@ -280,7 +280,7 @@ class TeamParams:
             mass=self.mass,
             gravity=self.gravity,
             inertia=I,
-            inertia_inv=np.linalg.inv(I),
+            inertia_inv=np.asarray(np.linalg.inv(I), dtype=np.float64),
             wrench_map=self.wrench_map,
             gyro=gyro,
             r_bodies=r_bodies,
@@ -482,7 +482,7 @@ class QuadTeam:
         """Clip each rotor speed to ``[0, omega_max]``; flag the clipped ones."""
         u_cmd = np.asarray(u_cmd, float)
         u, lo, hi = np.empty_like(u_cmd), np.empty_like(u_cmd), np.empty_like(u_cmd)
-        QK.plant_actuate(x, u_cmd, u, lo, hi, *self._kernel_params(), self._wk)
+        QK.plant_actuate(x, u_cmd, u, lo, hi, *self._kernel_params(), self._wk)  # type: ignore[call-arg]  # numba
         return u, u != u_cmd
 
     def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -492,7 +492,7 @@ class QuadTeam:
     def task_output(self, x: FloatArray) -> FloatArray:
         """Payload centre in the world frame [m]."""
         y = np.empty(3)
-        QK.plant_task(np.asarray(x, float), y, *self._kernel_params(), self._wk)
+        QK.plant_task(np.asarray(x, float), y, *self._kernel_params(), self._wk)  # type: ignore[call-arg]  # numba
         return y
 
     def _kernel_params(self) -> tuple:

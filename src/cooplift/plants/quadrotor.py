@@ -129,8 +129,8 @@ class QuadrotorParams:
         (:func:`cooplift.plants._quad_kernels.euler_sdc`)."""
         A, B = np.empty((6, 6)), np.empty((6, 3))
         Ix, Iy, Iz = (float(v) for v in self.inertia)
-        ka = tuple(float(v) for v in self.angular_drag)
-        QK.euler_sdc(np.ascontiguousarray(xr, dtype=float), Ix, Iy, Iz, *ka,
+        ka_x, ka_y, ka_z = (float(v) for v in self.angular_drag)
+        QK.euler_sdc(np.ascontiguousarray(xr, dtype=float), Ix, Iy, Iz, ka_x, ka_y, ka_z,
                      float(self.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
         return A, B
 

@@ -109,7 +109,7 @@ def _robots_dir() -> Path | None:
     marker = "share/example-robot-data/package.xml"
     for f in dist.files or ():
         if str(f).replace("\\", "/").endswith(marker):
-            return Path(dist.locate_file(f)).parent / "robots"
+            return Path(str(dist.locate_file(f))).parent / "robots"
     return None
 
 
@@ -204,7 +204,7 @@ class ArmModel:
 
     def to_pinocchio_q(self, q) -> np.ndarray:
         """Pinocchio's configuration of joint angles ``q`` (continuous joints as cos, sin)."""
-        out = []
+        out: list[float] = []
         for qi, c in zip(np.asarray(q, dtype=float), self.continuous):
             out.extend((math.cos(qi), math.sin(qi)) if c else (qi,))
         return np.array(out)

@@ -133,7 +133,7 @@ def _paths(res, idx: np.ndarray, dim: int) -> list[Layer]:
     return out
 
 
-def _arm_layers(arms, qs: np.ndarray, colors) -> list[Layer]:
+def _arm_layers(arms, qs: list[np.ndarray], colors) -> list[Layer]:
     layers = []
     for arm, q, c in zip(arms, qs, colors):
         pts = np.array([arm.joint_positions(qi) for qi in q])  # (F, 4, 2)
@@ -474,7 +474,7 @@ def animate(
 
     anim = FuncAnimation(fig, draw, frames=len(sc.time), blit=False)
     written = []
-    targets = [(path, PillowWriter(fps=fps))]
+    targets: list[tuple[Path, Any]] = [(path, PillowWriter(fps=fps))]
     if want_mp4:
         targets.append((path.with_suffix(".mp4"), FFMpegWriter(fps=fps)))
     for target, writer in targets:

@@ -689,12 +689,12 @@ def _solve_careful(
             res3 = float("inf")
         if res3 <= rtol and is_hurwitz(A - G @ P3, margin):
             return P3
-        err = RiccatiError(
+        failure = RiccatiError(
             "residual",
             f"no accurate stabilising solution found (relative residual {res:.2e}, "
             f"tolerance {rtol:.1e})",
         )
-        raise _diagnose(A, B, err) from None
+        raise _diagnose(A, B, failure) from None
 
 
 def lqr_gain(

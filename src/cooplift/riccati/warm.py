@@ -381,7 +381,7 @@ class WarmCARE:
         else:
             Pb = solve_care(Ab, Bb, Qb, Rb)
             Rs = 0.5 * (Rb + Rb.T)
-            Kb = np.linalg.solve(Rs, Bb.T @ Pb)
+            Kb = np.asarray(np.linalg.solve(Rs, Bb.T @ Pb), dtype=np.float64)
             G = Bb @ np.linalg.solve(Rs, Bb.T)
         self._P[ss] = Pb
         self._K[iss] = Kb
@@ -395,7 +395,7 @@ class WarmCARE:
         st.cold_solves += 1
         P = solve_care(A, B, Q, R)
         Rs = 0.5 * (R + R.T)
-        K = np.linalg.solve(Rs, B.T @ P)
+        K = np.asarray(np.linalg.solve(Rs, B.T @ P), dtype=np.float64)
         st.last_iterations = 0
         st.last_residual = _residual(A, B @ np.linalg.solve(Rs, B.T), 0.5 * (Q + Q.T), P)
         return P, K

@@ -75,7 +75,11 @@ SIM_BOUNDS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-class SimSection(section_of(SimSettings, bounds=SIM_BOUNDS)):
+#: The fields of :class:`SimSection` (a base built at run time: typed ``Any``).
+_SimSectionBase: Any = section_of(SimSettings, bounds=SIM_BOUNDS)
+
+
+class SimSection(_SimSectionBase):
     """``[sim]``: the fixed-step loop.
 
     Every key but ``engine`` is a field of :class:`cooplift.sim.SimSettings`.
@@ -123,17 +127,19 @@ REQUIREMENT_BOUNDS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-class RequirementsSection(
-    section_of(
-        Requirements,
-        exclude=("envelope",),
-        bounds=REQUIREMENT_BOUNDS,
-        optional={
-            "error_bound": "Default: 0.04 (arms) or 0.1 (quadrotor teams).",
-            "ground_z": "Default: 0 for quad_team, none for arms.",
-        },
-    )
-):
+#: The fields of :class:`RequirementsSection` (a base built at run time: typed ``Any``).
+_RequirementsSectionBase: Any = section_of(
+    Requirements,
+    exclude=("envelope",),
+    bounds=REQUIREMENT_BOUNDS,
+    optional={
+        "error_bound": "Default: 0.04 (arms) or 0.1 (quadrotor teams).",
+        "ground_z": "Default: 0 for quad_team, none for arms.",
+    },
+)
+
+
+class RequirementsSection(_RequirementsSectionBase):
     """``[requirements]``: what a run must achieve to *pass* (its verdict).
 
     The same definition decides ``cooplift run``'s verdict (``--check``), a
@@ -295,7 +301,7 @@ class ScenarioBase(Strict):
         section with its own ``seed`` (the arms') has it derived the same way.
         """
         update: dict[str, Any] = {"seed": draw_seed(self.seed, index)}
-        unc = getattr(self, "uncertainty", None)
+        unc: Any = getattr(self, "uncertainty", None)
         own = getattr(unc, "seed", None)
         if isinstance(own, int):
             update["uncertainty"] = unc.model_copy(update={"seed": draw_seed(own, index)})

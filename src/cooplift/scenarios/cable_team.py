@@ -100,13 +100,13 @@ class PayloadSection(Strict):
         if self.shape == "point":
             rest = 0.05 if self.rest_height is None else self.rest_height
             return CablePayload(mass=self.mass, point_mass=True, rest_height=rest,
-                                translational_drag=tuple(self.translational_drag))  # fmt: skip
+                                translational_drag=tuple(self.translational_drag))  # type: ignore[arg-type]  # fmt: skip
         a, b, c = self.size
         m = self.mass
         inertia = (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
         rest = c / 2 - self.com_offset[2] if self.rest_height is None else self.rest_height
         return CablePayload(mass=m, inertia=inertia, rest_height=rest,
-                            translational_drag=tuple(self.translational_drag))  # fmt: skip
+                            translational_drag=tuple(self.translational_drag))  # type: ignore[arg-type]  # fmt: skip
 
 
 class TrajectorySection(Strict):
@@ -150,7 +150,7 @@ GAIN_FIELDS = ("payload_bandwidth", "payload_attitude_bandwidth", "cable_bandwid
 
 
 class ControllerSection(
-    section_of(
+    section_of(  # type: ignore[misc]  # a base built at run time
         CableGains,
         only=GAIN_FIELDS,
         bounds={**{k: {"gt": 0} for k in GAIN_FIELDS}, "spread_angle": {"ge": 0, "lt": 1.2},
@@ -202,7 +202,7 @@ class CableRequirementsSection(RequirementsSection):
             **{f.name: getattr(base, f.name) for f in dataclasses.fields(Requirements)},
             tension_bound=self.tension_bound,
             swing_bound=self.swing_bound,
-            taut_window=None if self.taut_window is None else tuple(self.taut_window),
+            taut_window=None if self.taut_window is None else tuple(self.taut_window),  # type: ignore[arg-type]
         )
 
 
@@ -408,7 +408,7 @@ class Scenario(ScenarioBase):
         dirs = controller.nominal_directions(R)
         pq = [pL + R @ params.attachments[k] + (e.length - e.start_slack) * dirs[k]
               for k, e in enumerate(self.cables)]  # fmt: skip
-        x = cable_team_state(np.array(pq), pL, payload_quaternion=qL)
+        x = cable_team_state(np.array(pq), pL, payload_quaternion=qL)  # type: ignore[arg-type]
         hover = np.repeat([q.hover_speed for q in params.quadrotors], 4)
         return plant.initial_state(x, hover)
 

@@ -215,7 +215,7 @@ def _is_union(tp: Any) -> bool:
     return typing.get_origin(tp) in (Union, types.UnionType)
 
 
-def _annotation(tp: Any, bound: dict[str, float], where: str) -> Any:
+def _annotation(tp: Any, bound: dict[str, Any], where: str) -> Any:
     """The pydantic annotation of a dataclass field type, with ``bound`` on its numbers."""
     if _is_union(tp):
         args = typing.get_args(tp)
@@ -227,11 +227,12 @@ def _annotation(tp: Any, bound: dict[str, float], where: str) -> Any:
     if typing.get_origin(tp) is tuple:
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return list[_annotation(args[0], bound, where)]
+            return list[_annotation(args[0], bound, where)]  # type: ignore[misc]  # built at run time
         if len(set(args)) != 1:
             raise TypeError(f"{where}: only tuples of one element type are derived, not {tp}")
         item = _annotation(args[0], bound, where)
-        return Annotated[list[item], Field(min_length=len(args), max_length=len(args))]
+        size = Field(min_length=len(args), max_length=len(args))
+        return Annotated[list[item], size]  # type: ignore[valid-type]  # built at run time
     if tp in (float, int):
         return Annotated[tp, Field(**bound)] if bound else tp
     if tp in (bool, str):

@@ -69,12 +69,14 @@ class PayloadSection(Strict):
     right: float = Field(2.2, ge=0, le=1e3, description="Point mass of the right arm [kg].")
 
 
-class ObjectSection(
-    section_of(
-        ObjectParams,
-        bounds={"mass": {"ge": 0, "le": 1e3}, "width": {"ge": 0, "le": 10}, "inertia": {"ge": 0}},
-    )
-):
+#: The fields of :class:`ObjectSection` (a base built at run time: typed ``Any``).
+_ObjectSectionBase: Any = section_of(
+    ObjectParams,
+    bounds={"mass": {"ge": 0, "le": 1e3}, "width": {"ge": 0, "le": 10}, "inertia": {"ge": 0}},
+)
+
+
+class ObjectSection(_ObjectSectionBase):
     """``[object]``: the rigid bar both arms hold (Case 2; the fields of ObjectParams)."""
 
     def params(self) -> ObjectParams:

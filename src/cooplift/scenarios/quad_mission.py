@@ -88,7 +88,7 @@ GROUND_BOUNDS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-class GroundSection(section_of(GroundContact, bounds=GROUND_BOUNDS)):
+class GroundSection(section_of(GroundContact, bounds=GROUND_BOUNDS)):  # type: ignore[misc]
     """``[mission.ground]``: the unilateral spring-damper under the payload ([P], models.md §10).
 
     The fields of :class:`~cooplift.plants.quad_mission.GroundContact`; ``build()`` makes it.
@@ -312,7 +312,7 @@ class _Setup:
                     ms.hold_time,
                 )
             )
-        self.goals = np.array([tr.parts[1].ends[3][:3] for tr in trajs])
+        self.goals = np.array([tr.parts[1].ends[3][:3] for tr in trajs])  # type: ignore[attr-defined]
         self.approach_ref = Stacked([*trajs, HoldPose(self.rest_pose)])
         self.x0 = np.concatenate([*x0, xp0])
         self.dist0 = dist0
@@ -634,7 +634,7 @@ def mission_metrics(
     out["contact_time_s"] = t_c
     out["contact_radius_m"] = ms.contact_radius
     if all(a is not None for a in arrivals):
-        out["arrival_time_spread_s"] = float(max(arrivals) - min(arrivals))  # type: ignore[type-var]
+        out["arrival_time_spread_s"] = float(max(arrivals) - min(arrivals))  # type: ignore[type-var, operator]
     else:
         out["arrival_time_spread_s"] = None
     dock = (t >= t_c - ms.dock_time) & pre

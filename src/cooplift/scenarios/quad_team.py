@@ -99,7 +99,7 @@ QUAD_BOUNDS: dict[str, dict[str, float]] = {
 
 
 class QuadrotorSection(
-    section_of(
+    section_of(  # type: ignore[misc]  # a base built at run time
         QuadrotorParams,
         exclude=("rotor_inertia", "gravity"),
         bounds=QUAD_BOUNDS,
@@ -134,7 +134,7 @@ class QuadrotorPlacement(Strict):
 
 
 class PayloadSection(
-    section_of(
+    section_of(  # type: ignore[misc]  # a base built at run time
         Payload,
         only=("mass", "translational_drag"),
         bounds={"mass": {"ge": 0, "le": 1e3}, "translational_drag": {"ge": 0}},
@@ -159,7 +159,7 @@ class PayloadSection(
             ip = self.mass * self.half_length**2 / 6.0
             inertia = (ip, ip, 2 * ip)
         else:
-            inertia = tuple(self.inertia)  # type: ignore[arg-type]
+            inertia = tuple(self.inertia)  # type: ignore[assignment, arg-type]
         return self.build(inertia=inertia)
 
 
@@ -196,7 +196,7 @@ SLIDING_BOUNDS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):
+class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):  # type: ignore[misc]
     """Switching term of one ROSMC subsystem (``[controller.rotational]``; models.md §4)."""
 
     def params(self) -> SlidingParams:
@@ -226,7 +226,7 @@ class QuadSimSection(SimSection):
     )
 
 
-class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_FIELDS})):
+class NoiseSection(section_of(SensorNoise, bounds={k: {"ge": 0} for k in SENSOR_FIELDS})):  # type: ignore[misc]
     """``[controller.sensor_noise]``: per-quadrotor measurement noise (1 sigma)."""
 
 
@@ -235,7 +235,7 @@ BANDWIDTHS = ("attitude_bandwidth", "position_bandwidth", "yaw_bandwidth")
 
 
 class ControllerSection(
-    section_of(SDREWeights, only=BANDWIDTHS, bounds={k: {"gt": 0} for k in BANDWIDTHS}),
+    section_of(SDREWeights, only=BANDWIDTHS, bounds={k: {"gt": 0} for k in BANDWIDTHS}),  # type: ignore[misc]
     ComponentSection,
 ):
     """``[controller]``: rosmc (default), sdre (nominal) or lqr (centralised, hover gains).
@@ -316,7 +316,7 @@ class WindSection(Strict):
 
 
 class UncertaintySection(
-    section_of(QuadUncertainty, bounds={k: {"ge": 0, "lt": 1} for k in ("mass", "inertia", "drag")})
+    section_of(QuadUncertainty, bounds={k: {"ge": 0, "lt": 1} for k in ("mass", "inertia", "drag")})  # type: ignore[misc]
 ):
     """``[uncertainty]``: relative half-widths of uniform parametric errors (plant only).
 
@@ -420,7 +420,7 @@ class Scenario(ScenarioBase):
     def team_params(self) -> TeamParams:
         """Nominal team (raises ConfigError naming the field for a bad layout or payload)."""
         quad = self.quadrotor.params()
-        atts = tuple(Attachment(tuple(q.position), q.yaw) for q in self.quadrotors)
+        atts = tuple(Attachment(tuple(q.position), q.yaw) for q in self.quadrotors)  # type: ignore[arg-type]
         return TeamParams(
             quadrotors=(quad,) * len(atts), attachments=atts, payload=self.payload.payload()
         )
@@ -431,7 +431,7 @@ class Scenario(ScenarioBase):
     def _law_factory(self, model: EulerModel):
         c = self.controller
         w = self._weights()
-        kw = {
+        kw: dict[str, Any] = {
             "max_tilt": c.max_tilt,
             "riccati_hold_steps": c.riccati_hold_steps,
             "attitude_rate_feedforward": c.attitude_rate_feedforward,
@@ -448,7 +448,7 @@ class Scenario(ScenarioBase):
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
 
-    def run(self, progress=None) -> SimulationResult:
+    def run(self, progress=None) -> SimulationResult:  # type: ignore[override]  # no keep_series
         """As :meth:`ScenarioBase.run`; ``mode = "mission"`` runs the hybrid sequence of
         :func:`cooplift.scenarios.quad_mission.run_mission` (each of its closed loops on
         the engine ``sim.engine`` picks, ``metadata["engine"]`` saying which), judged
@@ -461,7 +461,7 @@ class Scenario(ScenarioBase):
             return self.judge(res)
         return super().run(progress)
 
-    def compiled_loop(self, prep: Prepared):
+    def compiled_loop(self, prep: Prepared):  # type: ignore[override]  # no keep_series
         """The loop composed of the components' kernels (:mod:`cooplift.sim.compiled.compose`);
         the mission (three runs joined by the grasp and release maps) picks the engine of
         each of its runs itself (:meth:`run`)."""

@@ -41,7 +41,11 @@ ARM_BOUNDS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-class ArmSection(section_of(ArmParams, exclude=("payload",), bounds=ARM_BOUNDS)):
+#: The fields of :class:`ArmSection` (a base built at run time: typed ``Any``).
+_ArmSectionBase: Any = section_of(ArmParams, exclude=("payload",), bounds=ARM_BOUNDS)
+
+
+class ArmSection(_ArmSectionBase):
     """``[arm]``: physical parameters of a 3-link arm (defaults: models.md §6 placeholders).
 
     Every key, default and description is a field of
@@ -79,11 +83,13 @@ class LinePath(Strict):
     elbow: Literal["up", "down"] = Field("up", description="IK branch.")
 
     def line(self) -> StraightLine:
+        prof: Quintic | LiteralPaperB
         if self.profile == "quintic":
             prof = Quintic(self.duration, extrapolate=self.extrapolate)
         else:
             prof = LiteralPaperB(self.duration)
-        return StraightLine(tuple(self.start), tuple(self.end), self.phi, prof)
+        (x0, y0), (x1, y1) = self.start, self.end
+        return StraightLine((x0, y0), (x1, y1), self.phi, prof)
 
 
 class ArmWeights(Strict):

@@ -261,7 +261,7 @@ def simulate(
             LO[row], HI[row] = _plant_limits(plant, x)
             if diag_ctrl and keep:
                 per.who = "controller"
-                log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
+                log_extra(row, controller.diagnostics)  # type: ignore[attr-defined]  # diag_ctrl
             if monitor is not None:
                 per.who = "plant"
                 watched = monitor(t, x)

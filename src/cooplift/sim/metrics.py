@@ -171,9 +171,8 @@ class RunStats:
     # ------------------------------------------------------------------ feeding
     def block(self, n: int, arrays: dict[str, np.ndarray]) -> SimulationResult:
         """The layout with the first ``n`` rows of ``arrays`` (buffers named like its fields)."""
-        return dataclasses.replace(
-            self.layout, **{k: arrays[k][:n] for k in _ARRAYS}, extras={}, stats=None
-        )
+        rows: dict[str, Any] = {k: arrays[k][:n] for k in _ARRAYS}
+        return dataclasses.replace(self.layout, **rows, extras={}, stats=None)
 
     def feed(self, block: SimulationResult) -> None:
         """Add the rows of ``block`` (the next rows of the run, in order)."""

@@ -486,7 +486,7 @@ def layout(plant: Any, metadata: Mapping[str, Any] | None, log_every: int,
            arrays: Mapping[str, np.ndarray]) -> SimulationResult:  # fmt: skip
     """The result's frame (names, groups, metadata) with no rows."""
     return SimulationResult(
-        **{k: arrays[k][:0] for k in ARRAYS},
+        **{k: arrays[k][:0] for k in ARRAYS},  # type: ignore[arg-type]  # the array fields
         state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
         task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
         task_groups=dict(plant.task_groups), metadata=dict(metadata or {}),
@@ -522,13 +522,14 @@ def assemble(
     into ``metadata``.
     """
     status = stop.status if stop is not None else ExitStatus.COMPLETED
+    fields: dict[str, Any]
     fields = dict(status=status, status_time=stop.time if stop is not None else math.nan,
                   message=stop.message if stop is not None else "")  # fmt: skip
     if log.stats is not None:
         log.flush(k)
         res = log.stats.result(**fields)
     else:
-        rows = {}
+        rows: dict[str, Any] = {}
         for name in ARRAYS:
             a = log.arrays[name]
             rows[name] = a if k == a.shape[0] else a[:k].copy()

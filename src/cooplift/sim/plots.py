@@ -79,7 +79,7 @@ _SAVEFIG_DEFAULTS = {
 def _default_savefig() -> bool:
     import matplotlib as mpl
 
-    return all(mpl.rcParams[k] in ok for k, ok in _SAVEFIG_DEFAULTS.items())
+    return all(mpl.rcParams[k] in ok for k, ok in _SAVEFIG_DEFAULTS.items())  # type: ignore[index]
 
 
 def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
@@ -117,7 +117,7 @@ def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
         return t, y
     per = -(-n // columns)
     runs = -(-n // per)
-    block = np.empty(runs * per)
+    block: np.ndarray = np.empty(runs * per)
     block[:n] = y
     block[n:] = y[-1]
     block = block.reshape(runs, per)
@@ -287,7 +287,7 @@ def _plot_path(res: SimulationResult):
         f"{_bare(res.task_names[first[1]]).split()[-1]} [{_unit(res.task_names[first[1]])}]"
     )
     if three_d:
-        ax.set_zlabel(
+        ax.set_zlabel(  # type: ignore[attr-defined]  # a 3-D Axes
             f"{_bare(res.task_names[first[2]]).split()[-1]} [{_unit(res.task_names[first[2]])}]"
         )
     else:

@@ -295,7 +295,7 @@ class SimulationResult:
         back exactly, much faster than CSV for long runs.
         """
         path = Path(path)
-        cols = {k: np.asarray(v) for k, v in self.columns().items()}
+        cols: dict[str, Any] = {k: np.asarray(v) for k, v in self.columns().items()}
         return write_atomic(path, lambda fh: np.savez(fh, **cols))
 
     def write_parquet(self, path: str | os.PathLike[str]) -> Path:

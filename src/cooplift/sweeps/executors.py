@@ -305,8 +305,8 @@ class ProcessExecutor(_Reusable):
         except BaseException:  # Ctrl-C, a failed store, an abandoned iteration
             self._abort()
             raise
-        pool = self._pool
-        if pool is not None and getattr(pool, "_broken", False):
+        last = self._pool
+        if last is not None and getattr(last, "_broken", False):
             self._abort()  # a worker died at the very end: start fresh ones next time
 
 
@@ -477,7 +477,10 @@ class DaskExecutor(_Reusable):
                     if parts or not solo:
                         # a worker holds more than the task it runs, and every task it held
                         # is charged with its death: the one that kills runs alone to be sure
-                        (again.extend if parts else alone.append)(parts or item)
+                        if parts:
+                            again.extend(parts)
+                        else:
+                            alone.append(item)
                         fill()
                         continue
                     result = WorkerCrashed(
@@ -492,7 +495,7 @@ class DaskExecutor(_Reusable):
                 fill()
         except BaseException:
             with contextlib.suppress(Exception):
-                client.cancel([f for f, _ in pending.values()])
+                client.cancel([f for f, _, _ in pending.values()])
             self.close()
             raise
 

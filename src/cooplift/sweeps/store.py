@@ -458,7 +458,7 @@ class SweepStore:
         except OSError:
             os.close(fd)  # a file system without flock: no lock, as before
             return
-        self._lock_fd = fd
+        self._lock_fd: int | None = fd
 
     def close(self) -> None:
         """Close the connection and release the run lock (idempotent)."""

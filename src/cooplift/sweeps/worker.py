@@ -256,9 +256,9 @@ def _run(
         static = isinstance(err, InfeasibleLoadError) or (
             getattr(err, "field", None) in payload_fields(sc)
         )
-        binding = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
+        rejected = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
         row.update(
-            status="rejected", passed=0, feasible=0, binding_constraint=binding,
+            status="rejected", passed=0, feasible=0, binding_constraint=rejected,
             binding_time_s=0.0, message=str(err), metrics=json.dumps({}),
         )  # fmt: skip
         return _finish(row, t0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -40,10 +41,13 @@ class DualArmReference:
         self._memo: dict[float, Reference] = {}
         self._dt = float(anchor_dt)
         n = max(2, math.ceil(t_final / anchor_dt) + 2)
-        specs = [r.compiled() if callable(getattr(r, "compiled", None)) else None for r in refs]
-        self._arm_specs = specs if all(sp is not None and sp.functions.get("evaluate") == _LINE
-                                       and len(sp.params) == 5 and len(sp.state) == 4
-                                       for sp in specs) else None  # fmt: skip
+        specs: list[Any] = [
+            r.compiled() if callable(getattr(r, "compiled", None)) else None for r in refs
+        ]
+        # the arms' line kernels, when both offer one
+        lines = all(sp is not None and sp.functions.get("evaluate") == _LINE
+                    and len(sp.params) == 5 and len(sp.state) == 4 for sp in specs)  # fmt: skip
+        self._arm_specs: list[Any] | None = specs if lines else None
         raw = np.empty((n, 6))
         done = 0
         if self._arm_specs is not None:  # the arms' line kernels, sample by sample

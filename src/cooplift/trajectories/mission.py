@@ -35,6 +35,7 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, KernelSpec, Reference
@@ -51,7 +52,7 @@ __all__ = [
 ]
 
 
-def _vec4(v: Sequence[float] | FloatArray, field: str) -> FloatArray:
+def _vec4(v: ArrayLike, field: str) -> FloatArray:
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape == (3,):
         a = np.append(a, 0.0)
@@ -172,9 +173,9 @@ def docking_distance(s: float) -> tuple[float, float]:
 
 
 def time_scaled_approach(
-    start: Sequence[float],
-    start_velocity: Sequence[float],
-    goal: Sequence[float],
+    start: ArrayLike,
+    start_velocity: ArrayLike,
+    goal: ArrayLike,
     contact_time: float,
     dock_time: float,
     standoff: float,

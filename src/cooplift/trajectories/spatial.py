@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cooplift.errors import ConfigError
 from cooplift.protocols import FloatArray, KernelSpec, Reference
@@ -27,12 +28,13 @@ __all__ = [
 ]
 
 
-def _pose(v: Sequence[float], field: str) -> FloatArray:
+def _pose(v: ArrayLike, field: str) -> FloatArray:
     a = np.asarray(v, dtype=float)
     if a.shape == (3,):
         a = np.append(a, 0.0)
     if a.shape != (4,) or not np.all(np.isfinite(a)):
-        raise ConfigError(field, "a pose (x, y, z[, psi]) of finite numbers (m, rad)", list(v))
+        raise ConfigError(field, "a pose (x, y, z[, psi]) of finite numbers (m, rad)",
+                          list(v) if isinstance(v, (list, tuple)) else a.tolist())  # fmt: skip
     return a
 
 
@@ -105,7 +107,7 @@ class _PoseKernel:
 class HoldPose(_PoseKernel):
     """Stay at ``pose`` ``(x, y, z[, psi])``."""
 
-    def __init__(self, pose: Sequence[float]) -> None:
+    def __init__(self, pose: ArrayLike) -> None:
         self.pose = _pose(pose, "trajectory.pose")
 
     def __call__(self, t: float) -> Reference:
@@ -125,8 +127,8 @@ class QuinticPose(_PoseKernel):
 
     def __init__(
         self,
-        start: Sequence[float],
-        goal: Sequence[float],
+        start: ArrayLike,
+        goal: ArrayLike,
         duration: float,
         t0: float = 0.0,
     ) -> None:

@@ -166,7 +166,7 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
     return RUN_DONE, N, 0
 '''
 
-_LOADED: dict[str, Any] = {}
+_LOADED: dict[tuple, Any] = {}
 
 
 def _call(mod, plan, i, i1, r0, N, sub, dt, bound, x, comp_args, logs, scratch):
@@ -218,7 +218,7 @@ def _own_kernel(role: str, obj: Any) -> tuple[Any, str]:
         if verb in inst and callable(inst[verb]):
             return None, (f"{role} {component_name(obj)} replaces {verb}() on the instance: "
                           "its kernels would not run it (it runs as Python)")  # fmt: skip
-        definer = next((c for c in cls.__mro__ if verb in vars(c)), None)
+        definer: Any = next((c for c in cls.__mro__ if verb in vars(c)), None)
         kernel_law = any(verb in vars(c) for c in owner.__mro__)  # the kernel's class has it
         if kernel_law and definer is not owner and issubclass(definer, owner):
             return None, (f"{role} {component_name(obj)} overrides {verb}() of "
@@ -243,8 +243,8 @@ def _spec_of(role: str, obj: Any, horizon: float) -> tuple[KernelSpec | None, st
             "sim.engine", f"a {role} whose compiled() works ({component_name(obj)}: {msg})"
         ) from None
     if spec is None:
-        why = getattr(obj, "compiled_reason", None)
-        why = why() if callable(why) else "compiled() returned None"
+        reason: Any = getattr(obj, "compiled_reason", None)
+        why = reason() if callable(reason) else "compiled() returned None"
         return None, f"{role} {component_name(obj)} offers no compiled kernel ({why})"
     if not isinstance(spec, KernelSpec) or spec.role != role:
         return None, f"{role} {component_name(obj)}: compiled() must return a {role} KernelSpec"
@@ -356,11 +356,11 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
     if key in sys.modules:
         return sys.modules[key]
     path = _write(key, text)
-    spec = importlib.util.spec_from_file_location(key, path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
+    found = importlib.util.spec_from_file_location(key, path)
+    assert found is not None and found.loader is not None
+    mod = importlib.util.module_from_spec(found)
     sys.modules[key] = mod
-    spec.loader.exec_module(mod)
+    found.loader.exec_module(mod)
     _kernelcache.adopt(vars(mod))  # its cached loop loads through cooplift's lean loader
     return mod
 
