@@ -280,3 +280,37 @@ def test_dask_worker_processes_run_the_plugin_controller(plugin_path, plugin_swe
     rows = plugin_sweep(KERNEL_TOML, dask, tmp_path, "pd-dask", t_final=0.2,
                         masses=[1.0, 2.0], columns="controller, status, metrics")  # fmt: skip
     assert [r[:2] for r in rows] == [("pd_gravity:kernel_controller", "completed")] * 2
+
+
+# --------------------------------------------------------------- the registry of built-ins
+def test_builtin_controllers_are_registered_like_their_sections_name_them():
+    from cooplift.plugins import registered_builtins
+    from cooplift.scenarios.dual_arm import DualArmController
+    from cooplift.scenarios.single_arm import SingleArmController
+
+    assert registered_builtins("single_arm", "controller") == tuple(
+        sorted(SingleArmController.builtins)
+    )
+    assert registered_builtins("dual_arm", "controller") == tuple(
+        sorted(DualArmController.builtins)
+    )
+
+
+def test_build_takes_the_registered_builtin_before_a_plugin_and_refuses_a_second_one():
+    from cooplift.plugins import BuildContext, build, builtin_factory, register_builtin
+
+    ctx = BuildContext("test_kind", None, None, None, 0.01, 0)
+    built = []
+
+    @register_builtin("test_kind", "controller", "mine")
+    def factory(context, section):
+        built.append((context, section))
+        return "built"
+
+    assert builtin_factory("test_kind", "controller", "mine") is factory
+    assert build("mine", "controller", "controller.type", ctx, {}, "section") == "built"
+    assert built == [(ctx, "section")]
+    with pytest.raises(ValueError, match="registered twice"):
+        register_builtin("test_kind", "controller", "mine")(factory)
+    with pytest.raises(ConfigError, match="controller.type"):  # not a built-in: a plugin name
+        build("not-registered", "controller", "controller.type", ctx, {}, None)

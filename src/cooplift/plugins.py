@@ -40,7 +40,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,10 +52,14 @@ __all__ = [
     "GROUPS",
     "BuildContext",
     "PluginRef",
+    "build",
     "build_plugin",
+    "builtin_factory",
     "check_type",
     "is_plugin_type",
     "module_of",
+    "register_builtin",
+    "registered_builtins",
     "resolve",
 ]
 
@@ -88,6 +92,9 @@ class BuildContext:
         Control period [s].
     seed
         The scenario seed (for a component that draws random numbers).
+    scenario
+        The validated scenario document being built (read it, do not change it), or
+        ``None``.
     """
 
     kind: str
@@ -97,6 +104,7 @@ class BuildContext:
     dt_control: float
     seed: int
     disturbance: Any = None
+    scenario: Any = None
 
 
 @dataclass(frozen=True)
@@ -259,6 +267,55 @@ def build_plugin(
     if not callable(getattr(built, verb, None)):
         raise ConfigError(field, f"a factory that returns a {role} (with {verb}())", ref.name)
     return built
+
+
+#: Factories of the built-in components by ``(scenario kind, role, type name)``, called
+#: as ``factory(context, section)`` with the validated scenario section (register_builtin).
+_BUILTINS: dict[tuple[str, str, str], Callable[[BuildContext, Any], Any]] = {}
+
+_F = typing.TypeVar("_F", bound=Callable[[BuildContext, Any], Any])
+
+
+def register_builtin(kind: str, role: str, name: str) -> Callable[[_F], _F]:
+    """Register ``factory(context, section)`` as the built-in ``name`` of ``role`` in ``kind``.
+
+    Built-in and plugin components are then built by one function, :func:`build`; the
+    built-in's section is the scenario's own (validated) section rather than a ``params``
+    table.  Registering a name twice is a programming error.
+    """
+    if role not in GROUPS:
+        raise ValueError(f"unknown role {role!r} (one of {sorted(GROUPS)})")
+
+    def add(factory: _F) -> _F:
+        key = (kind, role, name)
+        if key in _BUILTINS:
+            raise ValueError(f"built-in {role} {name!r} of {kind} registered twice")
+        _BUILTINS[key] = factory
+        return factory
+
+    return add
+
+
+def builtin_factory(kind: str, role: str, name: str) -> Callable[[BuildContext, Any], Any] | None:
+    """The registered built-in factory of ``name`` (None if ``name`` is not a built-in)."""
+    return _BUILTINS.get((kind, role, name))
+
+
+def registered_builtins(kind: str, role: str) -> tuple[str, ...]:
+    """The built-in type names registered for ``role`` in ``kind``, sorted."""
+    return tuple(sorted(n for k, r, n in _BUILTINS if k == kind and r == role))
+
+
+def build(
+    name: str, role: str, field: str, context: BuildContext, params: Mapping[str, Any],
+    section: Any = None,
+) -> Any:
+    """Build the component ``name`` of ``role``: the built-in registered for
+    ``context.kind`` (called with ``section``), else the plugin (:func:`build_plugin`)."""
+    factory = builtin_factory(context.kind, role, name)
+    if factory is not None:
+        return factory(context, section)
+    return build_plugin(name, role, field, context, params)
 
 
 def check_type(name: str, role: str, builtins: tuple[str, ...]) -> str:

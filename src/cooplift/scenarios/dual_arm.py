@@ -34,7 +34,7 @@ from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, UnreachablePoseError
 from cooplift.plants.arm import ArmParams, PlanarArm
 from cooplift.plants.dual_arm import DualArm, DualArmPlant, ObjectParams, min_effort_split
-from cooplift.plugins import BuildContext, build_plugin
+from cooplift.plugins import BuildContext, build, register_builtin
 from cooplift.protocols import FloatArray
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict, with_overrides
 from cooplift.scenarios.derive import section_of
@@ -363,45 +363,14 @@ class Scenario(ScenarioBase):
                     mass,
                 )
 
-    def build_controller(self, nominal: DualArm, *, dt: float | None = None):
-        """The controller named in ``[controller]``, on the nominal model."""
-        c = self.controller
-        arms = list(nominal.arms)
-        comp = DualArmCompensation(arms, nominal.obj, friction=c.compensate_friction,
-                                   feedforward=c.feedforward,
-                                   share_inertia=self.plant.share_inertia)  # fmt: skip
-        Qhat = [np.diag([w.q] * 3 + [w.q * w.v] * 3) for w in (c.left, c.right)]
-        Rhat = [np.diag(w.r) for w in (c.left, c.right)]
-        if c.policy == "object":
-            if c.type != "sdre" or self.plant.mode != "closed":
-                raise ConfigError(
-                    "controller.policy",
-                    "'independent' or 'overall' ('object' needs controller.type = 'sdre' and "
-                    "plant.mode = 'closed')",
-                    "object",
-                )
-            from cooplift.controllers.object_space import ObjectSpaceSDRE
-
-            Qo = np.diag([c.object_q] * 3 + [c.object_q * c.object_v] * 3)
-            R6 = np.diag([*c.left.r, *c.right.r])
-            return ObjectSpaceSDRE(nominal, Qo, R6, compensation=comp,
-                                   riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
-        if c.type == "robust_sdre":
-            return RobustSDRE(arms, Qhat, Rhat, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
-                              gamma0=self.uncertainty.gamma0, compensation=comp, policy=c.policy,
-                              vertices=c.vertices, bound=c.bound,
-                              riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
-        if c.type == "sdre":
-            return StackedSDRE(arms, [c.c**2 * q for q in Qhat], Rhat, compensation=comp,
-                               policy=c.policy,
-                               dt=dt if dt is not None else self.sim.dt_control,
-                               riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
-        from cooplift.controllers.miss import MiSS
-
-        return MiSS(arms, [c.miss_weight_scale * q for q in Qhat], Rhat, k_sigma=c.k_sigma,
-                    phi=c.phi, compensation=comp, policy=c.policy,
-                    dt=dt if dt is not None else self.sim.dt_control,
-                    riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+    def build_controller(self, nominal: DualArm, *, dt: float | None = None, plant: Any = None,
+                         reference: Any = None):  # fmt: skip
+        """The controller named in ``[controller]`` (built-in or plugin), on the nominal model."""
+        ctx = BuildContext(self.kind, nominal, plant, reference,
+                           dt if dt is not None else self.sim.dt_control, self.seed,
+                           scenario=self)  # fmt: skip
+        return build(self.controller.type, "controller", "controller.type", ctx,
+                     self.controller.params, self.controller)  # fmt: skip
 
     def prepare(self) -> Prepared:
         nl, nr = self.arm_params()
@@ -427,12 +396,7 @@ class Scenario(ScenarioBase):
             share_inertia=self.plant.share_inertia,
             output_model=nominal,
         )
-        if self.controller.is_plugin:
-            ctx = BuildContext(self.kind, nominal, plant, ref, self.sim.dt_control, self.seed)
-            controller = build_plugin(self.controller.type, "controller", "controller.type",
-                                      ctx, self.controller.params)  # fmt: skip
-        else:
-            controller = self.build_controller(nominal)
+        controller = self.build_controller(nominal, plant=plant, reference=ref)
         meta = {
             "controller": self.controller.type,
             "policy": self.controller.policy,
@@ -456,3 +420,66 @@ class Scenario(ScenarioBase):
                     "path.start", f"a start pose the true arms reach ({err})"
                 ) from None
         return np.concatenate(out)
+
+
+# ------------------------------------------------------------------ built-in controllers
+def _arm_laws(ctx: BuildContext, c: DualArmController):
+    """What the built-in laws share: the arms, their compensation and weights, the period."""
+    sc = ctx.scenario
+    nominal = ctx.model
+    arms = list(nominal.arms)
+    comp = DualArmCompensation(arms, nominal.obj, friction=c.compensate_friction,
+                               feedforward=c.feedforward,
+                               share_inertia=sc.plant.share_inertia)  # fmt: skip
+    Qhat = [np.diag([w.q] * 3 + [w.q * w.v] * 3) for w in (c.left, c.right)]
+    Rhat = [np.diag(w.r) for w in (c.left, c.right)]
+    if c.policy == "object" and (c.type != "sdre" or sc.plant.mode != "closed"):
+        raise ConfigError(
+            "controller.policy",
+            "'independent' or 'overall' ('object' needs controller.type = 'sdre' and "
+            "plant.mode = 'closed')",
+            "object",
+        )
+    return arms, comp, Qhat, Rhat
+
+
+def _arms_policy(c: DualArmController) -> Literal["independent", "overall"]:
+    """The policy of a law of the arms (``'object'`` was refused by :func:`_arm_laws`)."""
+    return "overall" if c.policy == "overall" else "independent"
+
+
+@register_builtin("dual_arm", "controller", "robust_sdre")
+def _robust_sdre(ctx: BuildContext, c: DualArmController) -> RobustSDRE:
+    """The robust SDRE of both arms (models.md §5)."""
+    arms, comp, Qhat, Rhat = _arm_laws(ctx, c)
+    return RobustSDRE(arms, Qhat, Rhat, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
+                      gamma0=ctx.scenario.uncertainty.gamma0, compensation=comp,
+                      policy=_arms_policy(c), vertices=c.vertices, bound=c.bound,
+                      riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+
+
+@register_builtin("dual_arm", "controller", "sdre")
+def _sdre(ctx: BuildContext, c: DualArmController) -> Any:
+    """The nominal SDRE of both arms, or of the object with ``policy = 'object'``."""
+    arms, comp, Qhat, Rhat = _arm_laws(ctx, c)
+    if c.policy == "object":
+        from cooplift.controllers.object_space import ObjectSpaceSDRE
+
+        Qo = np.diag([c.object_q] * 3 + [c.object_q * c.object_v] * 3)
+        R6 = np.diag([*c.left.r, *c.right.r])
+        return ObjectSpaceSDRE(ctx.model, Qo, R6, compensation=comp,
+                               riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+    return StackedSDRE(arms, [c.c**2 * q for q in Qhat], Rhat, compensation=comp,
+                       policy=c.policy, dt=ctx.dt_control,
+                       riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+
+
+@register_builtin("dual_arm", "controller", "miss")
+def _miss(ctx: BuildContext, c: DualArmController) -> Any:
+    """MiSS, the sliding-mode law of both arms."""
+    from cooplift.controllers.miss import MiSS
+
+    arms, comp, Qhat, Rhat = _arm_laws(ctx, c)
+    return MiSS(arms, [c.miss_weight_scale * q for q in Qhat], Rhat, k_sigma=c.k_sigma,
+                phi=c.phi, compensation=comp, policy=_arms_policy(c), dt=ctx.dt_control,
+                riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip

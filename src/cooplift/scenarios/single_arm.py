@@ -12,7 +12,7 @@ from cooplift.controllers.sdre import ArmCompensation, ArmSDC, SDRETracking
 from cooplift.disturbances.uncertainty import draw_gamma, perturb_arm
 from cooplift.errors import ConfigError, InfeasibleLoadError, UnreachablePoseError
 from cooplift.plants.arm import ArmPlant, PlanarArm
-from cooplift.plugins import GROUPS, BuildContext, build_plugin
+from cooplift.plugins import GROUPS, BuildContext, build, build_plugin, register_builtin
 from cooplift.scenarios.base import Prepared, ScenarioBase, Strict
 from cooplift.scenarios.sections import (
     ArmSection,
@@ -169,7 +169,8 @@ class Scenario(ScenarioBase):
             raise ConfigError("path", f"a path inside the arm's workspace ({err})") from None
         # models.md §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
         plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
-        ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed)
+        ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed,
+                           scenario=self)  # fmt: skip
         meta: dict[str, Any] = {}
         # plugins in the order trajectory, plant, disturbance, controller (cooplift.plugins)
         for section in (self.trajectory, self.plant, self.disturbance):
@@ -190,12 +191,8 @@ class Scenario(ScenarioBase):
                 ) from None
         x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
 
-        if self.controller.type == "sdre":
-            controller = self._sdre(ctrl_arm)
-        else:
-            controller = build_plugin(
-                self.controller.type, "controller", "controller.type", ctx, self.controller.params
-            )
+        controller = build(self.controller.type, "controller", "controller.type", ctx,
+                           self.controller.params, self.controller)  # fmt: skip
         meta = {
             "controller": self.controller.type,
             "policy": "single",
@@ -207,12 +204,14 @@ class Scenario(ScenarioBase):
             plant, controller, ref, x0, self.sim.settings(), disturbance=disturbance, metadata=meta
         )
 
-    def _sdre(self, ctrl_arm: PlanarArm) -> SDRETracking:
-        c = self.controller
-        w = c.weights
-        Q = np.diag([w.q] * 3 + [w.q * w.v] * 3)
-        comp = ArmCompensation(ctrl_arm, friction=c.compensate_friction, feedforward=c.feedforward)
-        return SDRETracking(
-            ArmSDC(ctrl_arm), Q, np.diag(w.r), compensation=comp, blocks=ARM_BLOCKS,
-            riccati_hold_steps=c.riccati_hold_steps,
-        )  # fmt: skip
+
+@register_builtin("single_arm", "controller", "sdre")
+def _sdre(ctx: BuildContext, c: SingleArmController) -> SDRETracking:
+    """The built-in ``sdre`` controller of a single arm, on the nominal arm ``ctx.model``."""
+    w = c.weights
+    Q = np.diag([w.q] * 3 + [w.q * w.v] * 3)
+    comp = ArmCompensation(ctx.model, friction=c.compensate_friction, feedforward=c.feedforward)
+    return SDRETracking(
+        ArmSDC(ctx.model), Q, np.diag(w.r), compensation=comp, blocks=ARM_BLOCKS,
+        riccati_hold_steps=c.riccati_hold_steps,
+    )  # fmt: skip
