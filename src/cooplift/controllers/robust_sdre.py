@@ -47,14 +47,14 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Mapping, Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from cooplift.controllers import _robust_kernels as RB
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError, RiccatiError
-from cooplift.plants import _arm_kernels as K
+from cooplift.plants import arm_kernels as ARM
 from cooplift.plants.arm import PlanarArm
 from cooplift.plants.dual_arm import arm_major_index
 from cooplift.protocols import FloatArray, KernelSpec, Reference
@@ -94,12 +94,12 @@ def vertex_parameters(
         c for r in range(1, len(active) + 1) for c in itertools.combinations(active, r)
     ]  # fmt: skip
     if not active:
-        return np.zeros((0, K.N_PARAMS))
-    out = np.empty((len(combos), K.N_PARAMS))
+        return np.zeros((0, ARM.N_PARAMS))
+    out = np.empty((len(combos), ARM.N_PARAMS))
     for j, c in enumerate(combos):
         g = np.zeros(6)
         g[list(c)] = g0[list(c)]
-        out[j] = arm.params.scaled(1.0 + g[:3], 1.0 + g[3:])._packed
+        out[j] = arm.params.scaled(1.0 + g[:3], 1.0 + g[3:]).packed
     return out
 
 
@@ -115,8 +115,8 @@ def vertex_record(pv: np.ndarray) -> np.ndarray:
     are).  ``pv``: the ``(n_vertices, N_PARAMS)`` rows of :func:`vertex_parameters`.
     """
     pv = np.asarray(pv, float)
-    if pv.ndim != 2 or pv.shape[1] != K.N_PARAMS:
-        raise ConfigError("pv", f"an (n_vertices, {K.N_PARAMS}) array of packed parameters",
+    if pv.ndim != 2 or pv.shape[1] != ARM.N_PARAMS:
+        raise ConfigError("pv", f"an (n_vertices, {ARM.N_PARAMS}) array of packed parameters",
                           pv.shape)  # fmt: skip
     nv, lanes, rows = pv.shape[0], RB.V_LANES, RB.V_ROWS
     nb = -(-nv // lanes)
@@ -221,18 +221,17 @@ class ArmRiccati:
         self.policy = policy
         self.n_arms, self.n_x, self.n_u = n_arms, n_x, n_u
         nf = n_u if n_first is None else n_first
+        cols: list[list[int]] = []  # the stacked solver's input columns per arm
         if policy == "independent":
             self.solvers = [
                 WarmCARE(n_x, n_u, blocks=[(range(n_x), range(n_u))]) for _ in range(n_arms)
             ]
         else:
             # input index of arm k's j-th input in the stacked vector
-            cols = []
             for k in range(n_arms):
                 c = [k * nf + j for j in range(nf)]
                 c += [n_arms * nf + k * (n_u - nf) + j for j in range(n_u - nf)]
                 cols.append(c)
-            self.cols = cols
             N, Mn = n_arms * n_x, n_arms * n_u
             blocks = [(list(range(k * n_x, (k + 1) * n_x)), cols[k]) for k in range(n_arms)]
             self.solver = WarmCARE(N, Mn, blocks=blocks)
@@ -244,7 +243,7 @@ class ArmRiccati:
         nxs, nus = (n_arms * n_x, n_arms * n_u) if policy == "overall" else (n_x, n_u)
         nb = 1 if policy == "overall" else n_arms
         z = np.zeros
-        self.cols = np.array(self.cols if policy == "overall" else [list(range(n_u))] * n_arms,
+        self.cols = np.array(cols if policy == "overall" else [list(range(n_u))] * n_arms,
                              dtype=np.int64)  # fmt: skip
         self.given = z(ns, dtype=np.int64)
         self.Plast = z((n_arms, n_x, n_x))
@@ -368,6 +367,21 @@ class ArmKernelLaw:
     _kernel: Callable
     _slot: str
     _c_comp: int
+    arms: list[PlanarArm]
+    hold: RiccatiGainHold
+    riccati: Any  # the ArmRiccati, or a replacement with solve(A, B, Q, R)
+    _riccati: ArmRiccati
+    _cfg: FloatArray
+    _params: tuple
+    _state: tuple
+    _flat: FloatArray
+    _diag: dict[str, FloatArray]
+    _compensation: TermFunction | None
+    _comp_reason: str
+
+    def design(self, state: FloatArray) -> list[FloatArray]:
+        """The Riccati solutions per arm at ``state`` (solved in Python)."""
+        raise NotImplementedError
 
     @property
     def P(self) -> list[FloatArray] | None:

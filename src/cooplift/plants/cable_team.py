@@ -266,10 +266,10 @@ def body_slices(n: int) -> dict[str, slice]:
 
 def cable_team_state(
     quad_positions: FloatArray,
-    payload_position: Sequence[float],
+    payload_position: Sequence[float] | FloatArray,
     *,
     quad_quaternions: FloatArray | None = None,
-    payload_quaternion: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+    payload_quaternion: Sequence[float] | FloatArray = (1.0, 0.0, 0.0, 0.0),
     quad_velocities: FloatArray | None = None,
     payload_velocity: Sequence[float] = (0.0, 0.0, 0.0),
     payload_rates: Sequence[float] = (0.0, 0.0, 0.0),

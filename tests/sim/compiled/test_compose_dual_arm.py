@@ -229,8 +229,8 @@ def test_configurations_without_kernels_fall_back_or_refuse():
     prep = sc.prepare()  # a decimating loop (library use; scenarios always log every sample)
     prep.settings = dataclasses.replace(prep.settings, log_every=10)
     assert kernel_plan(prep)[0] is None
-    # (the object-space policy has its kernel: tests/sim/compiled/test_compose_object_space.py; mode P
-    # with share_inertia too: tests/plants/test_dual_arm_share_inertia.py)
+    # (the object-space policy has its kernel: tests/sim/compiled/test_compose_object_space.py;
+    # mode P with share_inertia too: tests/plants/test_dual_arm_share_inertia.py)
 
 
 def test_a_python_compensation_runs_in_python_and_is_named():
