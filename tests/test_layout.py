@@ -30,6 +30,8 @@ ACROSS = {
         "boundaries": "the import-linter layers of the whole package",
         "packaging": "pyproject.toml against the repository",
         "layout": "this file",
+        "imports": "no private module or name read across packages; one alias per module",
+        "typecheck": "mypy on the whole of src/",
     },
     "scenarios": {
         "defaults": "every kind's defaults against its built-in files",

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
-from cooplift.plants._quad_kernels import rotation
+from cooplift.plants.quad_kernels import rotation
 
 BODY = 13
 

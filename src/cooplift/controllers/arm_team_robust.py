@@ -62,7 +62,7 @@ import numpy as np
 from cooplift.controllers.arm_team import ObjectWrench, TeamDesignModel, _object_wrench
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError
-from cooplift.plants import _chain_kernels as CK
+from cooplift.plants import chain_kernels as CHAIN
 from cooplift.plants.arm_team_uncertainty import TeamParameterErrors, scaled_team
 from cooplift.protocols import FloatArray, Reference
 
@@ -231,8 +231,8 @@ class TeamRobustSDRE:
         EM = np.zeros((n, n))
         Mv, Cv = np.empty((n, n)), np.empty((n, n))
         for body, damping in self._vertex_data:
-            CK.crba(team.topo, body, q, Mv)
-            CK.coriolis_matrix(team.topo, body, q, qd, Cv)
+            CHAIN.crba(team.topo, body, q, Mv)
+            CHAIN.coriolis_matrix(team.topo, body, q, qd, Cv)
             dA = A0 - np.linalg.solve(Mv + obj_part, Cv + np.diag(damping))  # rate block of dA
             BdA = Mbar0 @ dA
             np.maximum(EH, np.abs(BdA.T @ self.Rhat @ BdA), out=EH)

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cooplift.controllers import _cable_kernels as CK
+from cooplift.controllers import _cable_kernels as CABLE_LAW
 from cooplift.plants.cable_team import BODY, CableTeamParams, quat_rotation
 from cooplift.protocols import FloatArray, Reference
 from cooplift.riccati import WarmCARE
@@ -154,7 +154,7 @@ def attitude_wrench(
     (:func:`cooplift.controllers._cable_kernels.attitude_wrench`)."""
     M = np.empty(3)
     c = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (3,)))  # noqa: E731
-    T = CK.attitude_wrench(c(f), float(yaw), np.ascontiguousarray(R, dtype=float), c(w),
+    T = CABLE_LAW.attitude_wrench(c(f), float(yaw), np.ascontiguousarray(R, dtype=float), c(w),
                            c(inertia), c(kR), c(kW), M)  # fmt: skip
     return float(T), M
 
@@ -243,7 +243,7 @@ class _CableTeamController:
         kp, kd = self.vehicle_gains()
         u = np.empty(4 * n)
         ten = np.empty(n)
-        CK.vehicle_commands(x, R, np.ascontiguousarray(mu), s, np.ascontiguousarray(ar[:3]),
+        CABLE_LAW.vehicle_commands(x, R, np.ascontiguousarray(mu), s, np.ascontiguousarray(ar[:3]),
                             self._m, self._I, self._kR, self._kW, self._gamma_inv, self._r,
                             self._L, kp, kd, self._g, g.slack_margin, g.max_tilt, u,
                             ten)  # fmt: skip

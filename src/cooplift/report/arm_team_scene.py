@@ -37,11 +37,11 @@ _ARM_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
 
 
 def _placements(team, q) -> tuple[np.ndarray, np.ndarray]:
-    from cooplift.plants import _chain_kernels as CK
+    from cooplift.plants import chain_kernels as CHAIN
 
     n = team.n
     Rw, pw = np.empty((n, 3, 3)), np.empty((n, 3))
-    CK.joint_placements(team.topo, team.body, np.asarray(q, dtype=float), Rw, pw)
+    CHAIN.joint_placements(team.topo, team.body, np.asarray(q, dtype=float), Rw, pw)
     return Rw, pw
 
 
