@@ -43,6 +43,7 @@ PLUGIN_CENSUS = {
     "pd_kernel.toml": "compiled",
     "pd_python.toml": "python",
     "spring_arm.toml": "python",
+    "spring_kernel.toml": "compiled",  # its Python methods derived from its kernels
 }
 #: A short run of each: long enough for every law to act, short enough for the suite.
 SHORT = {"sim.t_final": 0.4, "requirements.error_after": 0.0}
@@ -60,7 +61,7 @@ def _same(fast, ref) -> None:
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:
         np.testing.assert_array_equal(fast.extras[key], ref.extras[key], err_msg=key)
-    drop = {*TIMING_KEYS, "engine", "engine_reason", "loop_module"}  # the compiled run only
+    drop = {*TIMING_KEYS, "engine", "engine_reason", "loop_module", "compile_seconds"}
     assert {k: v for k, v in fast.metadata.items() if k not in drop} == {
         k: v for k, v in ref.metadata.items() if k not in drop
     }

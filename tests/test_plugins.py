@@ -213,8 +213,9 @@ def test_a_sweep_over_the_plugin_scenario_stores_its_controller(
 
 
 def test_the_example_controller_passes_the_conformance_check_and_holds_a_pose(plugin_path):
-    from pd_gravity import PDGravity, PDGravityKernel
+    from pd_gravity import PDGravity, pd_gravity_update
 
+    from cooplift.plugins import KernelController
     from cooplift.protocols import Reference
     from cooplift.sim import check_components
 
@@ -223,7 +224,9 @@ def test_the_example_controller_passes_the_conformance_check_and_holds_a_pose(pl
     q = prep.x0[:3]
     x = np.concatenate([q, np.zeros(3)])
     rest = Reference(q.copy(), np.zeros(3), np.zeros(3))
-    for ctrl in (PDGravity(arm, [9.0] * 3, [1.0] * 3), PDGravityKernel(arm, [9.0] * 3, [1.0] * 3)):
+    gains = {"arm": arm.kernel_params, "kp": np.full(3, 9.0), "kd": np.ones(3)}
+    kernel = KernelController(pd_gravity_update, 3, params=gains, state={"g": np.zeros(3)})
+    for ctrl in (PDGravity(arm, [9.0] * 3, [1.0] * 3), kernel):
         check_components(plant, ctrl, prep.trajectory, x)
         u = ctrl.update(0.0, x, rest)
         np.testing.assert_allclose(u, arm.gravity(q), rtol=1e-14)  # on the pose: u = G(q)

@@ -5,10 +5,11 @@ model for the gravity torque ``G``.  Two forms of the same law:
 
 - :class:`PDGravity`, a plain Python class (runs on the Python loop; with
   ``sim.engine = "compiled"`` cooplift refuses it, naming it);
-- :class:`PDGravityKernel`, whose law is the kernel :func:`pd_gravity_update`
-  with the standard controller signature; it offers it through ``compiled()``,
-  so ``sim.engine = "auto"`` runs it on the compiled engine, and its Python
-  ``update`` calls the same kernel.
+- the kernel :func:`pd_gravity_update` with the standard controller signature,
+  its records (``arm``, ``kp``, ``kd``, the workspace ``g``) named by its own
+  parameters; :class:`cooplift.plugins.KernelController` derives the Python
+  ``update`` from it and offers it through ``compiled()``, so ``sim.engine =
+  "auto"`` runs it on the compiled engine.
 
 Scenario files name the factories: ``type = "pd_gravity:python_controller"``
 or ``"pd_gravity:kernel_controller"`` (this folder must be on ``PYTHONPATH``).
@@ -21,7 +22,7 @@ from numba import njit
 from pydantic import BaseModel, ConfigDict, Field
 
 from cooplift.plants import arm_kernels
-from cooplift.protocols import KernelSpec
+from cooplift.plugins import KernelController
 
 
 class PDGains(BaseModel):
@@ -55,40 +56,18 @@ def python_controller(context, params: PDGains) -> PDGravity:
     return PDGravity(context.model, params.kp, params.kd)
 
 
+# -- the kernel form: one kernel, its named records, a factory --------------------------
 @njit(cache=True)
-def pd_gravity_update(t, x, q_r, qd_r, qdd_r, u, diag, p, kp, kd, g):
-    """The standard controller slot, then ``params = (p, kp, kd)`` and ``state = (g,)``."""
-    arm_kernels.gravity(p, x[:3], g)
+def pd_gravity_update(t, x, q_r, qd_r, qdd_r, u, diag, arm, kp, kd, g):
+    """The standard controller slot, then the records it reads, by name."""
+    arm_kernels.gravity(arm, x[:3], g)
     for j in range(3):
         u[j] = g[j] + kp[j] * (q_r[j] - x[j]) + kd[j] * (qd_r[j] - x[3 + j])
     return 0
 
 
-class PDGravityKernel:
-    """The same law as a kernel: compiled speed, and ``update`` calls the kernel."""
-
-    def __init__(self, arm, kp, kd) -> None:
-        self.params = (arm.kernel_params, np.asarray(kp, float), np.asarray(kd, float))
-        self.state = (np.zeros(3),)
-        self._diag = np.zeros(0)
-
-    def update(self, t, state, reference):
-        u = np.empty(3)
-        pd_gravity_update(
-            t, state, reference.position, reference.velocity, reference.acceleration,
-            u, self._diag, *self.params, *self.state,
-        )  # fmt: skip
-        return u
-
-    def compiled(self) -> KernelSpec:
-        return KernelSpec(
-            "controller",
-            {"update": f"{__name__}:pd_gravity_update"},
-            params=self.params,
-            state=self.state,
-        )
-
-
-def kernel_controller(context, params: PDGains) -> PDGravityKernel:
-    """Factory of the kernel form."""
-    return PDGravityKernel(context.model, params.kp, params.kd)
+def kernel_controller(context, params: PDGains) -> KernelController:
+    """Factory of the kernel form (``update`` and ``compiled()`` come from the kernel)."""
+    return KernelController(pd_gravity_update, 3, params={
+        "arm": context.model.kernel_params, "kp": np.asarray(params.kp, float),
+        "kd": np.asarray(params.kd, float)}, state={"g": np.zeros(3)})

@@ -13,7 +13,9 @@ the arm's own dynamics, actuator envelope and task output are reused, not
 restated.  The controller does not know about the spring.
 
 A scenario file names the factory: ``[plant] type = "spring_arm:spring_balanced"``
-(this folder must be on ``PYTHONPATH``).
+(this folder must be on ``PYTHONPATH``).  ``spring_arm:kernel_spring_balanced`` is
+the same plant as three kernels over named records (:class:`cooplift.plugins.
+KernelPlant` derives its Python methods from them): it runs compiled.
 """
 
 from __future__ import annotations
@@ -21,7 +23,11 @@ from __future__ import annotations
 from typing import Annotated
 
 import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, Field
+
+from cooplift.plants import arm_kernels
+from cooplift.plugins import KernelPlant
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 NonNeg3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
@@ -71,3 +77,45 @@ class SpringBalancedArm:
 def spring_balanced(context, params: SpringParams) -> SpringBalancedArm:
     """Factory: wraps the scenario's built-in arm plant (``context.plant``)."""
     return SpringBalancedArm(context.plant, params.preload, params.stiffness, params.rest)
+
+
+# -- the kernel form: three kernels over named records, a factory (runs compiled) ------------
+@njit(cache=True)
+def spring_derivative(t, x, u, d, xdot, p, preload, stiffness, rest, tau, D, Dinv, C, dD, work):
+    """The arm's dynamics with the spring torque added to the joint torques ``d``."""
+    for j in range(3):
+        tau[j] = d[j] + (preload[j] + stiffness[j] * (rest[j] - x[j]))
+    arm_kernels.forward_dynamics(p, x, u, tau, xdot, D, Dinv, C, dD, work)
+
+
+@njit(cache=True)
+def spring_actuate(x, u_cmd, u_app, lo, hi, p, saturate):
+    """The arm's motors: the torque-speed envelope at the joint rates (if saturating)."""
+    if saturate != 0.0:
+        arm_kernels.torque_limits(p, x[3:], lo, hi)
+    else:
+        lo[:] = -np.inf
+        hi[:] = np.inf
+    for j in range(3):
+        u_app[j] = min(max(u_cmd[j], lo[j]), hi[j])
+
+
+@njit(cache=True)
+def spring_task(x, y, p_kin, pose):
+    """End-effector position ``(x, y)``."""
+    arm_kernels.forward_kinematics(p_kin, x[:3], pose)
+    y[0] = pose[0]
+    y[1] = pose[1]
+
+
+def kernel_spring_balanced(context, params: SpringParams) -> KernelPlant:
+    """Factory of the kernel form: the built-in arm's records, the spring's, a workspace."""
+    p, p_kin, saturate = context.plant.compiled().params  # the arm of [arm] and [payload]
+    return KernelPlant(spring_derivative, spring_actuate, spring_task, like=context.plant,
+                       params={"p": p, "p_kin": p_kin, "saturate": saturate,
+                               "preload": np.asarray(params.preload, float),
+                               "stiffness": np.asarray(params.stiffness, float),
+                               "rest": np.asarray(params.rest, float)},
+                       state={"tau": np.zeros(3), "pose": np.zeros(3), "D": np.zeros((3, 3)),
+                              "Dinv": np.zeros((3, 3)), "C": np.zeros((3, 3)),
+                              "dD": np.zeros((3, 3, 3)), "work": np.zeros((3, 3))})

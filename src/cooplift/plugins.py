@@ -44,13 +44,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel, ValidationError
 
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, CoopliftError
+from cooplift.protocols import FloatArray
 
 __all__ = [
     "GROUPS",
     "BuildContext",
+    "KernelController",
+    "KernelPlant",
     "PluginRef",
     "build_plugin",
     "check_type",
@@ -274,3 +278,142 @@ def check_type(name: str, role: str, builtins: tuple[str, ...]) -> str:
         other = err.expected.removeprefix(f"a built-in {role}, ")
         raise ValueError(" or ".join(repr(b) for b in builtins) + f" or {other}") from None
     return name
+
+
+def _kernel_path(fn: Any) -> str:
+    """``package.module:function`` of an ``njit`` kernel (checked to import back to it)."""
+    py = getattr(fn, "py_func", fn)
+    module, name = getattr(py, "__module__", None), getattr(py, "__qualname__", "")
+    if not module or not name.isidentifier():
+        raise ConfigError("kernel", "a module-level numba.njit(cache=True) function", fn)
+    try:
+        back = getattr(importlib.import_module(module), name, None)
+    except ImportError:
+        back = None
+    if back is not fn:
+        raise ConfigError("kernel", f"a function importable as {module}:{name}", fn)
+    return f"{module}:{name}"
+
+
+class KernelController:
+    """A controller whose law is one kernel: its Python ``update`` derived from its spec.
+
+    ``KernelController(update, n_inputs, params=..., state=...)``: ``update`` is
+    an ``numba.njit(cache=True)`` function with the standard controller
+    signature ``update(t, x, q_r, qd_r, qdd_r, u, diag, <records>) -> int``,
+    its records named by its own parameters after ``diag`` and found by name in
+    ``params`` (read-only) and ``state`` (updated in place).  :meth:`compiled`
+    offers it to the compiled engine; :meth:`update` calls the same kernel with
+    the same records, so both engines run one law and agree to the last bit.
+
+    Attributes
+    ----------
+    spec
+        The :class:`~cooplift.protocols.KernelSpec` (named records).
+    """
+
+    def __init__(self, update: Any, n_inputs: int, *, params: Mapping[str, Any],
+                 state: Mapping[str, Any] | None = None,
+                 diagnostics: Mapping[str, int] | None = None,
+                 on_request: Any = None) -> None:  # fmt: skip
+        from cooplift.protocols import KernelSpec
+
+        self.spec = KernelSpec("controller", {"update": _kernel_path(update)},
+                               params=dict(params), state=dict(state or {}),
+                               diagnostics=dict(diagnostics or {}),
+                               on_request=on_request)  # fmt: skip
+        self.n_inputs = int(n_inputs)
+        self._fn = update
+        self._records = self.spec.arguments("update")  # the kernel's names, checked once
+        self._diag = np.zeros(sum(int(v) for v in self.spec.diagnostics.values()))
+
+    def update(self, t: float, state: FloatArray, reference: Any) -> FloatArray:
+        """The kernel's command at ``t`` (a request is served by ``on_request``, then again)."""
+        u = np.empty(self.n_inputs)
+        while True:
+            req = self._fn(t, state, reference.position, reference.velocity,
+                           reference.acceleration, u, self._diag, *self._records)  # fmt: skip
+            if not req:
+                return u
+            if self.spec.on_request is None:
+                raise CoopliftError(f"controller kernel {self.spec.functions['update']} "
+                                    f"returned request {req} and has no on_request")  # fmt: skip
+            self.spec.on_request(int(req), t)
+
+    @property
+    def diagnostics(self) -> dict[str, FloatArray]:
+        """The kernel's logged diagnostics of the last ``update``, by name."""
+        out, col = {}, 0
+        for name, size in self.spec.diagnostics.items():
+            out[name] = self._diag[col : col + int(size)].copy()
+            col += int(size)
+        return out
+
+    def compiled(self) -> Any:
+        return self.spec
+
+
+#: Attributes a :class:`KernelPlant` copies from the plant it is ``like``.
+PLANT_FACTS = ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
+               "task_names", "input_groups", "task_groups")  # fmt: skip
+
+
+class KernelPlant:
+    """A plant whose model is three kernels: its Python methods derived from its spec.
+
+    ``KernelPlant(derivative, actuate, task, like=plant, params=..., state=...)``:
+    ``numba.njit(cache=True)`` functions with the standard plant signatures
+    (``derivative(t, x, u, d, xdot, ...)``, ``actuate(x, u_cmd, u_app, lo, hi,
+    ...)``, ``task(x, y, ...)``), each taking the records it names from
+    ``params`` and ``state``.  The dimensions, names and groups are those of
+    ``like`` (e.g. the built-in plant the factory receives as ``context.plant``)
+    unless given in ``facts``.  An input is saturated when the applied value
+    differs from the command (as the compiled loop logs it).
+    """
+
+    def __init__(self, derivative: Any, actuate: Any, task: Any, *, like: Any = None,
+                 params: Mapping[str, Any], state: Mapping[str, Any] | None = None,
+                 facts: Mapping[str, Any] | None = None) -> None:  # fmt: skip
+        from cooplift.protocols import KernelSpec
+
+        given = dict(facts or {})
+        for name in PLANT_FACTS:
+            if name not in given:
+                if like is None:
+                    raise ConfigError(f"plant.{name}", "a value in facts, or a plant to be like")
+                given[name] = getattr(like, name)
+        for name, value in given.items():
+            setattr(self, name, value)
+        fns = {"derivative": derivative, "actuate": actuate, "task": task}
+        self.spec = KernelSpec("plant", {k: _kernel_path(f) for k, f in fns.items()},
+                               params=dict(params), state=dict(state or {}))  # fmt: skip
+        self._fns = fns
+        self._records = {slot: self.spec.arguments(slot) for slot in fns}
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
+        xdot = np.empty(int(self.n_states))  # type: ignore[attr-defined]
+        self._fns["derivative"](t, x, u, d, xdot, *self._records["derivative"])
+        return xdot
+
+    def _actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, ...]:
+        m = int(self.n_inputs)  # type: ignore[attr-defined]
+        ua, lo, hi = np.empty(m), np.empty(m), np.empty(m)
+        self._fns["actuate"](x, np.asarray(u_cmd, dtype=float), ua, lo, hi,
+                             *self._records["actuate"])  # fmt: skip
+        return ua, lo, hi
+
+    def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, Any]:
+        ua, _, _ = self._actuate(x, u_cmd)
+        return ua, ua != u_cmd
+
+    def input_limits(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        _, lo, hi = self._actuate(x, np.zeros(int(self.n_inputs)))  # type: ignore[attr-defined]
+        return lo, hi
+
+    def task_output(self, x: FloatArray) -> FloatArray:
+        y = np.empty(len(self.task_names))  # type: ignore[attr-defined]
+        self._fns["task"](x, y, *self._records["task"])
+        return y
+
+    def compiled(self) -> Any:
+        return self.spec

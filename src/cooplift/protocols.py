@@ -31,13 +31,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
     "KERNEL_SIGNATURES",
+    "STANDARD_ARGS",
     "Controller",
     "Disturbance",
     "FloatArray",
@@ -104,6 +105,14 @@ KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
 }
 
 
+#: Arguments of each slot before its records (the ones of :data:`KERNEL_SIGNATURES`).
+STANDARD_ARGS: dict[tuple[str, str], int] = {
+    ("controller", "update"): 7, ("plant", "derivative"): 5, ("plant", "actuate"): 5,
+    ("plant", "task"): 2, ("plant", "monitor"): 3, ("trajectory", "evaluate"): 5,
+    ("disturbance", "force"): 3,
+}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class KernelSpec:
     """The compiled form of a component, returned by its optional ``compiled()``.
@@ -118,12 +127,17 @@ class KernelSpec:
         The engine imports them by name into a generated loop module, so the
         loop is cached on disk like any numba function.
     params
-        Tuple of read-only arguments (arrays, floats, integers) passed to every slot
-        after its standard arguments.
+        Read-only records (arrays, floats, integers) passed to the slots after
+        their standard arguments.  Either a mapping name -> value (*named*
+        records: each kernel lists the names it reads as its parameters after
+        the standard ones, in any order, and gets exactly those) or a tuple
+        passed whole, in order, to every slot (the positional form of the
+        built-in kernels).
     state
-        Tuple of arrays the kernels update (integrator states, warm starts,
-        workspaces); the component keeps references to them, so the Python
-        object sees the state the compiled loop leaves.
+        Arrays the kernels update (integrator states, warm starts, workspaces),
+        named or positional like ``params`` (one form for both); the component
+        keeps references to them, so the Python object sees the state the
+        compiled loop leaves.
     diagnostics
         Controllers: name -> length of each logged diagnostic; ``update`` writes
         them, in this order, into its ``diag`` argument.  Plants with the
@@ -139,11 +153,87 @@ class KernelSpec:
 
     role: str
     functions: Mapping[str, str]
-    params: tuple = ()
-    state: tuple = ()
+    params: tuple | Mapping[str, Any] = ()
+    state: tuple | Mapping[str, Any] = ()
     diagnostics: Mapping[str, int] = field(default_factory=dict)
     on_request: Callable[[int, float], None] | None = None
     finish: Callable[[], None] | None = None
+
+    def __post_init__(self) -> None:
+        if self.named:  # one form for both: an empty tuple is no records
+            for name in ("params", "state"):
+                value = getattr(self, name)
+                if isinstance(value, tuple) and not value:
+                    object.__setattr__(self, name, {})
+                elif not isinstance(value, Mapping):
+                    raise TypeError(f"KernelSpec.{name}: named records (a mapping) like the "
+                                    f"other, got {type(value).__name__}")
+            both = [v for v in self.params if v in self.state]  # type: ignore[operator]
+            bad = [v for v in [*self.params, *self.state] if not str(v).isidentifier()]
+            if both or bad:
+                raise TypeError(f"KernelSpec: record names must be distinct identifiers "
+                                f"({both + bad})")
+
+    @property
+    def named(self) -> bool:
+        """The records are named (mappings), not positional tuples."""
+        return isinstance(self.params, Mapping) or isinstance(self.state, Mapping)
+
+    def kernel(self, slot: str) -> Any:
+        """The kernel function of ``slot`` (its ``package.module:function`` imported)."""
+        import importlib
+
+        module, _, attr = self.functions[slot].partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+    def records(self, slot: str) -> list[str]:
+        """The record names the kernel of ``slot`` takes after its standard arguments.
+
+        Named records only.  Read off the kernel's own signature; a name that
+        is neither in ``params`` nor in ``state`` is a
+        :class:`~cooplift.errors.ConfigError` naming the kernel.
+        """
+        import inspect
+
+        from cooplift.errors import ConfigError
+
+        ref = self.functions[slot]
+        fn = self.kernel(slot)
+        try:
+            params = list(inspect.signature(getattr(fn, "py_func", fn)).parameters.values())
+        except (TypeError, ValueError):
+            raise ConfigError(f"{self.role} kernel {ref}", "a Python function", fn) from None
+        std = STANDARD_ARGS[(self.role, slot)]
+        plain = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        if len(params) < std or any(p.kind not in plain for p in params):
+            raise ConfigError(f"{self.role} kernel {ref}",
+                              f"the {slot} signature ({std} standard arguments, then named "
+                              "records; no *args or keyword-only arguments)",
+                              [p.name for p in params])  # fmt: skip
+        names = [p.name for p in params[std:]]
+        known = [*self.params, *self.state]
+        unknown = [v for v in names if v not in known]
+        if unknown:
+            raise ConfigError(f"{self.role} kernel {ref}",
+                              f"records named in its KernelSpec ({', '.join(known) or 'none'})",
+                              unknown)  # fmt: skip
+        return names
+
+    def arguments(self, slot: str) -> tuple:
+        """The records passed to ``slot``'s kernel after its standard arguments, in order."""
+        if not self.named:
+            return (*self.params, *self.state)
+        rec = {**self.params, **self.state}  # type: ignore[dict-item]
+        return tuple(rec[v] for v in self.records(slot))
+
+    def call(self, slot: str, *standard: Any) -> Any:
+        """Call ``slot``'s kernel with its ``standard`` arguments and its records.
+
+        What a component's Python method does with its kernel (see
+        :func:`cooplift.plugins.kernel_controller`): the same function, the same
+        records, so the Python and the compiled loop run one law.
+        """
+        return self.kernel(slot)(*standard, *self.arguments(slot))
 
 
 @runtime_checkable

@@ -11,7 +11,6 @@ would chatter.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -26,20 +25,9 @@ from cooplift.protocols import (
     NoDisturbance,
     Plant,
     Reference,
-    ReportsDiagnostics,
     Trajectory,
 )
-from cooplift.sim.metrics import BLOCK_ROWS, RunStats
-from cooplift.sim.period import (
-    Log,
-    PythonPeriod,
-    Stop,
-    assemble,
-    interrupted,
-    layout,
-    non_finite_command,
-    rk4_step,
-)
+from cooplift.sim.period import rk4_step
 from cooplift.sim.result import SimulationResult
 
 if TYPE_CHECKING:
@@ -116,15 +104,6 @@ class SimSettings:
         return 1 if self.dt_sim is None else round(self.dt_control / self.dt_sim)
 
 
-def _plant_limits(plant: Plant, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    fn = getattr(plant, "input_limits", None)
-    if fn is None:
-        inf = np.full(plant.n_inputs, np.inf)
-        return -inf, inf
-    lo, hi = fn(x)
-    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-
-
 def simulate(
     plant: Plant,
     controller: Controller,
@@ -182,113 +161,17 @@ def simulate(
         Gymnasium step share.  ``metadata`` also gets the loop's timing
         (:data:`cooplift.sim.period.TIMING_KEYS`).
     """
+    from cooplift.sim.compiled.compose import run_python
+
     x = np.array(x0, dtype=float)
     if x.shape != (plant.n_states,):
         raise ConfigError("x0", f"a vector of length {plant.n_states}", x.shape)
     if not np.all(np.isfinite(x)):
         raise ConfigError("x0", "finite numbers", x.tolist())
     dist = disturbance if disturbance is not None else NoDisturbance(plant.n_disturbance)
-    N = settings.n_control_steps
-    sub = settings.substeps
-    dt = settings.dt_control
-    bound = settings.state_bound
-    per = PythonPeriod(plant, controller, trajectory, dist, sub, dt / sub)
-    nk, m = len(plant.task_names), plant.n_inputs
-    stop: Stop | None = None
-    wall0 = time.perf_counter()
-    try:
-        ref0: Reference | None = per.reference(0.0)
-    except KeyboardInterrupt:
-        ref0, stop = None, interrupted(0.0)
-    except (Exception, SystemExit) as err:  # the component's failure, recorded
-        ref0, stop = None, per.fail(err, 0.0)
-    nq = max(per.nq, 0)
-    # every sample is logged (metrics need them all; log_every thins only what is saved);
-    # without the series, into buffers of BLOCK_ROWS rows fed to `stats` when full
-    n_log = N + 1 if keep_series else min(N + 1, BLOCK_ROWS)
-    log = Log(n_log, plant.n_states, m, nq, nk, None)
-    frame = layout(plant, metadata, settings.log_every, log.arrays)
-    if not keep_series:
-        log.stats = RunStats(frame, requirements)
-    a = log.arrays
-    T, X, RP, RV, Y, YR = (a["time"], a["states"], a["reference_position"],
-                           a["reference_velocity"], a["task"], a["task_reference"])  # fmt: skip
-    UC, UA, SAT, LO, HI = (a["input_commanded"], a["input_applied"], a["saturated"],
-                           a["input_lower"], a["input_upper"])  # fmt: skip
-    extras: dict[str, FloatArray] = {}
-    diag_ctrl = isinstance(controller, ReportsDiagnostics)
-    monitor = getattr(plant, "monitor", None)
-    keep = log.stats is None
-
-    def log_extra(row: int, values: Mapping[str, FloatArray]) -> None:
-        for key, val in values.items():
-            v = np.atleast_1d(np.asarray(val, dtype=float))
-            arr = extras.get(key)
-            if arr is None:
-                arr = np.full((n_log, v.shape[0]), np.nan)
-                extras[key] = arr
-            arr[row, : v.shape[0]] = v
-
-    k = 0  # number of logged rows
-    steps = 0  # control periods integrated
-    t = 0.0
-    try:
-        for i in range(N + 1 if stop is None else 0):
-            t = i * dt
-            ref: Reference = per.reference(t) if i else ref0  # type: ignore[assignment]
-            u_cmd = per.command(t, x, ref)
-            if not np.all(np.isfinite(u_cmd)):
-                r = (ref.position, ref.velocity, ref.acceleration)
-                stop = non_finite_command(controller, trajectory, t, r)
-                break
-            u_app, sat = per.actuate(x, u_cmd)
-            # every control sample is logged
-            if not keep and k - log.base == n_log:
-                log.flush(k)
-            row = k - log.base
-            T[row] = t
-            X[row] = x
-            RP[row] = ref.position
-            RV[row] = ref.velocity
-            Y[row] = plant.task_output(x)
-            if ref.task.shape[0] == nk:
-                YR[row] = ref.task
-            else:
-                YR[row] = np.nan
-            UC[row] = u_cmd
-            UA[row] = u_app
-            SAT[row] = sat
-            LO[row], HI[row] = _plant_limits(plant, x)
-            if diag_ctrl and keep:
-                per.who = "controller"
-                log_extra(row, controller.diagnostics)  # type: ignore[union-attr]
-            if monitor is not None:
-                per.who = "plant"
-                watched = monitor(t, x)
-                if keep:
-                    log_extra(row, watched)
-            k += 1
-            if progress is not None and i % 100 == 0:
-                progress(i / N)
-            if i == N:
-                break
-            # integrate one control period with the input held
-            x_new = per.integrate(t, x, u_app)
-            steps += 1
-            stop = per.check_state(x_new, (i + 1) * dt, bound, (t, x, u_app))
-            x = x_new
-            if stop is not None:
-                break
-    except KeyboardInterrupt:
-        stop = interrupted(t)
-    except (Exception, SystemExit) as err:  # the component's failure, recorded
-        stop = per.fail(err, t)
-    loop_seconds = time.perf_counter() - wall0
-
-    if progress is not None:
-        progress(1.0)
-    return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
-                    steps=steps, dt=dt)  # fmt: skip
+    return run_python(plant, controller, trajectory, x, settings, disturbance=dist,
+                      metadata=metadata, progress=progress, keep_series=keep_series,
+                      requirements=requirements)  # fmt: skip
 
 
 def check_components(

@@ -50,6 +50,7 @@ __all__ = [
     "BadReturn",
     "Log",
     "PythonPeriod",
+    "PythonSlots",
     "Stop",
     "assemble",
     "component_name",
@@ -451,6 +452,156 @@ class PythonPeriod:
         if big > bound:
             return early_stop("diverged", t1, x, bound)
         return None
+
+
+def _plant_limits(plant: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The actuator envelope ``plant.input_limits(x)``, or +-inf without one."""
+    fn = getattr(plant, "input_limits", None)
+    if fn is None:
+        inf = np.full(int(plant.n_inputs), np.inf)
+        return -inf, inf
+    lo, hi = fn(x)
+    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+
+
+class PythonSlots:
+    """The slots of the generated loop body filled by Python components.
+
+    Each method has the signature of its kernel slot (:data:`cooplift.protocols.
+    KERNEL_SIGNATURES`, without records): it calls the component through a
+    :class:`PythonPeriod` (so every return is checked and ``per.who`` names the
+    role being called) and writes the result into the loop's arrays.  The
+    components get copies of the loop's state arrays, which the body updates in
+    place.
+
+    Two choices keep the reference loop's meaning:
+
+    - saturation: ``sat`` holds the plant's own flags from ``actuate`` (a kernel
+      actuator has none, so the body sets ``ua != u`` for it);
+    - diagnostics: a Python controller's ``diagnostics`` and a Python plant's
+      ``monitor`` are logged here by name into :attr:`extras` (a column created
+      at the first sample that has it, NaN before; the lengths need not be
+      known beforehand), not into the kernels' fixed ``diag``/``mon`` columns.
+
+    The driver sets :attr:`row` (the buffer row of the step) before each step and
+    reads :attr:`after_log` (the step's row was logged: it is integrating).
+    """
+
+    def __init__(self, per: PythonPeriod, ref0: Reference | None, scratch: list[np.ndarray],
+                 *, keep: bool, rows: int) -> None:  # fmt: skip
+        self.per = per
+        self._ref0 = ref0
+        self.ref = ref0
+        self.lo, self.hi, self.sat = scratch[6], scratch[7], scratch[17]
+        self.keep, self.rows = keep, rows
+        self.extras: dict[str, np.ndarray] = {}
+        self.row = 0
+        self.after_log = False
+        from cooplift.protocols import ReportsDiagnostics
+
+        self._diag = isinstance(per.controller, ReportsDiagnostics)
+        self._monitor = getattr(per.plant, "monitor", None)
+        self._advance = getattr(per.plant, "advance", None)
+
+    @property
+    def advances(self) -> bool:
+        """The plant steps itself (``advance``) instead of RK4 on ``derivative``."""
+        return self._advance is not None
+
+    @property
+    def monitors(self) -> bool:
+        """The plant has a ``monitor`` to log."""
+        return self._monitor is not None
+
+    def functions(self) -> dict[str, Callable[..., Any]]:
+        """Slot name of the loop body -> bound method."""
+        out: dict[str, Callable[..., Any]] = {
+            "reference_evaluate": self.reference_evaluate,
+            "controller_update": self.controller_update,
+            "plant_actuate": self.plant_actuate, "plant_task": self.plant_task,
+            "plant_derivative": self.plant_derivative,
+            "disturbance_force": self.disturbance_force,
+        }  # fmt: skip
+        if self.monitors:
+            out["plant_monitor"] = self.plant_monitor
+        if self.advances:
+            out["plant_advance"] = self.plant_advance
+        return out
+
+    def _log_extra(self, values: Mapping[str, Any]) -> None:
+        for key, val in values.items():
+            v = np.atleast_1d(np.asarray(val, dtype=float))
+            arr = self.extras.get(key)
+            if arr is None:
+                arr = np.full((self.rows, v.shape[0]), np.nan)
+                self.extras[key] = arr
+            arr[self.row, : v.shape[0]] = v
+
+    def reference_evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                           task: np.ndarray) -> bool:  # fmt: skip
+        if self._ref0 is not None:  # asked once at t = 0 already (for the log's shape)
+            ref, self._ref0 = self._ref0, None
+        else:
+            ref = self.per.reference(t)
+        self.ref = ref
+        q[:] = ref.position
+        qd[:] = ref.velocity
+        qdd[:] = ref.acceleration
+        if ref.task.shape[0] == task.shape[0]:
+            task[:] = ref.task
+        else:
+            task[:] = np.nan
+        return True
+
+    def controller_update(self, t: float, x: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                          qdd: np.ndarray, u: np.ndarray, diag: np.ndarray) -> int:  # fmt: skip
+        u[:] = self.per.command(t, x, self.ref)  # type: ignore[arg-type]
+        return 0
+
+    def plant_actuate(self, x: np.ndarray, u: np.ndarray, ua: np.ndarray, lo: np.ndarray,
+                      hi: np.ndarray) -> None:  # fmt: skip
+        applied, flags = self.per.actuate(x.copy(), u)
+        ua[:] = applied
+        self.sat[:] = flags
+
+    def plant_task(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Task output and envelope, then the controller's diagnostics (the reference order)."""
+        plant = self.per.plant
+        y[:] = plant.task_output(x.copy())
+        self.lo[:], self.hi[:] = _plant_limits(plant, x.copy())
+        if self._diag and self.keep:
+            self.per.who = "controller"
+            self._log_extra(self.per.controller.diagnostics)
+
+    def plant_monitor(self, t: float, x: np.ndarray, out: np.ndarray) -> None:
+        self.per.who = "plant"
+        watched = self._monitor(t, x.copy())  # type: ignore[misc]
+        if self.keep:
+            self._log_extra(watched)
+
+    def disturbance_force(self, t: float, x: np.ndarray, d: np.ndarray) -> None:
+        self.after_log = True
+        self.per.who = "disturbance"
+        f = self.per.disturbance.force(t, x.copy())
+        if type(f) is not np.ndarray or f.shape != (self.per.nd,):
+            f = _vector(f, self.per.nd, "force()")
+        d[:] = f
+
+    def plant_derivative(self, t: float, x: np.ndarray, u: np.ndarray, d: np.ndarray,
+                         xdot: np.ndarray) -> None:  # fmt: skip
+        self.per.who = "plant"
+        k = self.per.plant.derivative(t, x.copy(), u, d)
+        if type(k) is not np.ndarray or k.shape != (self.per.n,):
+            k = _vector(k, self.per.n, "derivative()")
+        xdot[:] = k
+
+    def plant_advance(self, t: float, x: np.ndarray, u: np.ndarray, h: float) -> None:
+        self.after_log = True
+        self.per.who = "plant"
+        xn = self._advance(t, x.copy(), u, self.per.disturbance.force, h)  # type: ignore[misc]
+        if type(xn) is not np.ndarray or xn.shape != (self.per.n,):
+            xn = _vector(xn, self.per.n, "advance()")
+        x[:] = xn
 
 
 class Log:

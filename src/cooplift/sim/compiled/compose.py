@@ -19,15 +19,17 @@ edit to any of them gives a new module (compiled once, then cached).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import importlib.util
 import inspect
+import math
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +38,7 @@ from numba.core.errors import NumbaError
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError
-from cooplift.protocols import KernelSpec, NoDisturbance
+from cooplift.protocols import KernelSpec, NoDisturbance, Reference
 from cooplift.sim.compiled._status import (
     CHUNK_STEPS,
     RUN_BAD_REFERENCE,
@@ -51,6 +53,8 @@ from cooplift.sim.period import (
     ARRAYS,
     BadReturn,
     Log,
+    PythonPeriod,
+    PythonSlots,
     Stop,
     assemble,
     bad_reference,
@@ -64,8 +68,18 @@ from cooplift.sim.period import (
 )
 from cooplift.sim.result import SimulationResult
 
-__all__ = ["component_name", "kernel_plan", "loop_dir", "loop_dirs", "loop_module_name",
-           "run_composed"]
+__all__ = [
+    "KernelCompileError",
+    "component_name",
+    "kernel_plan",
+    "loop_dir",
+    "loop_dirs",
+    "loop_module_name",
+    "loop_source",
+    "python_loop",
+    "run_composed",
+    "run_python",
+]
 
 ROLES = ("controller", "plant", "trajectory", "disturbance")
 SLOTS = {
@@ -96,7 +110,7 @@ RUN_CHUNK = {RUN_CHUNK}
 @njit(cache=True)
 def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
          T, X, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, MG,
-         qr, qdr, qddr, task, u, ua, lo, hi, d, xs, k1, k2, k3, k4, y, diag, mon):
+         qr, qdr, qddr, task, u, ua, lo, hi, d, xs, k1, k2, k3, k4, y, diag, mon, sat):
     """Control steps i0..min(i1, N), step i logged in row i - r0; returns (code, step, request)."""
     n = {n}  # the dimensions are constants of the composition (unrolled loops)
     m = {m}
@@ -105,16 +119,16 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
     h = dt / sub
     for i in range(i0, N + 1):
         t = i * dt
-        if not reference_evaluate(t, qr, qdr, qddr, task{T}):
+        if not reference_evaluate(t, qr, qdr, qddr, task{T_evaluate}):
             return RUN_BAD_REFERENCE, i, 0
-        req = controller_update(t, x, qr, qdr, qddr, u, diag{C})
+        req = controller_update(t, x, qr, qdr, qddr, u, diag{C_update})
         if req != 0:
             return RUN_NEED_SOLVE, i, req
         for j in range(m):
             if not abs(u[j]) < math.inf:
                 return RUN_NON_FINITE_COMMAND, i, 0
-        plant_actuate(x, u, ua, lo, hi{P})
-        plant_task(x, y{P})
+        plant_actuate(x, u, ua, lo, hi{P_actuate})
+{flags}        plant_task(x, y{P_task})
         r = i - r0
         T[r] = t
         for j in range(n):
@@ -128,33 +142,14 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
         for j in range(m):
             UC[r, j] = u[j]
             UA[r, j] = ua[j]
-            SAT[r, j] = ua[j] != u[j]
+            SAT[r, j] = sat[j]
             LO[r, j] = lo[j]
             HI[r, j] = hi[j]
         for j in range({nk}):
             DG[r, j] = diag[j]
 {monitor}        if i == N:
             break
-        tt = t
-        for _ in range(sub):
-            disturbance_force(tt, x, d{D})
-            plant_derivative(tt, x, ua, d, k1{P})
-            for j in range(n):
-                xs[j] = x[j] + 0.5 * h * k1[j]
-            disturbance_force(tt + 0.5 * h, xs, d{D})
-            plant_derivative(tt + 0.5 * h, xs, ua, d, k2{P})
-            for j in range(n):
-                xs[j] = x[j] + 0.5 * h * k2[j]
-            disturbance_force(tt + 0.5 * h, xs, d{D})
-            plant_derivative(tt + 0.5 * h, xs, ua, d, k3{P})
-            for j in range(n):
-                xs[j] = x[j] + h * k3[j]
-            disturbance_force(tt + h, xs, d{D})
-            plant_derivative(tt + h, xs, ua, d, k4{P})
-            for j in range(n):
-                x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            tt += h
-        big = 0.0
+{integrate}        big = 0.0
         for j in range(n):
             if not abs(x[j]) < math.inf:
                 return RUN_NON_FINITE, i + 1, 0
@@ -166,19 +161,52 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
     return RUN_DONE, N, 0
 '''
 
-_LOADED: dict[str, Any] = {}
+_RK4 = '''        tt = t
+        for _ in range(sub):
+            disturbance_force(tt, x, d{D_force})
+            plant_derivative(tt, x, ua, d, k1{P_derivative})
+            for j in range(n):
+                xs[j] = x[j] + 0.5 * h * k1[j]
+            disturbance_force(tt + 0.5 * h, xs, d{D_force})
+            plant_derivative(tt + 0.5 * h, xs, ua, d, k2{P_derivative})
+            for j in range(n):
+                xs[j] = x[j] + 0.5 * h * k2[j]
+            disturbance_force(tt + 0.5 * h, xs, d{D_force})
+            plant_derivative(tt + 0.5 * h, xs, ua, d, k3{P_derivative})
+            for j in range(n):
+                xs[j] = x[j] + h * k3[j]
+            disturbance_force(tt + h, xs, d{D_force})
+            plant_derivative(tt + h, xs, ua, d, k4{P_derivative})
+            for j in range(n):
+                x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            tt += h
+'''
+
+_LOADED: dict[Any, Any] = {}
 
 
-def _call(mod, plan, i, i1, r0, N, sub, dt, bound, x, comp_args, logs, scratch):
-    """Control steps ``i`` to ``i1`` of the composed loop, step ``s`` logged in row ``s - r0``."""
+class KernelCompileError(ConfigError):
+    """The kernels of a composition do not compile together (a user's kernel, mistyped).
+
+    The first line names the kernels and numba's first line; the lines after it
+    are numba's whole typing error (which argument, which line of the kernel), in
+    :attr:`details` too.
+    """
+
+    def __init__(self, names: str, details: str) -> None:
+        first = details.splitlines()[0] if details else "numba could not compile them"
+        super().__init__("sim.engine", f"kernels that compile together ({names}): {first}")
+        self.details = details
+        self.args = (f"{self.args[0]}\nnumba's typing error in full:\n{details}",)
+
+
+def _call(mod, plan, *args):
+    """Control steps ``args[0]`` to ``args[1]`` of the compiled loop ``mod.loop``."""
     try:
-        return mod.loop(i, i1, r0, N, sub, dt, bound, x, *comp_args, *logs, *scratch)
+        return mod.loop(*args)
     except NumbaError as err:  # a kernel that does not compile with its records
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
-        raise ConfigError(
-            "sim.engine", f"kernels that compile together ({names}): {first}"
-        ) from None
+        raise KernelCompileError(names, str(err).strip() or type(err).__name__) from None
 
 
 def _takes_horizon(fn: Any) -> bool:
@@ -304,10 +332,93 @@ def _slots(plan: Mapping[str, KernelSpec], role: str) -> tuple[str, ...]:
     return SLOTS[role] + extra
 
 
+#: ``sat`` of a kernel actuator: an input is saturated when the applied value differs from
+#: the command (the kernel signature has no flags).  A Python actuator's own flags are kept.
+_FLAGS = "        for j in range(m):\n            sat[j] = ua[j] != u[j]\n"
+
+#: The integration of a hybrid Python plant that steps itself (``advance``).
+_ADVANCE = """        tt = t
+        for _ in range(sub):
+            plant_advance(tt, x, ua, h)
+            tt += h
+"""
+
+
+def loop_source(plan: Mapping[str, KernelSpec | None], n: int, m: int, nq: int, ny: int,
+                nk: int, *, advance: bool = False,
+                monitor: bool = False) -> tuple[str, str, list[str]]:  # fmt: skip
+    """The one loop body of a composition: ``(header, body, kernels)``.
+
+    ``plan`` maps each role to its :class:`KernelSpec`, or ``None`` for a role
+    filled by a Python component (:class:`cooplift.sim.period.PythonSlots`, whose
+    methods take the kernels' signatures and no records).  ``header`` imports the
+    kernels; ``body`` (the return codes and ``loop``) is the same text whether it
+    is compiled (:func:`_loop_module`) or run as Python (:func:`python_loop`).
+    ``advance``: the Python plant steps itself; ``monitor``: the Python plant
+    has a ``monitor`` (a kernel plant's ``monitor`` slot is in its spec).
+    """
+    names: list[str] = []
+    imports: list[str] = []
+    for role in ROLES:
+        spec = plan[role]
+        if spec is None:
+            continue
+        for slot in _slots(plan, role):  # type: ignore[arg-type]
+            module, attr = _ref(spec.functions[slot])
+            alias = f"{role}_{slot}" if role != "trajectory" else "reference_evaluate"
+            imports.append(f"from {module} import {attr} as {alias}")
+            names.append(f"{module}:{attr}")
+    codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
+                 RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
+                 RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND, RUN_CHUNK=RUN_CHUNK)  # fmt: skip
+    unpack, extra = [], {}
+    for role, key, (pn, sn) in (("controller", "C", ("cp", "cs")), ("plant", "P", ("pp", "ps")),
+                                ("trajectory", "T", ("tp", "ts")),
+                                ("disturbance", "D", ("dp", "ds"))):  # fmt: skip
+        spec = plan[role]
+        slots = SLOTS[role] + OPTIONAL_SLOTS.get(role, ())
+        if spec is not None:
+            slots = tuple(s for s in slots if s in spec.functions)
+        if spec is not None and spec.named:
+            names_p = [f"{pn}_{v}" for v in spec.params]
+            names_s = [f"{sn}_{v}" for v in spec.state]
+        else:
+            names_p = [f"{pn}{i}" for i in range(len(spec.params))] if spec else []
+            names_s = [f"{sn}{i}" for i in range(len(spec.state))] if spec else []
+        for tup, items in ((pn, names_p), (sn, names_s)):
+            if items:
+                unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
+        for slot in slots:
+            if spec is not None and spec.named:
+                args = [f"{pn}_{v}" if v in spec.params else f"{sn}_{v}"
+                        for v in spec.records(slot)]  # fmt: skip
+            else:
+                args = names_p + names_s
+            extra[f"{key}_{slot}"] = "".join(f", {v}" for v in args)
+    dims = dict(n=n, m=m, nq=nq, ny=ny, nk=nk)
+    plant = plan["plant"]
+    mon = ""
+    if (plant is not None and "monitor" in plant.functions) or (plant is None and monitor):
+        mon = ("        plant_monitor(t, x, mon{P_monitor})\n"
+               "        for j in range(mon.shape[0]):\n"
+               "            MG[r, j] = mon[j]\n").format(**extra)  # fmt: skip
+    integrate = (_ADVANCE if plant is None and advance else _RK4).format(**extra)
+    text = _TEMPLATE.format(names=", ".join(names) or "Python components",
+                            imports="\n".join(imports), **dims,
+                            unpack="\n".join(unpack) or "    pass", **extra, **codes,
+                            monitor=mon, integrate=integrate,
+                            flags=_FLAGS if plant is not None else "")  # fmt: skip
+    text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
+    cut = text.index("\nRUN_DONE = ")
+    return text[:cut], text[cut:], names
+
+
 def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
     refs = (
         *(plan[role].functions[slot] for role in ROLES for slot in _slots(plan, role)),
         *(len(plan[role].params) * 1000 + len(plan[role].state) for role in ROLES),
+        *(tuple(plan[role].params) + tuple(plan[role].state) for role in ROLES
+          if plan[role].named),
         n,
         m,
         nq,
@@ -321,37 +432,8 @@ def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: in
 
 
 def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: int, nk: int):
-    names: list[str] = []
-    imports: list[str] = []
-    for role in ROLES:
-        for slot in _slots(plan, role):
-            module, attr = _ref(plan[role].functions[slot])
-            alias = f"{role}_{slot}" if role != "trajectory" else "reference_evaluate"
-            imports.append(f"from {module} import {attr} as {alias}")
-            names.append(f"{module}:{attr}")
-    codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
-                 RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
-                 RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND, RUN_CHUNK=RUN_CHUNK)  # fmt: skip
-    unpack, extra = [], {}
-    for role, key, (pn, sn) in (("controller", "C", ("cp", "cs")), ("plant", "P", ("pp", "ps")),
-                                ("trajectory", "T", ("tp", "ts")),
-                                ("disturbance", "D", ("dp", "ds"))):  # fmt: skip
-        spec = plan[role]
-        names_p = [f"{pn}{i}" for i in range(len(spec.params))]
-        names_s = [f"{sn}{i}" for i in range(len(spec.state))]
-        for tup, items in ((pn, names_p), (sn, names_s)):
-            if items:
-                unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
-        extra[key] = "".join(f", {v}" for v in names_p + names_s)
-    dims = dict(n=n, m=m, nq=nq, ny=ny, nk=nk)
-    monitor = ""
-    if "monitor" in plan["plant"].functions:
-        monitor = ("        plant_monitor(t, x, mon{P})\n        for j in range(mon.shape[0]):\n"
-                   "            MG[r, j] = mon[j]\n").format(**extra)  # fmt: skip
-    text = _TEMPLATE.format(names=", ".join(names), imports="\n".join(imports), **dims,
-                            unpack="\n".join(unpack) or "    pass", **extra, **codes,
-                            monitor=monitor)  # fmt: skip
-    text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
+    header, body, names = loop_source(plan, n, m, nq, ny, nk)
+    text = header + body
     key = loop_module_name(text, names)
     if key in sys.modules:
         return sys.modules[key]
@@ -363,6 +445,30 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
     spec.loader.exec_module(mod)
     _kernelcache.adopt(vars(mod))  # its cached loop loads through cooplift's lean loader
     return mod
+
+
+def _no_jit(*args: Any, **kwargs: Any) -> Any:
+    """``njit`` of the loop body run as Python: the function itself."""
+    return args[0] if args and callable(args[0]) else (lambda fn: fn)
+
+
+_PY_LOOPS: dict[str, Any] = {}
+
+
+def python_loop(body: str, slots: Mapping[str, Any]) -> Any:
+    """``loop`` of ``body`` (:func:`loop_source`) run as plain Python, on ``slots``.
+
+    ``slots`` maps the slot names of the body (``controller_update``,
+    ``plant_derivative``, ...) to Python callables with the kernels' signatures
+    (the bound methods of :class:`cooplift.sim.period.PythonSlots`).  The body's
+    code object is compiled once per text; each run binds its own slots.
+    """
+    code = _PY_LOOPS.get(body)
+    if code is None:
+        code = _PY_LOOPS[body] = compile(body, "<cooplift composed loop (Python)>", "exec")
+    ns: dict[str, Any] = {"__name__": __name__, "math": math, "njit": _no_jit, **slots}
+    exec(code, ns)  # the generated body: cooplift's own text, no user input
+    return ns["loop"]
 
 
 def loop_module_name(text: str, kernels: list[str]) -> str:
@@ -412,8 +518,160 @@ def _write(key: str, text: str) -> Path:
     raise CoopliftError(f"cannot write the compiled loop module to {loop_dir()}")
 
 
-def _args(t: tuple) -> tuple:
-    return tuple(t) if len(t) else (0.0,)  # an empty record is passed as a placeholder
+def _args(t: Any) -> tuple:
+    """A spec's records as the loop's tuple (named ones in the mapping's order)."""
+    t = tuple(t.values()) if isinstance(t, Mapping) else tuple(t)
+    return t if len(t) else (0.0,)  # an empty record is passed as a placeholder
+
+
+def _scratch(n: int, m: int, nq: int, ny: int, nd: int, nk: int, nm: int) -> list[np.ndarray]:
+    """The loop's work arrays, in the order of its signature (``qr`` .. ``sat``)."""
+    return [np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(ny), np.zeros(m),
+            np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(nd), np.zeros(n), np.zeros(n),
+            np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(ny), np.zeros(nk),
+            np.zeros(nm), np.zeros(m, dtype=np.bool_)]  # fmt: skip
+
+
+class _Drive:
+    """What one run of the loop body needs besides the body itself."""
+
+    def __init__(self, loop: Any, *, python: bool, N: int, sub: int, dt: float, bound: float,
+                 x: np.ndarray, comp_args: tuple, logs: tuple, scratch: list[np.ndarray],
+                 log: Log, rows: int) -> None:  # fmt: skip
+        self.loop, self.python = loop, python
+        self.N, self.sub, self.dt, self.bound = N, sub, dt, bound
+        self.x, self.comp_args, self.logs, self.scratch = x, comp_args, logs, scratch
+        self.log, self.rows = log, rows
+
+    def call(self, i: int, i1: int) -> tuple[int, int, int]:
+        return self.loop(i, i1, self.log.base, self.N, self.sub, self.dt, self.bound, self.x,
+                         *self.comp_args, *self.logs, *self.scratch)  # fmt: skip
+
+
+def _drive(
+    d: _Drive,
+    *,
+    plant: Any,
+    controller: Any,
+    trajectory: Any,
+    disturbance: Any,
+    plan: Mapping[str, KernelSpec] | None,
+    slots: Any,
+    progress: Any,
+) -> tuple[Stop | None, int, int]:
+    """Run the loop body to its end: ``(stop, rows logged, periods integrated)``.
+
+    Compiled (``plan``): chunks of ``CHUNK_STEPS`` steps, Ctrl-C seen between
+    chunks, a kernel's ``raise`` charged to the chunk (:func:`kernel_raised`).
+    Python (``slots``): one step per call, so an exception or Ctrl-C is charged
+    to its step and role (``slots.per.who``); a failure while integrating keeps
+    the step's row (``slots.after_log``), as the reference loop always did.
+    """
+    log, N, dt = d.log, d.N, d.dt
+    chunk = 1 if d.python else CHUNK_STEPS
+    a = log.arrays
+    stop: Stop | None = None
+    i, k, steps = 0, 0, 0  # next step, rows logged, periods integrated
+    try:
+        while True:
+            if log.stats is not None and i - log.base >= d.rows:  # the buffers are full
+                log.flush(i)
+            i1 = i + chunk - 1
+            if log.stats is not None:
+                i1 = min(i1, log.base + d.rows - 1)
+            i_start = i
+            if slots is not None:
+                slots.row, slots.after_log = i - log.base, False
+            try:
+                code, i, req = d.call(i, i1)
+            except ConfigError:
+                raise
+            except KeyboardInterrupt:
+                if slots is None:
+                    raise
+                k = i_start + int(slots.after_log)
+                steps, stop = i_start, interrupted(i_start * dt)
+                break
+            except (Exception, SystemExit) as err:  # a component raised: recorded
+                if slots is None:  # a kernel (numba's raise): which one is unknown
+                    k = steps = i_start
+                    stop = kernel_raised(plan or {}, i_start * dt, err)
+                else:
+                    k = i_start + int(slots.after_log)
+                    steps, stop = i_start, slots.per.fail(err, i_start * dt)
+                break
+            if progress is not None and not d.python:
+                progress(min(i, N) / N)
+            elif progress is not None and i_start % 100 == 0:  # as the reference loop did
+                progress(i_start / N)
+            if code == RUN_CHUNK:
+                continue
+            if code == RUN_NEED_SOLVE:
+                t = i * dt
+                on_request = plan["controller"].on_request if plan is not None else None
+                if on_request is None:
+                    k = steps = i
+                    stop = failure("controller", controller, t, BadReturn(
+                        f"kernel returned request {req} and has no on_request"))  # fmt: skip
+                    break
+                try:
+                    on_request(int(req), t)
+                except KeyboardInterrupt:
+                    raise
+                except (Exception, SystemExit) as err:  # recorded
+                    k = steps = i
+                    stop = failure("controller", controller, t, err)
+                    break
+                continue
+            if code == RUN_DONE:
+                k, steps = N + 1, N
+                break
+            k = steps = i
+            t_stop = i * dt
+            if code == RUN_DIVERGED:
+                stop = early_stop("diverged", t_stop, d.x, d.bound)
+            elif code == RUN_NON_FINITE:
+                row = i - 1 - log.base  # the period that started at step i - 1
+                replay = (plant, disturbance, (i - 1) * dt, a["states"][row].copy(),
+                          a["input_applied"][row].copy(), d.sub, dt / d.sub)  # fmt: skip
+                stop = early_stop("non_finite", t_stop, d.x, d.bound, replay=replay)
+            elif code == RUN_NON_FINITE_COMMAND:
+                stop = non_finite_command(controller, trajectory, t_stop,
+                                          tuple(d.scratch[:3]))  # fmt: skip
+            elif code == RUN_BAD_REFERENCE:
+                stop = bad_reference(trajectory, t_stop)
+            else:
+                raise ValueError(f"unknown compiled-loop code {code}")
+            break
+    except KeyboardInterrupt:  # seen between chunks: keep the steps already run
+        stop = interrupted(i * dt)
+        k = steps = i
+    return stop, k, steps
+
+
+class _Compiling:
+    """Seconds numba spent compiling (outermost compiles only) while it was installed."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+
+@contextlib.contextmanager
+def _compiling() -> Iterator[_Compiling]:
+    """Measure numba's compiles in the block (``numba:compile`` events, cache loads not).
+
+    A kernel first called inside a timed loop (e.g. a controller's Riccati solve
+    in ``on_request``) compiles there on a fresh install: that time is recorded
+    as ``metadata["compile_seconds"]`` and left out of ``loop_seconds``.
+    """
+    from numba.core import event
+
+    out = _Compiling()
+    listener = event.TimingListener()
+    with event.install_listener("numba:compile", listener):
+        yield out
+        # read inside the block too: the caller reads ``seconds`` after the block
+    out.seconds = listener.duration if listener.done else 0.0
 
 
 def run_composed(
@@ -422,15 +680,17 @@ def run_composed(
     *,
     keep_series: bool = True,
     requirements: Any = None,
+    progress: Any = None,
 ) -> SimulationResult:
-    """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`).
+    """Run ``prep`` on the composed loop of ``plan`` (see :func:`kernel_plan`), compiled.
 
     ``keep_series=False`` logs each chunk of ``CHUNK_STEPS`` steps into buffers of
     that many rows and feeds them to a :class:`~cooplift.sim.metrics.RunStats`
     (with the margins of ``requirements``): the result keeps only its metrics,
     equal to those of a run that kept every row, and memory does not grow with
     the simulated time.  Statuses, messages and the result come from
-    :mod:`cooplift.sim.period`, as for the Python loop.
+    :mod:`cooplift.sim.period`, as for the loop body run as Python
+    (:func:`run_python`).  ``progress`` gets the fraction done after each chunk.
     """
     from cooplift.sim.metrics import RunStats
 
@@ -456,78 +716,26 @@ def run_composed(
     mdiag = plan["plant"].diagnostics if "monitor" in plan["plant"].functions else {}
     nm = sum(int(v) for v in mdiag.values())
     MG = np.zeros((n1, nm))
-    scratch = [np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(ny), np.zeros(m),
-               np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(nd), np.zeros(n), np.zeros(n),
-               np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(ny), np.zeros(nk),
-               np.zeros(nm)]  # fmt: skip
+    scratch = _scratch(n, m, nq, ny, nd, nk, nm)
     p, t_, d_ = plan["plant"], plan["trajectory"], plan["disturbance"]
     comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
                  _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
     logs = (*(a[k] for k in ARRAYS), DG, MG)
+    drive = _Drive(lambda *args: _call(mod, plan, *args), python=False, N=N, sub=sub, dt=dt,
+                   bound=st.state_bound, x=x, comp_args=comp_args, logs=logs, scratch=scratch,
+                   log=log, rows=n1)  # fmt: skip
     # load (or compile) the loop's machine code outside the timed part: steps N+1.. are none
-    _call(mod, plan, N + 1, N + 1, 0, N, sub, dt, st.state_bound, x.copy(), comp_args, logs,
-          scratch)  # fmt: skip
-    stop: Stop | None = None
-    i, k = 0, 0  # next step, rows logged (log.base: step of buffer row 0 without the series)
-    wall0 = time.perf_counter()
-    try:
-        while True:
-            r0 = log.base
-            i1 = i + CHUNK_STEPS - 1 if log.stats is None else r0 + CHUNK_STEPS - 1
-            i_start = i
-            try:
-                code, i, req = _call(mod, plan, i, i1, r0, N, sub, dt, st.state_bound, x,
-                                     comp_args, logs, scratch)  # fmt: skip
-            except ConfigError:
-                raise
-            except Exception as err:  # a kernel raised (numba's raise): which one is unknown
-                k, i = i_start, i_start
-                stop = kernel_raised(plan, i * dt, err)
-                break
-            if code == RUN_CHUNK:
-                if log.stats is not None:  # the buffers hold steps r0 .. i - 1
-                    log.flush(i)
-                continue
-            if code == RUN_NEED_SOLVE:
-                t = i * dt
-                if ctrl.on_request is None:
-                    k = i
-                    stop = failure("controller", prep.controller, t, BadReturn(
-                        f"kernel returned request {req} and has no on_request"))  # fmt: skip
-                    break
-                try:
-                    ctrl.on_request(int(req), t)
-                except KeyboardInterrupt:
-                    raise
-                except (Exception, SystemExit) as err:  # recorded
-                    k = i
-                    stop = failure("controller", prep.controller, t, err)
-                    break
-                continue
-            if code == RUN_DONE:
-                k = N + 1
-                break
-            k = i
-            t_stop = i * dt
-            if code == RUN_DIVERGED:
-                stop = early_stop("diverged", t_stop, x, st.state_bound)
-            elif code == RUN_NON_FINITE:
-                row = i - 1 - log.base  # the period that started at step i - 1
-                replay = (plant, dist, (i - 1) * dt, a["states"][row].copy(),
-                          a["input_applied"][row].copy(), sub, dt / sub)  # fmt: skip
-                stop = early_stop("non_finite", t_stop, x, st.state_bound, replay=replay)
-            elif code == RUN_NON_FINITE_COMMAND:
-                stop = non_finite_command(prep.controller, prep.trajectory, t_stop,
-                                          tuple(scratch[:3]))  # fmt: skip
-            elif code == RUN_BAD_REFERENCE:
-                stop = bad_reference(prep.trajectory, t_stop)
-            else:
-                raise ValueError(f"unknown compiled-loop code {code}")
-            break
-    except KeyboardInterrupt:  # seen between chunks: keep the steps already run
-        stop = interrupted(i * dt)
-        k = i
-    loop_seconds = time.perf_counter() - wall0
+    with _compiling() as warm:
+        _call(mod, plan, N + 1, N + 1, 0, N, sub, dt, st.state_bound, x.copy(), *comp_args,
+              *logs, *scratch)  # fmt: skip
+    with _compiling() as compiled:
+        wall0 = time.perf_counter()
+        stop, k, steps = _drive(drive, plant=plant, controller=prep.controller,
+                                trajectory=prep.trajectory, disturbance=dist, plan=plan,
+                                slots=None, progress=progress)  # fmt: skip
+        wall = time.perf_counter() - wall0
+    loop_seconds = wall - compiled.seconds  # a kernel compiled on first use is not the loop
+    frame.metadata["compile_seconds"] = compiled.seconds + warm.seconds
     for spec in plan.values():
         if spec.finish is not None:
             spec.finish()
@@ -539,6 +747,77 @@ def run_composed(
         for name, size in sizes.items():
             extras[name] = lg[:k, col : col + int(size)].copy()
             col += int(size)
-    steps = N if stop is None else k  # periods integrated (a stopped step logs no period)
+    if progress is not None:
+        progress(1.0)
     return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
+                    steps=steps, dt=dt)  # fmt: skip
+
+
+def run_python(
+    plant: Any,
+    controller: Any,
+    trajectory: Any,
+    x0: np.ndarray,
+    settings: Any,
+    *,
+    disturbance: Any,
+    metadata: Mapping[str, object] | None = None,
+    progress: Any = None,
+    keep_series: bool = True,
+    requirements: Any = None,
+) -> SimulationResult:
+    """The loop body of :func:`loop_source` run as plain Python on Python components.
+
+    The same generated text as the compiled loop, every slot filled by a
+    :class:`~cooplift.sim.period.PythonSlots` method that calls the component
+    and checks what it returns.  :func:`cooplift.sim.simulate` is this.
+    """
+    from cooplift.sim.metrics import BLOCK_ROWS, RunStats
+
+    N, sub, dt = settings.n_control_steps, settings.substeps, settings.dt_control
+    x = np.array(x0, dtype=float)
+    n, m = int(plant.n_states), int(plant.n_inputs)
+    nd, ny = int(plant.n_disturbance), len(plant.task_names)
+    per = PythonPeriod(plant, controller, trajectory, disturbance, sub, dt / sub)
+    stop: Stop | None = None
+    wall0 = time.perf_counter()
+    ref0: Reference | None = None
+    try:
+        ref0 = per.reference(0.0)
+    except KeyboardInterrupt:
+        stop = interrupted(0.0)
+    except (Exception, SystemExit) as err:  # the component's failure, recorded
+        stop = per.fail(err, 0.0)
+    nq = max(per.nq, 0)
+    # every sample is logged (metrics need them all; log_every thins only what is saved);
+    # without the series, into buffers of BLOCK_ROWS rows fed to `stats` when full
+    n1 = N + 1 if keep_series else min(N + 1, BLOCK_ROWS)
+    log = Log(n1, n, m, nq, ny, None)
+    frame = layout(plant, metadata, settings.log_every, log.arrays)
+    if not keep_series:
+        log.stats = RunStats(frame, requirements)
+    a = log.arrays
+    scratch = _scratch(n, m, nq, ny, nd, 0, 0)
+    slots = PythonSlots(per, ref0, scratch, keep=log.stats is None, rows=n1)
+    k, steps = 0, 0
+    compiled = _Compiling()
+    if stop is None:
+        plan: dict[str, KernelSpec | None] = dict.fromkeys(ROLES)
+        _, body, _ = loop_source(plan, n, m, nq, ny, 0, advance=slots.advances,
+                                 monitor=slots.monitors)  # fmt: skip
+        loop = python_loop(body, slots.functions())
+        logs = (*(a[key] for key in ARRAYS), np.zeros((n1, 0)), np.zeros((n1, 0)))
+        drive = _Drive(loop, python=True, N=N, sub=sub, dt=dt, bound=settings.state_bound, x=x,
+                       comp_args=(0.0,) * 8, logs=logs, scratch=scratch, log=log,
+                       rows=n1)  # fmt: skip
+        with _compiling() as compiled:
+            stop, k, steps = _drive(drive, plant=plant, controller=controller,
+                                    trajectory=trajectory, disturbance=disturbance, plan=None,
+                                    slots=slots, progress=progress)  # fmt: skip
+    # a kernel a Python component calls, compiled at its first call, is not the loop
+    loop_seconds = time.perf_counter() - wall0 - compiled.seconds
+    frame.metadata["compile_seconds"] = compiled.seconds
+    if progress is not None:
+        progress(1.0)
+    return assemble(log, k, frame, stop, extras=slots.extras, loop_seconds=loop_seconds,
                     steps=steps, dt=dt)  # fmt: skip
