@@ -33,7 +33,8 @@ def test_the_walkthrough_sets_the_plugin_path_and_covers_both_examples():
     text = DOC.read_text().split("## 3.", 1)[1]
     assert "export PYTHONPATH=examples/plugins" in text
     files = {a for argv, _ in walkthrough() for a in argv if a.endswith(".toml")}
-    assert {Path(f).name for f in files} == {"pd_python.toml", "pd_kernel.toml", "spring_arm.toml"}
+    assert {Path(f).name for f in files} == {"pd_python.toml", "pd_kernel.toml", "spring_arm.toml",
+                                             "spring_kernel.toml", "dual_pd.toml"}
     assert {code for _, code in walkthrough()} == {0, 2}
 
 
@@ -53,3 +54,26 @@ def test_a_walkthrough_command(argv, code, tmp_path):
         assert len(lines) == 1 and lines[0].startswith("cooplift: error: "), r.stderr
     elif argv[0] == "validate":
         assert "imports: " in r.stdout and "not imported" in r.stdout
+
+
+#: The commit whose pd_gravity.py had the hand-written kernel form (``compiled()``, ``update``).
+BEFORE_NAMED_RECORDS = "a3bf0f8"
+
+
+def _kernel_form_lines(text: str, start: str) -> int:
+    lines = text.splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith(start))
+    return len(lines) - first
+
+
+def test_the_page_states_how_much_shorter_the_compiled_controller_example_is():
+    now = _kernel_form_lines((ROOT / "examples" / "plugins" / "pd_gravity.py").read_text(),
+                             "# -- the kernel form")  # fmt: skip
+    r = subprocess.run(["git", "show", f"{BEFORE_NAMED_RECORDS}:examples/plugins/pd_gravity.py"],
+                       capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    if r.returncode != 0:
+        pytest.skip("no git history to count the earlier example in")
+    before = _kernel_form_lines(r.stdout, "@njit")  # its kernel, class and factory
+    assert now < before
+    page = " ".join(DOC.read_text().split())
+    assert f"the kernel form is {now} lines, {before - now} fewer" in page
