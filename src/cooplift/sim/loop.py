@@ -117,7 +117,12 @@ def simulate(
     keep_series: bool = True,
     requirements: Requirements | None = None,
 ) -> SimulationResult:
-    """Run a closed loop and return a :class:`SimulationResult`.
+    """Run a closed loop on its Python components and return a :class:`SimulationResult`.
+
+    The loop is the one body of :func:`cooplift.sim.compiled.compose.loop_source`,
+    run as plain Python with every slot calling the Python component
+    (:func:`~cooplift.sim.compiled.compose.run_python`): the reference the
+    compiled engine reproduces to the last bit.
 
     Parameters
     ----------

@@ -472,7 +472,8 @@ class PythonSlots:
     :class:`PythonPeriod` (so every return is checked and ``per.who`` names the
     role being called) and writes the result into the loop's arrays.  The
     components get copies of the loop's state arrays, which the body updates in
-    place.
+    place.  The body's state and RK4 stages are Python lists of floats here
+    (IEEE doubles as numpy's, so the same bits, without numpy's per-element cost).
 
     Two choices keep the reference loop's meaning:
 
@@ -555,34 +556,34 @@ class PythonSlots:
 
     def controller_update(self, t: float, x: np.ndarray, q: np.ndarray, qd: np.ndarray,
                           qdd: np.ndarray, u: np.ndarray, diag: np.ndarray) -> int:  # fmt: skip
-        u[:] = self.per.command(t, x, self.ref)  # type: ignore[arg-type]
+        u[:] = self.per.command(t, np.array(x, dtype=float), self.ref)  # type: ignore[arg-type]
         return 0
 
     def plant_actuate(self, x: np.ndarray, u: np.ndarray, ua: np.ndarray, lo: np.ndarray,
                       hi: np.ndarray) -> None:  # fmt: skip
-        applied, flags = self.per.actuate(x.copy(), u)
+        applied, flags = self.per.actuate(np.array(x, dtype=float), u)
         ua[:] = applied
         self.sat[:] = flags
 
     def plant_task(self, x: np.ndarray, y: np.ndarray) -> None:
         """Task output and envelope, then the controller's diagnostics (the reference order)."""
         plant = self.per.plant
-        y[:] = plant.task_output(x.copy())
-        self.lo[:], self.hi[:] = _plant_limits(plant, x.copy())
+        y[:] = plant.task_output(np.array(x, dtype=float))
+        self.lo[:], self.hi[:] = _plant_limits(plant, np.array(x, dtype=float))
         if self._diag and self.keep:
             self.per.who = "controller"
             self._log_extra(self.per.controller.diagnostics)
 
     def plant_monitor(self, t: float, x: np.ndarray, out: np.ndarray) -> None:
         self.per.who = "plant"
-        watched = self._monitor(t, x.copy())  # type: ignore[misc]
+        watched = self._monitor(t, np.array(x, dtype=float))  # type: ignore[misc]
         if self.keep:
             self._log_extra(watched)
 
     def disturbance_force(self, t: float, x: np.ndarray, d: np.ndarray) -> None:
         self.after_log = True
         self.per.who = "disturbance"
-        f = self.per.disturbance.force(t, x.copy())
+        f = self.per.disturbance.force(t, np.array(x, dtype=float))
         if type(f) is not np.ndarray or f.shape != (self.per.nd,):
             f = _vector(f, self.per.nd, "force()")
         d[:] = f
@@ -590,18 +591,18 @@ class PythonSlots:
     def plant_derivative(self, t: float, x: np.ndarray, u: np.ndarray, d: np.ndarray,
                          xdot: np.ndarray) -> None:  # fmt: skip
         self.per.who = "plant"
-        k = self.per.plant.derivative(t, x.copy(), u, d)
+        k = self.per.plant.derivative(t, np.array(x, dtype=float), u, d)
         if type(k) is not np.ndarray or k.shape != (self.per.n,):
             k = _vector(k, self.per.n, "derivative()")
-        xdot[:] = k
+        xdot[:] = k.tolist()  # Python floats: the body's RK4 sums run on them (same bits)
 
     def plant_advance(self, t: float, x: np.ndarray, u: np.ndarray, h: float) -> None:
         self.after_log = True
         self.per.who = "plant"
-        xn = self._advance(t, x.copy(), u, self.per.disturbance.force, h)  # type: ignore[misc]
+        xn = self._advance(t, np.array(x, dtype=float), u, self.per.disturbance.force, h)  # type: ignore[misc]
         if type(xn) is not np.ndarray or xn.shape != (self.per.n,):
             xn = _vector(xn, self.per.n, "advance()")
-        x[:] = xn
+        x[:] = xn.tolist()
 
 
 class Log:

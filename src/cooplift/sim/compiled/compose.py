@@ -1,19 +1,40 @@
-"""The compiled closed loop composed from the components' own kernels.
+"""The one closed loop: a body generated from the components, compiled or run as Python.
 
 Each component offers its law through ``compiled()`` (a
-:class:`~cooplift.protocols.KernelSpec`).  :func:`compose` writes a small loop
-module that imports those kernels *by name* and runs the same control period as
-:func:`cooplift.sim.simulate` (reference, controller, actuator, log, RK4
-substeps with the input held, divergence checks), into a cache folder
-(:func:`loop_dir`), and imports it.  The loop holds no plant, controller,
-trajectory or disturbance formula.  Because its kernels are imported by name
-(not passed as arguments), numba caches the loop on disk: a new process loads
-its machine code instead of compiling it.  The module name hashes the template,
-the kernel names and the sources of every kernel module the loop reaches, so an
-edit to any of them gives a new module (compiled once, then cached).
+:class:`~cooplift.protocols.KernelSpec`).  :func:`loop_source` writes the loop
+body (reference, controller, actuator, log, RK4 substeps with the input held,
+divergence checks) from the composition.  When every component offers kernels,
+the generated module imports those kernels *by name* into a cache folder
+(:func:`loop_dir`) and numba compiles the body; because the kernels are imported
+by name (not passed as arguments), numba caches the loop on disk and a new
+process loads its machine code instead of compiling it.  The module name hashes
+the template, the kernel names and the sources of every kernel module the loop
+reaches, so an edit to any of them gives a new module (compiled once, then cached).
 
-:func:`run_composed` runs it and returns the same
-:class:`~cooplift.sim.SimulationResult` as the Python loop;
+When a component offers no kernel (and for :func:`cooplift.sim.simulate`, the
+reference), the *same body text* runs as plain Python (:func:`python_loop`),
+each slot filled by a :class:`~cooplift.sim.period.PythonSlots` method that calls
+the Python component with the kernel's signature and checks what it returns.
+There is no second loop: :func:`run_composed` and :func:`run_python` differ only
+in how the body runs and in what fills its slots, and share :func:`_drive` (return
+codes to statuses and messages of :mod:`cooplift.sim.period`, chunking, Ctrl-C,
+progress).  Two choices made the body one:
+
+- saturation flags: a Python actuator's own flags (``actuate``'s second return)
+  are logged, as the reference loop always did; a kernel actuator has no flag
+  output, so the body sets ``ua != u`` for it (the built-in plants' flags are
+  exactly that, so no built-in result changes);
+- diagnostics: a kernel's are fixed columns named with their lengths in its
+  spec (``diagnostics``); a Python controller's ``diagnostics`` and a Python
+  plant's ``monitor`` are logged by name by the slots into ``extras`` (a column
+  created at the first sample that has it, NaN before), so their lengths need
+  not be declared.
+
+Compile time is kept out of the loop's timing: the compiled body is loaded (or
+compiled) before the timer starts, and numba compiles inside the run (a kernel
+first called by ``on_request``) are measured and recorded as
+``metadata["compile_seconds"]``, not as ``loop_seconds``.
+
 :func:`kernel_plan` says which component offers no kernel.
 """
 
@@ -536,7 +557,7 @@ class _Drive:
     """What one run of the loop body needs besides the body itself."""
 
     def __init__(self, loop: Any, *, python: bool, N: int, sub: int, dt: float, bound: float,
-                 x: np.ndarray, comp_args: tuple, logs: tuple, scratch: list[np.ndarray],
+                 x: Any, comp_args: tuple, logs: tuple, scratch: list[Any],
                  log: Log, rows: int) -> None:  # fmt: skip
         self.loop, self.python = loop, python
         self.N, self.sub, self.dt, self.bound = N, sub, dt, bound
@@ -807,7 +828,11 @@ def run_python(
                                  monitor=slots.monitors)  # fmt: skip
         loop = python_loop(body, slots.functions())
         logs = (*(a[key] for key in ARRAYS), np.zeros((n1, 0)), np.zeros((n1, 0)))
-        drive = _Drive(loop, python=True, N=N, sub=sub, dt=dt, bound=settings.state_bound, x=x,
+        # the state and the RK4 stages as lists of Python floats: the same IEEE arithmetic,
+        # element access without numpy's per-scalar cost (the slots convert for components)
+        scratch[9:14] = [[0.0] * n for _ in range(5)]
+        drive = _Drive(loop, python=True, N=N, sub=sub, dt=dt, bound=settings.state_bound,
+                       x=x.tolist(),
                        comp_args=(0.0,) * 8, logs=logs, scratch=scratch, log=log,
                        rows=n1)  # fmt: skip
         with _compiling() as compiled:
