@@ -26,12 +26,16 @@ a new built-in, or one that changes engine, fails here until it is listed.
 
 from __future__ import annotations
 
+import sys
 import typing
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+if __name__ == "__main__":  # run as a script: the test folder's helpers on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from conftest import make_importable
 from cooplift.errors import ConfigError

@@ -545,7 +545,7 @@ def _args(t: Any) -> tuple:
     return t if len(t) else (0.0,)  # an empty record is passed as a placeholder
 
 
-def _scratch(n: int, m: int, nq: int, ny: int, nd: int, nk: int, nm: int) -> list[np.ndarray]:
+def _scratch(n: int, m: int, nq: int, ny: int, nd: int, nk: int, nm: int) -> list[Any]:
     """The loop's work arrays, in the order of its signature (``qr`` .. ``sat``)."""
     return [np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(ny), np.zeros(m),
             np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(nd), np.zeros(n), np.zeros(n),
