@@ -1,7 +1,8 @@
 """Engine census, in one file: which engine every built-in scenario, every accepted
-combination and every plugin example runs on, and that both engines agree.
+combination and every plugin example runs on (part 1), and that both engines agree
+sample for sample where a scenario compiles (part 2).
 
-Part 1, which engine every built-in scenario and every accepted combination of
+Engine census: which engine every built-in scenario and every accepted combination of
 ``plant.mode`` x ``controller.policy`` x ``controller.type`` runs on under
 ``sim.engine = "auto"``.
 
@@ -12,12 +13,12 @@ and not counted.  Each accepted one runs a few control periods and reports
 ``metadata["engine"]`` and ``metadata["engine_reason"]``.  Any that runs on the Python
 loop fails the census unless it is listed in :data:`EXPECTED_FALLBACK` with its reason
 (the goal is an empty list); an entry that has become compiled fails too, so the list
-cannot go stale.  ``python tests/sim/test_engine_census.py`` prints the table.
+cannot go stale.  ``cd tests && python -m sim.test_engine_census`` prints the table.
 
-Part 2, every built-in scenario and plugin example, on every engine it runs on.
+Engine census: every built-in scenario and plugin example, on every engine it runs on.
 
-Where a scenario compiles, the compiled loop and the same loop body run as Python
-(:mod:`cooplift.sim.compiled.compose`) must agree sample for sample,
+Where a scenario compiles, the compiled loop and the Python loop run the one
+control period (:mod:`cooplift.sim.period`) and must agree sample for sample,
 to the last bit, in every array, extra, status, message and metric.  Where it
 does not, ``auto`` runs it on Python, says why, and ``sim.engine = "compiled"``
 is refused in one line naming the component.  The census lists every built-in:
@@ -26,7 +27,6 @@ a new built-in, or one that changes engine, fails here until it is listed.
 
 from __future__ import annotations
 
-import sys
 import typing
 from functools import cache
 from pathlib import Path
@@ -34,25 +34,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-if __name__ == "__main__":  # run as a script: the test folder's helpers on the path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from conftest import make_importable
 from cooplift.errors import ConfigError
-from cooplift.scenarios import builtin_names, load_scenario, with_overrides
-from cooplift.scenarios.base import scenario_class
+from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.scenarios.base import builtin_names, scenario_class
 from cooplift.sim.period import TIMING_KEYS
-from test_quad_mission import SHORT as MISSION_SHORT
+from scenarios.test_quad_mission import SHORT as MISSION_SHORT
 
 #: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
 #: run on the Python loop; the reason is a part of their ``engine_reason``.
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
-    ("dual_arm", "sharing+share_inertia", "independent", "robust_sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "independent", "sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "independent", "miss"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "robust_sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "sdre"): "share_inertia",
-    ("dual_arm", "sharing+share_inertia", "overall", "miss"): "share_inertia",
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
     ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",
@@ -195,7 +186,7 @@ def test_no_combination_is_expected_to_fall_back():
 
 
 def table() -> str:
-    """The census as a text table (``python tests/test_engine_census.py``)."""
+    """The census as a text table (``cd tests && python -m sim.test_engine_census``)."""
     lines = []
     for name in builtin_names():
         engine, reason = builtin_engine(name)
@@ -284,7 +275,7 @@ def test_every_builtin_scenario_agrees_on_both_engines(name):
     sc = load_scenario(name)
     if getattr(sc, "mode", None) == "mission":
         # three loops joined by the grasp and release maps; each loop's engines are compared
-        # bit for bit in tests/test_compiled_mission.py, here the engine the run reports
+        # bit for bit in tests/sim/compiled/test_compose_mission.py, here the engine the run reports
         res = with_overrides(sc, MISSION_SHORT).run()
         assert res.metadata["engine"] == CENSUS[name], res.metadata["engine_reason"]
         return
