@@ -242,13 +242,14 @@ def _same(fast, ref) -> None:
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:
         np.testing.assert_array_equal(fast.extras[key], ref.extras[key], err_msg=key)
-    drop = {*TIMING_KEYS, "engine", "engine_reason", "loop_module", "compile_seconds"}
+    drop = {*TIMING_KEYS, "engine", "engine_reason", "loop_module"}
     assert {k: v for k, v in fast.metadata.items() if k not in drop} == {
         k: v for k, v in ref.metadata.items() if k not in drop
     }
     assert fast.metrics == ref.metrics
     for res in (fast, ref):  # every run records its loop's timing
-        assert all(res.metadata[k] > 0 for k in TIMING_KEYS)
+        assert all(res.metadata[k] > 0 for k in TIMING_KEYS if k != "compile_seconds")
+        assert res.metadata["compile_seconds"] >= 0
 
 
 def _check(sc, expected: str) -> None:

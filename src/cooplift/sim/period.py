@@ -72,8 +72,9 @@ ARRAYS = ("time", "states", "reference_position", "reference_velocity", "task",
           "input_upper")  # fmt: skip
 
 #: Keys every run adds to ``metadata``: the wall time of the loop alone [s], the control
-#: periods it ran per wall second, and the simulated time per wall second.
-TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor")
+#: periods it ran per wall second, the simulated time per wall second, and the seconds
+#: numba spent compiling during the run (not counted in the loop's time).
+TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor", "compile_seconds")
 
 #: Top-level packages whose frames are not the user's (cooplift and what it is built on).
 _NOT_USER = frozenset({
@@ -650,13 +651,15 @@ def layout(plant: Any, metadata: Mapping[str, Any] | None, log_every: int,
     )  # fmt: skip
 
 
-def timing(loop_seconds: float, steps: int, simulated: float) -> dict[str, float]:
+def timing(loop_seconds: float, steps: int, simulated: float,
+           compile_seconds: float = 0.0) -> dict[str, float]:  # fmt: skip
     """The :data:`TIMING_KEYS` of ``steps`` periods (``simulated`` s) run in ``loop_seconds``."""
     wall = max(float(loop_seconds), 1e-9)
     return {
         "loop_seconds": float(loop_seconds),
         "loop_steps_per_second": steps / wall,
         "real_time_factor": simulated / wall,
+        "compile_seconds": float(compile_seconds),
     }
 
 
@@ -670,6 +673,7 @@ def assemble(
     loop_seconds: float,
     steps: int,
     dt: float,
+    compile_seconds: float = 0.0,
 ) -> SimulationResult:
     """The result of a run that logged ``k`` rows into ``log`` and ended with ``stop``.
 
@@ -693,7 +697,7 @@ def assemble(
 
         res = dataclasses.replace(frame, **rows, extras=ext, **fields)
         res.metadata = dict(frame.metadata)
-    res.metadata.update(timing(loop_seconds, steps, steps * dt))
+    res.metadata.update(timing(loop_seconds, steps, steps * dt, compile_seconds))
     if stop is not None and stop.failure is not None:
         res.metadata["failure"] = dict(stop.failure)
     return res

@@ -756,7 +756,6 @@ def run_composed(
                                 slots=None, progress=progress)  # fmt: skip
         wall = time.perf_counter() - wall0
     loop_seconds = wall - compiled.seconds  # a kernel compiled on first use is not the loop
-    frame.metadata["compile_seconds"] = compiled.seconds + warm.seconds
     for spec in plan.values():
         if spec.finish is not None:
             spec.finish()
@@ -771,7 +770,8 @@ def run_composed(
     if progress is not None:
         progress(1.0)
     return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
-                    steps=steps, dt=dt)  # fmt: skip
+                    steps=steps, dt=dt,
+                    compile_seconds=compiled.seconds + warm.seconds)  # fmt: skip
 
 
 def run_python(
@@ -841,8 +841,7 @@ def run_python(
                                     slots=slots, progress=progress)  # fmt: skip
     # a kernel a Python component calls, compiled at its first call, is not the loop
     loop_seconds = time.perf_counter() - wall0 - compiled.seconds
-    frame.metadata["compile_seconds"] = compiled.seconds
     if progress is not None:
         progress(1.0)
     return assemble(log, k, frame, stop, extras=slots.extras, loop_seconds=loop_seconds,
-                    steps=steps, dt=dt)  # fmt: skip
+                    steps=steps, dt=dt, compile_seconds=compiled.seconds)  # fmt: skip
