@@ -51,6 +51,7 @@ __all__ = [
     "BadReturn",
     "Log",
     "PythonPeriod",
+    "PythonSlots",
     "Stop",
     "assemble",
     "component_name",
@@ -71,8 +72,9 @@ ARRAYS = ("time", "states", "reference_position", "reference_velocity", "task",
           "input_upper")  # fmt: skip
 
 #: Keys every run adds to ``metadata``: the wall time of the loop alone [s], the control
-#: periods it ran per wall second, and the simulated time per wall second.
-TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor")
+#: periods it ran per wall second, the simulated time per wall second, and the seconds
+#: numba spent compiling during the run (not counted in the loop's time).
+TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor", "compile_seconds")
 
 #: Top-level packages whose frames are not the user's (cooplift and what it is built on).
 _NOT_USER = frozenset({
@@ -457,6 +459,157 @@ class PythonPeriod:
         return None
 
 
+def _plant_limits(plant: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The actuator envelope ``plant.input_limits(x)``, or +-inf without one."""
+    fn = getattr(plant, "input_limits", None)
+    if fn is None:
+        inf = np.full(int(plant.n_inputs), np.inf)
+        return -inf, inf
+    lo, hi = fn(x)
+    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+
+
+class PythonSlots:
+    """The slots of the generated loop body filled by Python components.
+
+    Each method has the signature of its kernel slot (:data:`cooplift.protocols.
+    KERNEL_SIGNATURES`, without records): it calls the component through a
+    :class:`PythonPeriod` (so every return is checked and ``per.who`` names the
+    role being called) and writes the result into the loop's arrays.  The
+    components get copies of the loop's state arrays, which the body updates in
+    place.  The body's state and RK4 stages are Python lists of floats here
+    (IEEE doubles as numpy's, so the same bits, without numpy's per-element cost).
+
+    Two choices keep the reference loop's meaning:
+
+    - saturation: ``sat`` holds the plant's own flags from ``actuate`` (a kernel
+      actuator has none, so the body sets ``ua != u`` for it);
+    - diagnostics: a Python controller's ``diagnostics`` and a Python plant's
+      ``monitor`` are logged here by name into :attr:`extras` (a column created
+      at the first sample that has it, NaN before; the lengths need not be
+      known beforehand), not into the kernels' fixed ``diag``/``mon`` columns.
+
+    The driver sets :attr:`row` (the buffer row of the step) before each step and
+    reads :attr:`after_log` (the step's row was logged: it is integrating).
+    """
+
+    def __init__(self, per: PythonPeriod, ref0: Reference | None, scratch: list[np.ndarray],
+                 *, keep: bool, rows: int) -> None:  # fmt: skip
+        self.per = per
+        self._ref0 = ref0
+        self.ref = ref0
+        self.lo, self.hi, self.sat = scratch[6], scratch[7], scratch[17]
+        self.keep, self.rows = keep, rows
+        self.extras: dict[str, np.ndarray] = {}
+        self.row = 0
+        self.after_log = False
+        from cooplift.protocols import ReportsDiagnostics
+
+        self._diag = isinstance(per.controller, ReportsDiagnostics)
+        self._monitor = getattr(per.plant, "monitor", None)
+        self._advance = getattr(per.plant, "advance", None)
+
+    @property
+    def advances(self) -> bool:
+        """The plant steps itself (``advance``) instead of RK4 on ``derivative``."""
+        return self._advance is not None
+
+    @property
+    def monitors(self) -> bool:
+        """The plant has a ``monitor`` to log."""
+        return self._monitor is not None
+
+    def functions(self) -> dict[str, Callable[..., Any]]:
+        """Slot name of the loop body -> bound method."""
+        out: dict[str, Callable[..., Any]] = {
+            "reference_evaluate": self.reference_evaluate,
+            "controller_update": self.controller_update,
+            "plant_actuate": self.plant_actuate, "plant_task": self.plant_task,
+            "plant_derivative": self.plant_derivative,
+            "disturbance_force": self.disturbance_force,
+        }  # fmt: skip
+        if self.monitors:
+            out["plant_monitor"] = self.plant_monitor
+        if self.advances:
+            out["plant_advance"] = self.plant_advance
+        return out
+
+    def _log_extra(self, values: Mapping[str, Any]) -> None:
+        for key, val in values.items():
+            v = np.atleast_1d(np.asarray(val, dtype=float))
+            arr = self.extras.get(key)
+            if arr is None:
+                arr = np.full((self.rows, v.shape[0]), np.nan)
+                self.extras[key] = arr
+            arr[self.row, : v.shape[0]] = v
+
+    def reference_evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                           task: np.ndarray) -> bool:  # fmt: skip
+        if self._ref0 is not None:  # asked once at t = 0 already (for the log's shape)
+            ref, self._ref0 = self._ref0, None
+        else:
+            ref = self.per.reference(t)
+        self.ref = ref
+        q[:] = ref.position
+        qd[:] = ref.velocity
+        qdd[:] = ref.acceleration
+        if ref.task.shape[0] == task.shape[0]:
+            task[:] = ref.task
+        else:
+            task[:] = np.nan
+        return True
+
+    def controller_update(self, t: float, x: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                          qdd: np.ndarray, u: np.ndarray, diag: np.ndarray) -> int:  # fmt: skip
+        u[:] = self.per.command(t, np.array(x, dtype=float), self.ref)  # type: ignore[arg-type]
+        return 0
+
+    def plant_actuate(self, x: np.ndarray, u: np.ndarray, ua: np.ndarray, lo: np.ndarray,
+                      hi: np.ndarray) -> None:  # fmt: skip
+        applied, flags = self.per.actuate(np.array(x, dtype=float), u)
+        ua[:] = applied
+        self.sat[:] = flags
+
+    def plant_task(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Task output and envelope, then the controller's diagnostics (the reference order)."""
+        plant = self.per.plant
+        y[:] = plant.task_output(np.array(x, dtype=float))
+        self.lo[:], self.hi[:] = _plant_limits(plant, np.array(x, dtype=float))
+        if self._diag and self.keep:
+            self.per.who = "controller"
+            self._log_extra(self.per.controller.diagnostics)
+
+    def plant_monitor(self, t: float, x: np.ndarray, out: np.ndarray) -> None:
+        self.per.who = "plant"
+        watched = self._monitor(t, np.array(x, dtype=float))  # type: ignore[misc]
+        if self.keep:
+            self._log_extra(watched)
+
+    def disturbance_force(self, t: float, x: np.ndarray, d: np.ndarray) -> None:
+        self.after_log = True
+        self.per.who = "disturbance"
+        f = self.per.disturbance.force(t, np.array(x, dtype=float))
+        if type(f) is not np.ndarray or f.shape != (self.per.nd,):
+            f = _vector(f, self.per.nd, "force()")
+        d[:] = f
+
+    def plant_derivative(self, t: float, x: np.ndarray, u: np.ndarray, d: np.ndarray,
+                         xdot: np.ndarray) -> None:  # fmt: skip
+        self.per.who = "plant"
+        k = self.per.plant.derivative(t, np.array(x, dtype=float), u, d)
+        if type(k) is not np.ndarray or k.shape != (self.per.n,):
+            k = _vector(k, self.per.n, "derivative()")
+        xdot[:] = k.tolist()  # Python floats: the body's RK4 sums run on them (same bits)
+
+    def plant_advance(self, t: float, x: np.ndarray, u: np.ndarray, h: float) -> None:
+        self.after_log = True
+        self.per.who = "plant"
+        xn = self._advance(t, np.array(x, dtype=float), u, self.per.disturbance.force, h)  # type: ignore[misc]
+        if type(xn) is not np.ndarray or xn.shape != (self.per.n,):
+            xn = _vector(xn, self.per.n, "advance()")
+        x[:] = xn.tolist()
+
+
 class Log:
     """The buffers every engine logs its samples into.
 
@@ -498,13 +651,15 @@ def layout(plant: Any, metadata: Mapping[str, Any] | None, log_every: int,
     )  # fmt: skip
 
 
-def timing(loop_seconds: float, steps: int, simulated: float) -> dict[str, float]:
+def timing(loop_seconds: float, steps: int, simulated: float,
+           compile_seconds: float = 0.0) -> dict[str, float]:  # fmt: skip
     """The :data:`TIMING_KEYS` of ``steps`` periods (``simulated`` s) run in ``loop_seconds``."""
     wall = max(float(loop_seconds), 1e-9)
     return {
         "loop_seconds": float(loop_seconds),
         "loop_steps_per_second": steps / wall,
         "real_time_factor": simulated / wall,
+        "compile_seconds": float(compile_seconds),
     }
 
 
@@ -518,6 +673,7 @@ def assemble(
     loop_seconds: float,
     steps: int,
     dt: float,
+    compile_seconds: float = 0.0,
 ) -> SimulationResult:
     """The result of a run that logged ``k`` rows into ``log`` and ended with ``stop``.
 
@@ -542,7 +698,7 @@ def assemble(
 
         res = dataclasses.replace(frame, **rows, extras=ext, **fields)
         res.metadata = dict(frame.metadata)
-    res.metadata.update(timing(loop_seconds, steps, steps * dt))
+    res.metadata.update(timing(loop_seconds, steps, steps * dt, compile_seconds))
     if stop is not None and stop.failure is not None:
         res.metadata["failure"] = dict(stop.failure)
     return res
