@@ -428,7 +428,12 @@ class Scenario(ScenarioBase):
     def _weights(self) -> SDREWeights:
         return self.controller.build()
 
-    def _law_factory(self, model: EulerModel):
+    def law_factory(self, model: EulerModel):
+        """The per-vehicle law of ``[controller]`` for a vehicle ``model`` (``make(i)``: vehicle i).
+
+        The team controller, the mission's approach swarm and the carry all build their laws
+        through it (the mission takes it as an argument).
+        """
         c = self.controller
         w = self._weights()
         kw: dict[str, Any] = {
@@ -456,7 +461,7 @@ class Scenario(ScenarioBase):
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import run_mission
 
-            res = run_mission(self, self._law_factory, progress)
+            res = run_mission(self, self.law_factory, progress)
             res.log_every = self.sim.log_every  # thins only what is saved and drawn
             return self.judge(res)
         return super().run(progress)
@@ -486,7 +491,7 @@ class Scenario(ScenarioBase):
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import prepare_approach
 
-            return prepare_approach(self, self._law_factory)
+            return prepare_approach(self, self.law_factory)
         true = perturb_team(nominal, rng, **unc.values())
         plant = QuadTeam(true)
         traj = self.trajectory.build()
@@ -498,7 +503,7 @@ class Scenario(ScenarioBase):
         else:
             controller = DecentralisedTeamController(
                 nominal,
-                self._law_factory(EulerModel.from_team(nominal)),
+                self.law_factory(EulerModel.from_team(nominal)),
                 weights=tuple(self.controller.allocation_weights),
                 noise=self.controller.sensor_noise.build(),
                 rng=np.random.default_rng([self.seed, 2]),
@@ -541,7 +546,7 @@ class Scenario(ScenarioBase):
             xq[0], xq[2] = q.start_attitude[0], q.start_attitude[1]
             x0.append(xq)
         model = EulerModel.from_quadrotor(nominal.quadrotors[0])
-        make = self._law_factory(model)
+        make = self.law_factory(model)
         controller = SwarmController(
             [QuadrotorController(nominal.quadrotors[0], make()) for _ in self.quadrotors]
         )

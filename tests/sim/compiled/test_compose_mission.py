@@ -94,7 +94,8 @@ def test_compiled_mission_spiral_carry_with_dryden_equals_python():
 
 
 def test_every_loop_of_the_mission_offers_kernels():
-    st = _Setup(_mission())
+    sc = _mission()
+    st = _Setup(sc, sc.law_factory)
     from cooplift.scenarios.base import Prepared
 
     prep = Prepared(st.free, st.swarm(), st.approach_ref, st.x0, st.settings(3.0),
@@ -123,7 +124,8 @@ def test_a_vehicle_law_of_a_user_runs_the_mission_in_python_and_is_named(monkeyp
 
 def test_swarm_kernel_reads_only_the_vehicles_states():
     # the payload's 13 states after the vehicles' do not reach the vehicles' laws
-    st = _Setup(_mission())
+    sc = _mission()
+    st = _Setup(sc, sc.law_factory)
     spec = st.swarm().compiled()
     assert spec is not None
     x = st.x0.copy()
