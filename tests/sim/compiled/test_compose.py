@@ -95,7 +95,7 @@ def test_compiled_divergence_status_matches_python():
 
 def test_engine_compiled_is_refused_where_there_is_no_compiled_loop(monkeypatch):
     # a plugin controller written in Python only has no compiled loop
-    plugins = Path(__file__).resolve().parents[1] / "examples" / "plugins"
+    plugins = Path(__file__).resolve().parents[3] / "examples" / "plugins"
     make_importable(monkeypatch, plugins)
     sc = load_scenario(plugins / "pd_python.toml")
     with pytest.raises(ConfigError, match="sim.engine"):
