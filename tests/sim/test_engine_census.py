@@ -29,10 +29,6 @@ from scenarios.test_quad_mission import SHORT
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
-    ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "team", "computed_torque"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "computed_torque"): "offers no compiled kernel",
     ("arm_team", "-", "team", "robust_sdre"): "offers no compiled kernel",
     ("arm_team", "-", "team", "miss"): "offers no compiled kernel",
     ("arm_team", "-", "independent", "robust_sdre"): "offers no compiled kernel",
@@ -43,8 +39,6 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
 EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
     "cable-lift-4": "its plant locates its events",
     "cable-point-3": "its plant locates its events",
-    "two-panda-box": "offers no compiled kernel",
-    "three-ur5-plate": "offers no compiled kernel",
 }
 
 #: The scenario each kind's combinations start from (run for a few control periods).

@@ -35,8 +35,8 @@ CENSUS = {
     "paper-b-cooperative-miss": "compiled",
     "paper-b-independent": "compiled",
     "single-arm-line": "compiled",
-    "three-ur5-plate": "python",  # the URDF arm team's plant offers no kernel
-    "two-panda-box": "python",
+    "three-ur5-plate": "compiled",  # the URDF arm team's kernels
+    "two-panda-box": "compiled",
 }
 #: ... and for each plugin example (examples/plugins).
 PLUGIN_CENSUS = {

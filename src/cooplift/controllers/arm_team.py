@@ -38,6 +38,9 @@ arm, ``Mbar`` and ``F`` make the design model the arm with the object rigidly at
 ``sum_k (tau_k + J_k^T w_k)^T W_k (tau_k + J_k^T w_k)`` subject to
 ``sum_k A_k^T w_k = F``, with ``tau_k = G_k`` and ``W_k = diag(1 / effort^2)``
 (normalised effort: each joint's share of its own limit).
+
+The formulas are compiled kernels (:mod:`cooplift.controllers._arm_team_kernels`) that
+the Python methods call and the compiled engine composes: both engines run one law.
 """
 
 from __future__ import annotations
@@ -47,12 +50,11 @@ from typing import Literal
 
 import numpy as np
 
+from cooplift.controllers import _arm_team_kernels as AK
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError
-from cooplift.plants import _chain_kernels as CK
-from cooplift.plants import _team_kernels as TK
+from cooplift.errors import ConfigError, RiccatiError, SimulationDiverged
 from cooplift.plants.arm_team import ArmTeam
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = [
     "ComputedTorquePD",
@@ -65,15 +67,6 @@ Policy = Literal["independent", "team"]
 #: ``(t, x, reference) -> F``: the wrench [N, N m] the arms must apply to the object at its
 #: centre of mass, world axes.
 ObjectWrench = Callable[[float, FloatArray, Reference], FloatArray]
-
-
-def _transport(r) -> FloatArray:
-    """``A = [[I, -[r]x], [0, I]]``: object twist -> twist of the point at ``r``."""
-    A = np.eye(6)
-    A[0, 4], A[0, 5] = r[2], -r[1]
-    A[1, 3], A[1, 5] = -r[2], r[0]
-    A[2, 3], A[2, 4] = r[1], -r[0]
-    return A
 
 
 def min_effort_shares(jacobians, transports, taus, weights, F) -> list[FloatArray]:
@@ -101,15 +94,20 @@ def min_effort_shares(jacobians, transports, taus, weights, F) -> list[FloatArra
     list of ndarray
         ``w_k`` (6): the wrench arm ``k`` applies to the object at its tip [N, N m].
     """
-    S, JWt = [], []
-    for J, W, t in zip(jacobians, weights, taus):
-        JW = J * np.asarray(W)[None, :]
-        S.append(np.linalg.inv(JW @ J.T))
-        JWt.append(JW @ t)
-    Omega = sum(A.T @ s @ A for A, s in zip(transports, S))
-    rhs = np.asarray(F, float) + sum(A.T @ s @ jt for A, s, jt in zip(transports, S, JWt))
-    mu = -np.linalg.solve(Omega, rhs)
-    return [-s @ (jt + A @ mu) for A, s, jt in zip(transports, S, JWt)]
+    Js = [np.asarray(J, dtype=float) for J in jacobians]
+    sizes = [J.shape[1] for J in Js]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    n, N = int(offsets[-1]), len(Js)
+    Jall = np.zeros((6 * N, n))
+    for k, J in enumerate(Js):
+        Jall[6 * k : 6 * k + 6, offsets[k] : offsets[k + 1]] = J
+    A = np.ascontiguousarray(transports, dtype=float).reshape(N, 6, 6)
+    tau = np.concatenate([np.asarray(t, dtype=float) for t in taus])
+    W = np.concatenate([np.asarray(w, dtype=float) for w in weights])
+    out = np.empty((N, 6))
+    if not AK.effort_shares(Jall, offsets, A, tau, W, np.asarray(F, dtype=float), out):
+        raise SimulationDiverged("the wrench split is singular (an arm is singular)")
+    return list(out)
 
 
 class TeamDesignModel:
@@ -130,7 +128,7 @@ class TeamDesignModel:
         self.policy = policy
         n = team.n
         # arm-major order of the joint state z = [q_1, qd_1, q_2, qd_2, ...]
-        idx = []
+        idx: list[int] = []
         for k in range(team.n_arms):
             s = team.arm_slice(k)
             idx += list(range(s.start, s.stop)) + [n + i for i in range(s.start, s.stop)]
@@ -143,6 +141,34 @@ class TeamDesignModel:
             for k in range(team.n_arms)
         ]
         self.effort_weights = [1.0 / np.asarray(a.effort_limit) ** 2 for a in team.arms]
+        fric_c = team.fric.copy()
+        fric_c[:, 0] = 0.0  # viscous friction is in the SDC model; Coulomb in u_add
+        policy_code = AK.POLICY_TEAM if policy == "team" else AK.POLICY_INDEPENDENT
+        #: The model record of the kernels (:mod:`cooplift.controllers._arm_team_kernels`).
+        self.kernel_params: tuple = (
+            team.topo, team.body, np.ascontiguousarray(team.tips, dtype=np.int64), team.tipR,
+            team.tipp, team.gp, team.obj_packed, team.gravity, fric_c,
+            np.ascontiguousarray(team.offsets, dtype=np.int64),
+            np.concatenate(self.effort_weights), self.to_arm_major,
+            np.array([policy_code], dtype=np.int64), np.ascontiguousarray(team.fric[:, 0]),
+        )  # fmt: skip
+
+    def workspace(self) -> dict[str, FloatArray]:
+        """Fresh arrays for the terms of the kernels (``team_terms``)."""
+        n, N = self.team.n, self.team.n_arms
+        z = np.zeros
+        return {"M": z((n, n)), "Mbar": z((n, n)), "C": z((n, n)), "G": z(n), "bc": z(n),
+                "Jall": z((6 * N, n)), "Aall": z((N, 6, 6)), "Mo": z((6, 6)), "F_bias": z(6),
+                "T": z((6, n)), "shares": z((N, 6))}  # fmt: skip
+
+    def _terms_into(self, x, ws: dict[str, FloatArray]) -> None:
+        p = self.kernel_params
+        terms_kernel: Callable[..., bool] = AK.team_terms
+        ok = terms_kernel(*p[:10], p[12], np.asarray(x, dtype=float), ws["M"], ws["Mbar"],
+                          ws["C"], ws["G"], ws["bc"], ws["Jall"], ws["Aall"], ws["Mo"],
+                          ws["F_bias"], ws["T"])  # fmt: skip
+        if not ok:
+            raise SimulationDiverged("a tip Jacobian is not finite")
 
     def joint_state(self, x) -> tuple[FloatArray, FloatArray]:
         """``(q, qd)`` of a plant state."""
@@ -150,88 +176,64 @@ class TeamDesignModel:
         return np.asarray(x[:n], float), np.asarray(x[n + 7 : 2 * n + 7], float)
 
     def terms(self, x) -> dict[str, object]:
-        """``M, Mbar, C, G, b_c, J_k, A_k`` at plant state ``x`` (object pose measured)."""
+        """``M, Mbar, C, G, b_c, J_k, A_k, Mo, F_bias`` at plant state ``x`` (object pose
+        measured); ``J`` and ``A`` are lists of the arms' ``J_k`` (6, n_k) and ``A_k`` (6, 6)."""
         team = self.team
-        n, N = team.n, team.n_arms
-        q, qd = self.joint_state(x)
-        M = np.empty((n, n))
-        CK.crba(team.topo, team.body, q, M)
-        C = np.empty((n, n))
-        CK.coriolis_matrix(team.topo, team.body, q, qd, C)
-        G = np.empty(n)
-        CK.rnea(team.topo, team.body, team.gravity, q, np.zeros(n), np.zeros(n), G)
-        bc = np.empty(n)
-        fric = team.fric.copy()
-        fric[:, 0] = 0.0  # viscous friction is in the SDC model; Coulomb here
-        TK.joint_friction(fric, qd, bc)
-        R_o = team.unpack(x)["R_o"]
-        Js, As = [], []
-        J = np.empty((6, n))
-        for k in range(N):
-            CK.frame_jacobian(team.topo, team.body, q, team.tips[k], team.tipR[k], team.tipp[k], J)
-            Js.append(J[:, team.arm_slice(k)].copy())
-            As.append(_transport(R_o @ team.gp[k]))
-        Iw = R_o @ team.obj.inertia_matrix @ R_o.T
-        Mo = np.zeros((6, 6))
-        Mo[:3, :3] = team.obj.mass * np.eye(3)
-        Mo[3:, 3:] = Iw
-        T = [np.linalg.solve(A, Jk) for A, Jk in zip(As, Js)]  # A_k^-1 J_k
-        Mbar = M.copy()
-        if self.policy == "team":
-            Tall = np.hstack(T) / N
-            Mbar += Tall.T @ Mo @ Tall
-        else:
-            for k in range(N):
-                s = team.arm_slice(k)
-                Mbar[s, s] += T[k].T @ Mo @ T[k] / N
-        # the object's acceleration when qdd = 0 (the arms' average), from each tip's bias
-        # acceleration: nudot = A_k^-1 (J_k qdd + Jdot_k qd - (w x (w x r_k), 0))
-        w = np.asarray(x[2 * n + 10 :], float)
-        bias = np.empty(6)
-        nud = np.zeros(6)
-        for k in range(N):
-            CK.frame_bias_acceleration(
-                team.topo, team.body, q, qd, team.tips[k], team.tipR[k], team.tipp[k], bias
-            )
-            r = R_o @ team.gp[k]
-            bias[:3] -= np.cross(w, np.cross(w, r))
-            nud += np.linalg.solve(As[k], bias) / N
-        F = Mo @ nud
-        F[:3] -= team.obj.mass * team.gravity
-        F[3:] += np.cross(w, Iw @ w)
-        return {"M": M, "Mbar": Mbar, "C": C, "G": G, "bc": bc, "J": Js, "A": As, "Mo": Mo,
-                "F_bias": F}  # fmt: skip
+        ws = self.workspace()
+        self._terms_into(x, ws)
+        Js = [ws["Jall"][6 * k : 6 * k + 6, team.arm_slice(k)].copy() for k in range(team.n_arms)]
+        out: dict[str, object] = {"M": ws["M"], "Mbar": ws["Mbar"], "C": ws["C"], "G": ws["G"],
+                                  "bc": ws["bc"], "J": Js, "A": list(ws["Aall"]), "Mo": ws["Mo"],
+                                  "F_bias": ws["F_bias"], "_ws": ws}  # fmt: skip
+        return out
 
     def sdc(self, x, terms=None) -> tuple[FloatArray, FloatArray]:
         """``(A, B)`` of the joint state in arm-major order (2n, 2n), (2n, n)."""
         t = self.terms(x) if terms is None else terms
         n = self.team.n
-        Minv = np.linalg.inv(t["Mbar"])
-        Minv = 0.5 * (Minv + Minv.T)
-        A = np.zeros((2 * n, 2 * n))
-        B = np.zeros((2 * n, n))
-        A[:n, n:] = np.eye(n)
-        A[n:, n:] = -Minv @ (t["C"] + np.diag(self.team.fric[:, 0]))
-        B[n:, :] = Minv
-        am = self.to_arm_major
-        return A[np.ix_(am, am)], B[am, :]
+        A, B = np.empty((2 * n, 2 * n)), np.empty((2 * n, n))
+        p = self.kernel_params
+        if not AK.team_sdc(t["Mbar"], t["C"], p[13], self.to_arm_major, A, B):
+            raise SimulationDiverged("the design model's Mbar is not positive definite")
+        return A, B
+
+    def _packed(self, terms) -> dict[str, FloatArray]:
+        ws = terms.get("_ws")
+        if ws is None:  # terms assembled by hand: pack them
+            team = self.team
+            ws = self.workspace()
+            for k in range(team.n_arms):
+                ws["Jall"][6 * k : 6 * k + 6, team.arm_slice(k)] = terms["J"][k]
+                ws["Aall"][k] = terms["A"][k]
+            ws["G"][:] = terms["G"]
+            ws["bc"][:] = terms["bc"]
+        return ws
 
     def shares(self, terms, F) -> list[FloatArray]:
         """Minimum-effort shares ``w_k`` of the object wrench ``F`` (see the module)."""
-        team = self.team
-        taus = [terms["G"][team.arm_slice(k)] for k in range(team.n_arms)]
-        return min_effort_shares(terms["J"], terms["A"], taus, self.effort_weights, F)
+        ws = self._packed(terms)
+        p = self.kernel_params
+        out = np.empty((self.team.n_arms, 6))
+        if not AK.effort_shares(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
+                                p[10], np.asarray(F, dtype=float), out):  # fmt: skip
+            raise SimulationDiverged("the wrench split is singular (an arm is singular)")
+        return list(out)
 
     def compensation(self, terms, F) -> FloatArray:
         """``u_add = G + b_c + sum_k J_k^T w_k`` [N m]."""
-        u = terms["G"] + terms["bc"]
-        for k, w in enumerate(self.shares(terms, F)):
-            u[self.team.arm_slice(k)] += terms["J"][k].T @ w
+        ws = self._packed(terms)
+        p = self.kernel_params
+        u = np.empty(self.team.n)
+        if not AK.compensation(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
+                               np.asarray(terms["bc"], float), p[10], np.asarray(F, float),
+                               np.empty((self.team.n_arms, 6)), u):  # fmt: skip
+            raise SimulationDiverged("the wrench split is singular (an arm is singular)")
         return u
 
 
-def _object_wrench(fn, t, state, reference, terms) -> FloatArray:
-    return terms["F_bias"] if fn is None else np.asarray(fn(t, state, reference), float)
+def _kernel_ready(x) -> FloatArray:
+    arr = np.asarray(x, dtype=float)
+    return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
 
 
 class TeamSDRE:
@@ -240,6 +242,9 @@ class TeamSDRE:
     ``u = -K(z) (z - z_d) + u_add``, ``K = R^-1 B' P`` from the SDC model of
     :class:`TeamDesignModel` (one Riccati equation for the team, or one per arm under
     the ``independent`` policy), warm-started (:class:`~cooplift.riccati.WarmCARE`).
+    The law is :func:`~cooplift.controllers._arm_team_kernels.team_sdre_update`, which
+    :meth:`update` calls and the compiled engine composes (:meth:`compiled`); a step
+    whose warm Riccati solve is not accepted is solved cold in Python by both.
 
     Parameters
     ----------
@@ -251,6 +256,7 @@ class TeamSDRE:
         ``(t, x, reference) -> F``, the wrench the arms apply to the object besides what
         ``Mbar`` holds; default the measured-state bias ``F_bias`` of
         :meth:`TeamDesignModel.terms` (weight, gyroscopic and velocity-product terms).
+        A Python callable here keeps the controller on the Python loop.
     riccati_hold_steps
         Failed solves that may reuse the last gain (:class:`RiccatiGainHold`).
     """
@@ -270,19 +276,37 @@ class TeamSDRE:
         self.model = model
         self.Q = check_weight("controller.Q", Q, 2 * n, definite=False)
         self.R = check_weight("controller.R", R, n, definite=True)
+        self.Rinv = np.linalg.inv(self.R)
         blocks = model.blocks if model.policy == "independent" else None
         self.solver = WarmCARE(2 * n, n, blocks=blocks)
         self.hold = RiccatiGainHold(riccati_hold_steps)
         self.object_wrench = object_wrench
         self._K: FloatArray | None = None
         self._diag = {"riccati_held": np.zeros(1)}
+        fs, ist, P = self.solver.kernel_state()
+        z = np.zeros
+        ws = model.workspace()
+        self._k: dict[str, np.ndarray] = dict(
+            Pgiven=z((2 * n, 2 * n)), Plast=z((2 * n, 2 * n)), mode=z(2, dtype=np.int64),
+            held=z(1), A=z((2 * n, 2 * n)), B=z((2 * n, n)),
+        )  # fmt: skip
+        k = self._k
+        self._state: tuple = (
+            fs, ist, P, k["Pgiven"], k["Plast"], k["mode"], k["held"], k["A"], k["B"],
+            ws["M"], ws["Mbar"], ws["C"], ws["G"], ws["bc"], ws["Jall"], ws["Aall"], ws["Mo"],
+            ws["F_bias"], ws["T"], ws["shares"], z(2 * n), z(2 * n), z(n), z(n),
+        )  # fmt: skip
+        self._params: tuple = (*model.kernel_params, self.Q, self.R, self.Rinv)
+        self._u = z(n)
+        self._dg = z(1)
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
     def gain(self, x, terms=None) -> FloatArray:
-        """``K(z)`` (n, 2n) in the arm-major joint state."""
+        """``K(z)`` (n, 2n) in the arm-major joint state (an inspection: it advances the
+        solver's warm start as a control step would)."""
         A, B = self.model.sdc(x, terms)
 
         def solve():
@@ -293,21 +317,82 @@ class TeamSDRE:
         return self._K
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        if self.object_wrench is not None:
+            return self._update_with_wrench(t, state, reference)
+        x = _kernel_ready(state)
+        args = (_kernel_ready(reference.position), _kernel_ready(reference.velocity),
+                _kernel_ready(reference.acceleration))  # fmt: skip
+        u, dg = self._u, self._dg
+        while True:
+            code = AK.team_sdre_update(t, x, *args, u, dg, *self._params, *self._state)
+            if code == 0:
+                break
+            self._serve(int(code), t)
+        self._diag["riccati_held"][0] = dg[0]
+        return u.copy()
+
+    def _update_with_wrench(self, t: float, state: FloatArray, reference: Reference):
         terms = self.model.terms(state)
         K = self.gain(state, terms)
         q, qd = self.model.joint_state(state)
         e = np.concatenate([q - reference.position, qd - reference.velocity])
         u = -K @ e[self.model.to_arm_major]
-        return u + self.model.compensation(
-            terms, _object_wrench(self.object_wrench, t, state, reference, terms)
+        assert self.object_wrench is not None
+        F = np.asarray(self.object_wrench(t, state, reference), float)
+        return u + self.model.compensation(terms, F)
+
+    # ------------------------------------------------------------ compiled form
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.object_wrench is not None:
+            return "its object wrench is a Python callable"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The team SDRE kernel (:func:`~cooplift.controllers._arm_team_kernels.team_sdre_update`)
+        on this controller's own state (the Python :meth:`update` runs the same kernel)."""
+        if self.compiled_reason():
+            return None
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._arm_team_kernels:team_sdre_update"},
+            params=self._params,
+            state=self._state,
+            diagnostics={"riccati_held": 1},
+            on_request=self._serve,
+            finish=self._finish,
         )
+
+    def _serve(self, code: int, t: float) -> None:
+        """The kernel's warm Riccati step was not accepted: the cold path and the hold policy."""
+        k = self._k
+        if k["held"][0] == 0.0:
+            self.hold.on_success()  # the kernel solved the steps since the last request
+        last = k["Plast"].copy() if k["mode"][1] else None
+        try:
+            P, _ = self.solver.solve_with_gain(k["A"].copy(), k["B"].copy(), self.Q, self.R)
+        except RiccatiError as err:
+            k["Pgiven"][:] = self.hold.on_failure(err, last)  # re-raises when it may not hold
+            k["held"][0] = float(self.hold.held)
+        else:
+            self.hold.on_success()
+            k["Pgiven"][:] = P
+            k["Plast"][:] = P
+            k["held"][0] = 0.0
+            k["mode"][1] = 1
+        k["mode"][0] = AK.MODE_GIVEN
+
+    def _finish(self) -> None:
+        self._diag["riccati_held"][0] = self._k["held"][0]
 
 
 class ComputedTorquePD:
     """Computed torque with PD: the baseline.
 
     ``u = Mbar (qdd_d - Kd (qd - qd_d) - Kp (q - q_d)) + (C + D_v) qd + u_add`` on the
-    design model (``u_add`` as :class:`TeamSDRE`'s).
+    design model (``u_add`` as :class:`TeamSDRE`'s); the law is
+    :func:`~cooplift.controllers._arm_team_kernels.computed_torque_update`, run by
+    :meth:`update` and composed by the compiled engine.
 
     Parameters
     ----------
@@ -328,17 +413,48 @@ class ComputedTorquePD:
             raise ConfigError("controller.kp", "positive gains", kp)
         self.object_wrench = object_wrench
         self._diag: dict[str, FloatArray] = {}
+        ws = model.workspace()
+        self._params: tuple = (*model.kernel_params, self.kp, self.kd)
+        self._state: tuple = (ws["M"], ws["Mbar"], ws["C"], ws["G"], ws["bc"], ws["Jall"],
+                              ws["Aall"], ws["Mo"], ws["F_bias"], ws["T"], ws["shares"],
+                              np.zeros(n), np.zeros(n))  # fmt: skip
+        self._u = np.zeros(n)
+        self._dg = np.zeros(1)
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
         return self._diag
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        terms = self.model.terms(state)
-        q, qd = self.model.joint_state(state)
-        v = reference.acceleration - self.kd * (qd - reference.velocity)
-        v = v - self.kp * (q - reference.position)
-        u = terms["Mbar"] @ v + (terms["C"] + np.diag(self.model.team.fric[:, 0])) @ qd
-        return u + self.model.compensation(
-            terms, _object_wrench(self.object_wrench, t, state, reference, terms)
+        if self.object_wrench is not None:
+            terms = self.model.terms(state)
+            q, qd = self.model.joint_state(state)
+            v = reference.acceleration - self.kd * (qd - reference.velocity)
+            v = v - self.kp * (q - reference.position)
+            Mbar, C = np.asarray(terms["Mbar"]), np.asarray(terms["C"])
+            u = Mbar @ v + (C + np.diag(self.model.team.fric[:, 0])) @ qd
+            F = np.asarray(self.object_wrench(t, state, reference), float)
+            return u + self.model.compensation(terms, F)
+        AK.computed_torque_update(t, _kernel_ready(state), _kernel_ready(reference.position),
+                                  _kernel_ready(reference.velocity),
+                                  _kernel_ready(reference.acceleration), self._u, self._dg,
+                                  *self._params, *self._state)  # fmt: skip
+        return self._u.copy()
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.object_wrench is not None:
+            return "its object wrench is a Python callable"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The computed-torque kernel
+        (:func:`~cooplift.controllers._arm_team_kernels.computed_torque_update`)."""
+        if self.compiled_reason():
+            return None
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._arm_team_kernels:computed_torque_update"},
+            params=self._params,
+            state=self._state,
         )

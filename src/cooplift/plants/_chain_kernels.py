@@ -133,7 +133,7 @@ def _axis_rotation(a, theta, R):
 
 
 @njit(cache=True)
-def _local_placements(topo, body, q, Rl, pl):
+def local_placements(topo, body, q, Rl, pl):
     """Each joint frame in its parent's frame at ``q``: ``Rl`` (n,3,3), ``pl`` (n,3)."""
     n = topo.shape[0]
     Rj = np.empty((3, 3))
@@ -164,7 +164,14 @@ def joint_placements(topo, body, q, Rw, pw):
     n = topo.shape[0]
     Rl = np.empty((n, 3, 3))
     pl = np.empty((n, 3))
-    _local_placements(topo, body, q, Rl, pl)
+    local_placements(topo, body, q, Rl, pl)
+    world_from_local(topo, Rl, pl, Rw, pw)
+
+
+@njit(cache=True)
+def world_from_local(topo, Rl, pl, Rw, pw):
+    """World placements ``Rw``, ``pw`` of the joint frames from their local ones ``Rl``, ``pl``."""
+    n = topo.shape[0]
     for i in range(n):
         lam = topo[i, 1]
         if lam < 0:
@@ -224,8 +231,14 @@ def _inertia_times(b, v, w, f, n_out):
 def rnea_pass(topo, body, gravity, q, qd, qdd, tau, Rl, pl, vel, acc):
     """Newton-Euler in joint frames; body velocities ``vel`` and accelerations ``acc``
     (n, 6: linear, angular; the acceleration with gravity's ``-g`` at the roots) are kept."""
+    local_placements(topo, body, q, Rl, pl)
+    rnea_from_local(topo, body, gravity, Rl, pl, qd, qdd, tau, vel, acc)
+
+
+@njit(cache=True)
+def rnea_from_local(topo, body, gravity, Rl, pl, qd, qdd, tau, vel, acc):
+    """:func:`rnea_pass` on the joints' local placements ``Rl``, ``pl`` (already computed)."""
     n = topo.shape[0]
-    _local_placements(topo, body, q, Rl, pl)
     frc = np.empty((n, 6))
     pv = np.empty(6)  # parent velocity
     pa = np.empty(6)  # parent acceleration
@@ -369,63 +382,111 @@ def _body_inertia_matrix(b, I6):
 
 
 @njit(cache=True)
-def _subspace(topo, body, i, S):
-    for r in range(6):
-        S[r] = 0.0
-    off = 3 if topo[i, 0] == REVOLUTE else 0
-    for r in range(3):
-        S[off + r] = body[i, AXIS + r]
-
-
-@njit(cache=True)
 def crba(topo, body, q, M):
     """Joint-space mass matrix ``M(q)`` (n, n) by the composite rigid body algorithm."""
     n = topo.shape[0]
     Rl = np.empty((n, 3, 3))
     pl = np.empty((n, 3))
-    _local_placements(topo, body, q, Rl, pl)
-    X = np.empty((n, 6, 6))
-    Icomp = np.empty((n, 6, 6))
-    for i in range(n):
-        _motion_transform(Rl[i], pl[i], X[i])
-        _body_inertia_matrix(body[i], Icomp[i])
-    T = np.empty((6, 6))
-    U = np.empty((6, 6))
-    for i in range(n - 1, -1, -1):
-        lam = topo[i, 1]
-        if lam >= 0:
-            mm(Icomp[i], X[i], T)
-            mtm(X[i], T, U)
-            Icomp[lam] += U
-    S = np.empty(6)
-    F = np.empty(6)
-    G = np.empty(6)
-    for i in range(n):
-        _subspace(topo, body, i, S)
-        mv(Icomp[i], S, F)
-        M[i, i] = dot(F, S)
-        j = i
-        while topo[j, 1] >= 0:
-            mtv(X[j], F, G)
-            F[:] = G
-            j = topo[j, 1]
-            _subspace(topo, body, j, S)
-            M[i, j] = dot(F, S)
-            M[j, i] = M[i, j]
-        # joints of other branches (other arms) are not coupled
-    for i in range(n):
-        for j in range(n):
-            if not _related(topo, i, j):
-                M[i, j] = 0.0
+    local_placements(topo, body, q, Rl, pl)
+    crba_from_local(topo, body, Rl, pl, M)
 
 
 @njit(cache=True)
-def _related(topo, i, j):
-    """Whether one of joints ``i``, ``j`` is an ancestor of (or equal to) the other."""
-    a, b = (i, j) if i > j else (j, i)
-    while a > b:
-        a = topo[a, 1]
-    return a == b
+def crba_from_local(topo, body, Rl, pl, M):
+    """:func:`crba` on the joints' local placements ``Rl``, ``pl`` (already computed).
+
+    Each composite inertia is held as its mass ``m``, first moment ``h = m c`` and
+    rotational inertia ``I_O`` about the joint frame's origin; carried to the parent
+    frame (child at ``(R, p)``) it becomes ``m``, ``R h + m p`` and
+    ``R I_O R^T - [R h]x [p]x - [p]x [R h]x - m [p]x [p]x`` (no 6x6 products).
+    The spatial force of a joint's motion ``S`` is ``(m v - h x w, h x v + I_O w)``
+    and moves to the parent as ``(R f, R n + p x R f)``.
+    """
+    n = topo.shape[0]
+    cm = np.empty(n)
+    ch = np.empty((n, 3))
+    cI = np.empty((n, 3, 3))
+    for i in range(n):
+        b = body[i]
+        m = b[MASS]
+        cx, cy, cz = b[COM], b[COM + 1], b[COM + 2]
+        cm[i] = m
+        ch[i, 0], ch[i, 1], ch[i, 2] = m * cx, m * cy, m * cz
+        # I_O = Ic - m [c]x [c]x = Ic + m (|c|^2 1 - c c^T)
+        cc = cx * cx + cy * cy + cz * cz
+        for r in range(3):
+            for c in range(3):
+                cI[i, r, c] = b[IC + 3 * r + c] - m * b[COM + r] * b[COM + c]
+            cI[i, r, r] += m * cc
+    T = np.empty((3, 3))
+    Rh = np.empty(3)
+    for i in range(n - 1, -1, -1):
+        lam = topo[i, 1]
+        if lam < 0:
+            continue
+        R = Rl[i]
+        p = pl[i]
+        m = cm[i]
+        for r in range(3):
+            Rh[r] = R[r, 0] * ch[i, 0] + R[r, 1] * ch[i, 1] + R[r, 2] * ch[i, 2]
+        for r in range(3):
+            for c in range(3):
+                T[r, c] = R[r, 0] * cI[i, 0, c] + R[r, 1] * cI[i, 1, c] + R[r, 2] * cI[i, 2, c]
+        # [a]x [b]x = b a^T - (a . b) 1
+        hp = Rh[0] * p[0] + Rh[1] * p[1] + Rh[2] * p[2]
+        pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+        for r in range(3):
+            for c in range(3):
+                v = T[r, 0] * R[c, 0] + T[r, 1] * R[c, 1] + T[r, 2] * R[c, 2]
+                v -= p[r] * Rh[c] + Rh[r] * p[c] + m * p[r] * p[c]
+                cI[lam, r, c] += v
+            cI[lam, r, r] += 2.0 * hp + m * pp
+        cm[lam] += m
+        for r in range(3):
+            ch[lam, r] += Rh[r] + m * p[r]
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = 0.0
+    f = np.empty(3)
+    nn = np.empty(3)
+    g = np.empty(3)
+    for i in range(n):
+        a0, a1, a2 = body[i, AXIS], body[i, AXIS + 1], body[i, AXIS + 2]
+        h0, h1, h2 = ch[i, 0], ch[i, 1], ch[i, 2]
+        m = cm[i]
+        if topo[i, 0] == REVOLUTE:  # S = (0, a): F = (a x h, I_O a)
+            f[0] = a1 * h2 - a2 * h1
+            f[1] = a2 * h0 - a0 * h2
+            f[2] = a0 * h1 - a1 * h0
+            for r in range(3):
+                nn[r] = cI[i, r, 0] * a0 + cI[i, r, 1] * a1 + cI[i, r, 2] * a2
+            M[i, i] = a0 * nn[0] + a1 * nn[1] + a2 * nn[2]
+        else:  # S = (a, 0): F = (m a, h x a)
+            f[0], f[1], f[2] = m * a0, m * a1, m * a2
+            nn[0] = h1 * a2 - h2 * a1
+            nn[1] = h2 * a0 - h0 * a2
+            nn[2] = h0 * a1 - h1 * a0
+            M[i, i] = a0 * f[0] + a1 * f[1] + a2 * f[2]
+        j = i
+        while topo[j, 1] >= 0:
+            R = Rl[j]
+            p = pl[j]
+            for r in range(3):
+                g[r] = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
+            for r in range(3):
+                f[r] = R[r, 0] * nn[0] + R[r, 1] * nn[1] + R[r, 2] * nn[2]
+            nn[0] = f[0] + p[1] * g[2] - p[2] * g[1]
+            nn[1] = f[1] + p[2] * g[0] - p[0] * g[2]
+            nn[2] = f[2] + p[0] * g[1] - p[1] * g[0]
+            f[0], f[1], f[2] = g[0], g[1], g[2]
+            j = topo[j, 1]
+            b0, b1, b2 = body[j, AXIS], body[j, AXIS + 1], body[j, AXIS + 2]
+            if topo[j, 0] == REVOLUTE:
+                v = b0 * nn[0] + b1 * nn[1] + b2 * nn[2]
+            else:
+                v = b0 * f[0] + b1 * f[1] + b2 * f[2]
+            M[i, j] = v
+            M[j, i] = v
 
 
 @njit(cache=True)
@@ -554,6 +615,13 @@ def coriolis_matrix(topo, body, q, qd, C):
     Rw = np.empty((n, 3, 3))
     pw = np.empty((n, 3))
     joint_placements(topo, body, q, Rw, pw)
+    coriolis_from_world(topo, body, Rw, pw, qd, C)
+
+
+@njit(cache=True)
+def coriolis_from_world(topo, body, Rw, pw, qd, C):
+    """:func:`coriolis_matrix` on the joints' world placements ``Rw``, ``pw`` (computed)."""
+    n = topo.shape[0]
     S = np.zeros((n, 6))
     V = np.zeros((n, 6))
     ax = np.empty(3)

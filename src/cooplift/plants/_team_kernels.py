@@ -42,17 +42,18 @@ from numba import njit
 from cooplift.plants._chain_kernels import (
     cholesky_apply,
     cholesky_factor,
-    crba,
+    crba_from_local,
     frame_bias_from_pass,
     frame_from_joint,
     jacobian_from_placements,
     joint_placements,
+    local_placements,
     lu_solve,
     mm,
     mmt,
     mv,
-    rnea,
-    rnea_pass,
+    rnea_from_local,
+    world_from_local,
 )
 from cooplift.plants._quad_kernels import rotation as quat_to_matrix  # one definition
 
@@ -76,8 +77,13 @@ def grasp_errors(topo, body, tips, tipR, tipp, gR, gp, x, Rw, pw, err):
 
     ``Rw``, ``pw`` (n, 3, 3), (n, 3) receive the joints' world placements."""
     n = topo.shape[0]
-    q = x[0:n]
-    joint_placements(topo, body, q, Rw, pw)
+    joint_placements(topo, body, x[0:n], Rw, pw)
+    grasp_errors_placed(tips, tipR, tipp, gR, gp, x, n, Rw, pw, err)
+
+
+@njit(cache=True)
+def grasp_errors_placed(tips, tipR, tipp, gR, gp, x, n, Rw, pw, err):
+    """:func:`grasp_errors` from the joints' world placements ``Rw``, ``pw`` (computed)."""
     Ro = np.empty((3, 3))
     quat_to_matrix(x[n + 3 : n + 7], Ro)
     Rt = np.empty((3, 3))
@@ -113,26 +119,27 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     quat = x[n + 3 : n + 7]
     Ro = np.empty((3, 3))
     quat_to_matrix(quat, Ro)
-    # joint space: M, h, friction
+    # one pass of placements: M, h = C qd + G (Newton-Euler with gravity, qdd = 0), friction
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    local_placements(topo, body, q, Rl, pl)
     M = np.empty((n, n))
-    crba(topo, body, q, M)
+    crba_from_local(topo, body, Rl, pl, M)
     f = np.empty(n)
-    rnea(topo, body, gvec, q, qd, np.zeros(n), f)
+    vel = np.empty((n, 6))
+    acc = np.empty((n, 6))
+    rnea_from_local(topo, body, gvec, Rl, pl, qd, np.zeros(n), f, vel, acc)
     b = np.empty(n)
     joint_friction(fric, qd, b)
     for i in range(n):
         f[i] = tau[i] - f[i] - b[i]
-    # tips: placements, Jacobians, bias accelerations, pose errors
-    Rl = np.empty((n, 3, 3))
-    pl = np.empty((n, 3))
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    tmp = np.empty(n)
-    rnea_pass(topo, body, np.zeros(3), q, qd, np.zeros(n), tmp, Rl, pl, vel, acc)
+    # tips: placements, Jacobians, bias accelerations (the pass's accelerations carry the
+    # roots' -g: a tip's classical acceleration there is its bias minus g), pose errors
     Rw = np.empty((n, 3, 3))
     pw = np.empty((n, 3))
+    world_from_local(topo, Rl, pl, Rw, pw)
     err = np.empty((N, 6))
-    grasp_errors(topo, body, tips, tipR, tipp, gR, gp, x, Rw, pw, err)
+    grasp_errors_placed(tips, tipR, tipp, gR, gp, x, n, Rw, pw, err)
     J = np.zeros((m6, n))
     A = np.zeros((m6, 6))
     gamma = np.empty(m6)
@@ -149,6 +156,8 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
         frame_from_joint(Rw[j], pw[j], tipR[k], tipp[k], Rt, pt)
         jacobian_from_placements(topo, body, Rw, pw, j, pt, Jk)
         frame_bias_from_pass(vel, acc, Rw, j, tipp[k], bias)
+        for i in range(3):
+            bias[i] += gvec[i]
         mv(Ro, gp[k], r)
         o = 6 * k
         J[o : o + 6, :] = Jk
@@ -192,24 +201,52 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     wext[3] = -(wo[1] * hw[2] - wo[2] * hw[1])
     wext[4] = -(wo[2] * hw[0] - wo[0] * hw[2])
     wext[5] = -(wo[0] * hw[1] - wo[1] * hw[0])
-    # joint side: M^-1 J^T and M^-1 f
-    L = np.empty((n, n))
-    if not cholesky_factor(M, L):
-        return False
-    Y = np.empty((n, m6))
-    cn = np.empty(n)
-    for c in range(m6):
-        for i in range(n):
-            cn[i] = J[c, i]
-        cholesky_apply(L, cn, cn)
-        Y[:, c] = cn
-    z = np.empty(n)
-    cholesky_apply(L, f, z)
-    # [[J M^-1 J^T, -A], [A^T, M_o]] [lam; nudot] = [gamma - J M^-1 f; w_o]: regular while
-    # the tip Jacobians have full row rank, also for a massless object (M_o = 0)
+    # joint side, arm by arm: M^-1 J^T and M^-1 f.  The arms are separate subtrees (each
+    # from its root joint to the next root), so M is block-diagonal, J_k lives in arm k's
+    # columns and J M^-1 J^T is block-diagonal too.
     m = m6 + 6
     Kk = np.zeros((m, m))
-    mm(J, Y, Kk[:m6, :m6])
+    Y = np.zeros((n, m6))
+    z = np.empty(n)
+    Mk = np.empty((n, n))
+    L = np.empty((n, n))
+    cn = np.empty(n)
+    for k in range(N):
+        s0 = tips[k]
+        while topo[s0, 1] >= 0:
+            s0 = topo[s0, 1]
+        s1 = s0 + 1
+        while s1 < n and topo[s1, 1] >= 0:
+            s1 += 1
+        nk = s1 - s0
+        Mv = Mk[:nk, :nk]
+        Lv = L[:nk, :nk]
+        for i in range(nk):
+            for j in range(nk):
+                Mv[i, j] = M[s0 + i, s0 + j]
+        if not cholesky_factor(Mv, Lv):
+            return False
+        cv = cn[:nk]
+        o = 6 * k
+        for a in range(6):
+            for i in range(nk):
+                cv[i] = J[o + a, s0 + i]
+            cholesky_apply(Lv, cv, cv)
+            for i in range(nk):
+                Y[s0 + i, o + a] = cv[i]
+        for i in range(nk):
+            cv[i] = f[s0 + i]
+        cholesky_apply(Lv, cv, cv)
+        for i in range(nk):
+            z[s0 + i] = cv[i]
+        for a in range(6):
+            for bb in range(6):
+                sacc = 0.0
+                for i in range(s0, s1):
+                    sacc += J[o + a, i] * Y[i, o + bb]
+                Kk[o + a, o + bb] = sacc
+    # [[J M^-1 J^T, -A], [A^T, M_o]] [lam; nudot] = [gamma - J M^-1 f; w_o]: regular while
+    # the tip Jacobians have full row rank, also for a massless object (M_o = 0)
     for r in range(m6):
         for c in range(6):
             Kk[r, m6 + c] = -A[r, c]
@@ -252,6 +289,64 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     xdot[n + 5] = 0.5 * (-wo[0] * qz + wo[1] * qw + wo[2] * qx) + drift * qy
     xdot[n + 6] = 0.5 * (wo[0] * qy - wo[1] * qx + wo[2] * qw) + drift * qz
     return True
+
+
+# ------------------------------------------------------------------ the plant's slots
+@njit(cache=True)
+def torque_envelope_into(effort, velocity, factor, qd, lo, hi):
+    """Torque-speed envelope of every joint into ``lo``, ``hi``: ``hi = min(e, e (1 - qd / w))``,
+    ``lo = max(-e, -e (1 + qd / w))`` with ``w = factor * velocity`` (the no-load speed)."""
+    for i in range(qd.shape[0]):
+        e = effort[i]
+        w = factor * velocity[i]
+        r = qd[i] / w
+        hi[i] = min(e, e * (1.0 - r))
+        lo[i] = max(-e, -e * (1.0 + r))
+
+
+@njit(cache=True)
+def plant_derivative(t, x, u, d, xdot, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric,
+                     stab, effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+    """Standard plant slot ``derivative``: :func:`team_derivative` under the applied torques
+    ``u``.  A singular constraint system (an arm at a singularity) gives a non-finite
+    derivative, which stops the run."""
+    if not team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, u,
+                           xdot, lam):  # fmt: skip
+        for i in range(xdot.shape[0]):
+            xdot[i] = math.nan
+
+
+@njit(cache=True)
+def plant_actuate(x, u_cmd, u_app, lo, hi, topo, body, tips, tipR, tipp, gR, gp, obj, gvec,
+                  fric, stab, effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+    """Standard plant slot ``actuate``: the torque-speed envelope at the joint rates into
+    ``lo``, ``hi``, and the commands clipped to it when ``limits = (no-load factor,
+    saturation flag)`` says so."""
+    n = topo.shape[0]
+    torque_envelope_into(effort, velocity, limits[0], x[n + 7 : 2 * n + 7], lo, hi)
+    for i in range(n):
+        v = u_cmd[i]
+        if limits[1] != 0.0:
+            v = min(max(v, lo[i]), hi[i])
+        u_app[i] = v
+
+
+@njit(cache=True)
+def plant_task(x, y, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, effort,
+               velocity, limits, lam, Rw, pw, err):  # fmt: skip
+    """Standard plant slot ``task``: the object's position [m]."""
+    n = topo.shape[0]
+    for i in range(3):
+        y[i] = x[n + i]
+
+
+@njit(cache=True)
+def plant_monitor(t, x, out, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
+                  effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+    """Optional plant slot ``monitor``: each grasp's position error [m] (``grasp_error``)."""
+    grasp_errors(topo, body, tips, tipR, tipp, gR, gp, x, Rw, pw, err)
+    for k in range(tips.shape[0]):
+        out[k] = math.sqrt(err[k, 0] * err[k, 0] + err[k, 1] * err[k, 1] + err[k, 2] * err[k, 2])
 
 
 from cooplift import _kernelcache  # noqa: E402

@@ -24,7 +24,7 @@ from cooplift.errors import ConfigError, SimulationDiverged
 from cooplift.plants import _chain_kernels as CK
 from cooplift.plants import _team_kernels as TK
 from cooplift.plants.urdf_model import ArmModel, stack_arms
-from cooplift.protocols import FloatArray
+from cooplift.protocols import FloatArray, KernelSpec
 
 __all__ = [
     "DEFAULT_NO_LOAD_FACTOR",
@@ -61,11 +61,15 @@ def torque_envelope(effort, velocity, qd, factor: float = DEFAULT_NO_LOAD_FACTOR
     URDF effort limit caps the torque, and a motor turning at speed loses torque in the
     direction of its motion.
     """
-    e = np.asarray(effort, dtype=float)
-    w = factor * np.asarray(velocity, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    hi = np.minimum(e, e * (1.0 - qd / w))
-    lo = np.maximum(-e, -e * (1.0 + qd / w))
+    e, v, qd = np.broadcast_arrays(
+        np.asarray(effort, dtype=float),
+        np.asarray(velocity, dtype=float),
+        np.asarray(qd, dtype=float),
+    )
+    lo, hi = np.empty(e.shape), np.empty(e.shape)
+    TK.torque_envelope_into(np.ascontiguousarray(e).ravel(), np.ascontiguousarray(v).ravel(),
+                            float(factor), np.ascontiguousarray(qd).ravel(), lo.reshape(-1),
+                            hi.reshape(-1))  # fmt: skip
     return lo, hi
 
 
@@ -466,6 +470,16 @@ class ArmTeamPlant:
         self.task_names = ("object x [m]", "object y [m]", "object z [m]")
         self.input_groups = {g: team.arm_slice(k) for k, g in enumerate(groups)}
         self.task_groups = {"object": slice(0, 3)}
+        self._record = self._kernel_record()
+
+    def _kernel_record(self) -> tuple[tuple, tuple]:
+        """``(params, state)`` of the plant's kernels (:mod:`cooplift.plants._team_kernels`)."""
+        team = self.team
+        n, N = team.n, team.n_arms
+        limits = np.array([self.no_load_factor, float(self.saturation)])
+        params = (*team._kernel_args(), self.effort, self.velocity, limits)
+        state = (np.zeros(6 * N), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((N, 6)))
+        return params, state
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         return self.team.derivative(x, u)
@@ -477,11 +491,12 @@ class ArmTeamPlant:
         )
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        u = np.asarray(u_cmd, dtype=float)
-        if not self.saturation:
-            return u, np.zeros(u.shape, dtype=bool)
-        lo, hi = self.input_limits(x)
-        applied = np.minimum(np.maximum(u, lo), hi)
+        u = np.ascontiguousarray(u_cmd, dtype=float)
+        n = self.team.n
+        applied, lo, hi = np.empty(n), np.empty(n), np.empty(n)
+        params, state = self._record
+        TK.plant_actuate(np.ascontiguousarray(x, dtype=float), u, applied, lo, hi, *params,
+                         *state)  # fmt: skip
         return applied, applied != u
 
     def task_output(self, x: FloatArray) -> FloatArray:
@@ -489,5 +504,21 @@ class ArmTeamPlant:
         return np.asarray(x[n : n + 3], dtype=float).copy()
 
     def monitor(self, t: float, x: FloatArray) -> dict[str, FloatArray]:
-        err = self.team.grasp_errors(x)
-        return {"grasp_error": np.linalg.norm(err[:, :3], axis=1)}
+        out = np.empty(self.team.n_arms)
+        params, state = self._record
+        TK.plant_monitor(float(t), np.ascontiguousarray(x, dtype=float), out, *params, *state)
+        return {"grasp_error": out}
+
+    def compiled(self) -> KernelSpec:
+        """The plant's kernels for the compiled engine (:mod:`cooplift.plants._team_kernels`):
+        the closed chain's derivative, the torque-speed envelope and the grasp errors."""
+        fn = "cooplift.plants._team_kernels:plant_"
+        params, state = self._kernel_record()
+        slots = {s: fn + s for s in ("derivative", "actuate", "task", "monitor")}
+        return KernelSpec(
+            "plant",
+            slots,
+            params=params,
+            state=state,
+            diagnostics={"grasp_error": self.team.n_arms},
+        )

@@ -12,17 +12,20 @@ minimum-norm inverse, ``e`` the tip's pose error, ``k`` = :data:`IK_GAIN`),
 integrated with RK4 on a grid of ``dt`` from the initial configuration, and is
 evaluated between the grid points by cubic Hermite interpolation of ``(q, qd)``
 (``qdd`` its second derivative).
+
+Both evaluate through the kernels of :mod:`cooplift.trajectories._arm_team_kernels`,
+which the compiled engine composes too.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation
 
 from cooplift.errors import ConfigError
 from cooplift.plants import _chain_kernels as CK
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
+from cooplift.trajectories import _arm_team_kernels as RK
 
 __all__ = ["IK_GAIN", "ObjectPath", "TeamJointReference"]
 
@@ -88,23 +91,23 @@ class ObjectPath:
         )
 
     @property
+    def record(self) -> FloatArray:
+        """``(t_start, duration)`` as the kernels read it."""
+        return np.array([self.t_start, self.duration])
+
+    @property
     def t_end(self) -> float:
         return self.t_start + self.duration
 
     def __call__(self, t: float):
         """``(p, R, v, w, a, alpha)`` at ``t``: pose, velocity and acceleration, world axes."""
-        tau = min(max((t - self.t_start) / self.duration, 0.0), 1.0)
-        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-        moving = 0.0 < tau < 1.0
-        sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration if moving else 0.0
-        sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / self.duration**2 if moving else 0.0
+        s, sd, sdd = RK.quintic_scaling(float(t), self.t_start, self.duration)
         nseg = len(self.p) - 1
-        sigma = s * nseg
-        i = min(int(sigma), nseg - 1)
-        lam = sigma - i
+        i, lam = RK.path_segment(s, nseg)
         dp = self.p[i + 1] - self.p[i]
         th = self.theta[i]
-        p = self.p[i] + lam * dp
+        p = np.empty(3)
+        RK.path_position(float(t), self.p, self.record, p)
         R = _exp(lam * th) @ self.R[i]
         return p, R, nseg * sd * dp, nseg * sd * th, nseg * sdd * dp, nseg * sdd * th
 
@@ -164,21 +167,32 @@ class TeamJointReference:
                 k4 = rate(t + dt, q + dt * k3)
                 q = q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.times = times
-        self._spline = CubicHermiteSpline(times, Q, QD, axis=0)
-        self._d1 = self._spline.derivative(1)
-        self._d2 = self._spline.derivative(2)
         self.t_final = float(times[-1])
+        self._QD = QD
+        # the cubic Hermite spline through (Q, QD): c0 + c1 s + c2 s^2 + c3 s^3 per interval
+        slope = np.diff(Q, axis=0) / dt
+        m0, m1 = QD[:-1], QD[1:]
+        c2 = (3.0 * slope - 2.0 * m0 - m1) / dt
+        c3 = (m0 + m1 - 2.0 * slope) / (dt * dt)
+        self.coef = np.ascontiguousarray(np.stack([Q[:-1], m0, c2, c3], axis=1))
+        self.grid = np.array([dt, self.t_final])
+        self._params = (self.grid, self.coef, np.ascontiguousarray(path.p), path.record)
 
     def __call__(self, t: float) -> Reference:
-        tc = min(max(float(t), 0.0), self.t_final)
-        p = self.path(tc)[0]
-        return Reference(
-            np.asarray(self._spline(tc), dtype=float),
-            np.asarray(self._d1(tc), dtype=float),
-            np.asarray(self._d2(tc), dtype=float),
-            np.asarray(p, dtype=float),
+        n = self.team.n
+        q, qd, qdd, task = np.empty(n), np.empty(n), np.empty(n), np.empty(3)
+        RK.reference_evaluate(float(t), q, qd, qdd, task, *self._params)
+        return Reference(q, qd, qdd, task)
+
+    def compiled(self) -> KernelSpec:
+        """The reference's kernel
+        (:func:`~cooplift.trajectories._arm_team_kernels.reference_evaluate`)."""
+        return KernelSpec(
+            "trajectory",
+            {"evaluate": "cooplift.trajectories._arm_team_kernels:reference_evaluate"},
+            params=self._params,
         )
 
     def joint_velocity_peak(self) -> FloatArray:
-        """Largest reference rate of each joint over the reference [rad/s]."""
-        return np.abs(self._d1(self.times)).max(axis=0)
+        """Largest reference rate of each joint at the grid points [rad/s]."""
+        return np.abs(self._QD).max(axis=0)
