@@ -125,7 +125,7 @@ def _floor_driver():
     def rk4(x0, U, h, params_state):  # the plant alone: RK4 with the recorded inputs held
         x = x0.copy()
         n = x.shape[0]
-        k1, k2, k3, k4, xs = (np.empty(n) for _ in range(5))
+        k1, k2, k3, k4, xs = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         d = np.zeros(0)
         for i in range(U.shape[0]):
             u = U[i]
