@@ -231,6 +231,11 @@ class TeamDesignModel:
         return u
 
 
+def _object_wrench(fn, t, state, reference, terms) -> FloatArray:
+    """The wrench ``F`` of ``fn(t, state, reference)``, or the design model's ``F_bias``."""
+    return terms["F_bias"] if fn is None else np.asarray(fn(t, state, reference), float)
+
+
 def _kernel_ready(x) -> FloatArray:
     arr = np.asarray(x, dtype=float)
     return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
@@ -337,8 +342,7 @@ class TeamSDRE:
         q, qd = self.model.joint_state(state)
         e = np.concatenate([q - reference.position, qd - reference.velocity])
         u = -K @ e[self.model.to_arm_major]
-        assert self.object_wrench is not None
-        F = np.asarray(self.object_wrench(t, state, reference), float)
+        F = _object_wrench(self.object_wrench, t, state, reference, terms)
         return u + self.model.compensation(terms, F)
 
     # ------------------------------------------------------------ compiled form
@@ -433,7 +437,7 @@ class ComputedTorquePD:
             v = v - self.kp * (q - reference.position)
             Mbar, C = np.asarray(terms["Mbar"]), np.asarray(terms["C"])
             u = Mbar @ v + (C + np.diag(self.model.team.fric[:, 0])) @ qd
-            F = np.asarray(self.object_wrench(t, state, reference), float)
+            F = _object_wrench(self.object_wrench, t, state, reference, terms)
             return u + self.model.compensation(terms, F)
         AK.computed_torque_update(t, _kernel_ready(state), _kernel_ready(reference.position),
                                   _kernel_ready(reference.velocity),
