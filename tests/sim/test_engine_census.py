@@ -46,10 +46,6 @@ from scenarios.test_quad_mission import SHORT as MISSION_SHORT
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
-    ("arm_team", "-", "team", "sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "team", "computed_torque"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "computed_torque"): "offers no compiled kernel",
     ("arm_team", "-", "team", "robust_sdre"): "offers no compiled kernel",
     ("arm_team", "-", "team", "miss"): "offers no compiled kernel",
     ("arm_team", "-", "independent", "robust_sdre"): "offers no compiled kernel",
@@ -60,8 +56,6 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
 EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
     "cable-lift-4": "its plant locates its events",
     "cable-point-3": "its plant locates its events",
-    "two-panda-box": "offers no compiled kernel",
-    "three-ur5-plate": "offers no compiled kernel",
 }
 
 #: The scenario each kind's combinations start from (run for a few control periods).
@@ -219,8 +213,8 @@ CENSUS = {
     "paper-b-cooperative-miss": "compiled",
     "paper-b-independent": "compiled",
     "single-arm-line": "compiled",
-    "three-ur5-plate": "python",  # the URDF arm team's plant offers no kernel
-    "two-panda-box": "python",
+    "three-ur5-plate": "compiled",  # the URDF arm team's kernels
+    "two-panda-box": "compiled",
 }
 #: ... and for each plugin example (examples/plugins).
 PLUGIN_CENSUS = {
