@@ -2,7 +2,7 @@
 
 - **No private module or name of another package.**  A name that starts with one
   underscore belongs to the package that defines it (``cooplift.plants`` owns
-  ``cooplift.plants._arm_kernels`` and ``cooplift.requirements._worst``); another package
+  ``cooplift.plants._arm_kernels``); another package
   imports the public module (``cooplift.plants.arm_kernels``) instead.  The private modules
   directly under ``cooplift`` (``_kernelcache``, ``_arguments``, ...) are the package's own
   plumbing and may be imported from anywhere inside it.
@@ -22,23 +22,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
 
 #: (importing module, imported private dotted name) pairs still allowed, with the reason.
-PRIVATE_EXCEPTIONS: dict[tuple[str, str], str] = {
-    # The arm-team controller's kernels are written with the chain and team kernels of
-    # plants (owned by another branch this session); a public plants.team_kernels facade
-    # is the follow-up.
-    ("cooplift.controllers.arm_team", "cooplift.plants._chain_kernels"): "arm-team kernels",
-    ("cooplift.controllers.arm_team", "cooplift.plants._team_kernels"): "arm-team kernels",
-    # The cable scenario (owned by another branch this session) reads the worst-margin
-    # helper; it becomes public with the requirements' next change.
-    ("cooplift.scenarios.cable_team", "cooplift.requirements._worst"): "cable margins",
-}
+PRIVATE_EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 #: (alias, module) pairs allowed to share an alias with another module, with the reason.
-ALIAS_EXCEPTIONS: dict[tuple[str, str], str] = {
-    # ``CK`` is the chain kernels in the arm-team files and the cable kernels in the cable
-    # plant; both files are owned by other branches this session.
-    ("CK", "cooplift.plants._cable_kernels"): "cable plant",
-}
+ALIAS_EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 
 def _module_name(path: Path, src: Path) -> str:

@@ -39,8 +39,7 @@ ACROSS = {
         "zero_payload": "the zero-mass limit of every built-in scenario with a payload",
     },
     "sim": {
-        "engine_census": "which engine every built-in and accepted combination runs on",
-        "engines_agree": "every built-in on every engine it runs on, bit for bit",
+        "engine_census": "which engine every built-in and combination runs on; both agree",
     },
     "studies": {"conclusions": "the judging sentences of every study"},
 }

@@ -50,6 +50,7 @@ __all__ = [
     "judge",
     "standard_constraints",
     "workspace_exit",
+    "worst_margin",
 ]
 
 @dataclass(frozen=True)
@@ -147,8 +148,13 @@ class Constraint(Protocol):
         ...
 
 
-def _worst(t: np.ndarray, m: np.ndarray, name: str) -> Margin:
-    """Margin from a per-sample margin series (NaN samples ignored)."""
+def worst_margin(t: np.ndarray, m: np.ndarray, name: str) -> Margin:
+    """The worst :class:`Margin` of a per-sample margin series ``m`` at times ``t``.
+
+    NaN samples are ignored; ``+inf`` counts as unconstrained.  The margin is the smallest
+    sample, with its time and the time of the first negative sample (NaN if none): what a
+    constraint of one's own returns from ``margin(result)``.
+    """
     ok = np.isfinite(m) | np.isposinf(m)
     if not np.any(ok):
         return Margin(name, math.inf)
@@ -192,7 +198,7 @@ class InputEnvelope:
             scale = np.where(fin_lo & fin_hi & (half > 0), half, one)
             m = np.minimum(hi - u, u - lo) / scale
         m = np.where(fin_lo | fin_hi, m, np.inf)
-        return _worst(result.time, m, self.name)
+        return worst_margin(result.time, m, self.name)
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,7 @@ class ErrorBound:
         m = (self.e_max - en) / self.e_max
         if self.after > 0:
             m = np.where(result.time >= self.after, m, np.nan)
-        return _worst(result.time, m, self.name)
+        return worst_margin(result.time, m, self.name)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from numba import njit
 
 from cooplift import _kernelcache
 from cooplift.controllers._sdre_kernels import sdre_feedback
-from cooplift.plants._chain_kernels import (
+from cooplift.plants.chain_kernels import (
     cholesky_apply,
     cholesky_factor,
     coriolis_from_world,
@@ -43,11 +43,12 @@ from cooplift.plants._chain_kernels import (
     frame_bias_from_pass,
     frame_from_joint,
     jacobian_from_placements,
+    joint_friction,
     local_placements,
+    quat_to_matrix,
     rnea_from_local,
     world_from_local,
 )
-from cooplift.plants._team_kernels import joint_friction, quat_to_matrix
 from cooplift.riccati import kernels as RK
 
 #: Request code of :func:`team_sdre_update`: the warm Riccati step was not accepted.

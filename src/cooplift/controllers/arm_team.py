@@ -50,7 +50,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from cooplift.controllers import _arm_team_kernels as AK
+from cooplift.controllers import _arm_team_kernels as TEAM_LAW
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
 from cooplift.errors import ConfigError, RiccatiError, SimulationDiverged
 from cooplift.plants.arm_team import ArmTeam
@@ -105,7 +105,7 @@ def min_effort_shares(jacobians, transports, taus, weights, F) -> list[FloatArra
     tau = np.concatenate([np.asarray(t, dtype=float) for t in taus])
     W = np.concatenate([np.asarray(w, dtype=float) for w in weights])
     out = np.empty((N, 6))
-    if not AK.effort_shares(Jall, offsets, A, tau, W, np.asarray(F, dtype=float), out):
+    if not TEAM_LAW.effort_shares(Jall, offsets, A, tau, W, np.asarray(F, dtype=float), out):
         raise SimulationDiverged("the wrench split is singular (an arm is singular)")
     return list(out)
 
@@ -143,7 +143,7 @@ class TeamDesignModel:
         self.effort_weights = [1.0 / np.asarray(a.effort_limit) ** 2 for a in team.arms]
         fric_c = team.fric.copy()
         fric_c[:, 0] = 0.0  # viscous friction is in the SDC model; Coulomb in u_add
-        policy_code = AK.POLICY_TEAM if policy == "team" else AK.POLICY_INDEPENDENT
+        policy_code = TEAM_LAW.POLICY_TEAM if policy == "team" else TEAM_LAW.POLICY_INDEPENDENT
         #: The model record of the kernels (:mod:`cooplift.controllers._arm_team_kernels`).
         self.kernel_params: tuple = (
             team.topo, team.body, np.ascontiguousarray(team.tips, dtype=np.int64), team.tipR,
@@ -163,7 +163,7 @@ class TeamDesignModel:
 
     def _terms_into(self, x, ws: dict[str, FloatArray]) -> None:
         p = self.kernel_params
-        terms_kernel: Callable[..., bool] = AK.team_terms
+        terms_kernel: Callable[..., bool] = TEAM_LAW.team_terms
         ok = terms_kernel(*p[:10], p[12], np.asarray(x, dtype=float), ws["M"], ws["Mbar"],
                           ws["C"], ws["G"], ws["bc"], ws["Jall"], ws["Aall"], ws["Mo"],
                           ws["F_bias"], ws["T"])  # fmt: skip
@@ -193,7 +193,7 @@ class TeamDesignModel:
         n = self.team.n
         A, B = np.empty((2 * n, 2 * n)), np.empty((2 * n, n))
         p = self.kernel_params
-        if not AK.team_sdc(t["Mbar"], t["C"], p[13], self.to_arm_major, A, B):
+        if not TEAM_LAW.team_sdc(t["Mbar"], t["C"], p[13], self.to_arm_major, A, B):
             raise SimulationDiverged("the design model's Mbar is not positive definite")
         return A, B
 
@@ -214,7 +214,7 @@ class TeamDesignModel:
         ws = self._packed(terms)
         p = self.kernel_params
         out = np.empty((self.team.n_arms, 6))
-        if not AK.effort_shares(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
+        if not TEAM_LAW.effort_shares(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
                                 p[10], np.asarray(F, dtype=float), out):  # fmt: skip
             raise SimulationDiverged("the wrench split is singular (an arm is singular)")
         return list(out)
@@ -224,7 +224,7 @@ class TeamDesignModel:
         ws = self._packed(terms)
         p = self.kernel_params
         u = np.empty(self.team.n)
-        if not AK.compensation(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
+        if not TEAM_LAW.compensation(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
                                np.asarray(terms["bc"], float), p[10], np.asarray(F, float),
                                np.empty((self.team.n_arms, 6)), u):  # fmt: skip
             raise SimulationDiverged("the wrench split is singular (an arm is singular)")
@@ -329,7 +329,7 @@ class TeamSDRE:
                 _kernel_ready(reference.acceleration))  # fmt: skip
         u, dg = self._u, self._dg
         while True:
-            code = AK.team_sdre_update(t, x, *args, u, dg, *self._params, *self._state)
+            code = TEAM_LAW.team_sdre_update(t, x, *args, u, dg, *self._params, *self._state)
             if code == 0:
                 break
             self._serve(int(code), t)
@@ -384,7 +384,7 @@ class TeamSDRE:
             k["Plast"][:] = P
             k["held"][0] = 0.0
             k["mode"][1] = 1
-        k["mode"][0] = AK.MODE_GIVEN
+        k["mode"][0] = TEAM_LAW.MODE_GIVEN
 
     def _finish(self) -> None:
         self._diag["riccati_held"][0] = self._k["held"][0]
@@ -439,7 +439,7 @@ class ComputedTorquePD:
             u = Mbar @ v + (C + np.diag(self.model.team.fric[:, 0])) @ qd
             F = _object_wrench(self.object_wrench, t, state, reference, terms)
             return u + self.model.compensation(terms, F)
-        AK.computed_torque_update(t, _kernel_ready(state), _kernel_ready(reference.position),
+        TEAM_LAW.computed_torque_update(t, _kernel_ready(state), _kernel_ready(reference.position),
                                   _kernel_ready(reference.velocity),
                                   _kernel_ready(reference.acceleration), self._u, self._dg,
                                   *self._params, *self._state)  # fmt: skip

@@ -60,7 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cooplift.errors import ConfigError, PayloadTipped, SimulationDiverged
-from cooplift.plants import _cable_kernels as CK
+from cooplift.plants import _cable_kernels as CABLE
 from cooplift.plants.quadrotor import QuadrotorParams
 from cooplift.protocols import FloatArray
 
@@ -378,23 +378,23 @@ class CableTeam:
     def geometry(self, x: FloatArray) -> Geometry:
         """Cable directions, stretches and rates at ``x``."""
         kp = self.kernel_params
-        return Geometry(*CK.geometry(np.ascontiguousarray(x, dtype=float), kp[10], kp[11]))
+        return Geometry(*CABLE.geometry(np.ascontiguousarray(x, dtype=float), kp[10], kp[11]))
 
     def _forces(self, x: FloatArray, u: FloatArray, wind: FloatArray, g: Geometry):
         kp = self.kernel_params
-        return CK.free_forces(np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+        return CABLE.free_forces(np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
                               np.asarray(wind, float), g.n, g.b, g.phi, g.dphi, *kp[:10],
                               *kp[12:16])  # fmt: skip
 
     def _solve(self, S, resting, g: Geometry, Fq, FL, tauL, *, stabilise: bool = True):
         kp = self.kernel_params
-        return CK.solve_tensions(np.asarray(S, np.bool_), bool(resting), g.n, g.b, g.phi,
+        return CABLE.solve_tensions(np.asarray(S, np.bool_), bool(resting), g.n, g.b, g.phi,
                                  g.dphi, g.c, Fq, FL, tauL, kp[0], kp[6], kp[7], kp[8], kp[17],
                                  kp[18], stabilise)  # fmt: skip
 
     def _accelerations(self, lam, resting, g: Geometry, Fq, FL, tauL):
         kp = self.kernel_params
-        return CK.accelerations(lam, bool(resting), g.n, g.b, Fq, FL, tauL, kp[0], kp[6], kp[7],
+        return CABLE.accelerations(lam, bool(resting), g.n, g.b, Fq, FL, tauL, kp[0], kp[6], kp[7],
                                 kp[8])  # fmt: skip
 
     def _taut_mask(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -419,7 +419,7 @@ class CableTeam:
         if not self._split(x)[3]:
             return 0.0
         out = np.empty(self.n + 1)
-        CK.event_values(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+        CABLE.event_values(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
                         np.asarray(d, float), out, *self.kernel_params)  # fmt: skip
         return float(out[-1])
 
@@ -428,7 +428,7 @@ class CableTeam:
         """Time derivative in the mode the flags of ``x`` hold
         (:func:`cooplift.plants._cable_kernels.derivative`)."""
         xd = np.empty(self.n_states)
-        CK.derivative(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
+        CABLE.derivative(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
                       np.asarray(d, float), xd, *self.kernel_params)  # fmt: skip
         return xd
 
@@ -471,7 +471,7 @@ class CableTeam:
         W[3] = force(t + h, x)
         times = (th, th, t + h)
         for _ in range(4):
-            CK.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
+            CABLE.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
             same = True
             for i in range(1, 4):
                 wi = force(times[i - 1], X[i])
@@ -481,10 +481,10 @@ class CableTeam:
             if same:
                 break
         else:
-            CK.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
+            CABLE.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
         we = force(t + h, xn)
         if not _same3(we, W[3]):
-            CK.event_values(t + h, xn, u, np.asarray(we, float), gn, *kp)
+            CABLE.event_values(t + h, xn, u, np.asarray(we, float), gn, *kp)
         return xn, gn
 
     def _rk4(self, t, x, u, force, h) -> FloatArray:
@@ -492,7 +492,7 @@ class CableTeam:
 
     def _events(self, t, x, u, force) -> FloatArray:
         out = np.empty(self.n + 1)
-        CK.event_values(t, x, u, np.asarray(force(t, x), float), out, *self.kernel_params)
+        CABLE.event_values(t, x, u, np.asarray(force(t, x), float), out, *self.kernel_params)
         return out
 
     def advance(
@@ -570,12 +570,12 @@ class CableTeam:
             kp = self.kernel_params
             fl = x[self._sl["taut"]]
             for i in np.flatnonzero(el):
-                fl[i] = float(CK.elastic_switch(g.phi[i], g.dphi[i], kp[13][i], kp[14][i]) > 0)
+                fl[i] = float(CABLE.elastic_switch(g.phi[i], g.dphi[i], kp[13][i], kp[14][i]) > 0)
         return x
 
     def _project(self, x: FloatArray) -> FloatArray:
         x = np.array(x, float)
-        CK.project(x, *self.kernel_params)
+        CABLE.project(x, *self.kernel_params)
         return x
 
     # ------------------------------------------------------------- events
@@ -635,7 +635,7 @@ class CableTeam:
         if idx.size == 0:
             return out
         kp = self.kernel_params
-        A = CK.mode_matrix(np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7],
+        A = CABLE.mode_matrix(np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7],
                            kp[8])  # fmt: skip
         q = g.dphi[idx]  # J v-
         k = idx.size

@@ -32,7 +32,7 @@ from cooplift.plants.cable_team import (
     cable_team_state,
 )
 from cooplift.plugins import BuildContext, build_plugin
-from cooplift.requirements import Margin, Requirements, _worst
+from cooplift.requirements import Margin, Requirements, worst_margin
 from cooplift.scenarios.base import (
     Prepared,
     RequirementsSection,
@@ -235,7 +235,7 @@ class TensionBound:
         T = result.extras.get("cable.tension")
         if T is None or T.size == 0:
             return Margin(self.name, math.inf)
-        return _worst(result.time, (self.bound - np.max(T, axis=1)) / self.bound, self.name)
+        return worst_margin(result.time, (self.bound - np.max(T, axis=1)) / self.bound, self.name)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,7 +249,7 @@ class SwingBound:
         a = result.extras.get("cable.swing")
         if a is None or a.size == 0:
             return Margin(self.name, math.inf)
-        return _worst(result.time, (self.bound - a[:, 0]) / self.bound, self.name)
+        return worst_margin(result.time, (self.bound - a[:, 0]) / self.bound, self.name)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -266,7 +266,7 @@ class TautWindow:
             return Margin(self.name, math.inf)
         inside = (result.time >= self.t0) & (result.time <= self.t1)
         m = np.where(inside, np.where(np.all(flags > 0.5, axis=1), 1.0, -1.0), np.nan)
-        return _worst(result.time, m, self.name)
+        return worst_margin(result.time, m, self.name)
 
 
 @dataclasses.dataclass(frozen=True)
