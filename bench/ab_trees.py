@@ -53,8 +53,12 @@ def _side(src: Path, scenarios: list[str], repeat: int) -> dict[str, float]:
     env = dict(os.environ, PYTHONPATH=str(src), OMP_NUM_THREADS="1", MPLBACKEND="Agg")
     p = subprocess.run(
         [sys.executable, "-c", _CHILD, ",".join(scenarios), str(repeat)],
-        env=env, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir(),
-    )  # fmt: skip
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=tempfile.gettempdir(),
+    )
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 

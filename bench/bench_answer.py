@@ -142,8 +142,10 @@ def run(quick: bool) -> list[Row]:
     full_end = med(e for _, e in full)
     after_serial = med(e - v for v, e in serial)
     after_two = med(e - v for v, e in two)
-    verdicts = (f"verdict lines {verdict:.3f} s (default), {med(v for v, _ in serial):.3f} s "
-                f"(one process), {med(v for v, _ in two):.3f} s (two)")
+    verdicts = (
+        f"verdict lines {verdict:.3f} s (default), {med(v for v, _ in serial):.3f} s "
+        f"(one process), {med(v for v, _ in two):.3f} s (two)"
+    )
     meta = [m for m in metas if m is not None]
     recorded = f"; the run records loop_seconds {med(meta):.3f} s" if meta else ""
     common = (
@@ -152,40 +154,82 @@ def run(quick: bool) -> list[Row]:
         f"1-min load {load0:.1f} -> {load1:.1f}"
     )
     return [
-        Row("answer.verdict", verdict, "s", "floor (imports + loop)", floor,
+        Row(
+            "answer.verdict",
+            verdict,
+            "s",
+            "floor (imports + loop)",
+            floor,
             ratio(floor, verdict),
             f"`cooplift run {SCENARIO}` (figures too): its verdict line {verdict - floor:+.3f} s "
-            f"from the floor (target <= +0.1 s); {common}"),
-        Row("answer.figures_after_verdict", after, "s", "target", 0.4, ratio(0.4, after),
+            f"from the floor (target <= +0.1 s); {common}",
+        ),
+        Row(
+            "answer.figures_after_verdict",
+            after,
+            "s",
+            "target",
+            0.4,
+            ratio(0.4, after),
             f"the whole command with figures ends {after:.3f} s after its verdict line "
-            f"({end:.3f} s in all; target <= 0.4 s); {common}"),
-        Row("answer.figures_after_verdict.one_process", after, "s",
-            "COOPLIFT_PLOT_WORKERS=1 (figures drawn in the command's process)", after_serial,
+            f"({end:.3f} s in all; target <= 0.4 s); {common}",
+        ),
+        Row(
+            "answer.figures_after_verdict.one_process",
+            after,
+            "s",
+            "COOPLIFT_PLOT_WORKERS=1 (figures drawn in the command's process)",
+            after_serial,
             ratio(after_serial, after),
             f"figures after the verdict line: {after:.3f} s by default (a figure process "
             f"started before the run where a core is free, cooplift.sim.plots.core_free) vs "
-            f"{after_serial:.3f} s (one process); {verdicts}; {common}"),
-        Row("answer.figures_after_verdict.two_processes", after, "s",
-            "COOPLIFT_PLOT_WORKERS=2 (two drawing, no early process)", after_two,
+            f"{after_serial:.3f} s (one process); {verdicts}; {common}",
+        ),
+        Row(
+            "answer.figures_after_verdict.two_processes",
+            after,
+            "s",
+            "COOPLIFT_PLOT_WORKERS=2 (two drawing, no early process)",
+            after_two,
             ratio(after_two, after),
             f"figures after the verdict line: {after:.3f} s by default vs {after_two:.3f} s "
-            f"(always two processes drawing); {verdicts}; {common}"),
-        Row("answer.no_plots", bare_end, "s", "floor (imports + loop)", floor,
+            f"(always two processes drawing); {verdicts}; {common}",
+        ),
+        Row(
+            "answer.no_plots",
+            bare_end,
+            "s",
+            "floor (imports + loop)",
+            floor,
             ratio(floor, bare_end),
             f"`cooplift run {SCENARIO} --no-plots`: {bare_end - floor:+.3f} s from the floor "
-            f"(target <= +0.15 s); {common}"),
-        Row("answer.verdict_no_plots", bare_verdict, "s", "floor (imports + loop)", floor,
+            f"(target <= +0.15 s); {common}",
+        ),
+        Row(
+            "answer.verdict_no_plots",
+            bare_verdict,
+            "s",
+            "floor (imports + loop)",
+            floor,
             ratio(floor, bare_verdict),
-            f"its verdict line, {bare_verdict - floor:+.3f} s from the floor; {common}"),
-        Row("answer.no_plots_exit", bare_end, "s",
-            "the interpreter's own exit (COOPLIFT_FULL_EXIT=1)", full_end,
+            f"its verdict line, {bare_verdict - floor:+.3f} s from the floor; {common}",
+        ),
+        Row(
+            "answer.no_plots_exit",
+            bare_end,
+            "s",
+            "the interpreter's own exit (COOPLIFT_FULL_EXIT=1)",
+            full_end,
             ratio(full_end, bare_end),
             f"`--no-plots` ending with os._exit after atexit (cooplift._console) vs the "
-            f"interpreter's finalisation; {common}"),
-    ]  # fmt: skip
+            f"interpreter's finalisation; {common}",
+        ),
+    ]
 
 
 if __name__ == "__main__":
     for row in run(quick="--quick" in sys.argv):
-        print(f"{row.figure:32s} {row.value:8.3f} {row.unit}  vs {row.baseline} "
-              f"{row.baseline_value:.3f}  | {row.note}")  # fmt: skip
+        print(
+            f"{row.figure:32s} {row.value:8.3f} {row.unit}  vs {row.baseline} "
+            f"{row.baseline_value:.3f}  | {row.note}"
+        )

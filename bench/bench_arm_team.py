@@ -56,8 +56,16 @@ class PinocchioTeamPlant:
             self.models.append(model)
             self.datas.append(model.createData())
             self.fids.append(model.getFrameId(arm.tip_frame))
-        for name in ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
-                     "task_names", "input_groups", "task_groups"):  # fmt: skip
+        for name in (
+            "n_states",
+            "n_inputs",
+            "n_disturbance",
+            "state_names",
+            "input_names",
+            "task_names",
+            "input_groups",
+            "task_groups",
+        ):
             setattr(self, name, getattr(plant, name))
         self.actuate, self.input_limits = plant.actuate, plant.input_limits
         self.task_output, self.monitor = plant.task_output, plant.monitor
@@ -109,10 +117,18 @@ class PinocchioTeamPlant:
         quat = x[n + 3 : n + 7]
         qw, qx, qy, qz = quat
         drift = team.stab[1] * (1.0 - quat @ quat)
-        xdot[n + 3 : n + 7] = 0.5 * np.array([
-            -wo[0] * qx - wo[1] * qy - wo[2] * qz, wo[0] * qw + wo[1] * qz - wo[2] * qy,
-            -wo[0] * qz + wo[1] * qw + wo[2] * qx, wo[0] * qy - wo[1] * qx + wo[2] * qw,
-        ]) + drift * quat  # fmt: skip
+        xdot[n + 3 : n + 7] = (
+            0.5
+            * np.array(
+                [
+                    -wo[0] * qx - wo[1] * qy - wo[2] * qz,
+                    wo[0] * qw + wo[1] * qz - wo[2] * qy,
+                    -wo[0] * qz + wo[1] * qw + wo[2] * qx,
+                    wo[0] * qy - wo[1] * qx + wo[2] * qw,
+                ]
+            )
+            + drift * quat
+        )
         return xdot
 
 
@@ -168,8 +184,14 @@ def run(quick: bool) -> list[Row]:
         t_c, res = _cpu(sc.run, 1 if quick else 3)
         assert res.metadata["engine"] == "compiled", res.metadata["engine_reason"]
         prep = sc.prepare()
-        prep_pin = type(prep)(PinocchioTeamPlant(prep.plant), prep.controller, prep.trajectory,
-                              prep.x0, prep.settings, metadata=prep.metadata)  # fmt: skip
+        prep_pin = type(prep)(
+            PinocchioTeamPlant(prep.plant),
+            prep.controller,
+            prep.trajectory,
+            prep.x0,
+            prep.settings,
+            metadata=prep.metadata,
+        )
         t_b, res_b = _cpu(prep_pin.run, 1)
         spec = prep.plant.compiled()
         args = (*spec.params, *spec.state)
@@ -181,14 +203,30 @@ def run(quick: bool) -> list[Row]:
         t_f, _ = _cpu(lambda x0=x0, U=U, h=h, args=args: rk4(x0, U, h, args), 3)
         drift = float(np.abs(np.asarray(res.states) - np.asarray(res_b.states)).max())
         fig = f"arm_team.two_panda_box.{policy}_sdre.{t_final:g}s"
-        note = (f"CPU s, shared machine; {t_final / t_c:.1f}x real time; target <= "
-                f"{target * t_final / T_FINAL:g} s (quiet machine)")  # fmt: skip
+        note = (
+            f"CPU s, shared machine; {t_final / t_c:.1f}x real time; target <= "
+            f"{target * t_final / T_FINAL:g} s (quiet machine)"
+        )
         rows += [
-            Row(fig, t_c, "s", "python loop, plant on pinocchio.aba + numpy KKT", t_b,
-                ratio(t_b, t_c), f"{note}; runs differ by {drift:.1e} in the state"),
-            Row(fig + ".floor", t_f, "s", "", None, None,
-                f"the plant kernel alone (RK4, {U.shape[0]} steps); {t_f / t_c:.0%} of the run"),
-        ]  # fmt: skip
+            Row(
+                fig,
+                t_c,
+                "s",
+                "python loop, plant on pinocchio.aba + numpy KKT",
+                t_b,
+                ratio(t_b, t_c),
+                f"{note}; runs differ by {drift:.1e} in the state",
+            ),
+            Row(
+                fig + ".floor",
+                t_f,
+                "s",
+                "",
+                None,
+                None,
+                f"the plant kernel alone (RK4, {U.shape[0]} steps); {t_f / t_c:.0%} of the run",
+            ),
+        ]
     return rows
 
 

@@ -103,16 +103,26 @@ def run(quick: bool) -> list[Row]:
     staged = Staged(plant.params)
     step = median_ns(lambda: plant.advance(0.0, x, u, force, 1e-3), repeat=100, inner=5) / 1e3
     step0 = median_ns(lambda: staged.advance(0.0, x, u, force, 1e-3), repeat=100, inner=5) / 1e3
-    rows.append(Row("cable.advance", step, "us", "staged RK4 step", step0, ratio(step0, step),
-                    "one 1 ms step, no event"))  # fmt: skip
+    rows.append(
+        Row(
+            "cable.advance",
+            step,
+            "us",
+            "staged RK4 step",
+            step0,
+            ratio(step0, step),
+            "one 1 ms step, no event",
+        )
+    )
     t_final = 4.0 if quick else sc.sim.t_final
 
     def both(seconds: float):
         run_sc = with_overrides(sc, {"sim.t_final": seconds})
         params = run_sc.team_params()
         prep = run_sc.prepare()
-        old = dataclasses.replace(prep, plant=Staged(prep.plant.params),
-                                  controller=ColdSDRE(params, run_sc.gains(params)))  # fmt: skip
+        old = dataclasses.replace(
+            prep, plant=Staged(prep.plant.params), controller=ColdSDRE(params, run_sc.gains(params))
+        )
         return prep, old
 
     for p in both(0.2):  # warm-up: every kernel loaded before the timed runs

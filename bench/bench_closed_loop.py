@@ -125,13 +125,30 @@ def run(quick: bool) -> list[Row]:
         fig = f"closed_loop.{label}.compiled"
         rows += [
             Row(fig, t_fast, "s", "", None, None, f"{sim_s / t_fast:.1f}x real time; {note}"),
-            Row(fig, t_fast, "s", "python loop (WarmCARE)", t_py, ratio(t_py, t_fast),
-                f"python: {sim_s / t_py:.1f}x real time"),
-            Row(fig, t_fast, "s", "naive (scipy CARE every step)", t_naive,
-                ratio(t_naive, t_fast), f"naive: {sim_s / t_naive:.2f}x real time"),
-        ]  # fmt: skip
+            Row(
+                fig,
+                t_fast,
+                "s",
+                "python loop (WarmCARE)",
+                t_py,
+                ratio(t_py, t_fast),
+                f"python: {sim_s / t_py:.1f}x real time",
+            ),
+            Row(
+                fig,
+                t_fast,
+                "s",
+                "naive (scipy CARE every step)",
+                t_naive,
+                ratio(t_naive, t_fast),
+                f"naive: {sim_s / t_naive:.2f}x real time",
+            ),
+        ]
     t_start = _startup()
     note = "fresh interpreter: imports + cached kernels + one step"
-    rows.append(Row("startup.first_closed_loop_step", t_start, "s", "target", 2.0,
-                    ratio(2.0, t_start), note))  # fmt: skip
+    rows.append(
+        Row(
+            "startup.first_closed_loop_step", t_start, "s", "target", 2.0, ratio(2.0, t_start), note
+        )
+    )
     return rows

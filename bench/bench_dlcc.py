@@ -53,8 +53,9 @@ def _uncertain(quick: bool):
     sc = with_overrides(load_scenario("single-arm-line"), over)
     n = 30 if quick else 100
     t0 = time.perf_counter()
-    r = uncertain_capacity(sc, draws=n, confidence=0.95, pass_probability=0.9, workers=2,
-                           executor_for=make_executor)  # fmt: skip
+    r = uncertain_capacity(
+        sc, draws=n, confidence=0.95, pass_probability=0.9, workers=2, executor_for=make_executor
+    )
     wall = time.perf_counter() - t0
     runs = 5
     t0 = time.perf_counter()

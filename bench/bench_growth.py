@@ -79,8 +79,11 @@ def _measure(t_final: float, keep: bool) -> dict:
     repeat = 5 if t_final <= 10.0 else 3 if t_final <= 100.0 else 1
     p = subprocess.run(
         [sys.executable, "-c", _CHILD, str(t_final), "keep" if keep else "stream", str(repeat)],
-        env=env, check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["status"] == "completed" and out["samples"] == out["steps"] + 1, out
     return out

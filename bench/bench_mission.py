@@ -81,24 +81,41 @@ def run(quick: bool) -> list[Row]:
     spiral, t_spiral, _ = _loop_seconds("paper-a-spiral", reps)
     base_rt = t_spiral / spiral
     grasp_rt = float("nan")
-    for figure, name, target in (("mission.loop_realtime", "paper-a-mission", 150),
-                                 ("grasp.loop_realtime", "paper-a-grasp", 200)):  # fmt: skip
+    for figure, name, target in (
+        ("mission.loop_realtime", "paper-a-mission", 150),
+        ("grasp.loop_realtime", "paper-a-grasp", 200),
+    ):
         wall, t_sim, engine = _loop_seconds(name, reps)
         rt = t_sim / wall if wall > 0 else float("nan")
         if name == "paper-a-grasp":
             grasp_rt = rt
-        rows.append(Row(figure, rt, "x real time", f"paper-a-spiral loop ({t_spiral:g} s)",
-                        base_rt, ratio(base_rt, rt),
-                        f"{engine}; {t_sim:g} s simulated in {wall:.3f} s (best of {reps}); "
-                        f"target >= {target}"))  # fmt: skip
+        rows.append(
+            Row(
+                figure,
+                rt,
+                "x real time",
+                f"paper-a-spiral loop ({t_spiral:g} s)",
+                base_rt,
+                ratio(base_rt, rt),
+                f"{engine}; {t_sim:g} s simulated in {wall:.3f} s (best of {reps}); "
+                f"target >= {target}",
+            )
+        )
     wall, t_sim, engine = _loop_seconds("paper-a-grasp", reps, {"controller.type": "lqr"})
     rt = t_sim / wall if wall > 0 else float("nan")
     share = 1.0 - grasp_rt / rt if rt == rt and grasp_rt == grasp_rt else float("nan")
-    rows.append(Row("grasp.loop_realtime_frozen_gains", rt, "x real time",
-                    "paper-a-grasp loop (rosmc, warm Riccati solves)", grasp_rt,
-                    ratio(grasp_rt, rt),
-                    f"{engine}; controller.type = lqr; the ROSMC grasp spends about "
-                    f"{100 * share:.0f} % of its loop beyond the frozen-gain one"))  # fmt: skip
+    rows.append(
+        Row(
+            "grasp.loop_realtime_frozen_gains",
+            rt,
+            "x real time",
+            "paper-a-grasp loop (rosmc, warm Riccati solves)",
+            grasp_rt,
+            ratio(grasp_rt, rt),
+            f"{engine}; controller.type = lqr; the ROSMC grasp spends about "
+            f"{100 * share:.0f} % of its loop beyond the frozen-gain one",
+        )
+    )
     env = dict(os.environ, MPLBACKEND="Agg")
     with tempfile.TemporaryDirectory() as tmp:
         cmds = {n: _cli(n, Path(tmp) / n) for n in ("paper-a-spiral", "paper-a-mission")}
@@ -110,8 +127,15 @@ def run(quick: bool) -> list[Row]:
                 times[n].append(_wall(cmd, env))
     med = {n: statistics.median(v) for n, v in times.items()}
     ours, base = med["paper-a-mission"], med["paper-a-spiral"]
-    rows.append(Row("mission.cli_run", ours, "s", "cooplift run paper-a-spiral --no-plots", base,
-                    ratio(base, ours),
-                    f"median of {reps}; mission - spiral = {ours - base:+.2f} s "
-                    "(target <= +0.3 s)"))  # fmt: skip
+    rows.append(
+        Row(
+            "mission.cli_run",
+            ours,
+            "s",
+            "cooplift run paper-a-spiral --no-plots",
+            base,
+            ratio(base, ours),
+            f"median of {reps}; mission - spiral = {ours - base:+.2f} s (target <= +0.3 s)",
+        )
+    )
     return rows

@@ -132,8 +132,11 @@ def _run(scenario: str, fmt: str, tmp: Path, plots: bool = False, serial: bool =
     c0 = _children_cpu()
     p = subprocess.run(
         [sys.executable, "-c", driver, scenario, fmt, str(out)],
-        env=env, check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     doc = json.loads(p.stdout.strip().splitlines()[-1])
     doc["cpu"] = _children_cpu() - c0  # both commands, interpreter start-up included
     return doc
@@ -145,8 +148,11 @@ def _phases(scenario: str, tmp: Path, reps: int) -> dict[str, float]:
     for k in range(reps):
         p = subprocess.run(
             [sys.executable, "-c", _PHASES, scenario, str(tmp / f"phases-{k}")],
-            env=env, check=True, capture_output=True, text=True,
-        )  # fmt: skip
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         runs.append(json.loads(p.stdout.strip().splitlines()[-1]))
     return {k: sorted(r[k] for r in runs)[len(runs) // 2] for k in runs[0]}
 
@@ -222,10 +228,19 @@ def run(quick: bool) -> list[Row]:
                 )
             )
         p = subprocess.run(
-            [sys.executable, "-c", _FIGURES, "paper-b-cooperative", str(t / "figures"),
-             str(max(reps, 2))],
-            env=dict(os.environ, MPLBACKEND="Agg"), check=True, capture_output=True, text=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-c",
+                _FIGURES,
+                "paper-b-cooperative",
+                str(t / "figures"),
+                str(max(reps, 2)),
+            ],
+            env=dict(os.environ, MPLBACKEND="Agg"),
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         fig = json.loads(p.stdout.strip().splitlines()[-1])
         (w2, c2), (w1, c1) = fig["two"], fig["one"]
         rows.append(

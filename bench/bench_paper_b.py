@@ -38,8 +38,9 @@ class _ScipyArmRiccati:
     def solve(self, A, B, Q, R):
         import scipy.linalg as sla
 
-        P = self._solve(sla.block_diag(*A), sla.block_diag(*B), sla.block_diag(*Q),
-                        sla.block_diag(*R))  # fmt: skip
+        P = self._solve(
+            sla.block_diag(*A), sla.block_diag(*B), sla.block_diag(*Q), sla.block_diag(*R)
+        )
         nx = self.n_x
         return [P[k * nx : (k + 1) * nx, k * nx : (k + 1) * nx] for k in range(self.n_arms)]
 
@@ -78,9 +79,16 @@ def run(quick: bool) -> list[Row]:
     note = f"{sim_s:g} s simulated at 1 kHz; max |u_ours - u_naive| = {dev:.2e} N m"
     return [
         Row(fig, t_ours, "s", "", None, None, f"{sim_s / t_ours:.2f}x real time; {note}"),
-        Row(fig, t_ours, "s", "naive (scipy CARE every step, dense 12x12)", t_naive,
-            ratio(t_naive, t_ours), f"naive: {sim_s / t_naive:.2f}x real time"),
-    ]  # fmt: skip
+        Row(
+            fig,
+            t_ours,
+            "s",
+            "naive (scipy CARE every step, dense 12x12)",
+            t_naive,
+            ratio(t_naive, t_ours),
+            f"naive: {sim_s / t_naive:.2f}x real time",
+        ),
+    ]
 
 
 if __name__ == "__main__":

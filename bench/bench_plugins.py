@@ -33,17 +33,28 @@ def run(quick: bool) -> list[Row]:
         sys.path.insert(0, str(PLUGINS))
     from cooplift.scenarios import load_scenario, with_overrides
 
-    over = {"sim.t_final": 1.0 if quick else 5.0, "sim.engine": "compiled",
-            "requirements.error_after": 0.0}  # fmt: skip
+    over = {
+        "sim.t_final": 1.0 if quick else 5.0,
+        "sim.engine": "compiled",
+        "requirements.error_after": 0.0,
+    }
     repeat = 2 if quick else 5
     builtin = with_overrides(load_scenario("paper-b-cooperative"), over)
     plugin = with_overrides(builtin, {"controller.type": "dual_pd:dual_pd"})
     t_builtin = _loop_seconds(builtin, repeat)
     t_plugin = _loop_seconds(plugin, repeat)
     r = t_plugin / t_builtin
-    return [Row("plugins.dual_arm_kernel_loop", t_plugin, "s", "built-in robust SDRE loop",
-                t_builtin, t_builtin / t_plugin,
-                f"plugin/built-in = {r:.2f} (target <= 1.3); {over['sim.t_final']} s at 1 kHz")]
+    return [
+        Row(
+            "plugins.dual_arm_kernel_loop",
+            t_plugin,
+            "s",
+            "built-in robust SDRE loop",
+            t_builtin,
+            t_builtin / t_plugin,
+            f"plugin/built-in = {r:.2f} (target <= 1.3); {over['sim.t_final']} s at 1 kHz",
+        )
+    ]
 
 
 if __name__ == "__main__":

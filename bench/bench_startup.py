@@ -102,8 +102,15 @@ def run(quick: bool) -> list[Row]:
         f"{ours_cpu:.2f} s); `cooplift {' '.join(COMMAND)}`; target <= 1.0 s"
     )
     rows = [
-        Row("startup.cli_run_single_arm", ours, "s", k, v, ratio(v, ours),
-            f"{note}; baseline CPU {cpu[k]:.2f} s (CPU ratio {cpu[k] / ours_cpu:.2f})")
+        Row(
+            "startup.cli_run_single_arm",
+            ours,
+            "s",
+            k,
+            v,
+            ratio(v, ours),
+            f"{note}; baseline CPU {cpu[k]:.2f} s (CPU ratio {cpu[k] / ours_cpu:.2f})",
+        )
         for k, v in med.items()
-    ]  # fmt: skip
+    ]
     return rows

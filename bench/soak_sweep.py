@@ -69,8 +69,19 @@ EXECUTION = {"wall_s", "worker", "finished_at"}
 
 
 def _sweep_cmd(spec: Path, db: Path, workers: int) -> list[str]:
-    return [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
-            "--workers", str(workers), "--no-report", "-q"]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "cooplift",
+        "sweep",
+        str(spec),
+        "--db",
+        str(db),
+        "--workers",
+        str(workers),
+        "--no-report",
+        "-q",
+    ]
 
 
 def _count(db: Path, table: str) -> int:
@@ -145,9 +156,11 @@ def main() -> int:
     ap.add_argument("--kill-max", type=float, default=6.0, help="longest time between kills [s]")
     ap.add_argument("--seed", type=int, default=0, help="seed of the kill times and targets")
     ap.add_argument(
-        "--driver-kills", type=float, default=0.0,
+        "--driver-kills",
+        type=float,
+        default=0.0,
         help="probability that a kill hits the driver instead of a worker",
-    )  # fmt: skip
+    )
     ap.add_argument("--dir", type=Path, default=None, help="work directory (default: a temp dir)")
     args = ap.parse_args()
 

@@ -69,8 +69,12 @@ def main() -> None:
     ap.add_argument("command", nargs=argparse.REMAINDER, help="after --: the cooplift command")
     a = ap.parse_args()
     command = [c for c in a.command if c != "--"] or [
-        "run", "single-arm-line", "--no-plots", "--timeseries", "none"
-    ]  # fmt: skip
+        "run",
+        "single-arm-line",
+        "--no-plots",
+        "--timeseries",
+        "none",
+    ]
     trees = [str(ROOT / "src"), *a.src]
     env = dict(os.environ, MPLBACKEND="Agg")
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # Python's default: bytecode is cached
@@ -80,9 +84,12 @@ def main() -> None:
             for i, src in enumerate(trees):
                 report = Path(tmp) / f"{i}.json"
                 args = [*command, "--out", str(Path(tmp) / f"out{i}")]
-                subprocess.run([sys.executable, "-c", _PROBE, str(report), *args],
-                               env=dict(env, PYTHONPATH=src), check=True,
-                               stdout=subprocess.DEVNULL)  # fmt: skip
+                subprocess.run(
+                    [sys.executable, "-c", _PROBE, str(report), *args],
+                    env=dict(env, PYTHONPATH=src),
+                    check=True,
+                    stdout=subprocess.DEVNULL,
+                )
                 if k:
                     runs[src].append(json.loads(report.read_text()))
     names = [n for n, _ in runs[trees[0]][0]["phases"]]
@@ -92,8 +99,10 @@ def main() -> None:
         cells = [statistics.median(r["phases"][j][1] for r in runs[t]) for t in trees]
         print(f"{name:42s}" + "".join(f"{1e3 * c:12.1f}" for c in cells))
     totals = [statistics.median(r["total"] for r in runs[t]) for t in trees]
-    print(f"{'process (interpreter start-up included)':42s}"
-          + "".join(f"{1e3 * c:12.1f}" for c in totals))  # fmt: skip
+    print(
+        f"{'process (interpreter start-up included)':42s}"
+        + "".join(f"{1e3 * c:12.1f}" for c in totals)
+    )
 
 
 if __name__ == "__main__":

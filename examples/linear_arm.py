@@ -37,10 +37,13 @@ def systems():
 def pole_table() -> str:
     rows = ["| model | poles [1/s] |", "| --- | --- |"]
     for label, lti in zip(
-        ("linearisation at rest (`linearize`)", "SDC form (`sdc_statespace`)",
-         "closed loop, SDRE (`closed_loop_statespace`)"),
+        (
+            "linearisation at rest (`linearize`)",
+            "SDC form (`sdc_statespace`)",
+            "closed loop, SDRE (`closed_loop_statespace`)",
+        ),
         systems(),
-    ):  # fmt: skip
+    ):
         # finite-difference noise (~1e-12) is not a digit worth printing
         p = [complex(0.0 if abs(z.real) < 1e-6 else z.real, z.imag) for z in lti.poles()]
         p = sorted(p, key=lambda z: (round(z.real, 6), z.imag))

@@ -33,8 +33,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
-        cooplift(["run", "paper-a-point-to-point", "--set", "sim.t_final=6.0", "--out", str(run),
-                  "-q"])  # fmt: skip
+        cooplift(
+            ["run", "paper-a-point-to-point", "--set", "sim.t_final=6.0", "--out", str(run), "-q"]
+        )
         cooplift(["report", str(run)])
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=exe, args=["--no-sandbox"])

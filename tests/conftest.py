@@ -9,8 +9,16 @@ from pathlib import Path
 import pytest
 
 
-def sweep_rows(scenario, executor, tmp_path: Path, name: str, *, t_final: float,
-               masses: list[float], columns: str) -> list[tuple]:  # fmt: skip
+def sweep_rows(
+    scenario,
+    executor,
+    tmp_path: Path,
+    name: str,
+    *,
+    t_final: float,
+    masses: list[float],
+    columns: str,
+) -> list[tuple]:
     """Sweep ``scenario`` (a file) over ``payload.mass`` on ``executor``; ``columns`` per case."""
     from cooplift.sweeps import open_sweep, run_sweep
 

@@ -27,8 +27,9 @@ def _lint_imports() -> str:
 
 
 def test_the_layer_contracts_are_kept():
-    proc = subprocess.run([_lint_imports(), "--no-cache"], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [_lint_imports(), "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
     assert "0 broken" in proc.stdout
 
@@ -65,16 +66,23 @@ def test_a_lazy_import_upwards_breaks_a_contract(tmp_path):
     pkg = tmp_path / "src" / "cooplift"
     shutil.copytree(src, pkg, ignore=shutil.ignore_patterns("__pycache__"))
     parallel = pkg / "parallel.py"
-    parallel.write_text(parallel.read_text()
-                        + "\n\ndef _g():\n    from cooplift.sweeps import executors\n")  # fmt: skip
+    parallel.write_text(
+        parallel.read_text() + "\n\ndef _g():\n    from cooplift.sweeps import executors\n"
+    )
     cfg = (ROOT / "pyproject.toml").read_text()
-    cfg = cfg.replace('root_packages = ["cooplift", "cooplift_studies"]',
-                      'root_packages = ["cooplift"]')  # fmt: skip
+    cfg = cfg.replace(
+        'root_packages = ["cooplift", "cooplift_studies"]', 'root_packages = ["cooplift"]'
+    )
     (tmp_path / "pyproject.toml").write_text(cfg)
     env = {"PYTHONPATH": str(tmp_path / "src"), "PATH": "/usr/bin:/bin"}
-    proc = subprocess.run([_lint_imports(), "--no-cache", "--config", "pyproject.toml"],
-                          cwd=tmp_path, capture_output=True, text=True, env=env,
-                          timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [_lint_imports(), "--no-cache", "--config", "pyproject.toml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert proc.returncode != 0, proc.stdout[-3000:]
     assert "cooplift.parallel -> cooplift.sweeps.executors" in proc.stdout, proc.stdout[-3000:]
 

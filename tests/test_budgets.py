@@ -123,9 +123,13 @@ CLI_INPUTS = {
 
 #: Inputs of Python functions, and ``sweep axes[].values``, driven by their own tests below.
 OTHER_INPUTS = {
-    "sweep axes[].values", "animate(frames=)", "scene(frames=)", "write_report(frames=)",
-    "animate(fps=)", "animate(dpi=)",
-}  # fmt: skip
+    "sweep axes[].values",
+    "animate(frames=)",
+    "scene(frames=)",
+    "write_report(frames=)",
+    "animate(fps=)",
+    "animate(dpi=)",
+}
 
 
 def test_every_input_of_the_limits_table_is_driven():
@@ -142,8 +146,11 @@ def test_the_docs_table_is_the_budgets_table():
 def _drive(tmp: Path, argvs: list[list[str]]) -> list[dict]:
     proc = subprocess.run(
         [sys.executable, "-c", DRIVER, json.dumps(argvs)],
-        cwd=tmp, capture_output=True, text=True, timeout=60 + 10 * len(argvs),
-    )  # fmt: skip
+        cwd=tmp,
+        capture_output=True,
+        text=True,
+        timeout=60 + 10 * len(argvs),
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -321,9 +328,13 @@ def test_ctrl_c_during_reproduce_is_interrupted_130_and_leaves_nothing(tmp_path)
     out = tmp_path / "r"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cooplift", "reproduce", "paper-b", "--quick", "--out", str(out)],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )  # fmt: skip
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 300  # a loaded machine imports slowly
     while not any(tmp_path.iterdir()) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)  # until the study has begun writing its staging folder

@@ -58,8 +58,12 @@ def test_only_regular_files_are_read(tmp_path):
     fifo = tmp_path / "fifo.toml"
     os.mkfifo(fifo)
     for path in (str(fifo), "/dev/zero"):
-        r = subprocess.run([sys.executable, "-m", "cooplift", "validate", path],
-                           capture_output=True, text=True, timeout=60)  # fmt: skip
+        r = subprocess.run(
+            [sys.executable, "-m", "cooplift", "validate", path],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert r.returncode == 2, r.stderr
         assert "regular file" in r.stderr and r.stderr.count("\n") == 1
 
@@ -83,8 +87,19 @@ def test_error_lines_quote_a_bad_value_briefly(tmp_path, capsys):
     f.write_text('scenario = "' + "x" * 1_000_000 + '"\n[[axes]]\npath = "seed"\nvalues = [1]\n')
     assert main(["sweep", str(f), "--db", str(tmp_path / "s.sqlite")]) == 2
     _one_line(capsys, "scenario", limit=600)
-    assert main(["validate", "single-arm-line", "--set", "name=" + "y" * 100_000,
-                 "--set", "payload.mass=-1"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "validate",
+                "single-arm-line",
+                "--set",
+                "name=" + "y" * 100_000,
+                "--set",
+                "payload.mass=-1",
+            ]
+        )
+        == 2
+    )
     _one_line(capsys, "payload.mass", limit=600)
     assert (
         main(["validate", "single-arm-line", "--set", f"payload.mass={list(range(50_000))}"]) == 2
@@ -106,12 +121,33 @@ def _hostile_scenario(tmp_path: Path, name: str) -> Path:
 def test_printed_names_are_literal(tmp_path, name):
     f = _hostile_scenario(tmp_path, name)
     env = {**os.environ, "COLUMNS": "200", "TERM": "dumb"}
-    for argv in (["run", str(f), "--set", "sim.t_final=0.01", "--no-plots", "--out", "o"],
-                 ["dlcc", str(f), "--set", "sim.t_final=0.01", "--no-plots", "--out", "d",
-                  "--start", "0", "--max-mass", "0.3", "--step", "0.2"],
-                 ["validate", str(f)]):  # fmt: skip
-        r = subprocess.run([sys.executable, "-m", "cooplift", *argv], cwd=tmp_path,
-                           capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+    for argv in (
+        ["run", str(f), "--set", "sim.t_final=0.01", "--no-plots", "--out", "o"],
+        [
+            "dlcc",
+            str(f),
+            "--set",
+            "sim.t_final=0.01",
+            "--no-plots",
+            "--out",
+            "d",
+            "--start",
+            "0",
+            "--max-mass",
+            "0.3",
+            "--step",
+            "0.2",
+        ],
+        ["validate", str(f)],
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "cooplift", *argv],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
         assert r.returncode == 0, (argv, r.stderr)
         out = r.stdout + r.stderr
         assert "\x1b" not in out and "\x07" not in out

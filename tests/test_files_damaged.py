@@ -95,8 +95,18 @@ def deadline(seconds: int = 60):
 @pytest.fixture(scope="module")
 def base_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("base") / "run"
-    code = main(["run", "single-arm-line", "--set", "sim.t_final=0.05", "--out", str(out),
-                 "-q", "--no-plots"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "single-arm-line",
+            "--set",
+            "sim.t_final=0.05",
+            "--out",
+            str(out),
+            "-q",
+            "--no-plots",
+        ]
+    )
     assert code == 0
     return out
 
@@ -194,9 +204,16 @@ def test_new_force_replaces_a_regular_file_and_says_so(tmp_path, capsys):
         (["report", LONG], "DIR"),
         (["sweep", "status", f"{LONG}.sqlite"], ".sqlite"),
     ],
-    ids=["new-long", "run-long", "run-long-parent", "run-under-file", "dlcc-long",
-         "report-long", "status-long"],
-)  # fmt: skip
+    ids=[
+        "new-long",
+        "run-long",
+        "run-long-parent",
+        "run-under-file",
+        "dlcc-long",
+        "report-long",
+        "status-long",
+    ],
+)
 def test_path_errors_are_one_line_naming_the_option(tmp_path, capsys, monkeypatch, argv, option):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "f.txt").write_text("a file\n")
@@ -331,62 +348,130 @@ DAMAGED = {
     "npz-text-column": ("timeseries.npz", lambda r: _damage_npz(r, "text"), "numbers"),
     "npz-2d-column": ("timeseries.npz", lambda r: _damage_npz(r, "2d"), "one value per sample"),
     "npz-ragged": ("timeseries.npz", lambda r: _damage_npz(r, "ragged"), "samples"),
-    "npz-claims-1e12-rows": ("timeseries.npz", lambda r: _damage_npz(r, "huge-rows"),
-                             "claims shape (1000000000000,)"),
-    "npz-object-column": ("timeseries.npz", lambda r: _damage_npz(r, "objects"),
-                          "Python objects"),
-    "npz-fifo": ("timeseries.npz", lambda r: (r / "timeseries.npz").unlink()
-                 or os.mkfifo(r / "timeseries.npz"), "regular file"),
+    "npz-claims-1e12-rows": (
+        "timeseries.npz",
+        lambda r: _damage_npz(r, "huge-rows"),
+        "claims shape (1000000000000,)",
+    ),
+    "npz-object-column": ("timeseries.npz", lambda r: _damage_npz(r, "objects"), "Python objects"),
+    "npz-fifo": (
+        "timeseries.npz",
+        lambda r: (r / "timeseries.npz").unlink() or os.mkfifo(r / "timeseries.npz"),
+        "regular file",
+    ),
     # the layout
-    "layout-names-a-string": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("state_names", "abc")), "state_names"),
-    "layout-width-1e9": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("extras", {"x": 10**9})), "extras.x"),
-    "layout-groups-are-words": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("input_groups", {"arm": "ab"})), "input_groups.arm"),
-    "layout-group-out-of-range": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("task_groups", {"arm": [0, 99]})), "task_groups.arm"),
-    "layout-huge-size": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("reference_size", 10**30)), "reference_size"),
-    "layout-size-text": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("reference_size", "3")), "reference_size"),
-    "layout-unknown-key": ("layout.json", lambda r: _json_edit(
-        r, "layout.json", _set("colour", "red")), "colour"),
-    "layout-fifo": ("layout.json", lambda r: (r / "layout.json").unlink()
-                    or os.mkfifo(r / "layout.json"), "regular file"),
+    "layout-names-a-string": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("state_names", "abc")),
+        "state_names",
+    ),
+    "layout-width-1e9": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("extras", {"x": 10**9})),
+        "extras.x",
+    ),
+    "layout-groups-are-words": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("input_groups", {"arm": "ab"})),
+        "input_groups.arm",
+    ),
+    "layout-group-out-of-range": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("task_groups", {"arm": [0, 99]})),
+        "task_groups.arm",
+    ),
+    "layout-huge-size": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("reference_size", 10**30)),
+        "reference_size",
+    ),
+    "layout-size-text": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("reference_size", "3")),
+        "reference_size",
+    ),
+    "layout-unknown-key": (
+        "layout.json",
+        lambda r: _json_edit(r, "layout.json", _set("colour", "red")),
+        "colour",
+    ),
+    "layout-fifo": (
+        "layout.json",
+        lambda r: (r / "layout.json").unlink() or os.mkfifo(r / "layout.json"),
+        "regular file",
+    ),
     # metrics.json
-    "metrics-status-number": ("metrics.json", lambda r: _json_edit(
-        r, "metrics.json", _set("status", 5)), "status"),
-    "metrics-status-unknown": ("metrics.json", lambda r: _json_edit(
-        r, "metrics.json", _set("status", "fine")), "status"),
-    "metrics-groups-text": ("metrics.json", lambda r: _json_edit(
-        r, "metrics.json", _set("groups", "x")), "groups"),
-    "metrics-group-value-text": ("metrics.json", lambda r: _json_edit(
-        r, "metrics.json", _set("groups", {"arm": {"max_error_m": "big"}})), "groups.arm"),
-    "metrics-reasons-number": ("metrics.json", lambda r: _json_edit(
-        r, "metrics.json", _set("verdict_reasons", 3)), "verdict_reasons"),
-    "metrics-array": ("metrics.json", lambda r: (r / "metrics.json").write_text("[]"),
-                      "JSON object"),
-    "metrics-nested-5000": ("metrics.json", lambda r: (r / "metrics.json").write_text(
-        '{"a": ' + "[" * 5000 + "]" * 5000 + "}"), "nested"),
-    "metrics-key-twice": ("metrics.json", lambda r: (r / "metrics.json").write_text(
-        (r / "metrics.json").read_text().replace("{", '{"message": "x", ', 1)),
-        "message is given twice"),
-    "metrics-5000-digits": ("metrics.json", lambda r: (r / "metrics.json").write_text(
-        '{"samples": 1' + "0" * 5000 + "}"), "valid JSON"),
-    "metrics-not-utf8": ("metrics.json", lambda r: (r / "metrics.json").write_bytes(
-        b"\xff\xfe{}"), "UTF-8"),
-    "metrics-fifo": ("metrics.json", lambda r: (r / "metrics.json").unlink()
-                     or os.mkfifo(r / "metrics.json"), "regular file"),
+    "metrics-status-number": (
+        "metrics.json",
+        lambda r: _json_edit(r, "metrics.json", _set("status", 5)),
+        "status",
+    ),
+    "metrics-status-unknown": (
+        "metrics.json",
+        lambda r: _json_edit(r, "metrics.json", _set("status", "fine")),
+        "status",
+    ),
+    "metrics-groups-text": (
+        "metrics.json",
+        lambda r: _json_edit(r, "metrics.json", _set("groups", "x")),
+        "groups",
+    ),
+    "metrics-group-value-text": (
+        "metrics.json",
+        lambda r: _json_edit(r, "metrics.json", _set("groups", {"arm": {"max_error_m": "big"}})),
+        "groups.arm",
+    ),
+    "metrics-reasons-number": (
+        "metrics.json",
+        lambda r: _json_edit(r, "metrics.json", _set("verdict_reasons", 3)),
+        "verdict_reasons",
+    ),
+    "metrics-array": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").write_text("[]"),
+        "JSON object",
+    ),
+    "metrics-nested-5000": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").write_text('{"a": ' + "[" * 5000 + "]" * 5000 + "}"),
+        "nested",
+    ),
+    "metrics-key-twice": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").write_text(
+            (r / "metrics.json").read_text().replace("{", '{"message": "x", ', 1)
+        ),
+        "message is given twice",
+    ),
+    "metrics-5000-digits": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").write_text('{"samples": 1' + "0" * 5000 + "}"),
+        "valid JSON",
+    ),
+    "metrics-not-utf8": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").write_bytes(b"\xff\xfe{}"),
+        "UTF-8",
+    ),
+    "metrics-fifo": (
+        "metrics.json",
+        lambda r: (r / "metrics.json").unlink() or os.mkfifo(r / "metrics.json"),
+        "regular file",
+    ),
     "metrics-link-out": ("metrics.json", lambda r: _link_out(r, "metrics.json"), "symbolic link"),
     "layout-link-out": ("layout.json", lambda r: _link_out(r, "layout.json"), "symbolic link"),
-    "npz-link-out": ("timeseries.npz", lambda r: _link_out(r, "timeseries.npz"),
-                     "symbolic link"),
-    "scenario-link-out": ("scenario.toml", lambda r: _link_out(r, "scenario.toml"),
-                          "symbolic link"),
-    "metrics-65-mib": ("metrics.json", lambda r: os.truncate(r / "metrics.json", 65 * 2**20),
-                       "at most 64 MiB"),
-}  # fmt: skip
+    "npz-link-out": ("timeseries.npz", lambda r: _link_out(r, "timeseries.npz"), "symbolic link"),
+    "scenario-link-out": (
+        "scenario.toml",
+        lambda r: _link_out(r, "scenario.toml"),
+        "symbolic link",
+    ),
+    "metrics-65-mib": (
+        "metrics.json",
+        lambda r: os.truncate(r / "metrics.json", 65 * 2**20),
+        "at most 64 MiB",
+    ),
+}
 
 
 @pytest.mark.parametrize("case", sorted(DAMAGED))
@@ -435,8 +520,18 @@ def test_report_embeds_only_the_results_own_regular_figures(run_copy, tmp_path, 
 def test_a_script_element_holds_no_markup_whatever_the_name(tmp_path, capsys):
     out = tmp_path / "r"
     name = "</script><!--<script>x & y \u2028"
-    argv = ["run", "single-arm-line", "--set", "sim.t_final=0.05", "--set",
-            f"name={json.dumps(name)}", "--out", str(out), "-q", "--no-plots"]  # fmt: skip
+    argv = [
+        "run",
+        "single-arm-line",
+        "--set",
+        "sim.t_final=0.05",
+        "--set",
+        f"name={json.dumps(name)}",
+        "--out",
+        str(out),
+        "-q",
+        "--no-plots",
+    ]
     assert main(argv) == 0
     assert main(["report", str(out)]) == 0
     page = (out / "report.html").read_text()
@@ -504,8 +599,13 @@ def _plugin_scenario(tmp_path: Path) -> Path:
 def _mark_would_show_an_import(env: dict, mark) -> None:
     """The control: a child with the same environment that does import the plugin writes
     the mark (so its absence below means no import)."""
-    p = subprocess.run([sys.executable, "-c", "import hostile_plugin"], capture_output=True,
-                       text=True, env=env, timeout=120)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", "import hostile_plugin"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert p.returncode == 0 and mark.exists(), p.stderr
     mark.unlink()
 
@@ -529,8 +629,9 @@ def test_odd_plugin_keys_save_and_report_without_importing_the_plugin(tmp_path, 
     _mark_would_show_an_import(env, mark)
     code = f"import cooplift; r = cooplift.load_result({str(out)!r}); print(r.time.size)"
     for argv in (["-m", "cooplift", "report", str(out)], ["-c", code]):
-        p = subprocess.run([sys.executable, *argv], capture_output=True, text=True, env=env,
-                           timeout=300)  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, *argv], capture_output=True, text=True, env=env, timeout=300
+        )
         assert p.returncode == 0, p.stderr
         assert not mark.exists(), argv
     page = (out / "report.html").read_text()
@@ -571,8 +672,13 @@ def test_a_plugin_result_without_replay_says_why_and_imports_nothing(tmp_path, m
     mark = tmp_path / "imported.txt"
     env = {**os.environ, "COOPLIFT_TEST_MARK": str(mark), "MPLBACKEND": "Agg"}
     _mark_would_show_an_import(env, mark)
-    p = subprocess.run([sys.executable, "-m", "cooplift", "report", str(out)],
-                       capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "cooplift", "report", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     assert not mark.exists()
     page = (out / "report.html").read_text()
@@ -618,8 +724,11 @@ def test_a_corrupt_store_is_left_as_it_was(store, tmp_path, capsys):
     db.write_bytes(bytes(data))
     spec = _other_spec(tmp_path)
     before = snapshot(tmp_path)
-    for argv in (["sweep", "status", str(db)], ["sweep", "report", str(db), "--out",
-                 str(tmp_path / "rep")], ["sweep", str(spec), "--db", str(db), "-q"]):  # fmt: skip
+    for argv in (
+        ["sweep", "status", str(db)],
+        ["sweep", "report", str(db), "--out", str(tmp_path / "rep")],
+        ["sweep", str(spec), "--db", str(db), "-q"],
+    ):
         assert main(argv) == 2, argv
         one_line(capsys, str(db))
         assert snapshot(tmp_path) == before, argv  # no -wal/-shm added, no report folder
@@ -672,8 +781,11 @@ def test_an_edited_plan_is_refused_in_one_line(store, tmp_path, capsys, sql):
 
 def test_a_spec_key_given_twice_is_refused_naming_it(tmp_path, capsys):
     spec = tmp_path / "s.toml"
-    spec.write_text(SPEC.format(values="[1.0]").replace(
-        "sim.t_final = 0.01\n", 'sim.t_final = 0.01\n"sim.t_final" = 0.02\n'))  # fmt: skip
+    spec.write_text(
+        SPEC.format(values="[1.0]").replace(
+            "sim.t_final = 0.01\n", 'sim.t_final = 0.01\n"sim.t_final" = 0.02\n'
+        )
+    )
     before = snapshot(tmp_path)
     assert main(["sweep", str(spec), "--db", str(tmp_path / "s.sqlite"), "-q"]) == 2
     one_line(capsys, "overrides.sim.t_final", "twice")
@@ -685,14 +797,20 @@ def test_a_spec_key_given_twice_is_refused_naming_it(tmp_path, capsys):
     [
         ('[[axes]]\npath = "payload.mass"\nlow = 1.0\nhigh = 2.0\ncount = 0\n', "axes[0].count"),
         ('[[axes]]\npath = "payload.mass"\nlow = 1.0\nhigh = 2.0\n', "axes[0].count"),
-        ('[[axes]]\npath = "payload.mass"\nvalues = [1.0]\n[[axes]]\npath = "payload.mass"\n'
-         "values = [2.0]\n", "axes[1].path"),
-        ('[[axes]]\npath = "payload.mass"\nvalues = [1.0]\n[[axes]]\npath = "nope.x"\n'
-         "values = [2.0]\n", "axes[1].path"),
+        (
+            '[[axes]]\npath = "payload.mass"\nvalues = [1.0]\n[[axes]]\npath = "payload.mass"\n'
+            "values = [2.0]\n",
+            "axes[1].path",
+        ),
+        (
+            '[[axes]]\npath = "payload.mass"\nvalues = [1.0]\n[[axes]]\npath = "nope.x"\n'
+            "values = [2.0]\n",
+            "axes[1].path",
+        ),
         ('[[axes]]\npath = "payload.mass"\nlow = 2.0\nhigh = 1.0\ncount = 2\n', "axes[0].high"),
     ],
     ids=["count-zero", "count-missing", "path-twice", "path-unknown", "high-below-low"],
-)  # fmt: skip
+)
 def test_sweep_spec_errors_name_the_field(tmp_path, capsys, axes, field):
     spec = tmp_path / "s.toml"
     spec.write_text('scenario = "single-arm-line"\n' + axes)
@@ -708,15 +826,19 @@ def test_sweep_status_imports_no_plugin(tmp_path, monkeypatch):
     scenario = _plugin_scenario(tmp_path)
     make_importable(monkeypatch, tmp_path / "plugins")
     spec = tmp_path / "s.toml"
-    spec.write_text(f'scenario = "{scenario}"\n[[axes]]\npath = "payload.mass"\n'
-                    "values = [0.5]\n")  # fmt: skip
+    spec.write_text(f'scenario = "{scenario}"\n[[axes]]\npath = "payload.mass"\nvalues = [0.5]\n')
     db = tmp_path / "s.sqlite"
     assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q", "--no-report"]) == 0
     mark = tmp_path / "imported.txt"
     env = {**os.environ, "COOPLIFT_TEST_MARK": str(mark)}
     _mark_would_show_an_import(env, mark)
-    p = subprocess.run([sys.executable, "-m", "cooplift", "sweep", "status", str(db)],
-                       capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "cooplift", "sweep", "status", str(db)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     assert not mark.exists()
 

@@ -93,13 +93,16 @@ def _private_attribute_reads(src: Path) -> list[str]:
                     if full.startswith("cooplift.") and _is_module(src, full):
                         modules[a.asname or a.name] = full
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                    and node.value.id in modules and node.attr.startswith("_")
-                    and not node.attr.startswith("__")):  # fmt: skip
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in modules
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 owner = _package(src, modules[node.value.id])
                 if _package(src, mod) != owner:
-                    out.append(f"{mod}:{node.lineno} reads {node.value.id}.{node.attr} "
-                               f"of {owner}")  # fmt: skip
+                    out.append(f"{mod}:{node.lineno} reads {node.value.id}.{node.attr} of {owner}")
     return out
 
 
@@ -130,8 +133,9 @@ def test_each_module_has_one_alias():
 
 
 def test_the_exceptions_are_still_needed():
-    found = {(mod, n) for mod, _l, name, _a, _ in _imports(SRC)
-             for n in [name, name.rsplit(".", 1)[0]]}  # fmt: skip
+    found = {
+        (mod, n) for mod, _l, name, _a, _ in _imports(SRC) for n in [name, name.rsplit(".", 1)[0]]
+    }
     assert set(PRIVATE_EXCEPTIONS) <= found
     aliased = {(a, name) for _m, _l, name, a, _ in _imports(SRC)}
     assert set(ALIAS_EXCEPTIONS) <= aliased
@@ -146,21 +150,24 @@ def _tree(tmp_path: Path, files: dict[str, str]) -> Path:
 
 
 def test_the_scan_catches_a_private_import_across_packages(tmp_path):
-    src = _tree(tmp_path, {
-        "cooplift/__init__.py": "",
-        "cooplift/_plumbing.py": "",
-        "cooplift/plants/__init__.py": "",
-        "cooplift/plants/_k.py": "",
-        "cooplift/plants/arm.py": "from cooplift.plants import _k as K\n",
-        "cooplift/controllers/__init__.py": "",
-        "cooplift/controllers/law.py": (
-            "from cooplift import _plumbing\n"
-            "from cooplift.plants import _k as K\n"
-            "from cooplift.plants.arm import _helper\n"
-            "from cooplift.plants import arm\n"
-            "x = arm._helper\n"
-        ),
-    })  # fmt: skip
+    src = _tree(
+        tmp_path,
+        {
+            "cooplift/__init__.py": "",
+            "cooplift/_plumbing.py": "",
+            "cooplift/plants/__init__.py": "",
+            "cooplift/plants/_k.py": "",
+            "cooplift/plants/arm.py": "from cooplift.plants import _k as K\n",
+            "cooplift/controllers/__init__.py": "",
+            "cooplift/controllers/law.py": (
+                "from cooplift import _plumbing\n"
+                "from cooplift.plants import _k as K\n"
+                "from cooplift.plants.arm import _helper\n"
+                "from cooplift.plants import arm\n"
+                "x = arm._helper\n"
+            ),
+        },
+    )
     assert private_breaches(src) == [
         "cooplift.controllers.law:2 imports cooplift.plants._k of cooplift.plants",
         "cooplift.controllers.law:3 imports cooplift.plants.arm._helper of cooplift.plants",
@@ -169,13 +176,16 @@ def test_the_scan_catches_a_private_import_across_packages(tmp_path):
 
 
 def test_the_scan_catches_an_alias_clash(tmp_path):
-    src = _tree(tmp_path, {
-        "cooplift/__init__.py": "",
-        "cooplift/a.py": "",
-        "cooplift/b.py": "",
-        "cooplift/x.py": "from cooplift import a as K\nimport numpy as np\n",
-        "cooplift/y.py": "from cooplift import b as K\nfrom cooplift import a as AK\n",
-    })  # fmt: skip
+    src = _tree(
+        tmp_path,
+        {
+            "cooplift/__init__.py": "",
+            "cooplift/a.py": "",
+            "cooplift/b.py": "",
+            "cooplift/x.py": "from cooplift import a as K\nimport numpy as np\n",
+            "cooplift/y.py": "from cooplift import b as K\nfrom cooplift import a as AK\n",
+        },
+    )
     assert alias_clashes(src) == [
         "alias K names ['cooplift.a', 'cooplift.b']",
         "module cooplift.a has aliases ['AK', 'K']",

@@ -96,8 +96,13 @@ _PROBE = textwrap.dedent(
 
 
 def _probe(which: str, folder, env) -> dict:
-    p = subprocess.run([sys.executable, "-c", _PROBE, which, str(folder)], env=env,
-                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", _PROBE, which, str(folder)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     return json.loads(p.stdout.strip().splitlines()[-1])
 

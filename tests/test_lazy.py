@@ -15,8 +15,12 @@ import sys
 
 import pytest
 
-LAZY_PACKAGES = ("cooplift.capacity", "cooplift.controllers", "cooplift.disturbances",
-                 "cooplift.trajectories")  # fmt: skip
+LAZY_PACKAGES = (
+    "cooplift.capacity",
+    "cooplift.controllers",
+    "cooplift.disturbances",
+    "cooplift.trajectories",
+)
 
 _PROBE = """
 import json, sys
@@ -33,8 +37,9 @@ print(json.dumps({"code": code, "loaded": [m for m in mods if m in sys.modules]}
 def _probe(tmp_path, name: str, **env: str) -> tuple[dict, dict]:
     out = tmp_path / name
     e = dict(os.environ, MPLBACKEND="Agg", **env)
-    p = subprocess.run([sys.executable, "-c", _PROBE, str(out)], env=e, check=True,
-                       capture_output=True, text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", _PROBE, str(out)], env=e, check=True, capture_output=True, text=True
+    )
     info = json.loads(p.stdout.strip().splitlines()[-1])
     metrics = json.loads((out / "metrics.json").read_text())
     return info, metrics
@@ -123,8 +128,13 @@ print(all(lib.get_pointer_to_function(n) for n in names), bool(lib._disable_insp
 def test_numbas_runtime_functions_load_from_their_cache_and_fall_back_to_a_compile(tmp_path):
     def probe(*args: str, **env: str) -> list[str]:
         e = dict(os.environ, **env)
-        p = subprocess.run([sys.executable, "-c", _RUNTIME_PROBE, *args], env=e, check=True,
-                           capture_output=True, text=True)  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, "-c", _RUNTIME_PROBE, *args],
+            env=e,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         return p.stdout.split()
 
     # loaded object code (no LLVM module to inspect), every runtime function resolved
@@ -163,8 +173,9 @@ print(json.dumps({"status": res.status.value, "seen": seen}))
 @pytest.mark.parametrize("scenario", ["single-arm-line", "paper-b-cooperative"])
 def test_names_read_from_a_cached_object_equal_those_of_its_llvm_module(scenario):
     """What numba learns by parsing a cached library's bitcode, read from its ELF symbols."""
-    p = subprocess.run([sys.executable, "-c", _NAMES_PROBE, scenario], check=True,
-                       capture_output=True, text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", _NAMES_PROBE, scenario], check=True, capture_output=True, text=True
+    )
     info = json.loads(p.stdout.strip().splitlines()[-1])
     assert info["status"] == "completed"
     names = {name for name, _, _ in info["seen"]}
@@ -198,8 +209,9 @@ print(direct == linked, np.array_equal(W, W0), lib._shared_module is not None)
 
 
 def test_a_kernel_loaded_without_its_llvm_module_still_links_into_a_new_compile():
-    p = subprocess.run([sys.executable, "-c", _LINK_PROBE], check=True, capture_output=True,
-                       text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", _LINK_PROBE], check=True, capture_output=True, text=True
+    )
     assert p.stdout.split() == ["True", "True", "True"]
 
 
@@ -222,8 +234,9 @@ print(len(envs) > 0, *before, after)
 def test_environments_of_numbas_own_modules_get_their_globals_when_those_are_imported():
     """A cached kernel's environments of numba's modules wait for their import (object mode
     reads them), instead of importing numba.np.arrayobj on every load."""
-    p = subprocess.run([sys.executable, "-c", _ENV_PROBE], check=True, capture_output=True,
-                       text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", _ENV_PROBE], check=True, capture_output=True, text=True
+    )
     assert p.stdout.split() == ["True", "False", "True", "True"]
 
 
@@ -261,8 +274,7 @@ def test_a_cache_file_written_under_either_loader_loads_under_the_other(tmp_path
         seen = []
         for mode in modes:
             e = dict(env, COOPLIFT_NUMBA_REFRESH="1") if mode == "own" else env
-            p = subprocess.run([sys.executable, str(probe)], env=e, capture_output=True,
-                               text=True)  # fmt: skip
+            p = subprocess.run([sys.executable, str(probe)], env=e, capture_output=True, text=True)
             assert p.returncode == 0, p.stderr
             seen.append(p.stdout.split())
         lean = [str(mode == "lean") for mode in modes]

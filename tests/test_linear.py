@@ -138,9 +138,11 @@ def test_sdc_B_and_gravity_block_at_a_loaded_equilibrium():
     Dinv = np.linalg.inv(plant.arm.mass_matrix(x[:3]))
     h = 1e-6
     dG = np.column_stack(
-        [(plant.arm.gravity(x[:3] + h * e) - plant.arm.gravity(x[:3] - h * e)) / (2 * h)
-         for e in np.eye(3)]
-    )  # fmt: skip
+        [
+            (plant.arm.gravity(x[:3] + h * e) - plant.arm.gravity(x[:3] - h * e)) / (2 * h)
+            for e in np.eye(3)
+        ]
+    )
     np.testing.assert_allclose(lin.A[3:, :3], -Dinv @ dG, rtol=1e-6, atol=1e-6)
 
 
@@ -291,8 +293,9 @@ def _zero_step_error(plant, x, u) -> tuple[float, float]:
     side = np.where((x != 0.0) & (np.abs(x) < 4e-3), np.sign(x), 0.0)
     h0 = np.array([2e-3 * max(1.0, abs(v)) for v in x])
     A = zero_step_limit(lambda z: plant.derivative(0.0, z, u, d), x, h0, side)
-    B = zero_step_limit(lambda z: plant.derivative(0.0, x, z, d), u,
-                        np.array([2e-3 * max(1.0, abs(v)) for v in u]))  # fmt: skip
+    B = zero_step_limit(
+        lambda z: plant.derivative(0.0, x, z, d), u, np.array([2e-3 * max(1.0, abs(v)) for v in u])
+    )
     return tuple(
         float(np.max(np.abs(got - want)) / max(1.0, np.max(np.abs(want))))
         for got, want in ((sys.A, A), (sys.B, B))
@@ -335,8 +338,9 @@ def test_friction_slope_is_the_derivative_of_the_friction():
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * peak.max(), err_msg=str(w))
         np.testing.assert_allclose(arm.friction_slope(qd), got + np.asarray(arm.params.viscous))
     # continuous through rest, where it is b_s / eps_s
-    np.testing.assert_allclose(friction_nonviscous_slope(p, np.zeros(3)),
-                               np.asarray(p[21:24]) / p[25], rtol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(
+        friction_nonviscous_slope(p, np.zeros(3)), np.asarray(p[21:24]) / p[25], rtol=1e-15
+    )
 
 
 def test_zero_step_limit_refuses_a_jump():

@@ -36,9 +36,11 @@ def test_license_file_matches_the_declared_license():
     assert text.startswith("BSD 3-Clause License")
     assert "Copyright (c) 2026, cooplift developers" in text
     # the three clauses of the BSD-3-Clause text
-    for clause in ("Redistributions of source code must retain",
-                   "Redistributions in binary form must reproduce",
-                   "Neither the name of the copyright holder"):  # fmt: skip
+    for clause in (
+        "Redistributions of source code must retain",
+        "Redistributions in binary form must reproduce",
+        "Neither the name of the copyright holder",
+    ):
         assert clause in text
 
 

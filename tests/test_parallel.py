@@ -39,10 +39,24 @@ def _spec(tmp_path: Path, n: int = 1000) -> Path:
 def _start_sweep(tmp_path: Path, count_rows) -> tuple[subprocess.Popen, Path, set[int]]:
     db = tmp_path / "s.sqlite"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cooplift", "sweep", str(_spec(tmp_path)), "--db", str(db),
-         "--workers", "2", "--no-report", "-q"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "cooplift",
+            "sweep",
+            str(_spec(tmp_path)),
+            "--db",
+            str(db),
+            "--workers",
+            "2",
+            "--no-report",
+            "-q",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     deadline = time.time() + 120
     while count_rows(db) < 2:
         assert proc.poll() is None, proc.communicate()

@@ -39,8 +39,12 @@ def cli(*args: str, env_extra: dict | None = None, timeout: float = 600):
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(PLUGINS), **(env_extra or {})}
     return subprocess.run(
         [sys.executable, "-m", "cooplift", *args],
-        capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+        cwd=ROOT,
+    )
 
 
 # ------------------------------------------------- a scenario subclass (Python API)
@@ -129,10 +133,16 @@ def test_kernel_plugin_loop_is_loaded_from_the_disk_cache_in_a_new_process(tmp_p
     )
     env = {**os.environ, "PYTHONPATH": str(PLUGINS), "COOPLIFT_CACHE_DIR": str(tmp_path)}
     runs = [
-        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                       timeout=600, check=True).stdout.split()
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=600,
+            check=True,
+        ).stdout.split()
         for _ in range(2)
-    ]  # fmt: skip
+    ]
     assert runs[0] == ["0", "1"]  # compiled once into the cache folder ...
     assert runs[1] == ["1", "0"]  # ... and loaded from it by the next process
     assert list((tmp_path / "loops").glob("cooplift_loop_*.py"))
@@ -177,9 +187,22 @@ def test_a_short_name_from_an_entry_point_group(plugin_path, tmp_path, monkeypat
 def test_dlcc_of_the_plugin_scenario_is_the_same_with_one_and_two_workers(tmp_path):
     found = {}
     for w in ("1", "2"):
-        r = cli("dlcc", str(KERNEL_TOML), "--workers", w, "--step", "4", "--tol", "0.25",
-                "--set", "sim.t_final=2.0", "--no-plots", "--quiet",
-                "--out", str(tmp_path / w))  # fmt: skip
+        r = cli(
+            "dlcc",
+            str(KERNEL_TOML),
+            "--workers",
+            w,
+            "--step",
+            "4",
+            "--tol",
+            "0.25",
+            "--set",
+            "sim.t_final=2.0",
+            "--no-plots",
+            "--quiet",
+            "--out",
+            str(tmp_path / w),
+        )
         assert r.returncode == 0, r.stderr
         doc = json.loads((tmp_path / w / "dlcc.json").read_text())
         (cap,) = [v for k, v in _walk(doc) if k == "capacity_kg"]
@@ -207,8 +230,15 @@ def test_a_sweep_over_the_plugin_scenario_stores_its_controller(
 ):
     from cooplift.sweeps import ProcessExecutor
 
-    rows = plugin_sweep(PY_TOML, ProcessExecutor(2), tmp_path, "pd-sweep", t_final=0.5,
-                        masses=[1.0, 4.0], columns="controller, status")  # fmt: skip
+    rows = plugin_sweep(
+        PY_TOML,
+        ProcessExecutor(2),
+        tmp_path,
+        "pd-sweep",
+        t_final=0.5,
+        masses=[1.0, 4.0],
+        columns="controller, status",
+    )
     assert rows == [("pd_gravity:python_controller", "completed")] * 2
 
 
@@ -280,8 +310,15 @@ def test_dask_worker_processes_run_the_plugin_controller(plugin_path, plugin_swe
     from cooplift.sweeps import DaskExecutor
 
     dask = DaskExecutor(None, workers=2, processes=True)
-    rows = plugin_sweep(KERNEL_TOML, dask, tmp_path, "pd-dask", t_final=0.2,
-                        masses=[1.0, 2.0], columns="controller, status, metrics")  # fmt: skip
+    rows = plugin_sweep(
+        KERNEL_TOML,
+        dask,
+        tmp_path,
+        "pd-dask",
+        t_final=0.2,
+        masses=[1.0, 2.0],
+        columns="controller, status, metrics",
+    )
     assert [r[:2] for r in rows] == [("pd_gravity:kernel_controller", "completed")] * 2
 
 

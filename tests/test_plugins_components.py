@@ -108,9 +108,12 @@ def test_a_disturbance_plugin_equals_the_same_torque_from_the_plant(plugin_path)
     by_plant = run(spring(**{"plant.params.stiffness": [0.0] * 3}))
     by_dist = with_overrides(
         load_scenario("single-arm-line"),
-        {"sim.t_final": 1.0, "disturbance.type": "arm_parts:constant_torque",
-         "disturbance.params.torque": torque},
-    )  # fmt: skip
+        {
+            "sim.t_final": 1.0,
+            "disturbance.type": "arm_parts:constant_torque",
+            "disturbance.params.torque": torque,
+        },
+    )
     res = run(by_dist)
     assert res.metadata["disturbance"] == "arm_parts:constant_torque"
     for name in SIGNALS:
@@ -167,8 +170,12 @@ def test_validate_lists_the_plant_module_without_importing_it():
     env = {**os.environ, "PYTHONPATH": ""}  # the module cannot be imported here
     r = subprocess.run(
         [sys.executable, "-m", "cooplift", "validate", str(SPRING_TOML)],
-        capture_output=True, text=True, env=env, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr
     assert "imports: spring_arm (from plant.type = 'spring_arm:spring_balanced')" in r.stdout
 
@@ -312,8 +319,11 @@ def hover(context, params):
 def test_a_quad_team_plugin_controller_runs_in_carry_mode_only(monkeypatch, tmp_path):
     (tmp_path / "quad_parts.py").write_text(textwrap.dedent(QUAD_PARTS))
     monkeypatch.syspath_prepend(str(tmp_path))
-    over = {"sim.t_final": 0.5, "requirements.error_after": 0.0,
-            "controller.type": "quad_parts:hover"}  # fmt: skip
+    over = {
+        "sim.t_final": 0.5,
+        "requirements.error_after": 0.0,
+        "controller.type": "quad_parts:hover",
+    }
     sc = with_overrides(load_scenario("paper-a-spiral"), over)
     res = sc.run()
     assert res.metadata["engine"] == "python" and res.metadata["controller"] == "quad_parts:hover"

@@ -100,12 +100,23 @@ def _result(task: np.ndarray, ref: np.ndarray, names=("x [m]", "y [m]", "z [m]")
     n = task.shape[0]
     z = np.zeros((n, 1))
     return SimulationResult(
-        time=np.arange(n) * 0.1, states=z, reference_position=z, reference_velocity=z,
-        task=task, task_reference=ref, input_commanded=z, input_applied=z,
-        saturated=np.zeros((n, 1), bool), input_lower=z - 1, input_upper=z + 1,
-        state_names=("s",), input_names=("u [N]",), task_names=names,
-        input_groups={"u": slice(0, 1)}, task_groups={"payload": slice(0, 3)},
-    )  # fmt: skip
+        time=np.arange(n) * 0.1,
+        states=z,
+        reference_position=z,
+        reference_velocity=z,
+        task=task,
+        task_reference=ref,
+        input_commanded=z,
+        input_applied=z,
+        saturated=np.zeros((n, 1), bool),
+        input_lower=z - 1,
+        input_upper=z + 1,
+        state_names=("s",),
+        input_names=("u [N]",),
+        task_names=names,
+        input_groups={"u": slice(0, 1)},
+        task_groups={"payload": slice(0, 3)},
+    )
 
 
 def test_the_workspace_is_the_reference_box_widened_by_its_diagonal():
@@ -171,8 +182,20 @@ def test_miss_dlcc_on_paper_b_cooperative_is_finite_and_feasible_from_zero(tmp_p
     # the plant does), so the search reports one interval from 0 and no note
     sc = load_scenario("paper-b-cooperative")
     out = tmp_path / "dlcc"
-    argv = ["dlcc", "paper-b-cooperative", "--controller", "miss", "--policy", "cooperative",
-            "--out", str(out), "--no-plots", "--workers", "1", "-q"]  # fmt: skip
+    argv = [
+        "dlcc",
+        "paper-b-cooperative",
+        "--controller",
+        "miss",
+        "--policy",
+        "cooperative",
+        "--out",
+        str(out),
+        "--no-plots",
+        "--workers",
+        "1",
+        "-q",
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "the lightest payload tried, 0 kg, fails" not in printed

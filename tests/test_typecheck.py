@@ -16,8 +16,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def _mypy(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     if importlib.util.find_spec("mypy") is None:
         pytest.skip("mypy is not installed (the test extra)")
-    return subprocess.run([sys.executable, "-m", "mypy", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=900)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "mypy", *args], cwd=cwd, capture_output=True, text=True, timeout=900
+    )
 
 
 def test_mypy_passes_on_src():

@@ -42,7 +42,14 @@ def dual_pd_update(t, x, q_r, qd_r, qdd_r, u, diag, left, right, kp, kd, g):
 
 def dual_pd(context, params: DualPDGains) -> KernelController:
     """Factory: ``context.model`` is the nominal :class:`~cooplift.plants.dual_arm.DualArm`."""
-    return KernelController(dual_pd_update, 6, params={
-        "left": context.model.left.kernel_params, "right": context.model.right.kernel_params,
-        "kp": np.asarray(params.kp, float), "kd": np.asarray(params.kd, float)},
-        state={"g": np.zeros(3)})
+    return KernelController(
+        dual_pd_update,
+        6,
+        params={
+            "left": context.model.left.kernel_params,
+            "right": context.model.right.kernel_params,
+            "kp": np.asarray(params.kp, float),
+            "kd": np.asarray(params.kd, float),
+        },
+        state={"g": np.zeros(3)},
+    )

@@ -68,6 +68,13 @@ def pd_gravity_update(t, x, q_r, qd_r, qdd_r, u, diag, arm, kp, kd, g):
 
 def kernel_controller(context, params: PDGains) -> KernelController:
     """Factory of the kernel form (``update`` and ``compiled()`` come from the kernel)."""
-    return KernelController(pd_gravity_update, 3, params={
-        "arm": context.model.kernel_params, "kp": np.asarray(params.kp, float),
-        "kd": np.asarray(params.kd, float)}, state={"g": np.zeros(3)})
+    return KernelController(
+        pd_gravity_update,
+        3,
+        params={
+            "arm": context.model.kernel_params,
+            "kp": np.asarray(params.kp, float),
+            "kd": np.asarray(params.kd, float),
+        },
+        state={"g": np.zeros(3)},
+    )

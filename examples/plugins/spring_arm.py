@@ -54,8 +54,16 @@ class SpringBalancedArm:
         self.preload = np.asarray(preload, float)
         self.stiffness = np.asarray(stiffness, float)
         self.rest = np.asarray(rest, float)
-        for name in ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
-                     "task_names", "input_groups", "task_groups"):  # fmt: skip
+        for name in (
+            "n_states",
+            "n_inputs",
+            "n_disturbance",
+            "state_names",
+            "input_names",
+            "task_names",
+            "input_groups",
+            "task_groups",
+        ):
             setattr(self, name, getattr(arm_plant, name))
 
     def spring_torque(self, q):
@@ -111,11 +119,26 @@ def spring_task(x, y, p_kin, pose):
 def kernel_spring_balanced(context, params: SpringParams) -> KernelPlant:
     """Factory of the kernel form: the built-in arm's records, the spring's, a workspace."""
     p, p_kin, saturate = context.plant.compiled().params  # the arm of [arm] and [payload]
-    return KernelPlant(spring_derivative, spring_actuate, spring_task, like=context.plant,
-                       params={"p": p, "p_kin": p_kin, "saturate": saturate,
-                               "preload": np.asarray(params.preload, float),
-                               "stiffness": np.asarray(params.stiffness, float),
-                               "rest": np.asarray(params.rest, float)},
-                       state={"tau": np.zeros(3), "pose": np.zeros(3), "D": np.zeros((3, 3)),
-                              "Dinv": np.zeros((3, 3)), "C": np.zeros((3, 3)),
-                              "dD": np.zeros((3, 3, 3)), "work": np.zeros((3, 3))})
+    return KernelPlant(
+        spring_derivative,
+        spring_actuate,
+        spring_task,
+        like=context.plant,
+        params={
+            "p": p,
+            "p_kin": p_kin,
+            "saturate": saturate,
+            "preload": np.asarray(params.preload, float),
+            "stiffness": np.asarray(params.stiffness, float),
+            "rest": np.asarray(params.rest, float),
+        },
+        state={
+            "tau": np.zeros(3),
+            "pose": np.zeros(3),
+            "D": np.zeros((3, 3)),
+            "Dinv": np.zeros((3, 3)),
+            "C": np.zeros((3, 3)),
+            "dD": np.zeros((3, 3, 3)),
+            "work": np.zeros((3, 3)),
+        },
+    )

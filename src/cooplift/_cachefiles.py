@@ -125,8 +125,12 @@ def _kernel_files() -> list[CacheFile]:
         stem = source.stem
         dirs = {d for d in (folder, source.parent / "__pycache__") if d is not None}
         for d in dirs:
-            for pattern in (f"{stem}.*.nbi", f"{stem}.*.nbc", f"{stem}.deps.sha256",
-                            f"{stem}.*.tmp.*"):  # fmt: skip
+            for pattern in (
+                f"{stem}.*.nbi",
+                f"{stem}.*.nbc",
+                f"{stem}.deps.sha256",
+                f"{stem}.*.tmp.*",
+            ):
                 for path in sorted(d.glob(pattern)):
                     if path not in seen:
                         seen.add(path)
@@ -219,8 +223,11 @@ def stale_files(files: list[CacheFile] | None = None, *, loops: str = "stale") -
     stale: list[CacheFile] = []
     indexes = {f.path for f in files if f.path.suffix == ".nbi"}  # an .nbc's index listed?
     runtime = None
-    loop_keys = {f.owner for f in files if f.kind == "loop" and f.path.suffix == ".py"
-                 and not f.path.name.startswith(".")}  # fmt: skip
+    loop_keys = {
+        f.owner
+        for f in files
+        if f.kind == "loop" and f.path.suffix == ".py" and not f.path.name.startswith(".")
+    }
     verdict: dict[str, bool] = {}
     for key in loop_keys:
         verdict[key] = loops == "all" or _loop_is_stale(
@@ -248,8 +255,11 @@ def stale_files(files: list[CacheFile] | None = None, *, loops: str = "stale") -
                 stale.append(f)
             continue
         if f.path.suffix in (".nbi", ".nbc"):
-            index = f.path if f.path.suffix == ".nbi" else f.path.with_name(
-                name.rsplit(".", 2)[0] + ".nbi")  # fmt: skip
+            index = (
+                f.path
+                if f.path.suffix == ".nbi"
+                else f.path.with_name(name.rsplit(".", 2)[0] + ".nbi")
+            )
             ok = current_index.get(index)
             if ok is None:
                 ok = index in indexes and source is not None and _index_is_current(index, source)

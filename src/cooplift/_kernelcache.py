@@ -200,8 +200,16 @@ def _runtime_cache_file(codegen) -> Path:
     import numba
     from numba.core import config
 
-    key = repr((numba.__version__, llvmlite.__version__, sys.version_info[:2],
-                codegen.magic_tuple(), config.OPT, config.MACHINE_BITS))  # type: ignore[attr-defined]  # fmt: skip  # numba's config sets its options at run time
+    key = repr(
+        (
+            numba.__version__,
+            llvmlite.__version__,
+            sys.version_info[:2],
+            codegen.magic_tuple(),
+            config.OPT,
+            config.MACHINE_BITS,
+        )
+    )  # type: ignore[attr-defined]  # numba's config sets its options at run time
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     return Path(__file__).resolve().parent / "__pycache__" / f"numba_runtime.{digest}.nrt"
 
@@ -286,8 +294,9 @@ def _elf_defined_symbols(obj: bytes) -> set[str] | None:
     try:
         (shoff,) = struct.unpack_from("<Q", obj, 0x28)
         shentsize, shnum = struct.unpack_from("<HH", obj, 0x3A)
-        sections = [struct.unpack_from("<IIQQQQIIQQ", obj, shoff + i * shentsize)
-                    for i in range(shnum)]  # fmt: skip
+        sections = [
+            struct.unpack_from("<IIQQQQIIQQ", obj, shoff + i * shentsize) for i in range(shnum)
+        ]
         names: set[str] = set()
         for _, kind, _, _, offset, size, link, _, _, _ in sections:
             if kind != 2:  # SHT_SYMTAB
@@ -349,10 +358,15 @@ def _lean_library_class(base: type) -> type:
                 self._shared_module = ll.parse_bitcode(bitcode)
             return base._get_module_for_linking(self)
 
-        cls = type(f"Lean{base.__name__}", (base,), {
-            "__module__": __name__, "_get_module_for_linking": _get_module_for_linking,
-            "__doc__": "A cached numba library whose LLVM bitcode is parsed when it is linked.",
-        })  # fmt: skip
+        cls = type(
+            f"Lean{base.__name__}",
+            (base,),
+            {
+                "__module__": __name__,
+                "_get_module_for_linking": _get_module_for_linking,
+                "__doc__": "A cached numba library whose LLVM bitcode is parsed when it is linked.",
+            },
+        )
         _LEAN_LIBRARIES[base] = cls
     return cls
 
@@ -433,12 +447,33 @@ class _LeanUnpickler(pickle.Unpickler):
 
 
 #: The parameters of numba's ``CompileResult._rebuild`` that :func:`_rebuild_lean` mirrors.
-_REBUILD_PARAMS = ("target_context", "libdata", "fndesc", "env", "signature", "objectmode",
-                   "lifted", "typeann", "reload_init", "referenced_envs")  # fmt: skip
+_REBUILD_PARAMS = (
+    "target_context",
+    "libdata",
+    "fndesc",
+    "env",
+    "signature",
+    "objectmode",
+    "lifted",
+    "typeann",
+    "reload_init",
+    "referenced_envs",
+)
 
 
-def _rebuild_lean(result_class, target_context, libdata, fndesc, env, signature, objectmode,
-                  lifted, typeann, reload_init, referenced_envs):  # fmt: skip
+def _rebuild_lean(
+    result_class,
+    target_context,
+    libdata,
+    fndesc,
+    env,
+    signature,
+    objectmode,
+    lifted,
+    typeann,
+    reload_init,
+    referenced_envs,
+):
     """numba's ``CompileResult._rebuild``, its library loaded by :func:`_unserialize_lazily`."""
     if reload_init:
         for fn in reload_init:
@@ -446,11 +481,23 @@ def _rebuild_lean(result_class, target_context, libdata, fndesc, env, signature,
     codegen = target_context.codegen()
     library = _unserialize_lazily(codegen, libdata) or codegen.unserialize_library(libdata)
     cfunc = target_context.get_executable(library, fndesc, env)
-    cr = result_class(target_context=target_context, typing_context=target_context.typing_context,
-                      library=library, environment=env, entry_point=cfunc, fndesc=fndesc,
-                      type_annotation=typeann, signature=signature, objectmode=objectmode,
-                      lifted=lifted, typing_error=None, call_helper=None, metadata=None,
-                      reload_init=reload_init, referenced_envs=referenced_envs)  # fmt: skip
+    cr = result_class(
+        target_context=target_context,
+        typing_context=target_context.typing_context,
+        library=library,
+        environment=env,
+        entry_point=cfunc,
+        fndesc=fndesc,
+        type_annotation=typeann,
+        signature=signature,
+        objectmode=objectmode,
+        lifted=lifted,
+        typing_error=None,
+        call_helper=None,
+        metadata=None,
+        reload_init=reload_init,
+        referenced_envs=referenced_envs,
+    )
     for e in referenced_envs:
         library.codegen.set_env(e.env_name, e)
     return cr
@@ -478,10 +525,12 @@ def _lean_classes() -> tuple[type, type, type] | None:
     needed = (
         hasattr(caching, "FunctionCache") and hasattr(caching, "IndexDataCacheFile"),
         hasattr(caching, "CompileResultCacheImpl") and hasattr(rtsys, "initialize"),
-        all(hasattr(caching.Cache, n)
-            for n in ("_load_overload", "_guard_against_spurious_io_errors")),
+        all(
+            hasattr(caching.Cache, n)
+            for n in ("_load_overload", "_guard_against_spurious_io_errors")
+        ),
         all(hasattr(caching.IndexDataCacheFile, n) for n in ("_load_data", "_data_path")),
-    )  # fmt: skip
+    )
     if not all(needed):
         return None
     try:

@@ -39,6 +39,7 @@ __all__ = [
     "store3x3",
 ]
 
+
 @njit(cache=True)
 def lu_factor(M, piv, N):  # pragma: no cover - compiled
     """In-place LU with partial pivoting of ``M[:N, :N]``; returns the pivot growth test.
@@ -84,6 +85,7 @@ def lu_factor(M, piv, N):  # pragma: no cover - compiled
                     Mi[j] -= f * Mk[j]
     return rmin
 
+
 @njit(cache=True)
 def lu_solve(M, piv, N, b):  # pragma: no cover - compiled
     """Solve ``M x = b`` in place with the factors from :func:`lu_factor`."""
@@ -104,6 +106,7 @@ def lu_solve(M, piv, N, b):  # pragma: no cover - compiled
             s -= M[i, j] * b[j]
         b[i] = s / M[i, i]
 
+
 @njit(cache=True)
 def cholesky_inplace(L, n):  # pragma: no cover - compiled
     """Lower Cholesky factor of ``L[:n, :n]`` in place; ``False`` if not positive definite."""
@@ -123,6 +126,7 @@ def cholesky_inplace(L, n):  # pragma: no cover - compiled
         for i in range(j):
             L[i, j] = 0.0
     return True
+
 
 @njit(cache=True)
 def spd_inverse(R, Rinv, L, m):  # pragma: no cover - compiled

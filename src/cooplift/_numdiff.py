@@ -46,8 +46,9 @@ SAFE = 2.0
 TOLERANCE = 1e-7
 
 
-def _column(fun: Callable[[FloatArray], FloatArray], z: FloatArray, j: int,
-            h0: float) -> tuple[FloatArray, float]:  # fmt: skip
+def _column(
+    fun: Callable[[FloatArray], FloatArray], z: FloatArray, j: int, h0: float
+) -> tuple[FloatArray, float]:
     """The extrapolated central difference of column ``j`` and its error estimate."""
     table: list[list[FloatArray]] = []
     best = None
@@ -63,8 +64,10 @@ def _column(fun: Callable[[FloatArray], FloatArray], z: FloatArray, j: int,
         for k in range(1, i + 1):
             row.append((row[k - 1] * fac - table[i - 1][k - 1]) / (fac - 1.0))
             fac *= RATIO
-            e = max(float(np.max(np.abs(row[k] - row[k - 1]))),
-                    float(np.max(np.abs(row[k] - table[i - 1][k - 1]))))  # fmt: skip
+            e = max(
+                float(np.max(np.abs(row[k] - row[k - 1]))),
+                float(np.max(np.abs(row[k] - table[i - 1][k - 1]))),
+            )
             if e <= err:
                 err, best = e, row[k]
         table.append(row)

@@ -128,35 +128,68 @@ def count(n: float) -> str:
 
 #: Every limit, as docs/limits.md lists it.
 LIMITS: tuple[Limit, ...] = (
-    Limit(("dlcc --start", "dlcc --step", "dlcc --max-mass"), f"{count(DLCC_MAX_GRID)} masses",
-          "masses on the coarse grid, {0} and start ± j step up to the scan's end (each "
-          "mass is one closed-loop run)"),
-    Limit(("dlcc --start", "dlcc --step", "dlcc --tol", "dlcc --max-mass"),
-          f"{count(DLCC_MAX_MASS_KG)} kg", "payload masses tried"),
-    Limit(("dlcc --tol",), f"at least {DLCC_MIN_TOL_KG:g} kg",
-          "refinement: at most log2(step / tol) runs per change of feasibility"),
-    Limit(("dlcc --uncertain",), f"{count(DLCC_MAX_DRAWS)} draws",
-          "closed-loop runs per mass of a capacity with a confidence bound"),
-    Limit(("dlcc --workers", "sweep --workers"),
-          f"{MIN_MAX_WORKERS} or twice the cores, the larger", "local worker processes"),
-    Limit(("sweep samples", "sweep axes[].count", "sweep axes[].seeds"),
-          f"{count(MAX_CASES)} cases", "cases of one sweep (grid product or samples)"),
+    Limit(
+        ("dlcc --start", "dlcc --step", "dlcc --max-mass"),
+        f"{count(DLCC_MAX_GRID)} masses",
+        "masses on the coarse grid, {0} and start ± j step up to the scan's end (each "
+        "mass is one closed-loop run)",
+    ),
+    Limit(
+        ("dlcc --start", "dlcc --step", "dlcc --tol", "dlcc --max-mass"),
+        f"{count(DLCC_MAX_MASS_KG)} kg",
+        "payload masses tried",
+    ),
+    Limit(
+        ("dlcc --tol",),
+        f"at least {DLCC_MIN_TOL_KG:g} kg",
+        "refinement: at most log2(step / tol) runs per change of feasibility",
+    ),
+    Limit(
+        ("dlcc --uncertain",),
+        f"{count(DLCC_MAX_DRAWS)} draws",
+        "closed-loop runs per mass of a capacity with a confidence bound",
+    ),
+    Limit(
+        ("dlcc --workers", "sweep --workers"),
+        f"{MIN_MAX_WORKERS} or twice the cores, the larger",
+        "local worker processes",
+    ),
+    Limit(
+        ("sweep samples", "sweep axes[].count", "sweep axes[].seeds"),
+        f"{count(MAX_CASES)} cases",
+        "cases of one sweep (grid product or samples)",
+    ),
     Limit(("sweep axes[].count",), f"{count(MAX_AXIS_COUNT)} points", "grid points of a range"),
     Limit(("sweep axes[].values",), f"{count(MAX_CASES)} values", "entries of a list"),
     Limit(("sweep axes[].seeds",), f"{count(MAX_AXIS_SEEDS)} seeds", "seeds of an axis"),
-    Limit(("sim.t_final", "sim.dt_control"), f"{count(MAX_CONTROL_STEPS)} periods",
-          "control periods of one run, t_final / dt_control"),
-    Limit(("sim.dt_sim",), f"{count(MAX_INTEGRATION_STEPS)} steps",
-          "integration steps of one run, periods x dt_control / dt_sim"),
-    Limit(("sim.log_every", "run --log-every"), f"{count(MAX_LOG_EVERY)}",
-          "every N-th control sample kept"),
-    Limit(("animate(frames=)", "scene(frames=)", "write_report(frames=)"),
-          f"{count(MAX_FRAMES)} frames", "animation and replay length"),
+    Limit(
+        ("sim.t_final", "sim.dt_control"),
+        f"{count(MAX_CONTROL_STEPS)} periods",
+        "control periods of one run, t_final / dt_control",
+    ),
+    Limit(
+        ("sim.dt_sim",),
+        f"{count(MAX_INTEGRATION_STEPS)} steps",
+        "integration steps of one run, periods x dt_control / dt_sim",
+    ),
+    Limit(
+        ("sim.log_every", "run --log-every"),
+        f"{count(MAX_LOG_EVERY)}",
+        "every N-th control sample kept",
+    ),
+    Limit(
+        ("animate(frames=)", "scene(frames=)", "write_report(frames=)"),
+        f"{count(MAX_FRAMES)} frames",
+        "animation and replay length",
+    ),
     Limit(("animate(fps=)",), f"{MAX_ANIMATION_FPS} per second", "frame rate"),
     Limit(("animate(dpi=)",), f"{MAX_ANIMATION_DPI} dpi", "frame size (6 x 5 inches)"),
-    Limit(("animate(frames=)", "animate(dpi=)"), f"{count(MAX_ANIMATION_PIXELS)} pixels",
-          "all frames together (the GIF writer holds every one)"),
-)  # fmt: skip
+    Limit(
+        ("animate(frames=)", "animate(dpi=)"),
+        f"{count(MAX_ANIMATION_PIXELS)} pixels",
+        "all frames together (the GIF writer holds every one)",
+    ),
+)
 
 
 def inputs() -> tuple[str, ...]:

@@ -151,8 +151,9 @@ def jacobians(
         A = np.asarray(A, dtype=float)
         B = np.asarray(B, dtype=float)
         if A.shape != (n, n) or B.shape != (n, m):
-            raise ConfigError("plant.jacobians", f"arrays of shapes ({n}, {n}) and ({n}, {m})",
-                              (A.shape, B.shape))  # fmt: skip
+            raise ConfigError(
+                "plant.jacobians", f"arrays of shapes ({n}, {n}) and ({n}, {m})", (A.shape, B.shape)
+            )
         return A, B
     A = _derivative(lambda z: plant.derivative(t, z, u, d), x, step, "x")
     B = _derivative(lambda z: plant.derivative(t, x, z, d), u, step, "u")
@@ -225,12 +226,15 @@ def linearize(
     C, out_names = _outputs(plant, x, outputs, step)
     D = np.zeros((C.shape[0], B.shape[1]))
     return control.ss(
-        A, B, C, D,
+        A,
+        B,
+        C,
+        D,
         states=_names(plant.state_names, A.shape[0], "x"),
         inputs=_names(plant.input_names, B.shape[1], "u"),
         outputs=out_names,
         name=name or type(plant).__name__,
-    )  # fmt: skip
+    )
 
 
 def sdc_statespace(plant: Plant, x: Any, *, outputs: str = "state", name: str | None = None):
@@ -257,12 +261,15 @@ def sdc_statespace(plant: Plant, x: Any, *, outputs: str = "state", name: str | 
     A, B = (np.asarray(a, dtype=float) for a in fn(x.copy()))
     C, out_names = _outputs(plant, x, outputs, None)
     return control.ss(
-        A, B, C, np.zeros((C.shape[0], B.shape[1])),
+        A,
+        B,
+        C,
+        np.zeros((C.shape[0], B.shape[1])),
         states=_names(plant.state_names, A.shape[0], "x"),
         inputs=_names(plant.input_names, B.shape[1], "u"),
         outputs=out_names,
         name=name or f"{type(plant).__name__}_sdc",
-    )  # fmt: skip
+    )
 
 
 def _reference_state(prep, ref, t: float) -> FloatArray:
@@ -340,9 +347,12 @@ def closed_loop_statespace(
     _, B = jacobians(plant, x, u0, d, t=t, step=step)
     C, out_names = _outputs(plant, x, outputs, step)
     return control.ss(
-        A, B, C, np.zeros((C.shape[0], B.shape[1])),
+        A,
+        B,
+        C,
+        np.zeros((C.shape[0], B.shape[1])),
         states=_names(plant.state_names, n, "x"),
         inputs=[f"w_{s}" for s in _names(plant.input_names, B.shape[1], "u")],
         outputs=out_names,
         name=f"{scenario.name or scenario.kind}_closed_loop",
-    )  # fmt: skip
+    )

@@ -157,9 +157,11 @@ def resolve(name: str, role: str, field: str) -> PluginRef:
     found = [ep for ep in entry_points(group=group) if ep.name == name]
     if not found:
         raise ConfigError(
-            field, f"a built-in {role}, 'package.module:factory' or a name registered in "
-            f"the entry-point group {group!r}", name,
-        )  # fmt: skip
+            field,
+            f"a built-in {role}, 'package.module:factory' or a name registered in "
+            f"the entry-point group {group!r}",
+            name,
+        )
     return PluginRef(*_split(found[0].value, field, name), name)
 
 
@@ -225,14 +227,17 @@ def load(ref: PluginRef, field: str) -> Any:
         obj: Any = importlib.import_module(ref.module)
     except ImportError as err:
         raise ConfigError(
-            field, f"an importable module ({err}; install it or add its folder to PYTHONPATH)",
+            field,
+            f"an importable module ({err}; install it or add its folder to PYTHONPATH)",
             ref.name,
-        ) from None  # fmt: skip
+        ) from None
     except (Exception, SystemExit) as err:  # the module's own code failed (sys.exit included)
         raise ConfigError(
-            field, f"a module that imports without error ({_raised(err)} while importing "
-            f"{ref.module!r}{_where(err)})", ref.name,
-        ) from None  # fmt: skip
+            field,
+            f"a module that imports without error ({_raised(err)} while importing "
+            f"{ref.module!r}{_where(err)})",
+            ref.name,
+        ) from None
     for part in ref.attr.split("."):
         if not hasattr(obj, part):
             raise ConfigError(field, f"a name defined in module {ref.module!r}", ref.name)
@@ -264,10 +269,17 @@ def build_plugin(
     except ConfigError:
         raise
     except (Exception, SystemExit) as err:  # the plugin's own failure (sys.exit included)
-        raise ConfigError(field, f"a factory called as factory(context, params) "
-                          f"({_raised(err)}{_where(err)})", ref.name) from None  # fmt: skip
-    verb = {"controller": "update", "plant": "derivative", "trajectory": "__call__",
-            "disturbance": "force"}[role]  # fmt: skip
+        raise ConfigError(
+            field,
+            f"a factory called as factory(context, params) ({_raised(err)}{_where(err)})",
+            ref.name,
+        ) from None
+    verb = {
+        "controller": "update",
+        "plant": "derivative",
+        "trajectory": "__call__",
+        "disturbance": "force",
+    }[role]
     if not callable(getattr(built, verb, None)):
         raise ConfigError(field, f"a factory that returns a {role} (with {verb}())", ref.name)
     return built
@@ -311,7 +323,11 @@ def registered_builtins(kind: str, role: str) -> tuple[str, ...]:
 
 
 def build(
-    name: str, role: str, field: str, context: BuildContext, params: Mapping[str, Any],
+    name: str,
+    role: str,
+    field: str,
+    context: BuildContext,
+    params: Mapping[str, Any],
     section: Any = None,
 ) -> Any:
     """Build the component ``name`` of ``role``: the built-in registered for
@@ -369,16 +385,26 @@ class KernelController:
         The :class:`~cooplift.protocols.KernelSpec` (named records).
     """
 
-    def __init__(self, update: Any, n_inputs: int, *, params: Mapping[str, Any],
-                 state: Mapping[str, Any] | None = None,
-                 diagnostics: Mapping[str, int] | None = None,
-                 on_request: Any = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        update: Any,
+        n_inputs: int,
+        *,
+        params: Mapping[str, Any],
+        state: Mapping[str, Any] | None = None,
+        diagnostics: Mapping[str, int] | None = None,
+        on_request: Any = None,
+    ) -> None:
         from cooplift.protocols import KernelSpec
 
-        self.spec = KernelSpec("controller", {"update": _kernel_path(update)},
-                               params=dict(params), state=dict(state or {}),
-                               diagnostics=dict(diagnostics or {}),
-                               on_request=on_request)  # fmt: skip
+        self.spec = KernelSpec(
+            "controller",
+            {"update": _kernel_path(update)},
+            params=dict(params),
+            state=dict(state or {}),
+            diagnostics=dict(diagnostics or {}),
+            on_request=on_request,
+        )
         self.n_inputs = int(n_inputs)
         self._fn = update
         self._records = self.spec.arguments("update")  # the kernel's names, checked once
@@ -388,13 +414,23 @@ class KernelController:
         """The kernel's command at ``t`` (a request is served by ``on_request``, then again)."""
         u = np.empty(self.n_inputs)
         while True:
-            req = self._fn(t, state, reference.position, reference.velocity,
-                           reference.acceleration, u, self._diag, *self._records)  # fmt: skip
+            req = self._fn(
+                t,
+                state,
+                reference.position,
+                reference.velocity,
+                reference.acceleration,
+                u,
+                self._diag,
+                *self._records,
+            )
             if not req:
                 return u
             if self.spec.on_request is None:
-                raise CoopliftError(f"controller kernel {self.spec.functions['update']} "
-                                    f"returned request {req} and has no on_request")  # fmt: skip
+                raise CoopliftError(
+                    f"controller kernel {self.spec.functions['update']} "
+                    f"returned request {req} and has no on_request"
+                )
             self.spec.on_request(int(req), t)
 
     @property
@@ -411,8 +447,16 @@ class KernelController:
 
 
 #: Attributes a :class:`KernelPlant` copies from the plant it is ``like``.
-PLANT_FACTS = ("n_states", "n_inputs", "n_disturbance", "state_names", "input_names",
-               "task_names", "input_groups", "task_groups")  # fmt: skip
+PLANT_FACTS = (
+    "n_states",
+    "n_inputs",
+    "n_disturbance",
+    "state_names",
+    "input_names",
+    "task_names",
+    "input_groups",
+    "task_groups",
+)
 
 
 class KernelPlant:
@@ -428,9 +472,17 @@ class KernelPlant:
     differs from the command (as the compiled loop logs it).
     """
 
-    def __init__(self, derivative: Any, actuate: Any, task: Any, *, like: Any = None,
-                 params: Mapping[str, Any], state: Mapping[str, Any] | None = None,
-                 facts: Mapping[str, Any] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        derivative: Any,
+        actuate: Any,
+        task: Any,
+        *,
+        like: Any = None,
+        params: Mapping[str, Any],
+        state: Mapping[str, Any] | None = None,
+        facts: Mapping[str, Any] | None = None,
+    ) -> None:
         from cooplift.protocols import KernelSpec
 
         given = dict(facts or {})
@@ -442,8 +494,12 @@ class KernelPlant:
         for name, value in given.items():
             setattr(self, name, value)
         fns = {"derivative": derivative, "actuate": actuate, "task": task}
-        self.spec = KernelSpec("plant", {k: _kernel_path(f) for k, f in fns.items()},
-                               params=dict(params), state=dict(state or {}))  # fmt: skip
+        self.spec = KernelSpec(
+            "plant",
+            {k: _kernel_path(f) for k, f in fns.items()},
+            params=dict(params),
+            state=dict(state or {}),
+        )
         self._fns = fns
         self._records = {slot: self.spec.arguments(slot) for slot in fns}
 
@@ -455,8 +511,9 @@ class KernelPlant:
     def _actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, ...]:
         m = int(self.n_inputs)  # type: ignore[attr-defined]
         ua, lo, hi = np.empty(m), np.empty(m), np.empty(m)
-        self._fns["actuate"](x, np.asarray(u_cmd, dtype=float), ua, lo, hi,
-                             *self._records["actuate"])  # fmt: skip
+        self._fns["actuate"](
+            x, np.asarray(u_cmd, dtype=float), ua, lo, hi, *self._records["actuate"]
+        )
         return ua, lo, hi
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, Any]:

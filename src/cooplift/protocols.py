@@ -107,10 +107,14 @@ KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
 
 #: Arguments of each slot before its records (the ones of :data:`KERNEL_SIGNATURES`).
 STANDARD_ARGS: dict[tuple[str, str], int] = {
-    ("controller", "update"): 7, ("plant", "derivative"): 5, ("plant", "actuate"): 5,
-    ("plant", "task"): 2, ("plant", "monitor"): 3, ("trajectory", "evaluate"): 5,
+    ("controller", "update"): 7,
+    ("plant", "derivative"): 5,
+    ("plant", "actuate"): 5,
+    ("plant", "task"): 2,
+    ("plant", "monitor"): 3,
+    ("trajectory", "evaluate"): 5,
     ("disturbance", "force"): 3,
-}  # fmt: skip
+}
 
 
 @dataclass(frozen=True)
@@ -166,13 +170,16 @@ class KernelSpec:
                 if isinstance(value, tuple) and not value:
                     object.__setattr__(self, name, {})
                 elif not isinstance(value, Mapping):
-                    raise TypeError(f"KernelSpec.{name}: named records (a mapping) like the "
-                                    f"other, got {type(value).__name__}")
+                    raise TypeError(
+                        f"KernelSpec.{name}: named records (a mapping) like the "
+                        f"other, got {type(value).__name__}"
+                    )
             both = [v for v in self.params if v in self.state]  # type: ignore[operator]
             bad = [v for v in [*self.params, *self.state] if not str(v).isidentifier()]
             if both or bad:
-                raise TypeError(f"KernelSpec: record names must be distinct identifiers "
-                                f"({both + bad})")
+                raise TypeError(
+                    f"KernelSpec: record names must be distinct identifiers ({both + bad})"
+                )
 
     @property
     def named(self) -> bool:
@@ -206,17 +213,21 @@ class KernelSpec:
         std = STANDARD_ARGS[(self.role, slot)]
         plain = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
         if len(params) < std or any(p.kind not in plain for p in params):
-            raise ConfigError(f"{self.role} kernel {ref}",
-                              f"the {slot} signature ({std} standard arguments, then named "
-                              "records; no *args or keyword-only arguments)",
-                              [p.name for p in params])  # fmt: skip
+            raise ConfigError(
+                f"{self.role} kernel {ref}",
+                f"the {slot} signature ({std} standard arguments, then named "
+                "records; no *args or keyword-only arguments)",
+                [p.name for p in params],
+            )
         names = [p.name for p in params[std:]]
         known = [*self.params, *self.state]
         unknown = [v for v in names if v not in known]
         if unknown:
-            raise ConfigError(f"{self.role} kernel {ref}",
-                              f"records named in its KernelSpec ({', '.join(known) or 'none'})",
-                              unknown)  # fmt: skip
+            raise ConfigError(
+                f"{self.role} kernel {ref}",
+                f"records named in its KernelSpec ({', '.join(known) or 'none'})",
+                unknown,
+            )
         return names
 
     def arguments(self, slot: str) -> tuple:

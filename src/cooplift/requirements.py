@@ -53,6 +53,7 @@ __all__ = [
     "worst_margin",
 ]
 
+
 @dataclass(frozen=True)
 class Verdict:
     """Whether a run met its scenario's requirements (``[requirements]``).

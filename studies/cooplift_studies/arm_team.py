@@ -36,10 +36,16 @@ def _joint_loads(sc, mass_kg: float) -> dict[str, Any]:
     rows = []
     for j in order[:4]:
         i = int(np.argmax(ratio[:, j]))
-        rows.append({"input": res.input_names[j], "peak_ratio": float(peak[j]),
-                     "time_s": float(res.time[i]), "torque_nm": float(u[i, j]),
-                     "limit_nm": float(hi[i, j] if u[i, j] >= 0 else lo[i, j]),
-                     "hold_ratio": float(ratio[hold, j].max())})  # fmt: skip
+        rows.append(
+            {
+                "input": res.input_names[j],
+                "peak_ratio": float(peak[j]),
+                "time_s": float(res.time[i]),
+                "torque_nm": float(u[i, j]),
+                "limit_nm": float(hi[i, j] if u[i, j] >= 0 else lo[i, j]),
+                "hold_ratio": float(ratio[hold, j].max()),
+            }
+        )
     assert res.verdict is not None
     return {"mass_kg": mass_kg, "passed": bool(res.verdict.passed), "joints": rows}
 

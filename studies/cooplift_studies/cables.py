@@ -68,9 +68,13 @@ def capacity(
 
     sc = with_overrides(load_scenario(name), overrides or {})
     r = scenario_capacity(sc, tol=tol, workers=1)
-    return {"scenario": name, "tol_kg": tol, **r.summary(),
-            "feasible_intervals_kg": [list(iv) for iv in r.intervals],
-            "runs": len(r.evaluations)}  # fmt: skip
+    return {
+        "scenario": name,
+        "tol_kg": tol,
+        **r.summary(),
+        "feasible_intervals_kg": [list(iv) for iv in r.intervals],
+        "runs": len(r.evaluations),
+    }
 
 
 def tension_figure(path: str | Path, name: str = "cable-lift-4", controller: str = "sdre"):
@@ -88,8 +92,12 @@ def tension_figure(path: str | Path, name: str = "cable-lift-4", controller: str
     az = fig.add_subplot(gs[1, 0], sharex=ax)
     zoom = fig.add_subplot(gs[1, 1])
     events = res.extra_metrics["events"]
-    style = {"taut": ("tab:green", "--"), "slack": ("tab:red", ":"),
-             "liftoff": ("k", "-"), "touchdown": ("tab:purple", "-")}  # fmt: skip
+    style = {
+        "taut": ("tab:green", "--"),
+        "slack": ("tab:red", ":"),
+        "liftoff": ("k", "-"),
+        "touchdown": ("tab:purple", "-"),
+    }
     for a in (ax, zoom):
         for i in range(T.shape[1]):
             a.plot(res.time, T[:, i], lw=1.0, label=f"cable {i}" if a is ax else None)

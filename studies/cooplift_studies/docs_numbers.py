@@ -172,8 +172,14 @@ def study_paper_a() -> dict[str, Any]:
         entry["rotor_saturated_percent"] = 100.0 * (entry.get("rotor_saturated_fraction") or 0.0)
     unc = _unc.uncertainty_study(quick=False)
     checks = _checks(cases) + _unc.uncertainty_checks(unc)
-    return _round({"cases": cases, "checks": checks, "derived": paper_a_derived(cases),
-                   "uncertainty": _uncertainty_numbers(unc)})  # fmt: skip
+    return _round(
+        {
+            "cases": cases,
+            "checks": checks,
+            "derived": paper_a_derived(cases),
+            "uncertainty": _uncertainty_numbers(unc),
+        }
+    )
 
 
 def paper_a_derived(cases: Mapping[str, Any]) -> dict[str, Any]:
@@ -309,8 +315,15 @@ def study_paper_b() -> dict[str, Any]:
         "inertia_over_spec_bars": {"min": min(ratios), "max": max(ratios)},
         "error_p1_over_p4": {"min": min(p_ratio), "max": max(p_ratio)},
     }
-    return _round({"p_sweep_mm": p_sweep, "literal_mode_p": literal, "violation_m": violations,
-                   "spectral_radius": calibration_radii(sc), "derived": derived})  # fmt: skip
+    return _round(
+        {
+            "p_sweep_mm": p_sweep,
+            "literal_mode_p": literal,
+            "violation_m": violations,
+            "spectral_radius": calibration_radii(sc),
+            "derived": derived,
+        }
+    )
 
 
 def study_arm_team() -> dict[str, Any]:
@@ -406,8 +419,10 @@ def render_runs_table(data: Mapping[str, Any]) -> str:
 
 def render_paper_a_uncertainty(data: Mapping[str, Any]) -> str:
     """The parameter-error study: max error after 5 s per path and law [mm]."""
-    lines = ["| path | law | median [mm] | 90th percentile [mm] | worst [mm] |",
-             "|---|---|---:|---:|---:|"]  # fmt: skip
+    lines = [
+        "| path | law | median [mm] | 90th percentile [mm] | worst [mm] |",
+        "|---|---|---:|---:|---:|",
+    ]
     names = {"rosmc": "ROSMC", "sdre": "SDRE"}
     for path, e in data["paper_a"]["uncertainty"]["paths"].items():
         for law, label in names.items():
@@ -465,47 +480,100 @@ def render_paper_a_errors(data: Mapping[str, Any]) -> str:
 #: ``docs/numbers/bench.json``, the copy of ``out/bench/results.json`` that
 #: ``make docs-bench`` takes after running ``make bench``.
 SPEED_ROWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("SDRE gain update, arm overall model n=12, m=6", "riccati.gain_update.arms_n12_m6",
-     ("scipy", "slycot")),
-    ("SDRE gain update, robust auxiliary model n=12, m=18", "riccati.gain_update.robust_n12_m18",
-     ("scipy", "slycot")),
-    ("SDRE gain update, one quadrotor n=12, m=4", "riccati.gain_update.quad_n12_m4",
-     ("scipy", "slycot")),
-    ("SDRE gain update, dense n=12, m=6 (no block structure)", "riccati.gain_update.dense_n12_m6",
-     ("scipy", "slycot")),
+    (
+        "SDRE gain update, arm overall model n=12, m=6",
+        "riccati.gain_update.arms_n12_m6",
+        ("scipy", "slycot"),
+    ),
+    (
+        "SDRE gain update, robust auxiliary model n=12, m=18",
+        "riccati.gain_update.robust_n12_m18",
+        ("scipy", "slycot"),
+    ),
+    (
+        "SDRE gain update, one quadrotor n=12, m=4",
+        "riccati.gain_update.quad_n12_m4",
+        ("scipy", "slycot"),
+    ),
+    (
+        "SDRE gain update, dense n=12, m=6 (no block structure)",
+        "riccati.gain_update.dense_n12_m6",
+        ("scipy", "slycot"),
+    ),
     ("cold Riccati solve, dense n=12, m=6", "riccati.cold_solve.dense_n12_m6", ("slycot",)),
-    ("single arm, 5 s at 1 kHz, compiled loop", "closed_loop.single_arm.compiled",
-     ("python", "naive")),
-    ("Paper B Case 2, 5 s at 1 kHz, compiled loop", "closed_loop.dual_arm.compiled",
-     ("python", "naive")),
-    ("Paper A spiral, 40 s at 200 Hz, compiled loop", "closed_loop.quad_spiral.compiled",
-     ("python", "naive")),
-    ("DLCC search, single arm, to 0.01 kg", "dlcc.search.single_arm.guided_vs_bisection",
-     ("plain bisection",)),
-    ("Paper B uncertainty sweep, 2 workers, end to end", "sweep.throughput.workers2",
-     ("1 worker",)),
-    ("the same sweep, 2 workers, steady state", "sweep.steady_throughput.workers2",
-     ("1 worker",)),
-    ("the same sweep on a Dask LocalCluster of 2 workers", "sweep.throughput.dask2",
-     ("2 local processes",)),
-    ("sweep of 10,000 short cases, peak memory per worker", "sweep.memory_10k.peak_rss_per_worker",
-     ()),
-    ("`cooplift run single-arm-line --no-plots --timeseries none`", "startup.cli_run_single_arm",
-     ("python -c 'import numpy", "cooplift, no bytecode cache")),
-    ("`cooplift run paper-b-cooperative --no-plots`, first command in a fresh process",
-     "outputs.paper_b_run.first", ("--timeseries csv",)),
-    ("`cooplift run paper-b-cooperative --no-plots`, next command", "outputs.paper_b_run.second",
-     ("--timeseries csv",)),
-    ("`cooplift run paper-b-cooperative` (figures too), first command",
-     "outputs.paper_b_run.with_plots.first", ("--no-plots",)),
-    ("cost per step at 1,000 s simulated, single arm, no series kept", "growth.per_step.1000s",
-     ("10 s run",)),
+    (
+        "single arm, 5 s at 1 kHz, compiled loop",
+        "closed_loop.single_arm.compiled",
+        ("python", "naive"),
+    ),
+    (
+        "Paper B Case 2, 5 s at 1 kHz, compiled loop",
+        "closed_loop.dual_arm.compiled",
+        ("python", "naive"),
+    ),
+    (
+        "Paper A spiral, 40 s at 200 Hz, compiled loop",
+        "closed_loop.quad_spiral.compiled",
+        ("python", "naive"),
+    ),
+    (
+        "DLCC search, single arm, to 0.01 kg",
+        "dlcc.search.single_arm.guided_vs_bisection",
+        ("plain bisection",),
+    ),
+    (
+        "Paper B uncertainty sweep, 2 workers, end to end",
+        "sweep.throughput.workers2",
+        ("1 worker",),
+    ),
+    ("the same sweep, 2 workers, steady state", "sweep.steady_throughput.workers2", ("1 worker",)),
+    (
+        "the same sweep on a Dask LocalCluster of 2 workers",
+        "sweep.throughput.dask2",
+        ("2 local processes",),
+    ),
+    (
+        "sweep of 10,000 short cases, peak memory per worker",
+        "sweep.memory_10k.peak_rss_per_worker",
+        (),
+    ),
+    (
+        "`cooplift run single-arm-line --no-plots --timeseries none`",
+        "startup.cli_run_single_arm",
+        ("python -c 'import numpy", "cooplift, no bytecode cache"),
+    ),
+    (
+        "`cooplift run paper-b-cooperative --no-plots`, first command in a fresh process",
+        "outputs.paper_b_run.first",
+        ("--timeseries csv",),
+    ),
+    (
+        "`cooplift run paper-b-cooperative --no-plots`, next command",
+        "outputs.paper_b_run.second",
+        ("--timeseries csv",),
+    ),
+    (
+        "`cooplift run paper-b-cooperative` (figures too), first command",
+        "outputs.paper_b_run.with_plots.first",
+        ("--no-plots",),
+    ),
+    (
+        "cost per step at 1,000 s simulated, single arm, no series kept",
+        "growth.per_step.1000s",
+        ("10 s run",),
+    ),
     ("peak memory at 1,000 s simulated, no series kept", "growth.peak_rss.1000s", ("10 s run",)),
-    ("peak memory at 100 s simulated, no series kept", "growth.peak_rss.100s_series_kept",
-     ("the same run keeping every row",)),
-    ("Gymnasium env steps, single arm, direct torques", "env.single_arm.direct_steps_per_s",
-     ("scenario.run() python",)),
-)  # fmt: skip
+    (
+        "peak memory at 100 s simulated, no series kept",
+        "growth.peak_rss.100s_series_kept",
+        ("the same run keeping every row",),
+    ),
+    (
+        "Gymnasium env steps, single arm, direct torques",
+        "env.single_arm.direct_steps_per_s",
+        ("scenario.run() python",),
+    ),
+)
 
 _RATES = ("1/s", "cases/s", "x real time")
 

@@ -183,8 +183,15 @@ def _phase_spans(m: dict[str, Any]) -> list[tuple[str, float, float]]:
 def _shade(ax, spans) -> None:
     for j, (name, a, b) in enumerate(spans):
         ax.axvspan(a, b, color=f"C{j % 10}", alpha=0.08, lw=0)
-        ax.text((a + b) / 2, 1.0, name, transform=ax.get_xaxis_transform(), ha="center",
-                va="bottom", fontsize=6)  # fmt: skip
+        ax.text(
+            (a + b) / 2,
+            1.0,
+            name,
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=6,
+        )
 
 
 def mission_figures(res: SimulationResult, m: dict[str, Any], d: Path) -> list[str]:
@@ -204,8 +211,14 @@ def mission_figures(res: SimulationResult, m: dict[str, Any], d: Path) -> list[s
             continue
         for k in range(n + 1):
             P = res.task[sel, 3 * k : 3 * k + 3]
-            a.plot(P[:, 0], P[:, 1], P[:, 2], color=f"C{j % 10}", lw=1.6 if k == n else 0.8,
-                   label=name if k == n else None)  # fmt: skip
+            a.plot(
+                P[:, 0],
+                P[:, 1],
+                P[:, 2],
+                color=f"C{j % 10}",
+                lw=1.6 if k == n else 0.8,
+                label=name if k == n else None,
+            )
     a.set_xlabel("x [m]")
     a.set_ylabel("y [m]")
     a.set_zlabel("z [m]")
@@ -215,8 +228,11 @@ def mission_figures(res: SimulationResult, m: dict[str, Any], d: Path) -> list[s
     # 2. per-phase errors: bars and the time series
     fig, ax = _fig(2, 1, (9, 7))
     ph = [p for p in m["phases"] if p["max_position_error_m"] is not None]
-    ax[0, 0].bar([p["name"] for p in ph], [1e3 * p["max_position_error_m"] for p in ph],
-                 color=[f"C{j % 10}" for j in range(len(ph))])  # fmt: skip
+    ax[0, 0].bar(
+        [p["name"] for p in ph],
+        [1e3 * p["max_position_error_m"] for p in ph],
+        color=[f"C{j % 10}" for j in range(len(ph))],
+    )
     ax[0, 0].set_ylabel("max position error [mm]")
     ax[0, 0].set_title("per-phase maximum error (vehicles: approach, hover; payload: else)")
     b = ax[1, 0]

@@ -197,8 +197,11 @@ def sensitivity_figure(data: dict[str, Any], path: Path) -> Path:
             itertools.product(sorted({r["law"] for r in data["rows"]}), [1, 4]),
             itertools.cycle(["-o", "--s"]),
         ):
-            pts = [r for r in data["rows"] if r["law"] == law and r["exponent"] == p
-                   and r["inertia_scale"] == s]  # fmt: skip
+            pts = [
+                r
+                for r in data["rows"]
+                if r["law"] == law and r["exponent"] == p and r["inertia_scale"] == s
+            ]
             if not pts:
                 continue
             pts.sort(key=lambda r: r["rate_hz"])

@@ -12,8 +12,17 @@ from pathlib import Path
 from cooplift.capacity.journal import EvaluationJournal, journal_path
 from cooplift.cli import main
 
-ARGS = ["single-arm-line", "--set", "sim.engine=python", "--set", "sim.t_final=2.5",
-        "--workers", "1", "--no-plots", "-q"]  # fmt: skip
+ARGS = [
+    "single-arm-line",
+    "--set",
+    "sim.engine=python",
+    "--set",
+    "sim.t_final=2.5",
+    "--workers",
+    "1",
+    "--no-plots",
+    "-q",
+]
 
 
 def _default_sigint() -> None:
@@ -50,9 +59,12 @@ def test_sigint_then_resume_gives_the_uninterrupted_answer(tmp_path):
 
     out = tmp_path / "cut"
     jpath = journal_path(out)
-    proc = subprocess.Popen([sys.executable, "-m", "cooplift", "dlcc", *ARGS, "--out", str(out)],
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cooplift", "dlcc", *ARGS, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     deadline = time.time() + 120
     while _journal_lines(jpath) < 3:
         assert proc.poll() is None, proc.communicate()

@@ -150,9 +150,14 @@ def test_a_monotone_flag_comes_from_the_measurements():
 
 @pytest.mark.parametrize(
     ("kw", "field"),
-    [({"tol": 0.0}, "tol"), ({"step": -1.0}, "step"), ({"start": math.nan}, "start"),
-     ({"batch": 0}, "batch"), ({"max_mass": 1.0, "start": 2.0}, "max_mass")],
-)  # fmt: skip
+    [
+        ({"tol": 0.0}, "tol"),
+        ({"step": -1.0}, "step"),
+        ({"start": math.nan}, "start"),
+        ({"batch": 0}, "batch"),
+        ({"max_mass": 1.0, "start": 2.0}, "max_mass"),
+    ],
+)
 def test_bad_search_parameters_name_the_field(kw, field):
     with pytest.raises(ConfigError, match=f"^{field}:"):
         search_capacity(lambda m: True, **kw)

@@ -136,14 +136,14 @@ class Logistic:
         return self.m50 + self.s * math.log(1.0 / u_k - 1.0)
 
 
-@pytest.mark.parametrize(("n", "c", "p", "seed"), [(100, 0.95, 0.9, 0), (40, 0.9, 0.8, 3),
-                                                    (200, 0.99, 0.5, 7)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("n", "c", "p", "seed"), [(100, 0.95, 0.9, 0), (40, 0.9, 0.8, 3), (200, 0.99, 0.5, 7)]
+)
 @pytest.mark.parametrize("batch", [1, 3])
 def test_the_search_finds_the_mass_where_the_bound_crosses(n, c, p, seed, batch):
     draw = Logistic(n, m50=12.0, s=0.8, seed=seed)
     feas = UncertainFeasibility(draw, n, c, p)
-    res = search_capacity(feas, start=3.0, step=3.0, tol=0.01, batch=batch,
-                          map_fn=feas.map_masses)  # fmt: skip
+    res = search_capacity(feas, start=3.0, step=3.0, tol=0.01, batch=batch, map_fn=feas.map_masses)
     m_star = draw.threshold(feas.k_min)
     assert res.capacity_kg is not None and res.bounded
     assert res.capacity_kg <= m_star < res.upper_kg
@@ -176,8 +176,9 @@ def test_guided_refinement_on_the_draws_margins(guided):
     n = 100
     draw = LinearMargins(n, seed=2)
     feas = UncertainFeasibility(draw, n, 0.95, 0.9)
-    res = search_capacity(feas, start=3.1, step=3.1, tol=0.01, guided=guided,
-                          map_fn=feas.map_masses)  # fmt: skip
+    res = search_capacity(
+        feas, start=3.1, step=3.1, tol=0.01, guided=guided, map_fn=feas.map_masses
+    )
     m_star = sorted(draw.th, reverse=True)[feas.k_min - 1]  # the k_min-th largest threshold
     assert res.capacity_kg <= m_star < res.upper_kg <= res.capacity_kg + 0.01
 
@@ -199,8 +200,9 @@ def test_the_count_margin_has_the_sign_of_the_verdict():
 def test_known_draws_are_not_run_again():
     draw = Logistic(30, m50=5.0, s=0.5, seed=1)
     seen: dict = {}
-    feas = UncertainFeasibility(draw, 30, 0.9, 0.8, on_draw=lambda m, i, ev: seen.__setitem__(
-        (m, i), ev))  # fmt: skip
+    feas = UncertainFeasibility(
+        draw, 30, 0.9, 0.8, on_draw=lambda m, i, ev: seen.__setitem__((m, i), ev)
+    )
     ref = search_capacity(feas, start=1.0, step=1.0, tol=0.01)
     total = draw.calls
     # a resumed search with the first half of the draws run
@@ -232,16 +234,32 @@ def test_random_sources_per_kind():
     assert load_scenario("paper-b-cooperative").random_sources() == ("uncertainty.gamma0",)
     team = load_scenario("paper-a-point-to-point")
     assert "uncertainty" in team.random_sources()
-    calm = with_overrides(team, {"uncertainty.drag": 0.0, "uncertainty.mass": 0.0,
-                                 "uncertainty.inertia": 0.0})  # fmt: skip
+    calm = with_overrides(
+        team, {"uncertainty.drag": 0.0, "uncertainty.mass": 0.0, "uncertainty.inertia": 0.0}
+    )
     assert calm.random_sources() == ()
     assert with_overrides(calm, {"wind.turbulence": True}).random_sources() == ("wind",)
 
 
 # --------------------------------------------------------------------- CLI
-ARGS = ["single-arm-line", "--set", GAMMA0, "--set", "sim.t_final=0.3", "--uncertain", "12",
-        "--confidence", "0.9", "--pass-probability", "0.6", "--step", "6", "--tol", "0.5",
-        "-q"]  # fmt: skip
+ARGS = [
+    "single-arm-line",
+    "--set",
+    GAMMA0,
+    "--set",
+    "sim.t_final=0.3",
+    "--uncertain",
+    "12",
+    "--confidence",
+    "0.9",
+    "--pass-probability",
+    "0.6",
+    "--step",
+    "6",
+    "--tol",
+    "0.5",
+    "-q",
+]
 
 
 def _bytes(out: Path) -> tuple[bytes, bytes]:
@@ -283,14 +301,18 @@ def test_workers_give_the_same_bytes(tmp_path):
         (["single-arm-line", "--set", GAMMA0, "--uncertain", "10"], "--uncertain"),  # N < 29
         (["single-arm-line", "--set", GAMMA0, "--uncertain", "0"], "--uncertain"),
         (["single-arm-line", "--set", GAMMA0, "--uncertain", "10000000"], "--uncertain"),
-        (["single-arm-line", "--set", GAMMA0, "--uncertain", "50", "--confidence", "1"],
-         "--confidence"),
-        (["single-arm-line", "--set", GAMMA0, "--uncertain", "50", "--pass-probability", "0"],
-         "--pass-probability"),
+        (
+            ["single-arm-line", "--set", GAMMA0, "--uncertain", "50", "--confidence", "1"],
+            "--confidence",
+        ),
+        (
+            ["single-arm-line", "--set", GAMMA0, "--uncertain", "50", "--pass-probability", "0"],
+            "--pass-probability",
+        ),
         (["single-arm-line", "--confidence", "0.9"], "--confidence"),
         (["single-arm-line", "--set", GAMMA0, "--uncertain", "50", "--compare"], "--compare"),
     ],
-)  # fmt: skip
+)
 def test_bad_options_are_one_line(tmp_path, capsys, args, field):
     out = tmp_path / "o"
     assert main(["dlcc", *args, "--out", str(out)]) == 2
@@ -318,9 +340,13 @@ def test_sigint_then_resume_gives_the_same_bytes(tmp_path):
     assert main(["dlcc", *args, "-q", "--out", str(ref)]) == 0
     out = tmp_path / "cut"
     jpath = journal_path(out)
-    proc = subprocess.Popen([sys.executable, "-m", "cooplift", "dlcc", *args, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cooplift", "dlcc", *args, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     deadline = time.time() + 180
     while _draw_lines(jpath) < 20:
         assert proc.poll() is None, proc.communicate()
@@ -334,8 +360,12 @@ def test_sigint_then_resume_gives_the_same_bytes(tmp_path):
     n_kept = kept.n_draws
     kept.close()
     assert n_kept >= 20
-    res = subprocess.run([sys.executable, "-m", "cooplift", "dlcc", *args, "--out", str(out),
-                          "--resume"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-m", "cooplift", "dlcc", *args, "--out", str(out), "--resume"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert _bytes(out) == _bytes(ref)
     assert not jpath.exists()
@@ -349,9 +379,10 @@ def test_sigint_then_resume_gives_the_same_bytes(tmp_path):
 
 
 def test_python_api_resume_runs_nothing_twice():
-    sc = with_overrides(load_scenario("single-arm-line"),
-                        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2],
-                         "sim.t_final": 0.3})  # fmt: skip
+    sc = with_overrides(
+        load_scenario("single-arm-line"),
+        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2], "sim.t_final": 0.3},
+    )
     got: dict = {}
     kw = dict(draws=12, confidence=0.9, pass_probability=0.6, step=6.0, tol=0.5, workers=1)
     ref = uncertain_capacity(sc, on_draw=lambda m, i, ev: got.__setitem__((m, i), ev), **kw)
@@ -367,9 +398,10 @@ def test_dask_threads_give_the_same_result():
     pytest.importorskip("distributed")
     from cooplift.sweeps.executors import DaskExecutor
 
-    sc = with_overrides(load_scenario("single-arm-line"),
-                        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2],
-                         "sim.t_final": 0.3})  # fmt: skip
+    sc = with_overrides(
+        load_scenario("single-arm-line"),
+        {"uncertainty.gamma0": [0.3, 0.1, 0.05, 0.5, 0.3, 0.2], "sim.t_final": 0.3},
+    )
     kw = dict(draws=12, confidence=0.9, pass_probability=0.6, step=6.0, tol=0.5)
     ref = uncertain_capacity(sc, workers=1, **kw)
     with DaskExecutor(None, workers=1, processes=False) as ex:
@@ -381,6 +413,7 @@ def test_cli_dask_local_gives_the_same_bytes(tmp_path):
     pytest.importorskip("distributed")
     a, b = tmp_path / "a", tmp_path / "b"
     assert main(["dlcc", *ARGS, "--no-plots", "--workers", "1", "--out", str(a)]) == 0
-    assert main(["dlcc", *ARGS, "--no-plots", "--dask-local", "--workers", "1",
-                 "--out", str(b)]) == 0  # fmt: skip
+    assert (
+        main(["dlcc", *ARGS, "--no-plots", "--dask-local", "--workers", "1", "--out", str(b)]) == 0
+    )
     assert _bytes(a) == _bytes(b)

@@ -40,13 +40,19 @@ def cache(tmp_path, monkeypatch):
     plugin_text = DOC.format("my_plugins.kernels:update, cooplift.plants._arm_kernels:task")
     plugin = "cooplift_loop_kernels_update__arm_task_ffffffffffffffffffff"
     files = {
-        f"{current}.py": text, f"{old}.py": text, f"{plugin}.py": plugin_text,
-        f"{PC}{current}.loop-24.py311.nbi": "i", f"{PC}{current}.loop-24.py311.1.nbc": "d",
-        f"{PC}{old}.loop-24.py311.nbi": "i", f"{PC}{old}.loop-24.py311.1.nbc": "d",
+        f"{current}.py": text,
+        f"{old}.py": text,
+        f"{plugin}.py": plugin_text,
+        f"{PC}{current}.loop-24.py311.nbi": "i",
+        f"{PC}{current}.loop-24.py311.1.nbc": "d",
+        f"{PC}{old}.loop-24.py311.nbi": "i",
+        f"{PC}{old}.loop-24.py311.1.nbc": "d",
         "__pycache__/cooplift_loop_gone_1111.loop-24.py311.1.nbc": "orphan",
-        f".{current}.4242.tmp": "half-written, old", f".{old}.4343.tmp": "being written",
-        "notes.txt": "the user's own file", "__pycache__/other.cpython-311.pyc": "not ours",
-    }  # fmt: skip
+        f".{current}.4242.tmp": "half-written, old",
+        f".{old}.4343.tmp": "being written",
+        "notes.txt": "the user's own file",
+        "__pycache__/other.cpython-311.pyc": "not ours",
+    }
     for name, body in files.items():
         (loops / name).write_text(body)
     aged = time.time() - 3600
@@ -57,9 +63,11 @@ def cache(tmp_path, monkeypatch):
     assert folder is not None and str(tmp_path / "numba") in str(folder)
     stamp = C._locator(source).get_source_stamp()
     now = numba.__version__
-    for base, version, st in (("_arm_kernels.friction-1.py311", now, stamp),
-                              ("_arm_kernels.jacobian-2.py311", "0.1.0", stamp),
-                              ("_arm_kernels.coriolis-3.py311", now, (0.0, 1))):  # fmt: skip
+    for base, version, st in (
+        ("_arm_kernels.friction-1.py311", now, stamp),
+        ("_arm_kernels.jacobian-2.py311", "0.1.0", stamp),
+        ("_arm_kernels.coriolis-3.py311", now, (0.0, 1)),
+    ):
         with (folder / f"{base}.nbi").open("wb") as f:
             pickle.dump(version, f)
             f.write(pickle.dumps((st, {})))
@@ -76,7 +84,8 @@ def test_stale_files_are_those_no_current_source_uses(cache):
     assert loops / "notes.txt" not in listed
     assert loops / "__pycache__/other.cpython-311.pyc" not in listed
     want = {
-        loops / f"{old}.py", loops / f"__pycache__/{old}.loop-24.py311.nbi",
+        loops / f"{old}.py",
+        loops / f"__pycache__/{old}.loop-24.py311.nbi",
         loops / f"__pycache__/{old}.loop-24.py311.1.nbc",
         loops / "__pycache__/cooplift_loop_gone_1111.loop-24.py311.1.nbc",
         loops / f".{current}.4242.tmp",
@@ -85,7 +94,7 @@ def test_stale_files_are_those_no_current_source_uses(cache):
         folder / "_arm_kernels.coriolis-3.py311.nbi",
         folder / "_arm_kernels.coriolis-3.py311.1.nbc",
         folder / "_arm_kernels.gone-4.py311.1.nbc",
-    }  # fmt: skip
+    }
     assert stale & ours == want
     kept = ours - want
     assert loops / f"{current}.py" in kept and loops / f"{plugin}.py" in kept  # plugin: kept

@@ -68,9 +68,14 @@ def test_the_answer_has_left_the_process_before_the_figures_when_stdout_is_a_fil
     args = ["run", "single-arm-line", "--set", "sim.t_final=0.2", "--out", str(out)]
     env = dict(os.environ, MPLBACKEND="Agg", COOPLIFT_PLOT_WORKERS="1")
     with log.open("wb") as fh:
-        p = subprocess.run([sys.executable, "-c", _DRIVER, *args, *(["-q"] if quiet else [])],
-                           stdout=fh, stderr=subprocess.PIPE, env=env, text=True,
-                           timeout=300)  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, "-c", _DRIVER, *args, *(["-q"] if quiet else [])],
+            stdout=fh,
+            stderr=subprocess.PIPE,
+            env=env,
+            text=True,
+            timeout=300,
+        )
     assert p.returncode == 0, p.stderr
     before = [line for line in p.stderr.splitlines() if line.startswith("stdout bytes")]
     assert len(before) == 1
@@ -133,8 +138,13 @@ def test_the_quick_exit_keeps_exit_code_atexit_threads_and_output(full):
     if full:
         env["COOPLIFT_FULL_EXIT"] = "1"
     for argv, code in ((["--version"], 0), (["run", "no-such-scenario"], 2)):
-        p = subprocess.run([sys.executable, "-c", _EXIT, *argv], capture_output=True, text=True,
-                           env=env, timeout=120)  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, "-c", _EXIT, *argv],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
         assert p.returncode == code, p.stderr
         assert p.stdout.startswith("buffered, no newline")
         assert "thread finished\n" in p.stdout

@@ -73,9 +73,20 @@ def test_schema_defaults_is_a_readable_listing(capsys):
 
 def test_set_with_an_index(tmp_path, capsys):
     out = tmp_path / "o"
-    argv = ["run", "paper-a-spiral", "--out", str(out), "--no-plots", "-q",
-            "--set", "sim.t_final=0.5", "--set", "requirements.error_after=0",
-            "--set", "quadrotors[0].yaw=0.1"]  # fmt: skip
+    argv = [
+        "run",
+        "paper-a-spiral",
+        "--out",
+        str(out),
+        "--no-plots",
+        "-q",
+        "--set",
+        "sim.t_final=0.5",
+        "--set",
+        "requirements.error_after=0",
+        "--set",
+        "quadrotors[0].yaw=0.1",
+    ]
     assert main(argv) == 0
     bad = ["run", "paper-a-spiral", "--out", str(out), "--no-plots"]
     assert main([*bad, "--set", "quadrotors[9].yaw=0.1"]) == 2

@@ -218,8 +218,14 @@ def test_miss_sliding_variable_follows_its_law():
     x = _state(team, Q_REST)
     ks, phi, dt, t_off = 2.0, 0.2, 1e-3, 0.2  # time constant 0.1 s
     d = np.array([0.8, -0.5, 0.4, 0.6, -0.3, 0.2, 0.1])
-    ctrl = TeamMiSS(TeamDesignModel(team, "team"), np.diag([400.0] * n + [4.0] * n),
-                    np.eye(n) * 1e-2, k_sigma=ks, phi=phi, dt=dt)  # fmt: skip
+    ctrl = TeamMiSS(
+        TeamDesignModel(team, "team"),
+        np.diag([400.0] * n + [4.0] * n),
+        np.eye(n) * 1e-2,
+        k_sigma=ks,
+        phi=phi,
+        dt=dt,
+    )
     ref = Reference(Q_REST.copy(), np.zeros(n), np.zeros(n))
     worst = 0.0
     for i in range(500):
@@ -243,8 +249,13 @@ def test_miss_without_disturbance_keeps_the_surface_at_zero_and_regulates():
     n = team.n
     e0 = np.array([0.02, -0.01, 0.015, 0.01, -0.02, 0.01, 0.02])
     x = _state(team, Q_REST + e0)
-    ctrl = TeamMiSS(TeamDesignModel(team, "team"), np.diag([400.0] * n + [4.0] * n),
-                    np.eye(n) * 1e-2, k_sigma=2.0, phi=0.2)  # fmt: skip
+    ctrl = TeamMiSS(
+        TeamDesignModel(team, "team"),
+        np.diag([400.0] * n + [4.0] * n),
+        np.eye(n) * 1e-2,
+        k_sigma=2.0,
+        phi=0.2,
+    )
     ref = Reference(Q_REST.copy(), np.zeros(n), np.zeros(n))
     smax = 0.0
     for i in range(1000):

@@ -48,8 +48,9 @@ def _geometry(arms, ref, share_inertia):
 def test_kernel_split_of_n_arms_equals_the_numpy_oracle(n, share_inertia):
     rng = np.random.default_rng(n)
     arms, ref = _team(n, rng)
-    comp = DualArmCompensation(arms, ObjectParams(mass=3.0, inertia=0.2),
-                               share_inertia=share_inertia)  # fmt: skip
+    comp = DualArmCompensation(
+        arms, ObjectParams(mass=3.0, inertia=0.2), share_inertia=share_inertia
+    )
     assert comp.compiled_reason() == "" and comp.kernel_args() is not None
     got = comp.shares(ref)
     want = comp.shares_reference(ref)

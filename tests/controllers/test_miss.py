@@ -29,8 +29,9 @@ def test_without_switching_miss_is_the_nominal_sdre_law():
         A, B = arm.sdc(x[:3], x[3:])
         P = solve_care(A, B, Q, R)
         e = x - np.concatenate([ref.position, ref.velocity])
-        np.testing.assert_allclose(ctrl.update(0.0, x, ref), -np.linalg.solve(R, B.T @ P @ e),
-                                   rtol=1e-8, atol=1e-8)  # fmt: skip
+        np.testing.assert_allclose(
+            ctrl.update(0.0, x, ref), -np.linalg.solve(R, B.T @ P @ e), rtol=1e-8, atol=1e-8
+        )
 
 
 def test_surface_starts_at_zero_and_switching_is_bounded_by_k_sigma():

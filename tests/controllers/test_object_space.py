@@ -60,10 +60,16 @@ def test_feedback_torques_are_the_r_weighted_minimum_norm_distribution():
 
 
 def test_object_policy_tracks_on_the_closed_chain_without_uncertainty():
-    sc = with_overrides(load_scenario("paper-b-cooperative"), {
-        "plant.mode": "closed", "controller.type": "sdre", "controller.policy": "object",
-        "uncertainty.gamma0": [0.0] * 6, "sim.t_final": 0.5,
-    })  # fmt: skip
+    sc = with_overrides(
+        load_scenario("paper-b-cooperative"),
+        {
+            "plant.mode": "closed",
+            "controller.type": "sdre",
+            "controller.policy": "object",
+            "uncertainty.gamma0": [0.0] * 6,
+            "sim.t_final": 0.5,
+        },
+    )
     res = sc.run()
     assert res.status.ok
     assert max(res.group_metrics()[a]["max_error_m"] for a in ("left", "right")) < 5e-3

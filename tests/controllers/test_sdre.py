@@ -110,9 +110,15 @@ def test_joint_reference_is_continuous_where_the_closed_form_wraps():
 def test_right_handed_arm_tracks_through_the_wrap():
     sc = with_overrides(
         load_scenario("single-arm-line"),
-        {"arm.base": [0.5, 0.0], "path.start": [0.1, -0.5], "path.end": [0.1, 0.5],
-         "path.phi": 3.141592653589793, "path.elbow": "down", "sim.t_final": 5.0},
-    )  # fmt: skip
+        {
+            "arm.base": [0.5, 0.0],
+            "path.start": [0.1, -0.5],
+            "path.end": [0.1, 0.5],
+            "path.phi": 3.141592653589793,
+            "path.elbow": "down",
+            "sim.t_final": 5.0,
+        },
+    )
     fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     for res in (fast, ref):

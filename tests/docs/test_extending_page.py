@@ -33,8 +33,13 @@ def test_the_walkthrough_sets_the_plugin_path_and_covers_both_examples():
     text = DOC.read_text().split("## 3.", 1)[1]
     assert "export PYTHONPATH=examples/plugins" in text
     files = {a for argv, _ in walkthrough() for a in argv if a.endswith(".toml")}
-    assert {Path(f).name for f in files} == {"pd_python.toml", "pd_kernel.toml", "spring_arm.toml",
-                                             "spring_kernel.toml", "dual_pd.toml"}
+    assert {Path(f).name for f in files} == {
+        "pd_python.toml",
+        "pd_kernel.toml",
+        "spring_arm.toml",
+        "spring_kernel.toml",
+        "dual_pd.toml",
+    }
     assert {code for _, code in walkthrough()} == {0, 2}
 
 
@@ -46,8 +51,12 @@ def test_a_walkthrough_command(argv, code, tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT / "examples" / "plugins")}
     r = subprocess.run(
         [sys.executable, "-m", "cooplift", *argv],
-        capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert r.returncode == code, r.stderr
     if code == 2:
         lines = r.stderr.strip().splitlines()
@@ -67,10 +76,15 @@ def _kernel_form_lines(text: str, start: str) -> int:
 
 
 def test_the_page_states_how_much_shorter_the_compiled_controller_example_is():
-    now = _kernel_form_lines((ROOT / "examples" / "plugins" / "pd_gravity.py").read_text(),
-                             "# -- the kernel form")  # fmt: skip
-    r = subprocess.run(["git", "show", f"{BEFORE_NAMED_RECORDS}:examples/plugins/pd_gravity.py"],
-                       capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    now = _kernel_form_lines(
+        (ROOT / "examples" / "plugins" / "pd_gravity.py").read_text(), "# -- the kernel form"
+    )
+    r = subprocess.run(
+        ["git", "show", f"{BEFORE_NAMED_RECORDS}:examples/plugins/pd_gravity.py"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     if r.returncode != 0:
         pytest.skip("no git history to count the earlier example in")
     before = _kernel_form_lines(r.stdout, "@njit")  # its kernel, class and factory

@@ -73,9 +73,11 @@ def user_parts(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize(
     "builtin, plugin, params",
-    [("paper-b-cooperative", "mylab:dual_pd", {"kp": 400.0}),
-     ("paper-a-point-to-point", "mylab:hover", {"scale": 1.0})],
-)  # fmt: skip
+    [
+        ("paper-b-cooperative", "mylab:dual_pd", {"kp": 400.0}),
+        ("paper-a-point-to-point", "mylab:hover", {"scale": 1.0}),
+    ],
+)
 def test_the_capacity_search_takes_a_plugin_controller_of_every_kind(
     user_parts, builtin, plugin, params
 ):
@@ -103,9 +105,15 @@ def test_dlcc_compare_runs_the_dual_arm_plugin_beside_the_builtins(user_parts):
         {"sim.t_final": 0.1, "controller.type": "mylab:dual_pd", "controller.params.kp": 400.0},
     )
     got = compare_capacity(
-        sc, controllers=["mylab:dual_pd", "sdre"], policies=["cooperative"], workers=1,
-        start=0.0, step=10.0, tol=5.0, max_mass=20.0,
-    )  # fmt: skip
+        sc,
+        controllers=["mylab:dual_pd", "sdre"],
+        policies=["cooperative"],
+        workers=1,
+        start=0.0,
+        step=10.0,
+        tol=5.0,
+        max_mass=20.0,
+    )
     assert set(got) == {"mylab:dual_pd", "sdre"}
     own = got["mylab:dual_pd"]["cooperative"]
     builtin = got["sdre"]["cooperative"]
@@ -123,8 +131,18 @@ def test_the_report_headline_shows_a_failed_verdict_of_a_completed_run(tmp_path)
     row deep in the metadata table.
     """
     out = tmp_path / "far"
-    args = ["run", "single-arm-line", "--set", "sim.t_final=0.2", "--no-plots", "-q",
-            "--set", "requirements.error_bound=1e-9", "--out", str(out)]  # fmt: skip
+    args = [
+        "run",
+        "single-arm-line",
+        "--set",
+        "sim.t_final=0.2",
+        "--no-plots",
+        "-q",
+        "--set",
+        "requirements.error_bound=1e-9",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     assert main([*args[:-1], str(tmp_path / "far-check"), "--check"]) == 4
     metrics = json.loads((out / "metrics.json").read_text())
@@ -141,8 +159,18 @@ def test_the_report_headline_shows_a_failed_verdict_of_a_completed_run(tmp_path)
 
 def test_a_capacity_search_with_nothing_feasible_exits_4(tmp_path, capsys):
     """The first probe and every lighter payload fail: the answer is a failure (exit 4)."""
-    args = ["dlcc", "single-arm-line", "--set", "sim.t_final=0.2", "--workers", "1",
-            "--no-plots", "-q", "--tol", "1.0"]  # fmt: skip
+    args = [
+        "dlcc",
+        "single-arm-line",
+        "--set",
+        "sim.t_final=0.2",
+        "--workers",
+        "1",
+        "--no-plots",
+        "-q",
+        "--tol",
+        "1.0",
+    ]
     fails = tmp_path / "none"
     assert main([*args, "--error-bound", "1e-9", "--out", str(fails)]) == 4
     (per,) = json.loads((fails / "dlcc.json").read_text()).values()
@@ -234,11 +262,13 @@ def test_the_example_plugin_plant_is_drawn_and_a_bare_one_refused(monkeypatch, t
 
 @pytest.mark.parametrize(
     "option, expected",
-    [(["--tol", "-1"], "--tol: expected a positive number (kg), got -1.0"),
-     (["--step", "0"], "--step: expected a positive number (kg), got 0.0"),
-     (["--start", "-1"], "--start: expected a finite number >= 0 (kg), got -1.0"),
-     (["--max-mass", "1"], "--max-mass: expected a mass >= the first payload (3.1 kg), got 1.0")],
-)  # fmt: skip
+    [
+        (["--tol", "-1"], "--tol: expected a positive number (kg), got -1.0"),
+        (["--step", "0"], "--step: expected a positive number (kg), got 0.0"),
+        (["--start", "-1"], "--start: expected a finite number >= 0 (kg), got -1.0"),
+        (["--max-mass", "1"], "--max-mass: expected a mass >= the first payload (3.1 kg), got 1.0"),
+    ],
+)
 def test_dlcc_bad_options_name_the_option_typed(tmp_path, capsys, option, expected):
     """Before: 'tol: ...', 'max_mass: ... (3.1 kg)' named the library's argument."""
     out = tmp_path / "x"
@@ -277,11 +307,13 @@ MEASURED = re.compile(r"(?<![\w.])\d[\d.,]*\s*(?:mm/s|mm|µJ|N\b|%|m\b)")
 
 @pytest.mark.parametrize(
     "doc, start, end",
-    [("README.md", "With ±", "## Load-carrying capacity"),
-     ("README.md", "- **Paper B.** The orderings", "Each finding has a condition"),
-     ("docs/paper_a.md", "`reproduce paper-a` therefore also draws", "## What reproduces"),
-     ("docs/paper_a.md", "- Start distances", "## Input and wind figures")],
-)  # fmt: skip
+    [
+        ("README.md", "With ±", "## Load-carrying capacity"),
+        ("README.md", "- **Paper B.** The orderings", "Each finding has a condition"),
+        ("docs/paper_a.md", "`reproduce paper-a` therefore also draws", "## What reproduces"),
+        ("docs/paper_a.md", "- Start distances", "## Input and wind figures"),
+    ],
+)
 def test_quoted_paper_numbers_are_rendered_not_typed(doc, start, end):
     """Before: the parameter-error medians (38 / 40 mm against 153 / 157 mm), its table, the
     mission's distances, speeds, offsets and phase errors, and the Paper B ordering's
@@ -388,8 +420,13 @@ def test_the_report_screenshot_example_runs(tmp_path):
 
     png = tmp_path / "report.png"
     script = dn.ROOT / "examples" / "report_screenshot.py"
-    proc = subprocess.run([sys.executable, str(script), "--out", str(png)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, str(script), "--out", str(png)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     with Image.open(png) as im:
         assert im.size == (1000, 900)

@@ -105,11 +105,14 @@ BASES2 = [
     (rpy_matrix([0.05, -0.02, -np.pi / 2]), np.array([0.02, 0.55, 0.03])),
 ]
 BASES3 = [
-    (rpy_matrix([0, 0, 2 * np.pi * k / 3]), np.array([0.6 * np.cos(2 * np.pi * k / 3 + np.pi),
-                                                      0.6 * np.sin(2 * np.pi * k / 3 + np.pi),
-                                                      0.0]))
+    (
+        rpy_matrix([0, 0, 2 * np.pi * k / 3]),
+        np.array(
+            [0.6 * np.cos(2 * np.pi * k / 3 + np.pi), 0.6 * np.sin(2 * np.pi * k / 3 + np.pi), 0.0]
+        ),
+    )
     for k in range(3)
-]  # fmt: skip
+]
 
 
 @pytest.mark.parametrize(

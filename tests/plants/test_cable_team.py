@@ -97,9 +97,11 @@ def spinning_team(point_mass: bool = False):
         ]
     )
     par = CableTeamParams(
-        (quad(),) * n, tuple(Cable(L, a) for a in r),
-        payload(mass=1.0, inertia=(0.02, 0.03, 0.04), point_mass=point_mass), ground_z=None,
-    )  # fmt: skip
+        (quad(),) * n,
+        tuple(Cable(L, a) for a in r),
+        payload(mass=1.0, inertia=(0.02, 0.03, 0.04), point_mass=point_mass),
+        ground_z=None,
+    )
     plant = CableTeam(par)
     w = np.array([0.0, 0.0, 3.0])
     pq, vq = [], []
@@ -110,10 +112,12 @@ def spinning_team(point_mass: bool = False):
         pq.append(p)
         vq.append(np.cross(w, p) + np.array([0.0, 0.0, 0.1 * (k - 1)]))
     x = cable_team_state(
-        np.array(pq), [0, 0, 0], quad_velocities=np.array(vq),
+        np.array(pq),
+        [0, 0, 0],
+        quad_velocities=np.array(vq),
         payload_rates=[0.0, 0.0, 0.0] if point_mass else [0.4, -0.3, 3.0],
         quad_rates=np.array([[1.0, 2.0, 3.0]] * n),
-    )  # fmt: skip
+    )
     x[BODY * (n + 1) : BODY * (n + 1) + n] = 1.0  # taut; project onto the constraints
     return plant, plant._project(x)
 
@@ -139,8 +143,7 @@ def test_hover_tensions_equal_the_static_solution():
     n, L, a, mL = 4, 1.0, 0.3, 1.2
     r = [(0.2 * math.cos(k * math.pi / 2), 0.2 * math.sin(k * math.pi / 2), 0.0) for k in range(n)]
     q = quad()
-    par = CableTeamParams((q,) * n, tuple(Cable(L, ri) for ri in r),
-                          payload(mass=mL), ground_z=0.0)  # fmt: skip
+    par = CableTeamParams((q,) * n, tuple(Cable(L, ri) for ri in r), payload(mass=mL), ground_z=0.0)
     plant = CableTeam(par)
     lam = mL * G / (n * math.cos(a))
     pq, qq, u = [], [], []
@@ -171,8 +174,12 @@ def test_point_mass_tensions_solve_the_force_balance():
     N = pq / L[:, None]
     lam = np.linalg.solve(N.T, [0, 0, mL * G])
     assert np.all(lam > 0)
-    par = CableTeamParams((q,) * 3, tuple(Cable(float(li)) for li in L),
-                          payload(mass=mL, point_mass=True), ground_z=None)  # fmt: skip
+    par = CableTeamParams(
+        (q,) * 3,
+        tuple(Cable(float(li)) for li in L),
+        payload(mass=mL, point_mass=True),
+        ground_z=None,
+    )
     plant = CableTeam(par)
     qq, u = [], []
     for k in range(3):
@@ -242,10 +249,14 @@ def _coords_jacobian(plant: CableTeam, x: np.ndarray, eps: float = 1e-6) -> np.n
                 dq = np.array([1.0, *(0.5 * th)])
                 w0, x0, y0, z0 = qL
                 w1, x1, y1, z1 = dq
-                qn = np.array([w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
-                               w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
-                               w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1,
-                               w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1])  # fmt: skip
+                qn = np.array(
+                    [
+                        w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
+                        w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+                        w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1,
+                        w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1,
+                    ]
+                )
                 y[BODY * n + 6 : BODY * n + 10] = qn / np.linalg.norm(qn)
             xs.append(plant.geometry(y).phi)
         cols.append((xs[0] - xs[1]) / (2 * eps))
@@ -257,11 +268,17 @@ def test_simultaneous_impact_conserves_momentum_and_loses_the_theoretical_energy
     momentum are conserved through the impulse and the kinetic energy falls by
     1/2 (J v)^T (J M^-1 J^T)^-1 (J v) (every cable stretching, so all are active)."""
     n, L = 3, 1.0
-    r = [(0.3 * math.cos(2 * math.pi * k / n), 0.3 * math.sin(2 * math.pi * k / n), 0.05)
-         for k in range(n)]  # fmt: skip
+    r = [
+        (0.3 * math.cos(2 * math.pi * k / n), 0.3 * math.sin(2 * math.pi * k / n), 0.05)
+        for k in range(n)
+    ]
     JL = np.array([0.02, 0.03, 0.05])
-    par = CableTeamParams((quad(),) * n, tuple(Cable(L, ri) for ri in r),
-                          payload(mass=1.0, inertia=tuple(JL)), ground_z=None)  # fmt: skip
+    par = CableTeamParams(
+        (quad(),) * n,
+        tuple(Cable(L, ri) for ri in r),
+        payload(mass=1.0, inertia=tuple(JL)),
+        ground_z=None,
+    )
     plant = CableTeam(par)
     rng = np.random.default_rng(3)
     qL = np.array([0.97, 0.1, -0.15, 0.1])
@@ -273,9 +290,14 @@ def test_simultaneous_impact_conserves_momentum_and_loses_the_theoretical_energy
         e /= np.linalg.norm(e)
         pq.append(RL @ np.array(ri) + L * e)
         vq.append(0.8 * e + 0.2 * rng.standard_normal(3))
-    x = cable_team_state(np.array(pq), [0, 0, 0], payload_quaternion=qL,
-                         quad_velocities=np.array(vq), payload_velocity=[0.05, -0.1, 0.0],
-                         payload_rates=[0.2, 0.1, -0.3])  # fmt: skip
+    x = cable_team_state(
+        np.array(pq),
+        [0, 0, 0],
+        payload_quaternion=qL,
+        quad_velocities=np.array(vq),
+        payload_velocity=[0.05, -0.1, 0.0],
+        payload_rates=[0.2, 0.1, -0.3],
+    )
     g = plant.geometry(x)
     assert np.max(np.abs(g.phi)) < 1e-12 and np.all(g.dphi > 0)  # at length, stretching
     m = np.array([qq.mass for qq in par.quadrotors])
@@ -293,8 +315,10 @@ def test_simultaneous_impact_conserves_momentum_and_loses_the_theoretical_energy
     def momenta(s):
         lin = sum(m[k] * s[BODY * k + 3 : BODY * k + 6] for k in range(n))
         lin = lin + 1.0 * s[BODY * n + 3 : BODY * n + 6]
-        ang = sum(m[k] * np.cross(s[BODY * k : BODY * k + 3], s[BODY * k + 3 : BODY * k + 6])
-                  for k in range(n))  # fmt: skip
+        ang = sum(
+            m[k] * np.cross(s[BODY * k : BODY * k + 3], s[BODY * k + 3 : BODY * k + 6])
+            for k in range(n)
+        )
         ang = ang + np.cross(s[BODY * n : BODY * n + 3], s[BODY * n + 3 : BODY * n + 6])
         ang = ang + quat_rotation(s[BODY * n + 6 : BODY * n + 10]) @ (
             JL * s[BODY * n + 10 : BODY * n + 13]
@@ -388,8 +412,9 @@ def test_elastic_cable_oscillates_at_the_spring_mass_period():
     while stretched the relative distance oscillates with period 2 pi sqrt(mu / k)."""
     q = quad()
     mL, k, L = 0.5, 400.0, 1.0
-    par = CableTeamParams((q,), (Cable(L, stiffness=k),), payload(mass=mL, point_mass=True),
-                          ground_z=None)  # fmt: skip
+    par = CableTeamParams(
+        (q,), (Cable(L, stiffness=k),), payload(mass=mL, point_mass=True), ground_z=None
+    )
     plant = CableTeam(par)
     mu = q.mass * mL / (q.mass + mL)
     # start stretched 1 cm, at rest relative: it stays stretched (amplitude < stretch? no:
@@ -416,8 +441,9 @@ def _elastic_pair(k: float, c: float, delta: float, v: float):
     at delta / v, then a spring-damper with the reduced mass."""
     q = quad()
     mL, L = 0.5, 1.0
-    par = CableTeamParams((q,), (Cable(L, stiffness=k, damping=c),),
-                          payload(mass=mL, point_mass=True), ground_z=None)  # fmt: skip
+    par = CableTeamParams(
+        (q,), (Cable(L, stiffness=k, damping=c),), payload(mass=mL, point_mass=True), ground_z=None
+    )
     plant = CableTeam(par)
     e = np.array([0.0, 0.6, 0.8])
     x = cable_team_state([(L - delta) * e], [0, 0, 0], quad_velocities=[v * e])
@@ -478,8 +504,9 @@ def test_a_cable_at_a_corner_that_would_tip_the_resting_box_is_payload_tipped(co
     q = quad()
     mL, L = 0.2, 1.0
     r = (0.4, 0.3, 0.05) if corner else (0.0, 0.0, 0.05)
-    box = payload(mass=mL, inertia=(mL * 0.37 / 12, mL * 0.65 / 12, mL * 1.0 / 12),
-                  rest_height=0.05)  # fmt: skip
+    box = payload(
+        mass=mL, inertia=(mL * 0.37 / 12, mL * 0.65 / 12, mL * 1.0 / 12), rest_height=0.05
+    )
     plant = CableTeam(CableTeamParams((q,), (Cable(L, r),), box, ground_z=0.0))
     x = cable_team_state([[r[0], r[1], 0.05 + r[2] + L]], [0, 0, 0.05])
     u = thrust_speeds(q, q.mass * G + 3 * mL * G)

@@ -22,8 +22,11 @@ from cooplift.sim.loop import rk4_step
 
 
 def _model(obj=None) -> DualArm:
-    return DualArm(ArmParams(base=(-0.5, 0.0)), ArmParams(base=(0.5, 0.0)),
-                   obj if obj is not None else ObjectParams())  # fmt: skip
+    return DualArm(
+        ArmParams(base=(-0.5, 0.0)),
+        ArmParams(base=(0.5, 0.0)),
+        obj if obj is not None else ObjectParams(),
+    )
 
 
 def _grasped_state(model: DualArm, pose=(0.0, -0.3, 0.0)) -> np.ndarray:

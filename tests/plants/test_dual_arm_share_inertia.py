@@ -19,8 +19,9 @@ SHORT = {"plant.share_inertia": True, "sim.t_final": 0.3, "requirements.error_af
 
 def _scenario(policy: str, law: str, **over):
     base = load_scenario("paper-b-cooperative")
-    return with_overrides(base, {**SHORT, "controller.policy": policy,
-                                 "controller.type": law, **over})  # fmt: skip
+    return with_overrides(
+        base, {**SHORT, "controller.policy": policy, "controller.type": law, **over}
+    )
 
 
 @pytest.mark.parametrize("policy", ["independent", "overall"])
@@ -31,8 +32,17 @@ def test_compiled_equals_python_bit_for_bit(policy, law):
     assert fast.metadata["engine"] == "compiled", fast.metadata["engine_reason"]
     assert ref.metadata["engine"] == "python"
     assert fast.status is ref.status and fast.message == ref.message
-    for name in ("time", "states", "reference_position", "task", "input_commanded",
-                 "input_applied", "saturated", "input_lower", "input_upper"):  # fmt: skip
+    for name in (
+        "time",
+        "states",
+        "reference_position",
+        "task",
+        "input_commanded",
+        "input_applied",
+        "saturated",
+        "input_lower",
+        "input_upper",
+    ):
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:

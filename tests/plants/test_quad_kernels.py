@@ -69,9 +69,15 @@ def test_the_complex_kernels_real_part_is_the_real_kernel():
         om = rng.uniform(250, 350, 4)
         wind = rng.uniform(-1, 1, 3)
         xd = np.empty(12, complex)
-        QK.euler_derivative(x.astype(complex), om.astype(complex), wind.astype(complex), xd,
-                            *consts[:-2], np.empty((6, 6), complex),
-                            np.empty((6, 3), complex))  # fmt: skip
+        QK.euler_derivative(
+            x.astype(complex),
+            om.astype(complex),
+            wind.astype(complex),
+            xd,
+            *consts[:-2],
+            np.empty((6, 6), complex),
+            np.empty((6, 3), complex),
+        )
         want = np.empty(12)
         QK.euler_derivative(x, om, wind, want, *consts)
         assert np.array_equal(xd.real, want)

@@ -78,10 +78,15 @@ def test_euler_coefficients_read_off_the_sdc_kernel_are_the_spec_closed_forms():
     Ix, Iy, Iz = p.inertia
     Kfa, Jr = p.angular_drag, p.rotor_inertia
     expected = {
-        "a1": (Iy - Iz) / Ix, "a2": -Kfa[0] / Ix, "a3": Jr / Ix,
-        "a4": (Iz - Ix) / Iy, "a5": -Kfa[1] / Iy, "a6": -Jr / Iy,
-        "a7": (Ix - Iy) / Iz, "a8": -Kfa[2] / Iz,
-    }  # fmt: skip
+        "a1": (Iy - Iz) / Ix,
+        "a2": -Kfa[0] / Ix,
+        "a3": Jr / Ix,
+        "a4": (Iz - Ix) / Iy,
+        "a5": -Kfa[1] / Iy,
+        "a6": -Jr / Iy,
+        "a7": (Ix - Iy) / Iz,
+        "a8": -Kfa[2] / Iz,
+    }
     got = p.euler_coefficients
     assert got.keys() == expected.keys()
     for k, v in expected.items():
@@ -102,12 +107,16 @@ def test_single_quadrotor_rotational_rows_are_its_sdc_form():
         _, tp, tt, ts = p.gamma @ om**2
         dph, dth, dps = x[1], x[3], x[5]
         spec = [
-            (Iy - Iz) / Ix * dth * dps - Kfa[0] / Ix * dph * abs(dph) + Jr / Ix * ob * dth
+            (Iy - Iz) / Ix * dth * dps
+            - Kfa[0] / Ix * dph * abs(dph)
+            + Jr / Ix * ob * dth
             + tp / Ix,
-            (Iz - Ix) / Iy * dph * dps - Kfa[1] / Iy * dth * abs(dth) - Jr / Iy * ob * dph
+            (Iz - Ix) / Iy * dph * dps
+            - Kfa[1] / Iy * dth * abs(dth)
+            - Jr / Iy * ob * dph
             + tt / Iy,
             (Ix - Iy) / Iz * dph * dth - Kfa[2] / Iz * dps * abs(dps) + ts / Iz,
-        ]  # fmt: skip
+        ]
         xd = euler_derivative(0.0, x, om, np.zeros(3), p)
         np.testing.assert_allclose(xd[[1, 3, 5]], spec, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(xd[[0, 2, 4]], x[[1, 3, 5]])

@@ -50,8 +50,9 @@ def test_constraint_drift_over_10s_at_1khz_on_the_compiled_engine():
 @pytest.mark.parametrize("policy", ["team", "independent"])
 @pytest.mark.parametrize("law", ["sdre", "computed_torque"])
 def test_both_engines_agree_bit_for_bit(policy, law):
-    sc = _scenario("two-panda-box", **{"sim.t_final": 0.3, "controller.policy": policy,
-                                       "controller.type": law})  # fmt: skip
+    sc = _scenario(
+        "two-panda-box", **{"sim.t_final": 0.3, "controller.policy": policy, "controller.type": law}
+    )
     fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
     ref = with_overrides(sc, {"sim.engine": "python"}).run()
     assert fast.metadata["engine"] == "compiled" and ref.metadata["engine"] == "python"
@@ -83,7 +84,9 @@ def test_a_python_object_wrench_keeps_the_run_on_the_python_loop():
         return model.terms(x)["F_bias"]
 
     n = model.team.n
-    for ctrl in (TeamSDRE(model, np.ones(2 * n), np.ones(n), object_wrench=wrench),
-                 ComputedTorquePD(model, 100.0, 20.0, object_wrench=wrench)):  # fmt: skip
+    for ctrl in (
+        TeamSDRE(model, np.ones(2 * n), np.ones(n), object_wrench=wrench),
+        ComputedTorquePD(model, 100.0, 20.0, object_wrench=wrench),
+    ):
         assert ctrl.compiled() is None
         assert "Python callable" in ctrl.compiled_reason()

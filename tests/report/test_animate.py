@@ -74,8 +74,19 @@ def test_cli_run_animate_writes_the_gif(tmp_path):
     from cooplift.cli import main
 
     out = tmp_path / "run"
-    rc = main(["run", "single-arm-line", "--set", "sim.t_final=0.2", "--out", str(out),
-               "--no-plots", "-q", "--animate"])  # fmt: skip
+    rc = main(
+        [
+            "run",
+            "single-arm-line",
+            "--set",
+            "sim.t_final=0.2",
+            "--out",
+            str(out),
+            "--no-plots",
+            "-q",
+            "--animate",
+        ]
+    )
     assert rc == 0
     assert (out / "animation.gif").stat().st_size > 1000
     assert (out / "scenario.toml").is_file()
@@ -121,8 +132,7 @@ def _mp4_video_samples(path: Path) -> tuple[str, int]:
     raise AssertionError("no video track")
 
 
-@pytest.mark.skipif(ffmpeg_executable() is None,
-                    reason="no ffmpeg: pip install 'cooplift[video]'")  # fmt: skip
+@pytest.mark.skipif(ffmpeg_executable() is None, reason="no ffmpeg: pip install 'cooplift[video]'")
 def test_mp4_is_a_valid_container_with_every_frame(tmp_path):
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1})
     files = animate(sc.run(), sc, tmp_path / "a.gif", frames=5, dpi=40)

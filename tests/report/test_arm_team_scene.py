@@ -100,8 +100,21 @@ def test_animate_writes_the_gif(short_run, tmp_path):
 @pytest.fixture(scope="module")
 def report_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("arm_report") / "run"
-    assert main(["run", "two-panda-box", "--set", "sim.t_final=0.2", "--out", str(d), "-q",
-                 "--no-plots"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "two-panda-box",
+                "--set",
+                "sim.t_final=0.2",
+                "--out",
+                str(d),
+                "-q",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     assert main(["report", str(d)]) == 0
     return d
 
@@ -117,14 +130,22 @@ def test_report_holds_the_meshes_and_three_js(report_dir):
 
 def test_report_draws_the_meshes_offline_in_a_browser(report_dir):
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
-                if shutil.which(n)), None)  # fmt: skip
+    exe = next(
+        (
+            shutil.which(n)
+            for n in ("chromium", "chromium-browser", "google-chrome")
+            if shutil.which(n)
+        ),
+        None,
+    )
     if exe is None:
         pytest.skip("no chromium on this machine")
     with sync_api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=exe, headless=True,
-                               args=["--no-sandbox", "--use-angle=swiftshader",
-                                     "--enable-unsafe-swiftshader"])  # fmt: skip
+        b = pw.chromium.launch(
+            executable_path=exe,
+            headless=True,
+            args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+        )
         page = b.new_page(viewport={"width": 1100, "height": 1400})
         errors: list[str] = []
         requests: list[str] = []

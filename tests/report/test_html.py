@@ -58,16 +58,44 @@ def test_report_is_one_self_contained_file(run_dirs):
 
 def test_report_without_time_series_says_why(tmp_path):
     d = tmp_path / "none"
-    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d), "-q",
-                 "--timeseries", "none", "--no-plots"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "single-arm-line",
+                "--set",
+                "sim.t_final=0.1",
+                "--out",
+                str(d),
+                "-q",
+                "--timeseries",
+                "none",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     page = write_report(d).read_text()
     assert "No replay" in page and "--timeseries none" in page
     with pytest.raises(ConfigError, match="metrics.json"):
         write_report(tmp_path)
     # a damaged result (a layout of another version): one error naming the file, no page
     d2 = tmp_path / "broken"
-    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d2), "-q",
-                 "--no-plots"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "single-arm-line",
+                "--set",
+                "sim.t_final=0.1",
+                "--out",
+                str(d2),
+                "-q",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     (d2 / "layout.json").write_text('{"layout_version": 99}')
     with pytest.raises(ResultError, match=r"layout\.json:layout_version"):
         write_report(d2)
@@ -168,8 +196,23 @@ def test_a_name_that_opens_a_comment_and_a_script_does_not_swallow_the_page(brow
     """
     d = tmp_path / "r"
     name = "</script><!--<script>evil"
-    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.2", "--set",
-                 f'name="{name}"', "--out", str(d), "-q", "--no-plots"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "single-arm-line",
+                "--set",
+                "sim.t_final=0.2",
+                "--set",
+                f'name="{name}"',
+                "--out",
+                str(d),
+                "-q",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     assert main(["report", str(d)]) == 0
     page = browser.new_page()
     errors: list[str] = []
@@ -187,8 +230,16 @@ def test_report_and_run_extras_are_listed_as_cooplift_files(tmp_path):
     from cooplift.sim.outdir import read_marker
 
     d = tmp_path / "run"
-    args = ["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d), "-q",
-            "--no-plots"]  # fmt: skip
+    args = [
+        "run",
+        "single-arm-line",
+        "--set",
+        "sim.t_final=0.1",
+        "--out",
+        str(d),
+        "-q",
+        "--no-plots",
+    ]
     assert main([*args, "--animate"]) == 0
     assert main(["report", str(d)]) == 0
     files = set(read_marker(d)["files"])
@@ -201,8 +252,16 @@ def test_report_and_run_extras_are_listed_as_cooplift_files(tmp_path):
 
 def test_files_cooplift_did_not_write_are_never_replaced(tmp_path, capsys):
     d = tmp_path / "run"
-    args = ["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(d), "-q",
-            "--no-plots"]  # fmt: skip
+    args = [
+        "run",
+        "single-arm-line",
+        "--set",
+        "sim.t_final=0.1",
+        "--out",
+        str(d),
+        "-q",
+        "--no-plots",
+    ]
     assert main(args) == 0
     (d / "report.html").write_text("my notes")
     assert main(["report", str(d)]) == 2
@@ -215,8 +274,21 @@ def test_files_cooplift_did_not_write_are_never_replaced(tmp_path, capsys):
         lib, plots=False
     )
     (lib / "scenario.toml").write_text("# my own scenario\n")
-    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.1", "--out", str(lib),
-                 "-q", "--no-plots"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "single-arm-line",
+                "--set",
+                "sim.t_final=0.1",
+                "--out",
+                str(lib),
+                "-q",
+                "--no-plots",
+            ]
+        )
+        == 2
+    )
     assert (lib / "scenario.toml").read_text() == "# my own scenario\n"
     plain = tmp_path / "plain"
     plain.mkdir()

@@ -35,9 +35,12 @@ def _run(env_extra: dict[str, str]) -> list[str]:
     drop = ("COOPLIFT_LAPACK_PRELOAD", "COOPLIFT_NUMBA_REFRESH")
     env = {k: v for k, v in os.environ.items() if k not in drop}
     p = subprocess.run(
-        [sys.executable, "-c", _SCRIPT], env={**env, **env_extra},
-        capture_output=True, text=True, check=True,
-    )  # fmt: skip
+        [sys.executable, "-c", _SCRIPT],
+        env={**env, **env_extra},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return p.stdout.split()
 
 

@@ -67,10 +67,29 @@ def test_dlcc_uncertain_runs_on_arm_team(tmp_path):
     import json
 
     out = tmp_path / "dlcc"
-    argv = ["dlcc", "two-panda-box", "--uncertain", "2", "--pass-probability", "0.2",
-            "--set", "uncertainty.mass=0.2", "--set", "sim.t_final=0.05",
-            "--set", "requirements.error_after=0", "--max-mass", "3", "--tol", "3",
-            "--workers", "1", "--no-plots", "--out", str(out)]  # fmt: skip
+    argv = [
+        "dlcc",
+        "two-panda-box",
+        "--uncertain",
+        "2",
+        "--pass-probability",
+        "0.2",
+        "--set",
+        "uncertainty.mass=0.2",
+        "--set",
+        "sim.t_final=0.05",
+        "--set",
+        "requirements.error_after=0",
+        "--max-mass",
+        "3",
+        "--tol",
+        "3",
+        "--workers",
+        "1",
+        "--no-plots",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     row = json.loads((out / "dlcc.json").read_text())["sdre"]["team"]
     assert row["draws"] == 2 and row["passes_at_capacity"] == 2

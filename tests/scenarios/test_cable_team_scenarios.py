@@ -31,10 +31,15 @@ from cooplift.scenarios.base import load_scenario, parse_scenario, with_override
 
 
 def rigid_team(n=4) -> CableTeamParams:
-    r = [(0.4 * math.cos(2 * math.pi * k / n + 0.3), 0.3 * math.sin(2 * math.pi * k / n + 0.3),
-          0.05) for k in range(n)]  # fmt: skip
-    return CableTeamParams((QuadrotorParams(),) * n, tuple(Cable(1.0, ri) for ri in r),
-                           CablePayload(mass=1.0, inertia=(0.03, 0.05, 0.08)))  # fmt: skip
+    r = [
+        (0.4 * math.cos(2 * math.pi * k / n + 0.3), 0.3 * math.sin(2 * math.pi * k / n + 0.3), 0.05)
+        for k in range(n)
+    ]
+    return CableTeamParams(
+        (QuadrotorParams(),) * n,
+        tuple(Cable(1.0, ri) for ri in r),
+        CablePayload(mass=1.0, inertia=(0.03, 0.05, 0.08)),
+    )
 
 
 # -------------------------------------------------------------- allocation
@@ -121,9 +126,15 @@ def test_geometric_baseline_lifts_the_point_mass():
 
 
 def test_cable_requirements_judge_tension_swing_and_slack():
-    sc = short("cable-point-3", 3.0, **{"requirements.tension_bound": 1.0,
-                                        "requirements.swing_bound": 0.1,
-                                        "requirements.taut_window": [0.0, 3.0]})  # fmt: skip
+    sc = short(
+        "cable-point-3",
+        3.0,
+        **{
+            "requirements.tension_bound": 1.0,
+            "requirements.swing_bound": 0.1,
+            "requirements.taut_window": [0.0, 3.0],
+        },
+    )
     res = sc.run()
     assert not res.verdict.passed
     names = " ".join(res.verdict.reasons)
@@ -136,8 +147,12 @@ def test_cable_requirements_judge_tension_swing_and_slack():
 
 
 def test_bad_cable_input_is_one_config_error():
-    doc = {"kind": "cable_team", "sim": {"t_final": 1.0}, "payload": {"shape": "point"},
-           "cables": [{"attachment": [0.1, 0.0, 0.0]}]}  # fmt: skip
+    doc = {
+        "kind": "cable_team",
+        "sim": {"t_final": 1.0},
+        "payload": {"shape": "point"},
+        "cables": [{"attachment": [0.1, 0.0, 0.0]}],
+    }
     with pytest.raises(ConfigError, match="attachment"):
         parse_scenario(doc)
     doc = {
@@ -198,9 +213,13 @@ def test_replay_draws_the_cables(tmp_path):
 def test_a_single_vehicle_lifts_its_load(shape):
     """n = 1: a point mass, or a box on one cable above its centre of mass (the
     allocation's moment rows are then rank-deficient: least squares)."""
-    doc = {"kind": "cable_team", "name": "one", "sim": {"t_final": 3.0},
-           "payload": {"shape": shape, "mass": 0.2, "size": [0.2, 0.2, 0.1]},
-           "cables": [{"attachment": [0.0, 0.0, 0.0 if shape == "point" else 0.05]}]}  # fmt: skip
+    doc = {
+        "kind": "cable_team",
+        "name": "one",
+        "sim": {"t_final": 3.0},
+        "payload": {"shape": shape, "mass": 0.2, "size": [0.2, 0.2, 0.1]},
+        "cables": [{"attachment": [0.0, 0.0, 0.0 if shape == "point" else 0.05]}],
+    }
     res = parse_scenario(doc).run()
     assert res.status.ok, res.message
     m = res.extra_metrics
@@ -232,14 +251,23 @@ def test_a_plugin_controller_runs_the_cable_team(tmp_path, monkeypatch):
 
     (tmp_path / "my_cable_law.py").write_text(PLUGIN)
     make_importable(monkeypatch, tmp_path)
-    sc = short("cable-point-3", 2.5, **{"controller.type": "my_cable_law:controller",
-                                        "controller.params": {"cable_bandwidth": 5.0}})  # fmt: skip
+    sc = short(
+        "cable-point-3",
+        2.5,
+        **{
+            "controller.type": "my_cable_law:controller",
+            "controller.params": {"cable_bandwidth": 5.0},
+        },
+    )
     res = sc.run()
     assert res.status.ok and res.extra_metrics["taut_events"] == 3
     assert sc.with_controller("sdre").controller.params == {}
     with pytest.raises(ConfigError, match="controller"):
-        short("cable-point-3", 1.0, **{"controller.type": "my_cable_law:controller",
-                                       "controller.params": {"gain": 1.0}}).run()  # fmt: skip
+        short(
+            "cable-point-3",
+            1.0,
+            **{"controller.type": "my_cable_law:controller", "controller.params": {"gain": 1.0}},
+        ).run()
 
 
 # ------------------------------------------------------- tipping, uncertainty
@@ -254,9 +282,14 @@ def test_a_box_its_first_cables_would_tip_ends_as_payload_tipped_and_fails_its_v
     assert not res.verdict.passed and "payload_tipped" in " ".join(res.verdict.reasons)
 
 
-UNC = {"uncertainty.cable_length": 0.05, "uncertainty.payload_mass": 0.2,
-       "uncertainty.payload_inertia": 0.2, "uncertainty.mass": 0.1,
-       "uncertainty.inertia": 0.1, "uncertainty.drag": 0.25}  # fmt: skip
+UNC = {
+    "uncertainty.cable_length": 0.05,
+    "uncertainty.payload_mass": 0.2,
+    "uncertainty.payload_inertia": 0.2,
+    "uncertainty.mass": 0.1,
+    "uncertainty.inertia": 0.1,
+    "uncertainty.drag": 0.25,
+}
 
 
 def test_uncertainty_draws_the_plants_team_and_the_controller_keeps_the_nominal():
@@ -287,10 +320,29 @@ def test_dlcc_uncertain_runs_on_the_cable_team(tmp_path):
 
     from cooplift.cli import main
 
-    args = ["dlcc", "cable-lift-4", "--set", "uncertainty.payload_mass=0.1",
-            "--set", "sim.t_final=2.0", "--uncertain", "2", "--confidence", "0.5",
-            "--pass-probability", "0.5", "--step", "2", "--tol", "1.5", "--workers", "1",
-            "-q", "--out", str(tmp_path / "u")]  # fmt: skip
+    args = [
+        "dlcc",
+        "cable-lift-4",
+        "--set",
+        "uncertainty.payload_mass=0.1",
+        "--set",
+        "sim.t_final=2.0",
+        "--uncertain",
+        "2",
+        "--confidence",
+        "0.5",
+        "--pass-probability",
+        "0.5",
+        "--step",
+        "2",
+        "--tol",
+        "1.5",
+        "--workers",
+        "1",
+        "-q",
+        "--out",
+        str(tmp_path / "u"),
+    ]
     assert main(args) == 0
     (per,) = json.loads((tmp_path / "u" / "dlcc.json").read_text()).values()
     (s,) = per.values()

@@ -43,9 +43,18 @@ def test_a_file_with_only_the_required_keys_runs_like_its_builtin(kind):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
 
 
-@pytest.mark.parametrize("name", ["paper-a-spiral", "paper-a-point-to-point", "paper-a-grasp",
-                                  "paper-b-cooperative", "paper-b-independent",
-                                  "paper-b-cooperative-miss", "single-arm-line"])  # fmt: skip
+@pytest.mark.parametrize(
+    "name",
+    [
+        "paper-a-spiral",
+        "paper-a-point-to-point",
+        "paper-a-grasp",
+        "paper-b-cooperative",
+        "paper-b-independent",
+        "paper-b-cooperative-miss",
+        "single-arm-line",
+    ],
+)
 def test_builtin_files_do_not_restate_defaults(name):
     # every leaf a built-in file gives differs from the default of its kind (labels, the seed
     # and selection keys such as controller.type may be restated, for the reader)
@@ -84,9 +93,13 @@ def test_no_wind_without_a_wind_section():
 def test_a_partial_arm_section_keeps_the_kind_defaults():
     # [right_arm] with one key used to put the right arm's base at the left arm's
     sc = parse_scenario(
-        {"kind": "dual_arm", "sim": {"t_final": 1.0}, "right_arm": {"masses": [4.0, 3.0, 1.5]},
-         "controller": {"right": {"q": 60.0}}}
-    )  # fmt: skip
+        {
+            "kind": "dual_arm",
+            "sim": {"t_final": 1.0},
+            "right_arm": {"masses": [4.0, 3.0, 1.5]},
+            "controller": {"right": {"q": 60.0}},
+        }
+    )
     assert sc.right_arm.base == [0.5, 0.0] and sc.left_arm.base == [-0.5, 0.0]
     assert sc.right_arm.inertias == [1.0, 0.5, 0.2]
     assert sc.controller.right.r == [1e-3, 1e-3, 1e-3]

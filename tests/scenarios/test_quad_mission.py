@@ -136,8 +136,16 @@ def test_carry_reference_is_continuous_across_its_pieces(kind):
 
 
 def test_hermite_piece_has_the_derivatives_it_reports():
-    h = HermitePose([0, 0, 0, 0], [1, -1, 0.5, 0], [0, 2, 0, 0], [1, 2, 3, 0.4], [0, 0, -1, 0],
-                    [0.5, 0, 0, 0], 2.0, t0=1.0)  # fmt: skip
+    h = HermitePose(
+        [0, 0, 0, 0],
+        [1, -1, 0.5, 0],
+        [0, 2, 0, 0],
+        [1, 2, 3, 0.4],
+        [0, 0, -1, 0],
+        [0.5, 0, 0, 0],
+        2.0,
+        t0=1.0,
+    )
     for t in (1.3, 2.0, 2.7):
         e = 1e-6
         r, rp, rm = h(t), h(t + e), h(t - e)

@@ -77,10 +77,17 @@ def test_every_parameter_is_a_key_with_its_default_and_doc(section):
 
 @pytest.mark.parametrize(
     ("section", "required"),
-    [(ArmSection, {}), (ObjectSection, {}), (GroundSection, {}), (SlidingSection, {}),
-     (NoiseSection, {}), (SimSection, {"t_final": 2.0}), (QuadUncertaintySection, {})],
+    [
+        (ArmSection, {}),
+        (ObjectSection, {}),
+        (GroundSection, {}),
+        (SlidingSection, {}),
+        (NoiseSection, {}),
+        (SimSection, {"t_final": 2.0}),
+        (QuadUncertaintySection, {}),
+    ],
     ids=lambda s: getattr(s, "__name__", ""),
-)  # fmt: skip
+)
 def test_the_default_section_builds_the_default_dataclass(section, required):
     cls, _ = DERIVED[section]
     built = section(**required).build(**({"payload": 0.0} if cls is ArmParams else {}))
@@ -100,8 +107,11 @@ def test_requirements_fill_the_kind_defaults_and_keep_the_given_values():
 
     def defaults(kind: str) -> dict:
         cls = scenario_class(kind)  # the kind's facts live on its class
-        return {"error_bound": cls.default_error_bound, "envelope": cls.envelope_kind,
-                "ground_z": cls.default_ground_z}  # fmt: skip
+        return {
+            "error_bound": cls.default_error_bound,
+            "envelope": cls.envelope_kind,
+            "ground_z": cls.default_ground_z,
+        }
 
     arm = RequirementsSection().resolve(**defaults("single_arm"))
     assert arm == Requirements(error_bound=0.04, envelope="torque_envelope")

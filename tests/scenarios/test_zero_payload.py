@@ -60,9 +60,12 @@ def test_zero_payload_is_the_limit_in_every_two_arm_mode(mode, controller, polic
 #: Kinds that refuse exactly 0 kg (and accept any light payload), with the field and why:
 #: the exceptions to the limit, kept visible here.
 REFUSES_ZERO = {
-    "cable_team": ("payload.mass", "a massless payload leaves every cable slack: the taut "
-                   "cable constraint carries no tension and the team cannot lift it"),
-}  # fmt: skip
+    "cable_team": (
+        "payload.mass",
+        "a massless payload leaves every cable slack: the taut "
+        "cable constraint carries no tension and the team cannot lift it",
+    ),
+}
 
 
 def _check_limit(base):

@@ -90,8 +90,9 @@ def combinations() -> list[tuple[str, str, str, str, dict]]:
         for mode in modes:
             over_mode: dict = {}
             if mode != "-":
-                over_mode = {"plant.mode": mode} if _choices(cls, "plant", "mode") else {
-                    "mode": mode}  # fmt: skip
+                over_mode = (
+                    {"plant.mode": mode} if _choices(cls, "plant", "mode") else {"mode": mode}
+                )
             variants = [(mode, over_mode)]
             if kind == "dual_arm" and mode == "sharing":
                 variants.append(
@@ -112,8 +113,11 @@ def _scenario(kind: str, mode: str, overrides: dict):
     if kind == "quad_team" and mode in ("grasp", "mission"):
         name = f"paper-a-{mode}"
     sc = load_scenario(name)
-    short = MISSION_SHORT if mode == "mission" else {"sim.t_final": 5 * sc.sim.dt_control,
-                                             "requirements.error_after": 0.0}  # fmt: skip
+    short = (
+        MISSION_SHORT
+        if mode == "mission"
+        else {"sim.t_final": 5 * sc.sim.dt_control, "requirements.error_after": 0.0}
+    )
     return with_overrides(sc, {**short, **overrides})
 
 
@@ -132,8 +136,9 @@ def _builtin_short(name: str):
     sc = load_scenario(name)
     if getattr(sc, "mode", None) == "mission":
         return with_overrides(sc, MISSION_SHORT)  # every phase of the timeline, shortened
-    return with_overrides(sc, {"sim.t_final": 5 * sc.sim.dt_control,
-                               "requirements.error_after": 0.0})  # fmt: skip
+    return with_overrides(
+        sc, {"sim.t_final": 5 * sc.sim.dt_control, "requirements.error_after": 0.0}
+    )
 
 
 @cache
@@ -195,7 +200,6 @@ def table() -> str:
     return "\n".join(lines)
 
 
-
 # -- part 2: both engines agree, sample for sample ----------------------------------
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -233,9 +237,19 @@ def _same(fast, ref) -> None:
     assert fast.status is ref.status
     assert fast.message == ref.message
     assert (fast.status_time == ref.status_time) or (fast.status_time != fast.status_time)
-    for name in ("time", "states", "reference_position", "reference_velocity", "task",
-                 "task_reference", "input_commanded", "input_applied", "saturated",
-                 "input_lower", "input_upper"):  # fmt: skip
+    for name in (
+        "time",
+        "states",
+        "reference_position",
+        "reference_velocity",
+        "task",
+        "task_reference",
+        "input_commanded",
+        "input_applied",
+        "saturated",
+        "input_lower",
+        "input_upper",
+    ):
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:

@@ -19,9 +19,18 @@ SHORT = {
 }
 
 ARRAYS = (
-    "time", "states", "reference_position", "reference_velocity", "task", "task_reference",
-    "input_commanded", "input_applied", "saturated", "input_lower", "input_upper",
-)  # fmt: skip
+    "time",
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "saturated",
+    "input_lower",
+    "input_upper",
+)
 
 
 def assert_same(a, b) -> None:
@@ -79,8 +88,21 @@ def test_cli_run_directory_loads(tmp_path):
     from cooplift.cli import main
 
     out = tmp_path / "cli"
-    assert main(["run", "single-arm-line", "--set", "sim.t_final=0.2", "--out", str(out),
-                 "--no-plots", "-q"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "single-arm-line",
+                "--set",
+                "sim.t_final=0.2",
+                "--out",
+                str(out),
+                "--no-plots",
+                "-q",
+            ]
+        )
+        == 0
+    )
     back = cooplift.load_result(out)
     assert back.metadata["scenario"] == "single-arm-line"
     assert back.states.shape == (201, 6)

@@ -75,8 +75,13 @@ def test_zero_order_hold_and_substeps_match_exact_discretisation():
         def update(self, t, state, reference):
             return np.array([1.0 + t])
 
-    res = simulate(plant, Ramp(), JointHold((0.0,)), np.zeros(2),
-                   SimSettings(t_final=1.0, dt_control=0.1, dt_sim=0.025))  # fmt: skip
+    res = simulate(
+        plant,
+        Ramp(),
+        JointHold((0.0,)),
+        np.zeros(2),
+        SimSettings(t_final=1.0, dt_control=0.1, dt_sim=0.025),
+    )
     # exact ZOH solution for a double integrator: piecewise constant input
     x = np.zeros(2)
     for k in range(10):
@@ -97,8 +102,13 @@ def test_settings_are_validated():
 
 def test_divergence_is_a_status_with_time_and_partial_data():
     plant = LinearPlant([[1.0, 0.0], [0.0, 1.0]], [[0.0], [1.0]])
-    res = simulate(plant, Zero(), JointHold((0.0,)), np.array([1.0, 0.0]),
-                   SimSettings(t_final=20.0, dt_control=0.01, state_bound=1e3))  # fmt: skip
+    res = simulate(
+        plant,
+        Zero(),
+        JointHold((0.0,)),
+        np.array([1.0, 0.0]),
+        SimSettings(t_final=20.0, dt_control=0.01, state_bound=1e3),
+    )
     assert res.status is ExitStatus.DIVERGED
     assert res.partial
     assert res.status_time == pytest.approx(math.log(1e3), abs=0.02)

@@ -15,8 +15,16 @@ from cooplift.scenarios.base import builtin_names
 
 
 def _metrics_equal(a: dict, b: dict) -> None:
-    for key in ("status", "max_error_m", "rms_error_m", "max_input_norm", "saturated_fraction",
-                "samples", "saturation_events", "groups"):  # fmt: skip
+    for key in (
+        "status",
+        "max_error_m",
+        "rms_error_m",
+        "max_input_norm",
+        "saturated_fraction",
+        "samples",
+        "saturation_events",
+        "groups",
+    ):
         assert a[key] == b[key], key
 
 
@@ -29,8 +37,7 @@ def test_metrics_are_independent_of_log_every(name):
     dt = base.sim.dt_control
     t_final = round(0.05 / dt) * dt
     over = {"sim.t_final": t_final, "requirements.error_after": 0.0}  # a window of the run
-    runs = {k: with_overrides(base, {**over, "sim.log_every": k}).run()
-            for k in (1, 7)}  # fmt: skip
+    runs = {k: with_overrides(base, {**over, "sim.log_every": k}).run() for k in (1, 7)}
     _metrics_equal(runs[1].metrics, runs[7].metrics)
     assert runs[7].metrics["samples"] == round(t_final / dt) + 1 or runs[7].partial
     np.testing.assert_array_equal(runs[1].states, runs[7].states)

@@ -22,9 +22,19 @@ from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.metrics import ExactSum, RunStats
 from cooplift.sim.result import SimulationResult
 
-_ARRAYS = ("time", "states", "reference_position", "reference_velocity", "task",
-           "task_reference", "input_commanded", "input_applied", "saturated", "input_lower",
-           "input_upper")  # fmt: skip
+_ARRAYS = (
+    "time",
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "saturated",
+    "input_lower",
+    "input_upper",
+)
 
 
 def _splits(n: int, rng: np.random.Generator) -> list[int]:
@@ -79,14 +89,23 @@ def _synthetic(n: int, rng: np.random.Generator) -> SimulationResult:
     UC[n // 3, 0] = 12.0  # an exact tie with the worst margin later
     UC[2 * n // 3, 0] = 12.0
     return SimulationResult(
-        time=t, states=np.zeros((n, 2)), reference_position=np.zeros((n, 1)),
-        reference_velocity=np.zeros((n, 1)), task=Y, task_reference=R, input_commanded=UC,
-        input_applied=UA, saturated=sat, input_lower=lo, input_upper=hi,
-        state_names=("a", "b"), input_names=("u1 [N m]", "u2 [N m]", "u3 [N m]", "u4 [N m]"),
+        time=t,
+        states=np.zeros((n, 2)),
+        reference_position=np.zeros((n, 1)),
+        reference_velocity=np.zeros((n, 1)),
+        task=Y,
+        task_reference=R,
+        input_commanded=UC,
+        input_applied=UA,
+        saturated=sat,
+        input_lower=lo,
+        input_upper=hi,
+        state_names=("a", "b"),
+        input_names=("u1 [N m]", "u2 [N m]", "u3 [N m]", "u4 [N m]"),
         task_names=("l.x [m]", "l.y [m]", "l.z [m]", "r.x [m]", "r.y [m]", "r.z [m]"),
         input_groups={"l": slice(0, 2), "r": slice(2, 4)},
         task_groups={"l": slice(0, 3), "r": slice(3, 6)},
-    )  # fmt: skip
+    )
 
 
 def _stream(res: SimulationResult, req: Requirements | None, cuts: list[int]) -> SimulationResult:

@@ -38,8 +38,12 @@ def _intact(root: Path, files: dict[str, str]) -> bool:
 
 
 def _no_staging_left(*dirs: Path) -> bool:
-    return not any(p.name.startswith(".") and p.name.endswith((".tmp", ".old"))
-                   for d in dirs if d.exists() for p in d.iterdir())  # fmt: skip
+    return not any(
+        p.name.startswith(".") and p.name.endswith((".tmp", ".old"))
+        for d in dirs
+        if d.exists()
+        for p in d.iterdir()
+    )
 
 
 @pytest.mark.parametrize(
@@ -72,8 +76,10 @@ def test_a_users_folder_survives_sweep_report(tmp_path, capsys):
     project = tmp_path / "thesis"
     files = _user_project(project)
     # sweep run --out to a user's folder: refused before the store is created
-    assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q",
-                 "--out", str(project)]) == 2  # fmt: skip
+    assert (
+        main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q", "--out", str(project)])
+        == 2
+    )
     assert not db.exists()
     assert main(["sweep", str(spec), "--db", str(db), "--workers", "1", "-q", "--no-report"]) == 0
     capsys.readouterr()
@@ -96,8 +102,12 @@ def test_an_earlier_result_is_recognised_by_its_marker_only(tmp_path, capsys):
     assert main([*args, *FAST]) == 0
     marker = json.loads((out / MARKER).read_text())
     assert marker["format"] == "cooplift-result" and marker["version"] == MARKER_VERSION
-    assert set(marker["files"]) == {"metrics.json", "timeseries.npz", "layout.json",
-                                    "scenario.toml"}  # fmt: skip
+    assert set(marker["files"]) == {
+        "metrics.json",
+        "timeseries.npz",
+        "layout.json",
+        "scenario.toml",
+    }
     # a file the user adds to a result is kept when the result is replaced
     (out / "notes.md").write_text("my notes")
     assert main([*args, "--set", "sim.t_final=0.02", "--timeseries", "csv"]) == 0
@@ -217,8 +227,7 @@ def test_two_processes_publishing_at_once(tmp_path):
     for trial in range(3):
         target = tmp_path / f"p{trial}"
         at = str(time.time() + 2.0)
-        procs = [subprocess.Popen([sys.executable, "-c", code, str(target), t, at])
-                 for t in "AB"]  # fmt: skip
+        procs = [subprocess.Popen([sys.executable, "-c", code, str(target), t, at]) for t in "AB"]
         assert [p.wait(60) for p in procs] == [0, 0]
         assert (target / "a.txt").read_text() in ("A", "B")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p0", "p1", "p2"]

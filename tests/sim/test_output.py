@@ -26,8 +26,9 @@ CONTRACT = "the result type neither draws nor writes itself"
 
 @pytest.fixture(scope="module")
 def result():
-    sc = with_overrides(load_scenario("single-arm-line"),
-                        {"sim.t_final": 0.3, "requirements.error_after": 0.0})  # fmt: skip
+    sc = with_overrides(
+        load_scenario("single-arm-line"), {"sim.t_final": 0.3, "requirements.error_after": 0.0}
+    )
     return sc.run()
 
 
@@ -71,11 +72,14 @@ def test_a_saved_result_reads_back(result, tmp_path):
 
 
 def test_importing_the_result_type_imports_no_figure_code():
-    code = ("import sys, cooplift.sim.result; "
-            "print(sorted(m for m in sys.modules if m.startswith(('matplotlib', "
-            "'cooplift.sim.plots'))))")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=120).stdout  # fmt: skip
+    code = (
+        "import sys, cooplift.sim.result; "
+        "print(sorted(m for m in sys.modules if m.startswith(('matplotlib', "
+        "'cooplift.sim.plots'))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
     assert out.strip() == "[]"
 
 
@@ -96,12 +100,19 @@ def test_the_contract_refuses_the_result_type_drawing(tmp_path):
     lazy = "\n\ndef _draw():\n    from cooplift.sim.plots import plot_run\n"
     result_py.write_text(result_py.read_text() + lazy)
     text = (ROOT / "pyproject.toml").read_text()
-    text = text.replace('root_packages = ["cooplift", "cooplift_studies"]',
-                        'root_packages = ["cooplift"]')  # fmt: skip
+    text = text.replace(
+        'root_packages = ["cooplift", "cooplift_studies"]', 'root_packages = ["cooplift"]'
+    )
     (tmp_path / "pyproject.toml").write_text(text)
     env = {"PYTHONPATH": str(tmp_path / "src"), "PATH": "/usr/bin:/bin"}
-    proc = subprocess.run([exe, "--no-cache", "--config", "pyproject.toml"], cwd=tmp_path,
-                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [exe, "--no-cache", "--config", "pyproject.toml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert proc.returncode != 0, proc.stdout[-3000:]
     assert f"{CONTRACT} BROKEN" in proc.stdout, proc.stdout[-3000:]
     assert "cooplift.sim.result -> cooplift.sim.plots" in proc.stdout, proc.stdout[-3000:]

@@ -99,8 +99,7 @@ class FaultyTrajectory(_Delegate):
             _act(self._fault, ref.position)
         if self._fault in ("str", "none"):
             return _bad(self._fault, ref.position)
-        return Reference(_bad(self._fault, ref.position), ref.velocity, ref.acceleration,
-                         ref.task)  # fmt: skip
+        return Reference(_bad(self._fault, ref.position), ref.velocity, ref.acceleration, ref.task)
 
 
 class FaultyReference(_Delegate):
@@ -114,27 +113,41 @@ class FaultyReference(_Delegate):
             _act(self._fault, ref.velocity)
         if self._fault in ("str", "none"):
             return Reference(ref.position, _bad(self._fault, ref.velocity), ref.acceleration)
-        return Reference(ref.position, _bad(self._fault, ref.velocity), ref.acceleration,
-                         ref.task)  # fmt: skip
+        return Reference(ref.position, _bad(self._fault, ref.velocity), ref.acceleration, ref.task)
 
 
-WRAPPERS = {"controller": FaultyController, "plant": FaultyPlant,
-            "disturbance": FaultyDisturbance, "trajectory": FaultyTrajectory,
-            "reference": FaultyReference}  # fmt: skip
+WRAPPERS = {
+    "controller": FaultyController,
+    "plant": FaultyPlant,
+    "disturbance": FaultyDisturbance,
+    "trajectory": FaultyTrajectory,
+    "reference": FaultyReference,
+}
 
 
 def _run(role: str | None, fault: str | None):
     prep = _prep()
     dist = prep.disturbance or NoDisturbance(prep.plant.n_disturbance)
-    comps = {"controller": prep.controller, "plant": prep.plant,
-             "trajectory": prep.trajectory, "disturbance": dist}  # fmt: skip
+    comps = {
+        "controller": prep.controller,
+        "plant": prep.plant,
+        "trajectory": prep.trajectory,
+        "disturbance": dist,
+    }
     if role is not None:
         slot = "trajectory" if role == "reference" else role
         comps[slot] = WRAPPERS[role](comps[slot], fault)
         prep.controller, prep.plant = comps["controller"], comps["plant"]
         prep.trajectory, prep.disturbance = comps["trajectory"], comps["disturbance"]
-    res = simulate(prep.plant, prep.controller, prep.trajectory, prep.x0, prep.settings,
-                   disturbance=comps["disturbance"], metadata={"scenario": "faulty"})  # fmt: skip
+    res = simulate(
+        prep.plant,
+        prep.controller,
+        prep.trajectory,
+        prep.x0,
+        prep.settings,
+        disturbance=comps["disturbance"],
+        metadata={"scenario": "faulty"},
+    )
     return prep, res
 
 
@@ -154,11 +167,13 @@ def _expected(role: str, fault: str) -> tuple[ExitStatus, str, str]:
     if fault in ("shape", "str", "none"):
         return ExitStatus.COMPONENT_ERROR, slot, "returned"
     # a non-finite number: named after the component that returned it
-    what = {"controller": "returned a non-finite command",
-            "plant": "returned a non-finite derivative",
-            "disturbance": "returned a non-finite force",
-            "trajectory": "returned a non-finite reference",
-            "reference": "returned a non-finite reference"}[role]  # fmt: skip
+    what = {
+        "controller": "returned a non-finite command",
+        "plant": "returned a non-finite derivative",
+        "disturbance": "returned a non-finite force",
+        "trajectory": "returned a non-finite reference",
+        "reference": "returned a non-finite reference",
+    }[role]
     return ExitStatus.NON_FINITE, slot, what
 
 
@@ -229,8 +244,14 @@ def test_keyboard_interrupt_keeps_meaning_interrupted(healthy):
             return self._inner.update(t, state, reference)
 
     prep = _prep()
-    res = simulate(prep.plant, CtrlC(prep.controller, None), prep.trajectory, prep.x0,
-                   prep.settings, disturbance=prep.disturbance)  # fmt: skip
+    res = simulate(
+        prep.plant,
+        CtrlC(prep.controller, None),
+        prep.trajectory,
+        prep.x0,
+        prep.settings,
+        disturbance=prep.disturbance,
+    )
     assert res.status is ExitStatus.INTERRUPTED and res.time.size == ROWS_KEPT
     np.testing.assert_array_equal(res.states, healthy.states[:ROWS_KEPT])
 
@@ -297,8 +318,9 @@ def wrapped_plant(context, params):
 '''
 
 
-def _scenario(tmp_path, monkeypatch, *, fault="pass", top="", factory="pass", section=None,
-              extra=""):  # fmt: skip
+def _scenario(
+    tmp_path, monkeypatch, *, fault="pass", top="", factory="pass", section=None, extra=""
+):
     mod = f"user_plugin_{abs(hash((fault, top, factory, str(section), extra))) % 10**8}"
     (tmp_path / f"{mod}.py").write_text(
         PLUGIN.format(top=top, fault=fault, factory=factory, t_fail=T_FAIL)
@@ -326,8 +348,7 @@ def _cli(args, capsys):
     return code, out.out + out.err
 
 
-def test_cli_a_raising_controller_saves_the_partial_run_and_exits_3(tmp_path, monkeypatch,
-                                                                     capsys):  # fmt: skip
+def test_cli_a_raising_controller_saves_the_partial_run_and_exits_3(tmp_path, monkeypatch, capsys):
     toml = _scenario(tmp_path, monkeypatch, fault='raise ValueError("bad gain")')
     out = tmp_path / "out"
     code, text = _cli(["run", str(toml), "--out", str(out)], capsys)
@@ -347,10 +368,10 @@ def test_cli_a_raising_controller_saves_the_partial_run_and_exits_3(tmp_path, mo
     assert code == 4, text
 
 
-@pytest.mark.parametrize("fault", ["raise SystemExit(0)", "sys.exit(0)", "return 'abc'",
-                                   "return None"])  # fmt: skip
-def test_cli_sys_exit_or_a_bad_return_mid_run_is_not_success(tmp_path, monkeypatch, capsys,
-                                                             fault):  # fmt: skip
+@pytest.mark.parametrize(
+    "fault", ["raise SystemExit(0)", "sys.exit(0)", "return 'abc'", "return None"]
+)
+def test_cli_sys_exit_or_a_bad_return_mid_run_is_not_success(tmp_path, monkeypatch, capsys, fault):
     toml = _scenario(tmp_path, monkeypatch, fault=fault)
     code, text = _cli(["run", str(toml), "--out", str(tmp_path / "o"), "-q"], capsys)
     assert code == 3, text
@@ -369,8 +390,9 @@ def test_cli_sys_exit_before_the_run_is_one_line_exit_2(tmp_path, monkeypatch, c
     assert not out.exists()
 
 
-def test_cli_ctrl_c_in_a_component_is_interrupted_with_the_partial_result(tmp_path, monkeypatch,
-                                                                          capsys):  # fmt: skip
+def test_cli_ctrl_c_in_a_component_is_interrupted_with_the_partial_result(
+    tmp_path, monkeypatch, capsys
+):
     toml = _scenario(tmp_path, monkeypatch, fault="raise KeyboardInterrupt")
     out = tmp_path / "o"
     code, text = _cli(["run", str(toml), "--out", str(out), "-q"], capsys)
@@ -411,8 +433,9 @@ def test_cli_requirements_that_check_nothing_are_refused(tmp_path, monkeypatch, 
 def test_sys_modules_is_left_without_a_half_imported_plugin(tmp_path, monkeypatch, capsys):
     toml = _scenario(tmp_path, monkeypatch, top="sys.exit(3)")
     assert _cli(["run", str(toml), "--out", str(tmp_path / "o")], capsys)[0] == 2
-    assert not any(name.startswith("user_plugin_") and sys.modules[name] is None
-                   for name in list(sys.modules))  # fmt: skip
+    assert not any(
+        name.startswith("user_plugin_") and sys.modules[name] is None for name in list(sys.modules)
+    )
 
 
 def test_the_gym_step_records_the_failure_simulate_records(tmp_path, monkeypatch):

@@ -23,9 +23,17 @@ def test_team_states_pair_with_the_matching_references():
     names = res.state_names
     # references (x, y, z, psi): x, y, z are states 0-2; yaw lives in the quaternion
     assert [(names[j] if j is not None else None) for j, _ in pos] == [
-        "x [m]", "y [m]", "z [m]", None]  # fmt: skip
+        "x [m]",
+        "y [m]",
+        "z [m]",
+        None,
+    ]
     assert [(names[j] if j is not None else None) for j, _ in vel] == [
-        "vx [m/s]", "vy [m/s]", "vz [m/s]", None]  # fmt: skip
+        "vx [m/s]",
+        "vy [m/s]",
+        "vz [m/s]",
+        None,
+    ]
     grasp = _run("paper-a-grasp", 0.1)
     pos, vel = state_pairs(grasp)
     assert grasp.state_names[pos[4][0]] == "q1.x [m]" and pos[4][1] == 4
@@ -66,7 +74,12 @@ def test_team_path_is_3d_and_dual_arm_path_is_not_labelled_left():
 def test_plot_result_writes_png_files(tmp_path):
     paths = plot_result(_run("single-arm-line", 0.1), tmp_path)
     assert [p.name for p in paths] == [
-        "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
+        "states.png",
+        "inputs.png",
+        "path.png",
+        "errors.png",
+        "input_norms.png",
+    ]
     assert all(p.stat().st_size > 1000 for p in paths)
 
 

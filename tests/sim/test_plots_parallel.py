@@ -32,8 +32,11 @@ def _files(directory):
 def test_two_processes_write_the_same_files_as_one(res, tmp_path):
     one = plots.plot_result(res, tmp_path / "one", workers=1)
     two = plots.plot_result(res, tmp_path / "two", workers=2)
-    assert [p.name for p in one] == [p.name for p in two] == [
-        "states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]  # fmt: skip
+    assert (
+        [p.name for p in one]
+        == [p.name for p in two]
+        == ["states.png", "inputs.png", "path.png", "errors.png", "input_norms.png"]
+    )
     assert _files(tmp_path / "one") == _files(tmp_path / "two")
 
 
@@ -141,8 +144,10 @@ def test_cli_refuses_a_bad_worker_count_in_one_line_before_running(tmp_path):
     env = dict(os.environ, COOPLIFT_PLOT_WORKERS="0", MPLBACKEND="Agg")
     p = subprocess.run(
         [sys.executable, "-m", "cooplift", "run", "single-arm-line", "--out", str(tmp_path / "r")],
-        env=env, capture_output=True, text=True,
-    )  # fmt: skip
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2, p.stderr
     assert "COOPLIFT_PLOT_WORKERS" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "r").exists()

@@ -120,8 +120,10 @@ def test_closed_chain_sentence_branches():
 
 def test_paper_b_findings_are_assembled_from_the_numbers():
     def arms(le, re, sat=0.0):
-        return {"left": {"max_error_m": le, "saturated_fraction": sat},
-                "right": {"max_error_m": re, "saturated_fraction": sat}}  # fmt: skip
+        return {
+            "left": {"max_error_m": le, "saturated_fraction": sat},
+            "right": {"max_error_m": re, "saturated_fraction": sat},
+        }
 
     m = {
         "cooperative": arms(0.006, 0.006),
@@ -156,16 +158,24 @@ def test_paper_b_differences_sentences_follow_the_numbers():
     from cooplift_studies.paper_b import PAPER, _differences
 
     def arms(le, re):
-        return {a: {"max_error_m": v, "max_input_norm": 45.0, "saturated_fraction": 0.0}
-                for a, v in (("left", le), ("right", re))}  # fmt: skip
+        return {
+            a: {"max_error_m": v, "max_input_norm": 45.0, "saturated_fraction": 0.0}
+            for a, v in (("left", le), ("right", re))
+        }
 
     small = PAPER["independent"]["left"]["max_error_m"] / 10
     big = PAPER["independent"]["left"]["max_error_m"] * 10
-    m = {"independent": arms(small, small), "cooperative": arms(0.005, 0.005),
-         "cooperative_independent_policy": arms(0.005, 0.005)}  # fmt: skip
+    m = {
+        "independent": arms(small, small),
+        "cooperative": arms(0.005, 0.005),
+        "cooperative_independent_policy": arms(0.005, 0.005),
+    }
     text = "\n".join(_differences(m))
     assert "with smaller errors" in text and "hence the same run" in text
-    m = {"independent": arms(big, big), "cooperative": arms(0.005, 0.005),
-         "cooperative_independent_policy": arms(0.006, 0.005)}  # fmt: skip
+    m = {
+        "independent": arms(big, big),
+        "cooperative": arms(0.005, 0.005),
+        "cooperative_independent_policy": arms(0.006, 0.005),
+    }
     text = "\n".join(_differences(m))
     assert "with larger errors" in text and "yet a different run (a defect)" in text

@@ -13,10 +13,18 @@ from cooplift_studies import lines as L
 
 def _git(root: Path, *args: str) -> str:
     return subprocess.run(
-        ["git", "-C", str(root), *args], check=True, capture_output=True, text=True,
-        env={"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-             "GIT_COMMITTER_EMAIL": "t@t", "PATH": "/usr/bin:/bin"},
-    ).stdout.strip()  # fmt: skip
+        ["git", "-C", str(root), *args],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={
+            "GIT_AUTHOR_NAME": "t",
+            "GIT_AUTHOR_EMAIL": "t@t",
+            "GIT_COMMITTER_NAME": "t",
+            "GIT_COMMITTER_EMAIL": "t@t",
+            "PATH": "/usr/bin:/bin",
+        },
+    ).stdout.strip()
 
 
 def _write(root: Path, rel: str, n: int) -> None:
@@ -44,10 +52,14 @@ def test_counts_per_folder_at_a_commit_and_in_the_tree(tmp_path):
     assert L.count_commit(first, tmp_path) == want
     now = L.count_tree(tmp_path)
     assert now == {L.TOP: 3, "sim": 12, "sim/compiled": 2, "plants": 5, "envs": 4, "total": 24}
-    table = L.render_lines_table({"lines": {
-        "before": {"commit": first, "lines": want},
-        "after": {"commit": first, "uncommitted_changes": True, "lines": now},
-    }})  # fmt: skip
+    table = L.render_lines_table(
+        {
+            "lines": {
+                "before": {"commit": first, "lines": want},
+                "after": {"commit": first, "uncommitted_changes": True, "lines": now},
+            }
+        }
+    )
     rows = table.splitlines()
     assert "+ changes" in rows[0]
     assert "| `envs/` | 0 | 4 | +4 |" in rows
@@ -56,8 +68,9 @@ def test_counts_per_folder_at_a_commit_and_in_the_tree(tmp_path):
 
 
 def _has_commit(commit: str) -> bool:
-    r = subprocess.run(["git", "-C", str(L.ROOT), "cat-file", "-e", f"{commit}^{{commit}}"],
-                       capture_output=True)  # fmt: skip
+    r = subprocess.run(
+        ["git", "-C", str(L.ROOT), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True
+    )
     return r.returncode == 0
 
 

@@ -84,8 +84,9 @@ def test_case2_regression_fixture():
 
 
 def test_closed_chain_scenario_keeps_constraint():
-    sc = with_overrides(load_scenario("paper-b-cooperative"), {"plant.mode": "closed",
-                                                                "sim.t_final": 0.3})  # fmt: skip
+    sc = with_overrides(
+        load_scenario("paper-b-cooperative"), {"plant.mode": "closed", "sim.t_final": 0.3}
+    )
     res = sc.run()
     assert res.status.ok
     assert np.nanmax(res.extras["constraint_position_m"]) < 1e-6
@@ -97,8 +98,12 @@ def test_report_metrics_schema(tmp_path):
     m = paper_b.reproduce(tmp_path, quick=True, t_final=0.05, seeds=[], figures=False)
     for key in ("independent", "cooperative", "cooperative_miss"):
         for arm in ("left", "right"):
-            assert set(m[key][arm]) >= {"max_error_m", "rms_error_m", "max_input_norm",
-                                        "saturated_fraction"}  # fmt: skip
+            assert set(m[key][arm]) >= {
+                "max_error_m",
+                "rms_error_m",
+                "max_input_norm",
+                "saturated_fraction",
+            }
         for f in ("controller", "policy", "payload_kg", "seed"):
             assert f in m[key]
     assert m["cooperative"]["controller"] == "robust_sdre"

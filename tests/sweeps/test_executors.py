@@ -105,8 +105,20 @@ def _reference(spec: Path, db: Path) -> dict[int, tuple]:
 
 
 def _sweep_cmd(spec: Path, db: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
-            "--workers", "2", "--no-report", "-q", *extra]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "cooplift",
+        "sweep",
+        str(spec),
+        "--db",
+        str(db),
+        "--workers",
+        "2",
+        "--no-report",
+        "-q",
+        *extra,
+    ]
 
 
 def test_workers_killed_mid_sweep_lose_and_repeat_nothing(tmp_path, count_rows):
@@ -209,8 +221,10 @@ def test_the_command_line_reports_a_crashing_case_and_resumes_only_it(crashing_p
     assert "Traceback" not in first.stderr
     status = subprocess.run(
         [sys.executable, "-m", "cooplift", "sweep", "status", str(db)],
-        env=_env(), capture_output=True, text=True,
-    )  # fmt: skip
+        env=_env(),
+        capture_output=True,
+        text=True,
+    )
     assert status.returncode == 0, status.stderr
     assert "cases: 5/6 stored" in status.stdout
     assert "1 case(s), 1 of them by killing their worker process" in status.stdout

@@ -104,10 +104,23 @@ def test_two_sweeps_on_one_store_the_second_is_refused_then_resumes(tmp_path, ca
     spec = _spec(tmp_path, 400, t_final=2.0)
     db = tmp_path / "s.sqlite"
     first = subprocess.Popen(
-        [sys.executable, "-m", "cooplift", "sweep", str(spec), "--db", str(db),
-         "--workers", "1", "-q", "--no-report"],
-        stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "cooplift",
+            "sweep",
+            str(spec),
+            "--db",
+            str(db),
+            "--workers",
+            "1",
+            "-q",
+            "--no-report",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     try:
         deadline = time.time() + 120
         while _rows_or_zero(db) < 1:

@@ -21,13 +21,15 @@ def _one_line_error(capsys, *needles: str) -> str:
 
 
 def test_a_1e11_case_grid_is_refused_at_once(tmp_path, capsys):
-    spec = SweepSpec.model_validate({
-        "scenario": "single-arm-line",
-        "axes": [
-            {"path": "payload.mass", "low": 0.1, "high": 5.0, "count": 100_000},
-            {"path": "uncertainty.seed", "seeds": 1_000_000},
-        ],
-    })  # fmt: skip
+    spec = SweepSpec.model_validate(
+        {
+            "scenario": "single-arm-line",
+            "axes": [
+                {"path": "payload.mass", "low": 0.1, "high": 5.0, "count": 100_000},
+                {"path": "uncertainty.seed", "seeds": 1_000_000},
+            ],
+        }
+    )
     t0 = time.perf_counter()
     with pytest.raises(ConfigError, match="100,000,000,000"):
         plan_sweep(spec)

@@ -117,8 +117,11 @@ def test_a_tampered_store_is_refused_and_never_extended(tmp_path, capsys, sql, a
     _edit(db, "DELETE FROM cases WHERE idx = 0")
     _edit(db, sql, *args)
     capsys.readouterr()
-    for argv in (["sweep", "status", str(db)], ["sweep", "report", str(db)],
-                 ["sweep", str(spec), "--db", str(db), "--workers", "1", "-q"]):  # fmt: skip
+    for argv in (
+        ["sweep", "status", str(db)],
+        ["sweep", "report", str(db)],
+        ["sweep", str(spec), "--db", str(db), "--workers", "1", "-q"],
+    ):
         assert main(argv) == 2, argv
         _one_line(capsys, str(db), "damaged store", needle)
     con = sqlite3.connect(db)

@@ -18,16 +18,24 @@ from cooplift import _kernelcache
 def share(op, q, U, out):
     """Quadrotor ``q``'s own ``u_q = [W^-1 H^T (H W^-1 H^T)^-1]_q U`` (4,) into ``out``."""
     for a in range(4):
-        out[a] = (op[4 * q + a, 0] * U[0] + op[4 * q + a, 1] * U[1]
-                  + op[4 * q + a, 2] * U[2] + op[4 * q + a, 3] * U[3])  # fmt: skip
+        out[a] = (
+            op[4 * q + a, 0] * U[0]
+            + op[4 * q + a, 1] * U[1]
+            + op[4 * q + a, 2] * U[2]
+            + op[4 * q + a, 3] * U[3]
+        )
 
 
 @njit(cache=True, inline="always")
 def speed_squares(ginv, q, uq, out):
     """Quadrotor ``q``'s requested squared rotor speeds ``Gamma_q^-1 u_q`` into ``out``."""
     for a in range(4):
-        out[a] = (ginv[q, a, 0] * uq[0] + ginv[q, a, 1] * uq[1]
-                  + ginv[q, a, 2] * uq[2] + ginv[q, a, 3] * uq[3])  # fmt: skip
+        out[a] = (
+            ginv[q, a, 0] * uq[0]
+            + ginv[q, a, 1] * uq[1]
+            + ginv[q, a, 2] * uq[2]
+            + ginv[q, a, 3] * uq[3]
+        )
 
 
 @njit(cache=True, inline="always")

@@ -213,6 +213,7 @@ class Allocator:
     def rotor_speeds(self, q: int, U: FloatArray) -> FloatArray:
         """Quadrotor ``q``'s signed rotor speeds for the team wrench ``U`` (decentralised use)."""
         out = np.empty(4)
-        AK.rotor_speeds(self.operator, self.gamma_inv, int(q), np.asarray(U, dtype=float),
-                         np.empty(4), out)  # fmt: skip
+        AK.rotor_speeds(
+            self.operator, self.gamma_inv, int(q), np.asarray(U, dtype=float), np.empty(4), out
+        )
         return out

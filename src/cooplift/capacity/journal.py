@@ -227,8 +227,12 @@ class EvaluationJournal:
         if key in seen:
             return
         seen[key] = ev
-        line = {"format": FORMAT, "search": search, "draw": int(index),
-                "evaluation": _evaluation_doc(ev)}  # fmt: skip
+        line = {
+            "format": FORMAT,
+            "search": search,
+            "draw": int(index),
+            "evaluation": _evaluation_doc(ev),
+        }
         self._write(line)
 
     def record(self, search: str, ev: Evaluation) -> None:

@@ -44,12 +44,23 @@ def plot_margins(result: CapacityResult, path: Path, *, title: str = "") -> Path
         ls = "--" if name.startswith("error_bound") else "-"
         ax.plot(x, y, ls=ls, marker=".", color=f"C{i % 10}", label=name)
     for j, (mass, label) in enumerate(stopped):
-        ax.plot([mass], [FLOOR], "x", color="red", ms=9, label=f"run stopped: {label}" if not j
-                else None)  # fmt: skip
+        ax.plot(
+            [mass],
+            [FLOOR],
+            "x",
+            color="red",
+            ms=9,
+            label=f"run stopped: {label}" if not j else None,
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     if result.capacity_kg is not None:
-        ax.axvline(result.capacity_kg, color="black", ls="-.", lw=1.2,
-                   label=f"capacity {result.capacity_kg:.3f} kg")  # fmt: skip
+        ax.axvline(
+            result.capacity_kg,
+            color="black",
+            ls="-.",
+            lw=1.2,
+            label=f"capacity {result.capacity_kg:.3f} kg",
+        )
     if result.upper_kg is not None:
         hi = max(ev.mass_kg for ev in result.evaluations)
         ax.axvspan(result.upper_kg, max(hi, result.upper_kg), color="red", alpha=0.07)

@@ -173,8 +173,9 @@ def resolve_search(
     them, ``tol`` and ``max_mass`` and the size of the coarse grid.  The first
     payload must be one the scenario accepts.
     """
-    given = tuple(k for k, v in (("start", start), ("step", step), ("max_mass", max_mass))
-                  if v is not None)  # fmt: skip
+    given = tuple(
+        k for k, v in (("start", start), ("step", step), ("max_mass", max_mass)) if v is not None
+    )
     payload = float(scenario.payload_kg)
     if start is None:
         start = payload
@@ -186,8 +187,9 @@ def resolve_search(
             scenario.with_payload(start)
         except (ConfigError, ValueError) as err:  # pydantic's ValidationError included
             label = (names or {}).get("start", "start")
-            raise ConfigError(label, f"a payload this scenario accepts ({_first_line(err)})",
-                              start) from None  # fmt: skip
+            raise ConfigError(
+                label, f"a payload this scenario accepts ({_first_line(err)})", start
+            ) from None
     return start, step
 
 
@@ -442,8 +444,9 @@ def compare_capacity(
     unknown = set(search) - _SEARCH_KEYS
     if unknown:
         raise TypeError(f"compare_capacity: unexpected keyword argument {sorted(unknown)[0]!r}")
-    resolve_search(scenario, **{k: search[k] for k in ("start", "step", "tol", "max_mass")
-                                if k in search})  # fmt: skip
+    resolve_search(
+        scenario, **{k: search[k] for k in ("start", "step", "tol", "max_mass") if k in search}
+    )
     check_requirement_options(search.get("error_bound"), search.get("error_after"))
     ctrls = list(controllers) if controllers else list(controller_names(scenario))
     for c in ctrls:
@@ -466,9 +469,13 @@ def compare_capacity(
                     on_start(c, name)
                 prior = known_for(c, name, sc) if known_for is not None else ()
                 out.setdefault(c, {})[name] = scenario_capacity(
-                    sc, workers=workers, pool=pool, on_evaluation=on_evaluation, known=prior,
+                    sc,
+                    workers=workers,
+                    pool=pool,
+                    on_evaluation=on_evaluation,
+                    known=prior,
                     **search,
-                )  # fmt: skip
+                )
 
     if workers > 1:
         from cooplift.parallel import spawn_pool

@@ -289,10 +289,11 @@ def check_search(
         parts = ("step", "start") if max_mass is None else ("step", "max_mass")
         blamed = [nm[k] for k in parts if k in given] or [nm["step"]]
         check_count(
-            ", ".join(blamed), n, DLCC_MAX_GRID,
-            f"evaluate {{}} masses on the coarse grid (0 to {upper:g} kg in steps of {step:g} "
-            "kg)",
-        )  # fmt: skip
+            ", ".join(blamed),
+            n,
+            DLCC_MAX_GRID,
+            f"evaluate {{}} masses on the coarse grid (0 to {upper:g} kg in steps of {step:g} kg)",
+        )
     return start, step, tol, max_mass
 
 
@@ -569,11 +570,18 @@ def _finish(
     monotone = len(intervals) == 0 or (len(intervals) == 1 and intervals[0][0] == lightest.mass_kg)
     if not intervals:
         return CapacityResult(
-            capacity_kg=None, upper_kg=lightest.mass_kg, binding=lightest.binding,
-            evaluations=evs, monotone=monotone, bounded=True,
-            wall_s=time.perf_counter() - t0, rounds=rounds, tol=tol, intervals=[],
+            capacity_kg=None,
+            upper_kg=lightest.mass_kg,
+            binding=lightest.binding,
+            evaluations=evs,
+            monotone=monotone,
+            bounded=True,
+            wall_s=time.perf_counter() - t0,
+            rounds=rounds,
+            tol=tol,
+            intervals=[],
             scan_upper_kg=upper,
-        )  # fmt: skip
+        )
     lo = intervals[-1][1]
     above = [e for e in evs if e.mass_kg > lo and not e.feasible]
     hi_ev = above[0] if above else None

@@ -71,11 +71,15 @@ def check_settings(draws: int, confidence: float, pass_probability: float) -> in
     ``k_min``, the passes of ``N`` that make a mass feasible."""
     if not (isinstance(draws, int) and 1 <= draws <= MAX_DRAWS):
         raise ConfigError("--uncertain", f"an integer number of draws in [1, {MAX_DRAWS}]", draws)
-    if not (isinstance(confidence, float | int) and math.isfinite(confidence)
-            and 0.0 < confidence < 1.0):  # fmt: skip
+    if not (
+        isinstance(confidence, float | int) and math.isfinite(confidence) and 0.0 < confidence < 1.0
+    ):
         raise ConfigError("--confidence", "a confidence level in (0, 1)", confidence)
-    if not (isinstance(pass_probability, float | int) and math.isfinite(pass_probability)
-            and 0.0 < pass_probability < 1.0):  # fmt: skip
+    if not (
+        isinstance(pass_probability, float | int)
+        and math.isfinite(pass_probability)
+        and 0.0 < pass_probability < 1.0
+    ):
         raise ConfigError("--pass-probability", "a probability in (0, 1)", pass_probability)
     k = passes_needed(draws, float(confidence), float(pass_probability))
     if k is None:
@@ -207,10 +211,19 @@ def aggregate(
     ok = len(run) == n and passes >= k_min
     margin = Margin(COUNT_MARGIN, count_margin(run, n, k_min))
     return UncertainEvaluation(
-        mass, ok, (margin,), wall_s=sum(d.wall_s for d in run),
-        message=f"{passes} of {len(run)} draws passed", draws=tuple(run), n_draws=n,
-        passes=passes, lower=lo, upper=hi, confidence=confidence, required=required,
-    )  # fmt: skip
+        mass,
+        ok,
+        (margin,),
+        wall_s=sum(d.wall_s for d in run),
+        message=f"{passes} of {len(run)} draws passed",
+        draws=tuple(run),
+        n_draws=n,
+        passes=passes,
+        lower=lo,
+        upper=hi,
+        confidence=confidence,
+        required=required,
+    )
 
 
 def _draw_margin(ev: Evaluation) -> float:
@@ -414,8 +427,9 @@ class UncertainCapacity:
     evaluations: list[UncertainEvaluation] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.evaluations = [e for e in self.search.evaluations
-                            if isinstance(e, UncertainEvaluation)]  # fmt: skip
+        self.evaluations = [
+            e for e in self.search.evaluations if isinstance(e, UncertainEvaluation)
+        ]
 
     def _at(self, mass: float | None) -> UncertainEvaluation | None:
         if mass is None:
@@ -566,9 +580,13 @@ def uncertain_capacity(
         )
     base = ScenarioFeasibility(sc, error_bound, error_after=error_after)
     feas = UncertainFeasibility(
-        ScenarioDraw(base), draws, confidence, pass_probability, known_draws=known_draws,
+        ScenarioDraw(base),
+        draws,
+        confidence,
+        pass_probability,
+        known_draws=known_draws,
         on_draw=on_draw,
-    )  # fmt: skip
+    )
     if not (math.isfinite(start) and start >= 0):
         raise ConfigError("start", "a finite number >= 0 (kg)", start)
     own = None
@@ -590,17 +608,30 @@ def uncertain_capacity(
     feas.executor = executor
     try:
         result = search_capacity(
-            feas, start=start, step=step, tol=tol, max_mass=max_mass, batch=batch,
-            map_fn=feas.map_masses, on_evaluation=on_evaluation, guided=guided,
+            feas,
+            start=start,
+            step=step,
+            tol=tol,
+            max_mass=max_mass,
+            batch=batch,
+            map_fn=feas.map_masses,
+            on_evaluation=on_evaluation,
+            guided=guided,
             known=feas.known_evaluations(),
-        )  # fmt: skip
+        )
     finally:
         if own is not None:
             own.close()
     return UncertainCapacity(
-        result, draws, feas.confidence, feas.required, feas.k_min, sources,
-        runs=feas.runs, wall_s=time.perf_counter() - t0,
-    )  # fmt: skip
+        result,
+        draws,
+        feas.confidence,
+        feas.required,
+        feas.k_min,
+        sources,
+        runs=feas.runs,
+        wall_s=time.perf_counter() - t0,
+    )
 
 
 def plot_pass_probability(result: UncertainCapacity, path: Path, *, title: str = "") -> Path:
@@ -625,20 +656,45 @@ def plot_pass_probability(result: UncertainCapacity, path: Path, *, title: str =
         est = np.array([e.estimate for e in evs])
         c = result.confidence
         full = np.array([not e.stopped_early for e in evs])
-        ax.fill_between(m[full], lo[full], hi[full], color="C0", alpha=0.2,
-                        label=f"one-sided bounds at {c:g} (two-sided {2 * c - 1:g})")  # fmt: skip
+        ax.fill_between(
+            m[full],
+            lo[full],
+            hi[full],
+            color="C0",
+            alpha=0.2,
+            label=f"one-sided bounds at {c:g} (two-sided {2 * c - 1:g})",
+        )
         ax.plot(m[full], lo[full], "-", color="C0", lw=0.8)
         ax.plot(m[full], est[full], "o", color="C0", ms=4, label=f"pass fraction of {result.draws}")
         if (~full).any():
             part = ~full
-            ax.errorbar(m[part], est[part], yerr=[est[part] - lo[part], hi[part] - est[part]],
-                        fmt="o", mfc="none", color="C0", ms=4, lw=0.8, capsize=2,
-                        label="stopped early: fewer draws, their bounds")  # fmt: skip
-    ax.axhline(result.pass_probability, color="k", ls="--", lw=0.9,
-               label=f"required p = {result.pass_probability:g}")  # fmt: skip
+            ax.errorbar(
+                m[part],
+                est[part],
+                yerr=[est[part] - lo[part], hi[part] - est[part]],
+                fmt="o",
+                mfc="none",
+                color="C0",
+                ms=4,
+                lw=0.8,
+                capsize=2,
+                label="stopped early: fewer draws, their bounds",
+            )
+    ax.axhline(
+        result.pass_probability,
+        color="k",
+        ls="--",
+        lw=0.9,
+        label=f"required p = {result.pass_probability:g}",
+    )
     if result.capacity_kg is not None:
-        ax.axvline(result.capacity_kg, color="black", ls="-.", lw=1.2,
-                   label=f"capacity {result.capacity_kg:.3f} kg")  # fmt: skip
+        ax.axvline(
+            result.capacity_kg,
+            color="black",
+            ls="-.",
+            lw=1.2,
+            label=f"capacity {result.capacity_kg:.3f} kg",
+        )
     ax.set_xlabel("payload mass [kg]")
     ax.set_ylabel("pass probability")
     ax.set_ylim(-0.03, 1.03)

@@ -178,11 +178,27 @@ def _interrupt_is_reported(command):
 
 
 #: Top-level packages cooplift is built on: a frame of theirs is charged to its caller.
-_FOUNDATIONS = frozenset({
-    "numpy", "scipy", "numba", "llvmlite", "matplotlib", "pydantic", "pydantic_core", "typer",
-    "click", "rich", "dask", "distributed", "control", "slycot", "gymnasium", "pandas",
-    "pyarrow",
-})  # fmt: skip
+_FOUNDATIONS = frozenset(
+    {
+        "numpy",
+        "scipy",
+        "numba",
+        "llvmlite",
+        "matplotlib",
+        "pydantic",
+        "pydantic_core",
+        "typer",
+        "click",
+        "rich",
+        "dask",
+        "distributed",
+        "control",
+        "slycot",
+        "gymnasium",
+        "pandas",
+        "pyarrow",
+    }
+)
 
 
 def _origin(err: BaseException) -> str | None:

@@ -39,32 +39,51 @@ def cache_show(ctx: typer.Context) -> None:
     console = Console()
     total = sum(f.size for f in files)
     note = C.env_note()
-    console.print(f"cooplift kernel cache (numba {numba.__version__}): {len(files)} files, "
-                  f"{C.human(total)}" + (f" ({literal(note)})" if note else ""), highlight=False)
+    console.print(
+        f"cooplift kernel cache (numba {numba.__version__}): {len(files)} files, "
+        f"{C.human(total)}" + (f" ({literal(note)})" if note else ""),
+        highlight=False,
+    )
     folders = sorted({str(f.path.parent) for f in files if f.kind != "loop"})
     console.print("kernels: " + literal(", ".join(folders) or "(none yet)"), highlight=False)
-    console.print("loops: " + literal(", ".join(str(d) for d in dict.fromkeys(loop_dirs()))),
-                  highlight=False)  # fmt: skip
+    console.print(
+        "loops: " + literal(", ".join(str(d) for d in dict.fromkeys(loop_dirs()))), highlight=False
+    )
     table = Table()
-    for col, just in (("module", "left"), ("kind", "left"), ("files", "right"),
-                      ("size", "right"), ("stale", "right")):  # fmt: skip
+    for col, just in (
+        ("module", "left"),
+        ("kind", "left"),
+        ("files", "right"),
+        ("size", "right"),
+        ("stale", "right"),
+    ):
         table.add_column(col, justify=just, overflow="fold")  # type: ignore[arg-type]
     for (kind, owner), group in sorted(_groups(files).items()):
         old = [f for f in group if f.path in stale]
-        table.add_row(literal(owner), kind, str(len(group)), C.human(sum(f.size for f in group)),
-                      f"{len(old)} ({C.human(sum(f.size for f in old))})" if old else "-")
+        table.add_row(
+            literal(owner),
+            kind,
+            str(len(group)),
+            C.human(sum(f.size for f in group)),
+            f"{len(old)} ({C.human(sum(f.size for f in old))})" if old else "-",
+        )
     console.print(table)
     freed = sum(f.size for f in files if f.path in stale)
-    console.print(f"stale: {len(stale)} files, {C.human(freed)} (`cooplift cache prune` "
-                  "removes them)", highlight=False)  # fmt: skip
+    console.print(
+        f"stale: {len(stale)} files, {C.human(freed)} (`cooplift cache prune` removes them)",
+        highlight=False,
+    )
 
 
 @cache_app.command("prune")
 def cache_prune(
     all_loops: Annotated[
         bool,
-        typer.Option("--all-loops", help="Also remove every generated loop module (they are "
-                     "written and compiled again when a run needs them)."),
+        typer.Option(
+            "--all-loops",
+            help="Also remove every generated loop module (they are "
+            "written and compiled again when a run needs them).",
+        ),
     ] = False,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="List what would be removed; remove nothing.")

@@ -249,8 +249,13 @@ def run(
     if log_every is not None:
         from cooplift.budgets import MAX_LOG_EVERY, check_int
 
-        log_every = check_int("--log-every", log_every, low=1, high=MAX_LOG_EVERY,
-                              what="keep every {}-th control sample")  # fmt: skip
+        log_every = check_int(
+            "--log-every",
+            log_every,
+            low=1,
+            high=MAX_LOG_EVERY,
+            what="keep every {}-th control sample",
+        )
         sets = [*(sets or []), f"sim.log_every={log_every}"]
     with _figure_process(not no_plots):  # imports matplotlib on the other core meanwhile
         sc = load_with_sets(scenario, sets or [])
@@ -265,8 +270,13 @@ def run(
             print_answer(res)
         from cooplift.sim.output import save_result
 
-        save_result(res, target, plots=not no_plots, timeseries=timeseries,
-                    also=lambda tmp: _run_extras(res, sc, tmp, animate))  # fmt: skip
+        save_result(
+            res,
+            target,
+            plots=not no_plots,
+            timeseries=timeseries,
+            also=lambda tmp: _run_extras(res, sc, tmp, animate),
+        )
     if not quiet:
         print_files(target, sorted(p.name for p in target.glob("*.png")))
     from cooplift.sim.result import ExitStatus  # numpy: only for commands that run

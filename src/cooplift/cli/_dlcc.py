@@ -159,19 +159,37 @@ def dlcc(
     --confidence on its pass probability is >= --pass-probability (see
     docs/dlcc.md).
     """
-    if uncertain is not None or confidence is not None or pass_probability is not None or (
-        scheduler is not None or dask_local
+    if (
+        uncertain is not None
+        or confidence is not None
+        or pass_probability is not None
+        or (scheduler is not None or dask_local)
     ):
         from cooplift.cli._dlcc_uncertain import dlcc_uncertain
 
         return dlcc_uncertain(
-            scenario, uncertain=uncertain, confidence=confidence,
-            pass_probability=pass_probability, scheduler=scheduler, dask_local=dask_local,
-            controller=controller, policy=policy, compare=compare, out=out,
-            error_bound=error_bound, error_after=error_after, start=start, step=step, tol=tol,
-            max_mass=max_mass, workers=workers, sets=sets, no_plots=no_plots, quiet=quiet,
+            scenario,
+            uncertain=uncertain,
+            confidence=confidence,
+            pass_probability=pass_probability,
+            scheduler=scheduler,
+            dask_local=dask_local,
+            controller=controller,
+            policy=policy,
+            compare=compare,
+            out=out,
+            error_bound=error_bound,
+            error_after=error_after,
+            start=start,
+            step=step,
+            tol=tol,
+            max_mass=max_mass,
+            workers=workers,
+            sets=sets,
+            no_plots=no_plots,
+            quiet=quiet,
             resume=resume,
-        )  # fmt: skip
+        )
     from rich.console import Console
 
     from cooplift.budgets import workers_from
@@ -255,18 +273,25 @@ def dlcc(
                 return journal.known(current["search"])
 
             results = compare_capacity(
-                sc, workers=n, on_start=begin, on_evaluation=record, known_for=known_for,
+                sc,
+                workers=n,
+                on_start=begin,
+                on_evaluation=record,
+                known_for=known_for,
                 **search,
-            )  # fmt: skip
+            )
         else:
             assert chosen is not None
             c = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
             p = current_policy(chosen)
             current["search"] = ident(c, p, chosen)
             cap = scenario_capacity(
-                chosen, workers=n, on_evaluation=record, known=journal.known(current["search"]),
+                chosen,
+                workers=n,
+                on_evaluation=record,
+                known=journal.known(current["search"]),
                 **search,
-            )  # fmt: skip
+            )
             results = {c: {p: cap}}
     except KeyboardInterrupt:
         journal.close()
@@ -284,8 +309,16 @@ def dlcc(
     from rich.table import Table
 
     table = Table(title=escape(f"DLCC: {sc.name or scenario}"))
-    cols = ("controller", "policy", "capacity", "feasible intervals", "binding constraint",
-            "at t", "runs", "time")  # fmt: skip
+    cols = (
+        "controller",
+        "policy",
+        "capacity",
+        "feasible intervals",
+        "binding constraint",
+        "at t",
+        "runs",
+        "time",
+    )
     for col in cols:
         table.add_column(
             col, justify="right" if col in ("capacity", "at t", "runs") else "left", no_wrap=True
@@ -301,9 +334,15 @@ def dlcc(
             cap_text = _fmt_kg(r.capacity_kg) if r.bounded else f">= {_fmt_kg(r.capacity_kg)}"
             spans = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in r.intervals) or "-"
             table.add_row(
-                escape(c), escape(p), cap_text, spans, escape(r.binding_constraint),
-                _fmt_t(r.binding_time_s), str(len(r.evaluations)), f"{r.wall_s:.1f} s",
-            )  # fmt: skip
+                escape(c),
+                escape(p),
+                cap_text,
+                spans,
+                escape(r.binding_constraint),
+                _fmt_t(r.binding_time_s),
+                str(len(r.evaluations)),
+                f"{r.wall_s:.1f} s",
+            )
             notes += [f"{c}/{p}: {note}" for note in r.notes()]
     console.print(table)
     for note in notes:

@@ -65,23 +65,26 @@ def dlcc_uncertain(
     if uncertain is None:
         given = next(
             flag
-            for flag, v in (("--confidence", confidence), ("--pass-probability", pass_probability),
-                            ("--scheduler", scheduler), ("--dask-local", dask_local or None))
+            for flag, v in (
+                ("--confidence", confidence),
+                ("--pass-probability", pass_probability),
+                ("--scheduler", scheduler),
+                ("--dask-local", dask_local or None),
+            )
             if v is not None
-        )  # fmt: skip
-        raise ConfigError(given, "--uncertain N with it (it sets the bound on N draws per mass)",
-                          "no --uncertain")  # fmt: skip
+        )
+        raise ConfigError(
+            given, "--uncertain N with it (it sets the bound on N draws per mass)", "no --uncertain"
+        )
     if compare:
-        raise ConfigError("--compare", "one controller and policy at a time with --uncertain",
-                          True)  # fmt: skip
+        raise ConfigError("--compare", "one controller and policy at a time with --uncertain", True)
     c = DEFAULT_CONFIDENCE if confidence is None else confidence
     p = DEFAULT_PASS_PROBABILITY if pass_probability is None else pass_probability
     check_settings(uncertain, c, p)  # bad N, c, p: one line before anything is loaded
     if workers is not None and workers < 1:
         raise ConfigError("--workers", "an integer >= 1", workers)
     if scheduler and workers is not None:
-        raise ConfigError("--workers", "no --workers with --scheduler (the cluster's own)",
-                          workers)  # fmt: skip
+        raise ConfigError("--workers", "no --workers with --scheduler (the cluster's own)", workers)
     sc = load_with_sets(scenario, sets or [])
     chosen = select(sc, controller, policy)
     if not chosen.random_sources():
@@ -102,9 +105,16 @@ def dlcc_uncertain(
     cname = controller or str(getattr(getattr(chosen, "controller", None), "type", "default"))
     pname = current_policy(chosen)
     search: dict[str, Any] = dict(
-        error_bound=error_bound, error_after=error_after, start=start, step=step, tol=tol,
-        max_mass=max_mass, uncertain=uncertain, confidence=c, pass_probability=p,
-    )  # fmt: skip
+        error_bound=error_bound,
+        error_after=error_after,
+        start=start,
+        step=step,
+        tol=tol,
+        max_mass=max_mass,
+        uncertain=uncertain,
+        confidence=c,
+        pass_probability=p,
+    )
     ident = search_id(chosen.model_dump(mode="json"), cname, pname, **search)
     from cooplift.sweeps.executors import make_executor
 
@@ -136,12 +146,23 @@ def dlcc_uncertain(
     try:
         try:
             result = uncertain_capacity(
-                chosen, draws=uncertain, confidence=c, pass_probability=p,
-                error_bound=error_bound, error_after=error_after, start=start, step=step,
-                tol=tol, max_mass=max_mass, workers=workers, executor=executor,
+                chosen,
+                draws=uncertain,
+                confidence=c,
+                pass_probability=p,
+                error_bound=error_bound,
+                error_after=error_after,
+                start=start,
+                step=step,
+                tol=tol,
+                max_mass=max_mass,
+                workers=workers,
+                executor=executor,
                 executor_for=make_executor,
-                known_draws=known, on_draw=on_draw, on_evaluation=show,
-            )  # fmt: skip
+                known_draws=known,
+                on_draw=on_draw,
+                on_evaluation=show,
+            )
         finally:
             if executor is not None:
                 executor.close()
@@ -165,11 +186,23 @@ def dlcc_uncertain(
 
     from rich.table import Table
 
-    table = Table(title=escape(
-        f"DLCC with a {c:g} lower bound on P(pass) >= {p:g}, {uncertain} draws per mass: "
-        f"{sc.name or scenario}"))  # fmt: skip
-    cols = ("controller", "policy", "capacity", "P_L at capacity", "passes", "binding (failed "
-            "draws above)", "masses", "runs", "time")  # fmt: skip
+    table = Table(
+        title=escape(
+            f"DLCC with a {c:g} lower bound on P(pass) >= {p:g}, {uncertain} draws per mass: "
+            f"{sc.name or scenario}"
+        )
+    )
+    cols = (
+        "controller",
+        "policy",
+        "capacity",
+        "P_L at capacity",
+        "passes",
+        "binding (failed draws above)",
+        "masses",
+        "runs",
+        "time",
+    )
     for col in cols:
         table.add_column(col, no_wrap=True)
     at = result.at_capacity
@@ -178,10 +211,16 @@ def dlcc_uncertain(
         cap = f">= {cap}"
     counts = ", ".join(f"{k} {v}" for k, v in result.binding_counts.items()) or "-"
     table.add_row(
-        escape(cname), escape(pname), cap, "-" if at is None else f"{at.lower:.4f}",
-        "-" if at is None else f"{at.passes}/{at.n_run}", escape(counts),
-        str(len(result.evaluations)), str(result.runs), f"{result.wall_s:.1f} s",
-    )  # fmt: skip
+        escape(cname),
+        escape(pname),
+        cap,
+        "-" if at is None else f"{at.lower:.4f}",
+        "-" if at is None else f"{at.passes}/{at.n_run}",
+        escape(counts),
+        str(len(result.evaluations)),
+        str(result.runs),
+        f"{result.wall_s:.1f} s",
+    )
     console.print(table)
     for note in result.notes():
         console.print(f"[yellow]note[/yellow]: {escape(note)}")
@@ -192,8 +231,9 @@ def dlcc_uncertain(
         if not no_plots:
             name = f"pass_probability_{cname}_{pname}.png"
             name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
-            plot_pass_probability(result, tmp / name, title=f"{sc.name or scenario}: "
-                                  f"{cname} / {pname}")  # fmt: skip
+            plot_pass_probability(
+                result, tmp / name, title=f"{sc.name or scenario}: {cname} / {pname}"
+            )
             plots.append(target / name)
     journal.remove()  # the result is saved: nothing left to resume
     if not quiet:

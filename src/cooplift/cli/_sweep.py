@@ -84,8 +84,15 @@ def _print_summary(store, meta: dict[str, str], console) -> Any:
     console.print(dist)
     if s.by_controller:
         per = Table(title="by controller")
-        for col in ("controller", "cases", "pass rate", "feasible", "median max error [mm]",
-                    "p95 [mm]", "capacity [kg]"):  # fmt: skip
+        for col in (
+            "controller",
+            "cases",
+            "pass rate",
+            "feasible",
+            "median max error [mm]",
+            "p95 [mm]",
+            "capacity [kg]",
+        ):
             per.add_column(escape(col), justify="left" if col == "controller" else "right")
         for c, d in s.by_controller.items():
             per.add_row(

@@ -71,8 +71,30 @@ def _transport_inverse_apply(r, v, out):
 
 
 @njit(cache=True)
-def team_terms(topo, body, tips, tipR, tipp, gp, obj, gvec, fric_c, offsets, policy, x,
-               M, Mbar, C, G, bc, J, A, Mo, F, T):  # fmt: skip
+def team_terms(
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gp,
+    obj,
+    gvec,
+    fric_c,
+    offsets,
+    policy,
+    x,
+    M,
+    Mbar,
+    C,
+    G,
+    bc,
+    J,
+    A,
+    Mo,
+    F,
+    T,
+):
     """The design model's terms at plant state ``x`` into the output arrays (see the module).
 
     ``T`` (6, n) is a workspace (it receives ``A_k^-1 J_k`` of each arm).  Returns
@@ -339,10 +361,56 @@ def team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
 
 
 @njit(cache=True)
-def team_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, topo, body, tips, tipR, tipp, gp, obj,
-                     gvec, fric_c, offsets, weights, am, policy, damping, Q, R, Rinv, fs, ist, P,
-                     Pgiven, Plast, mode, held, Asdc, Bsdc, M, Mbar, C, G, bc, J, A, Mo, F, T,
-                     wsh, e, xs, tmp, comp):  # fmt: skip
+def team_sdre_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gp,
+    obj,
+    gvec,
+    fric_c,
+    offsets,
+    weights,
+    am,
+    policy,
+    damping,
+    Q,
+    R,
+    Rinv,
+    fs,
+    ist,
+    P,
+    Pgiven,
+    Plast,
+    mode,
+    held,
+    Asdc,
+    Bsdc,
+    M,
+    Mbar,
+    C,
+    G,
+    bc,
+    J,
+    A,
+    Mo,
+    F,
+    T,
+    wsh,
+    e,
+    xs,
+    tmp,
+    comp,
+):
     """Standard controller slot: the team SDRE ``u = -R^-1 B' P (z - z_d) + u_add``.
 
     ``params = (topo, body, tips, tipR, tipp, gp, obj, gvec, fric_c, offsets, weights, am,
@@ -358,8 +426,30 @@ def team_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, topo, body, tips, tipR, ti
     """
     n = topo.shape[0]
     if mode[0] == MODE_WARM:
-        ok = team_terms(topo, body, tips, tipR, tipp, gp, obj, gvec, fric_c, offsets, policy,
-                        x, M, Mbar, C, G, bc, J, A, Mo, F, T)  # fmt: skip
+        ok = team_terms(
+            topo,
+            body,
+            tips,
+            tipR,
+            tipp,
+            gp,
+            obj,
+            gvec,
+            fric_c,
+            offsets,
+            policy,
+            x,
+            M,
+            Mbar,
+            C,
+            G,
+            bc,
+            J,
+            A,
+            Mo,
+            F,
+            T,
+        )
         if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
             for j in range(n):
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
@@ -393,9 +483,44 @@ def team_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, topo, body, tips, tipR, ti
 
 
 @njit(cache=True)
-def computed_torque_update(t, x, q_r, qd_r, qdd_r, u, diag, topo, body, tips, tipR, tipp, gp,
-                           obj, gvec, fric_c, offsets, weights, am, policy, damping, kp, kd, M,
-                           Mbar, C, G, bc, J, A, Mo, F, T, wsh, v, comp):  # fmt: skip
+def computed_torque_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gp,
+    obj,
+    gvec,
+    fric_c,
+    offsets,
+    weights,
+    am,
+    policy,
+    damping,
+    kp,
+    kd,
+    M,
+    Mbar,
+    C,
+    G,
+    bc,
+    J,
+    A,
+    Mo,
+    F,
+    T,
+    wsh,
+    v,
+    comp,
+):
     """Standard controller slot: computed torque with PD,
     ``u = Mbar (qdd_d - kd (qd - qd_d) - kp (q - q_d)) + (C + D_v) qd + u_add``.
 
@@ -403,8 +528,30 @@ def computed_torque_update(t, x, q_r, qd_r, qdd_r, u, diag, topo, body, tips, ti
     policy, damping, kp, kd)``; ``state = (M, Mbar, C, G, bc, J, A, Mo, F, T, wsh, v, comp)``.
     A singular model gives a non-finite command (the run stops there)."""
     n = topo.shape[0]
-    ok = team_terms(topo, body, tips, tipR, tipp, gp, obj, gvec, fric_c, offsets, policy, x,
-                    M, Mbar, C, G, bc, J, A, Mo, F, T)  # fmt: skip
+    ok = team_terms(
+        topo,
+        body,
+        tips,
+        tipR,
+        tipp,
+        gp,
+        obj,
+        gvec,
+        fric_c,
+        offsets,
+        policy,
+        x,
+        M,
+        Mbar,
+        C,
+        G,
+        bc,
+        J,
+        A,
+        Mo,
+        F,
+        T,
+    )
     if not ok or not compensation(J, offsets, A, G, bc, weights, F, wsh, comp):
         for j in range(n):
             u[j] = math.nan

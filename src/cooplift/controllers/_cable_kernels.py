@@ -80,8 +80,9 @@ def attitude_wrench(f, yaw, R, w, inertia, kR, kW, M):
 
 
 @njit(cache=True)
-def vehicle_commands(x, R, mu, s, ar, m, I, kR, kW, gamma_inv, r, L, kp, kd, grav,
-                     slack_margin, max_tilt, u, ten):  # fmt: skip
+def vehicle_commands(
+    x, R, mu, s, ar, m, I, kR, kW, gamma_inv, r, L, kp, kd, grav, slack_margin, max_tilt, u, ten
+):
     """Rotor speeds ``u`` (4 n) and tension feed-forwards ``ten`` (n) of the vehicle stage.
 
     Vehicle ``k`` tracks the point ``a_k + (L_k - (1 - s) slack_margin) n_kd`` of its
@@ -111,20 +112,28 @@ def vehicle_commands(x, R, mu, s, ar, m, I, kR, kW, gamma_inv, r, L, kp, kd, gra
         else:
             nd[0], nd[1], nd[2] = 0.0, 0.0, 1.0
         ten[k] = s * lam
-        wr = np.array([wl[1] * rk[2] - wl[2] * rk[1], wl[2] * rk[0] - wl[0] * rk[2],
-                       wl[0] * rk[1] - wl[1] * rk[0]])  # fmt: skip
+        wr = np.array(
+            [
+                wl[1] * rk[2] - wl[2] * rk[1],
+                wl[2] * rk[0] - wl[0] * rk[2],
+                wl[0] * rk[1] - wl[1] * rk[0],
+            ]
+        )
         reach = L[k] - (1.0 - s) * slack_margin
         for j in range(3):
             a = x[o + j] + (R[j, 0] * rk[0] + R[j, 1] * rk[1] + R[j, 2] * rk[2])
             va = x[o + 3 + j] + (R[j, 0] * wr[0] + R[j, 1] * wr[1] + R[j, 2] * wr[2])
             target = a + reach * nd[j]
             g = grav if j == 2 else 0.0
-            f[j] = (m[k] * (g + ar[j]) + s * lam * nd[j] - kp[k] * (x[BODY * k + j] - target)
-                    - kd[k] * (x[BODY * k + 3 + j] - va))  # fmt: skip
+            f[j] = (
+                m[k] * (g + ar[j])
+                + s * lam * nd[j]
+                - kp[k] * (x[BODY * k + j] - target)
+                - kd[k] * (x[BODY * k + 3 + j] - va)
+            )
         tilt_limited(f, max_tilt, fl)
         rotation(x[BODY * k + 6 : BODY * k + 10], Rk)
-        T = attitude_wrench(fl, 0.0, Rk, x[BODY * k + 10 : BODY * k + 13], I[k], kR[k], kW[k],
-                            Mk)  # fmt: skip
+        T = attitude_wrench(fl, 0.0, Rk, x[BODY * k + 10 : BODY * k + 13], I[k], kR[k], kW[k], Mk)
         G = gamma_inv[k]
         for i in range(4):
             w2 = G[i, 0] * T + G[i, 1] * Mk[0] + G[i, 2] * Mk[1] + G[i, 3] * Mk[2]

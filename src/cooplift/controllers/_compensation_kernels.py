@@ -156,8 +156,31 @@ def narm_workspace(n: int) -> tuple:
 
 
 @njit(cache=True)
-def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3, wv, D, Cm, dD,
-                      J, t3, t4, A3, V3, G3, G):  # fmt: skip  # pragma: no cover - compiled
+def dual_compensation(
+    xa,
+    q_r,
+    qd_r,
+    qdd_r,
+    out,
+    pn,
+    ob,
+    flags,
+    fsh,
+    xd,
+    ao,
+    ws3,
+    wv,
+    D,
+    Cm,
+    dD,
+    J,
+    t3,
+    t4,
+    A3,
+    V3,
+    G3,
+    G,
+):  # pragma: no cover - compiled
     """``u_add`` (3 per arm) into ``out`` at the arm-major state ``xa``.
 
     ``pn`` (n_arms, N_PARAMS) the nominal arms, ``ob`` the packed object.  With
@@ -173,16 +196,26 @@ def dual_compensation(xa, q_r, qd_r, qdd_r, out, pn, ob, flags, fsh, xd, ao, ws3
             for j in range(3):
                 xd[6 * k + j] = q_r[3 * k + j]
                 xd[6 * k + 3 + j] = qd_r[3 * k + j]
-        DA.desired_loads(pn[0], pn[1], ob, xd, qdd_r, flags[FLAG_SHARE_INERTIA] != 0.0, ao, fsh,
-                         ws3, wv)  # fmt: skip
+        DA.desired_loads(
+            pn[0], pn[1], ob, xd, qdd_r, flags[FLAG_SHARE_INERTIA] != 0.0, ao, fsh, ws3, wv
+        )
     elif flags[FLAG_SHARES] != 0.0:
-        narm_shares(pn, ob, q_r, qd_r, qdd_r, flags[FLAG_SHARE_INERTIA] != 0.0, fsh, A3, V3, G3,
-                    G)  # fmt: skip
+        narm_shares(pn, ob, q_r, qd_r, qdd_r, flags[FLAG_SHARE_INERTIA] != 0.0, fsh, A3, V3, G3, G)
     for k in range(n):
         p = pn[k]
         o = 6 * k
-        SK.arm_compensation(p, xa[o : o + 6], qd_r[3 * k : 3 * k + 3], qdd_r[3 * k : 3 * k + 3],
-                            flags, D, Cm, dD, t4, t3)  # fmt: skip
+        SK.arm_compensation(
+            p,
+            xa[o : o + 6],
+            qd_r[3 * k : 3 * k + 3],
+            qdd_r[3 * k : 3 * k + 3],
+            flags,
+            D,
+            Cm,
+            dD,
+            t4,
+            t3,
+        )
         ARM.jacobian(p, xa[o : o + 3], J)
         for j in range(3):
             acc = 0.0

@@ -32,9 +32,52 @@ def miss_design(x, am, pn, xa, Ak, Bk, Dk, Dinvk, Cm, dD):  # pragma: no cover -
 
 
 @njit(cache=True)
-def miss_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, Q, R, Rinv, ksig, cols, cfg, comp, fs,
-                ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat, z, e0, Ak, Bk,
-                Dk, Dinvk, Cm, dD, xa, e, t3, t6, G, w6, cu):  # fmt: skip  # pragma: no cover
+def miss_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    am,
+    pn,
+    Q,
+    R,
+    Rinv,
+    ksig,
+    cols,
+    cfg,
+    comp,
+    fs,
+    ist,
+    Ps,
+    SA,
+    SB,
+    SQ,
+    SR,
+    given,
+    Plast,
+    mode,
+    held,
+    istat,
+    fstat,
+    z,
+    e0,
+    Ak,
+    Bk,
+    Dk,
+    Dinvk,
+    Cm,
+    dD,
+    xa,
+    e,
+    t3,
+    t6,
+    G,
+    w6,
+    cu,
+):  # pragma: no cover
     """Standard controller slot of :class:`~cooplift.controllers.miss.MiSS`.
 
     ``u = -R^-1 B' K e + u_add - K_sigma sat(s / Phi)``, ``s = D (e - e(0) - z)[3:6]``,
@@ -43,8 +86,9 @@ def miss_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, Q, R, Rinv, ksig, cols,
     """
     n = pn.shape[0]
     miss_design(x, am, pn, xa, Ak, Bk, Dk, Dinvk, Cm, dD)
-    req = RB.arms_riccati(Ak, Bk, Q, R, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode,
-                          held, istat, fstat)  # fmt: skip
+    req = RB.arms_riccati(
+        Ak, Bk, Q, R, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held, istat, fstat
+    )
     if req != 0:
         return req
     for k in range(n):

@@ -114,9 +114,44 @@ def object_state(xa, pn, ob, pose, rate, wv, wm):
 
 
 @njit(cache=True)
-def object_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, ob, Qk, Rk, Rinv, cols, cfg, comp,
-                  fs, ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat, Ak, Bk,
-                  xa, xr, wv, wm, cu):  # fmt: skip  # pragma: no cover - compiled
+def object_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    am,
+    pn,
+    ob,
+    Qk,
+    Rk,
+    Rinv,
+    cols,
+    cfg,
+    comp,
+    fs,
+    ist,
+    Ps,
+    SA,
+    SB,
+    SQ,
+    SR,
+    given,
+    Plast,
+    mode,
+    held,
+    istat,
+    fstat,
+    Ak,
+    Bk,
+    xa,
+    xr,
+    wv,
+    wm,
+    cu,
+):  # pragma: no cover - compiled
     """Standard controller slot of the object-space SDRE.
 
     ``u = -R^-1 B' P e + u_add`` with ``e`` the object's pose and rate error (angle
@@ -134,8 +169,9 @@ def object_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, ob, Qk, Rk, Rinv, col
             xr[6 * k + j] = q_r[3 * k + j]
             xr[6 * k + 3 + j] = qd_r[3 * k + j]
     object_sdc(xa, pn, ob, Ak[0], Bk[0], wv, wm)
-    req = RB.arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode,
-                          held, istat, fstat)  # fmt: skip
+    req = RB.arms_riccati(
+        Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held, istat, fstat
+    )
     if req != 0:
         return req
     e = wv[V_E : V_E + 2].reshape(6)

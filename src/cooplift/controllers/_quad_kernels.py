@@ -72,8 +72,19 @@ C_CALLS, C_ITS, C_FACT = 0, 1, 2
 def law_sdc(z, mm, lp, A, B):
     """The law's rotational SDC at its measured structure state ``z`` (memory ``mm``): the
     plant's :func:`cooplift.plants._quad_kernels.euler_sdc` with the law's nominal model."""
-    QUAD.euler_sdc(z[0:6], lp[L_IX], lp[L_IY], lp[L_IZ], lp[L_KA], lp[L_KA + 1], lp[L_KA + 2],
-                   lp[L_JR], mm[M_OMEGA_BAR], A, B)  # fmt: skip
+    QUAD.euler_sdc(
+        z[0:6],
+        lp[L_IX],
+        lp[L_IY],
+        lp[L_IZ],
+        lp[L_KA],
+        lp[L_KA + 1],
+        lp[L_KA + 2],
+        lp[L_JR],
+        mm[M_OMEGA_BAR],
+        A,
+        B,
+    )
 
 
 @njit(cache=True, inline="always")
@@ -129,8 +140,35 @@ def _slide(mm, o, t, e, Acl, G, GB, ks, eta, phi, s, sw, w6, w3, LU, out):
 
 
 @njit(cache=True, inline="always")
-def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, Gt, GBt,
-                   Rrinv, Bp, Gr, GBr, U, att, sl, wsp, w36, Aclr, LU):  # fmt: skip
+def cascade_wrench(
+    t,
+    z,
+    mm,
+    P,
+    Al,
+    Bl,
+    rpos,
+    vel,
+    acc,
+    lp,
+    At,
+    Btp,
+    Kt,
+    Aclt,
+    Gt,
+    GBt,
+    Rrinv,
+    Bp,
+    Gr,
+    GBr,
+    U,
+    att,
+    sl,
+    wsp,
+    w36,
+    Aclr,
+    LU,
+):
     """The cascade's wrench ``U = (F, tau_phi, tau_theta, tau_psi)`` (models.md §3, §4).
 
     ``z`` the Euler state, ``mm`` the law's memory (``M_*``), ``P`` the step's rotational
@@ -169,9 +207,24 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
         et[j] = z[6 + j] - xd[j]
     _subsystem_input(At, Btp, Kt, xd, xdd, et, w6, v)
     if rosmc:
-        _slide(mm, M_SURF_T, t, et, Aclt, Gt, GBt, lp[L_KS_T], lp[L_ETA_T:L_ETA_T + 3],
-               lp[L_PHI_T], sl[SL_S_T:SL_S_T + 3], sl[SL_SW_T:SL_SW_T + 3], w6, w3, LU,
-               v)  # fmt: skip
+        _slide(
+            mm,
+            M_SURF_T,
+            t,
+            et,
+            Aclt,
+            Gt,
+            GBt,
+            lp[L_KS_T],
+            lp[L_ETA_T : L_ETA_T + 3],
+            lp[L_PHI_T],
+            sl[SL_S_T : SL_S_T + 3],
+            sl[SL_SW_T : SL_SW_T + 3],
+            w6,
+            w3,
+            LU,
+            v,
+        )
     # --- thrust and desired attitude
     phi = z[0]
     theta = z[2]
@@ -212,9 +265,24 @@ def cascade_wrench(t, z, mm, P, Al, Bl, rpos, vel, acc, lp, At, Btp, Kt, Aclt, G
                 for k in range(3):
                     accv += Bl[a, k] * Kr[k, c]
                 Aclr[a, c] = Al[a, c] - accv
-        _slide(mm, M_SURF_R, t, er, Aclr, Gr, GBr, lp[L_KS_R], lp[L_ETA_R:L_ETA_R + 3],
-               lp[L_PHI_R], sl[SL_S_R:SL_S_R + 3], sl[SL_SW_R:SL_SW_R + 3], w6, w3, LU,
-               tau)  # fmt: skip
+        _slide(
+            mm,
+            M_SURF_R,
+            t,
+            er,
+            Aclr,
+            Gr,
+            GBr,
+            lp[L_KS_R],
+            lp[L_ETA_R : L_ETA_R + 3],
+            lp[L_PHI_R],
+            sl[SL_S_R : SL_S_R + 3],
+            sl[SL_SW_R : SL_SW_R + 3],
+            w6,
+            w3,
+            LU,
+            tau,
+        )
     U[0] = F
     U[1] = tau[0]
     U[2] = tau[1]
@@ -320,11 +388,56 @@ def law_diagnostics(diag, k, U, att, held, sl, rosmc):
 
 
 @njit(cache=True)
-def team_update(t, x, qr, qdr, qddr, u, diag,
-                lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz,
-                tr, rq, Rzq, com, op, ginv, sig,
-                FS, IST, mem, mode, held, Plast, Phold, A, B, cnt, NZ, nzk, Z, Ul, att, sl,
-                wk, w33, w36, w66):  # fmt: skip
+def team_update(
+    t,
+    x,
+    qr,
+    qdr,
+    qddr,
+    u,
+    diag,
+    lp,
+    At,
+    Btp,
+    Kt,
+    Aclt,
+    Gt,
+    GBt,
+    Qr,
+    Rr,
+    Rrinv,
+    Bp,
+    Gr,
+    GBr,
+    Pfz,
+    tr,
+    rq,
+    Rzq,
+    com,
+    op,
+    ginv,
+    sig,
+    FS,
+    IST,
+    mem,
+    mode,
+    held,
+    Plast,
+    Phold,
+    A,
+    B,
+    cnt,
+    NZ,
+    nzk,
+    Z,
+    Ul,
+    att,
+    sl,
+    wk,
+    w33,
+    w36,
+    w66,
+):
     """Standard controller slot of the decentralised team (models.md §2 A2).
 
     Per law ``l`` (one, or one per vehicle with noisy sensing): ``FS[l]``, ``IST[l]`` its
@@ -359,9 +472,35 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
     com_reference(x, qr, com, tr[T_HAS_COM] != 0.0, R, rpos)
     for ll in range(nl):
         Puse = law_solution(ll, lp, Pfz, mode, Plast, Phold)
-        cascade_wrench(t, Z[ll], mem[ll], Puse, A[ll], B[ll], rpos, qdr, qddr, lp, At, Btp, Kt,
-                       Aclt, Gt, GBt, Rrinv, Bp, Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36,
-                       w66, LU)  # fmt: skip
+        cascade_wrench(
+            t,
+            Z[ll],
+            mem[ll],
+            Puse,
+            A[ll],
+            B[ll],
+            rpos,
+            qdr,
+            qddr,
+            lp,
+            At,
+            Btp,
+            Kt,
+            Aclt,
+            Gt,
+            GBt,
+            Rrinv,
+            Bp,
+            Gr,
+            GBr,
+            Ul[ll],
+            att[ll],
+            sl[ll],
+            wsp,
+            w36,
+            w66,
+            LU,
+        )
     team_commands(op, ginv, Ul, u, uq, ws)
     for ll in range(nl):
         mem[ll, M_OMEGA_BAR] = team_omega_bar(op, ginv, Ul[ll], uq, ws)
@@ -380,10 +519,47 @@ def team_update(t, x, qr, qdr, qddr, u, diag,
 
 
 @njit(cache=True)
-def swarm_update(t, x, qr, qdr, qddr, u, diag,
-                 lp, At, Btp, Kt, Aclt, Gt, GBt, Qr, Rr, Rrinv, Bp, Gr, GBr, Pfz, ginv,
-                 FS, IST, mem, mode, held, Plast, Phold, A, B, cnt, Ul, att, sl, wk, w36, w66,
-                 LU):  # fmt: skip
+def swarm_update(
+    t,
+    x,
+    qr,
+    qdr,
+    qddr,
+    u,
+    diag,
+    lp,
+    At,
+    Btp,
+    Kt,
+    Aclt,
+    Gt,
+    GBt,
+    Qr,
+    Rr,
+    Rrinv,
+    Bp,
+    Gr,
+    GBr,
+    Pfz,
+    ginv,
+    FS,
+    IST,
+    mem,
+    mode,
+    held,
+    Plast,
+    Phold,
+    A,
+    B,
+    cnt,
+    Ul,
+    att,
+    sl,
+    wk,
+    w36,
+    w66,
+    LU,
+):
     """Standard controller slot of separate quadrotors, each on its own law
     (:class:`~cooplift.controllers.quad_sdre.SwarmController`, the grasp's approach).
 
@@ -405,10 +581,35 @@ def swarm_update(t, x, qr, qdr, qddr, u, diag,
     k = 0
     for ll in range(nl):
         Puse = law_solution(ll, lp, Pfz, mode, Plast, Phold)
-        cascade_wrench(t, x[12 * ll : 12 * ll + 12], mem[ll], Puse, A[ll], B[ll],
-                       qr[4 * ll : 4 * ll + 4], qdr[4 * ll : 4 * ll + 4],
-                       qddr[4 * ll : 4 * ll + 4], lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp,
-                       Gr, GBr, Ul[ll], att[ll], sl[ll], wsp, w36, w66, LU)  # fmt: skip
+        cascade_wrench(
+            t,
+            x[12 * ll : 12 * ll + 12],
+            mem[ll],
+            Puse,
+            A[ll],
+            B[ll],
+            qr[4 * ll : 4 * ll + 4],
+            qdr[4 * ll : 4 * ll + 4],
+            qddr[4 * ll : 4 * ll + 4],
+            lp,
+            At,
+            Btp,
+            Kt,
+            Aclt,
+            Gt,
+            GBt,
+            Rrinv,
+            Bp,
+            Gr,
+            GBr,
+            Ul[ll],
+            att[ll],
+            sl[ll],
+            wsp,
+            w36,
+            w66,
+            LU,
+        )
         ALLOC.vehicle_speeds(ginv, ll, Ul[ll], ws)
         for a in range(4):
             u[4 * ll + a] = ws[a]

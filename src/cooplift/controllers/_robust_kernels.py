@@ -106,10 +106,16 @@ def _tmat3(a, b):  # pragma: no cover - compiled
 def _block3(a, r, c):  # pragma: no cover - compiled
     """The 3x3 block of array ``a`` at row ``r``, column ``c`` as a tuple."""
     return (
-        a[r, c], a[r, c + 1], a[r, c + 2],
-        a[r + 1, c], a[r + 1, c + 1], a[r + 1, c + 2],
-        a[r + 2, c], a[r + 2, c + 1], a[r + 2, c + 2],
-    )  # fmt: skip
+        a[r, c],
+        a[r, c + 1],
+        a[r, c + 2],
+        a[r + 1, c],
+        a[r + 1, c + 1],
+        a[r + 1, c + 2],
+        a[r + 2, c],
+        a[r + 2, c + 1],
+        a[r + 2, c + 2],
+    )
 
 
 #: Vertices per block of the vertex record (see the module docstring); :func:`_lane_max`
@@ -130,11 +136,25 @@ def _vertex(P, o):  # pragma: no cover - compiled
     """Parameters ``p[0:V_ROWS]`` of the vertex whose first entry is ``P[o]`` (a tuple)."""
     L = V_LANES
     return (
-        P[o], P[o + L], P[o + 2 * L], P[o + 3 * L], P[o + 4 * L], P[o + 5 * L],
-        P[o + 6 * L], P[o + 7 * L], P[o + 8 * L], P[o + 9 * L], P[o + 10 * L], P[o + 11 * L],
-        P[o + 12 * L], P[o + 13 * L], P[o + 14 * L], P[o + 15 * L], P[o + 16 * L],
+        P[o],
+        P[o + L],
+        P[o + 2 * L],
+        P[o + 3 * L],
+        P[o + 4 * L],
+        P[o + 5 * L],
+        P[o + 6 * L],
+        P[o + 7 * L],
+        P[o + 8 * L],
+        P[o + 9 * L],
+        P[o + 10 * L],
+        P[o + 11 * L],
+        P[o + 12 * L],
+        P[o + 13 * L],
+        P[o + 14 * L],
+        P[o + 15 * L],
+        P[o + 16 * L],
         P[o + 17 * L],
-    )  # fmt: skip
+    )
 
 
 @njit(cache=True, inline="always")
@@ -156,11 +176,19 @@ def _vertex_step(
     r = ARM.inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
     h = ARM.mass_matrix_partial_terms(p, s2, s3, s23)
     c = ARM.coriolis_terms(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], w0, w1, w2)
-    Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7],
-          c[8] + p[BV1 + 2])  # fmt: skip
+    Cb = (c[0] + p[BV1], c[1], c[2], c[3], c[4] + p[BV1 + 1], c[5], c[6], c[7], c[8] + p[BV1 + 2])
     Q = _mat3(r[1:], Cb)
-    V = (-Q[0] - A[0], -Q[1] - A[1], -Q[2] - A[2], -Q[3] - A[3], -Q[4] - A[4],
-         -Q[5] - A[5], -Q[6] - A[6], -Q[7] - A[7], -Q[8] - A[8])  # fmt: skip
+    V = (
+        -Q[0] - A[0],
+        -Q[1] - A[1],
+        -Q[2] - A[2],
+        -Q[3] - A[3],
+        -Q[4] - A[4],
+        -Q[5] - A[5],
+        -Q[6] - A[6],
+        -Q[7] - A[7],
+        -Q[8] - A[8],
+    )
     G = _mat3(Z, V)
     NH = _tmat3(G, _mat3(R, G))
     NM = _tmat3(V, V)
@@ -198,12 +226,30 @@ def vertex_maxima(P, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W):  # 
     blocks = full + 1 if tail > V_SHORT_TAIL else full
     for b in range(blocks):
         for l in range(L):
-            _vertex_step(P, L + b * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z,
-                         R, A, ia2, W)  # fmt: skip
+            _vertex_step(
+                P, L + b * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23, Z, R, A, ia2, W
+            )
     if blocks == full:
         for l in range(tail):
-            _vertex_step(P, L + full * V_ROWS * L + l, l, w0, w1, w2, c2, c3, c23, s2, s3, s23,
-                         Z, R, A, ia2, W)  # fmt: skip
+            _vertex_step(
+                P,
+                L + full * V_ROWS * L + l,
+                l,
+                w0,
+                w1,
+                w2,
+                c2,
+                c3,
+                c23,
+                s2,
+                s3,
+                s23,
+                Z,
+                R,
+                A,
+                ia2,
+                W,
+            )
 
 
 @njit(cache=True, inline="always")
@@ -211,16 +257,24 @@ def _lane_max(W, o):  # pragma: no cover - compiled
     """The largest of ``W[o:o + 16]``, pairwise (the lanes' maxima are never NaN)."""
     a = (W[o], W[o + 1], W[o + 2], W[o + 3], W[o + 4], W[o + 5], W[o + 6], W[o + 7])
     b = (W[o + 8], W[o + 9], W[o + 10], W[o + 11], W[o + 12], W[o + 13], W[o + 14], W[o + 15])
-    c = (_larger(a[0], b[0]), _larger(a[1], b[1]), _larger(a[2], b[2]), _larger(a[3], b[3]),
-         _larger(a[4], b[4]), _larger(a[5], b[5]), _larger(a[6], b[6]),
-         _larger(a[7], b[7]))  # fmt: skip
+    c = (
+        _larger(a[0], b[0]),
+        _larger(a[1], b[1]),
+        _larger(a[2], b[2]),
+        _larger(a[3], b[3]),
+        _larger(a[4], b[4]),
+        _larger(a[5], b[5]),
+        _larger(a[6], b[6]),
+        _larger(a[7], b[7]),
+    )
     d = (_larger(c[0], c[4]), _larger(c[1], c[5]), _larger(c[2], c[6]), _larger(c[3], c[7]))
     return _larger(_larger(d[0], d[2]), _larger(d[1], d[3]))
 
 
 @njit(cache=True)
-def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E,
-                       W):  # fmt: skip  # pragma: no cover - compiled
+def uncertainty_bounds(
+    p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E, W
+):  # pragma: no cover - compiled
     """``H``, ``M`` (6x6) at arm state ``x``; ``A0``, ``B0`` get the nominal SDC.
 
     ``p0`` nominal packed arm parameters, ``P`` the vertex record
@@ -234,9 +288,23 @@ def uncertainty_bounds(p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Di
     """
     ARM.sdc(p0, x, A0, B0, D, Dinv, C, dD)
     ia2 = 1.0 / (alpha * alpha)
-    vertex_maxima(P, x[3], x[4], x[5], math.cos(x[1]), math.cos(x[2]), math.cos(x[1] + x[2]),
-                  math.sin(x[1]), math.sin(x[2]), math.sin(x[1] + x[2]), _block3(D, 0, 0),
-                  _block3(Rhat, 0, 0), _block3(A0, 3, 3), ia2, W)  # fmt: skip
+    vertex_maxima(
+        P,
+        x[3],
+        x[4],
+        x[5],
+        math.cos(x[1]),
+        math.cos(x[2]),
+        math.cos(x[1] + x[2]),
+        math.sin(x[1]),
+        math.sin(x[2]),
+        math.sin(x[1] + x[2]),
+        _block3(D, 0, 0),
+        _block3(Rhat, 0, 0),
+        _block3(A0, 3, 3),
+        ia2,
+        W,
+    )
     L = V_LANES
     # every lane's maximum is >= 0.0 (it starts at 0.0) and never NaN, so the order in
     # which the lanes are combined does not change a bit of the largest
@@ -302,8 +370,9 @@ def arms_riccati_data(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR):  # pragma: no cover
 
 
 @njit(cache=True, inline="always")
-def arms_riccati(Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held,
-                 istat, fstat):  # fmt: skip  # pragma: no cover - compiled
+def arms_riccati(
+    Ak, Bk, Qk, Rk, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held, istat, fstat
+):  # pragma: no cover - compiled
     """Warm step of :class:`~cooplift.controllers.robust_sdre.ArmRiccati` for per-arm data.
 
     ``Ak, Bk, Qk, Rk`` (n_arms, ...) per arm.  One solver (``SA.shape[0] == 1``):
@@ -359,8 +428,9 @@ N_CFG = 8
 
 
 @njit(cache=True, inline="always")
-def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD,
-                  E, W):  # fmt: skip  # pragma: no cover - compiled
+def robust_design(
+    x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD, E, W
+):  # pragma: no cover - compiled
     """The auxiliary system of every arm at plant-order ``x``: ``A``, ``Bbar``, ``Qbar``.
 
     ``Qbar = H + a^2 M + c^2 Qhat`` with the vertex bounds ``H, M``
@@ -373,8 +443,25 @@ def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, 
     for j in range(am.shape[0]):
         xa[j] = x[am[j]]
     for k in range(pn.shape[0]):
-        uncertainty_bounds(pn[k], pv[k], xa[6 * k : 6 * k + 6], Rhat[k], alpha, dominant, eps,
-                           Hk[k], Mk[k], A0, B0, D, Dinv, C, dD, E, W)  # fmt: skip
+        uncertainty_bounds(
+            pn[k],
+            pv[k],
+            xa[6 * k : 6 * k + 6],
+            Rhat[k],
+            alpha,
+            dominant,
+            eps,
+            Hk[k],
+            Mk[k],
+            A0,
+            B0,
+            D,
+            Dinv,
+            C,
+            dD,
+            E,
+            W,
+        )
         for r in range(6):
             for c in range(6):
                 Ak[k, r, c] = A0[r, c]
@@ -388,10 +475,59 @@ def robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, 
 
 
 @njit(cache=True)
-def robust_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, pv, Rhat, Rinv, cQ, Rbar, cols, cfg,
-                  comp, fs, ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat,
-                  margin, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD, E, W, e, Ke, t3, G, TT,
-                  cu):  # fmt: skip  # pragma: no cover - compiled
+def robust_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    am,
+    pn,
+    pv,
+    Rhat,
+    Rinv,
+    cQ,
+    Rbar,
+    cols,
+    cfg,
+    comp,
+    fs,
+    ist,
+    Ps,
+    SA,
+    SB,
+    SQ,
+    SR,
+    given,
+    Plast,
+    mode,
+    held,
+    istat,
+    fstat,
+    margin,
+    Ak,
+    Bk,
+    Wq,
+    Hk,
+    Mk,
+    xa,
+    A0,
+    B0,
+    D,
+    Dinv,
+    C,
+    dD,
+    E,
+    W,
+    e,
+    Ke,
+    t3,
+    G,
+    TT,
+    cu,
+):  # pragma: no cover - compiled
     """Standard controller slot of :class:`~cooplift.controllers.robust_sdre.RobustSDRE`.
 
     ``u = -Rhat^-1 B' K e + u_add`` per arm, ``K`` the auxiliary Riccati
@@ -404,10 +540,12 @@ def robust_update(t, x, q_r, qd_r, qdd_r, u, diag, am, pn, pv, Rhat, Rinv, cQ, R
     (used when ``cfg[C_COMP]``).
     """
     n = pn.shape[0]
-    robust_design(x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD,
-                  E, W)  # fmt: skip
-    req = arms_riccati(Ak, Bk, Wq, Rbar, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode,
-                       held, istat, fstat)  # fmt: skip
+    robust_design(
+        x, am, pn, pv, Rhat, cQ, cfg, Ak, Bk, Wq, Hk, Mk, xa, A0, B0, D, Dinv, C, dD, E, W
+    )
+    req = arms_riccati(
+        Ak, Bk, Wq, Rbar, cols, SA, SB, SQ, SR, fs, ist, Ps, given, Plast, mode, held, istat, fstat
+    )
     if req != 0:
         return req
     alpha = cfg[C_ALPHA]

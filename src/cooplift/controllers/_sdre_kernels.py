@@ -90,8 +90,37 @@ def arm_compensation(p, x, qd_r, qdd_r, flags, D, Cm, dD, tmp, out):
 
 
 @njit(cache=True, inline="always")
-def arm_sdre_update(t, x, q_r, qd_r, qdd_r, u, diag, p, Q, R, Rinv, flags, fs, ist, P, Pgiven,
-                    Plast, mode, held, A, B, D, Dinv, Cm, dD, e, xs, tmp, comp):  # fmt: skip
+def arm_sdre_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    p,
+    Q,
+    R,
+    Rinv,
+    flags,
+    fs,
+    ist,
+    P,
+    Pgiven,
+    Plast,
+    mode,
+    held,
+    A,
+    B,
+    D,
+    Dinv,
+    Cm,
+    dD,
+    e,
+    xs,
+    tmp,
+    comp,
+):
     """Standard controller slot: SDRE tracking of one arm plus its compensation.
 
     ``params = (p_ctrl, Q, R, Rinv, flags)``;

@@ -146,27 +146,58 @@ class TeamDesignModel:
         policy_code = TEAM_LAW.POLICY_TEAM if policy == "team" else TEAM_LAW.POLICY_INDEPENDENT
         #: The model record of the kernels (:mod:`cooplift.controllers._arm_team_kernels`).
         self.kernel_params: tuple = (
-            team.topo, team.body, np.ascontiguousarray(team.tips, dtype=np.int64), team.tipR,
-            team.tipp, team.gp, team.obj_packed, team.gravity, fric_c,
+            team.topo,
+            team.body,
+            np.ascontiguousarray(team.tips, dtype=np.int64),
+            team.tipR,
+            team.tipp,
+            team.gp,
+            team.obj_packed,
+            team.gravity,
+            fric_c,
             np.ascontiguousarray(team.offsets, dtype=np.int64),
-            np.concatenate(self.effort_weights), self.to_arm_major,
-            np.array([policy_code], dtype=np.int64), np.ascontiguousarray(team.fric[:, 0]),
-        )  # fmt: skip
+            np.concatenate(self.effort_weights),
+            self.to_arm_major,
+            np.array([policy_code], dtype=np.int64),
+            np.ascontiguousarray(team.fric[:, 0]),
+        )
 
     def workspace(self) -> dict[str, FloatArray]:
         """Fresh arrays for the terms of the kernels (``team_terms``)."""
         n, N = self.team.n, self.team.n_arms
         z = np.zeros
-        return {"M": z((n, n)), "Mbar": z((n, n)), "C": z((n, n)), "G": z(n), "bc": z(n),
-                "Jall": z((6 * N, n)), "Aall": z((N, 6, 6)), "Mo": z((6, 6)), "F_bias": z(6),
-                "T": z((6, n)), "shares": z((N, 6))}  # fmt: skip
+        return {
+            "M": z((n, n)),
+            "Mbar": z((n, n)),
+            "C": z((n, n)),
+            "G": z(n),
+            "bc": z(n),
+            "Jall": z((6 * N, n)),
+            "Aall": z((N, 6, 6)),
+            "Mo": z((6, 6)),
+            "F_bias": z(6),
+            "T": z((6, n)),
+            "shares": z((N, 6)),
+        }
 
     def _terms_into(self, x, ws: dict[str, FloatArray]) -> None:
         p = self.kernel_params
         terms_kernel: Callable[..., bool] = TEAM_LAW.team_terms
-        ok = terms_kernel(*p[:10], p[12], np.asarray(x, dtype=float), ws["M"], ws["Mbar"],
-                          ws["C"], ws["G"], ws["bc"], ws["Jall"], ws["Aall"], ws["Mo"],
-                          ws["F_bias"], ws["T"])  # fmt: skip
+        ok = terms_kernel(
+            *p[:10],
+            p[12],
+            np.asarray(x, dtype=float),
+            ws["M"],
+            ws["Mbar"],
+            ws["C"],
+            ws["G"],
+            ws["bc"],
+            ws["Jall"],
+            ws["Aall"],
+            ws["Mo"],
+            ws["F_bias"],
+            ws["T"],
+        )
         if not ok:
             raise SimulationDiverged("a tip Jacobian is not finite")
 
@@ -182,9 +213,18 @@ class TeamDesignModel:
         ws = self.workspace()
         self._terms_into(x, ws)
         Js = [ws["Jall"][6 * k : 6 * k + 6, team.arm_slice(k)].copy() for k in range(team.n_arms)]
-        out: dict[str, object] = {"M": ws["M"], "Mbar": ws["Mbar"], "C": ws["C"], "G": ws["G"],
-                                  "bc": ws["bc"], "J": Js, "A": list(ws["Aall"]), "Mo": ws["Mo"],
-                                  "F_bias": ws["F_bias"], "_ws": ws}  # fmt: skip
+        out: dict[str, object] = {
+            "M": ws["M"],
+            "Mbar": ws["Mbar"],
+            "C": ws["C"],
+            "G": ws["G"],
+            "bc": ws["bc"],
+            "J": Js,
+            "A": list(ws["Aall"]),
+            "Mo": ws["Mo"],
+            "F_bias": ws["F_bias"],
+            "_ws": ws,
+        }
         return out
 
     def sdc(self, x, terms=None) -> tuple[FloatArray, FloatArray]:
@@ -214,8 +254,15 @@ class TeamDesignModel:
         ws = self._packed(terms)
         p = self.kernel_params
         out = np.empty((self.team.n_arms, 6))
-        if not TEAM_LAW.effort_shares(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
-                                p[10], np.asarray(F, dtype=float), out):  # fmt: skip
+        if not TEAM_LAW.effort_shares(
+            ws["Jall"],
+            p[9],
+            ws["Aall"],
+            np.asarray(terms["G"], float),
+            p[10],
+            np.asarray(F, dtype=float),
+            out,
+        ):
             raise SimulationDiverged("the wrench split is singular (an arm is singular)")
         return list(out)
 
@@ -224,9 +271,17 @@ class TeamDesignModel:
         ws = self._packed(terms)
         p = self.kernel_params
         u = np.empty(self.team.n)
-        if not TEAM_LAW.compensation(ws["Jall"], p[9], ws["Aall"], np.asarray(terms["G"], float),
-                               np.asarray(terms["bc"], float), p[10], np.asarray(F, float),
-                               np.empty((self.team.n_arms, 6)), u):  # fmt: skip
+        if not TEAM_LAW.compensation(
+            ws["Jall"],
+            p[9],
+            ws["Aall"],
+            np.asarray(terms["G"], float),
+            np.asarray(terms["bc"], float),
+            p[10],
+            np.asarray(F, float),
+            np.empty((self.team.n_arms, 6)),
+            u,
+        ):
             raise SimulationDiverged("the wrench split is singular (an arm is singular)")
         return u
 
@@ -292,15 +347,40 @@ class TeamSDRE:
         z = np.zeros
         ws = model.workspace()
         self._k: dict[str, np.ndarray] = dict(
-            Pgiven=z((2 * n, 2 * n)), Plast=z((2 * n, 2 * n)), mode=z(2, dtype=np.int64),
-            held=z(1), A=z((2 * n, 2 * n)), B=z((2 * n, n)),
-        )  # fmt: skip
+            Pgiven=z((2 * n, 2 * n)),
+            Plast=z((2 * n, 2 * n)),
+            mode=z(2, dtype=np.int64),
+            held=z(1),
+            A=z((2 * n, 2 * n)),
+            B=z((2 * n, n)),
+        )
         k = self._k
         self._state: tuple = (
-            fs, ist, P, k["Pgiven"], k["Plast"], k["mode"], k["held"], k["A"], k["B"],
-            ws["M"], ws["Mbar"], ws["C"], ws["G"], ws["bc"], ws["Jall"], ws["Aall"], ws["Mo"],
-            ws["F_bias"], ws["T"], ws["shares"], z(2 * n), z(2 * n), z(n), z(n),
-        )  # fmt: skip
+            fs,
+            ist,
+            P,
+            k["Pgiven"],
+            k["Plast"],
+            k["mode"],
+            k["held"],
+            k["A"],
+            k["B"],
+            ws["M"],
+            ws["Mbar"],
+            ws["C"],
+            ws["G"],
+            ws["bc"],
+            ws["Jall"],
+            ws["Aall"],
+            ws["Mo"],
+            ws["F_bias"],
+            ws["T"],
+            ws["shares"],
+            z(2 * n),
+            z(2 * n),
+            z(n),
+            z(n),
+        )
         self._params: tuple = (*model.kernel_params, self.Q, self.R, self.Rinv)
         self._u = z(n)
         self._dg = z(1)
@@ -325,8 +405,11 @@ class TeamSDRE:
         if self.object_wrench is not None:
             return self._update_with_wrench(t, state, reference)
         x = _kernel_ready(state)
-        args = (_kernel_ready(reference.position), _kernel_ready(reference.velocity),
-                _kernel_ready(reference.acceleration))  # fmt: skip
+        args = (
+            _kernel_ready(reference.position),
+            _kernel_ready(reference.velocity),
+            _kernel_ready(reference.acceleration),
+        )
         u, dg = self._u, self._dg
         while True:
             code = TEAM_LAW.team_sdre_update(t, x, *args, u, dg, *self._params, *self._state)
@@ -419,9 +502,21 @@ class ComputedTorquePD:
         self._diag: dict[str, FloatArray] = {}
         ws = model.workspace()
         self._params: tuple = (*model.kernel_params, self.kp, self.kd)
-        self._state: tuple = (ws["M"], ws["Mbar"], ws["C"], ws["G"], ws["bc"], ws["Jall"],
-                              ws["Aall"], ws["Mo"], ws["F_bias"], ws["T"], ws["shares"],
-                              np.zeros(n), np.zeros(n))  # fmt: skip
+        self._state: tuple = (
+            ws["M"],
+            ws["Mbar"],
+            ws["C"],
+            ws["G"],
+            ws["bc"],
+            ws["Jall"],
+            ws["Aall"],
+            ws["Mo"],
+            ws["F_bias"],
+            ws["T"],
+            ws["shares"],
+            np.zeros(n),
+            np.zeros(n),
+        )
         self._u = np.zeros(n)
         self._dg = np.zeros(1)
 
@@ -439,10 +534,17 @@ class ComputedTorquePD:
             u = Mbar @ v + (C + np.diag(self.model.team.fric[:, 0])) @ qd
             F = _object_wrench(self.object_wrench, t, state, reference, terms)
             return u + self.model.compensation(terms, F)
-        TEAM_LAW.computed_torque_update(t, _kernel_ready(state), _kernel_ready(reference.position),
-                                  _kernel_ready(reference.velocity),
-                                  _kernel_ready(reference.acceleration), self._u, self._dg,
-                                  *self._params, *self._state)  # fmt: skip
+        TEAM_LAW.computed_torque_update(
+            t,
+            _kernel_ready(state),
+            _kernel_ready(reference.position),
+            _kernel_ready(reference.velocity),
+            _kernel_ready(reference.acceleration),
+            self._u,
+            self._dg,
+            *self._params,
+            *self._state,
+        )
         return self._u.copy()
 
     def compiled_reason(self) -> str:

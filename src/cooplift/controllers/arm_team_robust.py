@@ -205,9 +205,13 @@ class TeamRobustSDRE:
         self.hold = self.riccati.hold
         self.object_wrench = object_wrench
         self._step = 0
-        self._diag = {"theorem_margin": np.zeros(1), "u_robust": np.zeros(n),
-                      "H_trace": np.zeros(1), "M_trace": np.zeros(1),
-                      "riccati_held": np.zeros(1)}  # fmt: skip
+        self._diag = {
+            "theorem_margin": np.zeros(1),
+            "u_robust": np.zeros(n),
+            "H_trace": np.zeros(1),
+            "M_trace": np.zeros(1),
+            "riccati_held": np.zeros(1),
+        }
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
@@ -334,8 +338,11 @@ class TeamMiSS:
         self.object_wrench = object_wrench
         self._z = np.zeros(2 * n)
         self._e0: FloatArray | None = None
-        self._diag = {"sliding_surface": np.zeros(n), "u_switch": np.zeros(n),
-                      "riccati_held": np.zeros(1)}  # fmt: skip
+        self._diag = {
+            "sliding_surface": np.zeros(n),
+            "u_switch": np.zeros(n),
+            "riccati_held": np.zeros(1),
+        }
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:

@@ -70,8 +70,9 @@ E3 = np.array([0.0, 0.0, 1.0])
 
 def _cross(a, b) -> FloatArray:
     """``a x b`` of two 3-vectors (``np.cross`` costs ten times more on one pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])  # fmt: skip
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 @dataclass(frozen=True)
@@ -154,8 +155,9 @@ def attitude_wrench(
     (:func:`cooplift.controllers._cable_kernels.attitude_wrench`)."""
     M = np.empty(3)
     c = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (3,)))  # noqa: E731
-    T = CABLE_LAW.attitude_wrench(c(f), float(yaw), np.ascontiguousarray(R, dtype=float), c(w),
-                           c(inertia), c(kR), c(kW), M)  # fmt: skip
+    T = CABLE_LAW.attitude_wrench(
+        c(f), float(yaw), np.ascontiguousarray(R, dtype=float), c(w), c(inertia), c(kR), c(kW), M
+    )
     return float(T), M
 
 
@@ -233,8 +235,10 @@ class _CableTeamController:
         pL, vL = x[o : o + 3], x[o + 3 : o + 6]
         R = quat_rotation(x[o + 6 : o + 10])
         wL = x[o + 10 : o + 13]
-        pr, vr, ar = (np.asarray(v, float) for v in (reference.position, reference.velocity,
-                                                       reference.acceleration))  # fmt: skip
+        pr, vr, ar = (
+            np.asarray(v, float)
+            for v in (reference.position, reference.velocity, reference.acceleration)
+        )
         s = min(1.0, max(0.0, (pr[2] - g.rest_height) / g.blend_height))
         ep, ev = pL - pr[:3], vL - vr[:3]
         F, M = self.payload_wrench(ep, ev, R, wL, ar[:3], pr[3])
@@ -243,10 +247,27 @@ class _CableTeamController:
         kp, kd = self.vehicle_gains()
         u = np.empty(4 * n)
         ten = np.empty(n)
-        CABLE_LAW.vehicle_commands(x, R, np.ascontiguousarray(mu), s, np.ascontiguousarray(ar[:3]),
-                            self._m, self._I, self._kR, self._kW, self._gamma_inv, self._r,
-                            self._L, kp, kd, self._g, g.slack_margin, g.max_tilt, u,
-                            ten)  # fmt: skip
+        CABLE_LAW.vehicle_commands(
+            x,
+            R,
+            np.ascontiguousarray(mu),
+            s,
+            np.ascontiguousarray(ar[:3]),
+            self._m,
+            self._I,
+            self._kR,
+            self._kW,
+            self._gamma_inv,
+            self._r,
+            self._L,
+            kp,
+            kd,
+            self._g,
+            g.slack_margin,
+            g.max_tilt,
+            u,
+            ten,
+        )
         self._diag = {"tension_ref": ten, "load_share": np.array([s])}
         return u
 
@@ -340,8 +361,10 @@ class SDRECableController(_CableTeamController):
         J = self._JL
         Jw = J * w
         A = self._A
-        A[3:, 3:] = np.array([[0.0, -Jw[2], Jw[1]], [Jw[2], 0.0, -Jw[0]],
-                              [-Jw[1], Jw[0], 0.0]]) / J[:, None]  # fmt: skip
+        A[3:, 3:] = (
+            np.array([[0.0, -Jw[2], Jw[1]], [Jw[2], 0.0, -Jw[0]], [-Jw[1], Jw[0], 0.0]])
+            / J[:, None]
+        )
         return A, self._B
 
     def attitude_gain(self, w: FloatArray) -> FloatArray:

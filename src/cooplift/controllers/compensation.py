@@ -44,8 +44,15 @@ class DualArmCompensation:
         controller's split model is the plant's (default False for both).
     """
 
-    def __init__(self, arms: Sequence[PlanarArm], obj=None, *, friction: bool = True,
-                 feedforward: bool = False, share_inertia: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        arms: Sequence[PlanarArm],
+        obj=None,
+        *,
+        friction: bool = True,
+        feedforward: bool = False,
+        share_inertia: bool = False,
+    ) -> None:
         self.arms = list(arms)
         self.obj = obj
         self.friction = friction
@@ -68,9 +75,23 @@ class DualArmCompensation:
         ws3, wv = workspace()
         z = np.zeros
         self._fsh = z((n, 3))
-        self._kargs = (pn, ob, flags, self._fsh, z(12), z(3), ws3, wv, z((3, 3)),
-                       z((3, 3)), z((3, 3, 3)), z((3, 3)), z(3), z(3),
-                       *CPK.narm_workspace(n))  # fmt: skip
+        self._kargs = (
+            pn,
+            ob,
+            flags,
+            self._fsh,
+            z(12),
+            z(3),
+            ws3,
+            wv,
+            z((3, 3)),
+            z((3, 3)),
+            z((3, 3, 3)),
+            z((3, 3)),
+            z(3),
+            z(3),
+            *CPK.narm_workspace(n),
+        )
 
     def compiled_reason(self) -> str:
         """Why :meth:`kernel_args` is None (empty: never, every number of arms has a kernel)."""
@@ -127,7 +148,8 @@ class DualArmCompensation:
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         u = np.empty(3 * len(self.arms))
         xa = np.asarray(state, float)[self._am]
-        CPK.dual_compensation(xa, reference.position, reference.velocity, reference.acceleration,
-                             u, *self._kargs)  # fmt: skip
+        CPK.dual_compensation(
+            xa, reference.position, reference.velocity, reference.acceleration, u, *self._kargs
+        )
         self.last_shares = self._fsh.copy()
         return u

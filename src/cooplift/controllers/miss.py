@@ -104,21 +104,46 @@ class MiSS(ArmKernelLaw):
         cfg = np.zeros(MK.N_CFG)
         cfg[MK.C_PHI], cfg[MK.C_DT], cfg[MK.C_FULL] = self.phi, self.dt, 1.0
         self._cfg = cfg
-        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self.Q),
-                        _stack(self.R), _stack(self.Rinv), ks, self.riccati.cols, cfg,
-                        ())  # fmt: skip
+        self._params = (
+            self._am,
+            _stack([a.kernel_params for a in self.arms]),
+            _stack(self.Q),
+            _stack(self.R),
+            _stack(self.Rinv),
+            ks,
+            self.riccati.cols,
+            cfg,
+            (),
+        )
         self.compensation = compensation
         z = np.zeros
         self._z = z((n, 6))
         self._e0 = z((n, 6))
-        self._state = (*self.riccati.kernel_state(), self._z, self._e0, z((n, 6, 6)),
-                       z((n, 6, 3)), z((n, 3, 3)), z((n, 3, 3)), z((3, 3)), z((3, 3, 3)),
-                       z(6 * n), z((n, 6)), z(3), z((3, 6)), z((3, 6)), z(6),
-                       z(3 * n))  # fmt: skip
+        self._state = (
+            *self.riccati.kernel_state(),
+            self._z,
+            self._e0,
+            z((n, 6, 6)),
+            z((n, 6, 3)),
+            z((n, 3, 3)),
+            z((n, 3, 3)),
+            z((3, 3)),
+            z((3, 3, 3)),
+            z(6 * n),
+            z((n, 6)),
+            z(3),
+            z((3, 6)),
+            z((3, 6)),
+            z(6),
+            z(3 * n),
+        )
         self._flat = z(6 * n + 1)
         f = self._flat
-        self._diag = {"sliding_surface": f[0 : 3 * n], "u_switch": f[3 * n : 6 * n],
-                      "riccati_held": f[6 * n :]}  # fmt: skip
+        self._diag = {
+            "sliding_surface": f[0 : 3 * n],
+            "u_switch": f[3 * n : 6 * n],
+            "riccati_held": f[6 * n :],
+        }
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
@@ -134,8 +159,9 @@ class MiSS(ArmKernelLaw):
         """Nominal SDRE solutions per arm at ``state`` (positions first)."""
         p, st = self._params, self._state
         Ak, Bk = st[15], st[16]
-        MK.miss_design(np.asarray(state, float), p[0], p[1], st[21], Ak, Bk, st[17], st[18],
-                       st[19], st[20])  # fmt: skip
+        MK.miss_design(
+            np.asarray(state, float), p[0], p[1], st[21], Ak, Bk, st[17], st[18], st[19], st[20]
+        )
         return self._solve_held(Ak, Bk, p[2], p[3])
 
     def gains(self, state: FloatArray) -> list[FloatArray]:

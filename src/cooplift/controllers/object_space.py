@@ -73,8 +73,9 @@ class ObjectSpaceSDRE(ArmKernelLaw):
     _slot = "cooplift.controllers._object_kernels:object_update"
     _c_comp = OK.C_COMP
 
-    def __init__(self, model, Q, R, *, compensation: TermFunction | None = None,
-                 riccati_hold_steps: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, model, Q, R, *, compensation: TermFunction | None = None, riccati_hold_steps: int = 0
+    ) -> None:
         if model.obj is None:
             raise ConfigError("object", "an object for object-space control")
         self.model = model
@@ -87,14 +88,30 @@ class ObjectSpaceSDRE(ArmKernelLaw):
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         pn = f(np.stack([a.kernel_params for a in self.arms]))
         self._cfg = np.zeros(OK.N_CFG)
-        self._params = (arm_major_index(2), pn, f(model.obj.packed(self.arms[0].params.gravity)),
-                        f(self.Q[None]), f(self.R[None]), f(self.Rinv), self.riccati.cols,
-                        self._cfg, ())  # fmt: skip
+        self._params = (
+            arm_major_index(2),
+            pn,
+            f(model.obj.packed(self.arms[0].params.gravity)),
+            f(self.Q[None]),
+            f(self.R[None]),
+            f(self.Rinv),
+            self.riccati.cols,
+            self._cfg,
+            (),
+        )
         self.compensation = compensation
         z = np.zeros
         self._flat = z(4)
-        self._state = (*self.riccati.kernel_state(), z((1, 6, 6)), z((1, 6, 6)), z(12), z(12),
-                       z((OK.N_WV, 3)), z((OK.N_WM, 3, 3)), z(6))  # fmt: skip
+        self._state = (
+            *self.riccati.kernel_state(),
+            z((1, 6, 6)),
+            z((1, 6, 6)),
+            z(12),
+            z(12),
+            z((OK.N_WV, 3)),
+            z((OK.N_WM, 3, 3)),
+            z(6),
+        )
         self._diag = {"object_error": self._flat[0:3], "riccati_held": self._flat[3:4]}
 
     @property

@@ -174,8 +174,19 @@ def rotational_sdc(
     ka = model.angular_drag
     A = np.empty((6, 6))
     B = np.empty((6, 3))
-    QUAD.euler_sdc(np.asarray(xr, float), Ix, Iy, Iz, float(ka[0]), float(ka[1]), float(ka[2]),
-                 float(model.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
+    QUAD.euler_sdc(
+        np.asarray(xr, float),
+        Ix,
+        Iy,
+        Iz,
+        float(ka[0]),
+        float(ka[1]),
+        float(ka[2]),
+        float(model.rotor_inertia),
+        float(omega_bar),
+        A,
+        B,
+    )
     return A, B
 
 
@@ -285,7 +296,8 @@ class CascadedSDRELaw:
         if sliding is not None:
             lp[QCK.L_ROSMC] = 1.0
             fields = (
-                (QCK.L_KS_T, QCK.L_ETA_T, QCK.L_PHI_T), (QCK.L_KS_R, QCK.L_ETA_R, QCK.L_PHI_R)
+                (QCK.L_KS_T, QCK.L_ETA_T, QCK.L_PHI_T),
+                (QCK.L_KS_R, QCK.L_ETA_R, QCK.L_PHI_R),
             )
             for sp, (ks, eta, phi) in zip(sliding, fields):
                 lp[ks], lp[eta : eta + 3], lp[phi] = sp.k_s, sp.eta, sp.boundary_layer
@@ -293,10 +305,24 @@ class CascadedSDRELaw:
         Gt, Gr = np.linalg.pinv(self.Bt), np.linalg.pinv(Br)
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         # the law's constant arrays, in the order of the kernels' arguments
-        self._consts = tuple(f(a) for a in (
-            lp, self.At, self.Bt_pinv, self.Kt, self.At - self.Bt @ self.Kt, Gt, Gt @ self.Bt,
-            self.Qr, self.Rr, self.Rr_inv, self.Br_pinv, Gr, Gr @ Br,
-        ))  # fmt: skip
+        self._consts = tuple(
+            f(a)
+            for a in (
+                lp,
+                self.At,
+                self.Bt_pinv,
+                self.Kt,
+                self.At - self.Bt @ self.Kt,
+                Gt,
+                Gt @ self.Bt,
+                self.Qr,
+                self.Rr,
+                self.Rr_inv,
+                self.Br_pinv,
+                Gr,
+                Gr @ Br,
+            )
+        )
         self._A, self._B = np.zeros((6, 6)), np.zeros((6, 3))
         self._sl = np.zeros(QCK.SL_SIZE)
         self._wsp = np.zeros(QCK.WRENCH_WORK)
@@ -354,15 +380,44 @@ class CascadedSDRELaw:
         P = self._riccati(A, B)
         lp, At, Btp, Kt, Aclt, Gt, GBt, _, _, Rrinv, Bp, Gr, GBr = self._consts
         U, att = np.empty(4), np.empty(3)
-        QCK.cascade_wrench(float(t), z, self.memory, P, A, B, f(ref.position), f(ref.velocity),
-                          f(ref.acceleration), lp, At, Btp, Kt, Aclt, Gt, GBt, Rrinv, Bp, Gr,
-                          GBr, U, att, self._sl, self._wsp, self._w36, self._w66,
-                          self._LU)  # fmt: skip
+        QCK.cascade_wrench(
+            float(t),
+            z,
+            self.memory,
+            P,
+            A,
+            B,
+            f(ref.position),
+            f(ref.velocity),
+            f(ref.acceleration),
+            lp,
+            At,
+            Btp,
+            Kt,
+            Aclt,
+            Gt,
+            GBt,
+            Rrinv,
+            Bp,
+            Gr,
+            GBr,
+            U,
+            att,
+            self._sl,
+            self._wsp,
+            self._w36,
+            self._w66,
+            self._LU,
+        )
         self.diag["wrench_cmd"] = U
         self.diag["attitude_ref"] = att
         if self.sliding is not None:
-            slots = (("s_trans", QCK.SL_S_T), ("s_rot", QCK.SL_S_R),
-                     ("switch_trans", QCK.SL_SW_T), ("switch_rot", QCK.SL_SW_R))  # fmt: skip
+            slots = (
+                ("s_trans", QCK.SL_S_T),
+                ("s_rot", QCK.SL_S_R),
+                ("switch_trans", QCK.SL_SW_T),
+                ("switch_rot", QCK.SL_SW_R),
+            )
             for key, at in slots:
                 self.diag[key] = self._sl[at : at + 3].copy()
         return U
@@ -470,8 +525,15 @@ class SwarmController:
         k, solve, finish = made
         z, nl = np.zeros, len(laws)
         ginv = np.ascontiguousarray([c.gamma_inv for c in self.controllers], dtype=float)
-        work = dict(Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, QCK.SL_SIZE)), wk=z(QCK.SWARM_WORK),
-                    w36=z((2, 3, 6)), w66=z((6, 6)), LU=z((3, 3)))  # fmt: skip
+        work = dict(
+            Ul=z((nl, 4)),
+            att=z((nl, 3)),
+            sl=z((nl, QCK.SL_SIZE)),
+            wk=z(QCK.SWARM_WORK),
+            w36=z((2, 3, 6)),
+            w66=z((6, 6)),
+            LU=z((3, 3)),
+        )
         one = _law_diagnostics(laws[0])
         diag = {f"q{q}.{key}": size for q in range(nl) for key, size in one.items()}
         return KernelSpec(
@@ -577,16 +639,16 @@ class DecentralisedTeamController:
         if self.noise is not None:
             assert self.rng is not None  # required with noise (__init__)
             nz = self.rng.standard_normal(12).reshape(4, 3)
-        QUAD.measured_structure(x, self._rq[ll], self._Rzq[ll], self._sig, nz,
-                              self.noise is not None, z, *self._sense)  # fmt: skip
+        QUAD.measured_structure(
+            x, self._rq[ll], self._Rzq[ll], self._sig, nz, self.noise is not None, z, *self._sense
+        )
         return z
 
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         x = np.ascontiguousarray(state, dtype=float)
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         rpos = np.empty(4)
-        QCK.com_reference(x, f(reference.position), self.com, self._has_com, np.empty((3, 3)),
-                         rpos)  # fmt: skip
+        QCK.com_reference(x, f(reference.position), self.com, self._has_com, np.empty((3, 3)), rpos)
         ref = Reference(rpos, f(reference.velocity), f(reference.acceleration), reference.task)
         U_all = np.empty((len(self.laws), 4))
         for ll, law in enumerate(self.laws):
@@ -640,10 +702,17 @@ class DecentralisedTeamController:
         tr[QCK.T_CENTRAL], tr[QCK.T_HAS_COM] = self.centralised, self._has_com
         tr[QCK.T_NOISY] = noisy
         k.update(
-            NZ=z((256 if noisy else 1, nl, 4, 3)), nzk=np.array([256 if noisy else 0]),
-            Z=z((nl, 12)), Ul=z((nl, 4)), att=z((nl, 3)), sl=z((nl, QCK.SL_SIZE)),
-            wk=z(QCK.TEAM_WORK), w33=z((5, 3, 3)), w36=z((2, 3, 6)), w66=z((6, 6)),
-        )  # fmt: skip
+            NZ=z((256 if noisy else 1, nl, 4, 3)),
+            nzk=np.array([256 if noisy else 0]),
+            Z=z((nl, 12)),
+            Ul=z((nl, 4)),
+            att=z((nl, 3)),
+            sl=z((nl, QCK.SL_SIZE)),
+            wk=z(QCK.TEAM_WORK),
+            w33=z((5, 3, 3)),
+            w36=z((2, 3, 6)),
+            w66=z((6, 6)),
+        )
 
         def serve(code: int, t: float) -> None:
             if code == QCK.REQUEST_NOISE:
@@ -654,8 +723,15 @@ class DecentralisedTeamController:
             solve(code - QCK.REQUEST_SOLVE)
 
         diag = {**_law_diagnostics(laws[0]), "wrench_spread": 4}
-        team = (tr, self._rq, self._Rzq, self.com, self.allocator.operator,
-                self.allocator.gamma_inv, self._sig)  # fmt: skip
+        team = (
+            tr,
+            self._rq,
+            self._Rzq,
+            self.com,
+            self.allocator.operator,
+            self.allocator.gamma_inv,
+            self._sig,
+        )
         names = (*_LAW_STACKS, "NZ", "nzk", "Z", "Ul", "att", "sl", "wk", "w33", "w36", "w66")
         return KernelSpec(
             "controller",
@@ -721,11 +797,17 @@ def _law_stacks(laws: Sequence[CascadedSDRELaw]):
         return None
     z = np.zeros
     k = dict(
-        FS=np.array([a[0] for a in st]), IST=np.array([a[1] for a in st]),
-        mem=np.array([law.memory for law in laws]), mode=z(nl, dtype=np.int64),
-        held=z(nl), Plast=z((nl, 6, 6)), Phold=z((nl, 6, 6)), A=z((nl, 6, 6)),
-        B=z((nl, 6, 3)), cnt=z((nl, 3), dtype=np.int64),
-    )  # fmt: skip
+        FS=np.array([a[0] for a in st]),
+        IST=np.array([a[1] for a in st]),
+        mem=np.array([law.memory for law in laws]),
+        mode=z(nl, dtype=np.int64),
+        held=z(nl),
+        Plast=z((nl, 6, 6)),
+        Phold=z((nl, 6, 6)),
+        A=z((nl, 6, 6)),
+        B=z((nl, 6, 3)),
+        cnt=z((nl, 3), dtype=np.int64),
+    )
     solved = [law.P is not None and not law.frozen for law in laws]
     for ll, law in enumerate(laws):
         if solved[ll]:
@@ -736,8 +818,9 @@ def _law_stacks(laws: Sequence[CascadedSDRELaw]):
         fs[:], ist[:] = k["FS"][ll], k["IST"][ll]
         last = k["Plast"][ll].copy() if solved[ll] else None
         try:
-            law.solver.solve_with_gain(k["A"][ll].copy(), k["B"][ll].copy(), law.Qr, law.Rr,
-                                       copy=False)  # fmt: skip
+            law.solver.solve_with_gain(
+                k["A"][ll].copy(), k["B"][ll].copy(), law.Qr, law.Rr, copy=False
+            )
         except RiccatiError as err:
             k["FS"][ll], k["IST"][ll] = fs, ist
             k["Phold"][ll] = law.hold.on_failure(err, last)  # re-raises when it may not hold

@@ -90,9 +90,11 @@ def vertex_parameters(
     if vertices not in ("all", "upper"):
         raise ConfigError("controller.vertices", "'all' or 'upper'", vertices)
     active = [i for i in range(6) if g0[i] > 0]
-    combos = [tuple(active)] if vertices == "upper" else [
-        c for r in range(1, len(active) + 1) for c in itertools.combinations(active, r)
-    ]  # fmt: skip
+    combos = (
+        [tuple(active)]
+        if vertices == "upper"
+        else [c for r in range(1, len(active) + 1) for c in itertools.combinations(active, r)]
+    )
     if not active:
         return np.zeros((0, ARM.N_PARAMS))
     out = np.empty((len(combos), ARM.N_PARAMS))
@@ -116,8 +118,9 @@ def vertex_record(pv: np.ndarray) -> np.ndarray:
     """
     pv = np.asarray(pv, float)
     if pv.ndim != 2 or pv.shape[1] != ARM.N_PARAMS:
-        raise ConfigError("pv", f"an (n_vertices, {ARM.N_PARAMS}) array of packed parameters",
-                          pv.shape)  # fmt: skip
+        raise ConfigError(
+            "pv", f"an (n_vertices, {ARM.N_PARAMS}) array of packed parameters", pv.shape
+        )
     nv, lanes, rows = pv.shape[0], RB.V_LANES, RB.V_ROWS
     nb = -(-nv // lanes)
     cols = np.empty((nb * lanes, rows))
@@ -184,9 +187,25 @@ def uncertainty_bounds(
     M = np.empty((6, 6))
     w = _BoundsWork()
     P = vertex_record(pv)
-    RB.uncertainty_bounds(arm.kernel_params, P, np.asarray(x, float), np.asarray(Rhat, float),
-                          float(alpha), bound == "dominant", float(eps), H, M, w.A0, w.B0, w.D,
-                          w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
+    RB.uncertainty_bounds(
+        arm.kernel_params,
+        P,
+        np.asarray(x, float),
+        np.asarray(Rhat, float),
+        float(alpha),
+        bound == "dominant",
+        float(eps),
+        H,
+        M,
+        w.A0,
+        w.B0,
+        w.D,
+        w.Dinv,
+        w.C,
+        w.dD,
+        w.E,
+        w.W,
+    )
     return H, M
 
 
@@ -243,18 +262,30 @@ class ArmRiccati:
         nxs, nus = (n_arms * n_x, n_arms * n_u) if policy == "overall" else (n_x, n_u)
         nb = 1 if policy == "overall" else n_arms
         z = np.zeros
-        self.cols = np.array(cols if policy == "overall" else [list(range(n_u))] * n_arms,
-                             dtype=np.int64)  # fmt: skip
+        self.cols = np.array(
+            cols if policy == "overall" else [list(range(n_u))] * n_arms, dtype=np.int64
+        )
         self.given = z(ns, dtype=np.int64)
         self.Plast = z((n_arms, n_x, n_x))
         self.mode = z(RB.N_MODE, dtype=np.int64)
         self.held = z(1)
         self._istat = z((ns, 4), dtype=np.int64)
         self._fstat = z(ns)
-        self._state = (tuple(k[0] for k in ks), tuple(k[1] for k in ks), tuple(k[2] for k in ks),
-                       z((nb, nxs, nxs)), z((nb, nxs, nus)), z((nb, nxs, nxs)), z((nb, nus, nus)),
-                       self.given, self.Plast, self.mode, self.held, self._istat,
-                       self._fstat)  # fmt: skip
+        self._state = (
+            tuple(k[0] for k in ks),
+            tuple(k[1] for k in ks),
+            tuple(k[2] for k in ks),
+            z((nb, nxs, nxs)),
+            z((nb, nxs, nus)),
+            z((nb, nxs, nxs)),
+            z((nb, nus, nus)),
+            self.given,
+            self.Plast,
+            self.mode,
+            self.held,
+            self._istat,
+            self._fstat,
+        )
 
     def kernel_state(self) -> tuple:
         """``(fs, ist, Ps, SA, SB, SQ, SR, given, Plast, mode, held, istat, fstat)``.
@@ -286,8 +317,9 @@ class ArmRiccati:
         s = int(self.mode[RB.M_SOLVER])
         SA, SB, SQ, SR = self._state[3:7]
         try:
-            self._solvers[s].cold_after_kernel(SA[s], SB[s], SQ[s], SR[s],
-                                               int(self.mode[RB.M_CODE]))  # fmt: skip
+            self._solvers[s].cold_after_kernel(
+                SA[s], SB[s], SQ[s], SR[s], int(self.mode[RB.M_CODE])
+            )
         except RiccatiError as err:
             hold.on_failure(err, True if self.mode[RB.M_HAVE] else None)  # raises if no hold
             self.mode[RB.M_HOLD] = 1
@@ -340,8 +372,9 @@ class ArmRiccati:
         try:
             while RB.arms_riccati(Ak, Bk, Qk, Rk, self.cols, *st[3:7], *st[0:3], *st[7:]):
                 s = int(self.mode[RB.M_SOLVER])
-                self._solvers[s].cold_after_kernel(st[3][s], st[4][s], st[5][s], st[6][s],
-                                                   int(self.mode[RB.M_CODE]))  # fmt: skip
+                self._solvers[s].cold_after_kernel(
+                    st[3][s], st[4][s], st[5][s], st[6][s], int(self.mode[RB.M_CODE])
+                )
                 self.given[s] = 1
         finally:
             self.given[:] = 0
@@ -404,8 +437,7 @@ class ArmKernelLaw:
     def _solve_held(self, A, B, Q, R) -> list[FloatArray]:
         """``self.riccati.solve`` under the gain hold; the result becomes the kernel's ``Plast``."""
         rk = self._riccati
-        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(A, B, Q, R)],
-                            rk.solution)  # fmt: skip
+        P = self.hold.guard(lambda: [q.copy() for q in self.riccati.solve(A, B, Q, R)], rk.solution)
         rk.Plast[:] = P
         rk.mode[RB.M_HAVE] = 1
         rk.held[0] = self.hold.held
@@ -419,8 +451,17 @@ class ArmKernelLaw:
             self._riccati.mode[RB.M_HOLD] = 1
         self._before_update()
         u = np.empty(3 * len(self.arms))
-        while self._kernel(t, x, reference.position, reference.velocity, reference.acceleration,
-                           u, self._flat, *self._params, *self._state):  # fmt: skip
+        while self._kernel(
+            t,
+            x,
+            reference.position,
+            reference.velocity,
+            reference.acceleration,
+            u,
+            self._flat,
+            *self._params,
+            *self._state,
+        ):
             self._riccati.serve(self.hold)
         self._riccati.flush(self.hold)
         if self.compensation is not None and self._cfg[self._c_comp] == 0.0:
@@ -444,10 +485,14 @@ class ArmKernelLaw:
             return None
         self._before_update()
         return KernelSpec(
-            "controller", {"update": self._slot}, params=params, state=self._state,
-            diagnostics=diagnostics, on_request=lambda code, t: self._riccati.serve(self.hold),
+            "controller",
+            {"update": self._slot},
+            params=params,
+            state=self._state,
+            diagnostics=diagnostics,
+            on_request=lambda code, t: self._riccati.serve(self.hold),
             finish=lambda: self._riccati.flush(self.hold),
-        )  # fmt: skip
+        )
 
 
 class RobustSDRE(ArmKernelLaw):
@@ -556,22 +601,55 @@ class RobustSDRE(ArmKernelLaw):
             Rbar[k, 0:3, 0:3] = self.Rhat[k]
             Rbar[k, 3:6, 3:6] = self.ab2 * np.eye(3)
         self._cfg = cfg
-        self._params = (self._am, _stack([a.kernel_params for a in self.arms]), _stack(self._vrec),
-                        _stack(self.Rhat), _stack(self.Rhat_inv),
-                        _stack([self.c**2 * q for q in self.Qhat]), Rbar, self.riccati.cols, cfg,
-                        ())  # fmt: skip
+        self._params = (
+            self._am,
+            _stack([a.kernel_params for a in self.arms]),
+            _stack(self._vrec),
+            _stack(self.Rhat),
+            _stack(self.Rhat_inv),
+            _stack([self.c**2 * q for q in self.Qhat]),
+            Rbar,
+            self.riccati.cols,
+            cfg,
+            (),
+        )
         self.compensation = compensation
         z = np.zeros
         w = self._w[0]
         self._flat = z(9 * n + 1)
-        self._state = (*self.riccati.kernel_state(), z(n), z((n, 6, 6)), z((n, 6, 6)),
-                       z((n, 6, 6)), z((n, 6, 6)), z((n, 6, 6)), z(6 * n), w.A0, w.B0, w.D,
-                       w.Dinv, w.C, w.dD, w.E, w.W, z(6), z(6), z(3), z((3, 6)), z((6, 6)),
-                       z(3 * n))  # fmt: skip
+        self._state = (
+            *self.riccati.kernel_state(),
+            z(n),
+            z((n, 6, 6)),
+            z((n, 6, 6)),
+            z((n, 6, 6)),
+            z((n, 6, 6)),
+            z((n, 6, 6)),
+            z(6 * n),
+            w.A0,
+            w.B0,
+            w.D,
+            w.Dinv,
+            w.C,
+            w.dD,
+            w.E,
+            w.W,
+            z(6),
+            z(6),
+            z(3),
+            z((3, 6)),
+            z((6, 6)),
+            z(3 * n),
+        )
         f = self._flat
-        self._diag = {"theorem_margin": f[0:n], "u_robust": f[n : 4 * n],
-                      "u_feedback": f[4 * n : 7 * n], "H_trace": f[7 * n : 8 * n],
-                      "M_trace": f[8 * n : 9 * n], "riccati_held": f[9 * n :]}  # fmt: skip
+        self._diag = {
+            "theorem_margin": f[0:n],
+            "u_robust": f[n : 4 * n],
+            "u_feedback": f[4 * n : 7 * n],
+            "H_trace": f[7 * n : 8 * n],
+            "M_trace": f[8 * n : 9 * n],
+            "riccati_held": f[9 * n :],
+        }
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
@@ -580,17 +658,46 @@ class RobustSDRE(ArmKernelLaw):
     def bounds(self, k: int, xk: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``(H, M)`` of arm ``k`` at its state ``xk`` (internal arrays)."""
         w = self._w[k]
-        RB.uncertainty_bounds(self.arms[k].kernel_params, self._vrec[k], xk, self.Rhat[k],
-                              self.alpha, self.bound == "dominant", self.eps, self._H[k],
-                              self._M[k], w.A0, w.B0, w.D, w.Dinv, w.C, w.dD, w.E, w.W)  # fmt: skip
+        RB.uncertainty_bounds(
+            self.arms[k].kernel_params,
+            self._vrec[k],
+            xk,
+            self.Rhat[k],
+            self.alpha,
+            self.bound == "dominant",
+            self.eps,
+            self._H[k],
+            self._M[k],
+            w.A0,
+            w.B0,
+            w.D,
+            w.Dinv,
+            w.C,
+            w.dD,
+            w.E,
+            w.W,
+        )
         return self._H[k], self._M[k]
 
     def design(self, state: FloatArray) -> list[FloatArray]:
         """Solve the step's auxiliary Riccati equations at ``state``; return ``K_k`` per arm."""
         p, st = self._params, self._state
         Ak, Bk, Wq, Hk, Mk = st[14:19]
-        RB.robust_design(np.asarray(state, float), p[0], p[1], p[2], p[3], p[5], p[8], Ak, Bk, Wq,
-                         Hk, Mk, *st[19:28])  # fmt: skip
+        RB.robust_design(
+            np.asarray(state, float),
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            p[5],
+            p[8],
+            Ak,
+            Bk,
+            Wq,
+            Hk,
+            Mk,
+            *st[19:28],
+        )
         P = self._solve_held(Ak, Bk, Wq, p[6])
         for k in range(len(self.arms)):
             self._diag["H_trace"][k] = np.trace(Hk[k])

@@ -114,9 +114,21 @@ class IntegralSlidingSurface:
         f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
         G = np.linalg.pinv(B)
         p = self.params
-        SMK.sliding_input(self.memory, 0, float(t), f(e), f(A - B @ K), f(G), f(G @ B), p.k_s,
-                         f(p.eta), p.boundary_layer, self.s, self.switching,
-                         *self._work)  # fmt: skip
+        SMK.sliding_input(
+            self.memory,
+            0,
+            float(t),
+            f(e),
+            f(A - B @ K),
+            f(G),
+            f(G @ B),
+            p.k_s,
+            f(p.eta),
+            p.boundary_layer,
+            self.s,
+            self.switching,
+            *self._work,
+        )
         return self.switching.copy()
 
 

@@ -256,9 +256,13 @@ class SDRETracking:
         z = np.zeros
         if self._k is None:  # one state for the life of the controller, whichever engine steps
             self._k = dict(
-                Pgiven=z((n, n)), Plast=z((n, n)), mode=np.zeros(2, dtype=np.int64),
-                held=z(1), A=z((n, n)), B=z((n, m)),
-            )  # fmt: skip
+                Pgiven=z((n, n)),
+                Plast=z((n, n)),
+                mode=np.zeros(2, dtype=np.int64),
+                held=z(1),
+                A=z((n, n)),
+                B=z((n, m)),
+            )
         k = self._k
         ws = comp.workspace
         flags = np.zeros(2)
@@ -373,9 +377,18 @@ class ArmCompensation:
     def __call__(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         u = np.empty(3)
         ws = self._ws
-        SK.arm_compensation(self.arm.kernel_params, np.asarray(state, float), reference.velocity,
-                            reference.acceleration, self._flags, ws["D"], ws["C"], ws["dD"],
-                            self._tmp, u)  # fmt: skip
+        SK.arm_compensation(
+            self.arm.kernel_params,
+            np.asarray(state, float),
+            reference.velocity,
+            reference.acceleration,
+            self._flags,
+            ws["D"],
+            ws["C"],
+            ws["dD"],
+            self._tmp,
+            u,
+        )
         if self.external_wrench is not None:
             fe = self.external_wrench(t, state, reference)
             u = u - self.arm.jacobian(state[:3]).T @ fe

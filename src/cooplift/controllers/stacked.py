@@ -20,9 +20,16 @@ class StackedSDRE:
         from cooplift.controllers.miss import MiSS
 
         # MiSS with zero switching gain is exactly the nominal SDRE law
-        self._law = MiSS(arms, Q, R, k_sigma=(0.0, 0.0, 0.0), compensation=compensation,
-                         policy=policy, dt=dt,
-                         riccati_hold_steps=riccati_hold_steps)  # fmt: skip
+        self._law = MiSS(
+            arms,
+            Q,
+            R,
+            k_sigma=(0.0, 0.0, 0.0),
+            compensation=compensation,
+            policy=policy,
+            dt=dt,
+            riccati_hold_steps=riccati_hold_steps,
+        )
         self.policy = policy
 
     @property

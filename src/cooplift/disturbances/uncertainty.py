@@ -121,8 +121,12 @@ def perturb_quadrotor(
         default: 25 % on drag).
     """
     QuadUncertainty(mass, inertia, drag)  # the checks
-    widths = (("mass", mass), ("inertia", inertia), ("angular_drag", drag),
-              ("translational_drag", drag))  # fmt: skip
+    widths = (
+        ("mass", mass),
+        ("inertia", inertia),
+        ("angular_drag", drag),
+        ("translational_drag", drag),
+    )
     return _scaled(params, rng, widths)
 
 
@@ -183,8 +187,11 @@ def perturb_cable_team(
         perturb_quadrotor(q, rng, mass=unc.mass, inertia=unc.inertia, drag=unc.drag)
         for q in params.quadrotors
     )
-    widths = (("mass", unc.payload_mass), ("inertia", unc.payload_inertia),
-              ("translational_drag", unc.drag))  # fmt: skip
+    widths = (
+        ("mass", unc.payload_mass),
+        ("inertia", unc.payload_inertia),
+        ("translational_drag", unc.drag),
+    )
     payload = _scaled(params.payload, rng, widths)
     cables = tuple(_scaled(c, rng, (("length", unc.cable_length),)) for c in params.cables)
     return dataclasses.replace(params, quadrotors=quads, payload=payload, cables=cables)

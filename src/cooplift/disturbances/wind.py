@@ -111,8 +111,9 @@ class DiscreteGust:
 
     def kernel_record(self) -> FloatArray:
         """Record of :func:`cooplift.disturbances._kernels.wind_velocity`."""
-        return _record(W_AMP=self.amplitude, W_T0=self.start, W_TG=self.rise_time,
-                       W_T1=self.end, W_GUST=1.0)  # fmt: skip
+        return _record(
+            W_AMP=self.amplitude, W_T0=self.start, W_TG=self.rise_time, W_T1=self.end, W_GUST=1.0
+        )
 
     def compiled(self) -> KernelSpec:
         return wind_spec(self.kernel_record())

@@ -22,18 +22,39 @@ from cooplift._linalg import inv3, inv3_terms, store3x3
 
 #: Index of each physical parameter in the packed vector ``p``.
 P_LAYOUT = {
-    "l1": 0, "l2": 1, "l3": 2,
-    "m1": 3, "m2": 4, "m3": 5,
-    "r1": 6, "r2": 7, "r3": 8,
-    "I1": 9, "I2": 10, "I3": 11,
-    "g": 12, "xb": 13, "yb": 14,
-    "bv1": 15, "bv2": 16, "bv3": 17,
-    "bd1": 18, "bd2": 19, "bd3": 20,
-    "bs1": 21, "bs2": 22, "bs3": 23,
-    "eps": 24, "eps_s": 25,
-    "us1": 26, "us2": 27, "us3": 28,
-    "wnl1": 29, "wnl2": 30, "wnl3": 31,
-}  # fmt: skip
+    "l1": 0,
+    "l2": 1,
+    "l3": 2,
+    "m1": 3,
+    "m2": 4,
+    "m3": 5,
+    "r1": 6,
+    "r2": 7,
+    "r3": 8,
+    "I1": 9,
+    "I2": 10,
+    "I3": 11,
+    "g": 12,
+    "xb": 13,
+    "yb": 14,
+    "bv1": 15,
+    "bv2": 16,
+    "bv3": 17,
+    "bd1": 18,
+    "bd2": 19,
+    "bd3": 20,
+    "bs1": 21,
+    "bs2": 22,
+    "bs3": 23,
+    "eps": 24,
+    "eps_s": 25,
+    "us1": 26,
+    "us2": 27,
+    "us3": 28,
+    "wnl1": 29,
+    "wnl2": 30,
+    "wnl3": 31,
+}
 N_PARAMS = 32
 # named offsets into ``p`` (the literals of the kernels below follow the same layout)
 L1, G, XB, YB, BV1, US1, WNL1 = (P_LAYOUT[k] for k in ("l1", "g", "xb", "yb", "bv1", "us1", "wnl1"))
@@ -56,11 +77,21 @@ def mass_matrix_terms(p, c2, c3, c23):
     r1, r2, r3 = p[6], p[7], p[8]
     I1, I2, I3 = p[9], p[10], p[11]
     d11 = (
-        I1 + I2 + I3 + m1 * r1 * r1
+        I1
+        + I2
+        + I3
+        + m1 * r1 * r1
         + m2 * (l1 * l1 + r2 * r2 + 2.0 * l1 * r2 * c2)
-        + m3 * (l1 * l1 + l2 * l2 + r3 * r3 + 2.0 * l1 * l2 * c2
-                + 2.0 * l1 * r3 * c23 + 2.0 * l2 * r3 * c3)
-    )  # fmt: skip
+        + m3
+        * (
+            l1 * l1
+            + l2 * l2
+            + r3 * r3
+            + 2.0 * l1 * l2 * c2
+            + 2.0 * l1 * r3 * c23
+            + 2.0 * l2 * r3 * c3
+        )
+    )
     d12 = (
         I2
         + I3
@@ -106,24 +137,33 @@ def coriolis_terms(h100, h101, h102, h200, h201, h202, h211, h212, w0, w1, w2):
     as ``0.0`` so that every operation of the full sum is kept.
     """
     h110, h120, h210, h220, h221 = h101, h102, h201, h202, h212
-    c00 = (((0.0 + 0.5 * (0.0 + 0.0 - 0.0) * w0) + 0.5 * (h100 + 0.0 - 0.0) * w1)
-           + 0.5 * (h200 + 0.0 - 0.0) * w2)  # fmt: skip
-    c01 = (((0.0 + 0.5 * (0.0 + h100 - 0.0) * w0) + 0.5 * (h101 + h101 - 0.0) * w1)
-           + 0.5 * (h201 + h102 - 0.0) * w2)  # fmt: skip
-    c02 = (((0.0 + 0.5 * (0.0 + h200 - 0.0) * w0) + 0.5 * (h102 + h201 - 0.0) * w1)
-           + 0.5 * (h202 + h202 - 0.0) * w2)  # fmt: skip
-    c10 = (((0.0 + 0.5 * (0.0 + 0.0 - h100) * w0) + 0.5 * (h110 + 0.0 - h110) * w1)
-           + 0.5 * (h210 + 0.0 - h120) * w2)  # fmt: skip
-    c11 = (((0.0 + 0.5 * (0.0 + h110 - h101) * w0) + 0.5 * (0.0 + 0.0 - 0.0) * w1)
-           + 0.5 * (h211 + 0.0 - 0.0) * w2)  # fmt: skip
-    c12 = (((0.0 + 0.5 * (0.0 + h210 - h102) * w0) + 0.5 * (0.0 + h211 - 0.0) * w1)
-           + 0.5 * (h212 + h212 - 0.0) * w2)  # fmt: skip
-    c20 = (((0.0 + 0.5 * (0.0 + 0.0 - h200) * w0) + 0.5 * (h120 + 0.0 - h210) * w1)
-           + 0.5 * (h220 + 0.0 - h220) * w2)  # fmt: skip
-    c21 = (((0.0 + 0.5 * (0.0 + h120 - h201) * w0) + 0.5 * (0.0 + 0.0 - h211) * w1)
-           + 0.5 * (h221 + 0.0 - h221) * w2)  # fmt: skip
-    c22 = (((0.0 + 0.5 * (0.0 + h220 - h202) * w0) + 0.5 * (0.0 + h221 - h212) * w1)
-           + 0.5 * (0.0 + 0.0 - 0.0) * w2)  # fmt: skip
+    c00 = ((0.0 + 0.5 * (0.0 + 0.0 - 0.0) * w0) + 0.5 * (h100 + 0.0 - 0.0) * w1) + 0.5 * (
+        h200 + 0.0 - 0.0
+    ) * w2
+    c01 = ((0.0 + 0.5 * (0.0 + h100 - 0.0) * w0) + 0.5 * (h101 + h101 - 0.0) * w1) + 0.5 * (
+        h201 + h102 - 0.0
+    ) * w2
+    c02 = ((0.0 + 0.5 * (0.0 + h200 - 0.0) * w0) + 0.5 * (h102 + h201 - 0.0) * w1) + 0.5 * (
+        h202 + h202 - 0.0
+    ) * w2
+    c10 = ((0.0 + 0.5 * (0.0 + 0.0 - h100) * w0) + 0.5 * (h110 + 0.0 - h110) * w1) + 0.5 * (
+        h210 + 0.0 - h120
+    ) * w2
+    c11 = ((0.0 + 0.5 * (0.0 + h110 - h101) * w0) + 0.5 * (0.0 + 0.0 - 0.0) * w1) + 0.5 * (
+        h211 + 0.0 - 0.0
+    ) * w2
+    c12 = ((0.0 + 0.5 * (0.0 + h210 - h102) * w0) + 0.5 * (0.0 + h211 - 0.0) * w1) + 0.5 * (
+        h212 + h212 - 0.0
+    ) * w2
+    c20 = ((0.0 + 0.5 * (0.0 + 0.0 - h200) * w0) + 0.5 * (h120 + 0.0 - h210) * w1) + 0.5 * (
+        h220 + 0.0 - h220
+    ) * w2
+    c21 = ((0.0 + 0.5 * (0.0 + h120 - h201) * w0) + 0.5 * (0.0 + 0.0 - h211) * w1) + 0.5 * (
+        h221 + 0.0 - h221
+    ) * w2
+    c22 = ((0.0 + 0.5 * (0.0 + h220 - h202) * w0) + 0.5 * (0.0 + h221 - h212) * w1) + 0.5 * (
+        0.0 + 0.0 - 0.0
+    ) * w2
     return c00, c01, c02, c10, c11, c12, c20, c21, c22
 
 
@@ -256,9 +296,14 @@ def jacobian(p, q, out):
     a12 = q[0] + q[1]
     a123 = a12 + q[2]
     j = jacobian_terms(
-        p, math.sin(q[0]), math.sin(a12), math.sin(a123), math.cos(q[0]), math.cos(a12),
+        p,
+        math.sin(q[0]),
+        math.sin(a12),
+        math.sin(a123),
+        math.cos(q[0]),
+        math.cos(a12),
         math.cos(a123),
-    )  # fmt: skip
+    )
     store3x3(out, j)
 
 
@@ -268,9 +313,17 @@ def jacobian_dot_qd(p, q, qd, out):
     a12 = q[0] + q[1]
     a123 = a12 + q[2]
     a = jacobian_dot_qd_terms(
-        p, math.sin(q[0]), math.sin(a12), math.sin(a123), math.cos(q[0]), math.cos(a12),
-        math.cos(a123), qd[0], qd[1], qd[2],
-    )  # fmt: skip
+        p,
+        math.sin(q[0]),
+        math.sin(a12),
+        math.sin(a123),
+        math.cos(q[0]),
+        math.cos(a12),
+        math.cos(a123),
+        qd[0],
+        qd[1],
+        qd[2],
+    )
     out[0] = a[0]
     out[1] = a[1]
     out[2] = a[2]
@@ -291,8 +344,9 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     s1, s12, s123 = math.sin(q[0]), math.sin(a12), math.sin(a123)
     c1, c12, c123 = math.cos(q[0]), math.cos(a12), math.cos(a123)
     q23 = q[1] + q[2]
-    d11, d12, d13, d22, d23, d33 = mass_matrix_terms(p, math.cos(q[1]), math.cos(q[2]),
-                                                     math.cos(q23))  # fmt: skip
+    d11, d12, d13, d22, d23, d33 = mass_matrix_terms(
+        p, math.cos(q[1]), math.cos(q[2]), math.cos(q23)
+    )
     store3x3(D, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
     r = inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
     if r[0] != 0.0:

@@ -80,18 +80,31 @@ def geometry(x, r, L):
     dist = np.empty(n)
     for i in range(n):
         ri = r[i]
-        wr = np.array([wl[1] * ri[2] - wl[2] * ri[1], wl[2] * ri[0] - wl[0] * ri[2],
-                       wl[0] * ri[1] - wl[1] * ri[0]])  # fmt: skip
-        wwr = np.array([wl[1] * wr[2] - wl[2] * wr[1], wl[2] * wr[0] - wl[0] * wr[2],
-                        wl[0] * wr[1] - wl[1] * wr[0]])  # fmt: skip
+        wr = np.array(
+            [
+                wl[1] * ri[2] - wl[2] * ri[1],
+                wl[2] * ri[0] - wl[0] * ri[2],
+                wl[0] * ri[1] - wl[1] * ri[0],
+            ]
+        )
+        wwr = np.array(
+            [
+                wl[1] * wr[2] - wl[2] * wr[1],
+                wl[2] * wr[0] - wl[0] * wr[2],
+                wl[0] * wr[1] - wl[1] * wr[0],
+            ]
+        )
         d = np.empty(3)
         dd = np.empty(3)
         ww = np.empty(3)
         for j in range(3):
             a[i, j] = x[o + j] + R[j, 0] * ri[0] + R[j, 1] * ri[1] + R[j, 2] * ri[2]
             d[j] = x[BODY * i + j] - a[i, j]
-            dd[j] = (x[BODY * i + 3 + j] - x[o + 3 + j]
-                     - (R[j, 0] * wr[0] + R[j, 1] * wr[1] + R[j, 2] * wr[2]))  # fmt: skip
+            dd[j] = (
+                x[BODY * i + 3 + j]
+                - x[o + 3 + j]
+                - (R[j, 0] * wr[0] + R[j, 1] * wr[1] + R[j, 2] * wr[2])
+            )
             ww[j] = R[j, 0] * wwr[0] + R[j, 1] * wwr[1] + R[j, 2] * wwr[2]
         dl = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         dist[i] = dl
@@ -114,8 +127,29 @@ def geometry(x, r, L):
 
 
 @njit(cache=True)
-def free_forces(x, u, wind, nv, b, phi, dphi, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL,
-                elastic, kel, cel, grav):  # fmt: skip
+def free_forces(
+    x,
+    u,
+    wind,
+    nv,
+    b,
+    phi,
+    dphi,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    elastic,
+    kel,
+    cel,
+    grav,
+):
     """Forces without the constraint tensions: on the vehicles ``Fq`` (n, 3), their
     angular accelerations ``dwq`` (n, 3), the payload force ``FL`` and body torque
     ``tauL`` (with ``-w x J w`` and the elastic cables flagged taut: the spring-damper
@@ -180,14 +214,18 @@ def mode_matrix(S, rest, nv, b, m, mL, point, JL):
                 j = idx[q]
                 A[p, q] += (nv[i, 0] * nv[j, 0] + nv[i, 1] * nv[j, 1] + nv[i, 2] * nv[j, 2]) / mL
                 if point < 0.5:
-                    A[p, q] += (b[i, 0] * b[j, 0] / JL[0] + b[i, 1] * b[j, 1] / JL[1]
-                                + b[i, 2] * b[j, 2] / JL[2])  # fmt: skip
+                    A[p, q] += (
+                        b[i, 0] * b[j, 0] / JL[0]
+                        + b[i, 1] * b[j, 1] / JL[1]
+                        + b[i, 2] * b[j, 2] / JL[2]
+                    )
     return A
 
 
 @njit(cache=True)
-def solve_tensions(S, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta,
-                   stabilise):  # fmt: skip
+def solve_tensions(
+    S, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, stabilise
+):
     """Tensions (n,) of the cables in ``S`` holding their constraints
     (``J M^-1 J^T lambda = J M^-1 F + c [+ 2 alpha dphi + beta^2 phi]``)."""
     n = m.shape[0]
@@ -204,8 +242,11 @@ def solve_tensions(S, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL,
         if not rest:
             v -= (nv[i, 0] * FL[0] + nv[i, 1] * FL[1] + nv[i, 2] * FL[2]) / mL
             if point < 0.5:
-                v -= (b[i, 0] * tauL[0] / JL[0] + b[i, 1] * tauL[1] / JL[1]
-                      + b[i, 2] * tauL[2] / JL[2])  # fmt: skip
+                v -= (
+                    b[i, 0] * tauL[0] / JL[0]
+                    + b[i, 1] * tauL[1] / JL[1]
+                    + b[i, 2] * tauL[2] / JL[2]
+                )
         if stabilise:
             v += 2.0 * alpha * dphi[i] + beta * beta * phi[i]
         rhs[p] = v
@@ -266,18 +307,65 @@ def taut_mask(x, elastic):
 
 
 @njit(cache=True)
-def derivative(t, x, u, wind, xd, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-               elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
+def derivative(
+    t,
+    x,
+    u,
+    wind,
+    xd,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
     """Time derivative in the mode of the flags of ``x`` (the standard plant slot)."""
     n = m.shape[0]
     o = BODY * n
     _R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
-    Fq, dwq, FL, tauL = free_forces(x, u, wind, nv, b, phi, dphi, m, I, gamma, jr, kfa, kft,
-                                    mL, point, JL, kftL, elastic, kel, cel, grav)  # fmt: skip
+    Fq, dwq, FL, tauL = free_forces(
+        x,
+        u,
+        wind,
+        nv,
+        b,
+        phi,
+        dphi,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        elastic,
+        kel,
+        cel,
+        grav,
+    )
     resting = x[x.shape[0] - 1] > 0.5
     S = taut_mask(x, elastic)
-    lam = solve_tensions(S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL,
-                         alpha, beta, True)  # fmt: skip
+    lam = solve_tensions(
+        S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, True
+    )
     aq, aL, dwL = accelerations(lam, resting, nv, b, Fq, FL, tauL, m, mL, point, JL)
     for i in range(xd.shape[0]):
         xd[i] = 0.0
@@ -297,8 +385,33 @@ def derivative(t, x, u, wind, xd, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL
 
 
 @njit(cache=True)
-def event_values(t, x, u, wind, out, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-                 elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
+def event_values(
+    t,
+    x,
+    u,
+    wind,
+    out,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
     """Event functions into ``out`` (n + 1): a taut cable's tension, minus a slack
     cable's stretch ``phi``, an elastic cable's :func:`elastic_switch` (taut) or minus it
     (slack), the resting payload's normal force or the airborne payload's height above
@@ -306,12 +419,34 @@ def event_values(t, x, u, wind, out, m, I, gamma, jr, kfa, kft, mL, point, JL, k
     n = m.shape[0]
     o = BODY * n
     _R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
-    Fq, _dwq, FL, tauL = free_forces(x, u, wind, nv, b, phi, dphi, m, I, gamma, jr, kfa, kft,
-                                    mL, point, JL, kftL, elastic, kel, cel, grav)  # fmt: skip
+    Fq, _dwq, FL, tauL = free_forces(
+        x,
+        u,
+        wind,
+        nv,
+        b,
+        phi,
+        dphi,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        elastic,
+        kel,
+        cel,
+        grav,
+    )
     resting = x[x.shape[0] - 1] > 0.5
     S = taut_mask(x, elastic)
-    lam = solve_tensions(S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL,
-                         alpha, beta, True)  # fmt: skip
+    lam = solve_tensions(
+        S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, True
+    )
     for i in range(n):
         if elastic[i] > 0.5:
             sw = elastic_switch(phi[i], dphi[i], kel[i], cel[i])
@@ -332,8 +467,29 @@ def event_values(t, x, u, wind, out, m, I, gamma, jr, kfa, kft, mL, point, JL, k
 
 
 @njit(cache=True)
-def project(x, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav,
-            rest, alpha, beta, hi):  # fmt: skip
+def project(
+    x,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
     """In place: unit quaternions; positions and velocities projected onto the taut
     constraints by the minimal ``M``-weighted corrections (Gauss-Newton, to 1e-13 m)."""
     n = m.shape[0]
@@ -411,8 +567,33 @@ def _correct(x, idx, mu, nv, b, m, mL, point, JL, resting, off):
 
 
 @njit(cache=True)
-def actuate(x, u_cmd, u_app, lo, hi_out, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-            elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
+def actuate(
+    x,
+    u_cmd,
+    u_app,
+    lo,
+    hi_out,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
     """Clip each rotor speed to ``[0, omega_max]`` (the standard plant slot)."""
     for i in range(u_cmd.shape[0]):
         lo[i] = 0.0
@@ -421,8 +602,36 @@ def actuate(x, u_cmd, u_app, lo, hi_out, m, I, gamma, jr, kfa, kft, mL, point, J
 
 
 @njit(cache=True)
-def rk4_step(t, x, u, W, h, X, xn, gn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-             elastic, kel, cel, grav, rest, alpha, beta, hi):  # fmt: skip
+def rk4_step(
+    t,
+    x,
+    u,
+    W,
+    h,
+    X,
+    xn,
+    gn,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
     """One classical RK4 step of ``h`` in the mode of the flags of ``x``, projected
     (:func:`project`), and the event functions at its end (:func:`event_values`).
 
@@ -439,27 +648,173 @@ def rk4_step(t, x, u, W, h, X, xn, gn, m, I, gamma, jr, kfa, kft, mL, point, JL,
     hh = 0.5 * h
     for i in range(N):
         X[0, i] = x[i]
-    derivative(t, x, u, W[0], k1, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-               elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    derivative(
+        t,
+        x,
+        u,
+        W[0],
+        k1,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
     for i in range(N):
         X[1, i] = x[i] + hh * k1[i]
-    derivative(t + hh, X[1], u, W[1], k2, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r,
-               L, elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    derivative(
+        t + hh,
+        X[1],
+        u,
+        W[1],
+        k2,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
     for i in range(N):
         X[2, i] = x[i] + hh * k2[i]
-    derivative(t + hh, X[2], u, W[2], k3, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r,
-               L, elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    derivative(
+        t + hh,
+        X[2],
+        u,
+        W[2],
+        k3,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
     for i in range(N):
         X[3, i] = x[i] + h * k3[i]
-    derivative(t + h, X[3], u, W[3], k4, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-               elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    derivative(
+        t + h,
+        X[3],
+        u,
+        W[3],
+        k4,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
     h6 = h / 6.0
     for i in range(N):
         xn[i] = x[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    project(xn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav,
-            rest, alpha, beta, hi)  # fmt: skip
-    event_values(t + h, xn, u, W[3], gn, m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L,
-                 elastic, kel, cel, grav, rest, alpha, beta, hi)  # fmt: skip
+    project(
+        xn,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
+    event_values(
+        t + h,
+        xn,
+        u,
+        W[3],
+        gn,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
 
 
 _kernelcache.refresh(globals())

@@ -116,8 +116,9 @@ def cross3(a, b, out):
 
 
 @njit(cache=True, inline="always")
-def team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                    yrot_t, wmax, poff, wk):  # fmt: skip
+def team_derivative(
+    t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff, wk
+):
     """Rigid-team dynamics into ``xd`` (rotor speeds ``om``, world wind velocity ``wind``):
     :func:`cooplift.plants.quad_team.team_derivative`, and the standard ``derivative``
     slot of :class:`~cooplift.plants.quad_team.QuadTeam`.
@@ -492,8 +493,27 @@ def measured_structure(x, r, Rz, sig, nz, noisy, z, wk, w33):
 
 # --------------------------------------------------------- standard plant slots
 @njit(cache=True, inline="always")
-def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                  yrot_t, wmax, poff, wk):  # fmt: skip
+def plant_actuate(
+    x,
+    u_cmd,
+    u_app,
+    lo,
+    hi,
+    mass,
+    grav,
+    Ic,
+    Iinv,
+    Wm,
+    gyro,
+    rb,
+    kft,
+    ang,
+    yrot,
+    yrot_t,
+    wmax,
+    poff,
+    wk,
+):
     """Standard ``actuate`` slot: every rotor speed clipped to ``[0, omega_max]``."""
     for j in range(u_cmd.shape[0]):
         u_app[j] = min(max(u_cmd[j], 0.0), wmax[j])
@@ -502,8 +522,7 @@ def plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, k
 
 
 @njit(cache=True, inline="always")
-def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
-               wk):  # fmt: skip
+def plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff, wk):
     """Standard ``task`` slot: the payload centre ``p + R poff`` in the world frame
     (``wk``: the (3, 3) workspace of the plant slots)."""
     rotation(x[6:10], wk)
@@ -519,9 +538,21 @@ def swarm_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wma
     on ``x[12 k : 12 k + 12]`` with its rotor speeds ``u[4 k : 4 k + 4]``, all in the one
     wind ``d``; per-vehicle parameters stacked (``mass`` (n,), ``inertia`` (n, 3), ...)."""
     for k in range(mass.shape[0]):
-        euler_derivative(x[12 * k : 12 * k + 12], u[4 * k : 4 * k + 4], d,
-                         xd[12 * k : 12 * k + 12], mass[k], grav[k], inertia[k], ka[k], kt[k],
-                         jr[k], gamma[k], A, B)  # fmt: skip
+        euler_derivative(
+            x[12 * k : 12 * k + 12],
+            u[4 * k : 4 * k + 4],
+            d,
+            xd[12 * k : 12 * k + 12],
+            mass[k],
+            grav[k],
+            inertia[k],
+            ka[k],
+            kt[k],
+            jr[k],
+            gamma[k],
+            A,
+            B,
+        )
 
 
 @njit(cache=True, inline="always")
@@ -612,48 +643,183 @@ def add_contact(x, xd, mass, Iinv, pts, gnd, cw):
         for j in range(3):
             xd[3 + j] = xd[3 + j] + f[j] / mass
         for j in range(3):
-            xd[10 + j] = xd[10 + j] + (Iinv[j, 0] * tau[0] + Iinv[j, 1] * tau[1]
-                                       + Iinv[j, 2] * tau[2])  # fmt: skip
+            xd[10 + j] = xd[10 + j] + (
+                Iinv[j, 0] * tau[0] + Iinv[j, 1] * tau[1] + Iinv[j, 2] * tau[2]
+            )
     return normal
 
 
 @njit(cache=True, inline="always")
-def grounded_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                        yrot_t, wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+def grounded_derivative(
+    t,
+    x,
+    om,
+    wind,
+    xd,
+    mass,
+    grav,
+    Ic,
+    Iinv,
+    Wm,
+    gyro,
+    rb,
+    kft,
+    ang,
+    yrot,
+    yrot_t,
+    wmax,
+    poff,
+    pts,
+    gnd,
+    wk,
+    cw,
+):
     """Standard ``derivative`` slot of the grasped team on the ground
     (:class:`~cooplift.plants.quad_mission.GroundedTeam`): :func:`team_derivative` plus the
     ground's wrench at the support points ``pts`` (from the composite centre of mass)."""
-    team_derivative(t, x, om, wind, xd, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                    yrot_t, wmax, poff, wk)  # fmt: skip
+    team_derivative(
+        t,
+        x,
+        om,
+        wind,
+        xd,
+        mass,
+        grav,
+        Ic,
+        Iinv,
+        Wm,
+        gyro,
+        rb,
+        kft,
+        ang,
+        yrot,
+        yrot_t,
+        wmax,
+        poff,
+        wk,
+    )
     add_contact(x, xd, mass, Iinv, pts, gnd, cw)
 
 
 @njit(cache=True, inline="always")
-def grounded_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang,
-                     yrot, yrot_t, wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+def grounded_actuate(
+    x,
+    u_cmd,
+    u_app,
+    lo,
+    hi,
+    mass,
+    grav,
+    Ic,
+    Iinv,
+    Wm,
+    gyro,
+    rb,
+    kft,
+    ang,
+    yrot,
+    yrot_t,
+    wmax,
+    poff,
+    pts,
+    gnd,
+    wk,
+    cw,
+):
     """Standard ``actuate`` slot of the grounded team (the team's, :func:`plant_actuate`)."""
-    plant_actuate(x, u_cmd, u_app, lo, hi, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot,
-                  yrot_t, wmax, poff, wk)  # fmt: skip
+    plant_actuate(
+        x,
+        u_cmd,
+        u_app,
+        lo,
+        hi,
+        mass,
+        grav,
+        Ic,
+        Iinv,
+        Wm,
+        gyro,
+        rb,
+        kft,
+        ang,
+        yrot,
+        yrot_t,
+        wmax,
+        poff,
+        wk,
+    )
 
 
 @njit(cache=True, inline="always")
-def grounded_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff,
-                  pts, gnd, wk, cw):  # fmt: skip
+def grounded_task(
+    x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff, pts, gnd, wk, cw
+):
     """Standard ``task`` slot of the grounded team (the team's, :func:`plant_task`)."""
     plant_task(x, y, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t, wmax, poff, wk)
 
 
 @njit(cache=True, inline="always")
-def grounded_monitor(t, x, out, mass, grav, Ic, Iinv, Wm, gyro, rb, kft, ang, yrot, yrot_t,
-                     wmax, poff, pts, gnd, wk, cw):  # fmt: skip
+def grounded_monitor(
+    t,
+    x,
+    out,
+    mass,
+    grav,
+    Ic,
+    Iinv,
+    Wm,
+    gyro,
+    rb,
+    kft,
+    ang,
+    yrot,
+    yrot_t,
+    wmax,
+    poff,
+    pts,
+    gnd,
+    wk,
+    cw,
+):
     """``monitor`` slot: the ground's normal force on the payload [N] into ``out[0]``."""
     out[0] = contact_wrench(x, pts, gnd, cw[0, 0], cw[0, 1], cw[1], cw[2])
 
 
 @njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
-def free_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI,
-                    pIinv, pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B,
-                    om0, wk, cw):  # fmt: skip
+def free_derivative(
+    t,
+    x,
+    u,
+    d,
+    xd,
+    mass,
+    grav,
+    inertia,
+    ka,
+    kt,
+    jr,
+    gamma,
+    wmax,
+    pm,
+    pg,
+    pI,
+    pIinv,
+    pWm,
+    pgyro,
+    prb,
+    pkft,
+    pang,
+    pyrot,
+    pyrot_t,
+    poff,
+    pts,
+    gnd,
+    A,
+    B,
+    om0,
+    wk,
+    cw,
+):
     """Standard ``derivative`` slot of the free vehicles and the payload on the ground
     (:class:`~cooplift.plants.quad_mission.FreeFlight`): :func:`swarm_derivative` on the
     ``12 n`` vehicle states, then the payload's rotor-less :func:`team_derivative` (its
@@ -662,22 +828,101 @@ def free_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax
     swarm_derivative(t, x, u, d, xd, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
     xp = x[nq:]
     xdp = xd[nq:]
-    team_derivative(t, xp, om0, d, xdp, pm, pg, pI, pIinv, pWm, pgyro, prb, pkft, pang, pyrot,
-                    pyrot_t, poff, poff, wk)  # fmt: skip
+    team_derivative(
+        t,
+        xp,
+        om0,
+        d,
+        xdp,
+        pm,
+        pg,
+        pI,
+        pIinv,
+        pWm,
+        pgyro,
+        prb,
+        pkft,
+        pang,
+        pyrot,
+        pyrot_t,
+        poff,
+        poff,
+        wk,
+    )
     add_contact(xp, xdp, pm, pIinv, pts, gnd, cw)
 
 
 @njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
-def free_actuate(x, u_cmd, u_app, lo, hi, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg,
-                 pI, pIinv, pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B,
-                 om0, wk, cw):  # fmt: skip
+def free_actuate(
+    x,
+    u_cmd,
+    u_app,
+    lo,
+    hi,
+    mass,
+    grav,
+    inertia,
+    ka,
+    kt,
+    jr,
+    gamma,
+    wmax,
+    pm,
+    pg,
+    pI,
+    pIinv,
+    pWm,
+    pgyro,
+    prb,
+    pkft,
+    pang,
+    pyrot,
+    pyrot_t,
+    poff,
+    pts,
+    gnd,
+    A,
+    B,
+    om0,
+    wk,
+    cw,
+):
     """Standard ``actuate`` slot of the free flight (the vehicles', :func:`swarm_actuate`)."""
     swarm_actuate(x, u_cmd, u_app, lo, hi, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
 
 
 @njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
-def free_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI, pIinv, pWm, pgyro,
-              prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B, om0, wk, cw):  # fmt: skip
+def free_task(
+    x,
+    y,
+    mass,
+    grav,
+    inertia,
+    ka,
+    kt,
+    jr,
+    gamma,
+    wmax,
+    pm,
+    pg,
+    pI,
+    pIinv,
+    pWm,
+    pgyro,
+    prb,
+    pkft,
+    pang,
+    pyrot,
+    pyrot_t,
+    poff,
+    pts,
+    gnd,
+    A,
+    B,
+    om0,
+    wk,
+    cw,
+):
     """Standard ``task`` slot: the vehicles' positions (3 n), then the payload centre (3)."""
     n = mass.shape[0]
     swarm_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, A, B)
@@ -686,12 +931,40 @@ def free_task(x, y, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI, pI
 
 
 @njit(cache=True)  # not inlined: numba inlines no call of more than 30 arguments
-def free_monitor(t, x, out, mass, grav, inertia, ka, kt, jr, gamma, wmax, pm, pg, pI, pIinv,
-                 pWm, pgyro, prb, pkft, pang, pyrot, pyrot_t, poff, pts, gnd, A, B, om0, wk,
-                 cw):  # fmt: skip
+def free_monitor(
+    t,
+    x,
+    out,
+    mass,
+    grav,
+    inertia,
+    ka,
+    kt,
+    jr,
+    gamma,
+    wmax,
+    pm,
+    pg,
+    pI,
+    pIinv,
+    pWm,
+    pgyro,
+    prb,
+    pkft,
+    pang,
+    pyrot,
+    pyrot_t,
+    poff,
+    pts,
+    gnd,
+    A,
+    B,
+    om0,
+    wk,
+    cw,
+):
     """``monitor`` slot: the ground's normal force on the payload [N] into ``out[0]``."""
-    out[0] = contact_wrench(x[12 * mass.shape[0] :], pts, gnd, cw[0, 0], cw[0, 1], cw[1],
-                            cw[2])  # fmt: skip
+    out[0] = contact_wrench(x[12 * mass.shape[0] :], pts, gnd, cw[0, 0], cw[0, 1], cw[1], cw[2])
 
 
 @njit(cache=True)
@@ -713,8 +986,7 @@ def release_rows(X, rq, Rzq, pc, eye, out, wk, w33):
         o = out[i]
         for k in range(n):
             measure(x, rq[k], Rzq[k], pq, vq, Rq, wq, R, t1, t2)
-            structure_state(pq, vq, Rq, wq, zero, eye, o[12 * k : 12 * k + 12], R, w, t1, t2,
-                            t3)  # fmt: skip
+            structure_state(pq, vq, Rq, wq, zero, eye, o[12 * k : 12 * k + 12], R, w, t1, t2, t3)
         measure(x, pc, eye, pq, vq, Rq, wq, R, t1, t2)
         b = 12 * n
         q0, q1, q2, q3 = x[6], x[7], x[8], x[9]

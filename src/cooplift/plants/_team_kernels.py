@@ -305,20 +305,67 @@ def torque_envelope_into(effort, velocity, factor, qd, lo, hi):
 
 
 @njit(cache=True)
-def plant_derivative(t, x, u, d, xdot, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric,
-                     stab, effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+def plant_derivative(
+    t,
+    x,
+    u,
+    d,
+    xdot,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gR,
+    gp,
+    obj,
+    gvec,
+    fric,
+    stab,
+    effort,
+    velocity,
+    limits,
+    lam,
+    Rw,
+    pw,
+    err,
+):
     """Standard plant slot ``derivative``: :func:`team_derivative` under the applied torques
     ``u``.  A singular constraint system (an arm at a singularity) gives a non-finite
     derivative, which stops the run."""
-    if not team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, u,
-                           xdot, lam):  # fmt: skip
+    if not team_derivative(
+        topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, u, xdot, lam
+    ):
         for i in range(xdot.shape[0]):
             xdot[i] = math.nan
 
 
 @njit(cache=True)
-def plant_actuate(x, u_cmd, u_app, lo, hi, topo, body, tips, tipR, tipp, gR, gp, obj, gvec,
-                  fric, stab, effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+def plant_actuate(
+    x,
+    u_cmd,
+    u_app,
+    lo,
+    hi,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gR,
+    gp,
+    obj,
+    gvec,
+    fric,
+    stab,
+    effort,
+    velocity,
+    limits,
+    lam,
+    Rw,
+    pw,
+    err,
+):
     """Standard plant slot ``actuate``: the torque-speed envelope at the joint rates into
     ``lo``, ``hi``, and the commands clipped to it when ``limits = (no-load factor,
     saturation flag)`` says so."""
@@ -332,8 +379,28 @@ def plant_actuate(x, u_cmd, u_app, lo, hi, topo, body, tips, tipR, tipp, gR, gp,
 
 
 @njit(cache=True)
-def plant_task(x, y, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, effort,
-               velocity, limits, lam, Rw, pw, err):  # fmt: skip
+def plant_task(
+    x,
+    y,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gR,
+    gp,
+    obj,
+    gvec,
+    fric,
+    stab,
+    effort,
+    velocity,
+    limits,
+    lam,
+    Rw,
+    pw,
+    err,
+):
     """Standard plant slot ``task``: the object's position [m]."""
     n = topo.shape[0]
     for i in range(3):
@@ -341,8 +408,29 @@ def plant_task(x, y, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab
 
 
 @njit(cache=True)
-def plant_monitor(t, x, out, topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
-                  effort, velocity, limits, lam, Rw, pw, err):  # fmt: skip
+def plant_monitor(
+    t,
+    x,
+    out,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gR,
+    gp,
+    obj,
+    gvec,
+    fric,
+    stab,
+    effort,
+    velocity,
+    limits,
+    lam,
+    Rw,
+    pw,
+    err,
+):
     """Optional plant slot ``monitor``: each grasp's position error [m] (``grasp_error``)."""
     grasp_errors(topo, body, tips, tipR, tipp, gR, gp, x, Rw, pw, err)
     for k in range(tips.shape[0]):

@@ -364,9 +364,17 @@ class PlanarArm:
         fe = np.zeros(3) if f_joint is None else np.asarray(f_joint, float)
         ws = self._ws
         K.forward_dynamics(
-            self._p, x, np.asarray(u, float), fe, xdot,
-            ws["D"], ws["Dinv"], ws["C"], ws["dD"], ws["work"],
-        )  # fmt: skip
+            self._p,
+            x,
+            np.asarray(u, float),
+            fe,
+            xdot,
+            ws["D"],
+            ws["Dinv"],
+            ws["C"],
+            ws["dD"],
+            ws["work"],
+        )
         return xdot[3:].copy()
 
     def inverse_dynamics(self, q, qd, qdd) -> FloatArray:
@@ -499,9 +507,7 @@ class ArmPlant:
     n_states = 6
     n_inputs = 3
     n_disturbance = 3
-    state_names = (
-        "q1 [rad]", "q2 [rad]", "q3 [rad]", "qd1 [rad/s]", "qd2 [rad/s]", "qd3 [rad/s]"
-    )  # fmt: skip
+    state_names = ("q1 [rad]", "q2 [rad]", "q3 [rad]", "qd1 [rad/s]", "qd2 [rad/s]", "qd3 [rad/s]")
     input_names = ("u1 [N m]", "u2 [N m]", "u3 [N m]")
     task_names = ("x [m]", "y [m]")
 
@@ -531,8 +537,9 @@ class ArmPlant:
         )
         return xdot
 
-    def jacobians(self, t: float, x: FloatArray, u: FloatArray,
-                  d: FloatArray) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
         """``(df/dx, df/du)`` at ``(x, u, d)`` to rounding (:func:`arm_jacobians`)."""
         return arm_jacobians(self, t, x, u, d, slice(0, 3), slice(3, 6))
 
@@ -584,8 +591,9 @@ class ArmPlant:
         )
 
 
-def arm_jacobians(plant, t: float, x: FloatArray, u: FloatArray, d: FloatArray, q_idx,
-                  qd_idx) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+def arm_jacobians(
+    plant, t: float, x: FloatArray, u: FloatArray, d: FloatArray, q_idx, qd_idx
+) -> tuple[FloatArray, FloatArray]:
     """``(df/dx, df/du)`` of an arm plant (one arm or several), exact to rounding.
 
     The columns of the joint angles and the inputs are the zero-step limits of

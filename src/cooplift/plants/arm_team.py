@@ -67,9 +67,14 @@ def torque_envelope(effort, velocity, qd, factor: float = DEFAULT_NO_LOAD_FACTOR
         np.asarray(qd, dtype=float),
     )
     lo, hi = np.empty(e.shape), np.empty(e.shape)
-    TK.torque_envelope_into(np.ascontiguousarray(e).ravel(), np.ascontiguousarray(v).ravel(),
-                            float(factor), np.ascontiguousarray(qd).ravel(), lo.reshape(-1),
-                            hi.reshape(-1))  # fmt: skip
+    TK.torque_envelope_into(
+        np.ascontiguousarray(e).ravel(),
+        np.ascontiguousarray(v).ravel(),
+        float(factor),
+        np.ascontiguousarray(qd).ravel(),
+        lo.reshape(-1),
+        hi.reshape(-1),
+    )
     return lo, hi
 
 
@@ -301,9 +306,18 @@ class ArmTeam:
     # ------------------------------------------------------------ dynamics
     def _kernel_args(self):
         return (
-            self.topo, self.body, self.tips, self.tipR, self.tipp, self.gR, self.gp,
-            self.obj_packed, self.gravity, self.fric, self.stab,
-        )  # fmt: skip
+            self.topo,
+            self.body,
+            self.tips,
+            self.tipR,
+            self.tipp,
+            self.gR,
+            self.gp,
+            self.obj_packed,
+            self.gravity,
+            self.fric,
+            self.stab,
+        )
 
     def derivative(self, x, tau) -> FloatArray:
         """``xdot`` at state ``x`` under joint forces ``tau`` [N m]."""
@@ -337,9 +351,18 @@ class ArmTeam:
         Rw, pw = np.empty((n, 3, 3)), np.empty((n, 3))
         err = np.empty((self.n_arms, 6))
         TK.grasp_errors(
-            self.topo, self.body, self.tips, self.tipR, self.tipp, self.gR, self.gp,
-            np.asarray(x, dtype=float), Rw, pw, err,
-        )  # fmt: skip
+            self.topo,
+            self.body,
+            self.tips,
+            self.tipR,
+            self.tipp,
+            self.gR,
+            self.gp,
+            np.asarray(x, dtype=float),
+            Rw,
+            pw,
+            err,
+        )
         return err
 
     def velocity_errors(self, x) -> FloatArray:
@@ -458,12 +481,21 @@ class ArmTeamPlant:
         joints = [f"{g}.{j}" for g, a in zip(groups, team.arms) for j in a.joint_names]
         self.state_names = (
             *(f"{j} q [rad]" for j in joints),
-            "object x [m]", "object y [m]", "object z [m]",
-            "object qw [-]", "object qx [-]", "object qy [-]", "object qz [-]",
+            "object x [m]",
+            "object y [m]",
+            "object z [m]",
+            "object qw [-]",
+            "object qx [-]",
+            "object qy [-]",
+            "object qz [-]",
             *(f"{j} qd [rad/s]" for j in joints),
-            "object vx [m/s]", "object vy [m/s]", "object vz [m/s]",
-            "object wx [rad/s]", "object wy [rad/s]", "object wz [rad/s]",
-        )  # fmt: skip
+            "object vx [m/s]",
+            "object vy [m/s]",
+            "object vz [m/s]",
+            "object wx [rad/s]",
+            "object wy [rad/s]",
+            "object wz [rad/s]",
+        )
         self.input_names = tuple(
             f"{g} {j} [N m]" for g, a in zip(groups, team.arms) for j in a.joint_names
         )
@@ -495,8 +527,7 @@ class ArmTeamPlant:
         n = self.team.n
         applied, lo, hi = np.empty(n), np.empty(n), np.empty(n)
         params, state = self._record
-        TK.plant_actuate(np.ascontiguousarray(x, dtype=float), u, applied, lo, hi, *params,
-                         *state)  # fmt: skip
+        TK.plant_actuate(np.ascontiguousarray(x, dtype=float), u, applied, lo, hi, *params, *state)
         return applied, applied != u
 
     def task_output(self, x: FloatArray) -> FloatArray:

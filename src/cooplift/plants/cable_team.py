@@ -154,14 +154,16 @@ class CableTeamParams:
                     f"cables[{i}].attachment", "(0, 0, 0) on a point-mass payload", c.attachment
                 )
             if c.stiffness is not None and not (math.isfinite(c.stiffness) and c.stiffness > 0):
-                raise ConfigError(f"cables[{i}].stiffness", "a positive stiffness (N/m)",
-                                  c.stiffness)  # fmt: skip
+                raise ConfigError(
+                    f"cables[{i}].stiffness", "a positive stiffness (N/m)", c.stiffness
+                )
             if not (math.isfinite(c.damping) and c.damping >= 0):
                 raise ConfigError(f"cables[{i}].damping", "a damping >= 0 (N s/m)", c.damping)
         pl = self.payload
         if not (math.isfinite(pl.mass) and pl.mass > 0):
-            raise ConfigError("payload.mass", "a positive mass (kg; a cable team needs a load)",
-                              pl.mass)  # fmt: skip
+            raise ConfigError(
+                "payload.mass", "a positive mass (kg; a cable team needs a load)", pl.mass
+            )
         if not pl.point_mass and not all(math.isfinite(v) and v > 0 for v in pl.inertia):
             raise ConfigError("payload.inertia", "three positive moments (kg m^2)", pl.inertia)
 
@@ -340,21 +342,44 @@ class CableTeam:
         self._rest = None if params.ground_z is None else params.ground_z + pl.rest_height
         #: the kernels' parameter record (:mod:`cooplift.plants._cable_kernels`)
         self.kernel_params = (
-            self._m, self._I, np.array([q.gamma for q in qs]),
+            self._m,
+            self._I,
+            np.array([q.gamma for q in qs]),
             np.array([q.rotor_inertia for q in qs], float),
             np.array([q.angular_drag for q in qs], float),
             np.array([q.translational_drag for q in qs], float),
-            self._mL, 1.0 if self._point else 0.0, self._JL,
-            np.array(pl.translational_drag, float), params.attachments, params.lengths,
-            self._elastic.astype(float), np.array([c.stiffness or 0.0 for c in params.cables]),
-            np.array([c.damping for c in params.cables], float), float(self._g),
+            self._mL,
+            1.0 if self._point else 0.0,
+            self._JL,
+            np.array(pl.translational_drag, float),
+            params.attachments,
+            params.lengths,
+            self._elastic.astype(float),
+            np.array([c.stiffness or 0.0 for c in params.cables]),
+            np.array([c.damping for c in params.cables], float),
+            float(self._g),
             math.nan if self._rest is None else float(self._rest),
-            float(params.baumgarte[0]), float(params.baumgarte[1]), self._hi,
-        )  # fmt: skip
+            float(params.baumgarte[0]),
+            float(params.baumgarte[1]),
+            self._hi,
+        )
         self.events: list[Event] = []
         self._sl = body_slices(n)
-        names = ["x [m]", "y [m]", "z [m]", "vx [m/s]", "vy [m/s]", "vz [m/s]", "qw [-]",
-                 "qx [-]", "qy [-]", "qz [-]", "p [rad/s]", "q [rad/s]", "r [rad/s]"]  # fmt: skip
+        names = [
+            "x [m]",
+            "y [m]",
+            "z [m]",
+            "vx [m/s]",
+            "vy [m/s]",
+            "vz [m/s]",
+            "qw [-]",
+            "qx [-]",
+            "qy [-]",
+            "qz [-]",
+            "p [rad/s]",
+            "q [rad/s]",
+            "r [rad/s]",
+        ]
         st = [f"q{k}.{s}" for k in range(n) for s in names]
         st += [f"payload.{s}" for s in names]
         st += [f"cable{i}.taut [-]" for i in range(n)] + ["payload.resting [-]"]
@@ -382,20 +407,45 @@ class CableTeam:
 
     def _forces(self, x: FloatArray, u: FloatArray, wind: FloatArray, g: Geometry):
         kp = self.kernel_params
-        return CABLE.free_forces(np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
-                              np.asarray(wind, float), g.n, g.b, g.phi, g.dphi, *kp[:10],
-                              *kp[12:16])  # fmt: skip
+        return CABLE.free_forces(
+            np.ascontiguousarray(x, dtype=float),
+            np.asarray(u, float),
+            np.asarray(wind, float),
+            g.n,
+            g.b,
+            g.phi,
+            g.dphi,
+            *kp[:10],
+            *kp[12:16],
+        )
 
     def _solve(self, S, resting, g: Geometry, Fq, FL, tauL, *, stabilise: bool = True):
         kp = self.kernel_params
-        return CABLE.solve_tensions(np.asarray(S, np.bool_), bool(resting), g.n, g.b, g.phi,
-                                 g.dphi, g.c, Fq, FL, tauL, kp[0], kp[6], kp[7], kp[8], kp[17],
-                                 kp[18], stabilise)  # fmt: skip
+        return CABLE.solve_tensions(
+            np.asarray(S, np.bool_),
+            bool(resting),
+            g.n,
+            g.b,
+            g.phi,
+            g.dphi,
+            g.c,
+            Fq,
+            FL,
+            tauL,
+            kp[0],
+            kp[6],
+            kp[7],
+            kp[8],
+            kp[17],
+            kp[18],
+            stabilise,
+        )
 
     def _accelerations(self, lam, resting, g: Geometry, Fq, FL, tauL):
         kp = self.kernel_params
-        return CABLE.accelerations(lam, bool(resting), g.n, g.b, Fq, FL, tauL, kp[0], kp[6], kp[7],
-                                kp[8])  # fmt: skip
+        return CABLE.accelerations(
+            lam, bool(resting), g.n, g.b, Fq, FL, tauL, kp[0], kp[6], kp[7], kp[8]
+        )
 
     def _taut_mask(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
         return flags & ~self._elastic
@@ -419,8 +469,14 @@ class CableTeam:
         if not self._split(x)[3]:
             return 0.0
         out = np.empty(self.n + 1)
-        CABLE.event_values(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
-                        np.asarray(d, float), out, *self.kernel_params)  # fmt: skip
+        CABLE.event_values(
+            float(t),
+            np.ascontiguousarray(x, dtype=float),
+            np.asarray(u, float),
+            np.asarray(d, float),
+            out,
+            *self.kernel_params,
+        )
         return float(out[-1])
 
     # ------------------------------------------------------------ protocol
@@ -428,8 +484,14 @@ class CableTeam:
         """Time derivative in the mode the flags of ``x`` hold
         (:func:`cooplift.plants._cable_kernels.derivative`)."""
         xd = np.empty(self.n_states)
-        CABLE.derivative(float(t), np.ascontiguousarray(x, dtype=float), np.asarray(u, float),
-                      np.asarray(d, float), xd, *self.kernel_params)  # fmt: skip
+        CABLE.derivative(
+            float(t),
+            np.ascontiguousarray(x, dtype=float),
+            np.asarray(u, float),
+            np.asarray(d, float),
+            xd,
+            *self.kernel_params,
+        )
         return xd
 
     def actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -635,8 +697,9 @@ class CableTeam:
         if idx.size == 0:
             return out
         kp = self.kernel_params
-        A = CABLE.mode_matrix(np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7],
-                           kp[8])  # fmt: skip
+        A = CABLE.mode_matrix(
+            np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7], kp[8]
+        )
         q = g.dphi[idx]  # J v-
         k = idx.size
         scale = max(1e-12, float(np.max(np.abs(q))))
@@ -716,8 +779,9 @@ class CableTeam:
         raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s")
 
     # ------------------------------------------------------------- helpers
-    def initial_state(self, x: FloatArray, u: FloatArray | None = None,
-                      wind: FloatArray | None = None) -> FloatArray:  # fmt: skip
+    def initial_state(
+        self, x: FloatArray, u: FloatArray | None = None, wind: FloatArray | None = None
+    ) -> FloatArray:
         """``x`` with its flags set: the payload rests if it is at its resting height,
         the cables at their length carry tension if the mode problem says so (with
         rotor speeds ``u``, default hover of each vehicle alone)."""
@@ -737,8 +801,9 @@ class CableTeam:
                 f"cables[{i}]", "a start with every cable at most its length", float(g.dist[i])
             )
         cand = ~self._elastic & (g.phi > -self.params.length_tol)
-        S, rest = self._settle(0.0, x, np.asarray(u, float), wind, cand, rest,
-                               np.zeros(n, bool), False)  # fmt: skip
+        S, rest = self._settle(
+            0.0, x, np.asarray(u, float), wind, cand, rest, np.zeros(n, bool), False
+        )
         x[self._sl["taut"]] = S.astype(float)
         x[-1] = 1.0 if rest else 0.0
         return self._elastic_flags(self._project(x))
@@ -780,8 +845,11 @@ class CableTeam:
             c = x[BODY * self.n : BODY * self.n + 3]
             outline.append(np.vstack([row for k in range(self.n) for row in (c, a[k], nan)]))
             quads.append(q)
-        return {"cables": ("line", np.array(cables)), "payload": ("line", np.array(outline)),
-                "quadrotors": ("points", np.array(quads))}  # fmt: skip
+        return {
+            "cables": ("line", np.array(cables)),
+            "payload": ("line", np.array(outline)),
+            "quadrotors": ("points", np.array(quads)),
+        }
 
     def swing_angle(self, x: FloatArray) -> float:
         """Largest angle of a taut cable from the vertical [rad] (0 with none taut)."""

@@ -367,8 +367,9 @@ def desired_loads(pL, pR, ob, x, qdd, use_inertia, ao, f_out, ws3, wv):
     for i in range(3):
         ao[i] = 0.0
     for k in range(2):
-        _grasp_acceleration(ws3[4 + 8 * k], qdd[3 * k : 3 * k + 3], wv[5 + 8 * k], wv[1 + k], w,
-                            wv[9 + 8 * k], ao)  # fmt: skip
+        _grasp_acceleration(
+            ws3[4 + 8 * k], qdd[3 * k : 3 * k + 3], wv[5 + 8 * k], wv[1 + k], w, wv[9 + 8 * k], ao
+        )
     _loads_split(ob, ao, f_out, ws3, wv)
 
 
@@ -495,9 +496,20 @@ def sharing_derivative(pL, pR, ob, x, u, xdot, f_out, ws3, wv, big):
     for k in range(2):
         o = 6 * k
         b = 8 * k
-        _arm_terms(pL if k == 0 else pR, x[o : o + 3], x[o + 3 : o + 6], ws3[1 + b], ws3[2 + b],
-                   ws3[3 + b], ws3[19:22], ws3[4 + b], ws3[5 + b], wv[4 + b], wv[5 + b],
-                   ws3[17 + k])  # fmt: skip
+        _arm_terms(
+            pL if k == 0 else pR,
+            x[o : o + 3],
+            x[o + 3 : o + 6],
+            ws3[1 + b],
+            ws3[2 + b],
+            ws3[3 + b],
+            ws3[19:22],
+            ws3[4 + b],
+            ws3[5 + b],
+            wv[4 + b],
+            wv[5 + b],
+            ws3[17 + k],
+        )
         rx = wv[1 + k, 0]
         ry = wv[1 + k, 1]
         _transport_ws(rx, ry, ws3, 6 + b)
@@ -691,9 +703,17 @@ def loaded_derivative(pL, pR, x, u, f, xdot, ws3, wv):
         K.jacobian(p, x[o : o + 3], J)
         _mtv(J, f[k], tau)
         K.forward_dynamics(
-            p, x[o : o + 6], u[3 * k : 3 * k + 3], tau, xdot[o : o + 6],
-            ws3[1 + 8 * k], ws3[2 + 8 * k], ws3[3 + 8 * k], ws3[19:22], ws3[17 + k],
-        )  # fmt: skip
+            p,
+            x[o : o + 6],
+            u[3 * k : 3 * k + 3],
+            tau,
+            xdot[o : o + 6],
+            ws3[1 + 8 * k],
+            ws3[2 + 8 * k],
+            ws3[3 + 8 * k],
+            ws3[19:22],
+            ws3[17 + k],
+        )
 
 
 @njit(cache=True)
@@ -712,8 +732,7 @@ def object_acceleration(pL, pR, ob, x, xdot, out, ws3, wv):
         jd = wv[5 + 8 * k]
         K.jacobian(p, x[o : o + 3], J)
         K.jacobian_dot_qd(p, x[o : o + 3], x[o + 3 : o + 6], jd)
-        _grasp_acceleration(J, xdot[o + 3 : o + 6], jd, rL if k == 0 else rR, w, wv[7 + 8 * k],
-                            out)  # fmt: skip
+        _grasp_acceleration(J, xdot[o + 3 : o + 6], jd, rL if k == 0 else rR, w, wv[7 + 8 * k], out)
 
 
 @njit(cache=True)
@@ -758,8 +777,9 @@ def lagged_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, lag):  # pragma: no c
 
 
 @njit(cache=True)
-def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv,
-                     big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
+def plant_derivative(
+    t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3, t4, lag
+):  # pragma: no cover - compiled
     """``xdot`` (plant order) for applied input ``u`` plus disturbance torques ``d``."""
     for k in range(2):  # arm-major (x[TO_ARM_MAJOR])
         for j in range(3):
@@ -782,8 +802,9 @@ def plant_derivative(t, x, u, d, xdot, mode, sat, pL, pR, oL, oR, ob, xa, ua, xd
 
 
 @njit(cache=True)
-def plant_envelope(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
-                   big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
+def plant_envelope(
+    x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv, big, t3, t4, lag
+):  # pragma: no cover - compiled
     """The torque-speed envelope at ``x`` (Paper B eqs. 39-40) and the clipped input.
 
     Each arm's actuator is the single arm's (:func:`cooplift.plants._arm_kernels.plant_actuate`);
@@ -796,19 +817,33 @@ def plant_envelope(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda
             xa[6 * k + j] = x[3 * k + j]
             xa[6 * k + 3 + j] = x[6 + 3 * k + j]
         o = 3 * k
-        K.plant_actuate(xa[6 * k : 6 * k + 6], u[o : o + 3], ua[o : o + 3], lo[o : o + 3],
-                        hi[o : o + 3], p, p, s, ws3[0], ws3[1], ws3[2], ws3[19:22],
-                        ws3[3])  # fmt: skip
+        K.plant_actuate(
+            xa[6 * k : 6 * k + 6],
+            u[o : o + 3],
+            ua[o : o + 3],
+            lo[o : o + 3],
+            hi[o : o + 3],
+            p,
+            p,
+            s,
+            ws3[0],
+            ws3[1],
+            ws3[2],
+            ws3[19:22],
+            ws3[3],
+        )
 
 
 @njit(cache=True)
-def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
-                  big, t3, t4, lag):  # fmt: skip  # pragma: no cover - compiled
+def plant_actuate(
+    x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv, big, t3, t4, lag
+):  # pragma: no cover - compiled
     """:func:`plant_envelope`; in mode P with ``share_inertia`` it then stores in ``lag``
     the accelerations at the start of this control period (applied input, no
     disturbance, the previous period's ``lag`` in the loads)."""
-    plant_envelope(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv,
-                   big, t3, t4, lag)  # fmt: skip
+    plant_envelope(
+        x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda, f, ws3, wv, big, t3, t4, lag
+    )
     if mode == MODE_SHARING_LAGGED:
         lagged_derivative(pL, pR, ob, xa, ua, xda, f, ws3, wv, lag)
         for j in range(3):
@@ -818,8 +853,9 @@ def plant_actuate(x, u, ua, lo, hi, mode, sat, pL, pR, oL, oR, ob, xa, ua_, xda,
 
 
 @njit(cache=True)
-def plant_task(x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
-               t4, lag):  # fmt: skip  # pragma: no cover - compiled
+def plant_task(
+    x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3, t4, lag
+):  # pragma: no cover - compiled
     """End-effector positions ``[xL, yL, xR, yR]`` by the output model's kinematics."""
     K.forward_kinematics(oL, x[0:3], t3)
     y[0] = t3[0]
@@ -830,8 +866,9 @@ def plant_task(x, y, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big
 
 
 @njit(cache=True)
-def plant_monitor(t, x, out, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3,
-                  t4, lag):  # fmt: skip  # pragma: no cover - compiled
+def plant_monitor(
+    t, x, out, mode, sat, pL, pR, oL, oR, ob, xa, ua, xda, f, ws3, wv, big, t3, t4, lag
+):  # pragma: no cover - compiled
     """Logged diagnostics: the grasp constraint violation (modes sharing and closed)."""
     if mode != MODE_INDEPENDENT:
         constraint_violation(pL, pR, ob, x, out, t3, t4)
@@ -891,8 +928,9 @@ class DualArm:
         rL = np.empty(2)
         rR = np.empty(2)
         xa = np.asarray(x, float)[TO_ARM_MAJOR]
-        w = object_pose(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
-                         pose, rL, rR, np.zeros((3, 3)))  # fmt: skip
+        w = object_pose(
+            self.arms[0]._p, self.arms[1]._p, self._ob, xa, pose, rL, rR, np.zeros((3, 3))
+        )
         return pose, float(w)
 
     def constraint_violation(self, x) -> tuple[float, float]:
@@ -903,8 +941,15 @@ class DualArm:
         (:func:`constraint_violation`).
         """
         out = np.empty(2)
-        constraint_violation(self.arms[0]._p, self.arms[1]._p, self._ob,
-                             np.asarray(x, float), out, np.empty(3), np.empty(3))  # fmt: skip
+        constraint_violation(
+            self.arms[0]._p,
+            self.arms[1]._p,
+            self._ob,
+            np.asarray(x, float),
+            out,
+            np.empty(3),
+            np.empty(3),
+        )
         return float(out[0]), float(out[1])
 
     # -------------------------------------------------------------- dynamics
@@ -912,8 +957,16 @@ class DualArm:
         """Joint accelerations (6,) of the closed chain (models.md §6 mode C)."""
         xdot = np.empty(12)
         xa = np.asarray(x, float)[TO_ARM_MAJOR]
-        closed_chain_derivative(self.arms[0]._p, self.arms[1]._p, self._ob, xa,
-                                np.asarray(u, float), xdot, self._ws3, self._wv)  # fmt: skip
+        closed_chain_derivative(
+            self.arms[0]._p,
+            self.arms[1]._p,
+            self._ob,
+            xa,
+            np.asarray(u, float),
+            xdot,
+            self._ws3,
+            self._wv,
+        )
         return np.concatenate([xdot[3:6], xdot[9:12]])
 
     def grasp_wrenches(self, x, u) -> FloatArray:
@@ -931,10 +984,18 @@ class DualArm:
     def sharing_loads(self, x, qdd_lag, qdd_o_lag, *, use_inertia: bool = True) -> FloatArray:
         """Mode-P shares ``f_k`` (2, 3) on the given (lagged) accelerations."""
         f = np.empty((2, 3))
-        sharing_loads(self.arms[0]._p, self.arms[1]._p, self._ob,
-                      np.asarray(x, float)[TO_ARM_MAJOR],
-                      np.asarray(qdd_lag, float), np.asarray(qdd_o_lag, float), use_inertia, f,
-                      self._ws3, self._wv)  # fmt: skip
+        sharing_loads(
+            self.arms[0]._p,
+            self.arms[1]._p,
+            self._ob,
+            np.asarray(x, float)[TO_ARM_MAJOR],
+            np.asarray(qdd_lag, float),
+            np.asarray(qdd_o_lag, float),
+            use_inertia,
+            f,
+            self._ws3,
+            self._wv,
+        )
         return f
 
 
@@ -1006,12 +1067,29 @@ class DualArmPlant:
         kmode = PLANT_MODES[mode]
         if mode == "sharing" and self.share_inertia:
             kmode = MODE_SHARING_LAGGED
-        self._kparams: tuple[Any, ...] = (kmode, bool(saturation), self._pL, self._pR,
-                                          self._oL, self._oR, self._ob)  # fmt: skip
+        self._kparams: tuple[Any, ...] = (
+            kmode,
+            bool(saturation),
+            self._pL,
+            self._pR,
+            self._oL,
+            self._oR,
+            self._ob,
+        )
         ws3, wv = _workspace()
-        self._kargs: tuple[Any, ...] = (*self._kparams, np.zeros(12), np.zeros(6), np.zeros(12),
-                                        self._f, ws3, wv, self._big, np.zeros(3), np.zeros(3),
-                                        self._lag)  # fmt: skip
+        self._kargs: tuple[Any, ...] = (
+            *self._kparams,
+            np.zeros(12),
+            np.zeros(6),
+            np.zeros(12),
+            self._f,
+            ws3,
+            wv,
+            self._big,
+            np.zeros(3),
+            np.zeros(3),
+            self._lag,
+        )
 
     def reset(self) -> None:
         """Forget the lagged accelerations of mode P."""
@@ -1042,11 +1120,13 @@ class DualArmPlant:
             slots["monitor"] = f"{__name__}:plant_monitor"
             diag = {"constraint_position_m": 1, "constraint_angle_rad": 1}
         n = len(self._kparams)
-        return KernelSpec("plant", slots, params=self._kargs[:n], state=self._kargs[n:],
-                          diagnostics=diag)  # fmt: skip
+        return KernelSpec(
+            "plant", slots, params=self._kargs[:n], state=self._kargs[n:], diagnostics=diag
+        )
 
-    def jacobians(self, t: float, x: FloatArray, u: FloatArray,
-                  d: FloatArray) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    def jacobians(
+        self, t: float, x: FloatArray, u: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
         """``(df/dx, df/du)`` at ``(x, u, d)`` to rounding, every mode
         (:func:`~cooplift.plants.arm.arm_jacobians`)."""
         return arm_jacobians(self, t, x, u, d, slice(0, 6), slice(6, 12))
@@ -1058,15 +1138,30 @@ class DualArmPlant:
         other = copy.copy(self)
         other._pL = friction_linearised(self._pL, x[6:9])
         other._pR = friction_linearised(self._pR, x[9:12])
-        other._kparams = (self._kparams[0], self._kparams[1], other._pL, other._pR,
-                          *self._kparams[4:])  # fmt: skip
+        other._kparams = (
+            self._kparams[0],
+            self._kparams[1],
+            other._pL,
+            other._pR,
+            *self._kparams[4:],
+        )
         ws3, wv = _workspace()
         n = len(self._kparams)
         state = self._kargs[n:]
         other._ws3, other._wv = _workspace()
-        other._kargs = (*other._kparams, state[0].copy(), state[1].copy(), state[2].copy(),
-                        state[3].copy(), ws3, wv, state[6].copy(), state[7].copy(),
-                        state[8].copy(), state[9])  # fmt: skip
+        other._kargs = (
+            *other._kparams,
+            state[0].copy(),
+            state[1].copy(),
+            state[2].copy(),
+            state[3].copy(),
+            ws3,
+            wv,
+            state[6].copy(),
+            state[7].copy(),
+            state[8].copy(),
+            state[9],
+        )
         other._f = other._kargs[n + 3]
         other._big = other._kargs[n + 6]
         return other

@@ -147,8 +147,9 @@ def contact_wrench(
     about ``p`` in the body frame (3,), and the total normal force [N]
     (:func:`cooplift.plants._quad_kernels.contact_wrench`)."""
     f, tau, ws = np.zeros(3), np.zeros(3), np.zeros((2, 3, 3))
-    normal = QK.contact_wrench(np.ascontiguousarray(x, dtype=float), points, ground_record(ground),
-                               f, tau, ws[0], ws[1])  # fmt: skip
+    normal = QK.contact_wrench(
+        np.ascontiguousarray(x, dtype=float), points, ground_record(ground), f, tau, ws[0], ws[1]
+    )
     return f, tau, float(normal)
 
 
@@ -233,8 +234,7 @@ class FreeFlight:
         out[: self.nq] = self.swarm.derivative(t, x[: self.nq], u, d)
         xp = x[self.nq :]
         xd = team_derivative(t, xp, np.zeros(0), d, self.pc)
-        QK.add_contact(xp, xd, self.pc.mass, self.pc.inertia_inv, self.points, self._gnd,
-                       self._cw)  # fmt: skip
+        QK.add_contact(xp, xd, self.pc.mass, self.pc.inertia_inv, self.points, self._gnd, self._cw)
         out[self.nq :] = xd
         return out
 
@@ -307,8 +307,15 @@ class GroundedTeam(QuadTeam):
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
         """:func:`team_derivative` plus the ground's wrench."""
         xd = super().derivative(t, x, u, d)
-        QK.add_contact(np.ascontiguousarray(x, dtype=float), xd, self.consts.mass,
-                       self.consts.inertia_inv, self.points, self._gnd, self._cw)  # fmt: skip
+        QK.add_contact(
+            np.ascontiguousarray(x, dtype=float),
+            xd,
+            self.consts.mass,
+            self.consts.inertia_inv,
+            self.points,
+            self._gnd,
+            self._cw,
+        )
         return xd
 
     def jacobians(
@@ -462,6 +469,14 @@ def release_states(X: FloatArray, team: TeamParams) -> FloatArray:
     rq = np.ascontiguousarray(team.positions, dtype=float)
     Rz = np.ascontiguousarray([yaw_rotation(float(a)) for a in team.yaws]).reshape(-1, 3, 3)
     out = np.zeros((X.shape[0], 12 * team.n + N_STATES))
-    QK.release_rows(X, rq, Rz, np.ascontiguousarray(-team.com_offset, dtype=float),
-                    yaw_rotation(0.0), out, np.zeros((8, 3)), np.zeros((2, 3, 3)))  # fmt: skip
+    QK.release_rows(
+        X,
+        rq,
+        Rz,
+        np.ascontiguousarray(-team.com_offset, dtype=float),
+        yaw_rotation(0.0),
+        out,
+        np.zeros((8, 3)),
+        np.zeros((2, 3, 3)),
+    )
     return out

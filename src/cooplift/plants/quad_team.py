@@ -401,10 +401,26 @@ def team_derivative(
     xd = np.empty(N_STATES)
     wk = np.empty((3, 3))  # the plant slots' workspace (unused by the dynamics)
     QK.team_derivative(
-        float(t), np.asarray(x, float), np.asarray(omega, float), np.asarray(wind, float), xd,
-        c.mass, c.gravity, c.inertia, c.inertia_inv, c.wrench_map, c.gyro, c.r_bodies, c.kft,
-        c.angular_drag, c.yaw_rot, c.yaw_rot_t, c.payload_offset, c.payload_offset, wk,
-    )  # fmt: skip
+        float(t),
+        np.asarray(x, float),
+        np.asarray(omega, float),
+        np.asarray(wind, float),
+        xd,
+        c.mass,
+        c.gravity,
+        c.inertia,
+        c.inertia_inv,
+        c.wrench_map,
+        c.gyro,
+        c.r_bodies,
+        c.kft,
+        c.angular_drag,
+        c.yaw_rot,
+        c.yaw_rot_t,
+        c.payload_offset,
+        c.payload_offset,
+        wk,
+    )
     return xd
 
 
@@ -416,8 +432,18 @@ def measure_quadrotor(x: FloatArray, r: FloatArray, yaw: float) -> tuple[FloatAr
     rates in its own frame (:func:`cooplift.plants._quad_kernels.measure`).
     """
     pq, vq, Rq, wq = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3)
-    QK.measure(np.asarray(x, float), np.asarray(r, float), yaw_rotation(yaw), pq, vq, Rq, wq,
-               np.empty((3, 3)), np.empty(3), np.empty(3))  # fmt: skip
+    QK.measure(
+        np.asarray(x, float),
+        np.asarray(r, float),
+        yaw_rotation(yaw),
+        pq,
+        vq,
+        Rq,
+        wq,
+        np.empty((3, 3)),
+        np.empty(3),
+        np.empty(3),
+    )
     return pq, vq, Rq, wq
 
 
@@ -428,8 +454,17 @@ def structure_from_measurement(
     as quadrotor ``q`` reconstructs it from its own measurement (models.md §2 A2)."""
     z = np.empty(12)
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
-    QK.structure_state(f(p_q), f(v_q), f(R_q), f(w_q), f(r), yaw_rotation(yaw), z, np.empty((3, 3)),
-                       *(np.empty(3) for _ in range(4)))  # fmt: skip
+    QK.structure_state(
+        f(p_q),
+        f(v_q),
+        f(R_q),
+        f(w_q),
+        f(r),
+        yaw_rotation(yaw),
+        z,
+        np.empty((3, 3)),
+        *(np.empty(3) for _ in range(4)),
+    )
     return z
 
 
@@ -496,10 +531,26 @@ class QuadTeam:
         def f(xz: np.ndarray, uz: np.ndarray) -> np.ndarray:
             xd = np.empty(N_STATES, complex)
             QK.team_derivative(
-                float(t), xz, uz, dc, xd, c.mass, c.gravity, c.inertia, c.inertia_inv,
-                c.wrench_map, c.gyro, c.r_bodies, c.kft, c.angular_drag, c.yaw_rot, c.yaw_rot_t,
-                c.payload_offset, c.payload_offset, wk,
-            )  # fmt: skip
+                float(t),
+                xz,
+                uz,
+                dc,
+                xd,
+                c.mass,
+                c.gravity,
+                c.inertia,
+                c.inertia_inv,
+                c.wrench_map,
+                c.gyro,
+                c.r_bodies,
+                c.kft,
+                c.angular_drag,
+                c.yaw_rot,
+                c.yaw_rot_t,
+                c.payload_offset,
+                c.payload_offset,
+                wk,
+            )
             return xd
 
         return complex_step(lambda z: f(z, uc), xc.real), complex_step(lambda w: f(xc, w), uc.real)
@@ -523,9 +574,21 @@ class QuadTeam:
 
     def _kernel_params(self) -> tuple:
         c = self.consts
-        return (float(c.mass), float(c.gravity), c.inertia, c.inertia_inv, c.wrench_map, c.gyro,
-                c.r_bodies, c.kft, c.angular_drag, c.yaw_rot, c.yaw_rot_t, self._hi,
-                c.payload_offset)  # fmt: skip
+        return (
+            float(c.mass),
+            float(c.gravity),
+            c.inertia,
+            c.inertia_inv,
+            c.wrench_map,
+            c.gyro,
+            c.r_bodies,
+            c.kft,
+            c.angular_drag,
+            c.yaw_rot,
+            c.yaw_rot_t,
+            self._hi,
+            c.payload_offset,
+        )
 
     def compiled(self) -> KernelSpec:
         """The team's kernels (:mod:`cooplift.plants._quad_kernels`, the standard plant slots)."""

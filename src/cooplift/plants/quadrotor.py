@@ -131,8 +131,19 @@ class QuadrotorParams:
         A, B = np.empty((6, 6)), np.empty((6, 3))
         Ix, Iy, Iz = (float(v) for v in self.inertia)
         ka_x, ka_y, ka_z = (float(v) for v in self.angular_drag)
-        QK.euler_sdc(np.ascontiguousarray(xr, dtype=float), Ix, Iy, Iz, ka_x, ka_y, ka_z,
-                     float(self.rotor_inertia), float(omega_bar), A, B)  # fmt: skip
+        QK.euler_sdc(
+            np.ascontiguousarray(xr, dtype=float),
+            Ix,
+            Iy,
+            Iz,
+            ka_x,
+            ka_y,
+            ka_z,
+            float(self.rotor_inertia),
+            float(omega_bar),
+            A,
+            B,
+        )
         return A, B
 
     @property
@@ -274,9 +285,17 @@ def _euler_constants(p: QuadrotorParams) -> tuple:
     """The arguments of :func:`cooplift.plants._quad_kernels.euler_derivative` after
     ``xd``: the parameters as arrays and the two SDC workspaces."""
     f = lambda v: np.array(v, dtype=float)  # noqa: E731
-    return (float(p.mass), float(p.gravity), f(p.inertia), f(p.angular_drag),
-            f(p.translational_drag), float(p.rotor_inertia), p.gamma, np.empty((6, 6)),
-            np.empty((6, 3)))  # fmt: skip
+    return (
+        float(p.mass),
+        float(p.gravity),
+        f(p.inertia),
+        f(p.angular_drag),
+        f(p.translational_drag),
+        float(p.rotor_inertia),
+        p.gamma,
+        np.empty((6, 6)),
+        np.empty((6, 3)),
+    )
 
 
 def euler_jacobians(

@@ -72,9 +72,15 @@ ROBOTS: dict[str, tuple[str, str]] = {
 }
 
 _REVOLUTE_KINDS = {
-    "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
-    "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned",
-}  # fmt: skip
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelRUBX",
+    "JointModelRUBY",
+    "JointModelRUBZ",
+    "JointModelRevoluteUnboundedUnaligned",
+}
 _PRISMATIC_KINDS = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
 
 
@@ -117,9 +123,10 @@ def _robots_folder(field: str, name: str) -> Path:
     root = _robots_dir()
     if root is None:
         raise ConfigError(
-            field, f"the 'urdf' extra installed for the shipped robot {name!r}"
-            " (pip install 'cooplift[urdf]')"
-        )  # fmt: skip
+            field,
+            f"the 'urdf' extra installed for the shipped robot {name!r}"
+            " (pip install 'cooplift[urdf]')",
+        )
     return root
 
 

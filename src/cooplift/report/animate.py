@@ -88,8 +88,10 @@ class Scene:
 
         def arr(a: np.ndarray):
             r = np.round(a, digits)
-            return [[None if not math.isfinite(v) else float(v) for v in row]
-                    for row in r.reshape(-1, 3)]  # fmt: skip
+            return [
+                [None if not math.isfinite(v) else float(v) for v in row]
+                for row in r.reshape(-1, 3)
+            ]
 
         lo, hi = self.bounds
         return {
@@ -134,8 +136,9 @@ def _paths(res, idx: np.ndarray, dim: int) -> list[Layer]:
         got = res.task[:, sl][:, :dim]
         if dim == 2:
             want, got = _xy0(want), _xy0(got)
-        out.append(Layer(f"{name} desired", want, color="#888888", width=1.0,
-                         static=True, dashed=True))  # fmt: skip
+        out.append(
+            Layer(f"{name} desired", want, color="#888888", width=1.0, static=True, dashed=True)
+        )
         out.append(Layer(f"{name} path", got[idx], color=f"C{k}", width=1.2, trail=True))
     return out
 
@@ -145,8 +148,7 @@ def _arm_layers(arms, qs: list[np.ndarray], colors) -> list[Layer]:
     for arm, q, c in zip(arms, qs, colors):
         pts = np.array([arm.joint_positions(qi) for qi in q])  # (F, 4, 2)
         layers.append(Layer("arm", _xy0(pts), color=c, width=3.0))
-        layers.append(Layer("joints", _xy0(pts[:, :3]), kind="points", color="#333333",
-                            width=4.0))  # fmt: skip
+        layers.append(Layer("joints", _xy0(pts[:, :3]), kind="points", color="#333333", width=4.0))
     return layers
 
 
@@ -172,20 +174,29 @@ def _arm_scene(res, prep, idx, title: str) -> Scene:
         layers += _arm_layers([arm], [X[:, :3]], ["#4c72b0"])
         tips = np.array([arm.joint_positions(q)[3] for q in X[:, :3]])
         if arm.params.payload > 0:
-            layers.append(Layer("payload", _xy0(tips[:, None, :]), kind="points",
-                                color="#8c564b", width=9.0))  # fmt: skip
+            layers.append(
+                Layer("payload", _xy0(tips[:, None, :]), kind="points", color="#8c564b", width=9.0)
+            )
     else:  # two arms: plant state [qL, qR, qdL, qdR]
         model = plant.model
         layers += _arm_layers(model.arms, [X[:, 0:3], X[:, 3:6]], ["#4c72b0", "#55a868"])
-        tips = np.array([[a.joint_positions(q)[3] for a, q in zip(model.arms, (x[0:3], x[3:6]))]
-                         for x in X])  # fmt: skip
+        tips = np.array(
+            [[a.joint_positions(q)[3] for a, q in zip(model.arms, (x[0:3], x[3:6]))] for x in X]
+        )
         if model.obj is not None and getattr(plant, "mode", "") != "independent":
             layers.append(Layer("object", _xy0(tips), color="#8c564b", width=7.0))
         else:
             for k, arm in enumerate(model.arms):
                 if arm.params.payload > 0:
-                    layers.append(Layer("payload", _xy0(tips[:, k : k + 1]), kind="points",
-                                        color="#8c564b", width=9.0))  # fmt: skip
+                    layers.append(
+                        Layer(
+                            "payload",
+                            _xy0(tips[:, k : k + 1]),
+                            kind="points",
+                            color="#8c564b",
+                            width=9.0,
+                        )
+                    )
     return Scene(title, 2, res.time[idx], layers)
 
 
@@ -234,8 +245,7 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
         static = []
         for g in grasp:
             static += [base, g, NAN3]
-        layers.append(Layer("payload", np.array(static), color="#8c564b", width=4.0,
-                            static=True))  # fmt: skip
+        layers.append(Layer("payload", np.array(static), color="#8c564b", width=4.0, static=True))
         for x in X:
             body, rot = [], []
             for k in range(n):
@@ -247,12 +257,13 @@ def _team_scene(res, prep, sc, idx, title: str) -> Scene:
             frames_b.append(body)
             frames_r.append(rot)
     if frames_p:
-        layers.append(Layer("payload", np.array(frames_p, dtype=float), color="#8c564b",
-                            width=4.0))  # fmt: skip
-    layers.append(Layer("quadrotor arms", np.array(frames_b, dtype=float), color="#c44e52",
-                        width=2.0))  # fmt: skip
-    layers.append(Layer("rotors", np.array(frames_r, dtype=float), kind="points",
-                        color="#222222", width=4.0))  # fmt: skip
+        layers.append(Layer("payload", np.array(frames_p, dtype=float), color="#8c564b", width=4.0))
+    layers.append(
+        Layer("quadrotor arms", np.array(frames_b, dtype=float), color="#c44e52", width=2.0)
+    )
+    layers.append(
+        Layer("rotors", np.array(frames_r, dtype=float), kind="points", color="#222222", width=4.0)
+    )
     return Scene(title, 3, res.time[idx], layers)
 
 
@@ -276,9 +287,15 @@ def _drawn_scene(res, plant, idx, title: str) -> Scene:
     """Layers from ``plant.drawing(states)``: name -> ``("line" | "points", (F, P, 3))``."""
     layers = _paths(res, idx, 3)
     for k, (name, (kind, data)) in enumerate(plant.drawing(res.states[idx]).items()):
-        layers.append(Layer(name, np.asarray(data, dtype=float), kind=kind,
-                            color=DRAWN_COLORS.get(name, f"C{k + 2}"),
-                            width=4.0 if kind == "points" else 1.5))  # fmt: skip
+        layers.append(
+            Layer(
+                name,
+                np.asarray(data, dtype=float),
+                kind=kind,
+                color=DRAWN_COLORS.get(name, f"C{k + 2}"),
+                width=4.0 if kind == "points" else 1.5,
+            )
+        )
     return Scene(title, 3, res.time[idx], layers)
 
 
@@ -315,8 +332,9 @@ def scene(
     label = title or scenario.name or scenario.kind
     plant = prep.plant
     if result.states.shape[1] != plant.n_states:
-        raise ConfigError("result", f"a run of this scenario ({plant.n_states} states)",
-                          result.states.shape[1])  # fmt: skip
+        raise ConfigError(
+            "result", f"a run of this scenario ({plant.n_states} states)", result.states.shape[1]
+        )
     if scenario.kind in ("single_arm", "dual_arm") and (
         _drawn_arm(plant) is not None or hasattr(getattr(plant, "model", None), "arms")
     ):
@@ -332,10 +350,11 @@ def scene(
     if callable(getattr(plant, "drawing", None)):  # a plant that draws itself (cable_team)
         return _drawn_scene(result, plant, idx, label)
     raise ConfigError(
-        "plant", "a plant with a drawing (a built-in one, or a plugin whose `arm` attribute "
+        "plant",
+        "a plant with a drawing (a built-in one, or a plugin whose `arm` attribute "
         "is the built-in arm plant or a PlanarArm)",
         f"{scenario.kind} plant {type(plant).__name__} ({type(plant).__module__})",
-    )  # fmt: skip
+    )
 
 
 def _draw(sc: Scene, size: tuple[float, float]):
@@ -359,11 +378,13 @@ def _draw(sc: Scene, size: tuple[float, float]):
     for ly in sc.layers:
         style = "--" if ly.dashed else "-"
         if ly.kind == "points":
-            h = ax.plot([], [], *([[]] if sc.dim == 3 else []), "o", color=ly.color,
-                        ms=ly.width, ls="none")[0]  # fmt: skip
+            h = ax.plot(
+                [], [], *([[]] if sc.dim == 3 else []), "o", color=ly.color, ms=ly.width, ls="none"
+            )[0]
         else:
-            h = ax.plot([], [], *([[]] if sc.dim == 3 else []), style, color=ly.color,
-                        lw=ly.width)[0]  # fmt: skip
+            h = ax.plot([], [], *([[]] if sc.dim == 3 else []), style, color=ly.color, lw=ly.width)[
+                0
+            ]
         handles.append(h)
     title = ax.set_title("")
     return fig, ax, handles, title
@@ -466,8 +487,9 @@ def animate(
         frames = int(min(120, max(12, round(fps * duration))))
     w, h = _FIGSIZE_IN
     px = frames * round(w * dpi) * round(h * dpi)
-    check_count("frames, dpi", px, MAX_ANIMATION_PIXELS,
-                f"hold {{}} pixels ({frames} frames at {dpi} dpi)")  # fmt: skip
+    check_count(
+        "frames, dpi", px, MAX_ANIMATION_PIXELS, f"hold {{}} pixels ({frames} frames at {dpi} dpi)"
+    )
     sc = scene(result, scenario, frames=frames, title=title)
     ffmpeg = ffmpeg_executable() if mp4 is not False else None
     if mp4 and ffmpeg is None:
@@ -496,8 +518,9 @@ def animate(
     if want_mp4:
         targets.append((path.with_suffix(".mp4"), FFMpegWriter(fps=fps)))
     for target, writer in targets:
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.",
-                                   suffix=target.suffix)  # fmt: skip
+        fd, tmp = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.stem}.", suffix=target.suffix
+        )
         os.close(fd)
         try:
             # matplotlib's FFMpegWriter runs rcParams["animation.ffmpeg_path"]

@@ -30,10 +30,30 @@ import numpy as np
 
 __all__ = ["arm_meshes", "arm_team_layers"]
 
-_EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
-          (0, 4), (1, 5), (2, 6), (3, 7)]  # fmt: skip
-_ARM_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#e377c2",
-               "#bcbd22")  # fmt: skip
+_EDGES = [
+    (0, 1),
+    (1, 3),
+    (3, 2),
+    (2, 0),
+    (4, 5),
+    (5, 7),
+    (7, 6),
+    (6, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+]
+_ARM_COLORS = (
+    "#1f77b4",
+    "#d62728",
+    "#2ca02c",
+    "#9467bd",
+    "#ff7f0e",
+    "#17becf",
+    "#e377c2",
+    "#bcbd22",
+)
 
 
 def _placements(team, q) -> tuple[np.ndarray, np.ndarray]:
@@ -69,8 +89,14 @@ def arm_team_layers(res, prep, scenario, idx) -> list:
         boxes.append(np.vstack([row for a, b in _EDGES for row in (c[a], c[b], nan)]))
     layers = _paths(res, idx, 3)
     for k in range(team.n_arms):
-        layers.append(Layer(f"arm{k} {team.arms[k].name}", np.array(arms[k]),
-                            color=_ARM_COLORS[k % len(_ARM_COLORS)], width=2.5))  # fmt: skip
+        layers.append(
+            Layer(
+                f"arm{k} {team.arms[k].name}",
+                np.array(arms[k]),
+                color=_ARM_COLORS[k % len(_ARM_COLORS)],
+                width=2.5,
+            )
+        )
     layers.append(Layer("object", np.array(boxes), color="#8c564b", width=1.5))
     return layers
 
@@ -90,8 +116,9 @@ def _robot_meshes(urdf: str, tip: str, stamp: int, budget: int) -> tuple[list, l
 
     path = Path(urdf)
     full = pin.buildModelFromUrdf(str(path))
-    geom = pin.buildGeomFromUrdf(full, str(path), pin.GeometryType.VISUAL,
-                                 package_dirs=_package_dirs(path))  # fmt: skip
+    geom = pin.buildGeomFromUrdf(
+        full, str(path), pin.GeometryType.VISUAL, package_dirs=_package_dirs(path)
+    )
     reduced = reduced_pinocchio_model(path, tip)
     keep = {full.getJointId(name) for name in reduced.names[1:]}
     lock = [j for j in range(1, full.njoints) if j not in keep]
@@ -125,8 +152,9 @@ def _robot_meshes(urdf: str, tip: str, stamp: int, budget: int) -> tuple[list, l
             seen[key] = len(meshes)
             meshes.append((Path(o.meshPath).stem, tuple(float(c) for c in o.meshColor), V, F))
         M = o.placement
-        instances.append((seen[key], int(o.parentJoint) - 1, np.array(M.rotation),
-                          np.array(M.translation)))  # fmt: skip
+        instances.append(
+            (seen[key], int(o.parentJoint) - 1, np.array(M.rotation), np.array(M.translation))
+        )
     note = f"left out (no mesh or beyond the budget): {', '.join(skipped)}" if skipped else ""
     return meshes, instances, note
 
@@ -159,8 +187,9 @@ def arm_meshes(res, prep, scenario, idx, *, digits: int = 5) -> dict[str, Any] |
     for k, arm in enumerate(team.arms):
         try:
             stamp = Path(arm.urdf).stat().st_mtime_ns
-            meshes, inst, note = _robot_meshes(arm.urdf, arm.tip_frame, stamp,
-                                               REPLAY_MESH_TRIANGLES)  # fmt: skip
+            meshes, inst, note = _robot_meshes(
+                arm.urdf, arm.tip_frame, stamp, REPLAY_MESH_TRIANGLES
+            )
         except Exception as err:  # a replay without meshes still replays the run
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             notes.append(f"arm {k} ({arm.name}): no meshes ({first[:160]})")
@@ -174,12 +203,14 @@ def arm_meshes(res, prep, scenario, idx, *, digits: int = 5) -> dict[str, Any] |
             if key not in index:
                 name, rgba, V, F = meshes[mi]
                 index[key] = len(geometries)
-                geometries.append({
-                    "name": name,
-                    "color": [round(c, 4) for c in rgba],
-                    "positions": [round(float(v), digits) for v in V.ravel()],
-                    "indices": [int(i) for i in F.ravel()],
-                })  # fmt: skip
+                geometries.append(
+                    {
+                        "name": name,
+                        "color": [round(c, 4) for c in rgba],
+                        "positions": [round(float(v), digits) for v in V.ravel()],
+                        "indices": [int(i) for i in F.ravel()],
+                    }
+                )
             local.append((index[key], joint, R, p))
         per_arm.append(local)
     if not geometries:
@@ -209,5 +240,9 @@ def arm_meshes(res, prep, scenario, idx, *, digits: int = 5) -> dict[str, Any] |
             instances.append({"geometry": gi, "arm": k, "frames": frames[j]})
             j += 1
     triangles = sum(len(g["indices"]) // 3 for g in geometries)
-    return {"geometries": geometries, "instances": instances, "notes": notes,
-            "triangles": triangles}  # fmt: skip
+    return {
+        "geometries": geometries,
+        "instances": instances,
+        "notes": notes,
+        "triangles": triangles,
+    }

@@ -72,8 +72,10 @@ def replay3d_scripts() -> str:
         "three": _data_module(_asset("three/three.module.min.js")),
         "three/addons/OrbitControls.js": _data_module(_asset("three/OrbitControls.js")),
     }
-    return (f'<script type="importmap">{_json_script({"imports": imports})}</script>\n'
-            f'<script type="module">{_asset("replay3d.js")}</script>')  # fmt: skip
+    return (
+        f'<script type="importmap">{_json_script({"imports": imports})}</script>\n'
+        f'<script type="module">{_asset("replay3d.js")}</script>'
+    )
 
 
 def _fmt(v: Any) -> str:
@@ -123,9 +125,12 @@ def _table(obj: Any, depth: int = 0) -> str:
 
 
 def _group_table(groups: Mapping[str, Mapping[str, Any]]) -> str:
-    cols = [("max_error_m", "max error [mm]", 1e3), ("rms_error_m", "RMS error [mm]", 1e3),
-            ("max_input_norm", "max input norm", 1.0),
-            ("saturated_fraction", "saturated [%]", 100.0)]  # fmt: skip
+    cols = [
+        ("max_error_m", "max error [mm]", 1e3),
+        ("rms_error_m", "RMS error [mm]", 1e3),
+        ("max_input_norm", "max input norm", 1.0),
+        ("saturated_fraction", "saturated [%]", 100.0),
+    ]
     head = "<tr><th>group</th>" + "".join(f"<th>{c[1]}</th>" for c in cols) + "</tr>"
     rows = []
     for name, g in groups.items():
@@ -171,8 +176,13 @@ def _figures(directory: Path) -> list[tuple[str, str]]:
 #: Characters written as JSON escapes inside a ``<script>`` element: with none of them
 #: the text cannot end the element, open a comment (``<!--``) or enter HTML's
 #: double-escaped script state (``<script`` after ``<!--``), whatever a name holds.
-_SCRIPT_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028",
-                   "\u2029": "\\u2029"}  # fmt: skip
+_SCRIPT_ESCAPES = {
+    "<": "\\u003c",
+    ">": "\\u003e",
+    "&": "\\u0026",
+    "\u2028": "\\u2028",
+    "\u2029": "\\u2029",
+}
 
 
 def _json_script(data: Any) -> str:
@@ -423,8 +433,9 @@ def write_report(
         data, note = None, "no single run in this directory"
     name = title or meta.get("scenario") or metrics.get("paper") or d.name
     name = str(name)
-    page = render_report(metrics, _figures(d), data, title=f"cooplift report: {name}",
-                         replay_note=note)  # fmt: skip
+    page = render_report(
+        metrics, _figures(d), data, title=f"cooplift report: {name}", replay_note=note
+    )
     return _publish(d, page)
 
 
@@ -443,6 +454,7 @@ def _publish(d: Path, page: str) -> Path:
         return write_atomic(target, page, replace=staging)
     except FileExistsError:
         raise ConfigError(
-            "DIR", f"a directory without a {REPORT_FILE} of its own (cooplift did not write it)",
+            "DIR",
+            f"a directory without a {REPORT_FILE} of its own (cooplift did not write it)",
             str(d),
-        ) from None  # fmt: skip
+        ) from None

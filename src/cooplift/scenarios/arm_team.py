@@ -92,8 +92,8 @@ class TeamController(ComponentSection):
     builtins = ("sdre", "computed_torque", "robust_sdre", "miss")
 
     type: str = Field(
-        "sdre", description="sdre, computed_torque, robust_sdre (models.md §5), miss (§7), "
-        "or a plugin."
+        "sdre",
+        description="sdre, computed_torque, robust_sdre (models.md §5), miss (§7), or a plugin.",
     )
     policy: Literal["team", "independent"] = Field(
         "team",
@@ -303,15 +303,30 @@ class Scenario(ScenarioBase):
             from cooplift.controllers.arm_team_robust import TeamRobustSDRE
 
             return TeamRobustSDRE(
-                model, np.diag(w) / c.c**2, R, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
-                uncertainty=self.uncertainty.errors(), vertices=c.vertices, bound=c.bound,
+                model,
+                np.diag(w) / c.c**2,
+                R,
+                a=c.a,
+                b=c.b,
+                c=c.c,
+                alpha=c.alpha,
+                uncertainty=self.uncertainty.errors(),
+                vertices=c.vertices,
+                bound=c.bound,
                 riccati_hold_steps=hold,
-            )  # fmt: skip
+            )
         if c.type == "miss":
             from cooplift.controllers.arm_team_robust import TeamMiSS
 
-            return TeamMiSS(model, np.diag(w), R, k_sigma=c.k_sigma * effort, phi=c.phi,
-                            dt=self.sim.dt_control, riccati_hold_steps=hold)  # fmt: skip
+            return TeamMiSS(
+                model,
+                np.diag(w),
+                R,
+                k_sigma=c.k_sigma * effort,
+                phi=c.phi,
+                dt=self.sim.dt_control,
+                riccati_hold_steps=hold,
+            )
         return TeamSDRE(model, np.diag(w), R, riccati_hold_steps=hold)
 
     def prepare(self) -> Prepared:

@@ -69,10 +69,12 @@ BUILTIN_DIR = Path(__file__).parent / "builtin"
 
 #: Ranges of the ``[sim]`` values.
 SIM_BOUNDS: dict[str, dict[str, float]] = {
-    "t_final": {"gt": 0, "le": 3600}, "dt_control": {"gt": 0, "le": 1.0},
-    "dt_sim": {"gt": 0, "le": 1.0}, "state_bound": {"gt": 0, "le": 1e9},
+    "t_final": {"gt": 0, "le": 3600},
+    "dt_control": {"gt": 0, "le": 1.0},
+    "dt_sim": {"gt": 0, "le": 1.0},
+    "state_bound": {"gt": 0, "le": 1e9},
     "log_every": {"ge": 1, "le": MAX_LOG_EVERY},
-}  # fmt: skip
+}
 
 
 #: The fields of :class:`SimSection` (a base built at run time: typed ``Any``).
@@ -104,15 +106,19 @@ class SimSection(_SimSectionBase):
         t, dt, h = self.t_final, self.dt_control, self.dt_sim
         periods = t / dt
         check_count(
-            "sim.dt_control", periods, MAX_CONTROL_STEPS,
+            "sim.dt_control",
+            periods,
+            MAX_CONTROL_STEPS,
             f"run {{}} control periods (sim.t_final = {t:g} s at {dt:g} s)",
-        )  # fmt: skip
+        )
         if h is not None:
             check_count(
-                "sim.dt_sim", periods * max(dt / h, 1.0), MAX_INTEGRATION_STEPS,
+                "sim.dt_sim",
+                periods * max(dt / h, 1.0),
+                MAX_INTEGRATION_STEPS,
                 f"take {{}} integration steps ({periods:,.0f} control periods of "
                 f"{max(dt / h, 1.0):,.0f} steps of {h:g} s)",
-            )  # fmt: skip
+            )
         return self
 
     def settings(self) -> SimSettings:
@@ -122,9 +128,12 @@ class SimSection(_SimSectionBase):
 
 #: Ranges of the ``[requirements]`` values.
 REQUIREMENT_BOUNDS: dict[str, dict[str, float]] = {
-    "error_bound": {"gt": 0}, "error_after": {"ge": 0}, "workspace_margin": {"ge": 0},
-    "workspace_min": {"gt": 0}, "ground_tolerance": {"ge": 0},
-}  # fmt: skip
+    "error_bound": {"gt": 0},
+    "error_after": {"ge": 0},
+    "workspace_margin": {"ge": 0},
+    "workspace_min": {"gt": 0},
+    "ground_tolerance": {"ge": 0},
+}
 
 
 #: The fields of :class:`RequirementsSection` (a base built at run time: typed ``Any``).
@@ -705,9 +714,10 @@ def _split_path(dotted: str) -> list[str | int]:
         m = _PART.match(part.strip())
         if m is None:
             raise ConfigError(
-                "--set", "KEY=VALUE with a dotted KEY, e.g. payload.mass or quadrotors[0].yaw",
+                "--set",
+                "KEY=VALUE with a dotted KEY, e.g. payload.mass or quadrotors[0].yaw",
                 dotted,
-            )  # fmt: skip
+            )
         out.append(m["key"])
         out += [int(i) for i in re.findall(r"\[(\d+)\]", m["idx"])]
     return out

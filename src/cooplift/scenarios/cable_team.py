@@ -93,30 +93,41 @@ class PayloadSection(Strict):
         [0.08, 0.08, 0.08], description="Linear drag on the relative airspeed [N s/m]."
     )
     rest_height: float | None = Field(
-        None, ge=0, description="Height of the COM above the ground at rest [m] "
-        "(default: box: half its height less the offset; point: 0.05)."
-    )  # fmt: skip
+        None,
+        ge=0,
+        description="Height of the COM above the ground at rest [m] "
+        "(default: box: half its height less the offset; point: 0.05).",
+    )
 
     def payload(self) -> CablePayload:
         if self.shape == "point":
             rest = 0.05 if self.rest_height is None else self.rest_height
-            return CablePayload(mass=self.mass, point_mass=True, rest_height=rest,
-                                translational_drag=tuple(self.translational_drag))  # type: ignore[arg-type]  # fmt: skip
+            return CablePayload(
+                mass=self.mass,
+                point_mass=True,
+                rest_height=rest,
+                translational_drag=tuple(self.translational_drag),
+            )  # type: ignore[arg-type]
         a, b, c = self.size
         m = self.mass
         inertia = (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
         rest = c / 2 - self.com_offset[2] if self.rest_height is None else self.rest_height
-        return CablePayload(mass=m, inertia=inertia, rest_height=rest,
-                            translational_drag=tuple(self.translational_drag))  # type: ignore[arg-type]  # fmt: skip
+        return CablePayload(
+            mass=m,
+            inertia=inertia,
+            rest_height=rest,
+            translational_drag=tuple(self.translational_drag),
+        )  # type: ignore[arg-type]
 
 
 class TrajectorySection(Strict):
     """``[trajectory]``: the payload COM through waypoints, a rest-to-rest quintic each."""
 
     waypoints: list[Pose] = Field(
-        [[0.0, 0.0, 0.05, 0.0], [0.0, 0.0, 1.05, 0.0]], min_length=2,
+        [[0.0, 0.0, 0.05, 0.0], [0.0, 0.0, 1.05, 0.0]],
+        min_length=2,
         description="Poses (x, y, z, psi) [m, rad]; the first is the start (at rest).",
-    )  # fmt: skip
+    )
     durations: list[Annotated[float, Field(gt=0)]] = Field(
         [4.0], min_length=1, description="Duration of each segment [s]."
     )
@@ -145,20 +156,32 @@ class TrajectorySection(Strict):
         return self.start + sum(self.durations) + self.pause * (len(self.durations) - 1)
 
 
-GAIN_FIELDS = ("payload_bandwidth", "payload_attitude_bandwidth", "cable_bandwidth",
-               "attitude_bandwidth", "damping", "spread_angle", "max_tilt", "slack_margin",
-               "blend_height")  # fmt: skip
+GAIN_FIELDS = (
+    "payload_bandwidth",
+    "payload_attitude_bandwidth",
+    "cable_bandwidth",
+    "attitude_bandwidth",
+    "damping",
+    "spread_angle",
+    "max_tilt",
+    "slack_margin",
+    "blend_height",
+)
 
 
 class ControllerSection(
     section_of(  # type: ignore[misc]  # a base built at run time
         CableGains,
         only=GAIN_FIELDS,
-        bounds={**{k: {"gt": 0} for k in GAIN_FIELDS}, "spread_angle": {"ge": 0, "lt": 1.2},
-                "max_tilt": {"gt": 0, "lt": 1.5}, "slack_margin": {"ge": 0}},
+        bounds={
+            **{k: {"gt": 0} for k in GAIN_FIELDS},
+            "spread_angle": {"ge": 0, "lt": 1.2},
+            "max_tilt": {"gt": 0, "lt": 1.5},
+            "slack_margin": {"ge": 0},
+        },
     ),
     ComponentSection,
-):  # fmt: skip
+):
     """``[controller]``: sdre (cooplift's, default) or geometric (Lee, Sreenath & Kumar 2013).
 
     The gains are fields of :class:`~cooplift.controllers.cable.CableGains`.  ``type``
@@ -306,12 +329,13 @@ class Scenario(ScenarioBase):
     quadrotor: QuadrotorSection = QuadrotorSection()
     cables: list[CableEntry] = Field(
         default_factory=lambda: [
-            CableEntry(attachment=[0.4 * sx, 0.3 * sy, 0.05]) for sx, sy in
-            ((1, 1), (-1, 1), (-1, -1), (1, -1))
+            CableEntry(attachment=[0.4 * sx, 0.3 * sy, 0.05])
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
         ],
-        min_length=1, max_length=12,
+        min_length=1,
+        max_length=12,
         description="One entry per vehicle (default: four, at the corners of the box top).",
-    )  # fmt: skip
+    )
     payload: PayloadSection = PayloadSection()
     trajectory: TrajectorySection = TrajectorySection()
     controller: ControllerSection = ControllerSection()
@@ -403,10 +427,12 @@ class Scenario(ScenarioBase):
         if self.controller.type == "geometric":
             controller: Any = GeometricCableController(params, gains)
         elif self.controller.is_plugin:
-            ctx = BuildContext(self.kind, params, plant, traj, self.sim.dt_control, self.seed,
-                               disturbance=wind)  # fmt: skip
-            controller = build_plugin(self.controller.type, "controller", "controller.type",
-                                      ctx, self.controller.params)  # fmt: skip
+            ctx = BuildContext(
+                self.kind, params, plant, traj, self.sim.dt_control, self.seed, disturbance=wind
+            )
+            controller = build_plugin(
+                self.controller.type, "controller", "controller.type", ctx, self.controller.params
+            )
         else:
             controller = sdre
         start = controller if hasattr(controller, "nominal_directions") else sdre
@@ -441,8 +467,10 @@ class Scenario(ScenarioBase):
         R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         qL = np.array([math.cos(w0[3] / 2), 0.0, 0.0, math.sin(w0[3] / 2)])
         dirs = controller.nominal_directions(R)
-        pq = [pL + R @ params.attachments[k] + (c.length - e.start_slack) * dirs[k]
-              for k, (e, c) in enumerate(zip(self.cables, params.cables, strict=True))]  # fmt: skip
+        pq = [
+            pL + R @ params.attachments[k] + (c.length - e.start_slack) * dirs[k]
+            for k, (e, c) in enumerate(zip(self.cables, params.cables, strict=True))
+        ]
         x = cable_team_state(np.array(pq), pL, payload_quaternion=qL)
         hover = np.repeat([q.hover_speed for q in params.quadrotors], 4)
         return plant.initial_state(x, hover)

@@ -292,11 +292,15 @@ class Scenario(ScenarioBase):
         robustness study share one reference and its evaluated samples.
         """
         key = (
-            self.path.model_dump_json(), self.object.width, tuple(self.object.grasp_angles),
-            arms[0].params.lengths, arms[0].params.base,
-            arms[1].params.lengths, arms[1].params.base,
+            self.path.model_dump_json(),
+            self.object.width,
+            tuple(self.object.grasp_angles),
+            arms[0].params.lengths,
+            arms[0].params.base,
+            arms[1].params.lengths,
+            arms[1].params.base,
             self.sim.t_final,
-        )  # fmt: skip
+        )
         ref = _REFERENCE_CACHE.get(key)
         if ref is None:
             ref = self._build_reference(arms)
@@ -314,13 +318,18 @@ class Scenario(ScenarioBase):
             sub = line.offset(c * rx - s * ry, s * rx + c * ry, ga)
             side = ("left", "right")[k]
             try:
-                refs.append(ArmJointReference(arms[k], sub, elbow=self.path.elbow,
-                                              t_check=self.sim.t_final))  # fmt: skip
+                refs.append(
+                    ArmJointReference(arms[k], sub, elbow=self.path.elbow, t_check=self.sim.t_final)
+                )
             except UnreachablePoseError as err:
                 if obj.width > 0:
                     try:
-                        ArmJointReference(arms[k], line.offset(0.0, 0.0, ga), elbow=self.path.elbow,
-                                          t_check=self.sim.t_final)  # fmt: skip
+                        ArmJointReference(
+                            arms[k],
+                            line.offset(0.0, 0.0, ga),
+                            elbow=self.path.elbow,
+                            t_check=self.sim.t_final,
+                        )
                     except UnreachablePoseError:
                         pass
                     else:
@@ -363,22 +372,37 @@ class Scenario(ScenarioBase):
                     mass,
                 )
 
-    def build_controller(self, nominal: DualArm, *, dt: float | None = None, plant: Any = None,
-                         reference: Any = None):  # fmt: skip
+    def build_controller(
+        self, nominal: DualArm, *, dt: float | None = None, plant: Any = None, reference: Any = None
+    ):
         """The controller named in ``[controller]`` (built-in or plugin), on the nominal model."""
-        ctx = BuildContext(self.kind, nominal, plant, reference,
-                           dt if dt is not None else self.sim.dt_control, self.seed,
-                           scenario=self)  # fmt: skip
-        return build(self.controller.type, "controller", "controller.type", ctx,
-                     self.controller.params, self.controller)  # fmt: skip
+        ctx = BuildContext(
+            self.kind,
+            nominal,
+            plant,
+            reference,
+            dt if dt is not None else self.sim.dt_control,
+            self.seed,
+            scenario=self,
+        )
+        return build(
+            self.controller.type,
+            "controller",
+            "controller.type",
+            ctx,
+            self.controller.params,
+            self.controller,
+        )
 
     def prepare(self) -> Prepared:
         nl, nr = self.arm_params()
         obj = self._object()
         nominal = DualArm(nl, nr, obj)
         gl, gr = self.gammas()
-        true_params = (perturb_arm(nl, gl) if np.any(gl) else nl,
-                       perturb_arm(nr, gr) if np.any(gr) else nr)  # fmt: skip
+        true_params = (
+            perturb_arm(nl, gl) if np.any(gl) else nl,
+            perturb_arm(nr, gr) if np.any(gr) else nr,
+        )
         true_model = DualArm(*true_params, obj)
         ref = self.reference(nominal.arms)
         r0 = ref(0.0)
@@ -428,9 +452,13 @@ def _arm_laws(ctx: BuildContext, c: DualArmController):
     sc = ctx.scenario
     nominal = ctx.model
     arms = list(nominal.arms)
-    comp = DualArmCompensation(arms, nominal.obj, friction=c.compensate_friction,
-                               feedforward=c.feedforward,
-                               share_inertia=sc.plant.share_inertia)  # fmt: skip
+    comp = DualArmCompensation(
+        arms,
+        nominal.obj,
+        friction=c.compensate_friction,
+        feedforward=c.feedforward,
+        share_inertia=sc.plant.share_inertia,
+    )
     Qhat = [np.diag([w.q] * 3 + [w.q * w.v] * 3) for w in (c.left, c.right)]
     Rhat = [np.diag(w.r) for w in (c.left, c.right)]
     if c.policy == "object" and (c.type != "sdre" or sc.plant.mode != "closed"):
@@ -452,10 +480,21 @@ def _arms_policy(c: DualArmController) -> Literal["independent", "overall"]:
 def _robust_sdre(ctx: BuildContext, c: DualArmController) -> RobustSDRE:
     """The robust SDRE of both arms (models.md §5)."""
     arms, comp, Qhat, Rhat = _arm_laws(ctx, c)
-    return RobustSDRE(arms, Qhat, Rhat, a=c.a, b=c.b, c=c.c, alpha=c.alpha,
-                      gamma0=ctx.scenario.uncertainty.gamma0, compensation=comp,
-                      policy=_arms_policy(c), vertices=c.vertices, bound=c.bound,
-                      riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+    return RobustSDRE(
+        arms,
+        Qhat,
+        Rhat,
+        a=c.a,
+        b=c.b,
+        c=c.c,
+        alpha=c.alpha,
+        gamma0=ctx.scenario.uncertainty.gamma0,
+        compensation=comp,
+        policy=_arms_policy(c),
+        vertices=c.vertices,
+        bound=c.bound,
+        riccati_hold_steps=c.riccati_hold_steps,
+    )
 
 
 @register_builtin("dual_arm", "controller", "sdre")
@@ -467,11 +506,18 @@ def _sdre(ctx: BuildContext, c: DualArmController) -> Any:
 
         Qo = np.diag([c.object_q] * 3 + [c.object_q * c.object_v] * 3)
         R6 = np.diag([*c.left.r, *c.right.r])
-        return ObjectSpaceSDRE(ctx.model, Qo, R6, compensation=comp,
-                               riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
-    return StackedSDRE(arms, [c.c**2 * q for q in Qhat], Rhat, compensation=comp,
-                       policy=c.policy, dt=ctx.dt_control,
-                       riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+        return ObjectSpaceSDRE(
+            ctx.model, Qo, R6, compensation=comp, riccati_hold_steps=c.riccati_hold_steps
+        )
+    return StackedSDRE(
+        arms,
+        [c.c**2 * q for q in Qhat],
+        Rhat,
+        compensation=comp,
+        policy=c.policy,
+        dt=ctx.dt_control,
+        riccati_hold_steps=c.riccati_hold_steps,
+    )
 
 
 @register_builtin("dual_arm", "controller", "miss")
@@ -480,6 +526,14 @@ def _miss(ctx: BuildContext, c: DualArmController) -> Any:
     from cooplift.controllers.miss import MiSS
 
     arms, comp, Qhat, Rhat = _arm_laws(ctx, c)
-    return MiSS(arms, [c.miss_weight_scale * q for q in Qhat], Rhat, k_sigma=c.k_sigma,
-                phi=c.phi, compensation=comp, policy=_arms_policy(c), dt=ctx.dt_control,
-                riccati_hold_steps=c.riccati_hold_steps)  # fmt: skip
+    return MiSS(
+        arms,
+        [c.miss_weight_scale * q for q in Qhat],
+        Rhat,
+        k_sigma=c.k_sigma,
+        phi=c.phi,
+        compensation=comp,
+        policy=_arms_policy(c),
+        dt=ctx.dt_control,
+        riccati_hold_steps=c.riccati_hold_steps,
+    )

@@ -93,9 +93,12 @@ PHASES = ("approach", "attach", "ground", "lift", "carry", "put_down", "settle",
 
 #: Ranges of the ``[mission.ground]`` values.
 GROUND_BOUNDS: dict[str, dict[str, float]] = {
-    "stiffness": {"gt": 0}, "damping": {"ge": 0}, "friction": {"ge": 0},
-    "tangential_damping": {"ge": 0}, "contact_depth": {"ge": 0},
-}  # fmt: skip
+    "stiffness": {"gt": 0},
+    "damping": {"ge": 0},
+    "friction": {"ge": 0},
+    "tangential_damping": {"ge": 0},
+    "contact_depth": {"ge": 0},
+}
 
 
 class GroundSection(section_of(GroundContact, bounds=GROUND_BOUNDS)):  # type: ignore[misc]
@@ -210,8 +213,9 @@ class _ShiftedWind:
             return None
         rec, table = spec.params
         off = np.array([self.offset])
-        return KernelSpec("disturbance", {"force": _WIND_SHIFTED}, params=(rec, table, off),
-                          state=spec.state)  # fmt: skip
+        return KernelSpec(
+            "disturbance", {"force": _WIND_SHIFTED}, params=(rec, table, off), state=spec.state
+        )
 
 
 _WIND = "cooplift.disturbances._kernels:wind_velocity"
@@ -423,8 +427,9 @@ def _segment(
 
     reason = "sim.engine = 'python'"
     if sc.sim.engine != "python":
-        prep = Prepared(plant, controller, trajectory, x0, settings, disturbance=disturbance,
-                        metadata=meta)  # fmt: skip
+        prep = Prepared(
+            plant, controller, trajectory, x0, settings, disturbance=disturbance, metadata=meta
+        )
         plan, reason = kernel_plan(prep)
         if plan is not None:
             engines.append(("compiled", reason))
@@ -435,8 +440,16 @@ def _segment(
         if sc.sim.engine == "compiled":
             raise ConfigError("sim.engine", f"'auto' or 'python' ({reason})", "compiled")
     engines.append(("python", reason))
-    return simulate(plant, controller, trajectory, x0, settings, disturbance=disturbance,
-                    metadata=meta, progress=progress)  # fmt: skip
+    return simulate(
+        plant,
+        controller,
+        trajectory,
+        x0,
+        settings,
+        disturbance=disturbance,
+        metadata=meta,
+        progress=progress,
+    )
 
 
 def run_mission(sc: MissionScenario, law_factory: LawFactory, progress=None) -> SimulationResult:
@@ -457,8 +470,18 @@ def run_mission(sc: MissionScenario, law_factory: LawFactory, progress=None) -> 
         return lambda f: progress(min(1.0, (t0 + f * dur) / T))
 
     engines: list[tuple[str, str]] = []
-    seg1 = _segment(sc, engines, free, st.swarm(), st.approach_ref, st.x0, st.settings(t_c),
-                    wind, meta, part(0.0, t_c))  # fmt: skip
+    seg1 = _segment(
+        sc,
+        engines,
+        free,
+        st.swarm(),
+        st.approach_ref,
+        st.x0,
+        st.settings(t_c),
+        wind,
+        meta,
+        part(0.0, t_c),
+    )
     segs.append(("free", seg1, 0.0))
     info: dict[str, Any] = {"initial_distances_m": st.dist0}
     status = seg1.status
@@ -478,9 +501,18 @@ def run_mission(sc: MissionScenario, law_factory: LawFactory, progress=None) -> 
             centralised=sc.controller.type == "lqr",
         )
         carry_ref = _carry_reference(sc, rest_pose, t_c, float(xp0[2]))
-        seg2 = _segment(sc, engines, team_plant, controller, TimeShifted(carry_ref, t_c), xt,
-                        st.settings((n_r - n_c) * dt), _ShiftedWind(wind, t_c), meta,
-                        part(t_c, t_r - t_c))  # fmt: skip
+        seg2 = _segment(
+            sc,
+            engines,
+            team_plant,
+            controller,
+            TimeShifted(carry_ref, t_c),
+            xt,
+            st.settings((n_r - n_c) * dt),
+            _ShiftedWind(wind, t_c),
+            meta,
+            part(t_c, t_r - t_c),
+        )
         segs.append(("team", seg2, t_c))
         status = seg2.status
         if status.ok:
@@ -492,10 +524,18 @@ def run_mission(sc: MissionScenario, law_factory: LawFactory, progress=None) -> 
                 goal = start + np.array([0.0, 0.0, ms.release_climb, 0.0])
                 hover_refs.append(QuinticPose(start, goal, ms.climb_time, t0=0.0))
             xp_rel = x_rel[12 * n :]
-            seg3 = _segment(sc, engines, free, st.swarm(),
-                            Stacked([*hover_refs, HoldPose(np.append(xp_rel[:3], 0.0))]),
-                            x_rel, st.settings(T - t_r), _ShiftedWind(wind, t_r), meta,
-                            part(t_r, T - t_r))  # fmt: skip
+            seg3 = _segment(
+                sc,
+                engines,
+                free,
+                st.swarm(),
+                Stacked([*hover_refs, HoldPose(np.append(xp_rel[:3], 0.0))]),
+                x_rel,
+                st.settings(T - t_r),
+                _ShiftedWind(wind, t_r),
+                meta,
+                part(t_r, T - t_r),
+            )
             segs.append(("free", seg3, t_r))
             status = seg3.status
     res = _stitch(segs, free, true, status, meta)
@@ -568,8 +608,13 @@ def _stitch(segs, free: FreeFlight, team: TeamParams, status: ExitStatus, meta) 
             rows["RV"].append(np.concatenate([vv.reshape(-1, 4 * n), vr], axis=1))
             rows["YR"].append(np.concatenate([vp[:, :, :3].reshape(-1, 3 * n), pr[:, :3]], axis=1))
             nq = 12 * n
-            Y = np.concatenate([X[:, : nq].reshape(-1, n, 12)[:, :, [8, 10, 6]].reshape(-1, 3 * n),
-                                X[:, nq : nq + 3]], axis=1)  # fmt: skip
+            Y = np.concatenate(
+                [
+                    X[:, :nq].reshape(-1, n, 12)[:, :, [8, 10, 6]].reshape(-1, 3 * n),
+                    X[:, nq : nq + 3],
+                ],
+                axis=1,
+            )
             rows["Y"].append(Y)  # free.task_output of each row
         rows["UC"].append(r.input_commanded[sl])
         rows["UA"].append(r.input_applied[sl])

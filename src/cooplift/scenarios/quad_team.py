@@ -91,11 +91,17 @@ SENSOR_FIELDS = ("position", "velocity", "attitude", "rate")
 
 #: Ranges of the ``[quadrotor]`` overrides (every element of a list).
 QUAD_BOUNDS: dict[str, dict[str, float]] = {
-    "mass": {"gt": 0}, "arm_length": {"gt": 0}, "inertia": {"gt": 0},
-    "thrust_coefficient": {"gt": 0}, "drag_coefficient": {"gt": 0}, "angular_drag": {"ge": 0},
-    "translational_drag": {"ge": 0}, "motor_stall_torque": {"gt": 0},
-    "motor_no_load_speed": {"gt": 0}, "rotor_speed_limit": {"gt": 0},
-}  # fmt: skip
+    "mass": {"gt": 0},
+    "arm_length": {"gt": 0},
+    "inertia": {"gt": 0},
+    "thrust_coefficient": {"gt": 0},
+    "drag_coefficient": {"gt": 0},
+    "angular_drag": {"ge": 0},
+    "translational_drag": {"ge": 0},
+    "motor_stall_torque": {"gt": 0},
+    "motor_no_load_speed": {"gt": 0},
+    "rotor_speed_limit": {"gt": 0},
+}
 
 
 class QuadrotorSection(
@@ -191,9 +197,11 @@ class TrajectorySection(Strict):
 
 #: Ranges of a ``[controller.rotational]`` / ``[controller.translational]`` value.
 SLIDING_BOUNDS: dict[str, dict[str, float]] = {
-    "k_s": {"ge": 0}, "eta0": {"ge": 0}, "disturbance_bound": {"ge": 0},
+    "k_s": {"ge": 0},
+    "eta0": {"ge": 0},
+    "disturbance_bound": {"ge": 0},
     "boundary_layer": {"gt": 0},
-}  # fmt: skip
+}
 
 
 class SlidingSection(section_of(SlidingParams, bounds=SLIDING_BOUNDS)):  # type: ignore[misc]
@@ -496,10 +504,12 @@ class Scenario(ScenarioBase):
         plant = QuadTeam(true)
         traj = self.trajectory.build()
         if self.controller.is_plugin:
-            ctx = BuildContext(self.kind, nominal, plant, traj, self.sim.dt_control, self.seed,
-                               disturbance=wind)  # fmt: skip
-            controller = build_plugin(self.controller.type, "controller", "controller.type",
-                                      ctx, self.controller.params)  # fmt: skip
+            ctx = BuildContext(
+                self.kind, nominal, plant, traj, self.sim.dt_control, self.seed, disturbance=wind
+            )
+            controller = build_plugin(
+                self.controller.type, "controller", "controller.type", ctx, self.controller.params
+            )
         else:
             controller = DecentralisedTeamController(
                 nominal,
@@ -516,8 +526,11 @@ class Scenario(ScenarioBase):
         R0 = rotation_matrix(quaternion_from_euler(*att))
         p0 = r0.position[:3] + np.asarray(self.initial_offset) + R0 @ nominal.com_offset
         x0 = team_state(p0, att)
-        meta["policy"] = {"lqr": "centralised", "rosmc": "decentralised",
-                          "sdre": "decentralised"}.get(self.controller.type, "plugin")  # fmt: skip
+        meta["policy"] = {
+            "lqr": "centralised",
+            "rosmc": "decentralised",
+            "sdre": "decentralised",
+        }.get(self.controller.type, "plugin")
         return Prepared(
             plant,
             controller,

@@ -34,11 +34,19 @@ Saturation = Annotated[bool, Field(description="Apply the motor torque-speed env
 
 #: Ranges of the ``[arm]`` values (every element of a list).
 ARM_BOUNDS: dict[str, dict[str, float]] = {
-    "lengths": {"gt": 0}, "masses": {"gt": 0}, "com": {"ge": 0}, "inertias": {"ge": 0},
-    "gravity": {"ge": 0}, "viscous": {"ge": 0}, "coulomb": {"ge": 0}, "static": {"ge": 0},
-    "stribeck_speed": {"gt": 0}, "smoothing_speed": {"gt": 0}, "stall_torque": {"gt": 0},
+    "lengths": {"gt": 0},
+    "masses": {"gt": 0},
+    "com": {"ge": 0},
+    "inertias": {"ge": 0},
+    "gravity": {"ge": 0},
+    "viscous": {"ge": 0},
+    "coulomb": {"ge": 0},
+    "static": {"ge": 0},
+    "stribeck_speed": {"gt": 0},
+    "smoothing_speed": {"gt": 0},
+    "stall_torque": {"gt": 0},
     "no_load_speed": {"gt": 0},
-}  # fmt: skip
+}
 
 
 #: The fields of :class:`ArmSection` (a base built at run time: typed ``Any``).

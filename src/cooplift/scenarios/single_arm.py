@@ -169,8 +169,9 @@ class Scenario(ScenarioBase):
             raise ConfigError("path", f"a path inside the arm's workspace ({err})") from None
         # models.md §9: perturbed parameters in the dynamics, nominal lengths for IK/FK
         plant = ArmPlant(true_arm, saturation=self.saturation, name="arm", kinematics=ctrl_arm)
-        ctx = BuildContext(self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed,
-                           scenario=self)  # fmt: skip
+        ctx = BuildContext(
+            self.kind, ctrl_arm, plant, ref, self.sim.dt_control, self.seed, scenario=self
+        )
         meta: dict[str, Any] = {}
         # plugins in the order trajectory, plant, disturbance, controller (cooplift.plugins)
         for section in (self.trajectory, self.plant, self.disturbance):
@@ -191,8 +192,14 @@ class Scenario(ScenarioBase):
                 ) from None
         x0 = np.concatenate([r0.position + np.asarray(self.initial_offset), np.zeros(3)])
 
-        controller = build(self.controller.type, "controller", "controller.type", ctx,
-                           self.controller.params, self.controller)  # fmt: skip
+        controller = build(
+            self.controller.type,
+            "controller",
+            "controller.type",
+            ctx,
+            self.controller.params,
+            self.controller,
+        )
         meta = {
             "controller": self.controller.type,
             "policy": "single",
@@ -212,6 +219,10 @@ def _sdre(ctx: BuildContext, c: SingleArmController) -> SDRETracking:
     Q = np.diag([w.q] * 3 + [w.q * w.v] * 3)
     comp = ArmCompensation(ctx.model, friction=c.compensate_friction, feedforward=c.feedforward)
     return SDRETracking(
-        ArmSDC(ctx.model), Q, np.diag(w.r), compensation=comp, blocks=ARM_BLOCKS,
+        ArmSDC(ctx.model),
+        Q,
+        np.diag(w.r),
+        compensation=comp,
+        blocks=ARM_BLOCKS,
         riccati_hold_steps=c.riccati_hold_steps,
-    )  # fmt: skip
+    )

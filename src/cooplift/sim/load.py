@@ -122,8 +122,13 @@ def read_result_json(path: Path, *, limit: int = MAX_JSON_BYTES) -> dict[str, An
 def _json_type(v: Any) -> str:
     if v is None:
         return "null"
-    return {bool: "a boolean", int: "a number", float: "a number", str: "a string",
-            list: "an array"}.get(type(v), "an object")  # fmt: skip
+    return {
+        bool: "a boolean",
+        int: "a number",
+        float: "a number",
+        str: "a string",
+        list: "an array",
+    }.get(type(v), "an object")
 
 
 def _is_number(v: Any) -> bool:
@@ -180,9 +185,17 @@ def check_metrics(meta: Mapping[str, Any], path: Path) -> None:
             raise ResultError(f"{path}:status", f"a run status ({known})", meta["status"]) from None
 
 
-_LAYOUT_KEYS = ("layout_version", "state_names", "input_names", "task_names",
-                "reference_size", "input_groups", "task_groups", "extras",
-                "extra_metrics")  # fmt: skip
+_LAYOUT_KEYS = (
+    "layout_version",
+    "state_names",
+    "input_names",
+    "task_names",
+    "reference_size",
+    "input_groups",
+    "task_groups",
+    "extras",
+    "extra_metrics",
+)
 
 
 def _count(v: Any, most: int = MAX_COLUMNS) -> bool:
@@ -219,11 +232,15 @@ def check_layout(layout: Mapping[str, Any], path: Path) -> None:
         n = len(layout[names])
         for g, sl in groups.items():
             if not (
-                isinstance(sl, list) and len(sl) == 2 and _count(sl[0], n) and _count(sl[1], n)
+                isinstance(sl, list)
+                and len(sl) == 2
+                and _count(sl[0], n)
+                and _count(sl[1], n)
                 and sl[0] <= sl[1]
-            ):  # fmt: skip
-                raise bad(f"{key}.{g}", f"[start, stop], integers with 0 <= start <= stop <= {n}",
-                          sl)  # fmt: skip
+            ):
+                raise bad(
+                    f"{key}.{g}", f"[start, stop], integers with 0 <= start <= stop <= {n}", sl
+                )
     extras = layout["extras"]
     if not isinstance(extras, dict):
         raise bad("extras", "an object of null or a column count per extra", extras)
@@ -263,8 +280,16 @@ def _npz_columns(path: Path) -> dict[str, np.ndarray]:
                 return out
         except ResultError:
             raise
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
-                NotImplementedError, MemoryError) as err:  # fmt: skip
+        except (
+            OSError,
+            ValueError,
+            EOFError,
+            KeyError,
+            zipfile.BadZipFile,
+            zlib.error,
+            NotImplementedError,
+            MemoryError,
+        ) as err:
             why = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise fail(f"a readable .npz file ({why[:200]})") from None
 
@@ -284,13 +309,17 @@ def _npy_member(zf, info, fail) -> tuple[str, np.ndarray]:
             raise fail(f"arrays of numbers ({name!r} holds Python objects)")
         need = math.prod(shape) * dtype.itemsize
         if need > info.file_size:
-            raise fail(f"arrays as large as their headers say ({name!r} claims shape {shape}, "
-                       f"{need:,} bytes, in {info.file_size:,})")  # fmt: skip
+            raise fail(
+                f"arrays as large as their headers say ({name!r} claims shape {shape}, "
+                f"{need:,} bytes, in {info.file_size:,})"
+            )
         buf = bytearray(need)
         got = m.readinto(buf)
         if got != need or m.read(1):  # reading to the end also checks the member's CRC
-            raise fail(f"arrays as large as their headers say ({name!r} holds other than "
-                       f"{need:,} bytes of data)")  # fmt: skip
+            raise fail(
+                f"arrays as large as their headers say ({name!r} holds other than "
+                f"{need:,} bytes of data)"
+            )
     a = np.frombuffer(buf, dtype=dtype)
     return name, a.reshape(shape[::-1]).T if fortran else a.reshape(shape)
 
@@ -406,8 +435,7 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
         except KeyError:
             raise ResultError(str(where), f"a time series with the column {name!r}") from None
         if a.shape[0] != N:
-            raise ResultError(f"{where}:{name}", f"{N} samples, as the time column has",
-                              a.shape[0])  # fmt: skip
+            raise ResultError(f"{where}:{name}", f"{N} samples, as the time column has", a.shape[0])
         return np.asarray(a, dtype=float)
 
     def stack(names: list[str], rows: int) -> np.ndarray:
@@ -427,8 +455,11 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
             extras[key] = col(key)
         else:
             if width > len(cols):
-                raise ResultError(f"{lpath}:extras.{key}", f"at most {len(cols)} columns (the "
-                                  f"time series has {len(cols)})", width)  # fmt: skip
+                raise ResultError(
+                    f"{lpath}:extras.{key}",
+                    f"at most {len(cols)} columns (the time series has {len(cols)})",
+                    width,
+                )
             extras[key] = stack([f"{key}_{j}" for j in range(width)], N)
     status_time = meta.get("status_time_s")
     status = ExitStatus(meta.get("status", "completed"))
@@ -471,9 +502,18 @@ def load_result(directory: str | os.PathLike[str]) -> SimulationResult:
 
 #: Metrics computed from the arrays; a run saved with ``log_every > 1`` keeps those of every
 #: control sample in metrics.json, while its saved arrays are thinned.
-_EXACT_KEYS = ("duration_s", "samples", "max_error_m", "rms_error_m", "max_input_norm",
-               "saturated_fraction", "saturation_events", "groups", "log_every",
-               "logged_samples")  # fmt: skip
+_EXACT_KEYS = (
+    "duration_s",
+    "samples",
+    "max_error_m",
+    "rms_error_m",
+    "max_input_norm",
+    "saturated_fraction",
+    "saturation_events",
+    "groups",
+    "log_every",
+    "logged_samples",
+)
 
 
 def _extra_metrics(meta: dict[str, Any], layout: dict[str, Any]) -> dict[str, Any]:

@@ -174,9 +174,18 @@ def simulate(
     if not np.all(np.isfinite(x)):
         raise ConfigError("x0", "finite numbers", x.tolist())
     dist = disturbance if disturbance is not None else NoDisturbance(plant.n_disturbance)
-    return run_python(plant, controller, trajectory, x, settings, disturbance=dist,
-                      metadata=metadata, progress=progress, keep_series=keep_series,
-                      requirements=requirements)  # fmt: skip
+    return run_python(
+        plant,
+        controller,
+        trajectory,
+        x,
+        settings,
+        disturbance=dist,
+        metadata=metadata,
+        progress=progress,
+        keep_series=keep_series,
+        requirements=requirements,
+    )
 
 
 def check_components(

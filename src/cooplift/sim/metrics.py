@@ -55,9 +55,18 @@ __all__ = ["BLOCK_ROWS", "ExactSum", "RunStats"]
 BLOCK_ROWS = 4096
 
 _ARRAYS = (
-    "time", "states", "reference_position", "reference_velocity", "task", "task_reference",
-    "input_commanded", "input_applied", "saturated", "input_lower", "input_upper",
-)  # fmt: skip
+    "time",
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "saturated",
+    "input_lower",
+    "input_upper",
+)
 
 
 class ExactSum:

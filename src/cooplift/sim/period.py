@@ -67,9 +67,19 @@ __all__ = [
 ]
 
 #: The result's logged arrays, in the order the loops fill them.
-ARRAYS = ("time", "states", "reference_position", "reference_velocity", "task",
-          "task_reference", "input_commanded", "input_applied", "saturated", "input_lower",
-          "input_upper")  # fmt: skip
+ARRAYS = (
+    "time",
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "saturated",
+    "input_lower",
+    "input_upper",
+)
 
 #: Keys every run adds to ``metadata``: the wall time of the loop alone [s], the control
 #: periods it ran per wall second, the simulated time per wall second, and the seconds
@@ -77,11 +87,31 @@ ARRAYS = ("time", "states", "reference_position", "reference_velocity", "task",
 TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor", "compile_seconds")
 
 #: Top-level packages whose frames are not the user's (cooplift and what it is built on).
-_NOT_USER = frozenset({
-    "cooplift", "numpy", "scipy", "numba", "llvmlite", "matplotlib", "pydantic",
-    "pydantic_core", "typer", "click", "rich", "dask", "distributed", "control", "slycot",
-    "gymnasium", "pandas", "pyarrow", "_pytest", "pytest", "pluggy",
-})  # fmt: skip
+_NOT_USER = frozenset(
+    {
+        "cooplift",
+        "numpy",
+        "scipy",
+        "numba",
+        "llvmlite",
+        "matplotlib",
+        "pydantic",
+        "pydantic_core",
+        "typer",
+        "click",
+        "rich",
+        "dask",
+        "distributed",
+        "control",
+        "slycot",
+        "gymnasium",
+        "pandas",
+        "pyarrow",
+        "_pytest",
+        "pytest",
+        "pluggy",
+    }
+)
 
 #: Frames of the user's code kept in a failure record (the innermost ones).
 MAX_FRAMES = 6
@@ -177,8 +207,7 @@ def bad_reference(obj: Any, t: float, err: BaseException | None = None) -> Stop:
             err = again
     what = f"trajectory {component_name(obj)}: the reference left the workspace at t = {t:.4g} s"
     error = "UnreachablePoseError" if err is None else f"{type(err).__name__}: {_first_line(err)}"
-    return Stop(ExitStatus.CONTROLLER_ERROR, t, what,
-                _record("trajectory", obj, t, error, err))  # fmt: skip
+    return Stop(ExitStatus.CONTROLLER_ERROR, t, what, _record("trajectory", obj, t, error, err))
 
 
 def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
@@ -217,8 +246,9 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
             text = f"SystemExit({err.code!r})"
         msg = f"{role} {component_name(obj)} raised {text} at t = {t:.4g} s"
         return Stop(ExitStatus.COMPONENT_ERROR, t, msg, _record(role, obj, t, text, err))
-    return Stop(status, t, msg, _record(role, obj, t, f"{type(err).__name__}: "
-                                        f"{_first_line(err)}", err))  # fmt: skip
+    return Stop(
+        status, t, msg, _record(role, obj, t, f"{type(err).__name__}: {_first_line(err)}", err)
+    )
 
 
 def kernel_raised(plan: Mapping[str, Any], t: float, err: BaseException) -> Stop:
@@ -229,8 +259,13 @@ def kernel_raised(plan: Mapping[str, Any], t: float, err: BaseException) -> Stop
     names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
     text = f"{type(err).__name__}: {_first_line(err)}".rstrip(": ")
     msg = f"a compiled kernel ({names}) raised {text} in the control steps from t = {t:.4g} s"
-    rec = {"role": "kernel", "component": names, "time_s": float(t), "error": text,
-           "frames": user_frames(err)}  # fmt: skip
+    rec = {
+        "role": "kernel",
+        "component": names,
+        "time_s": float(t),
+        "error": text,
+        "frames": user_frames(err),
+    }
     return Stop(ExitStatus.COMPONENT_ERROR, t, msg, rec)
 
 
@@ -262,8 +297,9 @@ def rk4_step(
     return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def _blame(plant: Any, disturbance: Any, t: float, x: np.ndarray, u: np.ndarray,
-           sub: int, h: float) -> tuple[str, Any, float, str] | None:  # fmt: skip
+def _blame(
+    plant: Any, disturbance: Any, t: float, x: np.ndarray, u: np.ndarray, sub: int, h: float
+) -> tuple[str, Any, float, str] | None:
     """Who returned the first non-finite number in the period from ``(t, x)`` with ``u``.
 
     Replays the period's RK4 stages on the Python components (the built-in ones
@@ -311,9 +347,12 @@ def early_stop(
     non-finite stop name the component that returned the first non-finite number.
     """
     if kind == "diverged":
-        return Stop(ExitStatus.DIVERGED, t_stop,
-                    f"state magnitude {float(np.max(np.abs(x))):.3g} exceeded the bound "
-                    f"{bound:g} at t = {t_stop:.4g} s")  # fmt: skip
+        return Stop(
+            ExitStatus.DIVERGED,
+            t_stop,
+            f"state magnitude {float(np.max(np.abs(x))):.3g} exceeded the bound "
+            f"{bound:g} at t = {t_stop:.4g} s",
+        )
     if kind != "non_finite":
         raise ValueError(f"unknown stop {kind!r}")
     msg = f"state became non-finite at t = {t_stop:.4g} s"
@@ -354,8 +393,15 @@ class PythonPeriod:
     period is charged to it (:meth:`fail`).
     """
 
-    def __init__(self, plant: Any, controller: Any, trajectory: Any, disturbance: Any,
-                 substeps: int, h: float) -> None:  # fmt: skip
+    def __init__(
+        self,
+        plant: Any,
+        controller: Any,
+        trajectory: Any,
+        disturbance: Any,
+        substeps: int,
+        h: float,
+    ) -> None:
         self.plant, self.controller = plant, controller
         self.trajectory, self.disturbance = trajectory, disturbance
         self.sub, self.h = substeps, h
@@ -366,8 +412,12 @@ class PythonPeriod:
         self.who = "trajectory"
 
     def component(self, role: str) -> Any:
-        return {"controller": self.controller, "plant": self.plant,
-                "trajectory": self.trajectory, "disturbance": self.disturbance}[role]  # fmt: skip
+        return {
+            "controller": self.controller,
+            "plant": self.plant,
+            "trajectory": self.trajectory,
+            "disturbance": self.disturbance,
+        }[role]
 
     def fail(self, err: BaseException, t: float) -> Stop:
         """:func:`failure` of the component being called when ``err`` was raised."""
@@ -382,8 +432,10 @@ class PythonPeriod:
         if self.nq < 0:
             pos = np.asarray(ref.position) if not isinstance(ref.position, str) else None
             if pos is None or pos.ndim != 1 or pos.dtype.kind not in "iuf":
-                raise BadReturn("returned a Reference whose position is not a vector of "
-                                f"numbers ({type(ref.position).__name__})")  # fmt: skip
+                raise BadReturn(
+                    "returned a Reference whose position is not a vector of "
+                    f"numbers ({type(ref.position).__name__})"
+                )
             self.nq = pos.shape[0]
         nq, fixed = self.nq, {}
         for name in ("position", "velocity", "acceleration"):
@@ -410,8 +462,10 @@ class PythonPeriod:
         self.who = "plant"
         out = self.plant.actuate(x, u_cmd)
         if not isinstance(out, tuple) or len(out) != 2:
-            raise BadReturn(f"returned {type(out).__name__} from actuate(), expected "
-                            "(applied input, saturated flags)")  # fmt: skip
+            raise BadReturn(
+                f"returned {type(out).__name__} from actuate(), expected "
+                "(applied input, saturated flags)"
+            )
         return _vector(out[0], self.m, "actuate()"), out[1]
 
     def integrate(self, t: float, x: np.ndarray, u_app: np.ndarray) -> np.ndarray:
@@ -443,8 +497,9 @@ class PythonPeriod:
             tt += h
         return x
 
-    def check_state(self, x: np.ndarray, t1: float, bound: float,
-                    replay: tuple[float, np.ndarray, np.ndarray]) -> Stop | None:  # fmt: skip
+    def check_state(
+        self, x: np.ndarray, t1: float, bound: float, replay: tuple[float, np.ndarray, np.ndarray]
+    ) -> Stop | None:
         """The stop after a period that ended at ``t1`` in ``x`` (``None``: go on).
 
         ``replay`` is ``(t, x, u)`` of the period, to name who made ``x`` non-finite.
@@ -452,8 +507,13 @@ class PythonPeriod:
         big = float(np.max(np.abs(x)))  # NaN propagates through max
         if not math.isfinite(big):
             t0, x0, u = replay
-            return early_stop("non_finite", t1, x, bound, replay=(
-                self.plant, self.disturbance, t0, x0, u, self.sub, self.h))  # fmt: skip
+            return early_stop(
+                "non_finite",
+                t1,
+                x,
+                bound,
+                replay=(self.plant, self.disturbance, t0, x0, u, self.sub, self.h),
+            )
         if big > bound:
             return early_stop("diverged", t1, x, bound)
         return None
@@ -493,8 +553,15 @@ class PythonSlots:
     reads :attr:`after_log` (the step's row was logged: it is integrating).
     """
 
-    def __init__(self, per: PythonPeriod, ref0: Reference | None, scratch: list[np.ndarray],
-                 *, keep: bool, rows: int) -> None:  # fmt: skip
+    def __init__(
+        self,
+        per: PythonPeriod,
+        ref0: Reference | None,
+        scratch: list[np.ndarray],
+        *,
+        keep: bool,
+        rows: int,
+    ) -> None:
         self.per = per
         self._ref0 = ref0
         self.ref = ref0
@@ -524,10 +591,11 @@ class PythonSlots:
         out: dict[str, Callable[..., Any]] = {
             "reference_evaluate": self.reference_evaluate,
             "controller_update": self.controller_update,
-            "plant_actuate": self.plant_actuate, "plant_task": self.plant_task,
+            "plant_actuate": self.plant_actuate,
+            "plant_task": self.plant_task,
             "plant_derivative": self.plant_derivative,
             "disturbance_force": self.disturbance_force,
-        }  # fmt: skip
+        }
         if self.monitors:
             out["plant_monitor"] = self.plant_monitor
         if self.advances:
@@ -543,8 +611,9 @@ class PythonSlots:
                 self.extras[key] = arr
             arr[self.row, : v.shape[0]] = v
 
-    def reference_evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                           task: np.ndarray) -> bool:  # fmt: skip
+    def reference_evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, task: np.ndarray
+    ) -> bool:
         if self._ref0 is not None:  # asked once at t = 0 already (for the log's shape)
             ref, self._ref0 = self._ref0, None
         else:
@@ -559,13 +628,22 @@ class PythonSlots:
             task[:] = np.nan
         return True
 
-    def controller_update(self, t: float, x: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                          qdd: np.ndarray, u: np.ndarray, diag: np.ndarray) -> int:  # fmt: skip
+    def controller_update(
+        self,
+        t: float,
+        x: np.ndarray,
+        q: np.ndarray,
+        qd: np.ndarray,
+        qdd: np.ndarray,
+        u: np.ndarray,
+        diag: np.ndarray,
+    ) -> int:
         u[:] = self.per.command(t, np.array(x, dtype=float), self.ref)  # type: ignore[arg-type]
         return 0
 
-    def plant_actuate(self, x: np.ndarray, u: np.ndarray, ua: np.ndarray, lo: np.ndarray,
-                      hi: np.ndarray) -> None:  # fmt: skip
+    def plant_actuate(
+        self, x: np.ndarray, u: np.ndarray, ua: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> None:
         applied, flags = self.per.actuate(np.array(x, dtype=float), u)
         ua[:] = applied
         self.sat[:] = flags
@@ -593,8 +671,9 @@ class PythonSlots:
             f = _vector(f, self.per.nd, "force()")
         d[:] = f
 
-    def plant_derivative(self, t: float, x: np.ndarray, u: np.ndarray, d: np.ndarray,
-                         xdot: np.ndarray) -> None:  # fmt: skip
+    def plant_derivative(
+        self, t: float, x: np.ndarray, u: np.ndarray, d: np.ndarray, xdot: np.ndarray
+    ) -> None:
         self.per.who = "plant"
         k = self.per.plant.derivative(t, np.array(x, dtype=float), u, d)
         if type(k) is not np.ndarray or k.shape != (self.per.n,):
@@ -617,18 +696,21 @@ class Log:
     series: then full blocks go to ``stats``, a :class:`RunStats`).
     """
 
-    def __init__(self, rows: int, n: int, m: int, nq: int, nk: int,
-                 stats: RunStats | None) -> None:  # fmt: skip
+    def __init__(self, rows: int, n: int, m: int, nq: int, nk: int, stats: RunStats | None) -> None:
         self.rows = rows
         self.arrays: dict[str, np.ndarray] = {
-            "time": np.zeros(rows), "states": np.zeros((rows, n)),
+            "time": np.zeros(rows),
+            "states": np.zeros((rows, n)),
             "reference_position": np.zeros((rows, nq)),
             "reference_velocity": np.zeros((rows, nq)),
-            "task": np.zeros((rows, nk)), "task_reference": np.zeros((rows, nk)),
-            "input_commanded": np.zeros((rows, m)), "input_applied": np.zeros((rows, m)),
+            "task": np.zeros((rows, nk)),
+            "task_reference": np.zeros((rows, nk)),
+            "input_commanded": np.zeros((rows, m)),
+            "input_applied": np.zeros((rows, m)),
             "saturated": np.zeros((rows, m), dtype=np.bool_),
-            "input_lower": np.zeros((rows, m)), "input_upper": np.zeros((rows, m)),
-        }  # fmt: skip
+            "input_lower": np.zeros((rows, m)),
+            "input_upper": np.zeros((rows, m)),
+        }
         self.stats = stats
         self.base = 0  # run rows already fed to `stats`
 
@@ -639,20 +721,25 @@ class Log:
             self.base = k
 
 
-def layout(plant: Any, metadata: Mapping[str, Any] | None, log_every: int,
-           arrays: Mapping[str, np.ndarray]) -> SimulationResult:  # fmt: skip
+def layout(
+    plant: Any, metadata: Mapping[str, Any] | None, log_every: int, arrays: Mapping[str, np.ndarray]
+) -> SimulationResult:
     """The result's frame (names, groups, metadata) with no rows."""
     return SimulationResult(
         **{k: arrays[k][:0] for k in ARRAYS},  # type: ignore[arg-type]  # the array fields
-        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        task_names=tuple(plant.task_names), input_groups=dict(plant.input_groups),
-        task_groups=dict(plant.task_groups), metadata=dict(metadata or {}),
+        state_names=tuple(plant.state_names),
+        input_names=tuple(plant.input_names),
+        task_names=tuple(plant.task_names),
+        input_groups=dict(plant.input_groups),
+        task_groups=dict(plant.task_groups),
+        metadata=dict(metadata or {}),
         log_every=log_every,
-    )  # fmt: skip
+    )
 
 
-def timing(loop_seconds: float, steps: int, simulated: float,
-           compile_seconds: float = 0.0) -> dict[str, float]:  # fmt: skip
+def timing(
+    loop_seconds: float, steps: int, simulated: float, compile_seconds: float = 0.0
+) -> dict[str, float]:
     """The :data:`TIMING_KEYS` of ``steps`` periods (``simulated`` s) run in ``loop_seconds``."""
     wall = max(float(loop_seconds), 1e-9)
     return {
@@ -683,8 +770,11 @@ def assemble(
     """
     status = stop.status if stop is not None else ExitStatus.COMPLETED
     fields: dict[str, Any]
-    fields = dict(status=status, status_time=stop.time if stop is not None else math.nan,
-                  message=stop.message if stop is not None else "")  # fmt: skip
+    fields = dict(
+        status=status,
+        status_time=stop.time if stop is not None else math.nan,
+        message=stop.message if stop is not None else "",
+    )
     if log.stats is not None:
         log.flush(k)
         res = log.stats.result(**fields)

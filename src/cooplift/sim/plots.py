@@ -134,8 +134,9 @@ def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
     block[n:] = y[-1]
     block = block.reshape(runs, per)
     start = np.arange(runs) * per
-    keep = np.concatenate([start, start + np.argmin(block, axis=1),
-                           start + np.argmax(block, axis=1), start + per - 1])  # fmt: skip
+    keep = np.concatenate(
+        [start, start + np.argmin(block, axis=1), start + np.argmax(block, axis=1), start + per - 1]
+    )
     keep = np.unique(np.minimum(keep, n - 1))
     return t[keep], y[keep]
 
@@ -154,8 +155,14 @@ def _line(ax, t, y, **kwargs):
 def _mark_status(ax, res: SimulationResult) -> None:
     if res.partial and np.isfinite(res.status_time):
         ax.axvline(res.status_time, color="red", lw=1, ls="--")
-        ax.text(res.status_time, ax.get_ylim()[1], f" {res.status.value}", color="red",
-                va="top", fontsize=8)  # fmt: skip
+        ax.text(
+            res.status_time,
+            ax.get_ylim()[1],
+            f" {res.status.value}",
+            color="red",
+            va="top",
+            fontsize=8,
+        )
 
 
 _UNIT = re.compile(r"\s*\[([^\]]*)\]\s*$")

@@ -203,11 +203,19 @@ class SimulationResult:
         arrays = {
             name: getattr(self, name)[sl]
             for name in (
-                "time", "states", "reference_position", "reference_velocity", "task",
-                "task_reference", "input_commanded", "input_applied", "saturated",
-                "input_lower", "input_upper",
+                "time",
+                "states",
+                "reference_position",
+                "reference_velocity",
+                "task",
+                "task_reference",
+                "input_commanded",
+                "input_applied",
+                "saturated",
+                "input_lower",
+                "input_upper",
             )
-        }  # fmt: skip
+        }
         extras = {k: np.asarray(v)[sl] for k, v in self.extras.items()}
         return dataclasses.replace(self, **arrays, extras=extras, log_every=1)
 

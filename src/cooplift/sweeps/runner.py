@@ -249,9 +249,11 @@ def run_sweep(
             run.stored += store.insert_many(rows)  # a key already stored is kept, not counted
             failures = [r for r in result if isinstance(r, CaseFailure)]
             store.record_failures(
-                [(keys[f.index], f.index, "crashed" if crashed else "raised", f.message)
-                 for f in failures]
-            )  # fmt: skip
+                [
+                    (keys[f.index], f.index, "crashed" if crashed else "raised", f.message)
+                    for f in failures
+                ]
+            )
             for r in result:
                 if isinstance(r, CaseFailure):
                     run.failed.append((r.index, r.message))

@@ -618,9 +618,21 @@ _FAILURES_TABLE = """CREATE TABLE IF NOT EXISTS failures (
 
 
 #: The meta entries a sweep's plan is made of (with the plan rows, in its digest).
-_PLAN_META = ("format", "schema_version", "name", "description", "scenario", "kind",
-              "sampling", "plan_hash", "n_cases", "axes", "error_bound", "error_after",
-              "spec")  # fmt: skip
+_PLAN_META = (
+    "format",
+    "schema_version",
+    "name",
+    "description",
+    "scenario",
+    "kind",
+    "sampling",
+    "plan_hash",
+    "n_cases",
+    "axes",
+    "error_bound",
+    "error_after",
+    "spec",
+)
 
 
 def _plan_digest(meta: Mapping[str, Any], rows: Sequence[tuple[Any, Any, Any]]) -> str:

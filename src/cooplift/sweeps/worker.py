@@ -258,9 +258,14 @@ def _run(
         )
         rejected = "static_hold" if static else f"invalid[{getattr(err, 'field', '?')}]"
         row.update(
-            status="rejected", passed=0, feasible=0, binding_constraint=rejected,
-            binding_time_s=0.0, message=str(err), metrics=json.dumps({}),
-        )  # fmt: skip
+            status="rejected",
+            passed=0,
+            feasible=0,
+            binding_constraint=rejected,
+            binding_time_s=0.0,
+            message=str(err),
+            metrics=json.dumps({}),
+        )
         return _finish(row, t0)
     if res.status is ExitStatus.INTERRUPTED:
         raise KeyboardInterrupt

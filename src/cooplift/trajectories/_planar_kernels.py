@@ -139,8 +139,9 @@ def line_reference(path, dx, dy, dphi, t, p_kin, elbow_up, q, qd, qdd, task, J, 
 @njit(cache=True, inline="always")
 def arm_line_evaluate(t, q, qd, qdd, task, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3, v3):
     """Standard trajectory slot: the unwrapped joint reference at ``t``."""
-    if not line_reference(path, 0.0, 0.0, 0.0, t, p_kin, elbow_up, q, qd, qdd, task, J, Jinv,
-                          s3, v3):  # fmt: skip
+    if not line_reference(
+        path, 0.0, 0.0, 0.0, t, p_kin, elbow_up, q, qd, qdd, task, J, Jinv, s3, v3
+    ):
         return False
     unwrap_to_anchor(q, anchor, adt, t)
     return True

@@ -45,23 +45,37 @@ class DualArmReference:
             r.compiled() if callable(getattr(r, "compiled", None)) else None for r in refs
         ]
         # the arms' line kernels, when both offer one
-        lines = all(sp is not None and sp.functions.get("evaluate") == _LINE
-                    and len(sp.params) == 5 and len(sp.state) == 4 for sp in specs)  # fmt: skip
+        lines = all(
+            sp is not None
+            and sp.functions.get("evaluate") == _LINE
+            and len(sp.params) == 5
+            and len(sp.state) == 4
+            for sp in specs
+        )
         self._arm_specs: list[Any] | None = specs if lines else None
         raw = np.empty((n, 6))
         done = 0
         if self._arm_specs is not None:  # the arms' line kernels, sample by sample
             for k, sp in enumerate(self._arm_specs):
-                ok = arm_line_samples(n, self._dt, raw[:, 3 * k : 3 * k + 3], *sp.params,
-                                      *sp.state)  # fmt: skip
+                ok = arm_line_samples(n, self._dt, raw[:, 3 * k : 3 * k + 3], *sp.params, *sp.state)
                 done = ok if k == 0 else min(done, ok)
         for i in range(done, n):  # each arm reference itself (and its error, if any)
             raw[i] = np.concatenate([r(i * anchor_dt).position for r in refs])
         self._anchor = np.unwrap(raw, axis=0)
         if self._arm_specs is not None:
             a, b = self._arm_specs
-            self._kargs = (self._anchor, self._dt, *a.params, *b.params, *a.state, *b.state,
-                           np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))  # fmt: skip
+            self._kargs = (
+                self._anchor,
+                self._dt,
+                *a.params,
+                *b.params,
+                *a.state,
+                *b.state,
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(2),
+            )
 
     @property
     def anchor(self) -> FloatArray:
@@ -107,9 +121,12 @@ class DualArmReference:
         """:func:`dual_line_evaluate` when both arm references are lines with kernels."""
         if self._arm_specs is None:
             return None
-        return KernelSpec("trajectory", {"evaluate": "cooplift.trajectories.dual_arm:"
-                                                     "dual_line_evaluate"},
-                          params=self._kargs[:12], state=self._kargs[12:])  # fmt: skip
+        return KernelSpec(
+            "trajectory",
+            {"evaluate": "cooplift.trajectories.dual_arm:dual_line_evaluate"},
+            params=self._kargs[:12],
+            state=self._kargs[12:],
+        )
 
 
 _LINE = "cooplift.trajectories._planar_kernels:arm_line_evaluate"
@@ -118,19 +135,49 @@ _LINE = "cooplift.trajectories._planar_kernels:arm_line_evaluate"
 # params = (anchor, anchor_dt, *left arm_line_evaluate params (5), *right params (5)),
 # state = (*left state (4), *right state (4), q3, qd3, qdd3, task2)
 @njit(cache=True)
-def dual_line_evaluate(t, q, qd, qdd, task, anchor, adt, pa0, pa1, pa2, pa3, pa4, pb0, pb1, pb2,
-                       pb3, pb4, sa0, sa1, sa2, sa3, sb0, sb1, sb2, sb3, q3, qd3, qdd3,
-                       task2):  # fmt: skip  # pragma: no cover - compiled
+def dual_line_evaluate(
+    t,
+    q,
+    qd,
+    qdd,
+    task,
+    anchor,
+    adt,
+    pa0,
+    pa1,
+    pa2,
+    pa3,
+    pa4,
+    pb0,
+    pb1,
+    pb2,
+    pb3,
+    pb4,
+    sa0,
+    sa1,
+    sa2,
+    sa3,
+    sb0,
+    sb1,
+    sb2,
+    sb3,
+    q3,
+    qd3,
+    qdd3,
+    task2,
+):  # pragma: no cover - compiled
     """Standard trajectory slot: both arms' references, unwrapped against ``anchor``."""
     for k in range(2):
         # each arm's line reference before its own unwrapping: the joint angles are
         # unwrapped once, against the two-arm anchor (params 3, 4 of an arm: its anchor)
         if k == 0:
-            ok = PK.line_reference(pa0, 0.0, 0.0, 0.0, t, pa1, pa2, q3, qd3, qdd3, task2, sa0,
-                                   sa1, sa2, sa3)  # fmt: skip
+            ok = PK.line_reference(
+                pa0, 0.0, 0.0, 0.0, t, pa1, pa2, q3, qd3, qdd3, task2, sa0, sa1, sa2, sa3
+            )
         else:
-            ok = PK.line_reference(pb0, 0.0, 0.0, 0.0, t, pb1, pb2, q3, qd3, qdd3, task2, sb0,
-                                   sb1, sb2, sb3)  # fmt: skip
+            ok = PK.line_reference(
+                pb0, 0.0, 0.0, 0.0, t, pb1, pb2, q3, qd3, qdd3, task2, sb0, sb1, sb2, sb3
+            )
         if not ok:
             return False
         for j in range(3):
@@ -144,8 +191,9 @@ def dual_line_evaluate(t, q, qd, qdd, task, anchor, adt, pa0, pa1, pa2, pa3, pa4
 
 
 @njit(cache=True)
-def arm_line_samples(n, dt, out, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3,
-                     v3):  # fmt: skip  # pragma: no cover - compiled
+def arm_line_samples(
+    n, dt, out, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3, v3
+):  # pragma: no cover - compiled
     """``out[i]``: one arm's unwrapped joint reference at ``t = i dt`` for ``i < n``.
 
     What the arm reference returns at those times (``arm_line_evaluate`` with its
@@ -154,8 +202,9 @@ def arm_line_samples(n, dt, out, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3
     """
     q, qd, qdd, task = np.empty(3), np.empty(3), np.empty(3), np.empty(2)
     for i in range(n):
-        if not PK.arm_line_evaluate(i * dt, q, qd, qdd, task, path, p_kin, elbow_up, anchor, adt,
-                                    J, Jinv, s3, v3):  # fmt: skip
+        if not PK.arm_line_evaluate(
+            i * dt, q, qd, qdd, task, path, p_kin, elbow_up, anchor, adt, J, Jinv, s3, v3
+        ):
             return i
         for j in range(3):
             out[i, j] = q[j]

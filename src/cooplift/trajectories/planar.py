@@ -161,9 +161,18 @@ class ArmJointReference:
         x, y, phi = (float(v) for v in tp.pose)
         q, qd, qdd = np.empty(3), np.empty(3), np.empty(3)
         code = PK.joint_reference(
-            self.arm.kernel_params, tp.pose, tp.velocity, tp.acceleration, self.elbow == "up",
-            q, qd, qdd, self._J, self._Jinv, self._v3,
-        )  # fmt: skip
+            self.arm.kernel_params,
+            tp.pose,
+            tp.velocity,
+            tp.acceleration,
+            self.elbow == "up",
+            q,
+            qd,
+            qdd,
+            self._J,
+            self._Jinv,
+            self._v3,
+        )
         if code == PK.REF_UNREACHABLE:
             try:  # the arm's own message
                 self.arm.inverse_kinematics(x, y, phi, self.elbow)  # type: ignore[arg-type]

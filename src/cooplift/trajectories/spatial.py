@@ -33,8 +33,11 @@ def _pose(v: ArrayLike, field: str) -> FloatArray:
     if a.shape == (3,):
         a = np.append(a, 0.0)
     if a.shape != (4,) or not np.all(np.isfinite(a)):
-        raise ConfigError(field, "a pose (x, y, z[, psi]) of finite numbers (m, rad)",
-                          list(v) if isinstance(v, (list, tuple)) else a.tolist())  # fmt: skip
+        raise ConfigError(
+            field,
+            "a pose (x, y, z[, psi]) of finite numbers (m, rad)",
+            list(v) if isinstance(v, (list, tuple)) else a.tolist(),
+        )
     return a
 
 
@@ -79,10 +82,13 @@ def programs_spec(progs) -> KernelSpec | None:
     return KernelSpec(
         "trajectory",
         {"evaluate": "cooplift.trajectories._spatial_kernels:stacked_reference"},
-        params=(np.array([g[0] for g in progs], dtype=float),
-                np.array([g[1].shape[0] for g in progs], dtype=np.int64), rows),
+        params=(
+            np.array([g[0] for g in progs], dtype=float),
+            np.array([g[1].shape[0] for g in progs], dtype=np.int64),
+            rows,
+        ),
         state=(np.zeros((3, 4)),),
-    )  # fmt: skip
+    )
 
 
 class _PoseKernel:
@@ -197,8 +203,16 @@ class Spiral(_PoseKernel):
         self.cx, self.cy = (float(c) for c in center)
         self.yaw = float(yaw)
         self._rec = np.zeros(SPK.TRAJ_SIZE)
-        self._rec[:8] = (SPK.TRAJ_SPIRAL, self.r, self.w, self.z0, self.climb, self.cx, self.cy,
-                         self.yaw)  # fmt: skip
+        self._rec[:8] = (
+            SPK.TRAJ_SPIRAL,
+            self.r,
+            self.w,
+            self.z0,
+            self.climb,
+            self.cx,
+            self.cy,
+            self.yaw,
+        )
 
     def __call__(self, t: float) -> Reference:
         return _evaluate(self._rec, t)

@@ -69,8 +69,17 @@ def test_compiled_single_arm_equals_python(overrides):
     """Both engines run the same kernels in the same order: equal to the last bit."""
     fast, ref = both("single-arm-line", overrides)
     assert_same(fast, ref, atol=0.0)
-    names = ("states", "input_commanded", "input_applied", "task", "task_reference",
-             "reference_position", "reference_velocity", "input_lower", "input_upper")  # fmt: skip
+    names = (
+        "states",
+        "input_commanded",
+        "input_applied",
+        "task",
+        "task_reference",
+        "reference_position",
+        "reference_velocity",
+        "input_lower",
+        "input_upper",
+    )
     for name in names:
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert fast.extras.keys() == ref.extras.keys()

@@ -43,8 +43,11 @@ def _reads_a_missing_record(t, x, q_r, qd_r, qdd_r, u, diag, kp, gain):
 
 
 def test_a_kernel_naming_a_record_its_spec_lacks_is_one_line_naming_it():
-    with pytest.raises(ConfigError, match=r"^controller kernel .*_reads_a_missing_record: "
-                       r"expected records named in its KernelSpec \(kp\), got \['gain'\]$"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^controller kernel .*_reads_a_missing_record: "
+        r"expected records named in its KernelSpec \(kp\), got \['gain'\]$",
+    ):
         KernelController(_reads_a_missing_record, 3, params={"kp": np.ones(3)})
 
 
@@ -91,8 +94,9 @@ def test_a_kernel_compiled_inside_the_run_is_not_loop_time():
         asked[0] = _cold_solve(1.0)  # compiles here, on the run's first step
 
     prep = _prep()
-    prep.controller = KernelController(_asks_once, 3, params={"kp": np.full(3, 100.0)},
-                                       state={"asked": asked}, on_request=serve)  # fmt: skip
+    prep.controller = KernelController(
+        _asks_once, 3, params={"kp": np.full(3, 100.0)}, state={"asked": asked}, on_request=serve
+    )
     plan, why = compose.kernel_plan(prep)
     assert plan is not None, why
     res = compose.run_composed(prep, plan)

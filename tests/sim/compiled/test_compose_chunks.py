@@ -28,8 +28,14 @@ CASES = {
 
 
 def _arrays(res):
-    return (res.time, res.states, res.input_commanded, res.input_applied, res.task,
-            *(np.asarray(v) for _, v in sorted(res.extras.items())))  # fmt: skip
+    return (
+        res.time,
+        res.states,
+        res.input_commanded,
+        res.input_applied,
+        res.task,
+        *(np.asarray(v) for _, v in sorted(res.extras.items())),
+    )
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -71,8 +77,9 @@ def _interrupt_inside_the_loop(monkeypatch, seconds: float = 0.3) -> None:
         monkeypatch.setattr(mod, name, first_call)
 
 
-@pytest.mark.parametrize(("name", "t_final"), [("single-arm-line", 300.0),
-                                               ("paper-b-cooperative", 60.0)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("name", "t_final"), [("single-arm-line", 300.0), ("paper-b-cooperative", 60.0)]
+)
 def test_ctrl_c_in_a_compiled_run_keeps_the_steps_already_run(name, t_final, monkeypatch):
     base = with_overrides(load_scenario(name), {"sim.engine": "compiled"})
     with_overrides(base, {"sim.t_final": 0.01}).run()  # compiled (or loaded) before the clock

@@ -141,8 +141,11 @@ def test_compiled_dual_arm_equals_python(name, overrides):
 
 def test_uncertain_seeded_draw_is_used():
     """A non-zero seeded gamma: the true plant differs from the nominal model."""
-    over = {"sim.t_final": 0.5, "uncertainty.gamma0": [0.2, 0.1, 0.1, 0.4, 0.3, 0.2],
-            "uncertainty.seed": 7}  # fmt: skip
+    over = {
+        "sim.t_final": 0.5,
+        "uncertainty.gamma0": [0.2, 0.1, 0.1, 0.4, 0.3, 0.2],
+        "uncertainty.seed": 7,
+    }
     fast, ref = both("paper-b-cooperative", over)
     assert np.any(np.array(fast.metadata["gamma_left"]) > 0)
     assert_same(fast, ref)
@@ -328,9 +331,14 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     # random states, then states with exact zeros (at rest, straight arm), where the
     # signs of zero intermediate results come into play, and non-finite rates (NaN
     # entries of N(v) are passed over by the maxima; an infinite rate gives NaN and inf)
-    special = [np.zeros(6), np.r_[0.3, -1.2, 0.7, 0.0, 0.0, 0.0], np.r_[0.0, 0.0, 0.0, 0.5, 0, -1],
-               np.r_[0.1, 0.2, 0.3, np.nan, 0.0, 0.0], np.r_[0.1, 0.2, 0.3, np.inf, 1.0, 0.0],
-               np.r_[0.1, 0.2, 0.3, -np.inf, np.inf, 2.0]]  # fmt: skip
+    special = [
+        np.zeros(6),
+        np.r_[0.3, -1.2, 0.7, 0.0, 0.0, 0.0],
+        np.r_[0.0, 0.0, 0.0, 0.5, 0, -1],
+        np.r_[0.1, 0.2, 0.3, np.nan, 0.0, 0.0],
+        np.r_[0.1, 0.2, 0.3, np.inf, 1.0, 0.0],
+        np.r_[0.1, 0.2, 0.3, -np.inf, np.inf, 2.0],
+    ]
     for trial in range(52):
         k = trial % 2
         x = rng.normal(size=6) * 2.0 if trial < 40 else special[(trial - 40) % len(special)]
@@ -352,10 +360,17 @@ def test_fast_uncertainty_bounds_are_the_reference_bounds_bit_for_bit():
     nan_row = pv.copy()
     nan_row[5, :12] = np.nan
     _same_bounds(arm.kernel_params, nan_row, x, ctrl.Rhat[0], 0.5, False)
-    H, _ = _same_bounds(arm.kernel_params, np.vstack([pv, np.full((1, pv.shape[1]), np.nan)]),
-                        x, ctrl.Rhat[0], 0.5, True)  # fmt: skip
-    np.testing.assert_array_equal(H, _same_bounds(arm.kernel_params, pv, x, ctrl.Rhat[0], 0.5,
-                                                  True)[0])  # fmt: skip
+    H, _ = _same_bounds(
+        arm.kernel_params,
+        np.vstack([pv, np.full((1, pv.shape[1]), np.nan)]),
+        x,
+        ctrl.Rhat[0],
+        0.5,
+        True,
+    )
+    np.testing.assert_array_equal(
+        H, _same_bounds(arm.kernel_params, pv, x, ctrl.Rhat[0], 0.5, True)[0]
+    )
 
 
 def test_a_singular_vertex_raises_and_writes_no_bounds():
@@ -370,9 +385,25 @@ def test_a_singular_vertex_raises_and_writes_no_bounds():
     w.E[:] = 7.0
     x = np.r_[0.1, 0.4, -0.3, 0.2, 0.0, -0.1]
     with pytest.raises(ZeroDivisionError, match="singular mass matrix at a vertex"):
-        DC.uncertainty_bounds(ctrl.arms[1].kernel_params, vertex_record(pv), x, ctrl.Rhat[1], 0.5,
-                              True, 1e-6, H, M, w.A0, w.B0, w.D, w.Dinv, w.C, w.dD, w.E,
-                              w.W)  # fmt: skip
+        DC.uncertainty_bounds(
+            ctrl.arms[1].kernel_params,
+            vertex_record(pv),
+            x,
+            ctrl.Rhat[1],
+            0.5,
+            True,
+            1e-6,
+            H,
+            M,
+            w.A0,
+            w.B0,
+            w.D,
+            w.Dinv,
+            w.C,
+            w.dD,
+            w.E,
+            w.W,
+        )
     assert (H == 7.0).all() and (M == 7.0).all() and (w.E == 7.0).all()
     with pytest.raises(ZeroDivisionError, match="singular"):  # the user's wrapper too
         uncertainty_bounds(ctrl.arms[1], x, ctrl.Rhat[1], 0.5, pv=pv)

@@ -61,8 +61,11 @@ def test_compiled_grasp_equals_python(overrides):
 
 def test_compiled_grasp_clips_rotors_as_python():
     # a 1.7 m approach in 0.5 s: the rotors saturate (and the vehicle hits the ground)
-    over = {"sim.t_final": 0.5, "grasp.duration": 0.5,
-            "quadrotors[0].start_offset": [1.0, 1.0, -1.0]}  # fmt: skip
+    over = {
+        "sim.t_final": 0.5,
+        "grasp.duration": 0.5,
+        "quadrotors[0].start_offset": [1.0, 1.0, -1.0],
+    }
     sc = with_overrides(load_scenario("paper-a-grasp"), over)
     fast, ref = both(sc)
     assert ref.saturated.any()
@@ -85,8 +88,13 @@ def test_compiled_mission_equals_python():
 
 def test_compiled_mission_spiral_carry_with_dryden_equals_python():
     # the carry on a (time-shifted) spiral piece, turbulence drawn across the three loops
-    over = {"trajectory.type": "spiral", "trajectory.z0": 0.7, "trajectory.radius": 0.2,
-            "wind.turbulence": True, "seed": 3}  # fmt: skip
+    over = {
+        "trajectory.type": "spiral",
+        "trajectory.z0": 0.7,
+        "trajectory.radius": 0.2,
+        "wind.turbulence": True,
+        "seed": 3,
+    }
     fast, ref = both(_mission(over))
     fast.extra_metrics.pop("engine")
     ref.extra_metrics.pop("engine")
@@ -98,8 +106,9 @@ def test_every_loop_of_the_mission_offers_kernels():
     st = _Setup(sc, sc.law_factory)
     from cooplift.scenarios.base import Prepared
 
-    prep = Prepared(st.free, st.swarm(), st.approach_ref, st.x0, st.settings(3.0),
-                    disturbance=st.wind)  # fmt: skip
+    prep = Prepared(
+        st.free, st.swarm(), st.approach_ref, st.x0, st.settings(3.0), disturbance=st.wind
+    )
     plan, why = kernel_plan(prep)
     assert plan is not None, why
     assert set(plan["plant"].functions) == {"derivative", "actuate", "task", "monitor"}

@@ -27,13 +27,17 @@ OBJECT = {"controller.policy": "object", "controller.type": "sdre", "plant.mode"
     [
         {"sim.t_final": 1.0},
         # RK4 substeps, no compensation of friction, a held Riccati step allowed
-        {"sim.t_final": 0.5, "sim.dt_sim": 0.0005, "controller.compensate_friction": False,
-         "controller.riccati_hold_steps": 2},
+        {
+            "sim.t_final": 0.5,
+            "sim.dt_sim": 0.0005,
+            "controller.compensate_friction": False,
+            "controller.riccati_hold_steps": 2,
+        },
         # a heavier object, a lighter pose weight
         {"sim.t_final": 0.5, "object.mass": 8.0, "controller.object_q": 5e3},
     ],
     ids=["case-2", "substeps-hold", "heavy"],
-)  # fmt: skip
+)
 def test_compiled_object_policy_equals_python(overrides):
     fast, ref = both("paper-b-cooperative", {**OBJECT, **overrides})
     assert ref.status is ExitStatus.COMPLETED
@@ -56,14 +60,17 @@ def test_object_sdc_is_the_numpy_composition_of_the_arms():
         Gam = np.empty((3, 6))
         for k, arm in enumerate(model.arms):
             qk = q[3 * k : 3 * k + 3]
-            T = grasp_transport(arm.forward_kinematics(qk)[:2] - pose[:2]) @ np.linalg.inv(
-                arm.jacobian(qk)).T  # fmt: skip
+            T = (
+                grasp_transport(arm.forward_kinematics(qk)[:2] - pose[:2])
+                @ np.linalg.inv(arm.jacobian(qk)).T
+            )
             M += T @ arm.mass_matrix(qk) @ T.T
             Gam[:, 3 * k : 3 * k + 3] = T
         np.testing.assert_allclose(B[3:6], np.linalg.solve(M, Gam), rtol=1e-10, atol=1e-12)
         np.testing.assert_array_equal(B[0:3], 0.0)
-        np.testing.assert_array_equal(A, np.block([[np.zeros((3, 3)), np.eye(3)],
-                                                   [np.zeros((3, 6))]]))  # fmt: skip
+        np.testing.assert_array_equal(
+            A, np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 6))]])
+        )
 
 
 def test_a_python_compensation_of_the_object_policy_runs_in_python_and_is_named():
@@ -78,5 +85,6 @@ def test_a_python_compensation_of_the_object_policy_runs_in_python_and_is_named(
 
 def test_object_policy_outside_the_closed_chain_is_still_refused():
     with pytest.raises(ConfigError, match="controller.policy"):
-        with_overrides(load_scenario("paper-b-cooperative"),
-                       {**OBJECT, "plant.mode": "sharing"}).prepare()  # fmt: skip
+        with_overrides(
+            load_scenario("paper-b-cooperative"), {**OBJECT, "plant.mode": "sharing"}
+        ).prepare()

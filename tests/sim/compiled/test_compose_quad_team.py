@@ -295,8 +295,9 @@ def test_a_users_controller_runs_on_the_python_loop_and_says_why():
     assert "HoverThrust" in res.metadata["engine_reason"]
     assert "no compiled kernel" in res.metadata["engine_reason"]
     # it really ran the user's law: every command is the hover speed
-    np.testing.assert_array_equal(res.input_commanded, np.broadcast_to(
-        res.input_commanded[0], res.input_commanded.shape))  # fmt: skip
+    np.testing.assert_array_equal(
+        res.input_commanded, np.broadcast_to(res.input_commanded[0], res.input_commanded.shape)
+    )
 
 
 def test_a_users_controller_on_the_compiled_engine_is_one_line_naming_it():

@@ -182,7 +182,7 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
     return RUN_DONE, N, 0
 '''
 
-_RK4 = '''        tt = t
+_RK4 = """        tt = t
         for _ in range(sub):
             disturbance_force(tt, x, d{D_force})
             plant_derivative(tt, x, ua, d, k1{P_derivative})
@@ -201,7 +201,7 @@ _RK4 = '''        tt = t
             for j in range(n):
                 x[j] = x[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             tt += h
-'''
+"""
 
 _LOADED: dict[Any, Any] = {}
 
@@ -258,21 +258,27 @@ def _own_kernel(role: str, obj: Any) -> tuple[Any, str]:
     owner = next((c for c in cls.__mro__ if "compiled" in vars(c)), None)
     if owner is None or "compiled" in getattr(obj, "__dict__", {}):
         if callable(getattr(obj, "compiled", None)):
-            return None, (f"{role} {component_name(obj)} offers compiled() through its "
-                          "instance or __getattr__ (a kernel must be its own class's: it "
-                          "runs as Python)")  # fmt: skip
+            return None, (
+                f"{role} {component_name(obj)} offers compiled() through its "
+                "instance or __getattr__ (a kernel must be its own class's: it "
+                "runs as Python)"
+            )
         return None, f"{role} {component_name(obj)} offers no compiled kernel (no compiled())"
     inst = vars(obj) if hasattr(obj, "__dict__") else {}
     for verb in VERBS[role]:
         if verb in inst and callable(inst[verb]):
-            return None, (f"{role} {component_name(obj)} replaces {verb}() on the instance: "
-                          "its kernels would not run it (it runs as Python)")  # fmt: skip
+            return None, (
+                f"{role} {component_name(obj)} replaces {verb}() on the instance: "
+                "its kernels would not run it (it runs as Python)"
+            )
         definer: Any = next((c for c in cls.__mro__ if verb in vars(c)), None)
         kernel_law = any(verb in vars(c) for c in owner.__mro__)  # the kernel's class has it
         if kernel_law and definer is not owner and issubclass(definer, owner):
-            return None, (f"{role} {component_name(obj)} overrides {verb}() of "
-                          f"{owner.__qualname__}, whose compiled() kernels would not run it "
-                          "(it runs as Python)")  # fmt: skip
+            return None, (
+                f"{role} {component_name(obj)} overrides {verb}() of "
+                f"{owner.__qualname__}, whose compiled() kernels would not run it "
+                "(it runs as Python)"
+            )
     return vars(owner)["compiled"].__get__(obj, cls), ""
 
 
@@ -309,8 +315,12 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
     dist = prep.disturbance if prep.disturbance is not None else NoDisturbance(plant.n_disturbance)
     if getattr(prep.settings, "log_every", 1) != 1:
         return None, "SimSettings.log_every > 1 (the composed loop logs every sample)"
-    comps = {"controller": prep.controller, "plant": plant, "trajectory": prep.trajectory,
-             "disturbance": dist}  # fmt: skip
+    comps = {
+        "controller": prep.controller,
+        "plant": plant,
+        "trajectory": prep.trajectory,
+        "disturbance": dist,
+    }
     plan: dict[str, KernelSpec] = {}
     horizon = prep.settings.n_control_steps * prep.settings.dt_control
     for role in ROLES:
@@ -325,8 +335,10 @@ def kernel_plan(prep: Any) -> tuple[dict[str, KernelSpec] | None, str]:
         except (Exception, SystemExit):  # the Python loop records the plant's failure
             return None, f"plant {component_name(plant)}: monitor() raised at t = 0"
         if logs:
-            return None, (f"plant {component_name(plant)} logs monitor() diagnostics "
-                          "that its kernels do not (no monitor slot)")  # fmt: skip
+            return None, (
+                f"plant {component_name(plant)} logs monitor() diagnostics "
+                "that its kernels do not (no monitor slot)"
+            )
     return plan, "every component offers kernels"
 
 
@@ -365,9 +377,17 @@ _ADVANCE = """        tt = t
 """
 
 
-def loop_source(plan: Mapping[str, KernelSpec | None], n: int, m: int, nq: int, ny: int,
-                nk: int, *, advance: bool = False,
-                monitor: bool = False) -> tuple[str, str, list[str]]:  # fmt: skip
+def loop_source(
+    plan: Mapping[str, KernelSpec | None],
+    n: int,
+    m: int,
+    nq: int,
+    ny: int,
+    nk: int,
+    *,
+    advance: bool = False,
+    monitor: bool = False,
+) -> tuple[str, str, list[str]]:
     """The one loop body of a composition: ``(header, body, kernels)``.
 
     ``plan`` maps each role to its :class:`KernelSpec`, or ``None`` for a role
@@ -389,13 +409,22 @@ def loop_source(plan: Mapping[str, KernelSpec | None], n: int, m: int, nq: int, 
             alias = f"{role}_{slot}" if role != "trajectory" else "reference_evaluate"
             imports.append(f"from {module} import {attr} as {alias}")
             names.append(f"{module}:{attr}")
-    codes = dict(RUN_DONE=RUN_DONE, RUN_NEED_SOLVE=RUN_NEED_SOLVE, RUN_DIVERGED=RUN_DIVERGED,
-                 RUN_NON_FINITE=RUN_NON_FINITE, RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
-                 RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND, RUN_CHUNK=RUN_CHUNK)  # fmt: skip
+    codes = dict(
+        RUN_DONE=RUN_DONE,
+        RUN_NEED_SOLVE=RUN_NEED_SOLVE,
+        RUN_DIVERGED=RUN_DIVERGED,
+        RUN_NON_FINITE=RUN_NON_FINITE,
+        RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
+        RUN_NON_FINITE_COMMAND=RUN_NON_FINITE_COMMAND,
+        RUN_CHUNK=RUN_CHUNK,
+    )
     unpack, extra = [], {}
-    for role, key, (pn, sn) in (("controller", "C", ("cp", "cs")), ("plant", "P", ("pp", "ps")),
-                                ("trajectory", "T", ("tp", "ts")),
-                                ("disturbance", "D", ("dp", "ds"))):  # fmt: skip
+    for role, key, (pn, sn) in (
+        ("controller", "C", ("cp", "cs")),
+        ("plant", "P", ("pp", "ps")),
+        ("trajectory", "T", ("tp", "ts")),
+        ("disturbance", "D", ("dp", "ds")),
+    ):
         spec = plan[role]
         slots = SLOTS[role] + OPTIONAL_SLOTS.get(role, ())
         if spec is not None:
@@ -411,8 +440,9 @@ def loop_source(plan: Mapping[str, KernelSpec | None], n: int, m: int, nq: int, 
                 unpack.append(f"    {', '.join(items)}{',' if len(items) == 1 else ''} = {tup}")
         for slot in slots:
             if spec is not None and spec.named:
-                args = [f"{pn}_{v}" if v in spec.params else f"{sn}_{v}"
-                        for v in spec.records(slot)]  # fmt: skip
+                args = [
+                    f"{pn}_{v}" if v in spec.params else f"{sn}_{v}" for v in spec.records(slot)
+                ]
             else:
                 args = names_p + names_s
             extra[f"{key}_{slot}"] = "".join(f", {v}" for v in args)
@@ -420,15 +450,23 @@ def loop_source(plan: Mapping[str, KernelSpec | None], n: int, m: int, nq: int, 
     plant = plan["plant"]
     mon = ""
     if (plant is not None and "monitor" in plant.functions) or (plant is None and monitor):
-        mon = ("        plant_monitor(t, x, mon{P_monitor})\n"
-               "        for j in range(mon.shape[0]):\n"
-               "            MG[r, j] = mon[j]\n").format(**extra)  # fmt: skip
+        mon = (
+            "        plant_monitor(t, x, mon{P_monitor})\n"
+            "        for j in range(mon.shape[0]):\n"
+            "            MG[r, j] = mon[j]\n"
+        ).format(**extra)
     integrate = (_ADVANCE if plant is None and advance else _RK4).format(**extra)
-    text = _TEMPLATE.format(names=", ".join(names) or "Python components",
-                            imports="\n".join(imports), **dims,
-                            unpack="\n".join(unpack) or "    pass", **extra, **codes,
-                            monitor=mon, integrate=integrate,
-                            flags=_FLAGS if plant is not None else "")  # fmt: skip
+    text = _TEMPLATE.format(
+        names=", ".join(names) or "Python components",
+        imports="\n".join(imports),
+        **dims,
+        unpack="\n".join(unpack) or "    pass",
+        **extra,
+        **codes,
+        monitor=mon,
+        integrate=integrate,
+        flags=_FLAGS if plant is not None else "",
+    )
     text = text.replace("from numba import njit", "import math\n\nfrom numba import njit")
     cut = text.index("\nRUN_DONE = ")
     return text[:cut], text[cut:], names
@@ -438,8 +476,7 @@ def _loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, ny: in
     refs = (
         *(plan[role].functions[slot] for role in ROLES for slot in _slots(plan, role)),
         *(len(plan[role].params) * 1000 + len(plan[role].state) for role in ROLES),
-        *(tuple(plan[role].params) + tuple(plan[role].state) for role in ROLES
-          if plan[role].named),
+        *(tuple(plan[role].params) + tuple(plan[role].state) for role in ROLES if plan[role].named),
         n,
         m,
         nq,
@@ -547,26 +584,66 @@ def _args(t: Any) -> tuple:
 
 def _scratch(n: int, m: int, nq: int, ny: int, nd: int, nk: int, nm: int) -> list[Any]:
     """The loop's work arrays, in the order of its signature (``qr`` .. ``sat``)."""
-    return [np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(ny), np.zeros(m),
-            np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(nd), np.zeros(n), np.zeros(n),
-            np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(ny), np.zeros(nk),
-            np.zeros(nm), np.zeros(m, dtype=np.bool_)]  # fmt: skip
+    return [
+        np.zeros(nq),
+        np.zeros(nq),
+        np.zeros(nq),
+        np.zeros(ny),
+        np.zeros(m),
+        np.zeros(m),
+        np.zeros(m),
+        np.zeros(m),
+        np.zeros(nd),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(ny),
+        np.zeros(nk),
+        np.zeros(nm),
+        np.zeros(m, dtype=np.bool_),
+    ]
 
 
 class _Drive:
     """What one run of the loop body needs besides the body itself."""
 
-    def __init__(self, loop: Any, *, python: bool, N: int, sub: int, dt: float, bound: float,
-                 x: Any, comp_args: tuple, logs: tuple, scratch: list[Any],
-                 log: Log, rows: int) -> None:  # fmt: skip
+    def __init__(
+        self,
+        loop: Any,
+        *,
+        python: bool,
+        N: int,
+        sub: int,
+        dt: float,
+        bound: float,
+        x: Any,
+        comp_args: tuple,
+        logs: tuple,
+        scratch: list[Any],
+        log: Log,
+        rows: int,
+    ) -> None:
         self.loop, self.python = loop, python
         self.N, self.sub, self.dt, self.bound = N, sub, dt, bound
         self.x, self.comp_args, self.logs, self.scratch = x, comp_args, logs, scratch
         self.log, self.rows = log, rows
 
     def call(self, i: int, i1: int) -> tuple[int, int, int]:
-        return self.loop(i, i1, self.log.base, self.N, self.sub, self.dt, self.bound, self.x,
-                         *self.comp_args, *self.logs, *self.scratch)  # fmt: skip
+        return self.loop(
+            i,
+            i1,
+            self.log.base,
+            self.N,
+            self.sub,
+            self.dt,
+            self.bound,
+            self.x,
+            *self.comp_args,
+            *self.logs,
+            *self.scratch,
+        )
 
 
 def _drive(
@@ -632,8 +709,12 @@ def _drive(
                 on_request = plan["controller"].on_request if plan is not None else None
                 if on_request is None:
                     k = steps = i
-                    stop = failure("controller", controller, t, BadReturn(
-                        f"kernel returned request {req} and has no on_request"))  # fmt: skip
+                    stop = failure(
+                        "controller",
+                        controller,
+                        t,
+                        BadReturn(f"kernel returned request {req} and has no on_request"),
+                    )
                     break
                 try:
                     on_request(int(req), t)
@@ -653,12 +734,18 @@ def _drive(
                 stop = early_stop("diverged", t_stop, d.x, d.bound)
             elif code == RUN_NON_FINITE:
                 row = i - 1 - log.base  # the period that started at step i - 1
-                replay = (plant, disturbance, (i - 1) * dt, a["states"][row].copy(),
-                          a["input_applied"][row].copy(), d.sub, dt / d.sub)  # fmt: skip
+                replay = (
+                    plant,
+                    disturbance,
+                    (i - 1) * dt,
+                    a["states"][row].copy(),
+                    a["input_applied"][row].copy(),
+                    d.sub,
+                    dt / d.sub,
+                )
                 stop = early_stop("non_finite", t_stop, d.x, d.bound, replay=replay)
             elif code == RUN_NON_FINITE_COMMAND:
-                stop = non_finite_command(controller, trajectory, t_stop,
-                                          tuple(d.scratch[:3]))  # fmt: skip
+                stop = non_finite_command(controller, trajectory, t_stop, tuple(d.scratch[:3]))
             elif code == RUN_BAD_REFERENCE:
                 stop = bad_reference(trajectory, t_stop)
             else:
@@ -739,21 +826,60 @@ def run_composed(
     MG = np.zeros((n1, nm))
     scratch = _scratch(n, m, nq, ny, nd, nk, nm)
     p, t_, d_ = plan["plant"], plan["trajectory"], plan["disturbance"]
-    comp_args = (_args(ctrl.params), _args(ctrl.state), _args(p.params), _args(p.state),
-                 _args(t_.params), _args(t_.state), _args(d_.params), _args(d_.state))  # fmt: skip
+    comp_args = (
+        _args(ctrl.params),
+        _args(ctrl.state),
+        _args(p.params),
+        _args(p.state),
+        _args(t_.params),
+        _args(t_.state),
+        _args(d_.params),
+        _args(d_.state),
+    )
     logs = (*(a[k] for k in ARRAYS), DG, MG)
-    drive = _Drive(lambda *args: _call(mod, plan, *args), python=False, N=N, sub=sub, dt=dt,
-                   bound=st.state_bound, x=x, comp_args=comp_args, logs=logs, scratch=scratch,
-                   log=log, rows=n1)  # fmt: skip
+    drive = _Drive(
+        lambda *args: _call(mod, plan, *args),
+        python=False,
+        N=N,
+        sub=sub,
+        dt=dt,
+        bound=st.state_bound,
+        x=x,
+        comp_args=comp_args,
+        logs=logs,
+        scratch=scratch,
+        log=log,
+        rows=n1,
+    )
     # load (or compile) the loop's machine code outside the timed part: steps N+1.. are none
     with _compiling() as warm:
-        _call(mod, plan, N + 1, N + 1, 0, N, sub, dt, st.state_bound, x.copy(), *comp_args,
-              *logs, *scratch)  # fmt: skip
+        _call(
+            mod,
+            plan,
+            N + 1,
+            N + 1,
+            0,
+            N,
+            sub,
+            dt,
+            st.state_bound,
+            x.copy(),
+            *comp_args,
+            *logs,
+            *scratch,
+        )
     with _compiling() as compiled:
         wall0 = time.perf_counter()
-        stop, k, steps = _drive(drive, plant=plant, controller=prep.controller,
-                                trajectory=prep.trajectory, disturbance=dist, plan=plan,
-                                slots=None, progress=progress)  # fmt: skip
+        stop, k, steps = _drive(
+            drive,
+            plant=plant,
+            controller=prep.controller,
+            trajectory=prep.trajectory,
+            disturbance=dist,
+            plan=plan,
+            slots=None,
+            progress=progress,
+        )
         wall = time.perf_counter() - wall0
     loop_seconds = wall - compiled.seconds  # a kernel compiled on first use is not the loop
     for spec in plan.values():
@@ -769,9 +895,17 @@ def run_composed(
             col += int(size)
     if progress is not None:
         progress(1.0)
-    return assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds,
-                    steps=steps, dt=dt,
-                    compile_seconds=compiled.seconds + warm.seconds)  # fmt: skip
+    return assemble(
+        log,
+        k,
+        frame,
+        stop,
+        extras=extras,
+        loop_seconds=loop_seconds,
+        steps=steps,
+        dt=dt,
+        compile_seconds=compiled.seconds + warm.seconds,
+    )
 
 
 def run_python(
@@ -824,24 +958,51 @@ def run_python(
     compiled = _Compiling()
     if stop is None:
         plan: dict[str, KernelSpec | None] = dict.fromkeys(ROLES)
-        _, body, _ = loop_source(plan, n, m, nq, ny, 0, advance=slots.advances,
-                                 monitor=slots.monitors)  # fmt: skip
+        _, body, _ = loop_source(
+            plan, n, m, nq, ny, 0, advance=slots.advances, monitor=slots.monitors
+        )
         loop = python_loop(body, slots.functions())
         logs = (*(a[key] for key in ARRAYS), np.zeros((n1, 0)), np.zeros((n1, 0)))
         # the state and the RK4 stages as lists of Python floats: the same IEEE arithmetic,
         # element access without numpy's per-scalar cost (the slots convert for components)
         scratch[9:14] = [[0.0] * n for _ in range(5)]
-        drive = _Drive(loop, python=True, N=N, sub=sub, dt=dt, bound=settings.state_bound,
-                       x=x.tolist(),
-                       comp_args=(0.0,) * 8, logs=logs, scratch=scratch, log=log,
-                       rows=n1)  # fmt: skip
+        drive = _Drive(
+            loop,
+            python=True,
+            N=N,
+            sub=sub,
+            dt=dt,
+            bound=settings.state_bound,
+            x=x.tolist(),
+            comp_args=(0.0,) * 8,
+            logs=logs,
+            scratch=scratch,
+            log=log,
+            rows=n1,
+        )
         with _compiling() as compiled:
-            stop, k, steps = _drive(drive, plant=plant, controller=controller,
-                                    trajectory=trajectory, disturbance=disturbance, plan=None,
-                                    slots=slots, progress=progress)  # fmt: skip
+            stop, k, steps = _drive(
+                drive,
+                plant=plant,
+                controller=controller,
+                trajectory=trajectory,
+                disturbance=disturbance,
+                plan=None,
+                slots=slots,
+                progress=progress,
+            )
     # a kernel a Python component calls, compiled at its first call, is not the loop
     loop_seconds = time.perf_counter() - wall0 - compiled.seconds
     if progress is not None:
         progress(1.0)
-    return assemble(log, k, frame, stop, extras=slots.extras, loop_seconds=loop_seconds,
-                    steps=steps, dt=dt, compile_seconds=compiled.seconds)  # fmt: skip
+    return assemble(
+        log,
+        k,
+        frame,
+        stop,
+        extras=slots.extras,
+        loop_seconds=loop_seconds,
+        steps=steps,
+        dt=dt,
+        compile_seconds=compiled.seconds,
+    )
