@@ -1,0 +1,90 @@
+"""The batch engine: N worlds in one compiled call equal N single composed runs, bit for bit.
+
+Each world has its own draw of the scenario's randomness (``with_draw``) and one
+carries another payload, so the worlds differ in parameters, seeds and initial
+states; every logged array, extra, status and message of each world must equal
+the single composed run of the same prepared scenario.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cooplift.errors import ConfigError
+from cooplift.scenarios import builtin_names, load_scenario, with_overrides
+from cooplift.sim.compiled.batch import batch_plan, run_batch
+from cooplift.sim.compiled.compose import kernel_plan, run_composed
+from cooplift.sim.period import ARRAYS
+
+#: Which built-in runs as a batch, and why not where it does not.
+BATCH_CENSUS = {
+    "cable-lift-4": "refused: its plant offers no kernel (events located in the step)",
+    "cable-point-3": "refused: its plant offers no kernel (events located in the step)",
+    "paper-a-grasp": "batch",
+    "paper-a-mission": "not a batch: three loops joined by the grasp and release maps",
+    "paper-a-point-to-point": "batch",
+    "paper-a-spiral": "batch",
+    "paper-b-cooperative": "batch",
+    "paper-b-cooperative-miss": "batch",
+    "paper-b-independent": "batch",
+    "single-arm-line": "batch",
+    "three-ur5-plate": "refused: the URDF arm team's plant offers no kernel",
+    "two-panda-box": "refused: the URDF arm team's plant offers no kernel",
+}
+SHORT = {"sim.t_final": 0.2, "requirements.error_after": 0.0}
+
+
+def test_the_batch_census_lists_every_builtin_scenario():
+    assert sorted(BATCH_CENSUS) == builtin_names()
+
+
+def _worlds(name: str, n: int = 3):
+    sc = with_overrides(load_scenario(name), SHORT)
+    scs = [sc.with_draw(w) for w in range(n)]
+    scs[-1] = scs[-1].with_payload(1.25 * sc.payload_kg)
+    return scs
+
+
+@pytest.mark.parametrize("name", sorted(k for k, v in BATCH_CENSUS.items() if v == "batch"))
+def test_a_batch_equals_its_single_runs_bit_for_bit(name):
+    scs = _worlds(name)
+    singles = []
+    for sc in scs:
+        prep = sc.prepare()
+        plan, why = kernel_plan(prep)
+        assert plan is not None, why
+        singles.append(run_composed(prep, plan))
+    batch = run_batch([sc.prepare() for sc in scs])
+    assert any(a.states.tobytes() != singles[0].states.tobytes() for a in singles[1:])
+    for one, many in zip(singles, batch, strict=True):
+        assert many.status is one.status and many.message == one.message
+        for key in ARRAYS:
+            np.testing.assert_array_equal(getattr(many, key), getattr(one, key), err_msg=key)
+        assert many.extras.keys() == one.extras.keys()
+        for key in one.extras:
+            np.testing.assert_array_equal(many.extras[key], one.extras[key], err_msg=key)
+        assert many.metadata["batch_worlds"] == len(scs)
+
+
+@pytest.mark.parametrize("name", sorted(k for k, v in BATCH_CENSUS.items()
+                                        if v.startswith("refused")))  # fmt: skip
+def test_a_scenario_without_kernels_is_refused_with_its_reason(name):
+    sc = with_overrides(load_scenario(name), SHORT)
+    try:
+        prep = sc.prepare()
+    except ConfigError as err:  # a robot model from an extra that is not installed
+        if "extra installed" in str(err):
+            pytest.skip(str(err))
+        raise
+    plans, why = batch_plan([prep])
+    assert plans == [] and why.startswith("world 0: ") and "\n" not in why
+    with pytest.raises(ConfigError, match=r"^batch: .*world 0: "):
+        run_batch([prep])
+
+
+def test_worlds_of_different_compositions_are_refused():
+    a = with_overrides(load_scenario("paper-b-cooperative"), SHORT).prepare()
+    b = with_overrides(load_scenario("single-arm-line"), SHORT).prepare()
+    plans, why = batch_plan([a, b])
+    assert plans == [] and why.startswith("world 1: its controller kernels differ")
