@@ -1,32 +1,36 @@
-"""Gymnasium environment speed: env steps per second against ``scenario.run()``.
+"""Gymnasium speed: the native vector environment against the single environment.
 
-For the single arm (``single-arm-line``) and Paper B Case 2
-(``paper-b-cooperative``) the same number of control periods is run
+For each case the same scenario is stepped
 
-- through the environment, ``residual=True`` with a zero action (the
-  scenario's own controller in the loop, so the same work as a run) and, for
-  the single arm, with direct torques (no controller: the cost of the
-  environment itself);
-- the same with ``cache_reference=True`` (the joint reference, whose inverse
-  kinematics is the largest part of a step, kept from the first episode);
-- through ``scenario.run()`` on the Python engine (the same loop, the
-  baseline the environment reproduces sample for sample) and on the compiled
-  engine (one numba kernel per run: the ceiling, with no per-step Python).
+- through :class:`~cooplift.envs.vector.ScenarioVectorEnv` with ``N`` worlds
+  (one compiled call per step, threads over worlds: ``NUMBA_NUM_THREADS``),
+  counting world-steps per second (autoresets included; ``randomize=False``, so
+  a reset restores the world's snapshot);
+- through :class:`~cooplift.envs.scenario.ScenarioEnv`, one world per Python
+  call: the baseline measured in the same run.
 
-Figures are steps per second on one core (median of a few episodes); the
-ratio is env steps/s over ``scenario.run()`` steps/s.  Target: >= 10,000
-steps/s for the single arm (direct torques).
+Cases (targets of issue 22): the 4-quadrotor team with its payload, plant-only
+actions (rotor speeds at the middle of their envelope), N = 1024, >= 300,000
+steps/s; the single arm plant-only (gravity-holding torques) >= 1,000,000 and in
+``residual`` mode with its SDRE >= 200,000; Paper B Case 2 residual >= 50,000.
 
-Run ``python bench/bench_env.py`` (or through ``bench/run_all.py``).
+Reset cost, in world-steps: one world reset inside the vector env (snapshot
+restore, and a new draw with ``randomize=True``, which prepares the scenario
+again), for two horizons ``sim.t_final`` (it must not grow with it).
+
+If ``crazyflow`` is importable its engine is not run here (not installed on
+this machine when written); the bench says so.  Run ``python bench/bench_env.py
+[--quick]``; the machine may be shared: figures are indicative.
 """
 
 from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import importlib.util  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -39,79 +43,105 @@ except ModuleNotFoundError:  # pragma: no cover - run from elsewhere
     sys.path.insert(0, os.path.dirname(__file__))
     from _common import Row
 
-CASES = {"single_arm": "single-arm-line", "dual_arm": "paper-b-cooperative"}
-TARGET = 10_000.0
+#: label: (scenario, residual, target world-steps/s of the vector env)
+CASES = {
+    "quad_team.plant_only": ("paper-a-point-to-point", False, 300_000.0),
+    "single_arm.plant_only": ("single-arm-line", False, 1_000_000.0),
+    "single_arm.residual": ("single-arm-line", True, 200_000.0),
+    "dual_arm.residual": ("paper-b-cooperative", True, 50_000.0),
+}
 
 
-def _episode_rate(env, action) -> float:
+def _action(env, name: str, residual: bool) -> np.ndarray:
+    space = env.single_action_space if hasattr(env, "single_action_space") else env.action_space
+    if residual:
+        return np.zeros(space.shape, dtype=space.dtype)
+    if name == "single-arm-line":
+        from cooplift.scenarios import load_scenario
+
+        prep = load_scenario(name).prepare()
+        return np.asarray(prep.plant.arm.gravity(np.asarray(prep.x0)[:3]), dtype=space.dtype)
+    return (0.5 * (space.low + space.high)).astype(space.dtype)
+
+
+def _single_rate(env, a: np.ndarray, steps: int) -> float:
     env.reset(seed=0)
     n = 0
     t0 = time.perf_counter()
-    done = False
-    while not done:
-        _, _, term, trunc, _ = env.step(action)
+    while n < steps:
+        _, _, term, trunc, _ = env.step(a)
         n += 1
-        done = term or trunc
+        if term or trunc:
+            env.reset()
     return n / (time.perf_counter() - t0)
 
 
-def _run_rate(scenario) -> float:
+def _vector_rate(venv, a: np.ndarray, steps: int) -> float:
+    venv.reset(seed=0)
+    acts = np.tile(a, (venv.num_envs, 1))
+    venv.step(acts)
     t0 = time.perf_counter()
-    res = scenario.run()
-    wall = time.perf_counter() - t0
-    return (res.time.size - 1) / wall
+    for _ in range(steps):
+        venv.step(acts)
+    return steps * venv.num_envs / (time.perf_counter() - t0)
+
+
+def _reset_cost(venv, step_s: float, redraw: bool, repeat: int) -> float:
+    """Median time of resetting one world, in world-steps of ``step_s`` seconds."""
+    wd = venv.worlds
+    mask = np.zeros(venv.num_envs, dtype=np.bool_)
+    mask[0] = True
+    times = []
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        wd.reset(mask, [1000 + k] if redraw else None)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / step_s
 
 
 def run(quick: bool = False) -> list[Row]:
     from cooplift.envs.scenario import ScenarioEnv
-    from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift.envs.vector import ScenarioVectorEnv
 
-    t_final = 0.5 if quick else 2.0
-    repeat = 2 if quick else 5
+    n_envs = 64 if quick else 1024
+    steps = 20 if quick else 100
     rows: list[Row] = []
-    for label, name in CASES.items():
-        over = {"sim.t_final": t_final, "requirements.error_after": 0.0}
-        sc_py = with_overrides(load_scenario(name), {**over, "sim.engine": "python"})
-        sc_c = with_overrides(load_scenario(name), {**over, "sim.engine": "compiled"})
-        _run_rate(sc_c)  # load the cached kernels
-        py = statistics.median(_run_rate(sc_py) for _ in range(repeat))
-        comp = statistics.median(_run_rate(sc_c) for _ in range(repeat))
-        env = ScenarioEnv(name, residual=True, randomize=False, overrides=over)
-        zero = np.zeros(env.action_space.shape)
-        _episode_rate(env, zero)
-        res_rate = statistics.median(_episode_rate(env, zero) for _ in range(repeat))
-        rows.append(
-            Row(f"env.{label}.residual_steps_per_s", res_rate, "1/s", "scenario.run() python",
-                py, res_rate / py,
-                note=f"compiled scenario.run(): {comp:,.0f} steps/s "
-                     f"(env/compiled = {res_rate / comp:.3f})")
-        )  # fmt: skip
-        if label == "single_arm":
-            env = ScenarioEnv(name, residual=False, randomize=False, overrides=over)
-            hold = env.plant.arm.gravity(env.x0[:3])  # a fixed torque: hold the start pose
-            _episode_rate(env, hold)
-            direct = statistics.median(_episode_rate(env, hold) for _ in range(repeat))
-            met = "met" if direct >= TARGET else "NOT met"
-            rows.append(
-                Row(f"env.{label}.direct_steps_per_s", direct, "1/s", "scenario.run() python",
-                    py, direct / py,
-                    note=f"target >= {TARGET:,.0f} steps/s: {met}; compiled scenario.run(): "
-                         f"{comp:,.0f} steps/s")
-            )  # fmt: skip
-            env = ScenarioEnv(name, residual=False, randomize=False, overrides=over,
-                              cache_reference=True)  # fmt: skip
-            _episode_rate(env, hold)  # the first episode fills the cache
-            cached = statistics.median(_episode_rate(env, hold) for _ in range(repeat))
-            met = "met" if cached >= TARGET else "NOT met"
-            rows.append(
-                Row(f"env.{label}.direct_cached_steps_per_s", cached, "1/s",
-                    "scenario.run() python", py, cached / py,
-                    note=f"cache_reference=True; target >= {TARGET:,.0f} steps/s: {met}")
-            )  # fmt: skip
+    over = {"sim.t_final": 2.0, "requirements.error_after": 0.0}
+    for label, (name, residual, target) in CASES.items():
+        venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=over,
+                                 randomize=False)  # fmt: skip
+        a = _action(venv, name, residual)
+        vec = _vector_rate(venv, a, steps)
+        env = ScenarioEnv(name, residual=residual, overrides=over, randomize=False)
+        one = _single_rate(env, a.astype(float), 200 if quick else 2000)
+        met = "met" if vec >= target else "NOT met"
+        rows.append(Row(f"env.vector.{label}.steps_per_s", vec, "1/s",
+                        "ScenarioEnv (one world per call)", one, vec / one,
+                        note=f"N = {n_envs}; target >= {target:,.0f}: {met}; "
+                             f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}"))
+        if label.endswith("plant_only") or label == "dual_arm.residual":
+            step_s = 1.0 / vec
+            for t_final in (2.0, 20.0):
+                ov = {**over, "sim.t_final": t_final}
+                v = ScenarioVectorEnv(min(n_envs, 64), name, residual=residual, overrides=ov,
+                                      randomize=False)  # fmt: skip
+                v.reset(seed=0)
+                restore = _reset_cost(v, step_s, False, 20)
+                redraw = _reset_cost(v, step_s, True, 3)
+                rows.append(Row(f"env.vector.{label}.reset_steps.t_final_{t_final:g}", restore,
+                                "steps", "", None, None,
+                                note=f"snapshot restore; a new draw (prepare): {redraw:,.0f} "
+                                     "steps; target <= 2"))  # fmt: skip
+    if importlib.util.find_spec("crazyflow") is None:
+        rows.append(Row("env.crazyflow", float("nan"), "", "", None, None,
+                        note="crazyflow not installed: no ratio"))  # fmt: skip
+    else:
+        rows.append(Row("env.crazyflow", float("nan"), "", "", None, None,
+                        note="crazyflow installed but not driven by this bench"))  # fmt: skip
     return rows
 
 
 if __name__ == "__main__":
     for row in run(quick="--quick" in sys.argv):
         ratio = "" if row.ratio is None else f"  x{row.ratio:.2f} vs {row.baseline}"
-        print(f"{row.figure:40s} {row.value:12,.0f} {row.unit}{ratio}  ({row.note})")
+        print(f"{row.figure:52s} {row.value:14,.1f} {row.unit}{ratio}  ({row.note})")

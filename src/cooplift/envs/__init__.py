@@ -7,6 +7,8 @@ Importing this module registers::
     cooplift/DualArm-v0     paper-b-cooperative    (kind dual_arm)
     cooplift/QuadTeam-v0    paper-a-grasp          (kind quad_team)
 
+``gymnasium.make_vec(id, num_envs=N, ...)`` returns the native vector environment
+:class:`cooplift.envs.vector.ScenarioVectorEnv` (N worlds in one compiled call).
 Gymnasium 1.x finds environments only once the module that registers them is
 imported: ``import cooplift.envs`` first, or name the module in the id,
 ``gymnasium.make("cooplift.envs:cooplift/Scenario-v0", ...)``.  See
@@ -36,6 +38,7 @@ def register_envs() -> None:
             gymnasium.register(
                 id=env_id,
                 entry_point="cooplift.envs.scenario:ScenarioEnv",
+                vector_entry_point="cooplift.envs.vector:make_vector",
                 kwargs={"scenario": scenario},
             )
 

@@ -54,6 +54,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from cooplift.envs.worlds import rewards, task_errors
 from cooplift.errors import ConfigError
 from cooplift.protocols import NoDisturbance
 from cooplift.sim import ExitStatus
@@ -69,6 +70,15 @@ def _load(scenario: Any, overrides: dict[str, Any] | None):
     if overrides:
         sc = with_overrides(sc, overrides)
     return sc
+
+
+def scenario_for_seed(base: Any, seed: int):
+    """``base`` with scenario seed ``seed`` (and its uncertainty's seed, when it has one)."""
+    update: dict[str, Any] = {"seed": seed}
+    unc = getattr(base, "uncertainty", None)
+    if unc is not None and getattr(unc, "seed", None) is not None:
+        update["uncertainty"] = unc.model_copy(update={"seed": seed})
+    return base.model_copy(update=update)
 
 
 class ScenarioEnv(gym.Env):
@@ -113,6 +123,9 @@ class ScenarioEnv(gym.Env):
     normalize_actions
         Actions in ``[-1, 1]`` per input, mapped affinely onto the bounds
         above (what most learning libraries expect).
+    dtype
+        ``float64`` (default) or ``float32`` observation and action spaces
+        (the simulation runs in float64 either way).
     failure_cost
         Reward per second of the episode left when the run fails (status not
         completed): ``-failure_cost * (t_final - t)`` (default 100, the cost
@@ -136,8 +149,12 @@ class ScenarioEnv(gym.Env):
         error_limit: float | None = None,
         failure_cost: float = 100.0,
         normalize_actions: bool = False,
+        dtype: Any = np.float64,
         render_mode: str | None = None,
     ) -> None:
+        from cooplift.envs.vector import space_dtype
+
+        f = self._dtype = space_dtype(dtype)
         if render_mode is not None:
             raise ConfigError("render_mode", "None (use `cooplift run --animate`)", render_mode)
         for name, value in (("error_scale", error_scale), ("residual_scale", residual_scale)):
@@ -173,15 +190,13 @@ class ScenarioEnv(gym.Env):
         self._a_mid = np.zeros(m) if self.residual else 0.5 * (lo + hi)
         self._a_half = self._u_scale * (residual_scale if self.residual else 1.0)
         if self._normalize:
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float64)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(m,), dtype=f)
         elif self.residual:
-            half = residual_scale * self._u_scale
-            self.action_space = gym.spaces.Box(-half, half, dtype=np.float64)
+            half = (residual_scale * self._u_scale).astype(f)
+            self.action_space = gym.spaces.Box(-half, half, dtype=f)
         else:
-            self.action_space = gym.spaces.Box(lo, hi, dtype=np.float64)
-        self.observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=(n + 2 * nq,), dtype=np.float64
-        )
+            self.action_space = gym.spaces.Box(lo.astype(f), hi.astype(f), dtype=f)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n + 2 * nq,), dtype=f)
 
     # ------------------------------------------------------------------ setup
     def _build(self, sc) -> None:
@@ -236,24 +251,18 @@ class ScenarioEnv(gym.Env):
         return ref
 
     def _scenario_for(self, seed: int):
-        sc = self.base
-        update: dict[str, Any] = {"seed": seed}
-        unc = getattr(sc, "uncertainty", None)
-        if unc is not None and getattr(unc, "seed", None) is not None:
-            update["uncertainty"] = unc.model_copy(update={"seed": seed})
-        return sc.model_copy(update=update)
+        return scenario_for_seed(self.base, seed)
 
     def _obs(self) -> np.ndarray:
         r = self._ref
-        return np.concatenate([self.x, r.position, r.velocity])
+        return np.concatenate([self.x, r.position, r.velocity]).astype(self._dtype, copy=False)
 
     def _error(self) -> float:
         y = self.plant.task_output(self.x)
         yd = self._ref.task
         if yd.shape != y.shape:
             return 0.0
-        e = y - yd
-        return float(math.sqrt(float(e @ e)))
+        return float(task_errors(y[None, :], yd[None, :])[0])
 
     def _info(self, status: ExitStatus, verdict: str, err: float | None = None) -> dict[str, Any]:
         return {
@@ -325,8 +334,8 @@ class ScenarioEnv(gym.Env):
         except (Exception, SystemExit) as err:
             return self._fail(per.fail(err, t1))
         err = self._error()
-        un = u / self._u_scale
-        reward = -(err * err / self.error_scale**2 + self.effort_weight * float(un @ un)) * self.dt
+        reward = float(rewards(np.array([err]), u[None, :], self._u_scale, self.error_scale,
+                               self.effort_weight, self.dt)[0])  # fmt: skip
         terminated = False
         if self.error_limit is not None and err > self.error_limit:
             terminated, verdict = True, f"task error {err:.4g} m above error_limit"
