@@ -165,6 +165,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        seeds: list[int | None]
         if isinstance(seed, list | tuple):
             seeds = list(seed)
         else:

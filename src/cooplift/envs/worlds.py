@@ -221,10 +221,10 @@ class EnvWorlds:
         if self.req is not None:
             self._requirements(ran & ~terminated, err, stops)
             terminated |= np.array([w in self.verdicts for w in range(W)]) & ran
-        for w, stop in enumerate(stops):
+        for k, stop in enumerate(stops):
             if stop is not None:
-                terminated[w] = True
-                reward[w] = -float(self.N - self.i[w]) * dt * self.failure_cost
+                terminated[k] = True
+                reward[k] = -float(self.N - self.i[k]) * dt * self.failure_cost
         self.err = err
         return reward, terminated, stops
 
@@ -262,9 +262,9 @@ class EnvWorlds:
                     why[int(w)] = (f"task error of {name} {en[w] * 1e3:.3g} mm above E_max "
                                    f"{req.error_bound * 1e3:.3g} mm at t = {t1[w]:.4g} s")
                     late[w] = False
-        for w, text in why.items():
-            if stops[w] is None:
-                self.verdicts[w] = f"verdict fail: {text}"
+        for k, text in why.items():
+            if stops[k] is None:
+                self.verdicts[k] = f"verdict fail: {text}"
 
     def truncated(self) -> np.ndarray:
         return self.i >= self.N

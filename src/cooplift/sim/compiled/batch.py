@@ -403,11 +403,11 @@ def run_batch(preps: Sequence[Any], plans: Sequence[dict[str, KernelSpec]] | Non
             b.call(active, i0, i1, r0, False)
         except Exception as err:  # a kernel raised (numba's raise): which world is unknown
             t = float(np.min(i0[active])) * b.dt
-            for w in np.flatnonzero(active):
-                stops[w] = kernel_raised(b.plans[w], t, err)
-                rows[w] = i0[w]
+            for v in np.flatnonzero(active):
+                stops[v] = kernel_raised(b.plans[v], t, err)
+                rows[v] = i0[v]
             break
-        for w in np.flatnonzero(active):
+        for w in map(int, np.flatnonzero(active)):
             code, i = int(b.codes[w]), int(b.steps[w])
             if code == RUN_NEED_SOLVE:
                 stop = b.serve(w, i * b.dt)
