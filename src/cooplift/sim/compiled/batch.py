@@ -151,6 +151,50 @@ def _snapshot(value: Any) -> Any:
     return value.copy() if isinstance(value, np.ndarray) else value
 
 
+def _root(a: np.ndarray) -> np.ndarray:
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a
+
+
+def _state_roots(rec: tuple) -> set[int]:
+    arrays: list[tuple[str, np.ndarray]] = []
+    for r in (1, 3, 5, 7):
+        _arrays(rec[r], "", arrays)
+    return {id(_root(a)) for _, a in arrays}
+
+
+def _own_state(rec: tuple, taken: set[int]) -> tuple:
+    """``rec`` with its state records copied when they share memory with ``taken`` roots.
+
+    Worlds run in parallel threads, so a workspace two components share across
+    prepared runs (e.g. a cached trajectory's) would be written by two worlds
+    at once.  The copy keeps every view of the world's records a view of the
+    same copied base (offsets and strides kept), so a world's arrays alias
+    exactly as its components' do.
+    """
+    if not (_state_roots(rec) & taken):
+        return rec
+    copies: dict[int, np.ndarray] = {}
+
+    def own(value: Any) -> Any:
+        if isinstance(value, tuple):
+            return tuple(own(v) for v in value)
+        if not isinstance(value, np.ndarray):
+            return value
+        root = _root(value)
+        if not root.flags.c_contiguous:
+            return value.copy()
+        new = copies.get(id(root))
+        if new is None:
+            new = copies[id(root)] = root.copy()
+        offset = value.__array_interface__["data"][0] - root.__array_interface__["data"][0]
+        return np.ndarray(value.shape, value.dtype, buffer=new, offset=offset,
+                          strides=value.strides)  # fmt: skip
+
+    return tuple(own(r) if k % 2 else r for k, r in enumerate(rec))
+
+
 def _typeof(value: Any) -> Any:
     import numba
 
@@ -266,7 +310,15 @@ class Batch:
         self.mdiag = dict(pplan.diagnostics) if "monitor" in pplan.functions else {}
         nm = sum(int(v) for v in self.mdiag.values())
         self.loop_module = compose._loop_module(self.plans[0], n, m, nq, ny, nk)
-        recs = [_records(plan) for plan in self.plans]
+        recs: list[tuple] = []
+        self._roots: list[set[int]] = []  # each world's state bases (no two worlds share one)
+        taken: set[int] = set()
+        for plan in self.plans:
+            rec = _own_state(_records(plan), taken)
+            self._roots.append(_state_roots(rec))
+            taken |= self._roots[-1]
+            recs.append(rec)
+        self._recs = recs  # keeps the bases of _roots alive
         self._type = _typeof(recs[0])
         for w, rec in enumerate(recs[1:], 1):
             if _typeof(rec) != self._type:
@@ -337,9 +389,15 @@ class Batch:
 
     def replace_world(self, w: int, prep: Any, plan: dict[str, KernelSpec]) -> None:
         """Put a new prepared run (same kernels and record types) into slot ``w``."""
-        rec = _records(plan)
+        taken: set[int] = set()
+        for v in range(self.W):
+            if v != w:
+                taken |= self._roots[v]
+        rec = _own_state(_records(plan), taken)
         if _typeof(rec) != self._type:
             raise ConfigError("batch", "a world whose kernel records have the batch's types")
+        self._roots[w] = _state_roots(rec)
+        self._recs[w] = rec
         self.preps[w] = prep
         self.plans[w] = plan
         self.worlds[w] = rec
