@@ -165,7 +165,7 @@ def _state_roots(rec: tuple) -> set[int]:
 
 
 def _own_state(rec: tuple, taken: set[int]) -> tuple:
-    """``rec`` with its state records copied when they share memory with ``taken`` roots.
+    """``rec`` with the state arrays whose bases are in ``taken`` copied (the others kept).
 
     Worlds run in parallel threads, so a workspace two components share across
     prepared runs (e.g. a cached trajectory's) would be written by two worlds
@@ -183,6 +183,8 @@ def _own_state(rec: tuple, taken: set[int]) -> tuple:
         if not isinstance(value, np.ndarray):
             return value
         root = _root(value)
+        if id(root) not in taken:  # the world's own: kept (its component may update it)
+            return value
         if not root.flags.c_contiguous:
             return value.copy()
         new = copies.get(id(root))
