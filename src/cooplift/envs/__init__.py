@@ -8,6 +8,8 @@ Importing this module registers::
     cooplift/QuadTeam-v0    paper-a-grasp          (kind quad_team)
     cooplift/CableTeam-v0   cable-lift-4           (kind cable_team)
 
+``gymnasium.make_vec(id, num_envs=N, ...)`` returns the native vector environment
+:class:`cooplift.envs.vector.ScenarioVectorEnv` (N worlds in one compiled call).
 Gymnasium 1.x finds environments only once the module that registers them is
 imported: ``import cooplift.envs`` first, or name the module in the id,
 ``gymnasium.make("cooplift.envs:cooplift/Scenario-v0", ...)``.  See
@@ -38,6 +40,7 @@ def register_envs() -> None:
             gymnasium.register(
                 id=env_id,
                 entry_point="cooplift.envs.scenario:ScenarioEnv",
+                vector_entry_point="cooplift.envs.vector:make_vector",
                 kwargs={"scenario": scenario},
             )
 
