@@ -108,36 +108,70 @@ def run(quick: bool = False) -> list[Row]:
     rows: list[Row] = []
     over = {"sim.t_final": 2.0, "requirements.error_after": 0.0}
     for label, (name, residual, target) in CASES.items():
-        venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=over,
-                                 randomize=False)  # fmt: skip
+        venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=over, randomize=False)
         a = _action(venv, name, residual)
         vec = _vector_rate(venv, a, steps)
         env = ScenarioEnv(name, residual=residual, overrides=over, randomize=False)
         one = _single_rate(env, a.astype(float), 200 if quick else 2000)
         met = "met" if vec >= target else "NOT met"
-        rows.append(Row(f"env.vector.{label}.steps_per_s", vec, "1/s",
-                        "ScenarioEnv (one world per call)", one, vec / one,
-                        note=f"N = {n_envs}; target >= {target:,.0f}: {met}; "
-                             f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}"))
+        rows.append(
+            Row(
+                f"env.vector.{label}.steps_per_s",
+                vec,
+                "1/s",
+                "ScenarioEnv (one world per call)",
+                one,
+                vec / one,
+                note=f"N = {n_envs}; target >= {target:,.0f}: {met}; "
+                f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}",
+            )
+        )
         if label.endswith("plant_only") or label == "dual_arm.residual":
             step_s = 1.0 / vec
             for t_final in (2.0, 20.0):
                 ov = {**over, "sim.t_final": t_final}
-                v = ScenarioVectorEnv(min(n_envs, 64), name, residual=residual, overrides=ov,
-                                      randomize=False)  # fmt: skip
+                v = ScenarioVectorEnv(
+                    min(n_envs, 64), name, residual=residual, overrides=ov, randomize=False
+                )
                 v.reset(seed=0)
                 restore = _reset_cost(v, step_s, False, 20)
                 redraw = _reset_cost(v, step_s, True, 3)
-                rows.append(Row(f"env.vector.{label}.reset_steps.t_final_{t_final:g}", restore,
-                                "steps", "", None, None,
-                                note=f"snapshot restore; a new draw (prepare): {redraw:,.0f} "
-                                     "steps; target <= 2"))  # fmt: skip
+                rows.append(
+                    Row(
+                        f"env.vector.{label}.reset_steps.t_final_{t_final:g}",
+                        restore,
+                        "steps",
+                        "",
+                        None,
+                        None,
+                        note=f"snapshot restore; a new draw (prepare): {redraw:,.0f} "
+                        "steps; target <= 2",
+                    )
+                )
     if importlib.util.find_spec("crazyflow") is None:
-        rows.append(Row("env.crazyflow", float("nan"), "", "", None, None,
-                        note="crazyflow not installed: no ratio"))  # fmt: skip
+        rows.append(
+            Row(
+                "env.crazyflow",
+                float("nan"),
+                "",
+                "",
+                None,
+                None,
+                note="crazyflow not installed: no ratio",
+            )
+        )
     else:
-        rows.append(Row("env.crazyflow", float("nan"), "", "", None, None,
-                        note="crazyflow installed but not driven by this bench"))  # fmt: skip
+        rows.append(
+            Row(
+                "env.crazyflow",
+                float("nan"),
+                "",
+                "",
+                None,
+                None,
+                note="crazyflow installed but not driven by this bench",
+            )
+        )
     return rows
 
 

@@ -83,3 +83,17 @@ def make_importable(monkeypatch, *folders: Path) -> None:
         monkeypatch.syspath_prepend(str(p))
     old = os.environ.get("PYTHONPATH")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([*map(str, folders), *([old] if old else [])]))
+
+
+#: ``COOPLIFT_FULL_TESTS=1`` runs the tests that compile a batch wrapper for every built-in
+#: (about a CPU-minute each, cold); by default one built-in per kind keeps the suite short.
+FULL_TESTS = os.environ.get("COOPLIFT_FULL_TESTS", "") not in ("", "0")
+
+
+def full_only(*names: str, keep: frozenset[str] = frozenset()) -> list:
+    """``names`` as pytest params, those not in ``keep`` skipped unless ``COOPLIFT_FULL_TESTS``."""
+    why = "one per kind by default: COOPLIFT_FULL_TESTS=1 runs it (its batch compiles ~1 min)"
+    return [
+        pytest.param(n, marks=pytest.mark.skipif(not FULL_TESTS and n not in keep, reason=why))
+        for n in names
+    ]

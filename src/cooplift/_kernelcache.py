@@ -206,10 +206,10 @@ def _runtime_cache_file(codegen) -> Path:
             llvmlite.__version__,
             sys.version_info[:2],
             codegen.magic_tuple(),
-            config.OPT,
+            config.OPT,  # type: ignore[attr-defined]  # numba's config sets it at run time
             config.MACHINE_BITS,
         )
-    )  # type: ignore[attr-defined]  # numba's config sets its options at run time
+    )
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     return Path(__file__).resolve().parent / "__pycache__" / f"numba_runtime.{digest}.nrt"
 

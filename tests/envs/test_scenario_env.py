@@ -34,8 +34,7 @@ KINDS = {
 def test_check_env_passes_for_every_kind(name, residual):
     from gymnasium.utils.env_checker import check_env
 
-    env = gymnasium.make("cooplift/Scenario-v0", scenario=name, residual=residual,
-                         overrides=SHORT)  # fmt: skip
+    env = gymnasium.make("cooplift/Scenario-v0", scenario=name, residual=residual, overrides=SHORT)
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs)
@@ -58,10 +57,12 @@ def test_normalized_actions_map_onto_the_envelope():
 
 
 def test_registered_ids_make_their_kind():
-    for env_id, kind in (("cooplift/SingleArm-v0", "single_arm"),
-                         ("cooplift/DualArm-v0", "dual_arm"),
-                         ("cooplift/QuadTeam-v0", "quad_team"),
-                         ("cooplift/CableTeam-v0", "cable_team")):  # fmt: skip
+    for env_id, kind in (
+        ("cooplift/SingleArm-v0", "single_arm"),
+        ("cooplift/DualArm-v0", "dual_arm"),
+        ("cooplift/QuadTeam-v0", "quad_team"),
+        ("cooplift/CableTeam-v0", "cable_team"),
+    ):
         env = gymnasium.make(env_id, overrides=SHORT)
         assert env.unwrapped.scenario.kind == kind
     env = gymnasium.make("cooplift/Scenario-v0", scenario="paper-b-cooperative")
@@ -110,8 +111,9 @@ def test_zero_residual_reproduces_scenario_run(name):
     obs, rewards, info = rollout(env, 0, lambda o: np.zeros(env.action_space.shape))
     res = with_overrides(load_scenario(name), {**over, "sim.engine": "python"}).run()
     np.testing.assert_array_equal(obs[:, :n], res.states)
-    np.testing.assert_array_equal(obs[:, n : n + res.reference_position.shape[1]],
-                                  res.reference_position)  # fmt: skip
+    np.testing.assert_array_equal(
+        obs[:, n : n + res.reference_position.shape[1]], res.reference_position
+    )
     assert info["verdict"] == "reached t_final" and info["status"] == "completed"
     # the documented reward: -(|e|^2 / error_scale^2 + w |u / u_scale|^2) dt
     e = res.error_norm()[1:]
@@ -121,8 +123,11 @@ def test_zero_residual_reproduces_scenario_run(name):
 
 
 def test_divergence_terminates_with_the_run_status():
-    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0, "sim.state_bound": 3.0},
-                      requirements=False)  # fmt: skip
+    env = ScenarioEnv(
+        "single-arm-line",
+        overrides={"sim.t_final": 1.0, "sim.state_bound": 3.0},
+        requirements=False,
+    )
     env.reset(seed=0)
     hi = env.action_space.high
     done = False
@@ -139,8 +144,9 @@ def test_divergence_terminates_with_the_run_status():
 
 
 def test_error_limit_is_a_verdict():
-    env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 1.0}, error_limit=0.01,
-                      requirements=False)  # fmt: skip
+    env = ScenarioEnv(
+        "single-arm-line", overrides={"sim.t_final": 1.0}, error_limit=0.01, requirements=False
+    )
     env.reset(seed=0)
     done = False
     while not done:
@@ -182,8 +188,9 @@ def test_cached_reference_is_the_reference_of_every_seed(name):
 
 def test_requirements_end_the_episode_as_the_verdict_would():
     # the scenario's own loop passes its requirements: no early end
-    env = ScenarioEnv("single-arm-line", residual=True, randomize=False,
-                      overrides={"sim.t_final": 0.3})  # fmt: skip
+    env = ScenarioEnv(
+        "single-arm-line", residual=True, randomize=False, overrides={"sim.t_final": 0.3}
+    )
     assert env._req is not None
     _, _, info = rollout(env, 0, lambda o: np.zeros(3))
     res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.3}).run()

@@ -34,8 +34,7 @@ def _rollout(env, seed, policy):
 def test_check_env_passes(residual):
     from gymnasium.utils.env_checker import check_env
 
-    env = gymnasium.make("cooplift/Scenario-v0", scenario=NAME, residual=residual,
-                         overrides=SHORT)  # fmt: skip
+    env = gymnasium.make("cooplift/Scenario-v0", scenario=NAME, residual=residual, overrides=SHORT)
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs)
@@ -57,8 +56,9 @@ def test_zero_residual_reproduces_scenario_run():
     assert trunc and not term
     assert info["verdict"] == "reached t_final" and info["status"] == "completed"
     np.testing.assert_array_equal(obs[:, :n], res.states)
-    np.testing.assert_array_equal(obs[:, n : n + res.reference_position.shape[1]],
-                                  res.reference_position)  # fmt: skip
+    np.testing.assert_array_equal(
+        obs[:, n : n + res.reference_position.shape[1]], res.reference_position
+    )
     e = res.error_norm()[1:]
     u = res.input_applied[:-1] / env._u_scale
     expect = -(e**2 / env.error_scale**2 + env.effort_weight * np.sum(u**2, axis=1)) * env.dt
@@ -85,8 +85,7 @@ def test_seeds_draw_the_plants_uncertainty():
 def test_no_torque_terminates_on_the_error_limit():
     """Zero torques: the arms drop the box; the task error crosses error_limit and ends the
     episode (terminated, with the verdict naming the limit)."""
-    env = ScenarioEnv(NAME, overrides={"sim.t_final": 0.5}, error_limit=0.01,
-                      requirements=False)  # fmt: skip
+    env = ScenarioEnv(NAME, overrides={"sim.t_final": 0.5}, error_limit=0.01, requirements=False)
     _, rewards, term, trunc, info = _rollout(env, 0, lambda o: np.zeros(env.action_space.shape))
     assert term and not trunc
     assert "error_limit" in info["verdict"] and info["task_error_m"] > 0.01

@@ -14,6 +14,7 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 import cooplift.envs  # noqa: E402,F401  (registers the ids)
+from conftest import full_only  # noqa: E402
 from cooplift.envs.scenario import ScenarioEnv  # noqa: E402
 from cooplift.envs.vector import ScenarioVectorEnv  # noqa: E402
 from cooplift.errors import ConfigError  # noqa: E402
@@ -57,20 +58,21 @@ def _lockstep(name: str, residual: bool, steps: int, scale: float, **kw) -> int:
     return ended
 
 
-@pytest.mark.parametrize("name", KINDS)
+@pytest.mark.parametrize("name", full_only(*KINDS, keep=frozenset({"single-arm-line"})))
 def test_vector_env_equals_single_envs_through_autoresets(name):
     assert _lockstep(name, residual=False, steps=110, scale=0.2) >= W
 
 
-@pytest.mark.parametrize("name", KINDS)
+@pytest.mark.parametrize("name", full_only(*KINDS, keep=frozenset({"single-arm-line"})))
 def test_residual_vector_env_equals_single_envs(name):
     assert _lockstep(name, residual=True, steps=60, scale=0.5) >= W
 
 
 def test_a_fixed_seed_gives_the_same_bytes():
     def run() -> bytes:
-        venv = gymnasium.make_vec("cooplift/Scenario-v0", num_envs=W, scenario="single-arm-line",
-                                  overrides=SHORT)  # fmt: skip
+        venv = gymnasium.make_vec(
+            "cooplift/Scenario-v0", num_envs=W, scenario="single-arm-line", overrides=SHORT
+        )
         out = [venv.reset(seed=3)[0].tobytes()]
         for k in range(70):
             o, r, te, tr, _ = venv.step(_actions(venv.single_action_space, k, 0.3))
@@ -107,8 +109,7 @@ def test_float32_spaces_and_observations():
 
 
 def test_reset_without_randomize_restores_the_first_episode():
-    venv = ScenarioVectorEnv(2, "single-arm-line", overrides=SHORT, randomize=False,
-                             residual=True)  # fmt: skip
+    venv = ScenarioVectorEnv(2, "single-arm-line", overrides=SHORT, randomize=False, residual=True)
     first = venv.reset(seed=0)[0]
     a = np.zeros((2, venv.single_action_space.shape[0]))
     run1 = [venv.step(a)[0] for _ in range(10)]
@@ -118,9 +119,14 @@ def test_reset_without_randomize_restores_the_first_episode():
     np.testing.assert_array_equal(run1, run2)
 
 
-@pytest.mark.parametrize(("kw", "field"), [({"num_envs": 0}, "num_envs"),
-                                           ({"dtype": "int8"}, "dtype"),
-                                           ({"error_scale": -1.0}, "error_scale")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"dtype": "int8"}, "dtype"),
+        ({"error_scale": -1.0}, "error_scale"),
+    ],
+)
 def test_bad_options_are_refused_in_one_line(kw, field):
     opts = {"num_envs": 2, "scenario": "single-arm-line", "overrides": SHORT, **kw}
     with pytest.raises(ConfigError, match=rf"^{field}: ") as err:

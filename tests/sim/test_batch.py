@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import full_only
 from cooplift.errors import ConfigError
 from cooplift.scenarios import builtin_names, load_scenario, with_overrides
 from cooplift.sim.compiled.batch import batch_plan, run_batch
@@ -29,8 +30,8 @@ BATCH_CENSUS = {
     "paper-b-cooperative-miss": "batch",
     "paper-b-independent": "batch",
     "single-arm-line": "batch",
-    "three-ur5-plate": "refused: the URDF arm team's plant offers no kernel",
-    "two-panda-box": "refused: the URDF arm team's plant offers no kernel",
+    "three-ur5-plate": "batch",
+    "two-panda-box": "batch",
 }
 SHORT = {"sim.t_final": 0.2, "requirements.error_after": 0.0}
 
@@ -46,7 +47,16 @@ def _worlds(name: str, n: int = 3):
     return scs
 
 
-@pytest.mark.parametrize("name", sorted(k for k, v in BATCH_CENSUS.items() if v == "batch"))
+#: One built-in of each kind the batch runs, always tested; the rest with COOPLIFT_FULL_TESTS=1.
+ONE_PER_KIND = frozenset(
+    {"single-arm-line", "paper-b-cooperative", "paper-a-spiral", "two-panda-box"}
+)
+
+
+@pytest.mark.parametrize(
+    "name",
+    full_only(*sorted(k for k, v in BATCH_CENSUS.items() if v == "batch"), keep=ONE_PER_KIND),
+)
 def test_a_batch_equals_its_single_runs_bit_for_bit(name):
     scs = _worlds(name)
     singles = []
@@ -67,8 +77,9 @@ def test_a_batch_equals_its_single_runs_bit_for_bit(name):
         assert many.metadata["batch_worlds"] == len(scs)
 
 
-@pytest.mark.parametrize("name", sorted(k for k, v in BATCH_CENSUS.items()
-                                        if v.startswith("refused")))  # fmt: skip
+@pytest.mark.parametrize(
+    "name", sorted(k for k, v in BATCH_CENSUS.items() if v.startswith("refused"))
+)
 def test_a_scenario_without_kernels_is_refused_with_its_reason(name):
     sc = with_overrides(load_scenario(name), SHORT)
     try:

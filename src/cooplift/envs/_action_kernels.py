@@ -52,8 +52,9 @@ def residual_update(t, x, qr, qdr, qddr, u, diag, a{args}):
 
 def action_spec(a: np.ndarray) -> KernelSpec:
     """The plant-only controller reading its command from ``a`` (shape ``(m,)``)."""
-    return KernelSpec("controller", {"update": "cooplift.envs._action_kernels:action_update"},
-                      params=(a,))  # fmt: skip
+    return KernelSpec(
+        "controller", {"update": "cooplift.envs._action_kernels:action_update"}, params=(a,)
+    )
 
 
 def _residual_module(ref: str, n_args: int) -> str:
@@ -79,9 +80,15 @@ def residual_spec(inner: KernelSpec, a: np.ndarray) -> KernelSpec:
     """``inner``'s controller with the action ``a`` added to its command (requests kept)."""
     n_args = len(inner.params) + len(inner.state)
     ref = _residual_module(inner.functions["update"], n_args)
-    return KernelSpec("controller", {"update": ref}, params=(a, *inner.params),
-                      state=tuple(inner.state), diagnostics=dict(inner.diagnostics),
-                      on_request=inner.on_request, finish=inner.finish)  # fmt: skip
+    return KernelSpec(
+        "controller",
+        {"update": ref},
+        params=(a, *inner.params),
+        state=tuple(inner.state),
+        diagnostics=dict(inner.diagnostics),
+        on_request=inner.on_request,
+        finish=inner.finish,
+    )
 
 
 def spec_for(inner: KernelSpec | Any, a: np.ndarray, residual: bool) -> KernelSpec:

@@ -217,8 +217,9 @@ class ScenarioEnv(gym.Env):
         self._h = self.dt / self._sub
         self._N = st.n_control_steps
         self._bound = st.state_bound
-        self._per = PythonPeriod(self.plant, self.controller, self.trajectory,
-                                 self.disturbance, self._sub, self._h)  # fmt: skip
+        self._per = PythonPeriod(
+            self.plant, self.controller, self.trajectory, self.disturbance, self._sub, self._h
+        )
         self.x = self.x0.copy()
         self.i = 0
         try:
@@ -232,8 +233,11 @@ class ScenarioEnv(gym.Env):
         if self.use_requirements and callable(resolve):
             self._req = resolve()
             names = tuple(self.plant.task_names)
-            self._zcols = [i for i, n in enumerate(names) if n == "z [m]" or n.endswith(".z [m]")
-                           or n.endswith(" z [m]")]  # fmt: skip
+            self._zcols = [
+                i
+                for i, n in enumerate(names)
+                if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")
+            ]
             self._groups = list(self.plant.task_groups.items())
         self._u = np.zeros(self.plant.n_inputs)
         self._done = False
@@ -334,8 +338,16 @@ class ScenarioEnv(gym.Env):
         except (Exception, SystemExit) as exc:
             return self._fail(per.fail(exc, t1))
         err = self._error()
-        reward = float(rewards(np.array([err]), u[None, :], self._u_scale, self.error_scale,
-                               self.effort_weight, self.dt)[0])  # fmt: skip
+        reward = float(
+            rewards(
+                np.array([err]),
+                u[None, :],
+                self._u_scale,
+                self.error_scale,
+                self.effort_weight,
+                self.dt,
+            )[0]
+        )
         terminated = False
         if self.error_limit is not None and err > self.error_limit:
             terminated, verdict = True, f"task error {err:.4g} m above error_limit"
@@ -370,8 +382,10 @@ class ScenarioEnv(gym.Env):
             for name, sl in self._groups:
                 en = float(np.sqrt(np.sum(e[sl] ** 2)))
                 if en > req.error_bound:
-                    return (f"task error of {name} {en * 1e3:.3g} mm above E_max "
-                            f"{req.error_bound * 1e3:.3g} mm at t = {t:.4g} s")  # fmt: skip
+                    return (
+                        f"task error of {name} {en * 1e3:.3g} mm above E_max "
+                        f"{req.error_bound * 1e3:.3g} mm at t = {t:.4g} s"
+                    )
         return ""
 
     def _fail(self, stop: Stop):

@@ -108,11 +108,14 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
         self.worlds = EnvWorlds(
             lambda w, seed: _scenario_for(self.base, seed).prepare(),
-            [None] * self.num_envs, residual=self.residual, error_scale=float(error_scale),
+            [None] * self.num_envs,
+            residual=self.residual,
+            error_scale=float(error_scale),
             effort_weight=float(effort_weight),
             error_limit=None if error_limit is None else float(error_limit),
-            failure_cost=float(failure_cost), requirements=req,
-        )  # fmt: skip
+            failure_cost=float(failure_cost),
+            requirements=req,
+        )
         wd = self.worlds
         lo, hi, m = wd.lo, wd.hi, wd.A.shape[1]
         self._normalize = bool(normalize_actions)
@@ -180,8 +183,10 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         self._done[:] = False
         self._started = True
         self.worlds.err = self.worlds.errors()
-        return self._obs(), {"t": self.worlds.i * self.worlds.dt,
-                             "task_error_m": self.worlds.err.copy()}  # fmt: skip
+        return self._obs(), {
+            "t": self.worlds.i * self.worlds.dt,
+            "task_error_m": self.worlds.err.copy(),
+        }
 
     def step(self, actions):
         if not self._started:
@@ -212,9 +217,13 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         pass
 
 
-def make_vector(num_envs: int = 1, scenario: Any = "single-arm-line",
-                vectorization_mode: Any = None, vector_kwargs: Any = None,
-                **kwargs: Any) -> gym.vector.VectorEnv:  # fmt: skip
+def make_vector(
+    num_envs: int = 1,
+    scenario: Any = "single-arm-line",
+    vectorization_mode: Any = None,
+    vector_kwargs: Any = None,
+    **kwargs: Any,
+) -> gym.vector.VectorEnv:
     """``gymnasium.make_vec``'s entry point: the native vector env, else ``SyncVectorEnv``.
 
     A scenario that does not run on the compiled engine (a component without

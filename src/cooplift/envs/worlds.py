@@ -45,8 +45,14 @@ def task_errors(y: np.ndarray, yd: np.ndarray) -> np.ndarray:
     return np.sqrt((e * e).sum(axis=1))
 
 
-def rewards(err: np.ndarray, u: np.ndarray, u_scale: np.ndarray, error_scale: float,
-            effort_weight: float, dt: float) -> np.ndarray:  # fmt: skip
+def rewards(
+    err: np.ndarray,
+    u: np.ndarray,
+    u_scale: np.ndarray,
+    error_scale: float,
+    effort_weight: float,
+    dt: float,
+) -> np.ndarray:
     """``-(err^2 / error_scale^2 + effort_weight ||u / u_scale||^2) dt`` of each row."""
     un = u / u_scale
     return -(err * err / error_scale**2 + effort_weight * (un * un).sum(axis=1)) * dt
@@ -78,10 +84,18 @@ class EnvWorlds:
         The scenario's resolved requirements, or ``None``.
     """
 
-    def __init__(self, make: Callable[[int, int | None], Any], seeds: list[int | None], *,
-                 residual: bool, error_scale: float, effort_weight: float,
-                 error_limit: float | None, failure_cost: float,
-                 requirements: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        make: Callable[[int, int | None], Any],
+        seeds: list[int | None],
+        *,
+        residual: bool,
+        error_scale: float,
+        effort_weight: float,
+        error_limit: float | None,
+        failure_cost: float,
+        requirements: Any,
+    ) -> None:
         self.make = make
         self.residual = residual
         W = len(seeds)
@@ -109,8 +123,11 @@ class EnvWorlds:
         self.u_scale = np.maximum(0.5 * (self.hi - self.lo), 1e-12)
         self.input_names = tuple(plant.input_names)
         names = tuple(plant.task_names)
-        self.zcols = [i for i, n in enumerate(names)
-                      if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")]  # fmt: skip
+        self.zcols = [
+            i
+            for i, n in enumerate(names)
+            if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")
+        ]
         self.groups = list(plant.task_groups.items())
         self.bound = b.bound
         codes = b.observe(self._all, self.i)
@@ -171,8 +188,9 @@ class EnvWorlds:
             raise ConfigError("trajectory", "a trajectory whose reference at t = 0 is valid")
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray,
-             active: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[Stop | None]]:
+    def step(
+        self, actions: np.ndarray, active: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, list[Stop | None]]:
         """One control period of every active world with ``actions`` (plant inputs).
 
         Returns the rewards, the ``terminated`` flags and, per world, the
@@ -210,8 +228,9 @@ class EnvWorlds:
                 self.i[w] = b.steps[w]
         self.i[ran] += 1
         err = self.errors()
-        reward = rewards(err, self.applied(), self.u_scale, self.error_scale,
-                         self.effort_weight, dt)  # fmt: skip
+        reward = rewards(
+            err, self.applied(), self.u_scale, self.error_scale, self.effort_weight, dt
+        )
         terminated = ~ran & active
         if self.error_limit is not None:
             over = ran & (err > self.error_limit)
@@ -240,8 +259,10 @@ class EnvWorlds:
             for w in np.flatnonzero(mask & out.any(axis=1)):
                 j = int(np.flatnonzero(out[w])[0])
                 t = (self.i[w] - 1) * self.dt
-                why[int(w)] = (f"commanded {self.input_names[j]} outside its actuator envelope "
-                               f"at t = {t:.4g} s")  # fmt: skip
+                why[int(w)] = (
+                    f"commanded {self.input_names[j]} outside its actuator envelope "
+                    f"at t = {t:.4g} s"
+                )
                 bad[w] = True
         y = b.scratch["y"]
         if req.ground_z is not None and self.zcols:
@@ -249,9 +270,11 @@ class EnvWorlds:
             floor = req.ground_z - req.ground_tolerance
             for w in np.flatnonzero(mask & ~bad & (z < floor)):
                 fl = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
-                stops[w] = Stop(ExitStatus.GROUND_CONTACT, float(t1[w]),
-                                f"the task went below the ground: z = {z[w]:.3f} m < {fl} "
-                                f"at t = {t1[w]:.4g} s")  # fmt: skip
+                stops[w] = Stop(
+                    ExitStatus.GROUND_CONTACT,
+                    float(t1[w]),
+                    f"the task went below the ground: z = {z[w]:.3f} m < {fl} at t = {t1[w]:.4g} s",
+                )
                 bad[w] = True
         if not b.task_nan:
             e = y - b.scratch["task"]
@@ -259,8 +282,10 @@ class EnvWorlds:
             for name, sl in self.groups:
                 en = np.sqrt(np.sum(e[:, sl] ** 2, axis=1))
                 for w in np.flatnonzero(late & (en > req.error_bound)):
-                    why[int(w)] = (f"task error of {name} {en[w] * 1e3:.3g} mm above E_max "
-                                   f"{req.error_bound * 1e3:.3g} mm at t = {t1[w]:.4g} s")
+                    why[int(w)] = (
+                        f"task error of {name} {en[w] * 1e3:.3g} mm above E_max "
+                        f"{req.error_bound * 1e3:.3g} mm at t = {t1[w]:.4g} s"
+                    )
                     late[w] = False
         for k, text in why.items():
             if stops[k] is None:
@@ -273,8 +298,13 @@ class EnvWorlds:
         return np.nan_to_num(obs, nan=0.0, posinf=self.bound, neginf=-self.bound)
 
 
-def check_scales(error_scale: float, residual_scale: float, effort_weight: float,
-                 error_limit: float | None, failure_cost: float) -> None:
+def check_scales(
+    error_scale: float,
+    residual_scale: float,
+    effort_weight: float,
+    error_limit: float | None,
+    failure_cost: float,
+) -> None:
     """The environment's numbers, refused in one line each as :class:`ScenarioEnv` does."""
     for name, value in (("error_scale", error_scale), ("residual_scale", residual_scale)):
         if not (math.isfinite(value) and value > 0):

@@ -99,6 +99,10 @@ class PayloadSection(Strict):
         "(default: box: half its height less the offset; point: 0.05).",
     )
 
+    def _drag(self) -> tuple[float, float, float]:
+        dx, dy, dz = self.translational_drag
+        return (float(dx), float(dy), float(dz))
+
     def payload(self) -> CablePayload:
         if self.shape == "point":
             rest = 0.05 if self.rest_height is None else self.rest_height
@@ -106,8 +110,8 @@ class PayloadSection(Strict):
                 mass=self.mass,
                 point_mass=True,
                 rest_height=rest,
-                translational_drag=tuple(self.translational_drag),
-            )  # type: ignore[arg-type]
+                translational_drag=self._drag(),
+            )
         a, b, c = self.size
         m = self.mass
         inertia = (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
@@ -116,8 +120,8 @@ class PayloadSection(Strict):
             mass=m,
             inertia=inertia,
             rest_height=rest,
-            translational_drag=tuple(self.translational_drag),
-        )  # type: ignore[arg-type]
+            translational_drag=self._drag(),
+        )
 
 
 class TrajectorySection(Strict):

@@ -67,8 +67,26 @@ __all__ = ["RUN_POST_BAD_REFERENCE", "SCRATCH", "Batch", "batch_plan", "run_batc
 RUN_POST_BAD_REFERENCE = 101
 
 #: The composed loop's scratch vectors, in argument order.
-SCRATCH = ("qr", "qdr", "qddr", "task", "u", "ua", "lo", "hi", "d", "xs", "k1", "k2", "k3",
-           "k4", "y", "diag", "mon")  # fmt: skip
+SCRATCH = (
+    "qr",
+    "qdr",
+    "qddr",
+    "task",
+    "u",
+    "ua",
+    "lo",
+    "hi",
+    "d",
+    "xs",
+    "k1",
+    "k2",
+    "k3",
+    "k4",
+    "y",
+    "diag",
+    "mon",
+    "sat",
+)
 
 _ROLES = compose.ROLES
 
@@ -133,8 +151,9 @@ def restore(W, active, worlds, snaps):
 
 def _records(plan: dict[str, KernelSpec]) -> tuple:
     """The 8 records (params, state per role) as the composed loop takes them."""
-    return tuple(compose._args(tuple(r)) for role in _ROLES
-                 for r in (plan[role].params, plan[role].state))  # fmt: skip
+    return tuple(
+        compose._args(tuple(r)) for role in _ROLES for r in (plan[role].params, plan[role].state)
+    )
 
 
 def _arrays(value: Any, path: str, out: list[tuple[str, np.ndarray]]) -> None:
@@ -191,8 +210,9 @@ def _own_state(rec: tuple, taken: set[int]) -> tuple:
         if new is None:
             new = copies[id(root)] = root.copy()
         offset = value.__array_interface__["data"][0] - root.__array_interface__["data"][0]
-        return np.ndarray(value.shape, value.dtype, buffer=new, offset=offset,
-                          strides=value.strides)  # fmt: skip
+        return np.ndarray(
+            value.shape, value.dtype, buffer=new, offset=offset, strides=value.strides
+        )
 
     return tuple(own(r) if k % 2 else r for k, r in enumerate(rec))
 
@@ -236,21 +256,30 @@ def _module_for(loop_mod: Any, plan: dict[str, KernelSpec], records: tuple) -> A
     arrays: list[tuple[str, np.ndarray]] = []
     for r in (1, 3, 5, 7):
         _arrays(records[r], f"[{r}]", arrays)
-    restore = [f"        d = rec{path}\n        d.reshape(d.size)[:] = snap{path}.reshape(d.size)"
-               for path, _ in arrays] or ["        pass"]  # fmt: skip
+    restore = [
+        f"        d = rec{path}\n        d.reshape(d.size)[:] = snap{path}.reshape(d.size)"
+        for path, _ in arrays
+    ] or ["        pass"]
     imports = []
-    for role, slot, alias in (("trajectory", "evaluate", "reference_evaluate"),
-                              ("plant", "task", "plant_task")):  # fmt: skip
+    for role, slot, alias in (
+        ("trajectory", "evaluate", "reference_evaluate"),
+        ("plant", "task", "plant_task"),
+    ):
         module, attr = compose._ref(plan[role].functions[slot])
         imports.append(f"from {module} import {attr} as {alias}")
     text = _WRAPPER.format(
-        loop_module=loop_mod.__name__, imports="\n".join(imports),
-        scratch=", ".join(SCRATCH), scratch_w=", ".join(f"{s}[w]" for s in SCRATCH),
-        RUN_CHUNK=RUN_CHUNK, RUN_POST=RUN_POST_BAD_REFERENCE,
-        RUN_BAD_REFERENCE=RUN_BAD_REFERENCE, restore="\n".join(restore),
+        loop_module=loop_mod.__name__,
+        imports="\n".join(imports),
+        scratch=", ".join(SCRATCH),
+        scratch_w=", ".join(f"{s}[w]" for s in SCRATCH),
+        RUN_CHUNK=RUN_CHUNK,
+        RUN_POST=RUN_POST_BAD_REFERENCE,
+        RUN_BAD_REFERENCE=RUN_BAD_REFERENCE,
+        restore="\n".join(restore),
         unpack="\n".join(f"            {u}" for u in unpack) or "            pass",
-        unpack8="\n".join(f"        {u}" for u in unpack), **extra,
-    )  # fmt: skip
+        unpack8="\n".join(f"        {u}" for u in unpack),
+        **extra,
+    )
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
     key = f"cooplift_batch_{loop_mod.__name__.removeprefix('cooplift_loop_')[:60]}_{digest}"
     if key in sys.modules:
@@ -279,8 +308,13 @@ class Batch:
         one period per call (``post=True`` calls of :meth:`call`).
     """
 
-    def __init__(self, preps: Sequence[Any], plans: Sequence[dict[str, KernelSpec]] | None = None,
-                 *, rows: int | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        preps: Sequence[Any],
+        plans: Sequence[dict[str, KernelSpec]] | None = None,
+        *,
+        rows: int | None = None,
+    ) -> None:
         from numba.typed import List
 
         if plans is None:
@@ -298,7 +332,11 @@ class Batch:
         for w, prep in enumerate(self.preps[1:], 1):
             s = prep.settings
             if (s.n_control_steps, s.substeps, s.dt_control, s.state_bound) != (
-                    self.N, self.sub, self.dt, self.bound):  # fmt: skip
+                self.N,
+                self.sub,
+                self.dt,
+                self.bound,
+            ):
                 raise ConfigError("batch", f"worlds with the same sim settings (world {w} differs)")
         self.n, self.m = n, m = plant.n_states, plant.n_inputs
         nd, ny = plant.n_disturbance, len(plant.task_names)
@@ -324,19 +362,45 @@ class Batch:
         self._type = _typeof(recs[0])
         for w, rec in enumerate(recs[1:], 1):
             if _typeof(rec) != self._type:
-                raise ConfigError("batch", f"worlds whose kernel records have the same types "
-                                  f"(world {w} differs from world 0)")  # fmt: skip
+                raise ConfigError(
+                    "batch",
+                    f"worlds whose kernel records have the same types "
+                    f"(world {w} differs from world 0)",
+                )
         self.worlds = List(recs)
         self.snaps = List([_snapshot(r) for r in recs])
         self.module = _module_for(self.loop_module, self.plans[0], recs[0])
         self.rows = rows = self.N + 1 if rows is None else int(rows)
         z = np.zeros
-        self.logs = {name: z((W, *a.shape), dtype=a.dtype)
-                     for name, a in Log(rows, n, m, nq, ny, None).arrays.items()}  # fmt: skip
+        self.logs = {
+            name: z((W, *a.shape), dtype=a.dtype)
+            for name, a in Log(rows, n, m, nq, ny, None).arrays.items()
+        }
         self.DG, self.MG = z((W, rows, nk)), z((W, rows, nm))
-        dims = dict(qr=nq, qdr=nq, qddr=nq, task=ny, u=m, ua=m, lo=m, hi=m, d=nd, xs=n,
-                    k1=n, k2=n, k3=n, k4=n, y=ny, diag=nk, mon=nm)  # fmt: skip
-        self.scratch = {s: z((W, dims[s])) for s in SCRATCH}
+        dims = dict(
+            qr=nq,
+            qdr=nq,
+            qddr=nq,
+            task=ny,
+            u=m,
+            ua=m,
+            lo=m,
+            hi=m,
+            d=nd,
+            xs=n,
+            k1=n,
+            k2=n,
+            k3=n,
+            k4=n,
+            y=ny,
+            diag=nk,
+            mon=nm,
+            sat=m,
+        )
+        # the saturation flags of a kernel actuator (``ua != u``) are booleans, as in compose
+        self.scratch = {
+            s: z((W, dims[s]), dtype=np.bool_ if s == "sat" else np.float64) for s in SCRATCH
+        }
         self.X0 = np.ascontiguousarray(np.stack([np.asarray(p.x0, float) for p in self.preps]))
         self.X = self.X0.copy()
         self.codes = np.zeros(W, dtype=np.int64)
@@ -349,22 +413,40 @@ class Batch:
         g = self.logs
         return (*(g[k] for k in ARRAYS), self.DG, self.MG)
 
-    def call(self, active: np.ndarray, i0: np.ndarray, i1: np.ndarray, r0: np.ndarray,
-             post: bool) -> None:  # fmt: skip
+    def call(
+        self, active: np.ndarray, i0: np.ndarray, i1: np.ndarray, r0: np.ndarray, post: bool
+    ) -> None:
         """One compiled call: the composed loop of each active world (codes, steps, reqs).
 
         ``post``: after a period that ran (code ``RUN_CHUNK``), the reference at
         the next step and the task of the new state go into the scratch rows
         ``qr``, ``qdr``, ``task`` and ``y`` of the world.
         """
-        self.module.run(self.W, active, i0, i1, r0, self.N, self.sub, self.dt, self.bound,
-                        self.X, self.codes, self.steps, self.reqs, post, self.worlds,
-                        *self._logs(), *self.scratch.values())  # fmt: skip
+        self.module.run(
+            self.W,
+            active,
+            i0,
+            i1,
+            r0,
+            self.N,
+            self.sub,
+            self.dt,
+            self.bound,
+            self.X,
+            self.codes,
+            self.steps,
+            self.reqs,
+            post,
+            self.worlds,
+            *self._logs(),
+            *self.scratch.values(),
+        )
 
     def observe(self, active: np.ndarray, i: np.ndarray) -> np.ndarray:
         """The reference at step ``i[w]`` and the task of each active world; their codes."""
-        self.module.observe(self.W, active, i, self.dt, self.X, self.codes, self.worlds,
-                            *self.scratch.values())  # fmt: skip
+        self.module.observe(
+            self.W, active, i, self.dt, self.X, self.codes, self.worlds, *self.scratch.values()
+        )
         return self.codes
 
     def restore(self, active: np.ndarray) -> None:
@@ -379,8 +461,12 @@ class Batch:
         req = int(self.reqs[w])
         self.served[w] = True
         if ctrl.on_request is None:
-            return failure("controller", prep.controller, t, BadReturn(
-                f"kernel returned request {req} and has no on_request"))  # fmt: skip
+            return failure(
+                "controller",
+                prep.controller,
+                t,
+                BadReturn(f"kernel returned request {req} and has no on_request"),
+            )
         try:
             ctrl.on_request(req, t)
         except KeyboardInterrupt:
@@ -416,15 +502,26 @@ class Batch:
             return early_stop("diverged", t, self.X[w], self.bound)
         if code == RUN_NON_FINITE:
             row = i - 1 if self.rows > 1 else 0  # the period that started at step i - 1
-            dist = prep.disturbance if prep.disturbance is not None else NoDisturbance(
-                prep.plant.n_disturbance)  # fmt: skip
-            replay = (prep.plant, dist, (i - 1) * self.dt, self.logs["states"][w, row].copy(),
-                      self.logs["input_applied"][w, row].copy(), self.sub, self.dt / self.sub)
+            dist = (
+                prep.disturbance
+                if prep.disturbance is not None
+                else NoDisturbance(prep.plant.n_disturbance)
+            )
+            replay = (
+                prep.plant,
+                dist,
+                (i - 1) * self.dt,
+                self.logs["states"][w, row].copy(),
+                self.logs["input_applied"][w, row].copy(),
+                self.sub,
+                self.dt / self.sub,
+            )
             return early_stop("non_finite", t, self.X[w], self.bound, replay=replay)
         if code == RUN_NON_FINITE_COMMAND:
             s = self.scratch
-            return non_finite_command(prep.controller, prep.trajectory, t,
-                                      (s["qr"][w], s["qdr"][w], s["qddr"][w]))  # fmt: skip
+            return non_finite_command(
+                prep.controller, prep.trajectory, t, (s["qr"][w], s["qdr"][w], s["qddr"][w])
+            )
         if code in (RUN_BAD_REFERENCE, RUN_POST_BAD_REFERENCE):
             return bad_reference(prep.trajectory, t)
         raise ValueError(f"unknown compiled-loop code {code}")
@@ -437,8 +534,12 @@ class Batch:
                     spec.finish()
 
 
-def run_batch(preps: Sequence[Any], plans: Sequence[dict[str, KernelSpec]] | None = None,
-              *, on_world: Callable[[int], None] | None = None) -> list[SimulationResult]:
+def run_batch(
+    preps: Sequence[Any],
+    plans: Sequence[dict[str, KernelSpec]] | None = None,
+    *,
+    on_world: Callable[[int], None] | None = None,
+) -> list[SimulationResult]:
     """Run every prepared world to its end in one batch; one result per world.
 
     Each result equals :func:`~cooplift.sim.compiled.compose.run_composed` of
@@ -487,8 +588,12 @@ def run_batch(preps: Sequence[Any], plans: Sequence[dict[str, KernelSpec]] | Non
         plant = prep.plant
         log = Log(1, b.n, b.m, b.nq, b.ny, None)
         log.arrays = {k: b.logs[k][w] for k in ARRAYS}
-        meta = {**prep.metadata, "loop_module": str(b.loop_module.__file__),
-                "batch_module": str(b.module.__file__), "batch_worlds": W}  # fmt: skip
+        meta = {
+            **prep.metadata,
+            "loop_module": str(b.loop_module.__file__),
+            "batch_module": str(b.module.__file__),
+            "batch_worlds": W,
+        }
         frame = layout(plant, meta, 1, log.arrays)
         k = int(rows[w])
         if b.task_nan:
@@ -501,8 +606,9 @@ def run_batch(preps: Sequence[Any], plans: Sequence[dict[str, KernelSpec]] | Non
                 col += int(size)
         stop = stops[w]
         steps = N if stop is None else k
-        res = assemble(log, k, frame, stop, extras=extras, loop_seconds=loop_seconds / W,
-                       steps=steps, dt=b.dt)  # fmt: skip
+        res = assemble(
+            log, k, frame, stop, extras=extras, loop_seconds=loop_seconds / W, steps=steps, dt=b.dt
+        )
         out.append(res)
         if on_world is not None:
             on_world(w)
