@@ -99,3 +99,25 @@ def test_worlds_of_different_compositions_are_refused():
     b = with_overrides(load_scenario("single-arm-line"), SHORT).prepare()
     plans, why = batch_plan([a, b])
     assert plans == [] and why.startswith("world 1: its controller kernels differ")
+
+
+def test_a_plugin_of_named_records_runs_as_a_batch_equal_to_its_single_runs(monkeypatch):
+    """A user's ``KernelController`` (named records) is first-class in the batch too."""
+    from pathlib import Path
+
+    from conftest import make_importable
+
+    plugins = Path(__file__).resolve().parents[2] / "examples" / "plugins"
+    make_importable(monkeypatch, plugins)
+    sc = with_overrides(load_scenario(plugins / "pd_kernel.toml"), SHORT)
+    scs = [sc, sc.with_payload(1.25 * sc.payload_kg)]
+    preps = [s.prepare() for s in scs]
+    plan, why = kernel_plan(preps[0])
+    assert plan is not None and plan["controller"].named, why
+    singles = [run_composed(s.prepare(), kernel_plan(s.prepare())[0]) for s in scs]
+    batch = run_batch(preps)
+    assert singles[0].states.tobytes() != singles[1].states.tobytes()
+    for one, many in zip(singles, batch, strict=True):
+        assert many.status is one.status
+        for key in ARRAYS:
+            np.testing.assert_array_equal(getattr(many, key), getattr(one, key), err_msg=key)

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
+from cooplift.errors import ConfigError
 from cooplift.protocols import KernelSpec
 
 __all__ = ["action_spec", "action_update", "residual_spec"]
@@ -78,6 +79,12 @@ def _residual_module(ref: str, n_args: int) -> str:
 
 def residual_spec(inner: KernelSpec, a: np.ndarray) -> KernelSpec:
     """``inner``'s controller with the action ``a`` added to its command (requests kept)."""
+    if inner.named:
+        raise ConfigError(
+            "mode",
+            "'residual' with a controller kernel of positional records in the vector env "
+            "(its named records are not yet wrapped: use the single ScenarioEnv)",
+        )
     n_args = len(inner.params) + len(inner.state)
     ref = _residual_module(inner.functions["update"], n_args)
     return KernelSpec(

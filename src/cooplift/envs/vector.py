@@ -200,7 +200,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
             wd.reset(again, self._seeds(again))
         active = ~again
         reward, terminated, stops = wd.step(a, active)
-        truncated = active & wd.truncated() & ~terminated
+        truncated = active & wd.truncated()  # as ScenarioEnv: at the horizon, ended or not
         reward[again] = 0.0
         terminated &= active
         if again.any():
@@ -240,7 +240,6 @@ def make_vector(
         return env
     from cooplift.envs.scenario import ScenarioEnv
 
-    kw = {k: v for k, v in kwargs.items() if k != "dtype"}
-    sync = gym.vector.SyncVectorEnv([lambda: ScenarioEnv(scenario, **kw)] * num_envs)
+    sync = gym.vector.SyncVectorEnv([lambda: ScenarioEnv(scenario, **kwargs)] * num_envs)
     sync.metadata = {**sync.metadata, "cooplift_vector": f"SyncVectorEnv: {why}"}
     return sync

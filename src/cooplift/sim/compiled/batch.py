@@ -151,9 +151,7 @@ def restore(W, active, worlds, snaps):
 
 def _records(plan: dict[str, KernelSpec]) -> tuple:
     """The 8 records (params, state per role) as the composed loop takes them."""
-    return tuple(
-        compose._args(tuple(r)) for role in _ROLES for r in (plan[role].params, plan[role].state)
-    )
+    return tuple(compose._args(r) for role in _ROLES for r in (plan[role].params, plan[role].state))
 
 
 def _arrays(value: Any, path: str, out: list[tuple[str, np.ndarray]]) -> None:
