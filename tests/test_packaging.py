@@ -54,7 +54,8 @@ def test_package_data_globs_each_match_a_file():
 
 def test_all_is_the_features_and_test_the_tools():
     extras = PROJECT["project"]["optional-dependencies"]
-    features = set(extras) - {"all", "test"}
+    # `rl` (Stable-Baselines3, with torch: several GB) is left out of `all` on purpose
+    features = set(extras) - {"all", "test", "rl"}
     everything = _expand(extras, "all")
     assert everything == set().union(*(_expand(extras, f) for f in features))
     assert not everything & TEST_TOOLS, "the 'all' extra pulls in test tools"

@@ -242,14 +242,14 @@ def dual_pd(context, params):
 def dual_parts(monkeypatch, tmp_path):
     parts = tmp_path / "dual_parts"
     parts.mkdir()
-    (parts / "dual_pd.py").write_text(textwrap.dedent(DUAL_PARTS))
+    (parts / "python_dual_pd.py").write_text(textwrap.dedent(DUAL_PARTS))
     make_importable(monkeypatch, parts)
 
 
 def dual(**over):
     return with_overrides(
         load_scenario("paper-b-cooperative"),
-        {"sim.t_final": 0.3, "controller.type": "dual_pd:dual_pd", **over},
+        {"sim.t_final": 0.3, "controller.type": "python_dual_pd:dual_pd", **over},
     )
 
 
@@ -258,15 +258,21 @@ def test_a_dual_arm_plugin_controller_runs_on_the_python_loop(dual_parts):
     prep = sc.prepare()
     assert type(prep.controller).__name__ == "DualPD"
     res = sc.run()
-    assert res.metadata["engine"] == "python" and res.metadata["controller"] == "dual_pd:dual_pd"
-    assert "controller DualPD (dual_pd) offers no compiled kernel" in res.metadata["engine_reason"]
+    assert (
+        res.metadata["engine"] == "python"
+        and res.metadata["controller"] == "python_dual_pd:dual_pd"
+    )
+    assert (
+        "controller DualPD (python_dual_pd) offers no compiled kernel"
+        in res.metadata["engine_reason"]
+    )
     builtin = with_overrides(load_scenario("paper-b-cooperative"), {"sim.t_final": 0.3}).run()
     assert not np.array_equal(res.input_commanded, builtin.input_commanded)
     with pytest.raises(ConfigError, match=r"^sim\.engine: .*controller DualPD") as err:
         with_overrides(sc, {"sim.engine": "compiled"}).run()
     assert "\n" not in str(err.value)
     assert plugin_modules(sc.model_dump(mode="json")) == [
-        ("controller.type", "dual_pd:dual_pd", "dual_pd")
+        ("controller.type", "python_dual_pd:dual_pd", "python_dual_pd")
     ]
     with pytest.raises(ConfigError, match=r"^controller\.type: expected 'robust_sdre' or 'sdre'"):
         dual(**{"controller.type": "pd"})

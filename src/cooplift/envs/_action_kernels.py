@@ -67,7 +67,7 @@ def _residual_module(ref: str, n_args: int) -> str:
     stem = "".join(c if c.isalnum() else "_" for c in attr)[:32]
     key = f"cooplift_residual_{stem}_{hashlib.sha256(text.encode()).hexdigest()[:20]}"
     if key not in sys.modules:
-        path = compose._write(key, text)
+        path = compose.write_module(key, text)
         spec = importlib.util.spec_from_file_location(key, path)
         assert spec is not None and spec.loader is not None
         mod = importlib.util.module_from_spec(spec)

@@ -32,8 +32,8 @@ from cooplift.envs._action_kernels import spec_for
 from cooplift.errors import ConfigError
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled import compose
-from cooplift.sim.compiled._status import RUN_CHUNK, RUN_NEED_SOLVE
 from cooplift.sim.compiled.batch import Batch
+from cooplift.sim.compiled.codes import RUN_CHUNK, RUN_NEED_SOLVE
 from cooplift.sim.period import Stop
 
 __all__ = ["EnvWorlds", "env_plan"]

@@ -37,7 +37,7 @@ from cooplift import _kernelcache
 from cooplift.errors import ConfigError
 from cooplift.protocols import KernelSpec, NoDisturbance
 from cooplift.sim.compiled import compose
-from cooplift.sim.compiled._status import (
+from cooplift.sim.compiled.codes import (
     RUN_BAD_REFERENCE,
     RUN_CHUNK,
     RUN_DIVERGED,
@@ -282,7 +282,7 @@ def _module_for(loop_mod: Any, plan: dict[str, KernelSpec], records: tuple) -> A
     key = f"cooplift_batch_{loop_mod.__name__.removeprefix('cooplift_loop_')[:60]}_{digest}"
     if key in sys.modules:
         return sys.modules[key]
-    path = compose._write(key, text)
+    path = compose.write_module(key, text)
     spec = importlib.util.spec_from_file_location(key, path)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)

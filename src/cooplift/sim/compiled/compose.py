@@ -60,7 +60,7 @@ from numba.core.errors import NumbaError
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import KernelSpec, NoDisturbance, Reference
-from cooplift.sim.compiled._status import (
+from cooplift.sim.compiled.codes import (
     CHUNK_STEPS,
     RUN_BAD_REFERENCE,
     RUN_CHUNK,
@@ -495,7 +495,7 @@ def _build_loop_module(plan: Mapping[str, KernelSpec], n: int, m: int, nq: int, 
     key = loop_module_name(text, names)
     if key in sys.modules:
         return sys.modules[key]
-    path = _write(key, text)
+    path = write_module(key, text)
     found = importlib.util.spec_from_file_location(key, path)
     assert found is not None and found.loader is not None
     mod = importlib.util.module_from_spec(found)
@@ -560,7 +560,8 @@ def loop_dirs() -> tuple[Path, Path]:
     return loop_dir(), Path(tempfile.gettempdir()) / f"cooplift-loops-{os.getuid()}"
 
 
-def _write(key: str, text: str) -> Path:
+def write_module(key: str, text: str) -> Path:
+    """Write a generated loop module ``key`` into the first writable loop folder; its path."""
     for folder in loop_dirs():
         path = folder / f"{key}.py"
         try:

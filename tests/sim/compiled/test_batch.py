@@ -107,7 +107,7 @@ def test_a_plugin_of_named_records_runs_as_a_batch_equal_to_its_single_runs(monk
 
     from conftest import make_importable
 
-    plugins = Path(__file__).resolve().parents[2] / "examples" / "plugins"
+    plugins = Path(__file__).resolve().parents[3] / "examples" / "plugins"
     make_importable(monkeypatch, plugins)
     sc = with_overrides(load_scenario(plugins / "pd_kernel.toml"), SHORT)
     scs = [sc, sc.with_payload(1.25 * sc.payload_kg)]
