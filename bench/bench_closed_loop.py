@@ -106,6 +106,7 @@ def _startup() -> float:
 
 def run(quick: bool) -> list[Row]:
     from cooplift.scenarios import load_scenario, with_overrides
+    from cooplift.status import ExitStatus
 
     rows: list[Row] = []
     repeat = 1 if quick else 3
@@ -120,7 +121,12 @@ def run(quick: bool) -> list[Row]:
         _compiled_run(fast)()  # load (or compile) the kernels outside the timing
         t_fast, _ = _time_run(lambda fast=fast: _compiled_run(fast), repeat)
         t_py, _ = _time_run(lambda slow=slow: slow.run, repeat)
-        t_naive, _ = _time_run(lambda slow=slow: _naive(slow), 1)
+        t_naive, naive_res = _time_run(lambda slow=slow: _naive(slow), 1)
+        if getattr(naive_res, "status", None) is not ExitStatus.COMPLETED:
+            raise RuntimeError(
+                f"{label}: the naive baseline did not complete ({naive_res.status.value}: "
+                f"{naive_res.message}); its time would be no baseline"
+            )
         note = f"{sim_s:g} s simulated, dt_control {base.sim.dt_control:g} s"
         fig = f"closed_loop.{label}.compiled"
         rows += [
