@@ -236,6 +236,8 @@ class SDRETracking:
             return "its compensation and SDC model use different arm models"
         if self.feedforward is not None:
             return "its feed-forward is a Python callable"
+        if not hasattr(self.solver, "kernel_state"):
+            return "its Riccati solver has no kernel state (not a WarmCARE)"
         return ""
 
     def compiled(self) -> KernelSpec | None:
