@@ -86,7 +86,7 @@ def test_cholesky_and_spd_inverse():
     assert not LA.spd_inverse(np.diag([1.0, 1e-20]), np.empty((2, 2)), np.empty((2, 2)), 2)
 
 
-def test_inv3_inverts_and_refuses_a_singular_matrix():
+def test_inv3_inverts_and_marks_a_singular_matrix_with_nan():
     rng = np.random.default_rng(9)
     a = rng.normal(size=(3, 3)) + 3 * np.eye(3)
     out = np.empty((3, 3))
@@ -95,4 +95,4 @@ def test_inv3_inverts_and_refuses_a_singular_matrix():
     np.testing.assert_allclose(out @ a, np.eye(3), atol=1e-12)
     sentinel = np.full((3, 3), 7.0)
     assert LA.inv3(np.ones((3, 3)), sentinel) == 0.0
-    assert np.all(sentinel == 7.0)
+    assert np.all(np.isnan(sentinel))  # no stale inverse survives

@@ -257,12 +257,12 @@ def inv3(a, out):
     """Inverse of a 3x3 matrix by cofactors into ``out``; returns the determinant.
 
     The entries are those of :func:`inv3_terms`.  A singular matrix
-    (determinant 0) leaves ``out`` untouched and returns 0.0.
+    (determinant 0) fills ``out`` with NaN and returns 0.0: a caller that does
+    not test the determinant carries the NaN into its result, where the loop's
+    non-finite check records it, instead of reusing a stale inverse.
     """
     r = inv3_terms(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1], a[2, 2])
-    if r[0] == 0.0:
-        return 0.0
-    store3x3(out, r[1:])
+    store3x3(out, r[1:])  # NaN entries when singular (inv3_terms)
     return r[0]
 
 

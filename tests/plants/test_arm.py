@@ -261,7 +261,7 @@ def test_inv3_inverts_general_matrices_and_reports_singular_ones():
         np.testing.assert_allclose(out @ a, np.eye(3), atol=1e-9 * np.linalg.cond(a))
     out[:] = 7.0
     assert K.inv3(np.ones((3, 3)), out) == 0.0
-    assert np.all(out == 7.0)  # left untouched
+    assert np.all(np.isnan(out))  # marked, not a stale inverse
 
 
 @SETTINGS

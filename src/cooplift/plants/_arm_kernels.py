@@ -337,7 +337,7 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     ``h`` = C qd + G + b(qd) and ``jdqd`` = Jdot qd, the values of
     :func:`mass_matrix`, :func:`inv3`, :func:`coriolis_matrix`, :func:`gravity`,
     :func:`friction`, :func:`jacobian` and :func:`jacobian_dot_qd`.  Returns
-    ``det J`` (0.0 at a singular configuration, ``Jinv`` then untouched).
+    ``det J`` (0.0 at a singular configuration, ``Jinv`` then NaN, as :func:`inv3`).
     """
     a12 = q[0] + q[1]
     a123 = a12 + q[2]
@@ -349,8 +349,7 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     )
     store3x3(D, (d11, d12, d13, d12, d22, d23, d13, d23, d33))
     r = inv3_terms(d11, d12, d13, d12, d22, d23, d13, d23, d33)
-    if r[0] != 0.0:
-        store3x3(Dinv, r[1:])
+    store3x3(Dinv, r[1:])  # NaN when singular, as inv3
     w0, w1, w2 = qd[0], qd[1], qd[2]
     hh = mass_matrix_partial_terms(p, math.sin(q[1]), math.sin(q[2]), math.sin(q23))
     c = coriolis_terms(hh[0], hh[1], hh[2], hh[3], hh[4], hh[5], hh[6], hh[7], w0, w1, w2)
@@ -365,13 +364,12 @@ def arm_terms(p, q, qd, D, Dinv, C, J, Jinv, h, jdqd):
     j = jacobian_terms(p, s1, s12, s123, c1, c12, c123)
     store3x3(J, j)
     rj = inv3_terms(j[0], j[1], j[2], j[3], j[4], j[5], j[6], j[7], j[8])
-    if rj[0] != 0.0:
-        store3x3(Jinv, rj[1:])
+    store3x3(Jinv, rj[1:])  # NaN when singular, as inv3
     a = jacobian_dot_qd_terms(p, s1, s12, s123, c1, c12, c123, w0, w1, w2)
     jdqd[0] = a[0]
     jdqd[1] = a[1]
     jdqd[2] = a[2]
-    return rj[0] if rj[0] != 0.0 else 0.0
+    return rj[0]
 
 
 @njit(cache=True)
