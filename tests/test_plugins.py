@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cooplift.capacity import scenario_capacity
 from cooplift.errors import ConfigError
@@ -354,3 +355,33 @@ def test_build_takes_the_registered_builtin_before_a_plugin_and_refuses_a_second
         register_builtin("test_kind", "controller", "mine")(factory)
     with pytest.raises(ConfigError, match="controller.type"):  # not a built-in: a plugin name
         build("not-registered", "controller", "controller.type", ctx, {}, None)
+
+
+@njit(cache=True)
+def _half_update(t, x, q_r, qd_r, qdd_r, u, diag, kp):
+    u[0] = kp[0] * (q_r[0] - x[0])  # u[1], u[2] never written: a user's bug
+    return 0
+
+
+@njit(cache=True)
+def _asking_update(t, x, q_r, qd_r, qdd_r, u, diag, kp):
+    return 1  # asks on every call, whatever on_request does
+
+
+def test_a_kernel_controller_cannot_pass_unwritten_memory_or_ask_for_ever():
+    from cooplift.errors import CoopliftError
+    from cooplift.plugins import KernelController
+    from cooplift.protocols import MAX_REQUESTS_PER_STEP, Reference
+
+    x, ref = np.zeros(6), Reference(np.full(3, 0.5), np.zeros(3), np.zeros(3))
+    u = KernelController(_half_update, 3, params={"kp": np.ones(1)}).update(0.0, x, ref)
+    assert u[0] == 0.5 and np.isnan(u[1:]).all()  # NaN, which the loops record as non-finite
+    served = []
+    asking = KernelController(
+        _asking_update, 3, params={"kp": np.ones(1)}, on_request=lambda c, t: served.append(c)
+    )
+    with pytest.raises(
+        CoopliftError, match=f"still returned request 1 after {MAX_REQUESTS_PER_STEP}"
+    ):
+        asking.update(0.0, x, ref)
+    assert served == [1] * MAX_REQUESTS_PER_STEP

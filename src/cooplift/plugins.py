@@ -411,8 +411,15 @@ class KernelController:
         self._diag = np.zeros(sum(int(v) for v in self.spec.diagnostics.values()))
 
     def update(self, t: float, state: FloatArray, reference: Any) -> FloatArray:
-        """The kernel's command at ``t`` (a request is served by ``on_request``, then again)."""
-        u = np.empty(self.n_inputs)
+        """The kernel's command at ``t`` (a request is served by ``on_request``, then again).
+
+        ``u`` starts as NaN, so an entry the kernel does not write ends the run as a
+        non-finite command rather than passing memory on as torque.
+        """
+        from cooplift.protocols import MAX_REQUESTS_PER_STEP
+
+        u = np.full(self.n_inputs, np.nan)
+        served = 0
         while True:
             req = self._fn(
                 t,
@@ -431,7 +438,13 @@ class KernelController:
                     f"controller kernel {self.spec.functions['update']} "
                     f"returned request {req} and has no on_request"
                 )
+            if served == MAX_REQUESTS_PER_STEP:
+                raise CoopliftError(
+                    f"controller kernel {self.spec.functions['update']} still returned "
+                    f"request {req} after {served} on_request calls at t = {t:g} s"
+                )
             self.spec.on_request(int(req), t)
+            served += 1
 
     @property
     def diagnostics(self) -> dict[str, FloatArray]:
@@ -504,13 +517,13 @@ class KernelPlant:
         self._records = {slot: self.spec.arguments(slot) for slot in fns}
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:
-        xdot = np.empty(int(self.n_states))  # type: ignore[attr-defined]
+        xdot = np.full(int(self.n_states), np.nan)  # type: ignore[attr-defined]
         self._fns["derivative"](t, x, u, d, xdot, *self._records["derivative"])
         return xdot
 
     def _actuate(self, x: FloatArray, u_cmd: FloatArray) -> tuple[FloatArray, ...]:
         m = int(self.n_inputs)  # type: ignore[attr-defined]
-        ua, lo, hi = np.empty(m), np.empty(m), np.empty(m)
+        ua, lo, hi = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
         self._fns["actuate"](
             x, np.asarray(u_cmd, dtype=float), ua, lo, hi, *self._records["actuate"]
         )
@@ -525,7 +538,7 @@ class KernelPlant:
         return lo, hi
 
     def task_output(self, x: FloatArray) -> FloatArray:
-        y = np.empty(len(self.task_names))  # type: ignore[attr-defined]
+        y = np.full(len(self.task_names), np.nan)  # type: ignore[attr-defined]
         self._fns["task"](x, y, *self._records["task"])
         return y
 

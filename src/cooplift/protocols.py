@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "KERNEL_SIGNATURES",
+    "MAX_REQUESTS_PER_STEP",
     "STANDARD_ARGS",
     "Controller",
     "Disturbance",
@@ -117,6 +118,12 @@ STANDARD_ARGS: dict[tuple[str, str], int] = {
 }
 
 
+#: Requests (``update`` returning ``code > 0``) one control step may make; the next one
+#: is the component's failure: an ``on_request`` that does not change what the kernel
+#: asks for would otherwise loop for ever.
+MAX_REQUESTS_PER_STEP = 8
+
+
 @dataclass(frozen=True)
 class KernelSpec:
     """The compiled form of a component, returned by its optional ``compiled()``.
@@ -151,6 +158,8 @@ class KernelSpec:
         returns ``code > 0`` (e.g. a Riccati solve the kernel cannot do); it
         updates ``state`` and may raise a :class:`~cooplift.errors.CoopliftError`
         (which ends the run with the matching status, as in the Python loop).
+        A step whose kernel still requests after :data:`MAX_REQUESTS_PER_STEP`
+        served requests ends the run as a controller failure (no endless loop).
     finish
         Called once after the run (e.g. to copy the last solution back).
     """

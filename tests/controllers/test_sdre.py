@@ -125,3 +125,33 @@ def test_right_handed_arm_tracks_through_the_wrap():
         assert res.status.ok
         assert res.metrics["max_error_m"] < 1e-3
     np.testing.assert_allclose(fast.states, ref.states, atol=1e-9)
+
+
+def test_a_solver_that_overrides_warmcare_runs_the_python_law():
+    """A user's solver subclass is honoured: the arm kernel (which runs WarmCARE's own
+    warm step) is not used, and ``update`` agrees with ``gain`` on the override."""
+    from cooplift.riccati import WarmCARE
+
+    class Scaled(WarmCARE):
+        def solve(self, A, B, Q, R):
+            return 4.0 * super().solve(A, B, Q, R)
+
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.01})
+    ctrl = sc.prepare().controller
+    assert isinstance(ctrl, SDRETracking) and ctrl.compiled_reason() == ""
+    stock = sc.prepare().controller
+    ctrl.solver = Scaled(ctrl.n, ctrl.m)
+    assert "overrides WarmCARE's solve" in ctrl.compiled_reason()
+    assert ctrl.compiled() is None
+    ctrl.solver = object()
+    assert "not a WarmCARE" in ctrl.compiled_reason()
+    ctrl.solver = Scaled(ctrl.n, ctrl.m)
+    x = np.array([0.3, -1.1, 0.7, 0.2, -0.1, 0.05])
+    ref = Reference(np.array([0.31, -1.05, 0.72]), np.zeros(3), np.zeros(3))
+    u, u_stock = ctrl.update(0.0, x, ref), stock.update(0.0, x, ref)
+    assert not np.allclose(u, u_stock)  # the override's P = 4 P* changes the command
+    K = ctrl.gain(x)
+    A, B = ctrl.sdc(x)
+    want = 4.0 * ctrl.Rinv @ B.T @ WarmCARE(ctrl.n, ctrl.m).solve(A, B, ctrl.Q, ctrl.R)
+    # (a warm and a cold solve agree to the solver's tolerance, 1e-9 relative)
+    np.testing.assert_allclose(K, want, rtol=0, atol=1e-7 * np.abs(want).max())

@@ -72,6 +72,8 @@ def test_policies_payload_and_controllers():
         ({"urdf": "BROKEN", "tip": "tool"}, "arms[0].urdf: expected a URDF file that parses"),
         ({"urdf": "panda", "tip": "flange"}, "arms[0].tip: expected a frame of panda.urdf"),
         ({"urdf": "nowhere.urdf", "tip": "t"}, "arms[0].urdf: expected an existing URDF file"),
+        # a mistyped robot name (no tip given) is a bad urdf, not a missing tip
+        ({"urdf": "pnda", "tip": None}, "arms[0].urdf: expected an existing URDF file or one of"),
     ],
 )
 def test_bad_arms_one_line_exit_2(tmp_path, capsys, arm, field):
@@ -81,7 +83,8 @@ def test_bad_arms_one_line_exit_2(tmp_path, capsys, arm, field):
     path = tmp_path / "s.toml"
     path.write_text(
         f'kind = "arm_team"\n[sim]\nt_final = 0.1\n[[arms]]\nurdf = "{urdf}"\n'
-        f'tip = "{arm["tip"]}"\ngrasp = {{ xyz = [0.0, -0.15, 0.0] }}\n'
+        + (f'tip = "{arm["tip"]}"\n' if arm["tip"] else "")
+        + "grasp = { xyz = [0.0, -0.15, 0.0] }\n"
     )
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out)]) == 2

@@ -236,8 +236,16 @@ class SDRETracking:
             return "its compensation and SDC model use different arm models"
         if self.feedforward is not None:
             return "its feed-forward is a Python callable"
-        if not hasattr(self.solver, "kernel_state"):
-            return "its Riccati solver has no kernel state (not a WarmCARE)"
+        from cooplift.riccati import WarmCARE
+
+        solver = type(self.solver)
+        if not issubclass(solver, WarmCARE):
+            return "its Riccati solver is not a WarmCARE (the kernel runs WarmCARE's step)"
+        if (
+            solver.solve is not WarmCARE.solve
+            or solver.solve_with_gain is not WarmCARE.solve_with_gain
+        ):
+            return "its Riccati solver overrides WarmCARE's solve (the kernel would bypass it)"
         return ""
 
     def compiled(self) -> KernelSpec | None:

@@ -321,6 +321,8 @@ def read_urdf(
         tip = ROBOTS[src][1] if tip is None else tip
     else:
         path, name = Path(src).expanduser(), Path(src).stem
+        if not path.is_file():  # a mistyped robot name is a bad `urdf`, not a missing `tip`
+            raise ConfigError(field, f"an existing URDF file or one of {sorted(ROBOTS)}", src)
         if tip is None:
             raise ConfigError(tip_field, "the name of the tip frame in the URDF file")
     try:
