@@ -45,6 +45,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cooplift.sim.result import ARRAYS
+
 if TYPE_CHECKING:
     from cooplift.requirements import Constraint, Margin, Requirements
     from cooplift.sim.result import SimulationResult
@@ -53,20 +55,6 @@ __all__ = ["BLOCK_ROWS", "ExactSum", "RunStats"]
 
 #: Rows a loop buffers before feeding them (the compiled loops' chunk of control steps).
 BLOCK_ROWS = 4096
-
-_ARRAYS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "saturated",
-    "input_lower",
-    "input_upper",
-)
 
 
 class ExactSum:
@@ -180,7 +168,7 @@ class RunStats:
     # ------------------------------------------------------------------ feeding
     def block(self, n: int, arrays: dict[str, np.ndarray]) -> SimulationResult:
         """The layout with the first ``n`` rows of ``arrays`` (buffers named like its fields)."""
-        rows: dict[str, Any] = {k: arrays[k][:n] for k in _ARRAYS}
+        rows: dict[str, Any] = {k: arrays[k][:n] for k in ARRAYS}
         return dataclasses.replace(self.layout, **rows, extras={}, stats=None)
 
     def feed(self, block: SimulationResult) -> None:
@@ -288,7 +276,7 @@ class RunStats:
 
     def result(self, **fields: Any) -> SimulationResult:
         """The run's result without its series: empty arrays, ``stats`` set to this object."""
-        empty = {k: getattr(self.layout, k)[:0] for k in _ARRAYS}
+        empty = {k: getattr(self.layout, k)[:0] for k in ARRAYS}
         return dataclasses.replace(
             self.layout, **empty, **fields, extras={}, stats=self, series_kept=False
         )
@@ -358,7 +346,7 @@ class _Workspace:
         lay = self.layout
         ny = len(lay.task_names)
         if self.row0 is None:
-            return dataclasses.replace(lay, **{k: getattr(lay, k)[:0] for k in _ARRAYS}, stats=None)
+            return dataclasses.replace(lay, **{k: getattr(lay, k)[:0] for k in ARRAYS}, stats=None)
         t0, y0, r0 = self.row0
         box_lo = np.full(ny, np.nan)
         box_hi = np.full(ny, np.nan)

@@ -42,7 +42,7 @@ from cooplift.errors import (
 )
 from cooplift.protocols import Reference
 from cooplift.sim.metrics import RunStats
-from cooplift.sim.result import SimulationResult
+from cooplift.sim.result import ARRAYS, SimulationResult
 from cooplift.status import ExitStatus
 
 __all__ = [
@@ -66,20 +66,6 @@ __all__ = [
     "user_frames",
 ]
 
-#: The result's logged arrays, in the order the loops fill them.
-ARRAYS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "saturated",
-    "input_lower",
-    "input_upper",
-)
 
 #: Keys every run adds to ``metadata``: the wall time of the loop alone [s], the control
 #: periods it ran per wall second, the simulated time per wall second, and the seconds

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from cooplift.sim.metrics import RunStats
 
 __all__ = [
+    "ARRAYS",
     "TIMESERIES_FORMATS",
     "ExitStatus",
     "SimulationResult",
@@ -34,6 +35,22 @@ __all__ = [
     "write_json_atomic",
 ]
 
+
+#: The result's logged arrays (fields of :class:`SimulationResult`), in the order the loops
+#: fill them: the one list every engine, the streaming statistics and thinning read.
+ARRAYS = (
+    "time",
+    "states",
+    "reference_position",
+    "reference_velocity",
+    "task",
+    "task_reference",
+    "input_commanded",
+    "input_applied",
+    "saturated",
+    "input_lower",
+    "input_upper",
+)
 
 #: Time-series file formats of :func:`cooplift.sim.output.save_result` (the first is the default):
 #: ``npz`` (NumPy, exact, fastest), ``parquet`` (columnar, pandas/pyarrow read it; needs
@@ -200,22 +217,7 @@ class SimulationResult:
         import dataclasses
 
         sl = slice(None, None, every)
-        arrays = {
-            name: getattr(self, name)[sl]
-            for name in (
-                "time",
-                "states",
-                "reference_position",
-                "reference_velocity",
-                "task",
-                "task_reference",
-                "input_commanded",
-                "input_applied",
-                "saturated",
-                "input_lower",
-                "input_upper",
-            )
-        }
+        arrays = {name: getattr(self, name)[sl] for name in ARRAYS}
         extras = {k: np.asarray(v)[sl] for k, v in self.extras.items()}
         return dataclasses.replace(self, **arrays, extras=extras, log_every=1)
 
