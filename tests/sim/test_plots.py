@@ -123,3 +123,32 @@ def test_a_line_decimated_to_the_pixel_columns_spans_the_same_extent_in_every_co
     gap = y.copy()
     gap[100] = np.nan
     assert decimate(t, gap, columns)[1].size == n
+
+
+@pytest.mark.parametrize(
+    "name", ["paper-a-spiral", "paper-a-grasp", "paper-b-cooperative", "single-arm-line"]
+)
+def test_the_fixed_layout_keeps_every_label_inside_the_figure_and_off_the_other_panels(name):
+    """The standard figures run no layout engine (``Margins``); drawn, every panel's labels
+    and tick labels lie inside the figure, clear of every other panel and of the title."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    res = _run(name, 0.5)
+    for key, fig in build_figures(res).items():
+        assert fig.get_layout_engine() is None, key
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        page = fig.bbox
+        title = fig._suptitle.get_window_extent(renderer)
+        panels = [ax for ax in fig.axes if ax.get_visible()]
+        boxes = [ax.get_tightbbox(renderer) for ax in panels]
+        for ax, box in zip(panels, boxes, strict=True):
+            where = (key, ax.get_title() or ax.get_ylabel())
+            assert box.x0 >= page.x0 - 1 and box.x1 <= page.x1 + 1, where
+            assert box.y0 >= page.y0 - 1 and box.y1 <= page.y1 + 1, where
+            assert not box.overlaps(title), where
+            for other in panels:
+                if other is not ax and ax.name != "3d":
+                    assert not box.overlaps(other.bbox), (where, other.get_title())
+        assert title.y1 <= page.y1 + 1, key

@@ -11,6 +11,7 @@ import contextlib
 import os
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -27,8 +28,10 @@ from cooplift.sim.result import publish
 
 __all__ = [
     "MAX_PLOT_POINTS",
+    "Margins",
     "build_figures",
     "decimate",
+    "fixed_figure",
     "new_figure",
     "plot_result",
     "plot_run",
@@ -48,6 +51,60 @@ def new_figure(rows: int = 1, cols: int = 1, *, size: tuple[float, float] = (8.0
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=size, layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
+    return fig, axes
+
+
+@dataclass(frozen=True)
+class Margins:
+    """A fixed figure layout, in inches: the space around and between the axes.
+
+    The standard figures of a run are laid out with these, not by a layout
+    engine: matplotlib's constrained layout measures every tick label and
+    title of every axes on each draw, about half of the drawing time of a
+    run's figures (``bench/bench_answer.py``).  The margins hold the tick
+    labels, axis labels, panel titles and the figure's title at their default
+    sizes (``tests/sim/test_plots.py`` checks that nothing is cut off or
+    overlaps a neighbouring panel).
+    """
+
+    left: float = 0.95
+    right: float = 0.25
+    bottom: float = 0.55
+    top: float = 0.45
+    between_rows: float = 0.35
+    between_cols: float = 0.3
+
+    def apply(self, fig: Figure, rows: int, cols: int) -> None:
+        """Place ``fig``'s grid of ``rows`` x ``cols`` axes with these margins."""
+        width, height = fig.get_size_inches()
+        inner_w = width - self.left - self.right
+        inner_h = height - self.bottom - self.top
+        axes_w = (inner_w - (cols - 1) * self.between_cols) / cols
+        axes_h = (inner_h - (rows - 1) * self.between_rows) / rows
+        if axes_w <= 0 or axes_h <= 0:
+            raise ValueError(f"a {width} x {height} in figure has no room for {rows} x {cols} axes")
+        fig.subplots_adjust(
+            left=self.left / width,
+            right=1.0 - self.right / width,
+            bottom=self.bottom / height,
+            top=1.0 - self.top / height,
+            wspace=self.between_cols / axes_w,
+            hspace=self.between_rows / axes_h,
+        )
+
+
+def fixed_figure(
+    rows: int = 1, cols: int = 1, *, size: tuple[float, float], margins: Margins = Margins()
+):
+    """A fresh figure and its axes array (``squeeze=False``), laid out by ``margins``.
+
+    Unlike :func:`new_figure`, no layout engine runs when it is drawn.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    margins.apply(fig, rows, cols)
     axes = fig.subplots(rows, cols, squeeze=False)
     return fig, axes
 
@@ -242,13 +299,21 @@ def _title(fig, res: SimulationResult, what: str) -> None:
     fig.suptitle(f"{name}{extra}: {what}{status}", fontsize=11)
 
 
+#: The layouts of the standard figures (inches; :class:`Margins`).
+_STATES = Margins(left=1.1, between_rows=0.45)
+_INPUTS = Margins(left=0.85, top=0.65, between_rows=0.6, between_cols=0.55)
+_ONE = Margins()
+_PATH = Margins(left=0.9, top=0.45)
+_PATH_3D = Margins(left=0.2, right=0.35, bottom=0.2, top=0.4)
+
+
 def _plot_states(res: SimulationResult):
     t = res.time
     pos, vel = state_pairs(res)
     paired = {j for j, _ in pos + vel if j is not None}
     others = [j for j in range(res.states.shape[1]) if j not in paired]
     rows = 2 + (1 if others else 0)
-    fig, axes = new_figure(rows, 1, size=(9, 3 * rows))
+    fig, axes = fixed_figure(rows, 1, size=(9, 3 * rows), margins=_STATES)
     labels = []
     for ax, pairs, ref, what in (
         (axes[0, 0], pos, res.reference_position, "position"),
@@ -264,7 +329,7 @@ def _plot_states(res: SimulationResult):
             else:
                 lab = f"{_ref_name(res, i)} reference (no matching state)"
             _line(ax, t, ref[:, i], color=col, ls="--", lw=0.8, label=lab)
-        ax.set_ylabel(_units_label(f"{what} (solid) / reference (dashed)", names))
+        ax.set_ylabel(f"{_units_label(what, names)}\nsolid; reference dashed")
         labels.append(ax)
     if others:
         ax = axes[2, 0]
@@ -290,7 +355,8 @@ def _plot_path(res: SimulationResult):
     three_d = any(len(idx) >= 3 for _, idx in groups)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7, 6), layout="constrained")
+    fig = Figure(figsize=(7, 6))
+    (_PATH_3D if three_d else _PATH).apply(fig, 1, 1)
     ax = fig.add_subplot(projection="3d" if three_d else None)
     for gi, (name, idx) in enumerate(groups):
         cols = idx[:3] if three_d else idx[:2]
@@ -322,7 +388,7 @@ def _plot_inputs(res: SimulationResult):
     m = res.input_applied.shape[1]
     cols = min(m, 3)
     rows = int(np.ceil(m / cols)) if m else 1
-    fig, axes = new_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.8))
+    fig, axes = fixed_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.8), margins=_INPUTS)
     for i in range(m):
         ax = axes[i // cols, i % cols]
         _line(ax, t, res.input_commanded[:, i], color="0.6", lw=0.8, label="commanded")
@@ -348,7 +414,7 @@ def _plot_inputs(res: SimulationResult):
 
 
 def _plot_errors(res: SimulationResult):
-    fig, axes = new_figure(1, 1, size=(8, 4))
+    fig, axes = fixed_figure(1, 1, size=(8, 4), margins=_ONE)
     ax = axes[0, 0]
     for name in res.task_groups:
         _line(ax, res.time, 1e3 * res.error_norm(name), label=name)
@@ -362,7 +428,7 @@ def _plot_errors(res: SimulationResult):
 
 
 def _plot_input_norms(res: SimulationResult):
-    fig, axes = new_figure(1, 1, size=(8, 4))
+    fig, axes = fixed_figure(1, 1, size=(8, 4), margins=_ONE)
     ax = axes[0, 0]
     for name in res.input_groups:
         _line(ax, res.time, res.input_norm(name), label=name)
