@@ -16,7 +16,6 @@ from cooplift.cli import (
     EXIT_PARTIAL,
     EXIT_VERDICT,
     app,
-    literal,
     plain,
 )
 from cooplift.errors import ConfigError
@@ -128,66 +127,66 @@ def print_answer(res) -> None:
     """The verdict and the key metrics of a run, printed (and flushed) at once.
 
     ``cooplift run`` calls it as soon as the loop has ended, before any file
-    or figure is written: the first line is the status and the verdict.
+    or figure is written: the first line is the status and the verdict.  Plain
+    text (:mod:`cooplift.cli._table`): rich is not imported for it.
     """
-    from rich.console import Console
-    from rich.table import Table
+    from cooplift.cli._table import box_table, red
 
-    console = Console()
     verdict = "" if res.verdict is None else f", verdict {res.verdict.value}"
-    table = Table(
-        title=literal(f"{res.metadata.get('scenario', '')}: status {res.status.value}{verdict}")
-    )
     unit = input_unit(res)
-    table.add_column("group")
-    table.add_column("max error (mm)", justify="right")
-    table.add_column("RMS error (mm)", justify="right")
-    table.add_column(f"max input norm{f' ({unit})' if unit else ''}", justify="right")
-    table.add_column("saturated", justify="right")
+    headers = [
+        "group",
+        "max error (mm)",
+        "RMS error (mm)",
+        f"max input norm{f' ({unit})' if unit else ''}",
+        "saturated",
+    ]
+    rows = []
     for name, g in res.metrics["groups"].items():  # exact even with --log-every
 
         def fmt(key: str, scale: float = 1.0, digits: int = 2, g=g, suffix: str = "") -> str:
             v = g.get(key)
             return "-" if v is None else f"{v * scale:.{digits}f}{suffix}"
 
-        table.add_row(
-            literal(name),
-            fmt("max_error_m", 1e3),
-            fmt("rms_error_m", 1e3),
-            fmt("max_input_norm"),
-            fmt("saturated_fraction", 100.0, 1, suffix=" %"),
+        rows.append(
+            [
+                name,
+                fmt("max_error_m", 1e3),
+                fmt("rms_error_m", 1e3),
+                fmt("max_input_norm"),
+                fmt("saturated_fraction", 100.0, 1, suffix=" %"),
+            ]
         )
-    console.print(table)
+    title = f"{res.metadata.get('scenario', '')}: status {res.status.value}{verdict}"
+    lines = [box_table(title, headers, rows, right=[False, True, True, True, True])]
     speed = loop_speed(res)
     if speed:
-        console.print(speed, highlight=False)
+        lines.append(speed)
     if res.partial:
-        console.print(f"[red]run ended early[/red] ({res.status.value}): {literal(res.message)}")
+        lines.append(f"{red('run ended early')} ({res.status.value}): {plain(res.message)}")
         failure = res.metadata.get("failure")
         frames = failure.get("frames") if isinstance(failure, dict) else None
         if frames:  # the user's own frames, innermost last (none of cooplift's)
-            console.print("  in your code:", highlight=False)
-            for line in frames:
-                console.print(f"    {literal(str(line))}", highlight=False, soft_wrap=True)
+            lines.append("  in your code:")
+            lines += [f"    {plain(str(line))}" for line in frames]
     if res.verdict is not None and not res.verdict.passed:
-        console.print("[red]verdict fail[/red]:")
-        for reason in res.verdict.reasons[:_MAX_REASONS]:
-            console.print(f"  - {literal(reason)}", highlight=False)
+        lines.append(f"{red('verdict fail')}:")
+        lines += [f"  - {plain(reason)}" for reason in res.verdict.reasons[:_MAX_REASONS]]
         if len(res.verdict.reasons) > _MAX_REASONS:
             more = len(res.verdict.reasons) - _MAX_REASONS
-            console.print(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
-    console.file.flush()
+            lines.append(f"  ... and {more} more (all in metrics.json: verdict_reasons)")
+    sys.stdout.write("\n".join(lines) + "\n")
+    sys.stdout.flush()
 
 
 def print_files(out: Path, plots: list[str]) -> None:
-    """The files a run wrote into ``out`` (after :func:`print_answer`)."""
-    from rich.console import Console
-
-    console = Console()
+    """The files a run wrote into ``out`` (after :func:`print_answer`), in plain text."""
     files = [f"{out}/metrics.json"] + [f"{out}/{p.name}" for p in out.glob("timeseries.*")]
-    console.print("results: " + literal(", ".join(files)))
+    lines = ["results: " + plain(", ".join(files))]
     if plots:
-        console.print("plots: " + literal(", ".join(f"{out}/{p}" for p in plots)))
+        lines.append("plots: " + plain(", ".join(f"{out}/{p}" for p in plots)))
+    sys.stdout.write("\n".join(lines) + "\n")
+    sys.stdout.flush()
 
 
 @app.command()
