@@ -23,6 +23,9 @@ load hits each alike; the machine may be shared, so notes give the load):
   same against ``COOPLIFT_PLOT_WORKERS=1`` (figures in the command's own
   process) and ``=2`` (two processes drawing, no early process);
 * ``answer.no_plots``: the whole ``--no-plots`` command; target floor + 0.15 s;
+* ``answer.no_plots.cpu``: the CPU seconds of the ``--no-plots`` command against
+  the floor's (the imports' process and the loop's CPU time), which a shared
+  machine's load changes less than the wall times;
 * ``answer.verdict_no_plots``: its verdict line;
 * ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
   ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end).
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -55,16 +59,16 @@ _LOOP_PROBE = textwrap.dedent(
     seen = []
     inner = compose.run_composed
     def timed(*a, **k):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = inner(*a, **k)
-        seen.append(time.perf_counter() - t0)
+        seen.append((time.perf_counter() - t0, time.process_time() - c0))
         return r
     compose.run_composed = timed
     from cooplift.scenarios import load_scenario
     sc = load_scenario(sys.argv[1])
     sc.run()
     res = sc.run()
-    print(json.dumps({"loop": seen[-1], "status": res.status.value,
+    print(json.dumps({"loop": seen[-1][0], "loop_cpu": seen[-1][1], "status": res.status.value,
                       "meta": res.metadata.get("loop_seconds"),
                       "rtf": res.metadata.get("real_time_factor"),
                       "t_final": float(res.time[-1])}))
@@ -78,8 +82,18 @@ def _command(out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "cooplift", "run", SCENARIO, "--out", str(out), *extra]
 
 
-def _timed_answer(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
-    """(seconds to the verdict line, seconds to the process's end), output to a pipe."""
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's waited-for children so far."""
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
+def _timed_answer(cmd: list[str], env: dict[str, str], cpu: list[float] | None = None):
+    """(seconds to the verdict line, seconds to the process's end), output to a pipe.
+
+    ``cpu``: the process's CPU seconds (its children's too) are appended to it.
+    """
+    c0 = _children_cpu()
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     verdict = float("nan")
@@ -89,15 +103,21 @@ def _timed_answer(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
             verdict = time.perf_counter() - t0
     p.wait()
     end = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(_children_cpu() - c0)
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {p.stderr.read().decode()[-2000:]}")
     return verdict, end
 
 
-def _wall(cmd: list[str], env: dict[str, str]) -> float:
+def _wall(cmd: list[str], env: dict[str, str], cpu: list[float] | None = None) -> float:
+    c0 = _children_cpu()
     t0 = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, capture_output=True)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(_children_cpu() - c0)
+    return wall
 
 
 def run(quick: bool) -> list[Row]:
@@ -116,24 +136,29 @@ def run(quick: bool) -> list[Row]:
         for cmd in (imports_cmd, plots_cmd, bare_cmd, probe):  # caches filled, untimed
             subprocess.run(cmd, env=env, check=True, capture_output=True)
         imports, loops, metas, with_plots, bare, full, serial, two = ([] for _ in range(8))
+        imports_cpu: list[float] = []
+        loops_cpu: list[float] = []
+        bare_cpu: list[float] = []
         two_env = dict(env, COOPLIFT_PLOT_WORKERS="2")
         full_env = dict(env, COOPLIFT_FULL_EXIT="1")
         serial_env = dict(env, COOPLIFT_PLOT_WORKERS="1")
         for _ in range(reps):  # interleaved
-            imports.append(_wall(imports_cmd, env))
+            imports.append(_wall(imports_cmd, env, imports_cpu))
             p = subprocess.run(probe, env=env, check=True, capture_output=True, text=True)
             doc = json.loads(p.stdout.strip().splitlines()[-1])
             loops.append(doc["loop"])
+            loops_cpu.append(doc["loop_cpu"])
             metas.append(doc["meta"])
             with_plots.append(_timed_answer(plots_cmd, env))
             serial.append(_timed_answer(plots_cmd, serial_env))
             two.append(_timed_answer(plots_cmd, two_env))
-            bare.append(_timed_answer(bare_cmd, env))
+            bare.append(_timed_answer(bare_cmd, env, bare_cpu))
             full.append(_timed_answer(bare_cmd, full_env))
     load1 = os.getloadavg()[0]
     med = statistics.median
     imp, loop = med(imports), med(loops)
     floor = imp + loop
+    floor_cpu = med(imports_cpu) + med(loops_cpu)
     verdict = med(v for v, _ in with_plots)
     after = med(e - v for v, e in with_plots)
     end = med(e for _, e in with_plots)
@@ -204,6 +229,18 @@ def run(quick: bool) -> list[Row]:
             ratio(floor, bare_end),
             f"`cooplift run {SCENARIO} --no-plots`: {bare_end - floor:+.3f} s from the floor "
             f"(target <= +0.15 s); {common}",
+        ),
+        Row(
+            "answer.no_plots.cpu",
+            med(bare_cpu),
+            "s",
+            "floor's CPU (imports + loop)",
+            floor_cpu,
+            ratio(floor_cpu, med(bare_cpu)),
+            f"CPU seconds (user + system) of `--no-plots` {med(bare_cpu):.3f} s vs the floor's "
+            f"{floor_cpu:.3f} s (imports {med(imports_cpu):.3f} s + the loop "
+            f"{med(loops_cpu):.3f} s): {med(bare_cpu) - floor_cpu:+.3f} s, less affected by a "
+            f"shared machine's load than the wall times; {common}",
         ),
         Row(
             "answer.verdict_no_plots",

@@ -288,3 +288,32 @@ def test_field_docs_find_the_class_inspect_finds(tmp_path, monkeypatch):
         sys.modules.pop("twice_defined", None)
     for cls in (ArmParams, Requirements, QuadrotorParams, ObjectParams, SDREWeights):
         assert derive._class_body(cls) is not None
+
+
+def test_a_top_level_class_parsed_alone_has_the_body_the_module_parse_finds(monkeypatch):
+    """``_class_body``'s quick path (the class's own lines, parsed alone) gives the body its
+    search of the module's parsed tree gives, for the dataclasses built-in sections derive
+    from."""
+    import ast
+
+    from cooplift.scenarios import derive
+
+    sources = (
+        ArmParams,
+        Requirements,
+        QuadrotorParams,
+        ObjectParams,
+        SDREWeights,
+        SensorNoise,
+        SlidingParams,
+        QuadUncertainty,
+        GroundContact,
+        Payload,
+        SimSettings,
+    )
+    quick = {cls: derive._class_body(cls) for cls in sources}
+    monkeypatch.setattr(derive, "_top_level_class_body", lambda filename, qualname: None)
+    for cls in sources:
+        whole = derive._class_body(cls)
+        assert whole is not None and quick[cls] is not None, cls
+        assert [ast.dump(s) for s in quick[cls]] == [ast.dump(s) for s in whole], cls

@@ -81,7 +81,12 @@ def _class_body(cls: type) -> list[ast.stmt] | None:
         filename = inspect.getsourcefile(cls)
     except TypeError:
         return None
-    tree = _module_tree(filename) if filename else None
+    if not filename:
+        return None
+    quick = _top_level_class_body(filename, cls.__qualname__)
+    if quick is not None:
+        return quick
+    tree = _module_tree(filename)
     if tree is None:
         return None
     want = cls.__qualname__.split(".")
@@ -96,6 +101,38 @@ def _class_body(cls: type) -> list[ast.stmt] | None:
             path = [*path, node.name, "<locals>"]
         todo.extend((path, child) for child in reversed(list(ast.iter_child_nodes(node))))
     return None
+
+
+def _top_level_class_body(filename: str, qualname: str) -> list[ast.stmt] | None:
+    """The body of the module's only ``class qualname``, parsed alone, or None.
+
+    Parsing a whole module for one class costs more than a run's answer may
+    (``bench/bench_answer.py``): where the file has exactly one line
+    ``class NAME`` and it starts at the margin, that class is the one
+    :func:`_class_body`'s search would find, and its lines up to the next line
+    at the margin are parsed instead.  Anything else (a nested or repeated
+    name, a block that does not parse alone) gives None: the module is parsed.
+    """
+    import linecache
+
+    if "." in qualname:
+        return None
+    lines = linecache.getlines(filename)
+    heads = re.compile(rf"^\s*class\s+{re.escape(qualname)}\b")
+    found = [i for i, line in enumerate(lines) if heads.match(line)]
+    if len(found) != 1 or lines[found[0]][:1].isspace():
+        return None
+    start = found[0]
+    end = start + 1
+    while end < len(lines) and (
+        not lines[end].strip() or lines[end][:1].isspace() or lines[end].startswith("#")
+    ):
+        end += 1
+    try:
+        node = ast.parse("".join(lines[start:end])).body[0]
+    except (SyntaxError, IndexError):
+        return None
+    return node.body if isinstance(node, ast.ClassDef) and node.name == qualname else None
 
 
 def _numpy_attributes(doc: str) -> dict[str, str]:
