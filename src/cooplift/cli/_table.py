@@ -47,7 +47,7 @@ def box_table(
     top, head_row, rule, body_row, bottom = _UNICODE if _encodes(stream) else _ASCII
 
     def line(chars: str, cells: Sequence[str] | None = None) -> str:
-        left, fill, join, end = chars
+        left, fill, join, end = chars[0], chars[1], chars[2], chars[3]
         if cells is None:
             return left + join.join(fill * (w + 2) for w in widths) + end
         parts = [
