@@ -36,7 +36,6 @@ import numpy; mark("import numpy")
 import numba; mark("import numba")
 import pydantic; from pydantic import BaseModel; mark("import pydantic")
 import typer, typer.main, typer._adapters; mark("import typer (+ its pydantic adapters)")
-import rich.console, rich.table; mark("import rich console, table")
 import cooplift.cli; cooplift.cli._register(); mark("cooplift.cli and its commands")
 import cooplift.scenarios; mark("cooplift.scenarios (base, sections)")
 import cooplift.cli._commands as C
@@ -49,7 +48,7 @@ def _prepared(self):
 def _judge(self, res):
     mark("run (kernel loads + loop)"); return judge(self, res)
 def _answer(*a, **k):
-    mark("verdict"); r = answer(*a, **k); mark("print the answer (rich)"); return r
+    mark("verdict"); r = answer(*a, **k); mark("print the answer (plain text)"); return r
 def _files(*a, **k):
     mark("files (and figures)"); r = files(*a, **k); mark("print the files"); return r
 B.ScenarioBase._prepared, B.ScenarioBase.judge = _prepared, _judge
