@@ -89,6 +89,49 @@ def test_the_answer_has_left_the_process_before_the_figures_when_stdout_is_a_fil
         assert 0 < size < len(text.encode()) and "results:" not in text.encode()[:size].decode()
 
 
+_PIPE_DRIVER = textwrap.dedent(
+    """
+    import fcntl, struct, sys, termios
+    import cooplift.sim.plots as P
+    real = P.plot_result
+    def watched(*args, **kwargs):  # bytes written to the pipe and not yet read by anyone
+        n = struct.unpack("i", fcntl.ioctl(1, termios.FIONREAD, b"\\0" * 4))[0]
+        sys.stderr.write(f"stdout bytes before the figures: {n}\\n")
+        return real(*args, **kwargs)
+    P.plot_result = watched
+    from cooplift._console import main
+    sys.argv = ["cooplift", *sys.argv[1:]]
+    main()
+    """
+)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="FIONREAD on a pipe: Linux")
+def test_the_answer_is_in_the_pipe_before_the_figures_are_drawn(tmp_path):
+    """Standard output is a pipe (a script, CI): the table is in the pipe, flushed, when the
+    figures start; the parent reads nothing until the command has ended."""
+    out = tmp_path / "r"
+    args = ["run", "single-arm-line", "--set", "sim.t_final=0.2", "--out", str(out)]
+    env = dict(os.environ, MPLBACKEND="Agg", COOPLIFT_PLOT_WORKERS="1")
+    p = subprocess.Popen(
+        [sys.executable, "-c", _PIPE_DRIVER, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    assert p.stderr is not None and p.stdout is not None
+    err = p.stderr.read().decode()  # until the command ends; its stdout (small) waits in the pipe
+    text = p.stdout.read().decode()
+    assert p.wait(timeout=300) == 0, err
+    before = [line for line in err.splitlines() if line.startswith("stdout bytes")]
+    assert len(before) == 1, err
+    size = int(before[0].rsplit(" ", 1)[1])
+    answer = text.encode()[:size].decode()
+    assert text.splitlines()[0].strip() == "single-arm-line: status completed, verdict pass"
+    assert "max error (mm)" in answer and "real time" in answer and "results:" not in answer
+    assert 0 < size < len(text.encode())
+
+
 def test_loop_speed_prints_what_the_run_recorded_and_nothing_without_it():
     from cooplift.cli._commands import loop_speed
 
