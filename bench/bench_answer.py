@@ -26,6 +26,8 @@ load hits each alike; the machine may be shared, so notes give the load):
 * ``answer.no_plots.cpu``: the CPU seconds of the ``--no-plots`` command against
   the floor's (the imports' process and the loop's CPU time), which a shared
   machine's load changes less than the wall times;
+* ``answer.figures.cpu``: the CPU seconds the figures add (the command with
+  figures, its figure processes included, minus ``--no-plots``);
 * ``answer.verdict_no_plots``: its verdict line;
 * ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
   ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end).
@@ -139,6 +141,7 @@ def run(quick: bool) -> list[Row]:
         imports_cpu: list[float] = []
         loops_cpu: list[float] = []
         bare_cpu: list[float] = []
+        plots_cpu: list[float] = []
         two_env = dict(env, COOPLIFT_PLOT_WORKERS="2")
         full_env = dict(env, COOPLIFT_FULL_EXIT="1")
         serial_env = dict(env, COOPLIFT_PLOT_WORKERS="1")
@@ -149,7 +152,7 @@ def run(quick: bool) -> list[Row]:
             loops.append(doc["loop"])
             loops_cpu.append(doc["loop_cpu"])
             metas.append(doc["meta"])
-            with_plots.append(_timed_answer(plots_cmd, env))
+            with_plots.append(_timed_answer(plots_cmd, env, plots_cpu))
             serial.append(_timed_answer(plots_cmd, serial_env))
             two.append(_timed_answer(plots_cmd, two_env))
             bare.append(_timed_answer(bare_cmd, env, bare_cpu))
@@ -241,6 +244,17 @@ def run(quick: bool) -> list[Row]:
             f"{floor_cpu:.3f} s (imports {med(imports_cpu):.3f} s + the loop "
             f"{med(loops_cpu):.3f} s): {med(bare_cpu) - floor_cpu:+.3f} s, less affected by a "
             f"shared machine's load than the wall times; {common}",
+        ),
+        Row(
+            "answer.figures.cpu",
+            med(plots_cpu) - med(bare_cpu),
+            "s",
+            "target (wall, after the verdict)",
+            0.4,
+            ratio(0.4, med(plots_cpu) - med(bare_cpu)),
+            f"CPU seconds the figures add: the command with figures {med(plots_cpu):.3f} s "
+            f"(its figure processes included) minus `--no-plots` {med(bare_cpu):.3f} s; on two "
+            f"free cores the wall time after the verdict can be about half of it; {common}",
         ),
         Row(
             "answer.verdict_no_plots",
