@@ -10,6 +10,7 @@ turned into an :class:`~cooplift.sim.ExitStatus` by the simulation loop.
 from __future__ import annotations
 
 __all__ = [
+    "FOUNDATIONS",
     "ConfigError",
     "CoopliftError",
     "DimensionError",
@@ -22,6 +23,30 @@ __all__ = [
     "UnreachablePoseError",
 ]
 
+
+#: Top-level packages cooplift is built on: a frame of theirs in a traceback is not a
+#: user's own code (an error NumPy raises for a user's call is charged to the call).
+FOUNDATIONS = frozenset(
+    {
+        "numpy",
+        "scipy",
+        "numba",
+        "llvmlite",
+        "matplotlib",
+        "pydantic",
+        "pydantic_core",
+        "typer",
+        "click",
+        "rich",
+        "dask",
+        "distributed",
+        "control",
+        "slycot",
+        "gymnasium",
+        "pandas",
+        "pyarrow",
+    }
+)
 
 #: Characters of a bad value quoted in an error message (the rest is elided).
 QUOTE_LIMIT = 300

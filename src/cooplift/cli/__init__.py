@@ -23,7 +23,7 @@ from typing import Any
 
 import typer
 
-from cooplift.errors import CoopliftError
+from cooplift.errors import FOUNDATIONS, CoopliftError
 
 EXIT_OK = 0
 EXIT_INTERNAL = 1
@@ -177,30 +177,6 @@ def _interrupt_is_reported(command):
     return command
 
 
-#: Top-level packages cooplift is built on: a frame of theirs is charged to its caller.
-_FOUNDATIONS = frozenset(
-    {
-        "numpy",
-        "scipy",
-        "numba",
-        "llvmlite",
-        "matplotlib",
-        "pydantic",
-        "pydantic_core",
-        "typer",
-        "click",
-        "rich",
-        "dask",
-        "distributed",
-        "control",
-        "slycot",
-        "gymnasium",
-        "pandas",
-        "pyarrow",
-    }
-)
-
-
 def _origin(err: BaseException) -> str | None:
     """``file:line`` of the innermost frame of ``err`` in a user's own code, or ``None``.
 
@@ -226,7 +202,7 @@ def _origin(err: BaseException) -> str | None:
             return None
         if name.startswith("<") and not module:  # <frozen ...>: not a file a user can open
             continue
-        if top in _FOUNDATIONS:
+        if top in FOUNDATIONS:
             continue
         path = Path(name).resolve()
         if "site-packages" not in path.parts and any(path.is_relative_to(d) for d in stdlib):

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from cooplift.errors import (
+    FOUNDATIONS,
     CoopliftError,
     PayloadTipped,
     RiccatiError,
@@ -73,31 +74,7 @@ __all__ = [
 TIMING_KEYS = ("loop_seconds", "loop_steps_per_second", "real_time_factor", "compile_seconds")
 
 #: Top-level packages whose frames are not the user's (cooplift and what it is built on).
-_NOT_USER = frozenset(
-    {
-        "cooplift",
-        "numpy",
-        "scipy",
-        "numba",
-        "llvmlite",
-        "matplotlib",
-        "pydantic",
-        "pydantic_core",
-        "typer",
-        "click",
-        "rich",
-        "dask",
-        "distributed",
-        "control",
-        "slycot",
-        "gymnasium",
-        "pandas",
-        "pyarrow",
-        "_pytest",
-        "pytest",
-        "pluggy",
-    }
-)
+_NOT_USER = FOUNDATIONS | {"cooplift", "_pytest", "pytest", "pluggy"}
 
 #: Frames of the user's code kept in a failure record (the innermost ones).
 MAX_FRAMES = 6
