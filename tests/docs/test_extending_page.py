@@ -39,6 +39,7 @@ def test_the_walkthrough_sets_the_plugin_path_and_covers_both_examples():
         "spring_arm.toml",
         "spring_kernel.toml",
         "dual_pd.toml",
+        "quad_geometric.toml",
     }
     assert {code for _, code in walkthrough()} == {0, 2}
 

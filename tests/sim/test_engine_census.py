@@ -227,6 +227,7 @@ PLUGIN_CENSUS = {
     "spring_arm.toml": "python",
     "spring_kernel.toml": "compiled",  # its Python methods derived from its kernels
     "dual_pd.toml": "compiled",  # a dual_arm plugin controller of one kernel
+    "quad_geometric.toml": "compiled",  # a quad_team plugin controller of one kernel
 }
 #: A short run of each: long enough for every law to act, short enough for the suite.
 SHORT = {"sim.t_final": 0.4, "requirements.error_after": 0.0}

@@ -254,7 +254,8 @@ class ControllerSection(
     ``"package.module:factory"`` or a name in the ``cooplift.controllers``
     entry-point group, :mod:`cooplift.plugins`): its factory gets the nominal
     :class:`~cooplift.plants.quad_team.TeamParams` as ``context.model`` and its
-    own ``[controller.params]``; it runs on the Python loop and the fields below
+    own ``[controller.params]``; it runs compiled when it offers a kernel (e.g.
+    ``examples/plugins/quad_geometric.py``), as Python otherwise, and the fields below
     are not used.
     """
 
