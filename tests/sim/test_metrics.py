@@ -195,3 +195,14 @@ def test_cli_run_without_series_writes_the_same_metrics(tmp_path):
             assert m["metadata"].pop(key) > 0
     assert ma == mb
     assert not (a / "timeseries.npz").exists() and (b / "timeseries.npz").exists()
+
+
+def test_every_kind_accepts_keep_series_false_and_says_what_it_kept():
+    # the quadrotor team's extra metrics read the series: it keeps it, and says so
+    for name, kept in (("paper-a-spiral", True), ("paper-b-cooperative", False)):
+        sc = with_overrides(
+            load_scenario(name), {"sim.t_final": 0.1, "requirements.error_after": 0.0}
+        )
+        full, lean = sc.run(), sc.run(keep_series=False)
+        assert lean.series_kept is kept, name
+        assert lean.metrics == full.metrics and lean.verdict == full.verdict, name

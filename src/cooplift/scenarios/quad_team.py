@@ -462,26 +462,30 @@ class Scenario(ScenarioBase):
             return lambda: CascadedSDRELaw(model, w, **kw)
         return lambda: hover_lqr_law(model, w, **kw)
 
-    def run(self, progress=None) -> SimulationResult:  # type: ignore[override]  # no keep_series
+    def run(self, progress=None, *, keep_series: bool = True) -> SimulationResult:
         """As :meth:`ScenarioBase.run`; ``mode = "mission"`` runs the hybrid sequence of
         :func:`cooplift.scenarios.quad_mission.run_mission` (each of its closed loops on
         the engine ``sim.engine`` picks, ``metadata["engine"]`` saying which), judged
-        against ``[requirements]`` as every run is."""
+        against ``[requirements]`` as every run is.
+
+        ``keep_series=False`` is accepted as for every kind; the team's extra metrics
+        (and the mission's phase maps) read the series, so it is kept anyway and
+        ``result.series_kept`` says so."""
         if self.mode == "mission":
             from cooplift.scenarios.quad_mission import run_mission
 
             res = run_mission(self, self.law_factory, progress)
             res.log_every = self.sim.log_every  # thins only what is saved and drawn
             return self.judge(res)
-        return super().run(progress)
+        return super().run(progress, keep_series=keep_series)
 
-    def compiled_loop(self, prep: Prepared):  # type: ignore[override]  # no keep_series
+    def compiled_loop(self, prep: Prepared, *, keep_series: bool = True):
         """The loop composed of the components' kernels (:mod:`cooplift.sim.compiled.compose`);
         the mission (three runs joined by the grasp and release maps) picks the engine of
         each of its runs itself (:meth:`run`)."""
         if self.mode == "mission":
             return None, "mode = 'mission' picks the engine of each of its closed loops"
-        return super().compiled_loop(prep)
+        return super().compiled_loop(prep, keep_series=keep_series)
 
     def prepare(self) -> Prepared:
         nominal = self.team_params()
