@@ -307,3 +307,117 @@ def test_closed_loop_holds_the_box_with_two_pandas(kind):
     assert max(errs) < bound
     assert plant.monitor(0.0, x)["grasp_error"].max() < 1e-8
     assert np.isfinite(ctrl.diagnostics["riccati_held"]).all()
+
+
+def _two_pandas():
+    pa = read_urdf("panda")
+    arms = [
+        pa.placed(rpy_matrix([0, 0, np.pi / 2]), [0.0, -0.55, 0.0]),
+        pa.placed(rpy_matrix([0, 0, -np.pi / 2]), [0.0, 0.55, 0.0]),
+    ]
+    grasps = [GRASP, (rpy_matrix([-np.pi / 2, 0, np.pi]), np.array([0.0, 0.15, 0.0]))]
+    team = ArmTeam(arms, grasps, OBJ)
+    x = team.rest_state(np.eye(3), [0.0, 0.0, 0.45])
+    n = team.n
+    x[n + 7 : 2 * n + 7] = np.linspace(-0.2, 0.3, n)  # joint rates: C and the bias act
+    effort = np.concatenate([a.effort_limit for a in team.arms])
+    Q = np.diag([400.0 if i % 14 < 7 else 4.0 for i in range(2 * n)])
+    ref = Reference(x[:n] + np.linspace(0.01, -0.02, n), np.full(n, 0.05), np.zeros(n))
+    return team, x, Q, np.diag(100.0 / effort**2), effort, ref
+
+
+def _error(model, x, ref):
+    q, qd = model.joint_state(x)
+    return np.concatenate([q - ref.position, qd - ref.velocity])[model.to_arm_major]
+
+
+@pytest.mark.parametrize("policy", ["team", "independent"])
+def test_robust_update_is_the_law_of_its_design(policy):
+    """The kernel's command and diagnostics equal the module's formulas evaluated in NumPy on
+    the inspection methods' design (SciPy's eigenvalues for the theorem's margin)."""
+    team, x, Q, R, _, ref = _two_pandas()
+    unc = TeamParameterErrors(mass=0.2, friction=0.5)
+    model = TeamDesignModel(team, policy)
+    make = lambda: TeamRobustSDRE(model, Q / 25.0, R, uncertainty=unc)  # noqa: E731
+    ctrl, insp = make(), make()
+    u = ctrl.update(0.0, x, ref)
+    terms = model.terms(x)
+    P, _, B = insp.design(x, terms)
+    e = _error(model, x, ref)
+    u_ref = -insp.Rhat_inv @ (B.T @ (P @ e)) + model.compensation(terms, terms["F_bias"])
+    assert np.abs(u - u_ref).max() <= 1e-8 * np.abs(u_ref).max()
+    Omega = -(insp._E.T @ P) / insp.ab2
+    d = ctrl.diagnostics
+    assert np.abs(d["u_robust"] - Omega @ e).max() <= 1e-8 * np.abs(Omega @ e).max()
+    S = insp.c**2 * insp.Qhat - 2.0 * insp.ab2 * (Omega.T @ Omega)
+    margin = scipy.linalg.eigvalsh(0.5 * (S + S.T))[0]
+    assert abs(d["theorem_margin"][0] - margin) <= 1e-8 * np.abs(S).max()
+    H, M = insp.bounds(x, terms)
+    assert d["H_trace"][0] == pytest.approx(np.trace(H), rel=1e-12)
+    assert d["M_trace"][0] == pytest.approx(np.trace(M), rel=1e-12)
+    assert d["riccati_held"][0] == 0.0
+
+
+@pytest.mark.parametrize("policy", ["team", "independent"])
+def test_miss_update_is_the_law_of_its_design(policy):
+    """Two steps of the kernel against the module's formulas in NumPy: the first has
+    ``s = 0`` (``e(0)`` is the first error), the second the surface of one Euler step of
+    ``z``, ``s = Mbar (e - e(0) - z)_rates`` and the saturated switching term."""
+    team, x, Q, R, effort, ref = _two_pandas()
+    model = TeamDesignModel(team, policy)
+    phi = 1e-3
+    make = lambda: TeamMiSS(model, Q, R, k_sigma=0.05 * effort, phi=phi)  # noqa: E731
+    ctrl, insp = make(), make()
+    n = team.n
+    terms = model.terms(x)
+    A, B = model.sdc(x, terms)
+    K = insp.gain(x, terms)
+    e0 = _error(model, x, ref)
+    u = ctrl.update(0.0, x, ref)
+    comp = model.compensation(terms, terms["F_bias"])
+    u_ref = -K @ e0 + comp
+    assert np.abs(u - u_ref).max() <= 1e-8 * np.abs(u_ref).max()
+    assert not ctrl.diagnostics["sliding_surface"].any()
+    z = 1e-3 * ((A - B @ K) @ e0)
+    x1 = x.copy()
+    x1[n + 7 : 2 * n + 7] += np.linspace(0.01, -0.01, n)
+    terms1 = model.terms(x1)
+    K1 = insp.gain(x1, terms1)
+    e1 = _error(model, x1, ref)
+    u = ctrl.update(1e-3, x1, ref)
+    w = np.empty(2 * n)
+    w[model.to_arm_major] = e1 - e0 - z
+    s = terms1["Mbar"] @ w[n:]
+    sw = 0.05 * effort * np.clip(s / phi, -1.0, 1.0)
+    u_ref = -K1 @ e1 - sw + model.compensation(terms1, terms1["F_bias"])
+    assert np.abs(ctrl.diagnostics["sliding_surface"] - s).max() <= 1e-7 * np.abs(s).max()
+    assert np.abs(sw).max() > 0.0 and np.abs(s / phi).max() > 1.0  # both branches of sat
+    assert np.abs(u - u_ref).max() <= 1e-8 * np.abs(u_ref).max()
+    s_log = ctrl.diagnostics["sliding_surface"]
+    u_switch = -(0.05 * effort * np.clip(s_log / phi, -1.0, 1.0))
+    np.testing.assert_array_equal(ctrl.diagnostics["u_switch"], u_switch)
+
+
+@pytest.mark.parametrize("typ", ["robust_sdre", "miss"])
+@pytest.mark.parametrize("policy", ["team", "independent"])
+def test_compiled_run_equals_the_python_run(typ, policy):
+    """two-panda-box under either law and policy: the compiled loop and the Python loop
+    agree to the last bit in every array, extra, status and metric."""
+    from cooplift.scenarios import load_scenario, with_overrides
+    from sim.test_engine_census import _same
+
+    sc = with_overrides(
+        load_scenario("two-panda-box"),
+        {
+            "sim.t_final": 0.05,
+            "requirements.error_after": 0.0,
+            "controller.type": typ,
+            "controller.policy": policy,
+        },
+    )
+    fast = with_overrides(sc, {"sim.engine": "compiled"}).run()
+    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    assert fast.metadata["engine"] == "compiled", fast.metadata["engine_reason"]
+    assert ref.metadata["engine"] == "python"
+    assert fast.status.value == "completed"
+    _same(fast, ref)

@@ -46,10 +46,6 @@ from scenarios.test_quad_mission import SHORT as MISSION_SHORT
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
     ("cable_team", "-", "-", "sdre"): "its plant locates its events",
     ("cable_team", "-", "-", "geometric"): "its plant locates its events",
-    ("arm_team", "-", "team", "robust_sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "team", "miss"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "robust_sdre"): "offers no compiled kernel",
-    ("arm_team", "-", "independent", "miss"): "offers no compiled kernel",
 }
 
 #: The built-in scenarios that still run on the Python loop, with a part of the reason.

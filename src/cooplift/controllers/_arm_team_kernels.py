@@ -34,11 +34,13 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
-from cooplift.controllers._sdre_kernels import sdre_feedback
+from cooplift.controllers._sdre_kernels import sdre_feedback, sdre_gain
 from cooplift.plants.chain_kernels import (
     cholesky_apply,
     cholesky_factor,
     coriolis_from_world,
+    coriolis_matrix,
+    crba,
     crba_from_local,
     frame_bias_from_pass,
     frame_from_joint,
@@ -361,6 +363,22 @@ def team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
 
 
 @njit(cache=True)
+def warm_step(Asdc, Bx, Qx, Rx, fs, ist, P, Plast, mode, held):
+    """The step's warm Riccati solve (:func:`~cooplift.riccati.kernels.warm_solve_blocks` on
+    the controller's :class:`~cooplift.riccati.WarmCARE` arrays ``fs, ist``).  Accepted: ``P``
+    is copied to ``Plast``, ``held`` cleared, ``mode[1]`` (a solution exists) set and ``True``
+    returned; otherwise ``False`` (the caller returns :data:`REQUEST_SOLVE`)."""
+    if not RK.warm_solve_blocks(Asdc, Bx, Qx, Rx, fs, ist)[1]:
+        return False
+    for r in range(P.shape[0]):
+        for c in range(P.shape[1]):
+            Plast[r, c] = P[r, c]
+    held[0] = 0.0
+    mode[1] = 1
+    return True
+
+
+@njit(cache=True)
 def team_sdre_update(
     t,
     x,
@@ -455,14 +473,9 @@ def team_sdre_update(
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
             diag[0] = held[0]
             return 0
-        if not RK.warm_solve_blocks(Asdc, Bsdc, Q, R, fs, ist)[1]:
+        if not warm_step(Asdc, Bsdc, Q, R, fs, ist, P, Plast, mode, held):
             return REQUEST_SOLVE
         Puse = P
-        for r in range(P.shape[0]):
-            for c in range(P.shape[1]):
-                Plast[r, c] = P[r, c]
-        held[0] = 0.0
-        mode[1] = 1  # a solution exists
     else:
         Puse = Pgiven
         mode[0] = MODE_WARM
@@ -568,6 +581,445 @@ def computed_torque_update(
             acc2 += C[i, j] * x[n + 7 + j]
         acc2 += damping[i] * x[n + 7 + i]
         u[i] = (acc + acc2) + comp[i]
+    return 0
+
+
+#: Named layout of the robust SDRE's ``cfg`` record: ``a^2``, ``a^2 + b^2``, ``alpha``,
+#: ``eps``, the bound (1 dominant, 0 elementwise) and the theorem's period in steps.
+RC_A2, RC_AB2, RC_ALPHA, RC_EPS, RC_DOMINANT, RC_EVERY = range(6)
+N_RCFG = 6
+#: The robust SDRE's and MiSS's ``mode`` entries besides ``MODE_WARM``/``MODE_GIVEN`` (0) and
+#: a solution exists (1): ``2`` the control steps done (robust SDRE) or ``e(0)`` stored (MiSS).
+M_COUNT = 2
+#: Named layout of MiSS's ``cfg`` record: the boundary layer ``Phi`` and the control period.
+MC_PHI, MC_DT = range(2)
+N_MCFG = 2
+
+
+@njit(cache=True)
+def _solve_columns(L, X, out, col):
+    """``out = S^-1 X`` column by column for the Cholesky factor ``L`` of ``S``."""
+    n = X.shape[0]
+    for c in range(X.shape[1]):
+        for i in range(n):
+            col[i] = X[i, c]
+        cholesky_apply(L, col, col)
+        for i in range(n):
+            out[i, c] = col[i]
+
+
+@njit(cache=True)
+def robust_bounds(
+    topo, body, x, Mbar, M, C, damping, am, Rhat, vbody, vdamp, mask, cfg, H, Hm, store
+):
+    """The robust SDRE's bounds ``(H, M)`` (2n, 2n, arm-major) into ``H`` and ``Hm``
+    (:mod:`cooplift.controllers.arm_team_robust`).
+
+    ``Mbar, M, C`` are the nominal terms at plant state ``x`` (:func:`team_terms`),
+    ``vbody`` (nv, n, .) and ``vdamp`` (nv, n) the links and viscous friction of the
+    uncertainty box's vertices, ``mask`` (2n, 2n) ``1`` on the entries the policy's blocks
+    keep.  ``dA`` is the rate block ``Mbar^-1 (C + D_v) - (M_v + Mbar - M)^-1 (C_v + D_v,v)``,
+    ``N_H = (Mbar dA)' Rhat (Mbar dA)``, ``N_M = alpha^-2 dA' dA``.  ``store[1]`` and
+    ``store[2]`` get the traces of ``H`` and ``M``.  Returns ``False`` when a vertex's
+    ``Mbar`` is not positive definite."""
+    n = topo.shape[0]
+    q = x[0:n]
+    qd = x[n + 7 : 2 * n + 7]
+    L = np.empty((n, n))
+    col = np.empty(n)
+    X = np.empty((n, n))
+    A0 = np.empty((n, n))
+    Av = np.empty((n, n))
+    if not cholesky_factor(Mbar, L):
+        return False
+    for i in range(n):
+        for j in range(n):
+            X[i, j] = C[i, j] + (damping[j] if i == j else 0.0)
+    _solve_columns(L, X, A0, col)
+    EH = np.zeros((n, n))
+    EM = np.zeros((n, n))
+    Mv = np.empty((n, n))
+    Cv = np.empty((n, n))
+    BdA = np.empty((n, n))
+    RB = np.empty((n, n))
+    ia2 = 1.0 / (cfg[RC_ALPHA] * cfg[RC_ALPHA])
+    for v in range(vbody.shape[0]):
+        crba(topo, vbody[v], q, Mv)
+        coriolis_matrix(topo, vbody[v], q, qd, Cv)
+        for i in range(n):
+            for j in range(n):
+                Mv[i, j] = Mv[i, j] + (Mbar[i, j] - M[i, j])
+                X[i, j] = Cv[i, j] + (vdamp[v, j] if i == j else 0.0)
+        if not cholesky_factor(Mv, L):
+            return False
+        _solve_columns(L, X, Av, col)
+        for i in range(n):
+            for j in range(n):
+                Av[i, j] = A0[i, j] - Av[i, j]  # dA
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for a in range(n):
+                    acc += Mbar[i, a] * Av[a, j]
+                BdA[i, j] = acc
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for a in range(n):
+                    acc += Rhat[i, a] * BdA[a, j]
+                RB[i, j] = acc
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                acc2 = 0.0
+                for a in range(n):
+                    acc += BdA[a, i] * RB[a, j]
+                    acc2 += Av[a, i] * Av[a, j]
+                EH[i, j] = max(EH[i, j], abs(acc))
+                EM[i, j] = max(EM[i, j], abs(acc2) * ia2)
+    # natural order [q, qd]: only the rate block is bounded; then arm-major and masked
+    big = np.zeros((2 * n, 2 * n))
+    tr = np.zeros(2)
+    for w in range(2):
+        E = EH if w == 0 else EM
+        out = H if w == 0 else Hm
+        for i in range(2 * n):
+            for j in range(2 * n):
+                big[i, j] = 0.0
+        for i in range(n):
+            if cfg[RC_DOMINANT] != 0.0:
+                acc = 0.0
+                for j in range(n):
+                    acc += E[i, j]
+                big[n + i, n + i] = acc
+            else:
+                for j in range(n):
+                    big[n + i, n + j] = E[i, j]
+        for i in range(2 * n):
+            big[i, i] += cfg[RC_EPS]
+        for i in range(2 * n):
+            for j in range(2 * n):
+                out[i, j] = big[am[i], am[j]] if mask[i, j] != 0.0 else 0.0
+            tr[w] += out[i, i]
+    store[1] = tr[0]
+    store[2] = tr[1]
+    return True
+
+
+@njit(cache=True)
+def _arm_major_error(x, q_r, qd_r, am, e, ez):
+    """``e = [q - q_d, qd - qd_d]`` (plant order) and ``ez = e[am]`` (arm-major)."""
+    n = q_r.shape[0]
+    for k in range(n):
+        e[k] = x[k] - q_r[k]
+        e[n + k] = x[n + 7 + k] - qd_r[k]
+    for i in range(2 * n):
+        ez[i] = e[am[i]]
+
+
+@njit(cache=True)
+def team_robust_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gp,
+    obj,
+    gvec,
+    fric_c,
+    offsets,
+    weights,
+    am,
+    policy,
+    damping,
+    Qc2,
+    Rhat,
+    Rhat_inv,
+    Rbar,
+    Ech,
+    vbody,
+    vdamp,
+    mask,
+    cfg,
+    fs,
+    ist,
+    P,
+    Pgiven,
+    Plast,
+    mode,
+    held,
+    Asdc,
+    Bsdc,
+    Bbar,
+    Qbar,
+    H,
+    Hm,
+    store,
+    M,
+    Mbar,
+    C,
+    G,
+    bc,
+    J,
+    A,
+    Mo,
+    F,
+    T,
+    wsh,
+    e,
+    ez,
+    xs,
+    tmp,
+    comp,
+    Om,
+):
+    """Standard controller slot: the arm team's robust SDRE
+    (:class:`~cooplift.controllers.arm_team_robust.TeamRobustSDRE`).
+
+    ``u = -Rhat^-1 B' K e + u_add`` with ``K`` the solution of the auxiliary Riccati
+    equation ``(A, Bbar = [B, Ech], Qbar = H + a^2 M + c^2 Qhat, Rbar)``.  ``params =
+    (topo, body, tips, tipR, tipp, gp, obj, gvec, fric_c, offsets, weights, am, policy,
+    damping, Qc2, Rhat, Rhat_inv, Rbar, Ech, vbody, vdamp, mask, cfg)`` with ``Qc2 = c^2
+    Qhat`` and ``Ech`` (2n, n) the unmatched channel ``alpha (I - B B#)`` (arm-major);
+    ``state = (fs, ist, P, Pgiven, Plast, mode, held, Asdc, Bsdc, Bbar, Qbar, H, Hm, store,
+    <the terms of team_terms>, wsh, e, ez, xs, tmp, comp, Om)``, ``store`` = (theorem
+    margin, trace H, trace M).  ``diag``: theorem_margin (1), u_robust (n), H_trace,
+    M_trace, riccati_held.  Requests as :func:`team_sdre_update` (``Bbar``, ``Qbar`` and
+    ``Rbar`` are the data of the Python solve).
+    """
+    n = topo.shape[0]
+    if mode[0] == MODE_WARM:
+        ok = team_terms(
+            topo,
+            body,
+            tips,
+            tipR,
+            tipp,
+            gp,
+            obj,
+            gvec,
+            fric_c,
+            offsets,
+            policy,
+            x,
+            M,
+            Mbar,
+            C,
+            G,
+            bc,
+            J,
+            A,
+            Mo,
+            F,
+            T,
+        )
+        if (
+            not ok
+            or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc)
+            or not robust_bounds(
+                topo, body, x, Mbar, M, C, damping, am, Rhat, vbody, vdamp, mask, cfg, H, Hm, store
+            )
+        ):
+            for j in range(n):
+                u[j] = math.nan  # a singular model: the non-finite command stops the run
+            diag[n + 3] = held[0]
+            return 0
+        for i in range(2 * n):
+            for j in range(2 * n):
+                Qbar[i, j] = (H[i, j] + cfg[RC_A2] * Hm[i, j]) + Qc2[i, j]
+            for j in range(n):
+                Bbar[i, j] = Bsdc[i, j]
+                Bbar[i, n + j] = Ech[i, j]
+        if not warm_step(Asdc, Bbar, Qbar, Rbar, fs, ist, P, Plast, mode, held):
+            return REQUEST_SOLVE
+        Puse = P
+    else:
+        Puse = Pgiven
+        mode[0] = MODE_WARM
+    _arm_major_error(x, q_r, qd_r, am, e, ez)
+    # Omega = -(Ech' K) / (a^2 + b^2); u_robust = Omega e (logged)
+    for i in range(n):
+        acc = 0.0
+        for c in range(2 * n):
+            s = 0.0
+            for a in range(2 * n):
+                s += Ech[a, i] * Puse[a, c]
+            Om[i, c] = -s / cfg[RC_AB2]
+            acc += Om[i, c] * ez[c]
+        diag[1 + i] = acc
+    if mode[M_COUNT] % int(cfg[RC_EVERY]) == 0:
+        S = np.empty((2 * n, 2 * n))
+        for i in range(2 * n):
+            for j in range(2 * n):
+                acc = 0.0
+                for a in range(n):
+                    acc += Om[a, i] * Om[a, j]
+                S[i, j] = Qc2[i, j] - 2.0 * cfg[RC_AB2] * acc
+        for i in range(2 * n):
+            for j in range(i + 1, 2 * n):
+                s = 0.5 * (S[i, j] + S[j, i])
+                S[i, j] = s
+                S[j, i] = s
+        store[0] = np.linalg.eigvalsh(S)[0]
+    mode[M_COUNT] += 1
+    sdre_feedback(Puse, Bsdc, Rhat_inv, ez, xs, tmp, u)
+    if not compensation(J, offsets, A, G, bc, weights, F, wsh, comp):
+        for j in range(n):
+            comp[j] = math.nan  # singular shares: a non-finite command stops the run
+    for j in range(n):
+        u[j] = u[j] + comp[j]
+    diag[0] = store[0]
+    diag[n + 1] = store[1]
+    diag[n + 2] = store[2]
+    diag[n + 3] = held[0]
+    return 0
+
+
+@njit(cache=True)
+def team_miss_update(
+    t,
+    x,
+    q_r,
+    qd_r,
+    qdd_r,
+    u,
+    diag,
+    topo,
+    body,
+    tips,
+    tipR,
+    tipp,
+    gp,
+    obj,
+    gvec,
+    fric_c,
+    offsets,
+    weights,
+    am,
+    policy,
+    damping,
+    Q,
+    R,
+    Rinv,
+    ksig,
+    cfg,
+    fs,
+    ist,
+    P,
+    Pgiven,
+    Plast,
+    mode,
+    held,
+    Asdc,
+    Bsdc,
+    M,
+    Mbar,
+    C,
+    G,
+    bc,
+    J,
+    A,
+    Mo,
+    F,
+    T,
+    wsh,
+    e,
+    ez,
+    e0,
+    z,
+    BtP,
+    K,
+    w,
+    comp,
+):
+    """Standard controller slot: the arm team's MiSS
+    (:class:`~cooplift.controllers.arm_team_robust.TeamMiSS`).
+
+    ``u = -K e - K_sigma sat(s / Phi) + u_add``, ``K = R^-1 B' P``, ``s = Mbar w[n:]`` with
+    ``w[am] = e - e(0) - z`` and ``z += dt (A - B K) e``.  ``params = (topo, ..., damping,
+    Q, R, Rinv, ksig, cfg)``, ``state = (fs, ist, P, Pgiven, Plast, mode, held, Asdc, Bsdc,
+    <the terms of team_terms>, wsh, e, ez, e0, z, BtP, K, w, comp)``.  ``diag``:
+    sliding_surface (n), u_switch (n), riccati_held (1).  Requests as
+    :func:`team_sdre_update`.
+    """
+    n = topo.shape[0]
+    if mode[0] == MODE_WARM:
+        ok = team_terms(
+            topo,
+            body,
+            tips,
+            tipR,
+            tipp,
+            gp,
+            obj,
+            gvec,
+            fric_c,
+            offsets,
+            policy,
+            x,
+            M,
+            Mbar,
+            C,
+            G,
+            bc,
+            J,
+            A,
+            Mo,
+            F,
+            T,
+        )
+        if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+            for j in range(n):
+                u[j] = math.nan  # a singular model: the non-finite command stops the run
+            diag[2 * n] = held[0]
+            return 0
+        if not warm_step(Asdc, Bsdc, Q, R, fs, ist, P, Plast, mode, held):
+            return REQUEST_SOLVE
+        Puse = P
+    else:
+        Puse = Pgiven
+        mode[0] = MODE_WARM
+    sdre_gain(Puse, Bsdc, Rinv, BtP, K)
+    _arm_major_error(x, q_r, qd_r, am, e, ez)
+    if mode[M_COUNT] == 0:
+        for i in range(2 * n):
+            e0[i] = ez[i]
+        mode[M_COUNT] = 1
+    for i in range(2 * n):
+        w[am[i]] = (ez[i] - e0[i]) - z[i]
+    for i in range(2 * n):  # z(t + dt) = z(t) + dt (A - B K) e
+        acc = 0.0
+        for c in range(2 * n):
+            bk = 0.0
+            for m in range(n):
+                bk += Bsdc[i, m] * K[m, c]
+            acc += (Asdc[i, c] - bk) * ez[c]
+        e[i] = acc  # e is free once ez holds the error
+    for i in range(2 * n):
+        z[i] += cfg[MC_DT] * e[i]
+    if not compensation(J, offsets, A, G, bc, weights, F, wsh, comp):
+        for j in range(n):
+            comp[j] = math.nan  # singular shares: a non-finite command stops the run
+    for i in range(n):
+        s = 0.0
+        for c in range(n):
+            s += Mbar[i, c] * w[n + c]
+        sw = ksig[i] * min(max(s / cfg[MC_PHI], -1.0), 1.0)
+        acc = 0.0
+        for c in range(2 * n):
+            acc += K[i, c] * ez[c]
+        u[i] = (-acc - sw) + comp[i]
+        diag[i] = s
+        diag[n + i] = -sw
+    diag[2 * n] = held[0]
     return 0
 
 

@@ -61,6 +61,7 @@ __all__ = [
     "TeamDesignModel",
     "TeamSDRE",
     "min_effort_shares",
+    "serve_request",
 ]
 
 Policy = Literal["independent", "team"]
@@ -291,6 +292,32 @@ def _object_wrench(fn, t, state, reference, terms) -> FloatArray:
     return terms["F_bias"] if fn is None else np.asarray(fn(t, state, reference), float)
 
 
+def serve_request(k: Mapping[str, np.ndarray], solver, hold: RiccatiGainHold, Q, R) -> None:
+    """A kernel's warm Riccati step was not accepted: the cold path and the hold policy.
+
+    ``k`` holds the kernel's ``A``, ``B`` (the step's Riccati data), ``Pgiven``, ``Plast``,
+    ``mode`` and ``held``; ``solver`` is the :class:`~cooplift.riccati.WarmCARE` whose
+    kernel state the kernel runs on, ``Q``, ``R`` the step's weights.  The solution (or the
+    held one) goes to ``Pgiven`` and ``mode[0]`` to ``MODE_GIVEN``, so the kernel runs the
+    step again on it; a failure that may not be held re-raises.
+    """
+    if k["held"][0] == 0.0:
+        hold.on_success()  # the kernel solved the steps since the last request
+    last = k["Plast"].copy() if k["mode"][1] else None
+    try:
+        P, _ = solver.solve_with_gain(k["A"].copy(), k["B"].copy(), Q, R)
+    except RiccatiError as err:
+        k["Pgiven"][:] = hold.on_failure(err, last)  # re-raises when it may not hold
+        k["held"][0] = float(hold.held)
+    else:
+        hold.on_success()
+        k["Pgiven"][:] = P
+        k["Plast"][:] = P
+        k["held"][0] = 0.0
+        k["mode"][1] = 1
+    k["mode"][0] = TEAM_LAW.MODE_GIVEN
+
+
 def _kernel_ready(x) -> FloatArray:
     arr = np.asarray(x, dtype=float)
     return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
@@ -451,23 +478,7 @@ class TeamSDRE:
         )
 
     def _serve(self, code: int, t: float) -> None:
-        """The kernel's warm Riccati step was not accepted: the cold path and the hold policy."""
-        k = self._k
-        if k["held"][0] == 0.0:
-            self.hold.on_success()  # the kernel solved the steps since the last request
-        last = k["Plast"].copy() if k["mode"][1] else None
-        try:
-            P, _ = self.solver.solve_with_gain(k["A"].copy(), k["B"].copy(), self.Q, self.R)
-        except RiccatiError as err:
-            k["Pgiven"][:] = self.hold.on_failure(err, last)  # re-raises when it may not hold
-            k["held"][0] = float(self.hold.held)
-        else:
-            self.hold.on_success()
-            k["Pgiven"][:] = P
-            k["Plast"][:] = P
-            k["held"][0] = 0.0
-            k["mode"][1] = 1
-        k["mode"][0] = TEAM_LAW.MODE_GIVEN
+        serve_request(self._k, self.solver, self.hold, self.Q, self.R)
 
     def _finish(self) -> None:
         self._diag["riccati_held"][0] = self._k["held"][0]

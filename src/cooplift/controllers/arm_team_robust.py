@@ -50,21 +50,30 @@ generalised momentum [N m s].  On an exact model with a resting reference,
 ``K_sigma`` and inside it ``s`` decays with the time constant ``Phi / K_sigma``
 (tested).
 
-Both run on the Python loop (the compiled loop does not take them).
+Both laws are compiled kernels (:func:`~cooplift.controllers._arm_team_kernels.team_robust_update`,
+:func:`~cooplift.controllers._arm_team_kernels.team_miss_update`) that :meth:`update` calls
+and the compiled engine composes, so both engines run one law; a step whose warm
+Riccati solve is not accepted is solved cold in Python
+(:func:`~cooplift.controllers.arm_team.serve_request`) by both.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from cooplift.controllers.arm_team import ObjectWrench, TeamDesignModel, _object_wrench
+from cooplift.controllers import _arm_team_kernels as TEAM_LAW
+from cooplift.controllers.arm_team import (
+    ObjectWrench,
+    TeamDesignModel,
+    _kernel_ready,
+    serve_request,
+)
 from cooplift.controllers.sdre import RiccatiGainHold, check_weight
-from cooplift.errors import ConfigError
-from cooplift.plants import chain_kernels as CHAIN
+from cooplift.errors import ConfigError, SimulationDiverged
 from cooplift.plants.arm_team_uncertainty import TeamParameterErrors, scaled_team
-from cooplift.protocols import FloatArray, Reference
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 
 __all__ = ["TeamMiSS", "TeamRobustSDRE"]
 
@@ -109,7 +118,80 @@ class _Riccati:
         self.P = None
 
 
-class TeamRobustSDRE:
+class _TeamKernelLaw:
+    """What the two laws share: the kernel call of :meth:`update`, its compiled form, the
+    Python side of its Riccati requests and the Python object wrench."""
+
+    _slot = ""
+    model: TeamDesignModel
+    object_wrench: ObjectWrench | None
+    riccati: _Riccati
+    _params: tuple
+    _state: tuple
+    _k: dict[str, np.ndarray]
+    _flat: FloatArray
+    _diag: dict[str, FloatArray]
+    _ws: dict[str, FloatArray]
+    _comp: FloatArray
+
+    def _request_data(self) -> tuple:
+        """``(Q, R)`` of the Python solve of a request."""
+        raise NotImplementedError
+
+    @property
+    def diagnostics(self) -> Mapping[str, FloatArray]:
+        return self._diag
+
+    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
+        x = _kernel_ready(state)
+        kernel = getattr(TEAM_LAW, self._slot.rsplit(":", 1)[1])
+        args = (
+            _kernel_ready(reference.position),
+            _kernel_ready(reference.velocity),
+            _kernel_ready(reference.acceleration),
+        )
+        u = np.empty(self.model.team.n)
+        while True:
+            code = kernel(t, x, *args, u, self._flat, *self._params, *self._state)
+            if code == 0:
+                break
+            self._serve(int(code), t)
+        if self.object_wrench is not None:  # the same law, the user's wrench shared instead
+            ws = self._ws
+            F = np.asarray(self.object_wrench(t, state, reference), float)
+            u += self.model.compensation({"_ws": ws, "G": ws["G"], "bc": ws["bc"]}, F)
+            u -= self._comp
+        return u
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not)."""
+        if self.object_wrench is not None:
+            return "its object wrench is a Python callable"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The law's kernel on this controller's own state (:meth:`update` runs it too)."""
+        if self.compiled_reason():
+            return None
+        return KernelSpec(
+            "controller",
+            {"update": self._slot},
+            params=self._params,
+            state=self._state,
+            diagnostics={k: v.size for k, v in self._diag.items()},
+            on_request=self._serve,
+        )
+
+    def _serve(self, code: int, t: float) -> None:
+        serve_request(self._k, self.riccati.solver, self.riccati.hold, *self._request_data())
+
+    def _reset_kernel(self) -> None:
+        self.riccati.reset()
+        self._k["mode"][:] = 0
+        self._k["held"][:] = 0.0
+
+
+class TeamRobustSDRE(_TeamKernelLaw):
     """Robust SDRE of an arm team through the auxiliary system (see the module).
 
     Parameters
@@ -131,7 +213,8 @@ class TeamRobustSDRE:
     eps
         The ``eps I`` added to ``H`` and ``M`` (>= 0).
     object_wrench
-        As :class:`~cooplift.controllers.arm_team.TeamSDRE`'s.
+        As :class:`~cooplift.controllers.arm_team.TeamSDRE`'s (a Python callable keeps the
+        controller on the Python loop).
     riccati_hold_steps
         Failed solves that may reuse the last solution.
     theorem_every
@@ -144,6 +227,8 @@ class TeamRobustSDRE:
     the rates it cannot be positive), ``u_robust`` (``Omega e``, one per joint),
     ``H_trace``, ``M_trace`` and ``riccati_held``.
     """
+
+    _slot = "cooplift.controllers._arm_team_kernels:team_robust_update"
 
     def __init__(
         self,
@@ -184,7 +269,11 @@ class TeamRobustSDRE:
         self.uncertainty = uncertainty or TeamParameterErrors()
         self.vertex_gammas = self.uncertainty.vertices(vertices)
         teams = [scaled_team(team, g) for g in self.vertex_gammas]
-        self._vertex_data = [(t.body, t.fric[:, 0].copy()) for t in teams]
+        nv = len(teams)
+        vbody = np.zeros((nv, *team.body.shape))
+        vdamp = np.zeros((nv, n))
+        for v, tv in enumerate(teams):
+            vbody[v], vdamp[v] = tv.body, tv.fric[:, 0]
         am = model.to_arm_major
         # the unmatched channel alpha (I - B B#): one column per joint position
         E = np.zeros((2 * n, n))
@@ -194,68 +283,113 @@ class TeamRobustSDRE:
         self.Rbar[:n, :n] = self.Rhat
         self.Rbar[n:, n:] = self.ab2 * np.eye(n)
         blocks = None
+        mask = np.ones((2 * n, 2 * n))
         if model.policy == "independent":
             blocks = [(s, u + [n + j for j in u]) for s, u in model.blocks]
-            self._mask = np.zeros((2 * n, 2 * n), dtype=bool)
+            mask[:] = 0.0
             for s, _ in model.blocks:
-                self._mask[np.ix_(s, s)] = True
-        else:
-            self._mask = np.ones((2 * n, 2 * n), dtype=bool)
+                mask[np.ix_(s, s)] = 1.0
         self.riccati = _Riccati(model, 2 * n, blocks, riccati_hold_steps)
         self.hold = self.riccati.hold
         self.object_wrench = object_wrench
-        self._step = 0
+        cfg = np.zeros(TEAM_LAW.N_RCFG)
+        cfg[TEAM_LAW.RC_A2], cfg[TEAM_LAW.RC_AB2] = self.a**2, self.ab2
+        cfg[TEAM_LAW.RC_ALPHA], cfg[TEAM_LAW.RC_EPS] = self.alpha, self.eps
+        cfg[TEAM_LAW.RC_DOMINANT] = 1.0 if bound == "dominant" else 0.0
+        cfg[TEAM_LAW.RC_EVERY] = self.theorem_every
+        self._cfg = cfg
+        self._Qc2 = self.c**2 * self.Qhat
+        self._params = (
+            *model.kernel_params,
+            self._Qc2,
+            self.Rhat,
+            self.Rhat_inv,
+            self.Rbar,
+            self._E,
+            vbody,
+            vdamp,
+            mask,
+            cfg,
+        )
+        z = np.zeros
+        fs, ist, P = self.riccati.solver.kernel_state()
+        self._ws = ws = model.workspace()
+        k = self._k = dict(
+            Pgiven=z((2 * n, 2 * n)),
+            Plast=z((2 * n, 2 * n)),
+            mode=z(3, dtype=np.int64),
+            held=z(1),
+            A=z((2 * n, 2 * n)),
+            Bsdc=z((2 * n, n)),
+            B=z((2 * n, 2 * n)),  # Bbar, the data of a request's solve
+            Qbar=z((2 * n, 2 * n)),
+            H=z((2 * n, 2 * n)),
+            Hm=z((2 * n, 2 * n)),
+            store=z(3),
+        )
+        self._comp = z(n)
+        self._state = (
+            fs,
+            ist,
+            P,
+            *(k[name] for name in ("Pgiven", "Plast", "mode", "held", "A", "Bsdc", "B")),
+            *(k[name] for name in ("Qbar", "H", "Hm", "store")),
+            *(ws[name] for name in ("M", "Mbar", "C", "G", "bc", "Jall", "Aall", "Mo")),
+            *(ws[name] for name in ("F_bias", "T", "shares")),
+            z(2 * n),
+            z(2 * n),
+            z(2 * n),
+            z(n),
+            self._comp,
+            z((n, 2 * n)),
+        )
+        self._flat = f = z(n + 4)
         self._diag = {
-            "theorem_margin": np.zeros(1),
-            "u_robust": np.zeros(n),
-            "H_trace": np.zeros(1),
-            "M_trace": np.zeros(1),
-            "riccati_held": np.zeros(1),
+            "theorem_margin": f[0:1],
+            "u_robust": f[1 : n + 1],
+            "H_trace": f[n + 1 : n + 2],
+            "M_trace": f[n + 2 : n + 3],
+            "riccati_held": f[n + 3 :],
         }
 
-    @property
-    def diagnostics(self) -> Mapping[str, FloatArray]:
-        return self._diag
+    def _request_data(self) -> tuple:
+        return self._k["Qbar"], self.Rbar
 
     def reset(self) -> None:
-        """Forget the warm start and the last solution."""
-        self.riccati.reset()
-        self._step = 0
+        """Forget the warm start, the last solution and the step count."""
+        self._reset_kernel()
 
     def bounds(self, x, terms=None) -> tuple[FloatArray, FloatArray]:
-        """``(H, M)`` (2n, 2n, arm-major) at plant state ``x`` (see the module)."""
+        """``(H, M)`` (2n, 2n, arm-major) at plant state ``x`` (see the module; the
+        kernel :func:`~cooplift.controllers._arm_team_kernels.robust_bounds`)."""
         t = self.model.terms(x) if terms is None else terms
-        team = self.model.team
-        n = team.n
-        q, qd = self.model.joint_state(x)
-        Mbar0, M0, C0 = (np.asarray(t[k], dtype=float) for k in ("Mbar", "M", "C"))
-        obj_part = Mbar0 - M0
-        A0 = np.linalg.solve(Mbar0, C0 + np.diag(team.fric[:, 0]))
-        EH = np.zeros((n, n))
-        EM = np.zeros((n, n))
-        Mv, Cv = np.empty((n, n)), np.empty((n, n))
-        for body, damping in self._vertex_data:
-            CHAIN.crba(team.topo, body, q, Mv)
-            CHAIN.coriolis_matrix(team.topo, body, q, qd, Cv)
-            dA = A0 - np.linalg.solve(Mv + obj_part, Cv + np.diag(damping))  # rate block of dA
-            BdA = Mbar0 @ dA
-            np.maximum(EH, np.abs(BdA.T @ self.Rhat @ BdA), out=EH)
-            np.maximum(EM, np.abs(dA.T @ dA) / self.alpha**2, out=EM)
-        H = np.zeros((2 * n, 2 * n))
-        M = np.zeros((2 * n, 2 * n))
-        for big, E in ((H, EH), (M, EM)):
-            big[n:, n:] = np.diag(E.sum(axis=1)) if self.bound == "dominant" else E
-            big += self.eps * np.eye(2 * n)
-        am = self.model.to_arm_major
-        H, M = H[np.ix_(am, am)], M[np.ix_(am, am)]
-        return np.where(self._mask, H, 0.0), np.where(self._mask, M, 0.0)
+        p = self._params
+        n2 = 2 * self.model.team.n
+        H, M = np.empty((n2, n2)), np.empty((n2, n2))
+        bounds_kernel: Callable[..., bool] = TEAM_LAW.robust_bounds
+        if not bounds_kernel(
+            p[0],
+            p[1],
+            _kernel_ready(x),
+            *(np.asarray(t[k], dtype=float) for k in ("Mbar", "M", "C")),
+            p[13],
+            p[11],
+            self.Rhat,
+            *p[19:],
+            H,
+            M,
+            np.zeros(3),
+        ):
+            raise SimulationDiverged("a vertex's design model is not positive definite")
+        return H, M
 
     def design(self, x, terms=None) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``(P, A, B)``: the auxiliary Riccati solution and the nominal SDC pair at ``x``."""
+        """``(P, A, B)``: the auxiliary Riccati solution and the nominal SDC pair at ``x``
+        (an inspection: it advances the solver's warm start as a control step would)."""
         t = self.model.terms(x) if terms is None else terms
         A, B = self.model.sdc(x, t)
         H, M = self.bounds(x, t)
-        Qbar = H + self.a**2 * M + self.c**2 * self.Qhat
+        Qbar = H + self.a**2 * M + self._Qc2
         P = self.riccati.solve(A, np.hstack([B, self._E]), Qbar, self.Rbar)
         self._diag["H_trace"][0] = np.trace(H)
         self._diag["M_trace"][0] = np.trace(M)
@@ -267,25 +401,8 @@ class TeamRobustSDRE:
         P, _, B = self.design(x, terms)
         return self.Rhat_inv @ (B.T @ P)
 
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        terms = self.model.terms(state)
-        P, _, B = self.design(state, terms)
-        q, qd = self.model.joint_state(state)
-        e = np.concatenate([q - reference.position, qd - reference.velocity])
-        e = e[self.model.to_arm_major]
-        Omega = -(self._E.T @ P) / self.ab2
-        self._diag["u_robust"][:] = Omega @ e
-        if self._step % self.theorem_every == 0:
-            S = self.c**2 * self.Qhat - 2.0 * self.ab2 * (Omega.T @ Omega)
-            self._diag["theorem_margin"][0] = np.linalg.eigvalsh(0.5 * (S + S.T))[0]
-        self._step += 1
-        u = -self.Rhat_inv @ (B.T @ (P @ e))
-        return u + self.model.compensation(
-            terms, _object_wrench(self.object_wrench, t, state, reference, terms)
-        )
 
-
-class TeamMiSS:
+class TeamMiSS(_TeamKernelLaw):
     """Mixed SDRE-SMC of an arm team (models.md §7; see the module).
 
     Parameters
@@ -301,7 +418,8 @@ class TeamMiSS:
     dt
         Control period that integrates the surface's ``z`` [s].
     object_wrench
-        As :class:`~cooplift.controllers.arm_team.TeamSDRE`'s.
+        As :class:`~cooplift.controllers.arm_team.TeamSDRE`'s (a Python callable keeps the
+        controller on the Python loop).
     riccati_hold_steps
         Failed solves that may reuse the last solution.
 
@@ -311,6 +429,8 @@ class TeamMiSS:
     plant's joint order) and ``riccati_held``.  The controller is called once per
     period, in time order; the first call fixes ``e(0)``.
     """
+
+    _slot = "cooplift.controllers._arm_team_kernels:team_miss_update"
 
     def __init__(
         self,
@@ -336,53 +456,59 @@ class TeamMiSS:
         self.riccati = _Riccati(model, n, blocks, riccati_hold_steps)
         self.hold = self.riccati.hold
         self.object_wrench = object_wrench
-        self._z = np.zeros(2 * n)
-        self._e0: FloatArray | None = None
+        cfg = np.zeros(TEAM_LAW.N_MCFG)
+        cfg[TEAM_LAW.MC_PHI], cfg[TEAM_LAW.MC_DT] = self.phi, self.dt
+        self._params = (*model.kernel_params, self.Q, self.R, self.Rinv, self.k_sigma, cfg)
+        z = np.zeros
+        fs, ist, P = self.riccati.solver.kernel_state()
+        self._ws = ws = model.workspace()
+        k = self._k = dict(
+            Pgiven=z((2 * n, 2 * n)),
+            Plast=z((2 * n, 2 * n)),
+            mode=z(3, dtype=np.int64),
+            held=z(1),
+            A=z((2 * n, 2 * n)),
+            B=z((2 * n, n)),
+        )
+        self._z = z(2 * n)
+        self._e0 = z(2 * n)
+        self._comp = z(n)
+        self._state = (
+            fs,
+            ist,
+            P,
+            *(k[name] for name in ("Pgiven", "Plast", "mode", "held", "A", "B")),
+            *(ws[name] for name in ("M", "Mbar", "C", "G", "bc", "Jall", "Aall", "Mo")),
+            *(ws[name] for name in ("F_bias", "T", "shares")),
+            z(2 * n),
+            z(2 * n),
+            self._e0,
+            self._z,
+            z((n, 2 * n)),
+            z((n, 2 * n)),
+            z(2 * n),
+            self._comp,
+        )
+        self._flat = f = z(2 * n + 1)
         self._diag = {
-            "sliding_surface": np.zeros(n),
-            "u_switch": np.zeros(n),
-            "riccati_held": np.zeros(1),
+            "sliding_surface": f[0:n],
+            "u_switch": f[n : 2 * n],
+            "riccati_held": f[2 * n :],
         }
 
-    @property
-    def diagnostics(self) -> Mapping[str, FloatArray]:
-        return self._diag
+    def _request_data(self) -> tuple:
+        return self.Q, self.R
 
     def reset(self) -> None:
         """Restart the surface integrator and the warm start."""
         self._z[:] = 0.0
-        self._e0 = None
-        self.riccati.reset()
+        self._e0[:] = 0.0
+        self._reset_kernel()
 
     def gain(self, x, terms=None) -> FloatArray:
-        """The nominal SDRE gain ``R^-1 B' K`` (n, 2n) in the arm-major joint state."""
+        """The nominal SDRE gain ``R^-1 B' K`` (n, 2n) in the arm-major joint state (an
+        inspection: it advances the solver's warm start as a control step would)."""
         A, B = self.model.sdc(x, terms)
         P = self.riccati.solve(A, B, self.Q, self.R)
         self._diag["riccati_held"][0] = self.hold.held
         return self.Rinv @ (B.T @ P)
-
-    def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
-        model = self.model
-        terms = model.terms(state)
-        A, B = model.sdc(state, terms)
-        P = self.riccati.solve(A, B, self.Q, self.R)
-        self._diag["riccati_held"][0] = self.hold.held
-        K = self.Rinv @ (B.T @ P)
-        q, qd = model.joint_state(state)
-        e = np.concatenate([q - reference.position, qd - reference.velocity])
-        e = e[model.to_arm_major]
-        if self._e0 is None:
-            self._e0 = e.copy()
-        # s = B# w = Mbar (rate part of w), w = e - e(0) - z (arm-major -> plant order)
-        n = model.team.n
-        w = np.empty(2 * n)
-        w[model.to_arm_major] = e - self._e0 - self._z
-        s = np.asarray(terms["Mbar"], dtype=float) @ w[n:]
-        self._z += self.dt * ((A - B @ K) @ e)
-        sw = self.k_sigma * np.clip(s / self.phi, -1.0, 1.0)
-        self._diag["sliding_surface"][:] = s
-        self._diag["u_switch"][:] = -sw
-        u = -K @ e - sw
-        return u + model.compensation(
-            terms, _object_wrench(self.object_wrench, t, state, reference, terms)
-        )
