@@ -13,7 +13,9 @@ machine is shared, so wall time measures the neighbours more than the run):
 - **floor**: the plant kernel alone, RK4 over the recorded inputs of the run (4 calls of
   :func:`cooplift.plants._team_kernels.plant_derivative` per step), from compiled code.
 
-The targets of issue 23 (quiet machine): team <= 1.0 s, independent <= 0.25 s.
+The targets of issue 23 (quiet machine): team <= 1.0 s, independent <= 0.25 s.  Each
+run's row says whether it met its target, or that the target is blocked when the floor
+alone is above it (no controller can make a run faster than its plant).
 """
 
 from __future__ import annotations
@@ -162,6 +164,15 @@ def _floor_driver():
     return rk4
 
 
+def _verdict(run_s: float, floor_s: float, target_s: float) -> str:
+    """The target's status: met, missed, or blocked when the plant kernel alone (the floor,
+    which no controller can go below) already takes longer than the target."""
+    if floor_s > target_s:
+        return f"target <= {target_s:g} s blocked: the floor is {floor_s:.3f} s"
+    word = "met" if run_s <= target_s else "missed"
+    return f"target <= {target_s:g} s {word} (quiet-machine target)"
+
+
 def _cpu(fn, repeat: int) -> tuple[float, object]:
     best, out = float("inf"), None
     for _ in range(repeat):
@@ -203,10 +214,7 @@ def run(quick: bool) -> list[Row]:
         t_f, _ = _cpu(lambda x0=x0, U=U, h=h, args=args: rk4(x0, U, h, args), 3)
         drift = float(np.abs(np.asarray(res.states) - np.asarray(res_b.states)).max())
         fig = f"arm_team.two_panda_box.{policy}_sdre.{t_final:g}s"
-        note = (
-            f"CPU s, shared machine; {t_final / t_c:.1f}x real time; target <= "
-            f"{target * t_final / T_FINAL:g} s (quiet machine)"
-        )
+        goal = target * t_final / T_FINAL
         rows += [
             Row(
                 fig,
@@ -215,7 +223,9 @@ def run(quick: bool) -> list[Row]:
                 "python loop, plant on pinocchio.aba + numpy KKT",
                 t_b,
                 ratio(t_b, t_c),
-                f"{note}; runs differ by {drift:.1e} in the state",
+                f"CPU s, shared machine; {t_final / t_c:.1f}x real time; "
+                f"{_verdict(t_c, t_f, goal)}; floor {t_f:.3f} s; "
+                f"runs differ by {drift:.1e} in the state",
             ),
             Row(
                 fig + ".floor",

@@ -1,11 +1,12 @@
 """DLCC of ``two-panda-box`` under both policies, quoted in docs/arm_team.md.
 
 ``cooplift dlcc two-panda-box --compare`` searches every controller and policy; this
-study computes its SDRE rows (the scenario's own controller, both policies) on the Python
-loop, with a coarser search than the CLI's defaults (:data:`SEARCH`): the default search
-stops at twice the payload (6 kg), which both policies carry.  For the mass that fails
-first it reruns the heaviest failing probe and records, per joint, the largest commanded
-torque relative to its torque-speed envelope, and when: what makes the binding joint bind.
+study computes its rows of the SDRE (the scenario's own controller), the robust SDRE and
+MiSS (:data:`CONTROLLERS`), both policies, on the compiled engine, with a coarser search
+than the CLI's defaults (:data:`SEARCH`): the default search stops at twice the payload
+(6 kg), which every row carries.  For the SDRE's mass that fails first it reruns the
+heaviest failing probe and records, per joint, the largest commanded torque relative to
+its torque-speed envelope, and when: what makes the binding joint bind.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ __all__ = ["SEARCH", "study_arm_team"]
 #: The search of the study: ``dlcc --max-mass 40 --step 4 --tol 0.1`` (kg).
 SEARCH: dict[str, float] = {"max_mass": 40.0, "step": 4.0, "tol": 0.1}
 SCENARIO = "two-panda-box"
+#: The controllers of the study's rows (``results``: the SDRE; ``other_controllers``: the rest).
+CONTROLLERS = ("sdre", "robust_sdre", "miss")
 
 
 def _joint_loads(sc, mass_kg: float) -> dict[str, Any]:
@@ -56,20 +59,24 @@ def study_arm_team() -> dict[str, Any]:
     from cooplift.scenarios import load_scenario
 
     sc = load_scenario(SCENARIO)
-    results = compare_capacity(sc, controllers=["sdre"], workers=1, **SEARCH)
-    rows: dict[str, Any] = {}
-    for policy, r in results["sdre"].items():
-        rows[policy] = {
-            "capacity_kg": r.capacity_kg,
-            "upper_kg": r.upper_kg,
-            "bounded": r.bounded,
-            "binding_constraint": r.binding_constraint,
-            "binding_time_s": r.binding_time_s,
-            "runs": len(r.evaluations),
-            "loads_at_upper": None
-            if r.upper_kg is None
-            else _joint_loads(sc.with_policy(policy), float(r.upper_kg)),
-        }
+    results = compare_capacity(sc, controllers=list(CONTROLLERS), workers=1, **SEARCH)
+    table: dict[str, dict[str, Any]] = {}
+    for controller in CONTROLLERS:
+        table[controller] = {}
+        for policy, r in results[controller].items():
+            loads = None
+            if controller == "sdre" and r.upper_kg is not None:
+                loads = _joint_loads(sc.with_policy(policy), float(r.upper_kg))
+            table[controller][policy] = {
+                "capacity_kg": r.capacity_kg,
+                "upper_kg": r.upper_kg,
+                "bounded": r.bounded,
+                "binding_constraint": r.binding_constraint,
+                "binding_time_s": r.binding_time_s,
+                "runs": len(r.evaluations),
+                "loads_at_upper": loads,
+            }
+    rows = table.pop("sdre")
     path = sc.path
     t_peak = path.t_start + path.duration * (0.5 - np.sqrt(3.0) / 6.0)
     return {
@@ -82,4 +89,5 @@ def study_arm_team() -> dict[str, Any]:
         # the quintic time scaling's acceleration peaks at t_start + (1/2 - sqrt(3)/6) T
         "peak_acceleration_time_s": float(t_peak),
         "results": rows,
+        "other_controllers": table,
     }

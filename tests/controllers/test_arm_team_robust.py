@@ -421,3 +421,20 @@ def test_compiled_run_equals_the_python_run(typ, policy):
     assert ref.metadata["engine"] == "python"
     assert fast.status.value == "completed"
     _same(fast, ref)
+
+
+def test_vertices_differ_from_the_nominal_team_in_inertias_only():
+    """robust_bounds computes the joints' placements once, from the nominal links: every
+    vertex's team has the nominal joint axes, placements and centres of mass."""
+    team, _, Q, R, _, _ = _two_pandas()
+    unc = TeamParameterErrors(mass=0.3, inertia=0.2, friction=0.5)
+    rob = TeamRobustSDRE(TeamDesignModel(team, "team"), Q / 25.0, R, uncertainty=unc)
+    vbody = rob._params[19]
+    assert vbody.shape == (7, *team.body.shape)
+    inertia = [CK.MASS, *range(CK.IC, CK.IC + 9)]
+    keep = [c for c in range(team.body.shape[1]) if c not in inertia]
+    for v in range(vbody.shape[0]):
+        np.testing.assert_array_equal(vbody[v][:, keep], team.body[:, keep])
+    # ... and the vertices with a mass or inertia error have other inertias
+    moved = [not np.array_equal(vbody[v], team.body) for v in range(vbody.shape[0])]
+    assert moved == [bool(g[0] or g[1]) for g in rob.vertex_gammas]

@@ -39,8 +39,6 @@ from cooplift.plants.chain_kernels import (
     cholesky_apply,
     cholesky_factor,
     coriolis_from_world,
-    coriolis_matrix,
-    crba,
     crba_from_local,
     frame_bias_from_pass,
     frame_from_joint,
@@ -643,9 +641,17 @@ def robust_bounds(
     BdA = np.empty((n, n))
     RB = np.empty((n, n))
     ia2 = 1.0 / (cfg[RC_ALPHA] * cfg[RC_ALPHA])
+    # the vertices differ from the nominal team in their links' masses and inertias only,
+    # so the joints' placements are computed once
+    Rl = np.empty((n, 3, 3))
+    pl = np.empty((n, 3))
+    Rw = np.empty((n, 3, 3))
+    pw = np.empty((n, 3))
+    local_placements(topo, body, q, Rl, pl)
+    world_from_local(topo, Rl, pl, Rw, pw)
     for v in range(vbody.shape[0]):
-        crba(topo, vbody[v], q, Mv)
-        coriolis_matrix(topo, vbody[v], q, qd, Cv)
+        crba_from_local(topo, vbody[v], Rl, pl, Mv)
+        coriolis_from_world(topo, vbody[v], Rw, pw, qd, Cv)
         for i in range(n):
             for j in range(n):
                 Mv[i, j] = Mv[i, j] + (Mbar[i, j] - M[i, j])
