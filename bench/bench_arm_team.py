@@ -169,8 +169,13 @@ def _verdict(run_s: float, floor_s: float, target_s: float) -> str:
     which no controller can go below) already takes longer than the target."""
     if floor_s > target_s:
         return f"target <= {target_s:g} s blocked: the floor is {floor_s:.3f} s"
-    word = "met" if run_s <= target_s else "missed"
-    return f"target <= {target_s:g} s {word} (quiet-machine target)"
+    if run_s <= target_s:
+        return f"target <= {target_s:g} s met (quiet-machine target)"
+    return (
+        f"target <= {target_s:g} s missed (quiet-machine target): the controller and loop "
+        f"take {run_s - floor_s:.3f} s beside the floor, the target leaves them "
+        f"{target_s - floor_s:.3f} s"
+    )
 
 
 def _cpu(fn, repeat: int) -> tuple[float, object]:
