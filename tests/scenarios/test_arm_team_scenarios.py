@@ -115,3 +115,24 @@ def test_path_rotations_equal_scipy():
         v *= rng.uniform(0.0, 3.0) / np.linalg.norm(v)
         assert np.abs(_exp(v) - Rotation.from_rotvec(v).as_matrix()).max() < 1e-14
         assert np.abs(_log(_exp(v)) - v).max() < 1e-12
+
+
+def test_an_edited_urdf_gets_its_own_joint_reference_in_the_same_process(tmp_path):
+    # the reference cache is keyed on the team the files hold now, not on their names
+    from cooplift.plants.urdf_model import ROBOTS, robot_file
+
+    text = robot_file("panda").read_text()
+    assert text.count('xyz="0.0825 0 0"') >= 1
+    urdf = tmp_path / "my_panda.urdf"
+    urdf.write_text(text)
+    sc = load_scenario("two-panda-box")
+    arms = [dict(a.model_dump(exclude_none=True), urdf=str(urdf)) for a in sc.arms]
+    for a in arms:
+        a["tip"] = a.get("tip") or ROBOTS["panda"][1]
+    sc = with_overrides(sc, {"sim.t_final": 0.02, "arms": arms})
+    first = sc.run()
+    urdf.write_text(text.replace('xyz="0.0825 0 0"', 'xyz="0.0925 0 0"', 1))
+    edited = sc.run()
+    for res in (first, edited):  # a hold at the start: the reference is the IK start
+        assert res.status is ExitStatus.COMPLETED
+        assert res.metrics["max_error_m"] < 1e-9, res.metrics["max_error_m"]

@@ -272,10 +272,19 @@ class Scenario(ScenarioBase):
         )
 
     def _reference(self, team, q0):
+        import hashlib
+
         from cooplift.trajectories.arm_team import TeamJointReference
 
-        key = self.model_dump_json(include={"arms", "path", "gravity"}) + f"{self.sim.t_final}"
-        key += f"{self.object.size}"
+        # keyed on the built team (what the URDF files hold now, not their names), the
+        # IK start and the path: an edited URDF or another start gives another reference
+        h = hashlib.sha256(self.model_dump_json(include={"path", "gravity"}).encode())
+        h.update(f"{self.sim.t_final!r} {self.object.size!r}".encode())
+        for a in (team.topo, team.body, team.tips, team.tipR, team.tipp, team.gR, team.gp, q0):
+            arr = np.ascontiguousarray(a)
+            h.update(f"{arr.dtype}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        key = h.hexdigest()
         ref = _REFERENCE_CACHE.get(key)
         if ref is None:
             ref = TeamJointReference(team, self._path(), q0, self.sim.t_final)
