@@ -45,6 +45,7 @@ __all__ = [
     "Margin",
     "Requirements",
     "RunCompleted",
+    "StateBound",
     "Verdict",
     "actuator_label",
     "judge",
@@ -247,6 +248,43 @@ class ErrorBound:
 
 
 @dataclass(frozen=True)
+class StateBound:
+    """The state ``index`` stays within ``[lower, upper]`` (a joint's position limits).
+
+    The margin at one sample is ``min(x - lower, upper - x) / ((upper - lower) / 2)``:
+    1 in the middle of the range, 0 on a limit, negative beyond it.
+
+    Parameters
+    ----------
+    index
+        Column of the state in the result.
+    lower, upper
+        The bounds (finite, ``lower < upper``), in the state's unit.
+    name
+        Reported name, e.g. ``"joint_limit[arm0.panda_joint5]"``.
+    """
+
+    index: int
+    lower: float
+    upper: float
+    name: str
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lower) and math.isfinite(self.upper)):
+            raise ConfigError(self.name, "finite bounds", (self.lower, self.upper))
+        if not self.lower < self.upper:
+            raise ConfigError(self.name, "lower < upper", (self.lower, self.upper))
+
+    def margin(self, result: SimulationResult) -> Margin:
+        if not result.series_kept:  # computed block by block while the run went
+            return result.run_stats().margin(self)
+        x = result.states[:, self.index]
+        half = 0.5 * (self.upper - self.lower)
+        m = np.minimum(x - self.lower, self.upper - x) / half
+        return worst_margin(result.time, m, self.name)
+
+
+@dataclass(frozen=True)
 class RunCompleted:
     """C3: the run reached its final time; any other exit status fails.
 
@@ -349,6 +387,9 @@ class Requirements:
         ends the run as ground_contact.
     ground_tolerance
         Depth below ground_z that counts as ground contact [m].
+    state_bounds
+        Bounds on states (an arm team's joint position limits, from its URDF files),
+        judged as constraints like the others.
     """
 
     error_bound: float
@@ -359,9 +400,10 @@ class Requirements:
     workspace_min: float = 1.0
     ground_z: float | None = None
     ground_tolerance: float = 0.05
+    state_bounds: tuple[StateBound, ...] = ()
 
     def to_dict(self) -> dict[str, object]:
-        return {
+        out: dict[str, object] = {
             "error_bound_m": self.error_bound,
             "error_after_s": self.error_after,
             "actuator_envelope": self.actuator_envelope,
@@ -372,6 +414,9 @@ class Requirements:
             "ground_z_m": self.ground_z,
             "ground_tolerance_m": self.ground_tolerance,
         }
+        if self.state_bounds:
+            out["state_bounds"] = [b.name for b in self.state_bounds]
+        return out
 
     def constraints(self, result: SimulationResult) -> list[Constraint]:
         """C1 (if ``actuator_envelope``), C2 and C3 for the structure of ``result``."""
@@ -380,7 +425,7 @@ class Requirements:
         )
         if not self.actuator_envelope:
             cons = [c for c in cons if not isinstance(c, InputEnvelope)]
-        return cons
+        return cons[:-1] + list(self.state_bounds) + cons[-1:]  # the status stays last
 
 
 _Z_NAME = re.compile(r"(^|[ .])z \[m\]$")

@@ -136,3 +136,26 @@ def test_an_edited_urdf_gets_its_own_joint_reference_in_the_same_process(tmp_pat
     for res in (first, edited):  # a hold at the start: the reference is the IK start
         assert res.status is ExitStatus.COMPLETED
         assert res.metrics["max_error_m"] < 1e-9, res.metrics["max_error_m"]
+
+
+def test_a_path_beyond_a_joints_urdf_limit_fails_its_verdict_on_that_joint():
+    from cooplift.requirements import judge
+
+    turn = {"xyz": [0.2, 0.0, 0.45], "rpy": [0.0, 0.0, 1.6]}  # past panda_joint5's +-2.8973 rad
+    sc = with_overrides(
+        load_scenario("two-panda-box"),
+        {"path.waypoints": [{"xyz": [-0.2, 0.0, 0.45]}, turn]},
+    )
+    req = sc.resolved_requirements()
+    assert len(req.state_bounds) == 14  # every Panda joint has finite limits
+    res = sc.run(keep_series=False)  # the bounds stream as the run goes
+    assert not res.verdict.passed
+    assert any(r.startswith("joint_limit[arm") for r in res.verdict.reasons), res.verdict.reasons
+    full = sc.run()
+    _, margins = judge(full, req)
+    worst = min((m for m in margins if m.name.startswith("joint_limit")), key=lambda m: m.value)
+    j = next(b for b in req.state_bounds if b.name == worst.name)
+    q = full.states[:, j.index]
+    beyond = (q > j.upper) | (q < j.lower)
+    assert beyond.any() and worst.violation_time == full.time[np.flatnonzero(beyond)[0]]
+    assert res.verdict.reasons == full.verdict.reasons  # streamed = judged on the series

@@ -42,7 +42,7 @@ DERIVED = {
     PayloadSection: (Payload, {"inertia"}),  # computed from the shape
     QuadrotorSection: (QuadrotorParams, {"rotor_inertia", "gravity"}),
     SimSection: (SimSettings, set()),
-    RequirementsSection: (Requirements, {"envelope"}),  # from the kind
+    RequirementsSection: (Requirements, {"envelope", "state_bounds"}),  # from the kind
     ControllerSection: (SDREWeights, {"q_p"}),  # the bandwidths (q_p only scales P)
     QuadUncertaintySection: (QuadUncertainty, set()),
 }

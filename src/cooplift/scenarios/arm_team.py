@@ -224,6 +224,26 @@ class Scenario(ScenarioBase):
     def random_sources(self) -> tuple[str, ...]:
         return self.uncertainty.sources()
 
+    def resolved_requirements(self, **overrides):
+        """As every kind's, with each joint's URDF position limits as a constraint
+        (``joint_limit[arm0.panda_joint5]``; a joint without finite limits has none)."""
+        import dataclasses
+
+        from cooplift.plants.urdf_model import read_urdf
+        from cooplift.requirements import StateBound
+
+        req = super().resolved_requirements()
+        bounds, col = [], 0
+        for k, a in enumerate(self.arms):
+            model = read_urdf(a.urdf, a.tip, field=f"arms[{k}].urdf", tip_field=f"arms[{k}].tip")
+            for j, joint in enumerate(model.joint_names):
+                lo, hi = float(model.lower[j]), float(model.upper[j])
+                if np.isfinite(lo) and np.isfinite(hi) and lo < hi:
+                    bounds.append(StateBound(col + j, lo, hi, f"joint_limit[arm{k}.{joint}]"))
+            col += model.n
+        req = dataclasses.replace(req, state_bounds=tuple(bounds))
+        return dataclasses.replace(req, **overrides) if overrides else req
+
     def plant_team(self, team):
         """The plant's team: ``team`` with this scenario's draw of ``[uncertainty]``."""
         from cooplift.plants.arm_team_uncertainty import scaled_team

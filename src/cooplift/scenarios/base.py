@@ -139,7 +139,7 @@ REQUIREMENT_BOUNDS: dict[str, dict[str, float]] = {
 #: The fields of :class:`RequirementsSection` (a base built at run time: typed ``Any``).
 _RequirementsSectionBase: Any = section_of(
     Requirements,
-    exclude=("envelope",),
+    exclude=("envelope", "state_bounds"),  # the envelope and state bounds follow from the kind
     bounds=REQUIREMENT_BOUNDS,
     optional={
         "error_bound": "Default: 0.04 (arms) or 0.1 (quadrotor teams).",

@@ -155,12 +155,12 @@ class RunStats:
         self._tracked: list[Constraint] = []
         self._ws: _Workspace | None = None
         if requirements is not None:
-            from cooplift.requirements import ErrorBound, InputEnvelope
+            from cooplift.requirements import ErrorBound, InputEnvelope, StateBound
 
             self._tracked = [
                 c
                 for c in requirements.constraints(layout)
-                if isinstance(c, InputEnvelope | ErrorBound)
+                if isinstance(c, InputEnvelope | ErrorBound | StateBound)
             ]
             self._margins = {c: _MarginAcc() for c in self._tracked}
             self._ws = _Workspace(layout, requirements)
