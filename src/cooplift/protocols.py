@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "ADVANCE_DISTURBANCE",
     "KERNEL_SIGNATURES",
     "STANDARD_ARGS",
     "Controller",
@@ -96,6 +97,11 @@ KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
         "task": "task(x[n], y[ny], *params, *state) -> None",
         "monitor": "optional: monitor(t, x[n], out[k], *params, *state) -> None  (the "
         "plant's logged diagnostics, named with their lengths in the spec's diagnostics)",
+        "advance": "optional: advance(t, x[n], u[m], d0[nd], d1[nd], d2[nd], h, *params, "
+        "*state) -> int  (one physics step of h from t in place, instead of the loop's RK4: "
+        "a hybrid plant's own event location, impulses and discrete mode in x; d0, d1, d2 "
+        "the disturbance at t, t + h/2, t + h read at the step's start state; 0: done, "
+        "> 0: a failure the spec's on_request(code, t) raises)",
     },
     "trajectory": {
         "evaluate": "evaluate(t, q[nq], qd[nq], qdd[nq], task[ny], *params, *state) -> bool  "
@@ -105,6 +111,13 @@ KERNEL_SIGNATURES: dict[str, dict[str, str]] = {
 }
 
 
+#: Why a plant that steps itself (``advance``) refuses a disturbance read off the state: it
+#: reads the disturbance once per physics step, at the step's start state.
+ADVANCE_DISTURBANCE = (
+    "a disturbance that does not depend on the state (a plant that steps itself reads "
+    "it at each physics step's start state)"
+)
+
 #: Arguments of each slot before its records (the ones of :data:`KERNEL_SIGNATURES`).
 STANDARD_ARGS: dict[tuple[str, str], int] = {
     ("controller", "update"): 7,
@@ -112,6 +125,7 @@ STANDARD_ARGS: dict[tuple[str, str], int] = {
     ("plant", "actuate"): 5,
     ("plant", "task"): 2,
     ("plant", "monitor"): 3,
+    ("plant", "advance"): 7,
     ("trajectory", "evaluate"): 5,
     ("disturbance", "force"): 3,
 }
@@ -151,6 +165,9 @@ class KernelSpec:
         returns ``code > 0`` (e.g. a Riccati solve the kernel cannot do); it
         updates ``state`` and may raise a :class:`~cooplift.errors.CoopliftError`
         (which ends the run with the matching status, as in the Python loop).
+        Plants with the optional ``advance`` slot: ``on_request(code, t)`` is called
+        when ``advance`` returns ``code > 0`` and raises the plant's error (the run
+        ends with its status, as when the Python plant raises it).
     finish
         Called once after the run (e.g. to copy the last solution back).
     """

@@ -518,13 +518,12 @@ def test_a_cable_at_a_corner_that_would_tip_the_resting_box_is_payload_tipped(co
         assert x[-2] == 1.0 and x[-1] == 0.0  # taut, lifting
 
 
-# ------------------------------------------------------- the compiled RK4 step
-@pytest.mark.parametrize("state_wind", [False, True])
-def test_the_step_kernel_is_rk4_with_the_wind_read_at_every_stage_state(state_wind):
-    """``CableTeam._step`` (one kernel call, winds checked at the stage states) gives
-    the bits of classical RK4 written out here around the plant's ``derivative``, the
-    projection and the event functions, for a wind of time only and for one that reads
-    the state (then the kernel is rerun until the stage winds agree)."""
+# ------------------------------------------------------- the compiled step
+def test_an_event_free_step_is_rk4_with_the_wind_at_the_stage_times():
+    """``CableTeam.advance`` (one call of the ``advance`` kernel) over a step without an
+    event gives the bits of classical RK4 written out here around the plant's
+    ``derivative`` and the projection, with the wind of the stage times read at the
+    step's start state (what the compiled loop passes the kernel)."""
     team, x = spinning_team(False)
     par = team.params  # with drag: the wind acts
     pl = CablePayload(mass=1.0, inertia=(0.02, 0.03, 0.04))
@@ -532,19 +531,29 @@ def test_the_step_kernel_is_rk4_with_the_wind_read_at_every_stage_state(state_wi
     u = np.full(12, 300.0)
 
     def wind(t, s):
-        w = np.array([math.sin(3.0 * t), 0.5, -0.2 * t])
-        return w + 0.1 * s[3:6] if state_wind else w
+        return np.array([math.sin(3.0 * t), 0.5, -0.2 * t])
 
     t, h = 0.3, 1e-3
     k1 = plant.derivative(t, x, u, wind(t, x))
-    x2 = x + (0.5 * h) * k1
-    k2 = plant.derivative(t + 0.5 * h, x2, u, wind(t + 0.5 * h, x2))
-    x3 = x + (0.5 * h) * k2
-    k3 = plant.derivative(t + 0.5 * h, x3, u, wind(t + 0.5 * h, x3))
-    x4 = x + h * k3
-    k4 = plant.derivative(t + h, x4, u, wind(t + h, x4))
+    k2 = plant.derivative(t + 0.5 * h, x + (0.5 * h) * k1, u, wind(t + 0.5 * h, x))
+    k3 = plant.derivative(t + 0.5 * h, x + (0.5 * h) * k2, u, wind(t + 0.5 * h, x))
+    k4 = plant.derivative(t + h, x + h * k3, u, wind(t + h, x))
     want = plant._project(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    got, g = plant._step(t, x, u, wind, h)
+    got = plant.advance(t, x, u, wind, h)
+    assert not plant.events  # no event in this step
     assert np.array_equal(got, want)
-    assert np.array_equal(g, plant._events(t + h, want, u, wind))
-    assert not np.array_equal(got, plant._step(t, x, u, calm, h)[0])  # the wind acts
+    assert not np.array_equal(got, plant.advance(t, x, u, calm, h))  # the wind acts
+
+
+def test_a_wind_that_reads_the_state_is_refused_not_approximated():
+    """The plant reads the wind once per step at its start state: a wind that depends on
+    the state would be used wrongly, so it is refused in one line naming the field."""
+    from cooplift.errors import ConfigError
+
+    team, x = spinning_team(False)
+
+    def wind(t, s):
+        return np.array([0.1 * s[3], 0.5, 0.0])
+
+    with pytest.raises(ConfigError, match="disturbance"):
+        team.advance(0.0, x, np.full(12, 300.0), wind, 1e-3)

@@ -116,6 +116,45 @@ def short(name: str, t_final: float, **over):
     return with_overrides(load_scenario(name), {"sim.t_final": t_final, **over})
 
 
+@pytest.mark.parametrize(
+    ("name", "controller", "seconds"),
+    [
+        ("cable-point-3", "sdre", 2.0),
+        ("cable-point-3", "geometric", 2.0),
+        ("cable-lift-4", "sdre", 2.5),
+    ],
+)
+def test_the_compiled_loop_equals_the_python_loop_through_the_events(name, controller, seconds):
+    """Both engines of the same composition (the plant's advance kernel in the generated
+    loop; ``CableTeam.advance`` and the controllers' ``update`` on the Python loop) give
+    the same bits through the taut events and the lift-off, and the same event log."""
+    from sim.test_engine_census import _same
+
+    sc = short(name, seconds, **{"controller.type": controller})
+    fast = sc.run()
+    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    assert fast.metadata["engine"] == "compiled", fast.metadata["engine_reason"]
+    assert ref.metadata["engine"] == "python"
+    assert fast.extra_metrics["taut_events"] >= 3 and fast.extra_metrics["liftoff_times_s"]
+    _same(fast, ref)
+    assert fast.extra_metrics == ref.extra_metrics
+
+
+def test_a_subclass_replacing_a_stage_runs_its_python_stages_not_the_kernel():
+    """A controller subclass whose Riccati step is its own (a cold solve) offers no
+    kernel, so the run takes the Python loop and its own stage runs."""
+    from cooplift.riccati.care import lqr_gain
+
+    class ColdSDRE(SDRECableController):
+        def attitude_gain(self, w):
+            A, B = self.attitude_sdc(w)
+            return lqr_gain(A, B, self._Qr, self._Rw)
+
+    ctrl = ColdSDRE(rigid_team())
+    assert ctrl.compiled() is None and "attitude_gain" in ctrl.compiled_reason()
+    assert SDRECableController(rigid_team()).compiled() is not None
+
+
 def test_geometric_baseline_lifts_the_point_mass():
     res = short("cable-point-3", 4.0, **{"controller.type": "geometric"}).run()
     assert res.status.ok
@@ -163,8 +202,7 @@ def test_bad_cable_input_is_one_config_error():
     with pytest.raises(ConfigError, match="trajectory"):
         parse_scenario(doc)
     sc = short("cable-point-3", 1.0, **{"sim.engine": "compiled"})
-    with pytest.raises(ConfigError, match="sim.engine"):
-        sc.run()
+    assert sc.run().metadata["engine"] == "compiled"  # no longer refused: the kind compiles
 
 
 def test_same_seed_same_bytes_and_a_massless_load_is_a_static_failure():

@@ -44,8 +44,6 @@ from scenarios.test_quad_mission import SHORT as MISSION_SHORT
 #: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
 #: run on the Python loop; the reason is a part of their ``engine_reason``.
 EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
-    ("cable_team", "-", "-", "sdre"): "its plant locates its events",
-    ("cable_team", "-", "-", "geometric"): "its plant locates its events",
     ("arm_team", "-", "team", "robust_sdre"): "offers no compiled kernel",
     ("arm_team", "-", "team", "miss"): "offers no compiled kernel",
     ("arm_team", "-", "independent", "robust_sdre"): "offers no compiled kernel",
@@ -53,10 +51,7 @@ EXPECTED_FALLBACK: dict[tuple[str, str, str, str], str] = {
 }
 
 #: The built-in scenarios that still run on the Python loop, with a part of the reason.
-EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {
-    "cable-lift-4": "its plant locates its events",
-    "cable-point-3": "its plant locates its events",
-}
+EXPECTED_BUILTIN_FALLBACK: dict[str, str] = {}
 
 #: The scenario each kind's combinations start from (run for a few control periods).
 BASE = {
@@ -207,8 +202,8 @@ PLUGINS = ROOT / "examples" / "plugins"
 
 #: The engine ``sim.engine = "auto"`` picks for each built-in scenario.
 CENSUS = {
-    "cable-lift-4": "python",  # the cable team's plant locates its events in the step
-    "cable-point-3": "python",
+    "cable-lift-4": "compiled",  # the cable plant's advance kernel locates its events
+    "cable-point-3": "compiled",
     "paper-a-grasp": "compiled",  # the approach swarm's kernel
     "paper-a-mission": "compiled",  # its three loops, joined by the grasp and release maps
     "paper-a-point-to-point": "compiled",

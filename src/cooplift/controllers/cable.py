@@ -50,8 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cooplift.controllers import _cable_kernels as CABLE_LAW
-from cooplift.plants.cable_team import BODY, CableTeamParams, quat_rotation
-from cooplift.protocols import FloatArray, Reference
+from cooplift.plants.cable_team import BODY, CableTeamParams
+from cooplift.protocols import FloatArray, KernelSpec, Reference
 from cooplift.riccati import WarmCARE
 from cooplift.riccati.care import lqr_gain
 
@@ -137,12 +137,20 @@ def allocate(
     """Cable forces ``mu`` (3n) with ``P mu = w``: the weighted pseudo-inverse
     ``G w = W^-1 P^T (P W^-1 P^T)^-1 w`` plus the null-space projection of ``z``
     (``weights``: one per vehicle, default 1: the minimum-norm split; ``G``: the
-    :func:`allocation_gain` of ``P`` and ``weights`` if already known)."""
+    :func:`allocation_gain` of ``P`` and ``weights`` if already known;
+    :func:`cooplift.controllers._cable_kernels.allocate`)."""
     if G is None:
         G = allocation_gain(P, weights)
-    mu = G @ w
-    if z is not None:
-        mu = mu + z - G @ (P @ z)
+    mu = np.empty(G.shape[0])
+    zz = np.zeros(G.shape[0]) if z is None else np.ascontiguousarray(z, dtype=float)
+    CABLE_LAW.allocate(
+        np.ascontiguousarray(G, dtype=float),
+        np.ascontiguousarray(P, dtype=float),
+        np.ascontiguousarray(w, dtype=float),
+        zz,
+        z is not None,
+        mu,
+    )
     return mu
 
 
@@ -161,10 +169,24 @@ def attitude_wrench(
     return float(T), M
 
 
+#: The stage methods the cable kernel runs (``_cable_kernels.cable_update``): a subclass
+#: that replaces one runs its Python stages (and no kernel).
+_STAGES = (
+    "update",
+    "payload_wrench",
+    "cable_forces",
+    "vehicle_gains",
+    "attitude_gain",
+    "attitude_sdc",
+)
+
+
 class _CableTeamController:
     """The stages every cable controller shares (see the module docstring)."""
 
     name = "cable"
+    _law = CABLE_LAW.LAW_GEOMETRIC
+    _G: FloatArray  # the allocation gain (each law's weights)
 
     def __init__(self, params: CableTeamParams, gains: CableGains = CableGains()) -> None:
         self.params = params
@@ -203,19 +225,40 @@ class _CableTeamController:
         """World force and body moment on the payload (reference heading ``yaw``)."""
         raise NotImplementedError
 
-    def cable_forces(self, F, M, R, share) -> FloatArray:
-        """Cable force vectors (n, 3), world."""
-        raise NotImplementedError
-
     def vehicle_gains(self) -> tuple[FloatArray, FloatArray]:
         """Cable-end position and velocity gains (n,) [N/m], [N s/m]."""
         raise NotImplementedError
 
+    def _uses_spread(self) -> bool:
+        raise NotImplementedError
+
+    def _law_records(self) -> dict:
+        """The law's records of :func:`~cooplift.controllers._cable_kernels.cable_update`."""
+        raise NotImplementedError
+
     # -- shared -------------------------------------------------------------
-    def _spread(self, R, share) -> FloatArray:
-        """The null-space preference: outward horizontal forces, ``tan(spread) * share``."""
-        zb = math.tan(self.gains.spread_angle) * share * self._out
-        return zb.reshape(-1)
+    def _force(self, ep, ev, acc_ref, kx: float, kv: float) -> FloatArray:
+        F = np.empty(3)
+        CABLE_LAW.payload_force(
+            _vec(ep), _vec(ev), _vec(acc_ref), float(self._mL), float(self._g), kx, kv, F
+        )
+        return F
+
+    def _attitude_error(self, R, yaw: float) -> FloatArray:
+        eR = np.empty(3)
+        CABLE_LAW.yaw_error(float(yaw), np.ascontiguousarray(R, dtype=float), eR)
+        return eR
+
+    def cable_forces(self, F, M, R, share) -> FloatArray:
+        """Cable force vectors (n, 3), world
+        (:func:`cooplift.controllers._cable_kernels.cable_forces`)."""
+        mu = np.empty((self.n, 3))
+        CABLE_LAW.cable_forces(
+            _vec(F), _vec(M), np.ascontiguousarray(R, dtype=float), float(share), self._G,
+            self._P, self._out, math.tan(self.gains.spread_angle),
+            1.0 if self._uses_spread() else 0.0, 1.0 if self._point else 0.0, mu,
+        )  # fmt: skip
+        return mu
 
     @property
     def diagnostics(self) -> Mapping[str, FloatArray]:
@@ -228,54 +271,117 @@ class _CableTeamController:
         mu = self.cable_forces(F, np.zeros(3), R, F[2] / self.n)
         return mu / np.linalg.norm(mu, axis=1)[:, None]
 
+    def _records(self) -> dict:
+        """The parameter records of :func:`~cooplift.controllers._cable_kernels.cable_update`."""
+        g = self.gains
+        kp, kd = self.vehicle_gains()
+        z3 = np.zeros(3)
+        rec = dict(
+            law=int(self._law), m=self._m, I=self._I, kR=self._kR, kW=self._kW,
+            gamma_inv=self._gamma_inv, r=self._r, L=self._L, kp=np.asarray(kp, float),
+            kd=np.asarray(kd, float), grav=float(self._g), slack_margin=float(g.slack_margin),
+            max_tilt=float(g.max_tilt), rest_height=float(g.rest_height),
+            blend_height=float(g.blend_height), mL=float(self._mL), JL=self._JL,
+            point=1.0 if self._point else 0.0, G=self._G, P=self._P, out=self._out,
+            tan_spread=math.tan(g.spread_angle), use_spread=1.0 if self._uses_spread() else 0.0,
+            kx=0.0, kv=0.0, kRL=z3, kWL=z3, Qr=np.zeros((6, 6)), Rw=np.eye(3),
+        )  # fmt: skip
+        rec.update(self._law_records())
+        return rec
+
+    def compiled_reason(self) -> str:
+        """Why :meth:`compiled` returns None (empty if it does not): a subclass that
+        replaces a stage the kernel runs keeps its Python stages."""
+        for verb in _STAGES:
+            definer = next((c for c in type(self).__mro__ if verb in vars(c)), None)
+            if definer is not None and definer.__module__ != __name__:
+                return f"{definer.__qualname__} replaces {verb}(), which the cable kernel runs"
+        return ""
+
+    def compiled(self) -> KernelSpec | None:
+        """The cable kernel (:func:`cooplift.controllers._cable_kernels.cable_update`),
+        the one law of both controllers: :meth:`update` calls it too."""
+        if self.compiled_reason():
+            return None
+        return KernelSpec(
+            "controller",
+            {"update": "cooplift.controllers._cable_kernels:cable_update"},
+            params=self._records(),
+            state=self._state(),
+            diagnostics={"tension_ref": self.n, "load_share": 1},
+            on_request=self._serve,
+            finish=self._finish,
+        )
+
+    def _state(self) -> dict:
+        z = np.zeros
+        return dict(
+            fs=z(1), ist=z(1, dtype=np.int64), A=z((6, 6)), B=z((6, 3)), Kg=z((3, 6)),
+            mode=z(4, dtype=np.int64),
+        )  # fmt: skip
+
+    def _serve(self, code: int, t: float) -> None:
+        raise AssertionError(f"the cable kernel asked for {code} (no Riccati solve)")
+
+    def _finish(self) -> None:
+        return
+
     def update(self, t: float, state: FloatArray, reference: Reference) -> FloatArray:
         x = np.ascontiguousarray(state, dtype=float)
-        n, g = self.n, self.gains
-        o = BODY * n
-        pL, vL = x[o : o + 3], x[o + 3 : o + 6]
-        R = quat_rotation(x[o + 6 : o + 10])
-        wL = x[o + 10 : o + 13]
+        n = self.n
         pr, vr, ar = (
-            np.asarray(v, float)
+            np.ascontiguousarray(v, dtype=float)
             for v in (reference.position, reference.velocity, reference.acceleration)
         )
-        s = min(1.0, max(0.0, (pr[2] - g.rest_height) / g.blend_height))
-        ep, ev = pL - pr[:3], vL - vr[:3]
-        F, M = self.payload_wrench(ep, ev, R, wL, ar[:3], pr[3])
+        u = np.empty(4 * n)
+        diag = np.empty(n + 1)
+        if not self.compiled_reason():  # the kernel: the one definition of the law
+            if self._args is None:
+                spec = self.compiled()
+                assert spec is not None
+                self._args = spec.arguments("update")
+            while True:
+                req = CABLE_LAW.cable_update(float(t), x, pr, vr, ar, u, diag, *self._args)
+                if req == 0:
+                    break
+                self._serve(int(req), float(t))
+            self._finish()
+        else:  # a subclass's own stages, between the kernel's
+            self._python_stages(x, pr, vr, ar, u, diag)
+        self._diag = {"tension_ref": diag[:n].copy(), "load_share": diag[n:].copy()}
+        return u
+
+    _args: tuple | None = None
+
+    def _python_stages(self, x, pr, vr, ar, u, diag) -> None:
+        n, g = self.n, self.gains
+        o = BODY * n
+        R = np.empty((3, 3))
+        ep, ev = np.empty(3), np.empty(3)
+        s = CABLE_LAW.payload_errors(x, pr, vr, g.rest_height, g.blend_height, R, ep, ev)
+        F, M = self.payload_wrench(ep, ev, R, x[o + 10 : o + 13], ar[:3], pr[3])
         F = np.array([F[0], F[1], max(F[2], 0.0)])  # cables only pull
         mu = self.cable_forces(F, M, R, F[2] / n)
         kp, kd = self.vehicle_gains()
-        u = np.empty(4 * n)
         ten = np.empty(n)
         CABLE_LAW.vehicle_commands(
-            x,
-            R,
-            np.ascontiguousarray(mu),
-            s,
-            np.ascontiguousarray(ar[:3]),
-            self._m,
-            self._I,
-            self._kR,
-            self._kW,
-            self._gamma_inv,
-            self._r,
-            self._L,
-            kp,
-            kd,
-            self._g,
-            g.slack_margin,
-            g.max_tilt,
-            u,
-            ten,
-        )
-        self._diag = {"tension_ref": ten, "load_share": np.array([s])}
-        return u
+            x, R, np.ascontiguousarray(mu), s, ar[:3].copy(), self._m, self._I, self._kR,
+            self._kW, self._gamma_inv, self._r, self._L, np.asarray(kp, float),
+            np.asarray(kd, float), self._g, g.slack_margin, g.max_tilt, u, ten,
+        )  # fmt: skip
+        diag[:n] = ten
+        diag[n] = s
+
+
+def _vec(v) -> FloatArray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (3,)))
 
 
 class GeometricCableController(_CableTeamController):
     """Baseline: Lee, Sreenath & Kumar (CDC 2013), cooplift's implementation (module doc)."""
 
     name = "geometric"
+    _law = CABLE_LAW.LAW_GEOMETRIC
 
     def __init__(self, params: CableTeamParams, gains: CableGains = CableGains()) -> None:
         super().__init__(params, gains)
@@ -287,22 +393,19 @@ class GeometricCableController(_CableTeamController):
         self._kRL, self._kWL = self._JL * wr**2, self._JL * 2 * z * wr
         self._kp, self._kd = self._m * wq**2, self._m * 2 * z * wq
 
-    def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0):
-        F = self._mL * (acc_ref + self._g * E3) - self._kx * ep - self._kv * ev
-        if self._point:
-            return F, np.zeros(3)
-        c, s = math.cos(yaw), math.sin(yaw)
-        Rd = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        E = Rd.T @ R - R.T @ Rd
-        eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-        M = -self._kRL * eR - self._kWL * w + _cross(w, self._JL * w)
-        return F, M
+    def _uses_spread(self) -> bool:
+        return bool(self._point)
 
-    def cable_forces(self, F, M, R, share):
-        wb = R.T @ F if self._point else np.concatenate([R.T @ F, M])
-        z = self._spread(R, share) if self._point else None
-        mub = allocate(self._P, wb, z=z, G=self._G).reshape(self.n, 3)
-        return mub @ R.T
+    def _law_records(self) -> dict:
+        return dict(kx=float(self._kx), kv=float(self._kv), kRL=self._kRL, kWL=self._kWL)
+
+    def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0):
+        F = self._force(ep, ev, acc_ref, float(self._kx), float(self._kv))
+        M = np.zeros(3)
+        if not self._point:
+            eR = self._attitude_error(R, yaw)
+            CABLE_LAW.geometric_moment(eR, _vec(w), self._JL, self._kRL, self._kWL, M)
+        return F, M
 
     def vehicle_gains(self):
         return self._kp, self._kd
@@ -321,6 +424,7 @@ class SDRECableController(_CableTeamController):
     """
 
     name = "sdre"
+    _law = CABLE_LAW.LAW_SDRE
 
     def __init__(
         self,
@@ -353,45 +457,70 @@ class SDRECableController(_CableTeamController):
         #: the rotation's Riccati solver, warm-started from its last solution
         self.solver = WarmCARE(6, 3)
         self.riccati_solves = 0
+        self._Kg = np.zeros((3, 6))
+        self._mode = np.zeros(4, dtype=np.int64)
 
     def attitude_sdc(self, w: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The rotation's SDC form at body rate ``w`` (the states ``[e_R, w]``):
         ``A = [[0, I], [0, J^-1 [J w]x]]``, ``B = [0; J^-1]`` (``A`` is this
-        controller's array, rewritten by the next call)."""
-        J = self._JL
-        Jw = J * w
-        A = self._A
-        A[3:, 3:] = (
-            np.array([[0.0, -Jw[2], Jw[1]], [Jw[2], 0.0, -Jw[0]], [-Jw[1], Jw[0], 0.0]])
-            / J[:, None]
-        )
-        return A, self._B
+        controller's array, rewritten by the next call;
+        :func:`cooplift.controllers._cable_kernels.attitude_sdc`)."""
+        CABLE_LAW.attitude_sdc(_vec(w), self._JL, self._A)
+        return self._A, self._B
 
     def attitude_gain(self, w: FloatArray) -> FloatArray:
         """Gain (3 x 6) on ``[e_R, w]``: the stabilising CARE solution of
         :meth:`attitude_sdc` from :attr:`solver`, warm-started (equal to the cold
         :func:`~cooplift.riccati.solve_care` one to its ``tol``, 1e-9 relative).
         The returned array is the solver's, overwritten by the next call."""
-        A, B = self.attitude_sdc(w)
-        _, K = self.solver.solve_with_gain(A, B, self._Qr, self._Rw, copy=False)
-        self.riccati_solves += 1
-        return K
+        A, _ = self.attitude_sdc(w)
+        return self.attitude_gain_of(A)
 
     def payload_wrench(self, ep, ev, R, w, acc_ref, yaw=0.0):
-        F = self._mL * (acc_ref + self._g * E3) - self._Kx[0] * ep - self._Kx[1] * ev
-        if self._point:
-            return F, np.zeros(3)
-        c, s = math.cos(yaw), math.sin(yaw)
-        Rd = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        E = Rd.T @ R - R.T @ Rd
-        eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-        M = -self.attitude_gain(w) @ np.concatenate([eR, w])
+        F = self._force(ep, ev, acc_ref, float(self._Kx[0]), float(self._Kx[1]))
+        M = np.zeros(3)
+        if not self._point:
+            eR = self._attitude_error(R, yaw)
+            K = np.ascontiguousarray(self.attitude_gain(w), dtype=float)
+            CABLE_LAW.gain_moment(K, eR, _vec(w), M)
         return F, M
-
-    def cable_forces(self, F, M, R, share):
-        wb = R.T @ F if self._point else np.concatenate([R.T @ F, M])
-        mub = allocate(self._P, wb, z=self._spread(R, share), G=self._G).reshape(self.n, 3)
-        return mub @ R.T
 
     def vehicle_gains(self):
         return self._kp, self._kd
+
+    def _uses_spread(self) -> bool:
+        return True
+
+    def _law_records(self) -> dict:
+        return dict(kx=float(self._Kx[0]), kv=float(self._Kx[1]), Qr=self._Qr, Rw=self._Rw)
+
+    def _state(self) -> dict:
+        if self._point:
+            return super()._state()
+        fs, ist, _ = self.solver.kernel_state()
+        st = super()._state()
+        st.update(fs=fs, ist=ist, A=self._A, B=self._B, Kg=self._Kg, mode=self._mode)
+        return st
+
+    def _serve(self, code: int, t: float) -> None:
+        """The kernel's warm Riccati step was not accepted: the solver's whole step here
+        (its cold path), the gain for the kernel to use in this control step."""
+        K = self.attitude_gain_of(self._A)
+        self._Kg[:] = K
+        self._mode[0] = CABLE_LAW.MODE_GIVEN
+
+    def attitude_gain_of(self, A: FloatArray) -> FloatArray:
+        """The gain of :meth:`attitude_gain` for the SDC matrix ``A`` already built."""
+        _, K = self.solver.solve_with_gain(A.copy(), self._B, self._Qr, self._Rw, copy=False)
+        self.riccati_solves += 1
+        return K
+
+    def _finish(self) -> None:
+        """The solves the kernel made, into the solver's statistics and the counter."""
+        mode = self._mode
+        st = self.solver.stats
+        st.calls += int(mode[1])
+        st.newton_iterations += int(mode[2])
+        st.factorisations += int(mode[3])
+        self.riccati_solves += int(mode[1])
+        mode[1:] = 0

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from cooplift import _kernelcache
+from cooplift._linalg import cholesky_inplace
 from cooplift.plants._quad_kernels import rotation
 
 BODY = 13
@@ -32,20 +33,12 @@ BODY = 13
 
 @njit(cache=True)
 def spd_solve(A, b):
-    """``A^-1 b`` for a small symmetric positive definite ``A`` (Cholesky)."""
+    """``A^-1 b`` for a small symmetric positive definite ``A`` (the Cholesky factor of
+    :func:`cooplift._linalg.cholesky_inplace`; NaN if ``A`` is not positive definite)."""
     k = b.shape[0]
-    Lc = np.zeros((k, k))
-    for i in range(k):
-        for j in range(i + 1):
-            s = A[i, j]
-            for p in range(j):
-                s -= Lc[i, p] * Lc[j, p]
-            if i == j:
-                if s <= 0.0:
-                    return np.full(k, np.nan)
-                Lc[i, i] = math.sqrt(s)
-            else:
-                Lc[i, j] = s / Lc[j, j]
+    Lc = A.copy()
+    if not cholesky_inplace(Lc, k):
+        return np.full(k, np.nan)
     y = np.empty(k)
     for i in range(k):
         s = b[i]
@@ -78,50 +71,42 @@ def geometry(x, r, L):
     dphi = np.empty(n)
     c = np.empty(n)
     dist = np.empty(n)
-    for i in range(n):
-        ri = r[i]
-        wr = np.array(
-            [
-                wl[1] * ri[2] - wl[2] * ri[1],
-                wl[2] * ri[0] - wl[0] * ri[2],
-                wl[0] * ri[1] - wl[1] * ri[0],
-            ]
-        )
-        wwr = np.array(
-            [
-                wl[1] * wr[2] - wl[2] * wr[1],
-                wl[2] * wr[0] - wl[0] * wr[2],
-                wl[0] * wr[1] - wl[1] * wr[0],
-            ]
-        )
-        d = np.empty(3)
-        dd = np.empty(3)
-        ww = np.empty(3)
-        for j in range(3):
-            a[i, j] = x[o + j] + R[j, 0] * ri[0] + R[j, 1] * ri[1] + R[j, 2] * ri[2]
-            d[j] = x[BODY * i + j] - a[i, j]
-            dd[j] = (
-                x[BODY * i + 3 + j]
-                - x[o + 3 + j]
-                - (R[j, 0] * wr[0] + R[j, 1] * wr[1] + R[j, 2] * wr[2])
-            )
-            ww[j] = R[j, 0] * wwr[0] + R[j, 1] * wwr[1] + R[j, 2] * wwr[2]
-        dl = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    for i in range(n):  # scalars, not small arrays: no allocation per cable
+        r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
+        wr0 = wl[1] * r2 - wl[2] * r1
+        wr1 = wl[2] * r0 - wl[0] * r2
+        wr2 = wl[0] * r1 - wl[1] * r0
+        wwr0 = wl[1] * wr2 - wl[2] * wr1
+        wwr1 = wl[2] * wr0 - wl[0] * wr2
+        wwr2 = wl[0] * wr1 - wl[1] * wr0
+        a0 = x[o] + R[0, 0] * r0 + R[0, 1] * r1 + R[0, 2] * r2
+        a1 = x[o + 1] + R[1, 0] * r0 + R[1, 1] * r1 + R[1, 2] * r2
+        a2 = x[o + 2] + R[2, 0] * r0 + R[2, 1] * r1 + R[2, 2] * r2
+        a[i, 0], a[i, 1], a[i, 2] = a0, a1, a2
+        s = BODY * i
+        d0, d1, d2 = x[s] - a0, x[s + 1] - a1, x[s + 2] - a2
+        dd0 = x[s + 3] - x[o + 3] - (R[0, 0] * wr0 + R[0, 1] * wr1 + R[0, 2] * wr2)
+        dd1 = x[s + 4] - x[o + 4] - (R[1, 0] * wr0 + R[1, 1] * wr1 + R[1, 2] * wr2)
+        dd2 = x[s + 5] - x[o + 5] - (R[2, 0] * wr0 + R[2, 1] * wr1 + R[2, 2] * wr2)
+        ww0 = R[0, 0] * wwr0 + R[0, 1] * wwr1 + R[0, 2] * wwr2
+        ww1 = R[1, 0] * wwr0 + R[1, 1] * wwr1 + R[1, 2] * wwr2
+        ww2 = R[2, 0] * wwr0 + R[2, 1] * wwr1 + R[2, 2] * wwr2
+        dl = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         dist[i] = dl
-        for j in range(3):
-            nv[i, j] = d[j] / dl
+        n0, n1, n2 = d0 / dl, d1 / dl, d2 / dl
+        nv[i, 0], nv[i, 1], nv[i, 2] = n0, n1, n2
         # R^T n
-        rn = np.empty(3)
-        for j in range(3):
-            rn[j] = R[0, j] * nv[i, 0] + R[1, j] * nv[i, 1] + R[2, j] * nv[i, 2]
-        b[i, 0] = ri[1] * rn[2] - ri[2] * rn[1]
-        b[i, 1] = ri[2] * rn[0] - ri[0] * rn[2]
-        b[i, 2] = ri[0] * rn[1] - ri[1] * rn[0]
+        rn0 = R[0, 0] * n0 + R[1, 0] * n1 + R[2, 0] * n2
+        rn1 = R[0, 1] * n0 + R[1, 1] * n1 + R[2, 1] * n2
+        rn2 = R[0, 2] * n0 + R[1, 2] * n1 + R[2, 2] * n2
+        b[i, 0] = r1 * rn2 - r2 * rn1
+        b[i, 1] = r2 * rn0 - r0 * rn2
+        b[i, 2] = r0 * rn1 - r1 * rn0
         phi[i] = dl - L[i]
-        dp = nv[i, 0] * dd[0] + nv[i, 1] * dd[1] + nv[i, 2] * dd[2]
+        dp = n0 * dd0 + n1 * dd1 + n2 * dd2
         dphi[i] = dp
-        c[i] = ((dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]) - dp * dp) / dl - (
-            nv[i, 0] * ww[0] + nv[i, 1] * ww[1] + nv[i, 2] * ww[2]
+        c[i] = ((dd0 * dd0 + dd1 * dd1 + dd2 * dd2) - dp * dp) / dl - (
+            n0 * ww0 + n1 * ww1 + n2 * ww2
         )
     return R, a, nv, b, phi, dphi, c, dist
 
@@ -159,11 +144,13 @@ def free_forces(
     Fq = np.empty((n, 3))
     dwq = np.empty((n, 3))
     Rk = np.empty((3, 3))
+    Uw = np.empty(4)
     for k in range(n):
         s = BODY * k
         rotation(x[s + 6 : s + 10], Rk)
-        U = np.zeros(4)
+        U = Uw  # one workspace for every vehicle
         for i in range(4):
+            U[i] = 0.0
             for j in range(4):
                 U[i] += gamma[k, i, j] * u[4 * k + j] * u[4 * k + j]
         obar = u[4 * k] - u[4 * k + 1] + u[4 * k + 2] - u[4 * k + 3]
@@ -815,6 +802,1048 @@ def rk4_step(
         beta,
         hi,
     )
+
+
+# ------------------------------------------------------------------ events (advance)
+#: Kinds of a logged event (column 1 of the ``events`` record).
+K_TAUT, K_SLACK, K_LIFTOFF, K_TOUCHDOWN = 0, 1, 2, 3
+#: Failure codes :func:`advance` returns (0: the step is done); the failure time is in
+#: ``info[0]`` (:meth:`cooplift.plants.cable_team.CableTeam.failure` names them).
+F_ZENO, F_TIPPED, F_NO_MODE, F_IMPULSE, F_LOG_FULL = 1, 2, 3, 4, 5
+#: Trial step [s] that tells an elastic cable's event function growing from zero
+#: (just switched) from one falling through it.
+ELASTIC_PROBE = 1e-7
+#: Mode switches one step may take before it is a Zeno sequence.
+MAX_SWITCHES = 64
+
+
+@njit(cache=True)
+def step_wind(d0, d1, d2, tau, out):
+    """The wind at the fraction ``tau`` of the physics step: the quadratic through the
+    winds ``d0, d1, d2`` at its start, middle and end (their bits at those three points;
+    between them the Newton form, exact for a constant wind)."""
+    if tau == 0.0 or tau == 0.5 or tau == 1.0:
+        src = d0 if tau == 0.0 else (d1 if tau == 0.5 else d2)
+        for j in range(out.shape[0]):
+            out[j] = src[j]
+        return
+    for j in range(out.shape[0]):
+        a = 2.0 * (d1[j] - d0[j])
+        c = 2.0 * (d2[j] - 2.0 * d1[j] + d0[j])
+        out[j] = d0[j] + tau * (a + (tau - 0.5) * c)
+
+
+@njit(cache=True)
+def _stage_winds(d0, d1, d2, tau0, frac, W):
+    """The four RK4 stage winds of a step from the fraction ``tau0`` over ``frac`` of
+    the physics step (:func:`step_wind`)."""
+    step_wind(d0, d1, d2, tau0, W[0])
+    step_wind(d0, d1, d2, tau0 + 0.5 * frac, W[1])
+    for j in range(W.shape[1]):
+        W[2, j] = W[1, j]
+    step_wind(d0, d1, d2, tau0 + frac, W[3])
+
+
+@njit(cache=True)
+def _trial(
+    t,
+    off,
+    s,
+    h,
+    xc,
+    u,
+    d0,
+    d1,
+    d2,
+    W,
+    X,
+    xt,
+    gt,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
+    """RK4 from ``(t + off, xc)`` over ``s`` with the step's winds: ``xt`` and its event
+    values ``gt``."""
+    _stage_winds(d0, d1, d2, off / h, s / h, W)
+    rk4_step(
+        t + off,
+        xc,
+        u,
+        W,
+        s,
+        X,
+        xt,
+        gt,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
+
+
+@njit(cache=True)
+def _brent(
+    j,
+    fa,
+    fb,
+    b,
+    xtol,
+    t,
+    off,
+    h,
+    xc,
+    u,
+    d0,
+    d1,
+    d2,
+    W,
+    X,
+    xt,
+    gt,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
+    """The root in ``[0, b]`` of event function ``j`` along the trial steps (``fa > 0``
+    at 0, ``fb < 0`` at ``b``): Brent's method (inverse quadratic interpolation,
+    secant and bisection), to ``xtol`` plus 4 eps relative."""
+    rtol = 4.0 * 2.220446049250313e-16
+    xpre, xcur = 0.0, b
+    fpre, fcur = fa, fb
+    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
+    for _ in range(200):
+        if fpre != 0.0 and fcur != 0.0 and (fpre < 0.0) != (fcur < 0.0):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = 0.5 * (xtol + rtol * abs(xcur))
+        sbis = 0.5 * (xblk - xcur)
+        if fcur == 0.0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2.0 * abs(stry) < min(abs(spre), 3.0 * abs(sbis) - delta):
+                spre, scur = scur, stry
+            else:
+                spre, scur = sbis, sbis
+        else:
+            spre, scur = sbis, sbis
+        xpre, fpre = xcur, fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0.0 else -delta
+        _trial(
+            t,
+            off,
+            xcur,
+            h,
+            xc,
+            u,
+            d0,
+            d1,
+            d2,
+            W,
+            X,
+            xt,
+            gt,
+            m,
+            I,
+            gamma,
+            jr,
+            kfa,
+            kft,
+            mL,
+            point,
+            JL,
+            kftL,
+            r,
+            L,
+            elastic,
+            kel,
+            cel,
+            grav,
+            rest,
+            alpha,
+            beta,
+            hi,
+        )
+        fcur = gt[j]
+    return xcur
+
+
+@njit(cache=True)
+def _next_combination(c, size, k):
+    """The next ``size``-subset of ``range(k)`` in lexicographic order, in place in
+    ``c`` (the order of :func:`itertools.combinations`); False after the last."""
+    i = size - 1
+    while i >= 0 and c[i] == k - size + i:
+        i -= 1
+    if i < 0:
+        return False
+    c[i] += 1
+    for p in range(i + 1, size):
+        c[p] = c[p - 1] + 1
+    return True
+
+
+@njit(cache=True)
+def impulse(x, cand, resting, nv, b, dphi, m, mL, point, JL, out):
+    """Tension impulses (n,) [N s] into ``out`` of the inelastic impact of the cables in
+    ``cand``: the LCP ``P >= 0``, ``w = A P - J v- >= 0``, ``P . w = 0``
+    (``A = J M^-1 J^T``, every cable's stretching rate after the impact ``-w <= 0``), by
+    enumeration of the active sets, largest first (the payload fixed if ``resting``).
+    False if no active set solves it (degenerate cables)."""
+    n = m.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    idx = np.flatnonzero(cand)
+    k = idx.shape[0]
+    if k == 0:
+        return True
+    A = mode_matrix(cand, resting, nv, b, m, mL, point, JL)
+    q = np.empty(k)
+    scale = 1e-12
+    for p in range(k):
+        q[p] = dphi[idx[p]]
+        scale = max(scale, abs(q[p]))
+    c = np.empty(k, dtype=np.int64)
+    P = np.empty(k)
+    for size in range(k, -1, -1):
+        for p in range(size):
+            c[p] = p
+        while True:
+            for p in range(k):
+                P[p] = 0.0
+            ok = True
+            if size > 0:
+                As = np.empty((size, size))
+                qs = np.empty(size)
+                for p in range(size):
+                    qs[p] = q[c[p]]
+                    for s in range(size):
+                        As[p, s] = A[c[p], c[s]]
+                sol = spd_solve(As, qs)
+                for p in range(size):
+                    if not sol[p] == sol[p]:
+                        ok = False
+                    P[c[p]] = sol[p]
+            for p in range(k):
+                if P[p] < -1e-12 * scale:
+                    ok = False
+            if ok:
+                for p in range(k):
+                    w = -q[p]
+                    for s in range(k):
+                        w += A[p, s] * P[s]
+                    if w < -1e-10 * scale:
+                        ok = False
+            if ok:
+                for p in range(k):
+                    out[idx[p]] = max(P[p], 0.0)
+                return True
+            if size == 0 or not _next_combination(c, size, k):
+                break
+    return False
+
+
+@njit(cache=True)
+def apply_impulse(x, P, resting, nv, b, m, mL, point, JL):
+    """In place: the velocities after tension impulses ``P`` (n,) [N s],
+    ``v+ = v- - M^-1 J^T P`` (a resting payload does not move)."""
+    n = m.shape[0]
+    o = BODY * n
+    for i in range(n):
+        for j in range(3):
+            x[BODY * i + 3 + j] -= (P[i] / m[i]) * nv[i, j]
+    if resting:
+        return
+    for j in range(3):
+        s = 0.0
+        t = 0.0
+        for i in range(n):
+            s += P[i] * nv[i, j]
+            t += P[i] * b[i, j]
+        x[o + 3 + j] += s / mL
+        if point < 0.5:
+            x[o + 10 + j] += t / JL[j]
+
+
+@njit(cache=True)
+def settle(
+    x,
+    u,
+    wind,
+    cand,
+    resting,
+    forced_slack,
+    no_rest,
+    ltol,
+    S_out,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
+    """The acceleration-level mode problem: which cables of ``cand`` are taut (tension
+    >= 0, the others not stretching) and whether the payload rests (normal force >= 0,
+    else it lifts), by enumeration, largest sets first; ``forced_slack`` cables are left
+    out if a mode without them is consistent.  Writes ``S_out``; returns
+    ``(code, rest)``: code 0, :data:`F_TIPPED` (no mode while at the ground: the cables
+    would tip the resting payload) or :data:`F_NO_MODE`."""
+    n = m.shape[0]
+    o = BODY * n
+    R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
+    Fq, _dwq, FL, tauL = free_forces(
+        x,
+        u,
+        wind,
+        nv,
+        b,
+        phi,
+        dphi,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        elastic,
+        kel,
+        cel,
+        grav,
+    )
+    at_ground = (not math.isnan(rest)) and (resting or abs(x[o + 2] - rest) < ltol)
+    idx = np.flatnonzero(cand)
+    k = idx.shape[0]
+    big = 1.0
+    for i in range(n):
+        for j in range(3):
+            big = max(big, abs(Fq[i, j]))
+    big = max(big, abs(FL[2]))
+    eps = 1e-9 * big
+    n_opts = 2 if (at_ground and not no_rest) else 1
+    S = np.zeros(n, dtype=np.bool_)
+    fb_found = False
+    fb_rest = False
+    fb_S = np.zeros(n, dtype=np.bool_)
+    cc = np.empty(max(k, 1), dtype=np.int64)
+    for size in range(k, -1, -1):
+        for p in range(size):
+            cc[p] = p
+        while True:
+            for i in range(n):
+                S[i] = False
+            for p in range(size):
+                S[idx[cc[p]]] = True
+            for opt in range(n_opts):
+                rst = opt == 0 and n_opts == 2
+                lam = solve_tensions(
+                    S,
+                    rst,
+                    nv,
+                    b,
+                    phi,
+                    dphi,
+                    c,
+                    Fq,
+                    FL,
+                    tauL,
+                    m,
+                    mL,
+                    point,
+                    JL,
+                    alpha,
+                    beta,
+                    False,
+                )
+                ok = True
+                for i in range(n):
+                    if S[i] and lam[i] < -eps:
+                        ok = False
+                if not ok:
+                    continue
+                aq, aL, dwL = accelerations(lam, rst, nv, b, Fq, FL, tauL, m, mL, point, JL)
+                for i in range(n):
+                    if not (cand[i] and not S[i]):
+                        continue
+                    cr0 = dwL[1] * r[i, 2] - dwL[2] * r[i, 1]
+                    cr1 = dwL[2] * r[i, 0] - dwL[0] * r[i, 2]
+                    cr2 = dwL[0] * r[i, 1] - dwL[1] * r[i, 0]
+                    pdd = c[i]
+                    for j in range(3):
+                        dd = aq[i, j] - aL[j] - (R[j, 0] * cr0 + R[j, 1] * cr1 + R[j, 2] * cr2)
+                        pdd += nv[i, j] * dd
+                    if pdd > eps / m[i]:
+                        ok = False
+                if not ok:
+                    continue
+                if rst:
+                    s = FL[2]
+                    for i in range(n):
+                        s += lam[i] * nv[i, 2]
+                    if -s < -eps:
+                        continue
+                if (not rst) and at_ground and aL[2] < -eps / mL:
+                    continue
+                forced = False
+                for i in range(n):
+                    if S[i] and forced_slack[i]:
+                        forced = True
+                if forced:
+                    if not fb_found:
+                        fb_found, fb_rest = True, rst
+                        for i in range(n):
+                            fb_S[i] = S[i]
+                    continue
+                for i in range(n):
+                    S_out[i] = S[i]
+                return 0, rst
+            if size == 0 or not _next_combination(cc, size, k):
+                break
+    if fb_found:
+        for i in range(n):
+            S_out[i] = fb_S[i]
+        return 0, fb_rest
+    if at_ground:
+        return F_TIPPED, False
+    return F_NO_MODE, False
+
+
+@njit(cache=True)
+def _log_event(events, counts, t, kind, cable, imp):
+    """Append one event to the log; False if it is full."""
+    e = counts[0]
+    if e >= events.shape[0]:
+        return False
+    events[e, 0] = t
+    events[e, 1] = kind
+    events[e, 2] = cable
+    events[e, 3] = imp
+    counts[0] = e + 1
+    return True
+
+
+@njit(cache=True)
+def handle(
+    t,
+    x,
+    u,
+    wind,
+    which,
+    ltol,
+    events,
+    counts,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
+    """In place at an event of function ``which`` at ``t``: the impulses (a cable going
+    taut, a touchdown: a plastic impact), the new modes (:func:`settle`), the projection
+    and the logged events.  Returns 0 or a failure code."""
+    n = m.shape[0]
+    o = BODY * n
+    fo = BODY * (n + 1)
+    N = x.shape[0]
+    flags = np.empty(n, dtype=np.bool_)
+    old = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        flags[i] = x[fo + i] > 0.5
+        old[i] = flags[i]
+    resting = x[N - 1] > 0.5
+    old_rest = resting
+    elastic_event = which < n and elastic[which] > 0.5
+    if elastic_event:  # the spring-damper starts or stops pulling
+        flags[which] = not flags[which]
+        x[fo + which] = 1.0 if flags[which] else 0.0
+    _R, _a, nv, b, phi, dphi, _c, _dist = geometry(x, r, L)
+    cand = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        cand[i] = elastic[i] < 0.5 and (flags[i] or phi[i] > -ltol)
+    touchdown = which == n and not resting
+    if touchdown:  # the payload stops: a plastic impact
+        for j in range(3):
+            x[o + 3 + j] = 0.0
+            x[o + 10 + j] = 0.0
+        resting = True
+        x[N - 1] = 1.0
+    imp = np.zeros(n)
+    if touchdown or (which < n and not flags[which] and not elastic_event):
+        _R, _a, nv, b, phi, dphi, _c, _dist = geometry(x, r, L)
+        if not impulse(x, cand, resting, nv, b, dphi, m, mL, point, JL, imp):
+            return F_IMPULSE
+        apply_impulse(x, imp, resting, nv, b, m, mL, point, JL)
+    _R, _a, nv, b, phi, dphi, _c, _dist = geometry(x, r, L)
+    for i in range(n):
+        cand[i] = cand[i] and not dphi[i] < -1e-9  # separating after the impulse
+    forced = np.zeros(n, dtype=np.bool_)
+    if which < n and flags[which] and not elastic_event:
+        forced[which] = True
+    no_rest = which == n and old_rest
+    S = np.zeros(n, dtype=np.bool_)
+    code, rst = settle(
+        x,
+        u,
+        wind,
+        cand,
+        resting,
+        forced,
+        no_rest,
+        ltol,
+        S,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
+    if code != 0:
+        return code
+    for i in range(n):
+        S[i] = S[i] or (elastic[i] > 0.5 and flags[i])  # elastic cables keep their flags
+        x[fo + i] = 1.0 if S[i] else 0.0
+    x[N - 1] = 1.0 if rst else 0.0
+    project(
+        x,
+        m,
+        I,
+        gamma,
+        jr,
+        kfa,
+        kft,
+        mL,
+        point,
+        JL,
+        kftL,
+        r,
+        L,
+        elastic,
+        kel,
+        cel,
+        grav,
+        rest,
+        alpha,
+        beta,
+        hi,
+    )
+    for i in range(n):
+        if S[i] and not old[i]:
+            if not _log_event(events, counts, t, K_TAUT, i, imp[i]):
+                return F_LOG_FULL
+        elif old[i] and not S[i]:
+            if not _log_event(events, counts, t, K_SLACK, i, 0.0):
+                return F_LOG_FULL
+    if old_rest and not rst:
+        if not _log_event(events, counts, t, K_LIFTOFF, -1, 0.0):
+            return F_LOG_FULL
+    elif rst and not old_rest:
+        if not _log_event(events, counts, t, K_TOUCHDOWN, -1, 0.0):
+            return F_LOG_FULL
+    return 0
+
+
+@njit(cache=True)
+def _grazing(
+    j,
+    t,
+    off,
+    h,
+    rem,
+    xc,
+    u,
+    d0,
+    d1,
+    d2,
+    g0j,
+    W,
+    X,
+    xt,
+    gt,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+):
+    """A slack cable at its length that shortens, an airborne payload at its resting
+    height that rises, an elastic cable whose function grows from zero (it has just
+    switched): no event (the function is zero, not crossing)."""
+    n = m.shape[0]
+    N = xc.shape[0]
+    if j < n:
+        if elastic[j] > 0.5:  # its sign at a short trial step: growing or not
+            _trial(
+                t,
+                off,
+                min(rem, ELASTIC_PROBE),
+                h,
+                xc,
+                u,
+                d0,
+                d1,
+                d2,
+                W,
+                X,
+                xt,
+                gt,
+                m,
+                I,
+                gamma,
+                jr,
+                kfa,
+                kft,
+                mL,
+                point,
+                JL,
+                kftL,
+                r,
+                L,
+                elastic,
+                kel,
+                cel,
+                grav,
+                rest,
+                alpha,
+                beta,
+                hi,
+            )
+            return gt[j] > g0j
+        _R, _a, _nv, _b, _phi, dphi, _c, _dist = geometry(xc, r, L)
+        return (not xc[BODY * (n + 1) + j] > 0.5) and dphi[j] <= 0.0
+    return (not xc[N - 1] > 0.5) and xc[BODY * n + 5] >= 0.0
+
+
+@njit(cache=True)
+def advance(
+    t,
+    x,
+    u,
+    d0,
+    d1,
+    d2,
+    h,
+    m,
+    I,
+    gamma,
+    jr,
+    kfa,
+    kft,
+    mL,
+    point,
+    JL,
+    kftL,
+    r,
+    L,
+    elastic,
+    kel,
+    cel,
+    grav,
+    rest,
+    alpha,
+    beta,
+    hi,
+    etol,
+    ltol,
+    events,
+    counts,
+    info,
+):
+    """One physics step of ``h`` from ``(t, x)`` in place (the plant's ``advance`` slot):
+    RK4 in the current mode, projected onto the taut constraints, every event inside the
+    step located (:func:`_brent`, to ``etol``) and handled (:func:`handle`), the modes
+    in the flags of ``x``, the events appended to ``events`` (``counts[0]`` of them).
+
+    ``d0, d1, d2``: the wind at the step's start, middle and end, read at its start
+    state (:func:`step_wind` between them).  Returns 0, or a failure code (``F_*``)
+    with its time in ``info[0]`` (``x`` then left at the step's start)."""
+    n = m.shape[0]
+    N = x.shape[0]
+    X = np.empty((4, N))
+    xn = np.empty(N)
+    xt = np.empty(N)
+    gn = np.empty(n + 1)
+    gt = np.empty(n + 1)
+    g0 = np.empty(n + 1)
+    W = np.empty((4, 3))
+    we = np.empty(3)
+    xc = x.copy()
+    off = 0.0
+    rem = h
+    for _ in range(MAX_SWITCHES):
+        _trial(
+            t,
+            off,
+            rem,
+            h,
+            xc,
+            u,
+            d0,
+            d1,
+            d2,
+            W,
+            X,
+            xn,
+            gn,
+            m,
+            I,
+            gamma,
+            jr,
+            kfa,
+            kft,
+            mL,
+            point,
+            JL,
+            kftL,
+            r,
+            L,
+            elastic,
+            kel,
+            cel,
+            grav,
+            rest,
+            alpha,
+            beta,
+            hi,
+        )
+        hit = False
+        for j in range(n + 1):
+            if gn[j] < 0.0:
+                hit = True
+        if not hit:
+            for i in range(N):
+                x[i] = xn[i]
+            return 0
+        event_values(
+            t + off,
+            xc,
+            u,
+            W[0],
+            g0,
+            m,
+            I,
+            gamma,
+            jr,
+            kfa,
+            kft,
+            mL,
+            point,
+            JL,
+            kftL,
+            r,
+            L,
+            elastic,
+            kel,
+            cel,
+            grav,
+            rest,
+            alpha,
+            beta,
+            hi,
+        )
+        best = rem
+        which = -1
+        for j in range(n + 1):
+            if not gn[j] < 0.0:
+                continue
+            if g0[j] <= 0.0 and _grazing(
+                j,
+                t,
+                off,
+                h,
+                rem,
+                xc,
+                u,
+                d0,
+                d1,
+                d2,
+                g0[j],
+                W,
+                X,
+                xt,
+                gt,
+                m,
+                I,
+                gamma,
+                jr,
+                kfa,
+                kft,
+                mL,
+                point,
+                JL,
+                kftL,
+                r,
+                L,
+                elastic,
+                kel,
+                cel,
+                grav,
+                rest,
+                alpha,
+                beta,
+                hi,
+            ):
+                continue  # at a length or on the ground, moving away
+            th = 0.0
+            if g0[j] > 0.0:
+                th = _brent(
+                    j,
+                    g0[j],
+                    gn[j],
+                    rem,
+                    etol,
+                    t,
+                    off,
+                    h,
+                    xc,
+                    u,
+                    d0,
+                    d1,
+                    d2,
+                    W,
+                    X,
+                    xt,
+                    gt,
+                    m,
+                    I,
+                    gamma,
+                    jr,
+                    kfa,
+                    kft,
+                    mL,
+                    point,
+                    JL,
+                    kftL,
+                    r,
+                    L,
+                    elastic,
+                    kel,
+                    cel,
+                    grav,
+                    rest,
+                    alpha,
+                    beta,
+                    hi,
+                )
+            if which < 0 or th < best:
+                best, which = th, j
+        if which < 0:
+            for i in range(N):
+                x[i] = xn[i]
+            return 0
+        if best > 0.0:
+            _trial(
+                t,
+                off,
+                best,
+                h,
+                xc,
+                u,
+                d0,
+                d1,
+                d2,
+                W,
+                X,
+                xt,
+                gt,
+                m,
+                I,
+                gamma,
+                jr,
+                kfa,
+                kft,
+                mL,
+                point,
+                JL,
+                kftL,
+                r,
+                L,
+                elastic,
+                kel,
+                cel,
+                grav,
+                rest,
+                alpha,
+                beta,
+                hi,
+            )
+            for i in range(N):
+                xc[i] = xt[i]
+        off += best
+        rem -= best
+        te = t + off
+        step_wind(d0, d1, d2, off / h, we)
+        code = handle(
+            te,
+            xc,
+            u,
+            we,
+            which,
+            ltol,
+            events,
+            counts,
+            m,
+            I,
+            gamma,
+            jr,
+            kfa,
+            kft,
+            mL,
+            point,
+            JL,
+            kftL,
+            r,
+            L,
+            elastic,
+            kel,
+            cel,
+            grav,
+            rest,
+            alpha,
+            beta,
+            hi,
+        )
+        if code != 0:
+            info[0] = te
+            return code
+        if rem <= 1e-15 * max(1.0, abs(t)):
+            for i in range(N):
+                x[i] = xc[i]
+            return 0
+    info[0] = t
+    return F_ZENO
+
+
+@njit(cache=True)
+def task(x, y, m):
+    """Payload centre of mass in the world frame (the standard plant slot)."""
+    o = BODY * m.shape[0]
+    for j in range(3):
+        y[j] = x[o + j]
 
 
 _kernelcache.refresh(globals())

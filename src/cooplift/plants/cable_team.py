@@ -50,7 +50,6 @@ drag ``K_ft (wind - v)``).
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -59,10 +58,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from cooplift.errors import ConfigError, PayloadTipped, SimulationDiverged
+from cooplift.errors import ConfigError, CoopliftError, PayloadTipped, SimulationDiverged
 from cooplift.plants import _cable_kernels as CABLE
 from cooplift.plants.quadrotor import QuadrotorParams
-from cooplift.protocols import FloatArray
+from cooplift.protocols import ADVANCE_DISTURBANCE, FloatArray, KernelSpec
 
 __all__ = [
     "Cable",
@@ -83,9 +82,11 @@ P, V, Q, W = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13)
 E3 = np.array([0.0, 0.0, 1.0])
 #: The largest team whose mode problems are solved by enumeration.
 MAX_CABLES = 12
-#: Trial step [s] that tells an elastic cable's event function growing from zero
-#: (just switched) from one falling through it.
-ELASTIC_PROBE = 1e-7
+#: Names of the kernels' parameter record (:mod:`cooplift.plants._cable_kernels`), in order.
+CABLE_PARAMS = (
+    "m", "I", "gamma", "jr", "kfa", "kft", "mL", "point", "JL", "kftL",
+    "r", "L", "elastic", "kel", "cel", "grav", "rest", "alpha", "beta", "hi",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -323,7 +324,7 @@ class CableTeam:
 
     n_disturbance = 3
 
-    def __init__(self, params: CableTeamParams) -> None:
+    def __init__(self, params: CableTeamParams, *, max_events: int = 20_000) -> None:
         self.params = params
         n = params.n
         self.n = n
@@ -363,7 +364,15 @@ class CableTeam:
             float(params.baumgarte[1]),
             self._hi,
         )
-        self.events: list[Event] = []
+        self._named = dict(
+            zip(CABLE_PARAMS, self.kernel_params, strict=True),
+            etol=float(params.event_time_tol),
+            ltol=float(params.length_tol),
+        )
+        #: the kernels' event log (time, kind, cable, impulse), its count and a failure time
+        self._events = np.zeros((int(max_events), 4))
+        self._counts = np.zeros(2, dtype=np.int64)
+        self._info = np.zeros(2)
         self._sl = body_slices(n)
         names = [
             "x [m]",
@@ -509,53 +518,60 @@ class CableTeam:
         return np.array(x[BODY * self.n : BODY * self.n + 3])
 
     # ------------------------------------------------------------ hybrid step
-    def _step(
-        self, t: float, x: FloatArray, u: FloatArray, force: Callable, h: float
-    ) -> tuple[FloatArray, FloatArray]:
-        """RK4 from ``(t, x)`` over ``h`` in the current mode, projected, and the event
-        functions at its end: ``(x_next, g)``, by :func:`~cooplift.plants._cable_kernels.rk4_step`.
+    @property
+    def events(self) -> list[Event]:
+        """Every located :class:`Event` of the steps taken, in time order (from the
+        kernel's log, which the Python :meth:`advance` and the compiled loop both fill)."""
+        k = int(self._counts[0])
+        kinds = ("taut", "slack", "liftoff", "touchdown")
+        return [
+            Event(float(e[0]), kinds[int(e[1])], int(e[2]), float(e[3])) for e in self._events[:k]
+        ]
 
-        The kernel takes the four stage winds; they are first read at ``x`` and then
-        checked against ``force`` at the stage states the kernel returns, and the step
-        is rerun with the winds read there until they agree bit for bit (a wind that
-        does not depend on the state agrees at once; one that does converges in at most
-        three reruns, each fixing one more stage).  So the result is that of RK4 with the
-        wind read at every stage state."""
-        kp = self.kernel_params
-        N = self.n_states
-        X = np.empty((4, N))
-        xn = np.empty(N)
-        gn = np.empty(self.n + 1)
-        th = t + 0.5 * h
-        W = np.empty((4, 3))
-        W[0] = force(t, x)
-        W[1] = W[2] = force(th, x)
-        W[3] = force(t + h, x)
-        times = (th, th, t + h)
-        for _ in range(4):
-            CABLE.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
-            same = True
-            for i in range(1, 4):
-                wi = force(times[i - 1], X[i])
-                if not _same3(wi, W[i]):
-                    W[i] = wi
-                    same = False
-            if same:
-                break
-        else:
-            CABLE.rk4_step(t, x, u, W, h, X, xn, gn, *kp)
-        we = force(t + h, xn)
-        if not _same3(we, W[3]):
-            CABLE.event_values(t + h, xn, u, np.asarray(we, float), gn, *kp)
-        return xn, gn
+    def compiled(self) -> KernelSpec:
+        """The kernels of :mod:`cooplift.plants._cable_kernels`: ``advance`` (the physics
+        step with its events, which the composed loop calls instead of its RK4 block),
+        ``derivative``, ``actuate`` and ``task``; the event log is the kernel state."""
+        mod = "cooplift.plants._cable_kernels"
+        return KernelSpec(
+            "plant",
+            {
+                "advance": f"{mod}:advance",
+                "derivative": f"{mod}:derivative",
+                "actuate": f"{mod}:actuate",
+                "task": f"{mod}:task",
+            },
+            params=self._named,
+            state={"events": self._events, "counts": self._counts, "info": self._info},
+            on_request=self._failed,
+        )
 
-    def _rk4(self, t, x, u, force, h) -> FloatArray:
-        return self._step(t, x, u, force, h)[0]
-
-    def _events(self, t, x, u, force) -> FloatArray:
-        out = np.empty(self.n + 1)
-        CABLE.event_values(t, x, u, np.asarray(force(t, x), float), out, *self.kernel_params)
-        return out
+    def _failed(self, code: int, t: float) -> None:
+        """Raise the error of failure ``code`` of :func:`~cooplift.plants._cable_kernels.advance`
+        (the spec's ``on_request``: the compiled loop calls it, as :meth:`advance` does)."""
+        te = float(self._info[0])
+        if code == CABLE.F_TIPPED:
+            raise PayloadTipped(
+                f"no consistent cable mode at t = {te:.6g} s: the cables would tip the resting "
+                "payload (its contact holds it level; tipping about an edge is not modelled)"
+            )
+        if code == CABLE.F_NO_MODE:
+            raise SimulationDiverged(f"no consistent cable mode at t = {te:.6g} s")
+        if code == CABLE.F_ZENO:
+            raise SimulationDiverged(
+                f"cable modes switched {CABLE.MAX_SWITCHES} times in one step at "
+                f"t = {te:.6g} s (a Zeno sequence)"
+            )
+        if code == CABLE.F_IMPULSE:
+            raise SimulationDiverged(
+                f"the cable impulse problem has no solution at t = {te:.6g} s (degenerate cables)"
+            )
+        if code == CABLE.F_LOG_FULL:
+            raise CoopliftError(
+                f"more than {self._events.shape[0]} cable events by t = {te:.6g} s "
+                "(CableTeam(max_events=...) holds more)"
+            )
+        raise CoopliftError(f"cable advance kernel failed with code {code} at t = {te:.6g} s")
 
     def advance(
         self,
@@ -565,63 +581,34 @@ class CableTeam:
         force: Callable[[float, FloatArray], FloatArray],
         h: float,
     ) -> FloatArray:
-        """One step of ``h`` from ``(t, x)`` with rotor speeds ``u`` held and wind
-        ``force(t, x)``: RK4 in the current mode, projected onto the taut constraints,
-        every event inside the step located (Brent, to ``event_time_tol``) and handled.
+        """One step of ``h`` from ``(t, x)`` with rotor speeds ``u`` held
+        (:func:`cooplift.plants._cable_kernels.advance`, the kernel the compiled loop
+        calls): RK4 in the current mode, projected onto the taut constraints, every event
+        inside the step located (Brent, to ``event_time_tol``) and handled.
+
+        The wind is read at the step's start state at ``t``, ``t + h/2`` and ``t + h``
+        (the quadratic through them between); a wind that depends on the state is
+        refused (:class:`~cooplift.errors.ConfigError`), as in the compiled loop.
 
         Raises :class:`~cooplift.errors.SimulationDiverged` if the modes keep
         switching without time advancing (a Zeno sequence), and
         :class:`~cooplift.errors.PayloadTipped` if no mode is consistent while the
         payload rests on the ground (the cables would tip it)."""
-        from scipy.optimize import brentq
-
+        x0 = np.array(x, dtype=float)
+        d0 = np.array(force(t, x0), dtype=float)
+        d1 = np.array(force(t + 0.5 * h, x0), dtype=float)
+        d2 = np.array(force(t + h, x0), dtype=float)
+        xn = x0.copy()
         u = np.ascontiguousarray(u, dtype=float)
-        tol = self.params.event_time_tol
-        rem, tc, xc = float(h), float(t), np.array(x, float)
-        for _ in range(64):
-            xn, gn = self._step(tc, xc, u, force, rem)
-            hit = np.flatnonzero(gn < 0)
-            if hit.size == 0:
-                return xn
-            g0 = self._events(tc, xc, u, force)
-            best, which = rem, -1
-            for j in hit:
-                if g0[j] <= 0 and self._grazing(tc, xc, u, force, rem, int(j), g0[j]):
-                    continue  # at a length or on the ground, moving away
-                if g0[j] <= 0:
-                    th = 0.0
-                else:
-
-                    def gj(s, j=j, tc=tc, xc=xc):
-                        return self._step(tc, xc, u, force, s)[1][j]
-
-                    th = brentq(gj, 0.0, rem, xtol=tol, rtol=4 * np.finfo(float).eps)
-                if which < 0 or th < best:
-                    best, which = th, int(j)
-            if which < 0:
-                return xn
-            xe = self._rk4(tc, xc, u, force, best) if best > 0 else xc
-            te = tc + best
-            xc = self._handle(te, xe, u, force, which)
-            tc, rem = te, rem - best
-            if rem <= 1e-15 * max(1.0, abs(t)):
-                return xc
-        raise SimulationDiverged(
-            f"cable modes switched 64 times in one step at t = {t:.6g} s (a Zeno sequence)"
-        )
-
-    def _grazing(self, t, x, u, force, rem, j: int, g0: float) -> bool:
-        """A slack cable at its length that shortens, an airborne payload at its resting
-        height that rises, an elastic cable whose function grows from zero (it has just
-        switched: the function fell through zero in the other mode): no event (the
-        function is zero, not crossing)."""
-        _, Lb, flags, resting = self._split(x)
-        if j < self.n:
-            if self._elastic[j]:  # its sign at a short trial step: growing or not
-                s = min(rem, ELASTIC_PROBE)
-                return float(self._step(t, x, u, force, s)[1][j]) > g0
-            return (not flags[j]) and float(self.geometry(x).dphi[j]) <= 0.0
-        return (not resting) and float(Lb[5]) >= 0.0
+        rec = (*self._named.values(), self._events, self._counts, self._info)
+        code = CABLE.advance(float(t), xn, u, d0, d1, d2, float(h), *rec)
+        if code:
+            self._failed(int(code), t)
+        if not _same3(np.asarray(force(t + h, xn), float), d2):
+            raise ConfigError(
+                "disturbance", ADVANCE_DISTURBANCE, "a disturbance that reads the state"
+            )
+        return xn
 
     def _elastic_flags(self, x: FloatArray) -> FloatArray:
         """``x`` with each elastic cable flagged taut where it pulls
@@ -641,142 +628,36 @@ class CableTeam:
         return x
 
     # ------------------------------------------------------------- events
-    def _handle(self, t, x, u, force, which: int) -> FloatArray:
-        """Impulses and the new modes at an event of function ``which``."""
-        x = np.array(x, float)
-        n = self.n
-        _, Lb, flags, resting = self._split(x)
-        old_flags, old_rest = flags.copy(), resting
-        if which < n and self._elastic[which]:  # the spring-damper starts or stops pulling
-            x[self._sl["taut"].start + which] = 0.0 if flags[which] else 1.0
-            flags = self._split(x)[2]
-        g = self.geometry(x)
-        cand = ~self._elastic & (flags | (g.phi > -self.params.length_tol))
-        touchdown = which == n and not resting  # the payload stops: a plastic impact
-        if touchdown:
-            Lb[V] = 0.0
-            Lb[W] = 0.0
-            resting = True
-            x[-1] = 1.0
-        impulses = np.zeros(n)
-        elastic_event = which < n and bool(self._elastic[which])
-        if touchdown or (which < n and not flags[which] and not elastic_event):
-            impulses = self.impulse(x, cand)
-            x = self.apply_impulse(x, impulses, resting)
-        g = self.geometry(x)
-        cand = cand & ~(g.dphi < -1e-9)  # separating after the impulse
-        forced_slack = np.zeros(n, bool)
-        if which < n and flags[which] and not elastic_event:
-            forced_slack[which] = True
-        no_rest = which == n and old_rest
-        S, rest = self._settle(t, x, u, force(t, x), cand, resting, forced_slack, no_rest)
-        S = S | (self._elastic & flags)  # the elastic cables keep their (switched) flags
-        x[self._sl["taut"]] = S.astype(float)
-        x[-1] = 1.0 if rest else 0.0
-        x = self._project(x)
-        for i in range(n):
-            if S[i] and not old_flags[i]:
-                self.events.append(Event(t, "taut", i, float(impulses[i])))
-            elif old_flags[i] and not S[i]:
-                self.events.append(Event(t, "slack", i))
-        if old_rest and not rest:
-            self.events.append(Event(t, "liftoff"))
-        elif rest and not old_rest:
-            self.events.append(Event(t, "touchdown"))
-        return x
-
     def impulse(self, x: FloatArray, cand: NDArray[np.bool_]) -> FloatArray:
-        """Tension impulses (n,) [N s] of the inelastic impact of the cables in ``cand``:
-        the solution of the LCP ``P >= 0``, ``w = A P - J v- >= 0``, ``P . w = 0``
-        (``A = J M^-1 J^T``; every cable's stretching rate after the impact is
-        ``-w <= 0``), by enumeration of the active sets (payload fixed if resting)."""
-        resting = self._split(x)[3]
+        """Tension impulses (n,) [N s] of the inelastic impact of the cables in ``cand``
+        (:func:`cooplift.plants._cable_kernels.impulse`: the LCP ``P >= 0``,
+        ``w = A P - J v- >= 0``, ``P . w = 0``, ``A = J M^-1 J^T``, by enumeration of the
+        active sets; payload fixed if resting)."""
+        x = np.ascontiguousarray(x, dtype=float)
         g = self.geometry(x)
-        idx = np.flatnonzero(cand)
-        out = np.zeros(self.n)
-        if idx.size == 0:
-            return out
         kp = self.kernel_params
-        A = CABLE.mode_matrix(
-            np.asarray(cand, np.bool_), resting, g.n, g.b, kp[0], kp[6], kp[7], kp[8]
-        )
-        q = g.dphi[idx]  # J v-
-        k = idx.size
-        scale = max(1e-12, float(np.max(np.abs(q))))
-        for size in range(k, -1, -1):
-            for act in itertools.combinations(range(k), size):
-                a = list(act)
-                P = np.zeros(k)
-                if a:
-                    P[a] = np.linalg.solve(A[np.ix_(a, a)], q[a])
-                if np.any(P < -1e-12 * scale):
-                    continue
-                if np.any(A @ P - q < -1e-10 * scale):
-                    continue
-                out[idx] = np.maximum(P, 0.0)
-                return out
-        raise SimulationDiverged("the cable impulse problem has no solution (degenerate cables)")
+        out = np.zeros(self.n)
+        ok = CABLE.impulse(
+            x, np.asarray(cand, np.bool_), self._split(x)[3], g.n, g.b, g.dphi,
+            kp[0], kp[6], kp[7], kp[8], out,
+        )  # fmt: skip
+        if not ok:
+            raise SimulationDiverged(
+                "the cable impulse problem has no solution (degenerate cables)"
+            )
+        return out
 
     def apply_impulse(self, x: FloatArray, P: FloatArray, resting: bool) -> FloatArray:
         """The state after tension impulses ``P`` (n,) [N s]: ``v+ = v- - M^-1 J^T P``
-        (a resting payload does not move)."""
+        (a resting payload does not move;
+        :func:`cooplift.plants._cable_kernels.apply_impulse`)."""
         x = np.array(x, float)
-        Qb, Lb, _, _ = self._split(x)
         g = self.geometry(x)
-        Qb[:, V] -= (P / self._m)[:, None] * g.n
-        if not resting:
-            Lb[V] += (P @ g.n) / self._mL
-            if not self._point:
-                Lb[W] += (P @ g.b) / self._JL
-        return x
-
-    def _settle(self, t, x, u, wind, cand, resting, forced_slack, no_rest):
-        """The acceleration-level mode problem: the taut cables (tension >= 0, the
-        others not stretching) and whether the payload rests (normal force >= 0, else
-        it lifts), by enumeration; ``forced_slack`` cables are left out if any mode
-        without them is consistent."""
-        n = self.n
-        g = self.geometry(x)
-        Fq, _, FL, tauL = self._forces(x, u, np.asarray(wind, float), g)
-        at_ground = self._rest is not None and (
-            resting or abs(x[BODY * n + 2] - self._rest) < self.params.length_tol
+        kp = self.kernel_params
+        CABLE.apply_impulse(
+            x, np.asarray(P, float), bool(resting), g.n, g.b, kp[0], kp[6], kp[7], kp[8]
         )
-        idx = np.flatnonzero(cand)
-        eps = 1e-9 * max(1.0, float(np.max(np.abs(Fq))), abs(float(FL[2])))
-        rest_opts = ([True] if at_ground and not no_rest else []) + [False]
-        r = self.kernel_params[10]
-        fallback = None
-        for size in range(idx.size, -1, -1):
-            for act in itertools.combinations(idx, size):
-                S = np.zeros(n, bool)
-                S[list(act)] = True
-                for rest in rest_opts:
-                    lam = self._solve(S, rest, g, Fq, FL, tauL, stabilise=False)
-                    if np.any(lam[S] < -eps):
-                        continue
-                    aq, aL, dwL = self._accelerations(lam, rest, g, Fq, FL, tauL)
-                    out = cand & ~S  # their d2phi: must not stretch
-                    if np.any(out):
-                        dd = aq[out] - aL - np.cross(dwL, r[out]) @ g.R.T
-                        phidd = np.einsum("ij,ij->i", g.n[out], dd) + g.c[out]
-                        if np.any(phidd > eps / self._m[out]):
-                            continue
-                    if rest and -(FL[2] + lam @ g.n[:, 2]) < -eps:
-                        continue
-                    if not rest and at_ground and aL[2] < -eps / self._mL:
-                        continue
-                    if np.any(S & forced_slack):
-                        fallback = fallback or (S, rest)
-                        continue
-                    return S, rest
-        if fallback is not None:
-            return fallback
-        if at_ground:
-            raise PayloadTipped(
-                f"no consistent cable mode at t = {t:.6g} s: the cables would tip the resting "
-                "payload (its contact holds it level; tipping about an edge is not modelled)"
-            )
-        raise SimulationDiverged(f"no consistent cable mode at t = {t:.6g} s")
+        return x
 
     # ------------------------------------------------------------- helpers
     def initial_state(
@@ -801,9 +682,15 @@ class CableTeam:
                 f"cables[{i}]", "a start with every cable at most its length", float(g.dist[i])
             )
         cand = ~self._elastic & (g.phi > -self.params.length_tol)
-        S, rest = self._settle(
-            0.0, x, np.asarray(u, float), wind, cand, rest, np.zeros(n, bool), False
-        )
+        S = np.zeros(n, np.bool_)
+        code, rest = CABLE.settle(
+            x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(wind, dtype=float),
+            np.asarray(cand, np.bool_), bool(rest), np.zeros(n, np.bool_), False,
+            self.params.length_tol, S, *self.kernel_params,
+        )  # fmt: skip
+        if code:
+            self._info[0] = 0.0
+            self._failed(int(code), 0.0)
         x[self._sl["taut"]] = S.astype(float)
         x[-1] = 1.0 if rest else 0.0
         return self._elastic_flags(self._project(x))

@@ -2,7 +2,7 @@
 
 The plant is :class:`~cooplift.plants.cable_team.CableTeam` (taut and slack cables,
 located events, ground contact; ``docs/cables.md``), stepped by its own ``advance``
-on the Python loop; the controller is the geometric baseline (Lee, Sreenath & Kumar,
+kernel in the composed loop; the controller is the geometric baseline (Lee, Sreenath & Kumar,
 CDC 2013) or cooplift's SDRE cable controller (:mod:`cooplift.controllers.cable`).
 The trajectory is the payload's: quintic segments through ``[trajectory]`` waypoints
 (lift off the ground, carry, put down).  Wind as for the rigid team (``[wind]``).
@@ -400,9 +400,6 @@ class Scenario(ScenarioBase):
         # a plugin's [controller.params] are its own: the built-in gets none
         over = {"controller.type": name, "controller.params": {}}
         return with_overrides(self, over)  # type: ignore[return-value]
-
-    def compiled_loop(self, prep: Prepared, *, keep_series: bool = True):
-        return None, "the cable team runs on the Python loop (its plant locates its events)"
 
     # ---------------------------------------------------------------- builders
     def team_params(self) -> CableTeamParams:

@@ -230,6 +230,8 @@ def batch_plan(preps: Sequence[Any]) -> tuple[list[dict[str, KernelSpec]], str]:
         plan, why = compose.kernel_plan(prep)
         if plan is None:
             return [], f"world {w}: {why}"
+        if "advance" in plan["plant"].functions:  # its failure codes are served one world at a time
+            return [], f"world {w}: its plant steps itself (an advance kernel)"
         plans.append(plan)
     ref = plans[0]
     for w, plan in enumerate(plans[1:], 1):
