@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cooplift.capacity.scenario import ScenarioFeasibility
 from cooplift.controllers.cable import (
@@ -313,11 +314,55 @@ def test_a_box_its_first_cables_would_tip_ends_as_payload_tipped_and_fails_its_v
     """cable-lift-4 with a 50 g box: the first taut corner cables would tip it (the
     plant-level case is in test_cable_team.py); the run stops with its own status."""
     from cooplift.status import ExitStatus
+    from sim.test_engine_census import _same
 
-    res = short("cable-lift-4", 2.2, **{"payload.mass": 0.05}).run()
+    sc = short("cable-lift-4", 2.2, **{"payload.mass": 0.05})
+    res = sc.run()
+    assert res.metadata["engine"] == "compiled"  # the kernel's failure code, raised by its spec
     assert res.status is ExitStatus.PAYLOAD_TIPPED and "tip" in res.message
     assert 1.0 < res.status_time < 2.2
     assert not res.verdict.passed and "payload_tipped" in " ".join(res.verdict.reasons)
+    _same(res, with_overrides(sc, {"sim.engine": "python"}).run())  # the same stop, row, time
+
+
+@njit(cache=True)
+def state_wind(t, x, d):
+    """A disturbance kernel that reads the state (the first vehicle's x velocity)."""
+    d[0] = 0.5 * x[3]
+    d[1] = 0.0
+    d[2] = 0.0
+
+
+class StateWind:
+    """A wind that depends on the state, with its kernel."""
+
+    def force(self, t, state):
+        return np.array([0.5 * state[3], 0.0, 0.0])
+
+    def compiled(self):
+        from cooplift.protocols import KernelSpec
+
+        return KernelSpec("disturbance", {"force": f"{__name__}:state_wind"})
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_a_wind_that_reads_the_state_is_refused_on_both_engines(engine):
+    """The plant reads the wind at each physics step's start state, so a wind of the
+    state is refused in one line naming the disturbance, not silently approximated."""
+    import dataclasses
+
+    sc = short("cable-point-3", 0.05, **{"sim.engine": engine})
+    prep = dataclasses.replace(sc.prepare(), disturbance=StateWind())
+    if engine == "compiled":
+        from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+        plan, why = kernel_plan(prep)
+        assert plan is not None, why
+        with pytest.raises(ConfigError, match="^disturbance: .*does not depend on the state"):
+            run_composed(prep, plan)
+    else:
+        with pytest.raises(ConfigError, match="^disturbance: .*does not depend on the state"):
+            prep.run()
 
 
 UNC = {

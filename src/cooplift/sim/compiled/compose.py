@@ -35,6 +35,14 @@ compiled) before the timer starts, and numba compiles inside the run (a kernel
 first called by ``on_request``) are measured and recorded as
 ``metadata["compile_seconds"]``, not as ``loop_seconds``.
 
+A hybrid plant that steps itself offers the optional ``advance`` slot (one physics
+step with its own event location, impulses and discrete mode in ``x``): the body
+then calls it instead of its RK4 block, with the disturbance at the step's start,
+middle and end read at its start state (:data:`_ADVANCE_KERNEL`); a failure code it
+returns is raised by the plant spec's ``on_request`` and recorded as the Python
+plant's error would be (:func:`_plant_failed`).  Run as Python, the body calls the
+plant's Python ``advance(t, x, u, force, h)`` (:data:`_ADVANCE`).
+
 :func:`kernel_plan` says which component offers no kernel.
 """
 
