@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cooplift.capacity.scenario import ScenarioFeasibility
 from cooplift.controllers.cable import (
@@ -116,6 +117,45 @@ def short(name: str, t_final: float, **over):
     return with_overrides(load_scenario(name), {"sim.t_final": t_final, **over})
 
 
+@pytest.mark.parametrize(
+    ("name", "controller", "seconds"),
+    [
+        ("cable-point-3", "sdre", 2.0),
+        ("cable-point-3", "geometric", 2.0),
+        ("cable-lift-4", "sdre", 2.5),
+    ],
+)
+def test_the_compiled_loop_equals_the_python_loop_through_the_events(name, controller, seconds):
+    """Both engines of the same composition (the plant's advance kernel in the generated
+    loop; ``CableTeam.advance`` and the controllers' ``update`` on the Python loop) give
+    the same bits through the taut events and the lift-off, and the same event log."""
+    from sim.test_engine_census import _same
+
+    sc = short(name, seconds, **{"controller.type": controller})
+    fast = sc.run()
+    ref = with_overrides(sc, {"sim.engine": "python"}).run()
+    assert fast.metadata["engine"] == "compiled", fast.metadata["engine_reason"]
+    assert ref.metadata["engine"] == "python"
+    assert fast.extra_metrics["taut_events"] >= 3 and fast.extra_metrics["liftoff_times_s"]
+    _same(fast, ref)
+    assert fast.extra_metrics == ref.extra_metrics
+
+
+def test_a_subclass_replacing_a_stage_runs_its_python_stages_not_the_kernel():
+    """A controller subclass whose Riccati step is its own (a cold solve) offers no
+    kernel, so the run takes the Python loop and its own stage runs."""
+    from cooplift.riccati.care import lqr_gain
+
+    class ColdSDRE(SDRECableController):
+        def attitude_gain(self, w):
+            A, B = self.attitude_sdc(w)
+            return lqr_gain(A, B, self._Qr, self._Rw)
+
+    ctrl = ColdSDRE(rigid_team())
+    assert ctrl.compiled() is None and "attitude_gain" in ctrl.compiled_reason()
+    assert SDRECableController(rigid_team()).compiled() is not None
+
+
 def test_geometric_baseline_lifts_the_point_mass():
     res = short("cable-point-3", 4.0, **{"controller.type": "geometric"}).run()
     assert res.status.ok
@@ -163,8 +203,7 @@ def test_bad_cable_input_is_one_config_error():
     with pytest.raises(ConfigError, match="trajectory"):
         parse_scenario(doc)
     sc = short("cable-point-3", 1.0, **{"sim.engine": "compiled"})
-    with pytest.raises(ConfigError, match="sim.engine"):
-        sc.run()
+    assert sc.run().metadata["engine"] == "compiled"  # no longer refused: the kind compiles
 
 
 def test_same_seed_same_bytes_and_a_massless_load_is_a_static_failure():
@@ -275,11 +314,55 @@ def test_a_box_its_first_cables_would_tip_ends_as_payload_tipped_and_fails_its_v
     """cable-lift-4 with a 50 g box: the first taut corner cables would tip it (the
     plant-level case is in test_cable_team.py); the run stops with its own status."""
     from cooplift.status import ExitStatus
+    from sim.test_engine_census import _same
 
-    res = short("cable-lift-4", 2.2, **{"payload.mass": 0.05}).run()
+    sc = short("cable-lift-4", 2.2, **{"payload.mass": 0.05})
+    res = sc.run()
+    assert res.metadata["engine"] == "compiled"  # the kernel's failure code, raised by its spec
     assert res.status is ExitStatus.PAYLOAD_TIPPED and "tip" in res.message
     assert 1.0 < res.status_time < 2.2
     assert not res.verdict.passed and "payload_tipped" in " ".join(res.verdict.reasons)
+    _same(res, with_overrides(sc, {"sim.engine": "python"}).run())  # the same stop, row, time
+
+
+@njit(cache=True)
+def state_wind(t, x, d):
+    """A disturbance kernel that reads the state (the first vehicle's x velocity)."""
+    d[0] = 0.5 * x[3]
+    d[1] = 0.0
+    d[2] = 0.0
+
+
+class StateWind:
+    """A wind that depends on the state, with its kernel."""
+
+    def force(self, t, state):
+        return np.array([0.5 * state[3], 0.0, 0.0])
+
+    def compiled(self):
+        from cooplift.protocols import KernelSpec
+
+        return KernelSpec("disturbance", {"force": f"{__name__}:state_wind"})
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_a_wind_that_reads_the_state_is_refused_on_both_engines(engine):
+    """The plant reads the wind at each physics step's start state, so a wind of the
+    state is refused in one line naming the disturbance, not silently approximated."""
+    import dataclasses
+
+    sc = short("cable-point-3", 0.05, **{"sim.engine": engine})
+    prep = dataclasses.replace(sc.prepare(), disturbance=StateWind())
+    if engine == "compiled":
+        from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+        plan, why = kernel_plan(prep)
+        assert plan is not None, why
+        with pytest.raises(ConfigError, match="^disturbance: .*does not depend on the state"):
+            run_composed(prep, plan)
+    else:
+        with pytest.raises(ConfigError, match="^disturbance: .*does not depend on the state"):
+            prep.run()
 
 
 UNC = {
