@@ -15,7 +15,10 @@ composed run: the suite checks that a batch equals N single runs bit for bit
 for every kind.
 
 A controller's ``on_request`` (a Riccati solve the kernel asks Python for) is
-served per world between compiled calls, on the world's own components.
+served per world between compiled calls, on the world's own components, at
+most :data:`MAX_REQUESTS_PER_STEP` times in a row at one step.  A failure is
+a world's own (:func:`run_batch`): a kernel that raises ends only the world
+it raised in, charged to the same steps as in a single run.
 
 What a batch refuses, in one line each (:func:`batch_plan`): a component
 without kernels (the run would be on the Python loop), and worlds whose
@@ -24,6 +27,7 @@ kernels or record shapes differ.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import importlib.util
 import sys
@@ -38,6 +42,7 @@ from cooplift.errors import ConfigError
 from cooplift.protocols import KernelSpec, NoDisturbance
 from cooplift.sim.compiled import compose
 from cooplift.sim.compiled.codes import (
+    CHUNK_STEPS,
     RUN_BAD_REFERENCE,
     RUN_CHUNK,
     RUN_DIVERGED,
@@ -61,7 +66,18 @@ from cooplift.sim.period import (
 )
 from cooplift.sim.result import SimulationResult
 
-__all__ = ["RUN_POST_BAD_REFERENCE", "SCRATCH", "Batch", "batch_plan", "run_batch"]
+__all__ = [
+    "MAX_REQUESTS_PER_STEP",
+    "RUN_POST_BAD_REFERENCE",
+    "SCRATCH",
+    "Batch",
+    "batch_plan",
+    "run_batch",
+]
+
+#: Requests a world's kernel may ask at one step, served in a row, before the world ends
+#: (a controller whose ``on_request`` never gives its kernel what it asks would loop forever).
+MAX_REQUESTS_PER_STEP = 32
 
 #: Code of a world whose period ran but whose reference at the next step is invalid.
 RUN_POST_BAD_REFERENCE = 101
@@ -181,18 +197,42 @@ def _state_roots(rec: tuple) -> set[int]:
     return {id(_root(a)) for _, a in arrays}
 
 
+def _byte_span(a: np.ndarray) -> tuple[int, int]:
+    """The first and one-past-last byte addresses ``a`` reaches (any strides, any order)."""
+    low = high = a.__array_interface__["data"][0]
+    if a.size == 0:
+        return low, high
+    for n, s in zip(a.shape, a.strides, strict=True):
+        if s < 0:
+            low += (n - 1) * s
+        else:
+            high += (n - 1) * s
+    return low, high + a.itemsize
+
+
 def _own_state(rec: tuple, taken: set[int]) -> tuple:
     """``rec`` with the state arrays whose bases are in ``taken`` copied (the others kept).
 
     Worlds run in parallel threads, so a workspace two components share across
     prepared runs (e.g. a cached trajectory's) would be written by two worlds
-    at once.  The copy keeps every view of the world's records a view of the
-    same copied base (offsets and strides kept), so a world's arrays alias
-    exactly as its components' do.
+    at once.  The copy is of the bytes the base's views reach, whatever its
+    layout (C, Fortran, strided, a view of a foreign buffer), and each view is
+    rebuilt on it with its own offset and strides: a world's arrays alias
+    exactly as its components' do, and keep their numba types (layout included).
     """
     if not (_state_roots(rec) & taken):
         return rec
-    copies: dict[int, np.ndarray] = {}
+    found: list[tuple[str, np.ndarray]] = []
+    for r in (1, 3, 5, 7):
+        _arrays(rec[r], "", found)
+    spans: dict[int, tuple[int, int]] = {}  # root -> bytes its views reach in this record
+    for _, a in found:
+        root = _root(a)
+        if id(root) in taken:
+            lo, hi = _byte_span(a)
+            old = spans.get(id(root), (lo, hi))
+            spans[id(root)] = (min(lo, old[0]), max(hi, old[1]))
+    copies: dict[int, tuple[np.ndarray, int]] = {}  # root -> (its bytes copied, their start)
 
     def own(value: Any) -> Any:
         if isinstance(value, tuple):
@@ -202,15 +242,16 @@ def _own_state(rec: tuple, taken: set[int]) -> tuple:
         root = _root(value)
         if id(root) not in taken:  # the world's own: kept (its component may update it)
             return value
-        if not root.flags.c_contiguous:
-            return value.copy()
-        new = copies.get(id(root))
-        if new is None:
-            new = copies[id(root)] = root.copy()
-        offset = value.__array_interface__["data"][0] - root.__array_interface__["data"][0]
-        return np.ndarray(
-            value.shape, value.dtype, buffer=new, offset=offset, strides=value.strides
-        )
+        got = copies.get(id(root))
+        if got is None:
+            lo, hi = spans[id(root)]
+            src = np.ctypeslib.as_array((ctypes.c_uint8 * (hi - lo)).from_address(lo))
+            got = copies[id(root)] = (src.copy(), lo)
+        buf, lo = got
+        offset = value.__array_interface__["data"][0] - lo
+        out = np.ndarray(value.shape, value.dtype, buffer=buf, offset=offset, strides=value.strides)
+        out.flags.writeable = value.flags.writeable
+        return out
 
     return tuple(own(r) if k % 2 else r for k, r in enumerate(rec))
 
@@ -452,6 +493,26 @@ class Batch:
         self.module.restore(self.W, active, self.worlds, self.snaps)
         self.X[active] = self.X0[active]
 
+    def save(self, active: np.ndarray) -> dict[int, tuple[np.ndarray, list[np.ndarray]]]:
+        """Copies of each active world's state (``X`` and its state records' arrays)."""
+        out = {}
+        for w in map(int, np.flatnonzero(active)):
+            found: list[tuple[str, np.ndarray]] = []
+            for r in (1, 3, 5, 7):
+                _arrays(self._recs[w][r], "", found)
+            out[w] = (self.X[w].copy(), [a.copy() for _, a in found])
+        return out
+
+    def put_back(self, w: int, saved: tuple[np.ndarray, list[np.ndarray]]) -> None:
+        """Put world ``w``'s state back as :meth:`save` copied it."""
+        x, arrays = saved
+        self.X[w] = x
+        found: list[tuple[str, np.ndarray]] = []
+        for r in (1, 3, 5, 7):
+            _arrays(self._recs[w][r], "", found)
+        for (_, a), c in zip(found, arrays, strict=True):
+            a[...] = c
+
     def serve(self, w: int, t: float) -> Stop | None:
         """Serve world ``w``'s controller request at ``t``; the failure it ends with, if any."""
         ctrl = self.plans[w]["controller"]
@@ -532,6 +593,13 @@ class Batch:
                     spec.finish()
 
 
+def _raised(err: BaseException) -> BaseException:
+    """The kernel's own exception of a parallel region's (numba wraps it in a SystemError)."""
+    while isinstance(err, SystemError) and isinstance(err.__cause__, Exception):
+        err = err.__cause__
+    return err
+
+
 def run_batch(
     preps: Sequence[Any],
     plans: Sequence[dict[str, KernelSpec]] | None = None,
@@ -542,44 +610,85 @@ def run_batch(
 
     Each result equals :func:`~cooplift.sim.compiled.compose.run_composed` of
     the same prepared run (every logged array bit for bit, the status and its
-    message), except the loop's wall time, which is the batch's.
+    message), except its timing: ``loop_seconds`` and ``compile_seconds``
+    (:data:`~cooplift.sim.period.TIMING_KEYS`) are the batch's divided by its
+    worlds, the batch's own in ``batch_loop_seconds`` and
+    ``batch_compile_seconds``.  Numba compiles (the loop's machine code loaded
+    or compiled before the timer starts, a kernel first called by an
+    ``on_request``) are compile time, not loop time.
+
+    The worlds step in calls of :data:`CHUNK_STEPS` steps each, as a single run
+    does, so a world's failure is charged to the same steps: when a kernel
+    raises, every world of that call is put back where the call found it and
+    run again alone, and only the world that raises again ends, with its own
+    ``component_error``; the others go on.  A world whose kernel asks for the
+    same step's request more than :data:`MAX_REQUESTS_PER_STEP` times ends with
+    a ``component_error`` of its controller (:class:`~cooplift.sim.period.BadReturn`).
     """
     b = Batch(preps, plans)
     W, N = b.W, b.N
     active = np.ones(W, dtype=np.bool_)
     i0 = np.zeros(W, dtype=np.int64)
-    i1 = np.full(W, N, dtype=np.int64)
     r0 = np.zeros(W, dtype=np.int64)
     stops: list[Stop | None] = [None] * W
     rows = np.zeros(W, dtype=np.int64)
+    asked = np.zeros(W, dtype=np.int64)  # requests served in a row at step i0[w]
     # load (or compile) the machine code outside the timed part: steps N + 1.. are none
-    i_none = np.full(W, N + 1, dtype=np.int64)
-    b.call(active, i_none, i_none, r0, False)
+    with compose._compiling() as warm:
+        i_none = np.full(W, N + 1, dtype=np.int64)
+        b.call(active, i_none, i_none, r0, False)
     b.X[:] = b.X0
-    wall0 = time.perf_counter()
-    while active.any():
-        try:
-            b.call(active, i0, i1, r0, False)
-        except Exception as err:  # a kernel raised (numba's raise): which world is unknown
-            t = float(np.min(i0[active])) * b.dt
-            for v in np.flatnonzero(active):
-                stops[v] = kernel_raised(b.plans[v], t, err)
-                rows[v] = i0[v]
-            break
-        for w in map(int, np.flatnonzero(active)):
-            code, i = int(b.codes[w]), int(b.steps[w])
-            if code == RUN_NEED_SOLVE:
-                stop = b.serve(w, i * b.dt)
-                if stop is None:
-                    i0[w] = i
+    with compose._compiling() as compiled:
+        wall0 = time.perf_counter()
+        while active.any():
+            i1 = i0 + (CHUNK_STEPS - 1)  # a single run's chunks (compose._drive)
+            saved = b.save(active)
+            try:
+                b.call(active, i0, i1, r0, False)
+            except Exception:  # a kernel raised (numba's raise) in some world: find which
+                for v in map(int, np.flatnonzero(active)):
+                    b.put_back(v, saved[v])
+                    one = np.zeros(W, dtype=np.bool_)
+                    one[v] = True
+                    try:
+                        b.call(one, i0, i1, r0, False)
+                    except Exception as err:  # this world's kernel: it ends, alone
+                        stops[v] = kernel_raised(b.plans[v], float(i0[v]) * b.dt, _raised(err))
+                        rows[v] = i0[v]
+                        active[v] = False
+            stop: Stop | None
+            for w in map(int, np.flatnonzero(active)):
+                code, i = int(b.codes[w]), int(b.steps[w])
+                if code == RUN_CHUNK:
+                    i0[w], asked[w] = i, 0
                     continue
-                stops[w], rows[w] = stop, i
-            elif code == RUN_DONE:
-                rows[w] = N + 1
-            else:
-                stops[w], rows[w] = b.stop_of(w, code), i
-            active[w] = False
-    loop_seconds = time.perf_counter() - wall0
+                if code == RUN_NEED_SOLVE:
+                    asked[w] = asked[w] + 1 if i == i0[w] else 1
+                    if asked[w] > MAX_REQUESTS_PER_STEP:
+                        stop = failure(
+                            "controller",
+                            b.preps[w].controller,
+                            i * b.dt,
+                            BadReturn(
+                                f"kernel asked for request {int(b.reqs[w])} at the same step "
+                                f"more than {MAX_REQUESTS_PER_STEP} times in a row (its "
+                                "on_request does not give it what it needs)"
+                            ),
+                        )
+                    else:
+                        stop = b.serve(w, i * b.dt)
+                    if stop is None:
+                        i0[w] = i
+                        continue
+                    stops[w], rows[w] = stop, i
+                elif code == RUN_DONE:
+                    rows[w] = N + 1
+                else:
+                    stops[w], rows[w] = b.stop_of(w, code), i
+                active[w] = False
+        wall = time.perf_counter() - wall0
+    loop_seconds = wall - compiled.seconds
+    compile_seconds = warm.seconds + compiled.seconds
     b.finish()
     out = []
     for w, prep in enumerate(b.preps):
@@ -591,6 +700,8 @@ def run_batch(
             "loop_module": str(b.loop_module.__file__),
             "batch_module": str(b.module.__file__),
             "batch_worlds": W,
+            "batch_loop_seconds": loop_seconds,
+            "batch_compile_seconds": compile_seconds,
         }
         frame = layout(plant, meta, 1, log.arrays)
         k = int(rows[w])
@@ -602,10 +713,18 @@ def run_batch(
             for name, size in sizes.items() if k else ():
                 extras[name] = lg[:k, col : col + int(size)].copy()
                 col += int(size)
-        stop = stops[w]
-        steps = N if stop is None else k
+        end = stops[w]
+        steps = N if end is None else k
         res = assemble(
-            log, k, frame, stop, extras=extras, loop_seconds=loop_seconds / W, steps=steps, dt=b.dt
+            log,
+            k,
+            frame,
+            end,
+            extras=extras,
+            loop_seconds=loop_seconds / W,
+            steps=steps,
+            dt=b.dt,
+            compile_seconds=compile_seconds / W,
         )
         out.append(res)
         if on_world is not None:
