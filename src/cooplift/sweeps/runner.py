@@ -20,9 +20,10 @@ from cooplift.sweeps.worker import CaseBatch, CaseFailure, SweepContext, check_b
 __all__ = ["SweepRun", "batches", "open_sweep", "run_sweep"]
 
 #: Aim of one task's compute time [s]: long enough that a task's overhead (a
-#: round trip to a worker, one store transaction) is small, short enough to
-#: balance the end of the sweep between workers and to commit often.
-TASK_SECONDS = 0.5
+#: round trip to a worker, one store transaction) is small and that its cases
+#: fill batches of the compiled engine (:mod:`cooplift.capacity.batched`),
+#: short enough to balance the end of the sweep between workers and to commit often.
+TASK_SECONDS = 2.0
 #: Most cases in one task (and so in one store transaction).
 MAX_BATCH = 64
 #: Cases per task of the check before the store exists (a check is milliseconds).
@@ -73,14 +74,22 @@ def _context(plan: SweepPlan) -> tuple[str, bytes]:
 
 
 def batches(
-    plan: SweepPlan, cases: Sequence[tuple[int, str, dict[str, Any]]], size: Callable[[], int]
+    plan: SweepPlan,
+    cases: Sequence[tuple[int, str, dict[str, Any]]],
+    size: Callable[[], int],
+    *,
+    threads: int | None = None,
 ) -> Iterator[CaseBatch]:
-    """``cases`` of ``plan`` as consecutive :class:`CaseBatch` es, each ``size()`` long."""
+    """``cases`` of ``plan`` as consecutive :class:`CaseBatch` es, each ``size()`` long.
+
+    ``threads``: numba threads each task's batches step their worlds on
+    (``None``: every core, for a task run in this process).
+    """
     token, blob = _context(plan)
     i = 0
     while i < len(cases):
         n = max(1, int(size()))
-        yield CaseBatch(token, blob, tuple(cases[i : i + n]))
+        yield CaseBatch(token, blob, tuple(cases[i : i + n]), threads)
         i += n
 
 
@@ -88,7 +97,7 @@ def _one_case_each(batch: CaseBatch) -> list[CaseBatch] | None:
     """A batch of several cases as one-case batches (``None`` for a single case)."""
     if len(batch.cases) < 2:
         return None
-    return [CaseBatch(batch.token, batch.context, (c,)) for c in batch.cases]
+    return [CaseBatch(batch.token, batch.context, (c,), batch.threads) for c in batch.cases]
 
 
 def _check_on(plan: SweepPlan, executor: Executor) -> None:
@@ -233,7 +242,10 @@ def run_sweep(
     sizer = _Sizer(len(todo), getattr(ex, "workers", 1), batch_size)
     keys = {i: k for i, k, _ in todo}
     try:
-        items = batches(plan, todo, sizer)
+        # one process per core, each stepping its batches on one thread; in this process,
+        # a batch steps its worlds on every core
+        threads = None if isinstance(ex, InlineExecutor) else 1
+        items = batches(plan, todo, sizer, threads=threads)
         try:
             results = ex.imap_unordered(run_batch, items, split=_one_case_each)
         except TypeError:  # an executor of one's own, without ``split``

@@ -9,7 +9,10 @@ Layout (schema version :data:`SCHEMA_VERSION`, also in ``PRAGMA user_version``;
     plan(idx INTEGER PRIMARY KEY, case_key TEXT UNIQUE, params TEXT)
                                                every planned case, written once
     cases(case_key TEXT PRIMARY KEY, idx, <metric columns>, params, metrics,
-          wall_s, worker, finished_at)         one row per finished case
+          wall_s, worker, engine, finished_at) one row per finished case (``engine``:
+                                               which ran it, ``compiled-batch``,
+                                               ``compiled`` or ``python``; added to a
+                                               store written before it existed)
     failures(case_key TEXT PRIMARY KEY, idx, kind, reason, attempts, last_at)
                                                cases that failed and are not stored
                                                (``raised``: the case raised; ``crashed``:
@@ -53,7 +56,17 @@ from typing import Any
 from cooplift.errors import StoreError
 from cooplift.sweeps.worker import METRIC_COLUMNS
 
-__all__ = ["APPLICATION_ID", "FORMAT", "SCHEMA_VERSION", "SweepStore", "check_db_path"]
+__all__ = [
+    "APPLICATION_ID",
+    "EXECUTION_COLUMNS",
+    "FORMAT",
+    "SCHEMA_VERSION",
+    "SweepStore",
+    "check_db_path",
+]
+
+#: Columns of a case row that describe how it ran, not its result (they differ between runs).
+EXECUTION_COLUMNS = ("wall_s", "worker", "engine")
 
 FORMAT = "cooplift-sweep"
 SCHEMA_VERSION = 1
@@ -191,6 +204,10 @@ class SweepStore:
                 store._set_wal()
                 with store._guard("adding the failures table"):
                     store.con.execute(_FAILURES_TABLE)  # (a store written before it existed)
+                with store._guard("adding the engine column"):
+                    cols = {r[1] for r in store.con.execute("PRAGMA table_info(cases)")}
+                    if "engine" not in cols:  # (a store written before it existed)
+                        store.con.execute("ALTER TABLE cases ADD COLUMN engine TEXT")
             store._clears_failures = True
         except BaseException:
             store.close()
@@ -295,11 +312,12 @@ class SweepStore:
   {cols},
   wall_s REAL,
   worker TEXT,
+  engine TEXT,
   finished_at TEXT NOT NULL
 )"""
             )
             axes = list(meta.get("axes", []))
-            taken = {"case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker"}
+            taken = {"case_key", "idx", "params", *METRIC_COLUMNS, *EXECUTION_COLUMNS}
             # an axis named like a result column (a `controller` table axis) gets a prefix
             extra = "".join(
                 f", json_extract(params, {_sql_str('$.' + _quote(a))}) AS "
@@ -524,7 +542,7 @@ class SweepStore:
             return {r[0]: int(r[1]) for r in self.con.execute(q)}
 
     # ------------------------------------------------------------ writing
-    _COLS = ("case_key", "idx", "params", *METRIC_COLUMNS, "wall_s", "worker")
+    _COLS = ("case_key", "idx", "params", *METRIC_COLUMNS, *EXECUTION_COLUMNS)
 
     def insert(self, row: Mapping[str, Any]) -> bool:
         """Store one finished case in its own transaction; False if it was already there."""

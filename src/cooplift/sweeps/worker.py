@@ -32,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.capacity.batched import engine_of
 from cooplift.capacity.scenario import payload_fields
 from cooplift.capacity.search import Evaluation
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.requirements import judge
 from cooplift.scenarios.base import parse_scenario
-from cooplift.sim.result import ExitStatus
+from cooplift.sim.result import ExitStatus, SimulationResult
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -132,6 +133,8 @@ class CaseBatch:
     token: str
     context: bytes
     cases: tuple[tuple[int, str, dict[str, Any]], ...]
+    threads: int | None = None
+    """Numba threads of the worker's batches (``None``: every core; 1 in a pool worker)."""
 
     def __len__(self) -> int:
         return len(self.cases)
@@ -183,20 +186,42 @@ def _build(ctx: SweepContext, key: str, params: Mapping[str, Any]) -> Any:
 def run_batch(batch: CaseBatch) -> list[dict[str, Any] | CaseFailure]:
     """Run every case of ``batch``; one row (or :class:`CaseFailure`) per case, in order.
 
-    A case that raises does not stop the others of its batch.
+    The cases run through :func:`~cooplift.capacity.batched.run_scenarios`:
+    those whose compositions allow step together in batches of the compiled
+    engine (``batch.threads`` numba threads), the others one by one, as
+    ``cooplift run`` runs them; each row's ``engine`` names the engine that
+    ran it.  A case that raises does not stop the others of its batch.
     """
+    from cooplift.capacity.batched import run_scenarios
+
     ctx = context_of(batch)
-    out: list[dict[str, Any] | CaseFailure] = []
-    for index, key, params in batch.cases:
+    out: list[dict[str, Any] | CaseFailure | None] = [None] * len(batch.cases)
+    built: list[tuple[int, Any, float]] = []  # (position, scenario, seconds to build)
+    for pos, (index, key, params) in enumerate(batch.cases):
         t0 = time.perf_counter()
         try:
-            sc = _build(ctx, key, params)
-            out.append(_run(sc, index, key, params, ctx.error_bound, ctx.error_after, t0))
+            built.append((pos, _build(ctx, key, params), time.perf_counter() - t0))
         except (KeyboardInterrupt, SystemExit):
             raise
         except Exception as err:  # reported per case by the runner
-            out.append(CaseFailure(index, f"{type(err).__name__}: {err}".splitlines()[0]))
-    return out
+            out[pos] = _failure(index, err)
+    t0 = time.perf_counter()
+    outcomes = run_scenarios([sc for _, sc, _ in built], threads=batch.threads)
+    share = (time.perf_counter() - t0) / max(1, len(built))  # each case's part of the batch
+    for (pos, sc, build_s), outcome in zip(built, outcomes, strict=True):
+        index, key, params = batch.cases[pos]
+        t0 = time.perf_counter() - build_s - share
+        try:
+            out[pos] = _row(sc, index, key, params, ctx.error_bound, ctx.error_after, outcome, t0)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as err:  # reported per case by the runner
+            out[pos] = _failure(index, err)
+    return [r for r in out if r is not None]
+
+
+def _failure(index: int, err: BaseException) -> CaseFailure:
+    return CaseFailure(index, f"{type(err).__name__}: {err}".splitlines()[0])
 
 
 def check_batch(batch: CaseBatch) -> tuple[int, str, str, Any] | None:
@@ -232,25 +257,36 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     """
     t0 = time.perf_counter()
     sc = task.scenario if task.scenario is not None else parse_scenario(task.doc)
-    return _run(sc, task.index, task.key, task.params, task.error_bound, task.error_after, t0)
+    try:
+        outcome: SimulationResult | Exception = sc.run()
+    except (InfeasibleLoadError, ConfigError) as err:
+        outcome = err
+    return _row(
+        sc, task.index, task.key, task.params, task.error_bound, task.error_after, outcome, t0
+    )
 
 
-def _run(
+def _row(
     sc: Any,
     index: int,
     key: str,
     params: Mapping[str, Any],
     error_bound: float,
     error_after: float,
+    outcome: SimulationResult | Exception,
     t0: float,
 ) -> dict[str, Any]:
+    """The row of a case whose ``sc.run()`` gave ``outcome`` (its result or its exception).
+
+    Only a refusal (:class:`InfeasibleLoadError`, :class:`ConfigError`) is a
+    row; another exception is raised again (a bug: not stored, retried).
+    """
     row: dict[str, Any] = {"case_key": key, "idx": index}
     row["params"] = json.dumps(_clean(params), sort_keys=True)
     row["payload_kg"] = _num(sc.payload_kg)
     row["controller"] = getattr(getattr(sc, "controller", None), "type", None)
-    try:
-        res = sc.run()
-    except (InfeasibleLoadError, ConfigError) as err:
+    if isinstance(outcome, InfeasibleLoadError | ConfigError):
+        err = outcome
         # only a payload the actuators cannot hold is a load-capacity verdict; any
         # other refusal is this case's configuration (deterministic, so stored too)
         static = isinstance(err, InfeasibleLoadError) or (
@@ -267,6 +303,9 @@ def _run(
             metrics=json.dumps({}),
         )
         return _finish(row, t0)
+    if isinstance(outcome, BaseException):
+        raise outcome
+    res = outcome
     if res.status is ExitStatus.INTERRUPTED:
         raise KeyboardInterrupt
     # the one definition of pass: the scenario's requirements, with the sweep's E_max window
@@ -294,6 +333,7 @@ def _run(
         binding_constraint=None if binding is None or ev.feasible else binding.label,
         binding_time_s=(None if binding is None or ev.feasible else _num(binding.violation_time)),
         message=res.message,
+        engine=engine_of(res),
         metrics=json.dumps(
             _clean(
                 {
