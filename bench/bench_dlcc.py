@@ -2,7 +2,9 @@
 
 The search on ``single-arm-line`` (SPEC §8: step from 0 kg by the scenario's
 payload, refine to 0.01 kg) is timed end to end, including the process pool
-start for 2 workers.  The plain-bisection row shows what the margin-guided
+start for 2 workers, and with each round's masses stepped as one batch of the
+compiled engine on 2 threads instead (``workers2_batch``, what ``dlcc --workers 2``
+runs for a composition that batches).  The plain-bisection row shows what the margin-guided
 refinement saves (number of closed-loop runs and time).  Speed-issue target:
 under a minute on 2 cores.  The last row is the capacity with a confidence bound
 (``--uncertain 100`` with Paper B's ``gamma0``, issue 22: at most 60 s on 2 cores) beside
@@ -19,7 +21,7 @@ from pathlib import Path
 from _common import Row, ratio
 
 
-def _search(workers: int, guided: bool, quick: bool):
+def _search(workers: int, guided: bool, quick: bool, *, batched: bool = False):
     from cooplift.capacity import ScenarioFeasibility, search_capacity
     from cooplift.scenarios import load_scenario, with_overrides
 
@@ -29,7 +31,10 @@ def _search(workers: int, guided: bool, quick: bool):
     feas = ScenarioFeasibility(sc)
     kw = dict(step=sc.payload_kg, tol=0.01, guided=guided, batch=workers)
     t0 = time.perf_counter()
-    if workers > 1:
+    if workers > 1 and batched:  # a round's masses as one batch on `workers` threads
+        feas.threads = workers
+        r = search_capacity(feas, map_fn=feas.map, **kw)
+    elif workers > 1:
         from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as pool:
@@ -69,6 +74,8 @@ def run(quick: bool = False) -> list[Row]:
     _search(1, True, True)  # warm-up: load the compiled kernels
     t1, r1 = _search(1, True, quick)
     t2, r2 = _search(2, True, quick)
+    _search(2, True, True, batched=True)  # warm-up: load (or compile) the batch wrapper
+    t2b, r2b = _search(2, True, quick, batched=True)
     tb, rb = _search(1, False, quick)
     tu, ru, n, run_s = _uncertain(quick)
     ideal = ru.runs * run_s / 2
@@ -92,6 +99,23 @@ def run(quick: bool = False) -> list[Row]:
             note=note(r2) + "; includes starting the pool",
         ),
         Row(
+            "dlcc.search.single_arm.workers2_batch",
+            t2b,
+            "s",
+            baseline="2 workers (process pool)",
+            baseline_value=t2,
+            ratio=ratio(t2, t2b),
+            note=note(r2b)
+            + "; each round's 2 masses as one batch on 2 threads (what `dlcc --workers 2` "
+            "runs); same masses and capacity as the pool: "
+            + (
+                "yes"
+                if [e.mass_kg for e in r2b.evaluations] == [e.mass_kg for e in r2.evaluations]
+                and r2b.capacity_kg == r2.capacity_kg
+                else "NO"
+            ),
+        ),
+        Row(
             "dlcc.search.single_arm.guided_vs_bisection",
             t1,
             "s",
@@ -110,7 +134,8 @@ def run(quick: bool = False) -> list[Row]:
             note=(
                 f"{what}, gamma0 = Paper B, c = 0.95, p = 0.9: {ru.capacity_kg:.3f} kg "
                 f"(P_L {ru.at_capacity.lower:.3f}), {len(ru.evaluations)} masses, {ru.runs} "
-                f"runs of {run_s:.3f} s; target <= 60 s at N = 100"
+                f"runs of {run_s:.3f} s; the draws batched on 2 threads of this process; "
+                "target <= 60 s at N = 100"
             ),
         ),
     ]

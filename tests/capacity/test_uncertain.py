@@ -389,9 +389,10 @@ def test_python_api_resume_runs_nothing_twice():
     again = uncertain_capacity(sc, known_draws=got, **kw)
     assert again.runs == 0 and again.to_dict() == ref.to_dict()
     assert ref.runs == len(got)
-    # no workers given and no executor_for: in this process, the same result
+    # no workers given and no executor_for: in this process (its draws batched on every
+    # core's thread, so a decided mass may have run a few draws it did not need), the same result
     auto = uncertain_capacity(sc, **{**kw, "workers": None})
-    assert auto.to_dict() == ref.to_dict() and auto.runs == ref.runs
+    assert auto.to_dict() == ref.to_dict() and auto.runs >= ref.runs
 
 
 def test_dask_threads_give_the_same_result():

@@ -24,12 +24,14 @@ worlds in this process).  A scenario runs on its own, exactly as
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TypeVar
 
 from cooplift.sim.result import SimulationResult
 
-__all__ = ["BATCH_WORLDS", "engine_of", "run_scenarios"]
+__all__ = ["BATCH_WORLDS", "can_batch", "engine_of", "run_scenarios"]
+
+T = TypeVar("T")
 
 #: Most worlds in one batch: their log buffers are held together (a 5 s run at 1 kHz of
 #: Paper B Case 2 logs about 3 MB), and a batch this size keeps every thread busy.
@@ -75,6 +77,16 @@ def _batchable(sc: Any) -> tuple[Any, Any, str] | None:
     return prep, plan, why
 
 
+def can_batch(sc: Any) -> bool:
+    """Whether :func:`run_scenarios` would step ``sc`` in a batch (beside its like)."""
+    try:
+        return _batchable(sc) is not None
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception:  # prepare() refuses it: it runs (and fails) on its own
+        return False
+
+
 def _group_key(prep: Any, plan: Any) -> tuple:
     st = prep.settings
     kernels = tuple(
@@ -94,8 +106,12 @@ def _single(sc: Any) -> SimulationResult | Exception:
 
 
 def run_scenarios(
-    scenarios: Sequence[Any], *, worlds: int = BATCH_WORLDS, threads: int | None = None
-) -> list[SimulationResult | Exception]:
+    scenarios: Sequence[Any],
+    *,
+    worlds: int = BATCH_WORLDS,
+    threads: int | None = None,
+    then: Callable[[int, SimulationResult | Exception], T] | None = None,
+) -> list[Any]:
     """Each scenario's ``run()`` result, or the exception its ``run()`` raises, in order.
 
     Parameters
@@ -107,10 +123,16 @@ def run_scenarios(
     threads
         Numba threads a batch steps its worlds on (``None``: numba's setting,
         every core; a process that shares the cores with others asks for 1).
+    then
+        ``then(k, outcome)`` is called as soon as scenario ``k``'s run is done
+        and its value is returned in place of the outcome, so that a caller who
+        keeps only numbers (a sweep's row, an evaluation's margins) holds at most
+        one batch's time series.
     """
     from cooplift.sim.compiled.batch import run_batch
 
-    out: list[SimulationResult | Exception | None] = [None] * len(scenarios)
+    take = then if then is not None else (lambda k, outcome: outcome)
+    out: dict[int, Any] = {}
     groups: dict[tuple, list[tuple[int, Any, Any, str]]] = {}
     for k, sc in enumerate(scenarios):
         try:
@@ -118,16 +140,17 @@ def run_scenarios(
         except (KeyboardInterrupt, SystemExit):
             raise
         except Exception as err:  # prepare() refused it, as run() would
-            out[k] = err
+            out[k] = take(k, err)
             continue
         if got is None:
-            out[k] = _single(sc)
+            out[k] = take(k, _single(sc))
             continue
         prep, plan, why = got
         groups.setdefault(_group_key(prep, plan), []).append((k, prep, plan, why))
+    size = max(1, int(worlds))
     for members in groups.values():
-        for at in range(0, len(members), max(1, int(worlds))):
-            part = members[at : at + max(1, int(worlds))]
+        for at in range(0, len(members), size):
+            part = members[at : at + size]
             results: list[SimulationResult] | None = None
             if len(part) > 1:
                 try:
@@ -139,13 +162,13 @@ def run_scenarios(
                     results = None
             if results is None:
                 for k, *_ in part:
-                    out[k] = _single(scenarios[k])
+                    out[k] = take(k, _single(scenarios[k]))
                 continue
             for (k, prep, _, why), res in zip(part, results, strict=True):
-                out[k] = _finish(scenarios[k], prep, res, why)
-    done = [r for r in out if r is not None]
-    assert len(done) == len(scenarios)  # every scenario got its result or its exception
-    return done
+                out[k] = take(k, _finish(scenarios[k], prep, res, why))
+            del results  # (the batch's buffers go with its last result)
+    assert len(out) == len(scenarios)  # every scenario got its result or its exception
+    return [out[k] for k in range(len(scenarios))]
 
 
 def _finish(sc: Any, prep: Any, res: SimulationResult, why: str) -> SimulationResult | Exception:

@@ -12,6 +12,7 @@ dotted-path overrides that select each policy.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 import typing
@@ -20,10 +21,11 @@ from typing import Any
 
 from cooplift import _arguments as check
 from cooplift.budgets import workers_from
+from cooplift.capacity.batched import can_batch
 from cooplift.capacity.search import CapacityResult, Evaluation, check_search, search_capacity
 from cooplift.errors import ConfigError, InfeasibleLoadError
 from cooplift.requirements import Constraint, Margin, judge
-from cooplift.sim.result import ExitStatus
+from cooplift.sim.result import ExitStatus, SimulationResult
 
 if typing.TYPE_CHECKING:
     from cooplift.scenarios.base import ScenarioBase
@@ -248,6 +250,8 @@ class ScenarioFeasibility:
         # or plugin controller included, never a built-in re-parsed from its document
         self.scenario = scenario
         self.payload_fields = payload_fields(scenario)
+        #: Numba threads of :meth:`map`'s batches (``None``: numba's setting).
+        self.threads: int | None = None
 
     def for_draw(self, index: int) -> ScenarioFeasibility:
         """The same requirements on draw ``index`` of the scenario's random draws
@@ -260,13 +264,60 @@ class ScenarioFeasibility:
         t0 = time.perf_counter()
         sc = self.scenario.with_payload(mass_kg)
         try:
-            res = sc.run()
-        except InfeasibleLoadError as err:
-            return _static_failure(mass_kg, str(err), t0)
-        except ConfigError as err:
-            if err.field in self.payload_fields:  # the actuators cannot hold it at rest
-                return _static_failure(mass_kg, str(err), t0)
-            raise
+            outcome: SimulationResult | Exception = sc.run()
+        except (InfeasibleLoadError, ConfigError) as err:
+            outcome = err
+        return self.evaluation(mass_kg, outcome, time.perf_counter() - t0)
+
+    def map(self, feasible: Callable[[float], Any], masses: Sequence[float]) -> list[Evaluation]:
+        """``map_fn`` of :func:`search_capacity`: the masses of a round in one batch.
+
+        ``feasible`` is this object (the search passes it); the runs go through
+        :func:`~cooplift.capacity.batched.run_scenarios` on :attr:`threads`
+        numba threads, and each :class:`Evaluation` is the one ``self(mass)`` gives.
+        """
+        return self.evaluate_scenarios(
+            [(m, self.scenario.with_payload(m)) for m in masses], threads=self.threads
+        )
+
+    def evaluate_scenarios(
+        self, items: Sequence[tuple[float, ScenarioBase]], *, threads: int | None = None
+    ) -> list[Evaluation]:
+        """The :class:`Evaluation` of each ``(mass, scenario)``, the runs batched where they can.
+
+        Each equals ``self(mass)`` of a feasibility whose scenario is that one
+        (:func:`~cooplift.capacity.batched.run_scenarios` gives every run the
+        result of its own ``run()``); ``wall_s`` is each run's share of the batch.
+        """
+        from cooplift.capacity.batched import run_scenarios
+
+        if not items:
+            return []
+        t0 = time.perf_counter()
+        evs = run_scenarios(  # each result judged as it comes (its series dropped)
+            [sc for _, sc in items],
+            threads=threads,
+            then=lambda k, outcome: self.evaluation(items[k][0], outcome, 0.0),
+        )
+        share = (time.perf_counter() - t0) / len(items)
+        return [dataclasses.replace(e, wall_s=share) for e in evs]
+
+    def evaluation(
+        self, mass_kg: float, outcome: SimulationResult | Exception, wall_s: float
+    ) -> Evaluation:
+        """The :class:`Evaluation` of a run at ``mass_kg`` that gave ``outcome``.
+
+        ``outcome`` is the run's result or what its ``run()`` raised: a payload
+        the actuators cannot hold is a failed evaluation (``static_hold``),
+        another exception is raised again.
+        """
+        if isinstance(outcome, InfeasibleLoadError):
+            return _static_failure(mass_kg, str(outcome), wall_s)
+        if isinstance(outcome, ConfigError) and outcome.field in self.payload_fields:
+            return _static_failure(mass_kg, str(outcome), wall_s)  # cannot hold it at rest
+        if isinstance(outcome, BaseException):
+            raise outcome
+        res = outcome
         if res.status is ExitStatus.INTERRUPTED:
             raise KeyboardInterrupt
         if self.constraints is None:
@@ -275,13 +326,7 @@ class ScenarioFeasibility:
         else:
             margins = tuple(c.margin(res) for c in self.constraints)
             ok = not any(m.violated for m in margins)
-        return Evaluation(
-            mass_kg,
-            ok,
-            margins,
-            wall_s=time.perf_counter() - t0,
-            message=res.message,
-        )
+        return Evaluation(mass_kg, ok, margins, wall_s=wall_s, message=res.message)
 
 
 def _leaves(doc: Any, prefix: str = "") -> dict[str, Any]:
@@ -305,9 +350,9 @@ def payload_fields(scenario: ScenarioBase) -> frozenset[str]:
     return frozenset(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
 
 
-def _static_failure(mass: float, message: str, t0: float) -> Evaluation:
+def _static_failure(mass: float, message: str, wall_s: float) -> Evaluation:
     m = Margin("static_hold", -1.0, 0.0, 0.0)
-    return Evaluation(mass, False, (m,), wall_s=time.perf_counter() - t0, message=message)
+    return Evaluation(mass, False, (m,), wall_s=wall_s, message=message)
 
 
 # -------------------------------------------------------------------- search
@@ -348,8 +393,11 @@ def scenario_capacity(
         Upper end of the coarse scan [kg]; default twice the first failing mass
         (see :func:`~cooplift.capacity.search.search_capacity`).
     workers
-        Parallel simulations per round (a spawn-safe process pool is created
-        unless ``pool`` is given).  ``None``: run ``start`` in this process
+        Parallel simulations per round: one batch of the compiled engine on
+        ``workers`` threads where the composition allows
+        (:func:`~cooplift.capacity.batched.can_batch`), else a spawn-safe
+        process pool (unless ``pool`` is given); the same masses and answers
+        either way.  ``None``: run ``start`` in this process
         first and use all cores only if that run took longer than
         :data:`AUTO_POOL_RUN_S`.
     pool
@@ -386,7 +434,12 @@ def scenario_capacity(
         guided=guided,
         known=known,
     )
-    if pool is None and workers > 1:
+    if pool is None and workers > 1 and can_batch(sc):
+        # a round's masses step together on `workers` threads: the same masses and
+        # evaluations as on a pool of `workers` processes, without starting them
+        feas.threads = workers
+        result = search_capacity(feas, batch=workers, map_fn=feas.map, **kwargs)
+    elif pool is None and workers > 1:
         from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as own:
@@ -477,11 +530,11 @@ def compare_capacity(
                     **search,
                 )
 
-    if workers > 1:
+    if workers > 1 and not can_batch(scenario):
         from cooplift.parallel import spawn_pool
 
         with spawn_pool(workers) as pool:
             body(pool)
-    else:
+    else:  # (each search batches its rounds, or starts a pool of its own if it cannot)
         body(None)
     return out

@@ -23,6 +23,7 @@ confidence bound".
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections import Counter
@@ -32,10 +33,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cooplift import budgets
+from cooplift.capacity.batched import can_batch
 from cooplift.capacity.confidence import lower_bound, min_draws, passes_needed, upper_bound
 from cooplift.capacity.scenario import ScenarioFeasibility, auto_workers, select
 from cooplift.capacity.search import CapacityResult, Evaluation, _as_evaluation, search_capacity
 from cooplift.errors import ConfigError
+from cooplift.parallel import default_workers
 from cooplift.requirements import Margin
 
 if TYPE_CHECKING:
@@ -60,6 +63,11 @@ MAX_DRAWS = budgets.DLCC_MAX_DRAWS
 COUNT_MARGIN = "pass_count"
 
 DrawKey = tuple[float, int]
+
+#: Draws run together in one batch of the compiled engine (where the composition allows),
+#: per thread: a mass decided early has run fewer than this many draws per thread more than
+#: it needed (as an executor keeps two tasks per worker in flight).
+BATCH_DRAWS_PER_THREAD = 2
 
 
 def _key(mass: float) -> float:
@@ -284,6 +292,13 @@ class ScenarioDraw:
         mass, index = item
         return self.base.for_draw(index)(mass)
 
+    def many(self, items: Sequence[DrawKey], *, threads: int | None = None) -> list[Evaluation]:
+        """``[self(item) for item in items]``, the runs stepped in batches where they can
+        (:meth:`ScenarioFeasibility.evaluate_scenarios`)."""
+        sc = self.base.scenario
+        pairs = [(m, sc.with_draw(i).with_payload(m)) for m, i in items]
+        return self.base.evaluate_scenarios(pairs, threads=threads)
+
 
 class UncertainFeasibility:
     """Feasibility of a mass from ``N`` draws: ``lower bound >= p`` (see the module).
@@ -322,6 +337,13 @@ class UncertainFeasibility:
         self.required = float(pass_probability)
         self.executor = executor
         self.on_draw = on_draw
+        self.batch_threads: int | None = None
+        """With no executor and a draw that runs many at once (``draw.many``, e.g.
+        :class:`ScenarioDraw`): numba threads of the batches it runs (``None``: numba's
+        setting).  Set by :func:`uncertain_capacity` when the composition batches."""
+        self.batched = False
+        """Run the draws through ``draw.many``, :data:`BATCH_DRAWS_PER_THREAD` per thread
+        at a time."""
         self.runs = 0
         """Draws run by this object (resumed ones not counted)."""
         self._draws: dict[float, dict[int, Evaluation]] = {}
@@ -387,6 +409,15 @@ class UncertainFeasibility:
 
     def _run(self, todo: list[DrawKey]) -> None:
         fn = self.draw
+        many = getattr(fn, "many", None)
+        if self.executor is None and self.batched and many is not None:
+            items = self._items(todo)
+            # (pulled a batch at a time: a mass decided meanwhile needs no more draws)
+            size = BATCH_DRAWS_PER_THREAD * (self.batch_threads or default_workers())
+            while chunk := list(itertools.islice(items, size)):
+                for (k, i), ev in zip(chunk, many(chunk, threads=self.batch_threads), strict=True):
+                    self._store(k, i, ev)
+            return
         if self.executor is None:
             pairs: Iterable[tuple[DrawKey, Any]] = ((it, fn(it)) for it in self._items(todo))
         else:
@@ -541,9 +572,13 @@ def uncertain_capacity(
     controller, policy, error_bound, error_after, start, step, tol, max_mass
         As for :func:`~cooplift.capacity.scenario.scenario_capacity`.
     workers
-        Local processes for the draws; ``None``: run draw 0 at ``start`` here
-        and use all cores when ``N`` such runs take longer than
-        :data:`~cooplift.capacity.scenario.AUTO_POOL_RUN_S`.  Ignored with ``executor``.
+        More than 1 (or ``None``) where the composition batches
+        (:func:`~cooplift.capacity.batched.can_batch`): numba threads of this
+        process that step :data:`BATCH_DRAWS_PER_THREAD` draws per thread at a
+        time (``None``: every core).  Otherwise local processes for the draws;
+        ``None``: run draw 0 at ``start`` here and use all cores when ``N``
+        such runs take longer than :data:`~cooplift.capacity.scenario.AUTO_POOL_RUN_S`.
+        Ignored with ``executor``.  The answer is the same with any of them.
     executor
         An executor of :mod:`cooplift.sweeps.executors` (e.g. Dask); not closed here.
     executor_for
@@ -590,7 +625,13 @@ def uncertain_capacity(
     if not (math.isfinite(start) and start >= 0):
         raise ConfigError("start", "a finite number >= 0 (kg)", start)
     own = None
-    if executor is None:
+    if executor is None and workers != 1 and can_batch(sc):
+        # the draws step together in batches on `workers` threads of this process
+        # (every core when not given): nothing to start, the same answer (one worker:
+        # one draw at a time, as before, so a mass decided early runs no draw it need not)
+        feas.batched = True
+        feas.batch_threads = workers
+    elif executor is None:
         if workers is None and executor_for is None:
             workers = 1  # no way to start workers: in this process, whatever a run costs
         elif workers is None:  # probe: one draw at the first mass, kept for the search

@@ -206,17 +206,45 @@ def run_batch(batch: CaseBatch) -> list[dict[str, Any] | CaseFailure]:
         except Exception as err:  # reported per case by the runner
             out[pos] = _failure(index, err)
     t0 = time.perf_counter()
-    outcomes = run_scenarios([sc for _, sc, _ in built], threads=batch.threads)
-    share = (time.perf_counter() - t0) / max(1, len(built))  # each case's part of the batch
-    for (pos, sc, build_s), outcome in zip(built, outcomes, strict=True):
+    share, left = 0.0, 0  # a batch's time per world, and its worlds still to be rowed
+
+    def row(k: int, outcome: SimulationResult | Exception) -> dict[str, Any] | CaseFailure:
+        """Case ``k``'s row, made as soon as its run is done (its series dropped with it).
+
+        Its ``wall_s``: its build, its run (an equal share of its batch's) and its row.
+        """
+        nonlocal t0, share, left
+        pos, sc, build_s = built[k]
         index, key, params = batch.cases[pos]
-        t0 = time.perf_counter() - build_s - share
+        now = time.perf_counter()
+        since = now - t0  # since the previous row was made
+        worlds = getattr(outcome, "metadata", {}).get("batch_worlds")
+        if worlds:
+            if left == 0:  # the batch's first row: the batch ran since
+                share, left, since = since / worlds, int(worlds), 0.0
+            left -= 1
+            since += share
         try:
-            out[pos] = _row(sc, index, key, params, ctx.error_bound, ctx.error_after, outcome, t0)
+            return _row(
+                sc,
+                index,
+                key,
+                params,
+                ctx.error_bound,
+                ctx.error_after,
+                outcome,
+                now - build_s - since,
+            )
         except (KeyboardInterrupt, SystemExit):
             raise
         except Exception as err:  # reported per case by the runner
-            out[pos] = _failure(index, err)
+            return _failure(index, err)
+        finally:
+            t0 = time.perf_counter()
+
+    rows = run_scenarios([sc for _, sc, _ in built], threads=batch.threads, then=row)
+    for (pos, _, _), r in zip(built, rows, strict=True):
+        out[pos] = r
     return [r for r in out if r is not None]
 
 
