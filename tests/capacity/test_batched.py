@@ -97,3 +97,17 @@ def test_only_a_draw_that_runs_many_is_batched():
     feas.batched = True  # a plain callable has no `many`: run one by one
     assert feas(3.0).feasible and not feas(6.0).feasible
     assert calls[:12] == list(range(12))
+
+
+def test_a_scenario_class_with_a_run_of_its_own_runs_its_own_way():
+    base = _arm()
+
+    class Tagged(type(base)):  # a user's subclass whose run() adds to the result
+        def run(self, progress=None, *, keep_series=True):
+            res = super().run(progress, keep_series=keep_series)
+            res.metadata["tagged"] = True
+            return res
+
+    scs = [Tagged.model_validate(base.with_draw(i).model_dump(mode="json")) for i in range(2)]
+    assert not can_batch(scs[0])
+    assert all(r.metadata.get("tagged") for r in run_scenarios(scs))

@@ -9,8 +9,8 @@ batches of :func:`~cooplift.sim.compiled.batch.run_batch` (numba threads over
 worlds in this process).  A scenario runs on its own, exactly as
 ``Scenario.run`` does, when
 
-- its ``sim.engine`` is ``"python"``, or its kind has a compiled loop of its own
-  (a ``compiled_loop`` other than the composed one);
+- its ``sim.engine`` is ``"python"``, or its kind (or a user's subclass) has a
+  compiled loop or a ``run`` of its own;
 - a component offers no kernel (it runs on the Python loop);
 - its run is long enough that ``Scenario.run`` checks its memory budget;
 - no other scenario of the call has its kernels and sim settings (a batch of one);
@@ -66,7 +66,11 @@ def _batchable(sc: Any) -> tuple[Any, Any, str] | None:
     from cooplift.scenarios.base import ScenarioBase
     from cooplift.sim.compiled.compose import kernel_plan
 
-    if sc.sim.engine == "python" or type(sc).compiled_loop is not ScenarioBase.compiled_loop:
+    cls = type(sc)
+    if sc.sim.engine == "python" or any(
+        getattr(cls, name) is not getattr(ScenarioBase, name)
+        for name in ("compiled_loop", "run", "_run_engine")
+    ):  # a kind (or a user's class) that runs its own way runs as it does
         return None
     if sc.sim.t_final / sc.sim.dt_control > 1e6:  # Scenario.run checks its budget first
         return None
