@@ -385,3 +385,23 @@ def test_a_kernel_controller_cannot_pass_unwritten_memory_or_ask_for_ever():
     ):
         asking.update(0.0, x, ref)
     assert served == [1] * MAX_REQUESTS_PER_STEP
+
+
+def test_an_unwritten_command_entry_is_the_same_failure_on_both_engines():
+    from cooplift.plugins import KernelController
+    from cooplift.sim.compiled.compose import kernel_plan, run_composed
+
+    def prep():
+        sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05})
+        p = sc._prepared()
+        p.controller = KernelController(_half_update, 3, params={"kp": np.ones(1)})
+        return p
+
+    fast_prep = prep()
+    plan, why = kernel_plan(fast_prep)
+    assert plan is not None, why
+    fast, slow = run_composed(fast_prep, plan), prep().run()
+    for res in (fast, slow):  # not "completed" with a 0 (compiled) or stale (Python) torque
+        assert res.status.value != "completed", res.status
+        assert res.status_time == 0.0 and "non-finite" in res.message, res.message
+    assert fast.status == slow.status and fast.message == slow.message

@@ -18,6 +18,7 @@ import pytest
 from numba import njit
 
 from cooplift.plugins import KernelController
+from cooplift.protocols import MAX_REQUESTS_PER_STEP
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled import batch as B
@@ -103,10 +104,10 @@ def test_a_request_asked_again_and_again_ends_its_world_with_a_recorded_failure(
         return p
 
     stuck, fine = B.run_batch([prep(1.0), prep(0.0)])
-    assert len(served) == B.MAX_REQUESTS_PER_STEP  # then the world ends, not before
+    assert len(served) == MAX_REQUESTS_PER_STEP  # then the world ends, not before
     assert stuck.status is ExitStatus.COMPONENT_ERROR and stuck.status_time == 0.0
     assert stuck.metadata["failure"]["role"] == "controller"
-    assert f"more than {B.MAX_REQUESTS_PER_STEP} times" in stuck.message
+    assert f"more than {MAX_REQUESTS_PER_STEP} times" in stuck.message
     assert stuck.time.size == 0  # no period ran, as no period had what it needed
     _same(_single(prep(0.0)), fine)
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError
-from cooplift.protocols import KernelSpec, NoDisturbance
+from cooplift.protocols import MAX_REQUESTS_PER_STEP, KernelSpec, NoDisturbance
 from cooplift.sim.compiled import compose
 from cooplift.sim.compiled.codes import (
     CHUNK_STEPS,
@@ -67,17 +67,12 @@ from cooplift.sim.period import (
 from cooplift.sim.result import SimulationResult
 
 __all__ = [
-    "MAX_REQUESTS_PER_STEP",
     "RUN_POST_BAD_REFERENCE",
     "SCRATCH",
     "Batch",
     "batch_plan",
     "run_batch",
 ]
-
-#: Requests a world's kernel may ask at one step, served in a row, before the world ends
-#: (a controller whose ``on_request`` never gives its kernel what it asks would loop forever).
-MAX_REQUESTS_PER_STEP = 32
 
 #: Code of a world whose period ran but whose reference at the next step is invalid.
 RUN_POST_BAD_REFERENCE = 101

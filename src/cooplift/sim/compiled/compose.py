@@ -67,7 +67,13 @@ from numba.core.errors import NumbaError
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError, CoopliftError
-from cooplift.protocols import ADVANCE_DISTURBANCE, KernelSpec, NoDisturbance, Reference
+from cooplift.protocols import (
+    ADVANCE_DISTURBANCE,
+    MAX_REQUESTS_PER_STEP,
+    KernelSpec,
+    NoDisturbance,
+    Reference,
+)
 from cooplift.sim.compiled.codes import (
     CHUNK_STEPS,
     RUN_BAD_REFERENCE,
@@ -153,6 +159,8 @@ def loop(i0, i1, r0, N, sub, dt, bound, x, cp, cs, pp, ps, tp, ts, dp, ds,
         t = i * dt
         if not reference_evaluate(t, qr, qdr, qddr, task{T_evaluate}):
             return RUN_BAD_REFERENCE, i, 0
+        for j in range(m):  # an entry the controller does not write is non-finite, not stale
+            u[j] = math.nan
         req = controller_update(t, x, qr, qdr, qddr, u, diag{C_update})
         if req != 0:
             return RUN_NEED_SOLVE, i, req
@@ -719,6 +727,7 @@ def _drive(
     a = log.arrays
     stop: Stop | None = None
     i, k, steps = 0, 0, 0  # next step, rows logged, periods integrated
+    asked, asked_at = 0, -1  # requests served in a row at step asked_at
     try:
         while True:
             if log.stats is not None and i - log.base >= d.rows:  # the buffers are full
@@ -763,6 +772,21 @@ def _drive(
                         controller,
                         t,
                         BadReturn(f"kernel returned request {req} and has no on_request"),
+                    )
+                    break
+                asked = asked + 1 if i == asked_at else 1
+                asked_at = i
+                if asked > MAX_REQUESTS_PER_STEP:
+                    k = steps = i
+                    stop = failure(
+                        "controller",
+                        controller,
+                        t,
+                        BadReturn(
+                            f"kernel asked for request {req} at the same step more than "
+                            f"{MAX_REQUESTS_PER_STEP} times in a row (its on_request does not "
+                            "give it what it needs)"
+                        ),
                     )
                     break
                 try:
