@@ -214,14 +214,18 @@ def failure(role: str, obj: Any, t: float, err: BaseException) -> Stop:
     )
 
 
-def kernel_raised(plan: Mapping[str, Any], t: float, err: BaseException) -> Stop:
+def kernel_raised(
+    plan: Mapping[str, Any], t: float, err: BaseException, *, step: bool = False
+) -> Stop:
     """A kernel of a compiled loop raised (numba's ``raise``) in the chunk from ``t``.
 
-    The rows before the chunk are kept; which kernel raised is not known.
+    ``step``: in the control step at ``t`` itself (the chunk was run again step by
+    step to find it).  The rows before are kept; which kernel raised is not known.
     """
     names = ", ".join(sorted({f for sp in plan.values() for f in sp.functions.values()}))
     text = f"{type(err).__name__}: {_first_line(err)}".rstrip(": ")
-    msg = f"a compiled kernel ({names}) raised {text} in the control steps from t = {t:.4g} s"
+    where = "in the control step at" if step else "in the control steps from"
+    msg = f"a compiled kernel ({names}) raised {text} {where} t = {t:.4g} s"
     rec = {
         "role": "kernel",
         "component": names,

@@ -67,12 +67,14 @@ def _same(one, many):
 
 
 def test_a_kernel_raising_in_one_world_ends_that_world_alone_as_its_single_run():
-    # 4.5 s is in the second chunk of CHUNK_STEPS steps: the single run keeps the first
+    # 4.5 s is in the second chunk of CHUNK_STEPS steps: the chunk runs again step by
+    # step, so the single run keeps every row before the raising step and names its time
     t_raise = 4.5
     assert B.CHUNK_STEPS * 0.001 < t_raise < 5.0
     one_bad, one_good = _single(_raising(t_raise)), _single(_raising(1e9))
     assert one_bad.status is ExitStatus.COMPONENT_ERROR and one_good.status.ok
-    assert one_bad.time.size == B.CHUNK_STEPS  # (the rows before its chunk)
+    assert one_bad.time.size == 4500 and one_bad.status_time == 4.5
+    assert "in the control step at t = 4.5 s" in one_bad.message
     bad, good, good2 = B.run_batch([_raising(t_raise), _raising(1e9), _raising(1e9)])
     _same(one_bad, bad)
     _same(one_good, good)

@@ -630,6 +630,7 @@ def run_batch(
     stops: list[Stop | None] = [None] * W
     rows = np.zeros(W, dtype=np.int64)
     asked = np.zeros(W, dtype=np.int64)  # requests served in a row at step i0[w]
+    stepwise = np.zeros(W, dtype=np.bool_)  # raised alone in a chunk: one step a call
     # load (or compile) the machine code outside the timed part: steps N + 1.. are none
     with compose._compiling() as warm:
         i_none = np.full(W, N + 1, dtype=np.int64)
@@ -638,8 +639,10 @@ def run_batch(
     with compose._compiling() as compiled:
         wall0 = time.perf_counter()
         while active.any():
-            i1 = i0 + (CHUNK_STEPS - 1)  # a single run's chunks (compose._drive)
+            # a single run's chunks (compose._drive), one step for a world found raising
+            i1 = i0 + np.where(stepwise, 0, CHUNK_STEPS - 1)
             saved = b.save(active)
+            again = np.zeros(W, dtype=np.bool_)  # put back, to run step by step
             try:
                 b.call(active, i0, i1, r0, False)
             except Exception:  # a kernel raised (numba's raise) in some world: find which
@@ -649,12 +652,18 @@ def run_batch(
                     one[v] = True
                     try:
                         b.call(one, i0, i1, r0, False)
-                    except Exception as err:  # this world's kernel: it ends, alone
-                        stops[v] = kernel_raised(b.plans[v], float(i0[v]) * b.dt, _raised(err))
+                    except Exception as err:  # this world's kernel
+                        if i1[v] > i0[v]:  # its chunk again, one step a call, to find the step
+                            b.put_back(v, saved[v])
+                            stepwise[v] = again[v] = True
+                            continue
+                        stops[v] = kernel_raised(
+                            b.plans[v], float(i0[v]) * b.dt, _raised(err), step=True
+                        )
                         rows[v] = i0[v]
                         active[v] = False
             stop: Stop | None
-            for w in map(int, np.flatnonzero(active)):
+            for w in map(int, np.flatnonzero(active & ~again)):
                 code, i = int(b.codes[w]), int(b.steps[w])
                 if code == RUN_CHUNK:
                     i0[w], asked[w] = i, 0

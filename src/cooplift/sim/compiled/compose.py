@@ -728,6 +728,9 @@ def _drive(
     stop: Stop | None = None
     i, k, steps = 0, 0, 0  # next step, rows logged, periods integrated
     asked, asked_at = 0, -1  # requests served in a row at step asked_at
+    # a kernel that raises inside a chunk: the chunk's start is restored and its steps run
+    # again one call each, so the failure is charged to its own step with every row before
+    stepwise, snap = False, None
     try:
         while True:
             if log.stats is not None and i - log.base >= d.rows:  # the buffers are full
@@ -738,6 +741,8 @@ def _drive(
             i_start = i
             if slots is not None:
                 slots.row, slots.after_log = i - log.base, False
+            elif not stepwise and i1 > i:
+                snap = _snapshot(d.x, plan or {})
             try:
                 code, i, req = d.call(i, i1)
             except ConfigError:
@@ -749,9 +754,16 @@ def _drive(
                 steps, stop = i_start, interrupted(i_start * dt)
                 break
             except (Exception, SystemExit) as err:  # a component raised: recorded
-                if slots is None:  # a kernel (numba's raise): which one is unknown
+                if slots is None and not stepwise and snap is not None and i1 > i_start:
+                    for live, saved in snap:  # back to the chunk's start, then step by step
+                        live[...] = saved
+                    stepwise, chunk, i = True, 1, i_start
+                    continue
+                if slots is None:  # a kernel (numba's raise) in step i_start: which one is unknown
                     k = steps = i_start
-                    stop = kernel_raised(plan or {}, i_start * dt, err)
+                    stop = kernel_raised(
+                        plan or {}, i_start * dt, err, step=stepwise or i1 == i_start
+                    )
                 else:
                     k = i_start + int(slots.after_log)
                     steps, stop = i_start, slots.per.fail(err, i_start * dt)
@@ -854,6 +866,26 @@ def _plant_failed(plan: Mapping[str, KernelSpec] | None, plant: Any, req: int, t
         except (Exception, SystemExit) as raised:  # the plant's own error: recorded
             err = raised
     return failure("plant", plant, t, err)
+
+
+def _snapshot(x: np.ndarray, plan: Mapping[str, KernelSpec]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(array, copy)`` of the state and of every state array the plan's kernels update."""
+    out = [(x, x.copy())]
+
+    def walk(v: Any) -> None:
+        if isinstance(v, np.ndarray):
+            if v.flags.writeable:
+                out.append((v, v.copy()))
+        elif isinstance(v, Mapping):
+            for item in v.values():
+                walk(item)
+        elif isinstance(v, tuple | list):
+            for item in v:
+                walk(item)
+
+    for spec in plan.values():
+        walk(spec.state)
+    return out
 
 
 class _Compiling:
