@@ -1,26 +1,34 @@
-"""Gymnasium speed: the native vector environment against the single environment.
+"""Gymnasium speed: the single environment and the native vector environment.
 
-For each case the same scenario is stepped
+Issue 21, the single environment (:class:`~cooplift.envs.scenario.ScenarioEnv`)
+on the compiled period: the single arm >= 80,000 steps/s, Paper B Case 2 >=
+30,000 and the quadrotor team >= 30,000 in the default mode (plant-only
+actions), and its ``residual`` mode's rate.  Beside each: the same environment
+on the Python period (``sim.engine = "python"``, what every step was before),
+measured in the same run, and the floor: the bare compiled call of the env's
+own world (one period plus the next reference, no Python of the environment).
 
-- through :class:`~cooplift.envs.vector.ScenarioVectorEnv` with ``N`` worlds
-  (one compiled call per step, threads over worlds: ``NUMBA_NUM_THREADS``),
-  counting world-steps per second (autoresets included; ``randomize=False``, so
-  a reset restores the world's snapshot);
-- through :class:`~cooplift.envs.scenario.ScenarioEnv`, one world per Python
-  call: the baseline measured in the same run.
+Issue 22, the vector environment (:class:`~cooplift.envs.vector.ScenarioVectorEnv`)
+at N worlds: the quadrotor team plant-only >= 300,000 world-steps/s, the single
+arm plant-only >= 1,000,000 and residual with its SDRE >= 200,000, Case 2
+residual >= 50,000; beside each the single-world rate (the compiled
+ScenarioEnv) and the floor: one bare batch call of the same N worlds (the
+threads over worlds, no Python of the environment).  A target above its floor
+is reported *blocked* with the floor: the environment cannot reach it whatever
+its Python costs.
 
-Cases (targets of issue 22): the 4-quadrotor team with its payload, plant-only
-actions (rotor speeds at the middle of their envelope), N = 1024, >= 300,000
-steps/s; the single arm plant-only (gravity-holding torques) >= 1,000,000 and in
-``residual`` mode with its SDRE >= 200,000; Paper B Case 2 residual >= 50,000.
+Reset, in steps of the environment it resets: the single env's reset and one
+world's reset inside the vector env (``randomize=False``: the snapshot restored
+in one compiled call), at ``sim.t_final`` 5 s and 3600 s (it must not grow with
+it); beside it a new draw (``randomize=True``: the scenario prepared again).
 
-Reset cost, in world-steps: one world reset inside the vector env (snapshot
-restore, and a new draw with ``randomize=True``, which prepares the scenario
-again), for two horizons ``sim.t_final`` (it must not grow with it).
+Build: seconds to build the vector env of N identical worlds (prepared once,
+records shared, each world its own state) and per world of N different draws.
 
 If ``crazyflow`` is importable its engine is not run here (not installed on
 this machine when written); the bench says so.  Run ``python bench/bench_env.py
-[--quick]``; the machine may be shared: figures are indicative.
+[--quick]`` (``--quick``: N = 64); the machine may be shared: figures are
+indicative, the ratios within one run are the measure.
 """
 
 from __future__ import annotations
@@ -43,17 +51,28 @@ except ModuleNotFoundError:  # pragma: no cover - run from elsewhere
     sys.path.insert(0, os.path.dirname(__file__))
     from _common import Row
 
+#: label: (scenario, residual, target steps/s of the single env)
+SINGLE = {
+    "single_arm.plant_only": ("single-arm-line", False, 80_000.0),
+    "dual_arm.plant_only": ("paper-b-cooperative", False, 30_000.0),
+    "quad_team.plant_only": ("paper-a-point-to-point", False, 30_000.0),
+    "single_arm.residual": ("single-arm-line", True, None),
+    "dual_arm.residual": ("paper-b-cooperative", True, None),
+    "quad_team.residual": ("paper-a-point-to-point", True, None),
+}
+
 #: label: (scenario, residual, target world-steps/s of the vector env)
-CASES = {
+VECTOR = {
     "quad_team.plant_only": ("paper-a-point-to-point", False, 300_000.0),
     "single_arm.plant_only": ("single-arm-line", False, 1_000_000.0),
     "single_arm.residual": ("single-arm-line", True, 200_000.0),
     "dual_arm.residual": ("paper-b-cooperative", True, 50_000.0),
 }
 
+OVER = {"sim.t_final": 2.0, "requirements.error_after": 0.0}
 
-def _action(env, name: str, residual: bool) -> np.ndarray:
-    space = env.single_action_space if hasattr(env, "single_action_space") else env.action_space
+
+def _action(space, name: str, residual: bool) -> np.ndarray:
     if residual:
         return np.zeros(space.shape, dtype=space.dtype)
     if name == "single-arm-line":
@@ -66,6 +85,10 @@ def _action(env, name: str, residual: bool) -> np.ndarray:
 
 def _single_rate(env, a: np.ndarray, steps: int) -> float:
     env.reset(seed=0)
+    for _ in range(20):  # warm
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
     n = 0
     t0 = time.perf_counter()
     while n < steps:
@@ -74,6 +97,22 @@ def _single_rate(env, a: np.ndarray, steps: int) -> float:
         if term or trunc:
             env.reset()
     return n / (time.perf_counter() - t0)
+
+
+def _floor(batch, steps: int) -> float:
+    """World-steps/s of bare compiled calls of every world of ``batch`` (one period each)."""
+    W = batch.W
+    active = np.ones(W, dtype=np.bool_)
+    i = np.ones(W, dtype=np.int64)
+    x = batch.X.copy()
+    batch.call(active, i, i, i, True)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        batch.X[:] = x
+        batch.call(active, i, i, i, True)
+    rate = steps * W / (time.perf_counter() - t0)
+    batch.X[:] = x
+    return rate
 
 
 def _vector_rate(venv, a: np.ndarray, steps: int) -> float:
@@ -86,96 +125,158 @@ def _vector_rate(venv, a: np.ndarray, steps: int) -> float:
     return steps * venv.num_envs / (time.perf_counter() - t0)
 
 
-def _reset_cost(venv, step_s: float, redraw: bool, repeat: int) -> float:
-    """Median time of resetting one world, in world-steps of ``step_s`` seconds."""
-    wd = venv.worlds
-    mask = np.zeros(venv.num_envs, dtype=np.bool_)
-    mask[0] = True
+def _median(fn, repeat: int) -> float:
     times = []
-    for k in range(repeat):
+    for _ in range(repeat):
         t0 = time.perf_counter()
-        wd.reset(mask, [1000 + k] if redraw else None)
+        fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times) / step_s
+    return statistics.median(times)
 
 
-def run(quick: bool = False) -> list[Row]:
+def _verdict(value: float, target: float | None, floor: float) -> str:
+    if target is None:
+        return "no target"
+    if value >= target:
+        return f"target >= {target:,.0f}: met"
+    if floor < target:
+        return f"target >= {target:,.0f}: blocked (floor {floor:,.0f})"
+    return f"target >= {target:,.0f}: NOT met"
+
+
+def single_rows(quick: bool) -> tuple[list[Row], dict[str, float]]:
     from cooplift.envs.scenario import ScenarioEnv
+
+    steps = 500 if quick else 5000
+    rows, rates = [], {}
+    for label, (name, residual, target) in SINGLE.items():
+        env = ScenarioEnv(name, residual=residual, overrides=OVER, randomize=False)
+        old = ScenarioEnv(
+            name, residual=residual, overrides={**OVER, "sim.engine": "python"}, randomize=False
+        )
+        a = _action(env.action_space, name, residual).astype(float)
+        new = rates[label] = _single_rate(env, a, steps)
+        ref = _single_rate(old, a, max(steps // 10, 100))
+        floor = _floor(env._wd.batch, steps)
+        rows.append(
+            Row(
+                f"env.single.{label}.steps_per_s",
+                new,
+                "1/s",
+                "ScenarioEnv on the Python period (same run)",
+                ref,
+                new / ref,
+                note=f"floor (bare compiled call of its world) {floor:,.0f}/s; "
+                f"{_verdict(new, target, floor)}; engine {env.engine}",
+            )
+        )
+    return rows, rates
+
+
+def vector_rows(quick: bool, single: dict[str, float]) -> list[Row]:
     from cooplift.envs.vector import ScenarioVectorEnv
 
     n_envs = 64 if quick else 1024
     steps = 20 if quick else 100
-    rows: list[Row] = []
-    over = {"sim.t_final": 2.0, "requirements.error_after": 0.0}
-    for label, (name, residual, target) in CASES.items():
-        venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=over, randomize=False)
-        a = _action(venv, name, residual)
+    rows = []
+    for label, (name, residual, target) in VECTOR.items():
+        t0 = time.perf_counter()
+        venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=OVER, randomize=False)
+        build = time.perf_counter() - t0
+        a = _action(venv.single_action_space, name, residual)
         vec = _vector_rate(venv, a, steps)
-        env = ScenarioEnv(name, residual=residual, overrides=over, randomize=False)
-        one = _single_rate(env, a.astype(float), 200 if quick else 2000)
-        met = "met" if vec >= target else "NOT met"
+        floor = _floor(venv.worlds.batch, steps)
+        one = single.get(label, float("nan"))
         rows.append(
             Row(
                 f"env.vector.{label}.steps_per_s",
                 vec,
                 "1/s",
-                "ScenarioEnv (one world per call)",
+                "ScenarioEnv (one world, compiled period)",
                 one,
                 vec / one,
-                note=f"N = {n_envs}; target >= {target:,.0f}: {met}; "
+                note=f"N = {n_envs}; floor (bare batch call of N worlds) {floor:,.0f}/s; "
+                f"{_verdict(vec, target, floor)}; "
                 f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}",
             )
         )
-        if label.endswith("plant_only") or label == "dual_arm.residual":
-            step_s = 1.0 / vec
-            for t_final in (2.0, 20.0):
-                ov = {**over, "sim.t_final": t_final}
-                v = ScenarioVectorEnv(
-                    min(n_envs, 64), name, residual=residual, overrides=ov, randomize=False
-                )
-                v.reset(seed=0)
-                restore = _reset_cost(v, step_s, False, 20)
-                redraw = _reset_cost(v, step_s, True, 3)
-                rows.append(
-                    Row(
-                        f"env.vector.{label}.reset_steps.t_final_{t_final:g}",
-                        restore,
-                        "steps",
-                        "",
-                        None,
-                        None,
-                        note=f"snapshot restore; a new draw (prepare): {redraw:,.0f} "
-                        "steps; target <= 2",
-                    )
-                )
-    if importlib.util.find_spec("crazyflow") is None:
         rows.append(
             Row(
-                "env.crazyflow",
-                float("nan"),
-                "",
-                "",
-                None,
-                None,
-                note="crazyflow not installed: no ratio",
-            )
-        )
-    else:
-        rows.append(
-            Row(
-                "env.crazyflow",
-                float("nan"),
-                "",
+                f"env.vector.{label}.build_s",
+                build,
+                "s",
                 "",
                 None,
                 None,
-                note="crazyflow installed but not driven by this bench",
+                note=f"N = {n_envs} identical worlds; records shared: {venv.worlds.shared}",
             )
         )
     return rows
 
 
+def reset_rows(quick: bool, single: dict[str, float]) -> list[Row]:
+    from cooplift.envs.scenario import ScenarioEnv
+    from cooplift.envs.vector import ScenarioVectorEnv
+
+    rows = []
+    for label in ("single_arm.plant_only", "dual_arm.plant_only", "quad_team.plant_only"):
+        name, residual, _ = SINGLE[label]
+        for t_final in (5.0, 3600.0):
+            ov = {**OVER, "sim.t_final": t_final}
+            env = ScenarioEnv(name, residual=residual, overrides=ov, randomize=False)
+            env.reset(seed=0)
+            a = _action(env.action_space, name, residual).astype(float)
+            step_s = 1.0 / _single_rate(env, a, 300 if quick else 3000)
+            reset = _median(env.reset, 50) / step_s
+            draw = ScenarioEnv(name, residual=residual, overrides=ov, randomize=True)
+            draw.reset(seed=0)
+            redraw = _median(draw.reset, 3) / step_s
+            venv = ScenarioVectorEnv(8, name, residual=residual, overrides=ov, randomize=False)
+            venv.reset(seed=0)
+            acts = np.tile(a, (8, 1))
+            vstep = _median(lambda venv=venv, acts=acts: venv.step(acts), 30)
+            mask = np.zeros(8, dtype=np.bool_)
+            mask[0] = True
+            wd = venv.worlds
+            vreset = _median(lambda wd=wd, mask=mask: wd.reset(mask, None), 30) / (vstep / 8)
+            rows.append(
+                Row(
+                    f"env.reset.{label}.t_final_{t_final:g}_steps",
+                    reset,
+                    "steps",
+                    "",
+                    None,
+                    None,
+                    note=f"ScenarioEnv reset (snapshot restore) in its steps; target <= 2; "
+                    f"a new draw (prepare): {redraw:,.0f} steps; one world's reset in the "
+                    f"vector env (N = 8): {vreset:.2f} world-steps",
+                )
+            )
+    return rows
+
+
+def run(quick: bool = False) -> list[Row]:
+    rows, single = single_rows(quick)
+    rows += vector_rows(quick, single)
+    rows += reset_rows(quick, single)
+    note = (
+        "crazyflow not installed: no ratio"
+        if importlib.util.find_spec("crazyflow") is None
+        else "crazyflow installed but not driven by this bench"
+    )
+    rows.append(Row("env.crazyflow", float("nan"), "", "", None, None, note=note))
+    return rows
+
+
 if __name__ == "__main__":
-    for row in run(quick="--quick" in sys.argv):
+    only = [a for a in sys.argv[1:] if not a.startswith("--")]
+    quick = "--quick" in sys.argv
+    if only == ["single"]:
+        out = single_rows(quick)[0]
+    elif only == ["reset"]:
+        out = reset_rows(quick, {})
+    else:
+        out = run(quick=quick)
+    for row in out:
         ratio = "" if row.ratio is None else f"  x{row.ratio:.2f} vs {row.baseline}"
         print(f"{row.figure:52s} {row.value:14,.1f} {row.unit}{ratio}  ({row.note})")

@@ -11,8 +11,10 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "gym.md"
 
 
 def test_the_training_loop_of_the_docs_runs():
-    pytest.importorskip("gymnasium")
-    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("gymnasium", reason="needs the 'gym' extra: pip install 'cooplift[gym]'")
+    pytest.importorskip(
+        "stable_baselines3", reason="needs the 'rl' extra: pip install 'cooplift[rl]'"
+    )
     blocks = re.findall(r"```py\n(.*?)```", DOC.read_text(), re.S)
     assert blocks, "docs/gym.md has no training loop"
     for code in blocks:

@@ -176,14 +176,21 @@ def test_docs_snippet_runs():
 @pytest.mark.parametrize("name", ["single-arm-line", "paper-b-cooperative", "paper-a-grasp"])
 def test_cached_reference_is_the_reference_of_every_seed(name):
     """cache_reference=True gives the same episodes: the built-in references ignore the seed."""
-    plain = ScenarioEnv(name, residual=True, overrides=SHORT)
-    cached = ScenarioEnv(name, residual=True, overrides=SHORT, cache_reference=True)
+    py = {**SHORT, "sim.engine": "python"}  # the Python period evaluates the reference
+    plain = ScenarioEnv(name, residual=True, overrides=py)
+    cached = ScenarioEnv(name, residual=True, overrides=py, cache_reference=True)
     zero = np.zeros(plain.action_space.shape)
     for seed in (1, 2, 3):
         a = rollout(plain, seed, lambda o: zero)
         b = rollout(cached, seed, lambda o: zero)
         assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
     assert len(cached._refs) == cached._N + 1
+    # on the compiled period the kernel evaluates the reference: the option changes nothing
+    compiled = ScenarioEnv(name, residual=True, overrides=SHORT, cache_reference=True)
+    assert compiled.engine == "compiled" and compiled._refs is None
+    b = rollout(compiled, 1, lambda o: zero)
+    a = rollout(plain, 1, lambda o: zero)
+    assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
 
 
 def test_requirements_end_the_episode_as_the_verdict_would():

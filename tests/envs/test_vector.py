@@ -36,7 +36,9 @@ def _lockstep(name: str, residual: bool, steps: int, scale: float, **kw) -> int:
     opts = dict(scenario=name, residual=residual, overrides=SHORT, **kw)
     venv = gymnasium.make_vec("cooplift/Scenario-v0", num_envs=W, **opts)
     assert isinstance(venv, ScenarioVectorEnv)
-    singles = [ScenarioEnv(**opts) for _ in range(W)]
+    # the single envs on the Python period: an implementation the batch does not share
+    py = {**opts, "overrides": {**SHORT, "sim.engine": "python"}}
+    singles = [ScenarioEnv(**py) for _ in range(W)]
     obs, _ = venv.reset(seed=11)
     np.testing.assert_array_equal(obs, [e.reset(seed=11 + w)[0] for w, e in enumerate(singles)])
     done = np.zeros(W, dtype=bool)

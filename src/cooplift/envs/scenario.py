@@ -1,8 +1,14 @@
 """A Gymnasium environment around any cooplift scenario.
 
-One control period per ``step``, exactly as :func:`cooplift.sim.simulate`
-runs it (the same :class:`cooplift.sim.period.PythonPeriod`, with its checks and
-statuses): the action (or the scenario's controller plus the action, with
+One control period per ``step``, exactly as ``scenario.run()`` runs it.  When
+every component offers kernels the step is the compiled period: the one world
+of :class:`~cooplift.envs.worlds.EnvWorlds`, the composed loop of
+:mod:`cooplift.sim.compiled.compose` that the vector environment steps for N
+worlds (one definition of the period, in the calling thread).  Otherwise, or
+with ``sim.engine = "python"``, it is :class:`cooplift.sim.period.PythonPeriod`,
+with the checks and statuses of :func:`cooplift.sim.simulate`; the two agree
+step for step, bit for bit (the suite checks it).  ``env.engine`` says which and
+``env.engine_reason`` why.  The action (or the scenario's controller plus the action, with
 ``residual=True``) goes through the plant's actuator model, is held for the
 control period and the plant is integrated with the same RK4 steps
 (on ``plant.derivative``, whose built-in versions are the compiled kernels),
@@ -43,7 +49,9 @@ Reset
     new scenario seed from it (``randomize=True``), so the scenario's
     parametric uncertainty, wind and sensor noise are redrawn as the scenario
     defines them, and rebuilds the plant, controller, trajectory and initial
-    state with :meth:`ScenarioBase.prepare`.
+    state with :meth:`ScenarioBase.prepare`.  With ``randomize=False`` on the
+    compiled period a reset restores the first episode's snapshot (one compiled
+    call: nothing rebuilt, nothing sampled over the horizon).
 """
 
 from __future__ import annotations
@@ -119,7 +127,10 @@ class ScenarioEnv(gym.Env):
         references of the arms solve the inverse kinematics at every step).
         Only valid when the reference does not depend on the scenario seed,
         which holds for the built-in kinds (their references use the nominal
-        model; the test suite checks it); default off.
+        model; the test suite checks it); default off.  On the compiled period
+        the trajectory's kernel evaluates the reference (the inverse kinematics
+        included) inside the step, so there is nothing to keep and the option
+        has no effect there.
     normalize_actions
         Actions in ``[-1, 1]`` per input, mapped affinely onto the bounds
         above (what most learning libraries expect).
@@ -176,7 +187,9 @@ class ScenarioEnv(gym.Env):
             raise ConfigError("failure_cost", "a non-negative number", failure_cost)
         self.failure_cost = float(failure_cost)
         self.render_mode = None
+        self._wd: Any = None  # the compiled world (EnvWorlds of one world), when it runs
         self._build(self.base)
+        self.engine, self.engine_reason = self._compile()
         n, m = self.plant.n_states, self.plant.n_inputs
         nq = self._ref.position.shape[0]
         lo, hi = self.plant.input_limits(self.x0)
@@ -200,7 +213,7 @@ class ScenarioEnv(gym.Env):
 
     # ------------------------------------------------------------------ setup
     def _build(self, sc) -> None:
-        prep = sc.prepare()
+        prep = self._prep = sc.prepare()
         self.scenario = sc
         self.plant = prep.plant
         self.controller = prep.controller
@@ -242,6 +255,66 @@ class ScenarioEnv(gym.Env):
         self._u = np.zeros(self.plant.n_inputs)
         self._done = False
 
+    def _compile(self) -> tuple[str, str]:
+        """Step the compiled period (one world of :class:`EnvWorlds`) when the scenario can.
+
+        Returns the engine (``"compiled"`` or ``"python"``) and why.  ``sim.engine =
+        "python"`` keeps the Python period; ``"compiled"`` refuses a scenario whose
+        components offer no kernels, as ``scenario.run()`` does.
+        """
+        from cooplift.envs.worlds import EnvWorlds, env_plan
+
+        engine = getattr(self.base.sim, "engine", "auto")
+        if engine == "python":
+            return "python", "sim.engine = 'python'"
+        prep = self._prep
+        plan, why = env_plan(prep, np.zeros(self.plant.n_inputs), False)
+        if plan is not None and self.residual and plan["controller"].named:
+            plan, why = None, "residual mode on a controller kernel of named records"
+        if plan is None:
+            if engine == "compiled":
+                raise ConfigError("sim.engine", f"'auto' or 'python' ({why})", "compiled")
+            return "python", why
+        first = [prep]
+
+        def make(w: int, seed: int | None) -> Any:
+            if first:  # the world of __init__: the scenario prepared by _build
+                return first.pop()
+            sc = self.base if seed is None else self._scenario_for(seed)
+            self._next = sc
+            return sc.prepare()
+
+        self._wd = EnvWorlds(
+            make,
+            [None],
+            residual=self.residual,
+            error_scale=self.error_scale,
+            effort_weight=self.effort_weight,
+            error_limit=self.error_limit,
+            failure_cost=self.failure_cost,
+            requirements=self._req,
+        )
+        self._one = np.ones(1, dtype=np.bool_)
+        self._wd.err = self._wd.errors()
+        self._refs = None  # the kernel evaluates the reference: nothing to keep
+        return "compiled", "every component offers kernels"
+
+    def _adopt(self, sc: Any, prep: Any) -> None:
+        """Take the compiled world's prepared run as the environment's components."""
+        self.scenario = sc
+        self.plant = prep.plant
+        self.controller = prep.controller
+        self.trajectory = prep.trajectory
+        self.x0 = np.asarray(prep.x0, dtype=float)
+        self.disturbance = (
+            prep.disturbance
+            if prep.disturbance is not None
+            else NoDisturbance(self.plant.n_disturbance)
+        )
+        self._per = PythonPeriod(
+            self.plant, self.controller, self.trajectory, self.disturbance, self._sub, self._h
+        )
+
     def _reference(self, i: int):
         """The reference at step ``i`` (kept across episodes with ``cache_reference``)."""
         refs = self._refs
@@ -281,11 +354,79 @@ class ScenarioEnv(gym.Env):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if self._wd is not None:
+            return self._reset_compiled()
         if self.randomize:
             self._build(self._scenario_for(int(self.np_random.integers(0, 2**31 - 1))))
         else:
             self._build(self.base)
         return self._obs(), self._info(ExitStatus.COMPLETED, "running")
+
+    def _reset_compiled(self):
+        wd = self._wd
+        if self.randomize:
+            seed = int(self.np_random.integers(0, 2**31 - 1))
+            wd.reset(self._one, [seed])
+            self._adopt(self._next, wd.batch.preps[0])
+        else:  # the first episode again: a snapshot restored (or the base rebuilt)
+            if wd.batch.served[0]:
+                self._next = self.base
+            wd.reset(self._one, None)
+            if wd.batch.preps[0] is not self._prep:
+                self._adopt(self.base, wd.batch.preps[0])
+        self._prep = wd.batch.preps[0]
+        wd.err = wd.errors()
+        self.i = 0
+        self.x = wd.X[0].copy()
+        self._u = np.zeros(self.plant.n_inputs)
+        self._done = False
+        return self._obs_compiled(), self._info(ExitStatus.COMPLETED, "running", float(wd.err[0]))
+
+    def _obs_compiled(self) -> np.ndarray:
+        return self._wd.obs()[0].astype(self._dtype, copy=False)
+
+    def _step_compiled(self, a: np.ndarray):
+        """One control period of the compiled world (the period of ``scenario.run()``)."""
+        wd = self._wd
+        i_before = self.i
+        reward, terminated, stops = wd.step(a[None, :], self._one)
+        stop = stops[0]
+        self.i = int(wd.i[0])
+        self.x = wd.X[0].copy()
+        self._u = wd.applied()[0].copy()
+        if stop is not None:
+            self._done = True
+            if stop.status is ExitStatus.GROUND_CONTACT:  # after the step, as ScenarioEnv's
+                err = float(wd.err[0])
+            else:  # the state reached, against the reference the step started from
+                err = self._failed_error(i_before)
+            obs = np.nan_to_num(
+                self._obs_compiled(), nan=0.0, posinf=self._bound, neginf=-self._bound
+            )
+            info = self._info(stop.status, stop.message, err)
+            if stop.failure is not None:
+                info["failure"] = dict(stop.failure)
+            return obs, float(reward[0]), True, False, info
+        term = bool(terminated[0])
+        verdict = wd.verdicts.get(0, "running")
+        truncated = self.i >= self._N
+        if truncated and not term:
+            verdict = "reached t_final"
+        self._done = term or truncated
+        err = float(wd.err[0])
+        info = self._info(ExitStatus.COMPLETED, verdict, err)
+        return self._obs_compiled(), float(reward[0]), term, truncated, info
+
+    def _failed_error(self, i: int) -> float:
+        """The task error of the state after a failed step against the reference at step ``i``."""
+        try:
+            ref = self._per.reference(i * self.dt)
+            y = self.plant.task_output(self.x)
+        except (Exception, SystemExit):  # the task or reference of a failed state: none
+            return float(self._wd.err[0])
+        if ref.task.shape != y.shape:
+            return 0.0
+        return float(task_errors(y[None, :], ref.task[None, :])[0])
 
     def step(self, action):
         if self._done:
@@ -294,6 +435,11 @@ class ScenarioEnv(gym.Env):
         if self._normalize:
             a = self._a_mid + self._a_half * a
         t = self.i * self.dt
+        if self._wd is not None:
+            if not np.all(np.isfinite(a)):
+                stop = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
+                return self._fail(stop)
+            return self._step_compiled(a)
         status, verdict = ExitStatus.COMPLETED, "running"
         per, ref = self._per, self._ref
         if not np.all(np.isfinite(a)):
@@ -392,8 +538,12 @@ class ScenarioEnv(gym.Env):
         """End the episode with ``stop`` (a status of :mod:`cooplift.sim.period`)."""
         self._done = True
         penalty = -float(self._N - self.i) * self.dt * self.failure_cost
-        obs = np.nan_to_num(self._obs(), nan=0.0, posinf=self._bound, neginf=-self._bound)
-        info = self._info(stop.status, stop.message)
+        if self._wd is not None:
+            obs, err = self._obs_compiled(), float(self._wd.err[0])
+        else:
+            obs, err = self._obs(), None
+        obs = np.nan_to_num(obs, nan=0.0, posinf=self._bound, neginf=-self._bound)
+        info = self._info(stop.status, stop.message, err)
         if stop.failure is not None:
             info["failure"] = dict(stop.failure)
         return obs, penalty, True, False, info

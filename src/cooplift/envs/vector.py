@@ -68,7 +68,12 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` worlds of one scenario, stepped by one compiled call.
 
     Parameters are those of :class:`~cooplift.envs.scenario.ScenarioEnv`, plus
-    ``num_envs`` and ``dtype``.
+    ``num_envs``.  ``cache_reference`` is accepted for the same keywords to work
+    with either vector env, and has nothing to do here: every world's reference
+    is evaluated by the trajectory's kernel inside the compiled call (the
+    inverse kinematics included), so there is no Python evaluation to keep
+    (:class:`ScenarioEnv` on the compiled period ignores it for the same reason;
+    it keeps its effect on the Python period and the ``SyncVectorEnv`` fallback).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}  # noqa: RUF012
@@ -81,6 +86,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         residual: bool = False,
         overrides: dict[str, Any] | None = None,
         randomize: bool = True,
+        cache_reference: bool = False,
         requirements: bool = True,
         error_scale: float = 0.01,
         effort_weight: float = 1e-3,
@@ -100,6 +106,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         self.base = _load(scenario, overrides)
         self.num_envs = int(num_envs)
         self.residual, self.randomize = bool(residual), bool(randomize)
+        self.cache_reference = bool(cache_reference)  # nothing to keep: see the docstring
         self.render_mode = None
         req = None
         resolve = getattr(self.base, "resolved_requirements", None)

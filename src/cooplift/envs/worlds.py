@@ -28,15 +28,26 @@ from typing import Any
 
 import numpy as np
 
+from cooplift.envs import _post_kernels as _post
 from cooplift.envs._action_kernels import spec_for
-from cooplift.errors import ConfigError
+from cooplift.errors import ConfigError, CoopliftError
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled import compose
 from cooplift.sim.compiled.batch import Batch
 from cooplift.sim.compiled.codes import RUN_CHUNK, RUN_NEED_SOLVE
-from cooplift.sim.period import Stop
+from cooplift.sim.period import Stop, failure, kernel_raised
 
-__all__ = ["EnvWorlds", "env_plan"]
+__all__ = ["MAX_REQUESTS", "EnvWorlds", "RequestLoopError", "env_plan"]
+
+#: Requests (Riccati solves) a world's controller may ask Python for in one control period.
+MAX_REQUESTS = 8
+
+#: The code a world holds until its compiled call finishes (a raise leaves it).
+RUN_UNFINISHED = -1
+
+
+class RequestLoopError(CoopliftError):
+    """A controller kernel asked for requests without end in one control period."""
 
 
 def task_errors(y: np.ndarray, yd: np.ndarray) -> np.ndarray:
@@ -99,15 +110,35 @@ class EnvWorlds:
         self.make = make
         self.residual = residual
         W = len(seeds)
-        preps = [make(w, s) for w, s in enumerate(seeds)]
-        p0 = preps[0]
+        p0 = make(0, seeds[0])
         m = p0.plant.n_inputs
         self.A = np.zeros((W, m))  # each world's action: its controller slot's parameter
-        plans = []
-        for w, prep in enumerate(preps):
-            plan, why = env_plan(prep, self.A[w], residual)
-            if plan is None:
-                raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
+        plan0, why = compose.kernel_plan(p0)
+        if plan0 is None:
+            raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
+        # worlds of the same seed are the same prepared run: prepared once, their records
+        # shared (the batch gives each world its own copy of every state array), unless a
+        # component serves requests in Python on its own objects (each world needs its own)
+        same = all(s == seeds[0] for s in seeds)
+        ctrl0 = spec_for(plan0["controller"], self.A[0], residual)
+        self.shared = (
+            same
+            and all(sp.on_request is None for role, sp in plan0.items() if role != "controller")
+            and ctrl0.on_request is None
+        )
+        preps, plans = [], []
+        for w in range(W):
+            if w == 0 or self.shared:
+                prep, plan = p0, dict(plan0)
+                plan["controller"] = (
+                    ctrl0 if w == 0 else spec_for(plan0["controller"], self.A[w], residual)
+                )
+            else:
+                prep = make(w, seeds[w])
+                plan, why = env_plan(prep, self.A[w], residual)
+                if plan is None:
+                    raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
+            preps.append(prep)
             plans.append(plan)
         self.batch = b = Batch(preps, plans, rows=1)
         self.W, self.N, self.dt = W, b.N, b.dt
@@ -130,9 +161,52 @@ class EnvWorlds:
         ]
         self.groups = list(plant.task_groups.items())
         self.bound = b.bound
+        self._ok = np.ones(1, dtype=np.bool_)
+        self._x_before = np.zeros_like(b.X)
+        self._post_setup()
         codes = b.observe(self._all, self.i)
         if np.any(codes != 0):
             raise ConfigError("trajectory", "a trajectory whose reference at t = 0 is valid")
+
+    def _post_setup(self) -> None:
+        """The buffers and constants of :func:`~cooplift.envs._post_kernels.post`."""
+        b, req, W = self.batch, self.req, self.W
+        p = self._post = {
+            "err": np.zeros(W),
+            "reward": np.zeros(W),
+            "flag": np.zeros(W, dtype=np.int64),
+            "which": np.zeros(W, dtype=np.int64),
+            "value": np.zeros(W),
+        }
+        logs, s = b.logs, b.scratch
+        ground = req is not None and req.ground_z is not None and bool(self.zcols)
+        groups = self.groups if req is not None else []
+        self._post_args = (
+            s["y"],
+            s["task"],
+            bool(b.task_nan),
+            logs["input_applied"][:, 0, :],
+            logs["input_commanded"][:, 0, :],
+            logs["input_lower"][:, 0, :],
+            logs["input_upper"][:, 0, :],
+            self.u_scale,
+            self.error_scale**2,
+            float(self.effort_weight),
+            float(self.dt),
+            math.inf if self.error_limit is None else float(self.error_limit),
+            bool(req is not None and req.actuator_envelope),
+            np.array(self.zcols if ground else [], dtype=np.int64),
+            float(req.ground_z - req.ground_tolerance) if ground else -math.inf,
+            np.array([sl.start for _, sl in groups], dtype=np.int64),
+            np.array([sl.stop for _, sl in groups], dtype=np.int64),
+            float(req.error_after) if req is not None else math.inf,
+            float(req.error_bound) if req is not None else math.inf,
+            p["err"],
+            p["reward"],
+            p["flag"],
+            p["which"],
+            p["value"],
+        )
 
     # ------------------------------------------------------------------ views
     @property
@@ -196,100 +270,139 @@ class EnvWorlds:
         Returns the rewards, the ``terminated`` flags and, per world, the
         :class:`Stop` that ended it (``None`` for the worlds still running or
         ended by a verdict: their ``verdict`` is in :attr:`verdicts`).
+
+        A world's failure is that world's: a kernel that raised (numba's
+        ``raise``) ends the worlds that had not finished their period when it
+        raised, each found by stepping them again one by one from their state
+        before the step (``component_error``, as the composed loop records it),
+        and a controller that keeps asking Python for a request ends with
+        :class:`RequestLoopError` recorded as its failure.
         """
         b = self.batch
         W, dt = self.W, self.dt
         stops: list[Stop | None] = [None] * W
         self.verdicts: dict[int, str] = {}
-        ok = np.all(np.isfinite(actions), axis=1)
-        act = active & ok
-        for w in np.flatnonzero(active & ~ok):
-            t = self.i[w] * dt
-            stops[w] = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
-        self.A[act] = actions[act]
-        todo = act.copy()
-        i = self.i
+        if W == 1:
+            ok = self._ok
+            ok[0] = bool(active[0]) and bool(np.isfinite(actions[0]).all())
+            todo = ok.copy()
+        else:
+            ok = np.isfinite(actions).all(axis=1)
+            todo = active & ok
+        if not ok.all():
+            for w in np.flatnonzero(active & ~ok):
+                t = self.i[w] * dt
+                stops[w] = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
+        if W == 1:
+            if todo[0]:
+                self.A[0] = actions[0]
+        else:
+            self.A[todo] = actions[todo]
+        self._period(todo, stops)
+        p = self._post
+        err, reward, flag = p["err"], p["reward"], p["flag"]
+        bad = _post.post(todo, b.codes, RUN_CHUNK, self.i, *self._post_args)
+        terminated = np.zeros(W, dtype=np.bool_)
+        if bad:
+            self._ended(active, todo, flag, stops)
+            terminated = active & (flag != _post.OK)
+            for k, stop in enumerate(stops):
+                if stop is not None:
+                    terminated[k] = True
+                    reward[k] = -float(self.N - self.i[k]) * dt * self.failure_cost
+        self.err = err.copy()
+        return reward.copy(), terminated, stops
+
+    def _period(self, todo: np.ndarray, stops: list[Stop | None]) -> None:
+        """The compiled call of the worlds of ``todo``, their requests served (bounded)."""
+        b, i, dt = self.batch, self.i, self.dt
+        served = 0
         while True:
-            b.call(todo, i, i, i, True)
+            self._call(todo, stops)
+            if self.W == 1 and b.codes[0] != RUN_NEED_SOLVE:
+                return
             need = todo & (b.codes == RUN_NEED_SOLVE)
             if not need.any():
-                break
+                return
+            served += 1
             for w in np.flatnonzero(need):
-                stop = b.serve(int(w), float(i[w] * dt))
+                t = float(i[w] * dt)
+                if served > MAX_REQUESTS:
+                    err = RequestLoopError(
+                        f"the controller asked for request {int(b.reqs[w])} again after "
+                        f"{MAX_REQUESTS} served in one control period at t = {t:.4g} s"
+                    )
+                    stop = failure("controller", b.preps[w].controller, t, err)
+                else:
+                    stop = b.serve(int(w), t)
                 if stop is not None:
                     stops[w] = stop
                     need[w] = False
             todo = need
-        codes = b.codes
-        ran = act & (codes == RUN_CHUNK)
-        for w in np.flatnonzero(act & ~ran):
-            if stops[w] is None:
-                stops[w] = b.stop_of(int(w), int(codes[w]))
-                self.i[w] = b.steps[w]
-        self.i[ran] += 1
-        err = self.errors()
-        reward = rewards(
-            err, self.applied(), self.u_scale, self.error_scale, self.effort_weight, dt
-        )
-        terminated = ~ran & active
-        if self.error_limit is not None:
-            over = ran & (err > self.error_limit)
-            for w in np.flatnonzero(over):
-                self.verdicts[int(w)] = f"task error {err[w]:.4g} m above error_limit"
-            terminated |= over
-        if self.req is not None:
-            self._requirements(ran & ~terminated, err, stops)
-            terminated |= np.array([w in self.verdicts for w in range(W)]) & ran
-        for k, stop in enumerate(stops):
-            if stop is not None:
-                terminated[k] = True
-                reward[k] = -float(self.N - self.i[k]) * dt * self.failure_cost
-        self.err = err
-        return reward, terminated, stops
 
-    def _requirements(self, mask: np.ndarray, err: np.ndarray, stops: list[Stop | None]) -> None:
-        """The first failed requirement of each world of ``mask`` after its step."""
-        req, b = self.req, self.batch
-        t1 = self.i * self.dt
-        bad = np.zeros(self.W, dtype=np.bool_)
-        why: dict[int, str] = {}
-        if req.actuator_envelope:
-            uc = b.logs["input_commanded"][:, 0, :]
-            out = (uc < b.logs["input_lower"][:, 0, :]) | (uc > b.logs["input_upper"][:, 0, :])
-            for w in np.flatnonzero(mask & out.any(axis=1)):
-                j = int(np.flatnonzero(out[w])[0])
-                t = (self.i[w] - 1) * self.dt
-                why[int(w)] = (
-                    f"commanded {self.input_names[j]} outside its actuator envelope "
-                    f"at t = {t:.4g} s"
+    def _call(self, todo: np.ndarray, stops: list[Stop | None]) -> None:
+        """``batch.call`` of ``todo``; a kernel's raise recorded for the worlds it stopped."""
+        b, i = self.batch, self.i
+        codes = b.codes
+        codes.fill(RUN_UNFINISHED)
+        np.copyto(self._x_before, b.X)
+        try:
+            b.call(todo, i, i, i, True)
+            return
+        except Exception as err:  # numba's raise: the worlds without a code did not finish
+            first = err
+        left = np.flatnonzero(todo & (codes == RUN_UNFINISHED))
+        b.X[left] = self._x_before[left]  # as the loop leaves a world whose component failed
+        one = np.zeros(self.W, dtype=np.bool_)
+        for w in left:
+            raised: BaseException = first
+            if left.size > 1:  # which of them raised: each again, alone
+                one[:] = False
+                one[w] = True
+                try:
+                    b.call(one, i, i, i, True)
+                    continue
+                except Exception as again:  # this world's kernel raised
+                    raised = again
+                    b.X[w] = self._x_before[w]
+            stops[w] = kernel_raised(b.plans[w], float(i[w] * self.dt), raised)
+            codes[w] = RUN_UNFINISHED
+
+    def _ended(
+        self, active: np.ndarray, todo: np.ndarray, flag: np.ndarray, stops: list[Stop | None]
+    ) -> None:
+        """The stop or verdict of every active world whose flag is not ``OK``."""
+        b, dt, p = self.batch, self.dt, self._post
+        which, value = p["which"], p["value"]
+        for w in np.flatnonzero(active & (flag != _post.OK)):
+            f, t1 = int(flag[w]), float(self.i[w] * dt)
+            if f == _post.STOPPED:
+                if stops[w] is None and todo[w]:
+                    stops[w] = b.stop_of(int(w), int(b.codes[w]))
+                    self.i[w] = b.steps[w]
+            elif f == _post.OVER_LIMIT:
+                self.verdicts[int(w)] = f"task error {p['err'][w]:.4g} m above error_limit"
+            elif f == _post.ENVELOPE:
+                name = self.input_names[int(which[w])]
+                t = (self.i[w] - 1) * dt
+                self.verdicts[int(w)] = (
+                    f"verdict fail: commanded {name} outside its actuator envelope at t = {t:.4g} s"
                 )
-                bad[w] = True
-        y = b.scratch["y"]
-        if req.ground_z is not None and self.zcols:
-            z = np.min(y[:, self.zcols], axis=1)
-            floor = req.ground_z - req.ground_tolerance
-            for w in np.flatnonzero(mask & ~bad & (z < floor)):
+            elif f == _post.GROUND:
+                req = self.req
                 fl = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
                 stops[w] = Stop(
                     ExitStatus.GROUND_CONTACT,
-                    float(t1[w]),
-                    f"the task went below the ground: z = {z[w]:.3f} m < {fl} at t = {t1[w]:.4g} s",
+                    t1,
+                    f"the task went below the ground: z = {value[w]:.3f} m < {fl} "
+                    f"at t = {t1:.4g} s",
                 )
-                bad[w] = True
-        if not b.task_nan:
-            e = y - b.scratch["task"]
-            late = mask & ~bad & (t1 >= req.error_after)
-            for name, sl in self.groups:
-                en = np.sqrt(np.sum(e[:, sl] ** 2, axis=1))
-                for w in np.flatnonzero(late & (en > req.error_bound)):
-                    why[int(w)] = (
-                        f"task error of {name} {en[w] * 1e3:.3g} mm above E_max "
-                        f"{req.error_bound * 1e3:.3g} mm at t = {t1[w]:.4g} s"
-                    )
-                    late[w] = False
-        for k, text in why.items():
-            if stops[k] is None:
-                self.verdicts[k] = f"verdict fail: {text}"
+            else:
+                name = self.groups[int(which[w])][0]
+                self.verdicts[int(w)] = (
+                    f"verdict fail: task error of {name} {value[w] * 1e3:.3g} mm above E_max "
+                    f"{self.req.error_bound * 1e3:.3g} mm at t = {t1:.4g} s"
+                )
 
     def truncated(self) -> np.ndarray:
         return self.i >= self.N

@@ -144,7 +144,56 @@ def restore(W, active, worlds, snaps):
         if not active[w]:
             continue
         rec = worlds[np.int64(w)]
-        snap = snaps[w]
+        snap = snaps[np.int64(w)]  # a prange index is unsigned: a typed list takes int64
+{restore}
+
+
+@njit(cache=True)
+def run_serial(W, active, i0, i1, r0, N, sub, dt, bound, X, codes, steps, reqs, post, worlds,
+        T, XL, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, MG, {scratch}):
+    """As run, in the calling thread (no thread team to start, for one world)."""
+    for w in range(W):
+        if not active[w]:
+            continue
+        rec = worlds[np.int64(w)]
+        code, s, req = loop(i0[w], i1[w], r0[w], N, sub, dt, bound, X[w],
+                            rec[0], rec[1], rec[2], rec[3], rec[4], rec[5], rec[6], rec[7],
+                            T[w], XL[w], RP[w], RV[w], Y[w], YR[w], UC[w], UA[w], SAT[w],
+                            LO[w], HI[w], DG[w], MG[w], {scratch_w})
+        if post and code == {RUN_CHUNK}:
+{unpack}
+            if not reference_evaluate(s * dt, qr[w], qdr[w], qddr[w], task[w]{T}):
+                code = {RUN_POST}
+            else:
+                plant_task(X[w], y[w]{P})
+        codes[w] = code
+        steps[w] = s
+        reqs[w] = req
+
+
+@njit(cache=True)
+def observe_serial(W, active, i, dt, X, codes, worlds, {scratch}):
+    """As observe, in the calling thread."""
+    for w in range(W):
+        if not active[w]:
+            continue
+        rec = worlds[np.int64(w)]
+{unpack8}
+        codes[w] = 0
+        if not reference_evaluate(i[w] * dt, qr[w], qdr[w], qddr[w], task[w]{T}):
+            codes[w] = {RUN_BAD_REFERENCE}
+        else:
+            plant_task(X[w], y[w]{P})
+
+
+@njit(cache=True)
+def restore_serial(W, active, worlds, snaps):
+    """As restore, in the calling thread."""
+    for w in range(W):
+        if not active[w]:
+            continue
+        rec = worlds[np.int64(w)]
+        snap = snaps[np.int64(w)]  # a prange index is unsigned: a typed list takes int64
 {restore}
 '''
 
@@ -304,6 +353,11 @@ class Batch:
     rows
         Log rows per world: ``N + 1`` for whole runs (:func:`run_batch`), 1 for
         one period per call (``post=True`` calls of :meth:`call`).
+    threads
+        Step the worlds on numba's thread team (``prange``); default: when there
+        is more than one world.  Starting the team costs tens to hundreds of
+        microseconds a call (more on a busy machine), longer than one world's
+        control period, so one world runs in the calling thread.
     """
 
     def __init__(
@@ -312,6 +366,7 @@ class Batch:
         plans: Sequence[dict[str, KernelSpec]] | None = None,
         *,
         rows: int | None = None,
+        threads: bool | None = None,
     ) -> None:
         from numba.typed import List
 
@@ -367,7 +422,13 @@ class Batch:
                 )
         self.worlds = List(recs)
         self.snaps = List([_snapshot(r) for r in recs])
-        self.module = _module_for(self.loop_module, self.plans[0], recs[0])
+        self.module = mod = _module_for(self.loop_module, self.plans[0], recs[0])
+        self.threads = W > 1 if threads is None else bool(threads)
+        if self.threads:
+            self._run, self._observe, self._restore = mod.run, mod.observe, mod.restore
+        else:
+            self._run, self._observe = mod.run_serial, mod.observe_serial
+            self._restore = mod.restore_serial
         self.rows = rows = self.N + 1 if rows is None else int(rows)
         z = np.zeros
         self.logs = {
@@ -420,7 +481,7 @@ class Batch:
         the next step and the task of the new state go into the scratch rows
         ``qr``, ``qdr``, ``task`` and ``y`` of the world.
         """
-        self.module.run(
+        self._run(
             self.W,
             active,
             i0,
@@ -442,14 +503,14 @@ class Batch:
 
     def observe(self, active: np.ndarray, i: np.ndarray) -> np.ndarray:
         """The reference at step ``i[w]`` and the task of each active world; their codes."""
-        self.module.observe(
+        self._observe(
             self.W, active, i, self.dt, self.X, self.codes, self.worlds, *self.scratch.values()
         )
         return self.codes
 
     def restore(self, active: np.ndarray) -> None:
         """Put every active world back at its initial state (its state records and ``x0``)."""
-        self.module.restore(self.W, active, self.worlds, self.snaps)
+        self._restore(self.W, active, self.worlds, self.snaps)
         self.X[active] = self.X0[active]
 
     def serve(self, w: int, t: float) -> Stop | None:

@@ -1,0 +1,161 @@
+"""What follows an environment's control period, compiled: task error, reward, requirement flags.
+
+:func:`post` computes, for every world that stepped, the numbers
+:class:`~cooplift.envs.worlds.EnvWorlds` used to compute with NumPy after each
+step (one Python call instead of a dozen NumPy calls per step, which cost more
+than one world's period).  The sums are NumPy's pairwise summation
+(:func:`npsum`), so the task error and the reward are bit for bit those of
+:func:`~cooplift.envs.worlds.task_errors` and
+:func:`~cooplift.envs.worlds.rewards` (the suite checks it against the Python
+period's environment).
+
+Flags of a world after :func:`post` (``flag[w]``; ``which[w]`` and ``value[w]``
+say more):
+
+``OK``         the period ran, nothing ended the episode;
+``STOPPED``    the period did not run to its end (the loop's code says why);
+``OVER_LIMIT`` the task error is above ``error_limit``;
+``ENVELOPE``   a commanded input (``which``) outside its actuator envelope;
+``GROUND``     the task went below the ground (``value`` the lowest z [m]);
+``GROUP``      a task group's error (group ``which``, ``value`` [m]) above ``E_max``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ENVELOPE", "GROUND", "GROUP", "OK", "OVER_LIMIT", "STOPPED", "npsum", "post"]
+
+OK, STOPPED, OVER_LIMIT, ENVELOPE, GROUND, GROUP = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True)
+def npsum(v):
+    """``np.sum`` of a 1-D float array as NumPy sums it (pairwise, blocks of 8)."""
+    n = v.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += v[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = v[0], v[1], v[2], v[3]
+        r4, r5, r6, r7 = v[4], v[5], v[6], v[7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += v[i]
+            r1 += v[i + 1]
+            r2 += v[i + 2]
+            r3 += v[i + 3]
+            r4 += v[i + 4]
+            r5 += v[i + 5]
+            r6 += v[i + 6]
+            r7 += v[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += v[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return npsum(v[:n2]) + npsum(v[n2:])
+
+
+@njit(cache=True)
+def post(
+    todo,
+    codes,
+    run_chunk,
+    i,
+    y,
+    task,
+    task_nan,
+    ua,
+    uc,
+    lo,
+    hi,
+    u_scale,
+    es2,
+    effort_weight,
+    dt,
+    error_limit,
+    envelope,
+    zcols,
+    ground_floor,
+    group_lo,
+    group_hi,
+    error_after,
+    error_bound,
+    err,
+    reward,
+    flag,
+    which,
+    value,
+):
+    """Error, reward and flag of every world; ``i[w] += 1`` where the period ran.
+
+    Returns the number of worlds whose flag is not ``OK``.  Worlds not in
+    ``todo`` keep their flag ``STOPPED`` and their ``i``.
+    """
+    W, ny = y.shape
+    m = ua.shape[1]
+    e = np.empty(max(ny, 1))
+    un = np.empty(m)
+    bad = 0
+    for w in range(W):
+        if task_nan:
+            err[w] = 0.0
+        else:
+            for j in range(ny):
+                d = y[w, j] - task[w, j]
+                e[j] = d * d
+            err[w] = math.sqrt(npsum(e[:ny]))
+        for j in range(m):
+            q = ua[w, j] / u_scale[j]
+            un[j] = q * q
+        reward[w] = -(err[w] * err[w] / es2 + effort_weight * npsum(un)) * dt
+        if not todo[w] or codes[w] != run_chunk:
+            flag[w] = STOPPED
+            bad += 1
+            continue
+        i[w] += 1
+        flag[w] = OK
+        if err[w] > error_limit:
+            flag[w] = OVER_LIMIT
+            bad += 1
+            continue
+        if envelope:
+            for j in range(m):
+                if uc[w, j] < lo[w, j] or uc[w, j] > hi[w, j]:
+                    flag[w] = ENVELOPE
+                    which[w] = j
+                    break
+            if flag[w] != OK:
+                bad += 1
+                continue
+        if zcols.shape[0]:
+            z = y[w, zcols[0]]
+            for k in range(1, zcols.shape[0]):
+                z = min(z, y[w, zcols[k]])
+            if z < ground_floor:
+                flag[w] = GROUND
+                value[w] = z
+                bad += 1
+                continue
+        if not task_nan and i[w] * dt >= error_after:
+            for k in range(group_lo.shape[0]):
+                for j in range(group_lo[k], group_hi[k]):
+                    d = y[w, j] - task[w, j]
+                    e[j - group_lo[k]] = d * d
+                en = math.sqrt(npsum(e[: group_hi[k] - group_lo[k]]))
+                if en > error_bound:
+                    flag[w] = GROUP
+                    which[w] = k
+                    value[w] = en
+                    bad += 1
+                    break
+    return bad
