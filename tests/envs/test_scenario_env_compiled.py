@@ -173,5 +173,5 @@ def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
     _, reward, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and reward < 0
     assert len(calls) == MAX_REQUESTS + 1
-    assert info["status"] == "component_error"
+    assert info["status"] == "controller_error" and info["failure"]["role"] == "controller"
     assert info["failure"]["error"].startswith(RequestLoopError.__name__)

@@ -135,9 +135,10 @@ class EnvWorlds:
                 )
             else:
                 prep = make(w, seeds[w])
-                plan, why = env_plan(prep, self.A[w], residual)
-                if plan is None:
+                own, why = env_plan(prep, self.A[w], residual)
+                if own is None:
                     raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
+                plan = own
             preps.append(prep)
             plans.append(plan)
         self.batch = b = Batch(preps, plans, rows=1)
@@ -327,6 +328,7 @@ class EnvWorlds:
             served += 1
             for w in np.flatnonzero(need):
                 t = float(i[w] * dt)
+                stop: Stop | None
                 if served > MAX_REQUESTS:
                     err = RequestLoopError(
                         f"the controller asked for request {int(b.reqs[w])} again after "
@@ -338,6 +340,8 @@ class EnvWorlds:
                 if stop is not None:
                     stops[w] = stop
                     need[w] = False
+            if not need.any():  # every world that asked has failed: no call left
+                return
             todo = need
 
     def _call(self, todo: np.ndarray, stops: list[Stop | None]) -> None:

@@ -466,6 +466,9 @@ class Batch:
         self.steps = np.zeros(W, dtype=np.int64)
         self.reqs = np.zeros(W, dtype=np.int64)
         self.served = np.zeros(W, dtype=np.bool_)  # a world whose Python side served a request
+        # the arguments of every call that do not change (the arrays are updated in place)
+        self._head = (self.N, self.sub, self.dt, self.bound, self.X, self.codes, self.steps)
+        self._tail = (self.worlds, *self._logs(), *self.scratch.values())
 
     # ------------------------------------------------------------------ calls
     def _logs(self) -> tuple[np.ndarray, ...]:
@@ -481,25 +484,7 @@ class Batch:
         the next step and the task of the new state go into the scratch rows
         ``qr``, ``qdr``, ``task`` and ``y`` of the world.
         """
-        self._run(
-            self.W,
-            active,
-            i0,
-            i1,
-            r0,
-            self.N,
-            self.sub,
-            self.dt,
-            self.bound,
-            self.X,
-            self.codes,
-            self.steps,
-            self.reqs,
-            post,
-            self.worlds,
-            *self._logs(),
-            *self.scratch.values(),
-        )
+        self._run(self.W, active, i0, i1, r0, *self._head, self.reqs, post, *self._tail)
 
     def observe(self, active: np.ndarray, i: np.ndarray) -> np.ndarray:
         """The reference at step ``i[w]`` and the task of each active world; their codes."""
