@@ -16,8 +16,9 @@ gymnasium = pytest.importorskip("gymnasium")
 
 import cooplift.envs  # noqa: E402,F401  (registers the ids)
 from cooplift.envs.scenario import ScenarioEnv  # noqa: E402
-from cooplift.envs.worlds import MAX_REQUESTS, RequestLoopError  # noqa: E402
+from cooplift.envs.worlds import RequestLoopError  # noqa: E402
 from cooplift.errors import ConfigError  # noqa: E402
+from cooplift.protocols import MAX_REQUESTS_PER_STEP  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings(
     "ignore:.*(symmetric and normalized|Box observation space).*:UserWarning"
@@ -155,7 +156,7 @@ def test_a_kernel_raise_ends_that_world_only(monkeypatch):
 
 
 def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
-    """A controller that asks for a request every time is stopped after MAX_REQUESTS."""
+    """A controller that asks for a request every time is stopped after MAX_REQUESTS_PER_STEP."""
     from cooplift.sim.compiled.codes import RUN_NEED_SOLVE
 
     env = ScenarioEnv("single-arm-line", residual=True, overrides=SHORT, randomize=False)
@@ -172,6 +173,6 @@ def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
     monkeypatch.setattr(b, "serve", lambda w, t: None)
     _, reward, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and reward < 0
-    assert len(calls) == MAX_REQUESTS + 1
+    assert len(calls) == MAX_REQUESTS_PER_STEP + 1
     assert info["status"] == "controller_error" and info["failure"]["role"] == "controller"
     assert info["failure"]["error"].startswith(RequestLoopError.__name__)

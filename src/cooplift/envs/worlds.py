@@ -31,16 +31,14 @@ import numpy as np
 from cooplift.envs import _post_kernels as _post
 from cooplift.envs._action_kernels import spec_for
 from cooplift.errors import ConfigError, CoopliftError
+from cooplift.protocols import MAX_REQUESTS_PER_STEP
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled import compose
 from cooplift.sim.compiled.batch import Batch
 from cooplift.sim.compiled.codes import RUN_CHUNK, RUN_NEED_SOLVE
 from cooplift.sim.period import Stop, failure, kernel_raised
 
-__all__ = ["MAX_REQUESTS", "EnvWorlds", "RequestLoopError", "env_plan"]
-
-#: Requests (Riccati solves) a world's controller may ask Python for in one control period.
-MAX_REQUESTS = 8
+__all__ = ["EnvWorlds", "RequestLoopError", "env_plan"]
 
 #: The code a world holds until its compiled call finishes (a raise leaves it).
 RUN_UNFINISHED = -1
@@ -329,10 +327,10 @@ class EnvWorlds:
             for w in np.flatnonzero(need):
                 t = float(i[w] * dt)
                 stop: Stop | None
-                if served > MAX_REQUESTS:
+                if served > MAX_REQUESTS_PER_STEP:
                     err = RequestLoopError(
                         f"the controller asked for request {int(b.reqs[w])} again after "
-                        f"{MAX_REQUESTS} served in one control period at t = {t:.4g} s"
+                        f"{MAX_REQUESTS_PER_STEP} served in one control period at t = {t:.4g} s"
                     )
                     stop = failure("controller", b.preps[w].controller, t, err)
                 else:
