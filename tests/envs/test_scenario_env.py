@@ -211,3 +211,16 @@ def test_requirements_end_the_episode_as_the_verdict_would():
     env = ScenarioEnv("paper-a-point-to-point", overrides={"sim.t_final": 3.0})
     _, _, info = rollout(env, 0, lambda o: np.zeros(env.action_space.shape))
     assert info["status"] == "ground_contact" and "below the ground" in info["verdict"]
+
+
+def test_a_mission_is_refused_in_one_line_not_cut_to_its_approach():
+    import gymnasium
+
+    from cooplift.errors import ConfigError
+
+    for make in (
+        lambda: gymnasium.make("cooplift/Scenario-v0", scenario="paper-a-mission"),
+        lambda: gymnasium.make_vec("cooplift/Scenario-v0", num_envs=2, scenario="paper-a-mission"),
+    ):
+        with pytest.raises(ConfigError, match=r"^scenario: expected a scenario of one closed loop"):
+            make()

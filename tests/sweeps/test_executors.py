@@ -272,6 +272,9 @@ def test_workers_dying_as_they_start_end_the_sweep_in_one_line_then_it_resumes(t
 
 def test_a_case_that_kills_dask_workers_fails_alone(crashing_plugin, tmp_path):
     dask = pytest.importorskip("dask")
+    # distributed's defaults join dask.config when it is first imported: inside the
+    # config.set below, leaving it would take them away from every later test
+    pytest.importorskip("distributed")
     from cooplift.sweeps.executors import DaskExecutor
 
     spec = _crash_spec(tmp_path, 2, "exit", n=8)

@@ -77,6 +77,15 @@ def _load(scenario: Any, overrides: dict[str, Any] | None):
     sc = scenario if isinstance(scenario, ScenarioBase) else load_scenario(scenario)
     if overrides:
         sc = with_overrides(sc, overrides)
+    if getattr(sc, "mode", None) == "mission":  # an env steps one closed loop
+        from cooplift.errors import ConfigError
+
+        raise ConfigError(
+            "scenario",
+            "a scenario of one closed loop (mode = 'mission' is three, joined by the grasp "
+            "and release maps; an environment would see only the approach)",
+            sc.name,
+        )
     return sc
 
 

@@ -237,10 +237,11 @@ def make_vector(
     kernels) gets Gymnasium's ``SyncVectorEnv`` of single environments; its
     ``metadata["cooplift_vector"]`` says why.
     """
-    from cooplift.sim.compiled.compose import kernel_plan
+    from cooplift.envs.worlds import env_plan
 
     base = _load(scenario, kwargs.get("overrides"))
-    plan, why = kernel_plan(base.prepare())
+    prep = base.prepare()
+    plan, why = env_plan(prep, np.zeros(prep.plant.n_inputs), bool(kwargs.get("residual")))
     if plan is not None:
         env: gym.vector.VectorEnv = ScenarioVectorEnv(num_envs, scenario, **kwargs)
         env.metadata = {**env.metadata, "cooplift_vector": "native (compiled batch)"}

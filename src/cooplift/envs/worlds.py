@@ -34,7 +34,7 @@ from cooplift.errors import ConfigError, CoopliftError
 from cooplift.protocols import MAX_REQUESTS_PER_STEP
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled import compose
-from cooplift.sim.compiled.batch import Batch
+from cooplift.sim.compiled.batch import Batch, unbatchable
 from cooplift.sim.compiled.codes import RUN_CHUNK, RUN_NEED_SOLVE
 from cooplift.sim.period import Stop, failure, kernel_raised
 
@@ -72,6 +72,10 @@ def env_plan(prep: Any, a: np.ndarray, residual: bool) -> tuple[dict | None, str
     plan, why = compose.kernel_plan(prep)
     if plan is None:
         return None, why
+    if unbatchable(plan):
+        return None, unbatchable(plan)
+    if residual and plan["controller"].named:
+        return None, "residual mode wraps controller kernels of positional records only"
     plan = dict(plan)
     plan["controller"] = spec_for(plan["controller"], a, residual)
     return plan, why

@@ -32,7 +32,7 @@ import hashlib
 import importlib.util
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,7 @@ __all__ = [
     "Batch",
     "batch_plan",
     "run_batch",
+    "unbatchable",
 ]
 
 #: Code of a world whose period ran but whose reference at the next step is invalid.
@@ -306,6 +307,13 @@ def _typeof(value: Any) -> Any:
     return numba.typeof(value)
 
 
+def unbatchable(plan: Mapping[str, KernelSpec]) -> str:
+    """Why a world of kernel plan ``plan`` cannot step in a batch (empty if it can)."""
+    if "advance" in plan["plant"].functions:  # its failure codes are served one world at a time
+        return "its plant steps itself (an advance kernel)"
+    return ""
+
+
 def batch_plan(preps: Sequence[Any]) -> tuple[list[dict[str, KernelSpec]], str]:
     """The kernel plan of every world, or ``([], reason)`` naming why they cannot be a batch."""
     if not preps:
@@ -315,8 +323,8 @@ def batch_plan(preps: Sequence[Any]) -> tuple[list[dict[str, KernelSpec]], str]:
         plan, why = compose.kernel_plan(prep)
         if plan is None:
             return [], f"world {w}: {why}"
-        if "advance" in plan["plant"].functions:  # its failure codes are served one world at a time
-            return [], f"world {w}: its plant steps itself (an advance kernel)"
+        if unbatchable(plan):
+            return [], f"world {w}: {unbatchable(plan)}"
         plans.append(plan)
     ref = plans[0]
     for w, plan in enumerate(plans[1:], 1):
