@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))
 
 #: the tools the suite runs with (not features a user asks for)
-TEST_TOOLS = {"pytest", "hypothesis", "ruff", "playwright", "import-linter", "mypy"}
+TEST_TOOLS = {"pytest", "pytest-xdist", "hypothesis", "ruff", "playwright", "import-linter", "mypy"}
 
 
 def _name(requirement: str) -> str:

@@ -17,6 +17,7 @@ from PIL import Image
 from cooplift.cli import main
 from cooplift.errors import ConfigError, ResultError
 from cooplift.report.html import replay_script, write_report
+from cooplift.sim.output import save_result
 
 
 def _chromium() -> str | None:
@@ -270,8 +271,10 @@ def test_files_cooplift_did_not_write_are_never_replaced(tmp_path, capsys):
     from cooplift.scenarios import load_scenario, with_overrides
 
     lib = tmp_path / "lib"
-    with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05}).run().save(
-        lib, plots=False
+    save_result(
+        with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05}).run(),
+        lib,
+        plots=False,
     )
     (lib / "scenario.toml").write_text("# my own scenario\n")
     assert (

@@ -38,6 +38,7 @@ from cooplift.plants.quadrotor import SET_B
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.scenarios.quad_mission import PHASES
 from cooplift.sim import SimSettings, simulate
+from cooplift.sim.output import save_result
 from cooplift.trajectories.mission import (
     HermitePose,
     arrival_spread_bound,
@@ -405,7 +406,7 @@ def test_log_every_thins_only_what_a_mission_saves(tmp_path):
     for key in ("status", "max_error_m", "rms_error_m", "max_input_norm", "saturated_fraction"):
         assert full.metrics[key] == thin.metrics[key], key
     np.testing.assert_array_equal(full.states, thin.states)
-    thin.save(tmp_path / "r", plots=False, timeseries="npz")
+    save_result(thin, tmp_path / "r", plots=False, timeseries="npz")
     with np.load(tmp_path / "r" / "timeseries.npz") as z:
         t = z[next(k for k in z.files if k.startswith("t"))]
     np.testing.assert_array_equal(t, full.time[::5])

@@ -10,6 +10,7 @@ import pytest
 import cooplift
 from cooplift.errors import ConfigError
 from cooplift.scenarios import load_scenario, with_overrides
+from cooplift.sim.output import save_result
 from cooplift.sim.result import _jsonable
 
 SHORT = {
@@ -63,7 +64,7 @@ def result(request):
 
 @pytest.mark.parametrize("fmt", ["csv", "npz", "parquet"])
 def test_round_trip_is_exact(result, fmt, tmp_path):
-    out = result.save(tmp_path / "run", plots=False, timeseries=fmt)
+    out = save_result(result, tmp_path / "run", plots=False, timeseries=fmt)
     back = cooplift.load_result(out)
     assert_same(result, back)
     # the reloaded metrics are the ones written to metrics.json
@@ -79,7 +80,7 @@ def test_partial_run_round_trips(tmp_path):
     )
     res = sc.run()
     assert res.partial
-    back = cooplift.load_result(res.save(tmp_path / "run", plots=False))
+    back = cooplift.load_result(save_result(res, tmp_path / "run", plots=False))
     assert_same(res, back)
     assert back.partial and back.status_time == res.status_time
 
@@ -114,7 +115,7 @@ def test_bad_directories_are_one_line_errors(tmp_path):
     with pytest.raises(ConfigError, match=r"metrics\.json"):
         cooplift.load_result(tmp_path)
     res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.05}).run()
-    out = res.save(tmp_path / "none", plots=False, timeseries="none")
+    out = save_result(res, tmp_path / "none", plots=False, timeseries="none")
     with pytest.raises(ConfigError, match="layout.json"):
         cooplift.load_result(out)
 
@@ -136,7 +137,7 @@ def test_top_level_names_stay_lazy():
 def test_a_thinned_run_reloads_with_its_exact_metrics(tmp_path):
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.2, "sim.log_every": 7})
     res = sc.run()
-    res.save(tmp_path / "r", plots=False, timeseries="npz")
+    save_result(res, tmp_path / "r", plots=False, timeseries="npz")
     back = cooplift.load_result(tmp_path / "r")
     np.testing.assert_array_equal(back.time, res.time[::7])
     saved = json.loads((tmp_path / "r" / "metrics.json").read_text())

@@ -14,6 +14,7 @@ from cooplift.controllers.sdre import SDRETracking
 from cooplift.errors import ConfigError
 from cooplift.protocols import Reference
 from cooplift.sim import ExitStatus, SimSettings, check_components, rk4_step, simulate
+from cooplift.sim.output import save_result
 from cooplift.trajectories import JointHold
 
 
@@ -155,7 +156,7 @@ def test_riccati_failure_mid_run_ends_with_status_and_saves_partial(tmp_path):
     assert 0.0 < res.status_time < 5.0
     # the last logged state is the last good one: its SDC still had an input
     assert res.states[-1, 0] < 0.5
-    out = res.save(tmp_path / "run", plots=False, timeseries="csv")
+    out = save_result(res, tmp_path / "run", plots=False, timeseries="csv")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["partial"] is True and metrics["status"] == "riccati_failure"
     assert (out / "timeseries.csv").read_text().count("\n") == res.time.size + 1
@@ -228,9 +229,9 @@ def test_builtin_arm_components_conform():
 def test_timeseries_npz_and_csv_hold_the_same_exact_numbers(tmp_path):
     plant = LinearPlant([[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]])
     res = simulate(plant, Zero(), JointHold((0.0,)), np.array([0.3, 0.1]), SimSettings(t_final=0.2))
-    res.save(tmp_path / "a", plots=False, timeseries="npz")
-    res.save(tmp_path / "b", plots=False, timeseries="csv")
-    res.save(tmp_path / "c", plots=False, timeseries="none")
+    save_result(res, tmp_path / "a", plots=False, timeseries="npz")
+    save_result(res, tmp_path / "b", plots=False, timeseries="csv")
+    save_result(res, tmp_path / "c", plots=False, timeseries="none")
     z = np.load(tmp_path / "a" / "timeseries.npz")
     csv = np.genfromtxt(tmp_path / "b" / "timeseries.csv", delimiter=",", skip_header=1)
     names = list(res.columns())
@@ -243,4 +244,4 @@ def test_timeseries_npz_and_csv_hold_the_same_exact_numbers(tmp_path):
         "metrics.json",
     ]
     with pytest.raises(ConfigError, match="timeseries"):
-        res.save(tmp_path / "d", timeseries="xlsx")
+        save_result(res, tmp_path / "d", timeseries="xlsx")

@@ -12,6 +12,7 @@ import pytest
 from cooplift.capacity import scenario_capacity
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.scenarios.base import builtin_names
+from cooplift.sim.output import save_result
 
 
 def _metrics_equal(a: dict, b: dict) -> None:
@@ -59,7 +60,7 @@ def test_dlcc_and_verdicts_are_independent_of_log_every():
 def test_saved_series_keep_every_kth_sample(tmp_path):
     sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1, "sim.log_every": 10})
     res = sc.run()
-    res.save(tmp_path / "r", plots=True, timeseries="csv")
+    save_result(res, tmp_path / "r", plots=True, timeseries="csv")
     with open(tmp_path / "r" / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))[1:]
     n = res.time.size

@@ -20,6 +20,7 @@ from cooplift.cli import main
 from cooplift.requirements import Requirements, judge, workspace_exit
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.metrics import ExactSum, RunStats
+from cooplift.sim.output import save_result
 from cooplift.sim.result import SimulationResult
 
 _ARRAYS = (
@@ -159,8 +160,8 @@ def test_a_result_without_series_refuses_to_write_one(tmp_path):
     res = _synthetic(100, np.random.default_rng(0))
     s = _stream(res, None, [0, 100])
     with pytest.raises(ConfigError, match="kept no time series"):
-        s.save(tmp_path / "x", timeseries="npz", plots=False)
-    s.save(tmp_path / "y", timeseries="none", plots=False)
+        save_result(s, tmp_path / "x", timeseries="npz", plots=False)
+    save_result(s, tmp_path / "y", timeseries="none", plots=False)
     saved = json.loads((tmp_path / "y" / "metrics.json").read_text())
     assert saved["samples"] == 100
 

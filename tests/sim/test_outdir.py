@@ -14,6 +14,7 @@ import pytest
 from cooplift.cli import main
 from cooplift.errors import ConfigError
 from cooplift.sim.outdir import MARKER, MARKER_VERSION, atomic_directory, read_marker
+from cooplift.sim.output import save_result
 
 FAST = ["--set", "sim.t_final=0.01"]
 
@@ -174,7 +175,7 @@ def test_library_save_refuses_a_foreign_folder(tmp_path):
     res = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.01}).run()
     files = _user_project(tmp_path / "p")
     with pytest.raises(ConfigError, match="did not write"):
-        res.save(tmp_path / "p", plots=False)
+        save_result(res, tmp_path / "p", plots=False)
     assert _intact(tmp_path / "p", files)
 
 

@@ -26,6 +26,7 @@ from cooplift.protocols import NoDisturbance, Reference
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus, simulate
 from cooplift.sim.compiled.compose import kernel_plan
+from cooplift.sim.output import save_result
 
 T_FINAL = 0.1
 #: The fault starts after this time: the controller and trajectory at step 51
@@ -201,7 +202,7 @@ def test_a_faulty_component_ends_the_run_with_a_recorded_status(role, fault, hea
     for key in ("states", "input_commanded", "input_applied", "task", "reference_position"):
         np.testing.assert_array_equal(getattr(res, key), getattr(healthy, key)[:ROWS_KEPT])
     # the saved result says what failed and keeps those samples
-    res.save(tmp_path / "r", plots=False)
+    save_result(res, tmp_path / "r", plots=False)
     saved = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert saved["status"] == status.value and saved["message"] == msg
     assert saved["metadata"]["failure"] == rec
