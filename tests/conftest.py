@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sqlite3
 from pathlib import Path
 
@@ -37,6 +38,14 @@ def sweep_rows(
         return con.execute(f"SELECT {columns} FROM cases ORDER BY idx").fetchall()
     finally:
         con.close()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sigint_is_keyboard_interrupt():
+    """Ctrl-C as in a terminal: pytest-xdist's workers ignore SIGINT, tests that send one
+    (tests/sim/compiled/test_compose_chunks.py) expect Python's default handler."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

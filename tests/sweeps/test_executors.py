@@ -230,7 +230,8 @@ def test_the_command_line_reports_a_crashing_case_and_resumes_only_it(crashing_p
     assert "1 case(s), 1 of them by killing their worker process" in status.stdout
     assert "case 0 (failed in 1 run(s)): " in status.stdout and "code 3" in status.stdout
     cmd = [c for c in _sweep_cmd(spec, db) if c != "-q"]
-    again = subprocess.run(cmd, env=_env(), capture_output=True, text=True)
+    # wide enough that the (long, under pytest-xdist) database path is not wrapped mid-word
+    again = subprocess.run(cmd, env={**_env(), "COLUMNS": "400"}, capture_output=True, text=True)
     assert again.returncode == 1
     assert f"6 cases, 5 already in {db}, 1 to run" in " ".join(again.stderr.split())
     with SweepStore.open(db) as store:
