@@ -39,6 +39,7 @@ from cooplift.errors import ConfigError
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.scenarios.base import builtin_names, scenario_class
 from cooplift.sim.period import TIMING_KEYS
+from cooplift.sim.result import ARRAYS
 from scenarios.test_quad_mission import SHORT as MISSION_SHORT
 
 #: ``(kind, plant mode, policy, type) -> reason`` of the accepted combinations that still
@@ -228,19 +229,7 @@ def _same(fast, ref) -> None:
     assert fast.status is ref.status
     assert fast.message == ref.message
     assert (fast.status_time == ref.status_time) or (fast.status_time != fast.status_time)
-    for name in (
-        "time",
-        "states",
-        "reference_position",
-        "reference_velocity",
-        "task",
-        "task_reference",
-        "input_commanded",
-        "input_applied",
-        "saturated",
-        "input_lower",
-        "input_upper",
-    ):
+    for name in ARRAYS:
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert fast.extras.keys() == ref.extras.keys()
     for key in fast.extras:

@@ -11,27 +11,13 @@ import cooplift
 from cooplift.errors import ConfigError
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.output import save_result
-from cooplift.sim.result import _jsonable
+from cooplift.sim.result import ARRAYS, _jsonable
 
 SHORT = {
     "single-arm-line": 0.3,
     "paper-b-cooperative": 0.2,
     "paper-a-grasp": 0.1,
 }
-
-ARRAYS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "saturated",
-    "input_lower",
-    "input_upper",
-)
 
 
 def assert_same(a, b) -> None:

@@ -21,21 +21,7 @@ from cooplift.requirements import Requirements, judge, workspace_exit
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim.metrics import ExactSum, RunStats
 from cooplift.sim.output import save_result
-from cooplift.sim.result import SimulationResult
-
-_ARRAYS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "saturated",
-    "input_lower",
-    "input_upper",
-)
+from cooplift.sim.result import ARRAYS, SimulationResult
 
 
 def _splits(n: int, rng: np.random.Generator) -> list[int]:
@@ -110,10 +96,10 @@ def _synthetic(n: int, rng: np.random.Generator) -> SimulationResult:
 
 
 def _stream(res: SimulationResult, req: Requirements | None, cuts: list[int]) -> SimulationResult:
-    layout = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in _ARRAYS})
+    layout = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in ARRAYS})
     stats = RunStats(layout, req)
     for a, b in itertools.pairwise(cuts):
-        stats.feed(dataclasses.replace(res, **{k: getattr(res, k)[a:b] for k in _ARRAYS}))
+        stats.feed(dataclasses.replace(res, **{k: getattr(res, k)[a:b] for k in ARRAYS}))
     return stats.result(status=res.status, status_time=res.status_time, message=res.message)
 
 

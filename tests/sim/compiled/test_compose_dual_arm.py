@@ -21,20 +21,7 @@ from cooplift.plants import _arm_kernels as K
 from cooplift.scenarios import load_scenario, with_overrides
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled.compose import kernel_plan
-
-FIELDS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "input_lower",
-    "input_upper",
-    "saturated",
-)
+from cooplift.sim.result import ARRAYS
 
 
 def _compiled(sc, prep):
@@ -58,7 +45,7 @@ def assert_same(fast, ref):
         assert np.isnan(fast.status_time)
     else:
         assert fast.status_time == ref.status_time
-    for name in FIELDS:
+    for name in ARRAYS:
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     assert list(fast.extras) == list(ref.extras)
     for key, b in ref.extras.items():

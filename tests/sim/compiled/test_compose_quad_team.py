@@ -23,20 +23,7 @@ from cooplift.scenarios.quad_team import Scenario as QuadScenario
 from cooplift.sim import ExitStatus
 from cooplift.sim.compiled.compose import kernel_plan, run_composed
 from cooplift.sim.period import TIMING_KEYS
-
-ARRAYS = (
-    "time",
-    "states",
-    "reference_position",
-    "reference_velocity",
-    "task",
-    "task_reference",
-    "input_commanded",
-    "input_applied",
-    "input_lower",
-    "input_upper",
-    "saturated",
-)
+from cooplift.sim.result import ARRAYS
 
 
 def both(overrides: dict, name: str = "paper-a-spiral"):
