@@ -89,6 +89,8 @@ def _single_rate(env, a: np.ndarray, steps: int) -> float:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
+    env.reset()  # and a reset with a new draw: its one-time compile is not a step's cost
+    env.reset(seed=0)
     n = 0
     t0 = time.perf_counter()
     while n < steps:
