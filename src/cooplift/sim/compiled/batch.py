@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import importlib.util
+import re
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -159,55 +160,23 @@ def restore(W, active, worlds, snaps):
         snap = snaps[np.int64(w)]  # a prange index is unsigned: a typed list takes int64
 {restore}
 
-
-@njit(cache=True)
-def run_serial(W, active, i0, i1, r0, N, sub, dt, bound, X, codes, steps, reqs, post, worlds,
-        T, XL, RP, RV, Y, YR, UC, UA, SAT, LO, HI, DG, MG, {scratch}):
-    """As run, in the calling thread (no thread team to start, for one world)."""
-    for w in range(W):
-        if not active[w]:
-            continue
-        rec = worlds[np.int64(w)]
-        code, s, req = loop(i0[w], i1[w], r0[w], N, sub, dt, bound, X[w],
-                            rec[0], rec[1], rec[2], rec[3], rec[4], rec[5], rec[6], rec[7],
-                            T[w], XL[w], RP[w], RV[w], Y[w], YR[w], UC[w], UA[w], SAT[w],
-                            LO[w], HI[w], DG[w], MG[w], {scratch_w})
-        if post and code == {RUN_CHUNK}:
-{unpack}
-            if not reference_evaluate(s * dt, qr[w], qdr[w], qddr[w], task[w]{T}):
-                code = {RUN_POST}
-            else:
-                plant_task(X[w], y[w]{P})
-        codes[w] = code
-        steps[w] = s
-        reqs[w] = req
-
-
-@njit(cache=True)
-def observe_serial(W, active, i, dt, X, codes, worlds, {scratch}):
-    """As observe, in the calling thread."""
-    for w in range(W):
-        if not active[w]:
-            continue
-        rec = worlds[np.int64(w)]
-{unpack8}
-        codes[w] = 0
-        if not reference_evaluate(i[w] * dt, qr[w], qdr[w], qddr[w], task[w]{T}):
-            codes[w] = {RUN_BAD_REFERENCE}
-        else:
-            plant_task(X[w], y[w]{P})
-
-
-@njit(cache=True)
-def restore_serial(W, active, worlds, snaps):
-    """As restore, in the calling thread."""
-    for w in range(W):
-        if not active[w]:
-            continue
-        rec = worlds[np.int64(w)]
-        snap = snaps[np.int64(w)]  # a prange index is unsigned: a typed list takes int64
-{restore}
 '''
+
+
+def _serial(text: str) -> str:
+    """Each ``prange`` function of ``text`` again as ``<name>_serial``, run in the calling
+    thread (no thread team to start, for one world): one body for both."""
+    out = []
+    for block in re.findall(
+        r"@njit\(parallel=True, cache=True\)\ndef .*?(?=\n\n\n|\Z)", text, re.S
+    ):
+        block = block.replace("@njit(parallel=True, cache=True)", "@njit(cache=True)", 1)
+        block = re.sub(r"^def (\w+)\(", r"def \1_serial(", block, count=1, flags=re.M)
+        out.append(block.replace("in prange(W):", "in range(W):"))
+    return text.rstrip("\n") + "\n\n\n" + "\n\n\n".join(out) + "\n"
+
+
+_WRAPPER = _serial(_WRAPPER)
 
 
 def _records(plan: dict[str, KernelSpec]) -> tuple:
