@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -12,13 +13,19 @@ from cooplift.errors import ConfigError, UnreachablePoseError
 from cooplift.plants.arm import PlanarArm
 from cooplift.protocols import FloatArray, KernelSpec, Reference
 from cooplift.trajectories import _planar_kernels as PK
-from cooplift.trajectories.profiles import Quintic
+from cooplift.trajectories.profiles import LiteralPaperB, Quintic
 
 __all__ = ["ArmJointReference", "Hold", "StraightLine", "TaskPose"]
 
 TWO_PI = 2.0 * math.pi
 
 Profile = Callable[[float], tuple[float, float, float]]
+
+#: Sampled anchors of recent references (see ``ArmJointReference._anchor_key``),
+#: oldest first; at most ``_ANCHORS_KEPT`` (each at most 20,001 x 3 floats, 0.5 MB).
+_ANCHORS: dict[tuple, tuple[np.ndarray, float]] = {}
+_ANCHORS_KEPT = 16
+_ANCHORS_LOCK = threading.Lock()  # dlcc's and the batch's threads build references
 
 
 @dataclass(frozen=True)
@@ -136,13 +143,47 @@ class ArmJointReference:
         self._v3 = np.zeros(3)
         if t_check is not None and t_check > 0:
             n = int(min(max(check_samples, math.ceil(t_check / 0.02) + 1), 20001))
-            times = np.linspace(0.0, float(t_check), n)
-            raw = np.array([self._evaluate(float(t)).position for t in times])
-            self.anchor = np.unwrap(raw, axis=0)
-            self.anchor_dt = float(times[1] - times[0])
+            key = self._anchor_key(float(t_check), n)
+            with _ANCHORS_LOCK:
+                hit = _ANCHORS.get(key) if key is not None else None
+            if hit is None:
+                times = np.linspace(0.0, float(t_check), n)
+                raw = np.array([self._evaluate(float(t)).position for t in times])
+                hit = (np.unwrap(raw, axis=0), float(times[1] - times[0]))
+                if key is not None:
+                    with _ANCHORS_LOCK:
+                        while len(_ANCHORS) >= _ANCHORS_KEPT:
+                            _ANCHORS.pop(next(iter(_ANCHORS)))
+                        _ANCHORS[key] = hit
+            self.anchor = hit[0].copy()  # each reference owns its anchor (a kernel parameter)
+            self.anchor_dt = hit[1]
         else:
             self.anchor = self._evaluate(0.0).position[None, :].copy()
             self.anchor_dt = math.inf
+
+    def _anchor_key(self, t_check: float, n: int) -> tuple | None:
+        """What the sampled anchor depends on, when the path is a known value (else None).
+
+        A :class:`StraightLine` with a built-in profile is a frozen value, and the
+        anchor is a pure function of it, the arm's parameters, the branch and the
+        sampling: so a reference built again for the same arm and path (an
+        environment's reset with a new draw, a sweep's next case) reuses it
+        instead of sampling the horizon again.  Any other path is sampled anew.
+        """
+        line = self.path
+        if type(line) is not StraightLine or type(line.profile) not in (Quintic, LiteralPaperB):
+            return None
+        return (
+            type(line.profile).__qualname__,
+            tuple(float(v) for v in line.profile.kernel_record()),
+            tuple(map(float, line.start)),
+            tuple(map(float, line.end)),
+            float(line.phi),
+            np.asarray(self.arm.kernel_params, dtype=float).tobytes(),
+            self.elbow,
+            t_check,
+            n,
+        )
 
     def anchor_index(self, t: float) -> int:
         """Row of :attr:`anchor` used at time ``t`` (nearest sample, clamped)."""
