@@ -12,7 +12,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup demo test lint typecheck bench docs-numbers docs-bench clean
+.PHONY: setup demo test lint typecheck bench docs-numbers docs-bench docs-bench-render clean
 
 setup: $(STAMP)
 
@@ -56,7 +56,11 @@ docs-numbers: setup
 
 # run the benchmarks on a quiet machine, keep their rows as docs/numbers/bench.json and
 # re-render the README's speed table from them
-docs-bench: bench
+docs-bench: bench docs-bench-render
+
+# the same from an out/bench/results.json made otherwise, for example joined from runs of single
+# modules in the quiet spells of a shared machine (`bench/run_all.py --merge`)
+docs-bench-render: setup
 	$(BIN)/python -c "import json; d = json.load(open('out/bench/results.json')); \
 	json.dump({k: d[k] for k in ('created', 'quick', 'seconds', 'load_start', 'load_end', \
 	'machine', 'threads', 'versions', 'failed', 'rows')}, open('docs/numbers/bench.json', 'w'), indent=1)"

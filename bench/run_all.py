@@ -3,6 +3,13 @@
 Usage::
 
     python bench/run_all.py [--quick] [--only SUBSTRING] [--out out/bench/results.json]
+    python bench/run_all.py --merge A.json B.json ... [--out out/bench/results.json]
+
+``--merge`` joins runs of different modules (each made with ``--only``, say in
+the quiet spells of a shared machine) into one file of the same form, so that
+``make docs-bench-render`` can render the README's table from them: the
+highest load of any part is kept as the run's load, every part is listed with
+its own time and load, and two parts that ran the same module are refused.
 
 Each module that defines ``run(quick: bool) -> list[Row]`` is imported and
 run; the rows are printed as a table (figure, ours, baseline, baseline value,
@@ -95,10 +102,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     ap.add_argument("--only", default="", help="run only modules whose name contains this")
     ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "results.json"))
+    ap.add_argument("--merge", nargs="+", metavar="RUN", help="join these runs' rows; run nothing")
     args = ap.parse_args(argv)
+    if args.merge:
+        return _merge(args.merge, Path(args.out))
 
     rows = []
     failed = []
+    ran: list[str] = []
     modules = sorted(HERE.glob("bench_*.py"))
     t_start = time.time()
     load_start = os.getloadavg()[0]  # the machine may be shared: say how busy it was
@@ -110,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         if run is None:
             continue
         print(f"[bench] {path.name} ...", flush=True)
+        ran.append(path.name)
         try:
             rows.extend(run(quick=args.quick))
         except Exception:  # report and continue with the others
@@ -128,11 +140,60 @@ def main(argv: list[str] | None = None) -> int:
         "threads": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
         "versions": _versions(),
         "failed": failed,
+        "modules": ran,
         "rows": [r.to_dict() for r in rows],
     }
     out.write_text(json.dumps(payload, indent=2))
     print(f"[bench] wrote {out}")
     return 1 if failed else 0
+
+
+def _merge(paths: list[str], out: Path) -> int:
+    """Join runs of disjoint module sets into one results file (see the module doc)."""
+    parts = []
+    for p in paths:
+        try:
+            d = json.loads(Path(p).read_text())
+        except (OSError, ValueError) as err:
+            print(f"run_all: --merge {p}: expected a results file of run_all ({err})")
+            return 2
+        if not isinstance(d, dict) or "modules" not in d or "rows" not in d:
+            print(f"run_all: --merge {p}: expected a results file that lists its modules")
+            return 2
+        parts.append((p, d))
+    seen: dict[str, str] = {}
+    for p, d in parts:
+        for m in d["modules"]:
+            if m in seen:
+                print(f"run_all: --merge: {m} is in both {seen[m]} and {p}; expected each once")
+                return 2
+            seen[m] = p
+    if len({d["quick"] for _, d in parts}) > 1:
+        print("run_all: --merge: expected runs that are all --quick or all full")
+        return 2
+    first = parts[0][1]
+    payload = {
+        "created": max(d["created"] for _, d in parts),
+        "quick": first["quick"],
+        "seconds": round(sum(d["seconds"] for _, d in parts), 1),
+        "load_start": max(d["load_start"] for _, d in parts),
+        "load_end": max(d["load_end"] for _, d in parts),
+        "machine": first["machine"],
+        "threads": first["threads"],
+        "versions": first["versions"],
+        "failed": [f for _, d in parts for f in d["failed"]],
+        "modules": [m for _, d in parts for m in d["modules"]],
+        "parts": [
+            {k: d[k] for k in ("created", "seconds", "load_start", "load_end", "modules")}
+            | {"file": p}
+            for p, d in parts
+        ],
+        "rows": [r for _, d in parts for r in d["rows"]],
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(payload, indent=2))
+    print(f"[bench] merged {len(parts)} runs ({len(payload['rows'])} rows) into {out}")
+    return 0
 
 
 if __name__ == "__main__":

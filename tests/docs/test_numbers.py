@@ -77,3 +77,59 @@ def test_inline_values_pick_rows_by_their_fields_and_scale_units():
     assert render_text(text, data) == f"{a}12.3<!--/n--> {b}50<!--/n-->"
     with pytest.raises(NumbersError, match="2 rows match"):
         render_text("<!--n:s/rows/k=1/e/0:.1f-->?<!--/n-->", data)
+
+
+def _run_file(path, modules, rows, load=(0.5, 0.7), quick=False):
+    payload = {
+        "created": "2026-12-25T08:00:00+0000",
+        "quick": quick,
+        "seconds": 10.0,
+        "load_start": load[0],
+        "load_end": load[1],
+        "machine": {"platform": "p", "processor": "x"},
+        "threads": {"OMP_NUM_THREADS": "1"},
+        "versions": {"python": "3.11"},
+        "failed": [],
+        "modules": modules,
+        "rows": rows,
+    }
+    path.write_text(json.dumps(payload))
+    return str(path)
+
+
+def _row(figure):
+    return {"figure": figure, "value": 1.0, "unit": "s", "baseline": "", "baseline_value": None}
+
+
+def test_bench_runs_of_single_modules_merge_into_one_results_file(tmp_path):
+    """`bench/run_all.py --merge` (the README's speed table from runs made module by module)."""
+    import subprocess
+    import sys
+
+    script = dn.ROOT / "bench" / "run_all.py"
+    a = _run_file(tmp_path / "a.json", ["bench_env.py"], [_row("env.x")], (0.4, 1.9))
+    b = _run_file(tmp_path / "b.json", ["bench_cable.py"], [_row("cable.y")], (1.2, 0.8))
+    out = tmp_path / "results.json"
+    cmd = [sys.executable, str(script), "--merge", a, b, "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    d = json.loads(out.read_text())
+    assert [r["figure"] for r in d["rows"]] == ["env.x", "cable.y"]
+    assert (d["load_start"], d["load_end"]) == (1.2, 1.9)  # the busiest part is the run's load
+    assert [p["file"] for p in d["parts"]] == [a, b] and d["seconds"] == 20.0
+
+    twice = _run_file(tmp_path / "c.json", ["bench_env.py"], [_row("env.x")])
+    quick = _run_file(tmp_path / "q.json", ["bench_dlcc.py"], [], quick=True)
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"rows": []}))
+    for bad, words in (
+        ([a, twice], "bench_env.py is in both"),
+        ([a, quick], "all --quick or all full"),
+        ([a, str(old)], "lists its modules"),
+        ([a, str(tmp_path / "none.json")], "expected a results file"),
+    ):
+        out.unlink(missing_ok=True)
+        cmd = [sys.executable, str(script), "--merge", *bad, "--out", str(out)]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and words in done.stdout, done.stdout + done.stderr
+        assert "Traceback" not in done.stderr and not out.exists()
