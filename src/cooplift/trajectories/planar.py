@@ -171,11 +171,17 @@ class ArmJointReference:
         instead of sampling the horizon again.  Any other path is sampled anew.
         """
         line = self.path
-        if type(line) is not StraightLine or type(line.profile) not in (Quintic, LiteralPaperB):
+        if type(line) is not StraightLine:
+            return None
+        prof = line.profile
+        if not isinstance(prof, Quintic | LiteralPaperB) or type(prof) not in (
+            Quintic,
+            LiteralPaperB,
+        ):
             return None
         return (
-            type(line.profile).__qualname__,
-            tuple(float(v) for v in line.profile.kernel_record()),
+            type(prof).__qualname__,
+            tuple(float(v) for v in prof.kernel_record()),
             tuple(map(float, line.start)),
             tuple(map(float, line.end)),
             float(line.phi),
