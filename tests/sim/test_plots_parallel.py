@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 
+import numpy as np
 import pytest
 
 from cooplift.scenarios import load_scenario, with_overrides
@@ -153,7 +154,17 @@ def test_cli_refuses_a_bad_worker_count_in_one_line_before_running(tmp_path):
     assert not (tmp_path / "r").exists()
 
 
-def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
+def _png(data: bytes):
+    """(pixels, resolution in dpi, text chunks) of a PNG file, decoded by Pillow."""
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGBA")), im.info.get("dpi"), dict(im.text)
+
+
+def test_save_figure_writes_the_pixels_savefig_writes(res, tmp_path):
     import io
 
     import matplotlib as mpl
@@ -162,7 +173,9 @@ def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
         path = plots.save_figure(plots._FIGURES[key](res), tmp_path / f"{key}.png")
         ref = io.BytesIO()
         plots._FIGURES[key](res).savefig(ref, dpi=110, format="png")
-        assert path.read_bytes() == ref.getvalue(), key
+        mine, theirs = _png(path.read_bytes()), _png(ref.getvalue())
+        assert mine[0].shape == theirs[0].shape and np.array_equal(mine[0], theirs[0]), key
+        assert mine[1:] == theirs[1:], key  # the same dpi and Software text
     # savefig settings the single draw does not honour send it through savefig
     with mpl.rc_context({"savefig.facecolor": "yellow"}):
         assert not plots._default_savefig()
@@ -172,6 +185,24 @@ def test_save_figure_writes_the_bytes_savefig_writes(res, tmp_path):
         assert path.read_bytes() == ref.getvalue()
     svg = plots.save_figure(plots._FIGURES["errors"](res), tmp_path / "errors.svg")
     assert svg.read_text().lstrip().startswith("<?xml")
+
+
+def test_write_png_round_trips_any_image_and_refuses_other_shapes(tmp_path):
+    import io
+
+    rng = np.random.default_rng(7)
+    for h, w in ((1, 1), (3, 5), (17, 2)):
+        img = rng.integers(0, 256, size=(h, w, 4), dtype=np.uint8)
+        buf = io.BytesIO()
+        plots.write_png(buf, img, dpi=96)
+        pixels, dpi, _ = _png(buf.getvalue())
+        assert np.array_equal(pixels, img)
+        assert dpi is not None and abs(dpi[0] - 96) <= 0.0254 / 2  # whole pixels per metre
+    plots.write_png(tmp_path / "x.png", img, dpi=110)
+    assert np.array_equal(_png((tmp_path / "x.png").read_bytes())[0], img)
+    for bad in (np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2, 4)), np.zeros((4, 4), np.uint8)):
+        with pytest.raises(ValueError, match="uint8"):
+            plots.write_png(io.BytesIO(), bad, dpi=110)
 
 
 def test_on_a_busy_machine_the_figures_are_drawn_in_this_process(res, tmp_path, monkeypatch):

@@ -37,6 +37,7 @@ __all__ = [
     "plot_run",
     "save_figure",
     "state_pairs",
+    "write_png",
 ]
 
 #: :func:`plot_run` thins a run's series to at most about this many points per line.
@@ -116,8 +117,9 @@ def save_figure(fig: Figure, path: Path, *, dpi: int = DPI) -> Path:
     the figure's layout engine run inside that draw (as an on-screen canvas
     does): ``Figure.savefig`` draws a figure that has a layout engine twice,
     once without rendering to lay it out, which is about a quarter of its CPU
-    time here.  The bytes are the same as ``savefig``'s (checked by a test).
-    Other formats, or ``savefig.*`` rcParams changed from their defaults, go
+    time here.  It is written by :func:`write_png`: the pixels, resolution and
+    ``Software`` text are ``savefig``'s (checked by a test), the compression is
+    lighter.  Other formats, or ``savefig.*`` rcParams changed from their defaults, go
     through ``savefig``.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -152,19 +154,92 @@ def _default_savefig() -> bool:
 
 
 def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
-    import matplotlib.image
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     old_dpi = fig.dpi
     fig.set_dpi(dpi)
     try:
-        canvas = FigureCanvasAgg(fig)
-        canvas.draw()  # runs the layout engine, then renders
-        matplotlib.image.imsave(
-            filename, canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi
-        )
+        with _gc_paused():
+            canvas = FigureCanvasAgg(fig)
+            canvas.draw()  # runs the layout engine, then renders
+            write_png(filename, np.asarray(canvas.buffer_rgba()), dpi=fig.dpi)
     finally:
         fig.set_dpi(old_dpi)
+
+
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection within the block (restored after it).
+
+    Building and drawing a figure makes thousands of small artists and
+    transforms; each allocation burst starts a collection that walks every
+    object of the process (NumPy, SciPy, numba, pydantic: about 10^5 objects),
+    a few percent of the drawing time here.  The figure's own cycles are
+    collected by the next collection after the block.
+    """
+    import gc
+
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
+#: zlib level of :func:`write_png` (3: 10-15 % larger files than level 6 for the
+#: standard figures, in half the time).
+PNG_LEVEL = 3
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import zlib
+
+    return len(data).to_bytes(4, "big") + kind + data + zlib.crc32(kind + data).to_bytes(4, "big")
+
+
+def write_png(target, rgba: np.ndarray, *, dpi: float) -> None:
+    """Write an ``(h, w, 4)`` ``uint8`` RGBA image as a PNG file (a path or a binary file).
+
+    The pixels are those matplotlib's ``savefig`` writes (a test decodes both),
+    with its resolution (``pHYs``) and its ``Software`` text, but the rows are
+    stored unfiltered and compressed at :data:`PNG_LEVEL`: Pillow's encoder,
+    which ``savefig`` uses, tries five filters per row and compresses at level
+    6, about three times the CPU time for files 10-15 % smaller.
+    """
+    import zlib
+
+    import matplotlib as mpl
+
+    rgba = np.asarray(rgba)
+    if rgba.dtype != np.uint8 or rgba.ndim != 3 or rgba.shape[2] != 4:
+        raise ValueError(f"write_png: expected an (h, w, 4) uint8 image, got {rgba.shape}")
+    h, w, _ = rgba.shape
+    rows = np.empty((h, 1 + 4 * w), np.uint8)
+    rows[:, 0] = 0  # filter type 0 (None) on every row
+    rows[:, 1:] = rgba.reshape(h, 4 * w)
+    per_metre = int(dpi / 0.0254 + 0.5)
+    software = f"Matplotlib version{mpl.__version__}, https://matplotlib.org/"
+    data = b"".join(
+        [
+            _PNG_SIGNATURE,
+            _png_chunk(
+                b"IHDR", w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([8, 6, 0, 0, 0])
+            ),
+            _png_chunk(b"pHYs", per_metre.to_bytes(4, "big") * 2 + b"\x01"),
+            _png_chunk(b"tEXt", b"Software\x00" + software.encode("latin-1")),
+            _png_chunk(b"IDAT", zlib.compress(rows.data, PNG_LEVEL)),
+            _png_chunk(b"IEND", b""),
+        ]
+    )
+    if hasattr(target, "write"):
+        target.write(data)
+    else:
+        Path(target).write_bytes(data)
 
 
 def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -486,7 +561,8 @@ def build_figures(res: SimulationResult) -> dict[str, Figure]:
 def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[str, Path]:
     out = {}
     for key in keys:
-        fig = _FIGURES[key](res)
+        with _gc_paused():
+            fig = _FIGURES[key](res)
         if fig is not None:
             out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
     return out
