@@ -152,3 +152,60 @@ def test_the_fixed_layout_keeps_every_label_inside_the_figure_and_off_the_other_
                 if other is not ax and ax.name != "3d":
                     assert not box.overlaps(other.bbox), (where, other.get_title())
         assert title.y1 <= page.y1 + 1, key
+
+
+def _pixels(fig):
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig.set_dpi(110)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+@pytest.mark.parametrize("name", ["paper-b-cooperative", "paper-a-spiral"])
+def test_the_shortcuts_draw_the_pixels_of_matplotlibs_own_legend_and_title_search(
+    name, monkeypatch
+):
+    """The legend's "best" place searched once per draw and the panel titles placed without
+    matplotlib's search for a higher place change no pixel of any figure."""
+    import numpy as np
+    from matplotlib.legend import Legend
+
+    res = _run(name, 0.5)
+    ours = {key: _pixels(fig) for key, fig in build_figures(res).items()}
+    monkeypatch.setattr("cooplift.sim.plots._legend_class", lambda: Legend)
+    for key, fig in build_figures(res).items():
+        for ax in fig.axes:
+            ax._autotitlepos = None  # matplotlib's own search for each title's height
+        assert type(fig.axes[0].get_legend() or Legend) is Legend
+        assert np.array_equal(_pixels(fig), ours[key]), key
+
+
+def test_a_panel_title_stays_clear_of_its_axis_offset_text():
+    """Inputs of micro newton metres put an offset text ("1e-6") above each input panel's
+    y axis, where matplotlib would have searched for a higher title; the titles, at their
+    default height, do not meet it."""
+    import dataclasses
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    res = _run("paper-b-cooperative", 0.5)
+    tiny = dataclasses.replace(
+        res,
+        **{
+            k: 1e-6 * getattr(res, k)
+            for k in ("input_applied", "input_commanded", "input_lower", "input_upper")
+        },
+    )
+    fig = build_figures(tiny)["inputs"]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    offsets = [ax for ax in panels if ax.yaxis.offsetText.get_text()]
+    assert offsets  # (panels whose envelope spans more show plain tick labels)
+    for ax in offsets:
+        text = ax.yaxis.offsetText.get_window_extent(renderer)
+        assert not text.overlaps(ax.title.get_window_extent(renderer)), ax.get_title()

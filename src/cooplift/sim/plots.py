@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import os
 import re
 import tempfile
@@ -284,6 +285,51 @@ def _line(ax, t, y, **kwargs):
     return ax.plot(td, yd, **kwargs)
 
 
+@functools.cache
+def _legend_class():
+    """matplotlib's ``Legend``, with its "best" place searched once per draw."""
+    from matplotlib.legend import Legend
+
+    class OnceBestLegend(Legend):
+        """A legend whose ``loc="best"`` search runs once per draw, not twice.
+
+        ``Legend.draw`` asks for the legend's place for its frame and again for
+        its contents, and each ask with ``loc="best"`` tests every candidate
+        place against every vertex of every line: a third of the states
+        figure's drawing time (``bench/bench_answer.py``).  Within one draw
+        nothing the search reads changes, so the second ask gets the first
+        answer (a test draws the figures with matplotlib's own legend: the same
+        pixels).
+        """
+
+        _best: dict | None = None
+
+        def draw(self, renderer):
+            self._best = {}
+            try:
+                super().draw(renderer)
+            finally:
+                self._best = None
+
+        def _find_best_position(self, width, height, renderer, *args, **kwargs):
+            memo = self._best
+            if memo is None or args or kwargs:
+                return super()._find_best_position(width, height, renderer, *args, **kwargs)
+            key = (width, height, id(renderer))
+            if key not in memo:
+                memo[key] = super()._find_best_position(width, height, renderer)
+            return memo[key]
+
+    return OnceBestLegend
+
+
+def _legend(ax, **kwargs):
+    """``ax.legend(**kwargs)``, its "best" place searched once per draw (:func:`_legend_class`)."""
+    legend = ax.legend(**kwargs)
+    legend.__class__ = _legend_class()
+    return legend
+
+
 def _mark_status(ax, res: SimulationResult) -> None:
     if res.partial and np.isfinite(res.status_time):
         ax.axvline(res.status_time, color="red", lw=1, ls="--")
@@ -416,7 +462,7 @@ def _plot_states(res: SimulationResult):
     for ax in labels:
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7, ncol=4, loc="best")
+            _legend(ax, fontsize=7, ncol=4, loc="best")
         _mark_status(ax, res)
     _title(fig, res, "states and references")
     return fig
@@ -453,7 +499,7 @@ def _plot_path(res: SimulationResult):
     else:
         ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _title(fig, res, "task-space path (solid) and desired (dashed)")
     return fig
 
@@ -473,7 +519,10 @@ def _plot_inputs(res: SimulationResult):
             _line(ax, t, lo, color="C3", lw=0.8, ls=":", label="envelope")
         if np.all(np.isfinite(hi)):
             _line(ax, t, hi, color="C3", lw=0.8, ls=":")
-        ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9)
+        # at its default height (y=1): matplotlib's search for a higher place, against the
+        # y axis's offset text, measures every tick label of the panel again (a fifth of
+        # this figure's time); a test checks that no title meets an offset text
+        ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9, y=1.0)
         unit = _unit(res.input_names[i])
         if i % cols == 0:
             ax.set_ylabel(f"input [{unit}]" if unit else "input")
@@ -481,7 +530,7 @@ def _plot_inputs(res: SimulationResult):
             ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
         if i == 0:
-            ax.legend(fontsize=7)
+            _legend(ax, fontsize=7)
     for j in range(m, rows * cols):
         axes[j // cols, j % cols].set_visible(False)
     _title(fig, res, "commanded and applied inputs, actuator envelope")
@@ -496,7 +545,7 @@ def _plot_errors(res: SimulationResult):
     ax.set_xlabel("t [s]")
     ax.set_ylabel("task error norm [mm]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _mark_status(ax, res)
     _title(fig, res, "task error norm per group")
     return fig
@@ -510,7 +559,7 @@ def _plot_input_norms(res: SimulationResult):
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _title(fig, res, "applied input norm per group")
     return fig
 
