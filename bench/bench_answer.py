@@ -30,7 +30,13 @@ load hits each alike; the machine may be shared, so notes give the load):
   figures, its figure processes included, minus ``--no-plots``);
 * ``answer.verdict_no_plots``: its verdict line;
 * ``answer.no_plots_exit``: the ``--no-plots`` command against the same with
-  ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end).
+  ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end);
+* ``answer.figure.<name>``: figure by figure, the CPU seconds to build and
+  write each standard figure of the run (``cooplift.sim.plots``: fixed
+  layout, one draw, :func:`~cooplift.sim.plots.write_png`) against the same
+  figure written by matplotlib's own ``Figure.savefig``, in one process after
+  a warm-up (the command's imports loaded), interleaved, the minimum of the
+  repeats; ``answer.figure.all`` their sum.
 
 ``python bench/bench_answer.py`` runs it alone and prints the rows.
 """
@@ -78,6 +84,39 @@ _LOOP_PROBE = textwrap.dedent(
 )
 
 _IMPORTS = "import numpy, scipy.linalg, numba"
+
+_FIGURE_PROBE = textwrap.dedent(
+    """
+    import json, sys, tempfile, time
+    from pathlib import Path
+    import cooplift.cli, numba, scipy.linalg  # the command's heap
+    from cooplift.scenarios import load_scenario
+    from cooplift.sim import plots
+    res = load_scenario(sys.argv[1]).run()
+    reps = int(sys.argv[2])
+    n = int(res.time.size)
+    r = res.thinned(max(res.log_every, -(-n // plots.MAX_PLOT_POINTS) if n else 1))
+    plots._warm_up()
+    ours, theirs = {}, {}
+    def savefig(key, path):
+        fig = plots._FIGURES[key](r)
+        if fig is not None:
+            fig.savefig(path, dpi=plots.DPI)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        for rep in range(reps + 1):  # the first round warms each figure up, untimed
+            for key in plots._FIGURES:
+                c0 = time.process_time()
+                plots._write(r, d, "", [key])
+                c1 = time.process_time()
+                savefig(key, d / f"ref_{key}.png")
+                c2 = time.process_time()
+                if rep:
+                    ours[key] = min(ours.get(key, 1e9), c1 - c0)
+                    theirs[key] = min(theirs.get(key, 1e9), c2 - c1)
+    print(json.dumps({"ours": ours, "savefig": theirs}))
+    """
+)
 
 
 def _command(out: Path, *extra: str) -> list[str]:
@@ -157,6 +196,14 @@ def run(quick: bool) -> list[Row]:
             two.append(_timed_answer(plots_cmd, two_env))
             bare.append(_timed_answer(bare_cmd, env, bare_cpu))
             full.append(_timed_answer(bare_cmd, full_env))
+        p = subprocess.run(
+            [sys.executable, "-c", _FIGURE_PROBE, SCENARIO, str(reps)],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        per_figure = json.loads(p.stdout.strip().splitlines()[-1])
     load1 = os.getloadavg()[0]
     med = statistics.median
     imp, loop = med(imports), med(loops)
@@ -180,6 +227,35 @@ def run(quick: bool) -> list[Row]:
         f"median of {reps} fresh processes, output to a pipe; floor = `python -c "
         f"'{_IMPORTS}'` {imp:.3f} s + the warm loop {loop:.3f} s{recorded}; "
         f"1-min load {load0:.1f} -> {load1:.1f}"
+    )
+    ours, theirs = per_figure["ours"], per_figure["savefig"]
+    figure_rows = [
+        Row(
+            f"answer.figure.{key}",
+            ours[key],
+            "s",
+            "the same figure through Figure.savefig",
+            theirs[key],
+            ratio(theirs[key], ours[key]),
+            f"CPU seconds to build and write {key}.png, minimum of {reps} interleaved "
+            f"repeats in one warm process; floor {floor:.3f} s (imports {imp:.3f} s + loop "
+            f"{loop:.3f} s); 1-min load {load0:.1f} -> {load1:.1f}",
+        )
+        for key in ours
+    ]
+    all_ours, all_theirs = sum(ours.values()), sum(theirs.values())
+    figure_rows.append(
+        Row(
+            "answer.figure.all",
+            all_ours,
+            "s",
+            "the same figures through Figure.savefig",
+            all_theirs,
+            ratio(all_theirs, all_ours),
+            f"CPU seconds of the {len(ours)} figures, one process, figure by figure as above "
+            f"({', '.join(f'{k} {1e3 * v:.0f} ms' for k, v in ours.items())}); on two cores "
+            f"about half of it after the verdict (target <= 0.4 s wall); floor {floor:.3f} s",
+        )
     )
     return [
         Row(
@@ -275,6 +351,7 @@ def run(quick: bool) -> list[Row]:
             f"`--no-plots` ending with os._exit after atexit (cooplift._console) vs the "
             f"interpreter's finalisation; {common}",
         ),
+        *figure_rows,
     ]
 
 

@@ -194,3 +194,36 @@ def test_the_quick_exit_keeps_exit_code_atexit_threads_and_output(full):
         assert p.stdout.endswith("atexit ran\n")  # after the threads, as the interpreter does
         if code == 2:
             assert "no-such-scenario" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_the_command_line_objects_are_frozen_while_the_run_and_figures_last(tmp_path, monkeypatch):
+    """Frozen (no collection rewrites their pages after the figure process's fork) while
+    the run lasts, handed back to the collector after it; a freeze made by someone else
+    before is left as it was."""
+    import gc
+
+    import cooplift.sim.plots as P
+    from cooplift.cli import main
+
+    seen = []
+    real = P.plot_result
+
+    def watched(*args, **kwargs):
+        seen.append(gc.get_freeze_count())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(P, "plot_result", watched)
+    monkeypatch.setenv("COOPLIFT_PLOT_WORKERS", "1")
+    assert gc.get_freeze_count() == 0
+    args = ["run", "single-arm-line", "--set", "sim.t_final=0.2", "--out"]
+    assert main([*args, str(tmp_path / "a")]) == 0
+    assert seen[-1] > 0 and gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        before = gc.get_freeze_count()
+        assert main([*args, str(tmp_path / "b")]) == 0
+        assert gc.get_freeze_count() > before // 2  # (some freed by their refcounts)
+    finally:
+        gc.unfreeze()
+    assert main([*args, str(tmp_path / "c"), "--no-plots"]) == 0
+    assert gc.get_freeze_count() == 0
