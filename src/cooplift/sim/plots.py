@@ -745,10 +745,10 @@ def _warm_up() -> None:
     import io
 
     _import_matplotlib()
-    fig, axes = new_figure(size=(2.0, 1.5))
+    fig, axes = fixed_figure(size=(2.0, 1.5))  # as the standard figures: no layout engine
     axes[0, 0].plot([0.0, 1.0], [0.0, 1.0], label="x [m]")
     axes[0, 0].set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7)
+    _legend(axes[0, 0], fontsize=7)
     fig.suptitle("warm-up", fontsize=11)
     _draw_png_once(fig, io.BytesIO(), 110)
 
