@@ -33,10 +33,13 @@ load hits each alike; the machine may be shared, so notes give the load):
   ``COOPLIFT_FULL_EXIT=1`` (the interpreter's own finalisation at the end);
 * ``answer.figure.<name>``: figure by figure, the CPU seconds to build and
   write each standard figure of the run (``cooplift.sim.plots``: fixed
-  layout, one draw, :func:`~cooplift.sim.plots.write_png`) against the same
-  figure written by matplotlib's own ``Figure.savefig``, in one process after
-  a warm-up (the command's imports loaded), interleaved, the minimum of the
-  repeats; ``answer.figure.all`` their sum.
+  layout, one draw, the legend's "best" place searched once, panel titles
+  placed without a search, no garbage collection meanwhile,
+  :func:`~cooplift.sim.plots.write_png`) against the same figure (the same
+  fixed layout) drawn matplotlib's own way: its ``Legend``, its title search,
+  ``Figure.savefig``; in one process after a warm-up (the command's imports
+  loaded), interleaved, the minimum of the repeats; ``answer.figure.all``
+  their sum.
 
 ``python bench/bench_answer.py`` runs it alone and prints the rows.
 """
@@ -98,9 +101,17 @@ _FIGURE_PROBE = textwrap.dedent(
     r = res.thinned(max(res.log_every, -(-n // plots.MAX_PLOT_POINTS) if n else 1))
     plots._warm_up()
     ours, theirs = {}, {}
-    def savefig(key, path):
-        fig = plots._FIGURES[key](r)
+    from matplotlib.legend import Legend
+    def savefig(key, path):  # matplotlib's own way: its legend, its title search, savefig
+        ours = plots._legend_class
+        plots._legend_class = lambda: Legend
+        try:
+            fig = plots._FIGURES[key](r)
+        finally:
+            plots._legend_class = ours
         if fig is not None:
+            for ax in fig.axes:
+                ax._autotitlepos = None
             fig.savefig(path, dpi=plots.DPI)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
@@ -234,7 +245,7 @@ def run(quick: bool) -> list[Row]:
             f"answer.figure.{key}",
             ours[key],
             "s",
-            "the same figure through Figure.savefig",
+            "the same figure drawn matplotlib's own way (Legend, title search, savefig)",
             theirs[key],
             ratio(theirs[key], ours[key]),
             f"CPU seconds to build and write {key}.png, minimum of {reps} interleaved "
@@ -249,7 +260,7 @@ def run(quick: bool) -> list[Row]:
             "answer.figure.all",
             all_ours,
             "s",
-            "the same figures through Figure.savefig",
+            "the same figures drawn matplotlib's own way",
             all_theirs,
             ratio(all_theirs, all_ours),
             f"CPU seconds of the {len(ours)} figures, one process, figure by figure as above "

@@ -190,8 +190,8 @@ def _gc_paused() -> Iterator[None]:
         gc.enable()
 
 
-#: zlib level of :func:`write_png` (3: 10-15 % larger files than level 6 for the
-#: standard figures, in half the time).
+#: zlib level of :func:`write_png` (3: for the standard figures, files about 13 % larger
+#: than Pillow's, in a third of its CPU time).
 PNG_LEVEL = 3
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -209,8 +209,8 @@ def write_png(target, rgba: np.ndarray, *, dpi: float) -> None:
     The pixels are those matplotlib's ``savefig`` writes (a test decodes both),
     with its resolution (``pHYs``) and its ``Software`` text, but the rows are
     stored unfiltered and compressed at :data:`PNG_LEVEL`: Pillow's encoder,
-    which ``savefig`` uses, tries five filters per row and compresses at level
-    6, about three times the CPU time for files 10-15 % smaller.
+    which ``savefig`` uses, chooses a filter per row and compresses at level 6,
+    about three times the CPU time for files about 13 % smaller here.
     """
     import zlib
 
@@ -295,8 +295,8 @@ def _legend_class():
 
         ``Legend.draw`` asks for the legend's place for its frame and again for
         its contents, and each ask with ``loc="best"`` tests every candidate
-        place against every vertex of every line: a third of the states
-        figure's drawing time (``bench/bench_answer.py``).  Within one draw
+        place against every vertex of every line: the two searches were about
+        a third of the states figure's drawing time (profiled).  Within one draw
         nothing the search reads changes, so the second ask gets the first
         answer (a test draws the figures with matplotlib's own legend: the same
         pixels).
