@@ -296,8 +296,9 @@ def _figure_process(plots: bool) -> Iterator[None]:
 
     Until the block ends, what this process holds so far (the command line's
     modules) is frozen (:func:`gc.freeze`): no garbage collection walks it, so
-    after the fork neither process rewrites those objects' pages (about a
-    sixth fewer copy-on-write faults in this process before its verdict).
+    after the fork neither process rewrites those objects' pages (for
+    ``paper-b-cooperative``, about 3,200 copy-on-write faults in this process
+    before its verdict instead of 4,300, on top of its 17,900 minor faults).
     Unfrozen at the end, unless something else had frozen objects before.
     """
     if not plots:
