@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import os
 import re
 import tempfile
@@ -37,6 +38,7 @@ __all__ = [
     "plot_run",
     "save_figure",
     "state_pairs",
+    "write_png",
 ]
 
 #: :func:`plot_run` thins a run's series to at most about this many points per line.
@@ -116,8 +118,9 @@ def save_figure(fig: Figure, path: Path, *, dpi: int = DPI) -> Path:
     the figure's layout engine run inside that draw (as an on-screen canvas
     does): ``Figure.savefig`` draws a figure that has a layout engine twice,
     once without rendering to lay it out, which is about a quarter of its CPU
-    time here.  The bytes are the same as ``savefig``'s (checked by a test).
-    Other formats, or ``savefig.*`` rcParams changed from their defaults, go
+    time here.  It is written by :func:`write_png`: the pixels, resolution and
+    ``Software`` text are ``savefig``'s (checked by a test), the compression is
+    lighter.  Other formats, or ``savefig.*`` rcParams changed from their defaults, go
     through ``savefig``.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -152,19 +155,92 @@ def _default_savefig() -> bool:
 
 
 def _draw_png_once(fig: Figure, filename, dpi: float) -> None:
-    import matplotlib.image
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     old_dpi = fig.dpi
     fig.set_dpi(dpi)
     try:
-        canvas = FigureCanvasAgg(fig)
-        canvas.draw()  # runs the layout engine, then renders
-        matplotlib.image.imsave(
-            filename, canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi
-        )
+        with _gc_paused():
+            canvas = FigureCanvasAgg(fig)
+            canvas.draw()  # runs the layout engine, then renders
+            write_png(filename, np.asarray(canvas.buffer_rgba()), dpi=fig.dpi)
     finally:
         fig.set_dpi(old_dpi)
+
+
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection within the block (restored after it).
+
+    Building and drawing a figure makes thousands of small artists and
+    transforms; each allocation burst starts a collection that walks every
+    object of the process (NumPy, SciPy, numba, pydantic: about 10^5 objects),
+    a few percent of the drawing time here.  The figure's own cycles are
+    collected by the next collection after the block.
+    """
+    import gc
+
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
+#: zlib level of :func:`write_png` (3: for the standard figures, files about 13 % larger
+#: than Pillow's, in a third of its CPU time).
+PNG_LEVEL = 3
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import zlib
+
+    return len(data).to_bytes(4, "big") + kind + data + zlib.crc32(kind + data).to_bytes(4, "big")
+
+
+def write_png(target, rgba: np.ndarray, *, dpi: float) -> None:
+    """Write an ``(h, w, 4)`` ``uint8`` RGBA image as a PNG file (a path or a binary file).
+
+    The pixels are those matplotlib's ``savefig`` writes (a test decodes both),
+    with its resolution (``pHYs``) and its ``Software`` text, but the rows are
+    stored unfiltered and compressed at :data:`PNG_LEVEL`: Pillow's encoder,
+    which ``savefig`` uses, chooses a filter per row and compresses at level 6,
+    about three times the CPU time for files about 13 % smaller here.
+    """
+    import zlib
+
+    import matplotlib as mpl
+
+    rgba = np.asarray(rgba)
+    if rgba.dtype != np.uint8 or rgba.ndim != 3 or rgba.shape[2] != 4:
+        raise ValueError(f"write_png: expected an (h, w, 4) uint8 image, got {rgba.shape}")
+    h, w, _ = rgba.shape
+    rows = np.empty((h, 1 + 4 * w), np.uint8)
+    rows[:, 0] = 0  # filter type 0 (None) on every row
+    rows[:, 1:] = rgba.reshape(h, 4 * w)
+    per_metre = int(dpi / 0.0254 + 0.5)
+    software = f"Matplotlib version{mpl.__version__}, https://matplotlib.org/"
+    data = b"".join(
+        [
+            _PNG_SIGNATURE,
+            _png_chunk(
+                b"IHDR", w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([8, 6, 0, 0, 0])
+            ),
+            _png_chunk(b"pHYs", per_metre.to_bytes(4, "big") * 2 + b"\x01"),
+            _png_chunk(b"tEXt", b"Software\x00" + software.encode("latin-1")),
+            _png_chunk(b"IDAT", zlib.compress(rows.data, PNG_LEVEL)),
+            _png_chunk(b"IEND", b""),
+        ]
+    )
+    if hasattr(target, "write"):
+        target.write(data)
+    else:
+        Path(target).write_bytes(data)
 
 
 def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -207,6 +283,51 @@ def _line(ax, t, y, **kwargs):
     """``ax.plot(t, y, **kwargs)`` of the samples the axes' pixels show (:func:`decimate`)."""
     td, yd = decimate(np.asarray(t), np.asarray(y), 2 * _columns(ax))
     return ax.plot(td, yd, **kwargs)
+
+
+@functools.cache
+def _legend_class():
+    """matplotlib's ``Legend``, with its "best" place searched once per draw."""
+    from matplotlib.legend import Legend
+
+    class OnceBestLegend(Legend):
+        """A legend whose ``loc="best"`` search runs once per draw, not twice.
+
+        ``Legend.draw`` asks for the legend's place for its frame and again for
+        its contents, and each ask with ``loc="best"`` tests every candidate
+        place against every vertex of every line: the two searches were about
+        a third of the states figure's drawing time (profiled).  Within one draw
+        nothing the search reads changes, so the second ask gets the first
+        answer (a test draws the figures with matplotlib's own legend: the same
+        pixels).
+        """
+
+        _best: dict | None = None
+
+        def draw(self, renderer):
+            self._best = {}
+            try:
+                super().draw(renderer)
+            finally:
+                self._best = None
+
+        def _find_best_position(self, width, height, renderer, *args, **kwargs):
+            memo = self._best
+            if memo is None or args or kwargs:
+                return super()._find_best_position(width, height, renderer, *args, **kwargs)
+            key = (width, height, id(renderer))
+            if key not in memo:
+                memo[key] = super()._find_best_position(width, height, renderer)
+            return memo[key]
+
+    return OnceBestLegend
+
+
+def _legend(ax, **kwargs):
+    """``ax.legend(**kwargs)``, its "best" place searched once per draw (:func:`_legend_class`)."""
+    legend = ax.legend(**kwargs)
+    legend.__class__ = _legend_class()
+    return legend
 
 
 def _mark_status(ax, res: SimulationResult) -> None:
@@ -341,7 +462,7 @@ def _plot_states(res: SimulationResult):
     for ax in labels:
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7, ncol=4, loc="best")
+            _legend(ax, fontsize=7, ncol=4, loc="best")
         _mark_status(ax, res)
     _title(fig, res, "states and references")
     return fig
@@ -378,7 +499,7 @@ def _plot_path(res: SimulationResult):
     else:
         ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _title(fig, res, "task-space path (solid) and desired (dashed)")
     return fig
 
@@ -398,7 +519,10 @@ def _plot_inputs(res: SimulationResult):
             _line(ax, t, lo, color="C3", lw=0.8, ls=":", label="envelope")
         if np.all(np.isfinite(hi)):
             _line(ax, t, hi, color="C3", lw=0.8, ls=":")
-        ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9)
+        # at its default height (y=1): matplotlib's search for a higher place, against the
+        # y axis's offset text, measures every tick label of the panel again (a fifth of
+        # this figure's time); a test checks that no title meets an offset text
+        ax.set_title(_UNIT.sub("", res.input_names[i]).strip(), fontsize=9, y=1.0)
         unit = _unit(res.input_names[i])
         if i % cols == 0:
             ax.set_ylabel(f"input [{unit}]" if unit else "input")
@@ -406,7 +530,7 @@ def _plot_inputs(res: SimulationResult):
             ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
         if i == 0:
-            ax.legend(fontsize=7)
+            _legend(ax, fontsize=7)
     for j in range(m, rows * cols):
         axes[j // cols, j % cols].set_visible(False)
     _title(fig, res, "commanded and applied inputs, actuator envelope")
@@ -421,7 +545,7 @@ def _plot_errors(res: SimulationResult):
     ax.set_xlabel("t [s]")
     ax.set_ylabel("task error norm [mm]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _mark_status(ax, res)
     _title(fig, res, "task error norm per group")
     return fig
@@ -435,7 +559,7 @@ def _plot_input_norms(res: SimulationResult):
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_units_label("applied input norm", list(res.input_names)))
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     _title(fig, res, "applied input norm per group")
     return fig
 
@@ -486,7 +610,8 @@ def build_figures(res: SimulationResult) -> dict[str, Figure]:
 def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[str, Path]:
     out = {}
     for key in keys:
-        fig = _FIGURES[key](res)
+        with _gc_paused():
+            fig = _FIGURES[key](res)
         if fig is not None:
             out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
     return out
@@ -620,10 +745,10 @@ def _warm_up() -> None:
     import io
 
     _import_matplotlib()
-    fig, axes = new_figure(size=(2.0, 1.5))
+    fig, axes = fixed_figure(size=(2.0, 1.5))  # as the standard figures: no layout engine
     axes[0, 0].plot([0.0, 1.0], [0.0, 1.0], label="x [m]")
     axes[0, 0].set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7)
+    _legend(axes[0, 0], fontsize=7)
     fig.suptitle("warm-up", fontsize=11)
     _draw_png_once(fig, io.BytesIO(), 110)
 
