@@ -135,6 +135,53 @@ def test_policies_independent_blocks_and_coupled_team(two_pandas):
         assert np.abs(ind[u, s] - Kk).max() <= 1e-8 * np.abs(Kk).max()
 
 
+@pytest.mark.parametrize("policy", ["team", "independent"])
+def test_sdc_form_is_its_definition(two_pandas, policy):
+    """``A = [[0, I], [0, -Mbar^-1 (C + D_v)]]``, ``B = [[0], [Mbar^-1]]`` in the arm-major
+    state (NumPy's inverse as the reference), for both policies' ``Mbar``."""
+    team, x = two_pandas
+    n = team.n
+    model = TeamDesignModel(team, policy)
+    rng = np.random.default_rng(11)
+    x = x.copy()
+    x[n + 7 : 2 * n + 7] = rng.normal(0.0, 0.5, n)  # a moving state: C is not zero
+    t = model.terms(x)
+    A, B = model.sdc(x, t)
+    Minv = np.linalg.inv(t["Mbar"])
+    A_ref = np.zeros((2 * n, 2 * n))
+    A_ref[:n, n:] = np.eye(n)
+    A_ref[n:, n:] = -Minv @ (t["C"] + np.diag(team.fric[:, 0]))
+    B_ref = np.vstack([np.zeros((n, n)), Minv])
+    am = model.to_arm_major
+    assert np.abs(A - A_ref[np.ix_(am, am)]).max() <= 1e-10 * np.abs(A_ref).max()
+    assert np.abs(B - B_ref[am]).max() <= 1e-10 * np.abs(B_ref).max()
+
+
+def test_sdc_blocks_equal_the_whole_factorisation_bit_for_bit(two_pandas):
+    """Under ``independent`` the SDC kernel factorises ``Mbar`` arm by arm; the terms it
+    leaves out are exact zeros, so it equals the whole matrix's factorisation (the kernel's
+    ``team`` path on the same block-diagonal ``Mbar``) to the last bit."""
+    from cooplift.controllers import _arm_team_kernels as TL
+
+    team, x = two_pandas
+    n = team.n
+    model = TeamDesignModel(team, "independent")
+    p = model.kernel_params
+    rng = np.random.default_rng(12)
+    for _ in range(3):
+        xs = x.copy()
+        xs[:n] += rng.normal(0.0, 0.05, n)
+        xs[n + 7 : 2 * n + 7] = rng.normal(0.0, 0.5, n)
+        t = model.terms(xs)
+        out = {}
+        for code in (TL.POLICY_INDEPENDENT, TL.POLICY_TEAM):
+            A, B = np.full((2 * n, 2 * n), np.nan), np.full((2 * n, n), np.nan)
+            pol = np.array([code], dtype=np.int64)
+            assert TL.team_sdc(t["Mbar"], t["C"], p[13], p[11], p[9], pol, A, B)
+            out[code] = (A.tobytes(), B.tobytes())
+        assert out[TL.POLICY_INDEPENDENT] == out[TL.POLICY_TEAM]
+
+
 def test_min_effort_shares_solve_the_kkt_system():
     rng = np.random.default_rng(5)
     sizes = (7, 6, 7)

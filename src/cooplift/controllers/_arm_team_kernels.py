@@ -319,44 +319,65 @@ def compensation(J, offsets, A, G, bc, weights, F, wsh, out):
 
 
 @njit(cache=True)
-def team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+def team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
     """The SDC form in the arm-major joint state: ``A = [[0, I], [0, -Mbar^-1 (C + D_v)]]``,
     ``B = [[0], [Mbar^-1]]`` (``Mbar^-1`` symmetrised), into ``Asdc`` (2n, 2n) and
-    ``Bsdc`` (2n, n).  ``False`` when ``Mbar`` is not positive definite."""
+    ``Bsdc`` (2n, n).  ``False`` when ``Mbar`` is not positive definite.
+
+    Under the ``independent`` policy ``Mbar`` (and ``C``, the arms being separate subtrees)
+    is block-diagonal by arm (``offsets``), so ``Mbar^-1`` is factorised and applied block by
+    block; the terms this leaves out are exact zeros, so the result equals the whole
+    matrix's factorisation to the last bit (its off-block rate entries are ``-0.0``)."""
     n = Mbar.shape[0]
-    L = np.empty((n, n))
-    if not cholesky_factor(Mbar, L):
-        return False
-    Minv = np.empty((n, n))
-    col = np.empty(n)
-    for c in range(n):
-        for i in range(n):
-            col[i] = 1.0 if i == c else 0.0
-        cholesky_apply(L, col, col)
-        for i in range(n):
-            Minv[i, c] = col[i]
-    for i in range(n):
-        for j in range(i + 1, n):
-            s = 0.5 * (Minv[i, j] + Minv[j, i])
-            Minv[i, j] = s
-            Minv[j, i] = s
-    # natural order [q, qd]: a, b; then permuted to arm-major
-    a = np.zeros((2 * n, 2 * n))
-    b = np.zeros((2 * n, n))
-    for i in range(n):
-        a[i, n + i] = 1.0
-        for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                ck = C[k, j] + (damping[k] if k == j else 0.0)
-                acc += Minv[i, k] * ck
-            a[n + i, n + j] = -acc
-            b[n + i, j] = Minv[i, j]
+    nb = offsets.shape[0] - 1 if policy[0] == POLICY_INDEPENDENT else 1
+    pos = np.empty(2 * n, dtype=np.int64)  # natural [q, qd] index -> arm-major row
+    for i in range(2 * n):
+        pos[am[i]] = i
     for i in range(2 * n):
         for j in range(2 * n):
-            Asdc[i, j] = a[am[i], am[j]]
+            Asdc[i, j] = 0.0
         for j in range(n):
-            Bsdc[i, j] = b[am[i], j]
+            Bsdc[i, j] = 0.0
+    Ls = np.empty((n, n))
+    Minv = np.zeros((n, n))
+    col = np.empty(n)
+    for blk in range(nb):
+        s0 = offsets[blk] if nb > 1 else 0
+        s1 = offsets[blk + 1] if nb > 1 else n
+        nk = s1 - s0
+        Mk = Minv[s0:s1, s0:s1]  # the block, then its inverse in place
+        L = Ls[:nk, :nk]
+        for i in range(nk):
+            for j in range(nk):
+                Mk[i, j] = Mbar[s0 + i, s0 + j]
+        if not cholesky_factor(Mk, L):
+            return False
+        cv = col[:nk]
+        for c in range(nk):
+            for i in range(nk):
+                cv[i] = 1.0 if i == c else 0.0
+            cholesky_apply(L, cv, cv)
+            for i in range(nk):
+                Mk[i, c] = cv[i]
+        for i in range(nk):
+            for j in range(i + 1, nk):
+                s = 0.5 * (Mk[i, j] + Mk[j, i])
+                Mk[i, j] = s
+                Mk[j, i] = s
+    for blk in range(nb):
+        s0 = offsets[blk] if nb > 1 else 0
+        s1 = offsets[blk + 1] if nb > 1 else n
+        for i in range(s0, s1):
+            ri = pos[n + i]
+            Asdc[pos[i], pos[n + i]] = 1.0
+            for j in range(n):
+                acc = 0.0
+                for k in range(s0, s1):
+                    ck = C[k, j] + (damping[k] if k == j else 0.0)
+                    acc += Minv[i, k] * ck
+                Asdc[ri, pos[n + j]] = -acc
+            for j in range(s0, s1):
+                Bsdc[ri, j] = Minv[i, j]
     return True
 
 
@@ -466,7 +487,7 @@ def team_sdre_update(
             F,
             T,
         )
-        if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+        if not ok or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
             for j in range(n):
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
             diag[0] = held[0]
@@ -829,7 +850,7 @@ def team_robust_update(
         )
         if (
             not ok
-            or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc)
+            or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc)
             or not robust_bounds(
                 topo, body, x, Mbar, M, C, damping, am, Rhat, vbody, vdamp, mask, cfg, H, Hm, store
             )
@@ -982,7 +1003,7 @@ def team_miss_update(
             F,
             T,
         )
-        if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+        if not ok or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
             for j in range(n):
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
             diag[2 * n] = held[0]

@@ -234,7 +234,7 @@ class TeamDesignModel:
         n = self.team.n
         A, B = np.empty((2 * n, 2 * n)), np.empty((2 * n, n))
         p = self.kernel_params
-        if not TEAM_LAW.team_sdc(t["Mbar"], t["C"], p[13], self.to_arm_major, A, B):
+        if not TEAM_LAW.team_sdc(t["Mbar"], t["C"], p[13], self.to_arm_major, p[9], p[12], A, B):
             raise SimulationDiverged("the design model's Mbar is not positive definite")
         return A, B
 

@@ -360,11 +360,12 @@ def _motion_transform(R, p, X):
 
 
 @njit(cache=True)
-def _body_inertia_matrix(b, I6):
-    """6x6 spatial inertia of a body about its joint frame's origin, joint-frame axes."""
+def _body_inertia_matrix(b, I6, cx):
+    """6x6 spatial inertia of a body about its joint frame's origin, joint-frame axes
+    (``cx`` (3, 3) a workspace: it receives ``[c]x``)."""
     m = b[MASS]
     c = b[COM : COM + 3]
-    cx = np.zeros((3, 3))
+    cx[0, 0], cx[1, 1], cx[2, 2] = 0.0, 0.0, 0.0
     cx[0, 1], cx[0, 2], cx[1, 2] = -c[2], c[1], -c[0]
     cx[1, 0], cx[2, 0], cx[2, 1] = c[2], -c[1], c[0]
     for r in range(6):
@@ -599,6 +600,106 @@ def _skew_into(a, X, r0, c0):
     X[r0 + 2, c0 + 1] += a[0]
 
 
+# The 6x6 products of :func:`coriolis_from_world` on the structure of their factors: a
+# term whose factor is a structural zero (of a body inertia, a motion transform or a
+# motion cross-product matrix) is left out, the others are summed in the dense product's
+# order from ``0.0``, so every entry equals the dense product's to the last bit.
+@njit(cache=True, inline="always")
+def _inertia_times_transform(Il, X, T):
+    """``T = Il X``: ``Il = [[m 1, -m [c]x], [m [c]x, I_O]]``, ``X = [[E, Y], [0, E]]``."""
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            acc += Il[r, r] * X[r, c]
+            T[r, c] = acc
+            acc = 0.0
+            acc += Il[r, r] * X[r, 3 + c]
+            for k in range(3):
+                if k != r:
+                    acc += Il[r, 3 + k] * X[3 + k, 3 + c]
+            T[r, 3 + c] = acc
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for k in range(3):
+                if k != r:
+                    acc += Il[3 + r, k] * X[k, c]
+            T[3 + r, c] = acc
+            acc = 0.0
+            for k in range(3):
+                if k != r:
+                    acc += Il[3 + r, k] * X[k, 3 + c]
+            for k in range(3):
+                acc += Il[3 + r, 3 + k] * X[3 + k, 3 + c]
+            T[3 + r, 3 + c] = acc
+
+
+@njit(cache=True, inline="always")
+def _transform_t_times(X, T, out):
+    """``out = X^T T`` for a motion transform ``X`` (its lower left block zero)."""
+    for r in range(6):
+        kmax = 3 if r < 3 else 6
+        for c in range(6):
+            acc = 0.0
+            for k in range(kmax):
+                acc += X[k, r] * T[k, c]
+            out[r, c] = acc
+
+
+@njit(cache=True, inline="always")
+def _crm_times(cm, s, out):
+    """``out = cm s`` for a motion cross-product matrix ``cm`` (see :func:`_crm`)."""
+    for r in range(6):
+        acc = 0.0
+        k0 = 0 if r < 3 else 3
+        for k in range(k0, 6):
+            if k != r and k != r + 3:
+                acc += cm[r, k] * s[k]
+        out[r] = acc
+
+
+@njit(cache=True, inline="always")
+def _half_bias_inertia(cm, Iw, h, out):
+    """``out = (-cm^T Iw - Iw cm + bar(h)) / 2`` for a motion cross-product matrix ``cm``."""
+    for r in range(6):
+        kmax = 3 if r < 3 else 6
+        for c in range(6):
+            t = 0.0  # (cm^T Iw)[r, c]: column r of cm
+            for k in range(kmax):
+                if k != r and k != r - 3:
+                    t += cm[k, r] * Iw[k, c]
+            u = 0.0  # (Iw cm)[r, c]: column c of cm
+            for k in range(3 if c < 3 else 6):
+                if k != c and k != c - 3:
+                    u += Iw[r, k] * cm[k, c]
+            out[r, c] = 0.5 * (-t - u + _bar_entry(h, r, c))
+
+
+@njit(cache=True, inline="always")
+def _bar_entry(h, r, c):
+    """Entry ``(r, c)`` of ``bar(h) = [[0, -[hl]x], [-[hl]x, -[hn]x]]`` (``bar(f) v = crf(v) f``),
+    as :func:`_skew_into` writes it into zeros."""
+    if r < 3 and c < 3:
+        return 0.0
+    if r < 3:
+        return _skew_entry(h, 0, r, c - 3)
+    if c < 3:
+        return _skew_entry(h, 0, r - 3, c)
+    return _skew_entry(h, 3, r - 3, c - 3)
+
+
+@njit(cache=True, inline="always")
+def _skew_entry(h, o, r, c):
+    """``0.0 + (-[h[o:o+3]]x)[r, c]`` (``0.0`` on the diagonal)."""
+    if r == c:
+        return 0.0
+    if r == 0:
+        return 0.0 + (h[o + 2] if c == 1 else -h[o + 1])
+    if r == 1:
+        return 0.0 + (-h[o + 2] if c == 0 else h[o])
+    return 0.0 + (h[o + 1] if c == 0 else -h[o])
+
+
 @njit(cache=True)
 def coriolis_matrix(topo, body, q, qd, C):
     """Coriolis matrix ``C(q, qd)`` (n, n) with ``C qd`` the velocity terms of :func:`rnea` and
@@ -623,7 +724,7 @@ def coriolis_from_world(topo, body, Rw, pw, qd, C):
     """:func:`coriolis_matrix` on the joints' world placements ``Rw``, ``pw`` (computed)."""
     n = topo.shape[0]
     S = np.zeros((n, 6))
-    V = np.zeros((n, 6))
+    V = np.empty((n, 6))
     ax = np.empty(3)
     t = np.empty(3)
     for i in range(n):
@@ -646,50 +747,33 @@ def coriolis_from_world(topo, body, Rw, pw, qd, C):
             V[i, r] = (V[lam, r] if lam >= 0 else 0.0) + S[i, r] * qd[i]
     Ic = np.empty((n, 6, 6))
     Bc = np.empty((n, 6, 6))
+    Sd = np.empty((n, 6))
     Il = np.empty((6, 6))
     X = np.zeros((6, 6))
     cm = np.empty((6, 6))
     T = np.empty((6, 6))
-    U = np.empty((6, 6))
-    Iw = np.empty((6, 6))
-    bar = np.empty((6, 6))
     h = np.empty(6)
-    neg_fl = np.empty(3)
-    neg_fn = np.empty(3)
+    cx = np.empty((3, 3))
     for i in range(n):
-        _body_inertia_matrix(body[i], Il)
+        _body_inertia_matrix(body[i], Il, cx)
         # world-frame inertia: Xw^T Il Xw, Xw the transform world -> joint frame i
         _motion_transform(Rw[i], pw[i], X)
-        mm(Il, X, T)
-        mtm(X, T, Iw)
-        Ic[i] = Iw
+        _inertia_times_transform(Il, X, T)
+        Iw = Ic[i]
+        _transform_t_times(X, T, Iw)
         _crm(V[i], cm)
         mv(Iw, V[i], h)
-        for r in range(6):
-            for c in range(6):
-                bar[r, c] = 0.0
-        # bar(f) = [[0, -[fl]], [-[fl], -[fn]]]
-        for r in range(3):
-            neg_fl[r] = -h[r]
-            neg_fn[r] = -h[3 + r]
-        _skew_into(neg_fl, bar, 0, 3)
-        _skew_into(neg_fl, bar, 3, 0)
-        _skew_into(neg_fn, bar, 3, 3)
-        # B = (crf(v) I - I crm(v) + bar) / 2, crf(v) = -crm(v)^T
-        mtm(cm, Iw, T)
-        mm(Iw, cm, U)
-        for r in range(6):
-            for c in range(6):
-                Bc[i, r, c] = 0.5 * (-T[r, c] - U[r, c] + bar[r, c])
+        _crm_times(cm, S[i], Sd[i])
+        # B = (crf(v) I - I crm(v) + bar(I v)) / 2, crf(v) = -crm(v)^T,
+        # bar(f) = [[0, -[fl]x], [-[fl]x, -[fn]x]]
+        _half_bias_inertia(cm, Iw, h, Bc[i])
     for i in range(n - 1, -1, -1):
         lam = topo[i, 1]
         if lam >= 0:
-            Ic[lam] += Ic[i]
-            Bc[lam] += Bc[i]
-    Sd = np.empty((n, 6))
-    for j in range(n):
-        _crm(V[j], cm)
-        mv(cm, S[j], Sd[j])
+            for r in range(6):
+                for c in range(6):
+                    Ic[lam, r, c] += Ic[i, r, c]
+                    Bc[lam, r, c] += Bc[i, r, c]
     for k in range(n):
         for j in range(n):
             C[k, j] = 0.0
