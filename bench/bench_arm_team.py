@@ -13,9 +13,17 @@ machine is shared, so wall time measures the neighbours more than the run):
 - **floor**: the plant kernel alone, RK4 over the recorded inputs of the run (4 calls of
   :func:`cooplift.plants._team_kernels.plant_derivative` per step), from compiled code.
 
+Beside them, the controller's step split phase by phase (``.phases`` rows, CPU
+microseconds per step over the run's recorded states, from compiled code): the design
+model's terms (:func:`~cooplift.controllers._arm_team_kernels.team_terms`), the SDC form
+(``team_sdc``), the minimum-effort split and compensation (``compensation``) and the
+rest of the update, which is the warm Riccati step (:mod:`cooplift.riccati`'s kernels)
+and the gain products (``team_sdre_update`` minus the three).
+
 The targets of issue 23 (quiet machine): team <= 1.0 s, independent <= 0.25 s.  Each
 run's row says whether it met its target, or that the target is blocked when the floor
-alone is above it (no controller can make a run faster than its plant).
+alone is above it (no controller can make a run faster than its plant), or when the
+floor and the warm Riccati step together are (the controller's own phases aside).
 """
 
 from __future__ import annotations
@@ -164,11 +172,105 @@ def _floor_driver():
     return rk4
 
 
-def _verdict(run_s: float, floor_s: float, target_s: float) -> str:
+def _phase_drivers():
+    from numba import njit
+
+    from cooplift.controllers import _arm_team_kernels as TL
+
+    @njit
+    def terms(X, p, ws):  # the design model's terms at every recorded state
+        for i in range(X.shape[0]):
+            TL.team_terms(*p[:10], p[12], X[i], *ws)
+
+    @njit
+    def terms_sdc(X, p, ws, A, B):  # the terms, then the SDC form
+        for i in range(X.shape[0]):
+            TL.team_terms(*p[:10], p[12], X[i], *ws)
+            TL.team_sdc(ws[1], ws[2], p[13], p[11], p[9], p[12], A, B)
+
+    @njit
+    def terms_comp(X, p, ws, wsh, out):  # the terms, then the wrench split and u_add
+        for i in range(X.shape[0]):
+            TL.team_terms(*p[:10], p[12], X[i], *ws)
+            TL.compensation(ws[5], p[9], ws[6], ws[3], ws[4], p[10], ws[8], wsh, out)
+
+    @njit
+    def update(start, X, n, args):  # the whole update; stops at a request for Python
+        u, dg, z = np.empty(n), np.empty(8), np.zeros(n)
+        for i in range(start, X.shape[0]):
+            if TL.team_sdre_update(0.0, X[i], X[i, :n], z, z, u, dg, *args) != 0:
+                return i
+        return -1
+
+    return terms, terms_sdc, terms_comp, update
+
+
+def _phases(make_prep, X, repeat: int) -> dict[str, float]:
+    """CPU microseconds per step of the controller's phases over the recorded states ``X``
+    (the reference is the state itself: the arithmetic does not depend on its value); each
+    repetition runs the update on a fresh controller (``make_prep()``), as the run does."""
+    terms, terms_sdc, terms_comp, update = _phase_drivers()
+    model = make_prep().controller.model
+    n = model.team.n
+    p = model.kernel_params
+    w = model.workspace()
+    names = ("M", "Mbar", "C", "G", "bc", "Jall", "Aall", "Mo", "F_bias", "T")
+    ws = tuple(w[k] for k in names)
+    A, B = np.empty((2 * n, 2 * n)), np.empty((2 * n, n))
+    wsh, out = w["shares"], np.empty(n)
+
+    def run_update(spec):
+        args = (*spec.params, *spec.state)
+        start, requests = 0, 0
+        while (start := update(start, X, n, args)) >= 0:
+            spec.on_request(1, 0.0)  # the cold path in Python, as the engine serves it
+            requests += 1
+        return requests
+
+    terms(X[:2], p, ws)
+    terms_sdc(X[:2], p, ws, A, B)
+    terms_comp(X[:2], p, ws, wsh, out)
+    run_update(make_prep().controller.compiled())
+    best = {k: float("inf") for k in ("terms", "terms_sdc", "terms_comp", "update")}
+    requests = 0
+    for _ in range(repeat):  # interleaved, the minimum of each
+        spec = make_prep().controller.compiled()
+        runs = {
+            "terms": lambda: terms(X, p, ws),
+            "terms_sdc": lambda: terms_sdc(X, p, ws, A, B),
+            "terms_comp": lambda: terms_comp(X, p, ws, wsh, out),
+            "update": lambda spec=spec: run_update(spec),
+        }
+        for key, fn in runs.items():
+            t, got = _cpu(fn, 1)
+            best[key] = min(best[key], t)
+            if key == "update":
+                requests = int(got)
+    us = {k: 1e6 * v / X.shape[0] for k, v in best.items()}
+    out_us = {
+        "terms": us["terms"],
+        "sdc": max(us["terms_sdc"] - us["terms"], 0.0),
+        "comp": max(us["terms_comp"] - us["terms"], 0.0),
+        "update": us["update"],
+    }
+    rest = out_us["update"] - out_us["terms"] - out_us["sdc"] - out_us["comp"]
+    out_us["riccati"] = max(rest, 0.0)
+    out_us["requests"] = float(requests)
+    return out_us
+
+
+def _verdict(run_s: float, floor_s: float, target_s: float, riccati_s: float = 0.0) -> str:
     """The target's status: met, missed, or blocked when the plant kernel alone (the floor,
-    which no controller can go below) already takes longer than the target."""
+    which no controller can go below), or the floor and the warm Riccati step together,
+    already take longer than the target."""
     if floor_s > target_s:
         return f"target <= {target_s:g} s blocked: the floor is {floor_s:.3f} s"
+    if run_s > target_s and floor_s + riccati_s > target_s:
+        return (
+            f"target <= {target_s:g} s blocked: the floor ({floor_s:.3f} s) and the warm "
+            f"Riccati step with the gain products ({riccati_s:.3f} s) take "
+            f"{floor_s + riccati_s:.3f} s"
+        )
     if run_s <= target_s:
         return f"target <= {target_s:g} s met (quiet-machine target)"
     return (
@@ -220,6 +322,9 @@ def run(quick: bool) -> list[Row]:
         drift = float(np.abs(np.asarray(res.states) - np.asarray(res_b.states)).max())
         fig = f"arm_team.two_panda_box.{policy}_sdre.{t_final:g}s"
         goal = target * t_final / T_FINAL
+        X = np.ascontiguousarray(np.asarray(res.states)[:-1])
+        ph = _phases(sc.prepare, X, 1 if quick else 3)
+        riccati_s = ph["riccati"] * 1e-6 * X.shape[0]
         rows += [
             Row(
                 fig,
@@ -229,7 +334,7 @@ def run(quick: bool) -> list[Row]:
                 t_b,
                 ratio(t_b, t_c),
                 f"CPU s, shared machine; {t_final / t_c:.1f}x real time; "
-                f"{_verdict(t_c, t_f, goal)}; floor {t_f:.3f} s; "
+                f"{_verdict(t_c, t_f, goal, riccati_s)}; floor {t_f:.3f} s; "
                 f"runs differ by {drift:.1e} in the state",
             ),
             Row(
@@ -240,6 +345,20 @@ def run(quick: bool) -> list[Row]:
                 None,
                 None,
                 f"the plant kernel alone (RK4, {U.shape[0]} steps); {t_f / t_c:.0%} of the run",
+            ),
+            Row(
+                fig + ".phases",
+                ph["update"],
+                "us",
+                "",
+                None,
+                None,
+                f"CPU us per control step, shared machine: plant RK4 {1e6 * t_f / U.shape[0]:.1f}"
+                f"; controller {ph['update']:.1f} = terms {ph['terms']:.1f} + SDC "
+                f"{ph['sdc']:.1f} + wrench split {ph['comp']:.1f} + warm Riccati and gain "
+                f"{ph['riccati']:.1f} ({ph['requests']:.0f} cold requests); the rest of the "
+                f"run (loop, logging, reference) "
+                f"{1e6 * t_c / U.shape[0] - 1e6 * t_f / U.shape[0] - ph['update']:.1f}",
             ),
         ]
     return rows
