@@ -319,6 +319,29 @@ def compensation(J, offsets, A, G, bc, weights, F, wsh, out):
 
 
 @njit(cache=True)
+def _spd_inverse(M, out):
+    """``out = M^-1`` (symmetrised) by Cholesky, column by column; ``False`` when ``M`` is
+    not positive definite."""
+    n = M.shape[0]
+    L = np.empty((n, n))
+    if not cholesky_factor(M, L):
+        return False
+    col = np.empty(n)
+    for c in range(n):
+        for i in range(n):
+            col[i] = 1.0 if i == c else 0.0
+        cholesky_apply(L, col, col)
+        for i in range(n):
+            out[i, c] = col[i]
+    for i in range(n):
+        for j in range(i + 1, n):
+            s = 0.5 * (out[i, j] + out[j, i])
+            out[i, j] = s
+            out[j, i] = s
+    return True
+
+
+@njit(cache=True)
 def team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
     """The SDC form in the arm-major joint state: ``A = [[0, I], [0, -Mbar^-1 (C + D_v)]]``,
     ``B = [[0], [Mbar^-1]]`` (``Mbar^-1`` symmetrised), into ``Asdc`` (2n, 2n) and
@@ -330,6 +353,29 @@ def team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
     matrix's factorisation to the last bit (its off-block rate entries are ``-0.0``)."""
     n = Mbar.shape[0]
     nb = offsets.shape[0] - 1 if policy[0] == POLICY_INDEPENDENT else 1
+    Minv = np.zeros((n, n))
+    if nb == 1:
+        if not _spd_inverse(Mbar, Minv):
+            return False
+    else:
+        for blk in range(nb):
+            s0, s1 = offsets[blk], offsets[blk + 1]
+            nk = s1 - s0
+            Mk = np.empty((nk, nk))
+            Ik = np.empty((nk, nk))
+            for i in range(nk):
+                for j in range(nk):
+                    Mk[i, j] = Mbar[s0 + i, s0 + j]
+            if not _spd_inverse(Mk, Ik):
+                return False
+            for i in range(nk):
+                for j in range(nk):
+                    Minv[s0 + i, s0 + j] = Ik[i, j]
+    # (C + D_v) transposed, so the products below run along rows
+    CDt = np.empty((n, n))
+    for k in range(n):
+        for j in range(n):
+            CDt[j, k] = C[k, j] + (damping[k] if k == j else 0.0)
     pos = np.empty(2 * n, dtype=np.int64)  # natural [q, qd] index -> arm-major row
     for i in range(2 * n):
         pos[am[i]] = i
@@ -338,43 +384,16 @@ def team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
             Asdc[i, j] = 0.0
         for j in range(n):
             Bsdc[i, j] = 0.0
-    Ls = np.empty((n, n))
-    Minv = np.zeros((n, n))
-    col = np.empty(n)
-    for blk in range(nb):
-        s0 = offsets[blk] if nb > 1 else 0
-        s1 = offsets[blk + 1] if nb > 1 else n
-        nk = s1 - s0
-        Mk = Minv[s0:s1, s0:s1]  # the block, then its inverse in place
-        L = Ls[:nk, :nk]
-        for i in range(nk):
-            for j in range(nk):
-                Mk[i, j] = Mbar[s0 + i, s0 + j]
-        if not cholesky_factor(Mk, L):
-            return False
-        cv = col[:nk]
-        for c in range(nk):
-            for i in range(nk):
-                cv[i] = 1.0 if i == c else 0.0
-            cholesky_apply(L, cv, cv)
-            for i in range(nk):
-                Mk[i, c] = cv[i]
-        for i in range(nk):
-            for j in range(i + 1, nk):
-                s = 0.5 * (Mk[i, j] + Mk[j, i])
-                Mk[i, j] = s
-                Mk[j, i] = s
     for blk in range(nb):
         s0 = offsets[blk] if nb > 1 else 0
         s1 = offsets[blk + 1] if nb > 1 else n
         for i in range(s0, s1):
             ri = pos[n + i]
-            Asdc[pos[i], pos[n + i]] = 1.0
+            Asdc[pos[i], ri] = 1.0
             for j in range(n):
                 acc = 0.0
                 for k in range(s0, s1):
-                    ck = C[k, j] + (damping[k] if k == j else 0.0)
-                    acc += Minv[i, k] * ck
+                    acc += Minv[i, k] * CDt[j, k]
                 Asdc[ri, pos[n + j]] = -acc
             for j in range(s0, s1):
                 Bsdc[ri, j] = Minv[i, j]
