@@ -319,44 +319,84 @@ def compensation(J, offsets, A, G, bc, weights, F, wsh, out):
 
 
 @njit(cache=True)
-def team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
-    """The SDC form in the arm-major joint state: ``A = [[0, I], [0, -Mbar^-1 (C + D_v)]]``,
-    ``B = [[0], [Mbar^-1]]`` (``Mbar^-1`` symmetrised), into ``Asdc`` (2n, 2n) and
-    ``Bsdc`` (2n, n).  ``False`` when ``Mbar`` is not positive definite."""
-    n = Mbar.shape[0]
+def _spd_inverse(M, out):
+    """``out = M^-1`` (symmetrised) by Cholesky, column by column; ``False`` when ``M`` is
+    not positive definite."""
+    n = M.shape[0]
     L = np.empty((n, n))
-    if not cholesky_factor(Mbar, L):
+    if not cholesky_factor(M, L):
         return False
-    Minv = np.empty((n, n))
     col = np.empty(n)
     for c in range(n):
         for i in range(n):
             col[i] = 1.0 if i == c else 0.0
         cholesky_apply(L, col, col)
         for i in range(n):
-            Minv[i, c] = col[i]
+            out[i, c] = col[i]
     for i in range(n):
         for j in range(i + 1, n):
-            s = 0.5 * (Minv[i, j] + Minv[j, i])
-            Minv[i, j] = s
-            Minv[j, i] = s
-    # natural order [q, qd]: a, b; then permuted to arm-major
-    a = np.zeros((2 * n, 2 * n))
-    b = np.zeros((2 * n, n))
-    for i in range(n):
-        a[i, n + i] = 1.0
+            s = 0.5 * (out[i, j] + out[j, i])
+            out[i, j] = s
+            out[j, i] = s
+    return True
+
+
+@njit(cache=True)
+def team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
+    """The SDC form in the arm-major joint state: ``A = [[0, I], [0, -Mbar^-1 (C + D_v)]]``,
+    ``B = [[0], [Mbar^-1]]`` (``Mbar^-1`` symmetrised), into ``Asdc`` (2n, 2n) and
+    ``Bsdc`` (2n, n).  ``False`` when ``Mbar`` is not positive definite.
+
+    Under the ``independent`` policy ``Mbar`` (and ``C``, the arms being separate subtrees)
+    is block-diagonal by arm (``offsets``), so ``Mbar^-1`` is factorised and applied block by
+    block; the terms this leaves out are exact zeros, so the result equals the whole
+    matrix's factorisation to the last bit (its off-block rate entries are ``-0.0``)."""
+    n = Mbar.shape[0]
+    nb = offsets.shape[0] - 1 if policy[0] == POLICY_INDEPENDENT else 1
+    Minv = np.zeros((n, n))
+    if nb == 1:
+        if not _spd_inverse(Mbar, Minv):
+            return False
+    else:
+        for blk in range(nb):
+            s0, s1 = offsets[blk], offsets[blk + 1]
+            nk = s1 - s0
+            Mk = np.empty((nk, nk))
+            Ik = np.empty((nk, nk))
+            for i in range(nk):
+                for j in range(nk):
+                    Mk[i, j] = Mbar[s0 + i, s0 + j]
+            if not _spd_inverse(Mk, Ik):
+                return False
+            for i in range(nk):
+                for j in range(nk):
+                    Minv[s0 + i, s0 + j] = Ik[i, j]
+    # (C + D_v) transposed, so the products below run along rows
+    CDt = np.empty((n, n))
+    for k in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                ck = C[k, j] + (damping[k] if k == j else 0.0)
-                acc += Minv[i, k] * ck
-            a[n + i, n + j] = -acc
-            b[n + i, j] = Minv[i, j]
+            CDt[j, k] = C[k, j] + (damping[k] if k == j else 0.0)
+    pos = np.empty(2 * n, dtype=np.int64)  # natural [q, qd] index -> arm-major row
+    for i in range(2 * n):
+        pos[am[i]] = i
     for i in range(2 * n):
         for j in range(2 * n):
-            Asdc[i, j] = a[am[i], am[j]]
+            Asdc[i, j] = 0.0
         for j in range(n):
-            Bsdc[i, j] = b[am[i], j]
+            Bsdc[i, j] = 0.0
+    for blk in range(nb):
+        s0 = offsets[blk] if nb > 1 else 0
+        s1 = offsets[blk + 1] if nb > 1 else n
+        for i in range(s0, s1):
+            ri = pos[n + i]
+            Asdc[pos[i], ri] = 1.0
+            for j in range(n):
+                acc = 0.0
+                for k in range(s0, s1):
+                    acc += Minv[i, k] * CDt[j, k]
+                Asdc[ri, pos[n + j]] = -acc
+            for j in range(s0, s1):
+                Bsdc[ri, j] = Minv[i, j]
     return True
 
 
@@ -466,7 +506,7 @@ def team_sdre_update(
             F,
             T,
         )
-        if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+        if not ok or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
             for j in range(n):
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
             diag[0] = held[0]
@@ -829,7 +869,7 @@ def team_robust_update(
         )
         if (
             not ok
-            or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc)
+            or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc)
             or not robust_bounds(
                 topo, body, x, Mbar, M, C, damping, am, Rhat, vbody, vdamp, mask, cfg, H, Hm, store
             )
@@ -982,7 +1022,7 @@ def team_miss_update(
             F,
             T,
         )
-        if not ok or not team_sdc(Mbar, C, damping, am, Asdc, Bsdc):
+        if not ok or not team_sdc(Mbar, C, damping, am, offsets, policy, Asdc, Bsdc):
             for j in range(n):
                 u[j] = math.nan  # a singular model: the non-finite command stops the run
             diag[2 * n] = held[0]
