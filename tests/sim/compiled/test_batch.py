@@ -121,3 +121,29 @@ def test_a_plugin_of_named_records_runs_as_a_batch_equal_to_its_single_runs(monk
         assert many.status is one.status
         for key in ARRAYS:
             np.testing.assert_array_equal(getattr(many, key), getattr(one, key), err_msg=key)
+
+
+def test_a_plant_plugin_of_named_records_runs_as_a_batch_equal_to_its_single_runs(monkeypatch):
+    """F13: a ``KernelPlant`` of named records (the spring-balanced arm) in a batch.
+
+    The batch wrapper calls the plant's ``task`` and the trajectory's ``evaluate``
+    after each period itself; a named plant must get the records its kernel
+    names, not every record positionally.
+    """
+    from pathlib import Path
+
+    from conftest import make_importable
+
+    plugins = Path(__file__).resolve().parents[3] / "examples" / "plugins"
+    make_importable(monkeypatch, plugins)
+    sc = with_overrides(load_scenario(plugins / "spring_kernel.toml"), SHORT)
+    scs = [sc, sc.with_payload(1.25 * sc.payload_kg)]
+    plan, why = kernel_plan(scs[0].prepare())
+    assert plan is not None and plan["plant"].named, why
+    singles = [run_composed(s.prepare(), kernel_plan(s.prepare())[0]) for s in scs]
+    batch = run_batch([s.prepare() for s in scs])
+    assert singles[0].states.tobytes() != singles[1].states.tobytes()
+    for one, many in zip(singles, batch, strict=True):
+        assert many.status is one.status and many.message == one.message
+        for key in ARRAYS:
+            np.testing.assert_array_equal(getattr(many, key), getattr(one, key), err_msg=key)

@@ -307,14 +307,22 @@ def batch_plan(preps: Sequence[Any]) -> tuple[list[dict[str, KernelSpec]], str]:
 
 def _module_for(loop_mod: Any, plan: dict[str, KernelSpec], records: tuple) -> Any:
     unpack, extra = [], {}
-    for key, role, (pi, si) in (("P", "plant", (2, 3)), ("T", "trajectory", (4, 5))):
-        names = []
-        for r, spec_rec in ((pi, plan[role].params), (si, plan[role].state)):
-            if len(spec_rec):  # the composed loop passes a slot *params, *state
+    for key, role, slot, (pi, si) in (
+        ("P", "plant", "task", (2, 3)),
+        ("T", "trajectory", "evaluate", (4, 5)),
+    ):
+        spec = plan[role]
+        names: dict[str, str] = {}  # record name (or position) -> its local variable
+        for r, spec_rec in ((pi, spec.params), (si, spec.state)):
+            if len(spec_rec):  # unpacked as the composed loop unpacks it
+                keys = list(spec_rec) if spec.named else [f"{r}.{k}" for k in range(len(spec_rec))]
                 items = [f"r{r}_{k}" for k in range(len(spec_rec))]
                 unpack.append(f"{', '.join(items)}{',' if len(items) == 1 else ''} = rec[{r}]")
-                names.extend(items)
-        extra[key] = "".join(f", {v}" for v in names)
+                for k, v in zip(keys, items, strict=True):
+                    names.setdefault(k, v)  # a name in both: the params' (as compose)
+        # a positional slot takes *params, *state; a named one the records its kernel names
+        args = [names[v] for v in spec.records(slot)] if spec.named else list(names.values())
+        extra[key] = "".join(f", {v}" for v in args)
     arrays: list[tuple[str, np.ndarray]] = []
     for r in (1, 3, 5, 7):
         _arrays(records[r], f"[{r}]", arrays)
