@@ -121,8 +121,11 @@ CLI_INPUTS = {
     ),
 }
 
-#: Inputs of Python functions, and ``sweep axes[].values``, driven by their own tests below.
+#: Inputs of Python functions, and ``sweep axes[].values``, driven by their own tests below
+#: (``num_envs`` by tests/envs/test_vector.py).
 OTHER_INPUTS = {
+    "make_vec(num_envs=)",
+    "ScenarioVectorEnv(num_envs=)",
     "sweep axes[].values",
     "animate(frames=)",
     "scene(frames=)",

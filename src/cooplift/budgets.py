@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cooplift.errors import ConfigError
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "MAX_FRAMES",
     "MAX_INTEGRATION_STEPS",
     "MAX_LOG_EVERY",
+    "MAX_NUM_ENVS",
     "MIN_MAX_WORKERS",
     "REPLAY_MESH_TRIANGLES",
     "BudgetError",
@@ -45,6 +48,7 @@ __all__ = [
     "inputs",
     "markdown_table",
     "max_workers",
+    "num_envs_from",
     "workers_from",
 ]
 
@@ -72,6 +76,9 @@ MAX_LOG_EVERY = 1_000_000
 MAX_CONTROL_STEPS = 100_000_000
 #: Integration steps of one run: control periods x ``dt_control / dt_sim``.
 MAX_INTEGRATION_STEPS = 1_000_000_000
+#: Worlds of one vector environment (``make_vec(num_envs=)``): each holds its own state
+#: records, a row of every log buffer and, with different seeds, its own prepared scenario.
+MAX_NUM_ENVS = 100_000
 #: Local worker processes (``--workers``): the larger of this and twice the cores.
 MIN_MAX_WORKERS = 64
 #: Frames of an animation or of the replay in ``report.html`` (``frames=``).
@@ -178,6 +185,11 @@ LIMITS: tuple[Limit, ...] = (
         "every N-th control sample kept",
     ),
     Limit(
+        ("make_vec(num_envs=)", "ScenarioVectorEnv(num_envs=)"),
+        f"{count(MAX_NUM_ENVS)} worlds",
+        "worlds of one vector environment, stepped in one batch",
+    ),
+    Limit(
         ("animate(frames=)", "scene(frames=)", "write_report(frames=)"),
         f"{count(MAX_FRAMES)} frames",
         "animation and replay length",
@@ -246,6 +258,19 @@ def check_int(
     if high is not None and v > high:
         raise BudgetError(field, what.format(count(v)), count(high), value)
     return v
+
+
+def num_envs_from(field: str, value: object) -> int:
+    """A vector environment's ``num_envs``: an integer in ``[1, MAX_NUM_ENVS]``.
+
+    Checked before any world is prepared or any buffer allocated; a NumPy scalar
+    counts as its Python value, anything else (a bool, a string) is refused.
+    """
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(field, "a positive integer", value)
+    return check_int(field, value, low=1, high=MAX_NUM_ENVS, what="step {} worlds in one batch")
 
 
 def workers_from(field: str, value: object) -> int:

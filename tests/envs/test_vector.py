@@ -70,6 +70,26 @@ def test_residual_vector_env_equals_single_envs(name):
     assert _lockstep(name, residual=True, steps=60, scale=0.5) >= W
 
 
+def test_a_plant_plugin_of_named_records_steps_as_single_envs(monkeypatch):
+    """F13: ``make_vec`` of a kernel plant with named records (the spring-balanced arm).
+
+    The native vector env (the batch's post-period ``task`` call with the records
+    the plant's kernel names) equals single environments on the Python period.
+    """
+    from pathlib import Path
+
+    from conftest import make_importable
+
+    plugins = Path(__file__).resolve().parents[2] / "examples" / "plugins"
+    make_importable(monkeypatch, plugins)
+    toml = str(plugins / "spring_kernel.toml")
+    venv = gymnasium.make_vec("cooplift/Scenario-v0", num_envs=W, scenario=toml, overrides=SHORT)
+    assert venv.metadata["cooplift_vector"] == "native (compiled batch)"
+    venv.close()
+    assert _lockstep(toml, residual=False, steps=60, scale=0.2) >= W
+    assert _lockstep(toml, residual=True, steps=60, scale=0.5) >= W
+
+
 def test_a_fixed_seed_gives_the_same_bytes():
     def run() -> bytes:
         venv = gymnasium.make_vec(
@@ -119,6 +139,56 @@ def test_reset_without_randomize_restores_the_first_episode():
     run2 = [venv.step(a)[0] for _ in range(10)]
     np.testing.assert_array_equal(first, again)
     np.testing.assert_array_equal(run1, run2)
+
+
+#: The child of the hostile-value test: 2 GiB of address space, ``prepare`` a tripwire.
+HOSTILE = r"""
+import json, resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
+import gymnasium
+import cooplift.envs  # noqa: F401 (registers the ids)
+from cooplift.envs.vector import ScenarioVectorEnv
+from cooplift.errors import ConfigError
+from cooplift.scenarios.base import ScenarioBase
+
+class Started(BaseException):
+    pass
+
+def tripwire(self, *args, **kwargs):
+    raise Started
+
+ScenarioBase.prepare = tripwire
+out = []
+for value in (1e12, 1e-12, 0, -1):
+    for make in (lambda v: gymnasium.make_vec("cooplift/Scenario-v0", num_envs=v),
+                 lambda v: ScenarioVectorEnv(v)):
+        try:
+            make(value)
+            out.append("accepted")
+        except ConfigError as err:
+            out.append(str(err))
+        except Started:
+            out.append("prepared")
+print(json.dumps(out))
+"""
+
+
+def test_a_hostile_num_envs_is_refused_in_one_line_before_anything_is_prepared():
+    """F16: ``num_envs`` of 1e12, 1e-12, 0 and -1 (the budget rows' hostile values)."""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", HOSTILE], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(got) == 8
+    for line in got:
+        assert line.startswith("num_envs: ") and "\n" not in line, got
+    assert "would step 1e12 worlds in one batch; at most 100,000" in got[0], got
+    assert got[0] == got[1]
 
 
 @pytest.mark.parametrize(

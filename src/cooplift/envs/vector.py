@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
+from cooplift.budgets import num_envs_from
 from cooplift.envs.worlds import EnvWorlds, check_scales
 from cooplift.errors import ConfigError
 from cooplift.sim import ExitStatus
@@ -99,8 +100,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
     ) -> None:
         if render_mode is not None:
             raise ConfigError("render_mode", "None (use `cooplift run --animate`)", render_mode)
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ConfigError("num_envs", "a positive integer", num_envs)
+        num_envs = num_envs_from("num_envs", num_envs)  # before anything is allocated
         check_scales(error_scale, residual_scale, effort_weight, error_limit, failure_cost)
         self.dtype = space_dtype(dtype)
         self.base = _load(scenario, overrides)
@@ -239,6 +239,7 @@ def make_vector(
     """
     from cooplift.envs.worlds import env_plan
 
+    num_envs = num_envs_from("num_envs", num_envs)  # before a scenario is prepared
     base = _load(scenario, kwargs.get("overrides"))
     prep = base.prepare()
     plan, why = env_plan(prep, np.zeros(prep.plant.n_inputs), bool(kwargs.get("residual")))
