@@ -12,10 +12,12 @@ Issue 22, the vector environment (:class:`~cooplift.envs.vector.ScenarioVectorEn
 at N worlds: the quadrotor team plant-only >= 300,000 world-steps/s, the single
 arm plant-only >= 1,000,000 and residual with its SDRE >= 200,000, Case 2
 residual >= 50,000; beside each the single-world rate (the compiled
-ScenarioEnv) and the floor: one bare batch call of the same N worlds (the
-threads over worlds, no Python of the environment).  A target above its floor
-is reported *blocked* with the floor: the environment cannot reach it whatever
-its Python costs.
+ScenarioEnv) and the floor: the time of the same steps inside the batch's
+compiled calls alone (the threads over worlds, the autoresets' snapshot
+restores; no Python of the environment), so the floor is tight: the env's rate
+is at most its floor, and their ratio is the share of the env's Python.  A
+target above its floor is reported *blocked* with the floor: the environment
+cannot reach it whatever its Python costs.
 
 Reset, in steps of the environment it resets: the single env's reset and one
 world's reset inside the vector env (``randomize=False``: the snapshot restored
@@ -39,6 +41,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import importlib.util  # noqa: E402
+import math  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -117,14 +120,55 @@ def _floor(batch, steps: int) -> float:
     return rate
 
 
-def _vector_rate(venv, a: np.ndarray, steps: int) -> float:
+class _Timed:
+    """Wraps a batch's compiled calls (step, restore, observe) and adds up their time."""
+
+    def __init__(self, batch) -> None:
+        self.batch, self.seconds = batch, 0.0
+        self.calls = {k: getattr(batch, k) for k in ("call", "restore", "observe")}
+        for name, fn in self.calls.items():
+            setattr(batch, name, self._timed(fn))
+
+    def _timed(self, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - t0
+
+        return timed
+
+    def close(self) -> None:
+        for name in self.calls:
+            delattr(self.batch, name)
+
+
+def _vector_rate(venv, a: np.ndarray, steps: int, repeat: int = 5) -> tuple[float, float]:
+    """World-steps/s of the vector env and its tight floor, each the best of ``repeat`` blocks.
+
+    The floor is the same blocks' time inside the batch's compiled calls alone
+    (the period of every active world, the snapshot restores of autoresets, the
+    first references): the work of exactly these steps (worlds ended and reset
+    included) without the environment's Python.
+    """
     venv.reset(seed=0)
     acts = np.tile(a, (venv.num_envs, 1))
     venv.step(acts)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        venv.step(acts)
-    return steps * venv.num_envs / (time.perf_counter() - t0)
+    timed = _Timed(venv.worlds.batch)
+    best, best_kernel = math.inf, math.inf
+    try:
+        for _ in range(repeat):
+            timed.seconds = 0.0
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                venv.step(acts)
+            best = min(best, time.perf_counter() - t0)
+            best_kernel = min(best_kernel, timed.seconds)
+    finally:
+        timed.close()
+    n = steps * venv.num_envs
+    return n / best, n / best_kernel
 
 
 def _median(fn, repeat: int) -> float:
@@ -186,8 +230,7 @@ def vector_rows(quick: bool, single: dict[str, float]) -> list[Row]:
         venv = ScenarioVectorEnv(n_envs, name, residual=residual, overrides=OVER, randomize=False)
         build = time.perf_counter() - t0
         a = _action(venv.single_action_space, name, residual)
-        vec = _vector_rate(venv, a, steps)
-        floor = _floor(venv.worlds.batch, steps)
+        vec, floor = _vector_rate(venv, a, steps)
         one = single.get(label, float("nan"))
         rows.append(
             Row(
@@ -197,7 +240,7 @@ def vector_rows(quick: bool, single: dict[str, float]) -> list[Row]:
                 "ScenarioEnv (one world, compiled period)",
                 one,
                 vec / one,
-                note=f"N = {n_envs}; floor (bare batch call of N worlds) {floor:,.0f}/s; "
+                note=f"N = {n_envs}; floor (these steps' compiled calls alone) {floor:,.0f}/s; "
                 f"{_verdict(vec, target, floor)}; "
                 f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}",
             )

@@ -311,17 +311,17 @@ def _module_for(loop_mod: Any, plan: dict[str, KernelSpec], records: tuple) -> A
         ("P", "plant", "task", (2, 3)),
         ("T", "trajectory", "evaluate", (4, 5)),
     ):
-        spec = plan[role]
+        kspec = plan[role]
         names: dict[str, str] = {}  # record name (or position) -> its local variable
-        for r, spec_rec in ((pi, spec.params), (si, spec.state)):
+        for r, spec_rec in ((pi, kspec.params), (si, kspec.state)):
             if len(spec_rec):  # unpacked as the composed loop unpacks it
-                keys = list(spec_rec) if spec.named else [f"{r}.{k}" for k in range(len(spec_rec))]
+                keys = list(spec_rec) if kspec.named else [f"{r}.{k}" for k in range(len(spec_rec))]
                 items = [f"r{r}_{k}" for k in range(len(spec_rec))]
                 unpack.append(f"{', '.join(items)}{',' if len(items) == 1 else ''} = rec[{r}]")
                 for k, v in zip(keys, items, strict=True):
                     names.setdefault(k, v)  # a name in both: the params' (as compose)
         # a positional slot takes *params, *state; a named one the records its kernel names
-        args = [names[v] for v in spec.records(slot)] if spec.named else list(names.values())
+        args = [names[v] for v in kspec.records(slot)] if kspec.named else list(names.values())
         extra[key] = "".join(f", {v}" for v in args)
     arrays: list[tuple[str, np.ndarray]] = []
     for r in (1, 3, 5, 7):
