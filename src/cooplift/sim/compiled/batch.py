@@ -37,6 +37,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
+from numba.typed import List
 
 from cooplift import _kernelcache
 from cooplift.errors import ConfigError
@@ -270,6 +272,34 @@ def _own_state(rec: tuple, taken: set[int]) -> tuple:
     return tuple(own(r) if k % 2 else r for k, r in enumerate(rec))
 
 
+@njit(cache=True)
+def _listed(item, n):  # pragma: no cover - compiled
+    """A typed list of ``n`` references to ``item`` (compiled once per type, cached on disk)."""
+    out = List()
+    for _ in range(n):
+        out.append(item)
+    return out
+
+
+@njit(cache=True)
+def _put(items, w, item):  # pragma: no cover - compiled
+    """``items[w] = item`` of a typed list, compiled once per type and cached on disk.
+
+    numba compiles a typed list's own methods in every process (seconds for a
+    batch's record type, the first time a world is replaced); this function's
+    machine code, those methods included, loads from the cache instead.
+    """
+    items[w] = item
+
+
+def _typed_list(items: Sequence[Any]) -> Any:
+    """``numba.typed.List(items)`` through the cached :func:`_listed` and :func:`_put`."""
+    out = _listed(items[0], len(items))
+    for w in range(1, len(items)):
+        _put(out, w, items[w])
+    return out
+
+
 def _typeof(value: Any) -> Any:
     import numba
 
@@ -391,8 +421,6 @@ class Batch:
         rows: int | None = None,
         threads: bool | None = None,
     ) -> None:
-        from numba.typed import List
-
         if plans is None:
             plans, why = batch_plan(preps)
             if not plans:
@@ -443,8 +471,9 @@ class Batch:
                     f"worlds whose kernel records have the same types "
                     f"(world {w} differs from world 0)",
                 )
-        self.worlds = List(recs)
-        self.snaps = List([_snapshot(r) for r in recs])
+        self.worlds = _typed_list(recs)
+        self.snaps = _typed_list([_snapshot(r) for r in recs])
+        _put(self.worlds, 0, recs[0])  # loaded now, not at the first replace_world
         self.module = mod = _module_for(self.loop_module, self.plans[0], recs[0])
         self.threads = W > 1 if threads is None else bool(threads)
         if self.threads:
@@ -508,6 +537,18 @@ class Batch:
         ``qr``, ``qdr``, ``task`` and ``y`` of the world.
         """
         self._run(self.W, active, i0, i1, r0, *self._head, self.reqs, post, *self._tail)
+
+    def bind(
+        self, active: np.ndarray, i0: np.ndarray, i1: np.ndarray, r0: np.ndarray, post: bool
+    ) -> None:
+        """Keep the arguments of :meth:`call` for :meth:`call_bound` (the arrays are the
+        caller's, updated in place between calls): one call's argument list built once."""
+        self.bound = (active, i0, i1, r0, post)
+        self._bound = (self.W, active, i0, i1, r0, *self._head, self.reqs, post, *self._tail)
+
+    def call_bound(self) -> None:
+        """:meth:`call` with the arguments of the last :meth:`bind` (``self.bound``)."""
+        self._run(*self._bound)
 
     def observe(self, active: np.ndarray, i: np.ndarray) -> np.ndarray:
         """The reference at step ``i[w]`` and the task of each active world; their codes."""
@@ -575,8 +616,8 @@ class Batch:
         self._recs[w] = rec
         self.preps[w] = prep
         self.plans[w] = plan
-        self.worlds[w] = rec
-        self.snaps[w] = _snapshot(rec)
+        _put(self.worlds, w, rec)
+        _put(self.snaps, w, _snapshot(rec))
         self.X0[w] = np.asarray(prep.x0, float)
         self.X[w] = self.X0[w]
         self.served[w] = False
