@@ -125,7 +125,7 @@ class _Timed:
 
     def __init__(self, batch) -> None:
         self.batch, self.seconds = batch, 0.0
-        self.calls = {k: getattr(batch, k) for k in ("call", "restore", "observe")}
+        self.calls = {k: getattr(batch, k) for k in ("call", "call_bound", "restore", "observe")}
         for name, fn in self.calls.items():
             setattr(batch, name, self._timed(fn))
 

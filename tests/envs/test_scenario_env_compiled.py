@@ -145,6 +145,7 @@ def test_a_kernel_raise_ends_that_world_only(monkeypatch):
         raise ValueError("a kernel's raise")
 
     monkeypatch.setattr(b, "call", raising)
+    monkeypatch.setattr(b, "call_bound", lambda: raising(*b.bound))  # the step's own call
     x1 = b.X[1].copy()
     obs, r, te, _, info = venv.step(a)
     o2, r2, *_ = ref.step(a)
@@ -170,9 +171,85 @@ def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
         b.reqs[:] = 1
 
     monkeypatch.setattr(b, "call", asks)
+    monkeypatch.setattr(b, "call_bound", lambda: asks(*b.bound))  # the step's first call
     monkeypatch.setattr(b, "serve", lambda w, t: None)
     _, reward, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and reward < 0
     assert len(calls) == MAX_REQUESTS_PER_STEP + 1
     assert info["status"] == "controller_error" and info["failure"]["role"] == "controller"
     assert info["failure"]["error"].startswith(RequestLoopError.__name__)
+
+
+def test_the_checks_kernel_equals_numpy_task_errors_and_rewards_bit_for_bit():
+    """``Checks`` (the one definition both periods use) against the NumPy formulas.
+
+    The task error and the reward are NumPy's pairwise sums, so they must be
+    bit-equal to :func:`task_errors` and :func:`rewards`; the flags follow the
+    order error_limit, envelope, ground, group, each checked by hand here.
+    """
+    from types import SimpleNamespace
+
+    from cooplift.envs import _post_kernels as post
+    from cooplift.envs.worlds import Checks, rewards, task_errors
+    from cooplift.sim.compiled.codes import RUN_CHUNK
+
+    rng = np.random.default_rng(3)
+    W, ny, m = 7, 9, 12  # ny > 8 and m > 8: NumPy's blocked pairwise sums
+    plant = SimpleNamespace(
+        input_names=[f"u{j}" for j in range(m)],
+        task_names=[f"y{j}" if j != 2 else "z [m]" for j in range(ny)],
+        task_groups={"a": slice(0, 4), "b": slice(4, 9)},
+    )
+    req = SimpleNamespace(
+        ground_z=0.0,
+        ground_tolerance=0.01,
+        actuator_envelope=True,
+        error_after=0.0,
+        error_bound=0.5,
+    )
+    y, task = rng.normal(size=(W, ny)) * 0.1, rng.normal(size=(W, ny)) * 0.1
+    y[:, 2] = 1.0
+    ua, uc = rng.normal(size=(W, m)), rng.normal(size=(W, m))
+    lo, hi = np.full((W, m), -10.0), np.full((W, m), 10.0)
+    u_scale = rng.uniform(0.5, 2.0, size=m)
+    y[1, 0] += 5.0  # over error_limit (and group a)
+    uc[2, 3] = 11.0  # outside the envelope
+    y[3, 2] = -0.5  # below the ground
+    y[4, 5] += 0.9  # group b above E_max
+    task[:, 2] = y[:, 2]  # the ground is the only check z fails
+    c = Checks(
+        plant,
+        req,
+        dt=0.002,
+        u_scale=u_scale,
+        error_scale=0.01,
+        effort_weight=1e-3,
+        error_limit=2.0,
+        task_nan=False,
+        y=y,
+        task=task,
+        ua=ua,
+        uc=uc,
+        lo=lo,
+        hi=hi,
+    )
+    i = np.zeros(W, dtype=np.int64)
+    todo = np.ones(W, dtype=np.bool_)
+    todo[6] = False
+    bad = c.run(todo, np.full(W, RUN_CHUNK, dtype=np.int64), i)
+    err = task_errors(y, task)
+    assert c.err.tobytes() == err.tobytes()
+    assert c.reward.tobytes() == rewards(err, ua, u_scale, 0.01, 1e-3, 0.002).tobytes()
+    want = [post.OK, post.OVER_LIMIT, post.ENVELOPE, post.GROUND, post.GROUP, post.OK]
+    for w in range(len(want)):
+        group = max(
+            float(np.sqrt(np.sum((y[w, s] - task[w, s]) ** 2))) for s in (slice(0, 4), slice(4, 9))
+        )
+        assert (err[w] > 2.0) == (w == 1) and (group > 0.5) == (w in (1, 4)), w
+    assert list(c.flag[:6]) == want and c.flag[6] == post.STOPPED and bad == 5
+    assert list(i) == [1, 1, 1, 1, 1, 1, 0]
+    assert c.verdict(1, 1)[1] == f"task error {err[1]:.4g} m above error_limit"
+    assert c.verdict(2, 1)[1].startswith("verdict fail: commanded u3 outside")
+    stop, _ = c.verdict(3, 1)
+    assert stop is not None and stop.status.value == "ground_contact"
+    assert c.verdict(4, 1)[1].startswith("verdict fail: task error of b ")

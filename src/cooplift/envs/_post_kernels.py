@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ENVELOPE", "GROUND", "GROUP", "OK", "OVER_LIMIT", "STOPPED", "npsum", "post"]
+__all__ = ["ENVELOPE", "GROUND", "GROUP", "OK", "OVER_LIMIT", "STOPPED", "npsum", "post", "take"]
 
 OK, STOPPED, OVER_LIMIT, ENVELOPE, GROUND, GROUP = 0, 1, 2, 3, 4, 5
 
@@ -65,42 +65,34 @@ def npsum(v):
     return npsum(v[:n2]) + npsum(v[n2:])
 
 
+#: Slots of :func:`post`'s constants ``k`` (one float array: fewer arguments to dispatch).
+K_TASK_NAN, K_ES2, K_EFFORT, K_DT, K_LIMIT, K_ENVELOPE, K_FLOOR, K_AFTER, K_BOUND, K_CHUNK = range(
+    10
+)
+
+
 @njit(cache=True)
-def post(
-    todo,
-    codes,
-    run_chunk,
-    i,
-    y,
-    task,
-    task_nan,
-    ua,
-    uc,
-    lo,
-    hi,
-    u_scale,
-    es2,
-    effort_weight,
-    dt,
-    error_limit,
-    envelope,
-    zcols,
-    ground_floor,
-    group_lo,
-    group_hi,
-    error_after,
-    error_bound,
-    err,
-    reward,
-    flag,
-    which,
-    value,
-):
+def post(todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out, out_i):
     """Error, reward and flag of every world; ``i[w] += 1`` where the period ran.
+
+    ``k`` holds the constants (slots ``K_*``: whether the reference has no task,
+    ``error_scale ** 2``, the effort weight, ``dt``, ``error_limit``, whether the
+    actuator envelope is required, the ground's floor, ``error_after``,
+    ``E_max``, the code of a period that ran); ``groups`` the first and
+    one-past-last task column of each group (rows 0 and 1); ``out`` gets the
+    error, the reward and the value (rows 0, 1, 2) and ``out_i`` the flag and
+    which (rows 0, 1) of each world.
 
     Returns the number of worlds whose flag is not ``OK``.  Worlds not in
     ``todo`` keep their flag ``STOPPED`` and their ``i``.
     """
+    task_nan = k[K_TASK_NAN] != 0.0
+    es2, effort_weight, dt = k[K_ES2], k[K_EFFORT], k[K_DT]
+    error_limit, envelope, ground_floor = k[K_LIMIT], k[K_ENVELOPE] != 0.0, k[K_FLOOR]
+    error_after, error_bound, run_chunk = k[K_AFTER], k[K_BOUND], np.int64(k[K_CHUNK])
+    group_lo, group_hi = groups[0], groups[1]
+    err, reward, value = out[0], out[1], out[2]
+    flag, which = out_i[0], out_i[1]
     W, ny = y.shape
     m = ua.shape[1]
     e = np.empty(max(ny, 1))
@@ -159,3 +151,33 @@ def post(
                     bad += 1
                     break
     return bad
+
+
+@njit(cache=True)
+def take(actions, active, A, X, x_before, todo, codes, unfinished):
+    """Before a step: each active world's finite action into ``A``; the step's bookkeeping.
+
+    ``todo[w]``: world ``w`` is active and its action finite (its row of
+    ``actions`` copied into ``A``); ``x_before`` gets ``X`` (the state a world
+    whose kernel raises is put back to) and ``codes`` the code of a world that
+    has not finished its call.  Returns the number of active worlds whose
+    action is not finite (``NaN`` or infinite in any entry).
+    """
+    W, m = actions.shape
+    n_bad = 0
+    for w in range(W):
+        codes[w] = unfinished
+        for j in range(X.shape[1]):
+            x_before[w, j] = X[w, j]
+        finite = True
+        for j in range(m):
+            if not math.isfinite(actions[w, j]):
+                finite = False
+                break
+        todo[w] = active[w] and finite
+        if todo[w]:
+            for j in range(m):
+                A[w, j] = actions[w, j]
+        elif active[w]:
+            n_bad += 1
+    return n_bad

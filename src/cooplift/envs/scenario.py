@@ -62,13 +62,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from cooplift.envs.worlds import rewards, task_errors
+from cooplift.envs.worlds import task_errors
 from cooplift.errors import ConfigError
 from cooplift.protocols import NoDisturbance
 from cooplift.sim import ExitStatus
 from cooplift.sim.period import BadReturn, PythonPeriod, Stop, non_finite_command
 
 __all__ = ["ScenarioEnv"]
+
+_COMPLETED = ExitStatus.COMPLETED.value
 
 
 def _load(scenario: Any, overrides: dict[str, Any] | None):
@@ -200,6 +202,7 @@ class ScenarioEnv(gym.Env):
         self._build(self.base)
         self.engine, self.engine_reason = self._compile()
         n, m = self.plant.n_states, self.plant.n_inputs
+        self._m = m
         nq = self._ref.position.shape[0]
         lo, hi = self.plant.input_limits(self.x0)
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -224,6 +227,7 @@ class ScenarioEnv(gym.Env):
     def _build(self, sc) -> None:
         prep = self._prep = sc.prepare()
         self.scenario = sc
+        self._seed = int(sc.seed)
         self.plant = prep.plant
         self.controller = prep.controller
         self.trajectory = prep.trajectory
@@ -254,13 +258,7 @@ class ScenarioEnv(gym.Env):
         resolve = getattr(sc, "resolved_requirements", None)
         if self.use_requirements and callable(resolve):
             self._req = resolve()
-            names = tuple(self.plant.task_names)
-            self._zcols = [
-                i
-                for i, n in enumerate(names)
-                if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")
-            ]
-            self._groups = list(self.plant.task_groups.items())
+        self._checks: Any = None  # the Python period's Checks, made at its first step
         self._u = np.zeros(self.plant.n_inputs)
         self._done = False
 
@@ -305,12 +303,17 @@ class ScenarioEnv(gym.Env):
         )
         self._one = np.ones(1, dtype=np.bool_)
         self._wd.err = self._wd.errors()
+        b = self._wd.batch  # views of the world's arrays (updated in place by each step)
+        self._u_view = b.logs["input_applied"][0, 0]
+        s = b.scratch
+        self._obs_parts = (b.X[0], s["qr"][0], s["qdr"][0])
         self._refs = None  # the kernel evaluates the reference: nothing to keep
         return "compiled", "every component offers kernels"
 
     def _adopt(self, sc: Any, prep: Any) -> None:
         """Take the compiled world's prepared run as the environment's components."""
         self.scenario = sc
+        self._seed = int(sc.seed)
         self.plant = prep.plant
         self.controller = prep.controller
         self.trajectory = prep.trajectory
@@ -357,7 +360,7 @@ class ScenarioEnv(gym.Env):
             "verdict": verdict,
             "task_error_m": self._error() if err is None else err,
             "input_applied": self._u.copy(),
-            "scenario_seed": int(self.scenario.seed),
+            "scenario_seed": self._seed,
         }
 
     # ------------------------------------------------------------------ API
@@ -398,11 +401,13 @@ class ScenarioEnv(gym.Env):
         """One control period of the compiled world (the period of ``scenario.run()``)."""
         wd = self._wd
         i_before = self.i
-        reward, terminated, stops = wd.step(a[None, :], self._one)
-        stop = stops[0]
-        self.i = int(wd.i[0])
+        reward, term, stop, ran = wd.step_one(a[None, :])
+        if not ran:  # a non-finite action: nothing stepped
+            assert stop is not None
+            return self._fail(stop)
+        self.i = i = int(wd.i[0])
         self.x = wd.X[0].copy()
-        self._u = wd.applied()[0].copy()
+        self._u = u = self._u_view.copy()
         if stop is not None:
             self._done = True
             if stop.status is ExitStatus.GROUND_CONTACT:  # after the step, as ScenarioEnv's
@@ -415,16 +420,24 @@ class ScenarioEnv(gym.Env):
             info = self._info(stop.status, stop.message, err)
             if stop.failure is not None:
                 info["failure"] = dict(stop.failure)
-            return obs, float(reward[0]), True, False, info
-        term = bool(terminated[0])
-        verdict = wd.verdicts.get(0, "running")
-        truncated = self.i >= self._N
+            return obs, reward, True, False, info
+        verdict = wd.verdicts.get(0, "running") if term else "running"
+        truncated = i >= self._N
         if truncated and not term:
             verdict = "reached t_final"
         self._done = term or truncated
-        err = float(wd.err[0])
-        info = self._info(ExitStatus.COMPLETED, verdict, err)
-        return self._obs_compiled(), float(reward[0]), term, truncated, info
+        info = {
+            "t": i * self.dt,
+            "status": _COMPLETED,
+            "verdict": verdict,
+            "task_error_m": float(wd.err[0]),
+            "input_applied": u.copy(),
+            "scenario_seed": self._seed,
+        }
+        obs = np.concatenate(self._obs_parts)
+        if self._dtype is not np.float64:
+            obs = obs.astype(self._dtype)
+        return obs, reward, term, truncated, info
 
     def _failed_error(self, i: int) -> float:
         """The task error of the state after a failed step against the reference at step ``i``."""
@@ -440,21 +453,19 @@ class ScenarioEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise ConfigError("step", "reset() after the episode ended")
-        a = np.asarray(action, dtype=float).reshape(self.plant.n_inputs)
+        a = np.asarray(action, dtype=float).reshape(self._m)
         if self._normalize:
             a = self._a_mid + self._a_half * a
         t = self.i * self.dt
-        if self._wd is not None:
-            if not np.all(np.isfinite(a)):
-                stop = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
-                return self._fail(stop)
+        if self._wd is not None:  # the action's finiteness is checked in the compiled step
             return self._step_compiled(a)
         status, verdict = ExitStatus.COMPLETED, "running"
         per, ref = self._per, self._ref
         if not np.all(np.isfinite(a)):
             return self._fail(Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s"))
         req = self._req
-        envelope_fail = ""
+        c = self._checks if self._checks is not None else self._new_checks()
+        y, task, ua, uc, lo, hi = c.args[:6]
         try:  # the control period of cooplift.sim.period, as simulate() runs it
             if self.residual:
                 u_cmd = per.command(t, self.x, ref) + a
@@ -465,13 +476,7 @@ class ScenarioEnv(gym.Env):
                 u_cmd = a
             if req is not None and req.actuator_envelope:
                 per.who = "plant"
-                lo, hi = self.plant.input_limits(self.x)
-                bad = np.flatnonzero((u_cmd < lo) | (u_cmd > hi))
-                if bad.size:
-                    name = self.plant.input_names[int(bad[0])]
-                    envelope_fail = (
-                        f"commanded {name} outside its actuator envelope at t = {t:.4g} s"
-                    )
+                lo[0], hi[0] = self.plant.input_limits(self.x)
             u_app, _ = per.actuate(self.x, u_cmd)
             self._u = u = np.asarray(u_app, dtype=float)
             x = per.integrate(t, self.x, u)
@@ -480,68 +485,69 @@ class ScenarioEnv(gym.Env):
         except (Exception, SystemExit) as exc:  # a component's failure: the loop's status
             return self._fail(per.fail(exc, t))
         x_prev = self.x
-        self.i += 1
+        i = self.i
         self.x = x
-        t1 = self.i * self.dt
+        t1 = (i + 1) * self.dt
         stop = per.check_state(x, t1, self._bound, (t, x_prev, u))
         if stop is not None:
+            self.i = i + 1
             return self._fail(stop)
         try:
-            self._ref = self._reference(self.i)
+            self._ref = self._reference(i + 1)
         except KeyboardInterrupt:
             raise
         except (Exception, SystemExit) as exc:
+            self.i = i + 1
             return self._fail(per.fail(exc, t1))
-        err = self._error()
-        reward = float(
-            rewards(
-                np.array([err]),
-                u[None, :],
-                self._u_scale,
-                self.error_scale,
-                self.effort_weight,
-                self.dt,
-            )[0]
-        )
+        # what ends the episode and its reward: the compiled period's Checks, on this world
+        y[0] = self.plant.task_output(x)
+        if not self._task_nan:
+            task[0] = self._ref.task
+        ua[0], uc[0] = u, u_cmd
+        self._step_i[0] = i
+        bad = c.run(self._todo1, self._chunk1, self._step_i)
+        self.i = int(self._step_i[0])
+        err, reward = float(c.err[0]), float(c.reward[0])
         terminated = False
-        if self.error_limit is not None and err > self.error_limit:
-            terminated, verdict = True, f"task error {err:.4g} m above error_limit"
-        if req is not None and not terminated:
-            why = envelope_fail or self._requirement_failure(t1)
-            if why.startswith("ground:"):
-                why = why.removeprefix("ground: ")
-                return self._fail(Stop(ExitStatus.GROUND_CONTACT, t1, why))
-            if why:
-                terminated, verdict = True, f"verdict fail: {why}"
+        if bad:
+            stop, why = c.verdict(0, self.i)
+            if stop is not None:
+                return self._fail(stop)
+            terminated, verdict = True, why
         truncated = self.i >= self._N
         if truncated and not terminated:
             verdict = "reached t_final"
         self._done = terminated or truncated
-        return self._obs(), float(reward), terminated, truncated, self._info(status, verdict, err)
+        return self._obs(), reward, terminated, truncated, self._info(status, verdict, err)
 
-    def _requirement_failure(self, t: float) -> str:
-        """The first failed requirement after a step (ground contact, error bound), or ``""``."""
-        req: Any = self._req  # set by reset()
-        y = self.plant.task_output(self.x)
-        if req.ground_z is not None and self._zcols:
-            z = float(np.min(y[self._zcols]))
-            if z < req.ground_z - req.ground_tolerance:
-                floor = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
-                return (
-                    f"ground: the task went below the ground: z = {z:.3f} m < {floor} "
-                    f"at t = {t:.4g} s"
-                )
-        yd = self._ref.task
-        if t >= req.error_after and yd.shape == y.shape:
-            e = y - yd
-            for name, sl in self._groups:
-                en = float(np.sqrt(np.sum(e[sl] ** 2)))
-                if en > req.error_bound:
-                    return (
-                        f"task error of {name} {en * 1e3:.3g} mm above E_max "
-                        f"{req.error_bound * 1e3:.3g} mm at t = {t:.4g} s"
-                    )
-        return ""
+    def _new_checks(self) -> Any:
+        """The :class:`~cooplift.envs.worlds.Checks` of the Python period's one world."""
+        from cooplift.envs.worlds import Checks
+        from cooplift.sim.compiled.codes import RUN_CHUNK
+
+        ny, m = len(self.plant.task_names), self.plant.n_inputs
+        self._task_nan = self._ref.task.shape[0] != ny
+        self._todo1 = np.ones(1, dtype=np.bool_)
+        self._chunk1 = np.full(1, RUN_CHUNK, dtype=np.int64)
+        self._step_i = np.zeros(1, dtype=np.int64)
+        z = np.zeros
+        self._checks = Checks(
+            self.plant,
+            self._req,
+            dt=self.dt,
+            u_scale=self._u_scale,
+            error_scale=self.error_scale,
+            effort_weight=self.effort_weight,
+            error_limit=self.error_limit,
+            task_nan=self._task_nan,
+            y=z((1, ny)),
+            task=z((1, ny)),
+            ua=z((1, m)),
+            uc=z((1, m)),
+            lo=z((1, m)),
+            hi=z((1, m)),
+        )
+        return self._checks
 
     def _fail(self, stop: Stop):
         """End the episode with ``stop`` (a status of :mod:`cooplift.sim.period`)."""

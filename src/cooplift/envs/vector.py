@@ -199,7 +199,7 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         if not self._started:
             raise ConfigError("step", "reset() before the first step")
         wd = self.worlds
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        a = np.ascontiguousarray(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1))
         if self._normalize:
             a = self._a_mid + self._a_half * a
         again = self._done.copy()
@@ -213,9 +213,10 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         if again.any():
             wd.err[again] = wd.errors()[again]
         obs = self._obs()
-        bad = terminated & np.array([s is not None for s in stops])
-        if bad.any():
-            obs[bad] = wd.finite_obs(obs[bad])
+        if terminated.any():  # a failed world's observation made finite
+            bad = terminated & np.array([s is not None for s in stops])
+            if bad.any():
+                obs[bad] = wd.finite_obs(obs[bad])
         self._done = terminated | truncated
         info = self._info(stops, wd.verdicts, self._done)
         return obs, reward, terminated, truncated, info

@@ -38,7 +38,7 @@ from cooplift.sim.compiled.batch import Batch, unbatchable
 from cooplift.sim.compiled.codes import RUN_CHUNK, RUN_NEED_SOLVE
 from cooplift.sim.period import Stop, failure, kernel_raised
 
-__all__ = ["EnvWorlds", "RequestLoopError", "env_plan"]
+__all__ = ["Checks", "EnvWorlds", "RequestLoopError", "env_plan"]
 
 #: The code a world holds until its compiled call finishes (a raise leaves it).
 RUN_UNFINISHED = -1
@@ -79,6 +79,125 @@ def env_plan(prep: Any, a: np.ndarray, residual: bool) -> tuple[dict | None, str
     plan = dict(plan)
     plan["controller"] = spec_for(plan["controller"], a, residual)
     return plan, why
+
+
+class Checks:
+    """What ends an episode after a control period, and its reward: one definition.
+
+    The task error, the reward, ``error_limit`` and the scenario's requirements
+    (the actuator envelope C1, the ground, each task group's error bound C2) of
+    ``W`` worlds, computed by :func:`~cooplift.envs._post_kernels.post` on the
+    arrays given (updated in place by the caller before each :meth:`run`), and
+    the verdict or stop of a world they end (:meth:`verdict`).  The vector env
+    and :class:`~cooplift.envs.scenario.ScenarioEnv` on either period use it.
+
+    Parameters
+    ----------
+    plant
+        The plant (its task names and groups, its input names).
+    requirements
+        The scenario's resolved requirements, or ``None``.
+    y, task, ua, uc, lo, hi
+        Per world: the task after the period and its reference, the applied
+        and commanded input, the actuator envelope (shape ``(W, k)``).
+    task_nan
+        The reference has no task (error 0, no group checks).
+    """
+
+    def __init__(
+        self,
+        plant: Any,
+        requirements: Any,
+        *,
+        dt: float,
+        u_scale: np.ndarray,
+        error_scale: float,
+        effort_weight: float,
+        error_limit: float | None,
+        task_nan: bool,
+        y: np.ndarray,
+        task: np.ndarray,
+        ua: np.ndarray,
+        uc: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+    ) -> None:
+        req = self.req = requirements
+        W = y.shape[0]
+        self.input_names = tuple(plant.input_names)
+        names = tuple(plant.task_names)
+        zcols = [
+            i
+            for i, n in enumerate(names)
+            if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")
+        ]
+        self.groups = list(plant.task_groups.items()) if req is not None else []
+        ground = req is not None and req.ground_z is not None and bool(zcols)
+        out, out_i = np.zeros((3, W)), np.zeros((2, W), dtype=np.int64)
+        self.err, self.reward, self.value = out[0], out[1], out[2]
+        self.flag, self.which = out_i[0], out_i[1]
+        k = np.zeros(10)
+        k[_post.K_TASK_NAN] = float(bool(task_nan))
+        k[_post.K_ES2] = error_scale**2
+        k[_post.K_EFFORT] = float(effort_weight)
+        k[_post.K_DT] = float(dt)
+        k[_post.K_LIMIT] = math.inf if error_limit is None else float(error_limit)
+        k[_post.K_ENVELOPE] = float(bool(req is not None and req.actuator_envelope))
+        k[_post.K_FLOOR] = float(req.ground_z - req.ground_tolerance) if ground else -math.inf
+        k[_post.K_AFTER] = float(req.error_after) if req is not None else math.inf
+        k[_post.K_BOUND] = float(req.error_bound) if req is not None else math.inf
+        k[_post.K_CHUNK] = float(RUN_CHUNK)
+        self.dt = float(dt)
+        self.args = (
+            y,
+            task,
+            ua,
+            uc,
+            lo,
+            hi,
+            u_scale,
+            k,
+            np.array(zcols if ground else [], dtype=np.int64),
+            np.array(
+                [[sl.start for _, sl in self.groups], [sl.stop for _, sl in self.groups]],
+                dtype=np.int64,
+            ).reshape(2, -1),
+            out,
+            out_i,
+        )
+
+    def run(self, todo: np.ndarray, codes: np.ndarray, i: np.ndarray) -> int:
+        """Error, reward and flag of every world (``i[w] += 1`` where its period ran,
+        code ``RUN_CHUNK``); the number of worlds whose flag is not ``OK``."""
+        return _post.post(todo, codes, i, *self.args)
+
+    def verdict(self, w: int, i: int) -> tuple[Stop | None, str]:
+        """The stop (ground contact) or the verdict of world ``w`` ended by its flag at step
+        ``i`` (after the period); ``(None, "")`` for ``OK`` and ``STOPPED``."""
+        f, t1 = int(self.flag[w]), float(i * self.dt)
+        if f == _post.OVER_LIMIT:
+            return None, f"task error {self.err[w]:.4g} m above error_limit"
+        if f == _post.ENVELOPE:
+            name = self.input_names[int(self.which[w])]
+            t = (i - 1) * self.dt
+            return None, (
+                f"verdict fail: commanded {name} outside its actuator envelope at t = {t:.4g} s"
+            )
+        if f == _post.GROUND:
+            req = self.req
+            fl = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
+            why = (
+                f"the task went below the ground: z = {self.value[w]:.3f} m < {fl} "
+                f"at t = {t1:.4g} s"
+            )
+            return Stop(ExitStatus.GROUND_CONTACT, t1, why), ""
+        if f == _post.GROUP:
+            name = self.groups[int(self.which[w])][0]
+            return None, (
+                f"verdict fail: task error of {name} {self.value[w] * 1e3:.3g} mm above E_max "
+                f"{self.req.error_bound * 1e3:.3g} mm at t = {t1:.4g} s"
+            )
+        return None, ""
 
 
 class EnvWorlds:
@@ -151,65 +270,50 @@ class EnvWorlds:
         self.error_scale, self.effort_weight = error_scale, effort_weight
         self.error_limit, self.failure_cost = error_limit, failure_cost
         self.req = requirements
-        plant = p0.plant
+        plant = self._plant = p0.plant
         lo, hi = plant.input_limits(np.asarray(p0.x0, float))
         self.lo, self.hi = np.asarray(lo, float), np.asarray(hi, float)
         self.u_scale = np.maximum(0.5 * (self.hi - self.lo), 1e-12)
         self.input_names = tuple(plant.input_names)
-        names = tuple(plant.task_names)
-        self.zcols = [
-            i
-            for i, n in enumerate(names)
-            if n == "z [m]" or n.endswith(".z [m]") or n.endswith(" z [m]")
-        ]
-        self.groups = list(plant.task_groups.items())
         self.bound = b.bound
-        self._ok = np.ones(1, dtype=np.bool_)
+        self._todo = np.zeros(W, dtype=np.bool_)  # active, with a finite action (take)
         self._x_before = np.zeros_like(b.X)
         self._post_setup()
+        i = self.i
+        b.bind(self._todo, i, i, i, True)
+        self._post_call = (self._todo, b.codes, i, *self._post_args)
         codes = b.observe(self._all, self.i)
         if np.any(codes != 0):
             raise ConfigError("trajectory", "a trajectory whose reference at t = 0 is valid")
 
     def _post_setup(self) -> None:
-        """The buffers and constants of :func:`~cooplift.envs._post_kernels.post`."""
-        b, req, W = self.batch, self.req, self.W
-        p = self._post = {
-            "err": np.zeros(W),
-            "reward": np.zeros(W),
-            "flag": np.zeros(W, dtype=np.int64),
-            "which": np.zeros(W, dtype=np.int64),
-            "value": np.zeros(W),
-        }
+        """The :class:`Checks` of the worlds, on the batch's buffers."""
+        b = self.batch
         logs, s = b.logs, b.scratch
-        ground = req is not None and req.ground_z is not None and bool(self.zcols)
-        groups = self.groups if req is not None else []
-        self._post_args = (
-            s["y"],
-            s["task"],
-            bool(b.task_nan),
-            logs["input_applied"][:, 0, :],
-            logs["input_commanded"][:, 0, :],
-            logs["input_lower"][:, 0, :],
-            logs["input_upper"][:, 0, :],
-            self.u_scale,
-            self.error_scale**2,
-            float(self.effort_weight),
-            float(self.dt),
-            math.inf if self.error_limit is None else float(self.error_limit),
-            bool(req is not None and req.actuator_envelope),
-            np.array(self.zcols if ground else [], dtype=np.int64),
-            float(req.ground_z - req.ground_tolerance) if ground else -math.inf,
-            np.array([sl.start for _, sl in groups], dtype=np.int64),
-            np.array([sl.stop for _, sl in groups], dtype=np.int64),
-            float(req.error_after) if req is not None else math.inf,
-            float(req.error_bound) if req is not None else math.inf,
-            p["err"],
-            p["reward"],
-            p["flag"],
-            p["which"],
-            p["value"],
+        self.checks = c = Checks(
+            self._plant,
+            self.req,
+            dt=self.dt,
+            u_scale=self.u_scale,
+            error_scale=self.error_scale,
+            effort_weight=self.effort_weight,
+            error_limit=self.error_limit,
+            task_nan=bool(b.task_nan),
+            y=s["y"],
+            task=s["task"],
+            ua=logs["input_applied"][:, 0, :],
+            uc=logs["input_commanded"][:, 0, :],
+            lo=logs["input_lower"][:, 0, :],
+            hi=logs["input_upper"][:, 0, :],
         )
+        self._post = {
+            "err": c.err,
+            "reward": c.reward,
+            "value": c.value,
+            "flag": c.flag,
+            "which": c.which,
+        }
+        self._post_args = c.args
 
     # ------------------------------------------------------------------ views
     @property
@@ -282,46 +386,82 @@ class EnvWorlds:
         :class:`RequestLoopError` recorded as its failure.
         """
         b = self.batch
-        W, dt = self.W, self.dt
+        W = self.W
         stops: list[Stop | None] = [None] * W
         self.verdicts: dict[int, str] = {}
-        if W == 1:
-            ok = self._ok
-            ok[0] = bool(active[0]) and bool(np.isfinite(actions[0]).all())
-            todo = ok.copy()
-        else:
-            ok = np.isfinite(actions).all(axis=1)
-            todo = active & ok
-        if not ok.all():
-            for w in np.flatnonzero(active & ~ok):
-                t = self.i[w] * dt
-                stops[w] = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
-        if W == 1:
-            if todo[0]:
-                self.A[0] = actions[0]
-        else:
-            self.A[todo] = actions[todo]
+        todo = self._todo
+        if _post.take(actions, active, self.A, b.X, self._x_before, todo, b.codes, RUN_UNFINISHED):
+            self._non_finite(active, todo, stops)
         self._period(todo, stops)
+        bad = _post.post(*self._post_call)
         p = self._post
-        err, reward, flag = p["err"], p["reward"], p["flag"]
-        bad = _post.post(todo, b.codes, RUN_CHUNK, self.i, *self._post_args)
         terminated = np.zeros(W, dtype=np.bool_)
         if bad:
-            self._ended(active, todo, flag, stops)
-            terminated = active & (flag != _post.OK)
-            for k, stop in enumerate(stops):
-                if stop is not None:
-                    terminated[k] = True
-                    reward[k] = -float(self.N - self.i[k]) * dt * self.failure_cost
-        self.err = err.copy()
-        return reward.copy(), terminated, stops
+            self._ended(active, todo, p["flag"], stops)
+            terminated = active & (p["flag"] != _post.OK)
+            self._charge(stops, terminated)
+        self.err = p["err"].copy()
+        return p["reward"].copy(), terminated, stops
 
-    def _period(self, todo: np.ndarray, stops: list[Stop | None]) -> None:
-        """The compiled call of the worlds of ``todo``, their requests served (bounded)."""
+    def step_one(self, action: np.ndarray) -> tuple[float, bool, Stop | None, bool]:
+        """:meth:`step` of the one world of a single environment, with less to allocate.
+
+        ``action`` has shape ``(1, m)``.  Returns the reward, ``terminated``, the
+        :class:`Stop` that ended the world (or ``None``) and whether the period
+        ran (``False``: the action was not finite).
+        """
+        b = self.batch
+        stops: list[Stop | None] = [None]
+        self.verdicts = {}
+        todo = self._todo
+        if _post.take(
+            action, self._all, self.A, b.X, self._x_before, todo, b.codes, RUN_UNFINISHED
+        ):
+            self._non_finite(self._all, todo, stops)
+        else:  # the first call of _period, inline (a raise and a request as there)
+            try:
+                b.call_bound()
+            except Exception as err:
+                self._raised(todo, stops, err)
+            else:
+                if b.codes[0] == RUN_NEED_SOLVE:
+                    self._period(todo, stops, called=True)
+        p = self._post
+        bad = _post.post(*self._post_call)
+        self.err = p["err"]
+        if not bad:
+            return float(p["reward"][0]), False, None, True
+        flag = p["flag"]
+        self._ended(self._all, todo, flag, stops)
+        terminated = self._all & (flag != _post.OK)
+        self._charge(stops, terminated)
+        self.err = p["err"].copy()
+        return float(p["reward"][0]), bool(terminated[0]), stops[0], bool(todo[0])
+
+    def _non_finite(self, active: np.ndarray, todo: np.ndarray, stops: list[Stop | None]) -> None:
+        for w in np.flatnonzero(active & ~todo):
+            t = self.i[w] * self.dt
+            stops[w] = Stop(ExitStatus.NON_FINITE, t, f"non-finite action at t = {t:.4g} s")
+
+    def _charge(self, stops: list[Stop | None], terminated: np.ndarray) -> None:
+        """A failed world's reward: ``-failure_cost`` per second of its episode left."""
+        reward = self._post["reward"]
+        for k, stop in enumerate(stops):
+            if stop is not None:
+                terminated[k] = True
+                reward[k] = -float(self.N - self.i[k]) * self.dt * self.failure_cost
+
+    def _period(self, todo: np.ndarray, stops: list[Stop | None], called: bool = False) -> None:
+        """The compiled call of the worlds of ``todo``, their requests served (bounded).
+
+        ``called``: the first call is made (by :meth:`step_one`).
+        """
         b, i, dt = self.batch, self.i, self.dt
         served = 0
         while True:
-            self._call(todo, stops)
+            if not called:
+                self._call(todo, stops, served > 0)
+            called = False
             if self.W == 1 and b.codes[0] != RUN_NEED_SOLVE:
                 return
             need = todo & (b.codes == RUN_NEED_SOLVE)
@@ -346,17 +486,26 @@ class EnvWorlds:
                 return
             todo = need
 
-    def _call(self, todo: np.ndarray, stops: list[Stop | None]) -> None:
+    def _call(self, todo: np.ndarray, stops: list[Stop | None], again: bool) -> None:
         """``batch.call`` of ``todo``; a kernel's raise recorded for the worlds it stopped."""
         b, i = self.batch, self.i
         codes = b.codes
-        codes.fill(RUN_UNFINISHED)
-        np.copyto(self._x_before, b.X)
+        if again:  # the first call's are set by take
+            codes.fill(RUN_UNFINISHED)
+            np.copyto(self._x_before, b.X)
         try:
-            b.call(todo, i, i, i, True)
+            if todo is self._todo:
+                b.call_bound()  # batch.call(todo, i, i, i, True), its arguments kept
+            else:
+                b.call(todo, i, i, i, True)
             return
         except Exception as err:  # numba's raise: the worlds without a code did not finish
-            first = err
+            self._raised(todo, stops, err)
+
+    def _raised(self, todo: np.ndarray, stops: list[Stop | None], first: Exception) -> None:
+        """After ``batch.call`` of ``todo`` raised ``first``: the stop of each world that raised."""
+        b, i = self.batch, self.i
+        codes = b.codes
         left = np.flatnonzero(todo & (codes == RUN_UNFINISHED))
         b.X[left] = self._x_before[left]  # as the loop leaves a world whose component failed
         one = np.zeros(self.W, dtype=np.bool_)
@@ -378,37 +527,18 @@ class EnvWorlds:
         self, active: np.ndarray, todo: np.ndarray, flag: np.ndarray, stops: list[Stop | None]
     ) -> None:
         """The stop or verdict of every active world whose flag is not ``OK``."""
-        b, dt, p = self.batch, self.dt, self._post
-        which, value = p["which"], p["value"]
+        b = self.batch
         for w in np.flatnonzero(active & (flag != _post.OK)):
-            f, t1 = int(flag[w]), float(self.i[w] * dt)
-            if f == _post.STOPPED:
+            if flag[w] == _post.STOPPED:
                 if stops[w] is None and todo[w]:
                     stops[w] = b.stop_of(int(w), int(b.codes[w]))
                     self.i[w] = b.steps[w]
-            elif f == _post.OVER_LIMIT:
-                self.verdicts[int(w)] = f"task error {p['err'][w]:.4g} m above error_limit"
-            elif f == _post.ENVELOPE:
-                name = self.input_names[int(which[w])]
-                t = (self.i[w] - 1) * dt
-                self.verdicts[int(w)] = (
-                    f"verdict fail: commanded {name} outside its actuator envelope at t = {t:.4g} s"
-                )
-            elif f == _post.GROUND:
-                req = self.req
-                fl = f"{req.ground_z:g} m - {req.ground_tolerance:g} m"
-                stops[w] = Stop(
-                    ExitStatus.GROUND_CONTACT,
-                    t1,
-                    f"the task went below the ground: z = {value[w]:.3f} m < {fl} "
-                    f"at t = {t1:.4g} s",
-                )
+                continue
+            stop, why = self.checks.verdict(int(w), int(self.i[w]))
+            if stop is not None:
+                stops[w] = stop
             else:
-                name = self.groups[int(which[w])][0]
-                self.verdicts[int(w)] = (
-                    f"verdict fail: task error of {name} {value[w] * 1e3:.3g} mm above E_max "
-                    f"{self.req.error_bound * 1e3:.3g} mm at t = {t1:.4g} s"
-                )
+                self.verdicts[int(w)] = why
 
     def truncated(self) -> np.ndarray:
         return self.i >= self.N
