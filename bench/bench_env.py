@@ -300,10 +300,41 @@ def reset_rows(quick: bool, single: dict[str, float]) -> list[Row]:
     return rows
 
 
+_FIRST_DRAW = """
+import time
+from cooplift.envs.scenario import ScenarioEnv
+env = ScenarioEnv("single-arm-line", overrides={"sim.t_final": 5.0})
+t0 = time.perf_counter()
+env.reset(seed=1)
+print(time.perf_counter() - t0)
+"""
+
+
+def first_draw_row() -> Row:
+    """The first reset with a new draw in a fresh process (it compiled numba's typed list
+    methods, ~4 s, before they were cached with the batch's code)."""
+    import subprocess
+
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_DRAW], capture_output=True, text=True, check=True
+    )
+    seconds = float(out.stdout.strip().splitlines()[-1])
+    return Row(
+        "env.reset.single_arm.first_new_draw_s",
+        seconds,
+        "s",
+        "",
+        None,
+        None,
+        note="the first reset with a new draw in a fresh process (scenario prepared again)",
+    )
+
+
 def run(quick: bool = False) -> list[Row]:
     rows, single = single_rows(quick)
     rows += vector_rows(quick, single)
     rows += reset_rows(quick, single)
+    rows.append(first_draw_row())
     note = (
         "crazyflow not installed: no ratio"
         if importlib.util.find_spec("crazyflow") is None
@@ -319,7 +350,7 @@ if __name__ == "__main__":
     if only == ["single"]:
         out = single_rows(quick)[0]
     elif only == ["reset"]:
-        out = reset_rows(quick, {})
+        out = [*reset_rows(quick, {}), first_draw_row()]
     else:
         out = run(quick=quick)
     for row in out:

@@ -145,7 +145,7 @@ def test_a_kernel_raise_ends_that_world_only(monkeypatch):
         raise ValueError("a kernel's raise")
 
     monkeypatch.setattr(b, "call", raising)
-    monkeypatch.setattr(b, "call_bound", lambda: raising(*b.bound))  # the step's own call
+    monkeypatch.setattr(b, "call_bound", lambda: raising(*b.bound_args))  # the step's own call
     x1 = b.X[1].copy()
     obs, r, te, _, info = venv.step(a)
     o2, r2, *_ = ref.step(a)
@@ -171,7 +171,7 @@ def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
         b.reqs[:] = 1
 
     monkeypatch.setattr(b, "call", asks)
-    monkeypatch.setattr(b, "call_bound", lambda: asks(*b.bound))  # the step's first call
+    monkeypatch.setattr(b, "call_bound", lambda: asks(*b.bound_args))  # the step's first call
     monkeypatch.setattr(b, "serve", lambda w, t: None)
     _, reward, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and reward < 0

@@ -453,7 +453,10 @@ class ScenarioEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise ConfigError("step", "reset() after the episode ended")
-        a = np.asarray(action, dtype=float).reshape(self._m)
+        if type(action) is np.ndarray and action.dtype == np.float64 and action.ndim == 1:
+            a = action if action.shape[0] == self._m else action.reshape(self._m)
+        else:
+            a = np.asarray(action, dtype=float).reshape(self._m)
         if self._normalize:
             a = self._a_mid + self._a_half * a
         t = self.i * self.dt

@@ -426,17 +426,17 @@ class EnvWorlds:
             else:
                 if b.codes[0] == RUN_NEED_SOLVE:
                     self._period(todo, stops, called=True)
-        p = self._post
+        c = self.checks
         bad = _post.post(*self._post_call)
-        self.err = p["err"]
+        self.err = c.err
         if not bad:
-            return float(p["reward"][0]), False, None, True
-        flag = p["flag"]
+            return float(c.reward[0]), False, None, True
+        flag = c.flag
         self._ended(self._all, todo, flag, stops)
         terminated = self._all & (flag != _post.OK)
         self._charge(stops, terminated)
-        self.err = p["err"].copy()
-        return float(p["reward"][0]), bool(terminated[0]), stops[0], bool(todo[0])
+        self.err = c.err.copy()
+        return float(c.reward[0]), bool(terminated[0]), stops[0], bool(todo[0])
 
     def _non_finite(self, active: np.ndarray, todo: np.ndarray, stops: list[Stop | None]) -> None:
         for w in np.flatnonzero(active & ~todo):

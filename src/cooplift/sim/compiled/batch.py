@@ -543,11 +543,11 @@ class Batch:
     ) -> None:
         """Keep the arguments of :meth:`call` for :meth:`call_bound` (the arrays are the
         caller's, updated in place between calls): one call's argument list built once."""
-        self.bound = (active, i0, i1, r0, post)
+        self.bound_args = (active, i0, i1, r0, post)
         self._bound = (self.W, active, i0, i1, r0, *self._head, self.reqs, post, *self._tail)
 
     def call_bound(self) -> None:
-        """:meth:`call` with the arguments of the last :meth:`bind` (``self.bound``)."""
+        """:meth:`call` with the arguments of the last :meth:`bind` (``self.bound_args``)."""
         self._run(*self._bound)
 
     def observe(self, active: np.ndarray, i: np.ndarray) -> np.ndarray:
