@@ -31,54 +31,114 @@ from cooplift.plants._quad_kernels import rotation
 BODY = 13
 
 
+# ------------------------------------------------------------------ workspace
+#: Names of the work records (:func:`new_records`, :func:`carve`), the plant's kernel state.
+WORK_RECORDS = ("w33", "wn3", "wn", "w3", "w4", "wnn", "wK", "wX", "wx", "wg", "wW", "iwork")
+
+
 @njit(cache=True)
-def spd_solve(A, b):
-    """``A^-1 b`` for a small symmetric positive definite ``A`` (the Cholesky factor of
-    :func:`cooplift._linalg.cholesky_inplace`; NaN if ``A`` is not positive definite)."""
-    k = b.shape[0]
-    Lc = A.copy()
-    if not cholesky_inplace(Lc, k):
-        return np.full(k, np.nan)
-    y = np.empty(k)
+def new_records(n, N):
+    """New work records of ``n`` cables and ``N`` states (:data:`WORK_RECORDS`, in order;
+    :func:`carve` views them)."""
+    return (
+        np.zeros((2, 3, 3)),
+        np.zeros((6, n, 3)),
+        np.zeros((9, n)),
+        np.zeros((7, 3)),
+        np.zeros(4),
+        np.zeros((2, n, n)),
+        np.zeros((4, N)),
+        np.zeros((4, N)),
+        np.zeros((3, N)),
+        np.zeros((3, n + 1)),
+        np.zeros((4, 3)),
+        np.zeros(n, dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork):
+    """The work arrays of the kernels as views of the work records (:func:`new_records`;
+    the plant keeps them as its kernel state): carved once per :func:`advance` call and
+    reused by every stage, projection and event check, so no step allocates::
+
+        R, a, nv, b, phi, dphi, c, dist,   (geometry)
+        Fq, dwq, FL, tauL, Rk, Uw,         (forces without the tensions)
+        idx, A, Lc, rhs, y, z, lam,        (taut tensions)
+        aq, aL, dwL, fl, th, ph, K,        (accelerations, projection, RK4 stages (4, N))
+        X, xn, xt, xc, gn, gt, g0, W, we   (the step: stage states, trials, events, winds)
+    """
+    n = iwork.shape[0]
+    N = wK.shape[1]
+    if wn3.shape[1] != n or wnn.shape[1] != n or wg.shape[1] != n + 1 or wx.shape[1] != N:
+        raise ValueError("cable kernels: the work records do not match the plant")
+    return (
+        w33[0], wn3[0], wn3[1], wn3[2], wn[0], wn[1], wn[2], wn[3],
+        wn3[3], wn3[4], w3[0], w3[1], w33[1], w4,
+        iwork, wnn[0], wnn[1], wn[4], wn[5], wn[6], wn[7],
+        wn3[5], w3[2], w3[3], w3[4], w3[5], wn[8], wK,
+        wX, wx[0], wx[1], wx[2], wg[0], wg[1], wg[2], wW, w3[6],
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def new_work(n, N):
+    """A :func:`carve` of new work records (the kernels called one at a time)."""
+    (w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork) = new_records(n, N)
+    return carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork)
+
+
+# ------------------------------------------------------------------ dynamics
+@njit(cache=True, inline="always")
+def spd_solve_into(A, rhs, k, Lc, y, z):
+    """``z[:k] = A[:k, :k]^-1 rhs[:k]`` for a small symmetric positive definite ``A``
+    (the Cholesky factor of :func:`cooplift._linalg.cholesky_inplace` in ``Lc``, ``y``
+    scratch; NaN if ``A`` is not positive definite)."""
     for i in range(k):
-        s = b[i]
+        for j in range(k):
+            Lc[i, j] = A[i, j]
+    if not cholesky_inplace(Lc, k):
+        for i in range(k):
+            z[i] = np.nan
+        return
+    for i in range(k):
+        s = rhs[i]
         for p in range(i):
             s -= Lc[i, p] * y[p]
         y[i] = s / Lc[i, i]
-    z = np.empty(k)
     for i in range(k - 1, -1, -1):
         s = y[i]
         for p in range(i + 1, k):
             s -= Lc[p, i] * z[p]
         z[i] = s / Lc[i, i]
-    return z
 
 
 @njit(cache=True)
-def geometry(x, r, L):
-    """Payload rotation, attachment points ``a`` (n, 3), cable directions ``nv`` (unit,
-    attachment to vehicle), Jacobian rotation columns ``b = r x R^T nv``, ``phi``,
-    ``dphi`` and the velocity-product term ``c`` of ``d^2 phi / dt^2``."""
+def spd_solve(A, b):
+    """``A^-1 b`` for a small symmetric positive definite ``A`` (:func:`spd_solve_into`)."""
+    k = b.shape[0]
+    z = np.empty(k)
+    spd_solve_into(A, b, k, np.empty((k, k)), np.empty(k), z)
+    return z
+
+
+@njit(cache=True, inline="always")
+def geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist):
+    """Payload rotation ``R``, attachment points ``a`` (n, 3), cable directions ``nv``
+    (unit, attachment to vehicle), Jacobian rotation columns ``b = r x R^T nv``, ``phi``,
+    ``dphi`` and the velocity-product term ``c`` of ``d^2 phi / dt^2``, into the arrays."""
     n = L.shape[0]
     o = BODY * n
-    R = np.empty((3, 3))
     rotation(x[o + 6 : o + 10], R)
-    wl = x[o + 10 : o + 13]
-    a = np.empty((n, 3))
-    nv = np.empty((n, 3))
-    b = np.empty((n, 3))
-    phi = np.empty(n)
-    dphi = np.empty(n)
-    c = np.empty(n)
-    dist = np.empty(n)
+    wl0, wl1, wl2 = x[o + 10], x[o + 11], x[o + 12]
     for i in range(n):  # scalars, not small arrays: no allocation per cable
         r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
-        wr0 = wl[1] * r2 - wl[2] * r1
-        wr1 = wl[2] * r0 - wl[0] * r2
-        wr2 = wl[0] * r1 - wl[1] * r0
-        wwr0 = wl[1] * wr2 - wl[2] * wr1
-        wwr1 = wl[2] * wr0 - wl[0] * wr2
-        wwr2 = wl[0] * wr1 - wl[1] * wr0
+        wr0 = wl1 * r2 - wl2 * r1
+        wr1 = wl2 * r0 - wl0 * r2
+        wr2 = wl0 * r1 - wl1 * r0
+        wwr0 = wl1 * wr2 - wl2 * wr1
+        wwr1 = wl2 * wr0 - wl0 * wr2
+        wwr2 = wl0 * wr1 - wl1 * wr0
         a0 = x[o] + R[0, 0] * r0 + R[0, 1] * r1 + R[0, 2] * r2
         a1 = x[o + 1] + R[1, 0] * r0 + R[1, 1] * r1 + R[1, 2] * r2
         a2 = x[o + 2] + R[2, 0] * r0 + R[2, 1] * r1 + R[2, 2] * r2
@@ -108,47 +168,40 @@ def geometry(x, r, L):
         c[i] = ((dd0 * dd0 + dd1 * dd1 + dd2 * dd2) - dp * dp) / dl - (
             n0 * ww0 + n1 * ww1 + n2 * ww2
         )
-    return R, a, nv, b, phi, dphi, c, dist
 
 
 @njit(cache=True)
-def free_forces(
-    x,
-    u,
-    wind,
-    nv,
-    b,
-    phi,
-    dphi,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    elastic,
-    kel,
-    cel,
-    grav,
-):
-    """Forces without the constraint tensions: on the vehicles ``Fq`` (n, 3), their
-    angular accelerations ``dwq`` (n, 3), the payload force ``FL`` and body torque
-    ``tauL`` (with ``-w x J w`` and the elastic cables flagged taut: the spring-damper
-    ``k phi + c dphi``, which the located events keep >= 0 while taut)."""
+def geometry(x, r, L):
+    """:func:`geometry_into` into new arrays: ``R, a, nv, b, phi, dphi, c, dist``."""
+    n = L.shape[0]
+    R = np.empty((3, 3))
+    a = np.empty((n, 3))
+    nv = np.empty((n, 3))
+    b = np.empty((n, 3))
+    phi = np.empty(n)
+    dphi = np.empty(n)
+    c = np.empty(n)
+    dist = np.empty(n)
+    geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
+    return R, a, nv, b, phi, dphi, c, dist
+
+
+@njit(cache=True, inline="always")
+def free_forces_into(
+    x, u, wind, nv, b, phi, dphi,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, elastic, kel, cel, grav,
+    Fq, dwq, FL, tauL, Rk, U,
+):  # fmt: skip
+    """Forces without the constraint tensions, into the arrays: on the vehicles ``Fq``
+    (n, 3), their angular accelerations ``dwq`` (n, 3), the payload force ``FL`` and body
+    torque ``tauL`` (with ``-w x J w`` and the elastic cables flagged taut: the
+    spring-damper ``k phi + c dphi``, which the located events keep >= 0 while taut);
+    ``Rk`` (3, 3) and ``U`` (4,) are scratch."""
     n = m.shape[0]
     o = BODY * n
-    Fq = np.empty((n, 3))
-    dwq = np.empty((n, 3))
-    Rk = np.empty((3, 3))
-    Uw = np.empty(4)
     for k in range(n):
         s = BODY * k
         rotation(x[s + 6 : s + 10], Rk)
-        U = Uw  # one workspace for every vehicle
         for i in range(4):
             U[i] = 0.0
             for j in range(4):
@@ -165,11 +218,10 @@ def free_forces(
         for j in range(3):
             Fq[k, j] = U[0] * Rk[j, 2] + kft[k, j] * (wind[j] - x[s + 3 + j])
         Fq[k, 2] -= m[k] * grav
-    FL = np.empty(3)
     for j in range(3):
         FL[j] = kftL[j] * (wind[j] - x[o + 3 + j])
+        tauL[j] = 0.0
     FL[2] -= mL * grav
-    tauL = np.zeros(3)
     if point < 0.5:
         w0, w1, w2 = x[o + 10], x[o + 11], x[o + 12]
         i0, i1, i2 = JL[0] * w0, JL[1] * w1, JL[2] * w2
@@ -184,15 +236,34 @@ def free_forces(
                 FL[j] += ten * nv[i, j]
                 if point < 0.5:
                     tauL[j] += ten * b[i, j]
-    return Fq, dwq, FL, tauL
 
 
 @njit(cache=True)
-def mode_matrix(S, rest, nv, b, m, mL, point, JL):
-    """``J_S M^-1 J_S^T`` of the cables in mask ``S`` (payload fixed if ``rest``)."""
-    idx = np.flatnonzero(S)
-    k = idx.shape[0]
-    A = np.zeros((k, k))
+def free_forces(
+    x, u, wind, nv, b, phi, dphi,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, elastic, kel, cel, grav,
+):  # fmt: skip
+    """:func:`free_forces_into` into new arrays: ``Fq, dwq, FL, tauL``."""
+    n = m.shape[0]
+    Fq = np.empty((n, 3))
+    dwq = np.empty((n, 3))
+    FL = np.empty(3)
+    tauL = np.empty(3)
+    free_forces_into(
+        x, u, wind, nv, b, phi, dphi,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, elastic, kel, cel, grav,
+        Fq, dwq, FL, tauL, np.empty((3, 3)), np.empty(4),
+    )  # fmt: skip
+    return Fq, dwq, FL, tauL
+
+
+@njit(cache=True, inline="always")
+def mode_matrix_into(idx, k, rest, nv, b, m, mL, point, JL, A):
+    """``A[:k, :k] = J_S M^-1 J_S^T`` of the cables ``idx[:k]`` (payload fixed if
+    ``rest``)."""
+    for p in range(k):
+        for q in range(k):
+            A[p, q] = 0.0
     for p in range(k):
         i = idx[p]
         A[p, p] += 1.0 / m[i]
@@ -206,23 +277,32 @@ def mode_matrix(S, rest, nv, b, m, mL, point, JL):
                         + b[i, 1] * b[j, 1] / JL[1]
                         + b[i, 2] * b[j, 2] / JL[2]
                     )
-    return A
 
 
 @njit(cache=True)
-def solve_tensions(
-    S, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, stabilise
-):
-    """Tensions (n,) of the cables in ``S`` holding their constraints
-    (``J M^-1 J^T lambda = J M^-1 F + c [+ 2 alpha dphi + beta^2 phi]``)."""
-    n = m.shape[0]
-    lam = np.zeros(n)
+def mode_matrix(S, rest, nv, b, m, mL, point, JL):
+    """``J_S M^-1 J_S^T`` of the cables in mask ``S`` (payload fixed if ``rest``)."""
     idx = np.flatnonzero(S)
     k = idx.shape[0]
+    A = np.empty((k, k))
+    mode_matrix_into(idx, k, rest, nv, b, m, mL, point, JL, A)
+    return A
+
+
+@njit(cache=True, inline="always")
+def solve_tensions_into(
+    idx, k, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta,
+    stabilise, lam, A, Lc, rhs, y, z,
+):  # fmt: skip
+    """Tensions ``lam`` (n,) of the cables ``idx[:k]`` holding their constraints
+    (``J M^-1 J^T lambda = J M^-1 F + c [+ 2 alpha dphi + beta^2 phi]``); ``A, Lc``
+    (n, n) and ``rhs, y, z`` (n,) are scratch."""
+    n = m.shape[0]
+    for i in range(n):
+        lam[i] = 0.0
     if k == 0:
-        return lam
-    A = mode_matrix(S, rest, nv, b, m, mL, point, JL)
-    rhs = np.empty(k)
+        return
+    mode_matrix_into(idx, k, rest, nv, b, m, mL, point, JL, A)
     for p in range(k):
         i = idx[p]
         v = (nv[i, 0] * Fq[i, 0] + nv[i, 1] * Fq[i, 1] + nv[i, 2] * Fq[i, 2]) / m[i] + c[i]
@@ -237,19 +317,36 @@ def solve_tensions(
         if stabilise:
             v += 2.0 * alpha * dphi[i] + beta * beta * phi[i]
         rhs[p] = v
-    sol = spd_solve(A, rhs)
+    spd_solve_into(A, rhs, k, Lc, y, z)
     for p in range(k):
-        lam[idx[p]] = sol[p]
-    return lam
+        lam[idx[p]] = z[p]
 
 
 @njit(cache=True)
-def accelerations(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL):
-    """Vehicle accelerations (n, 3), payload acceleration and angular acceleration."""
+def solve_tensions(
+    S, rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, stabilise
+):
+    """Tensions (n,) of the cables in ``S`` holding their constraints
+    (:func:`solve_tensions_into`)."""
     n = m.shape[0]
-    aq = np.empty((n, 3))
-    aL = np.zeros(3)
-    dwL = np.zeros(3)
+    idx = np.flatnonzero(S)
+    lam = np.empty(n)
+    solve_tensions_into(
+        idx, idx.shape[0], rest, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL,
+        alpha, beta, stabilise, lam, np.empty((n, n)), np.empty((n, n)), np.empty(n),
+        np.empty(n), np.empty(n),
+    )  # fmt: skip
+    return lam
+
+
+@njit(cache=True, inline="always")
+def accelerations_into(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL, aq, aL, dwL):
+    """Vehicle accelerations ``aq`` (n, 3), payload acceleration ``aL`` and angular
+    acceleration ``dwL``, into the arrays."""
+    n = m.shape[0]
+    for j in range(3):
+        aL[j] = 0.0
+        dwL[j] = 0.0
     for i in range(n):
         for j in range(3):
             aq[i, j] = (Fq[i, j] - lam[i] * nv[i, j]) / m[i]
@@ -263,6 +360,17 @@ def accelerations(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL):
             aL[j] = s / mL
             if point < 0.5:
                 dwL[j] = t / JL[j]
+
+
+@njit(cache=True)
+def accelerations(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL):
+    """Vehicle accelerations (n, 3), payload acceleration and angular acceleration
+    (:func:`accelerations_into`)."""
+    n = m.shape[0]
+    aq = np.empty((n, 3))
+    aL = np.empty(3)
+    dwL = np.empty(3)
+    accelerations_into(lam, rest, nv, b, Fq, FL, tauL, m, mL, point, JL, aq, aL, dwL)
     return aq, aL, dwL
 
 
@@ -293,67 +401,47 @@ def taut_mask(x, elastic):
     return S
 
 
+@njit(cache=True, inline="always")
+def taut_index(x, elastic, idx):
+    """The inextensible cables flagged taut into ``idx`` (increasing); returns their count."""
+    n = elastic.shape[0]
+    k = 0
+    for i in range(n):
+        if x[BODY * (n + 1) + i] > 0.5 and elastic[i] < 0.5:
+            idx[k] = i
+            k += 1
+    return k
+
+
 @njit(cache=True)
-def derivative(
-    t,
-    x,
-    u,
-    wind,
-    xd,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    r,
-    L,
-    elastic,
-    kel,
-    cel,
-    grav,
-    rest,
-    alpha,
-    beta,
-    hi,
-):
-    """Time derivative in the mode of the flags of ``x`` (the standard plant slot)."""
+def derivative_ws(
+    t, x, u, wind, xd,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi, ws,
+):  # fmt: skip
+    """:func:`derivative` on the work arrays ``ws`` (:func:`carve`)."""
+    (
+        R, a, nv, b, phi, dphi, c, dist,
+        Fq, dwq, FL, tauL, Rk, Uw,
+        idx, A, Lc, rhs, y, z, lam,
+        aq, aL, dwL, _fl, _th, _ph, _K,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+    ) = ws  # fmt: skip
     n = m.shape[0]
     o = BODY * n
-    _R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
-    Fq, dwq, FL, tauL = free_forces(
-        x,
-        u,
-        wind,
-        nv,
-        b,
-        phi,
-        dphi,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        elastic,
-        kel,
-        cel,
-        grav,
-    )
+    geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
+    free_forces_into(
+        x, u, wind, nv, b, phi, dphi,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, elastic, kel, cel, grav,
+        Fq, dwq, FL, tauL, Rk, Uw,
+    )  # fmt: skip
     resting = x[x.shape[0] - 1] > 0.5
-    S = taut_mask(x, elastic)
-    lam = solve_tensions(
-        S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, True
-    )
-    aq, aL, dwL = accelerations(lam, resting, nv, b, Fq, FL, tauL, m, mL, point, JL)
+    k = taut_index(x, elastic, idx)
+    solve_tensions_into(
+        idx, k, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta,
+        True, lam, A, Lc, rhs, y, z,
+    )  # fmt: skip
+    accelerations_into(lam, resting, nv, b, Fq, FL, tauL, m, mL, point, JL, aq, aL, dwL)
     for i in range(xd.shape[0]):
         xd[i] = 0.0
     for k in range(n):
@@ -372,73 +460,53 @@ def derivative(
 
 
 @njit(cache=True)
-def event_values(
-    t,
-    x,
-    u,
-    wind,
-    out,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    r,
-    L,
-    elastic,
-    kel,
-    cel,
-    grav,
-    rest,
-    alpha,
-    beta,
-    hi,
-):
-    """Event functions into ``out`` (n + 1): a taut cable's tension, minus a slack
-    cable's stretch ``phi``, an elastic cable's :func:`elastic_switch` (taut) or minus it
-    (slack), the resting payload's normal force or the airborne payload's height above
-    its resting height; an event when one turns negative (``inf``: no ground)."""
+def derivative(
+    t, x, u, wind, xd,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi,
+):  # fmt: skip
+    """Time derivative in the mode of the flags of ``x`` (the standard plant slot;
+    :func:`derivative_ws` on new work arrays)."""
+    derivative_ws(
+        t, x, u, wind, xd,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, new_work(m.shape[0], x.shape[0]),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def event_values_ws(
+    t, x, u, wind, out,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi, ws,
+):  # fmt: skip
+    """:func:`event_values` on the work arrays ``ws`` (:func:`carve`)."""
+    (
+        R, a, nv, b, phi, dphi, c, dist,
+        Fq, dwq, FL, tauL, Rk, Uw,
+        idx, A, Lc, rhs, y, z, lam,
+        _aq, _aL, _dwL, _fl, _th, _ph, _K,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+    ) = ws  # fmt: skip
     n = m.shape[0]
     o = BODY * n
-    _R, _a, nv, b, phi, dphi, c, _dist = geometry(x, r, L)
-    Fq, _dwq, FL, tauL = free_forces(
-        x,
-        u,
-        wind,
-        nv,
-        b,
-        phi,
-        dphi,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        elastic,
-        kel,
-        cel,
-        grav,
-    )
+    geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
+    free_forces_into(
+        x, u, wind, nv, b, phi, dphi,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, elastic, kel, cel, grav,
+        Fq, dwq, FL, tauL, Rk, Uw,
+    )  # fmt: skip
     resting = x[x.shape[0] - 1] > 0.5
-    S = taut_mask(x, elastic)
-    lam = solve_tensions(
-        S, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta, True
-    )
+    k = taut_index(x, elastic, idx)
+    solve_tensions_into(
+        idx, k, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta,
+        True, lam, A, Lc, rhs, y, z,
+    )  # fmt: skip
     for i in range(n):
         if elastic[i] > 0.5:
             sw = elastic_switch(phi[i], dphi[i], kel[i], cel[i])
             out[i] = sw if x[o + BODY + i] > 0.5 else -sw
-        elif S[i]:
+        elif x[o + BODY + i] > 0.5:
             out[i] = lam[i]
         else:
             out[i] = -phi[i]
@@ -454,73 +522,96 @@ def event_values(
 
 
 @njit(cache=True)
-def project(
+def event_values(
+    t, x, u, wind, out,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi,
+):  # fmt: skip
+    """Event functions into ``out`` (n + 1): a taut cable's tension, minus a slack
+    cable's stretch ``phi``, an elastic cable's :func:`elastic_switch` (taut) or minus it
+    (slack), the resting payload's normal force or the airborne payload's height above
+    its resting height; an event when one turns negative (``inf``: no ground).
+    :func:`event_values_ws` on new work arrays."""
+    event_values_ws(
+        t, x, u, wind, out,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, new_work(m.shape[0], x.shape[0]),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def project_ws(
     x,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    r,
-    L,
-    elastic,
-    kel,
-    cel,
-    grav,
-    rest,
-    alpha,
-    beta,
-    hi,
-):
-    """In place: unit quaternions; positions and velocities projected onto the taut
-    constraints by the minimal ``M``-weighted corrections (Gauss-Newton, to 1e-13 m)."""
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi, ws,
+):  # fmt: skip
+    """:func:`project` on the work arrays ``ws`` (:func:`carve`)."""
+    (
+        R, a, nv, b, phi, dphi, c, dist,
+        _Fq, _dwq, _FL, _tauL, _Rk, _Uw,
+        idx, A, Lc, rhs, y, z, _lam,
+        _aq, _aL, _dwL, fl, th, ph, _K,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+    ) = ws  # fmt: skip
     n = m.shape[0]
     for k in range(n + 1):
         s = BODY * k
         nq = math.sqrt(x[s + 6] ** 2 + x[s + 7] ** 2 + x[s + 8] ** 2 + x[s + 9] ** 2)
         for j in range(4):
             x[s + 6 + j] /= nq
-    S = taut_mask(x, elastic)
-    idx = np.flatnonzero(S)
-    k = idx.shape[0]
+    k = taut_index(x, elastic, idx)
     if k == 0:
         return
     resting = x[x.shape[0] - 1] > 0.5
+    fresh = False  # the geometry is that of the positions now
     for _ in range(8):
-        _R, _a, nv, b, phi, _dphi, _c, _dist = geometry(x, r, L)
+        geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
         worst = 0.0
-        ph = np.empty(k)
         for p in range(k):
             ph[p] = phi[idx[p]]
             worst = max(worst, abs(ph[p]))
         if worst < 1e-13:
+            fresh = True
             break
-        A = mode_matrix(S, resting, nv, b, m, mL, point, JL)
-        mu = spd_solve(A, ph)
-        _correct(x, idx, mu, nv, b, m, mL, point, JL, resting, 0)
-    _R, _a, nv, b, _phi, dphi, _c, _dist = geometry(x, r, L)
-    A = mode_matrix(S, resting, nv, b, m, mL, point, JL)
-    dp = np.empty(k)
+        mode_matrix_into(idx, k, resting, nv, b, m, mL, point, JL, A)
+        spd_solve_into(A, ph, k, Lc, y, z)
+        _correct(x, idx, k, z, nv, b, m, mL, point, JL, resting, 0, fl, th)
+    if not fresh:
+        geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
+    mode_matrix_into(idx, k, resting, nv, b, m, mL, point, JL, A)
     for p in range(k):
-        dp[p] = dphi[idx[p]]
-    mu = spd_solve(A, dp)
-    _correct(x, idx, mu, nv, b, m, mL, point, JL, resting, 3)
+        rhs[p] = dphi[idx[p]]
+    spd_solve_into(A, rhs, k, Lc, y, z)
+    _correct(x, idx, k, z, nv, b, m, mL, point, JL, resting, 3, fl, th)
 
 
 @njit(cache=True)
-def _correct(x, idx, mu, nv, b, m, mL, point, JL, resting, off):
-    """``x -= M^-1 J^T mu`` on the positions (``off = 0``; the payload attitude by the
-    exponential map) or the velocities (``off = 3``)."""
+def project(
+    x,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi,
+):  # fmt: skip
+    """In place: unit quaternions; positions and velocities projected onto the taut
+    constraints by the minimal ``M``-weighted corrections (Gauss-Newton, to 1e-13 m).
+    :func:`project_ws` on new work arrays."""
+    project_ws(
+        x,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, new_work(m.shape[0], x.shape[0]),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _correct(x, idx, k, mu, nv, b, m, mL, point, JL, resting, off, fl, th):
+    """``x -= M^-1 J^T mu`` of the cables ``idx[:k]`` on the positions (``off = 0``; the
+    payload attitude by the exponential map) or the velocities (``off = 3``); ``fl, th``
+    (3,) are scratch."""
     n = m.shape[0]
     o = BODY * n
-    fl = np.zeros(3)
-    th = np.zeros(3)
-    for p in range(idx.shape[0]):
+    for j in range(3):
+        fl[j] = 0.0
+        th[j] = 0.0
+    for p in range(k):
         i = idx[p]
         for j in range(3):
             x[BODY * i + off + j] -= mu[p] / m[i] * nv[i, j]
@@ -555,32 +646,10 @@ def _correct(x, idx, mu, nv, b, m, mL, point, JL, resting, off):
 
 @njit(cache=True)
 def actuate(
-    x,
-    u_cmd,
-    u_app,
-    lo,
-    hi_out,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    r,
-    L,
-    elastic,
-    kel,
-    cel,
-    grav,
-    rest,
-    alpha,
-    beta,
-    hi,
-):
+    x, u_cmd, u_app, lo, hi_out,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi,
+):  # fmt: skip
     """Clip each rotor speed to ``[0, omega_max]`` (the standard plant slot)."""
     for i in range(u_cmd.shape[0]):
         lo[i] = 0.0
@@ -590,218 +659,63 @@ def actuate(
 
 @njit(cache=True)
 def rk4_step(
-    t,
-    x,
-    u,
-    W,
-    h,
-    X,
-    xn,
-    gn,
-    m,
-    I,
-    gamma,
-    jr,
-    kfa,
-    kft,
-    mL,
-    point,
-    JL,
-    kftL,
-    r,
-    L,
-    elastic,
-    kel,
-    cel,
-    grav,
-    rest,
-    alpha,
-    beta,
-    hi,
-):
+    t, x, u, W, h, X, xn, gn,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi, ws,
+):  # fmt: skip
     """One classical RK4 step of ``h`` in the mode of the flags of ``x``, projected
-    (:func:`project`), and the event functions at its end (:func:`event_values`).
+    (:func:`project`), and the event functions at its end (:func:`event_values`), on
+    the work arrays ``ws`` (:func:`carve`; its stage derivatives ``K``).
 
     ``W`` (4, 3) holds the wind at the four stages (``t``, ``t + h/2`` twice,
     ``t + h``); the stage states are written to ``X`` (4, len(x)) (``X[0] = x``), the
     result to ``xn`` and the event values at ``(t + h, xn)`` with the wind ``W[3]`` to
     ``gn`` (n + 1).  The caller checks the winds against the stage states (a wind may
     depend on the state)."""
+    K = ws[27]
     N = x.shape[0]
-    k1 = np.empty(N)
-    k2 = np.empty(N)
-    k3 = np.empty(N)
-    k4 = np.empty(N)
     hh = 0.5 * h
     for i in range(N):
         X[0, i] = x[i]
-    derivative(
-        t,
-        x,
-        u,
-        W[0],
-        k1,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
+    derivative_ws(
+        t, x, u, W[0], K[0],
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
     for i in range(N):
-        X[1, i] = x[i] + hh * k1[i]
-    derivative(
-        t + hh,
-        X[1],
-        u,
-        W[1],
-        k2,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
+        X[1, i] = x[i] + hh * K[0, i]
+    derivative_ws(
+        t + hh, X[1], u, W[1], K[1],
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
     for i in range(N):
-        X[2, i] = x[i] + hh * k2[i]
-    derivative(
-        t + hh,
-        X[2],
-        u,
-        W[2],
-        k3,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
+        X[2, i] = x[i] + hh * K[1, i]
+    derivative_ws(
+        t + hh, X[2], u, W[2], K[2],
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
     for i in range(N):
-        X[3, i] = x[i] + h * k3[i]
-    derivative(
-        t + h,
-        X[3],
-        u,
-        W[3],
-        k4,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
+        X[3, i] = x[i] + h * K[2, i]
+    derivative_ws(
+        t + h, X[3], u, W[3], K[3],
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
     h6 = h / 6.0
     for i in range(N):
-        xn[i] = x[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    project(
+        xn[i] = x[i] + h6 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+    project_ws(
         xn,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
-    event_values(
-        t + h,
-        xn,
-        u,
-        W[3],
-        gn,
-        m,
-        I,
-        gamma,
-        jr,
-        kfa,
-        kft,
-        mL,
-        point,
-        JL,
-        kftL,
-        r,
-        L,
-        elastic,
-        kel,
-        cel,
-        grav,
-        rest,
-        alpha,
-        beta,
-        hi,
-    )
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
+    event_values_ws(
+        t + h, xn, u, W[3], gn,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
 
 
 # ------------------------------------------------------------------ events (advance)
@@ -879,6 +793,7 @@ def _trial(
     alpha,
     beta,
     hi,
+    ws,
 ):
     """RK4 from ``(t + off, xc)`` over ``s`` with the step's winds: ``xt`` and its event
     values ``gt``."""
@@ -912,6 +827,7 @@ def _trial(
         alpha,
         beta,
         hi,
+        ws,
     )
 
 
@@ -954,6 +870,7 @@ def _brent(
     alpha,
     beta,
     hi,
+    ws,
 ):
     """The root in ``[0, b]`` of event function ``j`` along the trial steps (``fa > 0``
     at 0, ``fb < 0`` at ``b``): Brent's method (inverse quadratic interpolation,
@@ -1025,6 +942,7 @@ def _brent(
             alpha,
             beta,
             hi,
+            ws,
         )
         fcur = gt[j]
     return xcur
@@ -1332,6 +1250,7 @@ def handle(
     alpha,
     beta,
     hi,
+    ws,
 ):
     """In place at an event of function ``which`` at ``t``: the impulses (a cable going
     taut, a touchdown: a plastic impact), the new modes (:func:`settle`), the projection
@@ -1413,7 +1332,7 @@ def handle(
         S[i] = S[i] or (elastic[i] > 0.5 and flags[i])  # elastic cables keep their flags
         x[fo + i] = 1.0 if S[i] else 0.0
     x[N - 1] = 1.0 if rst else 0.0
-    project(
+    project_ws(
         x,
         m,
         I,
@@ -1435,6 +1354,7 @@ def handle(
         alpha,
         beta,
         hi,
+        ws,
     )
     for i in range(n):
         if S[i] and not old[i]:
@@ -1489,6 +1409,7 @@ def _grazing(
     alpha,
     beta,
     hi,
+    ws,
 ):
     """A slack cable at its length that shortens, an airborne payload at its resting
     height that rises, an elastic cable whose function grows from zero (it has just
@@ -1531,9 +1452,11 @@ def _grazing(
                 alpha,
                 beta,
                 hi,
+                ws,
             )
             return gt[j] > g0j
-        _R, _a, _nv, _b, _phi, dphi, _c, _dist = geometry(xc, r, L)
+        R, a, nv, b, phi, dphi, c, dist = ws[:8]
+        geometry_into(xc, r, L, R, a, nv, b, phi, dphi, c, dist)
         return (not xc[BODY * (n + 1) + j] > 0.5) and dphi[j] <= 0.0
     return (not xc[N - 1] > 0.5) and xc[BODY * n + 5] >= 0.0
 
@@ -1572,6 +1495,18 @@ def advance(
     events,
     counts,
     info,
+    w33,
+    wn3,
+    wn,
+    w3,
+    w4,
+    wnn,
+    wK,
+    wX,
+    wx,
+    wg,
+    wW,
+    iwork,
 ):
     """One physics step of ``h`` from ``(t, x)`` in place (the plant's ``advance`` slot):
     RK4 in the current mode, projected onto the taut constraints, every event inside the
@@ -1583,15 +1518,10 @@ def advance(
     with its time in ``info[0]`` (``x`` then left at the step's start)."""
     n = m.shape[0]
     N = x.shape[0]
-    X = np.empty((4, N))
-    xn = np.empty(N)
-    xt = np.empty(N)
-    gn = np.empty(n + 1)
-    gt = np.empty(n + 1)
-    g0 = np.empty(n + 1)
-    W = np.empty((4, 3))
-    we = np.empty(3)
-    xc = x.copy()
+    ws = carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork)
+    X, xn, xt, xc, gn, gt, g0, W, we = ws[28:]
+    for i in range(N):
+        xc[i] = x[i]
     off = 0.0
     rem = h
     for _ in range(MAX_SWITCHES):
@@ -1629,6 +1559,7 @@ def advance(
             alpha,
             beta,
             hi,
+            ws,
         )
         hit = False
         for j in range(n + 1):
@@ -1638,7 +1569,7 @@ def advance(
             for i in range(N):
                 x[i] = xn[i]
             return 0
-        event_values(
+        event_values_ws(
             t + off,
             xc,
             u,
@@ -1664,6 +1595,7 @@ def advance(
             alpha,
             beta,
             hi,
+            ws,
         )
         best = rem
         which = -1
@@ -1706,6 +1638,7 @@ def advance(
                 alpha,
                 beta,
                 hi,
+                ws,
             ):
                 continue  # at a length or on the ground, moving away
             th = 0.0
@@ -1748,6 +1681,7 @@ def advance(
                     alpha,
                     beta,
                     hi,
+                    ws,
                 )
             if which < 0 or th < best:
                 best, which = th, j
@@ -1790,6 +1724,7 @@ def advance(
                 alpha,
                 beta,
                 hi,
+                ws,
             )
             for i in range(N):
                 xc[i] = xt[i]
@@ -1826,6 +1761,7 @@ def advance(
             alpha,
             beta,
             hi,
+            ws,
         )
         if code != 0:
             info[0] = te

@@ -373,6 +373,9 @@ class CableTeam:
         self._events = np.zeros((int(max_events), 4))
         self._counts = np.zeros(2, dtype=np.int64)
         self._info = np.zeros(2)
+        #: the kernels' work arrays (:func:`~cooplift.plants._cable_kernels.carve`): carved
+        #: once per step and reused by every stage, projection and event check
+        self._work = dict(zip(CABLE.WORK_RECORDS, CABLE.new_records(n, self.n_states), strict=True))
         self._sl = body_slices(n)
         names = [
             "x [m]",
@@ -542,7 +545,12 @@ class CableTeam:
                 "task": f"{mod}:task",
             },
             params=self._named,
-            state={"events": self._events, "counts": self._counts, "info": self._info},
+            state={
+                "events": self._events,
+                "counts": self._counts,
+                "info": self._info,
+                **self._work,
+            },
             on_request=self._failed,
         )
 
@@ -600,7 +608,13 @@ class CableTeam:
         d2 = np.array(force(t + h, x0), dtype=float)
         xn = x0.copy()
         u = np.ascontiguousarray(u, dtype=float)
-        rec = (*self._named.values(), self._events, self._counts, self._info)
+        rec = (
+            *self._named.values(),
+            self._events,
+            self._counts,
+            self._info,
+            *self._work.values(),
+        )
         code = CABLE.advance(float(t), xn, u, d0, d1, d2, float(h), *rec)
         if code:
             self._failed(int(code), t)
