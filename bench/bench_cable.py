@@ -14,23 +14,84 @@ Rows:
   Baseline, same run: the same composition on the Python loop (``sim.engine =
   "python"``, the same kernels called from Python); the two runs must agree bit for bit.
   The note gives the number of taut/slack events (and lift-off/touchdown) of the run
-* ``cable.lift4_floor``     the plant's dynamics alone: ``cable.derivative`` x 4 RK4
-  stages x 1000 steps per simulated second (wall / simulated), what no loop that
-  evaluates the dynamics through this kernel can beat; the note says whether the 100x
-  target is within the floor
+* ``cable.lift4_floor``     the plant's physics alone, compiled only: the recorded run of
+  ``cable-lift-4`` replayed through the ``advance`` kernel in a compiled loop (from each
+  logged state, its applied rotor speeds, 5 steps of 1 ms: 1000 ``advance`` calls per
+  simulated second, no controller, trajectory, wind or logging), wall / simulated; what
+  no loop around this kernel can beat.  The note says whether the 100x target is within
+  it and what the rest of the loop (controller, trajectory, wind, logging) costs
+* ``cable.step_derivative``, ``cable.step_project``, ``cable.step_events``  the parts of
+  one step, compiled only, along the same recorded states [us per step]: the dynamics x 4
+  RK4 stages, the projection onto the taut constraints, the event functions at the
+  step's end (the rest of ``advance``: the event location at the few steps with one)
 """
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+from numba import njit
 
 from _common import Row, median_ns, ratio
+from cooplift.plants import _cable_kernels as CK
+
+_PLANT_STEPS = 5  # 1 ms physics steps per 5 ms control period of cable-lift-4
+
+
+@njit
+def _replay(X, U, d, h, params, events, counts, info, work):
+    """``advance`` from every logged state of a run, its applied input held, for one
+    control period of physics steps (compiled only: the tight floor of the plant)."""
+    x = X[0].copy()
+    code = 0
+    t = 0.0
+    for k in range(X.shape[0] - 1):
+        for j in range(x.shape[0]):
+            x[j] = X[k, j]
+        for _ in range(_PLANT_STEPS):
+            code += CK.advance(t, x, U[k], d, d, d, h, *params, events, counts, info, *work)
+            t += h
+    return code
+
+
+@njit
+def _parts(X, U, d, params, work, part):
+    """Part ``part`` of one step at every logged state (0: four dynamics evaluations,
+    1: the projection, 2: the event functions), on the plant's work records."""
+    ws = CK.carve(*work)
+    xd = ws[27][0]
+    xp = ws[29]
+    g = ws[32]
+    s = 0.0
+    for k in range(X.shape[0]):
+        if part == 0:
+            for _ in range(4):
+                CK.derivative_ws(0.0, X[k], U[k], d, xd, *params, ws)
+                s += xd[3]
+        elif part == 1:
+            for j in range(X.shape[1]):
+                xp[j] = X[k, j]
+            CK.project_ws(xp, *params, ws)
+            s += xp[0]
+        else:
+            CK.event_values_ws(0.0, X[k], U[k], d, g, *params, ws)
+            s += g[0]
+    return s
+
+
+def _best_s(fn, repeat: int) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _staged_step(plant, x, u, wind, h):
     """The RK4 step staged in Python: one ``derivative`` kernel call per stage."""
-    from cooplift.plants import _cable_kernels as CK
-
     kp = plant.kernel_params
     k1, k2, k3, k4 = (np.empty(plant.n_states) for _ in range(4))
     CK.derivative(0.0, x, u, wind, k1, *kp)
@@ -123,15 +184,39 @@ def run(quick: bool) -> list[Row]:
             "bit-identical to the Python loop",
         ),
     )
-    floor = ours * 4 * 1000 / 1e6
+    # the tight floor: the recorded run replayed through the advance kernel, compiled only
+    X = np.ascontiguousarray(res.states)
+    U = np.ascontiguousarray(res.input_applied)
+    h = float(fast_sc.sim.dt_sim)
+    d = np.zeros(3)
+    named = tuple(plant._named.values())  # params, then etol, ltol
+    work = tuple(plant._work.values())
+    log = (np.zeros((20_000, 4)), np.zeros(2, dtype=np.int64), np.zeros(2))
+    sim_s = (X.shape[0] - 1) * _PLANT_STEPS * h
+    rep = 3 if quick else 5
+    floor = _best_s(lambda: _replay(X, U, d, h, named, *log, work), rep) / sim_s
     within = "within" if floor <= 0.01 else "beyond"
+    rest = wall - floor
     rows.append(
         Row(
             "cable.lift4_floor",
             floor,
             "rel",
-            note=f"derivative x 4 stages x 1000 steps / s: {1 / floor:.0f}x real time at best; "
-            f"the 100x target is {within} the floor; the loop is {wall / floor:.1f}x the floor",
+            note=f"advance x 1000 / s along the recorded run, compiled only: {1 / floor:.0f}x "
+            f"real time at best; the 100x target is {within} the floor; the loop is "
+            f"{wall / floor:.2f}x the floor (controller, trajectory, wind, logging: "
+            f"{rest * 1e3:.1f} ms per simulated s)",
         )
     )
+    kp = plant.kernel_params
+    steps = X.shape[0]
+    for part, name, what in (
+        (0, "cable.step_derivative", "the dynamics x 4 RK4 stages"),
+        (1, "cable.step_project", "the projection onto the taut constraints"),
+        (2, "cable.step_events", "the event functions at the step's end"),
+    ):
+        us = _best_s(lambda p=part: _parts(X, U, d, kp, work, p), rep) / steps * 1e6
+        rows.append(
+            Row(name, us, "us", note=f"{what}, compiled only, at the {steps} logged states")
+        )
     return rows
