@@ -93,3 +93,21 @@ def test_records_of_another_plant_are_refused(carrying):
     other = CK.new_records(plant.n - 1, plant.n_states - 14)
     with pytest.raises(ValueError, match="work records do not match"):
         CK.carve(*other[:-1], plant._work["iwork"])
+
+
+def test_the_rate_left_at_a_step_end_is_the_next_stage_bit_for_bit(carrying):
+    plant, x0, u = carrying
+    kp = plant.kernel_params
+    d = np.array([0.0, 0.4, 0.0])
+    x = x0.copy()
+    rec = (*plant._named.values(), plant._events, plant._counts, plant._info)
+    assert CK.advance(0.0, x, u, d, d, d, 1e-3, *rec, *plant._work.values()) == 0
+    wrate = plant._work["wrate"]
+    cached, fresh = np.empty_like(x), np.empty_like(x)
+    assert CK._rate_cached(x, u, d, cached, wrate)
+    CK.derivative(0.0, x, u, d, fresh, *kp)
+    assert np.array_equal(cached, fresh)
+    # another input, wind or state is not served from it
+    assert not CK._rate_cached(x, u + 1.0, d, cached, wrate)
+    assert not CK._rate_cached(x, u, d + 1e-12, cached, wrate)
+    assert not CK._rate_cached(np.nextafter(x, 2.0), u, d, cached, wrate)

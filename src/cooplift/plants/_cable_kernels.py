@@ -33,7 +33,9 @@ BODY = 13
 
 # ------------------------------------------------------------------ workspace
 #: Names of the work records (:func:`new_records`, :func:`carve`), the plant's kernel state.
-WORK_RECORDS = ("w33", "wn3", "wn", "w3", "w4", "wnn", "wK", "wX", "wx", "wg", "wW", "iwork")
+WORK_RECORDS = (
+    "w33", "wn3", "wn", "w3", "w4", "wnn", "wK", "wX", "wx", "wg", "wW", "iwork", "wrate",
+)  # fmt: skip
 
 
 @njit(cache=True)
@@ -53,11 +55,12 @@ def new_records(n, N):
         np.zeros((3, n + 1)),
         np.zeros((4, 3)),
         np.zeros(n, dtype=np.int64),
+        np.zeros(2 * N + 4 * n + 4),
     )
 
 
 @njit(cache=True)
-def carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork):
+def carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork, wrate):
     """The work arrays of the kernels as views of the work records (:func:`new_records`;
     the plant keeps them as its kernel state): carved once per :func:`advance` call and
     reused by every stage, projection and event check, so no step allocates::
@@ -66,11 +69,18 @@ def carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork):
         Fq, dwq, FL, tauL, Rk, Uw,         (forces without the tensions)
         idx, A, Lc, rhs, y, z, lam,        (taut tensions)
         aq, aL, dwL, fl, th, ph, K,        (accelerations, projection, RK4 stages (4, N))
-        X, xn, xt, xc, gn, gt, g0, W, we   (the step: stage states, trials, events, winds)
+        X, xn, xt, xc, gn, gt, g0, W, we,  (the step: stage states, trials, events, winds)
+        wrate                              (the rate at a step's end, :func:`_rate_cached`)
     """
     n = iwork.shape[0]
     N = wK.shape[1]
-    if wn3.shape[1] != n or wnn.shape[1] != n or wg.shape[1] != n + 1 or wx.shape[1] != N:
+    if (
+        wn3.shape[1] != n
+        or wnn.shape[1] != n
+        or wg.shape[1] != n + 1
+        or wx.shape[1] != N
+        or wrate.shape[0] != 2 * N + 4 * n + 4
+    ):
         raise ValueError("cable kernels: the work records do not match the plant")
     return (
         w33[0], wn3[0], wn3[1], wn3[2], wn[0], wn[1], wn[2], wn[3],
@@ -78,14 +88,15 @@ def carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork):
         iwork, wnn[0], wnn[1], wn[4], wn[5], wn[6], wn[7],
         wn3[5], w3[2], w3[3], w3[4], w3[5], wn[8], wK,
         wX, wx[0], wx[1], wx[2], wg[0], wg[1], wg[2], wW, w3[6],
+        wrate,
     )  # fmt: skip
 
 
 @njit(cache=True)
 def new_work(n, N):
     """A :func:`carve` of new work records (the kernels called one at a time)."""
-    (w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork) = new_records(n, N)
-    return carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork)
+    (w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork, wrate) = new_records(n, N)
+    return carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork, wrate)
 
 
 # ------------------------------------------------------------------ dynamics
@@ -425,10 +436,8 @@ def derivative_ws(
         Fq, dwq, FL, tauL, Rk, Uw,
         idx, A, Lc, rhs, y, z, lam,
         aq, aL, dwL, _fl, _th, _ph, _K,
-        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we, _wrate,
     ) = ws  # fmt: skip
-    n = m.shape[0]
-    o = BODY * n
     geometry_into(x, r, L, R, a, nv, b, phi, dphi, c, dist)
     free_forces_into(
         x, u, wind, nv, b, phi, dphi,
@@ -441,6 +450,15 @@ def derivative_ws(
         idx, k, resting, nv, b, phi, dphi, c, Fq, FL, tauL, m, mL, point, JL, alpha, beta,
         True, lam, A, Lc, rhs, y, z,
     )  # fmt: skip
+    _rates(x, xd, resting, lam, nv, b, Fq, dwq, FL, tauL, m, mL, point, JL, aq, aL, dwL)
+
+
+@njit(cache=True, inline="always")
+def _rates(x, xd, resting, lam, nv, b, Fq, dwq, FL, tauL, m, mL, point, JL, aq, aL, dwL):
+    """The state's rate ``xd`` from the tensions and the forces (:func:`accelerations_into`
+    into ``aq, aL, dwL``)."""
+    n = m.shape[0]
+    o = BODY * n
     accelerations_into(lam, resting, nv, b, Fq, FL, tauL, m, mL, point, JL, aq, aL, dwL)
     for i in range(xd.shape[0]):
         xd[i] = 0.0
@@ -457,6 +475,40 @@ def derivative_ws(
             xd[o + 3 + j] = aL[j]
             xd[o + 10 + j] = dwL[j]
         _quat_rate(x, o, xd)
+
+
+@njit(cache=True)
+def _rate_key(x, u, wind, wrate):
+    """Whether ``wrate`` holds the rate at exactly ``(x, u, wind)`` (bit for bit)."""
+    N = x.shape[0]
+    if wrate[0] != 1.0:
+        return False
+    for i in range(N):
+        if wrate[1 + i] != x[i]:
+            return False
+    o = 1 + N
+    for i in range(u.shape[0]):
+        if wrate[o + i] != u[i]:
+            return False
+    o += u.shape[0]
+    for j in range(3):
+        if wrate[o + j] != wind[j]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _rate_cached(x, u, wind, xd, wrate):
+    """``xd`` from ``wrate`` if it holds the rate at exactly ``(x, u, wind)``: the rate
+    :func:`_events_and_rate` left at the previous step's end, which is the next step's
+    first RK4 stage when the input and the wind are the same (a pure function of its
+    arguments, so the bits are those :func:`derivative_ws` would give)."""
+    if not _rate_key(x, u, wind, wrate):
+        return False
+    o = 1 + x.shape[0] + u.shape[0] + 3
+    for i in range(x.shape[0]):
+        xd[i] = wrate[o + i]
+    return True
 
 
 @njit(cache=True)
@@ -486,7 +538,7 @@ def event_values_ws(
         Fq, dwq, FL, tauL, Rk, Uw,
         idx, A, Lc, rhs, y, z, lam,
         _aq, _aL, _dwL, _fl, _th, _ph, _K,
-        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we, _wrate,
     ) = ws  # fmt: skip
     n = m.shape[0]
     o = BODY * n
@@ -551,7 +603,7 @@ def project_ws(
         _Fq, _dwq, _FL, _tauL, _Rk, _Uw,
         idx, A, Lc, rhs, y, z, _lam,
         _aq, _aL, _dwL, fl, th, ph, _K,
-        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we, _wrate,
     ) = ws  # fmt: skip
     n = m.shape[0]
     for k in range(n + 1):
@@ -677,11 +729,12 @@ def rk4_step(
     hh = 0.5 * h
     for i in range(N):
         X[0, i] = x[i]
-    derivative_ws(
-        t, x, u, W[0], K[0],
-        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
-        alpha, beta, hi, ws,
-    )  # fmt: skip
+    if not _rate_cached(x, u, W[0], K[0], ws[37]):
+        derivative_ws(
+            t, x, u, W[0], K[0],
+            m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav,
+            rest, alpha, beta, hi, ws,
+        )  # fmt: skip
     for i in range(N):
         X[1, i] = x[i] + hh * K[0, i]
     derivative_ws(
@@ -711,11 +764,50 @@ def rk4_step(
         m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
         alpha, beta, hi, ws,
     )  # fmt: skip
-    event_values_ws(
+    _events_and_rate(
         t + h, xn, u, W[3], gn,
         m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
         alpha, beta, hi, ws,
     )  # fmt: skip
+
+
+@njit(cache=True)
+def _events_and_rate(
+    t, x, u, wind, out,
+    m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+    alpha, beta, hi, ws,
+):  # fmt: skip
+    """:func:`event_values_ws` at a step's end, and from its tensions the rate there
+    (:func:`derivative_ws`'s bits) into ``wrate`` with its arguments as the key, for the
+    next step's first stage (:func:`_rate_cached`)."""
+    (
+        _R, _a, nv, b, _phi, _dphi, _c, _dist,
+        Fq, dwq, FL, tauL, _Rk, _Uw,
+        _idx, _A, _Lc, _rhs, _y, _z, lam,
+        aq, aL, dwL, _fl, _th, _ph, _K,
+        _X, _xn, _xt, _xc, _gn, _gt, _g0, _W, _we, wrate,
+    ) = ws  # fmt: skip
+    event_values_ws(
+        t, x, u, wind, out,
+        m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
+        alpha, beta, hi, ws,
+    )  # fmt: skip
+    N = x.shape[0]
+    wrate[0] = 0.0
+    for i in range(N):
+        wrate[1 + i] = x[i]
+    o = 1 + N
+    for i in range(u.shape[0]):
+        wrate[o + i] = u[i]
+    o += u.shape[0]
+    for j in range(3):
+        wrate[o + j] = wind[j]
+    o += 3
+    resting = x[N - 1] > 0.5
+    _rates(
+        x, wrate[o : o + N], resting, lam, nv, b, Fq, dwq, FL, tauL, m, mL, point, JL, aq, aL, dwL
+    )
+    wrate[0] = 1.0
 
 
 # ------------------------------------------------------------------ events (advance)
@@ -1507,6 +1599,7 @@ def advance(
     wg,
     wW,
     iwork,
+    wrate,
 ):
     """One physics step of ``h`` from ``(t, x)`` in place (the plant's ``advance`` slot):
     RK4 in the current mode, projected onto the taut constraints, every event inside the
@@ -1518,8 +1611,8 @@ def advance(
     with its time in ``info[0]`` (``x`` then left at the step's start)."""
     n = m.shape[0]
     N = x.shape[0]
-    ws = carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork)
-    X, xn, xt, xc, gn, gt, g0, W, we = ws[28:]
+    ws = carve(w33, wn3, wn, w3, w4, wnn, wK, wX, wx, wg, wW, iwork, wrate)
+    X, xn, xt, xc, gn, gt, g0, W, we = ws[28:37]
     for i in range(N):
         xc[i] = x[i]
     off = 0.0
