@@ -8,8 +8,8 @@ Rows:
 * ``cable.advance``         one 1 ms physics step without an event (the ``advance``
   kernel: RK4, projection, event functions, in one call); baseline: the same RK4 step
   staged in Python (one ``derivative`` kernel call per stage, NumPy between), same run
-* ``cable.lift4_realtime``  loop wall time / simulated time of ``cable-lift-4`` on the
-  composed compiled loop (the plant's ``advance`` kernel in the generated loop);
+* ``cable.lift4_realtime``  loop wall time / simulated time of ``cable-lift-4`` (the fastest
+  of 3 runs, 5 without ``--quick``) on the composed compiled loop (the plant's ``advance`` kernel in the generated loop);
   < 1 means faster than real time, the issue's target is 0.01 (100x real time).
   Baseline, same run: the same composition on the Python loop (``sim.engine =
   "python"``, the same kernels called from Python); the two runs must agree bit for bit.
@@ -164,7 +164,8 @@ def run(quick: bool) -> list[Row]:
         raise AssertionError(f"cable-lift-4 did not run compiled: {res.metadata['engine_reason']}")
     if res.status != ref.status or not np.array_equal(res.states, ref.states):
         raise AssertionError("the compiled and the Python loop disagree on cable-lift-4")
-    wall = float(res.metadata["loop_seconds"]) / t_final
+    runs = [res] + [fast_sc.run() for _ in range(2 if quick else 4)]  # the fastest loop
+    wall = min(float(r.metadata["loop_seconds"]) for r in runs) / t_final
     wall0 = float(ref.metadata["loop_seconds"]) / t_final
     m = res.extra_metrics
     events = (
@@ -204,8 +205,12 @@ def run(quick: bool) -> list[Row]:
             "rel",
             note=f"advance x 1000 / s along the recorded run, compiled only: {1 / floor:.0f}x "
             f"real time at best; the 100x target is {within} the floor; the loop is "
-            f"{wall / floor:.2f}x the floor (controller, trajectory, wind, logging: "
-            f"{rest * 1e3:.1f} ms per simulated s)",
+            f"{wall / floor:.2f}x the floor ("
+            + (
+                f"controller, trajectory, wind, logging: {rest * 1e3:.1f} ms per simulated s)"
+                if rest > 0
+                else "the rest of the loop is within the noise of the timings)"
+            ),
         )
     )
     kp = plant.kernel_params
