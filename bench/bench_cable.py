@@ -9,7 +9,8 @@ Rows:
   kernel: RK4, projection, event functions, in one call); baseline: the same RK4 step
   staged in Python (one ``derivative`` kernel call per stage, NumPy between), same run
 * ``cable.lift4_realtime``  loop wall time / simulated time of ``cable-lift-4`` (the fastest
-  of 3 runs, 5 without ``--quick``) on the composed compiled loop (the plant's ``advance`` kernel in the generated loop);
+  of 3 runs, 5 without ``--quick``) on the composed compiled loop (the plant's ``advance``
+  kernel in the generated loop);
   < 1 means faster than real time, the issue's target is 0.01 (100x real time).
   Baseline, same run: the same composition on the Python loop (``sim.engine =
   "python"``, the same kernels called from Python); the two runs must agree bit for bit.
