@@ -190,6 +190,103 @@ def _matmul_rows(X, Y, Z, n):  # pragma: no cover - compiled
                 Zi[j] += x * Yk[j]
 
 
+@njit(cache=True, inline="always")  # inlined: as fast as the loops written out
+def _matmul_tn_skip(X, Y, Z, r, p, q):  # pragma: no cover - compiled
+    """``Z = X' Y`` as :func:`_matmul_tn_rows`, skipping the terms of the zero entries of X.
+
+    Bit for bit the same ``Z`` when Y is finite: every entry starts at +0.0, a sum of
+    finite terms started at +0.0 is never -0.0, and adding a ``0.0 * y`` term (+-0.0) to
+    it changes nothing; so only the non-zero terms are summed, in the same order.
+    Indexed, not through row views: a view taken inside a branch keeps numba's reference
+    counting (several times slower than the products it would save).
+    """
+    for i in range(p):
+        for j in range(q):
+            Z[i, j] = 0.0
+        for k in range(r):
+            x = X[k, i]
+            if x != 0.0:
+                for j in range(q):
+                    Z[i, j] += x * Y[k, j]
+
+
+@njit(cache=True)
+def _residual_lean(A, F, Q, P, T1, Res, W, PGP, n):  # pragma: no cover - compiled
+    """:func:`_residual` without ``G P``, with the same value and ``Res`` bit for bit.
+
+    ``T1 = A'P`` and ``W = F'P`` skip the zero entries of A and F (:func:`_matmul_tn_skip`;
+    B of a mechanical system has rows of zeros, A a block of zeros and an identity), and
+    the Gram product ``PGP = W'W`` is formed on its upper triangle and mirrored: entry
+    ``(j, i)`` is the sum of the same products ``W[c, i] W[c, j]`` in the same order as
+    ``(i, j)``, so it is the same number.  ``PGP`` (n×n) is kept for the certificate;
+    ``G P = F W`` is left to :func:`_gp_rows`, for the callers that need it.
+    """
+    m = F.shape[1]
+    _matmul_tn_skip(A, P, T1, n, n, n)  # A'P
+    _matmul_tn_skip(F, P, W, n, m, n)  # F'P
+    for i in range(n):
+        for j in range(i, n):
+            PGP[i, j] = 0.0
+        for c in range(m):
+            w = W[c, i]
+            if w != 0.0:
+                for j in range(i, n):
+                    PGP[i, j] += w * W[c, j]
+        for j in range(i):
+            PGP[i, j] = PGP[j, i]
+    nq = 0.0
+    na = 0.0
+    npgp = 0.0
+    nres = 0.0
+    for i in range(n):
+        for j in range(n):
+            pgp = PGP[i, j]
+            t = T1[i, j]
+            q = Q[i, j]
+            r = t + T1[j, i] - pgp + q
+            Res[i, j] = r
+            nres += r * r
+            nq += q * q
+            npgp += pgp * pgp
+            na += t * t
+    den = np.sqrt(nq) + 2.0 * np.sqrt(na) + np.sqrt(npgp)
+    if den < 1.0:
+        den = 1.0
+    val = np.sqrt(nres) / den
+    if not val < np.inf:
+        return np.inf
+    return val
+
+
+@njit(cache=True)
+def _gp_rows(F, W, T2, n):  # pragma: no cover - compiled
+    """``T2 = G P = F W`` (``W = F'P``), as :func:`_residual` forms it (zero terms skipped)."""
+    m = F.shape[1]
+    for i in range(n):
+        for j in range(n):
+            T2[i, j] = 0.0
+        for c in range(m):
+            f = F[i, c]
+            if f != 0.0:
+                for j in range(n):
+                    T2[i, j] += f * W[c, j]
+
+
+@njit(cache=True)
+def _gain_rows(BR, P, K, n, m):  # pragma: no cover - compiled
+    """``K = (B Rinv)' P`` (m×n): each entry the sum over i, in increasing order, of the
+    non-zero terms ``BR[i, c] P[i, j]``, row by row (the same numbers as the sum written
+    entry by entry, without its loop-carried latency)."""
+    for c in range(m):
+        for j in range(n):
+            K[c, j] = 0.0
+        for i in range(n):
+            x = BR[i, c]
+            if x != 0.0:
+                for j in range(n):
+                    K[c, j] += x * P[i, j]
+
+
 @njit(cache=True)
 def lu_inverse_t(M, piv, N, XT, X):  # pragma: no cover - compiled
     """``XT = (M^-1)'`` from the factors of :func:`lu_factor` (``X``: N×N scratch).
@@ -519,7 +616,7 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
     m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
-    # fwork[0:nn] is unused (kept so the layout matches chord_work_size)
+    PGP = fwork[0:nn].reshape((n, n))
     sq = fwork[nn : 6 * nn].reshape((5, n, n))
     Res, T1, T2, W, E = sq[0], sq[1], sq[2], sq[3], sq[4]
     BR, o = _carve(fwork, 6 * nn, n, m)
@@ -531,7 +628,11 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
     _product(B, Rinv, BR)  # for K; G = B Rinv B' itself is not needed here (G P = F W)
     if not _factor_gram(B, Rinv, Lr, F):
         return 0, np.inf, NK_NOT_CONVERGED
-    res = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
+    if not _finite(P):
+        return 0, np.inf, NK_NON_FINITE
+    # the lean residual (the same numbers as _residual's; G P only where a certificate
+    # needs it, P G P kept)
+    res = _residual_lean(A, F, Q, P, T1, Res, Wf, PGP, n)
     its = 0
     status = NK_NOT_CONVERGED
     small = False  # the error left after the last correction is at most tol relative
@@ -542,18 +643,18 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
             break
         if small and res <= RESIDUAL_RTOL:
             # certificate 1 (X = P): Acl'P + P Acl = Res - Q - P G P, so P > 0
-            # and Q + P G P - Res > 0 prove Acl Hurwitz (T2 = G P, Res from the
+            # and Q + P G P - Res > 0 prove Acl Hurwitz (P G P and Res from the
             # last residual evaluation).  Needs Q + PGP > 0 (true when the
             # inputs reach every state Q does not weight, e.g. velocities).
-            _matmul_rows(P, T2, W, n)
             for i in range(n):
                 for j in range(n):
-                    W[i, j] += Q[i, j] - Res[i, j]
+                    W[i, j] = PGP[i, j] + (Q[i, j] - Res[i, j])
                     E[i, j] = P[i, j]
             if cholesky_inplace(W, n) and cholesky_inplace(E, n):
                 status = NK_OK
                 break
-            # certificate 2 (X = Xref from the frozen operator)
+            # certificate 2 (X = Xref from the frozen operator); T2 = G P
+            _gp_rows(F, Wf, T2, n)
             for i in range(n):
                 for j in range(n):
                     E[i, j] = A[i, j] - T2[i, j] - Aref[i, j]
@@ -574,10 +675,13 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
         r = 0
         dn = 0.0
         pn = 0.0
+        finite = True
         for i in range(n):
             for j in range(i, n):
                 d = rhs[r]
                 v = P[i, j] + d
+                if not abs(v) < np.inf:
+                    finite = False
                 P[i, j] = v
                 P[j, i] = v
                 w2 = 1.0 if i == j else 2.0
@@ -585,7 +689,10 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
                 pn += w2 * v * v
                 r += 1
         its += 1
-        new = _residual(A, F, Q, P, T1, T2, Res, Wf, n)
+        if not finite:
+            status = NK_NON_FINITE
+            break
+        new = _residual_lean(A, F, Q, P, T1, Res, Wf, PGP, n)
         # error left after this step: about rho / (1 - rho) times the correction for a
         # linear contraction rate rho, estimated by the residual's and (after the
         # first step) the corrections' ratios; a correction below tol needs no estimate
@@ -601,12 +708,7 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
             res = new
             break  # contraction too slow: the frozen operator is stale
         res = new
-    for c in range(m):
-        for j in range(n):
-            acc = 0.0
-            for i in range(n):
-                acc += BR[i, c] * P[i, j]
-            K[c, j] = acc
+    _gain_rows(BR, P, K, n, m)
     return its, res, status
 
 
