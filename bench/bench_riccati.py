@@ -453,6 +453,218 @@ def dense_cases(steps: int) -> list[Case]:
     ]
 
 
+# ------------------------------------------------- warm step: before / after
+#: The revision whose warm kernel is the "before" of the ``riccati.warm_step.*`` rows (the
+#: branch point of the lean chord step).  Its ``riccati/kernels.py`` is taken from git
+#: into a temporary module and timed beside the installed one, on the same sequences.
+WARM_BASELINE_REV = "91c17e9"
+
+
+def _clock():
+    """``now_ns(ts)`` for compiled code: ``clock_gettime(CLOCK_MONOTONIC)`` through ctypes
+    (about 20 ns), so each warm step is timed alone, inside the compiled driver: the
+    per-step minimum over repeats leaves out the neighbours' time slices on a shared
+    machine, which a timer around a whole sequence cannot."""
+    import ctypes
+
+    from numba import njit
+
+    cg = ctypes.CDLL(None).clock_gettime
+    cg.argtypes = (ctypes.c_int, ctypes.c_void_p)
+    cg.restype = ctypes.c_int
+
+    @njit(inline="always")
+    def now_ns(ts):
+        cg(1, ts.ctypes)
+        return ts[0] * 1000000000 + ts[1]
+
+    return now_ns
+
+
+def _driver(kernel, now_ns):
+    from numba import njit
+
+    @njit
+    def drive(As, Bs, Qs, Rs, fs, ist, hp, out, tns, ts):
+        bad = 0
+        its = 0
+        n = As.shape[1]
+        for k in range(As.shape[0]):
+            t0 = now_ns(ts)
+            _, ok, it, _, _ = kernel(As[k], Bs[k], Qs[k], Rs[k], fs, ist)
+            tns[k] = now_ns(ts) - t0
+            its += it
+            bad += 0 if ok else 1
+            for i in range(n * n):
+                out[k, i] = fs[hp + i]
+        return its, bad
+
+    return drive
+
+
+def _baseline_kernels(tmp: str):
+    """The warm kernel module of :data:`WARM_BASELINE_REV` (``None``, reason if unavailable)."""
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        src = subprocess.run(
+            ["git", "show", f"{WARM_BASELINE_REV}:src/cooplift/riccati/kernels.py"],
+            cwd=root,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        return None, f"skipped: no {WARM_BASELINE_REV} in git ({exc})"
+    src = src.replace("_kernelcache.refresh(globals())", "")  # a private copy: no cache upkeep
+    path = os.path.join(tmp, "riccati_kernels_baseline.py")
+    with open(path, "w") as fh:
+        fh.write(src)
+    spec = importlib.util.spec_from_file_location("riccati_kernels_baseline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod, ""
+
+
+def _warm_state(seq, blocks, module):
+    """A :class:`WarmCARE` of ``module``'s kernels (its own state layout) after four solves
+    of ``seq`` (cold, then warm: the extrapolation history full), as kernel state arrays."""
+    import cooplift.riccati as CR
+    from cooplift.riccati import WarmCARE
+
+    n, m = seq[0][1].shape
+    keep = CR.kernels
+    CR.kernels = module  # WarmCARE takes its layout and kernel from this attribute
+    try:
+        solver = WarmCARE(n, m, blocks=blocks)
+    finally:
+        CR.kernels = keep
+    for data in seq[:4]:
+        solver.solve(*data)
+    fs, ist, _ = solver.kernel_state()
+    return fs.copy(), ist.copy()
+
+
+def _rotation_sequence(steps: int, dt: float) -> list:
+    """The grasp's per-vehicle law: the rotational 6x6 SDC of :func:`_rot_sdc` (B with three
+    non-zeros), SPEC §4 channel weights, sampled every ``dt`` (the grasp's 200 Hz)."""
+    p = QUAD
+    Qr = np.zeros((6, 6))
+    Rr = np.zeros((3, 3))
+    for i, inertia in enumerate((p["Ix"], p["Iy"], p["Iz"])):
+        q, r = _channel(1 / inertia, 8.0)
+        Qr[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = q
+        Rr[i, i] = r
+    out = []
+    for k in range(steps):
+        x = _quad_path(round(k * dt / DT))
+        A, B = _rot_sdc(x, omega_bar=20.0 * math.sin(0.7 * k * dt))
+        out.append((A, B, Qr, Rr))
+    return out
+
+
+def _team_sequence(t_final: float):
+    """The whole-team SDC of ``two-panda-box`` (28 states, 14 inputs, B = [0; M^-1] in the
+    arm-major state) along its own run, recorded from the Python loop; ``None`` if the
+    arm-team extra (Pinocchio, example-robot-data) is missing."""
+    try:
+        from cooplift.controllers import arm_team as AT
+        from cooplift.scenarios import load_scenario, with_overrides
+    except ImportError:
+        return None
+    rec: list = []
+    inner = AT.TeamSDRE.update
+
+    def update(self, t, state, reference):
+        u = inner(self, t, state, reference)
+        k = self._k
+        rec.append((k["A"].copy(), k["B"].copy(), self.Q.copy(), self.R.copy()))
+        return u
+
+    AT.TeamSDRE.update = update
+    try:
+        sc = with_overrides(
+            load_scenario("two-panda-box"), {"sim.engine": "python", "sim.t_final": t_final}
+        )
+        sc.run()
+    except ImportError:
+        return None
+    finally:
+        AT.TeamSDRE.update = inner
+    return rec
+
+
+def warm_step_rows(quick: bool) -> list[Row]:
+    """``riccati.warm_step.*``: one warm step (:func:`warm_solve_blocks`) now and at
+    :data:`WARM_BASELINE_REV`, interleaved on the same sequences, and whether the two give
+    the same solutions to the last bit."""
+    from cooplift.riccati import detect_blocks, kernels
+
+    reps = 8 if quick else 20
+    cases = [("grasp_n6_m3", _rotation_sequence(120 if quick else 400, 5e-3), None)]
+    arms, _ = arm_cases(120 if quick else 400)
+    seq = next(s for name, s, _ in arms if name == "robust_n12_m18")
+    pa = np.any(np.stack([d[0] for d in seq]) != 0, axis=0)
+    pb = np.any(np.stack([d[1] for d in seq]) != 0, axis=0)
+    cases.append(("robust_n12_m18", seq, detect_blocks(pa, pb, seq[0][2], seq[0][3])))
+    team = _team_sequence(0.12 if quick else 0.3)
+    rows: list[Row] = []
+    if team is None:
+        rows.append(
+            Row("riccati.warm_step.team_n28_m14", math.nan, "us", note="skipped: no arm-team extra")
+        )
+    else:
+        cases.append(("team_n28_m14", team, None))
+    now_ns = _clock()
+    with tempfile.TemporaryDirectory() as tmp:
+        base, why = _baseline_kernels(tmp)
+        mods = {"now": kernels} if base is None else {"now": kernels, "before": base}
+        drivers = {k: _driver(mod.warm_solve_blocks, now_ns) for k, mod in mods.items()}
+        for name, seq, blocks in cases:
+            n, m = seq[0][1].shape
+            data = [np.ascontiguousarray(np.stack([d[i] for d in seq[4:]])) for i in range(4)]
+            steps = data[0].shape[0]
+            init = {k: _warm_state(seq, blocks, mod) for k, mod in mods.items()}
+            best: dict[str, np.ndarray] = {}
+            outs: dict[str, np.ndarray] = {}
+            its = {}
+            ts = np.zeros(2, np.int64)
+            for _ in range(reps):
+                for k, drive in drivers.items():  # interleaved: the same load on both
+                    fs, ist = init[k][0].copy(), init[k][1].copy()
+                    out = np.empty((steps, n * n))
+                    tns = np.zeros(steps, np.int64)
+                    it, bad = drive(*data, fs, ist, ist[kernels.H_P], out, tns, ts)
+                    best[k] = tns if k not in best else np.minimum(best[k], tns)
+                    outs[k] = out
+                    its[k] = (it / steps, bad)
+            now = float(best["now"].mean()) / 1e3
+            note = (
+                f"{n}x{m}, {steps} warm steps, per-step minimum of {reps} interleaved runs, "
+                f"mean over the steps; {its['now'][0]:.2f} Lyapunov solves a step, "
+                f"{its['now'][1]} not accepted"
+            )
+            if "before" in best:
+                same = np.array_equal(outs["now"].view(np.int64), outs["before"].view(np.int64))
+                before = float(best["before"].mean()) / 1e3
+                note += "; solutions bit-identical" if same else "; solutions DIFFER in bits"
+                rows.append(
+                    Row(
+                        f"riccati.warm_step.{name}",
+                        now,
+                        "us",
+                        f"warm step at {WARM_BASELINE_REV}",
+                        before,
+                        ratio(before, now),
+                        note,
+                    )
+                )
+            else:
+                rows.append(Row(f"riccati.warm_step.{name}", now, "us", note=f"{note}; {why}"))
+    return rows
+
+
 # ------------------------------------------------------- compile / load times
 _STARTUP = textwrap.dedent(
     """
@@ -519,5 +731,6 @@ def run(quick: bool) -> list[Row]:
     rows: list[Row] = []
     for name, seq, note in _all_cases(steps):
         rows += bench_case(name, seq, note, stride, reps)
+    rows += warm_step_rows(quick)
     rows += startup_rows(quick)
     return rows

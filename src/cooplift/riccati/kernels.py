@@ -766,7 +766,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         alone), K (m×n), Pprev and Pprev2 (the two solutions before),
         per-block residuals, work space, and per block the frozen Lyapunov
         operator (its inverse, transposed; closed loop; certificate X) and
-        the data of the last solve.
+        the data of the last solve (A, Q, B, R and the inverse of R).
     ist
         int64 solver state: a header of ``HEADER`` entries (sizes, limits and
         the offsets of the arrays in ``fs`` and ``ist``, see ``H_*``), the
@@ -839,7 +839,11 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
     o_iidx = o_iptr + nb + 1
     o_sblk = o_iidx + meta[o_iptr + nb]
     o_iblk = o_sblk + n
-    if not check_offblock(A, B, Q, R, meta[o_sblk : o_sblk + n], meta[o_iblk : o_iblk + m]):
+    # one block holding every input: no entry couples two blocks (nothing to check)
+    whole = nb == 1 and meta[o_iptr + 1] - meta[o_iptr] == m
+    if not whole and not check_offblock(
+        A, B, Q, R, meta[o_sblk : o_sblk + n], meta[o_iblk : o_iblk + m]
+    ):
         return 12, False, 0, 0, np.inf
     all_ok = True
     its_total = 0
@@ -856,8 +860,8 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
         Aref = bstore[foff + N * N : foff + N * N + ns * ns].reshape((ns, ns))
         Xref = bstore[foff + N * N + ns * ns : foff + N * N + 2 * ns * ns].reshape((ns, ns))
         fb = foff  # start of this block's store
-        fd = foff + N * N + 2 * ns * ns  # previous block data: A, B, Q, R
-        nd = 2 * ns * ns + ns * ni + ni * ni
+        fd = foff + N * N + 2 * ns * ns  # previous block data: A, Q, B, R, then R^-1
+        nd = 2 * ns * ns + ns * ni + 2 * ni * ni
         foff += N * N + 2 * ns * ns + nd
         if active[b] == 0:
             all_ok = False
@@ -924,7 +928,21 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
                 if active[b] < 3:
                     active[b] += 1
                 continue
-        if not spd_inverse(Rb, Rib, Lb, ni):
+        # R^-1 of the last solve when R is the same (R^-1 is a function of R alone: the
+        # same numbers); the data are stored with it, so REF_DATA says both are valid
+        fr = fd + 2 * ns * ns + ns * ni
+        same_r = (refok[b] & REF_DATA) != 0
+        if same_r:
+            o1 = 3 * ns * ns + 2 * ns * ni
+            for i in range(ni * ni):
+                if fwork[o1 + i] != bstore[fr + i]:
+                    same_r = False
+                    break
+        if same_r:
+            for a in range(ni):
+                for c in range(ni):
+                    Rib[a, c] = bstore[fr + ni * ni + a * ni + c]
+        elif not spd_inverse(Rb, Rib, Lb, ni):
             bstat[b] = WB_BAD_R
             bits[b] = 0
             bres[b] = np.inf
@@ -1016,7 +1034,7 @@ def warm_solve_blocks(A, B, Q, R, fs, ist):  # pragma: no cover - compiled
             for i in range(ns * ni):
                 bstore[fd + 2 * ns * ns + i] = fwork[o1 + i]
             o1 = 3 * ns * ns + 2 * ns * ni
-            for i in range(ni * ni):
+            for i in range(2 * ni * ni):  # R, then R^-1 (Rb, Rib are adjacent in fwork)
                 bstore[fd + 2 * ns * ns + ns * ni + i] = fwork[o1 + i]
             refok[b] |= REF_DATA
             if active[b] < 3:
@@ -1070,7 +1088,7 @@ def state_layout(
         need = max(nk_work_size.py_func(ns, mi)[0] + N * N, chord_work_size.py_func(ns, mi))
         nfw = max(nfw, gathered + need)
         niw = max(niw, N)
-        nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + mi * mi
+        nstore += N * N + 2 * ns * ns + 2 * ns * ns + ns * mi + 2 * mi * mi
     h = np.zeros(HEADER, dtype=np.int64)
     h[H_NB], h[H_N], h[H_M] = nb, n, m
     h[H_CHORD] = max_chord
