@@ -20,6 +20,14 @@ Each case also times the cold solve (``riccati.cold_solve.*``): our
 :func:`cooplift.riccati.solve_care` against the same baselines, interleaved on
 the same matrices (best of a few calls each).
 
+``riccati.warm_step.*`` time the warm step alone
+(:func:`cooplift.riccati.kernels.warm_solve_blocks`, as the compiled controllers call it)
+now and at :data:`WARM_BASELINE_REV` (its ``kernels.py`` from git), interleaved on the
+same sequences: the grasp's per-vehicle 6x3 law (B with three non-zeros, 200 Hz), Paper
+B's robust 12x18 auxiliary model (two 6x9 blocks) and the whole-team SDC of
+``two-panda-box`` (28 states, 14 inputs, recorded from its run); each row says whether the
+two give the same solutions to the last bit.
+
 Ours: :class:`cooplift.riccati.WarmCARE` (warm Newton–Kleinman, blocks from
 :func:`cooplift.riccati.detect_blocks`), timed call by call along the sequence.
 Baselines, on the same matrices: ``scipy.linalg.solve_continuous_are``,
