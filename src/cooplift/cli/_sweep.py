@@ -107,7 +107,8 @@ def _print_summary(store, meta: dict[str, str], console) -> Any:
         console.print(per)
         console.print(
             "capacity: the heaviest payload feasible in every case at and below it "
-            "(needs payload.mass as an axis)"
+            "(needs the payload's mass as an axis: payload.mass, or object.mass for arms "
+            "holding an object)"
         )
     return s, rows
 

@@ -464,11 +464,23 @@ def _check_case(sc: ScenarioBase, params: Mapping[str, Any]) -> None:
     A payload the actuators cannot hold at rest is a result of the sweep (its
     row says ``rejected``/``static_hold``), not a mistake in the file; any other
     refusal (a ``t_final`` that is not a whole number of control periods, a
-    path outside the workspace, a run too large for memory) stops the sweep
-    before its first case, naming the case.
+    path outside the workspace, a run too large for memory, a ``path.t_start``
+    at or past ``sim.t_final``) stops the sweep before its first case, naming
+    the case.  The last is a sweep's check, not the schema's: a short run that
+    only holds is a valid single run (the tests run many), but in a sweep it
+    measures a hold and calls it the move.
     """
     from cooplift.capacity.scenario import payload_fields
 
+    t_start = getattr(getattr(sc, "path", None), "t_start", None)
+    if t_start is not None and t_start >= sc.sim.t_final:  # a case that would only hold
+        where = ", ".join(f"{k}={_short(v)}" for k, v in params.items())
+        raise ConfigError(
+            f"case ({where}): path.t_start",
+            f"a time before sim.t_final = {sc.sim.t_final:g} s (the move would not start "
+            "within the run)",
+            t_start,
+        )
     try:
         sc.check_budget(sc.prepare())
     except InfeasibleLoadError:
