@@ -271,7 +271,10 @@ def _lane_max(W, o):  # pragma: no cover - compiled
     return _larger(_larger(d[0], d[2]), _larger(d[1], d[3]))
 
 
-@njit(cache=True)
+# inlined into robust_design (at every control step, once per arm): as a called function
+# its many array arguments cost reference counting at each call (about 1 us a step for
+# two arms, measured); the floating-point operations are the same
+@njit(cache=True, inline="always")
 def uncertainty_bounds(
     p0, P, x, Rhat, alpha, dominant, eps, H, M, A0, B0, D, Dinv, C, dD, E, W
 ):  # pragma: no cover - compiled
