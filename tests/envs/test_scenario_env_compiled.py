@@ -171,7 +171,9 @@ def test_endless_requests_end_the_world_with_a_typed_failure(monkeypatch):
         b.reqs[:] = 1
 
     monkeypatch.setattr(b, "call", asks)
-    monkeypatch.setattr(b, "call_bound", lambda: asks(*b.bound_args))  # the step's first call
+    monkeypatch.setattr(b, "call_bound", lambda: asks(*b.bound_args))
+    # the step's first call: the bound entry point of the single world's step
+    monkeypatch.setattr(env._wd, "_run_one", (lambda *_: asks(*b.bound_args), ()))
     monkeypatch.setattr(b, "serve", lambda w, t: None)
     _, reward, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and reward < 0
@@ -253,3 +255,52 @@ def test_the_checks_kernel_equals_numpy_task_errors_and_rewards_bit_for_bit():
     stop, _ = c.verdict(3, 1)
     assert stop is not None and stop.status.value == "ground_contact"
     assert c.verdict(4, 1)[1].startswith("verdict fail: task error of b ")
+
+
+def test_returned_arrays_are_the_callers_own():
+    """The observation and ``info["input_applied"]`` of a step are fresh arrays: later
+    steps (which overwrite the compiled world's buffers) leave them unchanged."""
+    env = ScenarioEnv("single-arm-line", overrides=SHORT, randomize=False)
+    assert env.engine == "compiled"
+    wd = env._wd
+    rng = np.random.default_rng(0)
+    lo, hi = env.action_space.low.astype(float), env.action_space.high.astype(float)
+    obs, info = env.reset(seed=0)
+    kept = [(obs, obs.copy(), info["input_applied"], info["input_applied"].copy())]
+    for _ in range(5):
+        obs, _, term, trunc, info = env.step(rng.uniform(lo, hi))
+        assert not (term or trunc)
+        kept.append((obs, obs.copy(), info["input_applied"], info["input_applied"].copy()))
+    inner = (wd.obs_one, wd.applied_one, wd.X, wd.act, wd.batch.scratch["qr"])
+    for obs, obs0, u, u0 in kept:
+        assert obs.tobytes() == obs0.tobytes() and u.tobytes() == u0.tobytes()
+        for buf in inner:
+            assert not np.shares_memory(obs, buf) and not np.shares_memory(u, buf)
+    assert kept[-1][0].tobytes() != kept[-2][0].tobytes()  # the steps moved the state
+    assert env.x.tobytes() == wd.X[0].tobytes() and not np.shares_memory(env.x, wd.X)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+@pytest.mark.parametrize("normalize", [False, True], ids=["torque", "normalized"])
+def test_actions_of_any_form_step_as_their_float64_array(engine, normalize):
+    """A list, a float32 or integer array and shape ``(1, m)`` step as the float64 action."""
+    over = {**SHORT, "sim.engine": engine} if engine == "python" else SHORT
+    v = np.array([1.0, -1.0, 0.0]) if normalize else np.array([1.0, -2.0, 0.0])
+    forms = [list(v), v.astype(np.float32), v.astype(np.int64), v[None, :], np.repeat(v, 2)[::2]]
+
+    def make():
+        env = ScenarioEnv(
+            "single-arm-line", overrides=over, randomize=False, normalize_actions=normalize
+        )
+        assert env.engine == engine
+        env.reset(seed=0)
+        return env
+
+    ref = make()
+    want = ref.step(v)
+    for form in forms:
+        got = make().step(form)
+        assert got[0].tobytes() == want[0].tobytes() and got[1:4] == want[1:4], form
+        assert got[4]["input_applied"].tobytes() == want[4]["input_applied"].tobytes()
+    with pytest.raises(ValueError):
+        make().step(np.zeros(4))

@@ -204,3 +204,46 @@ def test_bad_options_are_refused_in_one_line(kw, field):
     with pytest.raises(ConfigError, match=rf"^{field}: ") as err:
         ScenarioVectorEnv(**opts)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["calling-thread", "thread-team"])
+@pytest.mark.parametrize(
+    ("name", "residual"), [("single-arm-line", True), ("paper-a-point-to-point", False)]
+)
+def test_autoreset_worlds_equal_fresh_resets(monkeypatch, name, residual, serial):
+    """A world autoreset (a snapshot restored, or rebuilt after a request) is the world
+    of a fresh reset: observation, task error and every state array, byte for byte;
+    worlds ending at different steps, reset in the calling thread or on the team."""
+    import cooplift.envs.worlds as worlds
+
+    if not serial:
+        monkeypatch.setattr(worlds, "SERIAL_RESETS", 0)
+    opts = dict(overrides=SHORT, randomize=False, residual=residual)
+    venv = ScenarioVectorEnv(W, name, **opts)
+    fresh_obs, fresh_info = ScenarioVectorEnv(W, name, **opts).reset(seed=0)
+    fresh = ScenarioVectorEnv(W, name, **opts)
+    fresh.reset(seed=0)
+    all_ = np.ones(W, dtype=bool)
+    want = fresh.worlds.batch.save(all_)
+    venv.reset(seed=0)
+    rest = np.zeros((W, venv.single_action_space.shape[0]))
+    if not residual:
+        rest[:] = 0.5 * (venv.worlds.lo + venv.worlds.hi)
+    resets = 0
+    done = np.zeros(W, dtype=bool)
+    for k in range(2 * venv.worlds.N + 3):
+        a = rest.copy()
+        a[k % W] = np.nan if k in (3, 7, 8) else a[k % W]  # worlds end at different steps
+        o, _, te, tr, info = venv.step(a)
+        got = venv.worlds.batch.save(done)
+        for w in np.flatnonzero(done):
+            resets += 1
+            assert o[w].tobytes() == fresh_obs[w].tobytes(), (k, w)
+            assert info["task_error_m"][w] == fresh_info["task_error_m"][w], (k, w)
+            x, arrays = got[w]
+            x0, arrays0 = want[w]
+            assert x.tobytes() == x0.tobytes(), (k, w)
+            assert [b.tobytes() for b in arrays] == [b.tobytes() for b in arrays0], (k, w)
+        assert not (done & (te | tr)).any()
+        done = te | tr
+    assert resets >= 2 * W

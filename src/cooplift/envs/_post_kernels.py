@@ -27,7 +27,20 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ENVELOPE", "GROUND", "GROUP", "OK", "OVER_LIMIT", "STOPPED", "npsum", "post", "take"]
+__all__ = [
+    "ENVELOPE",
+    "GROUND",
+    "GROUP",
+    "OK",
+    "OVER_LIMIT",
+    "STOPPED",
+    "npsum",
+    "post",
+    "post_one",
+    "rewind",
+    "started",
+    "take",
+]
 
 OK, STOPPED, OVER_LIMIT, ENVELOPE, GROUND, GROUP = 0, 1, 2, 3, 4, 5
 
@@ -154,6 +167,26 @@ def post(todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out
 
 
 @njit(cache=True)
+def post_one(
+    todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out, out_i, X, qr, qdr, obs
+):
+    """:func:`post`, then world 0's observation ``[X[0], qr[0], qdr[0]]`` into ``obs``.
+
+    The step of a single environment (one world): returns the number of worlds
+    whose flag is not ``OK``, world 0's reward, task error and step (``i[0]``),
+    so that the caller reads no array element from Python.
+    """
+    bad = post(todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out, out_i)
+    n, nq = X.shape[1], qr.shape[1]
+    for j in range(n):
+        obs[j] = X[0, j]
+    for j in range(nq):
+        obs[n + j] = qr[0, j]
+        obs[n + nq + j] = qdr[0, j]
+    return bad, out[1, 0], out[0, 0], i[0]
+
+
+@njit(cache=True)
 def take(actions, active, A, X, x_before, todo, codes, unfinished):
     """Before a step: each active world's finite action into ``A``; the step's bookkeeping.
 
@@ -181,3 +214,46 @@ def take(actions, active, A, X, x_before, todo, codes, unfinished):
         elif active[w]:
             n_bad += 1
     return n_bad
+
+
+@njit(cache=True)
+def rewind(mask, X, X0, i):
+    """Each world of ``mask`` back at its first step: ``X[w] = X0[w]``, ``i[w] = 0``."""
+    for w in range(X.shape[0]):
+        if mask[w]:
+            for j in range(X.shape[1]):
+                X[w, j] = X0[w, j]
+            i[w] = 0
+
+
+@njit(cache=True)
+def started(mask, codes, y, task, k, err, X, qr, qdr, obs):
+    """After a reset's reference and task (``observe``): each world of ``mask``'s task
+    error into ``err`` (as :func:`post` computes it) and observation into ``obs``.
+
+    Returns the number of worlds of ``mask`` whose reference was not valid
+    (``codes[w] != 0``).
+    """
+    task_nan = k[K_TASK_NAN] != 0.0
+    W, ny = y.shape
+    n, nq = X.shape[1], qr.shape[1]
+    e = np.empty(max(ny, 1))
+    bad = 0
+    for w in range(W):
+        if not mask[w]:
+            continue
+        if codes[w] != 0:
+            bad += 1
+        if task_nan:
+            err[w] = 0.0
+        else:
+            for j in range(ny):
+                d = y[w, j] - task[w, j]
+                e[j] = d * d
+            err[w] = math.sqrt(npsum(e[:ny]))
+        for j in range(n):
+            obs[w, j] = X[w, j]
+        for j in range(nq):
+            obs[w, n + j] = qr[w, j]
+            obs[w, n + nq + j] = qdr[w, j]
+    return bad

@@ -199,10 +199,12 @@ class ScenarioEnv(gym.Env):
         self.failure_cost = float(failure_cost)
         self.render_mode = None
         self._wd: Any = None  # the compiled world (EnvWorlds of one world), when it runs
+        self._m = 0
         self._build(self.base)
         self.engine, self.engine_reason = self._compile()
         n, m = self.plant.n_states, self.plant.n_inputs
         self._m = m
+        self._shape = (m,)
         nq = self._ref.position.shape[0]
         lo, hi = self.plant.input_limits(self.x0)
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -222,6 +224,24 @@ class ScenarioEnv(gym.Env):
         else:
             self.action_space = gym.spaces.Box(lo.astype(f), hi.astype(f), dtype=f)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n + 2 * nq,), dtype=f)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def x(self) -> np.ndarray:
+        """The plant state (a copy of the compiled world's, on the compiled period)."""
+        if self._wd is not None:
+            return self._wd.X[0].copy()
+        return self._x
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._x = value
+
+    def _applied(self) -> np.ndarray:
+        """A copy of the input applied in the last period (zeros before the first)."""
+        if self._wd is not None:  # the world's log row holds the last period's
+            return self._wd.applied_one.copy() if self.i > 0 else np.zeros(self._m)
+        return self._u.copy()
 
     # ------------------------------------------------------------------ setup
     def _build(self, sc) -> None:
@@ -303,10 +323,6 @@ class ScenarioEnv(gym.Env):
         )
         self._one = np.ones(1, dtype=np.bool_)
         self._wd.err = self._wd.errors()
-        b = self._wd.batch  # views of the world's arrays (updated in place by each step)
-        self._u_view = b.logs["input_applied"][0, 0]
-        s = b.scratch
-        self._obs_parts = (b.X[0], s["qr"][0], s["qdr"][0])
         self._refs = None  # the kernel evaluates the reference: nothing to keep
         return "compiled", "every component offers kernels"
 
@@ -353,13 +369,19 @@ class ScenarioEnv(gym.Env):
             return 0.0
         return float(task_errors(y[None, :], yd[None, :])[0])
 
-    def _info(self, status: ExitStatus, verdict: str, err: float | None = None) -> dict[str, Any]:
+    def _info(
+        self,
+        status: ExitStatus,
+        verdict: str,
+        err: float | None = None,
+        u: np.ndarray | None = None,
+    ) -> dict[str, Any]:
         return {
             "t": self.i * self.dt,
             "status": status.value,
             "verdict": verdict,
             "task_error_m": self._error() if err is None else err,
-            "input_applied": self._u.copy(),
+            "input_applied": self._applied() if u is None else u,
             "scenario_seed": self._seed,
         }
 
@@ -387,37 +409,56 @@ class ScenarioEnv(gym.Env):
             if wd.batch.preps[0] is not self._prep:
                 self._adopt(self.base, wd.batch.preps[0])
         self._prep = wd.batch.preps[0]
-        wd.err = wd.errors()
         self.i = 0
-        self.x = wd.X[0].copy()
-        self._u = np.zeros(self.plant.n_inputs)
         self._done = False
-        return self._obs_compiled(), self._info(ExitStatus.COMPLETED, "running", float(wd.err[0]))
+        info = self._info(ExitStatus.COMPLETED, "running", float(wd.err[0]), np.zeros(self._m))
+        if self._dtype is np.float64:
+            return wd.obs_one.copy(), info
+        return wd.obs_one.astype(self._dtype), info
 
     def _obs_compiled(self) -> np.ndarray:
         return self._wd.obs()[0].astype(self._dtype, copy=False)
 
-    def _step_compiled(self, a: np.ndarray):
-        """One control period of the compiled world (the period of ``scenario.run()``)."""
+    def _step_compiled(self):
+        """One control period of the compiled world (the period of ``scenario.run()``).
+
+        The action is in the world's action buffer (``EnvWorlds.act``).
+        """
         wd = self._wd
         i_before = self.i
-        reward, term, stop, ran = wd.step_one(a[None, :])
+        reward, err, i, end = wd.step_one()
+        if end is None:  # the episode goes on (or reaches t_final)
+            self.i = i
+            if i >= self._N:
+                self._done = truncated = True
+                verdict = "reached t_final"
+            else:
+                truncated, verdict = False, "running"
+            info = {
+                "t": i * self.dt,
+                "status": _COMPLETED,
+                "verdict": verdict,
+                "task_error_m": err,
+                "input_applied": wd.applied_one.copy(),
+                "scenario_seed": self._seed,
+            }
+            if self._dtype is np.float64:
+                return wd.obs_one.copy(), reward, False, truncated, info
+            return wd.obs_one.astype(self._dtype), reward, False, truncated, info
+        term, stop, ran = end
         if not ran:  # a non-finite action: nothing stepped
             assert stop is not None
             return self._fail(stop)
-        self.i = i = int(wd.i[0])
-        self.x = wd.X[0].copy()
-        self._u = u = self._u_view.copy()
+        self.i = i
+        u = wd.applied_one.copy()
         if stop is not None:
             self._done = True
-            if stop.status is ExitStatus.GROUND_CONTACT:  # after the step, as ScenarioEnv's
-                err = float(wd.err[0])
-            else:  # the state reached, against the reference the step started from
-                err = self._failed_error(i_before)
+            if stop.status is not ExitStatus.GROUND_CONTACT:  # the state reached, against
+                err = self._failed_error(i_before)  # the reference the step started from
             obs = np.nan_to_num(
                 self._obs_compiled(), nan=0.0, posinf=self._bound, neginf=-self._bound
             )
-            info = self._info(stop.status, stop.message, err)
+            info = self._info(stop.status, stop.message, err, u)
             if stop.failure is not None:
                 info["failure"] = dict(stop.failure)
             return obs, reward, True, False, info
@@ -426,18 +467,8 @@ class ScenarioEnv(gym.Env):
         if truncated and not term:
             verdict = "reached t_final"
         self._done = term or truncated
-        info = {
-            "t": i * self.dt,
-            "status": _COMPLETED,
-            "verdict": verdict,
-            "task_error_m": float(wd.err[0]),
-            "input_applied": u.copy(),
-            "scenario_seed": self._seed,
-        }
-        obs = np.concatenate(self._obs_parts)
-        if self._dtype is not np.float64:
-            obs = obs.astype(self._dtype)
-        return obs, reward, term, truncated, info
+        info = self._info(ExitStatus.COMPLETED, verdict, err, u)
+        return wd.obs_one.astype(self._dtype), reward, term, truncated, info
 
     def _failed_error(self, i: int) -> float:
         """The task error of the state after a failed step against the reference at step ``i``."""
@@ -453,6 +484,14 @@ class ScenarioEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise ConfigError("step", "reset() after the episode ended")
+        wd = self._wd
+        if wd is not None:  # the action's finiteness is checked in the compiled step
+            if type(action) is not np.ndarray or action.shape != self._shape:
+                action = np.asarray(action, dtype=float).reshape(self._m)
+            if self._normalize:
+                action = self._a_mid + self._a_half * np.asarray(action, dtype=float)
+            wd.act[0] = action  # as float64: the conversion of np.asarray(action, float)
+            return self._step_compiled()
         if type(action) is np.ndarray and action.dtype == np.float64 and action.ndim == 1:
             a = action if action.shape[0] == self._m else action.reshape(self._m)
         else:
@@ -460,8 +499,6 @@ class ScenarioEnv(gym.Env):
         if self._normalize:
             a = self._a_mid + self._a_half * a
         t = self.i * self.dt
-        if self._wd is not None:  # the action's finiteness is checked in the compiled step
-            return self._step_compiled(a)
         status, verdict = ExitStatus.COMPLETED, "running"
         per, ref = self._per, self._ref
         if not np.all(np.isfinite(a)):

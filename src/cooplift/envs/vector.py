@@ -189,7 +189,6 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         self.worlds.reset(all_, self._seeds(all_))
         self._done[:] = False
         self._started = True
-        self.worlds.err = self.worlds.errors()
         return self._obs(), {
             "t": self.worlds.i * self.worlds.dt,
             "task_error_m": self.worlds.err.copy(),
@@ -209,9 +208,9 @@ class ScenarioVectorEnv(gym.vector.VectorEnv):
         reward, terminated, stops = wd.step(a, active)
         truncated = active & wd.truncated()  # as ScenarioEnv: at the horizon, ended or not
         reward[again] = 0.0
+        # (the reset worlds' task errors in wd.err are those of their reset observation:
+        # the checks compute every world's error from its task and reference)
         terminated &= active
-        if again.any():
-            wd.err[again] = wd.errors()[again]
         obs = self._obs()
         if terminated.any():  # a failed world's observation made finite
             bad = terminated & np.array([s is not None for s in stops])

@@ -43,9 +43,28 @@ __all__ = ["Checks", "EnvWorlds", "RequestLoopError", "env_plan"]
 #: The code a world holds until its compiled call finishes (a raise leaves it).
 RUN_UNFINISHED = -1
 
+#: Fewer worlds than this reset in the calling thread (each world's restore and first
+#: reference cost microseconds; starting numba's thread team costs tens to hundreds).
+SERIAL_RESETS = 32
+
 
 class RequestLoopError(CoopliftError):
     """A controller kernel asked for requests without end in one control period."""
+
+
+def bound_entry(fn: Any, args: tuple) -> tuple[Callable[..., Any], tuple]:
+    """``(f, args)`` with ``f(*args)`` the call ``fn(*args)`` of a jitted ``fn``, made cheap.
+
+    ``f`` is numba's compiled entry point of ``fn`` for the types of ``args``
+    (``Dispatcher.compile``: loaded from the cache or compiled, once), so a
+    call skips the dispatcher's typing of every argument and its search of
+    the overloads: a third of a single world's step.  Only for arguments
+    whose objects never change type (the caller's buffers, updated in
+    place); a plain function (``NUMBA_DISABLE_JIT``) is returned as is.
+    """
+    if not hasattr(fn, "compile") or not hasattr(fn, "typeof_pyval"):
+        return fn, args
+    return fn.compile(tuple(fn.typeof_pyval(a) for a in args)), args
 
 
 def task_errors(y: np.ndarray, yd: np.ndarray) -> np.ndarray:
@@ -277,6 +296,7 @@ class EnvWorlds:
         self.input_names = tuple(plant.input_names)
         self.bound = b.bound
         self._todo = np.zeros(W, dtype=np.bool_)  # active, with a finite action (take)
+        self.verdicts: dict[int, str] = {}  # the verdict of each world a step ended
         self._x_before = np.zeros_like(b.X)
         self._post_setup()
         i = self.i
@@ -285,6 +305,56 @@ class EnvWorlds:
         codes = b.observe(self._all, self.i)
         if np.any(codes != 0):
             raise ConfigError("trajectory", "a trajectory whose reference at t = 0 is valid")
+        self._bind_resets()
+        if W == 1:
+            self._bind_one()
+
+    def _bind_resets(self) -> None:
+        """The compiled calls of :meth:`reset`, their arguments bound (mask in a buffer)."""
+        b = self.batch
+        s = b.scratch
+        m = self._reset_mask = np.zeros(self.W, dtype=np.bool_)
+        n_obs = b.X.shape[1] + 2 * s["qr"].shape[1]
+        self.obs_rows = np.zeros((self.W, n_obs))  # each world's observation at its reset
+        mod = b.module  # the batch's kernels, on the thread team and in the calling thread
+        pair = (mod.restore, mod.restore_serial), (mod.observe, mod.observe_serial)
+        if not b.threads:  # one world: never the thread team
+            pair = (mod.restore_serial,) * 2, (mod.observe_serial,) * 2
+        self._restore_calls = tuple(bound_entry(f, (self.W, m, b.worlds, b.snaps)) for f in pair[0])
+        self._observe_calls = tuple(
+            bound_entry(f, (self.W, m, self.i, b.dt, b.X, b.codes, b.worlds, *s.values()))
+            for f in pair[1]
+        )
+        self._rewind = bound_entry(_post.rewind, (m, b.X, b.X0, self.i))
+        c = self.checks
+        k = c.args[7]  # the checks' constants (whether the reference has a task)
+        self._started = bound_entry(
+            _post.started,
+            (m, b.codes, s["y"], s["task"], k, c.err, b.X, s["qr"], s["qdr"], self.obs_rows),
+        )
+
+    def _bind_one(self) -> None:
+        """The three compiled calls of :meth:`step_one`, their arguments bound (one world).
+
+        The action goes into :attr:`act` (shape ``(1, m)``); after the step
+        :attr:`obs_one` holds the world's observation and :attr:`applied_one` its
+        applied input (views of buffers the next step overwrites).
+        """
+        b = self.batch
+        s = b.scratch
+        self.act = np.zeros_like(self.A)
+        self.obs_one = self.obs_rows[0]  # the world's observation after a step or reset
+        self.applied_one = b.logs["input_applied"][0, 0]
+        self._err_live = self.checks.err
+        todo = self._todo
+        self._take_one = bound_entry(
+            _post.take,
+            (self.act, self._all, self.A, b.X, self._x_before, todo, b.codes, RUN_UNFINISHED),
+        )
+        self._run_one = bound_entry(b._run, b._bound)
+        self._post_one = bound_entry(
+            _post.post_one, (*self._post_call, b.X, s["qr"], s["qdr"], self.obs_one)
+        )
 
     def _post_setup(self) -> None:
         """The :class:`Checks` of the worlds, on the batch's buffers."""
@@ -345,28 +415,43 @@ class EnvWorlds:
 
         ``seeds`` (one per world of ``mask``, in order): a new draw for each;
         ``None``: restore each world's snapshot (rebuilt with its own seed when it
-        served a request).
+        served a request).  Then, for every world of ``mask``: its snapshot
+        restored (a rebuilt world's is its new records: nothing changes), its
+        state and step rewound, its reference at step 0 and task observed, its
+        task error (:attr:`err`, also in the checks' buffer) and observation
+        (:attr:`obs_rows`) computed: four compiled calls with their arguments
+        bound, in the calling thread when fewer than :data:`SERIAL_RESETS` worlds
+        reset (an autoreset: starting the thread team costs more than their work),
+        on the thread team otherwise.
         """
         b = self.batch
-        idx = np.flatnonzero(mask)
-        restore = np.zeros(self.W, dtype=np.bool_)
-        for k, w in enumerate(idx):
-            if seeds is None and not b.served[w]:
-                restore[w] = True
-                continue
-            seed = self.seeds[w] if seeds is None else seeds[k]
-            prep = self.make(int(w), seed)
-            plan, why = env_plan(prep, self.A[w], self.residual)
-            if plan is None:
-                raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
-            b.replace_world(int(w), prep, plan)
-            self.seeds[w] = seed
-        if restore.any():
-            b.restore(restore)
-        self.i[idx] = 0
-        codes = b.observe(mask, self.i)
-        if np.any(codes[idx] != 0):
+        idx = None
+        if seeds is not None or b.served.any():
+            idx = np.flatnonzero(mask)
+            for k, w in enumerate(idx):
+                if seeds is None and not b.served[w]:
+                    continue  # its snapshot is restored below
+                seed = self.seeds[w] if seeds is None else seeds[k]
+                prep = self.make(int(w), seed)
+                plan, why = env_plan(prep, self.A[w], self.residual)
+                if plan is None:
+                    raise ConfigError("scenario", f"a scenario the compiled engine runs ({why})")
+                b.replace_world(int(w), prep, plan)
+                self.seeds[w] = seed
+        m = self._reset_mask
+        np.copyto(m, mask)
+        serial = int((idx.size if idx is not None else np.count_nonzero(m)) < SERIAL_RESETS)
+        restore, observe = self._restore_calls[serial], self._observe_calls[serial]
+        f, args = restore
+        f(*args)
+        f, args = self._rewind
+        f(*args)
+        f, args = observe
+        f(*args)
+        f, args = self._started
+        if f(*args):
             raise ConfigError("trajectory", "a trajectory whose reference at t = 0 is valid")
+        self.err = self.checks.err.copy()
 
     # ------------------------------------------------------------------ step
     def step(
@@ -388,7 +473,7 @@ class EnvWorlds:
         b = self.batch
         W = self.W
         stops: list[Stop | None] = [None] * W
-        self.verdicts: dict[int, str] = {}
+        self.verdicts = {}
         todo = self._todo
         if _post.take(actions, active, self.A, b.X, self._x_before, todo, b.codes, RUN_UNFINISHED):
             self._non_finite(active, todo, stops)
@@ -403,40 +488,52 @@ class EnvWorlds:
         self.err = p["err"].copy()
         return p["reward"].copy(), terminated, stops
 
-    def step_one(self, action: np.ndarray) -> tuple[float, bool, Stop | None, bool]:
-        """:meth:`step` of the one world of a single environment, with less to allocate.
+    def step_one(self) -> tuple[float, float, int, tuple[bool, Stop | None, bool] | None]:
+        """:meth:`step` of the one world of a single environment, its action in :attr:`act`.
 
-        ``action`` has shape ``(1, m)``.  Returns the reward, ``terminated``, the
-        :class:`Stop` that ended the world (or ``None``) and whether the period
-        ran (``False``: the action was not finite).
+        Three compiled calls with their arguments bound (:func:`bound_entry`):
+        the action taken, the period (a raise and a request handled as
+        :meth:`step` handles them), the checks with the observation into
+        :attr:`obs_one`.  Returns the reward, the task error, the step after
+        the period and ``None`` while the episode goes on, else ``(terminated,
+        stop, ran)``: whether it ended, the :class:`Stop` that ended the world
+        (or ``None``: a verdict, in :attr:`verdicts`) and whether the period ran
+        (``False``: the action was not finite).
         """
         b = self.batch
-        stops: list[Stop | None] = [None]
-        self.verdicts = {}
+        stops: list[Stop | None] | None = None
         todo = self._todo
-        if _post.take(
-            action, self._all, self.A, b.X, self._x_before, todo, b.codes, RUN_UNFINISHED
-        ):
+        f, args = self._take_one
+        if f(*args):
+            stops = [None]
             self._non_finite(self._all, todo, stops)
         else:  # the first call of _period, inline (a raise and a request as there)
+            f, args = self._run_one
             try:
-                b.call_bound()
-            except Exception as err:
-                self._raised(todo, stops, err)
+                f(*args)
+            except Exception as raised:
+                stops = [None]
+                self._raised(todo, stops, raised)
             else:
                 if b.codes[0] == RUN_NEED_SOLVE:
+                    stops = [None]
                     self._period(todo, stops, called=True)
-        c = self.checks
-        bad = _post.post(*self._post_call)
-        self.err = c.err
+        f, args = self._post_one
+        bad, reward, err, i = f(*args)
+        self.err = self._err_live
         if not bad:
-            return float(c.reward[0]), False, None, True
+            return reward, err, i, None
+        if stops is None:
+            stops = [None]
+        self.verdicts = {}
+        c = self.checks
         flag = c.flag
         self._ended(self._all, todo, flag, stops)
         terminated = self._all & (flag != _post.OK)
         self._charge(stops, terminated)
         self.err = c.err.copy()
-        return float(c.reward[0]), bool(terminated[0]), stops[0], bool(todo[0])
+        end = (bool(terminated[0]), stops[0], bool(todo[0]))
+        return float(c.reward[0]), float(c.err[0]), int(self.i[0]), end
 
     def _non_finite(self, active: np.ndarray, todo: np.ndarray, stops: list[Stop | None]) -> None:
         for w in np.flatnonzero(active & ~todo):
@@ -490,8 +587,8 @@ class EnvWorlds:
         """``batch.call`` of ``todo``; a kernel's raise recorded for the worlds it stopped."""
         b, i = self.batch, self.i
         codes = b.codes
-        if again:  # the first call's are set by take
-            codes.fill(RUN_UNFINISHED)
+        if again:  # the first call's are set by take; the worlds not asking keep theirs
+            codes[todo] = RUN_UNFINISHED
             np.copyto(self._x_before, b.X)
         try:
             if todo is self._todo:
