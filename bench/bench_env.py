@@ -6,7 +6,11 @@ on the compiled period: the single arm >= 80,000 steps/s, Paper B Case 2 >=
 actions), and its ``residual`` mode's rate.  Beside each: the same environment
 on the Python period (``sim.engine = "python"``, what every step was before),
 measured in the same run, and the floor: the bare compiled call of the env's
-own world (one period plus the next reference, no Python of the environment).
+own world (one period plus the next reference, no Python of the environment),
+called through its compiled entry point as the environment calls it, and
+beside it the same call through numba's dispatcher (which types all 46
+arguments first: the environment's own calls skip that, so its rate may pass
+this second figure).
 
 Issue 22, the vector environment (:class:`~cooplift.envs.vector.ScenarioVectorEnv`)
 at N worlds: the quadrotor team plant-only >= 300,000 world-steps/s, the single
@@ -104,30 +108,51 @@ def _single_rate(env, a: np.ndarray, steps: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _floor(batch, steps: int) -> float:
-    """World-steps/s of bare compiled calls of every world of ``batch`` (one period each)."""
+def _floor(batch, steps: int, entry: bool = False) -> float:
+    """World-steps/s of bare compiled calls of every world of ``batch`` (one period each).
+
+    ``entry``: through numba's compiled entry point with the arguments bound
+    (:func:`~cooplift.envs.worlds.bound_entry`, as the single environment calls
+    its period) instead of the dispatcher, which types every argument first.
+    """
+    from cooplift.envs.worlds import bound_entry
+
     W = batch.W
     active = np.ones(W, dtype=np.bool_)
     i = np.ones(W, dtype=np.int64)
     x = batch.X.copy()
-    batch.call(active, i, i, i, True)
+    args = (W, active, i, i, i, *batch._head, batch.reqs, True, *batch._tail)
+    fn, args = bound_entry(batch._run, args) if entry else (batch._run, args)
+    fn(*args)
     t0 = time.perf_counter()
     for _ in range(steps):
         batch.X[:] = x
-        batch.call(active, i, i, i, True)
+        fn(*args)
     rate = steps * W / (time.perf_counter() - t0)
     batch.X[:] = x
     return rate
 
 
-class _Timed:
-    """Wraps a batch's compiled calls (step, restore, observe) and adds up their time."""
+#: The bound compiled calls of ``EnvWorlds`` (``(f, args)`` pairs) a reset makes.
+_BOUND = ("_restore_calls", "_observe_calls", "_rewind", "_started")
 
-    def __init__(self, batch) -> None:
+
+class _Timed:
+    """Wraps a batch's compiled calls (step, restore, observe) and the environment's bound
+    calls of a reset, and adds up their time."""
+
+    def __init__(self, batch, worlds=None) -> None:
         self.batch, self.seconds = batch, 0.0
         self.calls = {k: getattr(batch, k) for k in ("call", "call_bound", "restore", "observe")}
         for name, fn in self.calls.items():
             setattr(batch, name, self._timed(fn))
+        self.worlds = worlds
+        self.bound = {k: getattr(worlds, k) for k in _BOUND} if worlds is not None else {}
+        for name, value in self.bound.items():
+            if isinstance(value[0], tuple):  # (on the team, in the calling thread)
+                setattr(worlds, name, tuple((self._timed(f), a) for f, a in value))
+            else:
+                setattr(worlds, name, (self._timed(value[0]), value[1]))
 
     def _timed(self, fn):
         def timed(*args, **kwargs):
@@ -142,6 +167,8 @@ class _Timed:
     def close(self) -> None:
         for name in self.calls:
             delattr(self.batch, name)
+        for name, value in self.bound.items():
+            setattr(self.worlds, name, value)
 
 
 def _vector_rate(venv, a: np.ndarray, steps: int, repeat: int = 5) -> tuple[float, float]:
@@ -155,7 +182,7 @@ def _vector_rate(venv, a: np.ndarray, steps: int, repeat: int = 5) -> tuple[floa
     venv.reset(seed=0)
     acts = np.tile(a, (venv.num_envs, 1))
     venv.step(acts)
-    timed = _Timed(venv.worlds.batch)
+    timed = _Timed(venv.worlds.batch, venv.worlds)
     best, best_kernel = math.inf, math.inf
     try:
         for _ in range(repeat):
@@ -203,7 +230,8 @@ def single_rows(quick: bool) -> tuple[list[Row], dict[str, float]]:
         a = _action(env.action_space, name, residual).astype(float)
         new = rates[label] = _single_rate(env, a, steps)
         ref = _single_rate(old, a, max(steps // 10, 100))
-        floor = _floor(env._wd.batch, steps)
+        called = _floor(env._wd.batch, steps)
+        floor = _floor(env._wd.batch, steps, entry=True)
         rows.append(
             Row(
                 f"env.single.{label}.steps_per_s",
@@ -212,7 +240,8 @@ def single_rows(quick: bool) -> tuple[list[Row], dict[str, float]]:
                 "ScenarioEnv on the Python period (same run)",
                 ref,
                 new / ref,
-                note=f"floor (bare compiled call of its world) {floor:,.0f}/s; "
+                note=f"floor (bare compiled call of its world, through its entry point as the "
+                f"env calls it) {floor:,.0f}/s; through numba's dispatcher {called:,.0f}/s; "
                 f"{_verdict(new, target, floor)}; engine {env.engine}",
             )
         )

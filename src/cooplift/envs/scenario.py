@@ -50,8 +50,15 @@ Reset
     parametric uncertainty, wind and sensor noise are redrawn as the scenario
     defines them, and rebuilds the plant, controller, trajectory and initial
     state with :meth:`ScenarioBase.prepare`.  With ``randomize=False`` on the
-    compiled period a reset restores the first episode's snapshot (one compiled
-    call: nothing rebuilt, nothing sampled over the horizon).
+    compiled period a reset restores the first episode's snapshot (a few bound
+    compiled calls, see :meth:`EnvWorlds.reset`: nothing rebuilt, nothing
+    sampled over the horizon).
+
+Speed
+    On the compiled period a step is three compiled calls through numba's
+    entry points with their arguments bound
+    (:func:`~cooplift.envs.worlds.bound_entry`); the observation and
+    ``info["input_applied"]`` are fresh copies of the world's buffers.
 """
 
 from __future__ import annotations

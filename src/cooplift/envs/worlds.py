@@ -12,7 +12,7 @@ observation, reward, termination and requirement checks are those of
 :class:`~cooplift.envs.scenario.ScenarioEnv`, computed for all worlds at once.
 
 Reset of a world: with ``randomize=False`` the world's state records and initial
-state are restored from a snapshot in one compiled call (no scenario rebuilt,
+state are restored from a snapshot by a few compiled calls (no scenario rebuilt,
 nothing sampled over the horizon); a world whose controller served a request
 in Python (a Riccati solve) is rebuilt instead, since that request may change
 state the snapshot does not hold.  With ``randomize=True`` a world gets a new
@@ -58,7 +58,8 @@ def bound_entry(fn: Any, args: tuple) -> tuple[Callable[..., Any], tuple]:
     ``f`` is numba's compiled entry point of ``fn`` for the types of ``args``
     (``Dispatcher.compile``: loaded from the cache or compiled, once), so a
     call skips the dispatcher's typing of every argument and its search of
-    the overloads: a third of a single world's step.  Only for arguments
+    the overloads (46 arguments for the period: a large share of a single
+    world's step; ``bench/bench_env.py`` times the call both ways).  Only for arguments
     whose objects never change type (the caller's buffers, updated in
     place); a plain function (``NUMBA_DISABLE_JIT``) is returned as is.
     """
