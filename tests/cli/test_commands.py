@@ -253,19 +253,21 @@ def test_log_every_thins_the_time_series_and_keeps_metrics_exact(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
+@pytest.mark.parametrize("extra", [[], ["--check", "--check"]], ids=["plain", "through typer"])
 def test_ctrl_c_before_the_run_says_interrupted_exits_130_and_writes_nothing(
-    tmp_path, monkeypatch, capsys
+    tmp_path, monkeypatch, capsys, extra
 ):
     # typer turns a KeyboardInterrupt inside a command into a silent Exit(130): the
-    # command line must still say what happened, in one line
-    import cooplift.cli._commands as commands
+    # command line must still say what happened, in one line (a repeated flag is a
+    # line the plain path leaves to typer)
+    import cooplift.cli._run as run_module
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(commands, "load_with_sets", interrupted)
+    monkeypatch.setattr(run_module, "load_with_sets", interrupted)
     out = tmp_path / "out"
-    assert main(["run", "single-arm-line", "--no-plots", "--out", str(out)]) == 130
+    assert main(["run", "single-arm-line", "--no-plots", "--out", str(out), *extra]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "cooplift: error: interrupted"
     assert not out.exists()

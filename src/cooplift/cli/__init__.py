@@ -21,8 +21,6 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import typer
-
 from cooplift.errors import FOUNDATIONS, CoopliftError
 
 EXIT_OK = 0
@@ -33,35 +31,16 @@ EXIT_VERDICT = 4
 EXIT_INTERRUPTED = 130
 
 
-def _version_callback(value: bool) -> None:
-    if value:
-        from cooplift import __version__
+def __getattr__(name: str) -> Any:
+    """``app``, the typer application, made on first use (:mod:`cooplift.cli._app`).
 
-        typer.echo(f"cooplift {__version__}")
-        raise typer.Exit(0)
+    A plain ``cooplift run`` does not import typer (:func:`main`).
+    """
+    if name == "app":
+        from cooplift.cli._app import app
 
-
-app = typer.Typer(
-    name="cooplift",
-    help="Design, simulate and stress-test controllers for robot teams carrying one payload.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-)
-
-
-@app.callback()
-def _root(
-    version: bool = typer.Option(
-        False,
-        "--version",
-        help="Print the version and exit.",
-        callback=_version_callback,
-        is_eager=True,
-    ),
-) -> None:
-    """Design, simulate and stress-test controllers for robot teams carrying one payload."""
+        return app
+    raise AttributeError(f"module 'cooplift.cli' has no attribute {name!r}")
 
 
 def _register() -> None:
@@ -225,10 +204,47 @@ def _unexpected(err: Exception) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the process exit code."""
+    """Entry point of the console script; returns the process exit code.
+
+    A plain ``run`` command line (:func:`cooplift.cli._run.parse_run_args`)
+    runs without typer; every other one goes through it.
+    """
     if argv is None:
         _handle_sigterm()
     args = sys.argv[1:] if argv is None else argv
+    fast = None
+    if args and args[0] == "run":
+        from cooplift.cli._run import parse_run_args
+
+        fast = parse_run_args(args)
+    code = _run_plain(fast) if fast is not None else _run_typer(args)
+    if argv is None:
+        sys.exit(code)
+    return code
+
+
+def _run_plain(kwargs: dict[str, Any]) -> int:
+    """``cooplift run`` with its options read (``kwargs``); the exit code, as :func:`_run_typer`."""
+    try:
+        from cooplift.cli._run import run_command
+
+        rv = run_command(**kwargs)
+    except CoopliftError as err:
+        error(str(err))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        error("interrupted")
+        return EXIT_INTERRUPTED
+    except Exception as err:  # reported with its traceback, exit 1
+        _unexpected(err)
+        return EXIT_INTERNAL
+    return rv if isinstance(rv, int) else EXIT_OK
+
+
+def _run_typer(args: list[str]) -> int:
+    """The command line ``args`` read and run by typer; the exit code."""
+    import typer
+
     no_args_help = _exc("NoArgsIsHelpError")
     usage = _exc("UsageError")
     exit_ = _exc("Exit")
@@ -236,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     click_exc = _exc("ClickException")
     try:
         _register()
-        command = _interrupt_is_reported(typer.main.get_command(app))
+        command = _interrupt_is_reported(typer.main.get_command(__getattr__("app")))
         rv = command.main(args=args, prog_name="cooplift", standalone_mode=False)
     except CoopliftError as err:
         error(str(err))
@@ -263,6 +279,4 @@ def main(argv: list[str] | None = None) -> int:
         code = EXIT_INTERNAL
     else:
         code = rv if isinstance(rv, int) else EXIT_OK
-    if argv is None:
-        sys.exit(code)
     return code

@@ -6,7 +6,8 @@ from typing import Annotated
 
 import typer
 
-from cooplift.cli import app, literal
+from cooplift.cli import literal
+from cooplift.cli._app import app
 
 cache_app = typer.Typer(
     help="Show the kernel cache (compiled kernels, generated loops), or prune it.",

@@ -10,7 +10,8 @@ from typing import Annotated, Any
 
 import typer
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, app, error, plain
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, error, plain
+from cooplift.cli._app import app
 from cooplift.errors import ConfigError
 
 __all__ = ["dlcc"]

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cooplift.cli import app
+from cooplift.cli._app import app
 
 
 @app.command()

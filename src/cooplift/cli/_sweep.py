@@ -22,7 +22,8 @@ from typing import Annotated, Any
 import typer
 from typer.core import TyperGroup
 
-from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, app, error, literal, plain
+from cooplift.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_VERDICT, error, literal, plain
+from cooplift.cli._app import app
 from cooplift.errors import ConfigError, StoreError
 
 __all__ = ["sweep_app"]
