@@ -240,6 +240,11 @@ class Server:
 
     def call(self, fn: Callable[..., Any], *args: Any) -> Any:
         """``fn(*args)`` in the child: its value, or its exception raised here."""
+        self.send(fn, *args)
+        return self.receive()
+
+    def send(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Start ``fn(*args)`` in the child; :meth:`receive` collects its answer."""
         if self._jobs is None:
             raise ServerGone(f"worker process {self.pid} is closed")
         try:
@@ -247,6 +252,11 @@ class Server:
         except (BrokenPipeError, OSError) as exc:
             self.close()
             raise ServerGone(f"worker process {self.pid} has ended") from exc
+
+    def receive(self) -> Any:
+        """The answer to the call :meth:`send` started: its value, or its exception raised here."""
+        if self._replies is None:
+            raise ServerGone(f"worker process {self.pid} is closed")
         try:
             data = _read_frame(self._replies)
         except BaseException:

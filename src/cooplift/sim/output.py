@@ -177,13 +177,28 @@ def save_result(
 
     Notes
     -----
-    The files are written into a staging directory that is published at the
-    end, so an interrupted save leaves the earlier content as it was.  A
-    partial run is saved too, with ``"partial": true`` in ``metrics.json``.
+    With a figure process started early (:func:`cooplift.sim.plots.prestarted`,
+    as ``cooplift run`` does), the figures are sent to it first and drawn
+    while the other files are written.  The files are written into a staging
+    directory that is published at the end (once every figure is complete),
+    so an interrupted save leaves the earlier content as it was.  A partial run
+    is saved too, with ``"partial": true`` in ``metrics.json``.
     """
     _check(res, timeseries, plots)
     with atomic_directory(directory, overwrite=overwrite, kind="run") as tmp:
-        write_result(res, tmp, plots=plots, timeseries=timeseries)
-        if also is not None:
-            also(tmp)
+        pending = None
+        if plots:  # first: a figure process started early draws them while the rest is written
+            from cooplift.sim.plots import begin_plot_run
+
+            pending = begin_plot_run(res, tmp)
+        try:
+            write_result(res, tmp, plots=False, timeseries=timeseries)
+            if also is not None:
+                also(tmp)
+        except BaseException:
+            if pending is not None:
+                pending.cancel()
+            raise
+        if pending is not None:
+            pending.finish()
     return Path(directory)

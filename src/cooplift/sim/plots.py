@@ -30,6 +30,9 @@ from cooplift.sim.result import publish
 __all__ = [
     "MAX_PLOT_POINTS",
     "Margins",
+    "PendingFigures",
+    "begin_plot_result",
+    "begin_plot_run",
     "build_figures",
     "decimate",
     "fixed_figure",
@@ -691,6 +694,75 @@ def plot_result(
             raise
         done.update(child.result())
     return [done[key] for key in _FIGURES if key in done]
+
+
+class PendingFigures:
+    """Standard figures being written (:func:`begin_plot_result`); :meth:`finish` waits.
+
+    With a figure process started early (:func:`prestarted`), the figures are
+    sent to it at once and drawn there while this process goes on (``cooplift
+    run`` writes its other files meanwhile); else :meth:`finish` draws them
+    with :func:`plot_result` (its ``workers``).
+    """
+
+    def __init__(
+        self, res: SimulationResult, directory: Path, prefix: str, workers: int | None
+    ) -> None:
+        from cooplift.sim import _fork
+
+        self._args = (res, Path(directory), prefix, workers)
+        self._server = None
+        self._before: set[Path] = set()
+        server = _kept_server() if _PRESTARTED else None  # (None in a forked child)
+        if server is not None and workers is None:  # (only started when the default allows it)
+            self._before = _temporaries(Path(directory), prefix)
+            try:
+                server.send(_plot_in_server, res, Path(directory).resolve(), prefix)
+                self._server = server
+            except _fork.ServerGone:  # it was killed: drawn here instead, by finish()
+                pass
+
+    def finish(self) -> list[Path]:
+        """Wait for the figures (or draw them here); their paths, in the standard order.
+
+        A figure that failed raises its exception here (after the other
+        process has finished its own atomic writes).
+        """
+        from cooplift.sim import _fork
+
+        res, directory, prefix, workers = self._args
+        server, self._server = self._server, None
+        if server is not None:
+            try:
+                return server.receive()  # type: ignore[no-any-return]
+            except _fork.ServerGone:  # it was killed: draw here instead
+                for tmp in _temporaries(directory, prefix) - self._before:  # half-written
+                    tmp.unlink(missing_ok=True)
+        return plot_result(res, directory, prefix=prefix, workers=workers)
+
+    def cancel(self) -> None:
+        """Stop figures being drawn elsewhere (their writes clean up after themselves)."""
+        server, self._server = self._server, None
+        if server is not None:
+            server.close(interrupt=True)
+
+
+def begin_plot_result(
+    res: SimulationResult, directory: Path, *, prefix: str = "", workers: int | None = None
+) -> PendingFigures:
+    """Start :func:`plot_result`; the returned :class:`PendingFigures` finishes it."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: expected a positive number of processes, got {workers}")
+    return PendingFigures(res, directory, prefix, workers)
+
+
+def begin_plot_run(
+    res: SimulationResult, directory: str | os.PathLike[str], *, prefix: str = ""
+) -> PendingFigures:
+    """Start :func:`plot_run` (the same thinning); the returned :class:`PendingFigures` ends it."""
+    n = int(res.time.size)
+    every = max(res.log_every, -(-n // MAX_PLOT_POINTS) if n else 1)
+    return begin_plot_result(res.thinned(every), Path(directory), prefix=prefix)
 
 
 def core_free() -> bool:
