@@ -37,6 +37,7 @@ from cooplift import _kernelcache
 from cooplift.controllers._sdre_kernels import sdre_feedback, sdre_gain
 from cooplift.plants.chain_kernels import (
     cholesky_apply,
+    cholesky_apply_columns,
     cholesky_factor,
     coriolis_from_world,
     crba_from_local,
@@ -264,12 +265,10 @@ def effort_shares(J, offsets, A, tau, weights, F, wout):
                 Sinv[i, c] = acc
         if not cholesky_factor(Sinv, L[k]):
             return False
-        for c in range(6):  # S_k A_k, column by column
-            for i in range(6):
-                col[i] = A[k, i, c]
-            cholesky_apply(L[k], col, col)
-            for i in range(6):
-                SA[k, i, c] = col[i]
+        for i in range(6):  # S_k A_k, the six columns solved together
+            for c in range(6):
+                SA[k, i, c] = A[k, i, c]
+        cholesky_apply_columns(L[k], SA[k], SA[k], 6)
         cholesky_apply(L[k], jt[k], col)  # S_k J_k W_k tau_k
         for i in range(6):
             acc = 0.0
@@ -326,13 +325,10 @@ def _spd_inverse(M, out):
     L = np.empty((n, n))
     if not cholesky_factor(M, L):
         return False
-    col = np.empty(n)
     for c in range(n):
         for i in range(n):
-            col[i] = 1.0 if i == c else 0.0
-        cholesky_apply(L, col, col)
-        for i in range(n):
-            out[i, c] = col[i]
+            out[i, c] = 1.0 if i == c else 0.0
+    cholesky_apply_columns(L, out, out, n)  # the identity's columns, solved together
     for i in range(n):
         for j in range(i + 1, n):
             s = 0.5 * (out[i, j] + out[j, i])
@@ -635,15 +631,12 @@ N_MCFG = 2
 
 
 @njit(cache=True)
-def _solve_columns(L, X, out, col):
-    """``out = S^-1 X`` column by column for the Cholesky factor ``L`` of ``S``."""
-    n = X.shape[0]
-    for c in range(X.shape[1]):
-        for i in range(n):
-            col[i] = X[i, c]
-        cholesky_apply(L, col, col)
-        for i in range(n):
-            out[i, c] = col[i]
+def _solve_columns(L, X, out):
+    """``out = S^-1 X`` for the Cholesky factor ``L`` of ``S`` (the columns solved together)."""
+    for i in range(X.shape[0]):
+        for c in range(X.shape[1]):
+            out[i, c] = X[i, c]
+    cholesky_apply_columns(L, out, out, X.shape[1])
 
 
 @njit(cache=True)
@@ -664,7 +657,6 @@ def robust_bounds(
     q = x[0:n]
     qd = x[n + 7 : 2 * n + 7]
     L = np.empty((n, n))
-    col = np.empty(n)
     X = np.empty((n, n))
     A0 = np.empty((n, n))
     Av = np.empty((n, n))
@@ -673,7 +665,7 @@ def robust_bounds(
     for i in range(n):
         for j in range(n):
             X[i, j] = C[i, j] + (damping[j] if i == j else 0.0)
-    _solve_columns(L, X, A0, col)
+    _solve_columns(L, X, A0)
     EH = np.zeros((n, n))
     EM = np.zeros((n, n))
     Mv = np.empty((n, n))
@@ -698,7 +690,7 @@ def robust_bounds(
                 X[i, j] = Cv[i, j] + (vdamp[v, j] if i == j else 0.0)
         if not cholesky_factor(Mv, L):
             return False
-        _solve_columns(L, X, Av, col)
+        _solve_columns(L, X, Av)
         for i in range(n):
             for j in range(n):
                 Av[i, j] = A0[i, j] - Av[i, j]  # dA

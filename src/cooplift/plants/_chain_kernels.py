@@ -660,18 +660,20 @@ def _crm_times(cm, s, out):
 
 @njit(cache=True, inline="always")
 def _half_bias_inertia(cm, Iw, h, out):
-    """``out = (-cm^T Iw - Iw cm + bar(h)) / 2`` for a motion cross-product matrix ``cm``."""
+    """``out = (-cm^T Iw - Iw cm + bar(h)) / 2`` for a motion cross-product matrix ``cm``.
+
+    The products run over all six terms, the structural zeros of ``cm`` included: a sum
+    from ``0.0`` does not change when an exact zero times a finite number is added, so
+    this equals the sum over the non-zeros bit for bit, and the fixed-length loops
+    without branches run faster."""
     for r in range(6):
-        kmax = 3 if r < 3 else 6
         for c in range(6):
             t = 0.0  # (cm^T Iw)[r, c]: column r of cm
-            for k in range(kmax):
-                if k != r and k != r - 3:
-                    t += cm[k, r] * Iw[k, c]
+            for k in range(6):
+                t += cm[k, r] * Iw[k, c]
             u = 0.0  # (Iw cm)[r, c]: column c of cm
-            for k in range(3 if c < 3 else 6):
-                if k != c and k != c - 3:
-                    u += Iw[r, k] * cm[k, c]
+            for k in range(6):
+                u += Iw[r, k] * cm[k, c]
             out[r, c] = 0.5 * (-t - u + _bar_entry(h, r, c))
 
 
@@ -838,6 +840,33 @@ def cholesky_apply(L, b, x):
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def cholesky_apply_columns(L, B, X, ncol):
+    """Solve ``L L^T X = B`` for the first ``ncol`` columns of ``B`` (n, >= ncol) into ``X``
+    (``X`` may be ``B``).
+
+    Each column's arithmetic is :func:`cholesky_apply`'s, operation for operation (so the
+    results are equal to the last bit); the columns are swept together, row by row, so
+    that their independent divisions and sums overlap in the processor instead of
+    waiting on one another.
+    """
+    n = L.shape[0]
+    for i in range(n):
+        d = L[i, i]
+        for c in range(ncol):
+            s = B[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / d
+    for i in range(n - 1, -1, -1):
+        d = L[i, i]
+        for c in range(ncol):
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / d
 
 
 @njit(cache=True)

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from cooplift.plants._chain_kernels import (
-    cholesky_apply,
+    cholesky_apply_columns,
     cholesky_factor,
     crba_from_local,
     frame_bias_from_pass,
@@ -103,53 +103,98 @@ def grasp_errors_placed(tips, tipR, tipp, gR, gp, x, n, Rw, pw, err):
         err[k, 5] = 0.5 * (E[1, 0] - E[0, 1])
 
 
+@njit(cache=True, inline="always")
+def _take1(work, o, a):
+    """The next ``a`` entries of ``work`` from ``o`` as a vector, and the offset after them."""
+    return work[o : o + a], o + a
+
+
+@njit(cache=True, inline="always")
+def _take2(work, o, a, b):
+    """As :func:`_take1`, an (a, b) matrix."""
+    return work[o : o + a * b].reshape((a, b)), o + a * b
+
+
+@njit(cache=True, inline="always")
+def _take3(work, o, a, b, c):
+    """As :func:`_take1`, an (a, b, c) array."""
+    return work[o : o + a * b * c].reshape((a, b, c)), o + a * b * c
+
+
 @njit(cache=True)
 def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, tau, xdot, lam):
     """State derivative of the closed chain into ``xdot`` and the grasp wrenches into ``lam``
     (6 N).  ``obj = (mass [kg], I_o (9) [kg m^2] about the centre of mass, object axes)``,
     ``stab = (alpha [1/s], kq [1/s])``.  Returns ``False`` when the constraint system is
     singular (an arm at a singular configuration) or M is not positive definite."""
+    work = np.empty(derivative_work_size(topo.shape[0], tips.shape[0]))
+    return team_derivative_work(
+        topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, tau, xdot, lam, work
+    )
+
+
+@njit(cache=True)
+def derivative_work_size(n, N):
+    """Length of the work array of :func:`team_derivative_work` (``n`` joints, ``N`` arms)."""
+    m6 = 6 * N
+    m = m6 + 6
+    # the arrays team_derivative_work carves, in its order of need
+    return 3 * n * n + 54 * n + 2 * m6 * n + 48 * N + 69 + m * m + 2 * m
+
+
+@njit(cache=True)
+def team_derivative_work(
+    topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, tau, xdot, lam, work
+):
+    """:func:`team_derivative` with its arrays carved from ``work`` (float64, at least
+    :func:`derivative_work_size` long): no allocation per call."""
     n = topo.shape[0]
     N = tips.shape[0]
     m6 = 6 * N
+    m = m6 + 6
+    off = 0  # the next free entry of work
     q = x[0:n]
     qd = x[n + 7 : 2 * n + 7]
     vo = x[2 * n + 7 : 2 * n + 10]
     wo = x[2 * n + 10 : 2 * n + 13]
     quat = x[n + 3 : n + 7]
-    Ro = np.empty((3, 3))
+    Ro, off = _take2(work, off, 3, 3)
     quat_to_matrix(quat, Ro)
     # one pass of placements: M, h = C qd + G (Newton-Euler with gravity, qdd = 0), friction
-    Rl = np.empty((n, 3, 3))
-    pl = np.empty((n, 3))
+    Rl, off = _take3(work, off, n, 3, 3)
+    pl, off = _take2(work, off, n, 3)
     local_placements(topo, body, q, Rl, pl)
-    M = np.empty((n, n))
+    M, off = _take2(work, off, n, n)
     crba_from_local(topo, body, Rl, pl, M)
-    f = np.empty(n)
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    rnea_from_local(topo, body, gvec, Rl, pl, qd, np.zeros(n), f, vel, acc)
-    b = np.empty(n)
+    f, off = _take1(work, off, n)
+    vel, off = _take2(work, off, n, 6)
+    acc, off = _take2(work, off, n, 6)
+    zq, off = _take1(work, off, n)
+    zq[:] = 0.0
+    rnea_from_local(topo, body, gvec, Rl, pl, qd, zq, f, vel, acc)
+    b, off = _take1(work, off, n)
     joint_friction(fric, qd, b)
     for i in range(n):
         f[i] = tau[i] - f[i] - b[i]
     # tips: placements, Jacobians, bias accelerations (the pass's accelerations carry the
     # roots' -g: a tip's classical acceleration there is its bias minus g), pose errors
-    Rw = np.empty((n, 3, 3))
-    pw = np.empty((n, 3))
+    Rw, off = _take3(work, off, n, 3, 3)
+    pw, off = _take2(work, off, n, 3)
     world_from_local(topo, Rl, pl, Rw, pw)
-    err = np.empty((N, 6))
+    err, off = _take2(work, off, N, 6)
     grasp_errors_placed(tips, tipR, tipp, gR, gp, x, n, Rw, pw, err)
-    J = np.zeros((m6, n))
-    A = np.zeros((m6, 6))
-    gamma = np.empty(m6)
-    Jk = np.empty((6, n))
-    Rt = np.empty((3, 3))
-    pt = np.empty(3)
-    bias = np.empty(6)
-    r = np.empty(3)
-    twist = np.empty(6)
-    edot = np.empty(6)
+    J, off = _take2(work, off, m6, n)
+    J[:, :] = 0.0
+    A, off = _take2(work, off, m6, 6)
+    A[:, :] = 0.0
+    gamma, off = _take1(work, off, m6)
+    Jk, off = _take2(work, off, 6, n)
+    Rt, off = _take2(work, off, 3, 3)
+    pt, off = _take1(work, off, 3)
+    bias, off = _take1(work, off, 6)
+    r, off = _take1(work, off, 3)
+    twist, off = _take1(work, off, 6)
+    edot, off = _take1(work, off, 6)
     alpha = stab[0]
     for k in range(N):
         j = tips[k]
@@ -189,13 +234,13 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     # the object: its world inertia and the wrench w_o (weight, gyroscopic term)
     mass = obj[0]
     Io = obj[1:10].reshape((3, 3))
-    T3 = np.empty((3, 3))
-    Iw = np.empty((3, 3))
+    T3, off = _take2(work, off, 3, 3)
+    Iw, off = _take2(work, off, 3, 3)
     mm(Ro, Io, T3)
     mmt(T3, Ro, Iw)
-    hw = np.empty(3)
+    hw, off = _take1(work, off, 3)
     mv(Iw, wo, hw)
-    wext = np.empty(6)
+    wext, off = _take1(work, off, 6)
     for i in range(3):
         wext[i] = mass * gvec[i]
     wext[3] = -(wo[1] * hw[2] - wo[2] * hw[1])
@@ -204,13 +249,14 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
     # joint side, arm by arm: M^-1 J^T and M^-1 f.  The arms are separate subtrees (each
     # from its root joint to the next root), so M is block-diagonal, J_k lives in arm k's
     # columns and J M^-1 J^T is block-diagonal too.
-    m = m6 + 6
-    Kk = np.zeros((m, m))
-    Y = np.zeros((n, m6))
-    z = np.empty(n)
-    Mk = np.empty((n, n))
-    L = np.empty((n, n))
-    cn = np.empty(n)
+    Kk, off = _take2(work, off, m, m)
+    Kk[:, :] = 0.0
+    Y, off = _take2(work, off, n, m6)
+    Y[:, :] = 0.0
+    z, off = _take1(work, off, n)
+    Mk, off = _take2(work, off, n, n)
+    L, off = _take2(work, off, n, n)
+    Bc, off = _take2(work, off, n, 7)
     for k in range(N):
         s0 = tips[k]
         while topo[s0, 1] >= 0:
@@ -226,19 +272,18 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
                 Mv[i, j] = M[s0 + i, s0 + j]
         if not cholesky_factor(Mv, Lv):
             return False
-        cv = cn[:nk]
+        # the six columns of J_k^T and f solved together: [M_k^-1 J_k^T, M_k^-1 f_k]
         o = 6 * k
-        for a in range(6):
-            for i in range(nk):
-                cv[i] = J[o + a, s0 + i]
-            cholesky_apply(Lv, cv, cv)
-            for i in range(nk):
-                Y[s0 + i, o + a] = cv[i]
+        Bv = Bc[:nk]
         for i in range(nk):
-            cv[i] = f[s0 + i]
-        cholesky_apply(Lv, cv, cv)
+            for a in range(6):
+                Bv[i, a] = J[o + a, s0 + i]
+            Bv[i, 6] = f[s0 + i]
+        cholesky_apply_columns(Lv, Bv, Bv, 7)
         for i in range(nk):
-            z[s0 + i] = cv[i]
+            for a in range(6):
+                Y[s0 + i, o + a] = Bv[i, a]
+            z[s0 + i] = Bv[i, 6]
         for a in range(6):
             for bb in range(6):
                 sacc = 0.0
@@ -255,7 +300,7 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
         Kk[m6 + i, m6 + i] = mass
         for c in range(3):
             Kk[m6 + 3 + i, m6 + 3 + c] = Iw[i, c]
-    rhs = np.empty(m)
+    rhs, off = _take1(work, off, m)
     for r in range(m6):
         acc = 0.0
         for i in range(n):
@@ -263,13 +308,13 @@ def team_derivative(topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab,
         rhs[r] = gamma[r] - acc
     for i in range(6):
         rhs[m6 + i] = wext[i]
-    sol = np.empty(m)
+    sol, off = _take1(work, off, m)
     if not lu_solve(Kk, rhs, sol):
         return False
     for r in range(m6):
         lam[r] = sol[r]
     nud = sol[m6:]
-    qdd = np.empty(n)
+    qdd, off = _take1(work, off, n)
     mv(Y, lam, qdd)
     for i in range(n):
         qdd[i] += z[i]
@@ -329,12 +374,14 @@ def plant_derivative(
     Rw,
     pw,
     err,
+    work,
 ):
     """Standard plant slot ``derivative``: :func:`team_derivative` under the applied torques
-    ``u``.  A singular constraint system (an arm at a singularity) gives a non-finite
-    derivative, which stops the run."""
-    if not team_derivative(
-        topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, u, xdot, lam
+    ``u`` (on the state's ``work`` array, :func:`derivative_work_size` long).  A singular
+    constraint system (an arm at a singularity) gives a non-finite derivative, which stops
+    the run."""
+    if not team_derivative_work(
+        topo, body, tips, tipR, tipp, gR, gp, obj, gvec, fric, stab, x, u, xdot, lam, work
     ):
         for i in range(xdot.shape[0]):
             xdot[i] = math.nan
@@ -365,6 +412,7 @@ def plant_actuate(
     Rw,
     pw,
     err,
+    work,
 ):
     """Standard plant slot ``actuate``: the torque-speed envelope at the joint rates into
     ``lo``, ``hi``, and the commands clipped to it when ``limits = (no-load factor,
@@ -400,6 +448,7 @@ def plant_task(
     Rw,
     pw,
     err,
+    work,
 ):
     """Standard plant slot ``task``: the object's position [m]."""
     n = topo.shape[0]
@@ -430,6 +479,7 @@ def plant_monitor(
     Rw,
     pw,
     err,
+    work,
 ):
     """Optional plant slot ``monitor``: each grasp's position error [m] (``grasp_error``)."""
     grasp_errors(topo, body, tips, tipR, tipp, gR, gp, x, Rw, pw, err)

@@ -510,7 +510,13 @@ class ArmTeamPlant:
         n, N = team.n, team.n_arms
         limits = np.array([self.no_load_factor, float(self.saturation)])
         params = (*team._kernel_args(), self.effort, self.velocity, limits)
-        state = (np.zeros(6 * N), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((N, 6)))
+        state = (
+            np.zeros(6 * N),
+            np.zeros((n, 3, 3)),
+            np.zeros((n, 3)),
+            np.zeros((N, 6)),
+            np.zeros(TK.derivative_work_size(n, N)),
+        )
         return params, state
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray, d: FloatArray) -> FloatArray:

@@ -9,6 +9,7 @@ quaternion-to-matrix map (:mod:`cooplift.plants._team_kernels`).
 
 from cooplift.plants._chain_kernels import (
     cholesky_apply,
+    cholesky_apply_columns,
     cholesky_factor,
     coriolis_from_world,
     coriolis_matrix,
@@ -30,6 +31,7 @@ from cooplift.plants._team_kernels import joint_friction, quat_to_matrix
 
 __all__ = [
     "cholesky_apply",
+    "cholesky_apply_columns",
     "cholesky_factor",
     "coriolis_from_world",
     "coriolis_matrix",
