@@ -210,7 +210,7 @@ def _matmul_tn_skip(X, Y, Z, r, p, q):  # pragma: no cover - compiled
                     Z[i, j] += x * Y[k, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: specialised with chord_block's sizes
 def _residual_lean(A, F, Q, P, T1, Res, W, PGP, n):  # pragma: no cover - compiled
     """:func:`_residual` without ``G P``, with the same value and ``Res`` bit for bit.
 
@@ -272,7 +272,7 @@ def _gp_rows(F, W, T2, n):  # pragma: no cover - compiled
                     T2[i, j] += f * W[c, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: specialised with chord_block's sizes
 def _gain_rows(BR, P, K, n, m):  # pragma: no cover - compiled
     """``K = (B Rinv)' P`` (m×n): each entry the sum over i, in increasing order, of the
     non-zero terms ``BR[i, c] P[i, j]``, row by row (the same numbers as the sum written
@@ -333,7 +333,7 @@ def lu_inverse_t(M, piv, N, XT, X):  # pragma: no cover - compiled
             XT[j, i] = X[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: specialised with chord_block's sizes
 def inverse_apply_t(XT, N, b, y):  # pragma: no cover - compiled
     """``y = X b`` from ``XT = X'``: ``y += b_j XT[j]``, contiguous rows, no loop-carried sum."""
     for i in range(N):
@@ -345,7 +345,7 @@ def inverse_apply_t(XT, N, b, y):  # pragma: no cover - compiled
                 y[i] += XT[j, i] * bj
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: specialised with chord_block's sizes
 def _factor_gram(B, Rinv, L, F):  # pragma: no cover - compiled
     """``F = B L`` with ``Rinv = L L'`` (Cholesky): ``B Rinv B' = F F'``; ``False``: not SPD."""
     m = B.shape[1]
@@ -533,7 +533,7 @@ def _finite_sym(X, rtol):  # pragma: no cover - compiled
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: specialised with chord_block's sizes
 def _finite(X):  # pragma: no cover - compiled
     for i in range(X.shape[0]):
         for j in range(X.shape[1]):
@@ -583,7 +583,23 @@ def chord_work_size(n, m):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork):  # pragma: no cover
-    """Simplified (chord) Newton–Kleinman with a frozen Lyapunov operator.
+    """Simplified (chord) Newton–Kleinman with a frozen Lyapunov operator (:func:`_chord`).
+
+    The quadrotor's rotational block (6 states, 3 inputs: every quadrotor law's, the
+    grasp's four a step) runs :func:`_chord` compiled with those sizes as constants, its
+    small loops unrolled (the same operations in the same order: the same numbers, bit
+    for bit); any other size, the same function with the sizes at run time.
+    """
+    n = A.shape[0]
+    m = B.shape[1]
+    if n == 6 and m == 3:
+        return _chord(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork, 6, 3)
+    return _chord(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork, n, m)
+
+
+@njit(cache=True, inline="always")  # inlined: chord_block's two size specialisations
+def _chord(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork, n, m):  # pragma: no cover
+    """Chord steps of :func:`chord_block` on an ``n``-state, ``m``-input block.
 
     Each step solves ``Acl_ref'D + D Acl_ref = -Res(P)`` with the inverse
     ``Minv_t`` (stored transposed, :func:`lu_inverse_t`) of the operator of an
@@ -612,8 +628,6 @@ def chord_block(A, B, Q, Rinv, P, K, Minv_t, Aref, Xref, tol, max_iter, fwork): 
         ``status`` 0 accepted; 1 slow contraction or ``max_iter`` reached;
         3 certificate failed; 4 non-finite.
     """
-    n = A.shape[0]
-    m = B.shape[1]
     N = n * (n + 1) // 2
     nn = n * n
     PGP = fwork[0:nn].reshape((n, n))
