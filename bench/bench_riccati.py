@@ -22,11 +22,11 @@ the same matrices (best of a few calls each).
 
 ``riccati.warm_step.*`` time the warm step alone
 (:func:`cooplift.riccati.kernels.warm_solve_blocks`, as the compiled controllers call it)
-now and at :data:`WARM_BASELINE_REV` (its ``kernels.py`` from git), interleaved on the
-same sequences: the grasp's per-vehicle 6x3 law (B with three non-zeros, 200 Hz), Paper
-B's robust 12x18 auxiliary model (two 6x9 blocks) and the whole-team SDC of
-``two-panda-box`` (28 states, 14 inputs, recorded from its run); each row says whether the
-two give the same solutions to the last bit.
+now and at :data:`WARM_BASELINE_REV` (its ``kernels.py`` from git; both compiled as private
+copies in the bench's process), interleaved on the same sequences: the grasp's per-vehicle
+6x3 law (B with three non-zeros, 200 Hz), Paper B's robust 12x18 auxiliary model (two 6x9
+blocks) and the whole-team SDC of ``two-panda-box`` (28 states, 14 inputs, recorded from
+its run); each row says whether the two give the same solutions to the last bit.
 
 Ours: :class:`cooplift.riccati.WarmCARE` (warm Newton–Kleinman, blocks from
 :func:`cooplift.riccati.detect_blocks`), timed call by call along the sequence.
@@ -463,9 +463,11 @@ def dense_cases(steps: int) -> list[Case]:
 
 # ------------------------------------------------- warm step: before / after
 #: The revision whose warm kernel is the "before" of the ``riccati.warm_step.*`` rows (the
-#: branch point of the lean chord step).  Its ``riccati/kernels.py`` is taken from git
-#: into a temporary module and timed beside the installed one, on the same sequences.
-WARM_BASELINE_REV = "91c17e9"
+#: branch point of the chord step compiled with the quadrotor block's sizes; 91c17e9
+#: before it, the branch point of the lean chord step).  Its ``riccati/kernels.py`` is
+#: taken from git into a temporary module and timed beside the installed one, on the
+#: same sequences.
+WARM_BASELINE_REV = "5d253db"
 
 
 def _clock():
@@ -512,7 +514,6 @@ def _driver(kernel, now_ns):
 
 def _baseline_kernels(tmp: str):
     """The warm kernel module of :data:`WARM_BASELINE_REV` (``None``, reason if unavailable)."""
-    import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
@@ -525,14 +526,22 @@ def _baseline_kernels(tmp: str):
         ).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         return None, f"skipped: no {WARM_BASELINE_REV} in git ({exc})"
+    return _module_copy(src, "riccati_kernels_baseline", tmp), ""
+
+
+def _module_copy(src: str, name: str, tmp: str):
+    """The kernel module of source ``src`` as a private module ``name`` in ``tmp`` (compiled
+    in this process, no disk cache)."""
+    import importlib.util
+
     src = src.replace("_kernelcache.refresh(globals())", "")  # a private copy: no cache upkeep
-    path = os.path.join(tmp, "riccati_kernels_baseline.py")
+    path = os.path.join(tmp, f"{name}.py")
     with open(path, "w") as fh:
         fh.write(src)
-    spec = importlib.util.spec_from_file_location("riccati_kernels_baseline", path)
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    return mod, ""
+    return mod
 
 
 def _warm_state(seq, blocks, module):
@@ -627,7 +636,12 @@ def warm_step_rows(quick: bool) -> list[Row]:
     now_ns = _clock()
     with tempfile.TemporaryDirectory() as tmp:
         base, why = _baseline_kernels(tmp)
-        mods = {"now": kernels} if base is None else {"now": kernels, "before": base}
+        # the installed kernels as a private copy too: both compiled alike in this process
+        # (the installed module's cached code called from a new driver timed 1.5x slower
+        # than the same source compiled with it, which would favour the baseline)
+        with open(kernels.__file__) as fh:
+            now = _module_copy(fh.read(), "riccati_kernels_now", tmp)
+        mods = {"now": now} if base is None else {"now": now, "before": base}
         drivers = {k: _driver(mod.warm_solve_blocks, now_ns) for k, mod in mods.items()}
         for name, seq, blocks in cases:
             n, m = seq[0][1].shape
