@@ -207,16 +207,24 @@ def free_forces_into(
     (n, 3), their angular accelerations ``dwq`` (n, 3), the payload force ``FL`` and body
     torque ``tauL`` (with ``-w x J w`` and the elastic cables flagged taut: the
     spring-damper ``k phi + c dphi``, which the located events keep >= 0 while taut);
-    ``Rk`` (3, 3) and ``U`` (4,) are scratch."""
+    ``Rk`` (3, 3) (its third column: a vehicle's thrust axis) and ``U`` (4,) are scratch."""
     n = m.shape[0]
     o = BODY * n
     for k in range(n):
         s = BODY * k
-        rotation(x[s + 6 : s + 10], Rk)
+        # the thrust axis R e3 alone (the third column of :func:`rotation`, its bits)
+        qn = math.sqrt(
+            x[s + 6] * x[s + 6] + x[s + 7] * x[s + 7] + x[s + 8] * x[s + 8] + x[s + 9] * x[s + 9]
+        )
+        qw, qx, qy, qz = x[s + 6] / qn, x[s + 7] / qn, x[s + 8] / qn, x[s + 9] / qn
+        Rk[0, 2] = 2 * (qx * qz + qw * qy)
+        Rk[1, 2] = 2 * (qy * qz - qw * qx)
+        Rk[2, 2] = 1 - 2 * (qx * qx + qy * qy)
         for i in range(4):
-            U[i] = 0.0
+            v = 0.0
             for j in range(4):
-                U[i] += gamma[k, i, j] * u[4 * k + j] * u[4 * k + j]
+                v += gamma[k, i, j] * u[4 * k + j] * u[4 * k + j]
+            U[i] = v
         obar = u[4 * k] - u[4 * k + 1] + u[4 * k + 2] - u[4 * k + 3]
         w0, w1, w2 = x[s + 10], x[s + 11], x[s + 12]
         t0 = U[1] + jr[k] * obar * w1 - kfa[k, 0] * w0 * abs(w0)
@@ -272,22 +280,21 @@ def free_forces(
 def mode_matrix_into(idx, k, rest, nv, b, m, mL, point, JL, A):
     """``A[:k, :k] = J_S M^-1 J_S^T`` of the cables ``idx[:k]`` (payload fixed if
     ``rest``)."""
-    for p in range(k):
-        for q in range(k):
-            A[p, q] = 0.0
-    for p in range(k):
+    for p in range(k):  # the upper triangle, mirrored (the products commute: same bits)
         i = idx[p]
-        A[p, p] += 1.0 / m[i]
-        if not rest:
-            for q in range(k):
-                j = idx[q]
-                A[p, q] += (nv[i, 0] * nv[j, 0] + nv[i, 1] * nv[j, 1] + nv[i, 2] * nv[j, 2]) / mL
+        for q in range(p, k):
+            j = idx[q]
+            v = 1.0 / m[i] if q == p else 0.0
+            if not rest:
+                v += (nv[i, 0] * nv[j, 0] + nv[i, 1] * nv[j, 1] + nv[i, 2] * nv[j, 2]) / mL
                 if point < 0.5:
-                    A[p, q] += (
+                    v += (
                         b[i, 0] * b[j, 0] / JL[0]
                         + b[i, 1] * b[j, 1] / JL[1]
                         + b[i, 2] * b[j, 2] / JL[2]
                     )
+            A[p, q] = v
+            A[q, p] = v
 
 
 @njit(cache=True)
@@ -424,7 +431,7 @@ def taut_index(x, elastic, idx):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivative_ws(
     t, x, u, wind, xd,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -477,7 +484,7 @@ def _rates(x, xd, resting, lam, nv, b, Fq, dwq, FL, tauL, m, mL, point, JL, aq, 
         _quat_rate(x, o, xd)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rate_key(x, u, wind, wrate):
     """Whether ``wrate`` holds the rate at exactly ``(x, u, wind)`` (bit for bit)."""
     N = x.shape[0]
@@ -497,7 +504,7 @@ def _rate_key(x, u, wind, wrate):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rate_cached(x, u, wind, xd, wrate):
     """``xd`` from ``wrate`` if it holds the rate at exactly ``(x, u, wind)``: the rate
     :func:`_events_and_rate` left at the previous step's end, which is the next step's
@@ -526,7 +533,7 @@ def derivative(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def event_values_ws(
     t, x, u, wind, out,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -591,7 +598,7 @@ def event_values(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def project_ws(
     x,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -653,7 +660,7 @@ def project(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correct(x, idx, k, mu, nv, b, m, mL, point, JL, resting, off, fl, th):
     """``x -= M^-1 J^T mu`` of the cables ``idx[:k]`` on the positions (``off = 0``; the
     payload attitude by the exponential map) or the velocities (``off = 3``); ``fl, th``
@@ -771,7 +778,7 @@ def rk4_step(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _events_and_rate(
     t, x, u, wind, out,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
