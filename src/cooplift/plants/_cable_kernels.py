@@ -431,7 +431,7 @@ def taut_index(x, elastic, idx):
     return k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def derivative_ws(
     t, x, u, wind, xd,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -484,7 +484,7 @@ def _rates(x, xd, resting, lam, nv, b, Fq, dwq, FL, tauL, m, mL, point, JL, aq, 
         _quat_rate(x, o, xd)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rate_key(x, u, wind, wrate):
     """Whether ``wrate`` holds the rate at exactly ``(x, u, wind)`` (bit for bit)."""
     N = x.shape[0]
@@ -504,7 +504,7 @@ def _rate_key(x, u, wind, wrate):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rate_cached(x, u, wind, xd, wrate):
     """``xd`` from ``wrate`` if it holds the rate at exactly ``(x, u, wind)``: the rate
     :func:`_events_and_rate` left at the previous step's end, which is the next step's
@@ -533,7 +533,7 @@ def derivative(
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def event_values_ws(
     t, x, u, wind, out,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -598,7 +598,7 @@ def event_values(
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def project_ws(
     x,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
@@ -660,7 +660,7 @@ def project(
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _correct(x, idx, k, mu, nv, b, m, mL, point, JL, resting, off, fl, th):
     """``x -= M^-1 J^T mu`` of the cables ``idx[:k]`` on the positions (``off = 0``; the
     payload attitude by the exponential map) or the velocities (``off = 3``); ``fl, th``
@@ -778,7 +778,7 @@ def rk4_step(
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _events_and_rate(
     t, x, u, wind, out,
     m, I, gamma, jr, kfa, kft, mL, point, JL, kftL, r, L, elastic, kel, cel, grav, rest,
