@@ -11,6 +11,11 @@ export MPLBACKEND := Agg
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
+# Python's bytecode cache on for make's commands even where the environment turns it off:
+# with PYTHONDONTWRITEBYTECODE=1 every process compiled numba, SciPy and cooplift from source
+# again (a warm `cooplift run paper-a-spiral --no-plots` took 2.9 s instead of 0.8 s here),
+# and the suite starts hundreds of such processes.
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup demo test lint typecheck bench docs-numbers docs-bench docs-bench-render clean
 
@@ -22,7 +27,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	{ $(BIN)/python -m pip install --quiet 'uv>=0.4' && \
-	  $(BIN)/uv pip install --python $(BIN)/python --quiet -e '.[all,test]'; } || \
+	  $(BIN)/uv pip install --python $(BIN)/python --quiet --compile-bytecode -e '.[all,test]'; } || \
 	{ $(BIN)/python -m pip install --quiet --upgrade pip && \
 	  $(BIN)/python -m pip install --quiet -e '.[all,test]'; }
 	touch $(STAMP)

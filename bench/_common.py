@@ -8,6 +8,7 @@ descheduled run (the machine is shared) does not move the figure.
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from collections.abc import Callable, Iterable
@@ -15,6 +16,13 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 __all__ = ["Row", "median_ns", "per_call_ns", "ratio"]
+
+# The commands a bench starts cache their bytecode, as Python does by default: an
+# environment with PYTHONDONTWRITEBYTECODE=1 (some CI images) makes every fresh process
+# compile numba, SciPy and cooplift from source again, about 2 s a process here, and a CLI
+# row would time that instead of cooplift (bench_mission's mission - spiral read +0.57 s).
+# A row that wants it (bench_startup's) sets it in its own environment.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 
 
 @dataclass
