@@ -14,6 +14,11 @@ Rows:
   ROSMC loop of the same run: the part of the grasp's loop its four 6x6 warm Riccati
   solves a step take (a profile, no target).
 
+Each loop row is the median over fresh processes (5, 3 with ``--quick``) of each process's
+best of ``reps`` runs, with the range in its note: the same compiled loop runs at one of two
+speeds per process (the grasp at about 170x in some processes and 205-217x in the others,
+stable within a process; code and data placement, it seems), so one process's figure is a draw.
+
 The loops' wall time is the time spent in
 :func:`cooplift.sim.compiled.compose.run_composed` (timed by wrapping it), so the
 result assembly, the grasp and release maps, the stitching and the metrics are not in
@@ -22,6 +27,7 @@ it; the CLI rows have all of it.
 
 from __future__ import annotations
 
+import json
 import os
 import statistics
 import subprocess
@@ -74,19 +80,34 @@ def _loop_seconds(name: str, repeat: int, over: dict | None = None) -> tuple[flo
     return best, sc.sim.t_final, engine
 
 
+def _loop_in_processes(
+    name: str, reps: int, procs: int, lqr: bool = False
+) -> tuple[float, float, str, str]:
+    """(median real-time factor over ``procs`` fresh processes, simulated time [s], engine,
+    the range as text) of a built-in scenario's loop; each process reports its best of
+    ``reps`` (see the module docstring)."""
+    cmd = [sys.executable, __file__, "--loop", name, str(reps)] + (["--lqr"] if lqr else [])
+    factors, t_sim, engine = [], float("nan"), ""
+    for _ in range(procs):
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+        wall, t_sim, engine = json.loads(out.strip().splitlines()[-1])
+        factors.append(t_sim / wall if wall > 0 else float("nan"))
+    spread = f"{min(factors):.0f}-{max(factors):.0f}x over {procs} processes"
+    return statistics.median(factors), t_sim, engine, spread
+
+
 def run(quick: bool) -> list[Row]:
     """Benchmark entry point (see the module docstring)."""
     reps = 3 if quick else 5
+    procs = 3 if quick else 5
     rows: list[Row] = []
-    spiral, t_spiral, _ = _loop_seconds("paper-a-spiral", reps)
-    base_rt = t_spiral / spiral
+    base_rt, t_spiral, _, base_spread = _loop_in_processes("paper-a-spiral", reps, procs)
     grasp_rt = float("nan")
     for figure, name, target in (
         ("mission.loop_realtime", "paper-a-mission", 150),
         ("grasp.loop_realtime", "paper-a-grasp", 200),
     ):
-        wall, t_sim, engine = _loop_seconds(name, reps)
-        rt = t_sim / wall if wall > 0 else float("nan")
+        rt, t_sim, engine, spread = _loop_in_processes(name, reps, procs)
         if name == "paper-a-grasp":
             grasp_rt = rt
         rows.append(
@@ -97,12 +118,11 @@ def run(quick: bool) -> list[Row]:
                 f"paper-a-spiral loop ({t_spiral:g} s)",
                 base_rt,
                 ratio(base_rt, rt),
-                f"{engine}; {t_sim:g} s simulated in {wall:.3f} s (best of {reps}); "
-                f"target >= {target}",
+                f"{engine}; {t_sim:g} s simulated; median of {spread} (each the best of "
+                f"{reps}; the spiral {base_spread}); target >= {target}",
             )
         )
-    wall, t_sim, engine = _loop_seconds("paper-a-grasp", reps, {"controller.type": "lqr"})
-    rt = t_sim / wall if wall > 0 else float("nan")
+    rt, t_sim, engine, spread = _loop_in_processes("paper-a-grasp", reps, procs, lqr=True)
     share = 1.0 - grasp_rt / rt if rt == rt and grasp_rt == grasp_rt else float("nan")
     rows.append(
         Row(
@@ -112,8 +132,8 @@ def run(quick: bool) -> list[Row]:
             "paper-a-grasp loop (rosmc, warm Riccati solves)",
             grasp_rt,
             ratio(grasp_rt, rt),
-            f"{engine}; controller.type = lqr; the ROSMC grasp spends about "
-            f"{100 * share:.0f} % of its loop beyond the frozen-gain one",
+            f"{engine}; controller.type = lqr; median of {spread}; the ROSMC grasp "
+            f"spends about {100 * share:.0f} % of its loop beyond the frozen-gain one",
         )
     )
     env = dict(os.environ, MPLBACKEND="Agg")
@@ -139,3 +159,9 @@ def run(quick: bool) -> list[Row]:
         )
     )
     return rows
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["--loop"]:  # one process's loop figure, for _loop_in_processes
+        over = {"controller.type": "lqr"} if "--lqr" in sys.argv else None
+        print(json.dumps(_loop_seconds(sys.argv[2], int(sys.argv[3]), over)))
