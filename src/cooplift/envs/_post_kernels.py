@@ -84,6 +84,21 @@ K_TASK_NAN, K_ES2, K_EFFORT, K_DT, K_LIMIT, K_ENVELOPE, K_FLOOR, K_AFTER, K_BOUN
 )
 
 
+@njit(cache=True, inline="always")
+def task_error(y, task, w, task_nan, e):
+    """World ``w``'s task error ``||y - task||`` [m] (0 where the task is NaN), with
+    the sum in NumPy's order (:func:`npsum`, so it has the bits of
+    :func:`cooplift.envs.worlds.task_errors`); ``e`` is scratch of ``y.shape[1]``
+    entries or more.  One definition for :func:`post` and :func:`started`."""
+    if task_nan:
+        return 0.0
+    ny = y.shape[1]
+    for j in range(ny):
+        d = y[w, j] - task[w, j]
+        e[j] = d * d
+    return math.sqrt(npsum(e[:ny]))
+
+
 @njit(cache=True)
 def post(todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out, out_i):
     """Error, reward and flag of every world; ``i[w] += 1`` where the period ran.
@@ -112,13 +127,7 @@ def post(todo, codes, i, y, task, ua, uc, lo, hi, u_scale, k, zcols, groups, out
     un = np.empty(m)
     bad = 0
     for w in range(W):
-        if task_nan:
-            err[w] = 0.0
-        else:
-            for j in range(ny):
-                d = y[w, j] - task[w, j]
-                e[j] = d * d
-            err[w] = math.sqrt(npsum(e[:ny]))
+        err[w] = task_error(y, task, w, task_nan, e)
         for j in range(m):
             q = ua[w, j] / u_scale[j]
             un[j] = q * q
@@ -244,13 +253,7 @@ def started(mask, codes, y, task, k, err, X, qr, qdr, obs):
             continue
         if codes[w] != 0:
             bad += 1
-        if task_nan:
-            err[w] = 0.0
-        else:
-            for j in range(ny):
-                d = y[w, j] - task[w, j]
-                e[j] = d * d
-            err[w] = math.sqrt(npsum(e[:ny]))
+        err[w] = task_error(y, task, w, task_nan, e)
         for j in range(n):
             obs[w, j] = X[w, j]
         for j in range(nq):
