@@ -633,9 +633,15 @@ def plot_run(
     result keeps), thinned further to at most about :data:`MAX_PLOT_POINTS`
     points per line; :func:`plot_result` draws them (``workers`` as there).
     """
+    return plot_result(_for_plots(res), Path(directory), prefix=prefix, workers=workers)
+
+
+def _for_plots(res: SimulationResult) -> SimulationResult:
+    """``res`` with every ``res.log_every``-th sample, thinned further to at most about
+    :data:`MAX_PLOT_POINTS` points per line (what :func:`plot_run` draws)."""
     n = int(res.time.size)
     every = max(res.log_every, -(-n // MAX_PLOT_POINTS) if n else 1)
-    return plot_result(res.thinned(every), Path(directory), prefix=prefix, workers=workers)
+    return res.thinned(every)
 
 
 def plot_result(
@@ -760,9 +766,7 @@ def begin_plot_run(
     res: SimulationResult, directory: str | os.PathLike[str], *, prefix: str = ""
 ) -> PendingFigures:
     """Start :func:`plot_run` (the same thinning); the returned :class:`PendingFigures` ends it."""
-    n = int(res.time.size)
-    every = max(res.log_every, -(-n // MAX_PLOT_POINTS) if n else 1)
-    return begin_plot_result(res.thinned(every), Path(directory), prefix=prefix)
+    return begin_plot_result(_for_plots(res), Path(directory), prefix=prefix)
 
 
 def core_free() -> bool:
