@@ -209,3 +209,52 @@ def test_a_panel_title_stays_clear_of_its_axis_offset_text():
     for ax in offsets:
         text = ax.yaxis.offsetText.get_window_extent(renderer)
         assert not text.overlaps(ax.title.get_window_extent(renderer)), ax.get_title()
+
+
+@pytest.mark.parametrize("name", ["paper-b-cooperative", "paper-a-spiral", "single-arm-line"])
+def test_figures_drawn_on_figures_laid_out_ahead_have_the_pixels_of_new_ones(name):
+    import io
+
+    from cooplift.sim import plots
+
+    res = plots._for_plots(_run(name, 0.5))
+
+    def pngs():
+        out = {}
+        for key, build in plots._FIGURES.items():
+            fig = build(res)
+            if fig is not None:
+                buf = io.BytesIO()
+                plots._draw_png_once(fig, buf, plots.DPI)
+                out[key] = buf.getvalue()
+        return out
+
+    new = pngs()
+    plots._lay_out(plots._grids(res))
+    laid = {grid: len(made) for grid, made in plots._LAID_OUT.items()}
+    assert sum(laid.values()) == len(plots._GRIDS)
+    ahead = pngs()
+    assert not any(plots._LAID_OUT.values())  # each figure took the one made for it
+    assert ahead == new
+
+
+@pytest.mark.parametrize(
+    "name", ["single-arm-line", "paper-b-cooperative", "paper-a-spiral", "paper-a-mission"]
+)
+def test_the_frame_a_run_announces_gives_the_grids_of_its_figures(name):
+    """What the figure process lays out while the loop runs is what the figures then take
+    (a mission announces a frame per phase, each with the final result's names)."""
+    from cooplift.sim import period, plots
+
+    sc = load_scenario(name)
+    if name != "paper-a-mission":
+        sc = with_overrides(sc, {"sim.t_final": 0.1, "requirements.error_after": 0.0})
+    frames: list = []
+    period.FRAME_LISTENERS.append(frames.append)
+    try:
+        res = sc.run()
+    finally:
+        period.FRAME_LISTENERS.remove(frames.append)
+    assert frames and all(len(f.time) == 0 for f in frames)
+    for frame in frames:
+        assert plots._grids(frame) == plots._grids(plots._for_plots(res))

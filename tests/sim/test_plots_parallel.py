@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -47,7 +48,7 @@ def test_a_failing_figure_in_the_child_is_raised_here_and_leaves_no_temporary_fi
     def broken(r):
         raise ValueError("states figure: broken on purpose")
 
-    child = plots._shares(res)[1][0]  # a figure the forked child draws
+    child = plots._order(res)[1]  # the figure the forked child draws first
     monkeypatch.setitem(plots._FIGURES, child, broken)
     with pytest.raises(ValueError, match="broken on purpose"):
         plots.plot_result(res, tmp_path, workers=2)
@@ -102,12 +103,38 @@ def _zero_workers(res, directory):
     return plots.plot_result(res, directory, workers=0)
 
 
-def test_the_two_shares_hold_every_figure_once():
+def test_the_figures_are_queued_longest_first_each_once():
     for name in ("paper-b-cooperative", "paper-a-spiral", "single-arm-line"):
         over = {"sim.t_final": 0.05, "requirements.error_after": 0.0}
         r = with_overrides(load_scenario(name), over).run()
-        here, there = plots._shares(r)
-        assert here and there and sorted(here + there) == sorted(plots._FIGURES)
+        order = plots._order(r)
+        assert sorted(order) == sorted(plots._FIGURES)
+        costs = [plots._cost(r, key) for key in order]
+        assert costs == sorted(costs, reverse=True)
+
+
+def test_two_processes_reading_one_queue_draw_every_figure_once(res, tmp_path, monkeypatch):
+    """Each figure is drawn by exactly one of the two processes, whatever their speeds:
+    while this process is slow on the longest, the child takes every other one."""
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    parent, first = os.getpid(), plots._order(res)[0]
+    drawn = tmp_path / "drawn"
+    drawn.mkdir()
+    for key, build in list(plots._FIGURES.items()):
+
+        def logged(r, key=key, build=build):
+            if os.getpid() == parent and key == first:
+                time.sleep(1.0)
+            (drawn / f"{key}.{os.getpid()}").touch()
+            return build(r)
+
+        monkeypatch.setitem(plots._FIGURES, key, logged)
+    plots.plot_result(res, tmp_path / "out", workers=2)
+    by = {m.split(".")[0]: int(m.split(".")[1]) for m in (p.name for p in drawn.iterdir())}
+    assert len(list(drawn.iterdir())) == len(plots._FIGURES) == len(by)
+    assert by.pop(first) == parent
+    assert set(by.values()) == {set(by.values()).pop()} != {parent}, by  # the child drew the rest
 
 
 def _square(x):
@@ -221,3 +248,49 @@ def test_on_a_busy_machine_the_figures_are_drawn_in_this_process(res, tmp_path, 
     with plots.prestarted():
         assert not plots._PRESTARTED  # no early process
         assert len(plots.plot_result(res, tmp_path)) == 5
+
+
+def _laid_out() -> dict:
+    """In the figure process: the figures it has made ahead, by grid."""
+    return {grid: len(made) for grid, made in plots._LAID_OUT.items()}
+
+
+def test_the_figure_process_lays_out_the_figures_while_the_run_goes_on(tmp_path):
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1})
+    with plots.prestarted():
+        res = sc.run()
+        server = plots._kept_server()
+        assert server is not None
+        made = server.call(_laid_out)  # served after what the run posted
+    assert made == {g: plots._grids(res).count(g) for g in plots._grids(res)}
+    plots.close_figure_process()
+
+
+_POSTED: list = []
+
+
+def _remember(x):
+    _POSTED.append(x)
+
+
+def _recalled():
+    return list(_POSTED)
+
+
+def test_a_posted_call_runs_before_the_next_call_and_its_failure_is_dropped():
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+    server = _fork.Server.start()
+    try:
+        server.post(_remember, 1)
+        server.post(_square, "not a number")  # fails in the child: nothing comes back
+        server.post(_remember, 2)
+        assert server.call(_recalled) == [1, 2]
+        assert server.call(_square, 3) == 9  # answers stay in step with their calls
+    finally:
+        server.close()
+    assert not server.alive
+    with pytest.raises(_fork.ServerGone):
+        server.post(_remember, 3)

@@ -245,10 +245,21 @@ class Server:
 
     def send(self, fn: Callable[..., Any], *args: Any) -> None:
         """Start ``fn(*args)`` in the child; :meth:`receive` collects its answer."""
+        self._write(fn, args, True)
+
+    def post(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Have the child run ``fn(*args)`` before its next call, with no answer.
+
+        For work that only makes a later call faster: its value is dropped and
+        its exception ignored (the later call meets the same problem and reports it).
+        """
+        self._write(fn, args, False)
+
+    def _write(self, fn: Callable[..., Any], args: tuple[Any, ...], answer: bool) -> None:
         if self._jobs is None:
             raise ServerGone(f"worker process {self.pid} is closed")
         try:
-            _write_frame(self._jobs, pickle.dumps((fn, args)))
+            _write_frame(self._jobs, pickle.dumps((fn, args, answer)))
         except (BrokenPipeError, OSError) as exc:
             self.close()
             raise ServerGone(f"worker process {self.pid} has ended") from exc
@@ -299,5 +310,11 @@ def _serve(setup: Callable[[], Any] | None, jobs: Any, replies: Any) -> None:
         except Exception:  # the first call meets the same problem and reports it
             pass
     while (data := _read_frame(jobs)) is not None:
-        fn, args = pickle.loads(data)
-        _write_frame(replies, _payload(fn, args))
+        fn, args, answer = pickle.loads(data)
+        if answer:
+            _write_frame(replies, _payload(fn, args))
+            continue
+        try:
+            fn(*args)
+        except Exception:  # see Server.post
+            pass

@@ -688,11 +688,17 @@ class Log:
             self.base = k
 
 
+#: Called with the frame of each run (:func:`layout`) as its loop starts.  ``cooplift run``
+#: listens while it runs: its figure process then lays out the figures meanwhile
+#: (:func:`cooplift.sim.plots.prestarted`).  A listener must not raise.
+FRAME_LISTENERS: list[Callable[[SimulationResult], None]] = []
+
+
 def layout(
     plant: Any, metadata: Mapping[str, Any] | None, log_every: int, arrays: Mapping[str, np.ndarray]
 ) -> SimulationResult:
-    """The result's frame (names, groups, metadata) with no rows."""
-    return SimulationResult(
+    """The result's frame (names, groups, metadata), no rows; told to :data:`FRAME_LISTENERS`."""
+    frame = SimulationResult(
         **{k: arrays[k][:0] for k in ARRAYS},  # type: ignore[arg-type]  # the array fields
         state_names=tuple(plant.state_names),
         input_names=tuple(plant.input_names),
@@ -702,6 +708,9 @@ def layout(
         metadata=dict(metadata or {}),
         log_every=log_every,
     )
+    for listen in tuple(FRAME_LISTENERS):
+        listen(frame)
+    return frame
 
 
 def timing(

@@ -431,13 +431,94 @@ _PATH = Margins(left=0.9, top=0.45)
 _PATH_3D = Margins(left=0.2, right=0.35, bottom=0.2, top=0.4)
 
 
-def _plot_states(res: SimulationResult):
-    t = res.time
+@dataclass(frozen=True)
+class _Grid:
+    """The empty frame of a standard figure: its size [in], grid of axes and margins.
+
+    It follows from a result's names and shapes alone, so the frame of a run
+    announced as its loop starts (:data:`cooplift.sim.period.FRAME_LISTENERS`)
+    gives it before any sample exists (:func:`_lay_out`).  ``panels``: the axes
+    that are drawn (the first ones; the rest are hidden).
+    """
+
+    rows: int
+    cols: int
+    size: tuple[float, float]
+    margins: Margins
+    panels: int
+
+
+def _states_layout(res: SimulationResult):
+    """The states figure's grid, its (state, reference) pairs and the other states."""
     pos, vel = state_pairs(res)
     paired = {j for j, _ in pos + vel if j is not None}
     others = [j for j in range(res.states.shape[1]) if j not in paired]
     rows = 2 + (1 if others else 0)
-    fig, axes = fixed_figure(rows, 1, size=(9, 3 * rows), margins=_STATES)
+    return _Grid(rows, 1, (9.0, 3.0 * rows), _STATES, rows), pos, vel, others
+
+
+def _inputs_grid(res: SimulationResult) -> _Grid:
+    m = res.input_applied.shape[1]
+    cols = min(m, 3)
+    rows = int(np.ceil(m / cols)) if m else 1
+    return _Grid(rows, cols, (3.4 * cols, 2.4 * rows + 0.8), _INPUTS, m)
+
+
+_ONE_GRID = _Grid(1, 1, (8.0, 4.0), _ONE, 1)
+
+#: The grid of each standard figure drawn on a fixed grid (the path figure is not).
+_GRIDS: dict[str, Callable[[SimulationResult], _Grid]] = {
+    "states": lambda res: _states_layout(res)[0],
+    "inputs": _inputs_grid,
+    "errors": lambda res: _ONE_GRID,
+    "input_norms": lambda res: _ONE_GRID,
+}
+
+#: Ticks made ahead on each drawn axes by :func:`_lay_out` (x, y): about the fewest the
+#: standard figures of the built-in scenarios draw (7-11 on x, 5-11 on y); more are made
+#: as the draw needs them, and one made but not drawn costs about a millisecond.
+_TICKS_AHEAD = (7, 6)
+
+#: Empty figures made ahead by :func:`_lay_out`, by grid; :func:`_figure` takes them.
+_LAID_OUT: dict[_Grid, list[tuple[Figure, np.ndarray]]] = {}
+
+
+def _figure(grid: _Grid):
+    """A figure and its axes for ``grid``: one :func:`_lay_out` made, else a new one."""
+    made = _LAID_OUT.get(grid)
+    if made:
+        return made.pop()
+    return fixed_figure(grid.rows, grid.cols, size=grid.size, margins=grid.margins)
+
+
+def _grids(frame: SimulationResult) -> list[_Grid]:
+    """The grids of the standard figures of a result with ``frame``'s names and shapes."""
+    return [grid(frame) for grid in _GRIDS.values()]
+
+
+def _lay_out(grids: list[_Grid]) -> None:
+    """Make the empty figures of ``grids`` now, for the figures drawn later (:func:`_figure`).
+
+    A figure's axes and their first ticks are about a third of its drawing
+    time (``bench/bench_answer.py``); the figure process of :func:`prestarted`
+    makes them while the run's loop goes on.  The figures drawn on them have
+    the pixels of figures made afresh (a test compares them).  What was made
+    before and not used is dropped.
+    """
+    _LAID_OUT.clear()
+    with _gc_paused():
+        for grid in grids:
+            fig, axes = fixed_figure(grid.rows, grid.cols, size=grid.size, margins=grid.margins)
+            for ax in axes.flat[: grid.panels]:
+                ax.xaxis.get_major_ticks(_TICKS_AHEAD[0])
+                ax.yaxis.get_major_ticks(_TICKS_AHEAD[1])
+            _LAID_OUT.setdefault(grid, []).append((fig, axes))
+
+
+def _plot_states(res: SimulationResult):
+    t = res.time
+    grid, pos, vel, others = _states_layout(res)
+    fig, axes = _figure(grid)
     labels = []
     for ax, pairs, ref, what in (
         (axes[0, 0], pos, res.reference_position, "position"),
@@ -509,10 +590,9 @@ def _plot_path(res: SimulationResult):
 
 def _plot_inputs(res: SimulationResult):
     t = res.time
-    m = res.input_applied.shape[1]
-    cols = min(m, 3)
-    rows = int(np.ceil(m / cols)) if m else 1
-    fig, axes = fixed_figure(rows, cols, size=(3.4 * cols, 2.4 * rows + 0.8), margins=_INPUTS)
+    grid = _inputs_grid(res)
+    m, rows, cols = grid.panels, grid.rows, grid.cols
+    fig, axes = _figure(grid)
     for i in range(m):
         ax = axes[i // cols, i % cols]
         _line(ax, t, res.input_commanded[:, i], color="0.6", lw=0.8, label="commanded")
@@ -541,7 +621,7 @@ def _plot_inputs(res: SimulationResult):
 
 
 def _plot_errors(res: SimulationResult):
-    fig, axes = fixed_figure(1, 1, size=(8, 4), margins=_ONE)
+    fig, axes = _figure(_ONE_GRID)
     ax = axes[0, 0]
     for name in res.task_groups:
         _line(ax, res.time, 1e3 * res.error_norm(name), label=name)
@@ -555,7 +635,7 @@ def _plot_errors(res: SimulationResult):
 
 
 def _plot_input_norms(res: SimulationResult):
-    fig, axes = fixed_figure(1, 1, size=(8, 4), margins=_ONE)
+    fig, axes = _figure(_ONE_GRID)
     ax = axes[0, 0]
     for name in res.input_groups:
         _line(ax, res.time, res.input_norm(name), label=name)
@@ -579,29 +659,26 @@ _FIGURES: dict[str, Callable[[SimulationResult], Figure | None]] = {
 
 
 def _cost(res: SimulationResult, key: str) -> float:
-    """Rough CPU seconds to draw figure ``key`` (fitted to measured draws: Paper B,
-    the Paper A spiral, the single arm): a states row (legend placed by "best"
-    among a dozen lines) about 0.2 s, an input panel about 0.07 s, a one-axes
-    figure about 0.1 s."""
+    """Rough CPU seconds to draw figure ``key`` on figures laid out ahead (:func:`_lay_out`),
+    fitted to measured draws (Paper B, the Paper A spiral, the single arm, ``cable-lift-4``):
+    a states row about 0.035 s and 0.005 s a line (the legend's "best" place is searched
+    among all of them), an input panel about 0.024 s, a path about 0.06 s (0.09 s in 3-D),
+    a one-axes figure about 0.045 s."""
     if key == "states":
-        pos, vel = state_pairs(res)
-        paired = {j for j, _ in pos + vel if j is not None}
-        return 0.2 * (3 if len(paired) < res.states.shape[1] else 2)
+        grid, pos, vel, others = _states_layout(res)
+        lines = len(pos) + len(vel) + sum(j is not None for j, _ in pos + vel) + len(others)
+        return 0.035 * grid.rows + 0.005 * lines
     if key == "inputs":
-        return 0.05 + 0.07 * res.input_applied.shape[1]
-    return 0.15 if key == "path" and res.task.shape[1] >= 3 else 0.1
+        return 0.03 + 0.024 * res.input_applied.shape[1]
+    if key == "path":
+        sizes = [len(range(res.task.shape[1])[sl]) for sl in res.task_groups.values()]
+        return 0.09 if any(n >= 3 for n in sizes) else 0.06
+    return 0.045
 
 
-def _shares(res: SimulationResult) -> tuple[list[str], list[str]]:
-    """The figures split in two groups of about equal drawing time (longest first)."""
-    here: list[str] = []
-    there: list[str] = []
-    load = [0.0, 0.0]
-    for key in sorted(_FIGURES, key=lambda k: -_cost(res, k)):
-        i = 0 if load[0] <= load[1] else 1
-        (here, there)[i].append(key)
-        load[i] += _cost(res, key)
-    return here, there
+def _order(res: SimulationResult) -> list[str]:
+    """The standard figures, the longest to draw first (:func:`_cost`)."""
+    return sorted(_FIGURES, key=lambda k: -_cost(res, k))
 
 
 def build_figures(res: SimulationResult) -> dict[str, Figure]:
@@ -617,6 +694,20 @@ def _write(res: SimulationResult, directory: Path, prefix: str, keys) -> dict[st
             fig = _FIGURES[key](res)
         if fig is not None:
             out[key] = save_figure(fig, directory / f"{prefix}{key}.png")
+    return out
+
+
+def _write_queued(
+    res: SimulationResult, directory: Path, prefix: str, keys: list[str], queue: int, first: int
+) -> dict[str, Path]:
+    """Write figure ``keys[first]`` (none if negative), then each figure whose index the
+    pipe ``queue`` gives, a byte at a time, until it is empty: two processes reading
+    one queue share the figures as their drawing times turn out, not as estimated."""
+    out: dict[str, Path] = {}
+    index = first
+    while index >= 0 or (got := os.read(queue, 1)):
+        out.update(_write(res, directory, prefix, [keys[index if index >= 0 else got[0]]]))
+        index = -1
     return out
 
 
@@ -661,8 +752,10 @@ def plot_result(
     two usable CPUs, no other thread running) and a core is free
     (:func:`core_free`), else in this process; ``1``
     always in this process (a machine busy with other work gains nothing from a
-    second process: it costs a few percent more CPU in all).  A forked child
-    writes its share with the same atomic writes; its exception is raised here.
+    second process: it costs a few percent more CPU in all).  With two, this
+    process draws the longest figure and a forked child the next; then each
+    takes the next figure left as it finishes one (:func:`_write_queued`).  The
+    child writes with the same atomic writes; its exception is raised here.
     The files are the same either way.
     """
     from cooplift.sim import _fork
@@ -688,17 +781,25 @@ def plot_result(
         done = _write(res, directory, prefix, _FIGURES)
     else:
         _import_matplotlib()  # once, before the fork: the child inherits it
-        here, there = _shares(res)
-        child = _fork.fork_call(_write, res, directory, prefix, there)
+        keys = _order(res)  # this process draws the first, the child starts on the second
+        queue, fill = os.pipe()
         try:
-            done = _write(res, directory, prefix, here)
-        except KeyboardInterrupt:
-            child.cancel()
-            raise
-        except BaseException:
-            child.wait()  # let it finish its atomic writes, then report ours
-            raise
-        done.update(child.result())
+            os.write(fill, bytes(range(1, len(keys))))
+        finally:
+            os.close(fill)
+        try:
+            child = _fork.fork_call(_write_queued, res, directory, prefix, keys, queue, -1)
+            try:
+                done = _write_queued(res, directory, prefix, keys, queue, 0)
+            except KeyboardInterrupt:
+                child.cancel()
+                raise
+            except BaseException:
+                child.wait()  # let it finish its atomic writes, then report ours
+                raise
+            done.update(child.result())
+        finally:
+            os.close(queue)
     return [done[key] for key in _FIGURES if key in done]
 
 
@@ -882,8 +983,20 @@ def prestarted() -> Iterator[None]:
         close_figure_process()
         server = _fork.Server.start(_warm_up)
         _KEPT.append((os.getpid(), server))
+    from cooplift.sim.period import FRAME_LISTENERS
+
+    told: list[bool] = []
+
+    def lay_out_there(frame: SimulationResult) -> None:  # the block's first run only
+        if not told:
+            told.append(True)
+            with contextlib.suppress(_fork.ServerGone):  # (then drawn on new figures)
+                server.post(_lay_out, _grids(frame))
+
     _PRESTARTED.append(server)
+    FRAME_LISTENERS.append(lay_out_there)
     try:
         yield
     finally:
+        FRAME_LISTENERS.remove(lay_out_there)
         _PRESTARTED.remove(server)
