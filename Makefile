@@ -6,6 +6,14 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 # pytest-xdist processes for `make test` (`auto`: one per CPU; 0 runs the suite in one process)
 TEST_WORKERS ?= auto
+# The suite's kernels are compiled by LLVM at -O1 (NUMBA_OPT=1), into a cache of their own.
+# Compiling is most of a fresh suite's time (about 78 %, logged per function), and -O1 takes
+# about a third less of it: a cold `cooplift run paper-b-cooperative` compiled in 108 s
+# against 161 s at numba's default -O3 here, and its loop then ran as fast (44-46x real time
+# at either level). The numbers are the same: without fastmath, no LLVM level changes a
+# floating-point result (the suite's bit-for-bit tests run at -O1 too). Users, `make demo`
+# and `make bench` keep numba's -O3 kernels, cached beside the sources.
+TEST_NUMBA_CACHE ?= $(abspath $(VENV))/test-kernel-cache
 
 export MPLBACKEND := Agg
 export OMP_NUM_THREADS := 1
@@ -40,7 +48,7 @@ test: setup
 	$(BIN)/python -m ruff format --check .
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m mypy
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
+	NUMBA_OPT=1 NUMBA_CACHE_DIR=$(TEST_NUMBA_CACHE) $(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 lint: setup
 	$(BIN)/python -m ruff check .

@@ -114,8 +114,11 @@ def test_cooplift_changes_nothing_of_numba_for_the_users_own_cached_kernels(tmp_
     folder = tmp_path / "user"
     folder.mkdir()
     (folder / "user_kernels.py").write_text(_USER)
-    env = dict(os.environ)  # the user's cache beside their file (cooplift's stays where it is)
-    for var in ("COOPLIFT_NUMBA_REFRESH", "NUMBA_CACHE_DIR"):
+    # the user's cache beside their file, compiled as a user's would be (`make test` compiles
+    # its own kernels at NUMBA_OPT=1 into a cache of their own; the probe's go beside the
+    # sources, so at numba's default level)
+    env = dict(os.environ)
+    for var in ("COOPLIFT_NUMBA_REFRESH", "NUMBA_CACHE_DIR", "NUMBA_OPT"):
         env.pop(var, None)
     second = "cooplift" if first == "numba" else "numba"
     runs = [_probe(first, folder, env), _probe(second, folder, env), _probe(first, folder, env)]
