@@ -7,12 +7,13 @@ OUT    ?= out/demo
 # pytest-xdist processes for `make test` (`auto`: one per CPU; 0 runs the suite in one process)
 TEST_WORKERS ?= auto
 # The suite's kernels are compiled by LLVM at -O1 (NUMBA_OPT=1), into a cache of their own.
-# Compiling is most of a fresh suite's time (about 78 %, logged per function), and -O1 takes
-# about a third less of it: a cold `cooplift run paper-b-cooperative` compiled in 108 s
-# against 161 s at numba's default -O3 here, and its loop then ran as fast (44-46x real time
-# at either level). The numbers are the same: without fastmath, no LLVM level changes a
-# floating-point result (the suite's bit-for-bit tests run at -O1 too). Users, `make demo`
-# and `make bench` keep numba's -O3 kernels, cached beside the sources.
+# Compiling is most of a fresh suite's time (numba's compile events, logged per function over
+# a cold run here: 2,367 of 3,052 worker-seconds at numba's default -O3), and -O1 takes less
+# of it: the same cold suite ran in 1,347 s of pytest against 1,526 s (user CPU 41.8 against
+# 48.2 min; compile events 2,016 against 2,367 s). Most of the compile time is numba's own
+# typing and lowering, which the level does not change. The numbers are the same: without
+# fastmath no LLVM level changes a floating-point result (the suite's bit-for-bit tests run
+# at -O1 too). Users, `make demo` and `make bench` keep -O3 kernels, cached beside the sources.
 TEST_NUMBA_CACHE ?= $(abspath $(VENV))/test-kernel-cache
 
 export MPLBACKEND := Agg

@@ -499,8 +499,9 @@ def _grids(frame: SimulationResult) -> list[_Grid]:
 def _lay_out(grids: list[_Grid]) -> None:
     """Make the empty figures of ``grids`` now, for the figures drawn later (:func:`_figure`).
 
-    A figure's axes and their first ticks are about a third of its drawing
-    time (``bench/bench_answer.py``); the figure process of :func:`prestarted`
+    A figure's axes and their first ticks are a fifth to a third of its
+    drawing time (the states and the inputs figure of ``paper-b-cooperative``,
+    0.28 -> 0.23 s and 0.32 -> 0.22 s here); the figure process of :func:`prestarted`
     makes them while the run's loop goes on.  The figures drawn on them have
     the pixels of figures made afresh (a test compares them).  What was made
     before and not used is dropped.
