@@ -205,6 +205,7 @@ class Server:
                 pass
         job_r, job_w = os.pipe()
         rep_r, rep_w = os.pipe()
+        _widen(job_w)  # a call carries a run's result: megabytes
         # closed between calls, it holds nothing to finish: SIGTERM ends it at once
         pid = _fork((job_r, job_w, rep_r, rep_w), plain_sigterm=True)
         if pid == 0:
@@ -297,6 +298,20 @@ class Server:
                 pass
         self._jobs = self._replies = None
         _end(self.pid, signal.SIGINT if interrupt else signal.SIGTERM)
+
+
+def _widen(fd: int) -> None:
+    """Give the pipe ``fd`` a 1 MiB buffer where the OS allows it (Linux: ``F_SETPIPE_SZ``).
+
+    With the default 64 KiB, sending a run's result of a few megabytes takes dozens of
+    turns between the two processes, each waiting for the other to be scheduled.
+    """
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError):  # not Linux, or over the system's limit
+        pass
 
 
 class ServerGone(RuntimeError):

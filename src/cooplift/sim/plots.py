@@ -730,10 +730,14 @@ def plot_run(
 
 def _for_plots(res: SimulationResult) -> SimulationResult:
     """``res`` with every ``res.log_every``-th sample, thinned further to at most about
-    :data:`MAX_PLOT_POINTS` points per line (what :func:`plot_run` draws)."""
+    :data:`MAX_PLOT_POINTS` points per line (what :func:`plot_run` draws), without its
+    ``extras``, which no standard figure draws (sent to the figure process, those of
+    ``paper-b-cooperative`` were a third of the 3.2 MB)."""
+    import dataclasses
+
     n = int(res.time.size)
     every = max(res.log_every, -(-n // MAX_PLOT_POINTS) if n else 1)
-    return res.thinned(every)
+    return dataclasses.replace(res.thinned(every), extras={})
 
 
 def plot_result(
