@@ -234,7 +234,7 @@ def test_figures_drawn_on_figures_laid_out_ahead_have_the_pixels_of_new_ones(nam
     laid = {grid: len(made) for grid, made in plots._LAID_OUT.items()}
     assert sum(laid.values()) == len(plots._GRIDS)
     ahead = pngs()
-    assert not any(plots._LAID_OUT.values())  # each figure took the one made for it
+    assert not plots._LAID_OUT  # each figure took the one made for it
     assert ahead == new
 
 

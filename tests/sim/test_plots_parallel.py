@@ -115,7 +115,7 @@ def test_the_figures_are_queued_longest_first_each_once():
 
 def test_two_processes_reading_one_queue_draw_every_figure_once(res, tmp_path, monkeypatch):
     """Each figure is drawn by exactly one of the two processes, whatever their speeds:
-    while this process is slow on the longest, the child takes every other one."""
+    while this process is held on the longest, the child takes every other one."""
     if not _fork.can_fork():
         pytest.skip("this machine has one usable CPU or runs other threads")
     parent, first = os.getpid(), plots._order(res)[0]
@@ -124,8 +124,11 @@ def test_two_processes_reading_one_queue_draw_every_figure_once(res, tmp_path, m
     for key, build in list(plots._FIGURES.items()):
 
         def logged(r, key=key, build=build):
-            if os.getpid() == parent and key == first:
-                time.sleep(1.0)
+            if os.getpid() == parent and key == first:  # held until the others are drawn
+                deadline = time.monotonic() + 300.0
+                while len(list(drawn.iterdir())) < len(plots._FIGURES) - 1:
+                    assert time.monotonic() < deadline, "the child drew nothing"
+                    time.sleep(0.01)
             (drawn / f"{key}.{os.getpid()}").touch()
             return build(r)
 
@@ -294,3 +297,21 @@ def test_a_posted_call_runs_before_the_next_call_and_its_failure_is_dropped():
     assert not server.alive
     with pytest.raises(_fork.ServerGone):
         server.post(_remember, 3)
+
+
+def test_a_frame_the_figures_cannot_lay_out_does_not_stop_the_run(monkeypatch):
+    """Laying out ahead is an optimisation: a failure in it is not the run's failure."""
+    if not _fork.can_fork():
+        pytest.skip("this machine has one usable CPU or runs other threads")
+
+    def broken(frame):
+        raise ValueError("no grid for this frame")
+
+    monkeypatch.setattr(plots, "_grids", broken)
+    sc = with_overrides(load_scenario("single-arm-line"), {"sim.t_final": 0.1})
+    with plots.prestarted():
+        res = sc.run()
+        server = plots._kept_server()
+        assert server is not None and server.call(_laid_out) == {}
+    assert res.status.ok
+    plots.close_figure_process()

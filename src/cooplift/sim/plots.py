@@ -487,7 +487,10 @@ def _figure(grid: _Grid):
     """A figure and its axes for ``grid``: one :func:`_lay_out` made, else a new one."""
     made = _LAID_OUT.get(grid)
     if made:
-        return made.pop()
+        figure = made.pop()
+        if not made:
+            del _LAID_OUT[grid]
+        return figure
     return fixed_figure(grid.rows, grid.cols, size=grid.size, margins=grid.margins)
 
 
@@ -993,10 +996,15 @@ def prestarted() -> Iterator[None]:
     told: list[bool] = []
 
     def lay_out_there(frame: SimulationResult) -> None:  # the block's first run only
-        if not told:
-            told.append(True)
-            with contextlib.suppress(_fork.ServerGone):  # (then drawn on new figures)
-                server.post(_lay_out, _grids(frame))
+        if told:
+            return
+        told.append(True)
+        try:
+            grids = _grids(frame)
+        except Exception:  # a frame the figures cannot draw: they say so when drawn, not here
+            return
+        with contextlib.suppress(_fork.ServerGone):  # (then drawn on new figures)
+            server.post(_lay_out, grids)
 
     _PRESTARTED.append(server)
     FRAME_LISTENERS.append(lay_out_there)
