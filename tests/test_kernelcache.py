@@ -114,12 +114,11 @@ def test_cooplift_changes_nothing_of_numba_for_the_users_own_cached_kernels(tmp_
     folder = tmp_path / "user"
     folder.mkdir()
     (folder / "user_kernels.py").write_text(_USER)
-    # the user's cache beside their file, compiled as a user's would be (`make test` compiles
-    # its own kernels at NUMBA_OPT=1 into a cache of their own; the probe's go beside the
-    # sources, so at numba's default level)
+    # numba's own loader for every kernel; the cache where this process has it (under `make
+    # test`, NUMBA_CACHE_DIR: the suite's kernels are found compiled there, and the user's
+    # kernel, a new file each time, is compiled, cached and loaded as beside its file)
     env = dict(os.environ)
-    for var in ("COOPLIFT_NUMBA_REFRESH", "NUMBA_CACHE_DIR", "NUMBA_OPT"):
-        env.pop(var, None)
+    env.pop("COOPLIFT_NUMBA_REFRESH", None)
     second = "cooplift" if first == "numba" else "numba"
     runs = [_probe(first, folder, env), _probe(second, folder, env), _probe(first, folder, env)]
     for run in runs:
